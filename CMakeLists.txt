@@ -1,0 +1,46 @@
+cmake_minimum_required(VERSION 3.25)
+project(codiff VERSION 0.1.0 LANGUAGES CXX)
+
+# codiff: a simulation-in-the-loop testbed for robust collaborative 3D object detection.
+# Modules are listed in dependency order; each links only downward: sim -> lidar -> pipeline -> tools.
+
+option(CODIFF_WERROR "Treat compiler warnings as errors (CI turns this on)" OFF)
+option(CODIFF_BUILD_TESTS "Build the gtest suite" ON)
+
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+endif()
+
+# The one place that sets the language standard and warnings for every target of the project.
+function(codiff_target_defaults target)
+  target_compile_features(${target} PUBLIC cxx_std_17)
+  set_target_properties(${target} PROPERTIES CXX_EXTENSIONS OFF)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
+  if(CODIFF_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+find_package(yaml-cpp REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Threads REQUIRED)
+
+# SUMO ships no CMake config; its libraries and headers sit in the system paths.
+find_path(SUMO_INCLUDE_DIR libsumo/libsumo.h REQUIRED)
+find_library(SUMO_LIBSUMO libsumocpp.so sumocpp REQUIRED)
+find_library(SUMO_LIBTRACI libtracicpp.so tracicpp REQUIRED)
+
+add_subdirectory(sim)
+add_subdirectory(tools)
+
+if(CODIFF_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,176 @@
+#pragma once
+// Strict YAML <-> typed config structs.
+//
+// A config struct lists its fields once, in a Serialize() member that both directions share:
+//
+//   struct GridNetwork {
+//     int x_number = 4;                      // the default lives here and nowhere else
+//     template <class Archive>
+//     void Serialize(Archive* a) { a->Visit("x_number", &x_number); }
+//   };
+//
+// YamlReader fills a struct from a YAML mapping: a missing optional key keeps the default, a missing
+// required key, an unknown key, a wrong type or a non-finite number is a codiff::Error naming the
+// file, the line and the dotted field path. YamlWriter emits the effective config, which reads back
+// to the same struct.
+
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <set>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "sim/error.h"
+
+namespace codiff::config {
+
+enum class Presence { kOptional, kRequired };
+
+template <typename T, typename = void>
+struct IsStruct : std::false_type {};
+template <typename T>
+struct IsStruct<T, std::void_t<decltype(&T::template Serialize<int>)>> : std::true_type {};
+
+template <typename T>
+struct IsVector : std::false_type {};
+template <typename T>
+struct IsVector<std::vector<T>> : std::true_type {};
+
+template <typename T>
+struct IsStringMap : std::false_type {};
+template <typename T>
+struct IsStringMap<std::map<std::string, T>> : std::true_type {};
+
+/// Reads one YAML mapping into a struct; call Finish() after the struct's Serialize().
+class YamlReader {
+ public:
+  /// `file` names the source in messages; `path` is the dotted prefix of this mapping ("" at top).
+  YamlReader(const YAML::Node& node, std::string file, std::string path);
+
+  template <typename T>
+  void Visit(const char* key, T* value, Presence presence = Presence::kOptional) {
+    known_.push_back(key);
+    const YAML::Node child = node_[key];
+    if (!child) {
+      if (presence == Presence::kRequired) {
+        throw MakeError(Where(node_), "missing required key '", Join(key), "'");
+      }
+      return;
+    }
+    Read(child, Join(key), value);
+  }
+
+  /// Throws on any key of the mapping that no Visit() asked for.
+  void Finish() const;
+
+  /// Reads a whole struct from `node`, strictly.
+  template <typename T>
+  static void ReadStruct(const YAML::Node& node, const std::string& file, const std::string& path,
+                         T* value) {
+    YamlReader reader(node, file, path);
+    value->Serialize(&reader);
+    reader.Finish();
+  }
+
+ private:
+  template <typename T>
+  void Read(const YAML::Node& node, const std::string& path, T* value) const {
+    if constexpr (IsStruct<T>::value) {
+      if (!node.IsMap()) throw MakeError(Where(node), "'", path, "': expected a mapping");
+      ReadStruct(node, file_, path, value);
+    } else if constexpr (IsVector<T>::value) {
+      if (!node.IsSequence()) throw MakeError(Where(node), "'", path, "': expected a list");
+      value->clear();
+      for (std::size_t i = 0; i < node.size(); ++i) {
+        typename T::value_type item{};
+        Read(node[i], path + "[" + std::to_string(i) + "]", &item);
+        value->push_back(std::move(item));
+      }
+    } else if constexpr (IsStringMap<T>::value) {
+      if (!node.IsMap()) throw MakeError(Where(node), "'", path, "': expected a mapping");
+      value->clear();
+      for (const auto& entry : node) {
+        const std::string key = entry.first.as<std::string>();
+        typename T::mapped_type item{};
+        Read(entry.second, path + "." + key, &item);
+        (*value)[key] = std::move(item);
+      }
+    } else {
+      ReadScalar(node, path, value);
+    }
+  }
+
+  void ReadScalar(const YAML::Node& node, const std::string& path, bool* value) const;
+  void ReadScalar(const YAML::Node& node, const std::string& path, int* value) const;
+  void ReadScalar(const YAML::Node& node, const std::string& path, std::int64_t* value) const;
+  void ReadScalar(const YAML::Node& node, const std::string& path, double* value) const;
+  void ReadScalar(const YAML::Node& node, const std::string& path, std::string* value) const;
+
+  std::string Where(const YAML::Node& node) const;
+  std::string Join(const char* key) const { return path_.empty() ? key : path_ + "." + key; }
+
+  YAML::Node node_;
+  std::string file_;
+  std::string path_;
+  std::vector<std::string> known_;
+};
+
+/// Emits a struct as YAML (block style, numbers printed so that they read back exactly).
+class YamlWriter {
+ public:
+  YamlWriter() = default;
+
+  template <typename T>
+  void Visit(const char* key, T* value, Presence = Presence::kOptional) {
+    out_ << YAML::Key << key << YAML::Value;
+    Write(*value);
+  }
+
+  template <typename T>
+  static std::string WriteStruct(const T& value) {
+    YamlWriter writer;
+    writer.Write(value);
+    return std::string(writer.out_.c_str()) + "\n";
+  }
+
+ private:
+  template <typename T>
+  void Write(const T& value) {
+    if constexpr (IsStruct<T>::value) {
+      T copy = value;
+      out_ << YAML::BeginMap;
+      copy.Serialize(this);
+      out_ << YAML::EndMap;
+    } else if constexpr (IsVector<T>::value) {
+      out_ << YAML::Flow << YAML::BeginSeq;
+      for (const auto& item : value) Write(item);
+      out_ << YAML::EndSeq;
+    } else if constexpr (IsStringMap<T>::value) {
+      out_ << YAML::BeginMap;
+      for (const auto& [key, item] : value) {
+        out_ << YAML::Key << key << YAML::Value;
+        Write(item);
+      }
+      out_ << YAML::EndMap;
+    } else {
+      WriteScalar(value);
+    }
+  }
+
+  void WriteScalar(bool value) { out_ << (value ? "true" : "false"); }
+  void WriteScalar(int value) { out_ << value; }
+  void WriteScalar(std::int64_t value) { out_ << value; }
+  void WriteScalar(double value);
+  void WriteScalar(const std::string& value) { out_ << YAML::DoubleQuoted << value; }
+
+  YAML::Emitter out_;
+};
+
+/// Formats a finite double with the fewest digits that read back to the same value.
+std::string FormatDouble(double value);
+
+}  // namespace codiff::config

@@ -1,0 +1,58 @@
+#pragma once
+// Files: atomic writes (nothing half-written is ever visible under the final name) and a
+// content-addressed cache for generated SUMO files (networks, routes): a key is the hash of
+// everything that determines the file, so a repeated run reuses it and a changed input misses.
+
+#include <cstdint>
+#include <fstream>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace codiff::sim {
+
+/// 64-bit FNV-1a: stable across runs, platforms and compilers (std::hash is not).
+std::uint64_t Fnv1a(const std::string& bytes, std::uint64_t seed = 0xcbf29ce484222325ULL);
+
+/// Hex digest of several strings, each length-prefixed so that ("ab","c") != ("a","bc").
+std::string HashParts(const std::vector<std::string>& parts);
+
+/// The whole content of a file. @throws codiff::Error if it cannot be read.
+std::string ReadFileOrThrow(const std::string& path);
+
+/// Writes `text` to `path` atomically (temporary file in the same folder, then rename).
+/// @throws codiff::Error on failure; `path` is then untouched.
+void WriteFileAtomically(const std::string& path, const std::string& text);
+
+/// An output file written under a temporary name and renamed into place by Commit(); destroyed
+/// without Commit() (an error, an interrupt), it removes the temporary file and leaves no output.
+class AtomicOutput {
+ public:
+  /// @throws codiff::Error if the temporary file cannot be created.
+  explicit AtomicOutput(std::string path);
+  ~AtomicOutput();
+  AtomicOutput(const AtomicOutput&) = delete;
+  AtomicOutput& operator=(const AtomicOutput&) = delete;
+
+  std::ostream& stream() { return out_; }
+  /// Flushes, checks and renames. @throws codiff::Error on any write failure.
+  void Commit();
+
+ private:
+  std::string path_;
+  std::string tmp_;
+  std::ofstream out_;
+  bool committed_ = false;
+};
+
+/// The cache folder: $CODIFF_CACHE_DIR, else $XDG_CACHE_HOME/codiff, else ~/.cache/codiff.
+std::string DefaultCacheDir();
+
+/// Returns `dir/<name>`, making it with `make(tmp_path)` first if it does not exist. `make` writes
+/// to a private temporary path that is renamed into place only when it returns, so concurrent
+/// runs and interrupted runs never see a half-written file.
+std::string CachedFile(const std::string& dir, const std::string& name,
+                       const std::function<void(const std::string& tmp_path)>& make,
+                       bool* was_cached = nullptr);
+
+}  // namespace codiff::sim

@@ -1,0 +1,190 @@
+#include "sim/scenario.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "sim/error.h"
+#include "sim/world_state.h"
+
+namespace codiff::sim {
+namespace fs = std::filesystem;
+
+namespace {
+
+// Collects the scenario's file name into every message of one validation pass.
+class Checker {
+ public:
+  explicit Checker(const Scenario& s) : file_(s.source_file.empty() ? "<scenario>" : s.source_file) {}
+
+  void Require(bool ok, const std::string& field, const std::string& expectation) const {
+    if (!ok) throw MakeError(file_, ": '", field, "': expected ", expectation);
+  }
+  void Positive(double value, const std::string& field) const {
+    Require(value > 0.0, field, "a value > 0, got " + config::FormatDouble(value));
+  }
+  void NonNegative(double value, const std::string& field) const {
+    Require(value >= 0.0, field, "a value >= 0, got " + config::FormatDouble(value));
+  }
+  void OneOf(const std::string& value, const std::vector<std::string>& allowed,
+             const std::string& field) const {
+    if (std::find(allowed.begin(), allowed.end(), value) != allowed.end()) return;
+    std::string list;
+    for (const auto& a : allowed) list += (list.empty() ? "" : " | ") + a;
+    Require(false, field, "one of " + list + ", got '" + value + "'");
+  }
+  void FileExists(const std::string& path, const std::string& field) const {
+    Require(fs::is_regular_file(path), field, "an existing file, '" + path + "' is not one");
+  }
+
+ private:
+  std::string file_;
+};
+
+void ValidateNetwork(const Scenario& s, const Checker& check) {
+  const NetworkConfig& n = s.network;
+  check.OneOf(n.kind, {"grid", "spider", "random", "plain", "file"}, "network.kind");
+  check.Require(n.lanes >= 1 && n.lanes <= 8, "network.lanes", "1..8 lanes per direction");
+  check.Positive(n.speed_limit, "network.speed_limit");
+  if (n.kind == "grid") {
+    check.Require(n.grid.x_number >= 2, "network.grid.x_number", "at least 2 junctions");
+    check.Require(n.grid.y_number >= 1, "network.grid.y_number", "at least 1 junction");
+    check.Require(n.grid.x_length >= 10, "network.grid.x_length", "a block length >= 10 m");
+    check.Require(n.grid.y_length >= 10, "network.grid.y_length", "a block length >= 10 m");
+    check.NonNegative(n.grid.attach_length, "network.grid.attach_length");
+  } else if (n.kind == "spider") {
+    check.Require(n.spider.arms >= 3, "network.spider.arms", "at least 3 arms");
+    check.Require(n.spider.circles >= 1, "network.spider.circles", "at least 1 circle");
+    check.Require(n.spider.space_radius >= 10, "network.spider.space_radius", "a radius >= 10 m");
+  } else if (n.kind == "random") {
+    check.Require(n.random.iterations >= 1, "network.random.iterations", "at least 1 iteration");
+    check.Require(n.random.bidi_probability >= 0 && n.random.bidi_probability <= 1,
+                  "network.random.bidi_probability", "a probability in [0, 1]");
+    check.Require(n.random.min_distance >= 10, "network.random.min_distance", "a distance >= 10 m");
+    check.Require(n.random.max_distance > n.random.min_distance, "network.random.max_distance",
+                  "a distance > network.random.min_distance");
+  } else if (n.kind == "plain") {
+    check.Require(!n.plain.nodes.empty(), "network.plain.nodes", "a node file");
+    check.Require(!n.plain.edges.empty(), "network.plain.edges", "an edge file");
+    check.FileExists(ResolvePath(s, n.plain.nodes), "network.plain.nodes");
+    check.FileExists(ResolvePath(s, n.plain.edges), "network.plain.edges");
+    if (!n.plain.connections.empty()) {
+      check.FileExists(ResolvePath(s, n.plain.connections), "network.plain.connections");
+    }
+    if (!n.plain.tllogics.empty()) {
+      check.FileExists(ResolvePath(s, n.plain.tllogics), "network.plain.tllogics");
+    }
+  } else if (n.kind == "file") {
+    check.Require(!n.file.empty(), "network.file", "a .net.xml file");
+    check.FileExists(ResolvePath(s, n.file), "network.file");
+  }
+}
+
+void ValidateDemand(const DemandConfig& d, const Checker& check) {
+  check.Positive(d.period, "demand.period");
+  check.Positive(d.end, "demand.end");
+  check.Require(d.fringe_factor >= 1, "demand.fringe_factor", "a factor >= 1");
+  check.NonNegative(d.min_distance, "demand.min_distance");
+  check.NonNegative(d.warmup, "demand.warmup");
+  const VehicleMix& m = d.mix;
+  const double shares[] = {m.passenger, m.van, m.truck, m.bus, m.motorcycle, m.bicycle};
+  const char* names[] = {"passenger", "van", "truck", "bus", "motorcycle", "bicycle"};
+  double total = 0.0;
+  for (int i = 0; i < 6; ++i) {
+    check.NonNegative(shares[i], std::string("demand.mix.") + names[i]);
+    total += shares[i];
+  }
+  check.Require(total > 0, "demand.mix", "at least one class with a share > 0");
+}
+
+void ValidateAgents(const Scenario& s, const Checker& check) {
+  const AgentsConfig& a = s.agents;
+  check.Require(a.connected_vehicles >= 0 && a.connected_vehicles <= 64, "agents.connected_vehicles",
+                "0..64 connected vehicles");
+  check.Require(a.connected_vehicles > 0 || !s.rsus.empty(), "agents.connected_vehicles",
+                "at least one connected vehicle or one RSU");
+  check.Require(!a.classes.empty() || a.connected_vehicles == 0, "agents.classes",
+                "at least one eligible actor class");
+  for (std::size_t i = 0; i < a.classes.size(); ++i) {
+    ActorClass parsed;
+    check.Require(ParseActorClass(a.classes[i], &parsed), "agents.classes[" + std::to_string(i) + "]",
+                  "one of car | van | truck | bus | motorcycle | bicycle, got '" + a.classes[i] + "'");
+  }
+  check.OneOf(a.selection, {"cluster", "random"}, "agents.selection");
+  check.OneOf(a.replacement, {"on_leave", "out_of_range"}, "agents.replacement");
+  check.Positive(a.comm_range, "agents.comm_range");
+  check.Require(a.mount.z > 0 && a.mount.z < 10, "agents.mount.z", "a height in (0, 10) m");
+  for (std::size_t i = 0; i < s.rsus.size(); ++i) {
+    const RsuConfig& r = s.rsus[i];
+    const std::string field = "rsus[" + std::to_string(i) + "]";
+    check.Require(!r.junction.empty(), field + ".junction", "a junction id");
+    check.Require(r.offset.size() == 2, field + ".offset", "[east, north] in metres");
+    check.Require(r.mast_height > 0 && r.mast_height < 30, field + ".mast_height",
+                  "a height in (0, 30) m");
+    check.Require(!r.face_junction || r.offset[0] != 0 || r.offset[1] != 0, field + ".offset",
+                  "a non-zero offset when face_junction is true");
+  }
+}
+
+}  // namespace
+
+void Validate(const Scenario& s) {
+  const Checker check(s);
+  check.Require(!s.name.empty() && s.name.find_first_of("/\\ ") == std::string::npos, "name",
+                "a non-empty name without slashes or spaces");
+  check.Require(s.random_seed >= 0, "random_seed", "a seed >= 0");
+  check.Require(s.frames >= 1, "frames", "at least 1 frame");
+  ValidateNetwork(s, check);
+  ValidateDemand(s.demand, check);
+  check.OneOf(s.sumo.backend, {"libsumo", "traci"}, "sumo.backend");
+  check.Require(s.sumo.port >= 0 && s.sumo.port <= 65535, "sumo.port", "a port in 0..65535");
+  check.Require(s.sumo.step > 0 && s.sumo.step <= 1, "sumo.step", "a step in (0, 1] s");
+  check.Require(s.sumo.time_to_teleport == -1 || s.sumo.time_to_teleport > 0,
+                "sumo.time_to_teleport", "a time > 0 s, or -1 to never teleport");
+  ValidateAgents(s, check);
+}
+
+Scenario ParseScenario(const std::string& yaml_text, const std::string& file,
+                       const std::string& base_dir) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(yaml_text);
+  } catch (const YAML::Exception& e) {
+    throw MakeError(file, ":", e.mark.line + 1, ": malformed YAML: ", e.msg);
+  }
+  Scenario scenario;
+  config::YamlReader::ReadStruct(root, file, "", &scenario);
+  scenario.source_file = file;
+  scenario.base_dir = base_dir;
+  Validate(scenario);
+  return scenario;
+}
+
+Scenario LoadScenario(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw MakeError(path, ": cannot open scenario file");
+  std::stringstream text;
+  text << in.rdbuf();
+  const fs::path dir = fs::absolute(fs::path(path)).parent_path();
+  return ParseScenario(text.str(), path, dir.string());
+}
+
+std::string ToYaml(const Scenario& scenario) {
+  // Paths become absolute, so that the effective copy loads from wherever it is written.
+  Scenario effective = scenario;
+  for (std::string* path : {&effective.network.file, &effective.network.plain.nodes,
+                            &effective.network.plain.edges, &effective.network.plain.connections,
+                            &effective.network.plain.tllogics}) {
+    if (!path->empty()) *path = ResolvePath(scenario, *path);
+  }
+  return config::YamlWriter::WriteStruct(effective);
+}
+
+std::string ResolvePath(const Scenario& scenario, const std::string& path) {
+  const fs::path p(path);
+  if (p.is_absolute() || scenario.base_dir.empty()) return p.string();
+  return (fs::path(scenario.base_dir) / p).lexically_normal().string();
+}
+
+}  // namespace codiff::sim

@@ -1,0 +1,248 @@
+#pragma once
+// A scenario: the road network, the traffic demand, the SUMO session and the connected agents of one
+// run. Loaded strictly from YAML (see config_io.h); every default is the in-class initialiser below.
+// Relative paths in a scenario file are resolved against the file's folder.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "sim/config_io.h"
+
+namespace codiff::sim {
+
+/// netgenerate --grid: x_number × y_number junctions, blocks of x_length × y_length metres.
+struct GridNetwork {
+  int x_number = 4;
+  int y_number = 4;
+  double x_length = 120.0;
+  double y_length = 120.0;
+  double attach_length = 0.0;  ///< fringe edges attached to the outer junctions (0 = none)
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("x_number", &x_number);
+    a->Visit("y_number", &y_number);
+    a->Visit("x_length", &x_length);
+    a->Visit("y_length", &y_length);
+    a->Visit("attach_length", &attach_length);
+  }
+};
+
+/// netgenerate --spider: radial arms crossed by concentric circles.
+struct SpiderNetwork {
+  int arms = 6;
+  int circles = 3;
+  double space_radius = 100.0;
+  bool omit_center = false;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("arms", &arms);
+    a->Visit("circles", &circles);
+    a->Visit("space_radius", &space_radius);
+    a->Visit("omit_center", &omit_center);
+  }
+};
+
+/// netgenerate --rand: a random planar network (seeded from the scenario seed).
+struct RandomNetwork {
+  int iterations = 50;
+  double bidi_probability = 1.0;
+  double min_distance = 80.0;
+  double max_distance = 200.0;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("iterations", &iterations);
+    a->Visit("bidi_probability", &bidi_probability);
+    a->Visit("min_distance", &min_distance);
+    a->Visit("max_distance", &max_distance);
+  }
+};
+
+/// netconvert over hand-written plain XML files (connections and traffic-light logics optional).
+struct PlainNetwork {
+  std::string nodes;
+  std::string edges;
+  std::string connections;
+  std::string tllogics;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("nodes", &nodes);
+    a->Visit("edges", &edges);
+    a->Visit("connections", &connections);
+    a->Visit("tllogics", &tllogics);
+  }
+};
+
+struct NetworkConfig {
+  std::string kind;  ///< grid | spider | random | plain | file
+  std::string file;  ///< a user's .net.xml (kind: file)
+  GridNetwork grid;
+  SpiderNetwork spider;
+  RandomNetwork random;
+  PlainNetwork plain;
+  int lanes = 2;               ///< lanes per direction on generated edges
+  double speed_limit = 13.89;  ///< m/s on generated edges (50 km/h)
+  bool traffic_lights = true;  ///< signalise generated junctions
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("kind", &kind, config::Presence::kRequired);
+    a->Visit("file", &file);
+    a->Visit("grid", &grid);
+    a->Visit("spider", &spider);
+    a->Visit("random", &random);
+    a->Visit("plain", &plain);
+    a->Visit("lanes", &lanes);
+    a->Visit("speed_limit", &speed_limit);
+    a->Visit("traffic_lights", &traffic_lights);
+  }
+};
+
+/// Shares of each SUMO vehicle class in the demand (normalised; dimensions are SUMO's vClass defaults).
+struct VehicleMix {
+  double passenger = 0.82;
+  double van = 0.07;  ///< SUMO vClass "delivery"
+  double truck = 0.04;
+  double bus = 0.02;
+  double motorcycle = 0.05;
+  double bicycle = 0.0;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("passenger", &passenger);
+    a->Visit("van", &van);
+    a->Visit("truck", &truck);
+    a->Visit("bus", &bus);
+    a->Visit("motorcycle", &motorcycle);
+    a->Visit("bicycle", &bicycle);
+  }
+};
+
+/// Random trips (randomTrips.py) routed by duarouter.
+struct DemandConfig {
+  double period = 1.0;          ///< s between departures (randomTrips --period); < 1 for dense
+  double end = 3600.0;          ///< s, last departure
+  double fringe_factor = 10.0;  ///< trips start/end on the fringe this much more often
+  double min_distance = 300.0;  ///< m, shortest straight-line trip
+  double warmup = 60.0;         ///< s simulated before the first recorded tick
+  VehicleMix mix;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("period", &period);
+    a->Visit("end", &end);
+    a->Visit("fringe_factor", &fringe_factor);
+    a->Visit("min_distance", &min_distance);
+    a->Visit("warmup", &warmup);
+    a->Visit("mix", &mix);
+  }
+};
+
+struct SumoConfig {
+  std::string backend = "libsumo";  ///< libsumo (in-process) | traci (external server)
+  std::string host = "127.0.0.1";   ///< traci: server address
+  int port = 0;                     ///< traci: server port; 0 = start our own sumo on a free port
+  double step = 0.1;                ///< s per tick
+  double time_to_teleport = 300.0;  ///< s a vehicle may stay jammed before SUMO teleports it
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("backend", &backend);
+    a->Visit("host", &host);
+    a->Visit("port", &port);
+    a->Visit("step", &step);
+    a->Visit("time_to_teleport", &time_to_teleport);
+  }
+};
+
+/// LiDAR mount in the vehicle frame: x forward, y left from the box centre, z above the ground.
+struct MountConfig {
+  double x = 0.0;
+  double y = 0.0;
+  double z = 1.9;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("x", &x);
+    a->Visit("y", &y);
+    a->Visit("z", &z);
+  }
+};
+
+struct AgentsConfig {
+  int connected_vehicles = 3;
+  std::vector<std::string> classes{"car"};  ///< actor classes eligible as connected vehicles
+  /// cluster: agent 0 at random, the others its nearest eligible vehicles; random: all at random.
+  std::string selection = "cluster";
+  /// on_leave: a slot is refilled when its vehicle leaves the network;
+  /// out_of_range: also when it drifts beyond comm_range of agent 0 (the ego).
+  std::string replacement = "on_leave";
+  double comm_range = 70.0;  ///< m
+  MountConfig mount;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("connected_vehicles", &connected_vehicles);
+    a->Visit("classes", &classes);
+    a->Visit("selection", &selection);
+    a->Visit("replacement", &replacement);
+    a->Visit("comm_range", &comm_range);
+    a->Visit("mount", &mount);
+  }
+};
+
+/// A roadside unit beside a junction of the network.
+struct RsuConfig {
+  std::string junction;                ///< SUMO junction id
+  std::vector<double> offset{0., 0.};  ///< m, [east, north] from the junction centre
+  double mast_height = 5.5;            ///< m, LiDAR above the ground
+  bool face_junction = true;           ///< look at the junction centre; else use heading
+  double heading = 0.0;                ///< degrees, math convention (0 = east, counter-clockwise)
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("junction", &junction, config::Presence::kRequired);
+    a->Visit("offset", &offset);
+    a->Visit("mast_height", &mast_height);
+    a->Visit("face_junction", &face_junction);
+    a->Visit("heading", &heading);
+  }
+};
+
+struct Scenario {
+  std::string name;
+  std::int64_t random_seed = 1;
+  int frames = 300;  ///< ticks recorded after the warm-up
+  NetworkConfig network;
+  DemandConfig demand;
+  SumoConfig sumo;
+  AgentsConfig agents;
+  std::vector<RsuConfig> rsus;
+
+  std::string source_file;  ///< where it was loaded from (not serialised)
+  std::string base_dir;     ///< folder relative paths resolve against (not serialised)
+
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("name", &name, config::Presence::kRequired);
+    a->Visit("random_seed", &random_seed);
+    a->Visit("frames", &frames);
+    a->Visit("network", &network, config::Presence::kRequired);
+    a->Visit("demand", &demand);
+    a->Visit("sumo", &sumo);
+    a->Visit("agents", &agents);
+    a->Visit("rsus", &rsus);
+  }
+};
+
+/// Loads and validates a scenario file.
+/// @throws codiff::Error naming the file, line and field on any problem.
+Scenario LoadScenario(const std::string& path);
+
+/// Parses and validates scenario YAML text; `file` names it in messages, `base_dir` resolves paths.
+Scenario ParseScenario(const std::string& yaml_text, const std::string& file,
+                       const std::string& base_dir);
+
+/// Checks ranges and cross-field rules. @throws codiff::Error naming the file and field.
+void Validate(const Scenario& scenario);
+
+/// The effective scenario as YAML, written next to every output.
+std::string ToYaml(const Scenario& scenario);
+
+/// Resolves a path from the scenario against its folder (absolute paths pass through).
+std::string ResolvePath(const Scenario& scenario, const std::string& path);
+
+}  // namespace codiff::sim

@@ -1,0 +1,206 @@
+#include "sim/sumo_inputs.h"
+
+#include <cstdlib>
+#include <sstream>
+
+#include "sim/config_io.h"
+#include "sim/files.h"
+#include "sim/process.h"
+
+namespace codiff::sim {
+
+namespace {
+
+// Bump when the way files are generated changes, so that old cache entries miss.
+constexpr const char* kGeneratorVersion = "codiff-sumo-inputs-1";
+
+std::string Num(double value) { return config::FormatDouble(value); }
+
+const std::string& SumoToolsDir() {
+  static const std::string dir = [] {
+    // SUMO's python tools locate their own library through SUMO_HOME.
+    if (std::getenv("SUMO_HOME") == nullptr) setenv("SUMO_HOME", "/usr/share/sumo", 0);
+    return std::string(std::getenv("SUMO_HOME")) + "/tools";
+  }();
+  return dir;
+}
+
+const std::string& SumoVersion() {
+  static const std::string version = [] {
+    const ProcessResult result = RunProcess({"sumo", "--version"});
+    if (result.exit_code != 0) {
+      throw Error("cannot run 'sumo --version': is SUMO installed? run tools/setup.sh");
+    }
+    return result.output.substr(0, result.output.find('\n'));
+  }();
+  return version;
+}
+
+std::vector<std::string> NetgenerateArgs(const NetworkConfig& n, std::int64_t seed) {
+  std::vector<std::string> args{"netgenerate"};
+  if (n.kind == "grid") {
+    args.insert(args.end(), {"--grid", "--grid.x-number", std::to_string(n.grid.x_number),
+                             "--grid.y-number", std::to_string(n.grid.y_number), "--grid.x-length",
+                             Num(n.grid.x_length), "--grid.y-length", Num(n.grid.y_length),
+                             "--grid.attach-length", Num(n.grid.attach_length)});
+  } else if (n.kind == "spider") {
+    args.insert(args.end(), {"--spider", "--spider.arm-number", std::to_string(n.spider.arms),
+                             "--spider.circle-number", std::to_string(n.spider.circles),
+                             "--spider.space-radius", Num(n.spider.space_radius)});
+    if (n.spider.omit_center) args.push_back("--spider.omit-center");
+  } else {
+    args.insert(args.end(),
+                {"--rand", "--rand.iterations", std::to_string(n.random.iterations),
+                 "--rand.bidi-probability", Num(n.random.bidi_probability), "--rand.min-distance",
+                 Num(n.random.min_distance), "--rand.max-distance", Num(n.random.max_distance),
+                 "--seed", std::to_string(seed)});
+  }
+  args.insert(args.end(), {"--default.lanenumber", std::to_string(n.lanes), "--default.speed",
+                           Num(n.speed_limit)});
+  if (n.traffic_lights) args.insert(args.end(), {"--default-junction-type", "traffic_light"});
+  return args;
+}
+
+std::string BuildNetwork(const Scenario& s, std::int64_t seed, const std::string& cache_dir,
+                         bool* cached) {
+  const NetworkConfig& n = s.network;
+  if (n.kind == "file") {
+    *cached = true;
+    return ResolvePath(s, n.file);
+  }
+  std::vector<std::string> args;
+  std::vector<std::string> key_parts{kGeneratorVersion, SumoVersion()};
+  if (n.kind == "plain") {
+    // The files' content, not their paths, decides the network.
+    auto add_file = [&](const char* flag, const std::string& path) {
+      if (path.empty()) return;
+      const std::string resolved = ResolvePath(s, path);
+      args.insert(args.end(), {flag, resolved});
+      key_parts.insert(key_parts.end(), {flag, ReadFileOrThrow(resolved)});
+    };
+    args = {"netconvert"};
+    add_file("--node-files", n.plain.nodes);
+    add_file("--edge-files", n.plain.edges);
+    add_file("--connection-files", n.plain.connections);
+    add_file("--tllogic-files", n.plain.tllogics);
+  } else {
+    args = NetgenerateArgs(n, seed);
+    key_parts.insert(key_parts.end(), args.begin(), args.end());
+  }
+  // Sidewalks on every road: the LiDAR world raises them as curbs.
+  const std::vector<std::string> common{"--sidewalks.guess", "true",
+                                        "--no-turnarounds.except-deadend", "true"};
+  args.insert(args.end(), common.begin(), common.end());
+  key_parts.insert(key_parts.end(), common.begin(), common.end());
+  const std::string name = s.name + "-" + HashParts(key_parts) + ".net.xml";
+  return CachedFile(
+      cache_dir + "/networks", name,
+      [&](const std::string& tmp) {
+        std::vector<std::string> run = args;
+        run.insert(run.end(), {"--output-file", tmp});
+        RunOrThrow(run, s.source_file + ": network.kind '" + n.kind + "': building the network");
+      },
+      cached);
+}
+
+std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int64_t seed,
+                        const std::string& cache_dir, bool* cached) {
+  const DemandConfig& d = s.demand;
+  const std::string types = VehicleTypesXml(d.mix);
+  const std::string seed_text = std::to_string(seed);
+  // Insert on the best lane at the highest safe speed: with SUMO's defaults (first lane, standing
+  // start) insertion, not the road, limits how dense traffic can get.
+  const std::string trip_attributes = "type=\"mix\" departLane=\"best\" departSpeed=\"max\"";
+  const std::vector<std::string> key_parts{
+      kGeneratorVersion, SumoVersion(), ReadFileOrThrow(net_file), types,
+      trip_attributes,   seed_text,     Num(d.period),             Num(d.end),
+      Num(d.fringe_factor), Num(d.min_distance)};
+  const std::string name = s.name + "-" + HashParts(key_parts) + ".rou.xml";
+  return CachedFile(
+      cache_dir + "/routes", name,
+      [&](const std::string& tmp) {
+        const std::string types_file = tmp + ".vtypes.add.xml";
+        const std::string trips_file = tmp + ".trips.xml";
+        WriteFileAtomically(types_file, types);
+        const std::string what = s.source_file + ": demand: ";
+        try {
+          RunOrThrow({"python3", SumoToolsDir() + "/randomTrips.py", "--net-file", net_file,
+                      "--output-trip-file", trips_file, "--seed", seed_text, "--begin", "0",
+                      "--end", Num(d.end), "--period", Num(d.period), "--fringe-factor",
+                      Num(d.fringe_factor), "--min-distance", Num(d.min_distance),
+                      "--trip-attributes", trip_attributes},
+                     what + "randomTrips");
+          RunOrThrow({"duarouter", "--net-file", net_file, "--route-files", trips_file,
+                      "--additional-files", types_file, "--output-file", tmp, "--seed", seed_text,
+                      "--ignore-errors", "true", "--no-step-log", "true", "--no-warnings", "true",
+                      "--write-license", "false"},
+                     what + "duarouter");
+        } catch (...) {
+          std::remove(types_file.c_str());
+          std::remove(trips_file.c_str());
+          throw;
+        }
+        std::remove(types_file.c_str());
+        std::remove(trips_file.c_str());
+      },
+      cached);
+}
+
+}  // namespace
+
+std::string VehicleTypesXml(const VehicleMix& mix) {
+  struct Share {
+    const char* id;
+    const char* vclass;
+    double share;
+  };
+  const Share shares[] = {{"car", "passenger", mix.passenger}, {"van", "delivery", mix.van},
+                          {"truck", "truck", mix.truck},       {"bus", "bus", mix.bus},
+                          {"motorcycle", "motorcycle", mix.motorcycle},
+                          {"bicycle", "bicycle", mix.bicycle}};
+  std::ostringstream xml;
+  xml << "<additional>\n  <vTypeDistribution id=\"mix\">\n";
+  for (const Share& s : shares) {
+    if (s.share <= 0) continue;
+    // Dimensions, speeds and car-following parameters are SUMO's defaults for the vClass.
+    xml << "    <vType id=\"" << s.id << "\" vClass=\"" << s.vclass << "\" probability=\""
+        << Num(s.share) << "\"/>\n";
+  }
+  xml << "  </vTypeDistribution>\n</additional>\n";
+  return xml.str();
+}
+
+std::int64_t DeriveSeed(std::int64_t seed, const std::string& purpose) {
+  std::uint64_t z = static_cast<std::uint64_t>(seed) ^ Fnv1a(purpose);
+  z += 0x9e3779b97f4a7c15ULL;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  z ^= z >> 31;
+  return static_cast<std::int64_t>(z & 0x7fffffffULL);
+}
+
+SumoInputs PrepareSumoInputs(const Scenario& scenario, std::int64_t seed,
+                             const std::string& cache_dir) {
+  SumoToolsDir();
+  SumoInputs inputs;
+  inputs.net_file = BuildNetwork(scenario, DeriveSeed(seed, "network"), cache_dir,
+                                 &inputs.network_from_cache);
+  inputs.route_file = BuildRoutes(scenario, inputs.net_file, DeriveSeed(seed, "demand"), cache_dir,
+                                  &inputs.routes_from_cache);
+  return inputs;
+}
+
+std::vector<std::string> SumoArguments(const Scenario& scenario, const SumoInputs& inputs,
+                                       std::int64_t seed) {
+  return {"--net-file",         inputs.net_file,
+          "--route-files",      inputs.route_file,
+          "--step-length",      Num(scenario.sumo.step),
+          "--seed",             std::to_string(DeriveSeed(seed, "sumo")),
+          "--time-to-teleport", Num(scenario.sumo.time_to_teleport),
+          "--no-step-log",      "true",
+          "--no-warnings",      "true",
+          "--duration-log.disable", "true",
+          "--collision.action", "warn"};
+}
+
+}  // namespace codiff::sim

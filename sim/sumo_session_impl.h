@@ -1,0 +1,123 @@
+#pragma once
+// The SumoSession implementation shared by libsumo and libtraci. Include only after exactly one of
+// <libsumo/libsumo.h> or <libsumo/libtraci.h>, in that API's own translation unit: both headers
+// declare their classes in LIBSUMO_NAMESPACE (libsumo or libtraci).
+//
+// Vehicles are read through per-vehicle subscriptions (position, angle, speed): one round trip per
+// step instead of three per vehicle, which is what makes the TraCI backend usable at 1000 vehicles.
+
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "sim/error.h"
+#include "sim/sumo_session.h"
+
+// An unnamed namespace on purpose: each backend's translation unit compiles its own SessionImpl
+// against its own API, and the two must not be merged by the linker as one inline class.
+namespace codiff::sim {
+namespace {
+
+namespace api = LIBSUMO_NAMESPACE;
+
+/// Runs a SUMO call and turns whatever SUMO throws into a codiff::Error.
+template <typename F>
+auto Guard(const char* backend, const std::string& what, F&& call) -> decltype(call()) {
+  try {
+    return call();
+  } catch (const libsumo::TraCIException& e) {
+    throw MakeError(backend, ": ", what, ": ", e.what());
+  } catch (const codiff::Error&) {
+    throw;
+  } catch (const std::exception& e) {
+    throw MakeError(backend, ": ", what, ": ", e.what());
+  }
+}
+
+class SessionImpl final : public SumoSession {
+ public:
+  explicit SessionImpl(const char* backend) : backend_(backend) {}
+  ~SessionImpl() override {
+    try {
+      api::Simulation::close();
+    } catch (...) {
+      // Closing a session that SUMO already ended is not an error worth reporting.
+    }
+  }
+
+  void Step() override {
+    Guard(backend_, "simulation step", [&] {
+      api::Simulation::step();
+      for (const std::string& id : api::Simulation::getDepartedIDList()) {
+        api::Vehicle::subscribe(
+            id, {libsumo::VAR_POSITION3D, libsumo::VAR_ANGLE, libsumo::VAR_SPEED});
+      }
+      for (const std::string& id : api::Simulation::getArrivedIDList()) info_.erase(id);
+    });
+  }
+
+  double Time() override {
+    return Guard(backend_, "simulation time", [] { return api::Simulation::getTime(); });
+  }
+
+  std::vector<SumoVehicleSample> Vehicles() override {
+    const libsumo::SubscriptionResults results = Guard(
+        backend_, "vehicle subscriptions", [] { return api::Vehicle::getAllSubscriptionResults(); });
+    std::vector<SumoVehicleSample> samples;
+    samples.reserve(results.size());
+    for (const auto& [id, values] : results) {  // a std::map: sorted by id
+      SumoVehicleSample sample;
+      sample.id = id;
+      const auto position = Value<libsumo::TraCIPosition>(values, libsumo::VAR_POSITION3D, id);
+      sample.front_bumper = {position.x, position.y, position.z};
+      sample.compass_degrees = Value<libsumo::TraCIDouble>(values, libsumo::VAR_ANGLE, id).value;
+      sample.speed = Value<libsumo::TraCIDouble>(values, libsumo::VAR_SPEED, id).value;
+      // A vehicle being teleported out of a jam is off the road: SUMO reports invalid values.
+      if (position.x == libsumo::INVALID_DOUBLE_VALUE || sample.speed < 0) continue;
+      samples.push_back(std::move(sample));
+    }
+    return samples;
+  }
+
+  const SumoVehicleInfo& Info(const std::string& vehicle_id) override {
+    auto it = info_.find(vehicle_id);
+    if (it != info_.end()) return it->second;
+    SumoVehicleInfo info = Guard(backend_, "vehicle '" + vehicle_id + "'", [&] {
+      SumoVehicleInfo out;
+      out.vclass = api::Vehicle::getVehicleClass(vehicle_id);
+      out.length = api::Vehicle::getLength(vehicle_id);
+      out.width = api::Vehicle::getWidth(vehicle_id);
+      out.height = api::Vehicle::getHeight(vehicle_id);
+      return out;
+    });
+    return info_.emplace(vehicle_id, std::move(info)).first->second;
+  }
+
+  Eigen::Vector3d JunctionPosition(const std::string& junction_id) override {
+    return Guard(backend_, "junction '" + junction_id + "'", [&] {
+      const libsumo::TraCIPosition p = api::Junction::getPosition(junction_id, /*includeZ=*/true);
+      return Eigen::Vector3d(p.x, p.y, p.z == libsumo::INVALID_DOUBLE_VALUE ? 0.0 : p.z);
+    });
+  }
+
+  int PendingVehicles() override {
+    return Guard(backend_, "pending vehicles",
+                 [] { return api::Simulation::getMinExpectedNumber(); });
+  }
+
+ private:
+  template <typename T>
+  T Value(const libsumo::TraCIResults& values, int variable, const std::string& id) const {
+    const auto it = values.find(variable);
+    const auto typed = it == values.end() ? nullptr : std::dynamic_pointer_cast<T>(it->second);
+    if (!typed) throw MakeError(backend_, ": vehicle '", id, "': subscription lacks variable ", variable);
+    return *typed;
+  }
+
+  const char* backend_;
+  std::map<std::string, SumoVehicleInfo> info_;
+};
+
+}  // namespace
+}  // namespace codiff::sim

@@ -1,0 +1,101 @@
+#include "sim/traffic.h"
+
+#include <cmath>
+
+#include "sim/error.h"
+#include "sim/files.h"
+#include "sim/sumo_convert.h"
+
+namespace codiff::sim {
+
+namespace {
+
+std::unique_ptr<SumoSession> StartSession(const Scenario& s, const SumoInputs& inputs,
+                                          std::int64_t seed) {
+  const std::vector<std::string> arguments = SumoArguments(s, inputs, seed);
+  try {
+    if (s.sumo.backend == "traci") return ConnectTraci(s.sumo.host, s.sumo.port, arguments);
+    return StartLibsumo(arguments);
+  } catch (const Error& e) {
+    throw MakeError(s.source_file, ": 'sumo.backend' ", s.sumo.backend, ": ", e.what());
+  }
+}
+
+Agent RsuAgent(const Scenario& s, std::size_t index, SumoSession* session) {
+  const RsuConfig& r = s.rsus[index];
+  Eigen::Vector3d junction;
+  try {
+    junction = session->JunctionPosition(r.junction);
+  } catch (const Error& e) {
+    throw MakeError(s.source_file, ": 'rsus[", index, "].junction': no junction '", r.junction,
+                    "' in the network (", e.what(), ")");
+  }
+  Agent agent;
+  agent.id = -static_cast<int>(index) - 1;
+  agent.kind = AgentKind::kRsu;
+  agent.lidar.position = junction + Eigen::Vector3d(r.offset[0], r.offset[1], r.mast_height);
+  agent.lidar.yaw = r.face_junction ? std::atan2(-r.offset[1], -r.offset[0])
+                                    : WrapAngle(r.heading * M_PI / 180.0);
+  return agent;
+}
+
+}  // namespace
+
+Actor ActorFromSumo(const SumoVehicleSample& sample, const SumoVehicleInfo& info) {
+  Actor actor;
+  actor.id = sample.id;
+  if (!ActorClassFromSumoVClass(info.vclass, &actor.cls)) {
+    throw MakeError("vehicle '", sample.id, "': SUMO vClass '", info.vclass,
+                    "' is not one codiff models (passenger, delivery, truck, bus, motorcycle, "
+                    "bicycle)");
+  }
+  actor.yaw = YawFromCompassDegrees(sample.compass_degrees);
+  actor.size = {info.length, info.width, info.height};
+  actor.center = BoxCenterFromFrontBumper(sample.front_bumper, actor.yaw, info.length, info.height);
+  actor.speed = sample.speed;
+  actor.velocity = {sample.speed * std::cos(actor.yaw), sample.speed * std::sin(actor.yaw), 0.0};
+  return actor;
+}
+
+Traffic::Traffic(const Scenario& scenario, const TrafficOptions& options)
+    : scenario_(scenario),
+      seed_(options.seed >= 0 ? options.seed : scenario.random_seed),
+      inputs_(PrepareSumoInputs(scenario_, seed_,
+                                options.cache_dir.empty() ? DefaultCacheDir() : options.cache_dir)),
+      session_(StartSession(scenario_, inputs_, seed_)),
+      selector_(scenario_.agents, DeriveSeed(seed_, "agents"), scenario_.source_file) {
+  for (std::size_t i = 0; i < scenario_.rsus.size(); ++i) {
+    rsus_.push_back(RsuAgent(scenario_, i, session_.get()));
+  }
+  // Warm-up: run until the network has filled; tick 0 is the step that follows.
+  const double step = scenario_.sumo.step;
+  const long warmup_steps = std::lround(scenario_.demand.warmup / step);
+  for (long i = 0; i < warmup_steps; ++i) session_->Step();
+  if (session_->Vehicles().empty() && scenario_.agents.connected_vehicles > 0) {
+    throw MakeError(scenario_.source_file, ": no vehicles in the network after the warm-up of ",
+                    scenario_.demand.warmup, " s: check 'demand' (period ", scenario_.demand.period,
+                    " s) and the network (", inputs_.net_file, ")");
+  }
+}
+
+Traffic::~Traffic() = default;
+
+std::vector<Actor> Traffic::ReadActors() {
+  std::vector<Actor> actors;
+  for (const SumoVehicleSample& sample : session_->Vehicles()) {
+    actors.push_back(ActorFromSumo(sample, session_->Info(sample.id)));
+  }
+  return actors;  // sorted by id, as SUMO's subscription map is
+}
+
+const WorldState& Traffic::Step() {
+  session_->Step();
+  world_.time = session_->Time();
+  world_.tick = next_tick_++;
+  world_.actors = ReadActors();
+  world_.agents = selector_.Update(world_.actors);
+  world_.agents.insert(world_.agents.end(), rsus_.begin(), rsus_.end());
+  return world_;
+}
+
+}  // namespace codiff::sim

@@ -1,0 +1,63 @@
+#pragma once
+// The traffic world: SUMO stepping a scenario at 10 Hz and reporting a WorldState per tick.
+//
+//   Traffic traffic(scenario, seed);        // network + routes (cached), SUMO, warm-up
+//   for (int i = 0; i < n; ++i) {
+//     const WorldState& world = traffic.Step();  // one tick: actors, agents, true poses
+//   }
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "sim/agents.h"
+#include "sim/scenario.h"
+#include "sim/sumo_inputs.h"
+#include "sim/sumo_session.h"
+#include "sim/world_state.h"
+
+namespace codiff::sim {
+
+struct TrafficOptions {
+  std::int64_t seed = -1;  ///< overrides the scenario's random_seed when >= 0
+  std::string cache_dir;   ///< generated SUMO files; empty = DefaultCacheDir()
+};
+
+class Traffic {
+ public:
+  /// Prepares the SUMO inputs, starts SUMO with the scenario's backend and simulates the warm-up.
+  /// @throws codiff::Error if a tool or SUMO fails, an RSU's junction does not exist, or no
+  ///         vehicle is in the network after the warm-up.
+  Traffic(const Scenario& scenario, const TrafficOptions& options = {});
+  ~Traffic();
+  Traffic(const Traffic&) = delete;
+  Traffic& operator=(const Traffic&) = delete;
+
+  /// Advances one step and returns the world. Tick 0 is the first step after the warm-up, where
+  /// the connected vehicles are chosen.
+  /// @throws codiff::Error if SUMO fails, or on tick 0 if too few eligible vehicles exist.
+  const WorldState& Step();
+
+  const Scenario& scenario() const { return scenario_; }
+  std::int64_t seed() const { return seed_; }
+  const SumoInputs& inputs() const { return inputs_; }
+  const AgentSelector& agent_selector() const { return selector_; }
+
+ private:
+  std::vector<Actor> ReadActors();
+
+  Scenario scenario_;
+  std::int64_t seed_;
+  SumoInputs inputs_;
+  std::unique_ptr<SumoSession> session_;
+  AgentSelector selector_;
+  std::vector<Agent> rsus_;
+  WorldState world_;
+  std::int64_t next_tick_ = 0;
+};
+
+/// Turns one SUMO sample into an actor (box centre, yaw, velocity in W).
+/// @throws codiff::Error if the vehicle's class is not one codiff models.
+Actor ActorFromSumo(const SumoVehicleSample& sample, const SumoVehicleInfo& info);
+
+}  // namespace codiff::sim

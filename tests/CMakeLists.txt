@@ -1,0 +1,19 @@
+# gtest suite, mirroring the sources: tests/<module>/<file>_test.cpp.
+# Labels: "default" runs in CI and in the README's test command; "slow" is opt-in (see README).
+include(GoogleTest)
+
+function(codiff_test name)
+  cmake_parse_arguments(T "" "LABEL" "SOURCES;LIBS" ${ARGN})
+  if(NOT T_LABEL)
+    set(T_LABEL default)
+  endif()
+  add_executable(${name} ${T_SOURCES})
+  codiff_target_defaults(${name})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE
+    CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" CODIFF_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+add_subdirectory(sim)
+add_subdirectory(tools)

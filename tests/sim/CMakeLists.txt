@@ -1,0 +1,6 @@
+codiff_test(sumo_convert_test SOURCES sumo_convert_test.cpp LIBS codiff_sim)
+codiff_test(config_io_test SOURCES config_io_test.cpp LIBS codiff_sim)
+codiff_test(scenario_test SOURCES scenario_test.cpp LIBS codiff_sim)
+codiff_test(agents_test SOURCES agents_test.cpp LIBS codiff_sim)
+codiff_test(random_test SOURCES random_test.cpp LIBS codiff_sim)
+codiff_test(traffic_test SOURCES traffic_test.cpp LIBS codiff_sim)

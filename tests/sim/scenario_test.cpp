@@ -1,0 +1,81 @@
+#include "sim/scenario.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "sim/error.h"
+
+namespace codiff::sim {
+namespace {
+
+const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
+
+std::string ErrorOf(const std::string& text) {
+  try {
+    ParseScenario(text, "s.yaml", kScenarios);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(Scenario, ShippedScenariosLoadAndRoundTrip) {
+  for (const char* name : {"intersection", "urban_grid", "highway", "dense_jam"}) {
+    SCOPED_TRACE(name);
+    const Scenario s = LoadScenario(kScenarios + "/" + name + ".yaml");
+    EXPECT_EQ(s.name, name);
+    // The effective config reads back to the same config.
+    const Scenario again = ParseScenario(ToYaml(s), "effective.yaml", s.base_dir);
+    EXPECT_EQ(ToYaml(again), ToYaml(s));
+  }
+}
+
+TEST(Scenario, MinimalScenarioGetsDefaults) {
+  const Scenario s = ParseScenario("name: t\nnetwork: {kind: grid}\n", "s.yaml", kScenarios);
+  EXPECT_EQ(s.network.grid.x_number, 4);
+  EXPECT_EQ(s.agents.connected_vehicles, 3);
+  EXPECT_EQ(s.sumo.backend, "libsumo");
+  EXPECT_DOUBLE_EQ(s.sumo.step, 0.1);
+}
+
+TEST(Scenario, ValidationMessagesNameTheField) {
+  const std::string base = "name: t\nnetwork: {kind: grid}\n";
+  EXPECT_EQ(ErrorOf("network: {kind: grid}\n"), "s.yaml:1: missing required key 'name'");
+  EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: hexagon}\n"),
+            "s.yaml: 'network.kind': expected one of grid | spider | random | plain | file, got "
+            "'hexagon'");
+  EXPECT_EQ(ErrorOf(base + "demand: {period: 0}\n"),
+            "s.yaml: 'demand.period': expected a value > 0, got 0.0");
+  EXPECT_EQ(ErrorOf(base + "demand: {mix: {passenger: -1}}\n"),
+            "s.yaml: 'demand.mix.passenger': expected a value >= 0, got -1.0");
+  EXPECT_EQ(ErrorOf(base + "agents: {classes: [tank]}\n"),
+            "s.yaml: 'agents.classes[0]': expected one of car | van | truck | bus | motorcycle | "
+            "bicycle, got 'tank'");
+  EXPECT_EQ(ErrorOf(base + "sumo: {backend: carla}\n"),
+            "s.yaml: 'sumo.backend': expected one of libsumo | traci, got 'carla'");
+  EXPECT_EQ(ErrorOf(base + "rsus: [{junction: C, offset: [1]}]\n"),
+            "s.yaml: 'rsus[0].offset': expected [east, north] in metres");
+  EXPECT_EQ(ErrorOf(base + "rsus: [{offset: [1, 1]}]\n"), "s.yaml:3: missing required key 'rsus[0].junction'");
+  EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: file, file: nowhere.net.xml}\n"),
+            "s.yaml: 'network.file': expected an existing file, '" + kScenarios +
+                "/nowhere.net.xml' is not one");
+  EXPECT_EQ(ErrorOf(base + "frames: ten\n"), "s.yaml:3: 'frames': expected an integer, got 'ten'");
+  EXPECT_EQ(ErrorOf(base + "agents: {connected_vehicles: 0}\n"),
+            "s.yaml: 'agents.connected_vehicles': expected at least one connected vehicle or one "
+            "RSU");
+}
+
+TEST(Scenario, MalformedYamlAndMissingFile) {
+  EXPECT_EQ(ErrorOf("name: [unclosed\n"), "s.yaml:2: malformed YAML: end of sequence flow not found");
+  try {
+    LoadScenario("/nonexistent/x.yaml");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(), "/nonexistent/x.yaml: cannot open scenario file");
+  }
+}
+
+}  // namespace
+}  // namespace codiff::sim

@@ -1,0 +1,86 @@
+// The `codiff` CLI as a user meets it: exit codes, one-line errors, outputs that appear whole or
+// not at all, and the effective scenario written next to the output.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "sim/files.h"
+#include "sim/process.h"
+
+namespace codiff {
+namespace {
+namespace fs = std::filesystem;
+
+const std::string kCodiff = std::string(CODIFF_BINARY_DIR) + "/codiff";
+const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
+
+std::string Temp(const std::string& name) {
+  const std::string dir = testing::TempDir() + "/codiff_cli_test";
+  fs::create_directories(dir);
+  return dir + "/" + name;
+}
+
+TEST(CodiffTraffic, WritesJsonlAndTheEffectiveScenario) {
+  const std::string out = Temp("ok.jsonl");
+  fs::remove(out);
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "12",
+                       "--seed", "4", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string text = sim::ReadFileOrThrow(out);
+  EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 12);
+  EXPECT_EQ(text.rfind("{\"t\":", 0), 0u);
+  const std::string effective = sim::ReadFileOrThrow(out + ".scenario.yaml");
+  EXPECT_NE(effective.find("random_seed: 4"), std::string::npos) << effective;
+  EXPECT_NE(effective.find("frames: 12"), std::string::npos) << effective;
+  EXPECT_NE(r.output.find("vehicles per tick  min/median/max"), std::string::npos) << r.output;
+}
+
+TEST(CodiffTraffic, BadScenarioFailsWithOneLineAndWritesNothing) {
+  const std::string scenario = Temp("bad.yaml");
+  std::ofstream(scenario) << "name: bad\nnetwork: {kind: grid}\nagents: {conected_vehicles: 3}\n";
+  const std::string out = Temp("bad.jsonl");
+  fs::remove(out);
+  const sim::ProcessResult r = sim::RunProcess({kCodiff, "traffic", scenario, "--out", out});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: " + scenario +
+                          ":3: unknown key 'agents.conected_vehicles' (allowed here: "
+                          "connected_vehicles, classes, selection, replacement, comm_range, "
+                          "mount)\n");
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(out + ".scenario.yaml"));
+}
+
+TEST(CodiffTraffic, FailureAfterStartLeavesNoPartialOutput) {
+  // 30 connected vehicles do not exist in the intersection after 5 s: SUMO has run by then.
+  const std::string scenario = Temp("many.yaml");
+  std::ofstream(scenario) << "name: many\nnetwork:\n  kind: plain\n  plain:\n    nodes: "
+                          << kScenarios << "/networks/intersection.nod.xml\n    edges: "
+                          << kScenarios << "/networks/intersection.edg.xml\n"
+                          << "demand: {warmup: 5}\nagents: {connected_vehicles: 30}\n";
+  const std::string out = Temp("many.jsonl");
+  fs::remove(out);
+  const sim::ProcessResult r = sim::RunProcess({kCodiff, "traffic", scenario, "--out", out});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("'agents.connected_vehicles': 30 connected vehicles requested"),
+            std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  for (const auto& entry : fs::directory_iterator(fs::path(out).parent_path())) {
+    EXPECT_EQ(entry.path().string().find("many.jsonl"), std::string::npos) << entry.path();
+  }
+}
+
+TEST(CodiffTraffic, BadFlagsAreRejected) {
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
+  EXPECT_NE(r.exit_code, 0);
+  const sim::ProcessResult missing = sim::RunProcess({kCodiff, "traffic", "/nope.yaml"});
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_EQ(missing.output, "codiff: error: /nope.yaml: cannot open scenario file\n");
+}
+
+}  // namespace
+}  // namespace codiff

@@ -1,0 +1,6 @@
+# Benchmark programs (not tests): each prints ratios measured in one run.
+add_executable(sumo_bench sumo_bench.cpp)
+codiff_target_defaults(sumo_bench)
+target_link_libraries(sumo_bench PRIVATE codiff_sim)
+target_compile_definitions(sumo_bench PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+set_target_properties(sumo_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)

@@ -1,0 +1,28 @@
+// codiff — a simulation-in-the-loop testbed for robust collaborative 3D object detection.
+#include <cstdio>
+#include <exception>
+
+#include <CLI/CLI.hpp>
+
+#include "sim/error.h"
+#include "tools/commands.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "codiff: SUMO traffic -> Embree LiDAR -> cooperative 3D detection under pose and time noise",
+      "codiff"};
+  app.require_subcommand(1);
+  codiff::tools::AddTrafficCommand(&app);
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  } catch (const codiff::Error& e) {
+    std::fprintf(stderr, "codiff: error: %s\n", e.what());
+    return 1;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "codiff: internal error: %s\n", e.what());
+    return 2;
+  }
+  return 0;
+}

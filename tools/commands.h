@@ -1,0 +1,12 @@
+#pragma once
+// The subcommands of the `codiff` CLI. Each Add*Command registers its flags on the app and a
+// callback that loads the config and calls the libraries; errors propagate as codiff::Error to
+// main(), which prints them on one line and exits with 1.
+
+#include <CLI/CLI.hpp>
+
+namespace codiff::tools {
+
+void AddTrafficCommand(CLI::App* app);
+
+}  // namespace codiff::tools
