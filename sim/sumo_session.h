@@ -11,6 +11,8 @@
 #include <string>
 #include <vector>
 
+#include "sim/road_geometry.h"
+
 namespace codiff::sim {
 
 /// What SUMO reports for one vehicle at one step (SUMO's conventions: see sumo_convert.h).
@@ -42,6 +44,8 @@ class SumoSession {
   virtual const SumoVehicleInfo& Info(const std::string& vehicle_id) = 0;
   /// Centre of a junction in the network frame (z = ground). @throws codiff::Error if there is no such junction.
   virtual Eigen::Vector3d JunctionPosition(const std::string& junction_id) = 0;
+  /// The network's lanes, junctions and polygons (read once; it does not change).
+  virtual RoadGeometry Roads() = 0;
   /// Vehicles still to be inserted (loaded but not yet departed).
   virtual int PendingVehicles() = 0;
 };

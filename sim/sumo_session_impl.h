@@ -6,6 +6,7 @@
 // Vehicles are read through per-vehicle subscriptions (position, angle, speed): one round trip per
 // step instead of three per vehicle, which is what makes the TraCI backend usable at 1000 vehicles.
 
+#include <algorithm>
 #include <map>
 #include <memory>
 #include <string>
@@ -98,6 +99,57 @@ class SessionImpl final : public SumoSession {
     return Guard(backend_, "junction '" + junction_id + "'", [&] {
       const libsumo::TraCIPosition p = api::Junction::getPosition(junction_id, /*includeZ=*/true);
       return Eigen::Vector3d(p.x, p.y, p.z == libsumo::INVALID_DOUBLE_VALUE ? 0.0 : p.z);
+    });
+  }
+
+  RoadGeometry Roads() override {
+    return Guard(backend_, "reading the road network", [] {
+      auto points = [](const libsumo::TraCIPositionVector& shape) {
+        std::vector<Eigen::Vector2d> out;
+        for (const libsumo::TraCIPosition& p : shape.value) out.emplace_back(p.x, p.y);
+        return out;
+      };
+      RoadGeometry roads;
+      for (const std::string& id : api::Lane::getIDList()) {
+        if (!id.empty() && id[0] == ':') continue;  // inside a junction
+        LaneGeometry lane;
+        lane.id = id;
+        lane.centerline = points(api::Lane::getShape(id));
+        lane.width = api::Lane::getWidth(id);
+        const std::vector<std::string> allowed = api::Lane::getAllowed(id);
+        lane.sidewalk = allowed.size() == 1 && allowed[0] == "pedestrian";
+        if (lane.centerline.size() >= 2) roads.lanes.push_back(std::move(lane));
+      }
+      for (const std::string& id : api::Junction::getIDList()) {
+        if (!id.empty() && id[0] == ':') continue;
+        JunctionGeometry junction;
+        junction.id = id;
+        const libsumo::TraCIPosition c = api::Junction::getPosition(id);
+        junction.center = {c.x, c.y};
+        junction.outline = points(api::Junction::getShape(id));
+        roads.junctions.push_back(std::move(junction));
+      }
+      for (const std::string& id : api::Polygon::getIDList()) {
+        roads.polygons.push_back({id, api::Polygon::getType(id), points(api::Polygon::getShape(id))});
+      }
+      auto by_id = [](const auto& a, const auto& b) { return a.id < b.id; };
+      std::sort(roads.lanes.begin(), roads.lanes.end(), by_id);
+      std::sort(roads.junctions.begin(), roads.junctions.end(), by_id);
+      std::sort(roads.polygons.begin(), roads.polygons.end(), by_id);
+      bool first = true;
+      auto grow = [&](const Eigen::Vector2d& p) {
+        roads.min = first ? p : roads.min.cwiseMin(p);
+        roads.max = first ? p : roads.max.cwiseMax(p);
+        first = false;
+      };
+      for (const LaneGeometry& lane : roads.lanes) {
+        for (const auto& p : lane.centerline) grow(p);
+      }
+      for (const JunctionGeometry& junction : roads.junctions) {
+        grow(junction.center);
+        for (const auto& p : junction.outline) grow(p);
+      }
+      return roads;
     });
   }
 

@@ -63,7 +63,8 @@ Traffic::Traffic(const Scenario& scenario, const TrafficOptions& options)
       inputs_(PrepareSumoInputs(scenario_, seed_,
                                 options.cache_dir.empty() ? DefaultCacheDir() : options.cache_dir)),
       session_(StartSession(scenario_, inputs_, seed_)),
-      selector_(scenario_.agents, DeriveSeed(seed_, "agents"), scenario_.source_file) {
+      selector_(scenario_.agents, DeriveSeed(seed_, "agents"), scenario_.source_file),
+      roads_(session_->Roads()) {
   for (std::size_t i = 0; i < scenario_.rsus.size(); ++i) {
     rsus_.push_back(RsuAgent(scenario_, i, session_.get()));
   }
@@ -80,11 +81,22 @@ Traffic::Traffic(const Scenario& scenario, const TrafficOptions& options)
 
 Traffic::~Traffic() = default;
 
+int Traffic::UidOf(const std::string& vehicle_id) {
+  const auto [it, inserted] = uids_.emplace(vehicle_id, next_uid_);
+  if (inserted) ++next_uid_;
+  return it->second;
+}
+
 std::vector<Actor> Traffic::ReadActors() {
   std::vector<Actor> actors;
   for (const SumoVehicleSample& sample : session_->Vehicles()) {
     actors.push_back(ActorFromSumo(sample, session_->Info(sample.id)));
+    actors.back().uid = UidOf(sample.id);
   }
+  // Forget vehicles that left; uids are never reused.
+  std::map<std::string, int> present;
+  for (const Actor& actor : actors) present.emplace(actor.id, actor.uid);
+  uids_ = std::move(present);
   return actors;  // sorted by id, as SUMO's subscription map is
 }
 

@@ -7,6 +7,7 @@
 //   }
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -42,18 +43,24 @@ class Traffic {
   std::int64_t seed() const { return seed_; }
   const SumoInputs& inputs() const { return inputs_; }
   const AgentSelector& agent_selector() const { return selector_; }
+  /// The static road network (lanes, sidewalks, junctions, polygons) SUMO loaded.
+  const RoadGeometry& roads() const { return roads_; }
 
  private:
   std::vector<Actor> ReadActors();
+  int UidOf(const std::string& vehicle_id);
 
   Scenario scenario_;
   std::int64_t seed_;
   SumoInputs inputs_;
   std::unique_ptr<SumoSession> session_;
   AgentSelector selector_;
+  RoadGeometry roads_;
   std::vector<Agent> rsus_;
   WorldState world_;
   std::int64_t next_tick_ = 0;
+  int next_uid_ = 0;
+  std::map<std::string, int> uids_;  ///< vehicle id -> uid, for vehicles still in the network
 };
 
 /// Turns one SUMO sample into an actor (box centre, yaw, velocity in W).

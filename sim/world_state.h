@@ -30,6 +30,7 @@ struct PlanarPose {
 /// A traffic participant as a 3D box.
 struct Actor {
   std::string id;  ///< SUMO vehicle id: stable for the actor's life
+  int uid = 0;     ///< numeric id, unique in the run (first seen = 0, 1, ...): point labels, OPV2V
   ActorClass cls = ActorClass::kCar;
   Eigen::Vector3d center = Eigen::Vector3d::Zero();  ///< box centre in W (z = ground + h/2)
   Eigen::Vector3d size = Eigen::Vector3d::Zero();    ///< length, width, height (m)

@@ -24,6 +24,7 @@ std::string ToJsonLine(const WorldState& world) {
   Json actors = Json::array();
   for (const Actor& a : world.actors) {
     actors.push_back({{"id", a.id},
+                      {"uid", a.uid},
                       {"class", ActorClassName(a.cls)},
                       {"center", {Metres(a.center.x()), Metres(a.center.y()), Metres(a.center.z())}},
                       {"size", {Metres(a.size.x()), Metres(a.size.y()), Metres(a.size.z())}},
