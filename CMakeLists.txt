@@ -36,7 +36,12 @@ find_path(SUMO_INCLUDE_DIR libsumo/libsumo.h REQUIRED)
 find_library(SUMO_LIBSUMO libsumocpp.so sumocpp REQUIRED)
 find_library(SUMO_LIBTRACI libtracicpp.so tracicpp REQUIRED)
 
+find_package(embree 3 REQUIRED)
+find_package(TBB REQUIRED)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+
 add_subdirectory(sim)
+add_subdirectory(lidar)
 add_subdirectory(tools)
 
 if(CODIFF_BUILD_TESTS)

@@ -127,6 +127,22 @@ void ValidateAgents(const Scenario& s, const Checker& check) {
   }
 }
 
+void ValidateLidar(const LidarConfig& l, const Checker& check) {
+  const LidarPhysics& p = l.physics;
+  check.Require(p.random_dropoff >= 0 && p.random_dropoff < 1, "lidar.physics.random_dropoff",
+                "a probability in [0, 1)");
+  check.OneOf(p.weather, {"clear", "fog", "rain"}, "lidar.physics.weather");
+  check.Require(p.attenuation == -1 || (p.attenuation >= 0 && p.attenuation < 1),
+                "lidar.physics.attenuation", "-1 (the weather's) or [0, 1) per metre");
+  check.Require(p.backscatter == -1 || (p.backscatter >= 0 && p.backscatter <= 1),
+                "lidar.physics.backscatter", "-1 (the weather's) or a probability in [0, 1]");
+  const WorldConfig& w = l.world;
+  check.NonNegative(w.building_setback, "lidar.world.building_setback");
+  check.Require(w.lot_size >= 4 && w.lot_size <= 200, "lidar.world.lot_size", "4..200 m");
+  check.Require(w.min_height > 0 && w.max_height >= w.min_height, "lidar.world.max_height",
+                "0 < min_height <= max_height");
+}
+
 }  // namespace
 
 void Validate(const Scenario& s) {
@@ -143,6 +159,7 @@ void Validate(const Scenario& s) {
   check.Require(s.sumo.time_to_teleport == -1 || s.sumo.time_to_teleport > 0,
                 "sumo.time_to_teleport", "a time > 0 s, or -1 to never teleport");
   ValidateAgents(s, check);
+  ValidateLidar(s.lidar, check);
 }
 
 Scenario ParseScenario(const std::string& yaml_text, const std::string& file,

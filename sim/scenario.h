@@ -202,6 +202,89 @@ struct RsuConfig {
   }
 };
 
+/// One LiDAR: a catalogue model (see lidar/sensor_model.h) with optional overrides; 0 or -1
+/// keeps the model's own value. "generic" builds the beam table from channels and FOV, or takes
+/// an explicit table of elevations.
+struct SensorConfig {
+  std::string model = "hdl64";  ///< vlp16 | hdl32 | hdl64 | vls128 | os1-64 | os1-128 | generic
+  int columns = 0;              ///< firings per revolution (0 = the model's)
+  double rate = 0.0;            ///< Hz (0 = the model's, 10)
+  double min_range = 0.0;       ///< m (0 = the model's)
+  double max_range = 0.0;       ///< m, for the spec target (0 = the model's)
+  double range_noise = -1.0;    ///< m, 1 sigma (-1 = the model's)
+  int channels = 32;            ///< generic: number of beams, spread over [fov_down, fov_up]
+  double fov_up = 10.0;         ///< generic: degrees
+  double fov_down = -30.0;      ///< generic: degrees
+  std::vector<double> elevations;  ///< generic: explicit table, degrees, low -> high
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("model", &model);
+    a->Visit("columns", &columns);
+    a->Visit("rate", &rate);
+    a->Visit("min_range", &min_range);
+    a->Visit("max_range", &max_range);
+    a->Visit("range_noise", &range_noise);
+    a->Visit("channels", &channels);
+    a->Visit("fov_up", &fov_up);
+    a->Visit("fov_down", &fov_down);
+    a->Visit("elevations", &elevations);
+  }
+};
+
+/// What happens to a beam between the sensor and the surface and back.
+struct LidarPhysics {
+  double random_dropoff = 0.0;  ///< probability that any return is lost
+  bool intensity_dropoff = true;  ///< returns too weak for the detector (laser radar eq.) are lost
+  bool motion_distortion = false;  ///< fire each column at its own time in the sweep
+  std::string weather = "clear";   ///< clear | fog | rain
+  double attenuation = -1.0;       ///< 1/m, alpha in exp(-2 alpha R) (-1: clear 0, rain 0.01,
+                                   ///< fog 0.06)
+  double backscatter = -1.0;  ///< probability per beam of a false droplet return (-1: clear 0,
+                              ///< rain 0.01, fog 0.2)
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("random_dropoff", &random_dropoff);
+    a->Visit("intensity_dropoff", &intensity_dropoff);
+    a->Visit("motion_distortion", &motion_distortion);
+    a->Visit("weather", &weather);
+    a->Visit("attenuation", &attenuation);
+    a->Visit("backscatter", &backscatter);
+  }
+};
+
+/// The static world around the roads (buildings and furniture are placed from the seed).
+struct WorldConfig {
+  bool buildings = true;
+  bool furniture = true;          ///< street lamps, trees, signs
+  double building_setback = 3.0;  ///< m of free space between a building and any lane edge
+  double lot_size = 20.0;         ///< m, typical building footprint side
+  double min_height = 6.0;        ///< m
+  double max_height = 30.0;       ///< m
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("buildings", &buildings);
+    a->Visit("furniture", &furniture);
+    a->Visit("building_setback", &building_setback);
+    a->Visit("lot_size", &lot_size);
+    a->Visit("min_height", &min_height);
+    a->Visit("max_height", &max_height);
+  }
+};
+
+struct LidarConfig {
+  SensorConfig vehicle;                    ///< on every connected vehicle's roof
+  SensorConfig rsu{"vls128"};              ///< on every RSU mast
+  LidarPhysics physics;
+  WorldConfig world;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("vehicle", &vehicle);
+    a->Visit("rsu", &rsu);
+    a->Visit("physics", &physics);
+    a->Visit("world", &world);
+  }
+};
+
 struct Scenario {
   std::string name;
   std::int64_t random_seed = 1;
@@ -211,6 +294,7 @@ struct Scenario {
   SumoConfig sumo;
   AgentsConfig agents;
   std::vector<RsuConfig> rsus;
+  LidarConfig lidar;
 
   std::string source_file;  ///< where it was loaded from (not serialised)
   std::string base_dir;     ///< folder relative paths resolve against (not serialised)
@@ -225,6 +309,7 @@ struct Scenario {
     a->Visit("sumo", &sumo);
     a->Visit("agents", &agents);
     a->Visit("rsus", &rsus);
+    a->Visit("lidar", &lidar);
   }
 };
 

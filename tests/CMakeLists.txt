@@ -17,3 +17,4 @@ endfunction()
 
 add_subdirectory(sim)
 add_subdirectory(tools)
+add_subdirectory(lidar)

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
       "codiff"};
   app.require_subcommand(1);
   codiff::tools::AddTrafficCommand(&app);
+  codiff::tools::AddScanCommand(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

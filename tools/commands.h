@@ -8,5 +8,6 @@
 namespace codiff::tools {
 
 void AddTrafficCommand(CLI::App* app);
+void AddScanCommand(CLI::App* app);
 
 }  // namespace codiff::tools

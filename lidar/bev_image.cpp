@@ -1,0 +1,96 @@
+#include "lidar/bev_image.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <set>
+
+#include "lidar/materials.h"
+#include "sim/error.h"
+
+namespace codiff::lidar {
+
+namespace {
+
+cv::Scalar LabelColour(std::int32_t label) {
+  if (label >= 0) {
+    // A bright hue per actor (golden-angle spacing), BGR.
+    const double hue = std::fmod(label * 137.508, 360.0);
+    cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(hue / 2, 200, 255)), bgr;
+    cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
+    const cv::Vec3b c = bgr.at<cv::Vec3b>(0, 0);
+    return {double(c[0]), double(c[1]), double(c[2])};
+  }
+  switch (static_cast<SurfaceClass>(label)) {
+    case SurfaceClass::kRoad: return {90, 90, 90};
+    case SurfaceClass::kLaneMarking: return {230, 230, 230};
+    case SurfaceClass::kSidewalk: return {150, 150, 160};
+    case SurfaceClass::kTerrain: return {40, 70, 90};
+    case SurfaceClass::kBuilding: return {80, 140, 220};
+    case SurfaceClass::kVegetation: return {60, 180, 60};
+    case SurfaceClass::kPole: return {0, 220, 255};
+    case SurfaceClass::kSign: return {255, 0, 255};
+    case SurfaceClass::kWeatherNoise: return {255, 200, 120};
+  }
+  return {255, 255, 255};
+}
+
+}  // namespace
+
+void WriteBevPng(const std::string& path, const PointCloud& cloud,
+                 const std::vector<sim::Actor>& actors, const BevOptions& options) {
+  const int n = options.pixels;
+  const double scale = n / (2.0 * options.half_extent);  // px per metre
+  cv::Mat image(n, n, CV_8UC3, cv::Scalar(18, 18, 18));
+  // Sensor frame (x forward, y left) -> image (x up, y left): u = c - y s, v = c - x s.
+  auto to_pixel = [&](double x, double y) {
+    return cv::Point2f(static_cast<float>(n / 2.0 - y * scale),
+                       static_cast<float>(n / 2.0 - x * scale));
+  };
+  for (int r = 20; r <= options.half_extent; r += 20) {
+    cv::circle(image, to_pixel(0, 0), static_cast<int>(r * scale), cv::Scalar(45, 45, 45), 1,
+               cv::LINE_AA);
+  }
+  std::set<std::int32_t> hit;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const cv::Point2f p = to_pixel(cloud.x[i], cloud.y[i]);
+    if (p.x < 0 || p.y < 0 || p.x >= n || p.y >= n) continue;
+    const cv::Scalar colour = LabelColour(cloud.label[i]);
+    if (cloud.label[i] >= 0) {
+      cv::circle(image, p, 1, colour, -1);  // actors stand out from the ground
+      hit.insert(cloud.label[i]);
+    } else {
+      image.at<cv::Vec3b>(static_cast<int>(p.y), static_cast<int>(p.x)) =
+          cv::Vec3b(colour[0], colour[1], colour[2]);
+    }
+  }
+  const Eigen::Isometry3d X_L_W = cloud.pose.ToIsometry().inverse();
+  for (const sim::Actor& actor : actors) {
+    const Eigen::Vector3d c = X_L_W * actor.center;
+    if (std::fabs(c.x()) > options.half_extent + 10 || std::fabs(c.y()) > options.half_extent + 10) {
+      continue;
+    }
+    const double yaw = actor.yaw - cloud.pose.yaw;
+    const double cy = std::cos(yaw), sy = std::sin(yaw);
+    std::vector<cv::Point> corners;
+    for (const auto& [u, v] : {std::pair{1, 1}, {1, -1}, {-1, -1}, {-1, 1}}) {
+      const double x = c.x() + 0.5 * (u * actor.size.x() * cy - v * actor.size.y() * sy);
+      const double y = c.y() + 0.5 * (u * actor.size.x() * sy + v * actor.size.y() * cy);
+      corners.push_back(to_pixel(x, y));
+    }
+    const bool seen = hit.count(actor.uid) > 0;
+    cv::polylines(image, corners, true, seen ? cv::Scalar(80, 255, 80) : cv::Scalar(70, 70, 160),
+                  seen ? 2 : 1, cv::LINE_AA);
+    // A tick on the front face shows the heading.
+    cv::line(image, (corners[0] + corners[1]) / 2, to_pixel(c.x(), c.y()),
+             seen ? cv::Scalar(80, 255, 80) : cv::Scalar(70, 70, 160), 1, cv::LINE_AA);
+  }
+  cv::circle(image, to_pixel(0, 0), 4, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);
+  cv::putText(image, cloud.sensor + "  " + std::to_string(cloud.size()) + " points",
+              cv::Point(12, 28), cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(220, 220, 220), 1,
+              cv::LINE_AA);
+  if (!cv::imwrite(path, image)) throw MakeError(path, ": cannot write the PNG");
+}
+
+}  // namespace codiff::lidar

@@ -1,0 +1,24 @@
+#pragma once
+// A bird's-eye picture of one agent's sweep: points coloured by label (each actor its own hue,
+// static classes in fixed colours), ground-truth boxes of the actors around it (solid when the
+// sweep hit them, thin when not), the sensor at the centre, range rings every 20 m.
+
+#include <string>
+#include <vector>
+
+#include "lidar/point_cloud.h"
+#include "sim/world_state.h"
+
+namespace codiff::lidar {
+
+struct BevOptions {
+  double half_extent = 60.0;  ///< m shown on each side of the sensor
+  int pixels = 1200;          ///< image side
+};
+
+/// Writes a PNG. `actors` are in the world frame; the picture is in the sensor frame (x up).
+/// @throws codiff::Error if the file cannot be written.
+void WriteBevPng(const std::string& path, const PointCloud& cloud,
+                 const std::vector<sim::Actor>& actors, const BevOptions& options = {});
+
+}  // namespace codiff::lidar

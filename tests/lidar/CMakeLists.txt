@@ -1,0 +1,5 @@
+codiff_test(scanner_test SOURCES scanner_test.cpp LIBS codiff_lidar)
+codiff_test(pcd_io_test SOURCES pcd_io_test.cpp LIBS codiff_lidar)
+codiff_test(sensor_model_test SOURCES sensor_model_test.cpp LIBS codiff_lidar)
+codiff_test(world_builder_test SOURCES world_builder_test.cpp LIBS codiff_lidar)
+codiff_test(lidar_world_test SOURCES lidar_world_test.cpp LIBS codiff_lidar)

@@ -1,0 +1,90 @@
+#include "lidar/pcd_io.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "sim/error.h"
+
+namespace codiff::lidar {
+namespace {
+
+PointCloud Sample() {
+  PointCloud c;
+  c.Add(1.5f, -2.25f, 0.125f, 0.5f, 3, 0.01f, 7);
+  c.Add(-100.123456f, 55.5f, -1.9f, 0.0312f, 63, 0.0999f, -5);
+  c.Add(1e-7f, 3.0e5f, 42.0f, 1.0f, 0, 0.0f, 0);
+  return c;
+}
+
+void ExpectEqual(const PointCloud& a, const PointCloud& b) {
+  EXPECT_EQ(a.x, b.x);
+  EXPECT_EQ(a.y, b.y);
+  EXPECT_EQ(a.z, b.z);
+  EXPECT_EQ(a.intensity, b.intensity);
+  EXPECT_EQ(a.ring, b.ring);
+  EXPECT_EQ(a.time, b.time);
+  EXPECT_EQ(a.label, b.label);
+}
+
+TEST(Pcd, BinaryAndAsciiRoundTripExactly) {
+  for (const PcdEncoding encoding : {PcdEncoding::kBinary, PcdEncoding::kAscii}) {
+    PcdWriteOptions options;
+    options.encoding = encoding;
+    const std::string path = testing::TempDir() + "/round_trip.pcd";
+    WritePcd(path, Sample(), options);
+    ExpectEqual(ReadPcd(path), Sample());
+  }
+}
+
+TEST(Pcd, OptionalFieldsCanBeLeftOutAndReadBackAsZero) {
+  PcdWriteOptions options;
+  options.ring = options.time = options.label = false;
+  const PointCloud back = DecodePcd(EncodePcd(Sample(), options), "mem");
+  EXPECT_EQ(back.x, Sample().x);
+  EXPECT_EQ(back.label, std::vector<std::int32_t>(3, 0));
+  EXPECT_NE(EncodePcd(Sample(), options).find("FIELDS x y z intensity\n"), std::string::npos);
+}
+
+TEST(Pcd, ReadsForeignFieldOrderAndTypes) {
+  const std::string text =
+      "VERSION 0.7\nFIELDS intensity x extra y z\nSIZE 4 4 2 4 4\nTYPE F F U F F\n"
+      "COUNT 1 1 1 1 1\nWIDTH 2\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n"
+      "0.5 1 9 2 3\n0.25 -1 9 -2 -3\n";
+  const PointCloud c = DecodePcd(text, "foreign.pcd");
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_EQ(c.x[1], -1.0f);
+  EXPECT_EQ(c.z[0], 3.0f);
+  EXPECT_EQ(c.intensity[1], 0.25f);
+}
+
+std::string ErrorOf(const std::string& bytes) {
+  try {
+    DecodePcd(bytes, "bad.pcd");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(Pcd, MalformedFilesNameTheProblem) {
+  const std::string header =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
+      "POINTS 2\n";
+  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n"), "bad.pcd: PCD body has 1 rows but POINTS is 2");
+  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n4 5 6\n7 8 9\n"),
+            "bad.pcd: PCD body has more rows than POINTS 2");
+  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n4 five 6\n"), "bad.pcd: PCD row 2: expected 3 numbers");
+  EXPECT_EQ(ErrorOf(header + "DATA binary\n" + std::string(20, '\0')),
+            "bad.pcd: PCD body has 20 bytes but the header promises 2 points of 12 bytes");
+  EXPECT_EQ(ErrorOf(header + "DATA binary_compressed\n"),
+            "bad.pcd:9: PCD header: DATA 'binary_compressed' is not supported (ascii or binary)");
+  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 0\nHEIGHT 1\nPOINTS 0\nDATA ascii\n"),
+            "bad.pcd:8: PCD header: needs fields x, y and z");
+  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nHEIGHT 1\nPOINTS 2\nDATA ascii\n"),
+            "bad.pcd:8: PCD header: WIDTH x HEIGHT differs from POINTS");
+  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\n"), "bad.pcd:2: PCD header: ends before its DATA line");
+}
+
+}  // namespace
+}  // namespace codiff::lidar
