@@ -6,8 +6,10 @@
 #include <tbb/parallel_reduce.h>
 #include <xmmintrin.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <type_traits>
 
 #include "sim/error.h"
 #include "sim/random.h"
@@ -16,7 +18,7 @@ namespace codiff::lidar {
 
 namespace {
 
-constexpr int kGrain = 16;  // columns per task: enough work per task, enough tasks per core
+constexpr int kChunkColumns = 16;  // columns per task: enough work per task, enough tasks per core
 
 void FlushDenormalsToZero() {
   _MM_SET_FLUSH_ZERO_MODE(_MM_FLUSH_ZERO_ON);
@@ -48,24 +50,92 @@ Firing FiringOf(const ScanRequest& r, const SensorModel& s, bool distort, int c)
   return f;
 }
 
-void InitRay(RTCRayHit* rh, const Firing& f, float dx, float dy, float dz, float tnear,
-             float tfar) {
-  rh->ray.org_x = f.origin.x();
-  rh->ray.org_y = f.origin.y();
-  rh->ray.org_z = f.origin.z();
+// One beam's intersection, whichever kernel width produced it.
+struct BeamHit {
+  float range;  // tfar: the hit distance, or far_ when nothing was hit
+  unsigned inst, geom, prim;
+  float ng_x, ng_y, ng_z;    // Embree's geometric normal (object space of the instance)
+  float dir_x, dir_y, dir_z;  // world direction
+};
+
+// Casts the beams of one column, rings [0, rings), `W` rays per Embree call (1, 4, 8 or 16):
+// the same rays whatever W is.
+template <int W>
+void CastColumn(RTCScene scene, RTCIntersectContext* context, const Firing& f, const float* cos_e,
+                const float* sin_e, float cos_a, float sin_a, int rings, float tnear, float tfar,
+                BeamHit* out) {
   // Sensor-frame direction turned by the sensor's yaw into the world frame.
-  rh->ray.dir_x = f.cos_yaw * dx - f.sin_yaw * dy;
-  rh->ray.dir_y = f.sin_yaw * dx + f.cos_yaw * dy;
-  rh->ray.dir_z = dz;
-  rh->ray.tnear = tnear;
-  rh->ray.tfar = tfar;
-  rh->ray.time = f.ray_time;
-  rh->ray.mask = 0xFFFFFFFFu;
-  rh->ray.id = 0;
-  rh->ray.flags = 0;
-  rh->hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh->hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  auto direction = [&](int r, float* x, float* y, float* z) {
+    const float dx = cos_e[r] * cos_a, dy = cos_e[r] * sin_a;
+    *x = f.cos_yaw * dx - f.sin_yaw * dy;
+    *y = f.sin_yaw * dx + f.cos_yaw * dy;
+    *z = sin_e[r];
+  };
+  if constexpr (W == 1) {
+    RTCRayHit rh;
+    for (int r = 0; r < rings; ++r) {
+      rh.ray.org_x = f.origin.x();
+      rh.ray.org_y = f.origin.y();
+      rh.ray.org_z = f.origin.z();
+      direction(r, &rh.ray.dir_x, &rh.ray.dir_y, &rh.ray.dir_z);
+      rh.ray.tnear = tnear;
+      rh.ray.tfar = tfar;
+      rh.ray.time = f.ray_time;
+      rh.ray.mask = 0xFFFFFFFFu;
+      rh.ray.id = 0;
+      rh.ray.flags = 0;
+      rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+      rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+      rtcIntersect1(scene, context, &rh);
+      out[r] = {rh.ray.tfar, rh.hit.instID[0], rh.hit.geomID, rh.hit.primID, rh.hit.Ng_x,
+                rh.hit.Ng_y, rh.hit.Ng_z, rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z};
+    }
+  } else {
+    using Packet = std::conditional_t<W == 4, RTCRayHit4, std::conditional_t<W == 8, RTCRayHit8, RTCRayHit16>>;
+    alignas(64) Packet p;
+    alignas(64) int valid[W];
+    for (int base = 0; base < rings; base += W) {
+      for (int i = 0; i < W; ++i) {
+        const int r = base + i;
+        valid[i] = r < rings ? -1 : 0;
+        p.ray.org_x[i] = f.origin.x();
+        p.ray.org_y[i] = f.origin.y();
+        p.ray.org_z[i] = f.origin.z();
+        direction(r < rings ? r : rings - 1, &p.ray.dir_x[i], &p.ray.dir_y[i], &p.ray.dir_z[i]);
+        p.ray.tnear[i] = tnear;
+        p.ray.tfar[i] = tfar;
+        p.ray.time[i] = f.ray_time;
+        p.ray.mask[i] = 0xFFFFFFFFu;
+        p.ray.id[i] = 0;
+        p.ray.flags[i] = 0;
+        p.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+        p.hit.instID[0][i] = RTC_INVALID_GEOMETRY_ID;
+      }
+      if constexpr (W == 4) rtcIntersect4(valid, scene, context, &p);
+      if constexpr (W == 8) rtcIntersect8(valid, scene, context, &p);
+      if constexpr (W == 16) rtcIntersect16(valid, scene, context, &p);
+      for (int i = 0; i < W && base + i < rings; ++i) {
+        out[base + i] = {p.ray.tfar[i],  p.hit.instID[0][i], p.hit.geomID[i], p.hit.primID[i],
+                         p.hit.Ng_x[i],  p.hit.Ng_y[i],      p.hit.Ng_z[i],   p.ray.dir_x[i],
+                         p.ray.dir_y[i], p.ray.dir_z[i]};
+      }
+    }
+  }
 }
+
+using CastFn = void (*)(RTCScene, RTCIntersectContext*, const Firing&, const float*, const float*,
+                        float, float, int, float, float, BeamHit*);
+
+CastFn Kernel(int width) {
+  switch (width) {
+    case 4: return CastColumn<4>;
+    case 8: return CastColumn<8>;
+    case 16: return CastColumn<16>;
+    default: return CastColumn<1>;
+  }
+}
+
+constexpr int kMaxRings = 512;
 
 void CheckPose(const ScanRequest& r) {
   if (!r.pose.position.allFinite() || !std::isfinite(r.pose.yaw) || !r.velocity.allFinite() ||
@@ -96,41 +166,57 @@ Scanner::Scanner(SensorModel sensor, const sim::LidarPhysics& physics)
     cos_azimuth_.push_back(static_cast<float>(std::cos(azimuth)));
     sin_azimuth_.push_back(static_cast<float>(std::sin(azimuth)));
   }
-  slots_.resize(static_cast<std::size_t>(sensor_.columns) * sensor_.rings());
+  if (sensor_.rings() > kMaxRings) throw MakeError("lidar: at most ", kMaxRings, " rings");
+  chunks_ = (sensor_.columns + kChunkColumns - 1) / kChunkColumns;
+  const std::size_t capacity = static_cast<std::size_t>(sensor_.columns) * sensor_.rings();
+  for (auto* v : {&buffer_.x, &buffer_.y, &buffer_.z, &buffer_.intensity, &buffer_.time}) {
+    v->resize(capacity);
+  }
+  buffer_.ring.resize(capacity);
+  buffer_.label.resize(capacity);
+  returns_.resize(chunks_);
 }
 
-void Scanner::ScanColumns(Scene* scene, const ScanRequest& request, int begin, int end) {
+void Scanner::set_packet_width(int width) {
+  if (width != 1 && width != 4 && width != 8 && width != 16) {
+    throw MakeError("lidar packet width must be 1, 4, 8 or 16, got ", width);
+  }
+  packet_width_ = width;
+}
+
+std::uint32_t Scanner::ScanChunk(Scene* scene, const ScanRequest& request, int chunk) {
   FlushDenormalsToZero();
+  const int begin = chunk * kChunkColumns;
+  const int end = std::min(begin + kChunkColumns, sensor_.columns);
   const int rings = sensor_.rings();
   const bool distort = physics_.motion_distortion;
   const float tnear = static_cast<float>(sensor_.min_range);
   const double two_alpha = 2.0 * alpha_;
+  const CastFn cast = Kernel(packet_width_);
   RTCIntersectContext context;
   rtcInitIntersectContext(&context);
-  RTCRayHit rh;
+  context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+  BeamHit hits[kMaxRings];
+  const std::size_t first = static_cast<std::size_t>(begin) * rings;
+  std::size_t out = first;
   for (int c = begin; c < end; ++c) {
     sim::Rng rng(request.seed * 0x9e3779b97f4a7c15ULL + static_cast<std::uint64_t>(c));
     const Firing f = FiringOf(request, sensor_, distort, c);
+    cast(scene->handle(), &context, f, cos_elevation_.data(), sin_elevation_.data(),
+         cos_azimuth_[c], sin_azimuth_[c], rings, tnear, far_, hits);
     for (int r = 0; r < rings; ++r) {
-      Slot& slot = slots_[static_cast<std::size_t>(c) * rings + r];
-      slot.valid = false;
-      const float dx = cos_elevation_[r] * cos_azimuth_[c];
-      const float dy = cos_elevation_[r] * sin_azimuth_[c];
-      const float dz = sin_elevation_[r];
-      InitRay(&rh, f, dx, dy, dz, tnear, far_);
-      rtcIntersect1(scene->handle(), &context, &rh);
-      const bool hit = rh.hit.geomID != RTC_INVALID_GEOMETRY_ID;
-      double range = hit ? rh.ray.tfar : far_;
+      const BeamHit& h = hits[r];
+      const bool hit = h.geom != RTC_INVALID_GEOMETRY_ID;
+      double range = h.range;
       float intensity = 0.0f;
       std::int32_t label = 0;
       bool detected = false;
       if (hit) {
-        const Surface s = scene->SurfaceOf(rh.hit.instID[0], rh.hit.geomID, rh.hit.primID,
-                                           {rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z});
-        const float cos_incidence =
-            std::fabs(s.normal.x() * rh.ray.dir_x + s.normal.y() * rh.ray.dir_y +
-                      s.normal.z() * rh.ray.dir_z);
-        const double echo = Reflectivity(s.material) * cos_incidence * std::exp(-two_alpha * range);
+        const Surface s = scene->SurfaceOf(h.inst, h.prim, {h.ng_x, h.ng_y, h.ng_z});
+        const float cos_incidence = std::fabs(s.normal.x() * h.dir_x + s.normal.y() * h.dir_y +
+                                              s.normal.z() * h.dir_z);
+        const double transmission = two_alpha > 0 ? std::exp(-two_alpha * range) : 1.0;
+        const double echo = Reflectivity(s.material) * cos_incidence * transmission;
         if (physics_.intensity_dropoff) {
           // Detection probability x / (1 + x), x = P / P_min: 1/2 at the threshold.
           const double x = echo / (min_power_ * range * range);
@@ -153,37 +239,63 @@ void Scanner::ScanColumns(Scene* scene, const ScanRequest& request, int begin, i
       }
       if (!detected) continue;
       if (physics_.random_dropoff > 0 && rng.Uniform() < physics_.random_dropoff) continue;
-      const float measured = static_cast<float>(range + sensor_.range_noise * rng.Gaussian());
-      slot = {dx * measured, dy * measured, dz * measured, std::min(intensity, 1.0f), f.time, label,
-              true};
+      // The point in the sensor frame at firing time: the beam's own direction times the range.
+      const float measured =
+          static_cast<float>(range) + static_cast<float>(sensor_.range_noise) * rng.GaussianFloat();
+      const float ce = cos_elevation_[r];
+      buffer_.x[out] = ce * cos_azimuth_[c] * measured;
+      buffer_.y[out] = ce * sin_azimuth_[c] * measured;
+      buffer_.z[out] = sin_elevation_[r] * measured;
+      buffer_.intensity[out] = std::min(intensity, 1.0f);
+      buffer_.time[out] = f.time;
+      buffer_.ring[out] = static_cast<std::uint16_t>(r);
+      buffer_.label[out] = label;
+      ++out;
     }
   }
+  return static_cast<std::uint32_t>(out - first);
+}
+
+void Scanner::Gather(PointCloud* cloud) {
+  // Chunks in order, each a block copy: the output is in (column, ring) order whatever the
+  // threads did, so its bytes do not depend on scheduling.
+  std::vector<std::size_t> offset(chunks_ + 1, 0);
+  for (int k = 0; k < chunks_; ++k) offset[k + 1] = offset[k] + returns_[k];
+  const std::size_t total = offset[chunks_];
+  for (auto* v : {&cloud->x, &cloud->y, &cloud->z, &cloud->intensity, &cloud->time}) v->resize(total);
+  cloud->ring.resize(total);
+  cloud->label.resize(total);
+  const int rings = sensor_.rings();
+  tbb::parallel_for(0, chunks_, [&](int k) {
+    const std::size_t from = static_cast<std::size_t>(k) * kChunkColumns * rings;
+    const std::size_t n = returns_[k];
+    auto copy = [&](const auto& source, auto& target) {
+      std::copy_n(source.begin() + from, n, target.begin() + offset[k]);
+    };
+    copy(buffer_.x, cloud->x);
+    copy(buffer_.y, cloud->y);
+    copy(buffer_.z, cloud->z);
+    copy(buffer_.intensity, cloud->intensity);
+    copy(buffer_.time, cloud->time);
+    copy(buffer_.ring, cloud->ring);
+    copy(buffer_.label, cloud->label);
+  });
 }
 
 PointCloud Scanner::Scan(Scene* scene, const ScanRequest& request, ScanStats* stats) {
   CheckPose(request);
   const auto start = std::chrono::steady_clock::now();
   scene->Hide(request.hide_uid);
-  tbb::parallel_for(tbb::blocked_range<int>(0, sensor_.columns, kGrain),
-                    [&](const tbb::blocked_range<int>& range) {
-                      ScanColumns(scene, request, range.begin(), range.end());
-                    });
-  // Compact in (column, ring) order: the same bytes whatever the threads did.
+  tbb::parallel_for(0, chunks_, [&](int k) { returns_[k] = ScanChunk(scene, request, k); });
   PointCloud cloud;
   cloud.sensor = sensor_.name;
   cloud.rings = sensor_.rings();
   cloud.columns = sensor_.columns;
   cloud.stamp = request.stamp;
   cloud.pose = request.pose;
-  cloud.Reserve(slots_.size());
-  const int rings = sensor_.rings();
-  for (std::size_t i = 0; i < slots_.size(); ++i) {
-    const Slot& s = slots_[i];
-    if (!s.valid) continue;
-    cloud.Add(s.x, s.y, s.z, s.intensity, static_cast<std::uint16_t>(i % rings), s.time, s.label);
-  }
+  Gather(&cloud);
   if (stats != nullptr) {
-    stats->rays = static_cast<std::int64_t>(slots_.size());
+    stats->rays = static_cast<std::int64_t>(sensor_.columns) * sensor_.rings();
     stats->returns = static_cast<std::int64_t>(cloud.size());
     stats->milliseconds =
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
@@ -196,21 +308,20 @@ std::int64_t Scanner::IntersectOnly(Scene* scene, const ScanRequest& request) {
   scene->Hide(request.hide_uid);
   const int rings = sensor_.rings();
   const float tnear = static_cast<float>(sensor_.min_range);
+  const CastFn cast = Kernel(packet_width_);
   return tbb::parallel_reduce(
-      tbb::blocked_range<int>(0, sensor_.columns, kGrain), std::int64_t{0},
+      tbb::blocked_range<int>(0, sensor_.columns, kChunkColumns), std::int64_t{0},
       [&](const tbb::blocked_range<int>& range, std::int64_t hits) {
         FlushDenormalsToZero();
         RTCIntersectContext context;
         rtcInitIntersectContext(&context);
-        RTCRayHit rh;
+        context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+        BeamHit beams[kMaxRings];
         for (int c = range.begin(); c < range.end(); ++c) {
           const Firing f = FiringOf(request, sensor_, physics_.motion_distortion, c);
-          for (int r = 0; r < rings; ++r) {
-            InitRay(&rh, f, cos_elevation_[r] * cos_azimuth_[c],
-                    cos_elevation_[r] * sin_azimuth_[c], sin_elevation_[r], tnear, far_);
-            rtcIntersect1(scene->handle(), &context, &rh);
-            hits += rh.hit.geomID != RTC_INVALID_GEOMETRY_ID ? 1 : 0;
-          }
+          cast(scene->handle(), &context, f, cos_elevation_.data(), sin_elevation_.data(),
+               cos_azimuth_[c], sin_azimuth_[c], rings, tnear, far_, beams);
+          for (int r = 0; r < rings; ++r) hits += beams[r].geom != RTC_INVALID_GEOMETRY_ID ? 1 : 0;
         }
         return hits;
       },

@@ -51,31 +51,37 @@ class Scanner {
   /// @throws codiff::Error if the pose is not finite.
   PointCloud Scan(Scene* scene, const ScanRequest& request, ScanStats* stats = nullptr);
 
-  /// The bare Embree kernel on exactly the rays of Scan (same directions, same ranges): rtcIntersect1
-  /// and a hit count, nothing else. The baseline of the LiDAR benchmark.
+  /// The bare Embree kernel on exactly the rays of Scan (same directions, same ranges, same packet
+  /// width) and a hit count, nothing else. The baseline of the LiDAR benchmark.
   std::int64_t IntersectOnly(Scene* scene, const ScanRequest& request);
+
+  /// Rays per Embree call: 1 (rtcIntersect1) or 4, 8, 16 (packets of one column's rings).
+  /// The output does not depend on it.
+  void set_packet_width(int width);
+  int packet_width() const { return packet_width_; }
 
   const SensorModel& sensor() const { return sensor_; }
   double attenuation() const { return alpha_; }
   double backscatter() const { return backscatter_; }
 
  private:
-  struct Slot {  // one beam's outcome, written by exactly one thread
-    float x, y, z, intensity, time;
-    std::int32_t label;
-    bool valid;
-  };
-  void ScanColumns(Scene* scene, const ScanRequest& request, int begin, int end);
+  /// Casts the columns of one chunk and writes its returns, packed, at the chunk's own region of
+  /// buffer_; returns how many there were.
+  std::uint32_t ScanChunk(Scene* scene, const ScanRequest& request, int chunk);
+  void Gather(PointCloud* cloud);
 
   SensorModel sensor_;
   sim::LidarPhysics physics_;
+  int packet_width_ = 16;  // fastest here (build/bench/lidar_bench)
   double alpha_ = 0.0;        ///< 1/m
   double backscatter_ = 0.0;  ///< probability per beam
   double min_power_ = 0.0;    ///< P_min: detected with probability 1/2
   float far_ = 0.0f;          ///< max_range
   std::vector<float> cos_elevation_, sin_elevation_;
   std::vector<float> cos_azimuth_, sin_azimuth_;
-  std::vector<Slot> slots_;  ///< columns × rings, reused across sweeps
+  int chunks_ = 0;                      ///< column chunks of kChunkColumns, the unit of parallelism
+  PointCloud buffer_;                   ///< chunk c's returns start at c · kChunkColumns · rings
+  std::vector<std::uint32_t> returns_;  ///< per chunk
 };
 
 }  // namespace codiff::lidar

@@ -86,8 +86,9 @@ Scene::Scene(const TriangleMesh& static_world, bool motion_blur)
   if (static_mesh_.size() == 0) throw Error("the LiDAR scene has no geometry");
   static_scene_ = BuildMeshScene(static_mesh_);
   for (int c = 0; c < 6; ++c) {
-    prototypes_[c] = ActorPrototype(static_cast<sim::ActorClass>(c));
-    prototype_scenes_[c] = BuildMeshScene(prototypes_[c]);
+    const TriangleMesh prototype = ActorPrototype(static_cast<sim::ActorClass>(c));
+    prototype_materials_[c] = prototype.materials;
+    prototype_scenes_[c] = BuildMeshScene(prototype);
   }
   top_ = rtcNewScene(device_.get());
   rtcSetSceneFlags(top_, RTC_SCENE_FLAG_DYNAMIC);
@@ -166,24 +167,6 @@ void Scene::Hide(int uid) {
 void Scene::Commit() {
   rtcCommitScene(top_);
   device_.Check("building the top-level scene");
-}
-
-Surface Scene::SurfaceOf(unsigned inst, unsigned geom, unsigned prim,
-                         const Eigen::Vector3f& ng) const {
-  (void)geom;  // one geometry per instanced scene
-  Surface surface;
-  const InstanceInfo& info = info_[inst];
-  if (info.uid < 0) {
-    surface.material = static_mesh_.materials[prim];
-    surface.label = static_mesh_.labels[prim];
-    surface.normal = ng.normalized();
-    return surface;
-  }
-  surface.material = prototypes_[static_cast<int>(info.cls)].materials[prim];
-  surface.label = info.uid;
-  // Embree reports the normal in the prototype's frame: bring it to the world frame.
-  surface.normal = (info.normal_to_world * ng).normalized();
-  return surface;
 }
 
 }  // namespace codiff::lidar

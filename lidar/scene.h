@@ -61,8 +61,23 @@ class Scene {
   RTCScene handle() const { return top_; }
   bool motion_blur() const { return motion_blur_; }
 
-  /// The surface of a hit: `geom` and `prim` from the hit record, instance id `inst`.
-  Surface SurfaceOf(unsigned inst, unsigned geom, unsigned prim, const Eigen::Vector3f& ng) const;
+  /// The surface of a hit: instance id `inst`, primitive `prim`, Embree's unnormalised geometric
+  /// normal `ng` (in the instanced scene's frame). Inline: it runs once per return.
+  Surface SurfaceOf(unsigned inst, unsigned prim, const Eigen::Vector3f& ng) const {
+    Surface surface;
+    const InstanceInfo& info = info_[inst];
+    if (info.uid < 0) {
+      surface.material = static_mesh_.materials[prim];
+      surface.label = static_mesh_.labels[prim];
+      surface.normal = ng.normalized();
+    } else {
+      surface.material = prototype_materials_[static_cast<int>(info.cls)][prim];
+      surface.label = info.uid;
+      // Bring the prototype-frame normal to the world frame: (R S)^-T n.
+      surface.normal = (info.normal_to_world * ng).normalized();
+    }
+    return surface;
+  }
 
   /// Triangles in the static world (for reports).
   std::size_t static_triangles() const { return static_mesh_.size(); }
@@ -87,7 +102,7 @@ class Scene {
   TriangleMesh static_mesh_;
   RTCScene static_scene_ = nullptr;
   std::array<RTCScene, 6> prototype_scenes_{};
-  std::array<TriangleMesh, 6> prototypes_;
+  std::array<std::vector<Material>, 6> prototype_materials_;
   RTCScene top_ = nullptr;
   std::map<int, Instance> instances_;  ///< by actor uid
   std::vector<InstanceInfo> info_;     ///< by top-level geometry id

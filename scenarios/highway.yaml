@@ -20,3 +20,5 @@ agents:
   selection: cluster
   replacement: out_of_range
   comm_range: 150
+lidar:
+  world: {building_setback: 25, min_height: 4, max_height: 12}

@@ -41,11 +41,36 @@ class Rng {
     return static_cast<std::uint64_t>((static_cast<Wide>(Next()) * n) >> 64);
   }
 
-  /// Standard normal (Box–Muller on two uniforms; no cached second value, so streams stay simple).
+  /// Standard normal: Box–Muller, both values of each pair used (the second is kept for the next
+  /// call), so one log, one sqrt and one sin/cos serve two draws.
   double Gaussian() {
+    if (has_spare_) {
+      has_spare_ = false;
+      return spare_;
+    }
     const double u1 = 1.0 - Uniform();  // (0, 1]
     const double u2 = Uniform();
-    return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
+    const double radius = std::sqrt(-2.0 * std::log(u1));
+    const double angle = 2.0 * M_PI * u2;
+    spare_ = radius * std::sin(angle);
+    has_spare_ = true;
+    return radius * std::cos(angle);
+  }
+
+  /// Standard normal in single precision (Box–Muller on logf / sqrtf / sincosf, both values of
+  /// each pair used): for per-point sensor noise, where float is all the precision there is.
+  float GaussianFloat() {
+    if (has_spare_float_) {
+      has_spare_float_ = false;
+      return spare_float_;
+    }
+    const float u1 = 1.0f - static_cast<float>(Next() >> 40) * 0x1.0p-24f;  // (0, 1]
+    const float u2 = static_cast<float>(Next() >> 40) * 0x1.0p-24f;
+    const float radius = std::sqrt(-2.0f * std::log(u1));
+    const float angle = 6.28318530718f * u2;
+    spare_float_ = radius * std::sin(angle);
+    has_spare_float_ = true;
+    return radius * std::cos(angle);
   }
 
   /// Laplace(0, b = 1): inverse CDF of a uniform.
@@ -58,6 +83,10 @@ class Rng {
  private:
   static std::uint64_t Rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
   std::uint64_t state_[4];
+  double spare_ = 0.0;
+  bool has_spare_ = false;
+  float spare_float_ = 0.0f;
+  bool has_spare_float_ = false;
 };
 
 }  // namespace codiff::sim

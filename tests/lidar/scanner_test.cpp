@@ -279,3 +279,32 @@ TEST(Scanner, RejectsNonFinitePosesAndEmptyScenes) {
 
 }  // namespace
 }  // namespace codiff::lidar
+
+namespace codiff::lidar {
+namespace {
+
+TEST(Scanner, PacketWidthDoesNotChangeTheSweep) {
+  Scene scene(Ground(), false);
+  sim::WorldState world;
+  world.actors = {Car(0, 10, 0, 0), Car(1, -8, 4, 1), Car(2, 3, -7, 2, sim::ActorClass::kBus)};
+  scene.Update(world, 0.1);
+  Scanner scanner(Hdl64(), sim::LidarPhysics{});
+  scanner.set_packet_width(1);
+  const PointCloud reference = scanner.Scan(&scene, At(0, 0, 1.9));
+  for (const int width : {4, 8, 16}) {
+    scanner.set_packet_width(width);
+    const PointCloud cloud = scanner.Scan(&scene, At(0, 0, 1.9));
+    ASSERT_EQ(cloud.size(), reference.size()) << width;
+    EXPECT_EQ(cloud.label, reference.label) << width;
+    EXPECT_EQ(cloud.ring, reference.ring) << width;
+    for (std::size_t i = 0; i < cloud.size(); ++i) {
+      // Packet and single-ray traversals may round the hit distance differently in the last bits.
+      ASSERT_NEAR(cloud.x[i], reference.x[i], 1e-4) << width << " " << i;
+      ASSERT_NEAR(cloud.z[i], reference.z[i], 1e-4) << width << " " << i;
+    }
+  }
+  EXPECT_THROW(scanner.set_packet_width(3), Error);
+}
+
+}  // namespace
+}  // namespace codiff::lidar
