@@ -42,6 +42,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 
 add_subdirectory(sim)
 add_subdirectory(lidar)
+add_subdirectory(pipeline)
 add_subdirectory(tools)
 
 if(CODIFF_BUILD_TESTS)

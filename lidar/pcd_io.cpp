@@ -193,6 +193,10 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     }
   };
   const Field* fi = find("intensity");
+  // OPV2V (written by Open3D) keeps intensity in the red byte of a packed "rgb" field.
+  const Field* frgb = fi == nullptr ? find("rgb") : nullptr;
+  if (frgb != nullptr && frgb->size != 4) throw fail("field 'rgb' must have SIZE 4");
+  auto red = [](std::uint32_t packed) { return static_cast<float>((packed >> 16) & 0xffu) / 255.0f; };
   const Field* fr = find("ring");
   const Field* ft = find("time");
   const Field* fl = find("label");
@@ -203,9 +207,14 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     }
     for (std::size_t i = 0; i < n; ++i) {
       const char* base = bytes.data() + pos + i * record;
+      float intensity = fi ? static_cast<float>(value(base, *fi)) : 0.0f;
+      if (frgb != nullptr) {
+        std::uint32_t packed;
+        std::memcpy(&packed, base + frgb->offset, 4);  // the bits, whatever TYPE says
+        intensity = red(packed);
+      }
       cloud.Add(static_cast<float>(value(base, *fx)), static_cast<float>(value(base, *fy)),
-                static_cast<float>(value(base, *fz)),
-                fi ? static_cast<float>(value(base, *fi)) : 0.0f,
+                static_cast<float>(value(base, *fz)), intensity,
                 fr ? static_cast<std::uint16_t>(value(base, *fr)) : 0,
                 ft ? static_cast<float>(value(base, *ft)) : 0.0f,
                 fl ? static_cast<std::int32_t>(value(base, *fl)) : 0);
@@ -235,8 +244,19 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
                         " fields");
       }
       auto at = [&](const Field* f) { return row[f - fields.data()]; };
+      float intensity = fi ? static_cast<float>(at(fi)) : 0.0f;
+      if (frgb != nullptr) {
+        std::uint32_t packed;
+        if (frgb->type == 'F') {
+          const float bits = static_cast<float>(at(frgb));
+          std::memcpy(&packed, &bits, 4);
+        } else {
+          packed = static_cast<std::uint32_t>(static_cast<std::int64_t>(at(frgb)));
+        }
+        intensity = red(packed);
+      }
       cloud.Add(static_cast<float>(at(fx)), static_cast<float>(at(fy)), static_cast<float>(at(fz)),
-                fi ? static_cast<float>(at(fi)) : 0.0f,
+                intensity,
                 fr ? static_cast<std::uint16_t>(at(fr)) : 0, ft ? static_cast<float>(at(ft)) : 0.0f,
                 fl ? static_cast<std::int32_t>(at(fl)) : 0);
       ++read;

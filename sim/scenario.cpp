@@ -16,7 +16,8 @@ namespace {
 // Collects the scenario's file name into every message of one validation pass.
 class Checker {
  public:
-  explicit Checker(const Scenario& s) : file_(s.source_file.empty() ? "<scenario>" : s.source_file) {}
+  explicit Checker(const Scenario& s) : Checker(s.source_file.empty() ? "<scenario>" : s.source_file) {}
+  explicit Checker(std::string file) : file_(std::move(file)) {}
 
   void Require(bool ok, const std::string& field, const std::string& expectation) const {
     if (!ok) throw MakeError(file_, ": '", field, "': expected ", expectation);
@@ -145,6 +146,31 @@ void ValidateLidar(const LidarConfig& l, const Checker& check) {
 
 }  // namespace
 
+void ValidateChannel(const ChannelConfig& c, const std::string& file) {
+  const Checker check(file);
+  check.OneOf(c.noise, {"gaussian", "laplace"}, "channel.noise");
+  check.OneOf(c.mode, {"per_frame", "fixed_bias"}, "channel.mode");
+  check.NonNegative(c.sigma_t, "channel.sigma_t");
+  check.NonNegative(c.sigma_r, "channel.sigma_r");
+  check.OneOf(c.delay, {"none", "fixed", "uniform", "binomial"}, "channel.delay");
+  check.NonNegative(c.delay_ms, "channel.delay_ms");
+  check.Require(c.binomial_n >= 0 && c.binomial_n <= 100, "channel.binomial_n", "0..100 frames");
+  check.Require(c.binomial_p >= 0 && c.binomial_p <= 1, "channel.binomial_p", "a probability");
+  check.Require(c.loss >= 0 && c.loss <= 1, "channel.loss", "a probability in [0, 1]");
+  check.NonNegative(c.range, "channel.range");
+}
+
+namespace {
+
+void ValidateEvaluation(const EvaluationConfig& e, const Checker& check) {
+  check.Require(e.range.size() == 6 && e.range[0] < e.range[3] && e.range[1] < e.range[4] &&
+                    e.range[2] < e.range[5],
+                "evaluation.range", "[x_min, y_min, z_min, x_max, y_max, z_max] with min < max");
+  check.Require(e.min_points >= 1, "evaluation.min_points", "at least 1 point");
+}
+
+}  // namespace
+
 void Validate(const Scenario& s) {
   const Checker check(s);
   check.Require(!s.name.empty() && s.name.find_first_of("/\\ ") == std::string::npos, "name",
@@ -160,6 +186,8 @@ void Validate(const Scenario& s) {
                 "sumo.time_to_teleport", "a time > 0 s, or -1 to never teleport");
   ValidateAgents(s, check);
   ValidateLidar(s.lidar, check);
+  ValidateChannel(s.channel, s.source_file.empty() ? "<scenario>" : s.source_file);
+  ValidateEvaluation(s.evaluation, check);
 }
 
 Scenario ParseScenario(const std::string& yaml_text, const std::string& file,

@@ -285,6 +285,51 @@ struct LidarConfig {
   }
 };
 
+/// What the communication channel does to messages between agents (sim/channel.h). Applied when
+/// data is consumed, never baked into datasets.
+struct ChannelConfig {
+  std::string noise = "gaussian";  ///< gaussian | laplace (sigma_* is then the Laplace scale b)
+  /// per_frame: a fresh draw per agent per frame, the ego included (CoAlign / HEAL);
+  /// fixed_bias: one draw per non-ego agent for the whole run (OpenCOOD / V2X-ViT, also on z).
+  std::string mode = "per_frame";
+  double sigma_t = 0.0;  ///< m, on x and y
+  double sigma_r = 0.0;  ///< degrees, on yaw
+  std::string delay = "none";  ///< none | fixed | uniform | binomial
+  double delay_ms = 0.0;       ///< fixed: the delay; uniform: the upper bound
+  int binomial_n = 10;         ///< binomial: frames ~ B(n, p) (CoBEVFlow)
+  double binomial_p = 0.3;
+  double loss = 0.0;   ///< probability that a message is lost
+  double range = 0.0;  ///< m, communication range (0 = unlimited)
+  std::int64_t seed = 303;  ///< the noise stream (CoAlign's test seed by default)
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("noise", &noise);
+    a->Visit("mode", &mode);
+    a->Visit("sigma_t", &sigma_t);
+    a->Visit("sigma_r", &sigma_r);
+    a->Visit("delay", &delay);
+    a->Visit("delay_ms", &delay_ms);
+    a->Visit("binomial_n", &binomial_n);
+    a->Visit("binomial_p", &binomial_p);
+    a->Visit("loss", &loss);
+    a->Visit("range", &range);
+    a->Visit("seed", &seed);
+  }
+};
+
+/// Which actors count as ground truth for an ego frame (pipeline/ground_truth.h).
+struct EvaluationConfig {
+  /// [x_min, y_min, z_min, x_max, y_max, z_max] in the ego's LiDAR frame; a box counts only if
+  /// all 8 corners are inside in x and y (OpenCOOD's rule). Default: OPV2V's range.
+  std::vector<double> range{-140.8, -40.0, -3.0, 140.8, 40.0, 1.0};
+  int min_points = 1;  ///< visible: at least this many points from one agent in range
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("range", &range);
+    a->Visit("min_points", &min_points);
+  }
+};
+
 struct Scenario {
   std::string name;
   std::int64_t random_seed = 1;
@@ -295,6 +340,8 @@ struct Scenario {
   AgentsConfig agents;
   std::vector<RsuConfig> rsus;
   LidarConfig lidar;
+  ChannelConfig channel;
+  EvaluationConfig evaluation;
 
   std::string source_file;  ///< where it was loaded from (not serialised)
   std::string base_dir;     ///< folder relative paths resolve against (not serialised)
@@ -310,6 +357,8 @@ struct Scenario {
     a->Visit("agents", &agents);
     a->Visit("rsus", &rsus);
     a->Visit("lidar", &lidar);
+    a->Visit("channel", &channel);
+    a->Visit("evaluation", &evaluation);
   }
 };
 
@@ -323,6 +372,9 @@ Scenario ParseScenario(const std::string& yaml_text, const std::string& file,
 
 /// Checks ranges and cross-field rules. @throws codiff::Error naming the file and field.
 void Validate(const Scenario& scenario);
+
+/// Checks a channel config on its own (CLI overrides are checked again). @throws codiff::Error.
+void ValidateChannel(const ChannelConfig& channel, const std::string& file);
 
 /// The effective scenario as YAML, written next to every output.
 std::string ToYaml(const Scenario& scenario);

@@ -14,6 +14,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
   codiff::tools::AddTrafficCommand(&app);
   codiff::tools::AddScanCommand(&app);
+  codiff::tools::AddSimulateCommand(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -9,5 +9,6 @@ namespace codiff::tools {
 
 void AddTrafficCommand(CLI::App* app);
 void AddScanCommand(CLI::App* app);
+void AddSimulateCommand(CLI::App* app);
 
 }  // namespace codiff::tools

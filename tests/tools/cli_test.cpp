@@ -2,7 +2,10 @@
 // not at all, and the effective scenario written next to the output.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
+#include <map>
+#include <thread>
 #include <fstream>
 #include <string>
 
@@ -80,6 +83,71 @@ TEST(CodiffTraffic, BadFlagsAreRejected) {
   const sim::ProcessResult missing = sim::RunProcess({kCodiff, "traffic", "/nope.yaml"});
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_EQ(missing.output, "codiff: error: /nope.yaml: cannot open scenario file\n");
+}
+
+}  // namespace
+}  // namespace codiff
+
+namespace codiff {
+namespace {
+
+std::map<std::string, std::string> Tree(const std::string& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file()) {
+      files[fs::relative(entry.path(), root).string()] = sim::ReadFileOrThrow(entry.path().string());
+    }
+  }
+  return files;
+}
+
+TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
+  const std::string whole = Temp("dataset_whole");
+  const std::string resumed = Temp("dataset_resumed");
+  fs::remove_all(whole);
+  fs::remove_all(resumed);
+  const std::vector<std::string> command{kCodiff, "simulate", kScenarios + "/intersection.yaml",
+                                         "--frames", "6", "--split", "test"};
+  auto with_out = [&](const std::string& out) {
+    std::vector<std::string> c = command;
+    c.insert(c.end(), {"--out", out});
+    return c;
+  };
+  const sim::ProcessResult r = sim::RunProcess(with_out(whole));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("frames 6 (6 written, 0 already complete)"), std::string::npos) << r.output;
+
+  {
+    // Kill a second run once it has written its first frames.
+    sim::BackgroundProcess run(with_out(resumed));
+    const std::string marker = resumed + "/test/intersection/world_000001.json";
+    for (int i = 0; i < 600 && !fs::exists(marker); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    ASSERT_TRUE(fs::exists(marker));
+    run.Stop();
+  }
+  EXPECT_FALSE(fs::exists(resumed + "/test/intersection/manifest.json"));
+  const sim::ProcessResult again = sim::RunProcess(with_out(resumed));
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_EQ(again.output.find("0 already complete"), std::string::npos) << again.output;
+
+  const auto a = Tree(whole);
+  const auto b = Tree(resumed);
+  ASSERT_EQ(a.size(), b.size());
+  for (const auto& [name, bytes] : a) {
+    ASSERT_EQ(b.count(name), 1u) << name;
+    EXPECT_TRUE(b.at(name) == bytes) << name;
+  }
+  EXPECT_EQ(a.count("test/intersection/-1/000005.pcd"), 1u);
+  EXPECT_EQ(a.count("test/intersection/manifest.json"), 1u);
+}
+
+TEST(CodiffSimulate, BadSplitIsRejected) {
+  const sim::ProcessResult r = sim::RunProcess({kCodiff, "simulate", kScenarios + "/intersection.yaml",
+                                                "--out", Temp("x"), "--split", "val"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: --split: expected train | validate | test, got 'val'\n");
 }
 
 }  // namespace

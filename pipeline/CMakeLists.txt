@@ -1,0 +1,12 @@
+# codiff_pipeline: what consumes the sensor data — cooperative frames, OPV2V-format datasets,
+# ground truth (and, to come: detector, pose calibration, fusion, evaluation).
+add_library(codiff_pipeline
+  frames.cpp
+  ground_truth.cpp
+  messages.cpp
+  opv2v.cpp
+)
+codiff_target_defaults(codiff_pipeline)
+target_link_libraries(codiff_pipeline
+  PUBLIC codiff_lidar
+  PRIVATE nlohmann_json::nlohmann_json yaml-cpp)

@@ -1,0 +1,450 @@
+#include "pipeline/opv2v.h"
+
+#include <nlohmann/json.hpp>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <set>
+
+#include "lidar/pcd_io.h"
+#include "sim/config_io.h"
+#include "sim/error.h"
+#include "sim/files.h"
+#include "sim/sumo_convert.h"
+
+namespace codiff::pipeline {
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr double kDeg = 180.0 / M_PI;
+constexpr char kPointsMagic[8] = {'C', 'D', 'F', 'P', 'T', 'S', '1', '\n'};
+
+std::string Stamp(std::int64_t tick) {
+  char text[16];
+  std::snprintf(text, sizeof(text), "%06lld", static_cast<long long>(tick));
+  return text;
+}
+
+// A YAML number that reads back to the same double (and no "-0.0").
+void Number(YAML::Emitter* out, double value) {
+  *out << config::FormatDouble(value == 0.0 ? 0.0 : value);
+}
+
+// "%.4f" through std::to_chars: several times faster than snprintf on 100k-point clouds.
+void AppendFixed(std::string* out, float value) {
+  char buffer[32];
+  if (value > -5e-5f && value < 5e-5f) value = 0.0f;  // no "-0.0000"
+  const auto result = std::to_chars(buffer, buffer + sizeof(buffer), value,
+                                    std::chars_format::fixed, 4);
+  out->append(buffer, result.ptr);
+}
+
+void Pose6(YAML::Emitter* out, const Eigen::Vector3d& position, double yaw) {
+  const CarlaPose c = ToCarla(position, yaw);
+  *out << YAML::Flow << YAML::BeginSeq;
+  for (const double v : {c.x, c.y, c.z, 0.0, c.yaw_degrees, 0.0}) Number(out, v);
+  *out << YAML::EndSeq;
+}
+
+std::string SidePoints(const lidar::PointCloud& cloud) {
+  std::string out(kPointsMagic, sizeof(kPointsMagic));
+  const auto n = static_cast<std::uint32_t>(cloud.size());
+  out.append(reinterpret_cast<const char*>(&n), 4);
+  out.append(reinterpret_cast<const char*>(cloud.ring.data()), 2 * n);
+  out.append(reinterpret_cast<const char*>(cloud.time.data()), 4 * n);
+  out.append(reinterpret_cast<const char*>(cloud.label.data()), 4 * n);
+  return out;
+}
+
+void ReadSidePoints(const std::string& path, lidar::PointCloud* cloud) {
+  const std::string bytes = sim::ReadFileOrThrow(path);
+  const std::size_t n = cloud->size();
+  if (bytes.size() != sizeof(kPointsMagic) + 4 + 10 * n ||
+      std::memcmp(bytes.data(), kPointsMagic, sizeof(kPointsMagic)) != 0) {
+    throw MakeError(path, ": not a codiff point side file for the ", n, " points of its PCD");
+  }
+  std::uint32_t count;
+  std::memcpy(&count, bytes.data() + sizeof(kPointsMagic), 4);
+  if (count != n) throw MakeError(path, ": holds ", count, " points, its PCD ", n);
+  const char* p = bytes.data() + sizeof(kPointsMagic) + 4;
+  std::memcpy(cloud->ring.data(), p, 2 * n);
+  std::memcpy(cloud->time.data(), p + 2 * n, 4 * n);
+  std::memcpy(cloud->label.data(), p + 6 * n, 4 * n);
+}
+
+std::string AgentYaml(const CooperativeFrame& frame, const AgentFrame& agent) {
+  YAML::Emitter out;
+  out << YAML::BeginMap;
+  out << YAML::Key << "RSU" << YAML::Value << (agent.kind == sim::AgentKind::kRsu);
+  out << YAML::Key << "ego_speed" << YAML::Value;
+  Number(&out, agent.speed * 3.6);
+  out << YAML::Key << "lidar_pose" << YAML::Value;
+  Pose6(&out, agent.lidar.position, agent.lidar.yaw);
+  out << YAML::Key << "predicted_ego_pos" << YAML::Value;
+  Pose6(&out, agent.vehicle.position, agent.vehicle.yaw);
+  out << YAML::Key << "true_ego_pos" << YAML::Value;
+  Pose6(&out, agent.vehicle.position, agent.vehicle.yaw);
+  // The actors this agent's sweep hit, itself excluded.
+  std::set<int> hit;
+  for (const std::int32_t label : agent.cloud.label) {
+    if (label >= 0 && label != agent.actor_uid) hit.insert(label);
+  }
+  out << YAML::Key << "vehicles" << YAML::Value << YAML::BeginMap;
+  for (const sim::Actor& actor : frame.actors) {
+    if (hit.count(actor.uid) == 0) continue;
+    const Eigen::Vector3d ground = actor.center - Eigen::Vector3d(0, 0, actor.size.z() / 2);
+    const CarlaPose c = ToCarla(ground, actor.yaw);
+    out << YAML::Key << actor.uid << YAML::Value << YAML::BeginMap;
+    out << YAML::Key << "angle" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (const double v : {0.0, c.yaw_degrees, 0.0}) Number(&out, v);
+    out << YAML::EndSeq;
+    out << YAML::Key << "center" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (const double v : {0.0, 0.0, actor.size.z() / 2}) Number(&out, v);
+    out << YAML::EndSeq;
+    out << YAML::Key << "extent" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (const double v : {actor.size.x() / 2, actor.size.y() / 2, actor.size.z() / 2}) {
+      Number(&out, v);
+    }
+    out << YAML::EndSeq;
+    out << YAML::Key << "location" << YAML::Value << YAML::Flow << YAML::BeginSeq;
+    for (const double v : {c.x, c.y, c.z}) Number(&out, v);
+    out << YAML::EndSeq;
+    out << YAML::Key << "speed" << YAML::Value;
+    Number(&out, actor.speed * 3.6);
+    out << YAML::EndMap;
+  }
+  out << YAML::EndMap << YAML::EndMap;
+  return std::string(out.c_str()) + "\n";
+}
+
+std::string WorldJson(const CooperativeFrame& frame) {
+  using Json = nlohmann::ordered_json;
+  Json actors = Json::array();
+  for (const sim::Actor& a : frame.actors) {
+    actors.push_back({{"uid", a.uid},
+                      {"id", a.id},
+                      {"class", sim::ActorClassName(a.cls)},
+                      {"center", {a.center.x(), a.center.y(), a.center.z()}},
+                      {"size", {a.size.x(), a.size.y(), a.size.z()}},
+                      {"yaw", a.yaw},
+                      {"speed", a.speed}});
+  }
+  Json agents = Json::array();
+  for (const AgentFrame& g : frame.agents) {
+    agents.push_back({{"id", g.id},
+                      {"kind", g.kind == sim::AgentKind::kRsu ? "rsu" : "vehicle"},
+                      {"actor_uid", g.actor_uid},
+                      {"lidar_pose", {g.lidar.position.x(), g.lidar.position.y(),
+                                      g.lidar.position.z(), g.lidar.yaw}}});
+  }
+  Json world = {{"frame", "codiff world: x east, y north, z up, metres, radians"},
+                {"tick", frame.tick},
+                {"time", frame.time},
+                {"actors", std::move(actors)},
+                {"agents", std::move(agents)}};
+  return world.dump(1) + "\n";
+}
+
+}  // namespace
+
+CarlaPose ToCarla(const Eigen::Vector3d& position, double yaw) {
+  return {position.x(), -position.y(), position.z(), -yaw * kDeg};
+}
+
+void FromCarla(const CarlaPose& carla, Eigen::Vector3d* position, double* yaw) {
+  *position = {carla.x, -carla.y, carla.z};
+  *yaw = sim::WrapAngle(-carla.yaw_degrees / kDeg);
+}
+
+std::string EncodeOpv2vPcd(const lidar::PointCloud& cloud, bool binary) {
+  std::string out =
+      "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\n"
+      "TYPE F F F U\nCOUNT 1 1 1 1\nWIDTH " + std::to_string(cloud.size()) +
+      "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " + std::to_string(cloud.size()) + "\nDATA " +
+      (binary ? "binary" : "ascii") + "\n";
+  out.reserve(out.size() + cloud.size() * (binary ? 16 : 36));
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const auto level =
+        static_cast<std::uint32_t>(std::lround(std::clamp(cloud.intensity[i], 0.0f, 1.0f) * 255));
+    const std::uint32_t rgb = (level << 16) | (level << 8) | level;
+    if (binary) {
+      for (const float v : {cloud.x[i], cloud.y[i], cloud.z[i]}) {
+        out.append(reinterpret_cast<const char*>(&v), 4);
+      }
+      out.append(reinterpret_cast<const char*>(&rgb), 4);
+    } else {
+      for (const float v : {cloud.x[i], cloud.y[i], cloud.z[i]}) {
+        AppendFixed(&out, v);
+        out.push_back(' ');
+      }
+      char buffer[16];
+      out.append(buffer, std::to_chars(buffer, buffer + sizeof(buffer), rgb).ptr);
+      out.push_back('\n');
+    }
+  }
+  return out;
+}
+
+Opv2vWriter::Opv2vWriter(const std::string& root, const std::string& split,
+                         const sim::Scenario& scenario, const Opv2vOptions& options)
+    : dir_(root + "/" + split + "/" + scenario.name), scenario_(scenario), options_(options) {
+  if (split != "train" && split != "validate" && split != "test") {
+    throw MakeError("--split: expected train | validate | test, got '", split, "'");
+  }
+  std::error_code error;
+  fs::create_directories(dir_, error);
+  if (error) throw MakeError(dir_, ": cannot create the dataset folder: ", error.message());
+  // A run that was killed may have left temporary files behind: they are never complete.
+  for (const auto& entry : fs::recursive_directory_iterator(dir_)) {
+    if (entry.is_regular_file() && entry.path().filename().string().find(".tmp.") != std::string::npos) {
+      fs::remove(entry.path(), error);
+    }
+  }
+  sim::WriteFileAtomically(dir_ + "/data_protocol.yaml", sim::ToYaml(scenario_));
+}
+
+std::string Opv2vWriter::AgentDir(int id) const { return dir_ + "/" + std::to_string(id); }
+
+bool Opv2vWriter::Complete(std::int64_t tick, const std::vector<int>& agent_ids) const {
+  if (!fs::is_regular_file(dir_ + "/world_" + Stamp(tick) + ".json")) return false;
+  for (const int id : agent_ids) {
+    if (!fs::is_regular_file(AgentDir(id) + "/" + Stamp(tick) + ".yaml")) return false;
+  }
+  return true;
+}
+
+void Opv2vWriter::Write(const CooperativeFrame& frame) {
+  const std::string stamp = Stamp(frame.tick);
+  for (const AgentFrame& agent : frame.agents) {
+    const std::string dir = AgentDir(agent.id);
+    fs::create_directories(dir);
+    sim::WriteFileAtomically(dir + "/" + stamp + ".pcd",
+                             EncodeOpv2vPcd(agent.cloud, options_.binary_pcd));
+    sim::WriteFileAtomically(dir + "/" + stamp + "_points.bin", SidePoints(agent.cloud));
+  }
+  // Last: the files whose presence marks the frame complete.
+  for (const AgentFrame& agent : frame.agents) {
+    sim::WriteFileAtomically(AgentDir(agent.id) + "/" + stamp + ".yaml", AgentYaml(frame, agent));
+  }
+  sim::WriteFileAtomically(dir_ + "/world_" + stamp + ".json", WorldJson(frame));
+}
+
+std::uint64_t Opv2vWriter::WriteManifest(std::int64_t ticks, std::int64_t seed) const {
+  using Json = nlohmann::ordered_json;
+  std::vector<fs::path> files;
+  for (const auto& entry : fs::recursive_directory_iterator(dir_)) {
+    if (!entry.is_regular_file()) continue;
+    const std::string name = entry.path().filename().string();
+    if (name == "manifest.json" || name.find(".tmp.") != std::string::npos) continue;
+    files.push_back(entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  Json list = Json::array();
+  std::uint64_t agent_bytes = 0;
+  std::set<std::string> agents;
+  for (const fs::path& path : files) {
+    const std::string bytes = sim::ReadFileOrThrow(path.string());
+    const std::string relative = fs::relative(path, dir_).string();
+    char digest[17];
+    std::snprintf(digest, sizeof(digest), "%016llx",
+                  static_cast<unsigned long long>(sim::Fnv1a(bytes)));
+    list.push_back({{"file", relative}, {"bytes", bytes.size()}, {"fnv1a64", digest}});
+    if (relative.find('/') != std::string::npos) {
+      agent_bytes += bytes.size();
+      agents.insert(relative.substr(0, relative.find('/')));
+    }
+  }
+  Json manifest = {{"format", "OPV2V / V2XSet layout, written by codiff"},
+                   {"scenario", scenario_.name},
+                   {"seed", seed},
+                   {"frames", ticks},
+                   {"agents", std::vector<std::string>(agents.begin(), agents.end())},
+                   {"pcd", options_.binary_pcd ? "binary" : "ascii"},
+                   {"agent_file_bytes", agent_bytes},
+                   {"files", std::move(list)},
+                   {"effective_scenario", sim::ToYaml(scenario_)}};
+  sim::WriteFileAtomically(dir_ + "/manifest.json", manifest.dump(1) + "\n");
+  return agent_bytes;
+}
+
+namespace {
+
+std::vector<double> Numbers(const YAML::Node& node, std::size_t n, const std::string& file,
+                            const std::string& field) {
+  if (!node || !node.IsSequence() || node.size() != n) {
+    throw MakeError(file, ": '", field, "': expected a list of ", n, " numbers");
+  }
+  std::vector<double> out;
+  for (const auto& v : node) {
+    try {
+      out.push_back(v.as<double>());
+    } catch (const YAML::Exception&) {
+      throw MakeError(file, ": '", field, "': expected numbers");
+    }
+  }
+  return out;
+}
+
+sim::PlanarPose PoseFrom(const YAML::Node& node, const std::string& file, const std::string& field) {
+  const std::vector<double> v = Numbers(node, 6, file, field);
+  sim::PlanarPose pose;
+  FromCarla({v[0], v[1], v[2], v[4]}, &pose.position, &pose.yaw);
+  return pose;
+}
+
+AgentFrame ReadAgent(const std::string& dir, int id, const std::string& stamp,
+                     std::map<int, sim::Actor>* actors) {
+  const std::string yaml_path = dir + "/" + stamp + ".yaml";
+  YAML::Node root;
+  try {
+    root = YAML::LoadFile(yaml_path);
+  } catch (const YAML::Exception& e) {
+    throw MakeError(yaml_path, ": malformed YAML: ", e.msg);
+  }
+  if (!root.IsMap()) throw MakeError(yaml_path, ": expected a mapping");
+  AgentFrame agent;
+  agent.id = id;
+  agent.kind = (root["RSU"] && root["RSU"].as<bool>(false)) || id < 0 ? sim::AgentKind::kRsu
+                                                                       : sim::AgentKind::kVehicle;
+  agent.lidar = PoseFrom(root["lidar_pose"], yaml_path, "lidar_pose");
+  agent.vehicle = root["true_ego_pos"] ? PoseFrom(root["true_ego_pos"], yaml_path, "true_ego_pos")
+                                       : agent.lidar;
+  if (root["ego_speed"]) agent.speed = root["ego_speed"].as<double>(0.0) / 3.6;
+  const YAML::Node vehicles = root["vehicles"];
+  if (vehicles && !vehicles.IsMap()) throw MakeError(yaml_path, ": 'vehicles': expected a mapping");
+  for (const auto& entry : vehicles) {
+    int uid = 0;
+    try {
+      uid = entry.first.as<int>();
+    } catch (const YAML::Exception&) {
+      throw MakeError(yaml_path, ": 'vehicles': ids must be integers");
+    }
+    const std::string field = "vehicles." + std::to_string(uid);
+    const YAML::Node v = entry.second;
+    const std::vector<double> location = Numbers(v["location"], 3, yaml_path, field + ".location");
+    const std::vector<double> center = Numbers(v["center"], 3, yaml_path, field + ".center");
+    const std::vector<double> angle = Numbers(v["angle"], 3, yaml_path, field + ".angle");
+    const std::vector<double> extent = Numbers(v["extent"], 3, yaml_path, field + ".extent");
+    sim::Actor actor;
+    actor.uid = uid;
+    actor.id = std::to_string(uid);
+    Eigen::Vector3d ground;
+    FromCarla({location[0], location[1], location[2], angle[1]}, &ground, &actor.yaw);
+    // The centre offset is in the vehicle's (CARLA) frame: turn it into ours.
+    const Eigen::Vector3d offset(center[0], -center[1], center[2]);
+    actor.center = ground + Eigen::AngleAxisd(actor.yaw, Eigen::Vector3d::UnitZ()) * offset;
+    actor.size = 2.0 * Eigen::Vector3d(extent[0], extent[1], extent[2]);
+    if (v["speed"]) actor.speed = v["speed"].as<double>(0.0) / 3.6;
+    actor.velocity = actor.speed * Eigen::Vector3d(std::cos(actor.yaw), std::sin(actor.yaw), 0);
+    actors->emplace(uid, actor);
+  }
+  const std::string pcd_path = dir + "/" + stamp + ".pcd";
+  if (!fs::is_regular_file(pcd_path)) throw MakeError(pcd_path, ": missing (its YAML exists)");
+  agent.cloud = lidar::ReadPcd(pcd_path);
+  const std::string side = dir + "/" + stamp + "_points.bin";
+  if (fs::is_regular_file(side)) ReadSidePoints(side, &agent.cloud);
+  agent.cloud.pose = agent.lidar;
+  // OPV2V names a CAV's folder by its vehicle id; codiff's world side file overrides this.
+  agent.actor_uid = agent.kind == sim::AgentKind::kVehicle ? id : -1;
+  return agent;
+}
+
+void ReadWorldSideFile(const std::string& path, CooperativeFrame* frame) {
+  nlohmann::json world;
+  try {
+    world = nlohmann::json::parse(sim::ReadFileOrThrow(path));
+    frame->actors.clear();
+    for (const auto& a : world.at("actors")) {
+      sim::Actor actor;
+      actor.uid = a.at("uid").get<int>();
+      actor.id = a.at("id").get<std::string>();
+      if (!sim::ParseActorClass(a.at("class").get<std::string>(), &actor.cls)) {
+        throw MakeError(path, ": unknown class '", a.at("class").get<std::string>(), "'");
+      }
+      const auto c = a.at("center").get<std::vector<double>>();
+      const auto s = a.at("size").get<std::vector<double>>();
+      if (c.size() != 3 || s.size() != 3) throw MakeError(path, ": center and size need 3 numbers");
+      actor.center = {c[0], c[1], c[2]};
+      actor.size = {s[0], s[1], s[2]};
+      actor.yaw = a.at("yaw").get<double>();
+      actor.speed = a.at("speed").get<double>();
+      actor.velocity = actor.speed * Eigen::Vector3d(std::cos(actor.yaw), std::sin(actor.yaw), 0);
+      frame->actors.push_back(actor);
+    }
+    for (const auto& g : world.at("agents")) {
+      for (AgentFrame& agent : frame->agents) {
+        if (agent.id == g.at("id").get<int>()) agent.actor_uid = g.at("actor_uid").get<int>();
+      }
+    }
+    frame->time = world.at("time").get<double>();
+  } catch (const nlohmann::json::exception& e) {
+    throw MakeError(path, ": malformed codiff world file: ", e.what());
+  }
+}
+
+}  // namespace
+
+std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir) {
+  if (!fs::is_directory(scenario_dir)) throw MakeError(scenario_dir, ": not a folder");
+  std::vector<int> ids;
+  for (const auto& entry : fs::directory_iterator(scenario_dir)) {
+    if (!entry.is_directory()) continue;
+    const std::string name = entry.path().filename().string();
+    char* end = nullptr;
+    const long id = std::strtol(name.c_str(), &end, 10);
+    if (name.empty() || *end != '\0') {
+      throw MakeError(entry.path().string(), ": agent folders must be named by integer id");
+    }
+    ids.push_back(static_cast<int>(id));
+  }
+  if (ids.empty()) throw MakeError(scenario_dir, ": no agent folders");
+  // Vehicles ascending (the first is the ego), then RSUs (-1, -2, ...).
+  std::sort(ids.begin(), ids.end(), [](int a, int b) {
+    if ((a < 0) != (b < 0)) return a >= 0;
+    return a < 0 ? a > b : a < b;
+  });
+  // Timestamps from the first agent; every agent must have the same.
+  auto stamps_of = [&](int id) {
+    std::vector<std::string> stamps;
+    for (const auto& entry : fs::directory_iterator(scenario_dir + "/" + std::to_string(id))) {
+      const std::string name = entry.path().filename().string();
+      if (entry.path().extension() == ".yaml" && name.find("additional") == std::string::npos) {
+        stamps.push_back(entry.path().stem().string());
+      }
+    }
+    std::sort(stamps.begin(), stamps.end());
+    return stamps;
+  };
+  const std::vector<std::string> stamps = stamps_of(ids.front());
+  for (const int id : ids) {
+    if (stamps_of(id) != stamps) {
+      throw MakeError(scenario_dir, "/", id, ": its frames differ from agent ", ids.front(), "'s");
+    }
+  }
+  std::vector<CooperativeFrame> frames;
+  for (const std::string& stamp : stamps) {
+    CooperativeFrame frame;
+    frame.tick = std::strtoll(stamp.c_str(), nullptr, 10);
+    frame.time = 0.1 * static_cast<double>(frame.tick);
+    std::map<int, sim::Actor> seen;
+    for (const int id : ids) {
+      frame.agents.push_back(
+          ReadAgent(scenario_dir + "/" + std::to_string(id), id, stamp, &seen));
+    }
+    for (auto& [uid, actor] : seen) frame.actors.push_back(actor);
+    const std::string world = scenario_dir + "/world_" + stamp + ".json";
+    if (fs::is_regular_file(world)) ReadWorldSideFile(world, &frame);
+    for (AgentFrame& agent : frame.agents) agent.cloud.stamp = frame.time;
+    frames.push_back(std::move(frame));
+  }
+  return frames;
+}
+
+}  // namespace codiff::pipeline

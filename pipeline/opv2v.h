@@ -1,0 +1,77 @@
+#pragma once
+// Cooperative datasets in the OPV2V / V2XSet layout that OpenCOOD-family loaders read unchanged:
+//
+//   <root>/<split>/<scenario>/<cav_id>/%06d.yaml   per agent per frame (RSUs: negative ids)
+//   <root>/<split>/<scenario>/<cav_id>/%06d.pcd    its sweep, x y z rgb (intensity in red)
+//   <root>/<split>/<scenario>/data_protocol.yaml   the effective scenario
+//
+// Conventions of the files: CARLA's left-handed world (x, y flipped to -y, z up), degrees, poses
+// as [x, y, z, roll, yaw, pitch], ego_speed and vehicle speeds in km/h, `vehicles` = the actors hit
+// by >= 1 of that agent's points, with location (ground centre), center (offset to the box centre),
+// angle [roll, yaw, pitch] and extent (half sizes); V2XSet's `RSU` flag. predicted_ego_pos equals
+// true_ego_pos: noise is the channel's job at consumption time, never baked into files.
+//
+// What OPV2V lacks goes into files its loaders ignore (no .yaml suffix, no folders):
+//   <cav_id>/%06d_points.bin   ring, time and label of every point (codiff extension)
+//   world_%06d.json            every actor (seen or not) and every agent's true pose, in codiff's
+//                              right-handed world frame
+//   manifest.json              frames, agents, file sizes and checksums, the effective scenario
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline/frames.h"
+#include "sim/scenario.h"
+
+namespace codiff::pipeline {
+
+struct Opv2vOptions {
+  bool binary_pcd = false;  ///< binary PCD (same fields) instead of OPV2V's ASCII
+};
+
+/// Left-handed CARLA <-> right-handed codiff, in one place: (x, y, z, yaw) -> (x, -y, z, -yaw).
+struct CarlaPose {
+  double x, y, z, yaw_degrees;
+};
+CarlaPose ToCarla(const Eigen::Vector3d& position, double yaw);
+void FromCarla(const CarlaPose& carla, Eigen::Vector3d* position, double* yaw);
+
+class Opv2vWriter {
+ public:
+  /// Writes under <root>/<split>/<scenario.name>/; `split` is train | validate | test.
+  /// @throws codiff::Error on a bad split or an unwritable folder.
+  Opv2vWriter(const std::string& root, const std::string& split, const sim::Scenario& scenario,
+              const Opv2vOptions& options);
+
+  const std::string& scenario_dir() const { return dir_; }
+
+  /// Whether every listed agent's files of this tick exist (a resumed run skips the tick).
+  bool Complete(std::int64_t tick, const std::vector<int>& agent_ids) const;
+
+  /// Writes the frame's files, each atomically; the YAMLs last, so that Complete() is true only
+  /// for frames whose every file is in place.
+  void Write(const CooperativeFrame& frame);
+
+  /// Writes manifest.json over every frame file now on disk, for `ticks` frames.
+  /// @returns the bytes of all agent-frame files (yaml + pcd + side files).
+  std::uint64_t WriteManifest(std::int64_t ticks, std::int64_t seed) const;
+
+ private:
+  std::string AgentDir(int id) const;
+  std::string dir_;
+  sim::Scenario scenario_;
+  Opv2vOptions options_;
+};
+
+/// The PCD bytes OPV2V ships: x y z as F, rgb as a packed U (intensity · 255 in every channel).
+std::string EncodeOpv2vPcd(const lidar::PointCloud& cloud, bool binary);
+
+/// Reads one scenario folder of an OPV2V/V2XSet tree (ours or a real download) into frames in
+/// codiff's right-handed world frame, sorted by timestamp; agents sorted as the loaders do (CAV
+/// folders ascending by id, so the first is the ego; RSUs, with negative ids, last).
+/// @throws codiff::Error naming the file for missing or malformed YAML/PCD, or CAV folders whose
+///         timestamps disagree.
+std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir);
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,73 @@
+#include "sim/channel.h"
+
+#include <cmath>
+
+#include "sim/files.h"
+#include "sim/random.h"
+#include "sim/sumo_convert.h"
+
+namespace codiff::sim {
+
+Channel::Channel(const ChannelConfig& config, double frame_seconds)
+    : config_(config), frame_seconds_(frame_seconds) {
+  ValidateChannel(config_, "<channel>");
+}
+
+namespace {
+// An RNG for one purpose and one (tick, a, b): independent of the order of calls.
+Rng StreamFor(std::int64_t seed, const std::string& purpose, std::int64_t tick, int a, int b) {
+  const std::string key = purpose + "/" + std::to_string(tick) + "/" + std::to_string(a) + "/" +
+                          std::to_string(b);
+  return Rng(Fnv1a(key, static_cast<std::uint64_t>(seed) ^ 0x5bd1e9955bd1e995ULL));
+}
+}  // namespace
+
+PlanarPose Channel::Noisy(const PlanarPose& true_pose, int agent, std::int64_t tick,
+                          bool is_ego) const {
+  PlanarPose noisy = true_pose;
+  if (config_.sigma_t == 0 && config_.sigma_r == 0) return noisy;
+  const bool fixed = config_.mode == "fixed_bias";
+  if (fixed && is_ego) return noisy;
+  // fixed_bias: one draw per agent for the run (tick 0); per_frame: one per agent and tick.
+  const std::int64_t key_tick = fixed ? 0 : tick;
+  Rng rng = StreamFor(config_.seed, "pose", key_tick, agent, 0);
+  auto draw = [&] { return config_.noise == "laplace" ? rng.Laplace() : rng.Gaussian(); };
+  noisy.position.x() += config_.sigma_t * draw();
+  noisy.position.y() += config_.sigma_t * draw();
+  if (fixed) noisy.position.z() += config_.sigma_t * draw();
+  noisy.yaw = WrapAngle(noisy.yaw + config_.sigma_r * M_PI / 180.0 * draw());
+  return noisy;
+}
+
+int Channel::DelayFrames(int sender, int receiver, std::int64_t tick) const {
+  const double frame_ms = frame_seconds_ * 1000.0;
+  if (config_.delay == "fixed") return static_cast<int>(std::floor(config_.delay_ms / frame_ms + 1e-9));
+  if (config_.delay == "uniform") {
+    Rng rng = StreamFor(config_.seed, "delay", tick, sender, receiver);
+    return static_cast<int>(std::floor(rng.Uniform() * config_.delay_ms / frame_ms));
+  }
+  if (config_.delay == "binomial") {
+    Rng rng = StreamFor(config_.seed, "delay", tick, sender, receiver);
+    int frames = 0;
+    for (int i = 0; i < config_.binomial_n; ++i) frames += rng.Uniform() < config_.binomial_p ? 1 : 0;
+    return frames;
+  }
+  return 0;
+}
+
+bool Channel::Lost(int sender, int receiver, std::int64_t tick) const {
+  if (config_.loss <= 0) return false;
+  Rng rng = StreamFor(config_.seed, "loss", tick, sender, receiver);
+  return rng.Uniform() < config_.loss;
+}
+
+int Channel::MaxDelayFrames() const {
+  const double frame_ms = frame_seconds_ * 1000.0;
+  if (config_.delay == "fixed" || config_.delay == "uniform") {
+    return static_cast<int>(std::floor(config_.delay_ms / frame_ms + 1e-9));
+  }
+  if (config_.delay == "binomial") return config_.binomial_n;
+  return 0;
+}
+
+}  // namespace codiff::sim

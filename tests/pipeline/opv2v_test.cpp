@@ -1,0 +1,233 @@
+// OPV2V-format datasets: the fields OpenCOOD-family loaders read, handedness, and
+// simulate -> write -> read round trips.
+#include "pipeline/opv2v.h"
+
+#include <gtest/gtest.h>
+#include <yaml-cpp/yaml.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include "lidar/lidar_world.h"
+#include "lidar/pcd_io.h"
+#include "sim/error.h"
+#include "sim/files.h"
+#include "sim/traffic.h"
+
+namespace codiff::pipeline {
+namespace {
+namespace fs = std::filesystem;
+
+const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
+
+std::string FreshDir(const std::string& name) {
+  const std::string dir = testing::TempDir() + "/opv2v_test_" + name;
+  fs::remove_all(dir);
+  return dir;
+}
+
+sim::Actor Box(int uid, double x, double y, double yaw) {
+  sim::Actor a;
+  a.uid = uid;
+  a.id = std::to_string(uid);
+  a.size = {4.8, 2.0, 1.6};
+  a.center = {x, y, 0.8};
+  a.yaw = yaw;
+  a.speed = 10.0;
+  return a;
+}
+
+// Two agents (a car and an RSU) seeing a few points of actors 7 and 8; actor 9 is seen by none.
+CooperativeFrame SyntheticFrame() {
+  CooperativeFrame frame;
+  frame.tick = 42;
+  frame.time = 100.2;
+  frame.actors = {Box(3, 0, 0, 0.0), Box(7, 20, 5, M_PI / 2), Box(8, -15, 2, 0.25),
+                  Box(9, 90, 90, 1.0)};
+  AgentFrame car;
+  car.id = 0;
+  car.actor_uid = 3;
+  car.lidar.position = {0, 0, 1.9};
+  car.vehicle.position = {0, 0, 0};
+  car.speed = 10.0;
+  car.cloud.Add(20.0f, 5.0f, -1.0f, 0.5f, 3, 0.01f, 7);
+  car.cloud.Add(-15.0f, 2.0f, -1.2f, 0.25f, 4, 0.02f, 8);
+  car.cloud.Add(3.0f, 0.0f, -1.9f, 0.1f, 0, 0.03f, -1);
+  AgentFrame rsu;
+  rsu.id = -1;
+  rsu.kind = sim::AgentKind::kRsu;
+  rsu.lidar.position = {10, -10, 5.5};
+  rsu.lidar.yaw = M_PI / 4;
+  rsu.vehicle = rsu.lidar;
+  rsu.cloud.Add(1.0f, 2.0f, -5.0f, 1.0f, 10, 0.05f, 7);
+  frame.agents = {car, rsu};
+  return frame;
+}
+
+sim::Scenario Intersection() { return sim::LoadScenario(kScenarios + "/intersection.yaml"); }
+
+TEST(Carla, HandednessBothWays) {
+  const CarlaPose c = ToCarla({1, 2, 3}, M_PI / 2);  // heading north in codiff's world
+  EXPECT_DOUBLE_EQ(c.x, 1.0);
+  EXPECT_DOUBLE_EQ(c.y, -2.0);
+  EXPECT_DOUBLE_EQ(c.z, 3.0);
+  EXPECT_DOUBLE_EQ(c.yaw_degrees, -90.0);  // CARLA's y points south of our north: yaw flips
+  Eigen::Vector3d p;
+  double yaw;
+  FromCarla(c, &p, &yaw);
+  EXPECT_EQ(p, Eigen::Vector3d(1, 2, 3));
+  EXPECT_DOUBLE_EQ(yaw, M_PI / 2);
+  FromCarla({0, 0, 0, 180.0}, &p, &yaw);
+  EXPECT_DOUBLE_EQ(yaw, M_PI);  // wrapped to (-pi, pi]
+}
+
+TEST(Opv2vWriter, FilesHaveTheFieldsOpenCoodReads) {
+  const std::string root = FreshDir("fields");
+  Opv2vWriter writer(root, "test", Intersection(), {});
+  writer.Write(SyntheticFrame());
+  const std::string dir = root + "/test/intersection";
+  EXPECT_TRUE(fs::is_regular_file(dir + "/data_protocol.yaml"));
+  EXPECT_TRUE(fs::is_regular_file(dir + "/world_000042.json"));
+  const YAML::Node car = YAML::LoadFile(dir + "/0/000042.yaml");
+  ASSERT_EQ(car["lidar_pose"].size(), 6u);
+  EXPECT_DOUBLE_EQ(car["lidar_pose"][2].as<double>(), 1.9);
+  EXPECT_DOUBLE_EQ(car["ego_speed"].as<double>(), 36.0);  // km/h
+  EXPECT_FALSE(car["RSU"].as<bool>());
+  ASSERT_EQ(car["true_ego_pos"].size(), 6u);
+  ASSERT_EQ(car["predicted_ego_pos"].size(), 6u);
+  // vehicles: the actors hit by >= 1 point (7 and 8), never itself (3), never unseen ones (9).
+  const YAML::Node vehicles = car["vehicles"];
+  ASSERT_EQ(vehicles.size(), 2u);
+  const YAML::Node v7 = vehicles[7];
+  ASSERT_TRUE(v7);
+  EXPECT_FALSE(vehicles[3]);
+  EXPECT_FALSE(vehicles[9]);
+  EXPECT_DOUBLE_EQ(v7["location"][0].as<double>(), 20.0);
+  EXPECT_DOUBLE_EQ(v7["location"][1].as<double>(), -5.0);  // left-handed
+  EXPECT_DOUBLE_EQ(v7["location"][2].as<double>(), 0.0);   // ground
+  EXPECT_DOUBLE_EQ(v7["center"][2].as<double>(), 0.8);     // to the box centre
+  EXPECT_DOUBLE_EQ(v7["angle"][1].as<double>(), -90.0);    // degrees, flipped
+  EXPECT_DOUBLE_EQ(v7["extent"][0].as<double>(), 2.4);     // half length
+  EXPECT_DOUBLE_EQ(v7["extent"][1].as<double>(), 1.0);
+  EXPECT_DOUBLE_EQ(v7["speed"].as<double>(), 36.0);
+  const YAML::Node rsu = YAML::LoadFile(dir + "/-1/000042.yaml");
+  EXPECT_TRUE(rsu["RSU"].as<bool>());
+  EXPECT_DOUBLE_EQ(rsu["lidar_pose"][4].as<double>(), -45.0);
+  // PCD: ASCII x y z rgb, intensity * 255 in the red byte (OpenCOOD reads colors[:, 0]).
+  const std::string pcd = sim::ReadFileOrThrow(dir + "/0/000042.pcd");
+  EXPECT_NE(pcd.find("FIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\n"), std::string::npos);
+  EXPECT_NE(pcd.find("DATA ascii\n20.0000 5.0000 -1.0000 " +
+                     std::to_string((128u << 16) | (128u << 8) | 128u) + "\n"),
+            std::string::npos)
+      << pcd;
+}
+
+void ExpectSameFrame(const CooperativeFrame& a, const CooperativeFrame& b) {
+  EXPECT_EQ(a.tick, b.tick);
+  ASSERT_EQ(a.actors.size(), b.actors.size());
+  for (std::size_t i = 0; i < a.actors.size(); ++i) {
+    EXPECT_EQ(a.actors[i].uid, b.actors[i].uid);
+    EXPECT_EQ(a.actors[i].cls, b.actors[i].cls);
+    EXPECT_TRUE(a.actors[i].center.isApprox(b.actors[i].center, 1e-12));
+    EXPECT_TRUE(a.actors[i].size.isApprox(b.actors[i].size, 1e-12));
+    EXPECT_NEAR(a.actors[i].yaw, b.actors[i].yaw, 1e-12);
+  }
+  ASSERT_EQ(a.agents.size(), b.agents.size());
+  for (std::size_t k = 0; k < a.agents.size(); ++k) {
+    const AgentFrame& x = a.agents[k];
+    const AgentFrame& y = b.agents[k];
+    EXPECT_EQ(x.id, y.id);
+    EXPECT_EQ(x.kind, y.kind);
+    EXPECT_EQ(x.actor_uid, y.actor_uid);
+    EXPECT_TRUE(x.lidar.position.isApprox(y.lidar.position, 1e-12));
+    EXPECT_NEAR(x.lidar.yaw, y.lidar.yaw, 1e-12);
+    EXPECT_NEAR(x.speed, y.speed, 1e-12);
+    ASSERT_EQ(x.cloud.size(), y.cloud.size());
+    for (std::size_t i = 0; i < x.cloud.size(); ++i) {
+      // Print precision of the ASCII PCD: half of 1e-4 m, plus the float rounding of the value
+      // read back (2^-23 relative); 1/255 for intensity.
+      auto tolerance = [](float v) { return 5e-5 + std::fabs(v) * 1.2e-7; };
+      ASSERT_NEAR(x.cloud.x[i], y.cloud.x[i], tolerance(x.cloud.x[i]));
+      ASSERT_NEAR(x.cloud.z[i], y.cloud.z[i], tolerance(x.cloud.z[i]));
+      ASSERT_NEAR(x.cloud.intensity[i], y.cloud.intensity[i], 0.5 / 255 + 1e-6);
+    }
+    EXPECT_EQ(x.cloud.label, y.cloud.label);
+    EXPECT_EQ(x.cloud.ring, y.cloud.ring);
+    EXPECT_EQ(x.cloud.time, y.cloud.time);
+  }
+}
+
+TEST(Opv2v, SimulateWriteReadGivesTheSameFrames) {
+  sim::Scenario scenario = Intersection();
+  sim::Traffic traffic(scenario);
+  lidar::LidarWorld lidar(scenario, traffic.roads(), traffic.seed());
+  const std::string root = FreshDir("round_trip");
+  for (const bool binary : {false, true}) {
+    SCOPED_TRACE(binary ? "binary" : "ascii");
+    Opv2vWriter writer(root + (binary ? "_bin" : ""), "train", scenario, {binary});
+    std::vector<CooperativeFrame> written;
+    for (int i = 0; i < 2; ++i) {
+      const sim::WorldState& world = traffic.Step();
+      lidar.Update(world);
+      std::vector<lidar::PointCloud> clouds;
+      for (const sim::Agent& agent : world.agents) clouds.push_back(lidar.Scan(world, agent));
+      written.push_back(MakeFrame(world, std::move(clouds)));
+      writer.Write(written.back());
+    }
+    const std::vector<CooperativeFrame> read = ReadOpv2vScenario(writer.scenario_dir());
+    ASSERT_EQ(read.size(), 2u);
+    for (int i = 0; i < 2; ++i) ExpectSameFrame(written[i], read[i]);
+  }
+}
+
+TEST(Opv2v, ReadsAPlainOpv2vTreeWithoutCodiffSideFiles) {
+  const std::string root = FreshDir("plain");
+  Opv2vWriter writer(root, "test", Intersection(), {});
+  writer.Write(SyntheticFrame());
+  const std::string dir = writer.scenario_dir();
+  fs::remove(dir + "/world_000042.json");
+  fs::remove(dir + "/0/000042_points.bin");
+  fs::remove(dir + "/-1/000042_points.bin");
+  const std::vector<CooperativeFrame> frames = ReadOpv2vScenario(dir);
+  ASSERT_EQ(frames.size(), 1u);
+  // Without the side file the actors are those the agents' files list: 7 and 8.
+  ASSERT_EQ(frames[0].actors.size(), 2u);
+  EXPECT_EQ(frames[0].actors[0].uid, 7);
+  EXPECT_TRUE(frames[0].actors[0].center.isApprox(Eigen::Vector3d(20, 5, 0.8), 1e-12));
+  EXPECT_NEAR(frames[0].actors[0].yaw, M_PI / 2, 1e-12);
+  EXPECT_EQ(frames[0].agents[0].id, 0);   // the ego first
+  EXPECT_EQ(frames[0].agents[1].id, -1);  // RSUs last
+  EXPECT_EQ(frames[0].agents[0].cloud.label, std::vector<std::int32_t>(3, 0));
+}
+
+std::string ErrorOf(const std::string& dir) {
+  try {
+    ReadOpv2vScenario(dir);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(Opv2v, MalformedTreesNameTheFile) {
+  const std::string root = FreshDir("bad");
+  Opv2vWriter writer(root, "test", Intersection(), {});
+  writer.Write(SyntheticFrame());
+  const std::string dir = writer.scenario_dir();
+  std::ofstream(dir + "/0/000042.yaml") << "lidar_pose: [1, 2\n";
+  EXPECT_NE(ErrorOf(dir).find(dir + "/0/000042.yaml: malformed YAML"), std::string::npos)
+      << ErrorOf(dir);
+  std::ofstream(dir + "/0/000042.yaml") << "lidar_pose: [1, 2, 3]\n";
+  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml: 'lidar_pose': expected a list of 6 numbers");
+  writer.Write(SyntheticFrame());
+  fs::remove(dir + "/0/000042.pcd");
+  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.pcd: missing (its YAML exists)");
+  writer.Write(SyntheticFrame());
+  fs::copy_file(dir + "/0/000042.yaml", dir + "/0/000043.yaml");
+  EXPECT_EQ(ErrorOf(dir), dir + "/-1: its frames differ from agent 0's");
+  EXPECT_THROW(Opv2vWriter(root, "training", Intersection(), {}), Error);
+}
+
+}  // namespace
+}  // namespace codiff::pipeline

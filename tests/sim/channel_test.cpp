@@ -1,0 +1,140 @@
+#include "sim/channel.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "sim/error.h"
+
+namespace codiff::sim {
+namespace {
+
+ChannelConfig Config(const std::string& noise, const std::string& mode, double st, double sr) {
+  ChannelConfig c;
+  c.noise = noise;
+  c.mode = mode;
+  c.sigma_t = st;
+  c.sigma_r = sr;
+  return c;
+}
+
+struct Moments {
+  double sd_x, sd_y, sd_yaw_deg, mean_x;
+};
+
+// Empirical moments of the pose noise over `n` draws (ticks for per_frame, agents for fixed_bias).
+Moments Measure(const Channel& channel, bool over_agents, int n) {
+  double sx = 0, sxx = 0, syy = 0, saa = 0;
+  for (int i = 0; i < n; ++i) {
+    PlanarPose truth;
+    truth.position = {10, 20, 1.9};
+    truth.yaw = 0.3;
+    const PlanarPose noisy =
+        over_agents ? channel.Noisy(truth, i + 1, 7, false) : channel.Noisy(truth, 2, i, false);
+    const double dx = noisy.position.x() - 10, dy = noisy.position.y() - 20;
+    const double da = (noisy.yaw - 0.3) * 180.0 / M_PI;
+    sx += dx;
+    sxx += dx * dx;
+    syy += dy * dy;
+    saa += da * da;
+  }
+  return {std::sqrt(sxx / n), std::sqrt(syy / n), std::sqrt(saa / n), sx / n};
+}
+
+TEST(Channel, GaussianPerFrameMatchesSigmaWithinFivePercent) {
+  const Channel channel(Config("gaussian", "per_frame", 0.4, 0.6));
+  const Moments m = Measure(channel, false, 10000);
+  EXPECT_NEAR(m.sd_x, 0.4, 0.05 * 0.4);
+  EXPECT_NEAR(m.sd_y, 0.4, 0.05 * 0.4);
+  EXPECT_NEAR(m.sd_yaw_deg, 0.6, 0.05 * 0.6);
+  EXPECT_NEAR(m.mean_x, 0.0, 4 * 0.4 / 100);
+}
+
+TEST(Channel, LaplaceScaleGivesSdOfBTimesRootTwo) {
+  const Channel channel(Config("laplace", "per_frame", 0.2, 0.2));
+  const Moments m = Measure(channel, false, 10000);
+  EXPECT_NEAR(m.sd_x, 0.2 * std::sqrt(2.0), 0.05 * 0.2 * std::sqrt(2.0));
+  EXPECT_NEAR(m.sd_yaw_deg, 0.2 * std::sqrt(2.0), 0.05 * 0.2 * std::sqrt(2.0));
+}
+
+TEST(Channel, FixedBiasIsConstantPerAgentSpreadAcrossAgentsAndSparesTheEgo) {
+  const Channel channel(Config("gaussian", "fixed_bias", 0.3, 0.3));
+  PlanarPose truth;
+  truth.position = {1, 2, 3};
+  const PlanarPose a = channel.Noisy(truth, 1, 0, false);
+  const PlanarPose b = channel.Noisy(truth, 1, 500, false);
+  EXPECT_EQ(a.position, b.position);
+  EXPECT_NE(a.position.z(), 3.0);  // OpenCOOD perturbs z too
+  EXPECT_EQ(channel.Noisy(truth, 0, 5, true).position, truth.position);
+  const Moments m = Measure(channel, true, 10000);
+  EXPECT_NEAR(m.sd_x, 0.3, 0.05 * 0.3);
+  EXPECT_NEAR(m.sd_yaw_deg, 0.3, 0.05 * 0.3);
+  // per_frame noises the ego too (CoAlign's protocol).
+  const Channel coalign(Config("gaussian", "per_frame", 0.3, 0.3));
+  EXPECT_NE(coalign.Noisy(truth, 0, 5, true).position, truth.position);
+}
+
+TEST(Channel, DelayIndexing) {
+  ChannelConfig c;
+  c.delay = "fixed";
+  c.delay_ms = 250;
+  EXPECT_EQ(Channel(c).DelayFrames(1, 0, 10), 2);  // ms // 100
+  c.delay_ms = 300;
+  EXPECT_EQ(Channel(c).DelayFrames(1, 0, 10), 3);
+  c.delay = "uniform";
+  c.delay_ms = 400;
+  const Channel uniform(c);
+  int seen[5] = {};
+  for (int t = 0; t < 4000; ++t) ++seen[uniform.DelayFrames(1, 0, t)];
+  for (int k = 0; k < 4; ++k) EXPECT_NEAR(seen[k], 1000, 150) << k;  // U(0, 400 ms) -> 0..3
+  EXPECT_EQ(seen[4], 0);
+  c.delay = "binomial";
+  const Channel binomial(c);
+  double mean = 0;
+  for (int t = 0; t < 4000; ++t) mean += binomial.DelayFrames(1, 0, t);
+  EXPECT_NEAR(mean / 4000, 10 * 0.3, 0.1);  // sd of the mean: sqrt(2.1 / 4000) ~ 0.023
+  EXPECT_EQ(binomial.MaxDelayFrames(), 10);
+
+  // Send() takes the sender's pose of tick t - k.
+  c.delay = "fixed";
+  c.delay_ms = 200;
+  const Channel fixed(c);
+  PlanarPose poses[20];
+  for (int i = 0; i < 20; ++i) poses[i].position.x() = i;
+  const Transmission t = fixed.Send(1, 0, 15, 10.0, [&](std::int64_t tick) { return &poses[tick]; });
+  ASSERT_TRUE(t.delivered);
+  EXPECT_EQ(t.delay_frames, 2);
+  EXPECT_EQ(t.true_pose.position.x(), 13.0);
+  const Transmission early =
+      fixed.Send(1, 0, 1, 10.0, [&](std::int64_t tick) { return tick < 0 ? nullptr : &poses[tick]; });
+  EXPECT_FALSE(early.delivered);
+  EXPECT_EQ(early.reason, "no data that old yet");
+}
+
+TEST(Channel, LossAndRange) {
+  ChannelConfig c;
+  c.loss = 0.25;
+  c.range = 70;
+  const Channel channel(c);
+  PlanarPose pose;
+  int lost = 0;
+  for (int t = 0; t < 4000; ++t) {
+    lost += channel.Send(1, 0, t, 10.0, [&](std::int64_t) { return &pose; }).delivered ? 0 : 1;
+  }
+  EXPECT_NEAR(lost, 1000, 110);  // binomial sd ~ 27
+  EXPECT_EQ(channel.Send(1, 0, 3, 70.5, [&](std::int64_t) { return &pose; }).reason, "out of range");
+}
+
+TEST(Channel, NegativeSigmaIsAnError) {
+  ChannelConfig c;
+  c.sigma_t = -0.1;
+  try {
+    Channel channel(c);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(), "<channel>: 'channel.sigma_t': expected a value >= 0, got -0.1");
+  }
+}
+
+}  // namespace
+}  // namespace codiff::sim

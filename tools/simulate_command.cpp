@@ -1,0 +1,96 @@
+// codiff simulate <scenario.yaml> --out DIR [--frames N] [--split train|validate|test]
+//                 [--binary-pcd] [--seed S]
+// Writes an OPV2V-format cooperative dataset (pipeline/opv2v.h); resumable.
+#include <chrono>
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "lidar/lidar_world.h"
+#include "pipeline/frames.h"
+#include "pipeline/opv2v.h"
+#include "sim/progress.h"
+#include "sim/scenario.h"
+#include "sim/traffic.h"
+#include "tools/commands.h"
+
+namespace codiff::tools {
+
+namespace {
+
+struct SimulateFlags {
+  std::string scenario;
+  std::string out;
+  int frames = -1;
+  std::string split = "train";
+  bool binary_pcd = false;
+  std::int64_t seed = -1;
+};
+
+void RunSimulate(const SimulateFlags& flags) {
+  sim::Scenario scenario = sim::LoadScenario(flags.scenario);
+  if (flags.frames >= 0) scenario.frames = flags.frames;
+  if (flags.seed >= 0) scenario.random_seed = flags.seed;
+  sim::Validate(scenario);
+  pipeline::Opv2vOptions options;
+  options.binary_pcd = flags.binary_pcd;
+  pipeline::Opv2vWriter writer(flags.out, flags.split, scenario, options);
+
+  sim::Traffic traffic(scenario);
+  lidar::LidarWorld lidar(scenario, traffic.roads(), traffic.seed());
+  std::printf("scenario %s  seed %lld  frames %d  -> %s\n", scenario.name.c_str(),
+              static_cast<long long>(traffic.seed()), scenario.frames,
+              writer.scenario_dir().c_str());
+  ProgressBar progress("simulate", scenario.frames);
+  int skipped = 0;
+  double scan_seconds = 0.0;
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < scenario.frames; ++i) {
+    const sim::WorldState& world = traffic.Step();
+    std::vector<int> ids;
+    for (const sim::Agent& agent : world.agents) ids.push_back(agent.id);
+    if (writer.Complete(world.tick, ids)) {
+      ++skipped;  // resumed: this frame was written by an earlier run
+    } else {
+      const auto scan_start = std::chrono::steady_clock::now();
+      lidar.Update(world);
+      std::vector<lidar::PointCloud> clouds;
+      for (const sim::Agent& agent : world.agents) clouds.push_back(lidar.Scan(world, agent));
+      writer.Write(pipeline::MakeFrame(world, std::move(clouds)));
+      scan_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - scan_start).count();
+    }
+    progress.Update(i + 1, skipped > 0 ? std::to_string(skipped) + " resumed" : "");
+  }
+  progress.Finish();
+  const std::uint64_t bytes = writer.WriteManifest(scenario.frames, traffic.seed());
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const int agents = static_cast<int>(scenario.agents.connected_vehicles + scenario.rsus.size());
+  const int written = scenario.frames - skipped;
+  std::printf("frames %d (%d written, %d already complete)  agents %d  %.2f frames/s  "
+              "(scan+write %.2f s)\n",
+              scenario.frames, written, skipped, agents, scenario.frames / seconds, scan_seconds);
+  std::printf("%.1f MB in agent files, %.2f MB per agent-frame (%s PCD)\n", bytes / 1e6,
+              bytes / 1e6 / (static_cast<double>(scenario.frames) * agents),
+              flags.binary_pcd ? "binary" : "ascii");
+  std::printf("wrote %s (manifest.json, data_protocol.yaml)\n", writer.scenario_dir().c_str());
+}
+
+}  // namespace
+
+void AddSimulateCommand(CLI::App* app) {
+  auto flags = std::make_shared<SimulateFlags>();
+  CLI::App* cmd =
+      app->add_subcommand("simulate", "Write an OPV2V-format cooperative dataset (resumable)");
+  cmd->add_option("scenario", flags->scenario, "scenario YAML file")->required();
+  cmd->add_option("--out", flags->out, "dataset root folder")->required();
+  cmd->add_option("--frames", flags->frames, "frames to record (default: the scenario's)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--split", flags->split, "train | validate | test");
+  cmd->add_flag("--binary-pcd", flags->binary_pcd, "binary PCD instead of OPV2V's ASCII");
+  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->callback([flags] { RunSimulate(*flags); });
+}
+
+}  // namespace codiff::tools
