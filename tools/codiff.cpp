@@ -15,6 +15,7 @@ int main(int argc, char** argv) {
   codiff::tools::AddTrafficCommand(&app);
   codiff::tools::AddScanCommand(&app);
   codiff::tools::AddSimulateCommand(&app);
+  codiff::tools::AddDatasetCommand(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -10,5 +10,6 @@ namespace codiff::tools {
 void AddTrafficCommand(CLI::App* app);
 void AddScanCommand(CLI::App* app);
 void AddSimulateCommand(CLI::App* app);
+void AddDatasetCommand(CLI::App* app);
 
 }  // namespace codiff::tools
