@@ -1,6 +1,8 @@
 # codiff_pipeline: what consumes the sensor data — cooperative frames, OPV2V-format datasets,
 # ground truth (and, to come: detector, pose calibration, fusion, evaluation).
 add_library(codiff_pipeline
+  bev_box.cpp
+  evaluator.cpp
   frames.cpp
   ground_truth.cpp
   messages.cpp

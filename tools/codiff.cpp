@@ -16,6 +16,7 @@ int main(int argc, char** argv) {
   codiff::tools::AddScanCommand(&app);
   codiff::tools::AddSimulateCommand(&app);
   codiff::tools::AddDatasetCommand(&app);
+  codiff::tools::AddEvalCommand(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

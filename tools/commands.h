@@ -11,5 +11,6 @@ void AddTrafficCommand(CLI::App* app);
 void AddScanCommand(CLI::App* app);
 void AddSimulateCommand(CLI::App* app);
 void AddDatasetCommand(CLI::App* app);
+void AddEvalCommand(CLI::App* app);
 
 }  // namespace codiff::tools

@@ -1,0 +1,271 @@
+#include "pipeline/evaluator.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <map>
+#include <numeric>
+#include <sstream>
+
+#include "sim/error.h"
+#include "sim/files.h"
+
+namespace codiff::pipeline {
+
+namespace {
+
+struct Outcome {
+  double score;
+  bool true_positive;
+};
+
+bool InRange(const Box3d& box, const std::vector<double>& range) {
+  if (range.empty()) return true;
+  const double x = box.center.x(), y = box.center.y();
+  return x >= range[0] && x <= range[2] && y >= range[1] && y <= range[3];
+}
+
+double Distance(const Box3d& box) { return box.center.head<2>().norm(); }
+
+std::string BucketName(double lo, double hi) {
+  char name[32];
+  if (hi >= 1e8) {
+    std::snprintf(name, sizeof(name), "%g+", lo);
+  } else {
+    std::snprintf(name, sizeof(name), "%g-%g", lo, hi);
+  }
+  return name;
+}
+
+// Greedy matching of one frame at one threshold; appends outcomes, returns the GT count.
+std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOptions& options,
+                        double lo, double hi, std::vector<Outcome>* outcomes) {
+  std::vector<const Box3d*> gt;
+  for (const GtBox& g : frame.ground_truth) {
+    const double d = Distance(g.box);
+    if (g.visible && InRange(g.box, options.range) && d >= lo && d < hi) gt.push_back(&g.box);
+  }
+  std::vector<const ScoredBox*> dets;
+  for (const ScoredBox& d : frame.detections) {
+    const double dist = Distance(d.box);
+    if (InRange(d.box, options.range) && dist >= lo && dist < hi) dets.push_back(&d);
+  }
+  std::stable_sort(dets.begin(), dets.end(),
+                   [](const ScoredBox* a, const ScoredBox* b) { return a->score > b->score; });
+  const std::int64_t count = static_cast<std::int64_t>(gt.size());
+  for (const ScoredBox* det : dets) {
+    double best = -1.0;
+    std::size_t best_index = 0;
+    for (std::size_t i = 0; i < gt.size(); ++i) {
+      const double iou = BevIou(det->box, *gt[i]);
+      if (iou > best) {
+        best = iou;
+        best_index = i;
+      }
+    }
+    const bool tp = !gt.empty() && best >= threshold;
+    if (tp) gt.erase(gt.begin() + static_cast<std::ptrdiff_t>(best_index));
+    outcomes->push_back({det->score, tp});
+  }
+  return count;
+}
+
+ApRow Score(const std::vector<EvalFrame>& frames, double threshold, const EvalOptions& options,
+            double lo, double hi, const std::string& bucket) {
+  std::vector<Outcome> outcomes;
+  std::int64_t total_gt = 0;
+  for (const EvalFrame& frame : frames) {
+    total_gt += MatchFrame(frame, threshold, options, lo, hi, &outcomes);
+  }
+  if (options.sorting == "global") {
+    std::stable_sort(outcomes.begin(), outcomes.end(),
+                     [](const Outcome& a, const Outcome& b) { return a.score > b.score; });
+  }
+  std::vector<double> recall, precision;
+  std::int64_t tp = 0, fp = 0;
+  for (const Outcome& o : outcomes) {
+    (o.true_positive ? tp : fp) += 1;
+    recall.push_back(total_gt > 0 ? static_cast<double>(tp) / total_gt : 0.0);
+    precision.push_back(static_cast<double>(tp) / (tp + fp));
+  }
+  ApRow row;
+  row.bucket = bucket;
+  row.iou = threshold;
+  row.ap = total_gt > 0 ? VocAllPointAp(recall, precision) : 0.0;
+  row.ground_truth = total_gt;
+  row.detections = static_cast<std::int64_t>(outcomes.size());
+  row.true_positives = tp;
+  return row;
+}
+
+}  // namespace
+
+double VocAllPointAp(const std::vector<double>& recall, const std::vector<double>& precision) {
+  std::vector<double> mrec{0.0}, mpre{0.0};
+  mrec.insert(mrec.end(), recall.begin(), recall.end());
+  mpre.insert(mpre.end(), precision.begin(), precision.end());
+  mrec.push_back(1.0);
+  mpre.push_back(0.0);
+  for (std::size_t i = mpre.size() - 1; i-- > 0;) mpre[i] = std::max(mpre[i], mpre[i + 1]);
+  double ap = 0.0;
+  for (std::size_t i = 1; i < mrec.size(); ++i) {
+    if (mrec[i] != mrec[i - 1]) ap += (mrec[i] - mrec[i - 1]) * mpre[i];
+  }
+  return ap;
+}
+
+EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& options) {
+  if (options.sorting != "global" && options.sorting != "local") {
+    throw MakeError("evaluation sorting: expected global | local, got '", options.sorting, "'");
+  }
+  for (const double t : options.iou_thresholds) {
+    if (!(t > 0 && t < 1)) throw MakeError("evaluation IoU threshold ", t, " is not in (0, 1)");
+  }
+  if (!options.range.empty() && options.range.size() != 4) {
+    throw Error("evaluation range: expected [x_min, y_min, x_max, y_max]");
+  }
+  EvalResult result;
+  result.options = options;
+  result.frames = static_cast<std::int64_t>(frames.size());
+  for (const double t : options.iou_thresholds) {
+    result.rows.push_back(Score(frames, t, options, 0.0, 1e18, "all"));
+  }
+  for (std::size_t b = 0; b + 1 < options.distance_edges.size(); ++b) {
+    const double lo = options.distance_edges[b], hi = options.distance_edges[b + 1];
+    for (const double t : options.iou_thresholds) {
+      result.rows.push_back(Score(frames, t, options, lo, hi, BucketName(lo, hi)));
+    }
+  }
+  return result;
+}
+
+double EvalResult::Ap(double iou, const std::string& bucket) const {
+  for (const ApRow& row : rows) {
+    if (row.bucket == bucket && std::fabs(row.iou - iou) < 1e-9) return row.ap;
+  }
+  throw MakeError("no AP row for IoU ", iou, " in bucket '", bucket, "'");
+}
+
+std::string EvalResult::Table() const {
+  std::ostringstream out;
+  char line[160];
+  std::snprintf(line, sizeof(line), "AP (BEV IoU, VOC all-point, %s sorting) over %lld frames\n",
+                options.sorting.c_str(), static_cast<long long>(frames));
+  out << line;
+  std::snprintf(line, sizeof(line), "%-10s %6s %8s %8s %8s %8s\n", "distance", "IoU", "AP", "GT",
+                "dets", "TP");
+  out << line;
+  for (const ApRow& r : rows) {
+    std::snprintf(line, sizeof(line), "%-10s %6.2f %8.4f %8lld %8lld %8lld\n", r.bucket.c_str(),
+                  r.iou, r.ap, static_cast<long long>(r.ground_truth),
+                  static_cast<long long>(r.detections), static_cast<long long>(r.true_positives));
+    out << line;
+  }
+  return out.str();
+}
+
+std::string EvalResult::Csv() const {
+  std::ostringstream out;
+  out << "bucket,iou,ap,ground_truth,detections,true_positives,sorting\n";
+  for (const ApRow& r : rows) {
+    out << r.bucket << ',' << r.iou << ',' << r.ap << ',' << r.ground_truth << ',' << r.detections
+        << ',' << r.true_positives << ',' << options.sorting << '\n';
+  }
+  return out.str();
+}
+
+std::string EvalResult::Json() const {
+  nlohmann::ordered_json rows_json = nlohmann::ordered_json::array();
+  for (const ApRow& r : rows) {
+    rows_json.push_back({{"bucket", r.bucket},
+                         {"iou", r.iou},
+                         {"ap", r.ap},
+                         {"ground_truth", r.ground_truth},
+                         {"detections", r.detections},
+                         {"true_positives", r.true_positives}});
+  }
+  nlohmann::ordered_json json = {
+      {"protocol", "BEV rotated IoU, greedy matching per frame, VOC2010 all-point AP"},
+      {"sorting", options.sorting},
+      {"iou_thresholds", options.iou_thresholds},
+      {"range", options.range},
+      {"distance_edges", options.distance_edges},
+      {"frames", frames},
+      {"rows", std::move(rows_json)}};
+  return json.dump(1) + "\n";
+}
+
+namespace {
+
+Box3d BoxFrom(const nlohmann::json& j, const std::string& where) {
+  Box3d box;
+  const auto center = j.at("center").get<std::vector<double>>();
+  const auto size = j.at("size").get<std::vector<double>>();
+  if (center.size() != 3 || size.size() != 3) {
+    throw MakeError(where, ": 'center' and 'size' need 3 numbers each");
+  }
+  box.center = {center[0], center[1], center[2]};
+  box.size = {size[0], size[1], size[2]};
+  box.yaw = j.at("yaw").get<double>();
+  if (!box.center.allFinite() || !box.size.allFinite() || !std::isfinite(box.yaw) ||
+      (box.size.array() < 0).any()) {
+    throw MakeError(where, ": a box needs finite values and non-negative sizes");
+  }
+  return box;
+}
+
+nlohmann::json Load(const std::string& path) {
+  try {
+    return nlohmann::json::parse(sim::ReadFileOrThrow(path));
+  } catch (const nlohmann::json::exception& e) {
+    throw MakeError(path, ": malformed JSON: ", e.what());
+  }
+}
+
+}  // namespace
+
+std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
+                                     const std::string& ground_truth_file) {
+  const nlohmann::json gt = Load(ground_truth_file);
+  const nlohmann::json det = Load(detections_file);
+  std::vector<EvalFrame> frames;
+  std::map<std::string, std::size_t> index;
+  try {
+    for (const auto& f : gt.at("frames")) {
+      EvalFrame frame;
+      frame.id = f.at("id").get<std::string>();
+      const std::string where = ground_truth_file + ": frame '" + frame.id + "'";
+      for (const auto& b : f.at("boxes")) {
+        frame.ground_truth.push_back({BoxFrom(b, where), b.value("visible", true)});
+      }
+      if (!index.emplace(frame.id, frames.size()).second) {
+        throw MakeError(ground_truth_file, ": frame '", frame.id, "' appears twice");
+      }
+      frames.push_back(std::move(frame));
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw MakeError(ground_truth_file, ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
+                    "\"size\", \"yaw\", \"visible\"}]}]}: ", e.what());
+  }
+  try {
+    for (const auto& f : det.at("frames")) {
+      const std::string id = f.at("id").get<std::string>();
+      const auto it = index.find(id);
+      if (it == index.end()) {
+        throw MakeError(detections_file, ": frame '", id, "' is not in ", ground_truth_file);
+      }
+      const std::string where = detections_file + ": frame '" + id + "'";
+      for (const auto& b : f.at("boxes")) {
+        frames[it->second].detections.push_back({BoxFrom(b, where), b.at("score").get<double>()});
+      }
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw MakeError(detections_file, ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
+                    "\"size\", \"yaw\", \"score\"}]}]}: ", e.what());
+  }
+  return frames;
+}
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,76 @@
+#pragma once
+// Average precision as the field computes it (OpenCOOD's eval_utils; shared/REFERENCE.md §4):
+//   per frame, detections by descending score are matched greedily to the unmatched ground-truth
+//   box of highest BEV IoU; IoU >= threshold is a true positive (the box is consumed), else a false
+//   positive; every ground-truth box counts even in frames without detections;
+//   AP = VOC all-point interpolation over the cumulative TP/FP curve.
+// Sorting: "global" sorts all detections of all frames by score before accumulating (CoAlign,
+// HEAL; the default here); "local" keeps OpenCOOD's default per-frame order. Always say which.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline/bev_box.h"
+
+namespace codiff::pipeline {
+
+struct ScoredBox {
+  Box3d box;
+  double score = 0.0;
+};
+
+struct GtBox {
+  Box3d box;
+  bool visible = true;  ///< counted only if visible
+};
+
+/// One evaluated frame: detections and ground truth in the same (ego) frame.
+struct EvalFrame {
+  std::string id;
+  std::vector<ScoredBox> detections;
+  std::vector<GtBox> ground_truth;
+};
+
+struct EvalOptions {
+  std::vector<double> iou_thresholds{0.3, 0.5, 0.7};
+  std::string sorting = "global";  ///< global | local
+  /// BEV range [x_min, y_min, x_max, y_max] in the ego frame: boxes whose centre lies outside are
+  /// dropped (both sides). Empty: no range filter.
+  std::vector<double> range;
+  /// Distance buckets (m, by centre distance from the ego): AP is also reported per bucket.
+  std::vector<double> distance_edges{0.0, 30.0, 50.0, 1e9};
+};
+
+struct ApRow {
+  std::string bucket;  ///< "all" or "0-30" ...
+  double iou = 0.0;
+  double ap = 0.0;
+  std::int64_t ground_truth = 0;
+  std::int64_t detections = 0;
+  std::int64_t true_positives = 0;
+};
+
+struct EvalResult {
+  EvalOptions options;
+  std::int64_t frames = 0;
+  std::vector<ApRow> rows;  ///< "all" first (one per threshold), then each bucket
+
+  double Ap(double iou, const std::string& bucket = "all") const;
+  std::string Table() const;
+  std::string Csv() const;
+  std::string Json() const;
+};
+
+/// @throws codiff::Error on bad options (unknown sorting, thresholds outside (0, 1)).
+EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& options = {});
+
+/// VOC2010 all-point interpolated AP of a precision/recall curve (both in detection order).
+double VocAllPointAp(const std::vector<double>& recall, const std::vector<double>& precision);
+
+/// Reads `codiff eval` input files (JSON; see README "Evaluation"): detections and ground truth
+/// keyed by frame id. @throws codiff::Error naming the file and field.
+std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
+                                     const std::string& ground_truth_file);
+
+}  // namespace codiff::pipeline

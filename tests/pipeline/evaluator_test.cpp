@@ -1,0 +1,127 @@
+#include "pipeline/evaluator.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fstream>
+
+#include "sim/error.h"
+
+namespace codiff::pipeline {
+namespace {
+
+Box3d Box(double x, double y, double l, double w, double yaw = 0.0) {
+  Box3d b;
+  b.center = {x, y, -1.0};
+  b.size = {l, w, 1.5};
+  b.yaw = yaw;
+  return b;
+}
+
+TEST(BevIou, ClosedForms) {
+  EXPECT_NEAR(BevIou(Box(3, 4, 4, 2, 0.7), Box(3, 4, 4, 2, 0.7)), 1.0, 1e-12);
+  // Shifted by half its length: overlap 2 x 2 = 4 of union 8 + 8 - 4.
+  EXPECT_NEAR(BevIou(Box(0, 0, 4, 2), Box(2, 0, 4, 2)), 4.0 / 12.0, 1e-12);
+  // A 2 x 2 square and itself turned by 45°: the overlap is a regular octagon of area
+  // 2 a² (√2 - 1) = 8 (√2 - 1).
+  const double octagon = 8.0 * (std::sqrt(2.0) - 1.0);
+  EXPECT_NEAR(BevIou(Box(0, 0, 2, 2), Box(0, 0, 2, 2, M_PI / 4)), octagon / (8.0 - octagon), 1e-12);
+  // Turned by 90°: a 4 x 2 and a 2 x 4 overlap in a 2 x 2 square.
+  EXPECT_NEAR(BevIou(Box(0, 0, 4, 2), Box(0, 0, 4, 2, M_PI / 2)), 4.0 / 12.0, 1e-12);
+  // Contained, disjoint, degenerate.
+  EXPECT_NEAR(BevIou(Box(0, 0, 4, 4), Box(0.5, 0.5, 1, 1, 0.3)), 1.0 / 16.0, 1e-12);
+  EXPECT_EQ(BevIou(Box(0, 0, 4, 2), Box(10, 0, 4, 2)), 0.0);
+  EXPECT_EQ(BevIou(Box(0, 0, 0, 2), Box(0, 0, 4, 2)), 0.0);
+  // Touching corners only.
+  EXPECT_NEAR(BevIou(Box(0, 0, 2, 2), Box(2, 2, 2, 2)), 0.0, 1e-12);
+}
+
+EvalFrame Frame(const std::string& id, std::vector<ScoredBox> dets, std::vector<GtBox> gt) {
+  return {id, std::move(dets), std::move(gt)};
+}
+
+TEST(Evaluate, HandMadeFramesWithKnownAp) {
+  const GtBox g1{Box(10, 0, 4, 2), true};
+  const GtBox g2{Box(20, 5, 4, 2), true};
+  // Perfect: AP 1 at every threshold.
+  EvalResult perfect = Evaluate({Frame("a", {{g1.box, 0.9}, {g2.box, 0.8}}, {g1, g2})});
+  for (const double t : {0.3, 0.5, 0.7}) EXPECT_DOUBLE_EQ(perfect.Ap(t), 1.0);
+  // A false positive scored above the true one: precision 1/2 at recall 1 -> AP 0.5.
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{Box(50, 9, 4, 2), 0.9}, {g1.box, 0.5}}, {g1})}).Ap(0.5),
+                   0.5);
+  // Below it: AP stays 1.
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}, {Box(50, 9, 4, 2), 0.5}}, {g1})}).Ap(0.5),
+                   1.0);
+  // A box shifted by 1 m (IoU 3/5 = 0.6): a hit at 0.3 and 0.5, a miss at 0.7.
+  const EvalResult shifted = Evaluate({Frame("a", {{Box(11, 0, 4, 2), 0.9}}, {g1})});
+  EXPECT_DOUBLE_EQ(shifted.Ap(0.5), 1.0);
+  EXPECT_DOUBLE_EQ(shifted.Ap(0.7), 0.0);
+  // Missed ground truth still counts: recall 1/2 -> AP 0.5.
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1}), Frame("b", {}, {g2})}).Ap(0.5), 0.5);
+  // Invisible ground truth is not counted; a detection on it is a false positive.
+  const GtBox hidden{Box(30, 0, 4, 2), false};
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.5}, {hidden.box, 0.9}}, {g1, hidden})}).Ap(0.5),
+                   0.5);
+  // One detection cannot take two boxes.
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1, g1})}).Ap(0.5), 0.5);
+}
+
+TEST(Evaluate, GlobalAndLocalSortingDiffer) {
+  // Frame 1: a true positive at score 0.3. Frame 2: a false positive at score 0.9.
+  const GtBox g1{Box(10, 0, 4, 2), true};
+  const GtBox g2{Box(20, 5, 4, 2), true};
+  const std::vector<EvalFrame> frames{Frame("1", {{g1.box, 0.3}}, {g1}),
+                                      Frame("2", {{Box(40, -8, 4, 2), 0.9}}, {g2})};
+  EvalOptions options;
+  // Global: FP then TP -> recall 1/2 at precision 1/2 -> AP 0.25.
+  EXPECT_DOUBLE_EQ(Evaluate(frames, options).Ap(0.5), 0.25);
+  // Local (OpenCOOD): frame order, TP then FP -> recall 1/2 at precision 1 -> AP 0.5.
+  options.sorting = "local";
+  EXPECT_DOUBLE_EQ(Evaluate(frames, options).Ap(0.5), 0.5);
+}
+
+TEST(Evaluate, DistanceBucketsAndRange) {
+  const GtBox near{Box(10, 0, 4, 2), true};
+  const GtBox far{Box(60, 0, 4, 2), true};
+  const EvalResult r = Evaluate({Frame("a", {{near.box, 0.9}}, {near, far})});
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "0-30"), 1.0);
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "50+"), 0.0);
+  EXPECT_DOUBLE_EQ(r.Ap(0.5), 0.5);
+  EvalOptions ranged;
+  ranged.range = {-40, -40, 40, 40};  // the far box is out
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{near.box, 0.9}}, {near, far})}, ranged).Ap(0.5), 1.0);
+  EXPECT_NE(r.Table().find("0-30"), std::string::npos);
+  EXPECT_NE(r.Csv().find("all,0.5,0.5,2,1,1,global"), std::string::npos) << r.Csv();
+  EXPECT_NE(r.Json().find("\"sorting\": \"global\""), std::string::npos);
+}
+
+TEST(VocAllPointAp, InterpolatesTheEnvelope) {
+  // Precision dips then recovers: the envelope takes the later maximum.
+  EXPECT_DOUBLE_EQ(VocAllPointAp({0.25, 0.25, 0.5, 0.75}, {1.0, 0.5, 0.67, 0.75}),
+                   0.25 * 1.0 + 0.25 * 0.75 + 0.25 * 0.75);
+}
+
+TEST(ReadEvalFiles, FormatAndErrors) {
+  const std::string dir = testing::TempDir();
+  std::ofstream(dir + "/gt.json")
+      << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [10, 0, -1], "size": [4, 2, 1.5], "yaw": 0}]},
+                        {"id": "s/000002", "boxes": []}]})";
+  std::ofstream(dir + "/det.json")
+      << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [10, 0, -1], "size": [4, 2, 1.5], "yaw": 0, "score": 0.8}]}]})";
+  const std::vector<EvalFrame> frames = ReadEvalFiles(dir + "/det.json", dir + "/gt.json");
+  ASSERT_EQ(frames.size(), 2u);
+  EXPECT_DOUBLE_EQ(Evaluate(frames).Ap(0.7), 1.0);
+  std::ofstream(dir + "/bad.json") << R"({"frames": [{"id": "s/9", "boxes": []}]})";
+  try {
+    ReadEvalFiles(dir + "/bad.json", dir + "/gt.json");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), dir + "/bad.json: frame 's/9' is not in " + dir + "/gt.json");
+  }
+  std::ofstream(dir + "/neg.json")
+      << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [0, 0, 0], "size": [-4, 2, 1], "yaw": 0, "score": 1}]}]})";
+  EXPECT_THROW(ReadEvalFiles(dir + "/neg.json", dir + "/gt.json"), Error);
+}
+
+}  // namespace
+}  // namespace codiff::pipeline

@@ -1,0 +1,54 @@
+// codiff eval --detections FILE --gt FILE [--sorting global|local] [--range x0,y0,x1,y1]
+//             [--out PREFIX]
+// Scores saved detections (ours or another tool's) against ground truth: AP@0.3/0.5/0.7 overall
+// and by distance, as a table, and as PREFIX.json / PREFIX.csv.
+#include <cstdio>
+#include <memory>
+#include <string>
+
+#include "pipeline/evaluator.h"
+#include "sim/files.h"
+#include "tools/commands.h"
+
+namespace codiff::tools {
+
+namespace {
+
+struct EvalFlags {
+  std::string detections;
+  std::string ground_truth;
+  std::string sorting = "global";
+  std::vector<double> range;
+  std::string out;
+};
+
+void RunEval(const EvalFlags& flags) {
+  pipeline::EvalOptions options;
+  options.sorting = flags.sorting;
+  options.range = flags.range;
+  const pipeline::EvalResult result =
+      pipeline::Evaluate(pipeline::ReadEvalFiles(flags.detections, flags.ground_truth), options);
+  std::printf("%s", result.Table().c_str());
+  if (!flags.out.empty()) {
+    sim::WriteFileAtomically(flags.out + ".json", result.Json());
+    sim::WriteFileAtomically(flags.out + ".csv", result.Csv());
+    std::printf("wrote %s.json and %s.csv\n", flags.out.c_str(), flags.out.c_str());
+  }
+}
+
+}  // namespace
+
+void AddEvalCommand(CLI::App* app) {
+  auto flags = std::make_shared<EvalFlags>();
+  CLI::App* cmd = app->add_subcommand("eval", "Score saved detections against ground truth (AP)");
+  cmd->add_option("--detections", flags->detections, "detections JSON")->required();
+  cmd->add_option("--gt", flags->ground_truth, "ground-truth JSON")->required();
+  cmd->add_option("--sorting", flags->sorting, "global (CoAlign/HEAL) | local (OpenCOOD default)")
+      ->check(CLI::IsMember({"global", "local"}));
+  cmd->add_option("--range", flags->range, "BEV range x_min y_min x_max y_max (ego frame)")
+      ->expected(4);
+  cmd->add_option("--out", flags->out, "write PREFIX.json and PREFIX.csv");
+  cmd->callback([flags] { RunEval(*flags); });
+}
+
+}  // namespace codiff::tools
