@@ -3,6 +3,7 @@
 add_library(codiff_pipeline
   bev_box.cpp
   evaluator.cpp
+  frame_source.cpp
   frames.cpp
   ground_truth.cpp
   messages.cpp
@@ -12,3 +13,6 @@ codiff_target_defaults(codiff_pipeline)
 target_link_libraries(codiff_pipeline
   PUBLIC codiff_lidar
   PRIVATE nlohmann_json::nlohmann_json yaml-cpp)
+add_subdirectory(calib)
+add_subdirectory(detector)
+add_subdirectory(cooperative)

@@ -42,10 +42,15 @@ std::string BucketName(double lo, double hi) {
 // Greedy matching of one frame at one threshold; appends outcomes, returns the GT count.
 std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOptions& options,
                         double lo, double hi, std::vector<Outcome>* outcomes) {
-  std::vector<const Box3d*> gt;
+  std::vector<const Box3d*> gt, dont_care;
   for (const GtBox& g : frame.ground_truth) {
     const double d = Distance(g.box);
-    if (g.visible && InRange(g.box, options.range) && d >= lo && d < hi) gt.push_back(&g.box);
+    if (!InRange(g.box, options.range) || d < lo || d >= hi) continue;
+    if (g.visible) {
+      gt.push_back(&g.box);
+    } else if (options.invisible == "ignore") {
+      dont_care.push_back(&g.box);
+    }
   }
   std::vector<const ScoredBox*> dets;
   for (const ScoredBox& d : frame.detections) {
@@ -67,6 +72,11 @@ std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOpti
     }
     const bool tp = !gt.empty() && best >= threshold;
     if (tp) gt.erase(gt.begin() + static_cast<std::ptrdiff_t>(best_index));
+    if (!tp && std::any_of(dont_care.begin(), dont_care.end(), [&](const Box3d* g) {
+          return BevIou(det->box, *g) >= threshold;
+        })) {
+      continue;  // on a don't-care box: neither a true nor a false positive
+    }
     outcomes->push_back({det->score, tp});
   }
   return count;
@@ -123,6 +133,9 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
   for (const double t : options.iou_thresholds) {
     if (!(t > 0 && t < 1)) throw MakeError("evaluation IoU threshold ", t, " is not in (0, 1)");
   }
+  if (options.invisible != "drop" && options.invisible != "ignore") {
+    throw MakeError("evaluation invisible: expected drop | ignore, got '", options.invisible, "'");
+  }
   if (!options.range.empty() && options.range.size() != 4) {
     throw Error("evaluation range: expected [x_min, y_min, x_max, y_max]");
   }
@@ -151,8 +164,10 @@ double EvalResult::Ap(double iou, const std::string& bucket) const {
 std::string EvalResult::Table() const {
   std::ostringstream out;
   char line[160];
-  std::snprintf(line, sizeof(line), "AP (BEV IoU, VOC all-point, %s sorting) over %lld frames\n",
-                options.sorting.c_str(), static_cast<long long>(frames));
+  std::snprintf(line, sizeof(line),
+                "AP (BEV IoU, VOC all-point, %s sorting, invisible GT %s) over %lld frames\n",
+                options.sorting.c_str(), options.invisible == "ignore" ? "ignored" : "dropped",
+                static_cast<long long>(frames));
   out << line;
   std::snprintf(line, sizeof(line), "%-10s %6s %8s %8s %8s %8s\n", "distance", "IoU", "AP", "GT",
                 "dets", "TP");
@@ -189,6 +204,7 @@ std::string EvalResult::Json() const {
   nlohmann::ordered_json json = {
       {"protocol", "BEV rotated IoU, greedy matching per frame, VOC2010 all-point AP"},
       {"sorting", options.sorting},
+      {"invisible", options.invisible},
       {"iou_thresholds", options.iou_thresholds},
       {"range", options.range},
       {"distance_edges", options.distance_edges},

@@ -40,6 +40,10 @@ struct EvalOptions {
   std::vector<double> range;
   /// Distance buckets (m, by centre distance from the ego): AP is also reported per bucket.
   std::vector<double> distance_edges{0.0, 30.0, 50.0, 1e9};
+  /// Ground truth that is not visible: "drop" it (OpenCOOD: a detection on it is a false
+  /// positive) or "ignore" it (KITTI's don't-care: a detection that matches it at the threshold,
+  /// and no visible box, counts neither way).
+  std::string invisible = "drop";
 };
 
 struct ApRow {

@@ -93,6 +93,14 @@ void YamlReader::ReadScalar(const YAML::Node& node, const std::string& path,
   *value = node.Scalar();
 }
 
+YAML::Node ParseYaml(const std::string& text, const std::string& source) {
+  try {
+    return YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw MakeError(source, ":", e.mark.line + 1, ": malformed YAML: ", e.msg);
+  }
+}
+
 std::string FormatDouble(double value) {
   char buffer[32];
   for (int precision = 6; precision <= 17; ++precision) {

@@ -119,6 +119,18 @@ class YamlReader {
   std::vector<std::string> known_;
 };
 
+/// Parses YAML text; a syntax error becomes a codiff::Error "<source>:<line>: malformed YAML".
+YAML::Node ParseYaml(const std::string& text, const std::string& source);
+
+/// Reads a whole config struct strictly from YAML text (empty text keeps every default).
+template <typename T>
+T ReadConfigText(const std::string& text, const std::string& source) {
+  T value;
+  const YAML::Node root = ParseYaml(text, source);
+  if (root && !root.IsNull()) YamlReader::ReadStruct(root, source, "", &value);
+  return value;
+}
+
 /// Emits a struct as YAML (block style, numbers printed so that they read back exactly).
 class YamlWriter {
  public:

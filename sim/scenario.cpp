@@ -192,14 +192,8 @@ void Validate(const Scenario& s) {
 
 Scenario ParseScenario(const std::string& yaml_text, const std::string& file,
                        const std::string& base_dir) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw MakeError(file, ":", e.mark.line + 1, ": malformed YAML: ", e.msg);
-  }
   Scenario scenario;
-  config::YamlReader::ReadStruct(root, file, "", &scenario);
+  config::YamlReader::ReadStruct(config::ParseYaml(yaml_text, file), file, "", &scenario);
   scenario.source_file = file;
   scenario.base_dir = base_dir;
   Validate(scenario);

@@ -216,6 +216,13 @@ struct SensorConfig {
   double fov_up = 10.0;         ///< generic: degrees
   double fov_down = -30.0;      ///< generic: degrees
   std::vector<double> elevations;  ///< generic: explicit table, degrees, low -> high
+
+  /// The catalogue model `name` with no overrides.
+  static SensorConfig Of(const std::string& name) {
+    SensorConfig config;
+    config.model = name;
+    return config;
+  }
   template <class A>
   void Serialize(A* a) {
     a->Visit("model", &model);
@@ -273,7 +280,7 @@ struct WorldConfig {
 
 struct LidarConfig {
   SensorConfig vehicle;                    ///< on every connected vehicle's roof
-  SensorConfig rsu{"vls128"};              ///< on every RSU mast
+  SensorConfig rsu = SensorConfig::Of("vls128");  ///< on every RSU mast
   LidarPhysics physics;
   WorldConfig world;
   template <class A>

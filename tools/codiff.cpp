@@ -1,8 +1,7 @@
 // codiff — a simulation-in-the-loop testbed for robust collaborative 3D object detection.
+#include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
-
-#include <CLI/CLI.hpp>
 
 #include "sim/error.h"
 #include "tools/commands.h"
@@ -17,6 +16,10 @@ int main(int argc, char** argv) {
   codiff::tools::AddSimulateCommand(&app);
   codiff::tools::AddDatasetCommand(&app);
   codiff::tools::AddEvalCommand(&app);
+  codiff::tools::AddTrainCommand(&app);
+  codiff::tools::AddDetectCommand(&app);
+  codiff::tools::AddRunCommand(&app);
+  codiff::tools::AddCalibBenchCommand(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

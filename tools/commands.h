@@ -12,5 +12,9 @@ void AddScanCommand(CLI::App* app);
 void AddSimulateCommand(CLI::App* app);
 void AddDatasetCommand(CLI::App* app);
 void AddEvalCommand(CLI::App* app);
+void AddTrainCommand(CLI::App* app);
+void AddDetectCommand(CLI::App* app);
+void AddRunCommand(CLI::App* app);
+void AddCalibBenchCommand(CLI::App* app);
 
 }  // namespace codiff::tools

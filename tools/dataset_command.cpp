@@ -3,14 +3,13 @@
 // frames and prints what is in it: agents, points, boxes, and the ground truth of one ego.
 #include <cstdio>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 
-#include <nlohmann/json.hpp>
-
 #include "pipeline/ground_truth.h"
-#include "sim/files.h"
 #include "pipeline/opv2v.h"
 #include "sim/error.h"
+#include "sim/files.h"
 #include "tools/commands.h"
 
 namespace codiff::tools {
@@ -60,9 +59,8 @@ void RunDataset(const DatasetFlags& flags) {
   std::printf("points per agent-frame %.0f   actors per frame %.1f\n",
               n ? static_cast<double>(points) / (n * frames.front().agents.size()) : 0.0,
               n ? static_cast<double>(actors) / n : 0.0);
-  std::printf("ego %d ground truth in OPV2V range: %.1f boxes per frame, %.1f visible\n",
-              flags.ego, n ? static_cast<double>(gt) / n : 0.0,
-              n ? static_cast<double>(visible) / n : 0.0);
+  std::printf("ego %d ground truth in OPV2V range: %.1f boxes per frame, %.1f visible\n", flags.ego,
+              n ? static_cast<double>(gt) / n : 0.0, n ? static_cast<double>(visible) / n : 0.0);
   if (!flags.gt_out.empty()) {
     nlohmann::ordered_json out = {{"frame", "ego " + std::to_string(flags.ego) + " LiDAR"},
                                   {"frames", std::move(gt_frames)}};
@@ -75,7 +73,8 @@ void RunDataset(const DatasetFlags& flags) {
 
 void AddDatasetCommand(CLI::App* app) {
   auto flags = std::make_shared<DatasetFlags>();
-  CLI::App* cmd = app->add_subcommand("dataset", "Load an OPV2V-format scenario folder and summarise it");
+  CLI::App* cmd =
+      app->add_subcommand("dataset", "Load an OPV2V-format scenario folder and summarise it");
   cmd->add_option("dir", flags->dir, "<root>/<split>/<scenario> folder")->required();
   cmd->add_option("--ego", flags->ego, "agent whose ground truth to count (default 0)");
   cmd->add_option("--gt-out", flags->gt_out, "write that ego's ground truth as eval JSON");

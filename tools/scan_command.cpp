@@ -49,7 +49,8 @@ void RunScan(const ScanFlags& flags) {
   }
   if (agent == nullptr) {
     std::string ids;
-    for (const sim::Agent& a : world->agents) ids += (ids.empty() ? "" : ", ") + std::to_string(a.id);
+    for (const sim::Agent& a : world->agents)
+      ids += (ids.empty() ? "" : ", ") + std::to_string(a.id);
     throw MakeError("--agent ", flags.agent, ": no such agent at tick ", flags.frame,
                     " (agents: ", ids, ")");
   }
@@ -61,9 +62,9 @@ void RunScan(const ScanFlags& flags) {
   lidar::WritePcd(flags.out, cloud, options);
   if (!flags.png.empty()) lidar::WriteBevPng(flags.png, cloud, world->actors);
   std::printf("scenario %s  seed %lld  tick %d  agent %d (%s)  sensor %s %dx%d\n",
-              scenario.name.c_str(), static_cast<long long>(traffic.seed()), flags.frame,
-              agent->id, agent->kind == sim::AgentKind::kRsu ? "rsu" : "vehicle",
-              cloud.sensor.c_str(), cloud.rings, cloud.columns);
+              scenario.name.c_str(), static_cast<long long>(traffic.seed()), flags.frame, agent->id,
+              agent->kind == sim::AgentKind::kRsu ? "rsu" : "vehicle", cloud.sensor.c_str(),
+              cloud.rings, cloud.columns);
   std::printf("points %zu  rays %lld  hit fraction %.3f  scan %.1f ms  world %zu triangles\n",
               cloud.size(), static_cast<long long>(stats.rays), stats.hit_fraction(),
               stats.milliseconds, lidar.scene().static_triangles());

@@ -57,7 +57,8 @@ void RunSimulate(const SimulateFlags& flags) {
       std::vector<lidar::PointCloud> clouds;
       for (const sim::Agent& agent : world.agents) clouds.push_back(lidar.Scan(world, agent));
       writer.Write(pipeline::MakeFrame(world, std::move(clouds)));
-      scan_seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - scan_start).count();
+      scan_seconds +=
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - scan_start).count();
     }
     progress.Update(i + 1, skipped > 0 ? std::to_string(skipped) + " resumed" : "");
   }
@@ -67,9 +68,10 @@ void RunSimulate(const SimulateFlags& flags) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const int agents = static_cast<int>(scenario.agents.connected_vehicles + scenario.rsus.size());
   const int written = scenario.frames - skipped;
-  std::printf("frames %d (%d written, %d already complete)  agents %d  %.2f frames/s  "
-              "(scan+write %.2f s)\n",
-              scenario.frames, written, skipped, agents, scenario.frames / seconds, scan_seconds);
+  std::printf(
+      "frames %d (%d written, %d already complete)  agents %d  %.2f frames/s  "
+      "(scan+write %.2f s)\n",
+      scenario.frames, written, skipped, agents, scenario.frames / seconds, scan_seconds);
   std::printf("%.1f MB in agent files, %.2f MB per agent-frame (%s PCD)\n", bytes / 1e6,
               bytes / 1e6 / (static_cast<double>(scenario.frames) * agents),
               flags.binary_pcd ? "binary" : "ascii");

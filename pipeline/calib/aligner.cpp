@@ -1,0 +1,116 @@
+#include "pipeline/calib/aligner.h"
+
+#include <chrono>
+#include <cmath>
+
+#include "pipeline/calib/aligner_common.h"
+#include "sim/error.h"
+
+namespace codiff::pipeline::calib {
+
+const char* FallbackName(Fallback fallback) {
+  switch (fallback) {
+    case Fallback::kNone:
+      return "none";
+    case Fallback::kInvalidMessage:
+      return "invalid_message";
+    case Fallback::kTooFewMatches:
+      return "too_few_matches";
+    case Fallback::kDegenerateGeometry:
+      return "degenerate_geometry";
+    case Fallback::kSolverFailure:
+      return "solver_failure";
+    case Fallback::kImplausibleCorrection:
+      return "implausible_correction";
+  }
+  return "unknown";
+}
+
+int CalibrationResult::CountFallbacks(Fallback fallback) const {
+  int count = 0;
+  for (std::size_t j = 1; j < agents.size(); ++j) count += agents[j].fallback == fallback;
+  return count;
+}
+
+namespace {
+
+void RequirePositive(const std::string& source, const char* field, double value) {
+  if (!(value > 0.0) || !std::isfinite(value)) {
+    throw MakeError(source, ": calibration field '", field, "' must be positive and finite, got ",
+                    value);
+  }
+}
+
+}  // namespace
+
+void CalibrationConfig::Validate(const std::string& source) const {
+  RequirePositive(source, "tau2", tau2);
+  RequirePositive(source, "robust_scale", robust_scale);
+  RequirePositive(source, "max_correction_m", max_correction_m);
+  RequirePositive(source, "max_correction_deg", max_correction_deg);
+  RequirePositive(source, "prior_sigma_t", prior_sigma_t);
+  RequirePositive(source, "prior_sigma_r_deg", prior_sigma_r_deg);
+  RequirePositive(source, "coalign_cluster_radius", coalign_cluster_radius);
+  RequirePositive(source, "max_abs_coordinate", max_abs_coordinate);
+  if (!std::isfinite(tau1) || tau1 < 0.0) {
+    throw MakeError(source, ": calibration field 'tau1' must be finite and >= 0, got ", tau1);
+  }
+  if (!std::isfinite(lambda) || lambda < 0.0) {
+    throw MakeError(source, ": calibration field 'lambda' must be finite and >= 0, got ", lambda);
+  }
+  if (!std::isfinite(min_spread_m) || min_spread_m < 0.0) {
+    throw MakeError(source, ": calibration field 'min_spread_m' must be finite and >= 0, got ",
+                    min_spread_m);
+  }
+  if (rematch_rounds < 0 || rematch_rounds > 100) {
+    throw MakeError(source, ": calibration field 'rematch_rounds' must be in [0, 100], got ",
+                    rematch_rounds);
+  }
+  if (max_iterations < 1 || max_iterations > 1000) {
+    throw MakeError(source, ": calibration field 'max_iterations' must be in [1, 1000], got ",
+                    max_iterations);
+  }
+  if (min_matches < 1) {
+    throw MakeError(source, ": calibration field 'min_matches' must be >= 1, got ", min_matches);
+  }
+  if (robust_loss != "none" && robust_loss != "huber" && robust_loss != "cauchy") {
+    throw MakeError(source,
+                    ": calibration field 'robust_loss' must be none, huber or cauchy, got '",
+                    robust_loss, "'");
+  }
+}
+
+Aligner::~Aligner() = default;
+
+namespace {
+
+// Returns the received poses (invalid messages are still reported as such).
+class NoneAligner final : public Aligner {
+ public:
+  explicit NoneAligner(const CalibrationConfig& config) : config_(config) {}
+  const char* name() const override { return "none"; }
+  CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
+    const auto start = std::chrono::steady_clock::now();
+    CalibrationResult result = StartResult(messages, config_);
+    result.solver_report = "no calibration";
+    result.milliseconds =
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  }
+
+ private:
+  CalibrationConfig config_;
+};
+
+}  // namespace
+
+std::unique_ptr<Aligner> MakeAligner(const std::string& name, const CalibrationConfig& config) {
+  config.Validate("aligner '" + name + "'");
+  if (name == "none") return std::make_unique<NoneAligner>(config);
+  if (name == "pcm") return MakePcmAligner(config);
+  if (name == "coalign") return MakeCoAlignAligner(config);
+  if (name == "roco") return MakeRoCoAligner(config);
+  throw MakeError("unknown aligner '", name, "' (expected none, pcm, coalign or roco)");
+}
+
+}  // namespace codiff::pipeline::calib

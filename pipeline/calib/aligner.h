@@ -1,0 +1,107 @@
+#pragma once
+// Pose calibration: given the ego's own message and the messages it received, estimate every
+// sender's true LiDAR pose from the boxes both detected (paper §3.2, the PCM), or fall back to the
+// received pose with a reason. Aligners: "none" (received poses), "pcm" (the paper: star-graph
+// matching + Kuhn–Munkres + agent–object pose graph), "coalign" (CoAlign-style: distance
+// clusters + pose graph), "roco" (RoCo-style: weight-blind maximum-cardinality matching + pose
+// graph).
+//
+// Frames: W is the world; a pose X_W_L is a sender's LiDAR frame L (x forward, y left, z up) in W.
+// Boxes are in the sender's L. Calibration happens in the plane (x, y, yaw); z is passed through.
+
+#include <Eigen/Core>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "pipeline/bev_box.h"
+#include "sim/world_state.h"
+
+namespace codiff::pipeline::calib {
+
+struct BoxMeasurement {
+  Box3d box;  ///< in the sender's LiDAR frame (x forward, y left); metres, radians
+  Eigen::Vector3d variance{0.04, 0.04, 0.01};  ///< of centre x, y (m²) and yaw (rad²), in L
+  double score = 1.0;                          ///< detector confidence (not used to match)
+  int truth_uid = -1;  ///< the true actor, for measuring only: never used to match
+};
+
+struct AgentMessage {
+  int agent_id = 0;
+  sim::PlanarPose pose;  ///< the sender's LiDAR pose X_W_L as received (noisy)
+  std::vector<BoxMeasurement> boxes;
+};
+
+/// Why an agent kept its received pose.
+enum class Fallback {
+  kNone,                   ///< calibrated
+  kInvalidMessage,         ///< non-finite or absurd pose, negative/non-finite box or variance
+  kTooFewMatches,          ///< fewer matched objects than min_matches (coalign: ≤ 3 landmarks)
+  kDegenerateGeometry,     ///< matched objects nearly on one line (see min_spread_m)
+  kSolverFailure,          ///< Ceres did not converge or returned a non-finite pose
+  kImplausibleCorrection,  ///< the correction exceeds max_correction_m / max_correction_deg
+};
+
+/// "none", "invalid_message", "too_few_matches", "degenerate_geometry", "solver_failure",
+/// "implausible_correction".
+const char* FallbackName(Fallback fallback);
+
+struct AgentCalibration {
+  int agent_id = 0;
+  sim::PlanarPose received;   ///< X_W_L as received
+  sim::PlanarPose corrected;  ///< X_W_L after calibration (= received on any fallback)
+  std::vector<std::pair<int, int>> matches;  ///< (ego box index, this agent's box index)
+  std::vector<double> similarities;          ///< per match (aligner-specific score)
+  Fallback fallback = Fallback::kNone;
+  std::string reason;  ///< human-readable detail of the fallback (empty when calibrated)
+};
+
+struct CalibrationResult {
+  std::vector<AgentCalibration> agents;  ///< same order as the messages; [0] = the ego
+  int iterations = 0;                    ///< Levenberg–Marquardt iterations over all solves
+  std::string solver_report;             ///< Ceres' brief report of the last solve
+  double milliseconds = 0.0;             ///< wall time of Calibrate()
+
+  /// Agents (ego excluded) that fell back for this reason.
+  int CountFallbacks(Fallback fallback) const;
+};
+
+struct CalibrationConfig {
+  double tau1 = 0.5;       ///< Eq. 2: minimum similarity S of an accepted match
+  double lambda = 1.0;     ///< Eq. 7: weight of the distance similarity
+  double tau2 = 2.0;       ///< Eq. 3, m: centre distance of a candidate pair
+  int rematch_rounds = 0;  ///< pcm/roco: re-match with the corrected poses and re-solve this often
+  int max_iterations = 1000;            ///< Levenberg–Marquardt, in [1, 1000]
+  std::string robust_loss = "huber";    ///< "none" | "huber" | "cauchy", on box residuals
+  double robust_scale = 1.0;            ///< of the loss, in σ of the whitened residual
+  int min_matches = 3;                  ///< pcm/roco: fewer matched objects → kTooFewMatches
+  double min_spread_m = 1.0;            ///< pcm/roco: see kDegenerateGeometry (aligner_common.h)
+  double max_correction_m = 5.0;        ///< pcm/roco: larger translation change → implausible
+  double max_correction_deg = 10.0;     ///< pcm/roco: larger yaw change → implausible
+  double prior_sigma_t = 0.5;           ///< m: σ of the agent prior from the received poses
+  double prior_sigma_r_deg = 0.5;       ///< deg: σ of the same prior in yaw
+  double coalign_cluster_radius = 1.5;  ///< m: coalign's one-hop clustering radius
+  double max_abs_coordinate = 1e4;      ///< m: a received |x| or |y| above this is absurd
+
+  /// @throws codiff::Error naming `source` and the offending field.
+  void Validate(const std::string& source) const;
+};
+
+class Aligner {
+ public:
+  virtual ~Aligner();
+  virtual const char* name() const = 0;
+
+  /// messages[0] is the ego's own (its pose defines the ego frame and is never changed); returns
+  /// one AgentCalibration per message, in order. An invalid or unmatched sender falls back alone;
+  /// the others go on.
+  /// @throws codiff::Error if `messages` is empty.
+  virtual CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const = 0;
+};
+
+/// name: "none" | "pcm" | "coalign" | "roco".
+/// @throws codiff::Error on an unknown name or an invalid config.
+std::unique_ptr<Aligner> MakeAligner(const std::string& name, const CalibrationConfig& config);
+
+}  // namespace codiff::pipeline::calib

@@ -1,0 +1,95 @@
+#include "pipeline/calib/box_graph.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "pipeline/calib/hungarian.h"
+
+namespace codiff::pipeline::calib {
+
+std::vector<int> InitialAssociation(const std::vector<Pose2d>& ego_boxes,
+                                    const std::vector<Pose2d>& agent_boxes, double tau2) {
+  std::vector<int> association(ego_boxes.size(), -1);
+  for (std::size_t p = 0; p < ego_boxes.size(); ++p) {
+    double best = tau2;
+    for (std::size_t q = 0; q < agent_boxes.size(); ++q) {
+      const double distance = Distance(ego_boxes[p], agent_boxes[q]);
+      if (distance <= best) {
+        best = distance;
+        association[p] = static_cast<int>(q);
+      }
+    }
+  }
+  return association;
+}
+
+double EdgeConsistency(const Pose2d& p_m, const Pose2d& q_n) {
+  // Eq. 4
+  const Eigen::Matrix3d difference =
+      ToMatrix(p_m) * ToMatrix(q_n).inverse() - Eigen::Matrix3d::Identity();
+  return std::exp(-difference.norm());  // Eigen's norm() of a matrix is Frobenius
+}
+
+double EdgeSimilarity(const std::vector<Pose2d>& ego_boxes, const std::vector<Pose2d>& agent_boxes,
+                      const std::vector<int>& association, int p, int q) {
+  double sum = 0.0;
+  int leaves = 0;
+  for (int m = 0; m < static_cast<int>(ego_boxes.size()); ++m) {
+    const int n = association[m];
+    if (m == p || n < 0 || n == q) continue;
+    const Pose2d p_m = Between(ego_boxes[p], ego_boxes[m]);      // T_pm = T_p⁻¹ T_m
+    const Pose2d q_n = Between(agent_boxes[q], agent_boxes[n]);  // T_qn = T_q⁻¹ T_n
+    sum += EdgeConsistency(p_m, q_n);
+    ++leaves;
+  }
+  return leaves > 0 ? sum / leaves : 0.0;  // Eq. 5; no matched leaf: no structural evidence
+}
+
+Eigen::MatrixXd SimilarityMatrix(const std::vector<Pose2d>& ego_boxes,
+                                 const std::vector<Pose2d>& agent_boxes,
+                                 const BoxGraphConfig& config) {
+  const std::vector<int> association = InitialAssociation(ego_boxes, agent_boxes, config.tau2);
+  Eigen::MatrixXd similarity = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(ego_boxes.size()),
+                                                     static_cast<Eigen::Index>(agent_boxes.size()));
+  for (int p = 0; p < similarity.rows(); ++p) {
+    for (int q = 0; q < similarity.cols(); ++q) {
+      const double distance = Distance(ego_boxes[p], agent_boxes[q]);
+      if (distance > config.tau2) continue;
+      const double edge = EdgeSimilarity(ego_boxes, agent_boxes, association, p, q);
+      similarity(p, q) = edge + config.lambda * std::exp(-distance);  // Eq. 6, 7
+    }
+  }
+  return similarity;
+}
+
+BoxMatches MatchBoxGraphs(const std::vector<Pose2d>& ego_boxes,
+                          const std::vector<Pose2d>& agent_boxes, const BoxGraphConfig& config) {
+  const Eigen::MatrixXd similarity = SimilarityMatrix(ego_boxes, agent_boxes, config);
+  const std::vector<int> assignment = MaximumWeightAssignment(similarity);
+  BoxMatches matches;
+  for (int p = 0; p < static_cast<int>(assignment.size()); ++p) {
+    const int q = assignment[p];
+    if (q < 0 || similarity(p, q) < config.tau1) continue;  // Eq. 2
+    matches.pairs.emplace_back(p, q);
+    matches.similarities.push_back(similarity(p, q));
+  }
+  return matches;
+}
+
+std::vector<std::vector<int>> CandidateLists(const std::vector<Pose2d>& ego_boxes,
+                                             const std::vector<Pose2d>& agent_boxes, double tau2) {
+  std::vector<std::vector<int>> candidates(ego_boxes.size());
+  for (std::size_t p = 0; p < ego_boxes.size(); ++p) {
+    for (std::size_t q = 0; q < agent_boxes.size(); ++q) {
+      if (Distance(ego_boxes[p], agent_boxes[q]) <= tau2) {
+        candidates[p].push_back(static_cast<int>(q));
+      }
+    }
+    std::sort(candidates[p].begin(), candidates[p].end(), [&](int a, int b) {
+      return Distance(ego_boxes[p], agent_boxes[a]) < Distance(ego_boxes[p], agent_boxes[b]);
+    });
+  }
+  return candidates;
+}
+
+}  // namespace codiff::pipeline::calib

@@ -1,0 +1,11 @@
+# codiff_cooperative: cooperative methods (late, early fusion) and the online runner that chains
+# detector -> channel -> aligner -> fusion -> evaluator each tick.
+add_library(codiff_cooperative
+  fusion.cpp
+  calibration_study.cpp
+  runner.cpp
+)
+codiff_target_defaults(codiff_cooperative)
+target_link_libraries(codiff_cooperative
+  PUBLIC codiff_detector codiff_calib
+  PRIVATE nlohmann_json::nlohmann_json)

@@ -1,0 +1,206 @@
+#include "pipeline/cooperative/calibration_study.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
+#include "pipeline/cooperative/fusion.h"
+#include "pipeline/ground_truth.h"
+#include "sim/channel.h"
+#include "sim/random.h"
+#include "sim/sumo_convert.h"
+
+namespace codiff::pipeline {
+
+namespace {
+
+constexpr double kDeg = 180.0 / M_PI;
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+}  // namespace
+
+CalibrationStudy::CalibrationStudy(const CalibrationStudyConfig& config, const Detector* detector)
+    : config_(config), detector_(detector) {
+  for (const std::string& name : config.aligners) {
+    aligners_[name] = calib::MakeAligner(name, config.calibration);
+  }
+}
+
+void CalibrationStudy::Process(const std::string& scenario, const CooperativeFrame& frame) {
+  sim::EvaluationConfig everywhere;
+  everywhere.range = {-1e4, -1e4, -1e9, 1e4, 1e4, 1e9};
+  std::vector<std::vector<calib::BoxMeasurement>> jittered(frame.agents.size());
+  std::vector<std::vector<calib::BoxMeasurement>> detected(frame.agents.size());
+  for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+    const std::vector<GroundTruthBox> truth = GroundTruth(frame, a, everywhere);
+    sim::Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ull ^
+                 static_cast<std::uint64_t>(frame.tick * 64 + static_cast<std::int64_t>(a)));
+    const double s_r = config_.jitter_deg / kDeg;
+    for (const GroundTruthBox& g : truth) {
+      if (g.points_per_agent[a] < config_.min_points) continue;
+      calib::BoxMeasurement m;
+      m.box = {g.center, g.size, g.yaw};
+      m.box.center.x() += config_.jitter_m * rng.Gaussian();
+      m.box.center.y() += config_.jitter_m * rng.Gaussian();
+      m.box.yaw = sim::WrapAngle(m.box.yaw + s_r * rng.Gaussian());
+      m.variance = {config_.jitter_m * config_.jitter_m, config_.jitter_m * config_.jitter_m,
+                    s_r * s_r};
+      m.truth_uid = g.uid;
+      jittered[a].push_back(m);
+    }
+    if (detector_ == nullptr) continue;
+    const AgentFrame& agent = frame.agents[a];
+    for (const Detection& d : detector_->Detect(agent.cloud, SensorHeight(agent))) {
+      calib::BoxMeasurement m;
+      m.box = d.box;
+      m.variance = d.variance;
+      m.score = d.score;
+      double best = config_.truth_iou;
+      for (const GroundTruthBox& g : truth) {  // identity for measuring only
+        const double iou = BevIou(d.box, {g.center, g.size, g.yaw});
+        if (iou >= best) best = iou, m.truth_uid = g.uid;
+      }
+      detected[a].push_back(m);
+    }
+  }
+  Study(scenario, "gt-jitter", frame, jittered);
+  if (detector_ != nullptr) Study(scenario, "detector", frame, detected);
+}
+
+void CalibrationStudy::Study(const std::string& scenario, const std::string& kind,
+                             const CooperativeFrame& frame,
+                             const std::vector<std::vector<calib::BoxMeasurement>>& boxes) {
+  for (const double sigma : config_.sigmas) {
+    sim::ChannelConfig channel_config;
+    channel_config.sigma_t = sigma;
+    channel_config.sigma_r = sigma;
+    channel_config.seed = config_.seed;
+    const sim::Channel channel(channel_config);
+    std::vector<calib::AgentMessage> messages;
+    for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+      const AgentFrame& agent = frame.agents[a];
+      messages.push_back(
+          {agent.id, channel.Noisy(agent.lidar, agent.id, frame.tick, a == 0), boxes[a]});
+    }
+    std::set<int> ego_ids;
+    for (const calib::BoxMeasurement& b : boxes[0]) {
+      if (b.truth_uid >= 0) ego_ids.insert(b.truth_uid);
+    }
+    for (const auto& [name, aligner] : aligners_) {
+      const calib::CalibrationResult result = aligner->Calibrate(messages);
+      Accumulator& acc = cells_[{scenario, kind, sigma, name}];
+      acc.milliseconds += result.milliseconds;
+      ++acc.calls;
+      for (std::size_t j = 1; j < messages.size(); ++j) {
+        const calib::AgentCalibration& c = result.agents[j];
+        const AgentFrame& truth_j = frame.agents[j];
+        const auto [bm, bd] = RelativePoseError(messages[0].pose, messages[j].pose,
+                                                frame.agents[0].lidar, truth_j.lidar);
+        const auto [am, ad] =
+            RelativePoseError(messages[0].pose, c.corrected, frame.agents[0].lidar, truth_j.lidar);
+        acc.before_m.push_back(bm), acc.before_deg.push_back(bd);
+        acc.after_m.push_back(am), acc.after_deg.push_back(ad);
+        acc.worse += am > bm;
+        acc.fallbacks += c.fallback != calib::Fallback::kNone;
+        ++acc.senders;
+        for (const auto& [p, q] : c.matches) {
+          ++acc.matches;
+          const int uid = boxes[0][p].truth_uid;
+          acc.correct += uid >= 0 && uid == boxes[j][q].truth_uid;
+        }
+        std::set<int> shared;
+        for (const calib::BoxMeasurement& b : boxes[j]) {
+          if (b.truth_uid >= 0 && ego_ids.count(b.truth_uid)) shared.insert(b.truth_uid);
+        }
+        acc.co_visible += static_cast<std::int64_t>(shared.size());
+      }
+    }
+  }
+}
+
+std::vector<CalibrationRow> CalibrationStudy::Rows() const {
+  std::vector<CalibrationRow> rows;
+  for (const auto& [key, acc] : cells_) {
+    CalibrationRow r;
+    std::tie(r.scenario, r.boxes, r.sigma, r.aligner) = key;
+    r.senders = acc.senders;
+    r.before_median_m = Percentile(acc.before_m, 0.5),
+    r.before_p95_m = Percentile(acc.before_m, 0.95);
+    r.after_median_m = Percentile(acc.after_m, 0.5), r.after_p95_m = Percentile(acc.after_m, 0.95);
+    r.before_median_deg = Percentile(acc.before_deg, 0.5);
+    r.before_p95_deg = Percentile(acc.before_deg, 0.95);
+    r.after_median_deg = Percentile(acc.after_deg, 0.5);
+    r.after_p95_deg = Percentile(acc.after_deg, 0.95);
+    const double n = std::max<std::int64_t>(1, acc.senders);
+    r.worse_fraction = acc.worse / n;
+    r.fallback_rate = acc.fallbacks / n;
+    r.precision = acc.matches ? static_cast<double>(acc.correct) / acc.matches : 0.0;
+    r.recall = acc.co_visible ? static_cast<double>(acc.correct) / acc.co_visible : 0.0;
+    r.milliseconds = acc.calls ? acc.milliseconds / acc.calls : 0.0;
+    r.co_visible = acc.co_visible / n;
+    rows.push_back(r);
+  }
+  return rows;
+}
+
+std::string CalibrationStudy::Table(const std::vector<CalibrationRow>& rows) {
+  std::ostringstream out;
+  char line[256];
+  std::snprintf(line, sizeof(line),
+                "%-12s %-9s %5s %-8s %5s  %-21s %-21s %5s %5s %5s %6s %6s %5s\n", "scenario",
+                "boxes", "sigma", "aligner", "pairs", "trans m med/p95 b->a",
+                "rot deg med/p95 b->a", "worse", "prec", "recal", "fallbk", "ms", "covis");
+  out << line;
+  for (const CalibrationRow& r : rows) {
+    char t[40], rot[40];
+    std::snprintf(t, sizeof(t), "%.2f/%.2f->%.3f/%.2f", r.before_median_m, r.before_p95_m,
+                  r.after_median_m, r.after_p95_m);
+    std::snprintf(rot, sizeof(rot), "%.2f/%.2f->%.3f/%.2f", r.before_median_deg, r.before_p95_deg,
+                  r.after_median_deg, r.after_p95_deg);
+    std::snprintf(line, sizeof(line),
+                  "%-12s %-9s %5.2f %-8s %5lld  %-21s %-21s %5.2f %5.2f %5.2f %6.2f %6.2f %5.1f\n",
+                  r.scenario.c_str(), r.boxes.c_str(), r.sigma, r.aligner.c_str(),
+                  static_cast<long long>(r.senders), t, rot, r.worse_fraction, r.precision,
+                  r.recall, r.fallback_rate, r.milliseconds, r.co_visible);
+    out << line;
+  }
+  return out.str();
+}
+
+std::string CalibrationStudy::Json(const std::vector<CalibrationRow>& rows,
+                                   const std::string& note) {
+  nlohmann::ordered_json array = nlohmann::ordered_json::array();
+  for (const CalibrationRow& r : rows) {
+    array.push_back({{"scenario", r.scenario},
+                     {"boxes", r.boxes},
+                     {"sigma", r.sigma},
+                     {"aligner", r.aligner},
+                     {"senders", r.senders},
+                     {"before_median_m", r.before_median_m},
+                     {"before_p95_m", r.before_p95_m},
+                     {"after_median_m", r.after_median_m},
+                     {"after_p95_m", r.after_p95_m},
+                     {"before_median_deg", r.before_median_deg},
+                     {"before_p95_deg", r.before_p95_deg},
+                     {"after_median_deg", r.after_median_deg},
+                     {"after_p95_deg", r.after_p95_deg},
+                     {"worse_fraction", r.worse_fraction},
+                     {"precision", r.precision},
+                     {"recall", r.recall},
+                     {"fallback_rate", r.fallback_rate},
+                     {"ms_per_ego_frame", r.milliseconds},
+                     {"co_visible", r.co_visible}});
+  }
+  return nlohmann::ordered_json{{"note", note}, {"rows", array}}.dump(1) + "\n";
+}
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,70 @@
+#pragma once
+// The calibration report (`codiff calib-bench`): how well each aligner recovers the true
+// relative poses, with numbers no real dataset can give — the true pose and the true identity of
+// every box are known. Per frame and noise level, every agent sends boxes in its own LiDAR frame,
+// either ground truth jittered like a detector or the detector's own, with its noisy pose; the
+// ego (agent 0) calibrates with each aligner.
+
+#include <map>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "pipeline/calib/aligner.h"
+#include "pipeline/detector/detector.h"
+#include "pipeline/frames.h"
+#include "sim/scenario.h"
+
+namespace codiff::pipeline {
+
+struct CalibrationStudyConfig {
+  std::vector<double> sigmas{0.2, 0.4, 0.6, 0.8, 1.0};  ///< σt m = σr deg, Gaussian, per frame
+  std::vector<std::string> aligners{"none", "pcm", "coalign", "roco"};
+  double jitter_m = 0.15;   ///< "gt" boxes: centre noise per axis (1 σ)
+  double jitter_deg = 1.5;  ///< "gt" boxes: heading noise (1 σ)
+  int min_points = 5;       ///< a box is sent when the sender has this many points on it
+  double truth_iou = 0.3;   ///< detector boxes take the identity of the GT box they overlap
+  std::int64_t seed = 17;
+  calib::CalibrationConfig calibration;
+};
+
+struct CalibrationRow {
+  std::string scenario, boxes, aligner;  ///< boxes: "gt-jitter" | "detector"
+  double sigma = 0;
+  std::int64_t senders = 0;
+  double before_median_m = 0, before_p95_m = 0, after_median_m = 0, after_p95_m = 0;
+  double before_median_deg = 0, before_p95_deg = 0, after_median_deg = 0, after_p95_deg = 0;
+  double worse_fraction = 0;         ///< senders whose error grew (translation)
+  double precision = 0, recall = 0;  ///< of the matches, against the true identities
+  double fallback_rate = 0;
+  double milliseconds = 0;  ///< per Calibrate() call (one ego-frame)
+  double co_visible = 0;    ///< mean objects both the ego and the sender sent
+};
+
+class CalibrationStudy {
+ public:
+  /// `detector` may be null: then only "gt-jitter" boxes are studied.
+  CalibrationStudy(const CalibrationStudyConfig& config, const Detector* detector);
+  void Process(const std::string& scenario, const CooperativeFrame& frame);
+  std::vector<CalibrationRow> Rows() const;
+  static std::string Table(const std::vector<CalibrationRow>& rows);
+  static std::string Json(const std::vector<CalibrationRow>& rows, const std::string& note);
+
+ private:
+  struct Accumulator {
+    std::vector<double> before_m, before_deg, after_m, after_deg;
+    std::int64_t worse = 0, fallbacks = 0, senders = 0, calls = 0;
+    std::int64_t matches = 0, correct = 0, co_visible = 0;
+    double milliseconds = 0;
+  };
+  using Key = std::tuple<std::string, std::string, double, std::string>;
+  void Study(const std::string& scenario, const std::string& kind, const CooperativeFrame& frame,
+             const std::vector<std::vector<calib::BoxMeasurement>>& boxes);
+
+  CalibrationStudyConfig config_;
+  const Detector* detector_;
+  std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;
+  std::map<Key, Accumulator> cells_;
+};
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,82 @@
+#include "pipeline/cooperative/fusion.h"
+
+#include <cmath>
+
+#include "pipeline/detector/nms.h"
+#include "sim/sumo_convert.h"
+
+namespace codiff::pipeline {
+
+namespace {
+
+struct Relative {
+  Eigen::Isometry3d X_E_L;
+  double yaw;
+};
+
+Relative RelativeTo(const sim::PlanarPose& ego, const sim::PlanarPose& other) {
+  return {ego.ToIsometry().inverse() * other.ToIsometry(), sim::WrapAngle(other.yaw - ego.yaw)};
+}
+
+}  // namespace
+
+std::pair<double, double> RelativePoseError(const sim::PlanarPose& ego_a,
+                                            const sim::PlanarPose& j_a,
+                                            const sim::PlanarPose& ego_b,
+                                            const sim::PlanarPose& j_b) {
+  const Relative a = RelativeTo(ego_a, j_a), b = RelativeTo(ego_b, j_b);
+  return {(a.X_E_L.translation() - b.X_E_L.translation()).head<2>().norm(),
+          std::abs(sim::WrapAngle(a.yaw - b.yaw)) * 180.0 / M_PI};
+}
+
+Detection TransformDetection(const Detection& d, const Eigen::Isometry3d& X_E_Lj, double yaw_E_Lj) {
+  Detection out = d;
+  out.box.center = X_E_Lj * d.box.center;
+  out.box.yaw = sim::WrapAngle(d.box.yaw + yaw_E_Lj);
+  // Diagonal of R diag(σx², σy²) Rᵀ: the covariance's off-diagonal is dropped.
+  const double c = std::cos(yaw_E_Lj), s = std::sin(yaw_E_Lj);
+  out.variance.x() = c * c * d.variance.x() + s * s * d.variance.y();
+  out.variance.y() = s * s * d.variance.x() + c * c * d.variance.y();
+  return out;
+}
+
+std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,
+                                  const std::vector<Detection>& ego_boxes,
+                                  const std::vector<PlacedDetections>& others,
+                                  const PostprocessConfig& postprocess) {
+  std::vector<Detection> all = ego_boxes;
+  for (const PlacedDetections& other : others) {
+    const Relative r = RelativeTo(ego_pose, other.pose);
+    for (const Detection& d : *other.boxes) all.push_back(TransformDetection(d, r.X_E_L, r.yaw));
+  }
+  std::vector<Box3d> boxes;
+  std::vector<float> scores;
+  for (const Detection& d : all) {
+    boxes.push_back(d.box);
+    scores.push_back(static_cast<float>(d.score));
+  }
+  std::vector<Detection> fused;
+  for (const int i : RotatedNms(boxes, scores, postprocess.nms_iou, postprocess.max_detections)) {
+    fused.push_back(all[i]);
+  }
+  return fused;
+}
+
+DetectorSample EarlyFusionSample(const sim::PlanarPose& ego_pose,
+                                 const lidar::PointCloud& ego_cloud, double ego_sensor_height,
+                                 const std::vector<PlacedCloud>& others) {
+  DetectorSample s = MakeSample(ego_cloud, ego_sensor_height);
+  const float h = static_cast<float>(ego_sensor_height);
+  for (const PlacedCloud& other : others) {
+    const Eigen::Isometry3f X = RelativeTo(ego_pose, other.pose).X_E_L.cast<float>();
+    const lidar::PointCloud& c = *other.cloud;
+    for (std::size_t i = 0; i < c.size(); ++i) {
+      const Eigen::Vector3f p = X * Eigen::Vector3f(c.x[i], c.y[i], c.z[i]);
+      s.x.push_back(p.x()), s.y.push_back(p.y()), s.z.push_back(p.z() + h);
+      s.intensity.push_back(c.intensity[i]);
+    }
+  }
+  return s;
+}
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,54 @@
+#pragma once
+// The first cooperative methods (paper §4 baselines):
+//   late  — every agent detects on its own sweep; the ego places their boxes in its frame with
+//           the poses it believes (received, or calibrated), and one rotated NMS merges them;
+//   early — the ego places every received sweep in its frame and runs the detector once on the
+//           union of points.
+// Frames: each agent's boxes and points are in its LiDAR frame L_j; X_E_Lj = X_W_E⁻¹ · X_W_Lj with
+// X_W_E the ego's own believed pose (noisy in the per-frame protocol) and X_W_Lj the sender's.
+
+#include <utility>
+#include <vector>
+
+#include "lidar/point_cloud.h"
+#include "pipeline/detector/detector.h"
+#include "sim/world_state.h"
+
+namespace codiff::pipeline {
+
+/// One agent's boxes (in its L) and the pose the ego places them with.
+struct PlacedDetections {
+  sim::PlanarPose pose;  ///< believed X_W_Lj
+  const std::vector<Detection>* boxes = nullptr;
+};
+
+/// The difference between two estimates of the relative pose X_E_Lj = X_W_E⁻¹ X_W_Lj, the first
+/// from (ego_a, j_a), the second from (ego_b, j_b): planar translation (m) and yaw (degrees).
+std::pair<double, double> RelativePoseError(const sim::PlanarPose& ego_a,
+                                            const sim::PlanarPose& j_a,
+                                            const sim::PlanarPose& ego_b,
+                                            const sim::PlanarPose& j_b);
+
+/// A box of L_j expressed in E, given X_E_Lj; the centre variances are rotated with it.
+Detection TransformDetection(const Detection& d, const Eigen::Isometry3d& X_E_Lj, double yaw_E_Lj);
+
+/// Late fusion: the ego's boxes plus every agent's boxes placed in E, merged by rotated NMS
+/// (score order, the detector's IoU threshold and detection cap).
+std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,
+                                  const std::vector<Detection>& ego_boxes,
+                                  const std::vector<PlacedDetections>& others,
+                                  const PostprocessConfig& postprocess);
+
+/// One agent's sweep (in its L) and the pose the ego places it with.
+struct PlacedCloud {
+  sim::PlanarPose pose;
+  const lidar::PointCloud* cloud = nullptr;
+};
+
+/// Early fusion's input: the ego's points and every placed sweep in E, shifted to the ego's
+/// ground frame G (z + ego_sensor_height).
+DetectorSample EarlyFusionSample(const sim::PlanarPose& ego_pose,
+                                 const lidar::PointCloud& ego_cloud, double ego_sensor_height,
+                                 const std::vector<PlacedCloud>& others);
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,19 @@
+# codiff_detector: the single-agent PointPillars detector with uncertainty (libtorch, CPU).
+# Only network.cpp, detector.cpp and trainer.cpp include <torch/torch.h>.
+find_package(Torch REQUIRED)
+add_library(codiff_detector
+  anchors.cpp
+  detector.cpp
+  detector_config.cpp
+  network.cpp
+  nms.cpp
+  pillars.cpp
+  trainer.cpp
+  training_stream.cpp
+)
+codiff_target_defaults(codiff_detector)
+target_link_libraries(codiff_detector
+  PUBLIC codiff_pipeline
+  PRIVATE ${TORCH_LIBRARIES} yaml-cpp)
+# Torch's headers are not warning-clean under -Wpedantic -Wshadow.
+target_include_directories(codiff_detector SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})

@@ -1,0 +1,100 @@
+#pragma once
+// The single-agent 3D detector: PointPillars with an uncertainty head, on the CPU (libtorch).
+//
+//   Detector detector = Detector::Load("models/pointpillars_cpu.pt");
+//   std::vector<Detection> boxes = detector.Detect(cloud, sensor_height);  // in the sweep's L
+//
+// Boxes carry the predicted variances of their centre (x, y) and heading, which the pose
+// calibration (pipeline/calib) uses as information matrices. No torch type appears here.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "lidar/point_cloud.h"
+#include "pipeline/bev_box.h"
+#include "pipeline/detector/anchors.h"
+#include "pipeline/detector/detector_config.h"
+#include "pipeline/frames.h"
+
+namespace codiff::pipeline {
+
+struct Detection {
+  Box3d box;           ///< in the frame of the input (L for a sweep)
+  double score = 0.0;  ///< sigmoid confidence
+  Eigen::Vector3d variance = Eigen::Vector3d::Zero();  ///< of x, y (m²) and yaw (rad²)
+};
+
+/// One agent's sweep in the detector's ground frame G (L shifted down by the sensor height), with
+/// the ground-truth boxes when it is used for training.
+struct DetectorSample {
+  std::vector<float> x, y, z, intensity;
+  std::vector<TrainingBox> boxes;  ///< in G; points = this agent's points on the actor
+};
+
+/// The sweep's points in G. @param sensor_height m above the road.
+DetectorSample MakeSample(const lidar::PointCloud& cloud, double sensor_height);
+
+/// A training sample for agent `agent_index` of `frame`: its sweep and every actor whose BEV box
+/// lies inside the detector's grid, with the agent's point count on it.
+DetectorSample MakeTrainingSample(const CooperativeFrame& frame, std::size_t agent_index,
+                                  const DetectorConfig& config);
+
+/// The height of an agent's LiDAR above the road (the world's ground is z = 0).
+double SensorHeight(const AgentFrame& agent);
+
+/// Threads libtorch uses for the detector's tensors (process-wide).
+void SetDetectorThreads(int threads);
+
+/// How well the predicted variances describe the real errors: over detections matched to a
+/// ground-truth box (BEV IoU >= `iou`), the fraction whose centre error lies within 1 σ, per
+/// coordinate (|e_x| <= σ_x and, separately, |e_y| <= σ_y, pooled; 0.683 for a calibrated
+/// Gaussian) and for the heading (modulo π).
+struct UncertaintyCoverage {
+  std::int64_t matched = 0;
+  double centre_within_1sigma = 0.0;
+  double yaw_within_1sigma = 0.0;
+  double median_centre_error = 0.0;  ///< m, per coordinate
+  double median_centre_sigma = 0.0;  ///< m, per coordinate
+};
+UncertaintyCoverage MeasureCoverage(const std::vector<std::vector<Detection>>& detections,
+                                    const std::vector<std::vector<Box3d>>& ground_truth,
+                                    double iou = 0.5);
+
+namespace detail {
+struct DetectorState;
+}
+
+class Detector {
+ public:
+  /// A detector with freshly initialised weights (seeded). @throws codiff::Error on a bad config.
+  explicit Detector(const DetectorConfig& config, std::uint64_t seed = 1);
+  ~Detector();
+  Detector(Detector&&) noexcept;
+  Detector& operator=(Detector&&) noexcept;
+
+  /// @throws codiff::Error naming the file if it is missing, corrupt, or holds weights of another
+  ///         architecture.
+  static Detector Load(const std::string& path);
+  /// Weights and the config that built them; written atomically.
+  void Save(const std::string& path) const;
+
+  /// Boxes in L, after the score threshold and rotated NMS. An empty cloud gives no boxes; points
+  /// outside the grid or non-finite are ignored.
+  std::vector<Detection> Detect(const lidar::PointCloud& cloud, double sensor_height) const;
+  /// Boxes in G for a prepared sample. `max_pillars` > 0 overrides the config's cap (early
+  /// fusion's union of sweeps fills more pillars than one sweep; the network does not change).
+  std::vector<Detection> Detect(const DetectorSample& sample, int max_pillars = 0) const;
+
+  const DetectorConfig& config() const;
+  std::int64_t parameter_count() const;
+
+  detail::DetectorState& state() { return *state_; }
+
+ private:
+  std::unique_ptr<detail::DetectorState> state_;
+};
+
+}  // namespace codiff::pipeline

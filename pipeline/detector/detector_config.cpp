@@ -1,0 +1,77 @@
+#include "pipeline/detector/detector_config.h"
+
+#include <cmath>
+
+#include "sim/config_io.h"
+#include "sim/error.h"
+
+namespace codiff::pipeline {
+
+int GridConfig::nx() const { return static_cast<int>(std::lround((x_max - x_min) / pillar_size)); }
+int GridConfig::ny() const { return static_cast<int>(std::lround((y_max - y_min) / pillar_size)); }
+
+namespace {
+
+void Require(bool ok, const std::string& source, const char* field, const char* expectation) {
+  if (!ok) throw MakeError(source, ": detector field '", field, "': expected ", expectation);
+}
+
+bool Divides(double length, double step) {
+  const double n = length / step;
+  return std::abs(n - std::round(n)) < 1e-6;
+}
+
+}  // namespace
+
+void DetectorConfig::Validate(const std::string& source) const {
+  const GridConfig& g = grid;
+  Require(g.pillar_size > 0.0 && g.pillar_size <= 2.0, source, "grid.pillar_size",
+          "a size in (0, 2] m");
+  Require(g.x_max > g.x_min && g.y_max > g.y_min && g.z_max > g.z_min, source, "grid",
+          "x_min < x_max, y_min < y_max, z_min < z_max");
+  const double cell = g.pillar_size * kHeadStride * (1 << (network.channels.size() - 1));
+  Require(Divides(g.x_max - g.x_min, cell) && Divides(g.y_max - g.y_min, cell), source, "grid",
+          "x and y extents that are multiples of pillar_size * 2^blocks");
+  Require(g.max_points_per_pillar >= 1 && g.max_points_per_pillar <= 256, source,
+          "grid.max_points_per_pillar", "1..256");
+  Require(g.max_pillars >= 1, source, "grid.max_pillars", ">= 1");
+  Require(network.pillar_channels >= 1, source, "network.pillar_channels", ">= 1");
+  Require(!network.layers.empty() && network.layers.size() == network.channels.size(), source,
+          "network.layers", "one entry per block, as many as network.channels");
+  for (std::size_t i = 0; i < network.layers.size(); ++i) {
+    Require(network.layers[i] >= 1 && network.channels[i] >= 1, source, "network",
+            "layers and channels >= 1");
+  }
+  Require(network.upsample_channels >= 1, source, "network.upsample_channels", ">= 1");
+  Require(
+      anchors.size.size() == 3 && anchors.size[0] > 0 && anchors.size[1] > 0 && anchors.size[2] > 0,
+      source, "anchors.size", "[l, w, h], all > 0");
+  Require(!anchors.yaws.empty(), source, "anchors.yaws", "at least one yaw");
+  Require(anchors.negative_iou > 0 && anchors.negative_iou <= anchors.positive_iou &&
+              anchors.positive_iou <= 1,
+          source, "anchors", "0 < negative_iou <= positive_iou <= 1");
+  Require(loss.focal_alpha > 0 && loss.focal_alpha < 1 && loss.focal_gamma >= 0, source,
+          "loss.focal_*", "alpha in (0, 1), gamma >= 0");
+  Require(loss.smooth_l1_beta > 0, source, "loss.smooth_l1_beta", "> 0");
+  Require(loss.regression_weight >= 0 && loss.direction_weight >= 0 && loss.uncertainty_weight >= 0,
+          source, "loss.*_weight", ">= 0");
+  Require(loss.min_points >= 1, source, "loss.min_points", ">= 1");
+  Require(postprocess.score_threshold >= 0 && postprocess.score_threshold < 1, source,
+          "postprocess.score_threshold", "[0, 1)");
+  Require(postprocess.nms_iou > 0 && postprocess.nms_iou <= 1, source, "postprocess.nms_iou",
+          "(0, 1]");
+  Require(postprocess.pre_nms_top >= 1 && postprocess.max_detections >= 1, source, "postprocess",
+          "pre_nms_top and max_detections >= 1");
+}
+
+DetectorConfig ParseDetectorConfig(const std::string& yaml, const std::string& source) {
+  DetectorConfig config = config::ReadConfigText<DetectorConfig>(yaml, source);
+  config.Validate(source);
+  return config;
+}
+
+std::string DetectorConfigToYaml(const DetectorConfig& config) {
+  return config::YamlWriter::WriteStruct(config);
+}
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,215 @@
+#include "pipeline/detector/network.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include "sim/error.h"
+
+namespace codiff::pipeline::detail {
+
+namespace nn = torch::nn;
+
+namespace {
+
+nn::Sequential ConvBnRelu(int in, int out, int kernel, int stride, bool transpose = false) {
+  nn::Sequential s;
+  if (transpose) {
+    s->push_back(nn::ConvTranspose2d(
+        nn::ConvTranspose2dOptions(in, out, kernel).stride(stride).bias(false)));
+  } else {
+    s->push_back(nn::Conv2d(
+        nn::Conv2dOptions(in, out, kernel).stride(stride).padding(kernel / 2).bias(false)));
+  }
+  s->push_back(nn::BatchNorm2d(nn::BatchNorm2dOptions(out).eps(1e-3).momentum(0.1)));
+  s->push_back(nn::ReLU());
+  return s;
+}
+
+}  // namespace
+
+PillarTensors ToTensors(const std::vector<const PillarBatch*>& batches, std::int64_t cells) {
+  std::int64_t points = 0, pillars = 0;
+  for (const PillarBatch* b : batches) {
+    pillars += b->pillars;
+    for (int p = 0; p < b->pillars; ++p) points += b->counts[p];
+  }
+  PillarTensors t;
+  t.batch = static_cast<std::int64_t>(batches.size());
+  t.points = torch::empty({points, kPillarFeatures}, torch::kFloat32);
+  t.point_pillar = torch::empty({points}, torch::kInt64);
+  t.pillar_cell = torch::empty({pillars}, torch::kInt64);
+  float* dst = t.points.data_ptr<float>();
+  std::int64_t* owner = t.point_pillar.data_ptr<std::int64_t>();
+  std::int64_t* cell = t.pillar_cell.data_ptr<std::int64_t>();
+  std::int64_t pillar = 0;
+  for (std::size_t b = 0; b < batches.size(); ++b) {
+    const PillarBatch& batch = *batches[b];
+    for (int p = 0; p < batch.pillars; ++p, ++pillar) {
+      const float* src =
+          &batch.features[static_cast<std::size_t>(p) * batch.max_points * kPillarFeatures];
+      const std::size_t n = static_cast<std::size_t>(batch.counts[p]) * kPillarFeatures;
+      std::copy(src, src + n, dst);
+      dst += n;
+      std::fill(owner, owner + batch.counts[p], pillar);
+      owner += batch.counts[p];
+      cell[pillar] = static_cast<std::int64_t>(b) * cells + batch.cells[p];
+    }
+  }
+  return t;
+}
+
+PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_(config) {
+  const NetworkConfig& n = config.network;
+  pfn_linear_ = register_module(
+      "pfn_linear", nn::Linear(nn::LinearOptions(kPillarFeatures, n.pillar_channels).bias(false)));
+  pfn_norm_ = register_module(
+      "pfn_norm",
+      nn::BatchNorm1d(nn::BatchNorm1dOptions(n.pillar_channels).eps(1e-3).momentum(0.1)));
+  int in = n.pillar_channels;
+  for (std::size_t i = 0; i < n.channels.size(); ++i) {
+    nn::Sequential block;
+    block->extend(*ConvBnRelu(in, n.channels[i], 3, 2));
+    for (int l = 1; l < n.layers[i]; ++l)
+      block->extend(*ConvBnRelu(n.channels[i], n.channels[i], 3, 1));
+    blocks_.push_back(register_module("block" + std::to_string(i), block));
+    const int factor = 1 << i;  // block i sits at stride 2^(i+1); the head at stride 2
+    upsamples_.push_back(register_module(
+        "up" + std::to_string(i), factor == 1 ? ConvBnRelu(n.channels[i], n.upsample_channels, 1, 1)
+                                              : ConvBnRelu(n.channels[i], n.upsample_channels,
+                                                           factor, factor, /*transpose=*/true)));
+    in = n.channels[i];
+  }
+  const int head_in = n.upsample_channels * static_cast<int>(n.channels.size());
+  const int a = config.anchors_per_cell();
+  cls_head_ = register_module("cls_head", nn::Conv2d(nn::Conv2dOptions(head_in, a, 1)));
+  box_head_ = register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, a * 7, 1)));
+  direction_head_ =
+      register_module("direction_head", nn::Conv2d(nn::Conv2dOptions(head_in, a * 2, 1)));
+  variance_head_ =
+      register_module("variance_head", nn::Conv2d(nn::Conv2dOptions(head_in, a * 3, 1)));
+  // Focal-loss prior: every anchor starts at p = 0.01 (RetinaNet), so background does not swamp
+  // the first steps.
+  torch::NoGradGuard no_grad;
+  cls_head_->bias.fill_(-std::log((1.0 - 0.01) / 0.01));
+  variance_head_->bias.zero_();
+}
+
+torch::Tensor PointPillarsNetImpl::Scatter(const torch::Tensor& pillar_features,
+                                           const PillarTensors& input) const {
+  const std::int64_t nx = config_.grid.nx(), ny = config_.grid.ny();
+  const std::int64_t c = pillar_features.size(1);
+  torch::Tensor canvas = torch::zeros({c, input.batch * ny * nx}, pillar_features.options());
+  if (pillar_features.size(0) > 0) {
+    canvas = canvas.index_copy(1, input.pillar_cell, pillar_features.t());
+  }
+  return canvas.view({c, input.batch, ny, nx}).permute({1, 0, 2, 3}).contiguous();
+}
+
+HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
+  // Pillar feature net: a shared linear layer per point, max over each pillar's points.
+  const std::int64_t pillars = input.pillar_cell.size(0);
+  torch::Tensor x = torch::relu(pfn_norm_(pfn_linear_(input.points)));
+  torch::Tensor pillar_features = torch::zeros({pillars, x.size(1)}, x.options());
+  if (pillars > 0) {
+    const torch::Tensor index = input.point_pillar.unsqueeze(1).expand_as(x);
+    pillar_features = pillar_features.scatter_reduce(0, index, x, "amax", /*include_self=*/true);
+  }
+  // Backbone and upsampling to the head's stride.
+  torch::Tensor bev = Scatter(pillar_features, input);
+  std::vector<torch::Tensor> ups;
+  for (std::size_t i = 0; i < blocks_.size(); ++i) {
+    bev = blocks_[i]->forward(bev);
+    ups.push_back(upsamples_[i]->forward(bev));
+  }
+  const torch::Tensor features = torch::cat(ups, 1);
+  // Heads, laid out anchor by anchor: [B, A*k, H, W] -> [B, H*W*A, k].
+  const std::int64_t b = features.size(0);
+  auto flat = [b](const torch::Tensor& t, std::int64_t k) {
+    return t.permute({0, 2, 3, 1}).reshape({b, -1, k});
+  };
+  HeadOutput out;
+  out.cls = flat(cls_head_(features), 1).squeeze(2);
+  out.box = flat(box_head_(features), 7);
+  out.direction = flat(direction_head_(features), 2);
+  out.log_var = flat(variance_head_(features), 3).clamp(-10.0, 10.0);
+  return out;
+}
+
+Losses ComputeLosses(const HeadOutput& out, const TargetTensors& t, const LossConfig& config) {
+  namespace F = torch::nn::functional;
+  const torch::Tensor positive = t.labels == 1.0;
+  const torch::Tensor cared = t.labels >= 0.0;
+  const torch::Tensor num_pos = positive.sum().to(torch::kFloat32).clamp_min(1.0);
+  Losses l;
+
+  // Sigmoid focal loss over positives and negatives; ignored anchors weigh 0.
+  const torch::Tensor target = positive.to(torch::kFloat32);
+  const torch::Tensor p = torch::sigmoid(out.cls);
+  const torch::Tensor p_t = p * target + (1 - p) * (1 - target);
+  const torch::Tensor alpha_t =
+      config.focal_alpha * target + (1 - config.focal_alpha) * (1 - target);
+  const torch::Tensor ce = F::binary_cross_entropy_with_logits(
+      out.cls, target, F::BinaryCrossEntropyWithLogitsFuncOptions().reduction(torch::kNone));
+  l.cls = (alpha_t * (1 - p_t).pow(config.focal_gamma) * ce * cared.to(torch::kFloat32)).sum() /
+          num_pos;
+
+  const torch::Tensor pred = out.box.index({positive});  // [P, 7]
+  const torch::Tensor goal = t.box.index({positive});
+  if (pred.size(0) == 0) {
+    const torch::Tensor zero = out.box.sum() * 0.0;  // keeps the graph connected
+    l.box = l.direction = l.uncertainty = zero;
+  } else {
+    // Smooth L1 on the residuals, with sin(a - b) = sin a cos b - cos a sin b on the heading.
+    using torch::indexing::Slice;
+    const torch::Tensor pa = pred.index({Slice(), 6}), ga = goal.index({Slice(), 6});
+    const torch::Tensor pred_sin = torch::cat(
+        {pred.index({Slice(), Slice(0, 6)}), (torch::sin(pa) * torch::cos(ga)).unsqueeze(1)}, 1);
+    const torch::Tensor goal_sin = torch::cat(
+        {goal.index({Slice(), Slice(0, 6)}), (torch::cos(pa) * torch::sin(ga)).unsqueeze(1)}, 1);
+    l.box = F::smooth_l1_loss(
+                pred_sin, goal_sin,
+                F::SmoothL1LossFuncOptions().reduction(torch::kSum).beta(config.smooth_l1_beta)) /
+            num_pos;
+    l.direction = F::cross_entropy(out.direction.index({positive}), t.direction.index({positive}));
+    // KL-style uncertainty (CoAlign): 0.5 (e^{-s} Δ² + s) on x, y and the heading modulo π. The
+    // residual is detached: this head learns how wrong the box head is, not to move it.
+    const torch::Tensor s = out.log_var.index({positive});
+    torch::Tensor d_yaw = (pa - ga).detach();
+    d_yaw = d_yaw - M_PI * torch::round(d_yaw / M_PI);
+    const torch::Tensor residual = torch::cat(
+        {(pred.index({Slice(), Slice(0, 2)}) - goal.index({Slice(), Slice(0, 2)})).detach(),
+         d_yaw.unsqueeze(1)},
+        1);
+    l.uncertainty = (0.5 * (torch::exp(-s) * residual.pow(2) + s)).sum(1).mean();
+  }
+  l.total = l.cls + config.regression_weight * l.box + config.direction_weight * l.direction +
+            config.uncertainty_weight * l.uncertainty;
+  return l;
+}
+
+void SaveArchive(const DetectorState& state, const std::string& path,
+                 const std::function<void(torch::serialize::OutputArchive*)>& extra) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  if (target.has_parent_path()) fs::create_directories(target.parent_path());
+  const std::string temp = path + ".partial";
+  try {
+    torch::serialize::OutputArchive archive;
+    if (extra) {
+      torch::serialize::OutputArchive model;
+      state.net->save(model);
+      archive.write("model", model);
+      extra(&archive);
+    } else {
+      state.net->save(archive);
+    }
+    archive.write("codiff_architecture", c10::IValue(std::string(kArchitecture)));
+    archive.write("codiff_config", c10::IValue(DetectorConfigToYaml(state.config)));
+    archive.save_to(temp);
+  } catch (const c10::Error& e) {
+    throw MakeError(path, ": cannot write: ", e.what_without_backtrace());
+  }
+  fs::rename(temp, target);
+}
+
+}  // namespace codiff::pipeline::detail

@@ -1,0 +1,161 @@
+#include "pipeline/detector/trainer.h"
+
+#include <cmath>
+#include <filesystem>
+
+#include "pipeline/detector/network.h"
+#include "sim/error.h"
+#include "sim/random.h"
+
+namespace codiff::pipeline {
+
+namespace fs = std::filesystem;
+
+void TrainConfig::Validate(const std::string& source) const {
+  auto require = [&](bool ok, const char* field, const char* expectation) {
+    if (!ok) throw MakeError(source, ": training field '", field, "': expected ", expectation);
+  };
+  require(steps >= 1, "steps", ">= 1");
+  require(batch_size >= 1 && batch_size <= 64, "batch_size", "1..64");
+  require(learning_rate > 0 && learning_rate < 1, "learning_rate", "(0, 1)");
+  require(weight_decay >= 0, "weight_decay", ">= 0");
+  require(warmup_steps >= 0, "warmup_steps", ">= 0");
+  require(final_learning_rate_fraction > 0 && final_learning_rate_fraction <= 1,
+          "final_learning_rate_fraction", "(0, 1]");
+  require(rotation_deg >= 0 && rotation_deg <= 180, "rotation_deg", "[0, 180]");
+  require(scale.size() == 2 && scale[0] > 0 && scale[0] <= scale[1], "scale",
+          "[low, high] with 0 < low <= high");
+  require(seed >= 0, "seed", ">= 0");
+}
+
+void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample) {
+  sim::Rng rng(seed);
+  const bool flip = config.flip && rng.Uniform() < 0.5;
+  const double angle = (2 * rng.Uniform() - 1) * config.rotation_deg * M_PI / 180.0;
+  const double scale = config.scale[0] + rng.Uniform() * (config.scale[1] - config.scale[0]);
+  const float c = static_cast<float>(std::cos(angle) * scale);
+  const float s = static_cast<float>(std::sin(angle) * scale);
+  const float sign = flip ? -1.f : 1.f;
+  for (std::size_t i = 0; i < sample->x.size(); ++i) {
+    const float x = sample->x[i], y = sign * sample->y[i];
+    sample->x[i] = c * x - s * y;
+    sample->y[i] = s * x + c * y;
+    sample->z[i] *= static_cast<float>(scale);
+  }
+  for (TrainingBox& b : sample->boxes) {
+    const double x = b.box.center.x(), y = sign * b.box.center.y();
+    b.box.center = {c * x - s * y, s * x + c * y, b.box.center.z() * scale};
+    b.box.size *= scale;
+    const double yaw = sign * b.box.yaw + angle;
+    b.box.yaw = std::atan2(std::sin(yaw), std::cos(yaw));
+  }
+}
+
+struct DetectorTrainer::Optimizer {
+  torch::optim::Adam adam;
+  explicit Optimizer(const std::vector<torch::Tensor>& params, const TrainConfig& c)
+      : adam(params, torch::optim::AdamOptions(c.learning_rate).weight_decay(c.weight_decay)) {}
+};
+
+DetectorTrainer::DetectorTrainer(Detector* detector, const TrainConfig& config)
+    : detector_(detector), config_(config) {
+  config.Validate("training config");
+  optimizer_ = std::make_unique<Optimizer>(detector->state().net->parameters(), config);
+}
+
+DetectorTrainer::~DetectorTrainer() = default;
+
+double DetectorTrainer::LearningRate() const {
+  const double base = config_.learning_rate;
+  if (step_ < config_.warmup_steps) return base * (step_ + 1) / config_.warmup_steps;
+  const double progress = static_cast<double>(step_ - config_.warmup_steps) /
+                          std::max(1, config_.steps - config_.warmup_steps);
+  const double floor = config_.final_learning_rate_fraction;
+  return base * (floor + (1 - floor) * 0.5 * (1 + std::cos(M_PI * std::min(1.0, progress))));
+}
+
+StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment) {
+  detail::DetectorState& state = detector_->state();
+  const DetectorConfig& c = state.config;
+  const std::int64_t n = state.anchors.count;
+  std::vector<PillarBatch> pillars(batch.size());
+  std::vector<const PillarBatch*> pointers;
+  detail::TargetTensors targets{
+      torch::empty({static_cast<std::int64_t>(batch.size()), n}),
+      torch::empty({static_cast<std::int64_t>(batch.size()), n, kBoxCode}),
+      torch::empty({static_cast<std::int64_t>(batch.size()), n}, torch::kInt64)};
+  Pillarizer pillarizer(c.grid);
+  for (std::size_t b = 0; b < batch.size(); ++b) {
+    if (augment) {
+      Augment(config_, static_cast<std::uint64_t>(config_.seed) * 1000003u + step_ * 64 + b,
+              &batch[b]);
+    }
+    pillarizer.Run(batch[b].x.data(), batch[b].y.data(), batch[b].z.data(),
+                   batch[b].intensity.data(), batch[b].x.size(), &pillars[b]);
+    pointers.push_back(&pillars[b]);
+    const AnchorTargets t = AssignTargets(c, state.anchors, batch[b].boxes);
+    std::copy(t.labels.begin(), t.labels.end(), targets.labels[b].data_ptr<float>());
+    std::copy(t.regression.begin(), t.regression.end(), targets.box[b].data_ptr<float>());
+    std::copy(t.direction.begin(), t.direction.end(),
+              targets.direction[b].data_ptr<std::int64_t>());
+  }
+  state.net->train();
+  for (auto& group : optimizer_->adam.param_groups()) {
+    static_cast<torch::optim::AdamOptions&>(group.options()).lr(LearningRate());
+  }
+  StepLosses out;
+  out.learning_rate = LearningRate();
+  optimizer_->adam.zero_grad();
+  const detail::HeadOutput head = state.net->forward(
+      detail::ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
+  const detail::Losses l = detail::ComputeLosses(head, targets, c.loss);
+  l.total.backward();
+  torch::nn::utils::clip_grad_norm_(state.net->parameters(), 10.0);
+  optimizer_->adam.step();
+  state.net->eval();
+  ++step_;
+  out.total = l.total.item<double>();
+  out.cls = l.cls.item<double>();
+  out.box = l.box.item<double>();
+  out.direction = l.direction.item<double>();
+  out.uncertainty = l.uncertainty.item<double>();
+  out.positives = static_cast<int>((targets.labels == 1.0).sum().item<std::int64_t>());
+  return out;
+}
+
+void DetectorTrainer::SaveCheckpoint(const std::string& path) const {
+  detail::SaveArchive(detector_->state(), path, [this](torch::serialize::OutputArchive* archive) {
+    torch::serialize::OutputArchive optimizer;
+    optimizer_->adam.save(optimizer);
+    archive->write("optimizer", optimizer);
+    archive->write("step", c10::IValue(static_cast<std::int64_t>(step_)));
+  });
+}
+
+void DetectorTrainer::LoadCheckpoint(const std::string& path) {
+  if (!fs::is_regular_file(path)) throw MakeError(path, ": no such checkpoint");
+  try {
+    torch::serialize::InputArchive archive, model, optimizer;
+    archive.load_from(path);
+    c10::IValue tag, yaml, step;
+    if (!archive.try_read("codiff_architecture", tag) ||
+        tag.toStringRef() != detail::kArchitecture) {
+      throw MakeError(path, ": checkpoint of another architecture");
+    }
+    if (!archive.try_read("codiff_config", yaml) ||
+        yaml.toStringRef() != DetectorConfigToYaml(detector_->config())) {
+      throw MakeError(path, ": checkpoint was made with a different detector config");
+    }
+    archive.read("model", model);
+    archive.read("optimizer", optimizer);
+    archive.read("step", step);
+    detector_->state().net->load(model);
+    optimizer_->adam.load(optimizer);
+    step_ = step.toInt();
+  } catch (const c10::Error& e) {
+    throw MakeError(path, ": not a readable checkpoint: ", e.what_without_backtrace());
+  }
+  detector_->state().net->eval();
+}
+
+}  // namespace codiff::pipeline

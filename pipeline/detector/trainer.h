@@ -1,0 +1,76 @@
+#pragma once
+// Training of the detector: global augmentation (flip, rotation, scaling), target assignment,
+// focal + smooth-L1 + direction + KL-uncertainty losses, Adam with warm-up and cosine decay;
+// checkpoints that hold weights, optimiser state and step, so a run resumes where it stopped.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/detector/detector.h"
+
+namespace codiff::pipeline {
+
+struct TrainConfig {
+  int steps = 6000;
+  int batch_size = 2;
+  double learning_rate = 2e-3;
+  double weight_decay = 1e-4;
+  int warmup_steps = 200;
+  double final_learning_rate_fraction = 0.05;  ///< cosine decay down to this fraction
+  bool flip = true;                            ///< mirror y with probability 0.5
+  double rotation_deg = 45.0;                  ///< uniform in ±
+  std::vector<double> scale{0.95, 1.05};
+  std::int64_t seed = 7;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("steps", &steps);
+    a->Visit("batch_size", &batch_size);
+    a->Visit("learning_rate", &learning_rate);
+    a->Visit("weight_decay", &weight_decay);
+    a->Visit("warmup_steps", &warmup_steps);
+    a->Visit("final_learning_rate_fraction", &final_learning_rate_fraction);
+    a->Visit("flip", &flip);
+    a->Visit("rotation_deg", &rotation_deg);
+    a->Visit("scale", &scale);
+    a->Visit("seed", &seed);
+  }
+  /// @throws codiff::Error naming `source` and the field.
+  void Validate(const std::string& source) const;
+};
+
+struct StepLosses {
+  double total = 0, cls = 0, box = 0, direction = 0, uncertainty = 0;
+  int positives = 0;
+  double learning_rate = 0;
+};
+
+/// Global augmentation of a sample (points and boxes together), drawn from `seed`.
+void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample);
+
+class DetectorTrainer {
+ public:
+  /// Trains `detector` in place (it must outlive the trainer).
+  DetectorTrainer(Detector* detector, const TrainConfig& config);
+  ~DetectorTrainer();
+
+  /// One optimiser step on `batch` (augmented here when `augment`).
+  StepLosses Step(std::vector<DetectorSample> batch, bool augment = true);
+  std::int64_t step() const { return step_; }
+
+  void SaveCheckpoint(const std::string& path) const;
+  /// @throws codiff::Error if the file is missing, corrupt or of another architecture.
+  void LoadCheckpoint(const std::string& path);
+
+ private:
+  double LearningRate() const;
+
+  Detector* detector_;
+  TrainConfig config_;
+  struct Optimizer;
+  std::unique_ptr<Optimizer> optimizer_;
+  std::int64_t step_ = 0;
+};
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,52 @@
+#include "pipeline/frame_source.h"
+
+#include "lidar/lidar_world.h"
+#include "pipeline/opv2v.h"
+#include "sim/error.h"
+#include "sim/traffic.h"
+
+namespace codiff::pipeline {
+
+SimulatedFrames::SimulatedFrames(const sim::Scenario& scenario, std::int64_t seed, int scan_every)
+    : scenario_(scenario), scan_every_(scan_every) {
+  if (scan_every < 1) throw MakeError("SimulatedFrames: scan_every must be >= 1");
+  sim::TrafficOptions options;
+  options.seed = seed;
+  traffic_ = std::make_unique<sim::Traffic>(scenario_, options);
+  lidar_ = std::make_unique<lidar::LidarWorld>(scenario_, traffic_->roads(), traffic_->seed());
+}
+
+SimulatedFrames::~SimulatedFrames() = default;
+
+std::int64_t SimulatedFrames::size() const {
+  return (scenario_.frames + scan_every_ - 1) / scan_every_;
+}
+
+std::string SimulatedFrames::Describe() const {
+  return "scenario " + scenario_.name + " seed " + std::to_string(traffic_->seed());
+}
+
+std::optional<CooperativeFrame> SimulatedFrames::Next() {
+  if (ticks_done_ >= scenario_.frames) return std::nullopt;
+  // Step SUMO through the ticks that are not scanned, then scan this one.
+  const sim::WorldState* world = &traffic_->Step();
+  ++ticks_done_;
+  while (world->tick % scan_every_ != 0 && ticks_done_ < scenario_.frames) {
+    world = &traffic_->Step();
+    ++ticks_done_;
+  }
+  lidar_->Update(*world);
+  std::vector<lidar::PointCloud> clouds;
+  for (const sim::Agent& agent : world->agents) clouds.push_back(lidar_->Scan(*world, agent));
+  return MakeFrame(*world, std::move(clouds));
+}
+
+DatasetFrames::DatasetFrames(const std::string& scenario_dir)
+    : dir_(scenario_dir), frames_(ReadOpv2vScenario(scenario_dir)) {}
+
+std::optional<CooperativeFrame> DatasetFrames::Next() {
+  if (next_ >= frames_.size()) return std::nullopt;
+  return std::move(frames_[next_++]);
+}
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,75 @@
+// Late and early fusion place other agents' boxes and points in the ego frame exactly.
+#include "pipeline/cooperative/fusion.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+namespace codiff::pipeline {
+namespace {
+
+sim::PlanarPose Pose(double x, double y, double z, double yaw) {
+  sim::PlanarPose p;
+  p.position = {x, y, z};
+  p.yaw = yaw;
+  return p;
+}
+
+Detection Box(double x, double y, double yaw, double score) {
+  Detection d;
+  d.box.center = {x, y, -1.0};
+  d.box.size = {4.0, 1.8, 1.5};
+  d.box.yaw = yaw;
+  d.score = score;
+  d.variance = {0.04, 0.01, 0.001};
+  return d;
+}
+
+TEST(Fusion, TransformsBoxesAndVariancesIntoTheEgoFrame) {
+  // The other agent sits 10 m ahead of the ego, turned by 90 degrees: its x axis is the ego's y.
+  const sim::PlanarPose ego = Pose(100, 50, 1.9, 0.3);
+  const Eigen::Isometry3d X_W_E = ego.ToIsometry();
+  const Eigen::Vector3d other_in_ego(10, 0, 0);
+  const Eigen::Vector3d other_w = X_W_E * other_in_ego;
+  const sim::PlanarPose other = Pose(other_w.x(), other_w.y(), 1.9, 0.3 + M_PI / 2);
+  const std::vector<Detection> theirs{Box(5, 0, 0.0, 0.9)};
+  const std::vector<Detection> fused = LateFusion(ego, {}, {{other, &theirs}}, PostprocessConfig{});
+  ASSERT_EQ(fused.size(), 1u);
+  EXPECT_NEAR(fused[0].box.center.x(), 10.0, 1e-9);
+  EXPECT_NEAR(fused[0].box.center.y(), 5.0, 1e-9);
+  EXPECT_NEAR(fused[0].box.center.z(), -1.0, 1e-9);
+  EXPECT_NEAR(fused[0].box.yaw, M_PI / 2, 1e-9);
+  EXPECT_NEAR(fused[0].variance.x(), 0.01, 1e-12);  // x and y variances swap under 90 degrees
+  EXPECT_NEAR(fused[0].variance.y(), 0.04, 1e-12);
+}
+
+TEST(Fusion, LateFusionKeepsTheBestOfDuplicates) {
+  const sim::PlanarPose ego = Pose(0, 0, 1.9, 0);
+  const sim::PlanarPose other = Pose(20, 0, 1.9, M_PI);  // facing the ego
+  const std::vector<Detection> mine{Box(10, 0, 0, 0.6), Box(30, 8, 0, 0.5)};
+  const std::vector<Detection> theirs{Box(10.2, 0, M_PI, 0.8)};  // the first car, seen by both
+  const std::vector<Detection> fused =
+      LateFusion(ego, mine, {{other, &theirs}}, PostprocessConfig{});
+  ASSERT_EQ(fused.size(), 2u);
+  EXPECT_DOUBLE_EQ(fused[0].score, 0.8);
+  EXPECT_NEAR(fused[0].box.center.x(), 9.8, 1e-9);
+  EXPECT_DOUBLE_EQ(fused[1].score, 0.5);
+}
+
+TEST(Fusion, EarlyFusionPutsEveryPointInTheEgoGroundFrame) {
+  lidar::PointCloud ego_cloud, other_cloud;
+  ego_cloud.Add(1, 2, -1.9f, 0.5f, 0, 0, -1);
+  other_cloud.Add(1, 0, -5.5f, 0.25f, 0, 0, -1);  // the road under an RSU mast, 1 m ahead
+  const sim::PlanarPose ego = Pose(0, 0, 1.9, 0);
+  const sim::PlanarPose rsu = Pose(0, 10, 5.5, -M_PI / 2);  // 10 m left, looking right
+  const DetectorSample s = EarlyFusionSample(ego, ego_cloud, 1.9, {{rsu, &other_cloud}});
+  ASSERT_EQ(s.x.size(), 2u);
+  EXPECT_NEAR(s.z[0], 0.0, 1e-6);
+  EXPECT_NEAR(s.x[1], 0.0, 1e-5);
+  EXPECT_NEAR(s.y[1], 9.0, 1e-5);
+  EXPECT_NEAR(s.z[1], 0.0, 1e-5);  // on the road in G, whatever the mast height
+  EXPECT_FLOAT_EQ(s.intensity[1], 0.25f);
+}
+
+}  // namespace
+}  // namespace codiff::pipeline

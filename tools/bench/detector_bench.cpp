@@ -1,0 +1,104 @@
+// detector_bench [--scenario FILE] [--repeats N] [--threads T]
+// CPU sizing of the detector: forward (inference) and forward + backward (one training step)
+// ms per frame on real sweeps of a scenario, for the default size and one smaller and one larger
+// alternative, with ratios against the default measured in the same run.
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "pipeline/detector/detector.h"
+#include "pipeline/detector/trainer.h"
+#include "pipeline/frame_source.h"
+#include "sim/scenario.h"
+
+namespace {
+
+using codiff::pipeline::DetectorConfig;
+
+struct Variant {
+  const char* name;
+  DetectorConfig config;
+};
+
+std::vector<Variant> Variants() {
+  Variant small{"small (0.4 m, 16/32/64 ch, up 32)", {}};
+  small.config.network.pillar_channels = 16;
+  small.config.network.channels = {16, 32, 64};
+  small.config.network.upsample_channels = 32;
+  Variant standard{"default (0.4 m, 32/64/128 ch, up 64)", {}};
+  Variant large{"large (0.4 m, 64/128/256 ch, layers 3/5/5, up 128)", {}};
+  large.config.network.pillar_channels = 64;
+  large.config.network.channels = {64, 128, 256};
+  large.config.network.layers = {3, 5, 5};
+  large.config.network.upsample_channels = 128;
+  return {small, standard, large};
+}
+
+double Ms(std::chrono::steady_clock::time_point since) {
+  return std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - since)
+      .count();
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::string scenario_file = std::string(CODIFF_SOURCE_DIR) + "/scenarios/urban_grid.yaml";
+  int repeats = 5, threads = 2;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    if (!std::strcmp(argv[i], "--scenario")) scenario_file = argv[i + 1];
+    if (!std::strcmp(argv[i], "--repeats")) repeats = std::atoi(argv[i + 1]);
+    if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
+  }
+  try {
+    codiff::pipeline::SetDetectorThreads(threads);
+    codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
+    scenario.frames = 2;
+    codiff::pipeline::SimulatedFrames source(scenario);
+    const codiff::pipeline::CooperativeFrame frame = *source.Next();
+    std::printf(
+        "detector_bench: %s, %zu agents' sweeps (%zu points for agent 0), %d threads, "
+        "%d repeats\n",
+        source.Describe().c_str(), frame.agents.size(), frame.agents[0].cloud.size(), threads,
+        repeats);
+    std::printf("%-52s %10s %9s %11s %9s %9s\n", "variant", "params", "fwd ms", "fwd+bwd ms",
+                "fwd x", "train x");
+    double base_forward = 0, base_train = 0;
+    std::vector<std::array<double, 3>> rows;
+    for (const Variant& v : Variants()) {
+      codiff::pipeline::Detector detector(v.config, 1);
+      std::vector<codiff::pipeline::DetectorSample> samples;
+      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+        samples.push_back(codiff::pipeline::MakeTrainingSample(frame, a, v.config));
+      }
+      detector.Detect(samples[0]);  // warm-up
+      auto start = std::chrono::steady_clock::now();
+      for (int r = 0; r < repeats; ++r) detector.Detect(samples[r % samples.size()]);
+      const double forward = Ms(start) / repeats;
+      codiff::pipeline::TrainConfig train;
+      train.batch_size = 1;
+      codiff::pipeline::DetectorTrainer trainer(&detector, train);
+      trainer.Step({samples[0]});  // warm-up
+      start = std::chrono::steady_clock::now();
+      for (int r = 0; r < repeats; ++r) trainer.Step({samples[r % samples.size()]});
+      const double step = Ms(start) / repeats;
+      if (v.config.network.channels[0] == 32) base_forward = forward, base_train = step;
+      rows.push_back({forward, step, static_cast<double>(detector.parameter_count())});
+    }
+    const std::vector<Variant> variants = Variants();
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      std::printf("%-52s %10.0f %9.1f %11.1f %9.2f %9.2f\n", variants[i].name, rows[i][2],
+                  rows[i][0], rows[i][1], rows[i][0] / base_forward, rows[i][1] / base_train);
+    }
+    std::printf(
+        "(fwd: Detect() incl. pillarisation and NMS; fwd+bwd: one training step of batch 1 "
+        "incl. target assignment and Adam)\n");
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "detector_bench: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}

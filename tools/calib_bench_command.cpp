@@ -1,0 +1,93 @@
+// codiff calib-bench [--scenario FILE ...] [--frames N] [--sigmas 0.2,0.4,...] [--weights FILE]
+//                    [--boxes gt|detector|both] [--out PREFIX]
+// The calibration report: per scenario, noise level and aligner (none, pcm, coalign, roco), the
+// relative-pose errors before and after (median, 95th percentile), match precision and recall
+// against the true identities, fallback rate and ms per ego-frame; on ground-truth boxes jittered
+// like a detector and on the detector's boxes.
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/cooperative/calibration_study.h"
+#include "pipeline/frame_source.h"
+#include "sim/files.h"
+#include "sim/progress.h"
+#include "tools/commands.h"
+
+namespace codiff::tools {
+
+namespace {
+
+struct CalibBenchFlags {
+  std::vector<std::string> scenarios{"scenarios/intersection.yaml", "scenarios/urban_grid.yaml",
+                                     "scenarios/highway.yaml", "scenarios/dense_jam.yaml"};
+  int frames = 100;
+  int scan_every = 2;
+  std::vector<double> sigmas{0.2, 0.4, 0.6, 0.8, 1.0};
+  std::string boxes = "both";
+  std::string weights = "models/pointpillars_cpu.pt";
+  double tau2 = -1;
+  int threads = 2;
+  std::string out;
+};
+
+void RunCalibBench(const CalibBenchFlags& flags) {
+  pipeline::SetDetectorThreads(flags.threads);
+  std::unique_ptr<pipeline::Detector> detector;
+  if (flags.boxes != "gt") {
+    detector = std::make_unique<pipeline::Detector>(pipeline::Detector::Load(flags.weights));
+  }
+  pipeline::CalibrationStudyConfig config;
+  config.sigmas = flags.sigmas;
+  if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
+  config.calibration.Validate("calib-bench flags");
+  pipeline::CalibrationStudy study(config, detector.get());
+  std::string note = "per-frame Gaussian pose noise (ego included), no delay; ";
+  for (const std::string& file : flags.scenarios) {
+    sim::Scenario scenario = sim::LoadScenario(file);
+    scenario.frames = flags.frames;
+    sim::Validate(scenario);
+    pipeline::SimulatedFrames source(scenario, -1, flags.scan_every);
+    note += source.Describe() + "; ";
+    ProgressBar progress("calib " + scenario.name, source.size());
+    std::int64_t done = 0;
+    while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
+      study.Process(scenario.name, *frame);
+      progress.Update(++done);
+    }
+    progress.Finish();
+  }
+  const std::vector<pipeline::CalibrationRow> rows = study.Rows();
+  std::printf("%s\n%s", note.c_str(), pipeline::CalibrationStudy::Table(rows).c_str());
+  std::printf(
+      "(pairs: ego-sender pairs; worse: fraction whose translation error grew; prec/recal: "
+      "matches against true identities; covis: objects both sent; ms per ego-frame)\n");
+  if (!flags.out.empty()) {
+    sim::WriteFileAtomically(flags.out + ".json", pipeline::CalibrationStudy::Json(rows, note));
+    std::printf("wrote %s.json\n", flags.out.c_str());
+  }
+}
+
+}  // namespace
+
+void AddCalibBenchCommand(CLI::App* app) {
+  auto flags = std::make_shared<CalibBenchFlags>();
+  CLI::App* cmd =
+      app->add_subcommand("calib-bench", "Pose-calibration report: PCM vs CoAlign- vs RoCo-style");
+  cmd->add_option("--scenario", flags->scenarios, "scenario YAML(s) (default: all four)");
+  cmd->add_option("--frames", flags->frames, "ticks per scenario")->check(CLI::PositiveNumber);
+  cmd->add_option("--scan-every", flags->scan_every, "study every N-th tick")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--sigmas", flags->sigmas, "noise levels sigma_t m = sigma_r deg")
+      ->delimiter(',');
+  cmd->add_option("--boxes", flags->boxes, "gt | detector | both")
+      ->check(CLI::IsMember({"gt", "detector", "both"}));
+  cmd->add_option("--weights", flags->weights, "detector weights (for --boxes detector|both)");
+  cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(CLI::PositiveNumber);
+  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+  cmd->add_option("--out", flags->out, "write PREFIX.json");
+  cmd->callback([flags] { RunCalibBench(*flags); });
+}
+
+}  // namespace codiff::tools

@@ -1,0 +1,105 @@
+// codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S] [--noise 0,0.2,0.4]
+//            [--delay MS] [--methods none,late,early] [--aligners none,pcm,coalign,roco]
+//            [--out PREFIX]
+// The online cooperative pipeline: SUMO -> LiDAR -> detector per agent -> channel -> aligner ->
+// fusion -> evaluator each tick, with no disk. Prints AP per method x aligner x noise level and
+// the pose errors before and after calibration; writes PREFIX.json.
+#include <cstdio>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/cooperative/runner.h"
+#include "pipeline/frame_source.h"
+#include "sim/error.h"
+#include "sim/files.h"
+#include "sim/progress.h"
+#include "tools/commands.h"
+
+namespace codiff::tools {
+
+namespace {
+
+struct RunFlags {
+  std::string scenario;
+  std::string weights = "models/pointpillars_cpu.pt";
+  int frames = -1;
+  std::int64_t seed = -1;
+  std::vector<double> noise{0.0, 0.2, 0.4};
+  double delay_ms = -1;
+  std::vector<std::string> methods{"none", "late", "early"};
+  std::vector<std::string> aligners{"none", "pcm"};
+  int ego = 0;
+  int scan_every = 1;
+  double tau2 = -1;
+  int threads = 2;
+  std::string out;
+};
+
+void RunRun(const RunFlags& flags) {
+  pipeline::SetDetectorThreads(flags.threads);
+  const pipeline::Detector detector = pipeline::Detector::Load(flags.weights);
+  sim::Scenario scenario = sim::LoadScenario(flags.scenario);
+  if (flags.frames >= 0) scenario.frames = flags.frames;
+  if (flags.delay_ms >= 0) {
+    scenario.channel.delay = flags.delay_ms > 0 ? "fixed" : "none";
+    scenario.channel.delay_ms = flags.delay_ms;
+  }
+  sim::Validate(scenario);
+  pipeline::CooperativeConfig config;
+  config.methods = flags.methods;
+  config.aligners = flags.aligners;
+  config.noise_levels = flags.noise;
+  config.ego = flags.ego;
+  if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
+  config.Validate("codiff run flags");
+
+  pipeline::SimulatedFrames source(scenario, flags.seed, flags.scan_every);
+  pipeline::CooperativeRunner runner(detector, scenario, config);
+  char channel[160];
+  std::snprintf(channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g",
+                scenario.channel.mode.c_str(), scenario.channel.noise.c_str(),
+                scenario.channel.delay.c_str(), scenario.channel.delay_ms, scenario.channel.loss);
+  const std::string description = source.Describe() + channel + "; weights " + flags.weights;
+  ProgressBar progress("run", source.size());
+  std::int64_t done = 0;
+  while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
+    runner.Process(std::move(*frame));
+    progress.Update(++done);
+  }
+  progress.Finish();
+  const pipeline::CooperativeReport report = runner.Report(description);
+  std::printf("%s", report.Table().c_str());
+  if (!flags.out.empty()) {
+    sim::WriteFileAtomically(flags.out + ".json", report.Json());
+    std::printf("wrote %s.json\n", flags.out.c_str());
+  }
+}
+
+}  // namespace
+
+void AddRunCommand(CLI::App* app) {
+  auto flags = std::make_shared<RunFlags>();
+  CLI::App* cmd =
+      app->add_subcommand("run", "Online cooperative detection: methods x aligners x noise");
+  cmd->add_option("scenario", flags->scenario, "scenario YAML")->required();
+  cmd->add_option("--weights", flags->weights, "detector weights (default: the shipped ones)");
+  cmd->add_option("--frames", flags->frames, "ticks to run")->check(CLI::PositiveNumber);
+  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--noise", flags->noise, "pose-noise levels sigma_t m = sigma_r deg")
+      ->delimiter(',');
+  cmd->add_option("--delay", flags->delay_ms, "fixed delay in ms (default: the scenario's channel)")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--methods", flags->methods, "none, late, early")->delimiter(',');
+  cmd->add_option("--aligners", flags->aligners, "none, pcm, coalign, roco")->delimiter(',');
+  cmd->add_option("--ego", flags->ego, "agent id of the ego (default 0)");
+  cmd->add_option("--scan-every", flags->scan_every, "evaluate every N-th tick")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(CLI::PositiveNumber);
+  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+  cmd->add_option("--out", flags->out, "write PREFIX.json");
+  cmd->callback([flags] { RunRun(*flags); });
+}
+
+}  // namespace codiff::tools

@@ -1,0 +1,167 @@
+// codiff train detector [--scenario FILE ...] [--data DIR ...] --out DIR [--config FILE]
+//                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
+// Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
+// disk) or read from OPV2V-format folders; writes DIR/detector.pt, DIR/checkpoint.pt,
+// DIR/log.csv and the effective configs beside them.
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/detector/detector.h"
+#include "pipeline/detector/trainer.h"
+#include "pipeline/detector/training_stream.h"
+#include "pipeline/frame_source.h"
+#include "sim/config_io.h"
+#include "sim/error.h"
+#include "sim/files.h"
+#include "sim/progress.h"
+#include "tools/commands.h"
+
+namespace codiff::tools {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct TrainFlags {
+  std::vector<std::string> scenarios;
+  std::vector<std::string> data;
+  std::string out;
+  std::string config;
+  std::string train_config;
+  int steps = -1;
+  std::int64_t first_seed = 1000;
+  int episode_frames = 300;
+  int scan_every = 5;
+  int pool = 48;
+  int checkpoint_every = 250;
+  int threads = 2;
+  bool resume = false;
+};
+
+template <typename T>
+T LoadConfigFile(const std::string& path) {
+  return path.empty() ? T{} : config::ReadConfigText<T>(sim::ReadFileOrThrow(path), path);
+}
+
+std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker(
+    const TrainFlags& flags) {
+  std::vector<sim::Scenario> scenarios;
+  for (const std::string& file : flags.scenarios) {
+    sim::Scenario s = sim::LoadScenario(file);
+    s.frames = flags.episode_frames;
+    sim::Validate(s);
+    scenarios.push_back(std::move(s));
+  }
+  const std::vector<std::string> dirs = flags.data;
+  const std::int64_t first_seed = flags.first_seed;
+  const int scan_every = flags.scan_every;
+  return [scenarios, dirs, first_seed,
+          scan_every](std::int64_t episode) -> std::unique_ptr<pipeline::FrameSource> {
+    if (!scenarios.empty()) {
+      // Episode i: scenario i mod n with its own seed, never one of the evaluation seeds.
+      const sim::Scenario& s = scenarios[episode % scenarios.size()];
+      return std::make_unique<pipeline::SimulatedFrames>(s, first_seed + episode, scan_every);
+    }
+    return std::make_unique<pipeline::DatasetFrames>(dirs[episode % dirs.size()]);
+  };
+}
+
+void RunTrain(const TrainFlags& flags) {
+  if (flags.scenarios.empty() == flags.data.empty()) {
+    throw MakeError("train detector: give --scenario FILE... or --data DIR..., not both or none");
+  }
+  pipeline::DetectorConfig config = LoadConfigFile<pipeline::DetectorConfig>(flags.config);
+  config.Validate(flags.config.empty() ? "default detector config" : flags.config);
+  pipeline::TrainConfig train = LoadConfigFile<pipeline::TrainConfig>(flags.train_config);
+  if (flags.steps > 0) train.steps = flags.steps;
+  train.Validate(flags.train_config.empty() ? "default training config" : flags.train_config);
+  pipeline::SetDetectorThreads(flags.threads);
+
+  fs::create_directories(flags.out);
+  const std::string out = flags.out + "/";
+  sim::WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
+  sim::WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
+
+  pipeline::Detector detector(config, static_cast<std::uint64_t>(train.seed));
+  pipeline::DetectorTrainer trainer(&detector, train);
+  pipeline::TrainingStream stream(EpisodeMaker(flags), config, flags.pool,
+                                  static_cast<std::uint64_t>(train.seed) + 17);
+  const std::string checkpoint = out + "checkpoint.pt";
+  if (flags.resume && fs::exists(checkpoint)) {
+    trainer.LoadCheckpoint(checkpoint);
+    // The stream is deterministic: replay it to where the checkpoint left off.
+    ProgressBar replay("replay", trainer.step() * train.batch_size);
+    for (std::int64_t i = 0; i < trainer.step() * train.batch_size; ++i) {
+      stream.Next();
+      replay.Update(i + 1);
+    }
+    replay.Finish();
+  }
+  std::printf("training %lld parameters, %d steps x batch %d, from %s (first seed %lld)\n",
+              static_cast<long long>(detector.parameter_count()), train.steps, train.batch_size,
+              flags.scenarios.empty() ? "datasets" : "live simulation",
+              static_cast<long long>(flags.first_seed));
+  std::ofstream log(out + "log.csv", trainer.step() > 0 ? std::ios::app : std::ios::trunc);
+  if (trainer.step() == 0) log << "step,total,cls,box,direction,uncertainty,positives,lr,seconds\n";
+  ProgressBar progress("train", train.steps);
+  const auto start = std::chrono::steady_clock::now();
+  double smoothed = 0.0;
+  while (trainer.step() < train.steps) {
+    std::vector<pipeline::DetectorSample> batch;
+    for (int b = 0; b < train.batch_size; ++b) batch.push_back(stream.Next());
+    const pipeline::StepLosses l = trainer.Step(std::move(batch));
+    smoothed = smoothed == 0.0 ? l.total : 0.98 * smoothed + 0.02 * l.total;
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    log << trainer.step() << ',' << l.total << ',' << l.cls << ',' << l.box << ',' << l.direction
+        << ',' << l.uncertainty << ',' << l.positives << ',' << l.learning_rate << ',' << seconds
+        << '\n';
+    char note[96];
+    std::snprintf(note, sizeof(note), "loss %.3f (cls %.3f box %.3f)", smoothed, l.cls, l.box);
+    progress.Update(trainer.step(), note);
+    if (trainer.step() % flags.checkpoint_every == 0 || trainer.step() == train.steps) {
+      log.flush();
+      trainer.SaveCheckpoint(checkpoint);
+      detector.Save(out + "detector.pt");
+    }
+  }
+  progress.Finish();
+  std::printf("frames simulated/read %lld in %lld episodes; wrote %sdetector.pt (%.2f MB)\n",
+              static_cast<long long>(stream.frames()), static_cast<long long>(stream.episodes()),
+              out.c_str(), fs::file_size(out + "detector.pt") / 1e6);
+}
+
+}  // namespace
+
+void AddTrainCommand(CLI::App* app) {
+  auto flags = std::make_shared<TrainFlags>();
+  CLI::App* train = app->add_subcommand("train", "Train a network");
+  train->require_subcommand(1);
+  CLI::App* cmd = train->add_subcommand("detector", "Train the PointPillars detector");
+  cmd->add_option("--scenario", flags->scenarios, "scenario YAML(s) to simulate on the fly");
+  cmd->add_option("--data", flags->data, "OPV2V-format scenario folder(s) instead");
+  cmd->add_option("--out", flags->out, "output folder")->required();
+  cmd->add_option("--config", flags->config, "detector config YAML (default: built-in)");
+  cmd->add_option("--train-config", flags->train_config, "training config YAML");
+  cmd->add_option("--steps", flags->steps, "optimiser steps (overrides the training config)")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--first-seed", flags->first_seed, "seed of the first simulated episode")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--episode-frames", flags->episode_frames, "ticks per simulated episode")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--scan-every", flags->scan_every, "scan every N-th tick")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--pool", flags->pool, "samples kept for shuffling")->check(CLI::PositiveNumber);
+  cmd->add_option("--checkpoint-every", flags->checkpoint_every, "steps between checkpoints")
+      ->check(CLI::PositiveNumber);
+  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+  cmd->add_flag("--resume", flags->resume, "continue from DIR/checkpoint.pt");
+  cmd->callback([flags] { RunTrain(*flags); });
+}
+
+}  // namespace codiff::tools
