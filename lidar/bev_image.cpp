@@ -1,9 +1,8 @@
 #include "lidar/bev_image.h"
 
+#include <cmath>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-
-#include <cmath>
 #include <set>
 
 #include "lidar/materials.h"
@@ -23,15 +22,24 @@ cv::Scalar LabelColour(std::int32_t label) {
     return {double(c[0]), double(c[1]), double(c[2])};
   }
   switch (static_cast<SurfaceClass>(label)) {
-    case SurfaceClass::kRoad: return {90, 90, 90};
-    case SurfaceClass::kLaneMarking: return {230, 230, 230};
-    case SurfaceClass::kSidewalk: return {150, 150, 160};
-    case SurfaceClass::kTerrain: return {40, 70, 90};
-    case SurfaceClass::kBuilding: return {80, 140, 220};
-    case SurfaceClass::kVegetation: return {60, 180, 60};
-    case SurfaceClass::kPole: return {0, 220, 255};
-    case SurfaceClass::kSign: return {255, 0, 255};
-    case SurfaceClass::kWeatherNoise: return {255, 200, 120};
+    case SurfaceClass::kRoad:
+      return {90, 90, 90};
+    case SurfaceClass::kLaneMarking:
+      return {230, 230, 230};
+    case SurfaceClass::kSidewalk:
+      return {150, 150, 160};
+    case SurfaceClass::kTerrain:
+      return {40, 70, 90};
+    case SurfaceClass::kBuilding:
+      return {80, 140, 220};
+    case SurfaceClass::kVegetation:
+      return {60, 180, 60};
+    case SurfaceClass::kPole:
+      return {0, 220, 255};
+    case SurfaceClass::kSign:
+      return {255, 0, 255};
+    case SurfaceClass::kWeatherNoise:
+      return {255, 200, 120};
   }
   return {255, 255, 255};
 }
@@ -68,7 +76,8 @@ void WriteBevPng(const std::string& path, const PointCloud& cloud,
   const Eigen::Isometry3d X_L_W = cloud.pose.ToIsometry().inverse();
   for (const sim::Actor& actor : actors) {
     const Eigen::Vector3d c = X_L_W * actor.center;
-    if (std::fabs(c.x()) > options.half_extent + 10 || std::fabs(c.y()) > options.half_extent + 10) {
+    if (std::fabs(c.x()) > options.half_extent + 10 ||
+        std::fabs(c.y()) > options.half_extent + 10) {
       continue;
     }
     const double yaw = actor.yaw - cloud.pose.yaw;
@@ -86,7 +95,22 @@ void WriteBevPng(const std::string& path, const PointCloud& cloud,
     cv::line(image, (corners[0] + corners[1]) / 2, to_pixel(c.x(), c.y()),
              seen ? cv::Scalar(80, 255, 80) : cv::Scalar(70, 70, 160), 1, cv::LINE_AA);
   }
+  for (const BevOverlayBox& b : options.overlay) {
+    const double cy = std::cos(b.yaw), sy = std::sin(b.yaw);
+    std::vector<cv::Point> corners;
+    for (const auto& [u, v] : {std::pair{1, 1}, {1, -1}, {-1, -1}, {-1, 1}}) {
+      corners.push_back(to_pixel(b.x + 0.5 * (u * b.length * cy - v * b.width * sy),
+                                 b.y + 0.5 * (u * b.length * sy + v * b.width * cy)));
+    }
+    const cv::Scalar orange(0, 140, 255);
+    cv::polylines(image, corners, true, orange, 1, cv::LINE_AA);
+    cv::line(image, (corners[0] + corners[1]) / 2, to_pixel(b.x, b.y), orange, 1, cv::LINE_AA);
+  }
   cv::circle(image, to_pixel(0, 0), 4, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);
+  if (!options.caption.empty()) {
+    cv::putText(image, options.caption, cv::Point(12, 56), cv::FONT_HERSHEY_SIMPLEX, 0.6,
+                cv::Scalar(0, 140, 255), 1, cv::LINE_AA);
+  }
   cv::putText(image, cloud.sensor + "  " + std::to_string(cloud.size()) + " points",
               cv::Point(12, 28), cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(220, 220, 220), 1,
               cv::LINE_AA);

@@ -11,9 +11,17 @@
 
 namespace codiff::lidar {
 
+/// A box drawn over the picture (e.g. a detection), in the sensor frame.
+struct BevOverlayBox {
+  double x = 0, y = 0, length = 0, width = 0, yaw = 0;  ///< m, rad
+  double score = 0;                                     ///< printed beside it when > 0
+};
+
 struct BevOptions {
-  double half_extent = 60.0;  ///< m shown on each side of the sensor
-  int pixels = 1200;          ///< image side
+  double half_extent = 60.0;           ///< m shown on each side of the sensor
+  int pixels = 1200;                   ///< image side
+  std::vector<BevOverlayBox> overlay;  ///< drawn in orange over the ground truth
+  std::string caption;                 ///< second line of text, top left
 };
 
 /// Writes a PNG. `actors` are in the world frame; the picture is in the sensor frame (x up).

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "lidar/bev_image.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/evaluator.h"
 #include "pipeline/frame_source.h"
@@ -34,6 +35,8 @@ struct DetectFlags {
   int scan_every = 1;
   int threads = 2;
   std::string out;
+  std::string png;
+  int png_frame = 0;
 };
 
 nlohmann::ordered_json BoxJson(const pipeline::Box3d& b) {
@@ -59,7 +62,9 @@ void RunDetect(const DetectFlags& flags) {
   std::unique_ptr<pipeline::FrameSource> source = OpenSource(flags);
   const pipeline::GridConfig& grid = detector.config().grid;
   sim::EvaluationConfig gt_config;
-  gt_config.range = {grid.x_min, grid.y_min, -1e9, grid.x_max, grid.y_max, 1e9};
+  // Boxes count (both sides) when their centre is in the grid; the margin keeps border boxes
+  // whose corners stick out.
+  gt_config.range = {grid.x_min - 10, grid.y_min - 10, -1e9, grid.x_max + 10, grid.y_max + 10, 1e9};
 
   std::vector<pipeline::EvalFrame> frames;
   std::vector<std::vector<pipeline::Detection>> detections;
@@ -103,6 +108,16 @@ void RunDetect(const DetectFlags& flags) {
       j["visible"] = box.visible;
       gts.push_back(std::move(j));
     }
+    if (!flags.png.empty() && static_cast<int>(frames.size()) == flags.png_frame) {
+      lidar::BevOptions bev;
+      bev.half_extent = 0.5 * (grid.x_max - grid.x_min);
+      for (const pipeline::Detection& d : boxes) {
+        bev.overlay.push_back({d.box.center.x(), d.box.center.y(), d.box.size.x(), d.box.size.y(),
+                               d.box.yaw, d.score});
+      }
+      bev.caption = "detections (orange) vs ground truth (green: hit by the sweep)";
+      lidar::WriteBevPng(flags.png, agent.cloud, frame->actors, bev);
+    }
     det_json.push_back({{"id", eval.id}, {"boxes", std::move(dets)}});
     gt_json.push_back({{"id", eval.id}, {"boxes", std::move(gts)}});
     frames.push_back(std::move(eval));
@@ -113,6 +128,7 @@ void RunDetect(const DetectFlags& flags) {
 
   pipeline::EvalOptions options;
   options.invisible = "ignore";
+  options.range = {grid.x_min, grid.y_min, grid.x_max, grid.y_max};
   const pipeline::EvalResult result = pipeline::Evaluate(frames, options);
   const pipeline::UncertaintyCoverage coverage =
       pipeline::MeasureCoverage(detections, visible_truth);
@@ -161,6 +177,9 @@ void AddDetectCommand(CLI::App* app) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
   cmd->add_option("--out", flags->out, "write PREFIX.json/.csv and PREFIX_{detections,gt}.json");
+  cmd->add_option("--png", flags->png, "BEV picture of one frame: sweep, ground truth, detections");
+  cmd->add_option("--png-frame", flags->png_frame, "which evaluated frame to draw (default 0)")
+      ->check(CLI::NonNegativeNumber);
   cmd->callback([flags] { RunDetect(*flags); });
 }
 

@@ -81,7 +81,9 @@ PoseGraphSummary SolvePoseGraph(const PoseGraph& graph, const PoseGraphOptions& 
     ceres::Solver::Options solver_options;
     solver_options.minimizer_type = ceres::TRUST_REGION;
     solver_options.trust_region_strategy_type = ceres::LEVENBERG_MARQUARDT;
-    solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+    // Objects are independent given the agents: eliminate them (Schur complement) and solve the
+    // small dense system of the agents, as bundle adjustment does with its points.
+    solver_options.linear_solver_type = ceres::DENSE_SCHUR;
     solver_options.max_num_iterations = options.max_iterations;
     solver_options.function_tolerance = options.function_tolerance;
     solver_options.gradient_tolerance = options.gradient_tolerance;

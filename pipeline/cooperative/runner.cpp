@@ -85,10 +85,12 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   }
   if (ego == now.agents.size()) throw MakeError("cooperative run: no ego agent ", config_.ego);
 
-  // Ground truth at t in the ego's true frame, inside the detector's grid.
+  // Ground truth at t in the ego's true frame. The evaluator keeps boxes (both sides) whose
+  // centre lies in the detector's grid; the margin keeps border boxes whose corners stick out.
   sim::EvaluationConfig eval = scenario_.evaluation;
   const GridConfig& g = detector_.config().grid;
-  eval.range = {g.x_min, g.y_min, -1e9, g.x_max, g.y_max, 1e9};
+  const double margin = 10.0;
+  eval.range = {g.x_min - margin, g.y_min - margin, -1e9, g.x_max + margin, g.y_max + margin, 1e9};
   std::vector<GtBox> truth;
   for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.agents.comm_range)) {
     truth.push_back({{b.center, b.size, b.yaw}, b.visible});
@@ -148,7 +150,10 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
       errors.before_m.push_back(before_m), errors.before_deg.push_back(before_deg);
       errors.after_m.push_back(after_m), errors.after_deg.push_back(after_deg);
       ++errors.senders;
-      errors.fallbacks += c.fallback != calib::Fallback::kNone;
+      if (c.fallback != calib::Fallback::kNone) {
+        ++errors.fallbacks;
+        ++errors.reasons[calib::FallbackName(c.fallback)];
+      }
       placed.push_back(
           {c.corrected, &detections_.at(now.tick - t.delay_frames).at(delivered[k]->sender)});
       clouds.push_back({c.corrected, &delivered[k]->data->cloud});
@@ -173,7 +178,10 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
   report.frames = frames_;
   for (const auto& [key, frames] : cells_) {
     const auto& [method, aligner, noise] = key;
-    const EvalResult r = Evaluate(frames);
+    EvalOptions options;
+    const GridConfig& g = detector_.config().grid;
+    options.range = {g.x_min, g.y_min, g.x_max, g.y_max};
+    const EvalResult r = Evaluate(frames, options);
     CooperativeRow row;
     row.method = method, row.aligner = aligner, row.noise = noise;
     row.ap30 = r.Ap(0.3), row.ap50 = r.Ap(0.5), row.ap70 = r.Ap(0.7);
@@ -185,6 +193,7 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
       row.median_before_deg = Median(e.before_deg), row.median_after_deg = Median(e.after_deg);
       row.fallback_rate = e.senders ? static_cast<double>(e.fallbacks) / e.senders : 0.0;
       row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
+      row.fallback_reasons = e.reasons;
     }
     report.rows.push_back(row);
   }
@@ -221,6 +230,12 @@ std::string CooperativeReport::Table() const {
                   static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms);
     out << line;
   }
+  for (const CooperativeRow& r : rows) {
+    if (r.method != "late" || r.fallback_reasons.empty()) continue;  // same for every method
+    out << "  fallbacks " << r.aligner << " @ " << r.noise << ":";
+    for (const auto& [reason, count] : r.fallback_reasons) out << " " << reason << " " << count;
+    out << "\n";
+  }
   out << "(noise: sigma_t m = sigma_r deg; pose errors: median relative-pose error of delivered "
          "senders before -> after the aligner; AP: BEV IoU, VOC all-point, global sorting)\n";
   return out.str();
@@ -241,7 +256,8 @@ std::string CooperativeReport::Json() const {
                          {"pose_error_before_deg", r.median_before_deg},
                          {"pose_error_after_deg", r.median_after_deg},
                          {"fallback_rate", r.fallback_rate},
-                         {"calibrate_ms", r.calibrate_ms}});
+                         {"calibrate_ms", r.calibrate_ms},
+                         {"fallback_reasons", r.fallback_reasons}});
   }
   return nlohmann::ordered_json{{"source", source}, {"frames", frames}, {"rows", rows_json}}.dump(
              1) +

@@ -12,6 +12,7 @@
 // in the ego's true LiDAR frame, inside the detector's grid.
 
 #include <map>
+#include <memory>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -43,6 +44,7 @@ struct PoseErrors {
   std::int64_t fallbacks = 0, senders = 0;
   double milliseconds = 0.0;  ///< Calibrate() time, summed
   std::int64_t calls = 0;
+  std::map<std::string, int> reasons;  ///< fallbacks by calib::FallbackName
 };
 
 struct CooperativeRow {
@@ -52,6 +54,7 @@ struct CooperativeRow {
   std::int64_t ground_truth = 0;
   double median_before_m = 0, median_after_m = 0, median_before_deg = 0, median_after_deg = 0;
   double fallback_rate = 0, calibrate_ms = 0;
+  std::map<std::string, int> fallback_reasons;
 };
 
 struct CooperativeReport {

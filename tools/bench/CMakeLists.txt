@@ -16,3 +16,8 @@ codiff_target_defaults(detector_bench)
 target_link_libraries(detector_bench PRIVATE codiff_detector)
 target_compile_definitions(detector_bench PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(detector_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
+
+add_executable(pcm_bench pcm_bench.cpp)
+codiff_target_defaults(pcm_bench)
+target_link_libraries(pcm_bench PRIVATE codiff_calib)
+set_target_properties(pcm_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)

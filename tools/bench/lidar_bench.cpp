@@ -24,7 +24,9 @@
 namespace {
 
 using Clock = std::chrono::steady_clock;
-double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+double Since(Clock::time_point t) {
+  return std::chrono::duration<double>(Clock::now() - t).count();
+}
 
 }  // namespace
 
@@ -51,8 +53,7 @@ int main(int argc, char** argv) {
         static_cast<double>(scanner.sensor().rings()) * scanner.sensor().columns;
     std::printf("scene: urban_grid, %zu actors, %zu static triangles; sensor %s %dx%d\n",
                 first.actors.size(), lidar.scene().static_triangles(),
-                scanner.sensor().name.c_str(), scanner.sensor().rings(),
-                scanner.sensor().columns);
+                scanner.sensor().name.c_str(), scanner.sensor().rings(), scanner.sensor().columns);
 
     auto rate = [&](auto&& sweep, int repeats) {
       sweep();  // warm caches and threads
@@ -71,8 +72,10 @@ int main(int argc, char** argv) {
       const double bare = rate([&] { scanner.IntersectOnly(&lidar.scene(), request); }, repeats);
       const double full =
           rate([&] { points = scanner.Scan(&lidar.scene(), request).size(); }, repeats);
-      const std::string name = width == 1 ? "rtcIntersect1" : "rtcIntersect" + std::to_string(width);
-      std::printf("%-16s %12.2f %16.2f %18.3f\n", name.c_str(), bare / 1e6, full / 1e6, full / bare);
+      const std::string name =
+          width == 1 ? "rtcIntersect1" : "rtcIntersect" + std::to_string(width);
+      std::printf("%-16s %12.2f %16.2f %18.3f\n", name.c_str(), bare / 1e6, full / 1e6,
+                  full / bare);
       if (full > best_full) {
         best_full = full;
         best_width = width;

@@ -33,8 +33,9 @@ Scenario GridScenario(double period, double warmup) {
   const std::string yaml =
       "name: bench_grid\nrandom_seed: 1\nnetwork:\n  kind: grid\n"
       "  grid: {x_number: 10, y_number: 10, x_length: 150, y_length: 150}\n"
-      "demand: {period: " + std::to_string(period) + ", min_distance: 600, warmup: " +
-      std::to_string(warmup) + "}\nagents: {connected_vehicles: 5}\n";
+      "demand: {period: " +
+      std::to_string(period) + ", min_distance: 600, warmup: " + std::to_string(warmup) +
+      "}\nagents: {connected_vehicles: 5}\n";
   return codiff::sim::ParseScenario(yaml, "<bench>", "");
 }
 
@@ -51,8 +52,8 @@ Row MeasureGrid(double period, int steps, double warmup) {
   row.period = period;
   {
     // Bare: libsumo steps only, same inputs and seed.
-    const auto inputs =
-        codiff::sim::PrepareSumoInputs(scenario, scenario.random_seed, codiff::sim::DefaultCacheDir());
+    const auto inputs = codiff::sim::PrepareSumoInputs(scenario, scenario.random_seed,
+                                                       codiff::sim::DefaultCacheDir());
     auto session = codiff::sim::StartLibsumo(
         codiff::sim::SumoArguments(scenario, inputs, scenario.random_seed));
     const long warmup_steps = static_cast<long>(warmup / scenario.sumo.step);
@@ -80,23 +81,25 @@ int main(int argc, char** argv) {
   const int steps = quick ? 50 : 300;
   const double warmup = quick ? 120 : 400;
   try {
-    std::printf("SUMO step time vs vehicle count (10x10 grid, 150 m blocks, %d steps after %.0f s "
-                "warm-up)\n",
-                steps, warmup);
+    std::printf(
+        "SUMO step time vs vehicle count (10x10 grid, 150 m blocks, %d steps after %.0f s "
+        "warm-up)\n",
+        steps, warmup);
     std::printf("%8s %10s %14s %14s %10s\n", "period", "vehicles", "bare step ms", "full tick ms",
                 "full/bare");
     for (const double period : {2.0, 0.4, 0.1}) {
       const Row r = MeasureGrid(period, steps, warmup);
-      std::printf("%8.2f %10.0f %14.3f %14.3f %10.2f\n", r.period, r.vehicles, r.bare_ms,
-                  r.full_ms, r.full_ms / r.bare_ms);
+      std::printf("%8.2f %10.0f %14.3f %14.3f %10.2f\n", r.period, r.vehicles, r.bare_ms, r.full_ms,
+                  r.full_ms / r.bare_ms);
     }
-    std::printf("\ncodiff traffic loop (tick + JSON line), %d ticks after each scenario's warm-up\n",
-                steps);
+    std::printf(
+        "\ncodiff traffic loop (tick + JSON line), %d ticks after each scenario's warm-up\n",
+        steps);
     std::printf("%14s %10s %10s %12s %14s\n", "scenario", "vehicles", "ms/tick", "ticks/s",
                 "x real time");
     for (const char* name : {"intersection", "urban_grid", "highway", "dense_jam"}) {
-      const Scenario scenario =
-          codiff::sim::LoadScenario(std::string(CODIFF_SOURCE_DIR) + "/scenarios/" + name + ".yaml");
+      const Scenario scenario = codiff::sim::LoadScenario(std::string(CODIFF_SOURCE_DIR) +
+                                                          "/scenarios/" + name + ".yaml");
       codiff::sim::Traffic traffic(scenario);
       std::size_t bytes = 0;
       double vehicles = 0;
@@ -108,8 +111,7 @@ int main(int argc, char** argv) {
       }
       const double seconds = Seconds(start);
       std::printf("%14s %10.0f %10.3f %12.1f %14.1f\n", name, vehicles / steps,
-                  1e3 * seconds / steps, steps / seconds,
-                  steps * scenario.sumo.step / seconds);
+                  1e3 * seconds / steps, steps / seconds, steps * scenario.sumo.step / seconds);
       (void)bytes;
     }
   } catch (const std::exception& e) {
