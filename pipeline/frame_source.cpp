@@ -31,7 +31,8 @@ std::optional<CooperativeFrame> SimulatedFrames::Next() {
   // Step SUMO through the ticks that are not scanned, then scan this one.
   const sim::WorldState* world = &traffic_->Step();
   ++ticks_done_;
-  while (world->tick % scan_every_ != 0 && ticks_done_ < scenario_.frames) {
+  while (world->tick % scan_every_ != 0) {
+    if (ticks_done_ >= scenario_.frames) return std::nullopt;  // the run ends between scans
     world = &traffic_->Step();
     ++ticks_done_;
   }

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 
 namespace codiff {
@@ -42,10 +43,12 @@ void ProgressBar::Finish(const std::string& note) {
 }
 
 void ProgressBar::Draw(const std::string& note) {
-  const double fraction = static_cast<double>(done_) / total_;
+  // A caller that overruns its total still gets a full bar, never a write past its end.
+  const double fraction =
+      total_ > 0 ? std::clamp(static_cast<double>(done_) / total_, 0.0, 1.0) : 1.0;
   const double elapsed =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  const double eta = done_ > 0 ? elapsed * (total_ - done_) / done_ : 0.0;
+  const double eta = done_ > 0 && done_ < total_ ? elapsed * (total_ - done_) / done_ : 0.0;
   constexpr int kWidth = 30;
   std::string bar(kWidth, ' ');
   for (int i = 0; i < static_cast<int>(fraction * kWidth); ++i) bar[i] = '#';

@@ -1,4 +1,5 @@
-// codiff eval --detections FILE --gt FILE [--sorting global|local] [--range x0,y0,x1,y1]
+// codiff eval --detections FILE --gt FILE [--sorting global|local] [--invisible drop|ignore]
+//             [--range x0,y0,x1,y1]
 //             [--out PREFIX]
 // Scores saved detections (ours or another tool's) against ground truth: AP@0.3/0.5/0.7 overall
 // and by distance, as a table, and as PREFIX.json / PREFIX.csv.
@@ -18,6 +19,7 @@ struct EvalFlags {
   std::string detections;
   std::string ground_truth;
   std::string sorting = "global";
+  std::string invisible = "drop";
   std::vector<double> range;
   std::string out;
 };
@@ -25,6 +27,7 @@ struct EvalFlags {
 void RunEval(const EvalFlags& flags) {
   pipeline::EvalOptions options;
   options.sorting = flags.sorting;
+  options.invisible = flags.invisible;
   options.range = flags.range;
   const pipeline::EvalResult result =
       pipeline::Evaluate(pipeline::ReadEvalFiles(flags.detections, flags.ground_truth), options);
@@ -45,6 +48,9 @@ void AddEvalCommand(CLI::App* app) {
   cmd->add_option("--gt", flags->ground_truth, "ground-truth JSON")->required();
   cmd->add_option("--sorting", flags->sorting, "global (CoAlign/HEAL) | local (OpenCOOD default)")
       ->check(CLI::IsMember({"global", "local"}));
+  cmd->add_option("--invisible", flags->invisible,
+                  "ground truth with visible=false: drop (OpenCOOD) | ignore (don't care)")
+      ->check(CLI::IsMember({"drop", "ignore"}));
   cmd->add_option("--range", flags->range, "BEV range x_min y_min x_max y_max (ego frame)")
       ->expected(4);
   cmd->add_option("--out", flags->out, "write PREFIX.json and PREFIX.csv");

@@ -24,11 +24,43 @@ std::vector<int> InitialAssociation(const std::vector<Pose2d>& ego_boxes,
 }
 
 double EdgeConsistency(const Pose2d& p_m, const Pose2d& q_n) {
-  // Eq. 4
-  const Eigen::Matrix3d difference =
-      ToMatrix(p_m) * ToMatrix(q_n).inverse() - Eigen::Matrix3d::Identity();
-  return std::exp(-difference.norm());  // Eigen's norm() of a matrix is Frobenius
+  // Eq. 4 in closed form: T_pm T_qn⁻¹ = [R(Δθ), t_pm − R(Δθ) t_qn; 0, 1] with Δθ = θ_pm − θ_qn,
+  // so ‖T_pm T_qn⁻¹ − I‖_F² = ‖R(Δθ) − I‖_F² + ‖t_pm − R(Δθ) t_qn‖² = 4 (1 − cos Δθ) + ‖·‖².
+  const double d = p_m.theta - q_n.theta;
+  const double c = std::cos(d), s = std::sin(d);
+  const double ex = p_m.x - (c * q_n.x - s * q_n.y);
+  const double ey = p_m.y - (s * q_n.x + c * q_n.y);
+  return std::exp(-std::sqrt(4.0 * (1.0 - c) + ex * ex + ey * ey));
 }
+
+namespace {
+
+// The star-graph edges T_ab = T_a⁻¹ T_b of every pair of boxes, computed once per matching.
+std::vector<Pose2d> EdgeTable(const std::vector<Pose2d>& boxes) {
+  const std::size_t n = boxes.size();
+  std::vector<Pose2d> edges(n * n);
+  for (std::size_t a = 0; a < n; ++a) {
+    for (std::size_t b = 0; b < n; ++b) edges[a * n + b] = Between(boxes[a], boxes[b]);
+  }
+  return edges;
+}
+
+// Eq. 5 over precomputed edges (same definition as EdgeSimilarity below).
+double TabledEdgeSimilarity(const std::vector<Pose2d>& ego_edges, std::size_t ego_count,
+                            const std::vector<Pose2d>& agent_edges, std::size_t agent_count,
+                            const std::vector<int>& association, int p, int q) {
+  double sum = 0.0;
+  int leaves = 0;
+  for (int m = 0; m < static_cast<int>(ego_count); ++m) {
+    const int n = association[m];
+    if (m == p || n < 0 || n == q) continue;
+    sum += EdgeConsistency(ego_edges[p * ego_count + m], agent_edges[q * agent_count + n]);
+    ++leaves;
+  }
+  return leaves > 0 ? sum / leaves : 0.0;
+}
+
+}  // namespace
 
 double EdgeSimilarity(const std::vector<Pose2d>& ego_boxes, const std::vector<Pose2d>& agent_boxes,
                       const std::vector<int>& association, int p, int q) {
@@ -49,13 +81,15 @@ Eigen::MatrixXd SimilarityMatrix(const std::vector<Pose2d>& ego_boxes,
                                  const std::vector<Pose2d>& agent_boxes,
                                  const BoxGraphConfig& config) {
   const std::vector<int> association = InitialAssociation(ego_boxes, agent_boxes, config.tau2);
+  const std::vector<Pose2d> ego_edges = EdgeTable(ego_boxes), agent_edges = EdgeTable(agent_boxes);
   Eigen::MatrixXd similarity = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(ego_boxes.size()),
                                                      static_cast<Eigen::Index>(agent_boxes.size()));
   for (int p = 0; p < similarity.rows(); ++p) {
     for (int q = 0; q < similarity.cols(); ++q) {
       const double distance = Distance(ego_boxes[p], agent_boxes[q]);
       if (distance > config.tau2) continue;
-      const double edge = EdgeSimilarity(ego_boxes, agent_boxes, association, p, q);
+      const double edge = TabledEdgeSimilarity(ego_edges, ego_boxes.size(), agent_edges,
+                                               agent_boxes.size(), association, p, q);
       similarity(p, q) = edge + config.lambda * std::exp(-distance);  // Eq. 6, 7
     }
   }

@@ -153,6 +153,14 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
       if (c.fallback != calib::Fallback::kNone) {
         ++errors.fallbacks;
         ++errors.reasons[calib::FallbackName(c.fallback)];
+        // A sender rejected for what it sent (not for a scene that was hard to match) is
+        // reported once per agent and reason; the ego goes on with the others.
+        const bool suspicious = c.fallback == calib::Fallback::kInvalidMessage ||
+                                c.fallback == calib::Fallback::kImplausibleCorrection;
+        if (suspicious && logged_.insert({c.agent_id, calib::FallbackName(c.fallback)}).second) {
+          std::fprintf(stderr, "codiff: agent %d kept at its received pose (%s): %s\n", c.agent_id,
+                       calib::FallbackName(c.fallback), c.reason.c_str());
+        }
       }
       placed.push_back(
           {c.corrected, &detections_.at(now.tick - t.delay_frames).at(delivered[k]->sender)});

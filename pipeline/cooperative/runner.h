@@ -13,6 +13,7 @@
 
 #include <map>
 #include <memory>
+#include <set>
 #include <string>
 #include <tuple>
 #include <vector>
@@ -85,6 +86,7 @@ class CooperativeRunner {
   std::map<CellKey, std::vector<EvalFrame>> cells_;
   std::map<std::pair<std::string, double>, PoseErrors> pose_errors_;  ///< (aligner, noise)
   std::int64_t frames_ = 0;
+  std::set<std::pair<int, std::string>> logged_;  ///< (agent, fallback) already reported
 };
 
 }  // namespace codiff::pipeline

@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <mutex>
 
 #include "sim/error.h"
 
@@ -10,6 +11,26 @@ namespace codiff::pipeline::detail {
 namespace nn = torch::nn;
 
 namespace {
+
+// libtorch announces that scatter_reduce is "in beta" through glog on first use; the operation
+// is stable for our use (amax over a fixed index), so that one notice is dropped and every other
+// warning still reaches stderr.
+class QuietBetaNotices : public c10::WarningHandler {
+ public:
+  void process(const c10::SourceLocation& where, const std::string& msg, bool verbatim) override {
+    if (msg.find("is in beta") != std::string::npos) return;
+    fallback_.process(where, msg, verbatim);
+  }
+
+ private:
+  c10::WarningHandler fallback_;
+};
+
+void InstallWarningFilter() {
+  static QuietBetaNotices handler;
+  static std::once_flag once;
+  std::call_once(once, [] { c10::Warning::set_warning_handler(&handler); });
+}
 
 nn::Sequential ConvBnRelu(int in, int out, int kernel, int stride, bool transpose = false) {
   nn::Sequential s;
@@ -59,6 +80,7 @@ PillarTensors ToTensors(const std::vector<const PillarBatch*>& batches, std::int
 }
 
 PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_(config) {
+  InstallWarningFilter();
   const NetworkConfig& n = config.network;
   pfn_linear_ = register_module(
       "pfn_linear", nn::Linear(nn::LinearOptions(kPillarFeatures, n.pillar_channels).bias(false)));

@@ -11,6 +11,15 @@
 namespace codiff::pipeline::calib {
 namespace {
 
+// Exactness checks converge to machine precision, not to the defaults' (sub-micrometre) stop.
+PoseGraphOptions TightOptions() {
+  PoseGraphOptions options;
+  options.function_tolerance = 1e-14;
+  options.gradient_tolerance = 1e-16;
+  options.parameter_tolerance = 1e-14;
+  return options;
+}
+
 Pose2d RandomPose(sim::Rng* rng) {
   return {20.0 * rng->Uniform() - 10.0, 20.0 * rng->Uniform() - 10.0,
           (2.0 * rng->Uniform() - 1.0) * M_PI};
@@ -80,7 +89,7 @@ TEST(SolvePoseGraph, RecoversExactPosesAndKeepsTheEgoFixed) {
     graph.observations.push_back({0, k, Between(ego, object), {5.0, 5.0, 10.0}});
     graph.observations.push_back({1, k, Between(agent, object), {5.0, 5.0, 10.0}});
   }
-  const PoseGraphSummary summary = SolvePoseGraph(graph, PoseGraphOptions{});
+  const PoseGraphSummary summary = SolvePoseGraph(graph, TightOptions());
   ASSERT_TRUE(summary.usable) << summary.report;
   EXPECT_EQ(summary.agents[0].x, 0.0);
   EXPECT_EQ(summary.agents[0].theta, 0.0);
@@ -95,7 +104,7 @@ TEST(SolvePoseGraph, PriorAloneKeepsTheAgentAtItsReceivedPose) {
   PoseGraph graph;
   graph.agents = {{0, 0, 0}, {3, 4, 0.5}};
   graph.priors.push_back({1, {2, 5, 0.4}, {2.0, 2.0, 100.0}});
-  const PoseGraphSummary summary = SolvePoseGraph(graph, PoseGraphOptions{});
+  const PoseGraphSummary summary = SolvePoseGraph(graph, TightOptions());
   ASSERT_TRUE(summary.usable);
   EXPECT_NEAR(summary.agents[1].x, 2.0, 1e-9);
   EXPECT_NEAR(summary.agents[1].y, 5.0, 1e-9);

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "pipeline/detector/detector.h"
+#include "pipeline/detector/pillars.h"
 #include "pipeline/detector/trainer.h"
 #include "pipeline/frame_source.h"
 #include "sim/scenario.h"
@@ -64,6 +65,20 @@ int main(int argc, char** argv) {
         "%d repeats\n",
         source.Describe().c_str(), frame.agents.size(), frame.agents[0].cloud.size(), threads,
         repeats);
+    {
+      // How full the pillar budget is on real sweeps (pillars beyond the cap are dropped).
+      const codiff::pipeline::DetectorConfig c;
+      codiff::pipeline::Pillarizer pillarizer(c.grid);
+      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+        const codiff::pipeline::DetectorSample s = codiff::pipeline::MakeSample(
+            frame.agents[a].cloud, codiff::pipeline::SensorHeight(frame.agents[a]));
+        codiff::pipeline::PillarBatch batch;
+        pillarizer.Run(s.x.data(), s.y.data(), s.z.data(), s.intensity.data(), s.x.size(), &batch);
+        std::printf("agent %d: %lld points in the grid, %d pillars (cap %d), %lld dropped\n",
+                    frame.agents[a].id, static_cast<long long>(batch.points_in_grid), batch.pillars,
+                    c.grid.max_pillars, static_cast<long long>(batch.points_dropped));
+      }
+    }
     std::printf("%-52s %10s %9s %11s %9s %9s\n", "variant", "params", "fwd ms", "fwd+bwd ms",
                 "fwd x", "train x");
     double base_forward = 0, base_train = 0;

@@ -1,0 +1,82 @@
+// The detector and cooperative commands as a user meets them, on the shipped weights: a short
+// online run prints its AP table, bad weights and bad flags fail with one line.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include "sim/files.h"
+#include "sim/process.h"
+
+namespace codiff {
+namespace {
+namespace fs = std::filesystem;
+
+const std::string kCodiff = std::string(CODIFF_BINARY_DIR) + "/codiff";
+const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
+const std::string kWeights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_cpu.pt";
+
+std::string Temp(const std::string& name) {
+  const std::string dir = testing::TempDir() + "/codiff_detector_cli_test";
+  fs::create_directories(dir);
+  return dir + "/" + name;
+}
+
+TEST(CodiffDetect, ShippedWeightsFindVehiclesAndWriteEvalFiles) {
+  const std::string out = Temp("detect");
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--frames", "3", "--threads", "1", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("invisible GT ignored"), std::string::npos) << r.output;
+  // The saved detections score the same through `codiff eval` (same protocol, same numbers).
+  const sim::ProcessResult e = sim::RunProcess(
+      {kCodiff, "eval", "--detections", out + "_detections.json", "--gt", out + "_gt.json",
+       "--invisible", "ignore", "--range", "-48", "-48", "48", "48", "--out", out + "_rescored"});
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  EXPECT_EQ(sim::ReadFileOrThrow(out + "_rescored.csv"), sim::ReadFileOrThrow(out + ".csv"));
+}
+
+TEST(CodiffDetect, CorruptWeightsFailWithOneLineNamingTheFile) {
+  const std::string weights = Temp("corrupt.pt");
+  std::ofstream(weights) << "this is not a weights file";
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", weights,
+                       "--frames", "2"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output,
+            "codiff: error: " + weights + ": not a readable weights file (corrupt or truncated)\n");
+}
+
+TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
+  const std::string out = Temp("run");
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--frames", "3", "--noise", "0,0.4", "--methods", "none,late", "--aligners",
+                       "none,pcm", "--threads", "1", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("late    pcm"), std::string::npos) << r.output;
+  const std::string json = sim::ReadFileOrThrow(out + ".json");
+  EXPECT_NE(json.find("\"aligner\": \"pcm\""), std::string::npos) << json;
+}
+
+TEST(CodiffRun, UnknownMethodIsAnError) {
+  const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
+                                                "--weights", kWeights, "--methods", "late,v2vnet"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("'methods': expected none | late | early, got 'v2vnet'"),
+            std::string::npos)
+      << r.output;
+}
+
+TEST(CodiffCalibBench, GroundTruthBoxesCalibrate) {
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "calib-bench", "--scenario", kScenarios + "/intersection.yaml",
+                       "--frames", "4", "--sigmas", "0.4", "--boxes", "gt"});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("gt-jitter  0.40 pcm"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace codiff
