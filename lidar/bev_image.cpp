@@ -1,6 +1,7 @@
 #include "lidar/bev_image.h"
 
 #include <cmath>
+#include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
@@ -114,6 +115,9 @@ void WriteBevPng(const std::string& path, const PointCloud& cloud,
   cv::putText(image, cloud.sensor + "  " + std::to_string(cloud.size()) + " points",
               cv::Point(12, 28), cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(220, 220, 220), 1,
               cv::LINE_AA);
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  std::error_code error;
+  if (!parent.empty()) std::filesystem::create_directories(parent, error);
   if (!cv::imwrite(path, image)) throw MakeError(path, ": cannot write the PNG");
 }
 
