@@ -35,26 +35,42 @@ double EdgeConsistency(const Pose2d& p_m, const Pose2d& q_n) {
 
 namespace {
 
-// The star-graph edges T_ab = T_a⁻¹ T_b of every pair of boxes, computed once per matching.
-std::vector<Pose2d> EdgeTable(const std::vector<Pose2d>& boxes) {
+// The star-graph edges T_ab = T_a⁻¹ T_b of every pair of boxes, computed once per matching, with
+// the cosine and sine of their angle so that Eq. 4 needs no trigonometry per leaf.
+struct Edge {
+  double x, y, c, s;
+};
+
+std::vector<Edge> EdgeTable(const std::vector<Pose2d>& boxes) {
   const std::size_t n = boxes.size();
-  std::vector<Pose2d> edges(n * n);
+  std::vector<Edge> edges(n * n);
   for (std::size_t a = 0; a < n; ++a) {
-    for (std::size_t b = 0; b < n; ++b) edges[a * n + b] = Between(boxes[a], boxes[b]);
+    for (std::size_t b = 0; b < n; ++b) {
+      const Pose2d e = Between(boxes[a], boxes[b]);
+      edges[a * n + b] = {e.x, e.y, std::cos(e.theta), std::sin(e.theta)};
+    }
   }
   return edges;
 }
 
+// EdgeConsistency (Eq. 4) with cos Δθ, sin Δθ from the angle-difference identities.
+double TabledConsistency(const Edge& pm, const Edge& qn) {
+  const double c = pm.c * qn.c + pm.s * qn.s, s = pm.s * qn.c - pm.c * qn.s;
+  const double ex = pm.x - (c * qn.x - s * qn.y);
+  const double ey = pm.y - (s * qn.x + c * qn.y);
+  return std::exp(-std::sqrt(std::max(0.0, 4.0 * (1.0 - c) + ex * ex + ey * ey)));
+}
+
 // Eq. 5 over precomputed edges (same definition as EdgeSimilarity below).
-double TabledEdgeSimilarity(const std::vector<Pose2d>& ego_edges, std::size_t ego_count,
-                            const std::vector<Pose2d>& agent_edges, std::size_t agent_count,
+double TabledEdgeSimilarity(const std::vector<Edge>& ego_edges, std::size_t ego_count,
+                            const std::vector<Edge>& agent_edges, std::size_t agent_count,
                             const std::vector<int>& association, int p, int q) {
   double sum = 0.0;
   int leaves = 0;
   for (int m = 0; m < static_cast<int>(ego_count); ++m) {
     const int n = association[m];
     if (m == p || n < 0 || n == q) continue;
-    sum += EdgeConsistency(ego_edges[p * ego_count + m], agent_edges[q * agent_count + n]);
+    sum += TabledConsistency(ego_edges[p * ego_count + m], agent_edges[q * agent_count + n]);
     ++leaves;
   }
   return leaves > 0 ? sum / leaves : 0.0;
@@ -81,7 +97,7 @@ Eigen::MatrixXd SimilarityMatrix(const std::vector<Pose2d>& ego_boxes,
                                  const std::vector<Pose2d>& agent_boxes,
                                  const BoxGraphConfig& config) {
   const std::vector<int> association = InitialAssociation(ego_boxes, agent_boxes, config.tau2);
-  const std::vector<Pose2d> ego_edges = EdgeTable(ego_boxes), agent_edges = EdgeTable(agent_boxes);
+  const std::vector<Edge> ego_edges = EdgeTable(ego_boxes), agent_edges = EdgeTable(agent_boxes);
   Eigen::MatrixXd similarity = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(ego_boxes.size()),
                                                      static_cast<Eigen::Index>(agent_boxes.size()));
   for (int p = 0; p < similarity.rows(); ++p) {

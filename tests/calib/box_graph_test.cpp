@@ -49,6 +49,29 @@ TEST(SimilarityMatrix, EdgeTermIgnoresARigidMotionOfTheSender) {
   EXPECT_EQ((s.array() > 0).count(), s.rows());
 }
 
+TEST(SimilarityMatrix, EqualsEq7FromTheDefinitions) {
+  // The tabled fast path must give S = S_edge + λ exp(−d) exactly as the definitions compute it.
+  sim::Rng rng(11);
+  std::vector<Pose2d> ego, agent;
+  for (int k = 0; k < 12; ++k) {
+    ego.push_back({30 * rng.Uniform(), 30 * rng.Uniform(), 6 * rng.Uniform() - 3});
+    agent.push_back({ego.back().x + 1.5 * rng.Uniform(), ego.back().y + 1.5 * rng.Uniform(),
+                     ego.back().theta + 0.2 * rng.Uniform()});
+  }
+  BoxGraphConfig config;
+  const Eigen::MatrixXd s = SimilarityMatrix(ego, agent, config);
+  const std::vector<int> association = InitialAssociation(ego, agent, config.tau2);
+  for (int p = 0; p < 12; ++p) {
+    for (int q = 0; q < 12; ++q) {
+      const double d = Distance(ego[p], agent[q]);
+      const double expected = d > config.tau2 ? 0.0
+                                              : EdgeSimilarity(ego, agent, association, p, q) +
+                                                    config.lambda * std::exp(-d);
+      EXPECT_NEAR(s(p, q), expected, 1e-12) << p << " " << q;
+    }
+  }
+}
+
 TEST(EdgeSimilarity, ZeroWithoutMatchedLeaves) {
   const std::vector<Pose2d> ego{{0, 0, 0}, {30, 0, 0}};
   const std::vector<Pose2d> agent{{0.2, 0, 0}};
