@@ -11,6 +11,13 @@ const AgentFrame* CooperativeFrame::FindAgent(int id) const {
   return nullptr;
 }
 
+std::size_t CooperativeFrame::IndexOfAgent(int id, const std::string& what) const {
+  for (std::size_t a = 0; a < agents.size(); ++a) {
+    if (agents[a].id == id) return a;
+  }
+  throw MakeError(what, ": no agent with id ", id, " at tick ", tick);
+}
+
 CooperativeFrame MakeFrame(const sim::WorldState& world, std::vector<lidar::PointCloud> clouds) {
   if (clouds.size() != world.agents.size()) {
     throw MakeError("MakeFrame: ", clouds.size(), " sweeps for ", world.agents.size(), " agents");

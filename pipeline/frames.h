@@ -4,6 +4,7 @@
 // mode reads it from an OPV2V-format dataset (pipeline/opv2v.h). World frame W of sim/.
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "lidar/point_cloud.h"
@@ -14,11 +15,11 @@ namespace codiff::pipeline {
 struct AgentFrame {
   int id = 0;  ///< 0 = ego; vehicles 0..K-1, RSUs negative
   sim::AgentKind kind = sim::AgentKind::kVehicle;
-  int actor_uid = -1;          ///< the vehicle carrying it (-1 for RSUs)
-  sim::PlanarPose lidar;       ///< true X_W_L
-  sim::PlanarPose vehicle;     ///< true pose of the carrier on the ground (box centre, z = ground)
-  double speed = 0.0;          ///< m/s
-  lidar::PointCloud cloud;     ///< in L
+  int actor_uid = -1;       ///< the vehicle carrying it (-1 for RSUs)
+  sim::PlanarPose lidar;    ///< true X_W_L
+  sim::PlanarPose vehicle;  ///< true pose of the carrier on the ground (box centre, z = ground)
+  double speed = 0.0;       ///< m/s
+  lidar::PointCloud cloud;  ///< in L
 };
 
 struct CooperativeFrame {
@@ -30,6 +31,8 @@ struct CooperativeFrame {
   std::vector<sim::Actor> actors;
 
   const AgentFrame* FindAgent(int id) const;
+  /// The index in `agents` of the agent with this id. @throws codiff::Error naming `what` if none.
+  std::size_t IndexOfAgent(int id, const std::string& what) const;
 };
 
 /// The frame of a simulated tick; `clouds[i]` is the sweep of `world.agents[i]`.

@@ -62,9 +62,7 @@ void RunDetect(const DetectFlags& flags) {
   std::unique_ptr<pipeline::FrameSource> source = OpenSource(flags);
   const pipeline::GridConfig& grid = detector.config().grid;
   sim::EvaluationConfig gt_config;
-  // Boxes count (both sides) when their centre is in the grid; the margin keeps border boxes
-  // whose corners stick out.
-  gt_config.range = {grid.x_min - 10, grid.y_min - 10, -1e9, grid.x_max + 10, grid.y_max + 10, 1e9};
+  gt_config.range = pipeline::GridTruthRange(grid);
 
   std::vector<pipeline::EvalFrame> frames;
   std::vector<std::vector<pipeline::Detection>> detections;
@@ -74,11 +72,7 @@ void RunDetect(const DetectFlags& flags) {
   double detect_seconds = 0.0;
   ProgressBar progress("detect", source->size());
   while (std::optional<pipeline::CooperativeFrame> frame = source->Next()) {
-    std::size_t ego = frame->agents.size();
-    for (std::size_t a = 0; a < frame->agents.size(); ++a) {
-      if (frame->agents[a].id == flags.ego) ego = a;
-    }
-    if (ego == frame->agents.size()) throw MakeError("detect: no agent with id ", flags.ego);
+    const std::size_t ego = frame->IndexOfAgent(flags.ego, "detect --ego");
     const pipeline::AgentFrame& agent = frame->agents[ego];
     const auto start = std::chrono::steady_clock::now();
     std::vector<pipeline::Detection> boxes =
@@ -128,7 +122,7 @@ void RunDetect(const DetectFlags& flags) {
 
   pipeline::EvalOptions options;
   options.invisible = "ignore";
-  options.range = {grid.x_min, grid.y_min, grid.x_max, grid.y_max};
+  options.range = pipeline::GridEvalRange(grid);
   const pipeline::EvalResult result = pipeline::Evaluate(frames, options);
   const pipeline::UncertaintyCoverage coverage =
       pipeline::MeasureCoverage(detections, visible_truth);

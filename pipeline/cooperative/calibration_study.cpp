@@ -9,6 +9,7 @@
 
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/ground_truth.h"
+#include "pipeline/statistics.h"
 #include "sim/channel.h"
 #include "sim/random.h"
 #include "sim/sumo_convert.h"
@@ -18,13 +19,6 @@ namespace codiff::pipeline {
 namespace {
 
 constexpr double kDeg = 180.0 / M_PI;
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0.0;
-  const std::size_t k = std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5));
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
 
 }  // namespace
 

@@ -8,20 +8,13 @@
 
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/ground_truth.h"
+#include "pipeline/statistics.h"
 #include "sim/error.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
 
 namespace {
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-  return v[v.size() / 2];
-}
-
-// Translation (m) and rotation (deg) between two estimates of X_E_Lj.
 
 calib::AgentMessage ToCalibMessage(int id, const sim::PlanarPose& pose,
                                    const std::vector<Detection>& boxes) {
@@ -79,18 +72,11 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   while (!detections_.empty() && history_.At(detections_.begin()->first) == nullptr) {
     detections_.erase(detections_.begin());
   }
-  std::size_t ego = now.agents.size();
-  for (std::size_t a = 0; a < now.agents.size(); ++a) {
-    if (now.agents[a].id == config_.ego) ego = a;
-  }
-  if (ego == now.agents.size()) throw MakeError("cooperative run: no ego agent ", config_.ego);
+  const std::size_t ego = now.IndexOfAgent(config_.ego, "cooperative run ego");
 
-  // Ground truth at t in the ego's true frame. The evaluator keeps boxes (both sides) whose
-  // centre lies in the detector's grid; the margin keeps border boxes whose corners stick out.
+  // Ground truth at t in the ego's true frame, around the detector's grid (pipeline/detector).
   sim::EvaluationConfig eval = scenario_.evaluation;
-  const GridConfig& g = detector_.config().grid;
-  const double margin = 10.0;
-  eval.range = {g.x_min - margin, g.y_min - margin, -1e9, g.x_max + margin, g.y_max + margin, 1e9};
+  eval.range = GridTruthRange(detector_.config().grid);
   std::vector<GtBox> truth;
   for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.agents.comm_range)) {
     truth.push_back({{b.center, b.size, b.yaw}, b.visible});
@@ -187,8 +173,7 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
   for (const auto& [key, frames] : cells_) {
     const auto& [method, aligner, noise] = key;
     EvalOptions options;
-    const GridConfig& g = detector_.config().grid;
-    options.range = {g.x_min, g.y_min, g.x_max, g.y_max};
+    options.range = GridEvalRange(detector_.config().grid);
     const EvalResult r = Evaluate(frames, options);
     CooperativeRow row;
     row.method = method, row.aligner = aligner, row.noise = noise;
@@ -197,8 +182,10 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
     const auto it = pose_errors_.find({aligner, noise});
     if (it != pose_errors_.end()) {
       const PoseErrors& e = it->second;
-      row.median_before_m = Median(e.before_m), row.median_after_m = Median(e.after_m);
-      row.median_before_deg = Median(e.before_deg), row.median_after_deg = Median(e.after_deg);
+      row.median_before_m = Percentile(e.before_m, 0.5);
+      row.median_after_m = Percentile(e.after_m, 0.5);
+      row.median_before_deg = Percentile(e.before_deg, 0.5);
+      row.median_after_deg = Percentile(e.after_deg, 0.5);
       row.fallback_rate = e.senders ? static_cast<double>(e.fallbacks) / e.senders : 0.0;
       row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
       row.fallback_reasons = e.reasons;

@@ -3,11 +3,11 @@
 #include <algorithm>
 #include <cmath>
 
+#include "sim/sumo_convert.h"
+
 namespace codiff::pipeline {
 
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 struct Rect {
   double x0, y0, x1, y1;
@@ -34,8 +34,6 @@ double PositiveModulo(double v, double period) {
   return r < 0 ? r + period : r;
 }
 
-double WrapPi(double a) { return std::atan2(std::sin(a), std::cos(a)); }
-
 }  // namespace
 
 double StandupIou(const Box3d& a, const Box3d& b) { return RectIou(Standup(a), Standup(b)); }
@@ -54,7 +52,7 @@ Anchors MakeAnchors(const DetectorConfig& config) {
         b.center = {config.grid.x_min + (ix + 0.5) * cell, config.grid.y_min + (iy + 0.5) * cell,
                     config.anchors.z};
         b.size = {s[0], s[1], s[2]};
-        b.yaw = config.anchors.yaws[a] * kPi / 180.0;
+        b.yaw = config.anchors.yaws[a] * M_PI / 180.0;
       }
     }
   }
@@ -62,7 +60,7 @@ Anchors MakeAnchors(const DetectorConfig& config) {
 }
 
 int DirectionBin(double yaw) {
-  return PositiveModulo(yaw - kDirectionOffset, 2 * kPi) < kPi ? 0 : 1;
+  return PositiveModulo(yaw - kDirectionOffset, 2 * M_PI) < M_PI ? 0 : 1;
 }
 
 void EncodeBox(const Box3d& g, const Box3d& a, float* code) {
@@ -73,7 +71,7 @@ void EncodeBox(const Box3d& g, const Box3d& a, float* code) {
   code[3] = static_cast<float>(std::log(g.size.x() / a.size.x()));
   code[4] = static_cast<float>(std::log(g.size.y() / a.size.y()));
   code[5] = static_cast<float>(std::log(g.size.z() / a.size.z()));
-  code[6] = static_cast<float>(WrapPi(g.yaw - a.yaw));
+  code[6] = static_cast<float>(sim::WrapAngle(g.yaw - a.yaw));
 }
 
 Box3d DecodeBox(const float* code, const Box3d& a, int direction) {
@@ -86,8 +84,8 @@ Box3d DecodeBox(const float* code, const Box3d& a, int direction) {
     return base * std::exp(std::clamp(log_ratio, -4.0, 4.0));
   };
   b.size = {size(code[3], a.size.x()), size(code[4], a.size.y()), size(code[5], a.size.z())};
-  const double folded = kDirectionOffset + PositiveModulo(a.yaw + code[6] - kDirectionOffset, kPi);
-  b.yaw = WrapPi(folded + (direction == 1 ? kPi : 0.0));
+  const double folded = kDirectionOffset + PositiveModulo(a.yaw + code[6] - kDirectionOffset, M_PI);
+  b.yaw = sim::WrapAngle(folded + (direction == 1 ? M_PI : 0.0));
   return b;
 }
 

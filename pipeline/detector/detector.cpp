@@ -7,6 +7,7 @@
 #include "pipeline/detector/network.h"
 #include "pipeline/detector/nms.h"
 #include "pipeline/ground_truth.h"
+#include "pipeline/statistics.h"
 #include "sim/error.h"
 
 namespace codiff::pipeline {
@@ -82,12 +83,8 @@ UncertaintyCoverage MeasureCoverage(const std::vector<std::vector<Detection>>& d
   if (c.matched == 0) return c;
   c.centre_within_1sigma = static_cast<double>(centre_hits) / (2.0 * c.matched);
   c.yaw_within_1sigma = static_cast<double>(yaw_hits) / c.matched;
-  auto median = [](std::vector<double> v) {
-    std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-    return v[v.size() / 2];
-  };
-  c.median_centre_error = median(errors);
-  c.median_centre_sigma = median(sigmas);
+  c.median_centre_error = Percentile(errors, 0.5);
+  c.median_centre_sigma = Percentile(sigmas, 0.5);
   return c;
 }
 
@@ -120,16 +117,8 @@ Detector Detector::Load(const std::string& path) {
   } catch (const c10::Error& e) {
     throw MakeError(path, ": not a readable weights file (corrupt or truncated)");
   }
-  c10::IValue tag, yaml;
-  if (!archive.try_read("codiff_architecture", tag) || !tag.isString() ||
-      tag.toStringRef() != detail::kArchitecture) {
-    throw MakeError(path, ": weights of another architecture (expected '", detail::kArchitecture,
-                    "')");
-  }
-  if (!archive.try_read("codiff_config", yaml) || !yaml.isString()) {
-    throw MakeError(path, ": weights file has no 'codiff_config'");
-  }
-  Detector detector(ParseDetectorConfig(yaml.toStringRef(), path + " (codiff_config)"));
+  Detector detector(ParseDetectorConfig(detail::ReadArchiveConfig(archive, path, "weights"),
+                                        path + " (codiff_config)"));
   try {
     detector.state_->net->load(archive);
   } catch (const c10::Error& e) {

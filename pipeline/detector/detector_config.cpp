@@ -64,6 +64,15 @@ void DetectorConfig::Validate(const std::string& source) const {
           "pre_nms_top and max_detections >= 1");
 }
 
+std::vector<double> GridEvalRange(const GridConfig& g) {
+  return {g.x_min, g.y_min, g.x_max, g.y_max};
+}
+
+std::vector<double> GridTruthRange(const GridConfig& g) {
+  const double margin = 10.0;
+  return {g.x_min - margin, g.y_min - margin, -1e9, g.x_max + margin, g.y_max + margin, 1e9};
+}
+
 DetectorConfig ParseDetectorConfig(const std::string& yaml, const std::string& source) {
   DetectorConfig config = config::ReadConfigText<DetectorConfig>(yaml, source);
   config.Validate(source);

@@ -118,6 +118,14 @@ struct DetectorConfig {
   int anchors_per_cell() const { return static_cast<int>(anchors.yaws.size()); }
 };
 
+/// Where a detector is evaluated: boxes, detected or true, count when their centre lies in its
+/// grid — [x_min, y_min, x_max, y_max] of EvalOptions::range.
+std::vector<double> GridEvalRange(const GridConfig& grid);
+/// The ground truth to collect before that filter, in sim::EvaluationConfig::range's layout
+/// [x_min, y_min, z_min, x_max, y_max, z_max]: the grid grown by 10 m (z unbounded), so that
+/// boxes on its border whose corners stick out are still collected.
+std::vector<double> GridTruthRange(const GridConfig& grid);
+
 /// Strict YAML round trip (unknown keys are errors naming `source`).
 DetectorConfig ParseDetectorConfig(const std::string& yaml, const std::string& source);
 std::string DetectorConfigToYaml(const DetectorConfig& config);

@@ -209,6 +209,19 @@ Losses ComputeLosses(const HeadOutput& out, const TargetTensors& t, const LossCo
   return l;
 }
 
+std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std::string& path,
+                              const char* what) {
+  c10::IValue tag, yaml;
+  if (!archive.try_read("codiff_architecture", tag) || !tag.isString() ||
+      tag.toStringRef() != kArchitecture) {
+    throw MakeError(path, ": ", what, " of another architecture (expected '", kArchitecture, "')");
+  }
+  if (!archive.try_read("codiff_config", yaml) || !yaml.isString()) {
+    throw MakeError(path, ": ", what, " file has no 'codiff_config'");
+  }
+  return yaml.toStringRef();
+}
+
 void SaveArchive(const DetectorState& state, const std::string& path,
                  const std::function<void(torch::serialize::OutputArchive*)>& extra) {
   namespace fs = std::filesystem;

@@ -84,6 +84,11 @@ struct DetectorState {
 /// The architecture tag written into every weights file.
 inline constexpr const char* kArchitecture = "codiff-pointpillars-uncertainty-v1";
 
+/// Checks the architecture tag of a loaded weights or checkpoint file and returns the detector
+/// config stored with it. @throws codiff::Error naming `path` and `what` ("weights", "checkpoint").
+std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std::string& path,
+                              const char* what);
+
 /// Writes `net` (and whatever `extra` adds) with the architecture tag and the config, atomically
 /// (temp file + rename). @throws codiff::Error naming `path`.
 void SaveArchive(const DetectorState& state, const std::string& path,

@@ -6,6 +6,7 @@
 #include "pipeline/detector/network.h"
 #include "sim/error.h"
 #include "sim/random.h"
+#include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
 
@@ -46,8 +47,7 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
     const double x = b.box.center.x(), y = sign * b.box.center.y();
     b.box.center = {c * x - s * y, s * x + c * y, b.box.center.z() * scale};
     b.box.size *= scale;
-    const double yaw = sign * b.box.yaw + angle;
-    b.box.yaw = std::atan2(std::sin(yaw), std::cos(yaw));
+    b.box.yaw = sim::WrapAngle(sign * b.box.yaw + angle);
   }
 }
 
@@ -100,11 +100,11 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
               targets.direction[b].data_ptr<std::int64_t>());
   }
   state.net->train();
-  for (auto& group : optimizer_->adam.param_groups()) {
-    static_cast<torch::optim::AdamOptions&>(group.options()).lr(LearningRate());
-  }
   StepLosses out;
   out.learning_rate = LearningRate();
+  for (auto& group : optimizer_->adam.param_groups()) {
+    static_cast<torch::optim::AdamOptions&>(group.options()).lr(out.learning_rate);
+  }
   optimizer_->adam.zero_grad();
   const detail::HeadOutput head = state.net->forward(
       detail::ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
@@ -137,15 +137,11 @@ void DetectorTrainer::LoadCheckpoint(const std::string& path) {
   try {
     torch::serialize::InputArchive archive, model, optimizer;
     archive.load_from(path);
-    c10::IValue tag, yaml, step;
-    if (!archive.try_read("codiff_architecture", tag) ||
-        tag.toStringRef() != detail::kArchitecture) {
-      throw MakeError(path, ": checkpoint of another architecture");
-    }
-    if (!archive.try_read("codiff_config", yaml) ||
-        yaml.toStringRef() != DetectorConfigToYaml(detector_->config())) {
+    if (detail::ReadArchiveConfig(archive, path, "checkpoint") !=
+        DetectorConfigToYaml(detector_->config())) {
       throw MakeError(path, ": checkpoint was made with a different detector config");
     }
+    c10::IValue step;
     archive.read("model", model);
     archive.read("optimizer", optimizer);
     archive.read("step", step);
