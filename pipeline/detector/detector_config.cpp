@@ -29,9 +29,6 @@ void DetectorConfig::Validate(const std::string& source) const {
           "a size in (0, 2] m");
   Require(g.x_max > g.x_min && g.y_max > g.y_min && g.z_max > g.z_min, source, "grid",
           "x_min < x_max, y_min < y_max, z_min < z_max");
-  const double cell = g.pillar_size * kHeadStride * (1 << (network.channels.size() - 1));
-  Require(Divides(g.x_max - g.x_min, cell) && Divides(g.y_max - g.y_min, cell), source, "grid",
-          "x and y extents that are multiples of pillar_size * 2^blocks");
   Require(g.max_points_per_pillar >= 1 && g.max_points_per_pillar <= 256, source,
           "grid.max_points_per_pillar", "1..256");
   Require(g.max_pillars >= 1, source, "grid.max_pillars", ">= 1");
@@ -43,6 +40,10 @@ void DetectorConfig::Validate(const std::string& source) const {
             "layers and channels >= 1");
   }
   Require(network.upsample_channels >= 1, source, "network.upsample_channels", ">= 1");
+  // Needs at least one block (checked above): the grid must halve that many times.
+  const double cell = g.pillar_size * kHeadStride * (1 << (network.channels.size() - 1));
+  Require(Divides(g.x_max - g.x_min, cell) && Divides(g.y_max - g.y_min, cell), source, "grid",
+          "x and y extents that are multiples of pillar_size * 2^blocks");
   Require(
       anchors.size.size() == 3 && anchors.size[0] > 0 && anchors.size[1] > 0 && anchors.size[2] > 0,
       source, "anchors.size", "[l, w, h], all > 0");

@@ -120,6 +120,20 @@ TEST(Detector, BadWeightFilesGiveErrorsNamingTheFile) {
   EXPECT_THROW(Detector::Load(truncated), Error);
 }
 
+TEST(Detector, ConfigWithoutBlocksIsAnErrorNamingTheField) {
+  DetectorConfig c = TinyConfig();
+  c.network.layers.clear();
+  c.network.channels.clear();
+  try {
+    c.Validate("tiny.yaml");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("tiny.yaml: detector field 'network.layers'"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(Detector, EmptyAndGarbageInputGiveDefinedOutput) {
   DetectorConfig c = TinyConfig();
   c.postprocess.score_threshold = 0.0;
