@@ -1,5 +1,7 @@
 #include "lidar/pcd_io.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <sstream>
@@ -144,9 +146,17 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     if (c != 1) throw fail("fields with COUNT > 1 are not supported");
   }
   if (width < 0 || height < 0 || points < 0) throw fail("WIDTH, HEIGHT and POINTS are required");
+  if (width != 0 && height > points / width) throw fail("WIDTH x HEIGHT differs from POINTS");
   if (width * height != points) throw fail("WIDTH x HEIGHT differs from POINTS");
   int record = 0;
   for (std::size_t i = 0; i < fields.size(); ++i) {
+    const bool known = types[i] == 'F' ? (sizes[i] == 4 || sizes[i] == 8)
+                                       : (types[i] == 'U' || types[i] == 'I') &&
+                                             (sizes[i] == 1 || sizes[i] == 2 || sizes[i] == 4);
+    if (!known) {
+      throw fail("field '" + fields[i].name + "': TYPE " + std::string(1, types[i]) + " SIZE " +
+                 std::to_string(sizes[i]) + " is not supported (F 4|8, U or I 1|2|4)");
+    }
     fields[i].size = sizes[i];
     fields[i].type = types[i];
     fields[i].count = counts[i];
@@ -169,9 +179,13 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     }
   }
 
-  PointCloud cloud;
+  // Memory is set aside only for the rows the body can hold (an ASCII row takes at least two bytes
+  // per field, "0 0 0\n"; a binary one `record` bytes): a header promising 10^12 points is an
+  // error below, not an allocation failure here.
   const std::size_t n = static_cast<std::size_t>(points);
-  cloud.Reserve(n);
+  const std::size_t min_row = data == "binary" ? static_cast<std::size_t>(record) : 2 * fields.size();
+  PointCloud cloud;
+  cloud.Reserve(std::min(n, (bytes.size() - pos) / min_row));
   // Reads one field of one record as a double (binary) from `base`.
   auto value = [](const char* base, const Field& f) -> double {
     const char* p = base + f.offset;
@@ -264,6 +278,14 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     if (read != n) throw MakeError(name, ": PCD body has ", read, " rows but POINTS is ", n);
   } else {
     throw fail("DATA '" + data + "' is not supported (ascii or binary)");
+  }
+  // LiDAR returns are dense: a NaN or infinite coordinate is a broken file, not a point.
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    if (!std::isfinite(cloud.x[i]) || !std::isfinite(cloud.y[i]) || !std::isfinite(cloud.z[i])) {
+      throw MakeError(name, ": PCD point ", i + 1, " has a non-finite coordinate (",
+                      cloud.x[i], ", ", cloud.y[i], ", ", cloud.z[i],
+                      "); expected a dense cloud of finite x y z");
+    }
   }
   return cloud;
 }

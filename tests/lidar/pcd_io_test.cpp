@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <limits>
 
 #include "sim/error.h"
 
@@ -84,6 +85,39 @@ TEST(Pcd, MalformedFilesNameTheProblem) {
   EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nHEIGHT 1\nPOINTS 2\nDATA ascii\n"),
             "bad.pcd:8: PCD header: WIDTH x HEIGHT differs from POINTS");
   EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\n"), "bad.pcd:2: PCD header: ends before its DATA line");
+}
+
+TEST(Pcd, AbsurdPointCountsAreErrorsNotAllocations) {
+  const std::string header =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1000000000000\nHEIGHT 1\n"
+      "POINTS 1000000000000\n";
+  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n"),
+            "bad.pcd: PCD body has 1 rows but POINTS is 1000000000000");
+  EXPECT_EQ(ErrorOf(header + "DATA binary\n" + std::string(12, '\0')),
+            "bad.pcd: PCD body has 12 bytes but the header promises 1000000000000 points of 12 "
+            "bytes");
+  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 4294967296\n"
+                    "HEIGHT 4294967296\nPOINTS 0\nDATA ascii\n"),
+            "bad.pcd:8: PCD header: WIDTH x HEIGHT differs from POINTS");
+}
+
+TEST(Pcd, UnsupportedFieldSizesAreNamed) {
+  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 3\nTYPE F F F\nWIDTH 0\nHEIGHT 1\n"
+                    "POINTS 0\nDATA ascii\n"),
+            "bad.pcd:8: PCD header: field 'z': TYPE F SIZE 3 is not supported (F 4|8, U or I "
+            "1|2|4)");
+}
+
+TEST(Pcd, NonFiniteCoordinatesAreErrors) {
+  const std::string header =
+      "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nPOINTS 2\n";
+  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n4 nan 6\n"),
+            "bad.pcd: PCD point 2 has a non-finite coordinate (4, nan, 6); expected a dense cloud "
+            "of finite x y z");
+  PointCloud cloud;
+  cloud.Add(1, 2, std::numeric_limits<float>::infinity(), 0, 0, 0, 0);
+  EXPECT_NE(ErrorOf(EncodePcd(cloud)).find("PCD point 1 has a non-finite coordinate"),
+            std::string::npos);
 }
 
 }  // namespace
