@@ -55,8 +55,11 @@ class SumoSession {
 std::unique_ptr<SumoSession> StartLibsumo(const std::vector<std::string>& arguments);
 
 /// Connects over TraCI to a sumo server at host:port (retrying for about 10 s), or — when port is
-/// 0 — starts `sumo` with `arguments` on a free port and connects to it.
-/// @throws codiff::Error if no connection can be made.
+/// 0 — starts `sumo` with `arguments` on a free port and connects to it. Ignores SIGPIPE from then
+/// on (libtraci's sends would otherwise kill the process when the server is gone) and keeps
+/// libtraci's retry messages off stdout.
+/// @throws codiff::Error if no connection can be made: "cannot connect to SUMO at host:port
+///         (sumo.host, sumo.port): <reason> ...".
 std::unique_ptr<SumoSession> ConnectTraci(const std::string& host, int port,
                                           const std::vector<std::string>& arguments);
 

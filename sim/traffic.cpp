@@ -17,6 +17,10 @@ std::unique_ptr<SumoSession> StartSession(const Scenario& s, const SumoInputs& i
     if (s.sumo.backend == "traci") return ConnectTraci(s.sumo.host, s.sumo.port, arguments);
     return StartLibsumo(arguments);
   } catch (const Error& e) {
+    // A failed connection names its own fields (sumo.host, sumo.port).
+    if (s.sumo.backend == "traci" && s.sumo.port != 0) {
+      throw MakeError(s.source_file, ": ", e.what());
+    }
     throw MakeError(s.source_file, ": 'sumo.backend' ", s.sumo.backend, ": ", e.what());
   }
 }

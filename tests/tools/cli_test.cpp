@@ -3,11 +3,13 @@
 #include <gtest/gtest.h>
 
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
-#include <map>
-#include <thread>
 #include <fstream>
+#include <map>
 #include <string>
+#include <thread>
+#include <vector>
 
 #include "sim/files.h"
 #include "sim/process.h"
@@ -16,7 +18,10 @@ namespace codiff {
 namespace {
 namespace fs = std::filesystem;
 
-const std::string kCodiff = std::string(CODIFF_BINARY_DIR) + "/codiff";
+// $CODIFF_CLI runs the suite against another build (e.g. an older binary, to see a test fail).
+const std::string kCodiff = std::getenv("CODIFF_CLI") != nullptr
+                                ? std::string(std::getenv("CODIFF_CLI"))
+                                : std::string(CODIFF_BINARY_DIR) + "/codiff";
 const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
 
 std::string Temp(const std::string& name) {
@@ -74,6 +79,44 @@ TEST(CodiffTraffic, FailureAfterStartLeavesNoPartialOutput) {
   for (const auto& entry : fs::directory_iterator(fs::path(out).parent_path())) {
     EXPECT_EQ(entry.path().string().find("many.jsonl"), std::string::npos) << entry.path();
   }
+}
+
+// Files in `dir` whose names contain `part` (finished outputs and temporaries alike).
+std::vector<std::string> FilesNamed(const std::string& dir, const std::string& part) {
+  std::vector<std::string> found;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    if (name.find(part) != std::string::npos) found.push_back(name);
+  }
+  return found;
+}
+
+std::string IntersectionScenario(const std::string& name, const std::string& extra) {
+  const std::string path = Temp(name + ".yaml");
+  std::ofstream(path) << "name: " << name
+                      << "\nnetwork:\n  kind: plain\n  plain:\n    nodes: " << kScenarios
+                      << "/networks/intersection.nod.xml\n    edges: " << kScenarios
+                      << "/networks/intersection.edg.xml\n"
+                      << extra;
+  return path;
+}
+
+TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
+  // Nothing listens there: libtraci retries for 10 s, then must not die of SIGPIPE (exit 141).
+  const int port = sim::FindFreeLoopbackPort();
+  const std::string scenario = IntersectionScenario(
+      "unreachable", "demand: {warmup: 1}\nsumo: {backend: traci, host: 127.0.0.1, port: " +
+                         std::to_string(port) + "}\n");
+  const std::string out = Temp("unreachable.jsonl");
+  fs::remove(out);
+  const sim::ProcessResult r = sim::RunProcess({kCodiff, "traffic", scenario, "--out", out});
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  const std::string expected = "codiff: error: " + scenario +
+                               ": cannot connect to SUMO at 127.0.0.1:" + std::to_string(port) +
+                               " (sumo.host, sumo.port): Connection refused";
+  EXPECT_NE(r.output.find(expected), std::string::npos) << r.output;
+  EXPECT_EQ(r.output.find("Retrying"), std::string::npos) << r.output;
+  EXPECT_TRUE(FilesNamed(fs::path(out).parent_path().string(), "unreachable.jsonl").empty());
 }
 
 TEST(CodiffTraffic, BadFlagsAreRejected) {
