@@ -87,7 +87,9 @@ void ValidateDemand(const DemandConfig& d, const Checker& check) {
   check.Positive(d.end, "demand.end");
   check.Require(d.fringe_factor >= 1, "demand.fringe_factor", "a factor >= 1");
   check.NonNegative(d.min_distance, "demand.min_distance");
-  check.NonNegative(d.warmup, "demand.warmup");
+  check.Require(d.warmup >= 0 && d.warmup <= kMaxWarmupSeconds, "demand.warmup",
+                "0 to " + std::to_string(static_cast<int>(kMaxWarmupSeconds)) +
+                    " s (an hour fills any network), got " + config::FormatDouble(d.warmup));
   const VehicleMix& m = d.mix;
   const double shares[] = {m.passenger, m.van, m.truck, m.bus, m.motorcycle, m.bicycle};
   const char* names[] = {"passenger", "van", "truck", "bus", "motorcycle", "bicycle"};

@@ -116,13 +116,19 @@ struct VehicleMix {
   }
 };
 
+/// Longest accepted demand.warmup, s. An hour of simulated traffic fills any network a scenario
+/// describes (the shipped ones need 90–150 s); SUMO steps a dense network at roughly 1000 steps
+/// per second, so an hour at 0.1 s steps already takes about a minute, and anything much longer
+/// is a typo (1e9 s would run for months) rather than a warm-up.
+constexpr double kMaxWarmupSeconds = 3600.0;
+
 /// Random trips (randomTrips.py) routed by duarouter.
 struct DemandConfig {
   double period = 1.0;          ///< s between departures (randomTrips --period); < 1 for dense
   double end = 3600.0;          ///< s, last departure
   double fringe_factor = 10.0;  ///< trips start/end on the fringe this much more often
   double min_distance = 300.0;  ///< m, shortest straight-line trip
-  double warmup = 60.0;         ///< s simulated before the first recorded tick
+  double warmup = 60.0;         ///< s simulated before the first recorded tick, 0..3600
   VehicleMix mix;
   template <class A>
   void Serialize(A* a) {

@@ -4,6 +4,7 @@
 
 #include "sim/error.h"
 #include "sim/files.h"
+#include "sim/progress.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::sim {
@@ -72,10 +73,7 @@ Traffic::Traffic(const Scenario& scenario, const TrafficOptions& options)
   for (std::size_t i = 0; i < scenario_.rsus.size(); ++i) {
     rsus_.push_back(RsuAgent(scenario_, i, session_.get()));
   }
-  // Warm-up: run until the network has filled; tick 0 is the step that follows.
-  const double step = scenario_.sumo.step;
-  const long warmup_steps = std::lround(scenario_.demand.warmup / step);
-  for (long i = 0; i < warmup_steps; ++i) session_->Step();
+  WarmUp();
   if (session_->Vehicles().empty() && scenario_.agents.connected_vehicles > 0) {
     throw MakeError(scenario_.source_file, ": no vehicles in the network after the warm-up of ",
                     scenario_.demand.warmup, " s: check 'demand' (period ", scenario_.demand.period,
@@ -84,6 +82,20 @@ Traffic::Traffic(const Scenario& scenario, const TrafficOptions& options)
 }
 
 Traffic::~Traffic() = default;
+
+void Traffic::WarmUp() {
+  // Run until the network has filled; tick 0 is the step that follows. Long warm-ups (minutes
+  // of wall time on a dense network) show a progress bar; the shipped ones finish in seconds.
+  constexpr long kStepsWorthABar = 3000;
+  const long steps = std::lround(scenario_.demand.warmup / scenario_.sumo.step);
+  std::unique_ptr<ProgressBar> progress;
+  if (steps >= kStepsWorthABar) progress = std::make_unique<ProgressBar>("warm-up", steps);
+  for (long i = 0; i < steps; ++i) {
+    session_->Step();
+    if (progress) progress->Update(i + 1);
+  }
+  if (progress) progress->Finish();
+}
 
 int Traffic::UidOf(const std::string& vehicle_id) {
   const auto [it, inserted] = uids_.emplace(vehicle_id, next_uid_);

@@ -47,6 +47,8 @@ class Traffic {
   const RoadGeometry& roads() const { return roads_; }
 
  private:
+  /// Steps through demand.warmup, with a progress bar on stderr from 3000 steps on.
+  void WarmUp();
   std::vector<Actor> ReadActors();
   int UidOf(const std::string& vehicle_id);
 

@@ -48,6 +48,8 @@ TEST(Scenario, ValidationMessagesNameTheField) {
             "'hexagon'");
   EXPECT_EQ(ErrorOf(base + "demand: {period: 0}\n"),
             "s.yaml: 'demand.period': expected a value > 0, got 0.0");
+  EXPECT_EQ(ErrorOf(base + "demand: {warmup: 1e9}\n"),
+            "s.yaml: 'demand.warmup': expected 0 to 3600 s (an hour fills any network), got 1e+09");
   EXPECT_EQ(ErrorOf(base + "demand: {mix: {passenger: -1}}\n"),
             "s.yaml: 'demand.mix.passenger': expected a value >= 0, got -1.0");
   EXPECT_EQ(ErrorOf(base + "agents: {classes: [tank]}\n"),

@@ -119,6 +119,16 @@ TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
   EXPECT_TRUE(FilesNamed(fs::path(out).parent_path().string(), "unreachable.jsonl").empty());
 }
 
+TEST(CodiffTraffic, ALongWarmUpShowsProgress) {
+  // 3100 steps of 0.1 s: long enough for a bar, short enough for the intersection (a few s).
+  const std::string scenario = IntersectionScenario("long_warmup", "demand: {warmup: 310}\n");
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "traffic", scenario, "--frames", "1", "--out", Temp("w.jsonl")});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("warm-up [##############################] 3100/3100"), std::string::npos)
+      << r.output;
+}
+
 TEST(CodiffTraffic, BadFlagsAreRejected) {
   const sim::ProcessResult r =
       sim::RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
