@@ -4,8 +4,14 @@ project(codiff VERSION 0.1.0 LANGUAGES CXX)
 # codiff: a simulation-in-the-loop testbed for robust collaborative 3D object detection.
 # Modules are listed in dependency order; each links only downward: sim -> lidar -> pipeline -> tools.
 
-option(CODIFF_WERROR "Treat compiler warnings as errors (CI turns this on)" OFF)
+option(CODIFF_WERROR "Treat compiler warnings as errors (-DCODIFF_WERROR=OFF turns it off)" ON)
 option(CODIFF_BUILD_TESTS "Build the gtest suite" ON)
+set(CODIFF_SANITIZE "" CACHE STRING
+    "Sanitizers for every codiff target, e.g. address,undefined (tools/sanitize.sh)")
+option(CODIFF_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only; tools/fuzz.sh)" OFF)
+if(CODIFF_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+  message(FATAL_ERROR "CODIFF_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++")
+endif()
 
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -16,13 +22,23 @@ if(CCACHE_PROGRAM)
   set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
 endif()
 
-# The one place that sets the language standard and warnings for every target of the project.
+# The one place that sets the language standard, warnings and instrumentation for every target of
+# the project. Sanitizers: compile and link flags of every codiff target (third-party libraries stay
+# uninstrumented; tests/sanitizers/ holds what that needs). Fuzzing adds coverage instrumentation.
 function(codiff_target_defaults target)
   target_compile_features(${target} PUBLIC cxx_std_17)
   set_target_properties(${target} PROPERTIES CXX_EXTENSIONS OFF)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
   if(CODIFF_WERROR)
     target_compile_options(${target} PRIVATE -Werror)
+  endif()
+  if(CODIFF_SANITIZE)
+    target_compile_options(${target} PRIVATE -fsanitize=${CODIFF_SANITIZE} -fno-omit-frame-pointer
+                                             -fno-sanitize-recover=undefined)
+    target_link_options(${target} PRIVATE -fsanitize=${CODIFF_SANITIZE})
+  endif()
+  if(CODIFF_FUZZ)
+    target_compile_options(${target} PRIVATE -fsanitize=fuzzer-no-link)
   endif()
 endfunction()
 
@@ -45,8 +61,13 @@ add_subdirectory(lidar)
 add_subdirectory(pipeline)
 add_subdirectory(tools)
 
-if(CODIFF_BUILD_TESTS)
+if(CODIFF_BUILD_TESTS OR CODIFF_FUZZ)
   enable_testing()
+endif()
+if(CODIFF_BUILD_TESTS)
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+if(CODIFF_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -106,6 +106,8 @@ Scene::Scene(const TriangleMesh& static_world, bool motion_blur)
 }
 
 Scene::~Scene() {
+  // Each actor instance holds its own reference besides top_'s (taken in Update).
+  for (auto& [uid, instance] : instances_) rtcReleaseGeometry(instance.geometry);
   if (top_ != nullptr) rtcReleaseScene(top_);
   for (RTCScene s : prototype_scenes_) {
     if (s != nullptr) rtcReleaseScene(s);
