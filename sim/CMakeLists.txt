@@ -2,6 +2,7 @@
 # shared basics (errors, strict config I/O, seeded RNG, progress bar). The only module that sees SUMO.
 add_library(codiff_sim
   agents.cpp
+  attacker.cpp
   channel.cpp
   config_io.cpp
   files.cpp

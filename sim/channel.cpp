@@ -1,6 +1,8 @@
 #include "sim/channel.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "sim/files.h"
 #include "sim/random.h"
@@ -16,11 +18,15 @@ Channel::Channel(const ChannelConfig& config, double frame_seconds)
 namespace {
 // An RNG for one purpose and one (tick, a, b): independent of the order of calls.
 Rng StreamFor(std::int64_t seed, const std::string& purpose, std::int64_t tick, int a, int b) {
-  const std::string key = purpose + "/" + std::to_string(tick) + "/" + std::to_string(a) + "/" +
-                          std::to_string(b);
+  const std::string key =
+      purpose + "/" + std::to_string(tick) + "/" + std::to_string(a) + "/" + std::to_string(b);
   return Rng(Fnv1a(key, static_cast<std::uint64_t>(seed) ^ 0x5bd1e9955bd1e995ULL));
 }
 }  // namespace
+
+Rng Channel::Stream(const std::string& purpose, std::int64_t tick, int a, int b) const {
+  return StreamFor(config_.seed, purpose, tick, a, b);
+}
 
 PlanarPose Channel::Noisy(const PlanarPose& true_pose, int agent, std::int64_t tick,
                           bool is_ego) const {
@@ -41,7 +47,8 @@ PlanarPose Channel::Noisy(const PlanarPose& true_pose, int agent, std::int64_t t
 
 int Channel::DelayFrames(int sender, int receiver, std::int64_t tick) const {
   const double frame_ms = frame_seconds_ * 1000.0;
-  if (config_.delay == "fixed") return static_cast<int>(std::floor(config_.delay_ms / frame_ms + 1e-9));
+  if (config_.delay == "fixed")
+    return static_cast<int>(std::floor(config_.delay_ms / frame_ms + 1e-9));
   if (config_.delay == "uniform") {
     Rng rng = StreamFor(config_.seed, "delay", tick, sender, receiver);
     return static_cast<int>(std::floor(rng.Uniform() * config_.delay_ms / frame_ms));
@@ -49,7 +56,8 @@ int Channel::DelayFrames(int sender, int receiver, std::int64_t tick) const {
   if (config_.delay == "binomial") {
     Rng rng = StreamFor(config_.seed, "delay", tick, sender, receiver);
     int frames = 0;
-    for (int i = 0; i < config_.binomial_n; ++i) frames += rng.Uniform() < config_.binomial_p ? 1 : 0;
+    for (int i = 0; i < config_.binomial_n; ++i)
+      frames += rng.Uniform() < config_.binomial_p ? 1 : 0;
     return frames;
   }
   return 0;
@@ -68,6 +76,67 @@ int Channel::MaxDelayFrames() const {
   }
   if (config_.delay == "binomial") return config_.binomial_n;
   return 0;
+}
+
+}  // namespace codiff::sim
+
+namespace codiff::sim {
+
+int Channel::ReplayFrames(const AttackerConfig& attacker) const {
+  return static_cast<int>(std::floor(attacker.age_ms / (frame_seconds_ * 1000.0) + 1e-9));
+}
+
+int Channel::MaxAgeFrames() const {
+  int frames = MaxDelayFrames();
+  for (const AttackerConfig& a : config_.attackers) {
+    if (a.kind == "replay") frames = std::max(frames, ReplayFrames(a));
+  }
+  return frames;
+}
+
+int Channel::AttackerOf(int agent) const {
+  for (std::size_t i = 0; i < config_.attackers.size(); ++i) {
+    const AttackerConfig& a = config_.attackers[i];
+    if (std::find(a.agents.begin(), a.agents.end(), agent) != a.agents.end()) {
+      return static_cast<int>(i);
+    }
+    if (a.agents.empty() && a.fraction > 0 &&
+        Stream("attacker", 0, agent, static_cast<int>(i)).Uniform() < a.fraction) {
+      return static_cast<int>(i);
+    }
+  }
+  return -1;
+}
+
+PlanarPose Channel::OffsetPose(const PlanarPose& pose, int agent,
+                               const AttackerConfig& attacker) const {
+  const double direction = 2.0 * M_PI * Stream("attack_direction", 0, agent, 0).Uniform();
+  PlanarPose out = pose;
+  out.position.x() += attacker.offset_m * std::cos(direction);
+  out.position.y() += attacker.offset_m * std::sin(direction);
+  out.yaw = WrapAngle(pose.yaw + attacker.offset_deg * M_PI / 180.0);
+  return out;
+}
+
+void Channel::Deliver(const PlanarPose& pose, int sender, std::int64_t data_tick, bool is_ego,
+                      Transmission* t) const {
+  t->delivered = true;
+  t->true_pose = pose;
+  t->noisy_pose = Noisy(pose, sender, data_tick, is_ego);
+  t->stamp = data_tick;
+}
+
+void Channel::Corrupt(int sender, Transmission* t) const {
+  const AttackerConfig& a = config_.attackers[t->attacker];
+  if (a.kind == "replay") return;  // nothing that old to resend yet: an honest message
+  t->attack = a.kind;
+  if (a.kind == "pose_offset") t->noisy_pose = OffsetPose(t->noisy_pose, sender, a);
+  if (a.kind == "nonfinite" && a.field == "pose") {
+    const double bad = a.value == "inf" ? std::numeric_limits<double>::infinity()
+                                        : std::numeric_limits<double>::quiet_NaN();
+    t->noisy_pose.position.x() = bad;
+    t->noisy_pose.yaw = bad;
+  }
 }
 
 }  // namespace codiff::sim

@@ -1,6 +1,6 @@
 #pragma once
 // The communication channel between agents: pose noise, delay, loss and range, following the
-// field's protocols (shared/REFERENCE.md §3) so that numbers stay comparable:
+// field's protocols (CoAlign, HEAL, OpenCOOD / V2X-ViT, CoBEVFlow) so that numbers stay comparable:
 //
 //   pose noise  Gaussian or Laplace; x and y with sigma_t (m), yaw with sigma_r (degrees);
 //     per_frame   a fresh draw per agent per frame, the ego included (CoAlign, HEAL);
@@ -10,7 +10,11 @@
 //               of 100 ms (ms // 100, as OpenCOOD): the delayed agent sends its points and pose of
 //               frame t - k, while ground truth stays at t;
 //   loss        each message lost with a probability;
-//   range       messages from farther than the range never arrive.
+//   range       messages from farther than the range never arrive;
+//   attackers   faulty or adversarial senders (sim/attacker.h): the channel applies pose offsets,
+//               non-finite poses and replays here and marks the message with the attack, whose
+//               content part (ghost boxes and points, non-finite boxes and points) the receiving
+//               pipeline applies (pipeline/cooperative/attacks.h). The ego never attacks itself.
 //
 // Every draw comes from its own stream seeded by (seed, purpose, tick, sender, receiver), so the
 // result does not depend on the order in which messages are asked for.
@@ -18,6 +22,7 @@
 #include <cstdint>
 #include <string>
 
+#include "sim/random.h"
 #include "sim/scenario.h"
 #include "sim/world_state.h"
 
@@ -26,10 +31,13 @@ namespace codiff::sim {
 /// What the ego receives from one agent at one tick.
 struct Transmission {
   bool delivered = false;
-  std::string reason;       ///< why not: "lost", "out of range", "no data that old yet"
-  int delay_frames = 0;     ///< the message carries the sender's data of tick t - delay_frames
-  PlanarPose true_pose;     ///< the sender's true LiDAR pose at the time it measured
-  PlanarPose noisy_pose;    ///< the pose it reports (with the channel's noise)
+  std::string reason;      ///< why not: "lost", "out of range", "no data that old yet"
+  int delay_frames = 0;    ///< the message carries the sender's data of tick t - delay_frames
+  PlanarPose true_pose;    ///< the sender's true LiDAR pose at the time it measured
+  PlanarPose noisy_pose;   ///< the pose it reports (with the channel's noise and any attack)
+  std::int64_t stamp = 0;  ///< the tick the message says its data is from
+  int attacker = -1;       ///< index into ChannelConfig::attackers of the sender, or -1
+  std::string attack;      ///< the attack applied to this message ("" = honest content)
 };
 
 class Channel {
@@ -49,6 +57,22 @@ class Channel {
   /// The largest delay this channel can produce, in frames.
   int MaxDelayFrames() const;
 
+  /// Frames of history a receiver must keep: the largest delay or replay age.
+  int MaxAgeFrames() const;
+
+  /// The attacker entry (index into config().attackers) agent `agent` follows, or -1 when it is
+  /// honest: the first entry that lists it or, for a `fraction` entry, whose draw (once per run
+  /// and agent) picked it.
+  int AttackerOf(int agent) const;
+
+  /// The pose a pose_offset attacker reports instead of `pose`: moved by offset_m in a direction
+  /// drawn once per run and agent, and turned by +offset_deg.
+  PlanarPose OffsetPose(const PlanarPose& pose, int agent, const AttackerConfig& attacker) const;
+
+  /// A stream for one purpose and (tick, a, b), independent of the order of calls (for the
+  /// content attacks the pipeline applies).
+  Rng Stream(const std::string& purpose, std::int64_t tick, int a, int b) const;
+
   /// Everything at once for sender -> receiver at tick `tick`: `pose_at` gives the sender's true
   /// pose at an earlier tick (or nullptr when there is no data that old); `distance` is the true
   /// distance between the two now.
@@ -64,21 +88,39 @@ class Channel {
       t.reason = "lost";
       return t;
     }
+    t.attacker = sender == receiver ? -1 : AttackerOf(sender);
+    if (t.attacker >= 0 && config_.attackers[t.attacker].kind == "replay") {
+      // The message of `age` frames ago, as it was sent then (no delay of its own).
+      const int age = ReplayFrames(config_.attackers[t.attacker]);
+      if (const PlanarPose* old = pose_at(tick - age)) {
+        Deliver(*old, sender, tick - age, false, &t);
+        t.delay_frames = age;
+        t.stamp = config_.attackers[t.attacker].stamp == "old" ? tick - age : tick;
+        t.attack = "replay";
+        return t;
+      }
+    }
     t.delay_frames = sender == receiver ? 0 : DelayFrames(sender, receiver, tick);
     const PlanarPose* pose = pose_at(tick - t.delay_frames);
     if (pose == nullptr) {
       t.reason = "no data that old yet";
       return t;
     }
-    t.delivered = true;
-    t.true_pose = *pose;
-    t.noisy_pose = Noisy(*pose, sender, tick - t.delay_frames, sender == receiver);
+    Deliver(*pose, sender, tick - t.delay_frames, sender == receiver, &t);
+    if (t.attacker >= 0) Corrupt(sender, &t);
     return t;
   }
 
   const ChannelConfig& config() const { return config_; }
 
  private:
+  // Marks `t` delivered with the sender's data of tick `data_tick` (pose, noise, stamp).
+  void Deliver(const PlanarPose& pose, int sender, std::int64_t data_tick, bool is_ego,
+               Transmission* t) const;
+  // Applies the pose part of a non-replay attack and names the attack on the message.
+  void Corrupt(int sender, Transmission* t) const;
+  int ReplayFrames(const AttackerConfig& attacker) const;
+
   ChannelConfig config_;
   double frame_seconds_;
 };

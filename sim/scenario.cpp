@@ -160,6 +160,7 @@ void ValidateChannel(const ChannelConfig& c, const std::string& file) {
   check.Require(c.binomial_p >= 0 && c.binomial_p <= 1, "channel.binomial_p", "a probability");
   check.Require(c.loss >= 0 && c.loss <= 1, "channel.loss", "a probability in [0, 1]");
   check.NonNegative(c.range, "channel.range");
+  ValidateAttackers(c.attackers, file);
 }
 
 namespace {

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "sim/attacker.h"
 #include "sim/config_io.h"
 
 namespace codiff::sim {
@@ -314,6 +315,8 @@ struct ChannelConfig {
   double loss = 0.0;   ///< probability that a message is lost
   double range = 0.0;  ///< m, communication range (0 = unlimited)
   std::int64_t seed = 303;  ///< the noise stream (CoAlign's test seed by default)
+  /// Faulty and adversarial agents (sim/attacker.h: kinds, strengths, defaults); none by default.
+  std::vector<AttackerConfig> attackers;
   template <class A>
   void Serialize(A* a) {
     a->Visit("noise", &noise);
@@ -327,6 +330,7 @@ struct ChannelConfig {
     a->Visit("loss", &loss);
     a->Visit("range", &range);
     a->Visit("seed", &seed);
+    a->Visit("attackers", &attackers);
   }
 };
 

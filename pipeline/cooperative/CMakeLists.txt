@@ -1,6 +1,7 @@
 # codiff_cooperative: cooperative methods (late, early fusion) and the online runner that chains
 # detector -> channel -> aligner -> fusion -> evaluator each tick.
 add_library(codiff_cooperative
+  attacks.cpp
   fusion.cpp
   calibration_study.cpp
   runner.cpp

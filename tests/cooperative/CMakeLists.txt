@@ -1,1 +1,2 @@
 codiff_test(fusion_test SOURCES fusion_test.cpp LIBS codiff_cooperative)
+codiff_test(attacks_test SOURCES attacks_test.cpp LIBS codiff_cooperative)

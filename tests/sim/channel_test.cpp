@@ -5,6 +5,7 @@
 #include <cmath>
 
 #include "sim/error.h"
+#include "sim/sumo_convert.h"
 
 namespace codiff::sim {
 namespace {
@@ -101,12 +102,13 @@ TEST(Channel, DelayIndexing) {
   const Channel fixed(c);
   PlanarPose poses[20];
   for (int i = 0; i < 20; ++i) poses[i].position.x() = i;
-  const Transmission t = fixed.Send(1, 0, 15, 10.0, [&](std::int64_t tick) { return &poses[tick]; });
+  const Transmission t =
+      fixed.Send(1, 0, 15, 10.0, [&](std::int64_t tick) { return &poses[tick]; });
   ASSERT_TRUE(t.delivered);
   EXPECT_EQ(t.delay_frames, 2);
   EXPECT_EQ(t.true_pose.position.x(), 13.0);
-  const Transmission early =
-      fixed.Send(1, 0, 1, 10.0, [&](std::int64_t tick) { return tick < 0 ? nullptr : &poses[tick]; });
+  const Transmission early = fixed.Send(
+      1, 0, 1, 10.0, [&](std::int64_t tick) { return tick < 0 ? nullptr : &poses[tick]; });
   EXPECT_FALSE(early.delivered);
   EXPECT_EQ(early.reason, "no data that old yet");
 }
@@ -122,7 +124,127 @@ TEST(Channel, LossAndRange) {
     lost += channel.Send(1, 0, t, 10.0, [&](std::int64_t) { return &pose; }).delivered ? 0 : 1;
   }
   EXPECT_NEAR(lost, 1000, 110);  // binomial sd ~ 27
-  EXPECT_EQ(channel.Send(1, 0, 3, 70.5, [&](std::int64_t) { return &pose; }).reason, "out of range");
+  EXPECT_EQ(channel.Send(1, 0, 3, 70.5, [&](std::int64_t) { return &pose; }).reason,
+            "out of range");
+}
+
+// A channel whose agent 1 (and the ego, 0, which must stay honest) follows `attacker`.
+ChannelConfig WithAttacker(AttackerConfig attacker) {
+  ChannelConfig c;
+  attacker.agents = {1, 0};
+  c.attackers = {attacker};
+  return c;
+}
+
+TEST(ChannelAttackers, PoseOffsetIsExactlyTheStatedOffsetForTheAttackerOnly) {
+  AttackerConfig a;
+  a.kind = "pose_offset";
+  for (const double metres : {5.0, 3000.0}) {
+    a.offset_m = metres;
+    const Channel channel(WithAttacker(a));
+    PlanarPose pose;
+    pose.position = {100, -20, 1.9};
+    pose.yaw = 3.1;
+    const auto at = [&](std::int64_t) { return &pose; };
+    for (std::int64_t tick = 0; tick < 3; ++tick) {
+      const Transmission t = channel.Send(1, 0, tick, 10.0, at);
+      ASSERT_TRUE(t.delivered);
+      EXPECT_EQ(t.attack, "pose_offset");
+      EXPECT_EQ(t.true_pose.position, pose.position);
+      EXPECT_NEAR((t.noisy_pose.position - pose.position).head<2>().norm(), metres, 1e-9 * metres);
+      EXPECT_EQ(t.noisy_pose.position.z(), pose.position.z());
+      EXPECT_NEAR(WrapAngle(t.noisy_pose.yaw - pose.yaw), 5.0 * M_PI / 180.0, 1e-12);
+      EXPECT_EQ(t.noisy_pose.position, channel.Send(1, 0, 7, 10.0, at).noisy_pose.position)
+          << "the same lie every message";
+    }
+    const Transmission honest = channel.Send(2, 0, 1, 10.0, at);
+    EXPECT_EQ(honest.attack, "");
+    EXPECT_EQ(honest.attacker, -1);
+    EXPECT_EQ(honest.noisy_pose.position, pose.position);
+    const Transmission ego = channel.Send(0, 0, 1, 0.0, at);
+    EXPECT_EQ(ego.attack, "");
+    EXPECT_EQ(ego.noisy_pose.position, pose.position);
+  }
+}
+
+TEST(ChannelAttackers, ReplayResendsTheOldPoseWithTheChosenStamp) {
+  AttackerConfig a;
+  a.kind = "replay";
+  a.age_ms = 500;
+  ChannelConfig c = WithAttacker(a);
+  c.sigma_t = 0.3;
+  c.sigma_r = 0.3;
+  PlanarPose poses[20];
+  for (int i = 0; i < 20; ++i) poses[i].position.x() = i;
+  const auto at = [&](std::int64_t tick) { return tick < 0 ? nullptr : &poses[tick]; };
+  for (const std::string stamp : {"current", "old"}) {
+    c.attackers[0].stamp = stamp;
+    const Channel channel(c);
+    EXPECT_EQ(channel.MaxAgeFrames(), 5);
+    const Transmission t = channel.Send(1, 0, 15, 10.0, at);
+    ASSERT_TRUE(t.delivered);
+    EXPECT_EQ(t.attack, "replay");
+    EXPECT_EQ(t.delay_frames, 5);
+    EXPECT_EQ(t.true_pose.position.x(), 10.0);
+    // Exactly what the agent, honest, reported at tick 10, noise included.
+    ChannelConfig honest = c;
+    honest.attackers.clear();
+    const Transmission then = Channel(honest).Send(1, 0, 10, 10.0, at);
+    EXPECT_EQ(t.noisy_pose.position, then.noisy_pose.position);
+    EXPECT_EQ(t.noisy_pose.yaw, then.noisy_pose.yaw);
+    EXPECT_NE(t.noisy_pose.position.x(), 10.0);  // the noise is there
+    EXPECT_EQ(then.stamp, 10);
+    EXPECT_EQ(t.stamp, stamp == "old" ? 10 : 15);
+    // Before data that old exists the agent sends honestly.
+    const Transmission early = channel.Send(1, 0, 3, 10.0, at);
+    ASSERT_TRUE(early.delivered);
+    EXPECT_EQ(early.attack, "");
+    EXPECT_EQ(early.stamp, 3);
+    EXPECT_EQ(early.true_pose.position.x(), 3.0);
+  }
+}
+
+TEST(ChannelAttackers, NonFinitePoseAndContentAttacksAreMarked) {
+  AttackerConfig a;
+  a.kind = "nonfinite";
+  PlanarPose pose;
+  const auto at = [&](std::int64_t) { return &pose; };
+  for (const std::string value : {"nan", "inf"}) {
+    a.value = value;
+    const Transmission t = Channel(WithAttacker(a)).Send(1, 0, 4, 10.0, at);
+    EXPECT_EQ(t.attack, "nonfinite");
+    EXPECT_FALSE(std::isfinite(t.noisy_pose.position.x()));
+    EXPECT_FALSE(std::isfinite(t.noisy_pose.yaw));
+    EXPECT_EQ(std::isnan(t.noisy_pose.yaw), value == "nan");
+  }
+  a.field = "boxes";  // content: applied by the receiving pipeline, the pose stays finite
+  const Transmission boxes = Channel(WithAttacker(a)).Send(1, 0, 4, 10.0, at);
+  EXPECT_EQ(boxes.attack, "nonfinite");
+  EXPECT_TRUE(boxes.noisy_pose.position.allFinite());
+  a.kind = "ghost";
+  EXPECT_EQ(Channel(WithAttacker(a)).Send(1, 0, 4, 10.0, at).attack, "ghost");
+}
+
+TEST(ChannelAttackers, AFractionPicksAgentsOncePerRunFromTheSeed) {
+  ChannelConfig c;
+  AttackerConfig a;
+  a.kind = "ghost";
+  a.fraction = 0.3;
+  c.attackers = {a};
+  const Channel channel(c);
+  int attackers = 0;
+  for (int agent = 1; agent <= 2000; ++agent) {
+    const int index = channel.AttackerOf(agent);
+    EXPECT_EQ(index, channel.AttackerOf(agent));  // the same answer every time
+    attackers += index == 0 ? 1 : 0;
+  }
+  EXPECT_NEAR(attackers, 600, 4 * std::sqrt(2000 * 0.3 * 0.7));
+  c.seed = 304;
+  int same = 0;
+  for (int agent = 1; agent <= 2000; ++agent) {
+    same += Channel(c).AttackerOf(agent) == channel.AttackerOf(agent) ? 1 : 0;
+  }
+  EXPECT_LT(same, 1900);  // another seed picks other agents
 }
 
 TEST(Channel, NegativeSigmaIsAnError) {
