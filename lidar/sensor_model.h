@@ -1,6 +1,6 @@
 #pragma once
 // Spinning LiDAR models: the vertical beam table, columns per revolution, rotation rate, range
-// limits and range noise, from the makers' published figures (shared/REFERENCE.md §6).
+// limits and range noise, from the makers' published figures (Velodyne and Ouster data sheets).
 //
 // Sensor frame L: x forward, y left, z up. Ring r (0 = lowest beam) points at elevation
 // elevations_deg[r]; column c fires at time c / (columns * rate) into the sweep, at azimuth

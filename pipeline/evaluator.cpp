@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <set>
 #include <numeric>
 #include <sstream>
 
@@ -136,8 +137,13 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
   if (options.invisible != "drop" && options.invisible != "ignore") {
     throw MakeError("evaluation invisible: expected drop | ignore, got '", options.invisible, "'");
   }
-  if (!options.range.empty() && options.range.size() != 4) {
-    throw Error("evaluation range: expected [x_min, y_min, x_max, y_max]");
+  if (!options.range.empty()) {
+    const std::vector<double>& r = options.range;
+    if (r.size() != 4 || !std::all_of(r.begin(), r.end(), [](double v) { return std::isfinite(v); }) ||
+        !(r[0] < r[2] && r[1] < r[3])) {
+      throw Error("evaluation range: expected finite [x_min, y_min, x_max, y_max] with x_min < "
+                  "x_max and y_min < y_max");
+    }
   }
   EvalResult result;
   result.options = options;
@@ -232,11 +238,11 @@ Box3d BoxFrom(const nlohmann::json& j, const std::string& where) {
   return box;
 }
 
-nlohmann::json Load(const std::string& path) {
+nlohmann::json Parse(const std::string& text, const std::string& name) {
   try {
-    return nlohmann::json::parse(sim::ReadFileOrThrow(path));
+    return nlohmann::json::parse(text);
   } catch (const nlohmann::json::exception& e) {
-    throw MakeError(path, ": malformed JSON: ", e.what());
+    throw MakeError(name, ": malformed JSON: ", e.what());
   }
 }
 
@@ -244,8 +250,16 @@ nlohmann::json Load(const std::string& path) {
 
 std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
                                      const std::string& ground_truth_file) {
-  const nlohmann::json gt = Load(ground_truth_file);
-  const nlohmann::json det = Load(detections_file);
+  return ParseEvalJson(sim::ReadFileOrThrow(detections_file), detections_file,
+                       sim::ReadFileOrThrow(ground_truth_file), ground_truth_file);
+}
+
+std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
+                                     const std::string& detections_file,
+                                     const std::string& ground_truth_json,
+                                     const std::string& ground_truth_file) {
+  const nlohmann::json gt = Parse(ground_truth_json, ground_truth_file);
+  const nlohmann::json det = Parse(detections_json, detections_file);
   std::vector<EvalFrame> frames;
   std::map<std::string, std::size_t> index;
   try {
@@ -266,15 +280,21 @@ std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
                     "\"size\", \"yaw\", \"visible\"}]}]}: ", e.what());
   }
   try {
+    std::set<std::string> seen;
     for (const auto& f : det.at("frames")) {
       const std::string id = f.at("id").get<std::string>();
       const auto it = index.find(id);
       if (it == index.end()) {
         throw MakeError(detections_file, ": frame '", id, "' is not in ", ground_truth_file);
       }
+      if (!seen.insert(id).second) {
+        throw MakeError(detections_file, ": frame '", id, "' appears twice");
+      }
       const std::string where = detections_file + ": frame '" + id + "'";
       for (const auto& b : f.at("boxes")) {
-        frames[it->second].detections.push_back({BoxFrom(b, where), b.at("score").get<double>()});
+        const double score = b.at("score").get<double>();
+        if (!std::isfinite(score)) throw MakeError(where, ": a score must be finite");
+        frames[it->second].detections.push_back({BoxFrom(b, where), score});
       }
     }
   } catch (const nlohmann::json::exception& e) {

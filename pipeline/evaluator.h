@@ -1,5 +1,5 @@
 #pragma once
-// Average precision as the field computes it (OpenCOOD's eval_utils; shared/REFERENCE.md §4):
+// Average precision as the field computes it (OpenCOOD's eval_utils):
 //   per frame, detections by descending score are matched greedily to the unmatched ground-truth
 //   box of highest BEV IoU; IoU >= threshold is a true positive (the box is consumed), else a false
 //   positive; every ground-truth box counts even in frames without detections;
@@ -75,6 +75,13 @@ double VocAllPointAp(const std::vector<double>& recall, const std::vector<double
 /// Reads `codiff eval` input files (JSON; see README "Evaluation"): detections and ground truth
 /// keyed by frame id. @throws codiff::Error naming the file and field.
 std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
+                                     const std::string& ground_truth_file);
+
+/// The same from JSON text already in memory; the names stand for the files in messages.
+/// @throws codiff::Error naming the file and field.
+std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
+                                     const std::string& detections_file,
+                                     const std::string& ground_truth_json,
                                      const std::string& ground_truth_file);
 
 }  // namespace codiff::pipeline

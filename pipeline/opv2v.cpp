@@ -32,6 +32,13 @@ std::string Stamp(std::int64_t tick) {
   return text;
 }
 
+std::string Digest(const std::string& bytes) {
+  char digest[17];
+  std::snprintf(digest, sizeof(digest), "%016llx",
+                static_cast<unsigned long long>(sim::Fnv1a(bytes)));
+  return digest;
+}
+
 // A YAML number that reads back to the same double (and no "-0.0").
 void Number(YAML::Emitter* out, double value) {
   *out << config::FormatDouble(value == 0.0 ? 0.0 : value);
@@ -124,7 +131,10 @@ std::string AgentYaml(const CooperativeFrame& frame, const AgentFrame& agent) {
   return std::string(out.c_str()) + "\n";
 }
 
-std::string WorldJson(const CooperativeFrame& frame) {
+// `files`: every agent file of the frame with its size and checksum, so that a resumed run can
+// tell a complete frame from a damaged one.
+std::string WorldJson(const CooperativeFrame& frame, const nlohmann::ordered_json& files,
+                      bool binary_pcd) {
   using Json = nlohmann::ordered_json;
   Json actors = Json::array();
   for (const sim::Actor& a : frame.actors) {
@@ -148,7 +158,9 @@ std::string WorldJson(const CooperativeFrame& frame) {
                 {"tick", frame.tick},
                 {"time", frame.time},
                 {"actors", std::move(actors)},
-                {"agents", std::move(agents)}};
+                {"agents", std::move(agents)},
+                {"pcd", binary_pcd ? "binary" : "ascii"},
+                {"files", files}};
   return world.dump(1) + "\n";
 }
 
@@ -174,13 +186,15 @@ std::string EncodeOpv2vPcd(const lidar::PointCloud& cloud, bool binary) {
     const auto level =
         static_cast<std::uint32_t>(std::lround(std::clamp(cloud.intensity[i], 0.0f, 1.0f) * 255));
     const std::uint32_t rgb = (level << 16) | (level << 8) | level;
+    // CARLA's sensor frame is left-handed like its world (x forward, y right): y flips here.
+    const float x = cloud.x[i], y = -cloud.y[i], z = cloud.z[i];
     if (binary) {
-      for (const float v : {cloud.x[i], cloud.y[i], cloud.z[i]}) {
+      for (const float v : {x, y, z}) {
         out.append(reinterpret_cast<const char*>(&v), 4);
       }
       out.append(reinterpret_cast<const char*>(&rgb), 4);
     } else {
-      for (const float v : {cloud.x[i], cloud.y[i], cloud.z[i]}) {
+      for (const float v : {x, y, z}) {
         AppendFixed(&out, v);
         out.push_back(' ');
       }
@@ -207,33 +221,101 @@ Opv2vWriter::Opv2vWriter(const std::string& root, const std::string& split,
       fs::remove(entry.path(), error);
     }
   }
+  CheckSameRun();
   sim::WriteFileAtomically(dir_ + "/data_protocol.yaml", sim::ToYaml(scenario_));
+}
+
+void Opv2vWriter::CheckSameRun() const {
+  // A folder may be resumed or extended only by the run that started it: same effective scenario
+  // (seed included; the frame count may grow) and the same PCD encoding.
+  const std::string protocol = dir_ + "/data_protocol.yaml";
+  if (!fs::is_regular_file(protocol)) return;
+  sim::Scenario before;
+  try {
+    before = sim::ParseScenario(sim::ReadFileOrThrow(protocol), protocol, scenario_.base_dir);
+  } catch (const Error& e) {
+    throw MakeError(dir_, ": cannot resume, its data_protocol.yaml does not read back (", e.what(),
+                    "); use another --out or remove the folder");
+  }
+  sim::Scenario now = scenario_;
+  before.frames = now.frames = 0;
+  if (before.random_seed != now.random_seed) {
+    throw MakeError(dir_, ": holds frames of seed ", before.random_seed, ", this run has seed ",
+                    now.random_seed, "; use another --out or remove the folder");
+  }
+  if (sim::ToYaml(before) != sim::ToYaml(now)) {
+    throw MakeError(dir_, ": holds frames of another scenario (its data_protocol.yaml differs from ",
+                    scenario_.name, "'s effective scenario); use another --out or remove the folder");
+  }
+  for (const auto& entry : fs::directory_iterator(dir_)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("world_", 0) != 0 || entry.path().extension() != ".json") continue;
+    std::string pcd;
+    try {
+      pcd = nlohmann::json::parse(sim::ReadFileOrThrow(entry.path().string())).value("pcd", "");
+    } catch (const std::exception&) {
+      continue;  // a damaged frame: Check() has it written again
+    }
+    const std::string wanted = options_.binary_pcd ? "binary" : "ascii";
+    if (!pcd.empty() && pcd != wanted) {
+      throw MakeError(dir_, ": holds ", pcd, " PCDs, this run writes ", wanted,
+                      " (--binary-pcd); use another --out or remove the folder");
+    }
+    break;
+  }
 }
 
 std::string Opv2vWriter::AgentDir(int id) const { return dir_ + "/" + std::to_string(id); }
 
-bool Opv2vWriter::Complete(std::int64_t tick, const std::vector<int>& agent_ids) const {
-  if (!fs::is_regular_file(dir_ + "/world_" + Stamp(tick) + ".json")) return false;
-  for (const int id : agent_ids) {
-    if (!fs::is_regular_file(AgentDir(id) + "/" + Stamp(tick) + ".yaml")) return false;
+FrameState Opv2vWriter::Check(std::int64_t tick, const std::vector<int>& agent_ids) const {
+  const std::string stamp = Stamp(tick);
+  const std::string world_path = dir_ + "/world_" + stamp + ".json";
+  if (!fs::is_regular_file(world_path)) return FrameState::kMissing;
+  nlohmann::json world;
+  try {
+    world = nlohmann::json::parse(sim::ReadFileOrThrow(world_path));
+    std::set<std::string> expected;
+    for (const int id : agent_ids) {
+      for (const char* suffix : {".pcd", "_points.bin", ".yaml"}) {
+        expected.insert(std::to_string(id) + "/" + stamp + suffix);
+      }
+    }
+    std::set<std::string> listed;
+    for (const auto& f : world.at("files")) {
+      const std::string relative = f.at("file").get<std::string>();
+      const std::string path = dir_ + "/" + relative;
+      std::error_code error;
+      const auto size = fs::file_size(path, error);
+      if (error || size != f.at("bytes").get<std::uint64_t>()) return FrameState::kDamaged;
+      if (Digest(sim::ReadFileOrThrow(path)) != f.at("fnv1a64").get<std::string>()) {
+        return FrameState::kDamaged;
+      }
+      listed.insert(relative);
+    }
+    if (listed != expected) return FrameState::kDamaged;
+  } catch (const std::exception&) {
+    return FrameState::kDamaged;  // unreadable or from an older writer: written again
   }
-  return true;
+  return FrameState::kComplete;
 }
 
 void Opv2vWriter::Write(const CooperativeFrame& frame) {
   const std::string stamp = Stamp(frame.tick);
+  nlohmann::ordered_json files = nlohmann::ordered_json::array();
+  auto write = [&](const AgentFrame& agent, const std::string& suffix, const std::string& bytes) {
+    const std::string relative = std::to_string(agent.id) + "/" + stamp + suffix;
+    sim::WriteFileAtomically(dir_ + "/" + relative, bytes);
+    files.push_back({{"file", relative}, {"bytes", bytes.size()}, {"fnv1a64", Digest(bytes)}});
+  };
   for (const AgentFrame& agent : frame.agents) {
-    const std::string dir = AgentDir(agent.id);
-    fs::create_directories(dir);
-    sim::WriteFileAtomically(dir + "/" + stamp + ".pcd",
-                             EncodeOpv2vPcd(agent.cloud, options_.binary_pcd));
-    sim::WriteFileAtomically(dir + "/" + stamp + "_points.bin", SidePoints(agent.cloud));
+    fs::create_directories(AgentDir(agent.id));
+    write(agent, ".pcd", EncodeOpv2vPcd(agent.cloud, options_.binary_pcd));
+    write(agent, "_points.bin", SidePoints(agent.cloud));
   }
-  // Last: the files whose presence marks the frame complete.
-  for (const AgentFrame& agent : frame.agents) {
-    sim::WriteFileAtomically(AgentDir(agent.id) + "/" + stamp + ".yaml", AgentYaml(frame, agent));
-  }
-  sim::WriteFileAtomically(dir_ + "/world_" + stamp + ".json", WorldJson(frame));
+  for (const AgentFrame& agent : frame.agents) write(agent, ".yaml", AgentYaml(frame, agent));
+  // Last: the file whose presence (and checksums) marks the frame complete.
+  sim::WriteFileAtomically(dir_ + "/world_" + stamp + ".json",
+                           WorldJson(frame, files, options_.binary_pcd));
 }
 
 std::uint64_t Opv2vWriter::WriteManifest(std::int64_t ticks, std::int64_t seed) const {
@@ -252,10 +334,7 @@ std::uint64_t Opv2vWriter::WriteManifest(std::int64_t ticks, std::int64_t seed) 
   for (const fs::path& path : files) {
     const std::string bytes = sim::ReadFileOrThrow(path.string());
     const std::string relative = fs::relative(path, dir_).string();
-    char digest[17];
-    std::snprintf(digest, sizeof(digest), "%016llx",
-                  static_cast<unsigned long long>(sim::Fnv1a(bytes)));
-    list.push_back({{"file", relative}, {"bytes", bytes.size()}, {"fnv1a64", digest}});
+    list.push_back({{"file", relative}, {"bytes", bytes.size()}, {"fnv1a64", Digest(bytes)}});
     if (relative.find('/') != std::string::npos) {
       agent_bytes += bytes.size();
       agents.insert(relative.substr(0, relative.find('/')));
@@ -288,6 +367,9 @@ std::vector<double> Numbers(const YAML::Node& node, std::size_t n, const std::st
     } catch (const YAML::Exception&) {
       throw MakeError(file, ": '", field, "': expected numbers");
     }
+    if (!std::isfinite(out.back())) {
+      throw MakeError(file, ": '", field, "': expected finite numbers, got ", out.back());
+    }
   }
   return out;
 }
@@ -299,12 +381,13 @@ sim::PlanarPose PoseFrom(const YAML::Node& node, const std::string& file, const 
   return pose;
 }
 
-AgentFrame ReadAgent(const std::string& dir, int id, const std::string& stamp,
-                     std::map<int, sim::Actor>* actors) {
-  const std::string yaml_path = dir + "/" + stamp + ".yaml";
+}  // namespace
+
+AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_path, int id,
+                               std::map<int, sim::Actor>* actors) {
   YAML::Node root;
   try {
-    root = YAML::LoadFile(yaml_path);
+    root = YAML::Load(text);
   } catch (const YAML::Exception& e) {
     throw MakeError(yaml_path, ": malformed YAML: ", e.msg);
   }
@@ -335,24 +418,40 @@ AgentFrame ReadAgent(const std::string& dir, int id, const std::string& stamp,
     sim::Actor actor;
     actor.uid = uid;
     actor.id = std::to_string(uid);
-    Eigen::Vector3d ground;
-    FromCarla({location[0], location[1], location[2], angle[1]}, &ground, &actor.yaw);
-    // The centre offset is in the vehicle's (CARLA) frame: turn it into ours.
-    const Eigen::Vector3d offset(center[0], -center[1], center[2]);
-    actor.center = ground + Eigen::AngleAxisd(actor.yaw, Eigen::Vector3d::UnitZ()) * offset;
+    for (int k = 0; k < 3; ++k) {
+      if (!(extent[k] > 0.0) || extent[k] > 50.0) {
+        throw MakeError(yaml_path, ": '", field, ".extent': expected half sizes in (0, 50] m, got ",
+                        extent[k]);
+      }
+    }
+    // The box centre as OpenCOOD's project_world_objects places it: location + center, both
+    // taken in the world frame (the offset is not rotated by the vehicle's yaw).
+    FromCarla({location[0] + center[0], location[1] + center[1], location[2] + center[2], angle[1]},
+              &actor.center, &actor.yaw);
     actor.size = 2.0 * Eigen::Vector3d(extent[0], extent[1], extent[2]);
     if (v["speed"]) actor.speed = v["speed"].as<double>(0.0) / 3.6;
     actor.velocity = actor.speed * Eigen::Vector3d(std::cos(actor.yaw), std::sin(actor.yaw), 0);
     actors->emplace(uid, actor);
   }
+  // OPV2V names a CAV's folder by its vehicle id; codiff's world side file overrides this.
+  agent.actor_uid = agent.kind == sim::AgentKind::kVehicle ? id : -1;
+  return agent;
+}
+
+namespace {
+
+AgentFrame ReadAgent(const std::string& dir, int id, const std::string& stamp,
+                     std::map<int, sim::Actor>* actors) {
+  const std::string yaml_path = dir + "/" + stamp + ".yaml";
+  AgentFrame agent = ParseOpv2vAgentYaml(sim::ReadFileOrThrow(yaml_path), yaml_path, id, actors);
   const std::string pcd_path = dir + "/" + stamp + ".pcd";
   if (!fs::is_regular_file(pcd_path)) throw MakeError(pcd_path, ": missing (its YAML exists)");
   agent.cloud = lidar::ReadPcd(pcd_path);
+  // Back from CARLA's left-handed sensor frame (y right) to codiff's L (y left).
+  for (float& y : agent.cloud.y) y = -y;
   const std::string side = dir + "/" + stamp + "_points.bin";
   if (fs::is_regular_file(side)) ReadSidePoints(side, &agent.cloud);
   agent.cloud.pose = agent.lidar;
-  // OPV2V names a CAV's folder by its vehicle id; codiff's world side file overrides this.
-  agent.actor_uid = agent.kind == sim::AgentKind::kVehicle ? id : -1;
   return agent;
 }
 
@@ -422,11 +521,25 @@ std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir)
     std::sort(stamps.begin(), stamps.end());
     return stamps;
   };
-  const std::vector<std::string> stamps = stamps_of(ids.front());
+  // Every agent must have every frame: name the agent whose file is missing, not another one.
+  std::map<int, std::vector<std::string>> agent_stamps;
+  std::set<std::string> all;
   for (const int id : ids) {
-    if (stamps_of(id) != stamps) {
-      throw MakeError(scenario_dir, "/", id, ": its frames differ from agent ", ids.front(), "'s");
+    agent_stamps[id] = stamps_of(id);
+    all.insert(agent_stamps[id].begin(), agent_stamps[id].end());
+  }
+  const std::vector<std::string> stamps(all.begin(), all.end());
+  for (const int id : ids) {
+    if (agent_stamps[id] == stamps) continue;
+    const std::string& missing = *std::find_if(stamps.begin(), stamps.end(), [&](const auto& s) {
+      return !std::binary_search(agent_stamps[id].begin(), agent_stamps[id].end(), s);
+    });
+    int other = id;
+    for (const int o : ids) {
+      if (std::binary_search(agent_stamps[o].begin(), agent_stamps[o].end(), missing)) other = o;
     }
+    throw MakeError(scenario_dir, "/", id, "/", missing, ".yaml: missing (agent ", other,
+                    " has frame ", missing, ")");
   }
   std::vector<CooperativeFrame> frames;
   for (const std::string& stamp : stamps) {

@@ -2,7 +2,8 @@
 // Cooperative datasets in the OPV2V / V2XSet layout that OpenCOOD-family loaders read unchanged:
 //
 //   <root>/<split>/<scenario>/<cav_id>/%06d.yaml   per agent per frame (RSUs: negative ids)
-//   <root>/<split>/<scenario>/<cav_id>/%06d.pcd    its sweep, x y z rgb (intensity in red)
+//   <root>/<split>/<scenario>/<cav_id>/%06d.pcd    its sweep, x y z rgb (intensity in red), in
+//                                                  CARLA's left-handed sensor frame (y right)
 //   <root>/<split>/<scenario>/data_protocol.yaml   the effective scenario
 //
 // Conventions of the files: CARLA's left-handed world (x, y flipped to -y, z up), degrees, poses
@@ -14,10 +15,12 @@
 // What OPV2V lacks goes into files its loaders ignore (no .yaml suffix, no folders):
 //   <cav_id>/%06d_points.bin   ring, time and label of every point (codiff extension)
 //   world_%06d.json            every actor (seen or not) and every agent's true pose, in codiff's
-//                              right-handed world frame
+//                              right-handed world frame; the size and checksum of every file of
+//                              the frame (written last: it marks the frame complete)
 //   manifest.json              frames, agents, file sizes and checksums, the effective scenario
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -37,20 +40,31 @@ struct CarlaPose {
 CarlaPose ToCarla(const Eigen::Vector3d& position, double yaw);
 void FromCarla(const CarlaPose& carla, Eigen::Vector3d* position, double* yaw);
 
+/// What a resumed run finds of one frame on disk.
+enum class FrameState {
+  kMissing,   ///< not written yet
+  kDamaged,   ///< a file missing, or its size or checksum differs from what the frame recorded
+  kComplete,  ///< every agent's files as written
+};
+
 class Opv2vWriter {
  public:
-  /// Writes under <root>/<split>/<scenario.name>/; `split` is train | validate | test.
-  /// @throws codiff::Error on a bad split or an unwritable folder.
+  /// Writes under <root>/<split>/<scenario.name>/; `split` is train | validate | test. A folder
+  /// that already holds frames is resumed only by the same run: same effective scenario and seed
+  /// (more frames are fine) and the same PCD encoding.
+  /// @throws codiff::Error on a bad split, an unwritable folder, or a folder of another run.
   Opv2vWriter(const std::string& root, const std::string& split, const sim::Scenario& scenario,
               const Opv2vOptions& options);
 
   const std::string& scenario_dir() const { return dir_; }
 
-  /// Whether every listed agent's files of this tick exist (a resumed run skips the tick).
-  bool Complete(std::int64_t tick, const std::vector<int>& agent_ids) const;
+  /// Whether every listed agent's files of this tick are on disk as written (sizes and FNV-1a
+  /// checksums against those the frame's world file recorded). A resumed run skips complete
+  /// frames and writes missing or damaged ones again.
+  FrameState Check(std::int64_t tick, const std::vector<int>& agent_ids) const;
 
-  /// Writes the frame's files, each atomically; the YAMLs last, so that Complete() is true only
-  /// for frames whose every file is in place.
+  /// Writes the frame's files, each atomically; the world file, with every file's size and
+  /// checksum, last, so that Check() finds only frames whose every file is in place.
   void Write(const CooperativeFrame& frame);
 
   /// Writes manifest.json over every frame file now on disk, for `ticks` frames.
@@ -59,6 +73,7 @@ class Opv2vWriter {
 
  private:
   std::string AgentDir(int id) const;
+  void CheckSameRun() const;
   std::string dir_;
   sim::Scenario scenario_;
   Opv2vOptions options_;
@@ -73,5 +88,12 @@ std::string EncodeOpv2vPcd(const lidar::PointCloud& cloud, bool binary);
 /// @throws codiff::Error naming the file for missing or malformed YAML/PCD, or CAV folders whose
 ///         timestamps disagree.
 std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir);
+
+/// Parses one agent's YAML (<cav_id>/%06d.yaml) as ReadOpv2vScenario does, into codiff's frame:
+/// poses, kind (RSU flag or negative `id`), speed; every listed vehicle goes into `actors` by
+/// uid (the first listing of a uid wins). The returned agent has no points. `yaml_path` names the
+/// file in messages. @throws codiff::Error naming the file and field for malformed YAML.
+AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_path, int id,
+                               std::map<int, sim::Actor>* actors);
 
 }  // namespace codiff::pipeline

@@ -26,7 +26,7 @@ struct CalibBenchFlags {
   int scan_every = 2;
   std::vector<double> sigmas{0.2, 0.4, 0.6, 0.8, 1.0};
   std::string boxes = "both";
-  std::string weights = "models/pointpillars_cpu.pt";
+  std::string weights;  ///< empty: the shipped weights (ShippedWeights())
   double tau2 = -1;
   int threads = 2;
   std::string out;
@@ -36,7 +36,8 @@ void RunCalibBench(const CalibBenchFlags& flags) {
   pipeline::SetDetectorThreads(flags.threads);
   std::unique_ptr<pipeline::Detector> detector;
   if (flags.boxes != "gt") {
-    detector = std::make_unique<pipeline::Detector>(pipeline::Detector::Load(flags.weights));
+    detector =
+        std::make_unique<pipeline::Detector>(pipeline::Detector::Load(WeightsOrShipped(flags.weights)));
   }
   pipeline::CalibrationStudyConfig config;
   config.sigmas = flags.sigmas;

@@ -5,6 +5,8 @@
 
 #include <CLI/CLI.hpp>
 
+#include <string>
+
 namespace codiff::tools {
 
 void AddTrafficCommand(CLI::App* app);
@@ -16,5 +18,13 @@ void AddTrainCommand(CLI::App* app);
 void AddDetectCommand(CLI::App* app);
 void AddRunCommand(CLI::App* app);
 void AddCalibBenchCommand(CLI::App* app);
+
+/// The shipped detector weights (models/pointpillars_cpu.pt), found from $CODIFF_MODELS_DIR, the
+/// executable's checkout or install prefix, or the checkout it was built from — never from the
+/// working directory. @throws codiff::Error listing the places tried.
+std::string ShippedWeights();
+
+/// `weights` when a user gave one, else ShippedWeights().
+std::string WeightsOrShipped(const std::string& weights);
 
 }  // namespace codiff::tools

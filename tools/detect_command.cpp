@@ -27,7 +27,7 @@ namespace {
 struct DetectFlags {
   std::string scenario;
   std::string data;
-  std::string weights = "models/pointpillars_cpu.pt";
+  std::string weights;  ///< empty: the shipped weights (ShippedWeights())
   int frames = -1;
   std::int64_t seed = -1;
   int ego = 0;
@@ -58,8 +58,13 @@ std::unique_ptr<pipeline::FrameSource> OpenSource(const DetectFlags& flags) {
 
 void RunDetect(const DetectFlags& flags) {
   pipeline::SetDetectorThreads(flags.threads);
-  const pipeline::Detector detector = pipeline::Detector::Load(flags.weights);
+  const std::string weights = WeightsOrShipped(flags.weights);
+  const pipeline::Detector detector = pipeline::Detector::Load(weights);
   std::unique_ptr<pipeline::FrameSource> source = OpenSource(flags);
+  if (!flags.png.empty() && flags.png_frame >= static_cast<int>(source->size())) {
+    throw MakeError("--png-frame: expected an evaluated frame below ", source->size(), ", got ",
+                    flags.png_frame);
+  }
   const pipeline::GridConfig& grid = detector.config().grid;
   sim::EvaluationConfig gt_config;
   gt_config.range = pipeline::GridTruthRange(grid);
@@ -127,7 +132,7 @@ void RunDetect(const DetectFlags& flags) {
   const pipeline::UncertaintyCoverage coverage =
       pipeline::MeasureCoverage(detections, visible_truth);
   std::printf("ego-only detection: %s, ego %d, weights %s\n", source->Describe().c_str(), flags.ego,
-              flags.weights.c_str());
+              weights.c_str());
   std::printf(
       "ground truth: vehicles in the %gx%g m grid with >= %d ego points (1..%d: don't care)\n",
       grid.x_max - grid.x_min, grid.y_max - grid.y_min, flags.min_points, flags.min_points - 1);

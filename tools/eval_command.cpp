@@ -3,17 +3,22 @@
 //             [--out PREFIX]
 // Scores saved detections (ours or another tool's) against ground truth: AP@0.3/0.5/0.7 overall
 // and by distance, as a table, and as PREFIX.json / PREFIX.csv.
+#include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <string>
 
 #include "pipeline/evaluator.h"
+#include "sim/error.h"
 #include "sim/files.h"
 #include "tools/commands.h"
 
 namespace codiff::tools {
 
 namespace {
+
+namespace fs = std::filesystem;
 
 struct EvalFlags {
   std::string detections;
@@ -25,6 +30,16 @@ struct EvalFlags {
 };
 
 void RunEval(const EvalFlags& flags) {
+  if (!flags.out.empty() && (flags.out.back() == '/' || fs::is_directory(flags.out))) {
+    throw MakeError("--out: expected a file prefix (writes PREFIX.json and PREFIX.csv), got the "
+                    "folder '", flags.out, "'");
+  }
+  const std::vector<double>& r = flags.range;
+  if (!r.empty() && !(std::isfinite(r[0]) && std::isfinite(r[1]) && std::isfinite(r[2]) &&
+                      std::isfinite(r[3]) && r[0] < r[2] && r[1] < r[3])) {
+    throw MakeError("--range: expected finite x_min y_min x_max y_max with x_min < x_max and "
+                    "y_min < y_max, got ", r[0], " ", r[1], " ", r[2], " ", r[3]);
+  }
   pipeline::EvalOptions options;
   options.sorting = flags.sorting;
   options.invisible = flags.invisible;

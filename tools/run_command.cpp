@@ -22,7 +22,7 @@ namespace {
 
 struct RunFlags {
   std::string scenario;
-  std::string weights = "models/pointpillars_cpu.pt";
+  std::string weights;  ///< empty: the shipped weights (ShippedWeights())
   int frames = -1;
   std::int64_t seed = -1;
   std::vector<double> noise{0.0, 0.2, 0.4};
@@ -38,14 +38,22 @@ struct RunFlags {
 
 void RunRun(const RunFlags& flags) {
   pipeline::SetDetectorThreads(flags.threads);
-  const pipeline::Detector detector = pipeline::Detector::Load(flags.weights);
+  const std::string weights = WeightsOrShipped(flags.weights);
+  const pipeline::Detector detector = pipeline::Detector::Load(weights);
   sim::Scenario scenario = sim::LoadScenario(flags.scenario);
   if (flags.frames >= 0) scenario.frames = flags.frames;
   if (flags.delay_ms >= 0) {
+    // A delay as long as the run would leave every sender silent: every method = ego-only.
+    const double run_ms = 100.0 * scenario.frames;
+    if (!(flags.delay_ms < run_ms)) {
+      throw MakeError("--delay: expected less than the run's ", scenario.frames, " frames x 100 ms = ",
+                      run_ms, " ms, got ", flags.delay_ms, " ms");
+    }
     scenario.channel.delay = flags.delay_ms > 0 ? "fixed" : "none";
     scenario.channel.delay_ms = flags.delay_ms;
   }
   sim::Validate(scenario);
+  pipeline::CheckDelayFits(sim::Channel(scenario.channel), scenario.frames, flags.scenario);
   pipeline::CooperativeConfig config;
   config.methods = flags.methods;
   config.aligners = flags.aligners;
@@ -60,7 +68,7 @@ void RunRun(const RunFlags& flags) {
   std::snprintf(channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g",
                 scenario.channel.mode.c_str(), scenario.channel.noise.c_str(),
                 scenario.channel.delay.c_str(), scenario.channel.delay_ms, scenario.channel.loss);
-  const std::string description = source.Describe() + channel + "; weights " + flags.weights;
+  const std::string description = source.Describe() + channel + "; weights " + weights;
   ProgressBar progress("run", source.size());
   std::int64_t done = 0;
   while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {

@@ -42,16 +42,18 @@ void RunSimulate(const SimulateFlags& flags) {
               static_cast<long long>(traffic.seed()), scenario.frames,
               writer.scenario_dir().c_str());
   ProgressBar progress("simulate", scenario.frames);
-  int skipped = 0;
+  int skipped = 0, damaged = 0;
   double scan_seconds = 0.0;
   const auto start = std::chrono::steady_clock::now();
   for (int i = 0; i < scenario.frames; ++i) {
     const sim::WorldState& world = traffic.Step();
     std::vector<int> ids;
     for (const sim::Agent& agent : world.agents) ids.push_back(agent.id);
-    if (writer.Complete(world.tick, ids)) {
+    const pipeline::FrameState state = writer.Check(world.tick, ids);
+    if (state == pipeline::FrameState::kComplete) {
       ++skipped;  // resumed: this frame was written by an earlier run
     } else {
+      damaged += state == pipeline::FrameState::kDamaged;
       const auto scan_start = std::chrono::steady_clock::now();
       lidar.Update(world);
       std::vector<lidar::PointCloud> clouds;
@@ -60,7 +62,9 @@ void RunSimulate(const SimulateFlags& flags) {
       scan_seconds +=
           std::chrono::duration<double>(std::chrono::steady_clock::now() - scan_start).count();
     }
-    progress.Update(i + 1, skipped > 0 ? std::to_string(skipped) + " resumed" : "");
+    std::string note = skipped > 0 ? std::to_string(skipped) + " resumed" : "";
+    if (damaged > 0) note += (note.empty() ? "" : ", ") + std::to_string(damaged) + " damaged, redone";
+    progress.Update(i + 1, note);
   }
   progress.Finish();
   const std::uint64_t bytes = writer.WriteManifest(scenario.frames, traffic.seed());
@@ -72,6 +76,10 @@ void RunSimulate(const SimulateFlags& flags) {
       "frames %d (%d written, %d already complete)  agents %d  %.2f frames/s  "
       "(scan+write %.2f s)\n",
       scenario.frames, written, skipped, agents, scenario.frames / seconds, scan_seconds);
+  if (damaged > 0) {
+    std::printf("%d frames found damaged on disk (missing, truncated or altered files) were "
+                "written again\n", damaged);
+  }
   std::printf("%.1f MB in agent files, %.2f MB per agent-frame (%s PCD)\n", bytes / 1e6,
               bytes / 1e6 / (static_cast<double>(scenario.frames) * agents),
               flags.binary_pcd ? "binary" : "ascii");

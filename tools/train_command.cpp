@@ -81,9 +81,12 @@ void RunTrain(const TrainFlags& flags) {
   if (flags.steps > 0) train.steps = flags.steps;
   train.Validate(flags.train_config.empty() ? "default training config" : flags.train_config);
   pipeline::SetDetectorThreads(flags.threads);
+  const std::string out = flags.out + "/";
+  if (flags.resume && !fs::is_regular_file(out + "checkpoint.pt")) {
+    throw MakeError("--resume: ", out, "checkpoint.pt does not exist (drop --resume to start afresh)");
+  }
 
   fs::create_directories(flags.out);
-  const std::string out = flags.out + "/";
   sim::WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
   sim::WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
 
@@ -92,7 +95,7 @@ void RunTrain(const TrainFlags& flags) {
   pipeline::TrainingStream stream(EpisodeMaker(flags), config, flags.pool,
                                   static_cast<std::uint64_t>(train.seed) + 17);
   const std::string checkpoint = out + "checkpoint.pt";
-  if (flags.resume && fs::exists(checkpoint)) {
+  if (flags.resume) {
     trainer.LoadCheckpoint(checkpoint);
     // The stream is deterministic: replay it to where the checkpoint left off.
     ProgressBar replay("replay", trainer.step() * train.batch_size);

@@ -110,6 +110,7 @@ std::int64_t Detector::parameter_count() const {
 void Detector::Save(const std::string& path) const { detail::SaveArchive(*state_, path); }
 
 Detector Detector::Load(const std::string& path) {
+  if (fs::is_directory(path)) throw MakeError(path, ": is a folder, expected a weights file (.pt)");
   if (!fs::is_regular_file(path)) throw MakeError(path, ": no such weights file");
   torch::serialize::InputArchive archive;
   try {
@@ -125,6 +126,7 @@ Detector Detector::Load(const std::string& path) {
     throw MakeError(path, ": weights do not fit the architecture of their config: ",
                     e.what_without_backtrace());
   }
+  detail::CheckStateDigest(archive, *detector.state_, path, "weights");
   detector.state_->net->eval();
   return detector;
 }

@@ -1,6 +1,6 @@
 #pragma once
 // The detector's configuration: BEV grid, network widths, anchors, target assignment, losses and
-// post-processing — a CPU-sized sibling of OpenCOOD's PointPillars (shared/REFERENCE.md §5).
+// post-processing — a CPU-sized sibling of OpenCOOD's PointPillars.
 // Stored inside every weights file, so a checkpoint always says which architecture it holds.
 //
 // Frames: the detector works in the agent's ground frame G = its LiDAR frame L shifted down by the

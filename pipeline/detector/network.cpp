@@ -1,10 +1,12 @@
 #include "pipeline/detector/network.h"
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <mutex>
 
 #include "sim/error.h"
+#include "sim/files.h"
 
 namespace codiff::pipeline::detail {
 
@@ -222,6 +224,35 @@ std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std
   return yaml.toStringRef();
 }
 
+std::string StateDigest(const DetectorState& state) {
+  std::uint64_t hash = sim::Fnv1a(DetectorConfigToYaml(state.config));
+  auto add = [&hash](const std::string& name, const torch::Tensor& value) {
+    const torch::Tensor t = value.detach().to(torch::kCPU).contiguous();
+    std::string head = name + "|" + std::string(c10::toString(t.scalar_type())) + "|";
+    for (const std::int64_t size : t.sizes()) head += std::to_string(size) + ",";
+    hash = sim::Fnv1a(head, hash);
+    hash = sim::Fnv1a(std::string(static_cast<const char*>(t.data_ptr()), t.nbytes()), hash);
+  };
+  for (const auto& item : state.net->named_parameters()) add(item.key(), item.value());
+  for (const auto& item : state.net->named_buffers()) add(item.key(), item.value());
+  char digest[17];
+  std::snprintf(digest, sizeof(digest), "%016llx", static_cast<unsigned long long>(hash));
+  return digest;
+}
+
+void CheckStateDigest(torch::serialize::InputArchive& archive, const DetectorState& state,
+                      const std::string& path, const char* what) {
+  c10::IValue stored;
+  if (!archive.try_read("codiff_digest", stored) || !stored.isString()) {
+    throw MakeError(path, ": ", what, " file has no 'codiff_digest' (damaged, or written by an ",
+                    "older codiff: save it again with this one)");
+  }
+  if (stored.toStringRef() != StateDigest(state)) {
+    throw MakeError(path, ": ", what, " file is damaged: its tensors do not match the digest ",
+                    stored.toStringRef(), " stored with them");
+  }
+}
+
 void SaveArchive(const DetectorState& state, const std::string& path,
                  const std::function<void(torch::serialize::OutputArchive*)>& extra) {
   namespace fs = std::filesystem;
@@ -240,6 +271,7 @@ void SaveArchive(const DetectorState& state, const std::string& path,
     }
     archive.write("codiff_architecture", c10::IValue(std::string(kArchitecture)));
     archive.write("codiff_config", c10::IValue(DetectorConfigToYaml(state.config)));
+    archive.write("codiff_digest", c10::IValue(StateDigest(state)));
     archive.save_to(temp);
   } catch (const c10::Error& e) {
     throw MakeError(path, ": cannot write: ", e.what_without_backtrace());

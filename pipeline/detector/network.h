@@ -89,8 +89,19 @@ inline constexpr const char* kArchitecture = "codiff-pointpillars-uncertainty-v1
 std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std::string& path,
                               const char* what);
 
-/// Writes `net` (and whatever `extra` adds) with the architecture tag and the config, atomically
-/// (temp file + rename). @throws codiff::Error naming `path`.
+/// FNV-1a over the config YAML and every parameter and buffer of `state.net` (name, type, shape,
+/// bytes): written into each weights and checkpoint file ("codiff_digest") and checked after
+/// loading, so that a damaged file (libtorch's reader checks no zip CRC) is an error, not a
+/// silently worse detector.
+std::string StateDigest(const DetectorState& state);
+
+/// Checks the digest a file stored against the network just loaded from it.
+/// @throws codiff::Error naming `path` and `what` on a missing or different digest.
+void CheckStateDigest(torch::serialize::InputArchive& archive, const DetectorState& state,
+                      const std::string& path, const char* what);
+
+/// Writes `net` (and whatever `extra` adds) with the architecture tag, the config and the digest,
+/// atomically (temp file + rename). @throws codiff::Error naming `path`.
 void SaveArchive(const DetectorState& state, const std::string& path,
                  const std::function<void(torch::serialize::OutputArchive*)>& extra = {});
 

@@ -146,6 +146,7 @@ void DetectorTrainer::LoadCheckpoint(const std::string& path) {
     archive.read("optimizer", optimizer);
     archive.read("step", step);
     detector_->state().net->load(model);
+    detail::CheckStateDigest(archive, detector_->state(), path, "checkpoint");
     optimizer_->adam.load(optimizer);
     step_ = step.toInt();
   } catch (const c10::Error& e) {

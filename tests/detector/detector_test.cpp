@@ -12,6 +12,7 @@
 #include "pipeline/detector/trainer.h"
 #include "pipeline/evaluator.h"
 #include "sim/error.h"
+#include "sim/files.h"
 #include "sim/random.h"
 
 namespace codiff::pipeline {
@@ -118,6 +119,34 @@ TEST(Detector, BadWeightFilesGiveErrorsNamingTheFile) {
   fs::copy_file(good, truncated, fs::copy_options::overwrite_existing);
   fs::resize_file(truncated, fs::file_size(good) / 2);
   EXPECT_THROW(Detector::Load(truncated), Error);
+  // A folder where a file was expected says so.
+  try {
+    Detector::Load(dir.string());
+    ADD_FAILURE() << "a folder loaded as weights";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), dir.string() + ": is a folder, expected a weights file (.pt)");
+  }
+}
+
+TEST(Detector, DamagedTensorBytesAreDetected) {
+  // libtorch's zip reader checks no CRC: bytes flipped inside the tensor data used to load
+  // silently and give a worse detector. The digest stored beside the tensors catches them.
+  const fs::path dir = fs::path(CODIFF_BINARY_DIR) / "test_out";
+  fs::create_directories(dir);
+  const std::string good = (dir / "digest_good.pt").string();
+  Detector(TinyConfig()).Save(good);
+  EXPECT_NO_THROW(Detector::Load(good));
+  std::string bytes = sim::ReadFileOrThrow(good);
+  for (std::size_t i = bytes.size() / 2; i < bytes.size() / 2 + 64; ++i) bytes[i] ^= 0x5a;
+  const std::string damaged = (dir / "digest_damaged.pt").string();
+  std::ofstream(damaged, std::ios::binary) << bytes;
+  try {
+    Detector::Load(damaged);
+    ADD_FAILURE() << "damaged weights loaded";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(damaged + ": weights file is damaged"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(Detector, ConfigWithoutBlocksIsAnErrorNamingTheField) {

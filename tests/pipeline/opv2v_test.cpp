@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <yaml-cpp/yaml.h>
 
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
@@ -117,7 +118,7 @@ TEST(Opv2vWriter, FilesHaveTheFieldsOpenCoodReads) {
   // PCD: ASCII x y z rgb, intensity * 255 in the red byte (OpenCOOD reads colors[:, 0]).
   const std::string pcd = sim::ReadFileOrThrow(dir + "/0/000042.pcd");
   EXPECT_NE(pcd.find("FIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\n"), std::string::npos);
-  EXPECT_NE(pcd.find("DATA ascii\n20.0000 5.0000 -1.0000 " +
+  EXPECT_NE(pcd.find("DATA ascii\n20.0000 -5.0000 -1.0000 " +
                      std::to_string((128u << 16) | (128u << 8) | 128u) + "\n"),
             std::string::npos)
       << pcd;
@@ -149,6 +150,7 @@ void ExpectSameFrame(const CooperativeFrame& a, const CooperativeFrame& b) {
       // read back (2^-23 relative); 1/255 for intensity.
       auto tolerance = [](float v) { return 5e-5 + std::fabs(v) * 1.2e-7; };
       ASSERT_NEAR(x.cloud.x[i], y.cloud.x[i], tolerance(x.cloud.x[i]));
+      ASSERT_NEAR(x.cloud.y[i], y.cloud.y[i], tolerance(x.cloud.y[i]));
       ASSERT_NEAR(x.cloud.z[i], y.cloud.z[i], tolerance(x.cloud.z[i]));
       ASSERT_NEAR(x.cloud.intensity[i], y.cloud.intensity[i], 0.5 / 255 + 1e-6);
     }
@@ -225,8 +227,89 @@ TEST(Opv2v, MalformedTreesNameTheFile) {
   EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.pcd: missing (its YAML exists)");
   writer.Write(SyntheticFrame());
   fs::copy_file(dir + "/0/000042.yaml", dir + "/0/000043.yaml");
-  EXPECT_EQ(ErrorOf(dir), dir + "/-1: its frames differ from agent 0's");
+  EXPECT_EQ(ErrorOf(dir), dir + "/-1/000043.yaml: missing (agent 0 has frame 000043)");
+  fs::remove(dir + "/0/000043.yaml");
+  fs::remove(dir + "/0/000042.yaml");  // the ego's file: the error names the ego's folder
+  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml: missing (agent -1 has frame 000042)");
   EXPECT_THROW(Opv2vWriter(root, "training", Intersection(), {}), Error);
+}
+
+TEST(Opv2vWriter, ResumeFindsDamagedFrames) {
+  const std::string root = FreshDir("damaged");
+  Opv2vWriter writer(root, "test", Intersection(), {});
+  const std::vector<int> ids{0, -1};
+  EXPECT_EQ(writer.Check(42, ids), FrameState::kMissing);
+  writer.Write(SyntheticFrame());
+  EXPECT_EQ(writer.Check(42, ids), FrameState::kComplete);
+  EXPECT_EQ(writer.Check(42, {0, -1, 1}), FrameState::kDamaged);  // an agent's files are absent
+  const std::string dir = writer.scenario_dir();
+  // A truncated PCD, a deleted side file, a flipped byte of the same size: each is damage.
+  fs::resize_file(dir + "/0/000042.pcd", fs::file_size(dir + "/0/000042.pcd") - 3);
+  EXPECT_EQ(writer.Check(42, ids), FrameState::kDamaged);
+  writer.Write(SyntheticFrame());
+  fs::remove(dir + "/-1/000042_points.bin");
+  EXPECT_EQ(writer.Check(42, ids), FrameState::kDamaged);
+  writer.Write(SyntheticFrame());
+  std::string yaml = sim::ReadFileOrThrow(dir + "/0/000042.yaml");
+  yaml[yaml.size() / 2] ^= 1;
+  std::ofstream(dir + "/0/000042.yaml", std::ios::binary) << yaml;
+  EXPECT_EQ(writer.Check(42, ids), FrameState::kDamaged);
+  writer.Write(SyntheticFrame());
+  EXPECT_EQ(writer.Check(42, ids), FrameState::kComplete);
+  std::ofstream(dir + "/world_000042.json") << "{";
+  EXPECT_EQ(writer.Check(42, ids), FrameState::kDamaged);
+}
+
+std::string WriterError(const std::string& root, const sim::Scenario& scenario, bool binary) {
+  try {
+    Opv2vWriter(root, "test", scenario, {binary});
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(Opv2vWriter, ResumesOnlyTheRunThatStartedTheFolder) {
+  const std::string root = FreshDir("other_run");
+  sim::Scenario scenario = Intersection();
+  Opv2vWriter(root, "test", scenario, {}).Write(SyntheticFrame());
+  const std::string dir = root + "/test/intersection";
+  scenario.frames += 10;  // more frames of the same run: resumed
+  EXPECT_EQ(WriterError(root, scenario, false), "no error");
+  sim::Scenario other_seed = scenario;
+  other_seed.random_seed = 5;
+  EXPECT_EQ(WriterError(root, other_seed, false),
+            dir + ": holds frames of seed 11, this run has seed 5; use another --out or remove "
+                  "the folder");
+  sim::Scenario other = scenario;
+  other.demand.period = 0.25;
+  EXPECT_NE(WriterError(root, other, false).find(dir + ": holds frames of another scenario"),
+            std::string::npos);
+  EXPECT_EQ(WriterError(root, scenario, true),
+            dir + ": holds ascii PCDs, this run writes binary (--binary-pcd); use another --out "
+                  "or remove the folder");
+}
+
+TEST(Opv2v, RejectsNonFiniteAndNonPositiveBoxFields) {
+  const std::string root = FreshDir("bad_boxes");
+  Opv2vWriter writer(root, "test", Intersection(), {});
+  const std::string dir = writer.scenario_dir();
+  const std::string yaml = dir + "/0/000042.yaml";
+  for (const auto& [from, to, expected] : std::vector<std::array<std::string, 3>>{
+           {"extent: [2.4, 1.0, 0.8]", "extent: [2.4, -1, 0.8]",
+            "'vehicles.7.extent': expected half sizes in (0, 50] m, got -1"},
+           {"extent: [2.4, 1.0, 0.8]", "extent: [.nan, 1, 0.8]",
+            "'vehicles.7.extent': expected finite numbers, got nan"},
+           {"location: [20.0, -5.0, 0.0]", "location: [20, .inf, 0]",
+            "'vehicles.7.location': expected finite numbers, got inf"},
+       }) {
+    writer.Write(SyntheticFrame());
+    std::string text = sim::ReadFileOrThrow(yaml);
+    ASSERT_NE(text.find(from), std::string::npos) << text;
+    text.replace(text.find(from), from.size(), to);
+    std::ofstream(yaml) << text;
+    EXPECT_EQ(ErrorOf(dir), yaml + ": " + expected);
+  }
 }
 
 }  // namespace

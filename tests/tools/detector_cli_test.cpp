@@ -49,6 +49,56 @@ TEST(CodiffDetect, CorruptWeightsFailWithOneLineNamingTheFile) {
             "codiff: error: " + weights + ": not a readable weights file (corrupt or truncated)\n");
 }
 
+TEST(CodiffDetect, TheShippedWeightsAreFoundFromAnyWorkingDirectory) {
+  const std::string png = Temp("from_elsewhere.png");
+  fs::remove(png);
+  const sim::ProcessResult r = sim::RunProcess(
+      {"sh", "-c", "cd / && exec " + kCodiff + " detect " + kScenarios +
+                       "/intersection.yaml --frames 1 --threads 1 --png " + png});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("models/pointpillars_cpu.pt"), std::string::npos) << r.output;
+  EXPECT_TRUE(fs::is_regular_file(png));
+}
+
+TEST(CodiffDetect, APictureOfAFrameThatIsNotEvaluatedIsAnError) {
+  const std::string png = Temp("frame99.png");
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--frames", "2", "--png", png, "--png-frame", "99"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: --png-frame: expected an evaluated frame below 2, got 99\n");
+  EXPECT_FALSE(fs::exists(png));
+}
+
+TEST(CodiffDetect, AFolderGivenAsWeightsIsNamedAsSuch) {
+  const sim::ProcessResult r = sim::RunProcess(
+      {kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kScenarios});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output,
+            "codiff: error: " + kScenarios + ": is a folder, expected a weights file (.pt)\n");
+}
+
+TEST(CodiffTrain, ResumeWithoutACheckpointIsAnError) {
+  const std::string out = Temp("no_checkpoint");
+  fs::remove_all(out);
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "train", "detector", "--scenario", kScenarios + "/intersection.yaml",
+                       "--out", out, "--steps", "2", "--resume"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: --resume: " + out +
+                          "/checkpoint.pt does not exist (drop --resume to start afresh)\n");
+  EXPECT_FALSE(fs::exists(out));
+}
+
+TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--frames", "20", "--delay", "1e12"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: --delay: expected less than the run's 20 frames x 100 ms = "
+                      "2000 ms, got 1e+12 ms\n");
+}
+
 TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
   const std::string out = Temp("run");
   const sim::ProcessResult r =

@@ -1,0 +1,43 @@
+// Where the shipped detector weights are, independent of the working directory.
+#include <unistd.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "sim/error.h"
+#include "tools/commands.h"
+
+namespace codiff::tools {
+
+namespace fs = std::filesystem;
+
+std::string ShippedWeights() {
+  const std::string name = "pointpillars_cpu.pt";
+  std::vector<fs::path> candidates;
+  if (const char* dir = std::getenv("CODIFF_MODELS_DIR"); dir != nullptr && *dir != '\0') {
+    candidates.push_back(fs::path(dir) / name);
+  }
+  std::error_code error;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", error);
+  if (!error) {
+    // A build tree inside the checkout (build/codiff), then an install prefix (bin/codiff).
+    candidates.push_back(exe.parent_path().parent_path() / "models" / name);
+    candidates.push_back(exe.parent_path().parent_path() / "share" / "codiff" / "models" / name);
+  }
+  candidates.push_back(fs::path(CODIFF_SOURCE_DIR) / "models" / name);  // the checkout it came from
+  for (const fs::path& path : candidates) {
+    if (fs::is_regular_file(path, error)) return path.lexically_normal().string();
+  }
+  std::string tried;
+  for (const fs::path& path : candidates) tried += (tried.empty() ? "" : ", ") + path.string();
+  throw MakeError("--weights: not given, and the shipped weights are not in any of: ", tried,
+                  " (set CODIFF_MODELS_DIR or pass --weights FILE)");
+}
+
+std::string WeightsOrShipped(const std::string& weights) {
+  return weights.empty() ? ShippedWeights() : weights;
+}
+
+}  // namespace codiff::tools
