@@ -4,6 +4,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <limits>
 
 namespace codiff::config {
@@ -19,7 +20,7 @@ YamlReader::YamlReader(const YAML::Node& node, std::string file, std::string pat
 void YamlReader::Finish() const {
   const std::set<std::string> known(known_.begin(), known_.end());
   for (const auto& entry : node_) {
-    const std::string key = entry.first.as<std::string>();
+    const std::string key = KeyOf(entry.first, path_);
     if (known.count(key) == 0) {
       std::string allowed;
       for (const auto& name : known_) allowed += (allowed.empty() ? "" : ", ") + name;
@@ -27,6 +28,15 @@ void YamlReader::Finish() const {
                       allowed, ")");
     }
   }
+}
+
+std::string YamlReader::KeyOf(const YAML::Node& key, const std::string& path) const {
+  // YAML allows lists and mappings as keys ("? [a, b]: 1", "{[1]: 2}"); a config has names.
+  if (!key.IsScalar()) {
+    throw MakeError(Where(key), "'", path.empty() ? "<top level>" : path,
+                    "': keys must be names, got a list or mapping as a key");
+  }
+  return key.Scalar();
 }
 
 std::string YamlReader::Where(const YAML::Node& node) const {
@@ -93,10 +103,62 @@ void YamlReader::ReadScalar(const YAML::Node& node, const std::string& path,
   *value = node.Scalar();
 }
 
+namespace {
+
+// yaml-cpp tokenises a whole flow collection before its parser's depth guard (about 500 levels)
+// runs: 10^7 '[' take 20 s and 2.5 GB before it reports "bad file". Flow brackets outside quoted
+// scalars and comments are counted here first; a quote opens a scalar only where one can start.
+constexpr int kMaxFlowDepth = 100;
+
+void CheckFlowNesting(const std::string& text, const std::string& source) {
+  int depth = 0;
+  int line = 1;
+  char quote = 0;  // the open quote, or 0
+  char last = 0;   // the last non-blank character outside quotes on this line, or 0
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const char c = text[i];
+    if (c == '\n') ++line;
+    if (quote != 0) {
+      if (c == '\\' && quote == '"') {
+        ++i;  // an escape inside double quotes
+      } else if (c == quote) {
+        quote = 0;
+        last = c;
+      }
+      continue;
+    }
+    if (c == '\n') {
+      last = 0;
+    } else if (c == '#' && (i == 0 || std::isspace(static_cast<unsigned char>(text[i - 1])))) {
+      while (i + 1 < text.size() && text[i + 1] != '\n') ++i;  // a comment
+    } else if ((c == '"' || c == '\'') && (last == 0 || std::strchr("[{,:-?", last) != nullptr)) {
+      quote = c;
+    } else if (c == '[' || c == '{') {
+      if (++depth > kMaxFlowDepth) {
+        throw MakeError(source, ":", line, ": malformed YAML: brackets nested more than ",
+                        kMaxFlowDepth, " deep (a config needs a handful)");
+      }
+    } else if ((c == ']' || c == '}') && depth > 0) {
+      --depth;
+    }
+    if (!std::isspace(static_cast<unsigned char>(c)) && quote == 0) last = c;
+  }
+}
+
+}  // namespace
+
 YAML::Node ParseYaml(const std::string& text, const std::string& source) {
+  CheckFlowNesting(text, source);
   try {
     return YAML::Load(text);
   } catch (const YAML::Exception& e) {
+    // yaml-cpp's parser stops deep nesting (before the stack overflows) with a DeepRecursion
+    // whose message is "bad file"; a Load() from text throws that message for nothing else.
+    if (e.msg == YAML::ErrorMsg::BAD_FILE) {
+      throw MakeError(source, ":", e.mark.line + 1,
+                      ": malformed YAML: nested deeper than the parser allows (about 500 levels; "
+                      "a config needs a handful)");
+    }
     throw MakeError(source, ":", e.mark.line + 1, ": malformed YAML: ", e.msg);
   }
 }

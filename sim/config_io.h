@@ -94,7 +94,7 @@ class YamlReader {
       if (!node.IsMap()) throw MakeError(Where(node), "'", path, "': expected a mapping");
       value->clear();
       for (const auto& entry : node) {
-        const std::string key = entry.first.as<std::string>();
+        const std::string key = KeyOf(entry.first, path);
         typename T::mapped_type item{};
         Read(entry.second, path + "." + key, &item);
         (*value)[key] = std::move(item);
@@ -110,6 +110,8 @@ class YamlReader {
   void ReadScalar(const YAML::Node& node, const std::string& path, double* value) const;
   void ReadScalar(const YAML::Node& node, const std::string& path, std::string* value) const;
 
+  /// A key of the mapping at `path` as text. @throws codiff::Error if it is a list or a mapping.
+  std::string KeyOf(const YAML::Node& key, const std::string& path) const;
   std::string Where(const YAML::Node& node) const;
   std::string Join(const char* key) const { return path_.empty() ? key : path_ + "." + key; }
 
@@ -119,7 +121,8 @@ class YamlReader {
   std::vector<std::string> known_;
 };
 
-/// Parses YAML text; a syntax error becomes a codiff::Error "<source>:<line>: malformed YAML".
+/// Parses YAML text; a syntax error, or nesting deeper than yaml-cpp's guard allows, becomes a
+/// codiff::Error "<source>:<line>: malformed YAML: ...".
 YAML::Node ParseYaml(const std::string& text, const std::string& source);
 
 /// Reads a whole config struct strictly from YAML text (empty text keeps every default).

@@ -23,7 +23,11 @@ int main(int argc, char** argv) {
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // Help (exit code 0) prints as CLI11 does; a bad flag is one line, like every other error:
+    // "codiff: error: --frames: expected an integer >= 1, got 0".
+    if (e.get_exit_code() == 0 || e.get_name() == "RuntimeError") return app.exit(e);
+    std::fprintf(stderr, "codiff: error: %s\n", e.what());
+    return e.get_exit_code();
   } catch (const codiff::Error& e) {
     std::fprintf(stderr, "codiff: error: %s\n", e.what());
     return 1;

@@ -1,17 +1,20 @@
 // codiff scan <scenario.yaml> --frame N --agent K [--sensor NAME] --out FILE.pcd [--png FILE.png]
 // Runs the traffic to tick N and casts agent K's LiDAR sweep.
 #include <cstdio>
+#include <limits>
 #include <memory>
 #include <string>
 
 #include "lidar/bev_image.h"
 #include "lidar/lidar_world.h"
 #include "lidar/pcd_io.h"
+#include "lidar/sensor_model.h"
 #include "sim/error.h"
 #include "sim/progress.h"
 #include "sim/scenario.h"
 #include "sim/traffic.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -78,14 +81,16 @@ void AddScanCommand(CLI::App* app) {
   auto flags = std::make_shared<ScanFlags>();
   CLI::App* cmd = app->add_subcommand("scan", "Cast one agent's LiDAR sweep at one tick");
   cmd->add_option("scenario", flags->scenario, "scenario YAML file")->required();
-  cmd->add_option("--frame", flags->frame, "tick after the warm-up")->check(CLI::NonNegativeNumber);
+  // --frame N runs N + 1 ticks: N must leave room for the + 1 in an int.
+  cmd->add_option("--frame", flags->frame, "tick after the warm-up")
+      ->check(IntInRange(0, std::numeric_limits<int>::max() - 1));
   cmd->add_option("--agent", flags->agent, "agent id (0 = ego, -1 = first RSU)");
-  cmd->add_option("--sensor", flags->sensor, "sensor model for vehicles (overrides the scenario)");
+  cmd->add_option("--sensor", flags->sensor, "sensor model for vehicles (overrides the scenario)")
+      ->check(OneOf(lidar::SensorNames()));
   cmd->add_option("--out", flags->out, "output PCD file")->required();
   cmd->add_option("--png", flags->png, "bird's-eye PNG of the sweep");
   cmd->add_flag("--ascii", flags->ascii, "write ASCII PCD (default binary)");
-  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")
-      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
   cmd->callback([flags] { RunScan(*flags); });
 }
 

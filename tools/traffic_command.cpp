@@ -12,6 +12,7 @@
 #include "sim/traffic_stats.h"
 #include "sim/world_state_json.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -76,9 +77,9 @@ void AddTrafficCommand(CLI::App* app) {
   CLI::App* cmd = app->add_subcommand("traffic", "Run a scenario's SUMO traffic; JSONL per tick");
   cmd->add_option("scenario", flags->scenario, "scenario YAML file")->required();
   cmd->add_option("--frames", flags->frames, "ticks to record (default: the scenario's frames)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(IntAtLeast(1));
   cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's random_seed)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(Seed());
   cmd->add_option("--out", flags->out, "output JSONL file (default: stdout)");
   cmd->callback([flags] { RunTraffic(*flags); });
 }

@@ -79,5 +79,23 @@ TEST(Scenario, MalformedYamlAndMissingFile) {
   }
 }
 
+TEST(Scenario, DeepNestingIsAClearErrorNamingTheFile) {
+  // yaml-cpp said "bad file" (after 20 s and 2.5 GB for 10^7 brackets).
+  EXPECT_EQ(ErrorOf("name: " + std::string(100000, '[') + "\n"),
+            "s.yaml:1: malformed YAML: brackets nested more than 100 deep (a config needs a "
+            "handful)");
+  std::string block = "name: t\nnetwork:\n";
+  for (int i = 1; i <= 600; ++i) block += std::string(2 * i, ' ') + "a:\n";
+  const std::string error = ErrorOf(block);
+  EXPECT_EQ(error.rfind("s.yaml:", 0), 0u) << error;
+  EXPECT_NE(error.find(": malformed YAML: nested deeper than the parser allows"), std::string::npos)
+      << error;
+  // Brackets in quoted strings and comments are text, not nesting.
+  const std::string many(150, '[');
+  const Scenario s = ParseScenario(
+      "name: \"" + many + "\"  # " + many + "\nnetwork: {kind: grid}\n", "s.yaml", kScenarios);
+  EXPECT_EQ(s.name, many);
+}
+
 }  // namespace
 }  // namespace codiff::sim

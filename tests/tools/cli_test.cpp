@@ -129,6 +129,32 @@ TEST(CodiffTraffic, ALongWarmUpShowsProgress) {
       << r.output;
 }
 
+TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
+  const std::string scenario = kScenarios + "/intersection.yaml";
+  auto error_of = [](const std::vector<std::string>& args) {
+    std::vector<std::string> command{kCodiff};
+    command.insert(command.end(), args.begin(), args.end());
+    const sim::ProcessResult r = sim::RunProcess(command);
+    EXPECT_NE(r.exit_code, 0) << r.output;
+    return r.output;
+  };
+  // --frames 0 used to blame the scenario file; CLI11's own checks printed "Value 0 not in range
+  // 0.000000 to 1797693...".
+  EXPECT_EQ(error_of({"traffic", scenario, "--frames", "0"}),
+            "codiff: error: --frames: expected an integer >= 1, got 0\n");
+  EXPECT_EQ(error_of({"traffic", scenario, "--seed", "-1"}),
+            "codiff: error: --seed: expected an integer >= 0, got -1\n");
+  EXPECT_EQ(error_of({"scan", scenario, "--out", Temp("x.pcd"), "--sensor", "bogus"}),
+            "codiff: error: --sensor: expected vlp16 | hdl32 | hdl64 | vls128 | os1-64 | os1-128 | "
+            "generic, got 'bogus'\n");
+  EXPECT_EQ(error_of({"scan", scenario, "--out", Temp("x.pcd"), "--frame", "2147483647"}),
+            "codiff: error: --frame: expected an integer <= 2147483646, got 2147483647\n");
+  // The help says what is accepted: 0 frames is not NONNEGATIVE's promise.
+  const sim::ProcessResult help = sim::RunProcess({kCodiff, "traffic", "--help"});
+  EXPECT_EQ(help.exit_code, 0);
+  EXPECT_NE(help.output.find("--frames INT:POSITIVE"), std::string::npos) << help.output;
+}
+
 TEST(CodiffTraffic, BadFlagsAreRejected) {
   const sim::ProcessResult r =
       sim::RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
