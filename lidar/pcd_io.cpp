@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <limits>
 #include <sstream>
 #include <vector>
 
@@ -33,6 +34,18 @@ std::vector<Field> FieldsFor(const PcdWriteOptions& o) {
     offset += f.size * f.count;
   }
   return fields;
+}
+
+// A field's value as the integer type it is stored in (ring, label, a packed rgb): NaN or a value
+// T cannot hold is a broken file, not a cast with an undefined result.
+template <typename T>
+T FieldInteger(double value, const char* field, std::size_t point, const std::string& name) {
+  if (!(value >= static_cast<double>(std::numeric_limits<T>::min()) &&
+        value <= static_cast<double>(std::numeric_limits<T>::max()))) {
+    throw MakeError(name, ": PCD point ", point, ": '", field, "' is ", value,
+                    ", outside the range of its integer type");
+  }
+  return static_cast<T>(value);
 }
 
 template <typename T>
@@ -229,9 +242,9 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
       }
       cloud.Add(static_cast<float>(value(base, *fx)), static_cast<float>(value(base, *fy)),
                 static_cast<float>(value(base, *fz)), intensity,
-                fr ? static_cast<std::uint16_t>(value(base, *fr)) : 0,
+                fr ? FieldInteger<std::uint16_t>(value(base, *fr), "ring", i + 1, name) : 0,
                 ft ? static_cast<float>(value(base, *ft)) : 0.0f,
-                fl ? static_cast<std::int32_t>(value(base, *fl)) : 0);
+                fl ? FieldInteger<std::int32_t>(value(base, *fl), "label", i + 1, name) : 0);
     }
   } else if (data == "ascii") {
     std::vector<double> row(fields.size());
@@ -265,14 +278,18 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
           const float bits = static_cast<float>(at(frgb));
           std::memcpy(&packed, &bits, 4);
         } else {
-          packed = static_cast<std::uint32_t>(static_cast<std::int64_t>(at(frgb)));
+          packed = frgb->type == 'U'
+                       ? FieldInteger<std::uint32_t>(at(frgb), "rgb", read + 1, name)
+                       : static_cast<std::uint32_t>(
+                             FieldInteger<std::int32_t>(at(frgb), "rgb", read + 1, name));
         }
         intensity = red(packed);
       }
       cloud.Add(static_cast<float>(at(fx)), static_cast<float>(at(fy)), static_cast<float>(at(fz)),
                 intensity,
-                fr ? static_cast<std::uint16_t>(at(fr)) : 0, ft ? static_cast<float>(at(ft)) : 0.0f,
-                fl ? static_cast<std::int32_t>(at(fl)) : 0);
+                fr ? FieldInteger<std::uint16_t>(at(fr), "ring", read + 1, name) : 0,
+                ft ? static_cast<float>(at(ft)) : 0.0f,
+                fl ? FieldInteger<std::int32_t>(at(fl), "label", read + 1, name) : 0);
       ++read;
     }
     if (read != n) throw MakeError(name, ": PCD body has ", read, " rows but POINTS is ", n);

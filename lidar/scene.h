@@ -107,7 +107,6 @@ class Scene {
   std::map<int, Instance> instances_;  ///< by actor uid
   std::vector<InstanceInfo> info_;     ///< by top-level geometry id
   int hidden_ = -1;
-  bool dirty_ = true;
 };
 
 }  // namespace codiff::lidar

@@ -411,6 +411,7 @@ AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_
     }
     const std::string field = "vehicles." + std::to_string(uid);
     const YAML::Node v = entry.second;
+    if (!v.IsMap()) throw MakeError(yaml_path, ": '", field, "': expected a mapping");
     const std::vector<double> location = Numbers(v["location"], 3, yaml_path, field + ".location");
     const std::vector<double> center = Numbers(v["center"], 3, yaml_path, field + ".center");
     const std::vector<double> angle = Numbers(v["angle"], 3, yaml_path, field + ".angle");

@@ -120,5 +120,34 @@ TEST(Pcd, NonFiniteCoordinatesAreErrors) {
             std::string::npos);
 }
 
+// Regression (found by tests/fuzz/pcd_fuzz): ring, label and a packed rgb were cast from the
+// parsed double unchecked, undefined behaviour for NaN or values their integer type cannot hold.
+TEST(Pcd, IntegerFieldsOutsideTheirTypeAreErrors) {
+  const std::string rgb =
+      "VERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\nWIDTH 1\nHEIGHT 1\nPOINTS 1\n"
+      "DATA ascii\n";
+  EXPECT_EQ(ErrorOf(rgb + "1 2 3 55555555555555555555555723723\n"),
+            "bad.pcd: PCD point 1: 'rgb' is 5.55556e+28, outside the range of its integer type");
+  EXPECT_EQ(ErrorOf(rgb + "1 2 3 -1\n"),
+            "bad.pcd: PCD point 1: 'rgb' is -1, outside the range of its integer type");
+  EXPECT_EQ(DecodePcd(rgb + "1 2 3 16711680\n", "ok.pcd").intensity[0], 1.0f);
+  const std::string ascii =
+      "VERSION 0.7\nFIELDS x y z ring label\nSIZE 4 4 4 4 4\nTYPE F F F U F\nWIDTH 1\n"
+      "HEIGHT 1\nPOINTS 1\nDATA ascii\n";
+  EXPECT_EQ(ErrorOf(ascii + "1 2 3 70000 0\n"),
+            "bad.pcd: PCD point 1: 'ring' is 70000, outside the range of its integer type");
+  EXPECT_EQ(ErrorOf(ascii + "1 2 3 7 nan\n"),
+            "bad.pcd: PCD point 1: 'label' is nan, outside the range of its integer type");
+  std::string binary =
+      "VERSION 0.7\nFIELDS x y z ring\nSIZE 4 4 4 4\nTYPE F F F U\nWIDTH 1\nHEIGHT 1\n"
+      "POINTS 1\nDATA binary\n";
+  const float xyz[3] = {1, 2, 3};
+  const std::uint32_t ring = 65536;
+  binary.append(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+  binary.append(reinterpret_cast<const char*>(&ring), sizeof(ring));
+  EXPECT_EQ(ErrorOf(binary),
+            "bad.pcd: PCD point 1: 'ring' is 65536, outside the range of its integer type");
+}
+
 }  // namespace
 }  // namespace codiff::lidar

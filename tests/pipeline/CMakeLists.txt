@@ -3,3 +3,4 @@ codiff_test(ground_truth_test SOURCES ground_truth_test.cpp LIBS codiff_pipeline
 codiff_test(evaluator_test SOURCES evaluator_test.cpp LIBS codiff_pipeline)
 codiff_test(frame_source_test SOURCES frame_source_test.cpp LIBS codiff_pipeline)
 codiff_test(opencood_interop_test SOURCES opencood_interop_test.cpp LIBS codiff_pipeline yaml-cpp)
+codiff_test(opv2v_yaml_test SOURCES opv2v_yaml_test.cpp LIBS codiff_pipeline)

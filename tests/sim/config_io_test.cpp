@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <map>
 #include <string>
 
 namespace codiff::config {
@@ -83,6 +84,31 @@ TEST(YamlReader, ErrorsNameFileLineAndField) {
   EXPECT_EQ(ErrorOf("name: x\ninner: 3"), "test.yaml:2: 'inner': expected a mapping");
   EXPECT_EQ(ErrorOf("[1, 2]"),
             "test.yaml:1: '<top level>': expected a mapping of keys to values");
+}
+
+struct WithMap {
+  std::map<std::string, double> gains;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("gains", &gains);
+  }
+};
+
+// Regression (found by tests/fuzz/scenario_fuzz): a list or mapping used as a key escaped as a
+// yaml-cpp conversion exception instead of an error naming the file.
+TEST(YamlReader, ListsAndMappingsAsKeysAreErrors) {
+  EXPECT_EQ(ErrorOf("name: x\n? [a, b]\n: 1"),
+            "test.yaml:2: '<top level>': keys must be names, got a list or mapping as a key");
+  EXPECT_EQ(ErrorOf("name: x\ninner: {[1]: 2}"),
+            "test.yaml:2: 'inner': keys must be names, got a list or mapping as a key");
+  std::string error;
+  try {
+    ReadConfigText<WithMap>("gains:\n  a: 1\n  {b: 2}: 3\n", "map.yaml");
+  } catch (const Error& e) {
+    error = e.what();
+  }
+  EXPECT_EQ(error, "map.yaml:3: 'gains': keys must be names, got a list or mapping as a key");
+  EXPECT_EQ(ReadConfigText<WithMap>("gains: {a: 1, b: 2}", "map.yaml").gains.at("b"), 2.0);
 }
 
 TEST(YamlWriter, RoundTripsExactly) {
