@@ -36,7 +36,9 @@ class Checker {
     Require(false, field, "one of " + list + ", got '" + value + "'");
   }
   void FileExists(const std::string& path, const std::string& field) const {
-    Require(fs::is_regular_file(path), field, "an existing file, '" + path + "' is not one");
+    std::error_code error;  // a name too long for the OS is no file either, not an exception
+    Require(fs::is_regular_file(path, error), field,
+            "an existing file, '" + path + "' is not one");
   }
 
  private:

@@ -16,6 +16,12 @@ void Require(bool ok, const std::string& source, const char* field, const char* 
   if (!ok) throw MakeError(source, ": detector field '", field, "': expected ", expectation);
 }
 
+constexpr double kMaxPillarsPerSide = 2048;
+constexpr int kMaxChannels = 1024;
+constexpr std::size_t kMaxBlocks = 8;
+constexpr int kMaxLayers = 64;
+constexpr std::size_t kMaxYaws = 16;
+
 bool Divides(double length, double step) {
   const double n = length / step;
   return std::abs(n - std::round(n)) < 1e-6;
@@ -29,17 +35,27 @@ void DetectorConfig::Validate(const std::string& source) const {
           "a size in (0, 2] m");
   Require(g.x_max > g.x_min && g.y_max > g.y_min && g.z_max > g.z_min, source, "grid",
           "x_min < x_max, y_min < y_max, z_min < z_max");
+  // Upper bounds keep every size the config implies (anchors, BEV image, tensors) far inside int
+  // and memory: a config also arrives inside weights files, which are outside input.
+  Require((g.x_max - g.x_min) / g.pillar_size <= kMaxPillarsPerSide &&
+              (g.y_max - g.y_min) / g.pillar_size <= kMaxPillarsPerSide,
+          source, "grid", "at most 2048 pillars along x and along y");
   Require(g.max_points_per_pillar >= 1 && g.max_points_per_pillar <= 256, source,
           "grid.max_points_per_pillar", "1..256");
-  Require(g.max_pillars >= 1, source, "grid.max_pillars", ">= 1");
-  Require(network.pillar_channels >= 1, source, "network.pillar_channels", ">= 1");
-  Require(!network.layers.empty() && network.layers.size() == network.channels.size(), source,
-          "network.layers", "one entry per block, as many as network.channels");
+  Require(g.max_pillars >= 1 && g.max_pillars <= g.nx() * g.ny(), source, "grid.max_pillars",
+          "1..the number of pillars in the grid");
+  Require(network.pillar_channels >= 1 && network.pillar_channels <= kMaxChannels, source,
+          "network.pillar_channels", "1..1024");
+  Require(!network.layers.empty() && network.layers.size() <= kMaxBlocks &&
+              network.layers.size() == network.channels.size(),
+          source, "network.layers", "1..8 blocks, as many entries as network.channels");
   for (std::size_t i = 0; i < network.layers.size(); ++i) {
-    Require(network.layers[i] >= 1 && network.channels[i] >= 1, source, "network",
-            "layers and channels >= 1");
+    Require(network.layers[i] >= 1 && network.layers[i] <= kMaxLayers &&
+                network.channels[i] >= 1 && network.channels[i] <= kMaxChannels,
+            source, "network", "layers 1..64 and channels 1..1024 per block");
   }
-  Require(network.upsample_channels >= 1, source, "network.upsample_channels", ">= 1");
+  Require(network.upsample_channels >= 1 && network.upsample_channels <= kMaxChannels, source,
+          "network.upsample_channels", "1..1024");
   // Needs at least one block (checked above): the grid must halve that many times.
   const double cell = g.pillar_size * kHeadStride * (1 << (network.channels.size() - 1));
   Require(Divides(g.x_max - g.x_min, cell) && Divides(g.y_max - g.y_min, cell), source, "grid",
@@ -47,7 +63,8 @@ void DetectorConfig::Validate(const std::string& source) const {
   Require(
       anchors.size.size() == 3 && anchors.size[0] > 0 && anchors.size[1] > 0 && anchors.size[2] > 0,
       source, "anchors.size", "[l, w, h], all > 0");
-  Require(!anchors.yaws.empty(), source, "anchors.yaws", "at least one yaw");
+  Require(!anchors.yaws.empty() && anchors.yaws.size() <= kMaxYaws, source, "anchors.yaws",
+          "1..16 yaws");
   Require(anchors.negative_iou > 0 && anchors.negative_iou <= anchors.positive_iou &&
               anchors.positive_iou <= 1,
           source, "anchors", "0 < negative_iou <= positive_iou <= 1");

@@ -109,7 +109,9 @@ struct DetectorConfig {
     a->Visit("postprocess", &postprocess);
   }
 
-  /// @throws codiff::Error naming `source` and the field.
+  /// Checks ranges and consistency, with upper bounds (2048 pillars a side, 8 blocks of at most
+  /// 64 layers and 1024 channels, 16 anchor yaws) that keep every implied size inside int and
+  /// memory. @throws codiff::Error naming `source` and the field.
   void Validate(const std::string& source) const;
   /// The head's stride in pillars (2: the first block halves, the upsampling returns to 1/2).
   static constexpr int kHeadStride = 2;

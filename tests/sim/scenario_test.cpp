@@ -69,6 +69,15 @@ TEST(Scenario, ValidationMessagesNameTheField) {
             "RSU");
 }
 
+// Regression (found by tests/fuzz/scenario_fuzz): a network file name longer than the OS allows
+// escaped as std::filesystem_error ("File name too long") instead of the field's error.
+TEST(Scenario, AFileNameTooLongForTheSystemIsNoFile) {
+  const std::string name(5000, 'n');
+  EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: file, file: " + name + "}\n"),
+            "s.yaml: 'network.file': expected an existing file, '" + kScenarios + "/" + name +
+                "' is not one");
+}
+
 TEST(Scenario, MalformedYamlAndMissingFile) {
   EXPECT_EQ(ErrorOf("name: [unclosed\n"), "s.yaml:2: malformed YAML: end of sequence flow not found");
   try {
