@@ -1,9 +1,13 @@
 #include "sim/files.h"
 
+#include <signal.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -44,10 +48,92 @@ namespace {
 std::string TempSibling(const std::string& path) {
   return path + ".tmp." + std::to_string(getpid());
 }
+
+// The registry the signal handler reads: fixed storage and lock-free atomics only, since a
+// handler may neither allocate nor lock. A slot is claimed (kFree -> kWriting), filled, then
+// published (kReady); the handler unlinks only published paths.
+constexpr int kSlots = 256;
+constexpr std::size_t kMaxPath = 4096;
+enum SlotState : int { kFree, kWriting, kReady };
+struct Slot {
+  std::atomic<int> state{kFree};
+  char path[kMaxPath];
+};
+Slot g_slots[kSlots];
+static_assert(std::atomic<int>::is_always_lock_free, "the signal handler needs lock-free atomics");
+
+constexpr int kChildSlots = 16;
+std::atomic<pid_t> g_children[kChildSlots];  // 0 = free
+static_assert(std::atomic<pid_t>::is_always_lock_free,
+              "the signal handler needs lock-free atomics");
+
+void RemoveTemporariesAndReraise(int signal_number) {
+  for (std::atomic<pid_t>& child : g_children) {
+    const pid_t pid = child.load();
+    if (pid <= 0) continue;
+    kill(pid, SIGKILL);
+    waitpid(pid, nullptr, 0);
+  }
+  for (Slot& slot : g_slots) {
+    if (slot.state.load() == kReady) unlink(slot.path);
+  }
+  // SA_RESETHAND restored the default action; the signal is blocked until this returns, and
+  // then ends the process as it would have without the handler.
+  raise(signal_number);
+}
 }  // namespace
+
+RegisteredTemporary::RegisteredTemporary(const std::string& path) {
+  std::error_code error;
+  const std::string absolute = fs::absolute(path, error).string();
+  if (error || absolute.size() >= kMaxPath) return;
+  for (int i = 0; i < kSlots; ++i) {
+    int expected = kFree;
+    if (!g_slots[i].state.compare_exchange_strong(expected, kWriting)) continue;
+    std::memcpy(g_slots[i].path, absolute.c_str(), absolute.size() + 1);
+    g_slots[i].state.store(kReady);
+    slot_ = i;
+    return;
+  }
+}
+
+RegisteredTemporary::~RegisteredTemporary() {
+  if (slot_ >= 0) g_slots[slot_].state.store(kFree);
+}
+
+RegisteredChild::RegisteredChild(pid_t pid) {
+  for (int i = 0; i < kChildSlots; ++i) {
+    pid_t expected = 0;
+    if (g_children[i].compare_exchange_strong(expected, pid)) {
+      slot_ = i;
+      return;
+    }
+  }
+}
+
+RegisteredChild::~RegisteredChild() {
+  if (slot_ >= 0) g_children[slot_].store(0);
+}
+
+void RemoveTemporariesOnSignal() {
+  static bool installed = false;
+  if (installed) return;
+  installed = true;
+  for (const int signal_number : {SIGINT, SIGTERM, SIGHUP}) {
+    struct sigaction current {};
+    if (sigaction(signal_number, nullptr, &current) != 0 || current.sa_handler == SIG_IGN) continue;
+    struct sigaction action {};
+    action.sa_handler = RemoveTemporariesAndReraise;
+    sigemptyset(&action.sa_mask);  // the other two wait until the handler is done
+    for (const int other : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&action.sa_mask, other);
+    action.sa_flags = SA_RESETHAND;
+    sigaction(signal_number, &action, nullptr);
+  }
+}
 
 void WriteFileAtomically(const std::string& path, const std::string& text) {
   const std::string tmp = TempSibling(path);
+  const RegisteredTemporary registered(tmp);
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     out << text;
@@ -66,7 +152,7 @@ void WriteFileAtomically(const std::string& path, const std::string& text) {
 }
 
 AtomicOutput::AtomicOutput(std::string path)
-    : path_(std::move(path)), tmp_(TempSibling(path_)) {
+    : path_(std::move(path)), tmp_(TempSibling(path_)), registered_(tmp_) {
   const fs::path parent = fs::path(path_).parent_path();
   std::error_code error;
   if (!parent.empty()) fs::create_directories(parent, error);
@@ -115,6 +201,7 @@ std::string CachedFile(const std::string& dir, const std::string& name,
   }
   // Keep the real extension at the end: SUMO's tools choose formats by it.
   const std::string tmp = dir + "/tmp" + std::to_string(getpid()) + "-" + name;
+  const RegisteredTemporary registered(tmp);
   try {
     make(tmp);
   } catch (...) {

@@ -3,6 +3,8 @@
 // content-addressed cache for generated SUMO files (networks, routes): a key is the hash of
 // everything that determines the file, so a repeated run reuses it and a changed input misses.
 
+#include <sys/types.h>
+
 #include <cstdint>
 #include <fstream>
 #include <functional>
@@ -24,6 +26,41 @@ std::string ReadFileOrThrow(const std::string& path);
 /// @throws codiff::Error on failure; `path` is then untouched.
 void WriteFileAtomically(const std::string& path, const std::string& text);
 
+/// Marks a file as this process's temporary for as long as it lives: if SIGINT, SIGTERM or SIGHUP
+/// ends the process meanwhile, the handler of RemoveTemporariesOnSignal() unlinks it. The file
+/// itself is neither created nor removed here. At most 256 are registered at once (more are not
+/// cleaned up on a signal, nothing else changes).
+class RegisteredTemporary {
+ public:
+  explicit RegisteredTemporary(const std::string& path);
+  ~RegisteredTemporary();
+  RegisteredTemporary(const RegisteredTemporary&) = delete;
+  RegisteredTemporary& operator=(const RegisteredTemporary&) = delete;
+
+ private:
+  int slot_ = -1;
+};
+
+/// Marks a running helper program (duarouter, netconvert, ...) for as long as it lives: on a
+/// signal it is killed and reaped before the temporaries are unlinked, so that it cannot write
+/// its output after they are gone. At most 16 at once.
+class RegisteredChild {
+ public:
+  explicit RegisteredChild(pid_t pid);
+  ~RegisteredChild();
+  RegisteredChild(const RegisteredChild&) = delete;
+  RegisteredChild& operator=(const RegisteredChild&) = delete;
+
+ private:
+  int slot_ = -1;
+};
+
+/// Installs, for SIGINT, SIGTERM and SIGHUP (unless ignored, e.g. under nohup), a handler that
+/// kills every RegisteredChild, unlinks every RegisteredTemporary and re-raises the signal, so
+/// that the process still ends by it (exit 130 for Ctrl-C). Call once, early in main(); calling
+/// again does nothing.
+void RemoveTemporariesOnSignal();
+
 /// An output file written under a temporary name and renamed into place by Commit(); destroyed
 /// without Commit() (an error, an interrupt), it removes the temporary file and leaves no output.
 class AtomicOutput {
@@ -41,6 +78,7 @@ class AtomicOutput {
  private:
   std::string path_;
   std::string tmp_;
+  RegisteredTemporary registered_;
   std::ofstream out_;
   bool committed_ = false;
 };
@@ -50,7 +88,8 @@ std::string DefaultCacheDir();
 
 /// Returns `dir/<name>`, making it with `make(tmp_path)` first if it does not exist. `make` writes
 /// to a private temporary path that is renamed into place only when it returns, so concurrent
-/// runs and interrupted runs never see a half-written file.
+/// runs and interrupted runs never see a half-written file (the temporary is registered, and
+/// removed on an error or a signal; `make` registers its own by-products).
 std::string CachedFile(const std::string& dir, const std::string& name,
                        const std::function<void(const std::string& tmp_path)>& make,
                        bool* was_cached = nullptr);

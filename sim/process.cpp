@@ -18,6 +18,7 @@
 #include <thread>
 
 #include "sim/error.h"
+#include "sim/files.h"
 
 extern char** environ;
 
@@ -93,9 +94,11 @@ ProcessResult RunProcess(const std::vector<std::string>& argv) {
   char path[] = "/tmp/codiff-proc-XXXXXX";
   const int fd = mkstemp(path);
   if (fd < 0) throw MakeError("cannot create a temporary file: ", std::strerror(errno));
+  const RegisteredTemporary registered_output(path);
   ProcessResult result;
   try {
     const pid_t pid = Spawn(argv, fd);
+    const RegisteredChild registered_child(pid);
     result.exit_code = Wait(pid);
   } catch (...) {
     close(fd);

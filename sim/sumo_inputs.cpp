@@ -121,6 +121,8 @@ std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int
       [&](const std::string& tmp) {
         const std::string types_file = tmp + ".vtypes.add.xml";
         const std::string trips_file = tmp + ".trips.xml";
+        const RegisteredTemporary types_registered(types_file);
+        const RegisteredTemporary trips_registered(trips_file);
         WriteFileAtomically(types_file, types);
         const std::string what = s.source_file + ": demand: ";
         try {
@@ -130,10 +132,12 @@ std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int
                       Num(d.fringe_factor), "--min-distance", Num(d.min_distance),
                       "--trip-attributes", trip_attributes},
                      what + "randomTrips");
+          // duarouter also writes every route's alternatives (1-7 MB, next to its output, by
+          // default): codiff never reads them.
           RunOrThrow({"duarouter", "--net-file", net_file, "--route-files", trips_file,
                       "--additional-files", types_file, "--output-file", tmp, "--seed", seed_text,
-                      "--ignore-errors", "true", "--no-step-log", "true", "--no-warnings", "true",
-                      "--write-license", "false"},
+                      "--alternatives-output", "/dev/null", "--ignore-errors", "true",
+                      "--no-step-log", "true", "--no-warnings", "true", "--write-license", "false"},
                      what + "duarouter");
         } catch (...) {
           std::remove(types_file.c_str());

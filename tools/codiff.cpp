@@ -4,9 +4,12 @@
 #include <exception>
 
 #include "sim/error.h"
+#include "sim/files.h"
 #include "tools/commands.h"
 
 int main(int argc, char** argv) {
+  // Ctrl-C or a kill leaves no FILE.tmp.PID and no half-made cache entry behind.
+  codiff::sim::RemoveTemporariesOnSignal();
   CLI::App app{
       "codiff: SUMO traffic -> Embree LiDAR -> cooperative 3D detection under pose and time noise",
       "codiff"};

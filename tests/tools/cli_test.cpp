@@ -1,8 +1,11 @@
 // The `codiff` CLI as a user meets it: exit codes, one-line errors, outputs that appear whole or
 // not at all, and the effective scenario written next to the output.
 #include <gtest/gtest.h>
+#include <signal.h>
 
+#include <algorithm>
 #include <chrono>
+#include <csignal>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -108,7 +111,9 @@ TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
       "unreachable", "demand: {warmup: 1}\nsumo: {backend: traci, host: 127.0.0.1, port: " +
                          std::to_string(port) + "}\n");
   const std::string out = Temp("unreachable.jsonl");
-  fs::remove(out);
+  const std::string dir = fs::path(out).parent_path().string();
+  for (const std::string& stale : FilesNamed(dir, "unreachable.jsonl"))
+    fs::remove(dir + "/" + stale);
   const sim::ProcessResult r = sim::RunProcess({kCodiff, "traffic", scenario, "--out", out});
   EXPECT_EQ(r.exit_code, 1) << r.output;
   const std::string expected = "codiff: error: " + scenario +
@@ -116,7 +121,7 @@ TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
                                " (sumo.host, sumo.port): Connection refused";
   EXPECT_NE(r.output.find(expected), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("Retrying"), std::string::npos) << r.output;
-  EXPECT_TRUE(FilesNamed(fs::path(out).parent_path().string(), "unreachable.jsonl").empty());
+  EXPECT_EQ(FilesNamed(dir, "unreachable.jsonl"), std::vector<std::string>{});
 }
 
 TEST(CodiffTraffic, ALongWarmUpShowsProgress) {
@@ -153,6 +158,58 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
   const sim::ProcessResult help = sim::RunProcess({kCodiff, "traffic", "--help"});
   EXPECT_EQ(help.exit_code, 0);
   EXPECT_NE(help.output.find("--frames INT:POSITIVE"), std::string::npos) << help.output;
+}
+
+// Runs `codiff traffic` until it writes ticks, sends `signal_number`, and expects nothing of
+// its output left, finished or temporary.
+void ExpectInterruptLeavesNothing(int signal_number) {
+  std::signal(SIGINT, SIG_DFL);  // a shell may start us with SIGINT ignored; the child inherits it
+  const std::string out = Temp("interrupted.jsonl");
+  const std::string dir = fs::path(out).parent_path().string();
+  for (const std::string& stale : FilesNamed(dir, "interrupted.jsonl"))
+    fs::remove(dir + "/" + stale);
+  sim::BackgroundProcess run(
+      {kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "100000", "--out", out});
+  const std::string tmp = out + ".tmp." + std::to_string(run.pid());
+  for (int i = 0; i < 600 && !(fs::exists(tmp) && fs::file_size(tmp) > 0); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  ASSERT_TRUE(fs::exists(tmp)) << "the run never started writing";
+  kill(run.pid(), signal_number);
+  for (int i = 0; i < 100 && fs::exists(tmp); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  run.Stop();
+  EXPECT_EQ(FilesNamed(dir, "interrupted.jsonl"), std::vector<std::string>{});
+}
+
+TEST(CodiffTraffic, SigintLeavesNoTemporaryFiles) { ExpectInterruptLeavesNothing(SIGINT); }
+TEST(CodiffTraffic, SigtermLeavesNoTemporaryFiles) { ExpectInterruptLeavesNothing(SIGTERM); }
+
+TEST(CodiffTraffic, RouteGenerationLeavesOnlyTheCachedFiles) {
+  // duarouter wrote tmp<pid>-*.rou.alt.xml (1-7 MB) next to every route file it made.
+  const std::string cache = Temp("fresh_cache");
+  fs::remove_all(cache);
+  const char* previous = std::getenv("CODIFF_CACHE_DIR");
+  const std::string saved = previous != nullptr ? previous : "";
+  setenv("CODIFF_CACHE_DIR", cache.c_str(), 1);
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "traffic", IntersectionScenario("fresh", "demand: {warmup: 10}\n"),
+                       "--frames", "1", "--out", Temp("fresh.jsonl")});
+  if (previous != nullptr) {
+    setenv("CODIFF_CACHE_DIR", saved.c_str(), 1);
+  } else {
+    unsetenv("CODIFF_CACHE_DIR");
+  }
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::vector<std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(cache)) {
+    if (entry.is_regular_file()) files.push_back(fs::relative(entry.path(), cache).string());
+  }
+  std::sort(files.begin(), files.end());
+  ASSERT_EQ(files.size(), 2u) << ::testing::PrintToString(files);
+  EXPECT_EQ(files[0].rfind("networks/fresh-", 0), 0u) << files[0];
+  EXPECT_EQ(files[1].rfind("routes/fresh-", 0), 0u) << files[1];
 }
 
 TEST(CodiffTraffic, BadFlagsAreRejected) {
