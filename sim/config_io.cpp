@@ -15,6 +15,21 @@ YamlReader::YamlReader(const YAML::Node& node, std::string file, std::string pat
     throw MakeError(Where(node_), "'", path_.empty() ? "<top level>" : path_,
                     "': expected a mapping of keys to values");
   }
+  CheckKeys(node_, path_);
+}
+
+void YamlReader::CheckKeys(const YAML::Node& map, const std::string& path) const {
+  // yaml-cpp keeps every entry of a mapping and node[key] finds the first: a repeated key would
+  // be silently ignored.
+  std::map<std::string, int> first_line;
+  for (const auto& entry : map) {
+    const std::string key = KeyOf(entry.first, path);
+    const auto [it, inserted] = first_line.emplace(key, entry.first.Mark().line + 1);
+    if (!inserted) {
+      throw MakeError(Where(entry.first), "duplicate key '", path.empty() ? key : path + "." + key,
+                      "' (first on line ", it->second, ")");
+    }
+  }
 }
 
 void YamlReader::Finish() const {

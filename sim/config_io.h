@@ -9,10 +9,10 @@
 //     void Serialize(Archive* a) { a->Visit("x_number", &x_number); }
 //   };
 //
-// YamlReader fills a struct from a YAML mapping: a missing optional key keeps the default, a missing
-// required key, an unknown key, a wrong type or a non-finite number is a codiff::Error naming the
-// file, the line and the dotted field path. YamlWriter emits the effective config, which reads back
-// to the same struct.
+// YamlReader fills a struct from a YAML mapping: a missing optional key keeps the default, a
+// missing required key, an unknown or repeated key, a wrong type or a non-finite number is a
+// codiff::Error naming the file, the line and the dotted field path. YamlWriter emits the effective
+// config, which reads back to the same struct.
 
 #include <yaml-cpp/yaml.h>
 
@@ -92,6 +92,7 @@ class YamlReader {
       }
     } else if constexpr (IsStringMap<T>::value) {
       if (!node.IsMap()) throw MakeError(Where(node), "'", path, "': expected a mapping");
+      CheckKeys(node, path);
       value->clear();
       for (const auto& entry : node) {
         const std::string key = KeyOf(entry.first, path);
@@ -112,6 +113,8 @@ class YamlReader {
 
   /// A key of the mapping at `path` as text. @throws codiff::Error if it is a list or a mapping.
   std::string KeyOf(const YAML::Node& key, const std::string& path) const;
+  /// Throws on a repeated key of `map`, or one that is a list or mapping (`path` names `map`).
+  void CheckKeys(const YAML::Node& map, const std::string& path) const;
   std::string Where(const YAML::Node& node) const;
   std::string Join(const char* key) const { return path_.empty() ? key : path_ + "." + key; }
 

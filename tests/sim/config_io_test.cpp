@@ -111,6 +111,23 @@ TEST(YamlReader, ListsAndMappingsAsKeysAreErrors) {
   EXPECT_EQ(ReadConfigText<WithMap>("gains: {a: 1, b: 2}", "map.yaml").gains.at("b"), 2.0);
 }
 
+// yaml-cpp keeps both entries and node[key] finds the first: the second was silently ignored.
+TEST(YamlReader, RepeatedKeysAreErrorsNamingBothLines) {
+  EXPECT_EQ(ErrorOf("name: x\ncount: 1\nname: y"),
+            "test.yaml:3: duplicate key 'name' (first on line 1)");
+  EXPECT_EQ(ErrorOf("name: x\ninner:\n  gain: 1\n  gain: 2"),
+            "test.yaml:4: duplicate key 'inner.gain' (first on line 3)");
+  EXPECT_EQ(ErrorOf("name: x\nlist: [{gain: 1, gain: 2}]"),
+            "test.yaml:2: duplicate key 'list[0].gain' (first on line 2)");
+  std::string error;
+  try {
+    ReadConfigText<WithMap>("gains:\n  a: 1\n  a: 3\n", "map.yaml");
+  } catch (const Error& e) {
+    error = e.what();
+  }
+  EXPECT_EQ(error, "map.yaml:3: duplicate key 'gains.a' (first on line 2)");
+}
+
 TEST(YamlWriter, RoundTripsExactly) {
   Outer o;
   o.name = "needs: quoting";

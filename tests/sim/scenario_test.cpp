@@ -48,6 +48,8 @@ TEST(Scenario, ValidationMessagesNameTheField) {
             "'hexagon'");
   EXPECT_EQ(ErrorOf(base + "demand: {period: 0}\n"),
             "s.yaml: 'demand.period': expected a value > 0, got 0.0");
+  EXPECT_EQ(ErrorOf(base + "agents: {connected_vehicles: 2}\nagents: {connected_vehicles: 9}\n"),
+            "s.yaml:4: duplicate key 'agents' (first on line 3)");
   EXPECT_EQ(ErrorOf(base + "demand: {warmup: 1e9}\n"),
             "s.yaml: 'demand.warmup': expected 0 to 3600 s (an hour fills any network), got 1e+09");
   EXPECT_EQ(ErrorOf(base + "demand: {mix: {passenger: -1}}\n"),
