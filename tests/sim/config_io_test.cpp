@@ -94,6 +94,15 @@ struct WithMap {
   }
 };
 
+std::string MapErrorOf(const std::string& text) {
+  try {
+    ReadConfigText<WithMap>(text, "map.yaml");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
 // Regression (found by tests/fuzz/scenario_fuzz): a list or mapping used as a key escaped as a
 // yaml-cpp conversion exception instead of an error naming the file.
 TEST(YamlReader, ListsAndMappingsAsKeysAreErrors) {
@@ -101,13 +110,8 @@ TEST(YamlReader, ListsAndMappingsAsKeysAreErrors) {
             "test.yaml:2: '<top level>': keys must be names, got a list or mapping as a key");
   EXPECT_EQ(ErrorOf("name: x\ninner: {[1]: 2}"),
             "test.yaml:2: 'inner': keys must be names, got a list or mapping as a key");
-  std::string error;
-  try {
-    ReadConfigText<WithMap>("gains:\n  a: 1\n  {b: 2}: 3\n", "map.yaml");
-  } catch (const Error& e) {
-    error = e.what();
-  }
-  EXPECT_EQ(error, "map.yaml:3: 'gains': keys must be names, got a list or mapping as a key");
+  EXPECT_EQ(MapErrorOf("gains:\n  a: 1\n  {b: 2}: 3\n"),
+            "map.yaml:3: 'gains': keys must be names, got a list or mapping as a key");
   EXPECT_EQ(ReadConfigText<WithMap>("gains: {a: 1, b: 2}", "map.yaml").gains.at("b"), 2.0);
 }
 
@@ -119,13 +123,8 @@ TEST(YamlReader, RepeatedKeysAreErrorsNamingBothLines) {
             "test.yaml:4: duplicate key 'inner.gain' (first on line 3)");
   EXPECT_EQ(ErrorOf("name: x\nlist: [{gain: 1, gain: 2}]"),
             "test.yaml:2: duplicate key 'list[0].gain' (first on line 2)");
-  std::string error;
-  try {
-    ReadConfigText<WithMap>("gains:\n  a: 1\n  a: 3\n", "map.yaml");
-  } catch (const Error& e) {
-    error = e.what();
-  }
-  EXPECT_EQ(error, "map.yaml:3: duplicate key 'gains.a' (first on line 2)");
+  EXPECT_EQ(MapErrorOf("gains:\n  a: 1\n  a: 3\n"),
+            "map.yaml:3: duplicate key 'gains.a' (first on line 2)");
 }
 
 TEST(YamlWriter, RoundTripsExactly) {
