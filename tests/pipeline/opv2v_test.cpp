@@ -218,8 +218,16 @@ TEST(Opv2v, MalformedTreesNameTheFile) {
   writer.Write(SyntheticFrame());
   const std::string dir = writer.scenario_dir();
   std::ofstream(dir + "/0/000042.yaml") << "lidar_pose: [1, 2\n";
-  EXPECT_NE(ErrorOf(dir).find(dir + "/0/000042.yaml: malformed YAML"), std::string::npos)
+  EXPECT_NE(ErrorOf(dir).find(dir + "/0/000042.yaml:2: malformed YAML"), std::string::npos)
       << ErrorOf(dir);
+  // yaml-cpp would keep the first of two equal keys: a repeated key names both lines.
+  std::ofstream(dir + "/0/000042.yaml") << "lidar_pose: [1, 2, 3, 0, 0, 0]\nlidar_pose: [0, 0, 0, 0, 0, 0]\n";
+  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml:2: 'lidar_pose' repeats the key of line 1");
+  std::ofstream(dir + "/0/000042.yaml")
+      << "lidar_pose: [1, 2, 3, 0, 0, 0]\nvehicles:\n  7: {location: [0, 0, 0], center: [0, 0, 1], "
+         "angle: [0, 0, 0], extent: [2, 1, 1]}\n  7: {location: [9, 9, 0], center: [0, 0, 1], "
+         "angle: [0, 0, 0], extent: [2, 1, 1]}\n";
+  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml:4: 'vehicles.7' repeats the key of line 3");
   std::ofstream(dir + "/0/000042.yaml") << "lidar_pose: [1, 2, 3]\n";
   EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml: 'lidar_pose': expected a list of 6 numbers");
   writer.Write(SyntheticFrame());
