@@ -1,5 +1,7 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S] [--noise 0,0.2,0.4]
 //            [--delay MS] [--methods none,late,early] [--aligners none,pcm,coalign,roco]
+//            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
+//            [--defence-config YAML]
 //            [--out PREFIX]
 // The online cooperative pipeline: SUMO -> LiDAR -> detector per agent -> channel -> aligner ->
 // fusion -> evaluator each tick, with no disk. Prints AP per method x aligner x noise level and
@@ -33,8 +35,19 @@ struct RunFlags {
   int scan_every = 1;
   double tau2 = -1;
   int threads = 2;
+  std::vector<std::string> attacks;  ///< channel.attackers entries, as YAML flow mappings
+  std::string defence;               ///< pipeline::DefenceConfig::policy ("" = the default)
+  std::string defence_config;        ///< a YAML mapping of pipeline::DefenceConfig
   std::string out;
 };
+
+// Appends every --attack entry to the scenario's channel (strict YAML, sim/attacker.h).
+void AddAttacks(const std::vector<std::string>& attacks, sim::ChannelConfig* channel) {
+  for (const std::string& attack : attacks) {
+    channel->attackers.push_back(
+        config::ReadConfigText<sim::AttackerConfig>(attack, "--attack '" + attack + "'"));
+  }
+}
 
 void RunRun(const RunFlags& flags) {
   pipeline::SetDetectorThreads(flags.threads);
@@ -52,6 +65,7 @@ void RunRun(const RunFlags& flags) {
     scenario.channel.delay = flags.delay_ms > 0 ? "fixed" : "none";
     scenario.channel.delay_ms = flags.delay_ms;
   }
+  AddAttacks(flags.attacks, &scenario.channel);
   sim::Validate(scenario);
   pipeline::CheckDelayFits(sim::Channel(scenario.channel), scenario.frames, flags.scenario);
   pipeline::CooperativeConfig config;
@@ -59,6 +73,11 @@ void RunRun(const RunFlags& flags) {
   config.aligners = flags.aligners;
   config.noise_levels = flags.noise;
   config.ego = flags.ego;
+  if (!flags.defence_config.empty()) {
+    config.defence = config::ReadConfigText<pipeline::DefenceConfig>(flags.defence_config,
+                                                                     "--defence-config");
+  }
+  if (!flags.defence.empty()) config.defence.policy = flags.defence;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
   config.Validate("codiff run flags");
 
@@ -68,7 +87,13 @@ void RunRun(const RunFlags& flags) {
   std::snprintf(channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g",
                 scenario.channel.mode.c_str(), scenario.channel.noise.c_str(),
                 scenario.channel.delay.c_str(), scenario.channel.delay_ms, scenario.channel.loss);
-  const std::string description = source.Describe() + channel + "; weights " + weights;
+  std::string attackers;
+  for (const sim::AttackerConfig& a : scenario.channel.attackers) {
+    attackers += "; attacker " + a.kind;
+    for (const int id : a.agents) attackers += " " + std::to_string(id);
+  }
+  const std::string description = source.Describe() + channel + attackers + "; defence " +
+                                  config.defence.policy + "; weights " + weights;
   ProgressBar progress("run", source.size());
   std::int64_t done = 0;
   while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
@@ -106,6 +131,15 @@ void AddRunCommand(CLI::App* app) {
       ->check(CLI::PositiveNumber);
   cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(CLI::PositiveNumber);
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+  cmd->add_option("--attack", flags->attacks,
+                  "add a channel attacker, e.g. '{agents: [1], kind: ghost, count: 5}' "
+                  "(sim/attacker.h; repeatable)");
+  cmd->add_option("--defence", flags->defence,
+                  "against faulty senders: off, reject (refuse contradicted senders), drop "
+                  "(drop contradicted boxes and points), both (default)");
+  cmd->add_option("--defence-config", flags->defence_config,
+                  "defence thresholds as YAML, e.g. '{reject_box_fraction: 0.3}' "
+                  "(pipeline/cooperative/defence.h)");
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunRun(*flags); });
 }

@@ -2,9 +2,12 @@
 # detector -> channel -> aligner -> fusion -> evaluator each tick.
 add_library(codiff_cooperative
   attacks.cpp
-  fusion.cpp
   calibration_study.cpp
+  defence.cpp
+  free_space.cpp
+  fusion.cpp
   runner.cpp
+  runner_report.cpp
 )
 codiff_target_defaults(codiff_cooperative)
 target_link_libraries(codiff_cooperative

@@ -3,14 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <nlohmann/json.hpp>
-#include <sstream>
+#include <optional>
 
+#include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/ground_truth.h"
-#include "pipeline/statistics.h"
 #include "sim/error.h"
-#include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
 
@@ -31,6 +29,19 @@ calib::AgentMessage ToCalibMessage(int id, const sim::PlanarPose& pose,
   return m;
 }
 
+// The agent's own vehicle in its LiDAR frame, grown by 0.2 m a side (none for an RSU).
+std::optional<Box3d> OwnVehicle(const CooperativeFrame& frame, const AgentFrame& agent) {
+  for (const sim::Actor& a : frame.actors) {
+    if (a.uid != agent.actor_uid || agent.actor_uid < 0) continue;
+    Box3d box;
+    box.center = agent.lidar.ToIsometry().inverse() * a.center;
+    box.size = a.size + Eigen::Vector3d(0.4, 0.4, 0.0);
+    box.yaw = a.yaw - agent.lidar.yaw;
+    return box;
+  }
+  return std::nullopt;
+}
+
 }  // namespace
 
 void CooperativeConfig::Validate(const std::string& source) const {
@@ -47,6 +58,7 @@ void CooperativeConfig::Validate(const std::string& source) const {
   for (const double n : noise_levels) require(n >= 0 && n <= 10, "noise", "levels in [0, 10]");
   require(early_max_pillars >= 1, "early_max_pillars", ">= 1");
   calibration.Validate(source);
+  defence.Validate(source);
 }
 
 CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenario& scenario,
@@ -54,7 +66,7 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
     : detector_(detector),
       scenario_(scenario),
       config_(config),
-      history_(static_cast<std::size_t>(sim::Channel(scenario.channel).MaxDelayFrames()) + 1) {
+      history_(static_cast<std::size_t>(sim::Channel(scenario.channel).MaxAgeFrames()) + 1) {
   config.Validate("cooperative config");
   for (const std::string& name : config.aligners) {
     aligners_[name] = calib::MakeAligner(name, config.calibration);  // throws on unknown names
@@ -81,12 +93,23 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.agents.comm_range)) {
     truth.push_back({{b.center, b.size, b.yaw}, b.visible});
   }
-  for (const double noise : config_.noise_levels) EvaluateLevel(noise, ego, truth);
+  // What the ego's own sweep proves free, for checking every sender
+  // (pipeline/cooperative/defence.h).
+  std::optional<FreeSpaceMap> free_space;
+  if (config_.defence.enabled() && (Wants("late") || Wants("early"))) {
+    const std::optional<Box3d> self = OwnVehicle(now, now.agents[ego]);
+    free_space.emplace(now.agents[ego].cloud, SensorHeight(now.agents[ego]),
+                       config_.defence.free_space, self ? &*self : nullptr);
+  }
+  for (const double noise : config_.noise_levels) {
+    EvaluateLevel(noise, ego, truth, free_space ? &*free_space : nullptr);
+  }
   ++frames_;
 }
 
 void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
-                                      const std::vector<GtBox>& truth) {
+                                      const std::vector<GtBox>& truth,
+                                      const FreeSpaceMap* free_space) {
   const CooperativeFrame& now = history_.Latest();
   const AgentFrame& ego = now.agents[ego_index];
   sim::ChannelConfig channel_config = scenario_.channel;
@@ -96,167 +119,136 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
   const std::vector<Message> messages = Receive(history_, ego.id, channel);
   const sim::PlanarPose& ego_pose = messages[0].transmission.noisy_pose;
   const std::vector<Detection>& ego_boxes = detections_.at(now.tick).at(ego.id);
-  auto frame_of = [&](std::vector<Detection> boxes) {
-    EvalFrame f;
-    f.id = std::to_string(now.tick);
-    for (const Detection& d : boxes) f.detections.push_back({d.box, d.score});
-    f.ground_truth = truth;
-    return f;
-  };
-  const auto wants = [&](const char* m) {
-    return std::find(config_.methods.begin(), config_.methods.end(), m) != config_.methods.end();
-  };
-  if (wants("none")) cells_[{"none", "-", noise}].push_back(frame_of(ego_boxes));
-  if (!wants("late") && !wants("early")) return;
+  Level level{noise, &ego, ego_pose, &ego_boxes, &truth, free_space, {}, {}};
+  if (Wants("none")) cells_[{"none", "-", noise}].push_back(FrameOf(level, ego_boxes));
+  if (!Wants("late") && !Wants("early")) return;
 
-  // The delivered messages, as the aligners see them: ego first.
-  std::vector<const Message*> delivered;
-  std::vector<calib::AgentMessage> calib_messages{ToCalibMessage(ego.id, ego_pose, ego_boxes)};
+  // The delivered messages with what their senders put in them; the defence's first stage
+  // refuses some where they enter, before any aligner sees them.
+  MessageGuard& guard =
+      guards_.try_emplace(noise, config_.defence, channel.MaxDelayFrames(), channel_config.range)
+          .first->second;
   for (std::size_t i = 1; i < messages.size(); ++i) {
-    if (!messages[i].transmission.delivered) continue;
-    const std::int64_t tick = now.tick - messages[i].transmission.delay_frames;
-    delivered.push_back(&messages[i]);
-    calib_messages.push_back(ToCalibMessage(messages[i].sender, messages[i].transmission.noisy_pose,
-                                            detections_.at(tick).at(messages[i].sender)));
+    const Message& m = messages[i];
+    if (!m.transmission.delivered) continue;
+    const std::int64_t tick = now.tick - m.transmission.delay_frames;
+    MessageContent content =
+        SentContent(m, detections_.at(tick).at(m.sender), m.data->cloud, now, ego, channel);
+    const bool attacked = !m.transmission.attack.empty();
+    const std::string reason =
+        config_.defence.enabled() ? guard.Admit(m, content, ego_pose, now.tick) : "";
+    if (!reason.empty()) {
+      level.refused.push_back({attacked, reason});
+      continue;
+    }
+    level.incoming.push_back({&m, std::move(content)});
+  }
+  std::vector<calib::AgentMessage> calib_messages{ToCalibMessage(ego.id, ego_pose, ego_boxes)};
+  for (const Incoming& in : level.incoming) {
+    calib_messages.push_back(
+        ToCalibMessage(in.message->sender, in.message->transmission.noisy_pose, in.content.boxes));
   }
   for (const auto& [name, aligner] : aligners_) {
-    const calib::CalibrationResult result = aligner->Calibrate(calib_messages);
-    PoseErrors& errors = pose_errors_[{name, noise}];
-    errors.milliseconds += result.milliseconds;
-    ++errors.calls;
-    std::vector<PlacedDetections> placed;
-    std::vector<PlacedCloud> clouds;
-    for (std::size_t k = 0; k < delivered.size(); ++k) {
-      const sim::Transmission& t = delivered[k]->transmission;
-      const calib::AgentCalibration& c = result.agents[k + 1];
-      const auto [before_m, before_deg] =
-          RelativePoseError(ego_pose, t.noisy_pose, ego.lidar, t.true_pose);
-      const auto [after_m, after_deg] =
-          RelativePoseError(ego_pose, c.corrected, ego.lidar, t.true_pose);
-      errors.before_m.push_back(before_m), errors.before_deg.push_back(before_deg);
-      errors.after_m.push_back(after_m), errors.after_deg.push_back(after_deg);
-      ++errors.senders;
-      if (c.fallback != calib::Fallback::kNone) {
-        ++errors.fallbacks;
-        ++errors.reasons[calib::FallbackName(c.fallback)];
-        // A sender rejected for what it sent (not for a scene that was hard to match) is
-        // reported once per agent and reason; the ego goes on with the others.
-        const bool suspicious = c.fallback == calib::Fallback::kInvalidMessage ||
-                                c.fallback == calib::Fallback::kImplausibleCorrection;
-        if (suspicious && logged_.insert({c.agent_id, calib::FallbackName(c.fallback)}).second) {
-          std::fprintf(stderr, "codiff: agent %d kept at its received pose (%s): %s\n", c.agent_id,
-                       calib::FallbackName(c.fallback), c.reason.c_str());
-        }
+    FuseWith(name, aligner->Calibrate(calib_messages), level);
+  }
+}
+
+EvalFrame CooperativeRunner::FrameOf(const Level& level,
+                                     const std::vector<Detection>& boxes) const {
+  EvalFrame f;
+  f.id = std::to_string(history_.Latest().tick);
+  for (const Detection& d : boxes) f.detections.push_back({d.box, d.score});
+  f.ground_truth = *level.truth;
+  return f;
+}
+
+bool CooperativeRunner::Wants(const char* method) const {
+  return std::find(config_.methods.begin(), config_.methods.end(), method) != config_.methods.end();
+}
+
+void CooperativeRunner::CountPoseErrors(const Level& level, const sim::Transmission& t,
+                                        const calib::AgentCalibration& c, PoseErrors* errors) {
+  const auto [before_m, before_deg] =
+      RelativePoseError(level.ego_pose, t.noisy_pose, level.ego->lidar, t.true_pose);
+  const auto [after_m, after_deg] =
+      RelativePoseError(level.ego_pose, c.corrected, level.ego->lidar, t.true_pose);
+  errors->before_m.push_back(before_m), errors->before_deg.push_back(before_deg);
+  errors->after_m.push_back(after_m), errors->after_deg.push_back(after_deg);
+  ++errors->senders;
+  if (c.fallback == calib::Fallback::kNone) return;
+  ++errors->fallbacks;
+  ++errors->reasons[calib::FallbackName(c.fallback)];
+  // A sender rejected for what it sent (not for a scene that was hard to match) is reported
+  // once per agent and reason; the ego goes on with the others.
+  const bool suspicious = c.fallback == calib::Fallback::kInvalidMessage ||
+                          c.fallback == calib::Fallback::kImplausibleCorrection;
+  if (suspicious && logged_.insert({c.agent_id, calib::FallbackName(c.fallback)}).second) {
+    std::fprintf(stderr, "codiff: agent %d kept at its received pose (%s): %s\n", c.agent_id,
+                 calib::FallbackName(c.fallback), c.reason.c_str());
+  }
+}
+
+void CooperativeRunner::FuseWith(const std::string& name, const calib::CalibrationResult& result,
+                                 const Level& level) {
+  PoseErrors& errors = pose_errors_[{name, level.noise}];
+  errors.milliseconds += result.milliseconds;
+  ++errors.calls;
+  DefenceStats& stats = defence_[{name, level.noise}];
+  for (const auto& [attacked, reason] : level.refused) stats.Count(attacked, reason);
+  const bool defend = config_.defence.enabled() && level.free_space != nullptr;
+  std::vector<Screening> screened;
+  screened.reserve(level.incoming.size());
+  std::vector<PlacedDetections> placed;
+  std::vector<PlacedCloud> clouds;
+  for (std::size_t k = 0; k < level.incoming.size(); ++k) {
+    const sim::Transmission& t = level.incoming[k].message->transmission;
+    const MessageContent& content = level.incoming[k].content;
+    const calib::AgentCalibration& c = result.agents[k + 1];
+    const bool attacked = !t.attack.empty();
+    if (!attacked) CountPoseErrors(level, t, c, &errors);  // calibration quality: honest only
+    std::string reason;
+    if (defend) {
+      // The second stage: an implausible calibration, then the ego's own free space.
+      if (c.fallback == calib::Fallback::kImplausibleCorrection) reason = "implausible correction";
+      screened.push_back(
+          Screen(*level.free_space, level.ego_pose, c.corrected, content, config_.defence));
+      const Screening& s = screened.back();
+      if (reason.empty()) reason = s.reject;
+      const bool vehicle = level.incoming[k].message->data->kind == sim::AgentKind::kVehicle;
+      if (reason.empty() && vehicle &&
+          SenderPositionRefuted(*level.free_space, level.ego_pose, c.corrected, config_.defence)) {
+        reason = "sender position in free space";
       }
-      placed.push_back(
-          {c.corrected, &detections_.at(now.tick - t.delay_frames).at(delivered[k]->sender)});
-      clouds.push_back({c.corrected, &delivered[k]->data->cloud});
+      (attacked ? stats.attacked_boxes_dropped : stats.honest_boxes_dropped) += s.dropped_boxes;
+      (attacked ? stats.attacked_refuted : stats.honest_refuted)
+          .push_back(s.tested_boxes ? static_cast<double>(s.refuted_boxes) / s.tested_boxes : 0.0);
+      (attacked ? stats.attacked_points_refuted : stats.honest_points_refuted)
+          .push_back(s.tested_points ? static_cast<double>(s.refuted_points) / s.tested_points
+                                     : 0.0);
+    } else {
+      Screening s;
+      s.boxes = content.boxes;
+      s.cloud = content.cloud;
+      screened.push_back(std::move(s));
     }
-    if (wants("late")) {
-      cells_[{"late", name, noise}].push_back(
-          frame_of(LateFusion(ego_pose, ego_boxes, placed, detector_.config().postprocess)));
-    }
-    if (wants("early")) {
-      const DetectorSample sample =
-          EarlyFusionSample(ego_pose, ego.cloud, SensorHeight(ego), clouds);
-      std::vector<Detection> boxes = detector_.Detect(sample, config_.early_max_pillars);
-      for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);
-      cells_[{"early", name, noise}].push_back(frame_of(std::move(boxes)));
-    }
+    stats.Count(attacked, reason);
+    if (!reason.empty()) continue;
+    placed.push_back({c.corrected, &screened.back().boxes});
+    clouds.push_back({c.corrected, screened.back().cloud});
   }
-}
-
-CooperativeReport CooperativeRunner::Report(const std::string& source) const {
-  CooperativeReport report;
-  report.source = source;
-  report.frames = frames_;
-  for (const auto& [key, frames] : cells_) {
-    const auto& [method, aligner, noise] = key;
-    EvalOptions options;
-    options.range = GridEvalRange(detector_.config().grid);
-    const EvalResult r = Evaluate(frames, options);
-    CooperativeRow row;
-    row.method = method, row.aligner = aligner, row.noise = noise;
-    row.ap30 = r.Ap(0.3), row.ap50 = r.Ap(0.5), row.ap70 = r.Ap(0.7);
-    row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
-    const auto it = pose_errors_.find({aligner, noise});
-    if (it != pose_errors_.end()) {
-      const PoseErrors& e = it->second;
-      row.median_before_m = Percentile(e.before_m, 0.5);
-      row.median_after_m = Percentile(e.after_m, 0.5);
-      row.median_before_deg = Percentile(e.before_deg, 0.5);
-      row.median_after_deg = Percentile(e.after_deg, 0.5);
-      row.fallback_rate = e.senders ? static_cast<double>(e.fallbacks) / e.senders : 0.0;
-      row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
-      row.fallback_reasons = e.reasons;
-    }
-    report.rows.push_back(row);
+  const AgentFrame& ego = *level.ego;
+  if (Wants("late")) {
+    cells_[{"late", name, level.noise}].push_back(FrameOf(
+        level,
+        LateFusion(level.ego_pose, *level.ego_boxes, placed, detector_.config().postprocess)));
   }
-  // Methods in the order none, late, early; then aligner; then noise.
-  const auto rank = [](const std::string& m) { return m == "none" ? 0 : m == "late" ? 1 : 2; };
-  std::stable_sort(report.rows.begin(), report.rows.end(),
-                   [&](const CooperativeRow& a, const CooperativeRow& b) {
-                     return std::make_tuple(rank(a.method), a.aligner, a.noise) <
-                            std::make_tuple(rank(b.method), b.aligner, b.noise);
-                   });
-  return report;
-}
-
-std::string CooperativeReport::Table() const {
-  std::ostringstream out;
-  out << source << ", " << frames << " frames\n";
-  char line[200];
-  std::snprintf(line, sizeof(line), "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s\n",
-                "method", "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
-                "pose err deg b->a", "fallbk", "ms");
-  out << line;
-  for (const CooperativeRow& r : rows) {
-    char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-";
-    if (r.method != "none") {
-      std::snprintf(pose_m, sizeof(pose_m), "%.3f -> %.3f", r.median_before_m, r.median_after_m);
-      std::snprintf(pose_deg, sizeof(pose_deg), "%.3f -> %.3f", r.median_before_deg,
-                    r.median_after_deg);
-      std::snprintf(fall, sizeof(fall), "%.2f", r.fallback_rate);
-      std::snprintf(ms, sizeof(ms), "%.2f", r.calibrate_ms);
-    }
-    std::snprintf(line, sizeof(line),
-                  "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s\n",
-                  r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
-                  static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms);
-    out << line;
+  if (Wants("early")) {
+    const DetectorSample sample =
+        EarlyFusionSample(level.ego_pose, ego.cloud, SensorHeight(ego), clouds);
+    std::vector<Detection> boxes = detector_.Detect(sample, config_.early_max_pillars);
+    for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);
+    cells_[{"early", name, level.noise}].push_back(FrameOf(level, boxes));
   }
-  for (const CooperativeRow& r : rows) {
-    if (r.method != "late" || r.fallback_reasons.empty()) continue;  // same for every method
-    out << "  fallbacks " << r.aligner << " @ " << r.noise << ":";
-    for (const auto& [reason, count] : r.fallback_reasons) out << " " << reason << " " << count;
-    out << "\n";
-  }
-  out << "(noise: sigma_t m = sigma_r deg; pose errors: median relative-pose error of delivered "
-         "senders before -> after the aligner; AP: BEV IoU, VOC all-point, global sorting)\n";
-  return out.str();
-}
-
-std::string CooperativeReport::Json() const {
-  nlohmann::ordered_json rows_json = nlohmann::ordered_json::array();
-  for (const CooperativeRow& r : rows) {
-    rows_json.push_back({{"method", r.method},
-                         {"aligner", r.aligner},
-                         {"noise", r.noise},
-                         {"ap30", r.ap30},
-                         {"ap50", r.ap50},
-                         {"ap70", r.ap70},
-                         {"ground_truth", r.ground_truth},
-                         {"pose_error_before_m", r.median_before_m},
-                         {"pose_error_after_m", r.median_after_m},
-                         {"pose_error_before_deg", r.median_before_deg},
-                         {"pose_error_after_deg", r.median_after_deg},
-                         {"fallback_rate", r.fallback_rate},
-                         {"calibrate_ms", r.calibrate_ms},
-                         {"fallback_reasons", r.fallback_reasons}});
-  }
-  return nlohmann::ordered_json{{"source", source}, {"frames", frames}, {"rows", rows_json}}.dump(
-             1) +
-         "\n";
 }
 
 }  // namespace codiff::pipeline

@@ -7,9 +7,11 @@
 //   CooperativeReport report = runner.Report();   // AP per method x aligner x noise level
 //
 // Each tick every agent detects once on its own sweep; then, for each noise level, the ego
-// receives the others' messages through the channel (pose noise, delay, loss, range), calibrates
-// their poses with each aligner and fuses with each method. Ground truth is at the current tick,
-// in the ego's true LiDAR frame, inside the detector's grid.
+// receives the others' messages through the channel (pose noise, delay, loss, range, attackers),
+// refuses invalid, stale and replayed ones (pipeline/cooperative/defence.h), calibrates the
+// others' poses with each aligner, screens their boxes and points against its own free space
+// and fuses with each method. Ground truth is at the current tick, in the ego's true LiDAR
+// frame, inside the detector's grid.
 
 #include <map>
 #include <memory>
@@ -19,6 +21,7 @@
 #include <vector>
 
 #include "pipeline/calib/aligner.h"
+#include "pipeline/cooperative/defence.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/evaluator.h"
 #include "pipeline/frames.h"
@@ -35,6 +38,7 @@ struct CooperativeConfig {
   int ego = 0;                            ///< agent id of the ego
   int early_max_pillars = 48000;          ///< pillar cap of early fusion's union
   calib::CalibrationConfig calibration;
+  DefenceConfig defence;  ///< against faulty and adversarial senders (policy off: none)
   /// @throws codiff::Error naming the field.
   void Validate(const std::string& source) const;
 };
@@ -56,6 +60,7 @@ struct CooperativeRow {
   double median_before_m = 0, median_after_m = 0, median_before_deg = 0, median_after_deg = 0;
   double fallback_rate = 0, calibrate_ms = 0;
   std::map<std::string, int> fallback_reasons;
+  DefenceStats defence;  ///< messages used and refused (the same for every method)
 };
 
 struct CooperativeReport {
@@ -75,7 +80,28 @@ class CooperativeRunner {
 
  private:
   using CellKey = std::tuple<std::string, std::string, double>;  // method, aligner, noise
-  void EvaluateLevel(double noise, std::size_t ego_index, const std::vector<GtBox>& truth);
+  struct Incoming {  // a message past the defence's first stage
+    const Message* message;
+    MessageContent content;
+  };
+  struct Level {  // one noise level of the current tick
+    double noise;
+    const AgentFrame* ego;
+    sim::PlanarPose ego_pose;  ///< believed
+    const std::vector<Detection>* ego_boxes;
+    const std::vector<GtBox>* truth;
+    const FreeSpaceMap* free_space;  ///< null when the defence is off
+    std::vector<Incoming> incoming;
+    std::vector<std::pair<bool, std::string>> refused;  ///< (attacked, reason) at entry
+  };
+  void EvaluateLevel(double noise, std::size_t ego_index, const std::vector<GtBox>& truth,
+                     const FreeSpaceMap* free_space);
+  void FuseWith(const std::string& aligner, const calib::CalibrationResult& result,
+                const Level& level);
+  void CountPoseErrors(const Level& level, const sim::Transmission& t,
+                       const calib::AgentCalibration& c, PoseErrors* errors);
+  EvalFrame FrameOf(const Level& level, const std::vector<Detection>& boxes) const;
+  bool Wants(const char* method) const;
 
   const Detector& detector_;
   sim::Scenario scenario_;
@@ -85,6 +111,8 @@ class CooperativeRunner {
   std::map<std::int64_t, std::map<int, std::vector<Detection>>> detections_;  ///< tick -> agent
   std::map<CellKey, std::vector<EvalFrame>> cells_;
   std::map<std::pair<std::string, double>, PoseErrors> pose_errors_;  ///< (aligner, noise)
+  std::map<std::pair<std::string, double>, DefenceStats> defence_;    ///< (aligner, noise)
+  std::map<double, MessageGuard> guards_;                             ///< per noise level
   std::int64_t frames_ = 0;
   std::set<std::pair<int, std::string>> logged_;  ///< (agent, fallback) already reported
 };

@@ -29,19 +29,11 @@ struct Scene {
 };
 
 sim::Channel Attacking(const std::string& kind, const std::string& field = "pose") {
-  sim::ChannelConfig c;
-  sim::AttackerConfig a;
-  a.agents = {1};
-  a.kind = kind;
-  a.field = field;
-  c.attackers = {a};
-  return sim::Channel(c);
+  return testing::AttackerChannel(kind, field);
 }
 
 Message Receive1(const Scene& s, const sim::Channel& channel) {
-  FrameHistory history(2);
-  history.Push(s.frame);
-  return Receive(history, 0, channel)[1];
+  return testing::ReceiveFrom(s.frame, channel);
 }
 
 bool Inside(const Box3d& box, const Eigen::Vector3d& p, double tolerance) {

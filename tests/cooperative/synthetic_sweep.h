@@ -9,6 +9,8 @@
 
 #include "lidar/materials.h"
 #include "pipeline/frames.h"
+#include "pipeline/messages.h"
+#include "sim/channel.h"
 
 namespace codiff::pipeline::testing {
 
@@ -87,6 +89,31 @@ inline AgentFrame Agent(int id, const sim::PlanarPose& lidar,
   a.vehicle.position.z() = 0;
   a.cloud = Sweep(lidar, actors);
   return a;
+}
+
+/// A channel in which agent 1 is an attacker of `kind` at its default strength (none if empty).
+inline sim::Channel AttackerChannel(const std::string& kind = "",
+                                    const std::string& field = "pose") {
+  sim::ChannelConfig c;
+  if (!kind.empty()) {
+    sim::AttackerConfig a;
+    a.agents = {1};
+    a.kind = kind;
+    a.field = field;
+    c.attackers = {a};
+  }
+  return sim::Channel(c);
+}
+
+/// Agent `index`'s message (in frame.agents) to agent 0 at the frame's tick; its `data` is null
+/// (it would point into a history that is gone).
+inline Message ReceiveFrom(const CooperativeFrame& frame, const sim::Channel& channel,
+                           std::size_t index = 1) {
+  FrameHistory history(2);
+  history.Push(frame);
+  Message m = Receive(history, 0, channel)[index];
+  m.data = nullptr;
+  return m;
 }
 
 }  // namespace codiff::pipeline::testing

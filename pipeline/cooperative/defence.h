@@ -1,0 +1,133 @@
+#pragma once
+// The ego's defence against faulty and adversarial senders (sim/attacker.h), in two stages:
+//
+//   1. where a message enters (MessageGuard::Admit, before any aligner): finite pose, boxes and
+//      points; a pose within the channel's range of the ego; plausible box sizes, scores and
+//      variances; a stamp neither in the future nor older than the channel's stated delay bound;
+//      no stamp and no content (pose, boxes, points) already seen from that sender;
+//   2. after calibration, for every aligner (Screen): the sender's boxes and points, placed with
+//      the pose the ego now believes, against the ego's own sweep (FreeSpaceMap): a box whose
+//      footprint the ego's beams crossed at body height, or a point where they crossed at its
+//      height, is refuted; so is a vehicle sender said to stand where the ego sees free road.
+//      Refuted boxes and points are dropped (policy drop | both); a sender with too many refuted
+//      boxes or points is refused for this message (reject | both), as is one whose calibration was
+//      implausible (the aligner's kImplausibleCorrection).
+//
+// Both stages work for every aligner, `none` included; what they refuse is counted by reason.
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "pipeline/cooperative/attacks.h"
+#include "pipeline/cooperative/free_space.h"
+
+namespace codiff::pipeline {
+
+struct DefenceConfig {
+  std::string policy = "both";  ///< off | reject | drop | both (see above)
+  double max_range_m = 300.0;   ///< the sender's reach when the channel has no range (m)
+  double range_slack_m = 10.0;  ///< m beyond the range still accepted (pose noise)
+  double max_length_m = 25.0;   ///< box length; width and height below
+  double max_width_m = 5.0;
+  double max_height_m = 6.0;
+  double min_side_m = 0.2;        ///< every box side at least this
+  double max_variance = 100.0;    ///< m², rad²
+  double min_score = 0.3;         ///< boxes below count as refuted, but never against the sender
+  int min_observed_cells = 4;     ///< a box is tested when the ego observed this many cells of it
+  double refuted_fraction = 0.5;  ///< of its footprint cells: the box is refuted
+  int reject_min_boxes = 2;       ///< refuse a sender with this many refuted boxes ...
+  double reject_box_fraction = 0.2;    ///< ... that are this fraction of its tested boxes
+  int reject_min_points = 200;         ///< refuse a sender with this many tested points ...
+  double reject_point_fraction = 0.1;  ///< ... of which this fraction is refuted
+  FreeSpaceConfig free_space;
+  bool enabled() const { return policy != "off"; }
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("policy", &policy);
+    a->Visit("max_range_m", &max_range_m);
+    a->Visit("range_slack_m", &range_slack_m);
+    a->Visit("max_length_m", &max_length_m);
+    a->Visit("max_width_m", &max_width_m);
+    a->Visit("max_height_m", &max_height_m);
+    a->Visit("min_side_m", &min_side_m);
+    a->Visit("max_variance", &max_variance);
+    a->Visit("min_score", &min_score);
+    a->Visit("min_observed_cells", &min_observed_cells);
+    a->Visit("refuted_fraction", &refuted_fraction);
+    a->Visit("reject_min_boxes", &reject_min_boxes);
+    a->Visit("reject_box_fraction", &reject_box_fraction);
+    a->Visit("reject_min_points", &reject_min_points);
+    a->Visit("reject_point_fraction", &reject_point_fraction);
+    a->Visit("free_space", &free_space);
+  }
+  /// @throws codiff::Error naming `source` and the field.
+  void Validate(const std::string& source) const;
+};
+
+/// Stage 1, with memory of the stamps and contents each sender sent.
+class MessageGuard {
+ public:
+  /// @param max_delay_frames the channel's stated delay bound. @param range_m its range (0 =
+  /// none: config.max_range_m).
+  MessageGuard(const DefenceConfig& config, int max_delay_frames, double range_m);
+
+  /// "" when the message may enter, else why not ("non-finite pose", "pose out of range",
+  /// "non-finite box", "implausible box", "non-finite points", "stamp in the future",
+  /// "stale stamp", "replayed stamp", "replayed content"). `ego_pose` is the ego's believed pose,
+  /// `now` the current tick. Remembers the stamp and content of every message it sees.
+  std::string Admit(const Message& message, const MessageContent& content,
+                    const sim::PlanarPose& ego_pose, std::int64_t now);
+
+ private:
+  struct Seen {
+    std::set<std::int64_t> stamps;
+    std::set<std::uint64_t> contents;
+  };
+  DefenceConfig config_;
+  int max_delay_frames_;
+  double range_m_;
+  std::map<int, Seen> seen_;
+};
+
+/// Stage 2's verdict on one message for one aligner.
+struct Screening {
+  std::string reject;                        ///< why the whole message is refused, or ""
+  std::vector<Detection> boxes;              ///< the boxes kept, in the sender's L
+  const lidar::PointCloud* cloud = nullptr;  ///< the points kept, in the sender's L
+  std::shared_ptr<lidar::PointCloud> owned;  ///< when points were dropped
+  int tested_boxes = 0, refuted_boxes = 0;   ///< boxes with score >= min_score
+  int dropped_boxes = 0;                     ///< refuted boxes of any score
+  std::int64_t tested_points = 0, refuted_points = 0;
+};
+
+/// Screens `content` placed with X_W_E = `ego_pose` and X_W_L = `sender_pose` (the believed
+/// poses) against `map`: its boxes and its points (one verdict, whichever fusion uses them).
+Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
+                 const sim::PlanarPose& sender_pose, const MessageContent& content,
+                 const DefenceConfig& config);
+
+/// Whether the ego's sweep refutes where a vehicle sender says it is: a car-sized footprint
+/// (3.6 × 1.5 m, the LiDAR above its centre) at `sender_pose` (believed) is refuted as a box is
+/// (FreeSpaceMap::Evaluate, min_observed_cells, refuted_fraction). A stale or shifted pose of a
+/// moving sender puts it where the ego sees empty road.
+bool SenderPositionRefuted(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
+                           const sim::PlanarPose& sender_pose, const DefenceConfig& config);
+
+/// Counts of one (aligner, noise level) over a run: messages and refusals, honest (no attack
+/// applied) and attacked apart, by reason.
+struct DefenceStats {
+  std::int64_t honest = 0, honest_rejected = 0, attacked = 0, attacked_rejected = 0;
+  std::int64_t honest_boxes_dropped = 0, attacked_boxes_dropped = 0;
+  std::map<std::string, int> honest_reasons, attacked_reasons;
+  /// Per screened message: refuted / tested boxes and points (0 when none was tested).
+  std::vector<double> honest_refuted, attacked_refuted, honest_points_refuted,
+      attacked_points_refuted;
+  /// One message: `reason` "" when it was used.
+  void Count(bool attacked_message, const std::string& reason);
+};
+
+}  // namespace codiff::pipeline

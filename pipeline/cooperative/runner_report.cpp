@@ -1,0 +1,178 @@
+// CooperativeRunner::Report and the report's table and JSON.
+#include <algorithm>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
+#include "pipeline/cooperative/runner.h"
+#include "pipeline/statistics.h"
+
+namespace codiff::pipeline {
+
+CooperativeReport CooperativeRunner::Report(const std::string& source) const {
+  CooperativeReport report;
+  report.source = source;
+  report.frames = frames_;
+  for (const auto& [key, frames] : cells_) {
+    const auto& [method, aligner, noise] = key;
+    EvalOptions options;
+    options.range = GridEvalRange(detector_.config().grid);
+    const EvalResult r = Evaluate(frames, options);
+    CooperativeRow row;
+    row.method = method, row.aligner = aligner, row.noise = noise;
+    row.ap30 = r.Ap(0.3), row.ap50 = r.Ap(0.5), row.ap70 = r.Ap(0.7);
+    row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
+    const auto it = pose_errors_.find({aligner, noise});
+    if (it != pose_errors_.end()) {
+      const PoseErrors& e = it->second;
+      row.median_before_m = Percentile(e.before_m, 0.5);
+      row.median_after_m = Percentile(e.after_m, 0.5);
+      row.median_before_deg = Percentile(e.before_deg, 0.5);
+      row.median_after_deg = Percentile(e.after_deg, 0.5);
+      row.fallback_rate = e.senders ? static_cast<double>(e.fallbacks) / e.senders : 0.0;
+      row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
+      row.fallback_reasons = e.reasons;
+    }
+    if (const auto d = defence_.find({aligner, noise}); d != defence_.end())
+      row.defence = d->second;
+    report.rows.push_back(row);
+  }
+  // Methods in the order none, late, early; then aligner; then noise.
+  const auto rank = [](const std::string& m) { return m == "none" ? 0 : m == "late" ? 1 : 2; };
+  std::stable_sort(report.rows.begin(), report.rows.end(),
+                   [&](const CooperativeRow& a, const CooperativeRow& b) {
+                     return std::make_tuple(rank(a.method), a.aligner, a.noise) <
+                            std::make_tuple(rank(b.method), b.aligner, b.noise);
+                   });
+  return report;
+}
+
+namespace {
+
+double Fraction(std::int64_t part, std::int64_t whole) {
+  return whole ? static_cast<double>(part) / whole : 0.0;
+}
+
+// "  refused pcm @ 0.2: honest 2/480 (stale stamp 2), attacked 240/240 (...); boxes dropped ..."
+std::string RefusalLine(const CooperativeRow& r) {
+  const DefenceStats& d = r.defence;
+  if (d.honest + d.attacked == 0) return "";
+  std::ostringstream out;
+  const auto list = [&](const std::map<std::string, int>& reasons) {
+    std::string text;
+    for (const auto& [reason, count] : reasons) {
+      text += (text.empty() ? " (" : ", ") + reason + " " + std::to_string(count);
+    }
+    return text.empty() ? text : text + ")";
+  };
+  out << "  refused " << r.aligner << " @ " << r.noise << ": honest " << d.honest_rejected << "/"
+      << d.honest << list(d.honest_reasons);
+  if (d.attacked) {
+    out << ", attacked " << d.attacked_rejected << "/" << d.attacked << list(d.attacked_reasons);
+  }
+  out << "; refuted boxes dropped: honest " << d.honest_boxes_dropped << ", attacked "
+      << d.attacked_boxes_dropped << "\n";
+  return out.str();
+}
+
+// Quantiles of the per-message refuted fractions: how far apart honest and attacked senders are.
+nlohmann::ordered_json Quantiles(const std::vector<double>& v) {
+  nlohmann::ordered_json q;
+  for (const double p : {0.05, 0.5, 0.9, 0.95, 0.99}) {
+    char key[8];
+    std::snprintf(key, sizeof(key), "p%02d", static_cast<int>(p * 100 + 0.5));
+    q[key] = Percentile(v, p);
+  }
+  return q;
+}
+
+nlohmann::ordered_json DefenceJson(const DefenceStats& d) {
+  return {{"honest_messages", d.honest},
+          {"honest_rejected", d.honest_rejected},
+          {"attacked_messages", d.attacked},
+          {"attacked_rejected", d.attacked_rejected},
+          {"honest_reasons", d.honest_reasons},
+          {"attacked_reasons", d.attacked_reasons},
+          {"honest_boxes_dropped", d.honest_boxes_dropped},
+          {"attacked_boxes_dropped", d.attacked_boxes_dropped},
+          {"honest_boxes_refuted", Quantiles(d.honest_refuted)},
+          {"attacked_boxes_refuted", Quantiles(d.attacked_refuted)},
+          {"honest_points_refuted", Quantiles(d.honest_points_refuted)},
+          {"attacked_points_refuted", Quantiles(d.attacked_points_refuted)}};
+}
+
+}  // namespace
+
+std::string CooperativeReport::Table() const {
+  std::ostringstream out;
+  out << source << ", " << frames << " frames\n";
+  char line[240];
+  std::snprintf(line, sizeof(line), "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s\n",
+                "method", "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
+                "pose err deg b->a", "fallbk", "ms", "rejH", "rejA");
+  out << line;
+  for (const CooperativeRow& r : rows) {
+    char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-", rej_h[16] = "-",
+         rej_a[16] = "-";
+    if (r.method != "none") {
+      const DefenceStats& d = r.defence;
+      std::snprintf(pose_m, sizeof(pose_m), "%.3f -> %.3f", r.median_before_m, r.median_after_m);
+      std::snprintf(pose_deg, sizeof(pose_deg), "%.3f -> %.3f", r.median_before_deg,
+                    r.median_after_deg);
+      std::snprintf(fall, sizeof(fall), "%.2f", r.fallback_rate);
+      std::snprintf(ms, sizeof(ms), "%.2f", r.calibrate_ms);
+      if (d.honest)
+        std::snprintf(rej_h, sizeof(rej_h), "%.3f", Fraction(d.honest_rejected, d.honest));
+      if (d.attacked) {
+        std::snprintf(rej_a, sizeof(rej_a), "%.3f", Fraction(d.attacked_rejected, d.attacked));
+      }
+    }
+    std::snprintf(line, sizeof(line),
+                  "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s\n",
+                  r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
+                  static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a);
+    out << line;
+  }
+  std::set<std::pair<std::string, double>> listed;  // reasons are the same for every method
+  for (const CooperativeRow& r : rows) {
+    if (r.method == "none" || !listed.insert({r.aligner, r.noise}).second) continue;
+    if (!r.fallback_reasons.empty()) {
+      out << "  fallbacks " << r.aligner << " @ " << r.noise << ":";
+      for (const auto& [reason, count] : r.fallback_reasons) out << " " << reason << " " << count;
+      out << "\n";
+    }
+    out << RefusalLine(r);
+  }
+  out << "(noise: sigma_t m = sigma_r deg; pose errors: median relative-pose error of honest "
+         "delivered senders before -> after the aligner; rejH / rejA: fraction of honest / "
+         "attacked messages refused by the defence; AP: BEV IoU, VOC all-point, global "
+         "sorting)\n";
+  return out.str();
+}
+
+std::string CooperativeReport::Json() const {
+  nlohmann::ordered_json rows_json = nlohmann::ordered_json::array();
+  for (const CooperativeRow& r : rows) {
+    rows_json.push_back({{"method", r.method},
+                         {"aligner", r.aligner},
+                         {"noise", r.noise},
+                         {"ap30", r.ap30},
+                         {"ap50", r.ap50},
+                         {"ap70", r.ap70},
+                         {"ground_truth", r.ground_truth},
+                         {"pose_error_before_m", r.median_before_m},
+                         {"pose_error_after_m", r.median_after_m},
+                         {"pose_error_before_deg", r.median_before_deg},
+                         {"pose_error_after_deg", r.median_after_deg},
+                         {"fallback_rate", r.fallback_rate},
+                         {"calibrate_ms", r.calibrate_ms},
+                         {"fallback_reasons", r.fallback_reasons},
+                         {"defence", DefenceJson(r.defence)}});
+  }
+  return nlohmann::ordered_json{{"source", source}, {"frames", frames}, {"rows", rows_json}}.dump(
+             1) +
+         "\n";
+}
+
+}  // namespace codiff::pipeline
