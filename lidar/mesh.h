@@ -3,7 +3,6 @@
 // carries a material and a label so that a hit can be turned into intensity and ground truth.
 
 #include <Eigen/Core>
-
 #include <cstdint>
 #include <vector>
 

@@ -120,7 +120,8 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
   while (data.empty()) {
     if (pos >= bytes.size()) throw fail("ends before its DATA line");
     const std::size_t eol = bytes.find('\n', pos);
-    const std::string line = bytes.substr(pos, eol == std::string::npos ? std::string::npos : eol - pos);
+    const std::string line =
+        bytes.substr(pos, eol == std::string::npos ? std::string::npos : eol - pos);
     pos = eol == std::string::npos ? bytes.size() : eol + 1;
     ++line_number;
     if (line.empty() || line[0] == '#') continue;
@@ -196,7 +197,8 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
   // per field, "0 0 0\n"; a binary one `record` bytes): a header promising 10^12 points is an
   // error below, not an allocation failure here.
   const std::size_t n = static_cast<std::size_t>(points);
-  const std::size_t min_row = data == "binary" ? static_cast<std::size_t>(record) : 2 * fields.size();
+  const std::size_t min_row =
+      data == "binary" ? static_cast<std::size_t>(record) : 2 * fields.size();
   PointCloud cloud;
   cloud.Reserve(std::min(n, (bytes.size() - pos) / min_row));
   // Reads one field of one record as a double (binary) from `base`.
@@ -204,18 +206,36 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     const char* p = base + f.offset;
     switch (f.type) {
       case 'F': {
-        if (f.size == 8) { double d; std::memcpy(&d, p, 8); return d; }
-        float v; std::memcpy(&v, p, 4); return v;
+        if (f.size == 8) {
+          double d;
+          std::memcpy(&d, p, 8);
+          return d;
+        }
+        float v;
+        std::memcpy(&v, p, 4);
+        return v;
       }
       case 'U': {
         if (f.size == 1) return static_cast<unsigned char>(*p);
-        if (f.size == 2) { std::uint16_t v; std::memcpy(&v, p, 2); return v; }
-        std::uint32_t v; std::memcpy(&v, p, 4); return v;
+        if (f.size == 2) {
+          std::uint16_t v;
+          std::memcpy(&v, p, 2);
+          return v;
+        }
+        std::uint32_t v;
+        std::memcpy(&v, p, 4);
+        return v;
       }
       default: {
         if (f.size == 1) return static_cast<signed char>(*p);
-        if (f.size == 2) { std::int16_t v; std::memcpy(&v, p, 2); return v; }
-        std::int32_t v; std::memcpy(&v, p, 4); return v;
+        if (f.size == 2) {
+          std::int16_t v;
+          std::memcpy(&v, p, 2);
+          return v;
+        }
+        std::int32_t v;
+        std::memcpy(&v, p, 4);
+        return v;
       }
     }
   };
@@ -223,14 +243,16 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
   // OPV2V (written by Open3D) keeps intensity in the red byte of a packed "rgb" field.
   const Field* frgb = fi == nullptr ? find("rgb") : nullptr;
   if (frgb != nullptr && frgb->size != 4) throw fail("field 'rgb' must have SIZE 4");
-  auto red = [](std::uint32_t packed) { return static_cast<float>((packed >> 16) & 0xffu) / 255.0f; };
+  auto red = [](std::uint32_t packed) {
+    return static_cast<float>((packed >> 16) & 0xffu) / 255.0f;
+  };
   const Field* fr = find("ring");
   const Field* ft = find("time");
   const Field* fl = find("label");
   if (data == "binary") {
     if (bytes.size() - pos != n * static_cast<std::size_t>(record)) {
-      throw MakeError(name, ": PCD body has ", bytes.size() - pos, " bytes but the header promises ",
-                      n, " points of ", record, " bytes");
+      throw MakeError(name, ": PCD body has ", bytes.size() - pos,
+                      " bytes but the header promises ", n, " points of ", record, " bytes");
     }
     for (std::size_t i = 0; i < n; ++i) {
       const char* base = bytes.data() + pos + i * record;
@@ -253,15 +275,17 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     const char* end = bytes.data() + bytes.size();
     while (p < end) {
       while (p < end && (*p == ' ' || *p == '\r')) ++p;
-      if (p < end && *p == '\n') { ++p; continue; }
+      if (p < end && *p == '\n') {
+        ++p;
+        continue;
+      }
       if (p >= end) break;
       if (read == n) throw MakeError(name, ": PCD body has more rows than POINTS ", n);
       for (std::size_t k = 0; k < fields.size(); ++k) {
         char* next = nullptr;
         row[k] = std::strtod(p, &next);
         if (next == p) {
-          throw MakeError(name, ": PCD row ", read + 1, ": expected ", fields.size(),
-                          " numbers");
+          throw MakeError(name, ": PCD row ", read + 1, ": expected ", fields.size(), " numbers");
         }
         p = next;
       }
@@ -278,16 +302,14 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
           const float bits = static_cast<float>(at(frgb));
           std::memcpy(&packed, &bits, 4);
         } else {
-          packed = frgb->type == 'U'
-                       ? FieldInteger<std::uint32_t>(at(frgb), "rgb", read + 1, name)
-                       : static_cast<std::uint32_t>(
-                             FieldInteger<std::int32_t>(at(frgb), "rgb", read + 1, name));
+          packed = frgb->type == 'U' ? FieldInteger<std::uint32_t>(at(frgb), "rgb", read + 1, name)
+                                     : static_cast<std::uint32_t>(FieldInteger<std::int32_t>(
+                                           at(frgb), "rgb", read + 1, name));
         }
         intensity = red(packed);
       }
       cloud.Add(static_cast<float>(at(fx)), static_cast<float>(at(fy)), static_cast<float>(at(fz)),
-                intensity,
-                fr ? FieldInteger<std::uint16_t>(at(fr), "ring", read + 1, name) : 0,
+                intensity, fr ? FieldInteger<std::uint16_t>(at(fr), "ring", read + 1, name) : 0,
                 ft ? static_cast<float>(at(ft)) : 0.0f,
                 fl ? FieldInteger<std::int32_t>(at(fl), "label", read + 1, name) : 0);
       ++read;
@@ -299,8 +321,8 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
   // LiDAR returns are dense: a NaN or infinite coordinate is a broken file, not a point.
   for (std::size_t i = 0; i < cloud.size(); ++i) {
     if (!std::isfinite(cloud.x[i]) || !std::isfinite(cloud.y[i]) || !std::isfinite(cloud.z[i])) {
-      throw MakeError(name, ": PCD point ", i + 1, " has a non-finite coordinate (",
-                      cloud.x[i], ", ", cloud.y[i], ", ", cloud.z[i],
+      throw MakeError(name, ": PCD point ", i + 1, " has a non-finite coordinate (", cloud.x[i],
+                      ", ", cloud.y[i], ", ", cloud.z[i],
                       "); expected a dense cloud of finite x y z");
     }
   }

@@ -21,13 +21,14 @@ struct PcdWriteOptions {
 std::string EncodePcd(const PointCloud& cloud, const PcdWriteOptions& options = {});
 
 /// Writes atomically (temporary file + rename). @throws codiff::Error on I/O failure.
-void WritePcd(const std::string& path, const PointCloud& cloud, const PcdWriteOptions& options = {});
+void WritePcd(const std::string& path, const PointCloud& cloud,
+              const PcdWriteOptions& options = {});
 
 /// Reads a PCD with at least x y z (F 4); intensity, ring, time and label when present (absent
 /// ones are filled with 0). Without an intensity field, a packed "rgb" field's red byte / 255 is
-/// the intensity (OPV2V's convention, Open3D's packing: 0x00RRGGBB). ASCII and binary; fields may come in any order, unknown fields are
-/// skipped. @throws codiff::Error naming the file and the problem (malformed header, header and
-/// body disagreeing, unsupported DATA or field types).
+/// the intensity (OPV2V's convention, Open3D's packing: 0x00RRGGBB). ASCII and binary; fields may
+/// come in any order, unknown fields are skipped. @throws codiff::Error naming the file and the
+/// problem (malformed header, header and body disagreeing, unsupported DATA or field types).
 PointCloud ReadPcd(const std::string& path);
 
 /// The same from bytes already in memory; `name` is used in messages.

@@ -13,16 +13,16 @@ namespace codiff::lidar {
 
 struct PointCloud {
   std::vector<float> x, y, z;
-  std::vector<float> intensity;  ///< [0, 1]: reflectivity · cos(incidence) · atmospheric loss
+  std::vector<float> intensity;     ///< [0, 1]: reflectivity · cos(incidence) · atmospheric loss
   std::vector<std::uint16_t> ring;  ///< 0 = lowest beam
   std::vector<float> time;          ///< s since the start of the sweep
   std::vector<std::int32_t> label;  ///< actor uid (>= 0) or lidar::SurfaceClass (< 0)
 
-  std::string sensor;      ///< model name
-  int rings = 0;           ///< beams of the sensor
-  int columns = 0;         ///< firings per revolution
-  double stamp = 0.0;      ///< s, simulation time of the sweep start
-  sim::PlanarPose pose;    ///< X_W_L at the sweep start (true pose)
+  std::string sensor;    ///< model name
+  int rings = 0;         ///< beams of the sensor
+  int columns = 0;       ///< firings per revolution
+  double stamp = 0.0;    ///< s, simulation time of the sweep start
+  sim::PlanarPose pose;  ///< X_W_L at the sweep start (true pose)
 
   std::size_t size() const { return x.size(); }
   void Reserve(std::size_t n);

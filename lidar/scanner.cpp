@@ -33,8 +33,8 @@ double WeatherDefault(const std::string& weather, double clear, double rain, dou
 struct Firing {
   Eigen::Vector3f origin;
   float cos_yaw, sin_yaw;
-  float time;        // s into the sweep
-  float ray_time;    // Embree's [0, 1] motion time
+  float time;      // s into the sweep
+  float ray_time;  // Embree's [0, 1] motion time
 };
 
 Firing FiringOf(const ScanRequest& r, const SensorModel& s, bool distort, int c) {
@@ -54,7 +54,7 @@ Firing FiringOf(const ScanRequest& r, const SensorModel& s, bool distort, int c)
 struct BeamHit {
   float range;  // tfar: the hit distance, or far_ when nothing was hit
   unsigned inst, geom, prim;
-  float ng_x, ng_y, ng_z;    // Embree's geometric normal (object space of the instance)
+  float ng_x, ng_y, ng_z;     // Embree's geometric normal (object space of the instance)
   float dir_x, dir_y, dir_z;  // world direction
 };
 
@@ -88,10 +88,11 @@ void CastColumn(RTCScene scene, RTCIntersectContext* context, const Firing& f, c
       rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
       rtcIntersect1(scene, context, &rh);
       out[r] = {rh.ray.tfar, rh.hit.instID[0], rh.hit.geomID, rh.hit.primID, rh.hit.Ng_x,
-                rh.hit.Ng_y, rh.hit.Ng_z, rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z};
+                rh.hit.Ng_y, rh.hit.Ng_z,      rh.ray.dir_x,  rh.ray.dir_y,  rh.ray.dir_z};
     }
   } else {
-    using Packet = std::conditional_t<W == 4, RTCRayHit4, std::conditional_t<W == 8, RTCRayHit8, RTCRayHit16>>;
+    using Packet =
+        std::conditional_t<W == 4, RTCRayHit4, std::conditional_t<W == 8, RTCRayHit8, RTCRayHit16>>;
     alignas(64) Packet p;
     alignas(64) int valid[W];
     for (int base = 0; base < rings; base += W) {
@@ -128,10 +129,14 @@ using CastFn = void (*)(RTCScene, RTCIntersectContext*, const Firing&, const flo
 
 CastFn Kernel(int width) {
   switch (width) {
-    case 4: return CastColumn<4>;
-    case 8: return CastColumn<8>;
-    case 16: return CastColumn<16>;
-    default: return CastColumn<1>;
+    case 4:
+      return CastColumn<4>;
+    case 8:
+      return CastColumn<8>;
+    case 16:
+      return CastColumn<16>;
+    default:
+      return CastColumn<1>;
   }
 }
 
@@ -213,8 +218,8 @@ std::uint32_t Scanner::ScanChunk(Scene* scene, const ScanRequest& request, int c
       bool detected = false;
       if (hit) {
         const Surface s = scene->SurfaceOf(h.inst, h.prim, {h.ng_x, h.ng_y, h.ng_z});
-        const float cos_incidence = std::fabs(s.normal.x() * h.dir_x + s.normal.y() * h.dir_y +
-                                              s.normal.z() * h.dir_z);
+        const float cos_incidence =
+            std::fabs(s.normal.x() * h.dir_x + s.normal.y() * h.dir_y + s.normal.z() * h.dir_z);
         const double transmission = two_alpha > 0 ? std::exp(-two_alpha * range) : 1.0;
         const double echo = Reflectivity(s.material) * cos_incidence * transmission;
         if (physics_.intensity_dropoff) {
@@ -262,7 +267,8 @@ void Scanner::Gather(PointCloud* cloud) {
   std::vector<std::size_t> offset(chunks_ + 1, 0);
   for (int k = 0; k < chunks_; ++k) offset[k + 1] = offset[k] + returns_[k];
   const std::size_t total = offset[chunks_];
-  for (auto* v : {&cloud->x, &cloud->y, &cloud->z, &cloud->intensity, &cloud->time}) v->resize(total);
+  for (auto* v : {&cloud->x, &cloud->y, &cloud->z, &cloud->intensity, &cloud->time})
+    v->resize(total);
   cloud->ring.resize(total);
   cloud->label.resize(total);
   const int rings = sensor_.rings();

@@ -9,9 +9,10 @@
 // probability x / (1 + x), x = P / P_min, where P_min is the echo of the sensor's spec target
 // (spec_reflectivity at normal incidence at max_range) — a detector whose chance rises with the
 // signal, so that dark, grazing or distant surfaces thin out the way they do in real scans — and
-// if it survives the random drop-off; nothing beyond max_range returns; its range is blurred by N(0, range_noise²); its intensity is the
-// range-compensated rho cos(theta) exp(-2 alpha R) in [0, 1]. In fog or rain a beam may instead
-// return from droplets at a range drawn from Exp(2 alpha) (backscatter, labelled weather_noise).
+// if it survives the random drop-off; nothing beyond max_range returns; its range is blurred by
+// N(0, range_noise²); its intensity is the range-compensated rho cos(theta) exp(-2 alpha R) in [0,
+// 1]. In fog or rain a beam may instead return from droplets at a range drawn from Exp(2 alpha)
+// (backscatter, labelled weather_noise).
 //
 // Deterministic: each column draws from its own RNG stream seeded by (seed, column), so the output
 // does not depend on the number of threads.
@@ -31,8 +32,8 @@ struct ScanRequest {
   Eigen::Vector3d velocity = Eigen::Vector3d::Zero();  ///< m/s in W (motion distortion)
   double yaw_rate = 0.0;                               ///< rad/s (motion distortion)
   double stamp = 0.0;                                  ///< s, simulation time of the sweep start
-  int hide_uid = -1;        ///< the actor carrying the sensor: never hit by its own beams
-  std::uint64_t seed = 0;   ///< noise and drop-off stream
+  int hide_uid = -1;       ///< the actor carrying the sensor: never hit by its own beams
+  std::uint64_t seed = 0;  ///< noise and drop-off stream
 };
 
 struct ScanStats {
@@ -72,7 +73,7 @@ class Scanner {
 
   SensorModel sensor_;
   sim::LidarPhysics physics_;
-  int packet_width_ = 16;  // fastest here (build/bench/lidar_bench)
+  int packet_width_ = 16;     // fastest here (build/bench/lidar_bench)
   double alpha_ = 0.0;        ///< 1/m
   double backscatter_ = 0.0;  ///< probability per beam
   double min_power_ = 0.0;    ///< P_min: detected with probability 1/2

@@ -23,7 +23,7 @@ namespace codiff::lidar {
 /// What a ray hit, in world terms.
 struct Surface {
   Material material = Material::kAsphalt;
-  std::int32_t label = 0;  ///< actor uid (>= 0) or SurfaceClass (< 0)
+  std::int32_t label = 0;                             ///< actor uid (>= 0) or SurfaceClass (< 0)
   Eigen::Vector3f normal = Eigen::Vector3f::UnitZ();  ///< unit, world frame
 };
 

@@ -45,8 +45,8 @@ SensorModel Catalog(const std::string& name) {
   } else if (name == "vls128") {
     // Velodyne VLS-128 (approximate table): -25..+15 with a dense 0.11° band between -6.5 and
     // +4.8 (103 beams), 15 sparser beams below it and 10 above; 1800 columns; 245 m; ~3 cm.
-    m.elevations_deg = Concat(Concat(Linspace(-25, -7.6, 15), Linspace(-6.5, 4.72, 103)),
-                              Linspace(5.8, 15, 10));
+    m.elevations_deg =
+        Concat(Concat(Linspace(-25, -7.6, 15), Linspace(-6.5, 4.72, 103)), Linspace(5.8, 15, 10));
     m.columns = 1800;
     m.max_range = 245;
     m.range_noise = 0.03;

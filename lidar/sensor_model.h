@@ -24,7 +24,7 @@ struct SensorModel {
   /// A Lambertian target of this reflectivity at normal incidence at max_range is detected with
   /// probability 1/2 (the detector's sensitivity; see scanner.h).
   double spec_reflectivity = 0.1;
-  double range_noise = 0.02;           ///< m, 1 sigma, along the beam
+  double range_noise = 0.02;  ///< m, 1 sigma, along the beam
 
   int rings() const { return static_cast<int>(elevations_deg.size()); }
   double sweep_duration() const { return 1.0 / rate; }

@@ -1,9 +1,8 @@
 #include "lidar/world_builder.h"
 
-#include <opencv2/imgproc.hpp>
-
 #include <algorithm>
 #include <cmath>
+#include <opencv2/imgproc.hpp>
 #include <set>
 #include <string>
 
@@ -118,7 +117,8 @@ void AddRoads(TriangleMesh* mesh, const sim::RoadGeometry& roads) {
     mesh->AddStrip(lane.centerline, lane.width, 0.0f, Material::kAsphalt, L(Label::kRoad));
     // A dashed line on the left edge of every lane but the leftmost (index 0 is the rightmost;
     // the next lane of the same edge lies to the left).
-    const std::string left_neighbour = EdgeOf(lane.id) + "_" + std::to_string(LaneIndex(lane.id) + 1);
+    const std::string left_neighbour =
+        EdgeOf(lane.id) + "_" + std::to_string(LaneIndex(lane.id) + 1);
     if (lane_ids.count(left_neighbour) == 0) continue;
     for (const auto& dash : Dashes(OffsetPolyline(lane.centerline, 0.5 * lane.width), 3.0, 6.0)) {
       mesh->AddStrip(dash, 0.15, 0.005f, Material::kLaneMarking, L(Label::kLaneMarking));
@@ -170,7 +170,8 @@ LandMask MakeLandMask(const sim::RoadGeometry& roads, double margin, double setb
   for (const sim::JunctionGeometry& junction : roads.junctions) {
     std::vector<cv::Point> points;
     for (const auto& p : junction.outline) points.push_back(mask.Pixel(p));
-    if (points.size() >= 3) cv::fillPoly(mask.occupied, std::vector<std::vector<cv::Point>>{points}, 255);
+    if (points.size() >= 3)
+      cv::fillPoly(mask.occupied, std::vector<std::vector<cv::Point>>{points}, 255);
     cv::circle(mask.occupied, mask.Pixel(junction.center), static_cast<int>(setback + 8), 255, -1);
   }
   return mask;
@@ -210,8 +211,10 @@ void AddLamp(TriangleMesh* mesh, const Eigen::Vector2d& p, const Eigen::Vector2d
   const float x = static_cast<float>(p.x()), y = static_cast<float>(p.y());
   mesh->AddCylinder(x, y, 0.12f, 0.0f, 8.0f, 8, Material::kMetal, L(Label::kPole));
   const Eigen::Vector2d arm_end = p + 1.8 * toward_road;
-  mesh->AddBox({float(std::min(p.x(), arm_end.x()) - 0.08), float(std::min(p.y(), arm_end.y()) - 0.08), 7.8f},
-               {float(std::max(p.x(), arm_end.x()) + 0.08), float(std::max(p.y(), arm_end.y()) + 0.08), 8.0f},
+  mesh->AddBox({float(std::min(p.x(), arm_end.x()) - 0.08),
+                float(std::min(p.y(), arm_end.y()) - 0.08), 7.8f},
+               {float(std::max(p.x(), arm_end.x()) + 0.08),
+                float(std::max(p.y(), arm_end.y()) + 0.08), 8.0f},
                Material::kMetal, L(Label::kPole));
 }
 
@@ -243,15 +246,16 @@ void AddFurniture(TriangleMesh* mesh, const sim::RoadGeometry& roads, sim::Rng* 
     // The far side from the traffic: the right of the lane's direction.
     const double outward = lane.sidewalk ? 0.5 * lane.width - 0.4 : 0.5 * lane.width + 1.5;
     const double start = 5.0 + 10.0 * rng->Uniform();
-    WalkPolyline(lane.centerline, start, 12.0, [&](const Eigen::Vector2d& p, const Eigen::Vector2d& d) {
-      const Eigen::Vector2d right = -LeftNormal(d);
-      const double u = rng->Uniform();
-      if (u < 0.25) {
-        AddLamp(mesh, p + outward * right, -right);
-      } else if (u < 0.55 && lane.sidewalk) {
-        AddTree(mesh, p + outward * right, rng);
-      }
-    });
+    WalkPolyline(lane.centerline, start, 12.0,
+                 [&](const Eigen::Vector2d& p, const Eigen::Vector2d& d) {
+                   const Eigen::Vector2d right = -LeftNormal(d);
+                   const double u = rng->Uniform();
+                   if (u < 0.25) {
+                     AddLamp(mesh, p + outward * right, -right);
+                   } else if (u < 0.55 && lane.sidewalk) {
+                     AddTree(mesh, p + outward * right, rng);
+                   }
+                 });
   }
   for (const sim::JunctionGeometry& junction : roads.junctions) {
     if (junction.outline.size() < 4) continue;

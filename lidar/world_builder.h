@@ -24,6 +24,7 @@ TriangleMesh BuildStaticWorld(const sim::RoadGeometry& roads, const sim::WorldCo
                               std::uint64_t seed);
 
 /// A polyline moved sideways by `offset` (positive = left of its direction).
-std::vector<Eigen::Vector2d> OffsetPolyline(const std::vector<Eigen::Vector2d>& line, double offset);
+std::vector<Eigen::Vector2d> OffsetPolyline(const std::vector<Eigen::Vector2d>& line,
+                                            double offset);
 
 }  // namespace codiff::lidar

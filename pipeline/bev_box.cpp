@@ -54,7 +54,8 @@ double BevIou(const Box3d& a, const Box3d& b) {
   const double area_b = b.size.x() * b.size.y();
   if (area_a <= 0 || area_b <= 0) return 0.0;
   // Far apart: no overlap (cheap reject before clipping).
-  const double reach = 0.5 * (std::hypot(a.size.x(), a.size.y()) + std::hypot(b.size.x(), b.size.y()));
+  const double reach =
+      0.5 * (std::hypot(a.size.x(), a.size.y()) + std::hypot(b.size.x(), b.size.y()));
   if ((a.center.head<2>() - b.center.head<2>()).squaredNorm() > reach * reach) return 0.0;
   const double inter = BevIntersectionArea(a, b);
   return inter / (area_a + area_b - inter);

@@ -3,7 +3,6 @@
 // in double precision) rather than through OpenCV's float rotatedRectangleIntersection.
 
 #include <Eigen/Core>
-
 #include <array>
 #include <vector>
 

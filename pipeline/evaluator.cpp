@@ -1,13 +1,12 @@
 #include "pipeline/evaluator.h"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
-#include <set>
+#include <nlohmann/json.hpp>
 #include <numeric>
+#include <set>
 #include <sstream>
 
 #include "sim/error.h"
@@ -73,9 +72,8 @@ std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOpti
     }
     const bool tp = !gt.empty() && best >= threshold;
     if (tp) gt.erase(gt.begin() + static_cast<std::ptrdiff_t>(best_index));
-    if (!tp && std::any_of(dont_care.begin(), dont_care.end(), [&](const Box3d* g) {
-          return BevIou(det->box, *g) >= threshold;
-        })) {
+    if (!tp && std::any_of(dont_care.begin(), dont_care.end(),
+                           [&](const Box3d* g) { return BevIou(det->box, *g) >= threshold; })) {
       continue;  // on a don't-care box: neither a true nor a false positive
     }
     outcomes->push_back({det->score, tp});
@@ -139,10 +137,12 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
   }
   if (!options.range.empty()) {
     const std::vector<double>& r = options.range;
-    if (r.size() != 4 || !std::all_of(r.begin(), r.end(), [](double v) { return std::isfinite(v); }) ||
+    if (r.size() != 4 ||
+        !std::all_of(r.begin(), r.end(), [](double v) { return std::isfinite(v); }) ||
         !(r[0] < r[2] && r[1] < r[3])) {
-      throw Error("evaluation range: expected finite [x_min, y_min, x_max, y_max] with x_min < "
-                  "x_max and y_min < y_max");
+      throw Error(
+          "evaluation range: expected finite [x_min, y_min, x_max, y_max] with x_min < "
+          "x_max and y_min < y_max");
     }
   }
   EvalResult result;
@@ -276,8 +276,10 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
       frames.push_back(std::move(frame));
     }
   } catch (const nlohmann::json::exception& e) {
-    throw MakeError(ground_truth_file, ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
-                    "\"size\", \"yaw\", \"visible\"}]}]}: ", e.what());
+    throw MakeError(ground_truth_file,
+                    ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
+                    "\"size\", \"yaw\", \"visible\"}]}]}: ",
+                    e.what());
   }
   try {
     std::set<std::string> seen;
@@ -298,8 +300,10 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
       }
     }
   } catch (const nlohmann::json::exception& e) {
-    throw MakeError(detections_file, ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
-                    "\"size\", \"yaw\", \"score\"}]}]}: ", e.what());
+    throw MakeError(detections_file,
+                    ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
+                    "\"size\", \"yaw\", \"score\"}]}]}: ",
+                    e.what());
   }
   return frames;
 }

@@ -1,8 +1,8 @@
 #pragma once
 // Ground truth for one ego at one frame: every actor whose box lies inside the evaluation range of
-// the ego's true LiDAR frame (all 8 corners in x and y, as OpenCOOD), with the points each agent's sweep put
-// on it and a visible flag (>= min_points from at least one agent within communication range).
-// The ego's own vehicle is not an object to detect.
+// the ego's true LiDAR frame (all 8 corners in x and y, as OpenCOOD), with the points each agent's
+// sweep put on it and a visible flag (>= min_points from at least one agent within communication
+// range). The ego's own vehicle is not an object to detect.
 
 #include <vector>
 
@@ -17,7 +17,7 @@ struct GroundTruthBox {
   Eigen::Vector3d center = Eigen::Vector3d::Zero();  ///< in the ego's LiDAR frame
   Eigen::Vector3d size = Eigen::Vector3d::Zero();    ///< l, w, h
   double yaw = 0.0;                                  ///< in the ego's LiDAR frame
-  std::vector<int> points_per_agent;  ///< same order as frame.agents
+  std::vector<int> points_per_agent;                 ///< same order as frame.agents
   bool visible = false;
   double distance = 0.0;  ///< m, planar, from the ego's LiDAR
 };

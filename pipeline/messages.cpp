@@ -46,8 +46,7 @@ void CheckDelayFits(const sim::Channel& channel, std::int64_t frames, const std:
   const int delay = channel.MaxDelayFrames();
   if (delay >= frames) {
     throw MakeError(source, ": 'channel.delay': up to ", delay, " frames of delay (",
-                    channel.config().delay, ") does not fit in a recording of ", frames,
-                    " frames");
+                    channel.config().delay, ") does not fit in a recording of ", frames, " frames");
   }
 }
 

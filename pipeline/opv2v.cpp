@@ -1,6 +1,5 @@
 #include "pipeline/opv2v.h"
 
-#include <nlohmann/json.hpp>
 #include <yaml-cpp/yaml.h>
 
 #include <algorithm>
@@ -10,6 +9,7 @@
 #include <cstring>
 #include <filesystem>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <set>
 
 #include "lidar/pcd_io.h"
@@ -48,8 +48,8 @@ void Number(YAML::Emitter* out, double value) {
 void AppendFixed(std::string* out, float value) {
   char buffer[32];
   if (value > -5e-5f && value < 5e-5f) value = 0.0f;  // no "-0.0000"
-  const auto result = std::to_chars(buffer, buffer + sizeof(buffer), value,
-                                    std::chars_format::fixed, 4);
+  const auto result =
+      std::to_chars(buffer, buffer + sizeof(buffer), value, std::chars_format::fixed, 4);
   out->append(buffer, result.ptr);
 }
 
@@ -148,11 +148,12 @@ std::string WorldJson(const CooperativeFrame& frame, const nlohmann::ordered_jso
   }
   Json agents = Json::array();
   for (const AgentFrame& g : frame.agents) {
-    agents.push_back({{"id", g.id},
-                      {"kind", g.kind == sim::AgentKind::kRsu ? "rsu" : "vehicle"},
-                      {"actor_uid", g.actor_uid},
-                      {"lidar_pose", {g.lidar.position.x(), g.lidar.position.y(),
-                                      g.lidar.position.z(), g.lidar.yaw}}});
+    agents.push_back(
+        {{"id", g.id},
+         {"kind", g.kind == sim::AgentKind::kRsu ? "rsu" : "vehicle"},
+         {"actor_uid", g.actor_uid},
+         {"lidar_pose",
+          {g.lidar.position.x(), g.lidar.position.y(), g.lidar.position.z(), g.lidar.yaw}}});
   }
   Json world = {{"frame", "codiff world: x east, y north, z up, metres, radians"},
                 {"tick", frame.tick},
@@ -178,9 +179,9 @@ void FromCarla(const CarlaPose& carla, Eigen::Vector3d* position, double* yaw) {
 std::string EncodeOpv2vPcd(const lidar::PointCloud& cloud, bool binary) {
   std::string out =
       "# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z rgb\nSIZE 4 4 4 4\n"
-      "TYPE F F F U\nCOUNT 1 1 1 1\nWIDTH " + std::to_string(cloud.size()) +
-      "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " + std::to_string(cloud.size()) + "\nDATA " +
-      (binary ? "binary" : "ascii") + "\n";
+      "TYPE F F F U\nCOUNT 1 1 1 1\nWIDTH " +
+      std::to_string(cloud.size()) + "\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS " +
+      std::to_string(cloud.size()) + "\nDATA " + (binary ? "binary" : "ascii") + "\n";
   out.reserve(out.size() + cloud.size() * (binary ? 16 : 36));
   for (std::size_t i = 0; i < cloud.size(); ++i) {
     const auto level =
@@ -217,7 +218,8 @@ Opv2vWriter::Opv2vWriter(const std::string& root, const std::string& split,
   if (error) throw MakeError(dir_, ": cannot create the dataset folder: ", error.message());
   // A run that was killed may have left temporary files behind: they are never complete.
   for (const auto& entry : fs::recursive_directory_iterator(dir_)) {
-    if (entry.is_regular_file() && entry.path().filename().string().find(".tmp.") != std::string::npos) {
+    if (entry.is_regular_file() &&
+        entry.path().filename().string().find(".tmp.") != std::string::npos) {
       fs::remove(entry.path(), error);
     }
   }
@@ -244,8 +246,9 @@ void Opv2vWriter::CheckSameRun() const {
                     now.random_seed, "; use another --out or remove the folder");
   }
   if (sim::ToYaml(before) != sim::ToYaml(now)) {
-    throw MakeError(dir_, ": holds frames of another scenario (its data_protocol.yaml differs from ",
-                    scenario_.name, "'s effective scenario); use another --out or remove the folder");
+    throw MakeError(
+        dir_, ": holds frames of another scenario (its data_protocol.yaml differs from ",
+        scenario_.name, "'s effective scenario); use another --out or remove the folder");
   }
   for (const auto& entry : fs::directory_iterator(dir_)) {
     const std::string name = entry.path().filename().string();
@@ -374,7 +377,8 @@ std::vector<double> Numbers(const YAML::Node& node, std::size_t n, const std::st
   return out;
 }
 
-sim::PlanarPose PoseFrom(const YAML::Node& node, const std::string& file, const std::string& field) {
+sim::PlanarPose PoseFrom(const YAML::Node& node, const std::string& file,
+                         const std::string& field) {
   const std::vector<double> v = Numbers(node, 6, file, field);
   sim::PlanarPose pose;
   FromCarla({v[0], v[1], v[2], v[4]}, &pose.position, &pose.yaw);
@@ -411,7 +415,7 @@ AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_
   AgentFrame agent;
   agent.id = id;
   agent.kind = (root["RSU"] && root["RSU"].as<bool>(false)) || id < 0 ? sim::AgentKind::kRsu
-                                                                       : sim::AgentKind::kVehicle;
+                                                                      : sim::AgentKind::kVehicle;
   agent.lidar = PoseFrom(root["lidar_pose"], yaml_path, "lidar_pose");
   agent.vehicle = root["true_ego_pos"] ? PoseFrom(root["true_ego_pos"], yaml_path, "true_ego_pos")
                                        : agent.lidar;
@@ -567,8 +571,7 @@ std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir)
     frame.time = 0.1 * static_cast<double>(frame.tick);
     std::map<int, sim::Actor> seen;
     for (const int id : ids) {
-      frame.agents.push_back(
-          ReadAgent(scenario_dir + "/" + std::to_string(id), id, stamp, &seen));
+      frame.agents.push_back(ReadAgent(scenario_dir + "/" + std::to_string(id), id, stamp, &seen));
     }
     for (auto& [uid, actor] : seen) frame.actors.push_back(actor);
     const std::string world = scenario_dir + "/world_" + stamp + ".json";

@@ -43,7 +43,9 @@ const Actor* AgentSelector::Candidate(const std::vector<const Actor*>& free, con
   const double cos_same_way = std::cos(kSameWayDegrees * M_PI / 180.0);
   auto rank = [&](const Actor* a) {
     const double distance = PlanarDistance(a->center, near);
-    const int tier = distance <= 0.5 * config_.comm_range ? 0 : distance <= config_.comm_range ? 2 : 4;
+    const int tier = distance <= 0.5 * config_.comm_range ? 0
+                     : distance <= config_.comm_range     ? 2
+                                                          : 4;
     const bool along = ego != nullptr && std::cos(a->yaw - ego->yaw) >= cos_same_way;
     return std::make_pair(tier + (along ? 0 : 1), distance);
   };
@@ -78,8 +80,9 @@ std::vector<Agent> AgentSelector::Update(const std::vector<Actor>& actors) {
   }
   auto find = [&](const std::string& id) -> const Actor* {
     if (id.empty()) return nullptr;
-    const auto it = std::lower_bound(actors.begin(), actors.end(), id,
-                                     [](const Actor& a, const std::string& key) { return a.id < key; });
+    const auto it =
+        std::lower_bound(actors.begin(), actors.end(), id,
+                         [](const Actor& a, const std::string& key) { return a.id < key; });
     return it != actors.end() && it->id == id ? &*it : nullptr;
   };
 
@@ -105,8 +108,7 @@ std::vector<Agent> AgentSelector::Update(const std::vector<Actor>& actors) {
         free.push_back(a);
       }
       const Eigen::Vector3d near = ego != nullptr ? ego->center : last_ego_position_;
-      const Actor* chosen =
-          Candidate(free, ego, near, slot == 0 || config_.selection == "cluster");
+      const Actor* chosen = Candidate(free, ego, near, slot == 0 || config_.selection == "cluster");
       if (drifted && chosen == nullptr) continue;  // keep it until a better one is near
       const bool was_filled = !slots_[slot].empty();
       slots_[slot] = chosen != nullptr ? chosen->id : std::string();

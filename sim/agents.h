@@ -55,7 +55,8 @@ class AgentSelector {
   int replacements_ = 0;
 };
 
-/// The LiDAR pose X_W_L of a sensor mounted on `actor` (mount in the vehicle frame, z above ground).
+/// The LiDAR pose X_W_L of a sensor mounted on `actor` (mount in the vehicle frame, z above
+/// ground).
 PlanarPose MountedLidarPose(const Actor& actor, const MountConfig& mount);
 
 }  // namespace codiff::sim

@@ -39,8 +39,8 @@ void YamlReader::Finish() const {
     if (known.count(key) == 0) {
       std::string allowed;
       for (const auto& name : known_) allowed += (allowed.empty() ? "" : ", ") + name;
-      throw MakeError(Where(entry.first), "unknown key '", Join(key.c_str()), "' (allowed here: ",
-                      allowed, ")");
+      throw MakeError(Where(entry.first), "unknown key '", Join(key.c_str()),
+                      "' (allowed here: ", allowed, ")");
     }
   }
 }

@@ -1,7 +1,7 @@
 #pragma once
-// The project's one error type. Library code throws codiff::Error for bad input (a scenario field, a
-// file, a flag, a message from another agent); the CLI catches it at the edge, prints the one-line
-// message and exits non-zero. Broken internal invariants are not errors: they abort.
+// The project's one error type. Library code throws codiff::Error for bad input (a scenario field,
+// a file, a flag, a message from another agent); the CLI catches it at the edge, prints the
+// one-line message and exits non-zero. Broken internal invariants are not errors: they abort.
 
 #include <sstream>
 #include <stdexcept>

@@ -117,8 +117,8 @@ ProcessResult RunProcess(const std::vector<std::string>& argv) {
 void RunOrThrow(const std::vector<std::string>& argv, const std::string& what) {
   const ProcessResult result = RunProcess(argv);
   if (result.exit_code != 0) {
-    throw MakeError(what, " failed: '", JoinCommand(argv), "' exited with ", result.exit_code,
-                    ": ", LastLines(result.output, 3));
+    throw MakeError(what, " failed: '", JoinCommand(argv), "' exited with ", result.exit_code, ": ",
+                    LastLines(result.output, 3));
   }
 }
 

@@ -1,8 +1,9 @@
 #pragma once
 // Running SUMO's command-line tools (netgenerate, netconvert, randomTrips.py, duarouter, sumo).
 
-#include <string>
 #include <sys/types.h>
+
+#include <string>
 #include <vector>
 
 namespace codiff::sim {

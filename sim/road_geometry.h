@@ -4,7 +4,6 @@
 // loaded with the network. World frame W, metres.
 
 #include <Eigen/Core>
-
 #include <string>
 #include <vector>
 
@@ -32,8 +31,8 @@ struct PolygonGeometry {
 struct RoadGeometry {
   std::vector<LaneGeometry> lanes;  ///< normal lanes only (junction-internal lanes are covered
                                     ///< by the junction areas), sorted by id
-  std::vector<JunctionGeometry> junctions;  ///< sorted by id
-  std::vector<PolygonGeometry> polygons;    ///< sorted by id
+  std::vector<JunctionGeometry> junctions;        ///< sorted by id
+  std::vector<PolygonGeometry> polygons;          ///< sorted by id
   Eigen::Vector2d min = Eigen::Vector2d::Zero();  ///< bounding box of all lanes and junctions
   Eigen::Vector2d max = Eigen::Vector2d::Zero();
 };

@@ -16,7 +16,8 @@ namespace {
 // Collects the scenario's file name into every message of one validation pass.
 class Checker {
  public:
-  explicit Checker(const Scenario& s) : Checker(s.source_file.empty() ? "<scenario>" : s.source_file) {}
+  explicit Checker(const Scenario& s)
+      : Checker(s.source_file.empty() ? "<scenario>" : s.source_file) {}
   explicit Checker(std::string file) : file_(std::move(file)) {}
 
   void Require(bool ok, const std::string& field, const std::string& expectation) const {
@@ -37,8 +38,7 @@ class Checker {
   }
   void FileExists(const std::string& path, const std::string& field) const {
     std::error_code error;  // a name too long for the OS is no file either, not an exception
-    Require(fs::is_regular_file(path, error), field,
-            "an existing file, '" + path + "' is not one");
+    Require(fs::is_regular_file(path, error), field, "an existing file, '" + path + "' is not one");
   }
 
  private:
@@ -105,16 +105,17 @@ void ValidateDemand(const DemandConfig& d, const Checker& check) {
 
 void ValidateAgents(const Scenario& s, const Checker& check) {
   const AgentsConfig& a = s.agents;
-  check.Require(a.connected_vehicles >= 0 && a.connected_vehicles <= 64, "agents.connected_vehicles",
-                "0..64 connected vehicles");
+  check.Require(a.connected_vehicles >= 0 && a.connected_vehicles <= 64,
+                "agents.connected_vehicles", "0..64 connected vehicles");
   check.Require(a.connected_vehicles > 0 || !s.rsus.empty(), "agents.connected_vehicles",
                 "at least one connected vehicle or one RSU");
   check.Require(!a.classes.empty() || a.connected_vehicles == 0, "agents.classes",
                 "at least one eligible actor class");
   for (std::size_t i = 0; i < a.classes.size(); ++i) {
     ActorClass parsed;
-    check.Require(ParseActorClass(a.classes[i], &parsed), "agents.classes[" + std::to_string(i) + "]",
-                  "one of car | van | truck | bus | motorcycle | bicycle, got '" + a.classes[i] + "'");
+    check.Require(
+        ParseActorClass(a.classes[i], &parsed), "agents.classes[" + std::to_string(i) + "]",
+        "one of car | van | truck | bus | motorcycle | bicycle, got '" + a.classes[i] + "'");
   }
   check.OneOf(a.selection, {"cluster", "random"}, "agents.selection");
   check.OneOf(a.replacement, {"on_leave", "out_of_range"}, "agents.replacement");
@@ -217,9 +218,9 @@ Scenario LoadScenario(const std::string& path) {
 std::string ToYaml(const Scenario& scenario) {
   // Paths become absolute, so that the effective copy loads from wherever it is written.
   Scenario effective = scenario;
-  for (std::string* path : {&effective.network.file, &effective.network.plain.nodes,
-                            &effective.network.plain.edges, &effective.network.plain.connections,
-                            &effective.network.plain.tllogics}) {
+  for (std::string* path :
+       {&effective.network.file, &effective.network.plain.nodes, &effective.network.plain.edges,
+        &effective.network.plain.connections, &effective.network.plain.tllogics}) {
     if (!path->empty()) *path = ResolvePath(scenario, *path);
   }
   return config::YamlWriter::WriteStruct(effective);

@@ -1,7 +1,7 @@
 #pragma once
-// A scenario: the road network, the traffic demand, the SUMO session and the connected agents of one
-// run. Loaded strictly from YAML (see config_io.h); every default is the in-class initialiser below.
-// Relative paths in a scenario file are resolved against the file's folder.
+// A scenario: the road network, the traffic demand, the SUMO session and the connected agents of
+// one run. Loaded strictly from YAML (see config_io.h); every default is the in-class initialiser
+// below. Relative paths in a scenario file are resolved against the file's folder.
 
 #include <cstdint>
 #include <string>
@@ -98,7 +98,8 @@ struct NetworkConfig {
   }
 };
 
-/// Shares of each SUMO vehicle class in the demand (normalised; dimensions are SUMO's vClass defaults).
+/// Shares of each SUMO vehicle class in the demand (normalised; dimensions are SUMO's vClass
+/// defaults).
 struct VehicleMix {
   double passenger = 0.82;
   double van = 0.07;  ///< SUMO vClass "delivery"
@@ -213,15 +214,15 @@ struct RsuConfig {
 /// keeps the model's own value. "generic" builds the beam table from channels and FOV, or takes
 /// an explicit table of elevations.
 struct SensorConfig {
-  std::string model = "hdl64";  ///< vlp16 | hdl32 | hdl64 | vls128 | os1-64 | os1-128 | generic
-  int columns = 0;              ///< firings per revolution (0 = the model's)
-  double rate = 0.0;            ///< Hz (0 = the model's, 10)
-  double min_range = 0.0;       ///< m (0 = the model's)
-  double max_range = 0.0;       ///< m, for the spec target (0 = the model's)
-  double range_noise = -1.0;    ///< m, 1 sigma (-1 = the model's)
-  int channels = 32;            ///< generic: number of beams, spread over [fov_down, fov_up]
-  double fov_up = 10.0;         ///< generic: degrees
-  double fov_down = -30.0;      ///< generic: degrees
+  std::string model = "hdl64";     ///< vlp16 | hdl32 | hdl64 | vls128 | os1-64 | os1-128 | generic
+  int columns = 0;                 ///< firings per revolution (0 = the model's)
+  double rate = 0.0;               ///< Hz (0 = the model's, 10)
+  double min_range = 0.0;          ///< m (0 = the model's)
+  double max_range = 0.0;          ///< m, for the spec target (0 = the model's)
+  double range_noise = -1.0;       ///< m, 1 sigma (-1 = the model's)
+  int channels = 32;               ///< generic: number of beams, spread over [fov_down, fov_up]
+  double fov_up = 10.0;            ///< generic: degrees
+  double fov_down = -30.0;         ///< generic: degrees
   std::vector<double> elevations;  ///< generic: explicit table, degrees, low -> high
 
   /// The catalogue model `name` with no overrides.
@@ -247,14 +248,14 @@ struct SensorConfig {
 
 /// What happens to a beam between the sensor and the surface and back.
 struct LidarPhysics {
-  double random_dropoff = 0.0;  ///< probability that any return is lost
-  bool intensity_dropoff = true;  ///< returns too weak for the detector (laser radar eq.) are lost
+  double random_dropoff = 0.0;     ///< probability that any return is lost
+  bool intensity_dropoff = true;   ///< returns too weak for the detector (laser radar eq.) are lost
   bool motion_distortion = false;  ///< fire each column at its own time in the sweep
   std::string weather = "clear";   ///< clear | fog | rain
   double attenuation = -1.0;       ///< 1/m, alpha in exp(-2 alpha R) (-1: clear 0, rain 0.01,
                                    ///< fog 0.06)
-  double backscatter = -1.0;  ///< probability per beam of a false droplet return (-1: clear 0,
-                              ///< rain 0.01, fog 0.2)
+  double backscatter = -1.0;       ///< probability per beam of a false droplet return (-1: clear 0,
+                                   ///< rain 0.01, fog 0.2)
   template <class A>
   void Serialize(A* a) {
     a->Visit("random_dropoff", &random_dropoff);
@@ -286,7 +287,7 @@ struct WorldConfig {
 };
 
 struct LidarConfig {
-  SensorConfig vehicle;                    ///< on every connected vehicle's roof
+  SensorConfig vehicle;                           ///< on every connected vehicle's roof
   SensorConfig rsu = SensorConfig::Of("vls128");  ///< on every RSU mast
   LidarPhysics physics;
   WorldConfig world;
@@ -306,14 +307,14 @@ struct ChannelConfig {
   /// per_frame: a fresh draw per agent per frame, the ego included (CoAlign / HEAL);
   /// fixed_bias: one draw per non-ego agent for the whole run (OpenCOOD / V2X-ViT, also on z).
   std::string mode = "per_frame";
-  double sigma_t = 0.0;  ///< m, on x and y
-  double sigma_r = 0.0;  ///< degrees, on yaw
+  double sigma_t = 0.0;        ///< m, on x and y
+  double sigma_r = 0.0;        ///< degrees, on yaw
   std::string delay = "none";  ///< none | fixed | uniform | binomial
   double delay_ms = 0.0;       ///< fixed: the delay; uniform: the upper bound
   int binomial_n = 10;         ///< binomial: frames ~ B(n, p) (CoBEVFlow)
   double binomial_p = 0.3;
-  double loss = 0.0;   ///< probability that a message is lost
-  double range = 0.0;  ///< m, communication range (0 = unlimited)
+  double loss = 0.0;        ///< probability that a message is lost
+  double range = 0.0;       ///< m, communication range (0 = unlimited)
   std::int64_t seed = 303;  ///< the noise stream (CoAlign's test seed by default)
   /// Faulty and adversarial agents (sim/attacker.h: kinds, strengths, defaults); none by default.
   std::vector<AttackerConfig> attackers;

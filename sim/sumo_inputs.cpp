@@ -111,10 +111,16 @@ std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int
   // Insert on the best lane at the highest safe speed: with SUMO's defaults (first lane, standing
   // start) insertion, not the road, limits how dense traffic can get.
   const std::string trip_attributes = "type=\"mix\" departLane=\"best\" departSpeed=\"max\"";
-  const std::vector<std::string> key_parts{
-      kGeneratorVersion, SumoVersion(), ReadFileOrThrow(net_file), types,
-      trip_attributes,   seed_text,     Num(d.period),             Num(d.end),
-      Num(d.fringe_factor), Num(d.min_distance)};
+  const std::vector<std::string> key_parts{kGeneratorVersion,
+                                           SumoVersion(),
+                                           ReadFileOrThrow(net_file),
+                                           types,
+                                           trip_attributes,
+                                           seed_text,
+                                           Num(d.period),
+                                           Num(d.end),
+                                           Num(d.fringe_factor),
+                                           Num(d.min_distance)};
   const std::string name = s.name + "-" + HashParts(key_parts) + ".rou.xml";
   return CachedFile(
       cache_dir + "/routes", name,
@@ -126,18 +132,40 @@ std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int
         WriteFileAtomically(types_file, types);
         const std::string what = s.source_file + ": demand: ";
         try {
-          RunOrThrow({"python3", SumoToolsDir() + "/randomTrips.py", "--net-file", net_file,
-                      "--output-trip-file", trips_file, "--seed", seed_text, "--begin", "0",
-                      "--end", Num(d.end), "--period", Num(d.period), "--fringe-factor",
-                      Num(d.fringe_factor), "--min-distance", Num(d.min_distance),
-                      "--trip-attributes", trip_attributes},
+          RunOrThrow({"python3",
+                      SumoToolsDir() + "/randomTrips.py",
+                      "--net-file",
+                      net_file,
+                      "--output-trip-file",
+                      trips_file,
+                      "--seed",
+                      seed_text,
+                      "--begin",
+                      "0",
+                      "--end",
+                      Num(d.end),
+                      "--period",
+                      Num(d.period),
+                      "--fringe-factor",
+                      Num(d.fringe_factor),
+                      "--min-distance",
+                      Num(d.min_distance),
+                      "--trip-attributes",
+                      trip_attributes},
                      what + "randomTrips");
           // duarouter also writes every route's alternatives (1-7 MB, next to its output, by
           // default): codiff never reads them.
-          RunOrThrow({"duarouter", "--net-file", net_file, "--route-files", trips_file,
-                      "--additional-files", types_file, "--output-file", tmp, "--seed", seed_text,
-                      "--alternatives-output", "/dev/null", "--ignore-errors", "true",
-                      "--no-step-log", "true", "--no-warnings", "true", "--write-license", "false"},
+          RunOrThrow({"duarouter", "--net-file",
+                      net_file,    "--route-files",
+                      trips_file,  "--additional-files",
+                      types_file,  "--output-file",
+                      tmp,         "--seed",
+                      seed_text,   "--alternatives-output",
+                      "/dev/null", "--ignore-errors",
+                      "true",      "--no-step-log",
+                      "true",      "--no-warnings",
+                      "true",      "--write-license",
+                      "false"},
                      what + "duarouter");
         } catch (...) {
           std::remove(types_file.c_str());
@@ -158,8 +186,10 @@ std::string VehicleTypesXml(const VehicleMix& mix) {
     const char* vclass;
     double share;
   };
-  const Share shares[] = {{"car", "passenger", mix.passenger}, {"van", "delivery", mix.van},
-                          {"truck", "truck", mix.truck},       {"bus", "bus", mix.bus},
+  const Share shares[] = {{"car", "passenger", mix.passenger},
+                          {"van", "delivery", mix.van},
+                          {"truck", "truck", mix.truck},
+                          {"bus", "bus", mix.bus},
                           {"motorcycle", "motorcycle", mix.motorcycle},
                           {"bicycle", "bicycle", mix.bicycle}};
   std::ostringstream xml;
@@ -187,8 +217,8 @@ SumoInputs PrepareSumoInputs(const Scenario& scenario, std::int64_t seed,
                              const std::string& cache_dir) {
   SumoToolsDir();
   SumoInputs inputs;
-  inputs.net_file = BuildNetwork(scenario, DeriveSeed(seed, "network"), cache_dir,
-                                 &inputs.network_from_cache);
+  inputs.net_file =
+      BuildNetwork(scenario, DeriveSeed(seed, "network"), cache_dir, &inputs.network_from_cache);
   inputs.route_file = BuildRoutes(scenario, inputs.net_file, DeriveSeed(seed, "demand"), cache_dir,
                                   &inputs.routes_from_cache);
   return inputs;
@@ -196,15 +226,24 @@ SumoInputs PrepareSumoInputs(const Scenario& scenario, std::int64_t seed,
 
 std::vector<std::string> SumoArguments(const Scenario& scenario, const SumoInputs& inputs,
                                        std::int64_t seed) {
-  return {"--net-file",         inputs.net_file,
-          "--route-files",      inputs.route_file,
-          "--step-length",      Num(scenario.sumo.step),
-          "--seed",             std::to_string(DeriveSeed(seed, "sumo")),
-          "--time-to-teleport", Num(scenario.sumo.time_to_teleport),
-          "--no-step-log",      "true",
-          "--no-warnings",      "true",
-          "--duration-log.disable", "true",
-          "--collision.action", "warn"};
+  return {"--net-file",
+          inputs.net_file,
+          "--route-files",
+          inputs.route_file,
+          "--step-length",
+          Num(scenario.sumo.step),
+          "--seed",
+          std::to_string(DeriveSeed(seed, "sumo")),
+          "--time-to-teleport",
+          Num(scenario.sumo.time_to_teleport),
+          "--no-step-log",
+          "true",
+          "--no-warnings",
+          "true",
+          "--duration-log.disable",
+          "true",
+          "--collision.action",
+          "warn"};
 }
 
 }  // namespace codiff::sim

@@ -4,7 +4,8 @@
 //
 //   network: netgenerate (grid | spider | random), netconvert (plain node/edge files) or the user's
 //            .net.xml, validated by SUMO when it loads;
-//   demand:  a vTypeDistribution of the scenario's vehicle mix, randomTrips.py trips, duarouter routes.
+//   demand:  a vTypeDistribution of the scenario's vehicle mix, randomTrips.py trips, duarouter
+//   routes.
 
 #include <cstdint>
 #include <string>

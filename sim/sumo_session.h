@@ -6,7 +6,6 @@
 // SUMO allows one simulation per process per API: close one session before starting the next.
 
 #include <Eigen/Core>
-
 #include <memory>
 #include <string>
 #include <vector>
@@ -42,7 +41,8 @@ class SumoSession {
   virtual std::vector<SumoVehicleSample> Vehicles() = 0;
   /// Static data of a vehicle seen in Vehicles().
   virtual const SumoVehicleInfo& Info(const std::string& vehicle_id) = 0;
-  /// Centre of a junction in the network frame (z = ground). @throws codiff::Error if there is no such junction.
+  /// Centre of a junction in the network frame (z = ground). @throws codiff::Error if there is no
+  /// such junction.
   virtual Eigen::Vector3d JunctionPosition(const std::string& junction_id) = 0;
   /// The network's lanes, junctions and polygons (read once; it does not change).
   virtual RoadGeometry Roads() = 0;

@@ -51,8 +51,8 @@ class SessionImpl final : public SumoSession {
     Guard(backend_, "simulation step", [&] {
       api::Simulation::step();
       for (const std::string& id : api::Simulation::getDepartedIDList()) {
-        api::Vehicle::subscribe(
-            id, {libsumo::VAR_POSITION3D, libsumo::VAR_ANGLE, libsumo::VAR_SPEED});
+        api::Vehicle::subscribe(id,
+                                {libsumo::VAR_POSITION3D, libsumo::VAR_ANGLE, libsumo::VAR_SPEED});
       }
       for (const std::string& id : api::Simulation::getArrivedIDList()) info_.erase(id);
     });
@@ -63,8 +63,9 @@ class SessionImpl final : public SumoSession {
   }
 
   std::vector<SumoVehicleSample> Vehicles() override {
-    const libsumo::SubscriptionResults results = Guard(
-        backend_, "vehicle subscriptions", [] { return api::Vehicle::getAllSubscriptionResults(); });
+    const libsumo::SubscriptionResults results = Guard(backend_, "vehicle subscriptions", [] {
+      return api::Vehicle::getAllSubscriptionResults();
+    });
     std::vector<SumoVehicleSample> samples;
     samples.reserve(results.size());
     for (const auto& [id, values] : results) {  // a std::map: sorted by id
@@ -130,7 +131,8 @@ class SessionImpl final : public SumoSession {
         roads.junctions.push_back(std::move(junction));
       }
       for (const std::string& id : api::Polygon::getIDList()) {
-        roads.polygons.push_back({id, api::Polygon::getType(id), points(api::Polygon::getShape(id))});
+        roads.polygons.push_back(
+            {id, api::Polygon::getType(id), points(api::Polygon::getShape(id))});
       }
       auto by_id = [](const auto& a, const auto& b) { return a.id < b.id; };
       std::sort(roads.lanes.begin(), roads.lanes.end(), by_id);
@@ -163,7 +165,8 @@ class SessionImpl final : public SumoSession {
   T Value(const libsumo::TraCIResults& values, int variable, const std::string& id) const {
     const auto it = values.find(variable);
     const auto typed = it == values.end() ? nullptr : std::dynamic_pointer_cast<T>(it->second);
-    if (!typed) throw MakeError(backend_, ": vehicle '", id, "': subscription lacks variable ", variable);
+    if (!typed)
+      throw MakeError(backend_, ": vehicle '", id, "': subscription lacks variable ", variable);
     return *typed;
   }
 

@@ -66,8 +66,9 @@ Eigen::Isometry3d PlanarPose::ToIsometry() const {
 }
 
 const Actor* WorldState::FindActor(const std::string& id) const {
-  const auto it = std::lower_bound(actors.begin(), actors.end(), id,
-                                   [](const Actor& a, const std::string& key) { return a.id < key; });
+  const auto it =
+      std::lower_bound(actors.begin(), actors.end(), id,
+                       [](const Actor& a, const std::string& key) { return a.id < key; });
   return it != actors.end() && it->id == id ? &*it : nullptr;
 }
 

@@ -3,7 +3,6 @@
 // x east, y north, z up, right-handed, metres, radians. Every later stage reads this struct.
 
 #include <Eigen/Geometry>
-
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -32,10 +31,10 @@ struct Actor {
   std::string id;  ///< SUMO vehicle id: stable for the actor's life
   int uid = 0;     ///< numeric id, unique in the run (first seen = 0, 1, ...): point labels, OPV2V
   ActorClass cls = ActorClass::kCar;
-  Eigen::Vector3d center = Eigen::Vector3d::Zero();  ///< box centre in W (z = ground + h/2)
-  Eigen::Vector3d size = Eigen::Vector3d::Zero();    ///< length, width, height (m)
-  double yaw = 0.0;                                  ///< rad, heading of the box's x axis
-  double speed = 0.0;                                ///< m/s along the heading
+  Eigen::Vector3d center = Eigen::Vector3d::Zero();    ///< box centre in W (z = ground + h/2)
+  Eigen::Vector3d size = Eigen::Vector3d::Zero();      ///< length, width, height (m)
+  double yaw = 0.0;                                    ///< rad, heading of the box's x axis
+  double speed = 0.0;                                  ///< m/s along the heading
   Eigen::Vector3d velocity = Eigen::Vector3d::Zero();  ///< m/s in W
 };
 
@@ -50,8 +49,8 @@ struct Agent {
 };
 
 struct WorldState {
-  double time = 0.0;  ///< s of simulation time (warm-up included)
-  std::int64_t tick = 0;  ///< recorded tick index, 0 at the end of the warm-up
+  double time = 0.0;          ///< s of simulation time (warm-up included)
+  std::int64_t tick = 0;      ///< recorded tick index, 0 at the end of the warm-up
   std::vector<Actor> actors;  ///< sorted by id
   std::vector<Agent> agents;  ///< vehicles by slot, then RSUs
 

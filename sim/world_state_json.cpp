@@ -1,9 +1,8 @@
 #include "sim/world_state_json.h"
 
-#include <nlohmann/json.hpp>
-
 #include <cstdio>
 #include <cstdlib>
+#include <nlohmann/json.hpp>
 
 namespace codiff::sim {
 
@@ -23,13 +22,14 @@ std::string ToJsonLine(const WorldState& world) {
   using Json = nlohmann::ordered_json;
   Json actors = Json::array();
   for (const Actor& a : world.actors) {
-    actors.push_back({{"id", a.id},
-                      {"uid", a.uid},
-                      {"class", ActorClassName(a.cls)},
-                      {"center", {Metres(a.center.x()), Metres(a.center.y()), Metres(a.center.z())}},
-                      {"size", {Metres(a.size.x()), Metres(a.size.y()), Metres(a.size.z())}},
-                      {"yaw", Radians(a.yaw)},
-                      {"speed", Metres(a.speed)}});
+    actors.push_back(
+        {{"id", a.id},
+         {"uid", a.uid},
+         {"class", ActorClassName(a.cls)},
+         {"center", {Metres(a.center.x()), Metres(a.center.y()), Metres(a.center.z())}},
+         {"size", {Metres(a.size.x()), Metres(a.size.y()), Metres(a.size.z())}},
+         {"yaw", Radians(a.yaw)},
+         {"speed", Metres(a.speed)}});
   }
   Json agents = Json::array();
   for (const Agent& g : world.agents) {

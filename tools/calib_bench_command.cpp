@@ -36,8 +36,8 @@ void RunCalibBench(const CalibBenchFlags& flags) {
   pipeline::SetDetectorThreads(flags.threads);
   std::unique_ptr<pipeline::Detector> detector;
   if (flags.boxes != "gt") {
-    detector =
-        std::make_unique<pipeline::Detector>(pipeline::Detector::Load(WeightsOrShipped(flags.weights)));
+    detector = std::make_unique<pipeline::Detector>(
+        pipeline::Detector::Load(WeightsOrShipped(flags.weights)));
   }
   pipeline::CalibrationStudyConfig config;
   config.sigmas = flags.sigmas;

@@ -4,7 +4,6 @@
 // main(), which prints them on one line and exits with 1.
 
 #include <CLI/CLI.hpp>
-
 #include <string>
 
 namespace codiff::tools {

@@ -31,14 +31,18 @@ struct EvalFlags {
 
 void RunEval(const EvalFlags& flags) {
   if (!flags.out.empty() && (flags.out.back() == '/' || fs::is_directory(flags.out))) {
-    throw MakeError("--out: expected a file prefix (writes PREFIX.json and PREFIX.csv), got the "
-                    "folder '", flags.out, "'");
+    throw MakeError(
+        "--out: expected a file prefix (writes PREFIX.json and PREFIX.csv), got the "
+        "folder '",
+        flags.out, "'");
   }
   const std::vector<double>& r = flags.range;
   if (!r.empty() && !(std::isfinite(r[0]) && std::isfinite(r[1]) && std::isfinite(r[2]) &&
                       std::isfinite(r[3]) && r[0] < r[2] && r[1] < r[3])) {
-    throw MakeError("--range: expected finite x_min y_min x_max y_max with x_min < x_max and "
-                    "y_min < y_max, got ", r[0], " ", r[1], " ", r[2], " ", r[3]);
+    throw MakeError(
+        "--range: expected finite x_min y_min x_max y_max with x_min < x_max and "
+        "y_min < y_max, got ",
+        r[0], " ", r[1], " ", r[2], " ", r[3]);
   }
   pipeline::EvalOptions options;
   options.sorting = flags.sorting;

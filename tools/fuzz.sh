@@ -17,19 +17,7 @@ targets=(pcd opv2v scenario eval detector_config)
 step=${1:-all}
 [[ $# -gt 0 ]] && shift
 
-packages=(clang-14 libclang-rt-14-dev)
-missing=()
-for p in "${packages[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if ((${#missing[@]})); then
-  echo "fuzz: installing ${missing[*]}"
-  if [[ $(id -u) -ne 0 ]]; then
-    echo "fuzz: need root to install packages (run as root, or install them yourself)" >&2
-    exit 1
-  fi
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends "${missing[@]}"
-fi
+tools/apt_install.sh clang-14 libclang-rt-14-dev
 
 export UBSAN_OPTIONS="print_stacktrace=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
 

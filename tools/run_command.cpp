@@ -59,8 +59,8 @@ void RunRun(const RunFlags& flags) {
     // A delay as long as the run would leave every sender silent: every method = ego-only.
     const double run_ms = 100.0 * scenario.frames;
     if (!(flags.delay_ms < run_ms)) {
-      throw MakeError("--delay: expected less than the run's ", scenario.frames, " frames x 100 ms = ",
-                      run_ms, " ms, got ", flags.delay_ms, " ms");
+      throw MakeError("--delay: expected less than the run's ", scenario.frames,
+                      " frames x 100 ms = ", run_ms, " ms, got ", flags.delay_ms, " ms");
     }
     scenario.channel.delay = flags.delay_ms > 0 ? "fixed" : "none";
     scenario.channel.delay_ms = flags.delay_ms;
@@ -74,8 +74,8 @@ void RunRun(const RunFlags& flags) {
   config.noise_levels = flags.noise;
   config.ego = flags.ego;
   if (!flags.defence_config.empty()) {
-    config.defence = config::ReadConfigText<pipeline::DefenceConfig>(flags.defence_config,
-                                                                     "--defence-config");
+    config.defence =
+        config::ReadConfigText<pipeline::DefenceConfig>(flags.defence_config, "--defence-config");
   }
   if (!flags.defence.empty()) config.defence.policy = flags.defence;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;

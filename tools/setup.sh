@@ -3,6 +3,7 @@
 # then configures and builds into build/ with Ninja and ccache.
 #   tools/setup.sh            # install + configure + build
 #   CODIFF_BUILD_TYPE=Debug tools/setup.sh
+#   CODIFF_WERROR=OFF tools/setup.sh   # warnings are errors unless turned off (e.g. another compiler)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,25 +18,10 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 
-missing=()
-for p in "${PACKAGES[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
-if ((${#missing[@]})); then
-  echo "setup: installing ${missing[*]}"
-  if [[ $(id -u) -ne 0 ]]; then
-    echo "setup: need root to install packages (run as root, or install them yourself)" >&2
-    exit 1
-  fi
-  export DEBIAN_FRONTEND=noninteractive
-  apt-get update -q
-  apt-get install -y -q --no-install-recommends "${missing[@]}"
-fi
+tools/apt_install.sh "${PACKAGES[@]}"
 
-werror=OFF
-[[ "${CI:-}" == "true" ]] && werror=ON
 cmake -S . -B build -G Ninja \
   -DCMAKE_BUILD_TYPE="${CODIFF_BUILD_TYPE:-RelWithDebInfo}" \
-  -DCODIFF_WERROR="$werror" >/dev/null
+  -DCODIFF_WERROR="${CODIFF_WERROR:-ON}" >/dev/null
 cmake --build build --parallel "$(nproc)"
 echo "setup: built build/codiff"

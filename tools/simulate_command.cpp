@@ -63,7 +63,8 @@ void RunSimulate(const SimulateFlags& flags) {
           std::chrono::duration<double>(std::chrono::steady_clock::now() - scan_start).count();
     }
     std::string note = skipped > 0 ? std::to_string(skipped) + " resumed" : "";
-    if (damaged > 0) note += (note.empty() ? "" : ", ") + std::to_string(damaged) + " damaged, redone";
+    if (damaged > 0)
+      note += (note.empty() ? "" : ", ") + std::to_string(damaged) + " damaged, redone";
     progress.Update(i + 1, note);
   }
   progress.Finish();
@@ -77,8 +78,10 @@ void RunSimulate(const SimulateFlags& flags) {
       "(scan+write %.2f s)\n",
       scenario.frames, written, skipped, agents, scenario.frames / seconds, scan_seconds);
   if (damaged > 0) {
-    std::printf("%d frames found damaged on disk (missing, truncated or altered files) were "
-                "written again\n", damaged);
+    std::printf(
+        "%d frames found damaged on disk (missing, truncated or altered files) were "
+        "written again\n",
+        damaged);
   }
   std::printf("%.1f MB in agent files, %.2f MB per agent-frame (%s PCD)\n", bytes / 1e6,
               bytes / 1e6 / (static_cast<double>(scenario.frames) * agents),

@@ -83,7 +83,8 @@ void RunTrain(const TrainFlags& flags) {
   pipeline::SetDetectorThreads(flags.threads);
   const std::string out = flags.out + "/";
   if (flags.resume && !fs::is_regular_file(out + "checkpoint.pt")) {
-    throw MakeError("--resume: ", out, "checkpoint.pt does not exist (drop --resume to start afresh)");
+    throw MakeError("--resume: ", out,
+                    "checkpoint.pt does not exist (drop --resume to start afresh)");
   }
 
   fs::create_directories(flags.out);

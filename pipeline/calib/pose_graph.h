@@ -38,7 +38,7 @@ struct PoseGraphOptions {
   int max_iterations = 1000;          ///< Levenberg–Marquardt iterations (the paper: ≤ 1000)
   std::string robust_loss = "huber";  ///< on observations: "none" | "huber" | "cauchy"
   double robust_scale = 1.0;          ///< of the loss, in units of the whitened residual (σ)
-  double function_tolerance = 1e-8;  ///< relative cost change: far below the boxes' noise
+  double function_tolerance = 1e-8;   ///< relative cost change: far below the boxes' noise
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-9;
 };

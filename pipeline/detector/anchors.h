@@ -1,6 +1,7 @@
 #pragma once
 // Anchors on the head's BEV grid, the residual box encoding of SECOND/PointPillars, and the
-// assignment of ground truth to anchors (PointPillars, Lang et al.; SECOND, Yan et al.). All boxes in the ground frame G.
+// assignment of ground truth to anchors (PointPillars, Lang et al.; SECOND, Yan et al.). All boxes
+// in the ground frame G.
 //
 // Anchor k = (iy * head_nx + ix) * anchors_per_cell + a sits at the centre of head cell (ix, iy)
 // with yaw anchors.yaws[a]; the network's outputs are laid out in the same order.

@@ -50,8 +50,8 @@ void DetectorConfig::Validate(const std::string& source) const {
               network.layers.size() == network.channels.size(),
           source, "network.layers", "1..8 blocks, as many entries as network.channels");
   for (std::size_t i = 0; i < network.layers.size(); ++i) {
-    Require(network.layers[i] >= 1 && network.layers[i] <= kMaxLayers &&
-                network.channels[i] >= 1 && network.channels[i] <= kMaxChannels,
+    Require(network.layers[i] >= 1 && network.layers[i] <= kMaxLayers && network.channels[i] >= 1 &&
+                network.channels[i] <= kMaxChannels,
             source, "network", "layers 1..64 and channels 1..1024 per block");
   }
   Require(network.upsample_channels >= 1 && network.upsample_channels <= kMaxChannels, source,

@@ -12,9 +12,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   return codiff::fuzz::RunParser(data, size, "fuzz.pt", [](const std::string& text) {
     const DetectorConfig config = ParseDetectorConfig(text, "fuzz.pt (codiff_config)");
     const Anchors anchors = MakeAnchors(config);
-    codiff::fuzz::Check(anchors.count == config.head_nx() * config.head_ny() *
-                                             config.anchors_per_cell(),
-                        "one anchor per head cell and yaw");
+    codiff::fuzz::Check(
+        anchors.count == config.head_nx() * config.head_ny() * config.anchors_per_cell(),
+        "one anchor per head cell and yaw");
     codiff::fuzz::Check(
         ParseDetectorConfig(DetectorConfigToYaml(config), "fuzz.pt (rewritten)").head_nx() ==
             config.head_nx(),

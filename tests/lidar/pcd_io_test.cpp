@@ -72,19 +72,25 @@ TEST(Pcd, MalformedFilesNameTheProblem) {
   const std::string header =
       "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 2\nHEIGHT 1\n"
       "POINTS 2\n";
-  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n"), "bad.pcd: PCD body has 1 rows but POINTS is 2");
+  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n"),
+            "bad.pcd: PCD body has 1 rows but POINTS is 2");
   EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n4 5 6\n7 8 9\n"),
             "bad.pcd: PCD body has more rows than POINTS 2");
-  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n4 five 6\n"), "bad.pcd: PCD row 2: expected 3 numbers");
+  EXPECT_EQ(ErrorOf(header + "DATA ascii\n1 2 3\n4 five 6\n"),
+            "bad.pcd: PCD row 2: expected 3 numbers");
   EXPECT_EQ(ErrorOf(header + "DATA binary\n" + std::string(20, '\0')),
             "bad.pcd: PCD body has 20 bytes but the header promises 2 points of 12 bytes");
   EXPECT_EQ(ErrorOf(header + "DATA binary_compressed\n"),
             "bad.pcd:9: PCD header: DATA 'binary_compressed' is not supported (ascii or binary)");
-  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 0\nHEIGHT 1\nPOINTS 0\nDATA ascii\n"),
-            "bad.pcd:8: PCD header: needs fields x, y and z");
-  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nHEIGHT 1\nPOINTS 2\nDATA ascii\n"),
+  EXPECT_EQ(
+      ErrorOf(
+          "VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 0\nHEIGHT 1\nPOINTS 0\nDATA ascii\n"),
+      "bad.pcd:8: PCD header: needs fields x, y and z");
+  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 3\nHEIGHT 1\nPOINTS "
+                    "2\nDATA ascii\n"),
             "bad.pcd:8: PCD header: WIDTH x HEIGHT differs from POINTS");
-  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\n"), "bad.pcd:2: PCD header: ends before its DATA line");
+  EXPECT_EQ(ErrorOf("VERSION 0.7\nFIELDS x y z\n"),
+            "bad.pcd:2: PCD header: ends before its DATA line");
 }
 
 TEST(Pcd, AbsurdPointCountsAreErrorsNotAllocations) {

@@ -90,8 +90,8 @@ TEST(Scanner, WallAtTenMetresReturnsTenMetresWithTheSensorsNoise) {
   for (std::size_t i = 0; i < cloud.size(); ++i) {
     const double azimuth = std::atan2(cloud.y[i], cloud.x[i]);
     if (std::fabs(azimuth) > 5 * kDeg) continue;
-    const double range = std::sqrt(cloud.x[i] * cloud.x[i] + cloud.y[i] * cloud.y[i] +
-                                   cloud.z[i] * cloud.z[i]);
+    const double range =
+        std::sqrt(cloud.x[i] * cloud.x[i] + cloud.y[i] * cloud.y[i] + cloud.z[i] * cloud.z[i]);
     const double dir_x = cloud.x[i] / range;
     const double expected_range = 10.0 / dir_x;
     const double residual = range - expected_range;
@@ -131,12 +131,14 @@ TEST(Scanner, EveryBeamOfAClosedRoomReturnsOncePerColumnAndRing) {
                   static_cast<float>(1799.0 / (1800 * 10.0)));
 }
 
-sim::Actor Car(int uid, double x, double y, double yaw, sim::ActorClass cls = sim::ActorClass::kCar) {
+sim::Actor Car(int uid, double x, double y, double yaw,
+               sim::ActorClass cls = sim::ActorClass::kCar) {
   sim::Actor a;
   a.id = "v" + std::to_string(uid);
   a.uid = uid;
   a.cls = cls;
-  a.size = cls == sim::ActorClass::kBus ? Eigen::Vector3d(12, 2.5, 3.4) : Eigen::Vector3d(5, 1.8, 1.5);
+  a.size =
+      cls == sim::ActorClass::kBus ? Eigen::Vector3d(12, 2.5, 3.4) : Eigen::Vector3d(5, 1.8, 1.5);
   a.center = {x, y, a.size.z() / 2};
   a.yaw = yaw;
   return a;
@@ -167,7 +169,8 @@ TEST(Scanner, PointsLabelledWithAnActorLieInsideItsBoxAndTheSensorNeverSeesItsel
     if (label < 0) continue;
     ++hits[label];
     const Eigen::Vector3d p = X_W_L * Eigen::Vector3d(cloud.x[i], cloud.y[i], cloud.z[i]);
-    ASSERT_TRUE(InsideBox(p, world.actors[label], 6 * sensor.range_noise)) << label << " " << p.transpose();
+    ASSERT_TRUE(InsideBox(p, world.actors[label], 6 * sensor.range_noise))
+        << label << " " << p.transpose();
   }
   EXPECT_EQ(hits.count(0), 0u) << "the sensor saw its own vehicle";
   for (int uid = 1; uid <= 4; ++uid) EXPECT_GT(hits[uid], 50) << uid;
@@ -253,7 +256,8 @@ TEST(Scanner, FogAddsDropletReturnsNearTheSensor) {
   double mean_range = 0;
   for (std::size_t i = 0; i < cloud.size(); ++i) {
     if (cloud.label[i] != static_cast<std::int32_t>(SurfaceClass::kWeatherNoise)) continue;
-    mean_range += std::sqrt(cloud.x[i] * cloud.x[i] + cloud.y[i] * cloud.y[i] + cloud.z[i] * cloud.z[i]);
+    mean_range +=
+        std::sqrt(cloud.x[i] * cloud.x[i] + cloud.y[i] * cloud.y[i] + cloud.z[i] * cloud.z[i]);
   }
   // Droplet ranges follow min_range + Exp(2 alpha), truncated by the ground: mean < 1/(2 alpha).
   EXPECT_LT(mean_range / noise, 0.5 + 1.0 / (2 * 0.06));

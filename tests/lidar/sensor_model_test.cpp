@@ -67,9 +67,10 @@ std::string ErrorOf(const sim::SensorConfig& c) {
 TEST(SensorModel, BadConfigsAreNamed) {
   sim::SensorConfig c;
   c.model = "hdl65";
-  EXPECT_EQ(ErrorOf(c),
-            "'lidar.vehicle.model': unknown sensor 'hdl65' (known: vlp16 | hdl32 | hdl64 | vls128 | "
-            "os1-64 | os1-128 | generic)");
+  EXPECT_EQ(
+      ErrorOf(c),
+      "'lidar.vehicle.model': unknown sensor 'hdl65' (known: vlp16 | hdl32 | hdl64 | vls128 | "
+      "os1-64 | os1-128 | generic)");
   c.model = "generic";
   c.elevations = {-3, 5, 4};
   EXPECT_EQ(ErrorOf(c), "'lidar.vehicle.elevations[2]': the beam table must rise strictly");
@@ -80,7 +81,8 @@ TEST(SensorModel, BadConfigsAreNamed) {
   EXPECT_EQ(ErrorOf(c), "'lidar.vehicle.channels': expected at least 1 channel");
   c = sim::SensorConfig{};
   c.columns = -1;
-  EXPECT_EQ(ErrorOf(c), "'lidar.vehicle.columns': expected 1..100000 columns per revolution, got -1");
+  EXPECT_EQ(ErrorOf(c),
+            "'lidar.vehicle.columns': expected 1..100000 columns per revolution, got -1");
 }
 
 }  // namespace

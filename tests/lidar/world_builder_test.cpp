@@ -12,7 +12,8 @@ namespace {
 // Two crossing two-lane roads with sidewalks, 400 m long: four blocks of free land.
 sim::RoadGeometry Cross() {
   sim::RoadGeometry roads;
-  auto lane = [&](const std::string& id, Eigen::Vector2d a, Eigen::Vector2d b, double w, bool walk) {
+  auto lane = [&](const std::string& id, Eigen::Vector2d a, Eigen::Vector2d b, double w,
+                  bool walk) {
     roads.lanes.push_back({id, {a, b}, w, walk});
   };
   lane("ew_0", {-200, -5.6}, {200, -5.6}, 2.0, true);
@@ -28,7 +29,8 @@ sim::RoadGeometry Cross() {
   return roads;
 }
 
-double DistanceToSegment(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+double DistanceToSegment(const Eigen::Vector2d& p, const Eigen::Vector2d& a,
+                         const Eigen::Vector2d& b) {
   const Eigen::Vector2d d = b - a;
   const double t = std::clamp((p - a).dot(d) / d.squaredNorm(), 0.0, 1.0);
   return (p - (a + t * d)).norm();
@@ -64,10 +66,10 @@ TEST(WorldBuilder, DeterministicPerSeedAndHasEveryLayer) {
   const TriangleMesh c = BuildStaticWorld(roads, {}, 2);
   EXPECT_EQ(a.vertices, b.vertices);
   EXPECT_NE(a.vertices, c.vertices);
-  for (const SurfaceClass cls : {SurfaceClass::kRoad, SurfaceClass::kLaneMarking,
-                                 SurfaceClass::kSidewalk, SurfaceClass::kTerrain,
-                                 SurfaceClass::kBuilding, SurfaceClass::kPole,
-                                 SurfaceClass::kVegetation, SurfaceClass::kSign}) {
+  for (const SurfaceClass cls :
+       {SurfaceClass::kRoad, SurfaceClass::kLaneMarking, SurfaceClass::kSidewalk,
+        SurfaceClass::kTerrain, SurfaceClass::kBuilding, SurfaceClass::kPole,
+        SurfaceClass::kVegetation, SurfaceClass::kSign}) {
     EXPECT_NE(std::count(a.labels.begin(), a.labels.end(), static_cast<std::int32_t>(cls)), 0)
         << LabelName(static_cast<std::int32_t>(cls));
   }

@@ -57,7 +57,8 @@ TEST(Evaluate, HandMadeFramesWithKnownAp) {
   EXPECT_DOUBLE_EQ(shifted.Ap(0.5), 1.0);
   EXPECT_DOUBLE_EQ(shifted.Ap(0.7), 0.0);
   // Missed ground truth still counts: recall 1/2 -> AP 0.5.
-  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1}), Frame("b", {}, {g2})}).Ap(0.5), 0.5);
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1}), Frame("b", {}, {g2})}).Ap(0.5),
+                   0.5);
   // Invisible ground truth is not counted; a detection on it is a false positive.
   const GtBox hidden{Box(30, 0, 4, 2), false};
   EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.5}, {hidden.box, 0.9}}, {g1, hidden})}).Ap(0.5),

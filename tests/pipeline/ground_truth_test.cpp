@@ -32,7 +32,7 @@ TEST(GroundTruth, RangeVisibilityAndTheEgoFrame) {
   CooperativeFrame frame;
   // Ego (uid 0) at (100, 50) facing north; others in the world frame.
   frame.actors = {Box(0, 100, 50, M_PI / 2), Box(1, 100, 80), Box(2, 70, 50),
-                  Box(3, 100, 200), Box(4, 100, 90), Box(5, 139.5, 50)};
+                  Box(3, 100, 200),          Box(4, 100, 90), Box(5, 139.5, 50)};
   frame.agents = {Agent(0, 0, 100, 50, M_PI / 2, {1, 1, 1}),
                   Agent(1, 4, 100, 95, 0.0, {2, 4, 4})};  // sees 2 (and itself, 4)
   sim::EvaluationConfig config;  // x in [-140.8, 140.8], y in [-40, 40]; min_points 1

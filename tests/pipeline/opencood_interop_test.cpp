@@ -65,8 +65,8 @@ Matrix4d X1ToX2(const std::vector<double>& x1, const std::vector<double>& x2) {
 }
 
 struct LabelledBox {
-  std::vector<double> pose;    // location + center, angle: OpenCOOD's object pose
-  Eigen::Vector3d extent;      // half sizes
+  std::vector<double> pose;  // location + center, angle: OpenCOOD's object pose
+  Eigen::Vector3d extent;    // half sizes
 };
 
 struct AgentFiles {
@@ -113,10 +113,9 @@ AgentFiles ReadAgent(const std::string& dir, const std::string& stamp) {
     const std::vector<double> center = Numbers(entry.second["center"]);
     const std::vector<double> angle = Numbers(entry.second["angle"]);
     const std::vector<double> extent = Numbers(entry.second["extent"]);
-    a.vehicles[entry.first.as<int>()] = {
-        {location[0] + center[0], location[1] + center[1], location[2] + center[2], angle[0],
-         angle[1], angle[2]},
-        {extent[0], extent[1], extent[2]}};
+    a.vehicles[entry.first.as<int>()] = {{location[0] + center[0], location[1] + center[1],
+                                          location[2] + center[2], angle[0], angle[1], angle[2]},
+                                         {extent[0], extent[1], extent[2]}};
   }
   a.points = ReadAsciiPcd(dir + "/" + stamp + ".pcd");
   a.labels = ReadLabels(dir + "/" + stamp + "_points.bin", a.points.size());
@@ -217,11 +216,12 @@ TEST(OpenCoodInterop, LabelledPointsLieInTheirBoxesInEveryAgentsFrame) {
       }
     }
   }
-  std::printf("labelled points inside their box %lld / %lld, boxes holding points %lld / %lld, "
-              "shared boxes holding the other agent's points %lld / %lld\n",
-              static_cast<long long>(labelled_inside), static_cast<long long>(labelled),
-              static_cast<long long>(boxes_with_points), static_cast<long long>(boxes),
-              static_cast<long long>(shared_with_points), static_cast<long long>(shared));
+  std::printf(
+      "labelled points inside their box %lld / %lld, boxes holding points %lld / %lld, "
+      "shared boxes holding the other agent's points %lld / %lld\n",
+      static_cast<long long>(labelled_inside), static_cast<long long>(labelled),
+      static_cast<long long>(boxes_with_points), static_cast<long long>(boxes),
+      static_cast<long long>(shared_with_points), static_cast<long long>(shared));
   ASSERT_GT(boxes, 20);
   ASSERT_GT(shared, 10);
   EXPECT_GE(static_cast<double>(labelled_inside) / labelled, 0.99)

@@ -221,7 +221,8 @@ TEST(Opv2v, MalformedTreesNameTheFile) {
   EXPECT_NE(ErrorOf(dir).find(dir + "/0/000042.yaml:2: malformed YAML"), std::string::npos)
       << ErrorOf(dir);
   // yaml-cpp would keep the first of two equal keys: a repeated key names both lines.
-  std::ofstream(dir + "/0/000042.yaml") << "lidar_pose: [1, 2, 3, 0, 0, 0]\nlidar_pose: [0, 0, 0, 0, 0, 0]\n";
+  std::ofstream(dir + "/0/000042.yaml")
+      << "lidar_pose: [1, 2, 3, 0, 0, 0]\nlidar_pose: [0, 0, 0, 0, 0, 0]\n";
   EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml:2: 'lidar_pose' repeats the key of line 1");
   std::ofstream(dir + "/0/000042.yaml")
       << "lidar_pose: [1, 2, 3, 0, 0, 0]\nvehicles:\n  7: {location: [0, 0, 0], center: [0, 0, 1], "
@@ -287,15 +288,17 @@ TEST(Opv2vWriter, ResumesOnlyTheRunThatStartedTheFolder) {
   sim::Scenario other_seed = scenario;
   other_seed.random_seed = 5;
   EXPECT_EQ(WriterError(root, other_seed, false),
-            dir + ": holds frames of seed 11, this run has seed 5; use another --out or remove "
-                  "the folder");
+            dir +
+                ": holds frames of seed 11, this run has seed 5; use another --out or remove "
+                "the folder");
   sim::Scenario other = scenario;
   other.demand.period = 0.25;
   EXPECT_NE(WriterError(root, other, false).find(dir + ": holds frames of another scenario"),
             std::string::npos);
   EXPECT_EQ(WriterError(root, scenario, true),
-            dir + ": holds ascii PCDs, this run writes binary (--binary-pcd); use another --out "
-                  "or remove the folder");
+            dir +
+                ": holds ascii PCDs, this run writes binary (--binary-pcd); use another --out "
+                "or remove the folder");
 }
 
 TEST(Opv2v, RejectsNonFiniteAndNonPositiveBoxFields) {

@@ -33,15 +33,15 @@ TEST(Opv2vAgentYaml, ReadsPosesKindSpeedAndVehicles) {
   EXPECT_EQ(agent.actor_uid, 3);
   EXPECT_DOUBLE_EQ(agent.lidar.position.y(), -20.0);  // CARLA's y is flipped
   EXPECT_NEAR(agent.lidar.yaw, -M_PI / 2, 1e-12);
-  EXPECT_DOUBLE_EQ(agent.speed, 10.0);  // km/h -> m/s
+  EXPECT_DOUBLE_EQ(agent.speed, 10.0);                      // km/h -> m/s
   EXPECT_EQ(agent.vehicle.position, agent.lidar.position);  // no true_ego_pos: the LiDAR's
   ASSERT_EQ(actors.count(7), 1u);
   EXPECT_EQ(actors.at(7).size, Eigen::Vector3d(5, 2, 1.5));
   EXPECT_TRUE(agent.cloud.x.empty());
-  EXPECT_EQ(ParseOpv2vAgentYaml("lidar_pose: [0, 0, 5, 0, 0, 0]\nRSU: true\n", "rsu.yaml", 2,
-                                &actors)
-                .kind,
-            sim::AgentKind::kRsu);
+  EXPECT_EQ(
+      ParseOpv2vAgentYaml("lidar_pose: [0, 0, 5, 0, 0, 0]\nRSU: true\n", "rsu.yaml", 2, &actors)
+          .kind,
+      sim::AgentKind::kRsu);
 }
 
 // Regression (found by tests/fuzz/opv2v_fuzz): a vehicle entry that is not a mapping escaped as a
@@ -56,7 +56,7 @@ TEST(Opv2vAgentYaml, MalformedFilesAreErrorsNamingTheField) {
   EXPECT_EQ(ErrorOf("lidar_pose: [0, 0]\n"),
             "cav/000000.yaml: 'lidar_pose': expected a list of 6 numbers");
   EXPECT_EQ(ErrorOf("[1, 2]\n"), "cav/000000.yaml: expected a mapping");
-  EXPECT_NE(ErrorOf("lidar_pose: [0, 0\n").find("cav/000000.yaml: malformed YAML"),
+  EXPECT_NE(ErrorOf("lidar_pose: [0, 0\n").find("cav/000000.yaml:2: malformed YAML"),
             std::string::npos);
 }
 

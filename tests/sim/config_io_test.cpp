@@ -82,8 +82,7 @@ TEST(YamlReader, ErrorsNameFileLineAndField) {
   EXPECT_EQ(ErrorOf("name: x\nlist: [{gain: 1}, {gain: []}]"),
             "test.yaml:2: 'list[1].gain': expected a number, got a non-scalar");
   EXPECT_EQ(ErrorOf("name: x\ninner: 3"), "test.yaml:2: 'inner': expected a mapping");
-  EXPECT_EQ(ErrorOf("[1, 2]"),
-            "test.yaml:1: '<top level>': expected a mapping of keys to values");
+  EXPECT_EQ(ErrorOf("[1, 2]"), "test.yaml:1: '<top level>': expected a mapping of keys to values");
 }
 
 struct WithMap {

@@ -61,7 +61,8 @@ TEST(Scenario, ValidationMessagesNameTheField) {
             "s.yaml: 'sumo.backend': expected one of libsumo | traci, got 'carla'");
   EXPECT_EQ(ErrorOf(base + "rsus: [{junction: C, offset: [1]}]\n"),
             "s.yaml: 'rsus[0].offset': expected [east, north] in metres");
-  EXPECT_EQ(ErrorOf(base + "rsus: [{offset: [1, 1]}]\n"), "s.yaml:3: missing required key 'rsus[0].junction'");
+  EXPECT_EQ(ErrorOf(base + "rsus: [{offset: [1, 1]}]\n"),
+            "s.yaml:3: missing required key 'rsus[0].junction'");
   EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: file, file: nowhere.net.xml}\n"),
             "s.yaml: 'network.file': expected an existing file, '" + kScenarios +
                 "/nowhere.net.xml' is not one");
@@ -81,7 +82,8 @@ TEST(Scenario, AFileNameTooLongForTheSystemIsNoFile) {
 }
 
 TEST(Scenario, MalformedYamlAndMissingFile) {
-  EXPECT_EQ(ErrorOf("name: [unclosed\n"), "s.yaml:2: malformed YAML: end of sequence flow not found");
+  EXPECT_EQ(ErrorOf("name: [unclosed\n"),
+            "s.yaml:2: malformed YAML: end of sequence flow not found");
   try {
     LoadScenario("/nonexistent/x.yaml");
     FAIL();

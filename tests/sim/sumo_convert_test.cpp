@@ -12,12 +12,12 @@ namespace {
 constexpr double kEps = 1e-12;
 
 TEST(YawFromCompassDegrees, CardinalDirections) {
-  EXPECT_NEAR(YawFromCompassDegrees(0.0), M_PI / 2, kEps);     // north
-  EXPECT_NEAR(YawFromCompassDegrees(90.0), 0.0, kEps);         // east
-  EXPECT_NEAR(YawFromCompassDegrees(180.0), -M_PI / 2, kEps);  // south
+  EXPECT_NEAR(YawFromCompassDegrees(0.0), M_PI / 2, kEps);           // north
+  EXPECT_NEAR(YawFromCompassDegrees(90.0), 0.0, kEps);               // east
+  EXPECT_NEAR(YawFromCompassDegrees(180.0), -M_PI / 2, kEps);        // south
   EXPECT_NEAR(std::fabs(YawFromCompassDegrees(270.0)), M_PI, kEps);  // west
-  EXPECT_NEAR(YawFromCompassDegrees(45.0), M_PI / 4, kEps);    // north-east
-  EXPECT_NEAR(YawFromCompassDegrees(315.0), 3 * M_PI / 4, kEps);  // north-west
+  EXPECT_NEAR(YawFromCompassDegrees(45.0), M_PI / 4, kEps);          // north-east
+  EXPECT_NEAR(YawFromCompassDegrees(315.0), 3 * M_PI / 4, kEps);     // north-west
 }
 
 TEST(YawFromCompassDegrees, WrapsIntoHalfOpenInterval) {

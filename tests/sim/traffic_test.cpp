@@ -19,7 +19,9 @@ namespace {
 
 const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
 
-Scenario Shipped(const std::string& name) { return LoadScenario(kScenarios + "/" + name + ".yaml"); }
+Scenario Shipped(const std::string& name) {
+  return LoadScenario(kScenarios + "/" + name + ".yaml");
+}
 
 std::string RunJsonl(const Scenario& scenario, int frames, std::int64_t seed = -1) {
   TrafficOptions options;

@@ -68,8 +68,9 @@ TEST(CodiffTraffic, FailureAfterStartLeavesNoPartialOutput) {
   // 30 connected vehicles do not exist in the intersection after 5 s: SUMO has run by then.
   const std::string scenario = Temp("many.yaml");
   std::ofstream(scenario) << "name: many\nnetwork:\n  kind: plain\n  plain:\n    nodes: "
-                          << kScenarios << "/networks/intersection.nod.xml\n    edges: "
-                          << kScenarios << "/networks/intersection.edg.xml\n"
+                          << kScenarios
+                          << "/networks/intersection.nod.xml\n    edges: " << kScenarios
+                          << "/networks/intersection.edg.xml\n"
                           << "demand: {warmup: 5}\nagents: {connected_vehicles: 30}\n";
   const std::string out = Temp("many.jsonl");
   fs::remove(out);
@@ -231,7 +232,8 @@ std::map<std::string, std::string> Tree(const std::string& root) {
   std::map<std::string, std::string> files;
   for (const auto& entry : fs::recursive_directory_iterator(root)) {
     if (entry.is_regular_file()) {
-      files[fs::relative(entry.path(), root).string()] = sim::ReadFileOrThrow(entry.path().string());
+      files[fs::relative(entry.path(), root).string()] =
+          sim::ReadFileOrThrow(entry.path().string());
     }
   }
   return files;
@@ -242,8 +244,8 @@ TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
   const std::string resumed = Temp("dataset_resumed");
   fs::remove_all(whole);
   fs::remove_all(resumed);
-  const std::vector<std::string> command{kCodiff, "simulate", kScenarios + "/intersection.yaml",
-                                         "--frames", "6", "--split", "test"};
+  const std::vector<std::string> command{
+      kCodiff, "simulate", kScenarios + "/intersection.yaml", "--frames", "6", "--split", "test"};
   auto with_out = [&](const std::string& out) {
     std::vector<std::string> c = command;
     c.insert(c.end(), {"--out", out});
@@ -251,7 +253,8 @@ TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
   };
   const sim::ProcessResult r = sim::RunProcess(with_out(whole));
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  EXPECT_NE(r.output.find("frames 6 (6 written, 0 already complete)"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("frames 6 (6 written, 0 already complete)"), std::string::npos)
+      << r.output;
 
   {
     // Kill a second run once it has written its first frames.
@@ -280,8 +283,9 @@ TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
 }
 
 TEST(CodiffSimulate, BadSplitIsRejected) {
-  const sim::ProcessResult r = sim::RunProcess({kCodiff, "simulate", kScenarios + "/intersection.yaml",
-                                                "--out", Temp("x"), "--split", "val"});
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "simulate", kScenarios + "/intersection.yaml", "--out", Temp("x"),
+                       "--split", "val"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: --split: expected train | validate | test, got 'val'\n");
 }

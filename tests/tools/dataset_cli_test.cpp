@@ -1,6 +1,6 @@
-// `codiff simulate` and `codiff eval` against hostile input: a dataset folder of another run, frames
-// damaged on disk, duplicated frame ids, impossible ranges, a folder where a file prefix belongs.
-// Each case gives one line naming the flag or file, exit 1, and no output.
+// `codiff simulate` and `codiff eval` against hostile input: a dataset folder of another run,
+// frames damaged on disk, duplicated frame ids, impossible ranges, a folder where a file prefix
+// belongs. Each case gives one line naming the flag or file, exit 1, and no output.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -26,9 +26,9 @@ std::string Temp(const std::string& name) {
 }
 
 sim::ProcessResult Simulate(const std::string& out, const std::vector<std::string>& more) {
-  std::vector<std::string> argv{kCodiff,  "simulate", kScenarios + "/intersection.yaml",
-                                "--out",  out,        "--split",
-                                "test",   "--binary-pcd"};
+  std::vector<std::string> argv{kCodiff, "simulate",    kScenarios + "/intersection.yaml",
+                                "--out", out,           "--split",
+                                "test",  "--binary-pcd"};
   argv.insert(argv.end(), more.begin(), more.end());
   return sim::RunProcess(argv);
 }
@@ -37,7 +37,8 @@ std::map<std::string, std::string> Tree(const std::string& root) {
   std::map<std::string, std::string> files;
   for (const auto& entry : fs::recursive_directory_iterator(root)) {
     if (entry.is_regular_file()) {
-      files[fs::relative(entry.path(), root).string()] = sim::ReadFileOrThrow(entry.path().string());
+      files[fs::relative(entry.path(), root).string()] =
+          sim::ReadFileOrThrow(entry.path().string());
     }
   }
   return files;
@@ -53,7 +54,7 @@ TEST(CodiffSimulate, AFolderOfAnotherSeedIsRefusedNotMixed) {
   EXPECT_EQ(r.output, "codiff: error: " + out +
                           "/test/intersection: holds frames of seed 11, this run has seed 5; use "
                           "another --out or remove the folder\n");
-  EXPECT_EQ(Tree(out), before);  // nothing written
+  EXPECT_EQ(Tree(out), before);                                          // nothing written
   const sim::ProcessResult extended = Simulate(out, {"--frames", "3"});  // more frames: fine
   EXPECT_EQ(extended.exit_code, 0) << extended.output;
 }
@@ -85,28 +86,29 @@ void WriteEvalFiles(const std::string& det, const std::string& gt, bool duplicat
                      << "]}";
 }
 
-sim::ProcessResult Eval(const std::vector<std::string>& more) {
-  const std::string det = Temp("det.json"), gt = Temp("gt.json");
+// Each test has its own files: ctest runs the tests of this binary in parallel.
+sim::ProcessResult Eval(const std::string& name, const std::vector<std::string>& more) {
+  const std::string det = Temp(name + "_det.json"), gt = Temp(name + "_gt.json");
   std::vector<std::string> argv{kCodiff, "eval", "--detections", det, "--gt", gt};
   argv.insert(argv.end(), more.begin(), more.end());
   return sim::RunProcess(argv);
 }
 
 TEST(CodiffEval, ADuplicatedDetectionFrameIsAnError) {
-  WriteEvalFiles(Temp("det.json"), Temp("gt.json"), true);
-  const sim::ProcessResult r = Eval({});
+  WriteEvalFiles(Temp("dup_det.json"), Temp("dup_gt.json"), true);
+  const sim::ProcessResult r = Eval("dup", {});
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_EQ(r.output, "codiff: error: " + Temp("det.json") + ": frame '1' appears twice\n");
+  EXPECT_EQ(r.output, "codiff: error: " + Temp("dup_det.json") + ": frame '1' appears twice\n");
 }
 
 TEST(CodiffEval, ImpossibleRangesAndFolderPrefixesAreErrors) {
-  WriteEvalFiles(Temp("det.json"), Temp("gt.json"), false);
-  ASSERT_EQ(Eval({"--range", "-48", "-48", "48", "48"}).exit_code, 0);
+  WriteEvalFiles(Temp("range_det.json"), Temp("range_gt.json"), false);
+  ASSERT_EQ(Eval("range", {"--range", "-48", "-48", "48", "48"}).exit_code, 0);
   for (const std::vector<std::string>& range :
        {std::vector<std::string>{"48", "-48", "-48", "48"}, {"-48", "nan", "48", "48"}}) {
     std::vector<std::string> flags{"--range"};
     flags.insert(flags.end(), range.begin(), range.end());
-    const sim::ProcessResult r = Eval(flags);
+    const sim::ProcessResult r = Eval("range", flags);
     EXPECT_EQ(r.exit_code, 1) << r.output;
     EXPECT_NE(r.output.find("codiff: error: --range: expected finite x_min y_min x_max y_max with "
                             "x_min < x_max and y_min < y_max"),
@@ -114,10 +116,12 @@ TEST(CodiffEval, ImpossibleRangesAndFolderPrefixesAreErrors) {
         << r.output;
   }
   const std::string folder = Temp("results") + "/";
-  const sim::ProcessResult r = Eval({"--out", folder});
+  const sim::ProcessResult r = Eval("range", {"--out", folder});
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_EQ(r.output, "codiff: error: --out: expected a file prefix (writes PREFIX.json and "
-                      "PREFIX.csv), got the folder '" + folder + "'\n");
+  EXPECT_EQ(r.output,
+            "codiff: error: --out: expected a file prefix (writes PREFIX.json and "
+            "PREFIX.csv), got the folder '" +
+                folder + "'\n");
   EXPECT_FALSE(fs::exists(folder + ".json"));
 }
 

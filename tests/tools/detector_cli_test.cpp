@@ -52,9 +52,10 @@ TEST(CodiffDetect, CorruptWeightsFailWithOneLineNamingTheFile) {
 TEST(CodiffDetect, TheShippedWeightsAreFoundFromAnyWorkingDirectory) {
   const std::string png = Temp("from_elsewhere.png");
   fs::remove(png);
-  const sim::ProcessResult r = sim::RunProcess(
-      {"sh", "-c", "cd / && exec " + kCodiff + " detect " + kScenarios +
-                       "/intersection.yaml --frames 1 --threads 1 --png " + png});
+  const sim::ProcessResult r =
+      sim::RunProcess({"sh", "-c",
+                       "cd / && exec " + kCodiff + " detect " + kScenarios +
+                           "/intersection.yaml --frames 1 --threads 1 --png " + png});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("models/pointpillars_cpu.pt"), std::string::npos) << r.output;
   EXPECT_TRUE(fs::is_regular_file(png));
@@ -81,9 +82,9 @@ TEST(CodiffDetect, AFolderGivenAsWeightsIsNamedAsSuch) {
 TEST(CodiffTrain, ResumeWithoutACheckpointIsAnError) {
   const std::string out = Temp("no_checkpoint");
   fs::remove_all(out);
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "train", "detector", "--scenario", kScenarios + "/intersection.yaml",
-                       "--out", out, "--steps", "2", "--resume"});
+  const sim::ProcessResult r = sim::RunProcess({kCodiff, "train", "detector", "--scenario",
+                                                kScenarios + "/intersection.yaml", "--out", out,
+                                                "--steps", "2", "--resume"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: --resume: " + out +
                           "/checkpoint.pt does not exist (drop --resume to start afresh)\n");
@@ -95,8 +96,9 @@ TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
       sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
                        "--frames", "20", "--delay", "1e12"});
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_EQ(r.output, "codiff: error: --delay: expected less than the run's 20 frames x 100 ms = "
-                      "2000 ms, got 1e+12 ms\n");
+  EXPECT_EQ(r.output,
+            "codiff: error: --delay: expected less than the run's 20 frames x 100 ms = "
+            "2000 ms, got 1e+12 ms\n");
 }
 
 TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
