@@ -195,11 +195,55 @@ bool SenderPositionRefuted(const FreeSpaceMap& map, const sim::PlanarPose& ego_p
   return e.observed >= config.min_observed_cells && e.refuted >= config.refuted_fraction * e.cells;
 }
 
+Verdict Judge(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
+              const sim::PlanarPose& received, const calib::AgentCalibration& c, bool vehicle,
+              const MessageContent& content, const DefenceConfig& config) {
+  const auto judge = [&](const sim::PlanarPose& pose) {
+    Verdict v;
+    v.pose = pose;
+    v.screening = Screen(map, ego_pose, pose, content, config);
+    v.reason = v.screening.reject;
+    if (v.reason.empty() && vehicle && SenderPositionRefuted(map, ego_pose, pose, config)) {
+      v.reason = "sender position in free space";
+    }
+    return v;
+  };
+  Verdict v = judge(c.corrected);
+  if (c.fallback == calib::Fallback::kImplausibleCorrection) {
+    v.reason = "implausible correction";
+    return v;
+  }
+  // The calibrated pose is refuted: the calibration may be what is wrong, not the message.
+  const bool calibrated =
+      c.corrected.position != received.position || c.corrected.yaw != received.yaw;
+  if (!v.reason.empty() && calibrated) {
+    Verdict as_received = judge(received);
+    if (as_received.reason.empty()) {
+      as_received.calibration_refuted = true;
+      return as_received;
+    }
+  }
+  return v;
+}
+
 void DefenceStats::Count(bool attacked_message, const std::string& reason) {
   (attacked_message ? attacked : honest) += 1;
   if (reason.empty()) return;
   (attacked_message ? attacked_rejected : honest_rejected) += 1;
   ++(attacked_message ? attacked_reasons : honest_reasons)[reason];
+}
+
+void DefenceStats::Screened(bool attacked_message, const Screening& s, bool calibration_refuted) {
+  const auto fraction = [](std::int64_t part, std::int64_t whole) {
+    return whole ? static_cast<double>(part) / whole : 0.0;
+  };
+  (attacked_message ? attacked_boxes_dropped : honest_boxes_dropped) += s.dropped_boxes;
+  (attacked_message ? attacked_calibrations_refuted : honest_calibrations_refuted) +=
+      calibration_refuted ? 1 : 0;
+  (attacked_message ? attacked_refuted : honest_refuted)
+      .push_back(fraction(s.refuted_boxes, s.tested_boxes));
+  (attacked_message ? attacked_points_refuted : honest_points_refuted)
+      .push_back(fraction(s.refuted_points, s.tested_points));
 }
 
 }  // namespace codiff::pipeline

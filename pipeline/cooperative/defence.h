@@ -22,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/calib/aligner.h"
 #include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/free_space.h"
 
@@ -42,7 +43,7 @@ struct DefenceConfig {
   int reject_min_boxes = 2;       ///< refuse a sender with this many refuted boxes ...
   double reject_box_fraction = 0.2;    ///< ... that are this fraction of its tested boxes
   int reject_min_points = 200;         ///< refuse a sender with this many tested points ...
-  double reject_point_fraction = 0.1;  ///< ... of which this fraction is refuted
+  double reject_point_fraction = 0.2;  ///< ... of which this fraction is refuted
   FreeSpaceConfig free_space;
   bool enabled() const { return policy != "off"; }
   template <class A>
@@ -117,17 +118,37 @@ Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
 bool SenderPositionRefuted(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
                            const sim::PlanarPose& sender_pose, const DefenceConfig& config);
 
+/// Stage 2 on one message for one aligner.
+struct Verdict {
+  sim::PlanarPose pose;              ///< to place it with: the calibrated, or the received one
+  Screening screening;               ///< what is kept
+  std::string reason;                ///< why the message is refused, or ""
+  bool calibration_refuted = false;  ///< the calibrated pose was refused, the received one not
+};
+
+/// Judges a message received at `received` and calibrated as `c`: refused for an implausible
+/// correction, else screened (Screen, and SenderPositionRefuted for a `vehicle` sender) at the
+/// calibrated pose; if that refuses it and the received pose differs and passes, the message is
+/// kept at the received pose.
+Verdict Judge(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
+              const sim::PlanarPose& received, const calib::AgentCalibration& c, bool vehicle,
+              const MessageContent& content, const DefenceConfig& config);
+
 /// Counts of one (aligner, noise level) over a run: messages and refusals, honest (no attack
 /// applied) and attacked apart, by reason.
 struct DefenceStats {
   std::int64_t honest = 0, honest_rejected = 0, attacked = 0, attacked_rejected = 0;
   std::int64_t honest_boxes_dropped = 0, attacked_boxes_dropped = 0;
+  /// Messages whose calibrated pose was refused but their received pose was not (kept at it).
+  std::int64_t honest_calibrations_refuted = 0, attacked_calibrations_refuted = 0;
   std::map<std::string, int> honest_reasons, attacked_reasons;
   /// Per screened message: refuted / tested boxes and points (0 when none was tested).
   std::vector<double> honest_refuted, attacked_refuted, honest_points_refuted,
       attacked_points_refuted;
   /// One message: `reason` "" when it was used.
   void Count(bool attacked_message, const std::string& reason);
+  /// What the screening of one message found (refuted fractions, drops).
+  void Screened(bool attacked_message, const Screening& s, bool calibration_refuted);
 };
 
 }  // namespace codiff::pipeline

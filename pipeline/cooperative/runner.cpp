@@ -206,35 +206,23 @@ void CooperativeRunner::FuseWith(const std::string& name, const calib::Calibrati
     const calib::AgentCalibration& c = result.agents[k + 1];
     const bool attacked = !t.attack.empty();
     if (!attacked) CountPoseErrors(level, t, c, &errors);  // calibration quality: honest only
-    std::string reason;
+    Verdict v;
     if (defend) {
-      // The second stage: an implausible calibration, then the ego's own free space.
-      if (c.fallback == calib::Fallback::kImplausibleCorrection) reason = "implausible correction";
-      screened.push_back(
-          Screen(*level.free_space, level.ego_pose, c.corrected, content, config_.defence));
-      const Screening& s = screened.back();
-      if (reason.empty()) reason = s.reject;
       const bool vehicle = level.incoming[k].message->data->kind == sim::AgentKind::kVehicle;
-      if (reason.empty() && vehicle &&
-          SenderPositionRefuted(*level.free_space, level.ego_pose, c.corrected, config_.defence)) {
-        reason = "sender position in free space";
-      }
-      (attacked ? stats.attacked_boxes_dropped : stats.honest_boxes_dropped) += s.dropped_boxes;
-      (attacked ? stats.attacked_refuted : stats.honest_refuted)
-          .push_back(s.tested_boxes ? static_cast<double>(s.refuted_boxes) / s.tested_boxes : 0.0);
-      (attacked ? stats.attacked_points_refuted : stats.honest_points_refuted)
-          .push_back(s.tested_points ? static_cast<double>(s.refuted_points) / s.tested_points
-                                     : 0.0);
+      v = Judge(*level.free_space, level.ego_pose, t.noisy_pose, c, vehicle, content,
+                config_.defence);
+      stats.Screened(attacked, v.screening, v.calibration_refuted);
     } else {
-      Screening s;
-      s.boxes = content.boxes;
-      s.cloud = content.cloud;
-      screened.push_back(std::move(s));
+      v.pose = c.corrected;
+      v.screening.boxes = content.boxes;
+      v.screening.cloud = content.cloud;
     }
+    const std::string reason = v.reason;
+    screened.push_back(std::move(v.screening));
     stats.Count(attacked, reason);
     if (!reason.empty()) continue;
-    placed.push_back({c.corrected, &screened.back().boxes});
-    clouds.push_back({c.corrected, screened.back().cloud});
+    placed.push_back({v.pose, &screened.back().boxes});
+    clouds.push_back({v.pose, screened.back().cloud});
   }
   const AgentFrame& ego = *level.ego;
   if (Wants("late")) {

@@ -72,7 +72,8 @@ std::string RefusalLine(const CooperativeRow& r) {
     out << ", attacked " << d.attacked_rejected << "/" << d.attacked << list(d.attacked_reasons);
   }
   out << "; refuted boxes dropped: honest " << d.honest_boxes_dropped << ", attacked "
-      << d.attacked_boxes_dropped << "\n";
+      << d.attacked_boxes_dropped << "; refuted calibrations (received pose kept): honest "
+      << d.honest_calibrations_refuted << ", attacked " << d.attacked_calibrations_refuted << "\n";
   return out.str();
 }
 
@@ -96,6 +97,8 @@ nlohmann::ordered_json DefenceJson(const DefenceStats& d) {
           {"attacked_reasons", d.attacked_reasons},
           {"honest_boxes_dropped", d.honest_boxes_dropped},
           {"attacked_boxes_dropped", d.attacked_boxes_dropped},
+          {"honest_calibrations_refuted", d.honest_calibrations_refuted},
+          {"attacked_calibrations_refuted", d.attacked_calibrations_refuted},
           {"honest_boxes_refuted", Quantiles(d.honest_refuted)},
           {"attacked_boxes_refuted", Quantiles(d.attacked_refuted)},
           {"honest_points_refuted", Quantiles(d.honest_points_refuted)},

@@ -168,6 +168,26 @@ TEST(Defence, AVehicleSenderSaidToStandOnFreeRoadIsRefuted) {
   EXPECT_FALSE(SenderPositionRefuted(map, s.ego().lidar, Pose(17.5, 4.5, 1.9, 0), {}));
 }
 
+TEST(Defence, AFailedCalibrationOfAnHonestSenderFallsBackToItsReceivedPose) {
+  const Scene s;
+  const FreeSpaceMap map = s.Map();
+  const Received r = Receive1(s, s.SenderBoxes(), Channel());
+  calib::AgentCalibration c;
+  c.corrected = s.sender().lidar;
+  c.corrected.position.y() += 3.0;  // the aligner moved it 3 m sideways
+  // (the scene's sender carries no vehicle of its own: judged as an RSU would be)
+  const Verdict v = Judge(map, s.ego().lidar, s.sender().lidar, c, false, r.content, {});
+  EXPECT_EQ(v.reason, "");
+  EXPECT_TRUE(v.calibration_refuted);
+  EXPECT_EQ(v.pose.position, s.sender().lidar.position);
+  // Without the fallback (the calibrated pose is all there is) the same message is refused.
+  const Verdict alone = Judge(map, s.ego().lidar, c.corrected, c, false, r.content, {});
+  EXPECT_NE(alone.reason, "");
+  c.fallback = calib::Fallback::kImplausibleCorrection;
+  EXPECT_EQ(Judge(map, s.ego().lidar, s.sender().lidar, c, false, r.content, {}).reason,
+            "implausible correction");
+}
+
 TEST(Defence, ReplaysStaleAndFutureStampsAreRefusedWhereTheyEnter) {
   const Scene s;
   const Received r = Receive1(s, s.SenderBoxes(), Channel());
