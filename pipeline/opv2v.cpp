@@ -232,20 +232,45 @@ void Opv2vWriter::CheckSameRun() const {
   // (seed included; the frame count may grow) and the same PCD encoding.
   const std::string protocol = dir_ + "/data_protocol.yaml";
   if (!fs::is_regular_file(protocol)) return;
-  sim::Scenario before;
+  // The two scenarios are compared as YAML trees, not re-parsed: parsing checks that the network's
+  // input files exist, and a moved or re-cloned checkout holds the same files at another absolute
+  // path, so those are compared by file name.
+  const auto comparable = [](YAML::Node root) {
+    const auto by_name = [](YAML::Node node, const char* key) {
+      if (node.IsMap() && node[key].IsScalar()) {
+        node[key] = fs::path(node[key].as<std::string>()).filename().string();
+      }
+    };
+    root["frames"] = 0;
+    YAML::Node network = root["network"];
+    by_name(network, "file");
+    if (network.IsMap()) {
+      for (const char* key : {"nodes", "edges", "connections", "tllogics"}) {
+        by_name(network["plain"], key);
+      }
+    }
+    YAML::Emitter out;
+    out << root;
+    return std::string(out.c_str());
+  };
+  YAML::Node before;
   try {
-    before = sim::ParseScenario(sim::ReadFileOrThrow(protocol), protocol, scenario_.base_dir);
-  } catch (const Error& e) {
+    before = config::ParseYaml(sim::ReadFileOrThrow(protocol), protocol);
+    if (!before.IsMap() || !before["random_seed"].IsScalar()) {
+      throw MakeError(protocol, ": expected a scenario with a random_seed");
+    }
+    before["random_seed"].as<std::int64_t>();
+  } catch (const std::exception& e) {
     throw MakeError(dir_, ": cannot resume, its data_protocol.yaml does not read back (", e.what(),
                     "); use another --out or remove the folder");
   }
-  sim::Scenario now = scenario_;
-  before.frames = now.frames = 0;
-  if (before.random_seed != now.random_seed) {
-    throw MakeError(dir_, ": holds frames of seed ", before.random_seed, ", this run has seed ",
-                    now.random_seed, "; use another --out or remove the folder");
+  const YAML::Node now = config::ParseYaml(sim::ToYaml(scenario_), "the effective scenario");
+  const std::string before_seed = before["random_seed"].as<std::string>();
+  if (before_seed != now["random_seed"].as<std::string>()) {
+    throw MakeError(dir_, ": holds frames of seed ", before_seed, ", this run has seed ",
+                    scenario_.random_seed, "; use another --out or remove the folder");
   }
-  if (sim::ToYaml(before) != sim::ToYaml(now)) {
+  if (comparable(YAML::Clone(before)) != comparable(YAML::Clone(now))) {
     throw MakeError(
         dir_, ": holds frames of another scenario (its data_protocol.yaml differs from ",
         scenario_.name, "'s effective scenario); use another --out or remove the folder");

@@ -164,10 +164,10 @@ TEST(Opv2v, SimulateWriteReadGivesTheSameFrames) {
   sim::Scenario scenario = Intersection();
   sim::Traffic traffic(scenario);
   lidar::LidarWorld lidar(scenario, traffic.roads(), traffic.seed());
-  const std::string root = FreshDir("round_trip");
   for (const bool binary : {false, true}) {
     SCOPED_TRACE(binary ? "binary" : "ascii");
-    Opv2vWriter writer(root + (binary ? "_bin" : ""), "train", scenario, {binary});
+    const std::string root = FreshDir(binary ? "round_trip_bin" : "round_trip");
+    Opv2vWriter writer(root, "train", scenario, {binary});
     std::vector<CooperativeFrame> written;
     for (int i = 0; i < 2; ++i) {
       const sim::WorldState& world = traffic.Step();
@@ -285,6 +285,16 @@ TEST(Opv2vWriter, ResumesOnlyTheRunThatStartedTheFolder) {
   const std::string dir = root + "/test/intersection";
   scenario.frames += 10;  // more frames of the same run: resumed
   EXPECT_EQ(WriterError(root, scenario, false), "no error");
+  sim::Scenario moved = scenario;  // the same files in a checkout at another path: resumed
+  moved.network.plain.nodes =
+      "/elsewhere/" + fs::path(moved.network.plain.nodes).filename().string();
+  moved.network.plain.edges =
+      "/elsewhere/" + fs::path(moved.network.plain.edges).filename().string();
+  EXPECT_EQ(WriterError(root, moved, false), "no error");
+  sim::Scenario renamed = scenario;
+  renamed.network.plain.nodes += ".other";
+  EXPECT_NE(WriterError(root, renamed, false).find(dir + ": holds frames of another scenario"),
+            std::string::npos);
   sim::Scenario other_seed = scenario;
   other_seed.random_seed = 5;
   EXPECT_EQ(WriterError(root, other_seed, false),
