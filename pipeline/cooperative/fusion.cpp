@@ -1,5 +1,6 @@
 #include "pipeline/cooperative/fusion.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "pipeline/detector/nms.h"
@@ -38,6 +39,18 @@ Detection TransformDetection(const Detection& d, const Eigen::Isometry3d& X_E_Lj
   out.variance.x() = c * c * d.variance.x() + s * s * d.variance.y();
   out.variance.y() = s * s * d.variance.x() + c * c * d.variance.y();
   return out;
+}
+
+std::vector<Detection> DropOwnVehicle(std::vector<Detection> boxes, const Box3d& own_vehicle) {
+  const Eigen::Rotation2Dd to_own(-own_vehicle.yaw);
+  const auto inside = [&](const Detection& d) {
+    const Eigen::Vector2d local =
+        to_own * (d.box.center.head<2>() - own_vehicle.center.head<2>()).eval();
+    return std::abs(local.x()) <= 0.5 * own_vehicle.size.x() &&
+           std::abs(local.y()) <= 0.5 * own_vehicle.size.y();
+  };
+  boxes.erase(std::remove_if(boxes.begin(), boxes.end(), inside), boxes.end());
+  return boxes;
 }
 
 std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,

@@ -39,6 +39,11 @@ std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,
                                   const std::vector<PlacedDetections>& others,
                                   const PostprocessConfig& postprocess);
 
+/// The boxes whose centre lies inside `own_vehicle` (the ego's body in E): senders see the ego and
+/// report it, and early fusion's union of points holds it, but the ego is not an object it
+/// detects (nor in the ground truth). Applied to the output of every method.
+std::vector<Detection> DropOwnVehicle(std::vector<Detection> boxes, const Box3d& own_vehicle);
+
 /// One agent's sweep (in its L) and the pose the ego places it with.
 struct PlacedCloud {
   sim::PlanarPose pose;

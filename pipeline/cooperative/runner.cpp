@@ -89,26 +89,29 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   // Ground truth at t in the ego's true frame, around the detector's grid (pipeline/detector).
   sim::EvaluationConfig eval = scenario_.evaluation;
   eval.range = GridTruthRange(detector_.config().grid);
+  // Visible means seen by an agent whose message can reach the ego: the channel's range, not the
+  // agent selection's comm_range (an RSU beyond comm_range still delivers; what only it saw
+  // would otherwise count every fused detection of it as a false positive).
   std::vector<GtBox> truth;
-  for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.agents.comm_range)) {
+  for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.channel.range)) {
     truth.push_back({{b.center, b.size, b.yaw}, b.visible});
   }
   // What the ego's own sweep proves free, for checking every sender
   // (pipeline/cooperative/defence.h).
+  const std::optional<Box3d> self = OwnVehicle(now, now.agents[ego]);
   std::optional<FreeSpaceMap> free_space;
   if (config_.defence.enabled() && (Wants("late") || Wants("early"))) {
-    const std::optional<Box3d> self = OwnVehicle(now, now.agents[ego]);
     free_space.emplace(now.agents[ego].cloud, SensorHeight(now.agents[ego]),
                        config_.defence.free_space, self ? &*self : nullptr);
   }
   for (const double noise : config_.noise_levels) {
-    EvaluateLevel(noise, ego, truth, free_space ? &*free_space : nullptr);
+    EvaluateLevel(noise, ego, truth, self ? &*self : nullptr, free_space ? &*free_space : nullptr);
   }
   ++frames_;
 }
 
 void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
-                                      const std::vector<GtBox>& truth,
+                                      const std::vector<GtBox>& truth, const Box3d* own_vehicle,
                                       const FreeSpaceMap* free_space) {
   const CooperativeFrame& now = history_.Latest();
   const AgentFrame& ego = now.agents[ego_index];
@@ -119,7 +122,7 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
   const std::vector<Message> messages = Receive(history_, ego.id, channel);
   const sim::PlanarPose& ego_pose = messages[0].transmission.noisy_pose;
   const std::vector<Detection>& ego_boxes = detections_.at(now.tick).at(ego.id);
-  Level level{noise, &ego, ego_pose, &ego_boxes, &truth, free_space, {}, {}};
+  Level level{noise, &ego, ego_pose, &ego_boxes, &truth, own_vehicle, free_space, {}, {}};
   if (Wants("none")) cells_[{"none", "-", noise}].push_back(FrameOf(level, ego_boxes));
   if (!Wants("late") && !Wants("early")) return;
 
@@ -157,7 +160,9 @@ EvalFrame CooperativeRunner::FrameOf(const Level& level,
                                      const std::vector<Detection>& boxes) const {
   EvalFrame f;
   f.id = std::to_string(history_.Latest().tick);
-  for (const Detection& d : boxes) f.detections.push_back({d.box, d.score});
+  const std::vector<Detection> kept =
+      level.own_vehicle ? DropOwnVehicle(boxes, *level.own_vehicle) : boxes;
+  for (const Detection& d : kept) f.detections.push_back({d.box, d.score});
   f.ground_truth = *level.truth;
   return f;
 }

@@ -90,12 +90,13 @@ class CooperativeRunner {
     sim::PlanarPose ego_pose;  ///< believed
     const std::vector<Detection>* ego_boxes;
     const std::vector<GtBox>* truth;
+    const Box3d* own_vehicle;        ///< the ego's body in E (null for an RSU): never a detection
     const FreeSpaceMap* free_space;  ///< null when the defence is off
     std::vector<Incoming> incoming;
     std::vector<std::pair<bool, std::string>> refused;  ///< (attacked, reason) at entry
   };
   void EvaluateLevel(double noise, std::size_t ego_index, const std::vector<GtBox>& truth,
-                     const FreeSpaceMap* free_space);
+                     const Box3d* own_vehicle, const FreeSpaceMap* free_space);
   void FuseWith(const std::string& aligner, const calib::CalibrationResult& result,
                 const Level& level);
   void CountPoseErrors(const Level& level, const sim::Transmission& t,

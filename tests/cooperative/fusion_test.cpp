@@ -56,6 +56,27 @@ TEST(Fusion, LateFusionKeepsTheBestOfDuplicates) {
   EXPECT_DOUBLE_EQ(fused[1].score, 0.5);
 }
 
+TEST(Fusion, TheEgosOwnVehicleIsNeverADetection) {
+  // The ego's body: 4.8 x 2.2 m, centre 1 m behind the sensor, turned by 30 degrees.
+  Box3d own;
+  own.center = {-1.0, 0.0, -1.1};
+  own.size = {4.8, 2.2, 1.6};
+  own.yaw = M_PI / 6;
+  const Eigen::Vector2d along(std::cos(own.yaw), std::sin(own.yaw));
+  const Eigen::Vector2d across(-along.y(), along.x());
+  const auto at = [&](double l, double w) {
+    const Eigen::Vector2d p = own.center.head<2>() + l * along + w * across;
+    return Box(p.x(), p.y(), own.yaw, 0.9);
+  };
+  // Inside along its length but outside its width once unrotated, and the reverse: kept.
+  const std::vector<Detection> kept =
+      DropOwnVehicle({at(0, 0), at(2.3, 1.0), at(2.5, 0), at(0, 1.2), Box(20, 3, 0, 0.8)}, own);
+  ASSERT_EQ(kept.size(), 3u);
+  EXPECT_NEAR(kept[0].box.center.x(), at(2.5, 0).box.center.x(), 1e-12);
+  EXPECT_NEAR(kept[1].box.center.y(), at(0, 1.2).box.center.y(), 1e-12);
+  EXPECT_EQ(kept[2].box.center.x(), 20.0);
+}
+
 TEST(Fusion, EarlyFusionPutsEveryPointInTheEgoGroundFrame) {
   lidar::PointCloud ego_cloud, other_cloud;
   ego_cloud.Add(1, 2, -1.9f, 0.5f, 0, 0, -1);
