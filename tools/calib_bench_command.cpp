@@ -14,6 +14,7 @@
 #include "sim/files.h"
 #include "sim/progress.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -77,16 +78,15 @@ void AddCalibBenchCommand(CLI::App* app) {
   CLI::App* cmd =
       app->add_subcommand("calib-bench", "Pose-calibration report: PCM vs CoAlign- vs RoCo-style");
   cmd->add_option("--scenario", flags->scenarios, "scenario YAML(s) (default: all four)");
-  cmd->add_option("--frames", flags->frames, "ticks per scenario")->check(CLI::PositiveNumber);
-  cmd->add_option("--scan-every", flags->scan_every, "study every N-th tick")
-      ->check(CLI::PositiveNumber);
+  cmd->add_option("--frames", flags->frames, "ticks per scenario")->check(IntAtLeast(1));
+  cmd->add_option("--scan-every", flags->scan_every, "study every N-th tick")->check(IntAtLeast(1));
   cmd->add_option("--sigmas", flags->sigmas, "noise levels sigma_t m = sigma_r deg")
       ->delimiter(',');
   cmd->add_option("--boxes", flags->boxes, "gt | detector | both")
-      ->check(CLI::IsMember({"gt", "detector", "both"}));
+      ->check(OneOf({"gt", "detector", "both"}));
   cmd->add_option("--weights", flags->weights, "detector weights (for --boxes detector|both)");
-  cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(CLI::PositiveNumber);
-  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+  cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(PositiveReal());
+  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunCalibBench(*flags); });
 }

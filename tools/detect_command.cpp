@@ -19,6 +19,7 @@
 #include "sim/files.h"
 #include "sim/progress.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -166,19 +167,18 @@ void AddDetectCommand(CLI::App* app) {
   cmd->add_option("scenario", flags->scenario, "scenario YAML to simulate");
   cmd->add_option("--data", flags->data, "OPV2V-format scenario folder instead");
   cmd->add_option("--weights", flags->weights, "detector weights (default: the shipped ones)");
-  cmd->add_option("--frames", flags->frames, "ticks to simulate")->check(CLI::PositiveNumber);
-  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")
-      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--frames", flags->frames, "ticks to simulate")->check(IntAtLeast(1));
+  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
   cmd->add_option("--ego", flags->ego, "agent id of the ego (default 0)");
   cmd->add_option("--min-points", flags->min_points, "ego points for a box to count (default 5)")
-      ->check(CLI::PositiveNumber);
+      ->check(IntAtLeast(1));
   cmd->add_option("--scan-every", flags->scan_every, "evaluate every N-th tick")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+      ->check(IntAtLeast(1));
+  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--out", flags->out, "write PREFIX.json/.csv and PREFIX_{detections,gt}.json");
   cmd->add_option("--png", flags->png, "BEV picture of one frame: sweep, ground truth, detections");
   cmd->add_option("--png-frame", flags->png_frame, "which evaluated frame to draw (default 0)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(IntAtLeast(0));
   cmd->callback([flags] { RunDetect(*flags); });
 }
 

@@ -13,6 +13,7 @@
 #include "sim/error.h"
 #include "sim/files.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -66,10 +67,10 @@ void AddEvalCommand(CLI::App* app) {
   cmd->add_option("--detections", flags->detections, "detections JSON")->required();
   cmd->add_option("--gt", flags->ground_truth, "ground-truth JSON")->required();
   cmd->add_option("--sorting", flags->sorting, "global (CoAlign/HEAL) | local (OpenCOOD default)")
-      ->check(CLI::IsMember({"global", "local"}));
+      ->check(OneOf({"global", "local"}));
   cmd->add_option("--invisible", flags->invisible,
                   "ground truth with visible=false: drop (OpenCOOD) | ignore (don't care)")
-      ->check(CLI::IsMember({"drop", "ignore"}));
+      ->check(OneOf({"drop", "ignore"}));
   cmd->add_option("--range", flags->range, "BEV range x_min y_min x_max y_max (ego frame)")
       ->expected(4);
   cmd->add_option("--out", flags->out, "write PREFIX.json and PREFIX.csv");

@@ -17,6 +17,7 @@
 #include "sim/files.h"
 #include "sim/progress.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -117,20 +118,19 @@ void AddRunCommand(CLI::App* app) {
       app->add_subcommand("run", "Online cooperative detection: methods x aligners x noise");
   cmd->add_option("scenario", flags->scenario, "scenario YAML")->required();
   cmd->add_option("--weights", flags->weights, "detector weights (default: the shipped ones)");
-  cmd->add_option("--frames", flags->frames, "ticks to run")->check(CLI::PositiveNumber);
-  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")
-      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--frames", flags->frames, "ticks to run")->check(IntAtLeast(1));
+  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
   cmd->add_option("--noise", flags->noise, "pose-noise levels sigma_t m = sigma_r deg")
       ->delimiter(',');
   cmd->add_option("--delay", flags->delay_ms, "fixed delay in ms (default: the scenario's channel)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeReal());
   cmd->add_option("--methods", flags->methods, "none, late, early")->delimiter(',');
   cmd->add_option("--aligners", flags->aligners, "none, pcm, coalign, roco")->delimiter(',');
   cmd->add_option("--ego", flags->ego, "agent id of the ego (default 0)");
   cmd->add_option("--scan-every", flags->scan_every, "evaluate every N-th tick")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(CLI::PositiveNumber);
-  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+      ->check(IntAtLeast(1));
+  cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(PositiveReal());
+  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--attack", flags->attacks,
                   "add a channel attacker, e.g. '{agents: [1], kind: ghost, count: 5}' "
                   "(sim/attacker.h; repeatable)");

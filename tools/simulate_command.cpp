@@ -13,6 +13,7 @@
 #include "sim/scenario.h"
 #include "sim/traffic.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -98,11 +99,10 @@ void AddSimulateCommand(CLI::App* app) {
   cmd->add_option("scenario", flags->scenario, "scenario YAML file")->required();
   cmd->add_option("--out", flags->out, "dataset root folder")->required();
   cmd->add_option("--frames", flags->frames, "frames to record (default: the scenario's)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(IntAtLeast(1));
   cmd->add_option("--split", flags->split, "train | validate | test");
   cmd->add_flag("--binary-pcd", flags->binary_pcd, "binary PCD instead of OPV2V's ASCII");
-  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")
-      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
   cmd->callback([flags] { RunSimulate(*flags); });
 }
 

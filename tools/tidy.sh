@@ -15,6 +15,7 @@ if [[ ! -f $build/compile_commands.json ]]; then
   exit 1
 fi
 project="^$root/(sim|lidar|pipeline|tools|tests)/"
-files=$project${1:+.*$1}
+files=$project
+[[ -n ${1:-} ]] && files="^$root/.*$1"
 run-clang-tidy-14 -p "$build" -j "${CODIFF_JOBS:-2}" -quiet -clang-tidy-binary clang-tidy-14 \
   -header-filter="$project" "$files"

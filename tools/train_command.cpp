@@ -20,6 +20,7 @@
 #include "sim/files.h"
 #include "sim/progress.h"
 #include "tools/commands.h"
+#include "tools/flags.h"
 
 namespace codiff::tools {
 
@@ -153,17 +154,16 @@ void AddTrainCommand(CLI::App* app) {
   cmd->add_option("--config", flags->config, "detector config YAML (default: built-in)");
   cmd->add_option("--train-config", flags->train_config, "training config YAML");
   cmd->add_option("--steps", flags->steps, "optimiser steps (overrides the training config)")
-      ->check(CLI::PositiveNumber);
+      ->check(IntAtLeast(1));
   cmd->add_option("--first-seed", flags->first_seed, "seed of the first simulated episode")
-      ->check(CLI::NonNegativeNumber);
+      ->check(Seed());
   cmd->add_option("--episode-frames", flags->episode_frames, "ticks per simulated episode")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--scan-every", flags->scan_every, "scan every N-th tick")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--pool", flags->pool, "samples kept for shuffling")->check(CLI::PositiveNumber);
+      ->check(IntAtLeast(1));
+  cmd->add_option("--scan-every", flags->scan_every, "scan every N-th tick")->check(IntAtLeast(1));
+  cmd->add_option("--pool", flags->pool, "samples kept for shuffling")->check(IntAtLeast(1));
   cmd->add_option("--checkpoint-every", flags->checkpoint_every, "steps between checkpoints")
-      ->check(CLI::PositiveNumber);
-  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(CLI::PositiveNumber);
+      ->check(IntAtLeast(1));
+  cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_flag("--resume", flags->resume, "continue from DIR/checkpoint.pt");
   cmd->callback([flags] { RunTrain(*flags); });
 }

@@ -155,6 +155,21 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
             "generic, got 'bogus'\n");
   EXPECT_EQ(error_of({"scan", scenario, "--out", Temp("x.pcd"), "--frame", "2147483647"}),
             "codiff: error: --frame: expected an integer <= 2147483646, got 2147483647\n");
+  // Every command's numeric and choice flags, through the same checks.
+  EXPECT_EQ(error_of({"run", scenario, "--tau2", "-1"}),
+            "codiff: error: --tau2: expected a number > 0, got -1\n");
+  EXPECT_EQ(error_of({"run", scenario, "--delay", "-5"}),
+            "codiff: error: --delay: expected a number >= 0, got -5\n");
+  EXPECT_EQ(error_of({"simulate", scenario, "--out", Temp("d"), "--frames", "0"}),
+            "codiff: error: --frames: expected an integer >= 1, got 0\n");
+  EXPECT_EQ(error_of({"detect", scenario, "--png-frame", "-2"}),
+            "codiff: error: --png-frame: expected an integer >= 0, got -2\n");
+  EXPECT_EQ(error_of({"train", "detector", "--out", Temp("t"), "--steps", "0"}),
+            "codiff: error: --steps: expected an integer >= 1, got 0\n");
+  EXPECT_EQ(error_of({"calib-bench", "--boxes", "q"}),
+            "codiff: error: --boxes: expected gt | detector | both, got 'q'\n");
+  EXPECT_EQ(error_of({"eval", "--detections", "a", "--gt", "b", "--sorting", "x"}),
+            "codiff: error: --sorting: expected global | local, got 'x'\n");
   // The help says what is accepted: 0 frames is not NONNEGATIVE's promise.
   const sim::ProcessResult help = sim::RunProcess({kCodiff, "traffic", "--help"});
   EXPECT_EQ(help.exit_code, 0);
