@@ -53,7 +53,7 @@ class YamlReader {
 
   template <typename T>
   void Visit(const char* key, T* value, Presence presence = Presence::kOptional) {
-    known_.push_back(key);
+    known_.emplace_back(key);
     const YAML::Node child = node_[key];
     if (!child) {
       if (presence == Presence::kRequired) {

@@ -82,7 +82,7 @@ class Rng {
 
  private:
   static std::uint64_t Rotl(std::uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-  std::uint64_t state_[4];
+  std::uint64_t state_[4] = {};
   double spare_ = 0.0;
   bool has_spare_ = false;
   float spare_float_ = 0.0f;

@@ -29,7 +29,7 @@ class Traffic {
   /// Prepares the SUMO inputs, starts SUMO with the scenario's backend and simulates the warm-up.
   /// @throws codiff::Error if a tool or SUMO fails, an RSU's junction does not exist, or no
   ///         vehicle is in the network after the warm-up.
-  Traffic(const Scenario& scenario, const TrafficOptions& options = {});
+  explicit Traffic(const Scenario& scenario, const TrafficOptions& options = {});
   ~Traffic();
   Traffic(const Traffic&) = delete;
   Traffic& operator=(const Traffic&) = delete;

@@ -58,6 +58,7 @@ TEST(AgentSelector, ClusterTakesTheEgosNearestEligibleVehicles) {
 
 TEST(AgentSelector, SameSeedSameChoiceOtherSeedsDiffer) {
   std::vector<Actor> actors;
+  actors.reserve(50);
   for (int i = 0; i < 50; ++i) actors.push_back(Car("v" + std::to_string(100 + i), 7.0 * i, 0));
   auto ego_of = [&](std::int64_t seed) {
     AgentSelector s(Config(2, "random", "on_leave"), seed, "s.yaml");

@@ -98,7 +98,8 @@ TEST(Scenario, DeepNestingIsAClearErrorNamingTheFile) {
             "s.yaml:1: malformed YAML: brackets nested more than 100 deep (a config needs a "
             "handful)");
   std::string block = "name: t\nnetwork:\n";
-  for (int i = 1; i <= 600; ++i) block += std::string(2 * i, ' ') + "a:\n";
+  for (int i = 1; i <= 600; ++i)
+    block += std::string(2 * static_cast<std::size_t>(i), ' ') + "a:\n";
   const std::string error = ErrorOf(block);
   EXPECT_EQ(error.rfind("s.yaml:", 0), 0u) << error;
   EXPECT_NE(error.find(": malformed YAML: nested deeper than the parser allows"), std::string::npos)

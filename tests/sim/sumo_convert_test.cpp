@@ -24,7 +24,8 @@ TEST(YawFromCompassDegrees, WrapsIntoHalfOpenInterval) {
   EXPECT_NEAR(YawFromCompassDegrees(270.0), M_PI, kEps);  // +pi, not -pi
   EXPECT_NEAR(YawFromCompassDegrees(-90.0), M_PI, kEps);
   EXPECT_NEAR(YawFromCompassDegrees(450.0), 0.0, kEps);
-  for (double a = -720; a <= 720; a += 7.5) {
+  for (int k = -96; k <= 96; ++k) {
+    const double a = 7.5 * k;
     const double yaw = YawFromCompassDegrees(a);
     EXPECT_GT(yaw, -M_PI);
     EXPECT_LE(yaw, M_PI);
