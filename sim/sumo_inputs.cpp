@@ -103,6 +103,13 @@ std::string BuildNetwork(const Scenario& s, std::int64_t seed, const std::string
       cached);
 }
 
+// A .net.xml without the header comment SUMO's tools write (date, options, the temporary output
+// path): two builds of one network give the same routes key.
+std::string NetworkContent(const std::string& net_xml) {
+  const std::size_t start = net_xml.find("<net ");
+  return start == std::string::npos ? net_xml : net_xml.substr(start);
+}
+
 std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int64_t seed,
                         const std::string& cache_dir, bool* cached) {
   const DemandConfig& d = s.demand;
@@ -113,7 +120,7 @@ std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int
   const std::string trip_attributes = "type=\"mix\" departLane=\"best\" departSpeed=\"max\"";
   const std::vector<std::string> key_parts{kGeneratorVersion,
                                            SumoVersion(),
-                                           ReadFileOrThrow(net_file),
+                                           NetworkContent(ReadFileOrThrow(net_file)),
                                            types,
                                            trip_attributes,
                                            seed_text,

@@ -11,6 +11,7 @@
 #include "sim/error.h"
 #include "sim/files.h"
 #include "sim/process.h"
+#include "sim/sumo_inputs.h"
 #include "sim/traffic_stats.h"
 #include "sim/world_state_json.h"
 
@@ -111,6 +112,26 @@ TEST(Traffic, SameSeedIsByteIdenticalOtherSeedDiffers) {
   const std::string c = RunJsonl(scenario, 40, /*seed=*/scenario.random_seed + 1);
   EXPECT_EQ(a, b);
   EXPECT_NE(a, c);
+}
+
+TEST(SumoInputs, ARebuiltNetworkKeepsItsCachedRoutes) {
+  // SUMO's tools head every .net.xml with a comment holding the date and their options: a network
+  // built again (another day, another machine) must not change the routes' cache key.
+  const Scenario scenario = Shipped("intersection");
+  const std::string cache = testing::TempDir() + "/codiff_route_cache_test";
+  std::filesystem::remove_all(cache);
+  const SumoInputs first = PrepareSumoInputs(scenario, scenario.random_seed, cache);
+  EXPECT_FALSE(first.routes_from_cache);
+  std::string net = ReadFileOrThrow(first.net_file);
+  const std::size_t date = net.find("generated on ");
+  ASSERT_NE(date, std::string::npos);
+  net.replace(date, 13, "generated on 1999-01-01, ");
+  WriteFileAtomically(first.net_file, net);
+  const SumoInputs again = PrepareSumoInputs(scenario, scenario.random_seed, cache);
+  EXPECT_TRUE(again.network_from_cache);
+  EXPECT_TRUE(again.routes_from_cache);
+  EXPECT_EQ(again.route_file, first.route_file);
+  std::filesystem::remove_all(cache);
 }
 
 TEST(Traffic, TraciServerGivesTheSameWorldAsLibsumo) {
