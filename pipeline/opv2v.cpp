@@ -412,31 +412,11 @@ sim::PlanarPose PoseFrom(const YAML::Node& node, const std::string& file,
 
 }  // namespace
 
-namespace {
-
-// yaml-cpp keeps the first of two equal keys without a word: a repeated key is an error here.
-void RejectRepeatedKeys(const YAML::Node& map, const std::string& file, const std::string& field) {
-  std::map<std::string, int> seen;
-  for (const auto& entry : map) {
-    const int line = entry.first.Mark().line + 1;
-    if (!entry.first.IsScalar()) {
-      throw MakeError(file, ":", line, ": '", field, "': keys must be plain values");
-    }
-    const auto [first, fresh] = seen.emplace(entry.first.Scalar(), line);
-    if (!fresh) {
-      throw MakeError(file, ":", line, ": '", field.empty() ? "" : field + ".",
-                      entry.first.Scalar(), "' repeats the key of line ", first->second);
-    }
-  }
-}
-
-}  // namespace
-
 AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_path, int id,
                                std::map<int, sim::Actor>* actors) {
   const YAML::Node root = config::ParseYaml(text, yaml_path);
   if (!root.IsMap()) throw MakeError(yaml_path, ": expected a mapping");
-  RejectRepeatedKeys(root, yaml_path, "");
+  config::RejectRepeatedKeys(root, yaml_path, "");
   AgentFrame agent;
   agent.id = id;
   agent.kind = (root["RSU"] && root["RSU"].as<bool>(false)) || id < 0 ? sim::AgentKind::kRsu
@@ -447,7 +427,7 @@ AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_
   if (root["ego_speed"]) agent.speed = root["ego_speed"].as<double>(0.0) / 3.6;
   const YAML::Node vehicles = root["vehicles"];
   if (vehicles && !vehicles.IsMap()) throw MakeError(yaml_path, ": 'vehicles': expected a mapping");
-  if (vehicles) RejectRepeatedKeys(vehicles, yaml_path, "vehicles");
+  if (vehicles) config::RejectRepeatedKeys(vehicles, yaml_path, "vehicles");
   for (const auto& entry : vehicles) {
     int uid = 0;
     try {
@@ -458,7 +438,7 @@ AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_
     const std::string field = "vehicles." + std::to_string(uid);
     const YAML::Node v = entry.second;
     if (!v.IsMap()) throw MakeError(yaml_path, ": '", field, "': expected a mapping");
-    RejectRepeatedKeys(v, yaml_path, field);
+    config::RejectRepeatedKeys(v, yaml_path, field);
     const std::vector<double> location = Numbers(v["location"], 3, yaml_path, field + ".location");
     const std::vector<double> center = Numbers(v["center"], 3, yaml_path, field + ".center");
     const std::vector<double> angle = Numbers(v["angle"], 3, yaml_path, field + ".angle");

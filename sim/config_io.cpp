@@ -18,18 +18,27 @@ YamlReader::YamlReader(const YAML::Node& node, std::string file, std::string pat
   CheckKeys(node_, path_);
 }
 
-void YamlReader::CheckKeys(const YAML::Node& map, const std::string& path) const {
-  // yaml-cpp keeps every entry of a mapping and node[key] finds the first: a repeated key would
-  // be silently ignored.
+void RejectRepeatedKeys(const YAML::Node& map, const std::string& file, const std::string& path) {
   std::map<std::string, int> first_line;
   for (const auto& entry : map) {
-    const std::string key = KeyOf(entry.first, path);
-    const auto [it, inserted] = first_line.emplace(key, entry.first.Mark().line + 1);
+    const YAML::Mark mark = entry.first.Mark();
+    const std::string where =
+        mark.line < 0 ? file + ": " : file + ":" + std::to_string(mark.line + 1) + ": ";
+    if (!entry.first.IsScalar()) {
+      throw MakeError(where, "'", path.empty() ? "<top level>" : path,
+                      "': keys must be names, got a list or mapping as a key");
+    }
+    const std::string& key = entry.first.Scalar();
+    const auto [it, inserted] = first_line.emplace(key, mark.line + 1);
     if (!inserted) {
-      throw MakeError(Where(entry.first), "duplicate key '", path.empty() ? key : path + "." + key,
+      throw MakeError(where, "duplicate key '", path.empty() ? key : path + "." + key,
                       "' (first on line ", it->second, ")");
     }
   }
+}
+
+void YamlReader::CheckKeys(const YAML::Node& map, const std::string& path) const {
+  RejectRepeatedKeys(map, file_, path);
 }
 
 void YamlReader::Finish() const {

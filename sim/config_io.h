@@ -124,6 +124,12 @@ class YamlReader {
   std::vector<std::string> known_;
 };
 
+/// Throws "<file>:<line>: duplicate key '<path>.<key>' (first on line N)" for a key `map` holds
+/// twice (yaml-cpp keeps both and node[key] finds the first, so the second would be ignored
+/// without a word), and "keys must be names" for a list or mapping used as a key. `path` names
+/// `map` in messages ("" at the top level).
+void RejectRepeatedKeys(const YAML::Node& map, const std::string& file, const std::string& path);
+
 /// Parses YAML text; a syntax error, or nesting deeper than yaml-cpp's guard allows, becomes a
 /// codiff::Error "<source>:<line>: malformed YAML: ...".
 YAML::Node ParseYaml(const std::string& text, const std::string& source);

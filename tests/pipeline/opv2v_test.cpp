@@ -23,7 +23,7 @@ namespace fs = std::filesystem;
 const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
 
 std::string FreshDir(const std::string& name) {
-  const std::string dir = testing::TempDir() + "/opv2v_test_" + name;
+  std::string dir = testing::TempDir() + "/opv2v_test_" + name;
   fs::remove_all(dir);
   return dir;
 }
@@ -75,7 +75,7 @@ TEST(Carla, HandednessBothWays) {
   EXPECT_DOUBLE_EQ(c.z, 3.0);
   EXPECT_DOUBLE_EQ(c.yaw_degrees, -90.0);  // CARLA's y points south of our north: yaw flips
   Eigen::Vector3d p;
-  double yaw;
+  double yaw = 0.0;
   FromCarla(c, &p, &yaw);
   EXPECT_EQ(p, Eigen::Vector3d(1, 2, 3));
   EXPECT_DOUBLE_EQ(yaw, M_PI / 2);
@@ -223,12 +223,12 @@ TEST(Opv2v, MalformedTreesNameTheFile) {
   // yaml-cpp would keep the first of two equal keys: a repeated key names both lines.
   std::ofstream(dir + "/0/000042.yaml")
       << "lidar_pose: [1, 2, 3, 0, 0, 0]\nlidar_pose: [0, 0, 0, 0, 0, 0]\n";
-  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml:2: 'lidar_pose' repeats the key of line 1");
+  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml:2: duplicate key 'lidar_pose' (first on line 1)");
   std::ofstream(dir + "/0/000042.yaml")
       << "lidar_pose: [1, 2, 3, 0, 0, 0]\nvehicles:\n  7: {location: [0, 0, 0], center: [0, 0, 1], "
          "angle: [0, 0, 0], extent: [2, 1, 1]}\n  7: {location: [9, 9, 0], center: [0, 0, 1], "
          "angle: [0, 0, 0], extent: [2, 1, 1]}\n";
-  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml:4: 'vehicles.7' repeats the key of line 3");
+  EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml:4: duplicate key 'vehicles.7' (first on line 3)");
   std::ofstream(dir + "/0/000042.yaml") << "lidar_pose: [1, 2, 3]\n";
   EXPECT_EQ(ErrorOf(dir), dir + "/0/000042.yaml: 'lidar_pose': expected a list of 6 numbers");
   writer.Write(SyntheticFrame());
