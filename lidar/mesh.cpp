@@ -8,7 +8,7 @@ void TriangleMesh::Append(const TriangleMesh& other) {
   const int offset = static_cast<int>(vertices.size());
   vertices.insert(vertices.end(), other.vertices.begin(), other.vertices.end());
   for (const Eigen::Vector3i& t : other.triangles) {
-    triangles.push_back(t + Eigen::Vector3i::Constant(offset));
+    triangles.emplace_back(t + Eigen::Vector3i::Constant(offset));
   }
   materials.insert(materials.end(), other.materials.begin(), other.materials.end());
   labels.insert(labels.end(), other.labels.begin(), other.labels.end());
@@ -79,8 +79,8 @@ void TriangleMesh::AddStrip(const std::vector<Eigen::Vector2d>& line, double wid
                             Material material, std::int32_t label) {
   const double half = 0.5 * width;
   for (std::size_t i = 0; i + 1 < line.size(); ++i) {
-    const Eigen::Vector2d a = line[i];
-    const Eigen::Vector2d b = line[i + 1];
+    const Eigen::Vector2d& a = line[i];
+    const Eigen::Vector2d& b = line[i + 1];
     const Eigen::Vector2d d = b - a;
     const double length = d.norm();
     if (length < 1e-6) continue;

@@ -32,9 +32,9 @@ double WeatherDefault(const std::string& weather, double clear, double rain, dou
 // The sensor's origin and heading when column `c` fires, and that time.
 struct Firing {
   Eigen::Vector3f origin;
-  float cos_yaw, sin_yaw;
-  float time;      // s into the sweep
-  float ray_time;  // Embree's [0, 1] motion time
+  float cos_yaw = 1.0f, sin_yaw = 0.0f;
+  float time = 0.0f;      // s into the sweep
+  float ray_time = 0.0f;  // Embree's [0, 1] motion time
 };
 
 Firing FiringOf(const ScanRequest& r, const SensorModel& s, bool distort, int c) {
@@ -72,7 +72,8 @@ void CastColumn(RTCScene scene, RTCIntersectContext* context, const Firing& f, c
     *z = sin_e[r];
   };
   if constexpr (W == 1) {
-    RTCRayHit rh;
+    RTCRayHit rh;  // NOLINT(cppcoreguidelines-pro-type-member-init): every field Embree reads is
+                   // set per ray
     for (int r = 0; r < rings; ++r) {
       rh.ray.org_x = f.origin.x();
       rh.ray.org_y = f.origin.y();
@@ -152,11 +153,12 @@ void CheckPose(const ScanRequest& r) {
 }  // namespace
 
 Scanner::Scanner(SensorModel sensor, const sim::LidarPhysics& physics)
-    : sensor_(std::move(sensor)), physics_(physics) {
-  alpha_ = physics.attenuation >= 0 ? physics.attenuation
-                                    : WeatherDefault(physics.weather, 0.0, 0.01, 0.06);
-  backscatter_ = physics.backscatter >= 0 ? physics.backscatter
-                                          : WeatherDefault(physics.weather, 0.0, 0.01, 0.2);
+    : sensor_(std::move(sensor)),
+      physics_(physics),
+      alpha_(physics.attenuation >= 0 ? physics.attenuation
+                                      : WeatherDefault(physics.weather, 0.0, 0.01, 0.06)),
+      backscatter_(physics.backscatter >= 0 ? physics.backscatter
+                                            : WeatherDefault(physics.weather, 0.0, 0.01, 0.2)) {
   if (physics.random_dropoff < 0 || physics.random_dropoff >= 1) {
     throw Error("lidar.physics.random_dropoff: expected a probability in [0, 1)");
   }
@@ -198,7 +200,7 @@ std::uint32_t Scanner::ScanChunk(Scene* scene, const ScanRequest& request, int c
   const float tnear = static_cast<float>(sensor_.min_range);
   const double two_alpha = 2.0 * alpha_;
   const CastFn cast = Kernel(packet_width_);
-  RTCIntersectContext context;
+  RTCIntersectContext context;  // NOLINT(cppcoreguidelines-pro-type-member-init): set by the call
   rtcInitIntersectContext(&context);
   context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
   BeamHit hits[kMaxRings];
@@ -319,7 +321,7 @@ std::int64_t Scanner::IntersectOnly(Scene* scene, const ScanRequest& request) {
       tbb::blocked_range<int>(0, sensor_.columns, kChunkColumns), std::int64_t{0},
       [&](const tbb::blocked_range<int>& range, std::int64_t hits) {
         FlushDenormalsToZero();
-        RTCIntersectContext context;
+        RTCIntersectContext context;  // NOLINT(cppcoreguidelines-pro-type-member-init): set next
         rtcInitIntersectContext(&context);
         context.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
         BeamHit beams[kMaxRings];

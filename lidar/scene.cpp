@@ -38,8 +38,7 @@ Eigen::Matrix3f RotationScale(double yaw, const Eigen::Vector3d& size) {
 
 }  // namespace
 
-EmbreeDevice::EmbreeDevice() {
-  device_ = rtcNewDevice(nullptr);
+EmbreeDevice::EmbreeDevice() : device_(rtcNewDevice(nullptr)) {
   if (device_ == nullptr) {
     throw MakeError("cannot create an Embree device: ", g_embree_error);
   }

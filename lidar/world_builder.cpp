@@ -54,7 +54,7 @@ std::vector<std::vector<Eigen::Vector2d>> Dashes(const std::vector<Eigen::Vector
   double phase = 0.0;  // position within the on+off period
   for (std::size_t i = 0; i + 1 < line.size(); ++i) {
     Eigen::Vector2d a = line[i];
-    const Eigen::Vector2d b = line[i + 1];
+    const Eigen::Vector2d& b = line[i + 1];
     double remaining = (b - a).norm();
     if (remaining < 1e-9) continue;
     const Eigen::Vector2d dir = (b - a) / remaining;
@@ -132,7 +132,8 @@ void AddRoads(TriangleMesh* mesh, const sim::RoadGeometry& roads) {
     for (std::size_t i = 0; i < n; ++i) {
       const auto& p = junction.outline[i];
       const auto& q = junction.outline[(i + 1) % n];
-      mesh->AddTriangle(c, {float(p.x()), float(p.y()), 0.0f}, {float(q.x()), float(q.y()), 0.0f},
+      mesh->AddTriangle(c, {static_cast<float>(p.x()), static_cast<float>(p.y()), 0.0f},
+                        {static_cast<float>(q.x()), static_cast<float>(q.y()), 0.0f},
                         Material::kAsphalt, L(Label::kRoad));
     }
   }
@@ -192,8 +193,10 @@ void AddBuildings(TriangleMesh* mesh, const sim::RoadGeometry& roads,
           config.min_height + (config.max_height - config.min_height) * rng->Uniform();
       const bool brick = rng->Uniform() < 0.4;
       if (!mask.Free({ox, oy}, {ox + w, oy + d})) continue;
-      mesh->AddBox({float(ox), float(oy), kTerrainZ}, {float(ox + w), float(oy + d), float(height)},
-                   brick ? Material::kBrick : Material::kConcrete, L(Label::kBuilding));
+      mesh->AddBox(
+          {static_cast<float>(ox), static_cast<float>(oy), kTerrainZ},
+          {static_cast<float>(ox + w), static_cast<float>(oy + d), static_cast<float>(height)},
+          brick ? Material::kBrick : Material::kConcrete, L(Label::kBuilding));
     }
   }
   for (const sim::PolygonGeometry& polygon : roads.polygons) {
@@ -280,7 +283,7 @@ std::vector<Eigen::Vector2d> OffsetPolyline(const std::vector<Eigen::Vector2d>& 
     if (i > 0) normal += LeftNormal(line[i] - line[i - 1]);
     if (i + 1 < n) normal += LeftNormal(line[i + 1] - line[i]);
     if (normal.norm() > 1e-9) normal.normalize();
-    out.push_back(line[i] + offset * normal);
+    out.emplace_back(line[i] + offset * normal);
   }
   return out;
 }

@@ -38,8 +38,13 @@ class FrameSource {
 /// `scan_every`-th tick is scanned and returned; SUMO steps every tick in between.
 class SimulatedFrames : public FrameSource {
  public:
-  SimulatedFrames(const sim::Scenario& scenario, std::int64_t seed = -1, int scan_every = 1);
+  explicit SimulatedFrames(const sim::Scenario& scenario, std::int64_t seed = -1,
+                           int scan_every = 1);
   ~SimulatedFrames() override;
+  SimulatedFrames(const SimulatedFrames&) = delete;
+  SimulatedFrames& operator=(const SimulatedFrames&) = delete;
+  SimulatedFrames(SimulatedFrames&&) = delete;
+  SimulatedFrames& operator=(SimulatedFrames&&) = delete;
   std::optional<CooperativeFrame> Next() override;
   std::int64_t size() const override;
   std::string Describe() const override;

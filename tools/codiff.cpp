@@ -7,7 +7,9 @@
 #include "sim/files.h"
 #include "tools/commands.h"
 
-int main(int argc, char** argv) {
+namespace {
+
+int Run(int argc, char** argv) {
   // Ctrl-C or a kill leaves no FILE.tmp.PID and no half-made cache entry behind.
   codiff::sim::RemoveTemporariesOnSignal();
   CLI::App app{
@@ -31,12 +33,23 @@ int main(int argc, char** argv) {
     if (e.get_exit_code() == 0 || e.get_name() == "RuntimeError") return app.exit(e);
     std::fprintf(stderr, "codiff: error: %s\n", e.what());
     return e.get_exit_code();
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    return Run(argc, argv);
   } catch (const codiff::Error& e) {
     std::fprintf(stderr, "codiff: error: %s\n", e.what());
     return 1;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "codiff: internal error: %s\n", e.what());
     return 2;
+  } catch (...) {
+    std::fprintf(stderr, "codiff: internal error: unknown exception\n");
+    return 2;
   }
-  return 0;
 }

@@ -88,7 +88,8 @@ void RunDetect(const DetectFlags& flags) {
 
     pipeline::EvalFrame eval;
     eval.id = std::to_string(frame->tick);
-    nlohmann::ordered_json dets = nlohmann::ordered_json::array(), gts = dets;
+    nlohmann::ordered_json dets = nlohmann::ordered_json::array();
+    nlohmann::ordered_json gts = nlohmann::ordered_json::array();
     for (const pipeline::Detection& d : boxes) {
       eval.detections.push_back({d.box, d.score});
       nlohmann::ordered_json j = BoxJson(d.box);

@@ -40,8 +40,9 @@ void RunScan(const ScanFlags& flags) {
   lidar::LidarWorld lidar(scenario, traffic.roads(), traffic.seed(), flags.sensor);
 
   ProgressBar progress("traffic", flags.frame + 1);
-  const sim::WorldState* world = nullptr;
-  for (int i = 0; i <= flags.frame; ++i) {
+  const sim::WorldState* world = &traffic.Step();
+  progress.Update(1);
+  for (int i = 1; i <= flags.frame; ++i) {
     world = &traffic.Step();
     progress.Update(i + 1);
   }

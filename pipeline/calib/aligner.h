@@ -90,6 +90,11 @@ struct CalibrationConfig {
 
 class Aligner {
  public:
+  Aligner() = default;
+  Aligner(const Aligner&) = delete;
+  Aligner& operator=(const Aligner&) = delete;
+  Aligner(Aligner&&) = delete;
+  Aligner& operator=(Aligner&&) = delete;
   virtual ~Aligner();
   virtual const char* name() const = 0;
 

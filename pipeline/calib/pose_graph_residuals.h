@@ -45,10 +45,12 @@ class RelativePose2dError {
     const T sin_a = sin(e_a[2]);
     const T dx = e_b[0] - e_a[0];
     const T dy = e_b[1] - e_a[1];
-    const T angle = e_b[2] - e_a[2] - T(measurement_.theta);
-    residual[0] = T(sqrt_information_.x()) * (cos_a * dx + sin_a * dy - T(measurement_.x));
-    residual[1] = T(sqrt_information_.y()) * (-sin_a * dx + cos_a * dy - T(measurement_.y));
-    residual[2] = T(sqrt_information_.z()) * atan2(sin(angle), cos(angle));
+    const T angle = e_b[2] - e_a[2] - static_cast<T>(measurement_.theta);
+    residual[0] = static_cast<T>(sqrt_information_.x()) *
+                  (cos_a * dx + sin_a * dy - static_cast<T>(measurement_.x));
+    residual[1] = static_cast<T>(sqrt_information_.y()) *
+                  (-sin_a * dx + cos_a * dy - static_cast<T>(measurement_.y));
+    residual[2] = static_cast<T>(sqrt_information_.z()) * atan2(sin(angle), cos(angle));
     return true;
   }
 

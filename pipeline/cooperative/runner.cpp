@@ -141,7 +141,7 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
     const std::string reason =
         config_.defence.enabled() ? guard.Admit(m, content, ego_pose, now.tick) : "";
     if (!reason.empty()) {
-      level.refused.push_back({attacked, reason});
+      level.refused.emplace_back(attacked, reason);
       continue;
     }
     level.incoming.push_back({&m, std::move(content)});

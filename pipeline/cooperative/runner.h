@@ -81,7 +81,7 @@ class CooperativeRunner {
  private:
   using CellKey = std::tuple<std::string, std::string, double>;  // method, aligner, noise
   struct Incoming {  // a message past the defence's first stage
-    const Message* message;
+    const Message* message = nullptr;
     MessageContent content;
   };
   struct Level {  // one noise level of the current tick
@@ -97,7 +97,7 @@ class CooperativeRunner {
   };
   void EvaluateLevel(double noise, std::size_t ego_index, const std::vector<GtBox>& truth,
                      const Box3d* own_vehicle, const FreeSpaceMap* free_space);
-  void FuseWith(const std::string& aligner, const calib::CalibrationResult& result,
+  void FuseWith(const std::string& name, const calib::CalibrationResult& result,
                 const Level& level);
   void CountPoseErrors(const Level& level, const sim::Transmission& t,
                        const calib::AgentCalibration& c, PoseErrors* errors);

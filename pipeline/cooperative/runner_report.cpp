@@ -1,5 +1,6 @@
 // CooperativeRunner::Report and the report's table and JSON.
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -82,7 +83,7 @@ nlohmann::ordered_json Quantiles(const std::vector<double>& v) {
   nlohmann::ordered_json q;
   for (const double p : {0.05, 0.5, 0.9, 0.95, 0.99}) {
     char key[8];
-    std::snprintf(key, sizeof(key), "p%02d", static_cast<int>(p * 100 + 0.5));
+    std::snprintf(key, sizeof(key), "p%02d", static_cast<int>(std::lround(p * 100)));
     q[key] = Percentile(v, p);
   }
   return q;

@@ -74,6 +74,8 @@ class Detector {
   ~Detector();
   Detector(Detector&&) noexcept;
   Detector& operator=(Detector&&) noexcept;
+  Detector(const Detector&) = delete;
+  Detector& operator=(const Detector&) = delete;
 
   /// @throws codiff::Error naming the file if it is missing, corrupt, or holds weights of another
   ///         architecture.

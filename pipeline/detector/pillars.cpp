@@ -67,15 +67,16 @@ void Pillarizer::Run(const float* x, const float* y, const float* z, const float
     float* base = &out->features[static_cast<std::size_t>(p) * slots * kPillarFeatures];
     float mx = 0.f, my = 0.f, mz = 0.f;
     for (int k = 0; k < count; ++k) {
-      mx += base[k * kPillarFeatures], my += base[k * kPillarFeatures + 1];
-      mz += base[k * kPillarFeatures + 2];
+      const float* point = base + static_cast<std::ptrdiff_t>(k) * kPillarFeatures;
+      mx += point[0], my += point[1], mz += point[2];
     }
     mx /= count, my /= count, mz /= count;
     const int cell = out->cells[p];
-    const float cx = x0 + (static_cast<float>(cell % nx_) + 0.5f) * size;
-    const float cy = y0 + (static_cast<float>(cell / nx_) + 0.5f) * size;
+    const int column = cell % nx_, row = cell / nx_;
+    const float cx = x0 + (static_cast<float>(column) + 0.5f) * size;
+    const float cy = y0 + (static_cast<float>(row) + 0.5f) * size;
     for (int k = 0; k < count; ++k) {
-      float* f = base + k * kPillarFeatures;
+      float* f = base + static_cast<std::ptrdiff_t>(k) * kPillarFeatures;
       f[4] = f[0] - mx, f[5] = f[1] - my, f[6] = f[2] - mz;
       f[7] = f[0] - cx, f[8] = f[1] - cy, f[9] = f[2] - zc;
     }

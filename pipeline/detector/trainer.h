@@ -54,6 +54,10 @@ class DetectorTrainer {
   /// Trains `detector` in place (it must outlive the trainer).
   DetectorTrainer(Detector* detector, const TrainConfig& config);
   ~DetectorTrainer();
+  DetectorTrainer(const DetectorTrainer&) = delete;
+  DetectorTrainer& operator=(const DetectorTrainer&) = delete;
+  DetectorTrainer(DetectorTrainer&&) = delete;
+  DetectorTrainer& operator=(DetectorTrainer&&) = delete;
 
   /// One optimiser step on `batch` (augmented here when `augment`).
   StepLosses Step(std::vector<DetectorSample> batch, bool augment = true);

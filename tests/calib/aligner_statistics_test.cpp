@@ -42,9 +42,9 @@ testing::SceneOptions PaperNoise() {
 // Each sender misses ~20% of the objects and adds ~3 false positives of its own.
 void DropAndAddBoxes(std::uint64_t seed, testing::SyntheticScene* scene) {
   sim::Rng rng(seed);
-  for (std::size_t j = 0; j < scene->messages.size(); ++j) {
+  for (auto& message : scene->messages) {
     std::vector<BoxMeasurement> kept;
-    for (const BoxMeasurement& box : scene->messages[j].boxes) {
+    for (const BoxMeasurement& box : message.boxes) {
       if (rng.Uniform() >= 0.2) kept.push_back(box);
     }
     for (int k = 0; k < 3; ++k) {
@@ -55,7 +55,7 @@ void DropAndAddBoxes(std::uint64_t seed, testing::SyntheticScene* scene) {
       ghost.truth_uid = -1;
       kept.push_back(ghost);
     }
-    scene->messages[j].boxes = kept;
+    message.boxes = kept;
   }
 }
 

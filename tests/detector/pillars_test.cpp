@@ -53,9 +53,10 @@ TEST(Pillars, MatchesBruteForce) {
     double mx = 0, my = 0, mz = 0;
     for (int i : m) mx += x[i], my += y[i], mz += z[i];
     mx /= m.size(), my /= m.size(), mz /= m.size();
-    const double cx = -4 + (order[p] % 16 + 0.5) * 0.5, cy = -2 + (order[p] / 16 + 0.5) * 0.5;
+    const int column = order[p] % 16, row = order[p] / 16;
+    const double cx = -4 + (column + 0.5) * 0.5, cy = -2 + (row + 0.5) * 0.5;
     for (std::size_t k = 0; k < 4; ++k) {
-      const float* f = &batch.features[(p * 4 + k) * kPillarFeatures];
+      const float* f = &batch.features[(static_cast<std::size_t>(p) * 4 + k) * kPillarFeatures];
       if (k >= m.size()) {
         for (int j = 0; j < kPillarFeatures; ++j) EXPECT_EQ(f[j], 0.f);
         continue;

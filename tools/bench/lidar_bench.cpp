@@ -36,23 +36,24 @@ int main(int argc, char** argv) {
     if (std::strcmp(argv[i], "--ticks") == 0) ticks = std::atoi(argv[i + 1]);
   }
   try {
-    using namespace codiff;
+    namespace sim = codiff::sim;
+    namespace lidar = codiff::lidar;
     sim::Scenario scenario =
         sim::LoadScenario(std::string(CODIFF_SOURCE_DIR) + "/scenarios/urban_grid.yaml");
     scenario.agents.connected_vehicles = 5;
     scenario.lidar.vehicle.model = "hdl64";
     sim::Traffic traffic(scenario);
-    lidar::LidarWorld lidar(scenario, traffic.roads(), traffic.seed());
+    lidar::LidarWorld sensors(scenario, traffic.roads(), traffic.seed());
     const sim::WorldState& first = traffic.Step();
     // Run the benchmark with the kernel width that measures fastest below.
-    lidar.Update(first);
+    sensors.Update(first);
     const sim::Agent& ego = first.agents.front();
-    lidar::Scanner& scanner = lidar.scanner(sim::AgentKind::kVehicle);
-    const lidar::ScanRequest request = lidar.RequestFor(first, ego);
+    lidar::Scanner& scanner = sensors.scanner(sim::AgentKind::kVehicle);
+    const lidar::ScanRequest request = sensors.RequestFor(first, ego);
     const double rays_per_sweep =
         static_cast<double>(scanner.sensor().rings()) * scanner.sensor().columns;
     std::printf("scene: urban_grid, %zu actors, %zu static triangles; sensor %s %dx%d\n",
-                first.actors.size(), lidar.scene().static_triangles(),
+                first.actors.size(), sensors.scene().static_triangles(),
                 scanner.sensor().name.c_str(), scanner.sensor().rings(), scanner.sensor().columns);
 
     auto rate = [&](auto&& sweep, int repeats) {
@@ -69,9 +70,9 @@ int main(int argc, char** argv) {
     double best_full = 0;
     for (const int width : {1, 4, 8, 16}) {
       scanner.set_packet_width(width);
-      const double bare = rate([&] { scanner.IntersectOnly(&lidar.scene(), request); }, repeats);
+      const double bare = rate([&] { scanner.IntersectOnly(&sensors.scene(), request); }, repeats);
       const double full =
-          rate([&] { points = scanner.Scan(&lidar.scene(), request).size(); }, repeats);
+          rate([&] { points = scanner.Scan(&sensors.scene(), request).size(); }, repeats);
       const std::string name =
           width == 1 ? "rtcIntersect1" : "rtcIntersect" + std::to_string(width);
       std::printf("%-16s %12.2f %16.2f %18.3f\n", name.c_str(), bare / 1e6, full / 1e6,
@@ -89,7 +90,7 @@ int main(int argc, char** argv) {
     double one = 0;
     for (const int threads : {1, 2}) {
       tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
-      const double r = rate([&] { scanner.Scan(&lidar.scene(), request); }, repeats);
+      const double r = rate([&] { scanner.Scan(&sensors.scene(), request); }, repeats);
       if (threads == 1) one = r;
       std::printf("%-34s %12.2f %12.2f %12.2f\n", (std::to_string(threads) + " thread(s)").c_str(),
                   r / 1e6, r * points_per_ray / 1e6, r / one);
@@ -101,8 +102,9 @@ int main(int argc, char** argv) {
     for (int t = 0; t < ticks; ++t) {
       const sim::WorldState& world = traffic.Step();
       const auto lidar_start = Clock::now();
-      lidar.Update(world);
-      for (const sim::Agent& agent : world.agents) total_points += lidar.Scan(world, agent).size();
+      sensors.Update(world);
+      for (const sim::Agent& agent : world.agents)
+        total_points += sensors.Scan(world, agent).size();
       lidar_seconds += Since(lidar_start);
     }
     const double all_seconds = Since(start);
