@@ -42,7 +42,7 @@ double BevIntersectionArea(const Box3d& a, const Box3d& b) {
       const Eigen::Vector2d& v = polygon[(i + 1) % polygon.size()];
       const double su = side(u), sv = side(v);
       if (su >= 0) next.push_back(u);
-      if ((su >= 0) != (sv >= 0)) next.push_back(u + (v - u) * (su / (su - sv)));
+      if ((su >= 0) != (sv >= 0)) next.emplace_back(u + (v - u) * (su / (su - sv)));
     }
     polygon.swap(next);
   }

@@ -118,6 +118,7 @@ void RunTrain(const TrainFlags& flags) {
   double smoothed = 0.0;
   while (trainer.step() < train.steps) {
     std::vector<pipeline::DetectorSample> batch;
+    batch.reserve(static_cast<std::size_t>(train.batch_size));
     for (int b = 0; b < train.batch_size; ++b) batch.push_back(stream.Next());
     const pipeline::StepLosses l = trainer.Step(std::move(batch));
     smoothed = smoothed == 0.0 ? l.total : 0.98 * smoothed + 0.02 * l.total;

@@ -63,7 +63,7 @@ PlanarScene ToPlanarScene(const std::vector<AgentMessage>& messages) {
     agent.received_e = Between(scene.ego_world, FromPlanarPose(message.pose));
     for (const BoxMeasurement& box : message.boxes) {
       agent.boxes.push_back(BoxPose(box.box));
-      agent.sqrt_information.push_back(box.variance.cwiseSqrt().cwiseInverse());
+      agent.sqrt_information.emplace_back(box.variance.cwiseSqrt().cwiseInverse());
     }
     scene.agents.push_back(std::move(agent));
   }

@@ -45,8 +45,11 @@ void FreeSpaceMap::ForCells(const Box3d& box, Visit&& visit) const {
     return -config_.extent + (std::floor((lo + config_.extent) / cell) + 0.5) * cell;
   };
   bool any = false;
-  for (double y = first(y_lo); y <= y_hi; y += cell) {
-    for (double x = first(x_lo); x <= x_hi; x += cell) {
+  const double y_first = first(y_lo), x_first = first(x_lo);
+  for (int iy = 0; y_first + iy * cell <= y_hi; ++iy) {
+    const double y = y_first + iy * cell;
+    for (int ix = 0; x_first + ix * cell <= x_hi; ++ix) {
+      const double x = x_first + ix * cell;
       const double dx = x - box.center.x(), dy = y - box.center.y();
       if (std::abs(c * dx + s * dy) > box.size.x() / 2) continue;
       if (std::abs(-s * dx + c * dy) > box.size.y() / 2) continue;
@@ -76,7 +79,8 @@ void FreeSpaceMap::Cross(double x0, double y0, double z0, double x1, double y1, 
   // axes): a beam grazing an object's side crosses the object's edge cells, but not their cores.
   const double half_core = config_.core * config_.cell;
   const double ds = std::max(half_core, 0.02) / range;
-  for (double s = s0; s <= s1; s += ds) {
+  for (int k = 0; s0 + k * ds <= s1; ++k) {
+    const double s = s0 + k * ds;
     const double x = x0 + s * (x1 - x0), y = y0 + s * (y1 - y0);
     const int index = Index(x, y);
     if (index < 0) continue;

@@ -48,7 +48,8 @@ struct AnchorTargets {
 AnchorTargets AssignTargets(const DetectorConfig& config, const Anchors& anchors,
                             const std::vector<TrainingBox>& boxes);
 
-void EncodeBox(const Box3d& box, const Box3d& anchor, float* code);
+/// The regression code (kBoxCode floats) of ground-truth box `g` against anchor `a`.
+void EncodeBox(const Box3d& g, const Box3d& a, float* code);
 /// `direction`: the classifier's bin (0/1); the regressed yaw is folded into that half-turn.
 Box3d DecodeBox(const float* code, const Box3d& anchor, int direction);
 int DirectionBin(double yaw);

@@ -18,7 +18,7 @@ sim::Actor Box(int uid, double x, double y, double yaw = 0.0) {
   return a;
 }
 
-AgentFrame Agent(int id, int uid, double x, double y, double yaw, std::vector<int> labels) {
+AgentFrame Agent(int id, int uid, double x, double y, double yaw, const std::vector<int>& labels) {
   AgentFrame a;
   a.id = id;
   a.actor_uid = uid;

@@ -90,7 +90,7 @@ std::vector<Eigen::Vector3d> ReadAsciiPcd(const std::string& path) {
   }
   EXPECT_EQ(line, "DATA ascii") << path;
   std::vector<Eigen::Vector3d> points;
-  double x, y, z, rgb;
+  double x = 0, y = 0, z = 0, rgb = 0;
   while (in >> x >> y >> z >> rgb) points.emplace_back(x, y, z);
   return points;
 }

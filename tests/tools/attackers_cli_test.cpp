@@ -7,13 +7,14 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
+#include "cli_support.h"
 #include "sim/files.h"
 #include "sim/process.h"
 
 namespace codiff {
 namespace {
 
-const std::string kCodiff = std::string(CODIFF_BINARY_DIR) + "/codiff";
+const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
 const std::string kScenario = std::string(CODIFF_SOURCE_DIR) + "/scenarios/intersection.yaml";
 
 TEST(CodiffRunAttackers, NonFiniteSendersAreRefusedAndTheEgoGoesOn) {

@@ -14,24 +14,19 @@
 #include <thread>
 #include <vector>
 
+#include "cli_support.h"
 #include "sim/files.h"
 #include "sim/process.h"
 
 namespace codiff {
 namespace {
 namespace fs = std::filesystem;
+using testing_cli::Tree;
 
-// $CODIFF_CLI runs the suite against another build (e.g. an older binary, to see a test fail).
-const std::string kCodiff = std::getenv("CODIFF_CLI") != nullptr
-                                ? std::string(std::getenv("CODIFF_CLI"))
-                                : std::string(CODIFF_BINARY_DIR) + "/codiff";
-const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
+const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
+const std::string& kScenarios = testing_cli::kScenarios;
 
-std::string Temp(const std::string& name) {
-  const std::string dir = testing::TempDir() + "/codiff_cli_test";
-  fs::create_directories(dir);
-  return dir + "/" + name;
-}
+std::string Temp(const std::string& name) { return testing_cli::TempIn("codiff_cli_test", name); }
 
 TEST(CodiffTraffic, WritesJsonlAndTheEffectiveScenario) {
   const std::string out = Temp("ok.jsonl");
@@ -242,17 +237,6 @@ TEST(CodiffTraffic, BadFlagsAreRejected) {
 
 namespace codiff {
 namespace {
-
-std::map<std::string, std::string> Tree(const std::string& root) {
-  std::map<std::string, std::string> files;
-  for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    if (entry.is_regular_file()) {
-      files[fs::relative(entry.path(), root).string()] =
-          sim::ReadFileOrThrow(entry.path().string());
-    }
-  }
-  return files;
-}
 
 TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
   const std::string whole = Temp("dataset_whole");

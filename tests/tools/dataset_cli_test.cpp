@@ -9,20 +9,20 @@
 #include <string>
 #include <vector>
 
+#include "cli_support.h"
 #include "sim/files.h"
 #include "sim/process.h"
 
 namespace codiff {
 namespace {
 namespace fs = std::filesystem;
+using testing_cli::Tree;
 
-const std::string kCodiff = std::string(CODIFF_BINARY_DIR) + "/codiff";
-const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
+const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
+const std::string& kScenarios = testing_cli::kScenarios;
 
 std::string Temp(const std::string& name) {
-  const std::string dir = testing::TempDir() + "/codiff_dataset_cli_test";
-  fs::create_directories(dir);
-  return dir + "/" + name;
+  return testing_cli::TempIn("codiff_dataset_cli_test", name);
 }
 
 sim::ProcessResult Simulate(const std::string& out, const std::vector<std::string>& more) {
@@ -31,17 +31,6 @@ sim::ProcessResult Simulate(const std::string& out, const std::vector<std::strin
                                 "test",  "--binary-pcd"};
   argv.insert(argv.end(), more.begin(), more.end());
   return sim::RunProcess(argv);
-}
-
-std::map<std::string, std::string> Tree(const std::string& root) {
-  std::map<std::string, std::string> files;
-  for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    if (entry.is_regular_file()) {
-      files[fs::relative(entry.path(), root).string()] =
-          sim::ReadFileOrThrow(entry.path().string());
-    }
-  }
-  return files;
 }
 
 TEST(CodiffSimulate, AFolderOfAnotherSeedIsRefusedNotMixed) {

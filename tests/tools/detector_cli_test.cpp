@@ -6,6 +6,7 @@
 #include <fstream>
 #include <string>
 
+#include "cli_support.h"
 #include "sim/files.h"
 #include "sim/process.h"
 
@@ -13,14 +14,12 @@ namespace codiff {
 namespace {
 namespace fs = std::filesystem;
 
-const std::string kCodiff = std::string(CODIFF_BINARY_DIR) + "/codiff";
-const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
+const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
+const std::string& kScenarios = testing_cli::kScenarios;
 const std::string kWeights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_cpu.pt";
 
 std::string Temp(const std::string& name) {
-  const std::string dir = testing::TempDir() + "/codiff_detector_cli_test";
-  fs::create_directories(dir);
-  return dir + "/" + name;
+  return testing_cli::TempIn("codiff_detector_cli_test", name);
 }
 
 TEST(CodiffDetect, ShippedWeightsFindVehiclesAndWriteEvalFiles) {

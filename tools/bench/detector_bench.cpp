@@ -69,13 +69,13 @@ int main(int argc, char** argv) {
       // How full the pillar budget is on real sweeps (pillars beyond the cap are dropped).
       const codiff::pipeline::DetectorConfig c;
       codiff::pipeline::Pillarizer pillarizer(c.grid);
-      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
-        const codiff::pipeline::DetectorSample s = codiff::pipeline::MakeSample(
-            frame.agents[a].cloud, codiff::pipeline::SensorHeight(frame.agents[a]));
+      for (const codiff::pipeline::AgentFrame& agent : frame.agents) {
+        const codiff::pipeline::DetectorSample s =
+            codiff::pipeline::MakeSample(agent.cloud, codiff::pipeline::SensorHeight(agent));
         codiff::pipeline::PillarBatch batch;
         pillarizer.Run(s.x.data(), s.y.data(), s.z.data(), s.intensity.data(), s.x.size(), &batch);
         std::printf("agent %d: %lld points in the grid, %d pillars (cap %d), %lld dropped\n",
-                    frame.agents[a].id, static_cast<long long>(batch.points_in_grid), batch.pillars,
+                    agent.id, static_cast<long long>(batch.points_in_grid), batch.pillars,
                     c.grid.max_pillars, static_cast<long long>(batch.points_dropped));
       }
     }
