@@ -64,9 +64,9 @@ std::string SidePoints(const lidar::PointCloud& cloud) {
   std::string out(kPointsMagic, sizeof(kPointsMagic));
   const auto n = static_cast<std::uint32_t>(cloud.size());
   out.append(reinterpret_cast<const char*>(&n), 4);
-  out.append(reinterpret_cast<const char*>(cloud.ring.data()), 2 * n);
-  out.append(reinterpret_cast<const char*>(cloud.time.data()), 4 * n);
-  out.append(reinterpret_cast<const char*>(cloud.label.data()), 4 * n);
+  out.append(reinterpret_cast<const char*>(cloud.ring.data()), std::size_t{2} * n);
+  out.append(reinterpret_cast<const char*>(cloud.time.data()), std::size_t{4} * n);
+  out.append(reinterpret_cast<const char*>(cloud.label.data()), std::size_t{4} * n);
   return out;
 }
 
@@ -77,7 +77,7 @@ void ReadSidePoints(const std::string& path, lidar::PointCloud* cloud) {
       std::memcmp(bytes.data(), kPointsMagic, sizeof(kPointsMagic)) != 0) {
     throw MakeError(path, ": not a codiff point side file for the ", n, " points of its PCD");
   }
-  std::uint32_t count;
+  std::uint32_t count = 0;
   std::memcpy(&count, bytes.data() + sizeof(kPointsMagic), 4);
   if (count != n) throw MakeError(path, ": holds ", count, " points, its PCD ", n);
   const char* p = bytes.data() + sizeof(kPointsMagic) + 4;

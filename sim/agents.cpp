@@ -23,7 +23,7 @@ AgentSelector::AgentSelector(const AgentsConfig& config, std::int64_t seed,
       rng_(static_cast<std::uint64_t>(seed)),
       slots_(static_cast<std::size_t>(config.connected_vehicles)) {
   for (const std::string& name : config_.classes) {
-    ActorClass cls;
+    ActorClass cls = ActorClass::kCar;
     if (ParseActorClass(name, &cls)) classes_.push_back(cls);
   }
 }

@@ -17,23 +17,23 @@ constexpr const char* kGeneratorVersion = "codiff-sumo-inputs-1";
 std::string Num(double value) { return config::FormatDouble(value); }
 
 const std::string& SumoToolsDir() {
-  static const std::string dir = [] {
+  static const std::string kDir = [] {
     // SUMO's python tools locate their own library through SUMO_HOME.
     if (std::getenv("SUMO_HOME") == nullptr) setenv("SUMO_HOME", "/usr/share/sumo", 0);
     return std::string(std::getenv("SUMO_HOME")) + "/tools";
   }();
-  return dir;
+  return kDir;
 }
 
 const std::string& SumoVersion() {
-  static const std::string version = [] {
+  static const std::string kVersion = [] {
     const ProcessResult result = RunProcess({"sumo", "--version"});
     if (result.exit_code != 0) {
       throw Error("cannot run 'sumo --version': is SUMO installed? run tools/setup.sh");
     }
     return result.output.substr(0, result.output.find('\n'));
   }();
-  return version;
+  return kVersion;
 }
 
 std::vector<std::string> NetgenerateArgs(const NetworkConfig& n, std::int64_t seed) {
@@ -47,7 +47,7 @@ std::vector<std::string> NetgenerateArgs(const NetworkConfig& n, std::int64_t se
     args.insert(args.end(), {"--spider", "--spider.arm-number", std::to_string(n.spider.arms),
                              "--spider.circle-number", std::to_string(n.spider.circles),
                              "--spider.space-radius", Num(n.spider.space_radius)});
-    if (n.spider.omit_center) args.push_back("--spider.omit-center");
+    if (n.spider.omit_center) args.emplace_back("--spider.omit-center");
   } else {
     args.insert(args.end(),
                 {"--rand", "--rand.iterations", std::to_string(n.random.iterations),

@@ -10,7 +10,7 @@ void TrafficStats::Add(const WorldState& world) {
   agents_.push_back(static_cast<double>(world.agents.size()));
   std::vector<Eigen::Vector2d> cavs;
   for (const Agent& a : world.agents) {
-    if (a.kind == AgentKind::kVehicle) cavs.push_back(a.lidar.position.head<2>());
+    if (a.kind == AgentKind::kVehicle) cavs.emplace_back(a.lidar.position.head<2>());
   }
   const Agent* ego = world.agents.empty() ? nullptr : &world.agents.front();
   int near = 0;

@@ -108,7 +108,7 @@ std::string MessageGuard::Admit(const Message& message, const MessageContent& co
                                 const sim::PlanarPose& ego_pose, std::int64_t now) {
   const sim::Transmission& t = message.transmission;
   if (!Finite(t.noisy_pose)) return "non-finite pose";
-  if (const std::string box = BoxProblem(content.boxes, config_); !box.empty()) return box;
+  if (std::string box = BoxProblem(content.boxes, config_); !box.empty()) return box;
   if (!FinitePoints(content.cloud)) return "non-finite points";
   if (Finite(ego_pose) && (t.noisy_pose.position - ego_pose.position).head<2>().norm() >
                               range_m_ + config_.range_slack_m) {

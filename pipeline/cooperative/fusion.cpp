@@ -12,7 +12,7 @@ namespace {
 
 struct Relative {
   Eigen::Isometry3d X_E_L;
-  double yaw;
+  double yaw = 0.0;
 };
 
 Relative RelativeTo(const sim::PlanarPose& ego, const sim::PlanarPose& other) {

@@ -95,9 +95,9 @@ PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_
     block->extend(*ConvBnRelu(in, n.channels[i], 3, 2));
     for (int l = 1; l < n.layers[i]; ++l)
       block->extend(*ConvBnRelu(n.channels[i], n.channels[i], 3, 1));
-    blocks_.push_back(register_module("block" + std::to_string(i), block));
+    blocks_.emplace_back(register_module("block" + std::to_string(i), block));
     const int factor = 1 << i;  // block i sits at stride 2^(i+1); the head at stride 2
-    upsamples_.push_back(register_module(
+    upsamples_.emplace_back(register_module(
         "up" + std::to_string(i), factor == 1 ? ConvBnRelu(n.channels[i], n.upsample_channels, 1, 1)
                                               : ConvBnRelu(n.channels[i], n.upsample_channels,
                                                            factor, factor, /*transpose=*/true)));
@@ -106,11 +106,12 @@ PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_
   const int head_in = n.upsample_channels * static_cast<int>(n.channels.size());
   const int a = config.anchors_per_cell();
   cls_head_ = register_module("cls_head", nn::Conv2d(nn::Conv2dOptions(head_in, a, 1)));
-  box_head_ = register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, a * 7, 1)));
-  direction_head_ =
-      register_module("direction_head", nn::Conv2d(nn::Conv2dOptions(head_in, a * 2, 1)));
-  variance_head_ =
-      register_module("variance_head", nn::Conv2d(nn::Conv2dOptions(head_in, a * 3, 1)));
+  box_head_ =
+      register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, std::int64_t{a} * 7, 1)));
+  direction_head_ = register_module("direction_head",
+                                    nn::Conv2d(nn::Conv2dOptions(head_in, std::int64_t{a} * 2, 1)));
+  variance_head_ = register_module("variance_head",
+                                   nn::Conv2d(nn::Conv2dOptions(head_in, std::int64_t{a} * 3, 1)));
   // Focal-loss prior: every anchor starts at p = 0.01 (RetinaNet), so background does not swamp
   // the first steps.
   torch::NoGradGuard no_grad;

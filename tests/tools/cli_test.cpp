@@ -1,7 +1,6 @@
 // The `codiff` CLI as a user meets it: exit codes, one-line errors, outputs that appear whole or
 // not at all, and the effective scenario written next to the output.
 #include <gtest/gtest.h>
-#include <signal.h>
 
 #include <algorithm>
 #include <chrono>
@@ -24,7 +23,7 @@ namespace fs = std::filesystem;
 using testing_cli::Tree;
 
 const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
-const std::string& kScenarios = testing_cli::kScenarios;
+const std::string kScenarios = testing_cli::kScenarios;
 
 std::string Temp(const std::string& name) { return testing_cli::TempIn("codiff_cli_test", name); }
 
@@ -91,7 +90,7 @@ std::vector<std::string> FilesNamed(const std::string& dir, const std::string& p
 }
 
 std::string IntersectionScenario(const std::string& name, const std::string& extra) {
-  const std::string path = Temp(name + ".yaml");
+  std::string path = Temp(name + ".yaml");
   std::ofstream(path) << "name: " << name
                       << "\nnetwork:\n  kind: plain\n  plain:\n    nodes: " << kScenarios
                       << "/networks/intersection.nod.xml\n    edges: " << kScenarios
@@ -175,10 +174,11 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
 // its output left, finished or temporary.
 void ExpectInterruptLeavesNothing(int signal_number) {
   std::signal(SIGINT, SIG_DFL);  // a shell may start us with SIGINT ignored; the child inherits it
-  const std::string out = Temp("interrupted.jsonl");
+  // One name per signal: ctest runs the SIGINT and SIGTERM cases at the same time.
+  const std::string name = "interrupted_" + std::to_string(signal_number) + ".jsonl";
+  const std::string out = Temp(name);
   const std::string dir = fs::path(out).parent_path().string();
-  for (const std::string& stale : FilesNamed(dir, "interrupted.jsonl"))
-    fs::remove(dir + "/" + stale);
+  for (const std::string& stale : FilesNamed(dir, name)) fs::remove(dir + "/" + stale);
   sim::BackgroundProcess run(
       {kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "100000", "--out", out});
   const std::string tmp = out + ".tmp." + std::to_string(run.pid());
@@ -191,7 +191,7 @@ void ExpectInterruptLeavesNothing(int signal_number) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   run.Stop();
-  EXPECT_EQ(FilesNamed(dir, "interrupted.jsonl"), std::vector<std::string>{});
+  EXPECT_EQ(FilesNamed(dir, name), std::vector<std::string>{});
 }
 
 TEST(CodiffTraffic, SigintLeavesNoTemporaryFiles) { ExpectInterruptLeavesNothing(SIGINT); }

@@ -19,7 +19,7 @@ namespace fs = std::filesystem;
 using testing_cli::Tree;
 
 const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
-const std::string& kScenarios = testing_cli::kScenarios;
+const std::string kScenarios = testing_cli::kScenarios;
 
 std::string Temp(const std::string& name) {
   return testing_cli::TempIn("codiff_dataset_cli_test", name);

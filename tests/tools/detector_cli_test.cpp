@@ -15,7 +15,7 @@ namespace {
 namespace fs = std::filesystem;
 
 const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
-const std::string& kScenarios = testing_cli::kScenarios;
+const std::string kScenarios = testing_cli::kScenarios;
 const std::string kWeights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_cpu.pt";
 
 std::string Temp(const std::string& name) {

@@ -65,6 +65,7 @@ Row MeasureGrid(double period, int steps, double warmup) {
   {
     codiff::sim::Traffic traffic(scenario);
     std::vector<double> counts;
+    counts.reserve(static_cast<std::size_t>(steps));
     const auto start = Clock::now();
     for (int i = 0; i < steps; ++i) counts.push_back(traffic.Step().actors.size());
     row.full_ms = 1e3 * Seconds(start) / steps;
