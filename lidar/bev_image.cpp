@@ -20,7 +20,7 @@ cv::Scalar LabelColour(std::int32_t label) {
     cv::Mat hsv(1, 1, CV_8UC3, cv::Scalar(hue / 2, 200, 255)), bgr;
     cv::cvtColor(hsv, bgr, cv::COLOR_HSV2BGR);
     const cv::Vec3b c = bgr.at<cv::Vec3b>(0, 0);
-    return {double(c[0]), double(c[1]), double(c[2])};
+    return {static_cast<double>(c[0]), static_cast<double>(c[1]), static_cast<double>(c[2])};
   }
   switch (static_cast<SurfaceClass>(label)) {
     case SurfaceClass::kRoad:

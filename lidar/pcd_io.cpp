@@ -132,11 +132,11 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
       std::string f;
       while (in >> f) fields.push_back({f});
     } else if (key == "SIZE" || key == "COUNT") {
-      int v;
+      int v = 0;
       auto& target = key == "SIZE" ? sizes : counts;
       while (in >> v) target.push_back(v);
     } else if (key == "TYPE") {
-      char t;
+      char t = 0;
       while (in >> t) types.push_back(t);
     } else if (key == "WIDTH") {
       in >> width;
@@ -207,33 +207,33 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
     switch (f.type) {
       case 'F': {
         if (f.size == 8) {
-          double d;
+          double d = 0;
           std::memcpy(&d, p, 8);
           return d;
         }
-        float v;
+        float v = 0;
         std::memcpy(&v, p, 4);
         return v;
       }
       case 'U': {
         if (f.size == 1) return static_cast<unsigned char>(*p);
         if (f.size == 2) {
-          std::uint16_t v;
+          std::uint16_t v = 0;
           std::memcpy(&v, p, 2);
           return v;
         }
-        std::uint32_t v;
+        std::uint32_t v = 0;
         std::memcpy(&v, p, 4);
         return v;
       }
       default: {
         if (f.size == 1) return static_cast<signed char>(*p);
         if (f.size == 2) {
-          std::int16_t v;
+          std::int16_t v = 0;
           std::memcpy(&v, p, 2);
           return v;
         }
-        std::int32_t v;
+        std::int32_t v = 0;
         std::memcpy(&v, p, 4);
         return v;
       }
@@ -258,7 +258,7 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
       const char* base = bytes.data() + pos + i * record;
       float intensity = fi ? static_cast<float>(value(base, *fi)) : 0.0f;
       if (frgb != nullptr) {
-        std::uint32_t packed;
+        std::uint32_t packed = 0;
         std::memcpy(&packed, base + frgb->offset, 4);  // the bits, whatever TYPE says
         intensity = red(packed);
       }
@@ -297,7 +297,7 @@ PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
       auto at = [&](const Field* f) { return row[f - fields.data()]; };
       float intensity = fi ? static_cast<float>(at(fi)) : 0.0f;
       if (frgb != nullptr) {
-        std::uint32_t packed;
+        std::uint32_t packed = 0;
         if (frgb->type == 'F') {
           const float bits = static_cast<float>(at(frgb));
           std::memcpy(&packed, &bits, 4);

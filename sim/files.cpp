@@ -1,10 +1,10 @@
 #include "sim/files.h"
 
-#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -57,7 +57,7 @@ constexpr std::size_t kMaxPath = 4096;
 enum SlotState : int { kFree, kWriting, kReady };
 struct Slot {
   std::atomic<int> state{kFree};
-  char path[kMaxPath];
+  char path[kMaxPath] = {};
 };
 Slot g_slots[kSlots];
 static_assert(std::atomic<int>::is_always_lock_free, "the signal handler needs lock-free atomics");
@@ -194,7 +194,7 @@ std::string CachedFile(const std::string& dir, const std::string& name,
   std::error_code error;
   fs::create_directories(dir, error);
   if (error) throw MakeError(dir, ": cannot create cache folder: ", error.message());
-  const std::string path = dir + "/" + name;
+  std::string path = dir + "/" + name;
   if (fs::is_regular_file(path)) {
     if (was_cached != nullptr) *was_cached = true;
     return path;

@@ -12,6 +12,10 @@ class ProgressBar {
  public:
   ProgressBar(std::string label, std::int64_t total);
   ~ProgressBar();
+  ProgressBar(const ProgressBar&) = delete;
+  ProgressBar& operator=(const ProgressBar&) = delete;
+  ProgressBar(ProgressBar&&) = delete;
+  ProgressBar& operator=(ProgressBar&&) = delete;
 
   /// Marks `done` units complete; `note` (e.g. "loss 0.31") is shown after the counts.
   void Update(std::int64_t done, const std::string& note = "");

@@ -112,7 +112,7 @@ void ValidateAgents(const Scenario& s, const Checker& check) {
   check.Require(!a.classes.empty() || a.connected_vehicles == 0, "agents.classes",
                 "at least one eligible actor class");
   for (std::size_t i = 0; i < a.classes.size(); ++i) {
-    ActorClass parsed;
+    ActorClass parsed = ActorClass::kCar;
     check.Require(
         ParseActorClass(a.classes[i], &parsed), "agents.classes[" + std::to_string(i) + "]",
         "one of car | van | truck | bus | motorcycle | bicycle, got '" + a.classes[i] + "'");

@@ -39,6 +39,10 @@ auto Guard(const char* backend, const std::string& what, F&& call) -> decltype(c
 class SessionImpl final : public SumoSession {
  public:
   explicit SessionImpl(const char* backend) : backend_(backend) {}
+  SessionImpl(const SessionImpl&) = delete;
+  SessionImpl& operator=(const SessionImpl&) = delete;
+  SessionImpl(SessionImpl&&) = delete;
+  SessionImpl& operator=(SessionImpl&&) = delete;
   ~SessionImpl() override {
     try {
       api::Simulation::close();
