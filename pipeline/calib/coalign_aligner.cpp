@@ -24,6 +24,7 @@ using Cluster = std::vector<Member>;
 // One-hop clusters with at least two agents, seeds taken in message and box order.
 std::vector<Cluster> ClusterOneHop(const std::vector<std::vector<Pose2d>>& boxes_e, double radius) {
   std::vector<std::vector<bool>> taken;
+  taken.reserve(boxes_e.size());
   for (const auto& boxes : boxes_e) taken.emplace_back(boxes.size(), false);
   std::vector<Cluster> clusters;
   for (int a = 0; a < static_cast<int>(boxes_e.size()); ++a) {
