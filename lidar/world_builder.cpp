@@ -214,11 +214,9 @@ void AddLamp(TriangleMesh* mesh, const Eigen::Vector2d& p, const Eigen::Vector2d
   const float x = static_cast<float>(p.x()), y = static_cast<float>(p.y());
   mesh->AddCylinder(x, y, 0.12f, 0.0f, 8.0f, 8, Material::kMetal, L(Label::kPole));
   const Eigen::Vector2d arm_end = p + 1.8 * toward_road;
-  mesh->AddBox({float(std::min(p.x(), arm_end.x()) - 0.08),
-                float(std::min(p.y(), arm_end.y()) - 0.08), 7.8f},
-               {float(std::max(p.x(), arm_end.x()) + 0.08),
-                float(std::max(p.y(), arm_end.y()) + 0.08), 8.0f},
-               Material::kMetal, L(Label::kPole));
+  const Eigen::Vector2f lo = (p.cwiseMin(arm_end).array() - 0.08).matrix().cast<float>();
+  const Eigen::Vector2f hi = (p.cwiseMax(arm_end).array() + 0.08).matrix().cast<float>();
+  mesh->AddBox({lo.x(), lo.y(), 7.8f}, {hi.x(), hi.y(), 8.0f}, Material::kMetal, L(Label::kPole));
 }
 
 void AddTree(TriangleMesh* mesh, const Eigen::Vector2d& p, sim::Rng* rng) {
