@@ -18,21 +18,35 @@ YamlReader::YamlReader(const YAML::Node& node, std::string file, std::string pat
   CheckKeys(node_, path_);
 }
 
+namespace {
+
+// "<file>:<line>: " of a node, or "<file>: " when yaml-cpp has no position for it.
+std::string Where(const std::string& file, const YAML::Node& node) {
+  const YAML::Mark mark = node.Mark();
+  if (mark.line < 0) return file + ": ";
+  return file + ":" + std::to_string(mark.line + 1) + ": ";
+}
+
+// A key of the mapping at `path` as text; YAML allows lists and mappings as keys ("? [a, b]: 1",
+// "{[1]: 2}"), a config has names.
+std::string KeyText(const YAML::Node& key, const std::string& file, const std::string& path) {
+  if (!key.IsScalar()) {
+    throw MakeError(Where(file, key), "'", path.empty() ? "<top level>" : path,
+                    "': keys must be names, got a list or mapping as a key");
+  }
+  return key.Scalar();
+}
+
+}  // namespace
+
 void RejectRepeatedKeys(const YAML::Node& map, const std::string& file, const std::string& path) {
   std::map<std::string, int> first_line;
   for (const auto& entry : map) {
-    const YAML::Mark mark = entry.first.Mark();
-    const std::string where =
-        mark.line < 0 ? file + ": " : file + ":" + std::to_string(mark.line + 1) + ": ";
-    if (!entry.first.IsScalar()) {
-      throw MakeError(where, "'", path.empty() ? "<top level>" : path,
-                      "': keys must be names, got a list or mapping as a key");
-    }
-    const std::string& key = entry.first.Scalar();
-    const auto [it, inserted] = first_line.emplace(key, mark.line + 1);
+    const std::string key = KeyText(entry.first, file, path);
+    const auto [it, inserted] = first_line.emplace(key, entry.first.Mark().line + 1);
     if (!inserted) {
-      throw MakeError(where, "duplicate key '", path.empty() ? key : path + "." + key,
-                      "' (first on line ", it->second, ")");
+      throw MakeError(Where(file, entry.first), "duplicate key '",
+                      path.empty() ? key : path + "." + key, "' (first on line ", it->second, ")");
     }
   }
 }
@@ -55,19 +69,10 @@ void YamlReader::Finish() const {
 }
 
 std::string YamlReader::KeyOf(const YAML::Node& key, const std::string& path) const {
-  // YAML allows lists and mappings as keys ("? [a, b]: 1", "{[1]: 2}"); a config has names.
-  if (!key.IsScalar()) {
-    throw MakeError(Where(key), "'", path.empty() ? "<top level>" : path,
-                    "': keys must be names, got a list or mapping as a key");
-  }
-  return key.Scalar();
+  return KeyText(key, file_, path);
 }
 
-std::string YamlReader::Where(const YAML::Node& node) const {
-  const YAML::Mark mark = node.Mark();
-  if (mark.line < 0) return file_ + ": ";
-  return file_ + ":" + std::to_string(mark.line + 1) + ": ";
-}
+std::string YamlReader::Where(const YAML::Node& node) const { return config::Where(file_, node); }
 
 namespace {
 std::string Text(const YAML::Node& node) {
