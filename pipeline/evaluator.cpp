@@ -11,6 +11,7 @@
 
 #include "sim/error.h"
 #include "sim/files.h"
+#include "sim/random.h"
 
 namespace codiff::pipeline {
 
@@ -81,13 +82,9 @@ std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOpti
   return count;
 }
 
-ApRow Score(const std::vector<EvalFrame>& frames, double threshold, const EvalOptions& options,
-            double lo, double hi, const std::string& bucket) {
-  std::vector<Outcome> outcomes;
-  std::int64_t total_gt = 0;
-  for (const EvalFrame& frame : frames) {
-    total_gt += MatchFrame(frame, threshold, options, lo, hi, &outcomes);
-  }
+// AP of the outcomes of all frames (in frame order) against `total_gt` boxes.
+ApRow ScoreOutcomes(std::vector<Outcome> outcomes, std::int64_t total_gt,
+                    const EvalOptions& options) {
   if (options.sorting == "global") {
     std::stable_sort(outcomes.begin(), outcomes.end(),
                      [](const Outcome& a, const Outcome& b) { return a.score > b.score; });
@@ -100,13 +97,65 @@ ApRow Score(const std::vector<EvalFrame>& frames, double threshold, const EvalOp
     precision.push_back(static_cast<double>(tp) / (tp + fp));
   }
   ApRow row;
-  row.bucket = bucket;
-  row.iou = threshold;
   row.ap = total_gt > 0 ? VocAllPointAp(recall, precision) : 0.0;
   row.ground_truth = total_gt;
   row.detections = static_cast<std::int64_t>(outcomes.size());
   row.true_positives = tp;
   return row;
+}
+
+ApRow Score(const std::vector<EvalFrame>& frames, double threshold, const EvalOptions& options,
+            double lo, double hi, const std::string& bucket) {
+  std::vector<Outcome> outcomes;
+  std::int64_t total_gt = 0;
+  for (const EvalFrame& frame : frames) {
+    total_gt += MatchFrame(frame, threshold, options, lo, hi, &outcomes);
+  }
+  ApRow row = ScoreOutcomes(std::move(outcomes), total_gt, options);
+  row.bucket = bucket;
+  row.iou = threshold;
+  return row;
+}
+
+// Per frame: the greedy matches of detections (by descending score) to visible ground truth in
+// range, as (detection, ground truth) index pairs.
+std::vector<std::pair<std::size_t, std::size_t>> MatchPairs(const EvalFrame& frame, double iou,
+                                                            const EvalOptions& options,
+                                                            double min_score) {
+  std::vector<std::size_t> gt, dets;
+  for (std::size_t i = 0; i < frame.ground_truth.size(); ++i) {
+    const GtBox& g = frame.ground_truth[i];
+    if (g.visible && InRange(g.box, options.range)) gt.push_back(i);
+  }
+  for (std::size_t i = 0; i < frame.detections.size(); ++i) {
+    const ScoredBox& d = frame.detections[i];
+    if (d.score >= min_score && InRange(d.box, options.range)) dets.push_back(i);
+  }
+  std::stable_sort(dets.begin(), dets.end(), [&](std::size_t a, std::size_t b) {
+    return frame.detections[a].score > frame.detections[b].score;
+  });
+  std::vector<std::pair<std::size_t, std::size_t>> pairs;
+  for (const std::size_t d : dets) {
+    double best = iou;
+    std::ptrdiff_t match = -1;
+    for (std::size_t k = 0; k < gt.size(); ++k) {
+      const double v = BevIou(frame.detections[d].box, frame.ground_truth[gt[k]].box);
+      if (v >= best) best = v, match = static_cast<std::ptrdiff_t>(k);
+    }
+    if (match < 0) continue;
+    pairs.emplace_back(d, gt[match]);
+    gt.erase(gt.begin() + match);
+  }
+  return pairs;
+}
+
+double Quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const double pos = q * (v.size() - 1);
+  const std::size_t lo = static_cast<std::size_t>(pos);
+  const std::size_t hi = std::min(lo + 1, v.size() - 1);
+  return v[lo] + (pos - lo) * (v[hi] - v[lo]);
 }
 
 }  // namespace
@@ -219,6 +268,155 @@ std::string EvalResult::Json() const {
   return json.dump(1) + "\n";
 }
 
+std::string EpisodeOf(const std::string& frame_id) {
+  const std::size_t colon = frame_id.rfind(':');
+  return colon == std::string::npos ? frame_id : frame_id.substr(0, colon);
+}
+
+ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const EvalOptions& options,
+                       const std::vector<EvalFrame>* baseline, int resamples, std::uint64_t seed) {
+  Evaluate({}, options);  // validates the options
+  if (baseline != nullptr) {
+    bool same = baseline->size() == frames.size();
+    for (std::size_t i = 0; same && i < frames.size(); ++i)
+      same = (*baseline)[i].id == frames[i].id;
+    if (!same)
+      throw MakeError("bootstrap: the baseline must hold the same frames in the same order");
+  }
+  // Matching does not depend on the resample: match every frame once, keep its outcomes.
+  struct Episode {
+    std::vector<Outcome> outcomes[2];
+    std::int64_t ground_truth[2] = {0, 0};
+  };
+  std::vector<Episode> episodes;
+  std::map<std::string, std::size_t> index;
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const auto [it, added] = index.emplace(EpisodeOf(frames[f].id), episodes.size());
+    if (added) episodes.emplace_back();
+    Episode& e = episodes[it->second];
+    e.ground_truth[0] += MatchFrame(frames[f], iou, options, 0.0, 1e300, &e.outcomes[0]);
+    if (baseline != nullptr) {
+      e.ground_truth[1] += MatchFrame((*baseline)[f], iou, options, 0.0, 1e300, &e.outcomes[1]);
+    }
+  }
+  auto ap_of = [&](const std::vector<std::size_t>& pick, int which) {
+    std::vector<Outcome> outcomes;
+    std::int64_t gt = 0;
+    for (const std::size_t e : pick) {
+      outcomes.insert(outcomes.end(), episodes[e].outcomes[which].begin(),
+                      episodes[e].outcomes[which].end());
+      gt += episodes[e].ground_truth[which];
+    }
+    return ScoreOutcomes(std::move(outcomes), gt, options).ap;
+  };
+  auto value_of = [&](const std::vector<std::size_t>& pick) {
+    return ap_of(pick, 0) - (baseline != nullptr ? ap_of(pick, 1) : 0.0);
+  };
+  ApInterval out;
+  out.episodes = static_cast<int>(episodes.size());
+  std::vector<std::size_t> all(episodes.size());
+  std::iota(all.begin(), all.end(), std::size_t{0});
+  out.value = value_of(all);
+  if (episodes.empty()) return out;
+  sim::Rng rng(seed);
+  std::vector<double> values;
+  std::vector<std::size_t> pick(episodes.size());
+  for (int r = 0; r < resamples; ++r) {
+    for (std::size_t& e : pick) e = rng.Below(episodes.size());
+    values.push_back(value_of(pick));
+  }
+  out.low = Quantile(values, 0.025);
+  out.high = Quantile(values, 0.975);
+  return out;
+}
+
+BoxErrors MeasureBoxErrors(const std::vector<EvalFrame>& frames, double iou,
+                           const EvalOptions& options) {
+  std::vector<double> heading, centre, length;
+  std::int64_t flips = 0;
+  for (const EvalFrame& frame : frames) {
+    for (const auto& [d, g] : MatchPairs(frame, iou, options, -1e300)) {
+      const Box3d& a = frame.detections[d].box;
+      const Box3d& b = frame.ground_truth[g].box;
+      const double error = std::abs(std::remainder(a.yaw - b.yaw, 2 * M_PI)) * 180.0 / M_PI;
+      heading.push_back(error);
+      flips += error > 90.0;
+      centre.push_back((a.center - b.center).head<2>().norm());
+      length.push_back(std::abs(a.size.x() - b.size.x()));
+    }
+  }
+  BoxErrors e;
+  e.matched = static_cast<std::int64_t>(heading.size());
+  if (e.matched == 0) return e;
+  e.median_heading_deg = Quantile(heading, 0.5);
+  e.p90_heading_deg = Quantile(heading, 0.9);
+  e.flip_rate = static_cast<double>(flips) / e.matched;
+  e.median_centre_m = Quantile(centre, 0.5);
+  e.median_length_error_m = Quantile(length, 0.5);
+  return e;
+}
+
+std::vector<ClassRecall> RecallByClass(const std::vector<EvalFrame>& frames, double iou,
+                                       double min_score, const EvalOptions& options) {
+  std::map<std::string, ClassRecall> by_class;
+  for (const EvalFrame& frame : frames) {
+    for (const GtBox& g : frame.ground_truth) {
+      if (!g.visible || !InRange(g.box, options.range)) continue;
+      ClassRecall& r = by_class[g.cls.empty() ? "unknown" : g.cls];
+      r.cls = g.cls.empty() ? "unknown" : g.cls;
+      ++r.ground_truth;
+    }
+    for (const auto& [d, g] : MatchPairs(frame, iou, options, min_score)) {
+      const std::string& cls = frame.ground_truth[g].cls;
+      ++by_class[cls.empty() ? "unknown" : cls].found;
+    }
+  }
+  std::vector<ClassRecall> out;
+  for (auto& [name, r] : by_class) out.push_back(r);
+  return out;
+}
+
+std::string BoxQualityTable(const std::vector<EvalFrame>& frames, const EvalOptions& options) {
+  const BoxErrors e = MeasureBoxErrors(frames, 0.5, options);
+  std::ostringstream out;
+  char line[200];
+  std::snprintf(line, sizeof(line),
+                "boxes matched at IoU >= 0.5: %lld; heading error median %.2f deg, p90 %.2f deg, "
+                "flips (> 90 deg) %.2f %%; centre error median %.3f m; length error median "
+                "%.3f m\n",
+                static_cast<long long>(e.matched), e.median_heading_deg, e.p90_heading_deg,
+                100.0 * e.flip_rate, e.median_centre_m, e.median_length_error_m);
+  out << line << "recall at IoU 0.5, score >= 0.3, by class:\n";
+  for (const ClassRecall& r : RecallByClass(frames, 0.5, 0.3, options)) {
+    std::snprintf(line, sizeof(line), "  %-11s %6lld of %6lld  %.3f\n", r.cls.c_str(),
+                  static_cast<long long>(r.found), static_cast<long long>(r.ground_truth),
+                  r.recall());
+    out << line;
+  }
+  return out.str();
+}
+
+std::string BootstrapTable(const std::vector<EvalFrame>& frames, const EvalOptions& options,
+                           const std::vector<EvalFrame>* baseline) {
+  std::ostringstream out;
+  char line[200];
+  for (const double iou : options.iou_thresholds) {
+    const ApInterval i = BootstrapAp(frames, iou, options, baseline);
+    if (baseline == nullptr) {
+      std::snprintf(line, sizeof(line), "AP@%.1f %.3f  95 %% interval [%.3f, %.3f] (%d episodes)\n",
+                    iou, i.value, i.low, i.high, i.episodes);
+    } else {
+      const char* verdict = i.low > 0 ? "better" : i.high < 0 ? "worse" : "tie";
+      std::snprintf(line, sizeof(line),
+                    "AP@%.1f minus baseline %+.3f  95 %% interval [%+.3f, %+.3f] (%d episodes): "
+                    "%s\n",
+                    iou, i.value, i.low, i.high, i.episodes, verdict);
+    }
+    out << line;
+  }
+  return out.str();
+}
+
 namespace {
 
 Box3d BoxFrom(const nlohmann::json& j, const std::string& where) {
@@ -268,7 +466,9 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
       frame.id = f.at("id").get<std::string>();
       const std::string where = ground_truth_file + ": frame '" + frame.id + "'";
       for (const auto& b : f.at("boxes")) {
-        frame.ground_truth.push_back({BoxFrom(b, where), b.value("visible", true)});
+        GtBox box{BoxFrom(b, where), b.value("visible", true), {}};
+        if (b.contains("class")) box.cls = b.at("class").get<std::string>();
+        frame.ground_truth.push_back(std::move(box));
       }
       if (!index.emplace(frame.id, frames.size()).second) {
         throw MakeError(ground_truth_file, ": frame '", frame.id, "' appears twice");
@@ -278,7 +478,7 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
   } catch (const nlohmann::json::exception& e) {
     throw MakeError(ground_truth_file,
                     ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
-                    "\"size\", \"yaw\", \"visible\"}]}]}: ",
+                    "\"size\", \"yaw\", \"visible\", \"class\"}]}]}: ",
                     e.what());
   }
   try {

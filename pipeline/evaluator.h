@@ -23,6 +23,7 @@ struct ScoredBox {
 struct GtBox {
   Box3d box;
   bool visible = true;  ///< counted only if visible
+  std::string cls;      ///< actor class name ("car", "bus", ...); empty when unknown
 };
 
 /// One evaluated frame: detections and ground truth in the same (ego) frame.
@@ -68,6 +69,59 @@ struct EvalResult {
 
 /// @throws codiff::Error on bad options (unknown sorting, thresholds outside (0, 1)).
 EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& options = {});
+
+/// An AP, or a difference of two APs, with its episode-bootstrap 95 % interval.
+struct ApInterval {
+  double value = 0.0;
+  double low = 0.0, high = 0.0;  ///< 2.5 % and 97.5 % quantiles over the resamples
+  int episodes = 0;
+};
+
+/// The episode of a frame: its id up to the last ':' ("21:340" -> "21"), or the whole id.
+std::string EpisodeOf(const std::string& frame_id);
+
+/// AP at `iou` over `frames` with a 95 % interval from resampling whole episodes with
+/// replacement (frames of one episode are correlated; resampling frames would understate the
+/// spread). With `baseline` (the same frame ids in the same order, e.g. another method on the
+/// same simulation), the value is AP(frames) - AP(baseline), both from the same resampled
+/// episodes. Seeded: the same inputs give the same interval.
+/// @throws codiff::Error if the baseline's frames differ, or on bad options.
+ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou,
+                       const EvalOptions& options = {},
+                       const std::vector<EvalFrame>* baseline = nullptr, int resamples = 2000,
+                       std::uint64_t seed = 1);
+
+/// How precise the found boxes are: detections matched greedily by score to visible ground truth
+/// at BEV IoU >= `iou` (as the evaluator matches, inside options.range).
+struct BoxErrors {
+  std::int64_t matched = 0;
+  double median_heading_deg = 0.0;  ///< |heading error| over the full circle (a flip is 180°)
+  double p90_heading_deg = 0.0;
+  double flip_rate = 0.0;  ///< fraction of matches whose heading is off by more than 90°
+  double median_centre_m = 0.0;
+  double median_length_error_m = 0.0;  ///< |l_det - l_gt|
+};
+BoxErrors MeasureBoxErrors(const std::vector<EvalFrame>& frames, double iou = 0.5,
+                           const EvalOptions& options = {});
+
+/// Recall of each ground-truth class (GtBox::cls): the fraction of its visible boxes matched at
+/// BEV IoU >= `iou` by a detection scoring >= `min_score`.
+struct ClassRecall {
+  std::string cls;
+  std::int64_t ground_truth = 0;
+  std::int64_t found = 0;
+  double recall() const { return ground_truth > 0 ? static_cast<double>(found) / ground_truth : 0; }
+};
+std::vector<ClassRecall> RecallByClass(const std::vector<EvalFrame>& frames, double iou = 0.5,
+                                       double min_score = 0.3, const EvalOptions& options = {});
+
+/// MeasureBoxErrors and RecallByClass at IoU 0.5 (recall at score >= 0.3) as a text table.
+std::string BoxQualityTable(const std::vector<EvalFrame>& frames, const EvalOptions& options = {});
+
+/// BootstrapAp at each of options.iou_thresholds as a text table ("AP@0.5 0.871 [0.842, 0.897]
+/// over 3 episodes"); with a baseline, the differences and whether the interval excludes 0.
+std::string BootstrapTable(const std::vector<EvalFrame>& frames, const EvalOptions& options = {},
+                           const std::vector<EvalFrame>* baseline = nullptr);
 
 /// VOC2010 all-point interpolated AP of a precision/recall curve (both in detection order).
 double VocAllPointAp(const std::vector<double>& recall, const std::vector<double>& precision);

@@ -13,7 +13,8 @@ SimulatedFrames::SimulatedFrames(const sim::Scenario& scenario, std::int64_t see
   sim::TrafficOptions options;
   options.seed = seed;
   traffic_ = std::make_unique<sim::Traffic>(scenario_, options);
-  lidar_ = std::make_unique<lidar::LidarWorld>(scenario_, traffic_->roads(), traffic_->seed());
+  seed_ = traffic_->seed();
+  lidar_ = std::make_unique<lidar::LidarWorld>(scenario_, traffic_->roads(), seed_);
 }
 
 SimulatedFrames::~SimulatedFrames() = default;
@@ -23,16 +24,22 @@ std::int64_t SimulatedFrames::size() const {
 }
 
 std::string SimulatedFrames::Describe() const {
-  return "scenario " + scenario_.name + " seed " + std::to_string(traffic_->seed());
+  return "scenario " + scenario_.name + " seed " + std::to_string(seed_);
 }
 
 std::optional<CooperativeFrame> SimulatedFrames::Next() {
-  if (ticks_done_ >= scenario_.frames) return std::nullopt;
+  // At the end the simulation is closed at once: libsumo runs one per process, and the next
+  // source may start while this object still lives.
+  auto end = [this]() -> std::optional<CooperativeFrame> {
+    traffic_.reset();
+    return std::nullopt;
+  };
+  if (ticks_done_ >= scenario_.frames) return end();
   // Step SUMO through the ticks that are not scanned, then scan this one.
   const sim::WorldState* world = &traffic_->Step();
   ++ticks_done_;
   while (world->tick % scan_every_ != 0) {
-    if (ticks_done_ >= scenario_.frames) return std::nullopt;  // the run ends between scans
+    if (ticks_done_ >= scenario_.frames) return end();  // the run ends between scans
     world = &traffic_->Step();
     ++ticks_done_;
   }

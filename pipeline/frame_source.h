@@ -53,7 +53,8 @@ class SimulatedFrames : public FrameSource {
  private:
   sim::Scenario scenario_;
   int scan_every_;
-  std::unique_ptr<sim::Traffic> traffic_;
+  std::unique_ptr<sim::Traffic> traffic_;  ///< null once the run has ended (SUMO closed)
+  std::int64_t seed_ = 0;
   std::unique_ptr<lidar::LidarWorld> lidar_;
   std::int64_t ticks_done_ = 0;
 };

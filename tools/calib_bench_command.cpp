@@ -29,6 +29,8 @@ struct CalibBenchFlags {
   std::string boxes = "both";
   std::string weights;  ///< empty: the shipped weights (ShippedWeights())
   double tau2 = -1;
+  double tau1 = -1;
+  std::string edge_similarity;
   int threads = 2;
   std::string out;
 };
@@ -43,11 +45,14 @@ void RunCalibBench(const CalibBenchFlags& flags) {
   pipeline::CalibrationStudyConfig config;
   config.sigmas = flags.sigmas;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
+  if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
+  if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
   config.calibration.Validate("calib-bench flags");
   pipeline::CalibrationStudy study(config, detector.get());
   std::string note = "per-frame Gaussian pose noise (ego included), no delay; ";
   for (const std::string& file : flags.scenarios) {
     sim::Scenario scenario = sim::LoadScenario(file);
+    if (detector) pipeline::RequireKnownClasses(detector->config(), scenario, flags.weights);
     scenario.frames = flags.frames;
     sim::Validate(scenario);
     pipeline::SimulatedFrames source(scenario, -1, flags.scan_every);
@@ -86,6 +91,11 @@ void AddCalibBenchCommand(CLI::App* app) {
       ->check(OneOf({"gt", "detector", "both"}));
   cmd->add_option("--weights", flags->weights, "detector weights (for --boxes detector|both)");
   cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(PositiveReal());
+  cmd->add_option("--tau1", flags->tau1, "PCM minimum similarity of a kept match")
+      ->check(NonNegativeReal());
+  cmd->add_option("--edge-similarity", flags->edge_similarity,
+                  "PCM edge term: vector (heading-robust, default) | pose (the paper's Eq. 4)")
+      ->check(OneOf({"vector", "pose"}));
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunCalibBench(*flags); });

@@ -22,6 +22,8 @@ void AddCalibBenchCommand(CLI::App* app);
 /// executable's checkout or install prefix, or the checkout it was built from — never from the
 /// working directory. @throws codiff::Error listing the places tried.
 std::string ShippedWeights();
+/// The shipped weights file `name` (e.g. "pointpillars_early.pt"), or "" if none is found.
+std::string FindShippedWeights(const std::string& name);
 
 /// `weights` when a user gave one, else ShippedWeights().
 std::string WeightsOrShipped(const std::string& weights);

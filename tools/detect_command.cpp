@@ -1,11 +1,13 @@
-// codiff detect [<scenario.yaml> | --data DIR] [--weights FILE] [--frames N] [--seed S]
-//               [--ego K] [--min-points N] [--out PREFIX]
+// codiff detect [<scenario.yaml> | --data DIR] [--weights FILE] [--frames N]
+//               [--seed S | --seeds S1,S2,...] [--ego K] [--min-points N] [--out PREFIX]
 // Ego-only detection with the shipped (or a given) detector, scored by the project's evaluator:
-// AP@0.3/0.5/0.7 overall and by distance, the calibration of the predicted variances, and the
-// time per frame. Writes PREFIX.json/.csv and the detections and ground truth in `codiff eval`'s
-// format (PREFIX_detections.json, PREFIX_gt.json).
+// AP@0.3/0.5/0.7 overall and by distance, heading errors and recall by class, the calibration of
+// the predicted variances, and the time per frame. With --seeds, one episode per seed (frame ids
+// "SEED:TICK") and episode-bootstrap intervals of the AP. Writes PREFIX.json/.csv and the
+// detections and ground truth in `codiff eval`'s format (PREFIX_detections.json, PREFIX_gt.json).
 #include <chrono>
 #include <cstdio>
+#include <functional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -31,6 +33,7 @@ struct DetectFlags {
   std::string weights;  ///< empty: the shipped weights (ShippedWeights())
   int frames = -1;
   std::int64_t seed = -1;
+  std::vector<std::int64_t> seeds;
   int ego = 0;
   int min_points = 5;
   int scan_every = 1;
@@ -46,24 +49,48 @@ nlohmann::ordered_json BoxJson(const pipeline::Box3d& b) {
           {"yaw", b.yaw}};
 }
 
-std::unique_ptr<pipeline::FrameSource> OpenSource(const DetectFlags& flags) {
+// The episodes to run, one per --seeds entry, else one, each opened when its turn comes (libsumo
+// runs one simulation per process).
+std::vector<std::function<std::unique_ptr<pipeline::FrameSource>()>> Episodes(
+    const DetectFlags& flags, const pipeline::DetectorConfig& detector,
+    const std::string& weights) {
   if (flags.scenario.empty() == flags.data.empty()) {
     throw MakeError("detect: give a scenario file or --data DIR (one of them)");
   }
-  if (!flags.data.empty()) return std::make_unique<pipeline::DatasetFrames>(flags.data);
+  if (!flags.seeds.empty() && (flags.seed >= 0 || !flags.data.empty())) {
+    throw MakeError("--seeds: not with --seed or --data");
+  }
+  std::vector<std::function<std::unique_ptr<pipeline::FrameSource>()>> episodes;
+  if (!flags.data.empty()) {
+    episodes.emplace_back(
+        [dir = flags.data] { return std::make_unique<pipeline::DatasetFrames>(dir); });
+    return episodes;
+  }
   sim::Scenario scenario = sim::LoadScenario(flags.scenario);
+  pipeline::RequireKnownClasses(detector, scenario, weights);
   if (flags.frames >= 0) scenario.frames = flags.frames;
   sim::Validate(scenario);
-  return std::make_unique<pipeline::SimulatedFrames>(scenario, flags.seed, flags.scan_every);
+  std::vector<std::int64_t> seeds = flags.seeds;
+  if (seeds.empty()) seeds.push_back(flags.seed);  // -1: the scenario's own
+  for (const std::int64_t seed : seeds) {
+    episodes.emplace_back([scenario, seed, scan_every = flags.scan_every] {
+      return std::make_unique<pipeline::SimulatedFrames>(scenario, seed, scan_every);
+    });
+  }
+  return episodes;
 }
 
 void RunDetect(const DetectFlags& flags) {
   pipeline::SetDetectorThreads(flags.threads);
   const std::string weights = WeightsOrShipped(flags.weights);
   const pipeline::Detector detector = pipeline::Detector::Load(weights);
-  std::unique_ptr<pipeline::FrameSource> source = OpenSource(flags);
-  if (!flags.png.empty() && flags.png_frame >= static_cast<int>(source->size())) {
-    throw MakeError("--png-frame: expected an evaluated frame below ", source->size(), ", got ",
+  const std::vector<std::function<std::unique_ptr<pipeline::FrameSource>()>> episodes =
+      Episodes(flags, detector.config(), weights);
+  // Every episode of a scenario has as many frames as the first.
+  std::unique_ptr<pipeline::FrameSource> source = episodes[0]();
+  const std::size_t total_frames = source->size() * episodes.size();
+  if (!flags.png.empty() && flags.png_frame >= static_cast<int>(total_frames)) {
+    throw MakeError("--png-frame: expected an evaluated frame below ", total_frames, ", got ",
                     flags.png_frame);
   }
   const pipeline::GridConfig& grid = detector.config().grid;
@@ -76,54 +103,64 @@ void RunDetect(const DetectFlags& flags) {
   nlohmann::ordered_json det_json = nlohmann::ordered_json::array();
   nlohmann::ordered_json gt_json = nlohmann::ordered_json::array();
   double detect_seconds = 0.0;
-  ProgressBar progress("detect", source->size());
-  while (std::optional<pipeline::CooperativeFrame> frame = source->Next()) {
-    const std::size_t ego = frame->IndexOfAgent(flags.ego, "detect --ego");
-    const pipeline::AgentFrame& agent = frame->agents[ego];
-    const auto start = std::chrono::steady_clock::now();
-    std::vector<pipeline::Detection> boxes =
-        detector.Detect(agent.cloud, pipeline::SensorHeight(agent));
-    detect_seconds +=
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ProgressBar progress("detect", static_cast<std::int64_t>(total_frames));
+  std::vector<std::string> described;
+  for (std::size_t episode = 0; episode < episodes.size(); ++episode) {
+    if (!source) source = episodes[episode]();
+    const std::string id_prefix =
+        flags.seeds.empty() ? "" : std::to_string(flags.seeds[episode]) + ":";
+    while (std::optional<pipeline::CooperativeFrame> frame = source->Next()) {
+      const std::size_t ego = frame->IndexOfAgent(flags.ego, "detect --ego");
+      const pipeline::AgentFrame& agent = frame->agents[ego];
+      const auto start = std::chrono::steady_clock::now();
+      std::vector<pipeline::Detection> boxes =
+          detector.Detect(agent.cloud, pipeline::SensorHeight(agent));
+      detect_seconds +=
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 
-    pipeline::EvalFrame eval;
-    eval.id = std::to_string(frame->tick);
-    nlohmann::ordered_json dets = nlohmann::ordered_json::array();
-    nlohmann::ordered_json gts = nlohmann::ordered_json::array();
-    for (const pipeline::Detection& d : boxes) {
-      eval.detections.push_back({d.box, d.score});
-      nlohmann::ordered_json j = BoxJson(d.box);
-      j["score"] = d.score;
-      j["variance"] = {d.variance.x(), d.variance.y(), d.variance.z()};
-      dets.push_back(std::move(j));
-    }
-    visible_truth.emplace_back();
-    for (const pipeline::GroundTruthBox& g : pipeline::GroundTruth(*frame, ego, gt_config)) {
-      if (g.points_per_agent[ego] == 0) continue;  // unseen: not part of ego-only evaluation
-      pipeline::GtBox box;
-      box.box = {g.center, g.size, g.yaw};
-      box.visible = g.points_per_agent[ego] >= flags.min_points;  // seen by the ego itself
-      if (box.visible) visible_truth.back().push_back(box.box);
-      eval.ground_truth.push_back(box);
-      nlohmann::ordered_json j = BoxJson(box.box);
-      j["visible"] = box.visible;
-      gts.push_back(std::move(j));
-    }
-    if (!flags.png.empty() && static_cast<int>(frames.size()) == flags.png_frame) {
-      lidar::BevOptions bev;
-      bev.half_extent = 0.5 * (grid.x_max - grid.x_min);
+      pipeline::EvalFrame eval;
+      eval.id = id_prefix + std::to_string(frame->tick);
+      nlohmann::ordered_json dets = nlohmann::ordered_json::array();
+      nlohmann::ordered_json gts = nlohmann::ordered_json::array();
       for (const pipeline::Detection& d : boxes) {
-        bev.overlay.push_back({d.box.center.x(), d.box.center.y(), d.box.size.x(), d.box.size.y(),
-                               d.box.yaw, d.score});
+        eval.detections.push_back({d.box, d.score});
+        nlohmann::ordered_json j = BoxJson(d.box);
+        j["score"] = d.score;
+        j["variance"] = {d.variance.x(), d.variance.y(), d.variance.z()};
+        dets.push_back(std::move(j));
       }
-      bev.caption = "detections (orange) vs ground truth (green: hit by the sweep)";
-      lidar::WriteBevPng(flags.png, agent.cloud, frame->actors, bev);
+      visible_truth.emplace_back();
+      for (const pipeline::GroundTruthBox& g : pipeline::GroundTruth(*frame, ego, gt_config)) {
+        if (g.points_per_agent[ego] == 0) continue;  // unseen: not part of ego-only evaluation
+        pipeline::GtBox box;
+        box.box = {g.center, g.size, g.yaw};
+        box.visible = g.points_per_agent[ego] >= flags.min_points;  // seen by the ego itself
+        box.cls = sim::ActorClassName(g.cls);
+        if (box.visible) visible_truth.back().push_back(box.box);
+        eval.ground_truth.push_back(box);
+        nlohmann::ordered_json j = BoxJson(box.box);
+        j["visible"] = box.visible;
+        j["class"] = box.cls;
+        gts.push_back(std::move(j));
+      }
+      if (!flags.png.empty() && static_cast<int>(frames.size()) == flags.png_frame) {
+        lidar::BevOptions bev;
+        bev.half_extent = 0.5 * (grid.x_max - grid.x_min);
+        for (const pipeline::Detection& d : boxes) {
+          bev.overlay.push_back({d.box.center.x(), d.box.center.y(), d.box.size.x(), d.box.size.y(),
+                                 d.box.yaw, d.score});
+        }
+        bev.caption = "detections (orange) vs ground truth (green: hit by the sweep)";
+        lidar::WriteBevPng(flags.png, agent.cloud, frame->actors, bev);
+      }
+      det_json.push_back({{"id", eval.id}, {"boxes", std::move(dets)}});
+      gt_json.push_back({{"id", eval.id}, {"boxes", std::move(gts)}});
+      frames.push_back(std::move(eval));
+      detections.push_back(std::move(boxes));
+      progress.Update(static_cast<std::int64_t>(frames.size()));
     }
-    det_json.push_back({{"id", eval.id}, {"boxes", std::move(dets)}});
-    gt_json.push_back({{"id", eval.id}, {"boxes", std::move(gts)}});
-    frames.push_back(std::move(eval));
-    detections.push_back(std::move(boxes));
-    progress.Update(static_cast<std::int64_t>(frames.size()));
+    described.push_back(source->Describe());
+    source.reset();  // closes its simulation before the next episode starts one
   }
   progress.Finish();
 
@@ -133,12 +170,16 @@ void RunDetect(const DetectFlags& flags) {
   const pipeline::EvalResult result = pipeline::Evaluate(frames, options);
   const pipeline::UncertaintyCoverage coverage =
       pipeline::MeasureCoverage(detections, visible_truth);
-  std::printf("ego-only detection: %s, ego %d, weights %s\n", source->Describe().c_str(), flags.ego,
-              weights.c_str());
+  for (const std::string& description : described) {
+    std::printf("ego-only detection: %s, ego %d, weights %s\n", description.c_str(), flags.ego,
+                weights.c_str());
+  }
   std::printf(
       "ground truth: vehicles in the %gx%g m grid with >= %d ego points (1..%d: don't care)\n",
       grid.x_max - grid.x_min, grid.y_max - grid.y_min, flags.min_points, flags.min_points - 1);
   std::printf("%s", result.Table().c_str());
+  std::printf("%s", pipeline::BoxQualityTable(frames, options).c_str());
+  if (episodes.size() > 1) std::printf("%s", pipeline::BootstrapTable(frames, options).c_str());
   std::printf(
       "uncertainty: %lld matched (IoU >= 0.5); centre error within 1 sigma %.3f (x, y "
       "pooled; 0.683 if calibrated), yaw %.3f; median |error| %.3f m vs median sigma %.3f m\n",
@@ -156,7 +197,32 @@ void RunDetect(const DetectFlags& flags) {
     sim::WriteFileAtomically(
         flags.out + "_gt.json",
         nlohmann::ordered_json{{"frame", frame_name}, {"frames", gt_json}}.dump(1));
-    std::printf("wrote %s.json, .csv, _detections.json, _gt.json\n", flags.out.c_str());
+    // Box precision, recall by class and the episode-bootstrap intervals, for tables and scripts.
+    const pipeline::BoxErrors e = pipeline::MeasureBoxErrors(frames, 0.5, options);
+    nlohmann::ordered_json quality = {
+        {"weights", weights},
+        {"episodes", episodes.size()},
+        {"frames", frames.size()},
+        {"ms_per_frame", frames.empty() ? 0.0 : 1e3 * detect_seconds / frames.size()},
+        {"matched_at_0.5", e.matched},
+        {"median_heading_deg", e.median_heading_deg},
+        {"p90_heading_deg", e.p90_heading_deg},
+        {"flip_rate", e.flip_rate},
+        {"median_centre_m", e.median_centre_m},
+        {"median_length_error_m", e.median_length_error_m}};
+    for (const pipeline::ClassRecall& r : pipeline::RecallByClass(frames, 0.5, 0.3, options)) {
+      quality["recall_by_class"][r.cls] = {
+          {"ground_truth", r.ground_truth}, {"found", r.found}, {"recall", r.recall()}};
+    }
+    for (const double iou : options.iou_thresholds) {
+      const pipeline::ApInterval i = pipeline::BootstrapAp(frames, iou, options);
+      char key[16];
+      std::snprintf(key, sizeof(key), "ap@%.1f", iou);
+      quality[key] = {{"ap", i.value}, {"low", i.low}, {"high", i.high}};
+    }
+    sim::WriteFileAtomically(flags.out + "_quality.json", quality.dump(1) + "\n");
+    std::printf("wrote %s.json, .csv, _detections.json, _gt.json, _quality.json\n",
+                flags.out.c_str());
   }
 }
 
@@ -170,6 +236,10 @@ void AddDetectCommand(CLI::App* app) {
   cmd->add_option("--weights", flags->weights, "detector weights (default: the shipped ones)");
   cmd->add_option("--frames", flags->frames, "ticks to simulate")->check(IntAtLeast(1));
   cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
+  cmd->add_option("--seeds", flags->seeds,
+                  "one episode per seed, pooled, with episode-bootstrap intervals")
+      ->delimiter(',')
+      ->check(Seed());
   cmd->add_option("--ego", flags->ego, "agent id of the ego (default 0)");
   cmd->add_option("--min-points", flags->min_points, "ego points for a box to count (default 5)")
       ->check(IntAtLeast(1));

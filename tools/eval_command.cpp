@@ -1,8 +1,10 @@
 // codiff eval --detections FILE --gt FILE [--sorting global|local] [--invisible drop|ignore]
 //             [--range x0,y0,x1,y1]
-//             [--out PREFIX]
+//             [--baseline FILE] [--out PREFIX]
 // Scores saved detections (ours or another tool's) against ground truth: AP@0.3/0.5/0.7 overall
-// and by distance, as a table, and as PREFIX.json / PREFIX.csv.
+// and by distance, as a table, and as PREFIX.json / PREFIX.csv; heading errors and recall by
+// class; episode-bootstrap intervals (episodes: frame ids "EPISODE:TICK"), and with --baseline
+// (another method's detections on the same frames) the AP differences and their intervals.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -27,6 +29,7 @@ struct EvalFlags {
   std::string sorting = "global";
   std::string invisible = "drop";
   std::vector<double> range;
+  std::string baseline;
   std::string out;
 };
 
@@ -49,9 +52,20 @@ void RunEval(const EvalFlags& flags) {
   options.sorting = flags.sorting;
   options.invisible = flags.invisible;
   options.range = flags.range;
-  const pipeline::EvalResult result =
-      pipeline::Evaluate(pipeline::ReadEvalFiles(flags.detections, flags.ground_truth), options);
+  const std::vector<pipeline::EvalFrame> frames =
+      pipeline::ReadEvalFiles(flags.detections, flags.ground_truth);
+  const pipeline::EvalResult result = pipeline::Evaluate(frames, options);
   std::printf("%s", result.Table().c_str());
+  std::printf("%s", pipeline::BoxQualityTable(frames, options).c_str());
+  std::printf("%s", pipeline::BootstrapTable(frames, options).c_str());
+  if (!flags.baseline.empty()) {
+    const std::vector<pipeline::EvalFrame> baseline =
+        pipeline::ReadEvalFiles(flags.baseline, flags.ground_truth);
+    std::printf("baseline %s: AP@0.5 %.3f, AP@0.7 %.3f\n", flags.baseline.c_str(),
+                pipeline::Evaluate(baseline, options).Ap(0.5),
+                pipeline::Evaluate(baseline, options).Ap(0.7));
+    std::printf("%s", pipeline::BootstrapTable(frames, options, &baseline).c_str());
+  }
   if (!flags.out.empty()) {
     sim::WriteFileAtomically(flags.out + ".json", result.Json());
     sim::WriteFileAtomically(flags.out + ".csv", result.Csv());
@@ -73,6 +87,9 @@ void AddEvalCommand(CLI::App* app) {
       ->check(OneOf({"drop", "ignore"}));
   cmd->add_option("--range", flags->range, "BEV range x_min y_min x_max y_max (ego frame)")
       ->expected(4);
+  cmd->add_option("--baseline", flags->baseline,
+                  "another method's detections on the same frames: AP differences with "
+                  "episode-bootstrap intervals");
   cmd->add_option("--out", flags->out, "write PREFIX.json and PREFIX.csv");
   cmd->callback([flags] { RunEval(*flags); });
 }

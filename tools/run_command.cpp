@@ -6,6 +6,7 @@
 // The online cooperative pipeline: SUMO -> LiDAR -> detector per agent -> channel -> aligner ->
 // fusion -> evaluator each tick, with no disk. Prints AP per method x aligner x noise level and
 // the pose errors before and after calibration; writes PREFIX.json.
+#include <algorithm>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -25,7 +26,8 @@ namespace {
 
 struct RunFlags {
   std::string scenario;
-  std::string weights;  ///< empty: the shipped weights (ShippedWeights())
+  std::string weights;        ///< empty: the shipped weights (ShippedWeights())
+  std::string early_weights;  ///< empty: the shipped early-fusion weights, if any
   int frames = -1;
   std::int64_t seed = -1;
   std::vector<double> noise{0.0, 0.2, 0.4};
@@ -35,6 +37,8 @@ struct RunFlags {
   int ego = 0;
   int scan_every = 1;
   double tau2 = -1;
+  double tau1 = -1;
+  std::string edge_similarity;
   int threads = 2;
   std::vector<std::string> attacks;  ///< channel.attackers entries, as YAML flow mappings
   std::string defence;               ///< pipeline::DefenceConfig::policy ("" = the default)
@@ -55,6 +59,7 @@ void RunRun(const RunFlags& flags) {
   const std::string weights = WeightsOrShipped(flags.weights);
   const pipeline::Detector detector = pipeline::Detector::Load(weights);
   sim::Scenario scenario = sim::LoadScenario(flags.scenario);
+  pipeline::RequireKnownClasses(detector.config(), scenario, weights);
   if (flags.frames >= 0) scenario.frames = flags.frames;
   if (flags.delay_ms >= 0) {
     // A delay as long as the run would leave every sender silent: every method = ego-only.
@@ -80,10 +85,23 @@ void RunRun(const RunFlags& flags) {
   }
   if (!flags.defence.empty()) config.defence.policy = flags.defence;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
+  if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
+  if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
   config.Validate("codiff run flags");
 
   pipeline::SimulatedFrames source(scenario, flags.seed, flags.scan_every);
-  pipeline::CooperativeRunner runner(detector, scenario, config);
+  // Early fusion's own weights (trained on fused sweeps), when shipped or given and asked for.
+  std::unique_ptr<pipeline::Detector> early;
+  const std::string early_weights = flags.early_weights.empty()
+                                        ? FindShippedWeights("pointpillars_early.pt")
+                                        : flags.early_weights;
+  const bool wants_early =
+      std::find(flags.methods.begin(), flags.methods.end(), "early") != flags.methods.end();
+  if (wants_early && !early_weights.empty()) {
+    early = std::make_unique<pipeline::Detector>(pipeline::Detector::Load(early_weights));
+    pipeline::RequireKnownClasses(early->config(), scenario, early_weights);
+  }
+  pipeline::CooperativeRunner runner(detector, scenario, config, early.get());
   char channel[160];
   std::snprintf(channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g",
                 scenario.channel.mode.c_str(), scenario.channel.noise.c_str(),
@@ -94,7 +112,8 @@ void RunRun(const RunFlags& flags) {
     for (const int id : a.agents) attackers += " " + std::to_string(id);
   }
   const std::string description = source.Describe() + channel + attackers + "; defence " +
-                                  config.defence.policy + "; weights " + weights;
+                                  config.defence.policy + "; weights " + weights +
+                                  (early ? "; early-fusion weights " + early_weights : "");
   ProgressBar progress("run", source.size());
   std::int64_t done = 0;
   while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
@@ -118,6 +137,9 @@ void AddRunCommand(CLI::App* app) {
       app->add_subcommand("run", "Online cooperative detection: methods x aligners x noise");
   cmd->add_option("scenario", flags->scenario, "scenario YAML")->required();
   cmd->add_option("--weights", flags->weights, "detector weights (default: the shipped ones)");
+  cmd->add_option("--early-weights", flags->early_weights,
+                  "early fusion's weights, trained on fused sweeps (default: the shipped "
+                  "models/pointpillars_early.pt if present, else --weights on the merged sweeps)");
   cmd->add_option("--frames", flags->frames, "ticks to run")->check(IntAtLeast(1));
   cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
   cmd->add_option("--noise", flags->noise, "pose-noise levels sigma_t m = sigma_r deg")
@@ -130,6 +152,11 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--scan-every", flags->scan_every, "evaluate every N-th tick")
       ->check(IntAtLeast(1));
   cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(PositiveReal());
+  cmd->add_option("--tau1", flags->tau1, "PCM minimum similarity of a kept match")
+      ->check(NonNegativeReal());
+  cmd->add_option("--edge-similarity", flags->edge_similarity,
+                  "PCM edge term: vector (heading-robust, default) | pose (the paper's Eq. 4)")
+      ->check(OneOf({"vector", "pose"}));
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--attack", flags->attacks,
                   "add a channel attacker, e.g. '{agents: [1], kind: ghost, count: 5}' "

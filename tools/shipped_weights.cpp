@@ -13,8 +13,9 @@ namespace codiff::tools {
 
 namespace fs = std::filesystem;
 
-std::string ShippedWeights() {
-  const std::string name = "pointpillars_cpu.pt";
+namespace {
+
+std::vector<fs::path> Candidates(const std::string& name) {
   std::vector<fs::path> candidates;
   if (const char* dir = std::getenv("CODIFF_MODELS_DIR"); dir != nullptr && *dir != '\0') {
     candidates.push_back(fs::path(dir) / name);
@@ -27,9 +28,23 @@ std::string ShippedWeights() {
     candidates.push_back(exe.parent_path().parent_path() / "share" / "codiff" / "models" / name);
   }
   candidates.push_back(fs::path(CODIFF_SOURCE_DIR) / "models" / name);  // the checkout it came from
-  for (const fs::path& path : candidates) {
+  return candidates;
+}
+
+}  // namespace
+
+std::string FindShippedWeights(const std::string& name) {
+  std::error_code error;
+  for (const fs::path& path : Candidates(name)) {
     if (fs::is_regular_file(path, error)) return path.lexically_normal().string();
   }
+  return "";
+}
+
+std::string ShippedWeights() {
+  const std::string name = "pointpillars_cpu.pt";
+  if (std::string found = FindShippedWeights(name); !found.empty()) return found;
+  const std::vector<fs::path> candidates = Candidates(name);
   std::string tried;
   for (const fs::path& path : candidates) tried += (tried.empty() ? "" : ", ") + path.string();
   throw MakeError("--weights: not given, and the shipped weights are not in any of: ", tried,

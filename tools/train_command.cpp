@@ -1,8 +1,9 @@
 // codiff train detector [--scenario FILE ...] [--data DIR ...] --out DIR [--config FILE]
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
+//                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
-// disk) or read from OPV2V-format folders; writes DIR/detector.pt, DIR/checkpoint.pt,
-// DIR/log.csv and the effective configs beside them.
+// disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
+// DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -11,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/cooperative/fusion.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/detector/trainer.h"
 #include "pipeline/detector/training_stream.h"
@@ -41,6 +43,10 @@ struct TrainFlags {
   int pool = 48;
   int checkpoint_every = 250;
   int threads = 2;
+  int ahead = 0;
+  bool fused = false;
+  double fusion_range = 70.0;
+  double rare_weight = 3.0;
   bool resume = false;
 };
 
@@ -50,10 +56,12 @@ T LoadConfigFile(const std::string& path) {
 }
 
 std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker(
-    const TrainFlags& flags) {
+    const TrainFlags& flags, const pipeline::DetectorConfig& config) {
   std::vector<sim::Scenario> scenarios;
   for (const std::string& file : flags.scenarios) {
     sim::Scenario s = sim::LoadScenario(file);
+    pipeline::RequireKnownClasses(config, s,
+                                  flags.config.empty() ? "the default config" : flags.config);
     s.frames = flags.episode_frames;
     sim::Validate(s);
     scenarios.push_back(std::move(s));
@@ -76,7 +84,13 @@ void RunTrain(const TrainFlags& flags) {
   if (flags.scenarios.empty() == flags.data.empty()) {
     throw MakeError("train detector: give --scenario FILE... or --data DIR..., not both or none");
   }
+  if (!(flags.rare_weight >= 1.0)) {
+    throw MakeError("--rare-weight: expected a number >= 1, got ", flags.rare_weight);
+  }
   pipeline::DetectorConfig config = LoadConfigFile<pipeline::DetectorConfig>(flags.config);
+  // Merged sweeps fill 3-5 times the pillars of one sweep: early fusion's default budget is the
+  // one `codiff run` gives the single-sweep detector on merged clouds.
+  if (flags.fused && flags.config.empty()) config.grid.max_pillars = 48000;
   config.Validate(flags.config.empty() ? "default detector config" : flags.config);
   pipeline::TrainConfig train = LoadConfigFile<pipeline::TrainConfig>(flags.train_config);
   if (flags.steps > 0) train.steps = flags.steps;
@@ -94,41 +108,57 @@ void RunTrain(const TrainFlags& flags) {
 
   pipeline::Detector detector(config, static_cast<std::uint64_t>(train.seed));
   pipeline::DetectorTrainer trainer(&detector, train);
-  pipeline::TrainingStream stream(EpisodeMaker(flags), config, flags.pool,
-                                  static_cast<std::uint64_t>(train.seed) + 17);
+  pipeline::SampleMaker make_samples;
+  if (flags.fused) {
+    make_samples = [config, range = flags.fusion_range](const pipeline::CooperativeFrame& frame) {
+      std::vector<pipeline::DetectorSample> samples;
+      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+        samples.push_back(pipeline::FusedTrainingSample(frame, a, config, range));
+      }
+      return samples;
+    };
+  }
+  pipeline::TrainingStream stream(EpisodeMaker(flags, config), config, flags.pool,
+                                  static_cast<std::uint64_t>(train.seed) + 17, flags.rare_weight,
+                                  make_samples);
+  // Simulation on its own thread ahead of the learner, or in turns with it (--ahead 0).
+  std::unique_ptr<pipeline::AheadStream> ahead;
+  if (flags.ahead > 0) ahead = std::make_unique<pipeline::AheadStream>(&stream, flags.ahead);
+  auto next = [&] { return ahead ? ahead->Next() : stream.Next(); };
   const std::string checkpoint = out + "checkpoint.pt";
   if (flags.resume) {
     trainer.LoadCheckpoint(checkpoint);
     // The stream is deterministic: replay it to where the checkpoint left off.
     ProgressBar replay("replay", trainer.step() * train.batch_size);
     for (std::int64_t i = 0; i < trainer.step() * train.batch_size; ++i) {
-      stream.Next();
+      next();
       replay.Update(i + 1);
     }
     replay.Finish();
   }
-  std::printf("training %lld parameters, %d steps x batch %d, from %s (first seed %lld)\n",
+  std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)\n",
               static_cast<long long>(detector.parameter_count()), train.steps, train.batch_size,
               flags.scenarios.empty() ? "datasets" : "live simulation",
+              flags.fused ? ", fused sweeps (early fusion)" : "",
               static_cast<long long>(flags.first_seed));
   std::ofstream log(out + "log.csv", trainer.step() > 0 ? std::ios::app : std::ios::trunc);
-  if (trainer.step() == 0) log << "step,total,cls,box,direction,uncertainty,positives,lr,seconds\n";
+  if (trainer.step() == 0) log << "step,total,heatmap,box,uncertainty,objects,lr,seconds\n";
   ProgressBar progress("train", train.steps);
   const auto start = std::chrono::steady_clock::now();
   double smoothed = 0.0;
   while (trainer.step() < train.steps) {
     std::vector<pipeline::DetectorSample> batch;
     batch.reserve(static_cast<std::size_t>(train.batch_size));
-    for (int b = 0; b < train.batch_size; ++b) batch.push_back(stream.Next());
+    for (int b = 0; b < train.batch_size; ++b) batch.push_back(next());
     const pipeline::StepLosses l = trainer.Step(std::move(batch));
     smoothed = smoothed == 0.0 ? l.total : 0.98 * smoothed + 0.02 * l.total;
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    log << trainer.step() << ',' << l.total << ',' << l.cls << ',' << l.box << ',' << l.direction
-        << ',' << l.uncertainty << ',' << l.positives << ',' << l.learning_rate << ',' << seconds
-        << '\n';
+    log << trainer.step() << ',' << l.total << ',' << l.heatmap << ',' << l.box << ','
+        << l.uncertainty << ',' << l.objects << ',' << l.learning_rate << ',' << seconds << '\n';
     char note[96];
-    std::snprintf(note, sizeof(note), "loss %.3f (cls %.3f box %.3f)", smoothed, l.cls, l.box);
+    std::snprintf(note, sizeof(note), "loss %.3f (heatmap %.3f box %.3f)", smoothed, l.heatmap,
+                  l.box);
     progress.Update(trainer.step(), note);
     if (trainer.step() % flags.checkpoint_every == 0 || trainer.step() == train.steps) {
       log.flush();
@@ -165,6 +195,17 @@ void AddTrainCommand(CLI::App* app) {
   cmd->add_option("--checkpoint-every", flags->checkpoint_every, "steps between checkpoints")
       ->check(IntAtLeast(1));
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
+  cmd->add_option("--ahead", flags->ahead,
+                  "samples simulated ahead on a second thread (0: simulate and learn in turns)")
+      ->check(IntAtLeast(0));
+  cmd->add_option("--rare-weight", flags->rare_weight,
+                  "draw samples holding trucks, buses or two-wheelers this much more often")
+      ->check(PositiveReal());
+  cmd->add_flag("--fused", flags->fused,
+                "early fusion: each sample is an agent's sweep merged with those of the agents "
+                "within --fusion-range (true poses)");
+  cmd->add_option("--fusion-range", flags->fusion_range, "m, with --fused (0: every agent)")
+      ->check(NonNegativeReal());
   cmd->add_flag("--resume", flags->resume, "continue from DIR/checkpoint.pt");
   cmd->callback([flags] { RunTrain(*flags); });
 }

@@ -58,6 +58,10 @@ void CalibrationConfig::Validate(const std::string& source) const {
   if (!std::isfinite(lambda) || lambda < 0.0) {
     throw MakeError(source, ": calibration field 'lambda' must be finite and >= 0, got ", lambda);
   }
+  if (edge_similarity != "vector" && edge_similarity != "pose") {
+    throw MakeError(source, ": calibration field 'edge_similarity' must be vector | pose, got '",
+                    edge_similarity, "'");
+  }
   if (!std::isfinite(min_spread_m) || min_spread_m < 0.0) {
     throw MakeError(source, ": calibration field 'min_spread_m' must be finite and >= 0, got ",
                     min_spread_m);

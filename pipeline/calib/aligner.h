@@ -68,9 +68,11 @@ struct CalibrationResult {
 };
 
 struct CalibrationConfig {
-  double tau1 = 0.5;       ///< Eq. 2: minimum similarity S of an accepted match
-  double lambda = 1.0;     ///< Eq. 7: weight of the distance similarity
-  double tau2 = 2.0;       ///< Eq. 3, m: centre distance of a candidate pair
+  double tau1 = 0.5;    ///< Eq. 2: minimum similarity S of an accepted match
+  double lambda = 1.0;  ///< Eq. 7: weight of the distance similarity
+  double tau2 = 2.0;    ///< Eq. 3, m: centre distance of a candidate pair
+  /// pcm's edge consistency: "vector" (heading-robust, box_graph.h) | "pose" (Eq. 4 as written).
+  std::string edge_similarity = "vector";
   int rematch_rounds = 0;  ///< pcm/roco: re-match with the corrected poses and re-solve this often
   int max_iterations = 1000;            ///< Levenberg–Marquardt, in [1, 1000]
   std::string robust_loss = "huber";    ///< "none" | "huber" | "cauchy", on box residuals

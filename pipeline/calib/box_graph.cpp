@@ -33,6 +33,10 @@ double EdgeConsistency(const Pose2d& p_m, const Pose2d& q_n) {
   return std::exp(-std::sqrt(4.0 * (1.0 - c) + ex * ex + ey * ey));
 }
 
+double VectorEdgeConsistency(const Pose2d& p, const Pose2d& m, const Pose2d& q, const Pose2d& n) {
+  return std::exp(-std::hypot((m.x - p.x) - (n.x - q.x), (m.y - p.y) - (n.y - q.y)));
+}
+
 namespace {
 
 // The star-graph edges T_ab = T_a⁻¹ T_b of every pair of boxes, computed once per matching, with
@@ -41,11 +45,16 @@ struct Edge {
   double x, y, c, s;
 };
 
-std::vector<Edge> EdgeTable(const std::vector<Pose2d>& boxes) {
+// For the vector form an edge is c_b − c_a in the ego frame, with zero angle.
+std::vector<Edge> EdgeTable(const std::vector<Pose2d>& boxes, EdgeForm form) {
   const std::size_t n = boxes.size();
   std::vector<Edge> edges(n * n);
   for (std::size_t a = 0; a < n; ++a) {
     for (std::size_t b = 0; b < n; ++b) {
+      if (form == EdgeForm::kVector) {
+        edges[a * n + b] = {boxes[b].x - boxes[a].x, boxes[b].y - boxes[a].y, 1.0, 0.0};
+        continue;
+      }
       const Pose2d e = Between(boxes[a], boxes[b]);
       edges[a * n + b] = {e.x, e.y, std::cos(e.theta), std::sin(e.theta)};
     }
@@ -53,8 +62,10 @@ std::vector<Edge> EdgeTable(const std::vector<Pose2d>& boxes) {
   return edges;
 }
 
-// EdgeConsistency (Eq. 4) with cos Δθ, sin Δθ from the angle-difference identities.
-double TabledConsistency(const Edge& pm, const Edge& qn) {
+// EdgeConsistency (Eq. 4) with cos Δθ, sin Δθ from the angle-difference identities, or the
+// vector form's distance of the two edge vectors.
+double TabledConsistency(const Edge& pm, const Edge& qn, EdgeForm form) {
+  if (form == EdgeForm::kVector) return std::exp(-std::hypot(pm.x - qn.x, pm.y - qn.y));
   const double c = pm.c * qn.c + pm.s * qn.s, s = pm.s * qn.c - pm.c * qn.s;
   const double ex = pm.x - (c * qn.x - s * qn.y);
   const double ey = pm.y - (s * qn.x + c * qn.y);
@@ -64,13 +75,13 @@ double TabledConsistency(const Edge& pm, const Edge& qn) {
 // Eq. 5 over precomputed edges (same definition as EdgeSimilarity below).
 double TabledEdgeSimilarity(const std::vector<Edge>& ego_edges, std::size_t ego_count,
                             const std::vector<Edge>& agent_edges, std::size_t agent_count,
-                            const std::vector<int>& association, int p, int q) {
+                            const std::vector<int>& association, int p, int q, EdgeForm form) {
   double sum = 0.0;
   int leaves = 0;
   for (int m = 0; m < static_cast<int>(ego_count); ++m) {
     const int n = association[m];
     if (m == p || n < 0 || n == q) continue;
-    sum += TabledConsistency(ego_edges[p * ego_count + m], agent_edges[q * agent_count + n]);
+    sum += TabledConsistency(ego_edges[p * ego_count + m], agent_edges[q * agent_count + n], form);
     ++leaves;
   }
   return leaves > 0 ? sum / leaves : 0.0;
@@ -79,12 +90,17 @@ double TabledEdgeSimilarity(const std::vector<Edge>& ego_edges, std::size_t ego_
 }  // namespace
 
 double EdgeSimilarity(const std::vector<Pose2d>& ego_boxes, const std::vector<Pose2d>& agent_boxes,
-                      const std::vector<int>& association, int p, int q) {
+                      const std::vector<int>& association, int p, int q, EdgeForm form) {
   double sum = 0.0;
   int leaves = 0;
   for (int m = 0; m < static_cast<int>(ego_boxes.size()); ++m) {
     const int n = association[m];
     if (m == p || n < 0 || n == q) continue;
+    if (form == EdgeForm::kVector) {
+      sum += VectorEdgeConsistency(ego_boxes[p], ego_boxes[m], agent_boxes[q], agent_boxes[n]);
+      ++leaves;
+      continue;
+    }
     const Pose2d p_m = Between(ego_boxes[p], ego_boxes[m]);      // T_pm = T_p⁻¹ T_m
     const Pose2d q_n = Between(agent_boxes[q], agent_boxes[n]);  // T_qn = T_q⁻¹ T_n
     sum += EdgeConsistency(p_m, q_n);
@@ -97,7 +113,8 @@ Eigen::MatrixXd SimilarityMatrix(const std::vector<Pose2d>& ego_boxes,
                                  const std::vector<Pose2d>& agent_boxes,
                                  const BoxGraphConfig& config) {
   const std::vector<int> association = InitialAssociation(ego_boxes, agent_boxes, config.tau2);
-  const std::vector<Edge> ego_edges = EdgeTable(ego_boxes), agent_edges = EdgeTable(agent_boxes);
+  const std::vector<Edge> ego_edges = EdgeTable(ego_boxes, config.edge);
+  const std::vector<Edge> agent_edges = EdgeTable(agent_boxes, config.edge);
   Eigen::MatrixXd similarity = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(ego_boxes.size()),
                                                      static_cast<Eigen::Index>(agent_boxes.size()));
   for (int p = 0; p < similarity.rows(); ++p) {
@@ -105,7 +122,7 @@ Eigen::MatrixXd SimilarityMatrix(const std::vector<Pose2d>& ego_boxes,
       const double distance = Distance(ego_boxes[p], agent_boxes[q]);
       if (distance > config.tau2) continue;
       const double edge = TabledEdgeSimilarity(ego_edges, ego_boxes.size(), agent_edges,
-                                               agent_boxes.size(), association, p, q);
+                                               agent_boxes.size(), association, p, q, config.edge);
       similarity(p, q) = edge + config.lambda * std::exp(-distance);  // Eq. 6, 7
     }
   }

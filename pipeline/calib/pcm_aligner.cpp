@@ -12,7 +12,9 @@ class PcmAligner final : public Aligner {
   const char* name() const override { return "pcm"; }
 
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
-    const BoxGraphConfig graph_config{config_.tau1, config_.lambda, config_.tau2};
+    const BoxGraphConfig graph_config{
+        config_.tau1, config_.lambda, config_.tau2,
+        config_.edge_similarity == "pose" ? EdgeForm::kPose : EdgeForm::kVector};
     return MatchAndSolve(
         messages, config_,
         [&](const std::vector<Pose2d>& ego_boxes_e, const std::vector<Pose2d>& agent_boxes_e) {

@@ -92,4 +92,24 @@ DetectorSample EarlyFusionSample(const sim::PlanarPose& ego_pose,
   return s;
 }
 
+DetectorSample FusedTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
+                                   const DetectorConfig& config, double range) {
+  const AgentFrame& ego = frame.agents.at(ego_index);
+  const double h = SensorHeight(ego);
+  std::vector<PlacedCloud> others;
+  std::vector<bool> included(frame.agents.size(), false);
+  included[ego_index] = true;
+  for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+    const AgentFrame& other = frame.agents[a];
+    if (a == ego_index) continue;
+    const double distance = (other.lidar.position - ego.lidar.position).head<2>().norm();
+    if (range > 0 && distance > range) continue;
+    others.push_back({other.lidar, &other.cloud});
+    included[a] = true;
+  }
+  DetectorSample s = EarlyFusionSample(ego.lidar, ego.cloud, h, others);
+  s.boxes = TrainingBoxes(frame, ego_index, config, included);
+  return s;
+}
+
 }  // namespace codiff::pipeline

@@ -12,6 +12,7 @@
 
 #include "lidar/point_cloud.h"
 #include "pipeline/detector/detector.h"
+#include "pipeline/frames.h"
 #include "sim/world_state.h"
 
 namespace codiff::pipeline {
@@ -55,5 +56,12 @@ struct PlacedCloud {
 DetectorSample EarlyFusionSample(const sim::PlanarPose& ego_pose,
                                  const lidar::PointCloud& ego_cloud, double ego_sensor_height,
                                  const std::vector<PlacedCloud>& others);
+
+/// A training sample for early fusion (OpenCOOD trains its early model on fused clouds): agent
+/// `ego_index`'s sweep and the sweeps of every other agent within `range` m of it (0: all),
+/// placed with their true poses in the ego's ground frame G, and every actor inside the
+/// detector's grid with the points of all those sweeps on it (TrainingBox::points).
+DetectorSample FusedTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
+                                   const DetectorConfig& config, double range);
 
 }  // namespace codiff::pipeline

@@ -62,8 +62,9 @@ void CooperativeConfig::Validate(const std::string& source) const {
 }
 
 CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenario& scenario,
-                                     const CooperativeConfig& config)
+                                     const CooperativeConfig& config, const Detector* early)
     : detector_(detector),
+      early_(early),
       scenario_(scenario),
       config_(config),
       history_(static_cast<std::size_t>(sim::Channel(scenario.channel).MaxAgeFrames()) + 1) {
@@ -94,7 +95,7 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   // would otherwise count every fused detection of it as a false positive).
   std::vector<GtBox> truth;
   for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.channel.range)) {
-    truth.push_back({{b.center, b.size, b.yaw}, b.visible});
+    truth.push_back({{b.center, b.size, b.yaw}, b.visible, sim::ActorClassName(b.cls)});
   }
   // What the ego's own sweep proves free, for checking every sender
   // (pipeline/cooperative/defence.h).
@@ -238,7 +239,9 @@ void CooperativeRunner::FuseWith(const std::string& name, const calib::Calibrati
   if (Wants("early")) {
     const DetectorSample sample =
         EarlyFusionSample(level.ego_pose, ego.cloud, SensorHeight(ego), clouds);
-    std::vector<Detection> boxes = detector_.Detect(sample, config_.early_max_pillars);
+    std::vector<Detection> boxes = early_ != nullptr
+                                       ? early_->Detect(sample)
+                                       : detector_.Detect(sample, config_.early_max_pillars);
     for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);
     cells_[{"early", name, level.noise}].push_back(FrameOf(level, boxes));
   }

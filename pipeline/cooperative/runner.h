@@ -36,7 +36,8 @@ struct CooperativeConfig {
   std::vector<double> noise_levels{0.0, 0.2,
                                    0.4};  ///< σt (m) = σr (degrees), as the paper's tables
   int ego = 0;                            ///< agent id of the ego
-  int early_max_pillars = 48000;          ///< pillar cap of early fusion's union
+  int early_max_pillars =
+      48000;  ///< pillar cap of the union when the single-sweep detector runs it
   calib::CalibrationConfig calibration;
   DefenceConfig defence;  ///< against faulty and adversarial senders (policy off: none)
   /// @throws codiff::Error naming the field.
@@ -73,8 +74,11 @@ struct CooperativeReport {
 
 class CooperativeRunner {
  public:
+  /// `early`: the detector early fusion runs on the merged sweeps (weights trained on fused
+  /// clouds, with their own pillar budget); null: `detector` with config.early_max_pillars.
+  /// Both must outlive the runner.
   CooperativeRunner(const Detector& detector, const sim::Scenario& scenario,
-                    const CooperativeConfig& config);
+                    const CooperativeConfig& config, const Detector* early = nullptr);
   void Process(CooperativeFrame frame);
   CooperativeReport Report(const std::string& source) const;
 
@@ -105,6 +109,7 @@ class CooperativeRunner {
   bool Wants(const char* method) const;
 
   const Detector& detector_;
+  const Detector* early_;
   sim::Scenario scenario_;
   CooperativeConfig config_;
   std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;

@@ -2,7 +2,7 @@
 # Only network.cpp, detector.cpp and trainer.cpp include <torch/torch.h>.
 find_package(Torch REQUIRED)
 add_library(codiff_detector
-  anchors.cpp
+  center_head.cpp
   detector.cpp
   detector_config.cpp
   network.cpp

@@ -25,24 +25,53 @@ DetectorSample MakeSample(const lidar::PointCloud& cloud, double sensor_height) 
   return s;
 }
 
+void RequireKnownClasses(const DetectorConfig& config, const sim::Scenario& scenario,
+                         const std::string& weights) {
+  const sim::VehicleMix& mix = scenario.demand.mix;
+  const std::pair<double, sim::ActorClass> shares[] = {
+      {mix.passenger, sim::ActorClass::kCar},         {mix.van, sim::ActorClass::kVan},
+      {mix.truck, sim::ActorClass::kTruck},           {mix.bus, sim::ActorClass::kBus},
+      {mix.motorcycle, sim::ActorClass::kMotorcycle}, {mix.bicycle, sim::ActorClass::kBicycle}};
+  for (const auto& [share, cls] : shares) {
+    if (share > 0 && config.head.GroupOf(cls) < 0) {
+      throw MakeError(scenario.source_file, ": demand.mix spawns class '", sim::ActorClassName(cls),
+                      "', which no class group of the detector in ", weights,
+                      " knows (head.groups); retrain with it or set its share to 0");
+    }
+  }
+}
+
 double SensorHeight(const AgentFrame& agent) { return agent.lidar.position.z(); }
 
-DetectorSample MakeTrainingSample(const CooperativeFrame& frame, std::size_t agent_index,
-                                  const DetectorConfig& config) {
-  const AgentFrame& agent = frame.agents.at(agent_index);
-  const double h = SensorHeight(agent);
-  DetectorSample s = MakeSample(agent.cloud, h);
+std::vector<TrainingBox> TrainingBoxes(const CooperativeFrame& frame, std::size_t agent_index,
+                                       const DetectorConfig& config,
+                                       const std::vector<bool>& counted) {
+  const double h = SensorHeight(frame.agents.at(agent_index));
   sim::EvaluationConfig in_grid;
   in_grid.range = {config.grid.x_min, config.grid.y_min, -1e9,
                    config.grid.x_max, config.grid.y_max, 1e9};
+  std::vector<TrainingBox> boxes;
   for (const GroundTruthBox& g : GroundTruth(frame, agent_index, in_grid)) {
     TrainingBox t;
     t.box.center = g.center + Eigen::Vector3d(0, 0, h);
     t.box.size = g.size;
     t.box.yaw = g.yaw;
-    t.points = g.points_per_agent[agent_index];
-    if (t.points > 0) s.boxes.push_back(t);
+    t.cls = g.cls;
+    for (std::size_t a = 0; a < frame.agents.size() && a < counted.size(); ++a) {
+      if (counted[a]) t.points += g.points_per_agent[a];
+    }
+    if (t.points > 0) boxes.push_back(t);
   }
+  return boxes;
+}
+
+DetectorSample MakeTrainingSample(const CooperativeFrame& frame, std::size_t agent_index,
+                                  const DetectorConfig& config) {
+  const AgentFrame& agent = frame.agents.at(agent_index);
+  DetectorSample s = MakeSample(agent.cloud, SensorHeight(agent));
+  std::vector<bool> counted(frame.agents.size(), false);
+  counted[agent_index] = true;
+  s.boxes = TrainingBoxes(frame, agent_index, config, counted);
   return s;
 }
 
@@ -76,7 +105,7 @@ UncertaintyCoverage MeasureCoverage(const std::vector<std::vector<Detection>>& d
         errors.push_back(e);
         sigmas.push_back(s);
       }
-      const double yaw_error = std::abs(std::remainder(d.box.yaw - g.yaw, M_PI));
+      const double yaw_error = std::abs(std::remainder(d.box.yaw - g.yaw, 2 * M_PI));
       yaw_hits += yaw_error <= std::sqrt(d.variance[2]);
     }
   }
@@ -149,40 +178,36 @@ std::vector<Detection> Detector::Detect(const DetectorSample& sample, int max_pi
   torch::NoGradGuard no_grad;
   const detail::HeadOutput out = state_->net->forward(
       detail::ToTensors({&batch}, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
-  const torch::Tensor scores = torch::sigmoid(out.cls[0]).contiguous();
-  const torch::Tensor box = out.box[0].contiguous();
-  const torch::Tensor dir = out.direction[0].argmax(1).contiguous();
-  const torch::Tensor log_var = out.log_var[0].contiguous();
-  const float* s = scores.data_ptr<float>();
+  // Peaks: cells that are the maximum of their 3 × 3 neighbourhood in their group's heatmap.
+  const torch::Tensor heat = torch::sigmoid(out.heatmap);
+  const torch::Tensor pooled = torch::max_pool2d(heat, 3, 1, 1);
+  const torch::Tensor peaks = (heat * (heat == pooled)).reshape({-1});
+  const std::int64_t top = std::min<std::int64_t>(peaks.size(0), c.postprocess.pre_nms_top);
+  const auto [top_scores, top_index] = peaks.topk(top);
+  const torch::Tensor box = out.box[0].reshape({kBoxCode, -1}).t().contiguous();  // [cells, 8]
+  const torch::Tensor log_var = out.log_var[0].reshape({3, -1}).t().contiguous();
+  const float* score = top_scores.data_ptr<float>();
+  const std::int64_t* index = top_index.data_ptr<std::int64_t>();
+  const std::int64_t nx = c.head_nx(), cells = nx * c.head_ny();
 
-  // Candidates above the threshold, best pre_nms_top of them, then rotated NMS.
-  std::vector<int> candidates;
-  for (int k = 0; k < state_->anchors.count; ++k) {
-    if (s[k] >= c.postprocess.score_threshold) candidates.push_back(k);
-  }
-  const std::size_t top = std::min<std::size_t>(candidates.size(), c.postprocess.pre_nms_top);
-  std::partial_sort(candidates.begin(), candidates.begin() + static_cast<std::ptrdiff_t>(top),
-                    candidates.end(), [s](int a, int b) { return s[a] > s[b]; });
-  candidates.resize(top);
   std::vector<Box3d> decoded;
   std::vector<float> candidate_scores;
-  for (const int k : candidates) {
-    decoded.push_back(DecodeBox(box.data_ptr<float>() + static_cast<std::ptrdiff_t>(k) * kBoxCode,
-                                state_->anchors.boxes[k],
-                                static_cast<int>(dir.data_ptr<std::int64_t>()[k])));
-    candidate_scores.push_back(s[k]);
+  std::vector<std::int64_t> candidate_cells;
+  for (std::int64_t k = 0; k < top && score[k] >= c.postprocess.score_threshold; ++k) {
+    const std::int64_t flat = index[k] % cells;  // drop the group
+    decoded.push_back(DecodeBox(c, box.data_ptr<float>() + flat * kBoxCode,
+                                static_cast<int>(flat % nx), static_cast<int>(flat / nx)));
+    candidate_scores.push_back(score[k]);
+    candidate_cells.push_back(flat);
   }
   std::vector<Detection> detections;
   for (const int i :
        RotatedNms(decoded, candidate_scores, c.postprocess.nms_iou, c.postprocess.max_detections)) {
-    const int k = candidates[i];
-    const Box3d& anchor = state_->anchors.boxes[k];
-    const double diag2 = anchor.size.head<2>().squaredNorm();
-    const float* v = log_var.data_ptr<float>() + static_cast<std::ptrdiff_t>(k) * 3;
+    const float* v = log_var.data_ptr<float>() + candidate_cells[i] * 3;
     Detection d;
     d.box = decoded[i];
     d.score = candidate_scores[i];
-    d.variance = {std::exp(v[0]) * diag2, std::exp(v[1]) * diag2, std::exp(v[2])};
+    d.variance = {std::exp(v[0]), std::exp(v[1]), std::exp(v[2])};
     detections.push_back(d);
   }
   return detections;

@@ -1,11 +1,20 @@
 #pragma once
-// The single-agent 3D detector: PointPillars with an uncertainty head, on the CPU (libtorch).
+// The single-agent 3D detector: PointPillars with a centre head (per class group heatmaps, box
+// code, uncertainty), on the CPU (libtorch).
 //
 //   Detector detector = Detector::Load("models/pointpillars_cpu.pt");
 //   std::vector<Detection> boxes = detector.Detect(cloud, sensor_height);  // in the sweep's L
 //
 // Boxes carry the predicted variances of their centre (x, y) and heading, which the pose
 // calibration (pipeline/calib) uses as information matrices. No torch type appears here.
+//
+// The feature interface (frozen: every fusion model is trained on it). The backbone's output,
+// before the 1×1 heads, is a BEV map of blocks × upsample_channels channels (3 × 64 = 192 with the
+// shipped config) over head_ny × head_nx cells (120 × 120): stride 2 pillars = head_cell() =
+// 0.8 m, in the agent's ground frame G (x forward, y left, from the LiDAR's foot on the road);
+// cell (ix, iy) covers x_min + [ix, ix + 1) · 0.8 m, y_min + [iy, iy + 1) · 0.8 m, row-major with
+// y as rows (network.h: HeadOutput::features). Its values are post-ReLU (>= 0); an empty pillar
+// scatters zeros into the canvas.
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -15,9 +24,10 @@
 
 #include "lidar/point_cloud.h"
 #include "pipeline/bev_box.h"
-#include "pipeline/detector/anchors.h"
+#include "pipeline/detector/center_head.h"
 #include "pipeline/detector/detector_config.h"
 #include "pipeline/frames.h"
+#include "sim/scenario.h"
 
 namespace codiff::pipeline {
 
@@ -42,6 +52,19 @@ DetectorSample MakeSample(const lidar::PointCloud& cloud, double sensor_height);
 DetectorSample MakeTrainingSample(const CooperativeFrame& frame, std::size_t agent_index,
                                   const DetectorConfig& config);
 
+/// Checks that every class the scenario's demand can spawn (a share > 0 in demand.mix) is in a
+/// class group of the detector's head. @throws codiff::Error naming the scenario file, the class
+/// and `weights` (where the config came from).
+void RequireKnownClasses(const DetectorConfig& config, const sim::Scenario& scenario,
+                         const std::string& weights);
+
+/// Every actor whose BEV box lies inside the detector's grid around agent `agent_index`, in its G,
+/// with the points that the agents marked in `counted` (frame.agents' order) put on it; actors
+/// with none of those points are left out.
+std::vector<TrainingBox> TrainingBoxes(const CooperativeFrame& frame, std::size_t agent_index,
+                                       const DetectorConfig& config,
+                                       const std::vector<bool>& counted);
+
 /// The height of an agent's LiDAR above the road (the world's ground is z = 0).
 double SensorHeight(const AgentFrame& agent);
 
@@ -51,7 +74,7 @@ void SetDetectorThreads(int threads);
 /// How well the predicted variances describe the real errors: over detections matched to a
 /// ground-truth box (BEV IoU >= `iou`), the fraction whose centre error lies within 1 σ, per
 /// coordinate (|e_x| <= σ_x and, separately, |e_y| <= σ_y, pooled; 0.683 for a calibrated
-/// Gaussian) and for the heading (modulo π).
+/// Gaussian) and for the heading (over the full circle).
 struct UncertaintyCoverage {
   std::int64_t matched = 0;
   double centre_within_1sigma = 0.0;

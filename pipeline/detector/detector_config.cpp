@@ -1,5 +1,6 @@
 #include "pipeline/detector/detector_config.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "sim/config_io.h"
@@ -20,7 +21,19 @@ constexpr double kMaxPillarsPerSide = 2048;
 constexpr int kMaxChannels = 1024;
 constexpr std::size_t kMaxBlocks = 8;
 constexpr int kMaxLayers = 64;
-constexpr std::size_t kMaxYaws = 16;
+constexpr std::size_t kMaxGroups = 16;
+constexpr int kClassCount = 6;  // sim::ActorClass
+
+std::vector<std::string> SplitGroup(const std::string& group) {
+  std::vector<std::string> names;
+  std::size_t start = 0;
+  while (start <= group.size()) {
+    const std::size_t plus = std::min(group.find('+', start), group.size());
+    names.push_back(group.substr(start, plus - start));
+    start = plus + 1;
+  }
+  return names;
+}
 
 bool Divides(double length, double step) {
   const double n = length / step;
@@ -35,7 +48,7 @@ void DetectorConfig::Validate(const std::string& source) const {
           "a size in (0, 2] m");
   Require(g.x_max > g.x_min && g.y_max > g.y_min && g.z_max > g.z_min, source, "grid",
           "x_min < x_max, y_min < y_max, z_min < z_max");
-  // Upper bounds keep every size the config implies (anchors, BEV image, tensors) far inside int
+  // Upper bounds keep every size the config implies (heatmaps, BEV image, tensors) far inside int
   // and memory: a config also arrives inside weights files, which are outside input.
   Require((g.x_max - g.x_min) / g.pillar_size <= kMaxPillarsPerSide &&
               (g.y_max - g.y_min) / g.pillar_size <= kMaxPillarsPerSide,
@@ -60,19 +73,34 @@ void DetectorConfig::Validate(const std::string& source) const {
   const double cell = g.pillar_size * kHeadStride * (1 << (network.channels.size() - 1));
   Require(Divides(g.x_max - g.x_min, cell) && Divides(g.y_max - g.y_min, cell), source, "grid",
           "x and y extents that are multiples of pillar_size * 2^blocks");
-  Require(
-      anchors.size.size() == 3 && anchors.size[0] > 0 && anchors.size[1] > 0 && anchors.size[2] > 0,
-      source, "anchors.size", "[l, w, h], all > 0");
-  Require(!anchors.yaws.empty() && anchors.yaws.size() <= kMaxYaws, source, "anchors.yaws",
-          "1..16 yaws");
-  Require(anchors.negative_iou > 0 && anchors.negative_iou <= anchors.positive_iou &&
-              anchors.positive_iou <= 1,
-          source, "anchors", "0 < negative_iou <= positive_iou <= 1");
-  Require(loss.focal_alpha > 0 && loss.focal_alpha < 1 && loss.focal_gamma >= 0, source,
-          "loss.focal_*", "alpha in (0, 1), gamma >= 0");
-  Require(loss.smooth_l1_beta > 0, source, "loss.smooth_l1_beta", "> 0");
-  Require(loss.regression_weight >= 0 && loss.direction_weight >= 0 && loss.uncertainty_weight >= 0,
-          source, "loss.*_weight", ">= 0");
+  Require(!head.groups.empty() && head.groups.size() <= kMaxGroups, source, "head.groups",
+          "1..16 class groups");
+  std::vector<int> owner(kClassCount, -1);
+  for (std::size_t group = 0; group < head.groups.size(); ++group) {
+    const std::vector<std::string> names = SplitGroup(head.groups[group]);
+    Require(!names.empty(), source, "head.groups", "class names joined by '+' (\"car+van\")");
+    for (const std::string& name : names) {
+      sim::ActorClass cls{};
+      if (!sim::ParseActorClass(name, &cls)) {
+        throw MakeError(source, ": detector field 'head.groups': unknown class '", name,
+                        "' (expected car, van, truck, bus, motorcycle or bicycle)");
+      }
+      if (owner[static_cast<int>(cls)] >= 0) {
+        throw MakeError(source, ": detector field 'head.groups': class '", name,
+                        "' is in more than one group");
+      }
+      owner[static_cast<int>(cls)] = static_cast<int>(group);
+    }
+  }
+  Require(head.gaussian_overlap > 0 && head.gaussian_overlap < 1, source, "head.gaussian_overlap",
+          "(0, 1)");
+  Require(head.min_radius >= 0 && head.min_radius <= 16, source, "head.min_radius", "0..16 cells");
+  Require(head.max_objects >= 1 && head.max_objects <= 4096, source, "head.max_objects", "1..4096");
+  Require(head.regression_radius >= 0 && head.regression_radius <= 4, source,
+          "head.regression_radius", "0..4 cells");
+  Require(loss.heatmap_alpha >= 0 && loss.heatmap_beta >= 0, source, "loss.heatmap_*", ">= 0");
+  Require(loss.regression_weight >= 0 && loss.uncertainty_weight >= 0, source, "loss.*_weight",
+          ">= 0");
   Require(loss.min_points >= 1, source, "loss.min_points", ">= 1");
   Require(postprocess.score_threshold >= 0 && postprocess.score_threshold < 1, source,
           "postprocess.score_threshold", "[0, 1)");
@@ -80,6 +108,16 @@ void DetectorConfig::Validate(const std::string& source) const {
           "(0, 1]");
   Require(postprocess.pre_nms_top >= 1 && postprocess.max_detections >= 1, source, "postprocess",
           "pre_nms_top and max_detections >= 1");
+}
+
+int HeadConfig::GroupOf(sim::ActorClass cls) const {
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    for (const std::string& name : SplitGroup(groups[g])) {
+      sim::ActorClass c{};
+      if (sim::ParseActorClass(name, &c) && c == cls) return static_cast<int>(g);
+    }
+  }
+  return -1;
 }
 
 std::vector<double> GridEvalRange(const GridConfig& g) {

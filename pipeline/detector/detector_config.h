@@ -1,6 +1,6 @@
 #pragma once
-// The detector's configuration: BEV grid, network widths, anchors, target assignment, losses and
-// post-processing — a CPU-sized sibling of OpenCOOD's PointPillars.
+// The detector's configuration: BEV grid, network widths, the centre head's class groups and
+// targets, losses and post-processing — a CPU-sized sibling of OpenCOOD's PointPillars.
 // Stored inside every weights file, so a checkpoint always says which architecture it holds.
 //
 // Frames: the detector works in the agent's ground frame G = its LiDAR frame L shifted down by the
@@ -9,6 +9,8 @@
 
 #include <string>
 #include <vector>
+
+#include "sim/world_state.h"
 
 namespace codiff::pipeline {
 
@@ -46,35 +48,44 @@ struct NetworkConfig {
   }
 };
 
-struct AnchorConfig {
-  std::vector<double> size{3.9, 1.6, 1.56};  ///< l, w, h (m)
-  double z = 0.78;                           ///< m above the road (box centre)
-  std::vector<double> yaws{0.0, 90.0};       ///< degrees; anchors per cell
-  double positive_iou = 0.6;                 ///< axis-aligned BEV IoU for a positive anchor
-  double negative_iou = 0.45;                ///< below: negative; between: ignored
+/// The centre head (after CenterPoint, Yin et al.): one heatmap per class group at the head's
+/// stride, whose peaks are object centres, and per cell a box code and three log variances.
+struct HeadConfig {
+  /// Class groups, one heatmap each: class names joined by '+' ("car+van"). Every class a scenario
+  /// can spawn must be in exactly one group (sim::ActorClassName gives the names).
+  std::vector<std::string> groups{"car+van", "truck+bus", "motorcycle+bicycle"};
+  /// Heatmap peaks are Gaussians whose radius (in head cells) keeps a box shifted diagonally by
+  /// that much at BEV IoU >= gaussian_overlap with the truth (CenterNet's radius), at least
+  /// min_radius.
+  double gaussian_overlap = 0.1;
+  int min_radius = 2;
+  int max_objects = 256;  ///< per sample; more boxes than this are not targets
+  /// The box code is learnt in the (2r + 1)² cells around each centre, not at the centre alone, so
+  /// that a heatmap peak one cell off still decodes a trained box.
+  int regression_radius = 1;
   template <class A>
   void Serialize(A* a) {
-    a->Visit("size", &size);
-    a->Visit("z", &z);
-    a->Visit("yaws", &yaws);
-    a->Visit("positive_iou", &positive_iou);
-    a->Visit("negative_iou", &negative_iou);
+    a->Visit("groups", &groups);
+    a->Visit("gaussian_overlap", &gaussian_overlap);
+    a->Visit("min_radius", &min_radius);
+    a->Visit("max_objects", &max_objects);
+    a->Visit("regression_radius", &regression_radius);
   }
+  /// The heatmap of `cls`, or -1 if no group holds it (the config must have been validated).
+  int GroupOf(sim::ActorClass cls) const;
 };
 
 struct LossConfig {
-  double focal_alpha = 0.25, focal_gamma = 2.0;
-  double regression_weight = 2.0;
-  double smooth_l1_beta = 1.0 / 9.0;
-  double direction_weight = 0.2;
+  /// CenterNet's focal loss on the heatmap: positives (1 - p)^alpha log p, negatives
+  /// (1 - y)^beta p^alpha log(1 - p), y the Gaussian target.
+  double heatmap_alpha = 2.0, heatmap_beta = 4.0;
+  double regression_weight = 1.0;  ///< L1 on the box code at the regression cells
   double uncertainty_weight = 0.25;
   int min_points = 5;  ///< GT with fewer of this agent's points is not a target (ignored region)
   template <class A>
   void Serialize(A* a) {
-    a->Visit("focal_alpha", &focal_alpha), a->Visit("focal_gamma", &focal_gamma);
+    a->Visit("heatmap_alpha", &heatmap_alpha), a->Visit("heatmap_beta", &heatmap_beta);
     a->Visit("regression_weight", &regression_weight);
-    a->Visit("smooth_l1_beta", &smooth_l1_beta);
-    a->Visit("direction_weight", &direction_weight);
     a->Visit("uncertainty_weight", &uncertainty_weight);
     a->Visit("min_points", &min_points);
   }
@@ -97,27 +108,28 @@ struct PostprocessConfig {
 struct DetectorConfig {
   GridConfig grid;
   NetworkConfig network;
-  AnchorConfig anchors;
+  HeadConfig head;
   LossConfig loss;
   PostprocessConfig postprocess;
   template <class A>
   void Serialize(A* a) {
     a->Visit("grid", &grid);
     a->Visit("network", &network);
-    a->Visit("anchors", &anchors);
+    a->Visit("head", &head);
     a->Visit("loss", &loss);
     a->Visit("postprocess", &postprocess);
   }
 
   /// Checks ranges and consistency, with upper bounds (2048 pillars a side, 8 blocks of at most
-  /// 64 layers and 1024 channels, 16 anchor yaws) that keep every implied size inside int and
+  /// 64 layers and 1024 channels, 16 class groups) that keep every implied size inside int and
   /// memory. @throws codiff::Error naming `source` and the field.
   void Validate(const std::string& source) const;
   /// The head's stride in pillars (2: the first block halves, the upsampling returns to 1/2).
   static constexpr int kHeadStride = 2;
   int head_nx() const { return grid.nx() / kHeadStride; }
   int head_ny() const { return grid.ny() / kHeadStride; }
-  int anchors_per_cell() const { return static_cast<int>(anchors.yaws.size()); }
+  int groups() const { return static_cast<int>(head.groups.size()); }
+  double head_cell() const { return grid.pillar_size * kHeadStride; }  ///< m
 };
 
 /// Where a detector is evaluated: boxes, detected or true, count when their centre lies in its

@@ -104,18 +104,14 @@ PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_
     in = n.channels[i];
   }
   const int head_in = n.upsample_channels * static_cast<int>(n.channels.size());
-  const int a = config.anchors_per_cell();
-  cls_head_ = register_module("cls_head", nn::Conv2d(nn::Conv2dOptions(head_in, a, 1)));
-  box_head_ =
-      register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, std::int64_t{a} * 7, 1)));
-  direction_head_ = register_module("direction_head",
-                                    nn::Conv2d(nn::Conv2dOptions(head_in, std::int64_t{a} * 2, 1)));
-  variance_head_ = register_module("variance_head",
-                                   nn::Conv2d(nn::Conv2dOptions(head_in, std::int64_t{a} * 3, 1)));
-  // Focal-loss prior: every anchor starts at p = 0.01 (RetinaNet), so background does not swamp
-  // the first steps.
+  heatmap_head_ =
+      register_module("heatmap_head", nn::Conv2d(nn::Conv2dOptions(head_in, config.groups(), 1)));
+  box_head_ = register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, kBoxCode, 1)));
+  variance_head_ = register_module("variance_head", nn::Conv2d(nn::Conv2dOptions(head_in, 3, 1)));
+  // Focal-loss prior: every cell starts at p ~ 0.1 (CenterPoint's -2.19), so background does not
+  // swamp the first steps.
   torch::NoGradGuard no_grad;
-  cls_head_->bias.fill_(-std::log((1.0 - 0.01) / 0.01));
+  heatmap_head_->bias.fill_(-2.19);
   variance_head_->bias.zero_();
 }
 
@@ -146,78 +142,91 @@ HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
     bev = blocks_[i]->forward(bev);
     ups.push_back(upsamples_[i]->forward(bev));
   }
-  const torch::Tensor features = torch::cat(ups, 1);
-  // Heads, laid out anchor by anchor: [B, A*k, H, W] -> [B, H*W*A, k].
-  const std::int64_t b = features.size(0);
-  auto flat = [b](const torch::Tensor& t, std::int64_t k) {
-    return t.permute({0, 2, 3, 1}).reshape({b, -1, k});
-  };
   HeadOutput out;
-  out.cls = flat(cls_head_(features), 1).squeeze(2);
-  out.box = flat(box_head_(features), 7);
-  out.direction = flat(direction_head_(features), 2);
-  out.log_var = flat(variance_head_(features), 3).clamp(-10.0, 10.0);
+  out.features = torch::cat(ups, 1);
+  out.heatmap = heatmap_head_(out.features);
+  out.box = box_head_(out.features);
+  out.log_var = variance_head_(out.features).clamp(-10.0, 10.0);
   return out;
 }
 
-Losses ComputeLosses(const HeadOutput& out, const TargetTensors& t, const LossConfig& config) {
-  namespace F = torch::nn::functional;
-  const torch::Tensor positive = t.labels == 1.0;
-  const torch::Tensor cared = t.labels >= 0.0;
-  const torch::Tensor num_pos = positive.sum().to(torch::kFloat32).clamp_min(1.0);
+TargetTensors ToTensors(const std::vector<HeadTargets>& targets, const DetectorConfig& config) {
+  const std::int64_t b = static_cast<std::int64_t>(targets.size());
+  const std::int64_t g = config.groups(), ny = config.head_ny(), nx = config.head_nx();
+  std::int64_t k = 1;
+  for (const HeadTargets& t : targets) k = std::max<std::int64_t>(k, t.index.size());
+  TargetTensors out{torch::empty({b, g, ny, nx}), torch::empty({b, 1, ny, nx}),
+                    torch::zeros({b, k}, torch::kInt64), torch::zeros({b, k, kBoxCode}),
+                    torch::zeros({b, k})};
+  for (std::int64_t i = 0; i < b; ++i) {
+    const HeadTargets& t = targets[static_cast<std::size_t>(i)];
+    std::copy(t.heatmap.begin(), t.heatmap.end(), out.heatmap[i].data_ptr<float>());
+    std::copy(t.care.begin(), t.care.end(), out.care[i].data_ptr<float>());
+    std::copy(t.index.begin(), t.index.end(), out.index[i].data_ptr<std::int64_t>());
+    std::copy(t.code.begin(), t.code.end(), out.code[i].data_ptr<float>());
+    out.valid[i].narrow(0, 0, static_cast<std::int64_t>(t.index.size())).fill_(1.0);
+  }
+  return out;
+}
+
+Losses ComputeLosses(const HeadOutput& out, const TargetTensors& t, const LossConfig& config,
+                     double cell) {
+  using torch::indexing::Slice;
+  const torch::Tensor objects = t.valid.sum().clamp_min(1.0);  // regression cells
   Losses l;
 
-  // Sigmoid focal loss over positives and negatives; ignored anchors weigh 0.
-  const torch::Tensor target = positive.to(torch::kFloat32);
-  const torch::Tensor p = torch::sigmoid(out.cls);
-  const torch::Tensor p_t = p * target + (1 - p) * (1 - target);
-  const torch::Tensor alpha_t =
-      config.focal_alpha * target + (1 - config.focal_alpha) * (1 - target);
-  const torch::Tensor ce = F::binary_cross_entropy_with_logits(
-      out.cls, target, F::BinaryCrossEntropyWithLogitsFuncOptions().reduction(torch::kNone));
-  l.cls = (alpha_t * (1 - p_t).pow(config.focal_gamma) * ce * cared.to(torch::kFloat32)).sum() /
-          num_pos;
+  // CenterNet's focal loss over every cared-for cell; the peaks (target exactly 1) are the
+  // positives, the rest are negatives down-weighted by (1 - y)^beta near a peak.
+  const torch::Tensor log_p = torch::log_sigmoid(out.heatmap);
+  const torch::Tensor log_not_p = torch::log_sigmoid(-out.heatmap);
+  const torch::Tensor p = torch::sigmoid(out.heatmap);
+  const torch::Tensor peak = (t.heatmap >= 1.0).to(torch::kFloat32);
+  const torch::Tensor positive = peak * (1 - p).pow(config.heatmap_alpha) * log_p;
+  const torch::Tensor negative = (1 - peak) * (1 - t.heatmap).pow(config.heatmap_beta) *
+                                 p.pow(config.heatmap_alpha) * log_not_p;
+  l.heatmap = -((positive + negative) * t.care).sum() / peak.sum().clamp_min(1.0);
 
-  const torch::Tensor pred = out.box.index({positive});  // [P, 7]
-  const torch::Tensor goal = t.box.index({positive});
-  if (pred.size(0) == 0) {
-    const torch::Tensor zero = out.box.sum() * 0.0;  // keeps the graph connected
-    l.box = l.direction = l.uncertainty = zero;
-  } else {
-    // Smooth L1 on the residuals, with sin(a - b) = sin a cos b - cos a sin b on the heading.
-    using torch::indexing::Slice;
-    const torch::Tensor pa = pred.index({Slice(), 6}), ga = goal.index({Slice(), 6});
-    const torch::Tensor pred_sin = torch::cat(
-        {pred.index({Slice(), Slice(0, 6)}), (torch::sin(pa) * torch::cos(ga)).unsqueeze(1)}, 1);
-    const torch::Tensor goal_sin = torch::cat(
-        {goal.index({Slice(), Slice(0, 6)}), (torch::cos(pa) * torch::sin(ga)).unsqueeze(1)}, 1);
-    l.box = F::smooth_l1_loss(
-                pred_sin, goal_sin,
-                F::SmoothL1LossFuncOptions().reduction(torch::kSum).beta(config.smooth_l1_beta)) /
-            num_pos;
-    l.direction = F::cross_entropy(out.direction.index({positive}), t.direction.index({positive}));
-    // KL-style uncertainty (CoAlign): 0.5 (e^{-s} Δ² + s) on x, y and the heading modulo π. The
-    // residual is detached: this head learns how wrong the box head is, not to move it.
-    const torch::Tensor s = out.log_var.index({positive});
-    torch::Tensor d_yaw = (pa - ga).detach();
-    d_yaw = d_yaw - M_PI * torch::round(d_yaw / M_PI);
-    const torch::Tensor residual = torch::cat(
-        {(pred.index({Slice(), Slice(0, 2)}) - goal.index({Slice(), Slice(0, 2)})).detach(),
-         d_yaw.unsqueeze(1)},
-        1);
-    l.uncertainty = (0.5 * (torch::exp(-s) * residual.pow(2) + s)).sum(1).mean();
-  }
-  l.total = l.cls + config.regression_weight * l.box + config.direction_weight * l.direction +
-            config.uncertainty_weight * l.uncertainty;
+  // The box code and log variances at each object's centre cell: [B, C, H, W] -> [B, K, C].
+  auto gather = [&t](const torch::Tensor& map) {
+    const std::int64_t b = map.size(0), c = map.size(1);
+    return map.reshape({b, c, -1})
+        .gather(2, t.index.unsqueeze(1).expand({b, c, t.index.size(1)}))
+        .permute({0, 2, 1});
+  };
+  const torch::Tensor pred = gather(out.box);
+  const torch::Tensor valid = t.valid.unsqueeze(2);
+  l.box = ((pred - t.code).abs() * valid).sum() / objects;
+
+  // KL-style uncertainty (CoAlign): 0.5 (e^{-s} Δ² + s) on x, y (m) and the heading over the full
+  // circle. The residual is detached: this head learns how wrong the box head is, not to move it.
+  const torch::Tensor s = gather(out.log_var);
+  const torch::Tensor d_xy = (pred.index({Slice(), Slice(), Slice(0, 2)}) -
+                              t.code.index({Slice(), Slice(), Slice(0, 2)})) *
+                             cell;
+  const torch::Tensor yaw_pred =
+      torch::atan2(pred.index({Slice(), Slice(), 6}), pred.index({Slice(), Slice(), 7}));
+  const torch::Tensor yaw_goal =
+      torch::atan2(t.code.index({Slice(), Slice(), 6}), t.code.index({Slice(), Slice(), 7}));
+  torch::Tensor d_yaw = yaw_pred - yaw_goal;
+  d_yaw = d_yaw - 2 * M_PI * torch::round(d_yaw / (2 * M_PI));
+  const torch::Tensor residual = torch::cat({d_xy, d_yaw.unsqueeze(2)}, 2).detach();
+  l.uncertainty = (0.5 * (torch::exp(-s) * residual.pow(2) + s) * valid).sum() / objects;
+  l.total =
+      l.heatmap + config.regression_weight * l.box + config.uncertainty_weight * l.uncertainty;
   return l;
 }
 
 std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std::string& path,
                               const char* what) {
   c10::IValue tag, yaml;
-  if (!archive.try_read("codiff_architecture", tag) || !tag.isString() ||
-      tag.toStringRef() != kArchitecture) {
-    throw MakeError(path, ": ", what, " of another architecture (expected '", kArchitecture, "')");
+  if (!archive.try_read("codiff_architecture", tag) || !tag.isString()) {
+    throw MakeError(path, ": ", what, " file has no architecture tag (expected '", kArchitecture,
+                    "')");
+  }
+  if (tag.toStringRef() != kArchitecture) {
+    throw MakeError(path, ": ", what, " of architecture '", tag.toStringRef(),
+                    "', this codiff reads '", kArchitecture,
+                    "' (retrain with codiff train detector)");
   }
   if (!archive.try_read("codiff_config", yaml) || !yaml.isString()) {
     throw MakeError(path, ": ", what, " file has no 'codiff_config'");

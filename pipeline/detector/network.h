@@ -6,14 +6,15 @@
 //   --scatter--> BEV canvas [B, C, ny, nx]
 //   --backbone: blocks of 3x3 convs, each halving the resolution--> strides 2, 4, 8 (in pillars)
 //   --upsample every block to stride 2, concatenate--> [B, blocks * U, ny/2, nx/2]
-//   --1x1 heads--> class logit, 7 box residuals, 2 direction logits, 3 log variances, per anchor.
+//   --1x1 heads--> per head cell: one heatmap logit per class group, the 8-float box code
+//   (pipeline/detector/center_head.h) and 3 log variances (x, y in m², yaw in rad²).
 
 #include <torch/torch.h>
 
 #include <functional>
 #include <string>
 
-#include "pipeline/detector/anchors.h"
+#include "pipeline/detector/center_head.h"
 #include "pipeline/detector/detector_config.h"
 #include "pipeline/detector/pillars.h"
 
@@ -31,10 +32,10 @@ struct PillarTensors {
 PillarTensors ToTensors(const std::vector<const PillarBatch*>& batches, std::int64_t cells);
 
 struct HeadOutput {
-  torch::Tensor cls;        ///< [B, N] logits
-  torch::Tensor box;        ///< [B, N, 7]
-  torch::Tensor direction;  ///< [B, N, 2]
-  torch::Tensor log_var;    ///< [B, N, 3]: x, y (in anchor-diagonal units²), yaw (rad²)
+  torch::Tensor features;  ///< [B, blocks * U, head_ny, head_nx]: the backbone's output
+  torch::Tensor heatmap;   ///< [B, groups, head_ny, head_nx] logits
+  torch::Tensor box;       ///< [B, kBoxCode, head_ny, head_nx]
+  torch::Tensor log_var;   ///< [B, 3, head_ny, head_nx]: x, y (m²), yaw (rad²)
 };
 
 class PointPillarsNetImpl : public torch::nn::Module {
@@ -50,23 +51,30 @@ class PointPillarsNetImpl : public torch::nn::Module {
   torch::nn::BatchNorm1d pfn_norm_{nullptr};
   std::vector<torch::nn::Sequential> blocks_;
   std::vector<torch::nn::Sequential> upsamples_;
-  torch::nn::Conv2d cls_head_{nullptr}, box_head_{nullptr}, direction_head_{nullptr},
-      variance_head_{nullptr};
+  torch::nn::Conv2d heatmap_head_{nullptr}, box_head_{nullptr}, variance_head_{nullptr};
 };
 TORCH_MODULE(PointPillarsNet);
 
-/// Per-anchor training targets as tensors.
+/// A batch's HeadTargets as tensors; objects padded to the batch's largest count.
 struct TargetTensors {
-  torch::Tensor labels;     ///< [B, N] float: 1, 0, -1
-  torch::Tensor box;        ///< [B, N, 7]
-  torch::Tensor direction;  ///< [B, N] int64
+  torch::Tensor heatmap;  ///< [B, groups, head_ny, head_nx]
+  torch::Tensor care;     ///< [B, 1, head_ny, head_nx]
+  torch::Tensor index;    ///< [B, K] int64 flat regression cell (0 where padded)
+  torch::Tensor code;     ///< [B, K, kBoxCode]
+  torch::Tensor valid;    ///< [B, K] float: 1 for a real regression cell, 0 for padding
 };
+
+TargetTensors ToTensors(const std::vector<HeadTargets>& targets, const DetectorConfig& config);
 
 struct Losses {
-  torch::Tensor total, cls, box, direction, uncertainty;
+  torch::Tensor total, heatmap, box, uncertainty;
 };
 
-Losses ComputeLosses(const HeadOutput& out, const TargetTensors& targets, const LossConfig& config);
+/// Heatmap focal loss (normalised by the number of peaks) + L1 on the box code and a KL-style
+/// uncertainty term at the regression cells (normalised by their number). `cell`: head cell size
+/// (m), turns offsets into metres.
+Losses ComputeLosses(const HeadOutput& out, const TargetTensors& targets, const LossConfig& config,
+                     double cell);
 
 }  // namespace codiff::pipeline::detail
 
@@ -76,13 +84,14 @@ namespace codiff::pipeline::detail {
 struct DetectorState {
   DetectorConfig config;
   PointPillarsNet net{nullptr};
-  Anchors anchors;
 
-  explicit DetectorState(const DetectorConfig& c) : config(c), net(c), anchors(MakeAnchors(c)) {}
+  explicit DetectorState(const DetectorConfig& c) : config(c), net(c) {}
 };
 
 /// The architecture tag written into every weights file.
-inline constexpr const char* kArchitecture = "codiff-pointpillars-uncertainty-v1";
+/// v1 was the anchor head (one 3.9 × 1.6 m anchor at 0° and 90°, sine-trick heading and a
+/// direction bin); v2 the centre head.
+inline constexpr const char* kArchitecture = "codiff-pointpillars-center-v2";
 
 /// Checks the architecture tag of a loaded weights or checkpoint file and returns the detector
 /// config stored with it. @throws codiff::Error naming `path` and `what` ("weights", "checkpoint").

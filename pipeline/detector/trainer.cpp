@@ -77,13 +77,9 @@ double DetectorTrainer::LearningRate() const {
 StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment) {
   detail::DetectorState& state = detector_->state();
   const DetectorConfig& c = state.config;
-  const std::int64_t n = state.anchors.count;
   std::vector<PillarBatch> pillars(batch.size());
   std::vector<const PillarBatch*> pointers;
-  detail::TargetTensors targets{
-      torch::empty({static_cast<std::int64_t>(batch.size()), n}),
-      torch::empty({static_cast<std::int64_t>(batch.size()), n, kBoxCode}),
-      torch::empty({static_cast<std::int64_t>(batch.size()), n}, torch::kInt64)};
+  std::vector<HeadTargets> head_targets;
   Pillarizer pillarizer(c.grid);
   for (std::size_t b = 0; b < batch.size(); ++b) {
     if (augment) {
@@ -93,12 +89,9 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
     pillarizer.Run(batch[b].x.data(), batch[b].y.data(), batch[b].z.data(),
                    batch[b].intensity.data(), batch[b].x.size(), &pillars[b]);
     pointers.push_back(&pillars[b]);
-    const AnchorTargets t = AssignTargets(c, state.anchors, batch[b].boxes);
-    std::copy(t.labels.begin(), t.labels.end(), targets.labels[b].data_ptr<float>());
-    std::copy(t.regression.begin(), t.regression.end(), targets.box[b].data_ptr<float>());
-    std::copy(t.direction.begin(), t.direction.end(),
-              targets.direction[b].data_ptr<std::int64_t>());
+    head_targets.push_back(BuildTargets(c, batch[b].boxes));
   }
+  const detail::TargetTensors targets = detail::ToTensors(head_targets, c);
   state.net->train();
   StepLosses out;
   out.learning_rate = LearningRate();
@@ -108,18 +101,17 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
   optimizer_->adam.zero_grad();
   const detail::HeadOutput head = state.net->forward(
       detail::ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
-  const detail::Losses l = detail::ComputeLosses(head, targets, c.loss);
+  const detail::Losses l = detail::ComputeLosses(head, targets, c.loss, c.head_cell());
   l.total.backward();
   torch::nn::utils::clip_grad_norm_(state.net->parameters(), 10.0);
   optimizer_->adam.step();
   state.net->eval();
   ++step_;
   out.total = l.total.item<double>();
-  out.cls = l.cls.item<double>();
+  out.heatmap = l.heatmap.item<double>();
   out.box = l.box.item<double>();
-  out.direction = l.direction.item<double>();
   out.uncertainty = l.uncertainty.item<double>();
-  out.positives = static_cast<int>((targets.labels == 1.0).sum().item<std::int64_t>());
+  for (const HeadTargets& t : head_targets) out.objects += t.objects;
   return out;
 }
 

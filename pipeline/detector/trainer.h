@@ -1,6 +1,6 @@
 #pragma once
-// Training of the detector: global augmentation (flip, rotation, scaling), target assignment,
-// focal + smooth-L1 + direction + KL-uncertainty losses, Adam with warm-up and cosine decay;
+// Training of the detector: global augmentation (flip, rotation, scaling), centre-head targets,
+// heatmap focal + box L1 + KL-uncertainty losses, Adam with warm-up and cosine decay;
 // checkpoints that hold weights, optimiser state and step, so a run resumes where it stopped.
 
 #include <cstdint>
@@ -20,7 +20,7 @@ struct TrainConfig {
   int warmup_steps = 200;
   double final_learning_rate_fraction = 0.05;  ///< cosine decay down to this fraction
   bool flip = true;                            ///< mirror y with probability 0.5
-  double rotation_deg = 45.0;                  ///< uniform in ±
+  double rotation_deg = 180.0;                 ///< uniform in ± (180: every heading)
   std::vector<double> scale{0.95, 1.05};
   std::int64_t seed = 7;
   template <class A>
@@ -41,8 +41,8 @@ struct TrainConfig {
 };
 
 struct StepLosses {
-  double total = 0, cls = 0, box = 0, direction = 0, uncertainty = 0;
-  int positives = 0;
+  double total = 0, heatmap = 0, box = 0, uncertainty = 0;
+  int objects = 0;  ///< regression targets in the batch
   double learning_rate = 0;
 };
 

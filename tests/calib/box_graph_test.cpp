@@ -20,6 +20,38 @@ TEST(EdgeConsistency, ClosedForms) {
               std::exp(-std::sqrt(4.0 * (1.0 - std::cos(phi)))), 1e-12);
 }
 
+TEST(VectorEdgeConsistency, ClosedFormAndInvariantToARigidMotionOfBothAgents) {
+  const Pose2d p{1.0, 2.0, 0.3}, m{31.0, -7.0, -1.2}, q{1.4, 2.1, 2.0}, n{30.2, -6.5, 0.1};
+  // exp(−‖(c_m − c_p) − (c_n − c_q)‖): (30, −9) − (28.8, −8.6) = (1.2, −0.4).
+  EXPECT_NEAR(VectorEdgeConsistency(p, m, q, n), std::exp(-std::hypot(1.2, -0.4)), 1e-12);
+  // One rigid motion of both agents' boxes (the ego frame itself moved) changes nothing.
+  const Pose2d motion{-12.0, 40.0, 2.2};
+  EXPECT_NEAR(VectorEdgeConsistency(Compose(motion, p), Compose(motion, m), Compose(motion, q),
+                                    Compose(motion, n)),
+              VectorEdgeConsistency(p, m, q, n), 1e-12);
+  // Box headings do not enter; a translation of the sender's boxes cancels.
+  const Pose2d turned_q{q.x, q.y, q.theta + 0.2}, turned_m{m.x, m.y, m.theta - 0.5};
+  EXPECT_DOUBLE_EQ(VectorEdgeConsistency(p, turned_m, turned_q, n),
+                   VectorEdgeConsistency(p, m, q, n));
+  EXPECT_NEAR(
+      VectorEdgeConsistency(p, m, {q.x + 0.7, q.y - 0.4, q.theta}, {n.x + 0.7, n.y - 0.4, n.theta}),
+      VectorEdgeConsistency(p, m, q, n), 1e-12);
+}
+
+TEST(EdgeSimilarity, TheVectorFormDoesNotScaleABoxHeadingErrorByTheEdgeLength) {
+  // Two boxes 40 m apart seen by both agents with perfect poses; the sender detects the leaf n
+  // 5° off in heading. In Eq. 4, T_m T_n⁻¹ is then a 5° turn about the leaf's centre, which seen
+  // from the star centre is off by 2 · 40 m · sin 2.5° = 3.49 m: l = exp(−√(4 (1 − cos 5°) +
+  // 3.49²)) = 0.030. The vector form compares centres only: l = 1.
+  const std::vector<Pose2d> ego{{0, 0, 0}, {40, 0, 0}};
+  const std::vector<Pose2d> agent{{0, 0, 0}, {40, 0, 5 * M_PI / 180}};
+  const std::vector<int> association = InitialAssociation(ego, agent, 2.0);
+  EXPECT_DOUBLE_EQ(EdgeSimilarity(ego, agent, association, 0, 0, EdgeForm::kVector), 1.0);
+  const double chord = 2 * 40 * std::sin(2.5 * M_PI / 180);
+  EXPECT_NEAR(EdgeSimilarity(ego, agent, association, 0, 0, EdgeForm::kPose),
+              std::exp(-std::sqrt(4 * (1 - std::cos(5 * M_PI / 180)) + chord * chord)), 1e-9);
+}
+
 std::vector<Pose2d> Grid() {
   std::vector<Pose2d> boxes;
   for (int i = 0; i < 3; ++i) {
@@ -39,7 +71,9 @@ TEST(SimilarityMatrix, EdgeTermIgnoresARigidMotionOfTheSender) {
   const Pose2d shift{0.4, -0.3, 0.01};  // a small pose error of the sender
   std::vector<Pose2d> agent;
   for (const Pose2d& box : ego) agent.push_back(Compose(shift, box));
-  const Eigen::MatrixXd s = SimilarityMatrix(ego, agent, BoxGraphConfig{});
+  BoxGraphConfig pose_form;
+  pose_form.edge = EdgeForm::kPose;  // Eq. 4 ignores the sender's rotation exactly
+  const Eigen::MatrixXd s = SimilarityMatrix(ego, agent, pose_form);
   for (int p = 0; p < s.rows(); ++p) {
     // Every leaf is matched and consistent: S_edge = 1, S = 1 + exp(−dis).
     EXPECT_NEAR(EdgeSimilarity(ego, agent, InitialAssociation(ego, agent, 2.0), p, p), 1.0, 1e-12);
@@ -58,16 +92,20 @@ TEST(SimilarityMatrix, EqualsEq7FromTheDefinitions) {
     agent.push_back({ego.back().x + 1.5 * rng.Uniform(), ego.back().y + 1.5 * rng.Uniform(),
                      ego.back().theta + 0.2 * rng.Uniform()});
   }
-  BoxGraphConfig config;
-  const Eigen::MatrixXd s = SimilarityMatrix(ego, agent, config);
-  const std::vector<int> association = InitialAssociation(ego, agent, config.tau2);
-  for (int p = 0; p < 12; ++p) {
-    for (int q = 0; q < 12; ++q) {
-      const double d = Distance(ego[p], agent[q]);
-      const double expected = d > config.tau2 ? 0.0
-                                              : EdgeSimilarity(ego, agent, association, p, q) +
-                                                    config.lambda * std::exp(-d);
-      EXPECT_NEAR(s(p, q), expected, 1e-12) << p << " " << q;
+  for (const EdgeForm form : {EdgeForm::kPose, EdgeForm::kVector}) {
+    BoxGraphConfig config;
+    config.edge = form;
+    const Eigen::MatrixXd s = SimilarityMatrix(ego, agent, config);
+    const std::vector<int> association = InitialAssociation(ego, agent, config.tau2);
+    for (int p = 0; p < 12; ++p) {
+      for (int q = 0; q < 12; ++q) {
+        const double d = Distance(ego[p], agent[q]);
+        const double expected = d > config.tau2
+                                    ? 0.0
+                                    : EdgeSimilarity(ego, agent, association, p, q, form) +
+                                          config.lambda * std::exp(-d);
+        EXPECT_NEAR(s(p, q), expected, 1e-12) << p << " " << q;
+      }
     }
   }
 }

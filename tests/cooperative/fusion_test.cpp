@@ -5,6 +5,8 @@
 
 #include <cmath>
 
+#include "tests/cooperative/synthetic_sweep.h"
+
 namespace codiff::pipeline {
 namespace {
 
@@ -90,6 +92,36 @@ TEST(Fusion, EarlyFusionPutsEveryPointInTheEgoGroundFrame) {
   EXPECT_NEAR(s.y[1], 9.0, 1e-5);
   EXPECT_NEAR(s.z[1], 0.0, 1e-5);  // on the road in G, whatever the mast height
   EXPECT_FLOAT_EQ(s.intensity[1], 0.25f);
+}
+
+TEST(Fusion, FusedTrainingSampleMergesTheSweepsInRangeAndCountsTheirPoints) {
+  // A car between an ego and a second vehicle 30 m apart; a third vehicle 200 m away.
+  const std::vector<sim::Actor> actors{testing::Car(7, 15, 4, 0.3)};
+  CooperativeFrame frame;
+  frame.actors = actors;
+  frame.agents.push_back(testing::Agent(0, testing::Pose(0, 0, 1.9, 0), actors));
+  frame.agents.push_back(testing::Agent(1, testing::Pose(30, 0, 1.9, M_PI), actors));
+  frame.agents.push_back(testing::Agent(2, testing::Pose(200, 0, 1.9, 0), actors));
+  const DetectorConfig config;
+  const DetectorSample fused = FusedTrainingSample(frame, 0, config, 70.0);
+  const DetectorSample alone = MakeTrainingSample(frame, 0, config);
+  // The union of the two sweeps in range, not the third.
+  EXPECT_EQ(fused.x.size(), frame.agents[0].cloud.size() + frame.agents[1].cloud.size());
+  ASSERT_EQ(fused.boxes.size(), 1u);
+  ASSERT_EQ(alone.boxes.size(), 1u);
+  int on_car[2] = {0, 0};
+  for (int a = 0; a < 2; ++a) {
+    for (const int label : frame.agents[a].cloud.label) on_car[a] += label == 7;
+  }
+  ASSERT_GT(on_car[1], 0);
+  EXPECT_EQ(alone.boxes[0].points, on_car[0]);
+  EXPECT_EQ(fused.boxes[0].points, on_car[0] + on_car[1]);
+  EXPECT_EQ(fused.boxes[0].cls, sim::ActorClass::kCar);
+  // The box is the same in both: the ego's ground frame.
+  EXPECT_NEAR((fused.boxes[0].box.center - alone.boxes[0].box.center).norm(), 0.0, 1e-12);
+  // Range 0: every agent.
+  EXPECT_EQ(FusedTrainingSample(frame, 0, config, 0.0).x.size(),
+            fused.x.size() + frame.agents[2].cloud.size());
 }
 
 }  // namespace

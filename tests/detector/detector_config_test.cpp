@@ -3,7 +3,6 @@
 
 #include <gtest/gtest.h>
 
-#include "pipeline/detector/anchors.h"
 #include "sim/error.h"
 
 namespace codiff::pipeline {
@@ -18,14 +17,31 @@ std::string ErrorOf(const std::string& yaml) {
   return "no error";
 }
 
-TEST(DetectorConfig, DefaultsRoundTripAndGiveOneAnchorPerHeadCellAndYaw) {
+TEST(DetectorConfig, DefaultsRoundTripAndPutEveryClassInOneGroup) {
   const DetectorConfig c = ParseDetectorConfig(DetectorConfigToYaml(DetectorConfig{}), "d.yaml");
   EXPECT_EQ(DetectorConfigToYaml(c), DetectorConfigToYaml(DetectorConfig{}));
-  EXPECT_EQ(MakeAnchors(c).count, 120 * 120 * 2);
+  EXPECT_EQ(c.head_nx(), 120);
+  EXPECT_EQ(c.head.GroupOf(sim::ActorClass::kCar), 0);
+  EXPECT_EQ(c.head.GroupOf(sim::ActorClass::kVan), 0);
+  EXPECT_EQ(c.head.GroupOf(sim::ActorClass::kTruck), 1);
+  EXPECT_EQ(c.head.GroupOf(sim::ActorClass::kBus), 1);
+  EXPECT_EQ(c.head.GroupOf(sim::ActorClass::kMotorcycle), 2);
+  EXPECT_EQ(c.head.GroupOf(sim::ActorClass::kBicycle), 2);
+}
+
+TEST(DetectorConfig, BadClassGroupsAreErrorsNamingTheClass) {
+  EXPECT_EQ(ErrorOf("head: {groups: [car+van, truck+lorry]}"),
+            "w.pt (codiff_config): detector field 'head.groups': unknown class 'lorry' (expected "
+            "car, van, truck, bus, motorcycle or bicycle)");
+  EXPECT_EQ(ErrorOf("head: {groups: [car+van, van+bus]}"),
+            "w.pt (codiff_config): detector field 'head.groups': class 'van' is in more than one "
+            "group");
+  EXPECT_EQ(ErrorOf("head: {groups: []}"),
+            "w.pt (codiff_config): detector field 'head.groups': expected 1..16 class groups");
 }
 
 // Regression (found by tests/fuzz/detector_config_fuzz): a grid of 240 000 x 240 000 pillars
-// passed validation, and MakeAnchors overflowed int computing the anchor count.
+// passed validation, and the anchor count (of the first head) overflowed int.
 TEST(DetectorConfig, SizesBeyondTheBoundsAreErrorsNamingTheField) {
   EXPECT_EQ(ErrorOf("grid: {x_min: -48000.0, x_max: 48000.0, y_min: -48000.0, y_max: 48000.0}"),
             "w.pt (codiff_config): detector field 'grid': expected at most 2048 pillars along x "
@@ -40,8 +56,6 @@ TEST(DetectorConfig, SizesBeyondTheBoundsAreErrorsNamingTheField) {
                     "channels: [1, 1, 1, 1, 1, 1, 1, 1, 1]}"),
             "w.pt (codiff_config): detector field 'network.layers': expected 1..8 blocks, as many "
             "entries as network.channels");
-  EXPECT_EQ(ErrorOf("anchors: {yaws: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16]}"),
-            "w.pt (codiff_config): detector field 'anchors.yaws': expected 1..16 yaws");
   EXPECT_EQ(ErrorOf("grid: {x_min: -409.6, x_max: 409.6, y_min: -409.6, y_max: 409.6}"),
             "no error");  // exactly 2048 pillars a side
 }

@@ -43,11 +43,28 @@ DetectorSample SyntheticSample(std::uint64_t seed, int cars) {
   for (double x = -12.6; x < 12.8; x += 0.35) {
     for (double y = -12.6; y < 12.8; y += 0.35) add(x, y, 0.0, 0.1);
   }
+  // Cars, buses and motorcycles (SUMO's default sizes) at any heading; boxes may not overlap.
+  const struct {
+    sim::ActorClass cls;
+    double l, w, h;
+  } kinds[] = {{sim::ActorClass::kCar, 5.0, 1.8, 1.5},
+               {sim::ActorClass::kBus, 12.0, 2.5, 3.4},
+               {sim::ActorClass::kMotorcycle, 2.2, 0.9, 1.5}};
   for (int c = 0; c < cars; ++c) {
     TrainingBox b;
-    b.box.center = {-9 + 18 * rng.Uniform(), -9 + 18 * rng.Uniform(), 0.75};
-    b.box.size = {4.2 + 0.4 * rng.Uniform(), 1.8, 1.5};
-    b.box.yaw = (rng.Uniform() < 0.5 ? 0.0 : M_PI / 2) + 0.1 * (rng.Uniform() - 0.5);
+    const auto& kind = kinds[c % 3];
+    b.cls = kind.cls;
+    b.box.size = {kind.l, kind.w, kind.h};
+    b.box.yaw = (2 * rng.Uniform() - 1) * M_PI;
+    for (int attempt = 0; attempt < 100; ++attempt) {
+      b.box.center = {-9 + 18 * rng.Uniform(), -9 + 18 * rng.Uniform(), 0.5 * kind.h};
+      bool apart = true;
+      for (const TrainingBox& other : s.boxes) {
+        apart = apart && (other.box.center - b.box.center).head<2>().norm() >
+                             0.5 * (other.box.size.x() + b.box.size.x()) + 0.5;
+      }
+      if (apart) break;
+    }
     b.points = 300;
     const double cy = std::cos(b.box.yaw), sy = std::sin(b.box.yaw);
     for (int k = 0; k < b.points; ++k) {
@@ -69,7 +86,8 @@ EvalFrame Score(const Detector& detector, const DetectorSample& sample, int inde
   EvalFrame f;
   f.id = std::to_string(index);
   for (const Detection& d : detector.Detect(sample)) f.detections.push_back({d.box, d.score});
-  for (const TrainingBox& b : sample.boxes) f.ground_truth.push_back({b.box, true});
+  for (const TrainingBox& b : sample.boxes)
+    f.ground_truth.push_back({b.box, true, sim::ActorClassName(b.cls)});
   return f;
 }
 
@@ -149,6 +167,48 @@ TEST(Detector, DamagedTensorBytesAreDetected) {
   }
 }
 
+TEST(Detector, WeightsOfAnotherArchitectureNameTheFileAndBothArchitectures) {
+  // A weights file whose tag says another head: the tag is stored uncompressed in the archive,
+  // so rewriting it in place (same length) makes a file of a different architecture.
+  const fs::path dir = fs::path(CODIFF_BINARY_DIR) / "test_out";
+  fs::create_directories(dir);
+  const std::string good = (dir / "arch_good.pt").string();
+  Detector(TinyConfig()).Save(good);
+  std::string bytes = sim::ReadFileOrThrow(good);
+  const std::string tag = "codiff-pointpillars-center-v2", other = "codiff-pointpillars-anchor-v1";
+  ASSERT_EQ(tag.size(), other.size());
+  const std::size_t at = bytes.find(tag);
+  ASSERT_NE(at, std::string::npos);
+  bytes.replace(at, tag.size(), other);
+  const std::string old = (dir / "arch_old.pt").string();
+  std::ofstream(old, std::ios::binary) << bytes;
+  try {
+    Detector::Load(old);
+    FAIL() << "weights of another architecture loaded";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), old + ": weights of architecture '" + other +
+                                         "', this codiff reads '" + tag +
+                                         "' (retrain with codiff train detector)");
+  }
+}
+
+TEST(Detector, AScenarioSpawningAClassTheHeadDoesNotKnowIsAnError) {
+  DetectorConfig c = TinyConfig();
+  c.head.groups = {"car+van", "truck+bus", "motorcycle"};
+  sim::Scenario scenario;
+  scenario.source_file = "bikes.yaml";
+  EXPECT_NO_THROW(RequireKnownClasses(c, scenario, "w.pt"));  // bicycle share 0 by default
+  scenario.demand.mix.bicycle = 0.1;
+  try {
+    RequireKnownClasses(c, scenario, "w.pt");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "bikes.yaml: demand.mix spawns class 'bicycle', which no class group of the "
+              "detector in w.pt knows (head.groups); retrain with it or set its share to 0");
+  }
+}
+
 TEST(Detector, ConfigWithoutBlocksIsAnErrorNamingTheField) {
   DetectorConfig c = TinyConfig();
   c.network.layers.clear();
@@ -177,10 +237,46 @@ TEST(Detector, EmptyAndGarbageInputGiveDefinedOutput) {
   EXPECT_TRUE(detector.Detect(garbage).empty());  // nothing lands in the grid
 }
 
+// Whether (x, y, z) lies inside `b` (grown by `margin` m on every side).
+bool Inside(const Box3d& b, double x, double y, double z, double margin) {
+  const double c = std::cos(b.yaw), s = std::sin(b.yaw);
+  const double dx = x - b.center.x(), dy = y - b.center.y();
+  const double u = c * dx + s * dy, v = -s * dx + c * dy;
+  return std::abs(u) <= 0.5 * b.size.x() + margin && std::abs(v) <= 0.5 * b.size.y() + margin &&
+         std::abs(z - b.center.z()) <= 0.5 * b.size.z() + margin;
+}
+
+TEST(Detector, AugmentationKeepsEveryPointInsideItsRotatedBox) {
+  const DetectorSample original = SyntheticSample(42, 3);
+  // The synthetic points of box k are the 300 points after the ground lattice, in box order.
+  const std::size_t ground = original.x.size() - 3 * 300;
+  TrainConfig train;  // flip, ±180°, 0.95–1.05 scale
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    DetectorSample s = original;
+    Augment(train, seed, &s);
+    ASSERT_EQ(s.x.size(), original.x.size());
+    for (std::size_t k = 0; k < s.boxes.size(); ++k) {
+      for (std::size_t i = ground + 300 * k; i < ground + 300 * (k + 1); ++i) {
+        ASSERT_TRUE(Inside(s.boxes[k].box, s.x[i], s.y[i], s.z[i], 1e-4))
+            << "seed " << seed << " box " << k << " point " << i;
+      }
+      // The heading stays in (-π, π] and the size is scaled with the points.
+      EXPECT_GT(s.boxes[k].box.yaw, -M_PI);
+      EXPECT_LE(s.boxes[k].box.yaw, M_PI);
+      const double scale = s.boxes[k].box.size.x() / original.boxes[k].box.size.x();
+      EXPECT_GE(scale, 0.95 - 1e-9);
+      EXPECT_LE(scale, 1.05 + 1e-9);
+    }
+  }
+}
+
 TEST(Detector, TinyModelLearnsAHandfulOfFrames) {
-  Detector detector(TinyConfig(), 11);
+  // Two layers per block: a 12 m bus must fit the receptive field of its centre cell.
+  DetectorConfig config = TinyConfig();
+  config.network.layers = {2, 2, 2};
+  Detector detector(config, 11);
   TrainConfig train;
-  train.steps = 160;
+  train.steps = 320;
   train.batch_size = 2;
   train.warmup_steps = 10;
   train.learning_rate = 3e-3;
@@ -197,7 +293,7 @@ TEST(Detector, TinyModelLearnsAHandfulOfFrames) {
                                       /*augment=*/false);
     ASSERT_TRUE(std::isfinite(l.total));
     // The uncertainty term goes negative as the variances shrink: watch what must fall.
-    const double fit = l.cls + train_weights.regression_weight * l.box;
+    const double fit = l.heatmap + train_weights.regression_weight * l.box;
     if (step < 10) first += fit / 10;
     if (step >= train.steps - 10) last += fit / 10;
   }
@@ -207,6 +303,16 @@ TEST(Detector, TinyModelLearnsAHandfulOfFrames) {
   const double ap_before = Evaluate(before).Ap(0.5), ap_after = Evaluate(after).Ap(0.5);
   EXPECT_LT(ap_before, 0.1);
   EXPECT_GT(ap_after, 0.8) << "loss " << first << " -> " << last;
+  // Headings at any angle, over the full circle: every matched box within 10° (a flip is 180°).
+  for (int i = 0; i < 4; ++i) {
+    for (const Detection& d : detector.Detect(frames[i])) {
+      for (const TrainingBox& g : frames[i].boxes) {
+        if (BevIou(d.box, g.box) < 0.5) continue;
+        EXPECT_LT(std::abs(std::remainder(d.box.yaw - g.box.yaw, 2 * M_PI)), 10 * M_PI / 180)
+            << sim::ActorClassName(g.cls) << " at " << g.box.yaw;
+      }
+    }
+  }
 }
 
 TEST(Detector, CheckpointResumesTheSameTrajectory) {

@@ -41,8 +41,8 @@ EvalFrame Frame(const std::string& id, std::vector<ScoredBox> dets, std::vector<
 }
 
 TEST(Evaluate, HandMadeFramesWithKnownAp) {
-  const GtBox g1{Box(10, 0, 4, 2), true};
-  const GtBox g2{Box(20, 5, 4, 2), true};
+  const GtBox g1{Box(10, 0, 4, 2), true, {}};
+  const GtBox g2{Box(20, 5, 4, 2), true, {}};
   // Perfect: AP 1 at every threshold.
   EvalResult perfect = Evaluate({Frame("a", {{g1.box, 0.9}, {g2.box, 0.8}}, {g1, g2})});
   for (const double t : {0.3, 0.5, 0.7}) EXPECT_DOUBLE_EQ(perfect.Ap(t), 1.0);
@@ -60,7 +60,7 @@ TEST(Evaluate, HandMadeFramesWithKnownAp) {
   EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1}), Frame("b", {}, {g2})}).Ap(0.5),
                    0.5);
   // Invisible ground truth is not counted; a detection on it is a false positive.
-  const GtBox hidden{Box(30, 0, 4, 2), false};
+  const GtBox hidden{Box(30, 0, 4, 2), false, {}};
   EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.5}, {hidden.box, 0.9}}, {g1, hidden})}).Ap(0.5),
                    0.5);
   // One detection cannot take two boxes.
@@ -69,8 +69,8 @@ TEST(Evaluate, HandMadeFramesWithKnownAp) {
 
 TEST(Evaluate, GlobalAndLocalSortingDiffer) {
   // Frame 1: a true positive at score 0.3. Frame 2: a false positive at score 0.9.
-  const GtBox g1{Box(10, 0, 4, 2), true};
-  const GtBox g2{Box(20, 5, 4, 2), true};
+  const GtBox g1{Box(10, 0, 4, 2), true, {}};
+  const GtBox g2{Box(20, 5, 4, 2), true, {}};
   const std::vector<EvalFrame> frames{Frame("1", {{g1.box, 0.3}}, {g1}),
                                       Frame("2", {{Box(40, -8, 4, 2), 0.9}}, {g2})};
   EvalOptions options;
@@ -82,8 +82,8 @@ TEST(Evaluate, GlobalAndLocalSortingDiffer) {
 }
 
 TEST(Evaluate, DistanceBucketsAndRange) {
-  const GtBox near{Box(10, 0, 4, 2), true};
-  const GtBox far{Box(60, 0, 4, 2), true};
+  const GtBox near{Box(10, 0, 4, 2), true, {}};
+  const GtBox far{Box(60, 0, 4, 2), true, {}};
   const EvalResult r = Evaluate({Frame("a", {{near.box, 0.9}}, {near, far})});
   EXPECT_DOUBLE_EQ(r.Ap(0.5, "0-30"), 1.0);
   EXPECT_DOUBLE_EQ(r.Ap(0.5, "50+"), 0.0);
@@ -94,6 +94,69 @@ TEST(Evaluate, DistanceBucketsAndRange) {
   EXPECT_NE(r.Table().find("0-30"), std::string::npos);
   EXPECT_NE(r.Csv().find("all,0.5,0.5,2,1,1,global"), std::string::npos) << r.Csv();
   EXPECT_NE(r.Json().find("\"sorting\": \"global\""), std::string::npos);
+}
+
+TEST(BoxErrors, HeadingErrorsOverTheFullCircleAndFlips) {
+  // Four matched cars: heading errors 0°, 2°, 4° and a 180° flip (IoU 1 either way), and a
+  // detection far from any box.
+  const double deg = M_PI / 180;
+  std::vector<EvalFrame> frames{
+      Frame("a", {{Box(0, 0, 4, 2, 0.0), 0.9}, {Box(10, 0, 4, 2, 2 * deg), 0.8}},
+            {{Box(0, 0, 4, 2), true, "car"}, {Box(10, 0, 4, 2), true, "car"}}),
+      Frame(
+          "b",
+          {{Box(0, 0, 4, 2, 4 * deg), 0.7}, {Box(10, 0, 4, 2, M_PI), 0.6}, {Box(40, 0, 4, 2), 0.5}},
+          {{Box(0, 0, 4, 2), true, "bus"}, {Box(10, 0, 4, 2), true, "car"}})};
+  const BoxErrors e = MeasureBoxErrors(frames);
+  EXPECT_EQ(e.matched, 4);
+  EXPECT_NEAR(e.median_heading_deg, 3.0, 1e-9);  // of 0, 2, 4, 180
+  EXPECT_NEAR(e.flip_rate, 0.25, 1e-12);
+  EXPECT_NEAR(e.median_centre_m, 0.0, 1e-12);
+  // Recall by class at score >= 0.3: every box found; at >= 0.65 the bus (0.7) and the first
+  // two cars (0.9, 0.8) but not the flipped one (0.6).
+  const std::vector<ClassRecall> all = RecallByClass(frames, 0.5, 0.3);
+  ASSERT_EQ(all.size(), 2u);
+  EXPECT_EQ(all[0].cls, "bus");
+  EXPECT_EQ(all[1].found, 3);
+  const std::vector<ClassRecall> strict = RecallByClass(frames, 0.5, 0.65);
+  EXPECT_EQ(strict[0].found, 1);
+  EXPECT_EQ(strict[1].found, 2);
+  EXPECT_NEAR(strict[1].recall(), 2.0 / 3.0, 1e-12);
+}
+
+TEST(BootstrapAp, ResamplesEpisodesAndComparesOnTheSameFrames) {
+  // Episode "1": every box found; episode "2": none found. AP over both lies between.
+  std::vector<EvalFrame> frames, baseline;
+  for (const char* episode : {"1", "2"}) {
+    for (int tick = 0; tick < 3; ++tick) {
+      const std::string id = std::string(episode) + ":" + std::to_string(tick);
+      const std::vector<GtBox> gt{{Box(0, 0, 4, 2), true, "car"}};
+      const bool found = std::string(episode) == "1";
+      frames.push_back(Frame(
+          id, found ? std::vector<ScoredBox>{{Box(0, 0, 4, 2), 0.9}} : std::vector<ScoredBox>{},
+          gt));
+      baseline.push_back(Frame(id, {}, gt));
+    }
+  }
+  EXPECT_EQ(EpisodeOf("21:340"), "21");
+  EXPECT_EQ(EpisodeOf("340"), "340");
+  const ApInterval a = BootstrapAp(frames, 0.5);
+  EXPECT_EQ(a.episodes, 2);
+  EXPECT_NEAR(a.value, 0.5, 1e-12);  // recall 1/2 at precision 1
+  // Resamples are {1,1} (AP 1), {2,2} (0) or mixed (0.5): the interval spans [0, 1].
+  EXPECT_NEAR(a.low, 0.0, 1e-12);
+  EXPECT_NEAR(a.high, 1.0, 1e-12);
+  EXPECT_EQ(BootstrapAp(frames, 0.5).low, a.low);  // seeded
+  // Against itself the difference is exactly 0 in every resample; against a method that finds
+  // nothing it is AP itself.
+  const ApInterval same = BootstrapAp(frames, 0.5, {}, &frames);
+  EXPECT_EQ(same.value, 0.0);
+  EXPECT_EQ(same.low, 0.0);
+  EXPECT_EQ(same.high, 0.0);
+  EXPECT_NEAR(BootstrapAp(frames, 0.5, {}, &baseline).value, 0.5, 1e-12);
+  std::vector<EvalFrame> other = baseline;
+  other.pop_back();
+  EXPECT_THROW(BootstrapAp(frames, 0.5, {}, &other), Error);
 }
 
 TEST(VocAllPointAp, InterpolatesTheEnvelope) {
