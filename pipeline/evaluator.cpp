@@ -40,44 +40,54 @@ std::string BucketName(double lo, double hi) {
   return name;
 }
 
-// Greedy matching of one frame at one threshold; appends outcomes, returns the GT count.
+// Greedy matching of one frame at one threshold; appends outcomes, returns the GT count. With
+// `pairs`, also appends each true positive as (detection index, ground-truth index) in `frame`.
 std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOptions& options,
-                        double lo, double hi, std::vector<Outcome>* outcomes) {
-  std::vector<const Box3d*> gt, dont_care;
-  for (const GtBox& g : frame.ground_truth) {
+                        double lo, double hi, std::vector<Outcome>* outcomes,
+                        std::vector<std::pair<std::size_t, std::size_t>>* pairs = nullptr) {
+  std::vector<std::size_t> gt;
+  std::vector<const Box3d*> dont_care;
+  for (std::size_t i = 0; i < frame.ground_truth.size(); ++i) {
+    const GtBox& g = frame.ground_truth[i];
     const double d = Distance(g.box);
     if (!InRange(g.box, options.range) || d < lo || d >= hi) continue;
     if (g.visible) {
-      gt.push_back(&g.box);
+      gt.push_back(i);
     } else if (options.invisible == "ignore") {
       dont_care.push_back(&g.box);
     }
   }
-  std::vector<const ScoredBox*> dets;
-  for (const ScoredBox& d : frame.detections) {
-    const double dist = Distance(d.box);
-    if (InRange(d.box, options.range) && dist >= lo && dist < hi) dets.push_back(&d);
+  std::vector<std::size_t> dets;
+  for (std::size_t i = 0; i < frame.detections.size(); ++i) {
+    const Box3d& box = frame.detections[i].box;
+    const double dist = Distance(box);
+    if (InRange(box, options.range) && dist >= lo && dist < hi) dets.push_back(i);
   }
-  std::stable_sort(dets.begin(), dets.end(),
-                   [](const ScoredBox* a, const ScoredBox* b) { return a->score > b->score; });
+  std::stable_sort(dets.begin(), dets.end(), [&frame](std::size_t a, std::size_t b) {
+    return frame.detections[a].score > frame.detections[b].score;
+  });
   const std::int64_t count = static_cast<std::int64_t>(gt.size());
-  for (const ScoredBox* det : dets) {
+  for (const std::size_t d : dets) {
+    const ScoredBox& det = frame.detections[d];
     double best = -1.0;
     std::size_t best_index = 0;
     for (std::size_t i = 0; i < gt.size(); ++i) {
-      const double iou = BevIou(det->box, *gt[i]);
+      const double iou = BevIou(det.box, frame.ground_truth[gt[i]].box);
       if (iou > best) {
         best = iou;
         best_index = i;
       }
     }
     const bool tp = !gt.empty() && best >= threshold;
-    if (tp) gt.erase(gt.begin() + static_cast<std::ptrdiff_t>(best_index));
+    if (tp) {
+      if (pairs != nullptr) pairs->emplace_back(d, gt[best_index]);
+      gt.erase(gt.begin() + static_cast<std::ptrdiff_t>(best_index));
+    }
     if (!tp && std::any_of(dont_care.begin(), dont_care.end(),
-                           [&](const Box3d* g) { return BevIou(det->box, *g) >= threshold; })) {
+                           [&](const Box3d* g) { return BevIou(det.box, *g) >= threshold; })) {
       continue;  // on a don't-care box: neither a true nor a false positive
     }
-    outcomes->push_back({det->score, tp});
+    outcomes->push_back({det.score, tp});
   }
   return count;
 }
@@ -117,35 +127,13 @@ ApRow Score(const std::vector<EvalFrame>& frames, double threshold, const EvalOp
   return row;
 }
 
-// Per frame: the greedy matches of detections (by descending score) to visible ground truth in
-// range, as (detection, ground truth) index pairs.
+// The evaluator's true positives of one frame at `iou` (every distance), as (detection index,
+// ground-truth index) pairs.
 std::vector<std::pair<std::size_t, std::size_t>> MatchPairs(const EvalFrame& frame, double iou,
-                                                            const EvalOptions& options,
-                                                            double min_score) {
-  std::vector<std::size_t> gt, dets;
-  for (std::size_t i = 0; i < frame.ground_truth.size(); ++i) {
-    const GtBox& g = frame.ground_truth[i];
-    if (g.visible && InRange(g.box, options.range)) gt.push_back(i);
-  }
-  for (std::size_t i = 0; i < frame.detections.size(); ++i) {
-    const ScoredBox& d = frame.detections[i];
-    if (d.score >= min_score && InRange(d.box, options.range)) dets.push_back(i);
-  }
-  std::stable_sort(dets.begin(), dets.end(), [&](std::size_t a, std::size_t b) {
-    return frame.detections[a].score > frame.detections[b].score;
-  });
+                                                            const EvalOptions& options) {
+  std::vector<Outcome> outcomes;
   std::vector<std::pair<std::size_t, std::size_t>> pairs;
-  for (const std::size_t d : dets) {
-    double best = iou;
-    std::ptrdiff_t match = -1;
-    for (std::size_t k = 0; k < gt.size(); ++k) {
-      const double v = BevIou(frame.detections[d].box, frame.ground_truth[gt[k]].box);
-      if (v >= best) best = v, match = static_cast<std::ptrdiff_t>(k);
-    }
-    if (match < 0) continue;
-    pairs.emplace_back(d, gt[match]);
-    gt.erase(gt.begin() + match);
-  }
+  MatchFrame(frame, iou, options, 0.0, 1e300, &outcomes, &pairs);
   return pairs;
 }
 
@@ -335,7 +323,7 @@ BoxErrors MeasureBoxErrors(const std::vector<EvalFrame>& frames, double iou,
   std::vector<double> heading, centre, length;
   std::int64_t flips = 0;
   for (const EvalFrame& frame : frames) {
-    for (const auto& [d, g] : MatchPairs(frame, iou, options, -1e300)) {
+    for (const auto& [d, g] : MatchPairs(frame, iou, options)) {
       const Box3d& a = frame.detections[d].box;
       const Box3d& b = frame.ground_truth[g].box;
       const double error = std::abs(std::remainder(a.yaw - b.yaw, 2 * M_PI)) * 180.0 / M_PI;
@@ -366,7 +354,11 @@ std::vector<ClassRecall> RecallByClass(const std::vector<EvalFrame>& frames, dou
       r.cls = g.cls.empty() ? "unknown" : g.cls;
       ++r.ground_truth;
     }
-    for (const auto& [d, g] : MatchPairs(frame, iou, options, min_score)) {
+    EvalFrame confident{frame.id, {}, frame.ground_truth};
+    for (const ScoredBox& d : frame.detections) {
+      if (d.score >= min_score) confident.detections.push_back(d);
+    }
+    for (const auto& [d, g] : MatchPairs(confident, iou, options)) {
       const std::string& cls = frame.ground_truth[g].cls;
       ++by_class[cls.empty() ? "unknown" : cls].found;
     }
@@ -376,8 +368,17 @@ std::vector<ClassRecall> RecallByClass(const std::vector<EvalFrame>& frames, dou
   return out;
 }
 
-std::string BoxQualityTable(const std::vector<EvalFrame>& frames, const EvalOptions& options) {
-  const BoxErrors e = MeasureBoxErrors(frames, 0.5, options);
+std::vector<ApInterval> BootstrapAps(const std::vector<EvalFrame>& frames,
+                                     const EvalOptions& options,
+                                     const std::vector<EvalFrame>* baseline) {
+  std::vector<ApInterval> intervals;
+  for (const double iou : options.iou_thresholds) {
+    intervals.push_back(BootstrapAp(frames, iou, options, baseline));
+  }
+  return intervals;
+}
+
+std::string BoxQualityTable(const BoxErrors& e, const std::vector<ClassRecall>& recall) {
   std::ostringstream out;
   char line[200];
   std::snprintf(line, sizeof(line),
@@ -387,7 +388,7 @@ std::string BoxQualityTable(const std::vector<EvalFrame>& frames, const EvalOpti
                 static_cast<long long>(e.matched), e.median_heading_deg, e.p90_heading_deg,
                 100.0 * e.flip_rate, e.median_centre_m, e.median_length_error_m);
   out << line << "recall at IoU 0.5, score >= 0.3, by class:\n";
-  for (const ClassRecall& r : RecallByClass(frames, 0.5, 0.3, options)) {
+  for (const ClassRecall& r : recall) {
     std::snprintf(line, sizeof(line), "  %-11s %6lld of %6lld  %.3f\n", r.cls.c_str(),
                   static_cast<long long>(r.found), static_cast<long long>(r.ground_truth),
                   r.recall());
@@ -396,13 +397,14 @@ std::string BoxQualityTable(const std::vector<EvalFrame>& frames, const EvalOpti
   return out.str();
 }
 
-std::string BootstrapTable(const std::vector<EvalFrame>& frames, const EvalOptions& options,
-                           const std::vector<EvalFrame>* baseline) {
+std::string BootstrapTable(const std::vector<double>& ious,
+                           const std::vector<ApInterval>& intervals, bool difference) {
   std::ostringstream out;
   char line[200];
-  for (const double iou : options.iou_thresholds) {
-    const ApInterval i = BootstrapAp(frames, iou, options, baseline);
-    if (baseline == nullptr) {
+  for (std::size_t k = 0; k < ious.size() && k < intervals.size(); ++k) {
+    const double iou = ious[k];
+    const ApInterval& i = intervals[k];
+    if (!difference) {
       std::snprintf(line, sizeof(line), "AP@%.1f %.3f  95 %% interval [%.3f, %.3f] (%d episodes)\n",
                     iou, i.value, i.low, i.high, i.episodes);
     } else {

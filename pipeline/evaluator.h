@@ -115,13 +115,18 @@ struct ClassRecall {
 std::vector<ClassRecall> RecallByClass(const std::vector<EvalFrame>& frames, double iou = 0.5,
                                        double min_score = 0.3, const EvalOptions& options = {});
 
-/// MeasureBoxErrors and RecallByClass at IoU 0.5 (recall at score >= 0.3) as a text table.
-std::string BoxQualityTable(const std::vector<EvalFrame>& frames, const EvalOptions& options = {});
+/// BootstrapAp at each of options.iou_thresholds, in that order.
+std::vector<ApInterval> BootstrapAps(const std::vector<EvalFrame>& frames,
+                                     const EvalOptions& options = {},
+                                     const std::vector<EvalFrame>* baseline = nullptr);
 
-/// BootstrapAp at each of options.iou_thresholds as a text table ("AP@0.5 0.871 [0.842, 0.897]
-/// over 3 episodes"); with a baseline, the differences and whether the interval excludes 0.
-std::string BootstrapTable(const std::vector<EvalFrame>& frames, const EvalOptions& options = {},
-                           const std::vector<EvalFrame>* baseline = nullptr);
+/// MeasureBoxErrors and RecallByClass results (taken at IoU 0.5, score >= 0.3) as a text table.
+std::string BoxQualityTable(const BoxErrors& errors, const std::vector<ClassRecall>& recall);
+
+/// BootstrapAps results as a text table ("AP@0.5 0.871 95 % interval [0.842, 0.897] (3
+/// episodes)"); for `difference` (against a baseline), whether the interval excludes 0.
+std::string BootstrapTable(const std::vector<double>& ious,
+                           const std::vector<ApInterval>& intervals, bool difference);
 
 /// VOC2010 all-point interpolated AP of a precision/recall curve (both in detection order).
 double VocAllPointAp(const std::vector<double>& recall, const std::vector<double>& precision);

@@ -178,15 +178,25 @@ void RunDetect(const DetectFlags& flags) {
       "ground truth: vehicles in the %gx%g m grid with >= %d ego points (1..%d: don't care)\n",
       grid.x_max - grid.x_min, grid.y_max - grid.y_min, flags.min_points, flags.min_points - 1);
   std::printf("%s", result.Table().c_str());
-  std::printf("%s", pipeline::BoxQualityTable(frames, options).c_str());
-  if (episodes.size() > 1) std::printf("%s", pipeline::BootstrapTable(frames, options).c_str());
+  const pipeline::BoxErrors box_errors = pipeline::MeasureBoxErrors(frames, 0.5, options);
+  const std::vector<pipeline::ClassRecall> recall =
+      pipeline::RecallByClass(frames, 0.5, 0.3, options);
+  std::printf("%s", pipeline::BoxQualityTable(box_errors, recall).c_str());
+  // Intervals need several episodes to say anything; the quality file keeps them either way.
+  std::vector<pipeline::ApInterval> intervals;
+  if (episodes.size() > 1 || !flags.out.empty()) {
+    intervals = pipeline::BootstrapAps(frames, options);
+  }
+  if (episodes.size() > 1) {
+    std::printf("%s", pipeline::BootstrapTable(options.iou_thresholds, intervals, false).c_str());
+  }
+  const double ms_per_frame = frames.empty() ? 0.0 : 1e3 * detect_seconds / frames.size();
   std::printf(
       "uncertainty: %lld matched (IoU >= 0.5); centre error within 1 sigma %.3f (x, y "
       "pooled; 0.683 if calibrated), yaw %.3f; median |error| %.3f m vs median sigma %.3f m\n",
       static_cast<long long>(coverage.matched), coverage.centre_within_1sigma,
       coverage.yaw_within_1sigma, coverage.median_centre_error, coverage.median_centre_sigma);
-  std::printf("detector: %.1f ms per frame (%zu frames)\n",
-              frames.empty() ? 0.0 : 1e3 * detect_seconds / frames.size(), frames.size());
+  std::printf("detector: %.1f ms per frame (%zu frames)\n", ms_per_frame, frames.size());
   if (!flags.out.empty()) {
     sim::WriteFileAtomically(flags.out + ".json", result.Json());
     sim::WriteFileAtomically(flags.out + ".csv", result.Csv());
@@ -198,26 +208,25 @@ void RunDetect(const DetectFlags& flags) {
         flags.out + "_gt.json",
         nlohmann::ordered_json{{"frame", frame_name}, {"frames", gt_json}}.dump(1));
     // Box precision, recall by class and the episode-bootstrap intervals, for tables and scripts.
-    const pipeline::BoxErrors e = pipeline::MeasureBoxErrors(frames, 0.5, options);
-    nlohmann::ordered_json quality = {
-        {"weights", weights},
-        {"episodes", episodes.size()},
-        {"frames", frames.size()},
-        {"ms_per_frame", frames.empty() ? 0.0 : 1e3 * detect_seconds / frames.size()},
-        {"matched_at_0.5", e.matched},
-        {"median_heading_deg", e.median_heading_deg},
-        {"p90_heading_deg", e.p90_heading_deg},
-        {"flip_rate", e.flip_rate},
-        {"median_centre_m", e.median_centre_m},
-        {"median_length_error_m", e.median_length_error_m}};
-    for (const pipeline::ClassRecall& r : pipeline::RecallByClass(frames, 0.5, 0.3, options)) {
+    const pipeline::BoxErrors& e = box_errors;
+    nlohmann::ordered_json quality = {{"weights", weights},
+                                      {"episodes", episodes.size()},
+                                      {"frames", frames.size()},
+                                      {"ms_per_frame", ms_per_frame},
+                                      {"matched_at_0.5", e.matched},
+                                      {"median_heading_deg", e.median_heading_deg},
+                                      {"p90_heading_deg", e.p90_heading_deg},
+                                      {"flip_rate", e.flip_rate},
+                                      {"median_centre_m", e.median_centre_m},
+                                      {"median_length_error_m", e.median_length_error_m}};
+    for (const pipeline::ClassRecall& r : recall) {
       quality["recall_by_class"][r.cls] = {
           {"ground_truth", r.ground_truth}, {"found", r.found}, {"recall", r.recall()}};
     }
-    for (const double iou : options.iou_thresholds) {
-      const pipeline::ApInterval i = pipeline::BootstrapAp(frames, iou, options);
+    for (std::size_t k = 0; k < intervals.size(); ++k) {
+      const pipeline::ApInterval& i = intervals[k];
       char key[16];
-      std::snprintf(key, sizeof(key), "ap@%.1f", iou);
+      std::snprintf(key, sizeof(key), "ap@%.1f", options.iou_thresholds[k]);
       quality[key] = {{"ap", i.value}, {"low", i.low}, {"high", i.high}};
     }
     sim::WriteFileAtomically(flags.out + "_quality.json", quality.dump(1) + "\n");

@@ -56,15 +56,21 @@ void RunEval(const EvalFlags& flags) {
       pipeline::ReadEvalFiles(flags.detections, flags.ground_truth);
   const pipeline::EvalResult result = pipeline::Evaluate(frames, options);
   std::printf("%s", result.Table().c_str());
-  std::printf("%s", pipeline::BoxQualityTable(frames, options).c_str());
-  std::printf("%s", pipeline::BootstrapTable(frames, options).c_str());
+  std::printf("%s", pipeline::BoxQualityTable(pipeline::MeasureBoxErrors(frames, 0.5, options),
+                                              pipeline::RecallByClass(frames, 0.5, 0.3, options))
+                        .c_str());
+  const std::vector<double>& ious = options.iou_thresholds;
+  std::printf(
+      "%s", pipeline::BootstrapTable(ious, pipeline::BootstrapAps(frames, options), false).c_str());
   if (!flags.baseline.empty()) {
     const std::vector<pipeline::EvalFrame> baseline =
         pipeline::ReadEvalFiles(flags.baseline, flags.ground_truth);
     std::printf("baseline %s: AP@0.5 %.3f, AP@0.7 %.3f\n", flags.baseline.c_str(),
                 pipeline::Evaluate(baseline, options).Ap(0.5),
                 pipeline::Evaluate(baseline, options).Ap(0.7));
-    std::printf("%s", pipeline::BootstrapTable(frames, options, &baseline).c_str());
+    std::printf("%s", pipeline::BootstrapTable(
+                          ious, pipeline::BootstrapAps(frames, options, &baseline), true)
+                          .c_str());
   }
   if (!flags.out.empty()) {
     sim::WriteFileAtomically(flags.out + ".json", result.Json());

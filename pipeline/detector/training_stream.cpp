@@ -18,6 +18,15 @@ TrainingStream::TrainingStream(
       rare_weight_(rare_weight),
       rng_(seed) {
   if (!(rare_weight >= 1.0)) throw MakeError("training stream: rare_weight must be >= 1");
+  if (!make_samples_) {
+    make_samples_ = [config](const CooperativeFrame& frame) {
+      std::vector<DetectorSample> samples;
+      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+        samples.push_back(MakeTrainingSample(frame, a, config));
+      }
+      return samples;
+    };
+  }
 }
 
 double TrainingStream::Weight(const DetectorSample& sample) const {
@@ -39,16 +48,9 @@ void TrainingStream::Refill() {
     }
     empty_episodes = 0;
     ++frames_;
-    if (make_samples_) {
-      for (DetectorSample& sample : make_samples_(*frame)) {
-        weights_.push_back(Weight(sample));
-        pool_.push_back(std::move(sample));
-      }
-      continue;
-    }
-    for (std::size_t a = 0; a < frame->agents.size(); ++a) {
-      pool_.push_back(MakeTrainingSample(*frame, a, config_));
-      weights_.push_back(Weight(pool_.back()));
+    for (DetectorSample& sample : make_samples_(*frame)) {
+      weights_.push_back(Weight(sample));
+      pool_.push_back(std::move(sample));
     }
   }
 }
