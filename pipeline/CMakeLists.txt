@@ -16,3 +16,4 @@ target_link_libraries(codiff_pipeline
 add_subdirectory(calib)
 add_subdirectory(detector)
 add_subdirectory(cooperative)
+add_subdirectory(fusion)

@@ -1,6 +1,7 @@
 #include "sim/scenario.h"
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -50,6 +51,8 @@ void ValidateNetwork(const Scenario& s, const Checker& check) {
   check.OneOf(n.kind, {"grid", "spider", "random", "plain", "file"}, "network.kind");
   check.Require(n.lanes >= 1 && n.lanes <= 8, "network.lanes", "1..8 lanes per direction");
   check.Positive(n.speed_limit, "network.speed_limit");
+  check.Require(std::isfinite(n.rotation_deg) && std::abs(n.rotation_deg) <= 360,
+                "network.rotation_deg", "degrees in [-360, 360]");
   if (n.kind == "grid") {
     check.Require(n.grid.x_number >= 2, "network.grid.x_number", "at least 2 junctions");
     check.Require(n.grid.y_number >= 1, "network.grid.y_number", "at least 1 junction");

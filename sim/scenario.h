@@ -84,6 +84,9 @@ struct NetworkConfig {
   int lanes = 2;               ///< lanes per direction on generated edges
   double speed_limit = 13.89;  ///< m/s on generated edges (50 km/h)
   bool traffic_lights = true;  ///< signalise generated junctions
+  /// Degrees counter-clockwise about the network's origin, applied to any kind after it is built
+  /// (SUMO's netconvert --proj.rotate): a grid whose roads run at any angle.
+  double rotation_deg = 0.0;
   template <class A>
   void Serialize(A* a) {
     a->Visit("kind", &kind, config::Presence::kRequired);
@@ -95,6 +98,7 @@ struct NetworkConfig {
     a->Visit("lanes", &lanes);
     a->Visit("speed_limit", &speed_limit);
     a->Visit("traffic_lights", &traffic_lights);
+    a->Visit("rotation_deg", &rotation_deg);
   }
 };
 

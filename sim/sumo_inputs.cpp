@@ -1,6 +1,7 @@
 #include "sim/sumo_inputs.h"
 
 #include <cstdlib>
+#include <filesystem>
 #include <sstream>
 
 #include "sim/config_io.h"
@@ -64,20 +65,24 @@ std::vector<std::string> NetgenerateArgs(const NetworkConfig& n, std::int64_t se
 std::string BuildNetwork(const Scenario& s, std::int64_t seed, const std::string& cache_dir,
                          bool* cached) {
   const NetworkConfig& n = s.network;
-  if (n.kind == "file") {
+  const bool rotated = n.rotation_deg != 0.0;
+  if (n.kind == "file" && !rotated) {
     *cached = true;
     return ResolvePath(s, n.file);
   }
+  // The files' content, not their paths, decides the network.
   std::vector<std::string> args;
   std::vector<std::string> key_parts{kGeneratorVersion, SumoVersion()};
-  if (n.kind == "plain") {
-    // The files' content, not their paths, decides the network.
-    auto add_file = [&](const char* flag, const std::string& path) {
-      if (path.empty()) return;
-      const std::string resolved = ResolvePath(s, path);
-      args.insert(args.end(), {flag, resolved});
-      key_parts.insert(key_parts.end(), {flag, ReadFileOrThrow(resolved)});
-    };
+  auto add_file = [&](const char* flag, const std::string& path) {
+    if (path.empty()) return;
+    const std::string resolved = ResolvePath(s, path);
+    args.insert(args.end(), {flag, resolved});
+    key_parts.insert(key_parts.end(), {flag, ReadFileOrThrow(resolved)});
+  };
+  if (n.kind == "file") {
+    args = {"netconvert"};
+    add_file("--sumo-net-file", n.file);
+  } else if (n.kind == "plain") {
     args = {"netconvert"};
     add_file("--node-files", n.plain.nodes);
     add_file("--edge-files", n.plain.edges);
@@ -87,18 +92,35 @@ std::string BuildNetwork(const Scenario& s, std::int64_t seed, const std::string
     args = NetgenerateArgs(n, seed);
     key_parts.insert(key_parts.end(), args.begin(), args.end());
   }
-  // Sidewalks on every road: the LiDAR world raises them as curbs.
-  const std::vector<std::string> common{"--sidewalks.guess", "true",
-                                        "--no-turnarounds.except-deadend", "true"};
-  args.insert(args.end(), common.begin(), common.end());
-  key_parts.insert(key_parts.end(), common.begin(), common.end());
+  if (n.kind != "file") {
+    // Sidewalks on every road: the LiDAR world raises them as curbs.
+    const std::vector<std::string> common{"--sidewalks.guess", "true",
+                                          "--no-turnarounds.except-deadend", "true"};
+    args.insert(args.end(), common.begin(), common.end());
+    key_parts.insert(key_parts.end(), common.begin(), common.end());
+  }
+  // netconvert turns clockwise; netgenerate cannot turn, so its output is converted once more.
+  const std::vector<std::string> rotate{"--proj.rotate", Num(-n.rotation_deg)};
+  const bool second_pass = rotated && args.front() == "netgenerate";
+  if (rotated) {
+    if (!second_pass) args.insert(args.end(), rotate.begin(), rotate.end());
+    key_parts.insert(key_parts.end(), rotate.begin(), rotate.end());
+  }
   const std::string name = s.name + "-" + HashParts(key_parts) + ".net.xml";
+  const std::string what = s.source_file + ": network.kind '" + n.kind + "': building the network";
   return CachedFile(
       cache_dir + "/networks", name,
       [&](const std::string& tmp) {
         std::vector<std::string> run = args;
-        run.insert(run.end(), {"--output-file", tmp});
-        RunOrThrow(run, s.source_file + ": network.kind '" + n.kind + "': building the network");
+        const std::string first = second_pass ? tmp + ".unrotated.net.xml" : tmp;
+        run.insert(run.end(), {"--output-file", first});
+        RunOrThrow(run, what);
+        if (!second_pass) return;
+        std::vector<std::string> turn{"netconvert", "--sumo-net-file", first};
+        turn.insert(turn.end(), rotate.begin(), rotate.end());
+        turn.insert(turn.end(), {"--output-file", tmp});
+        RunOrThrow(turn, what + " (rotating it)");
+        std::filesystem::remove(first);
       },
       cached);
 }

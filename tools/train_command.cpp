@@ -1,10 +1,12 @@
 // codiff train detector [--scenario FILE ...] [--data DIR ...] --out DIR [--config FILE]
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
 //                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
+//                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
 // disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
 // DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -21,6 +23,7 @@
 #include "sim/error.h"
 #include "sim/files.h"
 #include "sim/progress.h"
+#include "sim/random.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 
@@ -48,6 +51,9 @@ struct TrainFlags {
   double fusion_range = 70.0;
   double rare_weight = 3.0;
   bool resume = false;
+  std::string init;
+  double learning_rate = 0.0;
+  bool rotate_networks = false;
 };
 
 template <typename T>
@@ -69,12 +75,19 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
   const std::vector<std::string> dirs = flags.data;
   const std::int64_t first_seed = flags.first_seed;
   const int scan_every = flags.scan_every;
-  return [scenarios, dirs, first_seed,
-          scan_every](std::int64_t episode) -> std::unique_ptr<pipeline::FrameSource> {
+  const bool rotate = flags.rotate_networks;
+  return [scenarios, dirs, first_seed, scan_every,
+          rotate](std::int64_t episode) -> std::unique_ptr<pipeline::FrameSource> {
     if (!scenarios.empty()) {
       // Episode i: scenario i mod n with its own seed, never one of the evaluation seeds.
-      const sim::Scenario& s = scenarios[episode % scenarios.size()];
-      return std::make_unique<pipeline::SimulatedFrames>(s, first_seed + episode, scan_every);
+      sim::Scenario s = scenarios[episode % scenarios.size()];
+      const std::int64_t seed = first_seed + episode;
+      if (rotate) {
+        // The network turned by an angle of the episode's own, so roads run at every angle.
+        sim::Rng rng(static_cast<std::uint64_t>(seed) ^ 0x726f74617465ULL);
+        s.network.rotation_deg = std::round(360.0 * rng.Uniform()) - 180.0;
+      }
+      return std::make_unique<pipeline::SimulatedFrames>(s, seed, scan_every);
     }
     return std::make_unique<pipeline::DatasetFrames>(dirs[episode % dirs.size()]);
   };
@@ -94,6 +107,7 @@ void RunTrain(const TrainFlags& flags) {
   config.Validate(flags.config.empty() ? "default detector config" : flags.config);
   pipeline::TrainConfig train = LoadConfigFile<pipeline::TrainConfig>(flags.train_config);
   if (flags.steps > 0) train.steps = flags.steps;
+  if (flags.learning_rate > 0) train.learning_rate = flags.learning_rate;
   train.Validate(flags.train_config.empty() ? "default training config" : flags.train_config);
   pipeline::SetDetectorThreads(flags.threads);
   const std::string out = flags.out + "/";
@@ -107,6 +121,10 @@ void RunTrain(const TrainFlags& flags) {
   sim::WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
 
   pipeline::Detector detector(config, static_cast<std::uint64_t>(train.seed));
+  // A fine-tune starts from other weights; a resumed run takes its checkpoint's instead.
+  if (!flags.init.empty() && !flags.resume) {
+    detector.CopyWeightsFrom(pipeline::Detector::Load(flags.init), flags.init);
+  }
   pipeline::DetectorTrainer trainer(&detector, train);
   pipeline::SampleMaker make_samples;
   if (flags.fused) {
@@ -136,11 +154,12 @@ void RunTrain(const TrainFlags& flags) {
     }
     replay.Finish();
   }
-  std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)\n",
+  std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
               static_cast<long long>(detector.parameter_count()), train.steps, train.batch_size,
               flags.scenarios.empty() ? "datasets" : "live simulation",
               flags.fused ? ", fused sweeps (early fusion)" : "",
-              static_cast<long long>(flags.first_seed));
+              static_cast<long long>(flags.first_seed),
+              flags.init.empty() ? "" : ", starting from ", flags.init.c_str());
   std::ofstream log(out + "log.csv", trainer.step() > 0 ? std::ios::app : std::ios::trunc);
   if (trainer.step() == 0) log << "step,total,heatmap,box,uncertainty,objects,lr,seconds\n";
   ProgressBar progress("train", train.steps);
@@ -207,6 +226,14 @@ void AddTrainCommand(CLI::App* app) {
   cmd->add_option("--fusion-range", flags->fusion_range, "m, with --fused (0: every agent)")
       ->check(NonNegativeReal());
   cmd->add_flag("--resume", flags->resume, "continue from DIR/checkpoint.pt");
+  cmd->add_flag("--rotate-networks", flags->rotate_networks,
+                "turn each episode's road network by its own whole-degree angle in [-180, 180)");
+  cmd->add_option("--init", flags->init,
+                  "start from these weights (a fine-tune; same grid, network and head, any "
+                  "pillar budget)");
+  cmd->add_option("--learning-rate", flags->learning_rate,
+                  "peak learning rate (overrides the training config)")
+      ->check(PositiveReal());
   cmd->callback([flags] { RunTrain(*flags); });
 }
 

@@ -8,6 +8,7 @@
 #include "pipeline/detector/nms.h"
 #include "pipeline/ground_truth.h"
 #include "pipeline/statistics.h"
+#include "sim/config_io.h"
 #include "sim/error.h"
 
 namespace codiff::pipeline {
@@ -127,6 +128,29 @@ Detector::Detector(const DetectorConfig& config, std::uint64_t seed) {
 Detector::~Detector() = default;
 Detector::Detector(Detector&&) noexcept = default;
 Detector& Detector::operator=(Detector&&) noexcept = default;
+
+void Detector::CopyWeightsFrom(const Detector& other, const std::string& source) {
+  const DetectorConfig& mine = state_->config;
+  DetectorConfig theirs = other.config();
+  theirs.grid.max_pillars = mine.grid.max_pillars;
+  auto same = [](auto a, auto b) {
+    return config::YamlWriter::WriteStruct(a) == config::YamlWriter::WriteStruct(b);
+  };
+  const char* differing = !same(theirs.grid, mine.grid)         ? "grid"
+                          : !same(theirs.network, mine.network) ? "network"
+                          : !same(theirs.head, mine.head)       ? "head"
+                                                                : nullptr;
+  if (differing != nullptr) {
+    throw MakeError(source, ": its '", differing,
+                    "' settings differ from the detector being trained (only grid.max_pillars, "
+                    "loss and postprocess may differ)");
+  }
+  torch::NoGradGuard no_grad;
+  const auto from = other.state_->net->named_parameters();
+  for (auto& p : state_->net->named_parameters()) p.value().copy_(from[p.key()]);
+  const auto from_buffers = other.state_->net->named_buffers();
+  for (auto& b : state_->net->named_buffers()) b.value().copy_(from_buffers[b.key()]);
+}
 
 const DetectorConfig& Detector::config() const { return state_->config; }
 

@@ -113,6 +113,12 @@ class Detector {
   /// fusion's union of sweeps fills more pillars than one sweep; the network does not change).
   std::vector<Detection> Detect(const DetectorSample& sample, int max_pillars = 0) const;
 
+  /// Takes the weights of `other` (a fine-tune's start). Its grid, network and head must equal
+  /// this detector's but for the pillar budget, which the network does not depend on; loss and
+  /// post-processing settings stay this detector's. @throws codiff::Error naming `source` and the
+  /// first differing section.
+  void CopyWeightsFrom(const Detector& other, const std::string& source);
+
   const DetectorConfig& config() const;
   std::int64_t parameter_count() const;
 

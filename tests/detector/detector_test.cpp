@@ -113,6 +113,43 @@ TEST(Detector, SaveLoadRoundTripGivesIdenticalOutputs) {
   }
 }
 
+TEST(Detector, CopiedWeightsGiveTheSameOutputsAtAnotherPillarBudget) {
+  DetectorConfig lenient = TinyConfig();
+  lenient.postprocess.score_threshold = 0.0;
+  const Detector source(lenient, 5);
+  DetectorConfig smaller = lenient;
+  smaller.grid.max_pillars = lenient.grid.max_pillars / 2;
+  Detector target(smaller, 9);
+  const DetectorSample sample = SyntheticSample(2, 3);
+  // Compared at one budget: the sample fills more pillars than the smaller one.
+  const int budget = lenient.grid.max_pillars;
+  const std::vector<Detection> before = target.Detect(sample, budget);
+  target.CopyWeightsFrom(source, "source.pt");
+  const std::vector<Detection> from = source.Detect(sample), to = target.Detect(sample, budget);
+  ASSERT_FALSE(from.empty());
+  ASSERT_EQ(from.size(), to.size());
+  bool changed = before.size() != to.size();
+  for (std::size_t i = 0; i < from.size(); ++i) {
+    EXPECT_EQ(from[i].score, to[i].score);
+    EXPECT_EQ(from[i].box.center, to[i].box.center);
+    changed = changed || before[i].score != to[i].score;
+  }
+  EXPECT_TRUE(changed) << "the two seeds gave the same network";
+  EXPECT_EQ(target.config().grid.max_pillars, smaller.grid.max_pillars);
+
+  DetectorConfig wider = lenient;
+  wider.network.channels = {16, 16, 64};
+  Detector other(wider, 9);
+  try {
+    other.CopyWeightsFrom(source, "source.pt");
+    FAIL() << "copied weights into another network";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("source.pt: its 'network' settings differ"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(Detector, BadWeightFilesGiveErrorsNamingTheFile) {
   const fs::path dir = fs::path(CODIFF_BINARY_DIR) / "test_out";
   fs::create_directories(dir);

@@ -134,6 +134,51 @@ TEST(SumoInputs, ARebuiltNetworkKeepsItsCachedRoutes) {
   std::filesystem::remove_all(cache);
 }
 
+// The position of junction `id` in a .net.xml.
+Eigen::Vector2d JunctionPosition(const std::string& net, const std::string& id) {
+  const std::size_t at = net.find("<junction id=\"" + id + "\"");
+  if (at == std::string::npos) return {NAN, NAN};
+  auto attribute = [&](const char* name) {
+    const std::size_t start = net.find(std::string(" ") + name + "=\"", at) + 4;
+    return std::stod(net.substr(start, net.find('"', start) - start));
+  };
+  return {attribute("x"), attribute("y")};
+}
+
+TEST(SumoInputs, ARotatedNetworkIsTheUnrotatedOneTurnedAboutTheOrigin) {
+  Scenario scenario = Shipped("urban_grid");
+  scenario.network.grid = {3, 3, 100, 100, 0};
+  const std::string cache = testing::TempDir() + "/codiff_rotation_test";
+  std::filesystem::remove_all(cache);
+  const SumoInputs plain = PrepareSumoInputs(scenario, scenario.random_seed, cache);
+  scenario.network.rotation_deg = 30.0;
+  const SumoInputs turned = PrepareSumoInputs(scenario, scenario.random_seed, cache);
+  ASSERT_NE(plain.net_file, turned.net_file);
+  const std::string a = ReadFileOrThrow(plain.net_file), b = ReadFileOrThrow(turned.net_file);
+  const Eigen::Rotation2Dd ccw(30.0 * M_PI / 180.0);
+  for (const char* id : {"A0", "B1", "C2", "A2", "C0"}) {
+    const Eigen::Vector2d expected = ccw * JunctionPosition(a, id);
+    // netconvert writes positions to 0.01 m.
+    EXPECT_NEAR((JunctionPosition(b, id) - expected).norm(), 0.0, 0.01) << id;
+  }
+  // The routes were built on the turned network.
+  EXPECT_NE(ReadFileOrThrow(turned.route_file).find("<vehicle"), std::string::npos);
+  std::filesystem::remove_all(cache);
+}
+
+TEST(Scenario, RotationBeyondAFullTurnIsAnError) {
+  Scenario scenario = Shipped("urban_grid");
+  scenario.network.rotation_deg = 400;
+  try {
+    Validate(scenario);
+    FAIL() << "accepted rotation_deg 400";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'network.rotation_deg': expected degrees in [-360, 360]"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(Traffic, TraciServerGivesTheSameWorldAsLibsumo) {
   Scenario scenario = Shipped("intersection");
   scenario.demand.warmup = 30;
