@@ -1,11 +1,14 @@
-// codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S] [--noise 0,0.2,0.4]
+// codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
+//            [--noise 0,0.2,0.4]
 //            [--delay MS] [--methods none,late,early] [--aligners none,pcm,coalign,roco]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
 //            [--defence-config YAML]
 //            [--out PREFIX]
 // The online cooperative pipeline: SUMO -> LiDAR -> detector per agent -> channel -> aligner ->
 // fusion -> evaluator each tick, with no disk. Prints AP per method x aligner x noise level and
-// the pose errors before and after calibration; writes PREFIX.json.
+// the pose errors before and after calibration; writes PREFIX.json. With --seeds, one episode
+// per seed, pooled, with episode-bootstrap intervals of every AP and of the differences that
+// matter (fusion vs ego-only, early vs late, noisy vs noise-free).
 #include <algorithm>
 #include <cstdio>
 #include <memory>
@@ -30,6 +33,7 @@ struct RunFlags {
   std::string early_weights;  ///< empty: the shipped early-fusion weights, if any
   int frames = -1;
   std::int64_t seed = -1;
+  std::vector<std::int64_t> seeds;
   std::vector<double> noise{0.0, 0.2, 0.4};
   double delay_ms = -1;
   std::vector<std::string> methods{"none", "late", "early"};
@@ -89,7 +93,12 @@ void RunRun(const RunFlags& flags) {
   if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
   config.Validate("codiff run flags");
 
-  pipeline::SimulatedFrames source(scenario, flags.seed, flags.scan_every);
+  if (!flags.seeds.empty() && flags.seed >= 0) throw MakeError("--seeds: not with --seed");
+  for (std::size_t i = 0; i < flags.seeds.size(); ++i) {
+    if (std::count(flags.seeds.begin(), flags.seeds.begin() + i, flags.seeds[i]) > 0) {
+      throw MakeError("--seeds: seed ", flags.seeds[i], " given twice (one episode per seed)");
+    }
+  }
   // Early fusion's own weights (trained on fused sweeps), when shipped or given and asked for.
   std::unique_ptr<pipeline::Detector> early;
   const std::string early_weights = flags.early_weights.empty()
@@ -102,6 +111,23 @@ void RunRun(const RunFlags& flags) {
     pipeline::RequireKnownClasses(early->config(), scenario, early_weights);
   }
   pipeline::CooperativeRunner runner(detector, scenario, config, early.get());
+  std::vector<std::int64_t> seeds = flags.seeds;
+  if (seeds.empty()) seeds.push_back(flags.seed);  // -1: the scenario's own
+  std::string sources;
+  for (const std::int64_t seed : seeds) {
+    // One libsumo simulation at a time: each episode's ends before the next one starts.
+    pipeline::SimulatedFrames source(scenario, seed, flags.scan_every);
+    if (!flags.seeds.empty()) runner.BeginEpisode(std::to_string(seed));
+    sources += (sources.empty() ? "" : " + ") + source.Describe();
+    ProgressBar progress(seeds.size() > 1 ? "run seed " + std::to_string(seed) : "run",
+                         source.size());
+    std::int64_t done = 0;
+    while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
+      runner.Process(std::move(*frame));
+      progress.Update(++done);
+    }
+    progress.Finish();
+  }
   char channel[160];
   std::snprintf(channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g",
                 scenario.channel.mode.c_str(), scenario.channel.noise.c_str(),
@@ -111,16 +137,9 @@ void RunRun(const RunFlags& flags) {
     attackers += "; attacker " + a.kind;
     for (const int id : a.agents) attackers += " " + std::to_string(id);
   }
-  const std::string description = source.Describe() + channel + attackers + "; defence " +
+  const std::string description = sources + channel + attackers + "; defence " +
                                   config.defence.policy + "; weights " + weights +
                                   (early ? "; early-fusion weights " + early_weights : "");
-  ProgressBar progress("run", source.size());
-  std::int64_t done = 0;
-  while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
-    runner.Process(std::move(*frame));
-    progress.Update(++done);
-  }
-  progress.Finish();
   const pipeline::CooperativeReport report = runner.Report(description);
   std::printf("%s", report.Table().c_str());
   if (!flags.out.empty()) {
@@ -142,6 +161,10 @@ void AddRunCommand(CLI::App* app) {
                   "models/pointpillars_early.pt if present, else --weights on the merged sweeps)");
   cmd->add_option("--frames", flags->frames, "ticks to run")->check(IntAtLeast(1));
   cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
+  cmd->add_option("--seeds", flags->seeds,
+                  "one episode per seed, pooled, with episode-bootstrap intervals")
+      ->delimiter(',')
+      ->check(Seed());
   cmd->add_option("--noise", flags->noise, "pose-noise levels sigma_t m = sigma_r deg")
       ->delimiter(',');
   cmd->add_option("--delay", flags->delay_ms, "fixed delay in ms (default: the scenario's channel)")

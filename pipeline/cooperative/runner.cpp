@@ -67,11 +67,23 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
       early_(early),
       scenario_(scenario),
       config_(config),
-      history_(static_cast<std::size_t>(sim::Channel(scenario.channel).MaxAgeFrames()) + 1) {
+      history_capacity_(static_cast<std::size_t>(sim::Channel(scenario.channel).MaxAgeFrames()) +
+                        1),
+      history_(history_capacity_) {
   config.Validate("cooperative config");
   for (const std::string& name : config.aligners) {
     aligners_[name] = calib::MakeAligner(name, config.calibration);  // throws on unknown names
   }
+}
+
+void CooperativeRunner::BeginEpisode(const std::string& episode) {
+  if (!episodes_.insert(episode).second) {
+    throw MakeError("cooperative run: episode '", episode, "' began twice");
+  }
+  episode_ = episode;
+  history_ = FrameHistory(history_capacity_);
+  detections_.clear();
+  guards_.clear();  // replay and staleness checks are per episode: ticks restart
 }
 
 void CooperativeRunner::Process(CooperativeFrame frame) {
@@ -160,7 +172,8 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
 EvalFrame CooperativeRunner::FrameOf(const Level& level,
                                      const std::vector<Detection>& boxes) const {
   EvalFrame f;
-  f.id = std::to_string(history_.Latest().tick);
+  const std::string tick = std::to_string(history_.Latest().tick);
+  f.id = episode_.empty() ? tick : episode_ + ":" + tick;
   const std::vector<Detection> kept =
       level.own_vehicle ? DropOwnVehicle(boxes, *level.own_vehicle) : boxes;
   for (const Detection& d : kept) f.detections.push_back({d.box, d.score});

@@ -62,12 +62,23 @@ struct CooperativeRow {
   double fallback_rate = 0, calibrate_ms = 0;
   std::map<std::string, int> fallback_reasons;
   DefenceStats defence;  ///< messages used and refused (the same for every method)
+  ApInterval ap50_interval, ap70_interval;  ///< episode bootstrap (with >= 2 episodes)
+};
+
+/// One cell's AP minus another's on the same frames, with episode-bootstrap 95 % intervals.
+struct CooperativeComparison {
+  std::string cell, baseline;  ///< "method/aligner @ noise"
+  ApInterval ap50, ap70;
 };
 
 struct CooperativeReport {
   std::string source;  ///< scenario, seed, channel: printed beside the numbers
   std::int64_t frames = 0;
+  int episodes = 1;
   std::vector<CooperativeRow> rows;
+  /// Every fusion cell against ego-only at its noise level, early against late with the same
+  /// aligner and noise, and every cell at a noise level > 0 against itself at noise 0.
+  std::vector<CooperativeComparison> comparisons;
   std::string Table() const;
   std::string Json() const;
 };
@@ -79,6 +90,9 @@ class CooperativeRunner {
   /// Both must outlive the runner.
   CooperativeRunner(const Detector& detector, const sim::Scenario& scenario,
                     const CooperativeConfig& config, const Detector* early = nullptr);
+  /// Starts an episode (another seed): what follows shares no history with what came before,
+  /// and its frames are named "EPISODE:TICK" so that the report can bootstrap over episodes.
+  void BeginEpisode(const std::string& episode);
   void Process(CooperativeFrame frame);
   CooperativeReport Report(const std::string& source) const;
 
@@ -113,7 +127,10 @@ class CooperativeRunner {
   sim::Scenario scenario_;
   CooperativeConfig config_;
   std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;
+  std::size_t history_capacity_;
   FrameHistory history_;
+  std::string episode_;  ///< "" until BeginEpisode
+  std::set<std::string> episodes_;
   std::map<std::int64_t, std::map<int, std::vector<Detection>>> detections_;  ///< tick -> agent
   std::map<CellKey, std::vector<EvalFrame>> cells_;
   std::map<std::pair<std::string, double>, PoseErrors> pose_errors_;  ///< (aligner, noise)

@@ -15,14 +15,20 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
   CooperativeReport report;
   report.source = source;
   report.frames = frames_;
+  report.episodes = std::max<int>(1, static_cast<int>(episodes_.size()));
+  EvalOptions options;
+  options.range = GridEvalRange(detector_.config().grid);
+  const bool bootstrap = report.episodes >= 2;
   for (const auto& [key, frames] : cells_) {
     const auto& [method, aligner, noise] = key;
-    EvalOptions options;
-    options.range = GridEvalRange(detector_.config().grid);
     const EvalResult r = Evaluate(frames, options);
     CooperativeRow row;
     row.method = method, row.aligner = aligner, row.noise = noise;
     row.ap30 = r.Ap(0.3), row.ap50 = r.Ap(0.5), row.ap70 = r.Ap(0.7);
+    if (bootstrap) {
+      row.ap50_interval = BootstrapAp(frames, 0.5, options);
+      row.ap70_interval = BootstrapAp(frames, 0.7, options);
+    }
     row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
     const auto it = pose_errors_.find({aligner, noise});
     if (it != pose_errors_.end()) {
@@ -46,6 +52,27 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
                      return std::make_tuple(rank(a.method), a.aligner, a.noise) <
                             std::make_tuple(rank(b.method), b.aligner, b.noise);
                    });
+  if (!bootstrap) return report;
+  const auto name = [](const CellKey& k) {
+    char text[96];
+    std::snprintf(text, sizeof(text), "%s/%s @ %g", std::get<0>(k).c_str(), std::get<1>(k).c_str(),
+                  std::get<2>(k));
+    return std::string(text);
+  };
+  const auto compare = [&](const CellKey& cell, const CellKey& baseline) {
+    const auto a = cells_.find(cell), b = cells_.find(baseline);
+    if (a == cells_.end() || b == cells_.end()) return;
+    report.comparisons.push_back({name(cell), name(baseline),
+                                  BootstrapAp(a->second, 0.5, options, &b->second),
+                                  BootstrapAp(a->second, 0.7, options, &b->second)});
+  };
+  for (const CooperativeRow& r : report.rows) {
+    if (r.method == "none") continue;
+    const CellKey cell{r.method, r.aligner, r.noise};
+    compare(cell, {"none", "-", r.noise});
+    if (r.method == "early") compare(cell, {"late", r.aligner, r.noise});
+    if (r.noise > 0) compare(cell, {r.method, r.aligner, 0.0});
+  }
   return report;
 }
 
@@ -106,6 +133,10 @@ nlohmann::ordered_json DefenceJson(const DefenceStats& d) {
           {"attacked_points_refuted", Quantiles(d.attacked_points_refuted)}};
 }
 
+nlohmann::ordered_json IntervalJson(const ApInterval& i) {
+  return {{"value", i.value}, {"low", i.low}, {"high", i.high}, {"episodes", i.episodes}};
+}
+
 }  // namespace
 
 std::string CooperativeReport::Table() const {
@@ -137,6 +168,29 @@ std::string CooperativeReport::Table() const {
                   r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
                   static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a);
     out << line;
+  }
+  if (episodes >= 2) {
+    out << "AP over " << episodes
+        << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
+           "('better' / 'worse' only when the interval excludes 0):\n";
+    for (const CooperativeRow& r : rows) {
+      std::snprintf(line, sizeof(line),
+                    "  %-7s %-8s %5.2f  AP@0.5 %.3f [%.3f, %.3f]  AP@0.7 %.3f [%.3f, %.3f]\n",
+                    r.method.c_str(), r.aligner.c_str(), r.noise, r.ap50, r.ap50_interval.low,
+                    r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
+      out << line;
+    }
+    const auto verdict = [](const ApInterval& d) {
+      return d.low > 0 ? "better" : d.high < 0 ? "worse" : "tie";
+    };
+    for (const CooperativeComparison& c : comparisons) {
+      std::snprintf(line, sizeof(line),
+                    "  %-18s - %-18s AP@0.5 %+.3f [%+.3f, %+.3f] %-6s  AP@0.7 %+.3f [%+.3f, %+.3f] "
+                    "%s\n",
+                    c.cell.c_str(), c.baseline.c_str(), c.ap50.value, c.ap50.low, c.ap50.high,
+                    verdict(c.ap50), c.ap70.value, c.ap70.low, c.ap70.high, verdict(c.ap70));
+      out << line;
+    }
   }
   std::set<std::pair<std::string, double>> listed;  // reasons are the same for every method
   for (const CooperativeRow& r : rows) {
@@ -173,9 +227,24 @@ std::string CooperativeReport::Json() const {
                          {"calibrate_ms", r.calibrate_ms},
                          {"fallback_reasons", r.fallback_reasons},
                          {"defence", DefenceJson(r.defence)}});
+    if (episodes >= 2) {
+      rows_json.back()["ap50_interval"] = IntervalJson(r.ap50_interval);
+      rows_json.back()["ap70_interval"] = IntervalJson(r.ap70_interval);
+    }
   }
-  return nlohmann::ordered_json{{"source", source}, {"frames", frames}, {"rows", rows_json}}.dump(
-             1) +
+  nlohmann::ordered_json comparisons_json = nlohmann::ordered_json::array();
+  for (const CooperativeComparison& c : comparisons) {
+    comparisons_json.push_back({{"cell", c.cell},
+                                {"baseline", c.baseline},
+                                {"ap50_difference", IntervalJson(c.ap50)},
+                                {"ap70_difference", IntervalJson(c.ap70)}});
+  }
+  return nlohmann::ordered_json{{"source", source},
+                                {"frames", frames},
+                                {"episodes", episodes},
+                                {"rows", rows_json},
+                                {"comparisons", comparisons_json}}
+             .dump(1) +
          "\n";
 }
 

@@ -112,6 +112,28 @@ TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
   EXPECT_NE(json.find("\"aligner\": \"pcm\""), std::string::npos) << json;
 }
 
+TEST(CodiffRun, SeveralSeedsArePooledWithBootstrapIntervals) {
+  const std::string out = Temp("run_seeds");
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--frames", "3", "--seeds", "5,6", "--noise", "0,0.4", "--methods",
+                       "none,late", "--aligners", "none", "--threads", "1", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("AP over 2 episodes"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("late/none @ 0.4    - late/none @ 0"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("late/none @ 0      - none/- @ 0"), std::string::npos) << r.output;
+  const std::string json = sim::ReadFileOrThrow(out + ".json");
+  EXPECT_NE(json.find("\"episodes\": 2"), std::string::npos) << json;
+  EXPECT_NE(json.find("\"ap50_difference\""), std::string::npos) << json;
+}
+
+TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
+  const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
+                                                "--weights", kWeights, "--seeds", "5,6,5"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: --seeds: seed 5 given twice (one episode per seed)\n");
+}
+
 TEST(CodiffRun, UnknownMethodIsAnError) {
   const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
                                                 "--weights", kWeights, "--methods", "late,v2vnet"});
