@@ -115,6 +115,8 @@ Scene::~Scene() {
 }
 
 void Scene::Update(const sim::WorldState& world, double sweep_duration) {
+  // The last scan's hidden carrier is visible again: every tick starts with every actor shown.
+  Hide(-1);
   for (auto& [uid, instance] : instances_) instance.seen = false;
   for (const sim::Actor& actor : world.actors) {
     Instance& instance = instances_[actor.uid];
@@ -149,7 +151,6 @@ void Scene::Update(const sim::WorldState& world, double sweep_duration) {
     info_[it->second.id] = InstanceInfo{};
     it = instances_.erase(it);
   }
-  hidden_ = -1;
   Commit();
 }
 

@@ -180,6 +180,27 @@ TEST(Scanner, PointsLabelledWithAnActorLieInsideItsBoxAndTheSensorNeverSeesItsel
   EXPECT_GT(std::count(unhidden.label.begin(), unhidden.label.end(), 0), 100);
 }
 
+TEST(Scanner, ACarrierHiddenForItsOwnScanIsSeenByEveryoneOnTheNextTick) {
+  // The agents scan in turn, each hiding its own carrier; the last one's must not stay hidden
+  // into the next tick (it once did: that agent's vehicle was invisible to all the others).
+  Scene scene(Ground(), false);
+  sim::WorldState world;
+  world.actors = {Car(0, 0, 0, 0.0), Car(1, 10, 0, 0.0)};
+  scene.Update(world, 0.1);
+  Scanner scanner(Hdl64(), Ideal());
+  ScanRequest at_0 = At(0, 0, 1.9), at_1 = At(10, 0, 1.9);
+  at_0.hide_uid = 0, at_1.hide_uid = 1;
+  auto hits_on = [](const PointCloud& cloud, int uid) {
+    return std::count(cloud.label.begin(), cloud.label.end(), uid);
+  };
+  EXPECT_GT(hits_on(scanner.Scan(&scene, at_0), 1), 100);
+  EXPECT_GT(hits_on(scanner.Scan(&scene, at_1), 0), 100);  // agent 1 scans last, hiding car 1
+  world.actors[0].center.x() += 1.0, world.actors[1].center.x() += 1.0;
+  scene.Update(world, 0.1);
+  at_0.pose.position.x() += 1.0;
+  EXPECT_GT(hits_on(scanner.Scan(&scene, at_0), 1), 100) << "car 1 stayed hidden";
+}
+
 TEST(Scanner, MotionDistortionDisplacesAStaticWallByVelocityTimesTimeOffset) {
   TriangleMesh mesh;
   AddWall(&mesh, 30.0f);

@@ -1,7 +1,9 @@
-// detector_bench [--scenario FILE] [--repeats N] [--threads T]
+// detector_bench [--scenario FILE] [--repeats N] [--threads T] [--weights FILE]
 // CPU sizing of the detector: forward (inference) and forward + backward (one training step)
 // ms per frame on real sweeps of a scenario, for the default size and one smaller and one larger
-// alternative, with ratios against the default measured in the same run.
+// alternative, with ratios against the default measured in the same run; then the trained
+// weights (default: the shipped ones), whose few confident peaks make NMS cheaper than an
+// untrained head's thousands of near-threshold ones — the latency a user sees.
 #include <array>
 #include <chrono>
 #include <cstdio>
@@ -49,7 +51,9 @@ double Ms(std::chrono::steady_clock::time_point since) {
 int main(int argc, char** argv) {
   std::string scenario_file = std::string(CODIFF_SOURCE_DIR) + "/scenarios/urban_grid.yaml";
   int repeats = 5, threads = 2;
+  std::string weights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_cpu.pt";
   for (int i = 1; i + 1 < argc; i += 2) {
+    if (!std::strcmp(argv[i], "--weights")) weights = argv[i + 1];
     if (!std::strcmp(argv[i], "--scenario")) scenario_file = argv[i + 1];
     if (!std::strcmp(argv[i], "--repeats")) repeats = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
@@ -107,6 +111,22 @@ int main(int argc, char** argv) {
     for (std::size_t i = 0; i < rows.size(); ++i) {
       std::printf("%-52s %10.0f %9.1f %11.1f %9.2f %9.2f\n", variants[i].name, rows[i][2],
                   rows[i][0], rows[i][1], rows[i][0] / base_forward, rows[i][1] / base_train);
+    }
+    {
+      const codiff::pipeline::Detector trained = codiff::pipeline::Detector::Load(weights);
+      std::vector<codiff::pipeline::DetectorSample> samples;
+      std::size_t boxes = 0;
+      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+        samples.push_back(codiff::pipeline::MakeTrainingSample(frame, a, trained.config()));
+      }
+      trained.Detect(samples[0]);  // warm-up
+      const auto start = std::chrono::steady_clock::now();
+      for (int r = 0; r < repeats; ++r) boxes += trained.Detect(samples[r % samples.size()]).size();
+      const double forward = Ms(start) / repeats;
+      std::printf("%-52s %10lld %9.1f %11s %9.2f %9s  (%.1f boxes per frame; %s)\n",
+                  "trained weights", static_cast<long long>(trained.parameter_count()), forward,
+                  "-", forward / base_forward, "-", static_cast<double>(boxes) / repeats,
+                  weights.c_str());
     }
     std::printf(
         "(fwd: Detect() incl. pillarisation and NMS; fwd+bwd: one training step of batch 1 "
