@@ -104,7 +104,8 @@ void CalibrationStudy::Study(const std::string& scenario, const std::string& kin
         acc.before_m.push_back(bm), acc.before_deg.push_back(bd);
         acc.after_m.push_back(am), acc.after_deg.push_back(ad);
         acc.worse += am > bm;
-        acc.fallbacks += c.fallback != calib::Fallback::kNone;
+        const bool fell_back = c.fallback != calib::Fallback::kNone;
+        acc.fallbacks += fell_back;
         ++acc.senders;
         for (const auto& [p, q] : c.matches) {
           ++acc.matches;
@@ -116,6 +117,10 @@ void CalibrationStudy::Study(const std::string& scenario, const std::string& kin
           if (b.truth_uid >= 0 && ego_ids.count(b.truth_uid)) shared.insert(b.truth_uid);
         }
         acc.co_visible += static_cast<std::int64_t>(shared.size());
+        if (shared.size() >= 3) {
+          ++acc.senders_sharing_3;
+          acc.fallbacks_sharing_3 += fell_back;
+        }
       }
     }
   }
@@ -137,6 +142,10 @@ std::vector<CalibrationRow> CalibrationStudy::Rows() const {
     const double n = std::max<std::int64_t>(1, acc.senders);
     r.worse_fraction = acc.worse / n;
     r.fallback_rate = acc.fallbacks / n;
+    r.senders_sharing_3 = acc.senders_sharing_3;
+    r.fallback_rate_sharing_3 =
+        acc.senders_sharing_3 ? static_cast<double>(acc.fallbacks_sharing_3) / acc.senders_sharing_3
+                              : 0.0;
     r.precision = acc.matches ? static_cast<double>(acc.correct) / acc.matches : 0.0;
     r.recall = acc.co_visible ? static_cast<double>(acc.correct) / acc.co_visible : 0.0;
     r.milliseconds = acc.calls ? acc.milliseconds / acc.calls : 0.0;
@@ -150,9 +159,9 @@ std::string CalibrationStudy::Table(const std::vector<CalibrationRow>& rows) {
   std::ostringstream out;
   char line[256];
   std::snprintf(line, sizeof(line),
-                "%-12s %-9s %5s %-8s %5s  %-21s %-21s %5s %5s %5s %6s %6s %5s\n", "scenario",
+                "%-12s %-9s %5s %-8s %5s  %-21s %-21s %5s %5s %5s %6s %6s %6s %5s\n", "scenario",
                 "boxes", "sigma", "aligner", "pairs", "trans m med/p95 b->a",
-                "rot deg med/p95 b->a", "worse", "prec", "recal", "fallbk", "ms", "covis");
+                "rot deg med/p95 b->a", "worse", "prec", "recal", "fallbk", "fb>=3", "ms", "covis");
   out << line;
   for (const CalibrationRow& r : rows) {
     char t[40], rot[40];
@@ -161,10 +170,12 @@ std::string CalibrationStudy::Table(const std::vector<CalibrationRow>& rows) {
     std::snprintf(rot, sizeof(rot), "%.2f/%.2f->%.3f/%.2f", r.before_median_deg, r.before_p95_deg,
                   r.after_median_deg, r.after_p95_deg);
     std::snprintf(line, sizeof(line),
-                  "%-12s %-9s %5.2f %-8s %5lld  %-21s %-21s %5.2f %5.2f %5.2f %6.2f %6.2f %5.1f\n",
+                  "%-12s %-9s %5.2f %-8s %5lld  %-21s %-21s %5.2f %5.2f %5.2f %6.2f %6.2f %6.2f "
+                  "%5.1f\n",
                   r.scenario.c_str(), r.boxes.c_str(), r.sigma, r.aligner.c_str(),
                   static_cast<long long>(r.senders), t, rot, r.worse_fraction, r.precision,
-                  r.recall, r.fallback_rate, r.milliseconds, r.co_visible);
+                  r.recall, r.fallback_rate, r.fallback_rate_sharing_3, r.milliseconds,
+                  r.co_visible);
     out << line;
   }
   return out.str();
@@ -191,6 +202,8 @@ std::string CalibrationStudy::Json(const std::vector<CalibrationRow>& rows,
                      {"precision", r.precision},
                      {"recall", r.recall},
                      {"fallback_rate", r.fallback_rate},
+                     {"senders_sharing_3", r.senders_sharing_3},
+                     {"fallback_rate_sharing_3", r.fallback_rate_sharing_3},
                      {"ms_per_ego_frame", r.milliseconds},
                      {"co_visible", r.co_visible}});
   }

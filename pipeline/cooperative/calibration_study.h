@@ -37,6 +37,10 @@ struct CalibrationRow {
   double worse_fraction = 0;         ///< senders whose error grew (translation)
   double precision = 0, recall = 0;  ///< of the matches, against the true identities
   double fallback_rate = 0;
+  /// Over the senders that sent >= 3 of the vehicles the ego sent (true identities): those
+  /// a calibration from shared objects can be asked to handle.
+  std::int64_t senders_sharing_3 = 0;
+  double fallback_rate_sharing_3 = 0;
   double milliseconds = 0;  ///< per Calibrate() call (one ego-frame)
   double co_visible = 0;    ///< mean objects both the ego and the sender sent
 };
@@ -54,6 +58,7 @@ class CalibrationStudy {
   struct Accumulator {
     std::vector<double> before_m, before_deg, after_m, after_deg;
     std::int64_t worse = 0, fallbacks = 0, senders = 0, calls = 0;
+    std::int64_t senders_sharing_3 = 0, fallbacks_sharing_3 = 0;
     std::int64_t matches = 0, correct = 0, co_visible = 0;
     double milliseconds = 0;
   };

@@ -126,7 +126,7 @@ torch::Tensor PointPillarsNetImpl::Scatter(const torch::Tensor& pillar_features,
   return canvas.view({c, input.batch, ny, nx}).permute({1, 0, 2, 3}).contiguous();
 }
 
-HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
+std::vector<torch::Tensor> PointPillarsNetImpl::Encode(const PillarTensors& input) {
   // Pillar feature net: a shared linear layer per point, max over each pillar's points.
   const std::int64_t pillars = input.pillar_cell.size(0);
   torch::Tensor x = torch::relu(pfn_norm_(pfn_linear_(input.points)));
@@ -135,19 +135,33 @@ HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
     const torch::Tensor index = input.point_pillar.unsqueeze(1).expand_as(x);
     pillar_features = pillar_features.scatter_reduce(0, index, x, "amax", /*include_self=*/true);
   }
-  // Backbone and upsampling to the head's stride.
   torch::Tensor bev = Scatter(pillar_features, input);
-  std::vector<torch::Tensor> ups;
-  for (std::size_t i = 0; i < blocks_.size(); ++i) {
-    bev = blocks_[i]->forward(bev);
-    ups.push_back(upsamples_[i]->forward(bev));
+  std::vector<torch::Tensor> scales;
+  for (torch::nn::Sequential& block : blocks_) {
+    bev = block->forward(bev);
+    scales.push_back(bev);
   }
+  return scales;
+}
+
+torch::Tensor PointPillarsNetImpl::Neck(const std::vector<torch::Tensor>& scales) {
+  std::vector<torch::Tensor> ups;
+  for (std::size_t i = 0; i < upsamples_.size(); ++i)
+    ups.push_back(upsamples_[i]->forward(scales[i]));
+  return torch::cat(ups, 1);
+}
+
+HeadOutput PointPillarsNetImpl::Heads(const torch::Tensor& features) {
   HeadOutput out;
-  out.features = torch::cat(ups, 1);
-  out.heatmap = heatmap_head_(out.features);
-  out.box = box_head_(out.features);
-  out.log_var = variance_head_(out.features).clamp(-10.0, 10.0);
+  out.features = features;
+  out.heatmap = heatmap_head_(features);
+  out.box = box_head_(features);
+  out.log_var = variance_head_(features).clamp(-10.0, 10.0);
   return out;
+}
+
+HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
+  return Heads(Neck(Encode(input)));
 }
 
 TargetTensors ToTensors(const std::vector<HeadTargets>& targets, const DetectorConfig& config) {

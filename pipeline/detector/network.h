@@ -13,6 +13,7 @@
 
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "pipeline/detector/center_head.h"
 #include "pipeline/detector/detector_config.h"
@@ -41,7 +42,16 @@ struct HeadOutput {
 class PointPillarsNetImpl : public torch::nn::Module {
  public:
   explicit PointPillarsNetImpl(const DetectorConfig& config);
+  /// Heads(Neck(Encode(input))): the single-agent detector.
   HeadOutput forward(const PillarTensors& input);
+  /// PFN, scatter and the backbone blocks: one BEV map per block, [B, channels[i], ny / 2^(i+1),
+  /// nx / 2^(i+1)] (strides 2, 4, 8 in pillars) — the scales a multi-scale fusion works on.
+  std::vector<torch::Tensor> Encode(const PillarTensors& input);
+  /// Every scale upsampled to the head's stride and concatenated: the frozen feature map
+  /// [B, blocks * U, head_ny, head_nx].
+  torch::Tensor Neck(const std::vector<torch::Tensor>& scales);
+  /// The 1×1 heads over a feature map of the Neck's shape (one agent's, or a fused one).
+  HeadOutput Heads(const torch::Tensor& features);
 
  private:
   torch::Tensor Scatter(const torch::Tensor& pillar_features, const PillarTensors& input) const;
