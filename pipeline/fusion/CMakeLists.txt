@@ -2,6 +2,7 @@
 # frame and the fusion methods over them (libtorch, CPU).
 find_package(Torch REQUIRED)
 add_library(codiff_fusion
+  feature_fusion.cpp
   warp.cpp
 )
 codiff_target_defaults(codiff_fusion)
