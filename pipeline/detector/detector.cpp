@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <optional>
 
 #include "pipeline/detector/network.h"
 #include "pipeline/detector/nms.h"
@@ -192,16 +193,28 @@ std::vector<Detection> Detector::Detect(const lidar::PointCloud& cloud,
 }
 
 std::vector<Detection> Detector::Detect(const DetectorSample& sample, int max_pillars) const {
-  const DetectorConfig& c = state_->config;
+  torch::NoGradGuard no_grad;
+  const std::optional<detail::HeadOutput> out = detail::Forward(*state_, sample, max_pillars);
+  if (!out) return {};
+  return detail::DecodeDetections(state_->config, *out);
+}
+
+namespace detail {
+
+std::optional<HeadOutput> Forward(DetectorState& state, const DetectorSample& sample,
+                                  int max_pillars) {
+  const DetectorConfig& c = state.config;
   GridConfig grid = c.grid;
   if (max_pillars > 0) grid.max_pillars = max_pillars;
   PillarBatch batch;
   Pillarizer(grid).Run(sample.x.data(), sample.y.data(), sample.z.data(), sample.intensity.data(),
                        sample.x.size(), &batch);
-  if (batch.pillars == 0) return {};
-  torch::NoGradGuard no_grad;
-  const detail::HeadOutput out = state_->net->forward(
-      detail::ToTensors({&batch}, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
+  if (batch.pillars == 0) return std::nullopt;
+  return state.net->forward(
+      ToTensors({&batch}, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
+}
+
+std::vector<Detection> DecodeDetections(const DetectorConfig& c, const HeadOutput& out) {
   // Peaks: cells that are the maximum of their 3 × 3 neighbourhood in their group's heatmap.
   const torch::Tensor heat = torch::sigmoid(out.heatmap);
   const torch::Tensor pooled = torch::max_pool2d(heat, 3, 1, 1);
@@ -236,5 +249,7 @@ std::vector<Detection> Detector::Detect(const DetectorSample& sample, int max_pi
   }
   return detections;
 }
+
+}  // namespace detail
 
 }  // namespace codiff::pipeline

@@ -122,7 +122,9 @@ class Detector {
   const DetectorConfig& config() const;
   std::int64_t parameter_count() const;
 
-  detail::DetectorState& state() { return *state_; }
+  /// The network and its config (for the training and fusion code that speaks torch). Not
+  /// thread-safe: one detector runs one forward pass at a time.
+  detail::DetectorState& state() const { return *state_; }
 
  private:
   std::unique_ptr<detail::DetectorState> state_;

@@ -12,10 +12,12 @@
 #include <torch/torch.h>
 
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "pipeline/detector/center_head.h"
+#include "pipeline/detector/detector.h"
 #include "pipeline/detector/detector_config.h"
 #include "pipeline/detector/pillars.h"
 
@@ -97,6 +99,16 @@ struct DetectorState {
 
   explicit DetectorState(const DetectorConfig& c) : config(c), net(c) {}
 };
+
+/// The network's outputs for one sample (batch 1), or nothing if no point fell in a pillar.
+/// `max_pillars` > 0 overrides the config's pillar budget. Gradients are recorded unless the
+/// caller holds a torch::NoGradGuard.
+std::optional<HeadOutput> Forward(DetectorState& state, const DetectorSample& sample,
+                                  int max_pillars = 0);
+
+/// Boxes from head outputs of batch 1 (one agent's, or the heads run over a fused map): 3 × 3
+/// heatmap peaks above the score threshold, decoded, rotated NMS, variances from the log σ².
+std::vector<Detection> DecodeDetections(const DetectorConfig& config, const HeadOutput& out);
 
 /// The architecture tag written into every weights file.
 /// v1 was the anchor head (one 3.9 × 1.6 m anchor at 0° and 90°, sine-trick heading and a

@@ -3,6 +3,7 @@
 find_package(Torch REQUIRED)
 add_library(codiff_fusion
   feature_fusion.cpp
+  intermediate.cpp
   warp.cpp
 )
 codiff_target_defaults(codiff_fusion)

@@ -14,23 +14,14 @@
 #include "sim/error.h"
 #include "sim/files.h"
 #include "sim/random.h"
+#include "tests/detector/tiny_detector.h"
 
 namespace codiff::pipeline {
 namespace {
 
 namespace fs = std::filesystem;
 
-DetectorConfig TinyConfig() {
-  DetectorConfig c;
-  c.grid.x_min = c.grid.y_min = -12.8;
-  c.grid.x_max = c.grid.y_max = 12.8;
-  c.grid.max_pillars = 4096;
-  c.network.pillar_channels = 16;
-  c.network.layers = {1, 1, 1};
-  c.network.channels = {16, 16, 32};
-  c.network.upsample_channels = 16;
-  return c;
-}
+DetectorConfig TinyConfig() { return TinyDetectorConfig(16); }
 
 // Ground points on a lattice and points on the sides and roofs of `cars` (z from the road).
 DetectorSample SyntheticSample(std::uint64_t seed, int cars) {

@@ -1,0 +1,61 @@
+#pragma once
+// Intermediate (feature) fusion for the cooperative runner, torch-free: every agent runs the
+// detector's encoder once on its own sweep (the frozen feature interface of
+// pipeline/detector/detector.h), sends the map with its pose, and the ego warps each received map
+// into its own ground frame with the pose it believes (received or calibrated; warp.h), fuses the
+// maps cell by cell (feature_fusion.h) and runs the detector's heads over the fused map.
+//
+//   FeatureMap ego = EncodeAgent(detector, ego_sample);
+//   std::vector<Detection> boxes =
+//       IntermediateFusion(detector, "fcooper", ego_pose, ego, {{&sender_map, sender_pose}});
+//
+// Methods: "fcooper" (element-wise max) and "attfuse" (per-cell attention), both without learnt
+// fusion parameters, over the single-agent detector's weights.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "pipeline/detector/detector.h"
+#include "sim/world_state.h"
+
+namespace codiff::pipeline::fusion {
+
+/// One agent's BEV feature map in its ground frame G ([C, head_ny, head_nx], float32), or empty
+/// when its sweep filled no pillar. Cheap to copy (shared, immutable).
+class FeatureMap {
+ public:
+  FeatureMap() = default;
+  bool empty() const { return impl_ == nullptr; }
+  std::int64_t channels() const;
+  /// Size of the message that carries it: float32, uncompressed (C × ny × nx × 32 bits).
+  std::int64_t bits() const;
+
+  struct Impl;  ///< defined in feature_map_impl.h (torch)
+  explicit FeatureMap(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
+  const Impl* impl() const { return impl_.get(); }
+
+ private:
+  std::shared_ptr<const Impl> impl_;
+};
+
+/// The encoder (PFN, backbone, neck) of `detector` on one agent's sample (in its G).
+FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample);
+
+/// A received map and the pose the ego places it with (believed X_W_Lj of the sender).
+struct PlacedMap {
+  const FeatureMap* map = nullptr;
+  sim::PlanarPose pose;
+};
+
+/// The method names IntermediateFusion accepts.
+const std::vector<std::string>& IntermediateMethods();
+
+/// Boxes in the ego's ground frame G from the ego's map and the received ones (empty maps are
+/// skipped). An empty ego map gives no boxes. @throws codiff::Error for an unknown method.
+std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
+                                          const sim::PlanarPose& ego_pose, const FeatureMap& ego,
+                                          const std::vector<PlacedMap>& others);
+
+}  // namespace codiff::pipeline::fusion

@@ -1,0 +1,102 @@
+// Intermediate fusion end to end on a small untrained detector: with no sender, or a sender that
+// sees exactly what the ego sees, every method reproduces the single-agent detector.
+#include "pipeline/fusion/intermediate.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "pipeline/fusion/feature_map_impl.h"
+#include "sim/error.h"
+#include "sim/random.h"
+#include "tests/detector/tiny_detector.h"
+
+namespace codiff::pipeline::fusion {
+namespace {
+
+DetectorConfig SmallConfig() {
+  DetectorConfig c = TinyDetectorConfig(8);
+  c.postprocess.score_threshold = 0.0;  // an untrained head scores ~0.01: keep its peaks
+  return c;
+}
+
+DetectorSample Cloud(std::uint64_t seed) {
+  sim::Rng rng(seed);
+  DetectorSample s;
+  for (int i = 0; i < 4000; ++i) {
+    s.x.push_back(static_cast<float>(-12 + 24 * rng.Uniform()));
+    s.y.push_back(static_cast<float>(-12 + 24 * rng.Uniform()));
+    s.z.push_back(static_cast<float>(2 * rng.Uniform()));
+    s.intensity.push_back(static_cast<float>(rng.Uniform()));
+  }
+  return s;
+}
+
+void ExpectSame(const std::vector<Detection>& a, const std::vector<Detection>& b) {
+  ASSERT_FALSE(a.empty());
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    EXPECT_NEAR(a[i].score, b[i].score, 1e-5) << i;
+    EXPECT_NEAR((a[i].box.center - b[i].box.center).norm(), 0.0, 1e-4) << i;
+  }
+}
+
+TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetector) {
+  const Detector detector(SmallConfig(), 3);
+  const DetectorSample sample = Cloud(1);
+  const FeatureMap map = EncodeAgent(detector, sample);
+  ASSERT_FALSE(map.empty());
+  const std::vector<Detection> single = detector.Detect(sample);
+  sim::PlanarPose pose;
+  pose.position = {100.0, -40.0, 1.9};
+  pose.yaw = 0.7;
+  for (const std::string& method : IntermediateMethods()) {
+    SCOPED_TRACE(method);
+    ExpectSame(IntermediateFusion(detector, method, pose, map, {}), single);
+    // A sender at the ego's own pose with the ego's own sweep adds nothing.
+    ExpectSame(IntermediateFusion(detector, method, pose, map, {{&map, pose}}), single);
+  }
+}
+
+TEST(IntermediateFusion, AFarSenderIsMaskedOut) {
+  const Detector detector(SmallConfig(), 3);
+  const FeatureMap ego = EncodeAgent(detector, Cloud(1)), other = EncodeAgent(detector, Cloud(2));
+  sim::PlanarPose ego_pose, far;
+  far.position = {200.0, 0.0, 0.0};  // its grid does not reach the ego's
+  const std::vector<Detection> alone = IntermediateFusion(detector, "fcooper", ego_pose, ego, {});
+  ExpectSame(IntermediateFusion(detector, "fcooper", ego_pose, ego, {{&other, far}}), alone);
+  // The same sender next to the ego does change what it detects: the check above can fail.
+  sim::PlanarPose near;
+  near.position = {3.0, 1.0, 0.0};
+  const std::vector<Detection> joined =
+      IntermediateFusion(detector, "fcooper", ego_pose, ego, {{&other, near}});
+  bool differs = joined.size() != alone.size();
+  for (std::size_t i = 0; !differs && i < joined.size(); ++i) {
+    differs = std::abs(joined[i].score - alone[i].score) > 1e-4;
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST(IntermediateFusion, MessageSizeIsTheMapInFloat32) {
+  const Detector detector(SmallConfig(), 3);
+  const FeatureMap map = EncodeAgent(detector, Cloud(1));
+  const DetectorConfig& c = detector.config();
+  EXPECT_EQ(map.channels(), 3 * c.network.upsample_channels);
+  EXPECT_EQ(map.bits(), map.channels() * c.head_nx() * c.head_ny() * 32);
+  EXPECT_TRUE(EncodeAgent(detector, DetectorSample{}).empty());
+}
+
+TEST(IntermediateFusion, UnknownMethodIsAnError) {
+  const Detector detector(SmallConfig(), 3);
+  const FeatureMap map = EncodeAgent(detector, Cloud(1));
+  try {
+    IntermediateFusion(detector, "v2vnet", {}, map, {});
+    FAIL() << "accepted an unknown method";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()),
+              "intermediate fusion: unknown method 'v2vnet' (fcooper | attfuse)");
+  }
+}
+
+}  // namespace
+}  // namespace codiff::pipeline::fusion
