@@ -397,6 +397,10 @@ std::string BoxQualityTable(const BoxErrors& e, const std::vector<ClassRecall>& 
   return out.str();
 }
 
+const char* DifferenceVerdict(const ApInterval& difference) {
+  return difference.low > 0 ? "better" : difference.high < 0 ? "worse" : "tie";
+}
+
 std::string BootstrapTable(const std::vector<double>& ious,
                            const std::vector<ApInterval>& intervals, bool difference) {
   std::ostringstream out;
@@ -408,11 +412,10 @@ std::string BootstrapTable(const std::vector<double>& ious,
       std::snprintf(line, sizeof(line), "AP@%.1f %.3f  95 %% interval [%.3f, %.3f] (%d episodes)\n",
                     iou, i.value, i.low, i.high, i.episodes);
     } else {
-      const char* verdict = i.low > 0 ? "better" : i.high < 0 ? "worse" : "tie";
       std::snprintf(line, sizeof(line),
                     "AP@%.1f minus baseline %+.3f  95 %% interval [%+.3f, %+.3f] (%d episodes): "
                     "%s\n",
-                    iou, i.value, i.low, i.high, i.episodes, verdict);
+                    iou, i.value, i.low, i.high, i.episodes, DifferenceVerdict(i));
     }
     out << line;
   }

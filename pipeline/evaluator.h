@@ -123,6 +123,9 @@ std::vector<ApInterval> BootstrapAps(const std::vector<EvalFrame>& frames,
 /// MeasureBoxErrors and RecallByClass results (taken at IoU 0.5, score >= 0.3) as a text table.
 std::string BoxQualityTable(const BoxErrors& errors, const std::vector<ClassRecall>& recall);
 
+/// The verdict on an AP difference: "better" / "worse" when its interval excludes 0, else "tie".
+const char* DifferenceVerdict(const ApInterval& difference);
+
 /// BootstrapAps results as a text table ("AP@0.5 0.871 95 % interval [0.842, 0.897] (3
 /// episodes)"); for `difference` (against a baseline), whether the interval excludes 0.
 std::string BootstrapTable(const std::vector<double>& ious,

@@ -180,15 +180,13 @@ std::string CooperativeReport::Table() const {
                     r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
       out << line;
     }
-    const auto verdict = [](const ApInterval& d) {
-      return d.low > 0 ? "better" : d.high < 0 ? "worse" : "tie";
-    };
     for (const CooperativeComparison& c : comparisons) {
       std::snprintf(line, sizeof(line),
                     "  %-18s - %-18s AP@0.5 %+.3f [%+.3f, %+.3f] %-6s  AP@0.7 %+.3f [%+.3f, %+.3f] "
                     "%s\n",
                     c.cell.c_str(), c.baseline.c_str(), c.ap50.value, c.ap50.low, c.ap50.high,
-                    verdict(c.ap50), c.ap70.value, c.ap70.low, c.ap70.high, verdict(c.ap70));
+                    DifferenceVerdict(c.ap50), c.ap70.value, c.ap70.low, c.ap70.high,
+                    DifferenceVerdict(c.ap70));
       out << line;
     }
   }
