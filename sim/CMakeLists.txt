@@ -6,6 +6,7 @@ add_library(codiff_sim
   channel.cpp
   config_io.cpp
   files.cpp
+  memory.cpp
   process.cpp
   progress.cpp
   scenario.cpp

@@ -5,6 +5,7 @@
 
 #include "sim/error.h"
 #include "sim/files.h"
+#include "sim/memory.h"
 #include "tools/commands.h"
 
 namespace {
@@ -40,6 +41,7 @@ int Run(int argc, char** argv) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  codiff::RetainLargeAllocations();
   try {
     return Run(argc, argv);
   } catch (const codiff::Error& e) {

@@ -1,6 +1,7 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
 //            [--noise 0,0.2,0.4]
-//            [--delay MS] [--methods none,late,early] [--aligners none,pcm,coalign,roco]
+//            [--delay MS] [--methods none,late,early,fcooper,attfuse] [--aligners
+//            none,pcm,coalign,roco]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
 //            [--defence-config YAML]
 //            [--out PREFIX]
@@ -15,6 +16,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/frame_source.h"
 #include "sim/error.h"
@@ -169,7 +171,10 @@ void AddRunCommand(CLI::App* app) {
       ->delimiter(',');
   cmd->add_option("--delay", flags->delay_ms, "fixed delay in ms (default: the scenario's channel)")
       ->check(NonNegativeReal());
-  cmd->add_option("--methods", flags->methods, "none, late, early")->delimiter(',');
+  cmd->add_option("--methods", flags->methods,
+                  "comma-separated, of " + pipeline::CooperativeMethodNames() +
+                      " (pipeline/cooperative/methods.h)")
+      ->delimiter(',');
   cmd->add_option("--aligners", flags->aligners, "none, pcm, coalign, roco")->delimiter(',');
   cmd->add_option("--ego", flags->ego, "agent id of the ego (default 0)");
   cmd->add_option("--scan-every", flags->scan_every, "evaluate every N-th tick")

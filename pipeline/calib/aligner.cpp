@@ -1,10 +1,10 @@
 #include "pipeline/calib/aligner.h"
 
-#include <chrono>
 #include <cmath>
 
 #include "pipeline/calib/aligner_common.h"
 #include "sim/error.h"
+#include "sim/stopwatch.h"
 
 namespace codiff::pipeline::calib {
 
@@ -94,11 +94,10 @@ class NoneAligner final : public Aligner {
   explicit NoneAligner(const CalibrationConfig& config) : config_(config) {}
   const char* name() const override { return "none"; }
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
-    const auto start = std::chrono::steady_clock::now();
+    const Stopwatch watch;
     CalibrationResult result = StartResult(messages, config_);
     result.solver_report = "no calibration";
-    result.milliseconds =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    result.milliseconds = watch.Milliseconds();
     return result;
   }
 

@@ -7,10 +7,10 @@
 // cannot be placed relative to the ego and keep their received poses.
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 
 #include "pipeline/calib/aligner_common.h"
+#include "sim/stopwatch.h"
 
 namespace codiff::pipeline::calib {
 namespace {
@@ -116,15 +116,14 @@ class CoAlignAligner final : public Aligner {
   const char* name() const override { return "coalign"; }
 
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
-    const auto start = std::chrono::steady_clock::now();
+    const Stopwatch watch;
     CalibrationResult result = StartResult(messages, config_);
     const PlanarScene scene = ToPlanarScene(messages);
     std::vector<Pose2d> estimates_e;
     for (const PlanarAgent& agent : scene.agents) estimates_e.push_back(agent.received_e);
     if (result.agents[0].fallback == Fallback::kNone) Solve(scene, &result, &estimates_e);
     FinishResult(scene, estimates_e, &result);
-    result.milliseconds =
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+    result.milliseconds = watch.Milliseconds();
     return result;
   }
 

@@ -1,12 +1,12 @@
 // The shared back end of the pcm and roco aligners (declared in aligner_common.h): matches to
 // the ego → one agent–object pose graph → plausibility checks.
 
-#include <chrono>
 #include <cmath>
 #include <map>
 #include <sstream>
 
 #include "pipeline/calib/aligner_common.h"
+#include "sim/stopwatch.h"
 
 namespace codiff::pipeline::calib {
 namespace {
@@ -119,7 +119,7 @@ void SolveRound(const PlanarScene& scene, const CalibrationConfig& config,
 
 CalibrationResult MatchAndSolve(const std::vector<AgentMessage>& messages,
                                 const CalibrationConfig& config, const BoxMatcher& matcher) {
-  const auto start = std::chrono::steady_clock::now();
+  const Stopwatch watch;
   CalibrationResult result = StartResult(messages, config);
   const PlanarScene scene = ToPlanarScene(messages);
   std::vector<Pose2d> estimates_e;
@@ -131,8 +131,7 @@ CalibrationResult MatchAndSolve(const std::vector<AgentMessage>& messages,
     }
   }
   FinishResult(scene, estimates_e, &result);
-  result.milliseconds =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  result.milliseconds = watch.Milliseconds();
   return result;
 }
 

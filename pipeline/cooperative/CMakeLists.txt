@@ -1,4 +1,4 @@
-# codiff_cooperative: cooperative methods (late, early fusion) and the online runner that chains
+# codiff_cooperative: cooperative methods (late, early and feature fusion) and the online runner that chains
 # detector -> channel -> aligner -> fusion -> evaluator each tick.
 add_library(codiff_cooperative
   attacks.cpp
@@ -6,10 +6,11 @@ add_library(codiff_cooperative
   defence.cpp
   free_space.cpp
   fusion.cpp
+  methods.cpp
   runner.cpp
   runner_report.cpp
 )
 codiff_target_defaults(codiff_cooperative)
 target_link_libraries(codiff_cooperative
-  PUBLIC codiff_detector codiff_calib
+  PUBLIC codiff_detector codiff_calib codiff_fusion
   PRIVATE nlohmann_json::nlohmann_json)

@@ -7,8 +7,10 @@
 
 #include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/fusion.h"
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/ground_truth.h"
 #include "sim/error.h"
+#include "sim/stopwatch.h"
 
 namespace codiff::pipeline {
 
@@ -48,10 +50,12 @@ void CooperativeConfig::Validate(const std::string& source) const {
   auto require = [&](bool ok, const char* field, const std::string& expectation) {
     if (!ok) throw MakeError(source, ": '", field, "': expected ", expectation);
   };
-  require(!methods.empty(), "methods", "at least one of none, late, early");
-  for (const std::string& m : methods) {
-    require(m == "none" || m == "late" || m == "early", "methods",
-            "none | late | early, got '" + m + "'");
+  require(!methods.empty(), "methods", "at least one of " + CooperativeMethodNames());
+  for (std::size_t i = 0; i < methods.size(); ++i) {
+    require(FindCooperativeMethod(methods[i]) != nullptr, "methods",
+            CooperativeMethodNames() + ", got '" + methods[i] + "'");
+    require(std::count(methods.begin(), methods.begin() + i, methods[i]) == 0, "methods",
+            "each method once, got '" + methods[i] + "' twice");
   }
   require(!aligners.empty(), "aligners", "at least one of none, pcm, coalign, roco");
   require(!noise_levels.empty(), "noise", "at least one level");
@@ -87,15 +91,28 @@ void CooperativeRunner::BeginEpisode(const std::string& episode) {
 }
 
 void CooperativeRunner::Process(CooperativeFrame frame) {
-  // Every agent detects once on its own sweep (reused by delayed messages of later ticks).
+  // Every agent runs its detector once on its own sweep: its boxes and, for the feature methods,
+  // the BEV map it sends (both reused by delayed messages of later ticks).
   auto& detected = detections_[frame.tick];
   for (const AgentFrame& agent : frame.agents) {
-    detected[agent.id] = detector_.Detect(agent.cloud, SensorHeight(agent));
+    const double height = SensorHeight(agent);
+    if (!WantsFeatures()) {
+      detected[agent.id] = detector_.Detect(agent.cloud, height);
+      continue;
+    }
+    fusion::EncodedAgent encoded =
+        fusion::EncodeAndDetect(detector_, MakeSample(agent.cloud, height));
+    for (Detection& d : encoded.boxes) d.box.center.z() -= height;  // G -> L
+    detected[agent.id] = std::move(encoded.boxes);
+    features_[frame.tick][agent.id] = std::move(encoded.map);
   }
   history_.Push(std::move(frame));
   const CooperativeFrame& now = history_.Latest();
   while (!detections_.empty() && history_.At(detections_.begin()->first) == nullptr) {
     detections_.erase(detections_.begin());
+  }
+  while (!features_.empty() && history_.At(features_.begin()->first) == nullptr) {
+    features_.erase(features_.begin());
   }
   const std::size_t ego = now.IndexOfAgent(config_.ego, "cooperative run ego");
 
@@ -113,7 +130,7 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   // (pipeline/cooperative/defence.h).
   const std::optional<Box3d> self = OwnVehicle(now, now.agents[ego]);
   std::optional<FreeSpaceMap> free_space;
-  if (config_.defence.enabled() && (Wants("late") || Wants("early"))) {
+  if (config_.defence.enabled() && WantsMessages()) {
     free_space.emplace(now.agents[ego].cloud, SensorHeight(now.agents[ego]),
                        config_.defence.free_space, self ? &*self : nullptr);
   }
@@ -135,9 +152,11 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
   const std::vector<Message> messages = Receive(history_, ego.id, channel);
   const sim::PlanarPose& ego_pose = messages[0].transmission.noisy_pose;
   const std::vector<Detection>& ego_boxes = detections_.at(now.tick).at(ego.id);
-  Level level{noise, &ego, ego_pose, &ego_boxes, &truth, own_vehicle, free_space, {}, {}};
+  static const fusion::FeatureMap kNoMap;
+  const fusion::FeatureMap& ego_map = WantsFeatures() ? features_.at(now.tick).at(ego.id) : kNoMap;
+  Level level{noise, &ego, ego_pose, &ego_boxes, &ego_map, &truth, own_vehicle, free_space, {}, {}};
   if (Wants("none")) cells_[{"none", "-", noise}].push_back(FrameOf(level, ego_boxes));
-  if (!Wants("late") && !Wants("early")) return;
+  if (!WantsMessages()) return;
 
   // The delivered messages with what their senders put in them; the defence's first stage
   // refuses some where they enter, before any aligner sees them.
@@ -157,7 +176,16 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
       level.refused.emplace_back(attacked, reason);
       continue;
     }
-    level.incoming.push_back({&m, std::move(content)});
+    fusion::FeatureMap map;
+    if (WantsFeatures()) {
+      // An honest sender's map is the one it computed at its tick; a corrupted sweep is encoded
+      // as sent, and a non-finite attacker poisons the map itself.
+      map = content.owned
+                ? fusion::EncodeAgent(detector_, MakeSample(*content.cloud, SensorHeight(*m.data)))
+                : features_.at(tick).at(m.sender);
+      if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
+    }
+    level.incoming.push_back({&m, std::move(content), std::move(map)});
   }
   std::vector<calib::AgentMessage> calib_messages{ToCalibMessage(ego.id, ego_pose, ego_boxes)};
   for (const Incoming& in : level.incoming) {
@@ -183,6 +211,18 @@ EvalFrame CooperativeRunner::FrameOf(const Level& level,
 
 bool CooperativeRunner::Wants(const char* method) const {
   return std::find(config_.methods.begin(), config_.methods.end(), method) != config_.methods.end();
+}
+
+bool CooperativeRunner::WantsFeatures() const {
+  return std::any_of(config_.methods.begin(), config_.methods.end(), [](const std::string& m) {
+    const MethodInfo* info = FindCooperativeMethod(m);
+    return info != nullptr && info->message == MessageKind::kFeatures;
+  });
+}
+
+bool CooperativeRunner::WantsMessages() const {
+  return std::any_of(config_.methods.begin(), config_.methods.end(),
+                     [](const std::string& m) { return m != "none"; });
 }
 
 void CooperativeRunner::CountPoseErrors(const Level& level, const sim::Transmission& t,
@@ -219,6 +259,8 @@ void CooperativeRunner::FuseWith(const std::string& name, const calib::Calibrati
   screened.reserve(level.incoming.size());
   std::vector<PlacedDetections> placed;
   std::vector<PlacedCloud> clouds;
+  std::vector<fusion::PlacedMap> maps;
+  std::vector<int> senders;  // of `maps`
   for (std::size_t k = 0; k < level.incoming.size(); ++k) {
     const sim::Transmission& t = level.incoming[k].message->transmission;
     const MessageContent& content = level.incoming[k].content;
@@ -242,21 +284,61 @@ void CooperativeRunner::FuseWith(const std::string& name, const calib::Calibrati
     if (!reason.empty()) continue;
     placed.push_back({v.pose, &screened.back().boxes});
     clouds.push_back({v.pose, screened.back().cloud});
+    // A feature map cannot be screened box by box: it is fused whole or not at all.
+    maps.push_back({&level.incoming[k].map, v.pose});
+    senders.push_back(level.incoming[k].message->sender);
   }
   const AgentFrame& ego = *level.ego;
   if (Wants("late")) {
-    cells_[{"late", name, level.noise}].push_back(FrameOf(
-        level,
-        LateFusion(level.ego_pose, *level.ego_boxes, placed, detector_.config().postprocess)));
+    const Stopwatch watch;
+    std::vector<Detection> boxes =
+        LateFusion(level.ego_pose, *level.ego_boxes, placed, detector_.config().postprocess);
+    CellCost& cost = costs_[{"late", name, level.noise}];
+    cost.milliseconds += watch.Milliseconds();
+    for (const PlacedDetections& p : placed) cost.bits += kBitsPerBox * p.boxes->size();
+    cost.messages += placed.size(), ++cost.frames;
+    cells_[{"late", name, level.noise}].push_back(FrameOf(level, boxes));
   }
   if (Wants("early")) {
+    const Stopwatch watch;
     const DetectorSample sample =
         EarlyFusionSample(level.ego_pose, ego.cloud, SensorHeight(ego), clouds);
     std::vector<Detection> boxes = early_ != nullptr
                                        ? early_->Detect(sample)
                                        : detector_.Detect(sample, config_.early_max_pillars);
     for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);
+    CellCost& cost = costs_[{"early", name, level.noise}];
+    cost.milliseconds += watch.Milliseconds();
+    for (const PlacedCloud& c : clouds) cost.bits += kBitsPerPoint * c.cloud->size();
+    cost.messages += clouds.size(), ++cost.frames;
     cells_[{"early", name, level.noise}].push_back(FrameOf(level, boxes));
+  }
+  if (WantsFeatures()) FuseFeatures(name, level, maps, senders);
+}
+
+void CooperativeRunner::FuseFeatures(const std::string& aligner, const Level& level,
+                                     const std::vector<fusion::PlacedMap>& maps,
+                                     const std::vector<int>& senders) {
+  for (const std::string& method : config_.methods) {
+    const MethodInfo* info = FindCooperativeMethod(method);
+    if (info == nullptr || info->message != MessageKind::kFeatures) continue;
+    const Stopwatch watch;
+    std::vector<std::string> refused;
+    std::vector<Detection> boxes = fusion::IntermediateFusion(detector_, method, level.ego_pose,
+                                                              *level.ego_map, maps, &refused);
+    for (Detection& d : boxes) d.box.center.z() -= SensorHeight(*level.ego);  // G -> L
+    CellCost& cost = costs_[{method, aligner, level.noise}];
+    cost.milliseconds += watch.Milliseconds();
+    ++cost.frames;
+    for (std::size_t k = 0; k < maps.size(); ++k) {
+      if (refused[k].empty()) {
+        cost.bits += static_cast<double>(maps[k].map->bits()), ++cost.messages;
+      } else if (logged_.insert({senders[k], refused[k]}).second) {
+        std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[k],
+                     refused[k].c_str());
+      }
+    }
+    cells_[{method, aligner, level.noise}].push_back(FrameOf(level, boxes));
   }
 }
 

@@ -25,13 +25,14 @@
 #include "pipeline/detector/detector.h"
 #include "pipeline/evaluator.h"
 #include "pipeline/frames.h"
+#include "pipeline/fusion/intermediate.h"
 #include "pipeline/messages.h"
 #include "sim/scenario.h"
 
 namespace codiff::pipeline {
 
 struct CooperativeConfig {
-  std::vector<std::string> methods{"none", "late", "early"};  ///< none | late | early
+  std::vector<std::string> methods{"none", "late", "early"};  ///< pipeline/cooperative/methods.h
   std::vector<std::string> aligners{"none", "pcm"};           ///< none | pcm | coalign | roco
   std::vector<double> noise_levels{0.0, 0.2,
                                    0.4};  ///< σt (m) = σr (degrees), as the paper's tables
@@ -62,6 +63,8 @@ struct CooperativeRow {
   double fallback_rate = 0, calibrate_ms = 0;
   std::map<std::string, int> fallback_reasons;
   DefenceStats defence;  ///< messages used and refused (the same for every method)
+  double fuse_ms = 0;    ///< the ego's fusion work per frame: placing, fusing, the heads, NMS
+  double mbit_per_message = 0;  ///< mean size of a fused message (methods.h: what counts)
   ApInterval ap50_interval, ap70_interval;  ///< episode bootstrap (with >= 2 episodes)
 };
 
@@ -101,12 +104,18 @@ class CooperativeRunner {
   struct Incoming {  // a message past the defence's first stage
     const Message* message = nullptr;
     MessageContent content;
+    fusion::FeatureMap map;  ///< what a feature message carries (empty without feature methods)
+  };
+  struct CellCost {  // per cell: the ego's fusion time and the messages it fused
+    double milliseconds = 0, bits = 0;
+    std::int64_t frames = 0, messages = 0;
   };
   struct Level {  // one noise level of the current tick
     double noise;
     const AgentFrame* ego;
     sim::PlanarPose ego_pose;  ///< believed
     const std::vector<Detection>* ego_boxes;
+    const fusion::FeatureMap* ego_map;  ///< empty without feature methods
     const std::vector<GtBox>* truth;
     const Box3d* own_vehicle;        ///< the ego's body in E (null for an RSU): never a detection
     const FreeSpaceMap* free_space;  ///< null when the defence is off
@@ -119,8 +128,12 @@ class CooperativeRunner {
                 const Level& level);
   void CountPoseErrors(const Level& level, const sim::Transmission& t,
                        const calib::AgentCalibration& c, PoseErrors* errors);
+  void FuseFeatures(const std::string& aligner, const Level& level,
+                    const std::vector<fusion::PlacedMap>& maps, const std::vector<int>& senders);
   EvalFrame FrameOf(const Level& level, const std::vector<Detection>& boxes) const;
   bool Wants(const char* method) const;
+  bool WantsFeatures() const;
+  bool WantsMessages() const;  ///< any method that fuses what others send
 
   const Detector& detector_;
   const Detector* early_;
@@ -132,6 +145,8 @@ class CooperativeRunner {
   std::string episode_;  ///< "" until BeginEpisode
   std::set<std::string> episodes_;
   std::map<std::int64_t, std::map<int, std::vector<Detection>>> detections_;  ///< tick -> agent
+  std::map<std::int64_t, std::map<int, fusion::FeatureMap>> features_;        ///< tick -> agent
+  std::map<CellKey, CellCost> costs_;
   std::map<CellKey, std::vector<EvalFrame>> cells_;
   std::map<std::pair<std::string, double>, PoseErrors> pose_errors_;  ///< (aligner, noise)
   std::map<std::pair<std::string, double>, DefenceStats> defence_;    ///< (aligner, noise)

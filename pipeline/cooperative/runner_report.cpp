@@ -6,6 +6,7 @@
 #include <set>
 #include <sstream>
 
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/statistics.h"
 
@@ -43,10 +44,18 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
     }
     if (const auto d = defence_.find({aligner, noise}); d != defence_.end())
       row.defence = d->second;
+    if (const auto c = costs_.find(key); c != costs_.end()) {
+      const CellCost& cost = c->second;
+      row.fuse_ms = cost.frames ? cost.milliseconds / cost.frames : 0.0;
+      row.mbit_per_message = cost.messages ? cost.bits / cost.messages / 1e6 : 0.0;
+    }
     report.rows.push_back(row);
   }
-  // Methods in the order none, late, early; then aligner; then noise.
-  const auto rank = [](const std::string& m) { return m == "none" ? 0 : m == "late" ? 1 : 2; };
+  // Methods in the registry's order (methods.h); then aligner; then noise.
+  const auto rank = [](const std::string& m) {
+    const MethodInfo* info = FindCooperativeMethod(m);
+    return info == nullptr ? CooperativeMethods().size() : info - CooperativeMethods().data();
+  };
   std::stable_sort(report.rows.begin(), report.rows.end(),
                    [&](const CooperativeRow& a, const CooperativeRow& b) {
                      return std::make_tuple(rank(a.method), a.aligner, a.noise) <
@@ -70,7 +79,8 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
     if (r.method == "none") continue;
     const CellKey cell{r.method, r.aligner, r.noise};
     compare(cell, {"none", "-", r.noise});
-    if (r.method == "early") compare(cell, {"late", r.aligner, r.noise});
+    if (r.method != "late") compare(cell, {"late", r.aligner, r.noise});
+    if (r.method != "late" && r.method != "early") compare(cell, {"early", r.aligner, r.noise});
     if (r.noise > 0) compare(cell, {r.method, r.aligner, 0.0});
   }
   return report;
@@ -143,13 +153,14 @@ std::string CooperativeReport::Table() const {
   std::ostringstream out;
   out << source << ", " << frames << " frames\n";
   char line[240];
-  std::snprintf(line, sizeof(line), "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s\n",
-                "method", "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
-                "pose err deg b->a", "fallbk", "ms", "rejH", "rejA");
+  std::snprintf(line, sizeof(line),
+                "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s %7s %8s\n", "method",
+                "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
+                "pose err deg b->a", "fallbk", "cal ms", "rejH", "rejA", "fuse ms", "Mbit/msg");
   out << line;
   for (const CooperativeRow& r : rows) {
     char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-", rej_h[16] = "-",
-         rej_a[16] = "-";
+         rej_a[16] = "-", fuse[16] = "-", mbit[16] = "-";
     if (r.method != "none") {
       const DefenceStats& d = r.defence;
       std::snprintf(pose_m, sizeof(pose_m), "%.3f -> %.3f", r.median_before_m, r.median_after_m);
@@ -157,6 +168,8 @@ std::string CooperativeReport::Table() const {
                     r.median_after_deg);
       std::snprintf(fall, sizeof(fall), "%.2f", r.fallback_rate);
       std::snprintf(ms, sizeof(ms), "%.2f", r.calibrate_ms);
+      std::snprintf(fuse, sizeof(fuse), "%.1f", r.fuse_ms);
+      std::snprintf(mbit, sizeof(mbit), "%.3f", r.mbit_per_message);
       if (d.honest)
         std::snprintf(rej_h, sizeof(rej_h), "%.3f", Fraction(d.honest_rejected, d.honest));
       if (d.attacked) {
@@ -164,9 +177,10 @@ std::string CooperativeReport::Table() const {
       }
     }
     std::snprintf(line, sizeof(line),
-                  "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s\n",
+                  "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s\n",
                   r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
-                  static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a);
+                  static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a,
+                  fuse, mbit);
     out << line;
   }
   if (episodes >= 2) {
@@ -202,8 +216,9 @@ std::string CooperativeReport::Table() const {
   }
   out << "(noise: sigma_t m = sigma_r deg; pose errors: median relative-pose error of honest "
          "delivered senders before -> after the aligner; rejH / rejA: fraction of honest / "
-         "attacked messages refused by the defence; AP: BEV IoU, VOC all-point, global "
-         "sorting)\n";
+         "attacked messages refused by the defence; fuse ms: the ego's fusion work per frame "
+         "after every agent's own detector pass; Mbit/msg: mean fused message, float32 boxes, "
+         "points or feature map; AP: BEV IoU, VOC all-point, global sorting)\n";
   return out.str();
 }
 
@@ -223,6 +238,8 @@ std::string CooperativeReport::Json() const {
                          {"pose_error_after_deg", r.median_after_deg},
                          {"fallback_rate", r.fallback_rate},
                          {"calibrate_ms", r.calibrate_ms},
+                         {"fuse_ms", r.fuse_ms},
+                         {"mbit_per_message", r.mbit_per_message},
                          {"fallback_reasons", r.fallback_reasons},
                          {"defence", DefenceJson(r.defence)}});
     if (episodes >= 2) {

@@ -1,6 +1,5 @@
 # codiff_detector: the single-agent PointPillars detector with uncertainty (libtorch, CPU).
 # Only network.cpp, detector.cpp and trainer.cpp include <torch/torch.h>.
-find_package(Torch REQUIRED)
 add_library(codiff_detector
   center_head.cpp
   detector.cpp

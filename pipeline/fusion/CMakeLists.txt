@@ -1,6 +1,5 @@
 # codiff_fusion: intermediate (feature) fusion — warping received BEV feature maps into the ego's
 # frame and the fusion methods over them (libtorch, CPU).
-find_package(Torch REQUIRED)
 add_library(codiff_fusion
   feature_fusion.cpp
   intermediate.cpp

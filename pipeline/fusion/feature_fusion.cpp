@@ -7,10 +7,12 @@
 
 namespace codiff::pipeline::fusion {
 
-std::pair<torch::Tensor, torch::Tensor> Stack(const std::vector<AgentMap>& agents) {
+namespace {
+
+// @throws codiff::Error if there is no agent or the shapes differ.
+void CheckAgents(const std::vector<AgentMap>& agents) {
   if (agents.empty()) throw MakeError("feature fusion: no agent (the ego comes first)");
   const torch::Tensor& ego = agents.front().features;
-  std::vector<torch::Tensor> features, masks;
   for (std::size_t i = 0; i < agents.size(); ++i) {
     const AgentMap& a = agents[i];
     if (a.features.sizes() != ego.sizes() || a.features.dim() != 3 || a.mask.dim() != 3 ||
@@ -19,28 +21,46 @@ std::pair<torch::Tensor, torch::Tensor> Stack(const std::vector<AgentMap>& agent
                       " and mask ", a.mask.sizes(), "; expected ", ego.sizes(), " and [1, ",
                       ego.size(1), ", ", ego.size(2), "]");
     }
-    features.push_back(a.features);
-    masks.push_back(i == 0 ? torch::ones_like(a.mask) : a.mask);
   }
-  return {torch::stack(features), torch::stack(masks)};
 }
 
+}  // namespace
+
+// Both fusions loop over the agents (a handful) rather than stacking them: a stacked
+// [N, C, ny, nx] copy and reductions across its first dimension cost several times the
+// arithmetic on this CPU.
+
 torch::Tensor MaxFusion(const std::vector<AgentMap>& agents) {
-  const auto [x, mask] = Stack(agents);
+  CheckAgents(agents);
   // Cells an agent does not see cannot win the maximum; the ego sees every cell.
   const torch::Tensor lowest =
-      torch::full({}, -std::numeric_limits<float>::infinity(), x.options());
-  return torch::where(mask > 0.5, x, lowest).amax(0);
+      torch::full({}, -std::numeric_limits<float>::infinity(), agents[0].features.options());
+  torch::Tensor fused = agents[0].features;
+  for (std::size_t j = 1; j < agents.size(); ++j) {
+    fused = torch::maximum(fused, torch::where(agents[j].mask > 0.5, agents[j].features, lowest));
+  }
+  return agents.size() == 1 ? fused.clone() : fused;
 }
 
 torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents) {
-  const auto [x, mask] = Stack(agents);
-  const std::int64_t c = x.size(1);
-  // Score of agent j for the ego's query at every cell: [N, ny, nx].
-  torch::Tensor score = (x * x[0].unsqueeze(0)).sum(1) / std::sqrt(static_cast<double>(c));
-  score = score.masked_fill(mask.squeeze(1) < 0.5, -std::numeric_limits<float>::infinity());
-  const torch::Tensor weight = torch::softmax(score, 0).unsqueeze(1);  // [N, 1, ny, nx]
-  return (weight * x).sum(0);
+  CheckAgents(agents);
+  const torch::Tensor& ego = agents[0].features;
+  const double scale = 1.0 / std::sqrt(static_cast<double>(ego.size(0)));
+  // Score of agent j for the ego's query at every cell, [N, ny, nx]; -inf where j is blind.
+  std::vector<torch::Tensor> scores;
+  for (std::size_t j = 0; j < agents.size(); ++j) {
+    torch::Tensor score = (agents[j].features * ego).sum(0) * scale;
+    if (j > 0) {
+      score = score.masked_fill(agents[j].mask[0] < 0.5, -std::numeric_limits<float>::infinity());
+    }
+    scores.push_back(score);
+  }
+  const torch::Tensor weight = torch::softmax(torch::stack(scores), 0);  // [N, ny, nx]
+  torch::Tensor fused = ego * weight[0];
+  for (std::size_t j = 1; j < agents.size(); ++j) {
+    fused = fused + agents[j].features * weight[j];
+  }
+  return fused;
 }
 
 }  // namespace codiff::pipeline::fusion

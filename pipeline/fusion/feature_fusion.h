@@ -26,11 +26,8 @@ struct AgentMap {
   torch::Tensor mask;      ///< [1, ny, nx]: 1 where the agent sees the cell (ego: all ones)
 };
 
-/// Stacks the agents' maps: features [N, C, ny, nx], mask [N, 1, ny, nx] with the ego's forced
-/// to 1. @throws codiff::Error if there is no agent or the shapes differ.
-std::pair<torch::Tensor, torch::Tensor> Stack(const std::vector<AgentMap>& agents);
-
-/// F-Cooper: max over the agents that see each cell, [C, ny, nx].
+/// F-Cooper: max over the agents that see each cell, [C, ny, nx]. Both fusions: @throws
+/// codiff::Error if there is no agent or the shapes differ.
 torch::Tensor MaxFusion(const std::vector<AgentMap>& agents);
 
 /// AttFuse: per cell, softmax(x_ego · x_j / sqrt(C)) over the agents j that see it, then the

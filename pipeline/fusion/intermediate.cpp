@@ -1,6 +1,8 @@
 #include "pipeline/fusion/intermediate.h"
 
 #include <algorithm>
+#include <limits>
+#include <sstream>
 
 #include "pipeline/calib/se2.h"
 #include "pipeline/detector/network.h"
@@ -15,14 +17,51 @@ std::int64_t FeatureMap::channels() const { return empty() ? 0 : impl_->features
 
 std::int64_t FeatureMap::bits() const { return empty() ? 0 : impl_->features.numel() * 32; }
 
+namespace {
+
+FeatureMap MapOf(const detail::HeadOutput& out) {
+  auto impl = std::make_shared<FeatureMap::Impl>();
+  impl->features = out.features[0].contiguous();
+  return FeatureMap(std::move(impl));
+}
+
+}  // namespace
+
 FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample) {
   torch::NoGradGuard no_grad;
   // In eval mode under NoGradGuard the forward pass changes nothing (frozen batch norm).
   const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
+  return out ? MapOf(*out) : FeatureMap();
+}
+
+EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample) {
+  torch::NoGradGuard no_grad;
+  const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
   if (!out) return {};
+  return {MapOf(*out), detail::DecodeDetections(detector.config(), *out)};
+}
+
+FeatureMap WithNonFiniteCells(const FeatureMap& map) {
+  if (map.empty()) return map;
   auto impl = std::make_shared<FeatureMap::Impl>();
-  impl->features = out->features[0].contiguous();
+  impl->features = map.impl()->features.clone();
+  impl->features.view({impl->features.size(0), -1})
+      .index({torch::indexing::Slice(), torch::indexing::Slice(0, torch::indexing::None, 2)})
+      .fill_(std::numeric_limits<float>::quiet_NaN());
   return FeatureMap(std::move(impl));
+}
+
+std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) {
+  if (received.empty() || ego.empty()) return "";
+  const torch::Tensor& r = received.impl()->features;
+  const torch::Tensor& e = ego.impl()->features;
+  if (r.sizes() != e.sizes()) {
+    std::ostringstream text;
+    text << "feature map of shape " << r.sizes() << ", expected " << e.sizes();
+    return text.str();
+  }
+  if (!torch::isfinite(r).all().item<bool>()) return "feature map with non-finite values";
+  return "";
 }
 
 const std::vector<std::string>& IntermediateMethods() {
@@ -32,18 +71,25 @@ const std::vector<std::string>& IntermediateMethods() {
 
 std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
                                           const sim::PlanarPose& ego_pose, const FeatureMap& ego,
-                                          const std::vector<PlacedMap>& others) {
+                                          const std::vector<PlacedMap>& others,
+                                          std::vector<std::string>* refused) {
   const auto& methods = IntermediateMethods();
   if (std::find(methods.begin(), methods.end(), method) == methods.end()) {
     throw MakeError("intermediate fusion: unknown method '", method, "' (fcooper | attfuse)");
   }
+  if (refused != nullptr) refused->assign(others.size(), "");
   if (ego.empty()) return {};
   torch::NoGradGuard no_grad;
   const FeatureGrid grid = FeatureGrid::OfDetector(detector.config());
   const calib::Pose2d world_ego = calib::FromPlanarPose(ego_pose);
   std::vector<AgentMap> agents{{ego.impl()->features, torch::ones({1, grid.ny, grid.nx})}};
-  for (const PlacedMap& placed : others) {
+  for (std::size_t k = 0; k < others.size(); ++k) {
+    const PlacedMap& placed = others[k];
     if (placed.map == nullptr || placed.map->empty()) continue;
+    if (std::string reason = CheckReceivedMap(*placed.map, ego); !reason.empty()) {
+      if (refused != nullptr) (*refused)[k] = std::move(reason);
+      continue;
+    }
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
     const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
     const WarpedFeatures w = WarpToEgo(placed.map->impl()->features, X_e_s, grid);

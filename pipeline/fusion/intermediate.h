@@ -43,6 +43,21 @@ class FeatureMap {
 /// The encoder (PFN, backbone, neck) of `detector` on one agent's sample (in its G).
 FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample);
 
+/// What one forward pass of the detector gives an agent: the map it sends and its own boxes.
+struct EncodedAgent {
+  FeatureMap map;
+  std::vector<Detection> boxes;  ///< in G, as Detector::Detect(sample)
+};
+EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample);
+
+/// The map as a `nonfinite` attacker (sim/attacker.h) sends it: NaN in every channel of every
+/// other cell.
+FeatureMap WithNonFiniteCells(const FeatureMap& map);
+
+/// Why a received map cannot be fused with the ego's `ego` map, or "" when it can: another
+/// shape, or a non-finite value.
+std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego);
+
 /// A received map and the pose the ego places it with (believed X_W_Lj of the sender).
 struct PlacedMap {
   const FeatureMap* map = nullptr;
@@ -52,10 +67,13 @@ struct PlacedMap {
 /// The method names IntermediateFusion accepts.
 const std::vector<std::string>& IntermediateMethods();
 
-/// Boxes in the ego's ground frame G from the ego's map and the received ones (empty maps are
-/// skipped). An empty ego map gives no boxes. @throws codiff::Error for an unknown method.
+/// Boxes in the ego's ground frame G from the ego's map and the received ones. Empty maps are
+/// skipped, and so is a map CheckReceivedMap refuses: its reason goes to `refused` (one entry
+/// per element of `others`, "" for the fused ones) when given. An empty ego map gives no boxes.
+/// @throws codiff::Error for an unknown method.
 std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
                                           const sim::PlanarPose& ego_pose, const FeatureMap& ego,
-                                          const std::vector<PlacedMap>& others);
+                                          const std::vector<PlacedMap>& others,
+                                          std::vector<std::string>* refused = nullptr);
 
 }  // namespace codiff::pipeline::fusion

@@ -1,5 +1,4 @@
 # The fusion tests speak torch (the warp takes tensors): its imported targets are per directory.
-find_package(Torch REQUIRED)
 codiff_test(warp_test SOURCES warp_test.cpp LIBS codiff_fusion)
 codiff_test(feature_fusion_test SOURCES feature_fusion_test.cpp LIBS codiff_fusion)
 codiff_test(intermediate_test SOURCES intermediate_test.cpp LIBS codiff_fusion)

@@ -98,5 +98,42 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   }
 }
 
+TEST(IntermediateFusion, OneForwardPassGivesTheMapAndTheDetectorsBoxes) {
+  const Detector detector(SmallConfig(), 3);
+  const DetectorSample sample = Cloud(4);
+  const EncodedAgent encoded = EncodeAndDetect(detector, sample);
+  ExpectSame(encoded.boxes, detector.Detect(sample));
+  EXPECT_TRUE(
+      torch::equal(encoded.map.impl()->features, EncodeAgent(detector, sample).impl()->features));
+}
+
+TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheEgoAnswers) {
+  const Detector detector(SmallConfig(), 3);
+  const FeatureMap ego = EncodeAgent(detector, Cloud(1)), other = EncodeAgent(detector, Cloud(2));
+  const FeatureMap poisoned = WithNonFiniteCells(other);
+  EXPECT_EQ(CheckReceivedMap(other, ego), "");
+  EXPECT_EQ(CheckReceivedMap(poisoned, ego), "feature map with non-finite values");
+  auto half = std::make_shared<FeatureMap::Impl>();
+  half->features = other.impl()->features.slice(/*dim=*/1, 0, 5).clone();
+  const FeatureMap small(half);
+  EXPECT_NE(CheckReceivedMap(small, ego)
+                .find("feature map of shape [" + std::to_string(ego.channels()) + ", 5, "),
+            std::string::npos)
+      << CheckReceivedMap(small, ego);
+  sim::PlanarPose pose;
+  pose.position = {2.0, 1.0, 0.0};
+  for (const std::string& method : IntermediateMethods()) {
+    SCOPED_TRACE(method);
+    const std::vector<Detection> alone = IntermediateFusion(detector, method, {}, ego, {});
+    std::vector<std::string> refused;
+    const std::vector<Detection> boxes = IntermediateFusion(
+        detector, method, {}, ego, {{&poisoned, pose}, {&small, pose}}, &refused);
+    ExpectSame(boxes, alone);
+    ASSERT_EQ(refused.size(), 2u);
+    EXPECT_EQ(refused[0], "feature map with non-finite values");
+    EXPECT_NE(refused[1], "");
+  }
+}
+
 }  // namespace
 }  // namespace codiff::pipeline::fusion

@@ -102,14 +102,18 @@ TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
 
 TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
   const std::string out = Temp("run");
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--frames", "3", "--noise", "0,0.4", "--methods", "none,late", "--aligners",
-                       "none,pcm", "--threads", "1", "--out", out});
+  const sim::ProcessResult r = sim::RunProcess(
+      {kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights, "--frames", "3",
+       "--noise", "0,0.4", "--methods", "none,late,fcooper,attfuse", "--aligners", "none,pcm",
+       "--threads", "1", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("late    pcm"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("fcooper pcm"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("attfuse none"), std::string::npos) << r.output;
   const std::string json = sim::ReadFileOrThrow(out + ".json");
   EXPECT_NE(json.find("\"aligner\": \"pcm\""), std::string::npos) << json;
+  // A feature message is the shipped detector's map: 192 channels x 120 x 120 cells in float32.
+  EXPECT_NE(json.find("\"mbit_per_message\": 88.4736"), std::string::npos) << json;
 }
 
 TEST(CodiffRun, SeveralSeedsArePooledWithBootstrapIntervals) {
@@ -136,9 +140,10 @@ TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
 
 TEST(CodiffRun, UnknownMethodIsAnError) {
   const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
-                                                "--weights", kWeights, "--methods", "late,v2vnet"});
+                                                "--weights", kWeights, "--methods", "late,xfuse"});
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.output.find("'methods': expected none | late | early, got 'v2vnet'"),
+  EXPECT_NE(r.output.find("'methods': expected none | late | early | fcooper | attfuse, got "
+                          "'xfuse'"),
             std::string::npos)
       << r.output;
 }

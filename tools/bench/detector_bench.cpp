@@ -16,6 +16,7 @@
 #include "pipeline/detector/pillars.h"
 #include "pipeline/detector/trainer.h"
 #include "pipeline/frame_source.h"
+#include "sim/memory.h"
 #include "sim/scenario.h"
 
 namespace {
@@ -58,6 +59,7 @@ int main(int argc, char** argv) {
     if (!std::strcmp(argv[i], "--repeats")) repeats = std::atoi(argv[i + 1]);
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
   }
+  codiff::RetainLargeAllocations();
   try {
     codiff::pipeline::SetDetectorThreads(threads);
     codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);

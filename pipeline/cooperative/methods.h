@@ -1,0 +1,44 @@
+#pragma once
+// The cooperative methods the runner hosts, by name: what each agent sends and how the ego fuses
+// it. Every method shares the detector's encoder and heads (pipeline/detector); the aligners
+// (pipeline/calib) are a separate axis, so "late" with "pcm" is late fusion on calibrated poses.
+//
+//   none     ego-only: the ego's detector on its own sweep, nothing received
+//   late     boxes: each agent's detections, placed with the believed poses, one rotated NMS
+//   early    points: the received sweeps placed in the ego's frame, one detector pass on the union
+//   fcooper  features: warped BEV maps, element-wise max (F-Cooper, Chen et al.)
+//   attfuse  features: warped BEV maps, per-cell attention across agents (AttFuse, Xu et al.)
+//
+// A feature message also carries the sender's boxes (what calibration and the defence read,
+// as CoAlign's messages do); its size counts the map only, as the field's tables do.
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace codiff::pipeline {
+
+enum class MessageKind { kNothing, kBoxes, kPoints, kFeatures };
+
+struct MethodInfo {
+  std::string name;
+  MessageKind message = MessageKind::kNothing;
+  std::string summary;
+};
+
+/// Every method, in the order tables list them.
+const std::vector<MethodInfo>& CooperativeMethods();
+
+/// "none | late | early | fcooper | attfuse"
+std::string CooperativeMethodNames();
+
+/// The method called `name`, or nullptr.
+const MethodInfo* FindCooperativeMethod(const std::string& name);
+
+/// Bits on the channel for one box of a late-fusion message: 7 box parameters, the score and 3
+/// variances in float32.
+constexpr std::int64_t kBitsPerBox = 11 * 32;
+/// Bits for one point of an early-fusion message: x, y, z, intensity in float32.
+constexpr std::int64_t kBitsPerPoint = 4 * 32;
+
+}  // namespace codiff::pipeline
