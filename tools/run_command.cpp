@@ -12,6 +12,7 @@
 // matter (fusion vs ego-only, early vs late, noisy vs noise-free).
 #include <algorithm>
 #include <cstdio>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -33,6 +34,8 @@ struct RunFlags {
   std::string scenario;
   std::string weights;        ///< empty: the shipped weights (ShippedWeights())
   std::string early_weights;  ///< empty: the shipped early-fusion weights, if any
+  std::vector<std::string>
+      fusion_weights;  ///< METHOD=FILE; else models/fusion_METHOD.pt if shipped
   int frames = -1;
   std::int64_t seed = -1;
   std::vector<std::int64_t> seeds;
@@ -112,7 +115,43 @@ void RunRun(const RunFlags& flags) {
     early = std::make_unique<pipeline::Detector>(pipeline::Detector::Load(early_weights));
     pipeline::RequireKnownClasses(early->config(), scenario, early_weights);
   }
-  pipeline::CooperativeRunner runner(detector, scenario, config, early.get());
+  // Each feature method's fine-tuned weights: given, shipped, or none (the detector's, zero-shot).
+  std::map<std::string, std::string> fusion_files;
+  for (const std::string& entry : flags.fusion_weights) {
+    const std::size_t eq = entry.find('=');
+    const std::string method = entry.substr(0, eq);
+    const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
+    if (eq == std::string::npos || info == nullptr ||
+        info->message != pipeline::MessageKind::kFeatures) {
+      throw MakeError(
+          "--fusion-weights: expected METHOD=FILE with a feature method (fcooper, "
+          "attfuse), got '",
+          entry, "'");
+    }
+    fusion_files[method] = entry.substr(eq + 1);
+  }
+  std::vector<std::unique_ptr<pipeline::Detector>> fusion_detectors;
+  std::map<std::string, const pipeline::Detector*> feature;
+  std::string fusion_description;
+  for (const std::string& method : flags.methods) {
+    const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
+    if (info == nullptr || info->message != pipeline::MessageKind::kFeatures) continue;
+    std::string file = fusion_files.count(method) ? fusion_files[method]
+                                                  : FindShippedWeights("fusion_" + method + ".pt");
+    if (file.empty()) {
+      fusion_description += "; " + method + " zero-shot on the detector's weights";
+      continue;
+    }
+    fusion_detectors.push_back(
+        std::make_unique<pipeline::Detector>(pipeline::Detector::Load(file)));
+    const std::string& trained_for = fusion_detectors.back()->config().trained_for;
+    if (trained_for != method) {
+      throw MakeError(file, ": weights trained for '", trained_for, "', given for '", method, "'");
+    }
+    feature[method] = fusion_detectors.back().get();
+    fusion_description += "; " + method + " weights " + file;
+  }
+  pipeline::CooperativeRunner runner(detector, scenario, config, early.get(), feature);
   std::vector<std::int64_t> seeds = flags.seeds;
   if (seeds.empty()) seeds.push_back(flags.seed);  // -1: the scenario's own
   std::string sources;
@@ -139,9 +178,9 @@ void RunRun(const RunFlags& flags) {
     attackers += "; attacker " + a.kind;
     for (const int id : a.agents) attackers += " " + std::to_string(id);
   }
-  const std::string description = sources + channel + attackers + "; defence " +
-                                  config.defence.policy + "; weights " + weights +
-                                  (early ? "; early-fusion weights " + early_weights : "");
+  const std::string description =
+      sources + channel + attackers + "; defence " + config.defence.policy + "; weights " +
+      weights + (early ? "; early-fusion weights " + early_weights : "") + fusion_description;
   const pipeline::CooperativeReport report = runner.Report(description);
   std::printf("%s", report.Table().c_str());
   if (!flags.out.empty()) {
@@ -161,6 +200,10 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--early-weights", flags->early_weights,
                   "early fusion's weights, trained on fused sweeps (default: the shipped "
                   "models/pointpillars_early.pt if present, else --weights on the merged sweeps)");
+  cmd->add_option("--fusion-weights", flags->fusion_weights,
+                  "METHOD=FILE: a feature method's weights from `codiff train fusion` (default: "
+                  "the shipped models/fusion_METHOD.pt if present, else the detector's, "
+                  "zero-shot; repeatable)");
   cmd->add_option("--frames", flags->frames, "ticks to run")->check(IntAtLeast(1));
   cmd->add_option("--seed", flags->seed, "random seed (default: the scenario's)")->check(Seed());
   cmd->add_option("--seeds", flags->seeds,

@@ -2,9 +2,14 @@
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
 //                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
 //                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
+// codiff train fusion --method fcooper|attfuse [the same options] [--senders N]
+//                     [--sigma-min M] [--sigma-max M]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
 // disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
 // DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.
+// `train fusion` fine-tunes the detector (default: the shipped weights) for a feature-fusion
+// method: each sample is an agent's sweep with its nearest senders' at noisy poses, their maps
+// fused before the heads (pipeline/fusion/training.h).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -19,6 +24,7 @@
 #include "pipeline/detector/trainer.h"
 #include "pipeline/detector/training_stream.h"
 #include "pipeline/frame_source.h"
+#include "pipeline/fusion/training.h"
 #include "sim/config_io.h"
 #include "sim/error.h"
 #include "sim/files.h"
@@ -54,6 +60,8 @@ struct TrainFlags {
   std::string init;
   double learning_rate = 0.0;
   bool rotate_networks = false;
+  std::string method;  ///< train fusion: the feature-fusion method
+  pipeline::CooperativeSampling sampling;
 };
 
 template <typename T>
@@ -95,12 +103,18 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
 
 void RunTrain(const TrainFlags& flags) {
   if (flags.scenarios.empty() == flags.data.empty()) {
-    throw MakeError("train detector: give --scenario FILE... or --data DIR..., not both or none");
+    throw MakeError("train ", flags.method.empty() ? "detector" : "fusion",
+                    ": give --scenario FILE... or --data DIR..., not both or none");
   }
   if (!(flags.rare_weight >= 1.0)) {
     throw MakeError("--rare-weight: expected a number >= 1, got ", flags.rare_weight);
   }
-  pipeline::DetectorConfig config = LoadConfigFile<pipeline::DetectorConfig>(flags.config);
+  const bool fusion = !flags.method.empty();
+  // A fusion fine-tune starts from a detector and keeps its architecture.
+  const std::string init = fusion ? WeightsOrShipped(flags.init) : flags.init;
+  pipeline::DetectorConfig config = fusion ? pipeline::Detector::Load(init).config()
+                                           : LoadConfigFile<pipeline::DetectorConfig>(flags.config);
+  if (fusion) config.trained_for = flags.method;
   // Merged sweeps fill 3-5 times the pillars of one sweep: early fusion's default budget is the
   // one `codiff run` gives the single-sweep detector on merged clouds.
   if (flags.fused && flags.config.empty()) config.grid.max_pillars = 48000;
@@ -122,12 +136,31 @@ void RunTrain(const TrainFlags& flags) {
 
   pipeline::Detector detector(config, static_cast<std::uint64_t>(train.seed));
   // A fine-tune starts from other weights; a resumed run takes its checkpoint's instead.
-  if (!flags.init.empty() && !flags.resume) {
-    detector.CopyWeightsFrom(pipeline::Detector::Load(flags.init), flags.init);
+  if (!init.empty() && !flags.resume) {
+    detector.CopyWeightsFrom(pipeline::Detector::Load(init), init);
   }
-  pipeline::DetectorTrainer trainer(&detector, train);
+  pipeline::DetectorTrainer trainer(
+      &detector, train,
+      fusion ? pipeline::fusion::MakeTrainingFusion(detector, flags.method) : nullptr);
   pipeline::SampleMaker make_samples;
-  if (flags.fused) {
+  if (fusion) {
+    if (!(flags.sampling.sigma_min <= flags.sampling.sigma_max)) {
+      throw MakeError("--sigma-min: expected at most --sigma-max (", flags.sampling.sigma_max,
+                      "), got ", flags.sampling.sigma_min);
+    }
+    // Each sample's noise from its own seed, in the stream's (deterministic) order.
+    auto made = std::make_shared<std::uint64_t>(0);
+    make_samples =
+        [config, sampling = flags.sampling, made,
+         seed = static_cast<std::uint64_t>(train.seed)](const pipeline::CooperativeFrame& frame) {
+          std::vector<pipeline::DetectorSample> samples;
+          for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+            samples.push_back(pipeline::CooperativeTrainingSample(
+                frame, a, config, sampling, seed * 0x9E3779B97F4A7C15ULL + (*made)++));
+          }
+          return samples;
+        };
+  } else if (flags.fused) {
     make_samples = [config, range = flags.fusion_range](const pipeline::CooperativeFrame& frame) {
       std::vector<pipeline::DetectorSample> samples;
       for (std::size_t a = 0; a < frame.agents.size(); ++a) {
@@ -157,9 +190,13 @@ void RunTrain(const TrainFlags& flags) {
   std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
               static_cast<long long>(detector.parameter_count()), train.steps, train.batch_size,
               flags.scenarios.empty() ? "datasets" : "live simulation",
-              flags.fused ? ", fused sweeps (early fusion)" : "",
-              static_cast<long long>(flags.first_seed),
-              flags.init.empty() ? "" : ", starting from ", flags.init.c_str());
+              fusion ? (", feature fusion " + flags.method + " with up to " +
+                        std::to_string(flags.sampling.max_senders) + " senders")
+                           .c_str()
+              : flags.fused ? ", fused sweeps (early fusion)"
+                            : "",
+              static_cast<long long>(flags.first_seed), init.empty() ? "" : ", starting from ",
+              init.c_str());
   std::ofstream log(out + "log.csv", trainer.step() > 0 ? std::ios::app : std::ios::trunc);
   if (trainer.step() == 0) log << "step,total,heatmap,box,uncertainty,objects,lr,seconds\n";
   ProgressBar progress("train", train.steps);
@@ -191,17 +228,11 @@ void RunTrain(const TrainFlags& flags) {
               out.c_str(), fs::file_size(out + "detector.pt") / 1e6);
 }
 
-}  // namespace
-
-void AddTrainCommand(CLI::App* app) {
-  auto flags = std::make_shared<TrainFlags>();
-  CLI::App* train = app->add_subcommand("train", "Train a network");
-  train->require_subcommand(1);
-  CLI::App* cmd = train->add_subcommand("detector", "Train the PointPillars detector");
+// The options `train detector` and `train fusion` share.
+void AddCommonOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--scenario", flags->scenarios, "scenario YAML(s) to simulate on the fly");
   cmd->add_option("--data", flags->data, "OPV2V-format scenario folder(s) instead");
   cmd->add_option("--out", flags->out, "output folder")->required();
-  cmd->add_option("--config", flags->config, "detector config YAML (default: built-in)");
   cmd->add_option("--train-config", flags->train_config, "training config YAML");
   cmd->add_option("--steps", flags->steps, "optimiser steps (overrides the training config)")
       ->check(IntAtLeast(1));
@@ -220,11 +251,6 @@ void AddTrainCommand(CLI::App* app) {
   cmd->add_option("--rare-weight", flags->rare_weight,
                   "draw samples holding trucks, buses or two-wheelers this much more often")
       ->check(PositiveReal());
-  cmd->add_flag("--fused", flags->fused,
-                "early fusion: each sample is an agent's sweep merged with those of the agents "
-                "within --fusion-range (true poses)");
-  cmd->add_option("--fusion-range", flags->fusion_range, "m, with --fused (0: every agent)")
-      ->check(NonNegativeReal());
   cmd->add_flag("--resume", flags->resume, "continue from DIR/checkpoint.pt");
   cmd->add_flag("--rotate-networks", flags->rotate_networks,
                 "turn each episode's road network by its own whole-degree angle in [-180, 180)");
@@ -234,7 +260,40 @@ void AddTrainCommand(CLI::App* app) {
   cmd->add_option("--learning-rate", flags->learning_rate,
                   "peak learning rate (overrides the training config)")
       ->check(PositiveReal());
-  cmd->callback([flags] { RunTrain(*flags); });
+}
+
+}  // namespace
+
+void AddTrainCommand(CLI::App* app) {
+  CLI::App* train = app->add_subcommand("train", "Train a network");
+  train->require_subcommand(1);
+  auto detector = std::make_shared<TrainFlags>();
+  CLI::App* cmd = train->add_subcommand("detector", "Train the PointPillars detector");
+  AddCommonOptions(cmd, detector.get());
+  cmd->add_option("--config", detector->config, "detector config YAML (default: built-in)");
+  cmd->add_flag("--fused", detector->fused,
+                "early fusion: each sample is an agent's sweep merged with those of the agents "
+                "within --fusion-range (true poses)");
+  cmd->add_option("--fusion-range", detector->fusion_range, "m, with --fused (0: every agent)")
+      ->check(NonNegativeReal());
+  cmd->callback([detector] { RunTrain(*detector); });
+
+  auto fusion = std::make_shared<TrainFlags>();
+  cmd = train->add_subcommand("fusion", "Fine-tune the detector for a feature-fusion method");
+  AddCommonOptions(cmd, fusion.get());
+  cmd->add_option("--method", fusion->method, "the feature-fusion method")
+      ->required()
+      ->check(OneOf({"fcooper", "attfuse"}));
+  cmd->add_option("--senders", fusion->sampling.max_senders, "nearest senders per sample")
+      ->check(IntAtLeast(0));
+  cmd->add_option("--sender-range", fusion->sampling.range, "m: senders farther are left out")
+      ->check(PositiveReal());
+  cmd->add_option("--sigma-min", fusion->sampling.sigma_min,
+                  "pose noise of a sample: sigma drawn in [min, max] (m = degrees)")
+      ->check(NonNegativeReal());
+  cmd->add_option("--sigma-max", fusion->sampling.sigma_max, "see --sigma-min")
+      ->check(NonNegativeReal());
+  cmd->callback([fusion] { RunTrain(*fusion); });
 }
 
 }  // namespace codiff::tools

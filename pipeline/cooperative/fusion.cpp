@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "pipeline/calib/se2.h"
 #include "pipeline/detector/nms.h"
+#include "sim/random.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
@@ -108,6 +110,44 @@ DetectorSample FusedTrainingSample(const CooperativeFrame& frame, std::size_t eg
     included[a] = true;
   }
   DetectorSample s = EarlyFusionSample(ego.lidar, ego.cloud, h, others);
+  s.boxes = TrainingBoxes(frame, ego_index, config, included);
+  return s;
+}
+
+DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
+                                         const DetectorConfig& config,
+                                         const CooperativeSampling& sampling, std::uint64_t seed) {
+  const AgentFrame& ego = frame.agents.at(ego_index);
+  std::vector<std::pair<double, std::size_t>> near;  // (distance, agent)
+  for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+    const double d = (frame.agents[a].lidar.position - ego.lidar.position).head<2>().norm();
+    if (a != ego_index && d <= sampling.range) near.emplace_back(d, a);
+  }
+  std::sort(near.begin(), near.end());
+  if (near.size() > static_cast<std::size_t>(sampling.max_senders)) {
+    near.resize(static_cast<std::size_t>(sampling.max_senders));
+  }
+  sim::Rng rng(seed);
+  const double sigma =
+      sampling.sigma_min + rng.Uniform() * (sampling.sigma_max - sampling.sigma_min);
+  DetectorSample s = MakeSample(ego.cloud, SensorHeight(ego));
+  std::vector<bool> included(frame.agents.size(), false);
+  included[ego_index] = true;
+  const calib::Pose2d world_ego = calib::FromPlanarPose(ego.lidar);
+  for (const auto& [distance, a] : near) {
+    const AgentFrame& other = frame.agents[a];
+    included[a] = true;
+    DetectorSample sweep = MakeSample(other.cloud, SensorHeight(other));
+    DetectorSample::Sender sender;
+    sender.x = std::move(sweep.x), sender.y = std::move(sweep.y), sender.z = std::move(sweep.z);
+    sender.intensity = std::move(sweep.intensity);
+    // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
+    const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(other.lidar));
+    sender.x_m = X_e_s.x + sigma * rng.Gaussian();
+    sender.y_m = X_e_s.y + sigma * rng.Gaussian();
+    sender.yaw = X_e_s.theta + sigma * M_PI / 180.0 * rng.Gaussian();
+    s.senders.push_back(std::move(sender));
+  }
   s.boxes = TrainingBoxes(frame, ego_index, config, included);
   return s;
 }

@@ -64,4 +64,21 @@ DetectorSample EarlyFusionSample(const sim::PlanarPose& ego_pose,
 DetectorSample FusedTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
                                    const DetectorConfig& config, double range);
 
+/// How `codiff train fusion` draws a cooperative sample.
+struct CooperativeSampling {
+  double range = 70.0;  ///< m: senders farther from the ego are left out
+  int max_senders = 4;  ///< the nearest ones
+  /// The believed relative pose of each sender is the true one plus Gaussian noise of σ drawn
+  /// per sample uniformly in [sigma_min, sigma_max] (m for x and y, degrees for the heading).
+  double sigma_min = 0.2, sigma_max = 0.4;
+};
+
+/// A training sample for feature fusion: agent `ego_index`'s sweep in its G, its nearest senders
+/// (DetectorSample::senders: sweeps in their own G, noisy relative poses), and every actor
+/// inside the grid with points of any of those sweeps on it (as FusedTrainingSample). The noise
+/// comes from `seed`.
+DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
+                                         const DetectorConfig& config,
+                                         const CooperativeSampling& sampling, std::uint64_t seed);
+
 }  // namespace codiff::pipeline

@@ -66,9 +66,11 @@ void CooperativeConfig::Validate(const std::string& source) const {
 }
 
 CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenario& scenario,
-                                     const CooperativeConfig& config, const Detector* early)
+                                     const CooperativeConfig& config, const Detector* early,
+                                     std::map<std::string, const Detector*> feature)
     : detector_(detector),
       early_(early),
+      feature_(std::move(feature)),
       scenario_(scenario),
       config_(config),
       history_capacity_(static_cast<std::size_t>(sim::Channel(scenario.channel).MaxAgeFrames()) +
@@ -78,6 +80,32 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
   for (const std::string& name : config.aligners) {
     aligners_[name] = calib::MakeAligner(name, config.calibration);  // throws on unknown names
   }
+  for (const auto& [method, weights] : feature_) {
+    const MethodInfo* info = FindCooperativeMethod(method);
+    if (info == nullptr || info->message != MessageKind::kFeatures || weights == nullptr) {
+      throw MakeError("cooperative run: feature weights for '", method,
+                      "', which is not a feature-fusion method");
+    }
+    const std::string& trained_for = weights->config().trained_for;
+    if (trained_for != "single" && trained_for != method) {
+      throw MakeError("cooperative run: weights trained for '", trained_for, "' given for '",
+                      method, "'");
+    }
+  }
+}
+
+const Detector& CooperativeRunner::FeatureDetector(const std::string& method) const {
+  const auto it = feature_.find(method);
+  return it == feature_.end() ? detector_ : *it->second;
+}
+
+std::vector<std::string> CooperativeRunner::FeatureMethods() const {
+  std::vector<std::string> methods;
+  for (const std::string& m : config_.methods) {
+    const MethodInfo* info = FindCooperativeMethod(m);
+    if (info != nullptr && info->message == MessageKind::kFeatures) methods.push_back(m);
+  }
+  return methods;
 }
 
 void CooperativeRunner::BeginEpisode(const std::string& episode) {
@@ -93,18 +121,24 @@ void CooperativeRunner::BeginEpisode(const std::string& episode) {
 void CooperativeRunner::Process(CooperativeFrame frame) {
   // Every agent runs its detector once on its own sweep: its boxes and, for the feature methods,
   // the BEV map it sends (both reused by delayed messages of later ticks).
+  // A method with weights of its own encodes with them; the others share the detector's pass.
   auto& detected = detections_[frame.tick];
+  const std::vector<std::string> feature_methods = FeatureMethods();
   for (const AgentFrame& agent : frame.agents) {
     const double height = SensorHeight(agent);
-    if (!WantsFeatures()) {
+    if (feature_methods.empty()) {
       detected[agent.id] = detector_.Detect(agent.cloud, height);
       continue;
     }
-    fusion::EncodedAgent encoded =
-        fusion::EncodeAndDetect(detector_, MakeSample(agent.cloud, height));
+    const DetectorSample sample = MakeSample(agent.cloud, height);
+    fusion::EncodedAgent encoded = fusion::EncodeAndDetect(detector_, sample);
     for (Detection& d : encoded.boxes) d.box.center.z() -= height;  // G -> L
     detected[agent.id] = std::move(encoded.boxes);
-    features_[frame.tick][agent.id] = std::move(encoded.map);
+    auto& maps = features_[frame.tick][agent.id];
+    for (const std::string& m : feature_methods) {
+      const Detector& d = FeatureDetector(m);
+      maps[m] = &d == &detector_ ? encoded.map : fusion::EncodeAgent(d, sample);
+    }
   }
   history_.Push(std::move(frame));
   const CooperativeFrame& now = history_.Latest();
@@ -152,9 +186,10 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
   const std::vector<Message> messages = Receive(history_, ego.id, channel);
   const sim::PlanarPose& ego_pose = messages[0].transmission.noisy_pose;
   const std::vector<Detection>& ego_boxes = detections_.at(now.tick).at(ego.id);
-  static const fusion::FeatureMap kNoMap;
-  const fusion::FeatureMap& ego_map = WantsFeatures() ? features_.at(now.tick).at(ego.id) : kNoMap;
-  Level level{noise, &ego, ego_pose, &ego_boxes, &ego_map, &truth, own_vehicle, free_space, {}, {}};
+  static const std::map<std::string, fusion::FeatureMap> kNoMaps;
+  const auto& ego_maps = WantsFeatures() ? features_.at(now.tick).at(ego.id) : kNoMaps;
+  Level level{noise,  &ego,        ego_pose,   &ego_boxes, &ego_maps,
+              &truth, own_vehicle, free_space, {},         {}};
   if (Wants("none")) cells_[{"none", "-", noise}].push_back(FrameOf(level, ego_boxes));
   if (!WantsMessages()) return;
 
@@ -176,16 +211,17 @@ void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
       level.refused.emplace_back(attacked, reason);
       continue;
     }
-    fusion::FeatureMap map;
-    if (WantsFeatures()) {
-      // An honest sender's map is the one it computed at its tick; a corrupted sweep is encoded
-      // as sent, and a non-finite attacker poisons the map itself.
-      map = content.owned
-                ? fusion::EncodeAgent(detector_, MakeSample(*content.cloud, SensorHeight(*m.data)))
-                : features_.at(tick).at(m.sender);
+    // An honest sender's maps are the ones it computed at its tick; a corrupted sweep is encoded
+    // as sent, and a non-finite attacker poisons the maps themselves.
+    std::map<std::string, fusion::FeatureMap> maps;
+    for (const std::string& method : FeatureMethods()) {
+      fusion::FeatureMap& map = maps[method];
+      map = content.owned ? fusion::EncodeAgent(FeatureDetector(method),
+                                                MakeSample(*content.cloud, SensorHeight(*m.data)))
+                          : features_.at(tick).at(m.sender).at(method);
       if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
     }
-    level.incoming.push_back({&m, std::move(content), std::move(map)});
+    level.incoming.push_back({&m, std::move(content), std::move(maps)});
   }
   std::vector<calib::AgentMessage> calib_messages{ToCalibMessage(ego.id, ego_pose, ego_boxes)};
   for (const Incoming& in : level.incoming) {
@@ -211,13 +247,6 @@ EvalFrame CooperativeRunner::FrameOf(const Level& level,
 
 bool CooperativeRunner::Wants(const char* method) const {
   return std::find(config_.methods.begin(), config_.methods.end(), method) != config_.methods.end();
-}
-
-bool CooperativeRunner::WantsFeatures() const {
-  return std::any_of(config_.methods.begin(), config_.methods.end(), [](const std::string& m) {
-    const MethodInfo* info = FindCooperativeMethod(m);
-    return info != nullptr && info->message == MessageKind::kFeatures;
-  });
 }
 
 bool CooperativeRunner::WantsMessages() const {
@@ -259,8 +288,8 @@ void CooperativeRunner::FuseWith(const std::string& name, const calib::Calibrati
   screened.reserve(level.incoming.size());
   std::vector<PlacedDetections> placed;
   std::vector<PlacedCloud> clouds;
-  std::vector<fusion::PlacedMap> maps;
-  std::vector<int> senders;  // of `maps`
+  std::vector<std::size_t> kept;       // incoming messages fused
+  std::vector<sim::PlanarPose> poses;  // of `kept`
   for (std::size_t k = 0; k < level.incoming.size(); ++k) {
     const sim::Transmission& t = level.incoming[k].message->transmission;
     const MessageContent& content = level.incoming[k].content;
@@ -285,8 +314,8 @@ void CooperativeRunner::FuseWith(const std::string& name, const calib::Calibrati
     placed.push_back({v.pose, &screened.back().boxes});
     clouds.push_back({v.pose, screened.back().cloud});
     // A feature map cannot be screened box by box: it is fused whole or not at all.
-    maps.push_back({&level.incoming[k].map, v.pose});
-    senders.push_back(level.incoming[k].message->sender);
+    kept.push_back(k);
+    poses.push_back(v.pose);
   }
   const AgentFrame& ego = *level.ego;
   if (Wants("late")) {
@@ -313,29 +342,33 @@ void CooperativeRunner::FuseWith(const std::string& name, const calib::Calibrati
     cost.messages += clouds.size(), ++cost.frames;
     cells_[{"early", name, level.noise}].push_back(FrameOf(level, boxes));
   }
-  if (WantsFeatures()) FuseFeatures(name, level, maps, senders);
+  if (WantsFeatures()) FuseFeatures(name, level, kept, poses);
 }
 
 void CooperativeRunner::FuseFeatures(const std::string& aligner, const Level& level,
-                                     const std::vector<fusion::PlacedMap>& maps,
-                                     const std::vector<int>& senders) {
-  for (const std::string& method : config_.methods) {
-    const MethodInfo* info = FindCooperativeMethod(method);
-    if (info == nullptr || info->message != MessageKind::kFeatures) continue;
+                                     const std::vector<std::size_t>& kept,
+                                     const std::vector<sim::PlanarPose>& poses) {
+  for (const std::string& method : FeatureMethods()) {
+    std::vector<fusion::PlacedMap> maps;
+    for (std::size_t i = 0; i < kept.size(); ++i) {
+      maps.push_back({&level.incoming[kept[i]].maps.at(method), poses[i]});
+    }
     const Stopwatch watch;
     std::vector<std::string> refused;
-    std::vector<Detection> boxes = fusion::IntermediateFusion(detector_, method, level.ego_pose,
-                                                              *level.ego_map, maps, &refused);
+    std::vector<Detection> boxes =
+        fusion::IntermediateFusion(FeatureDetector(method), method, level.ego_pose,
+                                   level.ego_maps->at(method), maps, &refused);
     for (Detection& d : boxes) d.box.center.z() -= SensorHeight(*level.ego);  // G -> L
     CellCost& cost = costs_[{method, aligner, level.noise}];
     cost.milliseconds += watch.Milliseconds();
     ++cost.frames;
-    for (std::size_t k = 0; k < maps.size(); ++k) {
-      if (refused[k].empty()) {
-        cost.bits += static_cast<double>(maps[k].map->bits()), ++cost.messages;
-      } else if (logged_.insert({senders[k], refused[k]}).second) {
-        std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[k],
-                     refused[k].c_str());
+    for (std::size_t i = 0; i < maps.size(); ++i) {
+      const int sender = level.incoming[kept[i]].message->sender;
+      if (refused[i].empty()) {
+        cost.bits += static_cast<double>(maps[i].map->bits()), ++cost.messages;
+      } else if (logged_.insert({sender, refused[i]}).second) {
+        std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", sender,
+                     refused[i].c_str());
       }
     }
     cells_[{method, aligner, level.noise}].push_back(FrameOf(level, boxes));

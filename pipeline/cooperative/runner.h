@@ -91,8 +91,12 @@ class CooperativeRunner {
   /// `early`: the detector early fusion runs on the merged sweeps (weights trained on fused
   /// clouds, with their own pillar budget); null: `detector` with config.early_max_pillars.
   /// Both must outlive the runner.
+  /// `feature`: weights fine-tuned for a feature method (`codiff train fusion`), by method; a
+  /// method without uses `detector` as it is (zero-shot). Each must have been trained for its
+  /// method (DetectorConfig::trained_for) or for a single agent.
   CooperativeRunner(const Detector& detector, const sim::Scenario& scenario,
-                    const CooperativeConfig& config, const Detector* early = nullptr);
+                    const CooperativeConfig& config, const Detector* early = nullptr,
+                    std::map<std::string, const Detector*> feature = {});
   /// Starts an episode (another seed): what follows shares no history with what came before,
   /// and its frames are named "EPISODE:TICK" so that the report can bootstrap over episodes.
   void BeginEpisode(const std::string& episode);
@@ -104,7 +108,7 @@ class CooperativeRunner {
   struct Incoming {  // a message past the defence's first stage
     const Message* message = nullptr;
     MessageContent content;
-    fusion::FeatureMap map;  ///< what a feature message carries (empty without feature methods)
+    std::map<std::string, fusion::FeatureMap> maps;  ///< by feature method: what it carries
   };
   struct CellCost {  // per cell: the ego's fusion time and the messages it fused
     double milliseconds = 0, bits = 0;
@@ -115,7 +119,7 @@ class CooperativeRunner {
     const AgentFrame* ego;
     sim::PlanarPose ego_pose;  ///< believed
     const std::vector<Detection>* ego_boxes;
-    const fusion::FeatureMap* ego_map;  ///< empty without feature methods
+    const std::map<std::string, fusion::FeatureMap>* ego_maps;  ///< by feature method
     const std::vector<GtBox>* truth;
     const Box3d* own_vehicle;        ///< the ego's body in E (null for an RSU): never a detection
     const FreeSpaceMap* free_space;  ///< null when the defence is off
@@ -129,10 +133,13 @@ class CooperativeRunner {
   void CountPoseErrors(const Level& level, const sim::Transmission& t,
                        const calib::AgentCalibration& c, PoseErrors* errors);
   void FuseFeatures(const std::string& aligner, const Level& level,
-                    const std::vector<fusion::PlacedMap>& maps, const std::vector<int>& senders);
+                    const std::vector<std::size_t>& kept,
+                    const std::vector<sim::PlanarPose>& poses);
+  const Detector& FeatureDetector(const std::string& method) const;
+  std::vector<std::string> FeatureMethods() const;
   EvalFrame FrameOf(const Level& level, const std::vector<Detection>& boxes) const;
   bool Wants(const char* method) const;
-  bool WantsFeatures() const;
+  bool WantsFeatures() const { return !FeatureMethods().empty(); }
   bool WantsMessages() const;  ///< any method that fuses what others send
 
   const Detector& detector_;
@@ -145,7 +152,9 @@ class CooperativeRunner {
   std::string episode_;  ///< "" until BeginEpisode
   std::set<std::string> episodes_;
   std::map<std::int64_t, std::map<int, std::vector<Detection>>> detections_;  ///< tick -> agent
-  std::map<std::int64_t, std::map<int, fusion::FeatureMap>> features_;        ///< tick -> agent
+  std::map<std::string, const Detector*> feature_;
+  /// tick -> agent -> feature method -> the map it sent
+  std::map<std::int64_t, std::map<int, std::map<std::string, fusion::FeatureMap>>> features_;
   std::map<CellKey, CellCost> costs_;
   std::map<CellKey, std::vector<EvalFrame>> cells_;
   std::map<std::pair<std::string, double>, PoseErrors> pose_errors_;  ///< (aligner, noise)

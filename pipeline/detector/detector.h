@@ -42,6 +42,12 @@ struct Detection {
 struct DetectorSample {
   std::vector<float> x, y, z, intensity;
   std::vector<TrainingBox> boxes;  ///< in G; points = this agent's points on the actor
+  /// Feature-fusion training only: the agents whose maps the ego fuses.
+  struct Sender {
+    std::vector<float> x, y, z, intensity;  ///< its sweep in its own G
+    double x_m = 0, y_m = 0, yaw = 0;       ///< its G in this sample's G, as the ego believes
+  };
+  std::vector<Sender> senders;
 };
 
 /// The sweep's points in G. @param sensor_height m above the road.

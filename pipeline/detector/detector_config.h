@@ -111,8 +111,12 @@ struct DetectorConfig {
   HeadConfig head;
   LossConfig loss;
   PostprocessConfig postprocess;
+  /// What the weights were trained on: "single" (one agent's sweep), "early" (merged sweeps) or
+  /// the feature-fusion method whose fused maps the heads learnt (pipeline/cooperative/methods.h).
+  std::string trained_for = "single";
   template <class A>
   void Serialize(A* a) {
+    a->Visit("trained_for", &trained_for);
     a->Visit("grid", &grid);
     a->Visit("network", &network);
     a->Visit("head", &head);

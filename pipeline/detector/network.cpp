@@ -248,8 +248,8 @@ std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std
   return yaml.toStringRef();
 }
 
-std::string StateDigest(const DetectorState& state) {
-  std::uint64_t hash = sim::Fnv1a(DetectorConfigToYaml(state.config));
+std::string StateDigest(const DetectorState& state, const std::string& config_yaml) {
+  std::uint64_t hash = sim::Fnv1a(config_yaml);
   auto add = [&hash](const std::string& name, const torch::Tensor& value) {
     const torch::Tensor t = value.detach().to(torch::kCPU).contiguous();
     std::string head = name + "|" + std::string(c10::toString(t.scalar_type())) + "|";
@@ -271,7 +271,11 @@ void CheckStateDigest(torch::serialize::InputArchive& archive, const DetectorSta
     throw MakeError(path, ": ", what, " file has no 'codiff_digest' (damaged, or written by an ",
                     "older codiff: save it again with this one)");
   }
-  if (stored.toStringRef() != StateDigest(state)) {
+  c10::IValue yaml;
+  if (!archive.try_read("codiff_config", yaml) || !yaml.isString()) {
+    throw MakeError(path, ": ", what, " file has no 'codiff_config'");
+  }
+  if (stored.toStringRef() != StateDigest(state, yaml.toStringRef())) {
     throw MakeError(path, ": ", what, " file is damaged: its tensors do not match the digest ",
                     stored.toStringRef(), " stored with them");
   }
@@ -294,8 +298,9 @@ void SaveArchive(const DetectorState& state, const std::string& path,
       state.net->save(archive);
     }
     archive.write("codiff_architecture", c10::IValue(std::string(kArchitecture)));
-    archive.write("codiff_config", c10::IValue(DetectorConfigToYaml(state.config)));
-    archive.write("codiff_digest", c10::IValue(StateDigest(state)));
+    const std::string yaml = DetectorConfigToYaml(state.config);
+    archive.write("codiff_config", c10::IValue(yaml));
+    archive.write("codiff_digest", c10::IValue(StateDigest(state, yaml)));
     archive.save_to(temp);
   } catch (const c10::Error& e) {
     throw MakeError(path, ": cannot write: ", e.what_without_backtrace());

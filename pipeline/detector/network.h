@@ -92,6 +92,16 @@ Losses ComputeLosses(const HeadOutput& out, const TargetTensors& targets, const 
 
 namespace codiff::pipeline::detail {
 
+/// Fuses a batch's feature maps with what their senders send, for training a feature-fusion
+/// method (pipeline/fusion): `features` [B, C, head_ny, head_nx] of the samples (with gradients)
+/// to the fused maps of the same shape.
+class BatchFusion {
+ public:
+  virtual ~BatchFusion() = default;
+  virtual torch::Tensor Fuse(const torch::Tensor& features,
+                             const std::vector<DetectorSample>& batch) const = 0;
+};
+
 /// What a Detector holds.
 struct DetectorState {
   DetectorConfig config;
@@ -120,11 +130,12 @@ inline constexpr const char* kArchitecture = "codiff-pointpillars-center-v2";
 std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std::string& path,
                               const char* what);
 
-/// FNV-1a over the config YAML and every parameter and buffer of `state.net` (name, type, shape,
-/// bytes): written into each weights and checkpoint file ("codiff_digest") and checked after
-/// loading, so that a damaged file (libtorch's reader checks no zip CRC) is an error, not a
-/// silently worse detector.
-std::string StateDigest(const DetectorState& state);
+/// FNV-1a over the config YAML as stored ("codiff_config") and every parameter and buffer of
+/// `state.net` (name, type, shape, bytes): written into each weights and checkpoint file
+/// ("codiff_digest") and checked after loading, so that a damaged file (libtorch's reader checks
+/// no zip CRC) is an error, not a silently worse detector. The stored text, not a re-written
+/// one, so that files stay valid when the config gains a field with a default.
+std::string StateDigest(const DetectorState& state, const std::string& config_yaml);
 
 /// Checks the digest a file stored against the network just loaded from it.
 /// @throws codiff::Error naming `path` and `what` on a missing or different digest.

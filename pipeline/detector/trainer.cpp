@@ -49,6 +49,20 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
     b.box.size *= scale;
     b.box.yaw = sim::WrapAngle(sign * b.box.yaw + angle);
   }
+  // A sender's points stay in its own G: p_e = R(yaw) p_s + t. Mirroring both frames (M p_e,
+  // M p_s) turns the pose into (t_x, -t_y, -yaw); turning the ego by `angle` and scaling both by
+  // k gives R(angle + yaw) and k R(angle) t.
+  for (DetectorSample::Sender& sender : sample->senders) {
+    for (std::size_t i = 0; i < sender.x.size(); ++i) {
+      sender.x[i] *= static_cast<float>(scale);
+      sender.y[i] *= sign * static_cast<float>(scale);
+      sender.z[i] *= static_cast<float>(scale);
+    }
+    const double x = sender.x_m, y = sign * sender.y_m;
+    sender.x_m = c * x - s * y;
+    sender.y_m = s * x + c * y;
+    sender.yaw = sim::WrapAngle(sign * sender.yaw + angle);
+  }
 }
 
 struct DetectorTrainer::Optimizer {
@@ -57,8 +71,9 @@ struct DetectorTrainer::Optimizer {
       : adam(params, torch::optim::AdamOptions(c.learning_rate).weight_decay(c.weight_decay)) {}
 };
 
-DetectorTrainer::DetectorTrainer(Detector* detector, const TrainConfig& config)
-    : detector_(detector), config_(config) {
+DetectorTrainer::DetectorTrainer(Detector* detector, const TrainConfig& config,
+                                 std::shared_ptr<const detail::BatchFusion> fusion)
+    : detector_(detector), config_(config), fusion_(std::move(fusion)) {
   config.Validate("training config");
   optimizer_ = std::make_unique<Optimizer>(detector->state().net->parameters(), config);
 }
@@ -92,15 +107,20 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
     head_targets.push_back(BuildTargets(c, batch[b].boxes));
   }
   const detail::TargetTensors targets = detail::ToTensors(head_targets, c);
-  state.net->train();
+  // A fusion fine-tune keeps batch norm frozen: the senders' maps come from the same network in
+  // eval mode, and a handful of fused samples is no batch to take statistics from.
+  if (!fusion_) state.net->train();
   StepLosses out;
   out.learning_rate = LearningRate();
   for (auto& group : optimizer_->adam.param_groups()) {
     static_cast<torch::optim::AdamOptions&>(group.options()).lr(out.learning_rate);
   }
   optimizer_->adam.zero_grad();
-  const detail::HeadOutput head = state.net->forward(
-      detail::ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
+  const detail::PillarTensors input =
+      detail::ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny());
+  const detail::HeadOutput head =
+      fusion_ ? state.net->Heads(fusion_->Fuse(state.net->Neck(state.net->Encode(input)), batch))
+              : state.net->forward(input);
   const detail::Losses l = detail::ComputeLosses(head, targets, c.loss, c.head_cell());
   l.total.backward();
   torch::nn::utils::clip_grad_norm_(state.net->parameters(), 10.0);
@@ -129,7 +149,8 @@ void DetectorTrainer::LoadCheckpoint(const std::string& path) {
   try {
     torch::serialize::InputArchive archive, model, optimizer;
     archive.load_from(path);
-    if (detail::ReadArchiveConfig(archive, path, "checkpoint") !=
+    const std::string stored = detail::ReadArchiveConfig(archive, path, "checkpoint");
+    if (DetectorConfigToYaml(ParseDetectorConfig(stored, path + " (codiff_config)")) !=
         DetectorConfigToYaml(detector_->config())) {
       throw MakeError(path, ": checkpoint was made with a different detector config");
     }

@@ -49,10 +49,17 @@ struct StepLosses {
 /// Global augmentation of a sample (points and boxes together), drawn from `seed`.
 void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample);
 
+namespace detail {
+class BatchFusion;  // network.h
+}
+
 class DetectorTrainer {
  public:
-  /// Trains `detector` in place (it must outlive the trainer).
-  DetectorTrainer(Detector* detector, const TrainConfig& config);
+  /// Trains `detector` in place (it must outlive the trainer). With `fusion`, each sample's map
+  /// is fused with its senders' (DetectorSample::senders) before the heads, as a feature-fusion
+  /// method does at run time (pipeline/fusion/intermediate.h: MakeTrainingFusion).
+  DetectorTrainer(Detector* detector, const TrainConfig& config,
+                  std::shared_ptr<const detail::BatchFusion> fusion = nullptr);
   ~DetectorTrainer();
   DetectorTrainer(const DetectorTrainer&) = delete;
   DetectorTrainer& operator=(const DetectorTrainer&) = delete;
@@ -74,6 +81,7 @@ class DetectorTrainer {
   TrainConfig config_;
   struct Optimizer;
   std::unique_ptr<Optimizer> optimizer_;
+  std::shared_ptr<const detail::BatchFusion> fusion_;
   std::int64_t step_ = 0;
 };
 

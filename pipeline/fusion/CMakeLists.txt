@@ -3,6 +3,7 @@
 add_library(codiff_fusion
   feature_fusion.cpp
   intermediate.cpp
+  training.cpp
   warp.cpp
 )
 codiff_target_defaults(codiff_fusion)

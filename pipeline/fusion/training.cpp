@@ -1,0 +1,63 @@
+#include "pipeline/fusion/training.h"
+
+#include <algorithm>
+
+#include "pipeline/detector/network.h"
+#include "pipeline/fusion/feature_fusion.h"
+#include "pipeline/fusion/intermediate.h"
+#include "pipeline/fusion/warp.h"
+#include "sim/error.h"
+
+namespace codiff::pipeline::fusion {
+
+namespace {
+
+class TrainingFusion final : public detail::BatchFusion {
+ public:
+  TrainingFusion(const Detector& detector, std::string method)
+      : detector_(detector), method_(std::move(method)) {}
+
+  torch::Tensor Fuse(const torch::Tensor& features,
+                     const std::vector<DetectorSample>& batch) const override {
+    const FeatureGrid grid = FeatureGrid::OfDetector(detector_.config());
+    std::vector<torch::Tensor> fused;
+    for (std::size_t b = 0; b < batch.size(); ++b) {
+      std::vector<AgentMap> agents{{features[static_cast<std::int64_t>(b)],
+                                    torch::ones({1, grid.ny, grid.nx}, features.options())}};
+      for (const DetectorSample::Sender& sender : batch[b].senders) {
+        torch::Tensor map;
+        {
+          torch::NoGradGuard no_grad;
+          DetectorSample sweep;
+          sweep.x = sender.x, sweep.y = sender.y, sweep.z = sender.z;
+          sweep.intensity = sender.intensity;
+          const std::optional<detail::HeadOutput> out = detail::Forward(detector_.state(), sweep);
+          if (!out) continue;
+          map = out->features[0];
+        }
+        const WarpedFeatures w =
+            WarpToEgo(map, calib::Pose2d{sender.x_m, sender.y_m, sender.yaw}, grid);
+        agents.push_back({w.features, w.mask});
+      }
+      fused.push_back(method_ == "fcooper" ? MaxFusion(agents) : AttentionFusion(agents));
+    }
+    return torch::stack(fused);
+  }
+
+ private:
+  const Detector& detector_;
+  std::string method_;
+};
+
+}  // namespace
+
+std::shared_ptr<const detail::BatchFusion> MakeTrainingFusion(const Detector& detector,
+                                                              const std::string& method) {
+  const auto& methods = IntermediateMethods();
+  if (std::find(methods.begin(), methods.end(), method) == methods.end()) {
+    throw MakeError("fusion training: unknown method '", method, "' (fcooper | attfuse)");
+  }
+  return std::make_shared<TrainingFusion>(detector, method);
+}
+
+}  // namespace codiff::pipeline::fusion
