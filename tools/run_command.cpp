@@ -132,6 +132,7 @@ void RunRun(const RunFlags& flags) {
   }
   std::vector<std::unique_ptr<pipeline::Detector>> fusion_detectors;
   std::map<std::string, const pipeline::Detector*> feature;
+  std::map<std::string, std::string> fusion_used;  // method -> the weights it runs
   std::string fusion_description;
   for (const std::string& method : flags.methods) {
     const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
@@ -140,6 +141,7 @@ void RunRun(const RunFlags& flags) {
                                                   : FindShippedWeights("fusion_" + method + ".pt");
     if (file.empty()) {
       fusion_description += "; " + method + " zero-shot on the detector's weights";
+      fusion_used[method] = "none (zero-shot: " + weights + ")";
       continue;
     }
     fusion_detectors.push_back(
@@ -149,6 +151,7 @@ void RunRun(const RunFlags& flags) {
       throw MakeError(file, ": weights trained for '", trained_for, "', given for '", method, "'");
     }
     feature[method] = fusion_detectors.back().get();
+    fusion_used[method] = file;
     fusion_description += "; " + method + " weights " + file;
   }
   pipeline::CooperativeRunner runner(detector, scenario, config, early.get(), feature);
@@ -181,7 +184,23 @@ void RunRun(const RunFlags& flags) {
   const std::string description =
       sources + channel + attackers + "; defence " + config.defence.policy + "; weights " +
       weights + (early ? "; early-fusion weights " + early_weights : "") + fusion_description;
-  const pipeline::CooperativeReport report = runner.Report(description);
+  pipeline::CooperativeReport report = runner.Report(description);
+  std::string seed_list;
+  for (const std::int64_t seed : seeds) {
+    seed_list +=
+        (seed_list.empty() ? "" : ",") + std::to_string(seed < 0 ? scenario.random_seed : seed);
+  }
+  report.settings.insert(report.settings.end(),
+                         {{"scenario", flags.scenario},
+                          {"seeds", seed_list},
+                          {"frames", std::to_string(scenario.frames)},
+                          {"scan_every", std::to_string(flags.scan_every)},
+                          {"threads", std::to_string(flags.threads)},
+                          {"weights", weights},
+                          {"early_weights", early ? early_weights : "none"}});
+  for (const auto& [method, file] : fusion_used) {
+    report.settings.emplace_back("fusion_weights." + method, file);
+  }
   std::printf("%s", report.Table().c_str());
   if (!flags.out.empty()) {
     sim::WriteFileAtomically(flags.out + ".json", report.Json());

@@ -3,9 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <optional>
 
-#include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/ground_truth.h"
@@ -77,6 +75,9 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
                         1),
       history_(history_capacity_) {
   config.Validate("cooperative config");
+  for (const std::string& m : config.methods) {
+    if (FindCooperativeMethod(m)->message == MessageKind::kFeatures) feature_methods_.push_back(m);
+  }
   for (const std::string& name : config.aligners) {
     aligners_[name] = calib::MakeAligner(name, config.calibration);  // throws on unknown names
   }
@@ -94,20 +95,6 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
   }
 }
 
-const Detector& CooperativeRunner::FeatureDetector(const std::string& method) const {
-  const auto it = feature_.find(method);
-  return it == feature_.end() ? detector_ : *it->second;
-}
-
-std::vector<std::string> CooperativeRunner::FeatureMethods() const {
-  std::vector<std::string> methods;
-  for (const std::string& m : config_.methods) {
-    const MethodInfo* info = FindCooperativeMethod(m);
-    if (info != nullptr && info->message == MessageKind::kFeatures) methods.push_back(m);
-  }
-  return methods;
-}
-
 void CooperativeRunner::BeginEpisode(const std::string& episode) {
   if (!episodes_.insert(episode).second) {
     throw MakeError("cooperative run: episode '", episode, "' began twice");
@@ -115,18 +102,44 @@ void CooperativeRunner::BeginEpisode(const std::string& episode) {
   episode_ = episode;
   history_ = FrameHistory(history_capacity_);
   detections_.clear();
+  features_.clear();
   guards_.clear();  // replay and staleness checks are per episode: ticks restart
 }
 
+// One tick, in the order of the paper's Fig. 2: every agent perceives; for each noise level the
+// ego receives, then for each aligner calibrates (§3.2, PCM) and places the senders, and each
+// method fuses (late: boxes; early: points; §3.3 and the baselines: warp, fuse, heads); every
+// output is scored against the ground truth of tick t.
 void CooperativeRunner::Process(CooperativeFrame frame) {
-  // Every agent runs its detector once on its own sweep: its boxes and, for the feature methods,
-  // the BEV map it sends (both reused by delayed messages of later ticks).
-  // A method with weights of its own encodes with them; the others share the detector's pass.
+  Perceive(frame);
+  history_.Push(std::move(frame));
+  Forget();
+  const Tick tick = PrepareTick();
+  for (const double noise : config_.noise_levels) RunLevel(noise, tick);
+  ++frames_;
+}
+
+void CooperativeRunner::RunLevel(double noise, const Tick& tick) {
+  Level level = Receive(noise, tick);
+  if (Wants("none")) Score({"none", "-", noise}, level, *tick.ego_boxes);
+  if (!WantsMessages()) return;
+  for (const auto& [aligner_name, aligner] : aligners_) {
+    Calibrate(aligner_name, *aligner, &level);
+    Place(aligner_name, &level);
+    for (const std::string& method : config_.methods) {
+      if (method != "none") Fuse(method, aligner_name, level);
+    }
+  }
+}
+
+// Every agent runs its detector once on its own sweep: its boxes and, for the feature methods,
+// the BEV map it sends (both reused by delayed messages of later ticks). A method with weights
+// of its own encodes with them; the others share the detector's pass.
+void CooperativeRunner::Perceive(const CooperativeFrame& frame) {
   auto& detected = detections_[frame.tick];
-  const std::vector<std::string> feature_methods = FeatureMethods();
   for (const AgentFrame& agent : frame.agents) {
     const double height = SensorHeight(agent);
-    if (feature_methods.empty()) {
+    if (!WantsFeatures()) {
       detected[agent.id] = detector_.Detect(agent.cloud, height);
       continue;
     }
@@ -135,114 +148,233 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
     for (Detection& d : encoded.boxes) d.box.center.z() -= height;  // G -> L
     detected[agent.id] = std::move(encoded.boxes);
     auto& maps = features_[frame.tick][agent.id];
-    for (const std::string& m : feature_methods) {
+    for (const std::string& m : FeatureMethods()) {
       const Detector& d = FeatureDetector(m);
       maps[m] = &d == &detector_ ? encoded.map : fusion::EncodeAgent(d, sample);
     }
   }
-  history_.Push(std::move(frame));
-  const CooperativeFrame& now = history_.Latest();
+}
+
+// What the history no longer holds, no message can refer to.
+void CooperativeRunner::Forget() {
   while (!detections_.empty() && history_.At(detections_.begin()->first) == nullptr) {
     detections_.erase(detections_.begin());
   }
   while (!features_.empty() && history_.At(features_.begin()->first) == nullptr) {
     features_.erase(features_.begin());
   }
-  const std::size_t ego = now.IndexOfAgent(config_.ego, "cooperative run ego");
+}
 
+CooperativeRunner::Tick CooperativeRunner::PrepareTick() const {
+  const CooperativeFrame& now = history_.Latest();
+  Tick tick;
+  const std::size_t ego = now.IndexOfAgent(config_.ego, "cooperative run ego");
+  tick.ego = &now.agents[ego];
+  tick.ego_boxes = &detections_.at(now.tick).at(tick.ego->id);
+  static const std::map<std::string, fusion::FeatureMap> kNoMaps;
+  tick.ego_maps = WantsFeatures() ? &features_.at(now.tick).at(tick.ego->id) : &kNoMaps;
   // Ground truth at t in the ego's true frame, around the detector's grid (pipeline/detector).
   sim::EvaluationConfig eval = scenario_.evaluation;
   eval.range = GridTruthRange(detector_.config().grid);
   // Visible means seen by an agent whose message can reach the ego: the channel's range, not the
   // agent selection's comm_range (an RSU beyond comm_range still delivers; what only it saw
   // would otherwise count every fused detection of it as a false positive).
-  std::vector<GtBox> truth;
   for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.channel.range)) {
-    truth.push_back({{b.center, b.size, b.yaw}, b.visible, sim::ActorClassName(b.cls)});
+    tick.truth.push_back({{b.center, b.size, b.yaw}, b.visible, sim::ActorClassName(b.cls)});
   }
+  tick.own_vehicle = OwnVehicle(now, *tick.ego);
   // What the ego's own sweep proves free, for checking every sender
   // (pipeline/cooperative/defence.h).
-  const std::optional<Box3d> self = OwnVehicle(now, now.agents[ego]);
-  std::optional<FreeSpaceMap> free_space;
   if (config_.defence.enabled() && WantsMessages()) {
-    free_space.emplace(now.agents[ego].cloud, SensorHeight(now.agents[ego]),
-                       config_.defence.free_space, self ? &*self : nullptr);
+    tick.free_space.emplace(tick.ego->cloud, SensorHeight(*tick.ego), config_.defence.free_space,
+                            tick.own_vehicle ? &*tick.own_vehicle : nullptr);
   }
-  for (const double noise : config_.noise_levels) {
-    EvaluateLevel(noise, ego, truth, self ? &*self : nullptr, free_space ? &*free_space : nullptr);
-  }
-  ++frames_;
+  return tick;
 }
 
-void CooperativeRunner::EvaluateLevel(double noise, std::size_t ego_index,
-                                      const std::vector<GtBox>& truth, const Box3d* own_vehicle,
-                                      const FreeSpaceMap* free_space) {
+// Receive: the messages the channel delivers at this noise level with what their senders put in
+// them (boxes, sweep, feature maps, each as attacked); the defence's first stage refuses some
+// where they enter, before any aligner sees them.
+CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& tick) {
   const CooperativeFrame& now = history_.Latest();
-  const AgentFrame& ego = now.agents[ego_index];
+  const AgentFrame& ego = *tick.ego;
   sim::ChannelConfig channel_config = scenario_.channel;
   channel_config.sigma_t = noise;
   channel_config.sigma_r = noise;
   const sim::Channel channel(channel_config);
-  const std::vector<Message> messages = Receive(history_, ego.id, channel);
-  const sim::PlanarPose& ego_pose = messages[0].transmission.noisy_pose;
-  const std::vector<Detection>& ego_boxes = detections_.at(now.tick).at(ego.id);
-  static const std::map<std::string, fusion::FeatureMap> kNoMaps;
-  const auto& ego_maps = WantsFeatures() ? features_.at(now.tick).at(ego.id) : kNoMaps;
-  Level level{noise,  &ego,        ego_pose,   &ego_boxes, &ego_maps,
-              &truth, own_vehicle, free_space, {},         {}};
-  if (Wants("none")) cells_[{"none", "-", noise}].push_back(FrameOf(level, ego_boxes));
-  if (!WantsMessages()) return;
-
-  // The delivered messages with what their senders put in them; the defence's first stage
-  // refuses some where they enter, before any aligner sees them.
+  Level level;
+  level.noise = noise;
+  level.tick = &tick;
+  level.messages = pipeline::Receive(history_, ego.id, channel);
+  level.ego_pose = level.messages[0].transmission.noisy_pose;
+  if (!WantsMessages()) return level;
   MessageGuard& guard =
       guards_.try_emplace(noise, config_.defence, channel.MaxDelayFrames(), channel_config.range)
           .first->second;
-  for (std::size_t i = 1; i < messages.size(); ++i) {
-    const Message& m = messages[i];
+  for (std::size_t i = 1; i < level.messages.size(); ++i) {
+    const Message& m = level.messages[i];
     if (!m.transmission.delivered) continue;
-    const std::int64_t tick = now.tick - m.transmission.delay_frames;
-    MessageContent content =
-        SentContent(m, detections_.at(tick).at(m.sender), m.data->cloud, now, ego, channel);
-    const bool attacked = !m.transmission.attack.empty();
+    const std::int64_t sent_at = now.tick - m.transmission.delay_frames;
+    Sender sender;
+    sender.message = &m;
+    sender.content =
+        SentContent(m, detections_.at(sent_at).at(m.sender), m.data->cloud, now, ego, channel);
     const std::string reason =
-        config_.defence.enabled() ? guard.Admit(m, content, ego_pose, now.tick) : "";
+        config_.defence.enabled() ? guard.Admit(m, sender.content, level.ego_pose, now.tick) : "";
     if (!reason.empty()) {
-      level.refused.emplace_back(attacked, reason);
+      level.refused.emplace_back(sender.attacked(), reason);
       continue;
     }
     // An honest sender's maps are the ones it computed at its tick; a corrupted sweep is encoded
     // as sent, and a non-finite attacker poisons the maps themselves.
-    std::map<std::string, fusion::FeatureMap> maps;
     for (const std::string& method : FeatureMethods()) {
-      fusion::FeatureMap& map = maps[method];
-      map = content.owned ? fusion::EncodeAgent(FeatureDetector(method),
-                                                MakeSample(*content.cloud, SensorHeight(*m.data)))
-                          : features_.at(tick).at(m.sender).at(method);
+      fusion::FeatureMap& map = sender.maps[method];
+      map = sender.content.owned
+                ? fusion::EncodeAgent(FeatureDetector(method),
+                                      MakeSample(*sender.content.cloud, SensorHeight(*m.data)))
+                : features_.at(sent_at).at(m.sender).at(method);
       if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
     }
-    level.incoming.push_back({&m, std::move(content), std::move(maps)});
+    level.senders.push_back(std::move(sender));
   }
-  std::vector<calib::AgentMessage> calib_messages{ToCalibMessage(ego.id, ego_pose, ego_boxes)};
-  for (const Incoming& in : level.incoming) {
-    calib_messages.push_back(
-        ToCalibMessage(in.message->sender, in.message->transmission.noisy_pose, in.content.boxes));
+  return level;
+}
+
+// Calibrate (§3.2): the aligner corrects every sender's pose from the boxes it sent and the
+// ego's; the errors before and after are counted for the honest senders.
+void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner& aligner,
+                                  Level* level) {
+  const Tick& tick = *level->tick;
+  std::vector<calib::AgentMessage> messages{
+      ToCalibMessage(tick.ego->id, level->ego_pose, *tick.ego_boxes)};
+  for (const Sender& s : level->senders) {
+    messages.push_back(
+        ToCalibMessage(s.message->sender, s.message->transmission.noisy_pose, s.content.boxes));
   }
-  for (const auto& [name, aligner] : aligners_) {
-    FuseWith(name, aligner->Calibrate(calib_messages), level);
+  const calib::CalibrationResult result = aligner.Calibrate(messages);
+  PoseErrors& errors = pose_errors_[{name, level->noise}];
+  errors.milliseconds += result.milliseconds;
+  ++errors.calls;
+  for (std::size_t k = 0; k < level->senders.size(); ++k) {
+    Sender& s = level->senders[k];
+    s.calibration = result.agents[k + 1];
+    s.placement.reset();                                     // this aligner's Place decides
+    if (!s.attacked()) CountPoseErrors(*level, s, &errors);  // calibration quality: honest only
   }
 }
 
-EvalFrame CooperativeRunner::FrameOf(const Level& level,
-                                     const std::vector<Detection>& boxes) const {
+// Place: the defence's second stage judges each sender at its calibrated pose against the ego's
+// free space, and gives the pose to place it with and the boxes and points it keeps.
+void CooperativeRunner::Place(const std::string& aligner, Level* level) {
+  DefenceStats& stats = defence_[{aligner, level->noise}];
+  for (const auto& [attacked, reason] : level->refused) stats.Count(attacked, reason);
+  const FreeSpaceMap* free_space = level->tick->free_space ? &*level->tick->free_space : nullptr;
+  const bool defend = config_.defence.enabled() && free_space != nullptr;
+  for (Sender& s : level->senders) {
+    const sim::Transmission& t = s.message->transmission;
+    Verdict v;
+    if (defend) {
+      const bool vehicle = s.message->data->kind == sim::AgentKind::kVehicle;
+      v = Judge(*free_space, level->ego_pose, t.noisy_pose, s.calibration, vehicle, s.content,
+                config_.defence);
+      stats.Screened(s.attacked(), v.screening, v.calibration_refuted);
+    } else {
+      v.pose = s.calibration.corrected;
+      v.screening.boxes = s.content.boxes;
+      v.screening.cloud = s.content.cloud;
+    }
+    stats.Count(s.attacked(), v.reason);
+    s.placement = std::move(v);
+  }
+}
+
+// Fuse with one method over the placed senders, then score.
+void CooperativeRunner::Fuse(const std::string& method, const std::string& aligner,
+                             const Level& level) {
+  const CellKey cell{method, aligner, level.noise};
+  CellCost& cost = costs_[cell];
+  const Stopwatch watch;
+  const std::vector<Detection> boxes = method == "late"    ? FuseLate(level, &cost)
+                                       : method == "early" ? FuseEarly(level, &cost)
+                                                           : FuseFeatures(method, level, &cost);
+  cost.milliseconds += watch.Milliseconds();
+  ++cost.frames;
+  Score(cell, level, boxes);
+}
+
+std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, CellCost* cost) const {
+  std::vector<PlacedDetections> placed;
+  for (const Sender& s : level.senders) {
+    if (!s.placed()) continue;
+    placed.push_back({s.placement->pose, &s.placement->screening.boxes});
+    cost->bits += static_cast<double>(kBitsPerBox * s.placement->screening.boxes.size());
+    ++cost->messages;
+  }
+  return LateFusion(level.ego_pose, *level.tick->ego_boxes, placed, detector_.config().postprocess);
+}
+
+std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost* cost) const {
+  std::vector<PlacedCloud> clouds;
+  for (const Sender& s : level.senders) {
+    if (!s.placed()) continue;
+    clouds.push_back({s.placement->pose, s.placement->screening.cloud});
+    cost->bits += static_cast<double>(kBitsPerPoint * s.placement->screening.cloud->size());
+    ++cost->messages;
+  }
+  const AgentFrame& ego = *level.tick->ego;
+  const DetectorSample sample =
+      EarlyFusionSample(level.ego_pose, ego.cloud, SensorHeight(ego), clouds);
+  std::vector<Detection> boxes = early_ != nullptr
+                                     ? early_->Detect(sample)
+                                     : detector_.Detect(sample, config_.early_max_pillars);
+  for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);  // G -> L
+  return boxes;
+}
+
+// Warp, fuse, heads (pipeline/fusion/intermediate.h). A feature map cannot be screened box by
+// box: it is fused whole or not at all.
+std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method,
+                                                       const Level& level, CellCost* cost) {
+  std::vector<fusion::PlacedMap> maps;
+  std::vector<int> senders;
+  for (const Sender& s : level.senders) {
+    if (!s.placed()) continue;
+    maps.push_back({&s.maps.at(method), s.placement->pose});
+    senders.push_back(s.message->sender);
+  }
+  std::vector<std::string> refused;
+  std::vector<Detection> boxes =
+      fusion::IntermediateFusion(FeatureDetector(method), method, level.ego_pose,
+                                 level.tick->ego_maps->at(method), maps, &refused);
+  for (Detection& d : boxes) d.box.center.z() -= SensorHeight(*level.tick->ego);  // G -> L
+  for (std::size_t i = 0; i < maps.size(); ++i) {
+    if (refused[i].empty()) {
+      cost->bits += static_cast<double>(maps[i].map->bits()), ++cost->messages;
+    } else if (logged_.insert({senders[i], refused[i]}).second) {
+      std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[i],
+                   refused[i].c_str());
+    }
+  }
+  return boxes;
+}
+
+// Score: the boxes, less the ego's own body, against the ground truth of tick t.
+void CooperativeRunner::Score(const CellKey& cell, const Level& level,
+                              const std::vector<Detection>& boxes) {
+  const Tick& tick = *level.tick;
   EvalFrame f;
-  const std::string tick = std::to_string(history_.Latest().tick);
-  f.id = episode_.empty() ? tick : episode_ + ":" + tick;
+  const std::string at = std::to_string(history_.Latest().tick);
+  f.id = episode_.empty() ? at : episode_ + ":" + at;
   const std::vector<Detection> kept =
-      level.own_vehicle ? DropOwnVehicle(boxes, *level.own_vehicle) : boxes;
+      tick.own_vehicle ? DropOwnVehicle(boxes, *tick.own_vehicle) : boxes;
   for (const Detection& d : kept) f.detections.push_back({d.box, d.score});
-  f.ground_truth = *level.truth;
-  return f;
+  f.ground_truth = tick.truth;
+  cells_[cell].push_back(std::move(f));
+}
+
+const Detector& CooperativeRunner::FeatureDetector(const std::string& method) const {
+  const auto it = feature_.find(method);
+  return it == feature_.end() ? detector_ : *it->second;
 }
 
 bool CooperativeRunner::Wants(const char* method) const {
@@ -254,12 +386,15 @@ bool CooperativeRunner::WantsMessages() const {
                      [](const std::string& m) { return m != "none"; });
 }
 
-void CooperativeRunner::CountPoseErrors(const Level& level, const sim::Transmission& t,
-                                        const calib::AgentCalibration& c, PoseErrors* errors) {
+void CooperativeRunner::CountPoseErrors(const Level& level, const Sender& sender,
+                                        PoseErrors* errors) {
+  const sim::Transmission& t = sender.message->transmission;
+  const calib::AgentCalibration& c = sender.calibration;
+  const sim::PlanarPose& truth = level.tick->ego->lidar;
   const auto [before_m, before_deg] =
-      RelativePoseError(level.ego_pose, t.noisy_pose, level.ego->lidar, t.true_pose);
+      RelativePoseError(level.ego_pose, t.noisy_pose, truth, t.true_pose);
   const auto [after_m, after_deg] =
-      RelativePoseError(level.ego_pose, c.corrected, level.ego->lidar, t.true_pose);
+      RelativePoseError(level.ego_pose, c.corrected, truth, t.true_pose);
   errors->before_m.push_back(before_m), errors->before_deg.push_back(before_deg);
   errors->after_m.push_back(after_m), errors->after_deg.push_back(after_deg);
   ++errors->senders;
@@ -273,105 +408,6 @@ void CooperativeRunner::CountPoseErrors(const Level& level, const sim::Transmiss
   if (suspicious && logged_.insert({c.agent_id, calib::FallbackName(c.fallback)}).second) {
     std::fprintf(stderr, "codiff: agent %d kept at its received pose (%s): %s\n", c.agent_id,
                  calib::FallbackName(c.fallback), c.reason.c_str());
-  }
-}
-
-void CooperativeRunner::FuseWith(const std::string& name, const calib::CalibrationResult& result,
-                                 const Level& level) {
-  PoseErrors& errors = pose_errors_[{name, level.noise}];
-  errors.milliseconds += result.milliseconds;
-  ++errors.calls;
-  DefenceStats& stats = defence_[{name, level.noise}];
-  for (const auto& [attacked, reason] : level.refused) stats.Count(attacked, reason);
-  const bool defend = config_.defence.enabled() && level.free_space != nullptr;
-  std::vector<Screening> screened;
-  screened.reserve(level.incoming.size());
-  std::vector<PlacedDetections> placed;
-  std::vector<PlacedCloud> clouds;
-  std::vector<std::size_t> kept;       // incoming messages fused
-  std::vector<sim::PlanarPose> poses;  // of `kept`
-  for (std::size_t k = 0; k < level.incoming.size(); ++k) {
-    const sim::Transmission& t = level.incoming[k].message->transmission;
-    const MessageContent& content = level.incoming[k].content;
-    const calib::AgentCalibration& c = result.agents[k + 1];
-    const bool attacked = !t.attack.empty();
-    if (!attacked) CountPoseErrors(level, t, c, &errors);  // calibration quality: honest only
-    Verdict v;
-    if (defend) {
-      const bool vehicle = level.incoming[k].message->data->kind == sim::AgentKind::kVehicle;
-      v = Judge(*level.free_space, level.ego_pose, t.noisy_pose, c, vehicle, content,
-                config_.defence);
-      stats.Screened(attacked, v.screening, v.calibration_refuted);
-    } else {
-      v.pose = c.corrected;
-      v.screening.boxes = content.boxes;
-      v.screening.cloud = content.cloud;
-    }
-    const std::string reason = v.reason;
-    screened.push_back(std::move(v.screening));
-    stats.Count(attacked, reason);
-    if (!reason.empty()) continue;
-    placed.push_back({v.pose, &screened.back().boxes});
-    clouds.push_back({v.pose, screened.back().cloud});
-    // A feature map cannot be screened box by box: it is fused whole or not at all.
-    kept.push_back(k);
-    poses.push_back(v.pose);
-  }
-  const AgentFrame& ego = *level.ego;
-  if (Wants("late")) {
-    const Stopwatch watch;
-    std::vector<Detection> boxes =
-        LateFusion(level.ego_pose, *level.ego_boxes, placed, detector_.config().postprocess);
-    CellCost& cost = costs_[{"late", name, level.noise}];
-    cost.milliseconds += watch.Milliseconds();
-    for (const PlacedDetections& p : placed) cost.bits += kBitsPerBox * p.boxes->size();
-    cost.messages += placed.size(), ++cost.frames;
-    cells_[{"late", name, level.noise}].push_back(FrameOf(level, boxes));
-  }
-  if (Wants("early")) {
-    const Stopwatch watch;
-    const DetectorSample sample =
-        EarlyFusionSample(level.ego_pose, ego.cloud, SensorHeight(ego), clouds);
-    std::vector<Detection> boxes = early_ != nullptr
-                                       ? early_->Detect(sample)
-                                       : detector_.Detect(sample, config_.early_max_pillars);
-    for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);
-    CellCost& cost = costs_[{"early", name, level.noise}];
-    cost.milliseconds += watch.Milliseconds();
-    for (const PlacedCloud& c : clouds) cost.bits += kBitsPerPoint * c.cloud->size();
-    cost.messages += clouds.size(), ++cost.frames;
-    cells_[{"early", name, level.noise}].push_back(FrameOf(level, boxes));
-  }
-  if (WantsFeatures()) FuseFeatures(name, level, kept, poses);
-}
-
-void CooperativeRunner::FuseFeatures(const std::string& aligner, const Level& level,
-                                     const std::vector<std::size_t>& kept,
-                                     const std::vector<sim::PlanarPose>& poses) {
-  for (const std::string& method : FeatureMethods()) {
-    std::vector<fusion::PlacedMap> maps;
-    for (std::size_t i = 0; i < kept.size(); ++i) {
-      maps.push_back({&level.incoming[kept[i]].maps.at(method), poses[i]});
-    }
-    const Stopwatch watch;
-    std::vector<std::string> refused;
-    std::vector<Detection> boxes =
-        fusion::IntermediateFusion(FeatureDetector(method), method, level.ego_pose,
-                                   level.ego_maps->at(method), maps, &refused);
-    for (Detection& d : boxes) d.box.center.z() -= SensorHeight(*level.ego);  // G -> L
-    CellCost& cost = costs_[{method, aligner, level.noise}];
-    cost.milliseconds += watch.Milliseconds();
-    ++cost.frames;
-    for (std::size_t i = 0; i < maps.size(); ++i) {
-      const int sender = level.incoming[kept[i]].message->sender;
-      if (refused[i].empty()) {
-        cost.bits += static_cast<double>(maps[i].map->bits()), ++cost.messages;
-      } else if (logged_.insert({sender, refused[i]}).second) {
-        std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", sender,
-                     refused[i].c_str());
-      }
-    }
-    cells_[{method, aligner, level.noise}].push_back(FrameOf(level, boxes));
   }
 }
 

@@ -4,7 +4,7 @@
 //
 //   CooperativeRunner runner(detector, scenario, config);
 //   while (auto frame = source.Next()) runner.Process(std::move(*frame));
-//   CooperativeReport report = runner.Report();   // AP per method x aligner x noise level
+//   CooperativeReport report = runner.Report(source);  // AP per method x aligner x noise level
 //
 // Each tick every agent detects once on its own sweep; then, for each noise level, the ego
 // receives the others' messages through the channel (pose noise, delay, loss, range, attackers),
@@ -15,13 +15,16 @@
 
 #include <map>
 #include <memory>
+#include <optional>
 #include <set>
 #include <string>
 #include <tuple>
 #include <vector>
 
 #include "pipeline/calib/aligner.h"
+#include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/defence.h"
+#include "pipeline/cooperative/free_space.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/evaluator.h"
 #include "pipeline/frames.h"
@@ -76,6 +79,10 @@ struct CooperativeComparison {
 
 struct CooperativeReport {
   std::string source;  ///< scenario, seed, channel: printed beside the numbers
+  /// The effective configuration, written into the JSON: the runner's methods, aligners, noise
+  /// levels, channel, calibration and defence settings, then what the caller adds (weights,
+  /// seeds, frames).
+  std::vector<std::pair<std::string, std::string>> settings;
   std::int64_t frames = 0;
   int episodes = 1;
   std::vector<CooperativeRow> rows;
@@ -105,54 +112,81 @@ class CooperativeRunner {
 
  private:
   using CellKey = std::tuple<std::string, std::string, double>;  // method, aligner, noise
-  struct Incoming {  // a message past the defence's first stage
-    const Message* message = nullptr;
-    MessageContent content;
-    std::map<std::string, fusion::FeatureMap> maps;  ///< by feature method: what it carries
-  };
   struct CellCost {  // per cell: the ego's fusion time and the messages it fused
     double milliseconds = 0, bits = 0;
     std::int64_t frames = 0, messages = 0;
   };
-  struct Level {  // one noise level of the current tick
-    double noise;
-    const AgentFrame* ego;
-    sim::PlanarPose ego_pose;  ///< believed
-    const std::vector<Detection>* ego_boxes;
-    const std::map<std::string, fusion::FeatureMap>* ego_maps;  ///< by feature method
-    const std::vector<GtBox>* truth;
-    const Box3d* own_vehicle;        ///< the ego's body in E (null for an RSU): never a detection
-    const FreeSpaceMap* free_space;  ///< null when the defence is off
-    std::vector<Incoming> incoming;
-    std::vector<std::pair<bool, std::string>> refused;  ///< (attacked, reason) at entry
+  /// What the ego knows of the current tick, whatever the noise level.
+  struct Tick {
+    const AgentFrame* ego = nullptr;
+    const std::vector<Detection>* ego_boxes = nullptr;                    ///< in its L
+    const std::map<std::string, fusion::FeatureMap>* ego_maps = nullptr;  ///< by feature method
+    std::vector<GtBox> truth;                ///< at t, in the ego's true L
+    std::optional<Box3d> own_vehicle;        ///< the ego's body in L (none for an RSU)
+    std::optional<FreeSpaceMap> free_space;  ///< with the defence on
   };
-  void EvaluateLevel(double noise, std::size_t ego_index, const std::vector<GtBox>& truth,
-                     const Box3d* own_vehicle, const FreeSpaceMap* free_space);
-  void FuseWith(const std::string& name, const calib::CalibrationResult& result,
-                const Level& level);
-  void CountPoseErrors(const Level& level, const sim::Transmission& t,
-                       const calib::AgentCalibration& c, PoseErrors* errors);
-  void FuseFeatures(const std::string& aligner, const Level& level,
-                    const std::vector<std::size_t>& kept,
-                    const std::vector<sim::PlanarPose>& poses);
+  /// One received message, from what it carried to where the ego places it.
+  struct Sender {
+    const Message* message = nullptr;
+    MessageContent content;                          ///< boxes and sweep, as sent
+    std::map<std::string, fusion::FeatureMap> maps;  ///< by feature method, as sent
+    calib::AgentCalibration calibration;             ///< by the current aligner
+    /// The pose to place it with and what is kept, or why it is refused; none before Place.
+    std::optional<Verdict> placement;
+    bool attacked() const { return !message->transmission.attack.empty(); }
+    bool placed() const { return placement && placement->reason.empty(); }
+  };
+  /// One noise level of the current tick.
+  struct Level {
+    double noise = 0;
+    const Tick* tick = nullptr;
+    std::vector<Message> messages;  ///< [0]: the ego's own
+    sim::PlanarPose ego_pose;       ///< believed
+    std::vector<Sender> senders;    ///< delivered and past the defence's first stage
+    std::vector<std::pair<bool, std::string>> refused;  ///< (attacked, reason) at entry
+
+    Level() = default;
+    Level(Level&&) = default;  // senders point into `messages`: moving keeps the buffer
+    Level& operator=(Level&&) = default;
+    Level(const Level&) = delete;
+    Level& operator=(const Level&) = delete;
+  };
+
+  // The stages of one tick, in order (runner.cpp).
+  void Perceive(const CooperativeFrame& frame);
+  void Forget();
+  Tick PrepareTick() const;
+  void RunLevel(double noise, const Tick& tick);
+  Level Receive(double noise, const Tick& tick);
+  void Calibrate(const std::string& name, const calib::Aligner& aligner, Level* level);
+  void Place(const std::string& aligner, Level* level);
+  void Fuse(const std::string& method, const std::string& aligner, const Level& level);
+  std::vector<Detection> FuseLate(const Level& level, CellCost* cost) const;
+  std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
+  std::vector<Detection> FuseFeatures(const std::string& method, const Level& level,
+                                      CellCost* cost);
+  void Score(const CellKey& cell, const Level& level, const std::vector<Detection>& boxes);
+
+  void CountPoseErrors(const Level& level, const Sender& sender, PoseErrors* errors);
+  std::vector<std::pair<std::string, std::string>> Settings() const;
   const Detector& FeatureDetector(const std::string& method) const;
-  std::vector<std::string> FeatureMethods() const;
-  EvalFrame FrameOf(const Level& level, const std::vector<Detection>& boxes) const;
+  const std::vector<std::string>& FeatureMethods() const { return feature_methods_; }
   bool Wants(const char* method) const;
-  bool WantsFeatures() const { return !FeatureMethods().empty(); }
+  bool WantsFeatures() const { return !feature_methods_.empty(); }
   bool WantsMessages() const;  ///< any method that fuses what others send
 
   const Detector& detector_;
   const Detector* early_;
+  std::map<std::string, const Detector*> feature_;
   sim::Scenario scenario_;
   CooperativeConfig config_;
+  std::vector<std::string> feature_methods_;  ///< config_.methods that fuse feature maps
   std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;
   std::size_t history_capacity_;
   FrameHistory history_;
   std::string episode_;  ///< "" until BeginEpisode
   std::set<std::string> episodes_;
   std::map<std::int64_t, std::map<int, std::vector<Detection>>> detections_;  ///< tick -> agent
-  std::map<std::string, const Detector*> feature_;
   /// tick -> agent -> feature method -> the map it sent
   std::map<std::int64_t, std::map<int, std::map<std::string, fusion::FeatureMap>>> features_;
   std::map<CellKey, CellCost> costs_;

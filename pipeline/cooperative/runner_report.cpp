@@ -15,6 +15,7 @@ namespace codiff::pipeline {
 CooperativeReport CooperativeRunner::Report(const std::string& source) const {
   CooperativeReport report;
   report.source = source;
+  report.settings = Settings();
   report.frames = frames_;
   report.episodes = std::max<int>(1, static_cast<int>(episodes_.size()));
   EvalOptions options;
@@ -84,6 +85,41 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
     if (r.noise > 0) compare(cell, {r.method, r.aligner, 0.0});
   }
   return report;
+}
+
+std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() const {
+  const auto join = [](const auto& values) {
+    std::ostringstream text;
+    for (const auto& v : values) text << (text.tellp() > 0 ? "," : "") << v;
+    return text.str();
+  };
+  const auto number = [](double v) {
+    std::ostringstream text;
+    text << v;
+    return text.str();
+  };
+  const sim::ChannelConfig& c = scenario_.channel;
+  std::string attackers;
+  for (const sim::AttackerConfig& a : c.attackers) {
+    attackers += (attackers.empty() ? "" : "; ") + a.kind + " agents " + join(a.agents);
+  }
+  const calib::CalibrationConfig& k = config_.calibration;
+  return {{"methods", join(config_.methods)},
+          {"aligners", join(config_.aligners)},
+          {"noise_levels", join(config_.noise_levels)},
+          {"ego", std::to_string(config_.ego)},
+          {"channel.mode", c.mode},
+          {"channel.noise", c.noise},
+          {"channel.delay", c.delay},
+          {"channel.delay_ms", number(c.delay_ms)},
+          {"channel.loss", number(c.loss)},
+          {"channel.range", number(c.range)},
+          {"channel.attackers", attackers.empty() ? "none" : attackers},
+          {"calibration.tau1", number(k.tau1)},
+          {"calibration.tau2", number(k.tau2)},
+          {"calibration.edge_similarity", k.edge_similarity},
+          {"defence.policy", config_.defence.policy},
+          {"detector.trained_for", detector_.config().trained_for}};
 }
 
 namespace {
@@ -254,11 +290,11 @@ std::string CooperativeReport::Json() const {
                                 {"ap50_difference", IntervalJson(c.ap50)},
                                 {"ap70_difference", IntervalJson(c.ap70)}});
   }
-  return nlohmann::ordered_json{{"source", source},
-                                {"frames", frames},
-                                {"episodes", episodes},
-                                {"rows", rows_json},
-                                {"comparisons", comparisons_json}}
+  nlohmann::ordered_json configuration = nlohmann::ordered_json::object();
+  for (const auto& [key, value] : settings) configuration[key] = value;
+  return nlohmann::ordered_json{{"source", source},  {"configuration", configuration},
+                                {"frames", frames},  {"episodes", episodes},
+                                {"rows", rows_json}, {"comparisons", comparisons_json}}
              .dump(1) +
          "\n";
 }

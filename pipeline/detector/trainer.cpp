@@ -107,9 +107,7 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
     head_targets.push_back(BuildTargets(c, batch[b].boxes));
   }
   const detail::TargetTensors targets = detail::ToTensors(head_targets, c);
-  // A fusion fine-tune keeps batch norm frozen: the senders' maps come from the same network in
-  // eval mode, and a handful of fused samples is no batch to take statistics from.
-  if (!fusion_) state.net->train();
+  state.net->train();
   StepLosses out;
   out.learning_rate = LearningRate();
   for (auto& group : optimizer_->adam.param_groups()) {

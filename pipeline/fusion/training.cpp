@@ -27,11 +27,16 @@ class TrainingFusion final : public detail::BatchFusion {
       for (const DetectorSample::Sender& sender : batch[b].senders) {
         torch::Tensor map;
         {
+          // As at run time: eval mode (batch norm's running statistics, which the ego's
+          // training batches keep up to date), no gradients. The ego's pass and the heads stay
+          // in training mode.
           torch::NoGradGuard no_grad;
+          detector_.state().net->eval();
           DetectorSample sweep;
           sweep.x = sender.x, sweep.y = sender.y, sweep.z = sender.z;
           sweep.intensity = sender.intensity;
           const std::optional<detail::HeadOutput> out = detail::Forward(detector_.state(), sweep);
+          detector_.state().net->train();
           if (!out) continue;
           map = out->features[0];
         }

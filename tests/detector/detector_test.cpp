@@ -14,6 +14,7 @@
 #include "sim/error.h"
 #include "sim/files.h"
 #include "sim/random.h"
+#include "tests/detector/synthetic_sample.h"
 #include "tests/detector/tiny_detector.h"
 
 namespace codiff::pipeline {
@@ -22,56 +23,6 @@ namespace {
 namespace fs = std::filesystem;
 
 DetectorConfig TinyConfig() { return TinyDetectorConfig(16); }
-
-// Ground points on a lattice and points on the sides and roofs of `cars` (z from the road).
-DetectorSample SyntheticSample(std::uint64_t seed, int cars) {
-  sim::Rng rng(seed);
-  DetectorSample s;
-  auto add = [&s](double x, double y, double z, double i) {
-    s.x.push_back(static_cast<float>(x)), s.y.push_back(static_cast<float>(y));
-    s.z.push_back(static_cast<float>(z)), s.intensity.push_back(static_cast<float>(i));
-  };
-  for (double x = -12.6; x < 12.8; x += 0.35) {
-    for (double y = -12.6; y < 12.8; y += 0.35) add(x, y, 0.0, 0.1);
-  }
-  // Cars, buses and motorcycles (SUMO's default sizes) at any heading; boxes may not overlap.
-  const struct {
-    sim::ActorClass cls;
-    double l, w, h;
-  } kinds[] = {{sim::ActorClass::kCar, 5.0, 1.8, 1.5},
-               {sim::ActorClass::kBus, 12.0, 2.5, 3.4},
-               {sim::ActorClass::kMotorcycle, 2.2, 0.9, 1.5}};
-  for (int c = 0; c < cars; ++c) {
-    TrainingBox b;
-    const auto& kind = kinds[c % 3];
-    b.cls = kind.cls;
-    b.box.size = {kind.l, kind.w, kind.h};
-    b.box.yaw = (2 * rng.Uniform() - 1) * M_PI;
-    for (int attempt = 0; attempt < 100; ++attempt) {
-      b.box.center = {-9 + 18 * rng.Uniform(), -9 + 18 * rng.Uniform(), 0.5 * kind.h};
-      bool apart = true;
-      for (const TrainingBox& other : s.boxes) {
-        apart = apart && (other.box.center - b.box.center).head<2>().norm() >
-                             0.5 * (other.box.size.x() + b.box.size.x()) + 0.5;
-      }
-      if (apart) break;
-    }
-    b.points = 300;
-    const double cy = std::cos(b.box.yaw), sy = std::sin(b.box.yaw);
-    for (int k = 0; k < b.points; ++k) {
-      double u = rng.Uniform() - 0.5, v = rng.Uniform() - 0.5, w = rng.Uniform();
-      const int face = static_cast<int>(rng.Uniform() * 3);  // side, end, roof
-      if (face == 0) v = v < 0 ? -0.5 : 0.5;
-      if (face == 1) u = u < 0 ? -0.5 : 0.5;
-      if (face == 2) w = 1.0;
-      const double lx = u * b.box.size.x(), ly = v * b.box.size.y();
-      add(b.box.center.x() + cy * lx - sy * ly, b.box.center.y() + sy * lx + cy * ly,
-          w * b.box.size.z(), 0.6);
-    }
-    s.boxes.push_back(b);
-  }
-  return s;
-}
 
 EvalFrame Score(const Detector& detector, const DetectorSample& sample, int index) {
   EvalFrame f;
@@ -294,6 +245,41 @@ TEST(Detector, AugmentationKeepsEveryPointInsideItsRotatedBox) {
       const double scale = s.boxes[k].box.size.x() / original.boxes[k].box.size.x();
       EXPECT_GE(scale, 0.95 - 1e-9);
       EXPECT_LE(scale, 1.05 + 1e-9);
+    }
+  }
+}
+
+TEST(Detector, AugmentationKeepsEverySendersPointWhereTheEgoSeesIt) {
+  // The ego's points are a sender's points placed in the ego's G with the sender's pose: after
+  // any augmentation the augmented sender points, placed with the augmented pose, are the
+  // augmented ego points.
+  sim::Rng rng(5);
+  DetectorSample s;
+  DetectorSample::Sender sender;
+  sender.x_m = 7.0, sender.y_m = -3.0, sender.yaw = 2.5;
+  const double c = std::cos(sender.yaw), sn = std::sin(sender.yaw);
+  for (int i = 0; i < 50; ++i) {
+    const double x = 20 * rng.Uniform() - 10, y = 20 * rng.Uniform() - 10, z = rng.Uniform();
+    sender.x.push_back(static_cast<float>(x)), sender.y.push_back(static_cast<float>(y));
+    sender.z.push_back(static_cast<float>(z)), sender.intensity.push_back(0.5f);
+    s.x.push_back(static_cast<float>(c * x - sn * y + sender.x_m));
+    s.y.push_back(static_cast<float>(sn * x + c * y + sender.y_m));
+    s.z.push_back(static_cast<float>(z)), s.intensity.push_back(0.5f);
+  }
+  s.senders.push_back(sender);
+  TrainConfig train;  // flip, ±180°, 0.95–1.05 scale
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    DetectorSample a = s;
+    Augment(train, seed, &a);
+    const DetectorSample::Sender& t = a.senders[0];
+    EXPECT_GT(t.yaw, -M_PI);
+    EXPECT_LE(t.yaw, M_PI);
+    const double ct = std::cos(t.yaw), st = std::sin(t.yaw);
+    for (std::size_t i = 0; i < a.x.size(); ++i) {
+      // float32 coordinates of ~10 m: 1e-5 relative.
+      EXPECT_NEAR(ct * t.x[i] - st * t.y[i] + t.x_m, a.x[i], 1e-4) << "seed " << seed;
+      EXPECT_NEAR(st * t.x[i] + ct * t.y[i] + t.y_m, a.y[i], 1e-4) << "seed " << seed;
+      EXPECT_NEAR(t.z[i], a.z[i], 1e-5);
     }
   }
 }

@@ -99,6 +99,100 @@ TEST(Warp, ALinearFieldIsReproducedExactlyAtAnyPose) {
   EXPECT_GT(checked, g.nx * g.ny / 3);
 }
 
+// A Gaussian blob of σ = 1.5 cells centred at `p` (m), float64.
+torch::Tensor Blob(const FeatureGrid& g, const Eigen::Vector2d& p) {
+  torch::Tensor f = torch::empty({1, g.ny, g.nx}, torch::kFloat64);
+  auto acc = f.accessor<double, 3>();
+  const double sigma = 1.5 * 0.8;
+  for (std::int64_t iy = 0; iy < g.ny; ++iy) {
+    for (std::int64_t ix = 0; ix < g.nx; ++ix) {
+      acc[0][iy][ix] = std::exp(-(CellCentre(g, ix, iy) - p).squaredNorm() / (2 * sigma * sigma));
+    }
+  }
+  return f;
+}
+
+// The value-weighted centroid of channel 0 (m).
+Eigen::Vector2d Centroid(const FeatureGrid& g, const torch::Tensor& f) {
+  const auto acc = f.accessor<double, 3>();
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  double total = 0;
+  for (std::int64_t iy = 0; iy < g.ny; ++iy) {
+    for (std::int64_t ix = 0; ix < g.nx; ++ix) {
+      sum += acc[0][iy][ix] * CellCentre(g, ix, iy);
+      total += acc[0][iy][ix];
+    }
+  }
+  return sum / total;
+}
+
+TEST(Warp, ABlobMovesWhereThePoseSendsItInBothDirectionsUpToTheGridEdge) {
+  // Blobs 3 cells (2 σ) from the sender's border and in its middle, poses with turns and
+  // offsets of no whole cell, each and its inverse: the centroid of the bilinearly resampled
+  // blob lies within 0.1 cell of R p_s + t (the border truncates ~0.03 cell of it).
+  const FeatureGrid g = TestGrid();
+  const std::vector<Eigen::Vector2d> blobs{{-17.0, 0.0}, {0.0, 13.0}, {-4.0, 4.0}};
+  const std::vector<calib::Pose2d> poses{{1.3, -0.7, 0.3}, {-2.25, 1.9, -1.1}, {0.37, 0.0, 3.0}};
+  int checked = 0;
+  for (const calib::Pose2d& X_e_s : poses) {
+    for (const calib::Pose2d& X : {X_e_s, calib::Inverse(X_e_s)}) {
+      for (const Eigen::Vector2d& p_s : blobs) {
+        const Eigen::Vector2d p_e = (calib::ToMatrix(X) * p_s.homogeneous()).head<2>();
+        // Only blobs that land at least 3 σ inside the ego's grid keep their centroid.
+        if (p_e.x() < g.x_min + 3.6 || p_e.x() > g.x_max - 3.6 || p_e.y() < g.y_min + 3.6 ||
+            p_e.y() > g.y_max - 3.6) {
+          continue;
+        }
+        const WarpedFeatures w = WarpToEgo(Blob(g, p_s), X, g);
+        EXPECT_LT((Centroid(g, w.features) - p_e).norm(), 0.1 * 0.8)
+            << "pose " << X.x << "," << X.y << "," << X.theta << " blob " << p_s.transpose();
+        // The blob's cells are ones the sender sees.
+        const auto ex = static_cast<std::int64_t>((p_e.x() - g.x_min) / 0.8);
+        const auto ey = static_cast<std::int64_t>((p_e.y() - g.y_min) / 0.8);
+        EXPECT_EQ(w.mask[0][ey][ex].item<double>(), 1.0);
+        ++checked;
+      }
+    }
+  }
+  EXPECT_GE(checked, 6);  // of 18; the others land too close to the ego grid's edge
+}
+
+TEST(Warp, ThereAndBackReturnsASmoothMapWithinTheInterpolationBound) {
+  // f = sin(k·p) with a wavelength of 12 cells. Bilinear interpolation errs by at most
+  // h² (kx² + ky²) / 8 per pass (h the cell); two passes, twice that.
+  const FeatureGrid g = TestGrid();
+  const double h = 0.8, kx = 2 * M_PI / (12 * h), ky = 2 * M_PI / (15 * h);
+  torch::Tensor f = torch::empty({1, g.ny, g.nx}, torch::kFloat64);
+  auto acc = f.accessor<double, 3>();
+  for (std::int64_t iy = 0; iy < g.ny; ++iy) {
+    for (std::int64_t ix = 0; ix < g.nx; ++ix) {
+      const Eigen::Vector2d p = CellCentre(g, ix, iy);
+      acc[0][iy][ix] = std::sin(kx * p.x() + ky * p.y());
+    }
+  }
+  const calib::Pose2d X_e_s{1.7, -0.9, 0.35};
+  const WarpedFeatures there = WarpToEgo(f, X_e_s, g);
+  const WarpedFeatures back = WarpToEgo(there.features, calib::Inverse(X_e_s), g);
+  const double bound = 2 * h * h * (kx * kx + ky * ky) / 8;
+  int checked = 0;
+  const auto out = back.features.accessor<double, 3>();
+  for (std::int64_t iy = 0; iy < g.ny; ++iy) {
+    for (std::int64_t ix = 0; ix < g.nx; ++ix) {
+      // Cells whose round trip stays a cell away from both grids' borders.
+      const Eigen::Vector2d p = CellCentre(g, ix, iy);
+      const Eigen::Vector2d q = (calib::ToMatrix(X_e_s) * p.homogeneous()).head<2>();
+      auto deep = [&g](const Eigen::Vector2d& v) {
+        return v.x() > g.x_min + 1.6 && v.x() < g.x_max - 1.6 && v.y() > g.y_min + 1.6 &&
+               v.y() < g.y_max - 1.6;
+      };
+      if (!deep(p) || !deep(q)) continue;
+      EXPECT_NEAR(out[0][iy][ix], acc[0][iy][ix], bound) << ix << "," << iy;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, g.nx * g.ny / 4);
+}
+
 TEST(Warp, GradientsReachTheSendersFeatures) {
   const FeatureGrid g = TestGrid();
   const torch::Tensor f = torch::rand({2, g.ny, g.nx}).requires_grad_(true);

@@ -1,0 +1,103 @@
+// The online runner's numbers before and after a change to how it is written: a small fixed
+// scene (intersection, seed 3, ticks 0, 5, 10, σ 0 and 0.4) whose AP per cell was recorded with
+// the runner of commit 83d36fe. A refactor of CooperativeRunner must reproduce them; a change
+// that means to move them updates this table and says why in its commit.
+#include <gtest/gtest.h>
+
+#include <iterator>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "cli_support.h"
+#include "sim/files.h"
+#include "sim/process.h"
+
+namespace codiff {
+namespace {
+
+struct Golden {
+  const char* method;
+  const char* aligner;
+  double noise, ap50, ap70;
+  double pose_error_after_m;  ///< median over honest senders
+  double mbit_per_message;
+  int honest_boxes_dropped;  ///< by the defence's free-space check
+};
+
+// From: codiff run scenarios/intersection.yaml --weights models/pointpillars_cpu.pt
+//   --early-weights models/pointpillars_early.pt --seed 3 --frames 15 --scan-every 5
+//   --noise 0,0.4 --methods none,late,early --aligners none,pcm --threads 2
+// (98 ground-truth boxes, 6 honest messages per cell, none refused).
+constexpr Golden kGolden[] = {
+    {"none", "-", 0.0, 0.4451295487879489, 0.25110017513571325, 0.0, 0.0, 0},
+    {"none", "-", 0.4, 0.4451295487879489, 0.25110017513571325, 0.0, 0.0, 0},
+    {"late", "none", 0.0, 0.8057059848352905, 0.5922044289700036, 0.0, 0.012848, 2},
+    {"late", "none", 0.4, 0.5992644882074792, 0.16019219342701177, 0.7582626490687211,
+     0.012730666666666666, 4},
+    {"late", "pcm", 0.0, 0.8057059848352905, 0.6018350700160268, 0.1735149924152502,
+     0.012789333333333333, 3},
+    {"late", "pcm", 0.4, 0.8042819196675727, 0.5423108686551505, 0.1741982681143608,
+     0.012789333333333333, 3},
+    {"early", "none", 0.0, 0.724584691886443, 0.515112065624178, 0.0, 20.00202666666667, 2},
+    {"early", "none", 0.4, 0.5588437121191295, 0.19112920439296918, 0.7582626490687211, 19.976064,
+     4},
+    {"early", "pcm", 0.0, 0.6934584972154515, 0.44059662758935436, 0.1735149924152502,
+     19.99978666666667, 3},
+    {"early", "pcm", 0.4, 0.7198993396059729, 0.43778745424286414, 0.1741982681143608, 20.000448,
+     3},
+};
+
+TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
+  const std::string source = CODIFF_SOURCE_DIR;
+  const std::string out = testing_cli::TempIn("codiff_run_golden_test", "run");
+  const sim::ProcessResult r = sim::RunProcess({testing_cli::Codiff(),
+                                                "run",
+                                                testing_cli::kScenarios + "/intersection.yaml",
+                                                "--weights",
+                                                source + "/models/pointpillars_cpu.pt",
+                                                "--early-weights",
+                                                source + "/models/pointpillars_early.pt",
+                                                "--seed",
+                                                "3",
+                                                "--frames",
+                                                "15",
+                                                "--scan-every",
+                                                "5",
+                                                "--noise",
+                                                "0,0.4",
+                                                "--methods",
+                                                "none,late,early",
+                                                "--aligners",
+                                                "none,pcm",
+                                                "--threads",
+                                                "2",
+                                                "--out",
+                                                out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  int found = 0;
+  for (const Golden& g : kGolden) {
+    for (const nlohmann::json& row : report["rows"]) {
+      if (row["method"] != g.method || row["aligner"] != g.aligner || row["noise"] != g.noise) {
+        continue;
+      }
+      ++found;
+      // The same program on the same inputs: equal up to the last bits a reordered float sum
+      // could change.
+      SCOPED_TRACE(std::string(g.method) + "/" + g.aligner + " @ " + std::to_string(g.noise));
+      EXPECT_NEAR(row["ap50"].get<double>(), g.ap50, 1e-9);
+      EXPECT_NEAR(row["ap70"].get<double>(), g.ap70, 1e-9);
+      EXPECT_EQ(row["ground_truth"].get<int>(), 98);
+      EXPECT_NEAR(row["pose_error_after_m"].get<double>(), g.pose_error_after_m, 1e-9);
+      EXPECT_NEAR(row["mbit_per_message"].get<double>(), g.mbit_per_message, 1e-9);
+      const nlohmann::json& defence = row["defence"];
+      EXPECT_EQ(defence["honest_messages"].get<int>(), g.method == std::string("none") ? 0 : 6);
+      EXPECT_EQ(defence["honest_rejected"].get<int>(), 0);
+      EXPECT_EQ(defence["honest_boxes_dropped"].get<int>(), g.honest_boxes_dropped);
+    }
+  }
+  EXPECT_EQ(found, static_cast<int>(std::size(kGolden)));
+}
+
+}  // namespace
+}  // namespace codiff
