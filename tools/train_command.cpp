@@ -60,7 +60,8 @@ struct TrainFlags {
   std::string init;
   double learning_rate = 0.0;
   bool rotate_networks = false;
-  std::string method;  ///< train fusion: the feature-fusion method
+  std::string method;     ///< train fusion: the feature-fusion method
+  int heads_first = 300;  ///< train fusion: steps in which only the heads learn
   pipeline::CooperativeSampling sampling;
 };
 
@@ -143,6 +144,7 @@ void RunTrain(const TrainFlags& flags) {
       &detector, train,
       fusion ? pipeline::fusion::MakeTrainingFusion(detector, flags.method) : nullptr);
   pipeline::SampleMaker make_samples;
+  if (fusion) trainer.TrainHeadsOnlyUntil(flags.heads_first);
   if (fusion) {
     if (!(flags.sampling.sigma_min <= flags.sampling.sigma_max)) {
       throw MakeError("--sigma-min: expected at most --sigma-max (", flags.sampling.sigma_max,
@@ -284,6 +286,9 @@ void AddTrainCommand(CLI::App* app) {
   cmd->add_option("--method", fusion->method, "the feature-fusion method")
       ->required()
       ->check(OneOf({"fcooper", "attfuse"}));
+  cmd->add_option("--heads-first", fusion->heads_first,
+                  "steps in which only the heads learn, the encoder frozen (default 300)")
+      ->check(IntAtLeast(0));
   cmd->add_option("--senders", fusion->sampling.max_senders, "nearest senders per sample")
       ->check(IntAtLeast(0));
   cmd->add_option("--sender-range", fusion->sampling.range, "m: senders farther are left out")

@@ -116,9 +116,21 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
   optimizer_->adam.zero_grad();
   const detail::PillarTensors input =
       detail::ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny());
-  const detail::HeadOutput head =
-      fusion_ ? state.net->Heads(fusion_->Fuse(state.net->Neck(state.net->Encode(input)), batch))
-              : state.net->forward(input);
+  detail::HeadOutput head;
+  if (!fusion_) {
+    head = state.net->forward(input);
+  } else if (step_ < heads_only_until_) {
+    torch::Tensor features;
+    {
+      torch::NoGradGuard no_grad;
+      state.net->eval();
+      features = state.net->Neck(state.net->Encode(input));
+      state.net->train();
+    }
+    head = state.net->Heads(fusion_->Fuse(features, batch));
+  } else {
+    head = state.net->Heads(fusion_->Fuse(state.net->Neck(state.net->Encode(input)), batch));
+  }
   const detail::Losses l = detail::ComputeLosses(head, targets, c.loss, c.head_cell());
   l.total.backward();
   torch::nn::utils::clip_grad_norm_(state.net->parameters(), 10.0);

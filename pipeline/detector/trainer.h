@@ -66,6 +66,11 @@ class DetectorTrainer {
   DetectorTrainer(DetectorTrainer&&) = delete;
   DetectorTrainer& operator=(DetectorTrainer&&) = delete;
 
+  /// With a fusion: before step `step` only the heads learn, over maps the encoder computes in
+  /// eval mode without gradients (as at run time). Fused maps are new to heads trained on one
+  /// agent's: their first losses (the uncertainty term above all) would otherwise shake the
+  /// encoder's weights before the heads have adapted.
+  void TrainHeadsOnlyUntil(std::int64_t step) { heads_only_until_ = step; }
   /// One optimiser step on `batch` (augmented here when `augment`).
   StepLosses Step(std::vector<DetectorSample> batch, bool augment = true);
   std::int64_t step() const { return step_; }
@@ -82,6 +87,7 @@ class DetectorTrainer {
   struct Optimizer;
   std::unique_ptr<Optimizer> optimizer_;
   std::shared_ptr<const detail::BatchFusion> fusion_;
+  std::int64_t heads_only_until_ = 0;
   std::int64_t step_ = 0;
 };
 
