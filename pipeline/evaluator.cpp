@@ -320,7 +320,7 @@ ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const E
 
 BoxErrors MeasureBoxErrors(const std::vector<EvalFrame>& frames, double iou,
                            const EvalOptions& options) {
-  std::vector<double> heading, centre, length;
+  std::vector<double> heading, centre, length, offset[3];
   std::int64_t flips = 0;
   for (const EvalFrame& frame : frames) {
     for (const auto& [d, g] : MatchPairs(frame, iou, options)) {
@@ -331,6 +331,7 @@ BoxErrors MeasureBoxErrors(const std::vector<EvalFrame>& frames, double iou,
       flips += error > 90.0;
       centre.push_back((a.center - b.center).head<2>().norm());
       length.push_back(std::abs(a.size.x() - b.size.x()));
+      for (int k = 0; k < 3; ++k) offset[k].push_back(a.center[k] - b.center[k]);
     }
   }
   BoxErrors e;
@@ -341,6 +342,9 @@ BoxErrors MeasureBoxErrors(const std::vector<EvalFrame>& frames, double iou,
   e.flip_rate = static_cast<double>(flips) / e.matched;
   e.median_centre_m = Quantile(centre, 0.5);
   e.median_length_error_m = Quantile(length, 0.5);
+  e.median_offset_x_m = Quantile(offset[0], 0.5);
+  e.median_offset_y_m = Quantile(offset[1], 0.5);
+  e.median_offset_z_m = Quantile(offset[2], 0.5);
   return e;
 }
 

@@ -100,6 +100,10 @@ struct BoxErrors {
   double flip_rate = 0.0;  ///< fraction of matches whose heading is off by more than 90°
   double median_centre_m = 0.0;
   double median_length_error_m = 0.0;  ///< |l_det - l_gt|
+  /// Median of the signed centre offsets detection - truth per axis (m): near 0 for a detector
+  /// in the evaluated frame; a frame mistake (boxes left in another frame, a height offset)
+  /// shows as a bias that BEV IoU alone does not see in z.
+  double median_offset_x_m = 0.0, median_offset_y_m = 0.0, median_offset_z_m = 0.0;
 };
 BoxErrors MeasureBoxErrors(const std::vector<EvalFrame>& frames, double iou = 0.5,
                            const EvalOptions& options = {});

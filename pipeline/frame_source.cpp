@@ -7,9 +7,11 @@
 
 namespace codiff::pipeline {
 
-SimulatedFrames::SimulatedFrames(const sim::Scenario& scenario, std::int64_t seed, int scan_every)
-    : scenario_(scenario), scan_every_(scan_every) {
+SimulatedFrames::SimulatedFrames(const sim::Scenario& scenario, std::int64_t seed, int scan_every,
+                                 int history_ticks)
+    : scenario_(scenario), scan_every_(scan_every), history_ticks_(history_ticks) {
   if (scan_every < 1) throw MakeError("SimulatedFrames: scan_every must be >= 1");
+  if (history_ticks < 0) throw MakeError("SimulatedFrames: history_ticks must be >= 0");
   sim::TrafficOptions options;
   options.seed = seed;
   traffic_ = std::make_unique<sim::Traffic>(scenario_, options);
@@ -35,10 +37,14 @@ std::optional<CooperativeFrame> SimulatedFrames::Next() {
     return std::nullopt;
   };
   if (ticks_done_ >= scenario_.frames) return end();
-  // Step SUMO through the ticks that are not scanned, then scan this one.
+  // Step SUMO through the ticks that are not scanned, then scan this one: an evaluated tick or
+  // one at most history_ticks before the next evaluated tick.
+  const auto scanned = [this](std::int64_t tick) {
+    return (scan_every_ - tick % scan_every_) % scan_every_ <= history_ticks_;
+  };
   const sim::WorldState* world = &traffic_->Step();
   ++ticks_done_;
-  while (world->tick % scan_every_ != 0) {
+  while (!scanned(world->tick)) {
     if (ticks_done_ >= scenario_.frames) return end();  // the run ends between scans
     world = &traffic_->Step();
     ++ticks_done_;
@@ -46,7 +52,9 @@ std::optional<CooperativeFrame> SimulatedFrames::Next() {
   lidar_->Update(*world);
   std::vector<lidar::PointCloud> clouds;
   for (const sim::Agent& agent : world->agents) clouds.push_back(lidar_->Scan(*world, agent));
-  return MakeFrame(*world, std::move(clouds));
+  CooperativeFrame frame = MakeFrame(*world, std::move(clouds));
+  frame.history_only = world->tick % scan_every_ != 0;
+  return frame;
 }
 
 DatasetFrames::DatasetFrames(const std::string& scenario_dir)

@@ -28,18 +28,21 @@ class FrameSource {
   virtual ~FrameSource() = default;
   /// The next frame, or nothing at the end.
   virtual std::optional<CooperativeFrame> Next() = 0;
-  /// Frames this source will yield in all.
+  /// Frames this source will yield to be evaluated (history-only ones not counted).
   virtual std::int64_t size() const = 0;
   /// "scenario <name> seed <s>" or "dataset <dir>": printed beside every result.
   virtual std::string Describe() const = 0;
 };
 
 /// A live run of `scenario` (its `frames` ticks) with `seed` (-1: the scenario's). Every
-/// `scan_every`-th tick is scanned and returned; SUMO steps every tick in between.
+/// `scan_every`-th tick is scanned and returned; SUMO steps every tick in between. With
+/// `history_ticks` > 0 the ticks up to that many before each of them are scanned and returned
+/// too, marked CooperativeFrame::history_only: the data a delayed message carries
+/// (sim::Channel::MaxAgeFrames), which a run that skips ticks would otherwise not have.
 class SimulatedFrames : public FrameSource {
  public:
   explicit SimulatedFrames(const sim::Scenario& scenario, std::int64_t seed = -1,
-                           int scan_every = 1);
+                           int scan_every = 1, int history_ticks = 0);
   ~SimulatedFrames() override;
   SimulatedFrames(const SimulatedFrames&) = delete;
   SimulatedFrames& operator=(const SimulatedFrames&) = delete;
@@ -53,6 +56,7 @@ class SimulatedFrames : public FrameSource {
  private:
   sim::Scenario scenario_;
   int scan_every_;
+  int history_ticks_;
   std::unique_ptr<sim::Traffic> traffic_;  ///< null once the run has ended (SUMO closed)
   std::int64_t seed_ = 0;
   std::unique_ptr<lidar::LidarWorld> lidar_;

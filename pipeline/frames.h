@@ -29,6 +29,9 @@ struct CooperativeFrame {
   /// Every actor when the source knows them all (simulation, codiff datasets); for a foreign
   /// OPV2V dataset, those some agent's file lists.
   std::vector<sim::Actor> actors;
+  /// Scanned only as the past of a later evaluated tick (what a delayed message carries):
+  /// consumers keep it as history and do not evaluate it (SimulatedFrames' history_ticks).
+  bool history_only = false;
 
   const AgentFrame* FindAgent(int id) const;
   /// The index in `agents` of the agent with this id. @throws codiff::Error naming `what` if none.

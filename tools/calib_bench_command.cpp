@@ -1,9 +1,11 @@
 // codiff calib-bench [--scenario FILE ...] [--frames N] [--sigmas 0.2,0.4,...] [--weights FILE]
-//                    [--boxes gt|detector|both] [--out PREFIX]
+//                    [--boxes gt|detector|both] [--delay MS] [--out PREFIX]
 // The calibration report: per scenario, noise level and aligner (none, pcm, coalign, roco), the
 // relative-pose errors before and after (median, 95th percentile), match precision and recall
 // against the true identities, fallback rate and ms per ego-frame; on ground-truth boxes jittered
-// like a detector and on the detector's boxes.
+// like a detector and on the detector's boxes. With --delay the senders' boxes and poses are of
+// tick t - MS // 100 and the truth is the ego at t against the sender at t - k.
+#include <cmath>
 #include <cstdio>
 #include <memory>
 #include <string>
@@ -32,6 +34,7 @@ struct CalibBenchFlags {
   double tau1 = -1;
   std::string edge_similarity;
   int threads = 2;
+  double delay_ms = 0;
   std::string out;
 };
 
@@ -48,20 +51,30 @@ void RunCalibBench(const CalibBenchFlags& flags) {
   if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
   if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
   config.calibration.Validate("calib-bench flags");
+  // Frames of 100 ms, as the channel counts them (ms // 100).
+  config.delay_frames = static_cast<int>(std::floor(flags.delay_ms / 100.0 + 1e-9));
   pipeline::CalibrationStudy study(config, detector.get());
-  std::string note = "per-frame Gaussian pose noise (ego included), no delay; ";
+  std::string note = "per-frame Gaussian pose noise (ego included), ";
+  note += config.delay_frames == 0
+              ? std::string("no delay; ")
+              : "senders delayed " + std::to_string(config.delay_frames) + " frames (" +
+                    std::to_string(100 * config.delay_frames) + " ms); ";
   for (const std::string& file : flags.scenarios) {
     sim::Scenario scenario = sim::LoadScenario(file);
     if (detector) pipeline::RequireKnownClasses(detector->config(), scenario, flags.weights);
     scenario.frames = flags.frames;
     sim::Validate(scenario);
-    pipeline::SimulatedFrames source(scenario, -1, flags.scan_every);
+    if (config.delay_frames >= flags.frames) {
+      throw MakeError("--delay: expected less than the run's ", flags.frames,
+                      " frames x 100 ms, got ", flags.delay_ms, " ms");
+    }
+    pipeline::SimulatedFrames source(scenario, -1, flags.scan_every, config.delay_frames);
     note += source.Describe() + "; ";
     ProgressBar progress("calib " + scenario.name, source.size());
     std::int64_t done = 0;
     while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
       study.Process(scenario.name, *frame);
-      progress.Update(++done);
+      if (!frame->history_only) progress.Update(++done);
     }
     progress.Finish();
   }
@@ -86,7 +99,8 @@ void AddCalibBenchCommand(CLI::App* app) {
   cmd->add_option("--frames", flags->frames, "ticks per scenario")->check(IntAtLeast(1));
   cmd->add_option("--scan-every", flags->scan_every, "study every N-th tick")->check(IntAtLeast(1));
   cmd->add_option("--sigmas", flags->sigmas, "noise levels sigma_t m = sigma_r deg")
-      ->delimiter(',');
+      ->delimiter(',')
+      ->check(NonNegativeReal());
   cmd->add_option("--boxes", flags->boxes, "gt | detector | both")
       ->check(OneOf({"gt", "detector", "both"}));
   cmd->add_option("--weights", flags->weights, "detector weights (for --boxes detector|both)");
@@ -97,6 +111,9 @@ void AddCalibBenchCommand(CLI::App* app) {
                   "PCM edge term: vector (heading-robust, default) | pose (the paper's Eq. 4)")
       ->check(OneOf({"vector", "pose"}));
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
+  cmd->add_option("--delay", flags->delay_ms,
+                  "the senders' messages are this old (ms; frames of 100 ms)")
+      ->check(NonNegativeReal());
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunCalibBench(*flags); });
 }

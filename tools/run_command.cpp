@@ -1,6 +1,6 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
 //            [--noise 0,0.2,0.4]
-//            [--delay MS] [--methods none,late,early,fcooper,attfuse] [--aligners
+//            [--delay MS] [--methods none,late,early,fcooper,attfuse,v2vnet] [--aligners
 //            none,pcm,coalign,roco]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
 //            [--defence-config YAML]
@@ -125,7 +125,7 @@ void RunRun(const RunFlags& flags) {
         info->message != pipeline::MessageKind::kFeatures) {
       throw MakeError(
           "--fusion-weights: expected METHOD=FILE with a feature method (fcooper, "
-          "attfuse), got '",
+          "attfuse, v2vnet), got '",
           entry, "'");
     }
     fusion_files[method] = entry.substr(eq + 1);
@@ -139,6 +139,11 @@ void RunRun(const RunFlags& flags) {
     if (info == nullptr || info->message != pipeline::MessageKind::kFeatures) continue;
     std::string file = fusion_files.count(method) ? fusion_files[method]
                                                   : FindShippedWeights("fusion_" + method + ".pt");
+    if (file.empty() && info->learnt) {
+      throw MakeError("--methods: ", method,
+                      " has learnt fusion layers and no weights: give --fusion-weights ", method,
+                      "=FILE (codiff train fusion --method ", method, ")");
+    }
     if (file.empty()) {
       fusion_description += "; " + method + " zero-shot on the detector's weights";
       fusion_used[method] = "none (zero-shot: " + weights + ")";
@@ -160,15 +165,18 @@ void RunRun(const RunFlags& flags) {
   std::string sources;
   for (const std::int64_t seed : seeds) {
     // One libsumo simulation at a time: each episode's ends before the next one starts.
-    pipeline::SimulatedFrames source(scenario, seed, flags.scan_every);
+    // With --scan-every N the ticks a delayed message comes from are scanned too (as history).
+    pipeline::SimulatedFrames source(scenario, seed, flags.scan_every,
+                                     sim::Channel(scenario.channel).MaxAgeFrames());
     if (!flags.seeds.empty()) runner.BeginEpisode(std::to_string(seed));
     sources += (sources.empty() ? "" : " + ") + source.Describe();
     ProgressBar progress(seeds.size() > 1 ? "run seed " + std::to_string(seed) : "run",
                          source.size());
     std::int64_t done = 0;
     while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
+      const bool evaluated = !frame->history_only;
       runner.Process(std::move(*frame));
-      progress.Update(++done);
+      if (evaluated) progress.Update(++done);
     }
     progress.Finish();
   }

@@ -2,7 +2,7 @@
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
 //                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
 //                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
-// codiff train fusion --method fcooper|attfuse [the same options] [--senders N]
+// codiff train fusion --method fcooper|attfuse|v2vnet [the same options] [--senders N]
 //                     [--sigma-min M] [--sigma-max M]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
 // disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
@@ -285,7 +285,7 @@ void AddTrainCommand(CLI::App* app) {
   AddCommonOptions(cmd, fusion.get());
   cmd->add_option("--method", fusion->method, "the feature-fusion method")
       ->required()
-      ->check(OneOf({"fcooper", "attfuse"}));
+      ->check(OneOf({"fcooper", "attfuse", "v2vnet"}));
   cmd->add_option("--heads-first", fusion->heads_first,
                   "steps in which only the heads learn, the encoder frozen (default 300)")
       ->check(IntAtLeast(0));

@@ -29,12 +29,13 @@ CalibrationStudy::CalibrationStudy(const CalibrationStudyConfig& config, const D
   }
 }
 
-void CalibrationStudy::Process(const std::string& scenario, const CooperativeFrame& frame) {
+std::vector<CalibrationStudy::Sent> CalibrationStudy::SentAt(const CooperativeFrame& frame) const {
   sim::EvaluationConfig everywhere;
   everywhere.range = {-1e4, -1e4, -1e9, 1e4, 1e4, 1e9};
-  std::vector<std::vector<calib::BoxMeasurement>> jittered(frame.agents.size());
-  std::vector<std::vector<calib::BoxMeasurement>> detected(frame.agents.size());
+  std::vector<Sent> sent(frame.agents.size());
   for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+    const AgentFrame& agent = frame.agents[a];
+    sent[a].agent = agent.id, sent[a].tick = frame.tick, sent[a].lidar = agent.lidar;
     const std::vector<GroundTruthBox> truth = GroundTruth(frame, a, everywhere);
     sim::Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ull ^
                  static_cast<std::uint64_t>(frame.tick * 64 + static_cast<std::int64_t>(a)));
@@ -49,10 +50,9 @@ void CalibrationStudy::Process(const std::string& scenario, const CooperativeFra
       m.variance = {config_.jitter_m * config_.jitter_m, config_.jitter_m * config_.jitter_m,
                     s_r * s_r};
       m.truth_uid = g.uid;
-      jittered[a].push_back(m);
+      sent[a].boxes[0].push_back(m);
     }
     if (detector_ == nullptr) continue;
-    const AgentFrame& agent = frame.agents[a];
     for (const Detection& d : detector_->Detect(agent.cloud, SensorHeight(agent))) {
       calib::BoxMeasurement m;
       m.box = d.box;
@@ -63,16 +63,37 @@ void CalibrationStudy::Process(const std::string& scenario, const CooperativeFra
         const double iou = BevIou(d.box, {g.center, g.size, g.yaw});
         if (iou >= best) best = iou, m.truth_uid = g.uid;
       }
-      detected[a].push_back(m);
+      sent[a].boxes[1].push_back(m);
     }
   }
-  Study(scenario, "gt-jitter", frame, jittered);
-  if (detector_ != nullptr) Study(scenario, "detector", frame, detected);
+  return sent;
 }
 
-void CalibrationStudy::Study(const std::string& scenario, const std::string& kind,
-                             const CooperativeFrame& frame,
-                             const std::vector<std::vector<calib::BoxMeasurement>>& boxes) {
+void CalibrationStudy::Process(const std::string& scenario, const CooperativeFrame& frame) {
+  if (scenario != scenario_ || (!past_.empty() && past_.back().first >= frame.tick)) {
+    past_.clear();  // another run: its history starts afresh
+    scenario_ = scenario;
+  }
+  past_.emplace_back(frame.tick, SentAt(frame));
+  while (past_.size() > static_cast<std::size_t>(config_.delay_frames) + 1) past_.pop_front();
+  if (frame.history_only || frame.agents.empty()) return;
+  // The ego's boxes of now; each sender's of tick t - k, if it was there then.
+  if (past_.front().first != frame.tick - config_.delay_frames) return;
+  const std::vector<Sent>& now = past_.back().second;
+  const std::vector<Sent>& then = past_.front().second;
+  std::vector<const Sent*> sent{&now.front()};
+  for (std::size_t a = 1; a < now.size(); ++a) {
+    for (const Sent& s : then) {
+      if (s.agent == now[a].agent) sent.push_back(&s);
+    }
+  }
+  Study(scenario, 0, sent);
+  if (detector_ != nullptr) Study(scenario, 1, sent);
+}
+
+void CalibrationStudy::Study(const std::string& scenario, int kind,
+                             const std::vector<const Sent*>& sent) {
+  static const char* const kKinds[] = {"gt-jitter", "detector"};
   for (const double sigma : config_.sigmas) {
     sim::ChannelConfig channel_config;
     channel_config.sigma_t = sigma;
@@ -80,27 +101,27 @@ void CalibrationStudy::Study(const std::string& scenario, const std::string& kin
     channel_config.seed = config_.seed;
     const sim::Channel channel(channel_config);
     std::vector<calib::AgentMessage> messages;
-    for (std::size_t a = 0; a < frame.agents.size(); ++a) {
-      const AgentFrame& agent = frame.agents[a];
-      messages.push_back(
-          {agent.id, channel.Noisy(agent.lidar, agent.id, frame.tick, a == 0), boxes[a]});
+    for (std::size_t a = 0; a < sent.size(); ++a) {
+      const Sent& s = *sent[a];
+      messages.push_back({s.agent, channel.Noisy(s.lidar, s.agent, s.tick, a == 0), s.boxes[kind]});
     }
+    const std::vector<calib::BoxMeasurement>& ego_boxes = sent[0]->boxes[kind];
     std::set<int> ego_ids;
-    for (const calib::BoxMeasurement& b : boxes[0]) {
+    for (const calib::BoxMeasurement& b : ego_boxes) {
       if (b.truth_uid >= 0) ego_ids.insert(b.truth_uid);
     }
     for (const auto& [name, aligner] : aligners_) {
       const calib::CalibrationResult result = aligner->Calibrate(messages);
-      Accumulator& acc = cells_[{scenario, kind, sigma, name}];
+      Accumulator& acc = cells_[{scenario, kKinds[kind], sigma, name}];
       acc.milliseconds += result.milliseconds;
       ++acc.calls;
       for (std::size_t j = 1; j < messages.size(); ++j) {
         const calib::AgentCalibration& c = result.agents[j];
-        const AgentFrame& truth_j = frame.agents[j];
-        const auto [bm, bd] = RelativePoseError(messages[0].pose, messages[j].pose,
-                                                frame.agents[0].lidar, truth_j.lidar);
+        const std::vector<calib::BoxMeasurement>& boxes_j = sent[j]->boxes[kind];
+        const auto [bm, bd] =
+            RelativePoseError(messages[0].pose, messages[j].pose, sent[0]->lidar, sent[j]->lidar);
         const auto [am, ad] =
-            RelativePoseError(messages[0].pose, c.corrected, frame.agents[0].lidar, truth_j.lidar);
+            RelativePoseError(messages[0].pose, c.corrected, sent[0]->lidar, sent[j]->lidar);
         acc.before_m.push_back(bm), acc.before_deg.push_back(bd);
         acc.after_m.push_back(am), acc.after_deg.push_back(ad);
         acc.worse += am > bm;
@@ -109,11 +130,11 @@ void CalibrationStudy::Study(const std::string& scenario, const std::string& kin
         ++acc.senders;
         for (const auto& [p, q] : c.matches) {
           ++acc.matches;
-          const int uid = boxes[0][p].truth_uid;
-          acc.correct += uid >= 0 && uid == boxes[j][q].truth_uid;
+          const int uid = ego_boxes[p].truth_uid;
+          acc.correct += uid >= 0 && uid == boxes_j[q].truth_uid;
         }
         std::set<int> shared;
-        for (const calib::BoxMeasurement& b : boxes[j]) {
+        for (const calib::BoxMeasurement& b : boxes_j) {
           if (b.truth_uid >= 0 && ego_ids.count(b.truth_uid)) shared.insert(b.truth_uid);
         }
         acc.co_visible += static_cast<std::int64_t>(shared.size());

@@ -3,11 +3,16 @@
 // relative poses, with numbers no real dataset can give — the true pose and the true identity of
 // every box are known. Per frame and noise level, every agent sends boxes in its own LiDAR frame,
 // either ground truth jittered like a detector or the detector's own, with its noisy pose; the
-// ego (agent 0) calibrates with each aligner.
+// ego (agent 0) calibrates with each aligner. With a delay of k frames the senders' boxes and
+// poses are those of tick t − k while the ego's are of t, and the truth is the relative pose of
+// the ego at t and the sender at t − k: vehicles that moved in between are where the sender saw
+// them, not where the ego does.
 
+#include <deque>
 #include <map>
 #include <string>
 #include <tuple>
+#include <utility>
 #include <vector>
 
 #include "pipeline/calib/aligner.h"
@@ -25,6 +30,7 @@ struct CalibrationStudyConfig {
   int min_points = 5;       ///< a box is sent when the sender has this many points on it
   double truth_iou = 0.3;   ///< detector boxes take the identity of the GT box they overlap
   std::int64_t seed = 17;
+  int delay_frames = 0;  ///< the senders' messages are of tick t - delay_frames
   calib::CalibrationConfig calibration;
 };
 
@@ -49,6 +55,9 @@ class CalibrationStudy {
  public:
   /// `detector` may be null: then only "gt-jitter" boxes are studied.
   CalibrationStudy(const CalibrationStudyConfig& config, const Detector* detector);
+  /// Frames in tick order, one scenario run after another; a history-only frame
+  /// (CooperativeFrame::history_only) is kept for later delayed messages and not studied, and so
+  /// is a frame whose senders' delayed data is not there yet.
   void Process(const std::string& scenario, const CooperativeFrame& frame);
   std::vector<CalibrationRow> Rows() const;
   static std::string Table(const std::vector<CalibrationRow>& rows);
@@ -63,13 +72,23 @@ class CalibrationStudy {
     double milliseconds = 0;
   };
   using Key = std::tuple<std::string, std::string, double, std::string>;
-  void Study(const std::string& scenario, const std::string& kind, const CooperativeFrame& frame,
-             const std::vector<std::vector<calib::BoxMeasurement>>& boxes);
+  /// What one agent sends at one tick.
+  struct Sent {
+    int agent = 0;
+    std::int64_t tick = 0;
+    sim::PlanarPose lidar;                        ///< true
+    std::vector<calib::BoxMeasurement> boxes[2];  ///< gt-jitter, detector
+  };
+  std::vector<Sent> SentAt(const CooperativeFrame& frame) const;
+  void Study(const std::string& scenario, int kind, const std::vector<const Sent*>& sent);
 
   CalibrationStudyConfig config_;
   const Detector* detector_;
   std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;
   std::map<Key, Accumulator> cells_;
+  std::string scenario_;  ///< of the frames in past_
+  /// (tick, what every agent sent) of the last delay_frames + 1 ticks, oldest first.
+  std::deque<std::pair<std::int64_t, std::vector<Sent>>> past_;
 };
 
 }  // namespace codiff::pipeline

@@ -8,6 +8,8 @@
 //   early    points: the received sweeps placed in the ego's frame, one detector pass on the union
 //   fcooper  features: warped BEV maps, element-wise max (F-Cooper, Chen et al.)
 //   attfuse  features: warped BEV maps, per-cell attention across agents (AttFuse, Xu et al.)
+//   v2vnet   features: warped BEV maps, learnt message passing with a convolutional GRU (V2VNet,
+//            Wang et al.); it has no zero-shot form: its layers need weights trained for it
 //
 // A feature message also carries the sender's boxes (what calibration and the defence read,
 // as CoAlign's messages do); its size counts the map only, as the field's tables do.
@@ -24,12 +26,14 @@ struct MethodInfo {
   std::string name;
   MessageKind message = MessageKind::kNothing;
   std::string summary;
+  /// The fusion has learnt layers of its own: it runs only on weights trained for it.
+  bool learnt = false;
 };
 
 /// Every method, in the order tables list them.
 const std::vector<MethodInfo>& CooperativeMethods();
 
-/// "none | late | early | fcooper | attfuse"
+/// "none | late | early | fcooper | attfuse | v2vnet"
 std::string CooperativeMethodNames();
 
 /// The method called `name`, or nullptr.

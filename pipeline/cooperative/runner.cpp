@@ -76,7 +76,12 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
       history_(history_capacity_) {
   config.Validate("cooperative config");
   for (const std::string& m : config.methods) {
-    if (FindCooperativeMethod(m)->message == MessageKind::kFeatures) feature_methods_.push_back(m);
+    const MethodInfo* info = FindCooperativeMethod(m);
+    if (info->message == MessageKind::kFeatures) feature_methods_.push_back(m);
+    if (info->learnt && feature_.count(m) == 0) {
+      throw MakeError("cooperative run: '", m,
+                      "' has learnt fusion layers and needs weights trained for it");
+    }
   }
   for (const std::string& name : config.aligners) {
     aligners_[name] = calib::MakeAligner(name, config.calibration);  // throws on unknown names
@@ -88,7 +93,7 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
                       "', which is not a feature-fusion method");
     }
     const std::string& trained_for = weights->config().trained_for;
-    if (trained_for != "single" && trained_for != method) {
+    if ((trained_for != "single" || info->learnt) && trained_for != method) {
       throw MakeError("cooperative run: weights trained for '", trained_for, "' given for '",
                       method, "'");
     }
@@ -111,9 +116,11 @@ void CooperativeRunner::BeginEpisode(const std::string& episode) {
 // method fuses (late: boxes; early: points; §3.3 and the baselines: warp, fuse, heads); every
 // output is scored against the ground truth of tick t.
 void CooperativeRunner::Process(CooperativeFrame frame) {
+  const bool history_only = frame.history_only;
   Perceive(frame);
   history_.Push(std::move(frame));
   Forget();
+  if (history_only) return;  // what delayed messages will carry; not evaluated
   const Tick tick = PrepareTick();
   for (const double noise : config_.noise_levels) RunLevel(noise, tick);
   ++frames_;

@@ -68,6 +68,7 @@ struct CooperativeRow {
   DefenceStats defence;  ///< messages used and refused (the same for every method)
   double fuse_ms = 0;    ///< the ego's fusion work per frame: placing, fusing, the heads, NMS
   double mbit_per_message = 0;  ///< mean size of a fused message (methods.h: what counts)
+  BoxErrors box_errors;         ///< of the output boxes at IoU 0.5, in the ego's L
   ApInterval ap50_interval, ap70_interval;  ///< episode bootstrap (with >= 2 episodes)
 };
 
@@ -100,13 +101,16 @@ class CooperativeRunner {
   /// Both must outlive the runner.
   /// `feature`: weights fine-tuned for a feature method (`codiff train fusion`), by method; a
   /// method without uses `detector` as it is (zero-shot). Each must have been trained for its
-  /// method (DetectorConfig::trained_for) or for a single agent.
+  /// method (DetectorConfig::trained_for) or for a single agent; a method with learnt fusion
+  /// layers (MethodInfo::learnt) needs weights trained for it.
   CooperativeRunner(const Detector& detector, const sim::Scenario& scenario,
                     const CooperativeConfig& config, const Detector* early = nullptr,
                     std::map<std::string, const Detector*> feature = {});
   /// Starts an episode (another seed): what follows shares no history with what came before,
   /// and its frames are named "EPISODE:TICK" so that the report can bootstrap over episodes.
   void BeginEpisode(const std::string& episode);
+  /// One tick; a history-only frame is perceived and kept for later delayed messages, not
+  /// evaluated.
   void Process(CooperativeFrame frame);
   CooperativeReport Report(const std::string& source) const;
 

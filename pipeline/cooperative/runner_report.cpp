@@ -32,6 +32,7 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
       row.ap70_interval = BootstrapAp(frames, 0.7, options);
     }
     row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
+    row.box_errors = MeasureBoxErrors(frames, 0.5, options);
     const auto it = pose_errors_.find({aligner, noise});
     if (it != pose_errors_.end()) {
       const PoseErrors& e = it->second;
@@ -276,6 +277,11 @@ std::string CooperativeReport::Json() const {
                          {"calibrate_ms", r.calibrate_ms},
                          {"fuse_ms", r.fuse_ms},
                          {"mbit_per_message", r.mbit_per_message},
+                         {"box_offset_m",
+                          {{"matched", r.box_errors.matched},
+                           {"median_x", r.box_errors.median_offset_x_m},
+                           {"median_y", r.box_errors.median_offset_y_m},
+                           {"median_z", r.box_errors.median_offset_z_m}}},
                          {"fallback_reasons", r.fallback_reasons},
                          {"defence", DefenceJson(r.defence)}});
     if (episodes >= 2) {

@@ -1,9 +1,10 @@
 # codiff_detector: the single-agent PointPillars detector with uncertainty (libtorch, CPU).
-# Only network.cpp, detector.cpp and trainer.cpp include <torch/torch.h>.
+# Only network.cpp, fusion_layers.cpp, detector.cpp and trainer.cpp include <torch/torch.h>.
 add_library(codiff_detector
   center_head.cpp
   detector.cpp
   detector_config.cpp
+  fusion_layers.cpp
   network.cpp
   nms.cpp
   pillars.cpp

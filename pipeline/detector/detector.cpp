@@ -147,10 +147,19 @@ void Detector::CopyWeightsFrom(const Detector& other, const std::string& source)
                     "loss and postprocess may differ)");
   }
   torch::NoGradGuard no_grad;
-  const auto from = other.state_->net->named_parameters();
-  for (auto& p : state_->net->named_parameters()) p.value().copy_(from[p.key()]);
-  const auto from_buffers = other.state_->net->named_buffers();
-  for (auto& b : state_->net->named_buffers()) b.value().copy_(from_buffers[b.key()]);
+  // A fusion method's layers (fusion_layers.h) keep their initial values when the source lacks
+  // them (a detector starting a fine-tune); every other layer is the source's.
+  auto copy = [&source](const auto& into, const auto& from) {
+    for (auto& item : into) {
+      if (const torch::Tensor* t = from.find(item.key())) {
+        item.value().copy_(*t);
+      } else if (item.key().rfind("v2vnet.", 0) != 0) {
+        throw MakeError(source, ": has no '", item.key(), "'");
+      }
+    }
+  };
+  copy(state_->net->named_parameters(), other.state_->net->named_parameters());
+  copy(state_->net->named_buffers(), other.state_->net->named_buffers());
 }
 
 const DetectorConfig& Detector::config() const { return state_->config; }

@@ -44,8 +44,8 @@ bool Divides(double length, double step) {
 
 void DetectorConfig::Validate(const std::string& source) const {
   Require(trained_for == "single" || trained_for == "early" || trained_for == "fcooper" ||
-              trained_for == "attfuse",
-          source, "trained_for", "single | early | fcooper | attfuse");
+              trained_for == "attfuse" || trained_for == "v2vnet",
+          source, "trained_for", "single | early | fcooper | attfuse | v2vnet");
   const GridConfig& g = grid;
   Require(g.pillar_size > 0.0 && g.pillar_size <= 2.0, source, "grid.pillar_size",
           "a size in (0, 2] m");

@@ -19,6 +19,7 @@
 #include "pipeline/detector/center_head.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/detector/detector_config.h"
+#include "pipeline/detector/fusion_layers.h"
 #include "pipeline/detector/pillars.h"
 
 namespace codiff::pipeline::detail {
@@ -54,6 +55,8 @@ class PointPillarsNetImpl : public torch::nn::Module {
   torch::Tensor Neck(const std::vector<torch::Tensor>& scales);
   /// The 1×1 heads over a feature map of the Neck's shape (one agent's, or a fused one).
   HeadOutput Heads(const torch::Tensor& features);
+  /// The V2VNet layers of weights trained for "v2vnet" (fusion_layers.h), null otherwise.
+  V2VNetLayers v2vnet() const { return v2vnet_; }
 
  private:
   torch::Tensor Scatter(const torch::Tensor& pillar_features, const PillarTensors& input) const;
@@ -64,6 +67,7 @@ class PointPillarsNetImpl : public torch::nn::Module {
   std::vector<torch::nn::Sequential> blocks_;
   std::vector<torch::nn::Sequential> upsamples_;
   torch::nn::Conv2d heatmap_head_{nullptr}, box_head_{nullptr}, variance_head_{nullptr};
+  V2VNetLayers v2vnet_{nullptr};
 };
 TORCH_MODULE(PointPillarsNet);
 

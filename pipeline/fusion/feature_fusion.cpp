@@ -1,8 +1,10 @@
 #include "pipeline/fusion/feature_fusion.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
+#include "pipeline/fusion/intermediate.h"
 #include "sim/error.h"
 
 namespace codiff::pipeline::fusion {
@@ -61,6 +63,32 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents) {
     fused = fused + agents[j].features * weight[j];
   }
   return fused;
+}
+
+void CheckMethod(const std::string& who, const std::string& method,
+                 const detail::PointPillarsNetImpl& net) {
+  const std::vector<std::string>& methods = IntermediateMethods();
+  if (std::find(methods.begin(), methods.end(), method) == methods.end()) {
+    std::string names;
+    for (const std::string& m : methods) names += (names.empty() ? "" : " | ") + m;
+    throw MakeError(who, ": unknown method '", method, "' (", names, ")");
+  }
+  if (method == "v2vnet" && !net.v2vnet()) {
+    throw MakeError(who,
+                    ": v2vnet needs weights trained for it (codiff train fusion --method "
+                    "v2vnet); these have none of its layers");
+  }
+}
+
+torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
+                         const detail::PointPillarsNetImpl& net) {
+  CheckMethod("feature fusion", method, net);
+  if (method == "fcooper") return MaxFusion(agents);
+  if (method == "attfuse") return AttentionFusion(agents);
+  CheckAgents(agents);
+  std::vector<torch::Tensor> maps, masks;
+  for (const AgentMap& a : agents) maps.push_back(a.features), masks.push_back(a.mask);
+  return net.v2vnet()->forward(torch::stack(maps), torch::stack(masks));
 }
 
 }  // namespace codiff::pipeline::fusion

@@ -1,13 +1,17 @@
 #pragma once
-// Parameter-free fusion of BEV feature maps already warped into the ego's frame
-// (pipeline/fusion/warp.h), per cell, across agents — the cores of two baselines of the paper's
-// table:
+// Fusion of BEV feature maps already warped into the ego's frame (pipeline/fusion/warp.h)
+// across agents — the cores of the baselines of the paper's table:
 //
 //   MaxFusion        F-Cooper (Chen et al.): the element-wise maximum over the agents that see
 //                    the cell.
 //   AttentionFusion  AttFuse (OpenCOOD's AttFusion, Xu et al.): per cell, scaled dot-product
 //                    self-attention over the agents' feature vectors, x as query, key and value,
 //                    and the ego's output row kept.
+//   V2VNet           (Wang et al.) learnt message passing with a convolutional GRU; its layers
+//                    live in the network (pipeline/detector/fusion_layers.h).
+//
+// FuseAgents picks one by the method's name: run time (intermediate.h) and training (training.h)
+// both fuse through it.
 //
 // Agents come ego first; a cell's mask says whether the agent's grid covers it (the ego always
 // does), and an agent that does not see a cell takes no part in it. Internal to the fusion
@@ -15,8 +19,11 @@
 
 #include <torch/torch.h>
 
+#include <string>
 #include <utility>
 #include <vector>
+
+#include "pipeline/detector/network.h"
 
 namespace codiff::pipeline::fusion {
 
@@ -33,5 +40,15 @@ torch::Tensor MaxFusion(const std::vector<AgentMap>& agents);
 /// AttFuse: per cell, softmax(x_ego · x_j / sqrt(C)) over the agents j that see it, then the
 /// weighted sum of their x_j, [C, ny, nx].
 torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents);
+
+/// @throws codiff::Error, starting with `who`, for a method IntermediateMethods() does not hold
+/// or for v2vnet on a network without its layers (weights not trained for it).
+void CheckMethod(const std::string& who, const std::string& method,
+                 const detail::PointPillarsNetImpl& net);
+
+/// The fused map [C, ny, nx] of `method` (IntermediateMethods()); v2vnet runs the layers of
+/// `net`. @throws codiff::Error as CheckMethod.
+torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
+                         const detail::PointPillarsNetImpl& net);
 
 }  // namespace codiff::pipeline::fusion

@@ -65,7 +65,7 @@ std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) 
 }
 
 const std::vector<std::string>& IntermediateMethods() {
-  static const std::vector<std::string> kMethods{"fcooper", "attfuse"};
+  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "v2vnet"};
   return kMethods;
 }
 
@@ -73,13 +73,10 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
                                           const sim::PlanarPose& ego_pose, const FeatureMap& ego,
                                           const std::vector<PlacedMap>& others,
                                           std::vector<std::string>* refused) {
-  const auto& methods = IntermediateMethods();
-  if (std::find(methods.begin(), methods.end(), method) == methods.end()) {
-    throw MakeError("intermediate fusion: unknown method '", method, "' (fcooper | attfuse)");
-  }
+  CheckMethod("intermediate fusion", method, *detector.state().net);
   if (refused != nullptr) refused->assign(others.size(), "");
-  if (ego.empty()) return {};
   torch::NoGradGuard no_grad;
+  if (ego.empty()) return {};
   const FeatureGrid grid = FeatureGrid::OfDetector(detector.config());
   const calib::Pose2d world_ego = calib::FromPlanarPose(ego_pose);
   std::vector<AgentMap> agents{{ego.impl()->features, torch::ones({1, grid.ny, grid.nx})}};
@@ -95,7 +92,7 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     const WarpedFeatures w = WarpToEgo(placed.map->impl()->features, X_e_s, grid);
     agents.push_back({w.features, w.mask});
   }
-  const torch::Tensor fused = method == "fcooper" ? MaxFusion(agents) : AttentionFusion(agents);
+  const torch::Tensor fused = FuseAgents(method, agents, *detector.state().net);
   return detail::DecodeDetections(detector.config(),
                                   detector.state().net->Heads(fused.unsqueeze(0)));
 }

@@ -44,7 +44,7 @@ class TrainingFusion final : public detail::BatchFusion {
             WarpToEgo(map, calib::Pose2d{sender.x_m, sender.y_m, sender.yaw}, grid);
         agents.push_back({w.features, w.mask});
       }
-      fused.push_back(method_ == "fcooper" ? MaxFusion(agents) : AttentionFusion(agents));
+      fused.push_back(FuseAgents(method_, agents, *detector_.state().net));
     }
     return torch::stack(fused);
   }
@@ -58,10 +58,7 @@ class TrainingFusion final : public detail::BatchFusion {
 
 std::shared_ptr<const detail::BatchFusion> MakeTrainingFusion(const Detector& detector,
                                                               const std::string& method) {
-  const auto& methods = IntermediateMethods();
-  if (std::find(methods.begin(), methods.end(), method) == methods.end()) {
-    throw MakeError("fusion training: unknown method '", method, "' (fcooper | attfuse)");
-  }
+  CheckMethod("fusion training", method, *detector.state().net);
   return std::make_shared<TrainingFusion>(detector, method);
 }
 

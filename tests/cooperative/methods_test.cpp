@@ -23,7 +23,7 @@ TEST(CooperativeMethods, EachNameOnceAndEveryFeatureMethodIsRunnable) {
     EXPECT_EQ(m.message == MessageKind::kFeatures, runnable) << m.name;
   }
   EXPECT_EQ(FindCooperativeMethod("xfuse"), nullptr);
-  EXPECT_EQ(CooperativeMethodNames(), "none | late | early | fcooper | attfuse");
+  EXPECT_EQ(CooperativeMethodNames(), "none | late | early | fcooper | attfuse | v2vnet");
 }
 
 }  // namespace

@@ -42,16 +42,19 @@ void ExpectSame(const std::vector<Detection>& a, const std::vector<Detection>& b
 }
 
 TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetector) {
-  const Detector detector(SmallConfig(), 3);
-  const DetectorSample sample = Cloud(1);
-  const FeatureMap map = EncodeAgent(detector, sample);
-  ASSERT_FALSE(map.empty());
-  const std::vector<Detection> single = detector.Detect(sample);
   sim::PlanarPose pose;
   pose.position = {100.0, -40.0, 1.9};
   pose.yaw = 0.7;
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
+    // V2VNet's layers as they start (adding zero to the ego's map).
+    DetectorConfig config = SmallConfig();
+    if (method == "v2vnet") config.trained_for = method;
+    const Detector detector(config, 3);
+    const DetectorSample sample = Cloud(1);
+    const FeatureMap map = EncodeAgent(detector, sample);
+    ASSERT_FALSE(map.empty());
+    const std::vector<Detection> single = detector.Detect(sample);
     ExpectSame(IntermediateFusion(detector, method, pose, map, {}), single);
     // A sender at the ego's own pose with the ego's own sweep adds nothing.
     ExpectSame(IntermediateFusion(detector, method, pose, map, {{&map, pose}}), single);
@@ -90,11 +93,11 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   const Detector detector(SmallConfig(), 3);
   const FeatureMap map = EncodeAgent(detector, Cloud(1));
   try {
-    IntermediateFusion(detector, "v2vnet", {}, map, {});
+    IntermediateFusion(detector, "v2xvit", {}, map, {});
     FAIL() << "accepted an unknown method";
   } catch (const Error& e) {
     EXPECT_EQ(std::string(e.what()),
-              "intermediate fusion: unknown method 'v2vnet' (fcooper | attfuse)");
+              "intermediate fusion: unknown method 'v2xvit' (fcooper | attfuse | v2vnet)");
   }
 }
 
@@ -108,7 +111,10 @@ TEST(IntermediateFusion, OneForwardPassGivesTheMapAndTheDetectorsBoxes) {
 }
 
 TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheEgoAnswers) {
-  const Detector detector(SmallConfig(), 3);
+  // With V2VNet's layers, which the other methods leave unused: every method runs on it.
+  DetectorConfig config = SmallConfig();
+  config.trained_for = "v2vnet";
+  const Detector detector(config, 3);
   const FeatureMap ego = EncodeAgent(detector, Cloud(1)), other = EncodeAgent(detector, Cloud(2));
   const FeatureMap poisoned = WithNonFiniteCells(other);
   EXPECT_EQ(CheckReceivedMap(other, ego), "");

@@ -96,6 +96,23 @@ TEST(Evaluate, DistanceBucketsAndRange) {
   EXPECT_NE(r.Json().find("\"sorting\": \"global\""), std::string::npos);
 }
 
+TEST(BoxErrors, SignedOffsetsShowAFrameMistakeThatBevIouDoesNotSee) {
+  // Three matched cars, every detection 1.7 m too high (a sensor height left in) and shifted
+  // 0.1, 0.2, 0.3 m along x; BEV IoU still matches them all.
+  std::vector<EvalFrame> frames{Frame("a", {}, {})};
+  for (int i = 0; i < 3; ++i) {
+    ScoredBox d{Box(10.0 * i + 0.1 * (i + 1), 0, 4, 2), 0.9 - 0.1 * i};
+    d.box.center.z() += 1.7;
+    frames[0].detections.push_back(d);
+    frames[0].ground_truth.push_back({Box(10.0 * i, 0, 4, 2), true, "car"});
+  }
+  const BoxErrors e = MeasureBoxErrors(frames);
+  EXPECT_EQ(e.matched, 3);
+  EXPECT_NEAR(e.median_offset_x_m, 0.2, 1e-9);
+  EXPECT_NEAR(e.median_offset_y_m, 0.0, 1e-12);
+  EXPECT_NEAR(e.median_offset_z_m, 1.7, 1e-9);
+}
+
 TEST(BoxErrors, HeadingErrorsOverTheFullCircleAndFlips) {
   // Four matched cars: heading errors 0°, 2°, 4° and a 180° flip (IoU 1 either way), and a
   // detection far from any box.
@@ -112,6 +129,7 @@ TEST(BoxErrors, HeadingErrorsOverTheFullCircleAndFlips) {
   EXPECT_NEAR(e.median_heading_deg, 3.0, 1e-9);  // of 0, 2, 4, 180
   EXPECT_NEAR(e.flip_rate, 0.25, 1e-12);
   EXPECT_NEAR(e.median_centre_m, 0.0, 1e-12);
+  EXPECT_NEAR(e.median_offset_z_m, 0.0, 1e-12);
   // Recall by class at score >= 0.3: every box found; at >= 0.65 the bus (0.7) and the first
   // two cars (0.9, 0.8) but not the flipped one (0.6).
   const std::vector<ClassRecall> all = RecallByClass(frames, 0.5, 0.3);

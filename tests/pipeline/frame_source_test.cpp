@@ -29,5 +29,24 @@ TEST(SimulatedFrames, YieldsEveryNthTickAndStopsAtTheEnd) {
   EXPECT_EQ(count, shorter.size());
 }
 
+TEST(SimulatedFrames, ScansTheTicksADelayedMessageComesFromAsHistory) {
+  sim::Scenario scenario =
+      sim::LoadScenario(std::string(CODIFF_SOURCE_DIR) + "/scenarios/intersection.yaml");
+  scenario.frames = 11;  // ticks 0..10: evaluated 0, 5, 10; with 2 ticks of history 3, 4, 8, 9
+  SimulatedFrames source(scenario, -1, 5, 2);
+  EXPECT_EQ(source.size(), 3);  // evaluated frames
+  std::vector<std::int64_t> evaluated, history;
+  while (std::optional<CooperativeFrame> frame = source.Next()) {
+    (frame->history_only ? history : evaluated).push_back(frame->tick);
+  }
+  EXPECT_EQ(evaluated, (std::vector<std::int64_t>{0, 5, 10}));
+  EXPECT_EQ(history, (std::vector<std::int64_t>{3, 4, 8, 9}));
+  // History as long as the stride: every tick is scanned.
+  SimulatedFrames dense(scenario, -1, 2, 1);
+  std::int64_t ticks = 0;
+  while (dense.Next()) ++ticks;
+  EXPECT_EQ(ticks, 11);
+}
+
 }  // namespace
 }  // namespace codiff::pipeline

@@ -1,6 +1,6 @@
 codiff_test(cli_test SOURCES cli_test.cpp LIBS codiff_sim)
 add_dependencies(cli_test codiff)
-codiff_test(detector_cli_test SOURCES detector_cli_test.cpp LIBS codiff_sim)
+codiff_test(detector_cli_test SOURCES detector_cli_test.cpp LIBS codiff_sim nlohmann_json::nlohmann_json)
 add_dependencies(detector_cli_test codiff)
 codiff_test(dataset_cli_test SOURCES dataset_cli_test.cpp LIBS codiff_sim)
 add_dependencies(dataset_cli_test codiff)

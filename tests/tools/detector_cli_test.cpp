@@ -4,6 +4,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "cli_support.h"
@@ -100,6 +101,24 @@ TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
             "2000 ms, got 1e+12 ms\n");
 }
 
+// With --scan-every the ticks delayed messages come from are scanned as history: ticks 0, 5
+// and 10 are evaluated, and a 200 ms (2-tick) delay delivers both senders' messages at 5 and 10
+// (from ticks 3 and 8); at tick 0 there is no data that old yet.
+TEST(CodiffRun, DelayedMessagesArriveWhenTicksAreSkipped) {
+  const std::string out = Temp("delay");
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--seed", "3", "--frames", "15", "--scan-every", "5", "--delay", "200",
+                       "--methods", "none,late", "--aligners", "none", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  EXPECT_EQ(report["frames"].get<int>(), 3);
+  for (const nlohmann::json& row : report["rows"]) {
+    if (row["method"] != "late") continue;
+    EXPECT_EQ(row["defence"]["honest_messages"].get<int>(), 4) << row.dump();
+  }
+}
+
 TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
   const std::string out = Temp("run");
   const sim::ProcessResult r = sim::RunProcess(
@@ -142,9 +161,10 @@ TEST(CodiffRun, UnknownMethodIsAnError) {
   const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
                                                 "--weights", kWeights, "--methods", "late,xfuse"});
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.output.find("'methods': expected none | late | early | fcooper | attfuse, got "
-                          "'xfuse'"),
-            std::string::npos)
+  EXPECT_NE(
+      r.output.find("'methods': expected none | late | early | fcooper | attfuse | v2vnet, got "
+                    "'xfuse'"),
+      std::string::npos)
       << r.output;
 }
 
@@ -154,6 +174,29 @@ TEST(CodiffCalibBench, GroundTruthBoxesCalibrate) {
                        "--frames", "4", "--sigmas", "0.4", "--boxes", "gt"});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("gt-jitter  0.40 pcm"), std::string::npos) << r.output;
+}
+
+// A delay of 3 frames: ticks 0, 5 and 10 are studied, 5 and 10 with the senders' boxes and
+// poses of ticks 2 and 7 (scanned as history). Without pose noise the received relative pose is
+// exactly the true one of the ego at t and the sender at t - 3 (a sender's pose of t would be
+// metres off: the vehicles drive).
+TEST(CodiffCalibBench, DelayedSendersAreMeasuredAgainstTheirPoseOfThen) {
+  const std::string out = Temp("calib_delay");
+  const sim::ProcessResult r = sim::RunProcess(
+      {kCodiff, "calib-bench", "--scenario", kScenarios + "/intersection.yaml", "--frames", "11",
+       "--scan-every", "5", "--sigmas", "0", "--boxes", "gt", "--delay", "300", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("senders delayed 3 frames (300 ms)"), std::string::npos) << r.output;
+  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  int rows = 0;
+  for (const nlohmann::json& row : report["rows"]) {
+    if (row["aligner"] != "none") continue;
+    ++rows;
+    EXPECT_EQ(row["senders"].get<int>(), 4);
+    EXPECT_LT(row["before_median_m"].get<double>(), 1e-9);
+    EXPECT_LT(row["before_p95_deg"].get<double>(), 1e-9);
+  }
+  EXPECT_EQ(rows, 1);
 }
 
 }  // namespace

@@ -4,8 +4,10 @@
 // that means to move them updates this table and says why in its commit.
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <iterator>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 
 #include "cli_support.h"
@@ -97,6 +99,37 @@ TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
     }
   }
   EXPECT_EQ(found, static_cast<int>(std::size(kGolden)));
+}
+
+// Every method of the registry on the same small scene, with the shipped weights: under σ 0.4
+// the calibrated late fusion scores above the uncalibrated one, and every method's boxes lie in
+// the ego's LiDAR frame L (the frame the ground truth is in): the matched boxes' median offset
+// from the truth is far below what a frame mistake leaves — the sensor's mounting height (≥ 1.5
+// m) in z, a head cell (0.8 m) in x and y.
+TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoFrame) {
+  const std::string out = testing_cli::TempIn("codiff_run_frames_test", "run");
+  const sim::ProcessResult r =
+      sim::RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
+                       "--seed", "3", "--frames", "15", "--scan-every", "5", "--noise", "0.4",
+                       "--methods", "none,late,early,fcooper,attfuse,v2vnet", "--aligners",
+                       "none,pcm", "--threads", "2", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  double late_none = -1, late_pcm = -1;
+  std::set<std::string> methods;
+  for (const nlohmann::json& row : report["rows"]) {
+    const std::string method = row["method"], aligner = row["aligner"];
+    SCOPED_TRACE(method + "/" + aligner);
+    methods.insert(method);
+    if (method == "late") (aligner == "pcm" ? late_pcm : late_none) = row["ap50"];
+    const nlohmann::json& offset = row["box_offset_m"];
+    ASSERT_GE(offset["matched"].get<int>(), 20);
+    EXPECT_LT(std::abs(offset["median_z"].get<double>()), 0.5);
+    EXPECT_LT(std::abs(offset["median_x"].get<double>()), 0.4);
+    EXPECT_LT(std::abs(offset["median_y"].get<double>()), 0.4);
+  }
+  EXPECT_EQ(methods.size(), 6u);
+  EXPECT_GT(late_pcm, late_none + 0.05);
 }
 
 }  // namespace

@@ -54,6 +54,16 @@ int main(int argc, char** argv) {
     cp::SetDetectorThreads(threads);
     const cp::Detector detector = cp::Detector::Load(weights);
     const cp::Detector early = cp::Detector::Load(early_weights);
+    // V2VNet's time does not depend on what its layers learnt: the detector with them as they
+    // start.
+    cp::DetectorConfig v2v_config = detector.config();
+    v2v_config.trained_for = "v2vnet";
+    cp::Detector v2vnet(v2v_config, 1);
+    v2vnet.CopyWeightsFrom(detector, weights);
+    std::printf(
+        "V2VNet layers: %lld parameters (%d channels at twice the head's stride, %d rounds)\n",
+        static_cast<long long>(v2vnet.parameter_count() - detector.parameter_count()),
+        cp::detail::kV2VNetHidden, cp::detail::kV2VNetRounds);
     codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
     scenario.frames = 10 * frames;
     cp::SimulatedFrames source(scenario, -1, 10);
@@ -102,7 +112,8 @@ int main(int argc, char** argv) {
       for (const std::string& method : cf::IntermediateMethods()) {
         const codiff::Stopwatch w;
         const cf::FeatureMap own = cf::EncodeAgent(detector, ego_sample);
-        (void)cf::IntermediateFusion(detector, method, ego.lidar, own, maps);
+        (void)cf::IntermediateFusion(method == "v2vnet" ? v2vnet : detector, method, ego.lidar, own,
+                                     maps);
         ms[method].push_back(w.Milliseconds());
         for (const auto& m : maps) bits[method].push_back(static_cast<double>(m.map->bits()));
       }
@@ -125,7 +136,7 @@ int main(int argc, char** argv) {
         agents.push_back({wf.features, wf.mask});
       }
       stage["warp (2 senders)"].push_back(warp.Milliseconds());
-      torch::Tensor fused[2];
+      torch::Tensor fused[3];
       {
         const codiff::Stopwatch w;
         fused[0] = cf::MaxFusion(agents);
@@ -135,6 +146,11 @@ int main(int argc, char** argv) {
         const codiff::Stopwatch w;
         fused[1] = cf::AttentionFusion(agents);
         stage["fuse: attention"].push_back(w.Milliseconds());
+      }
+      {
+        const codiff::Stopwatch w;
+        fused[2] = cf::FuseAgents("v2vnet", agents, *v2vnet.state().net);
+        stage["fuse: v2vnet"].push_back(w.Milliseconds());
       }
       cp::detail::HeadOutput out;
       {
@@ -163,7 +179,8 @@ int main(int argc, char** argv) {
     for (const auto& [name, v] : stage) std::printf("  %-22s %8.1f\n", name.c_str(), Median(v));
     std::printf(
         "(none: the ego's detector pass; late: that and one NMS over the placed boxes; early: one "
-        "pass of the early-fusion weights over the merged sweeps; fcooper / attfuse: the ego's "
+        "pass of the early-fusion weights over the merged sweeps; fcooper / attfuse / v2vnet: the "
+        "ego's "
         "encoder, warping, fusion, heads and decoding)\n");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "fusion_bench: %s\n", e.what());
