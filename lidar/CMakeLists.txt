@@ -15,6 +15,6 @@ add_library(codiff_lidar
 )
 codiff_target_defaults(codiff_lidar)
 target_link_libraries(codiff_lidar
-  PUBLIC codiff_sim embree TBB::tbb
-  PRIVATE opencv_core opencv_imgproc opencv_imgcodecs)
+  PUBLIC codiff_sim embree
+  PRIVATE TBB::tbb opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(codiff_lidar SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "lidar/scene.h"
 #include "lidar/world_builder.h"
 #include "sim/error.h"
 #include "sim/sumo_inputs.h"
@@ -19,6 +20,12 @@ SensorModel Sensor(const sim::Scenario& s, sim::SensorConfig config, const std::
   }
 }
 }  // namespace
+
+LidarWorld::~LidarWorld() = default;
+
+std::int64_t LidarWorld::static_triangles() const {
+  return static_cast<std::int64_t>(scene_->static_triangles());
+}
 
 LidarWorld::LidarWorld(const sim::Scenario& scenario, const sim::RoadGeometry& roads,
                        std::int64_t seed, const std::string& vehicle_sensor_override)

@@ -10,7 +10,6 @@
 #include <memory>
 
 #include "lidar/scanner.h"
-#include "lidar/scene.h"
 #include "sim/road_geometry.h"
 #include "sim/scenario.h"
 #include "sim/world_state.h"
@@ -24,6 +23,9 @@ class LidarWorld {
   ///         world.
   LidarWorld(const sim::Scenario& scenario, const sim::RoadGeometry& roads, std::int64_t seed,
              const std::string& vehicle_sensor_override = "");
+  ~LidarWorld();
+  LidarWorld(const LidarWorld&) = delete;
+  LidarWorld& operator=(const LidarWorld&) = delete;
 
   /// Moves the actors to this tick's poses (and, with motion distortion, their motion over the
   /// sweep).
@@ -34,7 +36,10 @@ class LidarWorld {
                   ScanStats* stats = nullptr);
 
   Scanner& scanner(sim::AgentKind kind) { return kind == sim::AgentKind::kRsu ? *rsu_ : *vehicle_; }
+  /// The Embree scene (lidar/scene.h, which only lidar/, its tests and benchmarks include).
   Scene& scene() { return *scene_; }
+  /// Triangles of the static world.
+  std::int64_t static_triangles() const;
 
   /// The request Scan() would make for this agent (pose, velocity, hidden actor, seed).
   ScanRequest RequestFor(const sim::WorldState& world, const sim::Agent& agent) const;

@@ -11,6 +11,7 @@
 #include <cmath>
 #include <type_traits>
 
+#include "lidar/scene.h"
 #include "sim/error.h"
 #include "sim/random.h"
 

@@ -21,7 +21,6 @@
 #include <vector>
 
 #include "lidar/point_cloud.h"
-#include "lidar/scene.h"
 #include "lidar/sensor_model.h"
 #include "sim/scenario.h"
 
@@ -42,6 +41,8 @@ struct ScanStats {
   double milliseconds = 0.0;
   double hit_fraction() const { return rays == 0 ? 0.0 : static_cast<double>(returns) / rays; }
 };
+
+class Scene;  // lidar/scene.h: Embree, internal to lidar/
 
 class Scanner {
  public:

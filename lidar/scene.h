@@ -6,6 +6,8 @@
 // fired at time t into the sweep sees the actors where they are at t.
 //
 // Only lidar/ sees Embree; its errors become codiff::Error through the device's error callback.
+// Internal to lidar/ (and its tests and benchmarks): the public headers (lidar_world.h,
+// scanner.h) name Scene only by declaration, so that no other module parses rtcore.h.
 
 #include <embree3/rtcore.h>
 

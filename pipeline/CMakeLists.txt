@@ -1,7 +1,13 @@
-# codiff_pipeline: what consumes the sensor data — cooperative frames, OPV2V-format datasets,
-# ground truth (and, to come: detector, pose calibration, fusion, evaluation).
+# codiff_pipeline: what consumes the sensor data — cooperative frames and messages, OPV2V-format
+# datasets, ground truth and the evaluator; the subfolders hold the detector, pose calibration,
+# feature fusion and the cooperative runner.
+# codiff_boxes: BEV boxes and their exact rotated IoU, which calibration, fusion and evaluation
+# share (codiff_calib links it without the sensor stack).
+add_library(codiff_boxes bev_box.cpp)
+codiff_target_defaults(codiff_boxes)
+target_link_libraries(codiff_boxes PUBLIC codiff_sim)
+
 add_library(codiff_pipeline
-  bev_box.cpp
   evaluator.cpp
   frame_source.cpp
   frames.cpp
@@ -11,7 +17,7 @@ add_library(codiff_pipeline
 )
 codiff_target_defaults(codiff_pipeline)
 target_link_libraries(codiff_pipeline
-  PUBLIC codiff_lidar
+  PUBLIC codiff_lidar codiff_boxes
   PRIVATE nlohmann_json::nlohmann_json yaml-cpp)
 add_subdirectory(calib)
 add_subdirectory(detector)

@@ -22,10 +22,8 @@ struct Outcome {
   bool true_positive;
 };
 
-bool InRange(const Box3d& box, const std::vector<double>& range) {
-  if (range.empty()) return true;
-  const double x = box.center.x(), y = box.center.y();
-  return x >= range[0] && x <= range[2] && y >= range[1] && y <= range[3];
+bool InRange(const Box3d& box, const std::optional<BevRange>& range) {
+  return !range || range->Contains(box.center.x(), box.center.y());
 }
 
 double Distance(const Box3d& box) { return box.center.head<2>().norm(); }
@@ -172,11 +170,9 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
   if (options.invisible != "drop" && options.invisible != "ignore") {
     throw MakeError("evaluation invisible: expected drop | ignore, got '", options.invisible, "'");
   }
-  if (!options.range.empty()) {
-    const std::vector<double>& r = options.range;
-    if (r.size() != 4 ||
-        !std::all_of(r.begin(), r.end(), [](double v) { return std::isfinite(v); }) ||
-        !(r[0] < r[2] && r[1] < r[3])) {
+  if (const std::optional<BevRange>& r = options.range) {
+    if (!(std::isfinite(r->x_min) && std::isfinite(r->x_max) && std::isfinite(r->y_min) &&
+          std::isfinite(r->y_max) && r->x_min < r->x_max && r->y_min < r->y_max)) {
       throw Error(
           "evaluation range: expected finite [x_min, y_min, x_max, y_max] with x_min < "
           "x_max and y_min < y_max");
@@ -249,7 +245,9 @@ std::string EvalResult::Json() const {
       {"sorting", options.sorting},
       {"invisible", options.invisible},
       {"iou_thresholds", options.iou_thresholds},
-      {"range", options.range},
+      {"range", options.range ? std::vector<double>{options.range->x_min, options.range->y_min,
+                                                    options.range->x_max, options.range->y_max}
+                              : std::vector<double>{}},
       {"distance_edges", options.distance_edges},
       {"frames", frames},
       {"rows", std::move(rows_json)}};

@@ -8,6 +8,7 @@
 // HEAL; the default here); "local" keeps OpenCOOD's default per-frame order. Always say which.
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -33,12 +34,19 @@ struct EvalFrame {
   std::vector<GtBox> ground_truth;
 };
 
+/// A rectangle of the bird's-eye view in the evaluated (ego) frame, m.
+struct BevRange {
+  double x_min = 0, y_min = 0, x_max = 0, y_max = 0;
+  bool Contains(double x, double y) const {
+    return x >= x_min && x <= x_max && y >= y_min && y <= y_max;
+  }
+};
+
 struct EvalOptions {
   std::vector<double> iou_thresholds{0.3, 0.5, 0.7};
   std::string sorting = "global";  ///< global | local
-  /// BEV range [x_min, y_min, x_max, y_max] in the ego frame: boxes whose centre lies outside are
-  /// dropped (both sides). Empty: no range filter.
-  std::vector<double> range;
+  /// Boxes whose centre lies outside are dropped (both sides). None: no range filter.
+  std::optional<BevRange> range;
   /// Distance buckets (m, by centre distance from the ego): AP is also reported per bucket.
   std::vector<double> distance_edges{0.0, 30.0, 50.0, 1e9};
   /// Ground truth that is not visible: "drop" it (OpenCOOD: a detection on it is a false

@@ -1,5 +1,6 @@
 // codiff calib-bench [--scenario FILE ...] [--frames N] [--sigmas 0.2,0.4,...] [--weights FILE]
-//                    [--boxes gt|detector|both] [--delay MS] [--out PREFIX]
+//                    [--boxes gt|detector|both] [--delay MS [--calibrate-at capture|arrival]]
+//                    [--out PREFIX]
 // The calibration report: per scenario, noise level and aligner (none, pcm, coalign, roco), the
 // relative-pose errors before and after (median, 95th percentile), match precision and recall
 // against the true identities, fallback rate and ms per ego-frame; on ground-truth boxes jittered
@@ -35,6 +36,7 @@ struct CalibBenchFlags {
   std::string edge_similarity;
   int threads = 2;
   double delay_ms = 0;
+  std::string calibrate_at = "capture";
   std::string out;
 };
 
@@ -53,12 +55,13 @@ void RunCalibBench(const CalibBenchFlags& flags) {
   config.calibration.Validate("calib-bench flags");
   // Frames of 100 ms, as the channel counts them (ms // 100).
   config.delay_frames = static_cast<int>(std::floor(flags.delay_ms / 100.0 + 1e-9));
+  config.calibrate_at = flags.calibrate_at;
   pipeline::CalibrationStudy study(config, detector.get());
   std::string note = "per-frame Gaussian pose noise (ego included), ";
-  note += config.delay_frames == 0
-              ? std::string("no delay; ")
-              : "senders delayed " + std::to_string(config.delay_frames) + " frames (" +
-                    std::to_string(100 * config.delay_frames) + " ms); ";
+  note += config.delay_frames == 0 ? std::string("no delay; ")
+                                   : "senders delayed " + std::to_string(config.delay_frames) +
+                                         " frames (" + std::to_string(100 * config.delay_frames) +
+                                         " ms), calibrated at " + config.calibrate_at + "; ";
   for (const std::string& file : flags.scenarios) {
     sim::Scenario scenario = sim::LoadScenario(file);
     if (detector) pipeline::RequireKnownClasses(detector->config(), scenario, flags.weights);
@@ -114,6 +117,10 @@ void AddCalibBenchCommand(CLI::App* app) {
   cmd->add_option("--delay", flags->delay_ms,
                   "the senders' messages are this old (ms; frames of 100 ms)")
       ->check(NonNegativeReal());
+  cmd->add_option("--calibrate-at", flags->calibrate_at,
+                  "with --delay: capture (against the ego's boxes of the senders' tick, carried "
+                  "by its odometry) or arrival (against the ego's boxes of now)")
+      ->check(OneOf({"capture", "arrival"}));
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunCalibBench(*flags); });
 }

@@ -114,7 +114,7 @@ void RunDetect(const DetectFlags& flags) {
       const pipeline::AgentFrame& agent = frame->agents[ego];
       const auto start = std::chrono::steady_clock::now();
       std::vector<pipeline::Detection> boxes =
-          detector.Detect(agent.cloud, pipeline::SensorHeight(agent));
+          detector.DetectInLidarFrame(agent.cloud, pipeline::SensorHeight(agent));
       detect_seconds +=
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 

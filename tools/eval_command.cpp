@@ -51,7 +51,7 @@ void RunEval(const EvalFlags& flags) {
   pipeline::EvalOptions options;
   options.sorting = flags.sorting;
   options.invisible = flags.invisible;
-  options.range = flags.range;
+  if (!r.empty()) options.range = pipeline::BevRange{r[0], r[1], r[2], r[3]};
   const std::vector<pipeline::EvalFrame> frames =
       pipeline::ReadEvalFiles(flags.detections, flags.ground_truth);
   const pipeline::EvalResult result = pipeline::Evaluate(frames, options);

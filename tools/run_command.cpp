@@ -3,7 +3,7 @@
 //            [--delay MS] [--methods none,late,early,fcooper,attfuse,v2vnet] [--aligners
 //            none,pcm,coalign,roco]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
-//            [--defence-config YAML]
+//            [--defence-config YAML] [--calibrate-at capture|arrival]
 //            [--out PREFIX]
 // The online cooperative pipeline: SUMO -> LiDAR -> detector per agent -> channel -> aligner ->
 // fusion -> evaluator each tick, with no disk. Prints AP per method x aligner x noise level and
@@ -52,6 +52,7 @@ struct RunFlags {
   std::vector<std::string> attacks;  ///< channel.attackers entries, as YAML flow mappings
   std::string defence;               ///< pipeline::DefenceConfig::policy ("" = the default)
   std::string defence_config;        ///< a YAML mapping of pipeline::DefenceConfig
+  std::string calibrate_at = "capture";
   std::string out;
 };
 
@@ -93,6 +94,7 @@ void RunRun(const RunFlags& flags) {
         config::ReadConfigText<pipeline::DefenceConfig>(flags.defence_config, "--defence-config");
   }
   if (!flags.defence.empty()) config.defence.policy = flags.defence;
+  config.calibrate_at = flags.calibrate_at;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
   if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
   if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
@@ -259,6 +261,10 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--attack", flags->attacks,
                   "add a channel attacker, e.g. '{agents: [1], kind: ghost, count: 5}' "
                   "(sim/attacker.h; repeatable)");
+  cmd->add_option("--calibrate-at", flags->calibrate_at,
+                  "delayed messages: capture (against the ego's boxes of their tick, carried "
+                  "by its odometry; default) or arrival (against the ego's boxes of now)")
+      ->check(OneOf({"capture", "arrival"}));
   cmd->add_option("--defence", flags->defence,
                   "against faulty senders: off, reject (refuse contradicted senders), drop "
                   "(drop contradicted boxes and points), both (default)");

@@ -69,9 +69,9 @@ void RunScan(const ScanFlags& flags) {
               scenario.name.c_str(), static_cast<long long>(traffic.seed()), flags.frame, agent->id,
               agent->kind == sim::AgentKind::kRsu ? "rsu" : "vehicle", cloud.sensor.c_str(),
               cloud.rings, cloud.columns);
-  std::printf("points %zu  rays %lld  hit fraction %.3f  scan %.1f ms  world %zu triangles\n",
+  std::printf("points %zu  rays %lld  hit fraction %.3f  scan %.1f ms  world %lld triangles\n",
               cloud.size(), static_cast<long long>(stats.rays), stats.hit_fraction(),
-              stats.milliseconds, lidar.scene().static_triangles());
+              stats.milliseconds, static_cast<long long>(lidar.static_triangles()));
   std::printf("wrote %s%s%s\n", flags.out.c_str(), flags.png.empty() ? "" : " and ",
               flags.png.c_str());
 }

@@ -1,7 +1,5 @@
 # codiff_calib: the Pose Calibration Module (paper §3.2, PCM) — box star-graph matching, Kuhn–Munkres,
 # an SE(2) agent–object pose graph on Ceres — and the comparison aligners (CoAlign-, RoCo-style).
-find_package(Ceres REQUIRED)
-
 add_library(codiff_calib
   aligner.cpp
   aligner_common.cpp
@@ -14,5 +12,7 @@ add_library(codiff_calib
   roco_aligner.cpp
 )
 codiff_target_defaults(codiff_calib)
+# Only what it includes: the BEV boxes and the basics; Ceres stays inside pose_graph.cpp.
 target_link_libraries(codiff_calib
-  PUBLIC codiff_pipeline Eigen3::Eigen Ceres::ceres)
+  PUBLIC codiff_boxes codiff_sim Eigen3::Eigen
+  PRIVATE Ceres::ceres)

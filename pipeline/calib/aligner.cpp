@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "pipeline/calib/aligner_common.h"
+#include "pipeline/calib/se2.h"
 #include "sim/error.h"
 #include "sim/stopwatch.h"
 
@@ -24,6 +25,16 @@ const char* FallbackName(Fallback fallback) {
       return "implausible_correction";
   }
   return "unknown";
+}
+
+sim::PlanarPose CarryToNow(const sim::PlanarPose& calibrated_at_d,
+                           const sim::PlanarPose& ego_believed_d,
+                           const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,
+                           const sim::PlanarPose& ego_true_t) {
+  const Pose2d odometry = Between(FromPlanarPose(ego_true_t), FromPlanarPose(ego_true_d));
+  const Pose2d seen_at_d = Between(FromPlanarPose(ego_believed_d), FromPlanarPose(calibrated_at_d));
+  return ToPlanarPose(Compose(FromPlanarPose(ego_believed_t), Compose(odometry, seen_at_d)),
+                      calibrated_at_d.position.z());
 }
 
 int CalibrationResult::CountFallbacks(Fallback fallback) const {

@@ -107,6 +107,19 @@ class Aligner {
   virtual CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const = 0;
 };
 
+/// Calibration of a delayed message at its capture tick d (robust to objects that moved while it
+/// travelled): the ego calibrates the sender's boxes of d against its own boxes of d, with its
+/// believed pose of d, and carries the result to now by its own motion from d to t (odometry,
+/// taken as exact: over a few hundred ms an IMU drifts by centimetres):
+///   P̂_e(t) · (X_e(t)⁻¹ X_e(d)) · P̂_e(d)⁻¹ · C(d)
+/// `calibrated_at_d` C(d): the aligner's corrected pose in the ego's belief of d; `ego_believed_*`
+/// P̂_e: the ego's own (noisy) poses; `ego_true_*` X_e: where it was (the odometry's ends). The
+/// height is C(d)'s.
+sim::PlanarPose CarryToNow(const sim::PlanarPose& calibrated_at_d,
+                           const sim::PlanarPose& ego_believed_d,
+                           const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,
+                           const sim::PlanarPose& ego_true_t);
+
 /// name: "none" | "pcm" | "coalign" | "roco".
 /// @throws codiff::Error on an unknown name or an invalid config.
 std::unique_ptr<Aligner> MakeAligner(const std::string& name, const CalibrationConfig& config);

@@ -53,7 +53,7 @@ std::vector<CalibrationStudy::Sent> CalibrationStudy::SentAt(const CooperativeFr
       sent[a].boxes[0].push_back(m);
     }
     if (detector_ == nullptr) continue;
-    for (const Detection& d : detector_->Detect(agent.cloud, SensorHeight(agent))) {
+    for (const Detection& d : detector_->DetectInLidarFrame(agent.cloud, SensorHeight(agent))) {
       calib::BoxMeasurement m;
       m.box = d.box;
       m.variance = d.variance;
@@ -82,17 +82,22 @@ void CalibrationStudy::Process(const std::string& scenario, const CooperativeFra
   const std::vector<Sent>& now = past_.back().second;
   const std::vector<Sent>& then = past_.front().second;
   std::vector<const Sent*> sent{&now.front()};
+  const Sent* ego_then = nullptr;
+  for (const Sent& s : then) {
+    if (s.agent == now.front().agent) ego_then = &s;
+  }
   for (std::size_t a = 1; a < now.size(); ++a) {
     for (const Sent& s : then) {
       if (s.agent == now[a].agent) sent.push_back(&s);
     }
   }
-  Study(scenario, 0, sent);
-  if (detector_ != nullptr) Study(scenario, 1, sent);
+  if (config_.delay_frames == 0 || config_.calibrate_at != "capture") ego_then = nullptr;
+  Study(scenario, 0, sent, ego_then);
+  if (detector_ != nullptr) Study(scenario, 1, sent, ego_then);
 }
 
 void CalibrationStudy::Study(const std::string& scenario, int kind,
-                             const std::vector<const Sent*>& sent) {
+                             const std::vector<const Sent*>& sent, const Sent* ego_then) {
   static const char* const kKinds[] = {"gt-jitter", "detector"};
   for (const double sigma : config_.sigmas) {
     sim::ChannelConfig channel_config;
@@ -105,7 +110,14 @@ void CalibrationStudy::Study(const std::string& scenario, int kind,
       const Sent& s = *sent[a];
       messages.push_back({s.agent, channel.Noisy(s.lidar, s.agent, s.tick, a == 0), s.boxes[kind]});
     }
-    const std::vector<calib::BoxMeasurement>& ego_boxes = sent[0]->boxes[kind];
+    // At capture time the ego's message is its own of t - k; the errors are measured at t.
+    const sim::PlanarPose ego_now = messages[0].pose;
+    sim::PlanarPose ego_believed_then;
+    if (ego_then != nullptr) {
+      ego_believed_then = channel.Noisy(ego_then->lidar, ego_then->agent, ego_then->tick, true);
+      messages[0] = {ego_then->agent, ego_believed_then, ego_then->boxes[kind]};
+    }
+    const std::vector<calib::BoxMeasurement>& ego_boxes = messages[0].boxes;
     std::set<int> ego_ids;
     for (const calib::BoxMeasurement& b : ego_boxes) {
       if (b.truth_uid >= 0) ego_ids.insert(b.truth_uid);
@@ -118,10 +130,14 @@ void CalibrationStudy::Study(const std::string& scenario, int kind,
       for (std::size_t j = 1; j < messages.size(); ++j) {
         const calib::AgentCalibration& c = result.agents[j];
         const std::vector<calib::BoxMeasurement>& boxes_j = sent[j]->boxes[kind];
+        sim::PlanarPose corrected = c.corrected;
+        if (ego_then != nullptr && name != "none" && c.fallback == calib::Fallback::kNone) {
+          corrected = calib::CarryToNow(corrected, ego_believed_then, ego_now, ego_then->lidar,
+                                        sent[0]->lidar);
+        }
         const auto [bm, bd] =
-            RelativePoseError(messages[0].pose, messages[j].pose, sent[0]->lidar, sent[j]->lidar);
-        const auto [am, ad] =
-            RelativePoseError(messages[0].pose, c.corrected, sent[0]->lidar, sent[j]->lidar);
+            RelativePoseError(ego_now, messages[j].pose, sent[0]->lidar, sent[j]->lidar);
+        const auto [am, ad] = RelativePoseError(ego_now, corrected, sent[0]->lidar, sent[j]->lidar);
         acc.before_m.push_back(bm), acc.before_deg.push_back(bd);
         acc.after_m.push_back(am), acc.after_deg.push_back(ad);
         acc.worse += am > bm;

@@ -31,6 +31,9 @@ struct CalibrationStudyConfig {
   double truth_iou = 0.3;   ///< detector boxes take the identity of the GT box they overlap
   std::int64_t seed = 17;
   int delay_frames = 0;  ///< the senders' messages are of tick t - delay_frames
+  /// With a delay: "capture" calibrates against the ego's boxes of t - k and carries the result
+  /// by the ego's odometry (calib::CarryToNow), "arrival" against the ego's boxes of t.
+  std::string calibrate_at = "capture";
   calib::CalibrationConfig calibration;
 };
 
@@ -80,7 +83,10 @@ class CalibrationStudy {
     std::vector<calib::BoxMeasurement> boxes[2];  ///< gt-jitter, detector
   };
   std::vector<Sent> SentAt(const CooperativeFrame& frame) const;
-  void Study(const std::string& scenario, int kind, const std::vector<const Sent*>& sent);
+  /// sent[0]: the ego now; `ego_then`: the ego at the senders' capture tick (calibrate_at
+  /// "capture" with a delay), else null.
+  void Study(const std::string& scenario, int kind, const std::vector<const Sent*>& sent,
+             const Sent* ego_then);
 
   CalibrationStudyConfig config_;
   const Detector* detector_;

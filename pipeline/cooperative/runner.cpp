@@ -59,6 +59,8 @@ void CooperativeConfig::Validate(const std::string& source) const {
   require(!noise_levels.empty(), "noise", "at least one level");
   for (const double n : noise_levels) require(n >= 0 && n <= 10, "noise", "levels in [0, 10]");
   require(early_max_pillars >= 1, "early_max_pillars", ">= 1");
+  require(calibrate_at == "capture" || calibrate_at == "arrival", "calibrate_at",
+          "capture | arrival, got '" + calibrate_at + "'");
   calibration.Validate(source);
   defence.Validate(source);
 }
@@ -147,7 +149,7 @@ void CooperativeRunner::Perceive(const CooperativeFrame& frame) {
   for (const AgentFrame& agent : frame.agents) {
     const double height = SensorHeight(agent);
     if (!WantsFeatures()) {
-      detected[agent.id] = detector_.Detect(agent.cloud, height);
+      detected[agent.id] = detector_.DetectInLidarFrame(agent.cloud, height);
       continue;
     }
     const DetectorSample sample = MakeSample(agent.cloud, height);
@@ -222,6 +224,13 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
     const Message& m = level.messages[i];
     if (!m.transmission.delivered) continue;
     const std::int64_t sent_at = now.tick - m.transmission.delay_frames;
+    if (sent_at != now.tick && level.ego_then.count(sent_at) == 0) {
+      if (const CooperativeFrame* then = history_.At(sent_at)) {
+        if (const AgentFrame* e = then->FindAgent(ego.id)) {
+          level.ego_then[sent_at] = {channel.Noisy(e->lidar, ego.id, sent_at, true), e->lidar};
+        }
+      }
+    }
     Sender sender;
     sender.message = &m;
     sender.content =
@@ -248,23 +257,49 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
 }
 
 // Calibrate (§3.2): the aligner corrects every sender's pose from the boxes it sent and the
-// ego's; the errors before and after are counted for the honest senders.
+// ego's; the errors before and after are counted for the honest senders. Senders are calibrated
+// in groups by the tick they captured their message: a delayed group against the ego's own boxes
+// and believed pose of that tick, the result carried to now by the ego's odometry
+// (calibrate_at "capture"; "arrival" calibrates everyone against the ego's boxes of now).
 void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner& aligner,
                                   Level* level) {
   const Tick& tick = *level->tick;
-  std::vector<calib::AgentMessage> messages{
-      ToCalibMessage(tick.ego->id, level->ego_pose, *tick.ego_boxes)};
-  for (const Sender& s : level->senders) {
-    messages.push_back(
-        ToCalibMessage(s.message->sender, s.message->transmission.noisy_pose, s.content.boxes));
-  }
-  const calib::CalibrationResult result = aligner.Calibrate(messages);
-  PoseErrors& errors = pose_errors_[{name, level->noise}];
-  errors.milliseconds += result.milliseconds;
-  ++errors.calls;
+  const std::int64_t now = history_.Latest().tick;
+  // The received poses (aligner "none") are not re-expressed.
+  const bool corrects = std::string(aligner.name()) != "none";
+  std::map<std::int64_t, std::vector<std::size_t>> groups;  // capture tick -> senders
   for (std::size_t k = 0; k < level->senders.size(); ++k) {
-    Sender& s = level->senders[k];
-    s.calibration = result.agents[k + 1];
+    const std::int64_t captured = now - level->senders[k].message->transmission.delay_frames;
+    const bool at_capture = corrects && config_.calibrate_at == "capture" && captured != now &&
+                            level->ego_then.count(captured) != 0;
+    groups[at_capture ? captured : now].push_back(k);
+  }
+  PoseErrors& errors = pose_errors_[{name, level->noise}];
+  for (const auto& [captured, members] : groups) {
+    const bool then = captured != now;
+    const sim::PlanarPose& ego_pose = then ? level->ego_then.at(captured).first : level->ego_pose;
+    std::vector<calib::AgentMessage> messages{
+        ToCalibMessage(tick.ego->id, ego_pose,
+                       then ? detections_.at(captured).at(tick.ego->id) : *tick.ego_boxes)};
+    for (const std::size_t k : members) {
+      const Sender& s = level->senders[k];
+      messages.push_back(
+          ToCalibMessage(s.message->sender, s.message->transmission.noisy_pose, s.content.boxes));
+    }
+    const calib::CalibrationResult result = aligner.Calibrate(messages);
+    errors.milliseconds += result.milliseconds;
+    ++errors.calls;
+    for (std::size_t i = 0; i < members.size(); ++i) {
+      Sender& s = level->senders[members[i]];
+      s.calibration = result.agents[i + 1];
+      if (then && s.calibration.fallback == calib::Fallback::kNone) {
+        const auto& [believed, truth] = level->ego_then.at(captured);
+        s.calibration.corrected = calib::CarryToNow(s.calibration.corrected, believed,
+                                                    level->ego_pose, truth, tick.ego->lidar);
+      }
+    }
+  }
+  for (Sender& s : level->senders) {
     s.placement.reset();                                     // this aligner's Place decides
     if (!s.attacked()) CountPoseErrors(*level, s, &errors);  // calibration quality: honest only
   }
@@ -331,9 +366,9 @@ std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost
   const AgentFrame& ego = *level.tick->ego;
   const DetectorSample sample =
       EarlyFusionSample(level.ego_pose, ego.cloud, SensorHeight(ego), clouds);
-  std::vector<Detection> boxes = early_ != nullptr
-                                     ? early_->Detect(sample)
-                                     : detector_.Detect(sample, config_.early_max_pillars);
+  std::vector<Detection> boxes =
+      early_ != nullptr ? early_->DetectInGroundFrame(sample)
+                        : detector_.DetectInGroundFrame(sample, config_.early_max_pillars);
   for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);  // G -> L
   return boxes;
 }

@@ -44,6 +44,10 @@ struct CooperativeConfig {
       48000;  ///< pillar cap of the union when the single-sweep detector runs it
   calib::CalibrationConfig calibration;
   DefenceConfig defence;  ///< against faulty and adversarial senders (policy off: none)
+  /// When a delayed message is calibrated: "capture" against the ego's own boxes of the tick it
+  /// was captured, carried to now by the ego's odometry (calib::CarryToNow; objects that moved
+  /// in between do not bias it), or "arrival" against the ego's boxes of now.
+  std::string calibrate_at = "capture";
   /// @throws codiff::Error naming the field.
   void Validate(const std::string& source) const;
 };
@@ -146,7 +150,9 @@ class CooperativeRunner {
     const Tick* tick = nullptr;
     std::vector<Message> messages;  ///< [0]: the ego's own
     sim::PlanarPose ego_pose;       ///< believed
-    std::vector<Sender> senders;    ///< delivered and past the defence's first stage
+    /// The ego's believed and true poses at each tick a delayed sender captured its message.
+    std::map<std::int64_t, std::pair<sim::PlanarPose, sim::PlanarPose>> ego_then;
+    std::vector<Sender> senders;  ///< delivered and past the defence's first stage
     std::vector<std::pair<bool, std::string>> refused;  ///< (attacked, reason) at entry
 
     Level() = default;

@@ -119,6 +119,7 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
           {"calibration.tau1", number(k.tau1)},
           {"calibration.tau2", number(k.tau2)},
           {"calibration.edge_similarity", k.edge_similarity},
+          {"calibrate_at", config_.calibrate_at},
           {"defence.policy", config_.defence.policy},
           {"detector.trained_for", detector_.config().trained_for}};
 }

@@ -194,14 +194,15 @@ Detector Detector::Load(const std::string& path) {
   return detector;
 }
 
-std::vector<Detection> Detector::Detect(const lidar::PointCloud& cloud,
-                                        double sensor_height) const {
-  std::vector<Detection> boxes = Detect(MakeSample(cloud, sensor_height));
+std::vector<Detection> Detector::DetectInLidarFrame(const lidar::PointCloud& cloud,
+                                                    double sensor_height) const {
+  std::vector<Detection> boxes = DetectInGroundFrame(MakeSample(cloud, sensor_height));
   for (Detection& d : boxes) d.box.center.z() -= sensor_height;
   return boxes;
 }
 
-std::vector<Detection> Detector::Detect(const DetectorSample& sample, int max_pillars) const {
+std::vector<Detection> Detector::DetectInGroundFrame(const DetectorSample& sample,
+                                                     int max_pillars) const {
   torch::NoGradGuard no_grad;
   const std::optional<detail::HeadOutput> out = detail::Forward(*state_, sample, max_pillars);
   if (!out) return {};

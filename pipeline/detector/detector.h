@@ -3,7 +3,8 @@
 // code, uncertainty), on the CPU (libtorch).
 //
 //   Detector detector = Detector::Load("models/pointpillars_cpu.pt");
-//   std::vector<Detection> boxes = detector.Detect(cloud, sensor_height);  // in the sweep's L
+//   std::vector<Detection> boxes = detector.DetectInLidarFrame(cloud, sensor_height);  // in the
+//   sweep's L
 //
 // Boxes carry the predicted variances of their centre (x, y) and heading, which the pose
 // calibration (pipeline/calib) uses as information matrices. No torch type appears here.
@@ -114,10 +115,12 @@ class Detector {
 
   /// Boxes in L, after the score threshold and rotated NMS. An empty cloud gives no boxes; points
   /// outside the grid or non-finite are ignored.
-  std::vector<Detection> Detect(const lidar::PointCloud& cloud, double sensor_height) const;
+  std::vector<Detection> DetectInLidarFrame(const lidar::PointCloud& cloud,
+                                            double sensor_height) const;
   /// Boxes in G for a prepared sample. `max_pillars` > 0 overrides the config's cap (early
   /// fusion's union of sweeps fills more pillars than one sweep; the network does not change).
-  std::vector<Detection> Detect(const DetectorSample& sample, int max_pillars = 0) const;
+  std::vector<Detection> DetectInGroundFrame(const DetectorSample& sample,
+                                             int max_pillars = 0) const;
 
   /// Takes the weights of `other` (a fine-tune's start). Its grid, network and head must equal
   /// this detector's but for the pillar budget, which the network does not depend on; loss and

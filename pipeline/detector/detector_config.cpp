@@ -123,9 +123,7 @@ int HeadConfig::GroupOf(sim::ActorClass cls) const {
   return -1;
 }
 
-std::vector<double> GridEvalRange(const GridConfig& g) {
-  return {g.x_min, g.y_min, g.x_max, g.y_max};
-}
+BevRange GridEvalRange(const GridConfig& g) { return {g.x_min, g.y_min, g.x_max, g.y_max}; }
 
 std::vector<double> GridTruthRange(const GridConfig& g) {
   const double margin = 10.0;

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/evaluator.h"
 #include "sim/world_state.h"
 
 namespace codiff::pipeline {
@@ -136,9 +137,9 @@ struct DetectorConfig {
   double head_cell() const { return grid.pillar_size * kHeadStride; }  ///< m
 };
 
-/// Where a detector is evaluated: boxes, detected or true, count when their centre lies in its
-/// grid — [x_min, y_min, x_max, y_max] of EvalOptions::range.
-std::vector<double> GridEvalRange(const GridConfig& grid);
+/// Where a detector is evaluated (EvalOptions::range): boxes, detected or true, count when their
+/// centre lies in its grid.
+BevRange GridEvalRange(const GridConfig& grid);
 /// The ground truth to collect before that filter, in sim::EvaluationConfig::range's layout
 /// [x_min, y_min, z_min, x_max, y_max, z_max]: the grid grown by 10 m (z unbounded), so that
 /// boxes on its border whose corners stick out are still collected.

@@ -46,7 +46,7 @@ FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample);
 /// What one forward pass of the detector gives an agent: the map it sends and its own boxes.
 struct EncodedAgent {
   FeatureMap map;
-  std::vector<Detection> boxes;  ///< in G, as Detector::Detect(sample)
+  std::vector<Detection> boxes;  ///< in G, as Detector::DetectInGroundFrame(sample)
 };
 EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample);
 

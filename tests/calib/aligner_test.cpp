@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 
+#include "pipeline/calib/se2.h"
 #include "sim/error.h"
 #include "synthetic_scene.h"
 
@@ -270,6 +271,35 @@ TEST(MakeAligner, RejectsUnknownNamesAndBadConfigs) {
   config.prior_sigma_r_deg = std::numeric_limits<double>::quiet_NaN();
   EXPECT_NE(message_of(config).find("'prior_sigma_r_deg'"), std::string::npos);
   EXPECT_STREQ(FallbackName(Fallback::kDegenerateGeometry), "degenerate_geometry");
+}
+
+// A sender calibrated perfectly against the ego's belief of the capture tick d, carried to t,
+// sits where it truly was at d relative to the ego's true pose of t: whatever the ego's own
+// errors at d and at t.
+TEST(CarryToNow, APerfectCalibrationAtCaptureIsTheTrueRelativePoseNow) {
+  auto pose = [](double x, double y, double yaw_deg) {
+    sim::PlanarPose p;
+    p.position = {x, y, 1.7};
+    p.yaw = yaw_deg * M_PI / 180.0;
+    return p;
+  };
+  const sim::PlanarPose ego_d = pose(100, 50, 30), ego_t = pose(101.2, 50.8, 33);  // it drove
+  const sim::PlanarPose sender_d = pose(130, 40, -60);
+  const sim::PlanarPose believed_d = pose(100.4, 49.7, 30.5), believed_t = pose(100.9, 51.1, 32.6);
+  // C(d): the sender's true pose relative to the ego at d, put on the ego's belief of d.
+  const sim::PlanarPose calibrated_d = ToPlanarPose(
+      Compose(FromPlanarPose(believed_d), Between(FromPlanarPose(ego_d), FromPlanarPose(sender_d))),
+      sender_d.position.z());
+  const sim::PlanarPose now = CarryToNow(calibrated_d, believed_d, believed_t, ego_d, ego_t);
+  const Pose2d seen = Between(FromPlanarPose(believed_t), FromPlanarPose(now));
+  const Pose2d truth = Between(FromPlanarPose(ego_t), FromPlanarPose(sender_d));
+  EXPECT_NEAR(seen.x, truth.x, 1e-9);
+  EXPECT_NEAR(seen.y, truth.y, 1e-9);
+  EXPECT_NEAR(std::remainder(seen.theta - truth.theta, 2 * M_PI), 0.0, 1e-12);
+  // Without the ego's motion from d to t (1.4 m and 3°) the sender would be placed about as far
+  // off as the ego moved: the check above can fail.
+  const Pose2d stale = Between(FromPlanarPose(believed_t), FromPlanarPose(calibrated_d));
+  EXPECT_GT(std::hypot(stale.x - truth.x, stale.y - truth.y), 0.5);
 }
 
 }  // namespace

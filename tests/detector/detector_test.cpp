@@ -27,7 +27,8 @@ DetectorConfig TinyConfig() { return TinyDetectorConfig(16); }
 EvalFrame Score(const Detector& detector, const DetectorSample& sample, int index) {
   EvalFrame f;
   f.id = std::to_string(index);
-  for (const Detection& d : detector.Detect(sample)) f.detections.push_back({d.box, d.score});
+  for (const Detection& d : detector.DetectInGroundFrame(sample))
+    f.detections.push_back({d.box, d.score});
   for (const TrainingBox& b : sample.boxes)
     f.ground_truth.push_back({b.box, true, sim::ActorClassName(b.cls)});
   return f;
@@ -46,7 +47,8 @@ TEST(Detector, SaveLoadRoundTripGivesIdenticalOutputs) {
   a.Save(path.string());
   const Detector b = Detector::Load(path.string());
   const DetectorSample sample = SyntheticSample(1, 3);
-  const std::vector<Detection> da = a.Detect(sample), db = b.Detect(sample);
+  const std::vector<Detection> da = a.DetectInGroundFrame(sample),
+                               db = b.DetectInGroundFrame(sample);
   ASSERT_EQ(da.size(), db.size());
   ASSERT_FALSE(da.empty());
   for (std::size_t i = 0; i < da.size(); ++i) {
@@ -65,9 +67,10 @@ TEST(Detector, CopiedWeightsGiveTheSameOutputsAtAnotherPillarBudget) {
   const DetectorSample sample = SyntheticSample(2, 3);
   // Compared at one budget: the sample fills more pillars than the smaller one.
   const int budget = lenient.grid.max_pillars;
-  const std::vector<Detection> before = target.Detect(sample, budget);
+  const std::vector<Detection> before = target.DetectInGroundFrame(sample, budget);
   target.CopyWeightsFrom(source, "source.pt");
-  const std::vector<Detection> from = source.Detect(sample), to = target.Detect(sample, budget);
+  const std::vector<Detection> from = source.DetectInGroundFrame(sample),
+                               to = target.DetectInGroundFrame(sample, budget);
   ASSERT_FALSE(from.empty());
   ASSERT_EQ(from.size(), to.size());
   bool changed = before.size() != to.size();
@@ -206,14 +209,14 @@ TEST(Detector, EmptyAndGarbageInputGiveDefinedOutput) {
   DetectorConfig c = TinyConfig();
   c.postprocess.score_threshold = 0.0;
   const Detector detector(c);
-  EXPECT_TRUE(detector.Detect(DetectorSample{}).empty());
+  EXPECT_TRUE(detector.DetectInGroundFrame(DetectorSample{}).empty());
   DetectorSample garbage;
   const float nan = std::numeric_limits<float>::quiet_NaN();
   for (float v : {nan, 1e9f, -1e9f, std::numeric_limits<float>::infinity()}) {
     garbage.x.push_back(v), garbage.y.push_back(0.f), garbage.z.push_back(1.f);
     garbage.intensity.push_back(0.5f);
   }
-  EXPECT_TRUE(detector.Detect(garbage).empty());  // nothing lands in the grid
+  EXPECT_TRUE(detector.DetectInGroundFrame(garbage).empty());  // nothing lands in the grid
 }
 
 // Whether (x, y, z) lies inside `b` (grown by `margin` m on every side).
@@ -319,7 +322,7 @@ TEST(Detector, TinyModelLearnsAHandfulOfFrames) {
   EXPECT_GT(ap_after, 0.8) << "loss " << first << " -> " << last;
   // Headings at any angle, over the full circle: every matched box within 10° (a flip is 180°).
   for (int i = 0; i < 4; ++i) {
-    for (const Detection& d : detector.Detect(frames[i])) {
+    for (const Detection& d : detector.DetectInGroundFrame(frames[i])) {
       for (const TrainingBox& g : frames[i].boxes) {
         if (BevIou(d.box, g.box) < 0.5) continue;
         EXPECT_LT(std::abs(std::remainder(d.box.yaw - g.box.yaw, 2 * M_PI)), 10 * M_PI / 180)

@@ -54,7 +54,7 @@ TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetect
     const DetectorSample sample = Cloud(1);
     const FeatureMap map = EncodeAgent(detector, sample);
     ASSERT_FALSE(map.empty());
-    const std::vector<Detection> single = detector.Detect(sample);
+    const std::vector<Detection> single = detector.DetectInGroundFrame(sample);
     ExpectSame(IntermediateFusion(detector, method, pose, map, {}), single);
     // A sender at the ego's own pose with the ego's own sweep adds nothing.
     ExpectSame(IntermediateFusion(detector, method, pose, map, {{&map, pose}}), single);
@@ -105,7 +105,7 @@ TEST(IntermediateFusion, OneForwardPassGivesTheMapAndTheDetectorsBoxes) {
   const Detector detector(SmallConfig(), 3);
   const DetectorSample sample = Cloud(4);
   const EncodedAgent encoded = EncodeAndDetect(detector, sample);
-  ExpectSame(encoded.boxes, detector.Detect(sample));
+  ExpectSame(encoded.boxes, detector.DetectInGroundFrame(sample));
   EXPECT_TRUE(
       torch::equal(encoded.map.impl()->features, EncodeAgent(detector, sample).impl()->features));
 }

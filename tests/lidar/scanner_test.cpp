@@ -8,6 +8,7 @@
 #include <numeric>
 
 #include "lidar/pcd_io.h"
+#include "lidar/scene.h"
 #include "sim/error.h"
 
 namespace codiff::lidar {

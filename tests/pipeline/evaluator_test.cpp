@@ -89,7 +89,7 @@ TEST(Evaluate, DistanceBucketsAndRange) {
   EXPECT_DOUBLE_EQ(r.Ap(0.5, "50+"), 0.0);
   EXPECT_DOUBLE_EQ(r.Ap(0.5), 0.5);
   EvalOptions ranged;
-  ranged.range = {-40, -40, 40, 40};  // the far box is out
+  ranged.range = BevRange{-40, -40, 40, 40};  // the far box is out
   EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{near.box, 0.9}}, {near, far})}, ranged).Ap(0.5), 1.0);
   EXPECT_NE(r.Table().find("0-30"), std::string::npos);
   EXPECT_NE(r.Csv().find("all,0.5,0.5,2,1,1,global"), std::string::npos) << r.Csv();

@@ -7,7 +7,7 @@ set_target_properties(sumo_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_B
 
 add_executable(lidar_bench lidar_bench.cpp)
 codiff_target_defaults(lidar_bench)
-target_link_libraries(lidar_bench PRIVATE codiff_lidar)
+target_link_libraries(lidar_bench PRIVATE codiff_lidar TBB::tbb)
 target_compile_definitions(lidar_bench PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(lidar_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 

@@ -95,9 +95,9 @@ int main(int argc, char** argv) {
       for (std::size_t a = 0; a < frame.agents.size(); ++a) {
         samples.push_back(codiff::pipeline::MakeTrainingSample(frame, a, v.config));
       }
-      detector.Detect(samples[0]);  // warm-up
+      detector.DetectInGroundFrame(samples[0]);  // warm-up
       auto start = std::chrono::steady_clock::now();
-      for (int r = 0; r < repeats; ++r) detector.Detect(samples[r % samples.size()]);
+      for (int r = 0; r < repeats; ++r) detector.DetectInGroundFrame(samples[r % samples.size()]);
       const double forward = Ms(start) / repeats;
       codiff::pipeline::TrainConfig train;
       train.batch_size = 1;
@@ -121,9 +121,10 @@ int main(int argc, char** argv) {
       for (std::size_t a = 0; a < frame.agents.size(); ++a) {
         samples.push_back(codiff::pipeline::MakeTrainingSample(frame, a, trained.config()));
       }
-      trained.Detect(samples[0]);  // warm-up
+      trained.DetectInGroundFrame(samples[0]);  // warm-up
       const auto start = std::chrono::steady_clock::now();
-      for (int r = 0; r < repeats; ++r) boxes += trained.Detect(samples[r % samples.size()]).size();
+      for (int r = 0; r < repeats; ++r)
+        boxes += trained.DetectInGroundFrame(samples[r % samples.size()]).size();
       const double forward = Ms(start) / repeats;
       std::printf("%-52s %10lld %9.1f %11s %9.2f %9s  (%.1f boxes per frame; %s)\n",
                   "trained weights", static_cast<long long>(trained.parameter_count()), forward,
@@ -131,7 +132,8 @@ int main(int argc, char** argv) {
                   weights.c_str());
     }
     std::printf(
-        "(fwd: Detect() incl. pillarisation and NMS; fwd+bwd: one training step of batch 1 "
+        "(fwd: DetectInGroundFrame() incl. pillarisation and NMS; fwd+bwd: one training step of "
+        "batch 1 "
         "incl. target assignment and Adam)\n");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "detector_bench: %s\n", e.what());

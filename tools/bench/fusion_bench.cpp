@@ -93,19 +93,20 @@ int main(int argc, char** argv) {
       }
       {
         const codiff::Stopwatch w;
-        (void)detector.Detect(ego_sample);
+        (void)detector.DetectInGroundFrame(ego_sample);
         ms["none"].push_back(w.Milliseconds());
       }
       {
         const codiff::Stopwatch w;
-        const std::vector<cp::Detection> own = detector.Detect(ego_sample);
+        const std::vector<cp::Detection> own = detector.DetectInGroundFrame(ego_sample);
         (void)cp::LateFusion(ego.lidar, own, boxes, detector.config().postprocess);
         ms["late"].push_back(w.Milliseconds());
         for (const auto& p : boxes) bits["late"].push_back(cp::kBitsPerBox * p.boxes->size());
       }
       {
         const codiff::Stopwatch w;
-        (void)early.Detect(cp::EarlyFusionSample(ego.lidar, ego.cloud, height, clouds));
+        (void)early.DetectInGroundFrame(
+            cp::EarlyFusionSample(ego.lidar, ego.cloud, height, clouds));
         ms["early"].push_back(w.Milliseconds());
         for (const auto& c : clouds) bits["early"].push_back(cp::kBitsPerPoint * c.cloud->size());
       }

@@ -19,6 +19,7 @@
 #include <string>
 
 #include "lidar/lidar_world.h"
+#include "lidar/scene.h"
 #include "sim/traffic.h"
 
 namespace {
