@@ -154,7 +154,7 @@ void CooperativeRunner::Perceive(const CooperativeFrame& frame) {
     }
     const DetectorSample sample = MakeSample(agent.cloud, height);
     fusion::EncodedAgent encoded = fusion::EncodeAndDetect(detector_, sample);
-    for (Detection& d : encoded.boxes) d.box.center.z() -= height;  // G -> L
+    GroundToLidar(height, &encoded.boxes);
     detected[agent.id] = std::move(encoded.boxes);
     auto& maps = features_[frame.tick][agent.id];
     for (const std::string& m : FeatureMethods()) {
@@ -369,7 +369,7 @@ std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost
   std::vector<Detection> boxes =
       early_ != nullptr ? early_->DetectInGroundFrame(sample)
                         : detector_.DetectInGroundFrame(sample, config_.early_max_pillars);
-  for (Detection& d : boxes) d.box.center.z() -= SensorHeight(ego);  // G -> L
+  GroundToLidar(SensorHeight(ego), &boxes);
   return boxes;
 }
 
@@ -388,7 +388,7 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
   std::vector<Detection> boxes =
       fusion::IntermediateFusion(FeatureDetector(method), method, level.ego_pose,
                                  level.tick->ego_maps->at(method), maps, &refused);
-  for (Detection& d : boxes) d.box.center.z() -= SensorHeight(*level.tick->ego);  // G -> L
+  GroundToLidar(SensorHeight(*level.tick->ego), &boxes);
   for (std::size_t i = 0; i < maps.size(); ++i) {
     if (refused[i].empty()) {
       cost->bits += static_cast<double>(maps[i].map->bits()), ++cost->messages;

@@ -45,6 +45,10 @@ void RequireKnownClasses(const DetectorConfig& config, const sim::Scenario& scen
 
 double SensorHeight(const AgentFrame& agent) { return agent.lidar.position.z(); }
 
+void GroundToLidar(double sensor_height, std::vector<Detection>* boxes) {
+  for (Detection& d : *boxes) d.box.center.z() -= sensor_height;
+}
+
 std::vector<TrainingBox> TrainingBoxes(const CooperativeFrame& frame, std::size_t agent_index,
                                        const DetectorConfig& config,
                                        const std::vector<bool>& counted) {
@@ -197,7 +201,7 @@ Detector Detector::Load(const std::string& path) {
 std::vector<Detection> Detector::DetectInLidarFrame(const lidar::PointCloud& cloud,
                                                     double sensor_height) const {
   std::vector<Detection> boxes = DetectInGroundFrame(MakeSample(cloud, sensor_height));
-  for (Detection& d : boxes) d.box.center.z() -= sensor_height;
+  GroundToLidar(sensor_height, &boxes);
   return boxes;
 }
 

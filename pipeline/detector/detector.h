@@ -75,6 +75,10 @@ std::vector<TrainingBox> TrainingBoxes(const CooperativeFrame& frame, std::size_
 /// The height of an agent's LiDAR above the road (the world's ground is z = 0).
 double SensorHeight(const AgentFrame& agent);
 
+/// Boxes of the ground frame G (detector outputs, fused ones included) into the sensor's L: G
+/// is L lowered by the sensor's height, so only z changes.
+void GroundToLidar(double sensor_height, std::vector<Detection>* boxes);
+
 /// Threads libtorch uses for the detector's tensors (process-wide).
 void SetDetectorThreads(int threads);
 
