@@ -24,6 +24,7 @@
 #include "pipeline/detector/trainer.h"
 #include "pipeline/detector/training_stream.h"
 #include "pipeline/frame_source.h"
+#include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/training.h"
 #include "sim/config_io.h"
 #include "sim/error.h"
@@ -144,8 +145,8 @@ void RunTrain(const TrainFlags& flags) {
       &detector, train,
       fusion ? pipeline::fusion::MakeTrainingFusion(detector, flags.method) : nullptr);
   pipeline::SampleMaker make_samples;
-  if (fusion) trainer.TrainHeadsOnlyUntil(flags.heads_first);
   if (fusion) {
+    trainer.TrainHeadsOnlyUntil(flags.heads_first);
     if (!(flags.sampling.sigma_min <= flags.sampling.sigma_max)) {
       throw MakeError("--sigma-min: expected at most --sigma-max (", flags.sampling.sigma_max,
                       "), got ", flags.sampling.sigma_min);
@@ -285,7 +286,7 @@ void AddTrainCommand(CLI::App* app) {
   AddCommonOptions(cmd, fusion.get());
   cmd->add_option("--method", fusion->method, "the feature-fusion method")
       ->required()
-      ->check(OneOf({"fcooper", "attfuse", "v2vnet"}));
+      ->check(OneOf(pipeline::fusion::IntermediateMethods()));
   cmd->add_option("--heads-first", fusion->heads_first,
                   "steps in which only the heads learn, the encoder frozen (default 300)")
       ->check(IntAtLeast(0));

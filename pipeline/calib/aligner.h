@@ -120,6 +120,14 @@ sim::PlanarPose CarryToNow(const sim::PlanarPose& calibrated_at_d,
                            const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,
                            const sim::PlanarPose& ego_true_t);
 
+/// The pose to place a sender with now after `aligner` calibrated it at its capture tick d:
+/// CarryToNow of its corrected pose, or its received pose unchanged where it kept that (the
+/// aligner "none", or a fallback).
+sim::PlanarPose PoseNow(const Aligner& aligner, const AgentCalibration& calibration,
+                        const sim::PlanarPose& ego_believed_d,
+                        const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,
+                        const sim::PlanarPose& ego_true_t);
+
 /// name: "none" | "pcm" | "coalign" | "roco".
 /// @throws codiff::Error on an unknown name or an invalid config.
 std::unique_ptr<Aligner> MakeAligner(const std::string& name, const CalibrationConfig& config);

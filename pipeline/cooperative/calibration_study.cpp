@@ -130,11 +130,10 @@ void CalibrationStudy::Study(const std::string& scenario, int kind,
       for (std::size_t j = 1; j < messages.size(); ++j) {
         const calib::AgentCalibration& c = result.agents[j];
         const std::vector<calib::BoxMeasurement>& boxes_j = sent[j]->boxes[kind];
-        sim::PlanarPose corrected = c.corrected;
-        if (ego_then != nullptr && name != "none" && c.fallback == calib::Fallback::kNone) {
-          corrected = calib::CarryToNow(corrected, ego_believed_then, ego_now, ego_then->lidar,
-                                        sent[0]->lidar);
-        }
+        const sim::PlanarPose corrected =
+            ego_then == nullptr ? c.corrected
+                                : calib::PoseNow(*aligner, c, ego_believed_then, ego_now,
+                                                 ego_then->lidar, sent[0]->lidar);
         const auto [bm, bd] =
             RelativePoseError(ego_now, messages[j].pose, sent[0]->lidar, sent[j]->lidar);
         const auto [am, ad] = RelativePoseError(ego_now, corrected, sent[0]->lidar, sent[j]->lidar);

@@ -265,12 +265,10 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
                                   Level* level) {
   const Tick& tick = *level->tick;
   const std::int64_t now = history_.Latest().tick;
-  // The received poses (aligner "none") are not re-expressed.
-  const bool corrects = std::string(aligner.name()) != "none";
   std::map<std::int64_t, std::vector<std::size_t>> groups;  // capture tick -> senders
   for (std::size_t k = 0; k < level->senders.size(); ++k) {
     const std::int64_t captured = now - level->senders[k].message->transmission.delay_frames;
-    const bool at_capture = corrects && config_.calibrate_at == "capture" && captured != now &&
+    const bool at_capture = config_.calibrate_at == "capture" && captured != now &&
                             level->ego_then.count(captured) != 0;
     groups[at_capture ? captured : now].push_back(k);
   }
@@ -292,10 +290,10 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
     for (std::size_t i = 0; i < members.size(); ++i) {
       Sender& s = level->senders[members[i]];
       s.calibration = result.agents[i + 1];
-      if (then && s.calibration.fallback == calib::Fallback::kNone) {
+      if (then) {
         const auto& [believed, truth] = level->ego_then.at(captured);
-        s.calibration.corrected = calib::CarryToNow(s.calibration.corrected, believed,
-                                                    level->ego_pose, truth, tick.ego->lidar);
+        s.calibration.corrected = calib::PoseNow(aligner, s.calibration, believed, level->ego_pose,
+                                                 truth, tick.ego->lidar);
       }
     }
   }

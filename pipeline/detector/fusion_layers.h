@@ -48,6 +48,8 @@ class V2VNetLayersImpl : public torch::nn::Module {
 };
 TORCH_MODULE(V2VNetLayers);
 
+/// The name the network registers V2VNet's layers under (their parameters are "v2vnet.*").
+inline constexpr const char* kV2VNetModule = "v2vnet";
 /// The settings of the learnt fusion layers (fixed: they are part of the architecture).
 inline constexpr int kV2VNetHidden = 32;
 inline constexpr int kV2VNetRounds = 2;

@@ -109,7 +109,7 @@ PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_
   box_head_ = register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, kBoxCode, 1)));
   variance_head_ = register_module("variance_head", nn::Conv2d(nn::Conv2dOptions(head_in, 3, 1)));
   if (config.trained_for == "v2vnet") {
-    v2vnet_ = register_module("v2vnet", V2VNetLayers(head_in, kV2VNetHidden, kV2VNetRounds));
+    v2vnet_ = register_module(kV2VNetModule, V2VNetLayers(head_in, kV2VNetHidden, kV2VNetRounds));
   }
   // Focal-loss prior: every cell starts at p ~ 0.1 (CenterPoint's -2.19), so background does not
   // swamp the first steps.
