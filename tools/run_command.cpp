@@ -1,6 +1,6 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
 //            [--noise 0,0.2,0.4]
-//            [--delay MS] [--methods none,late,early,fcooper,attfuse,v2vnet] [--aligners
+//            [--delay MS] [--methods none,late,early,fcooper,attfuse,v2vnet,v2xvit] [--aligners
 //            none,pcm,coalign,roco]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
 //            [--defence-config YAML] [--calibrate-at capture|arrival]
@@ -125,10 +125,14 @@ void RunRun(const RunFlags& flags) {
     const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
     if (eq == std::string::npos || info == nullptr ||
         info->message != pipeline::MessageKind::kFeatures) {
-      throw MakeError(
-          "--fusion-weights: expected METHOD=FILE with a feature method (fcooper, "
-          "attfuse, v2vnet), got '",
-          entry, "'");
+      std::string names;
+      for (const pipeline::MethodInfo& m : pipeline::CooperativeMethods()) {
+        if (m.message == pipeline::MessageKind::kFeatures) {
+          names += (names.empty() ? "" : ", ") + m.name;
+        }
+      }
+      throw MakeError("--fusion-weights: expected METHOD=FILE with a feature method (", names,
+                      "), got '", entry, "'");
     }
     fusion_files[method] = entry.substr(eq + 1);
   }

@@ -2,17 +2,19 @@
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
 //                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
 //                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
-// codiff train fusion --method fcooper|attfuse|v2vnet [the same options] [--senders N]
-//                     [--sigma-min M] [--sigma-max M]
+// codiff train fusion --method fcooper|attfuse|v2vnet|v2xvit [the same options] [--senders N]
+//                     [--sigma-min M] [--sigma-max M] [--delay-max MS]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
 // disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
 // DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.
 // `train fusion` fine-tunes the detector (default: the shipped weights) for a feature-fusion
-// method: each sample is an agent's sweep with its nearest senders' at noisy poses, their maps
-// fused before the heads (pipeline/fusion/training.h).
+// method: each sample is an agent's sweep with its nearest senders' at noisy poses (and, with
+// --delay-max, of a tick up to that much earlier), their maps fused before the heads
+// (pipeline/fusion/training.h).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -85,8 +87,10 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
   const std::vector<std::string> dirs = flags.data;
   const std::int64_t first_seed = flags.first_seed;
   const int scan_every = flags.scan_every;
+  // The ticks a delayed sender's message comes from are scanned too.
+  const int history = flags.sampling.max_delay_frames;
   const bool rotate = flags.rotate_networks;
-  return [scenarios, dirs, first_seed, scan_every,
+  return [scenarios, dirs, first_seed, scan_every, history,
           rotate](std::int64_t episode) -> std::unique_ptr<pipeline::FrameSource> {
     if (!scenarios.empty()) {
       // Episode i: scenario i mod n with its own seed, never one of the evaluation seeds.
@@ -97,7 +101,7 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
         sim::Rng rng(static_cast<std::uint64_t>(seed) ^ 0x726f74617465ULL);
         s.network.rotation_deg = std::round(360.0 * rng.Uniform()) - 180.0;
       }
-      return std::make_unique<pipeline::SimulatedFrames>(s, seed, scan_every);
+      return std::make_unique<pipeline::SimulatedFrames>(s, seed, scan_every, history);
     }
     return std::make_unique<pipeline::DatasetFrames>(dirs[episode % dirs.size()]);
   };
@@ -151,15 +155,36 @@ void RunTrain(const TrainFlags& flags) {
       throw MakeError("--sigma-min: expected at most --sigma-max (", flags.sampling.sigma_max,
                       "), got ", flags.sampling.sigma_min);
     }
-    // Each sample's noise from its own seed, in the stream's (deterministic) order.
+    // Each sample's noise from its own seed, in the stream's (deterministic) order. The frames
+    // of the last max_delay_frames ticks are kept for delayed senders; history-only frames
+    // (scanned for them) give no sample of their own.
     auto made = std::make_shared<std::uint64_t>(0);
+    auto recent = std::make_shared<std::deque<pipeline::CooperativeFrame>>();
     make_samples =
-        [config, sampling = flags.sampling, made,
+        [config, sampling = flags.sampling, made, recent,
          seed = static_cast<std::uint64_t>(train.seed)](const pipeline::CooperativeFrame& frame) {
+          if (!recent->empty() && recent->back().tick >= frame.tick)
+            recent->clear();  // new episode
+          std::vector<const pipeline::CooperativeFrame*> past;
+          for (int k = 1; k <= sampling.max_delay_frames; ++k) {
+            const pipeline::CooperativeFrame* then = nullptr;
+            for (const pipeline::CooperativeFrame& f : *recent) {
+              if (f.tick == frame.tick - k) then = &f;
+            }
+            past.push_back(then);
+          }
           std::vector<pipeline::DetectorSample> samples;
-          for (std::size_t a = 0; a < frame.agents.size(); ++a) {
-            samples.push_back(pipeline::CooperativeTrainingSample(
-                frame, a, config, sampling, seed * 0x9E3779B97F4A7C15ULL + (*made)++));
+          if (!frame.history_only) {
+            for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+              samples.push_back(pipeline::CooperativeTrainingSample(
+                  frame, a, config, sampling, seed * 0x9E3779B97F4A7C15ULL + (*made)++, past));
+            }
+          }
+          if (sampling.max_delay_frames > 0) {
+            recent->push_back(frame);
+            while (recent->size() > static_cast<std::size_t>(sampling.max_delay_frames)) {
+              recent->pop_front();
+            }
           }
           return samples;
         };
@@ -194,7 +219,11 @@ void RunTrain(const TrainFlags& flags) {
               static_cast<long long>(detector.parameter_count()), train.steps, train.batch_size,
               flags.scenarios.empty() ? "datasets" : "live simulation",
               fusion ? (", feature fusion " + flags.method + " with up to " +
-                        std::to_string(flags.sampling.max_senders) + " senders")
+                        std::to_string(flags.sampling.max_senders) + " senders" +
+                        (flags.sampling.max_delay_frames > 0
+                             ? ", delays up to " +
+                                   std::to_string(100 * flags.sampling.max_delay_frames) + " ms"
+                             : ""))
                            .c_str()
               : flags.fused ? ", fused sweeps (early fusion)"
                             : "",
@@ -299,6 +328,11 @@ void AddTrainCommand(CLI::App* app) {
       ->check(NonNegativeReal());
   cmd->add_option("--sigma-max", fusion->sampling.sigma_max, "see --sigma-min")
       ->check(NonNegativeReal());
+  cmd->add_option_function<int>(
+         "--delay-max", [fusion](int ms) { fusion->sampling.max_delay_frames = ms / 100; },
+         "ms: each sender's message is of a tick k frames of 100 ms earlier, k uniform in "
+         "0..MS // 100 (default 0)")
+      ->check(IntAtLeast(0));
   cmd->callback([fusion] { RunTrain(*fusion); });
 }
 

@@ -116,7 +116,8 @@ DetectorSample FusedTrainingSample(const CooperativeFrame& frame, std::size_t eg
 
 DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
                                          const DetectorConfig& config,
-                                         const CooperativeSampling& sampling, std::uint64_t seed) {
+                                         const CooperativeSampling& sampling, std::uint64_t seed,
+                                         const std::vector<const CooperativeFrame*>& past) {
   const AgentFrame& ego = frame.agents.at(ego_index);
   std::vector<std::pair<double, std::size_t>> near;  // (distance, agent)
   for (std::size_t a = 0; a < frame.agents.size(); ++a) {
@@ -131,12 +132,23 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
   const double sigma =
       sampling.sigma_min + rng.Uniform() * (sampling.sigma_max - sampling.sigma_min);
   DetectorSample s = MakeSample(ego.cloud, SensorHeight(ego));
+  s.infrastructure = ego.kind == sim::AgentKind::kRsu;
   std::vector<bool> included(frame.agents.size(), false);
   included[ego_index] = true;
   const calib::Pose2d world_ego = calib::FromPlanarPose(ego.lidar);
   for (const auto& [distance, a] : near) {
-    const AgentFrame& other = frame.agents[a];
     included[a] = true;
+    // The message of tick t − k when that tick is at hand (drawn for every sender, so that the
+    // noise below does not depend on which frames are).
+    const int k = sampling.max_delay_frames > 0
+                      ? std::min(sampling.max_delay_frames,
+                                 static_cast<int>(rng.Uniform() * (sampling.max_delay_frames + 1)))
+                      : 0;
+    const AgentFrame* then = nullptr;
+    if (k > 0 && static_cast<std::size_t>(k) <= past.size() && past[k - 1] != nullptr) {
+      then = past[k - 1]->FindAgent(frame.agents[a].id);
+    }
+    const AgentFrame& other = then != nullptr ? *then : frame.agents[a];
     DetectorSample sweep = MakeSample(other.cloud, SensorHeight(other));
     DetectorSample::Sender sender;
     sender.x = std::move(sweep.x), sender.y = std::move(sweep.y), sender.z = std::move(sweep.z);
@@ -146,6 +158,8 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
     sender.x_m = X_e_s.x + sigma * rng.Gaussian();
     sender.y_m = X_e_s.y + sigma * rng.Gaussian();
     sender.yaw = X_e_s.theta + sigma * M_PI / 180.0 * rng.Gaussian();
+    sender.delay_s = then != nullptr ? frame.time - past[k - 1]->time : 0.0;
+    sender.infrastructure = other.kind == sim::AgentKind::kRsu;
     s.senders.push_back(std::move(sender));
   }
   s.boxes = TrainingBoxes(frame, ego_index, config, included);

@@ -71,14 +71,19 @@ struct CooperativeSampling {
   /// The believed relative pose of each sender is the true one plus Gaussian noise of σ drawn
   /// per sample uniformly in [sigma_min, sigma_max] (m for x and y, degrees for the heading).
   double sigma_min = 0.2, sigma_max = 0.4;
+  /// Each sender's sweep and pose are of tick t − k, k drawn uniformly in 0..max_delay_frames
+  /// (the ego's sweep and the boxes stay at t), when the frame of t − k is given.
+  int max_delay_frames = 0;
 };
 
 /// A training sample for feature fusion: agent `ego_index`'s sweep in its G, its nearest senders
 /// (DetectorSample::senders: sweeps in their own G, noisy relative poses), and every actor
 /// inside the grid with points of any of those sweeps on it (as FusedTrainingSample). The noise
-/// comes from `seed`.
+/// and the delays come from `seed`; `past[k − 1]` is the frame of tick t − k (or null), and a
+/// sender drawn a delay whose frame is missing, or absent from it, sends its sweep of t.
 DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
                                          const DetectorConfig& config,
-                                         const CooperativeSampling& sampling, std::uint64_t seed);
+                                         const CooperativeSampling& sampling, std::uint64_t seed,
+                                         const std::vector<const CooperativeFrame*>& past = {});
 
 }  // namespace codiff::pipeline

@@ -11,6 +11,9 @@ const std::vector<MethodInfo>& CooperativeMethods() {
       {"attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"},
       {"v2vnet", MessageKind::kFeatures, "warped BEV maps, message passing + ConvGRU (V2VNet)",
        /*learnt=*/true},
+      {"v2xvit", MessageKind::kFeatures,
+       "warped BEV maps, agent-type and delay-aware attention + window attention (V2X-ViT)",
+       /*learnt=*/true},
   };
   return kMethods;
 }

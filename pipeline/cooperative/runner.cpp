@@ -379,14 +379,18 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
   std::vector<int> senders;
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
-    maps.push_back({&s.maps.at(method), s.placement->pose});
+    maps.push_back({&s.maps.at(method), s.placement->pose,
+                    s.message->transmission.delay_frames * scenario_.sumo.step,
+                    s.message->data->kind == sim::AgentKind::kRsu});
     senders.push_back(s.message->sender);
   }
   std::vector<std::string> refused;
-  std::vector<Detection> boxes =
-      fusion::IntermediateFusion(FeatureDetector(method), method, level.ego_pose,
-                                 level.tick->ego_maps->at(method), maps, &refused);
-  GroundToLidar(SensorHeight(*level.tick->ego), &boxes);
+  const AgentFrame& ego = *level.tick->ego;
+  std::vector<Detection> boxes = fusion::IntermediateFusion(
+      FeatureDetector(method), method,
+      {&level.tick->ego_maps->at(method), level.ego_pose, 0.0, ego.kind == sim::AgentKind::kRsu},
+      maps, &refused);
+  GroundToLidar(SensorHeight(ego), &boxes);
   for (std::size_t i = 0; i < maps.size(); ++i) {
     if (refused[i].empty()) {
       cost->bits += static_cast<double>(maps[i].map->bits()), ++cost->messages;

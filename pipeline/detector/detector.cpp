@@ -157,7 +157,7 @@ void Detector::CopyWeightsFrom(const Detector& other, const std::string& source)
     for (auto& item : into) {
       if (const torch::Tensor* t = from.find(item.key())) {
         item.value().copy_(*t);
-      } else if (item.key().rfind(std::string(detail::kV2VNetModule) + ".", 0) != 0) {
+      } else if (!detail::IsFusionLayer(item.key())) {
         throw MakeError(source, ": has no '", item.key(), "'");
       }
     }

@@ -43,10 +43,14 @@ struct Detection {
 struct DetectorSample {
   std::vector<float> x, y, z, intensity;
   std::vector<TrainingBox> boxes;  ///< in G; points = this agent's points on the actor
-  /// Feature-fusion training only: the agents whose maps the ego fuses.
+  /// Feature-fusion training only: whether this agent is a roadside unit, and the agents whose
+  /// maps it fuses.
+  bool infrastructure = false;
   struct Sender {
     std::vector<float> x, y, z, intensity;  ///< its sweep in its own G
     double x_m = 0, y_m = 0, yaw = 0;       ///< its G in this sample's G, as the ego believes
+    double delay_s = 0;                     ///< the sweep's age (s): of tick t − k
+    bool infrastructure = false;            ///< a roadside unit
   };
   std::vector<Sender> senders;
 };

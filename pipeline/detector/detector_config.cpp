@@ -13,7 +13,8 @@ int GridConfig::ny() const { return static_cast<int>(std::lround((y_max - y_min)
 
 namespace {
 
-void Require(bool ok, const std::string& source, const char* field, const char* expectation) {
+void Require(bool ok, const std::string& source, const char* field,
+             const std::string& expectation) {
   if (!ok) throw MakeError(source, ": detector field '", field, "': expected ", expectation);
 }
 
@@ -42,10 +43,18 @@ bool Divides(double length, double step) {
 
 }  // namespace
 
+const std::vector<std::string>& TrainedForValues() {
+  static const std::vector<std::string> kValues{"single",  "early",  "fcooper",
+                                                "attfuse", "v2vnet", "v2xvit"};
+  return kValues;
+}
+
 void DetectorConfig::Validate(const std::string& source) const {
-  Require(trained_for == "single" || trained_for == "early" || trained_for == "fcooper" ||
-              trained_for == "attfuse" || trained_for == "v2vnet",
-          source, "trained_for", "single | early | fcooper | attfuse | v2vnet");
+  const std::vector<std::string>& uses = TrainedForValues();
+  std::string listed;
+  for (const std::string& u : uses) listed += (listed.empty() ? "" : " | ") + u;
+  Require(std::find(uses.begin(), uses.end(), trained_for) != uses.end(), source, "trained_for",
+          listed);
   const GridConfig& g = grid;
   Require(g.pillar_size > 0.0 && g.pillar_size <= 2.0, source, "grid.pillar_size",
           "a size in (0, 2] m");

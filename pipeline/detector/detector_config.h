@@ -106,6 +106,10 @@ struct PostprocessConfig {
   }
 };
 
+/// The values of DetectorConfig::trained_for: "single", "early" and every feature-fusion method
+/// (the cooperative registry's feature methods; a test checks they agree).
+const std::vector<std::string>& TrainedForValues();
+
 struct DetectorConfig {
   GridConfig grid;
   NetworkConfig network;

@@ -108,8 +108,11 @@ PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_
       register_module("heatmap_head", nn::Conv2d(nn::Conv2dOptions(head_in, config.groups(), 1)));
   box_head_ = register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, kBoxCode, 1)));
   variance_head_ = register_module("variance_head", nn::Conv2d(nn::Conv2dOptions(head_in, 3, 1)));
-  if (config.trained_for == "v2vnet") {
+  if (config.trained_for == kV2VNetModule) {
     v2vnet_ = register_module(kV2VNetModule, V2VNetLayers(head_in, kV2VNetHidden, kV2VNetRounds));
+  } else if (config.trained_for == kV2XViTModule) {
+    v2xvit_ = register_module(kV2XViTModule, V2XViTLayers(head_in, kV2XViTWidth, kV2XViTLayers,
+                                                          kV2XViTHeads, V2XViTWindows()));
   }
   // Focal-loss prior: every cell starts at p ~ 0.1 (CenterPoint's -2.19), so background does not
   // swamp the first steps.

@@ -57,6 +57,8 @@ class PointPillarsNetImpl : public torch::nn::Module {
   HeadOutput Heads(const torch::Tensor& features);
   /// The V2VNet layers of weights trained for "v2vnet" (fusion_layers.h), null otherwise.
   V2VNetLayers v2vnet() const { return v2vnet_; }
+  /// The V2X-ViT layers of weights trained for "v2xvit", null otherwise.
+  V2XViTLayers v2xvit() const { return v2xvit_; }
 
  private:
   torch::Tensor Scatter(const torch::Tensor& pillar_features, const PillarTensors& input) const;
@@ -68,6 +70,7 @@ class PointPillarsNetImpl : public torch::nn::Module {
   std::vector<torch::nn::Sequential> upsamples_;
   torch::nn::Conv2d heatmap_head_{nullptr}, box_head_{nullptr}, variance_head_{nullptr};
   V2VNetLayers v2vnet_{nullptr};
+  V2XViTLayers v2xvit_{nullptr};
 };
 TORCH_MODULE(PointPillarsNet);
 

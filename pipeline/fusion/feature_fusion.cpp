@@ -32,6 +32,18 @@ void CheckAgents(const std::vector<AgentMap>& agents) {
 // [N, C, ny, nx] copy and reductions across its first dimension cost several times the
 // arithmetic on this CPU.
 
+StackedAgents Stack(const std::vector<AgentMap>& agents) {
+  CheckAgents(agents);
+  StackedAgents s;
+  std::vector<torch::Tensor> maps, masks;
+  for (const AgentMap& a : agents) {
+    maps.push_back(a.features), masks.push_back(a.mask);
+    s.infrastructure.push_back(a.infrastructure), s.delay_s.push_back(a.delay_s);
+  }
+  s.maps = torch::stack(maps), s.masks = torch::stack(masks);
+  return s;
+}
+
 torch::Tensor MaxFusion(const std::vector<AgentMap>& agents) {
   CheckAgents(agents);
   // Cells an agent does not see cannot win the maximum; the ego sees every cell.
@@ -73,10 +85,10 @@ void CheckMethod(const std::string& who, const std::string& method,
     for (const std::string& m : methods) names += (names.empty() ? "" : " | ") + m;
     throw MakeError(who, ": unknown method '", method, "' (", names, ")");
   }
-  if (method == "v2vnet" && !net.v2vnet()) {
-    throw MakeError(who,
-                    ": v2vnet needs weights trained for it (codiff train fusion --method "
-                    "v2vnet); these have none of its layers");
+  if ((method == "v2vnet" && !net.v2vnet()) || (method == "v2xvit" && !net.v2xvit())) {
+    throw MakeError(who, ": ", method,
+                    " needs weights trained for it (codiff train fusion --method ", method,
+                    "); these have none of its layers");
   }
 }
 
@@ -85,10 +97,9 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   CheckMethod("feature fusion", method, net);
   if (method == "fcooper") return MaxFusion(agents);
   if (method == "attfuse") return AttentionFusion(agents);
-  CheckAgents(agents);
-  std::vector<torch::Tensor> maps, masks;
-  for (const AgentMap& a : agents) maps.push_back(a.features), masks.push_back(a.mask);
-  return net.v2vnet()->forward(torch::stack(maps), torch::stack(masks));
+  const StackedAgents s = Stack(agents);
+  if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
+  return net.v2xvit()->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
 }
 
 }  // namespace codiff::pipeline::fusion

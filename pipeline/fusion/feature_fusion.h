@@ -7,8 +7,10 @@
 //   AttentionFusion  AttFuse (OpenCOOD's AttFusion, Xu et al.): per cell, scaled dot-product
 //                    self-attention over the agents' feature vectors, x as query, key and value,
 //                    and the ego's output row kept.
-//   V2VNet           (Wang et al.) learnt message passing with a convolutional GRU; its layers
-//                    live in the network (pipeline/detector/fusion_layers.h).
+//   V2VNet           (Wang et al.) learnt message passing with a convolutional GRU;
+//   V2X-ViT          (Xu et al.) heterogeneous multi-agent attention, multi-scale window
+//                    attention and a delay-aware encoding of each message's age; the layers of
+//                    both live in the network (pipeline/detector/fusion_layers.h).
 //
 // FuseAgents picks one by the method's name: run time (intermediate.h) and training (training.h)
 // both fuse through it.
@@ -29,9 +31,20 @@ namespace codiff::pipeline::fusion {
 
 /// One agent's map in the ego's frame.
 struct AgentMap {
-  torch::Tensor features;  ///< [C, ny, nx]
-  torch::Tensor mask;      ///< [1, ny, nx]: 1 where the agent sees the cell (ego: all ones)
+  torch::Tensor features;       ///< [C, ny, nx]
+  torch::Tensor mask;           ///< [1, ny, nx]: 1 where the agent sees the cell (ego: all ones)
+  bool infrastructure = false;  ///< a roadside unit (V2X-ViT's agent types)
+  double delay_s = 0.0;         ///< the message's age at fusion (V2X-ViT's delay encoding)
 };
+
+/// The agents stacked as the learnt layers take them: maps [N, C, ny, nx], masks [N, 1, ny, nx],
+/// and per agent its type and its message's age. @throws codiff::Error as MaxFusion.
+struct StackedAgents {
+  torch::Tensor maps, masks;
+  std::vector<bool> infrastructure;
+  std::vector<double> delay_s;
+};
+StackedAgents Stack(const std::vector<AgentMap>& agents);
 
 /// F-Cooper: max over the agents that see each cell, [C, ny, nx]. Both fusions: @throws
 /// codiff::Error if there is no agent or the shapes differ.
@@ -42,12 +55,13 @@ torch::Tensor MaxFusion(const std::vector<AgentMap>& agents);
 torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents);
 
 /// @throws codiff::Error, starting with `who`, for a method IntermediateMethods() does not hold
-/// or for v2vnet on a network without its layers (weights not trained for it).
+/// or for a method with learnt layers (v2vnet, v2xvit) on a network without them (weights not
+/// trained for it).
 void CheckMethod(const std::string& who, const std::string& method,
                  const detail::PointPillarsNetImpl& net);
 
-/// The fused map [C, ny, nx] of `method` (IntermediateMethods()); v2vnet runs the layers of
-/// `net`. @throws codiff::Error as CheckMethod.
+/// The fused map [C, ny, nx] of `method` (IntermediateMethods()); v2vnet and v2xvit run the
+/// layers of `net`. @throws codiff::Error as CheckMethod.
 torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
                          const detail::PointPillarsNetImpl& net);
 

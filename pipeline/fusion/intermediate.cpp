@@ -65,21 +65,24 @@ std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) 
 }
 
 const std::vector<std::string>& IntermediateMethods() {
-  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "v2vnet"};
+  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "v2vnet", "v2xvit"};
   return kMethods;
 }
 
 std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
-                                          const sim::PlanarPose& ego_pose, const FeatureMap& ego,
+                                          const PlacedMap& placed_ego,
                                           const std::vector<PlacedMap>& others,
                                           std::vector<std::string>* refused) {
   CheckMethod("intermediate fusion", method, *detector.state().net);
+  if (placed_ego.map == nullptr) throw MakeError("intermediate fusion: no ego map");
   if (refused != nullptr) refused->assign(others.size(), "");
   torch::NoGradGuard no_grad;
+  const FeatureMap& ego = *placed_ego.map;
   if (ego.empty()) return {};
   const FeatureGrid grid = FeatureGrid::OfDetector(detector.config());
-  const calib::Pose2d world_ego = calib::FromPlanarPose(ego_pose);
-  std::vector<AgentMap> agents{{ego.impl()->features, torch::ones({1, grid.ny, grid.nx})}};
+  const calib::Pose2d world_ego = calib::FromPlanarPose(placed_ego.pose);
+  std::vector<AgentMap> agents{
+      {ego.impl()->features, torch::ones({1, grid.ny, grid.nx}), placed_ego.infrastructure, 0.0}};
   for (std::size_t k = 0; k < others.size(); ++k) {
     const PlacedMap& placed = others[k];
     if (placed.map == nullptr || placed.map->empty()) continue;
@@ -90,7 +93,7 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
     const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
     const WarpedFeatures w = WarpToEgo(placed.map->impl()->features, X_e_s, grid);
-    agents.push_back({w.features, w.mask});
+    agents.push_back({w.features, w.mask, placed.infrastructure, placed.delay_s});
   }
   const torch::Tensor fused = FuseAgents(method, agents, *detector.state().net);
   return detail::DecodeDetections(detector.config(),

@@ -7,10 +7,11 @@
 //
 //   FeatureMap ego = EncodeAgent(detector, ego_sample);
 //   std::vector<Detection> boxes =
-//       IntermediateFusion(detector, "fcooper", ego_pose, ego, {{&sender_map, sender_pose}});
+//       IntermediateFusion(detector, "fcooper", {&ego, ego_pose}, {{&sender_map, sender_pose}});
 //
-// Methods: "fcooper" (element-wise max) and "attfuse" (per-cell attention), both without learnt
-// fusion parameters, over the single-agent detector's weights.
+// Methods: "fcooper" (element-wise max) and "attfuse" (per-cell attention), without learnt
+// fusion parameters, over the single-agent detector's weights; "v2vnet" and "v2xvit" on weights
+// trained for them (feature_fusion.h).
 
 #include <cstdint>
 #include <memory>
@@ -58,10 +59,14 @@ FeatureMap WithNonFiniteCells(const FeatureMap& map);
 /// shape, or a non-finite value.
 std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego);
 
-/// A received map and the pose the ego places it with (believed X_W_Lj of the sender).
+/// A received map and the pose the ego places it with (believed X_W_Lj of the sender), with what
+/// the message says of its sender and age (V2X-ViT reads both). The ego's own map is placed with
+/// its believed pose and age 0.
 struct PlacedMap {
   const FeatureMap* map = nullptr;
   sim::PlanarPose pose;
+  double delay_s = 0.0;         ///< now minus the capture time
+  bool infrastructure = false;  ///< sent by a roadside unit
 };
 
 /// The method names IntermediateFusion accepts.
@@ -70,9 +75,9 @@ const std::vector<std::string>& IntermediateMethods();
 /// Boxes in the ego's ground frame G from the ego's map and the received ones. Empty maps are
 /// skipped, and so is a map CheckReceivedMap refuses: its reason goes to `refused` (one entry
 /// per element of `others`, "" for the fused ones) when given. An empty ego map gives no boxes.
-/// @throws codiff::Error for an unknown method.
+/// @throws codiff::Error for an unknown method or a null ego map.
 std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
-                                          const sim::PlanarPose& ego_pose, const FeatureMap& ego,
+                                          const PlacedMap& ego,
                                           const std::vector<PlacedMap>& others,
                                           std::vector<std::string>* refused = nullptr);
 

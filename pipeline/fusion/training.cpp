@@ -23,7 +23,8 @@ class TrainingFusion final : public detail::BatchFusion {
     std::vector<torch::Tensor> fused;
     for (std::size_t b = 0; b < batch.size(); ++b) {
       std::vector<AgentMap> agents{{features[static_cast<std::int64_t>(b)],
-                                    torch::ones({1, grid.ny, grid.nx}, features.options())}};
+                                    torch::ones({1, grid.ny, grid.nx}, features.options()),
+                                    batch[b].infrastructure, 0.0}};
       for (const DetectorSample::Sender& sender : batch[b].senders) {
         torch::Tensor map;
         {
@@ -42,7 +43,7 @@ class TrainingFusion final : public detail::BatchFusion {
         }
         const WarpedFeatures w =
             WarpToEgo(map, calib::Pose2d{sender.x_m, sender.y_m, sender.yaw}, grid);
-        agents.push_back({w.features, w.mask});
+        agents.push_back({w.features, w.mask, sender.infrastructure, sender.delay_s});
       }
       fused.push_back(FuseAgents(method_, agents, *detector_.state().net));
     }

@@ -124,5 +124,55 @@ TEST(Fusion, FusedTrainingSampleMergesTheSweepsInRangeAndCountsTheirPoints) {
             fused.x.size() + frame.agents[2].cloud.size());
 }
 
+TEST(Fusion, ADelayedSendersTrainingSweepAndPoseAreOfItsCaptureTick) {
+  // The sender drove 1.5 m in the 100 ms between its capture and the ego's tick; an RSU sends too.
+  const std::vector<sim::Actor> actors{testing::Car(7, 15, 4, 0.3)};
+  CooperativeFrame then, now;
+  then.tick = 9, then.time = 0.9, now.tick = 10, now.time = 1.0;
+  then.actors = now.actors = actors;
+  for (CooperativeFrame* f : {&then, &now}) {
+    f->agents.push_back(testing::Agent(0, testing::Pose(0, 0, 1.9, 0), actors));
+  }
+  then.agents.push_back(testing::Agent(1, testing::Pose(28.5, 2, 1.9, M_PI), actors));
+  now.agents.push_back(testing::Agent(1, testing::Pose(30, 2, 1.9, M_PI), actors));
+  now.agents.push_back(testing::Agent(-1, testing::Pose(10, -12, 5.0, 0.5), actors));
+  now.agents.back().kind = sim::AgentKind::kRsu;
+  CooperativeSampling sampling;
+  sampling.sigma_min = sampling.sigma_max = 0.0;
+  sampling.max_delay_frames = 1;
+  const DetectorConfig config;
+  // Over seeds the delay k is 0 or 1; with k = 1 the vehicle's sweep and pose are of tick 9 (the
+  // RSU, absent from tick 9, sends its sweep of now); with k = 0 both are of now.
+  int delayed = 0, fresh = 0;
+  for (std::uint64_t seed = 0; seed < 16; ++seed) {
+    const DetectorSample s = CooperativeTrainingSample(now, 0, config, sampling, seed, {&then});
+    ASSERT_EQ(s.senders.size(), 2u);
+    EXPECT_FALSE(s.infrastructure);
+    for (const DetectorSample::Sender& sender : s.senders) {
+      if (sender.infrastructure) {
+        EXPECT_EQ(sender.delay_s, 0.0);
+        EXPECT_NEAR(sender.x_m, 10.0, 1e-9);
+        continue;
+      }
+      const bool old = sender.delay_s > 0;
+      (old ? delayed : fresh) += 1;
+      if (old) {
+        EXPECT_NEAR(sender.delay_s, 0.1, 1e-12);
+      }
+      EXPECT_NEAR(sender.x_m, old ? 28.5 : 30.0, 1e-9);
+      EXPECT_NEAR(sender.y_m, 2.0, 1e-9);
+      EXPECT_EQ(sender.x.size(), (old ? then : now).agents[1].cloud.size());
+    }
+  }
+  EXPECT_GT(delayed, 0);
+  EXPECT_GT(fresh, 0);
+  // Without the frame of t - 1 every sender sends its sweep of now.
+  for (std::uint64_t seed = 0; seed < 4; ++seed) {
+    for (const auto& sender : CooperativeTrainingSample(now, 0, config, sampling, seed).senders) {
+      EXPECT_EQ(sender.delay_s, 0.0);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace codiff::pipeline

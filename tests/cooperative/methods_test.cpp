@@ -21,9 +21,14 @@ TEST(CooperativeMethods, EachNameOnceAndEveryFeatureMethodIsRunnable) {
     const bool runnable =
         std::find(intermediate.begin(), intermediate.end(), m.name) != intermediate.end();
     EXPECT_EQ(m.message == MessageKind::kFeatures, runnable) << m.name;
+    // Weights can say they were trained for it when it sends features (or is early fusion).
+    const auto& uses = TrainedForValues();
+    const bool trainable = std::find(uses.begin(), uses.end(), m.name) != uses.end();
+    EXPECT_EQ(m.message == MessageKind::kFeatures || m.name == "early", trainable) << m.name;
   }
+  EXPECT_EQ(TrainedForValues().size(), intermediate.size() + 2);  // + single, early
   EXPECT_EQ(FindCooperativeMethod("xfuse"), nullptr);
-  EXPECT_EQ(CooperativeMethodNames(), "none | late | early | fcooper | attfuse | v2vnet");
+  EXPECT_EQ(CooperativeMethodNames(), "none | late | early | fcooper | attfuse | v2vnet | v2xvit");
 }
 
 }  // namespace

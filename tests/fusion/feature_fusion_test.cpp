@@ -1,9 +1,11 @@
 // The fusions against their definitions: masks exclude what an agent cannot see, the order of
-// the senders does not matter, attention is a convex combination, and V2VNet's untrained layers
-// leave the ego's map as it is.
+// the senders does not matter, attention is a convex combination, and the untrained layers of
+// V2VNet and V2X-ViT leave the ego's map as it is.
 #include "pipeline/fusion/feature_fusion.h"
 
 #include <gtest/gtest.h>
+
+#include <cmath>
 
 #include "pipeline/detector/detector.h"
 #include "sim/error.h"
@@ -85,22 +87,27 @@ TEST(FeatureFusion, MismatchedShapesAndNoAgentAreErrors) {
   EXPECT_THROW(AttentionFusion({}), Error);
 }
 
-// V2VNet's layers with the output convolution drawn at random (trained layers are not zero).
+// Learnt layers with the parameters whose names `drawn` accepts drawn at random (trained layers
+// are not zero), in eval mode.
+template <class Layers, class Accept>
+Layers Randomised(Layers layers, Accept drawn) {
+  torch::NoGradGuard no_grad;
+  for (auto& p : layers->named_parameters()) {
+    if (drawn(p.key())) p.value().normal_(0.0, 0.5);
+  }
+  layers->eval();
+  return layers;
+}
+
 detail::V2VNetLayers RandomV2VNet(std::int64_t channels) {
   torch::manual_seed(9);
-  detail::V2VNetLayers v2v(static_cast<int>(channels), 8, 2);
-  torch::NoGradGuard no_grad;
-  for (auto& p : v2v->named_parameters()) {
-    if (p.key().rfind("expand.", 0) == 0) p.value().normal_(0.0, 0.5);
-  }
-  v2v->eval();
-  return v2v;
+  return Randomised(detail::V2VNetLayers(static_cast<int>(channels), 8, 2),
+                    [](const std::string& key) { return key.rfind("expand.", 0) == 0; });
 }
 
 torch::Tensor RunV2VNet(detail::V2VNetLayers& v2v, const std::vector<AgentMap>& agents) {
-  std::vector<torch::Tensor> maps, masks;
-  for (const AgentMap& a : agents) maps.push_back(a.features), masks.push_back(a.mask);
-  return v2v->forward(torch::stack(maps), torch::stack(masks));
+  const StackedAgents s = Stack(agents);
+  return v2v->forward(s.maps, s.masks);
 }
 
 // Even sizes (the layers pool by 2); the ego sees every cell.
@@ -145,7 +152,96 @@ TEST(V2VNet, GradientsReachEverySendersMap) {
   for (const AgentMap& a : agents) EXPECT_GT(a.features.grad().abs().sum().item<double>(), 0.0);
 }
 
-TEST(FeatureFusion, EachMethodByNameAndV2VNetOnlyOnWeightsTrainedForIt) {
+// V2X-ViT's layers with every weight but the norms' drawn at random.
+detail::V2XViTLayers RandomV2XViT(std::int64_t channels) {
+  torch::manual_seed(19);
+  return Randomised(
+      detail::V2XViTLayers(static_cast<int>(channels), 8, 2, 2, std::vector<int>{2, 4}),
+      [](const std::string& key) { return key.find("norm") == std::string::npos; });
+}
+
+torch::Tensor RunV2XViT(detail::V2XViTLayers& vit, const std::vector<AgentMap>& agents) {
+  const StackedAgents s = Stack(agents);
+  return vit->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
+}
+
+TEST(V2XViT, UntrainedLayersLeaveTheEgosMapAsItIs) {
+  detail::V2XViTLayers vit(4, 8, 2, 2, std::vector<int>{2, 4});
+  vit->eval();
+  const std::vector<AgentMap> agents = EvenAgents(3, 7);
+  EXPECT_TRUE(torch::equal(RunV2XViT(vit, agents), agents[0].features));
+}
+
+TEST(V2XViT, ABlindSenderChangesNothingAndTheOrderOfTheSendersDoesNotMatter) {
+  detail::V2XViTLayers vit = RandomV2XViT(4);
+  torch::NoGradGuard no_grad;
+  std::vector<AgentMap> agents = EvenAgents(3, 8);
+  agents[2].infrastructure = true, agents[2].delay_s = 0.2;
+  const torch::Tensor fused = RunV2XViT(vit, agents);
+  EXPECT_GT((fused - RunV2XViT(vit, {agents[0]})).abs().max().item<double>(), 1e-3);
+  EXPECT_TRUE(
+      torch::allclose(RunV2XViT(vit, {agents[0], agents[2], agents[1]}), fused, 1e-4, 1e-5));
+  std::vector<AgentMap> with_blind = agents;
+  with_blind[1].mask = torch::zeros_like(with_blind[1].mask);
+  EXPECT_TRUE(torch::allclose(RunV2XViT(vit, with_blind), RunV2XViT(vit, {agents[0], agents[2]}),
+                              1e-4, 1e-5));
+}
+
+TEST(V2XViT, AMessagesAgeAndItsSendersTypeChangeWhatItContributes) {
+  detail::V2XViTLayers vit = RandomV2XViT(4);
+  torch::NoGradGuard no_grad;
+  std::vector<AgentMap> agents = EvenAgents(2, 11);
+  const torch::Tensor fresh = RunV2XViT(vit, agents);
+  agents[1].delay_s = 0.3;
+  const torch::Tensor old = RunV2XViT(vit, agents);
+  EXPECT_GT((old - fresh).abs().max().item<double>(), 1e-3);
+  agents[1].infrastructure = true;
+  EXPECT_GT((RunV2XViT(vit, agents) - old).abs().max().item<double>(), 1e-3);
+}
+
+TEST(V2XViT, TheDelaySinusoidIsSinAndCosOfTheAgeInTicks) {
+  detail::V2XViTLayers vit(4, 8, 1, 2, std::vector<int>{2, 4});
+  const torch::Tensor p = vit->DelaySinusoid(0.3);  // 3 ticks of 100 ms
+  ASSERT_EQ(p.size(0), 8);
+  for (int i = 0; i < 4; ++i) {
+    const double angle = 3.0 / std::pow(10000.0, 2.0 * i / 8.0);
+    EXPECT_NEAR(p[2 * i].item<double>(), std::sin(angle), 1e-6) << i;
+    EXPECT_NEAR(p[2 * i + 1].item<double>(), std::cos(angle), 1e-6) << i;
+  }
+}
+
+TEST(V2XViT, AWindowOfTheWholeMapIsFullSelfAttention) {
+  torch::manual_seed(23);
+  detail::WindowAttention window(4, 1, std::vector<int>{4});  // one head, one branch of 4 × 4 cells
+  torch::NoGradGuard no_grad;
+  const torch::Tensor map = torch::randn({4, 4, 4});
+  auto& qkv = *window->named_children()["qkv"]->as<torch::nn::Linear>();
+  auto& out = *window->named_children()["out"]->as<torch::nn::Linear>();
+  const std::vector<torch::Tensor> p = qkv.forward(map.view({16, 4})).chunk(3, -1);
+  // The relative-position bias starts at zero; sqrt(d) = 2.
+  const torch::Tensor expected =
+      out.forward(torch::softmax(p[0].matmul(p[1].t()) / 2.0, -1).matmul(p[2]));
+  EXPECT_TRUE(torch::allclose(window->forward(map).view({16, 4}), expected, 1e-5, 1e-6));
+}
+
+TEST(V2XViT, WindowsAreIndependentAndAMapNotAMultipleOfTheWindowKeepsItsShape) {
+  torch::manual_seed(29);
+  detail::WindowAttention window(4, 1, std::vector<int>{2});
+  torch::NoGradGuard no_grad;
+  const torch::Tensor map = torch::randn({4, 4, 4});
+  torch::Tensor changed = map.clone();
+  changed.narrow(0, 0, 2).narrow(1, 0, 2).normal_();  // the window of cells (0..1, 0..1)
+  const torch::Tensor a = window->forward(map), b = window->forward(changed);
+  // Cells (2..3, 2..3) are another window: untouched.
+  EXPECT_TRUE(torch::equal(a.narrow(0, 2, 2).narrow(1, 2, 2), b.narrow(0, 2, 2).narrow(1, 2, 2)));
+  EXPECT_FALSE(
+      torch::allclose(a.narrow(0, 0, 2).narrow(1, 0, 2), b.narrow(0, 0, 2).narrow(1, 0, 2)));
+  EXPECT_EQ(window->forward(torch::randn({3, 5, 4})).sizes(), (std::vector<std::int64_t>{3, 5, 4}));
+  EXPECT_THROW(detail::WindowAttention(4, 3, std::vector<int>{2, 4}),
+               Error);  // 3 heads over 2 windows
+}
+
+TEST(FeatureFusion, EachMethodByNameAndTheLearntOnesOnlyOnWeightsTrainedForThem) {
   const Detector single(TinyDetectorConfig(8), 1);
   const std::vector<AgentMap> agents = EvenAgents(2, 10, 3 * 8);  // the tiny detector's map
   EXPECT_TRUE(torch::equal(FuseAgents("fcooper", agents, *single.state().net), MaxFusion(agents)));
@@ -160,11 +256,15 @@ TEST(FeatureFusion, EachMethodByNameAndV2VNetOnlyOnWeightsTrainedForIt) {
               "v2vnet); these have none of its layers");
   }
   EXPECT_THROW(FuseAgents("v2xvit", agents, *single.state().net), Error);
-  DetectorConfig config = TinyDetectorConfig(8);
-  config.trained_for = "v2vnet";
-  const Detector v2vnet(config, 1);
-  v2vnet.state().net->eval();
-  EXPECT_TRUE(torch::equal(FuseAgents("v2vnet", agents, *v2vnet.state().net), agents[0].features));
+  EXPECT_THROW(FuseAgents("where2comm", agents, *single.state().net), Error);
+  for (const char* method : {"v2vnet", "v2xvit"}) {
+    DetectorConfig config = TinyDetectorConfig(8);
+    config.trained_for = method;
+    const Detector learnt(config, 1);
+    learnt.state().net->eval();
+    EXPECT_TRUE(torch::equal(FuseAgents(method, agents, *learnt.state().net), agents[0].features))
+        << method;
+  }
 }
 
 }  // namespace

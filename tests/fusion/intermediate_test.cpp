@@ -47,17 +47,17 @@ TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetect
   pose.yaw = 0.7;
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
-    // V2VNet's layers as they start (adding zero to the ego's map).
+    // The learnt layers as they start (adding zero to the ego's map).
     DetectorConfig config = SmallConfig();
-    if (method == "v2vnet") config.trained_for = method;
+    if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;
     const Detector detector(config, 3);
     const DetectorSample sample = Cloud(1);
     const FeatureMap map = EncodeAgent(detector, sample);
     ASSERT_FALSE(map.empty());
     const std::vector<Detection> single = detector.DetectInGroundFrame(sample);
-    ExpectSame(IntermediateFusion(detector, method, pose, map, {}), single);
+    ExpectSame(IntermediateFusion(detector, method, {&map, pose}, {}), single);
     // A sender at the ego's own pose with the ego's own sweep adds nothing.
-    ExpectSame(IntermediateFusion(detector, method, pose, map, {{&map, pose}}), single);
+    ExpectSame(IntermediateFusion(detector, method, {&map, pose}, {{&map, pose}}), single);
   }
 }
 
@@ -66,13 +66,14 @@ TEST(IntermediateFusion, AFarSenderIsMaskedOut) {
   const FeatureMap ego = EncodeAgent(detector, Cloud(1)), other = EncodeAgent(detector, Cloud(2));
   sim::PlanarPose ego_pose, far;
   far.position = {200.0, 0.0, 0.0};  // its grid does not reach the ego's
-  const std::vector<Detection> alone = IntermediateFusion(detector, "fcooper", ego_pose, ego, {});
-  ExpectSame(IntermediateFusion(detector, "fcooper", ego_pose, ego, {{&other, far}}), alone);
+  const std::vector<Detection> alone =
+      IntermediateFusion(detector, "fcooper", {&ego, ego_pose}, {});
+  ExpectSame(IntermediateFusion(detector, "fcooper", {&ego, ego_pose}, {{&other, far}}), alone);
   // The same sender next to the ego does change what it detects: the check above can fail.
   sim::PlanarPose near;
   near.position = {3.0, 1.0, 0.0};
   const std::vector<Detection> joined =
-      IntermediateFusion(detector, "fcooper", ego_pose, ego, {{&other, near}});
+      IntermediateFusion(detector, "fcooper", {&ego, ego_pose}, {{&other, near}});
   bool differs = joined.size() != alone.size();
   for (std::size_t i = 0; !differs && i < joined.size(); ++i) {
     differs = std::abs(joined[i].score - alone[i].score) > 1e-4;
@@ -93,11 +94,12 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   const Detector detector(SmallConfig(), 3);
   const FeatureMap map = EncodeAgent(detector, Cloud(1));
   try {
-    IntermediateFusion(detector, "v2xvit", {}, map, {});
+    IntermediateFusion(detector, "where2comm", {&map, {}}, {});
     FAIL() << "accepted an unknown method";
   } catch (const Error& e) {
     EXPECT_EQ(std::string(e.what()),
-              "intermediate fusion: unknown method 'v2xvit' (fcooper | attfuse | v2vnet)");
+              "intermediate fusion: unknown method 'where2comm' (fcooper | attfuse | v2vnet | "
+              "v2xvit)");
   }
 }
 
@@ -111,10 +113,13 @@ TEST(IntermediateFusion, OneForwardPassGivesTheMapAndTheDetectorsBoxes) {
 }
 
 TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheEgoAnswers) {
-  // With V2VNet's layers, which the other methods leave unused: every method runs on it.
+  // With V2VNet's layers, which the other methods leave unused: every method but V2X-ViT runs
+  // on it, and V2X-ViT on weights with its own layers.
   DetectorConfig config = SmallConfig();
   config.trained_for = "v2vnet";
   const Detector detector(config, 3);
+  config.trained_for = "v2xvit";
+  const Detector v2xvit(config, 3);
   const FeatureMap ego = EncodeAgent(detector, Cloud(1)), other = EncodeAgent(detector, Cloud(2));
   const FeatureMap poisoned = WithNonFiniteCells(other);
   EXPECT_EQ(CheckReceivedMap(other, ego), "");
@@ -130,10 +135,11 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
   pose.position = {2.0, 1.0, 0.0};
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
-    const std::vector<Detection> alone = IntermediateFusion(detector, method, {}, ego, {});
+    const Detector& fusing = method == "v2xvit" ? v2xvit : detector;
+    const std::vector<Detection> alone = IntermediateFusion(fusing, method, {&ego, {}}, {});
     std::vector<std::string> refused;
     const std::vector<Detection> boxes = IntermediateFusion(
-        detector, method, {}, ego, {{&poisoned, pose}, {&small, pose}}, &refused);
+        fusing, method, {&ego, {}}, {{&poisoned, pose}, {&small, pose}}, &refused);
     ExpectSame(boxes, alone);
     ASSERT_EQ(refused.size(), 2u);
     EXPECT_EQ(refused[0], "feature map with non-finite values");

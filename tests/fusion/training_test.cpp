@@ -43,7 +43,7 @@ TEST(FusionTraining, ATinyCooperativeModelsFitFalls) {
     SCOPED_TRACE(method);
     DetectorConfig config = TinyDetectorConfig(16);
     config.network.layers = {2, 2, 2};
-    if (method == "v2vnet") config.trained_for = method;
+    if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;
     Detector detector(config, 11);
     TrainConfig train;
     train.steps = 60;
@@ -65,9 +65,10 @@ TEST(FusionTraining, ATinyCooperativeModelsFitFalls) {
 
 TEST(FusionTraining, UnknownMethodIsAnError) {
   const Detector detector(TinyDetectorConfig(8), 1);
-  EXPECT_THROW(MakeTrainingFusion(detector, "v2xvit"), Error);
-  // V2VNet's layers exist only in a detector configured for it.
+  EXPECT_THROW(MakeTrainingFusion(detector, "where2comm"), Error);
+  // The learnt layers exist only in a detector configured for them.
   EXPECT_THROW(MakeTrainingFusion(detector, "v2vnet"), Error);
+  EXPECT_THROW(MakeTrainingFusion(detector, "v2xvit"), Error);
 }
 
 }  // namespace

@@ -161,10 +161,9 @@ TEST(CodiffRun, UnknownMethodIsAnError) {
   const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
                                                 "--weights", kWeights, "--methods", "late,xfuse"});
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(
-      r.output.find("'methods': expected none | late | early | fcooper | attfuse | v2vnet, got "
-                    "'xfuse'"),
-      std::string::npos)
+  EXPECT_NE(r.output.find("'methods': expected none | late | early | fcooper | attfuse | v2vnet | "
+                          "v2xvit, got 'xfuse'"),
+            std::string::npos)
       << r.output;
 }
 

@@ -9,6 +9,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -54,16 +55,26 @@ int main(int argc, char** argv) {
     cp::SetDetectorThreads(threads);
     const cp::Detector detector = cp::Detector::Load(weights);
     const cp::Detector early = cp::Detector::Load(early_weights);
-    // V2VNet's time does not depend on what its layers learnt: the detector with them as they
-    // start.
-    cp::DetectorConfig v2v_config = detector.config();
-    v2v_config.trained_for = "v2vnet";
-    cp::Detector v2vnet(v2v_config, 1);
-    v2vnet.CopyWeightsFrom(detector, weights);
+    // The learnt layers' time does not depend on what they learnt: the detector with them as
+    // they start.
+    std::map<std::string, std::unique_ptr<cp::Detector>> learnt;
+    for (const char* method : {"v2vnet", "v2xvit"}) {
+      cp::DetectorConfig config = detector.config();
+      config.trained_for = method;
+      learnt[method] = std::make_unique<cp::Detector>(config, 1);
+      learnt[method]->CopyWeightsFrom(detector, weights);
+    }
+    auto layer_parameters = [&](const char* method) {
+      return static_cast<long long>(learnt[method]->parameter_count() - detector.parameter_count());
+    };
     std::printf(
         "V2VNet layers: %lld parameters (%d channels at twice the head's stride, %d rounds)\n",
-        static_cast<long long>(v2vnet.parameter_count() - detector.parameter_count()),
-        cp::detail::kV2VNetHidden, cp::detail::kV2VNetRounds);
+        layer_parameters("v2vnet"), cp::detail::kV2VNetHidden, cp::detail::kV2VNetRounds);
+    std::printf(
+        "V2X-ViT layers: %lld parameters (width %d at twice the head's stride, %d blocks, %d "
+        "heads, windows %d and %d cells)\n",
+        layer_parameters("v2xvit"), cp::detail::kV2XViTWidth, cp::detail::kV2XViTLayers,
+        cp::detail::kV2XViTHeads, cp::detail::V2XViTWindows()[0], cp::detail::V2XViTWindows()[1]);
     codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
     scenario.frames = 10 * frames;
     cp::SimulatedFrames source(scenario, -1, 10);
@@ -113,8 +124,8 @@ int main(int argc, char** argv) {
       for (const std::string& method : cf::IntermediateMethods()) {
         const codiff::Stopwatch w;
         const cf::FeatureMap own = cf::EncodeAgent(detector, ego_sample);
-        (void)cf::IntermediateFusion(method == "v2vnet" ? v2vnet : detector, method, ego.lidar, own,
-                                     maps);
+        (void)cf::IntermediateFusion(learnt.count(method) ? *learnt[method] : detector, method,
+                                     {&own, ego.lidar}, maps);
         ms[method].push_back(w.Milliseconds());
         for (const auto& m : maps) bits[method].push_back(static_cast<double>(m.map->bits()));
       }
@@ -137,7 +148,7 @@ int main(int argc, char** argv) {
         agents.push_back({wf.features, wf.mask});
       }
       stage["warp (2 senders)"].push_back(warp.Milliseconds());
-      torch::Tensor fused[3];
+      torch::Tensor fused[4];
       {
         const codiff::Stopwatch w;
         fused[0] = cf::MaxFusion(agents);
@@ -150,8 +161,13 @@ int main(int argc, char** argv) {
       }
       {
         const codiff::Stopwatch w;
-        fused[2] = cf::FuseAgents("v2vnet", agents, *v2vnet.state().net);
+        fused[2] = cf::FuseAgents("v2vnet", agents, *learnt["v2vnet"]->state().net);
         stage["fuse: v2vnet"].push_back(w.Milliseconds());
+      }
+      {
+        const codiff::Stopwatch w;
+        fused[3] = cf::FuseAgents("v2xvit", agents, *learnt["v2xvit"]->state().net);
+        stage["fuse: v2xvit"].push_back(w.Milliseconds());
       }
       cp::detail::HeadOutput out;
       {
@@ -180,9 +196,8 @@ int main(int argc, char** argv) {
     for (const auto& [name, v] : stage) std::printf("  %-22s %8.1f\n", name.c_str(), Median(v));
     std::printf(
         "(none: the ego's detector pass; late: that and one NMS over the placed boxes; early: one "
-        "pass of the early-fusion weights over the merged sweeps; fcooper / attfuse / v2vnet: the "
-        "ego's "
-        "encoder, warping, fusion, heads and decoding)\n");
+        "pass of the early-fusion weights over the merged sweeps; fcooper / attfuse / v2vnet / "
+        "v2xvit: the ego's encoder, warping, fusion, heads and decoding)\n");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "fusion_bench: %s\n", e.what());
     return 1;
