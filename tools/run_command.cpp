@@ -1,7 +1,7 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
-//            [--noise 0,0.2,0.4]
-//            [--delay MS] [--methods none,late,early,fcooper,attfuse,v2vnet,v2xvit] [--aligners
-//            none,pcm,coalign,roco]
+//            [--noise 0,0.2,0.4] [--delay MS]
+//            [--methods none,late,early,fcooper,attfuse,coalign,v2vnet,v2xvit]
+//            [--aligners none,pcm,coalign,roco]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
 //            [--defence-config YAML] [--calibrate-at capture|arrival]
 //            [--out PREFIX]

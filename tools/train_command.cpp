@@ -2,8 +2,8 @@
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
 //                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
 //                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
-// codiff train fusion --method fcooper|attfuse|v2vnet|v2xvit [the same options] [--senders N]
-//                     [--sigma-min M] [--sigma-max M] [--delay-max MS]
+// codiff train fusion --method fcooper|attfuse|coalign|v2vnet|v2xvit [the same options]
+//                     [--senders N] [--sigma-min M] [--sigma-max M] [--delay-max MS]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
 // disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
 // DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.

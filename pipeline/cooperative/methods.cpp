@@ -9,6 +9,8 @@ const std::vector<MethodInfo>& CooperativeMethods() {
       {"early", MessageKind::kPoints, "received sweeps merged, one detector pass"},
       {"fcooper", MessageKind::kFeatures, "warped BEV maps, element-wise max (F-Cooper)"},
       {"attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"},
+      {"coalign", MessageKind::kFeatures,
+       "warped maps of every backbone scale, element-wise max (CoAlign's fusion)"},
       {"v2vnet", MessageKind::kFeatures, "warped BEV maps, message passing + ConvGRU (V2VNet)",
        /*learnt=*/true},
       {"v2xvit", MessageKind::kFeatures,

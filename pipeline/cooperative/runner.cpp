@@ -153,13 +153,19 @@ void CooperativeRunner::Perceive(const CooperativeFrame& frame) {
       continue;
     }
     const DetectorSample sample = MakeSample(agent.cloud, height);
-    fusion::EncodedAgent encoded = fusion::EncodeAndDetect(detector_, sample);
+    // The shared pass keeps the backbone's scales when a multi-scale method shares it.
+    bool shared_scales = false;
+    for (const std::string& m : FeatureMethods()) {
+      shared_scales |= &FeatureDetector(m) == &detector_ && fusion::FusesScales(m);
+    }
+    fusion::EncodedAgent encoded = fusion::EncodeAndDetect(detector_, sample, shared_scales);
     GroundToLidar(height, &encoded.boxes);
     detected[agent.id] = std::move(encoded.boxes);
     auto& maps = features_[frame.tick][agent.id];
     for (const std::string& m : FeatureMethods()) {
       const Detector& d = FeatureDetector(m);
-      maps[m] = &d == &detector_ ? encoded.map : fusion::EncodeAgent(d, sample);
+      maps[m] =
+          &d == &detector_ ? encoded.map : fusion::EncodeAgent(d, sample, fusion::FusesScales(m));
     }
   }
 }
@@ -245,9 +251,11 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
     // as sent, and a non-finite attacker poisons the maps themselves.
     for (const std::string& method : FeatureMethods()) {
       fusion::FeatureMap& map = sender.maps[method];
+      // Re-encoded as the ego's own map of the method was (with the scales or without).
       map = sender.content.owned
                 ? fusion::EncodeAgent(FeatureDetector(method),
-                                      MakeSample(*sender.content.cloud, SensorHeight(*m.data)))
+                                      MakeSample(*sender.content.cloud, SensorHeight(*m.data)),
+                                      tick.ego_maps->at(method).has_scales())
                 : features_.at(sent_at).at(m.sender).at(method);
       if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
     }
@@ -393,7 +401,8 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
   GroundToLidar(SensorHeight(ego), &boxes);
   for (std::size_t i = 0; i < maps.size(); ++i) {
     if (refused[i].empty()) {
-      cost->bits += static_cast<double>(maps[i].map->bits()), ++cost->messages;
+      cost->bits += static_cast<double>(fusion::MessageBits(method, *maps[i].map)),
+          ++cost->messages;
     } else if (logged_.insert({senders[i], refused[i]}).second) {
       std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[i],
                    refused[i].c_str());

@@ -44,8 +44,8 @@ bool Divides(double length, double step) {
 }  // namespace
 
 const std::vector<std::string>& TrainedForValues() {
-  static const std::vector<std::string> kValues{"single",  "early",  "fcooper",
-                                                "attfuse", "v2vnet", "v2xvit"};
+  static const std::vector<std::string> kValues{"single",  "early",  "fcooper", "attfuse",
+                                                "coalign", "v2vnet", "v2xvit"};
   return kValues;
 }
 

@@ -167,7 +167,15 @@ HeadOutput PointPillarsNetImpl::Heads(const torch::Tensor& features) {
 }
 
 HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
-  return Heads(Neck(Encode(input)));
+  std::vector<torch::Tensor> scales = Encode(input);
+  HeadOutput out = Heads(Neck(scales));
+  out.scales = std::move(scales);
+  return out;
+}
+
+std::vector<torch::Tensor> BatchFusion::FuseScales(const std::vector<torch::Tensor>&,
+                                                   const std::vector<DetectorSample>&) const {
+  throw MakeError("batch fusion: this method fuses the neck's map, not every scale");
 }
 
 TargetTensors ToTensors(const std::vector<HeadTargets>& targets, const DetectorConfig& config) {

@@ -36,6 +36,8 @@ struct PillarTensors {
 PillarTensors ToTensors(const std::vector<const PillarBatch*>& batches, std::int64_t cells);
 
 struct HeadOutput {
+  /// Encode()'s maps, one per backbone block, when forward() ran the encoder (not Heads alone).
+  std::vector<torch::Tensor> scales;
   torch::Tensor features;  ///< [B, blocks * U, head_ny, head_nx]: the backbone's output
   torch::Tensor heatmap;   ///< [B, groups, head_ny, head_nx] logits
   torch::Tensor box;       ///< [B, kBoxCode, head_ny, head_nx]
@@ -101,12 +103,17 @@ namespace codiff::pipeline::detail {
 
 /// Fuses a batch's feature maps with what their senders send, for training a feature-fusion
 /// method (pipeline/fusion): `features` [B, C, head_ny, head_nx] of the samples (with gradients)
-/// to the fused maps of the same shape.
+/// to the fused maps of the same shape. A method that fuses every backbone scale (fuses_scales())
+/// fuses Encode()'s maps instead, before the neck.
 class BatchFusion {
  public:
   virtual ~BatchFusion() = default;
+  virtual bool fuses_scales() const { return false; }
   virtual torch::Tensor Fuse(const torch::Tensor& features,
                              const std::vector<DetectorSample>& batch) const = 0;
+  /// Encode()'s maps of the batch to the fused ones (only when fuses_scales()).
+  virtual std::vector<torch::Tensor> FuseScales(const std::vector<torch::Tensor>& scales,
+                                                const std::vector<DetectorSample>& batch) const;
 };
 
 /// What a Detector holds.

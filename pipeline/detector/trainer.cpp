@@ -119,6 +119,22 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
   detail::HeadOutput head;
   if (!fusion_) {
     head = state.net->forward(input);
+  } else if (fusion_->fuses_scales()) {
+    // A parameter-free fusion of every scale: while the heads learn alone, nothing before them
+    // records gradients.
+    torch::Tensor fused;
+    if (step_ < heads_only_until_) {
+      torch::NoGradGuard no_grad;
+      state.net->eval();
+      const std::vector<torch::Tensor> scales =
+          fusion_->FuseScales(state.net->Encode(input), batch);
+      state.net->eval();  // the senders' passes leave the network in training mode
+      fused = state.net->Neck(scales);
+      state.net->train();
+    } else {
+      fused = state.net->Neck(fusion_->FuseScales(state.net->Encode(input), batch));
+    }
+    head = state.net->Heads(fused);
   } else if (step_ < heads_only_until_) {
     torch::Tensor features;
     {

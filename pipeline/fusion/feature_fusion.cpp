@@ -92,9 +92,26 @@ void CheckMethod(const std::string& who, const std::string& method,
   }
 }
 
+bool FusesScales(const std::string& method) { return method == "coalign"; }
+
+std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
+                                           const std::vector<std::vector<AgentMap>>& per_scale,
+                                           const detail::PointPillarsNetImpl& net) {
+  CheckMethod("feature fusion", method, net);
+  if (!FusesScales(method)) {
+    throw MakeError("feature fusion: ", method, " fuses the neck's map, not every scale");
+  }
+  std::vector<torch::Tensor> fused;
+  for (const std::vector<AgentMap>& agents : per_scale) fused.push_back(MaxFusion(agents));
+  return fused;
+}
+
 torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
                          const detail::PointPillarsNetImpl& net) {
   CheckMethod("feature fusion", method, net);
+  if (FusesScales(method)) {
+    throw MakeError("feature fusion: ", method, " fuses every scale (FuseAgentScales)");
+  }
   if (method == "fcooper") return MaxFusion(agents);
   if (method == "attfuse") return AttentionFusion(agents);
   const StackedAgents s = Stack(agents);

@@ -12,8 +12,12 @@
 //                    attention and a delay-aware encoding of each message's age; the layers of
 //                    both live in the network (pipeline/detector/fusion_layers.h).
 //
-// FuseAgents picks one by the method's name: run time (intermediate.h) and training (training.h)
-// both fuse through it.
+//   CoAlign's fusion (Lu et al., "Robust Collaborative 3D Object Detection in Presence of Pose
+//                    Errors"): the element-wise maximum at every scale of the backbone, before
+//                    the neck (FuseAgentScales), where F-Cooper fuses the neck's output once.
+//
+// FuseAgents and FuseAgentScales pick one by the method's name: run time (intermediate.h) and
+// training (training.h) both fuse through them.
 //
 // Agents come ego first; a cell's mask says whether the agent's grid covers it (the ego always
 // does), and an agent that does not see a cell takes no part in it. Internal to the fusion
@@ -60,8 +64,15 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents);
 void CheckMethod(const std::string& who, const std::string& method,
                  const detail::PointPillarsNetImpl& net);
 
-/// The fused map [C, ny, nx] of `method` (IntermediateMethods()); v2vnet and v2xvit run the
-/// layers of `net`. @throws codiff::Error as CheckMethod.
+/// The fused maps of a multi-scale method, one per scale: `per_scale[i]` holds the agents' maps
+/// of scale i (Encode()'s block i, warped on that scale's grid). @throws codiff::Error as
+/// CheckMethod, or for a method that does not fuse scales.
+std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
+                                           const std::vector<std::vector<AgentMap>>& per_scale,
+                                           const detail::PointPillarsNetImpl& net);
+
+/// The fused map [C, ny, nx] of `method` (IntermediateMethods(), not a multi-scale one); v2vnet
+/// and v2xvit run the layers of `net`. @throws codiff::Error as CheckMethod.
 torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
                          const detail::PointPillarsNetImpl& net);
 

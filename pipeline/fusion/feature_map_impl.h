@@ -8,7 +8,8 @@
 namespace codiff::pipeline::fusion {
 
 struct FeatureMap::Impl {
-  torch::Tensor features;  ///< [C, head_ny, head_nx], no gradient
+  torch::Tensor features;             ///< [C, head_ny, head_nx], no gradient
+  std::vector<torch::Tensor> scales;  ///< Encode()'s maps [C_i, ny_i, nx_i], block by block
 };
 
 }  // namespace codiff::pipeline::fusion

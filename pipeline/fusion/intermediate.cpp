@@ -17,56 +17,90 @@ std::int64_t FeatureMap::channels() const { return empty() ? 0 : impl_->features
 
 std::int64_t FeatureMap::bits() const { return empty() ? 0 : impl_->features.numel() * 32; }
 
+bool FeatureMap::has_scales() const { return !empty() && !impl_->scales.empty(); }
+
+std::int64_t FeatureMap::scale_bits() const {
+  std::int64_t n = 0;
+  if (!empty()) {
+    for (const torch::Tensor& s : impl_->scales) n += s.numel() * 32;
+  }
+  return n;
+}
+
 namespace {
 
-FeatureMap MapOf(const detail::HeadOutput& out) {
+FeatureMap MapOf(const detail::HeadOutput& out, bool scales) {
   auto impl = std::make_shared<FeatureMap::Impl>();
   impl->features = out.features[0].contiguous();
+  if (scales) {
+    for (const torch::Tensor& s : out.scales) impl->scales.push_back(s[0].contiguous());
+  }
   return FeatureMap(std::move(impl));
 }
 
 }  // namespace
 
-FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample) {
+FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample, bool scales) {
   torch::NoGradGuard no_grad;
   // In eval mode under NoGradGuard the forward pass changes nothing (frozen batch norm).
   const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
-  return out ? MapOf(*out) : FeatureMap();
+  return out ? MapOf(*out, scales) : FeatureMap();
 }
 
-EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample) {
+EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample, bool scales) {
   torch::NoGradGuard no_grad;
   const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
   if (!out) return {};
-  return {MapOf(*out), detail::DecodeDetections(detector.config(), *out)};
+  return {MapOf(*out, scales), detail::DecodeDetections(detector.config(), *out)};
 }
 
 FeatureMap WithNonFiniteCells(const FeatureMap& map) {
   if (map.empty()) return map;
+  auto poison = [](const torch::Tensor& t) {
+    torch::Tensor p = t.clone();
+    p.view({p.size(0), -1})
+        .index({torch::indexing::Slice(), torch::indexing::Slice(0, torch::indexing::None, 2)})
+        .fill_(std::numeric_limits<float>::quiet_NaN());
+    return p;
+  };
   auto impl = std::make_shared<FeatureMap::Impl>();
-  impl->features = map.impl()->features.clone();
-  impl->features.view({impl->features.size(0), -1})
-      .index({torch::indexing::Slice(), torch::indexing::Slice(0, torch::indexing::None, 2)})
-      .fill_(std::numeric_limits<float>::quiet_NaN());
+  impl->features = poison(map.impl()->features);
+  for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(poison(s));
   return FeatureMap(std::move(impl));
 }
 
 std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) {
   if (received.empty() || ego.empty()) return "";
-  const torch::Tensor& r = received.impl()->features;
-  const torch::Tensor& e = ego.impl()->features;
-  if (r.sizes() != e.sizes()) {
-    std::ostringstream text;
-    text << "feature map of shape " << r.sizes() << ", expected " << e.sizes();
-    return text.str();
+  // The neck's map, then every scale the ego's map keeps.
+  std::vector<torch::Tensor> r{received.impl()->features}, e{ego.impl()->features};
+  r.insert(r.end(), received.impl()->scales.begin(), received.impl()->scales.end());
+  e.insert(e.end(), ego.impl()->scales.begin(), ego.impl()->scales.end());
+  for (std::size_t i = 0; i < std::min(r.size(), e.size()); ++i) {
+    if (r[i].sizes() != e[i].sizes()) {
+      std::ostringstream text;
+      text << "feature map of shape " << r[i].sizes() << ", expected " << e[i].sizes();
+      if (i > 0) text << " (scale " << i - 1 << ")";
+      return text.str();
+    }
   }
-  if (!torch::isfinite(r).all().item<bool>()) return "feature map with non-finite values";
+  if (r.size() != e.size()) {
+    return "feature map with " + std::to_string(r.size() - 1) + " scales, expected " +
+           std::to_string(e.size() - 1);
+  }
+  for (const torch::Tensor& t : r) {
+    if (!torch::isfinite(t).all().item<bool>()) return "feature map with non-finite values";
+  }
   return "";
 }
 
 const std::vector<std::string>& IntermediateMethods() {
-  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "v2vnet", "v2xvit"};
+  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "coalign", "v2vnet",
+                                                 "v2xvit"};
   return kMethods;
+}
+
+std::int64_t MessageBits(const std::string& method, const FeatureMap& map) {
+  return FusesScales(method) ? map.scale_bits() : map.bits();
 }
 
 std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
@@ -79,10 +113,25 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
   torch::NoGradGuard no_grad;
   const FeatureMap& ego = *placed_ego.map;
   if (ego.empty()) return {};
-  const FeatureGrid grid = FeatureGrid::OfDetector(detector.config());
   const calib::Pose2d world_ego = calib::FromPlanarPose(placed_ego.pose);
-  std::vector<AgentMap> agents{
-      {ego.impl()->features, torch::ones({1, grid.ny, grid.nx}), placed_ego.infrastructure, 0.0}};
+  // The neck's map, or with a multi-scale method each of Encode()'s maps on its own grid (block
+  // i at 2^i head cells per cell).
+  const bool scales = FusesScales(method);
+  if (scales && ego.impl()->scales.empty()) {
+    throw MakeError("intermediate fusion: ", method,
+                    " fuses every scale and the ego's map has none (EncodeAgent's scales)");
+  }
+  const std::size_t levels = scales ? ego.impl()->scales.size() : 1;
+  auto map_of = [scales](const FeatureMap& m, std::size_t i) -> const torch::Tensor& {
+    return scales ? m.impl()->scales[i] : m.impl()->features;
+  };
+  std::vector<FeatureGrid> grids;
+  std::vector<std::vector<AgentMap>> agents(levels);
+  for (std::size_t i = 0; i < levels; ++i) {
+    grids.push_back(FeatureGrid::OfDetector(detector.config(), 1 << i));
+    agents[i].push_back({map_of(ego, i), torch::ones({1, grids[i].ny, grids[i].nx}),
+                         placed_ego.infrastructure, 0.0});
+  }
   for (std::size_t k = 0; k < others.size(); ++k) {
     const PlacedMap& placed = others[k];
     if (placed.map == nullptr || placed.map->empty()) continue;
@@ -92,10 +141,22 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     }
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
     const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
-    const WarpedFeatures w = WarpToEgo(placed.map->impl()->features, X_e_s, grid);
-    agents.push_back({w.features, w.mask, placed.infrastructure, placed.delay_s});
+    for (std::size_t i = 0; i < levels; ++i) {
+      const WarpedFeatures w = WarpToEgo(map_of(*placed.map, i), X_e_s, grids[i]);
+      agents[i].push_back({w.features, w.mask, placed.infrastructure, placed.delay_s});
+    }
   }
-  const torch::Tensor fused = FuseAgents(method, agents, *detector.state().net);
+  detail::PointPillarsNetImpl& net = *detector.state().net;
+  torch::Tensor fused;
+  if (scales) {
+    std::vector<torch::Tensor> batched;
+    for (const torch::Tensor& s : FuseAgentScales(method, agents, net)) {
+      batched.push_back(s.unsqueeze(0));
+    }
+    fused = net.Neck(batched)[0];
+  } else {
+    fused = FuseAgents(method, agents[0], net);
+  }
   return detail::DecodeDetections(detector.config(),
                                   detector.state().net->Heads(fused.unsqueeze(0)));
 }

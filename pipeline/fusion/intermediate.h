@@ -9,9 +9,10 @@
 //   std::vector<Detection> boxes =
 //       IntermediateFusion(detector, "fcooper", {&ego, ego_pose}, {{&sender_map, sender_pose}});
 //
-// Methods: "fcooper" (element-wise max) and "attfuse" (per-cell attention), without learnt
-// fusion parameters, over the single-agent detector's weights; "v2vnet" and "v2xvit" on weights
-// trained for them (feature_fusion.h).
+// Methods: "fcooper" (element-wise max), "attfuse" (per-cell attention) and "coalign" (max at
+// every backbone scale), without learnt fusion parameters, over the single-agent detector's
+// weights or weights fine-tuned for them; "v2vnet" and "v2xvit" on weights trained for them
+// (feature_fusion.h).
 
 #include <cstdint>
 #include <memory>
@@ -30,8 +31,13 @@ class FeatureMap {
   FeatureMap() = default;
   bool empty() const { return impl_ == nullptr; }
   std::int64_t channels() const;
-  /// Size of the message that carries it: float32, uncompressed (C × ny × nx × 32 bits).
+  /// Size of the message that carries the neck's map: float32, uncompressed (C × ny × nx × 32
+  /// bits).
   std::int64_t bits() const;
+  /// Size of the message that carries every backbone scale instead (a multi-scale method's).
+  std::int64_t scale_bits() const;
+  /// Whether it keeps every backbone scale (EncodeAgent's `scales`).
+  bool has_scales() const;
 
   struct Impl;  ///< defined in feature_map_impl.h (torch)
   explicit FeatureMap(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
@@ -41,15 +47,21 @@ class FeatureMap {
   std::shared_ptr<const Impl> impl_;
 };
 
-/// The encoder (PFN, backbone, neck) of `detector` on one agent's sample (in its G).
-FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample);
+/// Whether `method` fuses every backbone scale (CoAlign's multi-scale max) rather than the neck's
+/// map: its messages carry the scales (EncodeAgent's `scales`).
+bool FusesScales(const std::string& method);
+
+/// The encoder (PFN, backbone, neck) of `detector` on one agent's sample (in its G); with
+/// `scales`, the map also keeps every backbone scale (what a multi-scale method sends).
+FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample, bool scales = false);
 
 /// What one forward pass of the detector gives an agent: the map it sends and its own boxes.
 struct EncodedAgent {
   FeatureMap map;
   std::vector<Detection> boxes;  ///< in G, as Detector::DetectInGroundFrame(sample)
 };
-EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample);
+EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample,
+                             bool scales = false);
 
 /// The map as a `nonfinite` attacker (sim/attacker.h) sends it: NaN in every channel of every
 /// other cell.
@@ -71,6 +83,10 @@ struct PlacedMap {
 
 /// The method names IntermediateFusion accepts.
 const std::vector<std::string>& IntermediateMethods();
+
+/// The size of the message `method` sends for `map`: every scale for a multi-scale method, the
+/// neck's map for the others.
+std::int64_t MessageBits(const std::string& method, const FeatureMap& map);
 
 /// Boxes in the ego's ground frame G from the ego's map and the received ones. Empty maps are
 /// skipped, and so is a map CheckReceivedMap refuses: its reason goes to `refused` (one entry

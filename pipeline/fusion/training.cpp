@@ -1,6 +1,7 @@
 #include "pipeline/fusion/training.h"
 
 #include <algorithm>
+#include <optional>
 
 #include "pipeline/detector/network.h"
 #include "pipeline/fusion/feature_fusion.h"
@@ -17,40 +18,71 @@ class TrainingFusion final : public detail::BatchFusion {
   TrainingFusion(const Detector& detector, std::string method)
       : detector_(detector), method_(std::move(method)) {}
 
+  bool fuses_scales() const override { return FusesScales(method_); }
+
   torch::Tensor Fuse(const torch::Tensor& features,
                      const std::vector<DetectorSample>& batch) const override {
-    const FeatureGrid grid = FeatureGrid::OfDetector(detector_.config());
     std::vector<torch::Tensor> fused;
     for (std::size_t b = 0; b < batch.size(); ++b) {
-      std::vector<AgentMap> agents{{features[static_cast<std::int64_t>(b)],
-                                    torch::ones({1, grid.ny, grid.nx}, features.options()),
-                                    batch[b].infrastructure, 0.0}};
-      for (const DetectorSample::Sender& sender : batch[b].senders) {
-        torch::Tensor map;
-        {
-          // As at run time: eval mode (batch norm's running statistics, which the ego's
-          // training batches keep up to date), no gradients. The ego's pass and the heads stay
-          // in training mode.
-          torch::NoGradGuard no_grad;
-          detector_.state().net->eval();
-          DetectorSample sweep;
-          sweep.x = sender.x, sweep.y = sender.y, sweep.z = sender.z;
-          sweep.intensity = sender.intensity;
-          const std::optional<detail::HeadOutput> out = detail::Forward(detector_.state(), sweep);
-          detector_.state().net->train();
-          if (!out) continue;
-          map = out->features[0];
-        }
-        const WarpedFeatures w =
-            WarpToEgo(map, calib::Pose2d{sender.x_m, sender.y_m, sender.yaw}, grid);
-        agents.push_back({w.features, w.mask, sender.infrastructure, sender.delay_s});
-      }
-      fused.push_back(FuseAgents(method_, agents, *detector_.state().net));
+      const std::vector<std::vector<AgentMap>> agents =
+          Agents({features[static_cast<std::int64_t>(b)]}, batch[b], /*scales=*/false);
+      fused.push_back(FuseAgents(method_, agents[0], *detector_.state().net));
     }
     return torch::stack(fused);
   }
 
+  std::vector<torch::Tensor> FuseScales(const std::vector<torch::Tensor>& scales,
+                                        const std::vector<DetectorSample>& batch) const override {
+    std::vector<std::vector<torch::Tensor>> fused(scales.size());  // [scale][sample]
+    for (std::size_t b = 0; b < batch.size(); ++b) {
+      std::vector<torch::Tensor> own;
+      for (const torch::Tensor& s : scales) own.push_back(s[static_cast<std::int64_t>(b)]);
+      const std::vector<torch::Tensor> maps =
+          FuseAgentScales(method_, Agents(own, batch[b], /*scales=*/true), *detector_.state().net);
+      for (std::size_t i = 0; i < maps.size(); ++i) fused[i].push_back(maps[i]);
+    }
+    std::vector<torch::Tensor> out;
+    for (const std::vector<torch::Tensor>& f : fused) out.push_back(torch::stack(f));
+    return out;
+  }
+
  private:
+  // Per level (the neck's map, or each of Encode()'s scales), the sample's own map and its
+  // senders' warped into its frame.
+  std::vector<std::vector<AgentMap>> Agents(const std::vector<torch::Tensor>& own,
+                                            const DetectorSample& sample, bool scales) const {
+    std::vector<std::vector<AgentMap>> agents(own.size());
+    std::vector<FeatureGrid> grids;
+    for (std::size_t i = 0; i < own.size(); ++i) {
+      grids.push_back(FeatureGrid::OfDetector(detector_.config(), scales ? 1 << i : 1));
+      agents[i].push_back({own[i], torch::ones({1, grids[i].ny, grids[i].nx}, own[i].options()),
+                           sample.infrastructure, 0.0});
+    }
+    for (const DetectorSample::Sender& sender : sample.senders) {
+      std::optional<detail::HeadOutput> out;
+      {
+        // As at run time: eval mode (batch norm's running statistics, which the ego's training
+        // batches keep up to date), no gradients. The ego's pass and the heads stay in training
+        // mode.
+        torch::NoGradGuard no_grad;
+        detector_.state().net->eval();
+        DetectorSample sweep;
+        sweep.x = sender.x, sweep.y = sender.y, sweep.z = sender.z;
+        sweep.intensity = sender.intensity;
+        out = detail::Forward(detector_.state(), sweep);
+        detector_.state().net->train();
+      }
+      if (!out) continue;
+      const calib::Pose2d X_e_s{sender.x_m, sender.y_m, sender.yaw};
+      for (std::size_t i = 0; i < own.size(); ++i) {
+        const WarpedFeatures w =
+            WarpToEgo(scales ? out->scales[i][0] : out->features[0], X_e_s, grids[i]);
+        agents[i].push_back({w.features, w.mask, sender.infrastructure, sender.delay_s});
+      }
+    }
+    return agents;
+  }
+
   const Detector& detector_;
   std::string method_;
 };

@@ -28,7 +28,8 @@ TEST(CooperativeMethods, EachNameOnceAndEveryFeatureMethodIsRunnable) {
   }
   EXPECT_EQ(TrainedForValues().size(), intermediate.size() + 2);  // + single, early
   EXPECT_EQ(FindCooperativeMethod("xfuse"), nullptr);
-  EXPECT_EQ(CooperativeMethodNames(), "none | late | early | fcooper | attfuse | v2vnet | v2xvit");
+  EXPECT_EQ(CooperativeMethodNames(),
+            "none | late | early | fcooper | attfuse | coalign | v2vnet | v2xvit");
 }
 
 }  // namespace

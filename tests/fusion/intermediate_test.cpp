@@ -52,7 +52,7 @@ TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetect
     if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;
     const Detector detector(config, 3);
     const DetectorSample sample = Cloud(1);
-    const FeatureMap map = EncodeAgent(detector, sample);
+    const FeatureMap map = EncodeAgent(detector, sample, /*scales=*/true);
     ASSERT_FALSE(map.empty());
     const std::vector<Detection> single = detector.DetectInGroundFrame(sample);
     ExpectSame(IntermediateFusion(detector, method, {&map, pose}, {}), single);
@@ -83,10 +83,18 @@ TEST(IntermediateFusion, AFarSenderIsMaskedOut) {
 
 TEST(IntermediateFusion, MessageSizeIsTheMapInFloat32) {
   const Detector detector(SmallConfig(), 3);
-  const FeatureMap map = EncodeAgent(detector, Cloud(1));
+  const FeatureMap map = EncodeAgent(detector, Cloud(1), /*scales=*/true);
   const DetectorConfig& c = detector.config();
   EXPECT_EQ(map.channels(), 3 * c.network.upsample_channels);
   EXPECT_EQ(map.bits(), map.channels() * c.head_nx() * c.head_ny() * 32);
+  // Every backbone scale: block i has channels[i] at 2^i head cells per cell.
+  std::int64_t scales = 0;
+  for (std::size_t i = 0; i < c.network.channels.size(); ++i) {
+    scales += c.network.channels[i] * (c.head_nx() >> i) * (c.head_ny() >> i) * 32;
+  }
+  EXPECT_EQ(map.scale_bits(), scales);
+  EXPECT_EQ(MessageBits("coalign", map), scales);
+  EXPECT_EQ(MessageBits("fcooper", map), map.bits());
   EXPECT_TRUE(EncodeAgent(detector, DetectorSample{}).empty());
 }
 
@@ -98,9 +106,13 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
     FAIL() << "accepted an unknown method";
   } catch (const Error& e) {
     EXPECT_EQ(std::string(e.what()),
-              "intermediate fusion: unknown method 'where2comm' (fcooper | attfuse | v2vnet | "
-              "v2xvit)");
+              "intermediate fusion: unknown method 'where2comm' (fcooper | attfuse | coalign | "
+              "v2vnet | v2xvit)");
   }
+  // A multi-scale method needs the scales in the ego's map.
+  EXPECT_THROW(IntermediateFusion(detector, "coalign", {&map, {}}, {}), Error);
+  EXPECT_FALSE(map.has_scales());
+  EXPECT_TRUE(EncodeAgent(detector, Cloud(1), /*scales=*/true).has_scales());
 }
 
 TEST(IntermediateFusion, OneForwardPassGivesTheMapAndTheDetectorsBoxes) {
@@ -120,7 +132,8 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
   const Detector detector(config, 3);
   config.trained_for = "v2xvit";
   const Detector v2xvit(config, 3);
-  const FeatureMap ego = EncodeAgent(detector, Cloud(1)), other = EncodeAgent(detector, Cloud(2));
+  const FeatureMap ego = EncodeAgent(detector, Cloud(1), /*scales=*/true),
+                   other = EncodeAgent(detector, Cloud(2), /*scales=*/true);
   const FeatureMap poisoned = WithNonFiniteCells(other);
   EXPECT_EQ(CheckReceivedMap(other, ego), "");
   EXPECT_EQ(CheckReceivedMap(poisoned, ego), "feature map with non-finite values");
@@ -131,6 +144,12 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
                 .find("feature map of shape [" + std::to_string(ego.channels()) + ", 5, "),
             std::string::npos)
       << CheckReceivedMap(small, ego);
+  // The scales are checked too: their count, and their values.
+  EXPECT_EQ(CheckReceivedMap(EncodeAgent(detector, Cloud(2)), ego),
+            "feature map with 0 scales, expected 3");
+  auto bad_scale = std::make_shared<FeatureMap::Impl>(*other.impl());
+  bad_scale->scales[2] = poisoned.impl()->scales[2];
+  EXPECT_EQ(CheckReceivedMap(FeatureMap(bad_scale), ego), "feature map with non-finite values");
   sim::PlanarPose pose;
   pose.position = {2.0, 1.0, 0.0};
   for (const std::string& method : IntermediateMethods()) {

@@ -111,8 +111,8 @@ TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoF
   const sim::ProcessResult r =
       sim::RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
                        "--seed", "3", "--frames", "15", "--scan-every", "5", "--noise", "0.4",
-                       "--methods", "none,late,early,fcooper,attfuse,v2vnet", "--aligners",
-                       "none,pcm", "--threads", "2", "--out", out});
+                       "--methods", "none,late,early,fcooper,attfuse,coalign,v2vnet,v2xvit",
+                       "--aligners", "none,pcm", "--threads", "2", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
   double late_none = -1, late_pcm = -1;
@@ -128,7 +128,7 @@ TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoF
     EXPECT_LT(std::abs(offset["median_x"].get<double>()), 0.4);
     EXPECT_LT(std::abs(offset["median_y"].get<double>()), 0.4);
   }
-  EXPECT_EQ(methods.size(), 6u);
+  EXPECT_EQ(methods.size(), 8u);
   EXPECT_GT(late_pcm, late_none + 0.05);
 }
 

@@ -88,8 +88,9 @@ int main(int argc, char** argv) {
       std::vector<cf::EncodedAgent> sent;
       for (std::size_t a = 1; a < 3; ++a) {
         const cp::AgentFrame& agent = frame->agents[a];
-        sent.push_back(
-            cf::EncodeAndDetect(detector, cp::MakeSample(agent.cloud, cp::SensorHeight(agent))));
+        sent.push_back(cf::EncodeAndDetect(detector,
+                                           cp::MakeSample(agent.cloud, cp::SensorHeight(agent)),
+                                           /*scales=*/true));
       }
       const cp::AgentFrame& ego = frame->agents[0];
       const double height = cp::SensorHeight(ego);
@@ -123,11 +124,13 @@ int main(int argc, char** argv) {
       }
       for (const std::string& method : cf::IntermediateMethods()) {
         const codiff::Stopwatch w;
-        const cf::FeatureMap own = cf::EncodeAgent(detector, ego_sample);
+        const cf::FeatureMap own = cf::EncodeAgent(detector, ego_sample, cf::FusesScales(method));
         (void)cf::IntermediateFusion(learnt.count(method) ? *learnt[method] : detector, method,
                                      {&own, ego.lidar}, maps);
         ms[method].push_back(w.Milliseconds());
-        for (const auto& m : maps) bits[method].push_back(static_cast<double>(m.map->bits()));
+        for (const auto& m : maps) {
+          bits[method].push_back(static_cast<double>(cf::MessageBits(method, *m.map)));
+        }
       }
       // The feature path's stages.
       torch::NoGradGuard no_grad;
@@ -196,8 +199,8 @@ int main(int argc, char** argv) {
     for (const auto& [name, v] : stage) std::printf("  %-22s %8.1f\n", name.c_str(), Median(v));
     std::printf(
         "(none: the ego's detector pass; late: that and one NMS over the placed boxes; early: one "
-        "pass of the early-fusion weights over the merged sweeps; fcooper / attfuse / v2vnet / "
-        "v2xvit: the ego's encoder, warping, fusion, heads and decoding)\n");
+        "pass of the early-fusion weights over the merged sweeps; the feature methods: the ego's "
+        "encoder, warping, fusion, heads and decoding)\n");
   } catch (const std::exception& e) {
     std::fprintf(stderr, "fusion_bench: %s\n", e.what());
     return 1;
