@@ -83,10 +83,12 @@ std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) 
       return text.str();
     }
   }
-  if (r.size() != e.size()) {
+  // Scales the ego's map does not keep are not read.
+  if (e.size() > 1 && r.size() != e.size()) {
     return "feature map with " + std::to_string(r.size() - 1) + " scales, expected " +
            std::to_string(e.size() - 1);
   }
+  r.resize(std::min(r.size(), e.size()));
   for (const torch::Tensor& t : r) {
     if (!torch::isfinite(t).all().item<bool>()) return "feature map with non-finite values";
   }

@@ -144,9 +144,15 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
                 .find("feature map of shape [" + std::to_string(ego.channels()) + ", 5, "),
             std::string::npos)
       << CheckReceivedMap(small, ego);
-  // The scales are checked too: their count, and their values.
+  // The scales are checked too: their count, and their values; scales the ego's map does not
+  // keep are not read.
   EXPECT_EQ(CheckReceivedMap(EncodeAgent(detector, Cloud(2)), ego),
             "feature map with 0 scales, expected 3");
+  EXPECT_EQ(CheckReceivedMap(poisoned, EncodeAgent(detector, Cloud(1))),
+            "feature map with non-finite values");  // its neck's map is poisoned too
+  auto neck_only = std::make_shared<FeatureMap::Impl>(*other.impl());
+  neck_only->scales[2] = poisoned.impl()->scales[2];
+  EXPECT_EQ(CheckReceivedMap(FeatureMap(neck_only), EncodeAgent(detector, Cloud(1))), "");
   auto bad_scale = std::make_shared<FeatureMap::Impl>(*other.impl());
   bad_scale->scales[2] = poisoned.impl()->scales[2];
   EXPECT_EQ(CheckReceivedMap(FeatureMap(bad_scale), ego), "feature map with non-finite values");
