@@ -1,0 +1,1 @@
+codiff_test(diffusion_test SOURCES diffusion_test.cpp LIBS codiff_tcm)
