@@ -215,7 +215,16 @@ torch::Tensor WindowAttentionImpl::forward(const torch::Tensor& tokens) {
           .reshape({-1, per_branch, s * s, d});
     };
     const torch::Tensor q = windowed(qkv[0]), k = windowed(qkv[1]), v = windowed(qkv[2]);
-    const torch::Tensor bias = bias_[b].index({bias_index_[b]}).permute({2, 0, 1});  // [hb, s², s²]
+    torch::Tensor bias = bias_[b].index({bias_index_[b]}).permute({2, 0, 1});  // [hb, s², s²]
+    if (hp != h || wp != w) {
+      // Padded cells are no keys: -inf for them, per window [windows, 1, 1, s²].
+      torch::Tensor padded = torch::ones({hp, wp}, tokens.options());
+      padded.narrow(0, 0, h).narrow(1, 0, w).zero_();
+      padded =
+          padded.reshape({hp / s, s, wp / s, s}).permute({0, 2, 1, 3}).reshape({-1, 1, 1, s * s});
+      bias = bias.unsqueeze(0) +
+             padded.masked_fill(padded > 0.5, -std::numeric_limits<float>::infinity());
+    }
     const torch::Tensor attention = torch::softmax(
         q.matmul(k.transpose(-1, -2)) / std::sqrt(static_cast<double>(d)) + bias, -1);
     const torch::Tensor o = attention.matmul(v)

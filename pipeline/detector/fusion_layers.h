@@ -95,7 +95,7 @@ class WindowAttentionImpl : public torch::nn::Module {
   /// their count and `width` of `heads`.
   WindowAttentionImpl(int width, int heads, std::vector<int> windows);
   /// `tokens` [H, W, D] (normed) to the update [H, W, D]. Maps whose sides are not multiples of
-  /// a window are padded with zeros for that branch.
+  /// a window are padded for that branch; padded cells are no keys.
   torch::Tensor forward(const torch::Tensor& tokens);
 
  private:

@@ -9,6 +9,11 @@
 namespace codiff::pipeline::tcm {
 
 NoiseSchedule::NoiseSchedule(std::vector<double> beta) : beta_(std::move(beta)) {
+  for (std::size_t t = 0; t < beta_.size(); ++t) {
+    if (!(beta_[t] > 0.0 && beta_[t] < 1.0)) {
+      throw MakeError("noise schedule: beta_", t, " = ", beta_[t], ", expected in (0, 1)");
+    }
+  }
   double product = 1.0;
   for (const double b : beta_) alpha_bar_.push_back(product *= 1.0 - b);
 }

@@ -27,6 +27,7 @@ namespace codiff::pipeline::tcm {
 class NoiseSchedule {
  public:
   /// β_t linear from beta_start to beta_end over `steps` (DDPM's 1e-4 … 0.02 at T = 1000).
+  /// Every β must lie in (0, 1): @throws codiff::Error otherwise.
   static NoiseSchedule Linear(int steps, double beta_start = 1e-4, double beta_end = 0.02);
   /// ᾱ_t = f(t + 1) / f(0), f(u) = cos²((u / T + s) / (1 + s) · π / 2) (Nichol & Dhariwal), with
   /// β_t = 1 − ᾱ_t / ᾱ_{t−1} clipped at 0.999.

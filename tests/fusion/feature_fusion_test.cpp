@@ -224,6 +224,19 @@ TEST(V2XViT, AWindowOfTheWholeMapIsFullSelfAttention) {
   EXPECT_TRUE(torch::allclose(window->forward(map).view({16, 4}), expected, 1e-5, 1e-6));
 }
 
+TEST(V2XViT, APaddedWindowAttendsOnlyToItsRealCells) {
+  torch::manual_seed(31);
+  detail::WindowAttention window(4, 1, std::vector<int>{4});
+  torch::NoGradGuard no_grad;
+  const torch::Tensor map = torch::randn({3, 3, 4});  // padded to 4 × 4: 9 real cells
+  auto& qkv = *window->named_children()["qkv"]->as<torch::nn::Linear>();
+  auto& out = *window->named_children()["out"]->as<torch::nn::Linear>();
+  const std::vector<torch::Tensor> p = qkv.forward(map.reshape({9, 4})).chunk(3, -1);
+  const torch::Tensor expected =
+      out.forward(torch::softmax(p[0].matmul(p[1].t()) / 2.0, -1).matmul(p[2]));
+  EXPECT_TRUE(torch::allclose(window->forward(map).reshape({9, 4}), expected, 1e-5, 1e-6));
+}
+
 TEST(V2XViT, WindowsAreIndependentAndAMapNotAMultipleOfTheWindowKeepsItsShape) {
   torch::manual_seed(29);
   detail::WindowAttention window(4, 1, std::vector<int>{2});

@@ -38,6 +38,7 @@ TEST(NoiseSchedule, UnknownNamesAndStepCountsAreErrors) {
               "tcm config: unknown noise schedule 'sigmoid' (linear | cosine)");
   }
   EXPECT_THROW(NoiseSchedule::Named("linear", 0, "tcm"), Error);
+  EXPECT_THROW(NoiseSchedule::Linear(10, 0.0, 0.02), Error);  // β = 0: x̂0 would be 0 / 0
   EXPECT_THROW(ParseSampler("euler", "tcm"), Error);
   EXPECT_EQ(ParseSampler("ddim", "tcm"), Sampler::kDdim);
 }
