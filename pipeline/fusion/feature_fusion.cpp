@@ -32,6 +32,24 @@ void CheckAgents(const std::vector<AgentMap>& agents) {
 // [N, C, ny, nx] copy and reductions across its first dimension cost several times the
 // arithmetic on this CPU.
 
+LevelAgents::LevelAgents(const DetectorConfig& config, const std::vector<torch::Tensor>& ego,
+                         bool infrastructure)
+    : agents_(ego.size()) {
+  for (std::size_t i = 0; i < ego.size(); ++i) {
+    grids_.push_back(FeatureGrid::OfDetector(config, 1 << i));
+    agents_[i].push_back({ego[i], torch::ones({1, grids_[i].ny, grids_[i].nx}, ego[i].options()),
+                          infrastructure, 0.0});
+  }
+}
+
+void LevelAgents::Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s,
+                      bool infrastructure, double delay_s) {
+  for (std::size_t i = 0; i < agents_.size(); ++i) {
+    const WarpedFeatures w = WarpToEgo(maps.at(i), X_e_s, grids_[i]);
+    agents_[i].push_back({w.features, w.mask, infrastructure, delay_s});
+  }
+}
+
 StackedAgents Stack(const std::vector<AgentMap>& agents) {
   CheckAgents(agents);
   StackedAgents s;

@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "pipeline/detector/network.h"
+#include "pipeline/fusion/warp.h"
 
 namespace codiff::pipeline::fusion {
 
@@ -39,6 +40,24 @@ struct AgentMap {
   torch::Tensor mask;           ///< [1, ny, nx]: 1 where the agent sees the cell (ego: all ones)
   bool infrastructure = false;  ///< a roadside unit (V2X-ViT's agent types)
   double delay_s = 0.0;         ///< the message's age at fusion (V2X-ViT's delay encoding)
+};
+
+/// The agents of one fusion level by level, the ego first: one level for the neck's map, or
+/// Encode()'s block i at level i (2^i head cells per cell) for a multi-scale method. Run time
+/// and training both place their maps through it.
+class LevelAgents {
+ public:
+  /// `ego`: the ego's map of each level; it sees every cell.
+  LevelAgents(const DetectorConfig& config, const std::vector<torch::Tensor>& ego,
+              bool infrastructure);
+  /// A sender's maps (one per level, in its own G) warped into the ego's frame with X_e_s.
+  void Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s, bool infrastructure,
+           double delay_s);
+  const std::vector<std::vector<AgentMap>>& levels() const { return agents_; }
+
+ private:
+  std::vector<FeatureGrid> grids_;
+  std::vector<std::vector<AgentMap>> agents_;
 };
 
 /// The agents stacked as the learnt layers take them: maps [N, C, ny, nx], masks [N, 1, ny, nx],

@@ -123,17 +123,10 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     throw MakeError("intermediate fusion: ", method,
                     " fuses every scale and the ego's map has none (EncodeAgent's scales)");
   }
-  const std::size_t levels = scales ? ego.impl()->scales.size() : 1;
-  auto map_of = [scales](const FeatureMap& m, std::size_t i) -> const torch::Tensor& {
-    return scales ? m.impl()->scales[i] : m.impl()->features;
+  auto levels_of = [scales](const FeatureMap& m) {
+    return scales ? m.impl()->scales : std::vector<torch::Tensor>{m.impl()->features};
   };
-  std::vector<FeatureGrid> grids;
-  std::vector<std::vector<AgentMap>> agents(levels);
-  for (std::size_t i = 0; i < levels; ++i) {
-    grids.push_back(FeatureGrid::OfDetector(detector.config(), 1 << i));
-    agents[i].push_back({map_of(ego, i), torch::ones({1, grids[i].ny, grids[i].nx}),
-                         placed_ego.infrastructure, 0.0});
-  }
+  LevelAgents agents(detector.config(), levels_of(ego), placed_ego.infrastructure);
   for (std::size_t k = 0; k < others.size(); ++k) {
     const PlacedMap& placed = others[k];
     if (placed.map == nullptr || placed.map->empty()) continue;
@@ -142,22 +135,20 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
       continue;
     }
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
-    const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
-    for (std::size_t i = 0; i < levels; ++i) {
-      const WarpedFeatures w = WarpToEgo(map_of(*placed.map, i), X_e_s, grids[i]);
-      agents[i].push_back({w.features, w.mask, placed.infrastructure, placed.delay_s});
-    }
+    agents.Add(levels_of(*placed.map),
+               calib::Between(world_ego, calib::FromPlanarPose(placed.pose)), placed.infrastructure,
+               placed.delay_s);
   }
   detail::PointPillarsNetImpl& net = *detector.state().net;
   torch::Tensor fused;
   if (scales) {
     std::vector<torch::Tensor> batched;
-    for (const torch::Tensor& s : FuseAgentScales(method, agents, net)) {
+    for (const torch::Tensor& s : FuseAgentScales(method, agents.levels(), net)) {
       batched.push_back(s.unsqueeze(0));
     }
     fused = net.Neck(batched)[0];
   } else {
-    fused = FuseAgents(method, agents[0], net);
+    fused = FuseAgents(method, agents.levels()[0], net);
   }
   return detail::DecodeDetections(detector.config(),
                                   detector.state().net->Heads(fused.unsqueeze(0)));

@@ -24,9 +24,9 @@ class TrainingFusion final : public detail::BatchFusion {
                      const std::vector<DetectorSample>& batch) const override {
     std::vector<torch::Tensor> fused;
     for (std::size_t b = 0; b < batch.size(); ++b) {
-      const std::vector<std::vector<AgentMap>> agents =
+      const LevelAgents agents =
           Agents({features[static_cast<std::int64_t>(b)]}, batch[b], /*scales=*/false);
-      fused.push_back(FuseAgents(method_, agents[0], *detector_.state().net));
+      fused.push_back(FuseAgents(method_, agents.levels()[0], *detector_.state().net));
     }
     return torch::stack(fused);
   }
@@ -37,8 +37,8 @@ class TrainingFusion final : public detail::BatchFusion {
     for (std::size_t b = 0; b < batch.size(); ++b) {
       std::vector<torch::Tensor> own;
       for (const torch::Tensor& s : scales) own.push_back(s[static_cast<std::int64_t>(b)]);
-      const std::vector<torch::Tensor> maps =
-          FuseAgentScales(method_, Agents(own, batch[b], /*scales=*/true), *detector_.state().net);
+      const std::vector<torch::Tensor> maps = FuseAgentScales(
+          method_, Agents(own, batch[b], /*scales=*/true).levels(), *detector_.state().net);
       for (std::size_t i = 0; i < maps.size(); ++i) fused[i].push_back(maps[i]);
     }
     std::vector<torch::Tensor> out;
@@ -49,15 +49,9 @@ class TrainingFusion final : public detail::BatchFusion {
  private:
   // Per level (the neck's map, or each of Encode()'s scales), the sample's own map and its
   // senders' warped into its frame.
-  std::vector<std::vector<AgentMap>> Agents(const std::vector<torch::Tensor>& own,
-                                            const DetectorSample& sample, bool scales) const {
-    std::vector<std::vector<AgentMap>> agents(own.size());
-    std::vector<FeatureGrid> grids;
-    for (std::size_t i = 0; i < own.size(); ++i) {
-      grids.push_back(FeatureGrid::OfDetector(detector_.config(), scales ? 1 << i : 1));
-      agents[i].push_back({own[i], torch::ones({1, grids[i].ny, grids[i].nx}, own[i].options()),
-                           sample.infrastructure, 0.0});
-    }
+  LevelAgents Agents(const std::vector<torch::Tensor>& own, const DetectorSample& sample,
+                     bool scales) const {
+    LevelAgents agents(detector_.config(), own, sample.infrastructure);
     for (const DetectorSample::Sender& sender : sample.senders) {
       std::optional<detail::HeadOutput> out;
       {
@@ -73,12 +67,14 @@ class TrainingFusion final : public detail::BatchFusion {
         detector_.state().net->train();
       }
       if (!out) continue;
-      const calib::Pose2d X_e_s{sender.x_m, sender.y_m, sender.yaw};
-      for (std::size_t i = 0; i < own.size(); ++i) {
-        const WarpedFeatures w =
-            WarpToEgo(scales ? out->scales[i][0] : out->features[0], X_e_s, grids[i]);
-        agents[i].push_back({w.features, w.mask, sender.infrastructure, sender.delay_s});
+      std::vector<torch::Tensor> maps;
+      if (scales) {
+        for (const torch::Tensor& s : out->scales) maps.push_back(s[0]);
+      } else {
+        maps.push_back(out->features[0]);
       }
+      agents.Add(maps, calib::Pose2d{sender.x_m, sender.y_m, sender.yaw}, sender.infrastructure,
+                 sender.delay_s);
     }
     return agents;
   }
