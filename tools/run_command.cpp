@@ -143,25 +143,40 @@ void RunRun(const RunFlags& flags) {
   for (const std::string& method : flags.methods) {
     const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
     if (info == nullptr || info->message != pipeline::MessageKind::kFeatures) continue;
+    // An ablation runs on the weights of the method it ablates (codiff-base on codiff's).
+    const std::string& trained = info->trained_for();
     std::string file = fusion_files.count(method) ? fusion_files[method]
-                                                  : FindShippedWeights("fusion_" + method + ".pt");
+                       : fusion_files.count(trained)
+                           ? fusion_files[trained]
+                           : FindShippedWeights("fusion_" + trained + ".pt");
     if (file.empty() && info->learnt) {
-      throw MakeError("--methods: ", method,
-                      " has learnt fusion layers and no weights: give --fusion-weights ", method,
-                      "=FILE (codiff train fusion --method ", method, ")");
+      throw MakeError(
+          "--methods: ", method, " has learnt fusion layers and no weights: give --fusion-weights ",
+          trained, "=FILE (",
+          trained == "codiff" ? "codiff train tcm" : "codiff train fusion --method " + trained,
+          ")");
     }
     if (file.empty()) {
       fusion_description += "; " + method + " zero-shot on the detector's weights";
       fusion_used[method] = "none (zero-shot: " + weights + ")";
       continue;
     }
-    fusion_detectors.push_back(
-        std::make_unique<pipeline::Detector>(pipeline::Detector::Load(file)));
-    const std::string& trained_for = fusion_detectors.back()->config().trained_for;
-    if (trained_for != method) {
-      throw MakeError(file, ": weights trained for '", trained_for, "', given for '", method, "'");
+    // One detector per file: methods on the same weights share its encoder pass.
+    const pipeline::Detector* loaded = nullptr;
+    for (const auto& [m, f] : fusion_used) {
+      if (f == file && feature.count(m)) loaded = feature[m];
     }
-    feature[method] = fusion_detectors.back().get();
+    if (loaded == nullptr) {
+      fusion_detectors.push_back(
+          std::make_unique<pipeline::Detector>(pipeline::Detector::Load(file)));
+      loaded = fusion_detectors.back().get();
+    }
+    const std::string& trained_for = loaded->config().trained_for;
+    if (trained_for != trained) {
+      throw MakeError(file, ": weights trained for '", trained_for, "', given for '", method, "'",
+                      trained != method ? " (which runs on " + trained + "'s weights)" : "");
+    }
+    feature[method] = loaded;
     fusion_used[method] = file;
     fusion_description += "; " + method + " weights " + file;
   }

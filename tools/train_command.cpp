@@ -4,13 +4,19 @@
 //                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
 // codiff train fusion --method fcooper|attfuse|coalign|v2vnet|v2xvit [the same options]
 //                     [--senders N] [--sigma-min M] [--sigma-max M] [--delay-max MS]
+// codiff train tcm --stage ae|diffusion|finetune [the fusion options] [--compression-rate N]
+//                  [--condition none|add|concat] [--target fused|truth] [--start-step T]
+//                  [--detection-weight W]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
 // disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
 // DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.
 // `train fusion` fine-tunes the detector (default: the shipped weights) for a feature-fusion
 // method: each sample is an agent's sweep with its nearest senders' at noisy poses (and, with
 // --delay-max, of a tick up to that much earlier), their maps fused before the heads
-// (pipeline/fusion/training.h).
+// (pipeline/fusion/training.h). `train tcm` trains CoDiff's Time Calibration Module one stage at
+// a time (pipeline/tcm/tcm_trainer.h) over AttFuse's weights (default: the shipped ones): stage
+// ae makes weights trained for "codiff" with fresh TCM layers, diffusion and finetune continue
+// from the previous stage's (--init).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -18,6 +24,7 @@
 #include <filesystem>
 #include <fstream>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -28,6 +35,7 @@
 #include "pipeline/frame_source.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/training.h"
+#include "pipeline/tcm/tcm_trainer.h"
 #include "sim/config_io.h"
 #include "sim/error.h"
 #include "sim/files.h"
@@ -66,6 +74,11 @@ struct TrainFlags {
   std::string method;     ///< train fusion: the feature-fusion method
   int heads_first = 300;  ///< train fusion: steps in which only the heads learn
   pipeline::CooperativeSampling sampling;
+  std::string tcm_stage;  ///< train tcm: ae | diffusion | finetune
+  /// train tcm: settings of the TCM (unset: the init's, or the defaults at stage ae).
+  int compression_rate = 0, start_step = -1;
+  std::string condition, target;
+  double detection_weight = -1;
 };
 
 template <typename T>
@@ -115,12 +128,47 @@ void RunTrain(const TrainFlags& flags) {
   if (!(flags.rare_weight >= 1.0)) {
     throw MakeError("--rare-weight: expected a number >= 1, got ", flags.rare_weight);
   }
-  const bool fusion = !flags.method.empty();
-  // A fusion fine-tune starts from a detector and keeps its architecture.
-  const std::string init = fusion ? WeightsOrShipped(flags.init) : flags.init;
+  const bool tcm = !flags.tcm_stage.empty();
+  const bool fusion = !flags.method.empty() || tcm;
+  const pipeline::tcm::TcmStage stage =
+      tcm ? pipeline::tcm::ParseTcmStage(flags.tcm_stage, "--stage")
+          : pipeline::tcm::TcmStage::kAutoencoder;
+  // A fusion fine-tune starts from a detector and keeps its architecture; the TCM's first stage
+  // from AttFuse's weights (its base fusion), the others from the stage before.
+  std::string init = fusion ? WeightsOrShipped(flags.init) : flags.init;
+  if (tcm && flags.init.empty()) {
+    init = stage == pipeline::tcm::TcmStage::kAutoencoder ? FindShippedWeights("fusion_attfuse.pt")
+                                                          : "";
+    if (init.empty()) {
+      throw MakeError("train tcm --stage ", flags.tcm_stage,
+                      ": give --init WEIGHTS (the previous stage's detector.pt)");
+    }
+  }
   pipeline::DetectorConfig config = fusion ? pipeline::Detector::Load(init).config()
                                            : LoadConfigFile<pipeline::DetectorConfig>(flags.config);
-  if (fusion) config.trained_for = flags.method;
+  if (tcm) {
+    const bool fresh = stage == pipeline::tcm::TcmStage::kAutoencoder;
+    if (fresh && config.trained_for != "attfuse") {
+      throw MakeError(init, ": weights trained for '", config.trained_for,
+                      "'; the TCM's base fusion is AttFuse (weights trained for attfuse)");
+    }
+    if (!fresh && config.trained_for != "codiff") {
+      throw MakeError(init, ": weights trained for '", config.trained_for, "'; stage ",
+                      flags.tcm_stage,
+                      " continues weights trained for codiff (the previous stage's)");
+    }
+    if (fresh) config.tcm = pipeline::tcm::TcmConfig{};
+    config.trained_for = "codiff";
+    pipeline::tcm::TcmConfig& t = config.tcm;
+    if (flags.compression_rate > 0) t.compression_rate = flags.compression_rate;
+    if (!flags.condition.empty()) t.condition = flags.condition;
+    if (!flags.target.empty()) t.target = flags.target;
+    if (flags.start_step >= 0) t.start_step = flags.start_step;
+    if (flags.detection_weight >= 0) t.detection_weight = flags.detection_weight;
+    t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
+  } else if (fusion) {
+    config.trained_for = flags.method;
+  }
   // Merged sweeps fill 3-5 times the pillars of one sweep: early fusion's default budget is the
   // one `codiff run` gives the single-sweep detector on merged clouds.
   if (flags.fused && flags.config.empty()) config.grid.max_pillars = 48000;
@@ -145,12 +193,23 @@ void RunTrain(const TrainFlags& flags) {
   if (!init.empty() && !flags.resume) {
     detector.CopyWeightsFrom(pipeline::Detector::Load(init), init);
   }
-  pipeline::DetectorTrainer trainer(
-      &detector, train,
-      fusion ? pipeline::fusion::MakeTrainingFusion(detector, flags.method) : nullptr);
+  // The detector's trainer, or the TCM's: the loop below speaks to either through these.
+  std::unique_ptr<pipeline::DetectorTrainer> trainer;
+  std::unique_ptr<pipeline::tcm::TcmTrainer> tcm_trainer;
+  if (tcm) {
+    tcm_trainer = std::make_unique<pipeline::tcm::TcmTrainer>(&detector, train, stage);
+  } else {
+    trainer = std::make_unique<pipeline::DetectorTrainer>(
+        &detector, train,
+        fusion ? pipeline::fusion::MakeTrainingFusion(detector, flags.method) : nullptr);
+    trainer->TrainHeadsOnlyUntil(flags.heads_first);
+  }
+  auto steps_done = [&] { return tcm ? tcm_trainer->step() : trainer->step(); };
   pipeline::SampleMaker make_samples;
   if (fusion) {
-    trainer.TrainHeadsOnlyUntil(flags.heads_first);
+    pipeline::CooperativeSampling sampling_used = flags.sampling;
+    sampling_used.truth =
+        tcm && stage == pipeline::tcm::TcmStage::kDiffusion && config.tcm.target == "truth";
     if (!(flags.sampling.sigma_min <= flags.sampling.sigma_max)) {
       throw MakeError("--sigma-min: expected at most --sigma-max (", flags.sampling.sigma_max,
                       "), got ", flags.sampling.sigma_min);
@@ -161,7 +220,7 @@ void RunTrain(const TrainFlags& flags) {
     auto made = std::make_shared<std::uint64_t>(0);
     auto recent = std::make_shared<std::deque<pipeline::CooperativeFrame>>();
     make_samples =
-        [config, sampling = flags.sampling, made, recent,
+        [config, sampling = sampling_used, made, recent,
          seed = static_cast<std::uint64_t>(train.seed)](const pipeline::CooperativeFrame& frame) {
           if (!recent->empty() && recent->back().tick >= frame.tick)
             recent->clear();  // new episode
@@ -206,51 +265,69 @@ void RunTrain(const TrainFlags& flags) {
   auto next = [&] { return ahead ? ahead->Next() : stream.Next(); };
   const std::string checkpoint = out + "checkpoint.pt";
   if (flags.resume) {
-    trainer.LoadCheckpoint(checkpoint);
+    tcm ? tcm_trainer->LoadCheckpoint(checkpoint) : trainer->LoadCheckpoint(checkpoint);
     // The stream is deterministic: replay it to where the checkpoint left off.
-    ProgressBar replay("replay", trainer.step() * train.batch_size);
-    for (std::int64_t i = 0; i < trainer.step() * train.batch_size; ++i) {
+    ProgressBar replay("replay", steps_done() * train.batch_size);
+    for (std::int64_t i = 0; i < steps_done() * train.batch_size; ++i) {
       next();
       replay.Update(i + 1);
     }
     replay.Finish();
   }
-  std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
-              static_cast<long long>(detector.parameter_count()), train.steps, train.batch_size,
-              flags.scenarios.empty() ? "datasets" : "live simulation",
-              fusion ? (", feature fusion " + flags.method + " with up to " +
-                        std::to_string(flags.sampling.max_senders) + " senders" +
-                        (flags.sampling.max_delay_frames > 0
-                             ? ", delays up to " +
-                                   std::to_string(100 * flags.sampling.max_delay_frames) + " ms"
-                             : ""))
-                           .c_str()
-              : flags.fused ? ", fused sweeps (early fusion)"
-                            : "",
-              static_cast<long long>(flags.first_seed), init.empty() ? "" : ", starting from ",
-              init.c_str());
-  std::ofstream log(out + "log.csv", trainer.step() > 0 ? std::ios::app : std::ios::trunc);
-  if (trainer.step() == 0) log << "step,total,heatmap,box,uncertainty,objects,lr,seconds\n";
+  std::printf(
+      "training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
+      static_cast<long long>(tcm ? tcm_trainer->trained_parameters() : detector.parameter_count()),
+      train.steps, train.batch_size, flags.scenarios.empty() ? "datasets" : "live simulation",
+      fusion ? (", " +
+                (tcm ? "TCM stage " + flags.tcm_stage + " (target " + config.tcm.target +
+                           ", condition " + config.tcm.condition + ", compression " +
+                           std::to_string(config.tcm.compression_rate) + ")"
+                     : "feature fusion " + flags.method) +
+                " with up to " + std::to_string(flags.sampling.max_senders) + " senders" +
+                (flags.sampling.max_delay_frames > 0
+                     ? ", delays up to " + std::to_string(100 * flags.sampling.max_delay_frames) +
+                           " ms"
+                     : ""))
+                   .c_str()
+      : flags.fused ? ", fused sweeps (early fusion)"
+                    : "",
+      static_cast<long long>(flags.first_seed), init.empty() ? "" : ", starting from ",
+      init.c_str());
+  std::ofstream log(out + "log.csv", steps_done() > 0 ? std::ios::app : std::ios::trunc);
+  if (steps_done() == 0) {
+    log << (tcm ? "step,total,compression,diffusion,heatmap,box,objects,lr,seconds\n"
+                : "step,total,heatmap,box,uncertainty,objects,lr,seconds\n");
+  }
   ProgressBar progress("train", train.steps);
   const auto start = std::chrono::steady_clock::now();
   double smoothed = 0.0;
-  while (trainer.step() < train.steps) {
+  while (steps_done() < train.steps) {
     std::vector<pipeline::DetectorSample> batch;
     batch.reserve(static_cast<std::size_t>(train.batch_size));
     for (int b = 0; b < train.batch_size; ++b) batch.push_back(next());
-    const pipeline::StepLosses l = trainer.Step(std::move(batch));
-    smoothed = smoothed == 0.0 ? l.total : 0.98 * smoothed + 0.02 * l.total;
+    double total = 0, heatmap = 0, box = 0;
+    std::ostringstream row;
+    if (tcm) {
+      const pipeline::tcm::TcmStepLosses l = tcm_trainer->Step(std::move(batch));
+      total = l.total, heatmap = l.heatmap, box = l.box;
+      row << l.total << ',' << l.compression << ',' << l.diffusion << ',' << l.heatmap << ','
+          << l.box << ',' << l.objects << ',' << l.learning_rate;
+    } else {
+      const pipeline::StepLosses l = trainer->Step(std::move(batch));
+      total = l.total, heatmap = l.heatmap, box = l.box;
+      row << l.total << ',' << l.heatmap << ',' << l.box << ',' << l.uncertainty << ',' << l.objects
+          << ',' << l.learning_rate;
+    }
+    smoothed = smoothed == 0.0 ? total : 0.98 * smoothed + 0.02 * total;
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    log << trainer.step() << ',' << l.total << ',' << l.heatmap << ',' << l.box << ','
-        << l.uncertainty << ',' << l.objects << ',' << l.learning_rate << ',' << seconds << '\n';
+    log << steps_done() << ',' << row.str() << ',' << seconds << '\n';
     char note[96];
-    std::snprintf(note, sizeof(note), "loss %.3f (heatmap %.3f box %.3f)", smoothed, l.heatmap,
-                  l.box);
-    progress.Update(trainer.step(), note);
-    if (trainer.step() % flags.checkpoint_every == 0 || trainer.step() == train.steps) {
+    std::snprintf(note, sizeof(note), "loss %.3f (heatmap %.3f box %.3f)", smoothed, heatmap, box);
+    progress.Update(steps_done(), note);
+    if (steps_done() % flags.checkpoint_every == 0 || steps_done() == train.steps) {
       log.flush();
-      trainer.SaveCheckpoint(checkpoint);
+      tcm ? tcm_trainer->SaveCheckpoint(checkpoint) : trainer->SaveCheckpoint(checkpoint);
       detector.Save(out + "detector.pt");
     }
   }
@@ -258,6 +335,15 @@ void RunTrain(const TrainFlags& flags) {
   std::printf("frames simulated/read %lld in %lld episodes; wrote %sdetector.pt (%.2f MB)\n",
               static_cast<long long>(stream.frames()), static_cast<long long>(stream.episodes()),
               out.c_str(), fs::file_size(out + "detector.pt") / 1e6);
+}
+
+// What `train fusion` trains: every feature method but CoDiff's (`train tcm`).
+std::vector<std::string> FusionTrainedMethods() {
+  std::vector<std::string> methods;
+  for (const std::string& m : pipeline::fusion::IntermediateMethods()) {
+    if (m.rfind("codiff", 0) != 0) methods.push_back(m);
+  }
+  return methods;
 }
 
 // The options `train detector` and `train fusion` share.
@@ -294,6 +380,24 @@ void AddCommonOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(PositiveReal());
 }
 
+// The options of `train fusion` and `train tcm` that draw cooperative samples.
+void AddSamplingOptions(CLI::App* cmd, TrainFlags* flags) {
+  cmd->add_option("--senders", flags->sampling.max_senders, "nearest senders per sample")
+      ->check(IntAtLeast(0));
+  cmd->add_option("--sender-range", flags->sampling.range, "m: senders farther are left out")
+      ->check(PositiveReal());
+  cmd->add_option("--sigma-min", flags->sampling.sigma_min,
+                  "pose noise of a sample: sigma drawn in [min, max] (m = degrees)")
+      ->check(NonNegativeReal());
+  cmd->add_option("--sigma-max", flags->sampling.sigma_max, "see --sigma-min")
+      ->check(NonNegativeReal());
+  cmd->add_option_function<int>(
+         "--delay-max", [flags](int ms) { flags->sampling.max_delay_frames = ms / 100; },
+         "ms: each sender's message is of a tick k frames of 100 ms earlier, k uniform in "
+         "0..MS // 100 (default 0; train tcm: 100)")
+      ->check(IntAtLeast(0));
+}
+
 }  // namespace
 
 void AddTrainCommand(CLI::App* app) {
@@ -315,25 +419,39 @@ void AddTrainCommand(CLI::App* app) {
   AddCommonOptions(cmd, fusion.get());
   cmd->add_option("--method", fusion->method, "the feature-fusion method")
       ->required()
-      ->check(OneOf(pipeline::fusion::IntermediateMethods()));
+      ->check(OneOf(FusionTrainedMethods()));
   cmd->add_option("--heads-first", fusion->heads_first,
                   "steps in which only the heads learn, the encoder frozen (default 300)")
       ->check(IntAtLeast(0));
-  cmd->add_option("--senders", fusion->sampling.max_senders, "nearest senders per sample")
-      ->check(IntAtLeast(0));
-  cmd->add_option("--sender-range", fusion->sampling.range, "m: senders farther are left out")
-      ->check(PositiveReal());
-  cmd->add_option("--sigma-min", fusion->sampling.sigma_min,
-                  "pose noise of a sample: sigma drawn in [min, max] (m = degrees)")
-      ->check(NonNegativeReal());
-  cmd->add_option("--sigma-max", fusion->sampling.sigma_max, "see --sigma-min")
-      ->check(NonNegativeReal());
-  cmd->add_option_function<int>(
-         "--delay-max", [fusion](int ms) { fusion->sampling.max_delay_frames = ms / 100; },
-         "ms: each sender's message is of a tick k frames of 100 ms earlier, k uniform in "
-         "0..MS // 100 (default 0)")
-      ->check(IntAtLeast(0));
+  AddSamplingOptions(cmd, fusion.get());
   cmd->callback([fusion] { RunTrain(*fusion); });
+
+  auto tcm = std::make_shared<TrainFlags>();
+  tcm->sampling.max_delay_frames = 1;  // the paper's training: 100 ms
+  cmd = train->add_subcommand(
+      "tcm", "Train CoDiff's Time Calibration Module, one stage at a time, over AttFuse");
+  AddCommonOptions(cmd, tcm.get());
+  AddSamplingOptions(cmd, tcm.get());
+  cmd->add_option("--stage", tcm->tcm_stage, "ae, then diffusion, then finetune")
+      ->required()
+      ->check(OneOf(pipeline::tcm::TcmStageNames()));
+  cmd->add_option("--compression-rate", tcm->compression_rate,
+                  "tau: latent channels = feature channels / tau (default 32)")
+      ->check(IntAtLeast(1));
+  cmd->add_option("--condition", tcm->condition, "how the denoiser reads the agents' latents")
+      ->check(OneOf(pipeline::tcm::ConditionModes()));
+  cmd->add_option("--target", tcm->target,
+                  "the clean latent of stage diffusion: fused (the messages' base fusion) or "
+                  "truth (senders' sweeps of tick t, true poses)")
+      ->check(OneOf(pipeline::tcm::TcmTargets()));
+  cmd->add_option("--start-step", tcm->start_step,
+                  "t_start: sampling starts from the base latent noised to this step (default "
+                  "250 of 1000)")
+      ->check(IntAtLeast(0));
+  cmd->add_option("--detection-weight", tcm->detection_weight,
+                  "lambda of the detection loss in stages ae and diffusion (default 0.5)")
+      ->check(NonNegativeReal());
+  cmd->callback([tcm] { RunTrain(*tcm); });
 }
 
 }  // namespace codiff::tools

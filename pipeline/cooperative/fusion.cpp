@@ -160,6 +160,15 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
     sender.yaw = X_e_s.theta + sigma * M_PI / 180.0 * rng.Gaussian();
     sender.delay_s = then != nullptr ? frame.time - past[k - 1]->time : 0.0;
     sender.infrastructure = other.kind == sim::AgentKind::kRsu;
+    if (sampling.truth) {
+      const AgentFrame& now = frame.agents[a];
+      DetectorSample current = MakeSample(now.cloud, SensorHeight(now));
+      DetectorSample::Sender::Truth& t = sender.truth;
+      t.x = std::move(current.x), t.y = std::move(current.y), t.z = std::move(current.z);
+      t.intensity = std::move(current.intensity);
+      const calib::Pose2d X_true = calib::Between(world_ego, calib::FromPlanarPose(now.lidar));
+      t.x_m = X_true.x, t.y_m = X_true.y, t.yaw = X_true.theta;
+    }
     s.senders.push_back(std::move(sender));
   }
   s.boxes = TrainingBoxes(frame, ego_index, config, included);

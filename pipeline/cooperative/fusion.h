@@ -74,6 +74,9 @@ struct CooperativeSampling {
   /// Each sender's sweep and pose are of tick t − k, k drawn uniformly in 0..max_delay_frames
   /// (the ego's sweep and the boxes stay at t), when the frame of t − k is given.
   int max_delay_frames = 0;
+  /// Also give every sender its sweep of tick t with the true pose (DetectorSample::Sender::
+  /// truth): the TCM's testbed-only target.
+  bool truth = false;
 };
 
 /// A training sample for feature fusion: agent `ego_index`'s sweep in its G, its nearest senders

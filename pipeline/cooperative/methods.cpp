@@ -1,21 +1,42 @@
 #include "pipeline/cooperative/methods.h"
 
+#include <utility>
+
 namespace codiff::pipeline {
+
+namespace {
+
+MethodInfo Method(std::string name, MessageKind message, std::string summary, bool learnt = false,
+                  std::string weights_of = "") {
+  MethodInfo m;
+  m.name = std::move(name), m.message = message, m.summary = std::move(summary);
+  m.learnt = learnt, m.weights_of = std::move(weights_of);
+  return m;
+}
+
+}  // namespace
 
 const std::vector<MethodInfo>& CooperativeMethods() {
   static const std::vector<MethodInfo> kMethods{
-      {"none", MessageKind::kNothing, "ego-only: nothing received"},
-      {"late", MessageKind::kBoxes, "boxes placed with the believed poses, one rotated NMS"},
-      {"early", MessageKind::kPoints, "received sweeps merged, one detector pass"},
-      {"fcooper", MessageKind::kFeatures, "warped BEV maps, element-wise max (F-Cooper)"},
-      {"attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"},
-      {"coalign", MessageKind::kFeatures,
-       "warped maps of every backbone scale, element-wise max (CoAlign's fusion)"},
-      {"v2vnet", MessageKind::kFeatures, "warped BEV maps, message passing + ConvGRU (V2VNet)",
-       /*learnt=*/true},
-      {"v2xvit", MessageKind::kFeatures,
-       "warped BEV maps, agent-type and delay-aware attention + window attention (V2X-ViT)",
-       /*learnt=*/true},
+      Method("none", MessageKind::kNothing, "ego-only: nothing received"),
+      Method("late", MessageKind::kBoxes, "boxes placed with the believed poses, one rotated NMS"),
+      Method("early", MessageKind::kPoints, "received sweeps merged, one detector pass"),
+      Method("fcooper", MessageKind::kFeatures, "warped BEV maps, element-wise max (F-Cooper)"),
+      Method("attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"),
+      Method("coalign", MessageKind::kFeatures,
+             "warped maps of every backbone scale, element-wise max (CoAlign's fusion)"),
+      Method("v2vnet", MessageKind::kFeatures,
+             "warped BEV maps, message passing + ConvGRU (V2VNet)",
+             /*learnt=*/true),
+      Method("v2xvit", MessageKind::kFeatures,
+             "warped BEV maps, agent-type and delay-aware attention + window attention (V2X-ViT)",
+             /*learnt=*/true),
+      Method("codiff", MessageKind::kFeatures,
+             "warped BEV maps, AttFuse then latent conditional diffusion (CoDiff's TCM)",
+             /*learnt=*/true),
+      Method("codiff-base", MessageKind::kFeatures,
+             "codiff without diffusion: AttFuse through the latent codec", /*learnt=*/true,
+             /*weights_of=*/"codiff"),
   };
   return kMethods;
 }

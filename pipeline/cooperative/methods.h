@@ -10,6 +10,15 @@
 //   attfuse  features: warped BEV maps, per-cell attention across agents (AttFuse, Xu et al.)
 //   v2vnet   features: warped BEV maps, learnt message passing with a convolutional GRU (V2VNet,
 //            Wang et al.); it has no zero-shot form: its layers need weights trained for it
+//   coalign  features of every backbone scale, element-wise max at each (CoAlign's fusion)
+//   v2xvit   features: agent-type and delay-aware attention + window attention (V2X-ViT)
+//   codiff   features: AttFuse as the base fusion, then CoDiff's Time Calibration Module —
+//            latent conditional diffusion conditioned on every agent's latent (pipeline/tcm)
+//   codiff-base  codiff's weights without the diffusion: the base fusion through the latent
+//            codec, D(E(AttFuse)), then the heads
+//
+// With the aligners this gives the paper's ablation rows: codiff × pcm is CoDiff (PCM + TCM),
+// codiff × none the TCM alone, codiff-base × pcm PCM alone, codiff-base × none neither.
 //
 // A feature message also carries the sender's boxes (what calibration and the defence read,
 // as CoAlign's messages do); its size counts the map only, as the field's tables do.
@@ -28,12 +37,16 @@ struct MethodInfo {
   std::string summary;
   /// The fusion has learnt layers of its own: it runs only on weights trained for it.
   bool learnt = false;
+  /// The method whose weights it runs on, when not its own (an ablation of that method).
+  std::string weights_of;
+  /// The name its weights say they were trained for: weights_of, or its own.
+  const std::string& trained_for() const { return weights_of.empty() ? name : weights_of; }
 };
 
 /// Every method, in the order tables list them.
 const std::vector<MethodInfo>& CooperativeMethods();
 
-/// "none | late | early | fcooper | attfuse | v2vnet"
+/// "none | late | early | fcooper | attfuse | ..." in the registry's order
 std::string CooperativeMethodNames();
 
 /// The method called `name`, or nullptr.

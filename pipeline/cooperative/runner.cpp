@@ -95,7 +95,7 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
                       "', which is not a feature-fusion method");
     }
     const std::string& trained_for = weights->config().trained_for;
-    if ((trained_for != "single" || info->learnt) && trained_for != method) {
+    if ((trained_for != "single" || info->learnt) && trained_for != info->trained_for()) {
       throw MakeError("cooperative run: weights trained for '", trained_for, "' given for '",
                       method, "'");
     }
@@ -162,10 +162,18 @@ void CooperativeRunner::Perceive(const CooperativeFrame& frame) {
     GroundToLidar(height, &encoded.boxes);
     detected[agent.id] = std::move(encoded.boxes);
     auto& maps = features_[frame.tick][agent.id];
+    // Methods on the same weights (an ablation and its method) share one pass.
+    std::map<std::pair<const Detector*, bool>, fusion::FeatureMap> passes;
     for (const std::string& m : FeatureMethods()) {
       const Detector& d = FeatureDetector(m);
-      maps[m] =
-          &d == &detector_ ? encoded.map : fusion::EncodeAgent(d, sample, fusion::FusesScales(m));
+      const std::pair<const Detector*, bool> key{&d, fusion::FusesScales(m)};
+      if (&d == &detector_) {
+        maps[m] = encoded.map;
+      } else if (const auto it = passes.find(key); it != passes.end()) {
+        maps[m] = it->second;
+      } else {
+        maps[m] = passes[key] = fusion::EncodeAgent(d, sample, key.second);
+      }
     }
   }
 }

@@ -13,7 +13,7 @@ add_library(codiff_detector
 )
 codiff_target_defaults(codiff_detector)
 target_link_libraries(codiff_detector
-  PUBLIC codiff_pipeline
+  PUBLIC codiff_pipeline codiff_tcm
   PRIVATE ${TORCH_LIBRARIES} yaml-cpp)
 # Torch's headers are not warning-clean under -Wpedantic -Wshadow.
 target_include_directories(codiff_detector SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})

@@ -151,14 +151,18 @@ void Detector::CopyWeightsFrom(const Detector& other, const std::string& source)
                     "loss and postprocess may differ)");
   }
   torch::NoGradGuard no_grad;
-  // A fusion method's layers (fusion_layers.h) keep their initial values when the source lacks
-  // them (a detector starting a fine-tune); every other layer is the source's.
+  // A fusion method's layers (fusion_layers.h, the TCM's) keep their initial values when the
+  // source lacks them (a detector starting a fine-tune) or has them in another shape (a TCM
+  // variant of another condition mode or compression rate); every other layer is the source's.
   auto copy = [&source](const auto& into, const auto& from) {
     for (auto& item : into) {
-      if (const torch::Tensor* t = from.find(item.key())) {
+      const torch::Tensor* t = from.find(item.key());
+      const bool fusion = detail::IsFusionLayer(item.key());
+      if (t != nullptr && t->sizes() == item.value().sizes()) {
         item.value().copy_(*t);
-      } else if (!detail::IsFusionLayer(item.key())) {
-        throw MakeError(source, ": has no '", item.key(), "'");
+      } else if (!fusion) {
+        throw MakeError(source, ": has no '", item.key(), "'",
+                        t != nullptr ? " of the detector's shape" : "");
       }
     }
   };

@@ -45,7 +45,7 @@ bool Divides(double length, double step) {
 
 const std::vector<std::string>& TrainedForValues() {
   static const std::vector<std::string> kValues{"single",  "early",  "fcooper", "attfuse",
-                                                "coalign", "v2vnet", "v2xvit"};
+                                                "coalign", "v2vnet", "v2xvit",  "codiff"};
   return kValues;
 }
 
@@ -120,6 +120,9 @@ void DetectorConfig::Validate(const std::string& source) const {
           "(0, 1]");
   Require(postprocess.pre_nms_top >= 1 && postprocess.max_detections >= 1, source, "postprocess",
           "pre_nms_top and max_detections >= 1");
+  if (trained_for == "codiff") {
+    tcm.Validate(source, network.upsample_channels * static_cast<int>(network.channels.size()));
+  }
 }
 
 int HeadConfig::GroupOf(sim::ActorClass cls) const {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "pipeline/evaluator.h"
+#include "pipeline/tcm/tcm_config.h"
 #include "sim/world_state.h"
 
 namespace codiff::pipeline {
@@ -119,6 +120,8 @@ struct DetectorConfig {
   /// What the weights were trained on: "single" (one agent's sweep), "early" (merged sweeps) or
   /// the feature-fusion method whose fused maps the heads learnt (pipeline/cooperative/methods.h).
   std::string trained_for = "single";
+  /// The Time Calibration Module of weights trained for "codiff" (read only then).
+  tcm::TcmConfig tcm;
   template <class A>
   void Serialize(A* a) {
     a->Visit("trained_for", &trained_for);
@@ -127,6 +130,7 @@ struct DetectorConfig {
     a->Visit("head", &head);
     a->Visit("loss", &loss);
     a->Visit("postprocess", &postprocess);
+    a->Visit("tcm", &tcm);
   }
 
   /// Checks ranges and consistency, with upper bounds (2048 pillars a side, 8 blocks of at most

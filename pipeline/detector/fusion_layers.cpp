@@ -5,6 +5,7 @@
 #include <utility>
 #include <vector>
 
+#include "pipeline/tcm/tcm_layers.h"
 #include "sim/error.h"
 
 namespace codiff::pipeline::detail {
@@ -97,7 +98,7 @@ torch::Tensor V2VNetLayersImpl::forward(const torch::Tensor& maps, const torch::
 }
 
 bool IsFusionLayer(const std::string& key) {
-  for (const char* module : {kV2VNetModule, kV2XViTModule}) {
+  for (const char* module : {kV2VNetModule, kV2XViTModule, tcm::kTcmModule}) {
     if (key.rfind(std::string(module) + ".", 0) == 0) return true;
   }
   return false;

@@ -113,6 +113,8 @@ PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_
   } else if (config.trained_for == kV2XViTModule) {
     v2xvit_ = register_module(kV2XViTModule, V2XViTLayers(head_in, kV2XViTWidth, kV2XViTLayers,
                                                           kV2XViTHeads, V2XViTWindows()));
+  } else if (config.trained_for == "codiff") {
+    tcm_ = register_module(tcm::kTcmModule, tcm::TcmLayers(head_in, config.tcm));
   }
   // Focal-loss prior: every cell starts at p ~ 0.1 (CenterPoint's -2.19), so background does not
   // swamp the first steps.

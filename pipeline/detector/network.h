@@ -21,6 +21,8 @@
 #include "pipeline/detector/detector_config.h"
 #include "pipeline/detector/fusion_layers.h"
 #include "pipeline/detector/pillars.h"
+#include "pipeline/detector/trainer.h"
+#include "pipeline/tcm/tcm_layers.h"
 
 namespace codiff::pipeline::detail {
 
@@ -61,6 +63,8 @@ class PointPillarsNetImpl : public torch::nn::Module {
   V2VNetLayers v2vnet() const { return v2vnet_; }
   /// The V2X-ViT layers of weights trained for "v2xvit", null otherwise.
   V2XViTLayers v2xvit() const { return v2xvit_; }
+  /// The Time Calibration Module of weights trained for "codiff" (pipeline/tcm), null otherwise.
+  tcm::TcmLayers tcm() const { return tcm_; }
 
  private:
   torch::Tensor Scatter(const torch::Tensor& pillar_features, const PillarTensors& input) const;
@@ -73,6 +77,7 @@ class PointPillarsNetImpl : public torch::nn::Module {
   torch::nn::Conv2d heatmap_head_{nullptr}, box_head_{nullptr}, variance_head_{nullptr};
   V2VNetLayers v2vnet_{nullptr};
   V2XViTLayers v2xvit_{nullptr};
+  tcm::TcmLayers tcm_{nullptr};
 };
 TORCH_MODULE(PointPillarsNet);
 
@@ -86,6 +91,16 @@ struct TargetTensors {
 };
 
 TargetTensors ToTensors(const std::vector<HeadTargets>& targets, const DetectorConfig& config);
+
+/// A training batch as the network takes it: augmented (when asked, drawn from the training
+/// seed, `step` and the sample's index) and pillarised, with its head targets.
+struct TrainingBatch {
+  PillarTensors input;
+  TargetTensors targets;
+  int objects = 0;  ///< regression targets
+};
+TrainingBatch PrepareBatch(const DetectorConfig& detector, const TrainConfig& config,
+                           std::int64_t step, std::vector<DetectorSample>* batch, bool augment);
 
 struct Losses {
   torch::Tensor total, heatmap, box, uncertainty;
@@ -155,6 +170,12 @@ std::string StateDigest(const DetectorState& state, const std::string& config_ya
 /// @throws codiff::Error naming `path` and `what` on a missing or different digest.
 void CheckStateDigest(torch::serialize::InputArchive& archive, const DetectorState& state,
                       const std::string& path, const char* what);
+
+/// Opens a checkpoint SaveArchive wrote: checks its architecture tag and that its config is
+/// `state`'s, loads its network into `state.net` and checks the digest; the caller reads its own
+/// entries (optimiser, step) from the archive returned. @throws codiff::Error naming `path`
+/// (c10::Error for an unreadable entry).
+torch::serialize::InputArchive OpenCheckpoint(DetectorState& state, const std::string& path);
 
 /// Writes `net` (and whatever `extra` adds) with the architecture tag, the config and the digest,
 /// atomically (temp file + rename). @throws codiff::Error naming `path`.

@@ -52,18 +52,66 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
   // A sender's points stay in its own G: p_e = R(yaw) p_s + t. Mirroring both frames (M p_e,
   // M p_s) turns the pose into (t_x, -t_y, -yaw); turning the ego by `angle` and scaling both by
   // k gives R(angle + yaw) and k R(angle) t.
-  for (DetectorSample::Sender& sender : sample->senders) {
-    for (std::size_t i = 0; i < sender.x.size(); ++i) {
-      sender.x[i] *= static_cast<float>(scale);
-      sender.y[i] *= sign * static_cast<float>(scale);
-      sender.z[i] *= static_cast<float>(scale);
+  auto move_sender = [&](std::vector<float>* px, std::vector<float>* py, std::vector<float>* pz,
+                         double* x_m, double* y_m, double* yaw) {
+    for (std::size_t i = 0; i < px->size(); ++i) {
+      (*px)[i] *= static_cast<float>(scale);
+      (*py)[i] *= sign * static_cast<float>(scale);
+      (*pz)[i] *= static_cast<float>(scale);
     }
-    const double x = sender.x_m, y = sign * sender.y_m;
-    sender.x_m = c * x - s * y;
-    sender.y_m = s * x + c * y;
-    sender.yaw = sim::WrapAngle(sign * sender.yaw + angle);
+    const double x = *x_m, y = sign * *y_m;
+    *x_m = c * x - s * y;
+    *y_m = s * x + c * y;
+    *yaw = sim::WrapAngle(sign * *yaw + angle);
+  };
+  for (DetectorSample::Sender& sender : sample->senders) {
+    move_sender(&sender.x, &sender.y, &sender.z, &sender.x_m, &sender.y_m, &sender.yaw);
+    DetectorSample::Sender::Truth& t = sender.truth;
+    move_sender(&t.x, &t.y, &t.z, &t.x_m, &t.y_m, &t.yaw);
   }
 }
+
+namespace detail {
+
+TrainingBatch PrepareBatch(const DetectorConfig& c, const TrainConfig& config, std::int64_t step,
+                           std::vector<DetectorSample>* batch, bool augment) {
+  std::vector<PillarBatch> pillars(batch->size());
+  std::vector<const PillarBatch*> pointers;
+  std::vector<HeadTargets> head_targets;
+  Pillarizer pillarizer(c.grid);
+  TrainingBatch out;
+  for (std::size_t b = 0; b < batch->size(); ++b) {
+    DetectorSample& sample = (*batch)[b];
+    if (augment) {
+      Augment(config, static_cast<std::uint64_t>(config.seed) * 1000003u + step * 64 + b, &sample);
+    }
+    pillarizer.Run(sample.x.data(), sample.y.data(), sample.z.data(), sample.intensity.data(),
+                   sample.x.size(), &pillars[b]);
+    pointers.push_back(&pillars[b]);
+    head_targets.push_back(BuildTargets(c, sample.boxes));
+    out.objects += head_targets.back().objects;
+  }
+  out.targets = ToTensors(head_targets, c);
+  out.input = ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny());
+  return out;
+}
+
+torch::serialize::InputArchive OpenCheckpoint(DetectorState& state, const std::string& path) {
+  if (!fs::is_regular_file(path)) throw MakeError(path, ": no such checkpoint");
+  torch::serialize::InputArchive archive, model;
+  archive.load_from(path);
+  const std::string stored = ReadArchiveConfig(archive, path, "checkpoint");
+  if (DetectorConfigToYaml(ParseDetectorConfig(stored, path + " (codiff_config)")) !=
+      DetectorConfigToYaml(state.config)) {
+    throw MakeError(path, ": checkpoint was made with a different detector config");
+  }
+  archive.read("model", model);
+  state.net->load(model);
+  CheckStateDigest(archive, state, path, "checkpoint");
+  return archive;
+}
+
+}  // namespace detail
 
 struct DetectorTrainer::Optimizer {
   torch::optim::Adam adam;
@@ -80,42 +128,28 @@ DetectorTrainer::DetectorTrainer(Detector* detector, const TrainConfig& config,
 
 DetectorTrainer::~DetectorTrainer() = default;
 
-double DetectorTrainer::LearningRate() const {
-  const double base = config_.learning_rate;
-  if (step_ < config_.warmup_steps) return base * (step_ + 1) / config_.warmup_steps;
-  const double progress = static_cast<double>(step_ - config_.warmup_steps) /
-                          std::max(1, config_.steps - config_.warmup_steps);
-  const double floor = config_.final_learning_rate_fraction;
+double ScheduledLearningRate(const TrainConfig& config, std::int64_t step) {
+  const double base = config.learning_rate;
+  if (step < config.warmup_steps) return base * (step + 1) / config.warmup_steps;
+  const double progress = static_cast<double>(step - config.warmup_steps) /
+                          std::max(1, config.steps - config.warmup_steps);
+  const double floor = config.final_learning_rate_fraction;
   return base * (floor + (1 - floor) * 0.5 * (1 + std::cos(M_PI * std::min(1.0, progress))));
 }
 
 StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment) {
   detail::DetectorState& state = detector_->state();
   const DetectorConfig& c = state.config;
-  std::vector<PillarBatch> pillars(batch.size());
-  std::vector<const PillarBatch*> pointers;
-  std::vector<HeadTargets> head_targets;
-  Pillarizer pillarizer(c.grid);
-  for (std::size_t b = 0; b < batch.size(); ++b) {
-    if (augment) {
-      Augment(config_, static_cast<std::uint64_t>(config_.seed) * 1000003u + step_ * 64 + b,
-              &batch[b]);
-    }
-    pillarizer.Run(batch[b].x.data(), batch[b].y.data(), batch[b].z.data(),
-                   batch[b].intensity.data(), batch[b].x.size(), &pillars[b]);
-    pointers.push_back(&pillars[b]);
-    head_targets.push_back(BuildTargets(c, batch[b].boxes));
-  }
-  const detail::TargetTensors targets = detail::ToTensors(head_targets, c);
+  const detail::TrainingBatch prepared = detail::PrepareBatch(c, config_, step_, &batch, augment);
+  const detail::TargetTensors& targets = prepared.targets;
+  const detail::PillarTensors& input = prepared.input;
   state.net->train();
   StepLosses out;
-  out.learning_rate = LearningRate();
+  out.learning_rate = ScheduledLearningRate(config_, step_);
   for (auto& group : optimizer_->adam.param_groups()) {
     static_cast<torch::optim::AdamOptions&>(group.options()).lr(out.learning_rate);
   }
   optimizer_->adam.zero_grad();
-  const detail::PillarTensors input =
-      detail::ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny());
   detail::HeadOutput head;
   if (!fusion_) {
     head = state.net->forward(input);
@@ -157,7 +191,7 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
   out.heatmap = l.heatmap.item<double>();
   out.box = l.box.item<double>();
   out.uncertainty = l.uncertainty.item<double>();
-  for (const HeadTargets& t : head_targets) out.objects += t.objects;
+  out.objects = prepared.objects;
   return out;
 }
 
@@ -171,21 +205,12 @@ void DetectorTrainer::SaveCheckpoint(const std::string& path) const {
 }
 
 void DetectorTrainer::LoadCheckpoint(const std::string& path) {
-  if (!fs::is_regular_file(path)) throw MakeError(path, ": no such checkpoint");
   try {
-    torch::serialize::InputArchive archive, model, optimizer;
-    archive.load_from(path);
-    const std::string stored = detail::ReadArchiveConfig(archive, path, "checkpoint");
-    if (DetectorConfigToYaml(ParseDetectorConfig(stored, path + " (codiff_config)")) !=
-        DetectorConfigToYaml(detector_->config())) {
-      throw MakeError(path, ": checkpoint was made with a different detector config");
-    }
+    torch::serialize::InputArchive archive = detail::OpenCheckpoint(detector_->state(), path);
+    torch::serialize::InputArchive optimizer;
     c10::IValue step;
-    archive.read("model", model);
     archive.read("optimizer", optimizer);
     archive.read("step", step);
-    detector_->state().net->load(model);
-    detail::CheckStateDigest(archive, detector_->state(), path, "checkpoint");
     optimizer_->adam.load(optimizer);
     step_ = step.toInt();
   } catch (const c10::Error& e) {

@@ -46,6 +46,9 @@ struct StepLosses {
   double learning_rate = 0;
 };
 
+/// The learning rate of step `step`: linear warm-up, then cosine decay to the final fraction.
+double ScheduledLearningRate(const TrainConfig& config, std::int64_t step);
+
 /// Global augmentation of a sample (points and boxes together), drawn from `seed`.
 void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample);
 
@@ -80,8 +83,6 @@ class DetectorTrainer {
   void LoadCheckpoint(const std::string& path);
 
  private:
-  double LearningRate() const;
-
   Detector* detector_;
   TrainConfig config_;
   struct Optimizer;

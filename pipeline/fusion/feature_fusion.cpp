@@ -103,9 +103,11 @@ void CheckMethod(const std::string& who, const std::string& method,
     for (const std::string& m : methods) names += (names.empty() ? "" : " | ") + m;
     throw MakeError(who, ": unknown method '", method, "' (", names, ")");
   }
-  if ((method == "v2vnet" && !net.v2vnet()) || (method == "v2xvit" && !net.v2xvit())) {
-    throw MakeError(who, ": ", method,
-                    " needs weights trained for it (codiff train fusion --method ", method,
+  if ((method == "v2vnet" && !net.v2vnet()) || (method == "v2xvit" && !net.v2xvit()) ||
+      ((method == "codiff" || method == "codiff-base") && !net.tcm())) {
+    throw MakeError(who, ": ", method, " needs weights trained for it (",
+                    method.rfind("codiff", 0) == 0 ? "codiff train tcm"
+                                                   : "codiff train fusion --method " + method,
                     "); these have none of its layers");
   }
 }
@@ -124,6 +126,10 @@ std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
   return fused;
 }
 
+namespace {
+constexpr std::uint64_t kTcmSeed = 0x434f444946ULL;
+}  // namespace
+
 torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
                          const detail::PointPillarsNetImpl& net) {
   CheckMethod("feature fusion", method, net);
@@ -134,6 +140,15 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   if (method == "attfuse") return AttentionFusion(agents);
   const StackedAgents s = Stack(agents);
   if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
+  if (method == "codiff") {
+    // The TCM over AttFuse as the base fusion; the start noise is the same every frame, so
+    // that a frame's boxes do not depend on what ran before it.
+    return net.tcm()->Fuse(AttentionFusion(agents), s.maps, s.masks, kTcmSeed);
+  }
+  if (method == "codiff-base") {
+    tcm::LatentCodec codec = net.tcm()->codec();
+    return codec->Decode(codec->Encode(AttentionFusion(agents).unsqueeze(0)))[0];
+  }
   return net.v2xvit()->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
 }
 

@@ -60,6 +60,14 @@ class LevelAgents {
   std::vector<std::vector<AgentMap>> agents_;
 };
 
+/// A training sample's agents level by level: its own maps `own` (with gradients, as given) and
+/// its senders' (DetectorSample::senders), each encoded by `detector` in eval mode without
+/// gradients, as at run time, and warped with the believed pose; with `truth`, each sender's
+/// sweep of tick t with its true pose instead (Sender::truth; @throws codiff::Error where a
+/// sample lacks them). The network's training mode is kept.
+LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tensor>& own,
+                         const DetectorSample& sample, bool scales, bool truth = false);
+
 /// The agents stacked as the learnt layers take them: maps [N, C, ny, nx], masks [N, 1, ny, nx],
 /// and per agent its type and its message's age. @throws codiff::Error as MaxFusion.
 struct StackedAgents {

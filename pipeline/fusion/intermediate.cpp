@@ -96,8 +96,8 @@ std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) 
 }
 
 const std::vector<std::string>& IntermediateMethods() {
-  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "coalign", "v2vnet",
-                                                 "v2xvit"};
+  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "coalign",    "v2vnet",
+                                                 "v2xvit",  "codiff",  "codiff-base"};
   return kMethods;
 }
 

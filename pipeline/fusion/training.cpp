@@ -11,6 +11,45 @@
 
 namespace codiff::pipeline::fusion {
 
+LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tensor>& own,
+                         const DetectorSample& sample, bool scales, bool truth) {
+  LevelAgents agents(detector.config(), own, sample.infrastructure);
+  for (const DetectorSample::Sender& sender : sample.senders) {
+    const DetectorSample::Sender::Truth& t = sender.truth;
+    if (truth && t.x.empty() && !sender.x.empty()) {
+      throw MakeError(
+          "fusion training: a sample without its senders' true sweeps (sampling's truth)");
+    }
+    std::optional<detail::HeadOutput> out;
+    {
+      // As at run time: eval mode (batch norm's running statistics, which the ego's training
+      // batches keep up to date), no gradients. The ego's pass and the heads stay in training
+      // mode.
+      torch::NoGradGuard no_grad;
+      const bool training = detector.state().net->is_training();
+      detector.state().net->eval();
+      DetectorSample sweep;
+      sweep.x = truth ? t.x : sender.x, sweep.y = truth ? t.y : sender.y;
+      sweep.z = truth ? t.z : sender.z;
+      sweep.intensity = truth ? t.intensity : sender.intensity;
+      out = detail::Forward(detector.state(), sweep);
+      detector.state().net->train(training);
+    }
+    if (!out) continue;
+    std::vector<torch::Tensor> maps;
+    if (scales) {
+      for (const torch::Tensor& s : out->scales) maps.push_back(s[0]);
+    } else {
+      maps.push_back(out->features[0]);
+    }
+    agents.Add(maps,
+               truth ? calib::Pose2d{t.x_m, t.y_m, t.yaw}
+                     : calib::Pose2d{sender.x_m, sender.y_m, sender.yaw},
+               sender.infrastructure, truth ? 0.0 : sender.delay_s);
+  }
+  return agents;
+}
+
 namespace {
 
 class TrainingFusion final : public detail::BatchFusion {
@@ -25,7 +64,8 @@ class TrainingFusion final : public detail::BatchFusion {
     std::vector<torch::Tensor> fused;
     for (std::size_t b = 0; b < batch.size(); ++b) {
       const LevelAgents agents =
-          Agents({features[static_cast<std::int64_t>(b)]}, batch[b], /*scales=*/false);
+          SampleAgents(detector_, {features[static_cast<std::int64_t>(b)]}, batch[b],
+                       /*scales=*/false);
       fused.push_back(FuseAgents(method_, agents.levels()[0], *detector_.state().net));
     }
     return torch::stack(fused);
@@ -37,8 +77,9 @@ class TrainingFusion final : public detail::BatchFusion {
     for (std::size_t b = 0; b < batch.size(); ++b) {
       std::vector<torch::Tensor> own;
       for (const torch::Tensor& s : scales) own.push_back(s[static_cast<std::int64_t>(b)]);
-      const std::vector<torch::Tensor> maps = FuseAgentScales(
-          method_, Agents(own, batch[b], /*scales=*/true).levels(), *detector_.state().net);
+      const std::vector<torch::Tensor> maps =
+          FuseAgentScales(method_, SampleAgents(detector_, own, batch[b], /*scales=*/true).levels(),
+                          *detector_.state().net);
       for (std::size_t i = 0; i < maps.size(); ++i) fused[i].push_back(maps[i]);
     }
     std::vector<torch::Tensor> out;
@@ -47,38 +88,6 @@ class TrainingFusion final : public detail::BatchFusion {
   }
 
  private:
-  // Per level (the neck's map, or each of Encode()'s scales), the sample's own map and its
-  // senders' warped into its frame.
-  LevelAgents Agents(const std::vector<torch::Tensor>& own, const DetectorSample& sample,
-                     bool scales) const {
-    LevelAgents agents(detector_.config(), own, sample.infrastructure);
-    for (const DetectorSample::Sender& sender : sample.senders) {
-      std::optional<detail::HeadOutput> out;
-      {
-        // As at run time: eval mode (batch norm's running statistics, which the ego's training
-        // batches keep up to date), no gradients. The ego's pass and the heads stay in training
-        // mode.
-        torch::NoGradGuard no_grad;
-        detector_.state().net->eval();
-        DetectorSample sweep;
-        sweep.x = sender.x, sweep.y = sender.y, sweep.z = sender.z;
-        sweep.intensity = sender.intensity;
-        out = detail::Forward(detector_.state(), sweep);
-        detector_.state().net->train();
-      }
-      if (!out) continue;
-      std::vector<torch::Tensor> maps;
-      if (scales) {
-        for (const torch::Tensor& s : out->scales) maps.push_back(s[0]);
-      } else {
-        maps.push_back(out->features[0]);
-      }
-      agents.Add(maps, calib::Pose2d{sender.x_m, sender.y_m, sender.yaw}, sender.infrastructure,
-                 sender.delay_s);
-    }
-    return agents;
-  }
-
   const Detector& detector_;
   std::string method_;
 };
@@ -88,6 +97,9 @@ class TrainingFusion final : public detail::BatchFusion {
 std::shared_ptr<const detail::BatchFusion> MakeTrainingFusion(const Detector& detector,
                                                               const std::string& method) {
   CheckMethod("fusion training", method, *detector.state().net);
+  if (method == "codiff" || method == "codiff-base") {
+    throw MakeError("fusion training: ", method, " trains stage by stage (codiff train tcm)");
+  }
   return std::make_shared<TrainingFusion>(detector, method);
 }
 

@@ -1,9 +1,20 @@
 # codiff_tcm: the Time Calibration Module — noise schedules and the DDPM / DDIM samplers over a
-# denoiser callback (libtorch, CPU).
+# denoiser callback, the latent codec and the denoiser UNet (libtorch, CPU); its settings are
+# torch-free (tcm_config.h), stored with the detector's config.
 add_library(codiff_tcm
   diffusion.cpp
+  tcm_config.cpp
+  tcm_layers.cpp
 )
 codiff_target_defaults(codiff_tcm)
 target_link_libraries(codiff_tcm PUBLIC codiff_sim ${TORCH_LIBRARIES})
 # Torch's headers are not warning-clean under -Wpedantic -Wshadow.
 target_include_directories(codiff_tcm SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
+
+# codiff_tcm_training: `codiff train tcm`'s stages over cooperative samples (the base fusion
+# comes from pipeline/fusion).
+add_library(codiff_tcm_training
+  tcm_trainer.cpp
+)
+codiff_target_defaults(codiff_tcm_training)
+target_link_libraries(codiff_tcm_training PUBLIC codiff_fusion codiff_tcm)

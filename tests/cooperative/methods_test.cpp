@@ -14,6 +14,7 @@ namespace {
 
 TEST(CooperativeMethods, EachNameOnceAndEveryFeatureMethodIsRunnable) {
   std::set<std::string> names;
+  std::size_t ablations = 0;
   const auto& intermediate = fusion::IntermediateMethods();
   for (const MethodInfo& m : CooperativeMethods()) {
     EXPECT_TRUE(names.insert(m.name).second) << m.name;
@@ -23,13 +24,21 @@ TEST(CooperativeMethods, EachNameOnceAndEveryFeatureMethodIsRunnable) {
     EXPECT_EQ(m.message == MessageKind::kFeatures, runnable) << m.name;
     // Weights can say they were trained for it when it sends features (or is early fusion).
     const auto& uses = TrainedForValues();
-    const bool trainable = std::find(uses.begin(), uses.end(), m.name) != uses.end();
+    const bool trainable = std::find(uses.begin(), uses.end(), m.trained_for()) != uses.end();
     EXPECT_EQ(m.message == MessageKind::kFeatures || m.name == "early", trainable) << m.name;
+    // An ablation runs on the weights of a method with weights of its own.
+    if (!m.weights_of.empty()) {
+      ASSERT_NE(FindCooperativeMethod(m.weights_of), nullptr) << m.name;
+      EXPECT_TRUE(FindCooperativeMethod(m.weights_of)->weights_of.empty()) << m.name;
+      ablations += 1;
+    }
   }
-  EXPECT_EQ(TrainedForValues().size(), intermediate.size() + 2);  // + single, early
+  // + single, early; less the ablations.
+  EXPECT_EQ(TrainedForValues().size(), intermediate.size() + 2 - ablations);
   EXPECT_EQ(FindCooperativeMethod("xfuse"), nullptr);
   EXPECT_EQ(CooperativeMethodNames(),
-            "none | late | early | fcooper | attfuse | coalign | v2vnet | v2xvit");
+            "none | late | early | fcooper | attfuse | coalign | v2vnet | v2xvit | codiff | "
+            "codiff-base");
 }
 
 }  // namespace

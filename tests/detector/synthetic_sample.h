@@ -59,4 +59,30 @@ inline DetectorSample SyntheticSample(std::uint64_t seed, int cars) {
   return s;
 }
 
+// A cooperative training sample of the scene of SyntheticSample(seed): the ego keeps its points
+// with y < 0; one sender at (3, 2) m and 0.4 rad in the ego's G sees every point, in its own G,
+// and its truth (DetectorSample::Sender::truth) is the same sweep and pose.
+inline DetectorSample SyntheticCooperativeSample(std::uint64_t seed) {
+  const DetectorSample scene = SyntheticSample(seed, 4);
+  DetectorSample ego;
+  ego.boxes = scene.boxes;
+  DetectorSample::Sender sender;
+  sender.x_m = 3.0, sender.y_m = 2.0, sender.yaw = 0.4;
+  const double c = std::cos(sender.yaw), s = std::sin(sender.yaw);
+  for (std::size_t i = 0; i < scene.x.size(); ++i) {
+    const double dx = scene.x[i] - sender.x_m, dy = scene.y[i] - sender.y_m;
+    sender.x.push_back(static_cast<float>(c * dx + s * dy));
+    sender.y.push_back(static_cast<float>(-s * dx + c * dy));
+    sender.z.push_back(scene.z[i]), sender.intensity.push_back(scene.intensity[i]);
+    if (scene.y[i] >= 0) continue;
+    ego.x.push_back(scene.x[i]), ego.y.push_back(scene.y[i]);
+    ego.z.push_back(scene.z[i]), ego.intensity.push_back(scene.intensity[i]);
+  }
+  DetectorSample::Sender::Truth& t = sender.truth;
+  t.x = sender.x, t.y = sender.y, t.z = sender.z, t.intensity = sender.intensity;
+  t.x_m = sender.x_m, t.y_m = sender.y_m, t.yaw = sender.yaw;
+  ego.senders.push_back(std::move(sender));
+  return ego;
+}
+
 }  // namespace codiff::pipeline

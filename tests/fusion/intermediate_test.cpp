@@ -47,6 +47,8 @@ TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetect
   pose.yaw = 0.7;
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
+    // The TCM's untrained codec is no identity (its own tests are in tests/tcm).
+    if (method.rfind("codiff", 0) == 0) continue;
     // The learnt layers as they start (adding zero to the ego's map).
     DetectorConfig config = SmallConfig();
     if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;
@@ -107,7 +109,16 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   } catch (const Error& e) {
     EXPECT_EQ(std::string(e.what()),
               "intermediate fusion: unknown method 'where2comm' (fcooper | attfuse | coalign | "
-              "v2vnet | v2xvit)");
+              "v2vnet | v2xvit | codiff | codiff-base)");
+  }
+  // CoDiff and its ablation need weights with the TCM's layers.
+  for (const char* method : {"codiff", "codiff-base"}) {
+    try {
+      IntermediateFusion(detector, method, {&map, {}}, {});
+      FAIL() << method << " ran without the TCM's layers";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("codiff train tcm"), std::string::npos) << e.what();
+    }
   }
   // A multi-scale method needs the scales in the ego's map.
   EXPECT_THROW(IntermediateFusion(detector, "coalign", {&map, {}}, {}), Error);
@@ -125,13 +136,17 @@ TEST(IntermediateFusion, OneForwardPassGivesTheMapAndTheDetectorsBoxes) {
 }
 
 TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheEgoAnswers) {
-  // With V2VNet's layers, which the other methods leave unused: every method but V2X-ViT runs
-  // on it, and V2X-ViT on weights with its own layers.
+  // With V2VNet's layers, which the other methods leave unused: every method but V2X-ViT and
+  // CoDiff runs on it, and those two on weights with their own layers.
   DetectorConfig config = SmallConfig();
   config.trained_for = "v2vnet";
   const Detector detector(config, 3);
   config.trained_for = "v2xvit";
   const Detector v2xvit(config, 3);
+  config.trained_for = "codiff";
+  config.tcm.compression_rate = 8, config.tcm.width = 8;
+  config.tcm.timesteps = 100, config.tcm.start_step = 30;
+  const Detector codiff(config, 3);
   const FeatureMap ego = EncodeAgent(detector, Cloud(1), /*scales=*/true),
                    other = EncodeAgent(detector, Cloud(2), /*scales=*/true);
   const FeatureMap poisoned = WithNonFiniteCells(other);
@@ -160,7 +175,9 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
   pose.position = {2.0, 1.0, 0.0};
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
-    const Detector& fusing = method == "v2xvit" ? v2xvit : detector;
+    const Detector& fusing = method == "v2xvit"               ? v2xvit
+                             : method.rfind("codiff", 0) == 0 ? codiff
+                                                              : detector;
     const std::vector<Detection> alone = IntermediateFusion(fusing, method, {&ego, {}}, {});
     std::vector<std::string> refused;
     const std::vector<Detection> boxes = IntermediateFusion(

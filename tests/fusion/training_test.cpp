@@ -14,33 +14,12 @@
 namespace codiff::pipeline::fusion {
 namespace {
 
-// The scene of SyntheticSample(seed): the ego keeps its points with y < 0, the sender at
-// (x_m, y_m, yaw) in the ego's G has every point, in its own G.
-DetectorSample CooperativeFrame(std::uint64_t seed) {
-  const DetectorSample scene = SyntheticSample(seed, 4);
-  DetectorSample ego;
-  ego.boxes = scene.boxes;
-  DetectorSample::Sender sender;
-  sender.x_m = 3.0, sender.y_m = 2.0, sender.yaw = 0.4;
-  const double c = std::cos(sender.yaw), s = std::sin(sender.yaw);
-  for (std::size_t i = 0; i < scene.x.size(); ++i) {
-    const double dx = scene.x[i] - sender.x_m, dy = scene.y[i] - sender.y_m;
-    sender.x.push_back(static_cast<float>(c * dx + s * dy));
-    sender.y.push_back(static_cast<float>(-s * dx + c * dy));
-    sender.z.push_back(scene.z[i]), sender.intensity.push_back(scene.intensity[i]);
-    if (scene.y[i] >= 0) continue;
-    ego.x.push_back(scene.x[i]), ego.y.push_back(scene.y[i]);
-    ego.z.push_back(scene.z[i]), ego.intensity.push_back(scene.intensity[i]);
-  }
-  ego.senders.push_back(std::move(sender));
-  return ego;
-}
-
 TEST(FusionTraining, ATinyCooperativeModelsFitFalls) {
   std::vector<DetectorSample> frames;
-  for (int i = 0; i < 4; ++i) frames.push_back(CooperativeFrame(200 + i));
+  for (int i = 0; i < 4; ++i) frames.push_back(SyntheticCooperativeSample(200 + i));
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
+    if (method.rfind("codiff", 0) == 0) continue;  // trained by its own stages (tests/tcm)
     DetectorConfig config = TinyDetectorConfig(16);
     config.network.layers = {2, 2, 2};
     if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;
@@ -69,6 +48,11 @@ TEST(FusionTraining, UnknownMethodIsAnError) {
   // The learnt layers exist only in a detector configured for them.
   EXPECT_THROW(MakeTrainingFusion(detector, "v2vnet"), Error);
   EXPECT_THROW(MakeTrainingFusion(detector, "v2xvit"), Error);
+  // CoDiff trains stage by stage (codiff train tcm), not as one fusion fine-tune.
+  DetectorConfig config = TinyDetectorConfig(16);
+  config.trained_for = "codiff";
+  config.tcm.compression_rate = 8;
+  EXPECT_THROW(MakeTrainingFusion(Detector(config, 1), "codiff"), Error);
 }
 
 }  // namespace

@@ -162,7 +162,7 @@ TEST(CodiffRun, UnknownMethodIsAnError) {
                                                 "--weights", kWeights, "--methods", "late,xfuse"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.output.find("'methods': expected none | late | early | fcooper | attfuse | coalign "
-                          "| v2vnet | v2xvit, got 'xfuse'"),
+                          "| v2vnet | v2xvit | codiff | codiff-base, got 'xfuse'"),
             std::string::npos)
       << r.output;
 }

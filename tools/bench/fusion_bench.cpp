@@ -58,7 +58,7 @@ int main(int argc, char** argv) {
     // The learnt layers' time does not depend on what they learnt: the detector with them as
     // they start.
     std::map<std::string, std::unique_ptr<cp::Detector>> learnt;
-    for (const char* method : {"v2vnet", "v2xvit"}) {
+    for (const char* method : {"v2vnet", "v2xvit", "codiff"}) {
       cp::DetectorConfig config = detector.config();
       config.trained_for = method;
       learnt[method] = std::make_unique<cp::Detector>(config, 1);
@@ -75,13 +75,28 @@ int main(int argc, char** argv) {
         "heads, windows %d and %d cells)\n",
         layer_parameters("v2xvit"), cp::detail::kV2XViTWidth, cp::detail::kV2XViTLayers,
         cp::detail::kV2XViTHeads, cp::detail::V2XViTWindows()[0], cp::detail::V2XViTWindows()[1]);
+    {
+      const cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
+      auto count = [](const torch::nn::Module& m) {
+        long long n = 0;
+        for (const torch::Tensor& p : m.parameters()) n += p.numel();
+        return n;
+      };
+      const cp::tcm::TcmConfig& c = tcm->config();
+      std::printf(
+          "TCM: codec %lld parameters (tau %d: %d -> %d channels), denoiser %lld parameters "
+          "(width %d, %s condition, %d slots); %s, %d of %d steps from t_start %d\n",
+          count(*tcm->codec()), c.compression_rate, tcm->codec()->channels(),
+          tcm->codec()->latent(), count(*tcm->denoiser()), c.width, c.condition.c_str(), c.slots,
+          c.sampler.c_str(), c.sampling_steps, c.timesteps, c.start_step);
+    }
     codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
     scenario.frames = 10 * frames;
     cp::SimulatedFrames source(scenario, -1, 10);
     std::printf("fusion_bench: %s, %d threads, ego + 2 senders, %d frames\n",
                 source.Describe().c_str(), threads, frames);
     std::map<std::string, std::vector<double>> ms, bits;
-    std::map<std::string, std::vector<double>> stage;
+    std::map<std::string, std::vector<double>> stage, sampling;
     while (std::optional<cp::CooperativeFrame> frame = source.Next()) {
       if (frame->agents.size() < 3) continue;
       // Each sender's detector pass, on its own computer: its boxes and its map.
@@ -172,6 +187,33 @@ int main(int argc, char** argv) {
         fused[3] = cf::FuseAgents("v2xvit", agents, *learnt["v2xvit"]->state().net);
         stage["fuse: v2xvit"].push_back(w.Milliseconds());
       }
+      {
+        const codiff::Stopwatch w;
+        (void)cf::FuseAgents("codiff", agents, *learnt["codiff"]->state().net);
+        stage["fuse: codiff (TCM, 1 step)"].push_back(w.Milliseconds());
+      }
+      {
+        // The denoiser alone, once, and every sampler and step count of the paper's table.
+        cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
+        const cf::StackedAgents stacked = cf::Stack(agents);
+        const cp::tcm::ConditionSlots condition = tcm->MakeCondition(stacked.maps, stacked.masks);
+        const torch::Tensor z = tcm->codec()->Encode(fused[1].unsqueeze(0));
+        const codiff::Stopwatch w;
+        (void)tcm->denoiser()->forward(z, torch::full({1}, 100, torch::kInt64), condition);
+        stage["denoiser call"].push_back(w.Milliseconds());
+        const cp::tcm::TcmConfig trained = tcm->config();
+        for (const char* sampler : {"ddim", "ddpm"}) {
+          for (const int k : {1, 2, 4, 8, 10}) {
+            cp::tcm::TcmConfig c = trained;
+            c.sampler = sampler, c.sampling_steps = k;
+            tcm->SetSampling(c);
+            const codiff::Stopwatch ws;
+            (void)tcm->Fuse(fused[1], stacked.maps, stacked.masks, 1);
+            sampling[std::string(sampler) + " " + std::to_string(k)].push_back(ws.Milliseconds());
+          }
+        }
+        tcm->SetSampling(trained);
+      }
       cp::detail::HeadOutput out;
       {
         const codiff::Stopwatch w;
@@ -196,7 +238,16 @@ int main(int argc, char** argv) {
                   Median(ms[m.name]) / late, mean);
     }
     std::printf("feature path stages (median ms):\n");
-    for (const auto& [name, v] : stage) std::printf("  %-22s %8.1f\n", name.c_str(), Median(v));
+    for (const auto& [name, v] : stage) std::printf("  %-26s %8.1f\n", name.c_str(), Median(v));
+    std::printf("TCM sampling (median ms per ego-frame: codec, k denoiser calls, decoder):\n");
+    for (const char* sampler : {"ddim", "ddpm"}) {
+      std::printf("  %-5s", sampler);
+      for (const int k : {1, 2, 4, 8, 10}) {
+        std::printf("  k=%-2d %7.1f", k,
+                    Median(sampling[std::string(sampler) + " " + std::to_string(k)]));
+      }
+      std::printf("\n");
+    }
     std::printf(
         "(none: the ego's detector pass; late: that and one NMS over the placed boxes; early: one "
         "pass of the early-fusion weights over the merged sweeps; the feature methods: the ego's "

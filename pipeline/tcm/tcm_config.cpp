@@ -1,0 +1,54 @@
+#include "pipeline/tcm/tcm_config.h"
+
+#include <algorithm>
+
+#include "sim/error.h"
+
+namespace codiff::pipeline::tcm {
+
+namespace {
+
+std::string Listed(const std::vector<std::string>& names) {
+  std::string text;
+  for (const std::string& n : names) text += (text.empty() ? "" : " | ") + n;
+  return text;
+}
+
+bool OneOf(const std::vector<std::string>& names, const std::string& name) {
+  return std::find(names.begin(), names.end(), name) != names.end();
+}
+
+}  // namespace
+
+const std::vector<std::string>& ConditionModes() {
+  static const std::vector<std::string> kModes{"none", "add", "concat"};
+  return kModes;
+}
+
+const std::vector<std::string>& TcmTargets() {
+  static const std::vector<std::string> kTargets{"fused", "truth"};
+  return kTargets;
+}
+
+void TcmConfig::Validate(const std::string& source, int channels) const {
+  auto require = [&](bool ok, const char* field, const std::string& expectation) {
+    if (!ok) throw MakeError(source, ": detector field 'tcm.", field, "': expected ", expectation);
+  };
+  require(
+      compression_rate >= 1 && channels % compression_rate == 0 && channels / compression_rate >= 1,
+      "compression_rate",
+      "a divisor of the feature map's " + std::to_string(channels) + " channels");
+  require(OneOf(ConditionModes(), condition), "condition", Listed(ConditionModes()));
+  require(slots >= 1 && slots <= 16, "slots", "1..16");
+  require(width >= 4 && width <= 256 && width % 4 == 0, "width", "a multiple of 4 in 4..256");
+  require(schedule == "linear" || schedule == "cosine", "schedule", "linear | cosine");
+  require(timesteps >= 1 && timesteps <= 10000, "timesteps", "1..10000");
+  require(start_step >= 0 && start_step < timesteps, "start_step", "0 .. timesteps - 1");
+  require(sampler == "ddim" || sampler == "ddpm", "sampler", "ddim | ddpm");
+  require(sampling_steps >= 1 && sampling_steps <= start_step + 1, "sampling_steps",
+          "1 .. start_step + 1");
+  require(OneOf(TcmTargets(), target), "target", Listed(TcmTargets()));
+  require(detection_weight >= 0 && detection_weight <= 100, "detection_weight", "0..100");
+}
+
+}  // namespace codiff::pipeline::tcm

@@ -1,0 +1,60 @@
+#pragma once
+// The settings of the Time Calibration Module (CoDiff, Huang et al., §TCM) that weights trained
+// for "codiff" store with them (DetectorConfig::tcm). Torch-free.
+//
+// Architecture (fixed by the weights): the compression rate τ, the condition mode, the number of
+// condition slots and the denoiser's width. Sampling (a setting of each run, defaulting to what
+// the weights were trained for): the schedule's length T, the start step and the sampler.
+
+#include <string>
+#include <vector>
+
+namespace codiff::pipeline::tcm {
+
+struct TcmConfig {
+  /// τ: the latent has the feature map's channels / τ channels (the paper's 32: 256 → 8).
+  int compression_rate = 32;
+  /// How the denoiser reads the agents' latents: "concat" (stacked on its input's channels, one
+  /// slot per agent, with the slot's mask), "add" (their mask-weighted mean added to the noisy
+  /// latent), "none" (not at all).
+  std::string condition = "concat";
+  int slots = 5;   ///< condition slots: the ego and up to slots − 1 senders, nearest first
+  int width = 32;  ///< the denoiser UNet's base width (channels at its first level)
+  std::string schedule = "cosine";  ///< linear | cosine
+  int timesteps = 1000;             ///< T
+  /// t_start: sampling starts from the base fusion's latent noised to this step (T − 1: from
+  /// noise alone). Stage 2 trains the denoiser on steps 0 .. start_step.
+  int start_step = 250;
+  std::string sampler = "ddim";  ///< ddim | ddpm
+  int sampling_steps = 1;        ///< k
+  /// The clean latent stage 2 learns: "fused" (the base fusion of the messages as received, the
+  /// paper's) or "truth" (the base fusion of every agent's sweep of tick t placed with the true
+  /// poses: the testbed's own target, no dataset has it).
+  std::string target = "fused";
+  /// λ of the detection loss (heads over the decoded map) beside L_cmp (stage 1) and L_LDM
+  /// (stage 2).
+  double detection_weight = 0.5;
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("compression_rate", &compression_rate);
+    a->Visit("condition", &condition);
+    a->Visit("slots", &slots);
+    a->Visit("width", &width);
+    a->Visit("schedule", &schedule);
+    a->Visit("timesteps", &timesteps);
+    a->Visit("start_step", &start_step);
+    a->Visit("sampler", &sampler);
+    a->Visit("sampling_steps", &sampling_steps);
+    a->Visit("target", &target);
+    a->Visit("detection_weight", &detection_weight);
+  }
+  /// Checks every field; `channels`: the feature map's. @throws codiff::Error naming `source`
+  /// and the field.
+  void Validate(const std::string& source, int channels) const;
+  int latent_channels(int channels) const { return channels / compression_rate; }
+};
+
+const std::vector<std::string>& ConditionModes();  ///< none, add, concat
+const std::vector<std::string>& TcmTargets();      ///< fused, truth
+
+}  // namespace codiff::pipeline::tcm

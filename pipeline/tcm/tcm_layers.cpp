@@ -1,0 +1,226 @@
+#include "pipeline/tcm/tcm_layers.h"
+
+#include <cmath>
+#include <sstream>
+
+#include "sim/error.h"
+
+namespace codiff::pipeline::tcm {
+
+namespace nn = torch::nn;
+
+namespace {
+
+nn::Conv2d Conv(int in, int out, int kernel, int stride = 1) {
+  return nn::Conv2d(nn::Conv2dOptions(in, out, kernel).stride(stride).padding(kernel / 2));
+}
+
+std::string Shape(const torch::Tensor& t) {
+  std::ostringstream s;
+  s << t.sizes();
+  return s.str();
+}
+
+// GroupNorm with 8 groups where the width allows.
+nn::GroupNorm Norm(int channels) {
+  const int groups = channels % 8 == 0 ? 8 : (channels % 4 == 0 ? 4 : 1);
+  return nn::GroupNorm(nn::GroupNormOptions(groups, channels));
+}
+
+}  // namespace
+
+torch::Tensor CompressionLoss(const torch::Tensor& features, const torch::Tensor& reconstructed) {
+  if (features.sizes() != reconstructed.sizes()) {
+    throw MakeError("compression loss: reconstruction of shape ", Shape(reconstructed),
+                    ", features of ", Shape(features));
+  }
+  return 0.5 * (features - reconstructed).pow(2).mean();
+}
+
+LatentCodecImpl::LatentCodecImpl(int channels, int latent) : channels_(channels), latent_(latent) {
+  constexpr int kHidden = 32;
+  encoder_ = register_module(
+      "encoder", nn::Sequential(Conv(channels, kHidden, 1), nn::BatchNorm2d(kHidden), nn::ReLU(),
+                                Conv(kHidden, latent, 3),
+                                nn::BatchNorm2d(nn::BatchNormOptions(latent).affine(false))));
+  decoder_ = register_module(
+      "decoder", nn::Sequential(Conv(latent, kHidden, 3), nn::BatchNorm2d(kHidden), nn::ReLU(),
+                                Conv(kHidden, channels, 1), nn::ReLU()));
+}
+
+torch::Tensor LatentCodecImpl::Encode(const torch::Tensor& features) {
+  if (features.dim() != 4 || features.size(1) != channels_) {
+    throw MakeError("latent codec: features of shape ", Shape(features), ", expected [B, ",
+                    channels_, ", H, W]");
+  }
+  return encoder_->forward(features);
+}
+
+torch::Tensor LatentCodecImpl::Decode(const torch::Tensor& latent) {
+  if (latent.dim() != 4 || latent.size(1) != latent_) {
+    throw MakeError("latent codec: latent of shape ", Shape(latent), ", expected [B, ", latent_,
+                    ", H, W] (weights of compression to ", latent_, " channels)");
+  }
+  return decoder_->forward(latent);
+}
+
+Condition ParseCondition(const std::string& name, const std::string& who) {
+  if (name == "none") return Condition::kNone;
+  if (name == "add") return Condition::kAdd;
+  if (name == "concat") return Condition::kConcat;
+  throw MakeError(who, ": unknown condition mode '", name, "' (none | add | concat)");
+}
+
+ConditionSlots PackSlots(const torch::Tensor& latents, const torch::Tensor& masks, int slots) {
+  if (latents.dim() != 4 || masks.dim() != 4 || masks.size(0) != latents.size(0) ||
+      masks.size(1) != 1 || masks.size(2) != latents.size(2) || masks.size(3) != latents.size(3)) {
+    throw MakeError("condition slots: latents of shape ", Shape(latents), " and masks of ",
+                    Shape(masks), " (expected [N, c, H, W] and [N, 1, H, W])");
+  }
+  const std::int64_t n = std::min<std::int64_t>(latents.size(0), slots);
+  ConditionSlots out;
+  out.latents = torch::zeros({1, slots, latents.size(1), latents.size(2), latents.size(3)},
+                             latents.options());
+  out.masks = torch::zeros({1, slots, 1, masks.size(2), masks.size(3)}, masks.options());
+  using torch::indexing::Slice;
+  out.latents.index_put_({0, Slice(0, n)}, latents.slice(0, 0, n) * masks.slice(0, 0, n));
+  out.masks.index_put_({0, Slice(0, n)}, masks.slice(0, 0, n));
+  return out;
+}
+
+torch::Tensor TimestepEmbedding(const torch::Tensor& t, int dim) {
+  const int half = dim / 2;
+  const torch::Tensor frequencies = torch::exp(
+      -std::log(10000.0) * torch::arange(half, torch::kFloat32) / static_cast<double>(half));
+  const torch::Tensor angles = t.to(torch::kFloat32).unsqueeze(1) * frequencies.unsqueeze(0);
+  return torch::cat({torch::sin(angles), torch::cos(angles)}, 1);
+}
+
+ResidualBlockImpl::ResidualBlockImpl(int in, int out, int embedding) {
+  norm1_ = register_module("norm1", Norm(in));
+  conv1_ = register_module("conv1", Conv(in, out, 3));
+  time_ = register_module("time", nn::Linear(embedding, out));
+  norm2_ = register_module("norm2", Norm(out));
+  conv2_ = register_module("conv2", Conv(out, out, 3));
+  if (in != out) skip_ = register_module("skip", Conv(in, out, 1));
+}
+
+torch::Tensor ResidualBlockImpl::forward(const torch::Tensor& x, const torch::Tensor& embedding) {
+  torch::Tensor h = conv1_(torch::silu(norm1_(x)));
+  h = h + time_(embedding).unsqueeze(-1).unsqueeze(-1);
+  h = conv2_(torch::silu(norm2_(h)));
+  return h + (skip_ ? skip_(x) : x);
+}
+
+DenoiserNetImpl::DenoiserNetImpl(int latent, int slots, Condition condition, int width)
+    : latent_(latent), slots_(slots), width_(width), condition_(condition) {
+  const int embedding = 4 * width;
+  time_mlp_ = register_module("time_mlp", nn::Sequential(nn::Linear(width, embedding), nn::SiLU(),
+                                                         nn::Linear(embedding, embedding)));
+  const int in = condition == Condition::kConcat ? latent + slots * (latent + 1) : latent;
+  stem_ = register_module("stem", Conv(in, width, 3, 2));
+  block1_ = register_module("block1", ResidualBlock(width, width, embedding));
+  down_ = register_module("down", Conv(width, 2 * width, 3, 2));
+  block2_ = register_module("block2", ResidualBlock(2 * width, 2 * width, embedding));
+  up_block2_ = register_module("up_block2", ResidualBlock(4 * width, 2 * width, embedding));
+  up_reduce_ = register_module("up_reduce", Conv(2 * width, width, 1));
+  up_block1_ = register_module("up_block1", ResidualBlock(2 * width, width, embedding));
+  out_norm_ = register_module("out_norm", Norm(width));
+  out_ = register_module("out", Conv(width + in, latent, 3));
+  // Started at zero: the untrained denoiser predicts no noise.
+  torch::NoGradGuard no_grad;
+  out_->weight.zero_();
+  out_->bias.zero_();
+}
+
+torch::Tensor DenoiserNetImpl::forward(const torch::Tensor& z_t, const torch::Tensor& t,
+                                       const ConditionSlots& condition) {
+  if (z_t.dim() != 4 || z_t.size(1) != latent_ || t.dim() != 1 || t.size(0) != z_t.size(0)) {
+    throw MakeError("denoiser: z_t of shape ", Shape(z_t), " and t of ", Shape(t),
+                    ", expected [B, ", latent_, ", H, W] and [B]");
+  }
+  torch::Tensor x = z_t;
+  if (condition_ != Condition::kNone) {
+    const std::vector<std::int64_t> latents{z_t.size(0), slots_, latent_, z_t.size(2), z_t.size(3)};
+    const std::vector<std::int64_t> masks{z_t.size(0), slots_, 1, z_t.size(2), z_t.size(3)};
+    if (!condition.latents.defined() || condition.latents.sizes() != latents ||
+        !condition.masks.defined() || condition.masks.sizes() != masks) {
+      throw MakeError("denoiser: condition of shape ",
+                      condition.latents.defined() ? Shape(condition.latents) : "none",
+                      ", expected ", torch::IntArrayRef(latents), " with masks ",
+                      torch::IntArrayRef(masks));
+    }
+    if (!torch::isfinite(condition.latents).all().item<bool>()) {
+      throw MakeError("denoiser: condition with non-finite values");
+    }
+    if (condition_ == Condition::kConcat) {
+      x = torch::cat({z_t, condition.latents.flatten(1, 2), condition.masks.flatten(1, 2)}, 1);
+    } else {
+      const torch::Tensor count = condition.masks.sum(1).clamp_min(1.0);
+      x = z_t + (condition.latents * condition.masks).sum(1) / count;
+    }
+  }
+  // Two halvings: pad to a multiple of 4, crop back at the end.
+  const std::int64_t h = x.size(2), w = x.size(3);
+  const std::int64_t ph = (4 - h % 4) % 4, pw = (4 - w % 4) % 4;
+  if (ph > 0 || pw > 0) x = torch::constant_pad_nd(x, {0, pw, 0, ph});
+  const torch::Tensor e = time_mlp_->forward(TimestepEmbedding(t, width_));
+  const torch::Tensor s1 = block1_(stem_(x), e);  // w at 1/2
+  const torch::Tensor d = down_(s1);              // 2w at 1/4
+  torch::Tensor u = up_block2_(torch::cat({block2_(d, e), d}, 1), e);
+  u = up_reduce_(torch::upsample_nearest2d(u, std::vector<std::int64_t>{s1.size(2), s1.size(3)}));
+  u = up_block1_(torch::cat({u, s1}, 1), e);  // w at 1/2
+  u = torch::upsample_bilinear2d(torch::silu(out_norm_(u)),
+                                 std::vector<std::int64_t>{x.size(2), x.size(3)},
+                                 /*align_corners=*/false);
+  torch::Tensor eps = out_(torch::cat({u, x}, 1));
+  return eps.slice(2, 0, h).slice(3, 0, w);
+}
+
+TcmLayersImpl::TcmLayersImpl(int channels, const TcmConfig& config)
+    : config_(config), schedule_(NoiseSchedule::Named(config.schedule, config.timesteps, "tcm")) {
+  config.Validate("tcm layers", channels);
+  const int latent = config.latent_channels(channels);
+  codec_ = register_module("codec", LatentCodec(channels, latent));
+  denoiser_ = register_module(
+      "denoiser",
+      DenoiserNet(latent, config.slots, ParseCondition(config.condition, "tcm"), config.width));
+}
+
+void TcmLayersImpl::SetSampling(const TcmConfig& config) {
+  config.Validate("tcm sampling", codec_->channels());
+  config_.schedule = config.schedule;
+  config_.timesteps = config.timesteps;
+  config_.start_step = config.start_step;
+  config_.sampler = config.sampler;
+  config_.sampling_steps = config.sampling_steps;
+  schedule_ = NoiseSchedule::Named(config.schedule, config.timesteps, "tcm");
+}
+
+ConditionSlots TcmLayersImpl::MakeCondition(const torch::Tensor& maps, const torch::Tensor& masks) {
+  return PackSlots(codec_->Encode(maps), masks, config_.slots);
+}
+
+torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, const torch::Tensor& maps,
+                                  const torch::Tensor& masks, std::uint64_t seed) {
+  const ConditionSlots condition = MakeCondition(maps, masks);
+  const torch::Tensor z_base = codec_->Encode(base.unsqueeze(0));
+  auto generator = at::make_generator<at::CPUGeneratorImpl>(seed);
+  const torch::Tensor noise = torch::randn(z_base.sizes(), generator, z_base.options());
+  const int t_start = config_.start_step;
+  const torch::Tensor x_start = AddNoise(schedule_, z_base, noise, t_start);
+  DenoiserNet denoiser = denoiser_;
+  auto eps = [&](const torch::Tensor& x_t, int t) {
+    return denoiser->forward(x_t, torch::full({x_t.size(0)}, t, torch::kInt64), condition);
+  };
+  const torch::Tensor z0 = Sample(ParseSampler(config_.sampler, "tcm"), schedule_, eps, x_start,
+                                  t_start, config_.sampling_steps, seed + 1);
+  const torch::Tensor fused = codec_->Decode(z0)[0];
+  if (!torch::isfinite(fused).all().item<bool>()) {
+    ++fallbacks_;
+    return base;
+  }
+  return fused;
+}
+
+}  // namespace codiff::pipeline::tcm

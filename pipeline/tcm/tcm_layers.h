@@ -1,0 +1,148 @@
+#pragma once
+// The networks of the Time Calibration Module (CoDiff, Huang et al., §TCM), sized for a CPU, and
+// the fusion they perform. Internal to the detector's network and the TCM's trainer: it speaks
+// torch.
+//
+//   LatentCodec       perception compression over the channel dimension: F [B, C, H, W] →
+//                     z [B, C / τ, H, W] → F̃. Encoder 1×1 conv C → 32, BN, ReLU, 3×3 conv
+//                     32 → c, then a batch norm without affine parameters, so that latents come
+//                     out near N(0, 1) per channel, the scale the diffusion's noise assumes (the
+//                     role of Rombach et al.'s latent scale factor). Decoder 3×3 conv c → 32, BN,
+//                     ReLU, 1×1 conv 32 → C, ReLU (the backbone's maps are ReLU outputs).
+//   DenoiserNet       ε_θ(z_t, t, y_cond): a UNet over the latent grid. Its input is z_t and,
+//                     with the "concat" condition, every slot's latent and mask on the channels;
+//                     with "add", z_t plus the mask-weighted mean of the slots' latents; with
+//                     "none", z_t alone. Stem 3×3 stride 2 to width w (H/2), a residual block,
+//                     down to 2w (H/4), a residual block, up with skips (2w over the block and its
+//                     input, then w at H/2 over the stem's block), and a 3×3 output conv at H over
+//                     the upsampled features and the input (started at zero). Residual blocks:
+//                     GroupNorm, SiLU, 3×3 conv, + a projection of the time embedding (sinusoid of
+//                     t, two-layer MLP), GroupNorm, SiLU, 3×3 conv, 1×1 skip where the width
+//                     changes.
+//   TcmLayers         both, the schedule, and TcmLayers::Fuse: the run-time sampling.
+//
+// L_cmp = KL(N(F, I) ‖ N(F̃, I)) = ½ ‖F − F̃‖²: a feature map read as the mean of a unit
+// Gaussian per element (CompressionLoss, per element). A per-cell softmax over channels would
+// be blind to a per-cell offset (F̃ = F + c costs nothing); this reading is not.
+
+#include <torch/torch.h>
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "pipeline/tcm/diffusion.h"
+#include "pipeline/tcm/tcm_config.h"
+
+namespace codiff::pipeline::tcm {
+
+/// ½ (F − F̃)² averaged over elements: KL(N(F, I) ‖ N(F̃, I)) / numel. @throws codiff::Error for
+/// tensors of different shapes.
+torch::Tensor CompressionLoss(const torch::Tensor& features, const torch::Tensor& reconstructed);
+
+class LatentCodecImpl : public torch::nn::Module {
+ public:
+  LatentCodecImpl(int channels, int latent);
+  torch::Tensor Encode(const torch::Tensor& features);  ///< [B, C, H, W] → [B, c, H, W]
+  torch::Tensor Decode(const torch::Tensor& latent);    ///< [B, c, H, W] → [B, C, H, W]
+  int channels() const { return channels_; }
+  int latent() const { return latent_; }
+
+ private:
+  int channels_, latent_;
+  torch::nn::Sequential encoder_{nullptr}, decoder_{nullptr};
+};
+TORCH_MODULE(LatentCodec);
+
+enum class Condition { kNone, kAdd, kConcat };
+/// "none", "add", "concat". @throws codiff::Error starting with `who` otherwise.
+Condition ParseCondition(const std::string& name, const std::string& who);
+
+/// The condition of a batch: `latents` [B, S, c, H, W] (zero in empty slots), `masks`
+/// [B, S, 1, H, W] (1 where the slot's agent sees the cell).
+struct ConditionSlots {
+  torch::Tensor latents, masks;
+};
+
+/// One sample's slots from its agents' latents [N, c, H, W] and masks [N, 1, H, W], the ego
+/// first: the first min(N, slots) agents fill slots 0.., the rest are zero with a zero mask.
+/// Returned with a batch dimension of 1. @throws codiff::Error on shapes that do not agree.
+ConditionSlots PackSlots(const torch::Tensor& latents, const torch::Tensor& masks, int slots);
+
+/// Sinusoidal embedding of the steps t [B] (int64 or float): [B, dim], half sines, half cosines
+/// at frequencies 10000^(−i / (dim / 2)).
+torch::Tensor TimestepEmbedding(const torch::Tensor& t, int dim);
+
+class ResidualBlockImpl : public torch::nn::Module {
+ public:
+  ResidualBlockImpl(int in, int out, int embedding);
+  torch::Tensor forward(const torch::Tensor& x, const torch::Tensor& embedding);
+
+ private:
+  torch::nn::GroupNorm norm1_{nullptr}, norm2_{nullptr};
+  torch::nn::Conv2d conv1_{nullptr}, conv2_{nullptr}, skip_{nullptr};
+  torch::nn::Linear time_{nullptr};
+};
+TORCH_MODULE(ResidualBlock);
+
+class DenoiserNetImpl : public torch::nn::Module {
+ public:
+  DenoiserNetImpl(int latent, int slots, Condition condition, int width);
+  /// ε̂ [B, c, H, W] for z_t [B, c, H, W] at steps t [B] under `condition` (ConditionSlots of
+  /// `slots` slots of `latent` channels; ignored with Condition::kNone). H and W: any size (odd
+  /// sizes are padded to a multiple of 4 and cropped back). @throws codiff::Error on shapes
+  /// that do not agree or non-finite condition values.
+  torch::Tensor forward(const torch::Tensor& z_t, const torch::Tensor& t,
+                        const ConditionSlots& condition);
+  Condition condition() const { return condition_; }
+  int slots() const { return slots_; }
+
+ private:
+  int latent_, slots_, width_;
+  Condition condition_;
+  torch::nn::Sequential time_mlp_{nullptr};
+  torch::nn::Conv2d stem_{nullptr}, down_{nullptr}, up_reduce_{nullptr}, out_{nullptr};
+  ResidualBlock block1_{nullptr}, block2_{nullptr}, up_block2_{nullptr}, up_block1_{nullptr};
+  torch::nn::GroupNorm out_norm_{nullptr};
+};
+TORCH_MODULE(DenoiserNet);
+
+class TcmLayersImpl : public torch::nn::Module {
+ public:
+  /// `channels`: the feature map's. @throws codiff::Error for an invalid config.
+  TcmLayersImpl(int channels, const TcmConfig& config);
+
+  /// The TCM's fusion of one ego-frame: `base` [C, H, W] the base fusion of the agents' maps
+  /// (AttFuse over them), `maps` [N, C, H, W] and `masks` [N, 1, H, W] the agents' maps in the
+  /// ego's frame, the ego first. z = E(base) noised to t_start with noise seeded `seed`, k
+  /// sampler steps under the agents' latents, decoded: [C, H, W]. A non-finite sample gives
+  /// `base` back and counts in fallbacks().
+  torch::Tensor Fuse(const torch::Tensor& base, const torch::Tensor& maps,
+                     const torch::Tensor& masks, std::uint64_t seed);
+
+  /// The condition of a batch of agents' maps (as Fuse builds it): their latents, masked.
+  ConditionSlots MakeCondition(const torch::Tensor& maps, const torch::Tensor& masks);
+
+  LatentCodec codec() const { return codec_; }
+  DenoiserNet denoiser() const { return denoiser_; }
+  const NoiseSchedule& schedule() const { return schedule_; }
+  const TcmConfig& config() const { return config_; }
+  /// Run-time settings (sampler, steps, start) other than the weights were trained with.
+  /// @throws codiff::Error as TcmConfig::Validate.
+  void SetSampling(const TcmConfig& config);
+  std::int64_t fallbacks() const { return fallbacks_.load(); }
+
+ private:
+  TcmConfig config_;
+  LatentCodec codec_{nullptr};
+  DenoiserNet denoiser_{nullptr};
+  NoiseSchedule schedule_;
+  std::atomic<std::int64_t> fallbacks_{0};
+};
+TORCH_MODULE(TcmLayers);
+
+/// The module name of the TCM inside the detector's network ("tcm.*" keys).
+inline constexpr const char* kTcmModule = "tcm";
+
+}  // namespace codiff::pipeline::tcm
