@@ -1,7 +1,8 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
 //            [--noise 0,0.2,0.4] [--delay MS]
-//            [--methods none,late,early,fcooper,attfuse,coalign,v2vnet,v2xvit]
-//            [--aligners none,pcm,coalign,roco]
+//            [--methods none,late,early,fcooper,attfuse,coalign,v2vnet,v2xvit,codiff,codiff-base]
+//            [--aligners none,pcm,coalign,roco] [--tcm-sampler ddim|ddpm] [--tcm-steps K]
+//            [--tcm-start T]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
 //            [--defence-config YAML] [--calibrate-at capture|arrival]
 //            [--out PREFIX]
@@ -53,6 +54,8 @@ struct RunFlags {
   std::string defence;               ///< pipeline::DefenceConfig::policy ("" = the default)
   std::string defence_config;        ///< a YAML mapping of pipeline::DefenceConfig
   std::string calibrate_at = "capture";
+  std::string tcm_sampler;  ///< "": the weights'
+  int tcm_steps = -1, tcm_start = -1;
   std::string out;
 };
 
@@ -139,6 +142,7 @@ void RunRun(const RunFlags& flags) {
   std::vector<std::unique_ptr<pipeline::Detector>> fusion_detectors;
   std::map<std::string, const pipeline::Detector*> feature;
   std::map<std::string, std::string> fusion_used;  // method -> the weights it runs
+  std::string tcm_sampling;                        // codiff's, as set
   std::string fusion_description;
   for (const std::string& method : flags.methods) {
     const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
@@ -179,6 +183,16 @@ void RunRun(const RunFlags& flags) {
     feature[method] = loaded;
     fusion_used[method] = file;
     fusion_description += "; " + method + " weights " + file;
+    if (method == "codiff") {
+      pipeline::fusion::SetTcmSampling(*loaded, flags.tcm_sampler, flags.tcm_steps,
+                                       flags.tcm_start);
+      tcm_sampling = pipeline::fusion::DescribeTcmSampling(*loaded);
+      fusion_description += " (TCM: " + tcm_sampling + ")";
+    }
+  }
+  if (tcm_sampling.empty() &&
+      (!flags.tcm_sampler.empty() || flags.tcm_steps >= 0 || flags.tcm_start >= 0)) {
+    throw MakeError("--tcm-sampler, --tcm-steps, --tcm-start: only with --methods codiff");
   }
   pipeline::CooperativeRunner runner(detector, scenario, config, early.get(), feature);
   std::vector<std::int64_t> seeds = flags.seeds;
@@ -229,6 +243,17 @@ void RunRun(const RunFlags& flags) {
                           {"early_weights", early ? early_weights : "none"}});
   for (const auto& [method, file] : fusion_used) {
     report.settings.emplace_back("fusion_weights." + method, file);
+  }
+  if (!tcm_sampling.empty()) {
+    report.settings.emplace_back("tcm_sampling", tcm_sampling);
+    const std::int64_t fallbacks = pipeline::fusion::TcmFallbacks(*feature.at("codiff"));
+    report.settings.emplace_back("tcm_fallbacks", std::to_string(fallbacks));
+    if (fallbacks > 0) {
+      std::fprintf(stderr,
+                   "codiff: %lld frames of codiff fell back to the base fusion (non-finite "
+                   "TCM sample)\n",
+                   static_cast<long long>(fallbacks));
+    }
   }
   std::printf("%s", report.Table().c_str());
   if (!flags.out.empty()) {
@@ -290,6 +315,14 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--defence-config", flags->defence_config,
                   "defence thresholds as YAML, e.g. '{reject_box_fraction: 0.3}' "
                   "(pipeline/cooperative/defence.h)");
+  cmd->add_option("--tcm-sampler", flags->tcm_sampler,
+                  "codiff's sampler (default: the weights'): ddim | ddpm")
+      ->check(OneOf({"ddim", "ddpm"}));
+  cmd->add_option("--tcm-steps", flags->tcm_steps, "codiff's sampling steps k")
+      ->check(IntAtLeast(1));
+  cmd->add_option("--tcm-start", flags->tcm_start,
+                  "codiff's t_start: the base latent is noised to this step")
+      ->check(IntAtLeast(0));
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunRun(*flags); });
 }

@@ -95,6 +95,34 @@ std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) 
   return "";
 }
 
+void SetTcmSampling(const Detector& detector, const std::string& sampler, int steps,
+                    int start_step) {
+  tcm::TcmLayers layers = detector.state().net->tcm();
+  if (!layers) {
+    throw MakeError("TCM sampling: weights trained for '", detector.config().trained_for,
+                    "' have no TCM (codiff train tcm)");
+  }
+  tcm::TcmConfig c = layers->config();
+  if (!sampler.empty()) c.sampler = sampler;
+  if (steps >= 0) c.sampling_steps = steps;
+  if (start_step >= 0) c.start_step = start_step;
+  layers->SetSampling(c);
+}
+
+std::string DescribeTcmSampling(const Detector& detector) {
+  const tcm::TcmLayers layers = detector.state().net->tcm();
+  if (!layers) return "";
+  const tcm::TcmConfig& c = layers->config();
+  return c.sampler + " " + std::to_string(c.sampling_steps) + " step" +
+         (c.sampling_steps == 1 ? "" : "s") + " from t_start " + std::to_string(c.start_step) +
+         " of " + std::to_string(c.timesteps) + " (" + c.schedule + ")";
+}
+
+std::int64_t TcmFallbacks(const Detector& detector) {
+  const tcm::TcmLayers layers = detector.state().net->tcm();
+  return layers ? layers->fallbacks() : 0;
+}
+
 const std::vector<std::string>& IntermediateMethods() {
   static const std::vector<std::string> kMethods{"fcooper", "attfuse", "coalign",    "v2vnet",
                                                  "v2xvit",  "codiff",  "codiff-base"};

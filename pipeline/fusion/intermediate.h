@@ -81,6 +81,17 @@ struct PlacedMap {
   bool infrastructure = false;  ///< sent by a roadside unit
 };
 
+/// Run-time sampling of CoDiff's TCM on weights trained for "codiff": `sampler` "ddim" or
+/// "ddpm", `steps` k, `start_step` t_start; negative or empty keeps what the weights say.
+/// @throws codiff::Error naming the setting (tcm.sampler, tcm.sampling_steps, tcm.start_step)
+/// or for weights without the TCM.
+void SetTcmSampling(const Detector& detector, const std::string& sampler, int steps,
+                    int start_step);
+/// The TCM's sampling as set: "ddim 1 step from t_start 250 of 1000", or "" without a TCM.
+std::string DescribeTcmSampling(const Detector& detector);
+/// Frames whose TCM sample was non-finite and fell back to the base fusion.
+std::int64_t TcmFallbacks(const Detector& detector);
+
 /// The method names IntermediateFusion accepts.
 const std::vector<std::string>& IntermediateMethods();
 

@@ -111,6 +111,24 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
               "intermediate fusion: unknown method 'where2comm' (fcooper | attfuse | coalign | "
               "v2vnet | v2xvit | codiff | codiff-base)");
   }
+  // The TCM's sampling is a setting of weights that have it, checked by name.
+  EXPECT_THROW(SetTcmSampling(detector, "ddpm", 2, -1), Error);
+  EXPECT_EQ(DescribeTcmSampling(detector), "");
+  DetectorConfig config = SmallConfig();
+  config.trained_for = "codiff";
+  config.tcm.compression_rate = 8, config.tcm.width = 8;
+  const Detector codiff(config, 3);
+  EXPECT_EQ(DescribeTcmSampling(codiff), "ddim 1 step from t_start 250 of 1000 (cosine)");
+  SetTcmSampling(codiff, "ddpm", 8, 100);
+  EXPECT_EQ(DescribeTcmSampling(codiff), "ddpm 8 steps from t_start 100 of 1000 (cosine)");
+  try {
+    SetTcmSampling(codiff, "euler", -1, -1);
+    FAIL() << "an unknown sampler was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("tcm.sampler"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(SetTcmSampling(codiff, "", 200, 100), Error);  // k > t_start + 1
+  EXPECT_EQ(TcmFallbacks(codiff), 0);
   // CoDiff and its ablation need weights with the TCM's layers.
   for (const char* method : {"codiff", "codiff-base"}) {
     try {

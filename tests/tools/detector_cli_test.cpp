@@ -157,6 +157,16 @@ TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
   EXPECT_EQ(r.output, "codiff: error: --seeds: seed 5 given twice (one episode per seed)\n");
 }
 
+TEST(CodiffRun, TcmSamplingFlagsNeedTheCodiffMethod) {
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--methods", "late", "--tcm-steps", "2"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("--tcm-steps, --tcm-start: only with --methods codiff"),
+            std::string::npos)
+      << r.output;
+}
+
 TEST(CodiffRun, UnknownMethodIsAnError) {
   const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
                                                 "--weights", kWeights, "--methods", "late,xfuse"});

@@ -140,8 +140,10 @@ int main(int argc, char** argv) {
       for (const std::string& method : cf::IntermediateMethods()) {
         const codiff::Stopwatch w;
         const cf::FeatureMap own = cf::EncodeAgent(detector, ego_sample, cf::FusesScales(method));
-        (void)cf::IntermediateFusion(learnt.count(method) ? *learnt[method] : detector, method,
-                                     {&own, ego.lidar}, maps);
+        // An ablation runs on the weights of its method (codiff-base on codiff's).
+        const std::string& weights_of = cp::FindCooperativeMethod(method)->trained_for();
+        (void)cf::IntermediateFusion(learnt.count(weights_of) ? *learnt[weights_of] : detector,
+                                     method, {&own, ego.lidar}, maps);
         ms[method].push_back(w.Milliseconds());
         for (const auto& m : maps) {
           bits[method].push_back(static_cast<double>(cf::MessageBits(method, *m.map)));
