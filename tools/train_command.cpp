@@ -341,7 +341,7 @@ void RunTrain(const TrainFlags& flags) {
 std::vector<std::string> FusionTrainedMethods() {
   std::vector<std::string> methods;
   for (const std::string& m : pipeline::fusion::IntermediateMethods()) {
-    if (m.rfind("codiff", 0) != 0) methods.push_back(m);
+    if (!pipeline::fusion::UsesTcm(m)) methods.push_back(m);
   }
   return methods;
 }

@@ -104,15 +104,16 @@ void CheckMethod(const std::string& who, const std::string& method,
     throw MakeError(who, ": unknown method '", method, "' (", names, ")");
   }
   if ((method == "v2vnet" && !net.v2vnet()) || (method == "v2xvit" && !net.v2xvit()) ||
-      ((method == "codiff" || method == "codiff-base") && !net.tcm())) {
+      (UsesTcm(method) && !net.tcm())) {
     throw MakeError(who, ": ", method, " needs weights trained for it (",
-                    method.rfind("codiff", 0) == 0 ? "codiff train tcm"
-                                                   : "codiff train fusion --method " + method,
+                    UsesTcm(method) ? "codiff train tcm" : "codiff train fusion --method " + method,
                     "); these have none of its layers");
   }
 }
 
 bool FusesScales(const std::string& method) { return method == "coalign"; }
+
+bool UsesTcm(const std::string& method) { return method == "codiff" || method == "codiff-base"; }
 
 std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
                                            const std::vector<std::vector<AgentMap>>& per_scale,
@@ -126,10 +127,6 @@ std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
   return fused;
 }
 
-namespace {
-constexpr std::uint64_t kTcmSeed = 0x434f444946ULL;
-}  // namespace
-
 torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
                          const detail::PointPillarsNetImpl& net) {
   CheckMethod("feature fusion", method, net);
@@ -141,9 +138,8 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   const StackedAgents s = Stack(agents);
   if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
   if (method == "codiff") {
-    // The TCM over AttFuse as the base fusion; the start noise is the same every frame, so
-    // that a frame's boxes do not depend on what ran before it.
-    return net.tcm()->Fuse(AttentionFusion(agents), s.maps, s.masks, kTcmSeed);
+    // The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed).
+    return net.tcm()->Fuse(AttentionFusion(agents), s.maps, s.masks, tcm::kRunTimeSeed);
   }
   if (method == "codiff-base") {
     tcm::LatentCodec codec = net.tcm()->codec();

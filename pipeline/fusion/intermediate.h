@@ -51,6 +51,10 @@ class FeatureMap {
 /// map: its messages carry the scales (EncodeAgent's `scales`).
 bool FusesScales(const std::string& method);
 
+/// Whether `method` runs CoDiff's TCM (codiff and its ablation codiff-base): it needs weights
+/// trained for codiff, which `codiff train tcm` makes stage by stage.
+bool UsesTcm(const std::string& method);
+
 /// The encoder (PFN, backbone, neck) of `detector` on one agent's sample (in its G); with
 /// `scales`, the map also keeps every backbone scale (what a multi-scale method sends).
 FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample, bool scales = false);

@@ -97,7 +97,7 @@ class TrainingFusion final : public detail::BatchFusion {
 std::shared_ptr<const detail::BatchFusion> MakeTrainingFusion(const Detector& detector,
                                                               const std::string& method) {
   CheckMethod("fusion training", method, *detector.state().net);
-  if (method == "codiff" || method == "codiff-base") {
+  if (UsesTcm(method)) {
     throw MakeError("fusion training: ", method, " trains stage by stage (codiff train tcm)");
   }
   return std::make_shared<TrainingFusion>(detector, method);

@@ -142,6 +142,10 @@ class TcmLayersImpl : public torch::nn::Module {
 };
 TORCH_MODULE(TcmLayers);
 
+/// The seed of the start noise at run time (TcmLayers::Fuse), the same every frame so that a
+/// frame's boxes do not depend on what ran before it; stage 3 trains the heads under it.
+inline constexpr std::uint64_t kRunTimeSeed = 0x434f444946ULL;
+
 /// The module name of the TCM inside the detector's network ("tcm.*" keys).
 inline constexpr const char* kTcmModule = "tcm";
 

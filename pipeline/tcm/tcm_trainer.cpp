@@ -194,7 +194,7 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
     {
       torch::NoGradGuard no_grad;
       for (const SampleFusion& s : samples) {
-        fused.push_back(tcm->Fuse(s.base, s.maps, s.masks, 0x434f444946ULL));
+        fused.push_back(tcm->Fuse(s.base, s.maps, s.masks, kRunTimeSeed));
       }
     }
     detection = detail::ComputeLosses(net.Heads(torch::stack(fused)), prepared.targets, c.loss,
