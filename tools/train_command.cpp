@@ -77,7 +77,7 @@ struct TrainFlags {
   std::string tcm_stage;  ///< train tcm: ae | diffusion | finetune
   /// train tcm: settings of the TCM (unset: the init's, or the defaults at stage ae).
   int compression_rate = 0, start_step = -1;
-  std::string condition, target;
+  std::string condition, target, decode;
   double detection_weight = -1;
 };
 
@@ -163,6 +163,7 @@ void RunTrain(const TrainFlags& flags) {
     if (flags.compression_rate > 0) t.compression_rate = flags.compression_rate;
     if (!flags.condition.empty()) t.condition = flags.condition;
     if (!flags.target.empty()) t.target = flags.target;
+    if (!flags.decode.empty()) t.decode = flags.decode;
     if (flags.start_step >= 0) t.start_step = flags.start_step;
     if (flags.detection_weight >= 0) t.detection_weight = flags.detection_weight;
     t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
@@ -444,6 +445,10 @@ void AddTrainCommand(CLI::App* app) {
                   "the clean latent of stage diffusion: fused (the messages' base fusion) or "
                   "truth (senders' sweeps of tick t, true poses)")
       ->check(OneOf(pipeline::tcm::TcmTargets()));
+  cmd->add_option("--decode", tcm->decode,
+                  "how the sampled latent becomes the map: full (D(z), default) or residual "
+                  "(base + D(z) - D(E(base)))")
+      ->check(OneOf(pipeline::tcm::DecodeModes()));
   cmd->add_option("--start-step", tcm->start_step,
                   "t_start: sampling starts from the base latent noised to this step (default "
                   "250 of 1000)")

@@ -115,7 +115,7 @@ std::string DescribeTcmSampling(const Detector& detector) {
   const tcm::TcmConfig& c = layers->config();
   return c.sampler + " " + std::to_string(c.sampling_steps) + " step" +
          (c.sampling_steps == 1 ? "" : "s") + " from t_start " + std::to_string(c.start_step) +
-         " of " + std::to_string(c.timesteps) + " (" + c.schedule + ")";
+         " of " + std::to_string(c.timesteps) + " (" + c.schedule + "), " + c.decode + " decode";
 }
 
 std::int64_t TcmFallbacks(const Detector& detector) {

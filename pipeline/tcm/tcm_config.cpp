@@ -30,6 +30,11 @@ const std::vector<std::string>& TcmTargets() {
   return kTargets;
 }
 
+const std::vector<std::string>& DecodeModes() {
+  static const std::vector<std::string> kModes{"full", "residual"};
+  return kModes;
+}
+
 void TcmConfig::Validate(const std::string& source, int channels) const {
   auto require = [&](bool ok, const char* field, const std::string& expectation) {
     if (!ok) throw MakeError(source, ": detector field 'tcm.", field, "': expected ", expectation);
@@ -48,6 +53,7 @@ void TcmConfig::Validate(const std::string& source, int channels) const {
   require(sampling_steps >= 1 && sampling_steps <= start_step + 1, "sampling_steps",
           "1 .. start_step + 1");
   require(OneOf(TcmTargets(), target), "target", Listed(TcmTargets()));
+  require(OneOf(DecodeModes(), decode), "decode", Listed(DecodeModes()));
   require(detection_weight >= 0 && detection_weight <= 100, "detection_weight", "0..100");
 }
 

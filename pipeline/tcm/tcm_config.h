@@ -34,6 +34,11 @@ struct TcmConfig {
   /// λ of the detection loss (heads over the decoded map) beside L_cmp (stage 1) and L_LDM
   /// (stage 2).
   double detection_weight = 0.5;
+  /// How the sampled latent becomes the fused map: "full" (D(ẑ0), the paper's) or "residual"
+  /// (base + D(ẑ0) − D(E(base)): the TCM's correction decoded over the uncompressed base fusion,
+  /// so that what the codec loses of the base is not lost). Fixed by the heads' training; weights
+  /// stored before the field read "full".
+  std::string decode = "full";
   template <class A>
   void Serialize(A* a) {
     a->Visit("compression_rate", &compression_rate);
@@ -47,6 +52,7 @@ struct TcmConfig {
     a->Visit("sampling_steps", &sampling_steps);
     a->Visit("target", &target);
     a->Visit("detection_weight", &detection_weight);
+    a->Visit("decode", &decode);
   }
   /// Checks every field; `channels`: the feature map's. @throws codiff::Error naming `source`
   /// and the field.
@@ -56,5 +62,6 @@ struct TcmConfig {
 
 const std::vector<std::string>& ConditionModes();  ///< none, add, concat
 const std::vector<std::string>& TcmTargets();      ///< fused, truth
+const std::vector<std::string>& DecodeModes();     ///< full, residual
 
 }  // namespace codiff::pipeline::tcm

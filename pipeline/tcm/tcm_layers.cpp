@@ -197,6 +197,14 @@ void TcmLayersImpl::SetSampling(const TcmConfig& config) {
   schedule_ = NoiseSchedule::Named(config.schedule, config.timesteps, "tcm");
 }
 
+torch::Tensor TcmLayersImpl::Decode(const torch::Tensor& z, const torch::Tensor& base,
+                                    const torch::Tensor& z_base) {
+  if (config_.decode == "full") return codec_->Decode(z);
+  // One decoder pass over both latents: the difference is what the sampler changed.
+  const torch::Tensor both = codec_->Decode(torch::cat({z, z_base}));
+  return base + both.slice(0, 0, z.size(0)) - both.slice(0, z.size(0));
+}
+
 ConditionSlots TcmLayersImpl::MakeCondition(const torch::Tensor& maps, const torch::Tensor& masks) {
   return PackSlots(codec_->Encode(maps), masks, config_.slots);
 }
@@ -215,7 +223,7 @@ torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, const torch::Tensor
   };
   const torch::Tensor z0 = Sample(ParseSampler(config_.sampler, "tcm"), schedule_, eps, x_start,
                                   t_start, config_.sampling_steps, seed + 1);
-  const torch::Tensor fused = codec_->Decode(z0)[0];
+  const torch::Tensor fused = Decode(z0, base.unsqueeze(0), z_base)[0];
   if (!torch::isfinite(fused).all().item<bool>()) {
     ++fallbacks_;
     return base;

@@ -116,10 +116,15 @@ class TcmLayersImpl : public torch::nn::Module {
   /// The TCM's fusion of one ego-frame: `base` [C, H, W] the base fusion of the agents' maps
   /// (AttFuse over them), `maps` [N, C, H, W] and `masks` [N, 1, H, W] the agents' maps in the
   /// ego's frame, the ego first. z = E(base) noised to t_start with noise seeded `seed`, k
-  /// sampler steps under the agents' latents, decoded: [C, H, W]. A non-finite sample gives
-  /// `base` back and counts in fallbacks().
+  /// sampler steps under the agents' latents, decoded as config().decode says: [C, H, W]. A
+  /// non-finite sample gives `base` back and counts in fallbacks().
   torch::Tensor Fuse(const torch::Tensor& base, const torch::Tensor& maps,
                      const torch::Tensor& masks, std::uint64_t seed);
+
+  /// The fused maps [B, C, H, W] of sampled latents `z` (config().decode): D(z), or
+  /// base + D(z) − D(E(base)) with `z_base` = E(base).
+  torch::Tensor Decode(const torch::Tensor& z, const torch::Tensor& base,
+                       const torch::Tensor& z_base);
 
   /// The condition of a batch of agents' maps (as Fuse builds it): their latents, masked.
   ConditionSlots MakeCondition(const torch::Tensor& maps, const torch::Tensor& masks);

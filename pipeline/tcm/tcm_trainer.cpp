@@ -144,7 +144,7 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
   } else if (stage_ == TcmStage::kDiffusion) {
     tcm->denoiser()->train();
     const NoiseSchedule& schedule = tcm->schedule();
-    torch::Tensor x0;
+    torch::Tensor x0, z_base;
     std::vector<torch::Tensor> latents, masks;
     {
       torch::NoGradGuard no_grad;
@@ -158,6 +158,7 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
         target = torch::stack(truths);
       }
       x0 = tcm->codec()->Encode(target);
+      z_base = c.tcm.target == "fused" ? x0 : tcm->codec()->Encode(base);
       for (const SampleFusion& s : samples) {
         const ConditionSlots slots = tcm->MakeCondition(s.maps, s.masks);
         latents.push_back(slots.latents), masks.push_back(slots.masks);
@@ -185,8 +186,8 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
     const torch::Tensor eps_hat = tcm->denoiser()->forward(z_t, torch::tensor(steps), condition);
     const torch::Tensor diffusion = (eps_hat - eps).pow(2).mean();
     const torch::Tensor x0_hat = (z_t - s * eps_hat) / a;
-    detection = detail::ComputeLosses(net.Heads(tcm->codec()->Decode(x0_hat)), prepared.targets,
-                                      c.loss, c.head_cell());
+    detection = detail::ComputeLosses(net.Heads(tcm->Decode(x0_hat, base, z_base)),
+                                      prepared.targets, c.loss, c.head_cell());
     total = diffusion + lambda * detection.total;
     out.diffusion = diffusion.item<double>();
   } else {

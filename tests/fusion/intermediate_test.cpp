@@ -118,9 +118,11 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   config.trained_for = "codiff";
   config.tcm.compression_rate = 8, config.tcm.width = 8;
   const Detector codiff(config, 3);
-  EXPECT_EQ(DescribeTcmSampling(codiff), "ddim 1 step from t_start 250 of 1000 (cosine)");
+  EXPECT_EQ(DescribeTcmSampling(codiff),
+            "ddim 1 step from t_start 250 of 1000 (cosine), full decode");
   SetTcmSampling(codiff, "ddpm", 8, 100);
-  EXPECT_EQ(DescribeTcmSampling(codiff), "ddpm 8 steps from t_start 100 of 1000 (cosine)");
+  EXPECT_EQ(DescribeTcmSampling(codiff),
+            "ddpm 8 steps from t_start 100 of 1000 (cosine), full decode");
   try {
     SetTcmSampling(codiff, "euler", -1, -1);
     FAIL() << "an unknown sampler was accepted";

@@ -172,6 +172,29 @@ TEST(TcmLayers, FuseIsDeterministicAndFallsBackOnANonFiniteSample) {
   EXPECT_EQ(tcm->fallbacks(), 1);
 }
 
+// Residual decoding hands the base back where the sampler changed nothing, and adds exactly the
+// decoded change elsewhere; full decoding is the decoder alone.
+TEST(TcmLayers, ResidualDecodeAddsTheDecodedChangeToTheBase) {
+  torch::NoGradGuard no_grad;
+  TcmConfig c = SmallTcm();
+  c.decode = "residual";
+  TcmLayers residual(16, c);
+  residual->eval();
+  const torch::Tensor base = torch::relu(Random({1, 16, 12, 12}, 21));
+  const torch::Tensor z_base = residual->codec()->Encode(base);
+  EXPECT_TRUE(torch::allclose(residual->Decode(z_base, base, z_base), base, 0, 1e-5));
+  const torch::Tensor z = z_base + 0.5 * Random(z_base.sizes().vec(), 22);
+  const torch::Tensor change = residual->codec()->Decode(z) - residual->codec()->Decode(z_base);
+  EXPECT_TRUE(torch::allclose(residual->Decode(z, base, z_base), base + change, 0, 1e-5));
+  EXPECT_GT(change.abs().max().item<double>(), 1e-3);  // the change is not nothing
+  c.decode = "full";
+  TcmLayers full(16, c);
+  full->eval();
+  EXPECT_TRUE(torch::equal(full->Decode(z, base, z_base), full->codec()->Decode(z)));
+  c.decode = "partial";
+  EXPECT_THROW(TcmLayers(16, c), Error);
+}
+
 TEST(TcmLayers, SamplingSettingsAreCheckedByName) {
   TcmLayers tcm(16, SmallTcm());
   TcmConfig c = SmallTcm();
