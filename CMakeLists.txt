@@ -59,6 +59,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 # libtorch (CPU) for the networks; GLOBAL so that every directory linking a library that speaks
 # torch publicly (pipeline/fusion) sees its imported targets.
 find_package(Torch REQUIRED GLOBAL)
+# OpenMPI, for `codiff sweep` under mpirun (rank r runs jobs r, r + K, ...).
+find_package(MPI REQUIRED COMPONENTS CXX)
 
 add_subdirectory(sim)
 add_subdirectory(lidar)

@@ -26,6 +26,7 @@ int Run(int argc, char** argv) {
   codiff::tools::AddDetectCommand(&app);
   codiff::tools::AddRunCommand(&app);
   codiff::tools::AddCalibBenchCommand(&app);
+  codiff::tools::AddSweepCommand(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

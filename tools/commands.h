@@ -17,6 +17,7 @@ void AddTrainCommand(CLI::App* app);
 void AddDetectCommand(CLI::App* app);
 void AddRunCommand(CLI::App* app);
 void AddCalibBenchCommand(CLI::App* app);
+void AddSweepCommand(CLI::App* app);
 
 /// The shipped detector weights (models/pointpillars_cpu.pt), found from $CODIFF_MODELS_DIR, the
 /// executable's checkout or install prefix, or the checkout it was built from — never from the

@@ -1,6 +1,7 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
 //            [--noise 0,0.2,0.4] [--delay MS]
-//            [--methods none,late,early,fcooper,attfuse,coalign,v2vnet,v2xvit,codiff,codiff-base]
+//            [--methods none,late,late-mc,early,fcooper,attfuse,coalign,v2vnet,v2xvit,codiff,
+//                       codiff-base]
 //            [--aligners none,pcm,coalign,roco] [--tcm-sampler ddim|ddpm] [--tcm-steps K]
 //            [--tcm-start T]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
@@ -26,38 +27,11 @@
 #include "sim/progress.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
+#include "tools/run_job.h"
 
 namespace codiff::tools {
 
 namespace {
-
-struct RunFlags {
-  std::string scenario;
-  std::string weights;        ///< empty: the shipped weights (ShippedWeights())
-  std::string early_weights;  ///< empty: the shipped early-fusion weights, if any
-  std::vector<std::string>
-      fusion_weights;  ///< METHOD=FILE; else models/fusion_METHOD.pt if shipped
-  int frames = -1;
-  std::int64_t seed = -1;
-  std::vector<std::int64_t> seeds;
-  std::vector<double> noise{0.0, 0.2, 0.4};
-  double delay_ms = -1;
-  std::vector<std::string> methods{"none", "late", "early"};
-  std::vector<std::string> aligners{"none", "pcm"};
-  int ego = 0;
-  int scan_every = 1;
-  double tau2 = -1;
-  double tau1 = -1;
-  std::string edge_similarity;
-  int threads = 2;
-  std::vector<std::string> attacks;  ///< channel.attackers entries, as YAML flow mappings
-  std::string defence;               ///< pipeline::DefenceConfig::policy ("" = the default)
-  std::string defence_config;        ///< a YAML mapping of pipeline::DefenceConfig
-  std::string calibrate_at = "capture";
-  std::string tcm_sampler;  ///< "": the weights'
-  int tcm_steps = -1, tcm_start = -1;
-  std::string out;
-};
 
 // Appends every --attack entry to the scenario's channel (strict YAML, sim/attacker.h).
 void AddAttacks(const std::vector<std::string>& attacks, sim::ChannelConfig* channel) {
@@ -67,7 +41,9 @@ void AddAttacks(const std::vector<std::string>& attacks, sim::ChannelConfig* cha
   }
 }
 
-void RunRun(const RunFlags& flags) {
+}  // namespace
+
+RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   pipeline::SetDetectorThreads(flags.threads);
   const std::string weights = WeightsOrShipped(flags.weights);
   const pipeline::Detector detector = pipeline::Detector::Load(weights);
@@ -201,19 +177,21 @@ void RunRun(const RunFlags& flags) {
   for (const std::int64_t seed : seeds) {
     // One libsumo simulation at a time: each episode's ends before the next one starts.
     // With --scan-every N the ticks a delayed message comes from are scanned too (as history).
-    pipeline::SimulatedFrames source(scenario, seed, flags.scan_every,
-                                     sim::Channel(scenario.channel).MaxAgeFrames());
+    pipeline::SimulatedFrames source(scenario, seed, flags.scan_every, runner.HistoryTicks());
     if (!flags.seeds.empty()) runner.BeginEpisode(std::to_string(seed));
     sources += (sources.empty() ? "" : " + ") + source.Describe();
-    ProgressBar progress(seeds.size() > 1 ? "run seed " + std::to_string(seed) : "run",
-                         source.size());
+    std::optional<ProgressBar> progress;
+    if (progress_bars) {
+      progress.emplace(seeds.size() > 1 ? "run seed " + std::to_string(seed) : "run",
+                       source.size());
+    }
     std::int64_t done = 0;
     while (std::optional<pipeline::CooperativeFrame> frame = source.Next()) {
       const bool evaluated = !frame->history_only;
       runner.Process(std::move(*frame));
-      if (evaluated) progress.Update(++done);
+      if (evaluated && progress) progress->Update(++done);
     }
-    progress.Finish();
+    if (progress) progress->Finish();
   }
   char channel[160];
   std::snprintf(channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g",
@@ -227,34 +205,47 @@ void RunRun(const RunFlags& flags) {
   const std::string description =
       sources + channel + attackers + "; defence " + config.defence.policy + "; weights " +
       weights + (early ? "; early-fusion weights " + early_weights : "") + fusion_description;
-  pipeline::CooperativeReport report = runner.Report(description);
+  RunOutcome outcome;
+  outcome.tally = runner.tally();
+  outcome.options = runner.ReportOptions();
+  outcome.description = description;
+  outcome.settings = runner.Settings();
   std::string seed_list;
   for (const std::int64_t seed : seeds) {
     seed_list +=
         (seed_list.empty() ? "" : ",") + std::to_string(seed < 0 ? scenario.random_seed : seed);
   }
-  report.settings.insert(report.settings.end(),
-                         {{"scenario", flags.scenario},
-                          {"seeds", seed_list},
-                          {"frames", std::to_string(scenario.frames)},
-                          {"scan_every", std::to_string(flags.scan_every)},
-                          {"threads", std::to_string(flags.threads)},
-                          {"weights", weights},
-                          {"early_weights", early ? early_weights : "none"}});
+  outcome.settings.insert(outcome.settings.end(),
+                          {{"scenario", flags.scenario},
+                           {"seeds", seed_list},
+                           {"frames", std::to_string(scenario.frames)},
+                           {"scan_every", std::to_string(flags.scan_every)},
+                           {"threads", std::to_string(flags.threads)},
+                           {"weights", weights},
+                           {"early_weights", early ? early_weights : "none"}});
   for (const auto& [method, file] : fusion_used) {
-    report.settings.emplace_back("fusion_weights." + method, file);
+    outcome.settings.emplace_back("fusion_weights." + method, file);
   }
   if (!tcm_sampling.empty()) {
-    report.settings.emplace_back("tcm_sampling", tcm_sampling);
-    const std::int64_t fallbacks = pipeline::fusion::TcmFallbacks(*feature.at("codiff"));
-    report.settings.emplace_back("tcm_fallbacks", std::to_string(fallbacks));
-    if (fallbacks > 0) {
-      std::fprintf(stderr,
-                   "codiff: %lld frames of codiff fell back to the base fusion (non-finite "
-                   "TCM sample)\n",
-                   static_cast<long long>(fallbacks));
-    }
+    outcome.settings.emplace_back("tcm_sampling", tcm_sampling);
+    outcome.tcm_fallbacks = pipeline::fusion::TcmFallbacks(*feature.at("codiff"));
+    outcome.settings.emplace_back("tcm_fallbacks", std::to_string(outcome.tcm_fallbacks));
   }
+  return outcome;
+}
+
+namespace {
+
+void RunRun(const RunFlags& flags) {
+  const RunOutcome outcome = ExecuteRun(flags, /*progress_bars=*/true);
+  if (outcome.tcm_fallbacks > 0) {
+    std::fprintf(stderr,
+                 "codiff: %lld frames of codiff fell back to the base fusion (non-finite TCM "
+                 "sample)\n",
+                 static_cast<long long>(outcome.tcm_fallbacks));
+  }
+  const pipeline::CooperativeReport report = pipeline::MakeCooperativeReport(
+      outcome.tally, outcome.options, outcome.description, outcome.settings);
   std::printf("%s", report.Table().c_str());
   if (!flags.out.empty()) {
     sim::WriteFileAtomically(flags.out + ".json", report.Json());

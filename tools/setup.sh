@@ -15,6 +15,7 @@ PACKAGES=(
   libopencv-dev                        # BEV pictures, rotated boxes
   libtorch-dev                         # networks (CPU)
   libyaml-cpp-dev nlohmann-json3-dev libcli11-dev
+  libopenmpi-dev openmpi-bin           # codiff sweep under mpirun
   libgtest-dev libgmock-dev libbenchmark-dev
 )
 

@@ -43,6 +43,36 @@ Detection TransformDetection(const Detection& d, const Eigen::Isometry3d& X_E_Lj
   return out;
 }
 
+std::vector<Detection> ExtrapolateBoxes(const std::vector<Detection>& boxes,
+                                        const std::vector<Detection>& previous,
+                                        const Eigen::Isometry3d& X_now_then, double step_s,
+                                        double age_s, const MotionCompensation& config) {
+  if (age_s <= 0 || step_s <= 0 || previous.empty()) return boxes;
+  std::vector<Eigen::Vector2d> then;
+  for (const Detection& d : previous) then.push_back((X_now_then * d.box.center).head<2>());
+  const auto nearest = [](const Eigen::Vector2d& p, const std::vector<Eigen::Vector2d>& set) {
+    std::size_t best = 0;
+    for (std::size_t k = 1; k < set.size(); ++k) {
+      if ((set[k] - p).squaredNorm() < (set[best] - p).squaredNorm()) best = k;
+    }
+    return best;
+  };
+  std::vector<Eigen::Vector2d> now;
+  for (const Detection& d : boxes) now.push_back(d.box.center.head<2>());
+  const double gate = std::min(config.gate_m, config.max_speed * step_s);
+  std::vector<Detection> moved = boxes;
+  for (std::size_t i = 0; i < boxes.size(); ++i) {
+    const std::size_t j = nearest(now[i], then);
+    if (nearest(then[j], now) != i) continue;  // mutual nearest only
+    const Eigen::Vector2d shift = now[i] - then[j];
+    if (shift.norm() > gate) continue;
+    const Eigen::Vector2d velocity = shift / step_s;
+    if (velocity.norm() < config.min_speed) continue;
+    moved[i].box.center.head<2>() += velocity * age_s;
+  }
+  return moved;
+}
+
 std::vector<Detection> DropOwnVehicle(std::vector<Detection> boxes, const Box3d& own_vehicle) {
   const Eigen::Rotation2Dd to_own(-own_vehicle.yaw);
   const auto inside = [&](const Detection& d) {

@@ -40,6 +40,24 @@ std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,
                                   const std::vector<PlacedDetections>& others,
                                   const PostprocessConfig& postprocess);
 
+/// How late fusion's motion compensation (method "late-mc") finds each box's velocity.
+struct MotionCompensation {
+  double gate_m = 3.0;      ///< farthest a box moves between two messages (30 m/s at 100 ms)
+  double min_speed = 1.0;   ///< m/s: slower boxes are taken as standing (detection jitter)
+  double max_speed = 30.0;  ///< m/s: a faster pair is no match
+};
+
+/// Box-level motion compensation of a delayed message, as a stand-in for CoBEVFlow among the
+/// paper's baselines: each box of the sender's message captured `age_s` seconds ago (`boxes`, in
+/// its L at capture) is paired with the nearest box of its message of one tick before
+/// (`previous`, `step_s` earlier, in its L of then), placed into the L at capture by the
+/// sender's own odometry `X_now_then`; mutual nearest pairs within the gate give a velocity, and
+/// the box moves by velocity x age. Unpaired and standing boxes stay where they are.
+std::vector<Detection> ExtrapolateBoxes(const std::vector<Detection>& boxes,
+                                        const std::vector<Detection>& previous,
+                                        const Eigen::Isometry3d& X_now_then, double step_s,
+                                        double age_s, const MotionCompensation& config = {});
+
 /// The boxes whose centre lies inside `own_vehicle` (the ego's body in E): senders see the ego and
 /// report it, and early fusion's union of points holds it, but the ego is not an object it
 /// detects (nor in the ground truth). Applied to the output of every method.

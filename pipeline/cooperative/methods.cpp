@@ -20,6 +20,9 @@ const std::vector<MethodInfo>& CooperativeMethods() {
   static const std::vector<MethodInfo> kMethods{
       Method("none", MessageKind::kNothing, "ego-only: nothing received"),
       Method("late", MessageKind::kBoxes, "boxes placed with the believed poses, one rotated NMS"),
+      Method("late-mc", MessageKind::kBoxes,
+             "late with each delayed sender's boxes moved to now by their velocity between its "
+             "last two messages (box-level motion compensation, standing in for CoBEVFlow)"),
       Method("early", MessageKind::kPoints, "received sweeps merged, one detector pass"),
       Method("fcooper", MessageKind::kFeatures, "warped BEV maps, element-wise max (F-Cooper)"),
       Method("attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"),

@@ -73,10 +73,11 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
       feature_(std::move(feature)),
       scenario_(scenario),
       config_(config),
-      history_capacity_(static_cast<std::size_t>(sim::Channel(scenario.channel).MaxAgeFrames()) +
-                        1),
-      history_(history_capacity_) {
+      history_capacity_(0),
+      history_(0) {
   config.Validate("cooperative config");
+  history_capacity_ = static_cast<std::size_t>(HistoryTicks()) + 1;
+  history_ = FrameHistory(history_capacity_);
   for (const std::string& m : config.methods) {
     const MethodInfo* info = FindCooperativeMethod(m);
     if (info->message == MessageKind::kFeatures) feature_methods_.push_back(m);
@@ -103,7 +104,7 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
 }
 
 void CooperativeRunner::BeginEpisode(const std::string& episode) {
-  if (!episodes_.insert(episode).second) {
+  if (!tally_.episodes.insert(episode).second) {
     throw MakeError("cooperative run: episode '", episode, "' began twice");
   }
   episode_ = episode;
@@ -125,7 +126,7 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   if (history_only) return;  // what delayed messages will carry; not evaluated
   const Tick tick = PrepareTick();
   for (const double noise : config_.noise_levels) RunLevel(noise, tick);
-  ++frames_;
+  ++tally_.frames;
 }
 
 void CooperativeRunner::RunLevel(double noise, const Tick& tick) {
@@ -288,7 +289,7 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
                             level->ego_then.count(captured) != 0;
     groups[at_capture ? captured : now].push_back(k);
   }
-  PoseErrors& errors = pose_errors_[{name, level->noise}];
+  PoseErrors& errors = tally_.pose_errors[{name, level->noise}];
   for (const auto& [captured, members] : groups) {
     const bool then = captured != now;
     const sim::PlanarPose& ego_pose = then ? level->ego_then.at(captured).first : level->ego_pose;
@@ -322,7 +323,7 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
 // Place: the defence's second stage judges each sender at its calibrated pose against the ego's
 // free space, and gives the pose to place it with and the boxes and points it keeps.
 void CooperativeRunner::Place(const std::string& aligner, Level* level) {
-  DefenceStats& stats = defence_[{aligner, level->noise}];
+  DefenceStats& stats = tally_.defence[{aligner, level->noise}];
   for (const auto& [attacked, reason] : level->refused) stats.Count(attacked, reason);
   const FreeSpaceMap* free_space = level->tick->free_space ? &*level->tick->free_space : nullptr;
   const bool defend = config_.defence.enabled() && free_space != nullptr;
@@ -348,25 +349,58 @@ void CooperativeRunner::Place(const std::string& aligner, Level* level) {
 void CooperativeRunner::Fuse(const std::string& method, const std::string& aligner,
                              const Level& level) {
   const CellKey cell{method, aligner, level.noise};
-  CellCost& cost = costs_[cell];
+  CellCost& cost = tally_.costs[cell];
   const Stopwatch watch;
-  const std::vector<Detection> boxes = method == "late"    ? FuseLate(level, &cost)
-                                       : method == "early" ? FuseEarly(level, &cost)
-                                                           : FuseFeatures(method, level, &cost);
+  const std::vector<Detection> boxes =
+      method == "late"      ? FuseLate(level, /*compensate=*/false, &cost)
+      : method == "late-mc" ? FuseLate(level, /*compensate=*/true, &cost)
+      : method == "early"   ? FuseEarly(level, &cost)
+                            : FuseFeatures(method, level, &cost);
   cost.milliseconds += watch.Milliseconds();
   ++cost.frames;
   Score(cell, level, boxes);
 }
 
-std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, CellCost* cost) const {
+std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, bool compensate,
+                                                   CellCost* cost) const {
   std::vector<PlacedDetections> placed;
+  std::vector<std::vector<Detection>> moved;  // late-mc's boxes, moved to now
+  moved.reserve(level.senders.size());
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
-    placed.push_back({s.placement->pose, &s.placement->screening.boxes});
+    const std::vector<Detection>* boxes = &s.placement->screening.boxes;
+    if (compensate && s.message->transmission.delay_frames > 0) {
+      moved.push_back(Compensated(s));
+      boxes = &moved.back();
+    }
+    placed.push_back({s.placement->pose, boxes});
     cost->bits += static_cast<double>(kBitsPerBox * s.placement->screening.boxes.size());
     ++cost->messages;
   }
   return LateFusion(level.ego_pose, *level.tick->ego_boxes, placed, detector_.config().postprocess);
+}
+
+// late-mc: the sender's kept boxes of its capture tick c, moved by their velocity between its
+// detections of c - 1 and c (both its own, placed by its odometry: its true poses) over the
+// message's age. The previous message's boxes are the sender's detections as it made them.
+std::vector<Detection> CooperativeRunner::Compensated(const Sender& s) const {
+  const std::int64_t k = s.message->transmission.delay_frames;
+  const std::int64_t captured = history_.Latest().tick - k;
+  const CooperativeFrame* before = history_.At(captured - 1);
+  const AgentFrame* then = before != nullptr ? before->FindAgent(s.message->sender) : nullptr;
+  const auto boxes = detections_.find(captured - 1);
+  if (then == nullptr || boxes == detections_.end() || boxes->second.count(then->id) == 0) {
+    return s.placement->screening.boxes;  // no previous message: nothing to compensate with
+  }
+  const Eigen::Isometry3d X_now_then =
+      s.message->data->lidar.ToIsometry().inverse() * then->lidar.ToIsometry();
+  const double step = scenario_.sumo.step;
+  return ExtrapolateBoxes(s.placement->screening.boxes, boxes->second.at(then->id), X_now_then,
+                          step, static_cast<double>(k) * step);
+}
+
+int CooperativeRunner::HistoryTicks() const {
+  return sim::Channel(scenario_.channel).MaxAgeFrames() + (Wants("late-mc") ? 1 : 0);
 }
 
 std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost* cost) const {
@@ -430,7 +464,7 @@ void CooperativeRunner::Score(const CellKey& cell, const Level& level,
       tick.own_vehicle ? DropOwnVehicle(boxes, *tick.own_vehicle) : boxes;
   for (const Detection& d : kept) f.detections.push_back({d.box, d.score});
   f.ground_truth = tick.truth;
-  cells_[cell].push_back(std::move(f));
+  tally_.cells[cell].push_back(std::move(f));
 }
 
 const Detector& CooperativeRunner::FeatureDetector(const std::string& method) const {

@@ -25,6 +25,7 @@
 #include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/defence.h"
 #include "pipeline/cooperative/free_space.h"
+#include "pipeline/cooperative/tally.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/evaluator.h"
 #include "pipeline/frames.h"
@@ -52,15 +53,6 @@ struct CooperativeConfig {
   void Validate(const std::string& source) const;
 };
 
-/// Relative-pose errors of the delivered senders, before and after calibration.
-struct PoseErrors {
-  std::vector<double> before_m, before_deg, after_m, after_deg;
-  std::int64_t fallbacks = 0, senders = 0;
-  double milliseconds = 0.0;  ///< Calibrate() time, summed
-  std::int64_t calls = 0;
-  std::map<std::string, int> reasons;  ///< fallbacks by calib::FallbackName
-};
-
 struct CooperativeRow {
   std::string method, aligner;
   double noise = 0.0;
@@ -82,6 +74,18 @@ struct CooperativeComparison {
   ApInterval ap50, ap70;
 };
 
+/// Where a cell stands among all cells at its noise level, at each IoU: its AP minus the leader's
+/// (the best other cell's), or, for the leader, minus the runner-up's; same frames, intervals.
+struct CooperativeStanding {
+  std::string cell;
+  std::string rival50, rival70;  ///< "method/aligner @ noise" it is compared with
+  ApInterval ap50, ap70;         ///< cell − rival
+  bool leads50 = false, leads70 = false;
+};
+
+/// "first" (it leads and the interval excludes 0), "tied first" (the interval holds 0), "behind".
+const char* StandingVerdict(bool leads, const ApInterval& difference);
+
 struct CooperativeReport {
   std::string source;  ///< scenario, seed, channel: printed beside the numbers
   /// The effective configuration, written into the JSON: the runner's methods, aligners, noise
@@ -94,9 +98,17 @@ struct CooperativeReport {
   /// Every fusion cell against ego-only at its noise level, early against late with the same
   /// aligner and noise, and every cell at a noise level > 0 against itself at noise 0.
   std::vector<CooperativeComparison> comparisons;
+  /// Every cell against the leader of its noise level (with >= 2 episodes).
+  std::vector<CooperativeStanding> standings;
   std::string Table() const;
   std::string Json() const;
 };
+
+/// AP per cell over the tally's frames (inside `options.range`), with episode-bootstrap intervals
+/// and comparisons when it holds >= 2 episodes; `settings` go into the report's JSON.
+CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const EvalOptions& options,
+                                        const std::string& source,
+                                        std::vector<std::pair<std::string, std::string>> settings);
 
 class CooperativeRunner {
  public:
@@ -117,13 +129,19 @@ class CooperativeRunner {
   /// evaluated.
   void Process(CooperativeFrame frame);
   CooperativeReport Report(const std::string& source) const;
+  /// What the run has accumulated so far (the report's input).
+  const CooperativeTally& tally() const { return tally_; }
+  /// The runner's configuration as (key, value) pairs, as its report's JSON states them.
+  std::vector<std::pair<std::string, std::string>> Settings() const;
+  /// Ticks before each evaluated one whose frames the runner needs (the channel's oldest message,
+  /// and one more for late-mc's previous message): SimulatedFrames' history_ticks.
+  int HistoryTicks() const;
+  /// The range the report evaluates in: the detector's grid.
+  EvalOptions ReportOptions() const;
 
  private:
-  using CellKey = std::tuple<std::string, std::string, double>;  // method, aligner, noise
-  struct CellCost {  // per cell: the ego's fusion time and the messages it fused
-    double milliseconds = 0, bits = 0;
-    std::int64_t frames = 0, messages = 0;
-  };
+  using CellKey = CooperativeTally::CellKey;
+  using CellCost = CooperativeTally::CellCost;
   /// What the ego knows of the current tick, whatever the noise level.
   struct Tick {
     const AgentFrame* ego = nullptr;
@@ -171,14 +189,14 @@ class CooperativeRunner {
   void Calibrate(const std::string& name, const calib::Aligner& aligner, Level* level);
   void Place(const std::string& aligner, Level* level);
   void Fuse(const std::string& method, const std::string& aligner, const Level& level);
-  std::vector<Detection> FuseLate(const Level& level, CellCost* cost) const;
+  std::vector<Detection> FuseLate(const Level& level, bool compensate, CellCost* cost) const;
+  std::vector<Detection> Compensated(const Sender& sender) const;
   std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
   std::vector<Detection> FuseFeatures(const std::string& method, const Level& level,
                                       CellCost* cost);
   void Score(const CellKey& cell, const Level& level, const std::vector<Detection>& boxes);
 
   void CountPoseErrors(const Level& level, const Sender& sender, PoseErrors* errors);
-  std::vector<std::pair<std::string, std::string>> Settings() const;
   const Detector& FeatureDetector(const std::string& method) const;
   const std::vector<std::string>& FeatureMethods() const { return feature_methods_; }
   bool Wants(const char* method) const;
@@ -195,16 +213,11 @@ class CooperativeRunner {
   std::size_t history_capacity_;
   FrameHistory history_;
   std::string episode_;  ///< "" until BeginEpisode
-  std::set<std::string> episodes_;
   std::map<std::int64_t, std::map<int, std::vector<Detection>>> detections_;  ///< tick -> agent
   /// tick -> agent -> feature method -> the map it sent
   std::map<std::int64_t, std::map<int, std::map<std::string, fusion::FeatureMap>>> features_;
-  std::map<CellKey, CellCost> costs_;
-  std::map<CellKey, std::vector<EvalFrame>> cells_;
-  std::map<std::pair<std::string, double>, PoseErrors> pose_errors_;  ///< (aligner, noise)
-  std::map<std::pair<std::string, double>, DefenceStats> defence_;    ///< (aligner, noise)
-  std::map<double, MessageGuard> guards_;                             ///< per noise level
-  std::int64_t frames_ = 0;
+  CooperativeTally tally_;
+  std::map<double, MessageGuard> guards_;         ///< per noise level
   std::set<std::pair<int, std::string>> logged_;  ///< (agent, fallback) already reported
 };
 

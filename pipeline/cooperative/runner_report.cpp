@@ -13,15 +13,26 @@
 namespace codiff::pipeline {
 
 CooperativeReport CooperativeRunner::Report(const std::string& source) const {
-  CooperativeReport report;
-  report.source = source;
-  report.settings = Settings();
-  report.frames = frames_;
-  report.episodes = std::max<int>(1, static_cast<int>(episodes_.size()));
+  return MakeCooperativeReport(tally_, ReportOptions(), source, Settings());
+}
+
+EvalOptions CooperativeRunner::ReportOptions() const {
   EvalOptions options;
   options.range = GridEvalRange(detector_.config().grid);
+  return options;
+}
+
+CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const EvalOptions& options,
+                                        const std::string& source,
+                                        std::vector<std::pair<std::string, std::string>> settings) {
+  using CellKey = CooperativeTally::CellKey;
+  CooperativeReport report;
+  report.source = source;
+  report.settings = std::move(settings);
+  report.frames = tally.frames;
+  report.episodes = std::max<int>(1, static_cast<int>(tally.episodes.size()));
   const bool bootstrap = report.episodes >= 2;
-  for (const auto& [key, frames] : cells_) {
+  for (const auto& [key, frames] : tally.cells) {
     const auto& [method, aligner, noise] = key;
     const EvalResult r = Evaluate(frames, options);
     CooperativeRow row;
@@ -33,8 +44,8 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
     }
     row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
     row.box_errors = MeasureBoxErrors(frames, 0.5, options);
-    const auto it = pose_errors_.find({aligner, noise});
-    if (it != pose_errors_.end()) {
+    const auto it = tally.pose_errors.find({aligner, noise});
+    if (it != tally.pose_errors.end()) {
       const PoseErrors& e = it->second;
       row.median_before_m = Percentile(e.before_m, 0.5);
       row.median_after_m = Percentile(e.after_m, 0.5);
@@ -44,10 +55,10 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
       row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
       row.fallback_reasons = e.reasons;
     }
-    if (const auto d = defence_.find({aligner, noise}); d != defence_.end())
+    if (const auto d = tally.defence.find({aligner, noise}); d != tally.defence.end())
       row.defence = d->second;
-    if (const auto c = costs_.find(key); c != costs_.end()) {
-      const CellCost& cost = c->second;
+    if (const auto c = tally.costs.find(key); c != tally.costs.end()) {
+      const CooperativeTally::CellCost& cost = c->second;
       row.fuse_ms = cost.frames ? cost.milliseconds / cost.frames : 0.0;
       row.mbit_per_message = cost.messages ? cost.bits / cost.messages / 1e6 : 0.0;
     }
@@ -71,8 +82,8 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
     return std::string(text);
   };
   const auto compare = [&](const CellKey& cell, const CellKey& baseline) {
-    const auto a = cells_.find(cell), b = cells_.find(baseline);
-    if (a == cells_.end() || b == cells_.end()) return;
+    const auto a = tally.cells.find(cell), b = tally.cells.find(baseline);
+    if (a == tally.cells.end() || b == tally.cells.end()) return;
     report.comparisons.push_back({name(cell), name(baseline),
                                   BootstrapAp(a->second, 0.5, options, &b->second),
                                   BootstrapAp(a->second, 0.7, options, &b->second)});
@@ -85,7 +96,42 @@ CooperativeReport CooperativeRunner::Report(const std::string& source) const {
     if (r.method != "late" && r.method != "early") compare(cell, {"early", r.aligner, r.noise});
     if (r.noise > 0) compare(cell, {r.method, r.aligner, 0.0});
   }
+  // Standings: per noise level and IoU, the leader and the runner-up by AP.
+  std::map<double, std::vector<const CooperativeRow*>> by_noise;
+  for (const CooperativeRow& r : report.rows) by_noise[r.noise].push_back(&r);
+  for (const auto& [noise, level] : by_noise) {
+    if (level.size() < 2) continue;
+    const auto ranked = [&](double CooperativeRow::*ap) {
+      std::vector<const CooperativeRow*> order = level;
+      std::stable_sort(
+          order.begin(), order.end(),
+          [&](const CooperativeRow* a, const CooperativeRow* b) { return a->*ap > b->*ap; });
+      return order;
+    };
+    const std::vector<const CooperativeRow*> at50 = ranked(&CooperativeRow::ap50),
+                                             at70 = ranked(&CooperativeRow::ap70);
+    const auto key = [](const CooperativeRow* r) {
+      return CellKey{r->method, r->aligner, r->noise};
+    };
+    for (const CooperativeRow* r : level) {
+      CooperativeStanding s;
+      s.cell = name(key(r));
+      s.leads50 = r == at50[0], s.leads70 = r == at70[0];
+      const CooperativeRow* rival50 = s.leads50 ? at50[1] : at50[0];
+      const CooperativeRow* rival70 = s.leads70 ? at70[1] : at70[0];
+      s.rival50 = name(key(rival50)), s.rival70 = name(key(rival70));
+      const std::vector<EvalFrame>& frames = tally.cells.at(key(r));
+      s.ap50 = BootstrapAp(frames, 0.5, options, &tally.cells.at(key(rival50)));
+      s.ap70 = BootstrapAp(frames, 0.7, options, &tally.cells.at(key(rival70)));
+      report.standings.push_back(s);
+    }
+  }
   return report;
+}
+
+const char* StandingVerdict(bool leads, const ApInterval& d) {
+  if (leads && d.low > 0) return "first";
+  return d.high >= 0 ? "tied first" : "behind";
 }
 
 std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() const {
@@ -241,6 +287,19 @@ std::string CooperativeReport::Table() const {
                     DifferenceVerdict(c.ap70));
       out << line;
     }
+    if (!standings.empty()) {
+      out << "Standing of each cell at its noise level: its AP minus the leader's (the leader's: "
+             "minus the runner-up's):\n";
+    }
+    for (const CooperativeStanding& s : standings) {
+      std::snprintf(line, sizeof(line),
+                    "  %-22s AP@0.5 %+.3f [%+.3f, %+.3f] vs %-18s %-10s  AP@0.7 %+.3f [%+.3f, "
+                    "%+.3f] vs %-18s %s\n",
+                    s.cell.c_str(), s.ap50.value, s.ap50.low, s.ap50.high, s.rival50.c_str(),
+                    StandingVerdict(s.leads50, s.ap50), s.ap70.value, s.ap70.low, s.ap70.high,
+                    s.rival70.c_str(), StandingVerdict(s.leads70, s.ap70));
+      out << line;
+    }
   }
   std::set<std::pair<std::string, double>> listed;  // reasons are the same for every method
   for (const CooperativeRow& r : rows) {
@@ -297,11 +356,22 @@ std::string CooperativeReport::Json() const {
                                 {"ap50_difference", IntervalJson(c.ap50)},
                                 {"ap70_difference", IntervalJson(c.ap70)}});
   }
+  nlohmann::ordered_json standings_json = nlohmann::ordered_json::array();
+  for (const CooperativeStanding& s : standings) {
+    standings_json.push_back({{"cell", s.cell},
+                              {"ap50_rival", s.rival50},
+                              {"ap50_difference", IntervalJson(s.ap50)},
+                              {"ap50_standing", StandingVerdict(s.leads50, s.ap50)},
+                              {"ap70_rival", s.rival70},
+                              {"ap70_difference", IntervalJson(s.ap70)},
+                              {"ap70_standing", StandingVerdict(s.leads70, s.ap70)}});
+  }
   nlohmann::ordered_json configuration = nlohmann::ordered_json::object();
   for (const auto& [key, value] : settings) configuration[key] = value;
-  return nlohmann::ordered_json{{"source", source},  {"configuration", configuration},
-                                {"frames", frames},  {"episodes", episodes},
-                                {"rows", rows_json}, {"comparisons", comparisons_json}}
+  return nlohmann::ordered_json{{"source", source},           {"configuration", configuration},
+                                {"frames", frames},           {"episodes", episodes},
+                                {"rows", rows_json},          {"comparisons", comparisons_json},
+                                {"standings", standings_json}}
              .dump(1) +
          "\n";
 }

@@ -45,6 +45,41 @@ TEST(Fusion, TransformsBoxesAndVariancesIntoTheEgoFrame) {
   EXPECT_NEAR(fused[0].variance.y(), 0.04, 1e-12);
 }
 
+// A car at 10 m/s seen by a sender driving at 5 m/s: its displacement between the sender's two
+// messages, with the sender's own motion taken out, is its velocity; the box moves by it over
+// the message's age to where the car is now. Standing, unpaired and non-mutual boxes stay.
+TEST(Fusion, MotionCompensationMovesBoxesByTheirVelocityOverTheAge) {
+  const double step = 0.1, age = 0.2;
+  // World: the car at x = 100 then, 101 at capture; the sender at 0 then, 0.5 at capture.
+  Eigen::Isometry3d X_now_then = Eigen::Isometry3d::Identity();
+  X_now_then.translation() = Eigen::Vector3d(-0.5, 0, 0);
+  const std::vector<Detection> previous{Box(100.0, 3.0, 0, 0.9), Box(40.0, -8.0, 0, 0.8),
+                                        Box(60.0, 20.0, 0, 0.7)};
+  // In L at capture: the car at 100.5; a parked car at 39.5 (jitter 0.04 m) ...
+  const std::vector<Detection> now{Box(100.5, 3.0, 0, 0.9), Box(39.54, -8.0, 0, 0.8),
+                                   // ... a new box with no earlier one within the gate ...
+                                   Box(-30.0, 5.0, 0, 0.6),
+                                   // ... and a second box near the car, which is not its
+                                   // previous box's nearest.
+                                   Box(101.6, 3.0, 0, 0.5)};
+  const std::vector<Detection> moved = ExtrapolateBoxes(now, previous, X_now_then, step, age);
+  ASSERT_EQ(moved.size(), now.size());
+  EXPECT_NEAR(moved[0].box.center.x(), 100.5 + 10.0 * age, 1e-9);  // = 103 in the world - 0.5
+  EXPECT_NEAR(moved[0].box.center.y(), 3.0, 1e-9);
+  EXPECT_EQ(moved[0].score, now[0].score);
+  EXPECT_EQ(moved[1].box.center, now[1].box.center);  // 0.4 m/s: standing
+  EXPECT_EQ(moved[2].box.center, now[2].box.center);  // unpaired
+  EXPECT_EQ(moved[3].box.center, now[3].box.center);  // not mutual
+  // No age, no previous message: nothing moves.
+  EXPECT_EQ(ExtrapolateBoxes(now, previous, X_now_then, step, 0.0)[0].box.center,
+            now[0].box.center);
+  EXPECT_EQ(ExtrapolateBoxes(now, {}, X_now_then, step, age)[0].box.center, now[0].box.center);
+  // A pair farther apart than 30 m/s allows is no match.
+  const std::vector<Detection> jump{Box(104.0, 3.0, 0, 0.9)};
+  EXPECT_EQ(ExtrapolateBoxes(jump, previous, X_now_then, step, age)[0].box.center,
+            jump[0].box.center);
+}
+
 TEST(Fusion, LateFusionKeepsTheBestOfDuplicates) {
   const sim::PlanarPose ego = Pose(0, 0, 1.9, 0);
   const sim::PlanarPose other = Pose(20, 0, 1.9, M_PI);  // facing the ego

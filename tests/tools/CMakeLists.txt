@@ -8,3 +8,5 @@ codiff_test(attackers_cli_test SOURCES attackers_cli_test.cpp LIBS codiff_sim nl
 add_dependencies(attackers_cli_test codiff)
 codiff_test(run_golden_test SOURCES run_golden_test.cpp LIBS codiff_sim nlohmann_json::nlohmann_json)
 add_dependencies(run_golden_test codiff)
+codiff_test(sweep_cli_test SOURCES sweep_cli_test.cpp LIBS codiff_sim nlohmann_json::nlohmann_json)
+add_dependencies(sweep_cli_test codiff)

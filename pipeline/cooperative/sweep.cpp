@@ -1,0 +1,364 @@
+// Sweeps: the file, the jobs, their files and the merge.
+#include "pipeline/cooperative/sweep.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <sstream>
+
+#include "pipeline/calib/aligner.h"
+#include "pipeline/cooperative/methods.h"
+#include "sim/config_io.h"
+#include "sim/error.h"
+#include "sim/files.h"
+#include "sim/scenario.h"
+
+namespace codiff::pipeline {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using nlohmann::ordered_json;
+
+namespace {
+
+template <typename T>
+void RequireDistinct(const std::vector<T>& values, const std::string& source, const char* field) {
+  if (values.empty()) throw MakeError(source, ": field '", field, "': expected a non-empty list");
+  for (std::size_t i = 0; i < values.size(); ++i) {
+    if (std::count(values.begin(), values.begin() + i, values[i]) > 0) {
+      std::ostringstream v;
+      v << values[i];
+      throw MakeError(source, ": field '", field, "': ", v.str(), " is listed twice");
+    }
+  }
+}
+
+std::string Stem(const std::string& path) { return fs::path(path).stem().string(); }
+
+std::string DelayName(double ms) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%g", ms);
+  return text;
+}
+
+ordered_json JobJson(const SweepJob& job) {
+  return {{"name", job.name},
+          {"scenario", job.scenario},
+          {"delay_ms", job.delay_ms},
+          {"seed", job.seed}};
+}
+
+}  // namespace
+
+SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) {
+  const SweepConfig s = config::ReadConfigText<SweepConfig>(text, source);
+  RequireDistinct(s.scenarios, source, "scenarios");
+  RequireDistinct(s.seeds, source, "seeds");
+  RequireDistinct(s.noise, source, "noise");
+  RequireDistinct(s.delays_ms, source, "delays_ms");
+  RequireDistinct(s.methods, source, "methods");
+  RequireDistinct(s.aligners, source, "aligners");
+  for (const std::int64_t seed : s.seeds) {
+    if (seed < 0) throw MakeError(source, ": field 'seeds': expected seeds >= 0, got ", seed);
+  }
+  for (const double n : s.noise) {
+    if (!(n >= 0 && n <= 10)) throw MakeError(source, ": field 'noise': expected 0..10, got ", n);
+  }
+  if (s.frames < 1) throw MakeError(source, ": field 'frames': expected >= 1, got ", s.frames);
+  if (s.scan_every < 1) {
+    throw MakeError(source, ": field 'scan_every': expected >= 1, got ", s.scan_every);
+  }
+  if (s.threads < 1 || s.threads > 64) {
+    throw MakeError(source, ": field 'threads': expected 1..64, got ", s.threads);
+  }
+  for (const double d : s.delays_ms) {
+    if (!(d >= 0 && d < 100.0 * s.frames)) {
+      throw MakeError(source, ": field 'delays_ms': expected 0 .. less than frames x 100 ms = ",
+                      100.0 * s.frames, ", got ", d);
+    }
+  }
+  for (const std::string& m : s.methods) {
+    if (FindCooperativeMethod(m) == nullptr) {
+      throw MakeError(source, ": field 'methods': unknown method '", m, "' (expected ",
+                      CooperativeMethodNames(), ")");
+    }
+  }
+  for (const auto& [m, file] : s.fusion_weights) {
+    const MethodInfo* info = FindCooperativeMethod(m);
+    if (info == nullptr || info->message != MessageKind::kFeatures) {
+      throw MakeError(source, ": field 'fusion_weights." + m + "': not a feature method");
+    }
+    if (!fs::is_regular_file(file)) {
+      throw MakeError(source, ": field 'fusion_weights." + m + "': no file '", file, "'");
+    }
+  }
+  if (!s.weights.empty() && !fs::is_regular_file(s.weights)) {
+    throw MakeError(source, ": field 'weights': no file '", s.weights, "'");
+  }
+  for (const std::string& a : s.aligners) {
+    try {
+      calib::MakeAligner(a, calib::CalibrationConfig{});
+    } catch (const Error& e) {
+      throw MakeError(source, ": field 'aligners': ", e.what());
+    }
+  }
+  CooperativeConfig runner;
+  runner.methods = s.methods, runner.aligners = s.aligners, runner.noise_levels = s.noise;
+  if (!s.defence.empty()) runner.defence.policy = s.defence;
+  runner.Validate(source);
+  std::set<std::string> stems;
+  for (const std::string& path : s.scenarios) {
+    try {
+      sim::Validate(sim::LoadScenario(path));
+    } catch (const Error& e) {
+      throw MakeError(source, ": field 'scenarios': ", e.what());
+    }
+    if (!stems.insert(Stem(path)).second) {
+      throw MakeError(source, ": field 'scenarios': two scenarios named '", Stem(path),
+                      "' (job files are named by scenario)");
+    }
+  }
+  return s;
+}
+
+std::string SweepFingerprint(const SweepConfig& sweep) {
+  return config::YamlWriter::WriteStruct(sweep);
+}
+
+std::vector<SweepJob> ExpandJobs(const SweepConfig& sweep) {
+  std::vector<SweepJob> jobs;
+  for (const std::string& scenario : sweep.scenarios) {
+    for (const double delay : sweep.delays_ms) {
+      for (const std::int64_t seed : sweep.seeds) {
+        SweepJob job;
+        job.index = static_cast<int>(jobs.size());
+        job.scenario = scenario, job.stem = Stem(scenario);
+        job.delay_ms = delay, job.seed = seed;
+        job.name = job.stem + "_d" + DelayName(delay) + "_s" + std::to_string(seed);
+        jobs.push_back(job);
+      }
+    }
+  }
+  return jobs;
+}
+
+std::vector<SweepJob> JobsOfRank(const std::vector<SweepJob>& jobs, int rank, int ranks) {
+  if (ranks < 1 || rank < 0 || rank >= ranks) {
+    throw MakeError("sweep: rank ", rank, " of ", ranks, ": expected 0 <= rank < ranks");
+  }
+  std::vector<SweepJob> mine;
+  for (std::size_t i = static_cast<std::size_t>(rank); i < jobs.size();
+       i += static_cast<std::size_t>(ranks)) {
+    mine.push_back(jobs[i]);
+  }
+  return mine;
+}
+
+std::string JobFile(const std::string& out_dir, const SweepJob& job) {
+  return (fs::path(out_dir) / "jobs" / (job.name + ".json")).string();
+}
+
+std::string JobErrorFile(const std::string& out_dir, const SweepJob& job) {
+  return (fs::path(out_dir) / "jobs" / (job.name + ".error.json")).string();
+}
+
+void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const SweepJob& job,
+                    const JobResult& result) {
+  fs::create_directories(fs::path(out_dir) / "jobs");
+  ordered_json settings = ordered_json::array();
+  for (const auto& [k, v] : result.settings) settings.push_back({k, v});
+  const ordered_json j = {
+      {"sweep", SweepFingerprint(sweep)},
+      {"job", JobJson(job)},
+      {"description", result.description},
+      {"settings", settings},
+      {"range", {result.range.x_min, result.range.y_min, result.range.x_max, result.range.y_max}},
+      {"seconds", result.seconds},
+      {"tally", json::parse(TallyJson(result.tally))}};
+  sim::WriteFileAtomically(JobFile(out_dir, job), j.dump() + "\n");
+  std::error_code ignored;
+  fs::remove(JobErrorFile(out_dir, job), ignored);
+}
+
+void WriteJobError(const std::string& out_dir, const SweepConfig& sweep, const SweepJob& job,
+                   const std::string& error) {
+  fs::create_directories(fs::path(out_dir) / "jobs");
+  const ordered_json j = {
+      {"sweep", SweepFingerprint(sweep)}, {"job", JobJson(job)}, {"error", error}};
+  sim::WriteFileAtomically(JobErrorFile(out_dir, job), j.dump(2) + "\n");
+}
+
+namespace {
+
+// The job file's JSON, checked to belong to `sweep` and `job`.
+json ReadJobFile(const std::string& path, const SweepConfig& sweep, const SweepJob& job) {
+  json j;
+  try {
+    j = json::parse(sim::ReadFileOrThrow(path));
+  } catch (const json::exception& e) {
+    throw MakeError(path, ": not a job file of codiff sweep (", e.what(), ")");
+  }
+  if (!j.is_object() || !j.contains("sweep") || !j["sweep"].is_string() || !j.contains("job")) {
+    throw MakeError(path, ": not a job file of codiff sweep");
+  }
+  if (j["sweep"].get<std::string>() != SweepFingerprint(sweep) ||
+      j["job"].value("name", "") != job.name) {
+    throw MakeError(path, ": a job of another sweep; give another --out or remove the folder");
+  }
+  return j;
+}
+
+}  // namespace
+
+bool JobFinished(const std::string& out_dir, const SweepConfig& sweep, const SweepJob& job) {
+  const std::string path = JobFile(out_dir, job);
+  if (!fs::exists(path)) return false;
+  ReadJobFile(path, sweep, job);
+  return true;
+}
+
+SweepResult MergeSweep(const SweepConfig& sweep, const std::vector<SweepJob>& jobs,
+                       const std::string& out_dir) {
+  SweepResult result;
+  for (const std::string& scenario : sweep.scenarios) {
+    for (const double delay : sweep.delays_ms) {
+      SweepGroup group;
+      group.scenario = scenario, group.delay_ms = delay;
+      CooperativeTally pooled;
+      std::optional<BevRange> range;
+      std::vector<std::pair<std::string, std::string>> settings;
+      std::string description;
+      for (const SweepJob& job : jobs) {
+        if (job.scenario != scenario || job.delay_ms != delay) continue;
+        const std::string path = JobFile(out_dir, job);
+        if (!fs::exists(path)) {
+          const std::string error_path = JobErrorFile(out_dir, job);
+          if (fs::exists(error_path)) {
+            json e;
+            try {
+              e = json::parse(sim::ReadFileOrThrow(error_path));
+            } catch (const json::exception&) {
+              e = json::object();
+            }
+            result.failed.emplace_back(job, e.value("error", "unreadable error file"));
+          } else {
+            result.missing.push_back(job);
+          }
+          continue;
+        }
+        const json j = ReadJobFile(path, sweep, job);
+        try {
+          const std::vector<double> r = j.at("range").get<std::vector<double>>();
+          if (r.size() != 4) throw MakeError("expected 4 numbers");
+          const BevRange here{r[0], r[1], r[2], r[3]};
+          if (range && (range->x_min != here.x_min || range->y_min != here.y_min ||
+                        range->x_max != here.x_max || range->y_max != here.y_max)) {
+            throw MakeError("evaluated in another range than the group's other jobs");
+          }
+          range = here;
+          pooled.Merge(ReadTallyJson(j.at("tally").dump(), path), path);
+          if (settings.empty()) {
+            for (const json& kv : j.at("settings")) {
+              settings.emplace_back(kv.at(0).get<std::string>(), kv.at(1).get<std::string>());
+            }
+            description = j.at("description").get<std::string>();
+          }
+          result.job_seconds += j.at("seconds").get<double>();
+        } catch (const json::exception& e) {
+          throw MakeError(path, ": malformed job file (", e.what(), ")");
+        }
+        group.seeds.push_back(job.seed);
+      }
+      if (group.seeds.empty()) continue;
+      std::string seeds;
+      for (const std::int64_t s : group.seeds)
+        seeds += (seeds.empty() ? "" : ",") + std::to_string(s);
+      for (auto& [k, v] : settings) {
+        if (k == "seeds") v = seeds;
+      }
+      EvalOptions options;
+      options.range = range;
+      // The first job's description names its seed; the group's names them all.
+      const std::size_t at = description.find("; ");
+      const std::string source = "scenario " + Stem(scenario) + " seeds " + seeds +
+                                 (at == std::string::npos ? "" : description.substr(at));
+      group.report = MakeCooperativeReport(pooled, options, source, settings);
+      result.groups.push_back(std::move(group));
+    }
+  }
+  return result;
+}
+
+std::string SweepResult::Json(const SweepConfig& sweep) const {
+  ordered_json groups_json = ordered_json::array(), failed_json = ordered_json::array(),
+               missing_json = ordered_json::array();
+  for (const SweepGroup& g : groups) {
+    groups_json.push_back({{"scenario", g.scenario},
+                           {"delay_ms", g.delay_ms},
+                           {"seeds", g.seeds},
+                           {"report", ordered_json::parse(g.report.Json())}});
+  }
+  for (const auto& [job, error] : failed) {
+    ordered_json j = JobJson(job);
+    j["error"] = error;
+    failed_json.push_back(j);
+  }
+  for (const SweepJob& job : missing) missing_json.push_back(JobJson(job));
+  return ordered_json{{"sweep", SweepFingerprint(sweep)},
+                      {"job_seconds", job_seconds},
+                      {"groups", groups_json},
+                      {"failed", failed_json},
+                      {"missing", missing_json}}
+             .dump(2) +
+         "\n";
+}
+
+std::string SweepResult::Csv() const {
+  std::ostringstream out;
+  out << "scenario,delay_ms,method,aligner,noise,episodes,frames,ground_truth,ap30,ap50,ap50_low,"
+         "ap50_high,ap70,ap70_low,ap70_high\n";
+  char line[512];
+  for (const SweepGroup& g : groups) {
+    for (const CooperativeRow& r : g.report.rows) {
+      std::snprintf(line, sizeof(line),
+                    "%s,%g,%s,%s,%g,%d,%lld,%lld,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n",
+                    Stem(g.scenario).c_str(), g.delay_ms, r.method.c_str(), r.aligner.c_str(),
+                    r.noise, g.report.episodes, static_cast<long long>(g.report.frames),
+                    static_cast<long long>(r.ground_truth), r.ap30, r.ap50, r.ap50_interval.low,
+                    r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
+      out << line;
+    }
+  }
+  return out.str();
+}
+
+std::string SweepResult::Markdown() const {
+  std::ostringstream out;
+  char line[512];
+  for (const SweepGroup& g : groups) {
+    out << "## " << Stem(g.scenario) << ", delay " << g.delay_ms << " ms\n\n"
+        << g.report.source << ", " << g.report.frames << " frames, " << g.report.episodes
+        << " episodes; AP with episode-bootstrap 95 % intervals\n\n"
+        << "| method | aligner | noise | AP@0.5 | AP@0.7 |\n|---|---|---:|---|---|\n";
+    for (const CooperativeRow& r : g.report.rows) {
+      std::snprintf(line, sizeof(line),
+                    "| %s | %s | %.2f | %.3f [%.3f, %.3f] | %.3f [%.3f, %.3f] |\n",
+                    r.method.c_str(), r.aligner.c_str(), r.noise, r.ap50, r.ap50_interval.low,
+                    r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
+      out << line;
+    }
+    out << "\n";
+  }
+  if (!failed.empty() || !missing.empty()) {
+    out << "## Jobs without results\n\n";
+    for (const auto& [job, error] : failed) out << "- " << job.name << " failed: " << error << "\n";
+    for (const SweepJob& job : missing) out << "- " << job.name << ": not run\n";
+    out << "\n";
+  }
+  return out.str();
+}
+
+}  // namespace codiff::pipeline

@@ -1,0 +1,230 @@
+// CooperativeTally: pooling, JSON both ways.
+#include "pipeline/cooperative/tally.h"
+
+#include <nlohmann/json.hpp>
+
+#include "sim/error.h"
+
+namespace codiff::pipeline {
+
+namespace {
+
+using nlohmann::json;
+
+template <typename T>
+void Append(std::vector<T>* to, const std::vector<T>& from) {
+  to->insert(to->end(), from.begin(), from.end());
+}
+
+void AddReasons(std::map<std::string, int>* to, const std::map<std::string, int>& from) {
+  for (const auto& [reason, count] : from) (*to)[reason] += count;
+}
+
+void MergePoseErrors(PoseErrors* to, const PoseErrors& from) {
+  Append(&to->before_m, from.before_m), Append(&to->before_deg, from.before_deg);
+  Append(&to->after_m, from.after_m), Append(&to->after_deg, from.after_deg);
+  to->fallbacks += from.fallbacks, to->senders += from.senders;
+  to->milliseconds += from.milliseconds, to->calls += from.calls;
+  AddReasons(&to->reasons, from.reasons);
+}
+
+void MergeDefence(DefenceStats* to, const DefenceStats& from) {
+  to->honest += from.honest, to->honest_rejected += from.honest_rejected;
+  to->attacked += from.attacked, to->attacked_rejected += from.attacked_rejected;
+  to->honest_boxes_dropped += from.honest_boxes_dropped;
+  to->attacked_boxes_dropped += from.attacked_boxes_dropped;
+  to->honest_calibrations_refuted += from.honest_calibrations_refuted;
+  to->attacked_calibrations_refuted += from.attacked_calibrations_refuted;
+  AddReasons(&to->honest_reasons, from.honest_reasons);
+  AddReasons(&to->attacked_reasons, from.attacked_reasons);
+  Append(&to->honest_refuted, from.honest_refuted);
+  Append(&to->attacked_refuted, from.attacked_refuted);
+  Append(&to->honest_points_refuted, from.honest_points_refuted);
+  Append(&to->attacked_points_refuted, from.attacked_points_refuted);
+}
+
+json BoxJson(const Box3d& b) {
+  return json::array(
+      {b.center.x(), b.center.y(), b.center.z(), b.size.x(), b.size.y(), b.size.z(), b.yaw});
+}
+
+Box3d BoxFrom(const json& j) {
+  if (!j.is_array() || j.size() != 7) throw MakeError("expected [x, y, z, l, w, h, yaw]");
+  Box3d b;
+  b.center = {j[0].get<double>(), j[1].get<double>(), j[2].get<double>()};
+  b.size = {j[3].get<double>(), j[4].get<double>(), j[5].get<double>()};
+  b.yaw = j[6].get<double>();
+  return b;
+}
+
+json FrameJson(const EvalFrame& f) {
+  json detections = json::array(), truth = json::array();
+  for (const ScoredBox& d : f.detections) detections.push_back({BoxJson(d.box), d.score});
+  for (const GtBox& g : f.ground_truth) truth.push_back({BoxJson(g.box), g.visible, g.cls});
+  return {{"id", f.id}, {"detections", detections}, {"truth", truth}};
+}
+
+EvalFrame FrameFrom(const json& j) {
+  EvalFrame f;
+  f.id = j.at("id").get<std::string>();
+  for (const json& d : j.at("detections")) f.detections.push_back({BoxFrom(d.at(0)), d.at(1)});
+  for (const json& g : j.at("truth")) {
+    f.ground_truth.push_back({BoxFrom(g.at(0)), g.at(1).get<bool>(), g.at(2).get<std::string>()});
+  }
+  return f;
+}
+
+json PoseErrorsJson(const PoseErrors& e) {
+  return {{"before_m", e.before_m},         {"before_deg", e.before_deg}, {"after_m", e.after_m},
+          {"after_deg", e.after_deg},       {"fallbacks", e.fallbacks},   {"senders", e.senders},
+          {"milliseconds", e.milliseconds}, {"calls", e.calls},           {"reasons", e.reasons}};
+}
+
+PoseErrors PoseErrorsFrom(const json& j) {
+  PoseErrors e;
+  j.at("before_m").get_to(e.before_m), j.at("before_deg").get_to(e.before_deg);
+  j.at("after_m").get_to(e.after_m), j.at("after_deg").get_to(e.after_deg);
+  j.at("fallbacks").get_to(e.fallbacks), j.at("senders").get_to(e.senders);
+  j.at("milliseconds").get_to(e.milliseconds), j.at("calls").get_to(e.calls);
+  j.at("reasons").get_to(e.reasons);
+  return e;
+}
+
+json DefenceJson(const DefenceStats& d) {
+  return {{"honest", d.honest},
+          {"honest_rejected", d.honest_rejected},
+          {"attacked", d.attacked},
+          {"attacked_rejected", d.attacked_rejected},
+          {"honest_boxes_dropped", d.honest_boxes_dropped},
+          {"attacked_boxes_dropped", d.attacked_boxes_dropped},
+          {"honest_calibrations_refuted", d.honest_calibrations_refuted},
+          {"attacked_calibrations_refuted", d.attacked_calibrations_refuted},
+          {"honest_reasons", d.honest_reasons},
+          {"attacked_reasons", d.attacked_reasons},
+          {"honest_refuted", d.honest_refuted},
+          {"attacked_refuted", d.attacked_refuted},
+          {"honest_points_refuted", d.honest_points_refuted},
+          {"attacked_points_refuted", d.attacked_points_refuted}};
+}
+
+DefenceStats DefenceFrom(const json& j) {
+  DefenceStats d;
+  j.at("honest").get_to(d.honest), j.at("honest_rejected").get_to(d.honest_rejected);
+  j.at("attacked").get_to(d.attacked), j.at("attacked_rejected").get_to(d.attacked_rejected);
+  j.at("honest_boxes_dropped").get_to(d.honest_boxes_dropped);
+  j.at("attacked_boxes_dropped").get_to(d.attacked_boxes_dropped);
+  j.at("honest_calibrations_refuted").get_to(d.honest_calibrations_refuted);
+  j.at("attacked_calibrations_refuted").get_to(d.attacked_calibrations_refuted);
+  j.at("honest_reasons").get_to(d.honest_reasons);
+  j.at("attacked_reasons").get_to(d.attacked_reasons);
+  j.at("honest_refuted").get_to(d.honest_refuted);
+  j.at("attacked_refuted").get_to(d.attacked_refuted);
+  j.at("honest_points_refuted").get_to(d.honest_points_refuted);
+  j.at("attacked_points_refuted").get_to(d.attacked_points_refuted);
+  return d;
+}
+
+}  // namespace
+
+void CooperativeTally::Merge(const CooperativeTally& other, const std::string& source) {
+  for (const std::string& e : other.episodes) {
+    if (episodes.count(e)) throw MakeError(source, ": episode '", e, "' is pooled twice");
+  }
+  if (other.episodes.empty() || (episodes.empty() && frames > 0)) {
+    throw MakeError(source,
+                    ": only tallies of named episodes pool (CooperativeRunner::BeginEpisode)");
+  }
+  const bool first = cells.empty() && frames == 0;
+  if (!first) {
+    std::set<CellKey> mine, theirs;
+    for (const auto& [key, f] : cells) mine.insert(key);
+    for (const auto& [key, f] : other.cells) theirs.insert(key);
+    if (mine != theirs) {
+      throw MakeError(source,
+                      ": other cells (methods x aligners x noise levels) than the "
+                      "tallies pooled before it");
+    }
+  }
+  for (const auto& [key, f] : other.cells) Append(&cells[key], f);
+  for (const auto& [key, c] : other.costs) {
+    CellCost& to = costs[key];
+    to.milliseconds += c.milliseconds, to.bits += c.bits;
+    to.frames += c.frames, to.messages += c.messages;
+  }
+  for (const auto& [key, e] : other.pose_errors) MergePoseErrors(&pose_errors[key], e);
+  for (const auto& [key, d] : other.defence) MergeDefence(&defence[key], d);
+  frames += other.frames;
+  episodes.insert(other.episodes.begin(), other.episodes.end());
+}
+
+std::string TallyJson(const CooperativeTally& tally) {
+  json cells = json::array(), levels = json::array();
+  for (const auto& [key, frames] : tally.cells) {
+    const auto& [method, aligner, noise] = key;
+    json frames_json = json::array();
+    for (const EvalFrame& f : frames) frames_json.push_back(FrameJson(f));
+    json cell = {
+        {"method", method}, {"aligner", aligner}, {"noise", noise}, {"frames", frames_json}};
+    if (const auto c = tally.costs.find(key); c != tally.costs.end()) {
+      cell["cost"] = {{"milliseconds", c->second.milliseconds},
+                      {"bits", c->second.bits},
+                      {"frames", c->second.frames},
+                      {"messages", c->second.messages}};
+    }
+    cells.push_back(cell);
+  }
+  std::set<CooperativeTally::LevelKey> keys;
+  for (const auto& [key, e] : tally.pose_errors) keys.insert(key);
+  for (const auto& [key, d] : tally.defence) keys.insert(key);
+  for (const auto& key : keys) {
+    json level = {{"aligner", key.first}, {"noise", key.second}};
+    if (const auto e = tally.pose_errors.find(key); e != tally.pose_errors.end()) {
+      level["pose_errors"] = PoseErrorsJson(e->second);
+    }
+    if (const auto d = tally.defence.find(key); d != tally.defence.end()) {
+      level["defence"] = DefenceJson(d->second);
+    }
+    levels.push_back(level);
+  }
+  return json{{"frames", tally.frames},
+              {"episodes", tally.episodes},
+              {"cells", cells},
+              {"levels", levels}}
+             .dump() +
+         "\n";
+}
+
+CooperativeTally ReadTallyJson(const std::string& text, const std::string& source) {
+  CooperativeTally tally;
+  try {
+    const json j = json::parse(text);
+    j.at("frames").get_to(tally.frames);
+    j.at("episodes").get_to(tally.episodes);
+    for (const json& c : j.at("cells")) {
+      const CooperativeTally::CellKey key{c.at("method").get<std::string>(),
+                                          c.at("aligner").get<std::string>(),
+                                          c.at("noise").get<double>()};
+      std::vector<EvalFrame>& frames = tally.cells[key];
+      for (const json& f : c.at("frames")) frames.push_back(FrameFrom(f));
+      if (c.contains("cost")) {
+        const json& k = c["cost"];
+        CooperativeTally::CellCost& cost = tally.costs[key];
+        k.at("milliseconds").get_to(cost.milliseconds), k.at("bits").get_to(cost.bits);
+        k.at("frames").get_to(cost.frames), k.at("messages").get_to(cost.messages);
+      }
+    }
+    for (const json& l : j.at("levels")) {
+      const CooperativeTally::LevelKey key{l.at("aligner").get<std::string>(),
+                                           l.at("noise").get<double>()};
+      if (l.contains("pose_errors")) tally.pose_errors[key] = PoseErrorsFrom(l["pose_errors"]);
+      if (l.contains("defence")) tally.defence[key] = DefenceFrom(l["defence"]);
+    }
+  } catch (const json::exception& e) {
+    throw MakeError(source, ": not a cooperative tally (", e.what(), ")");
+  } catch (const Error& e) {
+    throw MakeError(source, ": not a cooperative tally (", e.what(), ")");
+  }
+  return tally;
+}
+
+}  // namespace codiff::pipeline

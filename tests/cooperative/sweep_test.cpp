@@ -1,0 +1,175 @@
+// Sweeps: the file is read strictly and every axis checked before a job runs; jobs expand in a
+// fixed order and every job goes to exactly one rank for K = 1..5; job files tell their sweep
+// (resume refuses another sweep's); the merge pools each (scenario, delay) over the seeds that
+// finished and lists the failed and missing jobs.
+#include "pipeline/cooperative/sweep.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <set>
+
+#include "sim/error.h"
+#include "sim/files.h"
+
+namespace codiff::pipeline {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios/";
+
+std::string SweepText(const std::string& extra = "") {
+  return "scenarios: [" + kScenarios + "intersection.yaml, " + kScenarios +
+         "urban_grid.yaml]\nseeds: [21, 22, 23]\nnoise: [0.0, 0.4]\ndelays_ms: [0, 100]\n"
+         "methods: [none, late]\naligners: [pcm]\nframes: 20\n" +
+         extra;
+}
+
+std::string ErrorOf(const std::string& text) {
+  try {
+    ReadSweepConfig(text, "s.yaml");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "accepted";
+}
+
+TEST(Sweep, ExpandsScenarioMajorThenDelayThenSeed) {
+  const std::vector<SweepJob> jobs = ExpandJobs(ReadSweepConfig(SweepText(), "s.yaml"));
+  ASSERT_EQ(jobs.size(), 2u * 2u * 3u);
+  EXPECT_EQ(jobs[0].name, "intersection_d0_s21");
+  EXPECT_EQ(jobs[2].name, "intersection_d0_s23");
+  EXPECT_EQ(jobs[3].name, "intersection_d100_s21");
+  EXPECT_EQ(jobs[11].name, "urban_grid_d100_s23");
+  for (std::size_t i = 0; i < jobs.size(); ++i) EXPECT_EQ(jobs[i].index, static_cast<int>(i));
+}
+
+TEST(Sweep, EveryJobRunsOnExactlyOneRank) {
+  const std::vector<SweepJob> jobs = ExpandJobs(ReadSweepConfig(SweepText(), "s.yaml"));
+  for (int ranks = 1; ranks <= 5; ++ranks) {
+    std::multiset<int> seen;
+    for (int r = 0; r < ranks; ++r) {
+      for (const SweepJob& job : JobsOfRank(jobs, r, ranks)) {
+        EXPECT_EQ(job.index % ranks, r);
+        seen.insert(job.index);
+      }
+    }
+    ASSERT_EQ(seen.size(), jobs.size()) << ranks << " ranks";
+    for (std::size_t i = 0; i < jobs.size(); ++i) EXPECT_EQ(seen.count(static_cast<int>(i)), 1u);
+  }
+  EXPECT_THROW(JobsOfRank(jobs, 2, 2), Error);
+  EXPECT_THROW(JobsOfRank(jobs, 0, 0), Error);
+}
+
+TEST(Sweep, RefusesABadFileBeforeAnyJob) {
+  const auto has = [](const std::string& error, const std::string& part) {
+    EXPECT_NE(error.find(part), std::string::npos) << error;
+  };
+  has(ErrorOf(SweepText("colour: red\n")), "colour");
+  has(ErrorOf("scenarios: []\nseeds: [1]\n"), "s.yaml: field 'scenarios': expected a non-empty");
+  has(ErrorOf(SweepText() + "aligners: []\n"), "aligners");  // a repeated key
+  has(ErrorOf("scenarios: [" + kScenarios + "intersection.yaml]\nseeds: []\n"),
+      "field 'seeds': expected a non-empty list");
+  has(ErrorOf("scenarios: [" + kScenarios + "intersection.yaml]\nseeds: [1, 1]\n"),
+      "field 'seeds': 1 is listed twice");
+  has(ErrorOf("scenarios: [" + kScenarios +
+              "intersection.yaml]\nseeds: [1]\nmethods: [late, "
+              "magic]\n"),
+      "field 'methods': unknown method 'magic'");
+  has(ErrorOf("scenarios: [" + kScenarios + "intersection.yaml]\nseeds: [1]\naligners: [x]\n"),
+      "x");
+  has(ErrorOf("scenarios: [/nonexistent/a.yaml]\nseeds: [1]\n"), "field 'scenarios'");
+  has(ErrorOf("scenarios: [" + kScenarios +
+              "intersection.yaml]\nseeds: [1]\nframes: 10\n"
+              "delays_ms: [1000]\n"),
+      "field 'delays_ms'");
+  has(ErrorOf("scenarios: [" + kScenarios + "intersection.yaml, " + kScenarios +
+              "../scenarios/intersection.yaml]\nseeds: [1]\n"),
+      "two scenarios named 'intersection'");
+  has(ErrorOf("scenarios: [" + kScenarios +
+              "intersection.yaml]\nseeds: [1]\n"
+              "fusion_weights: {late: x.pt}\n"),
+      "fusion_weights.late");
+}
+
+// A job's tally: one episode (its seed), the sweep's cells, boxes offset by `offset`.
+JobResult FakeJob(const SweepJob& job, double offset) {
+  JobResult r;
+  r.range = {-40, -40, 40, 40};
+  r.description = "scenario x seed " + std::to_string(job.seed) + "; channel y";
+  r.settings = {{"seeds", std::to_string(job.seed)}, {"methods", "none,late"}};
+  r.seconds = 2.5;
+  CooperativeTally& t = r.tally;
+  t.episodes.insert(std::to_string(job.seed));
+  t.frames = 2;
+  for (const double noise : {0.0, 0.4}) {
+    for (const char* method : {"none", "late"}) {
+      const CooperativeTally::CellKey key{method, std::string(method) == "none" ? "-" : "pcm",
+                                          noise};
+      for (int k = 0; k < 2; ++k) {
+        EvalFrame f;
+        f.id = std::to_string(job.seed) + ":" + std::to_string(k);
+        Box3d b;
+        b.center = {5.0 * k, 1.0, 0.0}, b.size = {4.5, 1.9, 1.6};
+        f.ground_truth.push_back({b, true, "car"});
+        b.center.x() += offset + noise;
+        f.detections.push_back({b, 0.8});
+        t.cells[key].push_back(f);
+      }
+    }
+  }
+  return r;
+}
+
+TEST(Sweep, MergesFinishedJobsAndListsTheRest) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("codiff_sweep_test_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  const SweepConfig sweep = ReadSweepConfig(SweepText(), "s.yaml");
+  const std::vector<SweepJob> jobs = ExpandJobs(sweep);
+  for (const SweepJob& job : jobs) {
+    if (job.name == "intersection_d0_s22") {
+      WriteJobError(dir.string(), sweep, job, "SUMO: no route");
+    } else if (job.name != "urban_grid_d100_s23") {  // never run
+      WriteJobResult(dir.string(), sweep, job, FakeJob(job, 0.1 * job.index));
+    }
+  }
+  EXPECT_TRUE(JobFinished(dir.string(), sweep, jobs[0]));
+  EXPECT_FALSE(JobFinished(dir.string(), sweep, jobs[1]));  // failed: retried on resume
+  EXPECT_FALSE(JobFinished(dir.string(), sweep, jobs[11]));
+  const SweepResult merged = MergeSweep(sweep, jobs, dir.string());
+  ASSERT_EQ(merged.groups.size(), 4u);
+  EXPECT_EQ(merged.groups[0].seeds, (std::vector<std::int64_t>{21, 23}));
+  EXPECT_EQ(merged.groups[0].report.episodes, 2);
+  EXPECT_EQ(merged.groups[0].report.frames, 4);
+  EXPECT_EQ(merged.groups[1].delay_ms, 100);
+  EXPECT_EQ(merged.groups[3].seeds, (std::vector<std::int64_t>{21, 22}));
+  ASSERT_EQ(merged.failed.size(), 1u);
+  EXPECT_EQ(merged.failed[0].first.name, "intersection_d0_s22");
+  EXPECT_EQ(merged.failed[0].second, "SUMO: no route");
+  ASSERT_EQ(merged.missing.size(), 1u);
+  EXPECT_EQ(merged.missing[0].name, "urban_grid_d100_s23");
+  EXPECT_DOUBLE_EQ(merged.job_seconds, 2.5 * 10);
+  // The pooled group's settings name all its seeds; the CSV has a row per group x cell.
+  bool seeds_named = false;
+  for (const auto& [k, v] : merged.groups[0].report.settings)
+    seeds_named |= k == "seeds" && v == "21,23";
+  EXPECT_TRUE(seeds_named);
+  const std::string csv = merged.Csv();
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 4 * 4);
+  EXPECT_NE(merged.Markdown().find("intersection_d0_s22 failed: SUMO: no route"),
+            std::string::npos);
+  // Merging is a function of the files: twice gives the same bytes.
+  EXPECT_EQ(MergeSweep(sweep, jobs, dir.string()).Csv(), csv);
+  // Another sweep's files are refused, not mixed in.
+  const SweepConfig other = ReadSweepConfig(SweepText("scan_every: 7\n"), "t.yaml");
+  EXPECT_THROW(JobFinished(dir.string(), other, jobs[0]), Error);
+  EXPECT_THROW(MergeSweep(other, ExpandJobs(other), dir.string()), Error);
+  sim::WriteFileAtomically(JobFile(dir.string(), jobs[2]), "{not json");
+  EXPECT_THROW(JobFinished(dir.string(), sweep, jobs[2]), Error);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace codiff::pipeline

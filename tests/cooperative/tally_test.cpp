@@ -1,0 +1,170 @@
+// CooperativeTally: JSON reads back to the same tally; pooling episodes appends frames and sums
+// counts; pooled tallies give the report one tally over all episodes gives; what cannot pool
+// (an episode twice, other cells, unnamed episodes, malformed JSON) is refused by name.
+#include "pipeline/cooperative/tally.h"
+
+#include <gtest/gtest.h>
+
+#include "pipeline/cooperative/runner.h"
+#include "sim/error.h"
+
+namespace codiff::pipeline {
+namespace {
+
+Box3d MakeBox(double x, double y, double yaw) {
+  Box3d b;
+  b.center = {x, y, -1.0 / 3.0};
+  b.size = {4.5, 1.9, 1.6};
+  b.yaw = yaw;
+  return b;
+}
+
+// One episode of `ticks` frames and two cells; detections drift with `offset`, so cells differ.
+CooperativeTally Episode(const std::string& name, int ticks, double offset) {
+  CooperativeTally t;
+  t.episodes.insert(name);
+  t.frames = ticks;
+  for (const char* method : {"none", "late"}) {
+    const CooperativeTally::CellKey key{method, std::string(method) == "none" ? "-" : "pcm", 0.4};
+    for (int k = 0; k < ticks; ++k) {
+      EvalFrame f;
+      f.id = name + ":" + std::to_string(10 * k);
+      for (int i = 0; i < 3; ++i) {
+        const Box3d truth = MakeBox(10.0 * i + 0.1 * k, 2.0 * i, 0.3 * i);
+        f.ground_truth.push_back({truth, i != 2, "car"});
+        Box3d found = truth;
+        found.center.x() += offset * (i + 1) + (std::string(method) == "late" ? 0.7 : 0.0);
+        f.detections.push_back({found, 0.9 - 0.1 * i + 1e-3 * k});
+      }
+      t.cells[key].push_back(f);
+    }
+    t.costs[key] = {12.5 * ticks, 8e5 * ticks, ticks, 2 * ticks};
+  }
+  PoseErrors& e = t.pose_errors[{"pcm", 0.4}];
+  e.before_m = {0.5 + offset, 0.7}, e.after_m = {0.1, 0.2 + offset};
+  e.before_deg = {0.4, 1.0 / 3.0}, e.after_deg = {0.1, 0.05};
+  e.fallbacks = 1, e.senders = 2, e.milliseconds = 3.25, e.calls = 2;
+  e.reasons["too_few_matches"] = 1;
+  DefenceStats& d = t.defence[{"pcm", 0.4}];
+  d.honest = 4, d.honest_rejected = 1, d.honest_reasons["stale stamp"] = 1;
+  d.honest_refuted = {0.0, 0.25};
+  return t;
+}
+
+void ExpectSameReport(const CooperativeReport& a, const CooperativeReport& b) {
+  ASSERT_EQ(a.rows.size(), b.rows.size());
+  for (std::size_t i = 0; i < a.rows.size(); ++i) {
+    EXPECT_EQ(a.rows[i].method, b.rows[i].method);
+    EXPECT_EQ(a.rows[i].ap50, b.rows[i].ap50);
+    EXPECT_EQ(a.rows[i].ap70, b.rows[i].ap70);
+    EXPECT_EQ(a.rows[i].ap50_interval.low, b.rows[i].ap50_interval.low);
+    EXPECT_EQ(a.rows[i].median_after_m, b.rows[i].median_after_m);
+    EXPECT_EQ(a.rows[i].fuse_ms, b.rows[i].fuse_ms);
+  }
+  EXPECT_EQ(a.Json(), b.Json());
+}
+
+TEST(CooperativeTally, JsonReadsBackExactly) {
+  const CooperativeTally t = Episode("21", 4, 0.123456789012345);
+  const CooperativeTally back = ReadTallyJson(TallyJson(t), "t.json");
+  EXPECT_EQ(TallyJson(back), TallyJson(t));
+  EXPECT_EQ(back.episodes, t.episodes);
+  EXPECT_EQ(back.frames, 4);
+  const EvalFrame& f = back.cells.at({"late", "pcm", 0.4})[3];
+  const EvalFrame& g = t.cells.at({"late", "pcm", 0.4})[3];
+  EXPECT_EQ(f.id, g.id);
+  EXPECT_EQ(f.detections[1].box.center.x(), g.detections[1].box.center.x());  // bit-exact
+  EXPECT_EQ(f.ground_truth[2].visible, false);
+  EXPECT_EQ(back.pose_errors.at({"pcm", 0.4}).before_deg[1], 1.0 / 3.0);
+  EXPECT_EQ(back.defence.at({"pcm", 0.4}).honest_reasons.at("stale stamp"), 1);
+}
+
+TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
+  const CooperativeTally a = Episode("21", 5, 0.1), b = Episode("22", 3, 0.6);
+  CooperativeTally pooled;
+  pooled.Merge(ReadTallyJson(TallyJson(a), "a.json"), "a.json");
+  pooled.Merge(ReadTallyJson(TallyJson(b), "b.json"), "b.json");
+  EXPECT_EQ(pooled.frames, 8);
+  EXPECT_EQ(pooled.cells.at({"none", "-", 0.4}).size(), 8u);
+  EXPECT_EQ(pooled.costs.at({"late", "pcm", 0.4}).messages, 16);
+  EXPECT_EQ(pooled.pose_errors.at({"pcm", 0.4}).before_m.size(), 4u);
+  EXPECT_EQ(pooled.defence.at({"pcm", 0.4}).honest_rejected, 2);
+  // The same tally built by hand, as one run over both episodes accumulates it.
+  CooperativeTally direct = a;
+  direct.episodes.insert("22");
+  direct.frames += b.frames;
+  for (const auto& [key, frames] : b.cells) {
+    direct.cells[key].insert(direct.cells[key].end(), frames.begin(), frames.end());
+    direct.costs[key].milliseconds += b.costs.at(key).milliseconds;
+    direct.costs[key].bits += b.costs.at(key).bits;
+    direct.costs[key].frames += b.costs.at(key).frames;
+    direct.costs[key].messages += b.costs.at(key).messages;
+  }
+  PoseErrors& e = direct.pose_errors[{"pcm", 0.4}];
+  const PoseErrors& eb = b.pose_errors.at({"pcm", 0.4});
+  for (auto [to, from] : {std::pair{&e.before_m, &eb.before_m},
+                          {&e.after_m, &eb.after_m},
+                          {&e.before_deg, &eb.before_deg},
+                          {&e.after_deg, &eb.after_deg}}) {
+    to->insert(to->end(), from->begin(), from->end());
+  }
+  e.fallbacks += eb.fallbacks, e.senders += eb.senders, e.calls += eb.calls;
+  e.milliseconds += eb.milliseconds, e.reasons["too_few_matches"] += 1;
+  DefenceStats& d = direct.defence[{"pcm", 0.4}];
+  d.honest += 4, d.honest_rejected += 1, d.honest_reasons["stale stamp"] += 1;
+  d.honest_refuted.insert(d.honest_refuted.end(), {0.0, 0.25});
+  EvalOptions options;
+  options.range = BevRange{-50, -50, 50, 50};
+  const CooperativeReport merged = MakeCooperativeReport(pooled, options, "s", {{"k", "v"}});
+  ExpectSameReport(merged, MakeCooperativeReport(direct, options, "s", {{"k", "v"}}));
+  EXPECT_EQ(merged.episodes, 2);
+  EXPECT_FALSE(merged.comparisons.empty());             // two episodes: intervals and differences
+  EXPECT_LT(merged.rows[1].ap70, merged.rows[0].ap70);  // late is offset by 0.7 m
+  // Standings: ego-only leads at AP@0.7 and is compared with the runner-up, late with it.
+  ASSERT_EQ(merged.standings.size(), 2u);
+  EXPECT_TRUE(merged.standings[0].leads70);
+  EXPECT_EQ(merged.standings[0].rival70, "late/pcm @ 0.4");
+  EXPECT_GT(merged.standings[0].ap70.value, 0);
+  EXPECT_FALSE(merged.standings[1].leads70);
+  EXPECT_EQ(merged.standings[1].rival70, "none/- @ 0.4");
+  EXPECT_DOUBLE_EQ(merged.standings[1].ap70.value, merged.rows[1].ap70 - merged.rows[0].ap70);
+  EXPECT_STREQ(StandingVerdict(true, {0.1, 0.02, 0.2, 2}), "first");
+  EXPECT_STREQ(StandingVerdict(true, {0.1, -0.02, 0.2, 2}), "tied first");
+  EXPECT_STREQ(StandingVerdict(false, {-0.1, -0.2, 0.01, 2}), "tied first");
+  EXPECT_STREQ(StandingVerdict(false, {-0.1, -0.2, -0.01, 2}), "behind");
+}
+
+TEST(CooperativeTally, RefusesWhatCannotPool) {
+  CooperativeTally pooled;
+  pooled.Merge(Episode("21", 2, 0.0), "a.json");
+  const auto message = [&](const CooperativeTally& t) {
+    try {
+      CooperativeTally copy = pooled;
+      copy.Merge(t, "b.json");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_NE(message(Episode("21", 2, 0.0)).find("b.json: episode '21' is pooled twice"),
+            std::string::npos);
+  CooperativeTally other = Episode("22", 2, 0.0);
+  other.cells.erase({"late", "pcm", 0.4});
+  EXPECT_NE(message(other).find("other cells"), std::string::npos);
+  CooperativeTally unnamed = Episode("23", 2, 0.0);
+  unnamed.episodes.clear();
+  EXPECT_NE(message(unnamed).find("named episodes"), std::string::npos);
+  for (const char* text : {"", "{}", "[1]", R"({"frames": 1, "episodes": ["1"], "cells": [{}]})",
+                           R"({"frames": "x", "episodes": [], "cells": [], "levels": []})"}) {
+    try {
+      ReadTallyJson(text, "job.json");
+      ADD_FAILURE() << "accepted: " << text;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("job.json: not a cooperative tally"), std::string::npos)
+          << e.what();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace codiff::pipeline

@@ -1,0 +1,173 @@
+// `codiff sweep` as a user meets it: a sweep's pooled AP is the AP `codiff run --seeds` gives on
+// the same scenario, seeds and delay; a sweep restarted after losing a job reruns only that job and
+// merges to the same bytes; two ranks under mpirun give the serial run's results; a job that fails
+// at run time is recorded and the others finish; a bad sweep file fails before any job.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "cli_support.h"
+#include "sim/files.h"
+#include "sim/process.h"
+
+namespace codiff {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kCodiff = testing_cli::Codiff();  // $CODIFF_CLI: another build
+
+// Two seeds x two delays of a short intersection episode, late fusion with and without PCM.
+std::string TinySweep(const std::string& extra_scenario = "") {
+  return "scenarios: [" + testing_cli::kScenarios + "/intersection.yaml" +
+         (extra_scenario.empty() ? "" : ", " + extra_scenario) +
+         "]\nseeds: [3, 4]\nnoise: [0.4]\ndelays_ms: [0, 100]\nmethods: [none, late]\n"
+         "aligners: [none, pcm]\nframes: 12\nscan_every: 4\n";
+}
+
+std::string Write(const std::string& name, const std::string& text) {
+  const std::string path = testing_cli::TempIn("codiff_sweep_cli_test", name);
+  sim::WriteFileAtomically(path, text);
+  return path;
+}
+
+sim::ProcessResult Sweep(const std::string& file, const std::string& out) {
+  return sim::RunProcess({kCodiff, "sweep", file, "--out", out});
+}
+
+TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
+  const std::string file = Write("tiny.yaml", TinySweep());
+  const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "serial");
+  fs::remove_all(out);
+  const sim::ProcessResult r = Sweep(file, out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string csv = sim::ReadFileOrThrow(out + "/sweep.csv");
+  // The group at 100 ms against one `codiff run` over both seeds.
+  const std::string run = testing_cli::TempIn("codiff_sweep_cli_test", "run");
+  const sim::ProcessResult direct = sim::RunProcess({kCodiff,
+                                                     "run",
+                                                     testing_cli::kScenarios + "/intersection.yaml",
+                                                     "--seeds",
+                                                     "3,4",
+                                                     "--noise",
+                                                     "0.4",
+                                                     "--delay",
+                                                     "100",
+                                                     "--methods",
+                                                     "none,late",
+                                                     "--aligners",
+                                                     "none,pcm",
+                                                     "--frames",
+                                                     "12",
+                                                     "--scan-every",
+                                                     "4",
+                                                     "--threads",
+                                                     "1",
+                                                     "--out",
+                                                     run});
+  ASSERT_EQ(direct.exit_code, 0) << direct.output;
+  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(run + ".json"));
+  const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
+  ASSERT_EQ(merged["groups"].size(), 2u);
+  const nlohmann::json& group = merged["groups"][1];
+  EXPECT_EQ(group["delay_ms"], 100);
+  ASSERT_EQ(group["report"]["rows"].size(), report["rows"].size());
+  for (std::size_t i = 0; i < report["rows"].size(); ++i) {
+    const nlohmann::json &a = group["report"]["rows"][i], &b = report["rows"][i];
+    EXPECT_EQ(a["method"], b["method"]);
+    EXPECT_EQ(a["ap50"], b["ap50"]) << a["method"] << " " << a["aligner"];
+    EXPECT_EQ(a["ap70"], b["ap70"]) << a["method"] << " " << a["aligner"];
+    EXPECT_EQ(a["ap50_interval"], b["ap50_interval"]);
+  }
+  EXPECT_EQ(group["report"]["comparisons"], report["comparisons"]);
+  // Lose one job (as a sweep killed while running it would): only that job runs again.
+  fs::remove(out + "/jobs/intersection_d100_s4.json");
+  const std::string kept = sim::ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json");
+  const sim::ProcessResult again = Sweep(file, out);
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("3 resumed"), std::string::npos) << again.output;
+  EXPECT_EQ(sim::ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json"), kept);
+  EXPECT_EQ(sim::ReadFileOrThrow(out + "/sweep.csv"), csv);
+}
+
+bool HasMpirun() { return sim::RunProcess({"sh", "-c", "command -v mpirun"}).exit_code == 0; }
+
+TEST(CodiffSweep, TwoRanksUnderMpirunGiveTheSerialResults) {
+  if (!HasMpirun()) GTEST_SKIP() << "mpirun not found: install openmpi-bin (tools/setup.sh does)";
+  const std::string file = Write("tiny_mpi.yaml", TinySweep());
+  const std::string serial = testing_cli::TempIn("codiff_sweep_cli_test", "mpi_serial");
+  const std::string ranks = testing_cli::TempIn("codiff_sweep_cli_test", "mpi_two");
+  fs::remove_all(serial), fs::remove_all(ranks);
+  ASSERT_EQ(Sweep(file, serial).exit_code, 0);
+  // OpenMPI refuses root unless told; the test may run as root in a container.
+  const sim::ProcessResult r = sim::RunProcess(
+      {"env", "OMPI_ALLOW_RUN_AS_ROOT=1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1", "mpirun", "-n", "2",
+       "--oversubscribe", kCodiff, "sweep", file, "--out", ranks});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("sweep rank 1/2"), std::string::npos) << r.output;
+  EXPECT_EQ(sim::ReadFileOrThrow(ranks + "/sweep.csv"),
+            sim::ReadFileOrThrow(serial + "/sweep.csv"));
+  EXPECT_EQ(sim::ReadFileOrThrow(ranks + "/sweep.md"), sim::ReadFileOrThrow(serial + "/sweep.md"));
+  for (const char* job : {"intersection_d0_s3", "intersection_d0_s4", "intersection_d100_s3",
+                          "intersection_d100_s4"}) {
+    EXPECT_TRUE(fs::exists(ranks + "/jobs/" + job + ".json")) << job;
+  }
+}
+
+TEST(CodiffSweep, AFailedJobIsRecordedAndTheOthersFinish) {
+  // Loads and validates, but its roadside unit names a junction the built network lacks: the
+  // job fails when it starts SUMO.
+  std::string scenario = sim::ReadFileOrThrow(testing_cli::kScenarios + "/intersection.yaml");
+  for (const std::string from : {"networks/", "name: intersection", "junction: C"}) {
+    const std::string to = from == "networks/"            ? testing_cli::kScenarios + "/networks/"
+                           : from == "name: intersection" ? std::string("name: broken")
+                                                          : std::string("junction: NOPE");
+    const std::size_t at = scenario.find(from);
+    ASSERT_NE(at, std::string::npos) << from;
+    scenario.replace(at, from.size(), to);
+    if (from == "networks/") {  // both network files
+      const std::size_t second = scenario.find(from, at + to.size());
+      ASSERT_NE(second, std::string::npos);
+      scenario.replace(second, from.size(), to);
+    }
+  }
+  const std::string broken = Write("broken.yaml", scenario);
+  const std::string file = Write("with_broken.yaml", TinySweep(broken));
+  const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "broken");
+  fs::remove_all(out);
+  const sim::ProcessResult r = Sweep(file, out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("4 of 8 jobs have no result"), std::string::npos) << r.output;
+  const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
+  EXPECT_EQ(merged["groups"].size(), 2u);  // intersection's two delays
+  ASSERT_EQ(merged["failed"].size(), 4u);
+  EXPECT_NE(merged["failed"][0]["error"].get<std::string>().find("no junction 'NOPE'"),
+            std::string::npos)
+      << merged["failed"][0].dump();
+  EXPECT_NE(sim::ReadFileOrThrow(out + "/sweep.md").find("broken_d0_s3 failed"), std::string::npos);
+}
+
+TEST(CodiffSweep, ABadSweepFileFailsBeforeAnyJob) {
+  const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "bad");
+  fs::remove_all(out);
+  const std::string unknown = Write("unknown.yaml", TinySweep() + "colour: red\n");
+  sim::ProcessResult r = Sweep(unknown, out);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find(unknown + ":9: unknown key 'colour'"), std::string::npos) << r.output;
+  const std::string method =
+      Write("method.yaml", "scenarios: [" + testing_cli::kScenarios +
+                               "/intersection.yaml]\nseeds: [1]\nmethods: [late, magic]\n");
+  r = Sweep(method, out);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.output.find("field 'methods': unknown method 'magic'"), std::string::npos)
+      << r.output;
+  EXPECT_FALSE(fs::exists(out));  // nothing written
+  r = sim::RunProcess({kCodiff, "sweep", "--help"});
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_NE(r.output.find("codiff sweep [OPTIONS] sweep"), std::string::npos) << r.output;
+}
+
+}  // namespace
+}  // namespace codiff

@@ -1,0 +1,172 @@
+// codiff sweep SWEEP.yaml --out DIR [--merge-only]
+//   mpirun -n K codiff sweep SWEEP.yaml --out DIR
+// Expands scenarios x seeds x noise x delays x methods x aligners (pipeline/cooperative/sweep.h)
+// into jobs, one per (scenario, delay, seed); runs this rank's jobs (all of them without mpirun;
+// jobs r, r + K, ... as rank r of K), each exactly as `codiff run` would, skipping jobs whose
+// result file exists (resume); then rank 0 pools every (scenario, delay) over its seeds into
+// DIR/sweep.json, sweep.csv and sweep.md. A failed job is recorded with its error, the others
+// finish, and the exit code is 1.
+#include <mpi.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "pipeline/cooperative/sweep.h"
+#include "sim/error.h"
+#include "sim/files.h"
+#include "sim/progress.h"
+#include "sim/stopwatch.h"
+#include "tools/commands.h"
+#include "tools/run_job.h"
+
+namespace codiff::tools {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+struct SweepFlags {
+  std::string file;
+  std::string out;
+  bool merge_only = false;
+};
+
+// MPI for as long as the sweep runs, when mpirun started this process (OpenMPI sets
+// OMPI_COMM_WORLD_SIZE); otherwise one rank and no MPI at all.
+class MpiSession {
+ public:
+  MpiSession() {
+    if (std::getenv("OMPI_COMM_WORLD_SIZE") == nullptr) return;
+    int initialised = 0;
+    MPI_Initialized(&initialised);
+    if (!initialised) MPI_Init(nullptr, nullptr);
+    active_ = true;
+    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
+    MPI_Comm_size(MPI_COMM_WORLD, &ranks_);
+  }
+  ~MpiSession() {
+    if (active_) MPI_Finalize();
+  }
+  MpiSession(const MpiSession&) = delete;
+  MpiSession& operator=(const MpiSession&) = delete;
+  int rank() const { return rank_; }
+  int ranks() const { return ranks_; }
+  void Barrier() const {
+    if (active_) MPI_Barrier(MPI_COMM_WORLD);
+  }
+  /// Rank 0's `value`, on every rank.
+  int Broadcast(int value) const {
+    if (active_) MPI_Bcast(&value, 1, MPI_INT, 0, MPI_COMM_WORLD);
+    return value;
+  }
+
+ private:
+  bool active_ = false;
+  int rank_ = 0, ranks_ = 1;
+};
+
+RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& job) {
+  RunFlags f;
+  f.scenario = job.scenario;
+  f.weights = sweep.weights;
+  for (const auto& [method, file] : sweep.fusion_weights) {
+    f.fusion_weights.push_back(method + "=" + file);
+  }
+  f.frames = sweep.frames;
+  f.seeds = {job.seed};  // a named episode: the merge pools episodes
+  f.noise = sweep.noise;
+  f.delay_ms = job.delay_ms;
+  f.methods = sweep.methods;
+  f.aligners = sweep.aligners;
+  f.scan_every = sweep.scan_every;
+  f.threads = sweep.threads;
+  f.defence = sweep.defence;
+  return f;
+}
+
+void RunSweep(const SweepFlags& flags) {
+  const pipeline::SweepConfig sweep =
+      pipeline::ReadSweepConfig(sim::ReadFileOrThrow(flags.file), flags.file);
+  const std::vector<pipeline::SweepJob> jobs = pipeline::ExpandJobs(sweep);
+  const MpiSession mpi;
+  const std::vector<pipeline::SweepJob> mine = pipeline::JobsOfRank(jobs, mpi.rank(), mpi.ranks());
+  if (!flags.merge_only) {
+    int skipped = 0, failed = 0;
+    std::string note;
+    const std::string label = mpi.ranks() > 1 ? "sweep rank " + std::to_string(mpi.rank()) + "/" +
+                                                    std::to_string(mpi.ranks())
+                                              : "sweep";
+    ProgressBar progress(label, static_cast<std::int64_t>(mine.size()));
+    for (std::size_t i = 0; i < mine.size(); ++i) {
+      const pipeline::SweepJob& job = mine[i];
+      if (pipeline::JobFinished(flags.out, sweep, job)) {
+        ++skipped;
+      } else {
+        try {
+          const Stopwatch watch;
+          const RunOutcome outcome = ExecuteRun(FlagsOf(sweep, job), /*progress_bars=*/false);
+          pipeline::JobResult result;
+          result.tally = outcome.tally;
+          result.range = *outcome.options.range;
+          result.description = outcome.description;
+          result.settings = outcome.settings;
+          result.seconds = watch.Milliseconds() / 1000.0;
+          pipeline::WriteJobResult(flags.out, sweep, job, result);
+        } catch (const std::exception& e) {
+          ++failed;
+          pipeline::WriteJobError(flags.out, sweep, job, e.what());
+          std::fprintf(stderr, "codiff sweep: job %s failed: %s\n", job.name.c_str(), e.what());
+        }
+      }
+      note = job.name + (skipped ? ", " + std::to_string(skipped) + " resumed" : "") +
+             (failed ? ", " + std::to_string(failed) + " failed" : "");
+      progress.Update(static_cast<std::int64_t>(i + 1), note);
+    }
+    progress.Finish(note);
+  }
+  mpi.Barrier();  // every rank's job files are in place before rank 0 reads them
+  int incomplete = 0;
+  if (mpi.rank() == 0) {
+    const pipeline::SweepResult result = pipeline::MergeSweep(sweep, jobs, flags.out);
+    const std::string out = flags.out + "/";
+    fs::create_directories(flags.out);
+    sim::WriteFileAtomically(out + "sweep.json", result.Json(sweep));
+    sim::WriteFileAtomically(out + "sweep.csv", result.Csv());
+    sim::WriteFileAtomically(out + "sweep.md", result.Markdown());
+    std::printf("%s", result.Markdown().c_str());
+    std::printf(
+        "%zu jobs (%zu groups), %.0f s of job time; wrote %ssweep.json, sweep.csv, "
+        "sweep.md\n",
+        jobs.size(), result.groups.size(), result.job_seconds, out.c_str());
+    incomplete = static_cast<int>(result.failed.size() + result.missing.size());
+  }
+  incomplete = mpi.Broadcast(incomplete);
+  if (incomplete > 0 && mpi.rank() == 0) {
+    throw MakeError("sweep: ", incomplete, " of ", jobs.size(), " jobs have no result (listed in ",
+                    flags.out, "/sweep.md); run the sweep again to retry them");
+  }
+  if (incomplete > 0) std::exit(1);  // the other ranks: rank 0 has said why
+}
+
+}  // namespace
+
+void AddSweepCommand(CLI::App* app) {
+  auto flags = std::make_shared<SweepFlags>();
+  CLI::App* cmd = app->add_subcommand(
+      "sweep",
+      "Scenarios x seeds x noise x delays x methods as jobs, serially or under mpirun, resumable");
+  cmd->add_option("sweep", flags->file,
+                  "sweep YAML: scenarios, seeds, noise, delays_ms, methods, aligners, frames, "
+                  "scan_every, threads, weights, fusion_weights, defence "
+                  "(pipeline/cooperative/sweep.h)")
+      ->required();
+  cmd->add_option("--out", flags->out, "folder for jobs/*.json and the merged sweep.*")->required();
+  cmd->add_flag("--merge-only", flags->merge_only,
+                "run no job: merge the job files already in --out");
+  cmd->callback([flags] { RunSweep(*flags); });
+}
+
+}  // namespace codiff::tools
