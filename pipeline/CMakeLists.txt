@@ -12,13 +12,15 @@ add_library(codiff_pipeline
   frame_source.cpp
   frames.cpp
   ground_truth.cpp
+  line_plot.cpp
   messages.cpp
   opv2v.cpp
 )
 codiff_target_defaults(codiff_pipeline)
 target_link_libraries(codiff_pipeline
   PUBLIC codiff_lidar codiff_boxes
-  PRIVATE nlohmann_json::nlohmann_json yaml-cpp)
+  PRIVATE nlohmann_json::nlohmann_json yaml-cpp opencv_core opencv_imgproc opencv_imgcodecs)
+target_include_directories(codiff_pipeline SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 add_subdirectory(calib)
 add_subdirectory(detector)
 add_subdirectory(cooperative)

@@ -1,5 +1,5 @@
 # The `codiff` CLI: parses flags, loads config, calls the libraries. Built as build/codiff.
-add_executable(codiff codiff.cpp calib_bench_command.cpp dataset_command.cpp detect_command.cpp eval_command.cpp scan_command.cpp
+add_executable(codiff codiff.cpp calib_bench_command.cpp dataset_command.cpp detect_command.cpp eval_command.cpp paper_command.cpp scan_command.cpp
   run_command.cpp shipped_weights.cpp simulate_command.cpp sweep_command.cpp traffic_command.cpp train_command.cpp)
 codiff_target_defaults(codiff)
 target_link_libraries(codiff PRIVATE MPI::MPI_CXX codiff_cooperative codiff_detector codiff_tcm_training codiff_pipeline yaml-cpp CLI11::CLI11 nlohmann_json::nlohmann_json)

@@ -27,6 +27,7 @@ int Run(int argc, char** argv) {
   codiff::tools::AddRunCommand(&app);
   codiff::tools::AddCalibBenchCommand(&app);
   codiff::tools::AddSweepCommand(&app);
+  codiff::tools::AddPaperCommand(&app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

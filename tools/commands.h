@@ -18,6 +18,7 @@ void AddDetectCommand(CLI::App* app);
 void AddRunCommand(CLI::App* app);
 void AddCalibBenchCommand(CLI::App* app);
 void AddSweepCommand(CLI::App* app);
+void AddPaperCommand(CLI::App* app);
 
 /// The shipped detector weights (models/pointpillars_cpu.pt), found from $CODIFF_MODELS_DIR, the
 /// executable's checkout or install prefix, or the checkout it was built from — never from the
@@ -25,6 +26,10 @@ void AddSweepCommand(CLI::App* app);
 std::string ShippedWeights();
 /// The shipped weights file `name` (e.g. "pointpillars_early.pt"), or "" if none is found.
 std::string FindShippedWeights(const std::string& name);
+
+/// The shipped scenario file `name` (e.g. "intersection.yaml"), found as the shipped weights are.
+/// @throws codiff::Error listing the places tried.
+std::string ShippedScenario(const std::string& name);
 
 /// `weights` when a user gave one, else ShippedWeights().
 std::string WeightsOrShipped(const std::string& weights);

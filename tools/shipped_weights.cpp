@@ -15,19 +15,21 @@ namespace fs = std::filesystem;
 
 namespace {
 
-std::vector<fs::path> Candidates(const std::string& name) {
+// `folder` is "models" or "scenarios".
+std::vector<fs::path> Candidates(const std::string& name, const std::string& folder = "models") {
   std::vector<fs::path> candidates;
-  if (const char* dir = std::getenv("CODIFF_MODELS_DIR"); dir != nullptr && *dir != '\0') {
+  const char* dir = std::getenv("CODIFF_MODELS_DIR");
+  if (folder == "models" && dir != nullptr && *dir != '\0') {
     candidates.push_back(fs::path(dir) / name);
   }
   std::error_code error;
   const fs::path exe = fs::read_symlink("/proc/self/exe", error);
   if (!error) {
     // A build tree inside the checkout (build/codiff), then an install prefix (bin/codiff).
-    candidates.push_back(exe.parent_path().parent_path() / "models" / name);
-    candidates.push_back(exe.parent_path().parent_path() / "share" / "codiff" / "models" / name);
+    candidates.push_back(exe.parent_path().parent_path() / folder / name);
+    candidates.push_back(exe.parent_path().parent_path() / "share" / "codiff" / folder / name);
   }
-  candidates.push_back(fs::path(CODIFF_SOURCE_DIR) / "models" / name);  // the checkout it came from
+  candidates.push_back(fs::path(CODIFF_SOURCE_DIR) / folder / name);  // the checkout it came from
   return candidates;
 }
 
@@ -39,6 +41,16 @@ std::string FindShippedWeights(const std::string& name) {
     if (fs::is_regular_file(path, error)) return path.lexically_normal().string();
   }
   return "";
+}
+
+std::string ShippedScenario(const std::string& name) {
+  std::error_code error;
+  std::string tried;
+  for (const fs::path& path : Candidates(name, "scenarios")) {
+    if (fs::is_regular_file(path, error)) return path.lexically_normal().string();
+    tried += (tried.empty() ? "" : ", ") + path.string();
+  }
+  throw MakeError("the shipped scenario ", name, " is in none of: ", tried);
 }
 
 std::string ShippedWeights() {

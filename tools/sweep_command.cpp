@@ -6,8 +6,6 @@
 // result file exists (resume); then rank 0 pools every (scenario, delay) over its seeds into
 // DIR/sweep.json, sweep.csv and sweep.md. A failed job is recorded with its error, the others
 // finish, and the exit code is 1.
-#include <mpi.h>
-
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -21,6 +19,7 @@
 #include "sim/stopwatch.h"
 #include "tools/commands.h"
 #include "tools/run_job.h"
+#include "tools/sweep_jobs.h"
 
 namespace codiff::tools {
 
@@ -32,40 +31,6 @@ struct SweepFlags {
   std::string file;
   std::string out;
   bool merge_only = false;
-};
-
-// MPI for as long as the sweep runs, when mpirun started this process (OpenMPI sets
-// OMPI_COMM_WORLD_SIZE); otherwise one rank and no MPI at all.
-class MpiSession {
- public:
-  MpiSession() {
-    if (std::getenv("OMPI_COMM_WORLD_SIZE") == nullptr) return;
-    int initialised = 0;
-    MPI_Initialized(&initialised);
-    if (!initialised) MPI_Init(nullptr, nullptr);
-    active_ = true;
-    MPI_Comm_rank(MPI_COMM_WORLD, &rank_);
-    MPI_Comm_size(MPI_COMM_WORLD, &ranks_);
-  }
-  ~MpiSession() {
-    if (active_) MPI_Finalize();
-  }
-  MpiSession(const MpiSession&) = delete;
-  MpiSession& operator=(const MpiSession&) = delete;
-  int rank() const { return rank_; }
-  int ranks() const { return ranks_; }
-  void Barrier() const {
-    if (active_) MPI_Barrier(MPI_COMM_WORLD);
-  }
-  /// Rank 0's `value`, on every rank.
-  int Broadcast(int value) const {
-    if (active_) MPI_Bcast(&value, 1, MPI_INT, 0, MPI_COMM_WORLD);
-    return value;
-  }
-
- private:
-  bool active_ = false;
-  int rank_ = 0, ranks_ = 1;
 };
 
 RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& job) {
@@ -87,22 +52,23 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
   return f;
 }
 
-void RunSweep(const SweepFlags& flags) {
-  const pipeline::SweepConfig sweep =
-      pipeline::ReadSweepConfig(sim::ReadFileOrThrow(flags.file), flags.file);
+}  // namespace
+
+pipeline::SweepResult RunSweepJobs(const pipeline::SweepConfig& sweep, const std::string& out_dir,
+                                   const MpiSession& mpi, const std::string& name,
+                                   bool merge_only) {
   const std::vector<pipeline::SweepJob> jobs = pipeline::ExpandJobs(sweep);
-  const MpiSession mpi;
   const std::vector<pipeline::SweepJob> mine = pipeline::JobsOfRank(jobs, mpi.rank(), mpi.ranks());
-  if (!flags.merge_only) {
+  if (!merge_only) {
     int skipped = 0, failed = 0;
     std::string note;
-    const std::string label = mpi.ranks() > 1 ? "sweep rank " + std::to_string(mpi.rank()) + "/" +
+    const std::string label = mpi.ranks() > 1 ? name + " rank " + std::to_string(mpi.rank()) + "/" +
                                                     std::to_string(mpi.ranks())
-                                              : "sweep";
+                                              : name;
     ProgressBar progress(label, static_cast<std::int64_t>(mine.size()));
     for (std::size_t i = 0; i < mine.size(); ++i) {
       const pipeline::SweepJob& job = mine[i];
-      if (pipeline::JobFinished(flags.out, sweep, job)) {
+      if (pipeline::JobFinished(out_dir, sweep, job)) {
         ++skipped;
       } else {
         try {
@@ -114,11 +80,11 @@ void RunSweep(const SweepFlags& flags) {
           result.description = outcome.description;
           result.settings = outcome.settings;
           result.seconds = watch.Milliseconds() / 1000.0;
-          pipeline::WriteJobResult(flags.out, sweep, job, result);
+          pipeline::WriteJobResult(out_dir, sweep, job, result);
         } catch (const std::exception& e) {
           ++failed;
-          pipeline::WriteJobError(flags.out, sweep, job, e.what());
-          std::fprintf(stderr, "codiff sweep: job %s failed: %s\n", job.name.c_str(), e.what());
+          pipeline::WriteJobError(out_dir, sweep, job, e.what());
+          std::fprintf(stderr, "codiff: job %s failed: %s\n", job.name.c_str(), e.what());
         }
       }
       note = job.name + (skipped ? ", " + std::to_string(skipped) + " resumed" : "") +
@@ -128,25 +94,39 @@ void RunSweep(const SweepFlags& flags) {
     progress.Finish(note);
   }
   mpi.Barrier();  // every rank's job files are in place before rank 0 reads them
+  if (mpi.rank() != 0) return {};
+  pipeline::SweepResult result = pipeline::MergeSweep(sweep, jobs, out_dir);
+  const std::string out = out_dir + "/";
+  fs::create_directories(out_dir);
+  sim::WriteFileAtomically(out + "sweep.json", result.Json(sweep));
+  sim::WriteFileAtomically(out + "sweep.csv", result.Csv());
+  sim::WriteFileAtomically(out + "sweep.md", result.Markdown());
+  return result;
+}
+
+namespace {
+
+void RunSweep(const SweepFlags& flags) {
+  const pipeline::SweepConfig sweep =
+      pipeline::ReadSweepConfig(sim::ReadFileOrThrow(flags.file), flags.file);
+  const MpiSession mpi;
+  const pipeline::SweepResult result =
+      RunSweepJobs(sweep, flags.out, mpi, "sweep", flags.merge_only);
   int incomplete = 0;
   if (mpi.rank() == 0) {
-    const pipeline::SweepResult result = pipeline::MergeSweep(sweep, jobs, flags.out);
-    const std::string out = flags.out + "/";
-    fs::create_directories(flags.out);
-    sim::WriteFileAtomically(out + "sweep.json", result.Json(sweep));
-    sim::WriteFileAtomically(out + "sweep.csv", result.Csv());
-    sim::WriteFileAtomically(out + "sweep.md", result.Markdown());
     std::printf("%s", result.Markdown().c_str());
     std::printf(
-        "%zu jobs (%zu groups), %.0f s of job time; wrote %ssweep.json, sweep.csv, "
+        "%zu jobs (%zu groups), %.0f s of job time; wrote %s/sweep.json, sweep.csv, "
         "sweep.md\n",
-        jobs.size(), result.groups.size(), result.job_seconds, out.c_str());
+        pipeline::ExpandJobs(sweep).size(), result.groups.size(), result.job_seconds,
+        flags.out.c_str());
     incomplete = static_cast<int>(result.failed.size() + result.missing.size());
   }
   incomplete = mpi.Broadcast(incomplete);
   if (incomplete > 0 && mpi.rank() == 0) {
-    throw MakeError("sweep: ", incomplete, " of ", jobs.size(), " jobs have no result (listed in ",
-                    flags.out, "/sweep.md); run the sweep again to retry them");
+    throw MakeError("sweep: ", incomplete, " of ", pipeline::ExpandJobs(sweep).size(),
+                    " jobs have no result (listed in ", flags.out,
+                    "/sweep.md); run the sweep again to retry them");
   }
   if (incomplete > 0) std::exit(1);  // the other ranks: rank 0 has said why
 }

@@ -286,6 +286,8 @@ SweepResult MergeSweep(const SweepConfig& sweep, const std::vector<SweepJob>& jo
       const std::string source = "scenario " + Stem(scenario) + " seeds " + seeds +
                                  (at == std::string::npos ? "" : description.substr(at));
       group.report = MakeCooperativeReport(pooled, options, source, settings);
+      group.tally = std::move(pooled);
+      group.options = options;
       result.groups.push_back(std::move(group));
     }
   }

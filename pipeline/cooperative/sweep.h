@@ -107,6 +107,8 @@ struct SweepGroup {
   double delay_ms = 0;
   CooperativeReport report;  ///< pooled over the group's finished seeds
   std::vector<std::int64_t> seeds;
+  CooperativeTally tally;  ///< the pooled tally: for comparisons the report does not hold
+  EvalOptions options;     ///< the report's
 };
 
 struct SweepResult {

@@ -1,0 +1,52 @@
+// `codiff paper --quick` (label "paper", a few minutes): every table of the study is written,
+// with the plot and the JSON; run again it recomputes nothing and writes the same JSON.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "cli_support.h"
+#include "sim/files.h"
+#include "sim/process.h"
+
+namespace codiff {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
+  const std::string out = testing_cli::TempIn("codiff_paper_cli_test", "quick");
+  fs::remove_all(out);
+  const sim::ProcessResult r =
+      sim::RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string md = sim::ReadFileOrThrow(out + "/paper.md");
+  for (const char* heading : {"## (a) Main table", "## (c) PCM × TCM", "## Relative-pose error",
+                              "## (i) Cost", "## (b) AP@0.5 / AP@0.7 against delay",
+                              "## (j) Extreme noise", "![AP@0.5 against delay]"}) {
+    EXPECT_NE(md.find(heading), std::string::npos) << heading;
+  }
+  for (const char* cell : {"| codiff + pcm |", "| late-mc + pcm |", "| none (ego only) |"}) {
+    EXPECT_NE(md.find(cell), std::string::npos) << cell;
+  }
+  EXPECT_TRUE(fs::is_regular_file(out + "/delay.png"));
+  const std::string json = sim::ReadFileOrThrow(out + "/paper.json");
+  const nlohmann::json j = nlohmann::json::parse(json);
+  EXPECT_EQ(j["ablation"].size(), 4u);
+  EXPECT_FALSE(j["main"].empty());
+  EXPECT_FALSE(j["delay"].empty());
+  EXPECT_FALSE(j["extreme"].empty());
+  for (const char* study : {"main", "delay", "extreme"}) {
+    EXPECT_TRUE(fs::is_regular_file(out + "/" + study + "/sweep.csv")) << study;
+  }
+  // Resumed: every job file is reused, and the numbers are the same.
+  const sim::ProcessResult again =
+      sim::RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("2 resumed"), std::string::npos) << again.output;
+  EXPECT_EQ(sim::ReadFileOrThrow(out + "/paper.json"), json);
+}
+
+}  // namespace
+}  // namespace codiff
