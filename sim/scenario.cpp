@@ -196,6 +196,17 @@ void Validate(const Scenario& s) {
   ValidateAgents(s, check);
   ValidateLidar(s.lidar, check);
   ValidateChannel(s.channel, s.source_file.empty() ? "<scenario>" : s.source_file);
+  // An attacker follows agents by id: connected vehicles 0 .. n - 1, roadside units -1, -2, ...
+  const int vehicles = s.agents.connected_vehicles, rsus = static_cast<int>(s.rsus.size());
+  for (std::size_t i = 0; i < s.channel.attackers.size(); ++i) {
+    for (const int id : s.channel.attackers[i].agents) {
+      check.Require(id < vehicles && id >= -rsus,
+                    "channel.attackers[" + std::to_string(i) + "].agents",
+                    "ids of the scenario's agents (vehicles 0.." + std::to_string(vehicles - 1) +
+                        (rsus > 0 ? ", roadside units -1..-" + std::to_string(rsus) : "") +
+                        "), got " + std::to_string(id));
+    }
+  }
   ValidateEvaluation(s.evaluation, check);
 }
 

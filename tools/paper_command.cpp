@@ -1,24 +1,30 @@
-// codiff paper --out DIR [--quick] [--seeds 21,22,23] [--frames N]
+// codiff paper --out DIR [--quick] [--seeds 21,22,23] [--frames N] [--studies main,tau2,...]
 //   mpirun -n K codiff paper --out DIR
 // The study of the CoDiff paper (Huang et al., "CoDiff: Conditional Diffusion Model for
 // Collaborative 3D Object Detection") regenerated on the testbed, as sweeps (tools/sweep_jobs.h):
 // the main table (three scenario families standing in for the paper's datasets, σ 0–0.4 at
 // 100 ms, every method and aligner), PCM x TCM, relative-pose error before and after
 // calibration, cost per frame and message, AP against delay 0–400 ms (with a plot) and extreme
-// noise. Each study's jobs and merge are in DIR/STUDY/ (resumable: finished jobs are not rerun);
-// DIR/paper.md, paper.json and delay.png hold the tables.
+// noise, and the ablations as sweeps over variants of the same episodes: PCM's similarity terms
+// and τ2, codiff's sampler × steps, every method under each attacker. Each study's jobs and merge
+// are in DIR/STUDY/ (resumable: finished jobs are not rerun); DIR/paper.md, paper.json and
+// delay.png hold the tables.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
 
 #include "pipeline/cooperative/sweep.h"
 #include "pipeline/line_plot.h"
+#include "sim/attacker.h"
+#include "sim/config_io.h"
 #include "sim/error.h"
 #include "sim/files.h"
 #include "sim/stopwatch.h"
@@ -37,6 +43,7 @@ using pipeline::SweepGroup;
 struct PaperFlags {
   std::string out;
   bool quick = false;
+  std::vector<std::string> studies;  ///< empty: every study
   std::vector<std::int64_t> seeds;
   int frames = -1;
 };
@@ -50,6 +57,20 @@ const Family kFamilies[] = {
     {"intersection", "DAIR-V2X-like: a signalised junction, one roadside unit, two vehicles"},
     {"urban_rsu", "V2XSet-like: a city grid, two roadside units, three vehicles"},
     {"urban_grid", "OPV2V-like: a city grid, four vehicles (V2V only)"}};
+
+// The attackers of (k): agent 1 is faulty or hostile, the other senders stay honest.
+struct Attack {
+  const char* name;
+  const char* yaml;  ///< a channel.attackers entry (sim/attacker.h), "" for the honest run
+};
+const Attack kAttacks[] = {
+    {"honest", ""},
+    {"ghost5", "{agents: [1], kind: ghost, count: 5}"},
+    {"pose_5m_5deg", "{agents: [1], kind: pose_offset, offset_m: 5, offset_deg: 5}"},
+    {"pose_2km", "{agents: [1], kind: pose_offset, offset_m: 2000, offset_deg: 5}"},
+    {"replay_1s", "{agents: [1], kind: replay, age_ms: 1000, stamp: current}"},
+    {"nonfinite_pose", "{agents: [1], kind: nonfinite, field: pose, value: nan}"},
+    {"nonfinite_points", "{agents: [1], kind: nonfinite, field: points, value: inf}"}};
 
 struct Study {
   std::string id, title;
@@ -104,10 +125,73 @@ std::vector<Study> Studies(const PaperFlags& f) {
   extreme.sweep.methods = delay.sweep.methods;
   extreme.sweep.aligners = {"pcm"};
   studies.push_back(extreme);
+  // The ablations: one variant per setting (pipeline/cooperative/sweep.h), the same episodes.
+  const auto variant = [](const std::string& name) {
+    pipeline::SweepVariant v;
+    v.name = name;
+    return v;
+  };
+  Study similarity{"similarity", "PCM's graph similarity terms", base};
+  similarity.sweep.scenarios = scenarios(1);
+  // The paper's σ 0.2 and 0.4, and 0.8, where the nearest box starts to be the wrong one.
+  similarity.sweep.noise = q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.8};
+  similarity.sweep.delays_ms = {100};
+  similarity.sweep.methods = {"late", "codiff"};
+  similarity.sweep.aligners = {"none", "pcm"};  // none: the paper's row without matching
+  for (const char* terms : {"both", "edge", "distance", "nearest"}) {
+    if (q && std::string(terms) != "both" && std::string(terms) != "nearest") continue;
+    pipeline::SweepVariant v = variant(terms);
+    v.similarity = terms;
+    similarity.sweep.variants.push_back(v);
+  }
+  studies.push_back(similarity);
+  Study tau2{"tau2", "PCM's candidate distance τ2", base};
+  tau2.sweep.scenarios = scenarios(q ? 1 : 2);
+  tau2.sweep.noise = q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.6, 0.8};
+  tau2.sweep.delays_ms = {100};
+  tau2.sweep.methods = {"codiff"};
+  tau2.sweep.aligners = {"pcm"};
+  for (const int metres : q ? std::vector<int>{2, 3} : std::vector<int>{1, 2, 3, 4}) {
+    pipeline::SweepVariant v = variant("tau2_" + std::to_string(metres));
+    v.tau2 = metres;
+    tau2.sweep.variants.push_back(v);
+  }
+  studies.push_back(tau2);
+  Study sampler{"sampler", "codiff's sampler × steps", base};
+  sampler.sweep.scenarios = scenarios(1);
+  sampler.sweep.noise = {0.4};
+  sampler.sweep.delays_ms = {100};
+  sampler.sweep.methods = {"codiff", "codiff-base"};
+  sampler.sweep.aligners = {"pcm"};
+  for (const char* name : {"ddim", "ddpm"}) {
+    for (const int k : q ? std::vector<int>{1, 4} : std::vector<int>{1, 2, 4, 8, 10}) {
+      if (q && std::string(name) == "ddpm") continue;
+      pipeline::SweepVariant v = variant(std::string(name) + "_k" + std::to_string(k));
+      v.tcm_sampler = name, v.tcm_steps = k;
+      sampler.sweep.variants.push_back(v);
+    }
+  }
+  studies.push_back(sampler);
+  Study attackers{"attackers", "Every method under each attacker", base};
+  attackers.sweep.scenarios = scenarios(1);
+  attackers.sweep.noise = {0.2};
+  attackers.sweep.delays_ms = {100};
+  attackers.sweep.methods =
+      q ? std::vector<std::string>{"none", "late", "attfuse", "codiff"} : main.sweep.methods;
+  attackers.sweep.aligners = {"pcm"};
+  for (const Attack& a : kAttacks) {
+    if (q && std::string(a.name) != "honest" && std::string(a.name) != "ghost5") continue;
+    pipeline::SweepVariant v = variant(a.name);
+    if (a.yaml[0] != '\0') {
+      v.attackers.push_back(config::ReadConfigText<sim::AttackerConfig>(a.yaml, a.name));
+    }
+    attackers.sweep.variants.push_back(v);
+  }
+  studies.push_back(attackers);
   return studies;
 }
 
-std::string Stem(const std::string& path) { return fs::path(path).stem().string(); }
+std::string Stem(const std::string& path) { return pipeline::ScenarioStem(path); }
 
 const CooperativeRow* FindRow(const SweepGroup& g, const std::string& method,
                               const std::string& aligner, double noise) {
@@ -245,9 +329,381 @@ void Costs(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream
   }
 }
 
+const SweepGroup* FindGroup(const pipeline::SweepResult& r, const std::string& scenario,
+                            const std::string& variant) {
+  for (const SweepGroup& g : r.groups) {
+    if (g.scenario == scenario && g.variant == variant) return &g;
+  }
+  return nullptr;
+}
+
+// Cell `key`'s AP at `iou` in `g` minus cell `base_key`'s in `base`, paired on the same frames
+// (the variants of one sweep share their episodes); nullopt if either lacks its cell.
+std::optional<pipeline::ApInterval> PairedDifference(
+    const SweepGroup& g, const pipeline::CooperativeTally::CellKey& key, const SweepGroup& base,
+    const pipeline::CooperativeTally::CellKey& base_key, double iou) {
+  if (g.tally.cells.count(key) == 0 || base.tally.cells.count(base_key) == 0) return std::nullopt;
+  return pipeline::BootstrapAp(g.tally.cells.at(key), iou, g.options,
+                               &base.tally.cells.at(base_key));
+}
+
+std::string DifferenceCell(const std::optional<pipeline::ApInterval>& d50,
+                           const std::optional<pipeline::ApInterval>& d70) {
+  if (!d50 || !d70) return "–";
+  return Interval(*d50) + " " + pipeline::DifferenceVerdict(*d50) + "; " + Interval(*d70) + " " +
+         pipeline::DifferenceVerdict(*d70);
+}
+
+// (d), (e), (g): one row per variant of `method + aligner`, a column per noise level, each
+// variant against the first one at the highest noise; optionally the calibrated pose error
+// (of late's rows) or codiff's fusion time.
+struct VariantColumns {
+  bool pose_error = false;
+  bool fusion_ms = false;
+  bool uncalibrated_row = false;  ///< first, the method without calibration (aligner none)
+};
+void VariantTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
+                  const std::string& method, const std::string& aligner, VariantColumns extra,
+                  std::ostream& md, nlohmann::ordered_json* json) {
+  const double last = sweep.noise.back();
+  const std::string& first = sweep.variants.front().name;
+  for (const std::string& scenario : sweep.scenarios) {
+    const SweepGroup* base = FindGroup(r, scenario, first);
+    md << "\n### " << Stem(scenario) << ": " << CellName(method, aligner) << "\n\n| variant | ";
+    for (const double n : sweep.noise) md << "σ " << n << " | ";
+    md << "− " << first << " at σ " << last << " (AP@0.5; AP@0.7) | ";
+    if (extra.pose_error) md << "pose error after calibration at σ " << last << " (m, °) | ";
+    if (extra.fusion_ms) md << "fusion ms per ego-frame | ";
+    md << "\n|---|";
+    const std::size_t columns =
+        sweep.noise.size() + 1 + (extra.pose_error ? 1 : 0) + (extra.fusion_ms ? 1 : 0);
+    for (std::size_t i = 0; i < columns; ++i) md << "---|";
+    md << "\n";
+    std::vector<std::pair<std::string, std::string>> rows;  // (variant, aligner)
+    if (extra.uncalibrated_row) rows.emplace_back(first, "none");
+    for (const pipeline::SweepVariant& v : sweep.variants) rows.emplace_back(v.name, aligner);
+    for (const auto& [name, row_aligner] : rows) {
+      const SweepGroup* g = FindGroup(r, scenario, name);
+      const bool reference = name == first && row_aligner == aligner;
+      md << "| " << (row_aligner == aligner ? name : "no matching (aligner none)") << " | ";
+      nlohmann::ordered_json cells = nlohmann::ordered_json::array();
+      for (const double n : sweep.noise) {
+        const CooperativeRow* row = g != nullptr ? FindRow(*g, method, row_aligner, n) : nullptr;
+        md << Ap(row) << " | ";
+        if (row != nullptr) {
+          cells.push_back({{"noise", n}, {"ap50", row->ap50}, {"ap70", row->ap70}});
+        }
+      }
+      std::optional<pipeline::ApInterval> d50, d70;
+      if (g != nullptr && base != nullptr && !reference) {
+        // Another variant's cell, or the first variant's without calibration.
+        const pipeline::CooperativeTally::CellKey key{method, row_aligner, last},
+            reference_key{method, aligner, last};
+        d50 = PairedDifference(*g, key, *base, reference_key, 0.5);
+        d70 = PairedDifference(*g, key, *base, reference_key, 0.7);
+      }
+      md << (reference ? std::string("(reference)") : DifferenceCell(d50, d70)) << " | ";
+      const CooperativeRow* end = g != nullptr ? FindRow(*g, method, row_aligner, last) : nullptr;
+      if (extra.pose_error) {
+        const CooperativeRow* late =
+            g != nullptr ? FindRow(*g, "late", row_aligner, last) : nullptr;
+        char text[64] = "–";
+        if (late != nullptr) {
+          std::snprintf(text, sizeof(text), "%.3f, %.3f", late->median_after_m,
+                        late->median_after_deg);
+        }
+        md << text << " | ";
+      }
+      if (extra.fusion_ms) {
+        char text[32] = "–";
+        if (end != nullptr) std::snprintf(text, sizeof(text), "%.1f", end->fuse_ms);
+        md << text << " | ";
+      }
+      md << "\n";
+      nlohmann::ordered_json row{{"scenario", Stem(scenario)},
+                                 {"variant", name},
+                                 {"method", method},
+                                 {"aligner", row_aligner},
+                                 {"cells", cells}};
+      if (d50 && d70) {
+        row["ap50_minus_first"] = {d50->value, d50->low, d50->high};
+        row["ap70_minus_first"] = {d70->value, d70->low, d70->high};
+      }
+      if (end != nullptr) row["fuse_ms"] = end->fuse_ms;
+      json->push_back(row);
+    }
+  }
+}
+
+// AP@0.5 / AP@0.7 by the ground truth's distance from the ego (the evaluator's buckets), per
+// method + `aligner` at `noise`: where cooperation pays (far, beyond the ego's own points).
+void DistanceTable(const SweepGroup& g, const std::vector<std::string>& methods,
+                   const std::string& aligner, double noise, std::ostream& md,
+                   nlohmann::ordered_json* json) {
+  const CooperativeRow* any = nullptr;
+  for (const CooperativeRow& r : g.report.rows) {
+    if (r.noise == noise) any = &r;
+  }
+  if (any == nullptr) return;
+  std::vector<std::string> buckets;
+  std::map<std::string, std::int64_t> truth;
+  for (const pipeline::ApRow& b : any->by_distance) {
+    if (b.ground_truth == 0) continue;  // beyond the evaluated range
+    if (truth.count(b.bucket) == 0) buckets.push_back(b.bucket);
+    truth[b.bucket] = b.ground_truth;
+  }
+  md << "| method | ";
+  for (const std::string& b : buckets) md << b << " m (" << truth[b] << " boxes) | ";
+  md << "\n|---|";
+  for (std::size_t i = 0; i < buckets.size(); ++i) md << "---|";
+  md << "\n";
+  for (const std::string& method : methods) {
+    const std::string a = method == "none" ? "-" : aligner;
+    const CooperativeRow* r = FindRow(g, method, a, noise);
+    if (r == nullptr) continue;
+    md << "| " << CellName(method, a) << " | ";
+    nlohmann::ordered_json cells = nlohmann::ordered_json::array();
+    for (const std::string& b : buckets) {
+      double ap50 = std::nan(""), ap70 = std::nan("");
+      for (const pipeline::ApRow& row : r->by_distance) {
+        if (row.bucket != b) continue;
+        if (std::fabs(row.iou - 0.5) < 1e-9) ap50 = row.ap;
+        if (std::fabs(row.iou - 0.7) < 1e-9) ap70 = row.ap;
+      }
+      char text[48];
+      std::snprintf(text, sizeof(text), "%.3f / %.3f", ap50, ap70);
+      md << text << " | ";
+      cells.push_back({{"bucket", b}, {"ap50", ap50}, {"ap70", ap70}});
+    }
+    md << "\n";
+    json->push_back({{"scenario", Stem(g.scenario)},
+                     {"variant", g.variant},
+                     {"method", method},
+                     {"aligner", a},
+                     {"noise", noise},
+                     {"buckets", cells}});
+  }
+}
+
+// (k): every method (rows) under each attacker (columns), and its largest loss against honest.
+void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
+                 std::ostream& md, nlohmann::ordered_json* json) {
+  const double noise = sweep.noise.front();
+  const std::string& aligner = sweep.aligners.front();
+  for (const std::string& scenario : sweep.scenarios) {
+    const SweepGroup* honest = FindGroup(r, scenario, sweep.variants.front().name);
+    md << "\n### " << Stem(scenario) << ", σ " << noise << ", " << sweep.delays_ms.front()
+       << " ms, + " << aligner << " (AP@0.5 / AP@0.7)\n\n| method | ";
+    for (const pipeline::SweepVariant& v : sweep.variants) md << v.name << " | ";
+    md << "largest AP@0.5 loss against " << sweep.variants.front().name << " |\n|---|";
+    for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
+    md << "\n";
+    for (const std::string& method : sweep.methods) {
+      const std::string a = method == "none" ? "-" : aligner;
+      md << "| " << CellName(method, a) << " | ";
+      std::optional<pipeline::ApInterval> worst;
+      std::string worst_name;
+      nlohmann::ordered_json cells = nlohmann::ordered_json::array();
+      for (const pipeline::SweepVariant& v : sweep.variants) {
+        const SweepGroup* g = FindGroup(r, scenario, v.name);
+        const CooperativeRow* row = g != nullptr ? FindRow(*g, method, a, noise) : nullptr;
+        md << Ap(row) << " | ";
+        if (row == nullptr) continue;
+        nlohmann::ordered_json cell{{"variant", v.name}, {"ap50", row->ap50}, {"ap70", row->ap70}};
+        if (honest != nullptr && g != honest) {
+          const pipeline::CooperativeTally::CellKey key{method, a, noise};
+          const auto d = PairedDifference(*g, key, *honest, key, 0.5);
+          if (d) {
+            cell["ap50_minus_honest"] = {d->value, d->low, d->high};
+            if (!worst || d->value < worst->value) worst = d, worst_name = v.name;
+          }
+        }
+        cells.push_back(cell);
+      }
+      md << (worst ? worst_name + " " + Interval(*worst) + " " + pipeline::DifferenceVerdict(*worst)
+                   : std::string("–"))
+         << " |\n";
+      json->push_back(
+          {{"scenario", Stem(scenario)}, {"method", method}, {"aligner", a}, {"cells", cells}});
+    }
+  }
+}
+
+// Each study's sections of paper.md and its entries of paper.json.
+using Sections = void (*)(const Study&, const pipeline::SweepResult&, const std::string& out_dir,
+                          std::ostream& md, nlohmann::ordered_json* json);
+
+void MainSections(const Study& main, const pipeline::SweepResult& mr, const std::string&,
+                  std::ostream& md, nlohmann::ordered_json* json) {
+  nlohmann::ordered_json main_json = nlohmann::ordered_json::array(),
+                         ablation_json = nlohmann::ordered_json::array();
+  md << "\n## (a) Main table: σ " << main.sweep.noise.front() << "–" << main.sweep.noise.back()
+     << " with 100 ms delay\n";
+  for (const SweepGroup& g : mr.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    MainTable(g, main.sweep, md, &main_json);
+  }
+  md << "\n## (c) PCM × TCM at σ " << main.sweep.noise.back()
+     << " with 100 ms delay (codiff and codiff-base share weights; the aligner axis turns PCM "
+        "on and off)\n";
+  for (const SweepGroup& g : mr.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    Ablation(g, main.sweep.noise.back(), md, &ablation_json);
+  }
+  md << "\n## Relative-pose error of the senders, median before → after calibration (what "
+        "only a simulator can measure)\n";
+  for (const SweepGroup& g : mr.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    PoseErrors(g, main.sweep, md);
+  }
+  nlohmann::ordered_json distance_json = nlohmann::ordered_json::array();
+  md << "\n## AP@0.5 / AP@0.7 by distance from the ego at σ " << main.sweep.noise.back() << " (+ "
+     << main.sweep.aligners.back() << "; ego-only without)\n";
+  for (const SweepGroup& g : mr.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    DistanceTable(g, main.sweep.methods,
+                  main.sweep.aligners.size() > 1 ? "pcm" : main.sweep.aligners[0],
+                  main.sweep.noise.back(), md, &distance_json);
+  }
+  (*json)["main_by_distance"] = distance_json;
+  md << "\n## (i) Cost per ego-frame and message size (this machine)\n";
+  if (!mr.groups.empty()) {
+    md << "\n" << Stem(mr.groups[0].scenario) << ", σ " << main.sweep.noise.back() << ":\n\n";
+    Costs(mr.groups[0], main.sweep, md);
+  }
+  (*json)["main"] = main_json;
+  (*json)["ablation"] = ablation_json;
+}
+
+// (b) AP against delay, a table and a plot.
+void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const std::string& out_dir,
+                   std::ostream& md, nlohmann::ordered_json* json) {
+  md << "\n## (b) AP@0.5 / AP@0.7 against delay, σ " << delay.sweep.noise[0] << ", "
+     << Stem(delay.sweep.scenarios[0]) << "\n\n| method | ";
+  for (const double d : delay.sweep.delays_ms) md << d << " ms | ";
+  md << "\n|---|";
+  for (std::size_t i = 0; i < delay.sweep.delays_ms.size(); ++i) md << "---|";
+  md << "\n";
+  std::vector<pipeline::PlotSeries> series;
+  nlohmann::ordered_json delay_json = nlohmann::ordered_json::array();
+  for (const std::string& method : delay.sweep.methods) {
+    const std::string aligner = method == "none" ? "-" : "pcm";
+    md << "| " << CellName(method, aligner) << " | ";
+    pipeline::PlotSeries line{CellName(method, aligner), {}};
+    for (const double d : delay.sweep.delays_ms) {
+      const CooperativeRow* r = nullptr;
+      for (const SweepGroup& g : dr.groups) {
+        if (g.delay_ms == d) r = FindRow(g, method, aligner, delay.sweep.noise[0]);
+      }
+      md << Ap(r) << " | ";
+      line.y.push_back(r != nullptr ? r->ap50 : std::nan(""));
+      if (r != nullptr) {
+        delay_json.push_back(
+            {{"method", method}, {"delay_ms", d}, {"ap50", r->ap50}, {"ap70", r->ap70}});
+      }
+    }
+    md << "\n";
+    series.push_back(line);
+  }
+  bool plotted = false;
+  for (const pipeline::PlotSeries& s : series) {
+    for (const double y : s.y) plotted |= std::isfinite(y);
+  }
+  if (plotted) {
+    pipeline::WriteLinePlotPng(
+        out_dir + "/delay.png",
+        {"AP@0.5 against delay, sigma " + std::to_string(delay.sweep.noise[0]).substr(0, 3) + ", " +
+             Stem(delay.sweep.scenarios[0]),
+         "delay (ms)", "AP@0.5"},
+        delay.sweep.delays_ms, series);
+    md << "\n![AP@0.5 against delay](delay.png)\n";
+  }
+  (*json)["delay"] = delay_json;
+}
+
+// (j) Extreme noise.
+void ExtremeSections(const Study& extreme, const pipeline::SweepResult& er, const std::string&,
+                     std::ostream& md, nlohmann::ordered_json* json) {
+  md << "\n## (j) Extreme noise with " << extreme.sweep.delays_ms[0] << " ms delay\n";
+  nlohmann::ordered_json extreme_json = nlohmann::ordered_json::array();
+  for (const SweepGroup& g : er.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    MainTable(g, extreme.sweep, md, &extreme_json);
+  }
+  (*json)["extreme"] = extreme_json;
+}
+
+// (d) PCM's similarity terms.
+void SimilaritySections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+                        std::ostream& md, nlohmann::ordered_json* json) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  md << "\n## (d) PCM's graph similarity: S = S_edge + S_dis (both), one term, or neither "
+        "(nearest: Eq. 3's nearest box is the match), "
+     << study.sweep.delays_ms[0] << " ms delay\n";
+  VariantTable(r, study.sweep, "late", "pcm", {true, false, true}, md, &rows);
+  VariantTable(r, study.sweep, "codiff", "pcm", {false, false, true}, md, &rows);
+  (*json)["similarity"] = rows;
+}
+
+// (e) PCM's τ2.
+void Tau2Sections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+                  std::ostream& md, nlohmann::ordered_json* json) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  md << "\n## (e) PCM's candidate distance τ2 (m), " << study.sweep.delays_ms[0] << " ms delay\n";
+  VariantTable(r, study.sweep, "codiff", "pcm", {}, md, &rows);
+  (*json)["tau2"] = rows;
+}
+
+// (g) codiff's sampler × steps.
+void SamplerSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+                     std::ostream& md, nlohmann::ordered_json* json) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  md << "\n## (g) codiff's sampler × steps k from the weights' t_start, σ " << study.sweep.noise[0]
+     << ", " << study.sweep.delays_ms[0]
+     << " ms (codiff-base: the same weights without sampling)\n";
+  VariantTable(r, study.sweep, "codiff", "pcm", {false, true}, md, &rows);
+  VariantTable(r, study.sweep, "codiff-base", "pcm", {false, true}, md, &rows);
+  (*json)["sampler"] = rows;
+}
+
+// (k) Every method under each attacker.
+void AttackerSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+                      std::ostream& md, nlohmann::ordered_json* json) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  md << "\n## (k) Every method under each attacker (agent 1 faulty or hostile, the others "
+        "honest; the free-space defence on)\n";
+  AttackTable(r, study.sweep, md, &rows);
+  (*json)["attackers"] = rows;
+  nlohmann::ordered_json distance = nlohmann::ordered_json::array();
+  const std::string& honest = study.sweep.variants.front().name;
+  for (const std::string& scenario : study.sweep.scenarios) {
+    const SweepGroup* g = FindGroup(r, scenario, honest);
+    if (g == nullptr) continue;
+    md << "\n### AP@0.5 / AP@0.7 by distance from the ego, " << Stem(scenario) << ", " << honest
+       << ", σ " << study.sweep.noise.front() << "\n\n";
+    DistanceTable(*g, study.sweep.methods, study.sweep.aligners.front(), study.sweep.noise.front(),
+                  md, &distance);
+  }
+  (*json)["attackers_by_distance"] = distance;
+}
+
+Sections SectionsOf(const std::string& id) {
+  const std::map<std::string, Sections> writers{
+      {"main", MainSections},         {"delay", DelaySections},
+      {"extreme", ExtremeSections},   {"similarity", SimilaritySections},
+      {"tau2", Tau2Sections},         {"sampler", SamplerSections},
+      {"attackers", AttackerSections}};
+  return writers.at(id);
+}
+
 void RunPaper(const PaperFlags& flags) {
   const Stopwatch watch;
-  const std::vector<Study> studies = Studies(flags);
+  std::vector<Study> studies;
+  for (Study& s : Studies(flags)) {
+    if (flags.studies.empty() || std::count(flags.studies.begin(), flags.studies.end(), s.id) > 0) {
+      studies.push_back(std::move(s));
+    }
+  }
   // Every sweep checked before any job runs.
   for (const Study& s : studies) {
     pipeline::ReadSweepConfig(pipeline::SweepFingerprint(s.sweep), "paper study " + s.id);
@@ -261,105 +717,33 @@ void RunPaper(const PaperFlags& flags) {
   if (mpi.rank() == 0) {
     std::ostringstream md;
     nlohmann::ordered_json json;
+    const pipeline::SweepConfig& first = studies.front().sweep;
     json["quick"] = flags.quick;
-    json["seeds"] = studies[0].sweep.seeds;
-    json["frames"] = studies[0].sweep.frames;
-    json["scan_every"] = studies[0].sweep.scan_every;
+    json["seeds"] = first.seeds;
+    json["frames"] = first.frames;
+    json["scan_every"] = first.scan_every;
     md << "# CoDiff's study on the testbed" << (flags.quick ? " (quick)" : "") << "\n\n"
-       << "`codiff paper --out " << flags.out << (flags.quick ? " --quick" : "") << "`: seeds";
-    for (const std::int64_t s : studies[0].sweep.seeds) md << " " << s;
-    md << ", " << studies[0].sweep.frames << " ticks per episode, every "
-       << studies[0].sweep.scan_every
+       << "`codiff paper --out " << flags.out << (flags.quick ? " --quick" : "");
+    if (!flags.studies.empty()) {
+      md << " --studies ";
+      for (std::size_t i = 0; i < flags.studies.size(); ++i) {
+        md << (i ? "," : "") << flags.studies[i];
+      }
+    }
+    md << "`: seeds";
+    for (const std::int64_t s : first.seeds) md << " " << s;
+    md << ", " << first.frames << " ticks per episode, every " << first.scan_every
        << "th evaluated; AP@0.5 / AP@0.7 (BEV IoU, VOC all-point, global sorting) pooled over the "
           "seeds' episodes; differences paired on the same frames with episode-bootstrap 95 % "
           "intervals ('tied first' and 'tie' when the interval holds 0). Noise σ: σt (m) = σr "
           "(°), Gaussian per agent and frame.\n\nScenario families standing in for the paper's "
           "datasets:\n";
     for (const Family& f : kFamilies) md << "- `" << f.scenario << "`: " << f.stands_for << "\n";
-    const Study& main = studies[0];
-    const pipeline::SweepResult& mr = results.at("main");
-    nlohmann::ordered_json main_json = nlohmann::ordered_json::array(),
-                           ablation_json = nlohmann::ordered_json::array();
-    md << "\n## (a) Main table: σ " << main.sweep.noise.front() << "–" << main.sweep.noise.back()
-       << " with 100 ms delay\n";
-    for (const SweepGroup& g : mr.groups) {
-      md << "\n### " << Stem(g.scenario) << "\n\n";
-      MainTable(g, main.sweep, md, &main_json);
-    }
-    md << "\n## (c) PCM × TCM at σ " << main.sweep.noise.back()
-       << " with 100 ms delay (codiff and codiff-base share weights; the aligner axis turns PCM "
-          "on and off)\n";
-    for (const SweepGroup& g : mr.groups) {
-      md << "\n### " << Stem(g.scenario) << "\n\n";
-      Ablation(g, main.sweep.noise.back(), md, &ablation_json);
-    }
-    md << "\n## Relative-pose error of the senders, median before → after calibration (what "
-          "only a simulator can measure)\n";
-    for (const SweepGroup& g : mr.groups) {
-      md << "\n### " << Stem(g.scenario) << "\n\n";
-      PoseErrors(g, main.sweep, md);
-    }
-    md << "\n## (i) Cost per ego-frame and message size (this machine)\n";
-    if (!mr.groups.empty()) {
-      md << "\n" << Stem(mr.groups[0].scenario) << ", σ " << main.sweep.noise.back() << ":\n\n";
-      Costs(mr.groups[0], main.sweep, md);
-    }
-    // (b) AP against delay, a table and a plot.
-    const Study& delay = studies[1];
-    const pipeline::SweepResult& dr = results.at("delay");
-    md << "\n## (b) AP@0.5 / AP@0.7 against delay, σ " << delay.sweep.noise[0] << ", "
-       << Stem(delay.sweep.scenarios[0]) << "\n\n| method | ";
-    for (const double d : delay.sweep.delays_ms) md << d << " ms | ";
-    md << "\n|---|";
-    for (std::size_t i = 0; i < delay.sweep.delays_ms.size(); ++i) md << "---|";
-    md << "\n";
-    std::vector<pipeline::PlotSeries> series;
-    nlohmann::ordered_json delay_json = nlohmann::ordered_json::array();
-    for (const std::string& method : delay.sweep.methods) {
-      const std::string aligner = method == "none" ? "-" : "pcm";
-      md << "| " << CellName(method, aligner) << " | ";
-      pipeline::PlotSeries line{CellName(method, aligner), {}};
-      for (const double d : delay.sweep.delays_ms) {
-        const CooperativeRow* r = nullptr;
-        for (const SweepGroup& g : dr.groups) {
-          if (g.delay_ms == d) r = FindRow(g, method, aligner, delay.sweep.noise[0]);
-        }
-        md << Ap(r) << " | ";
-        line.y.push_back(r != nullptr ? r->ap50 : std::nan(""));
-        if (r != nullptr) {
-          delay_json.push_back(
-              {{"method", method}, {"delay_ms", d}, {"ap50", r->ap50}, {"ap70", r->ap70}});
-        }
-      }
-      md << "\n";
-      series.push_back(line);
-    }
-    bool plotted = false;
-    for (const pipeline::PlotSeries& s : series) {
-      for (const double y : s.y) plotted |= std::isfinite(y);
-    }
-    if (plotted) {
-      pipeline::WriteLinePlotPng(
-          flags.out + "/delay.png",
-          {"AP@0.5 against delay, sigma " + std::to_string(delay.sweep.noise[0]).substr(0, 3) +
-               ", " + Stem(delay.sweep.scenarios[0]),
-           "delay (ms)", "AP@0.5"},
-          delay.sweep.delays_ms, series);
-      md << "\n![AP@0.5 against delay](delay.png)\n";
-    }
-    // (j) Extreme noise.
-    const Study& extreme = studies[2];
-    const pipeline::SweepResult& er = results.at("extreme");
-    md << "\n## (j) Extreme noise with " << extreme.sweep.delays_ms[0] << " ms delay\n";
-    nlohmann::ordered_json extreme_json = nlohmann::ordered_json::array();
-    for (const SweepGroup& g : er.groups) {
-      md << "\n### " << Stem(g.scenario) << "\n\n";
-      MainTable(g, extreme.sweep, md, &extreme_json);
-    }
-    md << "\n## Not in this version\n\n(d) distance / edge similarity, (e) τ2, (f) condition "
-          "mode, (g) sampler × steps, (h) compression rate, (k) every method under each "
-          "attacker, AP by distance and occlusion. Sampler × steps × t_start and the targets are "
-          "measured in docs/tcm.md (`codiff run --tcm-sampler --tcm-steps --tcm-start`).\n";
+    for (const Study& s : studies) SectionsOf(s.id)(s, results.at(s.id), flags.out, md, &json);
+    md << "\n## Not in this version\n\n(f) condition mode and (h) compression rate need a "
+          "fine-tune of the TCM per variant (`codiff train tcm`); AP by occlusion needs the "
+          "ground truth to record who sees each box. Sampler × steps × t_start for earlier "
+          "weights are in docs/tcm.md.\n";
     int jobs = 0;
     double job_seconds = 0;
     for (const Study& s : studies) {
@@ -377,20 +761,15 @@ void RunPaper(const PaperFlags& flags) {
                   job_seconds, watch.Milliseconds() / 1000.0, mpi.ranks(),
                   mpi.ranks() == 1 ? "" : "s");
     md << footer;
-    json["main"] = main_json;
-    json["ablation"] = ablation_json;
-    json["delay"] = delay_json;
-    json["extreme"] = extreme_json;
     json["jobs"] = jobs;
     json["job_seconds"] = job_seconds;
-    json["studies"] = {{"main", "main/sweep.json"},
-                       {"delay", "delay/sweep.json"},
-                       {"extreme", "extreme/sweep.json"}};
+    json["studies"] = nlohmann::ordered_json::object();
+    for (const Study& s : studies) json["studies"][s.id] = s.id + "/sweep.json";
     sim::WriteFileAtomically(flags.out + "/paper.md", md.str());
     sim::WriteFileAtomically(flags.out + "/paper.json", json.dump(1) + "\n");
     std::printf("%s", md.str().c_str());
     std::printf("wrote %s/paper.md, paper.json%s\n", flags.out.c_str(),
-                plotted ? ", delay.png" : "");
+                fs::exists(flags.out + "/delay.png") ? ", delay.png" : "");
   }
   incomplete = mpi.Broadcast(incomplete);
   if (incomplete > 0 && mpi.rank() == 0) {
@@ -405,7 +784,9 @@ void RunPaper(const PaperFlags& flags) {
 void AddPaperCommand(CLI::App* app) {
   auto flags = std::make_shared<PaperFlags>();
   CLI::App* cmd = app->add_subcommand(
-      "paper", "CoDiff's study on the testbed: main table, PCM x TCM, delay, extreme noise");
+      "paper",
+      "CoDiff's study on the testbed: main table, PCM x TCM, delay, extreme noise, PCM's "
+      "similarity and tau2, sampler x steps, every method under each attacker");
   cmd->add_option("--out", flags->out, "folder for the studies' jobs and paper.md / .json / .png")
       ->required();
   cmd->add_flag("--quick", flags->quick,
@@ -415,6 +796,11 @@ void AddPaperCommand(CLI::App* app) {
       ->check(Seed());
   cmd->add_option("--frames", flags->frames, "ticks per episode (default 100; --quick 20)")
       ->check(IntAtLeast(10));
+  cmd->add_option("--studies", flags->studies,
+                  "only these, comma-separated: main (a, c, pose error, i), delay (b), extreme "
+                  "(j), similarity (d), tau2 (e), sampler (g), attackers (k); default all")
+      ->delimiter(',')
+      ->check(OneOf({"main", "delay", "extreme", "similarity", "tau2", "sampler", "attackers"}));
   cmd->callback([flags] { RunPaper(*flags); });
 }
 

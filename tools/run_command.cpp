@@ -61,6 +61,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     scenario.channel.delay_ms = flags.delay_ms;
   }
   AddAttacks(flags.attacks, &scenario.channel);
+  for (const sim::AttackerConfig& a : flags.attackers) scenario.channel.attackers.push_back(a);
   sim::Validate(scenario);
   pipeline::CheckDelayFits(sim::Channel(scenario.channel), scenario.frames, flags.scenario);
   pipeline::CooperativeConfig config;
@@ -77,6 +78,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
   if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
   if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
+  if (!flags.similarity.empty()) config.calibration.similarity = flags.similarity;
   config.Validate("codiff run flags");
 
   if (!flags.seeds.empty() && flags.seed >= 0) throw MakeError("--seeds: not with --seed");
@@ -292,6 +294,10 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--edge-similarity", flags->edge_similarity,
                   "PCM edge term: vector (heading-robust, default) | pose (the paper's Eq. 4)")
       ->check(OneOf({"vector", "pose"}));
+  cmd->add_option("--similarity", flags->similarity,
+                  "PCM similarity terms: both (default, Eq. 7) | edge | distance | nearest "
+                  "(Eq. 3's nearest box, no similarity)")
+      ->check(OneOf({"both", "edge", "distance", "nearest"}));
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--attack", flags->attacks,
                   "add a channel attacker, e.g. '{agents: [1], kind: ghost, count: 5}' "

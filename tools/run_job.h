@@ -9,6 +9,7 @@
 
 #include "pipeline/cooperative/tally.h"
 #include "pipeline/evaluator.h"
+#include "sim/attacker.h"
 
 namespace codiff::tools {
 
@@ -30,10 +31,12 @@ struct RunFlags {
   double tau2 = -1;
   double tau1 = -1;
   std::string edge_similarity;
+  std::string similarity;  ///< PCM's similarity terms ("": the default, both)
   int threads = 2;
-  std::vector<std::string> attacks;  ///< channel.attackers entries, as YAML flow mappings
-  std::string defence;               ///< pipeline::DefenceConfig::policy ("" = the default)
-  std::string defence_config;        ///< a YAML mapping of pipeline::DefenceConfig
+  std::vector<std::string> attacks;            ///< channel.attackers entries, as YAML flow mappings
+  std::vector<sim::AttackerConfig> attackers;  ///< more, already parsed (a sweep's variant)
+  std::string defence;         ///< pipeline::DefenceConfig::policy ("" = the default)
+  std::string defence_config;  ///< a YAML mapping of pipeline::DefenceConfig
   std::string calibrate_at = "capture";
   std::string tcm_sampler;  ///< "": the weights'
   int tcm_steps = -1, tcm_start = -1;

@@ -1,11 +1,11 @@
 // codiff sweep SWEEP.yaml --out DIR [--merge-only]
 //   mpirun -n K codiff sweep SWEEP.yaml --out DIR
-// Expands scenarios x seeds x noise x delays x methods x aligners (pipeline/cooperative/sweep.h)
-// into jobs, one per (scenario, delay, seed); runs this rank's jobs (all of them without mpirun;
-// jobs r, r + K, ... as rank r of K), each exactly as `codiff run` would, skipping jobs whose
-// result file exists (resume); then rank 0 pools every (scenario, delay) over its seeds into
-// DIR/sweep.json, sweep.csv and sweep.md. A failed job is recorded with its error, the others
-// finish, and the exit code is 1.
+// Expands scenarios x variants x seeds x noise x delays x methods x aligners
+// (pipeline/cooperative/sweep.h) into jobs, one per (scenario, variant, delay, seed); runs this
+// rank's jobs (all of them without mpirun; jobs r, r + K, ... as rank r of K), each exactly as
+// `codiff run` would, skipping jobs whose result file exists (resume); then rank 0 pools every
+// (scenario, variant, delay) over its seeds into DIR/sweep.json, sweep.csv and sweep.md. A failed
+// job is recorded with its error, the others finish, and the exit code is 1.
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -49,6 +49,13 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
   f.scan_every = sweep.scan_every;
   f.threads = sweep.threads;
   f.defence = sweep.defence;
+  if (job.variant >= 0) {
+    const pipeline::SweepVariant& v = sweep.variants[static_cast<std::size_t>(job.variant)];
+    f.tau1 = v.tau1, f.tau2 = v.tau2;
+    f.similarity = v.similarity, f.edge_similarity = v.edge_similarity;
+    f.tcm_sampler = v.tcm_sampler, f.tcm_steps = v.tcm_steps, f.tcm_start = v.tcm_start;
+    f.attackers = v.attackers;
+  }
   return f;
 }
 

@@ -83,6 +83,13 @@ void CalibrationConfig::Validate(const std::string& source) const {
     throw MakeError(source, ": calibration field 'edge_similarity' must be vector | pose, got '",
                     edge_similarity, "'");
   }
+  if (similarity != "both" && similarity != "edge" && similarity != "distance" &&
+      similarity != "nearest") {
+    throw MakeError(source,
+                    ": calibration field 'similarity' must be both | edge | distance | nearest, "
+                    "got '",
+                    similarity, "'");
+  }
   if (!std::isfinite(min_spread_m) || min_spread_m < 0.0) {
     throw MakeError(source, ": calibration field 'min_spread_m' must be finite and >= 0, got ",
                     min_spread_m);

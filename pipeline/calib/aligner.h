@@ -73,6 +73,9 @@ struct CalibrationConfig {
   double tau2 = 2.0;    ///< Eq. 3, m: centre distance of a candidate pair
   /// pcm's edge consistency: "vector" (heading-robust, box_graph.h) | "pose" (Eq. 4 as written).
   std::string edge_similarity = "vector";
+  /// pcm's similarity S: "both" (Eq. 7) | "edge" | "distance" | "nearest" (Eq. 3's nearest box,
+  /// no similarity): the terms of the paper's similarity ablation.
+  std::string similarity = "both";
   int rematch_rounds = 0;  ///< pcm/roco: re-match with the corrected poses and re-solve this often
   int max_iterations = 1000;            ///< Levenberg–Marquardt, in [1, 1000]
   std::string robust_loss = "huber";    ///< "none" | "huber" | "cauchy", on box residuals

@@ -121,9 +121,18 @@ Eigen::MatrixXd SimilarityMatrix(const std::vector<Pose2d>& ego_boxes,
     for (int q = 0; q < similarity.cols(); ++q) {
       const double distance = Distance(ego_boxes[p], agent_boxes[q]);
       if (distance > config.tau2) continue;
-      const double edge = TabledEdgeSimilarity(ego_edges, ego_boxes.size(), agent_edges,
-                                               agent_boxes.size(), association, p, q, config.edge);
-      similarity(p, q) = edge + config.lambda * std::exp(-distance);  // Eq. 6, 7
+      if (config.terms == Similarity::kNearest) {
+        similarity(p, q) = association[p] == q ? 1.0 : 0.0;  // Eq. 3 alone
+        continue;
+      }
+      const double edge =
+          config.terms == Similarity::kDistance
+              ? 0.0
+              : TabledEdgeSimilarity(ego_edges, ego_boxes.size(), agent_edges, agent_boxes.size(),
+                                     association, p, q, config.edge);
+      const double near =
+          config.terms == Similarity::kEdge ? 0.0 : config.lambda * std::exp(-distance);
+      similarity(p, q) = edge + near;  // Eq. 5-7
     }
   }
   return similarity;

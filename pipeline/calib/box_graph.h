@@ -11,6 +11,9 @@
 //   distance similarity (Eq. 6)   S_dis(p, q) = exp(−dis(p, q))
 //   total (Eq. 7)                 S = S_edge + λ S_dis,   kept if S ≥ τ1 after Kuhn–Munkres
 //
+// The paper's similarity ablation drops terms (Similarity): S = S_edge alone, λ S_dis alone, or
+// neither, where the initial association itself is the match (S = 1 for A(p), 0 otherwise).
+//
 // T_pm is invariant to a rigid motion applied to all boxes of one set, so S_edge does not see the
 // pose error of the sender; S_dis does, and τ2 bounds how large an error can be recovered. But
 // T_pm is expressed in box p's own frame: a heading error ε of the detected box p turns the whole
@@ -33,11 +36,15 @@ enum class EdgeForm : std::uint8_t {
   kVector,  ///< centre-to-centre vectors in the ego frame (heading-robust)
 };
 
+/// Which terms S holds: both (Eq. 7), S_edge only, S_dis only, or none (Eq. 3's nearest box).
+enum class Similarity : std::uint8_t { kBoth, kEdge, kDistance, kNearest };
+
 struct BoxGraphConfig {
   double tau1 = 0.5;    ///< minimum total similarity S of an accepted pair
   double lambda = 1.0;  ///< weight of S_dis in S
   double tau2 = 2.0;    ///< m: centre distance of a candidate pair
   EdgeForm edge = EdgeForm::kVector;
+  Similarity terms = Similarity::kBoth;
 };
 
 /// Eq. 3: for each ego box p, the agent box nearest to it within τ2, or -1.

@@ -6,6 +6,13 @@
 namespace codiff::pipeline::calib {
 namespace {
 
+Similarity SimilarityTerms(const std::string& name) {
+  if (name == "edge") return Similarity::kEdge;
+  if (name == "distance") return Similarity::kDistance;
+  if (name == "nearest") return Similarity::kNearest;
+  return Similarity::kBoth;
+}
+
 class PcmAligner final : public Aligner {
  public:
   explicit PcmAligner(const CalibrationConfig& config) : config_(config) {}
@@ -14,7 +21,8 @@ class PcmAligner final : public Aligner {
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
     const BoxGraphConfig graph_config{
         config_.tau1, config_.lambda, config_.tau2,
-        config_.edge_similarity == "pose" ? EdgeForm::kPose : EdgeForm::kVector};
+        config_.edge_similarity == "pose" ? EdgeForm::kPose : EdgeForm::kVector,
+        SimilarityTerms(config_.similarity)};
     return MatchAndSolve(
         messages, config_,
         [&](const std::vector<Pose2d>& ego_boxes_e, const std::vector<Pose2d>& agent_boxes_e) {

@@ -15,4 +15,4 @@ add_library(codiff_cooperative
 codiff_target_defaults(codiff_cooperative)
 target_link_libraries(codiff_cooperative
   PUBLIC codiff_detector codiff_calib codiff_fusion
-  PRIVATE nlohmann_json::nlohmann_json)
+  PRIVATE nlohmann_json::nlohmann_json Threads::Threads)

@@ -73,11 +73,9 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
       feature_(std::move(feature)),
       scenario_(scenario),
       config_(config),
-      history_capacity_(0),
-      history_(0) {
+      history_capacity_(static_cast<std::size_t>(HistoryTicks()) + 1),  // needs config_ only
+      history_(history_capacity_) {
   config.Validate("cooperative config");
-  history_capacity_ = static_cast<std::size_t>(HistoryTicks()) + 1;
-  history_ = FrameHistory(history_capacity_);
   for (const std::string& m : config.methods) {
     const MethodInfo* info = FindCooperativeMethod(m);
     if (info->message == MessageKind::kFeatures) feature_methods_.push_back(m);

@@ -66,6 +66,8 @@ struct CooperativeRow {
   double mbit_per_message = 0;  ///< mean size of a fused message (methods.h: what counts)
   BoxErrors box_errors;         ///< of the output boxes at IoU 0.5, in the ego's L
   ApInterval ap50_interval, ap70_interval;  ///< episode bootstrap (with >= 2 episodes)
+  /// AP per distance bucket from the ego (EvalOptions::distance_edges) at IoU 0.3, 0.5, 0.7.
+  std::vector<ApRow> by_distance;
 };
 
 /// One cell's AP minus another's on the same frames, with episode-bootstrap 95 % intervals.
@@ -210,7 +212,7 @@ class CooperativeRunner {
   CooperativeConfig config_;
   std::vector<std::string> feature_methods_;  ///< config_.methods that fuse feature maps
   std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;
-  std::size_t history_capacity_;
+  const std::size_t history_capacity_;  ///< ticks kept: HistoryTicks() + 1
   FrameHistory history_;
   std::string episode_;  ///< "" until BeginEpisode
   std::map<std::int64_t, std::map<int, std::vector<Detection>>> detections_;  ///< tick -> agent

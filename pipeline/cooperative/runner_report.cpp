@@ -43,6 +43,9 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
       row.ap70_interval = BootstrapAp(frames, 0.7, options);
     }
     row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
+    for (const ApRow& bucket : r.rows) {
+      if (bucket.bucket != "all") row.by_distance.push_back(bucket);
+    }
     row.box_errors = MeasureBoxErrors(frames, 0.5, options);
     const auto it = tally.pose_errors.find({aligner, noise});
     if (it != tally.pose_errors.end()) {
@@ -165,6 +168,7 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
           {"calibration.tau1", number(k.tau1)},
           {"calibration.tau2", number(k.tau2)},
           {"calibration.edge_similarity", k.edge_similarity},
+          {"calibration.similarity", k.similarity},
           {"calibrate_at", config_.calibrate_at},
           {"defence.policy", config_.defence.policy},
           {"detector.trained_for", detector_.config().trained_for}};
@@ -344,6 +348,12 @@ std::string CooperativeReport::Json() const {
                            {"median_z", r.box_errors.median_offset_z_m}}},
                          {"fallback_reasons", r.fallback_reasons},
                          {"defence", DefenceJson(r.defence)}});
+    nlohmann::ordered_json buckets = nlohmann::ordered_json::array();
+    for (const ApRow& b : r.by_distance) {
+      buckets.push_back(
+          {{"bucket", b.bucket}, {"iou", b.iou}, {"ap", b.ap}, {"ground_truth", b.ground_truth}});
+    }
+    rows_json.back()["by_distance"] = buckets;
     if (episodes >= 2) {
       rows_json.back()["ap50_interval"] = IntervalJson(r.ap50_interval);
       rows_json.back()["ap70_interval"] = IntervalJson(r.ap70_interval);

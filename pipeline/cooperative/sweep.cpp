@@ -2,12 +2,15 @@
 #include "pipeline/cooperative/sweep.h"
 
 #include <algorithm>
+#include <atomic>
+#include <cctype>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
+#include <thread>
 
 #include "pipeline/calib/aligner.h"
 #include "pipeline/cooperative/methods.h"
@@ -36,8 +39,6 @@ void RequireDistinct(const std::vector<T>& values, const std::string& source, co
   }
 }
 
-std::string Stem(const std::string& path) { return fs::path(path).stem().string(); }
-
 std::string DelayName(double ms) {
   char text[32];
   std::snprintf(text, sizeof(text), "%g", ms);
@@ -47,11 +48,61 @@ std::string DelayName(double ms) {
 ordered_json JobJson(const SweepJob& job) {
   return {{"name", job.name},
           {"scenario", job.scenario},
+          {"variant", job.variant_name},
           {"delay_ms", job.delay_ms},
           {"seed", job.seed}};
 }
 
+bool IsFileNameWord(const std::string& name) {
+  if (name.empty() || name.size() > 64) return false;
+  for (const char c : name) {
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-' && c != '.') {
+      return false;
+    }
+  }
+  return name != "." && name != "..";
+}
+
+// A variant's settings, each checked as the run would check it; attackers on every scenario.
+void ValidateVariant(const SweepVariant& v, std::size_t i,
+                     const std::vector<std::string>& scenarios, const std::string& source) {
+  const std::string field = "variants[" + std::to_string(i) + "]";
+  if (!IsFileNameWord(v.name)) {
+    throw MakeError(source, ": field '", field, ".name': expected 1-64 of [A-Za-z0-9_.-], got '",
+                    v.name, "'");
+  }
+  calib::CalibrationConfig calibration;
+  if (v.tau1 != -1) calibration.tau1 = v.tau1;
+  if (v.tau2 != -1) calibration.tau2 = v.tau2;
+  if (!v.similarity.empty()) calibration.similarity = v.similarity;
+  if (!v.edge_similarity.empty()) calibration.edge_similarity = v.edge_similarity;
+  calibration.Validate(source + ": field '" + field + "'");
+  if (!v.tcm_sampler.empty() && v.tcm_sampler != "ddim" && v.tcm_sampler != "ddpm") {
+    throw MakeError(source, ": field '", field, ".tcm_sampler': expected ddim | ddpm, got '",
+                    v.tcm_sampler, "'");
+  }
+  if (v.tcm_steps != -1 && v.tcm_steps < 1) {
+    throw MakeError(source, ": field '", field, ".tcm_steps': expected >= 1, got ", v.tcm_steps);
+  }
+  if (v.tcm_start != -1 && v.tcm_start < 0) {
+    throw MakeError(source, ": field '", field, ".tcm_start': expected >= 0, got ", v.tcm_start);
+  }
+  if (v.attackers.empty()) return;
+  for (const std::string& path : scenarios) {
+    sim::Scenario scenario = sim::LoadScenario(path);
+    for (const sim::AttackerConfig& a : v.attackers) scenario.channel.attackers.push_back(a);
+    try {
+      sim::Validate(scenario);
+    } catch (const Error& e) {
+      throw MakeError(source, ": field '", field, ".attackers' on scenario ", ScenarioStem(path),
+                      ": ", e.what());
+    }
+  }
+}
+
 }  // namespace
+
+std::string ScenarioStem(const std::string& path) { return fs::path(path).stem().string(); }
 
 SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) {
   const SweepConfig s = config::ReadConfigText<SweepConfig>(text, source);
@@ -105,6 +156,14 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
       throw MakeError(source, ": field 'aligners': ", e.what());
     }
   }
+  for (std::size_t i = 0; i < s.variants.size(); ++i) {
+    for (std::size_t k = 0; k < i; ++k) {
+      if (s.variants[k].name == s.variants[i].name) {
+        throw MakeError(source, ": field 'variants[", i, "].name': '", s.variants[i].name,
+                        "' is listed twice");
+      }
+    }
+  }
   CooperativeConfig runner;
   runner.methods = s.methods, runner.aligners = s.aligners, runner.noise_levels = s.noise;
   if (!s.defence.empty()) runner.defence.policy = s.defence;
@@ -116,9 +175,18 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
     } catch (const Error& e) {
       throw MakeError(source, ": field 'scenarios': ", e.what());
     }
-    if (!stems.insert(Stem(path)).second) {
-      throw MakeError(source, ": field 'scenarios': two scenarios named '", Stem(path),
+    if (!stems.insert(ScenarioStem(path)).second) {
+      throw MakeError(source, ": field 'scenarios': two scenarios named '", ScenarioStem(path),
                       "' (job files are named by scenario)");
+    }
+  }
+  const bool runs_codiff = std::count(s.methods.begin(), s.methods.end(), "codiff") > 0;
+  for (std::size_t i = 0; i < s.variants.size(); ++i) {
+    const SweepVariant& v = s.variants[i];
+    ValidateVariant(v, i, s.scenarios, source);
+    if (!runs_codiff && (!v.tcm_sampler.empty() || v.tcm_steps != -1 || v.tcm_start != -1)) {
+      throw MakeError(source, ": field 'variants[", i,
+                      "]': codiff's sampling is set but 'methods' has no codiff");
     }
   }
   return s;
@@ -130,15 +198,20 @@ std::string SweepFingerprint(const SweepConfig& sweep) {
 
 std::vector<SweepJob> ExpandJobs(const SweepConfig& sweep) {
   std::vector<SweepJob> jobs;
+  const int variants = std::max<int>(1, static_cast<int>(sweep.variants.size()));
   for (const std::string& scenario : sweep.scenarios) {
-    for (const double delay : sweep.delays_ms) {
-      for (const std::int64_t seed : sweep.seeds) {
-        SweepJob job;
-        job.index = static_cast<int>(jobs.size());
-        job.scenario = scenario, job.stem = Stem(scenario);
-        job.delay_ms = delay, job.seed = seed;
-        job.name = job.stem + "_d" + DelayName(delay) + "_s" + std::to_string(seed);
-        jobs.push_back(job);
+    for (int v = 0; v < variants; ++v) {
+      for (const double delay : sweep.delays_ms) {
+        for (const std::int64_t seed : sweep.seeds) {
+          SweepJob job;
+          job.index = static_cast<int>(jobs.size());
+          job.scenario = scenario, job.stem = ScenarioStem(scenario);
+          if (!sweep.variants.empty()) job.variant = v, job.variant_name = sweep.variants[v].name;
+          job.delay_ms = delay, job.seed = seed;
+          job.name = job.stem + (job.variant_name.empty() ? "" : "_" + job.variant_name) + "_d" +
+                     DelayName(delay) + "_s" + std::to_string(seed);
+          jobs.push_back(job);
+        }
       }
     }
   }
@@ -223,74 +296,102 @@ bool JobFinished(const std::string& out_dir, const SweepConfig& sweep, const Swe
 SweepResult MergeSweep(const SweepConfig& sweep, const std::vector<SweepJob>& jobs,
                        const std::string& out_dir) {
   SweepResult result;
+  struct Pending {  // what each group's report is made from, besides its tally
+    std::string source;
+    std::vector<std::pair<std::string, std::string>> settings;
+  };
+  std::vector<Pending> pending;
+  std::vector<std::string> variants;
+  for (const SweepVariant& v : sweep.variants) variants.push_back(v.name);
+  if (variants.empty()) variants.emplace_back();
   for (const std::string& scenario : sweep.scenarios) {
-    for (const double delay : sweep.delays_ms) {
-      SweepGroup group;
-      group.scenario = scenario, group.delay_ms = delay;
-      CooperativeTally pooled;
-      std::optional<BevRange> range;
-      std::vector<std::pair<std::string, std::string>> settings;
-      std::string description;
-      for (const SweepJob& job : jobs) {
-        if (job.scenario != scenario || job.delay_ms != delay) continue;
-        const std::string path = JobFile(out_dir, job);
-        if (!fs::exists(path)) {
-          const std::string error_path = JobErrorFile(out_dir, job);
-          if (fs::exists(error_path)) {
-            json e;
-            try {
-              e = json::parse(sim::ReadFileOrThrow(error_path));
-            } catch (const json::exception&) {
-              e = json::object();
+    for (const std::string& variant : variants) {
+      for (const double delay : sweep.delays_ms) {
+        SweepGroup group;
+        group.scenario = scenario, group.variant = variant, group.delay_ms = delay;
+        CooperativeTally pooled;
+        std::optional<BevRange> range;
+        std::vector<std::pair<std::string, std::string>> settings;
+        std::string description;
+        for (const SweepJob& job : jobs) {
+          if (job.scenario != scenario || job.variant_name != variant || job.delay_ms != delay) {
+            continue;
+          }
+          const std::string path = JobFile(out_dir, job);
+          if (!fs::exists(path)) {
+            const std::string error_path = JobErrorFile(out_dir, job);
+            if (fs::exists(error_path)) {
+              json e;
+              try {
+                e = json::parse(sim::ReadFileOrThrow(error_path));
+              } catch (const json::exception&) {
+                e = json::object();
+              }
+              result.failed.emplace_back(job, e.value("error", "unreadable error file"));
+            } else {
+              result.missing.push_back(job);
             }
-            result.failed.emplace_back(job, e.value("error", "unreadable error file"));
-          } else {
-            result.missing.push_back(job);
+            continue;
           }
-          continue;
-        }
-        const json j = ReadJobFile(path, sweep, job);
-        try {
-          const std::vector<double> r = j.at("range").get<std::vector<double>>();
-          if (r.size() != 4) throw MakeError("expected 4 numbers");
-          const BevRange here{r[0], r[1], r[2], r[3]};
-          if (range && (range->x_min != here.x_min || range->y_min != here.y_min ||
-                        range->x_max != here.x_max || range->y_max != here.y_max)) {
-            throw MakeError("evaluated in another range than the group's other jobs");
-          }
-          range = here;
-          pooled.Merge(ReadTallyJson(j.at("tally").dump(), path), path);
-          if (settings.empty()) {
-            for (const json& kv : j.at("settings")) {
-              settings.emplace_back(kv.at(0).get<std::string>(), kv.at(1).get<std::string>());
+          const json j = ReadJobFile(path, sweep, job);
+          try {
+            const std::vector<double> r = j.at("range").get<std::vector<double>>();
+            if (r.size() != 4) throw MakeError("expected 4 numbers");
+            const BevRange here{r[0], r[1], r[2], r[3]};
+            if (range && (range->x_min != here.x_min || range->y_min != here.y_min ||
+                          range->x_max != here.x_max || range->y_max != here.y_max)) {
+              throw MakeError("evaluated in another range than the group's other jobs");
             }
-            description = j.at("description").get<std::string>();
+            range = here;
+            pooled.Merge(ReadTallyJson(j.at("tally").dump(), path), path);
+            if (settings.empty()) {
+              for (const json& kv : j.at("settings")) {
+                settings.emplace_back(kv.at(0).get<std::string>(), kv.at(1).get<std::string>());
+              }
+              description = j.at("description").get<std::string>();
+            }
+            result.job_seconds += j.at("seconds").get<double>();
+          } catch (const json::exception& e) {
+            throw MakeError(path, ": malformed job file (", e.what(), ")");
           }
-          result.job_seconds += j.at("seconds").get<double>();
-        } catch (const json::exception& e) {
-          throw MakeError(path, ": malformed job file (", e.what(), ")");
+          group.seeds.push_back(job.seed);
         }
-        group.seeds.push_back(job.seed);
+        if (group.seeds.empty()) continue;
+        std::string seeds;
+        for (const std::int64_t s : group.seeds)
+          seeds += (seeds.empty() ? "" : ",") + std::to_string(s);
+        for (auto& [k, v] : settings) {
+          if (k == "seeds") v = seeds;
+        }
+        EvalOptions options;
+        options.range = range;
+        // The first job's description names its seed; the group's names them all.
+        const std::size_t at = description.find("; ");
+        const std::string source = "scenario " + ScenarioStem(scenario) +
+                                   (variant.empty() ? "" : " variant " + variant) + " seeds " +
+                                   seeds + (at == std::string::npos ? "" : description.substr(at));
+        group.tally = std::move(pooled);
+        group.options = options;
+        result.groups.push_back(std::move(group));
+        pending.push_back({source, settings});
       }
-      if (group.seeds.empty()) continue;
-      std::string seeds;
-      for (const std::int64_t s : group.seeds)
-        seeds += (seeds.empty() ? "" : ",") + std::to_string(s);
-      for (auto& [k, v] : settings) {
-        if (k == "seeds") v = seeds;
-      }
-      EvalOptions options;
-      options.range = range;
-      // The first job's description names its seed; the group's names them all.
-      const std::size_t at = description.find("; ");
-      const std::string source = "scenario " + Stem(scenario) + " seeds " + seeds +
-                                 (at == std::string::npos ? "" : description.substr(at));
-      group.report = MakeCooperativeReport(pooled, options, source, settings);
-      group.tally = std::move(pooled);
-      group.options = options;
-      result.groups.push_back(std::move(group));
     }
   }
+  // The reports' bootstrap intervals are most of a merge's time: the groups' in parallel, each
+  // a pure function of its tally (the same numbers whatever the thread count).
+  std::atomic<std::size_t> next{0};
+  const auto work = [&] {
+    for (std::size_t i = next++; i < result.groups.size(); i = next++) {
+      SweepGroup& g = result.groups[i];
+      g.report = MakeCooperativeReport(g.tally, g.options, pending[i].source, pending[i].settings);
+    }
+  };
+  std::vector<std::thread> workers;
+  const std::size_t threads = std::min<std::size_t>(
+      std::max(1u, std::thread::hardware_concurrency()), result.groups.size());
+  for (std::size_t t = 1; t < threads; ++t) workers.emplace_back(work);
+  work();
+  for (std::thread& w : workers) w.join();
   return result;
 }
 
@@ -299,6 +400,7 @@ std::string SweepResult::Json(const SweepConfig& sweep) const {
                missing_json = ordered_json::array();
   for (const SweepGroup& g : groups) {
     groups_json.push_back({{"scenario", g.scenario},
+                           {"variant", g.variant},
                            {"delay_ms", g.delay_ms},
                            {"seeds", g.seeds},
                            {"report", ordered_json::parse(g.report.Json())}});
@@ -320,17 +422,17 @@ std::string SweepResult::Json(const SweepConfig& sweep) const {
 
 std::string SweepResult::Csv() const {
   std::ostringstream out;
-  out << "scenario,delay_ms,method,aligner,noise,episodes,frames,ground_truth,ap30,ap50,ap50_low,"
-         "ap50_high,ap70,ap70_low,ap70_high\n";
+  out << "scenario,variant,delay_ms,method,aligner,noise,episodes,frames,ground_truth,ap30,ap50,"
+         "ap50_low,ap50_high,ap70,ap70_low,ap70_high\n";
   char line[512];
   for (const SweepGroup& g : groups) {
     for (const CooperativeRow& r : g.report.rows) {
-      std::snprintf(line, sizeof(line),
-                    "%s,%g,%s,%s,%g,%d,%lld,%lld,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n",
-                    Stem(g.scenario).c_str(), g.delay_ms, r.method.c_str(), r.aligner.c_str(),
-                    r.noise, g.report.episodes, static_cast<long long>(g.report.frames),
-                    static_cast<long long>(r.ground_truth), r.ap30, r.ap50, r.ap50_interval.low,
-                    r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
+      std::snprintf(
+          line, sizeof(line), "%s,%s,%g,%s,%s,%g,%d,%lld,%lld,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n",
+          ScenarioStem(g.scenario).c_str(), g.variant.c_str(), g.delay_ms, r.method.c_str(),
+          r.aligner.c_str(), r.noise, g.report.episodes, static_cast<long long>(g.report.frames),
+          static_cast<long long>(r.ground_truth), r.ap30, r.ap50, r.ap50_interval.low,
+          r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
       out << line;
     }
   }
@@ -341,7 +443,8 @@ std::string SweepResult::Markdown() const {
   std::ostringstream out;
   char line[512];
   for (const SweepGroup& g : groups) {
-    out << "## " << Stem(g.scenario) << ", delay " << g.delay_ms << " ms\n\n"
+    out << "## " << ScenarioStem(g.scenario) << (g.variant.empty() ? "" : ", variant " + g.variant)
+        << ", delay " << g.delay_ms << " ms\n\n"
         << g.report.source << ", " << g.report.frames << " frames, " << g.report.episodes
         << " episodes; AP with episode-bootstrap 95 % intervals\n\n"
         << "| method | aligner | noise | AP@0.5 | AP@0.7 |\n|---|---|---:|---|---|\n";

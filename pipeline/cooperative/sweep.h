@@ -1,12 +1,15 @@
 #pragma once
-// A sweep: scenarios x seeds x noise levels x delays x methods x aligners, as jobs.
+// A sweep: scenarios x variants x seeds x noise levels x delays x methods x aligners, as jobs.
 //
-// A job is one (scenario, delay, seed): one simulated episode, perceived once, over which every
-// method, aligner and noise level of the sweep is scored (the runner shares the simulation, the
-// LiDAR and each agent's detector pass between them, so splitting those axes into jobs would
+// A job is one (scenario, variant, delay, seed): one simulated episode, perceived once, over which
+// every method, aligner and noise level of the sweep is scored (the runner shares the simulation,
+// the LiDAR and each agent's detector pass between them, so splitting those axes into jobs would
 // repeat the expensive part). Each job writes its own file, jobs/NAME.json, holding its
 // CooperativeTally (or jobs/NAME.error.json with the error); merging pools the jobs of each
-// (scenario, delay) over their seeds into one report with episode-bootstrap intervals:
+// (scenario, variant, delay) over their seeds into one report with episode-bootstrap intervals.
+// A variant (SweepVariant) changes settings the runner fixes per episode: PCM's thresholds and
+// terms, codiff's sampler, attackers on the channel.
+//
 //
 //   const SweepConfig sweep = ReadSweepConfig(text, "s.yaml");
 //   for (const SweepJob& job : JobsOfRank(ExpandJobs(sweep), rank, ranks)) ... write job file
@@ -22,8 +25,37 @@
 
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/cooperative/tally.h"
+#include "sim/attacker.h"
+#include "sim/config_io.h"
 
 namespace codiff::pipeline {
+
+/// One entry of a sweep's `variants` axis: what its jobs change beyond the episode, such as a PCM
+/// threshold, codiff's sampler or an attacker on the channel (the paper's ablations). Unset
+/// fields keep the scenario's and the weights' own settings.
+struct SweepVariant {
+  std::string name;             ///< required: [A-Za-z0-9_.-]+, names its jobs' files and its groups
+  double tau1 = -1;             ///< PCM's τ1 (-1: the default)
+  double tau2 = -1;             ///< PCM's τ2, m (-1: the default)
+  std::string similarity;       ///< PCM's terms: both | edge | distance | nearest ("": both)
+  std::string edge_similarity;  ///< PCM's edge form: vector | pose ("": vector)
+  std::string tcm_sampler;      ///< codiff's sampler: ddim | ddpm ("": the weights')
+  int tcm_steps = -1;           ///< codiff's sampling steps (-1: the weights')
+  int tcm_start = -1;           ///< codiff's t_start (-1: the weights')
+  std::vector<sim::AttackerConfig> attackers;  ///< added to each scenario's channel
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("name", &name, config::Presence::kRequired);
+    a->Visit("tau1", &tau1);
+    a->Visit("tau2", &tau2);
+    a->Visit("similarity", &similarity);
+    a->Visit("edge_similarity", &edge_similarity);
+    a->Visit("tcm_sampler", &tcm_sampler);
+    a->Visit("tcm_steps", &tcm_steps);
+    a->Visit("tcm_start", &tcm_start);
+    a->Visit("attackers", &attackers);
+  }
+};
 
 struct SweepConfig {
   std::vector<std::string> scenarios;        ///< scenario YAML paths (relative: to the working dir)
@@ -38,6 +70,7 @@ struct SweepConfig {
   std::string weights;  ///< detector weights ("": the shipped ones)
   std::map<std::string, std::string> fusion_weights;  ///< method -> weights ("": shipped)
   std::string defence;                                ///< DefenceConfig::policy ("": the default)
+  std::vector<SweepVariant> variants;                 ///< empty: one, with nothing changed
   template <class A>
   void Serialize(A* a) {
     a->Visit("scenarios", &scenarios);
@@ -52,27 +85,34 @@ struct SweepConfig {
     a->Visit("weights", &weights);
     a->Visit("fusion_weights", &fusion_weights);
     a->Visit("defence", &defence);
+    a->Visit("variants", &variants);
   }
 };
 
 /// Reads a sweep file strictly (unknown keys are errors) and checks every axis: non-empty, no
 /// repeats, known methods and aligners, readable scenarios with distinct names, delays shorter
-/// than the run. @throws codiff::Error naming `source` and the field, before any job runs.
+/// than the run, variants with distinct names and valid settings (attackers on each scenario).
+/// @throws codiff::Error naming `source` and the field, before any job runs.
 SweepConfig ReadSweepConfig(const std::string& text, const std::string& source);
+
+/// The scenario file's name without directory and extension: what names its jobs and groups.
+std::string ScenarioStem(const std::string& path);
 
 /// The sweep's effective settings as YAML: what a job file records to tell its sweep.
 std::string SweepFingerprint(const SweepConfig& sweep);
 
 struct SweepJob {
   int index = 0;
-  std::string scenario;  ///< as in the sweep file
-  std::string stem;      ///< the scenario file's name without directory and .yaml
+  std::string scenario;      ///< as in the sweep file
+  std::string stem;          ///< the scenario file's name without directory and .yaml
+  int variant = -1;          ///< index into SweepConfig::variants, -1 when it has none
+  std::string variant_name;  ///< "" when the sweep has no variants
   double delay_ms = 0;
   std::int64_t seed = 0;
-  std::string name;  ///< STEM_dDELAY_sSEED: its file's name
+  std::string name;  ///< STEM[_VARIANT]_dDELAY_sSEED: its file's name
 };
 
-/// Scenario-major, then delay, then seed.
+/// Scenario-major, then variant, then delay, then seed.
 std::vector<SweepJob> ExpandJobs(const SweepConfig& sweep);
 
 /// The jobs rank `rank` of `ranks` runs: indices rank, rank + ranks, ...
@@ -104,6 +144,7 @@ bool JobFinished(const std::string& out_dir, const SweepConfig& sweep, const Swe
 
 struct SweepGroup {
   std::string scenario;
+  std::string variant;  ///< its name, "" without variants
   double delay_ms = 0;
   CooperativeReport report;  ///< pooled over the group's finished seeds
   std::vector<std::int64_t> seeds;
@@ -112,7 +153,7 @@ struct SweepGroup {
 };
 
 struct SweepResult {
-  std::vector<SweepGroup> groups;                        ///< (scenario, delay) in the sweep's order
+  std::vector<SweepGroup> groups;  ///< (scenario, variant, delay) in the sweep's order
   std::vector<std::pair<SweepJob, std::string>> failed;  ///< with its error
   std::vector<SweepJob> missing;                         ///< neither result nor error
   double job_seconds = 0;                                ///< summed over finished jobs
@@ -123,7 +164,7 @@ struct SweepResult {
   std::string Markdown() const;
 };
 
-/// Reads every job's file from `out_dir` and pools each (scenario, delay) over its seeds.
+/// Reads every job's file from `out_dir` and pools each (scenario, variant, delay) over its seeds.
 /// Failed and missing jobs are listed, not pooled. @throws codiff::Error on unreadable files.
 SweepResult MergeSweep(const SweepConfig& sweep, const std::vector<SweepJob>& jobs,
                        const std::string& out_dir);

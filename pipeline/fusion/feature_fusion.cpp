@@ -142,11 +142,11 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
     return net.tcm()->Fuse(AttentionFusion(agents), s.maps, s.masks, tcm::kRunTimeSeed);
   }
   if (method == "codiff-base") {
-    // The same path without sampling: the base's latent decoded as the weights decode (residual
-    // decoding of an unchanged latent gives the base itself).
-    const torch::Tensor base = AttentionFusion(agents).unsqueeze(0);
-    const torch::Tensor z = net.tcm()->codec()->Encode(base);
-    return net.tcm()->Decode(z, base, z)[0];
+    // The same path without sampling: the base's latent decoded as the weights decode. Residual
+    // decoding of an unchanged latent, base + D(z) - D(z), is the base itself: no codec pass.
+    const torch::Tensor base = AttentionFusion(agents);
+    if (net.tcm()->config().decode == "residual") return base;
+    return net.tcm()->codec()->Decode(net.tcm()->codec()->Encode(base.unsqueeze(0)))[0];
   }
   return net.v2xvit()->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
 }

@@ -110,6 +110,55 @@ TEST(SimilarityMatrix, EqualsEq7FromTheDefinitions) {
   }
 }
 
+TEST(SimilarityMatrix, EachAblatedTermIsItsShareOfEq7) {
+  // The paper's similarity ablation: S_edge alone, λ S_dis alone, or Eq. 3's association alone.
+  sim::Rng rng(12);
+  std::vector<Pose2d> ego, agent;
+  for (int k = 0; k < 10; ++k) {
+    ego.push_back({30 * rng.Uniform(), 30 * rng.Uniform(), 6 * rng.Uniform() - 3});
+    agent.push_back({ego.back().x + 1.5 * rng.Uniform(), ego.back().y + 1.5 * rng.Uniform(),
+                     ego.back().theta + 0.2 * rng.Uniform()});
+  }
+  BoxGraphConfig config;
+  config.lambda = 0.7;
+  const Eigen::MatrixXd both = SimilarityMatrix(ego, agent, config);
+  config.terms = Similarity::kEdge;
+  const Eigen::MatrixXd edge = SimilarityMatrix(ego, agent, config);
+  config.terms = Similarity::kDistance;
+  const Eigen::MatrixXd distance = SimilarityMatrix(ego, agent, config);
+  config.terms = Similarity::kNearest;
+  const Eigen::MatrixXd nearest = SimilarityMatrix(ego, agent, config);
+  const std::vector<int> association = InitialAssociation(ego, agent, config.tau2);
+  for (int p = 0; p < 10; ++p) {
+    for (int q = 0; q < 10; ++q) {
+      const double d = Distance(ego[p], agent[q]);
+      const double near = d > config.tau2 ? 0.0 : 0.7 * std::exp(-d);
+      EXPECT_NEAR(distance(p, q), near, 1e-12);
+      EXPECT_NEAR(edge(p, q) + distance(p, q), both(p, q), 1e-12);
+      EXPECT_EQ(nearest(p, q), association[p] == q ? 1.0 : 0.0) << p << " " << q;
+    }
+  }
+}
+
+TEST(MatchBoxGraphs, WithoutSimilarityTheNearestBoxIsTheMatch) {
+  // The sender's pose is 1 m off, and it sees a car the ego does not, 0.5 m from ego box 0: that
+  // car is box 0's nearest. Eq. 3 alone takes it; the edge term sees that the pair breaks the
+  // graph of the three others (their edges differ by 1.5 m) and keeps the true pair.
+  const std::vector<Pose2d> ego{{0, 0, 0}, {0, 20, 0}, {20, 0, 0}, {20, 20, 0}};
+  std::vector<Pose2d> agent;
+  for (const Pose2d& b : ego) agent.push_back({b.x + 1.0, b.y, b.theta});
+  agent.push_back({-0.5, 0, 0});  // index 4: seen by the sender only
+  BoxGraphConfig config;
+  config.terms = Similarity::kNearest;
+  const BoxMatches nearest = MatchBoxGraphs(ego, agent, config);
+  ASSERT_EQ(nearest.pairs.size(), 4u);
+  EXPECT_EQ(nearest.pairs[0], std::make_pair(0, 4));
+  config.terms = Similarity::kBoth;
+  const BoxMatches both = MatchBoxGraphs(ego, agent, config);
+  ASSERT_EQ(both.pairs.size(), 4u);
+  for (const auto& [p, q] : both.pairs) EXPECT_EQ(p, q);
+}
+
 TEST(EdgeSimilarity, ZeroWithoutMatchedLeaves) {
   const std::vector<Pose2d> ego{{0, 0, 0}, {30, 0, 0}};
   const std::vector<Pose2d> agent{{0.2, 0, 0}};

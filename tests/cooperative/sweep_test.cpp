@@ -45,6 +45,42 @@ TEST(Sweep, ExpandsScenarioMajorThenDelayThenSeed) {
   for (std::size_t i = 0; i < jobs.size(); ++i) EXPECT_EQ(jobs[i].index, static_cast<int>(i));
 }
 
+TEST(Sweep, VariantsComeBetweenScenarioAndDelay) {
+  const std::vector<SweepJob> jobs = ExpandJobs(ReadSweepConfig(
+      SweepText("variants:\n  - {name: tau2_3, tau2: 3}\n"
+                "  - {name: ghost, attackers: [{agents: [1], kind: ghost, count: 5}]}\n"),
+      "s.yaml"));
+  ASSERT_EQ(jobs.size(), 2u * 2u * 2u * 3u);
+  EXPECT_EQ(jobs[0].name, "intersection_tau2_3_d0_s21");
+  EXPECT_EQ(jobs[0].variant, 0);
+  EXPECT_EQ(jobs[6].name, "intersection_ghost_d0_s21");
+  EXPECT_EQ(jobs[6].variant_name, "ghost");
+  EXPECT_EQ(jobs[23].name, "urban_grid_ghost_d100_s23");
+  // Without variants a job has none, and its name is as it always was.
+  EXPECT_EQ(ExpandJobs(ReadSweepConfig(SweepText(), "s.yaml"))[0].variant, -1);
+}
+
+TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
+  const auto has = [](const std::string& error, const std::string& part) {
+    EXPECT_NE(error.find(part), std::string::npos) << error;
+  };
+  const auto with = [](const std::string& variants) { return SweepText("variants:\n" + variants); };
+  has(ErrorOf(with("  - {tau2: 3}\n")), "name");
+  has(ErrorOf(with("  - {name: a/b}\n")), "field 'variants[0].name'");
+  has(ErrorOf(with("  - {name: a}\n  - {name: a}\n")), "'variants[1].name': 'a' is listed twice");
+  has(ErrorOf(with("  - {name: a, colour: red}\n")), "colour");
+  has(ErrorOf(with("  - {name: a, tau2: -2}\n")), "'variants[0]': calibration field 'tau2'");
+  has(ErrorOf(with("  - {name: a, similarity: magic}\n")), "similarity");
+  has(ErrorOf(with("  - {name: a, tcm_sampler: euler}\n")), "variants[0].tcm_sampler");
+  has(ErrorOf(with("  - {name: a, tcm_steps: 0}\n")), "variants[0].tcm_steps");
+  // codiff's sampling set for a sweep without codiff.
+  has(ErrorOf(with("  - {name: a, tcm_steps: 4}\n")), "has no codiff");
+  // An attacker on an agent the scenario does not have.
+  has(ErrorOf(with("  - {name: a, attackers: [{agents: [42], kind: ghost}]}\n")),
+      "variants[0].attackers' on scenario intersection");
+  has(ErrorOf(with("  - {name: a, attackers: [{agents: [1], kind: teleport}]}\n")), "teleport");
+}
+
 TEST(Sweep, EveryJobRunsOnExactlyOneRank) {
   const std::vector<SweepJob> jobs = ExpandJobs(ReadSweepConfig(SweepText(), "s.yaml"));
   for (int ranks = 1; ranks <= 5; ++ranks) {

@@ -22,12 +22,17 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
       sim::RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string md = sim::ReadFileOrThrow(out + "/paper.md");
-  for (const char* heading : {"## (a) Main table", "## (c) PCM × TCM", "## Relative-pose error",
-                              "## (i) Cost", "## (b) AP@0.5 / AP@0.7 against delay",
-                              "## (j) Extreme noise", "![AP@0.5 against delay]"}) {
+  for (const char* heading :
+       {"## (a) Main table", "## (c) PCM × TCM", "## Relative-pose error", "## (i) Cost",
+        "## (b) AP@0.5 / AP@0.7 against delay", "## (j) Extreme noise", "![AP@0.5 against delay]",
+        "## (d) PCM's graph similarity", "## (e) PCM's candidate distance",
+        "## (g) codiff's sampler × steps", "## (k) Every method under each",
+        "## AP@0.5 / AP@0.7 by distance from the ego"}) {
     EXPECT_NE(md.find(heading), std::string::npos) << heading;
   }
-  for (const char* cell : {"| codiff + pcm |", "| late-mc + pcm |", "| none (ego only) |"}) {
+  for (const char* cell :
+       {"| codiff + pcm |", "| late-mc + pcm |", "| none (ego only) |", "| nearest |",
+        "| no matching (aligner none) |", "| tau2_3 |", "| ddim_k4 |", "| ghost5 |"}) {
     EXPECT_NE(md.find(cell), std::string::npos) << cell;
   }
   EXPECT_TRUE(fs::is_regular_file(out + "/delay.png"));
@@ -37,7 +42,16 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   EXPECT_FALSE(j["main"].empty());
   EXPECT_FALSE(j["delay"].empty());
   EXPECT_FALSE(j["extreme"].empty());
-  for (const char* study : {"main", "delay", "extreme"}) {
+  // (d): late's and codiff's rows, uncalibrated and per variant; (e), (g): one method's rows
+  // per variant (two methods for (g)); (k): a row per method.
+  EXPECT_EQ(j["similarity"].size(), 2u * 3u);
+  EXPECT_EQ(j["tau2"].size(), 2u);
+  EXPECT_EQ(j["sampler"].size(), 2u * 2u);
+  EXPECT_EQ(j["attackers"].size(), 4u);
+  EXPECT_FALSE(j["main_by_distance"].empty());
+  EXPECT_EQ(j["attackers_by_distance"].size(), 4u);
+  for (const char* study :
+       {"main", "delay", "extreme", "similarity", "tau2", "sampler", "attackers"}) {
     EXPECT_TRUE(fs::is_regular_file(out + "/" + study + "/sweep.csv")) << study;
   }
   // Resumed: every job file is reused, and the numbers are the same.

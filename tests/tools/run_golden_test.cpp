@@ -85,13 +85,16 @@ TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
       }
       ++found;
       // The same program on the same inputs: equal up to the last bits a reordered float sum
-      // could change.
+      // could change. On another CPU (Embree's and Ceres' vector kernels round differently) a
+      // ray grazing an edge may hit or miss: early's messages of ~20 Mbit = 300 000 points of 64
+      // bit move by a point or two (1e-5 relative), PCM's solved poses by micrometres.
       SCOPED_TRACE(std::string(g.method) + "/" + g.aligner + " @ " + std::to_string(g.noise));
       EXPECT_NEAR(row["ap50"].get<double>(), g.ap50, 1e-9);
       EXPECT_NEAR(row["ap70"].get<double>(), g.ap70, 1e-9);
       EXPECT_EQ(row["ground_truth"].get<int>(), 98);
-      EXPECT_NEAR(row["pose_error_after_m"].get<double>(), g.pose_error_after_m, 1e-9);
-      EXPECT_NEAR(row["mbit_per_message"].get<double>(), g.mbit_per_message, 1e-9);
+      EXPECT_NEAR(row["pose_error_after_m"].get<double>(), g.pose_error_after_m, 1e-6);
+      EXPECT_NEAR(row["mbit_per_message"].get<double>(), g.mbit_per_message,
+                  1e-5 * g.mbit_per_message + 1e-9);
       const nlohmann::json& defence = row["defence"];
       EXPECT_EQ(defence["honest_messages"].get<int>(), g.method == std::string("none") ? 0 : 6);
       EXPECT_EQ(defence["honest_rejected"].get<int>(), 0);

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <vector>
 
 #include "cli_support.h"
 #include "sim/files.h"
@@ -37,6 +38,23 @@ sim::ProcessResult Sweep(const std::string& file, const std::string& out) {
   return sim::RunProcess({kCodiff, "sweep", file, "--out", out});
 }
 
+// `codiff run` over the tiny sweep's episodes at 100 ms (seeds 3 and 4, σ 0.4, none and late):
+// its report.
+nlohmann::json TinyRun(const std::string& name, const std::string& aligners,
+                       const std::vector<std::string>& extra = {}) {
+  const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", name);
+  std::vector<std::string> args{kCodiff, "run", testing_cli::kScenarios + "/intersection.yaml"};
+  for (const char* flag : {"--seeds", "3,4", "--noise", "0.4", "--delay", "100", "--methods",
+                           "none,late", "--frames", "12", "--scan-every", "4", "--threads", "1"}) {
+    args.emplace_back(flag);
+  }
+  args.insert(args.end(), {"--aligners", aligners, "--out", out});
+  args.insert(args.end(), extra.begin(), extra.end());
+  const sim::ProcessResult r = sim::RunProcess(args);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  return nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+}
+
 TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
   const std::string file = Write("tiny.yaml", TinySweep());
   const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "serial");
@@ -45,30 +63,7 @@ TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const std::string csv = sim::ReadFileOrThrow(out + "/sweep.csv");
   // The group at 100 ms against one `codiff run` over both seeds.
-  const std::string run = testing_cli::TempIn("codiff_sweep_cli_test", "run");
-  const sim::ProcessResult direct = sim::RunProcess({kCodiff,
-                                                     "run",
-                                                     testing_cli::kScenarios + "/intersection.yaml",
-                                                     "--seeds",
-                                                     "3,4",
-                                                     "--noise",
-                                                     "0.4",
-                                                     "--delay",
-                                                     "100",
-                                                     "--methods",
-                                                     "none,late",
-                                                     "--aligners",
-                                                     "none,pcm",
-                                                     "--frames",
-                                                     "12",
-                                                     "--scan-every",
-                                                     "4",
-                                                     "--threads",
-                                                     "1",
-                                                     "--out",
-                                                     run});
-  ASSERT_EQ(direct.exit_code, 0) << direct.output;
-  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(run + ".json"));
+  const nlohmann::json report = TinyRun("run", "none,pcm");
   const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
   ASSERT_EQ(merged["groups"].size(), 2u);
   const nlohmann::json& group = merged["groups"][1];
@@ -90,6 +85,40 @@ TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
   EXPECT_NE(again.output.find("3 resumed"), std::string::npos) << again.output;
   EXPECT_EQ(sim::ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json"), kept);
   EXPECT_EQ(sim::ReadFileOrThrow(out + "/sweep.csv"), csv);
+}
+
+TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
+  // Two variants of the same episodes: PCM with τ2 = 3 m and Eq. 3's nearest box for a match,
+  // and an attacker; the first must be `codiff run --tau2 3 --similarity nearest` bit for bit.
+  const std::string file =
+      Write("variants.yaml",
+            "scenarios: [" + testing_cli::kScenarios +
+                "/intersection.yaml]\nseeds: [3, 4]\nnoise: [0.4]\ndelays_ms: [100]\n"
+                "methods: [none, late]\naligners: [pcm]\nframes: 12\nscan_every: 4\nvariants:\n"
+                "  - {name: near3, tau2: 3, similarity: nearest}\n"
+                "  - {name: ghost, attackers: [{agents: [1], kind: ghost, count: 5}]}\n");
+  const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "variants");
+  fs::remove_all(out);
+  const sim::ProcessResult r = Sweep(file, out);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(fs::exists(out + "/jobs/intersection_near3_d100_s3.json"));
+  EXPECT_TRUE(fs::exists(out + "/jobs/intersection_ghost_d100_s4.json"));
+  const nlohmann::json report =
+      TinyRun("run_near3", "pcm", {"--tau2", "3", "--similarity", "nearest"});
+  const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
+  ASSERT_EQ(merged["groups"].size(), 2u);
+  EXPECT_EQ(merged["groups"][0]["variant"], "near3");
+  EXPECT_EQ(merged["groups"][1]["variant"], "ghost");
+  const nlohmann::json& rows = merged["groups"][0]["report"]["rows"];
+  ASSERT_EQ(rows.size(), report["rows"].size());
+  for (std::size_t i = 0; i < rows.size(); ++i) {
+    EXPECT_EQ(rows[i]["ap50"], report["rows"][i]["ap50"]) << rows[i]["method"];
+    EXPECT_EQ(rows[i]["ap70"], report["rows"][i]["ap70"]) << rows[i]["method"];
+  }
+  // The attacker's variant ran with its attacker: the defence saw it.
+  const std::string md = sim::ReadFileOrThrow(out + "/sweep.md");
+  EXPECT_NE(md.find("## intersection, variant ghost, delay 100 ms"), std::string::npos) << md;
+  EXPECT_EQ(merged["groups"][1]["report"]["configuration"]["channel.attackers"], "ghost agents 1");
 }
 
 bool HasMpirun() { return sim::RunProcess({"sh", "-c", "command -v mpirun"}).exit_code == 0; }
