@@ -65,7 +65,7 @@ bool IsFileNameWord(const std::string& name) {
 
 // A variant's settings, each checked as the run would check it; attackers on every scenario.
 void ValidateVariant(const SweepVariant& v, std::size_t i,
-                     const std::vector<std::string>& scenarios, const std::string& source) {
+                     const std::vector<sim::Scenario>& scenarios, const std::string& source) {
   const std::string field = "variants[" + std::to_string(i) + "]";
   if (!IsFileNameWord(v.name)) {
     throw MakeError(source, ": field '", field, ".name': expected 1-64 of [A-Za-z0-9_.-], got '",
@@ -88,14 +88,13 @@ void ValidateVariant(const SweepVariant& v, std::size_t i,
     throw MakeError(source, ": field '", field, ".tcm_start': expected >= 0, got ", v.tcm_start);
   }
   if (v.attackers.empty()) return;
-  for (const std::string& path : scenarios) {
-    sim::Scenario scenario = sim::LoadScenario(path);
+  for (sim::Scenario scenario : scenarios) {  // a copy, to add the attackers to
     for (const sim::AttackerConfig& a : v.attackers) scenario.channel.attackers.push_back(a);
     try {
       sim::Validate(scenario);
     } catch (const Error& e) {
-      throw MakeError(source, ": field '", field, ".attackers' on scenario ", ScenarioStem(path),
-                      ": ", e.what());
+      throw MakeError(source, ": field '", field, ".attackers' on scenario ",
+                      ScenarioStem(scenario.source_file), ": ", e.what());
     }
   }
 }
@@ -169,9 +168,10 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
   if (!s.defence.empty()) runner.defence.policy = s.defence;
   runner.Validate(source);
   std::set<std::string> stems;
+  std::vector<sim::Scenario> scenarios;  // loaded once: the variants' attackers are checked on them
   for (const std::string& path : s.scenarios) {
     try {
-      sim::Validate(sim::LoadScenario(path));
+      scenarios.push_back(sim::LoadScenario(path));
     } catch (const Error& e) {
       throw MakeError(source, ": field 'scenarios': ", e.what());
     }
@@ -183,7 +183,7 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
   const bool runs_codiff = std::count(s.methods.begin(), s.methods.end(), "codiff") > 0;
   for (std::size_t i = 0; i < s.variants.size(); ++i) {
     const SweepVariant& v = s.variants[i];
-    ValidateVariant(v, i, s.scenarios, source);
+    ValidateVariant(v, i, scenarios, source);
     if (!runs_codiff && (!v.tcm_sampler.empty() || v.tcm_steps != -1 || v.tcm_start != -1)) {
       throw MakeError(source, ": field 'variants[", i,
                       "]': codiff's sampling is set but 'methods' has no codiff");
