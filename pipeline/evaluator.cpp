@@ -28,30 +28,55 @@ bool InRange(const Box3d& box, const std::optional<BevRange>& range) {
 
 double Distance(const Box3d& box) { return box.center.head<2>().norm(); }
 
-std::string BucketName(double lo, double hi) {
+// Which ground truth a row scores: a distance band [lo, hi) from the ego and, for an occlusion
+// bucket, a band [points_lo, points_hi) of GtBox::ego_points (the rest visible: don't-care).
+struct Bucket {
+  std::string name = "all";
+  double lo = 0.0, hi = 1e300;
+  bool by_points = false;
+  int points_lo = 0, points_hi = 0;
+};
+
+Bucket DistanceBucket(double lo, double hi) {
   char name[32];
   if (hi >= 1e8) {
     std::snprintf(name, sizeof(name), "%g+", lo);
   } else {
     std::snprintf(name, sizeof(name), "%g-%g", lo, hi);
   }
-  return name;
+  return {name, lo, hi};
+}
+
+Bucket PointsBucket(int lo, int hi) {
+  char name[40];
+  if (hi == std::numeric_limits<int>::max()) {
+    std::snprintf(name, sizeof(name), "ego:%d+", lo);
+  } else if (hi == lo + 1) {
+    std::snprintf(name, sizeof(name), "ego:%d", lo);
+  } else {
+    std::snprintf(name, sizeof(name), "ego:%d-%d", lo, hi - 1);
+  }
+  Bucket b{name};
+  b.by_points = true, b.points_lo = lo, b.points_hi = hi;
+  return b;
 }
 
 // Greedy matching of one frame at one threshold; appends outcomes, returns the GT count. With
 // `pairs`, also appends each true positive as (detection index, ground-truth index) in `frame`.
 std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOptions& options,
-                        double lo, double hi, std::vector<Outcome>* outcomes,
+                        const Bucket& bucket, std::vector<Outcome>* outcomes,
                         std::vector<std::pair<std::size_t, std::size_t>>* pairs = nullptr) {
   std::vector<std::size_t> gt;
   std::vector<const Box3d*> dont_care;
   for (std::size_t i = 0; i < frame.ground_truth.size(); ++i) {
     const GtBox& g = frame.ground_truth[i];
     const double d = Distance(g.box);
-    if (!InRange(g.box, options.range) || d < lo || d >= hi) continue;
-    if (g.visible) {
+    if (!InRange(g.box, options.range) || d < bucket.lo || d >= bucket.hi) continue;
+    const bool in_bucket =
+        !bucket.by_points || (g.ego_points >= bucket.points_lo && g.ego_points < bucket.points_hi);
+    if (g.visible && in_bucket) {
       gt.push_back(i);
-    } else if (options.invisible == "ignore") {
+    } else if (g.visible || options.invisible == "ignore") {
       dont_care.push_back(&g.box);
     }
   }
@@ -59,7 +84,7 @@ std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOpti
   for (std::size_t i = 0; i < frame.detections.size(); ++i) {
     const Box3d& box = frame.detections[i].box;
     const double dist = Distance(box);
-    if (InRange(box, options.range) && dist >= lo && dist < hi) dets.push_back(i);
+    if (InRange(box, options.range) && dist >= bucket.lo && dist < bucket.hi) dets.push_back(i);
   }
   std::stable_sort(dets.begin(), dets.end(), [&frame](std::size_t a, std::size_t b) {
     return frame.detections[a].score > frame.detections[b].score;
@@ -113,14 +138,14 @@ ApRow ScoreOutcomes(std::vector<Outcome> outcomes, std::int64_t total_gt,
 }
 
 ApRow Score(const std::vector<EvalFrame>& frames, double threshold, const EvalOptions& options,
-            double lo, double hi, const std::string& bucket) {
+            const Bucket& bucket) {
   std::vector<Outcome> outcomes;
   std::int64_t total_gt = 0;
   for (const EvalFrame& frame : frames) {
-    total_gt += MatchFrame(frame, threshold, options, lo, hi, &outcomes);
+    total_gt += MatchFrame(frame, threshold, options, bucket, &outcomes);
   }
   ApRow row = ScoreOutcomes(std::move(outcomes), total_gt, options);
-  row.bucket = bucket;
+  row.bucket = bucket.name;
   row.iou = threshold;
   return row;
 }
@@ -131,7 +156,7 @@ std::vector<std::pair<std::size_t, std::size_t>> MatchPairs(const EvalFrame& fra
                                                             const EvalOptions& options) {
   std::vector<Outcome> outcomes;
   std::vector<std::pair<std::size_t, std::size_t>> pairs;
-  MatchFrame(frame, iou, options, 0.0, 1e300, &outcomes, &pairs);
+  MatchFrame(frame, iou, options, Bucket{}, &outcomes, &pairs);
   return pairs;
 }
 
@@ -178,16 +203,32 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
           "x_max and y_min < y_max");
     }
   }
+  const std::vector<int>& points = options.ego_point_edges;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    if (points[i] < 0 || (i > 0 && points[i] <= points[i - 1])) {
+      throw Error("evaluation ego_point_edges: expected increasing point counts >= 0");
+    }
+  }
   EvalResult result;
   result.options = options;
   result.frames = static_cast<std::int64_t>(frames.size());
   for (const double t : options.iou_thresholds) {
-    result.rows.push_back(Score(frames, t, options, 0.0, 1e18, "all"));
+    result.rows.push_back(Score(frames, t, options, Bucket{}));
   }
   for (std::size_t b = 0; b + 1 < options.distance_edges.size(); ++b) {
-    const double lo = options.distance_edges[b], hi = options.distance_edges[b + 1];
+    const Bucket bucket = DistanceBucket(options.distance_edges[b], options.distance_edges[b + 1]);
     for (const double t : options.iou_thresholds) {
-      result.rows.push_back(Score(frames, t, options, lo, hi, BucketName(lo, hi)));
+      result.rows.push_back(Score(frames, t, options, bucket));
+    }
+  }
+  const bool points_known = std::any_of(frames.begin(), frames.end(), [](const EvalFrame& f) {
+    return std::any_of(f.ground_truth.begin(), f.ground_truth.end(),
+                       [](const GtBox& g) { return g.ego_points >= 0; });
+  });
+  for (std::size_t b = 0; points_known && b + 1 < options.ego_point_edges.size(); ++b) {
+    const Bucket bucket = PointsBucket(options.ego_point_edges[b], options.ego_point_edges[b + 1]);
+    for (const double t : options.iou_thresholds) {
+      result.rows.push_back(Score(frames, t, options, bucket));
     }
   }
   return result;
@@ -208,7 +249,7 @@ std::string EvalResult::Table() const {
                 options.sorting.c_str(), options.invisible == "ignore" ? "ignored" : "dropped",
                 static_cast<long long>(frames));
   out << line;
-  std::snprintf(line, sizeof(line), "%-10s %6s %8s %8s %8s %8s\n", "distance", "IoU", "AP", "GT",
+  std::snprintf(line, sizeof(line), "%-10s %6s %8s %8s %8s %8s\n", "bucket", "IoU", "AP", "GT",
                 "dets", "TP");
   out << line;
   for (const ApRow& r : rows) {
@@ -249,6 +290,7 @@ std::string EvalResult::Json() const {
                                                     options.range->x_max, options.range->y_max}
                               : std::vector<double>{}},
       {"distance_edges", options.distance_edges},
+      {"ego_point_edges", options.ego_point_edges},
       {"frames", frames},
       {"rows", std::move(rows_json)}};
   return json.dump(1) + "\n";
@@ -280,9 +322,9 @@ ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const E
     const auto [it, added] = index.emplace(EpisodeOf(frames[f].id), episodes.size());
     if (added) episodes.emplace_back();
     Episode& e = episodes[it->second];
-    e.ground_truth[0] += MatchFrame(frames[f], iou, options, 0.0, 1e300, &e.outcomes[0]);
+    e.ground_truth[0] += MatchFrame(frames[f], iou, options, Bucket{}, &e.outcomes[0]);
     if (baseline != nullptr) {
-      e.ground_truth[1] += MatchFrame((*baseline)[f], iou, options, 0.0, 1e300, &e.outcomes[1]);
+      e.ground_truth[1] += MatchFrame((*baseline)[f], iou, options, Bucket{}, &e.outcomes[1]);
     }
   }
   auto ap_of = [&](const std::vector<std::size_t>& pick, int which) {
@@ -475,6 +517,14 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
       for (const auto& b : f.at("boxes")) {
         GtBox box{BoxFrom(b, where), b.value("visible", true), {}};
         if (b.contains("class")) box.cls = b.at("class").get<std::string>();
+        if (b.contains("ego_points")) {
+          const nlohmann::json& n = b.at("ego_points");
+          if (!n.is_number_integer() || n.get<long long>() < 0 ||
+              n.get<long long>() > std::numeric_limits<int>::max()) {
+            throw MakeError(where, ": 'ego_points' must be a whole number of points >= 0");
+          }
+          box.ego_points = n.get<int>();
+        }
         frame.ground_truth.push_back(std::move(box));
       }
       if (!index.emplace(frame.id, frames.size()).second) {
@@ -485,7 +535,7 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
   } catch (const nlohmann::json::exception& e) {
     throw MakeError(ground_truth_file,
                     ": expected {\"frames\": [{\"id\", \"boxes\": [{\"center\", "
-                    "\"size\", \"yaw\", \"visible\", \"class\"}]}]}: ",
+                    "\"size\", \"yaw\", \"visible\", \"class\", \"ego_points\"}]}]}: ",
                     e.what());
   }
   try {

@@ -8,6 +8,7 @@
 // HEAL; the default here); "local" keeps OpenCOOD's default per-frame order. Always say which.
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -25,6 +26,8 @@ struct GtBox {
   Box3d box;
   bool visible = true;  ///< counted only if visible
   std::string cls;      ///< actor class name ("car", "bus", ...); empty when unknown
+  /// LiDAR points the ego's own sweep put on the object (a simulator knows them); -1 unknown.
+  int ego_points = -1;
 };
 
 /// One evaluated frame: detections and ground truth in the same (ego) frame.
@@ -49,6 +52,13 @@ struct EvalOptions {
   std::optional<BevRange> range;
   /// Distance buckets (m, by centre distance from the ego): AP is also reported per bucket.
   std::vector<double> distance_edges{0.0, 30.0, 50.0, 1e9};
+  /// Occlusion buckets by GtBox::ego_points (how much of the object the ego sees itself; the
+  /// first bucket, 0 points, holds what only its partners see): AP is also reported per bucket,
+  /// named "ego:0", "ego:1-9", "ego:10+". Boxes of the other buckets are don't-care there
+  /// (KITTI's way with difficulty levels: a detection on them counts neither way, since
+  /// detections carry no occlusion); every other detection is a false positive. Reported only
+  /// when some ground truth knows its ego_points.
+  std::vector<int> ego_point_edges{0, 1, 10, std::numeric_limits<int>::max()};
   /// Ground truth that is not visible: "drop" it (OpenCOOD: a detection on it is a false
   /// positive) or "ignore" it (KITTI's don't-care: a detection that matches it at the threshold,
   /// and no visible box, counts neither way).
@@ -56,7 +66,7 @@ struct EvalOptions {
 };
 
 struct ApRow {
-  std::string bucket;  ///< "all" or "0-30" ...
+  std::string bucket;  ///< "all", a distance bucket ("0-30", m) or an occlusion one ("ego:0")
   double iou = 0.0;
   double ap = 0.0;
   std::int64_t ground_truth = 0;

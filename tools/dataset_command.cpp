@@ -44,6 +44,7 @@ void RunDataset(const DatasetFlags& flags) {
                        {"size", {box.size.x(), box.size.y(), box.size.z()}},
                        {"yaw", box.yaw},
                        {"visible", box.visible},
+                       {"ego_points", box.points_per_agent.at(ego_index)},
                        {"uid", box.uid}});
     }
     char id[32];

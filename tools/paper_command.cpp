@@ -435,11 +435,13 @@ void VariantTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& s
   }
 }
 
-// AP@0.5 / AP@0.7 by the ground truth's distance from the ego (the evaluator's buckets), per
-// method + `aligner` at `noise`: where cooperation pays (far, beyond the ego's own points).
-void DistanceTable(const SweepGroup& g, const std::vector<std::string>& methods,
-                   const std::string& aligner, double noise, std::ostream& md,
-                   nlohmann::ordered_json* json) {
+// AP@0.5 / AP@0.7 per bucket of the evaluator, per method + `aligner` at `noise`: by the
+// ground truth's distance from the ego (`buckets` = &CooperativeRow::by_distance) or by how many
+// points the ego's own sweep put on it (&CooperativeRow::by_occlusion): where cooperation pays.
+void BucketTable(const SweepGroup& g, const std::vector<std::string>& methods,
+                 const std::string& aligner, double noise,
+                 std::vector<pipeline::ApRow> CooperativeRow::*of, std::ostream& md,
+                 nlohmann::ordered_json* json) {
   const CooperativeRow* any = nullptr;
   for (const CooperativeRow& r : g.report.rows) {
     if (r.noise == noise) any = &r;
@@ -447,13 +449,20 @@ void DistanceTable(const SweepGroup& g, const std::vector<std::string>& methods,
   if (any == nullptr) return;
   std::vector<std::string> buckets;
   std::map<std::string, std::int64_t> truth;
-  for (const pipeline::ApRow& b : any->by_distance) {
-    if (b.ground_truth == 0) continue;  // beyond the evaluated range
+  for (const pipeline::ApRow& b : any->*of) {
+    if (b.ground_truth == 0) continue;  // beyond the evaluated range, or no such boxes
     if (truth.count(b.bucket) == 0) buckets.push_back(b.bucket);
     truth[b.bucket] = b.ground_truth;
   }
+  if (buckets.empty()) {
+    md << "(no ground truth in these buckets)\n";
+    return;
+  }
   md << "| method | ";
-  for (const std::string& b : buckets) md << b << " m (" << truth[b] << " boxes) | ";
+  for (const std::string& b : buckets) {
+    const bool points = b.rfind("ego:", 0) == 0;
+    md << (points ? b.substr(4) + " ego points" : b + " m") << " (" << truth[b] << " boxes) | ";
+  }
   md << "\n|---|";
   for (std::size_t i = 0; i < buckets.size(); ++i) md << "---|";
   md << "\n";
@@ -465,7 +474,7 @@ void DistanceTable(const SweepGroup& g, const std::vector<std::string>& methods,
     nlohmann::ordered_json cells = nlohmann::ordered_json::array();
     for (const std::string& b : buckets) {
       double ap50 = std::nan(""), ap70 = std::nan("");
-      for (const pipeline::ApRow& row : r->by_distance) {
+      for (const pipeline::ApRow& row : r->*of) {
         if (row.bucket != b) continue;
         if (std::fabs(row.iou - 0.5) < 1e-9) ap50 = row.ap;
         if (std::fabs(row.iou - 0.7) < 1e-9) ap70 = row.ap;
@@ -485,7 +494,8 @@ void DistanceTable(const SweepGroup& g, const std::vector<std::string>& methods,
   }
 }
 
-// (k): every method (rows) under each attacker (columns), and its largest loss against honest.
+// (k): every method (rows) under each attacker (columns), and its worst change against honest
+// (the most negative AP@0.5 difference; a gain when every attacker leaves it better off).
 void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
                  std::ostream& md, nlohmann::ordered_json* json) {
   const double noise = sweep.noise.front();
@@ -495,7 +505,7 @@ void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sw
     md << "\n### " << Stem(scenario) << ", σ " << noise << ", " << sweep.delays_ms.front()
        << " ms, + " << aligner << " (AP@0.5 / AP@0.7)\n\n| method | ";
     for (const pipeline::SweepVariant& v : sweep.variants) md << v.name << " | ";
-    md << "largest AP@0.5 loss against " << sweep.variants.front().name << " |\n|---|";
+    md << "worst AP@0.5 change against " << sweep.variants.front().name << " |\n|---|";
     for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
     md << "\n";
     for (const std::string& method : sweep.methods) {
@@ -556,16 +566,35 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
     md << "\n### " << Stem(g.scenario) << "\n\n";
     PoseErrors(g, main.sweep, md);
   }
-  nlohmann::ordered_json distance_json = nlohmann::ordered_json::array();
-  md << "\n## AP@0.5 / AP@0.7 by distance from the ego at σ " << main.sweep.noise.back() << " (+ "
-     << main.sweep.aligners.back() << "; ego-only without)\n";
-  for (const SweepGroup& g : mr.groups) {
-    md << "\n### " << Stem(g.scenario) << "\n\n";
-    DistanceTable(g, main.sweep.methods,
+  struct BucketSection {
+    const char* key;
+    std::string title;
+    std::vector<pipeline::ApRow> CooperativeRow::*of;
+  };
+  std::ostringstream noise_text;
+  noise_text << main.sweep.noise.back();
+  const std::string at = " at σ " + noise_text.str();
+  const BucketSection bucket_sections[] = {
+      {"main_by_distance",
+       "by distance from the ego" + at + " (+ " + main.sweep.aligners.back() +
+           "; ego-only without)",
+       &CooperativeRow::by_distance},
+      {"main_by_occlusion",
+       "by occlusion from the ego" + at +
+           ": by the points its own sweep put on the object (0: only its partners see it; "
+           "boxes of the other buckets are don't-care, every other detection a false positive)",
+       &CooperativeRow::by_occlusion}};
+  for (const BucketSection& section : bucket_sections) {
+    nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+    md << "\n## AP@0.5 / AP@0.7 " << section.title << "\n";
+    for (const SweepGroup& g : mr.groups) {
+      md << "\n### " << Stem(g.scenario) << "\n\n";
+      BucketTable(g, main.sweep.methods,
                   main.sweep.aligners.size() > 1 ? "pcm" : main.sweep.aligners[0],
-                  main.sweep.noise.back(), md, &distance_json);
+                  main.sweep.noise.back(), section.of, md, &rows);
+    }
+    (*json)[section.key] = rows;
   }
-  (*json)["main_by_distance"] = distance_json;
   md << "\n## (i) Cost per ego-frame and message size (this machine)\n";
   if (!mr.groups.empty()) {
     md << "\n" << Stem(mr.groups[0].scenario) << ", σ " << main.sweep.noise.back() << ":\n\n";
@@ -681,8 +710,8 @@ void AttackerSections(const Study& study, const pipeline::SweepResult& r, const 
     if (g == nullptr) continue;
     md << "\n### AP@0.5 / AP@0.7 by distance from the ego, " << Stem(scenario) << ", " << honest
        << ", σ " << study.sweep.noise.front() << "\n\n";
-    DistanceTable(*g, study.sweep.methods, study.sweep.aligners.front(), study.sweep.noise.front(),
-                  md, &distance);
+    BucketTable(*g, study.sweep.methods, study.sweep.aligners.front(), study.sweep.noise.front(),
+                &CooperativeRow::by_distance, md, &distance);
   }
   (*json)["attackers_by_distance"] = distance;
 }
@@ -741,9 +770,8 @@ void RunPaper(const PaperFlags& flags) {
     for (const Family& f : kFamilies) md << "- `" << f.scenario << "`: " << f.stands_for << "\n";
     for (const Study& s : studies) SectionsOf(s.id)(s, results.at(s.id), flags.out, md, &json);
     md << "\n## Not in this version\n\n(f) condition mode and (h) compression rate need a "
-          "fine-tune of the TCM per variant (`codiff train tcm`); AP by occlusion needs the "
-          "ground truth to record who sees each box. Sampler × steps × t_start for earlier "
-          "weights are in docs/tcm.md.\n";
+          "fine-tune of the TCM per variant (`codiff train tcm`). Sampler × steps × t_start "
+          "for earlier weights are in docs/tcm.md.\n";
     int jobs = 0;
     double job_seconds = 0;
     for (const Study& s : studies) {

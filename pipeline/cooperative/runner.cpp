@@ -202,7 +202,10 @@ CooperativeRunner::Tick CooperativeRunner::PrepareTick() const {
   // agent selection's comm_range (an RSU beyond comm_range still delivers; what only it saw
   // would otherwise count every fused detection of it as a false positive).
   for (const GroundTruthBox& b : GroundTruth(now, ego, eval, scenario_.channel.range)) {
-    tick.truth.push_back({{b.center, b.size, b.yaw}, b.visible, sim::ActorClassName(b.cls)});
+    tick.truth.push_back({{b.center, b.size, b.yaw},
+                          b.visible,
+                          sim::ActorClassName(b.cls),
+                          b.points_per_agent.at(ego)});
   }
   tick.own_vehicle = OwnVehicle(now, *tick.ego);
   // What the ego's own sweep proves free, for checking every sender

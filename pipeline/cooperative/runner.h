@@ -68,6 +68,9 @@ struct CooperativeRow {
   ApInterval ap50_interval, ap70_interval;  ///< episode bootstrap (with >= 2 episodes)
   /// AP per distance bucket from the ego (EvalOptions::distance_edges) at IoU 0.3, 0.5, 0.7.
   std::vector<ApRow> by_distance;
+  /// AP per occlusion bucket (EvalOptions::ego_point_edges: the points the ego's own sweep put
+  /// on the object; "ego:0" is what only its partners see) at IoU 0.3, 0.5, 0.7.
+  std::vector<ApRow> by_occlusion;
 };
 
 /// One cell's AP minus another's on the same frames, with episode-bootstrap 95 % intervals.

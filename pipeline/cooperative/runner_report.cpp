@@ -44,7 +44,8 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
     }
     row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
     for (const ApRow& bucket : r.rows) {
-      if (bucket.bucket != "all") row.by_distance.push_back(bucket);
+      if (bucket.bucket == "all") continue;
+      (bucket.bucket.rfind("ego:", 0) == 0 ? row.by_occlusion : row.by_distance).push_back(bucket);
     }
     row.box_errors = MeasureBoxErrors(frames, 0.5, options);
     const auto it = tally.pose_errors.find({aligner, noise});
@@ -235,6 +236,47 @@ nlohmann::ordered_json IntervalJson(const ApInterval& i) {
   return {{"value", i.value}, {"low", i.low}, {"high", i.high}, {"episodes", i.episodes}};
 }
 
+// AP@0.5 of every cell per distance bucket and per occlusion bucket, with the bucket's box count.
+std::string BucketTable(const std::vector<CooperativeRow>& rows) {
+  if (rows.empty()) return "";
+  std::vector<const ApRow*> header;
+  for (const std::vector<ApRow>* of : {&rows[0].by_distance, &rows[0].by_occlusion}) {
+    for (const ApRow& b : *of) {
+      if (std::fabs(b.iou - 0.5) < 1e-9) header.push_back(&b);
+    }
+  }
+  if (header.empty()) return "";
+  std::ostringstream out;
+  out << "AP@0.5 by distance from the ego (m) and by the points the ego's own sweep put on the "
+         "object (ego:0 = only its partners see it; GT boxes per bucket in brackets):\n";
+  char cell[64];
+  std::snprintf(cell, sizeof(cell), "%-7s %-8s %6s", "method", "aligner", "noise");
+  out << cell;
+  for (const ApRow* b : header) {
+    std::snprintf(cell, sizeof(cell), " %14s",
+                  (b->bucket + " (" + std::to_string(b->ground_truth) + ")").c_str());
+    out << cell;
+  }
+  out << "\n";
+  for (const CooperativeRow& r : rows) {
+    std::snprintf(cell, sizeof(cell), "%-7s %-8s %6.2f", r.method.c_str(), r.aligner.c_str(),
+                  r.noise);
+    out << cell;
+    for (const ApRow* b : header) {
+      double ap = std::nan("");
+      for (const std::vector<ApRow>* of : {&r.by_distance, &r.by_occlusion}) {
+        for (const ApRow& x : *of) {
+          if (x.bucket == b->bucket && std::fabs(x.iou - 0.5) < 1e-9) ap = x.ap;
+        }
+      }
+      std::snprintf(cell, sizeof(cell), " %14.4f", ap);
+      out << cell;
+    }
+    out << "\n";
+  }
+  return out.str();
+}
+
 }  // namespace
 
 std::string CooperativeReport::Table() const {
@@ -271,6 +313,7 @@ std::string CooperativeReport::Table() const {
                   fuse, mbit);
     out << line;
   }
+  out << BucketTable(rows);
   if (episodes >= 2) {
     out << "AP over " << episodes
         << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
@@ -348,12 +391,16 @@ std::string CooperativeReport::Json() const {
                            {"median_z", r.box_errors.median_offset_z_m}}},
                          {"fallback_reasons", r.fallback_reasons},
                          {"defence", DefenceJson(r.defence)}});
-    nlohmann::ordered_json buckets = nlohmann::ordered_json::array();
-    for (const ApRow& b : r.by_distance) {
-      buckets.push_back(
-          {{"bucket", b.bucket}, {"iou", b.iou}, {"ap", b.ap}, {"ground_truth", b.ground_truth}});
-    }
-    rows_json.back()["by_distance"] = buckets;
+    const auto buckets = [](const std::vector<ApRow>& bucket_rows) {
+      nlohmann::ordered_json out = nlohmann::ordered_json::array();
+      for (const ApRow& b : bucket_rows) {
+        out.push_back(
+            {{"bucket", b.bucket}, {"iou", b.iou}, {"ap", b.ap}, {"ground_truth", b.ground_truth}});
+      }
+      return out;
+    };
+    rows_json.back()["by_distance"] = buckets(r.by_distance);
+    rows_json.back()["by_occlusion"] = buckets(r.by_occlusion);
     if (episodes >= 2) {
       rows_json.back()["ap50_interval"] = IntervalJson(r.ap50_interval);
       rows_json.back()["ap70_interval"] = IntervalJson(r.ap70_interval);

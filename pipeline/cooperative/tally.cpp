@@ -60,7 +60,9 @@ Box3d BoxFrom(const json& j) {
 json FrameJson(const EvalFrame& f) {
   json detections = json::array(), truth = json::array();
   for (const ScoredBox& d : f.detections) detections.push_back({BoxJson(d.box), d.score});
-  for (const GtBox& g : f.ground_truth) truth.push_back({BoxJson(g.box), g.visible, g.cls});
+  for (const GtBox& g : f.ground_truth) {
+    truth.push_back({BoxJson(g.box), g.visible, g.cls, g.ego_points});
+  }
   return {{"id", f.id}, {"detections", detections}, {"truth", truth}};
 }
 
@@ -69,7 +71,10 @@ EvalFrame FrameFrom(const json& j) {
   f.id = j.at("id").get<std::string>();
   for (const json& d : j.at("detections")) f.detections.push_back({BoxFrom(d.at(0)), d.at(1)});
   for (const json& g : j.at("truth")) {
-    f.ground_truth.push_back({BoxFrom(g.at(0)), g.at(1).get<bool>(), g.at(2).get<std::string>()});
+    // Files written before ego_points was recorded hold three fields: the count is unknown.
+    const int ego_points = g.size() > 3 ? g.at(3).get<int>() : -1;
+    f.ground_truth.push_back(
+        {BoxFrom(g.at(0)), g.at(1).get<bool>(), g.at(2).get<std::string>(), ego_points});
   }
   return f;
 }

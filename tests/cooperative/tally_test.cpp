@@ -31,7 +31,7 @@ CooperativeTally Episode(const std::string& name, int ticks, double offset) {
       f.id = name + ":" + std::to_string(10 * k);
       for (int i = 0; i < 3; ++i) {
         const Box3d truth = MakeBox(10.0 * i + 0.1 * k, 2.0 * i, 0.3 * i);
-        f.ground_truth.push_back({truth, i != 2, "car"});
+        f.ground_truth.push_back({truth, i != 2, "car", 7 * i});
         Box3d found = truth;
         found.center.x() += offset * (i + 1) + (std::string(method) == "late" ? 0.7 : 0.0);
         f.detections.push_back({found, 0.9 - 0.1 * i + 1e-3 * k});
@@ -75,6 +75,7 @@ TEST(CooperativeTally, JsonReadsBackExactly) {
   EXPECT_EQ(f.id, g.id);
   EXPECT_EQ(f.detections[1].box.center.x(), g.detections[1].box.center.x());  // bit-exact
   EXPECT_EQ(f.ground_truth[2].visible, false);
+  EXPECT_EQ(f.ground_truth[2].ego_points, 14);
   EXPECT_EQ(back.pose_errors.at({"pcm", 0.4}).before_deg[1], 1.0 / 3.0);
   EXPECT_EQ(back.defence.at({"pcm", 0.4}).honest_reasons.at("stale stamp"), 1);
 }

@@ -96,6 +96,36 @@ TEST(Evaluate, DistanceBucketsAndRange) {
   EXPECT_NE(r.Json().find("\"sorting\": \"global\""), std::string::npos);
 }
 
+TEST(Evaluate, OcclusionBucketsByTheEgosOwnPoints) {
+  // Three cars the ego sees with 0, 5 and 50 points (the first only through its partners), a
+  // false positive scoring highest, true positives on the first and the third. In a bucket the
+  // other buckets' boxes are don't-care, and every other detection is a false positive.
+  const GtBox hidden{Box(10, 0, 4, 2), true, "car", 0};
+  const GtBox sparse{Box(20, 0, 4, 2), true, "car", 5};
+  const GtBox clear{Box(0, 10, 4, 2), true, "car", 50};
+  const std::vector<EvalFrame> frames{
+      Frame("a", {{Box(-20, 0, 4, 2), 0.95}, {hidden.box, 0.9}, {clear.box, 0.7}},
+            {hidden, sparse, clear})};
+  const EvalResult r = Evaluate(frames);
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:0"), 0.5);             // FP, TP: precision 1/2 at recall 1
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:1-9"), 0.0);           // only the FP counts
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:10+"), 0.5);           // FP, (don't-care), TP
+  EXPECT_NEAR(r.Ap(0.5), 2.0 / 3.0 * 2.0 / 3.0, 1e-12);  // recall 2/3 at precision 2/3
+  for (const ApRow& row : r.rows) {
+    if (row.bucket.rfind("ego:", 0) == 0) {
+      EXPECT_EQ(row.ground_truth, 1) << row.bucket;
+    }
+  }
+  // Not known (-1, e.g. a dataset's ground truth): no occlusion rows at all.
+  const GtBox unknown{Box(10, 0, 4, 2), true, "car"};
+  for (const ApRow& row : Evaluate({Frame("b", {}, {unknown})}).rows) {
+    EXPECT_EQ(row.bucket.rfind("ego:", 0), std::string::npos) << row.bucket;
+  }
+  EvalOptions bad;
+  bad.ego_point_edges = {0, 10, 10};
+  EXPECT_THROW(Evaluate(frames, bad), Error);
+}
+
 TEST(BoxErrors, SignedOffsetsShowAFrameMistakeThatBevIouDoesNotSee) {
   // Three matched cars, every detection 1.7 m too high (a sensor height left in) and shifted
   // 0.1, 0.2, 0.3 m along x; BEV IoU still matches them all.
@@ -203,6 +233,20 @@ TEST(ReadEvalFiles, FormatAndErrors) {
   std::ofstream(dir + "/neg.json")
       << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [0, 0, 0], "size": [-4, 2, 1], "yaw": 0, "score": 1}]}]})";
   EXPECT_THROW(ReadEvalFiles(dir + "/neg.json", dir + "/gt.json"), Error);
+  // The ego's own points (optional) feed the occlusion buckets; a negative count is refused.
+  std::ofstream(dir + "/gt_points.json")
+      << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [10, 0, -1], "size": [4, 2, 1.5], "yaw": 0, "ego_points": 0}]}]})";
+  EXPECT_DOUBLE_EQ(
+      Evaluate(ReadEvalFiles(dir + "/det.json", dir + "/gt_points.json")).Ap(0.7, "ego:0"), 1.0);
+  std::ofstream(dir + "/gt_negative.json")
+      << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [10, 0, -1], "size": [4, 2, 1.5], "yaw": 0, "ego_points": -3}]}]})";
+  try {
+    ReadEvalFiles(dir + "/det.json", dir + "/gt_negative.json");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'ego_points' must be a whole number"), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace

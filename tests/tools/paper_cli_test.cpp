@@ -49,6 +49,7 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   EXPECT_EQ(j["sampler"].size(), 2u * 2u);
   EXPECT_EQ(j["attackers"].size(), 4u);
   EXPECT_FALSE(j["main_by_distance"].empty());
+  EXPECT_FALSE(j["main_by_occlusion"].empty());
   EXPECT_EQ(j["attackers_by_distance"].size(), 4u);
   for (const char* study :
        {"main", "delay", "extreme", "similarity", "tau2", "sampler", "attackers"}) {

@@ -102,6 +102,28 @@ TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
     }
   }
   EXPECT_EQ(found, static_cast<int>(std::size(kGolden)));
+
+  // By occlusion: the buckets of the ego's own points split the 98 boxes, and of the boxes the
+  // ego put no point on (only its partners see them) the ego alone finds none (a box needs
+  // points under it), while late fusion with true poses finds them as the partner finds its
+  // own boxes (above half of them at IoU 0.5).
+  const auto occluded_ap50 = [&report](const char* method, const char* aligner, double noise) {
+    for (const nlohmann::json& row : report["rows"]) {
+      if (row["method"] != method || row["aligner"] != aligner || row["noise"] != noise) continue;
+      int boxes = 0;
+      double ap = -1;
+      for (const nlohmann::json& b : row["by_occlusion"]) {
+        if (b["iou"] != 0.5) continue;
+        boxes += b["ground_truth"].get<int>();
+        if (b["bucket"] == "ego:0") ap = b["ap"];
+      }
+      EXPECT_EQ(boxes, 98) << method;
+      return ap;
+    }
+    return -2.0;
+  };
+  EXPECT_LT(occluded_ap50("none", "-", 0.0), 0.05);
+  EXPECT_GT(occluded_ap50("late", "none", 0.0), 0.5);
 }
 
 // Every method of the registry on the same small scene, with the shipped weights: under σ 0.4
