@@ -100,9 +100,9 @@ std::vector<Study> Studies(const PaperFlags& f) {
   main.sweep.delays_ms = {100};
   main.sweep.methods =
       q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff", "codiff-base"}
-        : std::vector<std::string>{"none",    "late",    "late-mc",    "early",
-                                   "fcooper", "attfuse", "coalign",    "v2vnet",
-                                   "v2xvit",  "codiff",  "codiff-base"};
+        : std::vector<std::string>{"none",    "late",       "late-mc", "early",
+                                   "fcooper", "fcooper-mc", "attfuse", "coalign",
+                                   "v2vnet",  "v2xvit",     "codiff",  "codiff-base"};
   main.sweep.aligners = q ? std::vector<std::string>{"none", "pcm"}
                           : std::vector<std::string>{"none", "pcm", "coalign", "roco"};
   studies.push_back(main);
@@ -111,9 +111,9 @@ std::vector<Study> Studies(const PaperFlags& f) {
   delay.sweep.noise = {0.2};
   delay.sweep.delays_ms =
       q ? std::vector<double>{0, 200} : std::vector<double>{0, 100, 200, 300, 400};
-  delay.sweep.methods =
-      q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff"}
-        : std::vector<std::string>{"none", "late", "late-mc", "attfuse", "v2xvit", "codiff"};
+  delay.sweep.methods = q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff"}
+                          : std::vector<std::string>{"none",       "late",    "late-mc", "fcooper",
+                                                     "fcooper-mc", "attfuse", "v2xvit",  "codiff"};
   delay.sweep.aligners = {"pcm"};
   studies.push_back(delay);
   Study extreme{"extreme", "Extreme noise with 400 ms delay", base};
@@ -263,6 +263,16 @@ void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ost
   }
 }
 
+// Cell `key`'s AP at `iou` in `g` minus cell `base_key`'s in `base`, paired on the same frames
+// (the variants of one sweep share their episodes); nullopt if either lacks its cell.
+std::optional<pipeline::ApInterval> PairedDifference(
+    const SweepGroup& g, const pipeline::CooperativeTally::CellKey& key, const SweepGroup& base,
+    const pipeline::CooperativeTally::CellKey& base_key, double iou) {
+  if (g.tally.cells.count(key) == 0 || base.tally.cells.count(base_key) == 0) return std::nullopt;
+  return pipeline::BootstrapAp(g.tally.cells.at(key), iou, g.options,
+                               &base.tally.cells.at(base_key));
+}
+
 // (c): PCM x TCM at the highest noise, each against neither, paired on the same frames.
 void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ordered_json* json) {
   const pipeline::CooperativeTally::CellKey neither{"codiff-base", "none", noise};
@@ -273,19 +283,17 @@ void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ord
       {"codiff", "pcm"}, {"codiff", "none"}, {"codiff-base", "pcm"}, {"codiff-base", "none"}};
   for (const auto& [method, aligner] : cells) {
     const pipeline::CooperativeTally::CellKey key{method, aligner, noise};
-    if (g.tally.cells.count(key) == 0) continue;
-    const auto& frames = g.tally.cells.at(key);
-    const auto& base = g.tally.cells.at(neither);
-    const pipeline::ApInterval d50 = pipeline::BootstrapAp(frames, 0.5, g.options, &base);
-    const pipeline::ApInterval d70 = pipeline::BootstrapAp(frames, 0.7, g.options, &base);
+    const std::optional<pipeline::ApInterval> d50 = PairedDifference(g, key, g, neither, 0.5);
+    if (!d50) continue;
+    const pipeline::ApInterval d70 = *PairedDifference(g, key, g, neither, 0.7);
     md << "| " << (aligner == "pcm" ? "✓" : "") << " | " << (method == "codiff" ? "✓" : "") << " | "
        << method << " + " << aligner << " | " << Ap(FindRow(g, method, aligner, noise)) << " | "
-       << Interval(d50) << " " << pipeline::DifferenceVerdict(d50) << " | " << Interval(d70) << " "
-       << pipeline::DifferenceVerdict(d70) << " |\n";
+       << Interval(*d50) << " " << pipeline::DifferenceVerdict(*d50) << " | " << Interval(d70)
+       << " " << pipeline::DifferenceVerdict(d70) << " |\n";
     json->push_back({{"scenario", Stem(g.scenario)},
                      {"cell", method + "/" + aligner},
                      {"noise", noise},
-                     {"ap50_minus_neither", {d50.value, d50.low, d50.high}},
+                     {"ap50_minus_neither", {d50->value, d50->low, d50->high}},
                      {"ap70_minus_neither", {d70.value, d70.low, d70.high}}});
   }
 }
@@ -335,16 +343,6 @@ const SweepGroup* FindGroup(const pipeline::SweepResult& r, const std::string& s
     if (g.scenario == scenario && g.variant == variant) return &g;
   }
   return nullptr;
-}
-
-// Cell `key`'s AP at `iou` in `g` minus cell `base_key`'s in `base`, paired on the same frames
-// (the variants of one sweep share their episodes); nullopt if either lacks its cell.
-std::optional<pipeline::ApInterval> PairedDifference(
-    const SweepGroup& g, const pipeline::CooperativeTally::CellKey& key, const SweepGroup& base,
-    const pipeline::CooperativeTally::CellKey& base_key, double iou) {
-  if (g.tally.cells.count(key) == 0 || base.tally.cells.count(base_key) == 0) return std::nullopt;
-  return pipeline::BootstrapAp(g.tally.cells.at(key), iou, g.options,
-                               &base.tally.cells.at(base_key));
 }
 
 std::string DifferenceCell(const std::optional<pipeline::ApInterval>& d50,
@@ -436,7 +434,7 @@ void VariantTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& s
 }
 
 // AP@0.5 / AP@0.7 per bucket of the evaluator, per method + `aligner` at `noise`: by the
-// ground truth's distance from the ego (`buckets` = &CooperativeRow::by_distance) or by how many
+// ground truth's distance from the ego (`of` = &CooperativeRow::by_distance) or by how many
 // points the ego's own sweep put on it (&CooperativeRow::by_occlusion): where cooperation pays.
 void BucketTable(const SweepGroup& g, const std::vector<std::string>& methods,
                  const std::string& aligner, double noise,

@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "pipeline/cooperative/fusion.h"
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/detector/trainer.h"
 #include "pipeline/detector/training_stream.h"
@@ -338,11 +339,15 @@ void RunTrain(const TrainFlags& flags) {
               out.c_str(), fs::file_size(out + "detector.pt") / 1e6);
 }
 
-// What `train fusion` trains: every feature method but CoDiff's (`train tcm`).
+// What `train fusion` trains: every feature method with weights of its own but CoDiff's (`train
+// tcm`); fcooper-mc runs on fcooper's.
 std::vector<std::string> FusionTrainedMethods() {
   std::vector<std::string> methods;
   for (const std::string& m : pipeline::fusion::IntermediateMethods()) {
-    if (!pipeline::fusion::UsesTcm(m)) methods.push_back(m);
+    const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(m);
+    if (!pipeline::fusion::UsesTcm(m) && info != nullptr && info->weights_of.empty()) {
+      methods.push_back(m);
+    }
   }
   return methods;
 }

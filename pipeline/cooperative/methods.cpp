@@ -25,6 +25,11 @@ const std::vector<MethodInfo>& CooperativeMethods() {
              "last two messages (box-level motion compensation, standing in for CoBEVFlow)"),
       Method("early", MessageKind::kPoints, "received sweeps merged, one detector pass"),
       Method("fcooper", MessageKind::kFeatures, "warped BEV maps, element-wise max (F-Cooper)"),
+      Method("fcooper-mc", MessageKind::kFeatures,
+             "fcooper with each delayed sender's moving objects moved to now on its map: the "
+             "cells of each box, by late-mc's velocities (feature-level motion compensation, "
+             "standing in for CoBEVFlow)",
+             /*learnt=*/false, /*weights_of=*/"fcooper"),
       Method("attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"),
       Method("coalign", MessageKind::kFeatures,
              "warped maps of every backbone scale, element-wise max (CoAlign's fusion)"),

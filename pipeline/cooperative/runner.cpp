@@ -381,9 +381,10 @@ std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, bool comp
   return LateFusion(level.ego_pose, *level.tick->ego_boxes, placed, detector_.config().postprocess);
 }
 
-// late-mc: the sender's kept boxes of its capture tick c, moved by their velocity between its
-// detections of c - 1 and c (both its own, placed by its odometry: its true poses) over the
-// message's age. The previous message's boxes are the sender's detections as it made them.
+// late-mc (and fcooper-mc's box motions): the sender's kept boxes of its capture tick c, moved
+// by their velocity between its detections of c - 1 and c (both its own, placed by its odometry:
+// its true poses) over the message's age, in the order of the kept boxes. The previous
+// message's boxes are the sender's detections as it made them.
 std::vector<Detection> CooperativeRunner::Compensated(const Sender& s) const {
   const std::int64_t k = s.message->transmission.delay_frames;
   const std::int64_t captured = history_.Latest().tick - k;
@@ -401,7 +402,8 @@ std::vector<Detection> CooperativeRunner::Compensated(const Sender& s) const {
 }
 
 int CooperativeRunner::HistoryTicks() const {
-  return sim::Channel(scenario_.channel).MaxAgeFrames() + (Wants("late-mc") ? 1 : 0);
+  const bool compensates = Wants("late-mc") || Wants("fcooper-mc");
+  return sim::Channel(scenario_.channel).MaxAgeFrames() + (compensates ? 1 : 0);
 }
 
 std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost* cost) const {
@@ -428,9 +430,23 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
                                                        const Level& level, CellCost* cost) {
   std::vector<fusion::PlacedMap> maps;
   std::vector<int> senders;
+  std::vector<fusion::FeatureMap> moved;  // fcooper-mc's maps, their moving objects moved to now
+  moved.reserve(level.senders.size());
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
-    maps.push_back({&s.maps.at(method), s.placement->pose,
+    const fusion::FeatureMap* map = &s.maps.at(method);
+    if (method == "fcooper-mc" && s.message->transmission.delay_frames > 0) {
+      const std::vector<Detection>& then = s.placement->screening.boxes;
+      const std::vector<Detection> now = Compensated(s);  // index by index
+      std::vector<fusion::ObjectMotion> motions;
+      for (std::size_t i = 0; i < then.size() && i < now.size(); ++i) {
+        motions.push_back({then[i].box, (now[i].box.center - then[i].box.center).head<2>()});
+      }
+      moved.push_back(fusion::MoveObjects(*map, motions, FeatureDetector(method).config(),
+                                          fusion::FusesScales(method)));
+      map = &moved.back();
+    }
+    maps.push_back({map, s.placement->pose,
                     s.message->transmission.delay_frames * scenario_.sumo.step,
                     s.message->data->kind == sim::AgentKind::kRsu});
     senders.push_back(s.message->sender);

@@ -139,7 +139,8 @@ class CooperativeRunner {
   /// The runner's configuration as (key, value) pairs, as its report's JSON states them.
   std::vector<std::pair<std::string, std::string>> Settings() const;
   /// Ticks before each evaluated one whose frames the runner needs (the channel's oldest message,
-  /// and one more for late-mc's previous message): SimulatedFrames' history_ticks.
+  /// and one more for late-mc's and fcooper-mc's previous message): SimulatedFrames'
+  /// history_ticks.
   int HistoryTicks() const;
   /// The range the report evaluates in: the detector's grid.
   EvalOptions ReportOptions() const;

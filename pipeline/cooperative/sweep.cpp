@@ -7,13 +7,17 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <thread>
+#include <tuple>
 
 #include "pipeline/calib/aligner.h"
 #include "pipeline/cooperative/methods.h"
+#include "pipeline/tcm/tcm_config.h"
 #include "sim/config_io.h"
 #include "sim/error.h"
 #include "sim/files.h"
@@ -77,15 +81,24 @@ void ValidateVariant(const SweepVariant& v, std::size_t i,
   if (!v.similarity.empty()) calibration.similarity = v.similarity;
   if (!v.edge_similarity.empty()) calibration.edge_similarity = v.edge_similarity;
   calibration.Validate(source + ": field '" + field + "'");
-  if (!v.tcm_sampler.empty() && v.tcm_sampler != "ddim" && v.tcm_sampler != "ddpm") {
-    throw MakeError(source, ": field '", field, ".tcm_sampler': expected ddim | ddpm, got '",
-                    v.tcm_sampler, "'");
+  // Sampling as TcmConfig::Validate checks it; what depends on the weights (t_start below their
+  // T; steps up to t_start + 1 when only one of them is given here) is checked when they load.
+  const std::vector<std::string>& samplers = tcm::Samplers();
+  if (!v.tcm_sampler.empty() &&
+      std::find(samplers.begin(), samplers.end(), v.tcm_sampler) == samplers.end()) {
+    throw MakeError(source, ": field '", field, ".tcm_sampler': expected ", tcm::Listed(samplers),
+                    ", got '", v.tcm_sampler, "'");
   }
   if (v.tcm_steps != -1 && v.tcm_steps < 1) {
     throw MakeError(source, ": field '", field, ".tcm_steps': expected >= 1, got ", v.tcm_steps);
   }
   if (v.tcm_start != -1 && v.tcm_start < 0) {
     throw MakeError(source, ": field '", field, ".tcm_start': expected >= 0, got ", v.tcm_start);
+  }
+  if (v.tcm_steps != -1 && v.tcm_start != -1 && v.tcm_steps > v.tcm_start + 1) {
+    throw MakeError(source, ": field '", field,
+                    ".tcm_steps': expected 1 .. tcm_start + 1 = ", v.tcm_start + 1, ", got ",
+                    v.tcm_steps);
   }
   if (v.attackers.empty()) return;
   for (sim::Scenario scenario : scenarios) {  // a copy, to add the attackers to
@@ -293,87 +306,107 @@ bool JobFinished(const std::string& out_dir, const SweepConfig& sweep, const Swe
   return true;
 }
 
+namespace {
+
+// What a group's report is made from, besides its tally.
+struct PendingReport {
+  std::string source;
+  std::vector<std::pair<std::string, std::string>> settings;
+};
+
+// A job without a result file: failed (its error file says why) or not run yet.
+void RecordUnfinished(const SweepJob& job, const std::string& out_dir, SweepResult* result) {
+  const std::string error_path = JobErrorFile(out_dir, job);
+  if (!fs::exists(error_path)) {
+    result->missing.push_back(job);
+    return;
+  }
+  json e;
+  try {
+    e = json::parse(sim::ReadFileOrThrow(error_path));
+  } catch (const json::exception&) {
+    e = json::object();
+  }
+  result->failed.emplace_back(job, e.value("error", "unreadable error file"));
+}
+
+// One group's finished jobs pooled into `group` (its tally, range and seeds); false when none
+// has finished. The first job's settings and description make the report's.
+bool PoolGroup(const SweepConfig& sweep, const std::vector<const SweepJob*>& jobs,
+               const std::string& out_dir, SweepGroup* group, PendingReport* report,
+               SweepResult* result) {
+  std::optional<BevRange> range;
+  std::string description;
+  for (const SweepJob* job : jobs) {
+    const std::string path = JobFile(out_dir, *job);
+    if (!fs::exists(path)) {
+      RecordUnfinished(*job, out_dir, result);
+      continue;
+    }
+    const json j = ReadJobFile(path, sweep, *job);
+    try {
+      const std::vector<double> r = j.at("range").get<std::vector<double>>();
+      if (r.size() != 4) throw MakeError("expected 4 numbers");
+      const BevRange here{r[0], r[1], r[2], r[3]};
+      if (range && (range->x_min != here.x_min || range->y_min != here.y_min ||
+                    range->x_max != here.x_max || range->y_max != here.y_max)) {
+        throw MakeError("evaluated in another range than the group's other jobs");
+      }
+      range = here;
+      group->tally.Merge(ReadTallyJson(j.at("tally").dump(), path), path);
+      if (report->settings.empty()) {
+        for (const json& kv : j.at("settings")) {
+          report->settings.emplace_back(kv.at(0).get<std::string>(), kv.at(1).get<std::string>());
+        }
+        description = j.at("description").get<std::string>();
+      }
+      result->job_seconds += j.at("seconds").get<double>();
+    } catch (const json::exception& e) {
+      throw MakeError(path, ": malformed job file (", e.what(), ")");
+    }
+    group->seeds.push_back(job->seed);
+  }
+  if (group->seeds.empty()) return false;
+  std::string seeds;
+  for (const std::int64_t s : group->seeds) seeds += (seeds.empty() ? "" : ",") + std::to_string(s);
+  for (auto& [k, v] : report->settings) {
+    if (k == "seeds") v = seeds;
+  }
+  group->options.range = range;
+  // The first job's description names its seed; the group's names them all.
+  const std::size_t at = description.find("; ");
+  report->source = "scenario " + ScenarioStem(group->scenario) +
+                   (group->variant.empty() ? "" : " variant " + group->variant) + " seeds " +
+                   seeds + (at == std::string::npos ? "" : description.substr(at));
+  return true;
+}
+
+}  // namespace
+
 SweepResult MergeSweep(const SweepConfig& sweep, const std::vector<SweepJob>& jobs,
                        const std::string& out_dir) {
-  SweepResult result;
-  struct Pending {  // what each group's report is made from, besides its tally
-    std::string source;
-    std::vector<std::pair<std::string, std::string>> settings;
-  };
-  std::vector<Pending> pending;
+  // The jobs of each (scenario, variant, delay), in expansion order.
+  using GroupKey = std::tuple<std::string, std::string, double>;
+  std::map<GroupKey, std::vector<const SweepJob*>> by_group;
+  for (const SweepJob& job : jobs) {
+    by_group[{job.scenario, job.variant_name, job.delay_ms}].push_back(&job);
+  }
   std::vector<std::string> variants;
   for (const SweepVariant& v : sweep.variants) variants.push_back(v.name);
   if (variants.empty()) variants.emplace_back();
+  SweepResult result;
+  std::vector<PendingReport> pending;
   for (const std::string& scenario : sweep.scenarios) {
     for (const std::string& variant : variants) {
       for (const double delay : sweep.delays_ms) {
+        const auto it = by_group.find({scenario, variant, delay});
+        if (it == by_group.end()) continue;
         SweepGroup group;
         group.scenario = scenario, group.variant = variant, group.delay_ms = delay;
-        CooperativeTally pooled;
-        std::optional<BevRange> range;
-        std::vector<std::pair<std::string, std::string>> settings;
-        std::string description;
-        for (const SweepJob& job : jobs) {
-          if (job.scenario != scenario || job.variant_name != variant || job.delay_ms != delay) {
-            continue;
-          }
-          const std::string path = JobFile(out_dir, job);
-          if (!fs::exists(path)) {
-            const std::string error_path = JobErrorFile(out_dir, job);
-            if (fs::exists(error_path)) {
-              json e;
-              try {
-                e = json::parse(sim::ReadFileOrThrow(error_path));
-              } catch (const json::exception&) {
-                e = json::object();
-              }
-              result.failed.emplace_back(job, e.value("error", "unreadable error file"));
-            } else {
-              result.missing.push_back(job);
-            }
-            continue;
-          }
-          const json j = ReadJobFile(path, sweep, job);
-          try {
-            const std::vector<double> r = j.at("range").get<std::vector<double>>();
-            if (r.size() != 4) throw MakeError("expected 4 numbers");
-            const BevRange here{r[0], r[1], r[2], r[3]};
-            if (range && (range->x_min != here.x_min || range->y_min != here.y_min ||
-                          range->x_max != here.x_max || range->y_max != here.y_max)) {
-              throw MakeError("evaluated in another range than the group's other jobs");
-            }
-            range = here;
-            pooled.Merge(ReadTallyJson(j.at("tally").dump(), path), path);
-            if (settings.empty()) {
-              for (const json& kv : j.at("settings")) {
-                settings.emplace_back(kv.at(0).get<std::string>(), kv.at(1).get<std::string>());
-              }
-              description = j.at("description").get<std::string>();
-            }
-            result.job_seconds += j.at("seconds").get<double>();
-          } catch (const json::exception& e) {
-            throw MakeError(path, ": malformed job file (", e.what(), ")");
-          }
-          group.seeds.push_back(job.seed);
-        }
-        if (group.seeds.empty()) continue;
-        std::string seeds;
-        for (const std::int64_t s : group.seeds)
-          seeds += (seeds.empty() ? "" : ",") + std::to_string(s);
-        for (auto& [k, v] : settings) {
-          if (k == "seeds") v = seeds;
-        }
-        EvalOptions options;
-        options.range = range;
-        // The first job's description names its seed; the group's names them all.
-        const std::size_t at = description.find("; ");
-        const std::string source = "scenario " + ScenarioStem(scenario) +
-                                   (variant.empty() ? "" : " variant " + variant) + " seeds " +
-                                   seeds + (at == std::string::npos ? "" : description.substr(at));
-        group.tally = std::move(pooled);
-        group.options = options;
+        PendingReport report;
+        if (!PoolGroup(sweep, it->second, out_dir, &group, &report, &result)) continue;
         result.groups.push_back(std::move(group));
-        pending.push_back({source, settings});
+        pending.push_back(std::move(report));
       }
     }
   }

@@ -133,7 +133,7 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   if (FusesScales(method)) {
     throw MakeError("feature fusion: ", method, " fuses every scale (FuseAgentScales)");
   }
-  if (method == "fcooper") return MaxFusion(agents);
+  if (method == "fcooper" || method == "fcooper-mc") return MaxFusion(agents);
   if (method == "attfuse") return AttentionFusion(agents);
   const StackedAgents s = Stack(agents);
   if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);

@@ -69,6 +69,23 @@ FeatureMap WithNonFiniteCells(const FeatureMap& map) {
   return FeatureMap(std::move(impl));
 }
 
+FeatureMap MoveObjects(const FeatureMap& map, const std::vector<ObjectMotion>& motions,
+                       const DetectorConfig& config, bool with_scales, double margin_m) {
+  if (map.empty() || (motions.empty() && with_scales)) return map;
+  // Each scale on a grid of the same extent with its own cell count.
+  const auto move = [&](const torch::Tensor& t) {
+    FeatureGrid grid = FeatureGrid::OfDetector(config);
+    grid.ny = t.size(1), grid.nx = t.size(2);
+    return MoveObjectCells(t, motions, grid, margin_m);
+  };
+  auto impl = std::make_shared<FeatureMap::Impl>();
+  impl->features = move(map.impl()->features);
+  if (with_scales) {
+    for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(move(s));
+  }
+  return FeatureMap(std::move(impl));
+}
+
 std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) {
   if (received.empty() || ego.empty()) return "";
   // The neck's map, then every scale the ego's map keeps.
@@ -124,8 +141,8 @@ std::int64_t TcmFallbacks(const Detector& detector) {
 }
 
 const std::vector<std::string>& IntermediateMethods() {
-  static const std::vector<std::string> kMethods{"fcooper", "attfuse", "coalign",    "v2vnet",
-                                                 "v2xvit",  "codiff",  "codiff-base"};
+  static const std::vector<std::string> kMethods{"fcooper", "fcooper-mc", "attfuse", "coalign",
+                                                 "v2vnet",  "v2xvit",     "codiff",  "codiff-base"};
   return kMethods;
 }
 

@@ -9,8 +9,9 @@
 //   std::vector<Detection> boxes =
 //       IntermediateFusion(detector, "fcooper", {&ego, ego_pose}, {{&sender_map, sender_pose}});
 //
-// Methods: "fcooper" (element-wise max), "attfuse" (per-cell attention) and "coalign" (max at
-// every backbone scale), without learnt fusion parameters, over the single-agent detector's
+// Methods: "fcooper" (element-wise max; "fcooper-mc" on motion-compensated maps, MoveObjects),
+// "attfuse" (per-cell attention) and "coalign" (max at every backbone scale), without learnt
+// fusion parameters, over the single-agent detector's
 // weights or weights fine-tuned for them; "v2vnet" and "v2xvit" on weights trained for them
 // (feature_fusion.h).
 
@@ -66,6 +67,25 @@ struct EncodedAgent {
 };
 EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample,
                              bool scales = false);
+
+/// A box of a sender's message (in the map's frame, at capture) and how far it moves by the time
+/// the message is fused (m, in x and y).
+struct ObjectMotion {
+  Box3d box;
+  Eigen::Vector2d shift = Eigen::Vector2d::Zero();
+};
+
+/// Feature-level motion compensation of a delayed map, as CoBEVFlow compensates with its flow
+/// over regions of interest, here from box-level velocities (method "fcooper-mc"): for every
+/// moving object, the cells of its box (grown by `margin_m` for the features a box's
+/// neighbourhood carries) are cleared where it was and filled, where it is now, by reading the
+/// map bilinearly at their position minus the shift; every other cell keeps its features, bit for
+/// bit. A cleared cell reads zero, the least a ReLU map holds: max fusion takes the other
+/// agents' features there. With `with_scales` every backbone scale of the map moves alike (for
+/// a multi-scale method); without, the result holds the neck's map only.
+FeatureMap MoveObjects(const FeatureMap& map, const std::vector<ObjectMotion>& motions,
+                       const DetectorConfig& config, bool with_scales = false,
+                       double margin_m = 0.4);
 
 /// The map as a `nonfinite` attacker (sim/attacker.h) sends it: NaN in every channel of every
 /// other cell.

@@ -1,5 +1,9 @@
 #include "pipeline/fusion/warp.h"
 
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
 #include "sim/error.h"
 
 namespace codiff::pipeline::fusion {
@@ -52,6 +56,73 @@ WarpedFeatures WarpToEgo(const torch::Tensor& features, const calib::Pose2d& X_e
   const torch::Tensor inside = (where.abs() <= 1.0).all(/*dim=*/3).to(features.dtype());
   // Exactly zero where the sender sees nothing (rounding leaves ~1e-7 of a border cell there).
   return {warped.squeeze(0) * inside, inside};
+}
+
+torch::Tensor MoveObjectCells(const torch::Tensor& features,
+                              const std::vector<ObjectMotion>& motions, const FeatureGrid& grid,
+                              double margin_m) {
+  if (features.dim() != 3 || features.size(1) != grid.ny || features.size(2) != grid.nx) {
+    throw MakeError("MoveObjectCells: expected features [C, ", grid.ny, ", ", grid.nx, "], got ",
+                    features.sizes());
+  }
+  std::vector<const ObjectMotion*> moving;
+  for (const ObjectMotion& m : motions) {
+    if (m.shift.squaredNorm() > 0 && m.shift.allFinite() && m.box.center.allFinite()) {
+      moving.push_back(&m);
+    }
+  }
+  if (moving.empty()) return features;
+  const std::int64_t nx = grid.nx, ny = grid.ny;
+  const double cell_x = (grid.x_max - grid.x_min) / nx, cell_y = (grid.y_max - grid.y_min) / ny;
+  const auto centre = [&](std::int64_t ix, std::int64_t iy) {
+    return Eigen::Vector2d(grid.x_min + (ix + 0.5) * cell_x, grid.y_min + (iy + 0.5) * cell_y);
+  };
+  const auto inside = [margin_m](const Box3d& box, const Eigen::Vector2d& at,
+                                 const Eigen::Vector2d& p) {
+    const Eigen::Vector2d local = Eigen::Rotation2Dd(-box.yaw) * (p - at);
+    return std::abs(local.x()) <= 0.5 * box.size.x() + margin_m &&
+           std::abs(local.y()) <= 0.5 * box.size.y() + margin_m;
+  };
+  // Where each cell reads from (metres) and whether it keeps anything: cleared where an object
+  // was, then filled from its old place where it is now.
+  std::vector<float> from(static_cast<std::size_t>(nx * ny * 2));
+  std::vector<float> keep(static_cast<std::size_t>(nx * ny), 1.0f);
+  std::vector<std::uint8_t> touched(static_cast<std::size_t>(nx * ny), 0);
+  const Eigen::Vector2d c(0.5 * (grid.x_min + grid.x_max), 0.5 * (grid.y_min + grid.y_max));
+  const Eigen::Vector2d h(0.5 * (grid.x_max - grid.x_min), 0.5 * (grid.y_max - grid.y_min));
+  for (std::int64_t iy = 0; iy < ny; ++iy) {
+    for (std::int64_t ix = 0; ix < nx; ++ix) {
+      const Eigen::Vector2d p = centre(ix, iy);
+      const std::size_t i = static_cast<std::size_t>(iy * nx + ix);
+      Eigen::Vector2d read = p;
+      for (const ObjectMotion* m : moving) {
+        if (inside(m->box, m->box.center.head<2>(), p)) keep[i] = 0.0f, touched[i] = 1;
+      }
+      for (const ObjectMotion* m : moving) {
+        if (inside(m->box, m->box.center.head<2>() + m->shift, p)) {
+          read = p - m->shift, keep[i] = 1.0f, touched[i] = 1;
+          break;
+        }
+      }
+      // grid_sample's normalised coordinates (align_corners false, as WarpToEgo).
+      from[2 * i] = static_cast<float>((read.x() - c.x()) / h.x());
+      from[2 * i + 1] = static_cast<float>((read.y() - c.y()) / h.y());
+    }
+  }
+  const torch::Tensor where =
+      torch::from_blob(from.data(), {1, ny, nx, 2}, torch::kFloat32).to(features.dtype()).clone();
+  const torch::Tensor mask =
+      torch::from_blob(keep.data(), {1, ny, nx}, torch::kFloat32).to(features.dtype()).clone();
+  namespace F = torch::nn::functional;
+  const torch::Tensor moved = F::grid_sample(features.unsqueeze(0), where,
+                                             F::GridSampleFuncOptions()
+                                                 .mode(torch::kBilinear)
+                                                 .padding_mode(torch::kZeros)
+                                                 .align_corners(false));
+  const torch::Tensor changed =
+      torch::from_blob(touched.data(), {1, ny, nx}, torch::kUInt8).to(torch::kBool).clone();
+  // Untouched cells keep their values exactly (a sample at a cell's centre rounds by ~1e-7).
+  return torch::where(changed, moved.squeeze(0) * mask, features);
 }
 
 }  // namespace codiff::pipeline::fusion

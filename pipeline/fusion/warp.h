@@ -17,6 +17,7 @@
 
 #include "pipeline/calib/se2.h"
 #include "pipeline/detector/detector_config.h"
+#include "pipeline/fusion/intermediate.h"
 
 namespace codiff::pipeline::fusion {
 
@@ -41,5 +42,11 @@ struct WarpedFeatures {
 /// `features`).
 WarpedFeatures WarpToEgo(const torch::Tensor& features, const calib::Pose2d& X_e_s,
                          const FeatureGrid& grid);
+
+/// `features` [C, ny, nx] on `grid` with each moving object's cells moved by its shift
+/// (MoveObjects in intermediate.h says how); objects whose shift is zero stay as they are.
+torch::Tensor MoveObjectCells(const torch::Tensor& features,
+                              const std::vector<ObjectMotion>& motions, const FeatureGrid& grid,
+                              double margin_m);
 
 }  // namespace codiff::pipeline::fusion

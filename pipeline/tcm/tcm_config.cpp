@@ -8,12 +8,6 @@ namespace codiff::pipeline::tcm {
 
 namespace {
 
-std::string Listed(const std::vector<std::string>& names) {
-  std::string text;
-  for (const std::string& n : names) text += (text.empty() ? "" : " | ") + n;
-  return text;
-}
-
 bool OneOf(const std::vector<std::string>& names, const std::string& name) {
   return std::find(names.begin(), names.end(), name) != names.end();
 }
@@ -28,6 +22,17 @@ const std::vector<std::string>& ConditionModes() {
 const std::vector<std::string>& TcmTargets() {
   static const std::vector<std::string> kTargets{"fused", "truth"};
   return kTargets;
+}
+
+std::string Listed(const std::vector<std::string>& names) {
+  std::string text;
+  for (const std::string& n : names) text += (text.empty() ? "" : " | ") + n;
+  return text;
+}
+
+const std::vector<std::string>& Samplers() {
+  static const std::vector<std::string> kSamplers{"ddim", "ddpm"};
+  return kSamplers;
 }
 
 const std::vector<std::string>& DecodeModes() {
@@ -49,7 +54,7 @@ void TcmConfig::Validate(const std::string& source, int channels) const {
   require(schedule == "linear" || schedule == "cosine", "schedule", "linear | cosine");
   require(timesteps >= 1 && timesteps <= 10000, "timesteps", "1..10000");
   require(start_step >= 0 && start_step < timesteps, "start_step", "0 .. timesteps - 1");
-  require(sampler == "ddim" || sampler == "ddpm", "sampler", "ddim | ddpm");
+  require(OneOf(Samplers(), sampler), "sampler", Listed(Samplers()));
   require(sampling_steps >= 1 && sampling_steps <= start_step + 1, "sampling_steps",
           "1 .. start_step + 1");
   require(OneOf(TcmTargets(), target), "target", Listed(TcmTargets()));

@@ -63,5 +63,8 @@ struct TcmConfig {
 const std::vector<std::string>& ConditionModes();  ///< none, add, concat
 const std::vector<std::string>& TcmTargets();      ///< fused, truth
 const std::vector<std::string>& DecodeModes();     ///< full, residual
+const std::vector<std::string>& Samplers();        ///< ddim, ddpm
+/// "a | b | c": the names as an expectation in an error message.
+std::string Listed(const std::vector<std::string>& names);
 
 }  // namespace codiff::pipeline::tcm

@@ -36,10 +36,10 @@ TEST(CooperativeMethods, EachNameOnceAndEveryFeatureMethodIsRunnable) {
   // + single, early; less the ablations.
   EXPECT_EQ(TrainedForValues().size(), intermediate.size() + 2 - ablations);
   EXPECT_EQ(FindCooperativeMethod("xfuse"), nullptr);
-  EXPECT_EQ(
-      CooperativeMethodNames(),
-      "none | late | late-mc | early | fcooper | attfuse | coalign | v2vnet | v2xvit | codiff | "
-      "codiff-base");
+  EXPECT_EQ(CooperativeMethodNames(),
+            "none | late | late-mc | early | fcooper | fcooper-mc | attfuse | coalign | v2vnet | "
+            "v2xvit | "
+            "codiff | codiff-base");
 }
 
 }  // namespace

@@ -108,8 +108,8 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
     FAIL() << "accepted an unknown method";
   } catch (const Error& e) {
     EXPECT_EQ(std::string(e.what()),
-              "intermediate fusion: unknown method 'where2comm' (fcooper | attfuse | coalign | "
-              "v2vnet | v2xvit | codiff | codiff-base)");
+              "intermediate fusion: unknown method 'where2comm' (fcooper | fcooper-mc | attfuse | "
+              "coalign | v2vnet | v2xvit | codiff | codiff-base)");
   }
   // The TCM's sampling is a setting of weights that have it, checked by name.
   EXPECT_THROW(SetTcmSampling(detector, "ddpm", 2, -1), Error);

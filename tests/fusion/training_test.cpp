@@ -20,6 +20,7 @@ TEST(FusionTraining, ATinyCooperativeModelsFitFalls) {
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
     if (method.rfind("codiff", 0) == 0) continue;  // trained by its own stages (tests/tcm)
+    if (method == "fcooper-mc") continue;          // runs on fcooper's weights
     DetectorConfig config = TinyDetectorConfig(16);
     config.network.layers = {2, 2, 2};
     if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;

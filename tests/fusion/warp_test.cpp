@@ -206,5 +206,55 @@ TEST(Warp, AMapOfAnotherShapeIsAnError) {
   EXPECT_THROW(WarpToEgo(torch::zeros({g.ny, g.nx}), {0, 0, 0}, g), Error);
 }
 
+TEST(MoveObjectCells, AMovingCarsCellsGoWithItAndItsOldPlaceIsCleared) {
+  // A 4 × 2 m car centred on cell (10, 12), moving 3 cells (2.4 m) along +x. Its footprint holds
+  // the cells whose centres lie within 2 m in x and 1 m in y of its centre: ix 8..12, iy 11..13.
+  const FeatureGrid g = TestGrid();
+  const torch::Tensor f = torch::rand({2, g.ny, g.nx}) + 0.5;  // no zeros of its own
+  Box3d car;
+  car.center << CellCentre(g, 10, 12), 0.0;
+  car.size = {4.0, 2.0, 1.5};
+  const torch::Tensor moved =
+      MoveObjectCells(f, {{car, Eigen::Vector2d(3 * 0.8, 0.0)}}, g, /*margin_m=*/0.0);
+  for (std::int64_t iy = 0; iy < g.ny; ++iy) {
+    for (std::int64_t ix = 0; ix < g.nx; ++ix) {
+      const bool row = iy >= 11 && iy <= 13;
+      const torch::Tensor got = moved.index({torch::indexing::Slice(), iy, ix});
+      if (row && ix >= 11 && ix <= 15) {  // where it is now: read from 3 cells back
+        EXPECT_TRUE(
+            torch::allclose(got, f.index({torch::indexing::Slice(), iy, ix - 3}), 0.0, 1e-5))
+            << ix << ", " << iy;
+      } else if (row && ix >= 8 && ix <= 10) {  // where it was and is no more
+        EXPECT_EQ(got.abs().max().item<double>(), 0.0) << ix << ", " << iy;
+      } else {  // the rest as it was, bit for bit
+        EXPECT_TRUE(torch::equal(got, f.index({torch::indexing::Slice(), iy, ix})))
+            << ix << ", " << iy;
+      }
+    }
+  }
+}
+
+TEST(MoveObjectCells, ATurnedBoxMovesAlongItsShiftAndStandingBoxesChangeNothing) {
+  // A car turned 90° (its length along y) centred on cell (20, 15), moving 2 cells along -y:
+  // footprint |x| <= 1 m, |y| <= 2 m about its centre, so ix 19..21 and iy 13..17 -> 11..15.
+  const FeatureGrid g = TestGrid();
+  const torch::Tensor f = torch::rand({1, g.ny, g.nx}) + 0.5;
+  Box3d car;
+  car.center << CellCentre(g, 20, 15), 0.0;
+  car.size = {4.0, 2.0, 1.5};
+  car.yaw = M_PI / 2;
+  const torch::Tensor moved =
+      MoveObjectCells(f, {{car, Eigen::Vector2d(0.0, -2 * 0.8)}}, g, /*margin_m=*/0.0);
+  using torch::indexing::Slice;
+  EXPECT_TRUE(torch::allclose(moved.index({0, Slice(11, 16), Slice(19, 22)}),
+                              f.index({0, Slice(13, 18), Slice(19, 22)}), 0.0, 1e-5));
+  EXPECT_EQ(moved.index({0, Slice(16, 18), Slice(19, 22)}).abs().max().item<double>(), 0.0);
+  EXPECT_TRUE(
+      torch::equal(moved.index({0, Slice(), Slice(0, 19)}), f.index({0, Slice(), Slice(0, 19)})));
+  // A standing box (zero shift) leaves the map as it is, bit for bit.
+  EXPECT_TRUE(torch::equal(MoveObjectCells(f, {{car, Eigen::Vector2d::Zero()}}, g, 0.4), f));
+  EXPECT_THROW(MoveObjectCells(torch::zeros({g.ny, g.nx}), {}, g, 0.0), Error);
+}
+
 }  // namespace
 }  // namespace codiff::pipeline::fusion

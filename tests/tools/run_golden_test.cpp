@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <iterator>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
@@ -118,9 +119,11 @@ TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
         if (b["bucket"] == "ego:0") ap = b["ap"];
       }
       EXPECT_EQ(boxes, 98) << method;
+      if (ap < 0) ADD_FAILURE() << method << ": no ego:0 bucket at IoU 0.5";
       return ap;
     }
-    return -2.0;
+    ADD_FAILURE() << "no row " << method << "/" << aligner << " @ " << noise;
+    return -1.0;
   };
   EXPECT_LT(occluded_ap50("none", "-", 0.0), 0.05);
   EXPECT_GT(occluded_ap50("late", "none", 0.0), 0.5);
@@ -133,28 +136,34 @@ TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
 // m) in z, a head cell (0.8 m) in x and y.
 TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoFrame) {
   const std::string out = testing_cli::TempIn("codiff_run_frames_test", "run");
-  const sim::ProcessResult r =
-      sim::RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
-                       "--seed", "3", "--frames", "15", "--scan-every", "5", "--noise", "0.4",
-                       "--methods", "none,late,early,fcooper,attfuse,coalign,v2vnet,v2xvit",
-                       "--aligners", "none,pcm", "--threads", "2", "--out", out});
+  const sim::ProcessResult r = sim::RunProcess(
+      {testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml", "--seed", "3",
+       "--frames", "15", "--scan-every", "5", "--noise", "0.4", "--methods",
+       "none,late,early,fcooper,fcooper-mc,attfuse,coalign,v2vnet,v2xvit", "--aligners", "none,pcm",
+       "--threads", "2", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
   double late_none = -1, late_pcm = -1;
+  std::map<std::string, double> fcooper, fcooper_mc;  // AP@0.5 by aligner
   std::set<std::string> methods;
   for (const nlohmann::json& row : report["rows"]) {
     const std::string method = row["method"], aligner = row["aligner"];
     SCOPED_TRACE(method + "/" + aligner);
     methods.insert(method);
     if (method == "late") (aligner == "pcm" ? late_pcm : late_none) = row["ap50"];
+    if (method == "fcooper") fcooper[aligner] = row["ap50"];
+    if (method == "fcooper-mc") fcooper_mc[aligner] = row["ap50"];
     const nlohmann::json& offset = row["box_offset_m"];
     ASSERT_GE(offset["matched"].get<int>(), 20);
     EXPECT_LT(std::abs(offset["median_z"].get<double>()), 0.5);
     EXPECT_LT(std::abs(offset["median_x"].get<double>()), 0.4);
     EXPECT_LT(std::abs(offset["median_y"].get<double>()), 0.4);
   }
-  EXPECT_EQ(methods.size(), 8u);
+  EXPECT_EQ(methods.size(), 9u);
   EXPECT_GT(late_pcm, late_none + 0.05);
+  // Without delay there is nothing to compensate: fcooper-mc is fcooper on the same weights.
+  EXPECT_EQ(fcooper_mc.size(), 2u);
+  EXPECT_EQ(fcooper_mc, fcooper);
 }
 
 }  // namespace

@@ -1,13 +1,20 @@
 // fusion_bench [--scenario FILE] [--frames N] [--threads T] [--weights FILE] [--early-weights F]
+//              [--memory]
 // The ego's work per frame for each cooperative method with 3 agents (the ego and two senders),
 // on real sweeps of a scenario with true poses: what the ego computes once the senders'
 // messages are in (each sender's own detector pass runs on its own computer and is not
 // counted). Ratios against late fusion measured in the same run; then the feature path split
 // into its stages (warp per sender, fusion, heads, decoding), and the message sizes.
+// --memory: also each method's peak memory, each in a process of its own (a method's peak is
+// the process's high-water mark of resident memory while only it runs, above what the loaded
+// models and the frames already hold), with ratios against fcooper's.
+#include <malloc.h>
+
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <string>
@@ -23,6 +30,7 @@
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/warp.h"
 #include "sim/memory.h"
+#include "sim/process.h"
 #include "sim/scenario.h"
 #include "sim/stopwatch.h"
 
@@ -36,6 +44,99 @@ double Median(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
+// One frame's inputs: the sweeps, the ego's detector sample, and what the two senders computed
+// on their own computers (their boxes and maps).
+struct BenchFrame {
+  cp::CooperativeFrame frame;
+  cp::DetectorSample ego_sample;
+  std::vector<cf::EncodedAgent> sent;  ///< agents 1 and 2
+};
+
+struct Models {
+  const cp::Detector* detector = nullptr;
+  const cp::Detector* early = nullptr;
+  std::map<std::string, std::unique_ptr<cp::Detector>> learnt;  ///< learnt layers, as they start
+};
+
+// The ego's work for `method` on one frame, once the messages are in; appends each message's
+// size in bits to `bits`.
+void EgoWork(const std::string& method, const BenchFrame& in, const Models& m,
+             std::vector<double>* bits) {
+  const cp::AgentFrame& ego = in.frame.agents[0];
+  std::vector<cp::PlacedDetections> boxes;
+  std::vector<cp::PlacedCloud> clouds;
+  std::vector<cf::PlacedMap> maps;
+  for (std::size_t a = 1; a < 3; ++a) {
+    boxes.push_back({in.frame.agents[a].lidar, &in.sent[a - 1].boxes});
+    clouds.push_back({in.frame.agents[a].lidar, &in.frame.agents[a].cloud});
+    maps.push_back({&in.sent[a - 1].map, in.frame.agents[a].lidar});
+  }
+  if (method == "none") {
+    (void)m.detector->DetectInGroundFrame(in.ego_sample);
+  } else if (method == "late") {
+    const std::vector<cp::Detection> own = m.detector->DetectInGroundFrame(in.ego_sample);
+    (void)cp::LateFusion(ego.lidar, own, boxes, m.detector->config().postprocess);
+    for (const auto& p : boxes) bits->push_back(cp::kBitsPerBox * p.boxes->size());
+  } else if (method == "early") {
+    (void)m.early->DetectInGroundFrame(
+        cp::EarlyFusionSample(ego.lidar, ego.cloud, cp::SensorHeight(ego), clouds));
+    for (const auto& c : clouds) bits->push_back(cp::kBitsPerPoint * c.cloud->size());
+  } else {
+    // fcooper-mc's work on delayed maps, as if every sender's box had moved 1 m (10 m/s over
+    // 100 ms): the bench's sweeps have no delay.
+    std::vector<cf::FeatureMap> moved;
+    moved.reserve(maps.size());
+    for (std::size_t a = 0; method == "fcooper-mc" && a < maps.size(); ++a) {
+      std::vector<cf::ObjectMotion> motions;
+      for (const cp::Detection& d : in.sent[a].boxes) {
+        motions.push_back({d.box, Eigen::Vector2d(1.0, 0.0)});
+      }
+      moved.push_back(cf::MoveObjects(*maps[a].map, motions, m.detector->config()));
+      maps[a].map = &moved.back();
+    }
+    const cf::FeatureMap own = cf::EncodeAgent(*m.detector, in.ego_sample, cf::FusesScales(method));
+    // An ablation runs on the weights of its method (codiff-base on codiff's).
+    const std::string& weights_of = cp::FindCooperativeMethod(method)->trained_for();
+    const auto learnt = m.learnt.find(weights_of);
+    (void)cf::IntermediateFusion(learnt != m.learnt.end() ? *learnt->second : *m.detector, method,
+                                 {&own, ego.lidar}, maps);
+    for (const auto& map : maps) {
+      bits->push_back(static_cast<double>(cf::MessageBits(method, *map.map)));
+    }
+  }
+}
+
+// The methods the bench times, in the registry's order.
+std::vector<std::string> BenchMethods() {
+  std::vector<std::string> names{"none", "late", "early"};
+  for (const std::string& method : cf::IntermediateMethods()) names.push_back(method);
+  std::vector<std::string> ordered;
+  for (const cp::MethodInfo& m : cp::CooperativeMethods()) {
+    if (std::find(names.begin(), names.end(), m.name) != names.end()) ordered.push_back(m.name);
+  }
+  return ordered;
+}
+
+// A field of /proc/self/status in KiB (VmRSS, VmHWM).
+double StatusKib(const char* field) {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  const std::string prefix = std::string(field) + ":";
+  while (std::getline(status, line)) {
+    if (line.rfind(prefix, 0) == 0) return std::atof(line.c_str() + prefix.size());
+  }
+  throw std::runtime_error(std::string("/proc/self/status has no ") + field);
+}
+
+// Starts the high-water mark of resident memory afresh at the current resident size (Linux:
+// writing 5 to /proc/self/clear_refs).
+void ResetPeakMemory() {
+  std::ofstream clear("/proc/self/clear_refs");
+  clear << "5";
+  clear.flush();
+  if (!clear) throw std::runtime_error("cannot reset the peak RSS (/proc/self/clear_refs)");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -43,111 +144,145 @@ int main(int argc, char** argv) {
   std::string weights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_cpu.pt";
   std::string early_weights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_early.pt";
   int frames = 8, threads = 2;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (!std::strcmp(argv[i], "--scenario")) scenario_file = argv[i + 1];
-    if (!std::strcmp(argv[i], "--weights")) weights = argv[i + 1];
-    if (!std::strcmp(argv[i], "--early-weights")) early_weights = argv[i + 1];
-    if (!std::strcmp(argv[i], "--frames")) frames = std::atoi(argv[i + 1]);
-    if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[i + 1]);
+  bool memory = false;
+  std::string peak_of;  // internal: this process measures one method's peak memory
+  for (int i = 1; i < argc; ++i) {
+    const std::string flag = argv[i];
+    if (flag == "--memory") {
+      memory = true;
+      continue;
+    }
+    if (i + 1 >= argc) {
+      std::fprintf(stderr, "fusion_bench: %s needs a value (see the usage at the top)\n", argv[i]);
+      return 2;
+    }
+    const char* value = argv[++i];
+    if (flag == "--scenario") {
+      scenario_file = value;
+    } else if (flag == "--weights") {
+      weights = value;
+    } else if (flag == "--early-weights") {
+      early_weights = value;
+    } else if (flag == "--frames") {
+      frames = std::atoi(value);
+    } else if (flag == "--threads") {
+      threads = std::atoi(value);
+    } else if (flag == "--peak-memory-of") {
+      peak_of = value;
+    } else {
+      std::fprintf(stderr,
+                   "fusion_bench: unknown flag %s (expected --scenario, --weights, "
+                   "--early-weights, --frames, --threads, --memory)\n",
+                   argv[i - 1]);
+      return 2;
+    }
   }
-  codiff::RetainLargeAllocations();
+  if (frames < 1 || threads < 1) {
+    std::fprintf(stderr, "fusion_bench: --frames and --threads need whole numbers >= 1\n");
+    return 2;
+  }
+  if (peak_of.empty()) {
+    codiff::RetainLargeAllocations();
+  } else {
+    // Measuring memory: every large buffer its own mapping, returned when freed (no dynamic
+    // thresholds), so that resident memory follows what the method holds.
+    mallopt(M_MMAP_THRESHOLD, 256 * 1024);
+    mallopt(M_TRIM_THRESHOLD, 1024 * 1024);
+  }
   try {
     cp::SetDetectorThreads(threads);
     const cp::Detector detector = cp::Detector::Load(weights);
     const cp::Detector early = cp::Detector::Load(early_weights);
     // The learnt layers' time does not depend on what they learnt: the detector with them as
     // they start.
-    std::map<std::string, std::unique_ptr<cp::Detector>> learnt;
+    Models models;
+    models.detector = &detector, models.early = &early;
+    std::map<std::string, std::unique_ptr<cp::Detector>>& learnt = models.learnt;
     for (const char* method : {"v2vnet", "v2xvit", "codiff"}) {
       cp::DetectorConfig config = detector.config();
       config.trained_for = method;
       learnt[method] = std::make_unique<cp::Detector>(config, 1);
       learnt[method]->CopyWeightsFrom(detector, weights);
     }
+    const std::vector<std::string> methods = BenchMethods();
+    if (!peak_of.empty() && std::find(methods.begin(), methods.end(), peak_of) == methods.end()) {
+      throw std::runtime_error("--peak-memory-of: no such method " + peak_of);
+    }
     auto layer_parameters = [&](const char* method) {
       return static_cast<long long>(learnt[method]->parameter_count() - detector.parameter_count());
     };
-    std::printf(
-        "V2VNet layers: %lld parameters (%d channels at twice the head's stride, %d rounds)\n",
-        layer_parameters("v2vnet"), cp::detail::kV2VNetHidden, cp::detail::kV2VNetRounds);
-    std::printf(
-        "V2X-ViT layers: %lld parameters (width %d at twice the head's stride, %d blocks, %d "
-        "heads, windows %d and %d cells)\n",
-        layer_parameters("v2xvit"), cp::detail::kV2XViTWidth, cp::detail::kV2XViTLayers,
-        cp::detail::kV2XViTHeads, cp::detail::V2XViTWindows()[0], cp::detail::V2XViTWindows()[1]);
-    {
-      const cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
-      auto count = [](const torch::nn::Module& m) {
-        long long n = 0;
-        for (const torch::Tensor& p : m.parameters()) n += p.numel();
-        return n;
-      };
-      const cp::tcm::TcmConfig& c = tcm->config();
+    if (peak_of.empty()) {
       std::printf(
-          "TCM: codec %lld parameters (tau %d: %d -> %d channels), denoiser %lld parameters "
-          "(width %d, %s condition, %d slots); %s, %d of %d steps from t_start %d\n",
-          count(*tcm->codec()), c.compression_rate, tcm->codec()->channels(),
-          tcm->codec()->latent(), count(*tcm->denoiser()), c.width, c.condition.c_str(), c.slots,
-          c.sampler.c_str(), c.sampling_steps, c.timesteps, c.start_step);
+          "V2VNet layers: %lld parameters (%d channels at twice the head's stride, %d rounds)\n",
+          layer_parameters("v2vnet"), cp::detail::kV2VNetHidden, cp::detail::kV2VNetRounds);
+      std::printf(
+          "V2X-ViT layers: %lld parameters (width %d at twice the head's stride, %d blocks, %d "
+          "heads, windows %d and %d cells)\n",
+          layer_parameters("v2xvit"), cp::detail::kV2XViTWidth, cp::detail::kV2XViTLayers,
+          cp::detail::kV2XViTHeads, cp::detail::V2XViTWindows()[0], cp::detail::V2XViTWindows()[1]);
+      {
+        const cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
+        auto count = [](const torch::nn::Module& m) {
+          long long n = 0;
+          for (const torch::Tensor& p : m.parameters()) n += p.numel();
+          return n;
+        };
+        const cp::tcm::TcmConfig& c = tcm->config();
+        std::printf(
+            "TCM: codec %lld parameters (tau %d: %d -> %d channels), denoiser %lld parameters "
+            "(width %d, %s condition, %d slots); %s, %d of %d steps from t_start %d\n",
+            count(*tcm->codec()), c.compression_rate, tcm->codec()->channels(),
+            tcm->codec()->latent(), count(*tcm->denoiser()), c.width, c.condition.c_str(), c.slots,
+            c.sampler.c_str(), c.sampling_steps, c.timesteps, c.start_step);
+      }
     }
     codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
     scenario.frames = 10 * frames;
     cp::SimulatedFrames source(scenario, -1, 10);
-    std::printf("fusion_bench: %s, %d threads, ego + 2 senders, %d frames\n",
-                source.Describe().c_str(), threads, frames);
-    std::map<std::string, std::vector<double>> ms, bits;
-    std::map<std::string, std::vector<double>> stage, sampling;
+    // Each frame with 3 agents, and each sender's detector pass on its own computer.
+    std::vector<BenchFrame> inputs;
     while (std::optional<cp::CooperativeFrame> frame = source.Next()) {
       if (frame->agents.size() < 3) continue;
-      // Each sender's detector pass, on its own computer: its boxes and its map.
-      std::vector<cf::EncodedAgent> sent;
+      BenchFrame in;
+      in.ego_sample = cp::MakeSample(frame->agents[0].cloud, cp::SensorHeight(frame->agents[0]));
       for (std::size_t a = 1; a < 3; ++a) {
         const cp::AgentFrame& agent = frame->agents[a];
-        sent.push_back(cf::EncodeAndDetect(detector,
-                                           cp::MakeSample(agent.cloud, cp::SensorHeight(agent)),
-                                           /*scales=*/true));
+        in.sent.push_back(cf::EncodeAndDetect(
+            detector, cp::MakeSample(agent.cloud, cp::SensorHeight(agent)), /*scales=*/true));
       }
-      const cp::AgentFrame& ego = frame->agents[0];
-      const double height = cp::SensorHeight(ego);
-      const cp::DetectorSample ego_sample = cp::MakeSample(ego.cloud, height);
-      std::vector<cp::PlacedDetections> boxes;
-      std::vector<cp::PlacedCloud> clouds;
+      in.frame = std::move(*frame);
+      inputs.push_back(std::move(in));
+    }
+    if (inputs.empty()) {
+      throw std::runtime_error(source.Describe() + ": no frame with 3 agents in " +
+                               std::to_string(10 * frames) + " ticks");
+    }
+    if (!peak_of.empty()) {
+      // One method alone in this process: its peak above what is loaded and simulated, and
+      // above what its first call builds once and keeps (as any run would).
+      std::vector<double> bits;
+      EgoWork(peak_of, inputs.front(), models, &bits);
+      const double base = StatusKib("VmRSS");
+      ResetPeakMemory();
+      for (const BenchFrame& in : inputs) EgoWork(peak_of, in, models, &bits);
+      std::printf("peak_kib %.0f base_kib %.0f\n", StatusKib("VmHWM") - base, base);
+      return 0;
+    }
+    std::printf("fusion_bench: %s, %d threads, ego + 2 senders, %zu frames\n",
+                source.Describe().c_str(), threads, inputs.size());
+    std::map<std::string, std::vector<double>> ms, bits;
+    std::map<std::string, std::vector<double>> stage, sampling;
+    for (const BenchFrame& in : inputs) {
+      for (const std::string& method : methods) {
+        const codiff::Stopwatch w;
+        EgoWork(method, in, models, &bits[method]);
+        ms[method].push_back(w.Milliseconds());
+      }
+      const cp::AgentFrame& ego = in.frame.agents[0];
+      const cp::DetectorSample& ego_sample = in.ego_sample;
       std::vector<cf::PlacedMap> maps;
       for (std::size_t a = 1; a < 3; ++a) {
-        boxes.push_back({frame->agents[a].lidar, &sent[a - 1].boxes});
-        clouds.push_back({frame->agents[a].lidar, &frame->agents[a].cloud});
-        maps.push_back({&sent[a - 1].map, frame->agents[a].lidar});
-      }
-      {
-        const codiff::Stopwatch w;
-        (void)detector.DetectInGroundFrame(ego_sample);
-        ms["none"].push_back(w.Milliseconds());
-      }
-      {
-        const codiff::Stopwatch w;
-        const std::vector<cp::Detection> own = detector.DetectInGroundFrame(ego_sample);
-        (void)cp::LateFusion(ego.lidar, own, boxes, detector.config().postprocess);
-        ms["late"].push_back(w.Milliseconds());
-        for (const auto& p : boxes) bits["late"].push_back(cp::kBitsPerBox * p.boxes->size());
-      }
-      {
-        const codiff::Stopwatch w;
-        (void)early.DetectInGroundFrame(
-            cp::EarlyFusionSample(ego.lidar, ego.cloud, height, clouds));
-        ms["early"].push_back(w.Milliseconds());
-        for (const auto& c : clouds) bits["early"].push_back(cp::kBitsPerPoint * c.cloud->size());
-      }
-      for (const std::string& method : cf::IntermediateMethods()) {
-        const codiff::Stopwatch w;
-        const cf::FeatureMap own = cf::EncodeAgent(detector, ego_sample, cf::FusesScales(method));
-        // An ablation runs on the weights of its method (codiff-base on codiff's).
-        const std::string& weights_of = cp::FindCooperativeMethod(method)->trained_for();
-        (void)cf::IntermediateFusion(learnt.count(weights_of) ? *learnt[weights_of] : detector,
-                                     method, {&own, ego.lidar}, maps);
-        ms[method].push_back(w.Milliseconds());
-        for (const auto& m : maps) {
-          bits[method].push_back(static_cast<double>(cf::MessageBits(method, *m.map)));
-        }
+        maps.push_back({&in.sent[a - 1].map, in.frame.agents[a].lidar});
       }
       // The feature path's stages.
       torch::NoGradGuard no_grad;
@@ -253,7 +388,36 @@ int main(int argc, char** argv) {
     std::printf(
         "(none: the ego's detector pass; late: that and one NMS over the placed boxes; early: one "
         "pass of the early-fusion weights over the merged sweeps; the feature methods: the ego's "
-        "encoder, warping, fusion, heads and decoding)\n");
+        "encoder, warping, fusion, heads and decoding; fcooper-mc also moves every sender box 1 m "
+        "on "
+        "its map first)\n");
+    if (memory) {
+      // Each method in a process of its own, so that no method's buffers count for another.
+      std::map<std::string, double> peak_mib;
+      double base_mib = 0;
+      for (const std::string& method : methods) {
+        const codiff::sim::ProcessResult r = codiff::sim::RunProcess(
+            {"/proc/self/exe", "--scenario", scenario_file, "--weights", weights, "--early-weights",
+             early_weights, "--frames", std::to_string(frames), "--threads",
+             std::to_string(threads), "--peak-memory-of", method});
+        const std::size_t at = r.output.rfind("peak_kib ");
+        double peak = 0, base = 0;
+        if (r.exit_code != 0 || at == std::string::npos ||
+            std::sscanf(r.output.c_str() + at, "peak_kib %lf base_kib %lf", &peak, &base) != 2) {
+          throw std::runtime_error("peak memory of " + method + ": " + r.output);
+        }
+        peak_mib[method] = peak / 1024, base_mib = std::max(base_mib, base / 1024);
+      }
+      std::printf(
+          "peak memory of the ego's work per method (MiB above the loaded models and %zu frames, "
+          "at most %.0f MiB; each method in its own process):\n",
+          inputs.size(), base_mib);
+      std::printf("%-11s %8s %11s\n", "method", "MiB", "vs fcooper");
+      for (const std::string& method : methods) {
+        std::printf("%-11s %8.1f %11.2f\n", method.c_str(), peak_mib[method],
+                    peak_mib[method] / std::max(peak_mib["fcooper"], 1e-9));
+      }
+    }
   } catch (const std::exception& e) {
     std::fprintf(stderr, "fusion_bench: %s\n", e.what());
     return 1;
