@@ -75,6 +75,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   }
   if (!flags.defence.empty()) config.defence.policy = flags.defence;
   config.calibrate_at = flags.calibrate_at;
+  config.feature_frame = flags.feature_frame;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
   if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
   if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
@@ -302,6 +303,11 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--attack", flags->attacks,
                   "add a channel attacker, e.g. '{agents: [1], kind: ghost, count: 5}' "
                   "(sim/attacker.h; repeatable)");
+  cmd->add_option("--feature-frame", flags->feature_frame,
+                  "the frame a sender encodes its feature map in: ego (its sweep moved into the "
+                  "ego's believed frame first, as OpenCOOD's proj_first; default) or sender (its "
+                  "own, warped whole by the ego)")
+      ->check(OneOf({"ego", "sender"}));
   cmd->add_option("--calibrate-at", flags->calibrate_at,
                   "delayed messages: capture (against the ego's boxes of their tick, carried "
                   "by its odometry; default) or arrival (against the ego's boxes of now)")

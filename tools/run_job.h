@@ -38,7 +38,8 @@ struct RunFlags {
   std::string defence;         ///< pipeline::DefenceConfig::policy ("" = the default)
   std::string defence_config;  ///< a YAML mapping of pipeline::DefenceConfig
   std::string calibrate_at = "capture";
-  std::string tcm_sampler;  ///< "": the weights'
+  std::string feature_frame = "ego";  ///< pipeline::CooperativeConfig::feature_frame
+  std::string tcm_sampler;            ///< "": the weights'
   int tcm_steps = -1, tcm_start = -1;
   std::string out;
 };

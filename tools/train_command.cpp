@@ -285,7 +285,8 @@ void RunTrain(const TrainFlags& flags) {
                            ", condition " + config.tcm.condition + ", compression " +
                            std::to_string(config.tcm.compression_rate) + ")"
                      : "feature fusion " + flags.method) +
-                " with up to " + std::to_string(flags.sampling.max_senders) + " senders" +
+                " with up to " + std::to_string(flags.sampling.max_senders) +
+                " senders (maps in the " + flags.sampling.feature_frame + "'s frame)" +
                 (flags.sampling.max_delay_frames > 0
                      ? ", delays up to " + std::to_string(100 * flags.sampling.max_delay_frames) +
                            " ms"
@@ -397,6 +398,10 @@ void AddSamplingOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(NonNegativeReal());
   cmd->add_option("--sigma-max", flags->sampling.sigma_max, "see --sigma-min")
       ->check(NonNegativeReal());
+  cmd->add_option("--feature-frame", flags->sampling.feature_frame,
+                  "the frame each sender's sweep is encoded in: ego (moved by its believed pose "
+                  "first, as codiff run's default) or sender (its own, warped)")
+      ->check(OneOf({"ego", "sender"}));
   cmd->add_option_function<int>(
          "--delay-max", [flags](int ms) { flags->sampling.max_delay_frames = ms / 100; },
          "ms: each sender's message is of a tick k frames of 100 ms earlier, k uniform in "

@@ -144,6 +144,23 @@ DetectorSample FusedTrainingSample(const CooperativeFrame& frame, std::size_t eg
   return s;
 }
 
+namespace {
+
+// feature_frame "ego": the sweep moved into the ego's G by the pose it came with, which becomes
+// the identity (heights above the ground stay as they are).
+void MoveIntoEgoFrame(std::vector<float>* x, std::vector<float>* y, double* x_m, double* y_m,
+                      double* yaw) {
+  const float c = static_cast<float>(std::cos(*yaw)), s = static_cast<float>(std::sin(*yaw));
+  const float tx = static_cast<float>(*x_m), ty = static_cast<float>(*y_m);
+  for (std::size_t i = 0; i < x->size(); ++i) {
+    const float px = (*x)[i], py = (*y)[i];
+    (*x)[i] = c * px - s * py + tx, (*y)[i] = s * px + c * py + ty;
+  }
+  *x_m = 0.0, *y_m = 0.0, *yaw = 0.0;
+}
+
+}  // namespace
+
 DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
                                          const DetectorConfig& config,
                                          const CooperativeSampling& sampling, std::uint64_t seed,
@@ -198,6 +215,23 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
       t.intensity = std::move(current.intensity);
       const calib::Pose2d X_true = calib::Between(world_ego, calib::FromPlanarPose(now.lidar));
       t.x_m = X_true.x, t.y_m = X_true.y, t.yaw = X_true.theta;
+      if (sampling.feature_frame == "ego") MoveIntoEgoFrame(&t.x, &t.y, &t.x_m, &t.y_m, &t.yaw);
+    }
+    // Drawn for every sender, so that the streams do not depend on the frame.
+    const bool calibrated = rng.Uniform() < sampling.calibrated_share;
+    const calib::Pose2d residual{sampling.residual_sigma * rng.Gaussian(),
+                                 sampling.residual_sigma * rng.Gaussian(),
+                                 sampling.residual_sigma * M_PI / 180.0 * rng.Gaussian()};
+    if (sampling.feature_frame == "ego") {
+      const calib::Pose2d X_e_M_believed{sender.x_m, sender.y_m, sender.yaw};
+      MoveIntoEgoFrame(&sender.x, &sender.y, &sender.x_m, &sender.y_m, &sender.yaw);
+      if (calibrated) {
+        // Placed as an aligner would: the map's frame M (the believed ego frame) where the true
+        // pose puts it, up to the aligner's residual error: X_e_M = X_e_s X_M_s⁻¹ ε.
+        const calib::Pose2d X_e_M =
+            calib::Compose(calib::Compose(X_e_s, calib::Inverse(X_e_M_believed)), residual);
+        sender.x_m = X_e_M.x, sender.y_m = X_e_M.y, sender.yaw = X_e_M.theta;
+      }
     }
     s.senders.push_back(std::move(sender));
   }

@@ -95,6 +95,16 @@ struct CooperativeSampling {
   /// Also give every sender its sweep of tick t with the true pose (DetectorSample::Sender::
   /// truth): the TCM's testbed-only target.
   bool truth = false;
+  /// The frame each sender's sweep is given in, as CooperativeConfig::feature_frame: "ego" moves
+  /// it into the ego's frame with its pose (believed, or true for the truth sweep) and gives the
+  /// identity as that pose; "sender" keeps it in the sender's G with the pose to warp by.
+  std::string feature_frame = "ego";
+  /// With "ego": the share of senders placed as a calibrating aligner would place them (their
+  /// map warped to where the true pose puts it, up to a Gaussian residual of residual_sigma m =
+  /// degrees); the others at the believed pose, unwarped. At run time an aligner's correction
+  /// warps an ego-frame map by a fraction of a cell, which a model trained only on unwarped
+  /// maps has never seen.
+  double calibrated_share = 0.5, residual_sigma = 0.15;
 };
 
 /// A training sample for feature fusion: agent `ego_index`'s sweep in its G, its nearest senders

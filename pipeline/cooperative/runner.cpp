@@ -61,6 +61,8 @@ void CooperativeConfig::Validate(const std::string& source) const {
   require(early_max_pillars >= 1, "early_max_pillars", ">= 1");
   require(calibrate_at == "capture" || calibrate_at == "arrival", "calibrate_at",
           "capture | arrival, got '" + calibrate_at + "'");
+  require(feature_frame == "ego" || feature_frame == "sender", "feature_frame",
+          "ego | sender, got '" + feature_frame + "'");
   calibration.Validate(source);
   defence.Validate(source);
 }
@@ -141,13 +143,15 @@ void CooperativeRunner::RunLevel(double noise, const Tick& tick) {
 }
 
 // Every agent runs its detector once on its own sweep: its boxes and, for the feature methods,
-// the BEV map it sends (both reused by delayed messages of later ticks). A method with weights
-// of its own encodes with them; the others share the detector's pass.
+// the BEV map of its own frame (both reused by delayed messages of later ticks; with
+// feature_frame "ego" only the ego's own map is, the senders encode per message in Receive). A
+// method with weights of its own encodes with them; the others share the detector's pass.
 void CooperativeRunner::Perceive(const CooperativeFrame& frame) {
   auto& detected = detections_[frame.tick];
   for (const AgentFrame& agent : frame.agents) {
     const double height = SensorHeight(agent);
-    if (!WantsFeatures()) {
+    const bool own_map = config_.feature_frame == "sender" || agent.id == config_.ego;
+    if (!WantsFeatures() || !own_map) {
       detected[agent.id] = detector_.DetectInLidarFrame(agent.cloud, height);
       continue;
     }
@@ -257,21 +261,50 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
       level.refused.emplace_back(sender.attacked(), reason);
       continue;
     }
-    // An honest sender's maps are the ones it computed at its tick; a corrupted sweep is encoded
-    // as sent, and a non-finite attacker poisons the maps themselves.
-    for (const std::string& method : FeatureMethods()) {
-      fusion::FeatureMap& map = sender.maps[method];
-      // Re-encoded as the ego's own map of the method was (with the scales or without).
-      map = sender.content.owned
-                ? fusion::EncodeAgent(FeatureDetector(method),
-                                      MakeSample(*sender.content.cloud, SensorHeight(*m.data)),
-                                      tick.ego_maps->at(method).has_scales())
-                : features_.at(sent_at).at(m.sender).at(method);
-      if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
-    }
+    EncodeMaps(level, &sender);
     level.senders.push_back(std::move(sender));
   }
   return level;
+}
+
+// The feature maps a sender puts in its message, by method (each encoded as the ego's own map
+// of the method was, with the scales or without). With feature_frame "sender" an honest sender's
+// maps are the ones it computed at its tick and a corrupted sweep is encoded as sent. With "ego"
+// the sender first moves the sweep it sends into the ego's frame of the capture tick as it
+// believes it: from its own pose as it sends it and the pose the ego broadcast then. A
+// non-finite attacker poisons the maps themselves.
+void CooperativeRunner::EncodeMaps(const Level& level, Sender* sender) const {
+  if (!WantsFeatures()) return;
+  const Message& m = *sender->message;
+  const std::int64_t sent_at = history_.Latest().tick - m.transmission.delay_frames;
+  const bool ego_frame = config_.feature_frame == "ego";
+  DetectorSample sample;
+  if (ego_frame) {
+    const auto then = level.ego_then.find(sent_at);
+    const sim::PlanarPose& ego_pose =
+        then != level.ego_then.end() ? then->second.first : level.ego_pose;
+    sender->map_from_sender = calib::Between(calib::FromPlanarPose(ego_pose),
+                                             calib::FromPlanarPose(m.transmission.noisy_pose));
+    // The ego's G: the heights above the ground, as the ego's own sweep.
+    sample = EarlyFusionSample(ego_pose, lidar::PointCloud{}, SensorHeight(*level.tick->ego),
+                               {{m.transmission.noisy_pose, sender->content.cloud}});
+  } else if (sender->content.owned) {
+    sample = MakeSample(*sender->content.cloud, SensorHeight(*m.data));
+  }
+  std::map<std::pair<const Detector*, bool>, fusion::FeatureMap> passes;
+  for (const std::string& method : FeatureMethods()) {
+    fusion::FeatureMap& map = sender->maps[method];
+    const Detector& d = FeatureDetector(method);
+    const bool scales = level.tick->ego_maps->at(method).has_scales();
+    if (!ego_frame && !sender->content.owned) {
+      map = features_.at(sent_at).at(m.sender).at(method);
+    } else if (const auto it = passes.find({&d, scales}); it != passes.end()) {
+      map = it->second;
+    } else {
+      map = passes[{&d, scales}] = fusion::EncodeAgent(d, sample, scales);
+    }
+    if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
+  }
 }
 
 // Calibrate (§3.2): the aligner corrects every sender's pose from the boxes it sent and the
@@ -438,15 +471,24 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
     if (method == "fcooper-mc" && s.message->transmission.delay_frames > 0) {
       const std::vector<Detection>& then = s.placement->screening.boxes;
       const std::vector<Detection> now = Compensated(s);  // index by index
+      // The boxes are in the sender's L, the map in its own frame M.
+      const Eigen::Matrix3d X_M_s = calib::ToMatrix(s.map_from_sender);
+      const Eigen::Matrix2d R = X_M_s.topLeftCorner<2, 2>();
       std::vector<fusion::ObjectMotion> motions;
       for (std::size_t i = 0; i < then.size() && i < now.size(); ++i) {
-        motions.push_back({then[i].box, (now[i].box.center - then[i].box.center).head<2>()});
+        Box3d box = then[i].box;
+        box.center.head<2>() = R * box.center.head<2>() + X_M_s.topRightCorner<2, 1>();
+        box.yaw += s.map_from_sender.theta;
+        motions.push_back({box, R * (now[i].box.center - then[i].box.center).head<2>()});
       }
       moved.push_back(fusion::MoveObjects(*map, motions, FeatureDetector(method).config(),
                                           fusion::FusesScales(method)));
       map = &moved.back();
     }
-    maps.push_back({map, s.placement->pose,
+    // The pose of the map's frame M: the sender placed where the ego puts it, and M from there.
+    const calib::Pose2d X_w_M =
+        calib::Compose(calib::FromPlanarPose(s.placement->pose), calib::Inverse(s.map_from_sender));
+    maps.push_back({map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
                     s.message->transmission.delay_frames * scenario_.sumo.step,
                     s.message->data->kind == sim::AgentKind::kRsu});
     senders.push_back(s.message->sender);

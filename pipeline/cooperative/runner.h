@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "pipeline/calib/aligner.h"
+#include "pipeline/calib/se2.h"
 #include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/defence.h"
 #include "pipeline/cooperative/free_space.h"
@@ -49,6 +50,15 @@ struct CooperativeConfig {
   /// was captured, carried to now by the ego's odometry (calib::CarryToNow; objects that moved
   /// in between do not bias it), or "arrival" against the ego's boxes of now.
   std::string calibrate_at = "capture";
+  /// The frame a sender encodes its feature map in. "ego" (OpenCOOD's proj_first): it moves its
+  /// sweep into the ego's frame of the capture tick, as it believes it from its own noisy pose
+  /// and the pose the ego broadcast, before its encoder runs; the ego then warps only by what
+  /// calibration and its own motion since capture change. "sender": the map of its own frame,
+  /// warped by the whole relative pose. A map's channels hold the box offsets and headings its
+  /// 1×1 heads decode in the axes the map was encoded in; a warp rotates where a cell is, not
+  /// what it says, so with "sender" whatever only a partner sees decodes with the partner's
+  /// heading and sub-cell offsets (docs/cooperative.md measures it).
+  std::string feature_frame = "ego";
   /// @throws codiff::Error naming the field.
   void Validate(const std::string& source) const;
 };
@@ -162,7 +172,10 @@ class CooperativeRunner {
     const Message* message = nullptr;
     MessageContent content;                          ///< boxes and sweep, as sent
     std::map<std::string, fusion::FeatureMap> maps;  ///< by feature method, as sent
-    calib::AgentCalibration calibration;             ///< by the current aligner
+    /// X_M_s: the sender's LiDAR frame seen from the frame its maps were encoded in (identity
+    /// for feature_frame "sender"; the ego's believed frame at capture for "ego").
+    calib::Pose2d map_from_sender;
+    calib::AgentCalibration calibration;  ///< by the current aligner
     /// The pose to place it with and what is kept, or why it is refused; none before Place.
     std::optional<Verdict> placement;
     bool attacked() const { return !message->transmission.attack.empty(); }
@@ -192,6 +205,7 @@ class CooperativeRunner {
   Tick PrepareTick() const;
   void RunLevel(double noise, const Tick& tick);
   Level Receive(double noise, const Tick& tick);
+  void EncodeMaps(const Level& level, Sender* sender) const;
   void Calibrate(const std::string& name, const calib::Aligner& aligner, Level* level);
   void Place(const std::string& aligner, Level* level);
   void Fuse(const std::string& method, const std::string& aligner, const Level& level);

@@ -171,6 +171,7 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
           {"calibration.edge_similarity", k.edge_similarity},
           {"calibration.similarity", k.similarity},
           {"calibrate_at", config_.calibrate_at},
+          {"feature_frame", config_.feature_frame},
           {"defence.policy", config_.defence.policy},
           {"detector.trained_for", detector_.config().trained_for}};
 }

@@ -49,20 +49,22 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
     b.box.size *= scale;
     b.box.yaw = sim::WrapAngle(sign * b.box.yaw + angle);
   }
-  // A sender's points stay in its own G: p_e = R(yaw) p_s + t. Mirroring both frames (M p_e,
-  // M p_s) turns the pose into (t_x, -t_y, -yaw); turning the ego by `angle` and scaling both by
-  // k gives R(angle + yaw) and k R(angle) t.
+  // A sender's points p_s with its pose X (p_e = R(yaw) p_s + t) take the ego's augmentation
+  // A = k R(angle) M too, about their own origin: A p_e = (A X A⁻¹)(A p_s), and A X A⁻¹ turns by
+  // sign · yaw (mirroring flips a turn, the ego's turn cancels) and moves by A t. A sender given in
+  // the ego's own frame (CooperativeSampling::feature_frame "ego", X the identity) stays in it.
   auto move_sender = [&](std::vector<float>* px, std::vector<float>* py, std::vector<float>* pz,
                          double* x_m, double* y_m, double* yaw) {
     for (std::size_t i = 0; i < px->size(); ++i) {
-      (*px)[i] *= static_cast<float>(scale);
-      (*py)[i] *= sign * static_cast<float>(scale);
+      const float x = (*px)[i], y = sign * (*py)[i];
+      (*px)[i] = c * x - s * y;
+      (*py)[i] = s * x + c * y;
       (*pz)[i] *= static_cast<float>(scale);
     }
     const double x = *x_m, y = sign * *y_m;
     *x_m = c * x - s * y;
     *y_m = s * x + c * y;
-    *yaw = sim::WrapAngle(sign * *yaw + angle);
+    *yaw = sim::WrapAngle(sign * *yaw);
   };
   for (DetectorSample::Sender& sender : sample->senders) {
     move_sender(&sender.x, &sender.y, &sender.z, &sender.x_m, &sender.y_m, &sender.yaw);

@@ -175,6 +175,7 @@ TEST(Fusion, ADelayedSendersTrainingSweepAndPoseAreOfItsCaptureTick) {
   CooperativeSampling sampling;
   sampling.sigma_min = sampling.sigma_max = 0.0;
   sampling.max_delay_frames = 1;
+  sampling.feature_frame = "sender";  // the sweeps in their own frames, with the poses to warp by
   const DetectorConfig config;
   // Over seeds the delay k is 0 or 1; with k = 1 the vehicle's sweep and pose are of tick 9 (the
   // RSU, absent from tick 9, sends its sweep of now); with k = 0 both are of now.
@@ -201,6 +202,52 @@ TEST(Fusion, ADelayedSendersTrainingSweepAndPoseAreOfItsCaptureTick) {
   }
   EXPECT_GT(delayed, 0);
   EXPECT_GT(fresh, 0);
+  // In the ego's frame: the same sweeps moved by the same poses, which become the identity.
+  CooperativeSampling in_ego = sampling;
+  in_ego.feature_frame = "ego";
+  in_ego.calibrated_share = 0.0;  // every map where the believed pose puts it: unwarped
+  for (std::uint64_t seed = 0; seed < 4; ++seed) {
+    const DetectorSample own = CooperativeTrainingSample(now, 0, config, sampling, seed, {&then});
+    const DetectorSample moved = CooperativeTrainingSample(now, 0, config, in_ego, seed, {&then});
+    ASSERT_EQ(moved.senders.size(), own.senders.size());
+    for (std::size_t j = 0; j < own.senders.size(); ++j) {
+      const DetectorSample::Sender &a = own.senders[j], &b = moved.senders[j];
+      EXPECT_EQ(b.x_m, 0.0);
+      EXPECT_EQ(b.y_m, 0.0);
+      EXPECT_EQ(b.yaw, 0.0);
+      EXPECT_EQ(b.delay_s, a.delay_s);
+      ASSERT_EQ(b.x.size(), a.x.size());
+      const double c = std::cos(a.yaw), s = std::sin(a.yaw);
+      for (std::size_t i = 0; i < a.x.size(); i += 97) {
+        EXPECT_NEAR(b.x[i], c * a.x[i] - s * a.y[i] + a.x_m, 1e-4);
+        EXPECT_NEAR(b.y[i], s * a.x[i] + c * a.y[i] + a.y_m, 1e-4);
+        EXPECT_EQ(b.z[i], a.z[i]);
+      }
+    }
+  }
+  // Placed as a calibrating aligner would (no residual): under pose noise the moved sweep's map
+  // is warped to where the true pose puts each point.
+  CooperativeSampling calibrated = in_ego;
+  calibrated.sigma_min = calibrated.sigma_max = 0.3;
+  calibrated.calibrated_share = 1.0, calibrated.residual_sigma = 0.0;
+  for (std::uint64_t seed = 0; seed < 4; ++seed) {
+    const DetectorSample own = CooperativeTrainingSample(now, 0, config, sampling, seed, {&then});
+    const DetectorSample moved =
+        CooperativeTrainingSample(now, 0, config, calibrated, seed, {&then});
+    for (std::size_t j = 0; j < own.senders.size(); ++j) {
+      const DetectorSample::Sender &a = own.senders[j], &b = moved.senders[j];
+      // The true pose of the sender in the ego's frame (the ego sits at the origin).
+      const double tx = a.infrastructure ? 10.0 : a.delay_s > 0 ? 28.5 : 30.0;
+      const double ty = a.infrastructure ? -12.0 : 2.0, tyaw = a.infrastructure ? 0.5 : M_PI;
+      EXPECT_GT(std::hypot(b.x_m, b.y_m) + std::abs(b.yaw), 1e-3);  // a real warp
+      const double c = std::cos(b.yaw), s = std::sin(b.yaw);
+      const double ct = std::cos(tyaw), st = std::sin(tyaw);
+      for (std::size_t i = 0; i < a.x.size(); i += 97) {
+        EXPECT_NEAR(c * b.x[i] - s * b.y[i] + b.x_m, ct * a.x[i] - st * a.y[i] + tx, 1e-3);
+        EXPECT_NEAR(s * b.x[i] + c * b.y[i] + b.y_m, st * a.x[i] + ct * a.y[i] + ty, 1e-3);
+      }
+    }
+  }
   // Without the frame of t - 1 every sender sends its sweep of now.
   for (std::uint64_t seed = 0; seed < 4; ++seed) {
     for (const auto& sender : CooperativeTrainingSample(now, 0, config, sampling, seed).senders) {

@@ -285,6 +285,22 @@ TEST(Detector, AugmentationKeepsEverySendersPointWhereTheEgoSeesIt) {
       EXPECT_NEAR(t.z[i], a.z[i], 1e-5);
     }
   }
+  // A sender given in the ego's own frame (the identity pose) stays in it.
+  DetectorSample in_ego = s;
+  in_ego.senders[0].x = s.x, in_ego.senders[0].y = s.y, in_ego.senders[0].z = s.z;
+  in_ego.senders[0].x_m = in_ego.senders[0].y_m = in_ego.senders[0].yaw = 0.0;
+  for (std::uint64_t seed = 1; seed <= 20; ++seed) {
+    DetectorSample a = in_ego;
+    Augment(train, seed, &a);
+    const DetectorSample::Sender& t = a.senders[0];
+    EXPECT_NEAR(t.x_m, 0.0, 1e-12);
+    EXPECT_NEAR(t.y_m, 0.0, 1e-12);
+    EXPECT_NEAR(t.yaw, 0.0, 1e-12);
+    for (std::size_t i = 0; i < a.x.size(); ++i) {
+      EXPECT_EQ(t.x[i], a.x[i]);
+      EXPECT_EQ(t.y[i], a.y[i]);
+    }
+  }
 }
 
 TEST(Detector, TinyModelLearnsAHandfulOfFrames) {

@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "cli_support.h"
 #include "sim/files.h"
@@ -50,34 +51,39 @@ constexpr Golden kGolden[] = {
      3},
 };
 
+// `codiff run` on the small fixed scene (intersection, seed 3, ticks 0, 5, 10, 2 threads) with
+// `options`; its report, or null (with a failure) when it did not exit 0.
+nlohmann::json RunSmallScene(const std::string& name, const std::vector<std::string>& options) {
+  const std::string out = testing_cli::TempIn("codiff_run_small_scene_test", name);
+  std::vector<std::string> command{testing_cli::Codiff(),
+                                   "run",
+                                   testing_cli::kScenarios + "/intersection.yaml",
+                                   "--seed",
+                                   "3",
+                                   "--frames",
+                                   "15",
+                                   "--scan-every",
+                                   "5",
+                                   "--threads",
+                                   "2",
+                                   "--out",
+                                   out};
+  command.insert(command.end(), options.begin(), options.end());
+  const sim::ProcessResult r = sim::RunProcess(command);
+  if (r.exit_code != 0) {
+    ADD_FAILURE() << "codiff run exited " << r.exit_code << ": " << r.output;
+    return nullptr;
+  }
+  return nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+}
+
 TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
   const std::string source = CODIFF_SOURCE_DIR;
-  const std::string out = testing_cli::TempIn("codiff_run_golden_test", "run");
-  const sim::ProcessResult r = sim::RunProcess({testing_cli::Codiff(),
-                                                "run",
-                                                testing_cli::kScenarios + "/intersection.yaml",
-                                                "--weights",
-                                                source + "/models/pointpillars_cpu.pt",
-                                                "--early-weights",
-                                                source + "/models/pointpillars_early.pt",
-                                                "--seed",
-                                                "3",
-                                                "--frames",
-                                                "15",
-                                                "--scan-every",
-                                                "5",
-                                                "--noise",
-                                                "0,0.4",
-                                                "--methods",
-                                                "none,late,early",
-                                                "--aligners",
-                                                "none,pcm",
-                                                "--threads",
-                                                "2",
-                                                "--out",
-                                                out});
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  const nlohmann::json report = RunSmallScene(
+      "golden", {"--weights", source + "/models/pointpillars_cpu.pt", "--early-weights",
+                 source + "/models/pointpillars_early.pt", "--noise", "0,0.4", "--methods",
+                 "none,late,early", "--aligners", "none,pcm"});
+  ASSERT_FALSE(report.is_null());
   int found = 0;
   for (const Golden& g : kGolden) {
     for (const nlohmann::json& row : report["rows"]) {
@@ -135,14 +141,11 @@ TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
 // from the truth is far below what a frame mistake leaves — the sensor's mounting height (≥ 1.5
 // m) in z, a head cell (0.8 m) in x and y.
 TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoFrame) {
-  const std::string out = testing_cli::TempIn("codiff_run_frames_test", "run");
-  const sim::ProcessResult r = sim::RunProcess(
-      {testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml", "--seed", "3",
-       "--frames", "15", "--scan-every", "5", "--noise", "0.4", "--methods",
-       "none,late,early,fcooper,fcooper-mc,attfuse,coalign,v2vnet,v2xvit", "--aligners", "none,pcm",
-       "--threads", "2", "--out", out});
-  ASSERT_EQ(r.exit_code, 0) << r.output;
-  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  const nlohmann::json report =
+      RunSmallScene("frames", {"--noise", "0.4", "--methods",
+                               "none,late,early,fcooper,fcooper-mc,attfuse,coalign,v2vnet,v2xvit",
+                               "--aligners", "none,pcm"});
+  ASSERT_FALSE(report.is_null());
   double late_none = -1, late_pcm = -1;
   std::map<std::string, double> fcooper, fcooper_mc;  // AP@0.5 by aligner
   std::set<std::string> methods;
@@ -164,6 +167,36 @@ TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoF
   // Without delay there is nothing to compensate: fcooper-mc is fcooper on the same weights.
   EXPECT_EQ(fcooper_mc.size(), 2u);
   EXPECT_EQ(fcooper_mc, fcooper);
+}
+
+// Where a sender encodes its map (CooperativeConfig::feature_frame). A map's channels hold the
+// box offsets and headings the 1×1 heads decode, in the axes the map was encoded in; a warp
+// moves the cells, not what they say. Encoded in the sender's own frame, a box only the sender
+// sees decodes with the sender's heading, off by the agents' relative yaw (135° for this scene's
+// far partner), and cannot overlap its truth by half; encoded in the ego's frame (OpenCOOD's
+// proj_first) it decodes in the ego's axes. With true poses, no delay and the shipped weights.
+TEST(CodiffRunFeatureFrame, MapsEncodedInTheEgosFrameFindWhatOnlyPartnersSee) {
+  std::map<std::string, std::map<std::string, std::pair<double, double>>> ap;  // frame, method
+  for (const std::string frame : {"ego", "sender"}) {
+    const nlohmann::json report = RunSmallScene(
+        "frame_" + frame, {"--noise", "0", "--methods", "none,fcooper,attfuse,coalign",
+                           "--aligners", "none", "--feature-frame", frame});
+    ASSERT_FALSE(report.is_null());
+    EXPECT_EQ(report["configuration"].value("feature_frame", ""), frame);
+    for (const nlohmann::json& row : report["rows"]) {
+      double occluded = -1;
+      for (const nlohmann::json& b : row["by_occlusion"]) {
+        if (b["iou"] == 0.5 && b["bucket"] == "ego:0") occluded = b["ap"];
+      }
+      ap[frame][row["method"]] = {row["ap50"], occluded};
+    }
+  }
+  EXPECT_LT(ap["sender"]["fcooper"].second, 0.05);
+  for (const char* method : {"fcooper", "attfuse", "coalign"}) {
+    SCOPED_TRACE(method);
+    EXPECT_GT(ap["ego"][method].first, ap["sender"][method].first);
+    EXPECT_GT(ap["ego"][method].second, ap["sender"][method].second);
+  }
 }
 
 }  // namespace
