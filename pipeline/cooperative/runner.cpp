@@ -472,14 +472,12 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
       const std::vector<Detection>& then = s.placement->screening.boxes;
       const std::vector<Detection> now = Compensated(s);  // index by index
       // The boxes are in the sender's L, the map in its own frame M.
-      const Eigen::Matrix3d X_M_s = calib::ToMatrix(s.map_from_sender);
-      const Eigen::Matrix2d R = X_M_s.topLeftCorner<2, 2>();
+      const Eigen::Isometry3d X_M_s = calib::ToPlanarPose(s.map_from_sender, 0.0).ToIsometry();
       std::vector<fusion::ObjectMotion> motions;
       for (std::size_t i = 0; i < then.size() && i < now.size(); ++i) {
-        Box3d box = then[i].box;
-        box.center.head<2>() = R * box.center.head<2>() + X_M_s.topRightCorner<2, 1>();
-        box.yaw += s.map_from_sender.theta;
-        motions.push_back({box, R * (now[i].box.center - then[i].box.center).head<2>()});
+        const Box3d at = TransformDetection(then[i], X_M_s, s.map_from_sender.theta).box;
+        motions.push_back(
+            {at, (X_M_s.linear() * (now[i].box.center - then[i].box.center)).head<2>()});
       }
       moved.push_back(fusion::MoveObjects(*map, motions, FeatureDetector(method).config(),
                                           fusion::FusesScales(method)));

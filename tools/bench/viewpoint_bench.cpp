@@ -13,7 +13,6 @@
 // heading error (modulo 180°) of each box's best-overlapping detection (IoU >= 0.1), with the
 // ratio against late's measured in the same run. A detector whose heading did not depend on the
 // frame would give every row late's errors.
-#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -22,12 +21,12 @@
 #include <vector>
 
 #include "pipeline/bev_box.h"
-#include "pipeline/calib/se2.h"
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/frame_source.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/ground_truth.h"
+#include "pipeline/statistics.h"
 #include "sim/error.h"
 #include "sim/scenario.h"
 
@@ -60,11 +59,6 @@ void Score(const std::vector<cp::Box3d>& boxes, const std::vector<cp::Detection>
       row->heading_deg.push_back(std::abs(error) * 180.0 / M_PI);
     }
   }
-}
-
-double Median(std::vector<double> v) {
-  std::sort(v.begin(), v.end());
-  return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
 std::vector<int> ParseSeeds(const std::string& text) {
@@ -148,22 +142,18 @@ int main(int argc, char** argv) try {
         }
         if (only_partner.empty()) continue;
         // late: boxes of the partner's own frame, moved into the ego's G.
-        const codiff::pipeline::calib::Pose2d X_e_s =
-            codiff::pipeline::calib::Between(codiff::pipeline::calib::FromPlanarPose(e.lidar),
-                                             codiff::pipeline::calib::FromPlanarPose(s.lidar));
-        const double c = std::cos(X_e_s.theta), sn = std::sin(X_e_s.theta);
+        const Eigen::Isometry3d X_e_s = e.lidar.ToIsometry().inverse() * s.lidar.ToIsometry();
         const cp::DetectorSample own = cp::MakeSample(s.cloud, cp::SensorHeight(s));
-        std::vector<cp::Detection> late = detector.DetectInGroundFrame(own);
-        for (cp::Detection& d : late) {
-          const double x = d.box.center.x(), y = d.box.center.y();
-          d.box.center.x() = c * x - sn * y + X_e_s.x, d.box.center.y() = sn * x + c * y + X_e_s.y;
-          d.box.yaw += X_e_s.theta;
+        std::vector<cp::Detection> late;
+        for (const cp::Detection& d : detector.DetectInGroundFrame(own)) {
+          late.push_back(cp::TransformDetection(d, X_e_s, s.lidar.yaw - e.lidar.yaw));
         }
         Score(only_partner, late, &rows[0]);
         // moved: the same sweep in the ego's G, alone.
         const cp::DetectorSample moved =
             cp::EarlyFusionSample(e.lidar, codiff::lidar::PointCloud{}, h, {{s.lidar, &s.cloud}});
         Score(only_partner, detector.DetectInGroundFrame(moved), &rows[1]);
+        Score(only_partner, fcooper.DetectInGroundFrame(moved), &rows[2]);
         // fcooper, the partner's map of its frame warped, or of the ego's frame.
         const cf::FeatureMap own_map = cf::EncodeAgent(fcooper, own);
         const cf::FeatureMap moved_map = cf::EncodeAgent(fcooper, moved);
@@ -175,7 +165,6 @@ int main(int argc, char** argv) try {
               cf::IntermediateFusion(fcooper, "fcooper", {&ego_map, e.lidar},
                                      {{&moved_map, e.lidar}}),
               &rows[4]);
-        Score(only_partner, fcooper.DetectInGroundFrame(moved), &rows[2]);
       }
     }
   }
@@ -189,10 +178,10 @@ int main(int argc, char** argv) try {
   std::printf("%-10s %8s %10s %14s %10s\n", "encoding", "IoU>=0.5", "vs late", "heading err °",
               "vs late");
   const double late_found = rows[0].boxes ? static_cast<double>(rows[0].found) / rows[0].boxes : 0;
-  const double late_heading = Median(rows[0].heading_deg);
+  const double late_heading = cp::Percentile(rows[0].heading_deg, 0.5);
   for (const Row& r : rows) {
     const double found = r.boxes ? static_cast<double>(r.found) / r.boxes : 0.0;
-    const double heading = Median(r.heading_deg);
+    const double heading = cp::Percentile(r.heading_deg, 0.5);
     std::printf("%-10s %8.3f %9.2fx %14.1f %9.2fx\n", r.name, found,
                 late_found > 0 ? found / late_found : 0.0, heading,
                 late_heading > 0 ? heading / late_heading : 0.0);
