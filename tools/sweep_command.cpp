@@ -55,6 +55,7 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
     f.similarity = v.similarity, f.edge_similarity = v.edge_similarity;
     f.tcm_sampler = v.tcm_sampler, f.tcm_steps = v.tcm_steps, f.tcm_start = v.tcm_start;
     f.attackers = v.attackers;
+    if (!v.feature_frame.empty()) f.feature_frame = v.feature_frame;
   }
   return f;
 }

@@ -81,6 +81,10 @@ void ValidateVariant(const SweepVariant& v, std::size_t i,
   if (!v.similarity.empty()) calibration.similarity = v.similarity;
   if (!v.edge_similarity.empty()) calibration.edge_similarity = v.edge_similarity;
   calibration.Validate(source + ": field '" + field + "'");
+  if (!v.feature_frame.empty() && v.feature_frame != "ego" && v.feature_frame != "sender") {
+    throw MakeError(source, ": field '", field, ".feature_frame': expected ego | sender, got '",
+                    v.feature_frame, "'");
+  }
   // Sampling as TcmConfig::Validate checks it; what depends on the weights (t_start below their
   // T; steps up to t_start + 1 when only one of them is given here) is checked when they load.
   const std::vector<std::string>& samplers = tcm::Samplers();

@@ -42,6 +42,7 @@ struct SweepVariant {
   std::string tcm_sampler;      ///< codiff's sampler: ddim | ddpm ("": the weights')
   int tcm_steps = -1;           ///< codiff's sampling steps (-1: the weights')
   int tcm_start = -1;           ///< codiff's t_start (-1: the weights')
+  std::string feature_frame;    ///< where senders encode their maps: ego | sender ("": ego)
   std::vector<sim::AttackerConfig> attackers;  ///< added to each scenario's channel
   template <class A>
   void Serialize(A* a) {
@@ -53,6 +54,7 @@ struct SweepVariant {
     a->Visit("tcm_sampler", &tcm_sampler);
     a->Visit("tcm_steps", &tcm_steps);
     a->Visit("tcm_start", &tcm_start);
+    a->Visit("feature_frame", &feature_frame);
     a->Visit("attackers", &attackers);
   }
 };

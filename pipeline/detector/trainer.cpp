@@ -37,12 +37,16 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
   const float c = static_cast<float>(std::cos(angle) * scale);
   const float s = static_cast<float>(std::sin(angle) * scale);
   const float sign = flip ? -1.f : 1.f;
-  for (std::size_t i = 0; i < sample->x.size(); ++i) {
-    const float x = sample->x[i], y = sign * sample->y[i];
-    sample->x[i] = c * x - s * y;
-    sample->y[i] = s * x + c * y;
-    sample->z[i] *= static_cast<float>(scale);
-  }
+  // p -> A p with A = k R(angle) M (M mirrors y when flipped, k scales heights too).
+  auto turn_points = [&](std::vector<float>* px, std::vector<float>* py, std::vector<float>* pz) {
+    for (std::size_t i = 0; i < px->size(); ++i) {
+      const float x = (*px)[i], y = sign * (*py)[i];
+      (*px)[i] = c * x - s * y;
+      (*py)[i] = s * x + c * y;
+      (*pz)[i] *= static_cast<float>(scale);
+    }
+  };
+  turn_points(&sample->x, &sample->y, &sample->z);
   for (TrainingBox& b : sample->boxes) {
     const double x = b.box.center.x(), y = sign * b.box.center.y();
     b.box.center = {c * x - s * y, s * x + c * y, b.box.center.z() * scale};
@@ -55,12 +59,7 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
   // the ego's own frame (CooperativeSampling::feature_frame "ego", X the identity) stays in it.
   auto move_sender = [&](std::vector<float>* px, std::vector<float>* py, std::vector<float>* pz,
                          double* x_m, double* y_m, double* yaw) {
-    for (std::size_t i = 0; i < px->size(); ++i) {
-      const float x = (*px)[i], y = sign * (*py)[i];
-      (*px)[i] = c * x - s * y;
-      (*py)[i] = s * x + c * y;
-      (*pz)[i] *= static_cast<float>(scale);
-    }
+    turn_points(px, py, pz);
     const double x = *x_m, y = sign * *y_m;
     *x_m = c * x - s * y;
     *y_m = s * x + c * y;

@@ -1,5 +1,6 @@
 #include "pipeline/fusion/warp.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <vector>
@@ -67,7 +68,8 @@ torch::Tensor MoveObjectCells(const torch::Tensor& features,
   }
   std::vector<const ObjectMotion*> moving;
   for (const ObjectMotion& m : motions) {
-    if (m.shift.squaredNorm() > 0 && m.shift.allFinite() && m.box.center.allFinite()) {
+    if (m.shift.squaredNorm() > 0 && m.shift.allFinite() && m.box.center.allFinite() &&
+        m.box.size.allFinite()) {
       moving.push_back(&m);
     }
   }
@@ -90,18 +92,39 @@ torch::Tensor MoveObjectCells(const torch::Tensor& features,
   std::vector<std::uint8_t> touched(static_cast<std::size_t>(nx * ny), 0);
   const Eigen::Vector2d c(0.5 * (grid.x_min + grid.x_max), 0.5 * (grid.y_min + grid.y_max));
   const Eigen::Vector2d h(0.5 * (grid.x_max - grid.x_min), 0.5 * (grid.y_max - grid.y_min));
+  // Only cells within the circumcircle of a box grown by the margin, about its old or new
+  // centre, can be inside it: test those, read every other cell from where it is.
+  std::vector<std::uint8_t> near(static_cast<std::size_t>(nx * ny), 0);
+  for (const ObjectMotion* m : moving) {
+    const double r = std::hypot(0.5 * m->box.size.x() + margin_m, 0.5 * m->box.size.y() + margin_m);
+    for (const Eigen::Vector2d& at : {Eigen::Vector2d(m->box.center.head<2>()),
+                                      Eigen::Vector2d(m->box.center.head<2>() + m->shift)}) {
+      const auto first = [](double v, std::int64_t n) {
+        return static_cast<std::int64_t>(std::clamp(std::floor(v), 0.0, static_cast<double>(n)));
+      };
+      const std::int64_t x0 = first((at.x() - r - grid.x_min) / cell_x, nx);
+      const std::int64_t x1 = first((at.x() + r - grid.x_min) / cell_x + 1, nx);
+      const std::int64_t y0 = first((at.y() - r - grid.y_min) / cell_y, ny);
+      const std::int64_t y1 = first((at.y() + r - grid.y_min) / cell_y + 1, ny);
+      for (std::int64_t iy = y0; iy < y1; ++iy) {
+        std::fill(near.begin() + iy * nx + x0, near.begin() + iy * nx + x1, std::uint8_t{1});
+      }
+    }
+  }
   for (std::int64_t iy = 0; iy < ny; ++iy) {
     for (std::int64_t ix = 0; ix < nx; ++ix) {
       const Eigen::Vector2d p = centre(ix, iy);
       const std::size_t i = static_cast<std::size_t>(iy * nx + ix);
       Eigen::Vector2d read = p;
-      for (const ObjectMotion* m : moving) {
-        if (inside(m->box, m->box.center.head<2>(), p)) keep[i] = 0.0f, touched[i] = 1;
-      }
-      for (const ObjectMotion* m : moving) {
-        if (inside(m->box, m->box.center.head<2>() + m->shift, p)) {
-          read = p - m->shift, keep[i] = 1.0f, touched[i] = 1;
-          break;
+      if (near[i]) {
+        for (const ObjectMotion* m : moving) {
+          if (inside(m->box, m->box.center.head<2>(), p)) keep[i] = 0.0f, touched[i] = 1;
+        }
+        for (const ObjectMotion* m : moving) {
+          if (inside(m->box, m->box.center.head<2>() + m->shift, p)) {
+            read = p - m->shift, keep[i] = 1.0f, touched[i] = 1;
+            break;
+          }
         }
       }
       // grid_sample's normalised coordinates (align_corners false, as WarpToEgo).

@@ -256,5 +256,56 @@ TEST(MoveObjectCells, ATurnedBoxMovesAlongItsShiftAndStandingBoxesChangeNothing)
   EXPECT_THROW(MoveObjectCells(torch::zeros({g.ny, g.nx}), {}, g, 0.0), Error);
 }
 
+TEST(MoveObjectCells, EveryCellFollowsTheRuleForTurnedBoxesWithAMarginAcrossTheGridsEdge) {
+  // The rule, cell by cell: a cell inside a box's new place (grown by the margin) reads from its
+  // place before the move (zero off the grid), else one inside an old place is cleared, else it
+  // keeps its value. Shifts by whole cells, so that every read lands on a cell centre.
+  const FeatureGrid g = TestGrid();
+  const torch::Tensor f = torch::rand({1, g.ny, g.nx}) + 0.5;
+  const double margin = 0.4, cell = 0.8;
+  std::vector<ObjectMotion> motions(3);
+  motions[0].box.center << CellCentre(g, 1, 2), 0.0;  // across the low corner, moving in
+  motions[0].box.size = {4.5, 2.0, 1.5};
+  motions[0].box.yaw = 0.5;
+  motions[0].shift = {2 * cell, 1 * cell};
+  motions[1].box.center << CellCentre(g, 38, 20), 0.0;  // leaving across the +x edge
+  motions[1].box.size = {12.0, 2.5, 3.0};               // a bus, turned 120°
+  motions[1].box.yaw = 2.1;
+  motions[1].shift = {3 * cell, -2 * cell};
+  motions[2].box.center << CellCentre(g, 20, 10), 0.0;
+  motions[2].box.size = {1.8, 0.6, 1.7};  // a cyclist turned -60°
+  motions[2].box.yaw = -1.05;
+  motions[2].shift = {0.0, 4 * cell};
+  const torch::Tensor moved = MoveObjectCells(f, motions, g, margin);
+  const auto inside = [&](const Box3d& box, const Eigen::Vector2d& at, const Eigen::Vector2d& p) {
+    const Eigen::Vector2d local = Eigen::Rotation2Dd(-box.yaw) * (p - at);
+    return std::abs(local.x()) <= 0.5 * box.size.x() + margin &&
+           std::abs(local.y()) <= 0.5 * box.size.y() + margin;
+  };
+  int read = 0, cleared = 0;
+  for (std::int64_t iy = 0; iy < g.ny; ++iy) {
+    for (std::int64_t ix = 0; ix < g.nx; ++ix) {
+      const Eigen::Vector2d p = CellCentre(g, ix, iy);
+      double expected = f[0][iy][ix].item<double>();
+      bool was = false, is = false;
+      for (const ObjectMotion& m : motions) was = was || inside(m.box, m.box.center.head<2>(), p);
+      for (const ObjectMotion& m : motions) {
+        if (inside(m.box, m.box.center.head<2>() + m.shift, p)) {
+          const std::int64_t sx = ix - std::lround(m.shift.x() / cell);
+          const std::int64_t sy = iy - std::lround(m.shift.y() / cell);
+          const bool on = sx >= 0 && sx < g.nx && sy >= 0 && sy < g.ny;
+          expected = on ? f[0][sy][sx].item<double>() : 0.0;
+          is = true, ++read;
+          break;
+        }
+      }
+      if (!is && was) expected = 0.0, ++cleared;
+      EXPECT_NEAR(moved[0][iy][ix].item<double>(), expected, 1e-5) << ix << ", " << iy;
+    }
+  }
+  EXPECT_GT(read, 20);  // the boxes cover cells, so the rule was exercised
+  EXPECT_GT(cleared, 10);
+}
+
 }  // namespace
 }  // namespace codiff::pipeline::fusion
