@@ -151,11 +151,9 @@ namespace {
 void MoveIntoEgoFrame(std::vector<float>* x, std::vector<float>* y, double* x_m, double* y_m,
                       double* yaw) {
   const float c = static_cast<float>(std::cos(*yaw)), s = static_cast<float>(std::sin(*yaw));
-  const float tx = static_cast<float>(*x_m), ty = static_cast<float>(*y_m);
-  for (std::size_t i = 0; i < x->size(); ++i) {
-    const float px = (*x)[i], py = (*y)[i];
-    (*x)[i] = c * px - s * py + tx, (*y)[i] = s * px + c * py + ty;
-  }
+  Eigen::Matrix2f R;
+  R << c, -s, s, c;
+  MapPlanarPoints(R, Eigen::Vector2f(static_cast<float>(*x_m), static_cast<float>(*y_m)), x, y);
   *x_m = 0.0, *y_m = 0.0, *yaw = 0.0;
 }
 

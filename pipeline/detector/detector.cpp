@@ -16,6 +16,18 @@ namespace codiff::pipeline {
 
 namespace fs = std::filesystem;
 
+void MapPlanarPoints(const Eigen::Matrix2f& A, const Eigen::Vector2f& t, std::vector<float>* x,
+                     std::vector<float>* y) {
+  if (x->size() != y->size()) {
+    throw MakeError("planar points: ", x->size(), " x values but ", y->size(), " y values");
+  }
+  for (std::size_t i = 0; i < x->size(); ++i) {
+    const float px = (*x)[i], py = (*y)[i];
+    (*x)[i] = A(0, 0) * px + A(0, 1) * py + t.x();
+    (*y)[i] = A(1, 0) * px + A(1, 1) * py + t.y();
+  }
+}
+
 DetectorSample MakeSample(const lidar::PointCloud& cloud, double sensor_height) {
   DetectorSample s;
   s.x = cloud.x;

@@ -61,6 +61,11 @@ struct DetectorSample {
   std::vector<Sender> senders;
 };
 
+/// Moves points in the plane, in place: (x, y) → A (x, y) + t, heights untouched — a rigid move
+/// from one frame into another, or an augmentation's mirrored, scaled turn.
+void MapPlanarPoints(const Eigen::Matrix2f& A, const Eigen::Vector2f& t, std::vector<float>* x,
+                     std::vector<float>* y);
+
 /// The sweep's points in G. @param sensor_height m above the road.
 DetectorSample MakeSample(const lidar::PointCloud& cloud, double sensor_height);
 

@@ -38,13 +38,11 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
   const float s = static_cast<float>(std::sin(angle) * scale);
   const float sign = flip ? -1.f : 1.f;
   // p -> A p with A = k R(angle) M (M mirrors y when flipped, k scales heights too).
+  Eigen::Matrix2f A;
+  A << c, -s * sign, s, c * sign;
   auto turn_points = [&](std::vector<float>* px, std::vector<float>* py, std::vector<float>* pz) {
-    for (std::size_t i = 0; i < px->size(); ++i) {
-      const float x = (*px)[i], y = sign * (*py)[i];
-      (*px)[i] = c * x - s * y;
-      (*py)[i] = s * x + c * y;
-      (*pz)[i] *= static_cast<float>(scale);
-    }
+    MapPlanarPoints(A, Eigen::Vector2f::Zero(), px, py);
+    for (float& z : *pz) z *= static_cast<float>(scale);
   };
   turn_points(&sample->x, &sample->y, &sample->z);
   for (TrainingBox& b : sample->boxes) {

@@ -228,6 +228,23 @@ bool Inside(const Box3d& b, double x, double y, double z, double margin) {
          std::abs(z - b.center.z()) <= 0.5 * b.size.z() + margin;
 }
 
+TEST(Detector, PlanarPointsMoveByTheMapAndTheTranslation) {
+  // A quarter turn and a shift: (1, 0) → (0, 1) + t, (0, 2) → (−2, 0) + t; exact in float.
+  std::vector<float> x{1.f, 0.f}, y{0.f, 2.f};
+  Eigen::Matrix2f A;
+  A << 0.f, -1.f, 1.f, 0.f;
+  MapPlanarPoints(A, Eigen::Vector2f(3.f, -4.f), &x, &y);
+  EXPECT_EQ(x, (std::vector<float>{3.f, 1.f}));
+  EXPECT_EQ(y, (std::vector<float>{-3.f, -4.f}));
+  // A mirror about x with no shift flips y only.
+  A << 1.f, 0.f, 0.f, -1.f;
+  MapPlanarPoints(A, Eigen::Vector2f::Zero(), &x, &y);
+  EXPECT_EQ(x, (std::vector<float>{3.f, 1.f}));
+  EXPECT_EQ(y, (std::vector<float>{3.f, 4.f}));
+  std::vector<float> short_y{0.f};
+  EXPECT_THROW(MapPlanarPoints(A, Eigen::Vector2f::Zero(), &x, &short_y), codiff::Error);
+}
+
 TEST(Detector, AugmentationKeepsEveryPointInsideItsRotatedBox) {
   const DetectorSample original = SyntheticSample(42, 3);
   // The synthetic points of box k are the 300 points after the ground lattice, in box order.

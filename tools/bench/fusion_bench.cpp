@@ -193,12 +193,20 @@ int main(int argc, char** argv) {
     cp::SetDetectorThreads(threads);
     const cp::Detector detector = cp::Detector::Load(weights);
     const cp::Detector early = cp::Detector::Load(early_weights);
-    // The learnt layers' time does not depend on what they learnt: the detector with them as
-    // they start.
+    // The shipped weights of the methods with layers of their own (the TCM's time depends on
+    // its settings, e.g. residual decoding decodes two latents); without them the detector with
+    // those layers as they start (their time does not depend on what they learnt).
     Models models;
     models.detector = &detector, models.early = &early;
     std::map<std::string, std::unique_ptr<cp::Detector>>& learnt = models.learnt;
     for (const char* method : {"v2vnet", "v2xvit", "codiff"}) {
+      const std::string shipped =
+          std::string(CODIFF_SOURCE_DIR) + "/models/fusion_" + method + ".pt";
+      if (std::ifstream(shipped).good()) {
+        learnt[method] = std::make_unique<cp::Detector>(cp::Detector::Load(shipped));
+        std::printf("%s: weights %s\n", method, shipped.c_str());
+        continue;
+      }
       cp::DetectorConfig config = detector.config();
       config.trained_for = method;
       learnt[method] = std::make_unique<cp::Detector>(config, 1);
@@ -334,10 +342,19 @@ int main(int argc, char** argv) {
         cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
         const cf::StackedAgents stacked = cf::Stack(agents);
         const cp::tcm::ConditionSlots condition = tcm->MakeCondition(stacked.maps, stacked.masks);
+        // The codec as TcmLayers::Fuse runs it: the base alone, the agents' maps as one batch
+        // (one batch of all four was slower here: 16.2 against 11.8 ms); decoding as the
+        // weights say (residual: the sample's latent and the base's, in one batch).
+        const codiff::Stopwatch we;
         const torch::Tensor z = tcm->codec()->Encode(fused[1].unsqueeze(0));
+        (void)tcm->codec()->Encode(stacked.maps);
+        stage["TCM encode (base, agents)"].push_back(we.Milliseconds());
         const codiff::Stopwatch w;
         (void)tcm->denoiser()->forward(z, torch::full({1}, 100, torch::kInt64), condition);
         stage["denoiser call"].push_back(w.Milliseconds());
+        const codiff::Stopwatch wd;
+        (void)tcm->Decode(z, fused[1].unsqueeze(0), z);
+        stage["TCM decode"].push_back(wd.Milliseconds());
         const cp::tcm::TcmConfig trained = tcm->config();
         for (const char* sampler : {"ddim", "ddpm"}) {
           for (const int k : {1, 2, 4, 8, 10}) {
