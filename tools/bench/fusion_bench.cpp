@@ -341,13 +341,12 @@ int main(int argc, char** argv) {
         // The denoiser alone, once, and every sampler and step count of the paper's table.
         cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
         const cf::StackedAgents stacked = cf::Stack(agents);
-        const cp::tcm::ConditionSlots condition = tcm->MakeCondition(stacked.maps, stacked.masks);
-        // The codec as TcmLayers::Fuse runs it: the base alone, the agents' maps as one batch
-        // (one batch of all four was slower here: 16.2 against 11.8 ms); decoding as the
-        // weights say (residual: the sample's latent and the base's, in one batch).
+        // The codec as TcmLayers::Fuse runs it: the agents' maps as one batch (the condition),
+        // the base alone (one batch of all four was slower here: 16.2 against 11.8 ms); decoding
+        // as the weights say (residual: the sample's latent and the base's, in one batch).
         const codiff::Stopwatch we;
+        const cp::tcm::ConditionSlots condition = tcm->MakeCondition(stacked.maps, stacked.masks);
         const torch::Tensor z = tcm->codec()->Encode(fused[1].unsqueeze(0));
-        (void)tcm->codec()->Encode(stacked.maps);
         stage["TCM encode (base, agents)"].push_back(we.Milliseconds());
         const codiff::Stopwatch w;
         (void)tcm->denoiser()->forward(z, torch::full({1}, 100, torch::kInt64), condition);
