@@ -6,7 +6,8 @@
 // 100 ms, every method and aligner), PCM x TCM, relative-pose error before and after
 // calibration, cost per frame and message, AP against delay 0–400 ms (with a plot) and extreme
 // noise, and the ablations as sweeps over variants of the same episodes: PCM's similarity terms
-// and τ2, codiff's sampler × steps, every method under each attacker. Each study's jobs and merge
+// and τ2, codiff's sampler × steps, condition mode and compression rate (TCMs fine-tuned per
+// variant, models/ablations/), every method under each attacker. Each study's jobs and merge
 // are in DIR/STUDY/ (resumable: finished jobs are not rerun); DIR/paper.md, paper.json and
 // delay.png hold the tables.
 #include <algorithm>
@@ -172,6 +173,41 @@ std::vector<Study> Studies(const PaperFlags& f) {
     }
   }
   studies.push_back(sampler);
+  // (f) and (h): the TCM fine-tuned per variant from the shipped recipe's stage-2 checkpoint,
+  // every variant with the same steps (models/ablations/, recipes in docs/tcm.md). A missing
+  // file is named when the study's sweep is checked, before any job runs.
+  const auto tcm_weights = [](const std::string& condition, int tau) {
+    const std::string name = "ablations/tcm_" + condition + "_tau" + std::to_string(tau) + ".pt";
+    const std::string found = FindShippedWeights(name);
+    return found.empty() ? "models/" + name : found;
+  };
+  const std::vector<std::string> families{ShippedScenario("intersection.yaml"),
+                                          ShippedScenario("urban_grid.yaml")};
+  Study condition{"condition", "codiff's condition mode", base};
+  condition.sweep.scenarios = q ? scenarios(1) : families;
+  condition.sweep.noise = {0.4};
+  condition.sweep.delays_ms = {100};
+  condition.sweep.methods = {"codiff", "codiff-base"};
+  condition.sweep.aligners = {"pcm"};
+  for (const char* mode : {"concat", "add", "none"}) {
+    if (q && std::string(mode) == "add") continue;
+    pipeline::SweepVariant v = variant(mode);
+    v.fusion_weights["codiff"] = tcm_weights(mode, 32);
+    condition.sweep.variants.push_back(v);
+  }
+  studies.push_back(condition);
+  Study rate{"rate", "codiff's compression rate τ", base};
+  rate.sweep.scenarios = condition.sweep.scenarios;
+  rate.sweep.noise = {0.4};
+  rate.sweep.delays_ms = {100};
+  rate.sweep.methods = {"codiff", "codiff-base"};
+  rate.sweep.aligners = {"pcm"};
+  for (const int tau : q ? std::vector<int>{32, 64} : std::vector<int>{32, 16, 64}) {
+    pipeline::SweepVariant v = variant("tau" + std::to_string(tau));
+    v.fusion_weights["codiff"] = tcm_weights("concat", tau);
+    rate.sweep.variants.push_back(v);
+  }
+  studies.push_back(rate);
   Study attackers{"attackers", "Every method under each attacker", base};
   attackers.sweep.scenarios = scenarios(1);
   attackers.sweep.noise = {0.2};
@@ -693,6 +729,35 @@ void SamplerSections(const Study& study, const pipeline::SweepResult& r, const s
   (*json)["sampler"] = rows;
 }
 
+// (f) and (h): each variant a TCM of its own; codiff's and codiff-base's rows per variant.
+void TcmVariantSections(const Study& study, const pipeline::SweepResult& r,
+                        const std::string& title, const std::string& key, std::ostream& md,
+                        nlohmann::ordered_json* json) {
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  md << "\n## " << title << "; σ " << study.sweep.noise[0] << ", " << study.sweep.delays_ms[0]
+     << " ms (codiff-base: the variant's heads without sampling)\n";
+  VariantTable(r, study.sweep, "codiff", "pcm", {false, true}, md, &rows);
+  VariantTable(r, study.sweep, "codiff-base", "pcm", {}, md, &rows);
+  (*json)[key] = rows;
+}
+
+void ConditionSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+                       std::ostream& md, nlohmann::ordered_json* json) {
+  TcmVariantSections(study, r,
+                     "(f) codiff's condition: the agents' latents concatenated on the denoiser's "
+                     "input (concat, the paper's), their mask-weighted mean added to z_t (add), "
+                     "or none; each a TCM fine-tuned with the same steps",
+                     "condition", md, json);
+}
+
+void RateSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+                  std::ostream& md, nlohmann::ordered_json* json) {
+  TcmVariantSections(study, r,
+                     "(h) codiff's compression rate τ (latent channels = 192 / τ); each a TCM "
+                     "whose codec was trained anew for its τ, then the same steps",
+                     "rate", md, json);
+}
+
 // (k) Every method under each attacker.
 void AttackerSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
                       std::ostream& md, nlohmann::ordered_json* json) {
@@ -716,9 +781,10 @@ void AttackerSections(const Study& study, const pipeline::SweepResult& r, const 
 
 Sections SectionsOf(const std::string& id) {
   const std::map<std::string, Sections> writers{
-      {"main", MainSections},         {"delay", DelaySections},
-      {"extreme", ExtremeSections},   {"similarity", SimilaritySections},
-      {"tau2", Tau2Sections},         {"sampler", SamplerSections},
+      {"main", MainSections},           {"delay", DelaySections},
+      {"extreme", ExtremeSections},     {"similarity", SimilaritySections},
+      {"tau2", Tau2Sections},           {"sampler", SamplerSections},
+      {"condition", ConditionSections}, {"rate", RateSections},
       {"attackers", AttackerSections}};
   return writers.at(id);
 }
@@ -767,9 +833,8 @@ void RunPaper(const PaperFlags& flags) {
           "datasets:\n";
     for (const Family& f : kFamilies) md << "- `" << f.scenario << "`: " << f.stands_for << "\n";
     for (const Study& s : studies) SectionsOf(s.id)(s, results.at(s.id), flags.out, md, &json);
-    md << "\n## Not in this version\n\n(f) condition mode and (h) compression rate need a "
-          "fine-tune of the TCM per variant (`codiff train tcm`). Sampler × steps × t_start "
-          "for earlier weights are in docs/tcm.md.\n";
+    md << "\nSampler × steps × t_start for earlier weights, and the recipes of the ablations' "
+          "TCMs, are in docs/tcm.md.\n";
     int jobs = 0;
     double job_seconds = 0;
     for (const Study& s : studies) {
@@ -812,7 +877,8 @@ void AddPaperCommand(CLI::App* app) {
   CLI::App* cmd = app->add_subcommand(
       "paper",
       "CoDiff's study on the testbed: main table, PCM x TCM, delay, extreme noise, PCM's "
-      "similarity and tau2, sampler x steps, every method under each attacker");
+      "similarity and tau2, sampler x steps, condition mode, compression rate, every method "
+      "under each attacker");
   cmd->add_option("--out", flags->out, "folder for the studies' jobs and paper.md / .json / .png")
       ->required();
   cmd->add_flag("--quick", flags->quick,
@@ -824,9 +890,11 @@ void AddPaperCommand(CLI::App* app) {
       ->check(IntAtLeast(10));
   cmd->add_option("--studies", flags->studies,
                   "only these, comma-separated: main (a, c, pose error, i), delay (b), extreme "
-                  "(j), similarity (d), tau2 (e), sampler (g), attackers (k); default all")
+                  "(j), similarity (d), tau2 (e), condition (f), sampler (g), rate (h), "
+                  "attackers (k); default all")
       ->delimiter(',')
-      ->check(OneOf({"main", "delay", "extreme", "similarity", "tau2", "sampler", "attackers"}));
+      ->check(OneOf({"main", "delay", "extreme", "similarity", "tau2", "sampler", "condition",
+                     "rate", "attackers"}));
   cmd->callback([flags] { RunPaper(*flags); });
 }
 

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <memory>
 #include <string>
 
@@ -37,7 +38,15 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
   RunFlags f;
   f.scenario = job.scenario;
   f.weights = sweep.weights;
-  for (const auto& [method, file] : sweep.fusion_weights) {
+  // The sweep's weights, each replaced by the variant's for the same method.
+  std::map<std::string, std::string> fusion_weights = sweep.fusion_weights;
+  if (job.variant >= 0) {
+    for (const auto& [method, file] :
+         sweep.variants[static_cast<std::size_t>(job.variant)].fusion_weights) {
+      fusion_weights[method] = file;
+    }
+  }
+  for (const auto& [method, file] : fusion_weights) {
     f.fusion_weights.push_back(method + "=" + file);
   }
   f.frames = sweep.frames;

@@ -15,8 +15,9 @@
 // --delay-max, of a tick up to that much earlier), their maps fused before the heads
 // (pipeline/fusion/training.h). `train tcm` trains CoDiff's Time Calibration Module one stage at
 // a time (pipeline/tcm/tcm_trainer.h) over AttFuse's weights (default: the shipped ones): stage
-// ae makes weights trained for "codiff" with fresh TCM layers, diffusion and finetune continue
-// from the previous stage's (--init).
+// ae makes weights trained for "codiff" with fresh TCM layers (or, from a TCM's weights, trains
+// its codec anew for another --compression-rate), diffusion and finetune continue from the
+// previous stage's (--init).
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -148,12 +149,17 @@ void RunTrain(const TrainFlags& flags) {
   pipeline::DetectorConfig config = fusion ? pipeline::Detector::Load(init).config()
                                            : LoadConfigFile<pipeline::DetectorConfig>(flags.config);
   if (tcm) {
-    const bool fresh = stage == pipeline::tcm::TcmStage::kAutoencoder;
-    if (fresh && config.trained_for != "attfuse") {
+    // Stage ae starts a TCM over AttFuse's weights, or re-trains the codec of a TCM for another
+    // compression rate (an ablation variant: its layers of the same shape are kept, the
+    // denoiser's inner ones among them); the other stages continue the stage before.
+    const bool first = stage == pipeline::tcm::TcmStage::kAutoencoder;
+    const bool fresh = first && config.trained_for == "attfuse";
+    if (first && !fresh && config.trained_for != "codiff") {
       throw MakeError(init, ": weights trained for '", config.trained_for,
-                      "'; the TCM's base fusion is AttFuse (weights trained for attfuse)");
+                      "'; stage ae starts from AttFuse's (the TCM's base fusion, trained for "
+                      "attfuse) or from a TCM's (trained for codiff, another compression rate)");
     }
-    if (!fresh && config.trained_for != "codiff") {
+    if (!first && config.trained_for != "codiff") {
       throw MakeError(init, ": weights trained for '", config.trained_for, "'; stage ",
                       flags.tcm_stage,
                       " continues weights trained for codiff (the previous stage's)");

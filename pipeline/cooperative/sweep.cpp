@@ -67,6 +67,20 @@ bool IsFileNameWord(const std::string& name) {
   return name != "." && name != "..";
 }
 
+// method -> weights: a feature method each, naming a file that exists.
+void ValidateFusionWeights(const std::map<std::string, std::string>& weights,
+                           const std::string& source, const std::string& field) {
+  for (const auto& [m, file] : weights) {
+    const MethodInfo* info = FindCooperativeMethod(m);
+    if (info == nullptr || info->message != MessageKind::kFeatures) {
+      throw MakeError(source, ": field '", field, ".", m, "': not a feature method");
+    }
+    if (!fs::is_regular_file(file)) {
+      throw MakeError(source, ": field '", field, ".", m, "': no file '", file, "'");
+    }
+  }
+}
+
 // A variant's settings, each checked as the run would check it; attackers on every scenario.
 void ValidateVariant(const SweepVariant& v, std::size_t i,
                      const std::vector<sim::Scenario>& scenarios, const std::string& source) {
@@ -75,16 +89,15 @@ void ValidateVariant(const SweepVariant& v, std::size_t i,
     throw MakeError(source, ": field '", field, ".name': expected 1-64 of [A-Za-z0-9_.-], got '",
                     v.name, "'");
   }
-  calib::CalibrationConfig calibration;
+  // PCM's settings and the feature frame, checked by the runner's own rules.
+  CooperativeConfig runner;
+  calib::CalibrationConfig& calibration = runner.calibration;
   if (v.tau1 != -1) calibration.tau1 = v.tau1;
   if (v.tau2 != -1) calibration.tau2 = v.tau2;
   if (!v.similarity.empty()) calibration.similarity = v.similarity;
   if (!v.edge_similarity.empty()) calibration.edge_similarity = v.edge_similarity;
-  calibration.Validate(source + ": field '" + field + "'");
-  if (!v.feature_frame.empty() && v.feature_frame != "ego" && v.feature_frame != "sender") {
-    throw MakeError(source, ": field '", field, ".feature_frame': expected ego | sender, got '",
-                    v.feature_frame, "'");
-  }
+  if (!v.feature_frame.empty()) runner.feature_frame = v.feature_frame;
+  runner.Validate(source + ": field '" + field + "'");
   // Sampling as TcmConfig::Validate checks it; what depends on the weights (t_start below their
   // T; steps up to t_start + 1 when only one of them is given here) is checked when they load.
   const std::vector<std::string>& samplers = tcm::Samplers();
@@ -104,6 +117,7 @@ void ValidateVariant(const SweepVariant& v, std::size_t i,
                     ".tcm_steps': expected 1 .. tcm_start + 1 = ", v.tcm_start + 1, ", got ",
                     v.tcm_steps);
   }
+  ValidateFusionWeights(v.fusion_weights, source, field + ".fusion_weights");
   if (v.attackers.empty()) return;
   for (sim::Scenario scenario : scenarios) {  // a copy, to add the attackers to
     for (const sim::AttackerConfig& a : v.attackers) scenario.channel.attackers.push_back(a);
@@ -153,15 +167,7 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
                       CooperativeMethodNames(), ")");
     }
   }
-  for (const auto& [m, file] : s.fusion_weights) {
-    const MethodInfo* info = FindCooperativeMethod(m);
-    if (info == nullptr || info->message != MessageKind::kFeatures) {
-      throw MakeError(source, ": field 'fusion_weights." + m + "': not a feature method");
-    }
-    if (!fs::is_regular_file(file)) {
-      throw MakeError(source, ": field 'fusion_weights." + m + "': no file '", file, "'");
-    }
-  }
+  ValidateFusionWeights(s.fusion_weights, source, "fusion_weights");
   if (!s.weights.empty() && !fs::is_regular_file(s.weights)) {
     throw MakeError(source, ": field 'weights': no file '", s.weights, "'");
   }

@@ -44,6 +44,8 @@ struct SweepVariant {
   int tcm_start = -1;           ///< codiff's t_start (-1: the weights')
   std::string feature_frame;    ///< where senders encode their maps: ego | sender ("": ego)
   std::vector<sim::AttackerConfig> attackers;  ///< added to each scenario's channel
+  /// method -> weights, over the sweep's fusion_weights (a TCM fine-tuned per condition mode)
+  std::map<std::string, std::string> fusion_weights;
   template <class A>
   void Serialize(A* a) {
     a->Visit("name", &name, config::Presence::kRequired);
@@ -56,6 +58,7 @@ struct SweepVariant {
     a->Visit("tcm_start", &tcm_start);
     a->Visit("feature_frame", &feature_frame);
     a->Visit("attackers", &attackers);
+    a->Visit("fusion_weights", &fusion_weights);
   }
 };
 

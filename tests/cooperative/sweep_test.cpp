@@ -74,7 +74,12 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
   has(ErrorOf(with("  - {name: a, tcm_sampler: euler}\n")), "variants[0].tcm_sampler");
   has(ErrorOf(with("  - {name: a, tcm_steps: 0}\n")), "variants[0].tcm_steps");
   has(ErrorOf(with("  - {name: a, tcm_steps: 5, tcm_start: 3}\n")), "1 .. tcm_start + 1 = 4");
-  has(ErrorOf(with("  - {name: a, feature_frame: world}\n")), "variants[0].feature_frame");
+  has(ErrorOf(with("  - {name: a, feature_frame: world}\n")),
+      "'variants[0]': 'feature_frame': expected ego | sender");
+  has(ErrorOf(with("  - {name: a, fusion_weights: {late: a.pt}}\n")),
+      "'variants[0].fusion_weights.late': not a feature method");
+  has(ErrorOf(with("  - {name: a, fusion_weights: {codiff: /no/such/tcm.pt}}\n")),
+      "'variants[0].fusion_weights.codiff': no file '/no/such/tcm.pt'");
   // codiff's sampling set for a sweep without codiff.
   has(ErrorOf(with("  - {name: a, tcm_steps: 4}\n")), "has no codiff");
   // An attacker on an agent the scenario does not have.

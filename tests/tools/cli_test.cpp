@@ -160,6 +160,16 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
             "codiff: error: --png-frame: expected an integer >= 0, got -2\n");
   EXPECT_EQ(error_of({"train", "detector", "--out", Temp("t"), "--steps", "0"}),
             "codiff: error: --steps: expected an integer >= 1, got 0\n");
+  // Stage ae starts a TCM over AttFuse's weights or a TCM's, not over a bare detector's.
+  const std::string models = std::string(CODIFF_SOURCE_DIR) + "/models";
+  EXPECT_NE(error_of({"train", "tcm", "--stage", "ae", "--scenario", scenario, "--out", Temp("t"),
+                      "--init", models + "/pointpillars_cpu.pt"})
+                .find("; stage ae starts from AttFuse's (the TCM's base fusion"),
+            std::string::npos);
+  EXPECT_NE(error_of({"train", "tcm", "--stage", "diffusion", "--scenario", scenario, "--out",
+                      Temp("t"), "--init", models + "/fusion_attfuse.pt"})
+                .find("'attfuse'; stage diffusion continues weights trained for codiff"),
+            std::string::npos);
   EXPECT_EQ(error_of({"calib-bench", "--boxes", "q"}),
             "codiff: error: --boxes: expected gt | detector | both, got 'q'\n");
   EXPECT_EQ(error_of({"eval", "--detections", "a", "--gt", "b", "--sorting", "x"}),

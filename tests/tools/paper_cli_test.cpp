@@ -26,13 +26,14 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
        {"## (a) Main table", "## (c) PCM × TCM", "## Relative-pose error", "## (i) Cost",
         "## (b) AP@0.5 / AP@0.7 against delay", "## (j) Extreme noise", "![AP@0.5 against delay]",
         "## (d) PCM's graph similarity", "## (e) PCM's candidate distance",
-        "## (g) codiff's sampler × steps", "## (k) Every method under each",
+        "## (g) codiff's sampler × steps", "## (f) codiff's condition",
+        "## (h) codiff's compression rate", "## (k) Every method under each",
         "## AP@0.5 / AP@0.7 by distance from the ego"}) {
     EXPECT_NE(md.find(heading), std::string::npos) << heading;
   }
   for (const char* cell :
        {"| codiff + pcm |", "| late-mc + pcm |", "| none (ego only) |", "| nearest |",
-        "| no matching (aligner none) |", "| tau2_3 |", "| ddim_k4 |", "| ghost5 |"}) {
+        "| no matching (aligner none) |", "| tau2_3 |", "| ddim_k4 |", "| tau64 |", "| ghost5 |"}) {
     EXPECT_NE(md.find(cell), std::string::npos) << cell;
   }
   EXPECT_TRUE(fs::is_regular_file(out + "/delay.png"));
@@ -48,11 +49,22 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   EXPECT_EQ(j["tau2"].size(), 2u);
   EXPECT_EQ(j["sampler"].size(), 2u * 2u);
   EXPECT_EQ(j["attackers"].size(), 4u);
+  EXPECT_EQ(j["condition"].size(), 2u * 2u);  // (f), (h): two methods per variant
+  EXPECT_EQ(j["rate"].size(), 2u * 2u);
+  // Each variant's job ran on the variant's own TCM weights (its settings, not the sweep's text).
+  const nlohmann::json none_job = nlohmann::json::parse(
+      sim::ReadFileOrThrow(out + "/condition/jobs/intersection_none_d100_s21.json"));
+  std::string codiff_weights;
+  for (const nlohmann::json& setting : none_job.at("settings")) {
+    if (setting.at(0) == "fusion_weights.codiff") codiff_weights = setting.at(1);
+  }
+  EXPECT_NE(codiff_weights.find("models/ablations/tcm_none_tau32.pt"), std::string::npos)
+      << codiff_weights;
   EXPECT_FALSE(j["main_by_distance"].empty());
   EXPECT_FALSE(j["main_by_occlusion"].empty());
   EXPECT_EQ(j["attackers_by_distance"].size(), 4u);
-  for (const char* study :
-       {"main", "delay", "extreme", "similarity", "tau2", "sampler", "attackers"}) {
+  for (const char* study : {"main", "delay", "extreme", "similarity", "tau2", "sampler",
+                            "condition", "rate", "attackers"}) {
     EXPECT_TRUE(fs::is_regular_file(out + "/" + study + "/sweep.csv")) << study;
   }
   // Resumed: every job file is reused, and the numbers are the same.
