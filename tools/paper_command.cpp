@@ -196,12 +196,8 @@ std::vector<Study> Studies(const PaperFlags& f) {
     condition.sweep.variants.push_back(v);
   }
   studies.push_back(condition);
-  Study rate{"rate", "codiff's compression rate τ", base};
-  rate.sweep.scenarios = condition.sweep.scenarios;
-  rate.sweep.noise = {0.4};
-  rate.sweep.delays_ms = {100};
-  rate.sweep.methods = {"codiff", "codiff-base"};
-  rate.sweep.aligners = {"pcm"};
+  Study rate{"rate", "codiff's compression rate τ", condition.sweep};  // the same cells
+  rate.sweep.variants.clear();
   for (const int tau : q ? std::vector<int>{32, 64} : std::vector<int>{32, 16, 64}) {
     pipeline::SweepVariant v = variant("tau" + std::to_string(tau));
     v.fusion_weights["codiff"] = tcm_weights("concat", tau);

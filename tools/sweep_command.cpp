@@ -40,15 +40,6 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
   f.weights = sweep.weights;
   // The sweep's weights, each replaced by the variant's for the same method.
   std::map<std::string, std::string> fusion_weights = sweep.fusion_weights;
-  if (job.variant >= 0) {
-    for (const auto& [method, file] :
-         sweep.variants[static_cast<std::size_t>(job.variant)].fusion_weights) {
-      fusion_weights[method] = file;
-    }
-  }
-  for (const auto& [method, file] : fusion_weights) {
-    f.fusion_weights.push_back(method + "=" + file);
-  }
   f.frames = sweep.frames;
   f.seeds = {job.seed};  // a named episode: the merge pools episodes
   f.noise = sweep.noise;
@@ -65,6 +56,10 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
     f.tcm_sampler = v.tcm_sampler, f.tcm_steps = v.tcm_steps, f.tcm_start = v.tcm_start;
     f.attackers = v.attackers;
     if (!v.feature_frame.empty()) f.feature_frame = v.feature_frame;
+    for (const auto& [method, file] : v.fusion_weights) fusion_weights[method] = file;
+  }
+  for (const auto& [method, file] : fusion_weights) {
+    f.fusion_weights.push_back(method + "=" + file);
   }
   return f;
 }
