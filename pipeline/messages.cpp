@@ -16,7 +16,8 @@ const CooperativeFrame* FrameHistory::At(std::int64_t tick) const {
   return nullptr;
 }
 
-std::vector<Message> Receive(const FrameHistory& history, int ego_id, const sim::Channel& channel) {
+std::vector<Message> Receive(const FrameHistory& history, int ego_id, const sim::Channel& channel,
+                             const MessageSizes& sizes) {
   if (history.empty()) throw Error("Receive: no frames yet");
   const CooperativeFrame& now = history.Latest();
   const AgentFrame* ego = now.FindAgent(ego_id);
@@ -26,12 +27,15 @@ std::vector<Message> Receive(const FrameHistory& history, int ego_id, const sim:
     Message m;
     m.sender = sender.id;
     const double distance = (sender.lidar.position - ego->lidar.position).head<2>().norm();
-    m.transmission = channel.Send(sender.id, ego_id, now.tick, distance, [&](std::int64_t tick) {
-      const CooperativeFrame* then = history.At(tick);
-      const AgentFrame* data = then == nullptr ? nullptr : then->FindAgent(sender.id);
-      m.data = data;
-      return data == nullptr ? nullptr : &data->lidar;
-    });
+    m.transmission = channel.Send(
+        sender.id, ego_id, now.tick, distance,
+        [&](std::int64_t tick) {
+          const CooperativeFrame* then = history.At(tick);
+          const AgentFrame* data = then == nullptr ? nullptr : then->FindAgent(sender.id);
+          m.data = data;
+          return data == nullptr ? nullptr : &data->lidar;
+        },
+        sizes && sender.id != ego_id ? sizes(sender.id) : sim::MessageSize{});
     if (!m.transmission.delivered) m.data = nullptr;
     messages.push_back(m);
   };

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <deque>
+#include <functional>
 #include <vector>
 
 #include "pipeline/frames.h"
@@ -33,9 +34,14 @@ struct Message {
   const AgentFrame* data = nullptr;  ///< the sender's data of tick t - delay (when delivered)
 };
 
+/// What a sender's messages weigh on the channel's link model, by sender id.
+using MessageSizes = std::function<sim::MessageSize(int sender)>;
+
 /// Messages to the ego (agent id `ego_id`) at the latest tick of `history`, one per other agent
-/// of that tick, and the ego's own (possibly noisy, per_frame mode) pose as messages[0].
-std::vector<Message> Receive(const FrameHistory& history, int ego_id, const sim::Channel& channel);
+/// of that tick, and the ego's own (possibly noisy, per_frame mode) pose as messages[0]. With a
+/// link model on the channel, `sizes` says what each sender's messages weigh (null: nothing).
+std::vector<Message> Receive(const FrameHistory& history, int ego_id, const sim::Channel& channel,
+                             const MessageSizes& sizes = nullptr);
 
 /// @throws codiff::Error if the channel's longest delay does not fit in a recording of `frames`.
 void CheckDelayFits(const sim::Channel& channel, std::int64_t frames, const std::string& source);

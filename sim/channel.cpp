@@ -69,13 +69,52 @@ bool Channel::Lost(int sender, int receiver, std::int64_t tick) const {
   return rng.Uniform() < config_.loss;
 }
 
-int Channel::MaxDelayFrames() const {
-  const double frame_ms = frame_seconds_ * 1000.0;
-  if (config_.delay == "fixed" || config_.delay == "uniform") {
-    return static_cast<int>(std::floor(config_.delay_ms / frame_ms + 1e-9));
+double Channel::DelayMs(int sender, int receiver, std::int64_t tick) const {
+  if (config_.delay == "fixed") return config_.delay_ms;
+  if (config_.delay == "uniform") {
+    return StreamFor(config_.seed, "delay", tick, sender, receiver).Uniform() * config_.delay_ms;
   }
-  if (config_.delay == "binomial") return config_.binomial_n;
-  return 0;
+  if (config_.delay == "binomial") {
+    return DelayFrames(sender, receiver, tick) * frame_seconds_ * 1000.0;
+  }
+  return 0.0;
+}
+
+double Channel::TransmitMs(double bits) const {
+  return HasLink() ? bits / (config_.link_mbps * 1e3) : 0.0;  // Mbit/s = 1e3 bits per ms
+}
+
+int Channel::LinkPeriodFrames(double max_bits) const {
+  const double frames = TransmitMs(max_bits) / (frame_seconds_ * 1000.0);
+  return std::max(1, static_cast<int>(std::ceil(frames - 1e-9)));
+}
+
+int Channel::ArrivalAgeFrames(double delay_ms, double bits) const {
+  return static_cast<int>(
+      std::floor((delay_ms + TransmitMs(bits)) / (frame_seconds_ * 1000.0) + 1e-9));
+}
+
+bool Channel::SendsAt(int sender, int receiver, std::int64_t tick, int period) const {
+  if (period <= 1) return true;
+  const auto phase =
+      static_cast<std::int64_t>(Stream("link_phase", 0, sender, receiver).Uniform() * period);
+  return ((tick - phase) % period + period) % period == 0;
+}
+
+int Channel::MaxDelayFrames(double max_bits) const {
+  const double frame_ms = frame_seconds_ * 1000.0;
+  int frames = 0;
+  if (config_.delay == "fixed" || config_.delay == "uniform") {
+    frames = static_cast<int>(std::floor(config_.delay_ms / frame_ms + 1e-9));
+  }
+  if (config_.delay == "binomial") frames = config_.binomial_n;
+  if (!HasLink()) return frames;
+  // The slowest message: the longest delay and the largest message, which then waits up to a
+  // period for the sender's next send.
+  const double longest_ms = config_.delay == "binomial" ? config_.binomial_n * frame_ms
+                            : config_.delay == "none"   ? 0.0
+                                                        : config_.delay_ms;
+  return ArrivalAgeFrames(longest_ms, max_bits) + LinkPeriodFrames(max_bits) - 1;
 }
 
 }  // namespace codiff::sim
@@ -86,8 +125,8 @@ int Channel::ReplayFrames(const AttackerConfig& attacker) const {
   return static_cast<int>(std::floor(attacker.age_ms / (frame_seconds_ * 1000.0) + 1e-9));
 }
 
-int Channel::MaxAgeFrames() const {
-  int frames = MaxDelayFrames();
+int Channel::MaxAgeFrames(double max_bits) const {
+  int frames = MaxDelayFrames(max_bits);
   for (const AttackerConfig& a : config_.attackers) {
     if (a.kind == "replay") frames = std::max(frames, ReplayFrames(a));
   }

@@ -11,6 +11,14 @@
 //               frame t - k, while ground truth stays at t;
 //   loss        each message lost with a probability;
 //   range       messages from farther than the range never arrive;
+//   link        optional, link_mbps per sender -> receiver link: a message of B bits is on the
+//               air for B / link_mbps µs after the delay, so its age at the receiver is the delay
+//               plus that, in whole frames (rounded down, as the delay). The sender sends one
+//               message at a time: the newest data whenever the link is free, which for
+//               messages of up to B_max bits is every P = ceil(B_max / link_mbps / frame)
+//               frames (at a phase drawn once per run and link). The ego gets the newest message
+//               that has arrived: messages of boxes barely notice a 10 Mbit/s link, 88 Mbit
+//               feature maps are seconds old on it;
 //   attackers   faulty or adversarial senders (sim/attacker.h): the channel applies pose offsets,
 //               non-finite poses and replays here and marks the message with the attack, whose
 //               content part (ghost boxes and points, non-finite boxes and points) the receiving
@@ -20,6 +28,7 @@
 // result does not depend on the order in which messages are asked for.
 
 #include <cstdint>
+#include <functional>
 #include <string>
 
 #include "sim/random.h"
@@ -27,6 +36,14 @@
 #include "sim/world_state.h"
 
 namespace codiff::sim {
+
+/// What a sender's messages weigh on the link (ChannelConfig::link_mbps); ignored without one.
+struct MessageSize {
+  double max_bits = 0;  ///< the largest message the sender can make: sets its send period
+  /// The size of the message it makes of its data of a tick (null: every one max_bits).
+  std::function<double(std::int64_t tick)> bits_at;
+  double BitsAt(std::int64_t tick) const { return bits_at ? bits_at(tick) : max_bits; }
+};
 
 /// What the ego receives from one agent at one tick.
 struct Transmission {
@@ -38,6 +55,7 @@ struct Transmission {
   std::int64_t stamp = 0;  ///< the tick the message says its data is from
   int attacker = -1;       ///< index into ChannelConfig::attackers of the sender, or -1
   std::string attack;      ///< the attack applied to this message ("" = honest content)
+  double transmit_ms = 0;  ///< time on the link (0 without a link model)
 };
 
 class Channel {
@@ -54,11 +72,24 @@ class Channel {
   /// Whether a message is lost (range aside).
   bool Lost(int sender, int receiver, std::int64_t tick) const;
 
-  /// The largest delay this channel can produce, in frames.
-  int MaxDelayFrames() const;
+  /// The delay of a message of `sender` to `receiver` the link model adds its time on the air
+  /// to, in ms: drawn per message (the tick its data is from).
+  double DelayMs(int sender, int receiver, std::int64_t tick) const;
+
+  /// Whether the channel has a link model (ChannelConfig::link_mbps > 0).
+  bool HasLink() const { return config_.link_mbps > 0; }
+  /// Time on the link of a message of `bits` (0 without a link model).
+  double TransmitMs(double bits) const;
+  /// Frames between the messages a sender sends when its largest is `max_bits`: 1 without a
+  /// link model or when a message takes at most a frame.
+  int LinkPeriodFrames(double max_bits) const;
+
+  /// The largest age a message can have on arrival, in frames: the delay, and with a link model
+  /// the time on the air of a message of `max_bits` and the wait for the sender's next send.
+  int MaxDelayFrames(double max_bits = 0) const;
 
   /// Frames of history a receiver must keep: the largest delay or replay age.
-  int MaxAgeFrames() const;
+  int MaxAgeFrames(double max_bits = 0) const;
 
   /// The attacker entry (index into config().attackers) agent `agent` follows, or -1 when it is
   /// honest: the first entry that lists it or, for a `fraction` entry, whose draw (once per run
@@ -75,10 +106,10 @@ class Channel {
 
   /// Everything at once for sender -> receiver at tick `tick`: `pose_at` gives the sender's true
   /// pose at an earlier tick (or nullptr when there is no data that old); `distance` is the true
-  /// distance between the two now.
+  /// distance between the two now; `size`, what its messages weigh on the link model.
   template <typename PoseAt>
-  Transmission Send(int sender, int receiver, std::int64_t tick, double distance,
-                    PoseAt&& pose_at) const {
+  Transmission Send(int sender, int receiver, std::int64_t tick, double distance, PoseAt&& pose_at,
+                    const MessageSize& size = {}) const {
     Transmission t;
     if (config_.range > 0 && distance > config_.range) {
       t.reason = "out of range";
@@ -100,6 +131,11 @@ class Channel {
         return t;
       }
     }
+    if (sender != receiver && HasLink()) {
+      if (!NewestArrived(sender, receiver, tick, size, pose_at, &t)) return t;
+      if (t.attacker >= 0) Corrupt(sender, &t);
+      return t;
+    }
     t.delay_frames = sender == receiver ? 0 : DelayFrames(sender, receiver, tick);
     const PlanarPose* pose = pose_at(tick - t.delay_frames);
     if (pose == nullptr) {
@@ -120,6 +156,33 @@ class Channel {
   // Applies the pose part of a non-replay attack and names the attack on the message.
   void Corrupt(int sender, Transmission* t) const;
   int ReplayFrames(const AttackerConfig& attacker) const;
+  // The link model's send schedule: every period-th tick from the link's phase.
+  bool SendsAt(int sender, int receiver, std::int64_t tick, int period) const;
+  // Whole frames a message of `bits` with the delay `delay_ms` is old when it arrives.
+  int ArrivalAgeFrames(double delay_ms, double bits) const;
+
+  // With a link model: the newest message that has arrived by `tick`, the newest data first,
+  // delivered into `t`; false (with the reason) when none has.
+  template <typename PoseAt>
+  bool NewestArrived(int sender, int receiver, std::int64_t tick, const MessageSize& size,
+                     PoseAt&& pose_at, Transmission* t) const {
+    const int period = LinkPeriodFrames(size.max_bits);
+    const int oldest = MaxDelayFrames(size.max_bits);
+    for (int k = 0; k <= oldest; ++k) {
+      const std::int64_t data_tick = tick - k;
+      if (!SendsAt(sender, receiver, data_tick, period)) continue;
+      const PlanarPose* pose = pose_at(data_tick);
+      if (pose == nullptr) break;  // older data is not there either
+      const double bits = size.BitsAt(data_tick);
+      if (ArrivalAgeFrames(DelayMs(sender, receiver, data_tick), bits) > k) continue;
+      Deliver(*pose, sender, data_tick, false, t);
+      t->delay_frames = k;
+      t->transmit_ms = TransmitMs(bits);
+      return true;
+    }
+    t->reason = "no message arrived yet";
+    return false;
+  }
 
   ChannelConfig config_;
   double frame_seconds_;

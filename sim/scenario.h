@@ -317,8 +317,12 @@ struct ChannelConfig {
   double delay_ms = 0.0;       ///< fixed: the delay; uniform: the upper bound
   int binomial_n = 10;         ///< binomial: frames ~ B(n, p) (CoBEVFlow)
   double binomial_p = 0.3;
-  double loss = 0.0;        ///< probability that a message is lost
-  double range = 0.0;       ///< m, communication range (0 = unlimited)
+  double loss = 0.0;   ///< probability that a message is lost
+  double range = 0.0;  ///< m, communication range (0 = unlimited)
+  /// Mbit/s of each sender -> receiver link (0 = no link model: a message takes no time to
+  /// send). With a link a message of B bits takes B / link_mbps µs on the air after the
+  /// delay above, and the sender sends one message at a time (sim/channel.h).
+  double link_mbps = 0.0;
   std::int64_t seed = 303;  ///< the noise stream (CoAlign's test seed by default)
   /// Faulty and adversarial agents (sim/attacker.h: kinds, strengths, defaults); none by default.
   std::vector<AttackerConfig> attackers;
@@ -334,6 +338,7 @@ struct ChannelConfig {
     a->Visit("binomial_p", &binomial_p);
     a->Visit("loss", &loss);
     a->Visit("range", &range);
+    a->Visit("link_mbps", &link_mbps);
     a->Visit("seed", &seed);
     a->Visit("attackers", &attackers);
   }

@@ -7,7 +7,8 @@
 // calibration, cost per frame and message, AP against delay 0–400 ms (with a plot) and extreme
 // noise, and the ablations as sweeps over variants of the same episodes: PCM's similarity terms
 // and τ2, codiff's sampler × steps, condition mode and compression rate (TCMs fine-tuned per
-// variant, models/ablations/), every method under each attacker. Each study's jobs and merge
+// variant, models/ablations/), every method under each attacker; and, beyond the paper, AP
+// against a link's bandwidth (sim/channel.h's link model). Each study's jobs and merge
 // are in DIR/STUDY/ (resumable: finished jobs are not rerun); DIR/paper.md, paper.json and
 // delay.png hold the tables.
 #include <algorithm>
@@ -117,6 +118,24 @@ std::vector<Study> Studies(const PaperFlags& f) {
                                                      "fcooper-mc", "attfuse", "v2xvit",  "codiff"};
   delay.sweep.aligners = {"pcm"};
   studies.push_back(delay);
+  // Not in the paper: a link of limited bandwidth (sim/channel.h). A message's age is its delay
+  // plus its size over the bandwidth and a sender sends one at a time, so what sends most ages
+  // most; the same episodes for every bandwidth.
+  Study link{"link", "AP against the link's bandwidth", base};
+  link.sweep.scenarios = scenarios(1);
+  link.sweep.noise = {0.2};
+  link.sweep.delays_ms = {100};
+  link.sweep.methods = q ? std::vector<std::string>{"none", "late", "fcooper"}
+                         : std::vector<std::string>{"none",    "late",    "late-mc", "early",
+                                                    "fcooper", "attfuse", "codiff"};
+  link.sweep.aligners = {"pcm"};
+  for (const int mbps : q ? std::vector<int>{0, 100} : std::vector<int>{0, 1000, 100, 27}) {
+    pipeline::SweepVariant v;
+    v.name = mbps == 0 ? "unlimited" : std::to_string(mbps) + "Mbps";
+    v.link_mbps = mbps;
+    link.sweep.variants.push_back(v);
+  }
+  studies.push_back(link);
   Study extreme{"extreme", "Extreme noise with 400 ms delay", base};
   extreme.sweep.scenarios = q ? scenarios(1)
                               : std::vector<std::string>{ShippedScenario("intersection.yaml"),
@@ -680,6 +699,74 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
   (*json)["delay"] = delay_json;
 }
 
+// The link study: a row per method, a column per bandwidth (AP and the fused messages' mean age
+// on arrival), and the narrowest link against the unlimited one, paired on the same frames.
+void LinkSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+                  std::ostream& md, nlohmann::ordered_json* json) {
+  const pipeline::SweepConfig& sweep = study.sweep;
+  const double noise = sweep.noise[0];
+  const std::string& first = sweep.variants.front().name;
+  const std::string& last = sweep.variants.back().name;
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  md << "\n## AP@0.5 / AP@0.7 against the link's bandwidth (not in the paper): σ " << noise << ", "
+     << sweep.delays_ms[0]
+     << " ms delay, then each message's size over the bandwidth on the air, one message at a "
+        "time per link; (ms, n): the fused messages' mean age on arrival and how many the ego "
+        "fused per frame\n";
+  for (const std::string& scenario : sweep.scenarios) {
+    const SweepGroup* base = FindGroup(r, scenario, first);
+    md << "\n### " << Stem(scenario) << "\n\n| method | Mbit per message | ";
+    for (const pipeline::SweepVariant& v : sweep.variants) md << v.name << " | ";
+    md << last << " − " << first << " (AP@0.5; AP@0.7) |\n|---|---|";
+    for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
+    md << "\n";
+    for (const std::string& method : sweep.methods) {
+      const std::string aligner = method == "none" ? "-" : sweep.aligners[0];
+      const CooperativeRow* reference = base ? FindRow(*base, method, aligner, noise) : nullptr;
+      char size[32] = "–";
+      if (reference != nullptr && method != "none") {
+        std::snprintf(size, sizeof(size), "%.3f", reference->mbit_per_message);
+      }
+      md << "| " << CellName(method, aligner) << " | " << size << " | ";
+      nlohmann::ordered_json cells = nlohmann::ordered_json::array();
+      for (const pipeline::SweepVariant& v : sweep.variants) {
+        const SweepGroup* g = FindGroup(r, scenario, v.name);
+        const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
+        md << Ap(row);
+        if (row != nullptr && method != "none") {
+          char age[48];
+          std::snprintf(age, sizeof(age), " (%.0f ms, %.2f)", row->age_ms, row->messages_per_frame);
+          md << age;
+        }
+        md << " | ";
+        if (row != nullptr) {
+          cells.push_back({{"variant", v.name},
+                           {"link_mbps", v.link_mbps},
+                           {"ap50", row->ap50},
+                           {"ap70", row->ap70},
+                           {"age_ms", row->age_ms},
+                           {"messages_per_frame", row->messages_per_frame},
+                           {"mbit_per_message", row->mbit_per_message}});
+        }
+      }
+      const SweepGroup* narrow = FindGroup(r, scenario, last);
+      std::optional<pipeline::ApInterval> d50, d70;
+      if (base != nullptr && narrow != nullptr) {
+        const pipeline::CooperativeTally::CellKey key{method, aligner, noise};
+        d50 = PairedDifference(*narrow, key, *base, key, 0.5);
+        d70 = PairedDifference(*narrow, key, *base, key, 0.7);
+      }
+      md << DifferenceCell(d50, d70) << " |\n";
+      rows.push_back({{"scenario", Stem(scenario)},
+                      {"method", method},
+                      {"aligner", aligner},
+                      {"noise", noise},
+                      {"cells", cells}});
+    }
+  }
+  (*json)["link"] = rows;
+}
+
 // (j) Extreme noise.
 void ExtremeSections(const Study& extreme, const pipeline::SweepResult& er, const std::string&,
                      std::ostream& md, nlohmann::ordered_json* json) {
@@ -781,7 +868,7 @@ Sections SectionsOf(const std::string& id) {
       {"extreme", ExtremeSections},     {"similarity", SimilaritySections},
       {"tau2", Tau2Sections},           {"sampler", SamplerSections},
       {"condition", ConditionSections}, {"rate", RateSections},
-      {"attackers", AttackerSections}};
+      {"attackers", AttackerSections},  {"link", LinkSections}};
   return writers.at(id);
 }
 
@@ -887,10 +974,10 @@ void AddPaperCommand(CLI::App* app) {
   cmd->add_option("--studies", flags->studies,
                   "only these, comma-separated: main (a, c, pose error, i), delay (b), extreme "
                   "(j), similarity (d), tau2 (e), condition (f), sampler (g), rate (h), "
-                  "attackers (k); default all")
+                  "attackers (k), link (AP against bandwidth); default all")
       ->delimiter(',')
       ->check(OneOf({"main", "delay", "extreme", "similarity", "tau2", "sampler", "condition",
-                     "rate", "attackers"}));
+                     "rate", "attackers", "link"}));
   cmd->callback([flags] { RunPaper(*flags); });
 }
 

@@ -1,5 +1,5 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
-//            [--noise 0,0.2,0.4] [--delay MS]
+//            [--noise 0,0.2,0.4] [--delay MS] [--link MBIT_PER_S]
 //            [--methods none,late,late-mc,early,fcooper,fcooper-mc,attfuse,coalign,v2vnet,
 //                       v2xvit,codiff,codiff-base]
 //            [--aligners none,pcm,coalign,roco] [--tcm-sampler ddim|ddpm] [--tcm-steps K]
@@ -22,6 +22,7 @@
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/frame_source.h"
+#include "sim/config_io.h"
 #include "sim/error.h"
 #include "sim/files.h"
 #include "sim/progress.h"
@@ -60,6 +61,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     scenario.channel.delay = flags.delay_ms > 0 ? "fixed" : "none";
     scenario.channel.delay_ms = flags.delay_ms;
   }
+  if (flags.link_mbps >= 0) scenario.channel.link_mbps = flags.link_mbps;
   AddAttacks(flags.attacks, &scenario.channel);
   for (const sim::AttackerConfig& a : flags.attackers) scenario.channel.attackers.push_back(a);
   sim::Validate(scenario);
@@ -196,10 +198,14 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     }
     if (progress) progress->Finish();
   }
-  char channel[160];
-  std::snprintf(channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g",
-                scenario.channel.mode.c_str(), scenario.channel.noise.c_str(),
-                scenario.channel.delay.c_str(), scenario.channel.delay_ms, scenario.channel.loss);
+  char channel[200];
+  std::snprintf(
+      channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g%s",
+      scenario.channel.mode.c_str(), scenario.channel.noise.c_str(), scenario.channel.delay.c_str(),
+      scenario.channel.delay_ms, scenario.channel.loss,
+      scenario.channel.link_mbps > 0
+          ? (", link " + config::FormatDouble(scenario.channel.link_mbps) + " Mbit/s").c_str()
+          : "");
   std::string attackers;
   for (const sim::AttackerConfig& a : scenario.channel.attackers) {
     attackers += "; attacker " + a.kind;
@@ -280,6 +286,10 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--noise", flags->noise, "pose-noise levels sigma_t m = sigma_r deg")
       ->delimiter(',');
   cmd->add_option("--delay", flags->delay_ms, "fixed delay in ms (default: the scenario's channel)")
+      ->check(NonNegativeReal());
+  cmd->add_option("--link", flags->link_mbps,
+                  "Mbit/s of each link: a message's age adds its size / bandwidth, and a sender "
+                  "sends one at a time (0: no link model; default: the scenario's channel)")
       ->check(NonNegativeReal());
   cmd->add_option("--methods", flags->methods,
                   "comma-separated, of " + pipeline::CooperativeMethodNames() +

@@ -24,6 +24,7 @@ struct RunFlags {
   std::vector<std::int64_t> seeds;
   std::vector<double> noise{0.0, 0.2, 0.4};
   double delay_ms = -1;
+  double link_mbps = -1;  ///< the channel's link model, Mbit/s (-1: the scenario's; 0: none)
   std::vector<std::string> methods{"none", "late", "early"};
   std::vector<std::string> aligners{"none", "pcm"};
   int ego = 0;

@@ -56,6 +56,7 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
     f.tcm_sampler = v.tcm_sampler, f.tcm_steps = v.tcm_steps, f.tcm_start = v.tcm_start;
     f.attackers = v.attackers;
     if (!v.feature_frame.empty()) f.feature_frame = v.feature_frame;
+    f.link_mbps = v.link_mbps;
     for (const auto& [method, file] : v.fusion_weights) fusion_weights[method] = file;
   }
   for (const auto& [method, file] : fusion_weights) {

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 
+#include "lidar/sensor_model.h"
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/ground_truth.h"
@@ -42,7 +43,74 @@ std::optional<Box3d> OwnVehicle(const CooperativeFrame& frame, const AgentFrame&
   return std::nullopt;
 }
 
+// The largest sweep any agent's sensor makes: rings x columns points.
+double MaxSweepPoints(const sim::Scenario& scenario) {
+  const lidar::SensorModel vehicle = lidar::MakeSensor(scenario.lidar.vehicle, "lidar.vehicle");
+  const lidar::SensorModel rsu = lidar::MakeSensor(scenario.lidar.rsu, "lidar.rsu");
+  return std::max(static_cast<double>(vehicle.rings()) * vehicle.columns,
+                  static_cast<double>(rsu.rings()) * rsu.columns);
+}
+
 }  // namespace
+
+bool CooperativeRunner::LinkGroup::Has(const std::string& method) const {
+  return std::find(methods.begin(), methods.end(), method) != methods.end();
+}
+
+std::vector<std::string> CooperativeRunner::LinkGroup::FeatureMethods() const {
+  std::vector<std::string> out;
+  for (const std::string& m : methods) {
+    if (FindCooperativeMethod(m)->message == MessageKind::kFeatures) out.push_back(m);
+  }
+  return out;
+}
+
+// One group without a link model; with one, a group per weight of message: boxes, points (each
+// message its own size), and per size of feature map (every map of a method the same size,
+// found by encoding a sweep of one point once).
+std::vector<CooperativeRunner::LinkGroup> CooperativeRunner::LinkGroupsOf(
+    const Detector& detector, const std::map<std::string, const Detector*>& feature,
+    const sim::Scenario& scenario, const CooperativeConfig& config) {
+  config.Validate("cooperative config");
+  const LinkGroup all{"all", config.methods};
+  if (scenario.channel.link_mbps <= 0) return {all};
+  std::vector<LinkGroup> groups;
+  const auto join = [&groups](const std::string& name, MessageKind kind, double max_bits,
+                              const std::string& method) {
+    auto g = std::find_if(groups.begin(), groups.end(),
+                          [&](const LinkGroup& x) { return x.name == name; });
+    if (g == groups.end()) {
+      groups.push_back({name, {}, kind, max_bits, kind == MessageKind::kFeatures ? max_bits : 0});
+      g = groups.end() - 1;
+    }
+    g->methods.push_back(method);
+  };
+  // A map is as large as the grid whatever the sweep: one point in front of the sensor.
+  lidar::PointCloud one;
+  one.Add(5.0f, 0.0f, 0.0f, 0.5f, 0, 0.0f, -1);
+  const DetectorSample probe = MakeSample(one, 1.8);
+  for (const std::string& m : config.methods) {
+    const MessageKind kind = FindCooperativeMethod(m)->message;
+    if (kind == MessageKind::kBoxes) {
+      join("boxes", kind,
+           static_cast<double>(kBitsPerBox) * detector.config().postprocess.max_detections, m);
+    } else if (kind == MessageKind::kPoints) {
+      join("points", kind, static_cast<double>(kBitsPerPoint) * MaxSweepPoints(scenario), m);
+    } else if (kind == MessageKind::kFeatures) {
+      const auto it = feature.find(m);
+      const Detector& d = it == feature.end() ? detector : *it->second;
+      const fusion::FeatureMap map = fusion::EncodeAgent(d, probe, fusion::FusesScales(m));
+      const double bits = static_cast<double>(fusion::MessageBits(m, map));
+      if (!(bits > 0)) throw MakeError("cooperative run: no size of '", m, "''s feature map");
+      join("features " + std::to_string(static_cast<std::int64_t>(bits)), kind, bits, m);
+    }
+  }
+  if (groups.empty()) return {all};  // ego-only: nothing is sent
+  if (std::count(config.methods.begin(), config.methods.end(), "none") > 0) {
+    groups.front().methods.insert(groups.front().methods.begin(), "none");
+  }
+  return groups;
+}
 
 void CooperativeConfig::Validate(const std::string& source) const {
   auto require = [&](bool ok, const char* field, const std::string& expectation) {
@@ -75,7 +143,8 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
       feature_(std::move(feature)),
       scenario_(scenario),
       config_(config),
-      history_capacity_(static_cast<std::size_t>(HistoryTicks()) + 1),  // needs config_ only
+      link_groups_(LinkGroupsOf(detector_, feature_, scenario_, config_)),
+      history_capacity_(static_cast<std::size_t>(HistoryTicks()) + 1),  // needs link_groups_
       history_(history_capacity_) {
   config.Validate("cooperative config");
   for (const std::string& m : config.methods) {
@@ -129,15 +198,18 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   ++tally_.frames;
 }
 
+// With a link model each group of methods receives its own messages (their ages differ).
 void CooperativeRunner::RunLevel(double noise, const Tick& tick) {
-  Level level = Receive(noise, tick);
-  if (Wants("none")) Score({"none", "-", noise}, level, *tick.ego_boxes);
-  if (!WantsMessages()) return;
-  for (const auto& [aligner_name, aligner] : aligners_) {
-    Calibrate(aligner_name, *aligner, &level);
-    Place(aligner_name, &level);
-    for (const std::string& method : config_.methods) {
-      if (method != "none") Fuse(method, aligner_name, level);
+  for (const LinkGroup& group : link_groups_) {
+    Level level = Receive(noise, tick, group, &group == &link_groups_.front());
+    if (group.Has("none")) Score({"none", "-", noise}, level, *tick.ego_boxes);
+    if (!WantsMessages()) return;
+    for (const auto& [aligner_name, aligner] : aligners_) {
+      Calibrate(aligner_name, *aligner, &level);
+      Place(aligner_name, &level);
+      for (const std::string& method : group.methods) {
+        if (method != "none") Fuse(method, aligner_name, level);
+      }
     }
   }
 }
@@ -224,7 +296,8 @@ CooperativeRunner::Tick CooperativeRunner::PrepareTick() const {
 // Receive: the messages the channel delivers at this noise level with what their senders put in
 // them (boxes, sweep, feature maps, each as attacked); the defence's first stage refuses some
 // where they enter, before any aligner sees them.
-CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& tick) {
+CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& tick,
+                                                    const LinkGroup& group, bool primary) {
   const CooperativeFrame& now = history_.Latest();
   const AgentFrame& ego = *tick.ego;
   sim::ChannelConfig channel_config = scenario_.channel;
@@ -234,11 +307,17 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
   Level level;
   level.noise = noise;
   level.tick = &tick;
-  level.messages = pipeline::Receive(history_, ego.id, channel);
+  level.group = &group;
+  level.primary = primary;
+  MessageSizes sizes;
+  if (channel.HasLink()) sizes = [&](int sender) { return SizeOf(group, sender); };
+  level.messages = pipeline::Receive(history_, ego.id, channel, sizes);
   level.ego_pose = level.messages[0].transmission.noisy_pose;
   if (!WantsMessages()) return level;
   MessageGuard& guard =
-      guards_.try_emplace(noise, config_.defence, channel.MaxDelayFrames(), channel_config.range)
+      guards_
+          .try_emplace({noise, group.name}, config_.defence, channel.MaxDelayFrames(group.max_bits),
+                       channel_config.range)
           .first->second;
   for (std::size_t i = 1; i < level.messages.size(); ++i) {
     const Message& m = level.messages[i];
@@ -267,6 +346,28 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
   return level;
 }
 
+// What a sender's messages of the group weigh: its detections of the tick, its sweep, or the
+// group's map (with the largest the sender can make, which sets how often it sends).
+sim::MessageSize CooperativeRunner::SizeOf(const LinkGroup& group, int sender) const {
+  sim::MessageSize size;
+  size.max_bits = group.max_bits;
+  if (group.kind == MessageKind::kBoxes) {
+    size.bits_at = [this, sender, &group](std::int64_t tick) {
+      const auto d = detections_.find(tick);
+      if (d == detections_.end() || d->second.count(sender) == 0) return group.max_bits;
+      return static_cast<double>(kBitsPerBox * d->second.at(sender).size());
+    };
+  } else if (group.kind == MessageKind::kPoints) {
+    size.bits_at = [this, sender, &group](std::int64_t tick) {
+      const CooperativeFrame* frame = history_.At(tick);
+      const AgentFrame* agent = frame == nullptr ? nullptr : frame->FindAgent(sender);
+      if (agent == nullptr) return group.max_bits;
+      return static_cast<double>(kBitsPerPoint * agent->cloud.size());
+    };
+  }
+  return size;
+}
+
 // The feature maps a sender puts in its message, by method (each encoded as the ego's own map
 // of the method was, with the scales or without). With feature_frame "sender" an honest sender's
 // maps are the ones it computed at its tick and a corrupted sweep is encoded as sent. With "ego"
@@ -292,7 +393,7 @@ void CooperativeRunner::EncodeMaps(const Level& level, Sender* sender) const {
     sample = MakeSample(*sender->content.cloud, SensorHeight(*m.data));
   }
   std::map<std::pair<const Detector*, bool>, fusion::FeatureMap> passes;
-  for (const std::string& method : FeatureMethods()) {
+  for (const std::string& method : level.group->FeatureMethods()) {
     fusion::FeatureMap& map = sender->maps[method];
     const Detector& d = FeatureDetector(method);
     const bool scales = level.tick->ego_maps->at(method).has_scales();
@@ -323,7 +424,8 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
                             level->ego_then.count(captured) != 0;
     groups[at_capture ? captured : now].push_back(k);
   }
-  PoseErrors& errors = tally_.pose_errors[{name, level->noise}];
+  PoseErrors unreported;  // another link group's: the first group's senders are counted
+  PoseErrors& errors = level->primary ? tally_.pose_errors[{name, level->noise}] : unreported;
   for (const auto& [captured, members] : groups) {
     const bool then = captured != now;
     const sim::PlanarPose& ego_pose = then ? level->ego_then.at(captured).first : level->ego_pose;
@@ -357,7 +459,8 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
 // Place: the defence's second stage judges each sender at its calibrated pose against the ego's
 // free space, and gives the pose to place it with and the boxes and points it keeps.
 void CooperativeRunner::Place(const std::string& aligner, Level* level) {
-  DefenceStats& stats = tally_.defence[{aligner, level->noise}];
+  DefenceStats unreported;
+  DefenceStats& stats = level->primary ? tally_.defence[{aligner, level->noise}] : unreported;
   for (const auto& [attacked, reason] : level->refused) stats.Count(attacked, reason);
   const FreeSpaceMap* free_space = level->tick->free_space ? &*level->tick->free_space : nullptr;
   const bool defend = config_.defence.enabled() && free_space != nullptr;
@@ -408,8 +511,8 @@ std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, bool comp
       boxes = &moved.back();
     }
     placed.push_back({s.placement->pose, boxes});
-    cost->bits += static_cast<double>(kBitsPerBox * s.placement->screening.boxes.size());
-    ++cost->messages;
+    CountMessage(*s.message, static_cast<double>(kBitsPerBox * s.placement->screening.boxes.size()),
+                 cost);
   }
   return LateFusion(level.ego_pose, *level.tick->ego_boxes, placed, detector_.config().postprocess);
 }
@@ -436,7 +539,12 @@ std::vector<Detection> CooperativeRunner::Compensated(const Sender& s) const {
 
 int CooperativeRunner::HistoryTicks() const {
   const bool compensates = Wants("late-mc") || Wants("fcooper-mc");
-  return sim::Channel(scenario_.channel).MaxAgeFrames() + (compensates ? 1 : 0);
+  const sim::Channel channel(scenario_.channel);
+  int oldest = channel.MaxAgeFrames();
+  for (const LinkGroup& g : link_groups_) {
+    oldest = std::max(oldest, channel.MaxAgeFrames(g.max_bits));
+  }
+  return oldest + (compensates ? 1 : 0);
 }
 
 std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost* cost) const {
@@ -444,8 +552,8 @@ std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
     clouds.push_back({s.placement->pose, s.placement->screening.cloud});
-    cost->bits += static_cast<double>(kBitsPerPoint * s.placement->screening.cloud->size());
-    ++cost->messages;
+    CountMessage(*s.message,
+                 static_cast<double>(kBitsPerPoint * s.placement->screening.cloud->size()), cost);
   }
   const AgentFrame& ego = *level.tick->ego;
   const DetectorSample sample =
@@ -462,7 +570,7 @@ std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost
 std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method,
                                                        const Level& level, CellCost* cost) {
   std::vector<fusion::PlacedMap> maps;
-  std::vector<int> senders;
+  std::vector<const Message*> senders;
   std::vector<fusion::FeatureMap> moved;  // fcooper-mc's maps, their moving objects moved to now
   moved.reserve(level.senders.size());
   for (const Sender& s : level.senders) {
@@ -489,7 +597,7 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
     maps.push_back({map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
                     s.message->transmission.delay_frames * scenario_.sumo.step,
                     s.message->data->kind == sim::AgentKind::kRsu});
-    senders.push_back(s.message->sender);
+    senders.push_back(s.message);
   }
   std::vector<std::string> refused;
   const AgentFrame& ego = *level.tick->ego;
@@ -500,14 +608,21 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
   GroundToLidar(SensorHeight(ego), &boxes);
   for (std::size_t i = 0; i < maps.size(); ++i) {
     if (refused[i].empty()) {
-      cost->bits += static_cast<double>(fusion::MessageBits(method, *maps[i].map)),
-          ++cost->messages;
-    } else if (logged_.insert({senders[i], refused[i]}).second) {
-      std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[i],
+      CountMessage(*senders[i], static_cast<double>(fusion::MessageBits(method, *maps[i].map)),
+                   cost);
+    } else if (logged_.insert({senders[i]->sender, refused[i]}).second) {
+      std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[i]->sender,
                    refused[i].c_str());
     }
   }
   return boxes;
+}
+
+// A fused message's size and its age on arrival (delay and time on the link, in whole frames).
+void CooperativeRunner::CountMessage(const Message& m, double bits, CellCost* cost) const {
+  cost->bits += bits;
+  cost->age_ms += m.transmission.delay_frames * scenario_.sumo.step * 1000.0;
+  ++cost->messages;
 }
 
 // Score: the boxes, less the ego's own body, against the ground truth of tick t.

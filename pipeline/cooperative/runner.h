@@ -26,6 +26,7 @@
 #include "pipeline/cooperative/attacks.h"
 #include "pipeline/cooperative/defence.h"
 #include "pipeline/cooperative/free_space.h"
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/tally.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/evaluator.h"
@@ -73,8 +74,10 @@ struct CooperativeRow {
   std::map<std::string, int> fallback_reasons;
   DefenceStats defence;  ///< messages used and refused (the same for every method)
   double fuse_ms = 0;    ///< the ego's fusion work per frame: placing, fusing, the heads, NMS
-  double mbit_per_message = 0;  ///< mean size of a fused message (methods.h: what counts)
-  BoxErrors box_errors;         ///< of the output boxes at IoU 0.5, in the ego's L
+  double mbit_per_message = 0;    ///< mean size of a fused message (methods.h: what counts)
+  double age_ms = 0;              ///< mean age of a fused message on arrival: delay + link, frames
+  double messages_per_frame = 0;  ///< messages fused per ego-frame
+  BoxErrors box_errors;           ///< of the output boxes at IoU 0.5, in the ego's L
   ApInterval ap50_interval, ap70_interval;  ///< episode bootstrap (with >= 2 episodes)
   /// AP per distance bucket from the ego (EvalOptions::distance_edges) at IoU 0.3, 0.5, 0.7.
   std::vector<ApRow> by_distance;
@@ -181,10 +184,25 @@ class CooperativeRunner {
     bool attacked() const { return !message->transmission.attack.empty(); }
     bool placed() const { return placement && placement->reason.empty(); }
   };
-  /// One noise level of the current tick.
+  /// Methods that receive the same messages. Without a link model on the channel one group
+  /// holds every method; with one, a message's age depends on its size, so the methods are
+  /// grouped by what their messages weigh: boxes, points, each size of feature map.
+  struct LinkGroup {
+    std::string name;                          ///< "all", "boxes", "points" or "features N" (bits)
+    std::vector<std::string> methods;          ///< config order; "none" goes with the first group
+    MessageKind kind = MessageKind::kNothing;  ///< kNothing: "all"
+    double max_bits = 0;      ///< the largest message of any agent: the link's send period
+    double feature_bits = 0;  ///< a feature group's map, every message the same
+    bool Has(const std::string& method) const;
+    std::vector<std::string> FeatureMethods() const;  ///< of the runner's, in the group
+  };
+  /// One noise level of the current tick, as one link group receives it.
   struct Level {
     double noise = 0;
     const Tick* tick = nullptr;
+    const LinkGroup* group = nullptr;
+    /// The first group: its calibrations are the pose errors and defence counts reported.
+    bool primary = true;
     std::vector<Message> messages;  ///< [0]: the ego's own
     sim::PlanarPose ego_pose;       ///< believed
     /// The ego's believed and true poses at each tick a delayed sender captured its message.
@@ -204,7 +222,12 @@ class CooperativeRunner {
   void Forget();
   Tick PrepareTick() const;
   void RunLevel(double noise, const Tick& tick);
-  Level Receive(double noise, const Tick& tick);
+  Level Receive(double noise, const Tick& tick, const LinkGroup& group, bool primary);
+  sim::MessageSize SizeOf(const LinkGroup& group, int sender) const;
+  static std::vector<LinkGroup> LinkGroupsOf(const Detector& detector,
+                                             const std::map<std::string, const Detector*>& feature,
+                                             const sim::Scenario& scenario,
+                                             const CooperativeConfig& config);
   void EncodeMaps(const Level& level, Sender* sender) const;
   void Calibrate(const std::string& name, const calib::Aligner& aligner, Level* level);
   void Place(const std::string& aligner, Level* level);
@@ -214,6 +237,7 @@ class CooperativeRunner {
   std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
   std::vector<Detection> FuseFeatures(const std::string& method, const Level& level,
                                       CellCost* cost);
+  void CountMessage(const Message& m, double bits, CellCost* cost) const;
   void Score(const CellKey& cell, const Level& level, const std::vector<Detection>& boxes);
 
   void CountPoseErrors(const Level& level, const Sender& sender, PoseErrors* errors);
@@ -230,6 +254,7 @@ class CooperativeRunner {
   CooperativeConfig config_;
   std::vector<std::string> feature_methods_;  ///< config_.methods that fuse feature maps
   std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;
+  std::vector<LinkGroup> link_groups_;  ///< before history_capacity_: HistoryTicks reads it
   const std::size_t history_capacity_;  ///< ticks kept: HistoryTicks() + 1
   FrameHistory history_;
   std::string episode_;  ///< "" until BeginEpisode
@@ -237,7 +262,7 @@ class CooperativeRunner {
   /// tick -> agent -> feature method -> the map it sent
   std::map<std::int64_t, std::map<int, std::map<std::string, fusion::FeatureMap>>> features_;
   CooperativeTally tally_;
-  std::map<double, MessageGuard> guards_;         ///< per noise level
+  std::map<std::pair<double, std::string>, MessageGuard> guards_;  ///< per noise, link group
   std::set<std::pair<int, std::string>> logged_;  ///< (agent, fallback) already reported
 };
 

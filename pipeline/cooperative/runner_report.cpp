@@ -65,6 +65,8 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
       const CooperativeTally::CellCost& cost = c->second;
       row.fuse_ms = cost.frames ? cost.milliseconds / cost.frames : 0.0;
       row.mbit_per_message = cost.messages ? cost.bits / cost.messages / 1e6 : 0.0;
+      row.age_ms = cost.messages ? cost.age_ms / cost.messages : 0.0;
+      row.messages_per_frame = cost.frames ? static_cast<double>(cost.messages) / cost.frames : 0.0;
     }
     report.rows.push_back(row);
   }
@@ -165,6 +167,7 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
           {"channel.delay_ms", number(c.delay_ms)},
           {"channel.loss", number(c.loss)},
           {"channel.range", number(c.range)},
+          {"channel.link_mbps", number(c.link_mbps)},
           {"channel.attackers", attackers.empty() ? "none" : attackers},
           {"calibration.tau1", number(k.tau1)},
           {"calibration.tau2", number(k.tau2)},
@@ -285,13 +288,14 @@ std::string CooperativeReport::Table() const {
   out << source << ", " << frames << " frames\n";
   char line[240];
   std::snprintf(line, sizeof(line),
-                "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s %7s %8s\n", "method",
-                "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
-                "pose err deg b->a", "fallbk", "cal ms", "rejH", "rejA", "fuse ms", "Mbit/msg");
+                "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
+                "method", "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
+                "pose err deg b->a", "fallbk", "cal ms", "rejH", "rejA", "fuse ms", "Mbit/msg",
+                "age ms");
   out << line;
   for (const CooperativeRow& r : rows) {
     char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-", rej_h[16] = "-",
-         rej_a[16] = "-", fuse[16] = "-", mbit[16] = "-";
+         rej_a[16] = "-", fuse[16] = "-", mbit[16] = "-", age[16] = "-";
     if (r.method != "none") {
       const DefenceStats& d = r.defence;
       std::snprintf(pose_m, sizeof(pose_m), "%.3f -> %.3f", r.median_before_m, r.median_after_m);
@@ -301,17 +305,19 @@ std::string CooperativeReport::Table() const {
       std::snprintf(ms, sizeof(ms), "%.2f", r.calibrate_ms);
       std::snprintf(fuse, sizeof(fuse), "%.1f", r.fuse_ms);
       std::snprintf(mbit, sizeof(mbit), "%.3f", r.mbit_per_message);
+      std::snprintf(age, sizeof(age), "%.0f", r.age_ms);
       if (d.honest)
         std::snprintf(rej_h, sizeof(rej_h), "%.3f", Fraction(d.honest_rejected, d.honest));
       if (d.attacked) {
         std::snprintf(rej_a, sizeof(rej_a), "%.3f", Fraction(d.attacked_rejected, d.attacked));
       }
     }
-    std::snprintf(line, sizeof(line),
-                  "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s\n",
-                  r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
-                  static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a,
-                  fuse, mbit);
+    std::snprintf(
+        line, sizeof(line),
+        "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
+        r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
+        static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a, fuse,
+        mbit, age);
     out << line;
   }
   out << BucketTable(rows);
@@ -363,7 +369,9 @@ std::string CooperativeReport::Table() const {
          "delivered senders before -> after the aligner; rejH / rejA: fraction of honest / "
          "attacked messages refused by the defence; fuse ms: the ego's fusion work per frame "
          "after every agent's own detector pass; Mbit/msg: mean fused message, float32 boxes, "
-         "points or feature map; AP: BEV IoU, VOC all-point, global sorting)\n";
+         "points or feature map; age ms: its mean age on arrival, the delay and, with a link "
+         "model, "
+         "its time on the air, in whole frames; AP: BEV IoU, VOC all-point, global sorting)\n";
   return out.str();
 }
 
@@ -385,6 +393,8 @@ std::string CooperativeReport::Json() const {
                          {"calibrate_ms", r.calibrate_ms},
                          {"fuse_ms", r.fuse_ms},
                          {"mbit_per_message", r.mbit_per_message},
+                         {"age_ms", r.age_ms},
+                         {"messages_per_frame", r.messages_per_frame},
                          {"box_offset_m",
                           {{"matched", r.box_errors.matched},
                            {"median_x", r.box_errors.median_offset_x_m},

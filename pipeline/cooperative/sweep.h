@@ -31,7 +31,8 @@
 namespace codiff::pipeline {
 
 /// One entry of a sweep's `variants` axis: what its jobs change beyond the episode, such as a PCM
-/// threshold, codiff's sampler or an attacker on the channel (the paper's ablations). Unset
+/// threshold, codiff's sampler, an attacker or a link bandwidth on the channel (the paper's
+// ablations and the testbed's own). Unset
 /// fields keep the scenario's and the weights' own settings.
 struct SweepVariant {
   std::string name;             ///< required: [A-Za-z0-9_.-]+, names its jobs' files and its groups
@@ -43,6 +44,7 @@ struct SweepVariant {
   int tcm_steps = -1;           ///< codiff's sampling steps (-1: the weights')
   int tcm_start = -1;           ///< codiff's t_start (-1: the weights')
   std::string feature_frame;    ///< where senders encode their maps: ego | sender ("": ego)
+  double link_mbps = -1;        ///< the channel's link, Mbit/s (-1: the scenario's; 0: none)
   std::vector<sim::AttackerConfig> attackers;  ///< added to each scenario's channel
   /// method -> weights, over the sweep's fusion_weights (a TCM fine-tuned per condition mode)
   std::map<std::string, std::string> fusion_weights;
@@ -57,6 +59,7 @@ struct SweepVariant {
     a->Visit("tcm_steps", &tcm_steps);
     a->Visit("tcm_start", &tcm_start);
     a->Visit("feature_frame", &feature_frame);
+    a->Visit("link_mbps", &link_mbps);
     a->Visit("attackers", &attackers);
     a->Visit("fusion_weights", &fusion_weights);
   }

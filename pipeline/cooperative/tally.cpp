@@ -153,7 +153,7 @@ void CooperativeTally::Merge(const CooperativeTally& other, const std::string& s
   for (const auto& [key, f] : other.cells) Append(&cells[key], f);
   for (const auto& [key, c] : other.costs) {
     CellCost& to = costs[key];
-    to.milliseconds += c.milliseconds, to.bits += c.bits;
+    to.milliseconds += c.milliseconds, to.bits += c.bits, to.age_ms += c.age_ms;
     to.frames += c.frames, to.messages += c.messages;
   }
   for (const auto& [key, e] : other.pose_errors) MergePoseErrors(&pose_errors[key], e);
@@ -173,6 +173,7 @@ std::string TallyJson(const CooperativeTally& tally) {
     if (const auto c = tally.costs.find(key); c != tally.costs.end()) {
       cell["cost"] = {{"milliseconds", c->second.milliseconds},
                       {"bits", c->second.bits},
+                      {"age_ms", c->second.age_ms},
                       {"frames", c->second.frames},
                       {"messages", c->second.messages}};
     }
@@ -216,6 +217,7 @@ CooperativeTally ReadTallyJson(const std::string& text, const std::string& sourc
         CooperativeTally::CellCost& cost = tally.costs[key];
         k.at("milliseconds").get_to(cost.milliseconds), k.at("bits").get_to(cost.bits);
         k.at("frames").get_to(cost.frames), k.at("messages").get_to(cost.messages);
+        if (k.contains("age_ms")) k["age_ms"].get_to(cost.age_ms);  // absent before the link
       }
     }
     for (const json& l : j.at("levels")) {

@@ -37,6 +37,7 @@ struct CooperativeTally {
   struct CellCost {  ///< the ego's fusion time and the messages it fused
     double milliseconds = 0, bits = 0;
     std::int64_t frames = 0, messages = 0;
+    double age_ms = 0;  ///< the messages' ages on arrival, summed
   };
   std::map<CellKey, std::vector<EvalFrame>> cells;  ///< frames named "EPISODE:TICK"
   std::map<CellKey, CellCost> costs;

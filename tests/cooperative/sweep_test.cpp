@@ -76,6 +76,7 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
   has(ErrorOf(with("  - {name: a, tcm_steps: 5, tcm_start: 3}\n")), "1 .. tcm_start + 1 = 4");
   has(ErrorOf(with("  - {name: a, feature_frame: world}\n")),
       "'variants[0]': 'feature_frame': expected ego | sender");
+  has(ErrorOf(with("  - {name: a, link_mbps: -5}\n")), "variants[0].link_mbps': expected a finite");
   has(ErrorOf(with("  - {name: a, fusion_weights: {late: a.pt}}\n")),
       "'variants[0].fusion_weights.late': not a feature method");
   has(ErrorOf(with("  - {name: a, fusion_weights: {codiff: /no/such/tcm.pt}}\n")),

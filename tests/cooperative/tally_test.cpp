@@ -38,7 +38,7 @@ CooperativeTally Episode(const std::string& name, int ticks, double offset) {
       }
       t.cells[key].push_back(f);
     }
-    t.costs[key] = {12.5 * ticks, 8e5 * ticks, ticks, 2 * ticks};
+    t.costs[key] = {12.5 * ticks, 8e5 * ticks, ticks, 2 * ticks, 200.0 * ticks};
   }
   PoseErrors& e = t.pose_errors[{"pcm", 0.4}];
   e.before_m = {0.5 + offset, 0.7}, e.after_m = {0.1, 0.2 + offset};
@@ -88,6 +88,7 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
   EXPECT_EQ(pooled.frames, 8);
   EXPECT_EQ(pooled.cells.at({"none", "-", 0.4}).size(), 8u);
   EXPECT_EQ(pooled.costs.at({"late", "pcm", 0.4}).messages, 16);
+  EXPECT_EQ(pooled.costs.at({"late", "pcm", 0.4}).age_ms, 1600.0);  // 100 ms per message
   EXPECT_EQ(pooled.pose_errors.at({"pcm", 0.4}).before_m.size(), 4u);
   EXPECT_EQ(pooled.defence.at({"pcm", 0.4}).honest_rejected, 2);
   // The same tally built by hand, as one run over both episodes accumulates it.
@@ -100,6 +101,7 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
     direct.costs[key].bits += b.costs.at(key).bits;
     direct.costs[key].frames += b.costs.at(key).frames;
     direct.costs[key].messages += b.costs.at(key).messages;
+    direct.costs[key].age_ms += b.costs.at(key).age_ms;
   }
   PoseErrors& e = direct.pose_errors[{"pcm", 0.4}];
   const PoseErrors& eb = b.pose_errors.at({"pcm", 0.4});

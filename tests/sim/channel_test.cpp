@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <limits>
 
 #include "sim/error.h"
 #include "sim/sumo_convert.h"
@@ -256,6 +257,104 @@ TEST(Channel, NegativeSigmaIsAnError) {
   } catch (const Error& e) {
     EXPECT_STREQ(e.what(), "<channel>: 'channel.sigma_t': expected a value >= 0, got -0.1");
   }
+}
+
+// The link model (ChannelConfig::link_mbps): a message's age is its delay plus its time on the
+// air, in whole frames; a sender sends one message at a time, every ceil(air / frame) frames.
+ChannelConfig LinkConfig(double delay_ms, double mbps) {
+  ChannelConfig c;
+  c.delay = delay_ms > 0 ? "fixed" : "none";
+  c.delay_ms = delay_ms;
+  c.link_mbps = mbps;
+  return c;
+}
+
+PlanarPose kTrack[64];
+const PlanarPose* TrackAt(std::int64_t tick) {
+  if (tick < 0 || tick >= 64) return nullptr;
+  kTrack[tick].position.x() = static_cast<double>(tick);
+  return &kTrack[tick];
+}
+
+TEST(ChannelLink, AgeIsDelayPlusTimeOnTheAirEveryPeriod) {
+  // 1.5 Mbit at 10 Mbit/s: 150 ms on the air, so a message is floor((100 + 150) / 100) = 2
+  // frames old when it arrives, and the sender sends every ceil(150 / 100) = 2 frames.
+  const Channel channel(LinkConfig(100, 10));
+  MessageSize size;
+  size.max_bits = 1.5e6;
+  EXPECT_DOUBLE_EQ(channel.TransmitMs(1.5e6), 150.0);
+  EXPECT_EQ(channel.LinkPeriodFrames(1.5e6), 2);
+  EXPECT_EQ(channel.MaxDelayFrames(1.5e6), 3);  // 2, and up to a period's wait
+  EXPECT_EQ(channel.MaxAgeFrames(1.5e6), 3);
+  std::int64_t last_stamp = -1;
+  for (std::int64_t t = 10; t < 30; ++t) {
+    const Transmission m = channel.Send(1, 0, t, 10.0, TrackAt, size);
+    ASSERT_TRUE(m.delivered) << t;
+    EXPECT_GE(m.delay_frames, 2) << t;
+    EXPECT_LE(m.delay_frames, 3) << t;
+    EXPECT_EQ(m.stamp, t - m.delay_frames);
+    EXPECT_EQ(m.true_pose.position.x(), static_cast<double>(m.stamp));
+    EXPECT_DOUBLE_EQ(m.transmit_ms, 150.0);
+    // The data ticks sent are every other one: a stamp changes by 0 or 2 from tick to tick.
+    if (last_stamp >= 0) {
+      EXPECT_TRUE(m.stamp == last_stamp || m.stamp == last_stamp + 2) << t;
+    }
+    last_stamp = m.stamp;
+  }
+  // Before the first message can have arrived, nothing has.
+  const Transmission first = channel.Send(1, 0, 1, 10.0, TrackAt, size);
+  EXPECT_FALSE(first.delivered);
+  EXPECT_EQ(first.reason, "no message arrived yet");
+}
+
+TEST(ChannelLink, SmallMessagesAndNoLinkKeepTheDelay) {
+  // 50 boxes of 352 bits at 10 Mbit/s: 1.76 ms on the air, under a frame: the delay's 1 frame.
+  const Channel link(LinkConfig(100, 10));
+  const Channel none(LinkConfig(100, 0));
+  MessageSize boxes;
+  boxes.max_bits = 100 * 352;
+  boxes.bits_at = [](std::int64_t) { return 50.0 * 352; };
+  EXPECT_EQ(link.LinkPeriodFrames(boxes.max_bits), 1);
+  for (std::int64_t t = 5; t < 10; ++t) {
+    const Transmission a = link.Send(2, 0, t, 10.0, TrackAt, boxes);
+    const Transmission b = none.Send(2, 0, t, 10.0, TrackAt, boxes);
+    EXPECT_EQ(a.delay_frames, 1);
+    EXPECT_EQ(b.delay_frames, 1);
+    EXPECT_EQ(a.noisy_pose.position, b.noisy_pose.position);
+    EXPECT_NEAR(a.transmit_ms, 1.76, 1e-12);
+    EXPECT_EQ(b.transmit_ms, 0.0);  // no link model: no time on the air
+  }
+  EXPECT_EQ(none.MaxDelayFrames(1e9), 1);  // the size means nothing without a link
+  // The ego's own message never goes over a link.
+  EXPECT_EQ(link.Send(0, 0, 7, 0.0, TrackAt, boxes).delay_frames, 0);
+}
+
+TEST(ChannelLink, AMessageStillOnTheAirLeavesTheOlderOne) {
+  // No delay, 10 Mbit/s, messages of 1 Mbit on even ticks (100 ms: one frame on the air) and
+  // 0.1 Mbit on odd ones (10 ms): at an even tick its own message has not arrived, the odd one
+  // before it has; at an odd tick its own has.
+  const Channel channel(LinkConfig(0, 10));
+  MessageSize size;
+  size.max_bits = 1e6;
+  size.bits_at = [](std::int64_t tick) { return tick % 2 == 0 ? 1e6 : 1e5; };
+  ASSERT_EQ(channel.LinkPeriodFrames(size.max_bits), 1);
+  for (std::int64_t t = 4; t < 12; ++t) {
+    const Transmission m = channel.Send(1, 0, t, 10.0, TrackAt, size);
+    ASSERT_TRUE(m.delivered);
+    EXPECT_EQ(m.delay_frames, t % 2 == 0 ? 1 : 0) << t;
+  }
+}
+
+TEST(ChannelLink, Validated) {
+  ChannelConfig c = LinkConfig(0, -1);
+  try {
+    Channel bad(c);
+    FAIL() << "a negative link was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("channel.link_mbps"), std::string::npos) << e.what();
+  }
+  c.link_mbps = std::numeric_limits<double>::infinity();
+  EXPECT_THROW(Channel{c}, Error);
 }
 
 }  // namespace

@@ -28,12 +28,13 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
         "## (d) PCM's graph similarity", "## (e) PCM's candidate distance",
         "## (g) codiff's sampler × steps", "## (f) codiff's condition",
         "## (h) codiff's compression rate", "## (k) Every method under each",
-        "## AP@0.5 / AP@0.7 by distance from the ego"}) {
+        "## AP@0.5 / AP@0.7 by distance from the ego",
+        "## AP@0.5 / AP@0.7 against the link's bandwidth"}) {
     EXPECT_NE(md.find(heading), std::string::npos) << heading;
   }
-  for (const char* cell :
-       {"| codiff + pcm |", "| late-mc + pcm |", "| none (ego only) |", "| nearest |",
-        "| no matching (aligner none) |", "| tau2_3 |", "| ddim_k4 |", "| tau64 |", "| ghost5 |"}) {
+  for (const char* cell : {"| codiff + pcm |", "| late-mc + pcm |", "| none (ego only) |",
+                           "| nearest |", "| no matching (aligner none) |", "| tau2_3 |",
+                           "| ddim_k4 |", "| tau64 |", "| ghost5 |", "| unlimited | 100Mbps |"}) {
     EXPECT_NE(md.find(cell), std::string::npos) << cell;
   }
   EXPECT_TRUE(fs::is_regular_file(out + "/delay.png"));
@@ -63,8 +64,17 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   EXPECT_FALSE(j["main_by_distance"].empty());
   EXPECT_FALSE(j["main_by_occlusion"].empty());
   EXPECT_EQ(j["attackers_by_distance"].size(), 4u);
+  // The link study: a row per method with a cell per bandwidth; late's boxes (~0.01 Mbit) take
+  // 0.1 ms on a 100 Mbit/s link, so they still arrive after the delay's one frame.
+  ASSERT_EQ(j["link"].size(), 3u);
+  const nlohmann::json& late = j["link"][1];
+  EXPECT_EQ(late["method"], "late");
+  ASSERT_EQ(late["cells"].size(), 2u);
+  EXPECT_EQ(late["cells"][1]["link_mbps"], 100);
+  EXPECT_EQ(late["cells"][1]["age_ms"], 100.0);
+  EXPECT_EQ(late["cells"][1]["ap50"], late["cells"][0]["ap50"]);
   for (const char* study : {"main", "delay", "extreme", "similarity", "tau2", "sampler",
-                            "condition", "rate", "attackers"}) {
+                            "condition", "rate", "attackers", "link"}) {
     EXPECT_TRUE(fs::is_regular_file(out + "/" + study + "/sweep.csv")) << study;
   }
   // Resumed: every job file is reused, and the numbers are the same.

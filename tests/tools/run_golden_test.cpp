@@ -199,5 +199,46 @@ TEST(CodiffRunFeatureFrame, MapsEncodedInTheEgosFrameFindWhatOnlyPartnersSee) {
   }
 }
 
+// The link model (channel.link_mbps, `--link`): a message's age is its delay plus its size over
+// the bandwidth, in whole frames, and a sender sends one at a time. At 1000 Mbit/s every
+// message of this scene takes under a frame (a 20 Mbit sweep 20 ms): every cell is the run
+// without a link. At 100 Mbit/s the boxes (~0.01 Mbit, 0.1 ms) still arrive after the delay's
+// one frame, while a sweep (~20 Mbit, 200 ms on the air) is floor((100 + 200) / 100) = 3 frames
+// old, plus up to P − 1 frames' wait for the sender's next send, P = ceil(the largest sweep's
+// air time / 100 ms) <= 3 for this scene's sensors (at most 128 x 1800 points of 128 bits).
+TEST(CodiffRunLink, AFastLinkChangesNothingAndASlowOneAgesWhatSendsMost) {
+  const std::vector<std::string> options{
+      "--noise", "0", "--delay", "100", "--methods", "none,late,early", "--aligners", "none"};
+  auto with = [&](const char* mbps) {
+    std::vector<std::string> o = options;
+    o.insert(o.end(), {"--link", mbps});
+    return o;
+  };
+  const nlohmann::json none = RunSmallScene("link_none", options);
+  const nlohmann::json fast = RunSmallScene("link_fast", with("1000"));
+  const nlohmann::json slow = RunSmallScene("link_slow", with("100"));
+  ASSERT_FALSE(none.is_null() || fast.is_null() || slow.is_null());
+  EXPECT_EQ(slow["configuration"]["channel.link_mbps"], "100");
+  std::map<std::string, nlohmann::json> by_method[3];
+  for (int i = 0; i < 3; ++i) {
+    for (const nlohmann::json& row : (i == 0 ? none : i == 1 ? fast : slow)["rows"]) {
+      by_method[i][row["method"].get<std::string>()] = row;
+    }
+  }
+  for (const char* method : {"none", "late", "early"}) {
+    SCOPED_TRACE(method);
+    EXPECT_EQ(by_method[1][method]["ap50"], by_method[0][method]["ap50"]);
+    EXPECT_EQ(by_method[1][method]["ap70"], by_method[0][method]["ap70"]);
+    EXPECT_EQ(by_method[1][method]["age_ms"], by_method[0][method]["age_ms"]);
+  }
+  EXPECT_EQ(by_method[0]["late"]["age_ms"].get<double>(), 100.0);
+  EXPECT_EQ(by_method[2]["late"]["ap50"], by_method[0]["late"]["ap50"]);
+  EXPECT_EQ(by_method[2]["late"]["age_ms"].get<double>(), 100.0);
+  const double early_age = by_method[2]["early"]["age_ms"];
+  EXPECT_GE(early_age, 300.0);
+  EXPECT_LE(early_age, 500.0);
+  EXPECT_GT(by_method[2]["early"]["mbit_per_message"].get<double>(), 10.0);
+}
+
 }  // namespace
 }  // namespace codiff
