@@ -125,9 +125,10 @@ std::vector<Study> Studies(const PaperFlags& f) {
   link.sweep.scenarios = scenarios(1);
   link.sweep.noise = {0.2};
   link.sweep.delays_ms = {100};
-  link.sweep.methods = q ? std::vector<std::string>{"none", "late", "fcooper"}
-                         : std::vector<std::string>{"none",    "late",    "late-mc", "early",
-                                                    "fcooper", "attfuse", "codiff"};
+  link.sweep.methods =
+      q ? std::vector<std::string>{"none", "late", "fcooper"}
+        : std::vector<std::string>{"none",    "late",    "late-mc", "early",
+                                   "fcooper", "attfuse", "codiff",  "codiff-latent"};
   link.sweep.aligners = {"pcm"};
   for (const int mbps : q ? std::vector<int>{0, 100} : std::vector<int>{0, 1000, 100, 27}) {
     pipeline::SweepVariant v;

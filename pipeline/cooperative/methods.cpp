@@ -42,6 +42,10 @@ const std::vector<MethodInfo>& CooperativeMethods() {
       Method("codiff", MessageKind::kFeatures,
              "warped BEV maps, AttFuse then latent conditional diffusion (CoDiff's TCM)",
              /*learnt=*/true),
+      Method("codiff-latent", MessageKind::kFeatures,
+             "codiff whose senders send the TCM codec's latent E(F) (C / tau channels) instead "
+             "of their map; the ego decodes D(E(F)) and fuses as codiff",
+             /*learnt=*/true, /*weights_of=*/"codiff"),
       Method("codiff-base", MessageKind::kFeatures,
              "codiff without diffusion: AttFuse through the latent codec", /*learnt=*/true,
              /*weights_of=*/"codiff"),

@@ -99,7 +99,8 @@ std::vector<CooperativeRunner::LinkGroup> CooperativeRunner::LinkGroupsOf(
     } else if (kind == MessageKind::kFeatures) {
       const auto it = feature.find(m);
       const Detector& d = it == feature.end() ? detector : *it->second;
-      const fusion::FeatureMap map = fusion::EncodeAgent(d, probe, fusion::FusesScales(m));
+      fusion::FeatureMap map = fusion::EncodeAgent(d, probe, fusion::FusesScales(m));
+      if (fusion::SendsLatent(m)) map = fusion::LatentMessage(d, map);
       const double bits = static_cast<double>(fusion::MessageBits(m, map));
       if (!(bits > 0)) throw MakeError("cooperative run: no size of '", m, "''s feature map");
       join("features " + std::to_string(static_cast<std::int64_t>(bits)), kind, bits, m);
@@ -404,6 +405,7 @@ void CooperativeRunner::EncodeMaps(const Level& level, Sender* sender) const {
     } else {
       map = passes[{&d, scales}] = fusion::EncodeAgent(d, sample, scales);
     }
+    if (fusion::SendsLatent(method)) map = fusion::LatentMessage(d, map);  // what arrives
     if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
   }
 }

@@ -113,7 +113,11 @@ void CheckMethod(const std::string& who, const std::string& method,
 
 bool FusesScales(const std::string& method) { return method == "coalign"; }
 
-bool UsesTcm(const std::string& method) { return method == "codiff" || method == "codiff-base"; }
+bool UsesTcm(const std::string& method) {
+  return method == "codiff" || method == "codiff-latent" || method == "codiff-base";
+}
+
+bool SendsLatent(const std::string& method) { return method == "codiff-latent"; }
 
 std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
                                            const std::vector<std::vector<AgentMap>>& per_scale,
@@ -137,8 +141,9 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   if (method == "attfuse") return AttentionFusion(agents);
   const StackedAgents s = Stack(agents);
   if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
-  if (method == "codiff") {
-    // The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed).
+  if (method == "codiff" || method == "codiff-latent") {
+    // The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed);
+    // codiff-latent's senders' maps are already what their latents decode to.
     return net.tcm()->Fuse(AttentionFusion(agents), s.maps, s.masks, tcm::kRunTimeSeed);
   }
   if (method == "codiff-base") {

@@ -15,7 +15,10 @@ namespace codiff::pipeline::fusion {
 
 std::int64_t FeatureMap::channels() const { return empty() ? 0 : impl_->features.size(0); }
 
-std::int64_t FeatureMap::bits() const { return empty() ? 0 : impl_->features.numel() * 32; }
+std::int64_t FeatureMap::bits() const {
+  if (empty()) return 0;
+  return impl_->sent_bits > 0 ? impl_->sent_bits : impl_->features.numel() * 32;
+}
 
 bool FeatureMap::has_scales() const { return !empty() && !impl_->scales.empty(); }
 
@@ -126,6 +129,21 @@ void SetTcmSampling(const Detector& detector, const std::string& sampler, int st
   layers->SetSampling(c);
 }
 
+FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map) {
+  const tcm::TcmLayers layers = detector.state().net->tcm();
+  if (!layers) {
+    throw MakeError("latent message: weights trained for '", detector.config().trained_for,
+                    "' have no TCM codec (codiff train tcm)");
+  }
+  if (map.empty()) return map;
+  torch::NoGradGuard no_grad;
+  const torch::Tensor z = layers->codec()->Encode(map.impl()->features.unsqueeze(0));
+  auto impl = std::make_shared<FeatureMap::Impl>();
+  impl->features = layers->codec()->Decode(z)[0];
+  impl->sent_bits = z.numel() * 32;
+  return FeatureMap(std::move(impl));
+}
+
 std::string DescribeTcmSampling(const Detector& detector) {
   const tcm::TcmLayers layers = detector.state().net->tcm();
   if (!layers) return "";
@@ -141,8 +159,9 @@ std::int64_t TcmFallbacks(const Detector& detector) {
 }
 
 const std::vector<std::string>& IntermediateMethods() {
-  static const std::vector<std::string> kMethods{"fcooper", "fcooper-mc", "attfuse", "coalign",
-                                                 "v2vnet",  "v2xvit",     "codiff",  "codiff-base"};
+  static const std::vector<std::string> kMethods{"fcooper", "fcooper-mc",    "attfuse",
+                                                 "coalign", "v2vnet",        "v2xvit",
+                                                 "codiff",  "codiff-latent", "codiff-base"};
   return kMethods;
 }
 

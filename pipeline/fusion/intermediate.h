@@ -33,7 +33,7 @@ class FeatureMap {
   bool empty() const { return impl_ == nullptr; }
   std::int64_t channels() const;
   /// Size of the message that carries the neck's map: float32, uncompressed (C × ny × nx × 32
-  /// bits).
+  /// bits), or what the map took on the channel in another form (LatentMessage).
   std::int64_t bits() const;
   /// Size of the message that carries every backbone scale instead (a multi-scale method's).
   std::int64_t scale_bits() const;
@@ -52,9 +52,18 @@ class FeatureMap {
 /// map: its messages carry the scales (EncodeAgent's `scales`).
 bool FusesScales(const std::string& method);
 
-/// Whether `method` runs CoDiff's TCM (codiff and its ablation codiff-base): it needs weights
-/// trained for codiff, which `codiff train tcm` makes stage by stage.
+/// Whether `method` runs CoDiff's TCM (codiff, codiff-latent and the ablation codiff-base): it
+/// needs weights trained for codiff, which `codiff train tcm` makes stage by stage.
 bool UsesTcm(const std::string& method);
+
+/// Whether `method`'s senders send the TCM codec's latent E(F) instead of their map
+/// (codiff-latent): C / τ channels on the channel, decoded by the ego.
+bool SendsLatent(const std::string& method);
+
+/// What the ego has of `map` when it comes as the latent of `detector`'s TCM codec: D(E(F)), the
+/// neck's map only (no scales), whose bits() are the latent's, C / τ × ny × nx float32.
+/// @throws codiff::Error for weights without a TCM.
+FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map);
 
 /// The encoder (PFN, backbone, neck) of `detector` on one agent's sample (in its G); with
 /// `scales`, the map also keeps every backbone scale (what a multi-scale method sends).

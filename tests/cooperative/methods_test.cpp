@@ -39,7 +39,7 @@ TEST(CooperativeMethods, EachNameOnceAndEveryFeatureMethodIsRunnable) {
   EXPECT_EQ(CooperativeMethodNames(),
             "none | late | late-mc | early | fcooper | fcooper-mc | attfuse | coalign | v2vnet | "
             "v2xvit | "
-            "codiff | codiff-base");
+            "codiff | codiff-latent | codiff-base");
 }
 
 }  // namespace

@@ -109,7 +109,7 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   } catch (const Error& e) {
     EXPECT_EQ(std::string(e.what()),
               "intermediate fusion: unknown method 'where2comm' (fcooper | fcooper-mc | attfuse | "
-              "coalign | v2vnet | v2xvit | codiff | codiff-base)");
+              "coalign | v2vnet | v2xvit | codiff | codiff-latent | codiff-base)");
   }
   // The TCM's sampling is a setting of weights that have it, checked by name.
   EXPECT_THROW(SetTcmSampling(detector, "ddpm", 2, -1), Error);
@@ -132,7 +132,7 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   EXPECT_THROW(SetTcmSampling(codiff, "", 200, 100), Error);  // k > t_start + 1
   EXPECT_EQ(TcmFallbacks(codiff), 0);
   // CoDiff and its ablation need weights with the TCM's layers.
-  for (const char* method : {"codiff", "codiff-base"}) {
+  for (const char* method : {"codiff", "codiff-latent", "codiff-base"}) {
     try {
       IntermediateFusion(detector, method, {&map, {}}, {});
       FAIL() << method << " ran without the TCM's layers";
@@ -206,6 +206,32 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
     ASSERT_EQ(refused.size(), 2u);
     EXPECT_EQ(refused[0], "feature map with non-finite values");
     EXPECT_NE(refused[1], "");
+  }
+}
+
+// codiff-latent's message: the TCM codec's latent, C / τ channels, which the ego decodes.
+TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndDecodesToItsShape) {
+  DetectorConfig config = SmallConfig();
+  config.trained_for = "codiff";
+  config.tcm.compression_rate = 8, config.tcm.width = 8;
+  const Detector codiff(config, 3);
+  const FeatureMap map = EncodeAgent(codiff, Cloud(1), /*scales=*/false);
+  const FeatureMap sent = LatentMessage(codiff, map);
+  const torch::Tensor& f = map.impl()->features;
+  const torch::Tensor& d = sent.impl()->features;
+  ASSERT_EQ(d.sizes(), f.sizes());
+  EXPECT_EQ(sent.bits(), map.bits() / 8);  // C / 8 latent channels, float32
+  EXPECT_EQ(sent.bits(), f.size(0) / 8 * f.size(1) * f.size(2) * 32);
+  EXPECT_EQ(MessageBits("codiff-latent", sent), sent.bits());
+  EXPECT_FALSE(sent.has_scales());
+  EXPECT_TRUE(torch::isfinite(d).all().item<bool>());
+  EXPECT_FALSE(torch::equal(d, f));  // lossy: an untrained codec is no identity
+  EXPECT_TRUE(LatentMessage(codiff, FeatureMap()).empty());
+  try {
+    LatentMessage(Detector(SmallConfig(), 3), map);
+    FAIL() << "a latent without a codec";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no TCM codec"), std::string::npos) << e.what();
   }
 }
 

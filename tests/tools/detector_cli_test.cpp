@@ -171,10 +171,11 @@ TEST(CodiffRun, UnknownMethodIsAnError) {
   const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
                                                 "--weights", kWeights, "--methods", "late,xfuse"});
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(
-      r.output.find("'methods': expected none | late | late-mc | early | fcooper | fcooper-mc | "
-                    "attfuse | coalign | v2vnet | v2xvit | codiff | codiff-base, got 'xfuse'"),
-      std::string::npos)
+  EXPECT_NE(r.output.find(
+                "'methods': expected none | late | late-mc | early | fcooper | fcooper-mc | "
+                "attfuse | coalign | v2vnet | v2xvit | codiff | codiff-latent | codiff-base, got "
+                "'xfuse'"),
+            std::string::npos)
       << r.output;
 }
 

@@ -98,8 +98,16 @@ void EgoWork(const std::string& method, const BenchFrame& in, const Models& m,
     // An ablation runs on the weights of its method (codiff-base on codiff's).
     const std::string& weights_of = cp::FindCooperativeMethod(method)->trained_for();
     const auto learnt = m.learnt.find(weights_of);
-    (void)cf::IntermediateFusion(learnt != m.learnt.end() ? *learnt->second : *m.detector, method,
-                                 {&own, ego.lidar}, maps);
+    const cp::Detector& fusing = learnt != m.learnt.end() ? *learnt->second : *m.detector;
+    // codiff-latent: the senders' latents and the ego's decoding of them, both timed here (the
+    // encoding is the senders' work: an upper bound on the ego's).
+    std::vector<cf::FeatureMap> decoded;
+    decoded.reserve(maps.size());
+    for (std::size_t a = 0; cf::SendsLatent(method) && a < maps.size(); ++a) {
+      decoded.push_back(cf::LatentMessage(fusing, *maps[a].map));
+      maps[a].map = &decoded.back();
+    }
+    (void)cf::IntermediateFusion(fusing, method, {&own, ego.lidar}, maps);
     for (const auto& map : maps) {
       bits->push_back(static_cast<double>(cf::MessageBits(method, *map.map)));
     }
