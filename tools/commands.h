@@ -6,6 +6,8 @@
 #include <CLI/CLI.hpp>
 #include <string>
 
+#include "tools/shipped.h"  // the commands find shipped weights and scenarios with it
+
 namespace codiff::tools {
 
 void AddTrafficCommand(CLI::App* app);
@@ -19,19 +21,5 @@ void AddRunCommand(CLI::App* app);
 void AddCalibBenchCommand(CLI::App* app);
 void AddSweepCommand(CLI::App* app);
 void AddPaperCommand(CLI::App* app);
-
-/// The shipped detector weights (models/pointpillars_cpu.pt), found from $CODIFF_MODELS_DIR, the
-/// executable's checkout or install prefix, or the checkout it was built from — never from the
-/// working directory. @throws codiff::Error listing the places tried.
-std::string ShippedWeights();
-/// The shipped weights file `name` (e.g. "pointpillars_early.pt"), or "" if none is found.
-std::string FindShippedWeights(const std::string& name);
-
-/// The shipped scenario file `name` (e.g. "intersection.yaml"), found as the shipped weights are.
-/// @throws codiff::Error listing the places tried.
-std::string ShippedScenario(const std::string& name);
-
-/// `weights` when a user gave one, else ShippedWeights().
-std::string WeightsOrShipped(const std::string& weights);
 
 }  // namespace codiff::tools

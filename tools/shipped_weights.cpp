@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "sim/error.h"
-#include "tools/commands.h"
+#include "tools/shipped.h"
 
 namespace codiff::tools {
 
@@ -25,9 +25,12 @@ std::vector<fs::path> Candidates(const std::string& name, const std::string& fol
   std::error_code error;
   const fs::path exe = fs::read_symlink("/proc/self/exe", error);
   if (!error) {
-    // A build tree inside the checkout (build/codiff), then an install prefix (bin/codiff).
-    candidates.push_back(exe.parent_path().parent_path() / folder / name);
-    candidates.push_back(exe.parent_path().parent_path() / "share" / "codiff" / folder / name);
+    // A build tree inside the checkout (build/codiff, build/bench/fusion_bench), then an
+    // install prefix (bin/codiff).
+    const fs::path up = exe.parent_path().parent_path();
+    candidates.push_back(up / folder / name);
+    candidates.push_back(up.parent_path() / folder / name);
+    candidates.push_back(up / "share" / "codiff" / folder / name);
   }
   candidates.push_back(fs::path(CODIFF_SOURCE_DIR) / folder / name);  // the checkout it came from
   return candidates;

@@ -1,10 +1,13 @@
 // fusion_bench [--scenario FILE] [--frames N] [--threads T] [--weights FILE] [--early-weights F]
-//              [--memory]
+//              [--fusion-weights METHOD=FILE ...] [--memory]
 // The ego's work per frame for each cooperative method with 3 agents (the ego and two senders),
 // on real sweeps of a scenario with true poses: what the ego computes once the senders'
 // messages are in (each sender's own detector pass runs on its own computer and is not
 // counted). Ratios against late fusion measured in the same run; then the feature path split
-// into its stages (warp per sender, fusion, heads, decoding), and the message sizes.
+// into its stages (warp per sender, fusion, heads, decoding), and the message sizes. The
+// shipped weights and scenario are found as the codiff CLI finds them (tools/shipped.h);
+// --fusion-weights replaces the shipped weights of v2vnet, v2xvit or codiff (a TCM of
+// models/ablations/, say: the TCM's time depends on its rate and decoding).
 // --memory: also each method's peak memory, each in a process of its own (a method's peak is
 // the process's high-water mark of resident memory while only it runs, above what the loaded
 // models and the frames already hold), with ratios against fcooper's.
@@ -33,6 +36,7 @@
 #include "sim/process.h"
 #include "sim/scenario.h"
 #include "sim/stopwatch.h"
+#include "tools/shipped.h"
 
 namespace {
 
@@ -148,9 +152,8 @@ void ResetPeakMemory() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string scenario_file = std::string(CODIFF_SOURCE_DIR) + "/scenarios/intersection.yaml";
-  std::string weights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_cpu.pt";
-  std::string early_weights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_early.pt";
+  std::string scenario_file, weights, early_weights;  // "": the shipped ones
+  std::map<std::string, std::string> fusion_files;    // method -> weights with its layers
   int frames = 8, threads = 2;
   bool memory = false;
   std::string peak_of;  // internal: this process measures one method's peak memory
@@ -177,10 +180,23 @@ int main(int argc, char** argv) {
       threads = std::atoi(value);
     } else if (flag == "--peak-memory-of") {
       peak_of = value;
+    } else if (flag == "--fusion-weights") {
+      const std::string entry = value;
+      const std::size_t eq = entry.find('=');
+      const std::string method = entry.substr(0, eq);
+      if (eq == std::string::npos || eq + 1 == entry.size() ||
+          (method != "v2vnet" && method != "v2xvit" && method != "codiff")) {
+        std::fprintf(stderr,
+                     "fusion_bench: --fusion-weights: expected v2vnet|v2xvit|codiff=FILE, got "
+                     "'%s'\n",
+                     value);
+        return 2;
+      }
+      fusion_files[method] = entry.substr(eq + 1);
     } else {
       std::fprintf(stderr,
                    "fusion_bench: unknown flag %s (expected --scenario, --weights, "
-                   "--early-weights, --frames, --threads, --memory)\n",
+                   "--early-weights, --fusion-weights, --frames, --threads, --memory)\n",
                    argv[i - 1]);
       return 2;
     }
@@ -198,6 +214,13 @@ int main(int argc, char** argv) {
     mallopt(M_TRIM_THRESHOLD, 1024 * 1024);
   }
   try {
+    namespace tools = codiff::tools;
+    if (scenario_file.empty()) scenario_file = tools::ShippedScenario("intersection.yaml");
+    if (weights.empty()) weights = tools::ShippedWeights();
+    if (early_weights.empty()) early_weights = tools::FindShippedWeights("pointpillars_early.pt");
+    if (early_weights.empty()) {
+      throw std::runtime_error("no shipped early-fusion weights: pass --early-weights FILE");
+    }
     cp::SetDetectorThreads(threads);
     const cp::Detector detector = cp::Detector::Load(weights);
     const cp::Detector early = cp::Detector::Load(early_weights);
@@ -209,8 +232,10 @@ int main(int argc, char** argv) {
     std::map<std::string, std::unique_ptr<cp::Detector>>& learnt = models.learnt;
     for (const char* method : {"v2vnet", "v2xvit", "codiff"}) {
       const std::string shipped =
-          std::string(CODIFF_SOURCE_DIR) + "/models/fusion_" + method + ".pt";
-      if (std::ifstream(shipped).good()) {
+          fusion_files.count(method)
+              ? fusion_files[method]
+              : tools::FindShippedWeights(std::string("fusion_") + method + ".pt");
+      if (!shipped.empty()) {
         learnt[method] = std::make_unique<cp::Detector>(cp::Detector::Load(shipped));
         std::printf("%s: weights %s\n", method, shipped.c_str());
         continue;
@@ -388,14 +413,14 @@ int main(int argc, char** argv) {
       }
     }
     const double late = Median(ms["late"]);
-    std::printf("%-8s %10s %8s %12s\n", "method", "ms/frame", "vs late", "Mbit/message");
+    std::printf("%-13s %10s %8s %12s\n", "method", "ms/frame", "vs late", "Mbit/message");
     for (const cp::MethodInfo& m : cp::CooperativeMethods()) {
       if (!ms.count(m.name)) continue;
       std::vector<double> b = bits[m.name];
       double mean = 0;
       for (double x : b) mean += x;
       mean = b.empty() ? 0 : mean / b.size() / 1e6;
-      std::printf("%-8s %10.1f %8.2f %12.3f\n", m.name.c_str(), Median(ms[m.name]),
+      std::printf("%-13s %10.1f %8.2f %12.3f\n", m.name.c_str(), Median(ms[m.name]),
                   Median(ms[m.name]) / late, mean);
     }
     std::printf("feature path stages (median ms):\n");
@@ -420,10 +445,23 @@ int main(int argc, char** argv) {
       std::map<std::string, double> peak_mib;
       double base_mib = 0;
       for (const std::string& method : methods) {
-        const codiff::sim::ProcessResult r = codiff::sim::RunProcess(
-            {"/proc/self/exe", "--scenario", scenario_file, "--weights", weights, "--early-weights",
-             early_weights, "--frames", std::to_string(frames), "--threads",
-             std::to_string(threads), "--peak-memory-of", method});
+        std::vector<std::string> command{"/proc/self/exe",
+                                         "--scenario",
+                                         scenario_file,
+                                         "--weights",
+                                         weights,
+                                         "--early-weights",
+                                         early_weights,
+                                         "--frames",
+                                         std::to_string(frames),
+                                         "--threads",
+                                         std::to_string(threads),
+                                         "--peak-memory-of",
+                                         method};
+        for (const auto& [m, file] : fusion_files) {
+          command.insert(command.end(), {"--fusion-weights", m + "=" + file});
+        }
+        const codiff::sim::ProcessResult r = codiff::sim::RunProcess(command);
         const std::size_t at = r.output.rfind("peak_kib ");
         double peak = 0, base = 0;
         if (r.exit_code != 0 || at == std::string::npos ||

@@ -1,0 +1,24 @@
+#pragma once
+// Where the shipped weights (models/) and scenarios (scenarios/) are, independent of the working
+// directory: for the codiff CLI and the benchmark programs alike (library codiff_shipped).
+
+#include <string>
+
+namespace codiff::tools {
+
+/// The shipped detector weights (models/pointpillars_cpu.pt), found from $CODIFF_MODELS_DIR, the
+/// executable's checkout (an ancestor of its folder: build/codiff, build/bench/X) or install
+/// prefix, or the checkout it was built from — never from the working directory.
+/// @throws codiff::Error listing the places tried.
+std::string ShippedWeights();
+/// The shipped weights file `name` (e.g. "pointpillars_early.pt"), or "" if none is found.
+std::string FindShippedWeights(const std::string& name);
+
+/// The shipped scenario file `name` (e.g. "intersection.yaml"), found as the shipped weights are.
+/// @throws codiff::Error listing the places tried.
+std::string ShippedScenario(const std::string& name);
+
+/// `weights` when a user gave one, else ShippedWeights().
+std::string WeightsOrShipped(const std::string& weights);
+
+}  // namespace codiff::tools
