@@ -56,6 +56,9 @@ struct Transmission {
   int attacker = -1;       ///< index into ChannelConfig::attackers of the sender, or -1
   std::string attack;      ///< the attack applied to this message ("" = honest content)
   double transmit_ms = 0;  ///< time on the link (0 without a link model)
+  /// With a link model: the message arrived at an earlier tick and is still the newest the
+  /// receiver has (it holds it until the next one comes), not a new arrival.
+  bool held = false;
 };
 
 class Channel {
@@ -115,7 +118,7 @@ class Channel {
       t.reason = "out of range";
       return t;
     }
-    if (sender != receiver && Lost(sender, receiver, tick)) {
+    if (sender != receiver && !HasLink() && Lost(sender, receiver, tick)) {
       t.reason = "lost";
       return t;
     }
@@ -168,19 +171,27 @@ class Channel {
                      PoseAt&& pose_at, Transmission* t) const {
     const int period = LinkPeriodFrames(size.max_bits);
     const int oldest = MaxDelayFrames(size.max_bits);
+    bool lost = false;
     for (int k = 0; k <= oldest; ++k) {
       const std::int64_t data_tick = tick - k;
       if (!SendsAt(sender, receiver, data_tick, period)) continue;
+      // Each message is lost or not once (keyed by its data's tick): the ego then has an older.
+      if (Lost(sender, receiver, data_tick)) {
+        lost = true;
+        continue;
+      }
       const PlanarPose* pose = pose_at(data_tick);
       if (pose == nullptr) break;  // older data is not there either
       const double bits = size.BitsAt(data_tick);
-      if (ArrivalAgeFrames(DelayMs(sender, receiver, data_tick), bits) > k) continue;
+      const int arrival_age = ArrivalAgeFrames(DelayMs(sender, receiver, data_tick), bits);
+      if (arrival_age > k) continue;
       Deliver(*pose, sender, data_tick, false, t);
       t->delay_frames = k;
       t->transmit_ms = TransmitMs(bits);
+      t->held = arrival_age < k;
       return true;
     }
-    t->reason = "no message arrived yet";
+    t->reason = lost ? "lost" : "no message arrived yet";
     return false;
   }
 

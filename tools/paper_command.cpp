@@ -702,7 +702,7 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
 
 // The link study: a row per method, a column per bandwidth (AP and the fused messages' mean age
 // on arrival), and the narrowest link against the unlimited one, paired on the same frames.
-void LinkSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
+void LinkSections(const Study& study, const pipeline::SweepResult& r, const std::string& out_dir,
                   std::ostream& md, nlohmann::ordered_json* json) {
   const pipeline::SweepConfig& sweep = study.sweep;
   const double noise = sweep.noise[0];
@@ -766,6 +766,34 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
     }
   }
   (*json)["link"] = rows;
+  // AP@0.5 against log10 of the bandwidth, the unlimited link drawn at 10 Gbit/s.
+  std::vector<std::pair<double, std::string>> xs;  // (x, variant), ascending
+  for (const pipeline::SweepVariant& v : sweep.variants) {
+    xs.emplace_back(std::log10(v.link_mbps > 0 ? v.link_mbps : 1e4), v.name);
+  }
+  std::sort(xs.begin(), xs.end());
+  std::vector<double> x;
+  for (const auto& [at, name] : xs) x.push_back(at);
+  std::vector<pipeline::PlotSeries> series;
+  bool plotted = false;
+  for (const std::string& method : sweep.methods) {
+    const std::string aligner = method == "none" ? "-" : sweep.aligners[0];
+    pipeline::PlotSeries line{CellName(method, aligner), {}};
+    for (const auto& [at, name] : xs) {
+      const SweepGroup* g = FindGroup(r, sweep.scenarios[0], name);
+      const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
+      line.y.push_back(row != nullptr ? row->ap50 : std::nan(""));
+      plotted |= row != nullptr;
+    }
+    series.push_back(line);
+  }
+  if (plotted && x.size() > 1) {
+    pipeline::WriteLinePlotPng(out_dir + "/link.png",
+                               {"AP@0.5 against the link's bandwidth, " + Stem(sweep.scenarios[0]),
+                                "log10 Mbit/s per link (4: unlimited)", "AP@0.5"},
+                               x, series);
+    md << "\n![AP@0.5 against the link's bandwidth](link.png)\n";
+  }
 }
 
 // (j) Extreme noise.

@@ -164,7 +164,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     feature[method] = loaded;
     fusion_used[method] = file;
     fusion_description += "; " + method + " weights " + file;
-    if (method == "codiff") {
+    if (method == "codiff" || method == "codiff-latent") {
       pipeline::fusion::SetTcmSampling(*loaded, flags.tcm_sampler, flags.tcm_steps,
                                        flags.tcm_start);
       tcm_sampling = pipeline::fusion::DescribeTcmSampling(*loaded);

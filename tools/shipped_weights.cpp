@@ -29,7 +29,8 @@ std::vector<fs::path> Candidates(const std::string& name, const std::string& fol
     // install prefix (bin/codiff).
     const fs::path up = exe.parent_path().parent_path();
     candidates.push_back(up / folder / name);
-    candidates.push_back(up.parent_path() / folder / name);
+    if (exe.parent_path().filename() == "bench")
+      candidates.push_back(up.parent_path() / folder / name);
     candidates.push_back(up / "share" / "codiff" / folder / name);
   }
   candidates.push_back(fs::path(CODIFF_SOURCE_DIR) / folder / name);  // the checkout it came from

@@ -121,6 +121,7 @@ std::string MessageGuard::Admit(const Message& message, const MessageContent& co
   const bool new_content = seen.contents.insert(ContentHash(t.noisy_pose, content)).second;
   if (t.stamp > now) return "stamp in the future";
   if (now - t.stamp > max_delay_frames_) return "stale stamp";
+  if (t.held) return "";  // what the ego already has, not a new arrival
   if (!new_stamp) return "replayed stamp";
   if (!new_content) return "replayed content";
   return "";

@@ -79,7 +79,9 @@ class MessageGuard {
   /// "" when the message may enter, else why not ("non-finite pose", "pose out of range",
   /// "non-finite box", "implausible box", "non-finite points", "stamp in the future",
   /// "stale stamp", "replayed stamp", "replayed content"). `ego_pose` is the ego's believed pose,
-  /// `now` the current tick. Remembers the stamp and content of every message it sees.
+  /// `now` the current tick. Remembers the stamp and content of every message it sees. A message
+  /// the ego holds from an earlier tick (sim::Transmission::held: on a slow link the newest that
+  /// has arrived stays the same for frames) is no replay.
   std::string Admit(const Message& message, const MessageContent& content,
                     const sim::PlanarPose& ego_pose, std::int64_t now);
 

@@ -98,7 +98,10 @@ std::vector<CooperativeRunner::LinkGroup> CooperativeRunner::LinkGroupsOf(
       join("points", kind, static_cast<double>(kBitsPerPoint) * MaxSweepPoints(scenario), m);
     } else if (kind == MessageKind::kFeatures) {
       const auto it = feature.find(m);
-      const Detector& d = it == feature.end() ? detector : *it->second;
+      const bool own = it != feature.end() && it->second != nullptr;
+      // Without its weights a learnt method is refused by the constructor, with the reason.
+      if (!own && FindCooperativeMethod(m)->learnt) continue;
+      const Detector& d = own ? *it->second : detector;
       fusion::FeatureMap map = fusion::EncodeAgent(d, probe, fusion::FusesScales(m));
       if (fusion::SendsLatent(m)) map = fusion::LatentMessage(d, map);
       const double bits = static_cast<double>(fusion::MessageBits(m, map));

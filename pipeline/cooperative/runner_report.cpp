@@ -157,7 +157,15 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
     attackers += (attackers.empty() ? "" : "; ") + a.kind + " agents " + join(a.agents);
   }
   const calib::CalibrationConfig& k = config_.calibration;
+  // With a link model each group of methods receives its own messages; the rows' pose errors,
+  // calibration times and defence counts are the first group's.
+  std::string groups;
+  for (const LinkGroup& g : link_groups_) {
+    groups += (groups.empty() ? "" : "; ") + g.name + ": " + join(g.methods);
+  }
   return {{"methods", join(config_.methods)},
+          {"link_groups", groups},
+          {"pose_errors_and_defence_of", link_groups_.front().name},
           {"aligners", join(config_.aligners)},
           {"noise_levels", join(config_.noise_levels)},
           {"ego", std::to_string(config_.ego)},

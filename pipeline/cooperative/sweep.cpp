@@ -209,7 +209,8 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
                       "' (job files are named by scenario)");
     }
   }
-  const bool runs_codiff = std::count(s.methods.begin(), s.methods.end(), "codiff") > 0;
+  const bool runs_codiff = std::count(s.methods.begin(), s.methods.end(), "codiff") > 0 ||
+                           std::count(s.methods.begin(), s.methods.end(), "codiff-latent") > 0;
   for (std::size_t i = 0; i < s.variants.size(); ++i) {
     const SweepVariant& v = s.variants[i];
     ValidateVariant(v, i, scenarios, source);

@@ -69,6 +69,7 @@ FeatureMap WithNonFiniteCells(const FeatureMap& map) {
   auto impl = std::make_shared<FeatureMap::Impl>();
   impl->features = poison(map.impl()->features);
   for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(poison(s));
+  impl->sent_bits = map.impl()->sent_bits;
   return FeatureMap(std::move(impl));
 }
 
@@ -86,6 +87,7 @@ FeatureMap MoveObjects(const FeatureMap& map, const std::vector<ObjectMotion>& m
   if (with_scales) {
     for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(move(s));
   }
+  impl->sent_bits = map.impl()->sent_bits;
   return FeatureMap(std::move(impl));
 }
 

@@ -205,6 +205,11 @@ TEST(Defence, ReplaysStaleAndFutureStampsAreRefusedWhereTheyEnter) {
   next.content.boxes.pop_back();
   next.message.transmission.stamp = 26;
   EXPECT_EQ(guard.Admit(next.message, next.content, s.ego().lidar, 26), "");
+  // On a slow link the ego holds the newest message that has arrived for frames: no replay.
+  Message held = next.message;
+  held.transmission.held = true;
+  EXPECT_EQ(guard.Admit(held, next.content, s.ego().lidar, 27), "");
+  EXPECT_EQ(guard.Admit(held, next.content, s.ego().lidar, 29), "stale stamp");  // still aged
 }
 
 TEST(Defence, NonFiniteAbsurdAndFarMessagesNeverGetIn) {

@@ -295,10 +295,13 @@ TEST(ChannelLink, AgeIsDelayPlusTimeOnTheAirEveryPeriod) {
     EXPECT_EQ(m.stamp, t - m.delay_frames);
     EXPECT_EQ(m.true_pose.position.x(), static_cast<double>(m.stamp));
     EXPECT_DOUBLE_EQ(m.transmit_ms, 150.0);
-    // The data ticks sent are every other one: a stamp changes by 0 or 2 from tick to tick.
+    // The data ticks sent are every other one: a stamp changes by 0 or 2 from tick to tick;
+    // a stamp seen before is a message the ego holds since it arrived (2 frames old).
     if (last_stamp >= 0) {
       EXPECT_TRUE(m.stamp == last_stamp || m.stamp == last_stamp + 2) << t;
+      EXPECT_EQ(m.held, m.stamp == last_stamp) << t;
     }
+    EXPECT_EQ(m.held, m.delay_frames == 3) << t;
     last_stamp = m.stamp;
   }
   // Before the first message can have arrived, nothing has.
@@ -343,6 +346,33 @@ TEST(ChannelLink, AMessageStillOnTheAirLeavesTheOlderOne) {
     ASSERT_TRUE(m.delivered);
     EXPECT_EQ(m.delay_frames, t % 2 == 0 ? 1 : 0) << t;
   }
+}
+
+TEST(ChannelLink, EachMessageIsLostOnceForEveryFrameItWouldBeTheNewest) {
+  // Half the messages lost, drawn per message (its data's tick), not per receiving frame: a
+  // message held for two frames (1.5 Mbit at 10 Mbit/s: sent every 2 frames) is there in both
+  // or in neither. The same channel without loss (same seed: same send phase) says which
+  // message is the newest.
+  ChannelConfig c = LinkConfig(100, 10);
+  const Channel lossless(c);
+  c.loss = 0.5;
+  const Channel channel(c);
+  MessageSize size;
+  size.max_bits = 1.5e6;
+  int lost = 0;
+  for (std::int64_t t = 10; t < 50; ++t) {
+    const std::int64_t newest = lossless.Send(1, 0, t, 10.0, TrackAt, size).stamp;
+    const Transmission m = channel.Send(1, 0, t, 10.0, TrackAt, size);
+    EXPECT_EQ(m.delivered, !channel.Lost(1, 0, newest)) << t;
+    if (m.delivered) {
+      EXPECT_EQ(m.stamp, newest) << t;
+    } else {
+      EXPECT_EQ(m.reason, "lost") << t;
+      ++lost;
+    }
+  }
+  EXPECT_GT(lost, 5);  // about half of 40 frames (20 messages, each held 2 frames)
+  EXPECT_LT(lost, 35);
 }
 
 TEST(ChannelLink, Validated) {
