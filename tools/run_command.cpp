@@ -1,7 +1,7 @@
 // codiff run <scenario.yaml> [--weights FILE] [--frames N] [--seed S | --seeds S1,S2,...]
 //            [--noise 0,0.2,0.4] [--delay MS] [--link MBIT_PER_S]
 //            [--methods none,late,late-mc,early,fcooper,fcooper-mc,attfuse,coalign,v2vnet,
-//                       v2xvit,codiff,codiff-base]
+//                       v2xvit,codiff,codiff-latent,codiff-base]
 //            [--aligners none,pcm,coalign,roco] [--tcm-sampler ddim|ddpm] [--tcm-steps K]
 //            [--tcm-start T]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
