@@ -176,6 +176,14 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     throw MakeError("--tcm-sampler, --tcm-steps, --tcm-start: only with --methods codiff");
   }
   pipeline::CooperativeRunner runner(detector, scenario, config, early.get(), feature);
+  // A link too slow for the run would leave its senders silent, as a delay as long as the run.
+  if (scenario.channel.link_mbps > 0 && runner.HistoryTicks() >= scenario.frames) {
+    throw MakeError(
+        flags.link_mbps >= 0 ? std::string("--link") : flags.scenario + ": 'channel.link_mbps'",
+        ": at ", scenario.channel.link_mbps, " Mbit/s a message can be ", runner.HistoryTicks(),
+        " frames old when it arrives, which does not fit in the run's ", scenario.frames,
+        " frames (a faster link, or more --frames)");
+  }
   std::vector<std::int64_t> seeds = flags.seeds;
   if (seeds.empty()) seeds.push_back(flags.seed);  // -1: the scenario's own
   std::string sources;

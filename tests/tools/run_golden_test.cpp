@@ -238,6 +238,13 @@ TEST(CodiffRunLink, AFastLinkChangesNothingAndASlowOneAgesWhatSendsMost) {
   EXPECT_GE(early_age, 300.0);
   EXPECT_LE(early_age, 500.0);
   EXPECT_GT(by_method[2]["early"]["mbit_per_message"].get<double>(), 10.0);
+  // At 1 Mbit/s an 88.5 Mbit map is 88 s on the air: no message would arrive in 15 frames.
+  const sim::ProcessResult slow_maps =
+      sim::RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
+                       "--frames", "15", "--methods", "none,late,fcooper", "--link", "1"});
+  EXPECT_EQ(slow_maps.exit_code, 1);
+  EXPECT_NE(slow_maps.output.find("--link: at 1 Mbit/s a message can be"), std::string::npos)
+      << slow_maps.output;
 }
 
 }  // namespace
