@@ -124,6 +124,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   std::map<std::string, const pipeline::Detector*> feature;
   std::map<std::string, std::string> fusion_used;  // method -> the weights it runs
   std::string tcm_sampling;                        // codiff's, as set
+  const pipeline::Detector* sampling = nullptr;    // the weights whose TCM samples
   std::string fusion_description;
   for (const std::string& method : flags.methods) {
     const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
@@ -164,7 +165,8 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     feature[method] = loaded;
     fusion_used[method] = file;
     fusion_description += "; " + method + " weights " + file;
-    if (method == "codiff" || method == "codiff-latent") {
+    if (pipeline::fusion::SamplesTcm(method)) {
+      sampling = loaded;
       pipeline::fusion::SetTcmSampling(*loaded, flags.tcm_sampler, flags.tcm_steps,
                                        flags.tcm_start);
       tcm_sampling = pipeline::fusion::DescribeTcmSampling(*loaded);
@@ -173,7 +175,8 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   }
   if (tcm_sampling.empty() &&
       (!flags.tcm_sampler.empty() || flags.tcm_steps >= 0 || flags.tcm_start >= 0)) {
-    throw MakeError("--tcm-sampler, --tcm-steps, --tcm-start: only with --methods codiff");
+    throw MakeError(
+        "--tcm-sampler, --tcm-steps, --tcm-start: only with --methods codiff or codiff-latent");
   }
   pipeline::CooperativeRunner runner(detector, scenario, config, early.get(), feature);
   // A link too slow for the run would leave its senders silent, as a delay as long as the run.
@@ -245,7 +248,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   }
   if (!tcm_sampling.empty()) {
     outcome.settings.emplace_back("tcm_sampling", tcm_sampling);
-    outcome.tcm_fallbacks = pipeline::fusion::TcmFallbacks(*feature.at("codiff"));
+    outcome.tcm_fallbacks = pipeline::fusion::TcmFallbacks(*sampling);
     outcome.settings.emplace_back("tcm_fallbacks", std::to_string(outcome.tcm_fallbacks));
   }
   return outcome;

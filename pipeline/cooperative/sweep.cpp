@@ -17,6 +17,7 @@
 
 #include "pipeline/calib/aligner.h"
 #include "pipeline/cooperative/methods.h"
+#include "pipeline/fusion/intermediate.h"
 #include "pipeline/tcm/tcm_config.h"
 #include "sim/config_io.h"
 #include "sim/error.h"
@@ -209,8 +210,7 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
                       "' (job files are named by scenario)");
     }
   }
-  const bool runs_codiff = std::count(s.methods.begin(), s.methods.end(), "codiff") > 0 ||
-                           std::count(s.methods.begin(), s.methods.end(), "codiff-latent") > 0;
+  const bool runs_codiff = std::any_of(s.methods.begin(), s.methods.end(), fusion::SamplesTcm);
   for (std::size_t i = 0; i < s.variants.size(); ++i) {
     const SweepVariant& v = s.variants[i];
     ValidateVariant(v, i, scenarios, source);

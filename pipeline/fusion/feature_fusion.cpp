@@ -117,6 +117,10 @@ bool UsesTcm(const std::string& method) {
   return method == "codiff" || method == "codiff-latent" || method == "codiff-base";
 }
 
+bool SamplesTcm(const std::string& method) {
+  return method == "codiff" || method == "codiff-latent";
+}
+
 bool SendsLatent(const std::string& method) { return method == "codiff-latent"; }
 
 std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
@@ -141,7 +145,7 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   if (method == "attfuse") return AttentionFusion(agents);
   const StackedAgents s = Stack(agents);
   if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
-  if (method == "codiff" || method == "codiff-latent") {
+  if (SamplesTcm(method)) {
     // The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed);
     // codiff-latent's senders' maps are already what their latents decode to.
     return net.tcm()->Fuse(AttentionFusion(agents), s.maps, s.masks, tcm::kRunTimeSeed);

@@ -56,6 +56,10 @@ bool FusesScales(const std::string& method);
 /// needs weights trained for codiff, which `codiff train tcm` makes stage by stage.
 bool UsesTcm(const std::string& method);
 
+/// Whether `method` runs the TCM's sampler (codiff, codiff-latent; not the ablation codiff-base):
+/// the methods run-time sampling settings (SetTcmSampling) apply to.
+bool SamplesTcm(const std::string& method);
+
 /// Whether `method`'s senders send the TCM codec's latent E(F) instead of their map
 /// (codiff-latent): C / τ channels on the channel, decoded by the ego.
 bool SendsLatent(const std::string& method);

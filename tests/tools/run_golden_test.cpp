@@ -247,5 +247,24 @@ TEST(CodiffRunLink, AFastLinkChangesNothingAndASlowOneAgesWhatSendsMost) {
       << slow_maps.output;
 }
 
+// codiff-latent alone: its senders' maps arrive as the codec's latent (1/32 of the map), and
+// the TCM's sampling settings and fallback count are those of its weights.
+TEST(CodiffRunLatent, CodiffLatentAloneSendsLatentsAndTakesTheSamplingSettings) {
+  const nlohmann::json report =
+      RunSmallScene("latent_alone", {"--noise", "0", "--methods", "none,codiff-latent",
+                                     "--aligners", "none", "--tcm-steps", "1"});
+  ASSERT_FALSE(report.is_null());
+  EXPECT_EQ(report["configuration"]["tcm_fallbacks"], "0");
+  EXPECT_NE(report["configuration"]["tcm_sampling"].get<std::string>().find("1 step"),
+            std::string::npos);
+  bool found = false;
+  for (const nlohmann::json& row : report["rows"]) {
+    if (row["method"] != "codiff-latent") continue;
+    found = true;
+    EXPECT_NEAR(row["mbit_per_message"].get<double>(), 88.4736 / 32, 1e-4);  // 6 of 192 channels
+  }
+  EXPECT_TRUE(found);
+}
+
 }  // namespace
 }  // namespace codiff
