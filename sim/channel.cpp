@@ -102,16 +102,10 @@ bool Channel::SendsAt(int sender, int receiver, std::int64_t tick, int period) c
 }
 
 int Channel::MaxDelayFrames(double max_bits) const {
-  const double frame_ms = frame_seconds_ * 1000.0;
-  int frames = 0;
-  if (config_.delay == "fixed" || config_.delay == "uniform") {
-    frames = static_cast<int>(std::floor(config_.delay_ms / frame_ms + 1e-9));
-  }
-  if (config_.delay == "binomial") frames = config_.binomial_n;
-  if (!HasLink()) return frames;
-  // The slowest message: the longest delay and the largest message, which then waits up to a
-  // period for the sender's next send.
-  const double longest_ms = config_.delay == "binomial" ? config_.binomial_n * frame_ms
+  // The slowest message: the longest delay and, with a link model, the largest message, which
+  // then waits up to a period for the sender's next send (without one: no time on the air, a
+  // period of 1).
+  const double longest_ms = config_.delay == "binomial" ? config_.binomial_n * frame_seconds_ * 1e3
                             : config_.delay == "none"   ? 0.0
                                                         : config_.delay_ms;
   return ArrivalAgeFrames(longest_ms, max_bits) + LinkPeriodFrames(max_bits) - 1;

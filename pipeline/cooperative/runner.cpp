@@ -80,7 +80,7 @@ std::vector<CooperativeRunner::LinkGroup> CooperativeRunner::LinkGroupsOf(
     auto g = std::find_if(groups.begin(), groups.end(),
                           [&](const LinkGroup& x) { return x.name == name; });
     if (g == groups.end()) {
-      groups.push_back({name, {}, kind, max_bits, kind == MessageKind::kFeatures ? max_bits : 0});
+      groups.push_back({name, {}, kind, max_bits});
       g = groups.end() - 1;
     }
     g->methods.push_back(method);

@@ -191,8 +191,7 @@ class CooperativeRunner {
     std::string name;                          ///< "all", "boxes", "points" or "features N" (bits)
     std::vector<std::string> methods;          ///< config order; "none" goes with the first group
     MessageKind kind = MessageKind::kNothing;  ///< kNothing: "all"
-    double max_bits = 0;      ///< the largest message of any agent: the link's send period
-    double feature_bits = 0;  ///< a feature group's map, every message the same
+    double max_bits = 0;  ///< the largest message of any agent (a feature group's: every map)
     bool Has(const std::string& method) const;
     std::vector<std::string> FeatureMethods() const;  ///< of the runner's, in the group
   };
