@@ -167,8 +167,8 @@ void ValidateChannel(const ChannelConfig& c, const std::string& file) {
   check.Require(c.loss >= 0 && c.loss <= 1, "channel.loss", "a probability in [0, 1]");
   check.NonNegative(c.range, "channel.range");
   check.Require(
-      std::isfinite(c.link_mbps) && c.link_mbps >= 0, "channel.link_mbps",
-      "a finite Mbit/s >= 0 (0: no link model), got " + config::FormatDouble(c.link_mbps));
+      ChannelConfig::ValidLinkMbps(c.link_mbps), "channel.link_mbps",
+      std::string(ChannelConfig::kLinkMbpsExpected) + ", got " + config::FormatDouble(c.link_mbps));
   ValidateAttackers(c.attackers, file);
 }
 

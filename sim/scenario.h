@@ -3,6 +3,7 @@
 // one run. Loaded strictly from YAML (see config_io.h); every default is the in-class initialiser
 // below. Relative paths in a scenario file are resolved against the file's folder.
 
+#include <cmath>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -323,6 +324,9 @@ struct ChannelConfig {
   /// send). With a link a message of B bits takes B / link_mbps µs on the air after the
   /// delay above, and the sender sends one message at a time (sim/channel.h).
   double link_mbps = 0.0;
+  /// What link_mbps may be, and its words for errors (a scenario's and a sweep variant's).
+  static bool ValidLinkMbps(double mbps) { return std::isfinite(mbps) && mbps >= 0; }
+  static constexpr const char* kLinkMbpsExpected = "a finite Mbit/s >= 0 (0: no link model)";
   std::int64_t seed = 303;  ///< the noise stream (CoAlign's test seed by default)
   /// Faulty and adversarial agents (sim/attacker.h: kinds, strengths, defaults); none by default.
   std::vector<AttackerConfig> attackers;

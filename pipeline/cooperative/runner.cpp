@@ -65,13 +65,17 @@ std::vector<std::string> CooperativeRunner::LinkGroup::FeatureMethods() const {
   return out;
 }
 
+const CooperativeConfig& CooperativeRunner::Validated(const CooperativeConfig& config) {
+  config.Validate("cooperative config");
+  return config;
+}
+
 // One group without a link model; with one, a group per weight of message: boxes, points (each
 // message its own size), and per size of feature map (every map of a method the same size,
 // found by encoding a sweep of one point once).
 std::vector<CooperativeRunner::LinkGroup> CooperativeRunner::LinkGroupsOf(
     const Detector& detector, const std::map<std::string, const Detector*>& feature,
     const sim::Scenario& scenario, const CooperativeConfig& config) {
-  config.Validate("cooperative config");
   const LinkGroup all{"all", config.methods};
   if (scenario.channel.link_mbps <= 0) return {all};
   std::vector<LinkGroup> groups;
@@ -146,11 +150,10 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
       early_(early),
       feature_(std::move(feature)),
       scenario_(scenario),
-      config_(config),
+      config_(Validated(config)),  // before anything below reads it
       link_groups_(LinkGroupsOf(detector_, feature_, scenario_, config_)),
       history_capacity_(static_cast<std::size_t>(HistoryTicks()) + 1),  // needs link_groups_
       history_(history_capacity_) {
-  config.Validate("cooperative config");
   for (const std::string& m : config.methods) {
     const MethodInfo* info = FindCooperativeMethod(m);
     if (info->message == MessageKind::kFeatures) feature_methods_.push_back(m);

@@ -223,6 +223,9 @@ class CooperativeRunner {
   void RunLevel(double noise, const Tick& tick);
   Level Receive(double noise, const Tick& tick, const LinkGroup& group, bool primary);
   sim::MessageSize SizeOf(const LinkGroup& group, int sender) const;
+  /// `config`, once it passed CooperativeConfig::Validate (@throws codiff::Error otherwise).
+  static const CooperativeConfig& Validated(const CooperativeConfig& config);
+  /// The groups of `config`'s methods (validated) that receive together (LinkGroup).
   static std::vector<LinkGroup> LinkGroupsOf(const Detector& detector,
                                              const std::map<std::string, const Detector*>& feature,
                                              const sim::Scenario& scenario,

@@ -119,10 +119,9 @@ void ValidateVariant(const SweepVariant& v, std::size_t i,
                     v.tcm_steps);
   }
   ValidateFusionWeights(v.fusion_weights, source, field + ".fusion_weights");
-  if (v.link_mbps != -1 && !(v.link_mbps >= 0 && std::isfinite(v.link_mbps))) {
-    throw MakeError(source, ": field '", field,
-                    ".link_mbps': expected a finite Mbit/s >= 0 (0: no link model; -1: the "
-                    "scenario's), got ",
+  if (v.link_mbps != -1 && !sim::ChannelConfig::ValidLinkMbps(v.link_mbps)) {
+    throw MakeError(source, ": field '", field, ".link_mbps': expected ",
+                    sim::ChannelConfig::kLinkMbpsExpected, " or -1 (the scenario's), got ",
                     v.link_mbps);
   }
   if (v.attackers.empty()) return;

@@ -143,12 +143,12 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   }
   if (method == "fcooper" || method == "fcooper-mc") return MaxFusion(agents);
   if (method == "attfuse") return AttentionFusion(agents);
-  const StackedAgents s = Stack(agents);
-  if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
   if (SamplesTcm(method)) {
     // The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed);
     // codiff-latent's senders' maps are already what their latents decode to.
-    return net.tcm()->Fuse(AttentionFusion(agents), s.maps, s.masks, tcm::kRunTimeSeed);
+    std::vector<torch::Tensor> maps, masks;
+    for (const AgentMap& a : agents) maps.push_back(a.features), masks.push_back(a.mask);
+    return net.tcm()->Fuse(AttentionFusion(agents), maps, masks, tcm::kRunTimeSeed);
   }
   if (method == "codiff-base") {
     // The same path without sampling: the base's latent decoded as the weights decode. Residual
@@ -157,6 +157,8 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
     if (net.tcm()->config().decode == "residual") return base;
     return net.tcm()->codec()->Decode(net.tcm()->codec()->Encode(base.unsqueeze(0)))[0];
   }
+  const StackedAgents s = Stack(agents);
+  if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
   return net.v2xvit()->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
 }
 

@@ -39,13 +39,17 @@ torch::Tensor CompressionLoss(const torch::Tensor& features, const torch::Tensor
 
 LatentCodecImpl::LatentCodecImpl(int channels, int latent) : channels_(channels), latent_(latent) {
   constexpr int kHidden = 32;
+  // In-place ReLUs: neither a convolution's nor a batch norm's gradient needs its output, and a
+  // decoded map is the size of the feature map (a pass over it less per call).
+  const nn::ReLUOptions in_place(true);
   encoder_ = register_module(
-      "encoder", nn::Sequential(Conv(channels, kHidden, 1), nn::BatchNorm2d(kHidden), nn::ReLU(),
-                                Conv(kHidden, latent, 3),
+      "encoder", nn::Sequential(Conv(channels, kHidden, 1), nn::BatchNorm2d(kHidden),
+                                nn::ReLU(in_place), Conv(kHidden, latent, 3),
                                 nn::BatchNorm2d(nn::BatchNormOptions(latent).affine(false))));
-  decoder_ = register_module(
-      "decoder", nn::Sequential(Conv(latent, kHidden, 3), nn::BatchNorm2d(kHidden), nn::ReLU(),
-                                Conv(kHidden, channels, 1), nn::ReLU()));
+  decoder_ =
+      register_module("decoder", nn::Sequential(Conv(latent, kHidden, 3), nn::BatchNorm2d(kHidden),
+                                                nn::ReLU(in_place), Conv(kHidden, channels, 1),
+                                                nn::ReLU(in_place)));
 }
 
 torch::Tensor LatentCodecImpl::Encode(const torch::Tensor& features) {
@@ -202,15 +206,24 @@ torch::Tensor TcmLayersImpl::Decode(const torch::Tensor& z, const torch::Tensor&
   if (config_.decode == "full") return codec_->Decode(z);
   // One decoder pass over both latents: the difference is what the sampler changed.
   const torch::Tensor both = codec_->Decode(torch::cat({z, z_base}));
-  return base + both.slice(0, 0, z.size(0)) - both.slice(0, z.size(0));
+  torch::Tensor change = both.slice(0, 0, z.size(0)) - both.slice(0, z.size(0));
+  return change.add_(base);  // in place on a temporary of its own: autograd keeps both inputs
 }
 
-ConditionSlots TcmLayersImpl::MakeCondition(const torch::Tensor& maps, const torch::Tensor& masks) {
-  return PackSlots(codec_->Encode(maps), masks, config_.slots);
+ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::TensorList masks) {
+  if (maps.empty() || maps.size() != masks.size()) {
+    throw MakeError("tcm condition: ", maps.size(), " maps and ", masks.size(),
+                    " masks (expected one mask per map, the ego first)");
+  }
+  // One map per encoder call: batching them would first copy them into one tensor, which costs
+  // more here than the batch saves.
+  std::vector<torch::Tensor> latents;
+  for (const torch::Tensor& map : maps) latents.push_back(codec_->Encode(map.unsqueeze(0)));
+  return PackSlots(torch::cat(latents), torch::stack(masks), config_.slots);
 }
 
-torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, const torch::Tensor& maps,
-                                  const torch::Tensor& masks, std::uint64_t seed) {
+torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList maps,
+                                  torch::TensorList masks, std::uint64_t seed) {
   const ConditionSlots condition = MakeCondition(maps, masks);
   const torch::Tensor z_base = codec_->Encode(base.unsqueeze(0));
   auto generator = at::make_generator<at::CPUGeneratorImpl>(seed);
@@ -223,12 +236,12 @@ torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, const torch::Tensor
   };
   const torch::Tensor z0 = Sample(ParseSampler(config_.sampler, "tcm"), schedule_, eps, x_start,
                                   t_start, config_.sampling_steps, seed + 1);
-  const torch::Tensor fused = Decode(z0, base.unsqueeze(0), z_base)[0];
-  if (!torch::isfinite(fused).all().item<bool>()) {
+  // The sample is checked, not its decoding: 1/τ of the values, and nothing decoded in vain.
+  if (!torch::isfinite(z0).all().item<bool>()) {
     ++fallbacks_;
     return base;
   }
-  return fused;
+  return Decode(z0, base.unsqueeze(0), z_base)[0];
 }
 
 }  // namespace codiff::pipeline::tcm

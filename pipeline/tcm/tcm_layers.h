@@ -114,20 +114,22 @@ class TcmLayersImpl : public torch::nn::Module {
   TcmLayersImpl(int channels, const TcmConfig& config);
 
   /// The TCM's fusion of one ego-frame: `base` [C, H, W] the base fusion of the agents' maps
-  /// (AttFuse over them), `maps` [N, C, H, W] and `masks` [N, 1, H, W] the agents' maps in the
-  /// ego's frame, the ego first. z = E(base) noised to t_start with noise seeded `seed`, k
-  /// sampler steps under the agents' latents, decoded as config().decode says: [C, H, W]. A
-  /// non-finite sample gives `base` back and counts in fallbacks().
-  torch::Tensor Fuse(const torch::Tensor& base, const torch::Tensor& maps,
-                     const torch::Tensor& masks, std::uint64_t seed);
+  /// (AttFuse over them), `maps` [C, H, W] and `masks` [1, H, W] the agents' maps in the ego's
+  /// frame, the ego first (a list: stacking them would copy every map). z = E(base) noised to
+  /// t_start with noise seeded `seed`, k sampler steps under the agents' latents, decoded as
+  /// config().decode says: [C, H, W]. A non-finite sample gives `base` back undecoded and counts
+  /// in fallbacks(). @throws codiff::Error for lists of different lengths or shapes.
+  torch::Tensor Fuse(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
+                     std::uint64_t seed);
 
   /// The fused maps [B, C, H, W] of sampled latents `z` (config().decode): D(z), or
   /// base + D(z) − D(E(base)) with `z_base` = E(base).
   torch::Tensor Decode(const torch::Tensor& z, const torch::Tensor& base,
                        const torch::Tensor& z_base);
 
-  /// The condition of a batch of agents' maps (as Fuse builds it): their latents, masked.
-  ConditionSlots MakeCondition(const torch::Tensor& maps, const torch::Tensor& masks);
+  /// The condition of one ego-frame's agents (maps and masks as Fuse takes them): their
+  /// latents, each map encoded on its own, masked.
+  ConditionSlots MakeCondition(torch::TensorList maps, torch::TensorList masks);
 
   LatentCodec codec() const { return codec_; }
   DenoiserNet denoiser() const { return denoiser_; }

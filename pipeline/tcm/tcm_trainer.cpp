@@ -55,15 +55,20 @@ bool TrainedBy(TcmStage stage, const std::string& key) {
 // One sample's agents in its frame: maps [N, C, H, W], masks [N, 1, H, W], the ego first, and
 // their base fusion [C, H, W].
 struct SampleFusion {
-  torch::Tensor maps, masks, base;
+  std::vector<torch::Tensor> maps, masks;  ///< per agent, the ego first (TcmLayers::Fuse)
+  torch::Tensor base;
 };
 
 SampleFusion Place(const Detector& detector, const torch::Tensor& own, const DetectorSample& sample,
                    bool truth) {
   const fusion::LevelAgents agents =
       fusion::SampleAgents(detector, {own}, sample, /*scales=*/false, truth);
-  const fusion::StackedAgents stacked = fusion::Stack(agents.levels()[0]);
-  return {stacked.maps, stacked.masks, fusion::AttentionFusion(agents.levels()[0])};
+  SampleFusion out;
+  for (const fusion::AgentMap& a : agents.levels()[0]) {
+    out.maps.push_back(a.features), out.masks.push_back(a.mask);
+  }
+  out.base = fusion::AttentionFusion(agents.levels()[0]);
+  return out;
 }
 
 }  // namespace

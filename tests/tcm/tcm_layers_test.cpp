@@ -153,13 +153,32 @@ TcmConfig SmallTcm() {
   return c;
 }
 
+// The condition encodes each agent's map on its own: the same latents as one batch of them (the
+// codec in eval mode normalises with its running statistics, so batching changes nothing but
+// the order of float sums), and a list of masks that does not match is refused.
+TEST(TcmLayers, TheConditionEncodesEachMapAsABatchOfThemWould) {
+  torch::NoGradGuard no_grad;
+  TcmLayers tcm(16, SmallTcm());
+  tcm->eval();
+  const torch::Tensor stacked = torch::relu(Random({3, 16, 12, 12}, 21));
+  torch::Tensor masks = torch::ones({3, 1, 12, 12});
+  masks[2].slice(2, 0, 6).zero_();
+  const ConditionSlots listed = tcm->MakeCondition(stacked.unbind(0), masks.unbind(0));
+  const ConditionSlots batched = PackSlots(tcm->codec()->Encode(stacked), masks, SmallTcm().slots);
+  EXPECT_TRUE(torch::allclose(listed.latents, batched.latents, 1e-5, 1e-5));
+  EXPECT_TRUE(torch::equal(listed.masks, batched.masks));
+  EXPECT_THROW(tcm->MakeCondition(stacked.unbind(0), masks.slice(0, 0, 2).unbind(0)), Error);
+  EXPECT_THROW(tcm->MakeCondition({}, {}), Error);
+}
+
 TEST(TcmLayers, FuseIsDeterministicAndFallsBackOnANonFiniteSample) {
   torch::NoGradGuard no_grad;
   TcmLayers tcm(16, SmallTcm());
   tcm->eval();
-  const torch::Tensor maps = torch::relu(Random({2, 16, 12, 12}, 13));
-  const torch::Tensor masks = torch::ones({2, 1, 12, 12});
-  const torch::Tensor base = maps.mean(0);
+  const torch::Tensor stacked = torch::relu(Random({2, 16, 12, 12}, 13));
+  const std::vector<torch::Tensor> maps = stacked.unbind(0);
+  const std::vector<torch::Tensor> masks = torch::ones({2, 1, 12, 12}).unbind(0);
+  const torch::Tensor base = stacked.mean(0);
   const torch::Tensor a = tcm->Fuse(base, maps, masks, 1), b = tcm->Fuse(base, maps, masks, 1);
   EXPECT_EQ(a.sizes(), base.sizes());
   EXPECT_TRUE(torch::equal(a, b));

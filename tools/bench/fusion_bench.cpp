@@ -373,12 +373,15 @@ int main(int argc, char** argv) {
       {
         // The denoiser alone, once, and every sampler and step count of the paper's table.
         cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
-        const cf::StackedAgents stacked = cf::Stack(agents);
-        // The codec as TcmLayers::Fuse runs it: the agents' maps as one batch (the condition),
-        // the base alone (one batch of all four was slower here: 16.2 against 11.8 ms); decoding
-        // as the weights say (residual: the sample's latent and the base's, in one batch).
+        std::vector<torch::Tensor> agent_maps, agent_masks;
+        for (const cf::AgentMap& a : agents) {
+          agent_maps.push_back(a.features), agent_masks.push_back(a.mask);
+        }
+        // The codec as TcmLayers::Fuse runs it: each agent's map on its own (the condition),
+        // then the base; decoding as the weights say (residual: the sample's latent and the
+        // base's, in one batch).
         const codiff::Stopwatch we;
-        const cp::tcm::ConditionSlots condition = tcm->MakeCondition(stacked.maps, stacked.masks);
+        const cp::tcm::ConditionSlots condition = tcm->MakeCondition(agent_maps, agent_masks);
         const torch::Tensor z = tcm->codec()->Encode(fused[1].unsqueeze(0));
         stage["TCM encode (base, agents)"].push_back(we.Milliseconds());
         const codiff::Stopwatch w;
@@ -394,7 +397,7 @@ int main(int argc, char** argv) {
             c.sampler = sampler, c.sampling_steps = k;
             tcm->SetSampling(c);
             const codiff::Stopwatch ws;
-            (void)tcm->Fuse(fused[1], stacked.maps, stacked.masks, 1);
+            (void)tcm->Fuse(fused[1], agent_maps, agent_masks, 1);
             sampling[std::string(sampler) + " " + std::to_string(k)].push_back(ws.Milliseconds());
           }
         }
