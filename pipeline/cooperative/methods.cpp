@@ -44,7 +44,7 @@ const std::vector<MethodInfo>& CooperativeMethods() {
              /*learnt=*/true),
       Method("codiff-latent", MessageKind::kFeatures,
              "codiff whose senders send the TCM codec's latent E(F) (C / tau channels) instead "
-             "of their map; the ego decodes D(E(F)) and fuses as codiff",
+             "of their map; the ego warps the latent, decodes it in its frame and fuses as codiff",
              /*learnt=*/true, /*weights_of=*/"codiff"),
       Method("codiff-base", MessageKind::kFeatures,
              "codiff without diffusion: AttFuse through the latent codec", /*learnt=*/true,

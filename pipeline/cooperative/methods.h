@@ -15,8 +15,8 @@
 //   codiff   features: AttFuse as the base fusion, then CoDiff's Time Calibration Module —
 //            latent conditional diffusion conditioned on every agent's latent (pipeline/tcm)
 //   codiff-latent  codiff, but each sender sends the TCM codec's latent E(F) (192 / τ channels,
-//            1/τ of the map's bits) and the ego fuses what it decodes, D(E(F)): a compressed
-//            feature message
+//            1/τ of the map's bits): the ego warps the latent into its frame, decodes it there
+//            for the base fusion and takes the warped latent as the TCM's condition
 //   codiff-base  codiff's weights without the diffusion: the base fusion through the latent
 //            codec, D(E(AttFuse)), then the heads
 //

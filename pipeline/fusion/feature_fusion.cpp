@@ -50,6 +50,17 @@ void LevelAgents::Add(const std::vector<torch::Tensor>& maps, const calib::Pose2
   }
 }
 
+void LevelAgents::AddLatent(const torch::Tensor& latent, tcm::LatentCodec codec,
+                            const calib::Pose2d& X_e_s, bool infrastructure, double delay_s) {
+  if (agents_.size() != 1) {
+    throw MakeError("feature fusion: a latent message fills the neck's level only, not ",
+                    agents_.size(), " levels");
+  }
+  const WarpedFeatures w = WarpToEgo(latent, X_e_s, grids_[0]);  // zero where it sees nothing
+  const torch::Tensor decoded = codec->Decode(w.features.unsqueeze(0))[0] * w.mask;
+  agents_[0].push_back({decoded, w.mask, infrastructure, delay_s, w.features});
+}
+
 StackedAgents Stack(const std::vector<AgentMap>& agents) {
   CheckAgents(agents);
   StackedAgents s;
@@ -145,10 +156,12 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
   if (method == "attfuse") return AttentionFusion(agents);
   if (SamplesTcm(method)) {
     // The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed);
-    // codiff-latent's senders' maps are already what their latents decode to.
-    std::vector<torch::Tensor> maps, masks;
-    for (const AgentMap& a : agents) maps.push_back(a.features), masks.push_back(a.mask);
-    return net.tcm()->Fuse(AttentionFusion(agents), maps, masks, tcm::kRunTimeSeed);
+    // codiff-latent's senders' latents are their condition as they came.
+    std::vector<torch::Tensor> maps, masks, latents;
+    for (const AgentMap& a : agents) {
+      maps.push_back(a.features), masks.push_back(a.mask), latents.push_back(a.latent);
+    }
+    return net.tcm()->Fuse(AttentionFusion(agents), maps, masks, tcm::kRunTimeSeed, latents);
   }
   if (method == "codiff-base") {
     // The same path without sampling: the base's latent decoded as the weights decode. Residual

@@ -40,6 +40,9 @@ struct AgentMap {
   torch::Tensor mask;           ///< [1, ny, nx]: 1 where the agent sees the cell (ego: all ones)
   bool infrastructure = false;  ///< a roadside unit (V2X-ViT's agent types)
   double delay_s = 0.0;         ///< the message's age at fusion (V2X-ViT's delay encoding)
+  /// [c, ny, nx], masked: the warped latent when the agent sent one (LevelAgents::AddLatent;
+  /// `features` is then its decoding), else undefined.
+  torch::Tensor latent = {};
 };
 
 /// The agents of one fusion level by level, the ego first: one level for the neck's map, or
@@ -53,6 +56,11 @@ class LevelAgents {
   /// A sender's maps (one per level, in its own G) warped into the ego's frame with X_e_s.
   void Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s, bool infrastructure,
            double delay_s);
+  /// A sender's latent [c, ny, nx] (LatentMessage) warped into the ego's frame with X_e_s and
+  /// decoded there by `codec`: its map D(warped latent), zero where the sender sees nothing,
+  /// and the warped latent. The neck's level only. @throws codiff::Error for several levels.
+  void AddLatent(const torch::Tensor& latent, tcm::LatentCodec codec, const calib::Pose2d& X_e_s,
+                 bool infrastructure, double delay_s);
   const std::vector<std::vector<AgentMap>>& levels() const { return agents_; }
 
  private:

@@ -8,11 +8,13 @@
 namespace codiff::pipeline::fusion {
 
 struct FeatureMap::Impl {
-  torch::Tensor features;             ///< [C, head_ny, head_nx], no gradient
+  torch::Tensor features;  ///< [C, head_ny, head_nx], no gradient; undefined for a latent message
   std::vector<torch::Tensor> scales;  ///< Encode()'s maps [C_i, ny_i, nx_i], block by block
-  /// Bits the map took on the channel when it came as something smaller than `features` (a
-  /// latent: LatentMessage); 0: the tensor itself, float32.
-  std::int64_t sent_bits = 0;
+  /// A latent message (LatentMessage) carries the TCM codec's latent E(F) [C / τ, head_ny,
+  /// head_nx] instead of `features`: the ego warps it and decodes it in its own frame.
+  torch::Tensor latent;
+  /// What the message carries: the latent or the neck's map.
+  const torch::Tensor& carried() const { return latent.defined() ? latent : features; }
 };
 
 }  // namespace codiff::pipeline::fusion

@@ -13,12 +13,11 @@
 
 namespace codiff::pipeline::fusion {
 
-std::int64_t FeatureMap::channels() const { return empty() ? 0 : impl_->features.size(0); }
+std::int64_t FeatureMap::channels() const { return empty() ? 0 : impl_->carried().size(0); }
 
-std::int64_t FeatureMap::bits() const {
-  if (empty()) return 0;
-  return impl_->sent_bits > 0 ? impl_->sent_bits : impl_->features.numel() * 32;
-}
+std::int64_t FeatureMap::bits() const { return empty() ? 0 : impl_->carried().numel() * 32; }
+
+bool FeatureMap::is_latent() const { return !empty() && impl_->latent.defined(); }
 
 bool FeatureMap::has_scales() const { return !empty() && !impl_->scales.empty(); }
 
@@ -31,6 +30,8 @@ std::int64_t FeatureMap::scale_bits() const {
 }
 
 namespace {
+
+constexpr double kMaxLatent = 1e4;  ///< |z| a received latent may reach (CheckReceivedMap)
 
 FeatureMap MapOf(const detail::HeadOutput& out, bool scales) {
   auto impl = std::make_shared<FeatureMap::Impl>();
@@ -67,9 +68,12 @@ FeatureMap WithNonFiniteCells(const FeatureMap& map) {
     return p;
   };
   auto impl = std::make_shared<FeatureMap::Impl>();
-  impl->features = poison(map.impl()->features);
+  if (map.is_latent()) {
+    impl->latent = poison(map.impl()->latent);
+  } else {
+    impl->features = poison(map.impl()->features);
+  }
   for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(poison(s));
-  impl->sent_bits = map.impl()->sent_bits;
   return FeatureMap(std::move(impl));
 }
 
@@ -83,18 +87,43 @@ FeatureMap MoveObjects(const FeatureMap& map, const std::vector<ObjectMotion>& m
     return MoveObjectCells(t, motions, grid, margin_m);
   };
   auto impl = std::make_shared<FeatureMap::Impl>();
-  impl->features = move(map.impl()->features);
+  // A latent's cells are on the map's grid as well: they move alike.
+  (map.is_latent() ? impl->latent : impl->features) = move(map.impl()->carried());
   if (with_scales) {
     for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(move(s));
   }
-  impl->sent_bits = map.impl()->sent_bits;
   return FeatureMap(std::move(impl));
 }
 
-std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego) {
+std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego,
+                             std::int64_t latent_channels) {
   if (received.empty() || ego.empty()) return "";
+  if (ego.is_latent()) throw MakeError("intermediate fusion: the ego's own map is a latent");
+  if (received.is_latent() != (latent_channels > 0)) {
+    return received.is_latent() ? "a latent where a feature map was expected"
+                                : "a feature map where a latent was expected";
+  }
+  const torch::Tensor& own = ego.impl()->features;
+  if (received.is_latent()) {
+    const torch::Tensor& z = received.impl()->latent;
+    if (z.dim() != 3 || z.size(0) != latent_channels || z.size(1) != own.size(1) ||
+        z.size(2) != own.size(2)) {
+      std::ostringstream text;
+      text << "latent of shape " << z.sizes() << ", expected [" << latent_channels << ", "
+           << own.size(1) << ", " << own.size(2) << "]";
+      return text.str();
+    }
+    if (!torch::isfinite(z).all().item<bool>()) return "latent with non-finite values";
+    // The codec's latents come out of a batch norm without scale or shift, near N(0, 1): one
+    // far beyond that would decode to infinities (a finite attack on the fusion).
+    if (z.abs().max().item<double>() > kMaxLatent) {
+      return "latent with values beyond +-" + std::to_string(static_cast<int>(kMaxLatent)) +
+             " (the codec's latents are near N(0, 1))";
+    }
+    return "";
+  }
   // The neck's map, then every scale the ego's map keeps.
-  std::vector<torch::Tensor> r{received.impl()->features}, e{ego.impl()->features};
+  std::vector<torch::Tensor> r{received.impl()->features}, e{own};
   r.insert(r.end(), received.impl()->scales.begin(), received.impl()->scales.end());
   e.insert(e.end(), ego.impl()->scales.begin(), ego.impl()->scales.end());
   for (std::size_t i = 0; i < std::min(r.size(), e.size()); ++i) {
@@ -138,11 +167,10 @@ FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map) {
                     "' have no TCM codec (codiff train tcm)");
   }
   if (map.empty()) return map;
+  if (map.is_latent()) return map;
   torch::NoGradGuard no_grad;
-  const torch::Tensor z = layers->codec()->Encode(map.impl()->features.unsqueeze(0));
   auto impl = std::make_shared<FeatureMap::Impl>();
-  impl->features = layers->codec()->Decode(z)[0];
-  impl->sent_bits = z.numel() * 32;
+  impl->latent = layers->codec()->Encode(map.impl()->features.unsqueeze(0))[0];
   return FeatureMap(std::move(impl));
 }
 
@@ -192,20 +220,25 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
   auto levels_of = [scales](const FeatureMap& m) {
     return scales ? m.impl()->scales : std::vector<torch::Tensor>{m.impl()->features};
   };
+  detail::PointPillarsNetImpl& net = *detector.state().net;
+  const std::int64_t latent_channels = SendsLatent(method) ? net.tcm()->codec()->latent() : 0;
   LevelAgents agents(detector.config(), levels_of(ego), placed_ego.infrastructure);
   for (std::size_t k = 0; k < others.size(); ++k) {
     const PlacedMap& placed = others[k];
     if (placed.map == nullptr || placed.map->empty()) continue;
-    if (std::string reason = CheckReceivedMap(*placed.map, ego); !reason.empty()) {
+    if (std::string reason = CheckReceivedMap(*placed.map, ego, latent_channels); !reason.empty()) {
       if (refused != nullptr) (*refused)[k] = std::move(reason);
       continue;
     }
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
-    agents.Add(levels_of(*placed.map),
-               calib::Between(world_ego, calib::FromPlanarPose(placed.pose)), placed.infrastructure,
-               placed.delay_s);
+    const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
+    if (placed.map->is_latent()) {
+      agents.AddLatent(placed.map->impl()->latent, net.tcm()->codec(), X_e_s, placed.infrastructure,
+                       placed.delay_s);
+    } else {
+      agents.Add(levels_of(*placed.map), X_e_s, placed.infrastructure, placed.delay_s);
+    }
   }
-  detail::PointPillarsNetImpl& net = *detector.state().net;
   torch::Tensor fused;
   if (scales) {
     std::vector<torch::Tensor> batched;

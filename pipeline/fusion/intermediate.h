@@ -31,10 +31,13 @@ class FeatureMap {
  public:
   FeatureMap() = default;
   bool empty() const { return impl_ == nullptr; }
+  /// Channels of what it carries: the neck's map's, or its latent's (is_latent()).
   std::int64_t channels() const;
   /// Size of the message that carries the neck's map: float32, uncompressed (C × ny × nx × 32
-  /// bits), or what the map took on the channel in another form (LatentMessage).
+  /// bits), or its latent (C / τ × ny × nx × 32 bits).
   std::int64_t bits() const;
+  /// Whether it is a latent message (LatentMessage), which only codiff-latent fuses.
+  bool is_latent() const;
   /// Size of the message that carries every backbone scale instead (a multi-scale method's).
   std::int64_t scale_bits() const;
   /// Whether it keeps every backbone scale (EncodeAgent's `scales`).
@@ -64,8 +67,10 @@ bool SamplesTcm(const std::string& method);
 /// (codiff-latent): C / τ channels on the channel, decoded by the ego.
 bool SendsLatent(const std::string& method);
 
-/// What the ego has of `map` when it comes as the latent of `detector`'s TCM codec: D(E(F)), the
-/// neck's map only (no scales), whose bits() are the latent's, C / τ × ny × nx float32.
+/// The message codiff-latent's sender sends of `map`: the latent E(F) of `detector`'s TCM codec
+/// (C / τ × ny × nx float32, the neck's map only). The ego warps the latent into its own frame
+/// and decodes it there (LevelAgents::AddLatent): the warp moves C / τ channels instead of C,
+/// and the warped latent is the TCM's condition as it is. A latent comes back as it is.
 /// @throws codiff::Error for weights without a TCM.
 FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map);
 
@@ -105,8 +110,12 @@ FeatureMap MoveObjects(const FeatureMap& map, const std::vector<ObjectMotion>& m
 FeatureMap WithNonFiniteCells(const FeatureMap& map);
 
 /// Why a received map cannot be fused with the ego's `ego` map, or "" when it can: another
-/// shape, or a non-finite value.
-std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego);
+/// shape, or a non-finite value; with `latent_channels` > 0 the fusion expects latents of that
+/// many channels on the ego's grid (codiff-latent), otherwise maps; a latent must also stay
+/// within ±1e4 (the codec's are near N(0, 1); a larger one would decode to infinities).
+/// @throws codiff::Error if `ego` itself is a latent.
+std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego,
+                             std::int64_t latent_channels = 0);
 
 /// A received map and the pose the ego places it with (believed X_W_Lj of the sender), with what
 /// the message says of its sender and age (V2X-ViT reads both). The ego's own map is placed with

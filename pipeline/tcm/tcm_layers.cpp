@@ -204,27 +204,58 @@ void TcmLayersImpl::SetSampling(const TcmConfig& config) {
 torch::Tensor TcmLayersImpl::Decode(const torch::Tensor& z, const torch::Tensor& base,
                                     const torch::Tensor& z_base) {
   if (config_.decode == "full") return codec_->Decode(z);
+  if (base.sizes() != torch::IntArrayRef({z.size(0), codec_->channels(), z.size(2), z.size(3)}) ||
+      z_base.sizes() != z.sizes()) {
+    throw MakeError("tcm decode: base of shape ", Shape(base), " and its latent of ", Shape(z_base),
+                    " for samples of ", Shape(z), " (expected one base and its latent per sample)");
+  }
   // One decoder pass over both latents: the difference is what the sampler changed.
   const torch::Tensor both = codec_->Decode(torch::cat({z, z_base}));
   torch::Tensor change = both.slice(0, 0, z.size(0)) - both.slice(0, z.size(0));
   return change.add_(base);  // in place on a temporary of its own: autograd keeps both inputs
 }
 
-ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::TensorList masks) {
-  if (maps.empty() || maps.size() != masks.size()) {
-    throw MakeError("tcm condition: ", maps.size(), " maps and ", masks.size(),
-                    " masks (expected one mask per map, the ego first)");
+ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::TensorList masks,
+                                            torch::TensorList latents) {
+  if (maps.empty() || maps.size() != masks.size() ||
+      (!latents.empty() && latents.size() != maps.size())) {
+    throw MakeError("tcm condition: ", maps.size(), " maps, ", masks.size(), " masks and ",
+                    latents.size(),
+                    " latents (expected one mask per map, the ego first, and no latent or one "
+                    "per map)");
   }
   // One map per encoder call: batching them would first copy them into one tensor, which costs
   // more here than the batch saves.
-  std::vector<torch::Tensor> latents;
-  for (const torch::Tensor& map : maps) latents.push_back(codec_->Encode(map.unsqueeze(0)));
-  return PackSlots(torch::cat(latents), torch::stack(masks), config_.slots);
+  for (std::size_t i = 0; i < maps.size(); ++i) {
+    if (maps[i].dim() != 3 || maps[i].sizes() != maps[0].sizes() || masks[i].dim() != 3 ||
+        masks[i].size(0) != 1 || masks[i].size(1) != maps[0].size(1) ||
+        masks[i].size(2) != maps[0].size(2)) {
+      throw MakeError("tcm condition: agent ", i, " has a map of shape ", Shape(maps[i]),
+                      " and a mask of ", Shape(masks[i]), "; expected ", Shape(maps[0]),
+                      " and [1, H, W] as the ego's");
+    }
+  }
+  std::vector<torch::Tensor> encoded;
+  for (std::size_t i = 0; i < maps.size(); ++i) {
+    if (latents.empty() || !latents[i].defined()) {
+      encoded.push_back(codec_->Encode(maps[i].unsqueeze(0)));
+      continue;
+    }
+    const torch::Tensor& z = latents[i];
+    if (z.dim() != 3 || z.size(0) != codec_->latent() || z.size(1) != maps[i].size(-2) ||
+        z.size(2) != maps[i].size(-1)) {
+      throw MakeError("tcm condition: latent ", i, " of shape ", Shape(z), ", expected [",
+                      codec_->latent(), ", ", maps[i].size(-2), ", ", maps[i].size(-1), "]");
+    }
+    encoded.push_back(z.unsqueeze(0));
+  }
+  return PackSlots(torch::cat(encoded), torch::stack(masks), config_.slots);
 }
 
 torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList maps,
-                                  torch::TensorList masks, std::uint64_t seed) {
-  const ConditionSlots condition = MakeCondition(maps, masks);
+                                  torch::TensorList masks, std::uint64_t seed,
+                                  torch::TensorList latents) {
+  const ConditionSlots condition = MakeCondition(maps, masks, latents);
   const torch::Tensor z_base = codec_->Encode(base.unsqueeze(0));
   auto generator = at::make_generator<at::CPUGeneratorImpl>(seed);
   const torch::Tensor noise = torch::randn(z_base.sizes(), generator, z_base.options());

@@ -118,18 +118,21 @@ class TcmLayersImpl : public torch::nn::Module {
   /// frame, the ego first (a list: stacking them would copy every map). z = E(base) noised to
   /// t_start with noise seeded `seed`, k sampler steps under the agents' latents, decoded as
   /// config().decode says: [C, H, W]. A non-finite sample gives `base` back undecoded and counts
-  /// in fallbacks(). @throws codiff::Error for lists of different lengths or shapes.
+  /// in fallbacks(). `latents`, empty or one per agent: an agent's latent [c, H, W] where it
+  /// came as one (undefined elsewhere), taken for the condition instead of encoding its map.
+  /// @throws codiff::Error for lists of different lengths or shapes.
   torch::Tensor Fuse(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
-                     std::uint64_t seed);
+                     std::uint64_t seed, torch::TensorList latents = {});
 
   /// The fused maps [B, C, H, W] of sampled latents `z` (config().decode): D(z), or
   /// base + D(z) − D(E(base)) with `z_base` = E(base).
   torch::Tensor Decode(const torch::Tensor& z, const torch::Tensor& base,
                        const torch::Tensor& z_base);
 
-  /// The condition of one ego-frame's agents (maps and masks as Fuse takes them): their
-  /// latents, each map encoded on its own, masked.
-  ConditionSlots MakeCondition(torch::TensorList maps, torch::TensorList masks);
+  /// The condition of one ego-frame's agents (maps, masks and latents as Fuse takes them): their
+  /// latents, each map without one encoded on its own, masked.
+  ConditionSlots MakeCondition(torch::TensorList maps, torch::TensorList masks,
+                               torch::TensorList latents = {});
 
   LatentCodec codec() const { return codec_; }
   DenoiserNet denoiser() const { return denoiser_; }

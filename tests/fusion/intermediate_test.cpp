@@ -6,7 +6,10 @@
 
 #include <cmath>
 
+#include "pipeline/calib/se2.h"
+#include "pipeline/fusion/feature_fusion.h"
 #include "pipeline/fusion/feature_map_impl.h"
+#include "pipeline/fusion/warp.h"
 #include "sim/error.h"
 #include "sim/random.h"
 #include "tests/detector/tiny_detector.h"
@@ -193,24 +196,39 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
   EXPECT_EQ(CheckReceivedMap(FeatureMap(bad_scale), ego), "feature map with non-finite values");
   sim::PlanarPose pose;
   pose.position = {2.0, 1.0, 0.0};
+  const FeatureMap other_latent = LatentMessage(codiff, other);
   for (const std::string& method : IntermediateMethods()) {
     SCOPED_TRACE(method);
     const Detector& fusing = method == "v2xvit"               ? v2xvit
                              : method.rfind("codiff", 0) == 0 ? codiff
                                                               : detector;
     const std::vector<Detection> alone = IntermediateFusion(fusing, method, {&ego, {}}, {});
+    // codiff-latent's senders send latents: a poisoned one and one of another shape.
+    const bool latent = SendsLatent(method);
+    const FeatureMap bad_value = latent ? WithNonFiniteCells(other_latent) : poisoned;
+    auto small_latent = std::make_shared<FeatureMap::Impl>();
+    small_latent->latent = other_latent.impl()->latent.slice(0, 0, 1).clone();
+    const FeatureMap bad_shape = latent ? FeatureMap(small_latent) : small;
     std::vector<std::string> refused;
     const std::vector<Detection> boxes = IntermediateFusion(
-        fusing, method, {&ego, {}}, {{&poisoned, pose}, {&small, pose}}, &refused);
+        fusing, method, {&ego, {}}, {{&bad_value, pose}, {&bad_shape, pose}}, &refused);
     ExpectSame(boxes, alone);
     ASSERT_EQ(refused.size(), 2u);
-    EXPECT_EQ(refused[0], "feature map with non-finite values");
+    EXPECT_EQ(refused[0],
+              latent ? "latent with non-finite values" : "feature map with non-finite values");
     EXPECT_NE(refused[1], "");
+    // A map where a latent is due, or the other way round.
+    refused.clear();
+    (void)IntermediateFusion(fusing, method, {&ego, {}}, {{latent ? &other : &other_latent, pose}},
+                             &refused);
+    EXPECT_EQ(refused[0], latent ? "a feature map where a latent was expected"
+                                 : "a latent where a feature map was expected");
   }
 }
 
-// codiff-latent's message: the TCM codec's latent, C / τ channels, which the ego decodes.
-TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndDecodesToItsShape) {
+// codiff-latent's message: the TCM codec's latent, C / τ channels, which the ego warps into its
+// frame and decodes there.
+TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndTheEgoDecodesItWarped) {
   DetectorConfig config = SmallConfig();
   config.trained_for = "codiff";
   config.tcm.compression_rate = 8, config.tcm.width = 8;
@@ -218,14 +236,21 @@ TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndDecodesToItsShape) {
   const FeatureMap map = EncodeAgent(codiff, Cloud(1), /*scales=*/false);
   const FeatureMap sent = LatentMessage(codiff, map);
   const torch::Tensor& f = map.impl()->features;
-  const torch::Tensor& d = sent.impl()->features;
-  ASSERT_EQ(d.sizes(), f.sizes());
+  ASSERT_TRUE(sent.is_latent());
+  const torch::Tensor z = sent.impl()->latent;
+  ASSERT_EQ(z.sizes(), (std::vector<std::int64_t>{f.size(0) / 8, f.size(1), f.size(2)}));
+  EXPECT_EQ(sent.channels(), f.size(0) / 8);
   EXPECT_EQ(sent.bits(), map.bits() / 8);  // C / 8 latent channels, float32
   EXPECT_EQ(sent.bits(), f.size(0) / 8 * f.size(1) * f.size(2) * 32);
   EXPECT_EQ(MessageBits("codiff-latent", sent), sent.bits());
   EXPECT_FALSE(sent.has_scales());
-  EXPECT_TRUE(torch::isfinite(d).all().item<bool>());
-  EXPECT_FALSE(torch::equal(d, f));  // lossy: an untrained codec is no identity
+  EXPECT_TRUE(LatentMessage(codiff, sent).impl() == sent.impl());  // a latent stays one
+  const std::int64_t c = f.size(0) / 8;
+  EXPECT_EQ(CheckReceivedMap(sent, map, c), "");
+  auto huge = std::make_shared<FeatureMap::Impl>();
+  huge->latent = torch::full_like(z, 1e6);  // finite, but it would decode to infinities
+  EXPECT_NE(CheckReceivedMap(FeatureMap(huge), map, c).find("beyond"), std::string::npos);
+  EXPECT_THROW(CheckReceivedMap(map, sent, c), Error);  // the ego's own map is never a latent
   EXPECT_TRUE(LatentMessage(codiff, FeatureMap()).empty());
   try {
     LatentMessage(Detector(SmallConfig(), 3), map);
@@ -233,6 +258,30 @@ TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndDecodesToItsShape) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("no TCM codec"), std::string::npos) << e.what();
   }
+  // At the ego: the latent warped (here 2 cells to the right and a quarter turn), masked, and
+  // its decoding masked; the condition's latent is the warped one.
+  torch::NoGradGuard no_grad;
+  tcm::LatentCodec codec = codiff.state().net->tcm()->codec();
+  const FeatureGrid grid = FeatureGrid::OfDetector(codiff.config());
+  const double cell = (grid.x_max - grid.x_min) / static_cast<double>(grid.nx);
+  const calib::Pose2d X_e_s{2 * cell, 0.0, M_PI / 2};
+  LevelAgents agents(codiff.config(), {f}, /*infrastructure=*/false);
+  agents.AddLatent(z, codec, X_e_s, /*infrastructure=*/true, 0.1);
+  ASSERT_EQ(agents.levels()[0].size(), 2u);
+  const AgentMap& a = agents.levels()[0][1];
+  const WarpedFeatures w = WarpToEgo(z, X_e_s, grid);
+  EXPECT_TRUE(torch::allclose(a.latent, w.features * w.mask));
+  EXPECT_TRUE(torch::equal(a.mask, w.mask));
+  EXPECT_TRUE(torch::allclose(a.features, codec->Decode(a.latent.unsqueeze(0))[0] * w.mask));
+  EXPECT_EQ(a.features.sizes(), f.sizes());
+  EXPECT_TRUE(a.infrastructure);
+  EXPECT_DOUBLE_EQ(a.delay_s, 0.1);
+  EXPECT_GT(w.mask.sum().item<double>(), 0.5 * static_cast<double>(grid.nx * grid.ny));
+  EXPECT_LT(w.mask.sum().item<double>(), static_cast<double>(grid.nx * grid.ny));
+  // The whole fusion takes it; a multi-scale level set cannot.
+  EXPECT_NO_THROW(IntermediateFusion(codiff, "codiff-latent", {&map, {}}, {{&sent, {}}}));
+  LevelAgents scales(codiff.config(), {f, f}, false);
+  EXPECT_THROW(scales.AddLatent(z, codec, X_e_s, false, 0.0), Error);
 }
 
 }  // namespace

@@ -2,10 +2,11 @@
 //              [--fusion-weights METHOD=FILE ...] [--memory]
 // The ego's work per frame for each cooperative method with 3 agents (the ego and two senders),
 // on real sweeps of a scenario with true poses: what the ego computes once the senders'
-// messages are in (each sender's own detector pass runs on its own computer and is not
-// counted). Ratios against late fusion measured in the same run; then the feature path split
-// into its stages (warp per sender, fusion, heads, decoding), and the message sizes. The
-// shipped weights and scenario are found as the codiff CLI finds them (tools/shipped.h);
+// messages are in (each sender's own detector pass, and codiff-latent's encoding of its map
+// into the latent it sends, run on the sender's computer and are not counted). Ratios against
+// late fusion measured in the same run; then the feature path split into its stages (warp per
+// sender, fusion, heads, decoding), and the message sizes. The shipped weights and scenario are
+// found as the codiff CLI finds them (tools/shipped.h);
 // --fusion-weights replaces the shipped weights of v2vnet, v2xvit or codiff (a TCM of
 // models/ablations/, say: the TCM's time depends on its rate and decoding).
 // --memory: also each method's peak memory, each in a process of its own (a method's peak is
@@ -53,7 +54,8 @@ double Median(std::vector<double> v) {
 struct BenchFrame {
   cp::CooperativeFrame frame;
   cp::DetectorSample ego_sample;
-  std::vector<cf::EncodedAgent> sent;  ///< agents 1 and 2
+  std::vector<cf::EncodedAgent> sent;   ///< agents 1 and 2
+  std::vector<cf::FeatureMap> latents;  ///< what they send codiff-latent: their maps' latents
 };
 
 struct Models {
@@ -103,13 +105,10 @@ void EgoWork(const std::string& method, const BenchFrame& in, const Models& m,
     const std::string& weights_of = cp::FindCooperativeMethod(method)->trained_for();
     const auto learnt = m.learnt.find(weights_of);
     const cp::Detector& fusing = learnt != m.learnt.end() ? *learnt->second : *m.detector;
-    // codiff-latent: the senders' latents and the ego's decoding of them, both timed here (the
-    // encoding is the senders' work: an upper bound on the ego's).
-    std::vector<cf::FeatureMap> decoded;
-    decoded.reserve(maps.size());
+    // codiff-latent: the senders' latents, encoded on their computers; the ego warps and
+    // decodes them.
     for (std::size_t a = 0; cf::SendsLatent(method) && a < maps.size(); ++a) {
-      decoded.push_back(cf::LatentMessage(fusing, *maps[a].map));
-      maps[a].map = &decoded.back();
+      maps[a].map = &in.latents[a];
     }
     (void)cf::IntermediateFusion(fusing, method, {&own, ego.lidar}, maps);
     for (const auto& map : maps) {
@@ -290,6 +289,7 @@ int main(int argc, char** argv) {
         const cp::AgentFrame& agent = frame->agents[a];
         in.sent.push_back(cf::EncodeAndDetect(
             detector, cp::MakeSample(agent.cloud, cp::SensorHeight(agent)), /*scales=*/true));
+        in.latents.push_back(cf::LatentMessage(*learnt["codiff"], in.sent.back().map));
       }
       in.frame = std::move(*frame);
       inputs.push_back(std::move(in));
