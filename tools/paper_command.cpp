@@ -10,7 +10,7 @@
 // variant, models/ablations/), every method under each attacker; and, beyond the paper, AP
 // against a link's bandwidth (sim/channel.h's link model). Each study's jobs and merge
 // are in DIR/STUDY/ (resumable: finished jobs are not rerun); DIR/paper.md, paper.json and
-// delay.png hold the tables.
+// the PNG plots (delay.png, link_SCENARIO.png, ...) hold the tables.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -123,6 +123,9 @@ std::vector<Study> Studies(const PaperFlags& f) {
   // most; the same episodes for every bandwidth.
   Study link{"link", "AP against the link's bandwidth", base};
   link.sweep.scenarios = scenarios(1);
+  // And the OPV2V-like V2V family, whose three senders all send maps (not in --quick).
+  if (!q)
+    link.sweep.scenarios.push_back(ShippedScenario(std::string(kFamilies[2].scenario) + ".yaml"));
   link.sweep.noise = {0.2};
   link.sweep.delays_ms = {100};
   link.sweep.methods =
@@ -766,7 +769,7 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
     }
   }
   (*json)["link"] = rows;
-  // AP@0.5 against log10 of the bandwidth, the unlimited link drawn at 10 Gbit/s.
+  // Per scenario, AP@0.5 against log10 of the bandwidth, the unlimited link drawn at 10 Gbit/s.
   std::vector<std::pair<double, std::string>> xs;  // (x, variant), ascending
   for (const pipeline::SweepVariant& v : sweep.variants) {
     xs.emplace_back(std::log10(v.link_mbps > 0 ? v.link_mbps : 1e4), v.name);
@@ -774,25 +777,27 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
   std::sort(xs.begin(), xs.end());
   std::vector<double> x;
   for (const auto& [at, name] : xs) x.push_back(at);
-  std::vector<pipeline::PlotSeries> series;
-  bool plotted = false;
-  for (const std::string& method : sweep.methods) {
-    const std::string aligner = method == "none" ? "-" : sweep.aligners[0];
-    pipeline::PlotSeries line{CellName(method, aligner), {}};
-    for (const auto& [at, name] : xs) {
-      const SweepGroup* g = FindGroup(r, sweep.scenarios[0], name);
-      const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
-      line.y.push_back(row != nullptr ? row->ap50 : std::nan(""));
-      plotted |= row != nullptr;
+  for (const std::string& scenario : sweep.scenarios) {
+    std::vector<pipeline::PlotSeries> series;
+    bool plotted = false;
+    for (const std::string& method : sweep.methods) {
+      const std::string aligner = method == "none" ? "-" : sweep.aligners[0];
+      pipeline::PlotSeries line{CellName(method, aligner), {}};
+      for (const auto& [at, name] : xs) {
+        const SweepGroup* g = FindGroup(r, scenario, name);
+        const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
+        line.y.push_back(row != nullptr ? row->ap50 : std::nan(""));
+        plotted |= row != nullptr;
+      }
+      series.push_back(line);
     }
-    series.push_back(line);
-  }
-  if (plotted && x.size() > 1) {
-    pipeline::WriteLinePlotPng(out_dir + "/link.png",
-                               {"AP@0.5 against the link's bandwidth, " + Stem(sweep.scenarios[0]),
+    if (!plotted || x.size() < 2) continue;
+    const std::string png = "link_" + Stem(scenario) + ".png";
+    pipeline::WriteLinePlotPng(out_dir + "/" + png,
+                               {"AP@0.5 against the link's bandwidth, " + Stem(scenario),
                                 "log10 Mbit/s per link (4: unlimited)", "AP@0.5"},
                                x, series);
-    md << "\n![AP@0.5 against the link's bandwidth](link.png)\n";
+    md << "\n![AP@0.5 against the link's bandwidth, " << Stem(scenario) << "](" << png << ")\n";
   }
 }
 

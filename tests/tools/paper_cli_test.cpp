@@ -38,7 +38,7 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
     EXPECT_NE(md.find(cell), std::string::npos) << cell;
   }
   EXPECT_TRUE(fs::is_regular_file(out + "/delay.png"));
-  EXPECT_TRUE(fs::is_regular_file(out + "/link.png"));
+  EXPECT_TRUE(fs::is_regular_file(out + "/link_intersection.png"));
   const std::string json = sim::ReadFileOrThrow(out + "/paper.json");
   const nlohmann::json j = nlohmann::json::parse(json);
   EXPECT_EQ(j["ablation"].size(), 4u);
