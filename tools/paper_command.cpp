@@ -88,11 +88,12 @@ std::vector<Study> Studies(const PaperFlags& f) {
   base.frames = f.frames > 0 ? f.frames : q ? 20 : 100;
   base.scan_every = 5;
   base.threads = 1;
+  const auto family = [](int i) {
+    return ShippedScenario(std::string(kFamilies[i].scenario) + ".yaml");
+  };
   const auto scenarios = [&](int count) {
     std::vector<std::string> paths;
-    for (int i = 0; i < count; ++i) {
-      paths.push_back(ShippedScenario(std::string(kFamilies[i].scenario) + ".yaml"));
-    }
+    for (int i = 0; i < count; ++i) paths.push_back(family(i));
     return paths;
   };
   std::vector<Study> studies;
@@ -124,8 +125,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
   Study link{"link", "AP against the link's bandwidth", base};
   link.sweep.scenarios = scenarios(1);
   // And the OPV2V-like V2V family, whose three senders all send maps (not in --quick).
-  if (!q)
-    link.sweep.scenarios.push_back(ShippedScenario(std::string(kFamilies[2].scenario) + ".yaml"));
+  if (!q) link.sweep.scenarios.push_back(family(2));
   link.sweep.noise = {0.2};
   link.sweep.delays_ms = {100};
   link.sweep.methods =

@@ -226,6 +226,7 @@ ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::Tenso
   }
   // One map per encoder call: batching them would first copy them into one tensor, which costs
   // more here than the batch saves.
+  std::vector<torch::Tensor> encoded;
   for (std::size_t i = 0; i < maps.size(); ++i) {
     if (maps[i].dim() != 3 || maps[i].sizes() != maps[0].sizes() || masks[i].dim() != 3 ||
         masks[i].size(0) != 1 || masks[i].size(1) != maps[0].size(1) ||
@@ -234,9 +235,6 @@ ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::Tenso
                       " and a mask of ", Shape(masks[i]), "; expected ", Shape(maps[0]),
                       " and [1, H, W] as the ego's");
     }
-  }
-  std::vector<torch::Tensor> encoded;
-  for (std::size_t i = 0; i < maps.size(); ++i) {
     if (latents.empty() || !latents[i].defined()) {
       encoded.push_back(codec_->Encode(maps[i].unsqueeze(0)));
       continue;
