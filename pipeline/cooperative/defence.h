@@ -6,7 +6,9 @@
 //      variances; a stamp neither in the future nor older than the channel's stated delay bound;
 //      no stamp and no content (pose, boxes, points) already seen from that sender;
 //   2. after calibration, for every aligner (Screen): the sender's boxes and points, placed with
-//      the pose the ego now believes, against the ego's own sweep (FreeSpaceMap): a box whose
+//      the pose the ego believes, against the ego's own sweep (FreeSpaceMap) of the tick the
+//      message was calibrated at (a delayed message's capture tick: what it describes is the
+//      road of then, where vehicles have since moved; the runner keeps those sweeps): a box whose
 //      footprint the ego's beams crossed at body height, or a point where they crossed at its
 //      height, is refuted; so is a vehicle sender said to stand where the ego sees free road.
 //      Refuted boxes and points are dropped (policy drop | both); a sender with too many refuted

@@ -188,6 +188,7 @@ void CooperativeRunner::BeginEpisode(const std::string& episode) {
   detections_.clear();
   features_.clear();
   guards_.clear();  // replay and staleness checks are per episode: ticks restart
+  free_spaces_.clear();
 }
 
 // One tick, in the order of the paper's Fig. 2: every agent perceives; for each noise level the
@@ -268,6 +269,9 @@ void CooperativeRunner::Forget() {
   while (!features_.empty() && history_.At(features_.begin()->first) == nullptr) {
     features_.erase(features_.begin());
   }
+  while (!free_spaces_.empty() && history_.At(free_spaces_.begin()->first) == nullptr) {
+    free_spaces_.erase(free_spaces_.begin());
+  }
 }
 
 CooperativeRunner::Tick CooperativeRunner::PrepareTick() const {
@@ -291,12 +295,6 @@ CooperativeRunner::Tick CooperativeRunner::PrepareTick() const {
                           b.points_per_agent.at(ego)});
   }
   tick.own_vehicle = OwnVehicle(now, *tick.ego);
-  // What the ego's own sweep proves free, for checking every sender
-  // (pipeline/cooperative/defence.h).
-  if (config_.defence.enabled() && WantsMessages()) {
-    tick.free_space.emplace(tick.ego->cloud, SensorHeight(*tick.ego), config_.defence.free_space,
-                            tick.own_vehicle ? &*tick.own_vehicle : nullptr);
-  }
   return tick;
 }
 
@@ -451,6 +449,7 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
     for (std::size_t i = 0; i < members.size(); ++i) {
       Sender& s = level->senders[members[i]];
       s.calibration = result.agents[i + 1];
+      s.evidence = {captured, ego_pose, s.calibration};
       if (then) {
         const auto& [believed, truth] = level->ego_then.at(captured);
         s.calibration.corrected = calib::PoseNow(aligner, s.calibration, believed, level->ego_pose,
@@ -465,20 +464,23 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
 }
 
 // Place: the defence's second stage judges each sender at its calibrated pose against the ego's
-// free space, and gives the pose to place it with and the boxes and points it keeps.
+// free space of the tick it was calibrated at (Sender::evidence), and gives the pose to place it
+// with now and the boxes and points it keeps.
 void CooperativeRunner::Place(const std::string& aligner, Level* level) {
   DefenceStats unreported;
   DefenceStats& stats = level->primary ? tally_.defence[{aligner, level->noise}] : unreported;
   for (const auto& [attacked, reason] : level->refused) stats.Count(attacked, reason);
-  const FreeSpaceMap* free_space = level->tick->free_space ? &*level->tick->free_space : nullptr;
-  const bool defend = config_.defence.enabled() && free_space != nullptr;
   for (Sender& s : level->senders) {
     const sim::Transmission& t = s.message->transmission;
     Verdict v;
-    if (defend) {
+    if (config_.defence.enabled()) {
       const bool vehicle = s.message->data->kind == sim::AgentKind::kVehicle;
-      v = Judge(*free_space, level->ego_pose, t.noisy_pose, s.calibration, vehicle, s.content,
+      const Sender::Evidence& e = s.evidence;
+      v = Judge(EgoFreeSpace(e.tick), e.ego_pose, t.noisy_pose, e.calibration, vehicle, s.content,
                 config_.defence);
+      // Judged in the frame of its tick, placed in today's: the calibration carried to now, or
+      // the received pose where the calibrated one was refuted.
+      v.pose = v.calibration_refuted ? t.noisy_pose : s.calibration.corrected;
       stats.Screened(s.attacked(), v.screening, v.calibration_refuted);
     } else {
       v.pose = s.calibration.corrected;
@@ -488,6 +490,20 @@ void CooperativeRunner::Place(const std::string& aligner, Level* level) {
     stats.Count(s.attacked(), v.reason);
     s.placement = std::move(v);
   }
+}
+
+const FreeSpaceMap& CooperativeRunner::EgoFreeSpace(std::int64_t tick) {
+  if (const auto it = free_spaces_.find(tick); it != free_spaces_.end()) return it->second;
+  const CooperativeFrame* frame = history_.At(tick);
+  const AgentFrame* ego = frame == nullptr ? nullptr : frame->FindAgent(config_.ego);
+  if (ego == nullptr) {
+    throw MakeError("cooperative run: the ego's sweep of tick ", tick, " is not in the history");
+  }
+  const std::optional<Box3d> own = OwnVehicle(*frame, *ego);
+  return free_spaces_
+      .try_emplace(tick, ego->cloud, SensorHeight(*ego), config_.defence.free_space,
+                   own ? &*own : nullptr)
+      .first->second;
 }
 
 // Fuse with one method over the placed senders, then score.

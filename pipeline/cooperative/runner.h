@@ -166,9 +166,8 @@ class CooperativeRunner {
     const AgentFrame* ego = nullptr;
     const std::vector<Detection>* ego_boxes = nullptr;                    ///< in its L
     const std::map<std::string, fusion::FeatureMap>* ego_maps = nullptr;  ///< by feature method
-    std::vector<GtBox> truth;                ///< at t, in the ego's true L
-    std::optional<Box3d> own_vehicle;        ///< the ego's body in L (none for an RSU)
-    std::optional<FreeSpaceMap> free_space;  ///< with the defence on
+    std::vector<GtBox> truth;          ///< at t, in the ego's true L
+    std::optional<Box3d> own_vehicle;  ///< the ego's body in L (none for an RSU)
   };
   /// One received message, from what it carried to where the ego places it.
   struct Sender {
@@ -178,7 +177,17 @@ class CooperativeRunner {
     /// X_M_s: the sender's LiDAR frame seen from the frame its maps were encoded in (identity
     /// for feature_frame "sender"; the ego's believed frame at capture for "ego").
     calib::Pose2d map_from_sender;
-    calib::AgentCalibration calibration;  ///< by the current aligner
+    calib::AgentCalibration calibration;  ///< by the current aligner, carried to now
+    /// Where the defence judges it (pipeline/cooperative/defence.h): the tick the current
+    /// aligner calibrated it at (its capture tick, or now), the ego's believed pose of that tick
+    /// and the calibration in that tick's frame, before it is carried to now. The ego's sweep
+    /// of the same tick shows the road the message describes; today's would refute every
+    /// vehicle that has since moved.
+    struct Evidence {
+      std::int64_t tick = 0;
+      sim::PlanarPose ego_pose;
+      calib::AgentCalibration calibration;
+    } evidence;
     /// The pose to place it with and what is kept, or why it is refused; none before Place.
     std::optional<Verdict> placement;
     bool attacked() const { return !message->transmission.attack.empty(); }
@@ -233,6 +242,9 @@ class CooperativeRunner {
   void EncodeMaps(const Level& level, Sender* sender) const;
   void Calibrate(const std::string& name, const calib::Aligner& aligner, Level* level);
   void Place(const std::string& aligner, Level* level);
+  /// The ego's free space at `tick`, from its sweep then; built when a message first needs it,
+  /// kept while the history holds the tick. @throws codiff::Error when the history lacks it.
+  const FreeSpaceMap& EgoFreeSpace(std::int64_t tick);
   void Fuse(const std::string& method, const std::string& aligner, const Level& level);
   std::vector<Detection> FuseLate(const Level& level, bool compensate, CellCost* cost) const;
   std::vector<Detection> Compensated(const Sender& sender) const;
@@ -265,6 +277,7 @@ class CooperativeRunner {
   std::map<std::int64_t, std::map<int, std::map<std::string, fusion::FeatureMap>>> features_;
   CooperativeTally tally_;
   std::map<std::pair<double, std::string>, MessageGuard> guards_;  ///< per noise, link group
+  std::map<std::int64_t, FreeSpaceMap> free_spaces_;               ///< tick -> EgoFreeSpace's maps
   std::set<std::pair<int, std::string>> logged_;  ///< (agent, fallback) already reported
 };
 

@@ -51,9 +51,11 @@ constexpr Golden kGolden[] = {
      3},
 };
 
-// `codiff run` on the small fixed scene (intersection, seed 3, ticks 0, 5, 10, 2 threads) with
-// `options`; its report, or null (with a failure) when it did not exit 0.
-nlohmann::json RunSmallScene(const std::string& name, const std::vector<std::string>& options) {
+// `codiff run` on the small fixed scene (intersection, seed 3, ticks 0, 5, 10, 2 threads; the
+// ticks below `frames`) with `options`; its report, or null (with a failure) when it did not
+// exit 0.
+nlohmann::json RunSmallScene(const std::string& name, const std::vector<std::string>& options,
+                             const char* frames = "15") {
   const std::string out = testing_cli::TempIn("codiff_run_small_scene_test", name);
   std::vector<std::string> command{testing_cli::Codiff(),
                                    "run",
@@ -61,7 +63,7 @@ nlohmann::json RunSmallScene(const std::string& name, const std::vector<std::str
                                    "--seed",
                                    "3",
                                    "--frames",
-                                   "15",
+                                   frames,
                                    "--scan-every",
                                    "5",
                                    "--threads",
@@ -245,6 +247,45 @@ TEST(CodiffRunLink, AFastLinkChangesNothingAndASlowOneAgesWhatSendsMost) {
   EXPECT_EQ(slow_maps.exit_code, 1);
   EXPECT_NE(slow_maps.output.find("--link: at 1 Mbit/s a message can be"), std::string::npos)
       << slow_maps.output;
+}
+
+// The defence judges a delayed message against the ego's sweep of the tick the message was
+// captured at. With true poses (σ 0) a message of tick c that arrives 500 ms (5 frames) late is
+// then judged exactly as the same message arriving at once at tick c: a run evaluating ticks 5
+// and 10 with 500 ms delay receives the messages of ticks 0 and 5, which a run evaluating ticks
+// 0 and 5 without delay receives on time, and both count the same refusals and dropped boxes.
+// Against the ego's sweep of the arrival tick the vehicles that moved in the 500 ms would stand
+// on road the ego sees free (the runner before this check dropped 8 honest boxes, not 1, and
+// refused a message).
+TEST(CodiffRunDefence, ADelayedMessageIsJudgedAgainstTheSweepOfItsCaptureTick) {
+  const std::vector<std::string> options{"--noise",   "0",          "--methods",
+                                         "none,late", "--aligners", "none,pcm"};
+  auto with = [&](const char* delay) {
+    std::vector<std::string> o = options;
+    o.insert(o.end(), {"--delay", delay});
+    return o;
+  };
+  const nlohmann::json on_time = RunSmallScene("defence_on_time", with("0"), "10");
+  const nlohmann::json late = RunSmallScene("defence_late", with("500"));
+  ASSERT_FALSE(on_time.is_null() || late.is_null());
+  int compared = 0;
+  for (const nlohmann::json& a : on_time["rows"]) {
+    if (a["method"] != "late") continue;
+    for (const nlohmann::json& b : late["rows"]) {
+      if (b["method"] != "late" || b["aligner"] != a["aligner"]) continue;
+      SCOPED_TRACE(a["aligner"].get<std::string>());
+      ++compared;
+      EXPECT_EQ(b["age_ms"].get<double>(), 500.0);
+      EXPECT_EQ(b["defence"]["honest_messages"], a["defence"]["honest_messages"]);
+      EXPECT_EQ(b["defence"]["honest_messages"].get<int>(), 4);  // 2 senders x 2 ticks
+      EXPECT_EQ(b["defence"]["honest_rejected"], a["defence"]["honest_rejected"]);
+      EXPECT_EQ(b["defence"]["honest_boxes_dropped"], a["defence"]["honest_boxes_dropped"]);
+      // The same calibrations: against the ego's boxes and pose of the capture tick.
+      EXPECT_NEAR(b["pose_error_after_m"].get<double>(), a["pose_error_after_m"].get<double>(),
+                  1e-9);
+    }
+  }
+  EXPECT_EQ(compared, 2);
 }
 
 // codiff-latent alone: its senders' maps arrive as the codec's latent (1/32 of the map), and
