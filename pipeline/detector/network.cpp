@@ -164,7 +164,12 @@ HeadOutput PointPillarsNetImpl::Heads(const torch::Tensor& features) {
   out.features = features;
   out.heatmap = heatmap_head_(features);
   out.box = box_head_(features);
-  out.log_var = variance_head_(features).clamp(-10.0, 10.0);
+  // The variance head reads the features detached: its loss weighs a residual by e^{-s}, up to
+  // e^10 at the clamp, so once the boxes fit well a small jump of the box head's residual would
+  // pull the shared features with a weight 10^4 times the detection losses' and undo them (a
+  // tiny model overfitting four frames diverged so within 430 steps). It learns how wrong the
+  // boxes are from the features they are read from, and leaves those features to the detection.
+  out.log_var = variance_head_(features.detach()).clamp(-10.0, 10.0);
   return out;
 }
 
