@@ -209,7 +209,7 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
 // With a link model each group of methods receives its own messages (their ages differ).
 void CooperativeRunner::RunLevel(double noise, const Tick& tick) {
   for (const LinkGroup& group : link_groups_) {
-    Level level = Receive(noise, tick, group, &group == &link_groups_.front());
+    Level level = Receive(noise, tick, group);
     if (group.Has("none")) Score({"none", "-", noise}, level, *tick.ego_boxes);
     if (!WantsMessages()) return;
     for (const auto& [aligner_name, aligner] : aligners_) {
@@ -302,7 +302,7 @@ CooperativeRunner::Tick CooperativeRunner::PrepareTick() const {
 // them (boxes, sweep, feature maps, each as attacked); the defence's first stage refuses some
 // where they enter, before any aligner sees them.
 CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& tick,
-                                                    const LinkGroup& group, bool primary) {
+                                                    const LinkGroup& group) {
   const CooperativeFrame& now = history_.Latest();
   const AgentFrame& ego = *tick.ego;
   sim::ChannelConfig channel_config = scenario_.channel;
@@ -313,7 +313,6 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
   level.noise = noise;
   level.tick = &tick;
   level.group = &group;
-  level.primary = primary;
   MessageSizes sizes;
   if (channel.HasLink()) sizes = [&](int sender) { return SizeOf(group, sender); };
   level.messages = pipeline::Receive(history_, ego.id, channel, sizes);
@@ -430,8 +429,7 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
                             level->ego_then.count(captured) != 0;
     groups[at_capture ? captured : now].push_back(k);
   }
-  PoseErrors unreported;  // another link group's: the first group's senders are counted
-  PoseErrors& errors = level->primary ? tally_.pose_errors[{name, level->noise}] : unreported;
+  PoseErrors errors;  // of this group's senders: every method of the group reports them
   for (const auto& [captured, members] : groups) {
     const bool then = captured != now;
     const sim::PlanarPose& ego_pose = then ? level->ego_then.at(captured).first : level->ego_pose;
@@ -461,14 +459,23 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
     s.placement.reset();                                     // this aligner's Place decides
     if (!s.attacked()) CountPoseErrors(*level, s, &errors);  // calibration quality: honest only
   }
+  for (const CellKey& cell : ReceivingCells(name, *level)) tally_.pose_errors[cell].Add(errors);
+}
+
+std::vector<CooperativeRunner::CellKey> CooperativeRunner::ReceivingCells(
+    const std::string& aligner, const Level& level) const {
+  std::vector<CellKey> cells;
+  for (const std::string& method : level.group->methods) {
+    if (method != "none") cells.emplace_back(method, aligner, level.noise);
+  }
+  return cells;
 }
 
 // Place: the defence's second stage judges each sender at its calibrated pose against the ego's
 // free space of the tick it was calibrated at (Sender::evidence), and gives the pose to place it
 // with now and the boxes and points it keeps.
 void CooperativeRunner::Place(const std::string& aligner, Level* level) {
-  DefenceStats unreported;
-  DefenceStats& stats = level->primary ? tally_.defence[{aligner, level->noise}] : unreported;
+  DefenceStats stats;  // of this group's messages: every method of the group reports them
   for (const auto& [attacked, reason] : level->refused) stats.Count(attacked, reason);
   for (Sender& s : level->senders) {
     const sim::Transmission& t = s.message->transmission;
@@ -490,6 +497,7 @@ void CooperativeRunner::Place(const std::string& aligner, Level* level) {
     stats.Count(s.attacked(), v.reason);
     s.placement = std::move(v);
   }
+  for (const CellKey& cell : ReceivingCells(aligner, *level)) tally_.defence[cell].Add(stats);
 }
 
 const FreeSpaceMap& CooperativeRunner::EgoFreeSpace(std::int64_t tick) {

@@ -209,8 +209,6 @@ class CooperativeRunner {
     double noise = 0;
     const Tick* tick = nullptr;
     const LinkGroup* group = nullptr;
-    /// The first group: its calibrations are the pose errors and defence counts reported.
-    bool primary = true;
     std::vector<Message> messages;  ///< [0]: the ego's own
     sim::PlanarPose ego_pose;       ///< believed
     /// The ego's believed and true poses at each tick a delayed sender captured its message.
@@ -230,7 +228,7 @@ class CooperativeRunner {
   void Forget();
   Tick PrepareTick() const;
   void RunLevel(double noise, const Tick& tick);
-  Level Receive(double noise, const Tick& tick, const LinkGroup& group, bool primary);
+  Level Receive(double noise, const Tick& tick, const LinkGroup& group);
   sim::MessageSize SizeOf(const LinkGroup& group, int sender) const;
   /// `config`, once it passed CooperativeConfig::Validate (@throws codiff::Error otherwise).
   static const CooperativeConfig& Validated(const CooperativeConfig& config);
@@ -242,6 +240,9 @@ class CooperativeRunner {
   void EncodeMaps(const Level& level, Sender* sender) const;
   void Calibrate(const std::string& name, const calib::Aligner& aligner, Level* level);
   void Place(const std::string& aligner, Level* level);
+  /// The cells of the level's group that receive messages (its methods but "none") at `aligner`:
+  /// where Calibrate and Place count the group's pose errors and defence.
+  std::vector<CellKey> ReceivingCells(const std::string& aligner, const Level& level) const;
   /// The ego's free space at `tick`, from its sweep then; built when a message first needs it,
   /// kept while the history holds the tick. @throws codiff::Error when the history lacks it.
   const FreeSpaceMap& EgoFreeSpace(std::int64_t tick);

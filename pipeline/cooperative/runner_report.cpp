@@ -2,6 +2,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <set>
 #include <sstream>
@@ -48,7 +49,7 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
       (bucket.bucket.rfind("ego:", 0) == 0 ? row.by_occlusion : row.by_distance).push_back(bucket);
     }
     row.box_errors = MeasureBoxErrors(frames, 0.5, options);
-    const auto it = tally.pose_errors.find({aligner, noise});
+    const auto it = tally.pose_errors.find(key);
     if (it != tally.pose_errors.end()) {
       const PoseErrors& e = it->second;
       row.median_before_m = Percentile(e.before_m, 0.5);
@@ -59,8 +60,7 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
       row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
       row.fallback_reasons = e.reasons;
     }
-    if (const auto d = tally.defence.find({aligner, noise}); d != tally.defence.end())
-      row.defence = d->second;
+    if (const auto d = tally.defence.find(key); d != tally.defence.end()) row.defence = d->second;
     if (const auto c = tally.costs.find(key); c != tally.costs.end()) {
       const CooperativeTally::CellCost& cost = c->second;
       row.fuse_ms = cost.frames ? cost.milliseconds / cost.frames : 0.0;
@@ -157,15 +157,14 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
     attackers += (attackers.empty() ? "" : "; ") + a.kind + " agents " + join(a.agents);
   }
   const calib::CalibrationConfig& k = config_.calibration;
-  // With a link model each group of methods receives its own messages; the rows' pose errors,
-  // calibration times and defence counts are the first group's.
+  // With a link model each group of methods receives its own messages; each row's pose errors,
+  // calibration times and defence counts are its group's.
   std::string groups;
   for (const LinkGroup& g : link_groups_) {
     groups += (groups.empty() ? "" : "; ") + g.name + ": " + join(g.methods);
   }
   return {{"methods", join(config_.methods)},
           {"link_groups", groups},
-          {"pose_errors_and_defence_of", link_groups_.front().name},
           {"aligners", join(config_.aligners)},
           {"noise_levels", join(config_.noise_levels)},
           {"ego", std::to_string(config_.ego)},
@@ -193,8 +192,9 @@ double Fraction(std::int64_t part, std::int64_t whole) {
   return whole ? static_cast<double>(part) / whole : 0.0;
 }
 
+// `methods` after the level, e.g. " [fcooper, attfuse]", or "".
 // "  refused pcm @ 0.2: honest 2/480 (stale stamp 2), attacked 240/240 (...); boxes dropped ..."
-std::string RefusalLine(const CooperativeRow& r) {
+std::string RefusalLine(const CooperativeRow& r, const std::string& methods) {
   const DefenceStats& d = r.defence;
   if (d.honest + d.attacked == 0) return "";
   std::ostringstream out;
@@ -205,8 +205,8 @@ std::string RefusalLine(const CooperativeRow& r) {
     }
     return text.empty() ? text : text + ")";
   };
-  out << "  refused " << r.aligner << " @ " << r.noise << ": honest " << d.honest_rejected << "/"
-      << d.honest << list(d.honest_reasons);
+  out << "  refused " << r.aligner << " @ " << r.noise << methods << ": honest "
+      << d.honest_rejected << "/" << d.honest << list(d.honest_reasons);
   if (d.attacked) {
     out << ", attacked " << d.attacked_rejected << "/" << d.attacked << list(d.attacked_reasons);
   }
@@ -363,15 +363,34 @@ std::string CooperativeReport::Table() const {
       out << line;
     }
   }
-  std::set<std::pair<std::string, double>> listed;  // reasons are the same for every method
+  // Fallbacks and refusals are the same for the methods that received the same messages (all of
+  // them without a link model): one line per (aligner, noise) and group, naming the methods
+  // where an (aligner, noise) has more than one group.
+  using Level = std::pair<std::string, double>;
+  std::map<Level, std::vector<std::pair<std::string, std::vector<const CooperativeRow*>>>> groups;
   for (const CooperativeRow& r : rows) {
-    if (r.method == "none" || !listed.insert({r.aligner, r.noise}).second) continue;
-    if (!r.fallback_reasons.empty()) {
-      out << "  fallbacks " << r.aligner << " @ " << r.noise << ":";
-      for (const auto& [reason, count] : r.fallback_reasons) out << " " << reason << " " << count;
-      out << "\n";
+    if (r.method == "none") continue;
+    const std::string counts =
+        DefenceJson(r.defence).dump() + nlohmann::json(r.fallback_reasons).dump();
+    auto& level = groups[{r.aligner, r.noise}];
+    auto same = std::find_if(level.begin(), level.end(),
+                             [&counts](const auto& group) { return group.first == counts; });
+    if (same == level.end()) same = level.insert(level.end(), {counts, {}});
+    same->second.push_back(&r);
+  }
+  for (const auto& [level, by_counts] : groups) {
+    for (const auto& [counts, members] : by_counts) {
+      const CooperativeRow& r = *members.front();
+      std::string methods;
+      for (const CooperativeRow* m : members) methods += (methods.empty() ? "" : ", ") + m->method;
+      const std::string named = by_counts.size() > 1 ? " [" + methods + "]" : "";
+      if (!r.fallback_reasons.empty()) {
+        out << "  fallbacks " << r.aligner << " @ " << r.noise << named << ":";
+        for (const auto& [reason, count] : r.fallback_reasons) out << " " << reason << " " << count;
+        out << "\n";
+      }
+      out << RefusalLine(r, named);
     }
-    out << RefusalLine(r);
   }
   out << "(noise: sigma_t m = sigma_r deg; pose errors: median relative-pose error of honest "
          "delivered senders before -> after the aligner; rejH / rejA: fraction of honest / "

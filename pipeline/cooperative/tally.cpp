@@ -20,29 +20,6 @@ void AddReasons(std::map<std::string, int>* to, const std::map<std::string, int>
   for (const auto& [reason, count] : from) (*to)[reason] += count;
 }
 
-void MergePoseErrors(PoseErrors* to, const PoseErrors& from) {
-  Append(&to->before_m, from.before_m), Append(&to->before_deg, from.before_deg);
-  Append(&to->after_m, from.after_m), Append(&to->after_deg, from.after_deg);
-  to->fallbacks += from.fallbacks, to->senders += from.senders;
-  to->milliseconds += from.milliseconds, to->calls += from.calls;
-  AddReasons(&to->reasons, from.reasons);
-}
-
-void MergeDefence(DefenceStats* to, const DefenceStats& from) {
-  to->honest += from.honest, to->honest_rejected += from.honest_rejected;
-  to->attacked += from.attacked, to->attacked_rejected += from.attacked_rejected;
-  to->honest_boxes_dropped += from.honest_boxes_dropped;
-  to->attacked_boxes_dropped += from.attacked_boxes_dropped;
-  to->honest_calibrations_refuted += from.honest_calibrations_refuted;
-  to->attacked_calibrations_refuted += from.attacked_calibrations_refuted;
-  AddReasons(&to->honest_reasons, from.honest_reasons);
-  AddReasons(&to->attacked_reasons, from.attacked_reasons);
-  Append(&to->honest_refuted, from.honest_refuted);
-  Append(&to->attacked_refuted, from.attacked_refuted);
-  Append(&to->honest_points_refuted, from.honest_points_refuted);
-  Append(&to->attacked_points_refuted, from.attacked_points_refuted);
-}
-
 json BoxJson(const Box3d& b) {
   return json::array(
       {b.center.x(), b.center.y(), b.center.z(), b.size.x(), b.size.y(), b.size.z(), b.yaw});
@@ -131,6 +108,14 @@ DefenceStats DefenceFrom(const json& j) {
 
 }  // namespace
 
+void PoseErrors::Add(const PoseErrors& from) {
+  Append(&before_m, from.before_m), Append(&before_deg, from.before_deg);
+  Append(&after_m, from.after_m), Append(&after_deg, from.after_deg);
+  fallbacks += from.fallbacks, senders += from.senders;
+  milliseconds += from.milliseconds, calls += from.calls;
+  AddReasons(&reasons, from.reasons);
+}
+
 void CooperativeTally::Merge(const CooperativeTally& other, const std::string& source) {
   for (const std::string& e : other.episodes) {
     if (episodes.count(e)) throw MakeError(source, ": episode '", e, "' is pooled twice");
@@ -156,8 +141,8 @@ void CooperativeTally::Merge(const CooperativeTally& other, const std::string& s
     to.milliseconds += c.milliseconds, to.bits += c.bits, to.age_ms += c.age_ms;
     to.frames += c.frames, to.messages += c.messages;
   }
-  for (const auto& [key, e] : other.pose_errors) MergePoseErrors(&pose_errors[key], e);
-  for (const auto& [key, d] : other.defence) MergeDefence(&defence[key], d);
+  for (const auto& [key, e] : other.pose_errors) pose_errors[key].Add(e);
+  for (const auto& [key, d] : other.defence) defence[key].Add(d);
   frames += other.frames;
   episodes.insert(other.episodes.begin(), other.episodes.end());
 }
@@ -179,11 +164,12 @@ std::string TallyJson(const CooperativeTally& tally) {
     }
     cells.push_back(cell);
   }
-  std::set<CooperativeTally::LevelKey> keys;
+  std::set<CooperativeTally::CellKey> keys;
   for (const auto& [key, e] : tally.pose_errors) keys.insert(key);
   for (const auto& [key, d] : tally.defence) keys.insert(key);
   for (const auto& key : keys) {
-    json level = {{"aligner", key.first}, {"noise", key.second}};
+    const auto& [method, aligner, noise] = key;
+    json level = {{"method", method}, {"aligner", aligner}, {"noise", noise}};
     if (const auto e = tally.pose_errors.find(key); e != tally.pose_errors.end()) {
       level["pose_errors"] = PoseErrorsJson(e->second);
     }
@@ -221,8 +207,9 @@ CooperativeTally ReadTallyJson(const std::string& text, const std::string& sourc
       }
     }
     for (const json& l : j.at("levels")) {
-      const CooperativeTally::LevelKey key{l.at("aligner").get<std::string>(),
-                                           l.at("noise").get<double>()};
+      const CooperativeTally::CellKey key{l.at("method").get<std::string>(),
+                                          l.at("aligner").get<std::string>(),
+                                          l.at("noise").get<double>()};
       if (l.contains("pose_errors")) tally.pose_errors[key] = PoseErrorsFrom(l["pose_errors"]);
       if (l.contains("defence")) tally.defence[key] = DefenceFrom(l["defence"]);
     }

@@ -1,9 +1,10 @@
 #pragma once
 // What a cooperative run accumulates, cell by cell (method x aligner x noise level): the scored
-// frames, the relative-pose errors and the defence's counts per (aligner, noise), the ego's fusion
-// cost. The report (AP, intervals, comparisons) is a function of a tally, so runs over disjoint
-// episodes can be pooled after the fact: `codiff sweep` runs one job per episode, writes each
-// job's tally as JSON and merges them into the report one run over all episodes would give.
+// frames, the relative-pose errors and the defence's counts of the messages the method received
+// (with a link model each group of methods receives its own), the ego's fusion cost. The report
+// (AP, intervals, comparisons) is a function of a tally, so runs over disjoint episodes can be
+// pooled after the fact: `codiff sweep` runs one job per episode, writes each job's tally as JSON
+// and merges them into the report one run over all episodes would give.
 //
 //   CooperativeTally all;
 //   for (const std::string& file : job_files) all.Merge(ReadTallyJson(ReadFile(file), file), file);
@@ -29,11 +30,11 @@ struct PoseErrors {
   double milliseconds = 0.0;  ///< Calibrate() time, summed
   std::int64_t calls = 0;
   std::map<std::string, int> reasons;  ///< fallbacks by calib::FallbackName
+  void Add(const PoseErrors& other);   ///< pools `other`'s senders into these
 };
 
 struct CooperativeTally {
   using CellKey = std::tuple<std::string, std::string, double>;  ///< method, aligner, noise
-  using LevelKey = std::pair<std::string, double>;               ///< aligner, noise
   struct CellCost {  ///< the ego's fusion time and the messages it fused
     double milliseconds = 0, bits = 0;
     std::int64_t frames = 0, messages = 0;
@@ -41,8 +42,9 @@ struct CooperativeTally {
   };
   std::map<CellKey, std::vector<EvalFrame>> cells;  ///< frames named "EPISODE:TICK"
   std::map<CellKey, CellCost> costs;
-  std::map<LevelKey, PoseErrors> pose_errors;
-  std::map<LevelKey, DefenceStats> defence;
+  /// Of the messages each cell's method received (the same for every method of a link group).
+  std::map<CellKey, PoseErrors> pose_errors;
+  std::map<CellKey, DefenceStats> defence;
   std::int64_t frames = 0;         ///< evaluated ticks
   std::set<std::string> episodes;  ///< begun; empty: one unnamed episode
 

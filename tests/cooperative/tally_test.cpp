@@ -40,12 +40,12 @@ CooperativeTally Episode(const std::string& name, int ticks, double offset) {
     }
     t.costs[key] = {12.5 * ticks, 8e5 * ticks, ticks, 2 * ticks, 200.0 * ticks};
   }
-  PoseErrors& e = t.pose_errors[{"pcm", 0.4}];
+  PoseErrors& e = t.pose_errors[{"late", "pcm", 0.4}];
   e.before_m = {0.5 + offset, 0.7}, e.after_m = {0.1, 0.2 + offset};
   e.before_deg = {0.4, 1.0 / 3.0}, e.after_deg = {0.1, 0.05};
   e.fallbacks = 1, e.senders = 2, e.milliseconds = 3.25, e.calls = 2;
   e.reasons["too_few_matches"] = 1;
-  DefenceStats& d = t.defence[{"pcm", 0.4}];
+  DefenceStats& d = t.defence[{"late", "pcm", 0.4}];
   d.honest = 4, d.honest_rejected = 1, d.honest_reasons["stale stamp"] = 1;
   d.honest_refuted = {0.0, 0.25};
   return t;
@@ -76,8 +76,8 @@ TEST(CooperativeTally, JsonReadsBackExactly) {
   EXPECT_EQ(f.detections[1].box.center.x(), g.detections[1].box.center.x());  // bit-exact
   EXPECT_EQ(f.ground_truth[2].visible, false);
   EXPECT_EQ(f.ground_truth[2].ego_points, 14);
-  EXPECT_EQ(back.pose_errors.at({"pcm", 0.4}).before_deg[1], 1.0 / 3.0);
-  EXPECT_EQ(back.defence.at({"pcm", 0.4}).honest_reasons.at("stale stamp"), 1);
+  EXPECT_EQ(back.pose_errors.at({"late", "pcm", 0.4}).before_deg[1], 1.0 / 3.0);
+  EXPECT_EQ(back.defence.at({"late", "pcm", 0.4}).honest_reasons.at("stale stamp"), 1);
 }
 
 TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
@@ -89,8 +89,8 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
   EXPECT_EQ(pooled.cells.at({"none", "-", 0.4}).size(), 8u);
   EXPECT_EQ(pooled.costs.at({"late", "pcm", 0.4}).messages, 16);
   EXPECT_EQ(pooled.costs.at({"late", "pcm", 0.4}).age_ms, 1600.0);  // 100 ms per message
-  EXPECT_EQ(pooled.pose_errors.at({"pcm", 0.4}).before_m.size(), 4u);
-  EXPECT_EQ(pooled.defence.at({"pcm", 0.4}).honest_rejected, 2);
+  EXPECT_EQ(pooled.pose_errors.at({"late", "pcm", 0.4}).before_m.size(), 4u);
+  EXPECT_EQ(pooled.defence.at({"late", "pcm", 0.4}).honest_rejected, 2);
   // The same tally built by hand, as one run over both episodes accumulates it.
   CooperativeTally direct = a;
   direct.episodes.insert("22");
@@ -103,8 +103,8 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
     direct.costs[key].messages += b.costs.at(key).messages;
     direct.costs[key].age_ms += b.costs.at(key).age_ms;
   }
-  PoseErrors& e = direct.pose_errors[{"pcm", 0.4}];
-  const PoseErrors& eb = b.pose_errors.at({"pcm", 0.4});
+  PoseErrors& e = direct.pose_errors[{"late", "pcm", 0.4}];
+  const PoseErrors& eb = b.pose_errors.at({"late", "pcm", 0.4});
   for (auto [to, from] : {std::pair{&e.before_m, &eb.before_m},
                           {&e.after_m, &eb.after_m},
                           {&e.before_deg, &eb.before_deg},
@@ -113,7 +113,7 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
   }
   e.fallbacks += eb.fallbacks, e.senders += eb.senders, e.calls += eb.calls;
   e.milliseconds += eb.milliseconds, e.reasons["too_few_matches"] += 1;
-  DefenceStats& d = direct.defence[{"pcm", 0.4}];
+  DefenceStats& d = direct.defence[{"late", "pcm", 0.4}];
   d.honest += 4, d.honest_rejected += 1, d.honest_reasons["stale stamp"] += 1;
   d.honest_refuted.insert(d.honest_refuted.end(), {0.0, 0.25});
   EvalOptions options;

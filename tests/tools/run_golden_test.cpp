@@ -240,6 +240,23 @@ TEST(CodiffRunLink, AFastLinkChangesNothingAndASlowOneAgesWhatSendsMost) {
   EXPECT_GE(early_age, 300.0);
   EXPECT_LE(early_age, 500.0);
   EXPECT_GT(by_method[2]["early"]["mbit_per_message"].get<double>(), 10.0);
+  // Each row counts the defence's verdicts on the messages its own group received: every
+  // message let in is fused, so the honest messages minus the refused are the fused ones. At
+  // 50 Mbit/s a sweep is 400 ms on the air, and the first arrives too late for tick 5: early
+  // fuses 3 messages where late fuses 4.
+  const nlohmann::json slower = RunSmallScene("link_slower", with("50"));
+  ASSERT_FALSE(slower.is_null());
+  std::map<std::string, int> received;
+  for (const nlohmann::json& row : slower["rows"]) {
+    const std::string method = row["method"];
+    if (method == "none") continue;
+    SCOPED_TRACE(method);
+    const nlohmann::json& d = row["defence"];
+    received[method] = d["honest_messages"].get<int>() - d["honest_rejected"].get<int>();
+    EXPECT_NEAR(received[method],
+                row["messages_per_frame"].get<double>() * slower["frames"].get<double>(), 1e-9);
+  }
+  EXPECT_LT(received["early"], received["late"]);
   // At 1 Mbit/s an 88.5 Mbit map is 88 s on the air: no message would arrive in 15 frames.
   const sim::ProcessResult slow_maps =
       sim::RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
