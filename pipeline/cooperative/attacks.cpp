@@ -53,13 +53,13 @@ double Bad(const std::string& value) {
 }
 
 // Points from W into the sender's L for the ghost attack; boxes with detector-like scores.
-void AddGhosts(const Message& message, const CooperativeFrame& now, const AgentFrame& ego,
+void AddGhosts(const Message& message, const CooperativeFrame& sent, const AgentFrame& ego,
                const sim::Channel& channel, MessageContent* content) {
   const sim::AttackerConfig& a = channel.config().attackers[message.transmission.attacker];
-  sim::Rng rng = channel.Stream("ghost", now.tick, message.sender, ego.id);
+  sim::Rng rng = channel.Stream("ghost", sent.tick, message.sender, ego.id);
   const sim::PlanarPose& sender = message.transmission.true_pose;
   const Eigen::Isometry3d X_L_W = sender.ToIsometry().inverse();
-  for (const Box3d& ghost : PlaceGhosts(ego, now.actors, a.count, &rng)) {
+  for (const Box3d& ghost : PlaceGhosts(ego, sent.actors, a.count, &rng)) {
     Detection d;
     d.box.center = X_L_W * ghost.center;
     d.box.size = ghost.size;
@@ -144,7 +144,7 @@ void AddBoxPoints(const Box3d& box, lidar::PointCloud* cloud) {
 }
 
 MessageContent SentContent(const Message& message, const std::vector<Detection>& boxes,
-                           const lidar::PointCloud& sweep, const CooperativeFrame& now,
+                           const lidar::PointCloud& sweep, const CooperativeFrame& sent,
                            const AgentFrame& ego, const sim::Channel& channel) {
   MessageContent content;
   content.boxes = boxes;
@@ -158,7 +158,7 @@ MessageContent SentContent(const Message& message, const std::vector<Detection>&
     content.owned = std::make_shared<lidar::PointCloud>(sweep);
     content.cloud = content.owned.get();
   }
-  if (ghost) AddGhosts(message, now, ego, channel, &content);
+  if (ghost) AddGhosts(message, sent, ego, channel, &content);
   if (nonfinite) MakeNonFinite(a, &content);
   return content;
 }

@@ -29,10 +29,11 @@ struct MessageContent {
 };
 
 /// The content `message` carries when its sender detected `boxes` on `sweep`, with the content
-/// attack of its transmission applied (none for honest messages). `now` and `ego` are the tick
-/// the ego receives at and the ego itself (a ghost attacker places its vehicles from them).
+/// attack of its transmission applied (none for honest messages). `sent` and `ego` are the tick
+/// the message was sent at and the ego then (a ghost attacker places its vehicles from them: it
+/// cannot know where the road will be free when its message arrives).
 MessageContent SentContent(const Message& message, const std::vector<Detection>& boxes,
-                           const lidar::PointCloud& sweep, const CooperativeFrame& now,
+                           const lidar::PointCloud& sweep, const CooperativeFrame& sent,
                            const AgentFrame& ego, const sim::Channel& channel);
 
 /// Up to `count` ghost vehicles in W on road the ego's sweep hit (road or lane-marking points

@@ -336,8 +336,12 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
     }
     Sender sender;
     sender.message = &m;
-    sender.content =
-        SentContent(m, detections_.at(sent_at).at(m.sender), m.data->cloud, now, ego, channel);
+    // What the sender put in it when it sent it: a ghost attacker plants its vehicles on the
+    // road of that tick, as the ego's sweep of that tick, which the defence judges by, shows it.
+    const CooperativeFrame& sent = *history_.At(sent_at);
+    const AgentFrame* ego_then = sent.FindAgent(ego.id);
+    sender.content = SentContent(m, detections_.at(sent_at).at(m.sender), m.data->cloud,
+                                 ego_then ? sent : now, ego_then ? *ego_then : ego, channel);
     const std::string reason =
         config_.defence.enabled() ? guard.Admit(m, sender.content, level.ego_pose, now.tick) : "";
     if (!reason.empty()) {
@@ -486,7 +490,8 @@ void CooperativeRunner::Place(const std::string& aligner, Level* level) {
       v = Judge(EgoFreeSpace(e.tick), e.ego_pose, t.noisy_pose, e.calibration, vehicle, s.content,
                 config_.defence);
       // Judged in the frame of its tick, placed in today's: the calibration carried to now, or
-      // the received pose where the calibrated one was refuted.
+      // the received pose where the calibrated one was refuted (placed as aligner "none" places
+      // every message: against the ego's believed pose of now, the delay uncorrected).
       v.pose = v.calibration_refuted ? t.noisy_pose : s.calibration.corrected;
       stats.Screened(s.attacked(), v.screening, v.calibration_refuted);
     } else {

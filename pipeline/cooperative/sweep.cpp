@@ -221,6 +221,10 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
   return s;
 }
 
+// The job files' format. 2: a tally's pose errors and defence counts per cell (per aligner and
+// noise level before), the defence judging delayed messages at their capture tick.
+constexpr int kJobFormat = 2;
+
 std::string SweepFingerprint(const SweepConfig& sweep) {
   return config::YamlWriter::WriteStruct(sweep);
 }
@@ -273,6 +277,7 @@ void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const 
   ordered_json settings = ordered_json::array();
   for (const auto& [k, v] : result.settings) settings.push_back({k, v});
   const ordered_json j = {
+      {"format", kJobFormat},
       {"sweep", SweepFingerprint(sweep)},
       {"job", JobJson(job)},
       {"description", result.description},
@@ -305,6 +310,10 @@ json ReadJobFile(const std::string& path, const SweepConfig& sweep, const SweepJ
   }
   if (!j.is_object() || !j.contains("sweep") || !j["sweep"].is_string() || !j.contains("job")) {
     throw MakeError(path, ": not a job file of codiff sweep");
+  }
+  if (!j.contains("format") || j["format"] != kJobFormat) {
+    throw MakeError(path, ": a job file of another codiff version (this one writes format ",
+                    kJobFormat, "); give another --out or remove the folder");
   }
   if (j["sweep"].get<std::string>() != SweepFingerprint(sweep) ||
       j["job"].value("name", "") != job.name) {

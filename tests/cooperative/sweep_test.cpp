@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <nlohmann/json.hpp>
 #include <set>
 
 #include "sim/error.h"
@@ -212,6 +213,22 @@ TEST(Sweep, MergesFinishedJobsAndListsTheRest) {
   EXPECT_THROW(MergeSweep(other, ExpandJobs(other), dir.string()), Error);
   sim::WriteFileAtomically(JobFile(dir.string(), jobs[2]), "{not json");
   EXPECT_THROW(JobFinished(dir.string(), sweep, jobs[2]), Error);
+  // A job file of an older format (no "format", or another) is refused by name, not misread.
+  nlohmann::json old = nlohmann::json::parse(sim::ReadFileOrThrow(JobFile(dir.string(), jobs[0])));
+  for (const nlohmann::json& format : {nlohmann::json(), nlohmann::json(1)}) {
+    if (format.is_null())
+      old.erase("format");
+    else
+      old["format"] = format;
+    sim::WriteFileAtomically(JobFile(dir.string(), jobs[0]), old.dump());
+    try {
+      JobFinished(dir.string(), sweep, jobs[0]);
+      ADD_FAILURE() << "an old job file was read";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("another codiff version"), std::string::npos)
+          << e.what();
+    }
+  }
   fs::remove_all(dir);
 }
 

@@ -256,7 +256,8 @@ TEST(CodiffRunLink, AFastLinkChangesNothingAndASlowOneAgesWhatSendsMost) {
     EXPECT_NEAR(received[method],
                 row["messages_per_frame"].get<double>() * slower["frames"].get<double>(), 1e-9);
   }
-  EXPECT_LT(received["early"], received["late"]);
+  EXPECT_EQ(received.at("early"), 3);
+  EXPECT_EQ(received.at("late"), 4);
   // At 1 Mbit/s an 88.5 Mbit map is 88 s on the air: no message would arrive in 15 frames.
   const sim::ProcessResult slow_maps =
       sim::RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
