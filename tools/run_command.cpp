@@ -123,8 +123,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   std::vector<std::unique_ptr<pipeline::Detector>> fusion_detectors;
   std::map<std::string, const pipeline::Detector*> feature;
   std::map<std::string, std::string> fusion_used;  // method -> the weights it runs
-  std::string tcm_sampling;                        // codiff's, as set
-  const pipeline::Detector* sampling = nullptr;    // the weights whose TCM samples
+  const pipeline::Detector* sampling = nullptr;    // the weights whose TCM samples, as set
   std::string fusion_description;
   for (const std::string& method : flags.methods) {
     const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
@@ -169,11 +168,10 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
       sampling = loaded;
       pipeline::fusion::SetTcmSampling(*loaded, flags.tcm_sampler, flags.tcm_steps,
                                        flags.tcm_start);
-      tcm_sampling = pipeline::fusion::DescribeTcmSampling(*loaded);
-      fusion_description += " (TCM: " + tcm_sampling + ")";
+      fusion_description += " (TCM: " + pipeline::fusion::DescribeTcmSampling(*loaded) + ")";
     }
   }
-  if (tcm_sampling.empty() &&
+  if (sampling == nullptr &&
       (!flags.tcm_sampler.empty() || flags.tcm_steps >= 0 || flags.tcm_start >= 0)) {
     throw MakeError(
         "--tcm-sampler, --tcm-steps, --tcm-start: only with --methods codiff or codiff-latent");
@@ -246,8 +244,8 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   for (const auto& [method, file] : fusion_used) {
     outcome.settings.emplace_back("fusion_weights." + method, file);
   }
-  if (!tcm_sampling.empty()) {
-    outcome.settings.emplace_back("tcm_sampling", tcm_sampling);
+  if (sampling != nullptr) {
+    outcome.settings.emplace_back("tcm_sampling", pipeline::fusion::DescribeTcmSampling(*sampling));
     outcome.tcm_fallbacks = pipeline::fusion::TcmFallbacks(*sampling);
     outcome.settings.emplace_back("tcm_fallbacks", std::to_string(outcome.tcm_fallbacks));
   }
