@@ -234,25 +234,6 @@ void DefenceStats::Count(bool attacked_message, const std::string& reason) {
   ++(attacked_message ? attacked_reasons : honest_reasons)[reason];
 }
 
-void DefenceStats::Add(const DefenceStats& from) {
-  const auto append = [](std::vector<double>* to, const std::vector<double>& more) {
-    to->insert(to->end(), more.begin(), more.end());
-  };
-  const auto add = [](std::map<std::string, int>* to, const std::map<std::string, int>& more) {
-    for (const auto& [reason, count] : more) (*to)[reason] += count;
-  };
-  honest += from.honest, honest_rejected += from.honest_rejected;
-  attacked += from.attacked, attacked_rejected += from.attacked_rejected;
-  honest_boxes_dropped += from.honest_boxes_dropped;
-  attacked_boxes_dropped += from.attacked_boxes_dropped;
-  honest_calibrations_refuted += from.honest_calibrations_refuted;
-  attacked_calibrations_refuted += from.attacked_calibrations_refuted;
-  add(&honest_reasons, from.honest_reasons), add(&attacked_reasons, from.attacked_reasons);
-  append(&honest_refuted, from.honest_refuted), append(&attacked_refuted, from.attacked_refuted);
-  append(&honest_points_refuted, from.honest_points_refuted);
-  append(&attacked_points_refuted, from.attacked_points_refuted);
-}
-
 void DefenceStats::Screened(bool attacked_message, const Screening& s, bool calibration_refuted) {
   const auto fraction = [](std::int64_t part, std::int64_t whole) {
     return whole ? static_cast<double>(part) / whole : 0.0;

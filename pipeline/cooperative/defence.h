@@ -153,7 +153,7 @@ struct DefenceStats {
   void Count(bool attacked_message, const std::string& reason);
   /// What the screening of one message found (refuted fractions, drops).
   void Screened(bool attacked_message, const Screening& s, bool calibration_refuted);
-  void Add(const DefenceStats& other);  ///< pools `other`'s messages into these
+  void Add(const DefenceStats& other);  ///< pools `other`'s messages into these (tally.cpp)
 };
 
 }  // namespace codiff::pipeline

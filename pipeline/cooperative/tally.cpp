@@ -116,6 +116,21 @@ void PoseErrors::Add(const PoseErrors& from) {
   AddReasons(&reasons, from.reasons);
 }
 
+// Beside PoseErrors::Add, with the same pooling helpers (declared in defence.h).
+void DefenceStats::Add(const DefenceStats& from) {
+  honest += from.honest, honest_rejected += from.honest_rejected;
+  attacked += from.attacked, attacked_rejected += from.attacked_rejected;
+  honest_boxes_dropped += from.honest_boxes_dropped;
+  attacked_boxes_dropped += from.attacked_boxes_dropped;
+  honest_calibrations_refuted += from.honest_calibrations_refuted;
+  attacked_calibrations_refuted += from.attacked_calibrations_refuted;
+  AddReasons(&honest_reasons, from.honest_reasons);
+  AddReasons(&attacked_reasons, from.attacked_reasons);
+  Append(&honest_refuted, from.honest_refuted), Append(&attacked_refuted, from.attacked_refuted);
+  Append(&honest_points_refuted, from.honest_points_refuted);
+  Append(&attacked_points_refuted, from.attacked_points_refuted);
+}
+
 void CooperativeTally::Merge(const CooperativeTally& other, const std::string& source) {
   for (const std::string& e : other.episodes) {
     if (episodes.count(e)) throw MakeError(source, ": episode '", e, "' is pooled twice");
