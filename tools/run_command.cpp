@@ -3,7 +3,7 @@
 //            [--methods none,late,late-mc,early,fcooper,fcooper-mc,attfuse,coalign,v2vnet,
 //                       v2xvit,codiff,codiff-latent,codiff-base]
 //            [--aligners none,pcm,coalign,roco] [--tcm-sampler ddim|ddpm] [--tcm-steps K]
-//            [--tcm-start T]
+//            [--tcm-start T] [--tcm-base all|observed]
 //            [--attack '{agents: [1], kind: ghost}'] [--defence off|reject|drop|both]
 //            [--defence-config YAML] [--calibrate-at capture|arrival]
 //            [--out PREFIX]
@@ -124,6 +124,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   std::map<std::string, const pipeline::Detector*> feature;
   std::map<std::string, std::string> fusion_used;  // method -> the weights it runs
   const pipeline::Detector* sampling = nullptr;    // the weights whose TCM samples, as set
+  bool based = false;                              // a TCM method ran, whose base --tcm-base sets
   std::string fusion_description;
   for (const std::string& method : flags.methods) {
     const pipeline::MethodInfo* info = pipeline::FindCooperativeMethod(method);
@@ -164,12 +165,19 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     feature[method] = loaded;
     fusion_used[method] = file;
     fusion_description += "; " + method + " weights " + file;
+    if (pipeline::fusion::UsesTcm(method)) {
+      pipeline::fusion::SetTcmBase(*loaded, flags.tcm_base);
+      based = true;
+    }
     if (pipeline::fusion::SamplesTcm(method)) {
       sampling = loaded;
       pipeline::fusion::SetTcmSampling(*loaded, flags.tcm_sampler, flags.tcm_steps,
                                        flags.tcm_start);
       fusion_description += " (TCM: " + pipeline::fusion::DescribeTcmSampling(*loaded) + ")";
     }
+  }
+  if (!based && !flags.tcm_base.empty()) {
+    throw MakeError("--tcm-base: only with --methods codiff, codiff-latent or codiff-base");
   }
   if (sampling == nullptr &&
       (!flags.tcm_sampler.empty() || flags.tcm_steps >= 0 || flags.tcm_start >= 0)) {
@@ -345,6 +353,10 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--tcm-start", flags->tcm_start,
                   "codiff's t_start: the base latent is noised to this step")
       ->check(IntAtLeast(0));
+  cmd->add_option("--tcm-base", flags->tcm_base,
+                  "the base fusion codiff corrects (default: the weights'): all (AttFuse over "
+                  "every agent) | observed (over the agents whose sweep observed the cell)")
+      ->check(OneOf({"all", "observed"}));
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunRun(*flags); });
 }

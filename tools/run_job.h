@@ -42,6 +42,7 @@ struct RunFlags {
   std::string feature_frame = "ego";  ///< pipeline::CooperativeConfig::feature_frame
   std::string tcm_sampler;            ///< "": the weights'
   int tcm_steps = -1, tcm_start = -1;
+  std::string tcm_base;  ///< codiff's base fusion: all | observed ("": the weights')
   std::string out;
 };
 

@@ -79,7 +79,7 @@ struct TrainFlags {
   std::string tcm_stage;  ///< train tcm: ae | diffusion | finetune
   /// train tcm: settings of the TCM (unset: the init's, or the defaults at stage ae).
   int compression_rate = 0, start_step = -1;
-  std::string condition, target, decode;
+  std::string condition, target, decode, base;
   double detection_weight = -1;
 };
 
@@ -171,6 +171,7 @@ void RunTrain(const TrainFlags& flags) {
     if (!flags.condition.empty()) t.condition = flags.condition;
     if (!flags.target.empty()) t.target = flags.target;
     if (!flags.decode.empty()) t.decode = flags.decode;
+    if (!flags.base.empty()) t.base = flags.base;
     if (flags.start_step >= 0) t.start_step = flags.start_step;
     if (flags.detection_weight >= 0) t.detection_weight = flags.detection_weight;
     t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
@@ -465,6 +466,10 @@ void AddTrainCommand(CLI::App* app) {
                   "how the sampled latent becomes the map: full (D(z), default) or residual "
                   "(base + D(z) - D(E(base)))")
       ->check(OneOf(pipeline::tcm::DecodeModes()));
+  cmd->add_option("--base", tcm->base,
+                  "the base fusion the TCM corrects: all (AttFuse over every agent, default) or "
+                  "observed (AttFuse over the agents whose sweep observed the cell)")
+      ->check(OneOf(pipeline::tcm::BaseFusions()));
   cmd->add_option("--start-step", tcm->start_step,
                   "t_start: sampling starts from the base latent noised to this step (default "
                   "250 of 1000)")

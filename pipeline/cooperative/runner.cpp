@@ -631,9 +631,11 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
     // The pose of the map's frame M: the sender placed where the ego puts it, and M from there.
     const calib::Pose2d X_w_M =
         calib::Compose(calib::FromPlanarPose(s.placement->pose), calib::Inverse(s.map_from_sender));
-    maps.push_back({map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
-                    s.message->transmission.delay_frames * scenario_.sumo.step,
-                    s.message->data->kind == sim::AgentKind::kRsu});
+    maps.push_back(
+        {map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
+         s.message->transmission.delay_frames * scenario_.sumo.step,
+         s.message->data->kind == sim::AgentKind::kRsu,
+         s.calibration.fallback == calib::Fallback::kNone && !s.placement->calibration_refuted});
     senders.push_back(s.message);
   }
   std::vector<std::string> refused;

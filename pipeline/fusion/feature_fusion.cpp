@@ -32,33 +32,67 @@ void CheckAgents(const std::vector<AgentMap>& agents) {
 // [N, C, ny, nx] copy and reductions across its first dimension cost several times the
 // arithmetic on this CPU.
 
+torch::Tensor ObservedCells(const DetectorConfig& config, const std::vector<float>& x,
+                            const std::vector<float>& y, const std::vector<float>& z) {
+  const int nx = config.head_nx(), ny = config.head_ny();
+  const double cell = config.head_cell();
+  torch::Tensor hit = torch::zeros({1, 1, ny, nx});
+  float* h = hit.data_ptr<float>();
+  for (std::size_t i = 0; i < x.size() && i < y.size() && i < z.size(); ++i) {
+    if (!(z[i] >= config.grid.z_min && z[i] <= config.grid.z_max)) continue;
+    const double fx = std::floor((x[i] - config.grid.x_min) / cell);
+    const double fy = std::floor((y[i] - config.grid.y_min) / cell);
+    if (fx >= 0 && fx < nx && fy >= 0 && fy < ny) {
+      h[static_cast<std::int64_t>(fy) * nx + static_cast<std::int64_t>(fx)] = 1.0f;
+    }
+  }
+  return torch::max_pool2d(hit, 2 * kObservedMargin + 1, 1, kObservedMargin)[0];
+}
+
+namespace {
+
+// A sender's ObservedCells in the ego's frame: warped as its map, a cell partly observed counted
+// as observed, nothing outside the sender's grid.
+torch::Tensor WarpObserved(const torch::Tensor& observed, const calib::Pose2d& X_e_s,
+                           const FeatureGrid& grid) {
+  if (!observed.defined()) return {};
+  const WarpedFeatures w = WarpToEgo(observed, X_e_s, grid);
+  return (w.features > 0.0f).to(torch::kFloat) * w.mask;
+}
+
+}  // namespace
+
 LevelAgents::LevelAgents(const DetectorConfig& config, const std::vector<torch::Tensor>& ego,
-                         bool infrastructure)
+                         bool infrastructure, const torch::Tensor& observed)
     : agents_(ego.size()) {
   for (std::size_t i = 0; i < ego.size(); ++i) {
     grids_.push_back(FeatureGrid::OfDetector(config, 1 << i));
     agents_[i].push_back({ego[i], torch::ones({1, grids_[i].ny, grids_[i].nx}, ego[i].options()),
                           infrastructure, 0.0});
   }
+  if (!agents_.empty()) agents_[0][0].observed = observed;
 }
 
 void LevelAgents::Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s,
-                      bool infrastructure, double delay_s) {
+                      bool infrastructure, double delay_s, const torch::Tensor& observed) {
   for (std::size_t i = 0; i < agents_.size(); ++i) {
     const WarpedFeatures w = WarpToEgo(maps.at(i), X_e_s, grids_[i]);
     agents_[i].push_back({w.features, w.mask, infrastructure, delay_s});
   }
+  if (!agents_.empty()) agents_[0].back().observed = WarpObserved(observed, X_e_s, grids_[0]);
 }
 
 void LevelAgents::AddLatent(const torch::Tensor& latent, tcm::LatentCodec codec,
-                            const calib::Pose2d& X_e_s, bool infrastructure, double delay_s) {
+                            const calib::Pose2d& X_e_s, bool infrastructure, double delay_s,
+                            const torch::Tensor& observed) {
   if (agents_.size() != 1) {
     throw MakeError("feature fusion: a latent message fills the neck's level only, not ",
                     agents_.size(), " levels");
   }
   const WarpedFeatures w = WarpToEgo(latent, X_e_s, grids_[0]);  // zero where it sees nothing
   const torch::Tensor decoded = codec->Decode(w.features.unsqueeze(0))[0] * w.mask;
-  agents_[0].push_back({decoded, w.mask, infrastructure, delay_s, w.features});
+  agents_[0].push_back({decoded, w.mask, infrastructure, delay_s, w.features,
+                        WarpObserved(observed, X_e_s, grids_[0])});
 }
 
 StackedAgents Stack(const std::vector<AgentMap>& agents) {
@@ -85,17 +119,30 @@ torch::Tensor MaxFusion(const std::vector<AgentMap>& agents) {
   return agents.size() == 1 ? fused.clone() : fused;
 }
 
-torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents) {
+torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed_only) {
   CheckAgents(agents);
   const torch::Tensor& ego = agents[0].features;
   const double scale = 1.0 / std::sqrt(static_cast<double>(ego.size(0)));
-  // Score of agent j for the ego's query at every cell, [N, ny, nx]; -inf where j is blind.
+  const float lowest = -std::numeric_limits<float>::infinity();
+  // With observed_only: the cells some agent observed, [ny, nx], and each agent's own.
+  std::vector<torch::Tensor> observed;
+  torch::Tensor anyone;
+  if (observed_only) {
+    for (std::size_t j = 0; j < agents.size(); ++j) {
+      const AgentMap& a = agents[j];
+      torch::Tensor o = (a.observed.defined() ? a.observed : a.mask)[0] > 0.5f;
+      if (j > 0) o = o & (a.mask[0] >= 0.5f);  // an agent observes only what its grid covers
+      observed.push_back(o);
+      anyone = anyone.defined() ? anyone | o : o;
+    }
+  }
+  // Score of agent j for the ego's query at every cell, [N, ny, nx]; -inf where j is blind (or,
+  // with observed_only, did not observe a cell another agent observed).
   std::vector<torch::Tensor> scores;
   for (std::size_t j = 0; j < agents.size(); ++j) {
     torch::Tensor score = (agents[j].features * ego).sum(0) * scale;
-    if (j > 0) {
-      score = score.masked_fill(agents[j].mask[0] < 0.5, -std::numeric_limits<float>::infinity());
-    }
+    if (j > 0) score = score.masked_fill(agents[j].mask[0] < 0.5, lowest);
+    if (observed_only) score = score.masked_fill(anyone & ~observed[j], lowest);
     scores.push_back(score);
   }
   const torch::Tensor weight = torch::softmax(torch::stack(scores), 0);  // [N, ny, nx]
@@ -104,6 +151,10 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents) {
     fused = fused + agents[j].features * weight[j];
   }
   return fused;
+}
+
+torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config) {
+  return AttentionFusion(agents, config.base == "observed");
 }
 
 void CheckMethod(const std::string& who, const std::string& method,
@@ -161,12 +212,13 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
     for (const AgentMap& a : agents) {
       maps.push_back(a.features), masks.push_back(a.mask), latents.push_back(a.latent);
     }
-    return net.tcm()->Fuse(AttentionFusion(agents), maps, masks, tcm::kRunTimeSeed, latents);
+    return net.tcm()->Fuse(TcmBase(agents, net.tcm()->config()), maps, masks, tcm::kRunTimeSeed,
+                           latents);
   }
   if (method == "codiff-base") {
     // The same path without sampling: the base's latent decoded as the weights decode. Residual
     // decoding of an unchanged latent, base + D(z) - D(z), is the base itself: no codec pass.
-    const torch::Tensor base = AttentionFusion(agents);
+    const torch::Tensor base = TcmBase(agents, net.tcm()->config());
     if (net.tcm()->config().decode == "residual") return base;
     return net.tcm()->codec()->Decode(net.tcm()->codec()->Encode(base.unsqueeze(0)))[0];
   }

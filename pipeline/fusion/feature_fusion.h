@@ -43,24 +43,42 @@ struct AgentMap {
   /// [c, ny, nx], masked: the warped latent when the agent sent one (LevelAgents::AddLatent;
   /// `features` is then its decoding), else undefined.
   torch::Tensor latent = {};
+  /// [1, ny, nx]: 1 where the agent's own sweep observed the cell (ObservedCells, warped), 0 in
+  /// its shadows; undefined when its message does not say (then it counts as observing what
+  /// `mask` covers). Only AttentionFusion's `observed_only` reads it.
+  torch::Tensor observed = {};
 };
+
+/// The cells of the head's grid where a sweep (points in G, metres; z above the road) put a
+/// point between grid.z_min and grid.z_max, widened by kObservedMargin cells each way:
+/// [1, head_ny, head_nx] of 0 and 1. A cell no beam of the agent reached — a shadow behind an
+/// object, beyond its range — stays 0, and its map there says nothing about what is in it. The
+/// margin (1.6 m at 0.8 m cells) keeps a vehicle the agent sees observed over its far side, which
+/// its own body hides: one cell gave the heads a patchwork of two agents' views of such a car
+/// (docs/cooperative.md, "Observation masks").
+inline constexpr int kObservedMargin = 2;
+torch::Tensor ObservedCells(const DetectorConfig& config, const std::vector<float>& x,
+                            const std::vector<float>& y, const std::vector<float>& z);
 
 /// The agents of one fusion level by level, the ego first: one level for the neck's map, or
 /// Encode()'s block i at level i (2^i head cells per cell) for a multi-scale method. Run time
 /// and training both place their maps through it.
 class LevelAgents {
  public:
-  /// `ego`: the ego's map of each level; it sees every cell.
+  /// `ego`: the ego's map of each level; it sees every cell. `observed` (optional): the ego's
+  /// ObservedCells, given to the neck's level (level 0).
   LevelAgents(const DetectorConfig& config, const std::vector<torch::Tensor>& ego,
-              bool infrastructure);
-  /// A sender's maps (one per level, in its own G) warped into the ego's frame with X_e_s.
+              bool infrastructure, const torch::Tensor& observed = {});
+  /// A sender's maps (one per level, in its own G) warped into the ego's frame with X_e_s, and
+  /// its ObservedCells (optional, of its own G) warped with them to level 0 (bilinear, then
+  /// rounded up: a cell partly observed counts as observed).
   void Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s, bool infrastructure,
-           double delay_s);
+           double delay_s, const torch::Tensor& observed = {});
   /// A sender's latent [c, ny, nx] (LatentMessage) warped into the ego's frame with X_e_s and
   /// decoded there by `codec`: its map D(warped latent), zero where the sender sees nothing,
   /// and the warped latent. The neck's level only. @throws codiff::Error for several levels.
   void AddLatent(const torch::Tensor& latent, tcm::LatentCodec codec, const calib::Pose2d& X_e_s,
-                 bool infrastructure, double delay_s);
+                 bool infrastructure, double delay_s, const torch::Tensor& observed = {});
   const std::vector<std::vector<AgentMap>>& levels() const { return agents_; }
 
  private:
@@ -90,8 +108,15 @@ StackedAgents Stack(const std::vector<AgentMap>& agents);
 torch::Tensor MaxFusion(const std::vector<AgentMap>& agents);
 
 /// AttFuse: per cell, softmax(x_ego · x_j / sqrt(C)) over the agents j that see it, then the
-/// weighted sum of their x_j, [C, ny, nx].
-torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents);
+/// weighted sum of their x_j, [C, ny, nx]. With `observed_only`, over the agents whose sweep
+/// observed the cell (AgentMap::observed; the ego too may be left out), or over all that see it
+/// where none observed it: a cell only a partner observed gets that partner's features whole,
+/// not averaged with the others' "nothing here".
+torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed_only = false);
+
+/// The TCM's base fusion (CoDiff's codiff, codiff-latent, codiff-base): AttFuse over every
+/// agent that sees a cell (config.base "all") or over those that observed it ("observed").
+torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config);
 
 /// @throws codiff::Error, starting with `who`, for a method IntermediateMethods() does not hold
 /// or for a method with learnt layers (v2vnet, v2xvit) on a network without them (weights not

@@ -33,9 +33,11 @@ namespace {
 
 constexpr double kMaxLatent = 1e4;  ///< |z| a received latent may reach (CheckReceivedMap)
 
-FeatureMap MapOf(const detail::HeadOutput& out, bool scales) {
+FeatureMap MapOf(const DetectorConfig& config, const DetectorSample& sample,
+                 const detail::HeadOutput& out, bool scales) {
   auto impl = std::make_shared<FeatureMap::Impl>();
   impl->features = out.features[0].contiguous();
+  impl->observed = ObservedCells(config, sample.x, sample.y, sample.z);
   if (scales) {
     for (const torch::Tensor& s : out.scales) impl->scales.push_back(s[0].contiguous());
   }
@@ -48,14 +50,15 @@ FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample, b
   torch::NoGradGuard no_grad;
   // In eval mode under NoGradGuard the forward pass changes nothing (frozen batch norm).
   const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
-  return out ? MapOf(*out, scales) : FeatureMap();
+  return out ? MapOf(detector.config(), sample, *out, scales) : FeatureMap();
 }
 
 EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample, bool scales) {
   torch::NoGradGuard no_grad;
   const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
   if (!out) return {};
-  return {MapOf(*out, scales), detail::DecodeDetections(detector.config(), *out)};
+  return {MapOf(detector.config(), sample, *out, scales),
+          detail::DecodeDetections(detector.config(), *out)};
 }
 
 FeatureMap WithNonFiniteCells(const FeatureMap& map) {
@@ -74,6 +77,7 @@ FeatureMap WithNonFiniteCells(const FeatureMap& map) {
     impl->features = poison(map.impl()->features);
   }
   for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(poison(s));
+  impl->observed = map.impl()->observed;
   return FeatureMap(std::move(impl));
 }
 
@@ -92,6 +96,9 @@ FeatureMap MoveObjects(const FeatureMap& map, const std::vector<ObjectMotion>& m
   if (with_scales) {
     for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(move(s));
   }
+  // A moved object's cells count as seen where the sender saw them (approximation at the
+  // object's edge: the mask is widened by a cell).
+  impl->observed = map.impl()->observed;
   return FeatureMap(std::move(impl));
 }
 
@@ -104,6 +111,15 @@ std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego,
                                 : "a feature map where a latent was expected";
   }
   const torch::Tensor& own = ego.impl()->features;
+  if (const torch::Tensor& o = received.impl()->observed; o.defined()) {
+    if (o.dim() != 3 || o.size(0) != 1 || o.size(1) != own.size(1) || o.size(2) != own.size(2)) {
+      std::ostringstream text;
+      text << "observation mask of shape " << o.sizes() << ", expected [1, " << own.size(1) << ", "
+           << own.size(2) << "]";
+      return text.str();
+    }
+    if (!((o == 0) | (o == 1)).all().item<bool>()) return "observation mask not of 0s and 1s";
+  }
   if (received.is_latent()) {
     const torch::Tensor& z = received.impl()->latent;
     if (z.dim() != 3 || z.size(0) != latent_channels || z.size(1) != own.size(1) ||
@@ -160,6 +176,18 @@ void SetTcmSampling(const Detector& detector, const std::string& sampler, int st
   layers->SetSampling(c);
 }
 
+void SetTcmBase(const Detector& detector, const std::string& base) {
+  tcm::TcmLayers layers = detector.state().net->tcm();
+  if (!layers) {
+    throw MakeError("TCM base: weights trained for '", detector.config().trained_for,
+                    "' have no TCM (codiff train tcm)");
+  }
+  if (base.empty()) return;
+  tcm::TcmConfig c = layers->config();
+  c.base = base;
+  layers->SetSampling(c);
+}
+
 FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map) {
   const tcm::TcmLayers layers = detector.state().net->tcm();
   if (!layers) {
@@ -171,6 +199,7 @@ FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map) {
   torch::NoGradGuard no_grad;
   auto impl = std::make_shared<FeatureMap::Impl>();
   impl->latent = layers->codec()->Encode(map.impl()->features.unsqueeze(0))[0];
+  impl->observed = map.impl()->observed;
   return FeatureMap(std::move(impl));
 }
 
@@ -180,7 +209,8 @@ std::string DescribeTcmSampling(const Detector& detector) {
   const tcm::TcmConfig& c = layers->config();
   return c.sampler + " " + std::to_string(c.sampling_steps) + " step" +
          (c.sampling_steps == 1 ? "" : "s") + " from t_start " + std::to_string(c.start_step) +
-         " of " + std::to_string(c.timesteps) + " (" + c.schedule + "), " + c.decode + " decode";
+         " of " + std::to_string(c.timesteps) + " (" + c.schedule + "), " + c.decode +
+         " decode, base " + c.base;
 }
 
 std::int64_t TcmFallbacks(const Detector& detector) {
@@ -196,7 +226,10 @@ const std::vector<std::string>& IntermediateMethods() {
 }
 
 std::int64_t MessageBits(const std::string& method, const FeatureMap& map) {
-  return FusesScales(method) ? map.scale_bits() : map.bits();
+  const std::int64_t bits = FusesScales(method) ? map.scale_bits() : map.bits();
+  // The TCM's messages carry the sender's observation mask, a bit per cell (tcm.base).
+  const bool mask = UsesTcm(method) && !map.empty() && map.impl()->observed.defined();
+  return bits + (mask ? map.impl()->observed.numel() : 0);
 }
 
 std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
@@ -222,7 +255,8 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
   };
   detail::PointPillarsNetImpl& net = *detector.state().net;
   const std::int64_t latent_channels = SendsLatent(method) ? net.tcm()->codec()->latent() : 0;
-  LevelAgents agents(detector.config(), levels_of(ego), placed_ego.infrastructure);
+  LevelAgents agents(detector.config(), levels_of(ego), placed_ego.infrastructure,
+                     ego.impl()->observed);
   for (std::size_t k = 0; k < others.size(); ++k) {
     const PlacedMap& placed = others[k];
     if (placed.map == nullptr || placed.map->empty()) continue;
@@ -232,11 +266,14 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     }
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
     const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
+    const torch::Tensor& sent = placed.map->impl()->observed;
+    const torch::Tensor observed =
+        sent.defined() && !placed.pose_confirmed ? torch::zeros_like(sent) : sent;
     if (placed.map->is_latent()) {
       agents.AddLatent(placed.map->impl()->latent, net.tcm()->codec(), X_e_s, placed.infrastructure,
-                       placed.delay_s);
+                       placed.delay_s, observed);
     } else {
-      agents.Add(levels_of(*placed.map), X_e_s, placed.infrastructure, placed.delay_s);
+      agents.Add(levels_of(*placed.map), X_e_s, placed.infrastructure, placed.delay_s, observed);
     }
   }
   torch::Tensor fused;

@@ -125,6 +125,10 @@ struct PlacedMap {
   sim::PlanarPose pose;
   double delay_s = 0.0;         ///< now minus the capture time
   bool infrastructure = false;  ///< sent by a roadside unit
+  /// Whether the ego's aligner confirmed the pose (no fallback; true without an aligner): an
+  /// unconfirmed sender's observation mask is not trusted, so it observes no cell for the
+  /// TCM's base "observed" and never displaces another agent's view.
+  bool pose_confirmed = true;
 };
 
 /// Run-time sampling of CoDiff's TCM on weights trained for "codiff": `sampler` "ddim" or
@@ -133,6 +137,9 @@ struct PlacedMap {
 /// or for weights without the TCM.
 void SetTcmSampling(const Detector& detector, const std::string& sampler, int steps,
                     int start_step);
+/// The TCM's base fusion for this run: "all" or "observed" (tcm::TcmConfig::base); empty keeps
+/// what the weights say. @throws codiff::Error for weights without the TCM or another name.
+void SetTcmBase(const Detector& detector, const std::string& base);
 /// The TCM's sampling as set: "ddim 1 step from t_start 250 of 1000", or "" without a TCM.
 std::string DescribeTcmSampling(const Detector& detector);
 /// Frames whose TCM sample was non-finite and fell back to the base fusion.
@@ -142,7 +149,8 @@ std::int64_t TcmFallbacks(const Detector& detector);
 const std::vector<std::string>& IntermediateMethods();
 
 /// The size of the message `method` sends for `map`: every scale for a multi-scale method, the
-/// neck's map for the others.
+/// neck's map for the others; the TCM's methods add the sender's observation mask, 1 bit per
+/// cell (its base fusion "observed" reads it).
 std::int64_t MessageBits(const std::string& method, const FeatureMap& map);
 
 /// Boxes in the ego's ground frame G from the ego's map and the received ones. Empty maps are

@@ -13,7 +13,8 @@ namespace codiff::pipeline::fusion {
 
 LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tensor>& own,
                          const DetectorSample& sample, bool scales, bool truth) {
-  LevelAgents agents(detector.config(), own, sample.infrastructure);
+  LevelAgents agents(detector.config(), own, sample.infrastructure,
+                     ObservedCells(detector.config(), sample.x, sample.y, sample.z));
   for (const DetectorSample::Sender& sender : sample.senders) {
     const DetectorSample::Sender::Truth& t = sender.truth;
     if (truth && t.x.empty() && !sender.x.empty()) {
@@ -45,7 +46,9 @@ LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tens
     agents.Add(maps,
                truth ? calib::Pose2d{t.x_m, t.y_m, t.yaw}
                      : calib::Pose2d{sender.x_m, sender.y_m, sender.yaw},
-               sender.infrastructure, truth ? 0.0 : sender.delay_s);
+               sender.infrastructure, truth ? 0.0 : sender.delay_s,
+               ObservedCells(detector.config(), truth ? t.x : sender.x, truth ? t.y : sender.y,
+                             truth ? t.z : sender.z));
   }
   return agents;
 }

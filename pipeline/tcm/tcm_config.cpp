@@ -35,6 +35,11 @@ const std::vector<std::string>& Samplers() {
   return kSamplers;
 }
 
+const std::vector<std::string>& BaseFusions() {
+  static const std::vector<std::string> kBases{"all", "observed"};
+  return kBases;
+}
+
 const std::vector<std::string>& DecodeModes() {
   static const std::vector<std::string> kModes{"full", "residual"};
   return kModes;
@@ -59,6 +64,7 @@ void TcmConfig::Validate(const std::string& source, int channels) const {
           "1 .. start_step + 1");
   require(OneOf(TcmTargets(), target), "target", Listed(TcmTargets()));
   require(OneOf(DecodeModes(), decode), "decode", Listed(DecodeModes()));
+  require(OneOf(BaseFusions(), base), "base", Listed(BaseFusions()));
   require(detection_weight >= 0 && detection_weight <= 100, "detection_weight", "0..100");
 }
 

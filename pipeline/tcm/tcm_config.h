@@ -39,6 +39,13 @@ struct TcmConfig {
   /// so that what the codec loses of the base is not lost). Fixed by the heads' training; weights
   /// stored before the field read "full".
   std::string decode = "full";
+  /// The base fusion the TCM starts from and corrects: "observed" (AttFuse over the agents whose
+  /// own sweep observed the cell, where any did, counting a sender only when the ego's aligner
+  /// confirmed its pose: a cell only a partner saw is not averaged with the others' empty maps)
+  /// or "all" (AttFuse over every agent whose grid covers the cell, OpenCOOD's AttFusion). A
+  /// setting of each run; weights stored before the field (trained on "all") read "observed",
+  /// which scores higher with them (docs/tcm.md, "Observation masks").
+  std::string base = "observed";
   template <class A>
   void Serialize(A* a) {
     a->Visit("compression_rate", &compression_rate);
@@ -53,6 +60,7 @@ struct TcmConfig {
     a->Visit("target", &target);
     a->Visit("detection_weight", &detection_weight);
     a->Visit("decode", &decode);
+    a->Visit("base", &base);
   }
   /// Checks every field; `channels`: the feature map's. @throws codiff::Error naming `source`
   /// and the field.
@@ -64,6 +72,7 @@ const std::vector<std::string>& ConditionModes();  ///< none, add, concat
 const std::vector<std::string>& TcmTargets();      ///< fused, truth
 const std::vector<std::string>& DecodeModes();     ///< full, residual
 const std::vector<std::string>& Samplers();        ///< ddim, ddpm
+const std::vector<std::string>& BaseFusions();     ///< all, observed
 /// "a | b | c": the names as an expectation in an error message.
 std::string Listed(const std::vector<std::string>& names);
 

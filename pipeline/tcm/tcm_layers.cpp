@@ -198,6 +198,7 @@ void TcmLayersImpl::SetSampling(const TcmConfig& config) {
   config_.start_step = config.start_step;
   config_.sampler = config.sampler;
   config_.sampling_steps = config.sampling_steps;
+  config_.base = config.base;
   schedule_ = NoiseSchedule::Named(config.schedule, config.timesteps, "tcm");
 }
 

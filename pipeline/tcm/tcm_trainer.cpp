@@ -67,7 +67,7 @@ SampleFusion Place(const Detector& detector, const torch::Tensor& own, const Det
   for (const fusion::AgentMap& a : agents.levels()[0]) {
     out.maps.push_back(a.features), out.masks.push_back(a.mask);
   }
-  out.base = fusion::AttentionFusion(agents.levels()[0]);
+  out.base = fusion::TcmBase(agents.levels()[0], detector.state().net->tcm()->config());
   return out;
 }
 

@@ -72,6 +72,52 @@ TEST(AttentionFusion, MatchesTheSoftmaxOfScaledDotProductsAtACell) {
   EXPECT_TRUE(torch::allclose(fused.index({torch::indexing::Slice(), y, x}), expected, 1e-5, 1e-6));
 }
 
+TEST(AttentionFusion, OverObserversGivesACellOnlyAPartnerObservedItsFeaturesWhole) {
+  std::vector<AgentMap> agents = RandomAgents(3, 7);
+  for (AgentMap& a : agents) a.mask = torch::ones({1, 6, 5});
+  // Cell (1, 1): only agent 2 observed it; (4, 2): the ego and agent 1; (5, 4): nobody.
+  for (AgentMap& a : agents) a.observed = torch::zeros({1, 6, 5});
+  agents[2].observed[0][1][1] = 1.0f;
+  agents[0].observed[0][4][2] = 1.0f, agents[1].observed[0][4][2] = 1.0f;
+  const torch::Tensor fused = AttentionFusion(agents, /*observed_only=*/true);
+  const torch::Tensor all = AttentionFusion(agents);
+  using torch::indexing::Slice;
+  EXPECT_TRUE(
+      torch::equal(fused.index({Slice(), 1, 1}), agents[2].features.index({Slice(), 1, 1})));
+  EXPECT_TRUE(torch::allclose(fused.index({Slice(), 5, 4}), all.index({Slice(), 5, 4})));
+  // The two observers alone: AttFuse of the ego and agent 1 at that cell.
+  const torch::Tensor both = AttentionFusion({agents[0], agents[1]});
+  EXPECT_TRUE(
+      torch::allclose(fused.index({Slice(), 4, 2}), both.index({Slice(), 4, 2}), 1e-5, 1e-6));
+  // Without masks every agent counts as observing what it covers: plain AttFuse.
+  for (AgentMap& a : agents) a.observed = torch::Tensor();
+  EXPECT_TRUE(torch::allclose(AttentionFusion(agents, true), all));
+}
+
+TEST(ObservedCells, MarkTheCellOfEachPointAndItsMarginWithinTheHeightRange) {
+  DetectorConfig config;  // 0.8 m head cells over [-48, 48]²: cell 60 starts at x = 0
+  const torch::Tensor seen = ObservedCells(config, {0.1f, -20.0f}, {0.1f, 10.0f}, {1.0f, 9.0f});
+  ASSERT_EQ(seen.sizes(), torch::IntArrayRef({1, config.head_ny(), config.head_nx()}));
+  const int side = 2 * kObservedMargin + 1;  // the second point is above grid.z_max
+  EXPECT_EQ(seen.sum().item<float>(), static_cast<float>(side * side));
+  EXPECT_EQ(seen[0][60][60].item<float>(), 1.0f);
+  EXPECT_EQ(seen[0][60 - kObservedMargin][60 + kObservedMargin].item<float>(), 1.0f);
+  EXPECT_EQ(seen[0][60 + kObservedMargin + 1][60].item<float>(), 0.0f);
+}
+
+TEST(AttentionFusion, OverObserversNeverLeavesACellWithoutAnAgent) {
+  // A sender that observed a cell its grid does not cover (its warped mask < 0.5) does not
+  // count there: the ego, which covers every cell, keeps it (no softmax over nothing).
+  std::vector<AgentMap> agents = RandomAgents(2, 8);
+  agents[0].mask = torch::ones({1, 6, 5});
+  agents[0].observed = torch::zeros({1, 6, 5});
+  agents[1].mask = torch::zeros({1, 6, 5});
+  agents[1].observed = torch::ones({1, 6, 5});
+  const torch::Tensor fused = AttentionFusion(agents, /*observed_only=*/true);
+  EXPECT_TRUE(torch::isfinite(fused).all().item<bool>());
+  EXPECT_TRUE(torch::allclose(fused, agents[0].features));
+}
+
 TEST(FeatureFusion, TheOrderOfTheSendersDoesNotMatter) {
   std::vector<AgentMap> agents = RandomAgents(4, 5);
   const torch::Tensor max = MaxFusion(agents), attention = AttentionFusion(agents);

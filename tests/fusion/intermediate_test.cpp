@@ -122,10 +122,10 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
   config.tcm.compression_rate = 8, config.tcm.width = 8;
   const Detector codiff(config, 3);
   EXPECT_EQ(DescribeTcmSampling(codiff),
-            "ddim 1 step from t_start 250 of 1000 (cosine), full decode");
+            "ddim 1 step from t_start 250 of 1000 (cosine), full decode, base observed");
   SetTcmSampling(codiff, "ddpm", 8, 100);
   EXPECT_EQ(DescribeTcmSampling(codiff),
-            "ddpm 8 steps from t_start 100 of 1000 (cosine), full decode");
+            "ddpm 8 steps from t_start 100 of 1000 (cosine), full decode, base observed");
   try {
     SetTcmSampling(codiff, "euler", -1, -1);
     FAIL() << "an unknown sampler was accepted";
@@ -133,6 +133,16 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
     EXPECT_NE(std::string(e.what()).find("tcm.sampler"), std::string::npos) << e.what();
   }
   EXPECT_THROW(SetTcmSampling(codiff, "", 200, 100), Error);  // k > t_start + 1
+  SetTcmBase(codiff, "all");
+  EXPECT_EQ(DescribeTcmSampling(codiff),
+            "ddpm 8 steps from t_start 100 of 1000 (cosine), full decode, base all");
+  try {
+    SetTcmBase(codiff, "some");
+    FAIL() << "an unknown base fusion was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("tcm.base"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(SetTcmBase(detector, "all"), Error);  // weights without a TCM
   EXPECT_EQ(TcmFallbacks(codiff), 0);
   // CoDiff and its ablation need weights with the TCM's layers.
   for (const char* method : {"codiff", "codiff-latent", "codiff-base"}) {
@@ -194,6 +204,15 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
   auto bad_scale = std::make_shared<FeatureMap::Impl>(*other.impl());
   bad_scale->scales[2] = poisoned.impl()->scales[2];
   EXPECT_EQ(CheckReceivedMap(FeatureMap(bad_scale), ego), "feature map with non-finite values");
+  // A sender's observation mask (ObservedCells) is checked as its map: shape and 0s and 1s.
+  ASSERT_TRUE(other.impl()->observed.defined());
+  auto wide = std::make_shared<FeatureMap::Impl>(*other.impl());
+  wide->observed = torch::ones({1, 5, 5});
+  EXPECT_NE(CheckReceivedMap(FeatureMap(wide), ego).find("observation mask of shape [1, 5, 5]"),
+            std::string::npos);
+  auto grey = std::make_shared<FeatureMap::Impl>(*other.impl());
+  grey->observed = other.impl()->observed * 0.5;
+  EXPECT_EQ(CheckReceivedMap(FeatureMap(grey), ego), "observation mask not of 0s and 1s");
   sim::PlanarPose pose;
   pose.position = {2.0, 1.0, 0.0};
   const FeatureMap other_latent = LatentMessage(codiff, other);
@@ -242,7 +261,7 @@ TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndTheEgoDecodesItWarpe
   EXPECT_EQ(sent.channels(), f.size(0) / 8);
   EXPECT_EQ(sent.bits(), map.bits() / 8);  // C / 8 latent channels, float32
   EXPECT_EQ(sent.bits(), f.size(0) / 8 * f.size(1) * f.size(2) * 32);
-  EXPECT_EQ(MessageBits("codiff-latent", sent), sent.bits());
+  EXPECT_EQ(MessageBits("codiff-latent", sent), sent.bits() + f.size(1) * f.size(2));
   EXPECT_FALSE(sent.has_scales());
   EXPECT_TRUE(LatentMessage(codiff, sent).impl() == sent.impl());  // a latent stays one
   const std::int64_t c = f.size(0) / 8;

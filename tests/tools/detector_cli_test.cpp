@@ -6,6 +6,8 @@
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "cli_support.h"
 #include "sim/files.h"
@@ -157,14 +159,20 @@ TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
   EXPECT_EQ(r.output, "codiff: error: --seeds: seed 5 given twice (one episode per seed)\n");
 }
 
-TEST(CodiffRun, TcmSamplingFlagsNeedTheCodiffMethod) {
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--methods", "late", "--tcm-steps", "2"});
-  EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.output.find("--tcm-steps, --tcm-start: only with --methods codiff"),
-            std::string::npos)
-      << r.output;
+TEST(CodiffRun, TcmFlagsNeedATcmMethod) {
+  const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
+      {{"--methods", "late", "--tcm-steps", "2"},
+       "--tcm-steps, --tcm-start: only with --methods codiff"},
+      {{"--methods", "attfuse", "--tcm-base", "all"},
+       "--tcm-base: only with --methods codiff, codiff-latent or codiff-base"}};
+  for (const auto& [flags, expected] : cases) {
+    std::vector<std::string> args{kCodiff, "run", kScenarios + "/intersection.yaml", "--weights",
+                                  kWeights};
+    args.insert(args.end(), flags.begin(), flags.end());
+    const sim::ProcessResult r = sim::RunProcess(args);
+    EXPECT_EQ(r.exit_code, 1);
+    EXPECT_NE(r.output.find(expected), std::string::npos) << r.output;
+  }
 }
 
 TEST(CodiffRun, UnknownMethodIsAnError) {

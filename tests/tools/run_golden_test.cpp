@@ -320,7 +320,8 @@ TEST(CodiffRunLatent, CodiffLatentAloneSendsLatentsAndTakesTheSamplingSettings) 
   for (const nlohmann::json& row : report["rows"]) {
     if (row["method"] != "codiff-latent") continue;
     found = true;
-    EXPECT_NEAR(row["mbit_per_message"].get<double>(), 88.4736 / 32, 1e-4);  // 6 of 192 channels
+    // 6 of 192 channels, and the sender's observation mask: a bit for each of 120 x 120 cells.
+    EXPECT_NEAR(row["mbit_per_message"].get<double>(), 88.4736 / 32 + 0.0144, 1e-4);
   }
   EXPECT_TRUE(found);
 }

@@ -29,6 +29,5 @@ set_target_properties(fusion_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT
 
 add_executable(viewpoint_bench viewpoint_bench.cpp)
 codiff_target_defaults(viewpoint_bench)
-target_link_libraries(viewpoint_bench PRIVATE codiff_cooperative codiff_fusion)
-target_compile_definitions(viewpoint_bench PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(viewpoint_bench PRIVATE codiff_cooperative codiff_fusion codiff_shipped)
 set_target_properties(viewpoint_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)

@@ -1,34 +1,48 @@
 // viewpoint_bench [--scenario FILE] [--seeds A,B,...] [--frames N] [--scan-every K]
-//                 [--weights FILE] [--fusion-weights FILE]
-// What the frame a sweep is encoded in does to the boxes only a partner sees (>= 10 of its
-// points, none of the ego's), with true poses and no delay. The same partner sweep through:
+//                 [--weights FILE] [--methods M,...] [--fusion-weights METHOD=FILE ...]
+// What the frame a sweep is encoded in, and a fusion method's network, do to the boxes only a
+// partner sees (>= 10 of its points, none of the ego's), with true poses and no delay. The same
+// partner sweep through:
 //   late      the detector in the partner's own frame, its boxes moved into the ego's;
 //   moved     the detector on the sweep moved into the ego's frame first (early fusion's input
 //             and OpenCOOD's proj_first, without the ego's points);
-//   moved/f   the same on F-Cooper's weights, alone (what its encoder and heads make of it);
-//   fcooper/s F-Cooper's max of the ego's map and the partner's map of its own frame, warped
-//             (codiff run --feature-frame sender);
-//   fcooper/e the same with the partner's map encoded in the ego's frame (--feature-frame ego).
+// and for each fusion method M (default fcooper, attfuse, v2xvit, codiff; each on its shipped
+// models/fusion_M.pt unless --fusion-weights names another file):
+//   M/alone   the partner's map of the ego's frame as the only map, through M's fusion and heads
+//             (what M's encoder and heads make of the partner's view by itself);
+//   M/ego     M's fusion of the ego's map and that partner map (codiff run's default,
+//             --feature-frame ego);
+//   M/sender  the same with the partner's map of its own frame, warped (--feature-frame sender).
+//   M/observed for attfuse and the TCM's methods: the same as M/ego with AttFuse over the agents
+//             whose sweep observed each cell (tcm.base "observed").
+// M/ego below M/alone is what fusing with the ego's map costs a box the ego does not see.
 // Per row: the share of those boxes a detection overlaps by BEV IoU >= 0.5, and the median
 // heading error (modulo 180°) of each box's best-overlapping detection (IoU >= 0.1), with the
 // ratio against late's measured in the same run. A detector whose heading did not depend on the
 // frame would give every row late's errors.
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <map>
+#include <memory>
 #include <sstream>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "pipeline/bev_box.h"
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/frame_source.h"
+#include "pipeline/fusion/feature_fusion.h"
+#include "pipeline/fusion/feature_map_impl.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/ground_truth.h"
 #include "pipeline/statistics.h"
 #include "sim/error.h"
 #include "sim/scenario.h"
+#include "tools/shipped.h"
 
 namespace {
 
@@ -36,8 +50,8 @@ namespace cp = codiff::pipeline;
 namespace cf = codiff::pipeline::fusion;
 
 struct Row {
-  explicit Row(const char* n) : name(n) {}
-  const char* name;
+  explicit Row(std::string n) : name(std::move(n)) {}
+  std::string name;
   int found = 0, boxes = 0;
   std::vector<double> heading_deg;
 };
@@ -61,11 +75,17 @@ void Score(const std::vector<cp::Box3d>& boxes, const std::vector<cp::Detection>
   }
 }
 
-std::vector<int> ParseSeeds(const std::string& text) {
-  std::vector<int> seeds;
+std::vector<std::string> SplitCommas(const std::string& text) {
+  std::vector<std::string> items;
   std::stringstream in(text);
   std::string item;
-  while (std::getline(in, item, ',')) {
+  while (std::getline(in, item, ',')) items.push_back(item);
+  return items;
+}
+
+std::vector<int> ParseSeeds(const std::string& text) {
+  std::vector<int> seeds;
+  for (const std::string& item : SplitCommas(text)) {
     char* end = nullptr;
     const long s = std::strtol(item.c_str(), &end, 10);
     if (item.empty() || *end != '\0' || s < 0) {
@@ -77,17 +97,47 @@ std::vector<int> ParseSeeds(const std::string& text) {
   return seeds;
 }
 
+// A fusion method's network and what it made of one partner's sweep.
+struct Method {
+  std::string name;
+  std::unique_ptr<cp::Detector> network;
+  Row alone, ego, sender, observed;
+  Method(std::string n, std::unique_ptr<cp::Detector> d)
+      : name(n),
+        network(std::move(d)),
+        alone(n + "/alone"),
+        ego(n + "/ego"),
+        sender(n + "/sender"),
+        observed(n + "/observed") {}
+};
+
+void PrintUsage() {
+  std::printf(
+      "usage: viewpoint_bench [--scenario FILE] [--seeds A,B,...] [--frames N] [--scan-every K]\n"
+      "                       [--weights FILE] [--methods M,...] [--fusion-weights METHOD=FILE "
+      "...]\n"
+      "Of the boxes only a partner sees, the share found at BEV IoU 0.5 and the heading error:\n"
+      "late and moved detector passes, then each fusion method on the partner's map alone, fused\n"
+      "with the ego's (ego-frame map) and fused from the partner's own frame (warped). Methods:\n"
+      "default fcooper,attfuse,v2xvit,codiff; weights models/fusion_M.pt unless "
+      "--fusion-weights.\n");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) try {
-  std::string scenario_file = std::string(CODIFF_SOURCE_DIR) + "/scenarios/intersection.yaml";
-  std::string weights = std::string(CODIFF_SOURCE_DIR) + "/models/pointpillars_cpu.pt";
-  std::string fusion_weights = std::string(CODIFF_SOURCE_DIR) + "/models/fusion_fcooper.pt";
-  std::string seeds_text = "21,22,23";
+  std::string scenario_file = codiff::tools::ShippedScenario("intersection.yaml");
+  std::string weights = codiff::tools::ShippedWeights();
+  std::string seeds_text = "21,22,23", methods_text = "fcooper,attfuse,v2xvit,codiff";
+  std::map<std::string, std::string> fusion_weights;  // method -> file
   int frames = 50, scan_every = 5;
   for (int i = 1; i < argc; ++i) {
     const std::string flag = argv[i];
-    if (i + 1 >= argc) throw codiff::MakeError(flag, " needs a value (see the usage at the top)");
+    if (flag == "--help" || flag == "-h") {
+      PrintUsage();
+      return 0;
+    }
+    if (i + 1 >= argc) throw codiff::MakeError(flag, " needs a value (viewpoint_bench --help)");
     const std::string value = argv[++i];
     if (flag == "--scenario") {
       scenario_file = value;
@@ -99,25 +149,52 @@ int main(int argc, char** argv) try {
       scan_every = std::atoi(value.c_str());
     } else if (flag == "--weights") {
       weights = value;
+    } else if (flag == "--methods") {
+      methods_text = value;
     } else if (flag == "--fusion-weights") {
-      fusion_weights = value;
+      const std::size_t eq = value.find('=');
+      if (eq == std::string::npos || eq == 0 || eq + 1 == value.size()) {
+        throw codiff::MakeError("--fusion-weights: expected METHOD=FILE, got '", value, "'");
+      }
+      fusion_weights[value.substr(0, eq)] = value.substr(eq + 1);
     } else {
-      throw codiff::MakeError("unknown flag ", flag, " (see the usage at the top)");
+      throw codiff::MakeError("unknown flag ", flag, " (viewpoint_bench --help)");
     }
   }
   if (frames < 1 || scan_every < 1) {
     throw codiff::MakeError("--frames and --scan-every: expected whole numbers >= 1");
   }
   const std::vector<int> seeds = ParseSeeds(seeds_text);
+  const std::vector<std::string>& known = cf::IntermediateMethods();
+  const std::vector<std::string> names = SplitCommas(methods_text);
+  for (const auto& [m, file] : fusion_weights) {
+    if (std::find(names.begin(), names.end(), m) == names.end()) {
+      throw codiff::MakeError("--fusion-weights: '", m, "' is not among --methods");
+    }
+  }
+  std::vector<Method> methods;
+  for (const std::string& m : names) {
+    if (std::find(known.begin(), known.end(), m) == known.end() || cf::SendsLatent(m)) {
+      throw codiff::MakeError("--methods: '", m,
+                              "' is not a feature-fusion method whose senders send their map");
+    }
+    // codiff-base and codiff-latent run on codiff's weights.
+    const std::string file =
+        fusion_weights.count(m)
+            ? fusion_weights[m]
+            : codiff::tools::FindShippedWeights("fusion_" +
+                                                std::string(cf::UsesTcm(m) ? "codiff" : m) + ".pt");
+    if (file.empty()) throw codiff::MakeError("--methods: no shipped weights for '", m, "'");
+    methods.emplace_back(m, std::make_unique<cp::Detector>(cp::Detector::Load(file)));
+  }
   const cp::Detector detector = cp::Detector::Load(weights);
-  const cp::Detector fcooper = cp::Detector::Load(fusion_weights);
   codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
   scenario.frames = frames;
   codiff::sim::EvaluationConfig eval = scenario.evaluation;
   const cp::GridConfig& g = detector.config().grid;
   eval.range = {g.x_min, g.y_min, -1e9, g.x_max, g.y_max, 1e9};
 
-  Row rows[] = {Row("late"), Row("moved"), Row("moved/f"), Row("fcooper/s"), Row("fcooper/e")};
+  Row late("late"), moved("moved");
   int episodes = 0;
   for (const int seed : seeds) {
     cp::SimulatedFrames source(scenario, seed, scan_every);
@@ -128,7 +205,9 @@ int main(int argc, char** argv) try {
       const cp::AgentFrame& e = frame->agents[ego];
       const double h = cp::SensorHeight(e);
       const std::vector<cp::GroundTruthBox> truth = cp::GroundTruth(*frame, ego, eval);
-      const cf::FeatureMap ego_map = cf::EncodeAgent(fcooper, cp::MakeSample(e.cloud, h));
+      const cp::DetectorSample ego_sample = cp::MakeSample(e.cloud, h);
+      std::vector<cf::FeatureMap> ego_maps;
+      for (const Method& m : methods) ego_maps.push_back(cf::EncodeAgent(*m.network, ego_sample));
       for (std::size_t k = 0; k < frame->agents.size(); ++k) {
         if (k == ego) continue;
         const cp::AgentFrame& s = frame->agents[k];
@@ -144,47 +223,81 @@ int main(int argc, char** argv) try {
         // late: boxes of the partner's own frame, moved into the ego's G.
         const Eigen::Isometry3d X_e_s = e.lidar.ToIsometry().inverse() * s.lidar.ToIsometry();
         const cp::DetectorSample own = cp::MakeSample(s.cloud, cp::SensorHeight(s));
-        std::vector<cp::Detection> late;
+        std::vector<cp::Detection> late_boxes;
         for (const cp::Detection& d : detector.DetectInGroundFrame(own)) {
-          late.push_back(cp::TransformDetection(d, X_e_s, s.lidar.yaw - e.lidar.yaw));
+          late_boxes.push_back(cp::TransformDetection(d, X_e_s, s.lidar.yaw - e.lidar.yaw));
         }
-        Score(only_partner, late, &rows[0]);
+        Score(only_partner, late_boxes, &late);
         // moved: the same sweep in the ego's G, alone.
-        const cp::DetectorSample moved =
+        const cp::DetectorSample moved_sample =
             cp::EarlyFusionSample(e.lidar, codiff::lidar::PointCloud{}, h, {{s.lidar, &s.cloud}});
-        Score(only_partner, detector.DetectInGroundFrame(moved), &rows[1]);
-        Score(only_partner, fcooper.DetectInGroundFrame(moved), &rows[2]);
-        // fcooper, the partner's map of its frame warped, or of the ego's frame.
-        const cf::FeatureMap own_map = cf::EncodeAgent(fcooper, own);
-        const cf::FeatureMap moved_map = cf::EncodeAgent(fcooper, moved);
-        Score(
-            only_partner,
-            cf::IntermediateFusion(fcooper, "fcooper", {&ego_map, e.lidar}, {{&own_map, s.lidar}}),
-            &rows[3]);
-        Score(only_partner,
-              cf::IntermediateFusion(fcooper, "fcooper", {&ego_map, e.lidar},
-                                     {{&moved_map, e.lidar}}),
-              &rows[4]);
+        Score(only_partner, detector.DetectInGroundFrame(moved_sample), &moved);
+        const bool rsu = s.kind == codiff::sim::AgentKind::kRsu;
+        for (std::size_t i = 0; i < methods.size(); ++i) {
+          Method& m = methods[i];
+          const cf::FeatureMap own_map = cf::EncodeAgent(*m.network, own);
+          const cf::FeatureMap moved_map = cf::EncodeAgent(*m.network, moved_sample);
+          const cf::PlacedMap ego_placed{&ego_maps[i], e.lidar, 0.0,
+                                         e.kind == codiff::sim::AgentKind::kRsu};
+          Score(only_partner,
+                cf::IntermediateFusion(*m.network, m.name, {&moved_map, e.lidar, 0.0, rsu}, {}),
+                &m.alone);
+          Score(only_partner,
+                cf::IntermediateFusion(*m.network, m.name, ego_placed,
+                                       {{&moved_map, e.lidar, 0.0, rsu}}),
+                &m.ego);
+          Score(only_partner,
+                cf::IntermediateFusion(*m.network, m.name, ego_placed,
+                                       {{&own_map, s.lidar, 0.0, rsu}}),
+                &m.sender);
+          if (m.name != "attfuse" && !cf::UsesTcm(m.name)) continue;
+          // AttFuse (codiff's base) over the agents that observed each cell.
+          if (m.name == "attfuse") {
+            torch::NoGradGuard no_grad;
+            const cp::DetectorConfig& c = m.network->config();
+            cf::LevelAgents agents(c, {ego_maps[i].impl()->features}, ego_placed.infrastructure,
+                                   ego_maps[i].impl()->observed);
+            agents.Add({moved_map.impl()->features}, {0, 0, 0}, rsu, 0.0,
+                       moved_map.impl()->observed);
+            const torch::Tensor fused = cf::AttentionFusion(agents.levels()[0], true);
+            Score(
+                only_partner,
+                cp::detail::DecodeDetections(c, m.network->state().net->Heads(fused.unsqueeze(0))),
+                &m.observed);
+          } else {
+            cf::SetTcmBase(*m.network, "observed");
+            Score(only_partner,
+                  cf::IntermediateFusion(*m.network, m.name, ego_placed,
+                                         {{&moved_map, e.lidar, 0.0, rsu}}),
+                  &m.observed);
+            cf::SetTcmBase(*m.network, "all");
+          }
+        }
       }
     }
   }
-  std::printf("%s, seeds %s, %d ticks every %d, true poses, no delay; detector %s, fcooper %s\n",
-              scenario_file.c_str(), seeds_text.c_str(), frames, scan_every, weights.c_str(),
-              fusion_weights.c_str());
+  std::printf("%s, seeds %s, %d ticks every %d, true poses, no delay; detector %s\n",
+              scenario_file.c_str(), seeds_text.c_str(), frames, scan_every, weights.c_str());
   std::printf(
       "boxes only a partner sees (>= 10 of its points, none of the ego's): %d over %d "
       "episodes\n",
-      rows[0].boxes, episodes);
-  std::printf("%-10s %8s %10s %14s %10s\n", "encoding", "IoU>=0.5", "vs late", "heading err °",
+      late.boxes, episodes);
+  std::printf("%-18s %8s %10s %14s %10s\n", "encoding", "IoU>=0.5", "vs late", "heading err °",
               "vs late");
-  const double late_found = rows[0].boxes ? static_cast<double>(rows[0].found) / rows[0].boxes : 0;
-  const double late_heading = cp::Percentile(rows[0].heading_deg, 0.5);
-  for (const Row& r : rows) {
+  const double late_found = late.boxes ? static_cast<double>(late.found) / late.boxes : 0;
+  const double late_heading = cp::Percentile(late.heading_deg, 0.5);
+  auto print = [&](const Row& r) {
     const double found = r.boxes ? static_cast<double>(r.found) / r.boxes : 0.0;
     const double heading = cp::Percentile(r.heading_deg, 0.5);
-    std::printf("%-10s %8.3f %9.2fx %14.1f %9.2fx\n", r.name, found,
+    std::printf("%-18s %8.3f %9.2fx %14.1f %9.2fx\n", r.name.c_str(), found,
                 late_found > 0 ? found / late_found : 0.0, heading,
                 late_heading > 0 ? heading / late_heading : 0.0);
+  };
+  print(late);
+  print(moved);
+  for (const Method& m : methods) {
+    print(m.alone), print(m.ego), print(m.sender);
+    if (m.observed.boxes > 0) print(m.observed);
   }
   return 0;
 } catch (const std::exception& e) {
