@@ -326,11 +326,15 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
   for (std::size_t i = 1; i < level.messages.size(); ++i) {
     const Message& m = level.messages[i];
     if (!m.transmission.delivered) continue;
+    // The ego's poses of the tick the message says it is from (its stamp): where a delayed
+    // message is calibrated and judged. The tick its content is really from (sent_at) differs
+    // only for a replayer's lie, which the ego cannot see through.
     const std::int64_t sent_at = now.tick - m.transmission.delay_frames;
-    if (sent_at != now.tick && level.ego_then.count(sent_at) == 0) {
-      if (const CooperativeFrame* then = history_.At(sent_at)) {
+    const std::int64_t claimed = now.tick - ClaimedAge(m);
+    if (claimed != now.tick && level.ego_then.count(claimed) == 0) {
+      if (const CooperativeFrame* then = history_.At(claimed)) {
         if (const AgentFrame* e = then->FindAgent(ego.id)) {
-          level.ego_then[sent_at] = {channel.Noisy(e->lidar, ego.id, sent_at, true), e->lidar};
+          level.ego_then[claimed] = {channel.Noisy(e->lidar, ego.id, claimed, true), e->lidar};
         }
       }
     }
@@ -428,7 +432,7 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
   const std::int64_t now = history_.Latest().tick;
   std::map<std::int64_t, std::vector<std::size_t>> groups;  // capture tick -> senders
   for (std::size_t k = 0; k < level->senders.size(); ++k) {
-    const std::int64_t captured = now - level->senders[k].message->transmission.delay_frames;
+    const std::int64_t captured = now - ClaimedAge(*level->senders[k].message);
     const bool at_capture = config_.calibrate_at == "capture" && captured != now &&
                             level->ego_then.count(captured) != 0;
     groups[at_capture ? captured : now].push_back(k);
@@ -543,7 +547,7 @@ std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, bool comp
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
     const std::vector<Detection>* boxes = &s.placement->screening.boxes;
-    if (compensate && s.message->transmission.delay_frames > 0) {
+    if (compensate && ClaimedAge(*s.message) > 0) {
       moved.push_back(Compensated(s));
       boxes = &moved.back();
     }
@@ -559,7 +563,7 @@ std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, bool comp
 // its true poses) over the message's age, in the order of the kept boxes. The previous
 // message's boxes are the sender's detections as it made them.
 std::vector<Detection> CooperativeRunner::Compensated(const Sender& s) const {
-  const std::int64_t k = s.message->transmission.delay_frames;
+  const std::int64_t k = ClaimedAge(*s.message);
   const std::int64_t captured = history_.Latest().tick - k;
   const CooperativeFrame* before = history_.At(captured - 1);
   const AgentFrame* then = before != nullptr ? before->FindAgent(s.message->sender) : nullptr;
@@ -572,6 +576,10 @@ std::vector<Detection> CooperativeRunner::Compensated(const Sender& s) const {
   const double step = scenario_.sumo.step;
   return ExtrapolateBoxes(s.placement->screening.boxes, boxes->second.at(then->id), X_now_then,
                           step, static_cast<double>(k) * step);
+}
+
+std::int64_t CooperativeRunner::ClaimedAge(const Message& m) const {
+  return std::max<std::int64_t>(0, history_.Latest().tick - m.transmission.stamp);
 }
 
 int CooperativeRunner::HistoryTicks() const {
@@ -613,7 +621,7 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
     const fusion::FeatureMap* map = &s.maps.at(method);
-    if (method == "fcooper-mc" && s.message->transmission.delay_frames > 0) {
+    if (method == "fcooper-mc" && ClaimedAge(*s.message) > 0) {
       const std::vector<Detection>& then = s.placement->screening.boxes;
       const std::vector<Detection> now = Compensated(s);  // index by index
       // The boxes are in the sender's L, the map in its own frame M.
@@ -633,7 +641,7 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
         calib::Compose(calib::FromPlanarPose(s.placement->pose), calib::Inverse(s.map_from_sender));
     maps.push_back(
         {map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
-         s.message->transmission.delay_frames * scenario_.sumo.step,
+         ClaimedAge(*s.message) * scenario_.sumo.step,
          s.message->data->kind == sim::AgentKind::kRsu,
          s.calibration.fallback == calib::Fallback::kNone && !s.placement->calibration_refuted});
     senders.push_back(s.message);

@@ -249,6 +249,13 @@ class CooperativeRunner {
   void Fuse(const std::string& method, const std::string& aligner, const Level& level);
   std::vector<Detection> FuseLate(const Level& level, bool compensate, CellCost* cost) const;
   std::vector<Detection> Compensated(const Sender& sender) const;
+  /// How many frames old the ego takes a message to be: now minus its stamp, what the message
+  /// says. Everything the ego decides by age (the tick it calibrates and judges a message at,
+  /// box and map motion compensation, V2X-ViT's delay encoding) reads this; a replayer stamping
+  /// old content as current is taken at its word. The simulator's true age
+  /// (Transmission::delay_frames) only fetches what the message carries and is what `age ms`
+  /// reports.
+  std::int64_t ClaimedAge(const Message& m) const;
   std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
   std::vector<Detection> FuseFeatures(const std::string& method, const Level& level,
                                       CellCost* cost);

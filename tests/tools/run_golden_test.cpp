@@ -306,6 +306,42 @@ TEST(CodiffRunDefence, ADelayedMessageIsJudgedAgainstTheSweepOfItsCaptureTick) {
   EXPECT_EQ(compared, 2);
 }
 
+// A replayer that resends 1 s old content stamped as current is taken at its word: the ego
+// calibrates and judges it at the tick its stamp names, now, as `--calibrate-at arrival` does
+// with every message (the honest senders, 100 ms late, are calibrated at their capture tick in
+// one run and at arrival in the other; only the replay must come out the same). Only the
+// simulator knows the content's real age: the runner once read it and judged the replay against
+// the ego's sweep of a second ago, where it fits (0 of 2 replays refused and 2 boxes dropped,
+// against 2 and 9 at arrival).
+TEST(CodiffRunDefence, AReplayStampedCurrentIsJudgedAtItsStampNotItsTrueAge) {
+  auto run = [](const char* name, const char* calibrate_at) {
+    return RunSmallScene(
+        name,
+        {"--noise", "0.2", "--delay", "100", "--methods", "none,late", "--aligners", "pcm",
+         "--attack", "{agents: [1], kind: replay, age_ms: 1000, stamp: current}", "--calibrate-at",
+         calibrate_at},
+        "20");
+  };
+  const nlohmann::json capture = run("replay_capture", "capture");
+  const nlohmann::json arrival = run("replay_arrival", "arrival");
+  ASSERT_FALSE(capture.is_null() || arrival.is_null());
+  int compared = 0;
+  for (const nlohmann::json& a : capture["rows"]) {
+    if (a["method"] != "late") continue;
+    for (const nlohmann::json& b : arrival["rows"]) {
+      if (b["method"] != "late") continue;
+      ++compared;
+      const nlohmann::json &da = a["defence"], &db = b["defence"];
+      EXPECT_EQ(da["attacked_messages"].get<int>(), 2);  // ticks 10 and 15
+      for (const char* field : {"attacked_messages", "attacked_rejected", "attacked_boxes_dropped",
+                                "attacked_calibrations_refuted", "attacked_reasons"}) {
+        EXPECT_EQ(da[field], db[field]) << field;
+      }
+    }
+  }
+  EXPECT_EQ(compared, 1);
+}
+
 // codiff-latent alone: its senders' maps arrive as the codec's latent (1/32 of the map), and
 // the TCM's sampling settings and fallback count are those of its weights.
 TEST(CodiffRunLatent, CodiffLatentAloneSendsLatentsAndTakesTheSamplingSettings) {
