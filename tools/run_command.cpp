@@ -168,6 +168,11 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
     if (pipeline::fusion::UsesTcm(method)) {
       pipeline::fusion::SetTcmBase(*loaded, flags.tcm_base);
       based = true;
+      if (!pipeline::fusion::SamplesTcm(method)) {
+        fusion_description +=
+            " (TCM base: " + (flags.tcm_base.empty() ? loaded->config().tcm.base : flags.tcm_base) +
+            ")";
+      }
     }
     if (pipeline::fusion::SamplesTcm(method)) {
       sampling = loaded;

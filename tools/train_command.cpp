@@ -467,8 +467,9 @@ void AddTrainCommand(CLI::App* app) {
                   "(base + D(z) - D(E(base)))")
       ->check(OneOf(pipeline::tcm::DecodeModes()));
   cmd->add_option("--base", tcm->base,
-                  "the base fusion the TCM corrects: all (AttFuse over every agent, default) or "
-                  "observed (AttFuse over the agents whose sweep observed the cell)")
+                  "the base fusion the TCM corrects: observed (AttFuse over the agents whose "
+                  "sweep observed the cell; default for fresh weights and for weights stored "
+                  "before the setting, which trained on all) or all (AttFuse over every agent)")
       ->check(OneOf(pipeline::tcm::BaseFusions()));
   cmd->add_option("--start-step", tcm->start_step,
                   "t_start: sampling starts from the base latent noised to this step (default "

@@ -326,15 +326,16 @@ CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& ti
   for (std::size_t i = 1; i < level.messages.size(); ++i) {
     const Message& m = level.messages[i];
     if (!m.transmission.delivered) continue;
-    // The ego's poses of the tick the message says it is from (its stamp): where a delayed
-    // message is calibrated and judged. The tick its content is really from (sent_at) differs
-    // only for a replayer's lie, which the ego cannot see through.
+    // The ego's poses of the tick the message says it is from (its stamp), where a delayed
+    // message is calibrated and judged, and of the tick its content is really from (sent_at),
+    // whose broadcast pose a sender encoding in the ego's frame used; the two differ only for a
+    // replayer's lie, which the ego cannot see through.
     const std::int64_t sent_at = now.tick - m.transmission.delay_frames;
-    const std::int64_t claimed = now.tick - ClaimedAge(m);
-    if (claimed != now.tick && level.ego_then.count(claimed) == 0) {
-      if (const CooperativeFrame* then = history_.At(claimed)) {
+    for (const std::int64_t t : {sent_at, now.tick - ClaimedAge(m)}) {
+      if (t == now.tick || level.ego_then.count(t) != 0) continue;
+      if (const CooperativeFrame* then = history_.At(t)) {
         if (const AgentFrame* e = then->FindAgent(ego.id)) {
-          level.ego_then[claimed] = {channel.Noisy(e->lidar, ego.id, claimed, true), e->lidar};
+          level.ego_then[t] = {channel.Noisy(e->lidar, ego.id, t, true), e->lidar};
         }
       }
     }

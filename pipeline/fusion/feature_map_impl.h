@@ -13,8 +13,8 @@ struct FeatureMap::Impl {
   /// A latent message (LatentMessage) carries the TCM codec's latent E(F) [C / τ, head_ny,
   /// head_nx] instead of `features`: the ego warps it and decodes it in its own frame.
   torch::Tensor latent;
-  /// [1, head_ny, head_nx]: 1 where the agent's sweep put a point in the cell or one of its 8
-  /// neighbours (ObservedCells), 0 where it saw nothing (a shadow, beyond its range); undefined
+  /// [1, head_ny, head_nx]: 1 where the agent's sweep put a point within kObservedMargin cells
+  /// (ObservedCells), 0 where it saw nothing (a shadow, beyond its range); undefined
   /// for a map that does not say. Sent beside the map (1 bit per cell) and warped like it.
   torch::Tensor observed;
   /// What the message carries: the latent or the neck's map.

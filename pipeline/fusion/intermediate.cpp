@@ -97,7 +97,7 @@ FeatureMap MoveObjects(const FeatureMap& map, const std::vector<ObjectMotion>& m
     for (const torch::Tensor& s : map.impl()->scales) impl->scales.push_back(move(s));
   }
   // A moved object's cells count as seen where the sender saw them (approximation at the
-  // object's edge: the mask is widened by a cell).
+  // object's edge: the mask is widened by kObservedMargin cells).
   impl->observed = map.impl()->observed;
   return FeatureMap(std::move(impl));
 }
@@ -266,9 +266,13 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     }
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
     const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
+    // An unconfirmed sender observes nothing for the base "observed", mask or not.
     const torch::Tensor& sent = placed.map->impl()->observed;
     const torch::Tensor observed =
-        sent.defined() && !placed.pose_confirmed ? torch::zeros_like(sent) : sent;
+        placed.pose_confirmed ? sent
+        : sent.defined()
+            ? torch::zeros_like(sent)
+            : torch::zeros({1, ego.impl()->features.size(1), ego.impl()->features.size(2)});
     if (placed.map->is_latent()) {
       agents.AddLatent(placed.map->impl()->latent, net.tcm()->codec(), X_e_s, placed.infrastructure,
                        placed.delay_s, observed);

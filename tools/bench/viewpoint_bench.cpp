@@ -14,7 +14,8 @@
 //             --feature-frame ego);
 //   M/sender  the same with the partner's map of its own frame, warped (--feature-frame sender).
 //   M/observed for attfuse and the TCM's methods: the same as M/ego with AttFuse over the agents
-//             whose sweep observed each cell (tcm.base "observed").
+//             whose sweep observed each cell (tcm.base "observed"; the TCM's other rows run
+//             on "all").
 // M/ego below M/alone is what fusing with the ego's map costs a box the ego does not see.
 // Per row: the share of those boxes a detection overlaps by BEV IoU >= 0.5, and the median
 // heading error (modulo 180°) of each box's best-overlapping detection (IoU >= 0.1), with the
@@ -186,6 +187,8 @@ int main(int argc, char** argv) try {
                                                 std::string(cf::UsesTcm(m) ? "codiff" : m) + ".pt");
     if (file.empty()) throw codiff::MakeError("--methods: no shipped weights for '", m, "'");
     methods.emplace_back(m, std::make_unique<cp::Detector>(cp::Detector::Load(file)));
+    // M/ego and M/sender fuse as plain AttFuse does; M/observed switches to "observed".
+    if (cf::UsesTcm(m)) cf::SetTcmBase(*methods.back().network, "all");
   }
   const cp::Detector detector = cp::Detector::Load(weights);
   codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
