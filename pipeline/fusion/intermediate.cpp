@@ -162,13 +162,24 @@ std::string CheckReceivedMap(const FeatureMap& received, const FeatureMap& ego,
   return "";
 }
 
-void SetTcmSampling(const Detector& detector, const std::string& sampler, int steps,
-                    int start_step) {
+namespace {
+
+// The TCM's layers of `detector`, whose run-time settings `who` changes. @throws codiff::Error
+// for weights without them.
+tcm::TcmLayers RequireTcm(const Detector& detector, const char* who) {
   tcm::TcmLayers layers = detector.state().net->tcm();
   if (!layers) {
-    throw MakeError("TCM sampling: weights trained for '", detector.config().trained_for,
+    throw MakeError(who, ": weights trained for '", detector.config().trained_for,
                     "' have no TCM (codiff train tcm)");
   }
+  return layers;
+}
+
+}  // namespace
+
+void SetTcmSampling(const Detector& detector, const std::string& sampler, int steps,
+                    int start_step) {
+  tcm::TcmLayers layers = RequireTcm(detector, "TCM sampling");
   tcm::TcmConfig c = layers->config();
   if (!sampler.empty()) c.sampler = sampler;
   if (steps >= 0) c.sampling_steps = steps;
@@ -177,11 +188,7 @@ void SetTcmSampling(const Detector& detector, const std::string& sampler, int st
 }
 
 void SetTcmBase(const Detector& detector, const std::string& base) {
-  tcm::TcmLayers layers = detector.state().net->tcm();
-  if (!layers) {
-    throw MakeError("TCM base: weights trained for '", detector.config().trained_for,
-                    "' have no TCM (codiff train tcm)");
-  }
+  tcm::TcmLayers layers = RequireTcm(detector, "TCM base");
   if (base.empty()) return;
   tcm::TcmConfig c = layers->config();
   c.base = base;
