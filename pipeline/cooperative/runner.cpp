@@ -534,7 +534,7 @@ void CooperativeRunner::Fuse(const std::string& method, const std::string& align
       method == "late"      ? FuseLate(level, /*compensate=*/false, &cost)
       : method == "late-mc" ? FuseLate(level, /*compensate=*/true, &cost)
       : method == "early"   ? FuseEarly(level, &cost)
-                            : FuseFeatures(method, level, &cost);
+                            : FuseFeatures(method, aligner, level, &cost);
   cost.milliseconds += watch.Milliseconds();
   ++cost.frames;
   Score(cell, level, boxes);
@@ -614,6 +614,7 @@ std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost
 // Warp, fuse, heads (pipeline/fusion/intermediate.h). A feature map cannot be screened box by
 // box: it is fused whole or not at all.
 std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method,
+                                                       const std::string& aligner,
                                                        const Level& level, CellCost* cost) {
   std::vector<fusion::PlacedMap> maps;
   std::vector<const Message*> senders;
@@ -640,11 +641,12 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
     // The pose of the map's frame M: the sender placed where the ego puts it, and M from there.
     const calib::Pose2d X_w_M =
         calib::Compose(calib::FromPlanarPose(s.placement->pose), calib::Inverse(s.map_from_sender));
-    maps.push_back(
-        {map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
-         ClaimedAge(*s.message) * scenario_.sumo.step,
-         s.message->data->kind == sim::AgentKind::kRsu,
-         s.calibration.fallback == calib::Fallback::kNone && !s.placement->calibration_refuted});
+    // Confirmed: an aligner calibrated the pose and the defence did not refute the calibration.
+    const bool confirmed = aligner != "none" && s.calibration.fallback == calib::Fallback::kNone &&
+                           !s.placement->calibration_refuted;
+    maps.push_back({map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
+                    ClaimedAge(*s.message) * scenario_.sumo.step,
+                    s.message->data->kind == sim::AgentKind::kRsu, confirmed});
     senders.push_back(s.message);
   }
   std::vector<std::string> refused;

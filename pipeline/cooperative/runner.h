@@ -257,8 +257,8 @@ class CooperativeRunner {
   /// reports.
   std::int64_t ClaimedAge(const Message& m) const;
   std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
-  std::vector<Detection> FuseFeatures(const std::string& method, const Level& level,
-                                      CellCost* cost);
+  std::vector<Detection> FuseFeatures(const std::string& method, const std::string& aligner,
+                                      const Level& level, CellCost* cost);
   void CountMessage(const Message& m, double bits, CellCost* cost) const;
   void Score(const CellKey& cell, const Level& level, const std::vector<Detection>& boxes);
 

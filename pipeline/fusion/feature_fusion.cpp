@@ -74,17 +74,20 @@ LevelAgents::LevelAgents(const DetectorConfig& config, const std::vector<torch::
 }
 
 void LevelAgents::Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s,
-                      bool infrastructure, double delay_s, const torch::Tensor& observed) {
+                      bool infrastructure, double delay_s, const torch::Tensor& observed,
+                      bool unchecked) {
   for (std::size_t i = 0; i < agents_.size(); ++i) {
     const WarpedFeatures w = WarpToEgo(maps.at(i), X_e_s, grids_[i]);
     agents_[i].push_back({w.features, w.mask, infrastructure, delay_s});
   }
-  if (!agents_.empty()) agents_[0].back().observed = WarpObserved(observed, X_e_s, grids_[0]);
+  if (agents_.empty()) return;
+  agents_[0].back().observed = WarpObserved(observed, X_e_s, grids_[0]);
+  agents_[0].back().unchecked = unchecked;
 }
 
 void LevelAgents::AddLatent(const torch::Tensor& latent, tcm::LatentCodec codec,
                             const calib::Pose2d& X_e_s, bool infrastructure, double delay_s,
-                            const torch::Tensor& observed) {
+                            const torch::Tensor& observed, bool unchecked) {
   if (agents_.size() != 1) {
     throw MakeError("feature fusion: a latent message fills the neck's level only, not ",
                     agents_.size(), " levels");
@@ -92,7 +95,7 @@ void LevelAgents::AddLatent(const torch::Tensor& latent, tcm::LatentCodec codec,
   const WarpedFeatures w = WarpToEgo(latent, X_e_s, grids_[0]);  // zero where it sees nothing
   const torch::Tensor decoded = codec->Decode(w.features.unsqueeze(0))[0] * w.mask;
   agents_[0].push_back({decoded, w.mask, infrastructure, delay_s, w.features,
-                        WarpObserved(observed, X_e_s, grids_[0])});
+                        WarpObserved(observed, X_e_s, grids_[0]), unchecked});
 }
 
 StackedAgents Stack(const std::vector<AgentMap>& agents) {
@@ -133,7 +136,7 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed
       torch::Tensor o = (a.observed.defined() ? a.observed : a.mask)[0] > 0.5f;
       if (j > 0) o = o & (a.mask[0] >= 0.5f);  // an agent observes only what its grid covers
       observed.push_back(o);
-      anyone = anyone.defined() ? anyone | o : o;
+      if (!a.unchecked) anyone = anyone.defined() ? anyone | o : o;
     }
   }
   // Score of agent j for the ego's query at every cell, [N, ny, nx]; -inf where j is blind (or,
@@ -142,7 +145,9 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed
   for (std::size_t j = 0; j < agents.size(); ++j) {
     torch::Tensor score = (agents[j].features * ego).sum(0) * scale;
     if (j > 0) score = score.masked_fill(agents[j].mask[0] < 0.5, lowest);
-    if (observed_only) score = score.masked_fill(anyone & ~observed[j], lowest);
+    if (observed_only && !agents[j].unchecked && anyone.defined()) {
+      score = score.masked_fill(anyone & ~observed[j], lowest);
+    }
     scores.push_back(score);
   }
   const torch::Tensor weight = torch::softmax(torch::stack(scores), 0);  // [N, ny, nx]

@@ -47,6 +47,10 @@ struct AgentMap {
   /// its shadows; undefined when its message does not say (then it counts as observing what
   /// `mask` covers). Only AttentionFusion's `observed_only` reads it.
   torch::Tensor observed = {};
+  /// With `observed_only`: the agent takes part wherever it sees, observed or not, and its
+  /// observations leave no other agent out (a sender whose pose no aligner confirmed: where it
+  /// believes it looked is no evidence of where it looked). `observed` is then unused.
+  bool unchecked = false;
 };
 
 /// The cells of the head's grid where a sweep (points in G, metres; z above the road) put a
@@ -71,14 +75,15 @@ class LevelAgents {
               bool infrastructure, const torch::Tensor& observed = {});
   /// A sender's maps (one per level, in its own G) warped into the ego's frame with X_e_s, and
   /// its ObservedCells (optional, of its own G) warped with them to level 0 (bilinear, then
-  /// rounded up: a cell partly observed counts as observed).
+  /// rounded up: a cell partly observed counts as observed); `unchecked`: AgentMap::unchecked.
   void Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s, bool infrastructure,
-           double delay_s, const torch::Tensor& observed = {});
+           double delay_s, const torch::Tensor& observed = {}, bool unchecked = false);
   /// A sender's latent [c, ny, nx] (LatentMessage) warped into the ego's frame with X_e_s and
   /// decoded there by `codec`: its map D(warped latent), zero where the sender sees nothing,
   /// and the warped latent. The neck's level only. @throws codiff::Error for several levels.
   void AddLatent(const torch::Tensor& latent, tcm::LatentCodec codec, const calib::Pose2d& X_e_s,
-                 bool infrastructure, double delay_s, const torch::Tensor& observed = {});
+                 bool infrastructure, double delay_s, const torch::Tensor& observed = {},
+                 bool unchecked = false);
   const std::vector<std::vector<AgentMap>>& levels() const { return agents_; }
 
  private:
@@ -111,7 +116,8 @@ torch::Tensor MaxFusion(const std::vector<AgentMap>& agents);
 /// weighted sum of their x_j, [C, ny, nx]. With `observed_only`, over the agents whose sweep
 /// observed the cell (AgentMap::observed; the ego too may be left out), or over all that see it
 /// where none observed it: a cell only a partner observed gets that partner's features whole,
-/// not averaged with the others' "nothing here".
+/// not averaged with the others' "nothing here". An `unchecked` agent joins every cell it sees
+/// and counts as no one's observation.
 torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed_only = false);
 
 /// The TCM's base fusion (CoDiff's codiff, codiff-latent, codiff-base): AttFuse over every

@@ -273,18 +273,14 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     }
     // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
     const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(placed.pose));
-    // An unconfirmed sender observes nothing for the base "observed", mask or not.
-    const torch::Tensor& sent = placed.map->impl()->observed;
-    const torch::Tensor observed =
-        placed.pose_confirmed ? sent
-        : sent.defined()
-            ? torch::zeros_like(sent)
-            : torch::zeros({1, ego.impl()->features.size(1), ego.impl()->features.size(2)});
+    const torch::Tensor& observed = placed.map->impl()->observed;
+    const bool unchecked = !placed.pose_confirmed;
     if (placed.map->is_latent()) {
       agents.AddLatent(placed.map->impl()->latent, net.tcm()->codec(), X_e_s, placed.infrastructure,
-                       placed.delay_s, observed);
+                       placed.delay_s, observed, unchecked);
     } else {
-      agents.Add(levels_of(*placed.map), X_e_s, placed.infrastructure, placed.delay_s, observed);
+      agents.Add(levels_of(*placed.map), X_e_s, placed.infrastructure, placed.delay_s, observed,
+                 unchecked);
     }
   }
   torch::Tensor fused;

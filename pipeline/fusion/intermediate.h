@@ -125,9 +125,10 @@ struct PlacedMap {
   sim::PlanarPose pose;
   double delay_s = 0.0;         ///< now minus the capture time
   bool infrastructure = false;  ///< sent by a roadside unit
-  /// Whether the ego's aligner confirmed the pose (no fallback; true without an aligner): an
-  /// unconfirmed sender's observation mask is not trusted, so it observes no cell for the
-  /// TCM's base "observed" and never displaces another agent's view.
+  /// Whether an aligner confirmed the pose, for the TCM's base "observed" (AttentionFusion's
+  /// observed_only): a confirmed sender's observation mask is trusted; an unconfirmed one (aligner
+  /// "none", a fallback, a calibration the defence refuted) takes part as in plain AttFuse
+  /// wherever its map reaches and displaces no agent's view (AgentMap::unchecked).
   bool pose_confirmed = true;
 };
 

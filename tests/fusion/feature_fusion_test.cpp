@@ -94,6 +94,31 @@ TEST(AttentionFusion, OverObserversGivesACellOnlyAPartnerObservedItsFeaturesWhol
   EXPECT_TRUE(torch::allclose(AttentionFusion(agents, true), all));
 }
 
+TEST(AttentionFusion, AnUncheckedSenderJoinsEveryCellItSeesAndLeavesNoOneOut) {
+  // Agent 1's pose no aligner confirmed: its mask claims it observed cell (1, 1), which nobody
+  // else did, and not cell (3, 2), which the ego and agent 2 did and agent 3 did not.
+  std::vector<AgentMap> agents = RandomAgents(4, 9);
+  for (AgentMap& a : agents) a.mask = torch::ones({1, 6, 5}), a.observed = torch::zeros({1, 6, 5});
+  agents[1].observed[0][1][1] = 1.0f;
+  agents[0].observed[0][3][2] = 1.0f, agents[2].observed[0][3][2] = 1.0f;
+  agents[1].unchecked = true;
+  const torch::Tensor fused = AttentionFusion(agents, /*observed_only=*/true);
+  const torch::Tensor all = AttentionFusion(agents);
+  using torch::indexing::Slice;
+  // (1, 1): its claim displaces no one, every agent takes part, as where nobody observed.
+  EXPECT_TRUE(torch::allclose(fused.index({Slice(), 1, 1}), all.index({Slice(), 1, 1})));
+  EXPECT_TRUE(torch::allclose(fused.index({Slice(), 5, 4}), all.index({Slice(), 5, 4})));
+  // (3, 2): agent 3 is left out; agent 1 joins the two observers.
+  const torch::Tensor joined = AttentionFusion({agents[0], agents[1], agents[2]});
+  EXPECT_TRUE(
+      torch::allclose(fused.index({Slice(), 3, 2}), joined.index({Slice(), 3, 2}), 1e-5, 1e-6));
+  // Checked, agent 1 would be left out there too.
+  agents[1].unchecked = false;
+  const torch::Tensor observers = AttentionFusion({agents[0], agents[2]});
+  EXPECT_TRUE(torch::allclose(AttentionFusion(agents, true).index({Slice(), 3, 2}),
+                              observers.index({Slice(), 3, 2}), 1e-5, 1e-6));
+}
+
 TEST(ObservedCells, MarkTheCellOfEachPointAndItsMarginWithinTheHeightRange) {
   DetectorConfig config;  // 0.8 m head cells over [-48, 48]²: cell 60 starts at x = 0
   const torch::Tensor seen = ObservedCells(config, {0.1f, -20.0f}, {0.1f, 10.0f}, {1.0f, 9.0f});
