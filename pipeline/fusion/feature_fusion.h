@@ -59,7 +59,7 @@ struct AgentMap {
 /// object, beyond its range — stays 0, and its map there says nothing about what is in it. The
 /// margin (1.6 m at 0.8 m cells) keeps a vehicle the agent sees observed over its far side, which
 /// its own body hides: one cell gave the heads a patchwork of two agents' views of such a car
-/// (docs/cooperative.md, "Observation masks").
+/// (docs/tcm.md, "Base fusion over the observing agents").
 inline constexpr int kObservedMargin = 2;
 torch::Tensor ObservedCells(const DetectorConfig& config, const std::vector<float>& x,
                             const std::vector<float>& y, const std::vector<float>& z);

@@ -201,6 +201,27 @@ TEST(CodiffRunFeatureFrame, MapsEncodedInTheEgosFrameFindWhatOnlyPartnersSee) {
   }
 }
 
+// CoDiff's base over the observing agents trusts a sender's observation mask only where an
+// aligner confirmed its pose (fusion::PlacedMap::pose_confirmed). Without an aligner no sender
+// is confirmed: each joins every cell it reaches and leaves no one out, and the ego, the only
+// observer left, is never left out either, so the base is plain AttFuse, box for box. With PCM
+// at σ 0 the senders are confirmed and the base differs.
+TEST(CodiffRunObservedBase, WithoutAnAlignerTheObservedBaseIsPlainAttFuse) {
+  std::map<std::string, std::map<std::string, double>> ap50;  // base, aligner
+  for (const std::string base : {"observed", "all"}) {
+    const nlohmann::json report =
+        RunSmallScene("base_" + base, {"--noise", "0", "--methods", "none,codiff-base",
+                                       "--aligners", "none,pcm", "--tcm-base", base});
+    ASSERT_FALSE(report.is_null());
+    for (const nlohmann::json& row : report["rows"]) {
+      if (row["method"] == "codiff-base") ap50[base][row["aligner"]] = row["ap50"];
+    }
+  }
+  ASSERT_EQ(ap50["observed"].size(), 2u);
+  EXPECT_EQ(ap50["observed"]["none"], ap50["all"]["none"]);
+  EXPECT_NE(ap50["observed"]["pcm"], ap50["all"]["pcm"]);
+}
+
 // The link model (channel.link_mbps, `--link`): a message's age is its delay plus its size over
 // the bandwidth, in whole frames, and a sender sends one at a time. At 1000 Mbit/s every
 // message of this scene takes under a frame (a 20 Mbit sweep 20 ms): every cell is the run
