@@ -274,17 +274,25 @@ std::string CellName(const std::string& method, const std::string& aligner) {
   return aligner == "-" ? method + " (ego only)" : method + " + " + aligner;
 }
 
-// (a): method x aligner rows, a column per noise level, the drop and the standing at the last.
+// (a) and (j): method x aligner rows, a column per noise level, the drop and the standing at
+// the last; with `versus_ego`, each cell minus ego-only at the last noise level as well.
 void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream& md,
-               nlohmann::ordered_json* json) {
+               nlohmann::ordered_json* json, bool versus_ego = false) {
   const bool drop_column = sweep.noise.size() > 1;
   md << "| method | ";
   for (const double n : sweep.noise) md << "σ " << n << " | ";
   if (drop_column) md << "drop σ " << sweep.noise.front() << " → " << sweep.noise.back() << " | ";
-  md << "standing at σ " << sweep.noise.back() << " (AP@0.5; AP@0.7) |\n|---|";
-  for (std::size_t i = 0; i < sweep.noise.size() + (drop_column ? 2 : 1); ++i) md << "---|";
+  md << "standing at σ " << sweep.noise.back() << " (AP@0.5; AP@0.7) |";
+  if (versus_ego) md << " − ego-only at σ " << sweep.noise.back() << " (AP@0.5; AP@0.7) |";
+  md << "\n|---|";
+  for (std::size_t i = 0; i < sweep.noise.size() + (drop_column ? 2 : 1) + (versus_ego ? 1 : 0);
+       ++i) {
+    md << "---|";
+  }
   md << "\n";
   const double last = sweep.noise.back();
+  char ego_key[64];
+  std::snprintf(ego_key, sizeof(ego_key), "none/- @ %g", last);
   for (const std::string& method : sweep.methods) {
     for (const std::string& aligner : sweep.aligners) {
       const std::string a = method == "none" ? "-" : aligner;
@@ -311,9 +319,27 @@ void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ost
         md << pipeline::StandingVerdict(s.leads50, s.ap50) << " " << Interval(s.ap50) << "; "
            << pipeline::StandingVerdict(s.leads70, s.ap70) << " " << Interval(s.ap70);
       }
-      md << " |\n";
-      json->push_back(
-          {{"scenario", Stem(g.scenario)}, {"method", method}, {"aligner", a}, {"cells", cells}});
+      md << " |";
+      nlohmann::ordered_json row{
+          {"scenario", Stem(g.scenario)}, {"method", method}, {"aligner", a}, {"cells", cells}};
+      if (versus_ego) {
+        const pipeline::CooperativeComparison* ego = nullptr;
+        for (const pipeline::CooperativeComparison& c : g.report.comparisons) {
+          if (c.cell == key && c.baseline == ego_key) ego = &c;
+        }
+        md << " "
+           << (ego == nullptr
+                   ? std::string("–")
+                   : Interval(ego->ap50) + " " + pipeline::DifferenceVerdict(ego->ap50) + "; " +
+                         Interval(ego->ap70) + " " + pipeline::DifferenceVerdict(ego->ap70))
+           << " |";
+        if (ego != nullptr) {
+          row["ap50_minus_ego_only"] = {ego->ap50.value, ego->ap50.low, ego->ap50.high};
+          row["ap70_minus_ego_only"] = {ego->ap70.value, ego->ap70.low, ego->ap70.high};
+        }
+      }
+      md << "\n";
+      json->push_back(row);
     }
   }
 }
@@ -808,7 +834,7 @@ void ExtremeSections(const Study& extreme, const pipeline::SweepResult& er, cons
   nlohmann::ordered_json extreme_json = nlohmann::ordered_json::array();
   for (const SweepGroup& g : er.groups) {
     md << "\n### " << Stem(g.scenario) << "\n\n";
-    MainTable(g, extreme.sweep, md, &extreme_json);
+    MainTable(g, extreme.sweep, md, &extreme_json, /*versus_ego=*/true);
   }
   (*json)["extreme"] = extreme_json;
 }

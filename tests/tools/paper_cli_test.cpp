@@ -24,11 +24,11 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   const std::string md = sim::ReadFileOrThrow(out + "/paper.md");
   for (const char* heading :
        {"## (a) Main table", "## (c) PCM × TCM", "## Relative-pose error", "## (i) Cost",
-        "## (b) AP@0.5 / AP@0.7 against delay", "## (j) Extreme noise", "![AP@0.5 against delay]",
-        "## (d) PCM's graph similarity", "## (e) PCM's candidate distance",
-        "## (g) codiff's sampler × steps", "## (f) codiff's condition",
-        "## (h) codiff's compression rate", "## (k) Every method under each",
-        "## AP@0.5 / AP@0.7 by distance from the ego",
+        "## (b) AP@0.5 / AP@0.7 against delay", "## (j) Extreme noise", "− ego-only at σ 0.8",
+        "![AP@0.5 against delay]", "## (d) PCM's graph similarity",
+        "## (e) PCM's candidate distance", "## (g) codiff's sampler × steps",
+        "## (f) codiff's condition", "## (h) codiff's compression rate",
+        "## (k) Every method under each", "## AP@0.5 / AP@0.7 by distance from the ego",
         "## AP@0.5 / AP@0.7 against the link's bandwidth"}) {
     EXPECT_NE(md.find(heading), std::string::npos) << heading;
   }
