@@ -269,6 +269,14 @@ std::string Interval(const pipeline::ApInterval& i) {
   return text;
 }
 
+// "d50; d70" with verdicts, or "–" where either is missing.
+std::string DifferenceCell(const std::optional<pipeline::ApInterval>& d50,
+                           const std::optional<pipeline::ApInterval>& d70) {
+  if (!d50 || !d70) return "–";
+  return Interval(*d50) + " " + pipeline::DifferenceVerdict(*d50) + "; " + Interval(*d70) + " " +
+         pipeline::DifferenceVerdict(*d70);
+}
+
 // Each cell's name in the tables: "method" for ego-only, "method + aligner" otherwise.
 std::string CellName(const std::string& method, const std::string& aligner) {
   return aligner == "-" ? method + " (ego only)" : method + " + " + aligner;
@@ -327,11 +335,10 @@ void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ost
         for (const pipeline::CooperativeComparison& c : g.report.comparisons) {
           if (c.cell == key && c.baseline == ego_key) ego = &c;
         }
+        // Ego-only itself has no comparison (the runner compares fusion cells): "–".
         md << " "
-           << (ego == nullptr
-                   ? std::string("–")
-                   : Interval(ego->ap50) + " " + pipeline::DifferenceVerdict(ego->ap50) + "; " +
-                         Interval(ego->ap70) + " " + pipeline::DifferenceVerdict(ego->ap70))
+           << (ego == nullptr ? DifferenceCell(std::nullopt, std::nullopt)
+                              : DifferenceCell(ego->ap50, ego->ap70))
            << " |";
         if (ego != nullptr) {
           row["ap50_minus_ego_only"] = {ego->ap50.value, ego->ap50.low, ego->ap50.high};
@@ -424,13 +431,6 @@ const SweepGroup* FindGroup(const pipeline::SweepResult& r, const std::string& s
     if (g.scenario == scenario && g.variant == variant) return &g;
   }
   return nullptr;
-}
-
-std::string DifferenceCell(const std::optional<pipeline::ApInterval>& d50,
-                           const std::optional<pipeline::ApInterval>& d70) {
-  if (!d50 || !d70) return "–";
-  return Interval(*d50) + " " + pipeline::DifferenceVerdict(*d50) + "; " + Interval(*d70) + " " +
-         pipeline::DifferenceVerdict(*d70);
 }
 
 // (d), (e), (g): one row per variant of `method + aligner`, a column per noise level, each

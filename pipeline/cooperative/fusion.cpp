@@ -217,6 +217,7 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
     }
     // Drawn for every sender, so that the streams do not depend on the frame.
     const bool calibrated = rng.Uniform() < sampling.calibrated_share;
+    sender.pose_confirmed = sampling.feature_frame == "ego" && calibrated;
     const calib::Pose2d residual{sampling.residual_sigma * rng.Gaussian(),
                                  sampling.residual_sigma * rng.Gaussian(),
                                  sampling.residual_sigma * M_PI / 180.0 * rng.Gaussian()};

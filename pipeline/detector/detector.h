@@ -51,6 +51,10 @@ struct DetectorSample {
     double x_m = 0, y_m = 0, yaw = 0;       ///< its G in this sample's G, as the ego believes
     double delay_s = 0;                     ///< the sweep's age (s): of tick t − k
     bool infrastructure = false;            ///< a roadside unit
+    /// Whether the pose was placed as a calibrating aligner would (CooperativeSampling::
+    /// calibrated_share); an unconfirmed sender is fused as at run time (PlacedMap::
+    /// pose_confirmed).
+    bool pose_confirmed = true;
     /// The testbed's clean target of the TCM (CooperativeSampling::truth): the sender's sweep of
     /// tick t in its own G and its true pose then, in this sample's G; empty `x` when not asked.
     struct Truth {

@@ -127,7 +127,7 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed
   const torch::Tensor& ego = agents[0].features;
   const double scale = 1.0 / std::sqrt(static_cast<double>(ego.size(0)));
   const float lowest = -std::numeric_limits<float>::infinity();
-  // With observed_only: the cells some agent observed, [ny, nx], and each agent's own.
+  // With observed_only: the cells some checked agent observed, [ny, nx], and each agent's own.
   std::vector<torch::Tensor> observed;
   torch::Tensor anyone;
   if (observed_only) {
@@ -140,7 +140,7 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed
     }
   }
   // Score of agent j for the ego's query at every cell, [N, ny, nx]; -inf where j is blind (or,
-  // with observed_only, did not observe a cell another agent observed).
+  // with observed_only and j checked, did not observe a cell a checked agent observed).
   std::vector<torch::Tensor> scores;
   for (std::size_t j = 0; j < agents.size(); ++j) {
     torch::Tensor score = (agents[j].features * ego).sum(0) * scale;

@@ -75,7 +75,8 @@ class LevelAgents {
               bool infrastructure, const torch::Tensor& observed = {});
   /// A sender's maps (one per level, in its own G) warped into the ego's frame with X_e_s, and
   /// its ObservedCells (optional, of its own G) warped with them to level 0 (bilinear, then
-  /// rounded up: a cell partly observed counts as observed); `unchecked`: AgentMap::unchecked.
+  /// rounded up: a cell partly observed counts as observed); `unchecked` (AgentMap::unchecked)
+  /// is set on level 0, as `observed`.
   void Add(const std::vector<torch::Tensor>& maps, const calib::Pose2d& X_e_s, bool infrastructure,
            double delay_s, const torch::Tensor& observed = {}, bool unchecked = false);
   /// A sender's latent [c, ny, nx] (LatentMessage) warped into the ego's frame with X_e_s and
@@ -93,7 +94,8 @@ class LevelAgents {
 
 /// A training sample's agents level by level: its own maps `own` (with gradients, as given) and
 /// its senders' (DetectorSample::senders), each encoded by `detector` in eval mode without
-/// gradients, as at run time, and warped with the believed pose; with `truth`, each sender's
+/// gradients, as at run time, and warped with the believed pose (unchecked where the sample did
+/// not place it as an aligner would, Sender::pose_confirmed); with `truth`, each sender's
 /// sweep of tick t with its true pose instead (Sender::truth; @throws codiff::Error where a
 /// sample lacks them). The network's training mode is kept.
 LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tensor>& own,

@@ -128,7 +128,8 @@ struct PlacedMap {
   /// Whether an aligner confirmed the pose, for the TCM's base "observed" (AttentionFusion's
   /// observed_only): a confirmed sender's observation mask is trusted; an unconfirmed one (aligner
   /// "none", a fallback, a calibration the defence refuted) takes part as in plain AttFuse
-  /// wherever its map reaches and displaces no agent's view (AgentMap::unchecked).
+  /// wherever its map reaches and displaces no agent's view (AgentMap::unchecked). Ignored for
+  /// the ego, whose view is always its own.
   bool pose_confirmed = true;
 };
 

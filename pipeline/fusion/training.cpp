@@ -48,7 +48,8 @@ LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tens
                      : calib::Pose2d{sender.x_m, sender.y_m, sender.yaw},
                sender.infrastructure, truth ? 0.0 : sender.delay_s,
                ObservedCells(detector.config(), truth ? t.x : sender.x, truth ? t.y : sender.y,
-                             truth ? t.z : sender.z));
+                             truth ? t.z : sender.z),
+               /*unchecked=*/!truth && !sender.pose_confirmed);
   }
   return agents;
 }

@@ -40,11 +40,12 @@ struct TcmConfig {
   /// stored before the field read "full".
   std::string decode = "full";
   /// The base fusion the TCM starts from and corrects: "observed" (AttFuse over the agents whose
-  /// own sweep observed the cell, where any did, counting a sender only when the ego's aligner
-  /// confirmed its pose: a cell only a partner saw is not averaged with the others' empty maps)
-  /// or "all" (AttFuse over every agent whose grid covers the cell, OpenCOOD's AttFusion). A
-  /// setting of each run; weights stored before the field (trained on "all") read "observed",
-  /// which scores higher with them (docs/tcm.md, "Observation masks").
+  /// own sweep observed the cell, where any did; a sender whose pose no aligner confirmed joins
+  /// every cell as in plain AttFuse and leaves no one out: a cell only a confirmed partner saw is
+  /// not averaged with the others' empty maps) or "all" (AttFuse over every agent whose grid
+  /// covers the cell, OpenCOOD's AttFusion). A setting of each run; weights stored before the
+  /// field (trained on "all") read "observed", which scores higher with them (docs/tcm.md,
+  /// "Base fusion over the observing agents").
   std::string base = "observed";
   template <class A>
   void Serialize(A* a) {

@@ -216,6 +216,8 @@ TEST(Fusion, ADelayedSendersTrainingSweepAndPoseAreOfItsCaptureTick) {
       EXPECT_EQ(b.y_m, 0.0);
       EXPECT_EQ(b.yaw, 0.0);
       EXPECT_EQ(b.delay_s, a.delay_s);
+      EXPECT_FALSE(a.pose_confirmed);  // at the believed pose: as no aligner confirmed it
+      EXPECT_FALSE(b.pose_confirmed);
       ASSERT_EQ(b.x.size(), a.x.size());
       const double c = std::cos(a.yaw), s = std::sin(a.yaw);
       for (std::size_t i = 0; i < a.x.size(); i += 97) {
@@ -240,6 +242,7 @@ TEST(Fusion, ADelayedSendersTrainingSweepAndPoseAreOfItsCaptureTick) {
       const double tx = a.infrastructure ? 10.0 : a.delay_s > 0 ? 28.5 : 30.0;
       const double ty = a.infrastructure ? -12.0 : 2.0, tyaw = a.infrastructure ? 0.5 : M_PI;
       EXPECT_GT(std::hypot(b.x_m, b.y_m) + std::abs(b.yaw), 1e-3);  // a real warp
+      EXPECT_TRUE(b.pose_confirmed);
       const double c = std::cos(b.yaw), s = std::sin(b.yaw);
       const double ct = std::cos(tyaw), st = std::sin(tyaw);
       for (std::size_t i = 0; i < a.x.size(); i += 97) {

@@ -45,6 +45,18 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   EXPECT_FALSE(j["main"].empty());
   EXPECT_FALSE(j["delay"].empty());
   EXPECT_FALSE(j["extreme"].empty());
+  // (j): every fusion cell minus ego-only at the last noise level, paired over the 2 seeds.
+  for (const nlohmann::json& row : j["extreme"]) {
+    SCOPED_TRACE(row.dump());
+    if (row["method"] == "none") {
+      EXPECT_FALSE(row.contains("ap50_minus_ego_only"));
+      continue;
+    }
+    ASSERT_TRUE(row.contains("ap50_minus_ego_only"));
+    EXPECT_EQ(row["ap50_minus_ego_only"].size(), 3u);
+    EXPECT_LE(row["ap70_minus_ego_only"][1].get<double>(),
+              row["ap70_minus_ego_only"][2].get<double>());
+  }
   // (d): late's and codiff's rows, uncalibrated and per variant; (e), (g): one method's rows
   // per variant (two methods for (g)); (k): a row per method.
   EXPECT_EQ(j["similarity"].size(), 2u * 3u);

@@ -218,8 +218,8 @@ TEST(CodiffRunObservedBase, WithoutAnAlignerTheObservedBaseIsPlainAttFuse) {
     }
   }
   ASSERT_EQ(ap50["observed"].size(), 2u);
-  EXPECT_EQ(ap50["observed"]["none"], ap50["all"]["none"]);
-  EXPECT_NE(ap50["observed"]["pcm"], ap50["all"]["pcm"]);
+  EXPECT_NEAR(ap50["observed"]["none"], ap50["all"]["none"], 1e-9);  // as the golden cells
+  EXPECT_GT(std::abs(ap50["observed"]["pcm"] - ap50["all"]["pcm"]), 1e-3);
 }
 
 // The link model (channel.link_mbps, `--link`): a message's age is its delay plus its size over
