@@ -37,13 +37,15 @@ sim::PlanarPose CarryToNow(const sim::PlanarPose& calibrated_at_d,
                       calibrated_at_d.position.z());
 }
 
+bool Calibrated(const Aligner& aligner, const AgentCalibration& calibration) {
+  return std::string(aligner.name()) != "none" && calibration.fallback == Fallback::kNone;
+}
+
 sim::PlanarPose PoseNow(const Aligner& aligner, const AgentCalibration& calibration,
                         const sim::PlanarPose& ego_believed_d,
                         const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,
                         const sim::PlanarPose& ego_true_t) {
-  if (std::string(aligner.name()) == "none" || calibration.fallback != Fallback::kNone) {
-    return calibration.corrected;  // = received
-  }
+  if (!Calibrated(aligner, calibration)) return calibration.corrected;  // = received
   return CarryToNow(calibration.corrected, ego_believed_d, ego_believed_t, ego_true_d, ego_true_t);
 }
 

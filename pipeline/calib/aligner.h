@@ -123,9 +123,13 @@ sim::PlanarPose CarryToNow(const sim::PlanarPose& calibrated_at_d,
                            const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,
                            const sim::PlanarPose& ego_true_t);
 
+/// Whether `aligner` corrected the sender's pose: an aligner other than "none" that did not fall
+/// back (elsewhere `calibration.corrected` is the received pose).
+bool Calibrated(const Aligner& aligner, const AgentCalibration& calibration);
+
 /// The pose to place a sender with now after `aligner` calibrated it at its capture tick d:
-/// CarryToNow of its corrected pose, or its received pose unchanged where it kept that (the
-/// aligner "none", or a fallback).
+/// CarryToNow of its corrected pose, or its received pose unchanged where it kept that (not
+/// Calibrated).
 sim::PlanarPose PoseNow(const Aligner& aligner, const AgentCalibration& calibration,
                         const sim::PlanarPose& ego_believed_d,
                         const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,

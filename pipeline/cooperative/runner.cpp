@@ -642,7 +642,7 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
     const calib::Pose2d X_w_M =
         calib::Compose(calib::FromPlanarPose(s.placement->pose), calib::Inverse(s.map_from_sender));
     // Confirmed: an aligner calibrated the pose and the defence did not refute the calibration.
-    const bool confirmed = aligner != "none" && s.calibration.fallback == calib::Fallback::kNone &&
+    const bool confirmed = calib::Calibrated(*aligners_.at(aligner), s.calibration) &&
                            !s.placement->calibration_refuted;
     maps.push_back({map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
                     ClaimedAge(*s.message) * scenario_.sumo.step,
