@@ -123,6 +123,10 @@ torch::Tensor MaxFusion(const std::vector<AgentMap>& agents) {
 }
 
 torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed_only) {
+  return WeightedSum(agents, AttentionWeights(agents, observed_only));
+}
+
+torch::Tensor AttentionWeights(const std::vector<AgentMap>& agents, bool observed_only) {
   CheckAgents(agents);
   const torch::Tensor& ego = agents[0].features;
   const double scale = 1.0 / std::sqrt(static_cast<double>(ego.size(0)));
@@ -150,16 +154,30 @@ torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed
     }
     scores.push_back(score);
   }
-  const torch::Tensor weight = torch::softmax(torch::stack(scores), 0);  // [N, ny, nx]
-  torch::Tensor fused = ego * weight[0];
+  return torch::softmax(torch::stack(scores), 0);  // [N, ny, nx]
+}
+
+torch::Tensor WeightedSum(const std::vector<AgentMap>& agents, const torch::Tensor& weights) {
+  CheckAgents(agents);
+  const torch::Tensor& ego = agents[0].features;
+  if (weights.dim() != 3 || weights.size(0) != static_cast<std::int64_t>(agents.size()) ||
+      weights.size(1) != ego.size(1) || weights.size(2) != ego.size(2)) {
+    throw MakeError("feature fusion: weights of shape ", weights.sizes(), " for ", agents.size(),
+                    " agents (expected [N, ny, nx])");
+  }
+  torch::Tensor fused = ego * weights[0];
   for (std::size_t j = 1; j < agents.size(); ++j) {
-    fused = fused + agents[j].features * weight[j];
+    fused = fused + agents[j].features * weights[static_cast<std::int64_t>(j)];
   }
   return fused;
 }
 
+torch::Tensor TcmBaseWeights(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config) {
+  return AttentionWeights(agents, config.base == "observed");
+}
+
 torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config) {
-  return AttentionFusion(agents, config.base == "observed");
+  return WeightedSum(agents, TcmBaseWeights(agents, config));
 }
 
 void CheckMethod(const std::string& who, const std::string& method,
@@ -217,8 +235,9 @@ torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>&
     for (const AgentMap& a : agents) {
       maps.push_back(a.features), masks.push_back(a.mask), latents.push_back(a.latent);
     }
-    return net.tcm()->Fuse(TcmBase(agents, net.tcm()->config()), maps, masks, tcm::kRunTimeSeed,
-                           latents);
+    const torch::Tensor weights = TcmBaseWeights(agents, net.tcm()->config());
+    return net.tcm()->Fuse(WeightedSum(agents, weights), maps, masks, tcm::kRunTimeSeed, latents,
+                           weights);
   }
   if (method == "codiff-base") {
     // The same path without sampling: the base's latent decoded as the weights decode. Residual

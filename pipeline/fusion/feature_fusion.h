@@ -122,9 +122,17 @@ torch::Tensor MaxFusion(const std::vector<AgentMap>& agents);
 /// and counts as no one's observation.
 torch::Tensor AttentionFusion(const std::vector<AgentMap>& agents, bool observed_only = false);
 
+/// AttentionFusion in two parts: the softmax weights [N, ny, nx] (0 where an agent takes no
+/// part, summing to 1 per cell), and the per-cell weighted sum of the agents' features.
+torch::Tensor AttentionWeights(const std::vector<AgentMap>& agents, bool observed_only = false);
+/// @throws codiff::Error for weights of another shape than [agents.size(), ny, nx].
+torch::Tensor WeightedSum(const std::vector<AgentMap>& agents, const torch::Tensor& weights);
+
 /// The TCM's base fusion (CoDiff's codiff, codiff-latent, codiff-base): AttFuse over every
 /// agent that sees a cell (config.base "all") or over those that observed it ("observed").
 torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config);
+/// TcmBase's AttentionWeights: TcmBase = WeightedSum(agents, TcmBaseWeights(agents, config)).
+torch::Tensor TcmBaseWeights(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config);
 
 /// @throws codiff::Error, starting with `who`, for a method IntermediateMethods() does not hold
 /// or for a method with learnt layers (v2vnet, v2xvit) on a network without them (weights not

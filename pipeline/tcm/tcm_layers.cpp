@@ -53,11 +53,28 @@ LatentCodecImpl::LatentCodecImpl(int channels, int latent) : channels_(channels)
 }
 
 torch::Tensor LatentCodecImpl::Encode(const torch::Tensor& features) {
+  return EncodeProjected(Project(features));
+}
+
+torch::Tensor LatentCodecImpl::Project(const torch::Tensor& features) {
   if (features.dim() != 4 || features.size(1) != channels_) {
     throw MakeError("latent codec: features of shape ", Shape(features), ", expected [B, ",
                     channels_, ", H, W]");
   }
-  return encoder_->forward(features);
+  return encoder_->begin()->forward(features);
+}
+
+torch::Tensor LatentCodecImpl::EncodeProjected(const torch::Tensor& projected) {
+  const auto first = encoder_->begin()->get<nn::Conv2dImpl>();
+  if (projected.dim() != 4 || projected.size(1) != first.options.out_channels()) {
+    throw MakeError("latent codec: projected features of shape ", Shape(projected),
+                    ", expected [B, ", first.options.out_channels(), ", H, W]");
+  }
+  torch::Tensor x = projected;
+  for (auto layer = encoder_->begin() + 1; layer != encoder_->end(); ++layer) {
+    x = layer->forward(x);
+  }
+  return x;
 }
 
 torch::Tensor LatentCodecImpl::Decode(const torch::Tensor& latent) {
@@ -210,14 +227,21 @@ torch::Tensor TcmLayersImpl::Decode(const torch::Tensor& z, const torch::Tensor&
     throw MakeError("tcm decode: base of shape ", Shape(base), " and its latent of ", Shape(z_base),
                     " for samples of ", Shape(z), " (expected one base and its latent per sample)");
   }
-  // One decoder pass over both latents: the difference is what the sampler changed.
-  const torch::Tensor both = codec_->Decode(torch::cat({z, z_base}));
-  torch::Tensor change = both.slice(0, 0, z.size(0)) - both.slice(0, z.size(0));
+  // The difference is what the sampler changed. Two decoder passes, not one over both latents
+  // concatenated: libtorch's CPU convolutions take a batch of two at several times the cost of
+  // two batches of one (fusion_bench's "TCM decode").
+  torch::Tensor change = codec_->Decode(z) - codec_->Decode(z_base);
   return change.add_(base);  // in place on a temporary of its own: autograd keeps both inputs
 }
 
 ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::TensorList masks,
                                             torch::TensorList latents) {
+  return MakeCondition(maps, masks, latents, nullptr);
+}
+
+ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::TensorList masks,
+                                            torch::TensorList latents,
+                                            std::vector<torch::Tensor>* projected) {
   if (maps.empty() || maps.size() != masks.size() ||
       (!latents.empty() && latents.size() != maps.size())) {
     throw MakeError("tcm condition: ", maps.size(), " maps, ", masks.size(), " masks and ",
@@ -237,7 +261,9 @@ ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::Tenso
                       " and [1, H, W] as the ego's");
     }
     if (latents.empty() || !latents[i].defined()) {
-      encoded.push_back(codec_->Encode(maps[i].unsqueeze(0)));
+      torch::Tensor p = codec_->Project(maps[i].unsqueeze(0));
+      encoded.push_back(codec_->EncodeProjected(p));
+      if (projected != nullptr) projected->push_back(std::move(p));
       continue;
     }
     const torch::Tensor& z = latents[i];
@@ -253,9 +279,26 @@ ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::Tenso
 
 torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList maps,
                                   torch::TensorList masks, std::uint64_t seed,
-                                  torch::TensorList latents) {
-  const ConditionSlots condition = MakeCondition(maps, masks, latents);
-  const torch::Tensor z_base = codec_->Encode(base.unsqueeze(0));
+                                  torch::TensorList latents, const torch::Tensor& base_weights) {
+  std::vector<torch::Tensor> projected;
+  const ConditionSlots condition = MakeCondition(maps, masks, latents, &projected);
+  torch::Tensor z_base;
+  if (base_weights.defined() && projected.size() == maps.size()) {
+    if (base_weights.dim() != 3 || base_weights.size(0) != static_cast<std::int64_t>(maps.size()) ||
+        base_weights.size(1) != base.size(-2) || base_weights.size(2) != base.size(-1)) {
+      throw MakeError("tcm fuse: base weights of shape ", Shape(base_weights), " for ", maps.size(),
+                      " maps of ", Shape(base), " (expected [N, H, W])");
+    }
+    // The encoder's first layer is a 1x1 convolution, affine per cell: of a weighted sum whose
+    // weights sum to 1 it is the weighted sum of the agents' own, already computed above.
+    torch::Tensor sum = projected[0] * base_weights[0];
+    for (std::size_t j = 1; j < projected.size(); ++j) {
+      sum.addcmul_(projected[j], base_weights[static_cast<std::int64_t>(j)]);
+    }
+    z_base = codec_->EncodeProjected(sum);
+  } else {
+    z_base = codec_->Encode(base.unsqueeze(0));
+  }
   auto generator = at::make_generator<at::CPUGeneratorImpl>(seed);
   const torch::Tensor noise = torch::randn(z_base.sizes(), generator, z_base.options());
   const int t_start = config_.start_step;

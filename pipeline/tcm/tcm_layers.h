@@ -45,7 +45,11 @@ class LatentCodecImpl : public torch::nn::Module {
  public:
   LatentCodecImpl(int channels, int latent);
   torch::Tensor Encode(const torch::Tensor& features);  ///< [B, C, H, W] → [B, c, H, W]
-  torch::Tensor Decode(const torch::Tensor& latent);    ///< [B, c, H, W] → [B, C, H, W]
+  /// Encode in two parts: Project, the first layer (a 1×1 convolution, affine per cell) to
+  /// [B, 32, H, W], and EncodeProjected, the rest. Encode(F) = EncodeProjected(Project(F)).
+  torch::Tensor Project(const torch::Tensor& features);
+  torch::Tensor EncodeProjected(const torch::Tensor& projected);
+  torch::Tensor Decode(const torch::Tensor& latent);  ///< [B, c, H, W] → [B, C, H, W]
   int channels() const { return channels_; }
   int latent() const { return latent_; }
 
@@ -120,9 +124,13 @@ class TcmLayersImpl : public torch::nn::Module {
   /// config().decode says: [C, H, W]. A non-finite sample gives `base` back undecoded and counts
   /// in fallbacks(). `latents`, empty or one per agent: an agent's latent [c, H, W] where it
   /// came as one (undefined elsewhere), taken for the condition instead of encoding its map.
+  /// `base_weights`, undefined or [N, H, W]: the base is Σ_j w_j maps_j with these weights
+  /// summing to 1 per cell (AttFuse's); given, and every map encoded here, E(base) starts from
+  /// the agents' projections (LatentCodec::Project, linear) instead of a pass over the base.
   /// @throws codiff::Error for lists of different lengths or shapes.
   torch::Tensor Fuse(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
-                     std::uint64_t seed, torch::TensorList latents = {});
+                     std::uint64_t seed, torch::TensorList latents = {},
+                     const torch::Tensor& base_weights = {});
 
   /// The fused maps [B, C, H, W] of sampled latents `z` (config().decode): D(z), or
   /// base + D(z) − D(E(base)) with `z_base` = E(base).
@@ -144,6 +152,10 @@ class TcmLayersImpl : public torch::nn::Module {
   std::int64_t fallbacks() const { return fallbacks_.load(); }
 
  private:
+  /// MakeCondition; with `projected`, each map's projection (LatentCodec::Project) it encoded.
+  ConditionSlots MakeCondition(torch::TensorList maps, torch::TensorList masks,
+                               torch::TensorList latents, std::vector<torch::Tensor>* projected);
+
   TcmConfig config_;
   LatentCodec codec_{nullptr};
   DenoiserNet denoiser_{nullptr};

@@ -72,6 +72,22 @@ TEST(AttentionFusion, MatchesTheSoftmaxOfScaledDotProductsAtACell) {
   EXPECT_TRUE(torch::allclose(fused.index({torch::indexing::Slice(), y, x}), expected, 1e-5, 1e-6));
 }
 
+// Its weights, which the TCM reuses for the base's latent, sum to 1 per cell and are 0 where an
+// agent is blind; shapes that do not fit the agents are refused.
+TEST(AttentionFusion, WeightsSumToOneAndLeaveBlindAgentsOut) {
+  const std::vector<AgentMap> agents = RandomAgents(3, 4);
+  const torch::Tensor weights = AttentionWeights(agents);
+  EXPECT_TRUE(torch::allclose(weights.sum(0), torch::ones({weights.size(1), weights.size(2)})));
+  for (std::size_t a = 1; a < agents.size(); ++a) {
+    const torch::Tensor blind = agents[a].mask[0] < 0.5;
+    ASSERT_GT(blind.sum().item<int>(), 0);
+    EXPECT_EQ(weights[static_cast<std::int64_t>(a)].masked_select(blind).abs().max().item<float>(),
+              0.0f);
+  }
+  EXPECT_THROW(WeightedSum(agents, weights.slice(0, 0, 2)), Error);
+  EXPECT_THROW(WeightedSum(agents, weights.slice(2, 0, 1)), Error);
+}
+
 TEST(AttentionFusion, OverObserversGivesACellOnlyAPartnerObservedItsFeaturesWhole) {
   std::vector<AgentMap> agents = RandomAgents(3, 7);
   for (AgentMap& a : agents) a.mask = torch::ones({1, 6, 5});

@@ -191,6 +191,32 @@ TEST(TcmLayers, FuseIsDeterministicAndFallsBackOnANonFiniteSample) {
   EXPECT_EQ(tcm->fallbacks(), 1);
 }
 
+// Given the base's per-cell weights, Fuse starts E(base) from the agents' first-layer
+// projections (linear in the map, and the weights sum to 1): the same fused map as encoding the
+// base itself, up to the order of float sums; weights of another shape are refused.
+TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
+  torch::NoGradGuard no_grad;
+  TcmConfig c = SmallTcm();
+  c.decode = "residual";
+  TcmLayers tcm(16, c);
+  tcm->eval();
+  const torch::Tensor stacked = torch::relu(Random({3, 16, 12, 12}, 31));
+  torch::Tensor masks = torch::ones({3, 1, 12, 12});
+  masks[2].slice(2, 0, 6).zero_();
+  const torch::Tensor scores = Random({3, 12, 12}, 32).masked_fill(masks.squeeze(1) < 0.5, -1e9);
+  const torch::Tensor weights = torch::softmax(scores, 0);
+  const torch::Tensor base = (stacked * weights.unsqueeze(1)).sum(0);
+  const std::vector<torch::Tensor> maps = stacked.unbind(0), mask_list = masks.unbind(0);
+  const torch::Tensor encoded = tcm->Fuse(base, maps, mask_list, 1);
+  const torch::Tensor projected = tcm->Fuse(base, maps, mask_list, 1, {}, weights);
+  EXPECT_TRUE(torch::allclose(projected, encoded, 1e-4, 1e-4));
+  // Weights that do not make the base give another map: the projection path is taken.
+  const torch::Tensor uniform = torch::full({3, 12, 12}, 1.0 / 3.0);
+  EXPECT_FALSE(
+      torch::allclose(tcm->Fuse(base, maps, mask_list, 1, {}, uniform), encoded, 1e-3, 1e-3));
+  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, weights.slice(0, 0, 2)), Error);
+}
+
 // Residual decoding hands the base back where the sampler changed nothing, and adds exactly the
 // decoded change elsewhere; full decoding is the decoder alone.
 TEST(TcmLayers, ResidualDecodeAddsTheDecodedChangeToTheBase) {

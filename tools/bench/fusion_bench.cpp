@@ -377,13 +377,16 @@ int main(int argc, char** argv) {
         for (const cf::AgentMap& a : agents) {
           agent_maps.push_back(a.features), agent_masks.push_back(a.mask);
         }
-        // The codec as TcmLayers::Fuse runs it: each agent's map on its own (the condition),
-        // then the base; decoding as the weights say (residual: the sample's latent and the
-        // base's, in one batch).
+        // The codec as TcmLayers::Fuse runs it: each agent's map on its own (the condition;
+        // the base's latent then starts from their first layers', not a pass of its own);
+        // decoding as the weights say (residual: the sample's latent and the base's, each in a
+        // pass of its own).
         const codiff::Stopwatch we;
         const cp::tcm::ConditionSlots condition = tcm->MakeCondition(agent_maps, agent_masks);
+        stage["TCM encode (agents)"].push_back(we.Milliseconds());
+        const codiff::Stopwatch wb;
         const torch::Tensor z = tcm->codec()->Encode(fused[1].unsqueeze(0));
-        stage["TCM encode (base, agents)"].push_back(we.Milliseconds());
+        stage["TCM encode (base, a pass of its own)"].push_back(wb.Milliseconds());
         const codiff::Stopwatch w;
         (void)tcm->denoiser()->forward(z, torch::full({1}, 100, torch::kInt64), condition);
         stage["denoiser call"].push_back(w.Milliseconds());
