@@ -445,6 +445,18 @@ const char* DifferenceVerdict(const ApInterval& difference) {
   return difference.low > 0 ? "better" : difference.high < 0 ? "worse" : "tie";
 }
 
+std::string FormatDifference(const ApInterval& difference) {
+  // The end nearer 0, where an interval that excludes 0 would read as touching it.
+  const double near = std::min(std::abs(difference.low), std::abs(difference.high));
+  const bool excludes_zero = difference.low > 0 || difference.high < 0;
+  int digits = 3;
+  while (excludes_zero && digits < 6 && near < 0.5 * std::pow(10.0, -digits)) ++digits;
+  char text[96];
+  std::snprintf(text, sizeof(text), "%+.*f [%+.*f, %+.*f]", digits, difference.value, digits,
+                difference.low, digits, difference.high);
+  return text;
+}
+
 std::string BootstrapTable(const std::vector<double>& ious,
                            const std::vector<ApInterval>& intervals, bool difference) {
   std::ostringstream out;

@@ -148,6 +148,12 @@ std::string BoxQualityTable(const BoxErrors& errors, const std::vector<ClassReca
 /// The verdict on an AP difference: "better" / "worse" when its interval excludes 0, else "tie".
 const char* DifferenceVerdict(const ApInterval& difference);
 
+/// An AP difference and its interval, signed, "+0.012 [+0.004, +0.020]": three decimals, more
+/// (up to six) where the interval excludes 0 but its end nearer 0 would print as ±0.000, so
+/// that a verdict of "better" or "worse" does not sit beside an interval that reads as
+/// touching 0.
+std::string FormatDifference(const ApInterval& difference);
+
 /// BootstrapAps results as a text table ("AP@0.5 0.871 95 % interval [0.842, 0.897] (3
 /// episodes)"); for `difference` (against a baseline), whether the interval excludes 0.
 std::string BootstrapTable(const std::vector<double>& ious,

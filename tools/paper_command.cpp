@@ -263,11 +263,7 @@ std::string Ap(const CooperativeRow* r) {
   return text;
 }
 
-std::string Interval(const pipeline::ApInterval& i) {
-  char text[64];
-  std::snprintf(text, sizeof(text), "%+.3f [%+.3f, %+.3f]", i.value, i.low, i.high);
-  return text;
-}
+std::string Interval(const pipeline::ApInterval& i) { return pipeline::FormatDifference(i); }
 
 // "d50; d70" with verdicts, or "–" where either is missing.
 std::string DifferenceCell(const std::optional<pipeline::ApInterval>& d50,

@@ -341,11 +341,9 @@ std::string CooperativeReport::Table() const {
       out << line;
     }
     for (const CooperativeComparison& c : comparisons) {
-      std::snprintf(line, sizeof(line),
-                    "  %-18s - %-18s AP@0.5 %+.3f [%+.3f, %+.3f] %-6s  AP@0.7 %+.3f [%+.3f, %+.3f] "
-                    "%s\n",
-                    c.cell.c_str(), c.baseline.c_str(), c.ap50.value, c.ap50.low, c.ap50.high,
-                    DifferenceVerdict(c.ap50), c.ap70.value, c.ap70.low, c.ap70.high,
+      std::snprintf(line, sizeof(line), "  %-18s - %-18s AP@0.5 %-23s %-6s  AP@0.7 %-23s %s\n",
+                    c.cell.c_str(), c.baseline.c_str(), FormatDifference(c.ap50).c_str(),
+                    DifferenceVerdict(c.ap50), FormatDifference(c.ap70).c_str(),
                     DifferenceVerdict(c.ap70));
       out << line;
     }
@@ -355,10 +353,9 @@ std::string CooperativeReport::Table() const {
     }
     for (const CooperativeStanding& s : standings) {
       std::snprintf(line, sizeof(line),
-                    "  %-22s AP@0.5 %+.3f [%+.3f, %+.3f] vs %-18s %-10s  AP@0.7 %+.3f [%+.3f, "
-                    "%+.3f] vs %-18s %s\n",
-                    s.cell.c_str(), s.ap50.value, s.ap50.low, s.ap50.high, s.rival50.c_str(),
-                    StandingVerdict(s.leads50, s.ap50), s.ap70.value, s.ap70.low, s.ap70.high,
+                    "  %-22s AP@0.5 %-23s vs %-18s %-10s  AP@0.7 %-23s vs %-18s %s\n",
+                    s.cell.c_str(), FormatDifference(s.ap50).c_str(), s.rival50.c_str(),
+                    StandingVerdict(s.leads50, s.ap50), FormatDifference(s.ap70).c_str(),
                     s.rival70.c_str(), StandingVerdict(s.leads70, s.ap70));
       out << line;
     }

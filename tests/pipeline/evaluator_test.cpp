@@ -207,6 +207,20 @@ TEST(BootstrapAp, ResamplesEpisodesAndComparesOnTheSameFrames) {
   EXPECT_THROW(BootstrapAp(frames, 0.5, {}, &other), Error);
 }
 
+// Three decimals, more where an interval that excludes 0 would otherwise end at -0.000 beside
+// a verdict of "worse".
+TEST(FormatDifference, AddsDigitsUntilTheIntervalDoesNotReadAsZero) {
+  EXPECT_EQ(FormatDifference({0.0124, 0.0041, 0.0203, 3}), "+0.012 [+0.004, +0.020]");
+  EXPECT_EQ(FormatDifference({-0.024, -0.025, 0.002, 3}), "-0.024 [-0.025, +0.002]");
+  const ApInterval tiny{-0.00032, -0.00041, -0.00012, 3};
+  EXPECT_STREQ(DifferenceVerdict(tiny), "worse");
+  EXPECT_EQ(FormatDifference(tiny), "-0.0003 [-0.0004, -0.0001]");
+  EXPECT_EQ(FormatDifference({-0.006, -0.017, -0.0002, 3}), "-0.0060 [-0.0170, -0.0002]");
+  EXPECT_EQ(FormatDifference({0.0, 0.0, 0.0, 3}), "+0.000 [+0.000, +0.000]");  // a tie
+  EXPECT_EQ(FormatDifference({0.0000004, 0.0000001, 0.0000007, 3}),
+            "+0.000000 [+0.000000, +0.000001]");  // six decimals at most
+}
+
 TEST(VocAllPointAp, InterpolatesTheEnvelope) {
   // Precision dips then recovers: the envelope takes the later maximum.
   EXPECT_DOUBLE_EQ(VocAllPointAp({0.25, 0.25, 0.5, 0.75}, {1.0, 0.5, 0.67, 0.75}),

@@ -333,6 +333,12 @@ int main(int argc, char** argv) {
         (void)cf::EncodeAgent(detector, ego_sample);
         stage["encode (ego)"].push_back(w.Milliseconds());
       }
+      {
+        // Part of "encode (ego)": the cells the sweep observed, which every map carries.
+        const codiff::Stopwatch w;
+        (void)cf::ObservedCells(detector.config(), ego_sample.x, ego_sample.y, ego_sample.z);
+        stage["encode (ego): of which observed cells"].push_back(w.Milliseconds());
+      }
       const cf::FeatureMap own = cf::EncodeAgent(detector, ego_sample);
       std::vector<cf::AgentMap> agents{{own.impl()->features, torch::ones({1, grid.ny, grid.nx})}};
       const codiff::Stopwatch warp;
@@ -393,15 +399,39 @@ int main(int argc, char** argv) {
         const codiff::Stopwatch wd;
         (void)tcm->Decode(z, fused[1].unsqueeze(0), z);
         stage["TCM decode"].push_back(wd.Milliseconds());
+        {
+          // Residual decoding's two latents in one batch, as before: the baseline of the two
+          // passes above (in this libtorch a batch of two costs more than two of one).
+          const codiff::Stopwatch wb2;
+          const torch::Tensor both = tcm->codec()->Decode(torch::cat({z, z}));
+          (void)(both.slice(0, 0, 1) - both.slice(0, 1)).add_(fused[1].unsqueeze(0));
+          stage["TCM decode, one batch of two (before)"].push_back(wb2.Milliseconds());
+        }
         const cp::tcm::TcmConfig trained = tcm->config();
+        const torch::Tensor base_weights = cf::AttentionWeights(agents);  // fused[1]'s
         for (const char* sampler : {"ddim", "ddpm"}) {
           for (const int k : {1, 2, 4, 8, 10}) {
             cp::tcm::TcmConfig c = trained;
             c.sampler = sampler, c.sampling_steps = k;
             tcm->SetSampling(c);
             const codiff::Stopwatch ws;
-            (void)tcm->Fuse(fused[1], agent_maps, agent_masks, 1);
+            (void)tcm->Fuse(fused[1], agent_maps, agent_masks, 1, {}, base_weights);
             sampling[std::string(sampler) + " " + std::to_string(k)].push_back(ws.Milliseconds());
+          }
+        }
+        {
+          // Without the base's weights: E(base) in a pass of its own, the baseline of its start
+          // from the agents' projections; the two in turn, each first every other frame.
+          tcm->SetSampling(trained);
+          const bool projections_first = (&in - inputs.data()) % 2 == 1;
+          for (int turn = 0; turn < 2; ++turn) {
+            const bool projections = (turn == 0) == projections_first;
+            const codiff::Stopwatch ws;
+            (void)tcm->Fuse(fused[1], agent_maps, agent_masks, 1, {},
+                            projections ? base_weights : torch::Tensor());
+            stage[projections ? "TCM fuse, base from the projections"
+                              : "TCM fuse, base encoded on its own (before)"]
+                .push_back(ws.Milliseconds());
           }
         }
         tcm->SetSampling(trained);
@@ -430,7 +460,7 @@ int main(int argc, char** argv) {
                   Median(ms[m.name]) / late, mean);
     }
     std::printf("feature path stages (median ms):\n");
-    for (const auto& [name, v] : stage) std::printf("  %-26s %8.1f\n", name.c_str(), Median(v));
+    for (const auto& [name, v] : stage) std::printf("  %-44s %8.1f\n", name.c_str(), Median(v));
     std::printf("TCM sampling (median ms per ego-frame: codec, k denoiser calls, decoder):\n");
     for (const char* sampler : {"ddim", "ddpm"}) {
       std::printf("  %-5s", sampler);
