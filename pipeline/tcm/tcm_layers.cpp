@@ -65,7 +65,7 @@ torch::Tensor LatentCodecImpl::Project(const torch::Tensor& features) {
 }
 
 torch::Tensor LatentCodecImpl::EncodeProjected(const torch::Tensor& projected) {
-  const auto first = encoder_->begin()->get<nn::Conv2dImpl>();
+  const nn::Conv2dImpl& first = encoder_->begin()->get<nn::Conv2dImpl>();
   if (projected.dim() != 4 || projected.size(1) != first.options.out_channels()) {
     throw MakeError("latent codec: projected features of shape ", Shape(projected),
                     ", expected [B, ", first.options.out_channels(), ", H, W]");
@@ -227,10 +227,17 @@ torch::Tensor TcmLayersImpl::Decode(const torch::Tensor& z, const torch::Tensor&
     throw MakeError("tcm decode: base of shape ", Shape(base), " and its latent of ", Shape(z_base),
                     " for samples of ", Shape(z), " (expected one base and its latent per sample)");
   }
-  // The difference is what the sampler changed. Two decoder passes, not one over both latents
-  // concatenated: libtorch's CPU convolutions take a batch of two at several times the cost of
-  // two batches of one (fusion_bench's "TCM decode").
-  torch::Tensor change = codec_->Decode(z) - codec_->Decode(z_base);
+  // The difference is what the sampler changed. In eval mode two decoder passes, not one over
+  // both latents concatenated: libtorch's CPU convolutions take a batch of two at a little more
+  // than two batches of one (fusion_bench's "TCM decode", 3-12 %). A codec in training
+  // normalises by its batch's statistics: one batch of both, as one set of statistics.
+  torch::Tensor change;
+  if (codec_->is_training()) {
+    const torch::Tensor both = codec_->Decode(torch::cat({z, z_base}));
+    change = both.slice(0, 0, z.size(0)) - both.slice(0, z.size(0));
+  } else {
+    change = codec_->Decode(z) - codec_->Decode(z_base);
+  }
   return change.add_(base);  // in place on a temporary of its own: autograd keeps both inputs
 }
 
@@ -282,13 +289,15 @@ torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList m
                                   torch::TensorList latents, const torch::Tensor& base_weights) {
   std::vector<torch::Tensor> projected;
   const ConditionSlots condition = MakeCondition(maps, masks, latents, &projected);
+  if (base_weights.defined() &&
+      (base_weights.dim() != 3 || base_weights.size(0) != static_cast<std::int64_t>(maps.size()) ||
+       base_weights.size(1) != base.size(-2) || base_weights.size(2) != base.size(-1))) {
+    throw MakeError("tcm fuse: base weights of shape ", Shape(base_weights), " for ", maps.size(),
+                    " maps of ", Shape(base), " (expected [N, H, W])");
+  }
   torch::Tensor z_base;
+  // With a latent message among the agents its map was not projected: E(base) in a pass.
   if (base_weights.defined() && projected.size() == maps.size()) {
-    if (base_weights.dim() != 3 || base_weights.size(0) != static_cast<std::int64_t>(maps.size()) ||
-        base_weights.size(1) != base.size(-2) || base_weights.size(2) != base.size(-1)) {
-      throw MakeError("tcm fuse: base weights of shape ", Shape(base_weights), " for ", maps.size(),
-                      " maps of ", Shape(base), " (expected [N, H, W])");
-    }
     // The encoder's first layer is a 1x1 convolution, affine per cell: of a weighted sum whose
     // weights sum to 1 it is the weighted sum of the agents' own, already computed above.
     torch::Tensor sum = projected[0] * base_weights[0];

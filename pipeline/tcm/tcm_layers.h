@@ -125,8 +125,9 @@ class TcmLayersImpl : public torch::nn::Module {
   /// in fallbacks(). `latents`, empty or one per agent: an agent's latent [c, H, W] where it
   /// came as one (undefined elsewhere), taken for the condition instead of encoding its map.
   /// `base_weights`, undefined or [N, H, W]: the base is Σ_j w_j maps_j with these weights
-  /// summing to 1 per cell (AttFuse's); given, and every map encoded here, E(base) starts from
-  /// the agents' projections (LatentCodec::Project, linear) instead of a pass over the base.
+  /// summing to 1 per cell (AttFuse's); given, and every map encoded here (no agent sent its
+  /// latent), E(base) starts from the agents' projections (LatentCodec::Project, linear)
+  /// instead of a pass over the base. The weights are trusted to make `base`, not checked.
   /// @throws codiff::Error for lists of different lengths or shapes.
   torch::Tensor Fuse(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
                      std::uint64_t seed, torch::TensorList latents = {},

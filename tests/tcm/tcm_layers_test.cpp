@@ -215,6 +215,13 @@ TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
   EXPECT_FALSE(
       torch::allclose(tcm->Fuse(base, maps, mask_list, 1, {}, uniform), encoded, 1e-3, 1e-3));
   EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, weights.slice(0, 0, 2)), Error);
+  // With a latent message among the agents its map is not projected: E(base) is a pass of its
+  // own whatever the weights say, and weights of another shape are refused all the same.
+  std::vector<torch::Tensor> latents(3);
+  latents[1] = tcm->codec()->Encode(stacked[1].unsqueeze(0))[0];
+  EXPECT_TRUE(torch::equal(tcm->Fuse(base, maps, mask_list, 1, latents, uniform),
+                           tcm->Fuse(base, maps, mask_list, 1, latents)));
+  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, latents, weights.slice(0, 0, 2)), Error);
 }
 
 // Residual decoding hands the base back where the sampler changed nothing, and adds exactly the
