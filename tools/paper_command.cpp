@@ -357,12 +357,14 @@ std::optional<pipeline::ApInterval> PairedDifference(
                                &base.tally.cells.at(base_key));
 }
 
-// (c): PCM x TCM at the highest noise, each against neither, paired on the same frames.
+// (c): PCM x TCM at the highest noise, each against neither, paired on the same frames; a TCM
+// row also against the same aligner without the TCM (codiff-base, the TCM's own contribution).
 void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ordered_json* json) {
   const pipeline::CooperativeTally::CellKey neither{"codiff-base", "none", noise};
   if (g.tally.cells.count(neither) == 0) return;
-  md << "| PCM | TCM | cell | AP@0.5 / AP@0.7 | − neither, AP@0.5 | − neither, AP@0.7 |\n"
-        "|---|---|---|---|---|---|\n";
+  md << "| PCM | TCM | cell | AP@0.5 / AP@0.7 | − neither, AP@0.5 | − neither, AP@0.7 | − same "
+        "without TCM, AP@0.5; AP@0.7 |\n"
+        "|---|---|---|---|---|---|---|\n";
   const std::vector<std::pair<std::string, std::string>> cells{
       {"codiff", "pcm"}, {"codiff", "none"}, {"codiff-base", "pcm"}, {"codiff-base", "none"}};
   for (const auto& [method, aligner] : cells) {
@@ -373,12 +375,24 @@ void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ord
     md << "| " << (aligner == "pcm" ? "✓" : "") << " | " << (method == "codiff" ? "✓" : "") << " | "
        << method << " + " << aligner << " | " << Ap(FindRow(g, method, aligner, noise)) << " | "
        << Interval(*d50) << " " << pipeline::DifferenceVerdict(*d50) << " | " << Interval(d70)
-       << " " << pipeline::DifferenceVerdict(d70) << " |\n";
-    json->push_back({{"scenario", Stem(g.scenario)},
-                     {"cell", method + "/" + aligner},
-                     {"noise", noise},
-                     {"ap50_minus_neither", {d50->value, d50->low, d50->high}},
-                     {"ap70_minus_neither", {d70.value, d70.low, d70.high}}});
+       << " " << pipeline::DifferenceVerdict(d70) << " | ";
+    nlohmann::ordered_json row{{"scenario", Stem(g.scenario)},
+                               {"cell", method + "/" + aligner},
+                               {"noise", noise},
+                               {"ap50_minus_neither", {d50->value, d50->low, d50->high}},
+                               {"ap70_minus_neither", {d70.value, d70.low, d70.high}}};
+    std::optional<pipeline::ApInterval> t50, t70;
+    if (method == "codiff") {
+      const pipeline::CooperativeTally::CellKey without{"codiff-base", aligner, noise};
+      t50 = PairedDifference(g, key, g, without, 0.5);
+      t70 = PairedDifference(g, key, g, without, 0.7);
+    }
+    md << DifferenceCell(t50, t70) << " |\n";
+    if (t50 && t70) {
+      row["ap50_minus_without_tcm"] = {t50->value, t50->low, t50->high};
+      row["ap70_minus_without_tcm"] = {t70->value, t70->low, t70->high};
+    }
+    json->push_back(row);
   }
 }
 

@@ -42,6 +42,25 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   const std::string json = sim::ReadFileOrThrow(out + "/paper.json");
   const nlohmann::json j = nlohmann::json::parse(json);
   EXPECT_EQ(j["ablation"].size(), 4u);
+  // (c): a TCM row also minus the same aligner without the TCM, which on the point estimate is
+  // its difference against neither less codiff-base's (every difference pairs the same frames).
+  for (const char* aligner : {"pcm", "none"}) {
+    const nlohmann::json *tcm = nullptr, *base = nullptr;
+    for (const nlohmann::json& row : j["ablation"]) {
+      if (row["cell"] == std::string("codiff/") + aligner) tcm = &row;
+      if (row["cell"] == std::string("codiff-base/") + aligner) base = &row;
+    }
+    ASSERT_TRUE(tcm != nullptr && base != nullptr) << aligner;
+    EXPECT_FALSE(base->contains("ap50_minus_without_tcm"));
+    ASSERT_TRUE(tcm->contains("ap70_minus_without_tcm"));
+    for (const char* iou : {"ap50", "ap70"}) {
+      const double via_neither = (*tcm)[std::string(iou) + "_minus_neither"][0].get<double>() -
+                                 (*base)[std::string(iou) + "_minus_neither"][0].get<double>();
+      EXPECT_NEAR((*tcm)[std::string(iou) + "_minus_without_tcm"][0].get<double>(), via_neither,
+                  1e-12)
+          << aligner << " " << iou;
+    }
+  }
   EXPECT_FALSE(j["main"].empty());
   EXPECT_FALSE(j["delay"].empty());
   EXPECT_FALSE(j["extreme"].empty());
