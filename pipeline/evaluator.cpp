@@ -469,9 +469,8 @@ std::string BootstrapTable(const std::vector<double>& ious,
                     iou, i.value, i.low, i.high, i.episodes);
     } else {
       std::snprintf(line, sizeof(line),
-                    "AP@%.1f minus baseline %+.3f  95 %% interval [%+.3f, %+.3f] (%d episodes): "
-                    "%s\n",
-                    iou, i.value, i.low, i.high, i.episodes, DifferenceVerdict(i));
+                    "AP@%.1f minus baseline, 95 %% interval: %s (%d episodes): %s\n", iou,
+                    FormatDifference(i).c_str(), i.episodes, DifferenceVerdict(i));
     }
     out << line;
   }

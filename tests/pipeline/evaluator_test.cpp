@@ -221,6 +221,14 @@ TEST(FormatDifference, AddsDigitsUntilTheIntervalDoesNotReadAsZero) {
             "+0.000000 [+0.000000, +0.000001]");  // six decimals at most
 }
 
+// `codiff eval --baseline`'s lines print differences as the study tables do.
+TEST(BootstrapTable, DifferenceLinesUseFormatDifference) {
+  EXPECT_EQ(BootstrapTable({0.5, 0.7},
+                           {{-0.00032, -0.00041, -0.00012, 3}, {0.0124, -0.0041, 0.0203, 3}}, true),
+            "AP@0.5 minus baseline, 95 % interval: -0.0003 [-0.0004, -0.0001] (3 episodes): worse\n"
+            "AP@0.7 minus baseline, 95 % interval: +0.012 [-0.004, +0.020] (3 episodes): tie\n");
+}
+
 TEST(VocAllPointAp, InterpolatesTheEnvelope) {
   // Precision dips then recovers: the envelope takes the later maximum.
   EXPECT_DOUBLE_EQ(VocAllPointAp({0.25, 0.25, 0.5, 0.75}, {1.0, 0.5, 0.67, 0.75}),

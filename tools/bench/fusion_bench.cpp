@@ -396,16 +396,20 @@ int main(int argc, char** argv) {
         const codiff::Stopwatch w;
         (void)tcm->denoiser()->forward(z, torch::full({1}, 100, torch::kInt64), condition);
         stage["denoiser call"].push_back(w.Milliseconds());
-        const codiff::Stopwatch wd;
-        (void)tcm->Decode(z, fused[1].unsqueeze(0), z);
-        stage["TCM decode"].push_back(wd.Milliseconds());
-        {
-          // Residual decoding's two latents in one batch, as before: the baseline of the two
-          // passes above (in this libtorch a batch of two costs more than two of one).
-          const codiff::Stopwatch wb2;
-          const torch::Tensor both = tcm->codec()->Decode(torch::cat({z, z}));
-          (void)(both.slice(0, 0, 1) - both.slice(0, 1)).add_(fused[1].unsqueeze(0));
-          stage["TCM decode, one batch of two (before)"].push_back(wb2.Milliseconds());
+        // Decoding as the weights say, against residual decoding's two latents in one batch
+        // as before (in this libtorch a batch of two costs more than two of one); the two in
+        // turn, each first every other frame.
+        const bool passes_first = (&in - inputs.data()) % 2 == 0;
+        for (int turn = 0; turn < 2; ++turn) {
+          const codiff::Stopwatch wd;
+          if ((turn == 0) == passes_first) {
+            (void)tcm->Decode(z, fused[1].unsqueeze(0), z);
+            stage["TCM decode"].push_back(wd.Milliseconds());
+          } else {
+            const torch::Tensor both = tcm->codec()->Decode(torch::cat({z, z}));
+            (void)(both.slice(0, 0, 1) - both.slice(0, 1)).add_(fused[1].unsqueeze(0));
+            stage["TCM decode, one batch of two (before)"].push_back(wd.Milliseconds());
+          }
         }
         const cp::tcm::TcmConfig trained = tcm->config();
         const torch::Tensor base_weights = cf::AttentionWeights(agents);  // fused[1]'s
