@@ -33,6 +33,7 @@ struct CalibBenchFlags {
   std::string weights;  ///< empty: the shipped weights (ShippedWeights())
   double tau2 = -1;
   double tau1 = -1;
+  int min_matches = -1;
   std::string edge_similarity;
   int threads = 2;
   double delay_ms = 0;
@@ -51,6 +52,7 @@ void RunCalibBench(const CalibBenchFlags& flags) {
   config.sigmas = flags.sigmas;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
   if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
+  if (flags.min_matches > 0) config.calibration.min_matches = flags.min_matches;
   if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
   config.calibration.Validate("calib-bench flags");
   // Frames of 100 ms, as the channel counts them (ms // 100).
@@ -108,6 +110,9 @@ void AddCalibBenchCommand(CLI::App* app) {
       ->check(OneOf({"gt", "detector", "both"}));
   cmd->add_option("--weights", flags->weights, "detector weights (for --boxes detector|both)");
   cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(PositiveReal());
+  cmd->add_option("--min-matches", flags->min_matches,
+                  "PCM's and RoCo's fewest matched objects to calibrate a sender (default 3)")
+      ->check(IntAtLeast(1));
   cmd->add_option("--tau1", flags->tau1, "PCM minimum similarity of a kept match")
       ->check(NonNegativeReal());
   cmd->add_option("--edge-similarity", flags->edge_similarity,

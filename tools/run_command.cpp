@@ -80,6 +80,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   config.feature_frame = flags.feature_frame;
   if (flags.tau2 > 0) config.calibration.tau2 = flags.tau2;
   if (flags.tau1 >= 0) config.calibration.tau1 = flags.tau1;
+  if (flags.min_matches > 0) config.calibration.min_matches = flags.min_matches;
   if (!flags.edge_similarity.empty()) config.calibration.edge_similarity = flags.edge_similarity;
   if (!flags.similarity.empty()) config.calibration.similarity = flags.similarity;
   config.Validate("codiff run flags");
@@ -322,6 +323,9 @@ void AddRunCommand(CLI::App* app) {
   cmd->add_option("--scan-every", flags->scan_every, "evaluate every N-th tick")
       ->check(IntAtLeast(1));
   cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(PositiveReal());
+  cmd->add_option("--min-matches", flags->min_matches,
+                  "PCM's and RoCo's fewest matched objects to calibrate a sender (default 3)")
+      ->check(IntAtLeast(1));
   cmd->add_option("--tau1", flags->tau1, "PCM minimum similarity of a kept match")
       ->check(NonNegativeReal());
   cmd->add_option("--edge-similarity", flags->edge_similarity,

@@ -31,6 +31,7 @@ struct RunFlags {
   int scan_every = 1;
   double tau2 = -1;
   double tau1 = -1;
+  int min_matches = -1;  ///< PCM's and RoCo's fewest matched objects (-1: the default)
   std::string edge_similarity;
   std::string similarity;  ///< PCM's similarity terms ("": the default, both)
   int threads = 2;

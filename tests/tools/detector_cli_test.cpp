@@ -195,6 +195,33 @@ TEST(CodiffCalibBench, GroundTruthBoxesCalibrate) {
   EXPECT_NE(r.output.find("gt-jitter  0.40 pcm"), std::string::npos) << r.output;
 }
 
+// --min-matches reaches PCM: no frame shares 1000 objects, so every sender falls back to the
+// pose it sent, while the default calibrates most of them.
+TEST(CodiffCalibBench, MinMatchesIsPcmsThreshold) {
+  const auto fallback_of_pcm = [](const std::string& min_matches) {
+    const std::string out = Temp("calib_min_matches_" + min_matches);
+    std::vector<std::string> args{
+        kCodiff,    "calib-bench", "--scenario", kScenarios + "/intersection.yaml",
+        "--frames", "4",           "--sigmas",   "0.4",
+        "--boxes",  "gt",          "--out",      out};
+    if (!min_matches.empty()) args.insert(args.end(), {"--min-matches", min_matches});
+    const sim::ProcessResult r = sim::RunProcess(args);
+    EXPECT_EQ(r.exit_code, 0) << r.output;
+    const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+    for (const nlohmann::json& row : report["rows"]) {
+      if (row["aligner"] == "pcm") return row["fallback_rate"].get<double>();
+    }
+    ADD_FAILURE() << "no pcm row";
+    return -1.0;
+  };
+  EXPECT_LT(fallback_of_pcm(""), 0.5);
+  EXPECT_EQ(fallback_of_pcm("1000"), 1.0);
+  const sim::ProcessResult bad = sim::RunProcess({kCodiff, "calib-bench", "--min-matches", "0"});
+  EXPECT_NE(bad.exit_code, 0);
+  EXPECT_NE(bad.output.find("--min-matches: expected an integer >= 1, got 0"), std::string::npos)
+      << bad.output;
+}
+
 // A delay of 3 frames: ticks 0, 5 and 10 are studied, 5 and 10 with the senders' boxes and
 // poses of ticks 2 and 7 (scanned as history). Without pose noise the received relative pose is
 // exactly the true one of the ego at t and the sender at t - 3 (a sender's pose of t would be
