@@ -111,7 +111,8 @@ void AddCalibBenchCommand(CLI::App* app) {
   cmd->add_option("--weights", flags->weights, "detector weights (for --boxes detector|both)");
   cmd->add_option("--tau2", flags->tau2, "PCM candidate distance (m)")->check(PositiveReal());
   cmd->add_option("--min-matches", flags->min_matches,
-                  "PCM's and RoCo's fewest matched objects to calibrate a sender (default 3)")
+                  "PCM's and RoCo's fewest matched objects to calibrate a sender (default 3; the "
+                  "fb>=3 column still counts senders sharing 3)")
       ->check(IntAtLeast(1));
   cmd->add_option("--tau1", flags->tau1, "PCM minimum similarity of a kept match")
       ->check(NonNegativeReal());

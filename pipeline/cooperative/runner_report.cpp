@@ -178,6 +178,7 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
           {"channel.attackers", attackers.empty() ? "none" : attackers},
           {"calibration.tau1", number(k.tau1)},
           {"calibration.tau2", number(k.tau2)},
+          {"calibration.min_matches", std::to_string(k.min_matches)},
           {"calibration.edge_similarity", k.edge_similarity},
           {"calibration.similarity", k.similarity},
           {"calibrate_at", config_.calibrate_at},

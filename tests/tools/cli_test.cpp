@@ -152,6 +152,8 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
   // Every command's numeric and choice flags, through the same checks.
   EXPECT_EQ(error_of({"run", scenario, "--tau2", "-1"}),
             "codiff: error: --tau2: expected a number > 0, got -1\n");
+  EXPECT_EQ(error_of({"run", scenario, "--min-matches", "0"}),
+            "codiff: error: --min-matches: expected an integer >= 1, got 0\n");
   EXPECT_EQ(error_of({"run", scenario, "--delay", "-5"}),
             "codiff: error: --delay: expected a number >= 0, got -5\n");
   EXPECT_EQ(error_of({"simulate", scenario, "--out", Temp("d"), "--frames", "0"}),

@@ -52,7 +52,7 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
     }
     ASSERT_TRUE(tcm != nullptr && base != nullptr) << aligner;
     EXPECT_FALSE(base->contains("ap50_minus_without_tcm"));
-    ASSERT_TRUE(tcm->contains("ap70_minus_without_tcm"));
+    ASSERT_TRUE(tcm->contains("ap50_minus_without_tcm") && tcm->contains("ap70_minus_without_tcm"));
     for (const char* iou : {"ap50", "ap70"}) {
       const double via_neither = (*tcm)[std::string(iou) + "_minus_neither"][0].get<double>() -
                                  (*base)[std::string(iou) + "_minus_neither"][0].get<double>();
