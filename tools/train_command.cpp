@@ -6,7 +6,7 @@
 //                     [--senders N] [--sigma-min M] [--sigma-max M] [--delay-max MS]
 // codiff train tcm --stage ae|diffusion|finetune [the fusion options] [--compression-rate N]
 //                  [--condition none|add|concat] [--target fused|truth] [--start-step T]
-//                  [--detection-weight W]
+//                  [--noised-from target|base] [--detection-weight W]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
 // disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
 // DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.
@@ -79,7 +79,7 @@ struct TrainFlags {
   std::string tcm_stage;  ///< train tcm: ae | diffusion | finetune
   /// train tcm: settings of the TCM (unset: the init's, or the defaults at stage ae).
   int compression_rate = 0, start_step = -1;
-  std::string condition, target, decode, base;
+  std::string condition, target, noised_from, decode, base;
   double detection_weight = -1;
 };
 
@@ -170,6 +170,7 @@ void RunTrain(const TrainFlags& flags) {
     if (flags.compression_rate > 0) t.compression_rate = flags.compression_rate;
     if (!flags.condition.empty()) t.condition = flags.condition;
     if (!flags.target.empty()) t.target = flags.target;
+    if (!flags.noised_from.empty()) t.noised_from = flags.noised_from;
     if (!flags.decode.empty()) t.decode = flags.decode;
     if (!flags.base.empty()) t.base = flags.base;
     if (flags.start_step >= 0) t.start_step = flags.start_step;
@@ -289,7 +290,8 @@ void RunTrain(const TrainFlags& flags) {
       train.steps, train.batch_size, flags.scenarios.empty() ? "datasets" : "live simulation",
       fusion ? (", " +
                 (tcm ? "TCM stage " + flags.tcm_stage + " (target " + config.tcm.target +
-                           ", condition " + config.tcm.condition + ", compression " +
+                           ", noised from " + config.tcm.noised_from + ", condition " +
+                           config.tcm.condition + ", compression " +
                            std::to_string(config.tcm.compression_rate) + ")"
                      : "feature fusion " + flags.method) +
                 " with up to " + std::to_string(flags.sampling.max_senders) +
@@ -462,6 +464,12 @@ void AddTrainCommand(CLI::App* app) {
                   "the clean latent of stage diffusion: fused (the messages' base fusion) or "
                   "truth (senders' sweeps of tick t, true poses)")
       ->check(OneOf(pipeline::tcm::TcmTargets()));
+  cmd->add_option("--noised-from", tcm->noised_from,
+                  "what stage diffusion noises into the denoiser's input: target (the clean "
+                  "latent, at steps 0..t_start: DDPM's, default) or base (the base fusion's "
+                  "latent at t_start, as a 1-step run starts; it learns the noise whose step "
+                  "lands on the target)")
+      ->check(OneOf(pipeline::tcm::NoisedFrom()));
   cmd->add_option("--decode", tcm->decode,
                   "how the sampled latent becomes the map: full (D(z), default) or residual "
                   "(base + D(z) - D(E(base)))")

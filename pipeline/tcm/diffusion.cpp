@@ -60,6 +60,12 @@ torch::Tensor PredictClean(const NoiseSchedule& schedule, const torch::Tensor& x
   return (x_t - std::sqrt(1.0 - a) * eps) / std::sqrt(a);
 }
 
+torch::Tensor NoiseTowards(const NoiseSchedule& schedule, const torch::Tensor& x_t,
+                           const torch::Tensor& x0, int t) {
+  const double a = schedule.alpha_bar(t);
+  return (x_t - std::sqrt(a) * x0) / std::sqrt(1.0 - a);
+}
+
 std::vector<int> SamplingSteps(int t_start, int k) {
   if (k < 1 || k > t_start + 1) {
     throw MakeError("diffusion sampling: ", k, " steps from step ", t_start,

@@ -57,6 +57,13 @@ torch::Tensor AddNoise(const NoiseSchedule& schedule, const torch::Tensor& x0,
 torch::Tensor PredictClean(const NoiseSchedule& schedule, const torch::Tensor& x_t,
                            const torch::Tensor& eps, int t);
 
+/// The noise whose clean estimate (PredictClean) from x_t at step t is `x0`: (x_t − sqrt(ᾱ_t)
+/// x_0) / sqrt(1 − ᾱ_t) — the ε of AddNoise when x_t was noised from x_0, and for x_t noised
+/// from another latent the one whose single DDIM step lands on x_0 (stage 2's target with
+/// TcmConfig::noised_from "base"; ᾱ_t < 1 at every step of both schedules).
+torch::Tensor NoiseTowards(const NoiseSchedule& schedule, const torch::Tensor& x_t,
+                           const torch::Tensor& x0, int t);
+
 /// t_start = τ_k > … > τ_1 ≥ 0, evenly spaced: τ_i = ⌊i (t_start + 1) / k⌋ − 1.
 /// @throws codiff::Error unless 1 ≤ k ≤ t_start + 1.
 std::vector<int> SamplingSteps(int t_start, int k);

@@ -24,6 +24,11 @@ const std::vector<std::string>& TcmTargets() {
   return kTargets;
 }
 
+const std::vector<std::string>& NoisedFrom() {
+  static const std::vector<std::string> kNoisedFrom{"target", "base"};
+  return kNoisedFrom;
+}
+
 std::string Listed(const std::vector<std::string>& names) {
   std::string text;
   for (const std::string& n : names) text += (text.empty() ? "" : " | ") + n;
@@ -63,6 +68,7 @@ void TcmConfig::Validate(const std::string& source, int channels) const {
   require(sampling_steps >= 1 && sampling_steps <= start_step + 1, "sampling_steps",
           "1 .. start_step + 1");
   require(OneOf(TcmTargets(), target), "target", Listed(TcmTargets()));
+  require(OneOf(NoisedFrom(), noised_from), "noised_from", Listed(NoisedFrom()));
   require(OneOf(DecodeModes(), decode), "decode", Listed(DecodeModes()));
   require(OneOf(BaseFusions(), base), "base", Listed(BaseFusions()));
   require(detection_weight >= 0 && detection_weight <= 100, "detection_weight", "0..100");

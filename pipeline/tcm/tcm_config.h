@@ -31,6 +31,13 @@ struct TcmConfig {
   /// paper's) or "truth" (the base fusion of every agent's sweep of tick t placed with the true
   /// poses: the testbed's own target, no dataset has it).
   std::string target = "fused";
+  /// What stage 2 noises to make the denoiser's input: "target" (z_t = √ᾱ_t x0 + √(1 − ᾱ_t) ε
+  /// with t uniform in 0 .. start_step, and ε_θ learns ε: the paper's, DDPM's) or "base" (z =
+  /// √ᾱ E(base) + √(1 − ᾱ) ε at t = start_step, as sampling starts, and ε_θ learns ε* = (z −
+  /// √ᾱ x0) / √(1 − ᾱ), the ε whose one DDIM step lands on x0: it learns the one step a run
+  /// with k = 1 takes, from where that run starts; with target "fused" ε* = ε). A record of the
+  /// training, like `target`; weights stored before the field read "target".
+  std::string noised_from = "target";
   /// λ of the detection loss (heads over the decoded map) beside L_cmp (stage 1) and L_LDM
   /// (stage 2).
   double detection_weight = 0.5;
@@ -59,6 +66,7 @@ struct TcmConfig {
     a->Visit("sampler", &sampler);
     a->Visit("sampling_steps", &sampling_steps);
     a->Visit("target", &target);
+    a->Visit("noised_from", &noised_from);
     a->Visit("detection_weight", &detection_weight);
     a->Visit("decode", &decode);
     a->Visit("base", &base);
@@ -71,6 +79,7 @@ struct TcmConfig {
 
 const std::vector<std::string>& ConditionModes();  ///< none, add, concat
 const std::vector<std::string>& TcmTargets();      ///< fused, truth
+const std::vector<std::string>& NoisedFrom();      ///< target, base
 const std::vector<std::string>& DecodeModes();     ///< full, residual
 const std::vector<std::string>& Samplers();        ///< ddim, ddpm
 const std::vector<std::string>& BaseFusions();     ///< all, observed

@@ -173,11 +173,14 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
     // Steps and noise of this step's own seed.
     sim::Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ULL +
                  static_cast<std::uint64_t>(step_));
+    // noised_from "base": the step a run with k = 1 takes, from where it starts (TcmConfig).
+    const bool from_base = c.tcm.noised_from == "base";
     std::vector<std::int64_t> steps;
     std::vector<float> signal, noise_scale;
     for (std::size_t b = 0; b < batch.size(); ++b) {
-      const int t =
+      const int drawn =
           std::min(c.tcm.start_step, static_cast<int>(rng.Uniform() * (c.tcm.start_step + 1)));
+      const int t = from_base ? c.tcm.start_step : drawn;
       steps.push_back(t);
       signal.push_back(static_cast<float>(std::sqrt(schedule.alpha_bar(t))));
       noise_scale.push_back(static_cast<float>(std::sqrt(1.0 - schedule.alpha_bar(t))));
@@ -187,9 +190,13 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
     const torch::Tensor eps = torch::randn(x0.sizes(), generator, x0.options());
     const torch::Tensor a = torch::tensor(signal).view({-1, 1, 1, 1});
     const torch::Tensor s = torch::tensor(noise_scale).view({-1, 1, 1, 1});
-    const torch::Tensor z_t = a * x0 + s * eps;
+    const torch::Tensor z_t =
+        from_base ? AddNoise(schedule, z_base, eps, c.tcm.start_step) : a * x0 + s * eps;
+    // The ε whose clean estimate below is x0: ε itself when z_t was noised from x0.
+    const torch::Tensor eps_target =
+        from_base ? NoiseTowards(schedule, z_t, x0, c.tcm.start_step) : eps;
     const torch::Tensor eps_hat = tcm->denoiser()->forward(z_t, torch::tensor(steps), condition);
-    const torch::Tensor diffusion = (eps_hat - eps).pow(2).mean();
+    const torch::Tensor diffusion = (eps_hat - eps_target).pow(2).mean();
     const torch::Tensor x0_hat = (z_t - s * eps_hat) / a;
     detection = detail::ComputeLosses(net.Heads(tcm->Decode(x0_hat, base, z_base)),
                                       prepared.targets, c.loss, c.head_cell());

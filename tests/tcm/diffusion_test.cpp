@@ -80,6 +80,26 @@ TEST(Sample, EverySamplerAndStepCountReturnsXZeroWithADenoiserThatKnowsIt) {
   }
 }
 
+// Stage 2 noised from the base: the target noise of a latent noised from another (the base's)
+// is the one whose one DDIM step lands on x_0, and of a latent noised from x_0 it is the noise.
+TEST(NoiseTowards, IsTheNoiseWhoseOneStepLandsOnXZero) {
+  torch::manual_seed(4);
+  const torch::Tensor x0 = torch::randn({2, 8, 6, 6}, torch::kFloat64);
+  const torch::Tensor base = x0 + 0.3 * torch::randn_like(x0);
+  const torch::Tensor noise = torch::randn_like(x0);
+  const NoiseSchedule schedule = NoiseSchedule::Named("cosine", 1000, "test");
+  for (const int t : {0, 50, 250, 999}) {
+    SCOPED_TRACE(t);
+    EXPECT_TRUE(torch::allclose(NoiseTowards(schedule, AddNoise(schedule, x0, noise, t), x0, t),
+                                noise, 1e-9, 1e-9));
+    const torch::Tensor start = AddNoise(schedule, base, noise, t);
+    const torch::Tensor target = NoiseTowards(schedule, start, x0, t);
+    const Denoiser learnt = [&target](const torch::Tensor&, int) { return target; };
+    EXPECT_TRUE(
+        torch::allclose(Sample(Sampler::kDdim, schedule, learnt, start, t, 1, 5), x0, 1e-9, 1e-9));
+  }
+}
+
 // Gaussian data x_0 ~ N(m, s²): x_t ~ N(sqrt(a) m, a s² + 1 − a) and the optimal
 // ε̂ = sqrt(1 − a) (x_t − sqrt(a) m) / (a s² + 1 − a).
 constexpr double kMean = 0.7, kStd = 0.5;

@@ -268,5 +268,18 @@ TEST(TcmLayers, SamplingSettingsAreCheckedByName) {
   EXPECT_EQ(tcm->config().sampler, "ddpm");
 }
 
+TEST(TcmConfig, NoisedFromIsTargetOrBase) {
+  TcmConfig c = SmallTcm();
+  c.noised_from = "base";
+  c.Validate("test", 16);
+  c.noised_from = "truth";
+  try {
+    c.Validate("test", 16);
+    FAIL() << "an unknown noised_from was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("noised_from"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace codiff::pipeline::tcm

@@ -57,24 +57,30 @@ TEST(TcmTrainer, EachStageTrainsItsOwnPartOnly) {
   for (const auto& [stage, part] : prefix) {
     SCOPED_TRACE(TcmStageName(stage));
     DetectorConfig config = CodiffConfig();
-    config.tcm.target = stage == TcmStage::kDiffusion ? "truth" : "fused";
-    Detector detector(config, 3);
-    const auto before = Parameters(detector);
-    TcmTrainer trainer(&detector, Train(3), stage);
-    const TcmStepLosses l = trainer.Step(batch, /*augment=*/false);
-    EXPECT_TRUE(std::isfinite(l.total));
-    EXPECT_EQ(stage == TcmStage::kAutoencoder, l.compression > 0);
-    EXPECT_EQ(stage == TcmStage::kDiffusion, l.diffusion > 0);
-    int changed = 0;
-    for (const auto& [key, value] : Parameters(detector)) {
-      const bool mine = key.find(part) != std::string::npos;
-      const bool same = torch::equal(value, before.at(key));
-      if (!mine) {
-        EXPECT_TRUE(same) << key;
+    // Stage diffusion twice: noised from its target (DDPM's) and from the base.
+    for (const char* noised_from : {"target", "base"}) {
+      if (stage != TcmStage::kDiffusion && std::string(noised_from) == "base") continue;
+      SCOPED_TRACE(noised_from);
+      config.tcm.target = stage == TcmStage::kDiffusion ? "truth" : "fused";
+      config.tcm.noised_from = noised_from;
+      Detector detector(config, 3);
+      const auto before = Parameters(detector);
+      TcmTrainer trainer(&detector, Train(3), stage);
+      const TcmStepLosses l = trainer.Step(batch, /*augment=*/false);
+      EXPECT_TRUE(std::isfinite(l.total));
+      EXPECT_EQ(stage == TcmStage::kAutoencoder, l.compression > 0);
+      EXPECT_EQ(stage == TcmStage::kDiffusion, l.diffusion > 0);
+      int changed = 0;
+      for (const auto& [key, value] : Parameters(detector)) {
+        const bool mine = key.find(part) != std::string::npos;
+        const bool same = torch::equal(value, before.at(key));
+        if (!mine) {
+          EXPECT_TRUE(same) << key;
+        }
+        changed += !same;
       }
-      changed += !same;
+      EXPECT_GT(changed, 0);
     }
-    EXPECT_GT(changed, 0);
   }
 }
 
