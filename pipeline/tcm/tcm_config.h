@@ -36,7 +36,8 @@ struct TcmConfig {
   /// √ᾱ E(base) + √(1 − ᾱ) ε at t = start_step, as sampling starts, and ε_θ learns ε* = (z −
   /// √ᾱ x0) / √(1 − ᾱ), the ε whose one DDIM step lands on x0: it learns the one step a run
   /// with k = 1 takes, from where that run starts; with target "fused" ε* = ε). A record of the
-  /// training, like `target`; weights stored before the field read "target".
+  /// training, like `target`; weights stored before the field read "target". "base" trains the
+  /// step at start_step alone: a run with more steps or another start runs steps it never saw.
   std::string noised_from = "target";
   /// λ of the detection loss (heads over the decoded map) beside L_cmp (stage 1) and L_LDM
   /// (stage 2).
