@@ -66,6 +66,25 @@ torch::Tensor NoiseTowards(const NoiseSchedule& schedule, const torch::Tensor& x
   return (x_t - std::sqrt(a) * x0) / std::sqrt(1.0 - a);
 }
 
+NoisedLatents NoiseForTraining(const NoiseSchedule& schedule, const torch::Tensor& x0,
+                               const torch::Tensor& start, const torch::Tensor& eps,
+                               const std::vector<int>& steps) {
+  if (!x0.sizes().equals(eps.sizes()) || (start.defined() && !start.sizes().equals(x0.sizes())) ||
+      x0.dim() < 1 || static_cast<std::int64_t>(steps.size()) != x0.size(0)) {
+    throw MakeError(
+        "diffusion training: latents, start and noise of one shape and a step per "
+        "sample expected");
+  }
+  std::vector<torch::Tensor> z, target;
+  for (std::size_t b = 0; b < steps.size(); ++b) {
+    const auto i = static_cast<std::int64_t>(b);
+    const torch::Tensor from = start.defined() ? start[i] : x0[i];
+    z.push_back(AddNoise(schedule, from, eps[i], steps[b]));
+    target.push_back(start.defined() ? NoiseTowards(schedule, z.back(), x0[i], steps[b]) : eps[i]);
+  }
+  return {torch::stack(z), torch::stack(target)};
+}
+
 std::vector<int> SamplingSteps(int t_start, int k) {
   if (k < 1 || k > t_start + 1) {
     throw MakeError("diffusion sampling: ", k, " steps from step ", t_start,

@@ -64,6 +64,18 @@ torch::Tensor PredictClean(const NoiseSchedule& schedule, const torch::Tensor& x
 torch::Tensor NoiseTowards(const NoiseSchedule& schedule, const torch::Tensor& x_t,
                            const torch::Tensor& x0, int t);
 
+/// Stage 2's denoiser input and the noise it learns, per sample b of `x0` [B, …] at `steps[b]`
+/// with noise `eps`: from the target (`start` undefined), z_t = AddNoise(x0_b, ε_b, t_b) and ε_b
+/// itself (DDPM's); from `start` (the base's latent: TcmConfig::noised_from "base"), z_t =
+/// AddNoise(start_b, ε_b, t_b) and NoiseTowards(z_t, x0_b, t_b).
+/// @throws codiff::Error for shapes that differ or a step count other than B.
+struct NoisedLatents {
+  torch::Tensor z_t, target_noise;
+};
+NoisedLatents NoiseForTraining(const NoiseSchedule& schedule, const torch::Tensor& x0,
+                               const torch::Tensor& start, const torch::Tensor& eps,
+                               const std::vector<int>& steps);
+
 /// t_start = τ_k > … > τ_1 ≥ 0, evenly spaced: τ_i = ⌊i (t_start + 1) / k⌋ − 1.
 /// @throws codiff::Error unless 1 ≤ k ≤ t_start + 1.
 std::vector<int> SamplingSteps(int t_start, int k);

@@ -190,11 +190,12 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
     const torch::Tensor eps = torch::randn(x0.sizes(), generator, x0.options());
     const torch::Tensor a = torch::tensor(signal).view({-1, 1, 1, 1});
     const torch::Tensor s = torch::tensor(noise_scale).view({-1, 1, 1, 1});
-    const torch::Tensor z_t =
-        from_base ? AddNoise(schedule, z_base, eps, c.tcm.start_step) : a * x0 + s * eps;
     // The ε whose clean estimate below is x0: ε itself when z_t was noised from x0.
-    const torch::Tensor eps_target =
-        from_base ? NoiseTowards(schedule, z_t, x0, c.tcm.start_step) : eps;
+    const NoisedLatents noised =
+        NoiseForTraining(schedule, x0, from_base ? z_base : torch::Tensor(), eps,
+                         std::vector<int>(steps.begin(), steps.end()));
+    const torch::Tensor& z_t = noised.z_t;
+    const torch::Tensor& eps_target = noised.target_noise;
     const torch::Tensor eps_hat = tcm->denoiser()->forward(z_t, torch::tensor(steps), condition);
     const torch::Tensor diffusion = (eps_hat - eps_target).pow(2).mean();
     const torch::Tensor x0_hat = (z_t - s * eps_hat) / a;

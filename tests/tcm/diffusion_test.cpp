@@ -100,6 +100,34 @@ TEST(NoiseTowards, IsTheNoiseWhoseOneStepLandsOnXZero) {
   }
 }
 
+// Stage 2's batch: from the target each sample is AddNoise of its own latent at its own step and
+// the noise to learn is the noise; from the base it is the base noised, and the noise to learn
+// lands one step on the sample's x_0.
+TEST(NoiseForTraining, NoisesTheTargetOrTheStartPerSample) {
+  torch::manual_seed(6);
+  const torch::Tensor x0 = torch::randn({3, 4, 5, 5}, torch::kFloat64);
+  const torch::Tensor base = x0 + 0.3 * torch::randn_like(x0);
+  const torch::Tensor noise = torch::randn_like(x0);
+  const NoiseSchedule schedule = NoiseSchedule::Named("cosine", 1000, "test");
+  const std::vector<int> steps{0, 50, 250};
+  const NoisedLatents target = NoiseForTraining(schedule, x0, torch::Tensor(), noise, steps);
+  EXPECT_TRUE(torch::equal(target.target_noise, noise));
+  const NoisedLatents from_base = NoiseForTraining(schedule, x0, base, noise, steps);
+  for (std::size_t b = 0; b < steps.size(); ++b) {
+    const auto i = static_cast<std::int64_t>(b);
+    SCOPED_TRACE(steps[b]);
+    EXPECT_TRUE(torch::allclose(target.z_t[i], AddNoise(schedule, x0[i], noise[i], steps[b]), 1e-12,
+                                1e-12));
+    EXPECT_TRUE(torch::allclose(from_base.z_t[i], AddNoise(schedule, base[i], noise[i], steps[b]),
+                                1e-12, 1e-12));
+    EXPECT_TRUE(torch::allclose(
+        PredictClean(schedule, from_base.z_t[i], from_base.target_noise[i], steps[b]), x0[i], 1e-9,
+        1e-9));
+  }
+  EXPECT_THROW(NoiseForTraining(schedule, x0, base, noise, {0, 50}), Error);
+  EXPECT_THROW(NoiseForTraining(schedule, x0, base.slice(0, 0, 2), noise, steps), Error);
+}
+
 // Gaussian data x_0 ~ N(m, s²): x_t ~ N(sqrt(a) m, a s² + 1 − a) and the optimal
 // ε̂ = sqrt(1 − a) (x_t − sqrt(a) m) / (a s² + 1 − a).
 constexpr double kMean = 0.7, kStd = 0.5;
