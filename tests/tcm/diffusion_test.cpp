@@ -82,11 +82,21 @@ TEST(Sample, EverySamplerAndStepCountReturnsXZeroWithADenoiserThatKnowsIt) {
 
 // Stage 2 noised from the base: the target noise of a latent noised from another (the base's)
 // is the one whose one DDIM step lands on x_0, and of a latent noised from x_0 it is the noise.
+// A batch of clean latents, a base 0.3 off them, and noise, drawn from `seed`.
+struct LatentBatch {
+  torch::Tensor x0, base, noise;
+};
+LatentBatch RandomLatents(std::uint64_t seed, std::vector<std::int64_t> shape) {
+  torch::manual_seed(seed);
+  LatentBatch l;
+  l.x0 = torch::randn(shape, torch::kFloat64);
+  l.base = l.x0 + 0.3 * torch::randn_like(l.x0);
+  l.noise = torch::randn_like(l.x0);
+  return l;
+}
+
 TEST(NoiseTowards, IsTheNoiseWhoseOneStepLandsOnXZero) {
-  torch::manual_seed(4);
-  const torch::Tensor x0 = torch::randn({2, 8, 6, 6}, torch::kFloat64);
-  const torch::Tensor base = x0 + 0.3 * torch::randn_like(x0);
-  const torch::Tensor noise = torch::randn_like(x0);
+  const auto [x0, base, noise] = RandomLatents(4, {2, 8, 6, 6});
   const NoiseSchedule schedule = NoiseSchedule::Named("cosine", 1000, "test");
   for (const int t : {0, 50, 250, 999}) {
     SCOPED_TRACE(t);
@@ -104,10 +114,7 @@ TEST(NoiseTowards, IsTheNoiseWhoseOneStepLandsOnXZero) {
 // the noise to learn is the noise; from the base it is the base noised, and the noise to learn
 // lands one step on the sample's x_0.
 TEST(NoiseForTraining, NoisesTheTargetOrTheStartPerSample) {
-  torch::manual_seed(6);
-  const torch::Tensor x0 = torch::randn({3, 4, 5, 5}, torch::kFloat64);
-  const torch::Tensor base = x0 + 0.3 * torch::randn_like(x0);
-  const torch::Tensor noise = torch::randn_like(x0);
+  const auto [x0, base, noise] = RandomLatents(6, {3, 4, 5, 5});
   const NoiseSchedule schedule = NoiseSchedule::Named("cosine", 1000, "test");
   const std::vector<int> steps{0, 50, 250};
   const NoisedLatents target = NoiseForTraining(schedule, x0, torch::Tensor(), noise, steps);
