@@ -73,6 +73,18 @@ std::vector<Detection> ExtrapolateBoxes(const std::vector<Detection>& boxes,
   return moved;
 }
 
+std::optional<Box3d> OwnVehicle(const CooperativeFrame& frame, const AgentFrame& agent) {
+  for (const sim::Actor& a : frame.actors) {
+    if (a.uid != agent.actor_uid || agent.actor_uid < 0) continue;
+    Box3d box;
+    box.center = agent.lidar.ToIsometry().inverse() * a.center;
+    box.size = a.size + Eigen::Vector3d(0.4, 0.4, 0.0);
+    box.yaw = a.yaw - agent.lidar.yaw;
+    return box;
+  }
+  return std::nullopt;
+}
+
 std::vector<Detection> DropOwnVehicle(std::vector<Detection> boxes, const Box3d& own_vehicle) {
   const Eigen::Rotation2Dd to_own(-own_vehicle.yaw);
   const auto inside = [&](const Detection& d) {

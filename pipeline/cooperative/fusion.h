@@ -7,6 +7,7 @@
 // Frames: each agent's boxes and points are in its LiDAR frame L_j; X_E_Lj = X_W_E⁻¹ · X_W_Lj with
 // X_W_E the ego's own believed pose (noisy in the per-frame protocol) and X_W_Lj the sender's.
 
+#include <optional>
 #include <utility>
 #include <vector>
 
@@ -62,6 +63,10 @@ std::vector<Detection> ExtrapolateBoxes(const std::vector<Detection>& boxes,
 /// report it, and early fusion's union of points holds it, but the ego is not an object it
 /// detects (nor in the ground truth). Applied to the output of every method.
 std::vector<Detection> DropOwnVehicle(std::vector<Detection> boxes, const Box3d& own_vehicle);
+
+/// The agent's own vehicle in its LiDAR frame, grown by 0.2 m a side; none for an RSU (or an
+/// agent whose actor is not in the frame).
+std::optional<Box3d> OwnVehicle(const CooperativeFrame& frame, const AgentFrame& agent);
 
 /// One agent's sweep (in its L) and the pose the ego places it with.
 struct PlacedCloud {

@@ -30,19 +30,6 @@ calib::AgentMessage ToCalibMessage(int id, const sim::PlanarPose& pose,
   return m;
 }
 
-// The agent's own vehicle in its LiDAR frame, grown by 0.2 m a side (none for an RSU).
-std::optional<Box3d> OwnVehicle(const CooperativeFrame& frame, const AgentFrame& agent) {
-  for (const sim::Actor& a : frame.actors) {
-    if (a.uid != agent.actor_uid || agent.actor_uid < 0) continue;
-    Box3d box;
-    box.center = agent.lidar.ToIsometry().inverse() * a.center;
-    box.size = a.size + Eigen::Vector3d(0.4, 0.4, 0.0);
-    box.yaw = a.yaw - agent.lidar.yaw;
-    return box;
-  }
-  return std::nullopt;
-}
-
 // The largest sweep any agent's sensor makes: rings x columns points.
 double MaxSweepPoints(const sim::Scenario& scenario) {
   const lidar::SensorModel vehicle = lidar::MakeSensor(scenario.lidar.vehicle, "lidar.vehicle");

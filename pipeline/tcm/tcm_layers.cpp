@@ -284,9 +284,10 @@ ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::Tenso
   return PackSlots(torch::cat(encoded), torch::stack(masks), config_.slots);
 }
 
-torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList maps,
-                                  torch::TensorList masks, std::uint64_t seed,
-                                  torch::TensorList latents, const torch::Tensor& base_weights) {
+TcmLayersImpl::Sampled TcmLayersImpl::SampleLatent(const torch::Tensor& base,
+                                                   torch::TensorList maps, torch::TensorList masks,
+                                                   std::uint64_t seed, torch::TensorList latents,
+                                                   const torch::Tensor& base_weights) {
   std::vector<torch::Tensor> projected;
   const ConditionSlots condition = MakeCondition(maps, masks, latents, &projected);
   if (base_weights.defined() &&
@@ -318,12 +319,19 @@ torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList m
   };
   const torch::Tensor z0 = Sample(ParseSampler(config_.sampler, "tcm"), schedule_, eps, x_start,
                                   t_start, config_.sampling_steps, seed + 1);
+  return {z0, z_base};
+}
+
+torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList maps,
+                                  torch::TensorList masks, std::uint64_t seed,
+                                  torch::TensorList latents, const torch::Tensor& base_weights) {
+  const Sampled sampled = SampleLatent(base, maps, masks, seed, latents, base_weights);
   // The sample is checked, not its decoding: 1/τ of the values, and nothing decoded in vain.
-  if (!torch::isfinite(z0).all().item<bool>()) {
+  if (!torch::isfinite(sampled.z0).all().item<bool>()) {
     ++fallbacks_;
     return base;
   }
-  return Decode(z0, base.unsqueeze(0), z_base)[0];
+  return Decode(sampled.z0, base.unsqueeze(0), sampled.z_base)[0];
 }
 
 }  // namespace codiff::pipeline::tcm

@@ -133,6 +133,15 @@ class TcmLayersImpl : public torch::nn::Module {
                      std::uint64_t seed, torch::TensorList latents = {},
                      const torch::Tensor& base_weights = {});
 
+  /// What Fuse samples before it decodes (the same arguments): the sampled latent ẑ0 and the
+  /// base's latent z = E(base) it started from, each [1, c, H, W]. ẑ0 is not checked.
+  struct Sampled {
+    torch::Tensor z0, z_base;
+  };
+  Sampled SampleLatent(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
+                       std::uint64_t seed, torch::TensorList latents = {},
+                       const torch::Tensor& base_weights = {});
+
   /// The fused maps [B, C, H, W] of sampled latents `z` (config().decode): D(z), or
   /// base + D(z) − D(E(base)) with `z_base` = E(base).
   torch::Tensor Decode(const torch::Tensor& z, const torch::Tensor& base,
