@@ -191,6 +191,28 @@ TEST(TcmLayers, FuseIsDeterministicAndFallsBackOnANonFiniteSample) {
   EXPECT_EQ(tcm->fallbacks(), 1);
 }
 
+// SampleLatent is what Fuse decodes: E(base), and from it the sample. An untrained denoiser
+// predicts no noise, so one DDIM step from t_start lands on x_t / sqrt(ᾱ) = E(base) +
+// sqrt((1 − ᾱ) / ᾱ) n, n the start noise of the seed.
+TEST(TcmLayers, SampleLatentIsWhatFuseDecodes) {
+  torch::NoGradGuard no_grad;
+  TcmConfig c = SmallTcm();
+  c.decode = "residual";
+  TcmLayers tcm(16, c);
+  tcm->eval();
+  const torch::Tensor stacked = torch::relu(Random({2, 16, 12, 12}, 41));
+  const std::vector<torch::Tensor> maps = stacked.unbind(0);
+  const std::vector<torch::Tensor> masks = torch::ones({2, 1, 12, 12}).unbind(0);
+  const torch::Tensor base = stacked.mean(0);
+  const TcmLayersImpl::Sampled s = tcm->SampleLatent(base, maps, masks, 7);
+  EXPECT_TRUE(torch::allclose(s.z_base, tcm->codec()->Encode(base.unsqueeze(0)), 1e-5, 1e-5));
+  const torch::Tensor n = Random(s.z_base.sizes().vec(), 7);  // Fuse's start noise of seed 7
+  const double a = tcm->schedule().alpha_bar(c.start_step);
+  EXPECT_TRUE(torch::allclose(s.z0, s.z_base + std::sqrt((1.0 - a) / a) * n, 1e-5, 1e-4));
+  EXPECT_TRUE(torch::equal(tcm->Fuse(base, maps, masks, 7),
+                           tcm->Decode(s.z0, base.unsqueeze(0), s.z_base)[0]));
+}
+
 // Given the base's per-cell weights, Fuse starts E(base) from the agents' first-layer
 // projections (linear in the map, and the weights sum to 1): the same fused map as encoding the
 // base itself, up to the order of float sums; weights of another shape are refused.
