@@ -171,10 +171,8 @@ void MoveIntoEgoFrame(std::vector<float>* x, std::vector<float>* y, double* x_m,
 
 }  // namespace
 
-DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
-                                         const DetectorConfig& config,
-                                         const CooperativeSampling& sampling, std::uint64_t seed,
-                                         const std::vector<const CooperativeFrame*>& past) {
+std::vector<std::size_t> SampledSenders(const CooperativeFrame& frame, std::size_t ego_index,
+                                        const CooperativeSampling& sampling) {
   const AgentFrame& ego = frame.agents.at(ego_index);
   std::vector<std::pair<double, std::size_t>> near;  // (distance, agent)
   for (std::size_t a = 0; a < frame.agents.size(); ++a) {
@@ -185,6 +183,16 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
   if (near.size() > static_cast<std::size_t>(sampling.max_senders)) {
     near.resize(static_cast<std::size_t>(sampling.max_senders));
   }
+  std::vector<std::size_t> senders;
+  for (const auto& [distance, a] : near) senders.push_back(a);
+  return senders;
+}
+
+DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::size_t ego_index,
+                                         const DetectorConfig& config,
+                                         const CooperativeSampling& sampling, std::uint64_t seed,
+                                         const std::vector<const CooperativeFrame*>& past) {
+  const AgentFrame& ego = frame.agents.at(ego_index);
   sim::Rng rng(seed);
   const double sigma =
       sampling.sigma_min + rng.Uniform() * (sampling.sigma_max - sampling.sigma_min);
@@ -193,7 +201,7 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
   std::vector<bool> included(frame.agents.size(), false);
   included[ego_index] = true;
   const calib::Pose2d world_ego = calib::FromPlanarPose(ego.lidar);
-  for (const auto& [distance, a] : near) {
+  for (const std::size_t a : SampledSenders(frame, ego_index, sampling)) {
     included[a] = true;
     // The message of tick t − k when that tick is at hand (drawn for every sender, so that the
     // noise below does not depend on which frames are).

@@ -112,6 +112,11 @@ struct CooperativeSampling {
   double calibrated_share = 0.5, residual_sigma = 0.15;
 };
 
+/// The senders `sampling` gives agent `ego_index` of `frame` (indices into frame.agents): the
+/// nearest max_senders within range, nearest first.
+std::vector<std::size_t> SampledSenders(const CooperativeFrame& frame, std::size_t ego_index,
+                                        const CooperativeSampling& sampling);
+
 /// A training sample for feature fusion: agent `ego_index`'s sweep in its G, its nearest senders
 /// (DetectorSample::senders: sweeps in their own G, noisy relative poses), and every actor
 /// inside the grid with points of any of those sweeps on it (as FusedTrainingSample). The noise

@@ -205,12 +205,19 @@ TEST(TcmLayers, SampleLatentIsWhatFuseDecodes) {
   const std::vector<torch::Tensor> masks = torch::ones({2, 1, 12, 12}).unbind(0);
   const torch::Tensor base = stacked.mean(0);
   const TcmLayersImpl::Sampled s = tcm->SampleLatent(base, maps, masks, 7);
-  EXPECT_TRUE(torch::allclose(s.z_base, tcm->codec()->Encode(base.unsqueeze(0)), 1e-5, 1e-5));
+  EXPECT_TRUE(torch::equal(s.z_base, tcm->codec()->Encode(base.unsqueeze(0))));
   const torch::Tensor n = Random(s.z_base.sizes().vec(), 7);  // Fuse's start noise of seed 7
   const double a = tcm->schedule().alpha_bar(c.start_step);
   EXPECT_TRUE(torch::allclose(s.z0, s.z_base + std::sqrt((1.0 - a) / a) * n, 1e-5, 1e-4));
   EXPECT_TRUE(torch::equal(tcm->Fuse(base, maps, masks, 7),
                            tcm->Decode(s.z0, base.unsqueeze(0), s.z_base)[0]));
+  // From the base's weights (the run's path), E(base) up to the order of float sums.
+  const torch::Tensor halves = torch::full({2, 12, 12}, 0.5);
+  const TcmLayersImpl::Sampled w = tcm->SampleLatent(base, maps, masks, 7, {}, halves);
+  EXPECT_TRUE(torch::allclose(w.z_base, s.z_base, 1e-4, 1e-4));
+  EXPECT_TRUE(torch::allclose(w.z0, s.z0, 1e-4, 1e-4));
+  EXPECT_TRUE(torch::equal(tcm->Fuse(base, maps, masks, 7, {}, halves),
+                           tcm->Decode(w.z0, base.unsqueeze(0), w.z_base)[0]));
 }
 
 // Given the base's per-cell weights, Fuse starts E(base) from the agents' first-layer

@@ -6,7 +6,7 @@
 // sender's believed pose the true one plus Gaussian noise of σ (m in x and y, degrees in
 // heading), its sweep of tick t − k with k uniform in 0..K, a share P of the senders placed as a
 // calibrating aligner would place them (CooperativeSampling). Each ego-frame goes through the
-// codiff weights' heads six ways:
+// codiff weights' heads eight ways:
 //   ego-only    the ego's own map;
 //   base        the TCM's base fusion of the messages as received (codiff-base of weights that
 //               decode residual);
@@ -98,9 +98,10 @@ int main(int argc, char** argv) try {
   flags.sampling.max_delay_frames = 1;
   flags.sampling.truth = true;
   CLI::App app(
-      "What CoDiff's TCM does to the fused map against the most it could do: ego-only, base, "
-      "codiff, oracle (the truth's latent decoded) and truth (true poses, no delay) on held-out "
-      "cooperative samples of codiff train tcm's kind; AP and distance from the truth's map.",
+      "What CoDiff's TCM does to the fused map against the most it could do, on held-out "
+      "cooperative samples of codiff train tcm's kind: the heads over ego-only, the base, "
+      "D(E(base)), codiff, D(z0), the oracle (base + D(E(truth)) - D(E(base))), D(E(truth)) and "
+      "the truth (true poses, no delay); AP and distance from the truth's map.",
       "tcm_bench");
   using codiff::tools::IntAtLeast;
   app.add_option("--scenario", flags.scenario, "scenario YAML")->check(CLI::ExistingFile);
@@ -126,6 +127,14 @@ int main(int argc, char** argv) try {
   app.add_option("--json", flags.json, "also write the results to this JSON file");
   CLI11_PARSE(app, argc, argv);
   flags.sampling.sigma_min = flags.sampling.sigma_max;
+  for (std::size_t i = 0; i < flags.seeds.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      if (flags.seeds[i] == flags.seeds[j]) {
+        throw codiff::MakeError("--seeds: seed ", flags.seeds[i],
+                                " given twice (its frames would be one episode twice)");
+      }
+    }
+  }
   if (flags.weights.empty()) throw codiff::MakeError("--weights: no shipped fusion_codiff.pt");
 
   cp::Detector detector = cp::Detector::Load(flags.weights);
@@ -149,7 +158,7 @@ int main(int argc, char** argv) try {
        {"ego-only", "base", "D(E(base))", "codiff", "D(z0)", "oracle", "D(E(truth))", "truth"})
     rows.emplace_back(name);
   double base_latent_distance = 0, sample_latent_distance = 0;
-  std::int64_t samples = 0, made = 0;
+  std::int64_t samples = 0, fallbacks = 0, evaluated_ticks = 0;
   const int delays = flags.sampling.max_delay_frames;
   std::unique_ptr<codiff::ProgressBar> progress;  // of evaluated ticks, once the first source says
   std::int64_t frames_done = 0;
@@ -160,6 +169,7 @@ int main(int argc, char** argv) try {
           "tcm_bench", source.size() * static_cast<std::int64_t>(flags.seeds.size()));
     }
     std::deque<cp::CooperativeFrame> recent;  // the last `delays` ticks, for delayed senders
+    std::uint64_t made = 0;                   // samples of this seed: each its own noise
     while (std::optional<cp::CooperativeFrame> frame = source.Next()) {
       if (!recent.empty() && recent.back().tick >= frame->tick) recent.clear();
       std::vector<const cp::CooperativeFrame*> past;
@@ -171,6 +181,7 @@ int main(int argc, char** argv) try {
         past.push_back(then);
       }
       if (!frame->history_only) {
+        ++evaluated_ticks;
         for (std::size_t ego = 0; ego < frame->agents.size(); ++ego) {
           if (flags.ego && frame->agents[ego].id != *flags.ego) continue;
           const cp::DetectorSample sample = cp::CooperativeTrainingSample(
@@ -194,25 +205,36 @@ int main(int argc, char** argv) try {
           const torch::Tensor truth = cf::TcmBase(placed_truly.levels()[0], layers->config());
           const tcm::TcmLayersImpl::Sampled sampled =
               layers->SampleLatent(base, maps, masks, tcm::kRunTimeSeed, {}, weights);
-          const torch::Tensor codiff =
-              layers->Fuse(base, maps, masks, tcm::kRunTimeSeed, {}, weights);
           const torch::Tensor& z_base = sampled.z_base;
+          // Fuse's map of this very sample (test TcmLayers.SampleLatentIsWhatFuseDecodes): a
+          // non-finite one falls back to the base, and its latent rows take E(base).
+          const bool finite = torch::isfinite(sampled.z0).all().item<bool>();
+          if (!finite) ++fallbacks;
+          const torch::Tensor z0 = finite ? sampled.z0 : z_base;
+          const torch::Tensor codiff =
+              finite ? layers->Decode(z0, base.unsqueeze(0), z_base)[0] : base;
           const torch::Tensor z_truth = layers->codec()->Encode(truth.unsqueeze(0));
           const torch::Tensor decoded_base = layers->codec()->Decode(z_base)[0];
-          const torch::Tensor decoded_sample = layers->codec()->Decode(sampled.z0)[0];
+          const torch::Tensor decoded_sample = layers->codec()->Decode(z0)[0];
           const torch::Tensor decoded_truth = layers->codec()->Decode(z_truth)[0];
           const torch::Tensor oracle = (base + decoded_truth - decoded_base);
           base_latent_distance += MeanSquaredDistance(z_base, z_truth);
-          sample_latent_distance += MeanSquaredDistance(sampled.z0, z_truth);
+          sample_latent_distance += MeanSquaredDistance(z0, z_truth);
 
           const cp::AgentFrame& e = frame->agents[ego];
           const double h = cp::SensorHeight(e);
           const std::optional<cp::Box3d> own_vehicle = cp::OwnVehicle(*frame, e);
+          // Visible: seen by the ego or by a sender of the sample (GroundTruth's rule, over
+          // those agents only).
+          std::vector<std::size_t> fused = cp::SampledSenders(*frame, ego, flags.sampling);
+          fused.push_back(ego);
           std::vector<cp::GtBox> ground_truth;
-          for (const cp::GroundTruthBox& b :
-               cp::GroundTruth(*frame, ego, eval, flags.sampling.range)) {
+          for (const cp::GroundTruthBox& b : cp::GroundTruth(*frame, ego, eval)) {
+            bool visible = false;
+            for (const std::size_t a : fused)
+              visible |= b.points_per_agent.at(a) >= eval.min_points;
             ground_truth.push_back({{b.center, b.size, b.yaw},
-                                    b.visible,
+                                    visible,
                                     codiff::sim::ActorClassName(b.cls),
                                     b.points_per_agent.at(ego)});
           }
@@ -237,6 +259,10 @@ int main(int argc, char** argv) try {
     }
   }
   if (progress) progress->Finish();
+  if (evaluated_ticks == 0) {
+    throw codiff::MakeError("--scan-every ", flags.scan_every, ": no tick of ", flags.frames,
+                            " evaluated (expected at most --frames)");
+  }
   if (samples == 0) {
     throw codiff::MakeError(flags.ego
                                 ? "--ego " + std::to_string(*flags.ego) +
@@ -253,8 +279,9 @@ int main(int argc, char** argv) try {
       flags.ego ? ("agent " + std::to_string(*flags.ego)).c_str() : "every agent",
       static_cast<long long>(samples), flags.sampling.sigma_max, delays,
       flags.sampling.calibrated_share);
-  std::printf("weights %s: TCM %s\n", flags.weights.c_str(),
-              cf::DescribeTcmSampling(detector).c_str());
+  std::printf("weights %s: TCM %s; %lld non-finite samples fell back to the base\n",
+              flags.weights.c_str(), cf::DescribeTcmSampling(detector).c_str(),
+              static_cast<long long>(fallbacks));
   const double n = static_cast<double>(samples);
   std::printf(
       "latents, squared distance from E(truth) per element: E(base) %.4f, codiff's z0 %.4f "
@@ -303,6 +330,7 @@ int main(int argc, char** argv) try {
         {"weights", flags.weights},
         {"sampling", cf::DescribeTcmSampling(detector)},
         {"ego_frames", samples},
+        {"fallbacks", fallbacks},
         {"latent_squared_distance_from_truth",
          {{"base", base_latent_distance / n}, {"codiff_sample", sample_latent_distance / n}}},
         {"rows", out_rows}};
