@@ -21,7 +21,6 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
-#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <memory>
@@ -228,20 +227,16 @@ void RunTrain(const TrainFlags& flags) {
     // of the last max_delay_frames ticks are kept for delayed senders; history-only frames
     // (scanned for them) give no sample of their own.
     auto made = std::make_shared<std::uint64_t>(0);
-    auto recent = std::make_shared<std::deque<pipeline::CooperativeFrame>>();
+    const auto kept = static_cast<std::size_t>(sampling_used.max_delay_frames);
+    auto recent = std::make_shared<pipeline::FrameHistory>(kept);
     make_samples =
-        [config, sampling = sampling_used, made, recent,
+        [config, sampling = sampling_used, made, recent, kept,
          seed = static_cast<std::uint64_t>(train.seed)](const pipeline::CooperativeFrame& frame) {
-          if (!recent->empty() && recent->back().tick >= frame.tick)
-            recent->clear();  // new episode
-          std::vector<const pipeline::CooperativeFrame*> past;
-          for (int k = 1; k <= sampling.max_delay_frames; ++k) {
-            const pipeline::CooperativeFrame* then = nullptr;
-            for (const pipeline::CooperativeFrame& f : *recent) {
-              if (f.tick == frame.tick - k) then = &f;
-            }
-            past.push_back(then);
+          if (!recent->empty() && recent->Latest().tick >= frame.tick) {
+            *recent = pipeline::FrameHistory(kept);  // new episode
           }
+          const std::vector<const pipeline::CooperativeFrame*> past =
+              pipeline::PastFrames(*recent, frame.tick, sampling.max_delay_frames);
           std::vector<pipeline::DetectorSample> samples;
           if (!frame.history_only) {
             for (std::size_t a = 0; a < frame.agents.size(); ++a) {
@@ -249,12 +244,7 @@ void RunTrain(const TrainFlags& flags) {
                   frame, a, config, sampling, seed * 0x9E3779B97F4A7C15ULL + (*made)++, past));
             }
           }
-          if (sampling.max_delay_frames > 0) {
-            recent->push_back(frame);
-            while (recent->size() > static_cast<std::size_t>(sampling.max_delay_frames)) {
-              recent->pop_front();
-            }
-          }
+          if (sampling.max_delay_frames > 0) recent->Push(frame);
           return samples;
         };
   } else if (flags.fused) {

@@ -171,6 +171,13 @@ void MoveIntoEgoFrame(std::vector<float>* x, std::vector<float>* y, double* x_m,
 
 }  // namespace
 
+std::vector<const CooperativeFrame*> PastFrames(const FrameHistory& history, std::int64_t tick,
+                                                int max_delay_frames) {
+  std::vector<const CooperativeFrame*> past;
+  for (int k = 1; k <= max_delay_frames; ++k) past.push_back(history.At(tick - k));
+  return past;
+}
+
 std::vector<std::size_t> SampledSenders(const CooperativeFrame& frame, std::size_t ego_index,
                                         const CooperativeSampling& sampling) {
   const AgentFrame& ego = frame.agents.at(ego_index);

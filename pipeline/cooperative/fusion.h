@@ -14,6 +14,7 @@
 #include "lidar/point_cloud.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/frames.h"
+#include "pipeline/messages.h"
 #include "sim/world_state.h"
 
 namespace codiff::pipeline {
@@ -116,6 +117,11 @@ struct CooperativeSampling {
 /// nearest max_senders within range, nearest first.
 std::vector<std::size_t> SampledSenders(const CooperativeFrame& frame, std::size_t ego_index,
                                         const CooperativeSampling& sampling);
+
+/// The `past` of CooperativeTrainingSample for the frame of `tick`: the frames of ticks t − 1 …
+/// t − max_delay_frames from `history`, null where it does not hold one.
+std::vector<const CooperativeFrame*> PastFrames(const FrameHistory& history, std::int64_t tick,
+                                                int max_delay_frames);
 
 /// A training sample for feature fusion: agent `ego_index`'s sweep in its G, its nearest senders
 /// (DetectorSample::senders: sweeps in their own G, noisy relative poses), and every actor

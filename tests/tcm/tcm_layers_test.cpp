@@ -7,7 +7,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <string>
+#include <vector>
 
 #include "sim/error.h"
 
@@ -153,6 +156,27 @@ TcmConfig SmallTcm() {
   return c;
 }
 
+// SmallTcm() decoding as `decode` says, in eval mode.
+TcmLayers EvalTcm(const std::string& decode) {
+  TcmConfig c = SmallTcm();
+  c.decode = decode;
+  TcmLayers tcm(16, c);
+  tcm->eval();
+  return tcm;
+}
+
+// Two agents that see every cell, and their mean as the base.
+struct TwoAgents {
+  explicit TwoAgents(std::uint64_t seed)
+      : stacked(torch::relu(Random({2, 16, 12, 12}, seed))),
+        maps(stacked.unbind(0)),
+        masks(torch::ones({2, 1, 12, 12}).unbind(0)),
+        base(stacked.mean(0)) {}
+  torch::Tensor stacked;
+  std::vector<torch::Tensor> maps, masks;
+  torch::Tensor base;
+};
+
 // The condition encodes each agent's map on its own: the same latents as one batch of them (the
 // codec in eval mode normalises with its running statistics, so batching changes nothing but
 // the order of float sums), and a list of masks that does not match is refused.
@@ -175,10 +199,9 @@ TEST(TcmLayers, FuseIsDeterministicAndFallsBackOnANonFiniteSample) {
   torch::NoGradGuard no_grad;
   TcmLayers tcm(16, SmallTcm());
   tcm->eval();
-  const torch::Tensor stacked = torch::relu(Random({2, 16, 12, 12}, 13));
-  const std::vector<torch::Tensor> maps = stacked.unbind(0);
-  const std::vector<torch::Tensor> masks = torch::ones({2, 1, 12, 12}).unbind(0);
-  const torch::Tensor base = stacked.mean(0);
+  const TwoAgents scene(13);
+  const torch::Tensor& base = scene.base;
+  const std::vector<torch::Tensor>&maps = scene.maps, &masks = scene.masks;
   const torch::Tensor a = tcm->Fuse(base, maps, masks, 1), b = tcm->Fuse(base, maps, masks, 1);
   EXPECT_EQ(a.sizes(), base.sizes());
   EXPECT_TRUE(torch::equal(a, b));
@@ -196,18 +219,14 @@ TEST(TcmLayers, FuseIsDeterministicAndFallsBackOnANonFiniteSample) {
 // sqrt((1 − ᾱ) / ᾱ) n, n the start noise of the seed.
 TEST(TcmLayers, SampleLatentIsWhatFuseDecodes) {
   torch::NoGradGuard no_grad;
-  TcmConfig c = SmallTcm();
-  c.decode = "residual";
-  TcmLayers tcm(16, c);
-  tcm->eval();
-  const torch::Tensor stacked = torch::relu(Random({2, 16, 12, 12}, 41));
-  const std::vector<torch::Tensor> maps = stacked.unbind(0);
-  const std::vector<torch::Tensor> masks = torch::ones({2, 1, 12, 12}).unbind(0);
-  const torch::Tensor base = stacked.mean(0);
+  TcmLayers tcm = EvalTcm("residual");
+  const TwoAgents scene(41);
+  const torch::Tensor& base = scene.base;
+  const std::vector<torch::Tensor>&maps = scene.maps, &masks = scene.masks;
   const TcmLayersImpl::Sampled s = tcm->SampleLatent(base, maps, masks, 7);
   EXPECT_TRUE(torch::equal(s.z_base, tcm->codec()->Encode(base.unsqueeze(0))));
   const torch::Tensor n = Random(s.z_base.sizes().vec(), 7);  // Fuse's start noise of seed 7
-  const double a = tcm->schedule().alpha_bar(c.start_step);
+  const double a = tcm->schedule().alpha_bar(tcm->config().start_step);
   EXPECT_TRUE(torch::allclose(s.z0, s.z_base + std::sqrt((1.0 - a) / a) * n, 1e-5, 1e-4));
   EXPECT_TRUE(torch::equal(tcm->Fuse(base, maps, masks, 7),
                            tcm->Decode(s.z0, base.unsqueeze(0), s.z_base)[0]));
@@ -225,10 +244,7 @@ TEST(TcmLayers, SampleLatentIsWhatFuseDecodes) {
 // base itself, up to the order of float sums; weights of another shape are refused.
 TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
   torch::NoGradGuard no_grad;
-  TcmConfig c = SmallTcm();
-  c.decode = "residual";
-  TcmLayers tcm(16, c);
-  tcm->eval();
+  TcmLayers tcm = EvalTcm("residual");
   const torch::Tensor stacked = torch::relu(Random({3, 16, 12, 12}, 31));
   torch::Tensor masks = torch::ones({3, 1, 12, 12});
   masks[2].slice(2, 0, 6).zero_();
@@ -257,10 +273,7 @@ TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
 // decoded change elsewhere; full decoding is the decoder alone.
 TEST(TcmLayers, ResidualDecodeAddsTheDecodedChangeToTheBase) {
   torch::NoGradGuard no_grad;
-  TcmConfig c = SmallTcm();
-  c.decode = "residual";
-  TcmLayers residual(16, c);
-  residual->eval();
+  TcmLayers residual = EvalTcm("residual");
   const torch::Tensor base = torch::relu(Random({1, 16, 12, 12}, 21));
   const torch::Tensor z_base = residual->codec()->Encode(base);
   EXPECT_TRUE(torch::allclose(residual->Decode(z_base, base, z_base), base, 0, 1e-5));
@@ -268,10 +281,9 @@ TEST(TcmLayers, ResidualDecodeAddsTheDecodedChangeToTheBase) {
   const torch::Tensor change = residual->codec()->Decode(z) - residual->codec()->Decode(z_base);
   EXPECT_TRUE(torch::allclose(residual->Decode(z, base, z_base), base + change, 0, 1e-5));
   EXPECT_GT(change.abs().max().item<double>(), 1e-3);  // the change is not nothing
-  c.decode = "full";
-  TcmLayers full(16, c);
-  full->eval();
+  TcmLayers full = EvalTcm("full");
   EXPECT_TRUE(torch::equal(full->Decode(z, base, z_base), full->codec()->Decode(z)));
+  TcmConfig c = SmallTcm();
   c.decode = "partial";
   EXPECT_THROW(TcmLayers(16, c), Error);
 }

@@ -25,7 +25,6 @@
 // asked to close, and of ẑ0, what it left.
 #include <CLI/CLI.hpp>
 #include <cstdio>
-#include <deque>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -168,18 +167,11 @@ int main(int argc, char** argv) try {
       progress = std::make_unique<codiff::ProgressBar>(
           "tcm_bench", source.size() * static_cast<std::int64_t>(flags.seeds.size()));
     }
-    std::deque<cp::CooperativeFrame> recent;  // the last `delays` ticks, for delayed senders
-    std::uint64_t made = 0;                   // samples of this seed: each its own noise
+    cp::FrameHistory recent(static_cast<std::size_t>(delays));  // for delayed senders
+    std::uint64_t made = 0;  // samples of this seed: each its own noise
     while (std::optional<cp::CooperativeFrame> frame = source.Next()) {
-      if (!recent.empty() && recent.back().tick >= frame->tick) recent.clear();
-      std::vector<const cp::CooperativeFrame*> past;
-      for (int k = 1; k <= delays; ++k) {
-        const cp::CooperativeFrame* then = nullptr;
-        for (const cp::CooperativeFrame& f : recent) {
-          if (f.tick == frame->tick - k) then = &f;
-        }
-        past.push_back(then);
-      }
+      const std::vector<const cp::CooperativeFrame*> past =
+          cp::PastFrames(recent, frame->tick, delays);
       if (!frame->history_only) {
         ++evaluated_ticks;
         for (std::size_t ego = 0; ego < frame->agents.size(); ++ego) {
@@ -252,10 +244,7 @@ int main(int argc, char** argv) try {
         }
         progress->Update(++frames_done, std::to_string(samples) + " ego-frames");
       }
-      if (delays > 0) {
-        recent.push_back(std::move(*frame));
-        while (recent.size() > static_cast<std::size_t>(delays)) recent.pop_front();
-      }
+      if (delays > 0) recent.Push(std::move(*frame));
     }
   }
   if (progress) progress->Finish();
