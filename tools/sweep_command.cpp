@@ -53,6 +53,7 @@ RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& j
     const pipeline::SweepVariant& v = sweep.variants[static_cast<std::size_t>(job.variant)];
     f.tau1 = v.tau1, f.tau2 = v.tau2;
     f.similarity = v.similarity, f.edge_similarity = v.edge_similarity;
+    f.min_matches = v.min_matches;
     f.tcm_sampler = v.tcm_sampler, f.tcm_steps = v.tcm_steps, f.tcm_start = v.tcm_start;
     f.attackers = v.attackers;
     if (!v.feature_frame.empty()) f.feature_frame = v.feature_frame;

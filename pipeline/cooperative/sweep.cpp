@@ -97,6 +97,7 @@ void ValidateVariant(const SweepVariant& v, std::size_t i,
   if (v.tau2 != -1) calibration.tau2 = v.tau2;
   if (!v.similarity.empty()) calibration.similarity = v.similarity;
   if (!v.edge_similarity.empty()) calibration.edge_similarity = v.edge_similarity;
+  if (v.min_matches != -1) calibration.min_matches = v.min_matches;
   if (!v.feature_frame.empty()) runner.feature_frame = v.feature_frame;
   runner.Validate(source + ": field '" + field + "'");
   // Sampling as TcmConfig::Validate checks it; what depends on the weights (t_start below their

@@ -40,6 +40,7 @@ struct SweepVariant {
   double tau2 = -1;             ///< PCM's τ2, m (-1: the default)
   std::string similarity;       ///< PCM's terms: both | edge | distance | nearest ("": both)
   std::string edge_similarity;  ///< PCM's edge form: vector | pose ("": vector)
+  int min_matches = -1;         ///< PCM's and RoCo's fewest matched objects (-1: the default)
   std::string tcm_sampler;      ///< codiff's sampler: ddim | ddpm ("": the weights')
   int tcm_steps = -1;           ///< codiff's sampling steps (-1: the weights')
   int tcm_start = -1;           ///< codiff's t_start (-1: the weights')
@@ -55,6 +56,7 @@ struct SweepVariant {
     a->Visit("tau2", &tau2);
     a->Visit("similarity", &similarity);
     a->Visit("edge_similarity", &edge_similarity);
+    a->Visit("min_matches", &min_matches);
     a->Visit("tcm_sampler", &tcm_sampler);
     a->Visit("tcm_steps", &tcm_steps);
     a->Visit("tcm_start", &tcm_start);

@@ -72,6 +72,8 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
   has(ErrorOf(with("  - {name: a, colour: red}\n")), "colour");
   has(ErrorOf(with("  - {name: a, tau2: -2}\n")), "'variants[0]': calibration field 'tau2'");
   has(ErrorOf(with("  - {name: a, similarity: magic}\n")), "similarity");
+  has(ErrorOf(with("  - {name: a, min_matches: 0}\n")),
+      "'variants[0]': calibration field 'min_matches' must be >= 1");
   has(ErrorOf(with("  - {name: a, tcm_sampler: euler}\n")), "variants[0].tcm_sampler");
   has(ErrorOf(with("  - {name: a, tcm_steps: 0}\n")), "variants[0].tcm_steps");
   has(ErrorOf(with("  - {name: a, tcm_steps: 5, tcm_start: 3}\n")), "1 .. tcm_start + 1 = 4");

@@ -88,14 +88,15 @@ TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
 }
 
 TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
-  // Two variants of the same episodes: PCM with τ2 = 3 m and Eq. 3's nearest box for a match,
-  // and an attacker; the first must be `codiff run --tau2 3 --similarity nearest` bit for bit.
+  // Two variants of the same episodes: PCM with τ2 = 3 m, Eq. 3's nearest box for a match and
+  // 4 matches at least, and an attacker; the first must be `codiff run --tau2 3 --similarity
+  // nearest --min-matches 4` bit for bit.
   const std::string file =
       Write("variants.yaml",
             "scenarios: [" + testing_cli::kScenarios +
                 "/intersection.yaml]\nseeds: [3, 4]\nnoise: [0.4]\ndelays_ms: [100]\n"
                 "methods: [none, late]\naligners: [pcm]\nframes: 12\nscan_every: 4\nvariants:\n"
-                "  - {name: near3, tau2: 3, similarity: nearest}\n"
+                "  - {name: near3, tau2: 3, similarity: nearest, min_matches: 4}\n"
                 "  - {name: ghost, attackers: [{agents: [1], kind: ghost, count: 5}]}\n");
   const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "variants");
   fs::remove_all(out);
@@ -104,11 +105,12 @@ TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
   EXPECT_TRUE(fs::exists(out + "/jobs/intersection_near3_d100_s3.json"));
   EXPECT_TRUE(fs::exists(out + "/jobs/intersection_ghost_d100_s4.json"));
   const nlohmann::json report =
-      TinyRun("run_near3", "pcm", {"--tau2", "3", "--similarity", "nearest"});
+      TinyRun("run_near3", "pcm", {"--tau2", "3", "--similarity", "nearest", "--min-matches", "4"});
   const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
   ASSERT_EQ(merged["groups"].size(), 2u);
   EXPECT_EQ(merged["groups"][0]["variant"], "near3");
   EXPECT_EQ(merged["groups"][1]["variant"], "ghost");
+  EXPECT_EQ(merged["groups"][0]["report"]["configuration"]["calibration.min_matches"], "4");
   const nlohmann::json& rows = merged["groups"][0]["report"]["rows"];
   ASSERT_EQ(rows.size(), report["rows"].size());
   for (std::size_t i = 0; i < rows.size(); ++i) {
