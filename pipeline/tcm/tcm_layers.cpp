@@ -296,6 +296,15 @@ TcmLayersImpl::Sampled TcmLayersImpl::SampleLatent(const torch::Tensor& base,
     throw MakeError("tcm fuse: base weights of shape ", Shape(base_weights), " for ", maps.size(),
                     " maps of ", Shape(base), " (expected [N, H, W])");
   }
+  if (base_weights.defined()) {
+    // Convex per cell, as AttFuse's softmax makes them: the projection path rests on it.
+    const double off = (base_weights.sum(0) - 1).abs().max().item<double>();
+    const double least = base_weights.min().item<double>();
+    if (!(off <= 1e-3) || !(least >= 0)) {
+      throw MakeError("tcm fuse: base weights must be finite, >= 0 and sum to 1 per cell (sum off ",
+                      "by up to ", off, ", least weight ", least, ")");
+    }
+  }
   torch::Tensor z_base;
   // With a latent message among the agents its map was not projected: E(base) in a pass.
   if (base_weights.defined() && projected.size() == maps.size()) {

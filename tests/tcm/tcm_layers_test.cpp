@@ -241,7 +241,8 @@ TEST(TcmLayers, SampleLatentIsWhatFuseDecodes) {
 
 // Given the base's per-cell weights, Fuse starts E(base) from the agents' first-layer
 // projections (linear in the map, and the weights sum to 1): the same fused map as encoding the
-// base itself, up to the order of float sums; weights of another shape are refused.
+// base itself, up to the order of float sums; weights of another shape, or not convex per cell
+// (negative, not summing to 1, not finite), are refused.
 TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
   torch::NoGradGuard no_grad;
   TcmLayers tcm = EvalTcm("residual");
@@ -260,6 +261,13 @@ TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
   EXPECT_FALSE(
       torch::allclose(tcm->Fuse(base, maps, mask_list, 1, {}, uniform), encoded, 1e-3, 1e-3));
   EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, weights.slice(0, 0, 2)), Error);
+  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, 2 * weights), Error);
+  torch::Tensor negative = weights.clone();
+  negative[0][0][0] = -0.5, negative[1][0][0] = negative[1][0][0] + 0.5;  // still sums to 1
+  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, negative), Error);
+  torch::Tensor nan = weights.clone();
+  nan[2][5][5] = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, nan), Error);
   // With a latent message among the agents its map is not projected: E(base) is a pass of its
   // own whatever the weights say, and weights of another shape are refused all the same.
   std::vector<torch::Tensor> latents(3);
