@@ -211,20 +211,34 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
     }
   }
   const bool runs_codiff = std::any_of(s.methods.begin(), s.methods.end(), fusion::SamplesTcm);
+  const auto aligns = [&s](const char* aligner) {
+    return std::find(s.aligners.begin(), s.aligners.end(), aligner) != s.aligners.end();
+  };
   for (std::size_t i = 0; i < s.variants.size(); ++i) {
     const SweepVariant& v = s.variants[i];
     ValidateVariant(v, i, scenarios, source);
+    // A setting no job would read is a mistake in the file, not a variant.
     if (!runs_codiff && (!v.tcm_sampler.empty() || v.tcm_steps != -1 || v.tcm_start != -1)) {
       throw MakeError(source, ": field 'variants[", i,
                       "]': codiff's sampling is set but 'methods' has no codiff");
+    }
+    if (!aligns("pcm") && (v.tau1 != -1 || !v.similarity.empty() || !v.edge_similarity.empty())) {
+      throw MakeError(source, ": field 'variants[", i,
+                      "]': PCM's tau1, similarity or edge_similarity is set but 'aligners' has no "
+                      "pcm");
+    }
+    if (!aligns("pcm") && !aligns("roco") && (v.tau2 != -1 || v.min_matches != -1)) {
+      throw MakeError(source, ": field 'variants[", i,
+                      "]': tau2 or min_matches is set but 'aligners' has neither pcm nor roco");
     }
   }
   return s;
 }
 
 // The job files' format. 2: a tally's pose errors and defence counts per cell (per aligner and
-// noise level before), the defence judging delayed messages at their capture tick.
-constexpr int kJobFormat = 2;
+// noise level before), the defence judging delayed messages at their capture tick. 3: variants
+// may set min_matches (so the fingerprint of every sweep changed).
+constexpr int kJobFormat = 3;
 
 std::string SweepFingerprint(const SweepConfig& sweep) {
   return config::YamlWriter::WriteStruct(sweep);

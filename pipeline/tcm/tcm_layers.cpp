@@ -296,18 +296,22 @@ TcmLayersImpl::Sampled TcmLayersImpl::SampleLatent(const torch::Tensor& base,
     throw MakeError("tcm fuse: base weights of shape ", Shape(base_weights), " for ", maps.size(),
                     " maps of ", Shape(base), " (expected [N, H, W])");
   }
-  if (base_weights.defined()) {
-    // Convex per cell, as AttFuse's softmax makes them: the projection path rests on it.
+  // Non-finite weights (of non-finite maps) take the pass below, whose non-finite sample falls
+  // back as any other does. Finite ones must sum to 1 per cell, which the projection path rests
+  // on, and be >= 0, as AttFuse's softmax makes them.
+  const bool finite_weights =
+      base_weights.defined() && torch::isfinite(base_weights).all().item<bool>();
+  if (finite_weights) {
     const double off = (base_weights.sum(0) - 1).abs().max().item<double>();
-    const double least = base_weights.min().item<double>();
-    if (!(off <= 1e-3) || !(least >= 0)) {
-      throw MakeError("tcm fuse: base weights must be finite, >= 0 and sum to 1 per cell (sum off ",
-                      "by up to ", off, ", least weight ", least, ")");
+    if (off > 1e-3) {
+      throw MakeError("tcm fuse: base weights must sum to 1 per cell (off by up to ", off, ")");
     }
+    const double least = base_weights.min().item<double>();
+    if (least < 0) throw MakeError("tcm fuse: base weights must be >= 0 (least ", least, ")");
   }
   torch::Tensor z_base;
   // With a latent message among the agents its map was not projected: E(base) in a pass.
-  if (base_weights.defined() && projected.size() == maps.size()) {
+  if (finite_weights && projected.size() == maps.size()) {
     // The encoder's first layer is a 1x1 convolution, affine per cell: of a weighted sum whose
     // weights sum to 1 it is the weighted sum of the agents' own, already computed above.
     torch::Tensor sum = projected[0] * base_weights[0];

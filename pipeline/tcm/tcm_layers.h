@@ -127,10 +127,11 @@ class TcmLayersImpl : public torch::nn::Module {
   /// `base_weights`, undefined or [N, H, W]: the base is Σ_j w_j maps_j with these weights
   /// summing to 1 per cell (AttFuse's); given, and every map encoded here (no agent sent its
   /// latent), E(base) starts from the agents' projections (LatentCodec::Project, linear)
-  /// instead of a pass over the base. The weights are checked to be finite, ≥ 0 and to sum to 1
-  /// per cell (within 1e-3), not to make `base` (that would cost the pass they save).
-  /// @throws codiff::Error for lists of different lengths or shapes, or weights that are not
-  /// per-cell convex.
+  /// instead of a pass over the base. Finite weights are checked to sum to 1 per cell (within
+  /// 1e-3: the projection rests on it) and to be ≥ 0 (AttFuse's are), not to make `base` (that
+  /// would cost the pass they save); non-finite ones take the pass, and so the fallback.
+  /// @throws codiff::Error for lists of different lengths or shapes, or finite weights that do
+  /// not sum to 1 or are negative.
   torch::Tensor Fuse(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
                      std::uint64_t seed, torch::TensorList latents = {},
                      const torch::Tensor& base_weights = {});

@@ -86,6 +86,18 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
       "'variants[0].fusion_weights.codiff': no file '/no/such/tcm.pt'");
   // codiff's sampling set for a sweep without codiff.
   has(ErrorOf(with("  - {name: a, tcm_steps: 4}\n")), "has no codiff");
+  // A calibration setting no aligner of the sweep reads: tau2 and min_matches are PCM's and RoCo's,
+  // tau1 and the similarity PCM's alone.
+  const auto aligned_by = [](const std::string& aligners, const std::string& variant) {
+    std::string text = SweepText("variants:\n" + variant);
+    text.replace(text.find("aligners: [pcm]"), 15, "aligners: [" + aligners + "]");
+    return ErrorOf(text);
+  };
+  has(aligned_by("none", "  - {name: a, min_matches: 4}\n"),
+      "'variants[0]': tau2 or min_matches is set but 'aligners' has neither pcm nor roco");
+  EXPECT_EQ(aligned_by("none, roco", "  - {name: a, min_matches: 4, tau2: 3}\n"), "accepted");
+  has(aligned_by("roco", "  - {name: a, similarity: edge}\n"),
+      "'variants[0]': PCM's tau1, similarity or edge_similarity is set but 'aligners' has no pcm");
   // An attacker on an agent the scenario does not have.
   has(ErrorOf(with("  - {name: a, attackers: [{agents: [42], kind: ghost}]}\n")),
       "variants[0].attackers' on scenario intersection");

@@ -241,8 +241,8 @@ TEST(TcmLayers, SampleLatentIsWhatFuseDecodes) {
 
 // Given the base's per-cell weights, Fuse starts E(base) from the agents' first-layer
 // projections (linear in the map, and the weights sum to 1): the same fused map as encoding the
-// base itself, up to the order of float sums; weights of another shape, or not convex per cell
-// (negative, not summing to 1, not finite), are refused.
+// base itself, up to the order of float sums; weights of another shape, not summing to 1 or
+// negative are refused, and non-finite ones take the pass over the base.
 TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
   torch::NoGradGuard no_grad;
   TcmLayers tcm = EvalTcm("residual");
@@ -261,13 +261,24 @@ TEST(TcmLayers, FuseFromTheBaseWeightsIsFuseFromTheBase) {
   EXPECT_FALSE(
       torch::allclose(tcm->Fuse(base, maps, mask_list, 1, {}, uniform), encoded, 1e-3, 1e-3));
   EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, weights.slice(0, 0, 2)), Error);
-  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, 2 * weights), Error);
+  const auto error_of = [&](const torch::Tensor& w) -> std::string {
+    try {
+      tcm->Fuse(base, maps, mask_list, 1, {}, w);
+    } catch (const Error& e) {
+      return e.what();
+    }
+    return "accepted";
+  };
+  EXPECT_NE(error_of(2 * weights).find("must sum to 1 per cell (off by up to 1"),
+            std::string::npos);
   torch::Tensor negative = weights.clone();
-  negative[0][0][0] = -0.5, negative[1][0][0] = negative[1][0][0] + 0.5;  // still sums to 1
-  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, negative), Error);
+  negative[1][0][0] += negative[0][0][0] + 0.5;  // the cell still sums to 1
+  negative[0][0][0] = -0.5;
+  EXPECT_NE(error_of(negative).find("must be >= 0 (least -0.5)"), std::string::npos)
+      << error_of(negative);
   torch::Tensor nan = weights.clone();
   nan[2][5][5] = std::numeric_limits<float>::quiet_NaN();
-  EXPECT_THROW(tcm->Fuse(base, maps, mask_list, 1, {}, nan), Error);
+  EXPECT_TRUE(torch::equal(tcm->Fuse(base, maps, mask_list, 1, {}, nan), encoded));
   // With a latent message among the agents its map is not projected: E(base) is a pass of its
   // own whatever the weights say, and weights of another shape are refused all the same.
   std::vector<torch::Tensor> latents(3);
