@@ -20,6 +20,8 @@
 #include <string>
 #include <vector>
 
+#include "sim/error.h"
+
 namespace codiff::tools {
 
 /// An integer in [min, max]: "expected an integer >= 1, got 0". A max at (or one below) the
@@ -92,6 +94,19 @@ inline CLI::Validator OneOf(const std::vector<std::string>& allowed) {
         return "expected " + list + ", got '" + text + "'";
       },
       "{" + braces + "}");
+}
+
+/// --seeds names each episode once: "--seeds: seed 5 given twice (one episode per seed)".
+/// @throws codiff::Error for a seed listed twice.
+template <class Seed>
+void RequireDistinctSeeds(const std::vector<Seed>& seeds) {
+  for (std::size_t i = 0; i < seeds.size(); ++i) {
+    for (std::size_t j = 0; j < i; ++j) {
+      if (seeds[i] == seeds[j]) {
+        throw MakeError("--seeds: seed ", seeds[i], " given twice (one episode per seed)");
+      }
+    }
+  }
 }
 
 }  // namespace codiff::tools

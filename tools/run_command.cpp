@@ -86,11 +86,7 @@ RunOutcome ExecuteRun(const RunFlags& flags, bool progress_bars) {
   config.Validate("codiff run flags");
 
   if (!flags.seeds.empty() && flags.seed >= 0) throw MakeError("--seeds: not with --seed");
-  for (std::size_t i = 0; i < flags.seeds.size(); ++i) {
-    if (std::count(flags.seeds.begin(), flags.seeds.begin() + i, flags.seeds[i]) > 0) {
-      throw MakeError("--seeds: seed ", flags.seeds[i], " given twice (one episode per seed)");
-    }
-  }
+  RequireDistinctSeeds(flags.seeds);
   // Early fusion's own weights (trained on fused sweeps), when shipped or given and asked for.
   std::unique_ptr<pipeline::Detector> early;
   const std::string early_weights = flags.early_weights.empty()

@@ -126,14 +126,7 @@ int main(int argc, char** argv) try {
   app.add_option("--json", flags.json, "also write the results to this JSON file");
   CLI11_PARSE(app, argc, argv);
   flags.sampling.sigma_min = flags.sampling.sigma_max;
-  for (std::size_t i = 0; i < flags.seeds.size(); ++i) {
-    for (std::size_t j = 0; j < i; ++j) {
-      if (flags.seeds[i] == flags.seeds[j]) {
-        throw codiff::MakeError("--seeds: seed ", flags.seeds[i],
-                                " given twice (its frames would be one episode twice)");
-      }
-    }
-  }
+  codiff::tools::RequireDistinctSeeds(flags.seeds);
   if (flags.weights.empty()) throw codiff::MakeError("--weights: no shipped fusion_codiff.pt");
 
   cp::Detector detector = cp::Detector::Load(flags.weights);
