@@ -16,12 +16,15 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <array>
 #include <cmath>
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <set>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "sim/error.h"
@@ -34,6 +37,63 @@ template <typename T, typename = void>
 struct IsStruct : std::false_type {};
 template <typename T>
 struct IsStruct<T, std::void_t<decltype(&T::template Serialize<int>)>> : std::true_type {};
+
+template <typename T>
+struct IsOptional : std::false_type {};
+template <typename T>
+struct IsOptional<std::optional<T>> : std::true_type {};
+
+/// An enum class that configs and flags name in words. Specialise it beside the enum:
+///
+///   enum class Sampler { kDdim, kDdpm };
+///   template <>
+///   struct config::EnumTable<Sampler> {
+///     static constexpr std::array<std::pair<Sampler, const char*>, 2> kNames{
+///         {{Sampler::kDdim, "ddim"}, {Sampler::kDdpm, "ddpm"}}};
+///   };
+///
+/// YAML reads and writes it by name ("expected ddim | ddpm, got 'x'"); tools/flags.h gives CLI11
+/// the same table. Code past the edge compares enums, never the words.
+template <typename E>
+struct EnumTable;
+template <typename T, typename = void>
+struct IsNamedEnum : std::false_type {};
+template <typename T>
+struct IsNamedEnum<T, std::void_t<decltype(EnumTable<T>::kNames)>> : std::true_type {};
+
+/// The word for `value` (every value of a named enum has one).
+template <typename E>
+const char* NameOf(E value) {
+  for (const auto& [e, name] : EnumTable<E>::kNames) {
+    if (e == value) return name;
+  }
+  return "?";
+}
+
+/// "ddim | ddpm": the words `E` accepts, in its table's order.
+template <typename E>
+std::string EnumChoices() {
+  std::string list;
+  for (const auto& [e, name] : EnumTable<E>::kNames)
+    list += (list.empty() ? "" : " | ") + std::string(name);
+  return list;
+}
+
+/// The value named `name`, or nullopt.
+template <typename E>
+std::optional<E> EnumFromName(const std::string& name) {
+  for (const auto& [e, word] : EnumTable<E>::kNames) {
+    if (name == word) return e;
+  }
+  return std::nullopt;
+}
+
+/// The value named `name`. @throws codiff::Error "<what>: expected a | b, got 'x'".
+template <typename E>
+E ParseEnum(const std::string& name, const std::string& what) {
+  if (const std::optional<E> e = EnumFromName<E>(name)) return *e;
+  throw MakeError(what, ": expected ", EnumChoices<E>(), ", got '", name, "'");
+}
 
 template <typename T>
 struct IsVector : std::false_type {};
@@ -82,6 +142,24 @@ class YamlReader {
     if constexpr (IsStruct<T>::value) {
       if (!node.IsMap()) throw MakeError(Where(node), "'", path, "': expected a mapping");
       ReadStruct(node, file_, path, value);
+    } else if constexpr (IsOptional<T>::value) {
+      // null (~) unsets it: "the default" (the scenario's, the weights').
+      if (node.IsNull()) {
+        value->reset();
+        return;
+      }
+      typename T::value_type item = value->value_or(typename T::value_type{});
+      Read(node, path, &item);
+      *value = std::move(item);
+    } else if constexpr (IsNamedEnum<T>::value) {
+      std::string word;
+      ReadScalar(node, path, &word);
+      const std::optional<T> e = EnumFromName<T>(word);
+      if (!e) {
+        throw MakeError(Where(node), "'", path, "': expected ", EnumChoices<T>(), ", got '", word,
+                        "'");
+      }
+      *value = *e;
     } else if constexpr (IsVector<T>::value) {
       if (!node.IsSequence()) throw MakeError(Where(node), "'", path, "': expected a list");
       value->clear();
@@ -91,9 +169,10 @@ class YamlReader {
         value->push_back(std::move(item));
       }
     } else if constexpr (IsStringMap<T>::value) {
+      // A mapping read onto a filled one replaces the keys it names and keeps the others (a
+      // sweep variant's fusion_weights over the sweep's).
       if (!node.IsMap()) throw MakeError(Where(node), "'", path, "': expected a mapping");
       CheckKeys(node, path);
-      value->clear();
       for (const auto& entry : node) {
         const std::string key = KeyOf(entry.first, path);
         typename T::mapped_type item{};
@@ -169,6 +248,14 @@ class YamlWriter {
       out_ << YAML::BeginMap;
       copy.Serialize(this);
       out_ << YAML::EndMap;
+    } else if constexpr (IsOptional<T>::value) {
+      if (value) {
+        Write(*value);
+      } else {
+        out_ << YAML::Null;
+      }
+    } else if constexpr (IsNamedEnum<T>::value) {
+      out_ << NameOf(value);
     } else if constexpr (IsVector<T>::value) {
       out_ << YAML::Flow << YAML::BeginSeq;
       for (const auto& item : value) Write(item);

@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -94,6 +95,14 @@ inline CLI::Validator OneOf(const std::vector<std::string>& allowed) {
         return "expected " + list + ", got '" + text + "'";
       },
       "{" + braces + "}");
+}
+
+/// A flag that sets `field` when given and leaves it unset otherwise ("the scenario's").
+template <class T>
+CLI::Option* AddOptional(CLI::App* cmd, const std::string& name, std::optional<T>* field,
+                         const std::string& help) {
+  return cmd->add_option_function<T>(
+      name, [field](const T& value) { *field = value; }, help);
 }
 
 /// --seeds names each episode once: "--seeds: seed 5 given twice (one episode per seed)".

@@ -23,8 +23,8 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/cooperative/sweep.h"
 #include "pipeline/line_plot.h"
+#include "pipeline/run/sweep.h"
 #include "sim/attacker.h"
 #include "sim/config_io.h"
 #include "sim/error.h"
@@ -85,9 +85,9 @@ std::vector<Study> Studies(const PaperFlags& f) {
   base.seeds = !f.seeds.empty() ? f.seeds
                : q              ? std::vector<std::int64_t>{21, 22}
                                 : std::vector<std::int64_t>{21, 22, 23};
-  base.frames = f.frames > 0 ? f.frames : q ? 20 : 100;
-  base.scan_every = 5;
-  base.threads = 1;
+  base.base.frames = f.frames > 0 ? f.frames : q ? 20 : 100;
+  base.base.scan_every = 5;
+  base.base.threads = 1;
   const auto family = [](int i) {
     return ShippedScenario(std::string(kFamilies[i].scenario) + ".yaml");
   };
@@ -96,28 +96,39 @@ std::vector<Study> Studies(const PaperFlags& f) {
     for (int i = 0; i < count; ++i) paths.push_back(family(i));
     return paths;
   };
+  // A variant of a study: its settings over the study's (pipeline/run/sweep.h), the same
+  // episodes.
+  const auto variant = [](const Study& study, const std::string& name) {
+    pipeline::SweepVariant v;
+    v.name = name;
+    v.spec = study.sweep.base;
+    return v;
+  };
   std::vector<Study> studies;
   Study main{"main", "Main table: AP under pose noise with 100 ms delay", base};
   main.sweep.scenarios = scenarios(q ? 1 : 3);
-  main.sweep.noise = q ? std::vector<double>{0.0, 0.4} : std::vector<double>{0.0, 0.2, 0.4};
+  main.sweep.base.cooperative.noise_levels =
+      q ? std::vector<double>{0.0, 0.4} : std::vector<double>{0.0, 0.2, 0.4};
   main.sweep.delays_ms = {100};
-  main.sweep.methods =
+  main.sweep.base.cooperative.methods =
       q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff", "codiff-base"}
         : std::vector<std::string>{"none",    "late",       "late-mc", "early",
                                    "fcooper", "fcooper-mc", "attfuse", "coalign",
                                    "v2vnet",  "v2xvit",     "codiff",  "codiff-base"};
-  main.sweep.aligners = q ? std::vector<std::string>{"none", "pcm"}
-                          : std::vector<std::string>{"none", "pcm", "coalign", "roco"};
+  main.sweep.base.cooperative.aligners =
+      q ? std::vector<std::string>{"none", "pcm"}
+        : std::vector<std::string>{"none", "pcm", "coalign", "roco"};
   studies.push_back(main);
   Study delay{"delay", "AP against delay at σ 0.2 (the paper's delay figure, DAIR-V2X)", base};
   delay.sweep.scenarios = scenarios(1);
-  delay.sweep.noise = {0.2};
+  delay.sweep.base.cooperative.noise_levels = {0.2};
   delay.sweep.delays_ms =
       q ? std::vector<double>{0, 200} : std::vector<double>{0, 100, 200, 300, 400};
-  delay.sweep.methods = q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff"}
-                          : std::vector<std::string>{"none",       "late",    "late-mc", "fcooper",
-                                                     "fcooper-mc", "attfuse", "v2xvit",  "codiff"};
-  delay.sweep.aligners = {"pcm"};
+  delay.sweep.base.cooperative.methods =
+      q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff"}
+        : std::vector<std::string>{"none",       "late",    "late-mc", "fcooper",
+                                   "fcooper-mc", "attfuse", "v2xvit",  "codiff"};
+  delay.sweep.base.cooperative.aligners = {"pcm"};
   studies.push_back(delay);
   // Not in the paper: a link of limited bandwidth (sim/channel.h). A message's age is its delay
   // plus its size over the bandwidth and a sender sends one at a time, so what sends most ages
@@ -126,17 +137,17 @@ std::vector<Study> Studies(const PaperFlags& f) {
   link.sweep.scenarios = scenarios(1);
   // And the OPV2V-like V2V family, whose three senders all send maps (not in --quick).
   if (!q) link.sweep.scenarios.push_back(family(2));
-  link.sweep.noise = {0.2};
+  link.sweep.base.cooperative.noise_levels = {0.2};
   link.sweep.delays_ms = {100};
-  link.sweep.methods =
+  link.sweep.base.cooperative.methods =
       q ? std::vector<std::string>{"none", "late", "fcooper"}
         : std::vector<std::string>{"none",    "late",    "late-mc", "early",
                                    "fcooper", "attfuse", "codiff",  "codiff-latent"};
-  link.sweep.aligners = {"pcm"};
+  link.sweep.base.cooperative.aligners = {"pcm"};
   for (const int mbps : q ? std::vector<int>{0, 100} : std::vector<int>{0, 1000, 100, 27}) {
-    pipeline::SweepVariant v;
-    v.name = mbps == 0 ? "unlimited" : std::to_string(mbps) + "Mbps";
-    v.link_mbps = mbps;
+    pipeline::SweepVariant v =
+        variant(link, mbps == 0 ? "unlimited" : std::to_string(mbps) + "Mbps");
+    v.spec.link_mbps = mbps;
     link.sweep.variants.push_back(v);
   }
   studies.push_back(link);
@@ -144,54 +155,52 @@ std::vector<Study> Studies(const PaperFlags& f) {
   extreme.sweep.scenarios = q ? scenarios(1)
                               : std::vector<std::string>{ShippedScenario("intersection.yaml"),
                                                          ShippedScenario("urban_grid.yaml")};
-  extreme.sweep.noise = q ? std::vector<double>{0.8} : std::vector<double>{0.6, 0.8, 1.0};
+  extreme.sweep.base.cooperative.noise_levels =
+      q ? std::vector<double>{0.8} : std::vector<double>{0.6, 0.8, 1.0};
   extreme.sweep.delays_ms = {400};
-  extreme.sweep.methods = delay.sweep.methods;
-  extreme.sweep.aligners = {"pcm"};
+  extreme.sweep.base.cooperative.methods = delay.sweep.base.cooperative.methods;
+  extreme.sweep.base.cooperative.aligners = {"pcm"};
   studies.push_back(extreme);
-  // The ablations: one variant per setting (pipeline/cooperative/sweep.h), the same episodes.
-  const auto variant = [](const std::string& name) {
-    pipeline::SweepVariant v;
-    v.name = name;
-    return v;
-  };
   Study similarity{"similarity", "PCM's graph similarity terms", base};
   similarity.sweep.scenarios = scenarios(1);
   // The paper's σ 0.2 and 0.4, and 0.8, where the nearest box starts to be the wrong one.
-  similarity.sweep.noise = q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.8};
+  similarity.sweep.base.cooperative.noise_levels =
+      q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.8};
   similarity.sweep.delays_ms = {100};
-  similarity.sweep.methods = {"late", "codiff"};
-  similarity.sweep.aligners = {"none", "pcm"};  // none: the paper's row without matching
+  similarity.sweep.base.cooperative.methods = {"late", "codiff"};
+  similarity.sweep.base.cooperative.aligners = {"none",
+                                                "pcm"};  // none: the paper's row without matching
   for (const char* terms : {"both", "edge", "distance", "nearest"}) {
     if (q && std::string(terms) != "both" && std::string(terms) != "nearest") continue;
-    pipeline::SweepVariant v = variant(terms);
-    v.similarity = terms;
+    pipeline::SweepVariant v = variant(similarity, terms);
+    v.spec.cooperative.calibration.similarity = terms;
     similarity.sweep.variants.push_back(v);
   }
   studies.push_back(similarity);
   Study tau2{"tau2", "PCM's candidate distance τ2", base};
   tau2.sweep.scenarios = scenarios(q ? 1 : 2);
-  tau2.sweep.noise = q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.6, 0.8};
+  tau2.sweep.base.cooperative.noise_levels =
+      q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.6, 0.8};
   tau2.sweep.delays_ms = {100};
-  tau2.sweep.methods = {"codiff"};
-  tau2.sweep.aligners = {"pcm"};
+  tau2.sweep.base.cooperative.methods = {"codiff"};
+  tau2.sweep.base.cooperative.aligners = {"pcm"};
   for (const int metres : q ? std::vector<int>{2, 3} : std::vector<int>{1, 2, 3, 4}) {
-    pipeline::SweepVariant v = variant("tau2_" + std::to_string(metres));
-    v.tau2 = metres;
+    pipeline::SweepVariant v = variant(tau2, "tau2_" + std::to_string(metres));
+    v.spec.cooperative.calibration.tau2 = metres;
     tau2.sweep.variants.push_back(v);
   }
   studies.push_back(tau2);
   Study sampler{"sampler", "codiff's sampler × steps", base};
   sampler.sweep.scenarios = scenarios(1);
-  sampler.sweep.noise = {0.4};
+  sampler.sweep.base.cooperative.noise_levels = {0.4};
   sampler.sweep.delays_ms = {100};
-  sampler.sweep.methods = {"codiff", "codiff-base"};
-  sampler.sweep.aligners = {"pcm"};
+  sampler.sweep.base.cooperative.methods = {"codiff", "codiff-base"};
+  sampler.sweep.base.cooperative.aligners = {"pcm"};
   for (const char* name : {"ddim", "ddpm"}) {
     for (const int k : q ? std::vector<int>{1, 4} : std::vector<int>{1, 2, 4, 8, 10}) {
       if (q && std::string(name) == "ddpm") continue;
-      pipeline::SweepVariant v = variant(std::string(name) + "_k" + std::to_string(k));
-      v.tcm_sampler = name, v.tcm_steps = k;
+      pipeline::SweepVariant v = variant(sampler, std::string(name) + "_k" + std::to_string(k));
+      v.spec.tcm.sampler = name, v.spec.tcm.steps = k;
       sampler.sweep.variants.push_back(v);
     }
   }
@@ -208,37 +217,38 @@ std::vector<Study> Studies(const PaperFlags& f) {
                                           ShippedScenario("urban_grid.yaml")};
   Study condition{"condition", "codiff's condition mode", base};
   condition.sweep.scenarios = q ? scenarios(1) : families;
-  condition.sweep.noise = {0.4};
+  condition.sweep.base.cooperative.noise_levels = {0.4};
   condition.sweep.delays_ms = {100};
-  condition.sweep.methods = {"codiff", "codiff-base"};
-  condition.sweep.aligners = {"pcm"};
+  condition.sweep.base.cooperative.methods = {"codiff", "codiff-base"};
+  condition.sweep.base.cooperative.aligners = {"pcm"};
   for (const char* mode : {"concat", "add", "none"}) {
     if (q && std::string(mode) == "add") continue;
-    pipeline::SweepVariant v = variant(mode);
-    v.fusion_weights["codiff"] = tcm_weights(mode, 32);
+    pipeline::SweepVariant v = variant(condition, mode);
+    v.spec.models.fusion["codiff"] = tcm_weights(mode, 32);
     condition.sweep.variants.push_back(v);
   }
   studies.push_back(condition);
   Study rate{"rate", "codiff's compression rate τ", condition.sweep};  // the same cells
   rate.sweep.variants.clear();
   for (const int tau : q ? std::vector<int>{32, 64} : std::vector<int>{32, 16, 64}) {
-    pipeline::SweepVariant v = variant("tau" + std::to_string(tau));
-    v.fusion_weights["codiff"] = tcm_weights("concat", tau);
+    pipeline::SweepVariant v = variant(rate, "tau" + std::to_string(tau));
+    v.spec.models.fusion["codiff"] = tcm_weights("concat", tau);
     rate.sweep.variants.push_back(v);
   }
   studies.push_back(rate);
   Study attackers{"attackers", "Every method under each attacker", base};
   attackers.sweep.scenarios = scenarios(1);
-  attackers.sweep.noise = {0.2};
+  attackers.sweep.base.cooperative.noise_levels = {0.2};
   attackers.sweep.delays_ms = {100};
-  attackers.sweep.methods =
-      q ? std::vector<std::string>{"none", "late", "attfuse", "codiff"} : main.sweep.methods;
-  attackers.sweep.aligners = {"pcm"};
+  attackers.sweep.base.cooperative.methods =
+      q ? std::vector<std::string>{"none", "late", "attfuse", "codiff"}
+        : main.sweep.base.cooperative.methods;
+  attackers.sweep.base.cooperative.aligners = {"pcm"};
   for (const Attack& a : kAttacks) {
     if (q && std::string(a.name) != "honest" && std::string(a.name) != "ghost5") continue;
-    pipeline::SweepVariant v = variant(a.name);
+    pipeline::SweepVariant v = variant(attackers, a.name);
     if (a.yaml[0] != '\0') {
-      v.attackers.push_back(config::ReadConfigText<sim::AttackerConfig>(a.yaml, a.name));
+      v.spec.attackers.push_back(config::ReadConfigText<sim::AttackerConfig>(a.yaml, a.name));
     }
     attackers.sweep.variants.push_back(v);
   }
@@ -282,33 +292,39 @@ std::string CellName(const std::string& method, const std::string& aligner) {
 // the last; with `versus_ego`, each cell minus ego-only at the last noise level as well.
 void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream& md,
                nlohmann::ordered_json* json, bool versus_ego = false) {
-  const bool drop_column = sweep.noise.size() > 1;
+  const bool drop_column = sweep.base.cooperative.noise_levels.size() > 1;
   md << "| method | ";
-  for (const double n : sweep.noise) md << "σ " << n << " | ";
-  if (drop_column) md << "drop σ " << sweep.noise.front() << " → " << sweep.noise.back() << " | ";
-  md << "standing at σ " << sweep.noise.back() << " (AP@0.5; AP@0.7) |";
-  if (versus_ego) md << " − ego-only at σ " << sweep.noise.back() << " (AP@0.5; AP@0.7) |";
+  for (const double n : sweep.base.cooperative.noise_levels) md << "σ " << n << " | ";
+  if (drop_column)
+    md << "drop σ " << sweep.base.cooperative.noise_levels.front() << " → "
+       << sweep.base.cooperative.noise_levels.back() << " | ";
+  md << "standing at σ " << sweep.base.cooperative.noise_levels.back() << " (AP@0.5; AP@0.7) |";
+  if (versus_ego)
+    md << " − ego-only at σ " << sweep.base.cooperative.noise_levels.back()
+       << " (AP@0.5; AP@0.7) |";
   md << "\n|---|";
-  for (std::size_t i = 0; i < sweep.noise.size() + (drop_column ? 2 : 1) + (versus_ego ? 1 : 0);
+  for (std::size_t i = 0; i < sweep.base.cooperative.noise_levels.size() + (drop_column ? 2 : 1) +
+                                  (versus_ego ? 1 : 0);
        ++i) {
     md << "---|";
   }
   md << "\n";
-  const double last = sweep.noise.back();
+  const double last = sweep.base.cooperative.noise_levels.back();
   char ego_key[64];
   std::snprintf(ego_key, sizeof(ego_key), "none/- @ %g", last);
-  for (const std::string& method : sweep.methods) {
-    for (const std::string& aligner : sweep.aligners) {
+  for (const std::string& method : sweep.base.cooperative.methods) {
+    for (const std::string& aligner : sweep.base.cooperative.aligners) {
       const std::string a = method == "none" ? "-" : aligner;
-      if (method == "none" && aligner != sweep.aligners.front()) continue;
+      if (method == "none" && aligner != sweep.base.cooperative.aligners.front()) continue;
       md << "| " << CellName(method, a) << " | ";
       nlohmann::ordered_json cells = nlohmann::ordered_json::array();
-      for (const double n : sweep.noise) {
+      for (const double n : sweep.base.cooperative.noise_levels) {
         const CooperativeRow* r = FindRow(g, method, a, n);
         md << Ap(r) << " | ";
         if (r != nullptr) cells.push_back({{"noise", n}, {"ap50", r->ap50}, {"ap70", r->ap70}});
       }
-      const CooperativeRow *first = FindRow(g, method, a, sweep.noise.front()),
+      const CooperativeRow *first =
+                               FindRow(g, method, a, sweep.base.cooperative.noise_levels.front()),
                            *end = FindRow(g, method, a, last);
       char drop[48] = "–";
       if (first != nullptr && end != nullptr) {
@@ -399,13 +415,13 @@ void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ord
 // Relative-pose error of the honest senders before and after each aligner (late's rows).
 void PoseErrors(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream& md) {
   md << "| aligner | ";
-  for (const double n : sweep.noise) md << "σ " << n << " (m, °) | ";
+  for (const double n : sweep.base.cooperative.noise_levels) md << "σ " << n << " (m, °) | ";
   md << "\n|---|";
-  for (std::size_t i = 0; i < sweep.noise.size(); ++i) md << "---|";
+  for (std::size_t i = 0; i < sweep.base.cooperative.noise_levels.size(); ++i) md << "---|";
   md << "\n";
-  for (const std::string& aligner : sweep.aligners) {
+  for (const std::string& aligner : sweep.base.cooperative.aligners) {
     md << "| " << aligner << " | ";
-    for (const double n : sweep.noise) {
+    for (const double n : sweep.base.cooperative.noise_levels) {
       const CooperativeRow* r = FindRow(g, "late", aligner, n);
       char text[96] = "–";
       if (r != nullptr) {
@@ -420,13 +436,16 @@ void PoseErrors(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::os
 
 // (i): the ego's fusion work per frame and the message size, per method at the highest noise.
 void Costs(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream& md) {
-  const std::string aligner = sweep.aligners.size() > 1 ? sweep.aligners[1] : sweep.aligners[0];
+  const std::string aligner = sweep.base.cooperative.aligners.size() > 1
+                                  ? sweep.base.cooperative.aligners[1]
+                                  : sweep.base.cooperative.aligners[0];
   md << "| method (+ " << aligner
      << ") | fusion ms per ego-frame | Mbit per message |\n"
         "|---|---|---|\n";
-  for (const std::string& method : sweep.methods) {
+  for (const std::string& method : sweep.base.cooperative.methods) {
     if (method == "none") continue;
-    const CooperativeRow* r = FindRow(g, method, aligner, sweep.noise.back());
+    const CooperativeRow* r =
+        FindRow(g, method, aligner, sweep.base.cooperative.noise_levels.back());
     if (r == nullptr) continue;
     char text[96];
     std::snprintf(text, sizeof(text), "| %s | %.1f | %.3f |\n", method.c_str(), r->fuse_ms,
@@ -454,18 +473,18 @@ struct VariantColumns {
 void VariantTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
                   const std::string& method, const std::string& aligner, VariantColumns extra,
                   std::ostream& md, nlohmann::ordered_json* json) {
-  const double last = sweep.noise.back();
+  const double last = sweep.base.cooperative.noise_levels.back();
   const std::string& first = sweep.variants.front().name;
   for (const std::string& scenario : sweep.scenarios) {
     const SweepGroup* base = FindGroup(r, scenario, first);
     md << "\n### " << Stem(scenario) << ": " << CellName(method, aligner) << "\n\n| variant | ";
-    for (const double n : sweep.noise) md << "σ " << n << " | ";
+    for (const double n : sweep.base.cooperative.noise_levels) md << "σ " << n << " | ";
     md << "− " << first << " at σ " << last << " (AP@0.5; AP@0.7) | ";
     if (extra.pose_error) md << "pose error after calibration at σ " << last << " (m, °) | ";
     if (extra.fusion_ms) md << "fusion ms per ego-frame | ";
     md << "\n|---|";
-    const std::size_t columns =
-        sweep.noise.size() + 1 + (extra.pose_error ? 1 : 0) + (extra.fusion_ms ? 1 : 0);
+    const std::size_t columns = sweep.base.cooperative.noise_levels.size() + 1 +
+                                (extra.pose_error ? 1 : 0) + (extra.fusion_ms ? 1 : 0);
     for (std::size_t i = 0; i < columns; ++i) md << "---|";
     md << "\n";
     std::vector<std::pair<std::string, std::string>> rows;  // (variant, aligner)
@@ -476,7 +495,7 @@ void VariantTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& s
       const bool reference = name == first && row_aligner == aligner;
       md << "| " << (row_aligner == aligner ? name : "no matching (aligner none)") << " | ";
       nlohmann::ordered_json cells = nlohmann::ordered_json::array();
-      for (const double n : sweep.noise) {
+      for (const double n : sweep.base.cooperative.noise_levels) {
         const CooperativeRow* row = g != nullptr ? FindRow(*g, method, row_aligner, n) : nullptr;
         md << Ap(row) << " | ";
         if (row != nullptr) {
@@ -587,8 +606,8 @@ void BucketTable(const SweepGroup& g, const std::vector<std::string>& methods,
 // (the most negative AP@0.5 difference; a gain when every attacker leaves it better off).
 void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
                  std::ostream& md, nlohmann::ordered_json* json) {
-  const double noise = sweep.noise.front();
-  const std::string& aligner = sweep.aligners.front();
+  const double noise = sweep.base.cooperative.noise_levels.front();
+  const std::string& aligner = sweep.base.cooperative.aligners.front();
   for (const std::string& scenario : sweep.scenarios) {
     const SweepGroup* honest = FindGroup(r, scenario, sweep.variants.front().name);
     md << "\n### " << Stem(scenario) << ", σ " << noise << ", " << sweep.delays_ms.front()
@@ -597,7 +616,7 @@ void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sw
     md << "worst AP@0.5 change against " << sweep.variants.front().name << " |\n|---|";
     for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
     md << "\n";
-    for (const std::string& method : sweep.methods) {
+    for (const std::string& method : sweep.base.cooperative.methods) {
       const std::string a = method == "none" ? "-" : aligner;
       md << "| " << CellName(method, a) << " | ";
       std::optional<pipeline::ApInterval> worst;
@@ -636,18 +655,18 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
                   std::ostream& md, nlohmann::ordered_json* json) {
   nlohmann::ordered_json main_json = nlohmann::ordered_json::array(),
                          ablation_json = nlohmann::ordered_json::array();
-  md << "\n## (a) Main table: σ " << main.sweep.noise.front() << "–" << main.sweep.noise.back()
-     << " with 100 ms delay\n";
+  md << "\n## (a) Main table: σ " << main.sweep.base.cooperative.noise_levels.front() << "–"
+     << main.sweep.base.cooperative.noise_levels.back() << " with 100 ms delay\n";
   for (const SweepGroup& g : mr.groups) {
     md << "\n### " << Stem(g.scenario) << "\n\n";
     MainTable(g, main.sweep, md, &main_json);
   }
-  md << "\n## (c) PCM × TCM at σ " << main.sweep.noise.back()
+  md << "\n## (c) PCM × TCM at σ " << main.sweep.base.cooperative.noise_levels.back()
      << " with 100 ms delay (codiff and codiff-base share weights; the aligner axis turns PCM "
         "on and off)\n";
   for (const SweepGroup& g : mr.groups) {
     md << "\n### " << Stem(g.scenario) << "\n\n";
-    Ablation(g, main.sweep.noise.back(), md, &ablation_json);
+    Ablation(g, main.sweep.base.cooperative.noise_levels.back(), md, &ablation_json);
   }
   md << "\n## Relative-pose error of the senders, median before → after calibration (what "
         "only a simulator can measure)\n";
@@ -661,11 +680,11 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
     std::vector<pipeline::ApRow> CooperativeRow::*of;
   };
   std::ostringstream noise_text;
-  noise_text << main.sweep.noise.back();
+  noise_text << main.sweep.base.cooperative.noise_levels.back();
   const std::string at = " at σ " + noise_text.str();
   const BucketSection bucket_sections[] = {
       {"main_by_distance",
-       "by distance from the ego" + at + " (+ " + main.sweep.aligners.back() +
+       "by distance from the ego" + at + " (+ " + main.sweep.base.cooperative.aligners.back() +
            "; ego-only without)",
        &CooperativeRow::by_distance},
       {"main_by_occlusion",
@@ -678,15 +697,19 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
     md << "\n## AP@0.5 / AP@0.7 " << section.title << "\n";
     for (const SweepGroup& g : mr.groups) {
       md << "\n### " << Stem(g.scenario) << "\n\n";
-      BucketTable(g, main.sweep.methods,
-                  main.sweep.aligners.size() > 1 ? "pcm" : main.sweep.aligners[0],
-                  main.sweep.noise.back(), section.of, md, &rows);
+      BucketTable(g, main.sweep.base.cooperative.methods,
+                  main.sweep.base.cooperative.aligners.size() > 1
+                      ? "pcm"
+                      : main.sweep.base.cooperative.aligners[0],
+                  main.sweep.base.cooperative.noise_levels.back(), section.of, md, &rows);
     }
     (*json)[section.key] = rows;
   }
   md << "\n## (i) Cost per ego-frame and message size (this machine)\n";
   if (!mr.groups.empty()) {
-    md << "\n" << Stem(mr.groups[0].scenario) << ", σ " << main.sweep.noise.back() << ":\n\n";
+    md << "\n"
+       << Stem(mr.groups[0].scenario) << ", σ " << main.sweep.base.cooperative.noise_levels.back()
+       << ":\n\n";
     Costs(mr.groups[0], main.sweep, md);
   }
   (*json)["main"] = main_json;
@@ -696,22 +719,23 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
 // (b) AP against delay, a table and a plot.
 void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const std::string& out_dir,
                    std::ostream& md, nlohmann::ordered_json* json) {
-  md << "\n## (b) AP@0.5 / AP@0.7 against delay, σ " << delay.sweep.noise[0] << ", "
-     << Stem(delay.sweep.scenarios[0]) << "\n\n| method | ";
+  md << "\n## (b) AP@0.5 / AP@0.7 against delay, σ " << delay.sweep.base.cooperative.noise_levels[0]
+     << ", " << Stem(delay.sweep.scenarios[0]) << "\n\n| method | ";
   for (const double d : delay.sweep.delays_ms) md << d << " ms | ";
   md << "\n|---|";
   for (std::size_t i = 0; i < delay.sweep.delays_ms.size(); ++i) md << "---|";
   md << "\n";
   std::vector<pipeline::PlotSeries> series;
   nlohmann::ordered_json delay_json = nlohmann::ordered_json::array();
-  for (const std::string& method : delay.sweep.methods) {
+  for (const std::string& method : delay.sweep.base.cooperative.methods) {
     const std::string aligner = method == "none" ? "-" : "pcm";
     md << "| " << CellName(method, aligner) << " | ";
     pipeline::PlotSeries line{CellName(method, aligner), {}};
     for (const double d : delay.sweep.delays_ms) {
       const CooperativeRow* r = nullptr;
       for (const SweepGroup& g : dr.groups) {
-        if (g.delay_ms == d) r = FindRow(g, method, aligner, delay.sweep.noise[0]);
+        if (g.delay_ms == d)
+          r = FindRow(g, method, aligner, delay.sweep.base.cooperative.noise_levels[0]);
       }
       md << Ap(r) << " | ";
       line.y.push_back(r != nullptr ? r->ap50 : std::nan(""));
@@ -730,7 +754,8 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
   if (plotted) {
     pipeline::WriteLinePlotPng(
         out_dir + "/delay.png",
-        {"AP@0.5 against delay, sigma " + std::to_string(delay.sweep.noise[0]).substr(0, 3) + ", " +
+        {"AP@0.5 against delay, sigma " +
+             std::to_string(delay.sweep.base.cooperative.noise_levels[0]).substr(0, 3) + ", " +
              Stem(delay.sweep.scenarios[0]),
          "delay (ms)", "AP@0.5"},
         delay.sweep.delays_ms, series);
@@ -744,7 +769,7 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
 void LinkSections(const Study& study, const pipeline::SweepResult& r, const std::string& out_dir,
                   std::ostream& md, nlohmann::ordered_json* json) {
   const pipeline::SweepConfig& sweep = study.sweep;
-  const double noise = sweep.noise[0];
+  const double noise = sweep.base.cooperative.noise_levels[0];
   const std::string& first = sweep.variants.front().name;
   const std::string& last = sweep.variants.back().name;
   nlohmann::ordered_json rows = nlohmann::ordered_json::array();
@@ -760,8 +785,8 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
     md << last << " − " << first << " (AP@0.5; AP@0.7) |\n|---|---|";
     for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
     md << "\n";
-    for (const std::string& method : sweep.methods) {
-      const std::string aligner = method == "none" ? "-" : sweep.aligners[0];
+    for (const std::string& method : sweep.base.cooperative.methods) {
+      const std::string aligner = method == "none" ? "-" : sweep.base.cooperative.aligners[0];
       const CooperativeRow* reference = base ? FindRow(*base, method, aligner, noise) : nullptr;
       char size[32] = "–";
       if (reference != nullptr && method != "none") {
@@ -781,7 +806,7 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
         md << " | ";
         if (row != nullptr) {
           cells.push_back({{"variant", v.name},
-                           {"link_mbps", v.link_mbps},
+                           {"link_mbps", v.spec.link_mbps.value_or(-1)},
                            {"ap50", row->ap50},
                            {"ap70", row->ap70},
                            {"age_ms", row->age_ms},
@@ -808,7 +833,7 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
   // Per scenario, AP@0.5 against log10 of the bandwidth, the unlimited link drawn at 10 Gbit/s.
   std::vector<std::pair<double, std::string>> xs;  // (x, variant), ascending
   for (const pipeline::SweepVariant& v : sweep.variants) {
-    xs.emplace_back(std::log10(v.link_mbps > 0 ? v.link_mbps : 1e4), v.name);
+    xs.emplace_back(std::log10(v.spec.link_mbps.value_or(0) > 0 ? *v.spec.link_mbps : 1e4), v.name);
   }
   std::sort(xs.begin(), xs.end());
   std::vector<double> x;
@@ -816,8 +841,8 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
   for (const std::string& scenario : sweep.scenarios) {
     std::vector<pipeline::PlotSeries> series;
     bool plotted = false;
-    for (const std::string& method : sweep.methods) {
-      const std::string aligner = method == "none" ? "-" : sweep.aligners[0];
+    for (const std::string& method : sweep.base.cooperative.methods) {
+      const std::string aligner = method == "none" ? "-" : sweep.base.cooperative.aligners[0];
       pipeline::PlotSeries line{CellName(method, aligner), {}};
       for (const auto& [at, name] : xs) {
         const SweepGroup* g = FindGroup(r, scenario, name);
@@ -874,8 +899,8 @@ void Tau2Sections(const Study& study, const pipeline::SweepResult& r, const std:
 void SamplerSections(const Study& study, const pipeline::SweepResult& r, const std::string&,
                      std::ostream& md, nlohmann::ordered_json* json) {
   nlohmann::ordered_json rows = nlohmann::ordered_json::array();
-  md << "\n## (g) codiff's sampler × steps k from the weights' t_start, σ " << study.sweep.noise[0]
-     << ", " << study.sweep.delays_ms[0]
+  md << "\n## (g) codiff's sampler × steps k from the weights' t_start, σ "
+     << study.sweep.base.cooperative.noise_levels[0] << ", " << study.sweep.delays_ms[0]
      << " ms (codiff-base: the same weights without sampling)\n";
   VariantTable(r, study.sweep, "codiff", "pcm", {false, true}, md, &rows);
   VariantTable(r, study.sweep, "codiff-base", "pcm", {false, true}, md, &rows);
@@ -887,8 +912,8 @@ void TcmVariantSections(const Study& study, const pipeline::SweepResult& r,
                         const std::string& title, const std::string& key, std::ostream& md,
                         nlohmann::ordered_json* json) {
   nlohmann::ordered_json rows = nlohmann::ordered_json::array();
-  md << "\n## " << title << "; σ " << study.sweep.noise[0] << ", " << study.sweep.delays_ms[0]
-     << " ms (codiff-base: the variant's heads without sampling)\n";
+  md << "\n## " << title << "; σ " << study.sweep.base.cooperative.noise_levels[0] << ", "
+     << study.sweep.delays_ms[0] << " ms (codiff-base: the variant's heads without sampling)\n";
   VariantTable(r, study.sweep, "codiff", "pcm", {false, true}, md, &rows);
   VariantTable(r, study.sweep, "codiff-base", "pcm", {}, md, &rows);
   (*json)[key] = rows;
@@ -925,9 +950,11 @@ void AttackerSections(const Study& study, const pipeline::SweepResult& r, const 
     const SweepGroup* g = FindGroup(r, scenario, honest);
     if (g == nullptr) continue;
     md << "\n### AP@0.5 / AP@0.7 by distance from the ego, " << Stem(scenario) << ", " << honest
-       << ", σ " << study.sweep.noise.front() << "\n\n";
-    BucketTable(*g, study.sweep.methods, study.sweep.aligners.front(), study.sweep.noise.front(),
-                &CooperativeRow::by_distance, md, &distance);
+       << ", σ " << study.sweep.base.cooperative.noise_levels.front() << "\n\n";
+    BucketTable(*g, study.sweep.base.cooperative.methods,
+                study.sweep.base.cooperative.aligners.front(),
+                study.sweep.base.cooperative.noise_levels.front(), &CooperativeRow::by_distance, md,
+                &distance);
   }
   (*json)["attackers_by_distance"] = distance;
 }
@@ -952,7 +979,7 @@ void RunPaper(const PaperFlags& flags) {
   }
   // Every sweep checked before any job runs.
   for (const Study& s : studies) {
-    pipeline::ReadSweepConfig(pipeline::SweepFingerprint(s.sweep), "paper study " + s.id);
+    pipeline::ValidateSweep(s.sweep, "paper study " + s.id);
   }
   const MpiSession mpi;
   std::map<std::string, pipeline::SweepResult> results;
@@ -966,8 +993,8 @@ void RunPaper(const PaperFlags& flags) {
     const pipeline::SweepConfig& first = studies.front().sweep;
     json["quick"] = flags.quick;
     json["seeds"] = first.seeds;
-    json["frames"] = first.frames;
-    json["scan_every"] = first.scan_every;
+    json["frames"] = first.base.frames.value_or(0);
+    json["scan_every"] = first.base.scan_every;
     md << "# CoDiff's study on the testbed" << (flags.quick ? " (quick)" : "") << "\n\n"
        << "`codiff paper --out " << flags.out << (flags.quick ? " --quick" : "");
     if (!flags.studies.empty()) {
@@ -978,7 +1005,8 @@ void RunPaper(const PaperFlags& flags) {
     }
     md << "`: seeds";
     for (const std::int64_t s : first.seeds) md << " " << s;
-    md << ", " << first.frames << " ticks per episode, every " << first.scan_every
+    md << ", " << first.base.frames.value_or(0) << " ticks per episode, every "
+       << first.base.scan_every
        << "th evaluated; AP@0.5 / AP@0.7 (BEV IoU, VOC all-point, global sorting) pooled over the "
           "seeds' episodes; differences paired on the same frames with episode-bootstrap 95 % "
           "intervals ('tied first' and 'tie' when the interval holds 0). Noise σ: σt (m) = σr "

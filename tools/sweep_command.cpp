@@ -1,7 +1,7 @@
 // codiff sweep SWEEP.yaml --out DIR [--merge-only]
 //   mpirun -n K codiff sweep SWEEP.yaml --out DIR
 // Expands scenarios x variants x seeds x noise x delays x methods x aligners
-// (pipeline/cooperative/sweep.h) into jobs, one per (scenario, variant, delay, seed); runs this
+// (pipeline/run/sweep.h) into jobs, one per (scenario, variant, delay, seed); runs this
 // rank's jobs (all of them without mpirun; jobs r, r + K, ... as rank r of K), each exactly as
 // `codiff run` would, skipping jobs whose result file exists (resume); then rank 0 pools every
 // (scenario, variant, delay) over its seeds into DIR/sweep.json, sweep.csv and sweep.md. A failed
@@ -13,13 +13,13 @@
 #include <memory>
 #include <string>
 
-#include "pipeline/cooperative/sweep.h"
+#include "pipeline/run/run_episodes.h"
+#include "pipeline/run/sweep.h"
 #include "sim/error.h"
 #include "sim/files.h"
 #include "sim/progress.h"
 #include "sim/stopwatch.h"
 #include "tools/commands.h"
-#include "tools/run_job.h"
 #include "tools/sweep_jobs.h"
 
 namespace codiff::tools {
@@ -34,36 +34,12 @@ struct SweepFlags {
   bool merge_only = false;
 };
 
-RunFlags FlagsOf(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& job) {
-  RunFlags f;
-  f.scenario = job.scenario;
-  f.weights = sweep.weights;
-  // The sweep's weights, each replaced by the variant's for the same method.
-  std::map<std::string, std::string> fusion_weights = sweep.fusion_weights;
-  f.frames = sweep.frames;
-  f.seeds = {job.seed};  // a named episode: the merge pools episodes
-  f.noise = sweep.noise;
-  f.delay_ms = job.delay_ms;
-  f.methods = sweep.methods;
-  f.aligners = sweep.aligners;
-  f.scan_every = sweep.scan_every;
-  f.threads = sweep.threads;
-  f.defence = sweep.defence;
-  if (job.variant >= 0) {
-    const pipeline::SweepVariant& v = sweep.variants[static_cast<std::size_t>(job.variant)];
-    f.tau1 = v.tau1, f.tau2 = v.tau2;
-    f.similarity = v.similarity, f.edge_similarity = v.edge_similarity;
-    f.min_matches = v.min_matches;
-    f.tcm_sampler = v.tcm_sampler, f.tcm_steps = v.tcm_steps, f.tcm_start = v.tcm_start;
-    f.attackers = v.attackers;
-    if (!v.feature_frame.empty()) f.feature_frame = v.feature_frame;
-    f.link_mbps = v.link_mbps;
-    for (const auto& [method, file] : v.fusion_weights) fusion_weights[method] = file;
-  }
-  for (const auto& [method, file] : fusion_weights) {
-    f.fusion_weights.push_back(method + "=" + file);
-  }
-  return f;
+pipeline::RunOptions JobOptions() {
+  pipeline::RunOptions options;
+  options.find_shipped = [](const std::string& name) {
+    return name == "pointpillars_cpu.pt" ? ShippedWeights() : FindShippedWeights(name);
+  };
+  return options;
 }
 
 }  // namespace
@@ -87,7 +63,8 @@ pipeline::SweepResult RunSweepJobs(const pipeline::SweepConfig& sweep, const std
       } else {
         try {
           const Stopwatch watch;
-          const RunOutcome outcome = ExecuteRun(FlagsOf(sweep, job), /*progress_bars=*/false);
+          const pipeline::RunOutcome outcome =
+              pipeline::RunEpisodes(pipeline::JobSpec(sweep, job), JobOptions());
           pipeline::JobResult result;
           result.tally = outcome.tally;
           result.range = *outcome.options.range;
@@ -154,8 +131,8 @@ void AddSweepCommand(CLI::App* app) {
       "Scenarios x seeds x noise x delays x methods as jobs, serially or under mpirun, resumable");
   cmd->add_option("sweep", flags->file,
                   "sweep YAML: scenarios, seeds, noise, delays_ms, methods, aligners, frames, "
-                  "scan_every, threads, weights, fusion_weights, defence "
-                  "(pipeline/cooperative/sweep.h)")
+                  "scan_every, threads, weights, fusion_weights, defence and any setting of a run "
+                  "spec; variants (pipeline/run/sweep.h)")
       ->required();
   cmd->add_option("--out", flags->out, "folder for jobs/*.json and the merged sweep.*")->required();
   cmd->add_flag("--merge-only", flags->merge_only,

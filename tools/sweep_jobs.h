@@ -1,5 +1,5 @@
 #pragma once
-// Running a sweep's jobs (pipeline/cooperative/sweep.h) as `codiff sweep` and `codiff paper` do:
+// Running a sweep's jobs (pipeline/run/sweep.h) as `codiff sweep` and `codiff paper` do:
 // this rank's share, each job exactly as `codiff run` would run it, then rank 0's merge.
 
 #include <mpi.h>
@@ -7,7 +7,7 @@
 #include <cstdlib>
 #include <string>
 
-#include "pipeline/cooperative/sweep.h"
+#include "pipeline/run/sweep.h"
 
 namespace codiff::tools {
 

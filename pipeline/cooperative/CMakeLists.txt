@@ -9,7 +9,6 @@ add_library(codiff_cooperative
   methods.cpp
   runner.cpp
   runner_report.cpp
-  sweep.cpp
   tally.cpp
 )
 codiff_target_defaults(codiff_cooperative)

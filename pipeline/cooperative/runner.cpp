@@ -8,6 +8,7 @@
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/ground_truth.h"
+#include "sim/config_io.h"
 #include "sim/error.h"
 #include "sim/stopwatch.h"
 
@@ -119,8 +120,22 @@ void CooperativeConfig::Validate(const std::string& source) const {
             "each method once, got '" + methods[i] + "' twice");
   }
   require(!aligners.empty(), "aligners", "at least one of none, pcm, coalign, roco");
+  for (std::size_t i = 0; i < aligners.size(); ++i) {
+    const std::string& a = aligners[i];
+    require(a == "none" || a == "pcm" || a == "coalign" || a == "roco", "aligners",
+            "none, pcm, coalign or roco, got '" + a + "'");
+    require(std::count(aligners.begin(), aligners.begin() + i, aligners[i]) == 0, "aligners",
+            "each aligner once, got '" + aligners[i] + "' twice");
+  }
   require(!noise_levels.empty(), "noise", "at least one level");
-  for (const double n : noise_levels) require(n >= 0 && n <= 10, "noise", "levels in [0, 10]");
+  for (std::size_t i = 0; i < noise_levels.size(); ++i) {
+    const double n = noise_levels[i];
+    require(n >= 0 && n <= 10, "noise", "levels in [0, 10]");
+    // Two equal levels would score every frame twice in one cell and take the second's
+    // messages for replays of the first's.
+    require(std::count(noise_levels.begin(), noise_levels.begin() + i, n) == 0, "noise",
+            "each level once, got " + config::FormatDouble(n) + " twice");
+  }
   require(early_max_pillars >= 1, "early_max_pillars", ">= 1");
   require(calibrate_at == "capture" || calibrate_at == "arrival", "calibrate_at",
           "capture | arrival, got '" + calibrate_at + "'");

@@ -162,9 +162,10 @@ TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
 TEST(CodiffRun, TcmFlagsNeedATcmMethod) {
   const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
       {{"--methods", "late", "--tcm-steps", "2"},
-       "--tcm-steps, --tcm-start: only with --methods codiff"},
+       "--tcm-steps: read by codiff and codiff-latent only, and --methods has neither"},
       {{"--methods", "attfuse", "--tcm-base", "all"},
-       "--tcm-base: only with --methods codiff, codiff-latent or codiff-base"}};
+       "--tcm-base: read by codiff, codiff-latent and codiff-base only, and --methods has none "
+       "of them"}};
   for (const auto& [flags, expected] : cases) {
     std::vector<std::string> args{kCodiff, "run", kScenarios + "/intersection.yaml", "--weights",
                                   kWeights};

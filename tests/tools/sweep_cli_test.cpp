@@ -192,7 +192,7 @@ TEST(CodiffSweep, ABadSweepFileFailsBeforeAnyJob) {
                                "/intersection.yaml]\nseeds: [1]\nmethods: [late, magic]\n");
   r = Sweep(method, out);
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.output.find("field 'methods': unknown method 'magic'"), std::string::npos)
+  EXPECT_NE(r.output.find("method.yaml: 'methods': expected none | late"), std::string::npos)
       << r.output;
   EXPECT_FALSE(fs::exists(out));  // nothing written
   r = sim::RunProcess({kCodiff, "sweep", "--help"});

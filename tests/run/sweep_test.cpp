@@ -2,7 +2,7 @@
 // fixed order and every job goes to exactly one rank for K = 1..5; job files tell their sweep
 // (resume refuses another sweep's); the merge pools each (scenario, delay) over the seeds that
 // finished and lists the failed and missing jobs.
-#include "pipeline/cooperative/sweep.h"
+#include "pipeline/run/sweep.h"
 
 #include <gtest/gtest.h>
 
@@ -85,7 +85,9 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
   has(ErrorOf(with("  - {name: a, fusion_weights: {codiff: /no/such/tcm.pt}}\n")),
       "'variants[0].fusion_weights.codiff': no file '/no/such/tcm.pt'");
   // codiff's sampling set for a sweep without codiff.
-  has(ErrorOf(with("  - {name: a, tcm_steps: 4}\n")), "has no codiff");
+  has(ErrorOf(with("  - {name: a, tcm_steps: 4}\n")),
+      "s.yaml: field 'variants[0].tcm_steps': read by codiff and codiff-latent only, and "
+      "'variants[0].methods' has neither");
   // A calibration setting no aligner of the sweep reads: tau2 and min_matches are PCM's and RoCo's,
   // tau1 and the similarity PCM's alone.
   const auto aligned_by = [](const std::string& aligners, const std::string& variant) {
@@ -94,10 +96,12 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
     return ErrorOf(text);
   };
   has(aligned_by("none", "  - {name: a, min_matches: 4}\n"),
-      "'variants[0]': tau2 or min_matches is set but 'aligners' has neither pcm nor roco");
+      "s.yaml: field 'variants[0].min_matches': read by pcm and roco only, and "
+      "'variants[0].aligners' has neither");
   EXPECT_EQ(aligned_by("none, roco", "  - {name: a, min_matches: 4, tau2: 3}\n"), "accepted");
   has(aligned_by("roco", "  - {name: a, similarity: edge}\n"),
-      "'variants[0]': PCM's tau1, similarity or edge_similarity is set but 'aligners' has no pcm");
+      "s.yaml: field 'variants[0].similarity': read by pcm only, and 'variants[0].aligners' has "
+      "no pcm");
   // An attacker on an agent the scenario does not have.
   has(ErrorOf(with("  - {name: a, attackers: [{agents: [42], kind: ghost}]}\n")),
       "variants[0].attackers' on scenario intersection");
@@ -135,7 +139,7 @@ TEST(Sweep, RefusesABadFileBeforeAnyJob) {
   has(ErrorOf("scenarios: [" + kScenarios +
               "intersection.yaml]\nseeds: [1]\nmethods: [late, "
               "magic]\n"),
-      "field 'methods': unknown method 'magic'");
+      "s.yaml: 'methods': expected none | late");
   has(ErrorOf("scenarios: [" + kScenarios + "intersection.yaml]\nseeds: [1]\naligners: [x]\n"),
       "x");
   has(ErrorOf("scenarios: [/nonexistent/a.yaml]\nseeds: [1]\n"), "field 'scenarios'");

@@ -8,8 +8,7 @@
 // CooperativeTally (or jobs/NAME.error.json with the error); merging pools the jobs of each
 // (scenario, variant, delay) over their seeds into one report with episode-bootstrap intervals.
 // A variant (SweepVariant) changes settings the runner fixes per episode: PCM's thresholds and
-// terms, codiff's sampler, attackers on the channel.
-//
+// terms, codiff's sampler, attackers on the channel: any setting of a run spec.
 //
 //   const SweepConfig sweep = ReadSweepConfig(text, "s.yaml");
 //   for (const SweepJob& job : JobsOfRank(ExpandJobs(sweep), rank, ranks)) ... write job file
@@ -25,85 +24,54 @@
 
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/cooperative/tally.h"
-#include "sim/attacker.h"
+#include "pipeline/run/run_spec.h"
 #include "sim/config_io.h"
 
 namespace codiff::pipeline {
 
-/// One entry of a sweep's `variants` axis: what its jobs change beyond the episode, such as a PCM
-/// threshold, codiff's sampler, an attacker or a link bandwidth on the channel (the paper's
-// ablations and the testbed's own). Unset
-/// fields keep the scenario's and the weights' own settings.
+/// One entry of a sweep's `variants` axis: a name and what its jobs change, as any settings of a
+/// run spec (RunSpec::VisitSettings: a PCM threshold, codiff's sampler, an attacker or a link on
+/// the channel, another TCM's weights, ...) read over the sweep's own: a partial spec merged
+/// onto its base.
 struct SweepVariant {
-  std::string name;             ///< required: [A-Za-z0-9_.-]+, names its jobs' files and its groups
-  double tau1 = -1;             ///< PCM's τ1 (-1: the default)
-  double tau2 = -1;             ///< PCM's τ2, m (-1: the default)
-  std::string similarity;       ///< PCM's terms: both | edge | distance | nearest ("": both)
-  std::string edge_similarity;  ///< PCM's edge form: vector | pose ("": vector)
-  int min_matches = -1;         ///< PCM's and RoCo's fewest matched objects (-1: the default)
-  std::string tcm_sampler;      ///< codiff's sampler: ddim | ddpm ("": the weights')
-  int tcm_steps = -1;           ///< codiff's sampling steps (-1: the weights')
-  int tcm_start = -1;           ///< codiff's t_start (-1: the weights')
-  std::string feature_frame;    ///< where senders encode their maps: ego | sender ("": ego)
-  double link_mbps = -1;        ///< the channel's link, Mbit/s (-1: the scenario's; 0: none)
-  std::vector<sim::AttackerConfig> attackers;  ///< added to each scenario's channel
-  /// method -> weights, over the sweep's fusion_weights (a TCM fine-tuned per condition mode)
-  std::map<std::string, std::string> fusion_weights;
+  std::string name;  ///< required: [A-Za-z0-9_.-]+, names its jobs' files and its groups
+  RunSpec spec;      ///< the sweep's settings with the variant's over them
   template <class A>
   void Serialize(A* a) {
     a->Visit("name", &name, config::Presence::kRequired);
-    a->Visit("tau1", &tau1);
-    a->Visit("tau2", &tau2);
-    a->Visit("similarity", &similarity);
-    a->Visit("edge_similarity", &edge_similarity);
-    a->Visit("min_matches", &min_matches);
-    a->Visit("tcm_sampler", &tcm_sampler);
-    a->Visit("tcm_steps", &tcm_steps);
-    a->Visit("tcm_start", &tcm_start);
-    a->Visit("feature_frame", &feature_frame);
-    a->Visit("link_mbps", &link_mbps);
-    a->Visit("attackers", &attackers);
-    a->Visit("fusion_weights", &fusion_weights);
+    spec.VisitSettings(a);
   }
 };
 
 struct SweepConfig {
-  std::vector<std::string> scenarios;        ///< scenario YAML paths (relative: to the working dir)
-  std::vector<std::int64_t> seeds;           ///< one episode per seed
-  std::vector<double> noise{0.0, 0.2, 0.4};  ///< σt (m) = σr (degrees)
-  std::vector<double> delays_ms{0.0};        ///< fixed delay of every message
-  std::vector<std::string> methods{"none", "late", "early"};
-  std::vector<std::string> aligners{"none", "pcm"};
-  int frames = 100;     ///< ticks per episode
-  int scan_every = 5;   ///< evaluate every N-th tick
-  int threads = 1;      ///< libtorch threads per job: fixed, so results do not depend on ranks
-  std::string weights;  ///< detector weights ("": the shipped ones)
-  std::map<std::string, std::string> fusion_weights;  ///< method -> weights ("": shipped)
-  std::string defence;                                ///< DefenceConfig::policy ("": the default)
-  std::vector<SweepVariant> variants;                 ///< empty: one, with nothing changed
+  std::vector<std::string> scenarios;  ///< scenario YAML paths (relative: to the working dir)
+  std::vector<std::int64_t> seeds;     ///< one episode per seed
+  std::vector<double> delays_ms{0.0};  ///< fixed delay of every message
+  /// Every job's settings before its scenario, seed, delay and variant: the run's defaults but
+  /// 100 frames, every 5th evaluated, one libtorch thread per job (so that results do not depend
+  /// on how many ranks share the machine).
+  RunSpec base = Defaults();
+  std::vector<SweepVariant> variants;  ///< empty: one, with nothing changed
   template <class A>
   void Serialize(A* a) {
     a->Visit("scenarios", &scenarios);
     a->Visit("seeds", &seeds);
-    a->Visit("noise", &noise);
     a->Visit("delays_ms", &delays_ms);
-    a->Visit("methods", &methods);
-    a->Visit("aligners", &aligners);
-    a->Visit("frames", &frames);
-    a->Visit("scan_every", &scan_every);
-    a->Visit("threads", &threads);
-    a->Visit("weights", &weights);
-    a->Visit("fusion_weights", &fusion_weights);
-    a->Visit("defence", &defence);
+    base.VisitSettings(a);
     a->Visit("variants", &variants);
   }
+  static RunSpec Defaults();
 };
 
-/// Reads a sweep file strictly (unknown keys are errors) and checks every axis: non-empty, no
-/// repeats, known methods and aligners, readable scenarios with distinct names, delays shorter
-/// than the run, variants with distinct names and valid settings (attackers on each scenario).
+/// Reads a sweep file strictly (unknown keys are errors), each variant over the sweep's settings,
+/// and checks every axis: non-empty, no repeats, readable scenarios with distinct names, delays
+/// shorter than the run, variants with distinct names, and every spec a job would run as
+/// RunSpec::Validate checks it (attackers on each scenario).
 /// @throws codiff::Error naming `source` and the field, before any job runs.
 SweepConfig ReadSweepConfig(const std::string& text, const std::string& source);
+
+/// Checks a sweep built in code as ReadSweepConfig checks a file (`source` names it).
+void ValidateSweep(const SweepConfig& sweep, const std::string& source);
 
 /// The scenario file's name without directory and extension: what names its jobs and groups.
 std::string ScenarioStem(const std::string& path);
@@ -124,6 +92,10 @@ struct SweepJob {
 
 /// Scenario-major, then variant, then delay, then seed.
 std::vector<SweepJob> ExpandJobs(const SweepConfig& sweep);
+
+/// The spec a job runs: its variant's (or the sweep's) settings, with its scenario, its seed as
+/// a named episode (the merge pools episodes) and its delay.
+RunSpec JobSpec(const SweepConfig& sweep, const SweepJob& job);
 
 /// The jobs rank `rank` of `ranks` runs: indices rank, rank + ranks, ...
 /// @throws codiff::Error unless 0 <= rank < ranks.

@@ -1,5 +1,5 @@
 // Sweeps: the file, the jobs, their files and the merge.
-#include "pipeline/cooperative/sweep.h"
+#include "pipeline/run/sweep.h"
 
 #include <algorithm>
 #include <atomic>
@@ -68,137 +68,11 @@ bool IsFileNameWord(const std::string& name) {
   return name != "." && name != "..";
 }
 
-// method -> weights: a feature method each, naming a file that exists.
-void ValidateFusionWeights(const std::map<std::string, std::string>& weights,
-                           const std::string& source, const std::string& field) {
-  for (const auto& [m, file] : weights) {
-    const MethodInfo* info = FindCooperativeMethod(m);
-    if (info == nullptr || info->message != MessageKind::kFeatures) {
-      throw MakeError(source, ": field '", field, ".", m, "': not a feature method");
-    }
-    if (!fs::is_regular_file(file)) {
-      throw MakeError(source, ": field '", field, ".", m, "': no file '", file, "'");
-    }
-  }
-}
-
-// A variant's settings, each checked as the run would check it; attackers on every scenario.
-void ValidateVariant(const SweepVariant& v, std::size_t i,
-                     const std::vector<sim::Scenario>& scenarios, const std::string& source) {
-  const std::string field = "variants[" + std::to_string(i) + "]";
-  if (!IsFileNameWord(v.name)) {
-    throw MakeError(source, ": field '", field, ".name': expected 1-64 of [A-Za-z0-9_.-], got '",
-                    v.name, "'");
-  }
-  // PCM's settings and the feature frame, checked by the runner's own rules.
-  CooperativeConfig runner;
-  calib::CalibrationConfig& calibration = runner.calibration;
-  if (v.tau1 != -1) calibration.tau1 = v.tau1;
-  if (v.tau2 != -1) calibration.tau2 = v.tau2;
-  if (!v.similarity.empty()) calibration.similarity = v.similarity;
-  if (!v.edge_similarity.empty()) calibration.edge_similarity = v.edge_similarity;
-  if (v.min_matches != -1) calibration.min_matches = v.min_matches;
-  if (!v.feature_frame.empty()) runner.feature_frame = v.feature_frame;
-  runner.Validate(source + ": field '" + field + "'");
-  // Sampling as TcmConfig::Validate checks it; what depends on the weights (t_start below their
-  // T; steps up to t_start + 1 when only one of them is given here) is checked when they load.
-  const std::vector<std::string>& samplers = tcm::Samplers();
-  if (!v.tcm_sampler.empty() &&
-      std::find(samplers.begin(), samplers.end(), v.tcm_sampler) == samplers.end()) {
-    throw MakeError(source, ": field '", field, ".tcm_sampler': expected ", tcm::Listed(samplers),
-                    ", got '", v.tcm_sampler, "'");
-  }
-  if (v.tcm_steps != -1 && v.tcm_steps < 1) {
-    throw MakeError(source, ": field '", field, ".tcm_steps': expected >= 1, got ", v.tcm_steps);
-  }
-  if (v.tcm_start != -1 && v.tcm_start < 0) {
-    throw MakeError(source, ": field '", field, ".tcm_start': expected >= 0, got ", v.tcm_start);
-  }
-  if (v.tcm_steps != -1 && v.tcm_start != -1 && v.tcm_steps > v.tcm_start + 1) {
-    throw MakeError(source, ": field '", field,
-                    ".tcm_steps': expected 1 .. tcm_start + 1 = ", v.tcm_start + 1, ", got ",
-                    v.tcm_steps);
-  }
-  ValidateFusionWeights(v.fusion_weights, source, field + ".fusion_weights");
-  if (v.link_mbps != -1 && !sim::ChannelConfig::ValidLinkMbps(v.link_mbps)) {
-    throw MakeError(source, ": field '", field, ".link_mbps': expected ",
-                    sim::ChannelConfig::kLinkMbpsExpected, " or -1 (the scenario's), got ",
-                    v.link_mbps);
-  }
-  if (v.attackers.empty()) return;
-  for (sim::Scenario scenario : scenarios) {  // a copy, to add the attackers to
-    for (const sim::AttackerConfig& a : v.attackers) scenario.channel.attackers.push_back(a);
-    try {
-      sim::Validate(scenario);
-    } catch (const Error& e) {
-      throw MakeError(source, ": field '", field, ".attackers' on scenario ",
-                      ScenarioStem(scenario.source_file), ": ", e.what());
-    }
-  }
-}
-
-}  // namespace
-
-std::string ScenarioStem(const std::string& path) { return fs::path(path).stem().string(); }
-
-SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) {
-  const SweepConfig s = config::ReadConfigText<SweepConfig>(text, source);
-  RequireDistinct(s.scenarios, source, "scenarios");
-  RequireDistinct(s.seeds, source, "seeds");
-  RequireDistinct(s.noise, source, "noise");
-  RequireDistinct(s.delays_ms, source, "delays_ms");
-  RequireDistinct(s.methods, source, "methods");
-  RequireDistinct(s.aligners, source, "aligners");
-  for (const std::int64_t seed : s.seeds) {
-    if (seed < 0) throw MakeError(source, ": field 'seeds': expected seeds >= 0, got ", seed);
-  }
-  for (const double n : s.noise) {
-    if (!(n >= 0 && n <= 10)) throw MakeError(source, ": field 'noise': expected 0..10, got ", n);
-  }
-  if (s.frames < 1) throw MakeError(source, ": field 'frames': expected >= 1, got ", s.frames);
-  if (s.scan_every < 1) {
-    throw MakeError(source, ": field 'scan_every': expected >= 1, got ", s.scan_every);
-  }
-  if (s.threads < 1 || s.threads > 64) {
-    throw MakeError(source, ": field 'threads': expected 1..64, got ", s.threads);
-  }
-  for (const double d : s.delays_ms) {
-    if (!(d >= 0 && d < 100.0 * s.frames)) {
-      throw MakeError(source, ": field 'delays_ms': expected 0 .. less than frames x 100 ms = ",
-                      100.0 * s.frames, ", got ", d);
-    }
-  }
-  for (const std::string& m : s.methods) {
-    if (FindCooperativeMethod(m) == nullptr) {
-      throw MakeError(source, ": field 'methods': unknown method '", m, "' (expected ",
-                      CooperativeMethodNames(), ")");
-    }
-  }
-  ValidateFusionWeights(s.fusion_weights, source, "fusion_weights");
-  if (!s.weights.empty() && !fs::is_regular_file(s.weights)) {
-    throw MakeError(source, ": field 'weights': no file '", s.weights, "'");
-  }
-  for (const std::string& a : s.aligners) {
-    try {
-      calib::MakeAligner(a, calib::CalibrationConfig{});
-    } catch (const Error& e) {
-      throw MakeError(source, ": field 'aligners': ", e.what());
-    }
-  }
-  for (std::size_t i = 0; i < s.variants.size(); ++i) {
-    for (std::size_t k = 0; k < i; ++k) {
-      if (s.variants[k].name == s.variants[i].name) {
-        throw MakeError(source, ": field 'variants[", i, "].name': '", s.variants[i].name,
-                        "' is listed twice");
-      }
-    }
-  }
-  CooperativeConfig runner;
-  runner.methods = s.methods, runner.aligners = s.aligners, runner.noise_levels = s.noise;
-  if (!s.defence.empty()) runner.defence.policy = s.defence;
-  runner.Validate(source);
+// Each scenario loaded once, under a name no other scenario of the sweep has (job files are named
+// by it).
+std::vector<sim::Scenario> LoadScenarios(const SweepConfig& s, const std::string& source) {
   std::set<std::string> stems;
-  std::vector<sim::Scenario> scenarios;  // loaded once: the variants' attackers are checked on them
+  std::vector<sim::Scenario> scenarios;
   for (const std::string& path : s.scenarios) {
     try {
       scenarios.push_back(sim::LoadScenario(path));
@@ -210,35 +84,105 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
                       "' (job files are named by scenario)");
     }
   }
-  const bool runs_codiff = std::any_of(s.methods.begin(), s.methods.end(), fusion::SamplesTcm);
-  const auto aligns = [&s](const char* aligner) {
-    return std::find(s.aligners.begin(), s.aligners.end(), aligner) != s.aligners.end();
-  };
-  for (std::size_t i = 0; i < s.variants.size(); ++i) {
-    const SweepVariant& v = s.variants[i];
-    ValidateVariant(v, i, scenarios, source);
-    // A setting no job would read is a mistake in the file, not a variant.
-    if (!runs_codiff && (!v.tcm_sampler.empty() || v.tcm_steps != -1 || v.tcm_start != -1)) {
-      throw MakeError(source, ": field 'variants[", i,
-                      "]': codiff's sampling is set but 'methods' has no codiff");
+  return scenarios;
+}
+
+// What of a spec only its scenario can check: the attackers on it, the delays within its run.
+void ValidateOnScenarios(const RunSpec& spec, const std::vector<sim::Scenario>& scenarios,
+                         const std::vector<double>& delays_ms, const SpecSource& where) {
+  for (sim::Scenario scenario : scenarios) {  // a copy, to add the attackers to
+    const int frames = spec.frames.value_or(scenario.frames);
+    for (const double d : delays_ms) {
+      if (!(d >= 0 && d < 100.0 * frames)) {
+        throw MakeError(where.field_prefix,
+                        "'delays_ms': expected 0 .. less than frames x 100 ms = ", 100.0 * frames,
+                        ", got ", d);
+      }
     }
-    if (!aligns("pcm") && (v.tau1 != -1 || !v.similarity.empty() || !v.edge_similarity.empty())) {
-      throw MakeError(source, ": field 'variants[", i,
-                      "]': PCM's tau1, similarity or edge_similarity is set but 'aligners' has no "
-                      "pcm");
-    }
-    if (!aligns("pcm") && !aligns("roco") && (v.tau2 != -1 || v.min_matches != -1)) {
-      throw MakeError(source, ": field 'variants[", i,
-                      "]': tau2 or min_matches is set but 'aligners' has neither pcm nor roco");
+    if (spec.attackers.empty()) continue;
+    for (const sim::AttackerConfig& a : spec.attackers) scenario.channel.attackers.push_back(a);
+    try {
+      sim::Validate(scenario);
+    } catch (const Error& e) {
+      throw MakeError(where("attackers"), " on scenario ", ScenarioStem(scenario.source_file), ": ",
+                      e.what());
     }
   }
+}
+
+}  // namespace
+
+std::string ScenarioStem(const std::string& path) { return fs::path(path).stem().string(); }
+
+RunSpec SweepConfig::Defaults() {
+  RunSpec spec;
+  spec.frames = 100;
+  spec.scan_every = 5;
+  spec.threads = 1;
+  return spec;
+}
+
+void ValidateSweep(const SweepConfig& s, const std::string& source) {
+  RequireDistinct(s.scenarios, source, "scenarios");
+  RequireDistinct(s.seeds, source, "seeds");
+  RequireDistinct(s.delays_ms, source, "delays_ms");
+  for (const std::int64_t seed : s.seeds) {
+    if (seed < 0) throw MakeError(source, ": field 'seeds': expected seeds >= 0, got ", seed);
+  }
+  s.base.Validate(SpecSource::Yaml(source));
+  for (std::size_t i = 0; i < s.variants.size(); ++i) {
+    const std::string field = "variants[" + std::to_string(i) + "]";
+    const std::string& name = s.variants[i].name;
+    if (!IsFileNameWord(name)) {
+      throw MakeError(source, ": field '", field, ".name': expected 1-64 of [A-Za-z0-9_.-], got '",
+                      name, "'");
+    }
+    for (std::size_t k = 0; k < i; ++k) {
+      if (s.variants[k].name == name) {
+        throw MakeError(source, ": field '", field, ".name': '", name, "' is listed twice");
+      }
+    }
+    s.variants[i].spec.Validate(SpecSource::Yaml(source, field));
+  }
+  const std::vector<sim::Scenario> scenarios = LoadScenarios(s, source);
+  ValidateOnScenarios(s.base, scenarios, s.delays_ms, SpecSource::Yaml(source));
+  for (std::size_t i = 0; i < s.variants.size(); ++i) {
+    ValidateOnScenarios(s.variants[i].spec, scenarios, s.delays_ms,
+                        SpecSource::Yaml(source, "variants[" + std::to_string(i) + "]"));
+  }
+}
+
+// Each variant is read twice: once with the sweep (its keys checked), then over the sweep's own
+// settings, which it changes where it says.
+SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) {
+  const YAML::Node root = config::ParseYaml(text, source);
+  SweepConfig s;
+  if (root && !root.IsNull()) config::YamlReader::ReadStruct(root, source, "", &s);
+  for (std::size_t i = 0; i < s.variants.size(); ++i) {
+    SweepVariant over_base;
+    over_base.spec = s.base;
+    config::YamlReader::ReadStruct(root["variants"][i], source,
+                                   "variants[" + std::to_string(i) + "]", &over_base);
+    s.variants[i] = std::move(over_base);
+  }
+  ValidateSweep(s, source);
   return s;
+}
+
+RunSpec JobSpec(const SweepConfig& sweep, const SweepJob& job) {
+  RunSpec spec =
+      job.variant >= 0 ? sweep.variants[static_cast<std::size_t>(job.variant)].spec : sweep.base;
+  spec.scenario = job.scenario;
+  spec.seeds = {job.seed};  // a named episode: the merge pools episodes
+  spec.delay_ms = job.delay_ms;
+  return spec;
 }
 
 // The job files' format. 2: a tally's pose errors and defence counts per cell (per aligner and
 // noise level before), the defence judging delayed messages at their capture tick. 3: variants
-// may set min_matches (so the fingerprint of every sweep changed).
-constexpr int kJobFormat = 3;
+// may set min_matches (so the fingerprint of every sweep changed). 4: a variant is a partial run
+// spec, and the fingerprint holds each variant's whole spec.
+constexpr int kJobFormat = 4;
 
 std::string SweepFingerprint(const SweepConfig& sweep) {
   return config::YamlWriter::WriteStruct(sweep);

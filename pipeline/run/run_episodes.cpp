@@ -1,0 +1,254 @@
+#include "pipeline/run/run_episodes.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <optional>
+
+#include "pipeline/cooperative/methods.h"
+#include "pipeline/cooperative/runner.h"
+#include "pipeline/frame_source.h"
+#include "pipeline/fusion/intermediate.h"
+#include "pipeline/messages.h"
+#include "sim/config_io.h"
+#include "sim/error.h"
+#include "sim/progress.h"
+
+namespace codiff::pipeline {
+
+namespace {
+
+// The spec's scenario with the spec's overrides of frames and channel, validated.
+sim::Scenario ScenarioOf(const RunSpec& spec, const SpecSource& where) {
+  sim::Scenario scenario = sim::LoadScenario(spec.scenario);
+  if (spec.frames) scenario.frames = *spec.frames;
+  if (spec.delay_ms) {
+    // A delay as long as the run would leave every sender silent: every method = ego-only.
+    const double run_ms = 100.0 * scenario.frames;
+    if (!(*spec.delay_ms < run_ms)) {
+      throw MakeError(where("delay_ms"), ": expected less than the run's ", scenario.frames,
+                      " frames x 100 ms = ", run_ms, " ms, got ", *spec.delay_ms, " ms");
+    }
+    scenario.channel.delay = *spec.delay_ms > 0 ? "fixed" : "none";
+    scenario.channel.delay_ms = *spec.delay_ms;
+  }
+  if (spec.link_mbps) scenario.channel.link_mbps = *spec.link_mbps;
+  for (const sim::AttackerConfig& a : spec.attackers) scenario.channel.attackers.push_back(a);
+  sim::Validate(scenario);
+  CheckDelayFits(sim::Channel(scenario.channel), scenario.frames, spec.scenario);
+  return scenario;
+}
+
+// `name` as shipped, or "" (nothing is shipped without a finder).
+std::string Shipped(const RunOptions& options, const std::string& name) {
+  return options.find_shipped ? options.find_shipped(name) : "";
+}
+
+// The weights a run loads, each file once: methods on the same file share its encoder pass.
+struct Models {
+  std::string detector_file;
+  std::unique_ptr<Detector> detector;
+  std::string early_file;
+  std::unique_ptr<Detector> early;  ///< null: the detector runs the merged sweeps
+  std::vector<std::unique_ptr<Detector>> fusion_detectors;
+  std::map<std::string, const Detector*> feature;  ///< method -> its weights
+  std::map<std::string, std::string> fusion_used;  ///< method -> the weights it runs
+  const Detector* sampling = nullptr;              ///< the weights whose TCM samples
+  std::string fusion_description;
+};
+
+void LoadDetectors(const RunSpec& spec, const RunOptions& options, const sim::Scenario& scenario,
+                   Models* m) {
+  m->detector_file =
+      spec.models.detector.empty() ? Shipped(options, "pointpillars_cpu.pt") : spec.models.detector;
+  if (m->detector_file.empty()) {
+    throw MakeError(options.where("weights"), ": not given, and no shipped weights were found");
+  }
+  m->detector = std::make_unique<Detector>(Detector::Load(m->detector_file));
+  RequireKnownClasses(m->detector->config(), scenario, m->detector_file);
+  // Early fusion's own weights (trained on fused sweeps), when shipped or given and asked for.
+  m->early_file =
+      spec.models.early.empty() ? Shipped(options, "pointpillars_early.pt") : spec.models.early;
+  const std::vector<std::string>& methods = spec.cooperative.methods;
+  if (std::find(methods.begin(), methods.end(), "early") != methods.end() &&
+      !m->early_file.empty()) {
+    m->early = std::make_unique<Detector>(Detector::Load(m->early_file));
+    RequireKnownClasses(m->early->config(), scenario, m->early_file);
+  }
+}
+
+// The weights file of a feature method: given for it, given for the method it ablates, shipped,
+// or "" (zero-shot on the detector's weights).
+std::string FusionFile(const RunSpec& spec, const RunOptions& options, const MethodInfo& info) {
+  const std::map<std::string, std::string>& given = spec.models.fusion;
+  const std::string& trained = info.trained_for();
+  if (const auto it = given.find(info.name); it != given.end()) return it->second;
+  if (const auto it = given.find(trained); it != given.end()) return it->second;
+  return Shipped(options, "fusion_" + trained + ".pt");
+}
+
+// The TCM's run-time settings on the weights a TCM method runs on.
+void ApplyTcm(const RunSpec& spec, const MethodInfo& info, const Detector& weights, Models* m) {
+  if (!fusion::UsesTcm(info.name)) return;
+  fusion::SetTcmBase(weights, spec.tcm.base.value_or(""));
+  if (!fusion::SamplesTcm(info.name)) {
+    m->fusion_description +=
+        " (TCM base: " + spec.tcm.base.value_or(weights.config().tcm.base) + ")";
+    return;
+  }
+  m->sampling = &weights;
+  fusion::SetTcmSampling(weights, spec.tcm.sampler.value_or(""), spec.tcm.steps.value_or(-1),
+                         spec.tcm.start.value_or(-1));
+  m->fusion_description += " (TCM: " + fusion::DescribeTcmSampling(weights) + ")";
+}
+
+void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m) {
+  for (const std::string& method : spec.cooperative.methods) {
+    const MethodInfo& info = *FindCooperativeMethod(method);
+    if (info.message != MessageKind::kFeatures) continue;
+    const std::string file = FusionFile(spec, options, info);
+    const std::string& trained = info.trained_for();
+    if (file.empty() && info.learnt) {
+      throw MakeError(
+          options.where("methods"), ": ", method, " has learnt fusion layers and no weights: give ",
+          options.where.name("fusion_weights"), " ", trained, "=FILE (",
+          trained == "codiff" ? "codiff train tcm" : "codiff train fusion --method " + trained,
+          ")");
+    }
+    if (file.empty()) {
+      m->fusion_description += "; " + method + " zero-shot on the detector's weights";
+      m->fusion_used[method] = "none (zero-shot: " + m->detector_file + ")";
+      continue;
+    }
+    const Detector* loaded = nullptr;
+    for (const auto& [other, used] : m->fusion_used) {
+      if (used == file && m->feature.count(other)) loaded = m->feature.at(other);
+    }
+    if (loaded == nullptr) {
+      m->fusion_detectors.push_back(std::make_unique<Detector>(Detector::Load(file)));
+      loaded = m->fusion_detectors.back().get();
+    }
+    if (loaded->config().trained_for != trained) {
+      throw MakeError(file, ": weights trained for '", loaded->config().trained_for,
+                      "', given for '", method, "'",
+                      trained != method ? " (which runs on " + trained + "'s weights)" : "");
+    }
+    m->feature[method] = loaded;
+    m->fusion_used[method] = file;
+    m->fusion_description += "; " + method + " weights " + file;
+    ApplyTcm(spec, info, *loaded, m);
+  }
+}
+
+// A link too slow for the run would leave its senders silent, as a delay as long as the run.
+void CheckLinkFits(const RunSpec& spec, const SpecSource& where, const sim::Scenario& scenario,
+                   const CooperativeRunner& runner) {
+  if (scenario.channel.link_mbps <= 0 || runner.HistoryTicks() < scenario.frames) return;
+  throw MakeError(spec.link_mbps ? where("link_mbps") : spec.scenario + ": 'channel.link_mbps'",
+                  ": at ", scenario.channel.link_mbps, " Mbit/s a message can be ",
+                  runner.HistoryTicks(),
+                  " frames old when it arrives, which does not fit in the "
+                  "run's ",
+                  scenario.frames, " frames (a faster link, or more --frames)");
+}
+
+// Each seed's episode through the runner; the sources' descriptions, joined.
+std::string RunSeeds(const RunSpec& spec, const RunOptions& options, const sim::Scenario& scenario,
+                     CooperativeRunner* runner) {
+  std::vector<std::int64_t> seeds = spec.seeds;
+  if (seeds.empty()) seeds.push_back(-1);  // the scenario's own
+  std::string sources;
+  for (const std::int64_t seed : seeds) {
+    // One libsumo simulation at a time: each episode's ends before the next one starts.
+    // With scan_every N the ticks a delayed message comes from are scanned too (as history).
+    SimulatedFrames source(scenario, seed, spec.scan_every, runner->HistoryTicks());
+    if (!spec.seeds.empty()) runner->BeginEpisode(std::to_string(seed));
+    sources += (sources.empty() ? "" : " + ") + source.Describe();
+    std::optional<ProgressBar> progress;
+    if (options.progress_bars) {
+      progress.emplace(seeds.size() > 1 ? "run seed " + std::to_string(seed) : "run",
+                       source.size());
+    }
+    std::int64_t done = 0;
+    while (std::optional<CooperativeFrame> frame = source.Next()) {
+      const bool evaluated = !frame->history_only;
+      runner->Process(std::move(*frame));
+      if (evaluated && progress) progress->Update(++done);
+    }
+    if (progress) progress->Finish();
+  }
+  return sources;
+}
+
+// What the report prints beside its numbers: sources, channel, attackers, defence, weights.
+std::string Describe(const std::string& sources, const sim::Scenario& scenario,
+                     const CooperativeConfig& config, const Models& m) {
+  const sim::ChannelConfig& c = scenario.channel;
+  char channel[200];
+  std::snprintf(
+      channel, sizeof(channel), "; channel %s %s noise, delay %s %g ms, loss %g%s", c.mode.c_str(),
+      c.noise.c_str(), c.delay.c_str(), c.delay_ms, c.loss,
+      c.link_mbps > 0 ? (", link " + config::FormatDouble(c.link_mbps) + " Mbit/s").c_str() : "");
+  std::string attackers;
+  for (const sim::AttackerConfig& a : c.attackers) {
+    attackers += "; attacker " + a.kind;
+    for (const int id : a.agents) attackers += " " + std::to_string(id);
+  }
+  return sources + channel + attackers + "; defence " + config.defence.policy + "; weights " +
+         m.detector_file + (m.early ? "; early-fusion weights " + m.early_file : "") +
+         m.fusion_description;
+}
+
+// The runner's settings, then the run's own: scenario, seeds, frames, weights, TCM.
+std::vector<std::pair<std::string, std::string>> SettingsOf(const RunSpec& spec,
+                                                            const sim::Scenario& scenario,
+                                                            const CooperativeRunner& runner,
+                                                            const Models& m) {
+  std::vector<std::pair<std::string, std::string>> settings = runner.Settings();
+  std::vector<std::int64_t> seeds = spec.seeds;
+  if (seeds.empty()) seeds.push_back(-1);
+  std::string seed_list;
+  for (const std::int64_t seed : seeds) {
+    seed_list +=
+        (seed_list.empty() ? "" : ",") + std::to_string(seed < 0 ? scenario.random_seed : seed);
+  }
+  settings.insert(settings.end(), {{"scenario", spec.scenario},
+                                   {"seeds", seed_list},
+                                   {"frames", std::to_string(scenario.frames)},
+                                   {"scan_every", std::to_string(spec.scan_every)},
+                                   {"threads", std::to_string(spec.threads)},
+                                   {"weights", m.detector_file},
+                                   {"early_weights", m.early ? m.early_file : "none"}});
+  for (const auto& [method, file] : m.fusion_used) {
+    settings.emplace_back("fusion_weights." + method, file);
+  }
+  if (m.sampling != nullptr) {
+    settings.emplace_back("tcm_sampling", fusion::DescribeTcmSampling(*m.sampling));
+    settings.emplace_back("tcm_fallbacks", std::to_string(fusion::TcmFallbacks(*m.sampling)));
+  }
+  return settings;
+}
+
+}  // namespace
+
+RunOutcome RunEpisodes(const RunSpec& spec, const RunOptions& options) {
+  spec.Validate(options.where);
+  SetDetectorThreads(spec.threads);
+  const sim::Scenario scenario = ScenarioOf(spec, options.where);
+  Models m;
+  LoadDetectors(spec, options, scenario, &m);
+  LoadFusionWeights(spec, options, &m);
+  CooperativeRunner runner(*m.detector, scenario, spec.cooperative, m.early.get(), m.feature);
+  CheckLinkFits(spec, options.where, scenario, runner);
+  const std::string sources = RunSeeds(spec, options, scenario, &runner);
+  RunOutcome outcome;
+  outcome.tally = runner.tally();
+  outcome.options = runner.ReportOptions();
+  outcome.description = Describe(sources, scenario, spec.cooperative, m);
+  outcome.settings = SettingsOf(spec, scenario, runner, m);
+  if (m.sampling != nullptr) outcome.tcm_fallbacks = fusion::TcmFallbacks(*m.sampling);
+  return outcome;
+}
+
+}  // namespace codiff::pipeline

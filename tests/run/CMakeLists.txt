@@ -1,0 +1,2 @@
+codiff_test(sweep_test SOURCES sweep_test.cpp LIBS codiff_run)
+codiff_test(run_spec_test SOURCES run_spec_test.cpp LIBS codiff_run)
