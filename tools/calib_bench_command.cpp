@@ -14,6 +14,7 @@
 
 #include "pipeline/cooperative/calibration_study.h"
 #include "pipeline/frame_source.h"
+#include "sim/config_io.h"
 #include "sim/files.h"
 #include "sim/progress.h"
 #include "tools/commands.h"
@@ -37,7 +38,7 @@ struct CalibBenchFlags {
   std::string edge_similarity;
   int threads = 2;
   double delay_ms = 0;
-  std::string calibrate_at = "capture";
+  pipeline::calib::CalibrateAt calibrate_at = pipeline::calib::CalibrateAt::kCapture;
   std::string out;
 };
 
@@ -60,10 +61,11 @@ void RunCalibBench(const CalibBenchFlags& flags) {
   config.calibrate_at = flags.calibrate_at;
   pipeline::CalibrationStudy study(config, detector.get());
   std::string note = "per-frame Gaussian pose noise (ego included), ";
-  note += config.delay_frames == 0 ? std::string("no delay; ")
-                                   : "senders delayed " + std::to_string(config.delay_frames) +
-                                         " frames (" + std::to_string(100 * config.delay_frames) +
-                                         " ms), calibrated at " + config.calibrate_at + "; ";
+  note += config.delay_frames == 0
+              ? std::string("no delay; ")
+              : "senders delayed " + std::to_string(config.delay_frames) + " frames (" +
+                    std::to_string(100 * config.delay_frames) + " ms), calibrated at " +
+                    config::NameOf(config.calibrate_at) + "; ";
   for (const std::string& file : flags.scenarios) {
     sim::Scenario scenario = sim::LoadScenario(file);
     if (detector) pipeline::RequireKnownClasses(detector->config(), scenario, flags.weights);
@@ -126,7 +128,7 @@ void AddCalibBenchCommand(CLI::App* app) {
   cmd->add_option("--calibrate-at", flags->calibrate_at,
                   "with --delay: capture (against the ego's boxes of the senders' tick, carried "
                   "by its odometry) or arrival (against the ego's boxes of now)")
-      ->check(OneOf({"capture", "arrival"}));
+      ->transform(Named<pipeline::calib::CalibrateAt>());
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunCalibBench(*flags); });
 }

@@ -10,9 +10,9 @@ cd "$(dirname "$0")/.."
 
 # The edge: files that turn words into enums and registry entries (and back, for printing).
 EDGE=(
-  sim/config_io.h                    # EnumTable: YAML <-> enum
-  tools/flags.h                      # CLI11 <-> enum
-  pipeline/cooperative/methods.cpp   # the method registry: names -> entries
+  sim/config_io.h                   # EnumTable: YAML <-> enum
+  tools/flags.h                     # CLI11 <-> enum
+  pipeline/cooperative/methods.cpp  # the method registry: names -> entries
 )
 
 # "none" names both an aligner and the ego-only method (and unrelated settings such as a robust
@@ -42,7 +42,9 @@ for kind in aligner frame attack sampler method none; do
   words=${KINDS[$kind]}
   pattern="(==|!=)[[:space:]]*\"($words)\"|\"($words)\"[[:space:]]*(==|!=)"
   hits=$(grep -nE "$pattern" "${kept[@]}" || true)
-  if [[ $kind == none ]]; then hits=$(printf '%s\n' "$hits" | grep -iE 'method|aligner|\bm\b' || true); fi
+  if [[ $kind == none ]]; then
+    hits=$(printf '%s\n' "$hits" | grep -iE 'method|aligner|\bm\b' || true)
+  fi
   n=0
   [[ -n "$hits" ]] && n=$(printf '%s\n' "$hits" | wc -l)
   if [[ "${1:-}" != "--check" && -n "$hits" ]]; then printf '%s\n' "$hits"; fi

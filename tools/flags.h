@@ -21,6 +21,7 @@
 #include <string>
 #include <vector>
 
+#include "sim/config_io.h"
 #include "sim/error.h"
 
 namespace codiff::tools {
@@ -93,6 +94,24 @@ inline CLI::Validator OneOf(const std::vector<std::string>& allowed) {
           if (text == a) return "";
         }
         return "expected " + list + ", got '" + text + "'";
+      },
+      "{" + braces + "}");
+}
+
+/// A flag naming a value of an enum that has a config::EnumTable (sim/config_io.h), parsed here
+/// into the enum: "expected capture | arrival, got 'x'". Use with ->transform().
+template <class E>
+CLI::Validator Named() {
+  std::string braces;
+  for (const auto& [value, name] : config::EnumTable<E>::kNames) {
+    braces += (braces.empty() ? "" : ",") + std::string(name);
+  }
+  return CLI::Validator(
+      [](std::string& text) -> std::string {
+        const std::optional<E> value = config::EnumFromName<E>(text);
+        if (!value) return "expected " + config::EnumChoices<E>() + ", got '" + text + "'";
+        text = std::to_string(static_cast<int>(*value));  // CLI11 reads an enum as its number
+        return "";
       },
       "{" + braces + "}");
 }

@@ -115,9 +115,11 @@ std::vector<Study> Studies(const PaperFlags& f) {
         : std::vector<std::string>{"none",    "late",       "late-mc", "early",
                                    "fcooper", "fcooper-mc", "attfuse", "coalign",
                                    "v2vnet",  "v2xvit",     "codiff",  "codiff-base"};
+  using pipeline::calib::AlignerKind;
   main.sweep.base.cooperative.aligners =
-      q ? std::vector<std::string>{"none", "pcm"}
-        : std::vector<std::string>{"none", "pcm", "coalign", "roco"};
+      q ? std::vector<AlignerKind>{AlignerKind::kNone, AlignerKind::kPcm}
+        : std::vector<AlignerKind>{AlignerKind::kNone, AlignerKind::kPcm, AlignerKind::kCoAlign,
+                                   AlignerKind::kRoCo};
   studies.push_back(main);
   Study delay{"delay", "AP against delay at σ 0.2 (the paper's delay figure, DAIR-V2X)", base};
   delay.sweep.scenarios = scenarios(1);
@@ -128,7 +130,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
       q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff"}
         : std::vector<std::string>{"none",       "late",    "late-mc", "fcooper",
                                    "fcooper-mc", "attfuse", "v2xvit",  "codiff"};
-  delay.sweep.base.cooperative.aligners = {"pcm"};
+  delay.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
   studies.push_back(delay);
   // Not in the paper: a link of limited bandwidth (sim/channel.h). A message's age is its delay
   // plus its size over the bandwidth and a sender sends one at a time, so what sends most ages
@@ -143,7 +145,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
       q ? std::vector<std::string>{"none", "late", "fcooper"}
         : std::vector<std::string>{"none",    "late",    "late-mc", "early",
                                    "fcooper", "attfuse", "codiff",  "codiff-latent"};
-  link.sweep.base.cooperative.aligners = {"pcm"};
+  link.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
   for (const int mbps : q ? std::vector<int>{0, 100} : std::vector<int>{0, 1000, 100, 27}) {
     pipeline::SweepVariant v =
         variant(link, mbps == 0 ? "unlimited" : std::to_string(mbps) + "Mbps");
@@ -159,7 +161,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
       q ? std::vector<double>{0.8} : std::vector<double>{0.6, 0.8, 1.0};
   extreme.sweep.delays_ms = {400};
   extreme.sweep.base.cooperative.methods = delay.sweep.base.cooperative.methods;
-  extreme.sweep.base.cooperative.aligners = {"pcm"};
+  extreme.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
   studies.push_back(extreme);
   Study similarity{"similarity", "PCM's graph similarity terms", base};
   similarity.sweep.scenarios = scenarios(1);
@@ -168,8 +170,8 @@ std::vector<Study> Studies(const PaperFlags& f) {
       q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.8};
   similarity.sweep.delays_ms = {100};
   similarity.sweep.base.cooperative.methods = {"late", "codiff"};
-  similarity.sweep.base.cooperative.aligners = {"none",
-                                                "pcm"};  // none: the paper's row without matching
+  similarity.sweep.base.cooperative.aligners = {
+      AlignerKind::kNone, AlignerKind::kPcm};  // none: the paper's row without matching
   for (const char* terms : {"both", "edge", "distance", "nearest"}) {
     if (q && std::string(terms) != "both" && std::string(terms) != "nearest") continue;
     pipeline::SweepVariant v = variant(similarity, terms);
@@ -183,7 +185,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
       q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.6, 0.8};
   tau2.sweep.delays_ms = {100};
   tau2.sweep.base.cooperative.methods = {"codiff"};
-  tau2.sweep.base.cooperative.aligners = {"pcm"};
+  tau2.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
   for (const int metres : q ? std::vector<int>{2, 3} : std::vector<int>{1, 2, 3, 4}) {
     pipeline::SweepVariant v = variant(tau2, "tau2_" + std::to_string(metres));
     v.spec.cooperative.calibration.tau2 = metres;
@@ -195,7 +197,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
   sampler.sweep.base.cooperative.noise_levels = {0.4};
   sampler.sweep.delays_ms = {100};
   sampler.sweep.base.cooperative.methods = {"codiff", "codiff-base"};
-  sampler.sweep.base.cooperative.aligners = {"pcm"};
+  sampler.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
   for (const char* name : {"ddim", "ddpm"}) {
     for (const int k : q ? std::vector<int>{1, 4} : std::vector<int>{1, 2, 4, 8, 10}) {
       if (q && std::string(name) == "ddpm") continue;
@@ -220,7 +222,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
   condition.sweep.base.cooperative.noise_levels = {0.4};
   condition.sweep.delays_ms = {100};
   condition.sweep.base.cooperative.methods = {"codiff", "codiff-base"};
-  condition.sweep.base.cooperative.aligners = {"pcm"};
+  condition.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
   for (const char* mode : {"concat", "add", "none"}) {
     if (q && std::string(mode) == "add") continue;
     pipeline::SweepVariant v = variant(condition, mode);
@@ -243,7 +245,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
   attackers.sweep.base.cooperative.methods =
       q ? std::vector<std::string>{"none", "late", "attfuse", "codiff"}
         : main.sweep.base.cooperative.methods;
-  attackers.sweep.base.cooperative.aligners = {"pcm"};
+  attackers.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
   for (const Attack& a : kAttacks) {
     if (q && std::string(a.name) != "honest" && std::string(a.name) != "ghost5") continue;
     pipeline::SweepVariant v = variant(attackers, a.name);
@@ -257,6 +259,30 @@ std::vector<Study> Studies(const PaperFlags& f) {
 }
 
 std::string Stem(const std::string& path) { return pipeline::ScenarioStem(path); }
+
+// The tables name a cell as its report's rows do: method, aligner ("-": ego-only), σ.
+struct Cell {
+  std::string method, aligner;
+  double noise = 0;
+};
+
+// A cell's tally in `g`, or null.
+const pipeline::CellTally* CellOf(const SweepGroup& g, const Cell& cell) {
+  std::optional<pipeline::calib::AlignerKind> kind;
+  if (cell.aligner != "-") {
+    kind = config::ParseEnum<pipeline::calib::AlignerKind>(cell.aligner, "aligner");
+  }
+  return g.tally.Find(cell.method, kind, cell.noise);
+}
+
+// The sweep's aligners by name, as the tables print them.
+std::vector<std::string> AlignerNames(const pipeline::SweepConfig& sweep) {
+  std::vector<std::string> names;
+  for (const pipeline::calib::AlignerKind k : sweep.base.cooperative.aligners) {
+    names.emplace_back(config::NameOf(k));
+  }
+  return names;
+}
 
 const CooperativeRow* FindRow(const SweepGroup& g, const std::string& method,
                               const std::string& aligner, double noise) {
@@ -313,9 +339,9 @@ void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ost
   char ego_key[64];
   std::snprintf(ego_key, sizeof(ego_key), "none/- @ %g", last);
   for (const std::string& method : sweep.base.cooperative.methods) {
-    for (const std::string& aligner : sweep.base.cooperative.aligners) {
+    for (const std::string& aligner : AlignerNames(sweep)) {
       const std::string a = method == "none" ? "-" : aligner;
-      if (method == "none" && aligner != sweep.base.cooperative.aligners.front()) continue;
+      if (method == "none" && aligner != AlignerNames(sweep).front()) continue;
       md << "| " << CellName(method, a) << " | ";
       nlohmann::ordered_json cells = nlohmann::ordered_json::array();
       for (const double n : sweep.base.cooperative.noise_levels) {
@@ -365,26 +391,26 @@ void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ost
 
 // Cell `key`'s AP at `iou` in `g` minus cell `base_key`'s in `base`, paired on the same frames
 // (the variants of one sweep share their episodes); nullopt if either lacks its cell.
-std::optional<pipeline::ApInterval> PairedDifference(
-    const SweepGroup& g, const pipeline::CooperativeTally::CellKey& key, const SweepGroup& base,
-    const pipeline::CooperativeTally::CellKey& base_key, double iou) {
-  if (g.tally.cells.count(key) == 0 || base.tally.cells.count(base_key) == 0) return std::nullopt;
-  return pipeline::BootstrapAp(g.tally.cells.at(key), iou, g.options,
-                               &base.tally.cells.at(base_key));
+std::optional<pipeline::ApInterval> PairedDifference(const SweepGroup& g, const Cell& key,
+                                                     const SweepGroup& base, const Cell& base_key,
+                                                     double iou) {
+  const pipeline::CellTally *a = CellOf(g, key), *b = CellOf(base, base_key);
+  if (a == nullptr || b == nullptr) return std::nullopt;
+  return pipeline::BootstrapAp(a->frames, iou, g.options, &b->frames);
 }
 
 // (c): PCM x TCM at the highest noise, each against neither, paired on the same frames; a TCM
 // row also against the same aligner without the TCM (codiff-base, the TCM's own contribution).
 void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ordered_json* json) {
-  const pipeline::CooperativeTally::CellKey neither{"codiff-base", "none", noise};
-  if (g.tally.cells.count(neither) == 0) return;
+  const Cell neither{"codiff-base", "none", noise};
+  if (CellOf(g, neither) == nullptr) return;
   md << "| PCM | TCM | cell | AP@0.5 / AP@0.7 | − neither, AP@0.5 | − neither, AP@0.7 | − same "
         "without TCM, AP@0.5; AP@0.7 |\n"
         "|---|---|---|---|---|---|---|\n";
   const std::vector<std::pair<std::string, std::string>> cells{
       {"codiff", "pcm"}, {"codiff", "none"}, {"codiff-base", "pcm"}, {"codiff-base", "none"}};
   for (const auto& [method, aligner] : cells) {
-    const pipeline::CooperativeTally::CellKey key{method, aligner, noise};
+    const Cell key{method, aligner, noise};
     const std::optional<pipeline::ApInterval> d50 = PairedDifference(g, key, g, neither, 0.5);
     if (!d50) continue;
     const pipeline::ApInterval d70 = *PairedDifference(g, key, g, neither, 0.7);
@@ -399,7 +425,7 @@ void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ord
                                {"ap70_minus_neither", {d70.value, d70.low, d70.high}}};
     std::optional<pipeline::ApInterval> t50, t70;
     if (method == "codiff") {
-      const pipeline::CooperativeTally::CellKey without{"codiff-base", aligner, noise};
+      const Cell without{"codiff-base", aligner, noise};
       t50 = PairedDifference(g, key, g, without, 0.5);
       t70 = PairedDifference(g, key, g, without, 0.7);
     }
@@ -419,7 +445,7 @@ void PoseErrors(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::os
   md << "\n|---|";
   for (std::size_t i = 0; i < sweep.base.cooperative.noise_levels.size(); ++i) md << "---|";
   md << "\n";
-  for (const std::string& aligner : sweep.base.cooperative.aligners) {
+  for (const std::string& aligner : AlignerNames(sweep)) {
     md << "| " << aligner << " | ";
     for (const double n : sweep.base.cooperative.noise_levels) {
       const CooperativeRow* r = FindRow(g, "late", aligner, n);
@@ -436,9 +462,8 @@ void PoseErrors(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::os
 
 // (i): the ego's fusion work per frame and the message size, per method at the highest noise.
 void Costs(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream& md) {
-  const std::string aligner = sweep.base.cooperative.aligners.size() > 1
-                                  ? sweep.base.cooperative.aligners[1]
-                                  : sweep.base.cooperative.aligners[0];
+  const std::string aligner =
+      AlignerNames(sweep).size() > 1 ? AlignerNames(sweep)[1] : AlignerNames(sweep)[0];
   md << "| method (+ " << aligner
      << ") | fusion ms per ego-frame | Mbit per message |\n"
         "|---|---|---|\n";
@@ -505,8 +530,7 @@ void VariantTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& s
       std::optional<pipeline::ApInterval> d50, d70;
       if (g != nullptr && base != nullptr && !reference) {
         // Another variant's cell, or the first variant's without calibration.
-        const pipeline::CooperativeTally::CellKey key{method, row_aligner, last},
-            reference_key{method, aligner, last};
+        const Cell key{method, row_aligner, last}, reference_key{method, aligner, last};
         d50 = PairedDifference(*g, key, *base, reference_key, 0.5);
         d70 = PairedDifference(*g, key, *base, reference_key, 0.7);
       }
@@ -607,7 +631,7 @@ void BucketTable(const SweepGroup& g, const std::vector<std::string>& methods,
 void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
                  std::ostream& md, nlohmann::ordered_json* json) {
   const double noise = sweep.base.cooperative.noise_levels.front();
-  const std::string& aligner = sweep.base.cooperative.aligners.front();
+  const std::string aligner = AlignerNames(sweep).front();
   for (const std::string& scenario : sweep.scenarios) {
     const SweepGroup* honest = FindGroup(r, scenario, sweep.variants.front().name);
     md << "\n### " << Stem(scenario) << ", σ " << noise << ", " << sweep.delays_ms.front()
@@ -629,7 +653,7 @@ void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sw
         if (row == nullptr) continue;
         nlohmann::ordered_json cell{{"variant", v.name}, {"ap50", row->ap50}, {"ap70", row->ap70}};
         if (honest != nullptr && g != honest) {
-          const pipeline::CooperativeTally::CellKey key{method, a, noise};
+          const Cell key{method, a, noise};
           const auto d = PairedDifference(*g, key, *honest, key, 0.5);
           if (d) {
             cell["ap50_minus_honest"] = {d->value, d->low, d->high};
@@ -684,7 +708,7 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
   const std::string at = " at σ " + noise_text.str();
   const BucketSection bucket_sections[] = {
       {"main_by_distance",
-       "by distance from the ego" + at + " (+ " + main.sweep.base.cooperative.aligners.back() +
+       "by distance from the ego" + at + " (+ " + AlignerNames(main.sweep).back() +
            "; ego-only without)",
        &CooperativeRow::by_distance},
       {"main_by_occlusion",
@@ -698,9 +722,7 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
     for (const SweepGroup& g : mr.groups) {
       md << "\n### " << Stem(g.scenario) << "\n\n";
       BucketTable(g, main.sweep.base.cooperative.methods,
-                  main.sweep.base.cooperative.aligners.size() > 1
-                      ? "pcm"
-                      : main.sweep.base.cooperative.aligners[0],
+                  AlignerNames(main.sweep).size() > 1 ? "pcm" : AlignerNames(main.sweep)[0],
                   main.sweep.base.cooperative.noise_levels.back(), section.of, md, &rows);
     }
     (*json)[section.key] = rows;
@@ -786,7 +808,7 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
     for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
     md << "\n";
     for (const std::string& method : sweep.base.cooperative.methods) {
-      const std::string aligner = method == "none" ? "-" : sweep.base.cooperative.aligners[0];
+      const std::string aligner = method == "none" ? "-" : AlignerNames(sweep)[0];
       const CooperativeRow* reference = base ? FindRow(*base, method, aligner, noise) : nullptr;
       char size[32] = "–";
       if (reference != nullptr && method != "none") {
@@ -817,7 +839,7 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
       const SweepGroup* narrow = FindGroup(r, scenario, last);
       std::optional<pipeline::ApInterval> d50, d70;
       if (base != nullptr && narrow != nullptr) {
-        const pipeline::CooperativeTally::CellKey key{method, aligner, noise};
+        const Cell key{method, aligner, noise};
         d50 = PairedDifference(*narrow, key, *base, key, 0.5);
         d70 = PairedDifference(*narrow, key, *base, key, 0.7);
       }
@@ -842,7 +864,7 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
     std::vector<pipeline::PlotSeries> series;
     bool plotted = false;
     for (const std::string& method : sweep.base.cooperative.methods) {
-      const std::string aligner = method == "none" ? "-" : sweep.base.cooperative.aligners[0];
+      const std::string aligner = method == "none" ? "-" : AlignerNames(sweep)[0];
       pipeline::PlotSeries line{CellName(method, aligner), {}};
       for (const auto& [at, name] : xs) {
         const SweepGroup* g = FindGroup(r, scenario, name);
@@ -951,8 +973,7 @@ void AttackerSections(const Study& study, const pipeline::SweepResult& r, const 
     if (g == nullptr) continue;
     md << "\n### AP@0.5 / AP@0.7 by distance from the ego, " << Stem(scenario) << ", " << honest
        << ", σ " << study.sweep.base.cooperative.noise_levels.front() << "\n\n";
-    BucketTable(*g, study.sweep.base.cooperative.methods,
-                study.sweep.base.cooperative.aligners.front(),
+    BucketTable(*g, study.sweep.base.cooperative.methods, AlignerNames(study.sweep).front(),
                 study.sweep.base.cooperative.noise_levels.front(), &CooperativeRow::by_distance, md,
                 &distance);
   }

@@ -183,7 +183,9 @@ void AddRunCommand(CLI::App* app) {
                   "comma-separated, of " + pipeline::CooperativeMethodNames() +
                       " (pipeline/cooperative/methods.h)")
       ->delimiter(',');
-  cmd->add_option("--aligners", cooperative.aligners, "none, pcm, coalign, roco")->delimiter(',');
+  cmd->add_option("--aligners", cooperative.aligners, "none, pcm, coalign, roco")
+      ->delimiter(',')
+      ->transform(Named<pipeline::calib::AlignerKind>());
   cmd->add_option("--ego", cooperative.ego, "agent id of the ego (default 0)");
   cmd->add_option("--scan-every", spec.scan_every, "evaluate every N-th tick")
       ->check(IntAtLeast(1));
@@ -208,11 +210,11 @@ void AddRunCommand(CLI::App* app) {
                   "the frame a sender encodes its feature map in: ego (its sweep moved into the "
                   "ego's believed frame first, as OpenCOOD's proj_first; default) or sender (its "
                   "own, warped whole by the ego)")
-      ->check(OneOf({"ego", "sender"}));
+      ->transform(Named<pipeline::FeatureFrame>());
   cmd->add_option("--calibrate-at", cooperative.calibrate_at,
                   "delayed messages: capture (against the ego's boxes of their tick, carried "
                   "by its odometry; default) or arrival (against the ego's boxes of now)")
-      ->check(OneOf({"capture", "arrival"}));
+      ->transform(Named<pipeline::calib::CalibrateAt>());
   cmd->add_option("--defence", flags->defence,
                   "against faulty senders: off, reject (refuse contradicted senders), drop "
                   "(drop contradicted boxes and points), both (default)");

@@ -278,19 +278,20 @@ void RunTrain(const TrainFlags& flags) {
       "training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
       static_cast<long long>(tcm ? tcm_trainer->trained_parameters() : detector.parameter_count()),
       train.steps, train.batch_size, flags.scenarios.empty() ? "datasets" : "live simulation",
-      fusion ? (", " +
-                (tcm ? "TCM stage " + flags.tcm_stage + " (target " + config.tcm.target +
-                           ", noised from " + config.tcm.noised_from + ", condition " +
-                           config.tcm.condition + ", compression " +
-                           std::to_string(config.tcm.compression_rate) + ")"
-                     : "feature fusion " + flags.method) +
-                " with up to " + std::to_string(flags.sampling.max_senders) +
-                " senders (maps in the " + flags.sampling.feature_frame + "'s frame)" +
-                (flags.sampling.max_delay_frames > 0
-                     ? ", delays up to " + std::to_string(100 * flags.sampling.max_delay_frames) +
-                           " ms"
-                     : ""))
-                   .c_str()
+      fusion
+          ? (", " +
+             (tcm ? "TCM stage " + flags.tcm_stage + " (target " + config.tcm.target +
+                        ", noised from " + config.tcm.noised_from + ", condition " +
+                        config.tcm.condition + ", compression " +
+                        std::to_string(config.tcm.compression_rate) + ")"
+                  : "feature fusion " + flags.method) +
+             " with up to " + std::to_string(flags.sampling.max_senders) +
+             " senders (maps in the " + config::NameOf(flags.sampling.feature_frame) + "'s frame)" +
+             (flags.sampling.max_delay_frames > 0
+                  ? ", delays up to " + std::to_string(100 * flags.sampling.max_delay_frames) +
+                        " ms"
+                  : ""))
+                .c_str()
       : flags.fused ? ", fused sweeps (early fusion)"
                     : "",
       static_cast<long long>(flags.first_seed), init.empty() ? "" : ", starting from ",
@@ -400,7 +401,7 @@ void AddSamplingOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--feature-frame", flags->sampling.feature_frame,
                   "the frame each sender's sweep is encoded in: ego (moved by its believed pose "
                   "first, as codiff run's default) or sender (its own, warped)")
-      ->check(OneOf({"ego", "sender"}));
+      ->transform(Named<pipeline::FeatureFrame>());
   cmd->add_option_function<int>(
          "--delay-max", [flags](int ms) { flags->sampling.max_delay_frames = ms / 100; },
          "ms: each sender's message is of a tick k frames of 100 ms earlier, k uniform in "

@@ -38,7 +38,7 @@ sim::PlanarPose CarryToNow(const sim::PlanarPose& calibrated_at_d,
 }
 
 bool Calibrated(const Aligner& aligner, const AgentCalibration& calibration) {
-  return std::string(aligner.name()) != "none" && calibration.fallback == Fallback::kNone;
+  return Matches(aligner.kind()) && calibration.fallback == Fallback::kNone;
 }
 
 sim::PlanarPose PoseNow(const Aligner& aligner, const AgentCalibration& calibration,
@@ -122,7 +122,7 @@ namespace {
 class NoneAligner final : public Aligner {
  public:
   explicit NoneAligner(const CalibrationConfig& config) : config_(config) {}
-  const char* name() const override { return "none"; }
+  AlignerKind kind() const override { return AlignerKind::kNone; }
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
     const Stopwatch watch;
     CalibrationResult result = StartResult(messages, config_);
@@ -137,13 +137,19 @@ class NoneAligner final : public Aligner {
 
 }  // namespace
 
-std::unique_ptr<Aligner> MakeAligner(const std::string& name, const CalibrationConfig& config) {
-  config.Validate("aligner '" + name + "'");
-  if (name == "none") return std::make_unique<NoneAligner>(config);
-  if (name == "pcm") return MakePcmAligner(config);
-  if (name == "coalign") return MakeCoAlignAligner(config);
-  if (name == "roco") return MakeRoCoAligner(config);
-  throw MakeError("unknown aligner '", name, "' (expected none, pcm, coalign or roco)");
+std::unique_ptr<Aligner> MakeAligner(AlignerKind kind, const CalibrationConfig& config) {
+  config.Validate(std::string("aligner '") + config::NameOf(kind) + "'");
+  switch (kind) {
+    case AlignerKind::kNone:
+      return std::make_unique<NoneAligner>(config);
+    case AlignerKind::kPcm:
+      return MakePcmAligner(config);
+    case AlignerKind::kCoAlign:
+      return MakeCoAlignAligner(config);
+    case AlignerKind::kRoCo:
+      return MakeRoCoAligner(config);
+  }
+  throw MakeError("aligner: unknown kind ", static_cast<int>(kind));
 }
 
 }  // namespace codiff::pipeline::calib

@@ -16,9 +16,14 @@
 #include <vector>
 
 #include "pipeline/bev_box.h"
+#include "sim/config_io.h"
 #include "sim/world_state.h"
 
 namespace codiff::pipeline::calib {
+
+/// The aligners: received poses as they are, the paper's PCM, CoAlign-style and RoCo-style.
+/// Flags and files name them none | pcm | coalign | roco (config::EnumTable below).
+enum class AlignerKind { kNone, kPcm, kCoAlign, kRoCo };
 
 struct BoxMeasurement {
   Box3d box;  ///< in the sender's LiDAR frame (x forward, y left); metres, radians
@@ -101,7 +106,8 @@ class Aligner {
   Aligner(Aligner&&) = delete;
   Aligner& operator=(Aligner&&) = delete;
   virtual ~Aligner();
-  virtual const char* name() const = 0;
+  virtual AlignerKind kind() const = 0;
+  const char* name() const { return config::NameOf(kind()); }
 
   /// messages[0] is the ego's own (its pose defines the ego frame and is never changed); returns
   /// one AgentCalibration per message, in order. An invalid or unmatched sender falls back alone;
@@ -109,6 +115,11 @@ class Aligner {
   /// @throws codiff::Error if `messages` is empty.
   virtual CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const = 0;
 };
+
+/// When a delayed message is calibrated: at its capture tick d, against the ego's own boxes of d
+/// carried to now by the ego's odometry (CarryToNow; objects that moved in between do not bias
+/// it), or at its arrival, against the ego's boxes of now. Named capture | arrival.
+enum class CalibrateAt { kCapture, kArrival };
 
 /// Calibration of a delayed message at its capture tick d (robust to objects that moved while it
 /// travelled): the ego calibrates the sender's boxes of d against its own boxes of d, with its
@@ -135,8 +146,26 @@ sim::PlanarPose PoseNow(const Aligner& aligner, const AgentCalibration& calibrat
                         const sim::PlanarPose& ego_believed_t, const sim::PlanarPose& ego_true_d,
                         const sim::PlanarPose& ego_true_t);
 
-/// name: "none" | "pcm" | "coalign" | "roco".
-/// @throws codiff::Error on an unknown name or an invalid config.
-std::unique_ptr<Aligner> MakeAligner(const std::string& name, const CalibrationConfig& config);
+/// @throws codiff::Error on an invalid config.
+std::unique_ptr<Aligner> MakeAligner(AlignerKind kind, const CalibrationConfig& config);
+
+/// Whether `kind` matches boxes to calibrate (pcm, coalign, roco; not none).
+inline bool Matches(AlignerKind kind) { return kind != AlignerKind::kNone; }
 
 }  // namespace codiff::pipeline::calib
+
+template <>
+struct codiff::config::EnumTable<codiff::pipeline::calib::CalibrateAt> {
+  using At = codiff::pipeline::calib::CalibrateAt;
+  static constexpr std::array<std::pair<At, const char*>, 2> kNames{
+      {{At::kCapture, "capture"}, {At::kArrival, "arrival"}}};
+};
+
+template <>
+struct codiff::config::EnumTable<codiff::pipeline::calib::AlignerKind> {
+  using Kind = codiff::pipeline::calib::AlignerKind;
+  static constexpr std::array<std::pair<Kind, const char*>, 4> kNames{{{Kind::kNone, "none"},
+                                                                       {Kind::kPcm, "pcm"},
+                                                                       {Kind::kCoAlign, "coalign"},
+                                                                       {Kind::kRoCo, "roco"}}};
+};

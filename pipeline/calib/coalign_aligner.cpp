@@ -113,7 +113,7 @@ void ReportMatches(const std::vector<std::vector<Pose2d>>& boxes_e,
 class CoAlignAligner final : public Aligner {
  public:
   explicit CoAlignAligner(const CalibrationConfig& config) : config_(config) {}
-  const char* name() const override { return "coalign"; }
+  AlignerKind kind() const override { return AlignerKind::kCoAlign; }
 
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
     const Stopwatch watch;

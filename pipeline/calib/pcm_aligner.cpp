@@ -16,7 +16,7 @@ Similarity SimilarityTerms(const std::string& name) {
 class PcmAligner final : public Aligner {
  public:
   explicit PcmAligner(const CalibrationConfig& config) : config_(config) {}
-  const char* name() const override { return "pcm"; }
+  AlignerKind kind() const override { return AlignerKind::kPcm; }
 
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
     const BoxGraphConfig graph_config{

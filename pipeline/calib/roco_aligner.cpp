@@ -28,7 +28,7 @@ BoxMatches MatchByCardinality(const std::vector<Pose2d>& ego_boxes_e,
 class RoCoAligner final : public Aligner {
  public:
   explicit RoCoAligner(const CalibrationConfig& config) : config_(config) {}
-  const char* name() const override { return "roco"; }
+  AlignerKind kind() const override { return AlignerKind::kRoCo; }
 
   CalibrationResult Calibrate(const std::vector<AgentMessage>& messages) const override {
     return MatchAndSolve(

@@ -24,8 +24,8 @@ constexpr double kDeg = 180.0 / M_PI;
 
 CalibrationStudy::CalibrationStudy(const CalibrationStudyConfig& config, const Detector* detector)
     : config_(config), detector_(detector) {
-  for (const std::string& name : config.aligners) {
-    aligners_[name] = calib::MakeAligner(name, config.calibration);
+  for (const calib::AlignerKind kind : config.aligners) {
+    aligners_[config::NameOf(kind)] = calib::MakeAligner(kind, config.calibration);
   }
 }
 
@@ -91,7 +91,8 @@ void CalibrationStudy::Process(const std::string& scenario, const CooperativeFra
       if (s.agent == now[a].agent) sent.push_back(&s);
     }
   }
-  if (config_.delay_frames == 0 || config_.calibrate_at != "capture") ego_then = nullptr;
+  if (config_.delay_frames == 0 || config_.calibrate_at != calib::CalibrateAt::kCapture)
+    ego_then = nullptr;
   Study(scenario, 0, sent, ego_then);
   if (detector_ != nullptr) Study(scenario, 1, sent, ego_then);
 }

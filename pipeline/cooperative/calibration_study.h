@@ -24,7 +24,8 @@ namespace codiff::pipeline {
 
 struct CalibrationStudyConfig {
   std::vector<double> sigmas{0.2, 0.4, 0.6, 0.8, 1.0};  ///< σt m = σr deg, Gaussian, per frame
-  std::vector<std::string> aligners{"none", "pcm", "coalign", "roco"};
+  std::vector<calib::AlignerKind> aligners{calib::AlignerKind::kNone, calib::AlignerKind::kPcm,
+                                           calib::AlignerKind::kCoAlign, calib::AlignerKind::kRoCo};
   double jitter_m = 0.15;   ///< "gt" boxes: centre noise per axis (1 σ)
   double jitter_deg = 1.5;  ///< "gt" boxes: heading noise (1 σ)
   int min_points = 5;       ///< a box is sent when the sender has this many points on it
@@ -33,7 +34,7 @@ struct CalibrationStudyConfig {
   int delay_frames = 0;  ///< the senders' messages are of tick t - delay_frames
   /// With a delay: "capture" calibrates against the ego's boxes of t - k and carries the result
   /// by the ego's odometry (calib::CarryToNow), "arrival" against the ego's boxes of t.
-  std::string calibrate_at = "capture";
+  calib::CalibrateAt calibrate_at = calib::CalibrateAt::kCapture;
   calib::CalibrationConfig calibration;
 };
 

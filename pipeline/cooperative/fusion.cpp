@@ -240,15 +240,16 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
       t.intensity = std::move(current.intensity);
       const calib::Pose2d X_true = calib::Between(world_ego, calib::FromPlanarPose(now.lidar));
       t.x_m = X_true.x, t.y_m = X_true.y, t.yaw = X_true.theta;
-      if (sampling.feature_frame == "ego") MoveIntoEgoFrame(&t.x, &t.y, &t.x_m, &t.y_m, &t.yaw);
+      if (sampling.feature_frame == FeatureFrame::kEgo)
+        MoveIntoEgoFrame(&t.x, &t.y, &t.x_m, &t.y_m, &t.yaw);
     }
     // Drawn for every sender, so that the streams do not depend on the frame.
     const bool calibrated = rng.Uniform() < sampling.calibrated_share;
-    sender.pose_confirmed = sampling.feature_frame == "ego" && calibrated;
+    sender.pose_confirmed = sampling.feature_frame == FeatureFrame::kEgo && calibrated;
     const calib::Pose2d residual{sampling.residual_sigma * rng.Gaussian(),
                                  sampling.residual_sigma * rng.Gaussian(),
                                  sampling.residual_sigma * M_PI / 180.0 * rng.Gaussian()};
-    if (sampling.feature_frame == "ego") {
+    if (sampling.feature_frame == FeatureFrame::kEgo) {
       const calib::Pose2d X_e_M_believed{sender.x_m, sender.y_m, sender.yaw};
       MoveIntoEgoFrame(&sender.x, &sender.y, &sender.x_m, &sender.y_m, &sender.yaw);
       if (calibrated) {

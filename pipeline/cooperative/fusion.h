@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "lidar/point_cloud.h"
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/frames.h"
 #include "pipeline/messages.h"
@@ -101,10 +102,10 @@ struct CooperativeSampling {
   /// Also give every sender its sweep of tick t with the true pose (DetectorSample::Sender::
   /// truth): the TCM's testbed-only target.
   bool truth = false;
-  /// The frame each sender's sweep is given in, as CooperativeConfig::feature_frame: "ego" moves
+  /// The frame each sender's sweep is given in, as CooperativeConfig::feature_frame: ego moves
   /// it into the ego's frame with its pose (believed, or true for the truth sweep) and gives the
-  /// identity as that pose; "sender" keeps it in the sender's G with the pose to warp by.
-  std::string feature_frame = "ego";
+  /// identity as that pose; sender keeps it in the sender's G with the pose to warp by.
+  FeatureFrame feature_frame = FeatureFrame::kEgo;
   /// With "ego": the share of senders placed as a calibrating aligner would place them (their
   /// map warped to where the true pose puts it, up to a Gaussian residual of residual_sigma m =
   /// degrees); the others at the believed pose, unwarped. At run time an aligner's correction

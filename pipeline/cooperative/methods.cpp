@@ -14,22 +14,29 @@ MethodInfo Method(std::string name, MessageKind message, std::string summary, bo
   return m;
 }
 
+MethodInfo Compensating(MethodInfo m) {
+  m.compensates_motion = true;
+  return m;
+}
+
 }  // namespace
 
 const std::vector<MethodInfo>& CooperativeMethods() {
   static const std::vector<MethodInfo> kMethods{
       Method("none", MessageKind::kNothing, "ego-only: nothing received"),
       Method("late", MessageKind::kBoxes, "boxes placed with the believed poses, one rotated NMS"),
-      Method("late-mc", MessageKind::kBoxes,
-             "late with each delayed sender's boxes moved to now by their velocity between its "
-             "last two messages (box-level motion compensation, standing in for CoBEVFlow)"),
+      Compensating(
+          Method("late-mc", MessageKind::kBoxes,
+                 "late with each delayed sender's boxes moved to now by their velocity between its "
+                 "last two messages (box-level motion compensation, standing in for CoBEVFlow)")),
       Method("early", MessageKind::kPoints, "received sweeps merged, one detector pass"),
       Method("fcooper", MessageKind::kFeatures, "warped BEV maps, element-wise max (F-Cooper)"),
-      Method("fcooper-mc", MessageKind::kFeatures,
-             "fcooper with each delayed sender's moving objects moved to now on its map: the "
-             "cells of each box, by late-mc's velocities (feature-level motion compensation, "
-             "standing in for CoBEVFlow)",
-             /*learnt=*/false, /*weights_of=*/"fcooper"),
+      Compensating(
+          Method("fcooper-mc", MessageKind::kFeatures,
+                 "fcooper with each delayed sender's moving objects moved to now on its map: the "
+                 "cells of each box, by late-mc's velocities (feature-level motion compensation, "
+                 "standing in for CoBEVFlow)",
+                 /*learnt=*/false, /*weights_of=*/"fcooper")),
       Method("attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"),
       Method("coalign", MessageKind::kFeatures,
              "warped maps of every backbone scale, element-wise max (CoAlign's fusion)"),

@@ -30,9 +30,16 @@
 #include <string>
 #include <vector>
 
+#include "sim/config_io.h"
+
 namespace codiff::pipeline {
 
 enum class MessageKind { kNothing, kBoxes, kPoints, kFeatures };
+
+/// The frame a sender encodes its feature map in: the ego's (its sweep moved into the ego's
+/// believed frame first, OpenCOOD's proj_first) or its own (warped whole by the ego). Named
+/// ego | sender.
+enum class FeatureFrame { kEgo, kSender };
 
 struct MethodInfo {
   std::string name;
@@ -42,6 +49,9 @@ struct MethodInfo {
   bool learnt = false;
   /// The method whose weights it runs on, when not its own (an ablation of that method).
   std::string weights_of;
+  /// Each delayed sender's content is moved to now by its objects' velocities between its last
+  /// two messages (late-mc's boxes, fcooper-mc's map cells).
+  bool compensates_motion = false;
   /// The name its weights say they were trained for: weights_of, or its own.
   const std::string& trained_for() const { return weights_of.empty() ? name : weights_of; }
 };
@@ -62,3 +72,10 @@ constexpr std::int64_t kBitsPerBox = 11 * 32;
 constexpr std::int64_t kBitsPerPoint = 4 * 32;
 
 }  // namespace codiff::pipeline
+
+template <>
+struct codiff::config::EnumTable<codiff::pipeline::FeatureFrame> {
+  using Frame = codiff::pipeline::FeatureFrame;
+  static constexpr std::array<std::pair<Frame, const char*>, 2> kNames{
+      {{Frame::kEgo, "ego"}, {Frame::kSender, "sender"}}};
+};

@@ -41,10 +41,6 @@ double MaxSweepPoints(const sim::Scenario& scenario) {
 
 }  // namespace
 
-bool CooperativeRunner::LinkGroup::Has(const std::string& method) const {
-  return std::find(methods.begin(), methods.end(), method) != methods.end();
-}
-
 std::vector<std::string> CooperativeRunner::LinkGroup::FeatureMethods() const {
   std::vector<std::string> out;
   for (const std::string& m : methods) {
@@ -102,8 +98,9 @@ std::vector<CooperativeRunner::LinkGroup> CooperativeRunner::LinkGroupsOf(
     }
   }
   if (groups.empty()) return {all};  // ego-only: nothing is sent
-  if (std::count(config.methods.begin(), config.methods.end(), "none") > 0) {
-    groups.front().methods.insert(groups.front().methods.begin(), "none");
+  // Ego-only receives nothing: it goes with the first group.
+  for (auto m = config.methods.rbegin(); m != config.methods.rend(); ++m) {
+    if (!Receives(*m)) groups.front().methods.insert(groups.front().methods.begin(), *m);
   }
   return groups;
 }
@@ -119,13 +116,11 @@ void CooperativeConfig::Validate(const std::string& source) const {
     require(std::count(methods.begin(), methods.begin() + i, methods[i]) == 0, "methods",
             "each method once, got '" + methods[i] + "' twice");
   }
-  require(!aligners.empty(), "aligners", "at least one of none, pcm, coalign, roco");
+  require(!aligners.empty(), "aligners",
+          "at least one of " + config::EnumChoices<calib::AlignerKind>());
   for (std::size_t i = 0; i < aligners.size(); ++i) {
-    const std::string& a = aligners[i];
-    require(a == "none" || a == "pcm" || a == "coalign" || a == "roco", "aligners",
-            "none, pcm, coalign or roco, got '" + a + "'");
     require(std::count(aligners.begin(), aligners.begin() + i, aligners[i]) == 0, "aligners",
-            "each aligner once, got '" + aligners[i] + "' twice");
+            std::string("each aligner once, got '") + config::NameOf(aligners[i]) + "' twice");
   }
   require(!noise_levels.empty(), "noise", "at least one level");
   for (std::size_t i = 0; i < noise_levels.size(); ++i) {
@@ -137,10 +132,6 @@ void CooperativeConfig::Validate(const std::string& source) const {
             "each level once, got " + config::FormatDouble(n) + " twice");
   }
   require(early_max_pillars >= 1, "early_max_pillars", ">= 1");
-  require(calibrate_at == "capture" || calibrate_at == "arrival", "calibrate_at",
-          "capture | arrival, got '" + calibrate_at + "'");
-  require(feature_frame == "ego" || feature_frame == "sender", "feature_frame",
-          "ego | sender, got '" + feature_frame + "'");
   calibration.Validate(source);
   defence.Validate(source);
 }
@@ -164,9 +155,10 @@ CooperativeRunner::CooperativeRunner(const Detector& detector, const sim::Scenar
                       "' has learnt fusion layers and needs weights trained for it");
     }
   }
-  for (const std::string& name : config.aligners) {
-    aligners_[name] = calib::MakeAligner(name, config.calibration);  // throws on unknown names
+  for (const calib::AlignerKind kind : config.aligners) {
+    aligners_[kind] = calib::MakeAligner(kind, config.calibration);
   }
+  tally_.noise_levels = config.noise_levels;
   for (const auto& [method, weights] : feature_) {
     const MethodInfo* info = FindCooperativeMethod(method);
     if (info == nullptr || info->message != MessageKind::kFeatures || weights == nullptr) {
@@ -204,21 +196,25 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   Forget();
   if (history_only) return;  // what delayed messages will carry; not evaluated
   const Tick tick = PrepareTick();
-  for (const double noise : config_.noise_levels) RunLevel(noise, tick);
+  for (std::size_t i = 0; i < config_.noise_levels.size(); ++i) {
+    RunLevel(static_cast<int>(i), tick);
+  }
   ++tally_.frames;
 }
 
 // With a link model each group of methods receives its own messages (their ages differ).
-void CooperativeRunner::RunLevel(double noise, const Tick& tick) {
+void CooperativeRunner::RunLevel(int noise_index, const Tick& tick) {
   for (const LinkGroup& group : link_groups_) {
-    Level level = Receive(noise, tick, group);
-    if (group.Has("none")) Score({"none", "-", noise}, level, *tick.ego_boxes);
+    Level level = Receive(noise_index, tick, group);
+    for (const std::string& method : group.methods) {
+      if (!Receives(method)) Score({method, std::nullopt, noise_index}, level, *tick.ego_boxes);
+    }
     if (!WantsMessages()) return;
-    for (const auto& [aligner_name, aligner] : aligners_) {
-      Calibrate(aligner_name, *aligner, &level);
-      Place(aligner_name, &level);
+    for (const auto& [kind, aligner] : aligners_) {
+      Calibrate(*aligner, &level);
+      Place(kind, &level);
       for (const std::string& method : group.methods) {
-        if (method != "none") Fuse(method, aligner_name, level);
+        if (Receives(method)) Fuse(*FindCooperativeMethod(method), kind, level);
       }
     }
   }
@@ -232,7 +228,7 @@ void CooperativeRunner::Perceive(const CooperativeFrame& frame) {
   auto& detected = detections_[frame.tick];
   for (const AgentFrame& agent : frame.agents) {
     const double height = SensorHeight(agent);
-    const bool own_map = config_.feature_frame == "sender" || agent.id == config_.ego;
+    const bool own_map = config_.feature_frame == FeatureFrame::kSender || agent.id == config_.ego;
     if (!WantsFeatures() || !own_map) {
       detected[agent.id] = detector_.DetectInLidarFrame(agent.cloud, height);
       continue;
@@ -303,15 +299,17 @@ CooperativeRunner::Tick CooperativeRunner::PrepareTick() const {
 // Receive: the messages the channel delivers at this noise level with what their senders put in
 // them (boxes, sweep, feature maps, each as attacked); the defence's first stage refuses some
 // where they enter, before any aligner sees them.
-CooperativeRunner::Level CooperativeRunner::Receive(double noise, const Tick& tick,
+CooperativeRunner::Level CooperativeRunner::Receive(int noise_index, const Tick& tick,
                                                     const LinkGroup& group) {
   const CooperativeFrame& now = history_.Latest();
   const AgentFrame& ego = *tick.ego;
+  const double noise = config_.noise_levels[static_cast<std::size_t>(noise_index)];
   sim::ChannelConfig channel_config = scenario_.channel;
   channel_config.sigma_t = noise;
   channel_config.sigma_r = noise;
   const sim::Channel channel(channel_config);
   Level level;
+  level.noise_index = noise_index;
   level.noise = noise;
   level.tick = &tick;
   level.group = &group;
@@ -393,7 +391,7 @@ void CooperativeRunner::EncodeMaps(const Level& level, Sender* sender) const {
   if (!WantsFeatures()) return;
   const Message& m = *sender->message;
   const std::int64_t sent_at = history_.Latest().tick - m.transmission.delay_frames;
-  const bool ego_frame = config_.feature_frame == "ego";
+  const bool ego_frame = config_.feature_frame == FeatureFrame::kEgo;
   DetectorSample sample;
   if (ego_frame) {
     const auto then = level.ego_then.find(sent_at);
@@ -429,15 +427,14 @@ void CooperativeRunner::EncodeMaps(const Level& level, Sender* sender) const {
 // in groups by the tick they captured their message: a delayed group against the ego's own boxes
 // and believed pose of that tick, the result carried to now by the ego's odometry
 // (calibrate_at "capture"; "arrival" calibrates everyone against the ego's boxes of now).
-void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner& aligner,
-                                  Level* level) {
+void CooperativeRunner::Calibrate(const calib::Aligner& aligner, Level* level) {
   const Tick& tick = *level->tick;
   const std::int64_t now = history_.Latest().tick;
   std::map<std::int64_t, std::vector<std::size_t>> groups;  // capture tick -> senders
   for (std::size_t k = 0; k < level->senders.size(); ++k) {
     const std::int64_t captured = now - ClaimedAge(*level->senders[k].message);
-    const bool at_capture = config_.calibrate_at == "capture" && captured != now &&
-                            level->ego_then.count(captured) != 0;
+    const bool at_capture = config_.calibrate_at == calib::CalibrateAt::kCapture &&
+                            captured != now && level->ego_then.count(captured) != 0;
     groups[at_capture ? captured : now].push_back(k);
   }
   PoseErrors errors;  // of this group's senders: every method of the group reports them
@@ -470,14 +467,16 @@ void CooperativeRunner::Calibrate(const std::string& name, const calib::Aligner&
     s.placement.reset();                                     // this aligner's Place decides
     if (!s.attacked()) CountPoseErrors(*level, s, &errors);  // calibration quality: honest only
   }
-  for (const CellKey& cell : ReceivingCells(name, *level)) tally_.pose_errors[cell].Add(errors);
+  for (const CellKey& cell : ReceivingCells(aligner.kind(), *level)) {
+    tally_.cells[cell].pose_errors.Add(errors);
+  }
 }
 
-std::vector<CooperativeRunner::CellKey> CooperativeRunner::ReceivingCells(
-    const std::string& aligner, const Level& level) const {
+std::vector<CellKey> CooperativeRunner::ReceivingCells(calib::AlignerKind aligner,
+                                                       const Level& level) const {
   std::vector<CellKey> cells;
   for (const std::string& method : level.group->methods) {
-    if (method != "none") cells.emplace_back(method, aligner, level.noise);
+    if (Receives(method)) cells.push_back({method, aligner, level.noise_index});
   }
   return cells;
 }
@@ -485,7 +484,7 @@ std::vector<CooperativeRunner::CellKey> CooperativeRunner::ReceivingCells(
 // Place: the defence's second stage judges each sender at its calibrated pose against the ego's
 // free space of the tick it was calibrated at (Sender::evidence), and gives the pose to place it
 // with now and the boxes and points it keeps.
-void CooperativeRunner::Place(const std::string& aligner, Level* level) {
+void CooperativeRunner::Place(calib::AlignerKind aligner, Level* level) {
   DefenceStats stats;  // of this group's messages: every method of the group reports them
   for (const auto& [attacked, reason] : level->refused) stats.Count(attacked, reason);
   for (Sender& s : level->senders) {
@@ -509,7 +508,7 @@ void CooperativeRunner::Place(const std::string& aligner, Level* level) {
     stats.Count(s.attacked(), v.reason);
     s.placement = std::move(v);
   }
-  for (const CellKey& cell : ReceivingCells(aligner, *level)) tally_.defence[cell].Add(stats);
+  for (const CellKey& cell : ReceivingCells(aligner, *level)) tally_.cells[cell].defence.Add(stats);
 }
 
 const FreeSpaceMap& CooperativeRunner::EgoFreeSpace(std::int64_t tick) {
@@ -527,16 +526,25 @@ const FreeSpaceMap& CooperativeRunner::EgoFreeSpace(std::int64_t tick) {
 }
 
 // Fuse with one method over the placed senders, then score.
-void CooperativeRunner::Fuse(const std::string& method, const std::string& aligner,
+void CooperativeRunner::Fuse(const MethodInfo& method, calib::AlignerKind aligner,
                              const Level& level) {
-  const CellKey cell{method, aligner, level.noise};
-  CellCost& cost = tally_.costs[cell];
+  const CellKey cell{method.name, aligner, level.noise_index};
+  CellCost& cost = tally_.cells[cell].cost;
   const Stopwatch watch;
-  const std::vector<Detection> boxes =
-      method == "late"      ? FuseLate(level, /*compensate=*/false, &cost)
-      : method == "late-mc" ? FuseLate(level, /*compensate=*/true, &cost)
-      : method == "early"   ? FuseEarly(level, &cost)
-                            : FuseFeatures(method, aligner, level, &cost);
+  std::vector<Detection> boxes;
+  switch (method.message) {
+    case MessageKind::kBoxes:
+      boxes = FuseLate(level, method.compensates_motion, &cost);
+      break;
+    case MessageKind::kPoints:
+      boxes = FuseEarly(level, &cost);
+      break;
+    case MessageKind::kFeatures:
+      boxes = FuseFeatures(method, aligner, level, &cost);
+      break;
+    case MessageKind::kNothing:
+      throw MakeError("cooperative run: '", method.name, "' fuses nothing it receives");
+  }
   cost.milliseconds += watch.Milliseconds();
   ++cost.frames;
   Score(cell, level, boxes);
@@ -586,7 +594,9 @@ std::int64_t CooperativeRunner::ClaimedAge(const Message& m) const {
 }
 
 int CooperativeRunner::HistoryTicks() const {
-  const bool compensates = Wants("late-mc") || Wants("fcooper-mc");
+  const bool compensates = std::any_of(
+      config_.methods.begin(), config_.methods.end(),
+      [](const std::string& m) { return FindCooperativeMethod(m)->compensates_motion; });
   const sim::Channel channel(scenario_.channel);
   int oldest = channel.MaxAgeFrames();
   for (const LinkGroup& g : link_groups_) {
@@ -615,9 +625,10 @@ std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost
 
 // Warp, fuse, heads (pipeline/fusion/intermediate.h). A feature map cannot be screened box by
 // box: it is fused whole or not at all.
-std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method,
-                                                       const std::string& aligner,
+std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
+                                                       calib::AlignerKind aligner,
                                                        const Level& level, CellCost* cost) {
+  const std::string& method = info.name;
   std::vector<fusion::PlacedMap> maps;
   std::vector<const Message*> senders;
   std::vector<fusion::FeatureMap> moved;  // fcooper-mc's maps, their moving objects moved to now
@@ -625,7 +636,7 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const std::string& method
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
     const fusion::FeatureMap* map = &s.maps.at(method);
-    if (method == "fcooper-mc" && ClaimedAge(*s.message) > 0) {
+    if (info.compensates_motion && ClaimedAge(*s.message) > 0) {
       const std::vector<Detection>& then = s.placement->screening.boxes;
       const std::vector<Detection> now = Compensated(s);  // index by index
       // The boxes are in the sender's L, the map in its own frame M.
@@ -688,7 +699,7 @@ void CooperativeRunner::Score(const CellKey& cell, const Level& level,
       tick.own_vehicle ? DropOwnVehicle(boxes, *tick.own_vehicle) : boxes;
   for (const Detection& d : kept) f.detections.push_back({d.box, d.score});
   f.ground_truth = tick.truth;
-  tally_.cells[cell].push_back(std::move(f));
+  tally_.cells[cell].frames.push_back(std::move(f));
 }
 
 const Detector& CooperativeRunner::FeatureDetector(const std::string& method) const {
@@ -696,13 +707,12 @@ const Detector& CooperativeRunner::FeatureDetector(const std::string& method) co
   return it == feature_.end() ? detector_ : *it->second;
 }
 
-bool CooperativeRunner::Wants(const char* method) const {
-  return std::find(config_.methods.begin(), config_.methods.end(), method) != config_.methods.end();
+bool CooperativeRunner::Receives(const std::string& method) {
+  return FindCooperativeMethod(method)->message != MessageKind::kNothing;
 }
 
 bool CooperativeRunner::WantsMessages() const {
-  return std::any_of(config_.methods.begin(), config_.methods.end(),
-                     [](const std::string& m) { return m != "none"; });
+  return std::any_of(config_.methods.begin(), config_.methods.end(), Receives);
 }
 
 void CooperativeRunner::CountPoseErrors(const Level& level, const Sender& sender,

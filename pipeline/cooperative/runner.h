@@ -39,7 +39,7 @@ namespace codiff::pipeline {
 
 struct CooperativeConfig {
   std::vector<std::string> methods{"none", "late", "early"};  ///< pipeline/cooperative/methods.h
-  std::vector<std::string> aligners{"none", "pcm"};           ///< none | pcm | coalign | roco
+  std::vector<calib::AlignerKind> aligners{calib::AlignerKind::kNone, calib::AlignerKind::kPcm};
   std::vector<double> noise_levels{0.0, 0.2,
                                    0.4};  ///< σt (m) = σr (degrees), as the paper's tables
   int ego = 0;                            ///< agent id of the ego
@@ -47,25 +47,24 @@ struct CooperativeConfig {
       48000;  ///< pillar cap of the union when the single-sweep detector runs it
   calib::CalibrationConfig calibration;
   DefenceConfig defence;  ///< against faulty and adversarial senders (policy off: none)
-  /// When a delayed message is calibrated: "capture" against the ego's own boxes of the tick it
-  /// was captured, carried to now by the ego's odometry (calib::CarryToNow; objects that moved
-  /// in between do not bias it), or "arrival" against the ego's boxes of now.
-  std::string calibrate_at = "capture";
-  /// The frame a sender encodes its feature map in. "ego" (OpenCOOD's proj_first): it moves its
+  /// When a delayed message is calibrated (calib::CalibrateAt).
+  calib::CalibrateAt calibrate_at = calib::CalibrateAt::kCapture;
+  /// The frame a sender encodes its feature map in. ego (OpenCOOD's proj_first): it moves its
   /// sweep into the ego's frame of the capture tick, as it believes it from its own noisy pose
   /// and the pose the ego broadcast, before its encoder runs; the ego then warps only by what
-  /// calibration and its own motion since capture change. "sender": the map of its own frame,
+  /// calibration and its own motion since capture change. sender: the map of its own frame,
   /// warped by the whole relative pose. A map's channels hold the box offsets and headings its
   /// 1×1 heads decode in the axes the map was encoded in; a warp rotates where a cell is, not
   /// what it says, so with "sender" whatever only a partner sees decodes with the partner's
   /// heading and sub-cell offsets (docs/cooperative.md measures it).
-  std::string feature_frame = "ego";
+  FeatureFrame feature_frame = FeatureFrame::kEgo;
   /// @throws codiff::Error naming the field.
   void Validate(const std::string& source) const;
 };
 
 struct CooperativeRow {
-  std::string method, aligner;
+  CellKey cell;                 ///< the tally's cell it reports
+  std::string method, aligner;  ///< as printed: the aligner "-" for ego-only
   double noise = 0.0;
   double ap30 = 0, ap50 = 0, ap70 = 0;
   std::int64_t ground_truth = 0;
@@ -159,8 +158,6 @@ class CooperativeRunner {
   EvalOptions ReportOptions() const;
 
  private:
-  using CellKey = CooperativeTally::CellKey;
-  using CellCost = CooperativeTally::CellCost;
   /// What the ego knows of the current tick, whatever the noise level.
   struct Tick {
     const AgentFrame* ego = nullptr;
@@ -198,14 +195,14 @@ class CooperativeRunner {
   /// grouped by what their messages weigh: boxes, points, each size of feature map.
   struct LinkGroup {
     std::string name;                          ///< "all", "boxes", "points" or "features N" (bits)
-    std::vector<std::string> methods;          ///< config order; "none" goes with the first group
+    std::vector<std::string> methods;          ///< config order; ego-only goes with the first group
     MessageKind kind = MessageKind::kNothing;  ///< kNothing: "all"
     double max_bits = 0;  ///< the largest message of any agent (a feature group's: every map)
-    bool Has(const std::string& method) const;
     std::vector<std::string> FeatureMethods() const;  ///< of the runner's, in the group
   };
   /// One noise level of the current tick, as one link group receives it.
   struct Level {
+    int noise_index = 0;  ///< into config_.noise_levels
     double noise = 0;
     const Tick* tick = nullptr;
     const LinkGroup* group = nullptr;
@@ -227,8 +224,8 @@ class CooperativeRunner {
   void Perceive(const CooperativeFrame& frame);
   void Forget();
   Tick PrepareTick() const;
-  void RunLevel(double noise, const Tick& tick);
-  Level Receive(double noise, const Tick& tick, const LinkGroup& group);
+  void RunLevel(int noise_index, const Tick& tick);
+  Level Receive(int noise_index, const Tick& tick, const LinkGroup& group);
   sim::MessageSize SizeOf(const LinkGroup& group, int sender) const;
   /// `config`, once it passed CooperativeConfig::Validate (@throws codiff::Error otherwise).
   static const CooperativeConfig& Validated(const CooperativeConfig& config);
@@ -238,15 +235,15 @@ class CooperativeRunner {
                                              const sim::Scenario& scenario,
                                              const CooperativeConfig& config);
   void EncodeMaps(const Level& level, Sender* sender) const;
-  void Calibrate(const std::string& name, const calib::Aligner& aligner, Level* level);
-  void Place(const std::string& aligner, Level* level);
-  /// The cells of the level's group that receive messages (its methods but "none") at `aligner`:
-  /// where Calibrate and Place count the group's pose errors and defence.
-  std::vector<CellKey> ReceivingCells(const std::string& aligner, const Level& level) const;
+  void Calibrate(const calib::Aligner& aligner, Level* level);
+  void Place(calib::AlignerKind aligner, Level* level);
+  /// The cells of the level's group that receive messages (its methods but ego-only) at
+  /// `aligner`: where Calibrate and Place count the group's pose errors and defence.
+  std::vector<CellKey> ReceivingCells(calib::AlignerKind aligner, const Level& level) const;
   /// The ego's free space at `tick`, from its sweep then; built when a message first needs it,
   /// kept while the history holds the tick. @throws codiff::Error when the history lacks it.
   const FreeSpaceMap& EgoFreeSpace(std::int64_t tick);
-  void Fuse(const std::string& method, const std::string& aligner, const Level& level);
+  void Fuse(const MethodInfo& method, calib::AlignerKind aligner, const Level& level);
   std::vector<Detection> FuseLate(const Level& level, bool compensate, CellCost* cost) const;
   std::vector<Detection> Compensated(const Sender& sender) const;
   /// How many frames old the ego takes a message to be: now minus its stamp, what the message
@@ -257,7 +254,7 @@ class CooperativeRunner {
   /// reports.
   std::int64_t ClaimedAge(const Message& m) const;
   std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
-  std::vector<Detection> FuseFeatures(const std::string& method, const std::string& aligner,
+  std::vector<Detection> FuseFeatures(const MethodInfo& method, calib::AlignerKind aligner,
                                       const Level& level, CellCost* cost);
   void CountMessage(const Message& m, double bits, CellCost* cost) const;
   void Score(const CellKey& cell, const Level& level, const std::vector<Detection>& boxes);
@@ -265,7 +262,8 @@ class CooperativeRunner {
   void CountPoseErrors(const Level& level, const Sender& sender, PoseErrors* errors);
   const Detector& FeatureDetector(const std::string& method) const;
   const std::vector<std::string>& FeatureMethods() const { return feature_methods_; }
-  bool Wants(const char* method) const;
+  /// Whether `method` fuses what others send (every method but ego-only).
+  static bool Receives(const std::string& method);
   bool WantsFeatures() const { return !feature_methods_.empty(); }
   bool WantsMessages() const;  ///< any method that fuses what others send
 
@@ -275,7 +273,7 @@ class CooperativeRunner {
   sim::Scenario scenario_;
   CooperativeConfig config_;
   std::vector<std::string> feature_methods_;  ///< config_.methods that fuse feature maps
-  std::map<std::string, std::unique_ptr<calib::Aligner>> aligners_;
+  std::map<calib::AlignerKind, std::unique_ptr<calib::Aligner>> aligners_;
   std::vector<LinkGroup> link_groups_;  ///< before history_capacity_: HistoryTicks reads it
   const std::size_t history_capacity_;  ///< ticks kept: HistoryTicks() + 1
   FrameHistory history_;

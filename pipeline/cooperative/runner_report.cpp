@@ -23,52 +23,126 @@ EvalOptions CooperativeRunner::ReportOptions() const {
   return options;
 }
 
+namespace {
+
+// One cell's row: AP (with episode-bootstrap intervals when `bootstrap`), its buckets and box
+// errors, and what its method received: pose errors, the defence's counts, the fusion's cost.
+CooperativeRow RowOf(const CooperativeTally& tally, const CellKey& key, const CellTally& cell,
+                     const EvalOptions& options, bool bootstrap) {
+  CooperativeRow row;
+  row.cell = key;
+  row.method = key.method;
+  row.aligner = key.aligner ? config::NameOf(*key.aligner) : "-";
+  row.noise = tally.NoiseOf(key);
+  const EvalResult r = Evaluate(cell.frames, options);
+  row.ap30 = r.Ap(0.3), row.ap50 = r.Ap(0.5), row.ap70 = r.Ap(0.7);
+  if (bootstrap) {
+    row.ap50_interval = BootstrapAp(cell.frames, 0.5, options);
+    row.ap70_interval = BootstrapAp(cell.frames, 0.7, options);
+  }
+  row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
+  for (const ApRow& bucket : r.rows) {
+    if (bucket.bucket == "all") continue;
+    (bucket.bucket.rfind("ego:", 0) == 0 ? row.by_occlusion : row.by_distance).push_back(bucket);
+  }
+  row.box_errors = MeasureBoxErrors(cell.frames, 0.5, options);
+  const PoseErrors& e = cell.pose_errors;
+  row.median_before_m = Percentile(e.before_m, 0.5);
+  row.median_after_m = Percentile(e.after_m, 0.5);
+  row.median_before_deg = Percentile(e.before_deg, 0.5);
+  row.median_after_deg = Percentile(e.after_deg, 0.5);
+  row.fallback_rate = e.senders ? static_cast<double>(e.fallbacks) / e.senders : 0.0;
+  row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
+  row.fallback_reasons = e.reasons;
+  row.defence = cell.defence;
+  const CellCost& cost = cell.cost;
+  row.fuse_ms = cost.frames ? cost.milliseconds / cost.frames : 0.0;
+  row.mbit_per_message = cost.messages ? cost.bits / cost.messages / 1e6 : 0.0;
+  row.age_ms = cost.messages ? cost.age_ms / cost.messages : 0.0;
+  row.messages_per_frame = cost.frames ? static_cast<double>(cost.messages) / cost.frames : 0.0;
+  return row;
+}
+
+// "method/aligner @ noise", as comparisons and standings name a cell.
+std::string CellName(const CooperativeRow& r) {
+  char text[96];
+  std::snprintf(text, sizeof(text), "%s/%s @ %g", r.method.c_str(), r.aligner.c_str(), r.noise);
+  return text;
+}
+
+// Every fusing cell against ego-only at its noise level, against late and early with the same
+// aligner and noise, and at a noise level > 0 against itself at noise 0.
+void AddComparisons(const CooperativeTally& tally, const EvalOptions& options,
+                    CooperativeReport* report) {
+  std::map<CellKey, const CooperativeRow*> rows;
+  for (const CooperativeRow& r : report->rows) rows[r.cell] = &r;
+  const auto compare = [&](const CooperativeRow& r, const CellKey& baseline) {
+    const auto b = rows.find(baseline);
+    if (b == rows.end()) return;
+    const std::vector<EvalFrame>& frames = tally.cells.at(r.cell).frames;
+    const std::vector<EvalFrame>& base = tally.cells.at(baseline).frames;
+    report->comparisons.push_back({CellName(r), CellName(*b->second),
+                                   BootstrapAp(frames, 0.5, options, &base),
+                                   BootstrapAp(frames, 0.7, options, &base)});
+  };
+  const auto zero = std::find(tally.noise_levels.begin(), tally.noise_levels.end(), 0.0);
+  for (const CooperativeRow& r : report->rows) {
+    const CellKey& cell = r.cell;
+    if (!cell.aligner) continue;  // ego-only
+    compare(r, {"none", std::nullopt, cell.noise});
+    const CellKey late{"late", cell.aligner, cell.noise}, early{"early", cell.aligner, cell.noise};
+    if (!(cell == late)) compare(r, late);
+    if (!(cell == late) && !(cell == early)) compare(r, early);
+    if (r.noise > 0 && zero != tally.noise_levels.end()) {
+      compare(r, {cell.method, cell.aligner, static_cast<int>(zero - tally.noise_levels.begin())});
+    }
+  }
+}
+
+// Per noise level and IoU, every cell against the leader (the leader against the runner-up).
+void AddStandings(const CooperativeTally& tally, const EvalOptions& options,
+                  CooperativeReport* report) {
+  std::map<int, std::vector<const CooperativeRow*>> by_noise;
+  for (const CooperativeRow& r : report->rows) by_noise[r.cell.noise].push_back(&r);
+  for (const auto& [noise, level] : by_noise) {
+    if (level.size() < 2) continue;
+    const auto ranked = [&](double CooperativeRow::*ap) {
+      std::vector<const CooperativeRow*> order = level;
+      std::stable_sort(
+          order.begin(), order.end(),
+          [&](const CooperativeRow* a, const CooperativeRow* b) { return a->*ap > b->*ap; });
+      return order;
+    };
+    const std::vector<const CooperativeRow*> at50 = ranked(&CooperativeRow::ap50),
+                                             at70 = ranked(&CooperativeRow::ap70);
+    for (const CooperativeRow* r : level) {
+      CooperativeStanding s;
+      s.cell = CellName(*r);
+      s.leads50 = r == at50[0], s.leads70 = r == at70[0];
+      const CooperativeRow* rival50 = s.leads50 ? at50[1] : at50[0];
+      const CooperativeRow* rival70 = s.leads70 ? at70[1] : at70[0];
+      s.rival50 = CellName(*rival50), s.rival70 = CellName(*rival70);
+      const std::vector<EvalFrame>& frames = tally.cells.at(r->cell).frames;
+      s.ap50 = BootstrapAp(frames, 0.5, options, &tally.cells.at(rival50->cell).frames);
+      s.ap70 = BootstrapAp(frames, 0.7, options, &tally.cells.at(rival70->cell).frames);
+      report->standings.push_back(s);
+    }
+  }
+}
+
+}  // namespace
+
 CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const EvalOptions& options,
                                         const std::string& source,
                                         std::vector<std::pair<std::string, std::string>> settings) {
-  using CellKey = CooperativeTally::CellKey;
   CooperativeReport report;
   report.source = source;
   report.settings = std::move(settings);
   report.frames = tally.frames;
   report.episodes = std::max<int>(1, static_cast<int>(tally.episodes.size()));
   const bool bootstrap = report.episodes >= 2;
-  for (const auto& [key, frames] : tally.cells) {
-    const auto& [method, aligner, noise] = key;
-    const EvalResult r = Evaluate(frames, options);
-    CooperativeRow row;
-    row.method = method, row.aligner = aligner, row.noise = noise;
-    row.ap30 = r.Ap(0.3), row.ap50 = r.Ap(0.5), row.ap70 = r.Ap(0.7);
-    if (bootstrap) {
-      row.ap50_interval = BootstrapAp(frames, 0.5, options);
-      row.ap70_interval = BootstrapAp(frames, 0.7, options);
-    }
-    row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
-    for (const ApRow& bucket : r.rows) {
-      if (bucket.bucket == "all") continue;
-      (bucket.bucket.rfind("ego:", 0) == 0 ? row.by_occlusion : row.by_distance).push_back(bucket);
-    }
-    row.box_errors = MeasureBoxErrors(frames, 0.5, options);
-    const auto it = tally.pose_errors.find(key);
-    if (it != tally.pose_errors.end()) {
-      const PoseErrors& e = it->second;
-      row.median_before_m = Percentile(e.before_m, 0.5);
-      row.median_after_m = Percentile(e.after_m, 0.5);
-      row.median_before_deg = Percentile(e.before_deg, 0.5);
-      row.median_after_deg = Percentile(e.after_deg, 0.5);
-      row.fallback_rate = e.senders ? static_cast<double>(e.fallbacks) / e.senders : 0.0;
-      row.calibrate_ms = e.calls ? e.milliseconds / e.calls : 0.0;
-      row.fallback_reasons = e.reasons;
-    }
-    if (const auto d = tally.defence.find(key); d != tally.defence.end()) row.defence = d->second;
-    if (const auto c = tally.costs.find(key); c != tally.costs.end()) {
-      const CooperativeTally::CellCost& cost = c->second;
-      row.fuse_ms = cost.frames ? cost.milliseconds / cost.frames : 0.0;
-      row.mbit_per_message = cost.messages ? cost.bits / cost.messages / 1e6 : 0.0;
-      row.age_ms = cost.messages ? cost.age_ms / cost.messages : 0.0;
-      row.messages_per_frame = cost.frames ? static_cast<double>(cost.messages) / cost.frames : 0.0;
-    }
-    report.rows.push_back(row);
+  for (const auto& [key, cell] : tally.cells) {
+    report.rows.push_back(RowOf(tally, key, cell, options, bootstrap));
   }
   // Methods in the registry's order (methods.h); then aligner; then noise.
   const auto rank = [](const std::string& m) {
@@ -81,57 +155,8 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
                             std::make_tuple(rank(b.method), b.aligner, b.noise);
                    });
   if (!bootstrap) return report;
-  const auto name = [](const CellKey& k) {
-    char text[96];
-    std::snprintf(text, sizeof(text), "%s/%s @ %g", std::get<0>(k).c_str(), std::get<1>(k).c_str(),
-                  std::get<2>(k));
-    return std::string(text);
-  };
-  const auto compare = [&](const CellKey& cell, const CellKey& baseline) {
-    const auto a = tally.cells.find(cell), b = tally.cells.find(baseline);
-    if (a == tally.cells.end() || b == tally.cells.end()) return;
-    report.comparisons.push_back({name(cell), name(baseline),
-                                  BootstrapAp(a->second, 0.5, options, &b->second),
-                                  BootstrapAp(a->second, 0.7, options, &b->second)});
-  };
-  for (const CooperativeRow& r : report.rows) {
-    if (r.method == "none") continue;
-    const CellKey cell{r.method, r.aligner, r.noise};
-    compare(cell, {"none", "-", r.noise});
-    if (r.method != "late") compare(cell, {"late", r.aligner, r.noise});
-    if (r.method != "late" && r.method != "early") compare(cell, {"early", r.aligner, r.noise});
-    if (r.noise > 0) compare(cell, {r.method, r.aligner, 0.0});
-  }
-  // Standings: per noise level and IoU, the leader and the runner-up by AP.
-  std::map<double, std::vector<const CooperativeRow*>> by_noise;
-  for (const CooperativeRow& r : report.rows) by_noise[r.noise].push_back(&r);
-  for (const auto& [noise, level] : by_noise) {
-    if (level.size() < 2) continue;
-    const auto ranked = [&](double CooperativeRow::*ap) {
-      std::vector<const CooperativeRow*> order = level;
-      std::stable_sort(
-          order.begin(), order.end(),
-          [&](const CooperativeRow* a, const CooperativeRow* b) { return a->*ap > b->*ap; });
-      return order;
-    };
-    const std::vector<const CooperativeRow*> at50 = ranked(&CooperativeRow::ap50),
-                                             at70 = ranked(&CooperativeRow::ap70);
-    const auto key = [](const CooperativeRow* r) {
-      return CellKey{r->method, r->aligner, r->noise};
-    };
-    for (const CooperativeRow* r : level) {
-      CooperativeStanding s;
-      s.cell = name(key(r));
-      s.leads50 = r == at50[0], s.leads70 = r == at70[0];
-      const CooperativeRow* rival50 = s.leads50 ? at50[1] : at50[0];
-      const CooperativeRow* rival70 = s.leads70 ? at70[1] : at70[0];
-      s.rival50 = name(key(rival50)), s.rival70 = name(key(rival70));
-      const std::vector<EvalFrame>& frames = tally.cells.at(key(r));
-      s.ap50 = BootstrapAp(frames, 0.5, options, &tally.cells.at(key(rival50)));
-      s.ap70 = BootstrapAp(frames, 0.7, options, &tally.cells.at(key(rival70)));
-      report.standings.push_back(s);
-    }
-  }
+  AddComparisons(tally, options, &report);
+  AddStandings(tally, options, &report);
   return report;
 }
 
@@ -151,6 +176,11 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
     text << v;
     return text.str();
   };
+  const auto names = [](const std::vector<calib::AlignerKind>& kinds) {
+    std::vector<std::string> words;
+    for (const calib::AlignerKind k : kinds) words.emplace_back(config::NameOf(k));
+    return words;
+  };
   const sim::ChannelConfig& c = scenario_.channel;
   std::string attackers;
   for (const sim::AttackerConfig& a : c.attackers) {
@@ -165,7 +195,7 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
   }
   return {{"methods", join(config_.methods)},
           {"link_groups", groups},
-          {"aligners", join(config_.aligners)},
+          {"aligners", join(names(config_.aligners))},
           {"noise_levels", join(config_.noise_levels)},
           {"ego", std::to_string(config_.ego)},
           {"channel.mode", c.mode},
@@ -181,8 +211,8 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
           {"calibration.min_matches", std::to_string(k.min_matches)},
           {"calibration.edge_similarity", k.edge_similarity},
           {"calibration.similarity", k.similarity},
-          {"calibrate_at", config_.calibrate_at},
-          {"feature_frame", config_.feature_frame},
+          {"calibrate_at", config::NameOf(config_.calibrate_at)},
+          {"feature_frame", config::NameOf(config_.feature_frame)},
           {"defence.policy", config_.defence.policy},
           {"detector.trained_for", detector_.config().trained_for}};
 }

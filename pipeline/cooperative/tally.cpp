@@ -3,6 +3,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "sim/config_io.h"
 #include "sim/error.h"
 
 namespace codiff::pipeline {
@@ -131,6 +132,37 @@ void DefenceStats::Add(const DefenceStats& from) {
   Append(&attacked_points_refuted, from.attacked_points_refuted);
 }
 
+void CellCost::Add(const CellCost& c) {
+  milliseconds += c.milliseconds, bits += c.bits, age_ms += c.age_ms;
+  frames += c.frames, messages += c.messages;
+}
+
+void CellTally::Add(const CellTally& other) {
+  Append(&frames, other.frames);
+  cost.Add(other.cost);
+  pose_errors.Add(other.pose_errors);
+  defence.Add(other.defence);
+}
+
+CellKey CooperativeTally::Key(const std::string& method, std::optional<calib::AlignerKind> aligner,
+                              double noise) const {
+  for (std::size_t i = 0; i < noise_levels.size(); ++i) {
+    if (noise_levels[i] == noise) return {method, aligner, static_cast<int>(i)};
+  }
+  throw MakeError("cooperative tally: no noise level ", noise);
+}
+
+const CellTally* CooperativeTally::Find(const std::string& method,
+                                        std::optional<calib::AlignerKind> aligner,
+                                        double noise) const {
+  for (std::size_t i = 0; i < noise_levels.size(); ++i) {
+    if (noise_levels[i] != noise) continue;
+    const auto it = cells.find({method, aligner, static_cast<int>(i)});
+    return it == cells.end() ? nullptr : &it->second;
+  }
+  return nullptr;
+}
+
 void CooperativeTally::Merge(const CooperativeTally& other, const std::string& source) {
   for (const std::string& e : other.episodes) {
     if (episodes.count(e)) throw MakeError(source, ": episode '", e, "' is pooled twice");
@@ -140,63 +172,58 @@ void CooperativeTally::Merge(const CooperativeTally& other, const std::string& s
                     ": only tallies of named episodes pool (CooperativeRunner::BeginEpisode)");
   }
   const bool first = cells.empty() && frames == 0;
-  if (!first) {
-    std::set<CellKey> mine, theirs;
-    for (const auto& [key, f] : cells) mine.insert(key);
-    for (const auto& [key, f] : other.cells) theirs.insert(key);
-    if (mine != theirs) {
-      throw MakeError(source,
-                      ": other cells (methods x aligners x noise levels) than the "
-                      "tallies pooled before it");
-    }
+  if (first) noise_levels = other.noise_levels;
+  std::set<CellKey> mine, theirs;
+  for (const auto& [key, cell] : cells) mine.insert(key);
+  for (const auto& [key, cell] : other.cells) theirs.insert(key);
+  if (!first && (mine != theirs || noise_levels != other.noise_levels)) {
+    throw MakeError(source,
+                    ": other cells (methods x aligners x noise levels) than the "
+                    "tallies pooled before it");
   }
-  for (const auto& [key, f] : other.cells) Append(&cells[key], f);
-  for (const auto& [key, c] : other.costs) {
-    CellCost& to = costs[key];
-    to.milliseconds += c.milliseconds, to.bits += c.bits, to.age_ms += c.age_ms;
-    to.frames += c.frames, to.messages += c.messages;
-  }
-  for (const auto& [key, e] : other.pose_errors) pose_errors[key].Add(e);
-  for (const auto& [key, d] : other.defence) defence[key].Add(d);
+  for (const auto& [key, cell] : other.cells) cells[key].Add(cell);
   frames += other.frames;
   episodes.insert(other.episodes.begin(), other.episodes.end());
 }
 
+namespace {
+
+// A cell's key as JSON states it: its method, aligner ("-" for ego-only) and σ.
+json KeyJson(const CooperativeTally& tally, const CellKey& key) {
+  return {{"method", key.method},
+          {"aligner", key.aligner ? config::NameOf(*key.aligner) : "-"},
+          {"noise", tally.NoiseOf(key)}};
+}
+
+CellKey KeyFrom(const json& j, const CooperativeTally& tally) {
+  const std::string aligner = j.at("aligner").get<std::string>();
+  std::optional<calib::AlignerKind> kind;
+  if (aligner != "-") kind = config::ParseEnum<calib::AlignerKind>(aligner, "'aligner'");
+  return tally.Key(j.at("method").get<std::string>(), kind, j.at("noise").get<double>());
+}
+
+}  // namespace
+
 std::string TallyJson(const CooperativeTally& tally) {
   json cells = json::array(), levels = json::array();
-  for (const auto& [key, frames] : tally.cells) {
-    const auto& [method, aligner, noise] = key;
+  for (const auto& [key, cell] : tally.cells) {
     json frames_json = json::array();
-    for (const EvalFrame& f : frames) frames_json.push_back(FrameJson(f));
-    json cell = {
-        {"method", method}, {"aligner", aligner}, {"noise", noise}, {"frames", frames_json}};
-    if (const auto c = tally.costs.find(key); c != tally.costs.end()) {
-      cell["cost"] = {{"milliseconds", c->second.milliseconds},
-                      {"bits", c->second.bits},
-                      {"age_ms", c->second.age_ms},
-                      {"frames", c->second.frames},
-                      {"messages", c->second.messages}};
-    }
-    cells.push_back(cell);
-  }
-  std::set<CooperativeTally::CellKey> keys;
-  for (const auto& [key, e] : tally.pose_errors) keys.insert(key);
-  for (const auto& [key, d] : tally.defence) keys.insert(key);
-  for (const auto& key : keys) {
-    const auto& [method, aligner, noise] = key;
-    json level = {{"method", method}, {"aligner", aligner}, {"noise", noise}};
-    if (const auto e = tally.pose_errors.find(key); e != tally.pose_errors.end()) {
-      level["pose_errors"] = PoseErrorsJson(e->second);
-    }
-    if (const auto d = tally.defence.find(key); d != tally.defence.end()) {
-      level["defence"] = DefenceJson(d->second);
-    }
-    levels.push_back(level);
+    for (const EvalFrame& f : cell.frames) frames_json.push_back(FrameJson(f));
+    json c = KeyJson(tally, key);
+    c["frames"] = frames_json;
+    c["cost"] = {{"milliseconds", cell.cost.milliseconds},
+                 {"bits", cell.cost.bits},
+                 {"age_ms", cell.cost.age_ms},
+                 {"frames", cell.cost.frames},
+                 {"messages", cell.cost.messages}};
+    c["pose_errors"] = PoseErrorsJson(cell.pose_errors);
+    c["defence"] = DefenceJson(cell.defence);
+    cells.push_back(c);
   }
   return json{{"frames", tally.frames},
               {"episodes", tally.episodes},
-              {"cells", cells},
-              {"levels", levels}}
+              {"noise_levels", tally.noise_levels},
+              {"cells", cells}}
              .dump() +
          "\n";
 }
@@ -207,26 +234,16 @@ CooperativeTally ReadTallyJson(const std::string& text, const std::string& sourc
     const json j = json::parse(text);
     j.at("frames").get_to(tally.frames);
     j.at("episodes").get_to(tally.episodes);
+    j.at("noise_levels").get_to(tally.noise_levels);
     for (const json& c : j.at("cells")) {
-      const CooperativeTally::CellKey key{c.at("method").get<std::string>(),
-                                          c.at("aligner").get<std::string>(),
-                                          c.at("noise").get<double>()};
-      std::vector<EvalFrame>& frames = tally.cells[key];
-      for (const json& f : c.at("frames")) frames.push_back(FrameFrom(f));
-      if (c.contains("cost")) {
-        const json& k = c["cost"];
-        CooperativeTally::CellCost& cost = tally.costs[key];
-        k.at("milliseconds").get_to(cost.milliseconds), k.at("bits").get_to(cost.bits);
-        k.at("frames").get_to(cost.frames), k.at("messages").get_to(cost.messages);
-        if (k.contains("age_ms")) k["age_ms"].get_to(cost.age_ms);  // absent before the link
-      }
-    }
-    for (const json& l : j.at("levels")) {
-      const CooperativeTally::CellKey key{l.at("method").get<std::string>(),
-                                          l.at("aligner").get<std::string>(),
-                                          l.at("noise").get<double>()};
-      if (l.contains("pose_errors")) tally.pose_errors[key] = PoseErrorsFrom(l["pose_errors"]);
-      if (l.contains("defence")) tally.defence[key] = DefenceFrom(l["defence"]);
+      CellTally& cell = tally.cells[KeyFrom(c, tally)];
+      for (const json& f : c.at("frames")) cell.frames.push_back(FrameFrom(f));
+      const json& k = c.at("cost");
+      k.at("milliseconds").get_to(cell.cost.milliseconds), k.at("bits").get_to(cell.cost.bits);
+      k.at("frames").get_to(cell.cost.frames), k.at("messages").get_to(cell.cost.messages);
+      k.at("age_ms").get_to(cell.cost.age_ms);
+      cell.pose_errors = PoseErrorsFrom(c.at("pose_errors"));
+      cell.defence = DefenceFrom(c.at("defence"));
     }
   } catch (const json::exception& e) {
     throw MakeError(source, ": not a cooperative tally (", e.what(), ")");

@@ -29,8 +29,8 @@ SpecSource SpecSource::Yaml(const std::string& file, const std::string& prefix) 
 
 namespace {
 
-bool Has(const std::vector<std::string>& names, const char* name) {
-  return std::find(names.begin(), names.end(), name) != names.end();
+bool Has(const std::vector<calib::AlignerKind>& kinds, calib::AlignerKind kind) {
+  return std::find(kinds.begin(), kinds.end(), kind) != kinds.end();
 }
 
 }  // namespace
@@ -103,10 +103,11 @@ void RunSpec::Validate(const SpecSource& where) const {
     fail("tcm_base", "read by codiff, codiff-latent and codiff-base only, and " +
                          where.name("methods") + " has none of them");
   }
-  const std::vector<std::string>& aligners = cooperative.aligners;
+  const std::vector<calib::AlignerKind>& aligners = cooperative.aligners;
+  const bool pcm = Has(aligners, calib::AlignerKind::kPcm);
   const calib::CalibrationConfig& c = cooperative.calibration;
   const calib::CalibrationConfig defaults;
-  if (!Has(aligners, "pcm") && !Has(aligners, "roco")) {
+  if (!pcm && !Has(aligners, calib::AlignerKind::kRoCo)) {
     for (const auto& [key, set] : {std::pair<const char*, bool>{"tau2", c.tau2 != defaults.tau2},
                                    {"min_matches", c.min_matches != defaults.min_matches}}) {
       if (set) {
@@ -114,7 +115,7 @@ void RunSpec::Validate(const SpecSource& where) const {
       }
     }
   }
-  if (!Has(aligners, "pcm")) {
+  if (!pcm) {
     for (const auto& [key, set] :
          {std::pair<const char*, bool>{"tau1", c.tau1 != defaults.tau1},
           {"similarity", c.similarity != defaults.similarity},

@@ -3,7 +3,9 @@
 // them (with optional detector noise) and send noisy poses. Deterministic for a seed.
 
 #include <cmath>
+#include <memory>
 #include <ostream>
+#include <string>
 #include <vector>
 
 #include "pipeline/calib/aligner.h"
@@ -14,6 +16,12 @@ namespace codiff::pipeline::calib {
 
 /// gtest prints fallbacks by name.
 inline void PrintTo(Fallback fallback, std::ostream* out) { *out << FallbackName(fallback); }
+
+/// The tests name aligners as a user does: "pcm" (the edge's parse, then the library's factory).
+inline std::unique_ptr<Aligner> MakeAligner(const std::string& name,
+                                            const CalibrationConfig& config) {
+  return MakeAligner(config::ParseEnum<AlignerKind>(name, "aligner"), config);
+}
 
 }  // namespace codiff::pipeline::calib
 

@@ -175,7 +175,8 @@ TEST(Fusion, ADelayedSendersTrainingSweepAndPoseAreOfItsCaptureTick) {
   CooperativeSampling sampling;
   sampling.sigma_min = sampling.sigma_max = 0.0;
   sampling.max_delay_frames = 1;
-  sampling.feature_frame = "sender";  // the sweeps in their own frames, with the poses to warp by
+  sampling.feature_frame =
+      FeatureFrame::kSender;  // the sweeps in their own frames, with the poses to warp by
   const DetectorConfig config;
   // Over seeds the delay k is 0 or 1; with k = 1 the vehicle's sweep and pose are of tick 9 (the
   // RSU, absent from tick 9, sends its sweep of now); with k = 0 both are of now.
@@ -204,7 +205,7 @@ TEST(Fusion, ADelayedSendersTrainingSweepAndPoseAreOfItsCaptureTick) {
   EXPECT_GT(fresh, 0);
   // In the ego's frame: the same sweeps moved by the same poses, which become the identity.
   CooperativeSampling in_ego = sampling;
-  in_ego.feature_frame = "ego";
+  in_ego.feature_frame = FeatureFrame::kEgo;
   in_ego.calibrated_share = 0.0;  // every map where the believed pose puts it: unwarped
   for (std::uint64_t seed = 0; seed < 4; ++seed) {
     const DetectorSample own = CooperativeTrainingSample(now, 0, config, sampling, seed, {&then});

@@ -19,13 +19,17 @@ Box3d MakeBox(double x, double y, double yaw) {
   return b;
 }
 
+const CellKey kEgoOnly{"none", std::nullopt, 0};
+const CellKey kLate{"late", calib::AlignerKind::kPcm, 0};
+
 // One episode of `ticks` frames and two cells; detections drift with `offset`, so cells differ.
 CooperativeTally Episode(const std::string& name, int ticks, double offset) {
   CooperativeTally t;
   t.episodes.insert(name);
   t.frames = ticks;
+  t.noise_levels = {0.4};
   for (const char* method : {"none", "late"}) {
-    const CooperativeTally::CellKey key{method, std::string(method) == "none" ? "-" : "pcm", 0.4};
+    const CellKey key = std::string(method) == "none" ? kEgoOnly : kLate;
     for (int k = 0; k < ticks; ++k) {
       EvalFrame f;
       f.id = name + ":" + std::to_string(10 * k);
@@ -36,16 +40,16 @@ CooperativeTally Episode(const std::string& name, int ticks, double offset) {
         found.center.x() += offset * (i + 1) + (std::string(method) == "late" ? 0.7 : 0.0);
         f.detections.push_back({found, 0.9 - 0.1 * i + 1e-3 * k});
       }
-      t.cells[key].push_back(f);
+      t.cells[key].frames.push_back(f);
     }
-    t.costs[key] = {12.5 * ticks, 8e5 * ticks, ticks, 2 * ticks, 200.0 * ticks};
+    t.cells[key].cost = {12.5 * ticks, 8e5 * ticks, ticks, 2 * ticks, 200.0 * ticks};
   }
-  PoseErrors& e = t.pose_errors[{"late", "pcm", 0.4}];
+  PoseErrors& e = t.cells[kLate].pose_errors;
   e.before_m = {0.5 + offset, 0.7}, e.after_m = {0.1, 0.2 + offset};
   e.before_deg = {0.4, 1.0 / 3.0}, e.after_deg = {0.1, 0.05};
   e.fallbacks = 1, e.senders = 2, e.milliseconds = 3.25, e.calls = 2;
   e.reasons["too_few_matches"] = 1;
-  DefenceStats& d = t.defence[{"late", "pcm", 0.4}];
+  DefenceStats& d = t.cells[kLate].defence;
   d.honest = 4, d.honest_rejected = 1, d.honest_reasons["stale stamp"] = 1;
   d.honest_refuted = {0.0, 0.25};
   return t;
@@ -70,14 +74,15 @@ TEST(CooperativeTally, JsonReadsBackExactly) {
   EXPECT_EQ(TallyJson(back), TallyJson(t));
   EXPECT_EQ(back.episodes, t.episodes);
   EXPECT_EQ(back.frames, 4);
-  const EvalFrame& f = back.cells.at({"late", "pcm", 0.4})[3];
-  const EvalFrame& g = t.cells.at({"late", "pcm", 0.4})[3];
+  const EvalFrame& f = back.cells.at(kLate).frames[3];
+  const EvalFrame& g = t.cells.at(kLate).frames[3];
   EXPECT_EQ(f.id, g.id);
   EXPECT_EQ(f.detections[1].box.center.x(), g.detections[1].box.center.x());  // bit-exact
   EXPECT_EQ(f.ground_truth[2].visible, false);
   EXPECT_EQ(f.ground_truth[2].ego_points, 14);
-  EXPECT_EQ(back.pose_errors.at({"late", "pcm", 0.4}).before_deg[1], 1.0 / 3.0);
-  EXPECT_EQ(back.defence.at({"late", "pcm", 0.4}).honest_reasons.at("stale stamp"), 1);
+  EXPECT_EQ(back.cells.at(kLate).pose_errors.before_deg[1], 1.0 / 3.0);
+  EXPECT_EQ(back.cells.at(kLate).defence.honest_reasons.at("stale stamp"), 1);
+  EXPECT_EQ(back.Find("late", calib::AlignerKind::kPcm, 0.4), &back.cells.at(kLate));
 }
 
 TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
@@ -86,25 +91,25 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
   pooled.Merge(ReadTallyJson(TallyJson(a), "a.json"), "a.json");
   pooled.Merge(ReadTallyJson(TallyJson(b), "b.json"), "b.json");
   EXPECT_EQ(pooled.frames, 8);
-  EXPECT_EQ(pooled.cells.at({"none", "-", 0.4}).size(), 8u);
-  EXPECT_EQ(pooled.costs.at({"late", "pcm", 0.4}).messages, 16);
-  EXPECT_EQ(pooled.costs.at({"late", "pcm", 0.4}).age_ms, 1600.0);  // 100 ms per message
-  EXPECT_EQ(pooled.pose_errors.at({"late", "pcm", 0.4}).before_m.size(), 4u);
-  EXPECT_EQ(pooled.defence.at({"late", "pcm", 0.4}).honest_rejected, 2);
+  EXPECT_EQ(pooled.cells.at(kEgoOnly).frames.size(), 8u);
+  EXPECT_EQ(pooled.cells.at(kLate).cost.messages, 16);
+  EXPECT_EQ(pooled.cells.at(kLate).cost.age_ms, 1600.0);  // 100 ms per message
+  EXPECT_EQ(pooled.cells.at(kLate).pose_errors.before_m.size(), 4u);
+  EXPECT_EQ(pooled.cells.at(kLate).defence.honest_rejected, 2);
   // The same tally built by hand, as one run over both episodes accumulates it.
   CooperativeTally direct = a;
   direct.episodes.insert("22");
   direct.frames += b.frames;
-  for (const auto& [key, frames] : b.cells) {
-    direct.cells[key].insert(direct.cells[key].end(), frames.begin(), frames.end());
-    direct.costs[key].milliseconds += b.costs.at(key).milliseconds;
-    direct.costs[key].bits += b.costs.at(key).bits;
-    direct.costs[key].frames += b.costs.at(key).frames;
-    direct.costs[key].messages += b.costs.at(key).messages;
-    direct.costs[key].age_ms += b.costs.at(key).age_ms;
+  for (const auto& [key, cell] : b.cells) {
+    std::vector<EvalFrame>& frames = direct.cells[key].frames;
+    frames.insert(frames.end(), cell.frames.begin(), cell.frames.end());
+    CellCost& cost = direct.cells[key].cost;
+    cost.milliseconds += cell.cost.milliseconds, cost.bits += cell.cost.bits;
+    cost.frames += cell.cost.frames, cost.messages += cell.cost.messages;
+    cost.age_ms += cell.cost.age_ms;
   }
-  PoseErrors& e = direct.pose_errors[{"late", "pcm", 0.4}];
-  const PoseErrors& eb = b.pose_errors.at({"late", "pcm", 0.4});
+  PoseErrors& e = direct.cells[kLate].pose_errors;
+  const PoseErrors& eb = b.cells.at(kLate).pose_errors;
   for (auto [to, from] : {std::pair{&e.before_m, &eb.before_m},
                           {&e.after_m, &eb.after_m},
                           {&e.before_deg, &eb.before_deg},
@@ -113,7 +118,7 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
   }
   e.fallbacks += eb.fallbacks, e.senders += eb.senders, e.calls += eb.calls;
   e.milliseconds += eb.milliseconds, e.reasons["too_few_matches"] += 1;
-  DefenceStats& d = direct.defence[{"late", "pcm", 0.4}];
+  DefenceStats& d = direct.cells[kLate].defence;
   d.honest += 4, d.honest_rejected += 1, d.honest_reasons["stale stamp"] += 1;
   d.honest_refuted.insert(d.honest_refuted.end(), {0.0, 0.25});
   EvalOptions options;
@@ -152,7 +157,7 @@ TEST(CooperativeTally, RefusesWhatCannotPool) {
   EXPECT_NE(message(Episode("21", 2, 0.0)).find("b.json: episode '21' is pooled twice"),
             std::string::npos);
   CooperativeTally other = Episode("22", 2, 0.0);
-  other.cells.erase({"late", "pcm", 0.4});
+  other.cells.erase(kLate);
   EXPECT_NE(message(other).find("other cells"), std::string::npos);
   CooperativeTally unnamed = Episode("23", 2, 0.0);
   unnamed.episodes.clear();

@@ -108,11 +108,11 @@ TEST(RunSpec, ErrorsNameTheSettingAsItsUserWroteIt) {
   EXPECT_EQ(ErrorOf(spec, SpecSource::Yaml("s.yaml")),
             "s.yaml: 'noise': expected each level once, got 0.4 twice");
   spec.cooperative.noise_levels = {0.0};
-  spec.cooperative.aligners = {"none"};
+  spec.cooperative.aligners = {calib::AlignerKind::kNone};
   spec.cooperative.calibration.min_matches = 5;
   EXPECT_EQ(ErrorOf(spec, SpecSource::Yaml("s.yaml")),
             "s.yaml: field 'min_matches': read by pcm and roco only, and 'aligners' has neither");
-  spec.cooperative.aligners = {"roco"};
+  spec.cooperative.aligners = {calib::AlignerKind::kRoCo};
   EXPECT_EQ(ErrorOf(spec, SpecSource::Yaml("s.yaml")), "accepted");
   spec.models.fusion["late"] = kWeights;
   EXPECT_EQ(ErrorOf(spec, SpecSource::Yaml("s.yaml")),

@@ -78,7 +78,7 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
   has(ErrorOf(with("  - {name: a, tcm_steps: 0}\n")), "variants[0].tcm_steps");
   has(ErrorOf(with("  - {name: a, tcm_steps: 5, tcm_start: 3}\n")), "1 .. tcm_start + 1 = 4");
   has(ErrorOf(with("  - {name: a, feature_frame: world}\n")),
-      "'variants[0]': 'feature_frame': expected ego | sender");
+      "s.yaml:9: 'variants[0].feature_frame': expected ego | sender, got 'world'");
   has(ErrorOf(with("  - {name: a, link_mbps: -5}\n")), "variants[0].link_mbps': expected a finite");
   has(ErrorOf(with("  - {name: a, fusion_weights: {late: a.pt}}\n")),
       "'variants[0].fusion_weights.late': not a feature method");
@@ -166,10 +166,13 @@ JobResult FakeJob(const SweepJob& job, double offset) {
   CooperativeTally& t = r.tally;
   t.episodes.insert(std::to_string(job.seed));
   t.frames = 2;
-  for (const double noise : {0.0, 0.4}) {
+  t.noise_levels = {0.0, 0.4};
+  for (int level = 0; level < 2; ++level) {
+    const double noise = t.noise_levels[level];
     for (const char* method : {"none", "late"}) {
-      const CooperativeTally::CellKey key{method, std::string(method) == "none" ? "-" : "pcm",
-                                          noise};
+      std::optional<calib::AlignerKind> aligner;
+      if (std::string(method) == "late") aligner = calib::AlignerKind::kPcm;
+      const CellKey key{method, aligner, level};
       for (int k = 0; k < 2; ++k) {
         EvalFrame f;
         f.id = std::to_string(job.seed) + ":" + std::to_string(k);
@@ -178,7 +181,7 @@ JobResult FakeJob(const SweepJob& job, double offset) {
         f.ground_truth.push_back({b, true, "car"});
         b.center.x() += offset + noise;
         f.detections.push_back({b, 0.8});
-        t.cells[key].push_back(f);
+        t.cells[key].frames.push_back(f);
       }
     }
   }
