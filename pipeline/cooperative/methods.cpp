@@ -1,6 +1,10 @@
 #include "pipeline/cooperative/methods.h"
 
+#include <algorithm>
+#include <cctype>
 #include <utility>
+
+#include "sim/error.h"
 
 namespace codiff::pipeline {
 
@@ -19,10 +23,10 @@ MethodInfo Compensating(MethodInfo m) {
   return m;
 }
 
-}  // namespace
-
-const std::vector<MethodInfo>& CooperativeMethods() {
-  static const std::vector<MethodInfo> kMethods{
+// The registry: the built-in methods, then the registered ones (a deque, so that entries stay put
+// as methods are added).
+std::deque<MethodInfo>& Registry() {
+  static std::deque<MethodInfo> methods{
       Method("none", MessageKind::kNothing, "ego-only: nothing received"),
       Method("late", MessageKind::kBoxes, "boxes placed with the believed poses, one rotated NMS"),
       Compensating(
@@ -57,7 +61,32 @@ const std::vector<MethodInfo>& CooperativeMethods() {
              "codiff without diffusion: AttFuse through the latent codec", /*learnt=*/true,
              /*weights_of=*/"codiff"),
   };
-  return kMethods;
+  return methods;
+}
+
+}  // namespace
+
+const std::deque<MethodInfo>& CooperativeMethods() { return Registry(); }
+
+void RegisterCooperativeMethod(MethodInfo method) {
+  const bool word = !method.name.empty() &&
+                    std::all_of(method.name.begin(), method.name.end(), [](unsigned char c) {
+                      return std::isalnum(c) || c == '-' || c == '_' || c == '.';
+                    });
+  if (!word) {
+    throw MakeError("method registry: a method's name is 1 or more of [A-Za-z0-9_.-], got '",
+                    method.name, "'");
+  }
+  if (FindCooperativeMethod(method.name) != nullptr) {
+    throw MakeError("method registry: '", method.name, "' is taken");
+  }
+  if (method.message != MessageKind::kBoxes && method.message != MessageKind::kPoints) {
+    throw MakeError("method registry: '", method.name,
+                    "' must fuse boxes or points (feature methods are built in)");
+  }
+  if (!method.fuse) throw MakeError("method registry: '", method.name, "' has no fuse function");
+  method.learnt = false, method.weights_of.clear(), method.compensates_motion = false;
+  Registry().push_back(std::move(method));
 }
 
 std::string CooperativeMethodNames() {

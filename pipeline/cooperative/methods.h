@@ -27,10 +27,15 @@
 // as CoAlign's messages do); its size counts the map only, as the field's tables do.
 
 #include <cstdint>
+#include <deque>
+#include <functional>
 #include <string>
 #include <vector>
 
+#include "lidar/point_cloud.h"
+#include "pipeline/detector/detector.h"
 #include "sim/config_io.h"
+#include "sim/world_state.h"
 
 namespace codiff::pipeline {
 
@@ -40,6 +45,29 @@ enum class MessageKind { kNothing, kBoxes, kPoints, kFeatures };
 /// believed frame first, OpenCOOD's proj_first) or its own (warped whole by the ego). Named
 /// ego | sender.
 enum class FeatureFrame { kEgo, kSender };
+
+/// What a method registered at run time receives each frame: what a real receiver has, in the
+/// frames it has it in; never a true pose.
+struct FusionInput {
+  sim::PlanarPose ego_pose;                           ///< the ego's believed pose X_W_E
+  const lidar::PointCloud* ego_cloud = nullptr;       ///< the ego's sweep, in its LiDAR frame E
+  double ego_sensor_height = 0.0;                     ///< of E above the ground
+  const std::vector<Detection>* ego_boxes = nullptr;  ///< the ego's own detections, in E
+  struct Sender {
+    int id = 0;
+    bool infrastructure = false;  ///< a roadside unit
+    sim::PlanarPose pose;         ///< where the ego places it: X_W_Lj as received or calibrated
+    bool pose_confirmed = false;  ///< an aligner calibrated it and the defence did not refute it
+    double age_s = 0.0;           ///< now minus the time the message says it is from
+    const std::vector<Detection>* boxes = nullptr;  ///< what the defence kept, in its Lj
+    const lidar::PointCloud* cloud = nullptr;       ///< the points kept, in its Lj
+  };
+  std::vector<Sender> senders;  ///< every placed sender (refused ones are not here)
+  const PostprocessConfig* postprocess = nullptr;  ///< the detector's score threshold and NMS
+};
+
+/// A registered method's fusion: boxes in the ego's LiDAR frame E.
+using FuseFunction = std::function<std::vector<Detection>(const FusionInput&)>;
 
 struct MethodInfo {
   std::string name;
@@ -52,12 +80,22 @@ struct MethodInfo {
   /// Each delayed sender's content is moved to now by its objects' velocities between its last
   /// two messages (late-mc's boxes, fcooper-mc's map cells).
   bool compensates_motion = false;
+  /// A method registered at run time (RegisterCooperativeMethod): the runner hands it each
+  /// frame's FusionInput and scores what it returns. Empty for the built-in methods.
+  FuseFunction fuse;
   /// The name its weights say they were trained for: weights_of, or its own.
   const std::string& trained_for() const { return weights_of.empty() ? name : weights_of; }
 };
 
-/// Every method, in the order tables list them.
-const std::vector<MethodInfo>& CooperativeMethods();
+/// Every method, in the order tables list them: the built-in ones, then those registered.
+const std::deque<MethodInfo>& CooperativeMethods();
+
+/// Adds a method at run time, after the built-in ones (a user's own, from C++ or Python): its
+/// senders send boxes (MessageKind::kBoxes) or points (kPoints), which is what its message size
+/// counts, and `fuse` fuses them. Register before a run starts; entries are never removed.
+/// @throws codiff::Error for a name already taken or not a word, another message kind, or no
+/// `fuse`.
+void RegisterCooperativeMethod(MethodInfo method);
 
 /// "none | late | early | fcooper | attfuse | ..." in the registry's order
 std::string CooperativeMethodNames();

@@ -532,18 +532,22 @@ void CooperativeRunner::Fuse(const MethodInfo& method, calib::AlignerKind aligne
   CellCost& cost = tally_.cells[cell].cost;
   const Stopwatch watch;
   std::vector<Detection> boxes;
-  switch (method.message) {
-    case MessageKind::kBoxes:
-      boxes = FuseLate(level, method.compensates_motion, &cost);
-      break;
-    case MessageKind::kPoints:
-      boxes = FuseEarly(level, &cost);
-      break;
-    case MessageKind::kFeatures:
-      boxes = FuseFeatures(method, aligner, level, &cost);
-      break;
-    case MessageKind::kNothing:
-      throw MakeError("cooperative run: '", method.name, "' fuses nothing it receives");
+  if (method.fuse) {
+    boxes = FuseRegistered(method, aligner, level, &cost);
+  } else {
+    switch (method.message) {
+      case MessageKind::kBoxes:
+        boxes = FuseLate(level, method.compensates_motion, &cost);
+        break;
+      case MessageKind::kPoints:
+        boxes = FuseEarly(level, &cost);
+        break;
+      case MessageKind::kFeatures:
+        boxes = FuseFeatures(method, aligner, level, &cost);
+        break;
+      case MessageKind::kNothing:
+        throw MakeError("cooperative run: '", method.name, "' fuses nothing it receives");
+    }
   }
   cost.milliseconds += watch.Milliseconds();
   ++cost.frames;
@@ -676,6 +680,48 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
     } else if (logged_.insert({senders[i]->sender, refused[i]}).second) {
       std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[i]->sender,
                    refused[i].c_str());
+    }
+  }
+  return boxes;
+}
+
+// A method registered at run time: what the ego has of each placed sender, in FusionInput's
+// terms; its boxes must be finite.
+std::vector<Detection> CooperativeRunner::FuseRegistered(const MethodInfo& method,
+                                                         calib::AlignerKind aligner,
+                                                         const Level& level, CellCost* cost) const {
+  const AgentFrame& ego = *level.tick->ego;
+  FusionInput input;
+  input.ego_pose = level.ego_pose;
+  input.ego_cloud = &ego.cloud;
+  input.ego_sensor_height = SensorHeight(ego);
+  input.ego_boxes = level.tick->ego_boxes;
+  input.postprocess = &detector_.config().postprocess;
+  for (const Sender& s : level.senders) {
+    if (!s.placed()) continue;
+    FusionInput::Sender in;
+    in.id = s.message->sender;
+    in.infrastructure = s.message->data->kind == sim::AgentKind::kRsu;
+    in.pose = s.placement->pose;
+    in.pose_confirmed = calib::Calibrated(*aligners_.at(aligner), s.calibration) &&
+                        !s.placement->calibration_refuted;
+    in.age_s = static_cast<double>(ClaimedAge(*s.message)) * scenario_.sumo.step;
+    in.boxes = &s.placement->screening.boxes;
+    in.cloud = s.placement->screening.cloud;
+    input.senders.push_back(in);
+    const double bits =
+        method.message == MessageKind::kBoxes
+            ? static_cast<double>(kBitsPerBox * in.boxes->size())
+            : static_cast<double>(kBitsPerPoint * (in.cloud ? in.cloud->size() : 0));
+    CountMessage(*s.message, bits, cost);
+  }
+  std::vector<Detection> boxes = method.fuse(input);
+  for (const Detection& d : boxes) {
+    const bool finite = d.box.center.allFinite() && d.box.size.allFinite() &&
+                        std::isfinite(d.box.yaw) && std::isfinite(d.score);
+    if (!finite) {
+      throw MakeError("method '", method.name, "': a non-finite box at tick ",
+                      history_.Latest().tick);
     }
   }
   return boxes;

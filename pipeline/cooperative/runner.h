@@ -254,6 +254,8 @@ class CooperativeRunner {
   /// reports.
   std::int64_t ClaimedAge(const Message& m) const;
   std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
+  std::vector<Detection> FuseRegistered(const MethodInfo& method, calib::AlignerKind aligner,
+                                        const Level& level, CellCost* cost) const;
   std::vector<Detection> FuseFeatures(const MethodInfo& method, calib::AlignerKind aligner,
                                       const Level& level, CellCost* cost);
   void CountMessage(const Message& m, double bits, CellCost* cost) const;

@@ -146,8 +146,10 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
   }
   // Methods in the registry's order (methods.h); then aligner; then noise.
   const auto rank = [](const std::string& m) {
-    const MethodInfo* info = FindCooperativeMethod(m);
-    return info == nullptr ? CooperativeMethods().size() : info - CooperativeMethods().data();
+    const std::deque<MethodInfo>& methods = CooperativeMethods();
+    std::size_t i = 0;
+    while (i < methods.size() && methods[i].name != m) ++i;
+    return i;
   };
   std::stable_sort(report.rows.begin(), report.rows.end(),
                    [&](const CooperativeRow& a, const CooperativeRow& b) {
