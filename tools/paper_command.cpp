@@ -60,201 +60,55 @@ const Family kFamilies[] = {
     {"urban_rsu", "V2XSet-like: a city grid, two roadside units, three vehicles"},
     {"urban_grid", "OPV2V-like: a city grid, four vehicles (V2V only)"}};
 
-// The attackers of (k): agent 1 is faulty or hostile, the other senders stay honest.
-struct Attack {
-  const char* name;
-  const char* yaml;  ///< a channel.attackers entry (sim/attacker.h), "" for the honest run
-};
-const Attack kAttacks[] = {
-    {"honest", ""},
-    {"ghost5", "{agents: [1], kind: ghost, count: 5}"},
-    {"pose_5m_5deg", "{agents: [1], kind: pose_offset, offset_m: 5, offset_deg: 5}"},
-    {"pose_2km", "{agents: [1], kind: pose_offset, offset_m: 2000, offset_deg: 5}"},
-    {"replay_1s", "{agents: [1], kind: replay, age_ms: 1000, stamp: current}"},
-    {"nonfinite_pose", "{agents: [1], kind: nonfinite, field: pose, value: nan}"},
-    {"nonfinite_points", "{agents: [1], kind: nonfinite, field: points, value: inf}"}};
-
 struct Study {
   std::string id, title;
   pipeline::SweepConfig sweep;
 };
 
+// The studies, in the order paper.md prints them; each one's sweep is the file
+// scenarios/paper/ID.yaml (scenarios/paper/quick/ID.yaml with --quick).
+struct StudyName {
+  const char* id;
+  const char* title;
+};
+const StudyName kStudies[] = {
+    {"main", "Main table: AP under pose noise with 100 ms delay"},
+    {"delay", "AP against delay at σ 0.2 (the paper's delay figure, DAIR-V2X)"},
+    {"link", "AP against the link's bandwidth"},
+    {"extreme", "Extreme noise with 400 ms delay"},
+    {"similarity", "PCM's graph similarity terms"},
+    {"tau2", "PCM's candidate distance τ2"},
+    {"sampler", "codiff's sampler × steps"},
+    {"condition", "codiff's condition mode"},
+    {"rate", "codiff's compression rate τ"},
+    {"attackers", "Every method under each attacker"}};
+
+// A path in a shipped study file: scenarios/X and models/X are the shipped files, found as codiff
+// finds them wherever it runs from (CODIFF_MODELS_DIR for the weights); others as written.
+std::string ShippedPath(const std::string& path) {
+  if (path.rfind("scenarios/", 0) == 0) return ShippedScenario(path.substr(10));
+  if (path.rfind("models/", 0) == 0) {
+    const std::string found = FindShippedWeights(path.substr(7));
+    return found.empty() ? path : found;  // a missing file is named when the sweep is checked
+  }
+  return path;
+}
+
+// Each study's sweep file, with --seeds and --frames over every job.
 std::vector<Study> Studies(const PaperFlags& f) {
-  const bool q = f.quick;
-  pipeline::SweepConfig base;
-  base.seeds = !f.seeds.empty() ? f.seeds
-               : q              ? std::vector<std::int64_t>{21, 22}
-                                : std::vector<std::int64_t>{21, 22, 23};
-  base.base.frames = f.frames > 0 ? f.frames : q ? 20 : 100;
-  base.base.scan_every = 5;
-  base.base.threads = 1;
-  const auto family = [](int i) {
-    return ShippedScenario(std::string(kFamilies[i].scenario) + ".yaml");
-  };
-  const auto scenarios = [&](int count) {
-    std::vector<std::string> paths;
-    for (int i = 0; i < count; ++i) paths.push_back(family(i));
-    return paths;
-  };
-  // A variant of a study: its settings over the study's (pipeline/run/sweep.h), the same
-  // episodes.
-  const auto variant = [](const Study& study, const std::string& name) {
-    pipeline::SweepVariant v;
-    v.name = name;
-    v.spec = study.sweep.base;
-    return v;
-  };
   std::vector<Study> studies;
-  Study main{"main", "Main table: AP under pose noise with 100 ms delay", base};
-  main.sweep.scenarios = scenarios(q ? 1 : 3);
-  main.sweep.base.cooperative.noise_levels =
-      q ? std::vector<double>{0.0, 0.4} : std::vector<double>{0.0, 0.2, 0.4};
-  main.sweep.delays_ms = {100};
-  main.sweep.base.cooperative.methods =
-      q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff", "codiff-base"}
-        : std::vector<std::string>{"none",    "late",       "late-mc", "early",
-                                   "fcooper", "fcooper-mc", "attfuse", "coalign",
-                                   "v2vnet",  "v2xvit",     "codiff",  "codiff-base"};
-  using pipeline::calib::AlignerKind;
-  main.sweep.base.cooperative.aligners =
-      q ? std::vector<AlignerKind>{AlignerKind::kNone, AlignerKind::kPcm}
-        : std::vector<AlignerKind>{AlignerKind::kNone, AlignerKind::kPcm, AlignerKind::kCoAlign,
-                                   AlignerKind::kRoCo};
-  studies.push_back(main);
-  Study delay{"delay", "AP against delay at σ 0.2 (the paper's delay figure, DAIR-V2X)", base};
-  delay.sweep.scenarios = scenarios(1);
-  delay.sweep.base.cooperative.noise_levels = {0.2};
-  delay.sweep.delays_ms =
-      q ? std::vector<double>{0, 200} : std::vector<double>{0, 100, 200, 300, 400};
-  delay.sweep.base.cooperative.methods =
-      q ? std::vector<std::string>{"none", "late", "late-mc", "attfuse", "codiff"}
-        : std::vector<std::string>{"none",       "late",    "late-mc", "fcooper",
-                                   "fcooper-mc", "attfuse", "v2xvit",  "codiff"};
-  delay.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
-  studies.push_back(delay);
-  // Not in the paper: a link of limited bandwidth (sim/channel.h). A message's age is its delay
-  // plus its size over the bandwidth and a sender sends one at a time, so what sends most ages
-  // most; the same episodes for every bandwidth.
-  Study link{"link", "AP against the link's bandwidth", base};
-  link.sweep.scenarios = scenarios(1);
-  // And the OPV2V-like V2V family, whose three senders all send maps (not in --quick).
-  if (!q) link.sweep.scenarios.push_back(family(2));
-  link.sweep.base.cooperative.noise_levels = {0.2};
-  link.sweep.delays_ms = {100};
-  link.sweep.base.cooperative.methods =
-      q ? std::vector<std::string>{"none", "late", "fcooper"}
-        : std::vector<std::string>{"none",    "late",    "late-mc", "early",
-                                   "fcooper", "attfuse", "codiff",  "codiff-latent"};
-  link.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
-  for (const int mbps : q ? std::vector<int>{0, 100} : std::vector<int>{0, 1000, 100, 27}) {
-    pipeline::SweepVariant v =
-        variant(link, mbps == 0 ? "unlimited" : std::to_string(mbps) + "Mbps");
-    v.spec.link_mbps = mbps;
-    link.sweep.variants.push_back(v);
-  }
-  studies.push_back(link);
-  Study extreme{"extreme", "Extreme noise with 400 ms delay", base};
-  extreme.sweep.scenarios = q ? scenarios(1)
-                              : std::vector<std::string>{ShippedScenario("intersection.yaml"),
-                                                         ShippedScenario("urban_grid.yaml")};
-  extreme.sweep.base.cooperative.noise_levels =
-      q ? std::vector<double>{0.8} : std::vector<double>{0.6, 0.8, 1.0};
-  extreme.sweep.delays_ms = {400};
-  extreme.sweep.base.cooperative.methods = delay.sweep.base.cooperative.methods;
-  extreme.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
-  studies.push_back(extreme);
-  Study similarity{"similarity", "PCM's graph similarity terms", base};
-  similarity.sweep.scenarios = scenarios(1);
-  // The paper's σ 0.2 and 0.4, and 0.8, where the nearest box starts to be the wrong one.
-  similarity.sweep.base.cooperative.noise_levels =
-      q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.8};
-  similarity.sweep.delays_ms = {100};
-  similarity.sweep.base.cooperative.methods = {"late", "codiff"};
-  similarity.sweep.base.cooperative.aligners = {
-      AlignerKind::kNone, AlignerKind::kPcm};  // none: the paper's row without matching
-  for (const char* terms : {"both", "edge", "distance", "nearest"}) {
-    if (q && std::string(terms) != "both" && std::string(terms) != "nearest") continue;
-    pipeline::SweepVariant v = variant(similarity, terms);
-    v.spec.cooperative.calibration.similarity = terms;
-    similarity.sweep.variants.push_back(v);
-  }
-  studies.push_back(similarity);
-  Study tau2{"tau2", "PCM's candidate distance τ2", base};
-  tau2.sweep.scenarios = scenarios(q ? 1 : 2);
-  tau2.sweep.base.cooperative.noise_levels =
-      q ? std::vector<double>{0.4} : std::vector<double>{0.2, 0.4, 0.6, 0.8};
-  tau2.sweep.delays_ms = {100};
-  tau2.sweep.base.cooperative.methods = {"codiff"};
-  tau2.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
-  for (const int metres : q ? std::vector<int>{2, 3} : std::vector<int>{1, 2, 3, 4}) {
-    pipeline::SweepVariant v = variant(tau2, "tau2_" + std::to_string(metres));
-    v.spec.cooperative.calibration.tau2 = metres;
-    tau2.sweep.variants.push_back(v);
-  }
-  studies.push_back(tau2);
-  Study sampler{"sampler", "codiff's sampler × steps", base};
-  sampler.sweep.scenarios = scenarios(1);
-  sampler.sweep.base.cooperative.noise_levels = {0.4};
-  sampler.sweep.delays_ms = {100};
-  sampler.sweep.base.cooperative.methods = {"codiff", "codiff-base"};
-  sampler.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
-  for (const char* name : {"ddim", "ddpm"}) {
-    for (const int k : q ? std::vector<int>{1, 4} : std::vector<int>{1, 2, 4, 8, 10}) {
-      if (q && std::string(name) == "ddpm") continue;
-      pipeline::SweepVariant v = variant(sampler, std::string(name) + "_k" + std::to_string(k));
-      v.spec.tcm.sampler = name, v.spec.tcm.steps = k;
-      sampler.sweep.variants.push_back(v);
+  for (const StudyName& name : kStudies) {
+    const std::string file =
+        ShippedScenario(std::string("paper/") + (f.quick ? "quick/" : "") + name.id + ".yaml");
+    Study study{name.id, name.title,
+                pipeline::ReadSweepConfig(sim::ReadFileOrThrow(file), file, ShippedPath)};
+    if (!f.seeds.empty()) study.sweep.seeds = f.seeds;
+    if (f.frames > 0) {
+      study.sweep.base.frames = f.frames;
+      for (pipeline::SweepVariant& v : study.sweep.variants) v.spec.frames = f.frames;
     }
+    studies.push_back(std::move(study));
   }
-  studies.push_back(sampler);
-  // (f) and (h): the TCM fine-tuned per variant from the shipped recipe's stage-2 checkpoint,
-  // every variant with the same steps (models/ablations/, recipes in docs/tcm.md). A missing
-  // file is named when the study's sweep is checked, before any job runs.
-  const auto tcm_weights = [](const std::string& condition, int tau) {
-    const std::string name = "ablations/tcm_" + condition + "_tau" + std::to_string(tau) + ".pt";
-    const std::string found = FindShippedWeights(name);
-    return found.empty() ? "models/" + name : found;
-  };
-  const std::vector<std::string> families{ShippedScenario("intersection.yaml"),
-                                          ShippedScenario("urban_grid.yaml")};
-  Study condition{"condition", "codiff's condition mode", base};
-  condition.sweep.scenarios = q ? scenarios(1) : families;
-  condition.sweep.base.cooperative.noise_levels = {0.4};
-  condition.sweep.delays_ms = {100};
-  condition.sweep.base.cooperative.methods = {"codiff", "codiff-base"};
-  condition.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
-  for (const char* mode : {"concat", "add", "none"}) {
-    if (q && std::string(mode) == "add") continue;
-    pipeline::SweepVariant v = variant(condition, mode);
-    v.spec.models.fusion["codiff"] = tcm_weights(mode, 32);
-    condition.sweep.variants.push_back(v);
-  }
-  studies.push_back(condition);
-  Study rate{"rate", "codiff's compression rate τ", condition.sweep};  // the same cells
-  rate.sweep.variants.clear();
-  for (const int tau : q ? std::vector<int>{32, 64} : std::vector<int>{32, 16, 64}) {
-    pipeline::SweepVariant v = variant(rate, "tau" + std::to_string(tau));
-    v.spec.models.fusion["codiff"] = tcm_weights("concat", tau);
-    rate.sweep.variants.push_back(v);
-  }
-  studies.push_back(rate);
-  Study attackers{"attackers", "Every method under each attacker", base};
-  attackers.sweep.scenarios = scenarios(1);
-  attackers.sweep.base.cooperative.noise_levels = {0.2};
-  attackers.sweep.delays_ms = {100};
-  attackers.sweep.base.cooperative.methods =
-      q ? std::vector<std::string>{"none", "late", "attfuse", "codiff"}
-        : main.sweep.base.cooperative.methods;
-  attackers.sweep.base.cooperative.aligners = {pipeline::calib::AlignerKind::kPcm};
-  for (const Attack& a : kAttacks) {
-    if (q && std::string(a.name) != "honest" && std::string(a.name) != "ghost5") continue;
-    pipeline::SweepVariant v = variant(attackers, a.name);
-    if (a.yaml[0] != '\0') {
-      v.spec.attackers.push_back(config::ReadConfigText<sim::AttackerConfig>(a.yaml, a.name));
-    }
-    attackers.sweep.variants.push_back(v);
-  }
-  studies.push_back(attackers);
   return studies;
 }
 

@@ -154,7 +154,8 @@ void ValidateSweep(const SweepConfig& s, const std::string& source) {
 
 // Each variant is read twice: once with the sweep (its keys checked), then over the sweep's own
 // settings, which it changes where it says.
-SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) {
+SweepConfig ReadSweepConfig(const std::string& text, const std::string& source,
+                            const std::function<std::string(const std::string&)>& resolve) {
   const YAML::Node root = config::ParseYaml(text, source);
   SweepConfig s;
   if (root && !root.IsNull()) config::YamlReader::ReadStruct(root, source, "", &s);
@@ -164,6 +165,17 @@ SweepConfig ReadSweepConfig(const std::string& text, const std::string& source) 
     config::YamlReader::ReadStruct(root["variants"][i], source,
                                    "variants[" + std::to_string(i) + "]", &over_base);
     s.variants[i] = std::move(over_base);
+  }
+  if (resolve) {
+    const auto paths = [&resolve](RunSpec* spec) {
+      for (std::string* file : {&spec->models.detector, &spec->models.early}) {
+        if (!file->empty()) *file = resolve(*file);
+      }
+      for (auto& [method, file] : spec->models.fusion) file = resolve(file);
+    };
+    for (std::string& scenario : s.scenarios) scenario = resolve(scenario);
+    paths(&s.base);
+    for (SweepVariant& v : s.variants) paths(&v.spec);
   }
   ValidateSweep(s, source);
   return s;

@@ -18,6 +18,7 @@
 // its job (jobs/) or by rank 0 (the merged outputs), never by two.
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -67,8 +68,12 @@ struct SweepConfig {
 /// and checks every axis: non-empty, no repeats, readable scenarios with distinct names, delays
 /// shorter than the run, variants with distinct names, and every spec a job would run as
 /// RunSpec::Validate checks it (attackers on each scenario).
+/// With `resolve`, every path the file names (scenarios, weights) is read through it first (a
+/// shipped study file names the shipped scenarios and weights wherever codiff runs from).
 /// @throws codiff::Error naming `source` and the field, before any job runs.
-SweepConfig ReadSweepConfig(const std::string& text, const std::string& source);
+SweepConfig ReadSweepConfig(
+    const std::string& text, const std::string& source,
+    const std::function<std::string(const std::string&)>& resolve = nullptr);
 
 /// Checks a sweep built in code as ReadSweepConfig checks a file (`source` names it).
 void ValidateSweep(const SweepConfig& sweep, const std::string& source);

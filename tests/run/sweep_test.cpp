@@ -108,6 +108,25 @@ TEST(Sweep, RefusesABadVariantBeforeAnyJob) {
   has(ErrorOf(with("  - {name: a, attackers: [{agents: [1], kind: teleport}]}\n")), "teleport");
 }
 
+// The paper's studies are sweep files (scenarios/paper/, quick/): each reads and checks as a sweep
+// with its paths taken from the checkout's root, as `codiff sweep` run there takes them.
+TEST(Sweep, ThePapersStudiesAreSweepFilesThatCheck) {
+  const std::string root = CODIFF_SOURCE_DIR;
+  int studies = 0;
+  for (const char* folder : {"/scenarios/paper", "/scenarios/paper/quick"}) {
+    for (const auto& entry : fs::directory_iterator(root + folder)) {
+      if (entry.path().extension() != ".yaml") continue;
+      const std::string file = entry.path().string();
+      const SweepConfig sweep =
+          ReadSweepConfig(sim::ReadFileOrThrow(file), file,
+                          [&root](const std::string& p) { return root + "/" + p; });
+      EXPECT_FALSE(ExpandJobs(sweep).empty()) << file;
+      ++studies;
+    }
+  }
+  EXPECT_EQ(studies, 20);
+}
+
 TEST(Sweep, EveryJobRunsOnExactlyOneRank) {
   const std::vector<SweepJob> jobs = ExpandJobs(ReadSweepConfig(SweepText(), "s.yaml"));
   for (int ranks = 1; ranks <= 5; ++ranks) {
