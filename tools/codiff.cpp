@@ -2,6 +2,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
+#include <string>
 
 #include "sim/error.h"
 #include "sim/files.h"
@@ -28,6 +29,21 @@ int Run(int argc, char** argv) {
   codiff::tools::AddCalibBenchCommand(&app);
   codiff::tools::AddSweepCommand(&app);
   codiff::tools::AddPaperCommand(&app);
+  // An unknown subcommand fails, with or without --help (CLI11 would print the top-level help
+  // and exit 0 for "codiff NOSUCH --help").
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string known;
+    bool found = false;
+    for (const CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; })) {
+      known += (known.empty() ? "" : ", ") + sub->get_name();
+      found |= sub->get_name() == argv[1];
+    }
+    if (!found) {
+      std::fprintf(stderr, "codiff: error: unknown subcommand '%s' (expected one of %s)\n", argv[1],
+                   known.c_str());
+      return 1;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -6,10 +6,11 @@
 
 namespace codiff::tools {
 
-/// The shipped detector weights (models/pointpillars_cpu.pt), found from $CODIFF_MODELS_DIR, the
-/// executable's checkout (an ancestor of its folder: build/codiff, build/bench/X) or install
-/// prefix, or the checkout it was built from — never from the working directory.
-/// @throws codiff::Error listing the places tried.
+/// The shipped detector weights (models/pointpillars_cpu.pt), found in $CODIFF_MODELS_DIR when it
+/// is set (there alone), else in the executable's checkout (an ancestor of its folder:
+/// build/codiff, build/bench/X) or install prefix, or the checkout it was built from — never from
+/// the working directory.
+/// @throws codiff::Error listing the places tried, or for a CODIFF_MODELS_DIR that is no folder.
 std::string ShippedWeights();
 /// The shipped weights file `name` (e.g. "pointpillars_early.pt"), or "" if none is found.
 std::string FindShippedWeights(const std::string& name);

@@ -20,7 +20,13 @@ std::vector<fs::path> Candidates(const std::string& name, const std::string& fol
   std::vector<fs::path> candidates;
   const char* dir = std::getenv("CODIFF_MODELS_DIR");
   if (folder == "models" && dir != nullptr && *dir != '\0') {
-    candidates.push_back(fs::path(dir) / name);
+    // The user's models, and only those: a weights file missing there is not taken from
+    // elsewhere, and a folder that is not there is an error, not a silent fallback.
+    std::error_code error;
+    if (!fs::is_directory(dir, error)) {
+      throw MakeError("CODIFF_MODELS_DIR: '", dir, "' is not a folder");
+    }
+    return {fs::path(dir) / name};
   }
   std::error_code error;
   const fs::path exe = fs::read_symlink("/proc/self/exe", error);

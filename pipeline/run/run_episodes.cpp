@@ -34,7 +34,15 @@ sim::Scenario ScenarioOf(const RunSpec& spec, const SpecSource& where) {
     scenario.channel.delay_ms = *spec.delay_ms;
   }
   if (spec.link_mbps) scenario.channel.link_mbps = *spec.link_mbps;
-  for (const sim::AttackerConfig& a : spec.attackers) scenario.channel.attackers.push_back(a);
+  for (const sim::AttackerConfig& a : spec.attackers) {
+    // The ego receives; its own message is never one it fuses, so an attack on it does nothing.
+    if (std::count(a.agents.begin(), a.agents.end(), spec.cooperative.ego) > 0) {
+      throw MakeError(where("attackers"), ": agent ", spec.cooperative.ego,
+                      " is the ego, which receives the others' messages and fuses none of its own "
+                      "(an attacker there would change nothing)");
+    }
+    scenario.channel.attackers.push_back(a);
+  }
   sim::Validate(scenario);
   CheckDelayFits(sim::Channel(scenario.channel), scenario.frames, spec.scenario);
   return scenario;
@@ -67,6 +75,17 @@ void LoadDetectors(const RunSpec& spec, const RunOptions& options, const sim::Sc
   }
   m->detector = std::make_unique<Detector>(Detector::Load(m->detector_file));
   RequireKnownClasses(m->detector->config(), scenario, m->detector_file);
+  // A feature method's weights are given with fusion_weights, where their method is checked.
+  const auto single_agent = [&options](const Detector& d, const std::string& file,
+                                       const char* key) {
+    const std::string& trained_for = d.config().trained_for;
+    if (trained_for != "single" && trained_for != "early") {
+      throw MakeError(options.where(key), ": ", file, " holds weights trained for '", trained_for,
+                      "', not a single-agent detector's (give them as ",
+                      options.where.name("fusion_weights"), " ", trained_for, "=FILE)");
+    }
+  };
+  single_agent(*m->detector, m->detector_file, "weights");
   // Early fusion's own weights (trained on fused sweeps), when shipped or given and asked for.
   m->early_file =
       spec.models.early.empty() ? Shipped(options, "pointpillars_early.pt") : spec.models.early;
@@ -75,6 +94,7 @@ void LoadDetectors(const RunSpec& spec, const RunOptions& options, const sim::Sc
       !m->early_file.empty()) {
     m->early = std::make_unique<Detector>(Detector::Load(m->early_file));
     RequireKnownClasses(m->early->config(), scenario, m->early_file);
+    single_agent(*m->early, m->early_file, "early_weights");
   }
 }
 

@@ -7,6 +7,7 @@
 
 #include <string>
 
+#include "pipeline/run/run_episodes.h"
 #include "pipeline/run/sweep.h"
 #include "sim/config_io.h"
 #include "sim/error.h"
@@ -117,6 +118,33 @@ TEST(RunSpec, ErrorsNameTheSettingAsItsUserWroteIt) {
   spec.models.fusion["late"] = kWeights;
   EXPECT_EQ(ErrorOf(spec, SpecSource::Yaml("s.yaml")),
             "s.yaml: field 'fusion_weights.late': not a feature method");
+}
+
+std::string RunErrorOf(const RunSpec& spec) {
+  try {
+    RunEpisodes(spec, {});
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "accepted";
+}
+
+// What only the scenario or the weights can tell is refused before any episode runs.
+TEST(RunEpisodes, RefusesAnAttackOnTheEgoAndFusionWeightsAsTheDetector) {
+  RunSpec spec;
+  spec.scenario = kSource + "/tests/golden/intersection.yaml";
+  spec.frames = 5;
+  spec.models.detector = kSource + "/tests/golden/models/pointpillars_cpu.pt";
+  spec.attackers.push_back(
+      config::ReadConfigText<sim::AttackerConfig>("{agents: [0], kind: ghost}", "a"));
+  EXPECT_EQ(RunErrorOf(spec),
+            "run spec: field 'attackers': agent 0 is the ego, which receives the others' messages "
+            "and fuses none of its own (an attacker there would change nothing)");
+  spec.attackers.clear();
+  spec.models.detector = kWeights;  // AttFuse's
+  EXPECT_EQ(RunErrorOf(spec), "run spec: field 'weights': " + kWeights +
+                                  " holds weights trained for 'attfuse', not a single-agent "
+                                  "detector's (give them as 'fusion_weights' attfuse=FILE)");
 }
 
 }  // namespace

@@ -235,6 +235,36 @@ TEST(CodiffTraffic, RouteGenerationLeavesOnlyTheCachedFiles) {
   EXPECT_EQ(files[1].rfind("routes/fresh-", 0), 0u) << files[1];
 }
 
+// An unknown subcommand fails with one line naming it, with or without --help; a known one's
+// --help shows its own usage.
+TEST(CodiffCli, AnUnknownSubcommandFailsWithOrWithoutHelp) {
+  for (const std::vector<std::string>& args :
+       {std::vector<std::string>{kCodiff, "NOSUCH"}, {kCodiff, "NOSUCH", "--help"}}) {
+    const sim::ProcessResult r = sim::RunProcess(args);
+    EXPECT_EQ(r.exit_code, 1) << r.output;
+    EXPECT_EQ(r.output.rfind("codiff: error: unknown subcommand 'NOSUCH' (expected one of traffic, "
+                             "scan, ",
+                             0),
+              0u)
+        << r.output;
+  }
+  const sim::ProcessResult run = sim::RunProcess({kCodiff, "run", "--help"});
+  EXPECT_EQ(run.exit_code, 0);
+  EXPECT_NE(run.output.find("--tcm-steps"), std::string::npos) << run.output;
+  EXPECT_EQ(sim::RunProcess({kCodiff, "--help"}).exit_code, 0);
+}
+
+// CODIFF_MODELS_DIR is where the weights are, and the only place: a folder that is not there is
+// an error, not a fallback to the checkout's models.
+TEST(CodiffCli, AModelsDirThatIsNotThereIsAnError) {
+  ASSERT_EQ(setenv("CODIFF_MODELS_DIR", "/no/such/models", 1), 0);
+  const sim::ProcessResult r = sim::RunProcess(
+      {kCodiff, "run", kScenarios + "/intersection.yaml", "--frames", "2", "--methods", "none"});
+  unsetenv("CODIFF_MODELS_DIR");
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: CODIFF_MODELS_DIR: '/no/such/models' is not a folder\n");
+}
+
 TEST(CodiffTraffic, BadFlagsAreRejected) {
   const sim::ProcessResult r =
       sim::RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
