@@ -28,8 +28,6 @@ void ValidateAttackers(const std::vector<AttackerConfig>& attackers, const std::
   std::set<int> seen;
   for (std::size_t i = 0; i < attackers.size(); ++i) {
     const AttackerConfig& a = attackers[i];
-    Require(OneOf(a.kind, {"ghost", "pose_offset", "replay", "nonfinite"}), file, i, "kind",
-            "one of ghost | pose_offset | replay | nonfinite, got '" + a.kind + "'");
     Require(!a.agents.empty() != (a.fraction > 0), file, i, "agents",
             "either a list of agent ids or a fraction > 0 (not both, not neither)");
     Require(a.fraction >= 0 && a.fraction <= 1, file, i, "fraction", "a probability in [0, 1]");

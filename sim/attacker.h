@@ -30,19 +30,22 @@
 
 namespace codiff::sim {
 
+/// What an attacker does to its messages (named ghost | pose_offset | replay | nonfinite).
+enum class AttackKind { kGhost, kPoseOffset, kReplay, kNonFinite };
+
 struct AttackerConfig {
   /// Attacking agents by id (vehicles 1.., RSUs -1..); or, when empty, every agent other than
   /// the receiving ego is an attacker with probability `fraction` (drawn once per run and agent).
   std::vector<int> agents;
   double fraction = 0.0;
-  std::string kind;               ///< ghost | pose_offset | replay | nonfinite (required)
-  int count = 5;                  ///< ghost: spoofed vehicles per message, 1..100
-  double offset_m = 5.0;          ///< pose_offset: m, 0..100000
-  double offset_deg = 5.0;        ///< pose_offset: degrees, 0..180
-  double age_ms = 1000.0;         ///< replay: how old the resent message is, 100..60000 ms
-  std::string stamp = "current";  ///< replay: current | old
-  std::string field = "pose";     ///< nonfinite: pose | boxes | points
-  std::string value = "nan";      ///< nonfinite: nan | inf
+  AttackKind kind = AttackKind::kGhost;  ///< required
+  int count = 5;                         ///< ghost: spoofed vehicles per message, 1..100
+  double offset_m = 5.0;                 ///< pose_offset: m, 0..100000
+  double offset_deg = 5.0;               ///< pose_offset: degrees, 0..180
+  double age_ms = 1000.0;                ///< replay: how old the resent message is, 100..60000 ms
+  std::string stamp = "current";         ///< replay: current | old
+  std::string field = "pose";            ///< nonfinite: pose | boxes | points
+  std::string value = "nan";             ///< nonfinite: nan | inf
   template <class A>
   void Serialize(A* a) {
     a->Visit("agents", &agents);
@@ -64,3 +67,13 @@ struct AttackerConfig {
 void ValidateAttackers(const std::vector<AttackerConfig>& attackers, const std::string& file);
 
 }  // namespace codiff::sim
+
+template <>
+struct codiff::config::EnumTable<codiff::sim::AttackKind> {
+  using Kind = codiff::sim::AttackKind;
+  static constexpr std::array<std::pair<Kind, const char*>, 4> kNames{
+      {{Kind::kGhost, "ghost"},
+       {Kind::kPoseOffset, "pose_offset"},
+       {Kind::kReplay, "replay"},
+       {Kind::kNonFinite, "nonfinite"}}};
+};

@@ -122,7 +122,7 @@ int Channel::ReplayFrames(const AttackerConfig& attacker) const {
 int Channel::MaxAgeFrames(double max_bits) const {
   int frames = MaxDelayFrames(max_bits);
   for (const AttackerConfig& a : config_.attackers) {
-    if (a.kind == "replay") frames = std::max(frames, ReplayFrames(a));
+    if (a.kind == AttackKind::kReplay) frames = std::max(frames, ReplayFrames(a));
   }
   return frames;
 }
@@ -161,10 +161,10 @@ void Channel::Deliver(const PlanarPose& pose, int sender, std::int64_t data_tick
 
 void Channel::Corrupt(int sender, Transmission* t) const {
   const AttackerConfig& a = config_.attackers[t->attacker];
-  if (a.kind == "replay") return;  // nothing that old to resend yet: an honest message
+  if (a.kind == AttackKind::kReplay) return;  // nothing that old to resend yet: an honest message
   t->attack = a.kind;
-  if (a.kind == "pose_offset") t->noisy_pose = OffsetPose(t->noisy_pose, sender, a);
-  if (a.kind == "nonfinite" && a.field == "pose") {
+  if (a.kind == AttackKind::kPoseOffset) t->noisy_pose = OffsetPose(t->noisy_pose, sender, a);
+  if (a.kind == AttackKind::kNonFinite && a.field == "pose") {
     const double bad = a.value == "inf" ? std::numeric_limits<double>::infinity()
                                         : std::numeric_limits<double>::quiet_NaN();
     t->noisy_pose.position.x() = bad;

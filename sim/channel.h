@@ -29,6 +29,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "sim/random.h"
@@ -54,8 +55,8 @@ struct Transmission {
   PlanarPose noisy_pose;   ///< the pose it reports (with the channel's noise and any attack)
   std::int64_t stamp = 0;  ///< the tick the message says its data is from
   int attacker = -1;       ///< index into ChannelConfig::attackers of the sender, or -1
-  std::string attack;      ///< the attack applied to this message ("" = honest content)
-  double transmit_ms = 0;  ///< time on the link (0 without a link model)
+  std::optional<AttackKind> attack;  ///< the attack applied to this message (none: honest)
+  double transmit_ms = 0;            ///< time on the link (0 without a link model)
   /// With a link model: the message arrived at an earlier tick and is still the newest the
   /// receiver has (it holds it until the next one comes), not a new arrival.
   bool held = false;
@@ -123,14 +124,14 @@ class Channel {
       return t;
     }
     t.attacker = sender == receiver ? -1 : AttackerOf(sender);
-    if (t.attacker >= 0 && config_.attackers[t.attacker].kind == "replay") {
+    if (t.attacker >= 0 && config_.attackers[t.attacker].kind == AttackKind::kReplay) {
       // The message of `age` frames ago, as it was sent then (no delay of its own).
       const int age = ReplayFrames(config_.attackers[t.attacker]);
       if (const PlanarPose* old = pose_at(tick - age)) {
         Deliver(*old, sender, tick - age, false, &t);
         t.delay_frames = age;
         t.stamp = config_.attackers[t.attacker].stamp == "old" ? tick - age : tick;
-        t.attack = "replay";
+        t.attack = AttackKind::kReplay;
         return t;
       }
     }

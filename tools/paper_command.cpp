@@ -89,19 +89,35 @@ std::string ShippedPath(const std::string& path) {
   if (path.rfind("scenarios/", 0) == 0) return ShippedScenario(path.substr(10));
   if (path.rfind("models/", 0) == 0) {
     const std::string found = FindShippedWeights(path.substr(7));
-    return found.empty() ? path : found;  // a missing file is named when the sweep is checked
+    if (found.empty()) {
+      throw MakeError(path, ": not among the shipped weights (models/, or CODIFF_MODELS_DIR)");
+    }
+    return found;
   }
   return path;
 }
 
-// Each study's sweep file, with --seeds and --frames over every job.
+// The studies whose tables compare variants of the same episodes.
+bool ComparesVariants(const std::string& id) {
+  return id != "main" && id != "delay" && id != "extreme";
+}
+
+// The sweep file of each study --studies names (every one without), with --seeds and --frames
+// over every job (checked again with them before any job runs).
 std::vector<Study> Studies(const PaperFlags& f) {
   std::vector<Study> studies;
   for (const StudyName& name : kStudies) {
+    if (!f.studies.empty() && std::count(f.studies.begin(), f.studies.end(), name.id) == 0) {
+      continue;
+    }
     const std::string file =
         ShippedScenario(std::string("paper/") + (f.quick ? "quick/" : "") + name.id + ".yaml");
     Study study{name.id, name.title,
                 pipeline::ReadSweepConfig(sim::ReadFileOrThrow(file), file, ShippedPath)};
+    if (ComparesVariants(name.id) && study.sweep.variants.empty()) {
+      throw MakeError(file, ": field 'variants': the ", name.id,
+                      " study's tables compare variants, and the file has none");
+    }
     if (!f.seeds.empty()) study.sweep.seeds = f.seeds;
     if (f.frames > 0) {
       study.sweep.base.frames = f.frames;

@@ -13,6 +13,7 @@ namespace codiff::tools {
 /// @throws codiff::Error listing the places tried, or for a CODIFF_MODELS_DIR that is no folder.
 std::string ShippedWeights();
 /// The shipped weights file `name` (e.g. "pointpillars_early.pt"), or "" if none is found.
+/// @throws codiff::Error for a CODIFF_MODELS_DIR that is no folder.
 std::string FindShippedWeights(const std::string& name);
 
 /// The shipped scenario file `name` (e.g. "intersection.yaml"), found as the shipped weights are.

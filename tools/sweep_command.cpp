@@ -34,11 +34,14 @@ struct SweepFlags {
   bool merge_only = false;
 };
 
-pipeline::RunOptions JobOptions() {
+// A job runs as codiff run would; its errors name the job and the variant's fields.
+pipeline::RunOptions JobOptions(const pipeline::SweepJob& job) {
   pipeline::RunOptions options;
   options.find_shipped = [](const std::string& name) {
     return name == "pointpillars_cpu.pt" ? ShippedWeights() : FindShippedWeights(name);
   };
+  options.where = pipeline::SpecSource::Yaml(
+      "job " + job.name, job.variant >= 0 ? "variants[" + std::to_string(job.variant) + "]" : "");
   return options;
 }
 
@@ -64,7 +67,7 @@ pipeline::SweepResult RunSweepJobs(const pipeline::SweepConfig& sweep, const std
         try {
           const Stopwatch watch;
           const pipeline::RunOutcome outcome =
-              pipeline::RunEpisodes(pipeline::JobSpec(sweep, job), JobOptions());
+              pipeline::RunEpisodes(pipeline::JobSpec(sweep, job), JobOptions(job));
           pipeline::JobResult result;
           result.tally = outcome.tally;
           result.range = *outcome.options.range;

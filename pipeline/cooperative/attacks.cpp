@@ -150,8 +150,8 @@ MessageContent SentContent(const Message& message, const std::vector<Detection>&
   content.boxes = boxes;
   content.cloud = &sweep;
   const sim::Transmission& t = message.transmission;
-  const bool ghost = t.attack == "ghost";
-  const bool nonfinite = t.attack == "nonfinite";
+  const bool ghost = t.attack == sim::AttackKind::kGhost;
+  const bool nonfinite = t.attack == sim::AttackKind::kNonFinite;
   if (!ghost && !nonfinite) return content;
   const sim::AttackerConfig& a = channel.config().attackers[t.attacker];
   if (ghost || a.field == "points") {

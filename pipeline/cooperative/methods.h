@@ -90,7 +90,7 @@ struct MethodInfo {
 /// Every method, in the order tables list them: the built-in ones, then those registered.
 const std::deque<MethodInfo>& CooperativeMethods();
 
-/// Adds a method at run time, after the built-in ones (a user's own, from C++ or Python): its
+/// Adds a method at run time, after the built-in ones (a user's own): its
 /// senders send boxes (MessageKind::kBoxes) or points (kPoints), which is what its message size
 /// counts, and `fuse` fuses them. Register before a run starts; entries are never removed.
 /// @throws codiff::Error for a name already taken or not a word, another message kind, or no

@@ -418,7 +418,7 @@ void CooperativeRunner::EncodeMaps(const Level& level, Sender* sender) const {
       map = passes[{&d, scales}] = fusion::EncodeAgent(d, sample, scales);
     }
     if (fusion::SendsLatent(method)) map = fusion::LatentMessage(d, map);  // what arrives
-    if (m.transmission.attack == "nonfinite") map = fusion::WithNonFiniteCells(map);
+    if (m.transmission.attack == sim::AttackKind::kNonFinite) map = fusion::WithNonFiniteCells(map);
   }
 }
 

@@ -187,7 +187,7 @@ class CooperativeRunner {
     } evidence;
     /// The pose to place it with and what is kept, or why it is refused; none before Place.
     std::optional<Verdict> placement;
-    bool attacked() const { return !message->transmission.attack.empty(); }
+    bool attacked() const { return message->transmission.attack.has_value(); }
     bool placed() const { return placement && placement->reason.empty(); }
   };
   /// Methods that receive the same messages. Without a link model on the channel one group

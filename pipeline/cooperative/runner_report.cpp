@@ -186,7 +186,8 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
   const sim::ChannelConfig& c = scenario_.channel;
   std::string attackers;
   for (const sim::AttackerConfig& a : c.attackers) {
-    attackers += (attackers.empty() ? "" : "; ") + a.kind + " agents " + join(a.agents);
+    attackers += (attackers.empty() ? "" : "; ") + std::string(config::NameOf(a.kind)) +
+                 " agents " + join(a.agents);
   }
   const calib::CalibrationConfig& k = config_.calibration;
   // With a link model each group of methods receives its own messages; each row's pose errors,

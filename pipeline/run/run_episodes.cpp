@@ -34,15 +34,13 @@ sim::Scenario ScenarioOf(const RunSpec& spec, const SpecSource& where) {
     scenario.channel.delay_ms = *spec.delay_ms;
   }
   if (spec.link_mbps) scenario.channel.link_mbps = *spec.link_mbps;
-  for (const sim::AttackerConfig& a : spec.attackers) {
-    // The ego receives; its own message is never one it fuses, so an attack on it does nothing.
-    if (std::count(a.agents.begin(), a.agents.end(), spec.cooperative.ego) > 0) {
-      throw MakeError(where("attackers"), ": agent ", spec.cooperative.ego,
-                      " is the ego, which receives the others' messages and fuses none of its own "
-                      "(an attacker there would change nothing)");
+  for (const sim::AttackerConfig& a : scenario.channel.attackers) {
+    if (AttacksEgo(a, spec.cooperative.ego)) {  // the scenario's own (the spec's are checked)
+      throw MakeError(spec.scenario, ": 'channel.attackers': agent ", spec.cooperative.ego,
+                      " is the ego of this run, ", kEgoIsNoSender);
     }
-    scenario.channel.attackers.push_back(a);
   }
+  for (const sim::AttackerConfig& a : spec.attackers) scenario.channel.attackers.push_back(a);
   sim::Validate(scenario);
   CheckDelayFits(sim::Channel(scenario.channel), scenario.frames, spec.scenario);
   return scenario;
@@ -212,7 +210,7 @@ std::string Describe(const std::string& sources, const sim::Scenario& scenario,
       c.link_mbps > 0 ? (", link " + config::FormatDouble(c.link_mbps) + " Mbit/s").c_str() : "");
   std::string attackers;
   for (const sim::AttackerConfig& a : c.attackers) {
-    attackers += "; attacker " + a.kind;
+    attackers += std::string("; attacker ") + config::NameOf(a.kind);
     for (const int id : a.agents) attackers += " " + std::to_string(id);
   }
   return sources + channel + attackers + "; defence " + config.defence.policy + "; weights " +

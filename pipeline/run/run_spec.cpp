@@ -13,6 +13,10 @@ namespace codiff::pipeline {
 
 namespace fs = std::filesystem;
 
+bool AttacksEgo(const sim::AttackerConfig& attacker, int ego) {
+  return std::count(attacker.agents.begin(), attacker.agents.end(), ego) > 0;
+}
+
 std::string SpecSource::operator()(const std::string& key) const {
   return field_prefix + name(key);
 }
@@ -33,28 +37,36 @@ bool Has(const std::vector<calib::AlignerKind>& kinds, calib::AlignerKind kind) 
   return std::find(kinds.begin(), kinds.end(), kind) != kinds.end();
 }
 
-}  // namespace
-
-void RunSpec::Validate(const SpecSource& where) const {
-  const auto fail = [&where](const std::string& key, const std::string& message) {
+// Throws "<where key>: <message>".
+struct Failer {
+  const SpecSource& where;
+  void operator()(const std::string& key, const std::string& message) const {
     throw MakeError(where(key), ": ", message);
-  };
-  cooperative.Validate(where.source);
-  if (frames && *frames < 1) fail("frames", "expected >= 1, got " + std::to_string(*frames));
-  if (scan_every < 1) fail("scan_every", "expected >= 1, got " + std::to_string(scan_every));
-  if (threads < 1 || threads > 64) {
-    fail("threads", "expected 1..64, got " + std::to_string(threads));
   }
-  for (std::size_t i = 0; i < seeds.size(); ++i) {
-    if (seeds[i] < 0) fail("seeds", "expected seeds >= 0, got " + std::to_string(seeds[i]));
-    if (std::count(seeds.begin(), seeds.begin() + i, seeds[i]) > 0) {
-      fail("seeds", "seed " + std::to_string(seeds[i]) + " given twice (one episode per seed)");
+};
+
+// The episodes and the channel's overrides.
+void ValidateEpisodes(const RunSpec& s, const Failer& fail) {
+  if (s.frames && *s.frames < 1) fail("frames", "expected >= 1, got " + std::to_string(*s.frames));
+  if (s.scan_every < 1) fail("scan_every", "expected >= 1, got " + std::to_string(s.scan_every));
+  if (s.threads < 1 || s.threads > 64) {
+    fail("threads", "expected 1..64, got " + std::to_string(s.threads));
+  }
+  for (std::size_t i = 0; i < s.seeds.size(); ++i) {
+    const std::int64_t seed = s.seeds[i];
+    if (seed < 0) fail("seeds", "expected seeds >= 0, got " + std::to_string(seed));
+    if (std::count(s.seeds.begin(), s.seeds.begin() + i, seed) > 0) {
+      fail("seeds", "seed " + std::to_string(seed) + " given twice (one episode per seed)");
     }
   }
-  if (delay_ms && !(*delay_ms >= 0)) fail("delay_ms", "expected a number >= 0");
-  if (link_mbps && !sim::ChannelConfig::ValidLinkMbps(*link_mbps)) {
+  if (s.delay_ms && !(*s.delay_ms >= 0)) fail("delay_ms", "expected a number >= 0");
+  if (s.link_mbps && !sim::ChannelConfig::ValidLinkMbps(*s.link_mbps)) {
     fail("link_mbps", std::string("expected ") + sim::ChannelConfig::kLinkMbpsExpected);
   }
+}
+
+// The weights files: there, and fusion weights for feature methods.
+void ValidateModels(const ModelFiles& models, const Failer& fail) {
   if (!models.detector.empty() && !fs::is_regular_file(models.detector)) {
     fail("weights", "no file '" + models.detector + "'");
   }
@@ -68,14 +80,19 @@ void RunSpec::Validate(const SpecSource& where) const {
     }
     if (!fs::is_regular_file(file)) fail("fusion_weights." + method, "no file '" + file + "'");
   }
-  // codiff's run-time settings, as TcmConfig::Validate checks them; what depends on the weights
-  // (t_start below their T, k up to t_start + 1 when only one is given) is checked when they load.
-  if (tcm.sampler) {
-    const std::vector<std::string>& samplers = tcm::Samplers();
-    if (std::find(samplers.begin(), samplers.end(), *tcm.sampler) == samplers.end()) {
-      fail("tcm_sampler", "expected " + tcm::Listed(samplers) + ", got '" + *tcm.sampler + "'");
+}
+
+// codiff's run-time settings, as TcmConfig::Validate checks them; what depends on the weights
+// (t_start below their T, k up to t_start + 1 when only one is given) is checked when they load.
+void ValidateTcm(const TcmSettings& tcm, const Failer& fail) {
+  const auto one_of = [&fail](const std::optional<std::string>& value, const char* key,
+                              const std::vector<std::string>& names) {
+    if (value && std::find(names.begin(), names.end(), *value) == names.end()) {
+      fail(key, "expected " + tcm::Listed(names) + ", got '" + *value + "'");
     }
-  }
+  };
+  one_of(tcm.sampler, "tcm_sampler", tcm::Samplers());
+  one_of(tcm.base, "tcm_base", tcm::BaseFusions());
   if (tcm.steps && *tcm.steps < 1) {
     fail("tcm_steps", "expected >= 1, got " + std::to_string(*tcm.steps));
   }
@@ -86,26 +103,33 @@ void RunSpec::Validate(const SpecSource& where) const {
     fail("tcm_steps", "expected 1 .. tcm_start + 1 = " + std::to_string(*tcm.start + 1) + ", got " +
                           std::to_string(*tcm.steps));
   }
-  if (tcm.base) {
-    const std::vector<std::string>& bases = tcm::BaseFusions();
-    if (std::find(bases.begin(), bases.end(), *tcm.base) == bases.end()) {
-      fail("tcm_base", "expected " + tcm::Listed(bases) + ", got '" + *tcm.base + "'");
+}
+
+// An attacker on the ego changes nothing (RunSpec::attackers).
+void ValidateAttackers(const RunSpec& s, const Failer& fail) {
+  for (const sim::AttackerConfig& a : s.attackers) {
+    if (AttacksEgo(a, s.cooperative.ego)) {
+      fail("attackers",
+           "agent " + std::to_string(s.cooperative.ego) + " is the ego, " + kEgoIsNoSender);
     }
   }
-  // A setting none of the run's methods or aligners reads is a mistake, not a choice.
-  const std::vector<std::string>& methods = cooperative.methods;
-  if (tcm.sampling() && std::none_of(methods.begin(), methods.end(), fusion::SamplesTcm)) {
-    const char* key = tcm.sampler ? "tcm_sampler" : tcm.steps ? "tcm_steps" : "tcm_start";
+}
+
+// A setting none of the run's methods or aligners reads is a mistake, not a choice.
+void ValidateReaders(const RunSpec& s, const SpecSource& where, const Failer& fail) {
+  const std::vector<std::string>& methods = s.cooperative.methods;
+  if (s.tcm.sampling() && std::none_of(methods.begin(), methods.end(), fusion::SamplesTcm)) {
+    const char* key = s.tcm.sampler ? "tcm_sampler" : s.tcm.steps ? "tcm_steps" : "tcm_start";
     fail(key,
          "read by codiff and codiff-latent only, and " + where.name("methods") + " has neither");
   }
-  if (tcm.base && std::none_of(methods.begin(), methods.end(), fusion::UsesTcm)) {
+  if (s.tcm.base && std::none_of(methods.begin(), methods.end(), fusion::UsesTcm)) {
     fail("tcm_base", "read by codiff, codiff-latent and codiff-base only, and " +
                          where.name("methods") + " has none of them");
   }
-  const std::vector<calib::AlignerKind>& aligners = cooperative.aligners;
+  const std::vector<calib::AlignerKind>& aligners = s.cooperative.aligners;
   const bool pcm = Has(aligners, calib::AlignerKind::kPcm);
-  const calib::CalibrationConfig& c = cooperative.calibration;
+  const calib::CalibrationConfig& c = s.cooperative.calibration;
   const calib::CalibrationConfig defaults;
   if (!pcm && !Has(aligners, calib::AlignerKind::kRoCo)) {
     for (const auto& [key, set] : {std::pair<const char*, bool>{"tau2", c.tau2 != defaults.tau2},
@@ -115,14 +139,25 @@ void RunSpec::Validate(const SpecSource& where) const {
       }
     }
   }
-  if (!pcm) {
-    for (const auto& [key, set] :
-         {std::pair<const char*, bool>{"tau1", c.tau1 != defaults.tau1},
-          {"similarity", c.similarity != defaults.similarity},
-          {"edge_similarity", c.edge_similarity != defaults.edge_similarity}}) {
-      if (set) fail(key, "read by pcm only, and " + where.name("aligners") + " has no pcm");
-    }
+  if (pcm) return;
+  for (const auto& [key, set] :
+       {std::pair<const char*, bool>{"tau1", c.tau1 != defaults.tau1},
+        {"similarity", c.similarity != defaults.similarity},
+        {"edge_similarity", c.edge_similarity != defaults.edge_similarity}}) {
+    if (set) fail(key, "read by pcm only, and " + where.name("aligners") + " has no pcm");
   }
+}
+
+}  // namespace
+
+void RunSpec::Validate(const SpecSource& where) const {
+  const Failer fail{where};
+  cooperative.Validate(where.source);
+  ValidateEpisodes(*this, fail);
+  ValidateModels(models, fail);
+  ValidateTcm(tcm, fail);
+  ValidateAttackers(*this, fail);
+  ValidateReaders(*this, where, fail);
 }
 
 }  // namespace codiff::pipeline

@@ -9,6 +9,7 @@
 //   spec.seeds = {21, 22, 23};
 //   spec.cooperative.methods = {"none", "late", "codiff"};
 //   spec.cooperative.calibration.tau2 = 3.0;
+//   spec.models.detector = "models/pointpillars_cpu.pt";  // or RunOptions::find_shipped
 //   RunOutcome outcome = RunEpisodes(spec, {});
 //
 // Every setting is a field here or in the runner's CooperativeConfig inside it, read and
@@ -111,11 +112,19 @@ struct RunSpec {
   void Validate(const SpecSource& where) const;
 };
 
+/// Whether `attacker` names the ego: the ego receives the others' messages and fuses none of its
+/// own, so an attack there would change nothing and is refused (kEgoIsNoSender says why).
+bool AttacksEgo(const sim::AttackerConfig& attacker, int ego);
+inline constexpr const char* kEgoIsNoSender =
+    "which receives the others' messages and fuses none of its own (an attacker there would "
+    "change nothing)";
+
 /// How errors name a spec's settings to the user who wrote them: as flags of `codiff run`, or
 /// as fields of a YAML file.
 struct SpecSource {
   std::string source;  ///< "codiff run flags", or "s.yaml: field 'variants[0]'"
-  /// A setting's YAML name as the user wrote it: "--tcm-steps", or "'variants[0].tcm_steps'".
+  /// A setting (named by its YAML key) as the user wrote it: "--tcm-steps" for a flag, or
+  /// "'variants[0].tcm_steps'" in a file.
   std::function<std::string(const std::string& key)> name;
   std::string field_prefix;  ///< "" for flags, "s.yaml: field " for a file
   /// "--tcm-steps", or "s.yaml: field 'variants[0].tcm_steps'": what starts an error message.

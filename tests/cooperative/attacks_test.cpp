@@ -76,7 +76,7 @@ TEST(Attacks, GhostMessagesAddBoxesAndPointClustersInTheSendersFrame) {
   const Scene s;
   const sim::Channel channel = Attacking("ghost");
   const Message m = Receive1(s, channel);
-  ASSERT_EQ(m.transmission.attack, "ghost");
+  ASSERT_EQ(m.transmission.attack, sim::AttackKind::kGhost);
   const std::vector<Detection> honest(2);
   const lidar::PointCloud& sweep = s.frame.agents[1].cloud;
   const MessageContent c = SentContent(m, honest, sweep, s.frame, s.frame.agents[0], channel);
@@ -133,7 +133,7 @@ TEST(Attacks, ReplayedMessagesCarryTheOldDataAndPose) {
   sim::ChannelConfig c;
   sim::AttackerConfig a;
   a.agents = {1};
-  a.kind = "replay";
+  a.kind = sim::AttackKind::kReplay;
   a.age_ms = 300;
   c.attackers = {a};
   c.sigma_t = 0.2;
@@ -149,7 +149,7 @@ TEST(Attacks, ReplayedMessagesCarryTheOldDataAndPose) {
     history.Push(frame);
   }
   const Message m = Receive(history, 0, channel)[1];
-  ASSERT_EQ(m.transmission.attack, "replay");
+  ASSERT_EQ(m.transmission.attack, sim::AttackKind::kReplay);
   EXPECT_EQ(m.transmission.delay_frames, 3);
   ASSERT_NE(m.data, nullptr);
   EXPECT_EQ(m.data->cloud.x[0], 4.0f);  // the sweep of tick 7 - 3

@@ -148,7 +148,7 @@ TEST(Defence, PoseOffsetSendersAreRefusedWithoutCalibration) {
   const Scene s;
   const FreeSpaceMap map = s.Map();
   const Received r = Receive1(s, s.SenderBoxes(), Channel("pose_offset"));
-  ASSERT_EQ(r.message.transmission.attack, "pose_offset");
+  ASSERT_EQ(r.message.transmission.attack, sim::AttackKind::kPoseOffset);
   MessageGuard guard(DefenceConfig{}, 0, 0.0);
   EXPECT_EQ(guard.Admit(r.message, r.content, s.ego().lidar, 20), "");  // 5 m is in range
   // Aligner "none": the boxes are placed with the pose as received.
@@ -226,7 +226,7 @@ TEST(Defence, NonFiniteAbsurdAndFarMessagesNeverGetIn) {
   sim::ChannelConfig far;
   sim::AttackerConfig a;
   a.agents = {1};
-  a.kind = "pose_offset";
+  a.kind = sim::AttackKind::kPoseOffset;
   a.offset_m = 2000;
   far.attackers = {a};
   EXPECT_EQ(reason(sim::Channel(far)), "pose out of range");

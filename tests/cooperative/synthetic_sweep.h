@@ -98,7 +98,7 @@ inline sim::Channel AttackerChannel(const std::string& kind = "",
   if (!kind.empty()) {
     sim::AttackerConfig a;
     a.agents = {1};
-    a.kind = kind;
+    a.kind = config::ParseEnum<sim::AttackKind>(kind, "attack kind");  // named as a user names it
     a.field = field;
     c.attackers = {a};
   }

@@ -31,8 +31,9 @@ codiff_fuzz(pcd LIBS codiff_lidar)
 codiff_fuzz(opv2v LIBS codiff_pipeline)
 codiff_fuzz(scenario LIBS codiff_sim)
 codiff_fuzz(eval LIBS codiff_pipeline)
-# The config reader and the TCM's settings it holds, without the rest of codiff_detector and
-# codiff_tcm (which need libtorch).
+# The config reader, the TCM's settings it holds and the centre head's targets, without the rest
+# of codiff_detector and codiff_tcm (which need libtorch).
 codiff_fuzz(detector_config LIBS codiff_pipeline
   SOURCES ${PROJECT_SOURCE_DIR}/pipeline/detector/detector_config.cpp
+          ${PROJECT_SOURCE_DIR}/pipeline/detector/center_head.cpp
           ${PROJECT_SOURCE_DIR}/pipeline/tcm/tcm_config.cpp)

@@ -43,7 +43,7 @@ TEST(Attackers, DefaultsAndAFullEntryRoundTrip) {
 
 TEST(Attackers, ErrorsNameTheField) {
   EXPECT_EQ(ErrorOf("attackers:\n  - {agents: [1], kind: ghosts}\n"),
-            "s.yaml: 'channel.attackers[0].kind': expected one of ghost | pose_offset | replay | "
+            "s.yaml:2: 'attackers[0].kind': expected ghost | pose_offset | replay | "
             "nonfinite, got 'ghosts'");
   EXPECT_EQ(ErrorOf("attackers:\n  - {agents: [1], kind: ghost, count: 0}\n"),
             "s.yaml: 'channel.attackers[0].count': expected 1..100 spoofed vehicles");

@@ -139,7 +139,7 @@ ChannelConfig WithAttacker(AttackerConfig attacker) {
 
 TEST(ChannelAttackers, PoseOffsetIsExactlyTheStatedOffsetForTheAttackerOnly) {
   AttackerConfig a;
-  a.kind = "pose_offset";
+  a.kind = AttackKind::kPoseOffset;
   for (const double metres : {5.0, 3000.0}) {
     a.offset_m = metres;
     const Channel channel(WithAttacker(a));
@@ -150,7 +150,7 @@ TEST(ChannelAttackers, PoseOffsetIsExactlyTheStatedOffsetForTheAttackerOnly) {
     for (std::int64_t tick = 0; tick < 3; ++tick) {
       const Transmission t = channel.Send(1, 0, tick, 10.0, at);
       ASSERT_TRUE(t.delivered);
-      EXPECT_EQ(t.attack, "pose_offset");
+      EXPECT_EQ(t.attack, AttackKind::kPoseOffset);
       EXPECT_EQ(t.true_pose.position, pose.position);
       EXPECT_NEAR((t.noisy_pose.position - pose.position).head<2>().norm(), metres, 1e-9 * metres);
       EXPECT_EQ(t.noisy_pose.position.z(), pose.position.z());
@@ -159,18 +159,18 @@ TEST(ChannelAttackers, PoseOffsetIsExactlyTheStatedOffsetForTheAttackerOnly) {
           << "the same lie every message";
     }
     const Transmission honest = channel.Send(2, 0, 1, 10.0, at);
-    EXPECT_EQ(honest.attack, "");
+    EXPECT_FALSE(honest.attack.has_value());
     EXPECT_EQ(honest.attacker, -1);
     EXPECT_EQ(honest.noisy_pose.position, pose.position);
     const Transmission ego = channel.Send(0, 0, 1, 0.0, at);
-    EXPECT_EQ(ego.attack, "");
+    EXPECT_FALSE(ego.attack.has_value());
     EXPECT_EQ(ego.noisy_pose.position, pose.position);
   }
 }
 
 TEST(ChannelAttackers, ReplayResendsTheOldPoseWithTheChosenStamp) {
   AttackerConfig a;
-  a.kind = "replay";
+  a.kind = AttackKind::kReplay;
   a.age_ms = 500;
   ChannelConfig c = WithAttacker(a);
   c.sigma_t = 0.3;
@@ -184,7 +184,7 @@ TEST(ChannelAttackers, ReplayResendsTheOldPoseWithTheChosenStamp) {
     EXPECT_EQ(channel.MaxAgeFrames(), 5);
     const Transmission t = channel.Send(1, 0, 15, 10.0, at);
     ASSERT_TRUE(t.delivered);
-    EXPECT_EQ(t.attack, "replay");
+    EXPECT_EQ(t.attack, AttackKind::kReplay);
     EXPECT_EQ(t.delay_frames, 5);
     EXPECT_EQ(t.true_pose.position.x(), 10.0);
     // Exactly what the agent, honest, reported at tick 10, noise included.
@@ -199,7 +199,7 @@ TEST(ChannelAttackers, ReplayResendsTheOldPoseWithTheChosenStamp) {
     // Before data that old exists the agent sends honestly.
     const Transmission early = channel.Send(1, 0, 3, 10.0, at);
     ASSERT_TRUE(early.delivered);
-    EXPECT_EQ(early.attack, "");
+    EXPECT_FALSE(early.attack.has_value());
     EXPECT_EQ(early.stamp, 3);
     EXPECT_EQ(early.true_pose.position.x(), 3.0);
   }
@@ -207,29 +207,29 @@ TEST(ChannelAttackers, ReplayResendsTheOldPoseWithTheChosenStamp) {
 
 TEST(ChannelAttackers, NonFinitePoseAndContentAttacksAreMarked) {
   AttackerConfig a;
-  a.kind = "nonfinite";
+  a.kind = AttackKind::kNonFinite;
   PlanarPose pose;
   const auto at = [&](std::int64_t) { return &pose; };
   for (const std::string value : {"nan", "inf"}) {
     a.value = value;
     const Transmission t = Channel(WithAttacker(a)).Send(1, 0, 4, 10.0, at);
-    EXPECT_EQ(t.attack, "nonfinite");
+    EXPECT_EQ(t.attack, AttackKind::kNonFinite);
     EXPECT_FALSE(std::isfinite(t.noisy_pose.position.x()));
     EXPECT_FALSE(std::isfinite(t.noisy_pose.yaw));
     EXPECT_EQ(std::isnan(t.noisy_pose.yaw), value == "nan");
   }
   a.field = "boxes";  // content: applied by the receiving pipeline, the pose stays finite
   const Transmission boxes = Channel(WithAttacker(a)).Send(1, 0, 4, 10.0, at);
-  EXPECT_EQ(boxes.attack, "nonfinite");
+  EXPECT_EQ(boxes.attack, AttackKind::kNonFinite);
   EXPECT_TRUE(boxes.noisy_pose.position.allFinite());
-  a.kind = "ghost";
-  EXPECT_EQ(Channel(WithAttacker(a)).Send(1, 0, 4, 10.0, at).attack, "ghost");
+  a.kind = AttackKind::kGhost;
+  EXPECT_EQ(Channel(WithAttacker(a)).Send(1, 0, 4, 10.0, at).attack, AttackKind::kGhost);
 }
 
 TEST(ChannelAttackers, AFractionPicksAgentsOncePerRunFromTheSeed) {
   ChannelConfig c;
   AttackerConfig a;
-  a.kind = "ghost";
+  a.kind = AttackKind::kGhost;
   a.fraction = 0.3;
   c.attackers = {a};
   const Channel channel(c);
