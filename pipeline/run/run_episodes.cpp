@@ -106,8 +106,10 @@ std::string FusionFile(const RunSpec& spec, const RunOptions& options, const Met
   return Shipped(options, "fusion_" + trained + ".pt");
 }
 
-// The TCM's run-time settings on the weights a TCM method runs on.
-void ApplyTcm(const RunSpec& spec, const MethodInfo& info, const Detector& weights, Models* m) {
+// The TCM's run-time settings on the weights a TCM method runs on; what only the weights can
+// refuse (t_start past their T) is named as the user gave it.
+void ApplyTcm(const RunSpec& spec, const SpecSource& where, const MethodInfo& info,
+              const Detector& weights, const std::string& file, Models* m) {
   if (!fusion::UsesTcm(info.name)) return;
   fusion::SetTcmBase(weights, spec.tcm.base.value_or(""));
   if (!fusion::SamplesTcm(info.name)) {
@@ -116,8 +118,13 @@ void ApplyTcm(const RunSpec& spec, const MethodInfo& info, const Detector& weigh
     return;
   }
   m->sampling = &weights;
-  fusion::SetTcmSampling(weights, spec.tcm.sampler.value_or(""), spec.tcm.steps.value_or(-1),
-                         spec.tcm.start.value_or(-1));
+  try {
+    fusion::SetTcmSampling(weights, spec.tcm.sampler.value_or(""), spec.tcm.steps.value_or(-1),
+                           spec.tcm.start.value_or(-1));
+  } catch (const Error& e) {
+    const char* key = spec.tcm.start ? "tcm_start" : spec.tcm.steps ? "tcm_steps" : "tcm_sampler";
+    throw MakeError(where(key), ": not for the weights ", file, " (", e.what(), ")");
+  }
   m->fusion_description += " (TCM: " + fusion::DescribeTcmSampling(weights) + ")";
 }
 
@@ -155,7 +162,7 @@ void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m
     m->feature[method] = loaded;
     m->fusion_used[method] = file;
     m->fusion_description += "; " + method + " weights " + file;
-    ApplyTcm(spec, info, *loaded, m);
+    ApplyTcm(spec, options.where, info, *loaded, file, m);
   }
 }
 

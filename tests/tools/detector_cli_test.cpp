@@ -159,6 +159,16 @@ TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
   EXPECT_EQ(r.output, "codiff: error: --seeds: seed 5 given twice (one episode per seed)\n");
 }
 
+// A sampling setting only the weights can refuse (t_start past their schedule) is named as the
+// flag that set it, with the weights' file.
+TEST(CodiffRun, ATcmStartPastTheWeightsScheduleNamesTheFlag) {
+  const sim::ProcessResult r =
+      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                       "--methods", "codiff", "--tcm-start", "5000", "--frames", "2"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output.rfind("codiff: error: --tcm-start: not for the weights ", 0), 0u) << r.output;
+}
+
 TEST(CodiffRun, TcmFlagsNeedATcmMethod) {
   const std::vector<std::pair<std::vector<std::string>, std::string>> cases{
       {{"--methods", "late", "--tcm-steps", "2"},
