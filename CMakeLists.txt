@@ -14,8 +14,10 @@ if(CODIFF_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
 endif()
 
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# Release by default: debug information makes every torch translation unit a third slower to
+# compile and its object 30 times larger (-DCMAKE_BUILD_TYPE=RelWithDebInfo for a debugger).
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
-  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
 endif()
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -27,6 +29,8 @@ endif()
 # uninstrumented; tests/sanitizers/ holds what that needs). Fuzzing adds coverage instrumentation.
 function(codiff_target_defaults target)
   target_compile_features(${target} PUBLIC cxx_std_17)
+  # Headers are included by their path from the checkout's root: "pipeline/bev_box.h".
+  target_include_directories(${target} PUBLIC ${PROJECT_SOURCE_DIR})
   set_target_properties(${target} PROPERTIES CXX_EXTENSIONS OFF)
   target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
   if(CODIFF_WERROR)
@@ -46,6 +50,7 @@ find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 
 # SUMO ships no CMake config; its libraries and headers sit in the system paths.
 find_path(SUMO_INCLUDE_DIR libsumo/libsumo.h REQUIRED)

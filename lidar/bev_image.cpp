@@ -7,7 +7,7 @@
 #include <set>
 
 #include "lidar/materials.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::lidar {
 

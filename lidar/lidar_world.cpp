@@ -4,7 +4,7 @@
 
 #include "lidar/scene.h"
 #include "lidar/world_builder.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/sumo_inputs.h"
 
 namespace codiff::lidar {

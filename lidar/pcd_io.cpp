@@ -8,8 +8,8 @@
 #include <sstream>
 #include <vector>
 
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 
 namespace codiff::lidar {
 
@@ -101,10 +101,10 @@ std::string EncodePcd(const PointCloud& cloud, const PcdWriteOptions& options) {
 }
 
 void WritePcd(const std::string& path, const PointCloud& cloud, const PcdWriteOptions& options) {
-  sim::WriteFileAtomically(path, EncodePcd(cloud, options));
+  WriteFileAtomically(path, EncodePcd(cloud, options));
 }
 
-PointCloud ReadPcd(const std::string& path) { return DecodePcd(sim::ReadFileOrThrow(path), path); }
+PointCloud ReadPcd(const std::string& path) { return DecodePcd(ReadFileOrThrow(path), path); }
 
 PointCloud DecodePcd(const std::string& bytes, const std::string& name) {
   std::vector<Field> fields;

@@ -12,8 +12,8 @@
 #include <type_traits>
 
 #include "lidar/scene.h"
-#include "sim/error.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/random.h"
 
 namespace codiff::lidar {
 
@@ -208,7 +208,7 @@ std::uint32_t Scanner::ScanChunk(Scene* scene, const ScanRequest& request, int c
   const std::size_t first = static_cast<std::size_t>(begin) * rings;
   std::size_t out = first;
   for (int c = begin; c < end; ++c) {
-    sim::Rng rng(request.seed * 0x9e3779b97f4a7c15ULL + static_cast<std::uint64_t>(c));
+    Rng rng(request.seed * 0x9e3779b97f4a7c15ULL + static_cast<std::uint64_t>(c));
     const Firing f = FiringOf(request, sensor_, distort, c);
     cast(scene->handle(), &context, f, cos_elevation_.data(), sin_elevation_.data(),
          cos_azimuth_[c], sin_azimuth_[c], rings, tnear, far_, hits);

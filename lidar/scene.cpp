@@ -4,7 +4,7 @@
 #include <string>
 
 #include "lidar/actor_meshes.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::lidar {
 

@@ -6,8 +6,8 @@
 #include <set>
 #include <string>
 
-#include "sim/error.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/random.h"
 
 namespace codiff::lidar {
 
@@ -179,7 +179,7 @@ LandMask MakeLandMask(const sim::RoadGeometry& roads, double margin, double setb
 }
 
 void AddBuildings(TriangleMesh* mesh, const sim::RoadGeometry& roads,
-                  const sim::WorldConfig& config, double margin, sim::Rng* rng) {
+                  const sim::WorldConfig& config, double margin, Rng* rng) {
   const LandMask mask = MakeLandMask(roads, margin, config.building_setback);
   const double lot = config.lot_size;
   for (double y = mask.origin.y(); y + lot <= roads.max.y() + margin; y += lot) {
@@ -219,7 +219,7 @@ void AddLamp(TriangleMesh* mesh, const Eigen::Vector2d& p, const Eigen::Vector2d
   mesh->AddBox({lo.x(), lo.y(), 7.8f}, {hi.x(), hi.y(), 8.0f}, Material::kMetal, L(Label::kPole));
 }
 
-void AddTree(TriangleMesh* mesh, const Eigen::Vector2d& p, sim::Rng* rng) {
+void AddTree(TriangleMesh* mesh, const Eigen::Vector2d& p, Rng* rng) {
   const float x = static_cast<float>(p.x()), y = static_cast<float>(p.y());
   const float crown = static_cast<float>(1.2 + 1.0 * rng->Uniform());
   const float top = static_cast<float>(5.0 + 3.0 * rng->Uniform());
@@ -234,7 +234,7 @@ void AddSign(TriangleMesh* mesh, const Eigen::Vector2d& p) {
                L(Label::kSign));
 }
 
-void AddFurniture(TriangleMesh* mesh, const sim::RoadGeometry& roads, sim::Rng* rng) {
+void AddFurniture(TriangleMesh* mesh, const sim::RoadGeometry& roads, Rng* rng) {
   std::set<std::string> edges_with_sidewalk;
   for (const sim::LaneGeometry& lane : roads.lanes) {
     if (lane.sidewalk) edges_with_sidewalk.insert(EdgeOf(lane.id));
@@ -290,7 +290,7 @@ TriangleMesh BuildStaticWorld(const sim::RoadGeometry& roads, const sim::WorldCo
                               std::uint64_t seed) {
   if (roads.lanes.empty()) throw Error("the road network has no lanes: no LiDAR world to build");
   constexpr double kMargin = 60.0;  // world beyond the outermost roads
-  sim::Rng rng(seed);
+  Rng rng(seed);
   TriangleMesh mesh;
   AddTerrain(&mesh, roads, kMargin + 200.0);
   AddRoads(&mesh, roads);

@@ -5,7 +5,7 @@
 # share (codiff_calib links it without the sensor stack).
 add_library(codiff_boxes bev_box.cpp)
 codiff_target_defaults(codiff_boxes)
-target_link_libraries(codiff_boxes PUBLIC codiff_sim)
+target_link_libraries(codiff_boxes PUBLIC Eigen3::Eigen)
 
 add_library(codiff_pipeline
   evaluator.cpp

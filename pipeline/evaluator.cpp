@@ -9,9 +9,9 @@
 #include <set>
 #include <sstream>
 
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline {
 
@@ -346,7 +346,7 @@ ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const E
   std::iota(all.begin(), all.end(), std::size_t{0});
   out.value = value_of(all);
   if (episodes.empty()) return out;
-  sim::Rng rng(seed);
+  Rng rng(seed);
   std::vector<double> values;
   std::vector<std::size_t> pick(episodes.size());
   for (int r = 0; r < resamples; ++r) {
@@ -508,8 +508,8 @@ nlohmann::json Parse(const std::string& text, const std::string& name) {
 
 std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
                                      const std::string& ground_truth_file) {
-  return ParseEvalJson(sim::ReadFileOrThrow(detections_file), detections_file,
-                       sim::ReadFileOrThrow(ground_truth_file), ground_truth_file);
+  return ParseEvalJson(ReadFileOrThrow(detections_file), detections_file,
+                       ReadFileOrThrow(ground_truth_file), ground_truth_file);
 }
 
 std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,

@@ -2,7 +2,7 @@
 
 #include "lidar/lidar_world.h"
 #include "pipeline/opv2v.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/traffic.h"
 
 namespace codiff::pipeline {

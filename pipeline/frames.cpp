@@ -1,6 +1,6 @@
 #include "pipeline/frames.h"
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 

@@ -3,7 +3,7 @@
 #include <cmath>
 #include <unordered_map>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {

@@ -13,9 +13,9 @@
 #include <set>
 
 #include "lidar/pcd_io.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
@@ -34,8 +34,7 @@ std::string Stamp(std::int64_t tick) {
 
 std::string Digest(const std::string& bytes) {
   char digest[17];
-  std::snprintf(digest, sizeof(digest), "%016llx",
-                static_cast<unsigned long long>(sim::Fnv1a(bytes)));
+  std::snprintf(digest, sizeof(digest), "%016llx", static_cast<unsigned long long>(Fnv1a(bytes)));
   return digest;
 }
 
@@ -71,7 +70,7 @@ std::string SidePoints(const lidar::PointCloud& cloud) {
 }
 
 void ReadSidePoints(const std::string& path, lidar::PointCloud* cloud) {
-  const std::string bytes = sim::ReadFileOrThrow(path);
+  const std::string bytes = ReadFileOrThrow(path);
   const std::size_t n = cloud->size();
   if (bytes.size() != sizeof(kPointsMagic) + 4 + 10 * n ||
       std::memcmp(bytes.data(), kPointsMagic, sizeof(kPointsMagic)) != 0) {
@@ -224,7 +223,7 @@ Opv2vWriter::Opv2vWriter(const std::string& root, const std::string& split,
     }
   }
   CheckSameRun();
-  sim::WriteFileAtomically(dir_ + "/data_protocol.yaml", sim::ToYaml(scenario_));
+  WriteFileAtomically(dir_ + "/data_protocol.yaml", sim::ToYaml(scenario_));
 }
 
 void Opv2vWriter::CheckSameRun() const {
@@ -255,7 +254,7 @@ void Opv2vWriter::CheckSameRun() const {
   };
   YAML::Node before;
   try {
-    before = config::ParseYaml(sim::ReadFileOrThrow(protocol), protocol);
+    before = config::ParseYaml(ReadFileOrThrow(protocol), protocol);
     if (!before.IsMap() || !before["random_seed"].IsScalar()) {
       throw MakeError(protocol, ": expected a scenario with a random_seed");
     }
@@ -280,7 +279,7 @@ void Opv2vWriter::CheckSameRun() const {
     if (name.rfind("world_", 0) != 0 || entry.path().extension() != ".json") continue;
     std::string pcd;
     try {
-      pcd = nlohmann::json::parse(sim::ReadFileOrThrow(entry.path().string())).value("pcd", "");
+      pcd = nlohmann::json::parse(ReadFileOrThrow(entry.path().string())).value("pcd", "");
     } catch (const std::exception&) {
       continue;  // a damaged frame: Check() has it written again
     }
@@ -301,7 +300,7 @@ FrameState Opv2vWriter::Check(std::int64_t tick, const std::vector<int>& agent_i
   if (!fs::is_regular_file(world_path)) return FrameState::kMissing;
   nlohmann::json world;
   try {
-    world = nlohmann::json::parse(sim::ReadFileOrThrow(world_path));
+    world = nlohmann::json::parse(ReadFileOrThrow(world_path));
     std::set<std::string> expected;
     for (const int id : agent_ids) {
       for (const char* suffix : {".pcd", "_points.bin", ".yaml"}) {
@@ -315,7 +314,7 @@ FrameState Opv2vWriter::Check(std::int64_t tick, const std::vector<int>& agent_i
       std::error_code error;
       const auto size = fs::file_size(path, error);
       if (error || size != f.at("bytes").get<std::uint64_t>()) return FrameState::kDamaged;
-      if (Digest(sim::ReadFileOrThrow(path)) != f.at("fnv1a64").get<std::string>()) {
+      if (Digest(ReadFileOrThrow(path)) != f.at("fnv1a64").get<std::string>()) {
         return FrameState::kDamaged;
       }
       listed.insert(relative);
@@ -332,7 +331,7 @@ void Opv2vWriter::Write(const CooperativeFrame& frame) {
   nlohmann::ordered_json files = nlohmann::ordered_json::array();
   auto write = [&](const AgentFrame& agent, const std::string& suffix, const std::string& bytes) {
     const std::string relative = std::to_string(agent.id) + "/" + stamp + suffix;
-    sim::WriteFileAtomically(dir_ + "/" + relative, bytes);
+    WriteFileAtomically(dir_ + "/" + relative, bytes);
     files.push_back({{"file", relative}, {"bytes", bytes.size()}, {"fnv1a64", Digest(bytes)}});
   };
   for (const AgentFrame& agent : frame.agents) {
@@ -342,8 +341,8 @@ void Opv2vWriter::Write(const CooperativeFrame& frame) {
   }
   for (const AgentFrame& agent : frame.agents) write(agent, ".yaml", AgentYaml(frame, agent));
   // Last: the file whose presence (and checksums) marks the frame complete.
-  sim::WriteFileAtomically(dir_ + "/world_" + stamp + ".json",
-                           WorldJson(frame, files, options_.binary_pcd));
+  WriteFileAtomically(dir_ + "/world_" + stamp + ".json",
+                      WorldJson(frame, files, options_.binary_pcd));
 }
 
 std::uint64_t Opv2vWriter::WriteManifest(std::int64_t ticks, std::int64_t seed) const {
@@ -360,7 +359,7 @@ std::uint64_t Opv2vWriter::WriteManifest(std::int64_t ticks, std::int64_t seed) 
   std::uint64_t agent_bytes = 0;
   std::set<std::string> agents;
   for (const fs::path& path : files) {
-    const std::string bytes = sim::ReadFileOrThrow(path.string());
+    const std::string bytes = ReadFileOrThrow(path.string());
     const std::string relative = fs::relative(path, dir_).string();
     list.push_back({{"file", relative}, {"bytes", bytes.size()}, {"fnv1a64", Digest(bytes)}});
     if (relative.find('/') != std::string::npos) {
@@ -377,7 +376,7 @@ std::uint64_t Opv2vWriter::WriteManifest(std::int64_t ticks, std::int64_t seed) 
                    {"agent_file_bytes", agent_bytes},
                    {"files", std::move(list)},
                    {"effective_scenario", sim::ToYaml(scenario_)}};
-  sim::WriteFileAtomically(dir_ + "/manifest.json", manifest.dump(1) + "\n");
+  WriteFileAtomically(dir_ + "/manifest.json", manifest.dump(1) + "\n");
   return agent_bytes;
 }
 
@@ -471,7 +470,7 @@ namespace {
 AgentFrame ReadAgent(const std::string& dir, int id, const std::string& stamp,
                      std::map<int, sim::Actor>* actors) {
   const std::string yaml_path = dir + "/" + stamp + ".yaml";
-  AgentFrame agent = ParseOpv2vAgentYaml(sim::ReadFileOrThrow(yaml_path), yaml_path, id, actors);
+  AgentFrame agent = ParseOpv2vAgentYaml(ReadFileOrThrow(yaml_path), yaml_path, id, actors);
   const std::string pcd_path = dir + "/" + stamp + ".pcd";
   if (!fs::is_regular_file(pcd_path)) throw MakeError(pcd_path, ": missing (its YAML exists)");
   agent.cloud = lidar::ReadPcd(pcd_path);
@@ -486,7 +485,7 @@ AgentFrame ReadAgent(const std::string& dir, int id, const std::string& stamp,
 void ReadWorldSideFile(const std::string& path, CooperativeFrame* frame) {
   nlohmann::json world;
   try {
-    world = nlohmann::json::parse(sim::ReadFileOrThrow(path));
+    world = nlohmann::json::parse(ReadFileOrThrow(path));
     frame->actors.clear();
     for (const auto& a : world.at("actors")) {
       sim::Actor actor;

@@ -19,7 +19,7 @@
 #include <string>
 #include <vector>
 
-#include "sim/random.h"
+#include "sim/base/random.h"
 #include "sim/scenario.h"
 #include "sim/world_state.h"
 

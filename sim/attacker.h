@@ -26,7 +26,7 @@
 #include <string>
 #include <vector>
 
-#include "sim/config_io.h"
+#include "sim/base/config_io.h"
 
 namespace codiff::sim {
 

@@ -4,8 +4,8 @@
 #include <cmath>
 #include <limits>
 
-#include "sim/files.h"
-#include "sim/random.h"
+#include "sim/base/files.h"
+#include "sim/base/random.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::sim {

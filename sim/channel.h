@@ -32,7 +32,7 @@
 #include <optional>
 #include <string>
 
-#include "sim/random.h"
+#include "sim/base/random.h"
 #include "sim/scenario.h"
 #include "sim/world_state.h"
 

@@ -6,7 +6,7 @@
 #include <fstream>
 #include <sstream>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/world_state.h"
 
 namespace codiff::sim {

@@ -9,7 +9,7 @@
 #include <vector>
 
 #include "sim/attacker.h"
-#include "sim/config_io.h"
+#include "sim/base/config_io.h"
 
 namespace codiff::sim {
 

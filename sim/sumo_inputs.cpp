@@ -4,9 +4,9 @@
 #include <filesystem>
 #include <sstream>
 
-#include "sim/config_io.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/config_io.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff::sim {
 

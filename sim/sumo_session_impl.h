@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/sumo_session.h"
 
 // An unnamed namespace on purpose: each backend's translation unit compiles its own SessionImpl

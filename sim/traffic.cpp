@@ -2,9 +2,9 @@
 
 #include <cmath>
 
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/progress.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/progress.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::sim {

@@ -26,3 +26,9 @@ add_subdirectory(fusion)
 add_subdirectory(tcm)
 add_subdirectory(run)
 add_subdirectory(golden)
+
+# Module hygiene: the BEV boxes and pose calibration link without SUMO, Embree or torch.
+add_test(NAME LinkCheck.PureMathTargetsPullNoSumoEmbreeOrTorch
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/link_check.sh $<TARGET_FILE:bev_box_test>
+                 $<TARGET_FILE:hungarian_test> $<TARGET_FILE:aligner_test>)
+set_tests_properties(LinkCheck.PureMathTargetsPullNoSumoEmbreeOrTorch PROPERTIES LABELS default)

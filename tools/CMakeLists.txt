@@ -2,7 +2,7 @@
 # Where the shipped weights and scenarios are: for the CLI and the benchmarks (tools/shipped.h).
 add_library(codiff_shipped STATIC shipped_weights.cpp)
 codiff_target_defaults(codiff_shipped)
-target_link_libraries(codiff_shipped PRIVATE codiff_sim)
+target_link_libraries(codiff_shipped PRIVATE codiff_base)
 target_compile_definitions(codiff_shipped PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(codiff codiff.cpp calib_bench_command.cpp dataset_command.cpp detect_command.cpp eval_command.cpp paper_command.cpp scan_command.cpp

@@ -14,9 +14,9 @@
 
 #include "pipeline/cooperative/calibration_study.h"
 #include "pipeline/frame_source.h"
-#include "sim/config_io.h"
-#include "sim/files.h"
-#include "sim/progress.h"
+#include "sim/base/config_io.h"
+#include "sim/base/files.h"
+#include "sim/base/progress.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 
@@ -91,7 +91,7 @@ void RunCalibBench(const CalibBenchFlags& flags) {
       "(pairs: ego-sender pairs; worse: fraction whose translation error grew; prec/recal: "
       "matches against true identities; covis: objects both sent; ms per ego-frame)\n");
   if (!flags.out.empty()) {
-    sim::WriteFileAtomically(flags.out + ".json", pipeline::CalibrationStudy::Json(rows, note));
+    WriteFileAtomically(flags.out + ".json", pipeline::CalibrationStudy::Json(rows, note));
     std::printf("wrote %s.json\n", flags.out.c_str());
   }
 }

@@ -4,16 +4,16 @@
 #include <exception>
 #include <string>
 
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/memory.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/memory.h"
 #include "tools/commands.h"
 
 namespace {
 
 int Run(int argc, char** argv) {
   // Ctrl-C or a kill leaves no FILE.tmp.PID and no half-made cache entry behind.
-  codiff::sim::RemoveTemporariesOnSignal();
+  codiff::RemoveTemporariesOnSignal();
   CLI::App app{
       "codiff: SUMO traffic -> Embree LiDAR -> cooperative 3D detection under pose and time noise",
       "codiff"};

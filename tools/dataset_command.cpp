@@ -8,8 +8,8 @@
 
 #include "pipeline/ground_truth.h"
 #include "pipeline/opv2v.h"
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 #include "tools/commands.h"
 
 namespace codiff::tools {
@@ -65,7 +65,7 @@ void RunDataset(const DatasetFlags& flags) {
   if (!flags.gt_out.empty()) {
     nlohmann::ordered_json out = {{"frame", "ego " + std::to_string(flags.ego) + " LiDAR"},
                                   {"frames", std::move(gt_frames)}};
-    sim::WriteFileAtomically(flags.gt_out, out.dump(1) + "\n");
+    WriteFileAtomically(flags.gt_out, out.dump(1) + "\n");
     std::printf("wrote %s (the ground truth `codiff eval --gt` reads)\n", flags.gt_out.c_str());
   }
 }

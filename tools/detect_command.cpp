@@ -17,9 +17,9 @@
 #include "pipeline/evaluator.h"
 #include "pipeline/frame_source.h"
 #include "pipeline/ground_truth.h"
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/progress.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/progress.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 
@@ -198,15 +198,14 @@ void RunDetect(const DetectFlags& flags) {
       coverage.yaw_within_1sigma, coverage.median_centre_error, coverage.median_centre_sigma);
   std::printf("detector: %.1f ms per frame (%zu frames)\n", ms_per_frame, frames.size());
   if (!flags.out.empty()) {
-    sim::WriteFileAtomically(flags.out + ".json", result.Json());
-    sim::WriteFileAtomically(flags.out + ".csv", result.Csv());
+    WriteFileAtomically(flags.out + ".json", result.Json());
+    WriteFileAtomically(flags.out + ".csv", result.Csv());
     const std::string frame_name = "ego " + std::to_string(flags.ego) + " LiDAR";
-    sim::WriteFileAtomically(
+    WriteFileAtomically(
         flags.out + "_detections.json",
         nlohmann::ordered_json{{"frame", frame_name}, {"frames", det_json}}.dump(1));
-    sim::WriteFileAtomically(
-        flags.out + "_gt.json",
-        nlohmann::ordered_json{{"frame", frame_name}, {"frames", gt_json}}.dump(1));
+    WriteFileAtomically(flags.out + "_gt.json",
+                        nlohmann::ordered_json{{"frame", frame_name}, {"frames", gt_json}}.dump(1));
     // Box precision, recall by class and the episode-bootstrap intervals, for tables and scripts.
     const pipeline::BoxErrors& e = box_errors;
     nlohmann::ordered_json quality = {{"weights", weights},
@@ -229,7 +228,7 @@ void RunDetect(const DetectFlags& flags) {
       std::snprintf(key, sizeof(key), "ap@%.1f", options.iou_thresholds[k]);
       quality[key] = {{"ap", i.value}, {"low", i.low}, {"high", i.high}};
     }
-    sim::WriteFileAtomically(flags.out + "_quality.json", quality.dump(1) + "\n");
+    WriteFileAtomically(flags.out + "_quality.json", quality.dump(1) + "\n");
     std::printf("wrote %s.json, .csv, _detections.json, _gt.json, _quality.json\n",
                 flags.out.c_str());
   }

@@ -12,8 +12,8 @@
 #include <string>
 
 #include "pipeline/evaluator.h"
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 
@@ -73,8 +73,8 @@ void RunEval(const EvalFlags& flags) {
                           .c_str());
   }
   if (!flags.out.empty()) {
-    sim::WriteFileAtomically(flags.out + ".json", result.Json());
-    sim::WriteFileAtomically(flags.out + ".csv", result.Csv());
+    WriteFileAtomically(flags.out + ".json", result.Json());
+    WriteFileAtomically(flags.out + ".csv", result.Csv());
     std::printf("wrote %s.json and %s.csv\n", flags.out.c_str(), flags.out.c_str());
   }
 }

@@ -21,8 +21,8 @@
 #include <string>
 #include <vector>
 
-#include "sim/config_io.h"
-#include "sim/error.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
 
 namespace codiff::tools {
 

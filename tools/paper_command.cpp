@@ -26,10 +26,10 @@
 #include "pipeline/line_plot.h"
 #include "pipeline/run/sweep.h"
 #include "sim/attacker.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/stopwatch.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/stopwatch.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 #include "tools/sweep_jobs.h"
@@ -113,7 +113,7 @@ std::vector<Study> Studies(const PaperFlags& f) {
     const std::string file =
         ShippedScenario(std::string("paper/") + (f.quick ? "quick/" : "") + name.id + ".yaml");
     Study study{name.id, name.title,
-                pipeline::ReadSweepConfig(sim::ReadFileOrThrow(file), file, ShippedPath)};
+                pipeline::ReadSweepConfig(ReadFileOrThrow(file), file, ShippedPath)};
     if (ComparesVariants(name.id) && study.sweep.variants.empty()) {
       throw MakeError(file, ": field 'variants': the ", name.id,
                       " study's tables compare variants, and the file has none");
@@ -928,8 +928,8 @@ void RunPaper(const PaperFlags& flags) {
     json["job_seconds"] = job_seconds;
     json["studies"] = nlohmann::ordered_json::object();
     for (const Study& s : studies) json["studies"][s.id] = s.id + "/sweep.json";
-    sim::WriteFileAtomically(flags.out + "/paper.md", md.str());
-    sim::WriteFileAtomically(flags.out + "/paper.json", json.dump(1) + "\n");
+    WriteFileAtomically(flags.out + "/paper.md", md.str());
+    WriteFileAtomically(flags.out + "/paper.json", json.dump(1) + "\n");
     std::printf("%s", md.str().c_str());
     std::printf("wrote %s/paper.md, paper.json%s\n", flags.out.c_str(),
                 fs::exists(flags.out + "/delay.png") ? ", delay.png" : "");

@@ -21,9 +21,9 @@
 
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/run/run_episodes.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 
@@ -141,7 +141,7 @@ void RunRun(const RunCommandFlags& flags) {
       outcome.tally, outcome.options, outcome.description, outcome.settings);
   std::printf("%s", report.Table().c_str());
   if (!flags.out.empty()) {
-    sim::WriteFileAtomically(flags.out + ".json", report.Json());
+    WriteFileAtomically(flags.out + ".json", report.Json());
     std::printf("wrote %s.json\n", flags.out.c_str());
   }
 }

@@ -2,7 +2,7 @@
 # Sets codiff up on Debian 12: installs the apt packages it needs (as root, only those missing),
 # then configures and builds into build/ with Ninja and ccache.
 #   tools/setup.sh            # install + configure + build
-#   CODIFF_BUILD_TYPE=Debug tools/setup.sh
+#   CODIFF_BUILD_TYPE=RelWithDebInfo tools/setup.sh   # with debug information (default Release)
 #   CODIFF_WERROR=OFF tools/setup.sh   # warnings are errors unless turned off (e.g. another compiler)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -22,7 +22,7 @@ PACKAGES=(
 tools/apt_install.sh "${PACKAGES[@]}"
 
 cmake -S . -B build -G Ninja \
-  -DCMAKE_BUILD_TYPE="${CODIFF_BUILD_TYPE:-RelWithDebInfo}" \
+  -DCMAKE_BUILD_TYPE="${CODIFF_BUILD_TYPE:-Release}" \
   -DCODIFF_WERROR="${CODIFF_WERROR:-ON}" >/dev/null
 cmake --build build --parallel "$(nproc)"
 echo "setup: built build/codiff"

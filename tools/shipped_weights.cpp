@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "tools/shipped.h"
 
 namespace codiff::tools {

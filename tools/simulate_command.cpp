@@ -9,7 +9,7 @@
 #include "lidar/lidar_world.h"
 #include "pipeline/frames.h"
 #include "pipeline/opv2v.h"
-#include "sim/progress.h"
+#include "sim/base/progress.h"
 #include "sim/scenario.h"
 #include "sim/traffic.h"
 #include "tools/commands.h"

@@ -15,10 +15,10 @@
 
 #include "pipeline/run/run_episodes.h"
 #include "pipeline/run/sweep.h"
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/progress.h"
-#include "sim/stopwatch.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/progress.h"
+#include "sim/base/stopwatch.h"
 #include "tools/commands.h"
 #include "tools/sweep_jobs.h"
 
@@ -92,9 +92,9 @@ pipeline::SweepResult RunSweepJobs(const pipeline::SweepConfig& sweep, const std
   pipeline::SweepResult result = pipeline::MergeSweep(sweep, jobs, out_dir);
   const std::string out = out_dir + "/";
   fs::create_directories(out_dir);
-  sim::WriteFileAtomically(out + "sweep.json", result.Json(sweep));
-  sim::WriteFileAtomically(out + "sweep.csv", result.Csv());
-  sim::WriteFileAtomically(out + "sweep.md", result.Markdown());
+  WriteFileAtomically(out + "sweep.json", result.Json(sweep));
+  WriteFileAtomically(out + "sweep.csv", result.Csv());
+  WriteFileAtomically(out + "sweep.md", result.Markdown());
   return result;
 }
 
@@ -102,7 +102,7 @@ namespace {
 
 void RunSweep(const SweepFlags& flags) {
   const pipeline::SweepConfig sweep =
-      pipeline::ReadSweepConfig(sim::ReadFileOrThrow(flags.file), flags.file);
+      pipeline::ReadSweepConfig(ReadFileOrThrow(flags.file), flags.file);
   const MpiSession mpi;
   const pipeline::SweepResult result =
       RunSweepJobs(sweep, flags.out, mpi, "sweep", flags.merge_only);

@@ -5,8 +5,8 @@
 #include <memory>
 #include <string>
 
-#include "sim/files.h"
-#include "sim/progress.h"
+#include "sim/base/files.h"
+#include "sim/base/progress.h"
 #include "sim/scenario.h"
 #include "sim/traffic.h"
 #include "sim/traffic_stats.h"
@@ -33,11 +33,11 @@ void RunTraffic(const TrafficFlags& flags) {
 
   // Open outputs first: a bad --out fails before SUMO runs. Nothing appears under the final
   // names unless the whole run succeeds.
-  std::unique_ptr<sim::AtomicOutput> jsonl;
-  std::unique_ptr<sim::AtomicOutput> effective;
+  std::unique_ptr<AtomicOutput> jsonl;
+  std::unique_ptr<AtomicOutput> effective;
   if (!flags.out.empty() && flags.out != "-") {
-    jsonl = std::make_unique<sim::AtomicOutput>(flags.out);
-    effective = std::make_unique<sim::AtomicOutput>(flags.out + ".scenario.yaml");
+    jsonl = std::make_unique<AtomicOutput>(flags.out);
+    effective = std::make_unique<AtomicOutput>(flags.out + ".scenario.yaml");
     effective->stream() << sim::ToYaml(scenario);
   }
   std::ostream& out = jsonl ? jsonl->stream() : std::cout;

@@ -37,11 +37,11 @@
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/training.h"
 #include "pipeline/tcm/tcm_trainer.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/progress.h"
-#include "sim/random.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/progress.h"
+#include "sim/base/random.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 
@@ -84,7 +84,7 @@ struct TrainFlags {
 
 template <typename T>
 T LoadConfigFile(const std::string& path) {
-  return path.empty() ? T{} : config::ReadConfigText<T>(sim::ReadFileOrThrow(path), path);
+  return path.empty() ? T{} : config::ReadConfigText<T>(ReadFileOrThrow(path), path);
 }
 
 std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker(
@@ -112,7 +112,7 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
       const std::int64_t seed = first_seed + episode;
       if (rotate) {
         // The network turned by an angle of the episode's own, so roads run at every angle.
-        sim::Rng rng(static_cast<std::uint64_t>(seed) ^ 0x726f74617465ULL);
+        Rng rng(static_cast<std::uint64_t>(seed) ^ 0x726f74617465ULL);
         s.network.rotation_deg = std::round(360.0 * rng.Uniform()) - 180.0;
       }
       return std::make_unique<pipeline::SimulatedFrames>(s, seed, scan_every, history);
@@ -194,8 +194,8 @@ void RunTrain(const TrainFlags& flags) {
   }
 
   fs::create_directories(flags.out);
-  sim::WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
-  sim::WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
+  WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
+  WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
 
   pipeline::Detector detector(config, static_cast<std::uint64_t>(train.seed));
   // A fine-tune starts from other weights; a resumed run takes its checkpoint's instead.

@@ -12,7 +12,8 @@ add_library(codiff_calib
   roco_aligner.cpp
 )
 codiff_target_defaults(codiff_calib)
-# Only what it includes: the BEV boxes and the basics; Ceres stays inside pose_graph.cpp.
+# Only what it includes: the BEV boxes, the world's pose type and the basics; Ceres stays inside
+# pose_graph.cpp. tests/link_check.sh checks that no SUMO, Embree or torch comes along.
 target_link_libraries(codiff_calib
-  PUBLIC codiff_boxes codiff_sim Eigen3::Eigen
+  PUBLIC codiff_boxes codiff_world codiff_base
   PRIVATE Ceres::ceres)

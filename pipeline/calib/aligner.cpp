@@ -4,8 +4,8 @@
 
 #include "pipeline/calib/aligner_common.h"
 #include "pipeline/calib/se2.h"
-#include "sim/error.h"
-#include "sim/stopwatch.h"
+#include "sim/base/error.h"
+#include "sim/base/stopwatch.h"
 
 namespace codiff::pipeline::calib {
 

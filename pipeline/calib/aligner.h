@@ -16,7 +16,7 @@
 #include <vector>
 
 #include "pipeline/bev_box.h"
-#include "sim/config_io.h"
+#include "sim/base/config_io.h"
 #include "sim/world_state.h"
 
 namespace codiff::pipeline::calib {

@@ -10,7 +10,7 @@
 #include <cmath>
 
 #include "pipeline/calib/aligner_common.h"
-#include "sim/stopwatch.h"
+#include "sim/base/stopwatch.h"
 
 namespace codiff::pipeline::calib {
 namespace {

@@ -6,7 +6,7 @@
 #include <sstream>
 
 #include "pipeline/calib/aligner_common.h"
-#include "sim/stopwatch.h"
+#include "sim/base/stopwatch.h"
 
 namespace codiff::pipeline::calib {
 namespace {

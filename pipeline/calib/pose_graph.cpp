@@ -5,7 +5,7 @@
 #include <array>
 
 #include "pipeline/calib/pose_graph_residuals.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::calib {
 namespace {

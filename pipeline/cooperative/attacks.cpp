@@ -38,7 +38,7 @@ Box3d Grown(Box3d box, double margin) {
 }
 
 // The heading of the actor nearest to `p` (within 30 m), or a random one.
-double GhostYaw(const Eigen::Vector3d& p, const std::vector<sim::Actor>& actors, sim::Rng* rng) {
+double GhostYaw(const Eigen::Vector3d& p, const std::vector<sim::Actor>& actors, Rng* rng) {
   double best = 30.0, yaw = 2.0 * M_PI * rng->Uniform();
   for (const sim::Actor& a : actors) {
     const double d = (a.center - p).head<2>().norm();
@@ -56,7 +56,7 @@ double Bad(const std::string& value) {
 void AddGhosts(const Message& message, const CooperativeFrame& sent, const AgentFrame& ego,
                const sim::Channel& channel, MessageContent* content) {
   const sim::AttackerConfig& a = channel.config().attackers[message.transmission.attacker];
-  sim::Rng rng = channel.Stream("ghost", sent.tick, message.sender, ego.id);
+  Rng rng = channel.Stream("ghost", sent.tick, message.sender, ego.id);
   const sim::PlanarPose& sender = message.transmission.true_pose;
   const Eigen::Isometry3d X_L_W = sender.ToIsometry().inverse();
   for (const Box3d& ghost : PlaceGhosts(ego, sent.actors, a.count, &rng)) {
@@ -88,7 +88,7 @@ void MakeNonFinite(const sim::AttackerConfig& a, MessageContent* content) {
 }  // namespace
 
 std::vector<Box3d> PlaceGhosts(const AgentFrame& ego, const std::vector<sim::Actor>& actors,
-                               int count, sim::Rng* rng) {
+                               int count, Rng* rng) {
   const std::vector<Eigen::Vector3d> road = FreeRoadPoints(ego);
   std::vector<Box3d> taken, ghosts;
   for (const sim::Actor& a : actors)

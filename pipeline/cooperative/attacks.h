@@ -16,8 +16,8 @@
 #include "pipeline/detector/detector.h"
 #include "pipeline/frames.h"
 #include "pipeline/messages.h"
+#include "sim/base/random.h"
 #include "sim/channel.h"
-#include "sim/random.h"
 
 namespace codiff::pipeline {
 
@@ -40,7 +40,7 @@ MessageContent SentContent(const Message& message, const std::vector<Detection>&
 /// 8–45 m from it), each clear of every actor by 1.5 m and of the other ghosts, heading as the
 /// nearest actor (or at random): car-sized boxes, z from the road point.
 std::vector<Box3d> PlaceGhosts(const AgentFrame& ego, const std::vector<sim::Actor>& actors,
-                               int count, sim::Rng* rng);
+                               int count, Rng* rng);
 
 /// Adds to `cloud` (in L) points on the faces of `box` (in L) that face a sensor at L's origin,
 /// every ~0.35° as seen from it (at least 0.1 m apart), as a LiDAR would put them.

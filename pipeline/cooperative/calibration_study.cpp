@@ -10,8 +10,8 @@
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/ground_truth.h"
 #include "pipeline/statistics.h"
+#include "sim/base/random.h"
 #include "sim/channel.h"
-#include "sim/random.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
@@ -37,8 +37,8 @@ std::vector<CalibrationStudy::Sent> CalibrationStudy::SentAt(const CooperativeFr
     const AgentFrame& agent = frame.agents[a];
     sent[a].agent = agent.id, sent[a].tick = frame.tick, sent[a].lidar = agent.lidar;
     const std::vector<GroundTruthBox> truth = GroundTruth(frame, a, everywhere);
-    sim::Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ull ^
-                 static_cast<std::uint64_t>(frame.tick * 64 + static_cast<std::int64_t>(a)));
+    Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ull ^
+            static_cast<std::uint64_t>(frame.tick * 64 + static_cast<std::int64_t>(a)));
     const double s_r = config_.jitter_deg / kDeg;
     for (const GroundTruthBox& g : truth) {
       if (g.points_per_agent[a] < config_.min_points) continue;

@@ -4,7 +4,7 @@
 #include <cstring>
 
 #include "pipeline/cooperative/fusion.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {

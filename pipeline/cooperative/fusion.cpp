@@ -5,7 +5,7 @@
 
 #include "pipeline/calib/se2.h"
 #include "pipeline/detector/nms.h"
-#include "sim/random.h"
+#include "sim/base/random.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
@@ -200,7 +200,7 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
                                          const CooperativeSampling& sampling, std::uint64_t seed,
                                          const std::vector<const CooperativeFrame*>& past) {
   const AgentFrame& ego = frame.agents.at(ego_index);
-  sim::Rng rng(seed);
+  Rng rng(seed);
   const double sigma =
       sampling.sigma_min + rng.Uniform() * (sampling.sigma_max - sampling.sigma_min);
   DetectorSample s = MakeSample(ego.cloud, SensorHeight(ego));

@@ -4,7 +4,7 @@
 #include <cctype>
 #include <utility>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 

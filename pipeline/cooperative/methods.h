@@ -34,7 +34,7 @@
 
 #include "lidar/point_cloud.h"
 #include "pipeline/detector/detector.h"
-#include "sim/config_io.h"
+#include "sim/base/config_io.h"
 #include "sim/world_state.h"
 
 namespace codiff::pipeline {

@@ -8,9 +8,9 @@
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/ground_truth.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
-#include "sim/stopwatch.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/stopwatch.h"
 
 namespace codiff::pipeline {
 

@@ -9,8 +9,8 @@
 #include "pipeline/detector/nms.h"
 #include "pipeline/ground_truth.h"
 #include "pipeline/statistics.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 

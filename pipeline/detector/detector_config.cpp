@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
-#include "sim/config_io.h"
-#include "sim/error.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 

@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "pipeline/tcm/tcm_layers.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::detail {
 

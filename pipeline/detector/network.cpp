@@ -5,8 +5,8 @@
 #include <filesystem>
 #include <mutex>
 
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 
 namespace codiff::pipeline::detail {
 
@@ -270,13 +270,13 @@ std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std
 }
 
 std::string StateDigest(const DetectorState& state, const std::string& config_yaml) {
-  std::uint64_t hash = sim::Fnv1a(config_yaml);
+  std::uint64_t hash = Fnv1a(config_yaml);
   auto add = [&hash](const std::string& name, const torch::Tensor& value) {
     const torch::Tensor t = value.detach().to(torch::kCPU).contiguous();
     std::string head = name + "|" + std::string(c10::toString(t.scalar_type())) + "|";
     for (const std::int64_t size : t.sizes()) head += std::to_string(size) + ",";
-    hash = sim::Fnv1a(head, hash);
-    hash = sim::Fnv1a(std::string(static_cast<const char*>(t.data_ptr()), t.nbytes()), hash);
+    hash = Fnv1a(head, hash);
+    hash = Fnv1a(std::string(static_cast<const char*>(t.data_ptr()), t.nbytes()), hash);
   };
   for (const auto& item : state.net->named_parameters()) add(item.key(), item.value());
   for (const auto& item : state.net->named_buffers()) add(item.key(), item.value());

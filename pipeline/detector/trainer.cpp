@@ -4,8 +4,8 @@
 #include <filesystem>
 
 #include "pipeline/detector/network.h"
-#include "sim/error.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/random.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::pipeline {
@@ -30,7 +30,7 @@ void TrainConfig::Validate(const std::string& source) const {
 }
 
 void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample) {
-  sim::Rng rng(seed);
+  Rng rng(seed);
   const bool flip = config.flip && rng.Uniform() < 0.5;
   const double angle = (2 * rng.Uniform() - 1) * config.rotation_deg * M_PI / 180.0;
   const double scale = config.scale[0] + rng.Uniform() * (config.scale[1] - config.scale[0]);

@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <numeric>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 

@@ -19,7 +19,7 @@
 
 #include "pipeline/detector/detector.h"
 #include "pipeline/frame_source.h"
-#include "sim/random.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline {
 
@@ -51,7 +51,7 @@ class TrainingStream {
   DetectorConfig config_;
   std::size_t pool_size_;
   double rare_weight_;
-  sim::Rng rng_;
+  Rng rng_;
   std::unique_ptr<FrameSource> source_;
   std::vector<DetectorSample> pool_;
   std::vector<double> weights_;  ///< same order as pool_

@@ -5,7 +5,7 @@
 #include <limits>
 
 #include "pipeline/fusion/intermediate.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::fusion {
 

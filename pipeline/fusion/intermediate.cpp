@@ -9,7 +9,7 @@
 #include "pipeline/fusion/feature_fusion.h"
 #include "pipeline/fusion/feature_map_impl.h"
 #include "pipeline/fusion/warp.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::fusion {
 

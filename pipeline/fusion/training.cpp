@@ -7,7 +7,7 @@
 #include "pipeline/fusion/feature_fusion.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/warp.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::fusion {
 

@@ -5,7 +5,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::fusion {
 

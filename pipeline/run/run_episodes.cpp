@@ -11,9 +11,9 @@
 #include "pipeline/frame_source.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/messages.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
-#include "sim/progress.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/progress.h"
 
 namespace codiff::pipeline {
 

@@ -6,7 +6,7 @@
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/tcm/tcm_config.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/scenario.h"
 
 namespace codiff::pipeline {

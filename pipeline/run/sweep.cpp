@@ -19,9 +19,9 @@
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/tcm/tcm_config.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 #include "sim/scenario.h"
 
 namespace codiff::pipeline {
@@ -256,7 +256,7 @@ void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const 
       {"range", {result.range.x_min, result.range.y_min, result.range.x_max, result.range.y_max}},
       {"seconds", result.seconds},
       {"tally", json::parse(TallyJson(result.tally))}};
-  sim::WriteFileAtomically(JobFile(out_dir, job), j.dump() + "\n");
+  WriteFileAtomically(JobFile(out_dir, job), j.dump() + "\n");
   std::error_code ignored;
   fs::remove(JobErrorFile(out_dir, job), ignored);
 }
@@ -266,7 +266,7 @@ void WriteJobError(const std::string& out_dir, const SweepConfig& sweep, const S
   fs::create_directories(fs::path(out_dir) / "jobs");
   const ordered_json j = {
       {"sweep", SweepFingerprint(sweep)}, {"job", JobJson(job)}, {"error", error}};
-  sim::WriteFileAtomically(JobErrorFile(out_dir, job), j.dump(2) + "\n");
+  WriteFileAtomically(JobErrorFile(out_dir, job), j.dump(2) + "\n");
 }
 
 namespace {
@@ -275,7 +275,7 @@ namespace {
 json ReadJobFile(const std::string& path, const SweepConfig& sweep, const SweepJob& job) {
   json j;
   try {
-    j = json::parse(sim::ReadFileOrThrow(path));
+    j = json::parse(ReadFileOrThrow(path));
   } catch (const json::exception& e) {
     throw MakeError(path, ": not a job file of codiff sweep (", e.what(), ")");
   }
@@ -319,7 +319,7 @@ void RecordUnfinished(const SweepJob& job, const std::string& out_dir, SweepResu
   }
   json e;
   try {
-    e = json::parse(sim::ReadFileOrThrow(error_path));
+    e = json::parse(ReadFileOrThrow(error_path));
   } catch (const json::exception&) {
     e = json::object();
   }

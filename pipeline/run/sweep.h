@@ -26,7 +26,7 @@
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/cooperative/tally.h"
 #include "pipeline/run/run_spec.h"
-#include "sim/config_io.h"
+#include "sim/base/config_io.h"
 
 namespace codiff::pipeline {
 

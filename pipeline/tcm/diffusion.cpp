@@ -4,7 +4,7 @@
 #include <cmath>
 #include <utility>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::tcm {
 

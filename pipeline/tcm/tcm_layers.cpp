@@ -3,7 +3,7 @@
 #include <cmath>
 #include <sstream>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::tcm {
 

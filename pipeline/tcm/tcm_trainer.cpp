@@ -5,8 +5,8 @@
 #include "pipeline/detector/network.h"
 #include "pipeline/fusion/feature_fusion.h"
 #include "pipeline/tcm/tcm_layers.h"
-#include "sim/error.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline::tcm {
 
@@ -171,8 +171,8 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
     }
     const ConditionSlots condition{torch::cat(latents), torch::cat(masks)};
     // Steps and noise of this step's own seed.
-    sim::Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ULL +
-                 static_cast<std::uint64_t>(step_));
+    Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ULL +
+            static_cast<std::uint64_t>(step_));
     // noised_from "base": the step a run with k = 1 takes, from where it starts (TcmConfig).
     const bool from_base = c.tcm.noised_from == "base";
     std::vector<std::int64_t> steps;

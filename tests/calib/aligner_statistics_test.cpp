@@ -8,7 +8,7 @@
 #include <map>
 
 #include "pipeline/calib/aligner.h"
-#include "sim/random.h"
+#include "sim/base/random.h"
 #include "synthetic_scene.h"
 
 namespace codiff::pipeline::calib {
@@ -41,7 +41,7 @@ testing::SceneOptions PaperNoise() {
 
 // Each sender misses ~20% of the objects and adds ~3 false positives of its own.
 void DropAndAddBoxes(std::uint64_t seed, testing::SyntheticScene* scene) {
-  sim::Rng rng(seed);
+  Rng rng(seed);
   for (auto& message : scene->messages) {
     std::vector<BoxMeasurement> kept;
     for (const BoxMeasurement& box : message.boxes) {

@@ -6,7 +6,7 @@
 #include <limits>
 
 #include "pipeline/calib/se2.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "synthetic_scene.h"
 
 namespace codiff::pipeline::calib {
@@ -79,7 +79,7 @@ TEST(Calibrate, NoneReturnsTheReceivedPoses) {
 
 TEST(Calibrate, IgnoresSpoofedBoxesThatMatchNothing) {
   SyntheticScene scene = OffsetScene(10);
-  sim::Rng rng(99);
+  Rng rng(99);
   const int genuine = static_cast<int>(scene.messages[1].boxes.size());
   for (int added = 0; added < 8;) {
     const Pose2d spoof_w = testing::RandomPose(&rng, 40.0);

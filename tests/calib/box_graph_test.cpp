@@ -4,7 +4,7 @@
 
 #include <cmath>
 
-#include "sim/random.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline::calib {
 namespace {
@@ -85,7 +85,7 @@ TEST(SimilarityMatrix, EdgeTermIgnoresARigidMotionOfTheSender) {
 
 TEST(SimilarityMatrix, EqualsEq7FromTheDefinitions) {
   // The tabled fast path must give S = S_edge + λ exp(−d) exactly as the definitions compute it.
-  sim::Rng rng(11);
+  Rng rng(11);
   std::vector<Pose2d> ego, agent;
   for (int k = 0; k < 12; ++k) {
     ego.push_back({30 * rng.Uniform(), 30 * rng.Uniform(), 6 * rng.Uniform() - 3});
@@ -112,7 +112,7 @@ TEST(SimilarityMatrix, EqualsEq7FromTheDefinitions) {
 
 TEST(SimilarityMatrix, EachAblatedTermIsItsShareOfEq7) {
   // The paper's similarity ablation: S_edge alone, λ S_dis alone, or Eq. 3's association alone.
-  sim::Rng rng(12);
+  Rng rng(12);
   std::vector<Pose2d> ego, agent;
   for (int k = 0; k < 10; ++k) {
     ego.push_back({30 * rng.Uniform(), 30 * rng.Uniform(), 6 * rng.Uniform() - 3});
@@ -170,7 +170,7 @@ TEST(EdgeSimilarity, ZeroWithoutMatchedLeaves) {
 
 TEST(MatchBoxGraphs, RecoversAShuffledCorrespondence) {
   const std::vector<Pose2d> ego = Grid();
-  sim::Rng rng(3);
+  Rng rng(3);
   std::vector<int> order{4, 1, 7, 0, 8, 2, 6, 3, 5};
   const Pose2d error{0.8, 0.5, 0.01};
   std::vector<Pose2d> agent;

@@ -7,8 +7,8 @@
 #include <numeric>
 #include <set>
 
-#include "sim/error.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline::calib {
 namespace {
@@ -30,7 +30,7 @@ double BruteForceBest(const Eigen::MatrixXd& similarity) {
 }
 
 TEST(MaximumWeightAssignment, MatchesBruteForceOnRandomRectangularMatrices) {
-  sim::Rng rng(20240601);
+  Rng rng(20240601);
   for (int rows = 1; rows <= 5; ++rows) {
     for (int cols = 1; cols <= 5; ++cols) {
       for (int trial = 0; trial < 40; ++trial) {
@@ -88,7 +88,7 @@ int BruteForceCardinality(const std::vector<std::vector<int>>& adjacency, int ro
 }
 
 TEST(MaximumCardinalityMatching, MatchesBruteForceOnRandomGraphs) {
-  sim::Rng rng(7);
+  Rng rng(7);
   for (int trial = 0; trial < 300; ++trial) {
     const int rows = 1 + static_cast<int>(rng.Below(6));
     const int cols = 1 + static_cast<int>(rng.Below(6));

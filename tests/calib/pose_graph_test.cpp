@@ -5,8 +5,8 @@
 #include <memory>
 
 #include "pipeline/calib/pose_graph_residuals.h"
-#include "sim/error.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline::calib {
 namespace {
@@ -20,7 +20,7 @@ PoseGraphOptions TightOptions() {
   return options;
 }
 
-Pose2d RandomPose(sim::Rng* rng) {
+Pose2d RandomPose(Rng* rng) {
   return {20.0 * rng->Uniform() - 10.0, 20.0 * rng->Uniform() - 10.0,
           (2.0 * rng->Uniform() - 1.0) * M_PI};
 }
@@ -42,7 +42,7 @@ TEST(RelativePose2dError, ValueIsTheWhitenedRelativePoseError) {
 }
 
 TEST(RelativePose2dError, JacobiansMatchCentralDifferences) {
-  sim::Rng rng(11);
+  Rng rng(11);
   for (int trial = 0; trial < 200; ++trial) {
     const Pose2d measurement = RandomPose(&rng);
     const Eigen::Vector3d sqrt_information(1.0 + rng.Uniform(), 0.5 + rng.Uniform(),
@@ -79,7 +79,7 @@ TEST(RelativePose2dError, JacobiansMatchCentralDifferences) {
 
 // Ego + one agent + five objects, measurements exact: the optimum is the truth.
 TEST(SolvePoseGraph, RecoversExactPosesAndKeepsTheEgoFixed) {
-  sim::Rng rng(5);
+  Rng rng(5);
   const Pose2d ego{0.0, 0.0, 0.0}, agent{12.0, -4.0, 0.7};
   PoseGraph graph;
   graph.agents = {ego, {agent.x + 0.6, agent.y - 0.4, agent.theta + 0.02}};

@@ -10,7 +10,7 @@
 
 #include "pipeline/calib/aligner.h"
 #include "pipeline/calib/se2.h"
-#include "sim/random.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline::calib {
 
@@ -47,12 +47,12 @@ struct SyntheticScene {
   std::vector<AgentMessage> messages;
 };
 
-inline Pose2d RandomPose(sim::Rng* rng, double half_extent) {
+inline Pose2d RandomPose(Rng* rng, double half_extent) {
   return {(2.0 * rng->Uniform() - 1.0) * half_extent, (2.0 * rng->Uniform() - 1.0) * half_extent,
           (2.0 * rng->Uniform() - 1.0) * M_PI};
 }
 
-inline std::vector<Pose2d> RandomObjects(sim::Rng* rng, const SceneOptions& options) {
+inline std::vector<Pose2d> RandomObjects(Rng* rng, const SceneOptions& options) {
   std::vector<Pose2d> objects;
   while (static_cast<int>(objects.size()) < options.objects) {
     const Pose2d candidate = RandomPose(rng, options.half_extent);
@@ -66,7 +66,7 @@ inline std::vector<Pose2d> RandomObjects(sim::Rng* rng, const SceneOptions& opti
 
 /// What an agent at X_W_L detects of `objects_w`, in its frame, with noise and matching variances.
 inline std::vector<BoxMeasurement> Detect(const Pose2d& w_l, const std::vector<Pose2d>& objects_w,
-                                          const SceneOptions& options, sim::Rng* rng) {
+                                          const SceneOptions& options, Rng* rng) {
   const double sigma_yaw = options.box_noise_deg * M_PI / 180.0;
   std::vector<BoxMeasurement> boxes;
   for (std::size_t k = 0; k < objects_w.size(); ++k) {
@@ -88,7 +88,7 @@ inline std::vector<BoxMeasurement> Detect(const Pose2d& w_l, const std::vector<P
 }
 
 inline SyntheticScene MakeScene(const SceneOptions& options) {
-  sim::Rng rng(options.seed);
+  Rng rng(options.seed);
   SyntheticScene scene;
   scene.objects_w = RandomObjects(&rng, options);
   for (int j = 0; j < options.agents; ++j) {

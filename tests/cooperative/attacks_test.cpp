@@ -46,7 +46,7 @@ bool Inside(const Box3d& box, const Eigen::Vector3d& p, double tolerance) {
 
 TEST(Attacks, GhostsStandOnFreeRoadAwayFromEveryVehicle) {
   const Scene s;
-  sim::Rng rng(5);
+  Rng rng(5);
   const std::vector<Box3d> ghosts = PlaceGhosts(s.frame.agents[0], s.actors, 5, &rng);
   ASSERT_EQ(ghosts.size(), 5u);
   for (std::size_t i = 0; i < ghosts.size(); ++i) {
@@ -84,7 +84,7 @@ TEST(Attacks, GhostMessagesAddBoxesAndPointClustersInTheSendersFrame) {
   ASSERT_NE(c.cloud, &sweep);
   EXPECT_GT(c.cloud->size(), sweep.size());
   // The same ghosts as placed in W, moved into the attacker's L; every added point on one.
-  sim::Rng rng = channel.Stream("ghost", 12, 1, 0);
+  Rng rng = channel.Stream("ghost", 12, 1, 0);
   const std::vector<Box3d> ghosts = PlaceGhosts(s.frame.agents[0], s.actors, 5, &rng);
   const Eigen::Isometry3d X_W_L = s.frame.agents[1].lidar.ToIsometry();
   for (int i = 0; i < 5; ++i) {

@@ -6,7 +6,7 @@
 #include <gtest/gtest.h>
 
 #include "pipeline/cooperative/runner.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 namespace {

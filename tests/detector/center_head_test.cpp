@@ -6,7 +6,7 @@
 #include <cmath>
 
 #include "pipeline/detector/nms.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 namespace {

@@ -11,9 +11,9 @@
 
 #include "pipeline/detector/trainer.h"
 #include "pipeline/evaluator.h"
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/random.h"
 #include "tests/detector/synthetic_sample.h"
 #include "tests/detector/tiny_detector.h"
 
@@ -136,7 +136,7 @@ TEST(Detector, DamagedTensorBytesAreDetected) {
   const std::string good = (dir / "digest_good.pt").string();
   Detector(TinyConfig()).Save(good);
   EXPECT_NO_THROW(Detector::Load(good));
-  std::string bytes = sim::ReadFileOrThrow(good);
+  std::string bytes = ReadFileOrThrow(good);
   for (std::size_t i = bytes.size() / 2; i < bytes.size() / 2 + 64; ++i) bytes[i] ^= 0x5a;
   const std::string damaged = (dir / "digest_damaged.pt").string();
   std::ofstream(damaged, std::ios::binary) << bytes;
@@ -156,7 +156,7 @@ TEST(Detector, WeightsOfAnotherArchitectureNameTheFileAndBothArchitectures) {
   fs::create_directories(dir);
   const std::string good = (dir / "arch_good.pt").string();
   Detector(TinyConfig()).Save(good);
-  std::string bytes = sim::ReadFileOrThrow(good);
+  std::string bytes = ReadFileOrThrow(good);
   const std::string tag = "codiff-pointpillars-center-v2", other = "codiff-pointpillars-anchor-v1";
   ASSERT_EQ(tag.size(), other.size());
   const std::size_t at = bytes.find(tag);
@@ -273,7 +273,7 @@ TEST(Detector, AugmentationKeepsEverySendersPointWhereTheEgoSeesIt) {
   // The ego's points are a sender's points placed in the ego's G with the sender's pose: after
   // any augmentation the augmented sender points, placed with the augmented pose, are the
   // augmented ego points.
-  sim::Rng rng(5);
+  Rng rng(5);
   DetectorSample s;
   DetectorSample::Sender sender;
   sender.x_m = 7.0, sender.y_m = -3.0, sender.yaw = 2.5;

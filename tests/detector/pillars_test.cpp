@@ -7,7 +7,7 @@
 #include <limits>
 #include <map>
 
-#include "sim/random.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline {
 namespace {
@@ -23,7 +23,7 @@ GridConfig SmallGrid() {
 
 TEST(Pillars, MatchesBruteForce) {
   const GridConfig g = SmallGrid();
-  sim::Rng rng(3);
+  Rng rng(3);
   std::vector<float> x, y, z, in;
   for (int i = 0; i < 3000; ++i) {  // ~ 23 points per pillar: the cap of 4 matters
     x.push_back(static_cast<float>(-5 + 10 * rng.Uniform()));

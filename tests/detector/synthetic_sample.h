@@ -5,13 +5,13 @@
 #include <cmath>
 
 #include "pipeline/detector/detector.h"
-#include "sim/random.h"
+#include "sim/base/random.h"
 
 namespace codiff::pipeline {
 
 // Ground points on a lattice and points on the sides and roofs of `cars` (z from the road).
 inline DetectorSample SyntheticSample(std::uint64_t seed, int cars) {
-  sim::Rng rng(seed);
+  Rng rng(seed);
   DetectorSample s;
   auto add = [&s](double x, double y, double z, double i) {
     s.x.push_back(static_cast<float>(x)), s.y.push_back(static_cast<float>(y));

@@ -8,7 +8,7 @@
 #include <cmath>
 
 #include "pipeline/detector/detector.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "tests/detector/tiny_detector.h"
 
 namespace codiff::pipeline::fusion {

@@ -10,8 +10,8 @@
 #include "pipeline/fusion/feature_fusion.h"
 #include "pipeline/fusion/feature_map_impl.h"
 #include "pipeline/fusion/warp.h"
-#include "sim/error.h"
-#include "sim/random.h"
+#include "sim/base/error.h"
+#include "sim/base/random.h"
 #include "tests/detector/tiny_detector.h"
 
 namespace codiff::pipeline::fusion {
@@ -24,7 +24,7 @@ DetectorConfig SmallConfig() {
 }
 
 DetectorSample Cloud(std::uint64_t seed) {
-  sim::Rng rng(seed);
+  Rng rng(seed);
   DetectorSample s;
   for (int i = 0; i < 4000; ++i) {
     s.x.push_back(static_cast<float>(-12 + 24 * rng.Uniform()));

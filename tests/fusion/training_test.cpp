@@ -7,7 +7,7 @@
 #include <cmath>
 
 #include "pipeline/fusion/intermediate.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "tests/detector/synthetic_sample.h"
 #include "tests/detector/tiny_detector.h"
 

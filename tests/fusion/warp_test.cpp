@@ -6,7 +6,7 @@
 
 #include <cmath>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::fusion {
 namespace {

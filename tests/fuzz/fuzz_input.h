@@ -10,7 +10,7 @@
 #include <cstdlib>
 #include <string>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::fuzz {
 

@@ -9,8 +9,8 @@
 #include <string>
 
 #include "golden_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -21,11 +21,10 @@ TEST(GoldenPaper, EveryTableOfTheQuickStudyIsAsRecorded) {
   ASSERT_EQ(setenv("CODIFF_MODELS_DIR", (golden::kGoldenDir + "/models").c_str(), 1), 0);
   const std::string out = testing_cli::TempIn("golden_paper_test", "quick");
   fs::remove_all(out);
-  const sim::ProcessResult r =
-      sim::RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
+  const ProcessResult r = RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   golden::CompareWithGolden("paper.json",
-                            nlohmann::json::parse(sim::ReadFileOrThrow(out + "/paper.json")));
+                            nlohmann::json::parse(ReadFileOrThrow(out + "/paper.json")));
 }
 
 }  // namespace

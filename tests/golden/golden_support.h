@@ -15,7 +15,7 @@
 #include <utility>
 
 #include "../tools/cli_support.h"
-#include "sim/files.h"
+#include "sim/base/files.h"
 
 namespace codiff::golden {
 
@@ -99,10 +99,10 @@ inline void CompareWithGolden(const std::string& name, const nlohmann::json& act
   const std::string file = kGoldenDir + "/expected/" + name;
   const nlohmann::json kept = WithoutTiming(actual);
   if (Recording()) {
-    sim::WriteFileAtomically(file, kept.dump(1) + "\n");
+    WriteFileAtomically(file, kept.dump(1) + "\n");
     GTEST_SKIP() << "recorded " << file;
   }
-  const nlohmann::json expected = nlohmann::json::parse(sim::ReadFileOrThrow(file));
+  const nlohmann::json expected = nlohmann::json::parse(ReadFileOrThrow(file));
   int budget = 20;
   ExpectSame(expected, kept, name, &budget);
 }
@@ -111,10 +111,10 @@ inline void CompareWithGolden(const std::string& name, const nlohmann::json& act
 inline void CompareTextWithGolden(const std::string& name, const std::string& actual) {
   const std::string file = kGoldenDir + "/expected/" + name;
   if (Recording()) {
-    sim::WriteFileAtomically(file, Portable(actual));
+    WriteFileAtomically(file, Portable(actual));
     GTEST_SKIP() << "recorded " << file;
   }
-  EXPECT_EQ(sim::ReadFileOrThrow(file), Portable(actual)) << name;
+  EXPECT_EQ(ReadFileOrThrow(file), Portable(actual)) << name;
 }
 
 }  // namespace codiff::golden

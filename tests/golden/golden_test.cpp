@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "golden_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -25,40 +25,39 @@ const std::string kScenario = golden::kGoldenDir + "/intersection.yaml";
 // with and without PCM, without and with pose noise, 100 ms delay: the delay paths run too.
 TEST(GoldenRun, EveryCellOfTheSmallRunIsAsRecorded) {
   const std::string out = testing_cli::TempIn("golden_test", "run");
-  const sim::ProcessResult r =
-      sim::RunProcess({testing_cli::Codiff(),
-                       "run",
-                       kScenario,
-                       "--seed",
-                       "3",
-                       "--frames",
-                       "15",
-                       "--scan-every",
-                       "5",
-                       "--threads",
-                       "2",
-                       "--noise",
-                       "0,0.4",
-                       "--delay",
-                       "100",
-                       "--methods",
-                       "none,late,late-mc,early,fcooper,attfuse,codiff,codiff-base",
-                       "--aligners",
-                       "none,pcm",
-                       "--weights",
-                       kModels + "/pointpillars_cpu.pt",
-                       "--early-weights",
-                       kModels + "/pointpillars_early.pt",
-                       "--fusion-weights",
-                       "fcooper=" + kModels + "/fusion_fcooper.pt",
-                       "--fusion-weights",
-                       "attfuse=" + kModels + "/fusion_attfuse.pt",
-                       "--fusion-weights",
-                       "codiff=" + kModels + "/fusion_codiff.pt",
-                       "--out",
-                       out});
+  const ProcessResult r = RunProcess({testing_cli::Codiff(),
+                                      "run",
+                                      kScenario,
+                                      "--seed",
+                                      "3",
+                                      "--frames",
+                                      "15",
+                                      "--scan-every",
+                                      "5",
+                                      "--threads",
+                                      "2",
+                                      "--noise",
+                                      "0,0.4",
+                                      "--delay",
+                                      "100",
+                                      "--methods",
+                                      "none,late,late-mc,early,fcooper,attfuse,codiff,codiff-base",
+                                      "--aligners",
+                                      "none,pcm",
+                                      "--weights",
+                                      kModels + "/pointpillars_cpu.pt",
+                                      "--early-weights",
+                                      kModels + "/pointpillars_early.pt",
+                                      "--fusion-weights",
+                                      "fcooper=" + kModels + "/fusion_fcooper.pt",
+                                      "--fusion-weights",
+                                      "attfuse=" + kModels + "/fusion_attfuse.pt",
+                                      "--fusion-weights",
+                                      "codiff=" + kModels + "/fusion_codiff.pt",
+                                      "--out",
+                                      out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  const nlohmann::json report = nlohmann::json::parse(ReadFileOrThrow(out + ".json"));
   nlohmann::json cells;
   for (const char* key : {"frames", "episodes", "rows", "comparisons", "standings"}) {
     if (report.contains(key)) cells[key] = report[key];
@@ -70,7 +69,7 @@ TEST(GoldenRun, EveryCellOfTheSmallRunIsAsRecorded) {
 // sampler, the channel (an attacker, a link) and the frame maps are encoded in.
 TEST(GoldenSweep, EveryCellOfTheSmallSweepIsAsRecorded) {
   const std::string file = testing_cli::TempIn("golden_test", "sweep.yaml");
-  sim::WriteFileAtomically(
+  WriteFileAtomically(
       file, "scenarios: [" + kScenario +
                 "]\n"
                 "seeds: [3, 4]\nnoise: [0.4]\ndelays_ms: [100]\n"
@@ -87,11 +86,10 @@ TEST(GoldenSweep, EveryCellOfTheSmallSweepIsAsRecorded) {
                 "link_mbps: 1000, feature_frame: sender}\n");
   const std::string out = testing_cli::TempIn("golden_test", "sweep");
   fs::remove_all(out);
-  const sim::ProcessResult r =
-      sim::RunProcess({testing_cli::Codiff(), "sweep", file, "--out", out});
+  const ProcessResult r = RunProcess({testing_cli::Codiff(), "sweep", file, "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  golden::CompareTextWithGolden("sweep.csv", sim::ReadFileOrThrow(out + "/sweep.csv"));
-  const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
+  golden::CompareTextWithGolden("sweep.csv", ReadFileOrThrow(out + "/sweep.csv"));
+  const nlohmann::json merged = nlohmann::json::parse(ReadFileOrThrow(out + "/sweep.json"));
   nlohmann::json cells = nlohmann::json::array();
   for (const nlohmann::json& group : merged["groups"]) {
     nlohmann::json g;

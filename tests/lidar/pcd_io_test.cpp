@@ -5,7 +5,7 @@
 #include <fstream>
 #include <limits>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::lidar {
 namespace {

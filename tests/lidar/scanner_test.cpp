@@ -9,7 +9,7 @@
 
 #include "lidar/pcd_io.h"
 #include "lidar/scene.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::lidar {
 namespace {

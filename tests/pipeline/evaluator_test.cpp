@@ -5,7 +5,7 @@
 #include <cmath>
 #include <fstream>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 namespace {

@@ -12,8 +12,8 @@
 
 #include "lidar/lidar_world.h"
 #include "lidar/pcd_io.h"
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 #include "sim/traffic.h"
 
 namespace codiff::pipeline {
@@ -116,7 +116,7 @@ TEST(Opv2vWriter, FilesHaveTheFieldsOpenCoodReads) {
   EXPECT_TRUE(rsu["RSU"].as<bool>());
   EXPECT_DOUBLE_EQ(rsu["lidar_pose"][4].as<double>(), -45.0);
   // PCD: ASCII x y z rgb, intensity * 255 in the red byte (OpenCOOD reads colors[:, 0]).
-  const std::string pcd = sim::ReadFileOrThrow(dir + "/0/000042.pcd");
+  const std::string pcd = ReadFileOrThrow(dir + "/0/000042.pcd");
   EXPECT_NE(pcd.find("FIELDS x y z rgb\nSIZE 4 4 4 4\nTYPE F F F U\n"), std::string::npos);
   EXPECT_NE(pcd.find("DATA ascii\n20.0000 -5.0000 -1.0000 " +
                      std::to_string((128u << 16) | (128u << 8) | 128u) + "\n"),
@@ -259,7 +259,7 @@ TEST(Opv2vWriter, ResumeFindsDamagedFrames) {
   fs::remove(dir + "/-1/000042_points.bin");
   EXPECT_EQ(writer.Check(42, ids), FrameState::kDamaged);
   writer.Write(SyntheticFrame());
-  std::string yaml = sim::ReadFileOrThrow(dir + "/0/000042.yaml");
+  std::string yaml = ReadFileOrThrow(dir + "/0/000042.yaml");
   yaml[yaml.size() / 2] ^= 1;
   std::ofstream(dir + "/0/000042.yaml", std::ios::binary) << yaml;
   EXPECT_EQ(writer.Check(42, ids), FrameState::kDamaged);
@@ -325,7 +325,7 @@ TEST(Opv2v, RejectsNonFiniteAndNonPositiveBoxFields) {
             "'vehicles.7.location': expected finite numbers, got inf"},
        }) {
     writer.Write(SyntheticFrame());
-    std::string text = sim::ReadFileOrThrow(yaml);
+    std::string text = ReadFileOrThrow(yaml);
     ASSERT_NE(text.find(from), std::string::npos) << text;
     text.replace(text.find(from), from.size(), to);
     std::ofstream(yaml) << text;

@@ -5,7 +5,7 @@
 #include <map>
 
 #include "pipeline/opv2v.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 namespace {

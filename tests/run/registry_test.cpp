@@ -9,7 +9,7 @@
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/run/run_episodes.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 namespace {

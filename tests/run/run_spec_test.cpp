@@ -9,8 +9,8 @@
 
 #include "pipeline/run/run_episodes.h"
 #include "pipeline/run/sweep.h"
-#include "sim/config_io.h"
-#include "sim/error.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline {
 namespace {

@@ -10,8 +10,8 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 
 namespace codiff::pipeline {
 namespace {
@@ -117,9 +117,8 @@ TEST(Sweep, ThePapersStudiesAreSweepFilesThatCheck) {
     for (const auto& entry : fs::directory_iterator(root + folder)) {
       if (entry.path().extension() != ".yaml") continue;
       const std::string file = entry.path().string();
-      const SweepConfig sweep =
-          ReadSweepConfig(sim::ReadFileOrThrow(file), file,
-                          [&root](const std::string& p) { return root + "/" + p; });
+      const SweepConfig sweep = ReadSweepConfig(
+          ReadFileOrThrow(file), file, [&root](const std::string& p) { return root + "/" + p; });
       EXPECT_FALSE(ExpandJobs(sweep).empty()) << file;
       ++studies;
     }
@@ -251,16 +250,16 @@ TEST(Sweep, MergesFinishedJobsAndListsTheRest) {
   const SweepConfig other = ReadSweepConfig(SweepText("scan_every: 7\n"), "t.yaml");
   EXPECT_THROW(JobFinished(dir.string(), other, jobs[0]), Error);
   EXPECT_THROW(MergeSweep(other, ExpandJobs(other), dir.string()), Error);
-  sim::WriteFileAtomically(JobFile(dir.string(), jobs[2]), "{not json");
+  WriteFileAtomically(JobFile(dir.string(), jobs[2]), "{not json");
   EXPECT_THROW(JobFinished(dir.string(), sweep, jobs[2]), Error);
   // A job file of an older format (no "format", or another) is refused by name, not misread.
-  nlohmann::json old = nlohmann::json::parse(sim::ReadFileOrThrow(JobFile(dir.string(), jobs[0])));
+  nlohmann::json old = nlohmann::json::parse(ReadFileOrThrow(JobFile(dir.string(), jobs[0])));
   for (const nlohmann::json& format : {nlohmann::json(), nlohmann::json(1)}) {
     if (format.is_null())
       old.erase("format");
     else
       old["format"] = format;
-    sim::WriteFileAtomically(JobFile(dir.string(), jobs[0]), old.dump());
+    WriteFileAtomically(JobFile(dir.string(), jobs[0]), old.dump());
     try {
       JobFinished(dir.string(), sweep, jobs[0]);
       ADD_FAILURE() << "an old job file was read";

@@ -4,7 +4,7 @@
 
 #include <gtest/gtest.h>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/scenario.h"
 
 namespace codiff::sim {

@@ -5,7 +5,7 @@
 #include <cmath>
 #include <limits>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/sumo_convert.h"
 
 namespace codiff::sim {

@@ -1,4 +1,4 @@
-#include "sim/config_io.h"
+#include "sim/base/config_io.h"
 
 #include <gtest/gtest.h>
 

@@ -5,7 +5,7 @@
 #include <filesystem>
 #include <string>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::sim {
 namespace {

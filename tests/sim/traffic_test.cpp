@@ -8,9 +8,9 @@
 #include <fstream>
 #include <string>
 
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 #include "sim/sumo_inputs.h"
 #include "sim/traffic_stats.h"
 #include "sim/world_state_json.h"

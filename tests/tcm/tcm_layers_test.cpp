@@ -12,7 +12,7 @@
 #include <string>
 #include <vector>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::pipeline::tcm {
 namespace {

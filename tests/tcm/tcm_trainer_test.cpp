@@ -9,7 +9,7 @@
 #include <map>
 
 #include "pipeline/detector/network.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "tests/detector/synthetic_sample.h"
 #include "tests/detector/tiny_detector.h"
 

@@ -8,8 +8,8 @@
 #include <string>
 
 #include "cli_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -21,32 +21,31 @@ TEST(CodiffRunAttackers, NonFiniteSendersAreRefusedAndTheEgoGoesOn) {
   const std::string dir = testing::TempDir() + "/codiff_attackers_cli_test";
   std::filesystem::create_directories(dir);
   const std::string out = dir + "/nonfinite";
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff,
-                       "run",
-                       kScenario,
-                       "--frames",
-                       "4",
-                       "--scan-every",
-                       "2",
-                       "--noise",
-                       "0.2",
-                       "--aligners",
-                       "none",
-                       "--methods",
-                       "none,late,early",
-                       "--threads",
-                       "1",
-                       "--attack",
-                       "{agents: [1], kind: nonfinite, field: points}",
-                       "--attack",
-                       "{agents: [-1], kind: nonfinite, field: pose, value: inf}",
-                       "--out",
-                       out});
+  const ProcessResult r = RunProcess({kCodiff,
+                                      "run",
+                                      kScenario,
+                                      "--frames",
+                                      "4",
+                                      "--scan-every",
+                                      "2",
+                                      "--noise",
+                                      "0.2",
+                                      "--aligners",
+                                      "none",
+                                      "--methods",
+                                      "none,late,early",
+                                      "--threads",
+                                      "1",
+                                      "--attack",
+                                      "{agents: [1], kind: nonfinite, field: points}",
+                                      "--attack",
+                                      "{agents: [-1], kind: nonfinite, field: pose, value: inf}",
+                                      "--out",
+                                      out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("non-finite points 2"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("non-finite pose 2"), std::string::npos) << r.output;
-  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  const nlohmann::json report = nlohmann::json::parse(ReadFileOrThrow(out + ".json"));
   int checked = 0;
   for (const nlohmann::json& row : report["rows"]) {
     if (row["method"] == "none") continue;
@@ -60,15 +59,13 @@ TEST(CodiffRunAttackers, NonFiniteSendersAreRefusedAndTheEgoGoesOn) {
 }
 
 TEST(CodiffRunAttackers, ABadAttackFailsWithOneLineNamingTheField) {
-  const sim::ProcessResult range =
-      sim::RunProcess({kCodiff, "run", kScenario, "--frames", "2", "--attack",
-                       "{agents: [1], kind: ghost, count: 0}"});
+  const ProcessResult range = RunProcess({kCodiff, "run", kScenario, "--frames", "2", "--attack",
+                                          "{agents: [1], kind: ghost, count: 0}"});
   EXPECT_EQ(range.exit_code, 1);
   EXPECT_EQ(range.output, "codiff: error: " + kScenario +
                               ": 'channel.attackers[0].count': expected 1..100 spoofed vehicles\n");
-  const sim::ProcessResult key =
-      sim::RunProcess({kCodiff, "run", kScenario, "--frames", "2", "--attack",
-                       "{agents: [1], kind: ghost, power: 3}"});
+  const ProcessResult key = RunProcess({kCodiff, "run", kScenario, "--frames", "2", "--attack",
+                                        "{agents: [1], kind: ghost, power: 3}"});
   EXPECT_EQ(key.exit_code, 1);
   EXPECT_NE(key.output.find("--attack '{agents: [1], kind: ghost, power: 3}'"), std::string::npos)
       << key.output;

@@ -8,7 +8,7 @@
 #include <map>
 #include <string>
 
-#include "sim/files.h"
+#include "sim/base/files.h"
 
 namespace codiff::testing_cli {
 
@@ -34,8 +34,7 @@ inline std::map<std::string, std::string> Tree(const std::string& root) {
   std::map<std::string, std::string> files;
   for (const auto& entry : fs::recursive_directory_iterator(root)) {
     if (entry.is_regular_file()) {
-      files[fs::relative(entry.path(), root).string()] =
-          sim::ReadFileOrThrow(entry.path().string());
+      files[fs::relative(entry.path(), root).string()] = ReadFileOrThrow(entry.path().string());
     }
   }
   return files;

@@ -14,8 +14,8 @@
 #include <vector>
 
 #include "cli_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -30,14 +30,13 @@ std::string Temp(const std::string& name) { return testing_cli::TempIn("codiff_c
 TEST(CodiffTraffic, WritesJsonlAndTheEffectiveScenario) {
   const std::string out = Temp("ok.jsonl");
   fs::remove(out);
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "12",
-                       "--seed", "4", "--out", out});
+  const ProcessResult r = RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml",
+                                      "--frames", "12", "--seed", "4", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const std::string text = sim::ReadFileOrThrow(out);
+  const std::string text = ReadFileOrThrow(out);
   EXPECT_EQ(std::count(text.begin(), text.end(), '\n'), 12);
   EXPECT_EQ(text.rfind("{\"t\":", 0), 0u);
-  const std::string effective = sim::ReadFileOrThrow(out + ".scenario.yaml");
+  const std::string effective = ReadFileOrThrow(out + ".scenario.yaml");
   EXPECT_NE(effective.find("random_seed: 4"), std::string::npos) << effective;
   EXPECT_NE(effective.find("frames: 12"), std::string::npos) << effective;
   EXPECT_NE(r.output.find("vehicles per tick  min/median/max"), std::string::npos) << r.output;
@@ -48,7 +47,7 @@ TEST(CodiffTraffic, BadScenarioFailsWithOneLineAndWritesNothing) {
   std::ofstream(scenario) << "name: bad\nnetwork: {kind: grid}\nagents: {conected_vehicles: 3}\n";
   const std::string out = Temp("bad.jsonl");
   fs::remove(out);
-  const sim::ProcessResult r = sim::RunProcess({kCodiff, "traffic", scenario, "--out", out});
+  const ProcessResult r = RunProcess({kCodiff, "traffic", scenario, "--out", out});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: " + scenario +
                           ":3: unknown key 'agents.conected_vehicles' (allowed here: "
@@ -68,7 +67,7 @@ TEST(CodiffTraffic, FailureAfterStartLeavesNoPartialOutput) {
                           << "demand: {warmup: 5}\nagents: {connected_vehicles: 30}\n";
   const std::string out = Temp("many.jsonl");
   fs::remove(out);
-  const sim::ProcessResult r = sim::RunProcess({kCodiff, "traffic", scenario, "--out", out});
+  const ProcessResult r = RunProcess({kCodiff, "traffic", scenario, "--out", out});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.output.find("'agents.connected_vehicles': 30 connected vehicles requested"),
             std::string::npos)
@@ -101,7 +100,7 @@ std::string IntersectionScenario(const std::string& name, const std::string& ext
 
 TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
   // Nothing listens there: libtraci retries for 10 s, then must not die of SIGPIPE (exit 141).
-  const int port = sim::FindFreeLoopbackPort();
+  const int port = FindFreeLoopbackPort();
   const std::string scenario = IntersectionScenario(
       "unreachable", "demand: {warmup: 1}\nsumo: {backend: traci, host: 127.0.0.1, port: " +
                          std::to_string(port) + "}\n");
@@ -109,7 +108,7 @@ TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
   const std::string dir = fs::path(out).parent_path().string();
   for (const std::string& stale : FilesNamed(dir, "unreachable.jsonl"))
     fs::remove(dir + "/" + stale);
-  const sim::ProcessResult r = sim::RunProcess({kCodiff, "traffic", scenario, "--out", out});
+  const ProcessResult r = RunProcess({kCodiff, "traffic", scenario, "--out", out});
   EXPECT_EQ(r.exit_code, 1) << r.output;
   const std::string expected = "codiff: error: " + scenario +
                                ": cannot connect to SUMO at 127.0.0.1:" + std::to_string(port) +
@@ -122,8 +121,8 @@ TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
 TEST(CodiffTraffic, ALongWarmUpShowsProgress) {
   // 3100 steps of 0.1 s: long enough for a bar, short enough for the intersection (a few s).
   const std::string scenario = IntersectionScenario("long_warmup", "demand: {warmup: 310}\n");
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "traffic", scenario, "--frames", "1", "--out", Temp("w.jsonl")});
+  const ProcessResult r =
+      RunProcess({kCodiff, "traffic", scenario, "--frames", "1", "--out", Temp("w.jsonl")});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("warm-up [##############################] 3100/3100"), std::string::npos)
       << r.output;
@@ -134,7 +133,7 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
   auto error_of = [](const std::vector<std::string>& args) {
     std::vector<std::string> command{kCodiff};
     command.insert(command.end(), args.begin(), args.end());
-    const sim::ProcessResult r = sim::RunProcess(command);
+    const ProcessResult r = RunProcess(command);
     EXPECT_NE(r.exit_code, 0) << r.output;
     return r.output;
   };
@@ -177,7 +176,7 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
   EXPECT_EQ(error_of({"eval", "--detections", "a", "--gt", "b", "--sorting", "x"}),
             "codiff: error: --sorting: expected global | local, got 'x'\n");
   // The help says what is accepted: 0 frames is not NONNEGATIVE's promise.
-  const sim::ProcessResult help = sim::RunProcess({kCodiff, "traffic", "--help"});
+  const ProcessResult help = RunProcess({kCodiff, "traffic", "--help"});
   EXPECT_EQ(help.exit_code, 0);
   EXPECT_NE(help.output.find("--frames INT:POSITIVE"), std::string::npos) << help.output;
 }
@@ -191,7 +190,7 @@ void ExpectInterruptLeavesNothing(int signal_number) {
   const std::string out = Temp(name);
   const std::string dir = fs::path(out).parent_path().string();
   for (const std::string& stale : FilesNamed(dir, name)) fs::remove(dir + "/" + stale);
-  sim::BackgroundProcess run(
+  BackgroundProcess run(
       {kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "100000", "--out", out});
   const std::string tmp = out + ".tmp." + std::to_string(run.pid());
   for (int i = 0; i < 600 && !(fs::exists(tmp) && fs::file_size(tmp) > 0); ++i) {
@@ -216,9 +215,9 @@ TEST(CodiffTraffic, RouteGenerationLeavesOnlyTheCachedFiles) {
   const char* previous = std::getenv("CODIFF_CACHE_DIR");
   const std::string saved = previous != nullptr ? previous : "";
   setenv("CODIFF_CACHE_DIR", cache.c_str(), 1);
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "traffic", IntersectionScenario("fresh", "demand: {warmup: 10}\n"),
-                       "--frames", "1", "--out", Temp("fresh.jsonl")});
+  const ProcessResult r =
+      RunProcess({kCodiff, "traffic", IntersectionScenario("fresh", "demand: {warmup: 10}\n"),
+                  "--frames", "1", "--out", Temp("fresh.jsonl")});
   if (previous != nullptr) {
     setenv("CODIFF_CACHE_DIR", saved.c_str(), 1);
   } else {
@@ -240,7 +239,7 @@ TEST(CodiffTraffic, RouteGenerationLeavesOnlyTheCachedFiles) {
 TEST(CodiffCli, AnUnknownSubcommandFailsWithOrWithoutHelp) {
   for (const std::vector<std::string>& args :
        {std::vector<std::string>{kCodiff, "NOSUCH"}, {kCodiff, "NOSUCH", "--help"}}) {
-    const sim::ProcessResult r = sim::RunProcess(args);
+    const ProcessResult r = RunProcess(args);
     EXPECT_EQ(r.exit_code, 1) << r.output;
     EXPECT_EQ(r.output.rfind("codiff: error: unknown subcommand 'NOSUCH' (expected one of traffic, "
                              "scan, ",
@@ -248,17 +247,17 @@ TEST(CodiffCli, AnUnknownSubcommandFailsWithOrWithoutHelp) {
               0u)
         << r.output;
   }
-  const sim::ProcessResult run = sim::RunProcess({kCodiff, "run", "--help"});
+  const ProcessResult run = RunProcess({kCodiff, "run", "--help"});
   EXPECT_EQ(run.exit_code, 0);
   EXPECT_NE(run.output.find("--tcm-steps"), std::string::npos) << run.output;
-  EXPECT_EQ(sim::RunProcess({kCodiff, "--help"}).exit_code, 0);
+  EXPECT_EQ(RunProcess({kCodiff, "--help"}).exit_code, 0);
 }
 
 // CODIFF_MODELS_DIR is where the weights are, and the only place: a folder that is not there is
 // an error, not a fallback to the checkout's models.
 TEST(CodiffCli, AModelsDirThatIsNotThereIsAnError) {
   ASSERT_EQ(setenv("CODIFF_MODELS_DIR", "/no/such/models", 1), 0);
-  const sim::ProcessResult r = sim::RunProcess(
+  const ProcessResult r = RunProcess(
       {kCodiff, "run", kScenarios + "/intersection.yaml", "--frames", "2", "--methods", "none"});
   unsetenv("CODIFF_MODELS_DIR");
   EXPECT_EQ(r.exit_code, 1);
@@ -266,10 +265,10 @@ TEST(CodiffCli, AModelsDirThatIsNotThereIsAnError) {
 }
 
 TEST(CodiffTraffic, BadFlagsAreRejected) {
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
+  const ProcessResult r =
+      RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
   EXPECT_NE(r.exit_code, 0);
-  const sim::ProcessResult missing = sim::RunProcess({kCodiff, "traffic", "/nope.yaml"});
+  const ProcessResult missing = RunProcess({kCodiff, "traffic", "/nope.yaml"});
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_EQ(missing.output, "codiff: error: /nope.yaml: cannot open scenario file\n");
 }
@@ -292,14 +291,14 @@ TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
     c.insert(c.end(), {"--out", out});
     return c;
   };
-  const sim::ProcessResult r = sim::RunProcess(with_out(whole));
+  const ProcessResult r = RunProcess(with_out(whole));
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("frames 6 (6 written, 0 already complete)"), std::string::npos)
       << r.output;
 
   {
     // Kill a second run once it has written its first frames.
-    sim::BackgroundProcess run(with_out(resumed));
+    BackgroundProcess run(with_out(resumed));
     const std::string marker = resumed + "/test/intersection/world_000001.json";
     for (int i = 0; i < 600 && !fs::exists(marker); ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
@@ -308,7 +307,7 @@ TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
     run.Stop();
   }
   EXPECT_FALSE(fs::exists(resumed + "/test/intersection/manifest.json"));
-  const sim::ProcessResult again = sim::RunProcess(with_out(resumed));
+  const ProcessResult again = RunProcess(with_out(resumed));
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_EQ(again.output.find("0 already complete"), std::string::npos) << again.output;
 
@@ -324,9 +323,8 @@ TEST(CodiffSimulate, AKilledRunResumesToTheSameBytesAsAnUninterruptedOne) {
 }
 
 TEST(CodiffSimulate, BadSplitIsRejected) {
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "simulate", kScenarios + "/intersection.yaml", "--out", Temp("x"),
-                       "--split", "val"});
+  const ProcessResult r = RunProcess({kCodiff, "simulate", kScenarios + "/intersection.yaml",
+                                      "--out", Temp("x"), "--split", "val"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: --split: expected train | validate | test, got 'val'\n");
 }

@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "cli_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -25,12 +25,12 @@ std::string Temp(const std::string& name) {
   return testing_cli::TempIn("codiff_dataset_cli_test", name);
 }
 
-sim::ProcessResult Simulate(const std::string& out, const std::vector<std::string>& more) {
+ProcessResult Simulate(const std::string& out, const std::vector<std::string>& more) {
   std::vector<std::string> argv{kCodiff, "simulate",    kScenarios + "/intersection.yaml",
                                 "--out", out,           "--split",
                                 "test",  "--binary-pcd"};
   argv.insert(argv.end(), more.begin(), more.end());
-  return sim::RunProcess(argv);
+  return RunProcess(argv);
 }
 
 TEST(CodiffSimulate, AFolderOfAnotherSeedIsRefusedNotMixed) {
@@ -38,13 +38,13 @@ TEST(CodiffSimulate, AFolderOfAnotherSeedIsRefusedNotMixed) {
   fs::remove_all(out);
   ASSERT_EQ(Simulate(out, {"--frames", "2"}).exit_code, 0);
   const auto before = Tree(out);
-  const sim::ProcessResult r = Simulate(out, {"--frames", "3", "--seed", "5"});
+  const ProcessResult r = Simulate(out, {"--frames", "3", "--seed", "5"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: " + out +
                           "/test/intersection: holds frames of seed 11, this run has seed 5; use "
                           "another --out or remove the folder\n");
-  EXPECT_EQ(Tree(out), before);                                          // nothing written
-  const sim::ProcessResult extended = Simulate(out, {"--frames", "3"});  // more frames: fine
+  EXPECT_EQ(Tree(out), before);                                     // nothing written
+  const ProcessResult extended = Simulate(out, {"--frames", "3"});  // more frames: fine
   EXPECT_EQ(extended.exit_code, 0) << extended.output;
 }
 
@@ -56,7 +56,7 @@ TEST(CodiffSimulate, DamagedFramesAreWrittenAgainOnResume) {
   const std::string dir = out + "/test/intersection";
   fs::resize_file(dir + "/0/000001.pcd", fs::file_size(dir + "/0/000001.pcd") / 2);
   fs::remove(dir + "/-1/000002_points.bin");
-  const sim::ProcessResult r = Simulate(out, {"--frames", "3"});
+  const ProcessResult r = Simulate(out, {"--frames", "3"});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("frames 3 (2 written, 1 already complete)"), std::string::npos)
       << r.output;
@@ -76,16 +76,16 @@ void WriteEvalFiles(const std::string& det, const std::string& gt, bool duplicat
 }
 
 // Each test has its own files: ctest runs the tests of this binary in parallel.
-sim::ProcessResult Eval(const std::string& name, const std::vector<std::string>& more) {
+ProcessResult Eval(const std::string& name, const std::vector<std::string>& more) {
   const std::string det = Temp(name + "_det.json"), gt = Temp(name + "_gt.json");
   std::vector<std::string> argv{kCodiff, "eval", "--detections", det, "--gt", gt};
   argv.insert(argv.end(), more.begin(), more.end());
-  return sim::RunProcess(argv);
+  return RunProcess(argv);
 }
 
 TEST(CodiffEval, ADuplicatedDetectionFrameIsAnError) {
   WriteEvalFiles(Temp("dup_det.json"), Temp("dup_gt.json"), true);
-  const sim::ProcessResult r = Eval("dup", {});
+  const ProcessResult r = Eval("dup", {});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: " + Temp("dup_det.json") + ": frame '1' appears twice\n");
 }
@@ -97,7 +97,7 @@ TEST(CodiffEval, ImpossibleRangesAndFolderPrefixesAreErrors) {
        {std::vector<std::string>{"48", "-48", "-48", "48"}, {"-48", "nan", "48", "48"}}) {
     std::vector<std::string> flags{"--range"};
     flags.insert(flags.end(), range.begin(), range.end());
-    const sim::ProcessResult r = Eval("range", flags);
+    const ProcessResult r = Eval("range", flags);
     EXPECT_EQ(r.exit_code, 1) << r.output;
     EXPECT_NE(r.output.find("codiff: error: --range: expected finite x_min y_min x_max y_max with "
                             "x_min < x_max and y_min < y_max"),
@@ -105,7 +105,7 @@ TEST(CodiffEval, ImpossibleRangesAndFolderPrefixesAreErrors) {
         << r.output;
   }
   const std::string folder = Temp("results") + "/";
-  const sim::ProcessResult r = Eval("range", {"--out", folder});
+  const ProcessResult r = Eval("range", {"--out", folder});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output,
             "codiff: error: --out: expected a file prefix (writes PREFIX.json and "

@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "cli_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -27,25 +27,24 @@ std::string Temp(const std::string& name) {
 
 TEST(CodiffDetect, ShippedWeightsFindVehiclesAndWriteEvalFiles) {
   const std::string out = Temp("detect");
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--frames", "3", "--threads", "1", "--out", out});
+  const ProcessResult r =
+      RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--frames", "3", "--threads", "1", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("invisible GT ignored"), std::string::npos) << r.output;
   // The saved detections score the same through `codiff eval` (same protocol, same numbers).
-  const sim::ProcessResult e = sim::RunProcess(
-      {kCodiff, "eval", "--detections", out + "_detections.json", "--gt", out + "_gt.json",
-       "--invisible", "ignore", "--range", "-48", "-48", "48", "48", "--out", out + "_rescored"});
+  const ProcessResult e = RunProcess({kCodiff, "eval", "--detections", out + "_detections.json",
+                                      "--gt", out + "_gt.json", "--invisible", "ignore", "--range",
+                                      "-48", "-48", "48", "48", "--out", out + "_rescored"});
   ASSERT_EQ(e.exit_code, 0) << e.output;
-  EXPECT_EQ(sim::ReadFileOrThrow(out + "_rescored.csv"), sim::ReadFileOrThrow(out + ".csv"));
+  EXPECT_EQ(ReadFileOrThrow(out + "_rescored.csv"), ReadFileOrThrow(out + ".csv"));
 }
 
 TEST(CodiffDetect, CorruptWeightsFailWithOneLineNamingTheFile) {
   const std::string weights = Temp("corrupt.pt");
   std::ofstream(weights) << "this is not a weights file";
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", weights,
-                       "--frames", "2"});
+  const ProcessResult r = RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml",
+                                      "--weights", weights, "--frames", "2"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output,
             "codiff: error: " + weights + ": not a readable weights file (corrupt or truncated)\n");
@@ -54,10 +53,10 @@ TEST(CodiffDetect, CorruptWeightsFailWithOneLineNamingTheFile) {
 TEST(CodiffDetect, TheShippedWeightsAreFoundFromAnyWorkingDirectory) {
   const std::string png = Temp("from_elsewhere.png");
   fs::remove(png);
-  const sim::ProcessResult r =
-      sim::RunProcess({"sh", "-c",
-                       "cd / && exec " + kCodiff + " detect " + kScenarios +
-                           "/intersection.yaml --frames 1 --threads 1 --png " + png});
+  const ProcessResult r =
+      RunProcess({"sh", "-c",
+                  "cd / && exec " + kCodiff + " detect " + kScenarios +
+                      "/intersection.yaml --frames 1 --threads 1 --png " + png});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("models/pointpillars_cpu.pt"), std::string::npos) << r.output;
   EXPECT_TRUE(fs::is_regular_file(png));
@@ -65,17 +64,17 @@ TEST(CodiffDetect, TheShippedWeightsAreFoundFromAnyWorkingDirectory) {
 
 TEST(CodiffDetect, APictureOfAFrameThatIsNotEvaluatedIsAnError) {
   const std::string png = Temp("frame99.png");
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--frames", "2", "--png", png, "--png-frame", "99"});
+  const ProcessResult r =
+      RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--frames", "2", "--png", png, "--png-frame", "99"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: --png-frame: expected an evaluated frame below 2, got 99\n");
   EXPECT_FALSE(fs::exists(png));
 }
 
 TEST(CodiffDetect, AFolderGivenAsWeightsIsNamedAsSuch) {
-  const sim::ProcessResult r = sim::RunProcess(
-      {kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kScenarios});
+  const ProcessResult r =
+      RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml", "--weights", kScenarios});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output,
             "codiff: error: " + kScenarios + ": is a folder, expected a weights file (.pt)\n");
@@ -84,9 +83,9 @@ TEST(CodiffDetect, AFolderGivenAsWeightsIsNamedAsSuch) {
 TEST(CodiffTrain, ResumeWithoutACheckpointIsAnError) {
   const std::string out = Temp("no_checkpoint");
   fs::remove_all(out);
-  const sim::ProcessResult r = sim::RunProcess({kCodiff, "train", "detector", "--scenario",
-                                                kScenarios + "/intersection.yaml", "--out", out,
-                                                "--steps", "2", "--resume"});
+  const ProcessResult r =
+      RunProcess({kCodiff, "train", "detector", "--scenario", kScenarios + "/intersection.yaml",
+                  "--out", out, "--steps", "2", "--resume"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: --resume: " + out +
                           "/checkpoint.pt does not exist (drop --resume to start afresh)\n");
@@ -94,9 +93,8 @@ TEST(CodiffTrain, ResumeWithoutACheckpointIsAnError) {
 }
 
 TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--frames", "20", "--delay", "1e12"});
+  const ProcessResult r = RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
+                                      "--weights", kWeights, "--frames", "20", "--delay", "1e12"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output,
             "codiff: error: --delay: expected less than the run's 20 frames x 100 ms = "
@@ -108,12 +106,12 @@ TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
 // (from ticks 3 and 8); at tick 0 there is no data that old yet.
 TEST(CodiffRun, DelayedMessagesArriveWhenTicksAreSkipped) {
   const std::string out = Temp("delay");
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--seed", "3", "--frames", "15", "--scan-every", "5", "--delay", "200",
-                       "--methods", "none,late", "--aligners", "none", "--out", out});
+  const ProcessResult r =
+      RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--seed", "3", "--frames", "15", "--scan-every", "5", "--delay", "200",
+                  "--methods", "none,late", "--aligners", "none", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  const nlohmann::json report = nlohmann::json::parse(ReadFileOrThrow(out + ".json"));
   EXPECT_EQ(report["frames"].get<int>(), 3);
   for (const nlohmann::json& row : report["rows"]) {
     if (row["method"] != "late") continue;
@@ -123,15 +121,15 @@ TEST(CodiffRun, DelayedMessagesArriveWhenTicksAreSkipped) {
 
 TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
   const std::string out = Temp("run");
-  const sim::ProcessResult r = sim::RunProcess(
-      {kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights, "--frames", "3",
-       "--noise", "0,0.4", "--methods", "none,late,fcooper,attfuse", "--aligners", "none,pcm",
-       "--threads", "1", "--out", out});
+  const ProcessResult r =
+      RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--frames", "3", "--noise", "0,0.4", "--methods", "none,late,fcooper,attfuse",
+                  "--aligners", "none,pcm", "--threads", "1", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("late    pcm"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("fcooper pcm"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("attfuse none"), std::string::npos) << r.output;
-  const std::string json = sim::ReadFileOrThrow(out + ".json");
+  const std::string json = ReadFileOrThrow(out + ".json");
   EXPECT_NE(json.find("\"aligner\": \"pcm\""), std::string::npos) << json;
   // A feature message is the shipped detector's map: 192 channels x 120 x 120 cells in float32.
   EXPECT_NE(json.find("\"mbit_per_message\": 88.4736"), std::string::npos) << json;
@@ -139,22 +137,22 @@ TEST(CodiffRun, OnlineLateFusionWithPcmPrintsTheTable) {
 
 TEST(CodiffRun, SeveralSeedsArePooledWithBootstrapIntervals) {
   const std::string out = Temp("run_seeds");
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--frames", "3", "--seeds", "5,6", "--noise", "0,0.4", "--methods",
-                       "none,late", "--aligners", "none", "--threads", "1", "--out", out});
+  const ProcessResult r =
+      RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--frames", "3", "--seeds", "5,6", "--noise", "0,0.4", "--methods", "none,late",
+                  "--aligners", "none", "--threads", "1", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("AP over 2 episodes"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("late/none @ 0.4    - late/none @ 0"), std::string::npos) << r.output;
   EXPECT_NE(r.output.find("late/none @ 0      - none/- @ 0"), std::string::npos) << r.output;
-  const std::string json = sim::ReadFileOrThrow(out + ".json");
+  const std::string json = ReadFileOrThrow(out + ".json");
   EXPECT_NE(json.find("\"episodes\": 2"), std::string::npos) << json;
   EXPECT_NE(json.find("\"ap50_difference\""), std::string::npos) << json;
 }
 
 TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
-  const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
-                                                "--weights", kWeights, "--seeds", "5,6,5"});
+  const ProcessResult r = RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
+                                      "--weights", kWeights, "--seeds", "5,6,5"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: --seeds: seed 5 given twice (one episode per seed)\n");
 }
@@ -162,9 +160,9 @@ TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
 // A sampling setting only the weights can refuse (t_start past their schedule) is named as the
 // flag that set it, with the weights' file.
 TEST(CodiffRun, ATcmStartPastTheWeightsScheduleNamesTheFlag) {
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
-                       "--methods", "codiff", "--tcm-start", "5000", "--frames", "2"});
+  const ProcessResult r =
+      RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--methods", "codiff", "--tcm-start", "5000", "--frames", "2"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output.rfind("codiff: error: --tcm-start: not for the weights ", 0), 0u) << r.output;
 }
@@ -180,15 +178,15 @@ TEST(CodiffRun, TcmFlagsNeedATcmMethod) {
     std::vector<std::string> args{kCodiff, "run", kScenarios + "/intersection.yaml", "--weights",
                                   kWeights};
     args.insert(args.end(), flags.begin(), flags.end());
-    const sim::ProcessResult r = sim::RunProcess(args);
+    const ProcessResult r = RunProcess(args);
     EXPECT_EQ(r.exit_code, 1);
     EXPECT_NE(r.output.find(expected), std::string::npos) << r.output;
   }
 }
 
 TEST(CodiffRun, UnknownMethodIsAnError) {
-  const sim::ProcessResult r = sim::RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
-                                                "--weights", kWeights, "--methods", "late,xfuse"});
+  const ProcessResult r = RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
+                                      "--weights", kWeights, "--methods", "late,xfuse"});
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.output.find(
                 "'methods': expected none | late | late-mc | early | fcooper | fcooper-mc | "
@@ -199,9 +197,9 @@ TEST(CodiffRun, UnknownMethodIsAnError) {
 }
 
 TEST(CodiffCalibBench, GroundTruthBoxesCalibrate) {
-  const sim::ProcessResult r =
-      sim::RunProcess({kCodiff, "calib-bench", "--scenario", kScenarios + "/intersection.yaml",
-                       "--frames", "4", "--sigmas", "0.4", "--boxes", "gt"});
+  const ProcessResult r =
+      RunProcess({kCodiff, "calib-bench", "--scenario", kScenarios + "/intersection.yaml",
+                  "--frames", "4", "--sigmas", "0.4", "--boxes", "gt"});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("gt-jitter  0.40 pcm"), std::string::npos) << r.output;
 }
@@ -216,9 +214,9 @@ TEST(CodiffCalibBench, MinMatchesIsPcmsThreshold) {
         "--frames", "4",           "--sigmas",   "0.4",
         "--boxes",  "gt",          "--out",      out};
     if (!min_matches.empty()) args.insert(args.end(), {"--min-matches", min_matches});
-    const sim::ProcessResult r = sim::RunProcess(args);
+    const ProcessResult r = RunProcess(args);
     EXPECT_EQ(r.exit_code, 0) << r.output;
-    const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+    const nlohmann::json report = nlohmann::json::parse(ReadFileOrThrow(out + ".json"));
     for (const nlohmann::json& row : report["rows"]) {
       if (row["aligner"] == "pcm") return row["fallback_rate"].get<double>();
     }
@@ -227,7 +225,7 @@ TEST(CodiffCalibBench, MinMatchesIsPcmsThreshold) {
   };
   EXPECT_LT(fallback_of_pcm(""), 0.5);
   EXPECT_EQ(fallback_of_pcm("1000"), 1.0);
-  const sim::ProcessResult bad = sim::RunProcess({kCodiff, "calib-bench", "--min-matches", "0"});
+  const ProcessResult bad = RunProcess({kCodiff, "calib-bench", "--min-matches", "0"});
   EXPECT_NE(bad.exit_code, 0);
   EXPECT_NE(bad.output.find("--min-matches: expected an integer >= 1, got 0"), std::string::npos)
       << bad.output;
@@ -239,12 +237,12 @@ TEST(CodiffCalibBench, MinMatchesIsPcmsThreshold) {
 // metres off: the vehicles drive).
 TEST(CodiffCalibBench, DelayedSendersAreMeasuredAgainstTheirPoseOfThen) {
   const std::string out = Temp("calib_delay");
-  const sim::ProcessResult r = sim::RunProcess(
+  const ProcessResult r = RunProcess(
       {kCodiff, "calib-bench", "--scenario", kScenarios + "/intersection.yaml", "--frames", "11",
        "--scan-every", "5", "--sigmas", "0", "--boxes", "gt", "--delay", "300", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("senders delayed 3 frames (300 ms)"), std::string::npos) << r.output;
-  const nlohmann::json report = nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  const nlohmann::json report = nlohmann::json::parse(ReadFileOrThrow(out + ".json"));
   int rows = 0;
   for (const nlohmann::json& row : report["rows"]) {
     if (row["aligner"] != "none") continue;

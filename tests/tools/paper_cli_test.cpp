@@ -7,8 +7,8 @@
 #include <string>
 
 #include "cli_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -18,10 +18,9 @@ namespace fs = std::filesystem;
 TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   const std::string out = testing_cli::TempIn("codiff_paper_cli_test", "quick");
   fs::remove_all(out);
-  const sim::ProcessResult r =
-      sim::RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
+  const ProcessResult r = RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const std::string md = sim::ReadFileOrThrow(out + "/paper.md");
+  const std::string md = ReadFileOrThrow(out + "/paper.md");
   for (const char* heading :
        {"## (a) Main table", "## (c) PCM × TCM", "## Relative-pose error", "## (i) Cost",
         "## (b) AP@0.5 / AP@0.7 against delay", "## (j) Extreme noise", "− ego-only at σ 0.8",
@@ -39,7 +38,7 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   }
   EXPECT_TRUE(fs::is_regular_file(out + "/delay.png"));
   EXPECT_TRUE(fs::is_regular_file(out + "/link_intersection.png"));
-  const std::string json = sim::ReadFileOrThrow(out + "/paper.json");
+  const std::string json = ReadFileOrThrow(out + "/paper.json");
   const nlohmann::json j = nlohmann::json::parse(json);
   EXPECT_EQ(j["ablation"].size(), 4u);
   // (c): a TCM row also minus the same aligner without the TCM, which on the point estimate is
@@ -86,7 +85,7 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   EXPECT_EQ(j["rate"].size(), 2u * 2u);
   // Each variant's job ran on the variant's own TCM weights (its settings, not the sweep's text).
   const nlohmann::json none_job = nlohmann::json::parse(
-      sim::ReadFileOrThrow(out + "/condition/jobs/intersection_none_d100_s21.json"));
+      ReadFileOrThrow(out + "/condition/jobs/intersection_none_d100_s21.json"));
   std::string codiff_weights;
   for (const nlohmann::json& setting : none_job.at("settings")) {
     if (setting.at(0) == "fusion_weights.codiff") codiff_weights = setting.at(1);
@@ -110,11 +109,10 @@ TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
     EXPECT_TRUE(fs::is_regular_file(out + "/" + study + "/sweep.csv")) << study;
   }
   // Resumed: every job file is reused, and the numbers are the same.
-  const sim::ProcessResult again =
-      sim::RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
+  const ProcessResult again = RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out});
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_NE(again.output.find("2 resumed"), std::string::npos) << again.output;
-  EXPECT_EQ(sim::ReadFileOrThrow(out + "/paper.json"), json);
+  EXPECT_EQ(ReadFileOrThrow(out + "/paper.json"), json);
 }
 
 }  // namespace

@@ -13,8 +13,8 @@
 #include <vector>
 
 #include "cli_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -71,12 +71,12 @@ nlohmann::json RunSmallScene(const std::string& name, const std::vector<std::str
                                    "--out",
                                    out};
   command.insert(command.end(), options.begin(), options.end());
-  const sim::ProcessResult r = sim::RunProcess(command);
+  const ProcessResult r = RunProcess(command);
   if (r.exit_code != 0) {
     ADD_FAILURE() << "codiff run exited " << r.exit_code << ": " << r.output;
     return nullptr;
   }
-  return nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  return nlohmann::json::parse(ReadFileOrThrow(out + ".json"));
 }
 
 TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
@@ -280,9 +280,9 @@ TEST(CodiffRunLink, AFastLinkChangesNothingAndASlowOneAgesWhatSendsMost) {
   EXPECT_EQ(received.at("early"), 3);
   EXPECT_EQ(received.at("late"), 4);
   // At 1 Mbit/s an 88.5 Mbit map is 88 s on the air: no message would arrive in 15 frames.
-  const sim::ProcessResult slow_maps =
-      sim::RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
-                       "--frames", "15", "--methods", "none,late,fcooper", "--link", "1"});
+  const ProcessResult slow_maps =
+      RunProcess({testing_cli::Codiff(), "run", testing_cli::kScenarios + "/intersection.yaml",
+                  "--frames", "15", "--methods", "none,late,fcooper", "--link", "1"});
   EXPECT_EQ(slow_maps.exit_code, 1);
   EXPECT_NE(slow_maps.output.find("--link: at 1 Mbit/s a message can be"), std::string::npos)
       << slow_maps.output;

@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "cli_support.h"
-#include "sim/files.h"
-#include "sim/process.h"
+#include "sim/base/files.h"
+#include "sim/base/process.h"
 
 namespace codiff {
 namespace {
@@ -30,12 +30,12 @@ std::string TinySweep(const std::string& extra_scenario = "") {
 
 std::string Write(const std::string& name, const std::string& text) {
   const std::string path = testing_cli::TempIn("codiff_sweep_cli_test", name);
-  sim::WriteFileAtomically(path, text);
+  WriteFileAtomically(path, text);
   return path;
 }
 
-sim::ProcessResult Sweep(const std::string& file, const std::string& out) {
-  return sim::RunProcess({kCodiff, "sweep", file, "--out", out});
+ProcessResult Sweep(const std::string& file, const std::string& out) {
+  return RunProcess({kCodiff, "sweep", file, "--out", out});
 }
 
 // `codiff run` over the tiny sweep's episodes at 100 ms (seeds 3 and 4, σ 0.4, none and late):
@@ -50,21 +50,21 @@ nlohmann::json TinyRun(const std::string& name, const std::string& aligners,
   }
   args.insert(args.end(), {"--aligners", aligners, "--out", out});
   args.insert(args.end(), extra.begin(), extra.end());
-  const sim::ProcessResult r = sim::RunProcess(args);
+  const ProcessResult r = RunProcess(args);
   EXPECT_EQ(r.exit_code, 0) << r.output;
-  return nlohmann::json::parse(sim::ReadFileOrThrow(out + ".json"));
+  return nlohmann::json::parse(ReadFileOrThrow(out + ".json"));
 }
 
 TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
   const std::string file = Write("tiny.yaml", TinySweep());
   const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "serial");
   fs::remove_all(out);
-  const sim::ProcessResult r = Sweep(file, out);
+  const ProcessResult r = Sweep(file, out);
   ASSERT_EQ(r.exit_code, 0) << r.output;
-  const std::string csv = sim::ReadFileOrThrow(out + "/sweep.csv");
+  const std::string csv = ReadFileOrThrow(out + "/sweep.csv");
   // The group at 100 ms against one `codiff run` over both seeds.
   const nlohmann::json report = TinyRun("run", "none,pcm");
-  const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
+  const nlohmann::json merged = nlohmann::json::parse(ReadFileOrThrow(out + "/sweep.json"));
   ASSERT_EQ(merged["groups"].size(), 2u);
   const nlohmann::json& group = merged["groups"][1];
   EXPECT_EQ(group["delay_ms"], 100);
@@ -79,12 +79,12 @@ TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
   EXPECT_EQ(group["report"]["comparisons"], report["comparisons"]);
   // Lose one job (as a sweep killed while running it would): only that job runs again.
   fs::remove(out + "/jobs/intersection_d100_s4.json");
-  const std::string kept = sim::ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json");
-  const sim::ProcessResult again = Sweep(file, out);
+  const std::string kept = ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json");
+  const ProcessResult again = Sweep(file, out);
   ASSERT_EQ(again.exit_code, 0) << again.output;
   EXPECT_NE(again.output.find("3 resumed"), std::string::npos) << again.output;
-  EXPECT_EQ(sim::ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json"), kept);
-  EXPECT_EQ(sim::ReadFileOrThrow(out + "/sweep.csv"), csv);
+  EXPECT_EQ(ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json"), kept);
+  EXPECT_EQ(ReadFileOrThrow(out + "/sweep.csv"), csv);
 }
 
 TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
@@ -100,13 +100,13 @@ TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
                 "  - {name: ghost, attackers: [{agents: [1], kind: ghost, count: 5}]}\n");
   const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "variants");
   fs::remove_all(out);
-  const sim::ProcessResult r = Sweep(file, out);
+  const ProcessResult r = Sweep(file, out);
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_TRUE(fs::exists(out + "/jobs/intersection_near3_d100_s3.json"));
   EXPECT_TRUE(fs::exists(out + "/jobs/intersection_ghost_d100_s4.json"));
   const nlohmann::json report =
       TinyRun("run_near3", "pcm", {"--tau2", "3", "--similarity", "nearest", "--min-matches", "4"});
-  const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
+  const nlohmann::json merged = nlohmann::json::parse(ReadFileOrThrow(out + "/sweep.json"));
   ASSERT_EQ(merged["groups"].size(), 2u);
   EXPECT_EQ(merged["groups"][0]["variant"], "near3");
   EXPECT_EQ(merged["groups"][1]["variant"], "ghost");
@@ -118,12 +118,12 @@ TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
     EXPECT_EQ(rows[i]["ap70"], report["rows"][i]["ap70"]) << rows[i]["method"];
   }
   // The attacker's variant ran with its attacker: the defence saw it.
-  const std::string md = sim::ReadFileOrThrow(out + "/sweep.md");
+  const std::string md = ReadFileOrThrow(out + "/sweep.md");
   EXPECT_NE(md.find("## intersection, variant ghost, delay 100 ms"), std::string::npos) << md;
   EXPECT_EQ(merged["groups"][1]["report"]["configuration"]["channel.attackers"], "ghost agents 1");
 }
 
-bool HasMpirun() { return sim::RunProcess({"sh", "-c", "command -v mpirun"}).exit_code == 0; }
+bool HasMpirun() { return RunProcess({"sh", "-c", "command -v mpirun"}).exit_code == 0; }
 
 TEST(CodiffSweep, TwoRanksUnderMpirunGiveTheSerialResults) {
   if (!HasMpirun()) GTEST_SKIP() << "mpirun not found: install openmpi-bin (tools/setup.sh does)";
@@ -133,14 +133,13 @@ TEST(CodiffSweep, TwoRanksUnderMpirunGiveTheSerialResults) {
   fs::remove_all(serial), fs::remove_all(ranks);
   ASSERT_EQ(Sweep(file, serial).exit_code, 0);
   // OpenMPI refuses root unless told; the test may run as root in a container.
-  const sim::ProcessResult r = sim::RunProcess(
-      {"env", "OMPI_ALLOW_RUN_AS_ROOT=1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1", "mpirun", "-n", "2",
-       "--oversubscribe", kCodiff, "sweep", file, "--out", ranks});
+  const ProcessResult r =
+      RunProcess({"env", "OMPI_ALLOW_RUN_AS_ROOT=1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1", "mpirun",
+                  "-n", "2", "--oversubscribe", kCodiff, "sweep", file, "--out", ranks});
   ASSERT_EQ(r.exit_code, 0) << r.output;
   EXPECT_NE(r.output.find("sweep rank 1/2"), std::string::npos) << r.output;
-  EXPECT_EQ(sim::ReadFileOrThrow(ranks + "/sweep.csv"),
-            sim::ReadFileOrThrow(serial + "/sweep.csv"));
-  EXPECT_EQ(sim::ReadFileOrThrow(ranks + "/sweep.md"), sim::ReadFileOrThrow(serial + "/sweep.md"));
+  EXPECT_EQ(ReadFileOrThrow(ranks + "/sweep.csv"), ReadFileOrThrow(serial + "/sweep.csv"));
+  EXPECT_EQ(ReadFileOrThrow(ranks + "/sweep.md"), ReadFileOrThrow(serial + "/sweep.md"));
   for (const char* job : {"intersection_d0_s3", "intersection_d0_s4", "intersection_d100_s3",
                           "intersection_d100_s4"}) {
     EXPECT_TRUE(fs::exists(ranks + "/jobs/" + job + ".json")) << job;
@@ -150,7 +149,7 @@ TEST(CodiffSweep, TwoRanksUnderMpirunGiveTheSerialResults) {
 TEST(CodiffSweep, AFailedJobIsRecordedAndTheOthersFinish) {
   // Loads and validates, but its roadside unit names a junction the built network lacks: the
   // job fails when it starts SUMO.
-  std::string scenario = sim::ReadFileOrThrow(testing_cli::kScenarios + "/intersection.yaml");
+  std::string scenario = ReadFileOrThrow(testing_cli::kScenarios + "/intersection.yaml");
   for (const std::string from : {"networks/", "name: intersection", "junction: C"}) {
     const std::string to = from == "networks/"            ? testing_cli::kScenarios + "/networks/"
                            : from == "name: intersection" ? std::string("name: broken")
@@ -168,23 +167,23 @@ TEST(CodiffSweep, AFailedJobIsRecordedAndTheOthersFinish) {
   const std::string file = Write("with_broken.yaml", TinySweep(broken));
   const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "broken");
   fs::remove_all(out);
-  const sim::ProcessResult r = Sweep(file, out);
+  const ProcessResult r = Sweep(file, out);
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_NE(r.output.find("4 of 8 jobs have no result"), std::string::npos) << r.output;
-  const nlohmann::json merged = nlohmann::json::parse(sim::ReadFileOrThrow(out + "/sweep.json"));
+  const nlohmann::json merged = nlohmann::json::parse(ReadFileOrThrow(out + "/sweep.json"));
   EXPECT_EQ(merged["groups"].size(), 2u);  // intersection's two delays
   ASSERT_EQ(merged["failed"].size(), 4u);
   EXPECT_NE(merged["failed"][0]["error"].get<std::string>().find("no junction 'NOPE'"),
             std::string::npos)
       << merged["failed"][0].dump();
-  EXPECT_NE(sim::ReadFileOrThrow(out + "/sweep.md").find("broken_d0_s3 failed"), std::string::npos);
+  EXPECT_NE(ReadFileOrThrow(out + "/sweep.md").find("broken_d0_s3 failed"), std::string::npos);
 }
 
 TEST(CodiffSweep, ABadSweepFileFailsBeforeAnyJob) {
   const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "bad");
   fs::remove_all(out);
   const std::string unknown = Write("unknown.yaml", TinySweep() + "colour: red\n");
-  sim::ProcessResult r = Sweep(unknown, out);
+  ProcessResult r = Sweep(unknown, out);
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.output.find(unknown + ":9: unknown key 'colour'"), std::string::npos) << r.output;
   const std::string method =
@@ -195,7 +194,7 @@ TEST(CodiffSweep, ABadSweepFileFailsBeforeAnyJob) {
   EXPECT_NE(r.output.find("method.yaml: 'methods': expected none | late"), std::string::npos)
       << r.output;
   EXPECT_FALSE(fs::exists(out));  // nothing written
-  r = sim::RunProcess({kCodiff, "sweep", "--help"});
+  r = RunProcess({kCodiff, "sweep", "--help"});
   EXPECT_EQ(r.exit_code, 0);
   EXPECT_NE(r.output.find("codiff sweep [OPTIONS] sweep"), std::string::npos) << r.output;
 }

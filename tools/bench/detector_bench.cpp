@@ -16,7 +16,7 @@
 #include "pipeline/detector/pillars.h"
 #include "pipeline/detector/trainer.h"
 #include "pipeline/frame_source.h"
-#include "sim/memory.h"
+#include "sim/base/memory.h"
 #include "sim/scenario.h"
 
 namespace {

@@ -33,10 +33,10 @@
 #include "pipeline/fusion/feature_map_impl.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/warp.h"
-#include "sim/memory.h"
-#include "sim/process.h"
+#include "sim/base/memory.h"
+#include "sim/base/process.h"
+#include "sim/base/stopwatch.h"
 #include "sim/scenario.h"
-#include "sim/stopwatch.h"
 #include "tools/shipped.h"
 
 namespace {
@@ -501,7 +501,7 @@ int main(int argc, char** argv) {
         for (const auto& [m, file] : fusion_files) {
           command.insert(command.end(), {"--fusion-weights", m + "=" + file});
         }
-        const codiff::sim::ProcessResult r = codiff::sim::RunProcess(command);
+        const codiff::ProcessResult r = codiff::RunProcess(command);
         const std::size_t at = r.output.rfind("peak_kib ");
         double peak = 0, base = 0;
         if (r.exit_code != 0 || at == std::string::npos ||

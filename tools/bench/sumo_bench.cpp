@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-#include "sim/files.h"
+#include "sim/base/files.h"
 #include "sim/scenario.h"
 #include "sim/sumo_inputs.h"
 #include "sim/sumo_session.h"
@@ -52,8 +52,8 @@ Row MeasureGrid(double period, int steps, double warmup) {
   row.period = period;
   {
     // Bare: libsumo steps only, same inputs and seed.
-    const auto inputs = codiff::sim::PrepareSumoInputs(scenario, scenario.random_seed,
-                                                       codiff::sim::DefaultCacheDir());
+    const auto inputs =
+        codiff::sim::PrepareSumoInputs(scenario, scenario.random_seed, codiff::DefaultCacheDir());
     auto session = codiff::sim::StartLibsumo(
         codiff::sim::SumoArguments(scenario, inputs, scenario.random_seed));
     const long warmup_steps = static_cast<long>(warmup / scenario.sumo.step);

@@ -42,9 +42,9 @@
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/ground_truth.h"
 #include "pipeline/tcm/tcm_layers.h"
-#include "sim/error.h"
-#include "sim/files.h"
-#include "sim/progress.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
+#include "sim/base/progress.h"
 #include "sim/scenario.h"
 #include "tools/flags.h"
 #include "tools/shipped.h"
@@ -316,7 +316,7 @@ int main(int argc, char** argv) try {
         {"latent_squared_distance_from_truth",
          {{"base", base_latent_distance / n}, {"codiff_sample", sample_latent_distance / n}}},
         {"rows", out_rows}};
-    codiff::sim::WriteFileAtomically(flags.json, doc.dump(2) + "\n");
+    codiff::WriteFileAtomically(flags.json, doc.dump(2) + "\n");
   }
   return 0;
 } catch (const std::exception& e) {

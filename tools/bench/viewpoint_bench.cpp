@@ -41,7 +41,7 @@
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/ground_truth.h"
 #include "pipeline/statistics.h"
-#include "sim/error.h"
+#include "sim/base/error.h"
 #include "sim/scenario.h"
 #include "tools/shipped.h"
 

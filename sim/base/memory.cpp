@@ -1,4 +1,4 @@
-#include "sim/memory.h"
+#include "sim/base/memory.h"
 
 #include <malloc.h>
 

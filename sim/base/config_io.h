@@ -27,7 +27,7 @@
 #include <utility>
 #include <vector>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
 namespace codiff::config {
 

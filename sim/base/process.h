@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-namespace codiff::sim {
+namespace codiff {
 
 struct ProcessResult {
   int exit_code = -1;  ///< the program's exit status, or 128 + signal
@@ -44,4 +44,4 @@ int FindFreeLoopbackPort();
 /// The command line as one string, for messages.
 std::string JoinCommand(const std::vector<std::string>& argv);
 
-}  // namespace codiff::sim
+}  // namespace codiff

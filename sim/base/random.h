@@ -5,7 +5,7 @@
 #include <cmath>
 #include <cstdint>
 
-namespace codiff::sim {
+namespace codiff {
 
 /// xoshiro256** seeded through SplitMix64.
 class Rng {
@@ -89,4 +89,4 @@ class Rng {
   bool has_spare_float_ = false;
 };
 
-}  // namespace codiff::sim
+}  // namespace codiff

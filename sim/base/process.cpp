@@ -1,4 +1,4 @@
-#include "sim/process.h"
+#include "sim/base/process.h"
 
 #include <arpa/inet.h>
 #include <fcntl.h>
@@ -17,10 +17,10 @@
 #include <sstream>
 #include <thread>
 
-#include "sim/error.h"
-#include "sim/files.h"
+#include "sim/base/error.h"
+#include "sim/base/files.h"
 
-namespace codiff::sim {
+namespace codiff {
 
 namespace {
 
@@ -159,4 +159,4 @@ int FindFreeLoopbackPort() {
   return port;
 }
 
-}  // namespace codiff::sim
+}  // namespace codiff

@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-namespace codiff::sim {
+namespace codiff {
 
 /// 64-bit FNV-1a: stable across runs, platforms and compilers (std::hash is not).
 std::uint64_t Fnv1a(const std::string& bytes, std::uint64_t seed = 0xcbf29ce484222325ULL);
@@ -94,4 +94,4 @@ std::string CachedFile(const std::string& dir, const std::string& name,
                        const std::function<void(const std::string& tmp_path)>& make,
                        bool* was_cached = nullptr);
 
-}  // namespace codiff::sim
+}  // namespace codiff

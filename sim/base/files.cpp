@@ -1,4 +1,4 @@
-#include "sim/files.h"
+#include "sim/base/files.h"
 
 #include <sys/wait.h>
 #include <unistd.h>
@@ -12,9 +12,9 @@
 #include <fstream>
 #include <sstream>
 
-#include "sim/error.h"
+#include "sim/base/error.h"
 
-namespace codiff::sim {
+namespace codiff {
 namespace fs = std::filesystem;
 
 std::uint64_t Fnv1a(const std::string& bytes, std::uint64_t seed) {
@@ -215,4 +215,4 @@ std::string CachedFile(const std::string& dir, const std::string& name,
   return path;
 }
 
-}  // namespace codiff::sim
+}  // namespace codiff
