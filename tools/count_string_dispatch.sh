@@ -10,9 +10,11 @@ cd "$(dirname "$0")/.."
 
 # The edge: files that turn words into enums and registry entries (and back, for printing).
 EDGE=(
-  sim/config_io.h                   # EnumTable: YAML <-> enum
+  sim/base/config_io.h              # EnumTable: YAML <-> enum
   tools/flags.h                     # CLI11 <-> enum
   pipeline/cooperative/methods.cpp  # the method registry: names -> entries
+  pipeline/tcm/diffusion.cpp        # ParseSampler: a sampler's name -> tcm::Sampler
+  pipeline/detector/detector_config.h  # the tags of a weights file (trained_for)
 )
 
 # "none" names both an aligner and the ego-only method (and unrelated settings such as a robust

@@ -145,26 +145,26 @@ void RunTrain(const TrainFlags& flags) {
                       ": give --init WEIGHTS (the previous stage's detector.pt)");
     }
   }
-  pipeline::DetectorConfig config = fusion ? pipeline::Detector::Load(init).config()
+  pipeline::DetectorConfig config = fusion ? pipeline::fusion::LoadMethodWeights(init).config()
                                            : LoadConfigFile<pipeline::DetectorConfig>(flags.config);
   if (tcm) {
     // Stage ae starts a TCM over AttFuse's weights, or re-trains the codec of a TCM for another
     // compression rate (an ablation variant: its layers of the same shape are kept, the
     // denoiser's inner ones among them); the other stages continue the stage before.
     const bool first = stage == pipeline::tcm::TcmStage::kAutoencoder;
-    const bool fresh = first && config.trained_for == "attfuse";
-    if (first && !fresh && config.trained_for != "codiff") {
+    const bool fresh = first && config.trained_for == pipeline::tcm::kBaseTrainedFor;
+    if (first && !fresh && config.trained_for != pipeline::tcm::kTrainedFor) {
       throw MakeError(init, ": weights trained for '", config.trained_for,
                       "'; stage ae starts from AttFuse's (the TCM's base fusion, trained for "
                       "attfuse) or from a TCM's (trained for codiff, another compression rate)");
     }
-    if (!first && config.trained_for != "codiff") {
+    if (!first && config.trained_for != pipeline::tcm::kTrainedFor) {
       throw MakeError(init, ": weights trained for '", config.trained_for, "'; stage ",
                       flags.tcm_stage,
                       " continues weights trained for codiff (the previous stage's)");
     }
     if (fresh) config.tcm = pipeline::tcm::TcmConfig{};
-    config.trained_for = "codiff";
+    config.trained_for = pipeline::tcm::kTrainedFor;
     pipeline::tcm::TcmConfig& t = config.tcm;
     if (flags.compression_rate > 0) t.compression_rate = flags.compression_rate;
     if (!flags.condition.empty()) t.condition = flags.condition;
@@ -198,9 +198,10 @@ void RunTrain(const TrainFlags& flags) {
   WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
 
   pipeline::Detector detector(config, static_cast<std::uint64_t>(train.seed));
+  pipeline::fusion::AttachMethodLayers(&detector);
   // A fine-tune starts from other weights; a resumed run takes its checkpoint's instead.
   if (!init.empty() && !flags.resume) {
-    detector.CopyWeightsFrom(pipeline::Detector::Load(init), init);
+    detector.CopyWeightsFrom(pipeline::fusion::LoadMethodWeights(init), init);
   }
   // The detector's trainer, or the TCM's: the loop below speaks to either through these.
   std::unique_ptr<pipeline::DetectorTrainer> trainer;

@@ -1,10 +1,10 @@
-# codiff_detector: the single-agent PointPillars detector with uncertainty (libtorch, CPU).
-# Only network.cpp, fusion_layers.cpp, detector.cpp and trainer.cpp include <torch/torch.h>.
+# codiff_detector: the single-agent PointPillars detector with uncertainty (libtorch, CPU). It knows
+# nothing of fusion or diffusion: a method's layers are attached to its network by pipeline/fusion.
+# Only network.cpp, detector.cpp and trainer.cpp include <torch/torch.h>.
 add_library(codiff_detector
   center_head.cpp
   detector.cpp
   detector_config.cpp
-  fusion_layers.cpp
   network.cpp
   nms.cpp
   pillars.cpp
@@ -13,7 +13,7 @@ add_library(codiff_detector
 )
 codiff_target_defaults(codiff_detector)
 target_link_libraries(codiff_detector
-  PUBLIC codiff_pipeline codiff_tcm
+  PUBLIC codiff_pipeline codiff_tcm_config
   PRIVATE ${TORCH_LIBRARIES} yaml-cpp)
 # Torch's headers are not warning-clean under -Wpedantic -Wshadow.
 target_include_directories(codiff_detector SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})

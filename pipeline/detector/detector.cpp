@@ -135,10 +135,17 @@ UncertaintyCoverage MeasureCoverage(const std::vector<std::vector<Detection>>& d
   return c;
 }
 
+struct Detector::State {
+  DetectorConfig config;
+  net::PointPillarsNet net{nullptr};
+
+  explicit State(const DetectorConfig& c) : config(c), net(c) {}
+};
+
 Detector::Detector(const DetectorConfig& config, std::uint64_t seed) {
   config.Validate("detector config");
   torch::manual_seed(seed);
-  state_ = std::make_unique<detail::DetectorState>(config);
+  state_ = std::make_unique<State>(config);
   state_->net->eval();
 }
 
@@ -163,13 +170,13 @@ void Detector::CopyWeightsFrom(const Detector& other, const std::string& source)
                     "loss and postprocess may differ)");
   }
   torch::NoGradGuard no_grad;
-  // A fusion method's layers (fusion_layers.h, the TCM's) keep their initial values when the
-  // source lacks them (a detector starting a fine-tune) or has them in another shape (a TCM
-  // variant of another condition mode or compression rate); every other layer is the source's.
-  auto copy = [&source](const auto& into, const auto& from) {
+  // Attached layers (a fusion method's, the TCM's) keep their initial values when the source
+  // lacks them (a detector starting a fine-tune) or has them in another shape (a TCM variant of
+  // another condition mode or compression rate); every other layer is the source's.
+  auto copy = [this, &source](const auto& into, const auto& from) {
     for (auto& item : into) {
       const torch::Tensor* t = from.find(item.key());
-      const bool fusion = detail::IsFusionLayer(item.key());
+      const bool fusion = state_->net->IsAttached(item.key());
       if (t != nullptr && t->sizes() == item.value().sizes()) {
         item.value().copy_(*t);
       } else if (!fusion) {
@@ -190,9 +197,9 @@ std::int64_t Detector::parameter_count() const {
   return n;
 }
 
-void Detector::Save(const std::string& path) const { detail::SaveArchive(*state_, path); }
+void Detector::Save(const std::string& path) const { net::SaveArchive(*this, path); }
 
-Detector Detector::Load(const std::string& path) {
+Detector Detector::Load(const std::string& path, const AttachLayers& attach) {
   if (fs::is_directory(path)) throw MakeError(path, ": is a folder, expected a weights file (.pt)");
   if (!fs::is_regular_file(path)) throw MakeError(path, ": no such weights file");
   torch::serialize::InputArchive archive;
@@ -201,15 +208,11 @@ Detector Detector::Load(const std::string& path) {
   } catch (const c10::Error& e) {
     throw MakeError(path, ": not a readable weights file (corrupt or truncated)");
   }
-  Detector detector(ParseDetectorConfig(detail::ReadArchiveConfig(archive, path, "weights"),
+  Detector detector(ParseDetectorConfig(net::ReadArchiveConfig(archive, path, "weights"),
                                         path + " (codiff_config)"));
-  try {
-    detector.state_->net->load(archive);
-  } catch (const c10::Error& e) {
-    throw MakeError(path, ": weights do not fit the architecture of their config: ",
-                    e.what_without_backtrace());
-  }
-  detail::CheckStateDigest(archive, *detector.state_, path, "weights");
+  if (attach) attach(&detector);
+  net::LoadNetwork(archive, &detector, path, "weights");
+  net::CheckStateDigest(archive, detector, path, "weights");
   detector.state_->net->eval();
   return detector;
 }
@@ -224,24 +227,56 @@ std::vector<Detection> Detector::DetectInLidarFrame(const lidar::PointCloud& clo
 std::vector<Detection> Detector::DetectInGroundFrame(const DetectorSample& sample,
                                                      int max_pillars) const {
   torch::NoGradGuard no_grad;
-  const std::optional<detail::HeadOutput> out = detail::Forward(*state_, sample, max_pillars);
+  const std::optional<net::HeadOutput> out = net::Forward(*this, sample, max_pillars);
   if (!out) return {};
-  return detail::DecodeDetections(state_->config, *out);
+  return net::DecodeDetections(state_->config, *out);
 }
 
-namespace detail {
+namespace net {
 
-std::optional<HeadOutput> Forward(DetectorState& state, const DetectorSample& sample,
+PointPillarsNetImpl& Network(Detector& detector) { return *detector.state_->net; }
+
+const PointPillarsNetImpl& Network(const Detector& detector) { return *detector.state_->net; }
+
+namespace {
+
+// The network of a const detector for a forward pass: torch runs modules only through non-const
+// handles, and a forward pass changes neither weights nor config (network.h).
+PointPillarsNetImpl& RunnableNetwork(const Detector& detector) {
+  return const_cast<PointPillarsNetImpl&>(Network(detector));
+}
+
+}  // namespace
+
+std::optional<HeadOutput> Forward(const Detector& detector, const DetectorSample& sample,
                                   int max_pillars) {
-  const DetectorConfig& c = state.config;
+  const DetectorConfig& c = detector.config();
   GridConfig grid = c.grid;
   if (max_pillars > 0) grid.max_pillars = max_pillars;
   PillarBatch batch;
   Pillarizer(grid).Run(sample.x.data(), sample.y.data(), sample.z.data(), sample.intensity.data(),
                        sample.x.size(), &batch);
   if (batch.pillars == 0) return std::nullopt;
-  return state.net->forward(
+  return RunnableNetwork(detector).forward(
       ToTensors({&batch}, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny()));
+}
+
+std::optional<HeadOutput> ForwardFrozen(const Detector& detector, const DetectorSample& sample) {
+  torch::NoGradGuard no_grad;
+  PointPillarsNetImpl& network = RunnableNetwork(detector);
+  const bool training = network.is_training();
+  network.eval();
+  std::optional<HeadOutput> out = Forward(detector, sample);
+  network.train(training);
+  return out;
+}
+
+torch::Tensor Neck(const Detector& detector, const std::vector<torch::Tensor>& scales) {
+  return RunnableNetwork(detector).Neck(scales);
+}
+
+HeadOutput Heads(const Detector& detector, const torch::Tensor& features) {
+  return RunnableNetwork(detector).Heads(features);
 }
 
 std::vector<Detection> DecodeDetections(const DetectorConfig& c, const HeadOutput& out) {
@@ -280,6 +315,6 @@ std::vector<Detection> DecodeDetections(const DetectorConfig& c, const HeadOutpu
   return detections;
 }
 
-}  // namespace detail
+}  // namespace net
 
 }  // namespace codiff::pipeline

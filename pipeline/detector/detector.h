@@ -19,6 +19,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -116,9 +117,12 @@ UncertaintyCoverage MeasureCoverage(const std::vector<std::vector<Detection>>& d
                                     const std::vector<std::vector<Box3d>>& ground_truth,
                                     double iou = 0.5);
 
-namespace detail {
-struct DetectorState;
-}
+class Detector;
+namespace net {
+class PointPillarsNetImpl;
+PointPillarsNetImpl& Network(Detector& detector);
+const PointPillarsNetImpl& Network(const Detector& detector);
+}  // namespace net
 
 class Detector {
  public:
@@ -130,9 +134,13 @@ class Detector {
   Detector(const Detector&) = delete;
   Detector& operator=(const Detector&) = delete;
 
-  /// @throws codiff::Error naming the file if it is missing, corrupt, or holds weights of another
-  ///         architecture.
-  static Detector Load(const std::string& path);
+  /// Adds a cooperative method's layers to a fresh detector (pipeline/fusion's
+  /// AttachMethodLayers), before its weights are read.
+  using AttachLayers = std::function<void(Detector*)>;
+
+  /// @throws codiff::Error naming the file if it is missing, corrupt, holds weights of another
+  ///         architecture, or holds layers of a method that `attach` did not add.
+  static Detector Load(const std::string& path, const AttachLayers& attach = {});
   /// Weights and the config that built them; written atomically.
   void Save(const std::string& path) const;
 
@@ -154,12 +162,13 @@ class Detector {
   const DetectorConfig& config() const;
   std::int64_t parameter_count() const;
 
-  /// The network and its config (for the training and fusion code that speaks torch). Not
-  /// thread-safe: one detector runs one forward pass at a time.
-  detail::DetectorState& state() const { return *state_; }
-
  private:
-  std::unique_ptr<detail::DetectorState> state_;
+  // The network and its config; network.h's Network() and Forward() are the torch side's way
+  // in. Not thread-safe: one detector runs one forward pass at a time.
+  struct State;
+  friend net::PointPillarsNetImpl& net::Network(Detector& detector);
+  friend const net::PointPillarsNetImpl& net::Network(const Detector& detector);
+  std::unique_ptr<State> state_;
 };
 
 }  // namespace codiff::pipeline

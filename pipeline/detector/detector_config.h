@@ -120,6 +120,9 @@ struct DetectorConfig {
   /// What the weights were trained on: "single" (one agent's sweep), "early" (merged sweeps) or
   /// the feature-fusion method whose fused maps the heads learnt (pipeline/cooperative/methods.h).
   std::string trained_for = "single";
+  /// Weights of a single-agent detector: trained on one sweep ("single") or on merged sweeps
+  /// ("early"), not for a feature-fusion method.
+  bool single_agent() const { return trained_for == "single" || trained_for == "early"; }
   /// The Time Calibration Module of weights trained for "codiff" (read only then).
   tcm::TcmConfig tcm;
   template <class A>
@@ -142,6 +145,10 @@ struct DetectorConfig {
   int head_nx() const { return grid.nx() / kHeadStride; }
   int head_ny() const { return grid.ny() / kHeadStride; }
   int groups() const { return static_cast<int>(head.groups.size()); }
+  /// Channels of the neck's map the heads read (and fusion methods fuse): blocks × upsample.
+  int head_channels() const {
+    return network.upsample_channels * static_cast<int>(network.channels.size());
+  }
   double head_cell() const { return grid.pillar_size * kHeadStride; }  ///< m
 };
 

@@ -8,7 +8,7 @@
 #include "sim/base/error.h"
 #include "sim/base/files.h"
 
-namespace codiff::pipeline::detail {
+namespace codiff::pipeline::net {
 
 namespace nn = torch::nn;
 
@@ -108,14 +108,6 @@ PointPillarsNetImpl::PointPillarsNetImpl(const DetectorConfig& config) : config_
       register_module("heatmap_head", nn::Conv2d(nn::Conv2dOptions(head_in, config.groups(), 1)));
   box_head_ = register_module("box_head", nn::Conv2d(nn::Conv2dOptions(head_in, kBoxCode, 1)));
   variance_head_ = register_module("variance_head", nn::Conv2d(nn::Conv2dOptions(head_in, 3, 1)));
-  if (config.trained_for == kV2VNetModule) {
-    v2vnet_ = register_module(kV2VNetModule, V2VNetLayers(head_in, kV2VNetHidden, kV2VNetRounds));
-  } else if (config.trained_for == kV2XViTModule) {
-    v2xvit_ = register_module(kV2XViTModule, V2XViTLayers(head_in, kV2XViTWidth, kV2XViTLayers,
-                                                          kV2XViTHeads, V2XViTWindows()));
-  } else if (config.trained_for == "codiff") {
-    tcm_ = register_module(tcm::kTcmModule, tcm::TcmLayers(head_in, config.tcm));
-  }
   // Focal-loss prior: every cell starts at p ~ 0.1 (CenterPoint's -2.19), so background does not
   // swamp the first steps.
   torch::NoGradGuard no_grad;
@@ -171,6 +163,20 @@ HeadOutput PointPillarsNetImpl::Heads(const torch::Tensor& features) {
   // boxes are from the features they are read from, and leaves those features to the detection.
   out.log_var = variance_head_(features.detach()).clamp(-10.0, 10.0);
   return out;
+}
+
+void PointPillarsNetImpl::Attach(const std::string& name,
+                                 std::shared_ptr<torch::nn::Module> layers) {
+  layers->train(is_training());
+  register_module(name, std::move(layers));
+  attached_.push_back(name);
+}
+
+bool PointPillarsNetImpl::IsAttached(const std::string& key) const {
+  for (const std::string& name : attached_) {
+    if (key.rfind(name + ".", 0) == 0) return true;
+  }
+  return false;
 }
 
 HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
@@ -269,7 +275,7 @@ std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std
   return yaml.toStringRef();
 }
 
-std::string StateDigest(const DetectorState& state, const std::string& config_yaml) {
+std::string StateDigest(const Detector& detector, const std::string& config_yaml) {
   std::uint64_t hash = Fnv1a(config_yaml);
   auto add = [&hash](const std::string& name, const torch::Tensor& value) {
     const torch::Tensor t = value.detach().to(torch::kCPU).contiguous();
@@ -278,14 +284,15 @@ std::string StateDigest(const DetectorState& state, const std::string& config_ya
     hash = Fnv1a(head, hash);
     hash = Fnv1a(std::string(static_cast<const char*>(t.data_ptr()), t.nbytes()), hash);
   };
-  for (const auto& item : state.net->named_parameters()) add(item.key(), item.value());
-  for (const auto& item : state.net->named_buffers()) add(item.key(), item.value());
+  const PointPillarsNetImpl& network = Network(detector);
+  for (const auto& item : network.named_parameters()) add(item.key(), item.value());
+  for (const auto& item : network.named_buffers()) add(item.key(), item.value());
   char digest[17];
   std::snprintf(digest, sizeof(digest), "%016llx", static_cast<unsigned long long>(hash));
   return digest;
 }
 
-void CheckStateDigest(torch::serialize::InputArchive& archive, const DetectorState& state,
+void CheckStateDigest(torch::serialize::InputArchive& archive, const Detector& detector,
                       const std::string& path, const char* what) {
   c10::IValue stored;
   if (!archive.try_read("codiff_digest", stored) || !stored.isString()) {
@@ -296,13 +303,33 @@ void CheckStateDigest(torch::serialize::InputArchive& archive, const DetectorSta
   if (!archive.try_read("codiff_config", yaml) || !yaml.isString()) {
     throw MakeError(path, ": ", what, " file has no 'codiff_config'");
   }
-  if (stored.toStringRef() != StateDigest(state, yaml.toStringRef())) {
+  if (stored.toStringRef() != StateDigest(detector, yaml.toStringRef())) {
     throw MakeError(path, ": ", what, " file is damaged: its tensors do not match the digest ",
                     stored.toStringRef(), " stored with them");
   }
 }
 
-void SaveArchive(const DetectorState& state, const std::string& path,
+void LoadNetwork(torch::serialize::InputArchive& archive, Detector* detector,
+                 const std::string& path, const char* what) {
+  PointPillarsNetImpl& network = Network(*detector);
+  const torch::OrderedDict<std::string, std::shared_ptr<torch::nn::Module>> children =
+      network.named_children();
+  for (const std::string& key : archive.keys()) {
+    torch::serialize::InputArchive layers;
+    if (children.contains(key) || !archive.try_read(key, layers)) continue;
+    throw MakeError(path, ": ", what, " file holds the '", key, "' layers of the method it was ",
+                    "trained for ('", detector->config().trained_for, "'), which were not loaded ",
+                    "with it (read it as that method's weights)");
+  }
+  try {
+    network.load(archive);
+  } catch (const c10::Error& e) {
+    throw MakeError(path, ": ", what,
+                    " do not fit the architecture of their config: ", e.what_without_backtrace());
+  }
+}
+
+void SaveArchive(const Detector& detector, const std::string& path,
                  const std::function<void(torch::serialize::OutputArchive*)>& extra) {
   namespace fs = std::filesystem;
   const fs::path target(path);
@@ -312,16 +339,16 @@ void SaveArchive(const DetectorState& state, const std::string& path,
     torch::serialize::OutputArchive archive;
     if (extra) {
       torch::serialize::OutputArchive model;
-      state.net->save(model);
+      Network(detector).save(model);
       archive.write("model", model);
       extra(&archive);
     } else {
-      state.net->save(archive);
+      Network(detector).save(archive);
     }
     archive.write("codiff_architecture", c10::IValue(std::string(kArchitecture)));
-    const std::string yaml = DetectorConfigToYaml(state.config);
+    const std::string yaml = DetectorConfigToYaml(detector.config());
     archive.write("codiff_config", c10::IValue(yaml));
-    archive.write("codiff_digest", c10::IValue(StateDigest(state, yaml)));
+    archive.write("codiff_digest", c10::IValue(StateDigest(detector, yaml)));
     archive.save_to(temp);
   } catch (const c10::Error& e) {
     throw MakeError(path, ": cannot write: ", e.what_without_backtrace());
@@ -329,4 +356,4 @@ void SaveArchive(const DetectorState& state, const std::string& path,
   fs::rename(temp, target);
 }
 
-}  // namespace codiff::pipeline::detail
+}  // namespace codiff::pipeline::net

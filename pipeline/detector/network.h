@@ -1,6 +1,9 @@
 #pragma once
-// The PointPillars network in libtorch (internal to pipeline/detector: only its .cpp files include
-// this header, so the rest of the project never parses <torch/torch.h>).
+// The PointPillars network in libtorch: the detector module's torch side, for the modules that
+// speak torch (feature fusion, the TCM, their training and benches); the rest of the project
+// sees only detector.h and never parses <torch/torch.h>. The network knows nothing of fusion:
+// a method's learnt layers are attached to it by name (Attach, pipeline/fusion/fusion_layers.h)
+// so that they are saved, loaded and digested with it.
 //
 //   pillars [M points, 10] --PFN (linear, BN, ReLU, max per pillar)--> [P, C]
 //   --scatter--> BEV canvas [B, C, ny, nx]
@@ -19,12 +22,10 @@
 #include "pipeline/detector/center_head.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/detector/detector_config.h"
-#include "pipeline/detector/fusion_layers.h"
 #include "pipeline/detector/pillars.h"
 #include "pipeline/detector/trainer.h"
-#include "pipeline/tcm/tcm_layers.h"
 
-namespace codiff::pipeline::detail {
+namespace codiff::pipeline::net {
 
 /// Network inputs for a batch: valid points only, each with the index of its pillar in the batch.
 struct PillarTensors {
@@ -59,12 +60,11 @@ class PointPillarsNetImpl : public torch::nn::Module {
   torch::Tensor Neck(const std::vector<torch::Tensor>& scales);
   /// The 1×1 heads over a feature map of the Neck's shape (one agent's, or a fused one).
   HeadOutput Heads(const torch::Tensor& features);
-  /// The V2VNet layers of weights trained for "v2vnet" (fusion_layers.h), null otherwise.
-  V2VNetLayers v2vnet() const { return v2vnet_; }
-  /// The V2X-ViT layers of weights trained for "v2xvit", null otherwise.
-  V2XViTLayers v2xvit() const { return v2xvit_; }
-  /// The Time Calibration Module of weights trained for "codiff" (pipeline/tcm), null otherwise.
-  tcm::TcmLayers tcm() const { return tcm_; }
+  /// Adds a cooperative method's layers under `name` (after the heads, so "name.*" keys): they
+  /// are trained, saved, loaded and digested with the network, which does not run them.
+  void Attach(const std::string& name, std::shared_ptr<torch::nn::Module> layers);
+  /// Whether a parameter or buffer key ("v2vnet.x.weight") belongs to attached layers.
+  bool IsAttached(const std::string& key) const;
 
  private:
   torch::Tensor Scatter(const torch::Tensor& pillar_features, const PillarTensors& input) const;
@@ -75,9 +75,7 @@ class PointPillarsNetImpl : public torch::nn::Module {
   std::vector<torch::nn::Sequential> blocks_;
   std::vector<torch::nn::Sequential> upsamples_;
   torch::nn::Conv2d heatmap_head_{nullptr}, box_head_{nullptr}, variance_head_{nullptr};
-  V2VNetLayers v2vnet_{nullptr};
-  V2XViTLayers v2xvit_{nullptr};
-  tcm::TcmLayers tcm_{nullptr};
+  std::vector<std::string> attached_;
 };
 TORCH_MODULE(PointPillarsNet);
 
@@ -112,9 +110,9 @@ struct Losses {
 Losses ComputeLosses(const HeadOutput& out, const TargetTensors& targets, const LossConfig& config,
                      double cell);
 
-}  // namespace codiff::pipeline::detail
+}  // namespace codiff::pipeline::net
 
-namespace codiff::pipeline::detail {
+namespace codiff::pipeline::net {
 
 /// Fuses a batch's feature maps with what their senders send, for training a feature-fusion
 /// method (pipeline/fusion): `features` [B, C, head_ny, head_nx] of the samples (with gradients)
@@ -131,19 +129,25 @@ class BatchFusion {
                                                 const std::vector<DetectorSample>& batch) const;
 };
 
-/// What a Detector holds.
-struct DetectorState {
-  DetectorConfig config;
-  PointPillarsNet net{nullptr};
-
-  explicit DetectorState(const DetectorConfig& c) : config(c), net(c) {}
-};
+/// The network of `detector`, to train it or attach layers to it.
+PointPillarsNetImpl& Network(Detector& detector);
+/// The network, read only (its parameters, children and mode).
+const PointPillarsNetImpl& Network(const Detector& detector);
 
 /// The network's outputs for one sample (batch 1), or nothing if no point fell in a pillar.
 /// `max_pillars` > 0 overrides the config's pillar budget. Gradients are recorded unless the
-/// caller holds a torch::NoGradGuard.
-std::optional<HeadOutput> Forward(DetectorState& state, const DetectorSample& sample,
+/// caller holds a torch::NoGradGuard. A forward pass leaves the weights and the config as they
+/// were, so a const detector runs it (torch's modules only run through non-const handles; the
+/// network's mode, train or eval, is the caller's to set on a non-const one).
+std::optional<HeadOutput> Forward(const Detector& detector, const DetectorSample& sample,
                                   int max_pillars = 0);
+/// Forward in eval mode and without gradients, the network's mode as it was after: a sender's
+/// pass while the detector trains (batch norm's running statistics, not the batch's).
+std::optional<HeadOutput> ForwardFrozen(const Detector& detector, const DetectorSample& sample);
+/// The neck over Encode()'s maps (fused ones, a multi-scale method's), as Forward runs it.
+torch::Tensor Neck(const Detector& detector, const std::vector<torch::Tensor>& scales);
+/// The heads over a map of the neck's shape [B, head_channels, head_ny, head_nx] (a fused one).
+HeadOutput Heads(const Detector& detector, const torch::Tensor& features);
 
 /// Boxes from head outputs of batch 1 (one agent's, or the heads run over a fused map): 3 × 3
 /// heatmap peaks above the score threshold, decoded, rotated NMS, variances from the log σ².
@@ -160,26 +164,33 @@ std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std
                               const char* what);
 
 /// FNV-1a over the config YAML as stored ("codiff_config") and every parameter and buffer of
-/// `state.net` (name, type, shape, bytes): written into each weights and checkpoint file
+/// the network, attached layers included (name, type, shape, bytes): written into each weights and
+/// checkpoint file
 /// ("codiff_digest") and checked after loading, so that a damaged file (libtorch's reader checks
 /// no zip CRC) is an error, not a silently worse detector. The stored text, not a re-written
 /// one, so that files stay valid when the config gains a field with a default.
-std::string StateDigest(const DetectorState& state, const std::string& config_yaml);
+std::string StateDigest(const Detector& detector, const std::string& config_yaml);
 
 /// Checks the digest a file stored against the network just loaded from it.
 /// @throws codiff::Error naming `path` and `what` on a missing or different digest.
-void CheckStateDigest(torch::serialize::InputArchive& archive, const DetectorState& state,
+void CheckStateDigest(torch::serialize::InputArchive& archive, const Detector& detector,
                       const std::string& path, const char* what);
 
+/// Reads the network's weights from `archive` into `detector` (its layers attached first).
+/// @throws codiff::Error naming `path` and `what` for layers the file holds that nothing attached
+/// (a method's weights read as a single-agent detector's) or weights that do not fit.
+void LoadNetwork(torch::serialize::InputArchive& archive, Detector* detector,
+                 const std::string& path, const char* what);
+
 /// Opens a checkpoint SaveArchive wrote: checks its architecture tag and that its config is
-/// `state`'s, loads its network into `state.net` and checks the digest; the caller reads its own
-/// entries (optimiser, step) from the archive returned. @throws codiff::Error naming `path`
+/// `detector`'s, loads its network into `detector` and checks the digest; the caller reads its
+/// own entries (optimiser, step) from the archive returned. @throws codiff::Error naming `path`
 /// (c10::Error for an unreadable entry).
-torch::serialize::InputArchive OpenCheckpoint(DetectorState& state, const std::string& path);
+torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::string& path);
 
 /// Writes `net` (and whatever `extra` adds) with the architecture tag, the config and the digest,
 /// atomically (temp file + rename). @throws codiff::Error naming `path`.
-void SaveArchive(const DetectorState& state, const std::string& path,
+void SaveArchive(const Detector& detector, const std::string& path,
                  const std::function<void(torch::serialize::OutputArchive*)>& extra = {});
 
-}  // namespace codiff::pipeline::detail
+}  // namespace codiff::pipeline::net

@@ -70,7 +70,7 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
   }
 }
 
-namespace detail {
+namespace net {
 
 TrainingBatch PrepareBatch(const DetectorConfig& c, const TrainConfig& config, std::int64_t step,
                            std::vector<DetectorSample>* batch, bool augment) {
@@ -95,22 +95,22 @@ TrainingBatch PrepareBatch(const DetectorConfig& c, const TrainConfig& config, s
   return out;
 }
 
-torch::serialize::InputArchive OpenCheckpoint(DetectorState& state, const std::string& path) {
+torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::string& path) {
   if (!fs::is_regular_file(path)) throw MakeError(path, ": no such checkpoint");
   torch::serialize::InputArchive archive, model;
   archive.load_from(path);
   const std::string stored = ReadArchiveConfig(archive, path, "checkpoint");
   if (DetectorConfigToYaml(ParseDetectorConfig(stored, path + " (codiff_config)")) !=
-      DetectorConfigToYaml(state.config)) {
+      DetectorConfigToYaml(detector->config())) {
     throw MakeError(path, ": checkpoint was made with a different detector config");
   }
   archive.read("model", model);
-  state.net->load(model);
-  CheckStateDigest(archive, state, path, "checkpoint");
+  LoadNetwork(model, detector, path, "checkpoint");
+  CheckStateDigest(archive, *detector, path, "checkpoint");
   return archive;
 }
 
-}  // namespace detail
+}  // namespace net
 
 struct DetectorTrainer::Optimizer {
   torch::optim::Adam adam;
@@ -119,10 +119,10 @@ struct DetectorTrainer::Optimizer {
 };
 
 DetectorTrainer::DetectorTrainer(Detector* detector, const TrainConfig& config,
-                                 std::shared_ptr<const detail::BatchFusion> fusion)
+                                 std::shared_ptr<const net::BatchFusion> fusion)
     : detector_(detector), config_(config), fusion_(std::move(fusion)) {
   config.Validate("training config");
-  optimizer_ = std::make_unique<Optimizer>(detector->state().net->parameters(), config);
+  optimizer_ = std::make_unique<Optimizer>(net::Network(*detector).parameters(), config);
 }
 
 DetectorTrainer::~DetectorTrainer() = default;
@@ -137,54 +137,53 @@ double ScheduledLearningRate(const TrainConfig& config, std::int64_t step) {
 }
 
 StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment) {
-  detail::DetectorState& state = detector_->state();
-  const DetectorConfig& c = state.config;
-  const detail::TrainingBatch prepared = detail::PrepareBatch(c, config_, step_, &batch, augment);
-  const detail::TargetTensors& targets = prepared.targets;
-  const detail::PillarTensors& input = prepared.input;
-  state.net->train();
+  net::PointPillarsNetImpl& network = net::Network(*detector_);
+  const DetectorConfig& c = detector_->config();
+  const net::TrainingBatch prepared = net::PrepareBatch(c, config_, step_, &batch, augment);
+  const net::TargetTensors& targets = prepared.targets;
+  const net::PillarTensors& input = prepared.input;
+  network.train();
   StepLosses out;
   out.learning_rate = ScheduledLearningRate(config_, step_);
   for (auto& group : optimizer_->adam.param_groups()) {
     static_cast<torch::optim::AdamOptions&>(group.options()).lr(out.learning_rate);
   }
   optimizer_->adam.zero_grad();
-  detail::HeadOutput head;
+  net::HeadOutput head;
   if (!fusion_) {
-    head = state.net->forward(input);
+    head = network.forward(input);
   } else if (fusion_->fuses_scales()) {
     // A parameter-free fusion of every scale: while the heads learn alone, nothing before them
     // records gradients.
     torch::Tensor fused;
     if (step_ < heads_only_until_) {
       torch::NoGradGuard no_grad;
-      state.net->eval();
-      const std::vector<torch::Tensor> scales =
-          fusion_->FuseScales(state.net->Encode(input), batch);
-      state.net->eval();  // the senders' passes leave the network in training mode
-      fused = state.net->Neck(scales);
-      state.net->train();
+      network.eval();
+      const std::vector<torch::Tensor> scales = fusion_->FuseScales(network.Encode(input), batch);
+      network.eval();  // the senders' passes leave the network in training mode
+      fused = network.Neck(scales);
+      network.train();
     } else {
-      fused = state.net->Neck(fusion_->FuseScales(state.net->Encode(input), batch));
+      fused = network.Neck(fusion_->FuseScales(network.Encode(input), batch));
     }
-    head = state.net->Heads(fused);
+    head = network.Heads(fused);
   } else if (step_ < heads_only_until_) {
     torch::Tensor features;
     {
       torch::NoGradGuard no_grad;
-      state.net->eval();
-      features = state.net->Neck(state.net->Encode(input));
-      state.net->train();
+      network.eval();
+      features = network.Neck(network.Encode(input));
+      network.train();
     }
-    head = state.net->Heads(fusion_->Fuse(features, batch));
+    head = network.Heads(fusion_->Fuse(features, batch));
   } else {
-    head = state.net->Heads(fusion_->Fuse(state.net->Neck(state.net->Encode(input)), batch));
+    head = network.Heads(fusion_->Fuse(network.Neck(network.Encode(input)), batch));
   }
-  const detail::Losses l = detail::ComputeLosses(head, targets, c.loss, c.head_cell());
+  const net::Losses l = net::ComputeLosses(head, targets, c.loss, c.head_cell());
   l.total.backward();
-  torch::nn::utils::clip_grad_norm_(state.net->parameters(), 10.0);
+  torch::nn::utils::clip_grad_norm_(network.parameters(), 10.0);
   optimizer_->adam.step();
-  state.net->eval();
+  network.eval();
   ++step_;
   out.total = l.total.item<double>();
   out.heatmap = l.heatmap.item<double>();
@@ -195,7 +194,7 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
 }
 
 void DetectorTrainer::SaveCheckpoint(const std::string& path) const {
-  detail::SaveArchive(detector_->state(), path, [this](torch::serialize::OutputArchive* archive) {
+  net::SaveArchive(*detector_, path, [this](torch::serialize::OutputArchive* archive) {
     torch::serialize::OutputArchive optimizer;
     optimizer_->adam.save(optimizer);
     archive->write("optimizer", optimizer);
@@ -205,7 +204,7 @@ void DetectorTrainer::SaveCheckpoint(const std::string& path) const {
 
 void DetectorTrainer::LoadCheckpoint(const std::string& path) {
   try {
-    torch::serialize::InputArchive archive = detail::OpenCheckpoint(detector_->state(), path);
+    torch::serialize::InputArchive archive = net::OpenCheckpoint(detector_, path);
     torch::serialize::InputArchive optimizer;
     c10::IValue step;
     archive.read("optimizer", optimizer);
@@ -215,7 +214,7 @@ void DetectorTrainer::LoadCheckpoint(const std::string& path) {
   } catch (const c10::Error& e) {
     throw MakeError(path, ": not a readable checkpoint: ", e.what_without_backtrace());
   }
-  detector_->state().net->eval();
+  net::Network(*detector_).eval();
 }
 
 }  // namespace codiff::pipeline

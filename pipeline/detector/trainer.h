@@ -52,7 +52,7 @@ double ScheduledLearningRate(const TrainConfig& config, std::int64_t step);
 /// Global augmentation of a sample (points and boxes together), drawn from `seed`.
 void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample);
 
-namespace detail {
+namespace net {
 class BatchFusion;  // network.h
 }
 
@@ -62,7 +62,7 @@ class DetectorTrainer {
   /// is fused with its senders' (DetectorSample::senders) before the heads, as a feature-fusion
   /// method does at run time (pipeline/fusion/intermediate.h: MakeTrainingFusion).
   DetectorTrainer(Detector* detector, const TrainConfig& config,
-                  std::shared_ptr<const detail::BatchFusion> fusion = nullptr);
+                  std::shared_ptr<const net::BatchFusion> fusion = nullptr);
   ~DetectorTrainer();
   DetectorTrainer(const DetectorTrainer&) = delete;
   DetectorTrainer& operator=(const DetectorTrainer&) = delete;
@@ -87,7 +87,7 @@ class DetectorTrainer {
   TrainConfig config_;
   struct Optimizer;
   std::unique_ptr<Optimizer> optimizer_;
-  std::shared_ptr<const detail::BatchFusion> fusion_;
+  std::shared_ptr<const net::BatchFusion> fusion_;
   std::int64_t heads_only_until_ = 0;
   std::int64_t step_ = 0;
 };

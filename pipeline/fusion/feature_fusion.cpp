@@ -180,39 +180,132 @@ torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig&
   return WeightedSum(agents, TcmBaseWeights(agents, config));
 }
 
-void CheckMethod(const std::string& who, const std::string& method,
-                 const detail::PointPillarsNetImpl& net) {
-  const std::vector<std::string>& methods = IntermediateMethods();
-  if (std::find(methods.begin(), methods.end(), method) == methods.end()) {
-    std::string names;
-    for (const std::string& m : methods) names += (names.empty() ? "" : " | ") + m;
-    throw MakeError(who, ": unknown method '", method, "' (", names, ")");
-  }
-  if ((method == "v2vnet" && !net.v2vnet()) || (method == "v2xvit" && !net.v2xvit()) ||
-      (UsesTcm(method) && !net.tcm())) {
-    throw MakeError(who, ": ", method, " needs weights trained for it (",
-                    UsesTcm(method) ? "codiff train tcm" : "codiff train fusion --method " + method,
-                    "); these have none of its layers");
-  }
+namespace {
+
+torch::Tensor FuseMax(const std::vector<AgentMap>& agents, const MethodLayers&) {
+  return MaxFusion(agents);
 }
 
-bool FusesScales(const std::string& method) { return method == "coalign"; }
+torch::Tensor FuseAttention(const std::vector<AgentMap>& agents, const MethodLayers&) {
+  return AttentionFusion(agents);
+}
+
+// The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed);
+// codiff-latent's senders' latents are their condition as they came.
+torch::Tensor FuseBySampling(const std::vector<AgentMap>& agents, const MethodLayers& layers) {
+  std::vector<torch::Tensor> maps, masks, latents;
+  for (const AgentMap& a : agents) {
+    maps.push_back(a.features), masks.push_back(a.mask), latents.push_back(a.latent);
+  }
+  tcm::TcmLayers tcm = layers.tcm;  // torch runs a module through a non-const handle
+  const torch::Tensor weights = TcmBaseWeights(agents, tcm->config());
+  return tcm->Fuse(WeightedSum(agents, weights), maps, masks, tcm::kRunTimeSeed, latents, weights);
+}
+
+// The TCM's path without sampling: the base's latent decoded as the weights decode. Residual
+// decoding of an unchanged latent, base + D(z) - D(z), is the base itself: no codec pass.
+torch::Tensor FuseTcmBase(const std::vector<AgentMap>& agents, const MethodLayers& layers) {
+  const torch::Tensor base = TcmBase(agents, layers.tcm->config());
+  if (layers.tcm->config().decode == "residual") return base;
+  tcm::LatentCodec codec = layers.tcm->codec();
+  return codec->Decode(codec->Encode(base.unsqueeze(0)))[0];
+}
+
+torch::Tensor FuseV2VNet(const std::vector<AgentMap>& agents, const MethodLayers& layers) {
+  const StackedAgents s = Stack(agents);
+  V2VNetLayers v2vnet = layers.v2vnet;
+  return v2vnet->forward(s.maps, s.masks);
+}
+
+torch::Tensor FuseV2XViT(const std::vector<AgentMap>& agents, const MethodLayers& layers) {
+  const StackedAgents s = Stack(agents);
+  V2XViTLayers v2xvit = layers.v2xvit;
+  return v2xvit->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
+}
+
+bool Has(const MethodLayers& layers, FeatureMethod::Layers needed) {
+  switch (needed) {
+    case FeatureMethod::Layers::kNone:
+      return true;
+    case FeatureMethod::Layers::kV2VNet:
+      return static_cast<bool>(layers.v2vnet);
+    case FeatureMethod::Layers::kV2XViT:
+      return static_cast<bool>(layers.v2xvit);
+    case FeatureMethod::Layers::kTcm:
+      return static_cast<bool>(layers.tcm);
+  }
+  return false;
+}
+
+}  // namespace
+
+const std::vector<FeatureMethod>& FeatureMethods() {
+  using L = FeatureMethod::Layers;
+  static const std::vector<FeatureMethod> kMethods{
+      // name            layers      scales sample latent fuse
+      {"fcooper", L::kNone, false, false, false, FuseMax},
+      {"fcooper-mc", L::kNone, false, false, false, FuseMax},
+      {"attfuse", L::kNone, false, false, false, FuseAttention},
+      {"coalign", L::kNone, true, false, false, nullptr},
+      {"v2vnet", L::kV2VNet, false, false, false, FuseV2VNet},
+      {"v2xvit", L::kV2XViT, false, false, false, FuseV2XViT},
+      {"codiff", L::kTcm, false, true, false, FuseBySampling},
+      {"codiff-latent", L::kTcm, false, true, true, FuseBySampling},
+      {"codiff-base", L::kTcm, false, false, false, FuseTcmBase},
+  };
+  return kMethods;
+}
+
+const FeatureMethod& CheckMethod(const std::string& who, const std::string& method,
+                                 const MethodLayers& layers) {
+  const FeatureMethod* entry = FindFeatureMethod(method);
+  if (entry == nullptr) {
+    std::string names;
+    for (const FeatureMethod& m : FeatureMethods())
+      names += (names.empty() ? "" : " | ") + std::string(m.name);
+    throw MakeError(who, ": unknown method '", method, "' (", names, ")");
+  }
+  if (!Has(layers, entry->layers)) {
+    throw MakeError(who, ": ", method, " needs weights trained for it (",
+                    entry->layers == FeatureMethod::Layers::kTcm
+                        ? std::string("codiff train tcm")
+                        : "codiff train fusion --method " + method,
+                    "); these have none of its layers");
+  }
+  return *entry;
+}
+
+const FeatureMethod* FindFeatureMethod(const std::string& method) {
+  for (const FeatureMethod& m : FeatureMethods()) {
+    if (method == m.name) return &m;
+  }
+  return nullptr;
+}
+
+bool FusesScales(const std::string& method) {
+  const FeatureMethod* m = FindFeatureMethod(method);
+  return m != nullptr && m->fuses_scales;
+}
 
 bool UsesTcm(const std::string& method) {
-  return method == "codiff" || method == "codiff-latent" || method == "codiff-base";
+  const FeatureMethod* m = FindFeatureMethod(method);
+  return m != nullptr && m->layers == FeatureMethod::Layers::kTcm;
 }
 
 bool SamplesTcm(const std::string& method) {
-  return method == "codiff" || method == "codiff-latent";
+  const FeatureMethod* m = FindFeatureMethod(method);
+  return m != nullptr && m->samples_tcm;
 }
 
-bool SendsLatent(const std::string& method) { return method == "codiff-latent"; }
+bool SendsLatent(const std::string& method) {
+  const FeatureMethod* m = FindFeatureMethod(method);
+  return m != nullptr && m->sends_latent;
+}
 
 std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
                                            const std::vector<std::vector<AgentMap>>& per_scale,
-                                           const detail::PointPillarsNetImpl& net) {
-  CheckMethod("feature fusion", method, net);
-  if (!FusesScales(method)) {
+                                           const MethodLayers& layers) {
+  if (!CheckMethod("feature fusion", method, layers).fuses_scales) {
     throw MakeError("feature fusion: ", method, " fuses the neck's map, not every scale");
   }
   std::vector<torch::Tensor> fused;
@@ -221,34 +314,12 @@ std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
 }
 
 torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
-                         const detail::PointPillarsNetImpl& net) {
-  CheckMethod("feature fusion", method, net);
-  if (FusesScales(method)) {
+                         const MethodLayers& layers) {
+  const FeatureMethod& entry = CheckMethod("feature fusion", method, layers);
+  if (entry.fuses_scales) {
     throw MakeError("feature fusion: ", method, " fuses every scale (FuseAgentScales)");
   }
-  if (method == "fcooper" || method == "fcooper-mc") return MaxFusion(agents);
-  if (method == "attfuse") return AttentionFusion(agents);
-  if (SamplesTcm(method)) {
-    // The TCM over AttFuse as the base fusion, from the run-time start noise (kRunTimeSeed);
-    // codiff-latent's senders' latents are their condition as they came.
-    std::vector<torch::Tensor> maps, masks, latents;
-    for (const AgentMap& a : agents) {
-      maps.push_back(a.features), masks.push_back(a.mask), latents.push_back(a.latent);
-    }
-    const torch::Tensor weights = TcmBaseWeights(agents, net.tcm()->config());
-    return net.tcm()->Fuse(WeightedSum(agents, weights), maps, masks, tcm::kRunTimeSeed, latents,
-                           weights);
-  }
-  if (method == "codiff-base") {
-    // The same path without sampling: the base's latent decoded as the weights decode. Residual
-    // decoding of an unchanged latent, base + D(z) - D(z), is the base itself: no codec pass.
-    const torch::Tensor base = TcmBase(agents, net.tcm()->config());
-    if (net.tcm()->config().decode == "residual") return base;
-    return net.tcm()->codec()->Decode(net.tcm()->codec()->Encode(base.unsqueeze(0)))[0];
-  }
-  const StackedAgents s = Stack(agents);
-  if (method == "v2vnet") return net.v2vnet()->forward(s.maps, s.masks);
-  return net.v2xvit()->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
+  return entry.fuse(agents, layers);
 }
 
 }  // namespace codiff::pipeline::fusion

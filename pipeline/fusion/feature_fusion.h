@@ -10,14 +10,16 @@
 //   V2VNet           (Wang et al.) learnt message passing with a convolutional GRU;
 //   V2X-ViT          (Xu et al.) heterogeneous multi-agent attention, multi-scale window
 //                    attention and a delay-aware encoding of each message's age; the layers of
-//                    both live in the network (pipeline/detector/fusion_layers.h).
+//                    both are attached to the detector they were trained with
+//                    (pipeline/fusion/fusion_layers.h).
 //
 //   CoAlign's fusion (Lu et al., "Robust Collaborative 3D Object Detection in Presence of Pose
 //                    Errors"): the element-wise maximum at every scale of the backbone, before
 //                    the neck (FuseAgentScales), where F-Cooper fuses the neck's output once.
 //
-// FuseAgents and FuseAgentScales pick one by the method's name: run time (intermediate.h) and
-// training (training.h) both fuse through them.
+// Each method is one FeatureMethod entry (its traits and its fusion); FuseAgents and
+// FuseAgentScales find it by name, once per call: run time (intermediate.h) and training
+// (training.h) both fuse through them.
 //
 // Agents come ego first; a cell's mask says whether the agent's grid covers it (the ego always
 // does), and an agent that does not see a cell takes no part in it. Internal to the fusion
@@ -30,6 +32,7 @@
 #include <vector>
 
 #include "pipeline/detector/network.h"
+#include "pipeline/fusion/fusion_layers.h"
 #include "pipeline/fusion/warp.h"
 
 namespace codiff::pipeline::fusion {
@@ -134,22 +137,40 @@ torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig&
 /// TcmBase's AttentionWeights: TcmBase = WeightedSum(agents, TcmBaseWeights(agents, config)).
 torch::Tensor TcmBaseWeights(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config);
 
-/// @throws codiff::Error, starting with `who`, for a method IntermediateMethods() does not hold
-/// or for a method with learnt layers (v2vnet, v2xvit) on a network without them (weights not
-/// trained for it).
-void CheckMethod(const std::string& who, const std::string& method,
-                 const detail::PointPillarsNetImpl& net);
+/// A feature-fusion method: what its weights carry, what it fuses and how. The table of them
+/// (FeatureMethods) is the one place a method's name decides anything in this module.
+struct FeatureMethod {
+  enum class Layers { kNone, kV2VNet, kV2XViT, kTcm };
+  const char* name;
+  Layers layers;      ///< the learnt layers its weights must carry (MethodLayers)
+  bool fuses_scales;  ///< every backbone scale before the neck (CoAlign's), not the neck's map
+  bool samples_tcm;   ///< the TCM's sampler over the base fusion (codiff, codiff-latent)
+  bool sends_latent;  ///< senders send the TCM codec's latent, not their map (codiff-latent)
+  /// The neck-level fusion [C, ny, nx] (null for a method that fuses scales).
+  torch::Tensor (*fuse)(const std::vector<AgentMap>& agents, const MethodLayers& layers);
+};
+
+/// Every feature-fusion method, in IntermediateMethods()'s order.
+const std::vector<FeatureMethod>& FeatureMethods();
+/// The entry named `method`, or null.
+const FeatureMethod* FindFeatureMethod(const std::string& method);
+
+/// The entry of `method`. @throws codiff::Error, starting with `who`, for a method the table
+/// does not hold (listing those it does) or whose layers `layers` lacks (weights not trained
+/// for it).
+const FeatureMethod& CheckMethod(const std::string& who, const std::string& method,
+                                 const MethodLayers& layers);
 
 /// The fused maps of a multi-scale method, one per scale: `per_scale[i]` holds the agents' maps
 /// of scale i (Encode()'s block i, warped on that scale's grid). @throws codiff::Error as
 /// CheckMethod, or for a method that does not fuse scales.
 std::vector<torch::Tensor> FuseAgentScales(const std::string& method,
                                            const std::vector<std::vector<AgentMap>>& per_scale,
-                                           const detail::PointPillarsNetImpl& net);
+                                           const MethodLayers& layers);
 
-/// The fused map [C, ny, nx] of `method` (IntermediateMethods(), not a multi-scale one); v2vnet
-/// and v2xvit run the layers of `net`. @throws codiff::Error as CheckMethod.
+/// The fused map [C, ny, nx] of `method` (not a multi-scale one); v2vnet, v2xvit and the TCM's
+/// methods run `layers`. @throws codiff::Error as CheckMethod.
 torch::Tensor FuseAgents(const std::string& method, const std::vector<AgentMap>& agents,
-                         const detail::PointPillarsNetImpl& net);
+                         const MethodLayers& layers);
 
 }  // namespace codiff::pipeline::fusion

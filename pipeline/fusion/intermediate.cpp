@@ -34,7 +34,7 @@ namespace {
 constexpr double kMaxLatent = 1e4;  ///< |z| a received latent may reach (CheckReceivedMap)
 
 FeatureMap MapOf(const DetectorConfig& config, const DetectorSample& sample,
-                 const detail::HeadOutput& out, bool scales) {
+                 const net::HeadOutput& out, bool scales) {
   auto impl = std::make_shared<FeatureMap::Impl>();
   impl->features = out.features[0].contiguous();
   impl->observed = ObservedCells(config, sample.x, sample.y, sample.z);
@@ -49,16 +49,16 @@ FeatureMap MapOf(const DetectorConfig& config, const DetectorSample& sample,
 FeatureMap EncodeAgent(const Detector& detector, const DetectorSample& sample, bool scales) {
   torch::NoGradGuard no_grad;
   // In eval mode under NoGradGuard the forward pass changes nothing (frozen batch norm).
-  const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
+  const std::optional<net::HeadOutput> out = net::Forward(detector, sample);
   return out ? MapOf(detector.config(), sample, *out, scales) : FeatureMap();
 }
 
 EncodedAgent EncodeAndDetect(const Detector& detector, const DetectorSample& sample, bool scales) {
   torch::NoGradGuard no_grad;
-  const std::optional<detail::HeadOutput> out = detail::Forward(detector.state(), sample);
+  const std::optional<net::HeadOutput> out = net::Forward(detector, sample);
   if (!out) return {};
   return {MapOf(detector.config(), sample, *out, scales),
-          detail::DecodeDetections(detector.config(), *out)};
+          net::DecodeDetections(detector.config(), *out)};
 }
 
 FeatureMap WithNonFiniteCells(const FeatureMap& map) {
@@ -167,7 +167,7 @@ namespace {
 // The TCM's layers of `detector`, whose run-time settings `who` changes. @throws codiff::Error
 // for weights without them.
 tcm::TcmLayers RequireTcm(const Detector& detector, const char* who) {
-  tcm::TcmLayers layers = detector.state().net->tcm();
+  tcm::TcmLayers layers = LayersOf(detector).tcm;
   if (!layers) {
     throw MakeError(who, ": weights trained for '", detector.config().trained_for,
                     "' have no TCM (codiff train tcm)");
@@ -177,9 +177,8 @@ tcm::TcmLayers RequireTcm(const Detector& detector, const char* who) {
 
 }  // namespace
 
-void SetTcmSampling(const Detector& detector, const std::string& sampler, int steps,
-                    int start_step) {
-  tcm::TcmLayers layers = RequireTcm(detector, "TCM sampling");
+void SetTcmSampling(Detector* detector, const std::string& sampler, int steps, int start_step) {
+  tcm::TcmLayers layers = RequireTcm(*detector, "TCM sampling");
   tcm::TcmConfig c = layers->config();
   if (!sampler.empty()) c.sampler = sampler;
   if (steps >= 0) c.sampling_steps = steps;
@@ -187,8 +186,8 @@ void SetTcmSampling(const Detector& detector, const std::string& sampler, int st
   layers->SetSampling(c);
 }
 
-void SetTcmBase(const Detector& detector, const std::string& base) {
-  tcm::TcmLayers layers = RequireTcm(detector, "TCM base");
+void SetTcmBase(Detector* detector, const std::string& base) {
+  tcm::TcmLayers layers = RequireTcm(*detector, "TCM base");
   if (base.empty()) return;
   tcm::TcmConfig c = layers->config();
   c.base = base;
@@ -196,7 +195,7 @@ void SetTcmBase(const Detector& detector, const std::string& base) {
 }
 
 FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map) {
-  const tcm::TcmLayers layers = detector.state().net->tcm();
+  const tcm::TcmLayers layers = LayersOf(detector).tcm;
   if (!layers) {
     throw MakeError("latent message: weights trained for '", detector.config().trained_for,
                     "' have no TCM codec (codiff train tcm)");
@@ -211,7 +210,7 @@ FeatureMap LatentMessage(const Detector& detector, const FeatureMap& map) {
 }
 
 std::string DescribeTcmSampling(const Detector& detector) {
-  const tcm::TcmLayers layers = detector.state().net->tcm();
+  const tcm::TcmLayers layers = LayersOf(detector).tcm;
   if (!layers) return "";
   const tcm::TcmConfig& c = layers->config();
   return c.sampler + " " + std::to_string(c.sampling_steps) + " step" +
@@ -221,14 +220,16 @@ std::string DescribeTcmSampling(const Detector& detector) {
 }
 
 std::int64_t TcmFallbacks(const Detector& detector) {
-  const tcm::TcmLayers layers = detector.state().net->tcm();
+  const tcm::TcmLayers layers = LayersOf(detector).tcm;
   return layers ? layers->fallbacks() : 0;
 }
 
 const std::vector<std::string>& IntermediateMethods() {
-  static const std::vector<std::string> kMethods{"fcooper", "fcooper-mc",    "attfuse",
-                                                 "coalign", "v2vnet",        "v2xvit",
-                                                 "codiff",  "codiff-latent", "codiff-base"};
+  static const std::vector<std::string> kMethods = [] {
+    std::vector<std::string> names;
+    for (const FeatureMethod& m : FeatureMethods()) names.push_back(m.name);
+    return names;
+  }();
   return kMethods;
 }
 
@@ -243,7 +244,8 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
                                           const PlacedMap& placed_ego,
                                           const std::vector<PlacedMap>& others,
                                           std::vector<std::string>* refused) {
-  CheckMethod("intermediate fusion", method, *detector.state().net);
+  const MethodLayers layers = LayersOf(detector);
+  CheckMethod("intermediate fusion", method, layers);
   if (placed_ego.map == nullptr) throw MakeError("intermediate fusion: no ego map");
   if (refused != nullptr) refused->assign(others.size(), "");
   torch::NoGradGuard no_grad;
@@ -260,8 +262,7 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
   auto levels_of = [scales](const FeatureMap& m) {
     return scales ? m.impl()->scales : std::vector<torch::Tensor>{m.impl()->features};
   };
-  detail::PointPillarsNetImpl& net = *detector.state().net;
-  const std::int64_t latent_channels = SendsLatent(method) ? net.tcm()->codec()->latent() : 0;
+  const std::int64_t latent_channels = SendsLatent(method) ? layers.tcm->codec()->latent() : 0;
   LevelAgents agents(detector.config(), levels_of(ego), placed_ego.infrastructure,
                      ego.impl()->observed);
   for (std::size_t k = 0; k < others.size(); ++k) {
@@ -276,8 +277,8 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     const torch::Tensor& observed = placed.map->impl()->observed;
     const bool unchecked = !placed.pose_confirmed;
     if (placed.map->is_latent()) {
-      agents.AddLatent(placed.map->impl()->latent, net.tcm()->codec(), X_e_s, placed.infrastructure,
-                       placed.delay_s, observed, unchecked);
+      agents.AddLatent(placed.map->impl()->latent, layers.tcm->codec(), X_e_s,
+                       placed.infrastructure, placed.delay_s, observed, unchecked);
     } else {
       agents.Add(levels_of(*placed.map), X_e_s, placed.infrastructure, placed.delay_s, observed,
                  unchecked);
@@ -286,15 +287,14 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
   torch::Tensor fused;
   if (scales) {
     std::vector<torch::Tensor> batched;
-    for (const torch::Tensor& s : FuseAgentScales(method, agents.levels(), net)) {
+    for (const torch::Tensor& s : FuseAgentScales(method, agents.levels(), layers)) {
       batched.push_back(s.unsqueeze(0));
     }
-    fused = net.Neck(batched)[0];
+    fused = net::Neck(detector, batched)[0];
   } else {
-    fused = FuseAgents(method, agents.levels()[0], net);
+    fused = FuseAgents(method, agents.levels()[0], layers);
   }
-  return detail::DecodeDetections(detector.config(),
-                                  detector.state().net->Heads(fused.unsqueeze(0)));
+  return net::DecodeDetections(detector.config(), net::Heads(detector, fused.unsqueeze(0)));
 }
 
 }  // namespace codiff::pipeline::fusion

@@ -51,6 +51,19 @@ class FeatureMap {
   std::shared_ptr<const Impl> impl_;
 };
 
+/// Adds to `detector` the freshly initialised layers of the method its config was trained for
+/// (DetectorConfig::trained_for: V2VNet's, V2X-ViT's or the TCM's, fusion_layers.h; nothing for a
+/// method without layers). Call it on a new detector before training it; LoadMethodWeights
+/// calls it before reading a file.
+void AttachMethodLayers(Detector* detector);
+
+/// A new detector (seeded) with the layers of the method `config` is trained for attached.
+Detector MakeMethodDetector(const DetectorConfig& config, std::uint64_t seed = 1);
+
+/// A weights file of any method, with its layers: Detector::Load with AttachMethodLayers.
+/// @throws codiff::Error as Detector::Load.
+Detector LoadMethodWeights(const std::string& path);
+
 /// Whether `method` fuses every backbone scale (CoAlign's multi-scale max) rather than the neck's
 /// map: its messages carry the scales (EncodeAgent's `scales`).
 bool FusesScales(const std::string& method);
@@ -137,11 +150,10 @@ struct PlacedMap {
 /// "ddpm", `steps` k, `start_step` t_start; negative or empty keeps what the weights say.
 /// @throws codiff::Error naming the setting (tcm.sampler, tcm.sampling_steps, tcm.start_step)
 /// or for weights without the TCM.
-void SetTcmSampling(const Detector& detector, const std::string& sampler, int steps,
-                    int start_step);
+void SetTcmSampling(Detector* detector, const std::string& sampler, int steps, int start_step);
 /// The TCM's base fusion for this run: "all" or "observed" (tcm::TcmConfig::base); empty keeps
 /// what the weights say. @throws codiff::Error for weights without the TCM or another name.
-void SetTcmBase(const Detector& detector, const std::string& base);
+void SetTcmBase(Detector* detector, const std::string& base);
 /// The TCM's sampling as set: "ddim 1 step from t_start 250 of 1000", or "" without a TCM.
 std::string DescribeTcmSampling(const Detector& detector);
 /// Frames whose TCM sample was non-finite and fell back to the base fusion.

@@ -21,21 +21,13 @@ LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tens
       throw MakeError(
           "fusion training: a sample without its senders' true sweeps (sampling's truth)");
     }
-    std::optional<detail::HeadOutput> out;
-    {
-      // As at run time: eval mode (batch norm's running statistics, which the ego's training
-      // batches keep up to date), no gradients. The ego's pass and the heads stay in training
-      // mode.
-      torch::NoGradGuard no_grad;
-      const bool training = detector.state().net->is_training();
-      detector.state().net->eval();
-      DetectorSample sweep;
-      sweep.x = truth ? t.x : sender.x, sweep.y = truth ? t.y : sender.y;
-      sweep.z = truth ? t.z : sender.z;
-      sweep.intensity = truth ? t.intensity : sender.intensity;
-      out = detail::Forward(detector.state(), sweep);
-      detector.state().net->train(training);
-    }
+    // As at run time: eval mode (batch norm's running statistics, which the ego's training
+    // batches keep up to date), no gradients. The ego's pass and the heads stay in training mode.
+    DetectorSample sweep;
+    sweep.x = truth ? t.x : sender.x, sweep.y = truth ? t.y : sender.y;
+    sweep.z = truth ? t.z : sender.z;
+    sweep.intensity = truth ? t.intensity : sender.intensity;
+    const std::optional<net::HeadOutput> out = net::ForwardFrozen(detector, sweep);
     if (!out) continue;
     std::vector<torch::Tensor> maps;
     if (scales) {
@@ -56,10 +48,10 @@ LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tens
 
 namespace {
 
-class TrainingFusion final : public detail::BatchFusion {
+class TrainingFusion final : public net::BatchFusion {
  public:
   TrainingFusion(const Detector& detector, std::string method)
-      : detector_(detector), method_(std::move(method)) {}
+      : detector_(detector), layers_(LayersOf(detector)), method_(std::move(method)) {}
 
   bool fuses_scales() const override { return FusesScales(method_); }
 
@@ -70,7 +62,7 @@ class TrainingFusion final : public detail::BatchFusion {
       const LevelAgents agents =
           SampleAgents(detector_, {features[static_cast<std::int64_t>(b)]}, batch[b],
                        /*scales=*/false);
-      fused.push_back(FuseAgents(method_, agents.levels()[0], *detector_.state().net));
+      fused.push_back(FuseAgents(method_, agents.levels()[0], layers_));
     }
     return torch::stack(fused);
   }
@@ -81,9 +73,8 @@ class TrainingFusion final : public detail::BatchFusion {
     for (std::size_t b = 0; b < batch.size(); ++b) {
       std::vector<torch::Tensor> own;
       for (const torch::Tensor& s : scales) own.push_back(s[static_cast<std::int64_t>(b)]);
-      const std::vector<torch::Tensor> maps =
-          FuseAgentScales(method_, SampleAgents(detector_, own, batch[b], /*scales=*/true).levels(),
-                          *detector_.state().net);
+      const std::vector<torch::Tensor> maps = FuseAgentScales(
+          method_, SampleAgents(detector_, own, batch[b], /*scales=*/true).levels(), layers_);
       for (std::size_t i = 0; i < maps.size(); ++i) fused[i].push_back(maps[i]);
     }
     std::vector<torch::Tensor> out;
@@ -93,14 +84,15 @@ class TrainingFusion final : public detail::BatchFusion {
 
  private:
   const Detector& detector_;
+  MethodLayers layers_;
   std::string method_;
 };
 
 }  // namespace
 
-std::shared_ptr<const detail::BatchFusion> MakeTrainingFusion(const Detector& detector,
-                                                              const std::string& method) {
-  CheckMethod("fusion training", method, *detector.state().net);
+std::shared_ptr<const net::BatchFusion> MakeTrainingFusion(const Detector& detector,
+                                                           const std::string& method) {
+  CheckMethod("fusion training", method, LayersOf(detector));
   if (UsesTcm(method)) {
     throw MakeError("fusion training: ", method, " trains stage by stage (codiff train tcm)");
   }

@@ -19,7 +19,7 @@ namespace codiff::pipeline::fusion {
 
 /// `detector` (the one being trained) must outlive the result. @throws codiff::Error for a
 /// method IntermediateMethods() does not hold.
-std::shared_ptr<const detail::BatchFusion> MakeTrainingFusion(const Detector& detector,
-                                                              const std::string& method);
+std::shared_ptr<const net::BatchFusion> MakeTrainingFusion(const Detector& detector,
+                                                           const std::string& method);
 
 }  // namespace codiff::pipeline::fusion

@@ -58,9 +58,10 @@ struct Models {
   std::string early_file;
   std::unique_ptr<Detector> early;  ///< null: the detector runs the merged sweeps
   std::vector<std::unique_ptr<Detector>> fusion_detectors;
-  std::map<std::string, const Detector*> feature;  ///< method -> its weights
-  std::map<std::string, std::string> fusion_used;  ///< method -> the weights it runs
-  const Detector* sampling = nullptr;              ///< the weights whose TCM samples
+  std::map<std::string, Detector*> fusion_by_file;  ///< each file loaded once
+  std::map<std::string, const Detector*> feature;   ///< method -> its weights
+  std::map<std::string, std::string> fusion_used;   ///< method -> the weights it runs
+  const Detector* sampling = nullptr;               ///< the weights whose TCM samples
   std::string fusion_description;
 };
 
@@ -71,13 +72,15 @@ void LoadDetectors(const RunSpec& spec, const RunOptions& options, const sim::Sc
   if (m->detector_file.empty()) {
     throw MakeError(options.where("weights"), ": not given, and no shipped weights were found");
   }
-  m->detector = std::make_unique<Detector>(Detector::Load(m->detector_file));
+  // Read as any method's weights (layers attached) so that a method's file is refused below by
+  // what it was trained for, with the key to give it under.
+  m->detector = std::make_unique<Detector>(fusion::LoadMethodWeights(m->detector_file));
   RequireKnownClasses(m->detector->config(), scenario, m->detector_file);
   // A feature method's weights are given with fusion_weights, where their method is checked.
   const auto single_agent = [&options](const Detector& d, const std::string& file,
                                        const char* key) {
     const std::string& trained_for = d.config().trained_for;
-    if (trained_for != "single" && trained_for != "early") {
+    if (!d.config().single_agent()) {
       throw MakeError(options.where(key), ": ", file, " holds weights trained for '", trained_for,
                       "', not a single-agent detector's (give them as ",
                       options.where.name("fusion_weights"), " ", trained_for, "=FILE)");
@@ -90,7 +93,7 @@ void LoadDetectors(const RunSpec& spec, const RunOptions& options, const sim::Sc
   const std::vector<std::string>& methods = spec.cooperative.methods;
   if (std::find(methods.begin(), methods.end(), "early") != methods.end() &&
       !m->early_file.empty()) {
-    m->early = std::make_unique<Detector>(Detector::Load(m->early_file));
+    m->early = std::make_unique<Detector>(fusion::LoadMethodWeights(m->early_file));
     RequireKnownClasses(m->early->config(), scenario, m->early_file);
     single_agent(*m->early, m->early_file, "early_weights");
   }
@@ -109,15 +112,15 @@ std::string FusionFile(const RunSpec& spec, const RunOptions& options, const Met
 // The TCM's run-time settings on the weights a TCM method runs on; what only the weights can
 // refuse (t_start past their T) is named as the user gave it.
 void ApplyTcm(const RunSpec& spec, const SpecSource& where, const MethodInfo& info,
-              const Detector& weights, const std::string& file, Models* m) {
+              Detector* weights, const std::string& file, Models* m) {
   if (!fusion::UsesTcm(info.name)) return;
   fusion::SetTcmBase(weights, spec.tcm.base.value_or(""));
   if (!fusion::SamplesTcm(info.name)) {
     m->fusion_description +=
-        " (TCM base: " + spec.tcm.base.value_or(weights.config().tcm.base) + ")";
+        " (TCM base: " + spec.tcm.base.value_or(weights->config().tcm.base) + ")";
     return;
   }
-  m->sampling = &weights;
+  m->sampling = weights;
   try {
     fusion::SetTcmSampling(weights, spec.tcm.sampler.value_or(""), spec.tcm.steps.value_or(-1),
                            spec.tcm.start.value_or(-1));
@@ -125,7 +128,7 @@ void ApplyTcm(const RunSpec& spec, const SpecSource& where, const MethodInfo& in
     const char* key = spec.tcm.start ? "tcm_start" : spec.tcm.steps ? "tcm_steps" : "tcm_sampler";
     throw MakeError(where(key), ": not for the weights ", file, " (", e.what(), ")");
   }
-  m->fusion_description += " (TCM: " + fusion::DescribeTcmSampling(weights) + ")";
+  m->fusion_description += " (TCM: " + fusion::DescribeTcmSampling(*weights) + ")";
 }
 
 void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m) {
@@ -138,7 +141,7 @@ void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m
       throw MakeError(
           options.where("methods"), ": ", method, " has learnt fusion layers and no weights: give ",
           options.where.name("fusion_weights"), " ", trained, "=FILE (",
-          trained == "codiff" ? "codiff train tcm" : "codiff train fusion --method " + trained,
+          fusion::UsesTcm(trained) ? "codiff train tcm" : "codiff train fusion --method " + trained,
           ")");
     }
     if (file.empty()) {
@@ -146,12 +149,9 @@ void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m
       m->fusion_used[method] = "none (zero-shot: " + m->detector_file + ")";
       continue;
     }
-    const Detector* loaded = nullptr;
-    for (const auto& [other, used] : m->fusion_used) {
-      if (used == file && m->feature.count(other)) loaded = m->feature.at(other);
-    }
+    Detector*& loaded = m->fusion_by_file[file];
     if (loaded == nullptr) {
-      m->fusion_detectors.push_back(std::make_unique<Detector>(Detector::Load(file)));
+      m->fusion_detectors.push_back(std::make_unique<Detector>(fusion::LoadMethodWeights(file)));
       loaded = m->fusion_detectors.back().get();
     }
     if (loaded->config().trained_for != trained) {
@@ -162,7 +162,7 @@ void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m
     m->feature[method] = loaded;
     m->fusion_used[method] = file;
     m->fusion_description += "; " + method + " weights " + file;
-    ApplyTcm(spec, options.where, info, *loaded, file, m);
+    ApplyTcm(spec, options.where, info, loaded, file, m);
   }
 }
 

@@ -1,13 +1,17 @@
+# codiff_tcm_config: the TCM's settings alone (torch-free), which the detector's config stores.
+add_library(codiff_tcm_config tcm_config.cpp)
+codiff_target_defaults(codiff_tcm_config)
+target_link_libraries(codiff_tcm_config PUBLIC codiff_base)
+
 # codiff_tcm: the Time Calibration Module — noise schedules and the DDPM / DDIM samplers over a
 # denoiser callback, the latent codec and the denoiser UNet (libtorch, CPU); its settings are
 # torch-free (tcm_config.h), stored with the detector's config.
 add_library(codiff_tcm
   diffusion.cpp
-  tcm_config.cpp
   tcm_layers.cpp
 )
 codiff_target_defaults(codiff_tcm)
-target_link_libraries(codiff_tcm PUBLIC codiff_base ${TORCH_LIBRARIES})
+target_link_libraries(codiff_tcm PUBLIC codiff_tcm_config ${TORCH_LIBRARIES})
 # Torch's headers are not warning-clean under -Wpedantic -Wshadow.
 target_include_directories(codiff_tcm SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 

@@ -11,6 +11,11 @@
 
 namespace codiff::pipeline::tcm {
 
+/// DetectorConfig::trained_for of weights that carry a TCM (`codiff train tcm`).
+inline constexpr const char* kTrainedFor = "codiff";
+/// DetectorConfig::trained_for of the weights a new TCM starts from: its base fusion's, AttFuse.
+inline constexpr const char* kBaseTrainedFor = "attfuse";
+
 struct TcmConfig {
   /// τ: the latent has the feature map's channels / τ channels (the paper's 32: 256 → 8).
   int compression_rate = 32;

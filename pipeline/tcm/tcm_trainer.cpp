@@ -67,7 +67,7 @@ SampleFusion Place(const Detector& detector, const torch::Tensor& own, const Det
   for (const fusion::AgentMap& a : agents.levels()[0]) {
     out.maps.push_back(a.features), out.masks.push_back(a.mask);
   }
-  out.base = fusion::TcmBase(agents.levels()[0], detector.state().net->tcm()->config());
+  out.base = fusion::TcmBase(agents.levels()[0], fusion::LayersOf(detector).tcm->config());
   return out;
 }
 
@@ -81,8 +81,8 @@ struct TcmTrainer::State {
 TcmTrainer::TcmTrainer(Detector* detector, const TrainConfig& config, TcmStage stage)
     : detector_(detector), config_(config), stage_(stage), state_(std::make_unique<State>()) {
   config.Validate("training config");
-  detail::PointPillarsNetImpl& net = *detector->state().net;
-  if (!net.tcm()) {
+  net::PointPillarsNetImpl& net = net::Network(*detector);
+  if (!fusion::LayersOf(*detector).tcm) {
     throw MakeError("tcm training: the weights have no TCM layers (trained_for: ",
                     detector->config().trained_for, ", expected codiff)");
   }
@@ -98,7 +98,7 @@ TcmTrainer::TcmTrainer(Detector* detector, const TrainConfig& config, TcmStage s
 
 TcmTrainer::~TcmTrainer() {
   // Gradients are recorded again for every parameter, as a fresh network has them.
-  for (torch::Tensor& p : detector_->state().net->parameters()) p.set_requires_grad(true);
+  for (torch::Tensor& p : net::Network(*detector_).parameters()) p.set_requires_grad(true);
 }
 
 std::int64_t TcmTrainer::trained_parameters() const {
@@ -108,11 +108,10 @@ std::int64_t TcmTrainer::trained_parameters() const {
 }
 
 TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) {
-  detail::DetectorState& state = detector_->state();
-  detail::PointPillarsNetImpl& net = *state.net;
-  const DetectorConfig& c = state.config;
-  TcmLayers tcm = net.tcm();
-  const detail::TrainingBatch prepared = detail::PrepareBatch(c, config_, step_, &batch, augment);
+  net::PointPillarsNetImpl& net = net::Network(*detector_);
+  const DetectorConfig& c = detector_->config();
+  TcmLayers tcm = fusion::LayersOf(*detector_).tcm;
+  const net::TrainingBatch prepared = net::PrepareBatch(c, config_, step_, &batch, augment);
   TcmStepLosses out;
   out.objects = prepared.objects;
   out.learning_rate = ScheduledLearningRate(config_, step_);
@@ -136,14 +135,14 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
   const torch::Tensor base = torch::stack(bases);
   const double lambda = c.tcm.detection_weight;
   torch::Tensor total;
-  detail::Losses detection;
+  net::Losses detection;
   if (stage_ == TcmStage::kAutoencoder) {
     tcm->codec()->train();
     const torch::Tensor inputs = torch::cat({base, own});
     const torch::Tensor reconstructed = tcm->codec()->Decode(tcm->codec()->Encode(inputs));
     const torch::Tensor compression = CompressionLoss(inputs, reconstructed);
-    detection = detail::ComputeLosses(net.Heads(reconstructed.slice(0, 0, base.size(0))),
-                                      prepared.targets, c.loss, c.head_cell());
+    detection = net::ComputeLosses(net.Heads(reconstructed.slice(0, 0, base.size(0))),
+                                   prepared.targets, c.loss, c.head_cell());
     total = compression + lambda * detection.total;
     out.compression = compression.item<double>();
   } else if (stage_ == TcmStage::kDiffusion) {
@@ -199,8 +198,8 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
     const torch::Tensor eps_hat = tcm->denoiser()->forward(z_t, torch::tensor(steps), condition);
     const torch::Tensor diffusion = (eps_hat - eps_target).pow(2).mean();
     const torch::Tensor x0_hat = (z_t - s * eps_hat) / a;
-    detection = detail::ComputeLosses(net.Heads(tcm->Decode(x0_hat, base, z_base)),
-                                      prepared.targets, c.loss, c.head_cell());
+    detection = net::ComputeLosses(net.Heads(tcm->Decode(x0_hat, base, z_base)), prepared.targets,
+                                   c.loss, c.head_cell());
     total = diffusion + lambda * detection.total;
     out.diffusion = diffusion.item<double>();
   } else {
@@ -211,8 +210,8 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
         fused.push_back(tcm->Fuse(s.base, s.maps, s.masks, kRunTimeSeed));
       }
     }
-    detection = detail::ComputeLosses(net.Heads(torch::stack(fused)), prepared.targets, c.loss,
-                                      c.head_cell());
+    detection =
+        net::ComputeLosses(net.Heads(torch::stack(fused)), prepared.targets, c.loss, c.head_cell());
     total = detection.total;
   }
   total.backward();
@@ -227,7 +226,7 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
 }
 
 void TcmTrainer::SaveCheckpoint(const std::string& path) const {
-  detail::SaveArchive(detector_->state(), path, [this](torch::serialize::OutputArchive* archive) {
+  net::SaveArchive(*detector_, path, [this](torch::serialize::OutputArchive* archive) {
     torch::serialize::OutputArchive optimizer;
     state_->adam->save(optimizer);
     archive->write("optimizer", optimizer);
@@ -251,7 +250,7 @@ void TcmTrainer::LoadCheckpoint(const std::string& path) {
                         TcmStageName(stage_), "'");
       }
     }
-    torch::serialize::InputArchive archive = detail::OpenCheckpoint(detector_->state(), path);
+    torch::serialize::InputArchive archive = net::OpenCheckpoint(detector_, path);
     torch::serialize::InputArchive optimizer;
     c10::IValue step;
     archive.read("optimizer", optimizer);
@@ -261,7 +260,7 @@ void TcmTrainer::LoadCheckpoint(const std::string& path) {
   } catch (const c10::Error& e) {
     throw MakeError(path, ": not a readable checkpoint: ", e.what_without_backtrace());
   }
-  detector_->state().net->eval();
+  net::Network(*detector_).eval();
 }
 
 }  // namespace codiff::pipeline::tcm

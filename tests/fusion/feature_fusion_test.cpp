@@ -6,8 +6,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <filesystem>
 
 #include "pipeline/detector/detector.h"
+#include "pipeline/fusion/intermediate.h"
 #include "sim/base/error.h"
 #include "tests/detector/tiny_detector.h"
 
@@ -186,13 +188,13 @@ Layers Randomised(Layers layers, Accept drawn) {
   return layers;
 }
 
-detail::V2VNetLayers RandomV2VNet(std::int64_t channels) {
+V2VNetLayers RandomV2VNet(std::int64_t channels) {
   torch::manual_seed(9);
-  return Randomised(detail::V2VNetLayers(static_cast<int>(channels), 8, 2),
+  return Randomised(V2VNetLayers(static_cast<int>(channels), 8, 2),
                     [](const std::string& key) { return key.rfind("expand.", 0) == 0; });
 }
 
-torch::Tensor RunV2VNet(detail::V2VNetLayers& v2v, const std::vector<AgentMap>& agents) {
+torch::Tensor RunV2VNet(V2VNetLayers& v2v, const std::vector<AgentMap>& agents) {
   const StackedAgents s = Stack(agents);
   return v2v->forward(s.maps, s.masks);
 }
@@ -210,14 +212,14 @@ std::vector<AgentMap> EvenAgents(int n, std::uint64_t seed, std::int64_t c = 4) 
 }
 
 TEST(V2VNet, UntrainedLayersLeaveTheEgosMapAsItIs) {
-  detail::V2VNetLayers v2v(4, 8, 2);
+  V2VNetLayers v2v(4, 8, 2);
   v2v->eval();
   const std::vector<AgentMap> agents = EvenAgents(3, 7);
   EXPECT_TRUE(torch::equal(RunV2VNet(v2v, agents), agents[0].features));
 }
 
 TEST(V2VNet, ABlindSenderChangesNothingAndTheOrderOfTheSendersDoesNotMatter) {
-  detail::V2VNetLayers v2v = RandomV2VNet(4);
+  V2VNetLayers v2v = RandomV2VNet(4);
   torch::NoGradGuard no_grad;
   std::vector<AgentMap> agents = EvenAgents(3, 8);
   const torch::Tensor fused = RunV2VNet(v2v, agents);
@@ -232,7 +234,7 @@ TEST(V2VNet, ABlindSenderChangesNothingAndTheOrderOfTheSendersDoesNotMatter) {
 }
 
 TEST(V2VNet, GradientsReachEverySendersMap) {
-  detail::V2VNetLayers v2v = RandomV2VNet(4);
+  V2VNetLayers v2v = RandomV2VNet(4);
   std::vector<AgentMap> agents = EvenAgents(3, 9);
   for (AgentMap& a : agents) a.features.requires_grad_(true);
   RunV2VNet(v2v, agents).pow(2).sum().backward();
@@ -240,27 +242,26 @@ TEST(V2VNet, GradientsReachEverySendersMap) {
 }
 
 // V2X-ViT's layers with every weight but the norms' drawn at random.
-detail::V2XViTLayers RandomV2XViT(std::int64_t channels) {
+V2XViTLayers RandomV2XViT(std::int64_t channels) {
   torch::manual_seed(19);
-  return Randomised(
-      detail::V2XViTLayers(static_cast<int>(channels), 8, 2, 2, std::vector<int>{2, 4}),
-      [](const std::string& key) { return key.find("norm") == std::string::npos; });
+  return Randomised(V2XViTLayers(static_cast<int>(channels), 8, 2, 2, std::vector<int>{2, 4}),
+                    [](const std::string& key) { return key.find("norm") == std::string::npos; });
 }
 
-torch::Tensor RunV2XViT(detail::V2XViTLayers& vit, const std::vector<AgentMap>& agents) {
+torch::Tensor RunV2XViT(V2XViTLayers& vit, const std::vector<AgentMap>& agents) {
   const StackedAgents s = Stack(agents);
   return vit->forward(s.maps, s.masks, s.infrastructure, s.delay_s);
 }
 
 TEST(V2XViT, UntrainedLayersLeaveTheEgosMapAsItIs) {
-  detail::V2XViTLayers vit(4, 8, 2, 2, std::vector<int>{2, 4});
+  V2XViTLayers vit(4, 8, 2, 2, std::vector<int>{2, 4});
   vit->eval();
   const std::vector<AgentMap> agents = EvenAgents(3, 7);
   EXPECT_TRUE(torch::equal(RunV2XViT(vit, agents), agents[0].features));
 }
 
 TEST(V2XViT, ABlindSenderChangesNothingAndTheOrderOfTheSendersDoesNotMatter) {
-  detail::V2XViTLayers vit = RandomV2XViT(4);
+  V2XViTLayers vit = RandomV2XViT(4);
   torch::NoGradGuard no_grad;
   std::vector<AgentMap> agents = EvenAgents(3, 8);
   agents[2].infrastructure = true, agents[2].delay_s = 0.2;
@@ -275,7 +276,7 @@ TEST(V2XViT, ABlindSenderChangesNothingAndTheOrderOfTheSendersDoesNotMatter) {
 }
 
 TEST(V2XViT, AMessagesAgeAndItsSendersTypeChangeWhatItContributes) {
-  detail::V2XViTLayers vit = RandomV2XViT(4);
+  V2XViTLayers vit = RandomV2XViT(4);
   torch::NoGradGuard no_grad;
   std::vector<AgentMap> agents = EvenAgents(2, 11);
   const torch::Tensor fresh = RunV2XViT(vit, agents);
@@ -287,7 +288,7 @@ TEST(V2XViT, AMessagesAgeAndItsSendersTypeChangeWhatItContributes) {
 }
 
 TEST(V2XViT, TheDelaySinusoidIsSinAndCosOfTheAgeInTicks) {
-  detail::V2XViTLayers vit(4, 8, 1, 2, std::vector<int>{2, 4});
+  V2XViTLayers vit(4, 8, 1, 2, std::vector<int>{2, 4});
   const torch::Tensor p = vit->DelaySinusoid(0.3);  // 3 ticks of 100 ms
   ASSERT_EQ(p.size(0), 8);
   for (int i = 0; i < 4; ++i) {
@@ -299,7 +300,7 @@ TEST(V2XViT, TheDelaySinusoidIsSinAndCosOfTheAgeInTicks) {
 
 TEST(V2XViT, AWindowOfTheWholeMapIsFullSelfAttention) {
   torch::manual_seed(23);
-  detail::WindowAttention window(4, 1, std::vector<int>{4});  // one head, one branch of 4 × 4 cells
+  WindowAttention window(4, 1, std::vector<int>{4});  // one head, one branch of 4 × 4 cells
   torch::NoGradGuard no_grad;
   const torch::Tensor map = torch::randn({4, 4, 4});
   auto& qkv = *window->named_children()["qkv"]->as<torch::nn::Linear>();
@@ -313,7 +314,7 @@ TEST(V2XViT, AWindowOfTheWholeMapIsFullSelfAttention) {
 
 TEST(V2XViT, APaddedWindowAttendsOnlyToItsRealCells) {
   torch::manual_seed(31);
-  detail::WindowAttention window(4, 1, std::vector<int>{4});
+  WindowAttention window(4, 1, std::vector<int>{4});
   torch::NoGradGuard no_grad;
   const torch::Tensor map = torch::randn({3, 3, 4});  // padded to 4 × 4: 9 real cells
   auto& qkv = *window->named_children()["qkv"]->as<torch::nn::Linear>();
@@ -326,7 +327,7 @@ TEST(V2XViT, APaddedWindowAttendsOnlyToItsRealCells) {
 
 TEST(V2XViT, WindowsAreIndependentAndAMapNotAMultipleOfTheWindowKeepsItsShape) {
   torch::manual_seed(29);
-  detail::WindowAttention window(4, 1, std::vector<int>{2});
+  WindowAttention window(4, 1, std::vector<int>{2});
   torch::NoGradGuard no_grad;
   const torch::Tensor map = torch::randn({4, 4, 4});
   torch::Tensor changed = map.clone();
@@ -337,33 +338,70 @@ TEST(V2XViT, WindowsAreIndependentAndAMapNotAMultipleOfTheWindowKeepsItsShape) {
   EXPECT_FALSE(
       torch::allclose(a.narrow(0, 0, 2).narrow(1, 0, 2), b.narrow(0, 0, 2).narrow(1, 0, 2)));
   EXPECT_EQ(window->forward(torch::randn({3, 5, 4})).sizes(), (std::vector<std::int64_t>{3, 5, 4}));
-  EXPECT_THROW(detail::WindowAttention(4, 3, std::vector<int>{2, 4}),
+  EXPECT_THROW(WindowAttention(4, 3, std::vector<int>{2, 4}),
                Error);  // 3 heads over 2 windows
 }
 
 TEST(FeatureFusion, EachMethodByNameAndTheLearntOnesOnlyOnWeightsTrainedForThem) {
-  const Detector single(TinyDetectorConfig(8), 1);
+  const Detector single = MakeMethodDetector(TinyDetectorConfig(8), 1);
   const std::vector<AgentMap> agents = EvenAgents(2, 10, 3 * 8);  // the tiny detector's map
-  EXPECT_TRUE(torch::equal(FuseAgents("fcooper", agents, *single.state().net), MaxFusion(agents)));
+  EXPECT_TRUE(torch::equal(FuseAgents("fcooper", agents, LayersOf(single)), MaxFusion(agents)));
   EXPECT_TRUE(
-      torch::equal(FuseAgents("attfuse", agents, *single.state().net), AttentionFusion(agents)));
+      torch::equal(FuseAgents("attfuse", agents, LayersOf(single)), AttentionFusion(agents)));
   try {
-    FuseAgents("v2vnet", agents, *single.state().net);
+    FuseAgents("v2vnet", agents, LayersOf(single));
     FAIL() << "v2vnet ran without its layers";
   } catch (const Error& e) {
     EXPECT_EQ(std::string(e.what()),
               "feature fusion: v2vnet needs weights trained for it (codiff train fusion --method "
               "v2vnet); these have none of its layers");
   }
-  EXPECT_THROW(FuseAgents("v2xvit", agents, *single.state().net), Error);
-  EXPECT_THROW(FuseAgents("where2comm", agents, *single.state().net), Error);
+  EXPECT_THROW(FuseAgents("v2xvit", agents, LayersOf(single)), Error);
+  EXPECT_THROW(FuseAgents("where2comm", agents, LayersOf(single)), Error);
   for (const char* method : {"v2vnet", "v2xvit"}) {
     DetectorConfig config = TinyDetectorConfig(8);
     config.trained_for = method;
-    const Detector learnt(config, 1);
-    learnt.state().net->eval();
-    EXPECT_TRUE(torch::equal(FuseAgents(method, agents, *learnt.state().net), agents[0].features))
+    const Detector learnt = MakeMethodDetector(config, 1);
+    EXPECT_TRUE(torch::equal(FuseAgents(method, agents, LayersOf(learnt)), agents[0].features))
         << method;
+  }
+}
+
+TEST(MethodLayers, AMethodsWeightsLoadWholeOnlyWithItsLayersAttached) {
+  DetectorConfig config = TinyDetectorConfig(8);
+  config.trained_for = "v2vnet";
+  const Detector trained = MakeMethodDetector(config, 5);
+  ASSERT_TRUE(LayersOf(trained).v2vnet);
+  EXPECT_FALSE(LayersOf(trained).v2xvit || LayersOf(trained).tcm);
+  const std::string path =
+      (std::filesystem::path(testing::TempDir()) / "method_layers_v2vnet.pt").string();
+  trained.Save(path);
+  // Read as a single-agent detector's, its layers would be dropped: refused, naming them.
+  try {
+    Detector::Load(path);
+    FAIL() << "a method's weights loaded without its layers";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("'v2vnet' layers"), std::string::npos) << e.what();
+  }
+  const Detector loaded = LoadMethodWeights(path);
+  const auto saved = net::Network(trained).named_parameters();
+  const auto read = net::Network(loaded).named_parameters();
+  ASSERT_EQ(read.size(), saved.size());
+  for (const auto& item : saved) {
+    ASSERT_NE(read.find(item.key()), nullptr) << item.key();
+    EXPECT_TRUE(torch::equal(*read.find(item.key()), item.value())) << item.key();
+  }
+  EXPECT_EQ(LayersOf(loaded).v2vnet->parameters().size(),
+            LayersOf(trained).v2vnet->parameters().size());
+  std::filesystem::remove(path);
+}
+
+TEST(MethodLayers, ASingleAgentDetectorHasNone) {
+  const Detector single = MakeMethodDetector(TinyDetectorConfig(8), 1);
+  const MethodLayers layers = LayersOf(single);
+  EXPECT_FALSE(layers.v2vnet || layers.v2xvit || layers.tcm);
+  for (const auto& item : net::Network(single).named_parameters()) {
+    EXPECT_FALSE(net::Network(single).IsAttached(item.key())) << item.key();
   }
 }
 

@@ -55,7 +55,7 @@ TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetect
     // The learnt layers as they start (adding zero to the ego's map).
     DetectorConfig config = SmallConfig();
     if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;
-    const Detector detector(config, 3);
+    const Detector detector = MakeMethodDetector(config, 3);
     const DetectorSample sample = Cloud(1);
     const FeatureMap map = EncodeAgent(detector, sample, /*scales=*/true);
     ASSERT_FALSE(map.empty());
@@ -67,7 +67,7 @@ TEST(IntermediateFusion, AloneOrWithATwinSenderEveryMethodIsTheSingleAgentDetect
 }
 
 TEST(IntermediateFusion, AFarSenderIsMaskedOut) {
-  const Detector detector(SmallConfig(), 3);
+  const Detector detector = MakeMethodDetector(SmallConfig(), 3);
   const FeatureMap ego = EncodeAgent(detector, Cloud(1)), other = EncodeAgent(detector, Cloud(2));
   sim::PlanarPose ego_pose, far;
   far.position = {200.0, 0.0, 0.0};  // its grid does not reach the ego's
@@ -87,7 +87,7 @@ TEST(IntermediateFusion, AFarSenderIsMaskedOut) {
 }
 
 TEST(IntermediateFusion, MessageSizeIsTheMapInFloat32) {
-  const Detector detector(SmallConfig(), 3);
+  const Detector detector = MakeMethodDetector(SmallConfig(), 3);
   const FeatureMap map = EncodeAgent(detector, Cloud(1), /*scales=*/true);
   const DetectorConfig& c = detector.config();
   EXPECT_EQ(map.channels(), 3 * c.network.upsample_channels);
@@ -104,7 +104,7 @@ TEST(IntermediateFusion, MessageSizeIsTheMapInFloat32) {
 }
 
 TEST(IntermediateFusion, UnknownMethodIsAnError) {
-  const Detector detector(SmallConfig(), 3);
+  Detector detector = MakeMethodDetector(SmallConfig(), 3);
   const FeatureMap map = EncodeAgent(detector, Cloud(1));
   try {
     IntermediateFusion(detector, "where2comm", {&map, {}}, {});
@@ -115,34 +115,34 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
               "coalign | v2vnet | v2xvit | codiff | codiff-latent | codiff-base)");
   }
   // The TCM's sampling is a setting of weights that have it, checked by name.
-  EXPECT_THROW(SetTcmSampling(detector, "ddpm", 2, -1), Error);
+  EXPECT_THROW(SetTcmSampling(&detector, "ddpm", 2, -1), Error);
   EXPECT_EQ(DescribeTcmSampling(detector), "");
   DetectorConfig config = SmallConfig();
   config.trained_for = "codiff";
   config.tcm.compression_rate = 8, config.tcm.width = 8;
-  const Detector codiff(config, 3);
+  Detector codiff = MakeMethodDetector(config, 3);
   EXPECT_EQ(DescribeTcmSampling(codiff),
             "ddim 1 step from t_start 250 of 1000 (cosine), full decode, base observed");
-  SetTcmSampling(codiff, "ddpm", 8, 100);
+  SetTcmSampling(&codiff, "ddpm", 8, 100);
   EXPECT_EQ(DescribeTcmSampling(codiff),
             "ddpm 8 steps from t_start 100 of 1000 (cosine), full decode, base observed");
   try {
-    SetTcmSampling(codiff, "euler", -1, -1);
+    SetTcmSampling(&codiff, "euler", -1, -1);
     FAIL() << "an unknown sampler was accepted";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("tcm.sampler"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(SetTcmSampling(codiff, "", 200, 100), Error);  // k > t_start + 1
-  SetTcmBase(codiff, "all");
+  EXPECT_THROW(SetTcmSampling(&codiff, "", 200, 100), Error);  // k > t_start + 1
+  SetTcmBase(&codiff, "all");
   EXPECT_EQ(DescribeTcmSampling(codiff),
             "ddpm 8 steps from t_start 100 of 1000 (cosine), full decode, base all");
   try {
-    SetTcmBase(codiff, "some");
+    SetTcmBase(&codiff, "some");
     FAIL() << "an unknown base fusion was accepted";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("tcm.base"), std::string::npos) << e.what();
   }
-  EXPECT_THROW(SetTcmBase(detector, "all"), Error);  // weights without a TCM
+  EXPECT_THROW(SetTcmBase(&detector, "all"), Error);  // weights without a TCM
   EXPECT_EQ(TcmFallbacks(codiff), 0);
   // CoDiff and its ablation need weights with the TCM's layers.
   for (const char* method : {"codiff", "codiff-latent", "codiff-base"}) {
@@ -160,7 +160,7 @@ TEST(IntermediateFusion, UnknownMethodIsAnError) {
 }
 
 TEST(IntermediateFusion, OneForwardPassGivesTheMapAndTheDetectorsBoxes) {
-  const Detector detector(SmallConfig(), 3);
+  const Detector detector = MakeMethodDetector(SmallConfig(), 3);
   const DetectorSample sample = Cloud(4);
   const EncodedAgent encoded = EncodeAndDetect(detector, sample);
   ExpectSame(encoded.boxes, detector.DetectInGroundFrame(sample));
@@ -173,13 +173,13 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
   // CoDiff runs on it, and those two on weights with their own layers.
   DetectorConfig config = SmallConfig();
   config.trained_for = "v2vnet";
-  const Detector detector(config, 3);
+  const Detector detector = MakeMethodDetector(config, 3);
   config.trained_for = "v2xvit";
-  const Detector v2xvit(config, 3);
+  const Detector v2xvit = MakeMethodDetector(config, 3);
   config.trained_for = "codiff";
   config.tcm.compression_rate = 8, config.tcm.width = 8;
   config.tcm.timesteps = 100, config.tcm.start_step = 30;
-  const Detector codiff(config, 3);
+  const Detector codiff = MakeMethodDetector(config, 3);
   const FeatureMap ego = EncodeAgent(detector, Cloud(1), /*scales=*/true),
                    other = EncodeAgent(detector, Cloud(2), /*scales=*/true);
   const FeatureMap poisoned = WithNonFiniteCells(other);
@@ -251,7 +251,7 @@ TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndTheEgoDecodesItWarpe
   DetectorConfig config = SmallConfig();
   config.trained_for = "codiff";
   config.tcm.compression_rate = 8, config.tcm.width = 8;
-  const Detector codiff(config, 3);
+  const Detector codiff = MakeMethodDetector(config, 3);
   const FeatureMap map = EncodeAgent(codiff, Cloud(1), /*scales=*/false);
   const FeatureMap sent = LatentMessage(codiff, map);
   const torch::Tensor& f = map.impl()->features;
@@ -272,7 +272,7 @@ TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndTheEgoDecodesItWarpe
   EXPECT_THROW(CheckReceivedMap(map, sent, c), Error);  // the ego's own map is never a latent
   EXPECT_TRUE(LatentMessage(codiff, FeatureMap()).empty());
   try {
-    LatentMessage(Detector(SmallConfig(), 3), map);
+    LatentMessage(MakeMethodDetector(SmallConfig(), 3), map);
     FAIL() << "a latent without a codec";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("no TCM codec"), std::string::npos) << e.what();
@@ -280,7 +280,7 @@ TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndTheEgoDecodesItWarpe
   // At the ego: the latent warped (here 2 cells to the right and a quarter turn), masked, and
   // its decoding masked; the condition's latent is the warped one.
   torch::NoGradGuard no_grad;
-  tcm::LatentCodec codec = codiff.state().net->tcm()->codec();
+  tcm::LatentCodec codec = LayersOf(codiff).tcm->codec();
   const FeatureGrid grid = FeatureGrid::OfDetector(codiff.config());
   const double cell = (grid.x_max - grid.x_min) / static_cast<double>(grid.nx);
   const calib::Pose2d X_e_s{2 * cell, 0.0, M_PI / 2};

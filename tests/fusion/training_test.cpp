@@ -24,7 +24,7 @@ TEST(FusionTraining, ATinyCooperativeModelsFitFalls) {
     DetectorConfig config = TinyDetectorConfig(16);
     config.network.layers = {2, 2, 2};
     if (method == "v2vnet" || method == "v2xvit") config.trained_for = method;
-    Detector detector(config, 11);
+    Detector detector = MakeMethodDetector(config, 11);
     TrainConfig train;
     train.steps = 60;
     train.warmup_steps = 10;
@@ -44,7 +44,7 @@ TEST(FusionTraining, ATinyCooperativeModelsFitFalls) {
 }
 
 TEST(FusionTraining, UnknownMethodIsAnError) {
-  const Detector detector(TinyDetectorConfig(8), 1);
+  const Detector detector = MakeMethodDetector(TinyDetectorConfig(8), 1);
   EXPECT_THROW(MakeTrainingFusion(detector, "where2comm"), Error);
   // The learnt layers exist only in a detector configured for them.
   EXPECT_THROW(MakeTrainingFusion(detector, "v2vnet"), Error);
@@ -53,7 +53,7 @@ TEST(FusionTraining, UnknownMethodIsAnError) {
   DetectorConfig config = TinyDetectorConfig(16);
   config.trained_for = "codiff";
   config.tcm.compression_rate = 8;
-  EXPECT_THROW(MakeTrainingFusion(Detector(config, 1), "codiff"), Error);
+  EXPECT_THROW(MakeTrainingFusion(MakeMethodDetector(config, 1), "codiff"), Error);
 }
 
 }  // namespace

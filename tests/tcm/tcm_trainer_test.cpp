@@ -9,12 +9,15 @@
 #include <map>
 
 #include "pipeline/detector/network.h"
+#include "pipeline/fusion/intermediate.h"
 #include "sim/base/error.h"
 #include "tests/detector/synthetic_sample.h"
 #include "tests/detector/tiny_detector.h"
 
 namespace codiff::pipeline::tcm {
 namespace {
+
+using fusion::MakeMethodDetector;
 
 // SyntheticCooperativeSample(seed) with the message's pose off by 0.5 m and 2 degrees (its
 // truth keeps the true pose).
@@ -45,7 +48,7 @@ TrainConfig Train(int steps) {
 
 std::map<std::string, torch::Tensor> Parameters(const Detector& d) {
   std::map<std::string, torch::Tensor> out;
-  for (const auto& p : d.state().net->named_parameters()) out[p.key()] = p.value().clone();
+  for (const auto& p : net::Network(d).named_parameters()) out[p.key()] = p.value().clone();
   return out;
 }
 
@@ -63,7 +66,7 @@ TEST(TcmTrainer, EachStageTrainsItsOwnPartOnly) {
       SCOPED_TRACE(noised_from);
       config.tcm.target = stage == TcmStage::kDiffusion ? "truth" : "fused";
       config.tcm.noised_from = noised_from;
-      Detector detector(config, 3);
+      Detector detector = MakeMethodDetector(config, 3);
       const auto before = Parameters(detector);
       TcmTrainer trainer(&detector, Train(3), stage);
       const TcmStepLosses l = trainer.Step(batch, /*augment=*/false);
@@ -89,7 +92,7 @@ TEST(TcmTrainer, TheAutoencodersReconstructionImproves) {
   for (int i = 0; i < 4; ++i) frames.push_back(CooperativeFrame(200 + i));
   DetectorConfig config = CodiffConfig();
   config.tcm.detection_weight = 0;
-  Detector detector(config, 5);
+  Detector detector = MakeMethodDetector(config, 5);
   TcmTrainer trainer(&detector, Train(40), TcmStage::kAutoencoder);
   double first = 0, last = 0;
   for (int step = 0; step < 40; ++step) {
@@ -106,7 +109,8 @@ TEST(TcmTrainer, AResumedRunContinuesExactly) {
   const std::vector<DetectorSample> b{CooperativeFrame(3), CooperativeFrame(4)};
   const std::string path =
       (std::filesystem::temp_directory_path() / "codiff_tcm_checkpoint_test.pt").string();
-  Detector straight(CodiffConfig(), 7), resumed(CodiffConfig(), 7);
+  Detector straight = MakeMethodDetector(CodiffConfig(), 7);
+  Detector resumed = MakeMethodDetector(CodiffConfig(), 7);
   {
     TcmTrainer trainer(&straight, Train(4), TcmStage::kDiffusion);
     trainer.Step(a), trainer.Step(b);
@@ -123,18 +127,18 @@ TEST(TcmTrainer, AResumedRunContinuesExactly) {
     EXPECT_TRUE(torch::equal(value, Parameters(resumed).at(key))) << key;
   }
   // Another stage does not resume it.
-  Detector other(CodiffConfig(), 7);
+  Detector other = MakeMethodDetector(CodiffConfig(), 7);
   TcmTrainer finetune(&other, Train(4), TcmStage::kFinetune);
   EXPECT_THROW(finetune.LoadCheckpoint(path), Error);
   std::filesystem::remove(path);
 }
 
 TEST(TcmTrainer, RefusesWeightsWithoutTheTcmAndSamplesWithoutTruth) {
-  Detector plain(TinyDetectorConfig(16), 1);
+  Detector plain = MakeMethodDetector(TinyDetectorConfig(16), 1);
   EXPECT_THROW(TcmTrainer(&plain, Train(2), TcmStage::kAutoencoder), Error);
   DetectorConfig config = CodiffConfig();
   config.tcm.target = "truth";
-  Detector detector(config, 1);
+  Detector detector = MakeMethodDetector(config, 1);
   TcmTrainer trainer(&detector, Train(2), TcmStage::kDiffusion);
   DetectorSample no_truth = CooperativeFrame(1);
   no_truth.senders[0].truth = {};

@@ -221,8 +221,8 @@ int main(int argc, char** argv) {
       throw std::runtime_error("no shipped early-fusion weights: pass --early-weights FILE");
     }
     cp::SetDetectorThreads(threads);
-    const cp::Detector detector = cp::Detector::Load(weights);
-    const cp::Detector early = cp::Detector::Load(early_weights);
+    const cp::Detector detector = cf::LoadMethodWeights(weights);
+    const cp::Detector early = cf::LoadMethodWeights(early_weights);
     // The shipped weights of the methods with layers of their own (the TCM's time depends on
     // its settings, e.g. residual decoding decodes two latents); without them the detector with
     // those layers as they start (their time does not depend on what they learnt).
@@ -235,13 +235,14 @@ int main(int argc, char** argv) {
               ? fusion_files[method]
               : tools::FindShippedWeights(std::string("fusion_") + method + ".pt");
       if (!shipped.empty()) {
-        learnt[method] = std::make_unique<cp::Detector>(cp::Detector::Load(shipped));
+        learnt[method] = std::make_unique<cp::Detector>(cf::LoadMethodWeights(shipped));
         std::printf("%s: weights %s\n", method, shipped.c_str());
         continue;
       }
       cp::DetectorConfig config = detector.config();
       config.trained_for = method;
       learnt[method] = std::make_unique<cp::Detector>(config, 1);
+      cf::AttachMethodLayers(learnt[method].get());
       learnt[method]->CopyWeightsFrom(detector, weights);
     }
     const std::vector<std::string> methods = BenchMethods();
@@ -254,14 +255,14 @@ int main(int argc, char** argv) {
     if (peak_of.empty()) {
       std::printf(
           "V2VNet layers: %lld parameters (%d channels at twice the head's stride, %d rounds)\n",
-          layer_parameters("v2vnet"), cp::detail::kV2VNetHidden, cp::detail::kV2VNetRounds);
+          layer_parameters("v2vnet"), cf::kV2VNetHidden, cf::kV2VNetRounds);
       std::printf(
           "V2X-ViT layers: %lld parameters (width %d at twice the head's stride, %d blocks, %d "
           "heads, windows %d and %d cells)\n",
-          layer_parameters("v2xvit"), cp::detail::kV2XViTWidth, cp::detail::kV2XViTLayers,
-          cp::detail::kV2XViTHeads, cp::detail::V2XViTWindows()[0], cp::detail::V2XViTWindows()[1]);
+          layer_parameters("v2xvit"), cf::kV2XViTWidth, cf::kV2XViTLayers, cf::kV2XViTHeads,
+          cf::V2XViTWindows()[0], cf::V2XViTWindows()[1]);
       {
-        const cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
+        const cp::tcm::TcmLayers tcm = cf::LayersOf(*learnt["codiff"]).tcm;
         auto count = [](const torch::nn::Module& m) {
           long long n = 0;
           for (const torch::Tensor& p : m.parameters()) n += p.numel();
@@ -363,22 +364,22 @@ int main(int argc, char** argv) {
       }
       {
         const codiff::Stopwatch w;
-        fused[2] = cf::FuseAgents("v2vnet", agents, *learnt["v2vnet"]->state().net);
+        fused[2] = cf::FuseAgents("v2vnet", agents, cf::LayersOf(*learnt["v2vnet"]));
         stage["fuse: v2vnet"].push_back(w.Milliseconds());
       }
       {
         const codiff::Stopwatch w;
-        fused[3] = cf::FuseAgents("v2xvit", agents, *learnt["v2xvit"]->state().net);
+        fused[3] = cf::FuseAgents("v2xvit", agents, cf::LayersOf(*learnt["v2xvit"]));
         stage["fuse: v2xvit"].push_back(w.Milliseconds());
       }
       {
         const codiff::Stopwatch w;
-        (void)cf::FuseAgents("codiff", agents, *learnt["codiff"]->state().net);
+        (void)cf::FuseAgents("codiff", agents, cf::LayersOf(*learnt["codiff"]));
         stage["fuse: codiff (TCM, 1 step)"].push_back(w.Milliseconds());
       }
       {
         // The denoiser alone, once, and every sampler and step count of the paper's table.
-        cp::tcm::TcmLayers tcm = learnt["codiff"]->state().net->tcm();
+        cp::tcm::TcmLayers tcm = cf::LayersOf(*learnt["codiff"]).tcm;
         std::vector<torch::Tensor> agent_maps, agent_masks;
         for (const cf::AgentMap& a : agents) {
           agent_maps.push_back(a.features), agent_masks.push_back(a.mask);
@@ -440,15 +441,15 @@ int main(int argc, char** argv) {
         }
         tcm->SetSampling(trained);
       }
-      cp::detail::HeadOutput out;
+      cp::net::HeadOutput out;
       {
         const codiff::Stopwatch w;
-        out = detector.state().net->Heads(fused[1].unsqueeze(0));
+        out = cp::net::Heads(detector, fused[1].unsqueeze(0));
         stage["heads"].push_back(w.Milliseconds());
       }
       {
         const codiff::Stopwatch w;
-        (void)cp::detail::DecodeDetections(detector.config(), out);
+        (void)cp::net::DecodeDetections(detector.config(), out);
         stage["decode (peaks, NMS)"].push_back(w.Milliseconds());
       }
     }

@@ -76,8 +76,8 @@ struct Flags {
 // The ego's boxes from a map in its G, in its L, less its own vehicle.
 std::vector<cp::ScoredBox> Detect(const cp::Detector& detector, const torch::Tensor& map,
                                   double sensor_height, const std::optional<cp::Box3d>& own) {
-  std::vector<cp::Detection> boxes = cp::detail::DecodeDetections(
-      detector.config(), detector.state().net->Heads(map.unsqueeze(0)));
+  std::vector<cp::Detection> boxes =
+      cp::net::DecodeDetections(detector.config(), cp::net::Heads(detector, map.unsqueeze(0)));
   cp::GroundToLidar(sensor_height, &boxes);
   if (own) boxes = cp::DropOwnVehicle(boxes, *own);
   std::vector<cp::ScoredBox> scored;
@@ -129,14 +129,12 @@ int main(int argc, char** argv) try {
   codiff::tools::RequireDistinctSeeds(flags.seeds);
   if (flags.weights.empty()) throw codiff::MakeError("--weights: no shipped fusion_codiff.pt");
 
-  cp::Detector detector = cp::Detector::Load(flags.weights);
-  cp::detail::PointPillarsNetImpl& net = *detector.state().net;
-  if (!net.tcm()) {
+  cp::Detector detector = cf::LoadMethodWeights(flags.weights);
+  tcm::TcmLayers layers = cf::LayersOf(detector).tcm;
+  if (!layers) {
     throw codiff::MakeError("--weights: ", flags.weights,
                             " has no TCM layers (expected weights trained for codiff)");
   }
-  tcm::TcmLayers layers = net.tcm();
-  net.eval();
   codiff::sim::Scenario scenario = codiff::sim::LoadScenario(flags.scenario);
   scenario.frames = flags.frames;
   codiff::sim::EvaluationConfig eval = scenario.evaluation;
@@ -173,8 +171,7 @@ int main(int argc, char** argv) try {
               *frame, ego, detector.config(), flags.sampling,
               static_cast<std::uint64_t>(seed) * 0x9E3779B97F4A7C15ULL + made++, past);
           torch::NoGradGuard no_grad;
-          const std::optional<cp::detail::HeadOutput> own =
-              cp::detail::Forward(detector.state(), sample);
+          const std::optional<cp::net::HeadOutput> own = cp::net::Forward(detector, sample);
           if (!own) continue;  // no pillar: no map
           const torch::Tensor own_map = own->features[0];
           const cf::LevelAgents received =

@@ -186,11 +186,11 @@ int main(int argc, char** argv) try {
             : codiff::tools::FindShippedWeights("fusion_" +
                                                 std::string(cf::UsesTcm(m) ? "codiff" : m) + ".pt");
     if (file.empty()) throw codiff::MakeError("--methods: no shipped weights for '", m, "'");
-    methods.emplace_back(m, std::make_unique<cp::Detector>(cp::Detector::Load(file)));
+    methods.emplace_back(m, std::make_unique<cp::Detector>(cf::LoadMethodWeights(file)));
     // M/ego and M/sender fuse as plain AttFuse does; M/observed switches to "observed".
-    if (cf::UsesTcm(m)) cf::SetTcmBase(*methods.back().network, "all");
+    if (cf::UsesTcm(m)) cf::SetTcmBase(methods.back().network.get(), "all");
   }
-  const cp::Detector detector = cp::Detector::Load(weights);
+  const cp::Detector detector = cf::LoadMethodWeights(weights);
   codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
   scenario.frames = frames;
   codiff::sim::EvaluationConfig eval = scenario.evaluation;
@@ -263,17 +263,16 @@ int main(int argc, char** argv) try {
             agents.Add({moved_map.impl()->features}, {0, 0, 0}, rsu, 0.0,
                        moved_map.impl()->observed);
             const torch::Tensor fused = cf::AttentionFusion(agents.levels()[0], true);
-            Score(
-                only_partner,
-                cp::detail::DecodeDetections(c, m.network->state().net->Heads(fused.unsqueeze(0))),
-                &m.observed);
+            Score(only_partner,
+                  cp::net::DecodeDetections(c, cp::net::Heads(*m.network, fused.unsqueeze(0))),
+                  &m.observed);
           } else {
-            cf::SetTcmBase(*m.network, "observed");
+            cf::SetTcmBase(m.network.get(), "observed");
             Score(only_partner,
                   cf::IntermediateFusion(*m.network, m.name, ego_placed,
                                          {{&moved_map, e.lidar, 0.0, rsu}}),
                   &m.observed);
-            cf::SetTcmBase(*m.network, "all");
+            cf::SetTcmBase(m.network.get(), "all");
           }
         }
       }

@@ -1,14 +1,15 @@
-#include "pipeline/detector/fusion_layers.h"
+#include "pipeline/fusion/fusion_layers.h"
 
 #include <cmath>
 #include <limits>
 #include <utility>
 #include <vector>
 
-#include "pipeline/tcm/tcm_layers.h"
+#include "pipeline/detector/network.h"
+#include "pipeline/fusion/intermediate.h"
 #include "sim/base/error.h"
 
-namespace codiff::pipeline::detail {
+namespace codiff::pipeline::fusion {
 
 namespace nn = torch::nn;
 namespace F = torch::nn::functional;
@@ -95,13 +96,6 @@ torch::Tensor V2VNetLayersImpl::forward(const torch::Tensor& maps, const torch::
     h = std::move(next);
   }
   return AddToEgo(maps, h[0], expand_);
-}
-
-bool IsFusionLayer(const std::string& key) {
-  for (const char* module : {kV2VNetModule, kV2XViTModule, tcm::kTcmModule}) {
-    if (key.rfind(std::string(module) + ".", 0) == 0) return true;
-  }
-  return false;
 }
 
 const std::vector<int>& V2XViTWindows() {
@@ -312,4 +306,43 @@ torch::Tensor V2XViTLayersImpl::forward(const torch::Tensor& maps, const torch::
   return AddToEgo(maps, tokens[0].permute({2, 0, 1}).unsqueeze(0), expand_);
 }
 
-}  // namespace codiff::pipeline::detail
+void AttachMethodLayers(Detector* detector) {
+  const DetectorConfig& config = detector->config();
+  net::PointPillarsNetImpl& network = net::Network(*detector);
+  const int channels = config.head_channels();
+  if (config.trained_for == kV2VNetModule) {
+    network.Attach(kV2VNetModule, V2VNetLayers(channels, kV2VNetHidden, kV2VNetRounds).ptr());
+  } else if (config.trained_for == kV2XViTModule) {
+    network.Attach(
+        kV2XViTModule,
+        V2XViTLayers(channels, kV2XViTWidth, kV2XViTLayers, kV2XViTHeads, V2XViTWindows()).ptr());
+  } else if (config.trained_for == tcm::kTrainedFor) {
+    network.Attach(tcm::kTcmModule, tcm::TcmLayers(channels, config.tcm).ptr());
+  }
+}
+
+Detector MakeMethodDetector(const DetectorConfig& config, std::uint64_t seed) {
+  Detector detector(config, seed);
+  AttachMethodLayers(&detector);
+  return detector;
+}
+
+Detector LoadMethodWeights(const std::string& path) {
+  return Detector::Load(path, AttachMethodLayers);
+}
+
+MethodLayers LayersOf(const Detector& detector) {
+  MethodLayers layers;
+  for (const auto& child : net::Network(detector).named_children()) {
+    if (child.key() == kV2VNetModule) {
+      layers.v2vnet = V2VNetLayers(std::dynamic_pointer_cast<V2VNetLayersImpl>(child.value()));
+    } else if (child.key() == kV2XViTModule) {
+      layers.v2xvit = V2XViTLayers(std::dynamic_pointer_cast<V2XViTLayersImpl>(child.value()));
+    } else if (child.key() == tcm::kTcmModule) {
+      layers.tcm = tcm::TcmLayers(std::dynamic_pointer_cast<tcm::TcmLayersImpl>(child.value()));
+    }
+  }
+  return layers;
+}
+
+}  // namespace codiff::pipeline::fusion

@@ -1,7 +1,10 @@
 #pragma once
-// The learnt layers of the feature-fusion methods that have any, as parts of the detector's
-// network (so that one weights file holds the encoder, the fusion and the heads, and the trainer's
-// optimiser sees them all). Internal to pipeline/detector and pipeline/fusion: it speaks torch.
+// The learnt layers of the feature-fusion methods that have any (V2VNet's, V2X-ViT's, the TCM's).
+// A method's weights file holds the detector's encoder and heads and these layers: they are
+// attached to the detector's network by name before the file is read (AttachMethodLayers), so
+// that one file loads, saves and is digested whole and the trainer's optimiser sees every layer,
+// while the detector itself knows nothing of fusion. Speaks torch: for pipeline/fusion, the TCM's
+// trainer and the benches.
 //
 // V2VNet (Wang et al., "V2VNet: Vehicle-to-Vehicle Communication for Joint Perception and
 // Prediction"), sized for a CPU: every agent's map, already warped into the ego's frame, is
@@ -41,7 +44,10 @@
 #include <string>
 #include <vector>
 
-namespace codiff::pipeline::detail {
+#include "pipeline/detector/detector.h"
+#include "pipeline/tcm/tcm_layers.h"
+
+namespace codiff::pipeline::fusion {
 
 /// A convolutional GRU cell (3×3 kernels): h' = (1 − z) h + z tanh(W [x, r h]).
 class ConvGruImpl : public torch::nn::Module {
@@ -146,12 +152,10 @@ class V2XViTLayersImpl : public torch::nn::Module {
 };
 TORCH_MODULE(V2XViTLayers);
 
-/// The names the network registers the learnt fusion layers under (their parameters are
-/// "v2vnet.*", "v2xvit.*").
+/// The names the layers are attached under (their parameters are "v2vnet.*", "v2xvit.*" and
+/// "tcm.*" in a weights file).
 inline constexpr const char* kV2VNetModule = "v2vnet";
 inline constexpr const char* kV2XViTModule = "v2xvit";
-/// Whether a parameter or buffer of the network belongs to a fusion method's layers.
-bool IsFusionLayer(const std::string& key);
 /// The settings of the learnt fusion layers (fixed: they are part of the architecture).
 inline constexpr int kV2VNetHidden = 32;
 inline constexpr int kV2VNetRounds = 2;
@@ -161,4 +165,18 @@ inline constexpr int kV2XViTHeads = 4;
 /// Window sides in cells of 2 head cells (1.6 m by default): 6.4 m and 19.2 m.
 const std::vector<int>& V2XViTWindows();
 
-}  // namespace codiff::pipeline::detail
+/// The learnt layers a detector's weights carry for their method: at most one is set (V2VNet's
+/// for weights trained for "v2vnet", V2X-ViT's for "v2xvit", the TCM's for "codiff"), all null
+/// for a single-agent detector and for the methods without layers (F-Cooper, AttFuse, ...).
+struct MethodLayers {
+  V2VNetLayers v2vnet{nullptr};
+  V2XViTLayers v2xvit{nullptr};
+  tcm::TcmLayers tcm{nullptr};
+};
+
+/// The layers attached to `detector` (null where none). They run forward passes for a const
+/// detector as its encoder does (torch's modules run through non-const handles); their settings
+/// change only through a non-const one (SetTcmSampling).
+MethodLayers LayersOf(const Detector& detector);
+
+}  // namespace codiff::pipeline::fusion
