@@ -46,6 +46,11 @@ class Checker {
   std::string file_;
 };
 
+// A run of a million ticks is a day of simulated traffic at SUMO's default step; a delay of a
+// minute is already longer than any message is worth keeping.
+constexpr int kMaxFrames = 1000000;
+constexpr double kMaxDelayMs = 60000.0;
+
 void ValidateNetwork(const Scenario& s, const Checker& check) {
   const NetworkConfig& n = s.network;
   check.OneOf(n.kind, {"grid", "spider", "random", "plain", "file"}, "network.kind");
@@ -54,17 +59,23 @@ void ValidateNetwork(const Scenario& s, const Checker& check) {
   check.Require(std::isfinite(n.rotation_deg) && std::abs(n.rotation_deg) <= 360,
                 "network.rotation_deg", "degrees in [-360, 360]");
   if (n.kind == "grid") {
-    check.Require(n.grid.x_number >= 2, "network.grid.x_number", "at least 2 junctions");
-    check.Require(n.grid.y_number >= 1, "network.grid.y_number", "at least 1 junction");
+    // netgenerate takes minutes and SUMO gigabytes for some 10 000 junctions: beyond a city
+    // district is not a scene the LiDAR can cover either.
+    check.Require(n.grid.x_number >= 2 && n.grid.x_number <= 100, "network.grid.x_number",
+                  "2..100 junctions");
+    check.Require(n.grid.y_number >= 1 && n.grid.y_number <= 100, "network.grid.y_number",
+                  "1..100 junctions");
     check.Require(n.grid.x_length >= 10, "network.grid.x_length", "a block length >= 10 m");
     check.Require(n.grid.y_length >= 10, "network.grid.y_length", "a block length >= 10 m");
     check.NonNegative(n.grid.attach_length, "network.grid.attach_length");
   } else if (n.kind == "spider") {
-    check.Require(n.spider.arms >= 3, "network.spider.arms", "at least 3 arms");
-    check.Require(n.spider.circles >= 1, "network.spider.circles", "at least 1 circle");
+    check.Require(n.spider.arms >= 3 && n.spider.arms <= 64, "network.spider.arms", "3..64 arms");
+    check.Require(n.spider.circles >= 1 && n.spider.circles <= 100, "network.spider.circles",
+                  "1..100 circles");
     check.Require(n.spider.space_radius >= 10, "network.spider.space_radius", "a radius >= 10 m");
   } else if (n.kind == "random") {
-    check.Require(n.random.iterations >= 1, "network.random.iterations", "at least 1 iteration");
+    check.Require(n.random.iterations >= 1 && n.random.iterations <= 10000,
+                  "network.random.iterations", "1..10000 iterations (one edge each)");
     check.Require(n.random.bidi_probability >= 0 && n.random.bidi_probability <= 1,
                   "network.random.bidi_probability", "a probability in [0, 1]");
     check.Require(n.random.min_distance >= 10, "network.random.min_distance", "a distance >= 10 m");
@@ -161,7 +172,8 @@ void ValidateChannel(const ChannelConfig& c, const std::string& file) {
   check.NonNegative(c.sigma_t, "channel.sigma_t");
   check.NonNegative(c.sigma_r, "channel.sigma_r");
   check.OneOf(c.delay, {"none", "fixed", "uniform", "binomial"}, "channel.delay");
-  check.NonNegative(c.delay_ms, "channel.delay_ms");
+  check.Require(std::isfinite(c.delay_ms) && c.delay_ms >= 0 && c.delay_ms <= kMaxDelayMs,
+                "channel.delay_ms", "0..60000 ms, got " + config::FormatDouble(c.delay_ms));
   check.Require(c.binomial_n >= 0 && c.binomial_n <= 100, "channel.binomial_n", "0..100 frames");
   check.Require(c.binomial_p >= 0 && c.binomial_p <= 1, "channel.binomial_p", "a probability");
   check.Require(c.loss >= 0 && c.loss <= 1, "channel.loss", "a probability in [0, 1]");
@@ -188,7 +200,7 @@ void Validate(const Scenario& s) {
   check.Require(!s.name.empty() && s.name.find_first_of("/\\ ") == std::string::npos, "name",
                 "a non-empty name without slashes or spaces");
   check.Require(s.random_seed >= 0, "random_seed", "a seed >= 0");
-  check.Require(s.frames >= 1, "frames", "at least 1 frame");
+  check.Require(s.frames >= 1 && s.frames <= kMaxFrames, "frames", "1..1000000 ticks");
   ValidateNetwork(s, check);
   ValidateDemand(s.demand, check);
   check.OneOf(s.sumo.backend, {"libsumo", "traci"}, "sumo.backend");

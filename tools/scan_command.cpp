@@ -82,9 +82,9 @@ void AddScanCommand(CLI::App* app) {
   auto flags = std::make_shared<ScanFlags>();
   CLI::App* cmd = app->add_subcommand("scan", "Cast one agent's LiDAR sweep at one tick");
   cmd->add_option("scenario", flags->scenario, "scenario YAML file")->required();
-  // --frame N runs N + 1 ticks: N must leave room for the + 1 in an int.
-  cmd->add_option("--frame", flags->frame, "tick after the warm-up")
-      ->check(IntInRange(0, std::numeric_limits<int>::max() - 1));
+  // --frame N runs N + 1 ticks, and a scenario runs at most 1 000 000 (its `frames`).
+  cmd->add_option("--frame", flags->frame, "tick after the warm-up (0..999999)")
+      ->check(IntInRange(0, 999999));
   cmd->add_option("--agent", flags->agent, "agent id (0 = ego, -1 = first RSU)");
   cmd->add_option("--sensor", flags->sensor, "sensor model for vehicles (overrides the scenario)")
       ->check(OneOf(lidar::SensorNames()));

@@ -111,5 +111,18 @@ TEST(Scenario, DeepNestingIsAClearErrorNamingTheFile) {
   EXPECT_EQ(s.name, many);
 }
 
+// Sizes that would run for hours or exhaust memory before anything could fail are refused up
+// front, naming the field (a probe's 1000 x 1000 grid ran netgenerate for an hour).
+TEST(Scenario, WhatCannotFinishIsRefusedNamingTheField) {
+  EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: grid, grid: {x_number: 1000, y_number: 1000}}\n"),
+            "s.yaml: 'network.grid.x_number': expected 2..100 junctions");
+  EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: random, random: {iterations: 1000000000}}\n"),
+            "s.yaml: 'network.random.iterations': expected 1..10000 iterations (one edge each)");
+  EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: grid}\nframes: 100000000\n"),
+            "s.yaml: 'frames': expected 1..1000000 ticks");
+  EXPECT_EQ(ErrorOf("name: t\nnetwork: {kind: grid}\nchannel: {delay: fixed, delay_ms: 1e12}\n"),
+            "s.yaml: 'channel.delay_ms': expected 0..60000 ms, got 1e+12");
+}
+
 }  // namespace
 }  // namespace codiff::sim

@@ -146,8 +146,9 @@ TEST(CodiffCli, BadFlagValuesNameTheFlagOnOneLine) {
   EXPECT_EQ(error_of({"scan", scenario, "--out", Temp("x.pcd"), "--sensor", "bogus"}),
             "codiff: error: --sensor: expected vlp16 | hdl32 | hdl64 | vls128 | os1-64 | os1-128 | "
             "generic, got 'bogus'\n");
-  EXPECT_EQ(error_of({"scan", scenario, "--out", Temp("x.pcd"), "--frame", "2147483647"}),
-            "codiff: error: --frame: expected an integer <= 2147483646, got 2147483647\n");
+  // A frame no scenario reaches (at most 1 000 000 ticks) would run for days before failing.
+  EXPECT_EQ(error_of({"scan", scenario, "--out", Temp("x.pcd"), "--frame", "100000000"}),
+            "codiff: error: --frame: expected an integer in 0..999999, got 100000000\n");
   // Every command's numeric and choice flags, through the same checks.
   EXPECT_EQ(error_of({"run", scenario, "--tau2", "-1"}),
             "codiff: error: --tau2: expected a number > 0, got -1\n");
