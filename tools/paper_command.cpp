@@ -184,77 +184,107 @@ std::string CellName(const std::string& method, const std::string& aligner) {
   return aligner == "-" ? method + " (ego only)" : method + " + " + aligner;
 }
 
+// The AP of `method + aligner` in `g` (null: no such group) at each noise level, as table cells;
+// returns the ones found, for paper.json.
+nlohmann::ordered_json NoiseCells(const SweepGroup* g, const std::vector<double>& noise_levels,
+                                  const std::string& method, const std::string& aligner,
+                                  std::ostream& md) {
+  nlohmann::ordered_json cells = nlohmann::ordered_json::array();
+  for (const double n : noise_levels) {
+    const CooperativeRow* r = g != nullptr ? FindRow(*g, method, aligner, n) : nullptr;
+    md << Ap(r) << " | ";
+    if (r != nullptr) cells.push_back({{"noise", n}, {"ap50", r->ap50}, {"ap70", r->ap70}});
+  }
+  return cells;
+}
+
+// MainTable's header: a column per noise level, the drop (with more than one level), the
+// standing and, with `versus_ego`, the difference to ego-only.
+void MainTableHeader(const std::vector<double>& noise, bool versus_ego, std::ostream& md) {
+  const bool drop_column = noise.size() > 1;
+  md << "| method | ";
+  for (const double n : noise) md << "σ " << n << " | ";
+  if (drop_column) md << "drop σ " << noise.front() << " → " << noise.back() << " | ";
+  md << "standing at σ " << noise.back() << " (AP@0.5; AP@0.7) |";
+  if (versus_ego) md << " − ego-only at σ " << noise.back() << " (AP@0.5; AP@0.7) |";
+  md << "\n|---|";
+  const std::size_t columns = noise.size() + (drop_column ? 2 : 1) + (versus_ego ? 1 : 0);
+  for (std::size_t i = 0; i < columns; ++i) md << "---|";
+  md << "\n";
+}
+
+// The change of `method + aligner`'s AP from the lowest noise level to the highest, or "–".
+std::string DropText(const SweepGroup& g, const std::string& method, const std::string& aligner,
+                     const std::vector<double>& noise) {
+  const CooperativeRow* first = FindRow(g, method, aligner, noise.front());
+  const CooperativeRow* end = FindRow(g, method, aligner, noise.back());
+  char drop[48] = "–";
+  if (first != nullptr && end != nullptr) {
+    std::snprintf(drop, sizeof(drop), "%+.3f / %+.3f", end->ap50 - first->ap50,
+                  end->ap70 - first->ap70);
+  }
+  return drop;
+}
+
+// Cell `key`'s standing against the other cells, at AP@0.5 and AP@0.7.
+void StandingText(const SweepGroup& g, const std::string& key, std::ostream& md) {
+  for (const pipeline::CooperativeStanding& s : g.report.standings) {
+    if (s.cell != key) continue;
+    md << pipeline::StandingVerdict(s.leads50, s.ap50) << " " << Interval(s.ap50) << "; "
+       << pipeline::StandingVerdict(s.leads70, s.ap70) << " " << Interval(s.ap70);
+  }
+}
+
+// Cell `key` minus ego-only at noise `last`, in the table and in the row of paper.json.
+void VersusEgoCell(const SweepGroup& g, const std::string& key, double last, std::ostream& md,
+                   nlohmann::ordered_json* row) {
+  char ego_key[64];
+  std::snprintf(ego_key, sizeof(ego_key), "none/- @ %g", last);
+  const pipeline::CooperativeComparison* ego = nullptr;
+  for (const pipeline::CooperativeComparison& c : g.report.comparisons) {
+    if (c.cell == key && c.baseline == ego_key) ego = &c;
+  }
+  // Ego-only itself has no comparison (the runner compares fusion cells): "–".
+  md << " "
+     << (ego == nullptr ? DifferenceCell(std::nullopt, std::nullopt)
+                        : DifferenceCell(ego->ap50, ego->ap70))
+     << " |";
+  if (ego != nullptr) {
+    (*row)["ap50_minus_ego_only"] = {ego->ap50.value, ego->ap50.low, ego->ap50.high};
+    (*row)["ap70_minus_ego_only"] = {ego->ap70.value, ego->ap70.low, ego->ap70.high};
+  }
+}
+
+// One row of MainTable, cell `method + a`.
+void MainTableRow(const SweepGroup& g, const std::vector<double>& noise, const std::string& method,
+                  const std::string& a, bool versus_ego, std::ostream& md,
+                  nlohmann::ordered_json* json) {
+  const double last = noise.back();
+  md << "| " << CellName(method, a) << " | ";
+  nlohmann::ordered_json cells = NoiseCells(&g, noise, method, a, md);
+  if (noise.size() > 1) md << DropText(g, method, a, noise) << " | ";
+  char key[96];
+  std::snprintf(key, sizeof(key), "%s/%s @ %g", method.c_str(), a.c_str(), last);
+  StandingText(g, key, md);
+  md << " |";
+  nlohmann::ordered_json row{
+      {"scenario", Stem(g.scenario)}, {"method", method}, {"aligner", a}, {"cells", cells}};
+  if (versus_ego) VersusEgoCell(g, key, last, md, &row);
+  md << "\n";
+  json->push_back(row);
+}
+
 // (a) and (j): method x aligner rows, a column per noise level, the drop and the standing at
 // the last; with `versus_ego`, each cell minus ego-only at the last noise level as well.
 void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream& md,
                nlohmann::ordered_json* json, bool versus_ego = false) {
-  const bool drop_column = sweep.base.cooperative.noise_levels.size() > 1;
-  md << "| method | ";
-  for (const double n : sweep.base.cooperative.noise_levels) md << "σ " << n << " | ";
-  if (drop_column)
-    md << "drop σ " << sweep.base.cooperative.noise_levels.front() << " → "
-       << sweep.base.cooperative.noise_levels.back() << " | ";
-  md << "standing at σ " << sweep.base.cooperative.noise_levels.back() << " (AP@0.5; AP@0.7) |";
-  if (versus_ego)
-    md << " − ego-only at σ " << sweep.base.cooperative.noise_levels.back()
-       << " (AP@0.5; AP@0.7) |";
-  md << "\n|---|";
-  for (std::size_t i = 0; i < sweep.base.cooperative.noise_levels.size() + (drop_column ? 2 : 1) +
-                                  (versus_ego ? 1 : 0);
-       ++i) {
-    md << "---|";
-  }
-  md << "\n";
-  const double last = sweep.base.cooperative.noise_levels.back();
-  char ego_key[64];
-  std::snprintf(ego_key, sizeof(ego_key), "none/- @ %g", last);
+  const std::vector<double>& noise = sweep.base.cooperative.noise_levels;
+  MainTableHeader(noise, versus_ego, md);
   for (const std::string& method : sweep.base.cooperative.methods) {
     for (const std::string& aligner : AlignerNames(sweep)) {
       const std::string a = method == "none" ? "-" : aligner;
       if (method == "none" && aligner != AlignerNames(sweep).front()) continue;
-      md << "| " << CellName(method, a) << " | ";
-      nlohmann::ordered_json cells = nlohmann::ordered_json::array();
-      for (const double n : sweep.base.cooperative.noise_levels) {
-        const CooperativeRow* r = FindRow(g, method, a, n);
-        md << Ap(r) << " | ";
-        if (r != nullptr) cells.push_back({{"noise", n}, {"ap50", r->ap50}, {"ap70", r->ap70}});
-      }
-      const CooperativeRow *first =
-                               FindRow(g, method, a, sweep.base.cooperative.noise_levels.front()),
-                           *end = FindRow(g, method, a, last);
-      char drop[48] = "–";
-      if (first != nullptr && end != nullptr) {
-        std::snprintf(drop, sizeof(drop), "%+.3f / %+.3f", end->ap50 - first->ap50,
-                      end->ap70 - first->ap70);
-      }
-      if (drop_column) md << drop << " | ";
-      char key[96];
-      std::snprintf(key, sizeof(key), "%s/%s @ %g", method.c_str(), a.c_str(), last);
-      for (const pipeline::CooperativeStanding& s : g.report.standings) {
-        if (s.cell != key) continue;
-        md << pipeline::StandingVerdict(s.leads50, s.ap50) << " " << Interval(s.ap50) << "; "
-           << pipeline::StandingVerdict(s.leads70, s.ap70) << " " << Interval(s.ap70);
-      }
-      md << " |";
-      nlohmann::ordered_json row{
-          {"scenario", Stem(g.scenario)}, {"method", method}, {"aligner", a}, {"cells", cells}};
-      if (versus_ego) {
-        const pipeline::CooperativeComparison* ego = nullptr;
-        for (const pipeline::CooperativeComparison& c : g.report.comparisons) {
-          if (c.cell == key && c.baseline == ego_key) ego = &c;
-        }
-        // Ego-only itself has no comparison (the runner compares fusion cells): "–".
-        md << " "
-           << (ego == nullptr ? DifferenceCell(std::nullopt, std::nullopt)
-                              : DifferenceCell(ego->ap50, ego->ap70))
-           << " |";
-        if (ego != nullptr) {
-          row["ap50_minus_ego_only"] = {ego->ap50.value, ego->ap50.low, ego->ap50.high};
-          row["ap70_minus_ego_only"] = {ego->ap70.value, ego->ap70.low, ego->ap70.high};
-        }
-      }
-      md << "\n";
-      json->push_back(row);
+      MainTableRow(g, noise, method, a, versus_ego, md, json);
     }
   }
 }
@@ -365,74 +395,99 @@ struct VariantColumns {
   bool fusion_ms = false;
   bool uncalibrated_row = false;  ///< first, the method without calibration (aligner none)
 };
+
+// What a variant table shows: `method + aligner` over the sweep's variants, with `extra` columns.
+struct VariantTableOf {
+  const pipeline::SweepConfig& sweep;
+  const std::string& method;
+  const std::string& aligner;
+  VariantColumns extra;
+};
+
+// A variant table's title and header, for `scenario`.
+void VariantTableHeader(const VariantTableOf& t, const std::string& scenario, std::ostream& md) {
+  const std::vector<double>& noise = t.sweep.base.cooperative.noise_levels;
+  md << "\n### " << Stem(scenario) << ": " << CellName(t.method, t.aligner) << "\n\n| variant | ";
+  for (const double n : noise) md << "σ " << n << " | ";
+  md << "− " << t.sweep.variants.front().name << " at σ " << noise.back() << " (AP@0.5; AP@0.7) | ";
+  if (t.extra.pose_error)
+    md << "pose error after calibration at σ " << noise.back() << " (m, °) | ";
+  if (t.extra.fusion_ms) md << "fusion ms per ego-frame | ";
+  md << "\n|---|";
+  const std::size_t columns =
+      noise.size() + 1 + (t.extra.pose_error ? 1 : 0) + (t.extra.fusion_ms ? 1 : 0);
+  for (std::size_t i = 0; i < columns; ++i) md << "---|";
+  md << "\n";
+}
+
+// A variant row's optional columns: late's calibrated pose error in `g` and `end`'s fusion time.
+void VariantExtraCells(const VariantTableOf& t, const SweepGroup* g, const std::string& row_aligner,
+                       const CooperativeRow* end, std::ostream& md) {
+  const double last = t.sweep.base.cooperative.noise_levels.back();
+  if (t.extra.pose_error) {
+    const CooperativeRow* late = g != nullptr ? FindRow(*g, "late", row_aligner, last) : nullptr;
+    char text[64] = "–";
+    if (late != nullptr) {
+      std::snprintf(text, sizeof(text), "%.3f, %.3f", late->median_after_m, late->median_after_deg);
+    }
+    md << text << " | ";
+  }
+  if (t.extra.fusion_ms) {
+    char text[32] = "–";
+    if (end != nullptr) std::snprintf(text, sizeof(text), "%.1f", end->fuse_ms);
+    md << text << " | ";
+  }
+}
+
+// One row of a variant table: variant `name` with `row_aligner`, in `g` (null: not run), against
+// the first variant with the table's aligner, in `base`; returns the row for paper.json.
+nlohmann::ordered_json VariantRow(const VariantTableOf& t, const std::string& scenario,
+                                  const SweepGroup* g, const SweepGroup* base,
+                                  const std::string& name, const std::string& row_aligner,
+                                  std::ostream& md) {
+  const double last = t.sweep.base.cooperative.noise_levels.back();
+  const bool reference = name == t.sweep.variants.front().name && row_aligner == t.aligner;
+  md << "| " << (row_aligner == t.aligner ? name : "no matching (aligner none)") << " | ";
+  nlohmann::ordered_json cells =
+      NoiseCells(g, t.sweep.base.cooperative.noise_levels, t.method, row_aligner, md);
+  std::optional<pipeline::ApInterval> d50, d70;
+  if (g != nullptr && base != nullptr && !reference) {
+    // Another variant's cell, or the first variant's without calibration.
+    const Cell key{t.method, row_aligner, last}, reference_key{t.method, t.aligner, last};
+    d50 = PairedDifference(*g, key, *base, reference_key, 0.5);
+    d70 = PairedDifference(*g, key, *base, reference_key, 0.7);
+  }
+  md << (reference ? std::string("(reference)") : DifferenceCell(d50, d70)) << " | ";
+  const CooperativeRow* end = g != nullptr ? FindRow(*g, t.method, row_aligner, last) : nullptr;
+  VariantExtraCells(t, g, row_aligner, end, md);
+  md << "\n";
+  nlohmann::ordered_json row{{"scenario", Stem(scenario)},
+                             {"variant", name},
+                             {"method", t.method},
+                             {"aligner", row_aligner},
+                             {"cells", cells}};
+  if (d50 && d70) {
+    row["ap50_minus_first"] = {d50->value, d50->low, d50->high};
+    row["ap70_minus_first"] = {d70->value, d70->low, d70->high};
+  }
+  if (end != nullptr) row["fuse_ms"] = end->fuse_ms;
+  return row;
+}
+
 void VariantTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
                   const std::string& method, const std::string& aligner, VariantColumns extra,
                   std::ostream& md, nlohmann::ordered_json* json) {
-  const double last = sweep.base.cooperative.noise_levels.back();
+  const VariantTableOf table{sweep, method, aligner, extra};
   const std::string& first = sweep.variants.front().name;
   for (const std::string& scenario : sweep.scenarios) {
     const SweepGroup* base = FindGroup(r, scenario, first);
-    md << "\n### " << Stem(scenario) << ": " << CellName(method, aligner) << "\n\n| variant | ";
-    for (const double n : sweep.base.cooperative.noise_levels) md << "σ " << n << " | ";
-    md << "− " << first << " at σ " << last << " (AP@0.5; AP@0.7) | ";
-    if (extra.pose_error) md << "pose error after calibration at σ " << last << " (m, °) | ";
-    if (extra.fusion_ms) md << "fusion ms per ego-frame | ";
-    md << "\n|---|";
-    const std::size_t columns = sweep.base.cooperative.noise_levels.size() + 1 +
-                                (extra.pose_error ? 1 : 0) + (extra.fusion_ms ? 1 : 0);
-    for (std::size_t i = 0; i < columns; ++i) md << "---|";
-    md << "\n";
+    VariantTableHeader(table, scenario, md);
     std::vector<std::pair<std::string, std::string>> rows;  // (variant, aligner)
     if (extra.uncalibrated_row) rows.emplace_back(first, "none");
     for (const pipeline::SweepVariant& v : sweep.variants) rows.emplace_back(v.name, aligner);
     for (const auto& [name, row_aligner] : rows) {
       const SweepGroup* g = FindGroup(r, scenario, name);
-      const bool reference = name == first && row_aligner == aligner;
-      md << "| " << (row_aligner == aligner ? name : "no matching (aligner none)") << " | ";
-      nlohmann::ordered_json cells = nlohmann::ordered_json::array();
-      for (const double n : sweep.base.cooperative.noise_levels) {
-        const CooperativeRow* row = g != nullptr ? FindRow(*g, method, row_aligner, n) : nullptr;
-        md << Ap(row) << " | ";
-        if (row != nullptr) {
-          cells.push_back({{"noise", n}, {"ap50", row->ap50}, {"ap70", row->ap70}});
-        }
-      }
-      std::optional<pipeline::ApInterval> d50, d70;
-      if (g != nullptr && base != nullptr && !reference) {
-        // Another variant's cell, or the first variant's without calibration.
-        const Cell key{method, row_aligner, last}, reference_key{method, aligner, last};
-        d50 = PairedDifference(*g, key, *base, reference_key, 0.5);
-        d70 = PairedDifference(*g, key, *base, reference_key, 0.7);
-      }
-      md << (reference ? std::string("(reference)") : DifferenceCell(d50, d70)) << " | ";
-      const CooperativeRow* end = g != nullptr ? FindRow(*g, method, row_aligner, last) : nullptr;
-      if (extra.pose_error) {
-        const CooperativeRow* late =
-            g != nullptr ? FindRow(*g, "late", row_aligner, last) : nullptr;
-        char text[64] = "–";
-        if (late != nullptr) {
-          std::snprintf(text, sizeof(text), "%.3f, %.3f", late->median_after_m,
-                        late->median_after_deg);
-        }
-        md << text << " | ";
-      }
-      if (extra.fusion_ms) {
-        char text[32] = "–";
-        if (end != nullptr) std::snprintf(text, sizeof(text), "%.1f", end->fuse_ms);
-        md << text << " | ";
-      }
-      md << "\n";
-      nlohmann::ordered_json row{{"scenario", Stem(scenario)},
-                                 {"variant", name},
-                                 {"method", method},
-                                 {"aligner", row_aligner},
-                                 {"cells", cells}};
-      if (d50 && d70) {
-        row["ap50_minus_first"] = {d50->value, d50->low, d50->high};
-        row["ap70_minus_first"] = {d70->value, d70->low, d70->high};
-      }
-      if (end != nullptr) row["fuse_ms"] = end->fuse_ms;
-      json->push_back(row);
+      json->push_back(VariantRow(table, scenario, g, base, name, row_aligner, md));
     }
   }
 }
@@ -545,29 +600,9 @@ void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sw
 using Sections = void (*)(const Study&, const pipeline::SweepResult&, const std::string& out_dir,
                           std::ostream& md, nlohmann::ordered_json* json);
 
-void MainSections(const Study& main, const pipeline::SweepResult& mr, const std::string&,
-                  std::ostream& md, nlohmann::ordered_json* json) {
-  nlohmann::ordered_json main_json = nlohmann::ordered_json::array(),
-                         ablation_json = nlohmann::ordered_json::array();
-  md << "\n## (a) Main table: σ " << main.sweep.base.cooperative.noise_levels.front() << "–"
-     << main.sweep.base.cooperative.noise_levels.back() << " with 100 ms delay\n";
-  for (const SweepGroup& g : mr.groups) {
-    md << "\n### " << Stem(g.scenario) << "\n\n";
-    MainTable(g, main.sweep, md, &main_json);
-  }
-  md << "\n## (c) PCM × TCM at σ " << main.sweep.base.cooperative.noise_levels.back()
-     << " with 100 ms delay (codiff and codiff-base share weights; the aligner axis turns PCM "
-        "on and off)\n";
-  for (const SweepGroup& g : mr.groups) {
-    md << "\n### " << Stem(g.scenario) << "\n\n";
-    Ablation(g, main.sweep.base.cooperative.noise_levels.back(), md, &ablation_json);
-  }
-  md << "\n## Relative-pose error of the senders, median before → after calibration (what "
-        "only a simulator can measure)\n";
-  for (const SweepGroup& g : mr.groups) {
-    md << "\n### " << Stem(g.scenario) << "\n\n";
-    PoseErrors(g, main.sweep, md);
-  }
+// The main study's AP by distance and by occlusion from the ego at its highest noise.
+void MainBucketSections(const Study& main, const pipeline::SweepResult& mr, std::ostream& md,
+                        nlohmann::ordered_json* json) {
   struct BucketSection {
     const char* key;
     std::string title;
@@ -597,6 +632,32 @@ void MainSections(const Study& main, const pipeline::SweepResult& mr, const std:
     }
     (*json)[section.key] = rows;
   }
+}
+
+void MainSections(const Study& main, const pipeline::SweepResult& mr, const std::string&,
+                  std::ostream& md, nlohmann::ordered_json* json) {
+  nlohmann::ordered_json main_json = nlohmann::ordered_json::array(),
+                         ablation_json = nlohmann::ordered_json::array();
+  md << "\n## (a) Main table: σ " << main.sweep.base.cooperative.noise_levels.front() << "–"
+     << main.sweep.base.cooperative.noise_levels.back() << " with 100 ms delay\n";
+  for (const SweepGroup& g : mr.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    MainTable(g, main.sweep, md, &main_json);
+  }
+  md << "\n## (c) PCM × TCM at σ " << main.sweep.base.cooperative.noise_levels.back()
+     << " with 100 ms delay (codiff and codiff-base share weights; the aligner axis turns PCM "
+        "on and off)\n";
+  for (const SweepGroup& g : mr.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    Ablation(g, main.sweep.base.cooperative.noise_levels.back(), md, &ablation_json);
+  }
+  md << "\n## Relative-pose error of the senders, median before → after calibration (what "
+        "only a simulator can measure)\n";
+  for (const SweepGroup& g : mr.groups) {
+    md << "\n### " << Stem(g.scenario) << "\n\n";
+    PoseErrors(g, main.sweep, md);
+  }
+  MainBucketSections(main, mr, md, json);
   md << "\n## (i) Cost per ego-frame and message size (this machine)\n";
   if (!mr.groups.empty()) {
     md << "\n"
@@ -656,73 +717,74 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
   (*json)["delay"] = delay_json;
 }
 
-// The link study: a row per method, a column per bandwidth (AP and the fused messages' mean age
-// on arrival), and the narrowest link against the unlimited one, paired on the same frames.
-void LinkSections(const Study& study, const pipeline::SweepResult& r, const std::string& out_dir,
-                  std::ostream& md, nlohmann::ordered_json* json) {
-  const pipeline::SweepConfig& sweep = study.sweep;
+// The aligner the link study's tables use for `method`: the sweep's first ("-": ego-only).
+std::string LinkAligner(const pipeline::SweepConfig& sweep, const std::string& method) {
+  return method == "none" ? "-" : AlignerNames(sweep)[0];
+}
+
+// A link table's cells of `method + aligner`, one per bandwidth: AP and, for a fusion method, the
+// fused messages' mean age and count per frame.
+nlohmann::ordered_json LinkCells(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
+                                 const std::string& scenario, const std::string& method,
+                                 const std::string& aligner, std::ostream& md) {
   const double noise = sweep.base.cooperative.noise_levels[0];
-  const std::string& first = sweep.variants.front().name;
-  const std::string& last = sweep.variants.back().name;
-  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
-  md << "\n## AP@0.5 / AP@0.7 against the link's bandwidth (not in the paper): σ " << noise << ", "
-     << sweep.delays_ms[0]
-     << " ms delay, then each message's size over the bandwidth on the air, one message at a "
-        "time per link; (ms, n): the fused messages' mean age on arrival and how many the ego "
-        "fused per frame\n";
-  for (const std::string& scenario : sweep.scenarios) {
-    const SweepGroup* base = FindGroup(r, scenario, first);
-    md << "\n### " << Stem(scenario) << "\n\n| method | Mbit per message | ";
-    for (const pipeline::SweepVariant& v : sweep.variants) md << v.name << " | ";
-    md << last << " − " << first << " (AP@0.5; AP@0.7) |\n|---|---|";
-    for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
-    md << "\n";
-    for (const std::string& method : sweep.base.cooperative.methods) {
-      const std::string aligner = method == "none" ? "-" : AlignerNames(sweep)[0];
-      const CooperativeRow* reference = base ? FindRow(*base, method, aligner, noise) : nullptr;
-      char size[32] = "–";
-      if (reference != nullptr && method != "none") {
-        std::snprintf(size, sizeof(size), "%.3f", reference->mbit_per_message);
-      }
-      md << "| " << CellName(method, aligner) << " | " << size << " | ";
-      nlohmann::ordered_json cells = nlohmann::ordered_json::array();
-      for (const pipeline::SweepVariant& v : sweep.variants) {
-        const SweepGroup* g = FindGroup(r, scenario, v.name);
-        const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
-        md << Ap(row);
-        if (row != nullptr && method != "none") {
-          char age[48];
-          std::snprintf(age, sizeof(age), " (%.0f ms, %.2f)", row->age_ms, row->messages_per_frame);
-          md << age;
-        }
-        md << " | ";
-        if (row != nullptr) {
-          cells.push_back({{"variant", v.name},
-                           {"link_mbps", v.spec.link_mbps.value_or(-1)},
-                           {"ap50", row->ap50},
-                           {"ap70", row->ap70},
-                           {"age_ms", row->age_ms},
-                           {"messages_per_frame", row->messages_per_frame},
-                           {"mbit_per_message", row->mbit_per_message}});
-        }
-      }
-      const SweepGroup* narrow = FindGroup(r, scenario, last);
-      std::optional<pipeline::ApInterval> d50, d70;
-      if (base != nullptr && narrow != nullptr) {
-        const Cell key{method, aligner, noise};
-        d50 = PairedDifference(*narrow, key, *base, key, 0.5);
-        d70 = PairedDifference(*narrow, key, *base, key, 0.7);
-      }
-      md << DifferenceCell(d50, d70) << " |\n";
-      rows.push_back({{"scenario", Stem(scenario)},
-                      {"method", method},
-                      {"aligner", aligner},
-                      {"noise", noise},
-                      {"cells", cells}});
+  nlohmann::ordered_json cells = nlohmann::ordered_json::array();
+  for (const pipeline::SweepVariant& v : sweep.variants) {
+    const SweepGroup* g = FindGroup(r, scenario, v.name);
+    const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
+    md << Ap(row);
+    if (row != nullptr && method != "none") {
+      char age[48];
+      std::snprintf(age, sizeof(age), " (%.0f ms, %.2f)", row->age_ms, row->messages_per_frame);
+      md << age;
+    }
+    md << " | ";
+    if (row != nullptr) {
+      cells.push_back({{"variant", v.name},
+                       {"link_mbps", v.spec.link_mbps.value_or(-1)},
+                       {"ap50", row->ap50},
+                       {"ap70", row->ap70},
+                       {"age_ms", row->age_ms},
+                       {"messages_per_frame", row->messages_per_frame},
+                       {"mbit_per_message", row->mbit_per_message}});
     }
   }
-  (*json)["link"] = rows;
-  // Per scenario, AP@0.5 against log10 of the bandwidth, the unlimited link drawn at 10 Gbit/s.
+  return cells;
+}
+
+// A link table's row of `method`: its message size, its cells and the narrowest link against the
+// unlimited one (`base`, the first variant's group); returns the row for paper.json.
+nlohmann::ordered_json LinkRow(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
+                               const std::string& scenario, const SweepGroup* base,
+                               const std::string& method, std::ostream& md) {
+  const double noise = sweep.base.cooperative.noise_levels[0];
+  const std::string aligner = LinkAligner(sweep, method);
+  const CooperativeRow* reference = base ? FindRow(*base, method, aligner, noise) : nullptr;
+  char size[32] = "–";
+  if (reference != nullptr && method != "none") {
+    std::snprintf(size, sizeof(size), "%.3f", reference->mbit_per_message);
+  }
+  md << "| " << CellName(method, aligner) << " | " << size << " | ";
+  nlohmann::ordered_json cells = LinkCells(r, sweep, scenario, method, aligner, md);
+  const SweepGroup* narrow = FindGroup(r, scenario, sweep.variants.back().name);
+  std::optional<pipeline::ApInterval> d50, d70;
+  if (base != nullptr && narrow != nullptr) {
+    const Cell key{method, aligner, noise};
+    d50 = PairedDifference(*narrow, key, *base, key, 0.5);
+    d70 = PairedDifference(*narrow, key, *base, key, 0.7);
+  }
+  md << DifferenceCell(d50, d70) << " |\n";
+  return {{"scenario", Stem(scenario)},
+          {"method", method},
+          {"aligner", aligner},
+          {"noise", noise},
+          {"cells", cells}};
+}
+
+// Per scenario, AP@0.5 against log10 of the bandwidth, the unlimited link drawn at 10 Gbit/s.
+void LinkPlots(const pipeline::SweepResult& r, const pipeline::SweepConfig& sweep,
+               const std::string& out_dir, std::ostream& md) {
+  const double noise = sweep.base.cooperative.noise_levels[0];
   std::vector<std::pair<double, std::string>> xs;  // (x, variant), ascending
   for (const pipeline::SweepVariant& v : sweep.variants) {
     xs.emplace_back(std::log10(v.spec.link_mbps.value_or(0) > 0 ? *v.spec.link_mbps : 1e4), v.name);
@@ -734,7 +796,7 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
     std::vector<pipeline::PlotSeries> series;
     bool plotted = false;
     for (const std::string& method : sweep.base.cooperative.methods) {
-      const std::string aligner = method == "none" ? "-" : AlignerNames(sweep)[0];
+      const std::string aligner = LinkAligner(sweep, method);
       pipeline::PlotSeries line{CellName(method, aligner), {}};
       for (const auto& [at, name] : xs) {
         const SweepGroup* g = FindGroup(r, scenario, name);
@@ -752,6 +814,34 @@ void LinkSections(const Study& study, const pipeline::SweepResult& r, const std:
                                x, series);
     md << "\n![AP@0.5 against the link's bandwidth, " << Stem(scenario) << "](" << png << ")\n";
   }
+}
+
+// The link study: a row per method, a column per bandwidth (AP and the fused messages' mean age
+// on arrival), and the narrowest link against the unlimited one, paired on the same frames.
+void LinkSections(const Study& study, const pipeline::SweepResult& r, const std::string& out_dir,
+                  std::ostream& md, nlohmann::ordered_json* json) {
+  const pipeline::SweepConfig& sweep = study.sweep;
+  const std::string& first = sweep.variants.front().name;
+  const std::string& last = sweep.variants.back().name;
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  md << "\n## AP@0.5 / AP@0.7 against the link's bandwidth (not in the paper): σ "
+     << sweep.base.cooperative.noise_levels[0] << ", " << sweep.delays_ms[0]
+     << " ms delay, then each message's size over the bandwidth on the air, one message at a "
+        "time per link; (ms, n): the fused messages' mean age on arrival and how many the ego "
+        "fused per frame\n";
+  for (const std::string& scenario : sweep.scenarios) {
+    const SweepGroup* base = FindGroup(r, scenario, first);
+    md << "\n### " << Stem(scenario) << "\n\n| method | Mbit per message | ";
+    for (const pipeline::SweepVariant& v : sweep.variants) md << v.name << " | ";
+    md << last << " − " << first << " (AP@0.5; AP@0.7) |\n|---|---|";
+    for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
+    md << "\n";
+    for (const std::string& method : sweep.base.cooperative.methods) {
+      rows.push_back(LinkRow(r, sweep, scenario, base, method, md));
+    }
+  }
+  (*json)["link"] = rows;
+  LinkPlots(r, sweep, out_dir, md);
 }
 
 // (j) Extreme noise.
@@ -860,80 +950,105 @@ Sections SectionsOf(const std::string& id) {
   return writers.at(id);
 }
 
-void RunPaper(const PaperFlags& flags) {
-  const Stopwatch watch;
+// Each study --studies names (every one without), each sweep checked before any job runs.
+std::vector<Study> ChosenStudies(const PaperFlags& flags) {
   std::vector<Study> studies;
   for (Study& s : Studies(flags)) {
     if (flags.studies.empty() || std::count(flags.studies.begin(), flags.studies.end(), s.id) > 0) {
       studies.push_back(std::move(s));
     }
   }
-  // Every sweep checked before any job runs.
   for (const Study& s : studies) {
     pipeline::ValidateSweep(s.sweep, "paper study " + s.id);
   }
+  return studies;
+}
+
+// paper.md's title and the command, seeds, episodes and families it was made with; the same
+// settings in paper.json.
+void PaperHeader(const PaperFlags& flags, const pipeline::SweepConfig& first, std::ostream& md,
+                 nlohmann::ordered_json* json) {
+  (*json)["quick"] = flags.quick;
+  (*json)["seeds"] = first.seeds;
+  (*json)["frames"] = first.base.frames.value_or(0);
+  (*json)["scan_every"] = first.base.scan_every;
+  md << "# CoDiff's study on the testbed" << (flags.quick ? " (quick)" : "") << "\n\n"
+     << "`codiff paper --out " << flags.out << (flags.quick ? " --quick" : "");
+  if (!flags.studies.empty()) {
+    md << " --studies ";
+    for (std::size_t i = 0; i < flags.studies.size(); ++i) {
+      md << (i ? "," : "") << flags.studies[i];
+    }
+  }
+  md << "`: seeds";
+  for (const std::int64_t s : first.seeds) md << " " << s;
+  md << ", " << first.base.frames.value_or(0) << " ticks per episode, every "
+     << first.base.scan_every
+     << "th evaluated; AP@0.5 / AP@0.7 (BEV IoU, VOC all-point, global sorting) pooled over the "
+        "seeds' episodes; differences paired on the same frames with episode-bootstrap 95 % "
+        "intervals ('tied first' and 'tie' when the interval holds 0). Noise σ: σt (m) = σr "
+        "(°), Gaussian per agent and frame.\n\nScenario families standing in for the paper's "
+        "datasets:\n";
+  for (const Family& f : kFamilies) md << "- `" << f.scenario << "`: " << f.stands_for << "\n";
+}
+
+// The failed jobs and the time the jobs took, in paper.md and paper.json; returns how many jobs
+// have no result.
+int PaperFooter(const std::vector<Study>& studies,
+                const std::map<std::string, pipeline::SweepResult>& results, const Stopwatch& watch,
+                const MpiSession& mpi, std::ostream& md, nlohmann::ordered_json* json) {
+  int jobs = 0, incomplete = 0;
+  double job_seconds = 0;
+  for (const Study& s : studies) {
+    const pipeline::SweepResult& r = results.at(s.id);
+    jobs += static_cast<int>(pipeline::ExpandJobs(s.sweep).size());
+    job_seconds += r.job_seconds;
+    incomplete += static_cast<int>(r.failed.size() + r.missing.size());
+    for (const auto& [job, error] : r.failed) {
+      md << "\n- job " << s.id << "/" << job.name << " failed: " << error;
+    }
+  }
+  char footer[160];
+  std::snprintf(
+      footer, sizeof(footer), "\n%d jobs, %.0f s of job time (this run: %.0f s wall, %d rank%s)\n",
+      jobs, job_seconds, watch.Milliseconds() / 1000.0, mpi.ranks(), mpi.ranks() == 1 ? "" : "s");
+  md << footer;
+  (*json)["jobs"] = jobs;
+  (*json)["job_seconds"] = job_seconds;
+  (*json)["studies"] = nlohmann::ordered_json::object();
+  for (const Study& s : studies) (*json)["studies"][s.id] = s.id + "/sweep.json";
+  return incomplete;
+}
+
+// Writes and prints paper.md and paper.json; returns how many jobs have no result.
+int WritePaper(const PaperFlags& flags, const std::vector<Study>& studies,
+               const std::map<std::string, pipeline::SweepResult>& results, const Stopwatch& watch,
+               const MpiSession& mpi) {
+  std::ostringstream md;
+  nlohmann::ordered_json json;
+  PaperHeader(flags, studies.front().sweep, md, &json);
+  for (const Study& s : studies) SectionsOf(s.id)(s, results.at(s.id), flags.out, md, &json);
+  md << "\nSampler × steps × t_start for earlier weights, and the recipes of the ablations' "
+        "TCMs, are in docs/tcm.md.\n";
+  const int incomplete = PaperFooter(studies, results, watch, mpi, md, &json);
+  WriteFileAtomically(flags.out + "/paper.md", md.str());
+  WriteFileAtomically(flags.out + "/paper.json", json.dump(1) + "\n");
+  std::printf("%s", md.str().c_str());
+  std::printf("wrote %s/paper.md, paper.json%s\n", flags.out.c_str(),
+              fs::exists(flags.out + "/delay.png") ? ", delay.png" : "");
+  return incomplete;
+}
+
+void RunPaper(const PaperFlags& flags) {
+  const Stopwatch watch;
+  const std::vector<Study> studies = ChosenStudies(flags);
   const MpiSession mpi;
   std::map<std::string, pipeline::SweepResult> results;
   for (const Study& s : studies) {
     results[s.id] = RunSweepJobs(s.sweep, flags.out + "/" + s.id, mpi, "paper " + s.id);
   }
   int incomplete = 0;
-  if (mpi.rank() == 0) {
-    std::ostringstream md;
-    nlohmann::ordered_json json;
-    const pipeline::SweepConfig& first = studies.front().sweep;
-    json["quick"] = flags.quick;
-    json["seeds"] = first.seeds;
-    json["frames"] = first.base.frames.value_or(0);
-    json["scan_every"] = first.base.scan_every;
-    md << "# CoDiff's study on the testbed" << (flags.quick ? " (quick)" : "") << "\n\n"
-       << "`codiff paper --out " << flags.out << (flags.quick ? " --quick" : "");
-    if (!flags.studies.empty()) {
-      md << " --studies ";
-      for (std::size_t i = 0; i < flags.studies.size(); ++i) {
-        md << (i ? "," : "") << flags.studies[i];
-      }
-    }
-    md << "`: seeds";
-    for (const std::int64_t s : first.seeds) md << " " << s;
-    md << ", " << first.base.frames.value_or(0) << " ticks per episode, every "
-       << first.base.scan_every
-       << "th evaluated; AP@0.5 / AP@0.7 (BEV IoU, VOC all-point, global sorting) pooled over the "
-          "seeds' episodes; differences paired on the same frames with episode-bootstrap 95 % "
-          "intervals ('tied first' and 'tie' when the interval holds 0). Noise σ: σt (m) = σr "
-          "(°), Gaussian per agent and frame.\n\nScenario families standing in for the paper's "
-          "datasets:\n";
-    for (const Family& f : kFamilies) md << "- `" << f.scenario << "`: " << f.stands_for << "\n";
-    for (const Study& s : studies) SectionsOf(s.id)(s, results.at(s.id), flags.out, md, &json);
-    md << "\nSampler × steps × t_start for earlier weights, and the recipes of the ablations' "
-          "TCMs, are in docs/tcm.md.\n";
-    int jobs = 0;
-    double job_seconds = 0;
-    for (const Study& s : studies) {
-      const pipeline::SweepResult& r = results.at(s.id);
-      jobs += static_cast<int>(pipeline::ExpandJobs(s.sweep).size());
-      job_seconds += r.job_seconds;
-      incomplete += static_cast<int>(r.failed.size() + r.missing.size());
-      for (const auto& [job, error] : r.failed) {
-        md << "\n- job " << s.id << "/" << job.name << " failed: " << error;
-      }
-    }
-    char footer[160];
-    std::snprintf(footer, sizeof(footer),
-                  "\n%d jobs, %.0f s of job time (this run: %.0f s wall, %d rank%s)\n", jobs,
-                  job_seconds, watch.Milliseconds() / 1000.0, mpi.ranks(),
-                  mpi.ranks() == 1 ? "" : "s");
-    md << footer;
-    json["jobs"] = jobs;
-    json["job_seconds"] = job_seconds;
-    json["studies"] = nlohmann::ordered_json::object();
-    for (const Study& s : studies) json["studies"][s.id] = s.id + "/sweep.json";
-    WriteFileAtomically(flags.out + "/paper.md", md.str());
-    WriteFileAtomically(flags.out + "/paper.json", json.dump(1) + "\n");
-    std::printf("%s", md.str().c_str());
-    std::printf("wrote %s/paper.md, paper.json%s\n", flags.out.c_str(),
-                fs::exists(flags.out + "/delay.png") ? ", delay.png" : "");
-  }
+  if (mpi.rank() == 0) incomplete = WritePaper(flags, studies, results, watch, mpi);
   incomplete = mpi.Broadcast(incomplete);
   if (incomplete > 0 && mpi.rank() == 0) {
     throw MakeError("paper: ", incomplete, " jobs have no result (listed in ", flags.out,
