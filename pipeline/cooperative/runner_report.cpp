@@ -323,80 +323,87 @@ std::string BucketTable(const std::vector<CooperativeRow>& rows) {
   return out.str();
 }
 
-}  // namespace
-
-std::string CooperativeReport::Table() const {
-  std::ostringstream out;
-  out << source << ", " << frames << " frames\n";
+// The main table's header line.
+std::string RowsHeader() {
   char line[240];
   std::snprintf(line, sizeof(line),
                 "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
                 "method", "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
                 "pose err deg b->a", "fallbk", "cal ms", "rejH", "rejA", "fuse ms", "Mbit/msg",
                 "age ms");
-  out << line;
-  for (const CooperativeRow& r : rows) {
-    char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-", rej_h[16] = "-",
-         rej_a[16] = "-", fuse[16] = "-", mbit[16] = "-", age[16] = "-";
-    if (r.method != "none") {
-      const DefenceStats& d = r.defence;
-      std::snprintf(pose_m, sizeof(pose_m), "%.3f -> %.3f", r.median_before_m, r.median_after_m);
-      std::snprintf(pose_deg, sizeof(pose_deg), "%.3f -> %.3f", r.median_before_deg,
-                    r.median_after_deg);
-      std::snprintf(fall, sizeof(fall), "%.2f", r.fallback_rate);
-      std::snprintf(ms, sizeof(ms), "%.2f", r.calibrate_ms);
-      std::snprintf(fuse, sizeof(fuse), "%.1f", r.fuse_ms);
-      std::snprintf(mbit, sizeof(mbit), "%.3f", r.mbit_per_message);
-      std::snprintf(age, sizeof(age), "%.0f", r.age_ms);
-      if (d.honest)
-        std::snprintf(rej_h, sizeof(rej_h), "%.3f", Fraction(d.honest_rejected, d.honest));
-      if (d.attacked) {
-        std::snprintf(rej_a, sizeof(rej_a), "%.3f", Fraction(d.attacked_rejected, d.attacked));
-      }
+  return line;
+}
+
+// A cell's line of the main table: AP, then, for a fusion method, what it received and cost.
+std::string RowLine(const CooperativeRow& r) {
+  char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-", rej_h[16] = "-",
+       rej_a[16] = "-", fuse[16] = "-", mbit[16] = "-", age[16] = "-";
+  if (r.method != "none") {
+    const DefenceStats& d = r.defence;
+    std::snprintf(pose_m, sizeof(pose_m), "%.3f -> %.3f", r.median_before_m, r.median_after_m);
+    std::snprintf(pose_deg, sizeof(pose_deg), "%.3f -> %.3f", r.median_before_deg,
+                  r.median_after_deg);
+    std::snprintf(fall, sizeof(fall), "%.2f", r.fallback_rate);
+    std::snprintf(ms, sizeof(ms), "%.2f", r.calibrate_ms);
+    std::snprintf(fuse, sizeof(fuse), "%.1f", r.fuse_ms);
+    std::snprintf(mbit, sizeof(mbit), "%.3f", r.mbit_per_message);
+    std::snprintf(age, sizeof(age), "%.0f", r.age_ms);
+    if (d.honest)
+      std::snprintf(rej_h, sizeof(rej_h), "%.3f", Fraction(d.honest_rejected, d.honest));
+    if (d.attacked) {
+      std::snprintf(rej_a, sizeof(rej_a), "%.3f", Fraction(d.attacked_rejected, d.attacked));
     }
-    std::snprintf(
-        line, sizeof(line),
-        "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
-        r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
-        static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a, fuse,
-        mbit, age);
+  }
+  char line[240];
+  std::snprintf(
+      line, sizeof(line),
+      "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
+      r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
+      static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a, fuse, mbit,
+      age);
+  return line;
+}
+
+// Each cell's AP with its episode-bootstrap intervals, then the comparisons and the standings.
+std::string IntervalLines(const CooperativeReport& report) {
+  std::ostringstream out;
+  char line[240];
+  out << "AP over " << report.episodes
+      << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
+         "('better' / 'worse' only when the interval excludes 0):\n";
+  for (const CooperativeRow& r : report.rows) {
+    std::snprintf(line, sizeof(line),
+                  "  %-7s %-8s %5.2f  AP@0.5 %.3f [%.3f, %.3f]  AP@0.7 %.3f [%.3f, %.3f]\n",
+                  r.method.c_str(), r.aligner.c_str(), r.noise, r.ap50, r.ap50_interval.low,
+                  r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
     out << line;
   }
-  out << BucketTable(rows);
-  if (episodes >= 2) {
-    out << "AP over " << episodes
-        << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
-           "('better' / 'worse' only when the interval excludes 0):\n";
-    for (const CooperativeRow& r : rows) {
-      std::snprintf(line, sizeof(line),
-                    "  %-7s %-8s %5.2f  AP@0.5 %.3f [%.3f, %.3f]  AP@0.7 %.3f [%.3f, %.3f]\n",
-                    r.method.c_str(), r.aligner.c_str(), r.noise, r.ap50, r.ap50_interval.low,
-                    r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
-      out << line;
-    }
-    for (const CooperativeComparison& c : comparisons) {
-      std::snprintf(line, sizeof(line), "  %-18s - %-18s AP@0.5 %-23s %-6s  AP@0.7 %-23s %s\n",
-                    c.cell.c_str(), c.baseline.c_str(), FormatDifference(c.ap50).c_str(),
-                    DifferenceVerdict(c.ap50), FormatDifference(c.ap70).c_str(),
-                    DifferenceVerdict(c.ap70));
-      out << line;
-    }
-    if (!standings.empty()) {
-      out << "Standing of each cell at its noise level: its AP minus the leader's (the leader's: "
-             "minus the runner-up's):\n";
-    }
-    for (const CooperativeStanding& s : standings) {
-      std::snprintf(line, sizeof(line),
-                    "  %-22s AP@0.5 %-23s vs %-18s %-10s  AP@0.7 %-23s vs %-18s %s\n",
-                    s.cell.c_str(), FormatDifference(s.ap50).c_str(), s.rival50.c_str(),
-                    StandingVerdict(s.leads50, s.ap50), FormatDifference(s.ap70).c_str(),
-                    s.rival70.c_str(), StandingVerdict(s.leads70, s.ap70));
-      out << line;
-    }
+  for (const CooperativeComparison& c : report.comparisons) {
+    std::snprintf(line, sizeof(line), "  %-18s - %-18s AP@0.5 %-23s %-6s  AP@0.7 %-23s %s\n",
+                  c.cell.c_str(), c.baseline.c_str(), FormatDifference(c.ap50).c_str(),
+                  DifferenceVerdict(c.ap50), FormatDifference(c.ap70).c_str(),
+                  DifferenceVerdict(c.ap70));
+    out << line;
   }
-  // Fallbacks and refusals are the same for the methods that received the same messages (all of
-  // them without a link model): one line per (aligner, noise) and group, naming the methods
-  // where an (aligner, noise) has more than one group.
+  if (!report.standings.empty()) {
+    out << "Standing of each cell at its noise level: its AP minus the leader's (the leader's: "
+           "minus the runner-up's):\n";
+  }
+  for (const CooperativeStanding& s : report.standings) {
+    std::snprintf(line, sizeof(line),
+                  "  %-22s AP@0.5 %-23s vs %-18s %-10s  AP@0.7 %-23s vs %-18s %s\n", s.cell.c_str(),
+                  FormatDifference(s.ap50).c_str(), s.rival50.c_str(),
+                  StandingVerdict(s.leads50, s.ap50), FormatDifference(s.ap70).c_str(),
+                  s.rival70.c_str(), StandingVerdict(s.leads70, s.ap70));
+    out << line;
+  }
+  return out.str();
+}
+
+// Fallbacks and refusals are the same for the methods that received the same messages (all of
+// them without a link model): one line per (aligner, noise) and group, naming the methods
+// where an (aligner, noise) has more than one group.
+std::string FallbackLines(const std::vector<CooperativeRow>& rows) {
   using Level = std::pair<std::string, double>;
   std::map<Level, std::vector<std::pair<std::string, std::vector<const CooperativeRow*>>>> groups;
   for (const CooperativeRow& r : rows) {
@@ -409,6 +416,7 @@ std::string CooperativeReport::Table() const {
     if (same == level.end()) same = level.insert(level.end(), {counts, {}});
     same->second.push_back(&r);
   }
+  std::ostringstream out;
   for (const auto& [level, by_counts] : groups) {
     for (const auto& [counts, members] : by_counts) {
       const CooperativeRow& r = *members.front();
@@ -423,6 +431,83 @@ std::string CooperativeReport::Table() const {
       out << RefusalLine(r, named);
     }
   }
+  return out.str();
+}
+
+// `items` as a JSON array, each written by `to_json`.
+template <typename T, typename ToJson>
+nlohmann::ordered_json JsonArray(const std::vector<T>& items, ToJson to_json) {
+  nlohmann::ordered_json out = nlohmann::ordered_json::array();
+  for (const T& item : items) out.push_back(to_json(item));
+  return out;
+}
+
+nlohmann::ordered_json BucketJson(const ApRow& b) {
+  return {{"bucket", b.bucket}, {"iou", b.iou}, {"ap", b.ap}, {"ground_truth", b.ground_truth}};
+}
+
+// A cell's row of the report's JSON; `intervals`: with its episode-bootstrap intervals.
+nlohmann::ordered_json RowJson(const CooperativeRow& r, bool intervals) {
+  nlohmann::ordered_json row{{"method", r.method},
+                             {"aligner", r.aligner},
+                             {"noise", r.noise},
+                             {"ap30", r.ap30},
+                             {"ap50", r.ap50},
+                             {"ap70", r.ap70},
+                             {"ground_truth", r.ground_truth},
+                             {"pose_error_before_m", r.median_before_m},
+                             {"pose_error_after_m", r.median_after_m},
+                             {"pose_error_before_deg", r.median_before_deg},
+                             {"pose_error_after_deg", r.median_after_deg},
+                             {"fallback_rate", r.fallback_rate},
+                             {"calibrate_ms", r.calibrate_ms},
+                             {"fuse_ms", r.fuse_ms},
+                             {"mbit_per_message", r.mbit_per_message},
+                             {"age_ms", r.age_ms},
+                             {"messages_per_frame", r.messages_per_frame},
+                             {"box_offset_m",
+                              {{"matched", r.box_errors.matched},
+                               {"median_x", r.box_errors.median_offset_x_m},
+                               {"median_y", r.box_errors.median_offset_y_m},
+                               {"median_z", r.box_errors.median_offset_z_m}}},
+                             {"fallback_reasons", r.fallback_reasons},
+                             {"defence", DefenceJson(r.defence)}};
+  row["by_distance"] = JsonArray(r.by_distance, BucketJson);
+  row["by_occlusion"] = JsonArray(r.by_occlusion, BucketJson);
+  if (intervals) {
+    row["ap50_interval"] = IntervalJson(r.ap50_interval);
+    row["ap70_interval"] = IntervalJson(r.ap70_interval);
+  }
+  return row;
+}
+
+nlohmann::ordered_json ComparisonJson(const CooperativeComparison& c) {
+  return {{"cell", c.cell},
+          {"baseline", c.baseline},
+          {"ap50_difference", IntervalJson(c.ap50)},
+          {"ap70_difference", IntervalJson(c.ap70)}};
+}
+
+nlohmann::ordered_json StandingJson(const CooperativeStanding& s) {
+  return {{"cell", s.cell},
+          {"ap50_rival", s.rival50},
+          {"ap50_difference", IntervalJson(s.ap50)},
+          {"ap50_standing", StandingVerdict(s.leads50, s.ap50)},
+          {"ap70_rival", s.rival70},
+          {"ap70_difference", IntervalJson(s.ap70)},
+          {"ap70_standing", StandingVerdict(s.leads70, s.ap70)}};
+}
+
+}  // namespace
+
+std::string CooperativeReport::Table() const {
+  std::ostringstream out;
+  out << source << ", " << frames << " frames\n";
+  out << RowsHeader();
+  for (const CooperativeRow& r : rows) out << RowLine(r);
+  out << BucketTable(rows);
+  if (episodes >= 2) out << IntervalLines(*this);
+  out << FallbackLines(rows);
   out << "(noise: sigma_t m = sigma_r deg; pose errors: median relative-pose error of honest "
          "delivered senders before -> after the aligner; rejH / rejA: fraction of honest / "
          "attacked messages refused by the defence; fuse ms: the ego's fusion work per frame "
@@ -435,69 +520,16 @@ std::string CooperativeReport::Table() const {
 
 std::string CooperativeReport::Json() const {
   nlohmann::ordered_json rows_json = nlohmann::ordered_json::array();
-  for (const CooperativeRow& r : rows) {
-    rows_json.push_back({{"method", r.method},
-                         {"aligner", r.aligner},
-                         {"noise", r.noise},
-                         {"ap30", r.ap30},
-                         {"ap50", r.ap50},
-                         {"ap70", r.ap70},
-                         {"ground_truth", r.ground_truth},
-                         {"pose_error_before_m", r.median_before_m},
-                         {"pose_error_after_m", r.median_after_m},
-                         {"pose_error_before_deg", r.median_before_deg},
-                         {"pose_error_after_deg", r.median_after_deg},
-                         {"fallback_rate", r.fallback_rate},
-                         {"calibrate_ms", r.calibrate_ms},
-                         {"fuse_ms", r.fuse_ms},
-                         {"mbit_per_message", r.mbit_per_message},
-                         {"age_ms", r.age_ms},
-                         {"messages_per_frame", r.messages_per_frame},
-                         {"box_offset_m",
-                          {{"matched", r.box_errors.matched},
-                           {"median_x", r.box_errors.median_offset_x_m},
-                           {"median_y", r.box_errors.median_offset_y_m},
-                           {"median_z", r.box_errors.median_offset_z_m}}},
-                         {"fallback_reasons", r.fallback_reasons},
-                         {"defence", DefenceJson(r.defence)}});
-    const auto buckets = [](const std::vector<ApRow>& bucket_rows) {
-      nlohmann::ordered_json out = nlohmann::ordered_json::array();
-      for (const ApRow& b : bucket_rows) {
-        out.push_back(
-            {{"bucket", b.bucket}, {"iou", b.iou}, {"ap", b.ap}, {"ground_truth", b.ground_truth}});
-      }
-      return out;
-    };
-    rows_json.back()["by_distance"] = buckets(r.by_distance);
-    rows_json.back()["by_occlusion"] = buckets(r.by_occlusion);
-    if (episodes >= 2) {
-      rows_json.back()["ap50_interval"] = IntervalJson(r.ap50_interval);
-      rows_json.back()["ap70_interval"] = IntervalJson(r.ap70_interval);
-    }
-  }
-  nlohmann::ordered_json comparisons_json = nlohmann::ordered_json::array();
-  for (const CooperativeComparison& c : comparisons) {
-    comparisons_json.push_back({{"cell", c.cell},
-                                {"baseline", c.baseline},
-                                {"ap50_difference", IntervalJson(c.ap50)},
-                                {"ap70_difference", IntervalJson(c.ap70)}});
-  }
-  nlohmann::ordered_json standings_json = nlohmann::ordered_json::array();
-  for (const CooperativeStanding& s : standings) {
-    standings_json.push_back({{"cell", s.cell},
-                              {"ap50_rival", s.rival50},
-                              {"ap50_difference", IntervalJson(s.ap50)},
-                              {"ap50_standing", StandingVerdict(s.leads50, s.ap50)},
-                              {"ap70_rival", s.rival70},
-                              {"ap70_difference", IntervalJson(s.ap70)},
-                              {"ap70_standing", StandingVerdict(s.leads70, s.ap70)}});
-  }
+  for (const CooperativeRow& r : rows) rows_json.push_back(RowJson(r, episodes >= 2));
   nlohmann::ordered_json configuration = nlohmann::ordered_json::object();
   for (const auto& [key, value] : settings) configuration[key] = value;
-  return nlohmann::ordered_json{{"source", source},           {"configuration", configuration},
-                                {"frames", frames},           {"episodes", episodes},
-                                {"rows", rows_json},          {"comparisons", comparisons_json},
-                                {"standings", standings_json}}
+  return nlohmann::ordered_json{{"source", source},
+                                {"configuration", configuration},
+                                {"frames", frames},
+                                {"episodes", episodes},
+                                {"rows", rows_json},
+                                {"comparisons", JsonArray(comparisons, ComparisonJson)},
+                                {"standings", JsonArray(standings, StandingJson)}}
              .dump(1) +
          "\n";
 }
