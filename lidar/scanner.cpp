@@ -59,39 +59,57 @@ struct BeamHit {
   float dir_x, dir_y, dir_z;  // world direction
 };
 
+// The world directions of one column's beams: ring r's sensor-frame direction (elevation from
+// `cos_e`, `sin_e`, the column's azimuth from `cos_a`, `sin_a`) turned by the sensor's yaw. Held
+// and passed by value, so that the compiler sees that the rays written do not alias it.
+struct ColumnBeams {
+  Firing f;
+  const float* cos_e;
+  const float* sin_e;
+  float cos_a, sin_a;
+
+  void Direction(int r, float* x, float* y, float* z) const {
+    const float dx = cos_e[r] * cos_a, dy = cos_e[r] * sin_a;
+    *x = f.cos_yaw * dx - f.sin_yaw * dy;
+    *y = f.sin_yaw * dx + f.cos_yaw * dy;
+    *z = sin_e[r];
+  }
+};
+
+// Casts a column's beams one rtcIntersect1 call each.
+inline void CastSingleRays(RTCScene scene, RTCIntersectContext* context, ColumnBeams beams,
+                           int rings, float tnear, float tfar, BeamHit* out) {
+  const Firing& f = beams.f;
+  RTCRayHit rh;  // NOLINT(cppcoreguidelines-pro-type-member-init): every field Embree reads is
+                 // set per ray
+  for (int r = 0; r < rings; ++r) {
+    rh.ray.org_x = f.origin.x();
+    rh.ray.org_y = f.origin.y();
+    rh.ray.org_z = f.origin.z();
+    beams.Direction(r, &rh.ray.dir_x, &rh.ray.dir_y, &rh.ray.dir_z);
+    rh.ray.tnear = tnear;
+    rh.ray.tfar = tfar;
+    rh.ray.time = f.ray_time;
+    rh.ray.mask = 0xFFFFFFFFu;
+    rh.ray.id = 0;
+    rh.ray.flags = 0;
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(scene, context, &rh);
+    out[r] = {rh.ray.tfar, rh.hit.instID[0], rh.hit.geomID, rh.hit.primID, rh.hit.Ng_x,
+              rh.hit.Ng_y, rh.hit.Ng_z,      rh.ray.dir_x,  rh.ray.dir_y,  rh.ray.dir_z};
+  }
+}
+
 // Casts the beams of one column, rings [0, rings), `W` rays per Embree call (1, 4, 8 or 16):
 // the same rays whatever W is.
 template <int W>
 void CastColumn(RTCScene scene, RTCIntersectContext* context, const Firing& f, const float* cos_e,
                 const float* sin_e, float cos_a, float sin_a, int rings, float tnear, float tfar,
                 BeamHit* out) {
-  // Sensor-frame direction turned by the sensor's yaw into the world frame.
-  auto direction = [&](int r, float* x, float* y, float* z) {
-    const float dx = cos_e[r] * cos_a, dy = cos_e[r] * sin_a;
-    *x = f.cos_yaw * dx - f.sin_yaw * dy;
-    *y = f.sin_yaw * dx + f.cos_yaw * dy;
-    *z = sin_e[r];
-  };
+  const ColumnBeams beams{f, cos_e, sin_e, cos_a, sin_a};
   if constexpr (W == 1) {
-    RTCRayHit rh;  // NOLINT(cppcoreguidelines-pro-type-member-init): every field Embree reads is
-                   // set per ray
-    for (int r = 0; r < rings; ++r) {
-      rh.ray.org_x = f.origin.x();
-      rh.ray.org_y = f.origin.y();
-      rh.ray.org_z = f.origin.z();
-      direction(r, &rh.ray.dir_x, &rh.ray.dir_y, &rh.ray.dir_z);
-      rh.ray.tnear = tnear;
-      rh.ray.tfar = tfar;
-      rh.ray.time = f.ray_time;
-      rh.ray.mask = 0xFFFFFFFFu;
-      rh.ray.id = 0;
-      rh.ray.flags = 0;
-      rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-      rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-      rtcIntersect1(scene, context, &rh);
-      out[r] = {rh.ray.tfar, rh.hit.instID[0], rh.hit.geomID, rh.hit.primID, rh.hit.Ng_x,
-                rh.hit.Ng_y, rh.hit.Ng_z,      rh.ray.dir_x,  rh.ray.dir_y,  rh.ray.dir_z};
-    }
+    CastSingleRays(scene, context, beams, rings, tnear, tfar, out);
   } else {
     using Packet =
         std::conditional_t<W == 4, RTCRayHit4, std::conditional_t<W == 8, RTCRayHit8, RTCRayHit16>>;
@@ -104,7 +122,8 @@ void CastColumn(RTCScene scene, RTCIntersectContext* context, const Firing& f, c
         p.ray.org_x[i] = f.origin.x();
         p.ray.org_y[i] = f.origin.y();
         p.ray.org_z[i] = f.origin.z();
-        direction(r < rings ? r : rings - 1, &p.ray.dir_x[i], &p.ray.dir_y[i], &p.ray.dir_z[i]);
+        beams.Direction(r < rings ? r : rings - 1, &p.ray.dir_x[i], &p.ray.dir_y[i],
+                        &p.ray.dir_z[i]);
         p.ray.tnear[i] = tnear;
         p.ray.tfar[i] = tfar;
         p.ray.time[i] = f.ray_time;
@@ -151,6 +170,59 @@ void CheckPose(const ScanRequest& r) {
   }
 }
 
+// The scanner's physics as a beam's return needs it.
+struct EchoModel {
+  double two_alpha = 0.0;    // attenuation there and back, 1/m
+  double min_power = 0.0;    // P_min: detected with probability 1/2
+  double backscatter = 0.0;  // probability per beam of a droplet's return
+  double min_range = 0.0;    // m
+  bool intensity_dropoff = false;
+};
+
+// What one beam returned: range, intensity, label, and whether the sensor detected it.
+struct BeamReturn {
+  double range = 0.0;
+  float intensity = 0.0f;
+  std::int32_t label = 0;
+  bool detected = false;
+};
+
+// The echo of a beam off the surface it hit; with intensity drop-off, detected with probability
+// x / (1 + x), x = P / P_min (1/2 at the threshold), one draw of `rng`.
+inline void SurfaceEcho(Scene* scene, const BeamHit& h, const EchoModel& m, Rng* rng,
+                        BeamReturn* b) {
+  const Surface s = scene->SurfaceOf(h.inst, h.prim, {h.ng_x, h.ng_y, h.ng_z});
+  const float cos_incidence =
+      std::fabs(s.normal.x() * h.dir_x + s.normal.y() * h.dir_y + s.normal.z() * h.dir_z);
+  const double transmission = m.two_alpha > 0 ? std::exp(-m.two_alpha * b->range) : 1.0;
+  const double echo = Reflectivity(s.material) * cos_incidence * transmission;
+  if (m.intensity_dropoff) {
+    const double x = echo / (m.min_power * b->range * b->range);
+    b->detected = rng->Uniform() * (1.0 + x) < x;
+  } else {
+    b->detected = true;
+  }
+  b->intensity = static_cast<float>(echo);
+  b->label = s.label;
+}
+
+// What beam `h` returned: its surface's echo, unless a droplet near the sensor (fog and rain)
+// returned it first.
+inline BeamReturn ReturnOf(Scene* scene, const BeamHit& h, const EchoModel& m, Rng* rng) {
+  BeamReturn b;
+  b.range = h.range;
+  if (h.geom != RTC_INVALID_GEOMETRY_ID) SurfaceEcho(scene, h, m, rng, &b);
+  if (m.backscatter > 0 && m.two_alpha > 0 && rng->Uniform() < m.backscatter) {
+    const double droplet = m.min_range - std::log(1.0 - rng->Uniform()) / m.two_alpha;
+    if (droplet < b.range) {
+      b.range = droplet;
+      b.intensity = static_cast<float>(0.02 + 0.03 * rng->Uniform());
+      b.label = static_cast<std::int32_t>(SurfaceClass::kWeatherNoise);
+      b.detected = true;
+    }
+  }
+  return b;
+}
 }  // namespace
 
 Scanner::Scanner(SensorModel sensor, const sim::LidarPhysics& physics)
@@ -199,7 +271,8 @@ std::uint32_t Scanner::ScanChunk(Scene* scene, const ScanRequest& request, int c
   const int rings = sensor_.rings();
   const bool distort = physics_.motion_distortion;
   const float tnear = static_cast<float>(sensor_.min_range);
-  const double two_alpha = 2.0 * alpha_;
+  const EchoModel echo{2.0 * alpha_, min_power_, backscatter_, sensor_.min_range,
+                       physics_.intensity_dropoff};
   const CastFn cast = Kernel(packet_width_);
   RTCIntersectContext context;  // NOLINT(cppcoreguidelines-pro-type-member-init): set by the call
   rtcInitIntersectContext(&context);
@@ -213,51 +286,20 @@ std::uint32_t Scanner::ScanChunk(Scene* scene, const ScanRequest& request, int c
     cast(scene->handle(), &context, f, cos_elevation_.data(), sin_elevation_.data(),
          cos_azimuth_[c], sin_azimuth_[c], rings, tnear, far_, hits);
     for (int r = 0; r < rings; ++r) {
-      const BeamHit& h = hits[r];
-      const bool hit = h.geom != RTC_INVALID_GEOMETRY_ID;
-      double range = h.range;
-      float intensity = 0.0f;
-      std::int32_t label = 0;
-      bool detected = false;
-      if (hit) {
-        const Surface s = scene->SurfaceOf(h.inst, h.prim, {h.ng_x, h.ng_y, h.ng_z});
-        const float cos_incidence =
-            std::fabs(s.normal.x() * h.dir_x + s.normal.y() * h.dir_y + s.normal.z() * h.dir_z);
-        const double transmission = two_alpha > 0 ? std::exp(-two_alpha * range) : 1.0;
-        const double echo = Reflectivity(s.material) * cos_incidence * transmission;
-        if (physics_.intensity_dropoff) {
-          // Detection probability x / (1 + x), x = P / P_min: 1/2 at the threshold.
-          const double x = echo / (min_power_ * range * range);
-          detected = rng.Uniform() * (1.0 + x) < x;
-        } else {
-          detected = true;
-        }
-        intensity = static_cast<float>(echo);
-        label = s.label;
-      }
-      // Fog and rain: droplets near the sensor may return the beam before any surface does.
-      if (backscatter_ > 0 && two_alpha > 0 && rng.Uniform() < backscatter_) {
-        const double droplet = sensor_.min_range - std::log(1.0 - rng.Uniform()) / two_alpha;
-        if (droplet < range) {
-          range = droplet;
-          intensity = static_cast<float>(0.02 + 0.03 * rng.Uniform());
-          label = static_cast<std::int32_t>(SurfaceClass::kWeatherNoise);
-          detected = true;
-        }
-      }
-      if (!detected) continue;
+      const BeamReturn b = ReturnOf(scene, hits[r], echo, &rng);
+      if (!b.detected) continue;
       if (physics_.random_dropoff > 0 && rng.Uniform() < physics_.random_dropoff) continue;
       // The point in the sensor frame at firing time: the beam's own direction times the range.
-      const float measured =
-          static_cast<float>(range) + static_cast<float>(sensor_.range_noise) * rng.GaussianFloat();
+      const float measured = static_cast<float>(b.range) +
+                             static_cast<float>(sensor_.range_noise) * rng.GaussianFloat();
       const float ce = cos_elevation_[r];
       buffer_.x[out] = ce * cos_azimuth_[c] * measured;
       buffer_.y[out] = ce * sin_azimuth_[c] * measured;
       buffer_.z[out] = sin_elevation_[r] * measured;
-      buffer_.intensity[out] = std::min(intensity, 1.0f);
+      buffer_.intensity[out] = std::min(b.intensity, 1.0f);
       buffer_.time[out] = f.time;
       buffer_.ring[out] = static_cast<std::uint16_t>(r);
-      buffer_.label[out] = label;
+      buffer_.label[out] = b.label;
       ++out;
     }
   }
