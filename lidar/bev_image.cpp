@@ -45,69 +45,99 @@ cv::Scalar LabelColour(std::int32_t label) {
   return {255, 255, 255};
 }
 
+// The picture's pixels: the sensor frame (x forward, y left) to the image (x up, y left),
+// u = c - y s, v = c - x s.
+struct BevCanvas {
+  int n;         // image side, px
+  double scale;  // px per metre
+
+  cv::Point2f ToPixel(double x, double y) const {
+    return cv::Point2f(static_cast<float>(n / 2.0 - y * scale),
+                       static_cast<float>(n / 2.0 - x * scale));
+  }
+};
+
+// The corners, in pixels, of a `length` x `width` box centred at (x, y) and turned by `yaw`: front
+// left, front right, rear right, rear left.
+std::vector<cv::Point> BoxCorners(const BevCanvas& canvas, double x, double y, double length,
+                                  double width, double yaw) {
+  const double cy = std::cos(yaw), sy = std::sin(yaw);
+  std::vector<cv::Point> corners;
+  for (const auto& [u, v] : {std::pair{1, 1}, {1, -1}, {-1, -1}, {-1, 1}}) {
+    corners.push_back(canvas.ToPixel(x + 0.5 * (u * length * cy - v * width * sy),
+                                     y + 0.5 * (u * length * sy + v * width * cy)));
+  }
+  return corners;
+}
+
+// Draws the box's outline and a tick from its front face to its centre (the heading).
+void DrawBox(const BevCanvas& canvas, const std::vector<cv::Point>& corners, double x, double y,
+             const cv::Scalar& colour, int thickness, cv::Mat* image) {
+  cv::polylines(*image, corners, true, colour, thickness, cv::LINE_AA);
+  cv::line(*image, (corners[0] + corners[1]) / 2, canvas.ToPixel(x, y), colour, 1, cv::LINE_AA);
+}
+
+// Draws the points in their labels' colours; returns the actors they hit.
+std::set<std::int32_t> DrawPoints(const BevCanvas& canvas, const PointCloud& cloud,
+                                  cv::Mat* image) {
+  const int n = canvas.n;
+  std::set<std::int32_t> hit;
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const cv::Point2f p = canvas.ToPixel(cloud.x[i], cloud.y[i]);
+    if (p.x < 0 || p.y < 0 || p.x >= n || p.y >= n) continue;
+    const cv::Scalar colour = LabelColour(cloud.label[i]);
+    if (cloud.label[i] >= 0) {
+      cv::circle(*image, p, 1, colour, -1);  // actors stand out from the ground
+      hit.insert(cloud.label[i]);
+    } else {
+      image->at<cv::Vec3b>(static_cast<int>(p.y), static_cast<int>(p.x)) =
+          cv::Vec3b(colour[0], colour[1], colour[2]);
+    }
+  }
+  return hit;
+}
+
+// Draws the actors' boxes near the sensor: green where the sweep hit them, dull red elsewhere.
+void DrawActors(const BevCanvas& canvas, const PointCloud& cloud,
+                const std::vector<sim::Actor>& actors, const std::set<std::int32_t>& hit,
+                double half_extent, cv::Mat* image) {
+  const Eigen::Isometry3d X_L_W = cloud.pose.ToIsometry().inverse();
+  for (const sim::Actor& actor : actors) {
+    const Eigen::Vector3d c = X_L_W * actor.center;
+    if (std::fabs(c.x()) > half_extent + 10 || std::fabs(c.y()) > half_extent + 10) continue;
+    const std::vector<cv::Point> corners = BoxCorners(canvas, c.x(), c.y(), actor.size.x(),
+                                                      actor.size.y(), actor.yaw - cloud.pose.yaw);
+    const bool seen = hit.count(actor.uid) > 0;
+    DrawBox(canvas, corners, c.x(), c.y(), seen ? cv::Scalar(80, 255, 80) : cv::Scalar(70, 70, 160),
+            seen ? 2 : 1, image);
+  }
+}
+
+// Writes the image, making its folder if need be.
+void WritePng(const std::string& path, const cv::Mat& image) {
+  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
+  std::error_code error;
+  if (!parent.empty()) std::filesystem::create_directories(parent, error);
+  if (!cv::imwrite(path, image)) throw MakeError(path, ": cannot write the PNG");
+}
+
 }  // namespace
 
 void WriteBevPng(const std::string& path, const PointCloud& cloud,
                  const std::vector<sim::Actor>& actors, const BevOptions& options) {
-  const int n = options.pixels;
-  const double scale = n / (2.0 * options.half_extent);  // px per metre
-  cv::Mat image(n, n, CV_8UC3, cv::Scalar(18, 18, 18));
-  // Sensor frame (x forward, y left) -> image (x up, y left): u = c - y s, v = c - x s.
-  auto to_pixel = [&](double x, double y) {
-    return cv::Point2f(static_cast<float>(n / 2.0 - y * scale),
-                       static_cast<float>(n / 2.0 - x * scale));
-  };
+  const BevCanvas canvas{options.pixels, options.pixels / (2.0 * options.half_extent)};
+  cv::Mat image(canvas.n, canvas.n, CV_8UC3, cv::Scalar(18, 18, 18));
   for (int r = 20; r <= options.half_extent; r += 20) {
-    cv::circle(image, to_pixel(0, 0), static_cast<int>(r * scale), cv::Scalar(45, 45, 45), 1,
-               cv::LINE_AA);
+    cv::circle(image, canvas.ToPixel(0, 0), static_cast<int>(r * canvas.scale),
+               cv::Scalar(45, 45, 45), 1, cv::LINE_AA);
   }
-  std::set<std::int32_t> hit;
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    const cv::Point2f p = to_pixel(cloud.x[i], cloud.y[i]);
-    if (p.x < 0 || p.y < 0 || p.x >= n || p.y >= n) continue;
-    const cv::Scalar colour = LabelColour(cloud.label[i]);
-    if (cloud.label[i] >= 0) {
-      cv::circle(image, p, 1, colour, -1);  // actors stand out from the ground
-      hit.insert(cloud.label[i]);
-    } else {
-      image.at<cv::Vec3b>(static_cast<int>(p.y), static_cast<int>(p.x)) =
-          cv::Vec3b(colour[0], colour[1], colour[2]);
-    }
-  }
-  const Eigen::Isometry3d X_L_W = cloud.pose.ToIsometry().inverse();
-  for (const sim::Actor& actor : actors) {
-    const Eigen::Vector3d c = X_L_W * actor.center;
-    if (std::fabs(c.x()) > options.half_extent + 10 ||
-        std::fabs(c.y()) > options.half_extent + 10) {
-      continue;
-    }
-    const double yaw = actor.yaw - cloud.pose.yaw;
-    const double cy = std::cos(yaw), sy = std::sin(yaw);
-    std::vector<cv::Point> corners;
-    for (const auto& [u, v] : {std::pair{1, 1}, {1, -1}, {-1, -1}, {-1, 1}}) {
-      const double x = c.x() + 0.5 * (u * actor.size.x() * cy - v * actor.size.y() * sy);
-      const double y = c.y() + 0.5 * (u * actor.size.x() * sy + v * actor.size.y() * cy);
-      corners.push_back(to_pixel(x, y));
-    }
-    const bool seen = hit.count(actor.uid) > 0;
-    cv::polylines(image, corners, true, seen ? cv::Scalar(80, 255, 80) : cv::Scalar(70, 70, 160),
-                  seen ? 2 : 1, cv::LINE_AA);
-    // A tick on the front face shows the heading.
-    cv::line(image, (corners[0] + corners[1]) / 2, to_pixel(c.x(), c.y()),
-             seen ? cv::Scalar(80, 255, 80) : cv::Scalar(70, 70, 160), 1, cv::LINE_AA);
-  }
+  const std::set<std::int32_t> hit = DrawPoints(canvas, cloud, &image);
+  DrawActors(canvas, cloud, actors, hit, options.half_extent, &image);
   for (const BevOverlayBox& b : options.overlay) {
-    const double cy = std::cos(b.yaw), sy = std::sin(b.yaw);
-    std::vector<cv::Point> corners;
-    for (const auto& [u, v] : {std::pair{1, 1}, {1, -1}, {-1, -1}, {-1, 1}}) {
-      corners.push_back(to_pixel(b.x + 0.5 * (u * b.length * cy - v * b.width * sy),
-                                 b.y + 0.5 * (u * b.length * sy + v * b.width * cy)));
-    }
-    const cv::Scalar orange(0, 140, 255);
-    cv::polylines(image, corners, true, orange, 1, cv::LINE_AA);
-    cv::line(image, (corners[0] + corners[1]) / 2, to_pixel(b.x, b.y), orange, 1, cv::LINE_AA);
+    const std::vector<cv::Point> corners = BoxCorners(canvas, b.x, b.y, b.length, b.width, b.yaw);
+    DrawBox(canvas, corners, b.x, b.y, cv::Scalar(0, 140, 255), 1, &image);
   }
-  cv::circle(image, to_pixel(0, 0), 4, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);
+  cv::circle(image, canvas.ToPixel(0, 0), 4, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);
   if (!options.caption.empty()) {
     cv::putText(image, options.caption, cv::Point(12, 56), cv::FONT_HERSHEY_SIMPLEX, 0.6,
                 cv::Scalar(0, 140, 255), 1, cv::LINE_AA);
@@ -115,10 +145,7 @@ void WriteBevPng(const std::string& path, const PointCloud& cloud,
   cv::putText(image, cloud.sensor + "  " + std::to_string(cloud.size()) + " points",
               cv::Point(12, 28), cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(220, 220, 220), 1,
               cv::LINE_AA);
-  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
-  std::error_code error;
-  if (!parent.empty()) std::filesystem::create_directories(parent, error);
-  if (!cv::imwrite(path, image)) throw MakeError(path, ": cannot write the PNG");
+  WritePng(path, image);
 }
 
 }  // namespace codiff::lidar
