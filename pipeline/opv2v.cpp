@@ -226,32 +226,32 @@ Opv2vWriter::Opv2vWriter(const std::string& root, const std::string& split,
   WriteFileAtomically(dir_ + "/data_protocol.yaml", sim::ToYaml(scenario_));
 }
 
-void Opv2vWriter::CheckSameRun() const {
-  // A folder may be resumed or extended only by the run that started it: same effective scenario
-  // (seed included; the frame count may grow) and the same PCD encoding.
-  const std::string protocol = dir_ + "/data_protocol.yaml";
-  if (!fs::is_regular_file(protocol)) return;
-  // The two scenarios are compared as YAML trees, not re-parsed: parsing checks that the network's
-  // input files exist, and a moved or re-cloned checkout holds the same files at another absolute
-  // path, so those are compared by file name.
-  const auto comparable = [](YAML::Node root) {
-    const auto by_name = [](YAML::Node node, const char* key) {
-      if (node.IsMap() && node[key].IsScalar()) {
-        node[key] = fs::path(node[key].as<std::string>()).filename().string();
-      }
-    };
-    root["frames"] = 0;
-    YAML::Node network = root["network"];
-    by_name(network, "file");
-    if (network.IsMap()) {
-      for (const char* key : {"nodes", "edges", "connections", "tllogics"}) {
-        by_name(network["plain"], key);
-      }
+namespace {
+
+// A scenario's YAML as two runs of it compare: the frame count left out (it may grow), the
+// network's input files by name only (a moved or re-cloned checkout holds the same files at
+// another absolute path).
+std::string ComparableScenario(YAML::Node root) {
+  const auto by_name = [](YAML::Node node, const char* key) {
+    if (node.IsMap() && node[key].IsScalar()) {
+      node[key] = fs::path(node[key].as<std::string>()).filename().string();
     }
-    YAML::Emitter out;
-    out << root;
-    return std::string(out.c_str());
   };
+  root["frames"] = 0;
+  YAML::Node network = root["network"];
+  by_name(network, "file");
+  if (network.IsMap()) {
+    for (const char* key : {"nodes", "edges", "connections", "tllogics"}) {
+      by_name(network["plain"], key);
+    }
+  }
+  YAML::Emitter out;
+  out << root;
+  return std::string(out.c_str());
+}
+
+// The scenario a folder's earlier run wrote to `protocol`, which must read back with its seed.
+YAML::Node ReadEarlierScenario(const std::string& dir, const std::string& protocol) {
   YAML::Node before;
   try {
     before = config::ParseYaml(ReadFileOrThrow(protocol), protocol);
@@ -260,21 +260,15 @@ void Opv2vWriter::CheckSameRun() const {
     }
     before["random_seed"].as<std::int64_t>();
   } catch (const std::exception& e) {
-    throw MakeError(dir_, ": cannot resume, its data_protocol.yaml does not read back (", e.what(),
+    throw MakeError(dir, ": cannot resume, its data_protocol.yaml does not read back (", e.what(),
                     "); use another --out or remove the folder");
   }
-  const YAML::Node now = config::ParseYaml(sim::ToYaml(scenario_), "the effective scenario");
-  const std::string before_seed = before["random_seed"].as<std::string>();
-  if (before_seed != now["random_seed"].as<std::string>()) {
-    throw MakeError(dir_, ": holds frames of seed ", before_seed, ", this run has seed ",
-                    scenario_.random_seed, "; use another --out or remove the folder");
-  }
-  if (comparable(YAML::Clone(before)) != comparable(YAML::Clone(now))) {
-    throw MakeError(
-        dir_, ": holds frames of another scenario (its data_protocol.yaml differs from ",
-        scenario_.name, "'s effective scenario); use another --out or remove the folder");
-  }
-  for (const auto& entry : fs::directory_iterator(dir_)) {
+  return before;
+}
+
+// Refuses a folder whose first readable frame holds PCDs of the other encoding.
+void CheckSamePcdEncoding(const std::string& dir, bool binary_pcd) {
+  for (const auto& entry : fs::directory_iterator(dir)) {
     const std::string name = entry.path().filename().string();
     if (name.rfind("world_", 0) != 0 || entry.path().extension() != ".json") continue;
     std::string pcd;
@@ -283,13 +277,37 @@ void Opv2vWriter::CheckSameRun() const {
     } catch (const std::exception&) {
       continue;  // a damaged frame: Check() has it written again
     }
-    const std::string wanted = options_.binary_pcd ? "binary" : "ascii";
+    const std::string wanted = binary_pcd ? "binary" : "ascii";
     if (!pcd.empty() && pcd != wanted) {
-      throw MakeError(dir_, ": holds ", pcd, " PCDs, this run writes ", wanted,
+      throw MakeError(dir, ": holds ", pcd, " PCDs, this run writes ", wanted,
                       " (--binary-pcd); use another --out or remove the folder");
     }
     break;
   }
+}
+
+}  // namespace
+
+void Opv2vWriter::CheckSameRun() const {
+  // A folder may be resumed or extended only by the run that started it: same effective scenario
+  // (seed included; the frame count may grow) and the same PCD encoding.
+  const std::string protocol = dir_ + "/data_protocol.yaml";
+  if (!fs::is_regular_file(protocol)) return;
+  // The two scenarios are compared as YAML trees, not re-parsed: parsing checks that the network's
+  // input files exist.
+  const YAML::Node before = ReadEarlierScenario(dir_, protocol);
+  const YAML::Node now = config::ParseYaml(sim::ToYaml(scenario_), "the effective scenario");
+  const std::string before_seed = before["random_seed"].as<std::string>();
+  if (before_seed != now["random_seed"].as<std::string>()) {
+    throw MakeError(dir_, ": holds frames of seed ", before_seed, ", this run has seed ",
+                    scenario_.random_seed, "; use another --out or remove the folder");
+  }
+  if (ComparableScenario(YAML::Clone(before)) != ComparableScenario(YAML::Clone(now))) {
+    throw MakeError(
+        dir_, ": holds frames of another scenario (its data_protocol.yaml differs from ",
+        scenario_.name, "'s effective scenario); use another --out or remove the folder");
+  }
+  CheckSamePcdEncoding(dir_, options_.binary_pcd);
 }
 
 std::string Opv2vWriter::AgentDir(int id) const { return dir_ + "/" + std::to_string(id); }
@@ -515,10 +533,9 @@ void ReadWorldSideFile(const std::string& path, CooperativeFrame* frame) {
   }
 }
 
-}  // namespace
-
-std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir) {
-  if (!fs::is_directory(scenario_dir)) throw MakeError(scenario_dir, ": not a folder");
+// The agents' ids, from the folder's sub-folders: vehicles ascending (the first is the ego), then
+// RSUs (-1, -2, ...).
+std::vector<int> AgentIds(const std::string& scenario_dir) {
   std::vector<int> ids;
   for (const auto& entry : fs::directory_iterator(scenario_dir)) {
     if (!entry.is_directory()) continue;
@@ -531,28 +548,34 @@ std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir)
     ids.push_back(static_cast<int>(id));
   }
   if (ids.empty()) throw MakeError(scenario_dir, ": no agent folders");
-  // Vehicles ascending (the first is the ego), then RSUs (-1, -2, ...).
   std::sort(ids.begin(), ids.end(), [](int a, int b) {
     if ((a < 0) != (b < 0)) return a >= 0;
     return a < 0 ? a > b : a < b;
   });
-  // Timestamps from the first agent; every agent must have the same.
-  auto stamps_of = [&](int id) {
-    std::vector<std::string> stamps;
-    for (const auto& entry : fs::directory_iterator(scenario_dir + "/" + std::to_string(id))) {
-      const std::string name = entry.path().filename().string();
-      if (entry.path().extension() == ".yaml" && name.find("additional") == std::string::npos) {
-        stamps.push_back(entry.path().stem().string());
-      }
+  return ids;
+}
+
+// The timestamps of agent `id`'s frames (its YAML files), sorted.
+std::vector<std::string> StampsOf(const std::string& scenario_dir, int id) {
+  std::vector<std::string> stamps;
+  for (const auto& entry : fs::directory_iterator(scenario_dir + "/" + std::to_string(id))) {
+    const std::string name = entry.path().filename().string();
+    if (entry.path().extension() == ".yaml" && name.find("additional") == std::string::npos) {
+      stamps.push_back(entry.path().stem().string());
     }
-    std::sort(stamps.begin(), stamps.end());
-    return stamps;
-  };
-  // Every agent must have every frame: name the agent whose file is missing, not another one.
+  }
+  std::sort(stamps.begin(), stamps.end());
+  return stamps;
+}
+
+// The frames' timestamps, which every agent must have: a missing one names the agent whose file
+// is missing, not another one.
+std::vector<std::string> CommonStamps(const std::string& scenario_dir,
+                                      const std::vector<int>& ids) {
   std::map<int, std::vector<std::string>> agent_stamps;
   std::set<std::string> all;
   for (const int id : ids) {
-    agent_stamps[id] = stamps_of(id);
+    agent_stamps[id] = StampsOf(scenario_dir, id);
     all.insert(agent_stamps[id].begin(), agent_stamps[id].end());
   }
   const std::vector<std::string> stamps(all.begin(), all.end());
@@ -568,20 +591,34 @@ std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir)
     throw MakeError(scenario_dir, "/", id, "/", missing, ".yaml: missing (agent ", other,
                     " has frame ", missing, ")");
   }
+  return stamps;
+}
+
+// Every agent's frame of timestamp `stamp`, with the actors they saw and the world's side file.
+CooperativeFrame ReadFrame(const std::string& scenario_dir, const std::vector<int>& ids,
+                           const std::string& stamp) {
+  CooperativeFrame frame;
+  frame.tick = std::strtoll(stamp.c_str(), nullptr, 10);
+  frame.time = 0.1 * static_cast<double>(frame.tick);
+  std::map<int, sim::Actor> seen;
+  for (const int id : ids) {
+    frame.agents.push_back(ReadAgent(scenario_dir + "/" + std::to_string(id), id, stamp, &seen));
+  }
+  for (auto& [uid, actor] : seen) frame.actors.push_back(actor);
+  const std::string world = scenario_dir + "/world_" + stamp + ".json";
+  if (fs::is_regular_file(world)) ReadWorldSideFile(world, &frame);
+  for (AgentFrame& agent : frame.agents) agent.cloud.stamp = frame.time;
+  return frame;
+}
+
+}  // namespace
+
+std::vector<CooperativeFrame> ReadOpv2vScenario(const std::string& scenario_dir) {
+  if (!fs::is_directory(scenario_dir)) throw MakeError(scenario_dir, ": not a folder");
+  const std::vector<int> ids = AgentIds(scenario_dir);
   std::vector<CooperativeFrame> frames;
-  for (const std::string& stamp : stamps) {
-    CooperativeFrame frame;
-    frame.tick = std::strtoll(stamp.c_str(), nullptr, 10);
-    frame.time = 0.1 * static_cast<double>(frame.tick);
-    std::map<int, sim::Actor> seen;
-    for (const int id : ids) {
-      frame.agents.push_back(ReadAgent(scenario_dir + "/" + std::to_string(id), id, stamp, &seen));
-    }
-    for (auto& [uid, actor] : seen) frame.actors.push_back(actor);
-    const std::string world = scenario_dir + "/world_" + stamp + ".json";
-    if (fs::is_regular_file(world)) ReadWorldSideFile(world, &frame);
-    for (AgentFrame& agent : frame.agents) agent.cloud.stamp = frame.time;
-    frames.push_back(std::move(frame));
+  for (const std::string& stamp : CommonStamps(scenario_dir, ids)) {
+    frames.push_back(ReadFrame(scenario_dir, ids, stamp));
   }
   return frames;
 }
