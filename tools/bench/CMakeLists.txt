@@ -7,13 +7,13 @@ set_target_properties(sumo_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_B
 
 add_executable(lidar_bench lidar_bench.cpp)
 codiff_target_defaults(lidar_bench)
-target_link_libraries(lidar_bench PRIVATE codiff_lidar TBB::tbb)
+target_link_libraries(lidar_bench PRIVATE codiff_lidar TBB::tbb CLI11::CLI11)
 target_compile_definitions(lidar_bench PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(lidar_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 
 add_executable(detector_bench detector_bench.cpp)
 codiff_target_defaults(detector_bench)
-target_link_libraries(detector_bench PRIVATE codiff_detector)
+target_link_libraries(detector_bench PRIVATE codiff_detector CLI11::CLI11)
 target_compile_definitions(detector_bench PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(detector_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 
