@@ -504,41 +504,33 @@ nlohmann::json Parse(const std::string& text, const std::string& name) {
   }
 }
 
-}  // namespace
-
-std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
-                                     const std::string& ground_truth_file) {
-  return ParseEvalJson(ReadFileOrThrow(detections_file), detections_file,
-                       ReadFileOrThrow(ground_truth_file), ground_truth_file);
+// A ground-truth box of frame `where`: its box, visibility, class and ego points when given.
+GtBox GtBoxFrom(const nlohmann::json& b, const std::string& where) {
+  GtBox box{BoxFrom(b, where), b.value("visible", true), {}};
+  if (b.contains("class")) box.cls = b.at("class").get<std::string>();
+  if (b.contains("ego_points")) {
+    const nlohmann::json& n = b.at("ego_points");
+    if (!n.is_number_integer() || n.get<long long>() < 0 ||
+        n.get<long long>() > std::numeric_limits<int>::max()) {
+      throw MakeError(where, ": 'ego_points' must be a whole number of points >= 0");
+    }
+    box.ego_points = n.get<int>();
+  }
+  return box;
 }
 
-std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
-                                     const std::string& detections_file,
-                                     const std::string& ground_truth_json,
-                                     const std::string& ground_truth_file) {
-  const nlohmann::json gt = Parse(ground_truth_json, ground_truth_file);
-  const nlohmann::json det = Parse(detections_json, detections_file);
+// The ground truth's frames, each at `index`[its id].
+std::vector<EvalFrame> ReadGroundTruth(const nlohmann::json& gt,
+                                       const std::string& ground_truth_file,
+                                       std::map<std::string, std::size_t>* index) {
   std::vector<EvalFrame> frames;
-  std::map<std::string, std::size_t> index;
   try {
     for (const auto& f : gt.at("frames")) {
       EvalFrame frame;
       frame.id = f.at("id").get<std::string>();
       const std::string where = ground_truth_file + ": frame '" + frame.id + "'";
-      for (const auto& b : f.at("boxes")) {
-        GtBox box{BoxFrom(b, where), b.value("visible", true), {}};
-        if (b.contains("class")) box.cls = b.at("class").get<std::string>();
-        if (b.contains("ego_points")) {
-          const nlohmann::json& n = b.at("ego_points");
-          if (!n.is_number_integer() || n.get<long long>() < 0 ||
-              n.get<long long>() > std::numeric_limits<int>::max()) {
-            throw MakeError(where, ": 'ego_points' must be a whole number of points >= 0");
-          }
-          box.ego_points = n.get<int>();
-        }
-        frame.ground_truth.push_back(std::move(box));
-      }
-      if (!index.emplace(frame.id, frames.size()).second) {
+      for (const auto& b : f.at("boxes")) frame.ground_truth.push_back(GtBoxFrom(b, where));
+      if (!index->emplace(frame.id, frames.size()).second) {
         throw MakeError(ground_truth_file, ": frame '", frame.id, "' appears twice");
       }
       frames.push_back(std::move(frame));
@@ -549,6 +541,14 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
                     "\"size\", \"yaw\", \"visible\", \"class\", \"ego_points\"}]}]}: ",
                     e.what());
   }
+  return frames;
+}
+
+// Adds the detections to the ground truth's frames of the same id.
+void ReadDetections(const nlohmann::json& det, const std::string& detections_file,
+                    const std::string& ground_truth_file,
+                    const std::map<std::string, std::size_t>& index,
+                    std::vector<EvalFrame>* frames) {
   try {
     std::set<std::string> seen;
     for (const auto& f : det.at("frames")) {
@@ -564,7 +564,7 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
       for (const auto& b : f.at("boxes")) {
         const double score = b.at("score").get<double>();
         if (!std::isfinite(score)) throw MakeError(where, ": a score must be finite");
-        frames[it->second].detections.push_back({BoxFrom(b, where), score});
+        (*frames)[it->second].detections.push_back({BoxFrom(b, where), score});
       }
     }
   } catch (const nlohmann::json::exception& e) {
@@ -573,6 +573,25 @@ std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
                     "\"size\", \"yaw\", \"score\"}]}]}: ",
                     e.what());
   }
+}
+
+}  // namespace
+
+std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
+                                     const std::string& ground_truth_file) {
+  return ParseEvalJson(ReadFileOrThrow(detections_file), detections_file,
+                       ReadFileOrThrow(ground_truth_file), ground_truth_file);
+}
+
+std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
+                                     const std::string& detections_file,
+                                     const std::string& ground_truth_json,
+                                     const std::string& ground_truth_file) {
+  const nlohmann::json gt = Parse(ground_truth_json, ground_truth_file);
+  const nlohmann::json det = Parse(detections_json, detections_file);
+  std::map<std::string, std::size_t> index;
+  std::vector<EvalFrame> frames = ReadGroundTruth(gt, ground_truth_file, &index);
+  ReadDetections(det, detections_file, ground_truth_file, index, &frames);
   return frames;
 }
 
