@@ -20,6 +20,46 @@ namespace {
 
 constexpr double kDeg = 180.0 / M_PI;
 
+// The channel that gives every agent's believed pose Gaussian noise of `sigma` (m and degrees).
+sim::Channel NoisyChannel(double sigma, std::int64_t seed) {
+  sim::ChannelConfig channel_config;
+  channel_config.sigma_t = sigma;
+  channel_config.sigma_r = sigma;
+  channel_config.seed = seed;
+  return sim::Channel(channel_config);
+}
+
+// The actors the boxes are of, where they are of one.
+std::set<int> TruthIds(const std::vector<calib::BoxMeasurement>& boxes) {
+  std::set<int> ids;
+  for (const calib::BoxMeasurement& b : boxes) {
+    if (b.truth_uid >= 0) ids.insert(b.truth_uid);
+  }
+  return ids;
+}
+
+// How many of the matches pair the ego's box and the sender's of the same actor.
+std::int64_t CorrectMatches(const calib::AgentCalibration& c,
+                            const std::vector<calib::BoxMeasurement>& ego_boxes,
+                            const std::vector<calib::BoxMeasurement>& boxes) {
+  std::int64_t correct = 0;
+  for (const auto& [p, q] : c.matches) {
+    const int uid = ego_boxes[p].truth_uid;
+    correct += uid >= 0 && uid == boxes[q].truth_uid;
+  }
+  return correct;
+}
+
+// How many actors the sender's boxes and the ego's (`ego_ids`) both hold.
+std::size_t SharedActors(const std::vector<calib::BoxMeasurement>& boxes,
+                         const std::set<int>& ego_ids) {
+  std::set<int> shared;
+  for (const calib::BoxMeasurement& b : boxes) {
+    if (b.truth_uid >= 0 && ego_ids.count(b.truth_uid)) shared.insert(b.truth_uid);
+  }
+  return shared.size();
+}
+
 }  // namespace
 
 CalibrationStudy::CalibrationStudy(const CalibrationStudyConfig& config, const Detector* detector)
@@ -101,11 +141,7 @@ void CalibrationStudy::Study(const std::string& scenario, int kind,
                              const std::vector<const Sent*>& sent, const Sent* ego_then) {
   static const char* const kKinds[] = {"gt-jitter", "detector"};
   for (const double sigma : config_.sigmas) {
-    sim::ChannelConfig channel_config;
-    channel_config.sigma_t = sigma;
-    channel_config.sigma_r = sigma;
-    channel_config.seed = config_.seed;
-    const sim::Channel channel(channel_config);
+    const sim::Channel channel = NoisyChannel(sigma, config_.seed);
     std::vector<calib::AgentMessage> messages;
     for (std::size_t a = 0; a < sent.size(); ++a) {
       const Sent& s = *sent[a];
@@ -119,10 +155,7 @@ void CalibrationStudy::Study(const std::string& scenario, int kind,
       messages[0] = {ego_then->agent, ego_believed_then, ego_then->boxes[kind]};
     }
     const std::vector<calib::BoxMeasurement>& ego_boxes = messages[0].boxes;
-    std::set<int> ego_ids;
-    for (const calib::BoxMeasurement& b : ego_boxes) {
-      if (b.truth_uid >= 0) ego_ids.insert(b.truth_uid);
-    }
+    const std::set<int> ego_ids = TruthIds(ego_boxes);
     for (const auto& [name, aligner] : aligners_) {
       const calib::CalibrationResult result = aligner->Calibrate(messages);
       Accumulator& acc = cells_[{scenario, kKinds[kind], sigma, name}];
@@ -144,17 +177,11 @@ void CalibrationStudy::Study(const std::string& scenario, int kind,
         const bool fell_back = c.fallback != calib::Fallback::kNone;
         acc.fallbacks += fell_back;
         ++acc.senders;
-        for (const auto& [p, q] : c.matches) {
-          ++acc.matches;
-          const int uid = ego_boxes[p].truth_uid;
-          acc.correct += uid >= 0 && uid == boxes_j[q].truth_uid;
-        }
-        std::set<int> shared;
-        for (const calib::BoxMeasurement& b : boxes_j) {
-          if (b.truth_uid >= 0 && ego_ids.count(b.truth_uid)) shared.insert(b.truth_uid);
-        }
-        acc.co_visible += static_cast<std::int64_t>(shared.size());
-        if (shared.size() >= 3) {
+        acc.matches += static_cast<std::int64_t>(c.matches.size());
+        acc.correct += CorrectMatches(c, ego_boxes, boxes_j);
+        const std::size_t shared = SharedActors(boxes_j, ego_ids);
+        acc.co_visible += static_cast<std::int64_t>(shared);
+        if (shared >= 3) {
           ++acc.senders_sharing_3;
           acc.fallbacks_sharing_3 += fell_back;
         }
