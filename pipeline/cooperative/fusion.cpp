@@ -169,6 +169,82 @@ void MoveIntoEgoFrame(std::vector<float>* x, std::vector<float>* y, double* x_m,
   *x_m = 0.0, *y_m = 0.0, *yaw = 0.0;
 }
 
+// The delay k, in frames, of a sender's message: uniform in 0..max_delay_frames (no draw when
+// that is 0).
+int DrawDelay(const CooperativeSampling& sampling, Rng* rng) {
+  return sampling.max_delay_frames > 0
+             ? std::min(sampling.max_delay_frames,
+                        static_cast<int>(rng->Uniform() * (sampling.max_delay_frames + 1)))
+             : 0;
+}
+
+// The sender's sweep, as the sample's sender or its truth holds it.
+template <typename Points>
+void SetSweep(const AgentFrame& agent, Points* points) {
+  DetectorSample sweep = MakeSample(agent.cloud, SensorHeight(agent));
+  points->x = std::move(sweep.x), points->y = std::move(sweep.y), points->z = std::move(sweep.z);
+  points->intensity = std::move(sweep.intensity);
+}
+
+// The sender's sweep of now placed with its true pose: what perfect calibration and time
+// alignment give.
+void SetTruth(const AgentFrame& now, const calib::Pose2d& world_ego,
+              const CooperativeSampling& sampling, DetectorSample::Sender::Truth* t) {
+  SetSweep(now, t);
+  const calib::Pose2d X_true = calib::Between(world_ego, calib::FromPlanarPose(now.lidar));
+  t->x_m = X_true.x, t->y_m = X_true.y, t->yaw = X_true.theta;
+  if (sampling.feature_frame == FeatureFrame::kEgo)
+    MoveIntoEgoFrame(&t->x, &t->y, &t->x_m, &t->y_m, &t->yaw);
+}
+
+// feature_frame "ego": the sweep moved into the ego's frame by its believed pose and, when
+// `calibrated`, placed as an aligner would: the map's frame M (the believed ego frame) where the
+// true pose `X_e_s` puts it, up to the aligner's `residual` error: X_e_M = X_e_s X_M_s⁻¹ ε.
+void PlaceInEgoFrame(const calib::Pose2d& X_e_s, const calib::Pose2d& residual, bool calibrated,
+                     DetectorSample::Sender* sender) {
+  const calib::Pose2d X_e_M_believed{sender->x_m, sender->y_m, sender->yaw};
+  MoveIntoEgoFrame(&sender->x, &sender->y, &sender->x_m, &sender->y_m, &sender->yaw);
+  if (calibrated) {
+    const calib::Pose2d X_e_M =
+        calib::Compose(calib::Compose(X_e_s, calib::Inverse(X_e_M_believed)), residual);
+    sender->x_m = X_e_M.x, sender->y_m = X_e_M.y, sender->yaw = X_e_M.theta;
+  }
+}
+
+// Agent `a`'s message to the ego: its sweep of tick t − k when that tick is at hand, its pose
+// with noise of `sigma`, and with the sampling's truth and placement. The draws are the same for
+// every sender whatever frames are at hand.
+DetectorSample::Sender SampledSender(const CooperativeFrame& frame, std::size_t a,
+                                     const std::vector<const CooperativeFrame*>& past,
+                                     const calib::Pose2d& world_ego,
+                                     const CooperativeSampling& sampling, double sigma, Rng* rng) {
+  const int k = DrawDelay(sampling, rng);
+  const AgentFrame* then = nullptr;
+  if (k > 0 && static_cast<std::size_t>(k) <= past.size() && past[k - 1] != nullptr) {
+    then = past[k - 1]->FindAgent(frame.agents[a].id);
+  }
+  const AgentFrame& other = then != nullptr ? *then : frame.agents[a];
+  DetectorSample::Sender sender;
+  SetSweep(other, &sender);
+  // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
+  const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(other.lidar));
+  sender.x_m = X_e_s.x + sigma * rng->Gaussian();
+  sender.y_m = X_e_s.y + sigma * rng->Gaussian();
+  sender.yaw = X_e_s.theta + sigma * M_PI / 180.0 * rng->Gaussian();
+  sender.delay_s = then != nullptr ? frame.time - past[k - 1]->time : 0.0;
+  sender.infrastructure = other.kind == sim::AgentKind::kRsu;
+  if (sampling.truth) SetTruth(frame.agents[a], world_ego, sampling, &sender.truth);
+  const bool calibrated = rng->Uniform() < sampling.calibrated_share;
+  sender.pose_confirmed = sampling.feature_frame == FeatureFrame::kEgo && calibrated;
+  const calib::Pose2d residual{sampling.residual_sigma * rng->Gaussian(),
+                               sampling.residual_sigma * rng->Gaussian(),
+                               sampling.residual_sigma * M_PI / 180.0 * rng->Gaussian()};
+  if (sampling.feature_frame == FeatureFrame::kEgo) {
+    PlaceInEgoFrame(X_e_s, residual, calibrated, &sender);
+  }
+  return sender;
+}
+
 }  // namespace
 
 std::vector<const CooperativeFrame*> PastFrames(const FrameHistory& history, std::int64_t tick,
@@ -210,57 +286,7 @@ DetectorSample CooperativeTrainingSample(const CooperativeFrame& frame, std::siz
   const calib::Pose2d world_ego = calib::FromPlanarPose(ego.lidar);
   for (const std::size_t a : SampledSenders(frame, ego_index, sampling)) {
     included[a] = true;
-    // The message of tick t − k when that tick is at hand (drawn for every sender, so that the
-    // noise below does not depend on which frames are).
-    const int k = sampling.max_delay_frames > 0
-                      ? std::min(sampling.max_delay_frames,
-                                 static_cast<int>(rng.Uniform() * (sampling.max_delay_frames + 1)))
-                      : 0;
-    const AgentFrame* then = nullptr;
-    if (k > 0 && static_cast<std::size_t>(k) <= past.size() && past[k - 1] != nullptr) {
-      then = past[k - 1]->FindAgent(frame.agents[a].id);
-    }
-    const AgentFrame& other = then != nullptr ? *then : frame.agents[a];
-    DetectorSample sweep = MakeSample(other.cloud, SensorHeight(other));
-    DetectorSample::Sender sender;
-    sender.x = std::move(sweep.x), sender.y = std::move(sweep.y), sender.z = std::move(sweep.z);
-    sender.intensity = std::move(sweep.intensity);
-    // G_j and L_j share x, y and heading: the planar relative pose of the LiDAR frames.
-    const calib::Pose2d X_e_s = calib::Between(world_ego, calib::FromPlanarPose(other.lidar));
-    sender.x_m = X_e_s.x + sigma * rng.Gaussian();
-    sender.y_m = X_e_s.y + sigma * rng.Gaussian();
-    sender.yaw = X_e_s.theta + sigma * M_PI / 180.0 * rng.Gaussian();
-    sender.delay_s = then != nullptr ? frame.time - past[k - 1]->time : 0.0;
-    sender.infrastructure = other.kind == sim::AgentKind::kRsu;
-    if (sampling.truth) {
-      const AgentFrame& now = frame.agents[a];
-      DetectorSample current = MakeSample(now.cloud, SensorHeight(now));
-      DetectorSample::Sender::Truth& t = sender.truth;
-      t.x = std::move(current.x), t.y = std::move(current.y), t.z = std::move(current.z);
-      t.intensity = std::move(current.intensity);
-      const calib::Pose2d X_true = calib::Between(world_ego, calib::FromPlanarPose(now.lidar));
-      t.x_m = X_true.x, t.y_m = X_true.y, t.yaw = X_true.theta;
-      if (sampling.feature_frame == FeatureFrame::kEgo)
-        MoveIntoEgoFrame(&t.x, &t.y, &t.x_m, &t.y_m, &t.yaw);
-    }
-    // Drawn for every sender, so that the streams do not depend on the frame.
-    const bool calibrated = rng.Uniform() < sampling.calibrated_share;
-    sender.pose_confirmed = sampling.feature_frame == FeatureFrame::kEgo && calibrated;
-    const calib::Pose2d residual{sampling.residual_sigma * rng.Gaussian(),
-                                 sampling.residual_sigma * rng.Gaussian(),
-                                 sampling.residual_sigma * M_PI / 180.0 * rng.Gaussian()};
-    if (sampling.feature_frame == FeatureFrame::kEgo) {
-      const calib::Pose2d X_e_M_believed{sender.x_m, sender.y_m, sender.yaw};
-      MoveIntoEgoFrame(&sender.x, &sender.y, &sender.x_m, &sender.y_m, &sender.yaw);
-      if (calibrated) {
-        // Placed as an aligner would: the map's frame M (the believed ego frame) where the true
-        // pose puts it, up to the aligner's residual error: X_e_M = X_e_s X_M_s⁻¹ ε.
-        const calib::Pose2d X_e_M =
-            calib::Compose(calib::Compose(X_e_s, calib::Inverse(X_e_M_believed)), residual);
-        sender.x_m = X_e_M.x, sender.y_m = X_e_M.y, sender.yaw = X_e_M.theta;
-      }
-    }
-    s.senders.push_back(std::move(sender));
+    s.senders.push_back(SampledSender(frame, a, past, world_ego, sampling, sigma, &rng));
   }
   s.boxes = TrainingBoxes(frame, ego_index, config, included);
   return s;
