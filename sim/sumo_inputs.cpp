@@ -62,6 +62,63 @@ std::vector<std::string> NetgenerateArgs(const NetworkConfig& n, std::int64_t se
   return args;
 }
 
+// A network's build command and the parts of its cache key: the input files' content, not
+// their paths, decides the network.
+struct NetworkCommand {
+  std::vector<std::string> args;
+  std::vector<std::string> key_parts;
+};
+
+// The netconvert or netgenerate command that builds the network, before any rotation.
+NetworkCommand NetworkCommandOf(const Scenario& s, std::int64_t seed) {
+  const NetworkConfig& n = s.network;
+  NetworkCommand c;
+  c.key_parts = {kGeneratorVersion, SumoVersion()};
+  auto add_file = [&](const char* flag, const std::string& path) {
+    if (path.empty()) return;
+    const std::string resolved = ResolvePath(s, path);
+    c.args.insert(c.args.end(), {flag, resolved});
+    c.key_parts.insert(c.key_parts.end(), {flag, ReadFileOrThrow(resolved)});
+  };
+  if (n.kind == "file") {
+    c.args = {"netconvert"};
+    add_file("--sumo-net-file", n.file);
+  } else if (n.kind == "plain") {
+    c.args = {"netconvert"};
+    add_file("--node-files", n.plain.nodes);
+    add_file("--edge-files", n.plain.edges);
+    add_file("--connection-files", n.plain.connections);
+    add_file("--tllogic-files", n.plain.tllogics);
+  } else {
+    c.args = NetgenerateArgs(n, seed);
+    c.key_parts.insert(c.key_parts.end(), c.args.begin(), c.args.end());
+  }
+  if (n.kind != "file") {
+    // Sidewalks on every road: the LiDAR world raises them as curbs.
+    const std::vector<std::string> common{"--sidewalks.guess", "true",
+                                          "--no-turnarounds.except-deadend", "true"};
+    c.args.insert(c.args.end(), common.begin(), common.end());
+    c.key_parts.insert(c.key_parts.end(), common.begin(), common.end());
+  }
+  return c;
+}
+
+// Runs `args` into `tmp`; with `second_pass`, into a file of its own first, then turns that by
+// `rotate` into `tmp`.
+void RunNetworkCommand(const std::vector<std::string>& args, const std::vector<std::string>& rotate,
+                       bool second_pass, const std::string& tmp, const std::string& what) {
+  std::vector<std::string> run = args;
+  const std::string first = second_pass ? tmp + ".unrotated.net.xml" : tmp;
+  run.insert(run.end(), {"--output-file", first});
+  RunOrThrow(run, what);
+  if (!second_pass) return;
+  std::vector<std::string> turn{"netconvert", "--sumo-net-file", first};
+  turn.insert(turn.end(), rotate.begin(), rotate.end());
+  turn.insert(turn.end(), {"--output-file", tmp});
+  RunOrThrow(turn, what + " (rotating it)");
+  std::filesystem::remove(first);
+}
+
 std::string BuildNetwork(const Scenario& s, std::int64_t seed, const std::string& cache_dir,
                          bool* cached) {
   const NetworkConfig& n = s.network;
@@ -70,57 +127,20 @@ std::string BuildNetwork(const Scenario& s, std::int64_t seed, const std::string
     *cached = true;
     return ResolvePath(s, n.file);
   }
-  // The files' content, not their paths, decides the network.
-  std::vector<std::string> args;
-  std::vector<std::string> key_parts{kGeneratorVersion, SumoVersion()};
-  auto add_file = [&](const char* flag, const std::string& path) {
-    if (path.empty()) return;
-    const std::string resolved = ResolvePath(s, path);
-    args.insert(args.end(), {flag, resolved});
-    key_parts.insert(key_parts.end(), {flag, ReadFileOrThrow(resolved)});
-  };
-  if (n.kind == "file") {
-    args = {"netconvert"};
-    add_file("--sumo-net-file", n.file);
-  } else if (n.kind == "plain") {
-    args = {"netconvert"};
-    add_file("--node-files", n.plain.nodes);
-    add_file("--edge-files", n.plain.edges);
-    add_file("--connection-files", n.plain.connections);
-    add_file("--tllogic-files", n.plain.tllogics);
-  } else {
-    args = NetgenerateArgs(n, seed);
-    key_parts.insert(key_parts.end(), args.begin(), args.end());
-  }
-  if (n.kind != "file") {
-    // Sidewalks on every road: the LiDAR world raises them as curbs.
-    const std::vector<std::string> common{"--sidewalks.guess", "true",
-                                          "--no-turnarounds.except-deadend", "true"};
-    args.insert(args.end(), common.begin(), common.end());
-    key_parts.insert(key_parts.end(), common.begin(), common.end());
-  }
+  NetworkCommand command = NetworkCommandOf(s, seed);
   // netconvert turns clockwise; netgenerate cannot turn, so its output is converted once more.
   const std::vector<std::string> rotate{"--proj.rotate", Num(-n.rotation_deg)};
-  const bool second_pass = rotated && args.front() == "netgenerate";
+  const bool second_pass = rotated && command.args.front() == "netgenerate";
   if (rotated) {
-    if (!second_pass) args.insert(args.end(), rotate.begin(), rotate.end());
-    key_parts.insert(key_parts.end(), rotate.begin(), rotate.end());
+    if (!second_pass) command.args.insert(command.args.end(), rotate.begin(), rotate.end());
+    command.key_parts.insert(command.key_parts.end(), rotate.begin(), rotate.end());
   }
-  const std::string name = s.name + "-" + HashParts(key_parts) + ".net.xml";
+  const std::string name = s.name + "-" + HashParts(command.key_parts) + ".net.xml";
   const std::string what = s.source_file + ": network.kind '" + n.kind + "': building the network";
   return CachedFile(
       cache_dir + "/networks", name,
       [&](const std::string& tmp) {
-        std::vector<std::string> run = args;
-        const std::string first = second_pass ? tmp + ".unrotated.net.xml" : tmp;
-        run.insert(run.end(), {"--output-file", first});
-        RunOrThrow(run, what);
-        if (!second_pass) return;
-        std::vector<std::string> turn{"netconvert", "--sumo-net-file", first};
-        turn.insert(turn.end(), rotate.begin(), rotate.end());
-        turn.insert(turn.end(), {"--output-file", tmp});
-        RunOrThrow(turn, what + " (rotating it)");
-        std::filesystem::remove(first);
+        RunNetworkCommand(command.args, rotate, second_pass, tmp, what);
       },
       cached);
 }
@@ -130,6 +150,74 @@ std::string BuildNetwork(const Scenario& s, std::int64_t seed, const std::string
 std::string NetworkContent(const std::string& net_xml) {
   const std::size_t start = net_xml.find("<net ");
   return start == std::string::npos ? net_xml : net_xml.substr(start);
+}
+
+// The randomTrips.py command that draws the trips into `trips_file`.
+std::vector<std::string> RandomTripsArgs(const DemandConfig& d, const std::string& net_file,
+                                         const std::string& trips_file,
+                                         const std::string& seed_text,
+                                         const std::string& trip_attributes) {
+  return {"python3",
+          SumoToolsDir() + "/randomTrips.py",
+          "--net-file",
+          net_file,
+          "--output-trip-file",
+          trips_file,
+          "--seed",
+          seed_text,
+          "--begin",
+          "0",
+          "--end",
+          Num(d.end),
+          "--period",
+          Num(d.period),
+          "--fringe-factor",
+          Num(d.fringe_factor),
+          "--min-distance",
+          Num(d.min_distance),
+          "--trip-attributes",
+          trip_attributes};
+}
+
+// The duarouter command that routes the trips into `out`. It also writes every route's
+// alternatives (1-7 MB, next to its output, by default): codiff never reads them.
+std::vector<std::string> DuarouterArgs(const std::string& net_file, const std::string& trips_file,
+                                       const std::string& types_file, const std::string& out,
+                                       const std::string& seed_text) {
+  return {"duarouter", "--net-file",
+          net_file,    "--route-files",
+          trips_file,  "--additional-files",
+          types_file,  "--output-file",
+          out,         "--seed",
+          seed_text,   "--alternatives-output",
+          "/dev/null", "--ignore-errors",
+          "true",      "--no-step-log",
+          "true",      "--no-warnings",
+          "true",      "--write-license",
+          "false"};
+}
+
+// Draws the trips and routes them into `tmp`, through temporary files removed either way.
+void WriteRoutes(const Scenario& s, const std::string& net_file, const std::string& types,
+                 const std::string& seed_text, const std::string& trip_attributes,
+                 const std::string& tmp) {
+  const std::string types_file = tmp + ".vtypes.add.xml";
+  const std::string trips_file = tmp + ".trips.xml";
+  const RegisteredTemporary types_registered(types_file);
+  const RegisteredTemporary trips_registered(trips_file);
+  WriteFileAtomically(types_file, types);
+  const std::string what = s.source_file + ": demand: ";
+  try {
+    RunOrThrow(RandomTripsArgs(s.demand, net_file, trips_file, seed_text, trip_attributes),
+               what + "randomTrips");
+    RunOrThrow(DuarouterArgs(net_file, trips_file, types_file, tmp, seed_text), what + "duarouter");
+  } catch (...) {
+    std::remove(types_file.c_str());
+    std::remove(trips_file.c_str());
+    throw;
+  }
+  std::remove(types_file.c_str());
+  std::remove(trips_file.c_str());
 }
 
 std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int64_t seed,
@@ -154,55 +242,7 @@ std::string BuildRoutes(const Scenario& s, const std::string& net_file, std::int
   return CachedFile(
       cache_dir + "/routes", name,
       [&](const std::string& tmp) {
-        const std::string types_file = tmp + ".vtypes.add.xml";
-        const std::string trips_file = tmp + ".trips.xml";
-        const RegisteredTemporary types_registered(types_file);
-        const RegisteredTemporary trips_registered(trips_file);
-        WriteFileAtomically(types_file, types);
-        const std::string what = s.source_file + ": demand: ";
-        try {
-          RunOrThrow({"python3",
-                      SumoToolsDir() + "/randomTrips.py",
-                      "--net-file",
-                      net_file,
-                      "--output-trip-file",
-                      trips_file,
-                      "--seed",
-                      seed_text,
-                      "--begin",
-                      "0",
-                      "--end",
-                      Num(d.end),
-                      "--period",
-                      Num(d.period),
-                      "--fringe-factor",
-                      Num(d.fringe_factor),
-                      "--min-distance",
-                      Num(d.min_distance),
-                      "--trip-attributes",
-                      trip_attributes},
-                     what + "randomTrips");
-          // duarouter also writes every route's alternatives (1-7 MB, next to its output, by
-          // default): codiff never reads them.
-          RunOrThrow({"duarouter", "--net-file",
-                      net_file,    "--route-files",
-                      trips_file,  "--additional-files",
-                      types_file,  "--output-file",
-                      tmp,         "--seed",
-                      seed_text,   "--alternatives-output",
-                      "/dev/null", "--ignore-errors",
-                      "true",      "--no-step-log",
-                      "true",      "--no-warnings",
-                      "true",      "--write-license",
-                      "false"},
-                     what + "duarouter");
-        } catch (...) {
-          std::remove(types_file.c_str());
-          std::remove(trips_file.c_str());
-          throw;
-        }
-        std::remove(types_file.c_str());
-        std::remove(trips_file.c_str());
+        WriteRoutes(s, net_file, types, seed_text, trip_attributes, tmp);
       },
       cached);
 }
