@@ -65,6 +65,46 @@ void DrawGaussian(float* map, int nx, int ny, int cx, int cy, int radius) {
   }
 }
 
+// Cells within `radius` of (ix, iy) are don't-care: a box too sparse to learn from.
+void MarkDontCare(int ix, int iy, int radius, int nx, int ny, std::vector<float>* care) {
+  for (int dy = -radius; dy <= radius; ++dy) {
+    for (int dx = -radius; dx <= radius; ++dx) {
+      const int x = ix + dx, y = iy + dy;
+      if (x >= 0 && x < nx && y >= 0 && y < ny && dx * dx + dy * dy <= radius * radius) {
+        (*care)[static_cast<std::size_t>(y) * nx + x] = 0.0f;
+      }
+    }
+  }
+}
+
+// Cell (x, y), at `flat`, regresses `box`.
+void AddRegression(const DetectorConfig& config, const Box3d& box, int x, int y, std::size_t flat,
+                   HeadTargets* t) {
+  t->index.push_back(static_cast<std::int64_t>(flat));
+  t->code.resize(t->code.size() + kBoxCode);
+  EncodeBox(config, box, x, y, &t->code[t->code.size() - kBoxCode]);
+}
+
+// The free cells around each centre regress its box, so that a peak one cell off still decodes a
+// trained box.
+void AddNeighbours(const DetectorConfig& config,
+                   const std::vector<std::tuple<const TrainingBox*, int, int>>& centres,
+                   std::vector<bool>* taken, HeadTargets* t) {
+  const int nx = config.head_nx(), ny = config.head_ny();
+  const int r = config.head.regression_radius;
+  for (const auto& [box, ix, iy] : centres) {
+    for (int dy = -r; dy <= r; ++dy) {
+      for (int dx = -r; dx <= r; ++dx) {
+        const int x = ix + dx, y = iy + dy;
+        if (x < 0 || x >= nx || y < 0 || y >= ny) continue;
+        const std::size_t flat = static_cast<std::size_t>(y) * nx + x;
+        if ((*taken)[flat]) continue;
+        (*taken)[flat] = true;
+        AddRegression(config, box->box, x, y, flat, t);
+      }
+    }
+  }
+}
 }  // namespace
 
 HeadTargets BuildTargets(const DetectorConfig& config, const std::vector<TrainingBox>& boxes) {
@@ -89,42 +129,18 @@ HeadTargets BuildTargets(const DetectorConfig& config, const std::vector<Trainin
                  static_cast<int>(GaussianRadius(b.box.size.x() / cell, b.box.size.y() / cell,
                                                  config.head.gaussian_overlap)));
     if (b.points < config.loss.min_points) {
-      for (int dy = -radius; dy <= radius; ++dy) {
-        for (int dx = -radius; dx <= radius; ++dx) {
-          const int x = ix + dx, y = iy + dy;
-          if (x >= 0 && x < nx && y >= 0 && y < ny && dx * dx + dy * dy <= radius * radius) {
-            t.care[static_cast<std::size_t>(y) * nx + x] = 0.0f;
-          }
-        }
-      }
+      MarkDontCare(ix, iy, radius, nx, ny, &t.care);
       continue;
     }
     DrawGaussian(&t.heatmap[cells * group], nx, ny, ix, iy, radius);
     const std::size_t flat = static_cast<std::size_t>(iy) * nx + ix;
     if (taken[flat] || t.objects >= config.head.max_objects) continue;
     taken[flat] = true;
-    t.index.push_back(static_cast<std::int64_t>(flat));
-    t.code.resize(t.code.size() + kBoxCode);
-    EncodeBox(config, b.box, ix, iy, &t.code[t.code.size() - kBoxCode]);
+    AddRegression(config, b.box, ix, iy, flat, &t);
     ++t.objects;
     centres.emplace_back(&b, ix, iy);
   }
-  // Then the cells around each centre, so that a peak one cell off still decodes a trained box.
-  const int r = config.head.regression_radius;
-  for (const auto& [box, ix, iy] : centres) {
-    for (int dy = -r; dy <= r; ++dy) {
-      for (int dx = -r; dx <= r; ++dx) {
-        const int x = ix + dx, y = iy + dy;
-        if (x < 0 || x >= nx || y < 0 || y >= ny) continue;
-        const std::size_t flat = static_cast<std::size_t>(y) * nx + x;
-        if (taken[flat]) continue;
-        taken[flat] = true;
-        t.index.push_back(static_cast<std::int64_t>(flat));
-        t.code.resize(t.code.size() + kBoxCode);
-        EncodeBox(config, box->box, x, y, &t.code[t.code.size() - kBoxCode]);
-      }
-    }
-  }
+  AddNeighbours(config, centres, &taken, &t);
   // A peak stays cared for even if a faint neighbour's disc covered it.
   for (int k = 0; k < t.objects; ++k) t.care[t.index[k]] = 1.0f;
   return t;

@@ -41,21 +41,8 @@ bool Divides(double length, double step) {
   return std::abs(n - std::round(n)) < 1e-6;
 }
 
-}  // namespace
-
-const std::vector<std::string>& TrainedForValues() {
-  static const std::vector<std::string> kValues{"single",  "early",  "fcooper", "attfuse",
-                                                "coalign", "v2vnet", "v2xvit",  "codiff"};
-  return kValues;
-}
-
-void DetectorConfig::Validate(const std::string& source) const {
-  const std::vector<std::string>& uses = TrainedForValues();
-  std::string listed;
-  for (const std::string& u : uses) listed += (listed.empty() ? "" : " | ") + u;
-  Require(std::find(uses.begin(), uses.end(), trained_for) != uses.end(), source, "trained_for",
-          listed);
-  const GridConfig& g = grid;
+// The grid's pillar size, extents and caps.
+void ValidateGrid(const GridConfig& g, const std::string& source) {
   Require(g.pillar_size > 0.0 && g.pillar_size <= 2.0, source, "grid.pillar_size",
           "a size in (0, 2] m");
   Require(g.x_max > g.x_min && g.y_max > g.y_min && g.z_max > g.z_min, source, "grid",
@@ -69,6 +56,10 @@ void DetectorConfig::Validate(const std::string& source) const {
           "grid.max_points_per_pillar", "1..256");
   Require(g.max_pillars >= 1 && g.max_pillars <= g.nx() * g.ny(), source, "grid.max_pillars",
           "1..the number of pillars in the grid");
+}
+
+// The network's blocks and channels, and a grid that halves once per block.
+void ValidateNetwork(const NetworkConfig& network, const GridConfig& g, const std::string& source) {
   Require(network.pillar_channels >= 1 && network.pillar_channels <= kMaxChannels, source,
           "network.pillar_channels", "1..1024");
   Require(!network.layers.empty() && network.layers.size() <= kMaxBlocks &&
@@ -82,9 +73,14 @@ void DetectorConfig::Validate(const std::string& source) const {
   Require(network.upsample_channels >= 1 && network.upsample_channels <= kMaxChannels, source,
           "network.upsample_channels", "1..1024");
   // Needs at least one block (checked above): the grid must halve that many times.
-  const double cell = g.pillar_size * kHeadStride * (1 << (network.channels.size() - 1));
+  const double cell =
+      g.pillar_size * DetectorConfig::kHeadStride * (1 << (network.channels.size() - 1));
   Require(Divides(g.x_max - g.x_min, cell) && Divides(g.y_max - g.y_min, cell), source, "grid",
           "x and y extents that are multiples of pillar_size * 2^blocks");
+}
+
+// The head's class groups: known classes, each in one group at most.
+void ValidateGroups(const HeadConfig& head, const std::string& source) {
   Require(!head.groups.empty() && head.groups.size() <= kMaxGroups, source, "head.groups",
           "1..16 class groups");
   std::vector<int> owner(kClassCount, -1);
@@ -104,6 +100,11 @@ void DetectorConfig::Validate(const std::string& source) const {
       owner[static_cast<int>(cls)] = static_cast<int>(group);
     }
   }
+}
+
+// The head's target shapes, the loss's weights and the post-processing's thresholds.
+void ValidateTraining(const HeadConfig& head, const LossConfig& loss,
+                      const PostprocessConfig& postprocess, const std::string& source) {
   Require(head.gaussian_overlap > 0 && head.gaussian_overlap < 1, source, "head.gaussian_overlap",
           "(0, 1)");
   Require(head.min_radius >= 0 && head.min_radius <= 16, source, "head.min_radius", "0..16 cells");
@@ -120,6 +121,26 @@ void DetectorConfig::Validate(const std::string& source) const {
           "(0, 1]");
   Require(postprocess.pre_nms_top >= 1 && postprocess.max_detections >= 1, source, "postprocess",
           "pre_nms_top and max_detections >= 1");
+}
+
+}  // namespace
+
+const std::vector<std::string>& TrainedForValues() {
+  static const std::vector<std::string> kValues{"single",  "early",  "fcooper", "attfuse",
+                                                "coalign", "v2vnet", "v2xvit",  "codiff"};
+  return kValues;
+}
+
+void DetectorConfig::Validate(const std::string& source) const {
+  const std::vector<std::string>& uses = TrainedForValues();
+  std::string listed;
+  for (const std::string& u : uses) listed += (listed.empty() ? "" : " | ") + u;
+  Require(std::find(uses.begin(), uses.end(), trained_for) != uses.end(), source, "trained_for",
+          listed);
+  ValidateGrid(grid, source);
+  ValidateNetwork(network, grid, source);
+  ValidateGroups(head, source);
+  ValidateTraining(head, loss, postprocess, source);
   if (trained_for == "codiff") {
     tcm.Validate(source, network.upsample_channels * static_cast<int>(network.channels.size()));
   }
