@@ -442,16 +442,22 @@ std::string BoxQualityTable(const BoxErrors& e, const std::vector<ClassRecall>& 
 }
 
 const char* DifferenceVerdict(const ApInterval& difference) {
+  // One episode resamples to itself: [x, x] would read as a decided difference.
+  if (difference.episodes < 2) return "untested (an interval needs >= 2 episodes)";
   return difference.low > 0 ? "better" : difference.high < 0 ? "worse" : "tie";
 }
 
 std::string FormatDifference(const ApInterval& difference) {
+  char text[96];
+  if (difference.episodes < 2) {
+    std::snprintf(text, sizeof(text), "%+.3f [no interval]", difference.value);
+    return text;
+  }
   // The end nearer 0, where an interval that excludes 0 would read as touching it.
   const double near = std::min(std::abs(difference.low), std::abs(difference.high));
   const bool excludes_zero = difference.low > 0 || difference.high < 0;
   int digits = 3;
   while (excludes_zero && digits < 6 && near < 0.5 * std::pow(10.0, -digits)) ++digits;
-  char text[96];
   std::snprintf(text, sizeof(text), "%+.*f [%+.*f, %+.*f]", digits, difference.value, digits,
                 difference.low, digits, difference.high);
   return text;
@@ -464,7 +470,11 @@ std::string BootstrapTable(const std::vector<double>& ious,
   for (std::size_t k = 0; k < ious.size() && k < intervals.size(); ++k) {
     const double iou = ious[k];
     const ApInterval& i = intervals[k];
-    if (!difference) {
+    if (!difference && i.episodes < 2) {
+      std::snprintf(line, sizeof(line),
+                    "AP@%.1f %.3f  (%d episode: an interval needs >= 2 episodes)\n", iou, i.value,
+                    i.episodes);
+    } else if (!difference) {
       std::snprintf(line, sizeof(line), "AP@%.1f %.3f  95 %% interval [%.3f, %.3f] (%d episodes)\n",
                     iou, i.value, i.low, i.high, i.episodes);
     } else {

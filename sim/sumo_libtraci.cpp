@@ -53,13 +53,14 @@ class CaptureStdout {
 std::unique_ptr<SumoSession> ConnectTraci(const std::string& host, int port,
                                           const std::vector<std::string>& arguments) {
   IgnoreSigpipe();
+  // Both paths retry, printing each attempt on stdout: captured, as stdout may be a JSONL stream.
+  CaptureStdout capture;
   if (port == 0) {
     std::vector<std::string> command{"sumo"};
     command.insert(command.end(), arguments.begin(), arguments.end());
     Guard("traci", "starting a sumo server", [&] { libtraci::Simulation::start(command); });
     return std::make_unique<SessionImpl>("traci");
   }
-  CaptureStdout capture;
   try {
     libtraci::Simulation::init(port, kConnectRetries, host);
   } catch (const std::exception& e) {

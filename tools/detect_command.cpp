@@ -289,6 +289,7 @@ void ReportDetect(const DetectFlags& flags, const std::string& weights,
 }
 
 void RunDetect(const DetectFlags& flags) {
+  if (!flags.out.empty()) CheckWritable(flags.out + ".json");  // before the run, not after it
   pipeline::SetDetectorThreads(flags.threads);
   const std::string weights = WeightsOrShipped(flags.weights);
   const pipeline::Detector detector = pipeline::Detector::Load(weights);

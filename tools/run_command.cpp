@@ -130,6 +130,7 @@ void RunRun(const RunCommandFlags& flags) {
   };
   options.progress_bars = true;
   options.where = Flags();
+  if (!flags.out.empty()) CheckWritable(flags.out + ".json");  // before the run, not after it
   const pipeline::RunOutcome outcome = pipeline::RunEpisodes(SpecOf(flags), options);
   if (outcome.tcm_fallbacks > 0) {
     std::fprintf(stderr,

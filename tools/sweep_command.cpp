@@ -51,6 +51,7 @@ pipeline::SweepResult RunSweepJobs(const pipeline::SweepConfig& sweep, const std
                                    const MpiSession& mpi, const std::string& name,
                                    bool merge_only) {
   const std::vector<pipeline::SweepJob> jobs = pipeline::ExpandJobs(sweep);
+  CheckWritable(out_dir + "/sweep.json");  // before the jobs, not after them
   const std::vector<pipeline::SweepJob> mine = pipeline::JobsOfRank(jobs, mpi.rank(), mpi.ranks());
   if (!merge_only) {
     int skipped = 0, failed = 0;

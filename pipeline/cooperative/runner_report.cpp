@@ -163,6 +163,8 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
 }
 
 const char* StandingVerdict(bool leads, const ApInterval& d) {
+  if (d.episodes < 2)
+    return leads ? "first, untested (one episode)" : "behind, untested (one episode)";
   if (leads && d.low > 0) return "first";
   return d.high >= 0 ? "tied first" : "behind";
 }

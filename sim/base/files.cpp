@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -131,18 +132,50 @@ void RemoveTemporariesOnSignal() {
   }
 }
 
+namespace {
+
+// Creates the folder `path` goes in. @throws codiff::Error naming `path` and why.
+void CreateParent(const std::string& path) {
+  const fs::path parent = fs::path(path).parent_path();
+  std::error_code error;
+  if (parent.empty() || fs::is_directory(parent, error)) return;
+  fs::create_directories(parent, error);
+  if (error) {
+    throw MakeError(path, ": cannot create its folder ", parent.string(), ": ", error.message());
+  }
+}
+
+// Writes `text` to `tmp`. @throws codiff::Error naming `path` and errno's reason.
+void WriteOrThrow(const std::string& tmp, const std::string& path, const std::string& text) {
+  errno = 0;
+  std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
+  out << text;
+  out.flush();
+  if (!out) {
+    const std::string why = errno != 0 ? std::strerror(errno) : "write failed";
+    out.close();
+    std::remove(tmp.c_str());
+    throw MakeError(path, ": cannot write: ", why);
+  }
+}
+
+}  // namespace
+
+void CheckWritable(const std::string& path) {
+  std::error_code error;
+  if (fs::is_directory(path, error)) throw MakeError(path, ": is a folder, expected a file name");
+  CreateParent(path);
+  const std::string probe = TempSibling(path);
+  const RegisteredTemporary registered(probe);
+  WriteOrThrow(probe, path, "");
+  std::remove(probe.c_str());
+}
+
 void WriteFileAtomically(const std::string& path, const std::string& text) {
+  CreateParent(path);
   const std::string tmp = TempSibling(path);
   const RegisteredTemporary registered(tmp);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    out << text;
-    out.flush();
-    if (!out) {
-      std::remove(tmp.c_str());
-      throw MakeError(path, ": cannot write");
-    }
-  }
+  WriteOrThrow(tmp, path, text);
   std::error_code error;
   fs::rename(tmp, path, error);
   if (error) {

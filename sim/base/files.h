@@ -22,9 +22,15 @@ std::string HashParts(const std::vector<std::string>& parts);
 /// The whole content of a file. @throws codiff::Error if it cannot be read.
 std::string ReadFileOrThrow(const std::string& path);
 
-/// Writes `text` to `path` atomically (temporary file in the same folder, then rename).
-/// @throws codiff::Error on failure; `path` is then untouched.
+/// Writes `text` to `path` atomically (temporary file in the same folder, then rename), creating
+/// the folder if it is missing. @throws codiff::Error saying why on failure; `path` is then
+/// untouched.
 void WriteFileAtomically(const std::string& path, const std::string& text);
+
+/// Checks, before long work, that `path` will be writable when the work is done: creates its
+/// folder as WriteFileAtomically would, refuses a folder in its place, and writes and removes a
+/// probe file beside it. @throws codiff::Error naming `path` and why (e.g. "Permission denied").
+void CheckWritable(const std::string& path);
 
 /// Marks a file as this process's temporary for as long as it lives: if SIGINT, SIGTERM or SIGHUP
 /// ends the process meanwhile, the handler of RemoveTemporariesOnSignal() unlinks it. The file

@@ -229,6 +229,19 @@ TEST(BootstrapTable, DifferenceLinesUseFormatDifference) {
             "AP@0.7 minus baseline, 95 % interval: +0.012 [-0.004, +0.020] (3 episodes): tie\n");
 }
 
+// One episode resamples to itself: its "interval" [x, x] decides nothing and is not printed
+// as if it did (a probe read "+0.100 [+0.100, +0.100] (1 episodes): better").
+TEST(BootstrapTable, OneEpisodeGivesNoIntervalAndNoVerdict) {
+  const ApInterval one{0.1, 0.1, 0.1, 1};
+  EXPECT_STREQ(DifferenceVerdict(one), "untested (an interval needs >= 2 episodes)");
+  EXPECT_EQ(FormatDifference(one), "+0.100 [no interval]");
+  EXPECT_EQ(BootstrapTable({0.5}, {one}, true),
+            "AP@0.5 minus baseline, 95 % interval: +0.100 [no interval] (1 episodes): untested (an "
+            "interval needs >= 2 episodes)\n");
+  EXPECT_EQ(BootstrapTable({0.5}, {{0.7, 0.7, 0.7, 1}}, false),
+            "AP@0.5 0.700  (1 episode: an interval needs >= 2 episodes)\n");
+}
+
 TEST(VocAllPointAp, InterpolatesTheEnvelope) {
   // Precision dips then recovers: the envelope takes the later maximum.
   EXPECT_DOUBLE_EQ(VocAllPointAp({0.25, 0.25, 0.5, 0.75}, {1.0, 0.5, 0.67, 0.75}),

@@ -21,9 +21,12 @@ inline std::string Codiff() {
 
 inline const std::string kScenarios = std::string(CODIFF_SOURCE_DIR) + "/scenarios";
 
-/// `name` inside this test binary's scratch folder `folder` (created).
+/// `name` inside this test binary's scratch folder `folder` (created), under a folder of this
+/// build tree's own, so that two checkouts' suites running at once do not share files.
 inline std::string TempIn(const std::string& folder, const std::string& name) {
-  const std::string dir = ::testing::TempDir() + "/" + folder;
+  const std::string dir = ::testing::TempDir() + "/codiff_" +
+                          std::to_string(codiff::Fnv1a(CODIFF_BINARY_DIR) % 1000000007ULL) + "/" +
+                          folder;
   std::filesystem::create_directories(dir);
   return dir + "/" + name;
 }

@@ -104,6 +104,36 @@ TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
 // With --scan-every the ticks delayed messages come from are scanned as history: ticks 0, 5
 // and 10 are evaluated, and a 200 ms (2-tick) delay delivers both senders' messages at 5 and 10
 // (from ticks 3 and 8); at tick 0 there is no data that old yet.
+// An --out that cannot be written is refused before the run, saying why, not after it; a
+// missing folder is created, as `codiff traffic` does.
+TEST(CodiffRun, AnOutThatCannotBeWrittenIsRefusedBeforeTheRun) {
+  const std::string file = Temp("out_is_a_file");
+  WriteFileAtomically(file, "x");
+  const ProcessResult under_file =
+      RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--frames", "3", "--methods", "none", "--out", file + "/run"});
+  EXPECT_NE(under_file.exit_code, 0);
+  EXPECT_EQ(under_file.output.find("AP@0.5"), std::string::npos) << under_file.output;
+  EXPECT_NE(under_file.output.find(file + "/run.json: cannot create its folder " + file + ": "),
+            std::string::npos)
+      << under_file.output;
+  const std::string folder = Temp("out_is_a_folder");
+  std::filesystem::create_directories(folder + ".json");
+  const ProcessResult on_folder =
+      RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--frames", "3", "--methods", "none", "--out", folder});
+  EXPECT_NE(on_folder.exit_code, 0);
+  EXPECT_NE(on_folder.output.find(folder + ".json: is a folder, expected a file name"),
+            std::string::npos)
+      << on_folder.output;
+  const std::string nested = Temp("out_missing") + "/a/b/run";
+  const ProcessResult created =
+      RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml", "--weights", kWeights,
+                  "--frames", "1", "--methods", "none", "--out", nested});
+  ASSERT_EQ(created.exit_code, 0) << created.output;
+  EXPECT_TRUE(std::filesystem::is_regular_file(nested + ".json"));
+}
+
 TEST(CodiffRun, DelayedMessagesArriveWhenTicksAreSkipped) {
   const std::string out = Temp("delay");
   const ProcessResult r =
