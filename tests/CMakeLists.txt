@@ -12,7 +12,11 @@ function(codiff_test name)
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE
     CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}" CODIFF_BINARY_DIR="${PROJECT_BINARY_DIR}")
-  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} DISCOVERY_TIMEOUT 60)
+  # ctest -j2 runs two tests at once, each with torch's OpenMP threads: libgomp's waiting
+  # threads spin by default and steal the other test's cores (two small `codiff run`s at once
+  # took 13-35 s instead of 4-9 s). Passive waiters sleep.
+  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE
+                       DISCOVERY_TIMEOUT 60)
 endfunction()
 
 add_subdirectory(sim)
