@@ -1,6 +1,8 @@
 #include "pipeline/calib/aligner.h"
 
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 #include "pipeline/calib/aligner_common.h"
 #include "pipeline/calib/se2.h"
@@ -53,6 +55,14 @@ int CalibrationResult::CountFallbacks(Fallback fallback) const {
   int count = 0;
   for (std::size_t j = 1; j < agents.size(); ++j) count += agents[j].fallback == fallback;
   return count;
+}
+
+const AgentCalibration& CalibrationResult::Of(int agent_id) const {
+  for (const AgentCalibration& a : agents) {
+    if (a.agent_id == agent_id) return a;
+  }
+  std::fprintf(stderr, "codiff: internal error: no calibration of agent %d\n", agent_id);
+  std::abort();
 }
 
 namespace {

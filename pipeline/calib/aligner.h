@@ -70,6 +70,9 @@ struct CalibrationResult {
 
   /// Agents (ego excluded) that fell back for this reason.
   int CountFallbacks(Fallback fallback) const;
+  /// The calibration of the agent whose message had `agent_id` (one message per agent). A
+  /// missing agent is a broken invariant: it aborts.
+  const AgentCalibration& Of(int agent_id) const;
 };
 
 struct CalibrationConfig {

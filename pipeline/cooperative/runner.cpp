@@ -452,9 +452,9 @@ void CooperativeRunner::Calibrate(const calib::Aligner& aligner, Level* level) {
     const calib::CalibrationResult result = aligner.Calibrate(messages);
     errors.milliseconds += result.milliseconds;
     ++errors.calls;
-    for (std::size_t i = 0; i < members.size(); ++i) {
-      Sender& s = level->senders[members[i]];
-      s.calibration = result.agents[i + 1];
+    for (const std::size_t k : members) {
+      Sender& s = level->senders[k];
+      s.calibration = result.Of(s.message->sender);
       s.evidence = {captured, ego_pose, s.calibration};
       if (then) {
         const auto& [believed, truth] = level->ego_then.at(captured);
@@ -633,8 +633,12 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
                                                        calib::AlignerKind aligner,
                                                        const Level& level, CellCost* cost) {
   const std::string& method = info.name;
-  std::vector<fusion::PlacedMap> maps;
-  std::vector<const Message*> senders;
+  // Per placed sender: its map as the fusion takes it, and the message it came in.
+  struct Placed {
+    fusion::PlacedMap map;
+    const Message* message;
+  };
+  std::vector<Placed> placed;
   std::vector<fusion::FeatureMap> moved;  // fcooper-mc's maps, their moving objects moved to now
   moved.reserve(level.senders.size());
   for (const Sender& s : level.senders) {
@@ -661,24 +665,27 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
     // Confirmed: an aligner calibrated the pose and the defence did not refute the calibration.
     const bool confirmed = calib::Calibrated(*aligners_.at(aligner), s.calibration) &&
                            !s.placement->calibration_refuted;
-    maps.push_back({map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
-                    ClaimedAge(*s.message) * scenario_.sumo.step,
-                    s.message->data->kind == sim::AgentKind::kRsu, confirmed});
-    senders.push_back(s.message);
+    placed.push_back({{map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
+                       ClaimedAge(*s.message) * scenario_.sumo.step,
+                       s.message->data->kind == sim::AgentKind::kRsu, confirmed},
+                      s.message});
   }
-  std::vector<std::string> refused;
+  std::vector<fusion::PlacedMap> maps;
+  for (const Placed& p : placed) maps.push_back(p.map);
+  std::vector<std::string> refused;  // per map, why the fusion dropped it ("" if fused)
   const AgentFrame& ego = *level.tick->ego;
   std::vector<Detection> boxes = fusion::IntermediateFusion(
       FeatureDetector(method), method,
       {&level.tick->ego_maps->at(method), level.ego_pose, 0.0, ego.kind == sim::AgentKind::kRsu},
       maps, &refused);
   GroundToLidar(SensorHeight(ego), &boxes);
-  for (std::size_t i = 0; i < maps.size(); ++i) {
+  for (std::size_t i = 0; i < placed.size(); ++i) {
+    const Message& message = *placed[i].message;
     if (refused[i].empty()) {
-      CountMessage(*senders[i], static_cast<double>(fusion::MessageBits(method, *maps[i].map)),
+      CountMessage(message, static_cast<double>(fusion::MessageBits(method, *placed[i].map.map)),
                    cost);
-    } else if (logged_.insert({senders[i]->sender, refused[i]}).second) {
-      std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", senders[i]->sender,
+    } else if (logged_.insert({message.sender, refused[i]}).second) {
+      std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", message.sender,
                    refused[i].c_str());
     }
   }
