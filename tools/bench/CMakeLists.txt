@@ -24,7 +24,7 @@ set_target_properties(pcm_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BI
 
 add_executable(fusion_bench fusion_bench.cpp)
 codiff_target_defaults(fusion_bench)
-target_link_libraries(fusion_bench PRIVATE codiff_cooperative codiff_fusion codiff_shipped)
+target_link_libraries(fusion_bench PRIVATE codiff_cooperative codiff_fusion codiff_shipped CLI11::CLI11)
 set_target_properties(fusion_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 
 add_executable(viewpoint_bench viewpoint_bench.cpp)
