@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/line_plot.h"
 #include "pipeline/run/sweep.h"
 #include "sim/attacker.h"
@@ -282,8 +283,8 @@ void MainTable(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ost
   MainTableHeader(noise, versus_ego, md);
   for (const std::string& method : sweep.base.cooperative.methods) {
     for (const std::string& aligner : AlignerNames(sweep)) {
-      const std::string a = method == "none" ? "-" : aligner;
-      if (method == "none" && aligner != AlignerNames(sweep).front()) continue;
+      const std::string a = pipeline::IsEgoOnly(method) ? "-" : aligner;
+      if (pipeline::IsEgoOnly(method) && aligner != AlignerNames(sweep).front()) continue;
       MainTableRow(g, noise, method, a, versus_ego, md, json);
     }
   }
@@ -307,24 +308,31 @@ void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ord
   md << "| PCM | TCM | cell | AP@0.5 / AP@0.7 | − neither, AP@0.5 | − neither, AP@0.7 | − same "
         "without TCM, AP@0.5; AP@0.7 |\n"
         "|---|---|---|---|---|---|---|\n";
-  const std::vector<std::pair<std::string, std::string>> cells{
-      {"codiff", "pcm"}, {"codiff", "none"}, {"codiff-base", "pcm"}, {"codiff-base", "none"}};
-  for (const auto& [method, aligner] : cells) {
+  // Each cell with whether it runs PCM and the TCM.
+  struct AblationCell {
+    std::string method, aligner;
+    bool pcm, tcm;
+  };
+  const std::vector<AblationCell> cells{{"codiff", "pcm", true, true},
+                                        {"codiff", "none", false, true},
+                                        {"codiff-base", "pcm", true, false},
+                                        {"codiff-base", "none", false, false}};
+  for (const auto& [method, aligner, pcm, tcm] : cells) {
     const Cell key{method, aligner, noise};
     const std::optional<pipeline::ApInterval> d50 = PairedDifference(g, key, g, neither, 0.5);
     if (!d50) continue;
     const pipeline::ApInterval d70 = *PairedDifference(g, key, g, neither, 0.7);
-    md << "| " << (aligner == "pcm" ? "✓" : "") << " | " << (method == "codiff" ? "✓" : "") << " | "
-       << method << " + " << aligner << " | " << Ap(FindRow(g, method, aligner, noise)) << " | "
-       << Interval(*d50) << " " << pipeline::DifferenceVerdict(*d50) << " | " << Interval(d70)
-       << " " << pipeline::DifferenceVerdict(d70) << " | ";
+    md << "| " << (pcm ? "✓" : "") << " | " << (tcm ? "✓" : "") << " | " << method << " + "
+       << aligner << " | " << Ap(FindRow(g, method, aligner, noise)) << " | " << Interval(*d50)
+       << " " << pipeline::DifferenceVerdict(*d50) << " | " << Interval(d70) << " "
+       << pipeline::DifferenceVerdict(d70) << " | ";
     nlohmann::ordered_json row{{"scenario", Stem(g.scenario)},
                                {"cell", method + "/" + aligner},
                                {"noise", noise},
                                {"ap50_minus_neither", {d50->value, d50->low, d50->high}},
                                {"ap70_minus_neither", {d70.value, d70.low, d70.high}}};
     std::optional<pipeline::ApInterval> t50, t70;
-    if (method == "codiff") {
+    if (tcm) {
       const Cell without{"codiff-base", aligner, noise};
       t50 = PairedDifference(g, key, g, without, 0.5);
       t70 = PairedDifference(g, key, g, without, 0.7);
@@ -368,7 +376,7 @@ void Costs(const SweepGroup& g, const pipeline::SweepConfig& sweep, std::ostream
      << ") | fusion ms per ego-frame | Mbit per message |\n"
         "|---|---|---|\n";
   for (const std::string& method : sweep.base.cooperative.methods) {
-    if (method == "none") continue;
+    if (pipeline::IsEgoOnly(method)) continue;
     const CooperativeRow* r =
         FindRow(g, method, aligner, sweep.base.cooperative.noise_levels.back());
     if (r == nullptr) continue;
@@ -524,7 +532,7 @@ void BucketTable(const SweepGroup& g, const std::vector<std::string>& methods,
   for (std::size_t i = 0; i < buckets.size(); ++i) md << "---|";
   md << "\n";
   for (const std::string& method : methods) {
-    const std::string a = method == "none" ? "-" : aligner;
+    const std::string a = pipeline::IsEgoOnly(method) ? "-" : aligner;
     const CooperativeRow* r = FindRow(g, method, a, noise);
     if (r == nullptr) continue;
     md << "| " << CellName(method, a) << " | ";
@@ -566,7 +574,7 @@ void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sw
     for (std::size_t i = 0; i <= sweep.variants.size(); ++i) md << "---|";
     md << "\n";
     for (const std::string& method : sweep.base.cooperative.methods) {
-      const std::string a = method == "none" ? "-" : aligner;
+      const std::string a = pipeline::IsEgoOnly(method) ? "-" : aligner;
       md << "| " << CellName(method, a) << " | ";
       std::optional<pipeline::ApInterval> worst;
       std::string worst_name;
@@ -681,7 +689,7 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
   std::vector<pipeline::PlotSeries> series;
   nlohmann::ordered_json delay_json = nlohmann::ordered_json::array();
   for (const std::string& method : delay.sweep.base.cooperative.methods) {
-    const std::string aligner = method == "none" ? "-" : "pcm";
+    const std::string aligner = pipeline::IsEgoOnly(method) ? "-" : "pcm";
     md << "| " << CellName(method, aligner) << " | ";
     pipeline::PlotSeries line{CellName(method, aligner), {}};
     for (const double d : delay.sweep.delays_ms) {
@@ -719,7 +727,7 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
 
 // The aligner the link study's tables use for `method`: the sweep's first ("-": ego-only).
 std::string LinkAligner(const pipeline::SweepConfig& sweep, const std::string& method) {
-  return method == "none" ? "-" : AlignerNames(sweep)[0];
+  return pipeline::IsEgoOnly(method) ? "-" : AlignerNames(sweep)[0];
 }
 
 // A link table's cells of `method + aligner`, one per bandwidth: AP and, for a fusion method, the
@@ -733,7 +741,7 @@ nlohmann::ordered_json LinkCells(const pipeline::SweepResult& r, const pipeline:
     const SweepGroup* g = FindGroup(r, scenario, v.name);
     const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
     md << Ap(row);
-    if (row != nullptr && method != "none") {
+    if (row != nullptr && !pipeline::IsEgoOnly(method)) {
       char age[48];
       std::snprintf(age, sizeof(age), " (%.0f ms, %.2f)", row->age_ms, row->messages_per_frame);
       md << age;
@@ -761,7 +769,7 @@ nlohmann::ordered_json LinkRow(const pipeline::SweepResult& r, const pipeline::S
   const std::string aligner = LinkAligner(sweep, method);
   const CooperativeRow* reference = base ? FindRow(*base, method, aligner, noise) : nullptr;
   char size[32] = "–";
-  if (reference != nullptr && method != "none") {
+  if (reference != nullptr && !pipeline::IsEgoOnly(method)) {
     std::snprintf(size, sizeof(size), "%.3f", reference->mbit_per_message);
   }
   md << "| " << CellName(method, aligner) << " | " << size << " | ";

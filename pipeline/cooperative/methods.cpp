@@ -102,4 +102,9 @@ const MethodInfo* FindCooperativeMethod(const std::string& name) {
   return nullptr;
 }
 
+bool IsEgoOnly(const std::string& name) {
+  const MethodInfo* m = FindCooperativeMethod(name);
+  return m != nullptr && m->message == MessageKind::kNothing;
+}
+
 }  // namespace codiff::pipeline

@@ -103,6 +103,11 @@ std::string CooperativeMethodNames();
 /// The method called `name`, or nullptr.
 const MethodInfo* FindCooperativeMethod(const std::string& name);
 
+/// Whether `name` is the ego-only method (none): its senders send nothing
+/// (MessageKind::kNothing), so it has no aligner, message or fusion to report. False for a name
+/// the registry does not hold.
+bool IsEgoOnly(const std::string& name);
+
 /// Bits on the channel for one box of a late-fusion message: 7 box parameters, the score and 3
 /// variances in float32.
 constexpr std::int64_t kBitsPerBox = 11 * 32;

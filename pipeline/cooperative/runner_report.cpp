@@ -340,7 +340,7 @@ std::string RowsHeader() {
 std::string RowLine(const CooperativeRow& r) {
   char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-", rej_h[16] = "-",
        rej_a[16] = "-", fuse[16] = "-", mbit[16] = "-", age[16] = "-";
-  if (r.method != "none") {
+  if (!IsEgoOnly(r.method)) {
     const DefenceStats& d = r.defence;
     std::snprintf(pose_m, sizeof(pose_m), "%.3f -> %.3f", r.median_before_m, r.median_after_m);
     std::snprintf(pose_deg, sizeof(pose_deg), "%.3f -> %.3f", r.median_before_deg,
@@ -409,7 +409,7 @@ std::string FallbackLines(const std::vector<CooperativeRow>& rows) {
   using Level = std::pair<std::string, double>;
   std::map<Level, std::vector<std::pair<std::string, std::vector<const CooperativeRow*>>>> groups;
   for (const CooperativeRow& r : rows) {
-    if (r.method == "none") continue;
+    if (IsEgoOnly(r.method)) continue;
     const std::string counts =
         DefenceJson(r.defence).dump() + nlohmann::json(r.fallback_reasons).dump();
     auto& level = groups[{r.aligner, r.noise}];

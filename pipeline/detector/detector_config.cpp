@@ -141,7 +141,7 @@ void DetectorConfig::Validate(const std::string& source) const {
   ValidateNetwork(network, grid, source);
   ValidateGroups(head, source);
   ValidateTraining(head, loss, postprocess, source);
-  if (trained_for == "codiff") {
+  if (trained_for == tcm::kTrainedFor) {
     tcm.Validate(source, network.upsample_channels * static_cast<int>(network.channels.size()));
   }
 }
