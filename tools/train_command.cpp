@@ -23,6 +23,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <memory>
 #include <sstream>
 #include <string>
@@ -121,7 +122,8 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
   };
 }
 
-void RunTrain(const TrainFlags& flags) {
+// The checks on the flags that come before anything is read.
+void CheckSources(const TrainFlags& flags) {
   if (flags.scenarios.empty() == flags.data.empty()) {
     throw MakeError("train ", flags.method.empty() ? "detector" : "fusion",
                     ": give --scenario FILE... or --data DIR..., not both or none");
@@ -129,213 +131,325 @@ void RunTrain(const TrainFlags& flags) {
   if (!(flags.rare_weight >= 1.0)) {
     throw MakeError("--rare-weight: expected a number >= 1, got ", flags.rare_weight);
   }
-  const bool tcm = !flags.tcm_stage.empty();
-  const bool fusion = !flags.method.empty() || tcm;
-  const pipeline::tcm::TcmStage stage =
-      tcm ? pipeline::tcm::ParseTcmStage(flags.tcm_stage, "--stage")
-          : pipeline::tcm::TcmStage::kAutoencoder;
-  // A fusion fine-tune starts from a detector and keeps its architecture; the TCM's first stage
-  // from AttFuse's weights (its base fusion), the others from the stage before.
-  std::string init = fusion ? WeightsOrShipped(flags.init) : flags.init;
-  if (tcm && flags.init.empty()) {
-    init = stage == pipeline::tcm::TcmStage::kAutoencoder ? FindShippedWeights("fusion_attfuse.pt")
-                                                          : "";
+}
+
+// What a run trains: the detector alone, a fusion method's, or one stage of the TCM.
+struct TrainKind {
+  bool tcm = false;     ///< train tcm
+  bool fusion = false;  ///< train fusion or train tcm
+  pipeline::tcm::TcmStage stage = pipeline::tcm::TcmStage::kAutoencoder;  ///< train tcm's
+};
+
+TrainKind KindOf(const TrainFlags& flags) {
+  TrainKind kind;
+  kind.tcm = !flags.tcm_stage.empty();
+  kind.fusion = !flags.method.empty() || kind.tcm;
+  if (kind.tcm) kind.stage = pipeline::tcm::ParseTcmStage(flags.tcm_stage, "--stage");
+  return kind;
+}
+
+// The weights a run starts from ("": none). A fusion fine-tune starts from a detector and keeps
+// its architecture; the TCM's first stage from AttFuse's weights (its base fusion), the others
+// from the stage before.
+std::string InitWeights(const TrainFlags& flags, const TrainKind& kind) {
+  std::string init = kind.fusion ? WeightsOrShipped(flags.init) : flags.init;
+  if (kind.tcm && flags.init.empty()) {
+    init = kind.stage == pipeline::tcm::TcmStage::kAutoencoder
+               ? FindShippedWeights("fusion_attfuse.pt")
+               : "";
     if (init.empty()) {
       throw MakeError("train tcm --stage ", flags.tcm_stage,
                       ": give --init WEIGHTS (the previous stage's detector.pt)");
     }
   }
-  pipeline::DetectorConfig config = fusion ? pipeline::fusion::LoadMethodWeights(init).config()
-                                           : LoadConfigFile<pipeline::DetectorConfig>(flags.config);
-  if (tcm) {
-    // Stage ae starts a TCM over AttFuse's weights, or re-trains the codec of a TCM for another
-    // compression rate (an ablation variant: its layers of the same shape are kept, the
-    // denoiser's inner ones among them); the other stages continue the stage before.
-    const bool first = stage == pipeline::tcm::TcmStage::kAutoencoder;
-    const bool fresh = first && config.trained_for == pipeline::tcm::kBaseTrainedFor;
-    if (first && !fresh && config.trained_for != pipeline::tcm::kTrainedFor) {
-      throw MakeError(init, ": weights trained for '", config.trained_for,
-                      "'; stage ae starts from AttFuse's (the TCM's base fusion, trained for "
-                      "attfuse) or from a TCM's (trained for codiff, another compression rate)");
-    }
-    if (!first && config.trained_for != pipeline::tcm::kTrainedFor) {
-      throw MakeError(init, ": weights trained for '", config.trained_for, "'; stage ",
-                      flags.tcm_stage,
-                      " continues weights trained for codiff (the previous stage's)");
-    }
-    if (fresh) config.tcm = pipeline::tcm::TcmConfig{};
-    config.trained_for = pipeline::tcm::kTrainedFor;
-    pipeline::tcm::TcmConfig& t = config.tcm;
-    if (flags.compression_rate > 0) t.compression_rate = flags.compression_rate;
-    if (!flags.condition.empty()) t.condition = flags.condition;
-    if (!flags.target.empty()) t.target = flags.target;
-    if (!flags.noised_from.empty()) t.noised_from = flags.noised_from;
-    if (!flags.decode.empty()) t.decode = flags.decode;
-    if (!flags.base.empty()) t.base = flags.base;
-    if (flags.start_step >= 0) t.start_step = flags.start_step;
-    if (flags.detection_weight >= 0) t.detection_weight = flags.detection_weight;
-    t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
-  } else if (fusion) {
+  return init;
+}
+
+// The TCM's settings of `config`, the weights `init`'s: stage ae starts a TCM over AttFuse's
+// weights, or re-trains the codec of a TCM for another compression rate (an ablation variant:
+// its layers of the same shape are kept, the denoiser's inner ones among them); the other
+// stages continue the stage before. The flags given override them.
+void SetTcmConfig(const TrainFlags& flags, const TrainKind& kind, const std::string& init,
+                  pipeline::DetectorConfig* config) {
+  const bool first = kind.stage == pipeline::tcm::TcmStage::kAutoencoder;
+  const bool fresh = first && config->trained_for == pipeline::tcm::kBaseTrainedFor;
+  if (first && !fresh && config->trained_for != pipeline::tcm::kTrainedFor) {
+    throw MakeError(init, ": weights trained for '", config->trained_for,
+                    "'; stage ae starts from AttFuse's (the TCM's base fusion, trained for "
+                    "attfuse) or from a TCM's (trained for codiff, another compression rate)");
+  }
+  if (!first && config->trained_for != pipeline::tcm::kTrainedFor) {
+    throw MakeError(init, ": weights trained for '", config->trained_for, "'; stage ",
+                    flags.tcm_stage,
+                    " continues weights trained for codiff (the previous stage's)");
+  }
+  if (fresh) config->tcm = pipeline::tcm::TcmConfig{};
+  config->trained_for = pipeline::tcm::kTrainedFor;
+  pipeline::tcm::TcmConfig& t = config->tcm;
+  if (flags.compression_rate > 0) t.compression_rate = flags.compression_rate;
+  if (!flags.condition.empty()) t.condition = flags.condition;
+  if (!flags.target.empty()) t.target = flags.target;
+  if (!flags.noised_from.empty()) t.noised_from = flags.noised_from;
+  if (!flags.decode.empty()) t.decode = flags.decode;
+  if (!flags.base.empty()) t.base = flags.base;
+  if (flags.start_step >= 0) t.start_step = flags.start_step;
+  if (flags.detection_weight >= 0) t.detection_weight = flags.detection_weight;
+  t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
+}
+
+// The detector's config the run trains, validated: --config's, or the init weights' for a
+// fusion method or the TCM (with what they train for and the TCM's settings).
+pipeline::DetectorConfig TrainedConfig(const TrainFlags& flags, const TrainKind& kind,
+                                       const std::string& init) {
+  pipeline::DetectorConfig config = kind.fusion
+                                        ? pipeline::fusion::LoadMethodWeights(init).config()
+                                        : LoadConfigFile<pipeline::DetectorConfig>(flags.config);
+  if (kind.tcm) {
+    SetTcmConfig(flags, kind, init, &config);
+  } else if (kind.fusion) {
     config.trained_for = flags.method;
   }
   // Merged sweeps fill 3-5 times the pillars of one sweep: early fusion's default budget is the
   // one `codiff run` gives the single-sweep detector on merged clouds.
   if (flags.fused && flags.config.empty()) config.grid.max_pillars = 48000;
   config.Validate(flags.config.empty() ? "default detector config" : flags.config);
+  return config;
+}
+
+// The training settings: --train-config's with --steps and --learning-rate over them, validated.
+pipeline::TrainConfig TrainingConfig(const TrainFlags& flags) {
   pipeline::TrainConfig train = LoadConfigFile<pipeline::TrainConfig>(flags.train_config);
   if (flags.steps > 0) train.steps = flags.steps;
   if (flags.learning_rate > 0) train.learning_rate = flags.learning_rate;
   train.Validate(flags.train_config.empty() ? "default training config" : flags.train_config);
+  return train;
+}
+
+// One step's losses as the loop reports them: the total, the heatmap's and the box's, and the
+// log's columns after the step.
+struct LoggedStep {
+  double total = 0, heatmap = 0, box = 0;
+  std::string row;
+};
+
+// The detector's trainer, or the TCM's: the training loop speaks to either through this.
+class Learner {
+ public:
+  Learner(pipeline::Detector* detector, const pipeline::TrainConfig& train, const TrainKind& kind,
+          const TrainFlags& flags)
+      : detector_(detector) {
+    if (kind.tcm) {
+      tcm_ = std::make_unique<pipeline::tcm::TcmTrainer>(detector, train, kind.stage);
+    } else {
+      detector_trainer_ = std::make_unique<pipeline::DetectorTrainer>(
+          detector, train,
+          kind.fusion ? pipeline::fusion::MakeTrainingFusion(*detector, flags.method) : nullptr);
+      detector_trainer_->TrainHeadsOnlyUntil(flags.heads_first);
+    }
+  }
+  std::int64_t step() const { return tcm_ ? tcm_->step() : detector_trainer_->step(); }
+  long long trained_parameters() const {
+    return static_cast<long long>(tcm_ ? tcm_->trained_parameters() : detector_->parameter_count());
+  }
+  const char* LogHeader() const {
+    return tcm_ ? "step,total,compression,diffusion,heatmap,box,objects,lr,seconds\n"
+                : "step,total,heatmap,box,uncertainty,objects,lr,seconds\n";
+  }
+  void LoadCheckpoint(const std::string& path) {
+    tcm_ ? tcm_->LoadCheckpoint(path) : detector_trainer_->LoadCheckpoint(path);
+  }
+  void SaveCheckpoint(const std::string& path) const {
+    tcm_ ? tcm_->SaveCheckpoint(path) : detector_trainer_->SaveCheckpoint(path);
+  }
+  LoggedStep Step(std::vector<pipeline::DetectorSample> batch) {
+    std::ostringstream row;
+    LoggedStep s;
+    if (tcm_) {
+      const pipeline::tcm::TcmStepLosses l = tcm_->Step(std::move(batch));
+      s.total = l.total, s.heatmap = l.heatmap, s.box = l.box;
+      row << l.total << ',' << l.compression << ',' << l.diffusion << ',' << l.heatmap << ','
+          << l.box << ',' << l.objects << ',' << l.learning_rate;
+    } else {
+      const pipeline::StepLosses l = detector_trainer_->Step(std::move(batch));
+      s.total = l.total, s.heatmap = l.heatmap, s.box = l.box;
+      row << l.total << ',' << l.heatmap << ',' << l.box << ',' << l.uncertainty << ',' << l.objects
+          << ',' << l.learning_rate;
+    }
+    s.row = row.str();
+    return s;
+  }
+
+ private:
+  pipeline::Detector* detector_;
+  std::unique_ptr<pipeline::DetectorTrainer> detector_trainer_;
+  std::unique_ptr<pipeline::tcm::TcmTrainer> tcm_;
+};
+
+// A fusion method's or the TCM's samples: each agent of a frame in turn the ego, with its
+// senders as `sampling` draws them. Each sample's noise from its own seed, in the stream's
+// (deterministic) order. The frames of the last max_delay_frames ticks are kept for delayed
+// senders; history-only frames (scanned for them) give no sample of their own.
+pipeline::SampleMaker CooperativeSamples(const pipeline::DetectorConfig& config,
+                                         const pipeline::CooperativeSampling& sampling,
+                                         std::uint64_t seed) {
+  auto made = std::make_shared<std::uint64_t>(0);
+  const auto kept = static_cast<std::size_t>(sampling.max_delay_frames);
+  auto recent = std::make_shared<pipeline::FrameHistory>(kept);
+  return [config, sampling, made, recent, kept, seed](const pipeline::CooperativeFrame& frame) {
+    if (!recent->empty() && recent->Latest().tick >= frame.tick) {
+      *recent = pipeline::FrameHistory(kept);  // new episode
+    }
+    const std::vector<const pipeline::CooperativeFrame*> past =
+        pipeline::PastFrames(*recent, frame.tick, sampling.max_delay_frames);
+    std::vector<pipeline::DetectorSample> samples;
+    if (!frame.history_only) {
+      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+        samples.push_back(pipeline::CooperativeTrainingSample(
+            frame, a, config, sampling, seed * 0x9E3779B97F4A7C15ULL + (*made)++, past));
+      }
+    }
+    if (sampling.max_delay_frames > 0) recent->Push(frame);
+    return samples;
+  };
+}
+
+// How the stream makes samples of a frame: cooperative ones for a fusion method or the TCM,
+// merged sweeps with --fused, else (empty) each agent's own sweep.
+pipeline::SampleMaker SampleMakerOf(const TrainFlags& flags, const TrainKind& kind,
+                                    const pipeline::DetectorConfig& config, std::uint64_t seed) {
+  if (kind.fusion) {
+    pipeline::CooperativeSampling sampling_used = flags.sampling;
+    sampling_used.truth = kind.tcm && kind.stage == pipeline::tcm::TcmStage::kDiffusion &&
+                          config.tcm.target == "truth";
+    if (!(flags.sampling.sigma_min <= flags.sampling.sigma_max)) {
+      throw MakeError("--sigma-min: expected at most --sigma-max (", flags.sampling.sigma_max,
+                      "), got ", flags.sampling.sigma_min);
+    }
+    return CooperativeSamples(config, sampling_used, seed);
+  }
+  if (!flags.fused) return {};
+  return [config, range = flags.fusion_range](const pipeline::CooperativeFrame& frame) {
+    std::vector<pipeline::DetectorSample> samples;
+    for (std::size_t a = 0; a < frame.agents.size(); ++a) {
+      samples.push_back(pipeline::FusedTrainingSample(frame, a, config, range));
+    }
+    return samples;
+  };
+}
+
+// What the run trains on, for its first line: the fusion method or the TCM stage and its
+// senders, or the fused sweeps ("" for the detector alone).
+std::string TrainedOn(const TrainFlags& flags, const TrainKind& kind,
+                      const pipeline::DetectorConfig& config) {
+  if (!kind.fusion) return flags.fused ? ", fused sweeps (early fusion)" : "";
+  const pipeline::tcm::TcmConfig& t = config.tcm;
+  return ", " +
+         (kind.tcm ? "TCM stage " + flags.tcm_stage + " (target " + t.target + ", noised from " +
+                         t.noised_from + ", condition " + t.condition + ", compression " +
+                         std::to_string(t.compression_rate) + ")"
+                   : "feature fusion " + flags.method) +
+         " with up to " + std::to_string(flags.sampling.max_senders) + " senders (maps in the " +
+         config::NameOf(flags.sampling.feature_frame) + "'s frame)" +
+         (flags.sampling.max_delay_frames > 0
+              ? ", delays up to " + std::to_string(100 * flags.sampling.max_delay_frames) + " ms"
+              : "");
+}
+
+// The stream's samples, drawn on its own thread ahead of the learner or in turns with it.
+using NextSample = std::function<pipeline::DetectorSample()>;
+
+// Steps until train.steps: each a batch of the stream's next samples, a line of log.csv and the
+// progress bar; checkpoint and weights every --checkpoint-every steps and at the end.
+void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, const NextSample& next,
+                const pipeline::Detector& detector, Learner* learner, std::ofstream* log) {
+  const std::string out = flags.out + "/";
+  ProgressBar progress("train", train.steps);
+  const auto start = std::chrono::steady_clock::now();
+  double smoothed = 0.0;
+  while (learner->step() < train.steps) {
+    std::vector<pipeline::DetectorSample> batch;
+    batch.reserve(static_cast<std::size_t>(train.batch_size));
+    for (int b = 0; b < train.batch_size; ++b) batch.push_back(next());
+    const LoggedStep s = learner->Step(std::move(batch));
+    smoothed = smoothed == 0.0 ? s.total : 0.98 * smoothed + 0.02 * s.total;
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    *log << learner->step() << ',' << s.row << ',' << seconds << '\n';
+    char note[96];
+    std::snprintf(note, sizeof(note), "loss %.3f (heatmap %.3f box %.3f)", smoothed, s.heatmap,
+                  s.box);
+    progress.Update(learner->step(), note);
+    if (learner->step() % flags.checkpoint_every == 0 || learner->step() == train.steps) {
+      log->flush();
+      learner->SaveCheckpoint(out + "checkpoint.pt");
+      detector.Save(out + "detector.pt");
+    }
+  }
+  progress.Finish();
+}
+
+// Resumes `learner` from its checkpoint, and replays the deterministic stream to where the
+// checkpoint left off.
+void Resume(const std::string& checkpoint, int batch_size, const NextSample& next,
+            Learner* learner) {
+  learner->LoadCheckpoint(checkpoint);
+  ProgressBar replay("replay", learner->step() * batch_size);
+  for (std::int64_t i = 0; i < learner->step() * batch_size; ++i) {
+    next();
+    replay.Update(i + 1);
+  }
+  replay.Finish();
+}
+
+// The detector of `config` with its method's layers, from the init weights unless resuming (a
+// resumed run takes its checkpoint's instead).
+std::unique_ptr<pipeline::Detector> StartingDetector(const pipeline::DetectorConfig& config,
+                                                     const pipeline::TrainConfig& train,
+                                                     const std::string& init, bool resume) {
+  auto detector =
+      std::make_unique<pipeline::Detector>(config, static_cast<std::uint64_t>(train.seed));
+  pipeline::fusion::AttachMethodLayers(detector.get());
+  if (!init.empty() && !resume) {
+    detector->CopyWeightsFrom(pipeline::fusion::LoadMethodWeights(init), init);
+  }
+  return detector;
+}
+
+void RunTrain(const TrainFlags& flags) {
+  CheckSources(flags);
+  const TrainKind kind = KindOf(flags);
+  const std::string init = InitWeights(flags, kind);
+  const pipeline::DetectorConfig config = TrainedConfig(flags, kind, init);
+  const pipeline::TrainConfig train = TrainingConfig(flags);
   pipeline::SetDetectorThreads(flags.threads);
   const std::string out = flags.out + "/";
   if (flags.resume && !fs::is_regular_file(out + "checkpoint.pt")) {
     throw MakeError("--resume: ", out,
                     "checkpoint.pt does not exist (drop --resume to start afresh)");
   }
-
   fs::create_directories(flags.out);
   WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
   WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
-
-  pipeline::Detector detector(config, static_cast<std::uint64_t>(train.seed));
-  pipeline::fusion::AttachMethodLayers(&detector);
-  // A fine-tune starts from other weights; a resumed run takes its checkpoint's instead.
-  if (!init.empty() && !flags.resume) {
-    detector.CopyWeightsFrom(pipeline::fusion::LoadMethodWeights(init), init);
-  }
-  // The detector's trainer, or the TCM's: the loop below speaks to either through these.
-  std::unique_ptr<pipeline::DetectorTrainer> trainer;
-  std::unique_ptr<pipeline::tcm::TcmTrainer> tcm_trainer;
-  if (tcm) {
-    tcm_trainer = std::make_unique<pipeline::tcm::TcmTrainer>(&detector, train, stage);
-  } else {
-    trainer = std::make_unique<pipeline::DetectorTrainer>(
-        &detector, train,
-        fusion ? pipeline::fusion::MakeTrainingFusion(detector, flags.method) : nullptr);
-    trainer->TrainHeadsOnlyUntil(flags.heads_first);
-  }
-  auto steps_done = [&] { return tcm ? tcm_trainer->step() : trainer->step(); };
-  pipeline::SampleMaker make_samples;
-  if (fusion) {
-    pipeline::CooperativeSampling sampling_used = flags.sampling;
-    sampling_used.truth =
-        tcm && stage == pipeline::tcm::TcmStage::kDiffusion && config.tcm.target == "truth";
-    if (!(flags.sampling.sigma_min <= flags.sampling.sigma_max)) {
-      throw MakeError("--sigma-min: expected at most --sigma-max (", flags.sampling.sigma_max,
-                      "), got ", flags.sampling.sigma_min);
-    }
-    // Each sample's noise from its own seed, in the stream's (deterministic) order. The frames
-    // of the last max_delay_frames ticks are kept for delayed senders; history-only frames
-    // (scanned for them) give no sample of their own.
-    auto made = std::make_shared<std::uint64_t>(0);
-    const auto kept = static_cast<std::size_t>(sampling_used.max_delay_frames);
-    auto recent = std::make_shared<pipeline::FrameHistory>(kept);
-    make_samples =
-        [config, sampling = sampling_used, made, recent, kept,
-         seed = static_cast<std::uint64_t>(train.seed)](const pipeline::CooperativeFrame& frame) {
-          if (!recent->empty() && recent->Latest().tick >= frame.tick) {
-            *recent = pipeline::FrameHistory(kept);  // new episode
-          }
-          const std::vector<const pipeline::CooperativeFrame*> past =
-              pipeline::PastFrames(*recent, frame.tick, sampling.max_delay_frames);
-          std::vector<pipeline::DetectorSample> samples;
-          if (!frame.history_only) {
-            for (std::size_t a = 0; a < frame.agents.size(); ++a) {
-              samples.push_back(pipeline::CooperativeTrainingSample(
-                  frame, a, config, sampling, seed * 0x9E3779B97F4A7C15ULL + (*made)++, past));
-            }
-          }
-          if (sampling.max_delay_frames > 0) recent->Push(frame);
-          return samples;
-        };
-  } else if (flags.fused) {
-    make_samples = [config, range = flags.fusion_range](const pipeline::CooperativeFrame& frame) {
-      std::vector<pipeline::DetectorSample> samples;
-      for (std::size_t a = 0; a < frame.agents.size(); ++a) {
-        samples.push_back(pipeline::FusedTrainingSample(frame, a, config, range));
-      }
-      return samples;
-    };
-  }
-  pipeline::TrainingStream stream(EpisodeMaker(flags, config), config, flags.pool,
-                                  static_cast<std::uint64_t>(train.seed) + 17, flags.rare_weight,
-                                  make_samples);
+  const std::unique_ptr<pipeline::Detector> detector =
+      StartingDetector(config, train, init, flags.resume);
+  Learner learner(detector.get(), train, kind, flags);
+  const auto seed = static_cast<std::uint64_t>(train.seed);
+  pipeline::SampleMaker make_samples = SampleMakerOf(flags, kind, config, seed);
+  pipeline::TrainingStream stream(EpisodeMaker(flags, config), config, flags.pool, seed + 17,
+                                  flags.rare_weight, std::move(make_samples));
   // Simulation on its own thread ahead of the learner, or in turns with it (--ahead 0).
   std::unique_ptr<pipeline::AheadStream> ahead;
   if (flags.ahead > 0) ahead = std::make_unique<pipeline::AheadStream>(&stream, flags.ahead);
-  auto next = [&] { return ahead ? ahead->Next() : stream.Next(); };
-  const std::string checkpoint = out + "checkpoint.pt";
-  if (flags.resume) {
-    tcm ? tcm_trainer->LoadCheckpoint(checkpoint) : trainer->LoadCheckpoint(checkpoint);
-    // The stream is deterministic: replay it to where the checkpoint left off.
-    ProgressBar replay("replay", steps_done() * train.batch_size);
-    for (std::int64_t i = 0; i < steps_done() * train.batch_size; ++i) {
-      next();
-      replay.Update(i + 1);
-    }
-    replay.Finish();
-  }
-  std::printf(
-      "training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
-      static_cast<long long>(tcm ? tcm_trainer->trained_parameters() : detector.parameter_count()),
-      train.steps, train.batch_size, flags.scenarios.empty() ? "datasets" : "live simulation",
-      fusion
-          ? (", " +
-             (tcm ? "TCM stage " + flags.tcm_stage + " (target " + config.tcm.target +
-                        ", noised from " + config.tcm.noised_from + ", condition " +
-                        config.tcm.condition + ", compression " +
-                        std::to_string(config.tcm.compression_rate) + ")"
-                  : "feature fusion " + flags.method) +
-             " with up to " + std::to_string(flags.sampling.max_senders) +
-             " senders (maps in the " + config::NameOf(flags.sampling.feature_frame) + "'s frame)" +
-             (flags.sampling.max_delay_frames > 0
-                  ? ", delays up to " + std::to_string(100 * flags.sampling.max_delay_frames) +
-                        " ms"
-                  : ""))
-                .c_str()
-      : flags.fused ? ", fused sweeps (early fusion)"
-                    : "",
-      static_cast<long long>(flags.first_seed), init.empty() ? "" : ", starting from ",
-      init.c_str());
-  std::ofstream log(out + "log.csv", steps_done() > 0 ? std::ios::app : std::ios::trunc);
-  if (steps_done() == 0) {
-    log << (tcm ? "step,total,compression,diffusion,heatmap,box,objects,lr,seconds\n"
-                : "step,total,heatmap,box,uncertainty,objects,lr,seconds\n");
-  }
-  ProgressBar progress("train", train.steps);
-  const auto start = std::chrono::steady_clock::now();
-  double smoothed = 0.0;
-  while (steps_done() < train.steps) {
-    std::vector<pipeline::DetectorSample> batch;
-    batch.reserve(static_cast<std::size_t>(train.batch_size));
-    for (int b = 0; b < train.batch_size; ++b) batch.push_back(next());
-    double total = 0, heatmap = 0, box = 0;
-    std::ostringstream row;
-    if (tcm) {
-      const pipeline::tcm::TcmStepLosses l = tcm_trainer->Step(std::move(batch));
-      total = l.total, heatmap = l.heatmap, box = l.box;
-      row << l.total << ',' << l.compression << ',' << l.diffusion << ',' << l.heatmap << ','
-          << l.box << ',' << l.objects << ',' << l.learning_rate;
-    } else {
-      const pipeline::StepLosses l = trainer->Step(std::move(batch));
-      total = l.total, heatmap = l.heatmap, box = l.box;
-      row << l.total << ',' << l.heatmap << ',' << l.box << ',' << l.uncertainty << ',' << l.objects
-          << ',' << l.learning_rate;
-    }
-    smoothed = smoothed == 0.0 ? total : 0.98 * smoothed + 0.02 * total;
-    const double seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    log << steps_done() << ',' << row.str() << ',' << seconds << '\n';
-    char note[96];
-    std::snprintf(note, sizeof(note), "loss %.3f (heatmap %.3f box %.3f)", smoothed, heatmap, box);
-    progress.Update(steps_done(), note);
-    if (steps_done() % flags.checkpoint_every == 0 || steps_done() == train.steps) {
-      log.flush();
-      tcm ? tcm_trainer->SaveCheckpoint(checkpoint) : trainer->SaveCheckpoint(checkpoint);
-      detector.Save(out + "detector.pt");
-    }
-  }
-  progress.Finish();
+  const NextSample next = [&] { return ahead ? ahead->Next() : stream.Next(); };
+  if (flags.resume) Resume(out + "checkpoint.pt", train.batch_size, next, &learner);
+  std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
+              learner.trained_parameters(), train.steps, train.batch_size,
+              flags.scenarios.empty() ? "datasets" : "live simulation",
+              TrainedOn(flags, kind, config).c_str(), static_cast<long long>(flags.first_seed),
+              init.empty() ? "" : ", starting from ", init.c_str());
+  std::ofstream log(out + "log.csv", learner.step() > 0 ? std::ios::app : std::ios::trunc);
+  if (learner.step() == 0) log << learner.LogHeader();
+  TrainSteps(flags, train, next, *detector, &learner, &log);
   std::printf("frames simulated/read %lld in %lld episodes; wrote %sdetector.pt (%.2f MB)\n",
               static_cast<long long>(stream.frames()), static_cast<long long>(stream.episodes()),
               out.c_str(), fs::file_size(out + "detector.pt") / 1e6);
