@@ -107,6 +107,170 @@ std::int64_t TcmTrainer::trained_parameters() const {
   return n;
 }
 
+namespace {
+
+// What every stage's loss reads: the step's batch as the network takes it, each sample's agents
+// and base fusion, the ego's maps [B, C, H, W] and the base fusions stacked [B, C, H, W].
+struct StepInputs {
+  const net::TrainingBatch& prepared;
+  const std::vector<DetectorSample>& batch;
+  std::vector<SampleFusion> samples;
+  torch::Tensor own, base;
+};
+
+// A stage's loss, the detection loss within it, and the stage's own part (L_cmp or L_LDM).
+struct StageLoss {
+  torch::Tensor total;
+  net::Losses detection;
+  double own_part = 0;
+};
+
+// The frozen encoder and neck over the batch (in eval mode, no gradients), and each sample's
+// agents placed in its frame with their base fusion.
+StepInputs PlaceBatch(const Detector& detector, net::PointPillarsNetImpl& net,
+                      const net::TrainingBatch& prepared,
+                      const std::vector<DetectorSample>& batch) {
+  StepInputs in{prepared, batch, {}, {}, {}};
+  net.eval();
+  {
+    torch::NoGradGuard no_grad;
+    in.own = net.Neck(net.Encode(prepared.input));
+    for (std::size_t b = 0; b < batch.size(); ++b) {
+      in.samples.push_back(Place(detector, in.own[static_cast<std::int64_t>(b)], batch[b], false));
+    }
+  }
+  std::vector<torch::Tensor> bases;
+  for (const SampleFusion& s : in.samples) bases.push_back(s.base);
+  in.base = torch::stack(bases);
+  return in;
+}
+
+// Stage ae: the codec's reconstruction of the base fusions and the ego's maps, and the heads'
+// loss on the reconstructed bases.
+StageLoss AutoencoderLoss(net::PointPillarsNetImpl& net, TcmLayers& tcm, const DetectorConfig& c,
+                          const StepInputs& in) {
+  tcm->codec()->train();
+  const torch::Tensor inputs = torch::cat({in.base, in.own});
+  const torch::Tensor reconstructed = tcm->codec()->Decode(tcm->codec()->Encode(inputs));
+  const torch::Tensor compression = CompressionLoss(inputs, reconstructed);
+  StageLoss loss;
+  loss.detection = net::ComputeLosses(net.Heads(reconstructed.slice(0, 0, in.base.size(0))),
+                                      in.prepared.targets, c.loss, c.head_cell());
+  loss.total = compression + c.tcm.detection_weight * loss.detection.total;
+  loss.own_part = compression.item<double>();
+  return loss;
+}
+
+// Stage diffusion's clean latents (no gradients): x0 of the target (the base fusions, or with
+// target "truth" the truly placed agents' base fusions), the base's latent, and the agents'
+// condition.
+struct CleanLatents {
+  torch::Tensor x0, z_base;
+  ConditionSlots condition;
+};
+
+CleanLatents EncodeTargets(const Detector& detector, TcmLayers& tcm, const DetectorConfig& c,
+                           const StepInputs& in) {
+  CleanLatents clean;
+  std::vector<torch::Tensor> latents, masks;
+  {
+    torch::NoGradGuard no_grad;
+    torch::Tensor target = in.base;
+    if (c.tcm.target == "truth") {
+      std::vector<torch::Tensor> truths;
+      for (std::size_t b = 0; b < in.batch.size(); ++b) {
+        truths.push_back(
+            Place(detector, in.own[static_cast<std::int64_t>(b)], in.batch[b], true).base);
+      }
+      target = torch::stack(truths);
+    }
+    clean.x0 = tcm->codec()->Encode(target);
+    clean.z_base = c.tcm.target == "fused" ? clean.x0 : tcm->codec()->Encode(in.base);
+    for (const SampleFusion& s : in.samples) {
+      const ConditionSlots slots = tcm->MakeCondition(s.maps, s.masks);
+      latents.push_back(slots.latents), masks.push_back(slots.masks);
+    }
+  }
+  clean.condition = ConditionSlots{torch::cat(latents), torch::cat(masks)};
+  return clean;
+}
+
+// Each sample's diffusion step, and the signal and noise scales √ᾱ_t and √(1 − ᾱ_t) of it, drawn
+// from the training step's own seed; noised_from "base" takes the step a run with k = 1 takes,
+// from where it starts (TcmConfig).
+struct NoiseSteps {
+  std::vector<std::int64_t> steps;
+  std::vector<float> signal, noise_scale;
+};
+
+NoiseSteps DrawSteps(const NoiseSchedule& schedule, const TcmConfig& t, std::size_t samples,
+                     std::uint64_t seed, std::int64_t step) {
+  Rng rng(seed * 0x9E3779B97F4A7C15ULL + static_cast<std::uint64_t>(step));
+  const bool from_base = t.noised_from == "base";
+  NoiseSteps out;
+  for (std::size_t b = 0; b < samples; ++b) {
+    const int drawn = std::min(t.start_step, static_cast<int>(rng.Uniform() * (t.start_step + 1)));
+    const int k = from_base ? t.start_step : drawn;
+    out.steps.push_back(k);
+    out.signal.push_back(static_cast<float>(std::sqrt(schedule.alpha_bar(k))));
+    out.noise_scale.push_back(static_cast<float>(std::sqrt(1.0 - schedule.alpha_bar(k))));
+  }
+  return out;
+}
+
+// Stage diffusion: the denoiser's error on the noised latents (L_LDM), and the heads' loss on
+// the decoding of its clean estimate.
+StageLoss DiffusionLoss(const Detector& detector, net::PointPillarsNetImpl& net, TcmLayers& tcm,
+                        const TrainConfig& train, std::int64_t step, const StepInputs& in) {
+  const DetectorConfig& c = detector.config();
+  tcm->denoiser()->train();
+  const NoiseSchedule& schedule = tcm->schedule();
+  const CleanLatents clean = EncodeTargets(detector, tcm, c, in);
+  const auto seed = static_cast<std::uint64_t>(train.seed);
+  const NoiseSteps drawn = DrawSteps(schedule, c.tcm, in.batch.size(), seed, step);
+  const bool from_base = c.tcm.noised_from == "base";
+  auto generator =
+      at::make_generator<at::CPUGeneratorImpl>(seed * 31 + static_cast<std::uint64_t>(step));
+  const torch::Tensor eps = torch::randn(clean.x0.sizes(), generator, clean.x0.options());
+  const torch::Tensor a = torch::tensor(drawn.signal).view({-1, 1, 1, 1});
+  const torch::Tensor s = torch::tensor(drawn.noise_scale).view({-1, 1, 1, 1});
+  // The ε whose clean estimate below is x0: ε itself when z_t was noised from x0.
+  const NoisedLatents noised =
+      NoiseForTraining(schedule, clean.x0, from_base ? clean.z_base : torch::Tensor(), eps,
+                       std::vector<int>(drawn.steps.begin(), drawn.steps.end()));
+  const torch::Tensor& z_t = noised.z_t;
+  const torch::Tensor eps_hat =
+      tcm->denoiser()->forward(z_t, torch::tensor(drawn.steps), clean.condition);
+  const torch::Tensor diffusion = (eps_hat - noised.target_noise).pow(2).mean();
+  const torch::Tensor x0_hat = (z_t - s * eps_hat) / a;
+  StageLoss loss;
+  loss.detection = net::ComputeLosses(net.Heads(tcm->Decode(x0_hat, in.base, clean.z_base)),
+                                      in.prepared.targets, c.loss, c.head_cell());
+  loss.total = diffusion + c.tcm.detection_weight * loss.detection.total;
+  loss.own_part = diffusion.item<double>();
+  return loss;
+}
+
+// Stage finetune: the heads' loss on the TCM's fusion as a run samples it (no gradients through
+// the TCM).
+StageLoss FinetuneLoss(net::PointPillarsNetImpl& net, TcmLayers& tcm, const DetectorConfig& c,
+                       const StepInputs& in) {
+  std::vector<torch::Tensor> fused;
+  {
+    torch::NoGradGuard no_grad;
+    for (const SampleFusion& s : in.samples) {
+      fused.push_back(tcm->Fuse(s.base, s.maps, s.masks, kRunTimeSeed));
+    }
+  }
+  StageLoss loss;
+  loss.detection = net::ComputeLosses(net.Heads(torch::stack(fused)), in.prepared.targets, c.loss,
+                                      c.head_cell());
+  loss.total = loss.detection.total;
+  return loss;
+}
+
+}  // namespace
+
 TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) {
   net::PointPillarsNetImpl& net = net::Network(*detector_);
   const DetectorConfig& c = detector_->config();
@@ -120,108 +284,25 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
   }
   state_->adam->zero_grad();
   // The frozen parts run in eval mode; the stage's part trains.
-  net.eval();
-  std::vector<SampleFusion> samples;
-  torch::Tensor own;
-  {
-    torch::NoGradGuard no_grad;
-    own = net.Neck(net.Encode(prepared.input));
-    for (std::size_t b = 0; b < batch.size(); ++b) {
-      samples.push_back(Place(*detector_, own[static_cast<std::int64_t>(b)], batch[b], false));
-    }
-  }
-  std::vector<torch::Tensor> bases;
-  for (const SampleFusion& s : samples) bases.push_back(s.base);
-  const torch::Tensor base = torch::stack(bases);
-  const double lambda = c.tcm.detection_weight;
-  torch::Tensor total;
-  net::Losses detection;
+  const StepInputs in = PlaceBatch(*detector_, net, prepared, batch);
+  StageLoss loss;
   if (stage_ == TcmStage::kAutoencoder) {
-    tcm->codec()->train();
-    const torch::Tensor inputs = torch::cat({base, own});
-    const torch::Tensor reconstructed = tcm->codec()->Decode(tcm->codec()->Encode(inputs));
-    const torch::Tensor compression = CompressionLoss(inputs, reconstructed);
-    detection = net::ComputeLosses(net.Heads(reconstructed.slice(0, 0, base.size(0))),
-                                   prepared.targets, c.loss, c.head_cell());
-    total = compression + lambda * detection.total;
-    out.compression = compression.item<double>();
+    loss = AutoencoderLoss(net, tcm, c, in);
+    out.compression = loss.own_part;
   } else if (stage_ == TcmStage::kDiffusion) {
-    tcm->denoiser()->train();
-    const NoiseSchedule& schedule = tcm->schedule();
-    torch::Tensor x0, z_base;
-    std::vector<torch::Tensor> latents, masks;
-    {
-      torch::NoGradGuard no_grad;
-      torch::Tensor target = base;
-      if (c.tcm.target == "truth") {
-        std::vector<torch::Tensor> truths;
-        for (std::size_t b = 0; b < batch.size(); ++b) {
-          truths.push_back(
-              Place(*detector_, own[static_cast<std::int64_t>(b)], batch[b], true).base);
-        }
-        target = torch::stack(truths);
-      }
-      x0 = tcm->codec()->Encode(target);
-      z_base = c.tcm.target == "fused" ? x0 : tcm->codec()->Encode(base);
-      for (const SampleFusion& s : samples) {
-        const ConditionSlots slots = tcm->MakeCondition(s.maps, s.masks);
-        latents.push_back(slots.latents), masks.push_back(slots.masks);
-      }
-    }
-    const ConditionSlots condition{torch::cat(latents), torch::cat(masks)};
-    // Steps and noise of this step's own seed.
-    Rng rng(static_cast<std::uint64_t>(config_.seed) * 0x9E3779B97F4A7C15ULL +
-            static_cast<std::uint64_t>(step_));
-    // noised_from "base": the step a run with k = 1 takes, from where it starts (TcmConfig).
-    const bool from_base = c.tcm.noised_from == "base";
-    std::vector<std::int64_t> steps;
-    std::vector<float> signal, noise_scale;
-    for (std::size_t b = 0; b < batch.size(); ++b) {
-      const int drawn =
-          std::min(c.tcm.start_step, static_cast<int>(rng.Uniform() * (c.tcm.start_step + 1)));
-      const int t = from_base ? c.tcm.start_step : drawn;
-      steps.push_back(t);
-      signal.push_back(static_cast<float>(std::sqrt(schedule.alpha_bar(t))));
-      noise_scale.push_back(static_cast<float>(std::sqrt(1.0 - schedule.alpha_bar(t))));
-    }
-    auto generator = at::make_generator<at::CPUGeneratorImpl>(
-        static_cast<std::uint64_t>(config_.seed) * 31 + static_cast<std::uint64_t>(step_));
-    const torch::Tensor eps = torch::randn(x0.sizes(), generator, x0.options());
-    const torch::Tensor a = torch::tensor(signal).view({-1, 1, 1, 1});
-    const torch::Tensor s = torch::tensor(noise_scale).view({-1, 1, 1, 1});
-    // The ε whose clean estimate below is x0: ε itself when z_t was noised from x0.
-    const NoisedLatents noised =
-        NoiseForTraining(schedule, x0, from_base ? z_base : torch::Tensor(), eps,
-                         std::vector<int>(steps.begin(), steps.end()));
-    const torch::Tensor& z_t = noised.z_t;
-    const torch::Tensor& eps_target = noised.target_noise;
-    const torch::Tensor eps_hat = tcm->denoiser()->forward(z_t, torch::tensor(steps), condition);
-    const torch::Tensor diffusion = (eps_hat - eps_target).pow(2).mean();
-    const torch::Tensor x0_hat = (z_t - s * eps_hat) / a;
-    detection = net::ComputeLosses(net.Heads(tcm->Decode(x0_hat, base, z_base)), prepared.targets,
-                                   c.loss, c.head_cell());
-    total = diffusion + lambda * detection.total;
-    out.diffusion = diffusion.item<double>();
+    loss = DiffusionLoss(*detector_, net, tcm, config_, step_, in);
+    out.diffusion = loss.own_part;
   } else {
-    std::vector<torch::Tensor> fused;
-    {
-      torch::NoGradGuard no_grad;
-      for (const SampleFusion& s : samples) {
-        fused.push_back(tcm->Fuse(s.base, s.maps, s.masks, kRunTimeSeed));
-      }
-    }
-    detection =
-        net::ComputeLosses(net.Heads(torch::stack(fused)), prepared.targets, c.loss, c.head_cell());
-    total = detection.total;
+    loss = FinetuneLoss(net, tcm, c, in);
   }
-  total.backward();
+  loss.total.backward();
   torch::nn::utils::clip_grad_norm_(state_->parameters, 10.0);
   state_->adam->step();
   net.eval();
   ++step_;
-  out.total = total.item<double>();
-  out.heatmap = detection.heatmap.item<double>();
-  out.box = detection.box.item<double>();
+  out.total = loss.total.item<double>();
+  out.heatmap = loss.detection.heatmap.item<double>();
+  out.box = loss.detection.box.item<double>();
   return out;
 }
 
