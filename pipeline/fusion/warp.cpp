@@ -59,13 +59,10 @@ WarpedFeatures WarpToEgo(const torch::Tensor& features, const calib::Pose2d& X_e
   return {warped.squeeze(0) * inside, inside};
 }
 
-torch::Tensor MoveObjectCells(const torch::Tensor& features,
-                              const std::vector<ObjectMotion>& motions, const FeatureGrid& grid,
-                              double margin_m) {
-  if (features.dim() != 3 || features.size(1) != grid.ny || features.size(2) != grid.nx) {
-    throw MakeError("MoveObjectCells: expected features [C, ", grid.ny, ", ", grid.nx, "], got ",
-                    features.sizes());
-  }
+namespace {
+
+// The motions that move anything: a non-zero, finite shift of a finite box.
+std::vector<const ObjectMotion*> MovingObjects(const std::vector<ObjectMotion>& motions) {
   std::vector<const ObjectMotion*> moving;
   for (const ObjectMotion& m : motions) {
     if (m.shift.squaredNorm() > 0 && m.shift.allFinite() && m.box.center.allFinite() &&
@@ -73,69 +70,120 @@ torch::Tensor MoveObjectCells(const torch::Tensor& features,
       moving.push_back(&m);
     }
   }
-  if (moving.empty()) return features;
-  const std::int64_t nx = grid.nx, ny = grid.ny;
-  const double cell_x = (grid.x_max - grid.x_min) / nx, cell_y = (grid.y_max - grid.y_min) / ny;
-  const auto centre = [&](std::int64_t ix, std::int64_t iy) {
-    return Eigen::Vector2d(grid.x_min + (ix + 0.5) * cell_x, grid.y_min + (iy + 0.5) * cell_y);
+  return moving;
+}
+
+// The grid's cells in metres: their size and centres.
+struct Cells {
+  explicit Cells(const FeatureGrid& g)
+      : grid(g),
+        nx(g.nx),
+        ny(g.ny),
+        size_x((g.x_max - g.x_min) / g.nx),
+        size_y((g.y_max - g.y_min) / g.ny) {}
+  Eigen::Vector2d Centre(std::int64_t ix, std::int64_t iy) const {
+    return Eigen::Vector2d(grid.x_min + (ix + 0.5) * size_x, grid.y_min + (iy + 0.5) * size_y);
+  }
+  const FeatureGrid& grid;
+  std::int64_t nx, ny;
+  double size_x, size_y;
+};
+
+// Whether `p` lies in `box` grown by `margin_m` on every side, the box's centre at `at`.
+bool InsideBox(const Box3d& box, const Eigen::Vector2d& at, const Eigen::Vector2d& p,
+               double margin_m) {
+  const Eigen::Vector2d local = Eigen::Rotation2Dd(-box.yaw) * (p - at);
+  return std::abs(local.x()) <= 0.5 * box.size.x() + margin_m &&
+         std::abs(local.y()) <= 0.5 * box.size.y() + margin_m;
+}
+
+// The cells that can be inside a moving box grown by the margin, at its old or new place: those
+// within its circumcircle about either centre (1; every other cell 0).
+std::vector<std::uint8_t> NearCells(const std::vector<const ObjectMotion*>& moving,
+                                    const Cells& cells, double margin_m) {
+  const FeatureGrid& grid = cells.grid;
+  std::vector<std::uint8_t> near(static_cast<std::size_t>(cells.nx * cells.ny), 0);
+  const auto first = [](double v, std::int64_t n) {
+    return static_cast<std::int64_t>(std::clamp(std::floor(v), 0.0, static_cast<double>(n)));
   };
-  const auto inside = [margin_m](const Box3d& box, const Eigen::Vector2d& at,
-                                 const Eigen::Vector2d& p) {
-    const Eigen::Vector2d local = Eigen::Rotation2Dd(-box.yaw) * (p - at);
-    return std::abs(local.x()) <= 0.5 * box.size.x() + margin_m &&
-           std::abs(local.y()) <= 0.5 * box.size.y() + margin_m;
-  };
-  // Where each cell reads from (metres) and whether it keeps anything: cleared where an object
-  // was, then filled from its old place where it is now.
-  std::vector<float> from(static_cast<std::size_t>(nx * ny * 2));
-  std::vector<float> keep(static_cast<std::size_t>(nx * ny), 1.0f);
-  std::vector<std::uint8_t> touched(static_cast<std::size_t>(nx * ny), 0);
-  const Eigen::Vector2d c(0.5 * (grid.x_min + grid.x_max), 0.5 * (grid.y_min + grid.y_max));
-  const Eigen::Vector2d h(0.5 * (grid.x_max - grid.x_min), 0.5 * (grid.y_max - grid.y_min));
-  // Only cells within the circumcircle of a box grown by the margin, about its old or new
-  // centre, can be inside it: test those, read every other cell from where it is.
-  std::vector<std::uint8_t> near(static_cast<std::size_t>(nx * ny), 0);
   for (const ObjectMotion* m : moving) {
     const double r = std::hypot(0.5 * m->box.size.x() + margin_m, 0.5 * m->box.size.y() + margin_m);
     for (const Eigen::Vector2d& at : {Eigen::Vector2d(m->box.center.head<2>()),
                                       Eigen::Vector2d(m->box.center.head<2>() + m->shift)}) {
-      const auto first = [](double v, std::int64_t n) {
-        return static_cast<std::int64_t>(std::clamp(std::floor(v), 0.0, static_cast<double>(n)));
-      };
-      const std::int64_t x0 = first((at.x() - r - grid.x_min) / cell_x, nx);
-      const std::int64_t x1 = first((at.x() + r - grid.x_min) / cell_x + 1, nx);
-      const std::int64_t y0 = first((at.y() - r - grid.y_min) / cell_y, ny);
-      const std::int64_t y1 = first((at.y() + r - grid.y_min) / cell_y + 1, ny);
+      const std::int64_t x0 = first((at.x() - r - grid.x_min) / cells.size_x, cells.nx);
+      const std::int64_t x1 = first((at.x() + r - grid.x_min) / cells.size_x + 1, cells.nx);
+      const std::int64_t y0 = first((at.y() - r - grid.y_min) / cells.size_y, cells.ny);
+      const std::int64_t y1 = first((at.y() + r - grid.y_min) / cells.size_y + 1, cells.ny);
       for (std::int64_t iy = y0; iy < y1; ++iy) {
-        std::fill(near.begin() + iy * nx + x0, near.begin() + iy * nx + x1, std::uint8_t{1});
+        std::fill(near.begin() + iy * cells.nx + x0, near.begin() + iy * cells.nx + x1,
+                  std::uint8_t{1});
       }
     }
   }
-  for (std::int64_t iy = 0; iy < ny; ++iy) {
-    for (std::int64_t ix = 0; ix < nx; ++ix) {
-      const Eigen::Vector2d p = centre(ix, iy);
-      const std::size_t i = static_cast<std::size_t>(iy * nx + ix);
+  return near;
+}
+
+// Where each cell reads from, in grid_sample's normalised coordinates (x, y per cell), whether
+// it keeps anything, and whether a box touched it: cleared where an object was, then filled from
+// its old place where it is now.
+struct CellSources {
+  std::vector<float> from, keep;
+  std::vector<std::uint8_t> touched;
+};
+
+CellSources SourcesOf(const std::vector<const ObjectMotion*>& moving, const Cells& cells,
+                      double margin_m) {
+  const std::size_t n = static_cast<std::size_t>(cells.nx * cells.ny);
+  CellSources s{std::vector<float>(2 * n), std::vector<float>(n, 1.0f),
+                std::vector<std::uint8_t>(n, 0)};
+  const FeatureGrid& grid = cells.grid;
+  const Eigen::Vector2d c(0.5 * (grid.x_min + grid.x_max), 0.5 * (grid.y_min + grid.y_max));
+  const Eigen::Vector2d h(0.5 * (grid.x_max - grid.x_min), 0.5 * (grid.y_max - grid.y_min));
+  // Only the near cells can be inside a box: test those, read every other cell from where it is.
+  const std::vector<std::uint8_t> near = NearCells(moving, cells, margin_m);
+  for (std::int64_t iy = 0; iy < cells.ny; ++iy) {
+    for (std::int64_t ix = 0; ix < cells.nx; ++ix) {
+      const Eigen::Vector2d p = cells.Centre(ix, iy);
+      const std::size_t i = static_cast<std::size_t>(iy * cells.nx + ix);
       Eigen::Vector2d read = p;
       if (near[i]) {
         for (const ObjectMotion* m : moving) {
-          if (inside(m->box, m->box.center.head<2>(), p)) keep[i] = 0.0f, touched[i] = 1;
+          if (InsideBox(m->box, m->box.center.head<2>(), p, margin_m)) {
+            s.keep[i] = 0.0f, s.touched[i] = 1;
+          }
         }
         for (const ObjectMotion* m : moving) {
-          if (inside(m->box, m->box.center.head<2>() + m->shift, p)) {
-            read = p - m->shift, keep[i] = 1.0f, touched[i] = 1;
+          if (InsideBox(m->box, m->box.center.head<2>() + m->shift, p, margin_m)) {
+            read = p - m->shift, s.keep[i] = 1.0f, s.touched[i] = 1;
             break;
           }
         }
       }
       // grid_sample's normalised coordinates (align_corners false, as WarpToEgo).
-      from[2 * i] = static_cast<float>((read.x() - c.x()) / h.x());
-      from[2 * i + 1] = static_cast<float>((read.y() - c.y()) / h.y());
+      s.from[2 * i] = static_cast<float>((read.x() - c.x()) / h.x());
+      s.from[2 * i + 1] = static_cast<float>((read.y() - c.y()) / h.y());
     }
   }
+  return s;
+}
+
+}  // namespace
+
+torch::Tensor MoveObjectCells(const torch::Tensor& features,
+                              const std::vector<ObjectMotion>& motions, const FeatureGrid& grid,
+                              double margin_m) {
+  if (features.dim() != 3 || features.size(1) != grid.ny || features.size(2) != grid.nx) {
+    throw MakeError("MoveObjectCells: expected features [C, ", grid.ny, ", ", grid.nx, "], got ",
+                    features.sizes());
+  }
+  const std::vector<const ObjectMotion*> moving = MovingObjects(motions);
+  if (moving.empty()) return features;
+  const std::int64_t nx = grid.nx, ny = grid.ny;
+  CellSources s = SourcesOf(moving, Cells(grid), margin_m);
   const torch::Tensor where =
-      torch::from_blob(from.data(), {1, ny, nx, 2}, torch::kFloat32).to(features.dtype()).clone();
+      torch::from_blob(s.from.data(), {1, ny, nx, 2}, torch::kFloat32).to(features.dtype()).clone();
   const torch::Tensor mask =
-      torch::from_blob(keep.data(), {1, ny, nx}, torch::kFloat32).to(features.dtype()).clone();
+      torch::from_blob(s.keep.data(), {1, ny, nx}, torch::kFloat32).to(features.dtype()).clone();
   namespace F = torch::nn::functional;
   const torch::Tensor moved = F::grid_sample(features.unsqueeze(0), where,
                                              F::GridSampleFuncOptions()
@@ -143,7 +191,7 @@ torch::Tensor MoveObjectCells(const torch::Tensor& features,
                                                  .padding_mode(torch::kZeros)
                                                  .align_corners(false));
   const torch::Tensor changed =
-      torch::from_blob(touched.data(), {1, ny, nx}, torch::kUInt8).to(torch::kBool).clone();
+      torch::from_blob(s.touched.data(), {1, ny, nx}, torch::kUInt8).to(torch::kBool).clone();
   // Untouched cells keep their values exactly (a sample at a cell's centre rounds by ~1e-7).
   return torch::where(changed, moved.squeeze(0) * mask, features);
 }
