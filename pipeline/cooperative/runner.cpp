@@ -16,6 +16,20 @@ namespace codiff::pipeline {
 
 namespace {
 
+// How a delayed sender's objects moved between its capture and now, in its map's frame M: its
+// boxes at capture (`then`, in its L) and compensated to now (`now`, index by index).
+std::vector<fusion::ObjectMotion> MotionsInMap(const std::vector<Detection>& then,
+                                               const std::vector<Detection>& now,
+                                               const calib::Pose2d& map_from_sender) {
+  const Eigen::Isometry3d X_M_s = calib::ToPlanarPose(map_from_sender, 0.0).ToIsometry();
+  std::vector<fusion::ObjectMotion> motions;
+  for (std::size_t i = 0; i < then.size() && i < now.size(); ++i) {
+    const Box3d at = TransformDetection(then[i], X_M_s, map_from_sender.theta).box;
+    motions.push_back({at, (X_M_s.linear() * (now[i].box.center - then[i].box.center)).head<2>()});
+  }
+  return motions;
+}
+
 calib::AgentMessage ToCalibMessage(int id, const sim::PlanarPose& pose,
                                    const std::vector<Detection>& boxes) {
   calib::AgentMessage m;
@@ -645,16 +659,8 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
     if (!s.placed()) continue;
     const fusion::FeatureMap* map = &s.maps.at(method);
     if (info.compensates_motion && ClaimedAge(*s.message) > 0) {
-      const std::vector<Detection>& then = s.placement->screening.boxes;
-      const std::vector<Detection> now = Compensated(s);  // index by index
-      // The boxes are in the sender's L, the map in its own frame M.
-      const Eigen::Isometry3d X_M_s = calib::ToPlanarPose(s.map_from_sender, 0.0).ToIsometry();
-      std::vector<fusion::ObjectMotion> motions;
-      for (std::size_t i = 0; i < then.size() && i < now.size(); ++i) {
-        const Box3d at = TransformDetection(then[i], X_M_s, s.map_from_sender.theta).box;
-        motions.push_back(
-            {at, (X_M_s.linear() * (now[i].box.center - then[i].box.center)).head<2>()});
-      }
+      const std::vector<fusion::ObjectMotion> motions =
+          MotionsInMap(s.placement->screening.boxes, Compensated(s), s.map_from_sender);
       moved.push_back(fusion::MoveObjects(*map, motions, FeatureDetector(method).config(),
                                           fusion::FusesScales(method)));
       map = &moved.back();
