@@ -57,11 +57,10 @@ struct Models {
   std::unique_ptr<Detector> detector;
   std::string early_file;
   std::unique_ptr<Detector> early;  ///< null: the detector runs the merged sweeps
-  std::vector<std::unique_ptr<Detector>> fusion_detectors;
-  std::map<std::string, Detector*> fusion_by_file;  ///< each file loaded once
-  std::map<std::string, const Detector*> feature;   ///< method -> its weights
-  std::map<std::string, std::string> fusion_used;   ///< method -> the weights it runs
-  const Detector* sampling = nullptr;               ///< the weights whose TCM samples
+  std::map<std::string, std::unique_ptr<Detector>> fusion_by_file;  ///< each file loaded once
+  std::map<std::string, const Detector*> feature;                   ///< method -> its weights
+  std::map<std::string, std::string> fusion_used;  ///< method -> the weights it runs
+  const Detector* sampling = nullptr;              ///< the weights whose TCM samples
   std::string fusion_description;
 };
 
@@ -149,11 +148,9 @@ void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m
       m->fusion_used[method] = "none (zero-shot: " + m->detector_file + ")";
       continue;
     }
-    Detector*& loaded = m->fusion_by_file[file];
-    if (loaded == nullptr) {
-      m->fusion_detectors.push_back(std::make_unique<Detector>(fusion::LoadMethodWeights(file)));
-      loaded = m->fusion_detectors.back().get();
-    }
+    std::unique_ptr<Detector>& owned = m->fusion_by_file[file];
+    if (owned == nullptr) owned = std::make_unique<Detector>(fusion::LoadMethodWeights(file));
+    Detector* loaded = owned.get();
     if (loaded->config().trained_for != trained) {
       throw MakeError(file, ": weights trained for '", loaded->config().trained_for,
                       "', given for '", method, "'",

@@ -186,9 +186,7 @@ void WriteFileAtomically(const std::string& path, const std::string& text) {
 
 AtomicOutput::AtomicOutput(std::string path)
     : path_(std::move(path)), tmp_(TempSibling(path_)), registered_(tmp_) {
-  const fs::path parent = fs::path(path_).parent_path();
-  std::error_code error;
-  if (!parent.empty()) fs::create_directories(parent, error);
+  CreateParent(path_);
   out_.open(tmp_, std::ios::binary | std::ios::trunc);
   if (!out_) throw MakeError(path_, ": cannot open for writing");
 }
