@@ -1,13 +1,13 @@
 #include "lidar/bev_image.h"
 
 #include <cmath>
-#include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <set>
 
 #include "lidar/materials.h"
 #include "sim/base/error.h"
+#include "sim/base/files.h"
 
 namespace codiff::lidar {
 
@@ -113,18 +113,10 @@ void DrawActors(const BevCanvas& canvas, const PointCloud& cloud,
   }
 }
 
-// Writes the image, making its folder if need be.
-void WritePng(const std::string& path, const cv::Mat& image) {
-  const std::filesystem::path parent = std::filesystem::path(path).parent_path();
-  std::error_code error;
-  if (!parent.empty()) std::filesystem::create_directories(parent, error);
-  if (!cv::imwrite(path, image)) throw MakeError(path, ": cannot write the PNG");
-}
-
 }  // namespace
 
-void WriteBevPng(const std::string& path, const PointCloud& cloud,
-                 const std::vector<sim::Actor>& actors, const BevOptions& options) {
+std::string EncodeBevPng(const PointCloud& cloud, const std::vector<sim::Actor>& actors,
+                         const BevOptions& options) {
   const BevCanvas canvas{options.pixels, options.pixels / (2.0 * options.half_extent)};
   cv::Mat image(canvas.n, canvas.n, CV_8UC3, cv::Scalar(18, 18, 18));
   for (int r = 20; r <= options.half_extent; r += 20) {
@@ -145,7 +137,14 @@ void WriteBevPng(const std::string& path, const PointCloud& cloud,
   cv::putText(image, cloud.sensor + "  " + std::to_string(cloud.size()) + " points",
               cv::Point(12, 28), cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(220, 220, 220), 1,
               cv::LINE_AA);
-  WritePng(path, image);
+  std::vector<unsigned char> png;
+  if (!cv::imencode(".png", image, png)) throw MakeError("cannot encode the picture as PNG");
+  return std::string(png.begin(), png.end());
+}
+
+void WriteBevPng(const std::string& path, const PointCloud& cloud,
+                 const std::vector<sim::Actor>& actors, const BevOptions& options) {
+  WriteFileAtomically(path, EncodeBevPng(cloud, actors, options));
 }
 
 }  // namespace codiff::lidar

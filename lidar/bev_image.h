@@ -24,8 +24,12 @@ struct BevOptions {
   std::string caption;                 ///< second line of text, top left
 };
 
-/// Writes a PNG. `actors` are in the world frame; the picture is in the sensor frame (x up).
-/// @throws codiff::Error if the file cannot be written.
+/// The picture as PNG bytes. `actors` are in the world frame; the picture is in the sensor frame
+/// (x up).
+std::string EncodeBevPng(const PointCloud& cloud, const std::vector<sim::Actor>& actors,
+                         const BevOptions& options = {});
+
+/// Writes EncodeBevPng's picture atomically. @throws codiff::Error if the file cannot be written.
 void WriteBevPng(const std::string& path, const PointCloud& cloud,
                  const std::vector<sim::Actor>& actors, const BevOptions& options = {});
 

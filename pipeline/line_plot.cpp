@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "sim/base/error.h"
+#include "sim/base/files.h"
 
 namespace codiff::pipeline {
 
@@ -111,7 +112,9 @@ void WriteLinePlotPng(const std::string& path, const PlotLabels& labels,
   cv::Mat image(kHeight, kWidth, CV_8UC3, cv::Scalar(255, 255, 255));
   DrawAxes(area, labels, xs, &image);
   for (std::size_t k = 0; k < series.size(); ++k) DrawSeries(area, xs, series[k], k, &image);
-  if (!cv::imwrite(path, image)) throw MakeError(path, ": cannot write the PNG");
+  std::vector<unsigned char> png;
+  if (!cv::imencode(".png", image, png)) throw MakeError(path, ": cannot encode the picture as PNG");
+  WriteFileAtomically(path, std::string(png.begin(), png.end()));
 }
 
 }  // namespace codiff::pipeline

@@ -20,6 +20,7 @@ add_library(codiff_sim
   sumo_inputs.cpp
   sumo_libsumo.cpp
   sumo_libtraci.cpp
+  traci_relay.cpp
   traffic.cpp
   traffic_stats.cpp
   world_state_json.cpp

@@ -205,6 +205,8 @@ void Validate(const Scenario& s) {
   ValidateDemand(s.demand, check);
   check.OneOf(s.sumo.backend, {"libsumo", "traci"}, "sumo.backend");
   check.Require(s.sumo.port >= 0 && s.sumo.port <= 65535, "sumo.port", "a port in 0..65535");
+  check.Require(s.sumo.timeout > 0 && s.sumo.timeout <= 86400, "sumo.timeout",
+                "a time in (0, 86400] s");
   check.Require(s.sumo.step > 0 && s.sumo.step <= 1, "sumo.step", "a step in (0, 1] s");
   check.Require(s.sumo.time_to_teleport == -1 || s.sumo.time_to_teleport > 0,
                 "sumo.time_to_teleport", "a time > 0 s, or -1 to never teleport");

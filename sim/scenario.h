@@ -152,6 +152,7 @@ struct SumoConfig {
   std::string backend = "libsumo";  ///< libsumo (in-process) | traci (external server)
   std::string host = "127.0.0.1";   ///< traci: server address
   int port = 0;                     ///< traci: server port; 0 = start our own sumo on a free port
+  double timeout = 60.0;            ///< traci: s to wait for each answer of a server at `port`
   double step = 0.1;                ///< s per tick
   double time_to_teleport = 300.0;  ///< s a vehicle may stay jammed before SUMO teleports it
   template <class A>
@@ -159,6 +160,7 @@ struct SumoConfig {
     a->Visit("backend", &backend);
     a->Visit("host", &host);
     a->Visit("port", &port);
+    a->Visit("timeout", &timeout);
     a->Visit("step", &step);
     a->Visit("time_to_teleport", &time_to_teleport);
   }

@@ -3,9 +3,11 @@
 
 #include <csignal>
 #include <iostream>
+#include <memory>
 #include <sstream>
 
 #include "sim/sumo_session_impl.h"
+#include "sim/traci_relay.h"
 
 namespace codiff::sim {
 
@@ -51,7 +53,8 @@ class CaptureStdout {
 }  // namespace
 
 std::unique_ptr<SumoSession> ConnectTraci(const std::string& host, int port,
-                                          const std::vector<std::string>& arguments) {
+                                          const std::vector<std::string>& arguments,
+                                          double answer_timeout_s) {
   IgnoreSigpipe();
   // Both paths retry, printing each attempt on stdout: captured, as stdout may be a JSONL stream.
   CaptureStdout capture;
@@ -61,19 +64,31 @@ std::unique_ptr<SumoSession> ConnectTraci(const std::string& host, int port,
     Guard("traci", "starting a sumo server", [&] { libtraci::Simulation::start(command); });
     return std::make_unique<SessionImpl>("traci");
   }
+  const std::string where = host + ":" + std::to_string(port);
+  std::shared_ptr<TraciRelay> relay;
   try {
-    libtraci::Simulation::init(port, kConnectRetries, host);
-  } catch (const std::exception& e) {
-    // The last attempt's own error is often masked by libtraci's cleanup (a send on the dead
-    // socket): prefer the reason it printed for the attempts before.
-    std::string reason = capture.LastReason();
-    if (reason.empty())
-      reason = CaptureStdout::Reason(std::string("Could not connect ") + e.what());
-    throw MakeError("cannot connect to SUMO at ", host, ":", port,
-                    " (sumo.host, sumo.port): ", reason, " (", kConnectRetries + 1, " attempts in ",
-                    kConnectRetries, " s; is `sumo --remote-port ", port, "` running?)");
+    relay = std::make_shared<TraciRelay>(host, port, kConnectRetries, answer_timeout_s);
+  } catch (const Error& e) {
+    throw MakeError("cannot connect to SUMO at ", where, " (sumo.host, sumo.port): ", e.what(),
+                    " (", kConnectRetries + 1, " attempts in ", kConnectRetries,
+                    " s; is `sumo --remote-port ", port, "` running?)");
   }
-  return std::make_unique<SessionImpl>("traci");
+  auto failure = [relay, where]() -> std::string {
+    const std::string why = relay->Failure();
+    if (why.empty()) return why;
+    return "SUMO at " + where + ": " + why + (relay->TimedOut() ? " (sumo.timeout)" : "");
+  };
+  try {
+    libtraci::Simulation::init(relay->port(), 0, "127.0.0.1");
+  } catch (const std::exception& e) {
+    const std::string why = failure();
+    if (why.empty()) {
+      throw MakeError("SUMO at ", where, " does not answer as a TraCI server: ", e.what(),
+                      " (sumo.host, sumo.port)");
+    }
+    throw MakeError(why, relay->TimedOut() ? "" : " (sumo.host, sumo.port)");
+  }
+  return std::make_unique<SessionImpl>("traci", failure);
 }
 
 }  // namespace codiff::sim

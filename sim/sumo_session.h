@@ -57,10 +57,13 @@ std::unique_ptr<SumoSession> StartLibsumo(const std::vector<std::string>& argume
 /// Connects over TraCI to a sumo server at host:port (retrying for about 10 s), or — when port is
 /// 0 — starts `sumo` with `arguments` on a free port and connects to it. Ignores SIGPIPE from then
 /// on (libtraci's sends would otherwise kill the process when the server is gone) and keeps
-/// libtraci's retry messages off stdout.
+/// libtraci's retry messages off stdout. A server at host:port is reached through a TraciRelay:
+/// an answer that is not TraCI, or none within `answer_timeout_s`, fails the call that waits for
+/// it with a codiff::Error saying so, instead of aborting or hanging.
 /// @throws codiff::Error if no connection can be made: "cannot connect to SUMO at host:port
 ///         (sumo.host, sumo.port): <reason> ...".
 std::unique_ptr<SumoSession> ConnectTraci(const std::string& host, int port,
-                                          const std::vector<std::string>& arguments);
+                                          const std::vector<std::string>& arguments,
+                                          double answer_timeout_s);
 
 }  // namespace codiff::sim

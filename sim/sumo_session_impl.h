@@ -7,9 +7,11 @@
 // step instead of three per vehicle, which is what makes the TraCI backend usable at 1000 vehicles.
 
 #include <algorithm>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "sim/base/error.h"
@@ -38,7 +40,10 @@ auto Guard(const char* backend, const std::string& what, F&& call) -> decltype(c
 
 class SessionImpl final : public SumoSession {
  public:
-  explicit SessionImpl(const char* backend) : backend_(backend) {}
+  /// `connection_failure` (TraCI) says why the connection to the server was cut, or "".
+  explicit SessionImpl(const char* backend,
+                       std::function<std::string()> connection_failure = nullptr)
+      : backend_(backend), connection_failure_(std::move(connection_failure)) {}
   SessionImpl(const SessionImpl&) = delete;
   SessionImpl& operator=(const SessionImpl&) = delete;
   SessionImpl(SessionImpl&&) = delete;
@@ -52,7 +57,7 @@ class SessionImpl final : public SumoSession {
   }
 
   void Step() override {
-    Guard(backend_, "simulation step", [&] {
+    Call("simulation step", [&] {
       api::Simulation::step();
       for (const std::string& id : api::Simulation::getDepartedIDList()) {
         api::Vehicle::subscribe(id,
@@ -63,13 +68,12 @@ class SessionImpl final : public SumoSession {
   }
 
   double Time() override {
-    return Guard(backend_, "simulation time", [] { return api::Simulation::getTime(); });
+    return Call("simulation time", [] { return api::Simulation::getTime(); });
   }
 
   std::vector<SumoVehicleSample> Vehicles() override {
-    const libsumo::SubscriptionResults results = Guard(backend_, "vehicle subscriptions", [] {
-      return api::Vehicle::getAllSubscriptionResults();
-    });
+    const libsumo::SubscriptionResults results =
+        Call("vehicle subscriptions", [] { return api::Vehicle::getAllSubscriptionResults(); });
     std::vector<SumoVehicleSample> samples;
     samples.reserve(results.size());
     for (const auto& [id, values] : results) {  // a std::map: sorted by id
@@ -89,7 +93,7 @@ class SessionImpl final : public SumoSession {
   const SumoVehicleInfo& Info(const std::string& vehicle_id) override {
     auto it = info_.find(vehicle_id);
     if (it != info_.end()) return it->second;
-    SumoVehicleInfo info = Guard(backend_, "vehicle '" + vehicle_id + "'", [&] {
+    SumoVehicleInfo info = Call("vehicle '" + vehicle_id + "'", [&] {
       SumoVehicleInfo out;
       out.vclass = api::Vehicle::getVehicleClass(vehicle_id);
       out.length = api::Vehicle::getLength(vehicle_id);
@@ -101,14 +105,14 @@ class SessionImpl final : public SumoSession {
   }
 
   Eigen::Vector3d JunctionPosition(const std::string& junction_id) override {
-    return Guard(backend_, "junction '" + junction_id + "'", [&] {
+    return Call("junction '" + junction_id + "'", [&] {
       const libsumo::TraCIPosition p = api::Junction::getPosition(junction_id, /*includeZ=*/true);
       return Eigen::Vector3d(p.x, p.y, p.z == libsumo::INVALID_DOUBLE_VALUE ? 0.0 : p.z);
     });
   }
 
   RoadGeometry Roads() override {
-    return Guard(backend_, "reading the road network", [] {
+    return Call("reading the road network", [] {
       auto points = [](const libsumo::TraCIPositionVector& shape) {
         std::vector<Eigen::Vector2d> out;
         for (const libsumo::TraCIPosition& p : shape.value) out.emplace_back(p.x, p.y);
@@ -160,8 +164,7 @@ class SessionImpl final : public SumoSession {
   }
 
   int PendingVehicles() override {
-    return Guard(backend_, "pending vehicles",
-                 [] { return api::Simulation::getMinExpectedNumber(); });
+    return Call("pending vehicles", [] { return api::Simulation::getMinExpectedNumber(); });
   }
 
  private:
@@ -174,7 +177,21 @@ class SessionImpl final : public SumoSession {
     return *typed;
   }
 
+  // Guard, but a call that failed because the TraCI relay cut the connection says why the relay
+  // did (libtraci itself only sees "peer shutdown").
+  template <typename F>
+  auto Call(const std::string& what, F&& call) -> decltype(call()) {
+    try {
+      return Guard(backend_, what, std::forward<F>(call));
+    } catch (const Error&) {
+      const std::string why = connection_failure_ ? connection_failure_() : "";
+      if (why.empty()) throw;
+      throw MakeError(backend_, ": ", what, ": ", why);
+    }
+  }
+
   const char* backend_;
+  std::function<std::string()> connection_failure_;
   std::map<std::string, SumoVehicleInfo> info_;
 };
 

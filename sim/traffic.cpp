@@ -15,7 +15,9 @@ std::unique_ptr<SumoSession> StartSession(const Scenario& s, const SumoInputs& i
                                           std::int64_t seed) {
   const std::vector<std::string> arguments = SumoArguments(s, inputs, seed);
   try {
-    if (s.sumo.backend == "traci") return ConnectTraci(s.sumo.host, s.sumo.port, arguments);
+    if (s.sumo.backend == "traci") {
+      return ConnectTraci(s.sumo.host, s.sumo.port, arguments, s.sumo.timeout);
+    }
     return StartLibsumo(arguments);
   } catch (const Error& e) {
     // A failed connection names its own fields (sumo.host, sumo.port).

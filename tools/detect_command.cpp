@@ -90,6 +90,7 @@ struct DetectRun {
   nlohmann::ordered_json gt_json = nlohmann::ordered_json::array();
   double detect_seconds = 0.0;
   std::vector<std::string> described;
+  std::string png;  // --png's picture, written with the other outputs
 };
 
 // Adds `boxes` to the evaluator's frame and returns them in `codiff eval`'s format.
@@ -129,10 +130,10 @@ nlohmann::ordered_json EgoTruthJson(const pipeline::CooperativeFrame& frame, std
   return gts;
 }
 
-// Draws the ego's sweep, the ground truth and the detections of one frame to `path`.
-void WriteDetectionPng(const std::string& path, const pipeline::GridConfig& grid,
-                       const pipeline::CooperativeFrame& frame, const pipeline::AgentFrame& agent,
-                       const std::vector<pipeline::Detection>& boxes) {
+// The ego's sweep, the ground truth and the detections of one frame, as PNG bytes.
+std::string DetectionPng(const pipeline::GridConfig& grid, const pipeline::CooperativeFrame& frame,
+                         const pipeline::AgentFrame& agent,
+                         const std::vector<pipeline::Detection>& boxes) {
   lidar::BevOptions bev;
   bev.half_extent = 0.5 * (grid.x_max - grid.x_min);
   for (const pipeline::Detection& d : boxes) {
@@ -140,7 +141,7 @@ void WriteDetectionPng(const std::string& path, const pipeline::GridConfig& grid
         {d.box.center.x(), d.box.center.y(), d.box.size.x(), d.box.size.y(), d.box.yaw, d.score});
   }
   bev.caption = "detections (orange) vs ground truth (green: hit by the sweep)";
-  lidar::WriteBevPng(path, agent.cloud, frame.actors, bev);
+  return lidar::EncodeBevPng(agent.cloud, frame.actors, bev);
 }
 
 // Detects in the ego's sweep of `frame`, timed, and adds the frame to `run`.
@@ -162,7 +163,7 @@ void DetectFrame(const DetectFlags& flags, const pipeline::Detector& detector,
   nlohmann::ordered_json gts =
       EgoTruthJson(frame, ego, gt_config, flags.min_points, &eval, &run->visible_truth.back());
   if (!flags.png.empty() && static_cast<int>(run->frames.size()) == flags.png_frame) {
-    WriteDetectionPng(flags.png, detector.config().grid, frame, agent, boxes);
+    run->png = DetectionPng(detector.config().grid, frame, agent, boxes);
   }
   run->det_json.push_back({{"id", eval.id}, {"boxes", std::move(dets)}});
   run->gt_json.push_back({{"id", eval.id}, {"boxes", std::move(gts)}});
@@ -224,21 +225,23 @@ nlohmann::ordered_json QualityJson(const std::string& weights, std::size_t episo
   return quality;
 }
 
-// Writes PREFIX.json/.csv, the detections and ground truth and the quality file.
+// Writes PREFIX.json/.csv, the detections and ground truth, the quality file and --png's picture,
+// all or none (an interrupt must not leave a picture without its results).
 void WriteDetectFiles(const DetectFlags& flags, const DetectRun& run,
                       const pipeline::EvalResult& result, const nlohmann::ordered_json& quality) {
-  WriteFileAtomically(flags.out + ".json", result.Json());
-  WriteFileAtomically(flags.out + ".csv", result.Csv());
   const std::string frame_name = "ego " + std::to_string(flags.ego) + " LiDAR";
-  WriteFileAtomically(
-      flags.out + "_detections.json",
-      nlohmann::ordered_json{{"frame", frame_name}, {"frames", run.det_json}}.dump(1));
-  WriteFileAtomically(
-      flags.out + "_gt.json",
-      nlohmann::ordered_json{{"frame", frame_name}, {"frames", run.gt_json}}.dump(1));
-  WriteFileAtomically(flags.out + "_quality.json", quality.dump(1) + "\n");
-  std::printf("wrote %s.json, .csv, _detections.json, _gt.json, _quality.json\n",
-              flags.out.c_str());
+  std::vector<std::pair<std::string, std::string>> files = {
+      {flags.out + ".json", result.Json()},
+      {flags.out + ".csv", result.Csv()},
+      {flags.out + "_detections.json",
+       nlohmann::ordered_json{{"frame", frame_name}, {"frames", run.det_json}}.dump(1)},
+      {flags.out + "_gt.json",
+       nlohmann::ordered_json{{"frame", frame_name}, {"frames", run.gt_json}}.dump(1)},
+      {flags.out + "_quality.json", quality.dump(1) + "\n"}};
+  if (!flags.png.empty()) files.emplace_back(flags.png, run.png);
+  WriteFilesTogether(files);
+  std::printf("wrote %s.json, .csv, _detections.json, _gt.json, _quality.json%s%s\n",
+              flags.out.c_str(), flags.png.empty() ? "" : " and ", flags.png.c_str());
 }
 
 // Prints how well the predicted variances cover the errors and the time per frame.
@@ -282,7 +285,10 @@ void ReportDetect(const DetectFlags& flags, const std::string& weights,
   const std::size_t n = run.frames.size();
   const double ms_per_frame = n == 0 ? 0.0 : 1e3 * run.detect_seconds / n;
   PrintCoverageAndTime(coverage, ms_per_frame, n);
-  if (flags.out.empty()) return;
+  if (flags.out.empty()) {
+    if (!flags.png.empty()) WriteFileAtomically(flags.png, run.png);
+    return;
+  }
   WriteDetectFiles(flags, run, result,
                    QualityJson(weights, episodes, n, ms_per_frame, box_errors, recall, intervals,
                                options.iou_thresholds));
@@ -290,6 +296,7 @@ void ReportDetect(const DetectFlags& flags, const std::string& weights,
 
 void RunDetect(const DetectFlags& flags) {
   if (!flags.out.empty()) CheckWritable(flags.out + ".json");  // before the run, not after it
+  if (!flags.png.empty()) CheckWritable(flags.png);
   pipeline::SetDetectorThreads(flags.threads);
   const std::string weights = WeightsOrShipped(flags.weights);
   const pipeline::Detector detector = pipeline::Detector::Load(weights);

@@ -1,5 +1,6 @@
 #include "sim/base/files.h"
 
+#include <pthread.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -11,6 +12,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <sstream>
 
 #include "sim/base/error.h"
@@ -182,6 +184,40 @@ void WriteFileAtomically(const std::string& path, const std::string& text) {
     std::remove(tmp.c_str());
     throw MakeError(path, ": cannot move into place: ", error.message());
   }
+}
+
+void WriteFilesTogether(const std::vector<std::pair<std::string, std::string>>& files) {
+  std::vector<std::string> temporaries;
+  std::vector<std::unique_ptr<RegisteredTemporary>> registered;
+  auto remove_all = [&] {
+    for (const std::string& tmp : temporaries) std::remove(tmp.c_str());
+  };
+  try {
+    for (const auto& [path, text] : files) {
+      CreateParent(path);
+      temporaries.push_back(TempSibling(path));
+      registered.push_back(std::make_unique<RegisteredTemporary>(temporaries.back()));
+      WriteOrThrow(temporaries.back(), path, text);
+    }
+  } catch (...) {
+    remove_all();
+    throw;
+  }
+  // Held-back signals are delivered when the mask is restored, after the last rename: the
+  // handler then finds no temporaries and the files are complete.
+  sigset_t interrupts, saved;
+  sigemptyset(&interrupts);
+  for (const int signal_number : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&interrupts, signal_number);
+  pthread_sigmask(SIG_BLOCK, &interrupts, &saved);
+  std::string failure;
+  for (std::size_t i = 0; i < files.size() && failure.empty(); ++i) {
+    std::error_code error;
+    fs::rename(temporaries[i], files[i].first, error);
+    if (error) failure = files[i].first + ": cannot move into place: " + error.message();
+  }
+  if (!failure.empty()) remove_all();
+  pthread_sigmask(SIG_SETMASK, &saved, nullptr);
+  if (!failure.empty()) throw MakeError(failure);
 }
 
 AtomicOutput::AtomicOutput(std::string path)

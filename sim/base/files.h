@@ -9,6 +9,7 @@
 #include <fstream>
 #include <functional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace codiff {
@@ -26,6 +27,12 @@ std::string ReadFileOrThrow(const std::string& path);
 /// the folder if it is missing. @throws codiff::Error saying why on failure; `path` is then
 /// untouched.
 void WriteFileAtomically(const std::string& path, const std::string& text);
+
+/// Writes several files (path, content) so that an interrupt leaves all of them or none: each is
+/// written under a temporary name first, then all are renamed with SIGINT, SIGTERM and SIGHUP held
+/// back. @throws codiff::Error as WriteFileAtomically. A failure while writing replaces none of
+/// the files; a rename that fails (rare once the data is on disk) leaves the ones before it.
+void WriteFilesTogether(const std::vector<std::pair<std::string, std::string>>& files);
 
 /// Checks, before long work, that `path` will be writable when the work is done: creates its
 /// folder as WriteFileAtomically would, refuses a folder in its place, and writes and removes a

@@ -16,6 +16,7 @@
 #include "cli_support.h"
 #include "sim/base/files.h"
 #include "sim/base/process.h"
+#include "tests/sim/fake_traci_server.h"
 
 namespace codiff {
 namespace {
@@ -116,6 +117,41 @@ TEST(CodiffTraffic, UnreachableTraciServerIsAOneLineErrorAndLeavesNoFiles) {
   EXPECT_NE(r.output.find(expected), std::string::npos) << r.output;
   EXPECT_EQ(r.output.find("Retrying"), std::string::npos) << r.output;
   EXPECT_EQ(FilesNamed(dir, "unreachable.jsonl"), std::vector<std::string>{});
+}
+
+// A server that is not TraCI, or stops answering, must end the run with one line, not abort
+// (SUMO's socket code asserts on a length <= 4: exit 134) or wait forever.
+TEST(CodiffTraffic, AMisbehavingTraciServerIsAOneLineErrorAndLeavesNoFiles) {
+  struct Case {
+    std::string name, answer, expected;
+  };
+  const std::vector<Case> cases = {
+      {"garbage", std::string(4, '\xff') + "garbage",
+       "the server sent a message of -1 bytes (a TraCI message has 5 .. 67108864): is it a TraCI "
+       "server? (sumo.host, sumo.port)"},
+      {"silent", "", "no answer within 1 s (sumo.timeout)"},
+  };
+  for (const Case& c : cases) {
+    testing::FakeTraciServer server([&](int fd) {
+      testing::FakeTraciServer::Receive(fd, 4);  // the start of libtraci's first request
+      testing::FakeTraciServer::Send(fd, c.answer);
+      testing::FakeTraciServer::Receive(fd, 1 << 20);  // then nothing until codiff hangs up
+    });
+    const std::string scenario = IntersectionScenario(
+        c.name, "demand: {warmup: 1}\nsumo: {backend: traci, timeout: 1, port: " +
+                    std::to_string(server.port()) + "}\n");
+    const std::string out = Temp(c.name + ".jsonl");
+    const std::string dir = fs::path(out).parent_path().string();
+    for (const std::string& stale : FilesNamed(dir, c.name + ".jsonl"))
+      fs::remove(dir + "/" + stale);
+    const ProcessResult r = RunProcess({kCodiff, "traffic", scenario, "--out", out});
+    EXPECT_EQ(r.exit_code, 1) << r.output;
+    const std::string expected = "codiff: error: " + scenario +
+                                 ": SUMO at 127.0.0.1:" + std::to_string(server.port()) + ": " +
+                                 c.expected + "\n";
+    EXPECT_NE(r.output.find(expected), std::string::npos) << r.output;
+    EXPECT_EQ(FilesNamed(dir, c.name + ".jsonl"), std::vector<std::string>{});
+  }
 }
 
 TEST(CodiffTraffic, ALongWarmUpShowsProgress) {

@@ -2,10 +2,13 @@
 // online run prints its AP table, bad weights and bad flags fail with one line.
 #include <gtest/gtest.h>
 
+#include <chrono>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -70,6 +73,30 @@ TEST(CodiffDetect, APictureOfAFrameThatIsNotEvaluatedIsAnError) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: --png-frame: expected an evaluated frame below 2, got 99\n");
   EXPECT_FALSE(fs::exists(png));
+}
+
+// The picture is of frame 0, but it is written with the results: interrupted after frame 0, a
+// run leaves neither (a picture without its results looks like a finished run).
+TEST(CodiffDetect, AnInterruptedRunLeavesNeitherItsPictureNorItsResults) {
+  std::signal(SIGINT, SIG_DFL);  // a shell may start us with SIGINT ignored; the child inherits it
+  const std::string out = Temp("interrupted"), png = Temp("interrupted.png");
+  const std::string log = Temp("interrupted.log");
+  for (const std::string& stale : {out + ".json", png, log}) fs::remove(stale);
+  // stderr to a file: the progress bar prints a line every 10 % there (frame 2 of 20).
+  BackgroundProcess run({"sh", "-c",
+                         "exec \"$0\" detect \"$1\" --frames 20 --threads 1 --png \"$2\" "
+                         "--out \"$3\" 2> \"$4\"",
+                         kCodiff, kScenarios + "/intersection.yaml", png, out, log});
+  bool past_frame_zero = false;
+  for (int i = 0; i < 1200 && !past_frame_zero; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    past_frame_zero = fs::exists(log) && ReadFileOrThrow(log).find("] 2/20") != std::string::npos;
+  }
+  ASSERT_TRUE(past_frame_zero) << "the run never reached frame 2";
+  kill(run.pid(), SIGINT);
+  run.Stop();
+  EXPECT_FALSE(fs::exists(png));
+  EXPECT_FALSE(fs::exists(out + ".json"));
 }
 
 TEST(CodiffDetect, AFolderGivenAsWeightsIsNamedAsSuch) {
