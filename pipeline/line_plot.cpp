@@ -113,7 +113,8 @@ void WriteLinePlotPng(const std::string& path, const PlotLabels& labels,
   DrawAxes(area, labels, xs, &image);
   for (std::size_t k = 0; k < series.size(); ++k) DrawSeries(area, xs, series[k], k, &image);
   std::vector<unsigned char> png;
-  if (!cv::imencode(".png", image, png)) throw MakeError(path, ": cannot encode the picture as PNG");
+  if (!cv::imencode(".png", image, png))
+    throw MakeError(path, ": cannot encode the picture as PNG");
   WriteFileAtomically(path, std::string(png.begin(), png.end()));
 }
 

@@ -61,8 +61,8 @@ TEST(TraciRelay, ForwardsRequestsAndWellFormedAnswersUnchanged) {
 
 TEST(TraciRelay, AnImpossibleLengthCutsTheConnectionBeforeLibtraciReadsIt) {
   // 0xffffffff is -1: SUMO's socket code asserts on any length <= 4 and aborts the process.
-  for (const std::string& prefix : {std::string(4, '\xff'), std::string("\0\0\0\4", 4),
-                                    std::string("\x7f\xff\xff\xff", 4)}) {
+  for (const std::string& prefix :
+       {std::string(4, '\xff'), std::string("\0\0\0\4", 4), std::string("\x7f\xff\xff\xff", 4)}) {
     FakeTraciServer server([&](int fd) {
       FakeTraciServer::Receive(fd, 5);
       FakeTraciServer::Send(fd, prefix + "garbage");
