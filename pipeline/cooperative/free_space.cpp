@@ -26,6 +26,36 @@ FreeSpaceMap::FreeSpaceMap(const lidar::PointCloud& sweep, double sensor_height,
   if (self != nullptr) {
     ForCells(*self, [&](double x, double y) { occupied_[Index(x, y)] = 1; });
   }
+  MeasureClearance();
+}
+
+// Chessboard distance to the nearest occupied cell, in cells (255 = that far or none), by the
+// classic two passes: each cell takes the smallest of its already visited neighbours plus one,
+// first from the top left, then from the bottom right. Exact for the chessboard metric.
+void FreeSpaceMap::MeasureClearance() {
+  const int n = side_;
+  clearance_.assign(occupied_.size(), 255);
+  for (std::size_t i = 0; i < occupied_.size(); ++i) {
+    if (occupied_[i]) clearance_[i] = 0;
+  }
+  const auto relax = [&](int v, int u, int dv, const int(&dus)[3], int du_same) {
+    int best = clearance_[v * n + u];
+    if (u + du_same >= 0 && u + du_same < n)
+      best = std::min(best, clearance_[v * n + u + du_same] + 1);
+    if (v + dv >= 0 && v + dv < n) {
+      for (const int du : dus) {
+        if (u + du >= 0 && u + du < n) best = std::min(best, clearance_[(v + dv) * n + u + du] + 1);
+      }
+    }
+    clearance_[v * n + u] = static_cast<std::uint8_t>(best);
+  };
+  const int around[3] = {-1, 0, 1};
+  for (int v = 0; v < n; ++v) {
+    for (int u = 0; u < n; ++u) relax(v, u, -1, around, -1);
+  }
+  for (int v = n - 1; v >= 0; --v) {
+    for (int u = n - 1; u >= 0; --u) relax(v, u, +1, around, +1);
+  }
 }
 
 template <typename Visit>
@@ -110,13 +140,7 @@ FreeSpaceMap::Cell FreeSpaceMap::At(double x, double y) const {
 
 bool FreeSpaceMap::Refutes(double x, double y, int clearance) const {
   if (At(x, y) != Cell::kFree) return false;
-  for (int dv = -clearance; dv <= clearance; ++dv) {
-    for (int du = -clearance; du <= clearance; ++du) {
-      const int index = Index(x + du * config_.cell, y + dv * config_.cell);
-      if (index >= 0 && occupied_[index]) return false;
-    }
-  }
-  return true;
+  return clearance_[Index(x, y)] > clearance;
 }
 
 bool FreeSpaceMap::RefutesPoint(double x, double y, double height) const {

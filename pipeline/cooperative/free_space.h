@@ -82,11 +82,13 @@ class FreeSpaceMap {
   template <typename Visit>
   void ForCells(const Box3d& box, Visit&& visit) const;
   void Cross(double x0, double y0, double z0, double x1, double y1, double z1);
+  void MeasureClearance();
 
   FreeSpaceConfig config_;
   double sensor_height_;
   int side_;
   std::vector<std::uint8_t> occupied_;
+  std::vector<std::uint8_t> clearance_;  ///< cells to the nearest occupied one (255: that or more)
   std::vector<float> low_, high_;  ///< lowest and highest beam height (above the road) per cell
 };
 

@@ -88,6 +88,32 @@ TEST(FreeSpace, RoadBetweenEgoAndCarsIsFreeCarsAreOccupiedShadowsUnknown) {
   EXPECT_FALSE(map.RefutesPoint(6, 0, 5.0));
 }
 
+// Refutes(x, y, c) is defined cell by cell: free, and no occupied cell within c cells on either
+// axis. The map answers from a distance transform; here every cell centre of the scene's map is
+// checked against that definition, for every clearance up to 6.
+TEST(FreeSpace, RefutesIsFreeWithNoOccupiedCellWithinTheClearance) {
+  const Scene s;
+  const FreeSpaceMap map = s.Map();
+  const FreeSpaceConfig& c = map.config();
+  int refuted = 0, spared = 0;
+  for (double y = -c.extent + c.cell / 2; y < c.extent; y += c.cell) {
+    for (double x = -c.extent + c.cell / 2; x < c.extent; x += c.cell) {
+      for (int clearance = 0; clearance <= 6; ++clearance) {
+        bool expected = map.At(x, y) == FreeSpaceMap::Cell::kFree;
+        for (int dv = -clearance; dv <= clearance && expected; ++dv) {
+          for (int du = -clearance; du <= clearance && expected; ++du) {
+            expected = map.At(x + du * c.cell, y + dv * c.cell) != FreeSpaceMap::Cell::kOccupied;
+          }
+        }
+        ASSERT_EQ(map.Refutes(x, y, clearance), expected) << x << " " << y << " " << clearance;
+        (expected ? refuted : spared) += 1;
+      }
+    }
+  }
+  EXPECT_GT(refuted, 1000);
+  EXPECT_GT(spared, 1000);
+}
+
 TEST(FreeSpace, TheEgosOwnVehicleIsOccupiedNotFree) {
   const Scene s;
   const Box3d self{{0, 0, -1.15}, {4.9, 2.2, 1.5}, 0};
