@@ -45,6 +45,29 @@ pipeline::RunOptions JobOptions(const pipeline::SweepJob& job) {
   return options;
 }
 
+// Runs one job into its result file, or its error file (and a line on stderr): false then.
+bool RunJob(const pipeline::SweepConfig& sweep, const pipeline::SweepJob& job,
+            const std::string& out_dir) {
+  try {
+    const Stopwatch watch;
+    const pipeline::RunOutcome outcome =
+        pipeline::RunEpisodes(pipeline::JobSpec(sweep, job), JobOptions(job));
+    pipeline::JobResult result;
+    result.tally = outcome.tally;
+    result.range = *outcome.options.range;
+    result.description = outcome.description;
+    result.settings = outcome.settings;
+    result.seconds = watch.Milliseconds() / 1000.0;
+    result.inputs = outcome.files;
+    pipeline::WriteJobResult(out_dir, sweep, job, result);
+    return true;
+  } catch (const std::exception& e) {
+    pipeline::WriteJobError(out_dir, sweep, job, e.what());
+    std::fprintf(stderr, "codiff: job %s failed: %s\n", job.name.c_str(), e.what());
+    return false;
+  }
+}
+
 }  // namespace
 
 pipeline::SweepResult RunSweepJobs(const pipeline::SweepConfig& sweep, const std::string& out_dir,
@@ -59,28 +82,19 @@ pipeline::SweepResult RunSweepJobs(const pipeline::SweepConfig& sweep, const std
     const std::string label = mpi.ranks() > 1 ? name + " rank " + std::to_string(mpi.rank()) + "/" +
                                                     std::to_string(mpi.ranks())
                                               : name;
+    // Every finished job checked before any runs: a job file of another sweep, or of a scenario
+    // or weights file changed since, stops the sweep before it adds results to the folder.
+    std::vector<bool> finished;
+    for (const pipeline::SweepJob& job : mine) {
+      finished.push_back(pipeline::JobFinished(out_dir, sweep, job));
+    }
     ProgressBar progress(label, static_cast<std::int64_t>(mine.size()));
     for (std::size_t i = 0; i < mine.size(); ++i) {
       const pipeline::SweepJob& job = mine[i];
-      if (pipeline::JobFinished(out_dir, sweep, job)) {
+      if (finished[i]) {
         ++skipped;
       } else {
-        try {
-          const Stopwatch watch;
-          const pipeline::RunOutcome outcome =
-              pipeline::RunEpisodes(pipeline::JobSpec(sweep, job), JobOptions(job));
-          pipeline::JobResult result;
-          result.tally = outcome.tally;
-          result.range = *outcome.options.range;
-          result.description = outcome.description;
-          result.settings = outcome.settings;
-          result.seconds = watch.Milliseconds() / 1000.0;
-          pipeline::WriteJobResult(out_dir, sweep, job, result);
-        } catch (const std::exception& e) {
-          ++failed;
-          pipeline::WriteJobError(out_dir, sweep, job, e.what());
-          std::fprintf(stderr, "codiff: job %s failed: %s\n", job.name.c_str(), e.what());
-        }
+        failed += RunJob(sweep, job, out_dir) ? 0 : 1;
       }
       note = job.name + (skipped ? ", " + std::to_string(skipped) + " resumed" : "") +
              (failed ? ", " + std::to_string(failed) + " failed" : "");

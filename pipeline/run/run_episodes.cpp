@@ -270,6 +270,15 @@ RunOutcome RunEpisodes(const RunSpec& spec, const RunOptions& options) {
   outcome.description = Describe(sources, scenario, spec.cooperative, m);
   outcome.settings = SettingsOf(spec, scenario, runner, m);
   if (m.sampling != nullptr) outcome.tcm_fallbacks = fusion::TcmFallbacks(*m.sampling);
+  // One file can serve several roles (early fusion on the detector's weights): listed once.
+  const auto read = [&outcome](const std::string& file) {
+    if (std::find(outcome.files.begin(), outcome.files.end(), file) == outcome.files.end()) {
+      outcome.files.push_back(file);
+    }
+  };
+  read(spec.scenario), read(m.detector_file);
+  if (m.early) read(m.early_file);
+  for (const auto& [file, weights] : m.fusion_by_file) read(file);
   return outcome;
 }
 

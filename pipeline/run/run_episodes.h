@@ -34,6 +34,9 @@ struct RunOutcome {
   std::string description;  ///< scenario, seeds, channel, weights: beside the numbers
   std::vector<std::pair<std::string, std::string>> settings;  ///< the effective configuration
   std::int64_t tcm_fallbacks = 0;  ///< codiff's frames that fell back to the base fusion
+  /// Every file whose bytes the results depend on, each once: the scenario, the detector's
+  /// weights, early fusion's and each feature method's (a sweep's job file records their digests).
+  std::vector<std::string> files;
 };
 
 /// Validates `spec`, loads its weights and scenario, and runs every episode.

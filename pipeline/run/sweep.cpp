@@ -193,8 +193,10 @@ RunSpec JobSpec(const SweepConfig& sweep, const SweepJob& job) {
 // The job files' format. 2: a tally's pose errors and defence counts per cell (per aligner and
 // noise level before), the defence judging delayed messages at their capture tick. 3: variants
 // may set min_matches (so the fingerprint of every sweep changed). 4: a variant is a partial run
-// spec, and the fingerprint holds each variant's whole spec.
-constexpr int kJobFormat = 4;
+// spec, and the fingerprint holds each variant's whole spec. 5: "inputs", a digest of each file
+// the job read (its scenario, its weights), since the fingerprint names files and not what they
+// hold: resume refuses a job whose files have changed since.
+constexpr int kJobFormat = 5;
 
 std::string SweepFingerprint(const SweepConfig& sweep) {
   return config::YamlWriter::WriteStruct(sweep);
@@ -247,6 +249,10 @@ void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const 
   fs::create_directories(fs::path(out_dir) / "jobs");
   ordered_json settings = ordered_json::array();
   for (const auto& [k, v] : result.settings) settings.push_back({k, v});
+  ordered_json inputs = ordered_json::array();
+  for (const std::string& file : result.inputs) {
+    inputs.push_back({{"file", file}, {"fnv1a64", Fnv1aHex(ReadFileOrThrow(file))}});
+  }
   const ordered_json j = {
       {"format", kJobFormat},
       {"sweep", SweepFingerprint(sweep)},
@@ -255,6 +261,7 @@ void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const 
       {"settings", settings},
       {"range", {result.range.x_min, result.range.y_min, result.range.x_max, result.range.y_max}},
       {"seconds", result.seconds},
+      {"inputs", inputs},
       {"tally", json::parse(TallyJson(result.tally))}};
   WriteFileAtomically(JobFile(out_dir, job), j.dump() + "\n");
   std::error_code ignored;
@@ -270,6 +277,33 @@ void WriteJobError(const std::string& out_dir, const SweepConfig& sweep, const S
 }
 
 namespace {
+
+// Each file the job read, as it is now, against the digest its job file recorded: a scenario or
+// weights file changed since would pool results of the old and the new file as one sweep's.
+void CheckInputs(const json& j, const std::string& path) {
+  const std::string folder = fs::path(path).parent_path().parent_path().string();
+  try {
+    for (const json& input : j.at("inputs")) {
+      const std::string file = input.at("file").get<std::string>();
+      const std::string then = input.at("fnv1a64").get<std::string>();
+      std::string now;
+      try {
+        now = Fnv1aHex(ReadFileOrThrow(file));
+      } catch (const Error&) {
+      }  // "" below: the file is gone
+      if (now == then) continue;
+      throw MakeError(path, ": its job read ", file,
+                      now.empty()
+                          ? ", which can no longer be read"
+                          : ", which has changed since (fnv1a64 " + then + ", now " + now + ")",
+                      "; resuming would mix results of two versions of it: restore it, or start "
+                      "the sweep fresh with another --out or after removing ",
+                      folder);
+    }
+  } catch (const json::exception& e) {
+    throw MakeError(path, ": malformed job file ('inputs': ", e.what(), ")");
+  }
+}
 
 // The job file's JSON, checked to belong to `sweep` and `job`.
 json ReadJobFile(const std::string& path, const SweepConfig& sweep, const SweepJob& job) {
@@ -290,6 +324,7 @@ json ReadJobFile(const std::string& path, const SweepConfig& sweep, const SweepJ
       j["job"].value("name", "") != job.name) {
     throw MakeError(path, ": a job of another sweep; give another --out or remove the folder");
   }
+  CheckInputs(j, path);
   return j;
 }
 

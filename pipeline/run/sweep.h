@@ -113,6 +113,9 @@ struct JobResult {
   std::string description;
   std::vector<std::pair<std::string, std::string>> settings;
   double seconds = 0;
+  /// The files it read (RunOutcome::files): its file records a digest of each, and resume
+  /// refuses the job once one of them has changed.
+  std::vector<std::string> inputs;
 };
 
 std::string JobFile(const std::string& out_dir, const SweepJob& job);       ///< jobs/NAME.json
@@ -124,9 +127,10 @@ void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const 
 void WriteJobError(const std::string& out_dir, const SweepConfig& sweep, const SweepJob& job,
                    const std::string& error);
 
-/// Whether the job has finished: its result file exists and was written by this sweep.
-/// @throws codiff::Error if the file belongs to another sweep or is unreadable (resuming would
-/// mix two sweeps' results).
+/// Whether the job has finished: its result file exists and was written by this sweep, from the
+/// files it reads as they are now.
+/// @throws codiff::Error if the file belongs to another sweep, names a scenario or weights file
+/// that has changed since, or is unreadable (resuming would mix two sweeps' results).
 bool JobFinished(const std::string& out_dir, const SweepConfig& sweep, const SweepJob& job);
 
 struct SweepGroup {

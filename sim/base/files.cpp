@@ -29,14 +29,24 @@ std::uint64_t Fnv1a(const std::string& bytes, std::uint64_t seed) {
   return hash;
 }
 
+namespace {
+
+std::string Hex(std::uint64_t hash) {
+  char hex[17];
+  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(hash));
+  return hex;
+}
+
+}  // namespace
+
+std::string Fnv1aHex(const std::string& bytes) { return Hex(Fnv1a(bytes)); }
+
 std::string HashParts(const std::vector<std::string>& parts) {
   std::uint64_t hash = 0xcbf29ce484222325ULL;
   for (const auto& part : parts) {
     hash = Fnv1a(std::to_string(part.size()) + ":" + part, hash);
   }
-  char hex[17];
-  std::snprintf(hex, sizeof(hex), "%016llx", static_cast<unsigned long long>(hash));
-  return hex;
+  return Hex(hash);
 }
 
 std::string ReadFileOrThrow(const std::string& path) {

@@ -17,6 +17,10 @@ namespace codiff {
 /// 64-bit FNV-1a: stable across runs, platforms and compilers (std::hash is not).
 std::uint64_t Fnv1a(const std::string& bytes, std::uint64_t seed = 0xcbf29ce484222325ULL);
 
+/// Fnv1a(bytes) as 16 hex digits: what a file records of the bytes it was made from (a sweep's
+/// job files of the scenario and weights their job read), to tell later whether they changed.
+std::string Fnv1aHex(const std::string& bytes);
+
 /// Hex digest of several strings, each length-prefixed so that ("ab","c") != ("a","bc").
 std::string HashParts(const std::vector<std::string>& parts);
 

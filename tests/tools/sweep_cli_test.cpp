@@ -87,6 +87,55 @@ TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
   EXPECT_EQ(ReadFileOrThrow(out + "/sweep.csv"), csv);
 }
 
+// The shipped intersection scenario as this test's own file `name` (its network files named where
+// they are shipped), for a test to change.
+std::string OwnIntersection(const std::string& name) {
+  std::string scenario = ReadFileOrThrow(testing_cli::kScenarios + "/intersection.yaml");
+  for (std::size_t at = scenario.find("networks/"); at != std::string::npos;
+       at = scenario.find("networks/", at + 1)) {
+    scenario.replace(at, 0, testing_cli::kScenarios + "/");
+    at += testing_cli::kScenarios.size() + 1;
+  }
+  return Write(name, scenario);
+}
+
+TEST(CodiffSweep, ResumeRefusesAScenarioOrWeightsFileChangedSince) {
+  const std::string scenario = OwnIntersection("changing.yaml");
+  const std::string weights = testing_cli::TempIn("codiff_sweep_cli_test", "changing.pt");
+  const std::string models = std::string(CODIFF_SOURCE_DIR) + "/models/";
+  fs::copy_file(models + "pointpillars_cpu.pt", weights, fs::copy_options::overwrite_existing);
+  const std::string file =
+      Write("changing_sweep.yaml",
+            "scenarios: [" + scenario + "]\nseeds: [3]\nnoise: [0.4]\ndelays_ms: [0]\n" +
+                "methods: [none, late]\naligners: [none]\nframes: 12\nscan_every: 4\n" +
+                "weights: " + weights + "\n");
+  const std::string out = testing_cli::TempIn("codiff_sweep_cli_test", "changing");
+  fs::remove_all(out);
+  ASSERT_EQ(Sweep(file, out).exit_code, 0);
+  // The same paths, other bytes: another training's weights, then an edited scenario.
+  const std::string original_scenario = ReadFileOrThrow(scenario);
+  const std::string original_weights = ReadFileOrThrow(weights);
+  fs::copy_file(models + "pointpillars_early.pt", weights, fs::copy_options::overwrite_existing);
+  ProcessResult r = Sweep(file, out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("its job read " + weights + ", which has changed since"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("start the sweep fresh with another --out"), std::string::npos);
+  WriteFileAtomically(weights, original_weights);
+  WriteFileAtomically(scenario, original_scenario + "# edited\n");
+  r = Sweep(file, out);
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("its job read " + scenario + ", which has changed since"),
+            std::string::npos)
+      << r.output;
+  // Both as they were: the job resumes.
+  WriteFileAtomically(scenario, original_scenario);
+  r = Sweep(file, out);
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("1 resumed"), std::string::npos) << r.output;
+}
+
 TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
   // Two variants of the same episodes: PCM with τ2 = 3 m, Eq. 3's nearest box for a match and
   // 4 matches at least, and an attacker; the first must be `codiff run --tau2 3 --similarity
