@@ -305,13 +305,21 @@ void CheckInputs(const json& j, const std::string& path) {
   }
 }
 
-// The job file's JSON, checked to belong to `sweep` and `job`.
-json ReadJobFile(const std::string& path, const SweepConfig& sweep, const SweepJob& job) {
+// The job file's JSON, checked to belong to `sweep` and `job`; nullopt, said on stderr, when it
+// is not JSON at all: a file cut short (a kill or a full disk while it was copied) holds no result,
+// so its job counts as not run (a resume runs it again) rather than stopping the sweep.
+std::optional<json> ReadJobFile(const std::string& path, const SweepConfig& sweep,
+                                const SweepJob& job) {
+  const std::string text = ReadFileOrThrow(path);
   json j;
   try {
-    j = json::parse(ReadFileOrThrow(path));
-  } catch (const json::exception& e) {
-    throw MakeError(path, ": not a job file of codiff sweep (", e.what(), ")");
+    j = json::parse(text);
+  } catch (const json::parse_error& e) {
+    std::fprintf(stderr,
+                 "codiff: %s: unreadable job file, cut short? (not JSON at byte %zu of %zu): its "
+                 "job counts as not run\n",
+                 path.c_str(), e.byte, text.size());
+    return std::nullopt;
   }
   if (!j.is_object() || !j.contains("sweep") || !j["sweep"].is_string() || !j.contains("job")) {
     throw MakeError(path, ": not a job file of codiff sweep");
@@ -332,9 +340,7 @@ json ReadJobFile(const std::string& path, const SweepConfig& sweep, const SweepJ
 
 bool JobFinished(const std::string& out_dir, const SweepConfig& sweep, const SweepJob& job) {
   const std::string path = JobFile(out_dir, job);
-  if (!fs::exists(path)) return false;
-  ReadJobFile(path, sweep, job);
-  return true;
+  return fs::exists(path) && ReadJobFile(path, sweep, job).has_value();
 }
 
 namespace {
@@ -370,11 +376,13 @@ bool PoolGroup(const SweepConfig& sweep, const std::vector<const SweepJob*>& job
   std::string description;
   for (const SweepJob* job : jobs) {
     const std::string path = JobFile(out_dir, *job);
-    if (!fs::exists(path)) {
+    const std::optional<json> read =
+        fs::exists(path) ? ReadJobFile(path, sweep, *job) : std::nullopt;
+    if (!read) {
       RecordUnfinished(*job, out_dir, result);
       continue;
     }
-    const json j = ReadJobFile(path, sweep, *job);
+    const json& j = *read;
     try {
       const std::vector<double> r = j.at("range").get<std::vector<double>>();
       if (r.size() != 4) throw MakeError("expected 4 numbers");

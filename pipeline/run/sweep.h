@@ -128,9 +128,10 @@ void WriteJobError(const std::string& out_dir, const SweepConfig& sweep, const S
                    const std::string& error);
 
 /// Whether the job has finished: its result file exists and was written by this sweep, from the
-/// files it reads as they are now.
-/// @throws codiff::Error if the file belongs to another sweep, names a scenario or weights file
-/// that has changed since, or is unreadable (resuming would mix two sweeps' results).
+/// files it reads as they are now. A result file that is not JSON (cut short) is no result: false,
+/// with a line on stderr naming it.
+/// @throws codiff::Error if the file belongs to another sweep or names a scenario or weights file
+/// that has changed since (resuming would mix two sweeps' results), or is JSON but no job file.
 bool JobFinished(const std::string& out_dir, const SweepConfig& sweep, const SweepJob& job);
 
 struct SweepGroup {
@@ -156,7 +157,8 @@ struct SweepResult {
 };
 
 /// Reads every job's file from `out_dir` and pools each (scenario, variant, delay) over its seeds.
-/// Failed and missing jobs are listed, not pooled. @throws codiff::Error on unreadable files.
+/// Failed and missing jobs are listed, not pooled (a result file cut short counts as missing, as
+/// JobFinished says). @throws codiff::Error on job files it would refuse.
 SweepResult MergeSweep(const SweepConfig& sweep, const std::vector<SweepJob>& jobs,
                        const std::string& out_dir);
 

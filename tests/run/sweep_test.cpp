@@ -250,7 +250,16 @@ TEST(Sweep, MergesFinishedJobsAndListsTheRest) {
   const SweepConfig other = ReadSweepConfig(SweepText("scan_every: 7\n"), "t.yaml");
   EXPECT_THROW(JobFinished(dir.string(), other, jobs[0]), Error);
   EXPECT_THROW(MergeSweep(other, ExpandJobs(other), dir.string()), Error);
-  WriteFileAtomically(JobFile(dir.string(), jobs[2]), "{not json");
+  // A job file cut short holds no result: its job counts as not run (a resume runs it again)
+  // and the merge lists it as missing; JSON that is no job file is still refused.
+  const std::string whole = ReadFileOrThrow(JobFile(dir.string(), jobs[2]));
+  WriteFileAtomically(JobFile(dir.string(), jobs[2]), whole.substr(0, whole.size() / 2));
+  EXPECT_FALSE(JobFinished(dir.string(), sweep, jobs[2]));
+  const SweepResult cut = MergeSweep(sweep, jobs, dir.string());
+  ASSERT_EQ(cut.missing.size(), 2u);
+  EXPECT_EQ(cut.missing[0].name, jobs[2].name);
+  EXPECT_EQ(cut.groups[0].seeds, (std::vector<std::int64_t>{21}));
+  WriteFileAtomically(JobFile(dir.string(), jobs[2]), "{}");
   EXPECT_THROW(JobFinished(dir.string(), sweep, jobs[2]), Error);
   // A job file of an older format (no "format", or another) is refused by name, not misread.
   nlohmann::json old = nlohmann::json::parse(ReadFileOrThrow(JobFile(dir.string(), jobs[0])));

@@ -1,7 +1,8 @@
 // `codiff sweep` as a user meets it: a sweep's pooled AP is the AP `codiff run --seeds` gives on
-// the same scenario, seeds and delay; a sweep restarted after losing a job reruns only that job and
-// merges to the same bytes; two ranks under mpirun give the serial run's results; a job that fails
-// at run time is recorded and the others finish; a bad sweep file fails before any job.
+// the same scenario, seeds and delay; a sweep restarted after losing a job or with a job file cut
+// short reruns only those jobs and merges to the same bytes; a restart refuses a scenario or
+// weights file changed since; two ranks under mpirun give the serial run's results; a job that
+// fails at run time is recorded and the others finish; a bad sweep file fails before any job.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -77,12 +78,18 @@ TEST(CodiffSweep, PoolsSeedsAsCodiffRunDoesAndResumesToTheSameBytes) {
     EXPECT_EQ(a["ap50_interval"], b["ap50_interval"]);
   }
   EXPECT_EQ(group["report"]["comparisons"], report["comparisons"]);
-  // Lose one job (as a sweep killed while running it would): only that job runs again.
+  // Lose one job (as a sweep killed while running it would) and cut another's file short (as a
+  // kill while copying the folder would): only those two jobs run again, the cut one said so.
   fs::remove(out + "/jobs/intersection_d100_s4.json");
+  const std::string cut = out + "/jobs/intersection_d0_s4.json";
+  WriteFileAtomically(cut, ReadFileOrThrow(cut).substr(0, 1000));
   const std::string kept = ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json");
   const ProcessResult again = Sweep(file, out);
   ASSERT_EQ(again.exit_code, 0) << again.output;
-  EXPECT_NE(again.output.find("3 resumed"), std::string::npos) << again.output;
+  EXPECT_NE(again.output.find("2 resumed"), std::string::npos) << again.output;
+  EXPECT_NE(again.output.find("codiff: " + cut + ": unreadable job file, cut short?"),
+            std::string::npos)
+      << again.output;
   EXPECT_EQ(ReadFileOrThrow(out + "/jobs/intersection_d0_s3.json"), kept);
   EXPECT_EQ(ReadFileOrThrow(out + "/sweep.csv"), csv);
 }
