@@ -232,12 +232,64 @@ struct LoggedStep {
   std::string row;
 };
 
-// The detector's trainer, or the TCM's: the training loop speaks to either through this.
+// Each file of `paths` with a digest of `file_of(path)`'s bytes (when it exists), comma-joined.
+std::string FilesWithDigests(const std::vector<std::string>& paths,
+                             const std::function<std::string(const std::string&)>& file_of) {
+  std::string text;
+  for (const std::string& path : paths) {
+    const std::string file = file_of(path);
+    text += (text.empty() ? "" : ", ") + path;
+    if (fs::is_regular_file(file)) {
+      text += " (" + (file == path ? "" : fs::path(file).filename().string() + " ") + "fnv1a64 " +
+              Fnv1aHex(ReadFileOrThrow(file)) + ")";
+    }
+  }
+  return text;
+}
+
+// What draws this run's samples (pipeline::StreamRecord), as its flags name it: the sources
+// (a scenario by its bytes too, a dataset by its manifest's), seeds and every setting the
+// stream's samples and their order depend on. The detector's config and the TCM's stage the
+// checkpoint checks on its own.
+pipeline::StreamRecord StreamOf(const TrainFlags& flags, const TrainKind& kind,
+                                const pipeline::TrainConfig& train) {
+  using std::to_string;
+  const auto same = [](const std::string& path) { return path; };
+  const auto manifest = [](const std::string& dir) { return dir + "/manifest.json"; };
+  pipeline::StreamRecord s{{"--scenario", FilesWithDigests(flags.scenarios, same)},
+                           {"--data", FilesWithDigests(flags.data, manifest)},
+                           {"--pool", to_string(flags.pool)},
+                           {"--rare-weight", config::FormatDouble(flags.rare_weight)},
+                           {"training config batch_size", to_string(train.batch_size)},
+                           {"training config seed", to_string(train.seed)}};
+  if (!flags.scenarios.empty()) {
+    s.insert(s.end(), {{"--first-seed", to_string(flags.first_seed)},
+                       {"--episode-frames", to_string(flags.episode_frames)},
+                       {"--scan-every", to_string(flags.scan_every)},
+                       {"--rotate-networks", flags.rotate_networks ? "on" : "off"}});
+  }
+  if (flags.fused) s.push_back({"--fusion-range", config::FormatDouble(flags.fusion_range)});
+  if (kind.fusion) {
+    const pipeline::CooperativeSampling& c = flags.sampling;
+    s.insert(s.end(), {{"--method", flags.method},
+                       {"--heads-first", to_string(flags.heads_first)},
+                       {"--senders", to_string(c.max_senders)},
+                       {"--sender-range", config::FormatDouble(c.range)},
+                       {"--sigma-min", config::FormatDouble(c.sigma_min)},
+                       {"--sigma-max", config::FormatDouble(c.sigma_max)},
+                       {"--feature-frame", config::NameOf(c.feature_frame)},
+                       {"--delay-max", to_string(100 * c.max_delay_frames)}});
+  }
+  return s;
+}
+
+// The detector's trainer, or the TCM's: the training loop speaks to either through this. Its
+// checkpoints record the run's stream (StreamOf), and it resumes only a checkpoint of the same.
 class Learner {
  public:
   Learner(pipeline::Detector* detector, const pipeline::TrainConfig& train, const TrainKind& kind,
           const TrainFlags& flags)
-      : detector_(detector) {
+      : detector_(detector), stream_(StreamOf(flags, kind, train)) {
     if (kind.tcm) {
       tcm_ = std::make_unique<pipeline::tcm::TcmTrainer>(detector, train, kind.stage);
     } else {
@@ -256,10 +308,10 @@ class Learner {
                 : "step,total,heatmap,box,uncertainty,objects,lr,seconds\n";
   }
   void LoadCheckpoint(const std::string& path) {
-    tcm_ ? tcm_->LoadCheckpoint(path) : detector_trainer_->LoadCheckpoint(path);
+    tcm_ ? tcm_->LoadCheckpoint(path, stream_) : detector_trainer_->LoadCheckpoint(path, stream_);
   }
   void SaveCheckpoint(const std::string& path) const {
-    tcm_ ? tcm_->SaveCheckpoint(path) : detector_trainer_->SaveCheckpoint(path);
+    tcm_ ? tcm_->SaveCheckpoint(path, stream_) : detector_trainer_->SaveCheckpoint(path, stream_);
   }
   LoggedStep Step(std::vector<pipeline::DetectorSample> batch) {
     std::ostringstream row;
@@ -281,6 +333,7 @@ class Learner {
 
  private:
   pipeline::Detector* detector_;
+  pipeline::StreamRecord stream_;
   std::unique_ptr<pipeline::DetectorTrainer> detector_trainer_;
   std::unique_ptr<pipeline::tcm::TcmTrainer> tcm_;
 };
@@ -388,13 +441,10 @@ void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, con
   progress.Finish();
 }
 
-// Resumes `learner` from its checkpoint, and replays the deterministic stream to where the
-// checkpoint left off.
-void Resume(const std::string& checkpoint, int batch_size, const NextSample& next,
-            Learner* learner) {
-  learner->LoadCheckpoint(checkpoint);
-  ProgressBar replay("replay", learner->step() * batch_size);
-  for (std::int64_t i = 0; i < learner->step() * batch_size; ++i) {
+// Replays the deterministic stream to where the resumed checkpoint left off, at `step`.
+void Replay(std::int64_t step, int batch_size, const NextSample& next) {
+  ProgressBar replay("replay", step * batch_size);
+  for (std::int64_t i = 0; i < step * batch_size; ++i) {
     next();
     replay.Update(i + 1);
   }
@@ -427,12 +477,14 @@ void RunTrain(const TrainFlags& flags) {
     throw MakeError("--resume: ", out,
                     "checkpoint.pt does not exist (drop --resume to start afresh)");
   }
-  fs::create_directories(flags.out);
-  WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
-  WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
   const std::unique_ptr<pipeline::Detector> detector =
       StartingDetector(config, train, init, flags.resume);
   Learner learner(detector.get(), train, kind, flags);
+  // The checkpoint first: one of another run is refused before the configs beside it change.
+  if (flags.resume) learner.LoadCheckpoint(out + "checkpoint.pt");
+  fs::create_directories(flags.out);
+  WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
+  WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
   const auto seed = static_cast<std::uint64_t>(train.seed);
   pipeline::SampleMaker make_samples = SampleMakerOf(flags, kind, config, seed);
   pipeline::TrainingStream stream(EpisodeMaker(flags, config), config, flags.pool, seed + 17,
@@ -441,7 +493,7 @@ void RunTrain(const TrainFlags& flags) {
   std::unique_ptr<pipeline::AheadStream> ahead;
   if (flags.ahead > 0) ahead = std::make_unique<pipeline::AheadStream>(&stream, flags.ahead);
   const NextSample next = [&] { return ahead ? ahead->Next() : stream.Next(); };
-  if (flags.resume) Resume(out + "checkpoint.pt", train.batch_size, next, &learner);
+  if (flags.resume) Replay(learner.step(), train.batch_size, next);
   std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
               learner.trained_parameters(), train.steps, train.batch_size,
               flags.scenarios.empty() ? "datasets" : "live simulation",

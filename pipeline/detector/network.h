@@ -182,11 +182,21 @@ void CheckStateDigest(torch::serialize::InputArchive& archive, const Detector& d
 void LoadNetwork(torch::serialize::InputArchive& archive, Detector* detector,
                  const std::string& path, const char* what);
 
-/// Opens a checkpoint SaveArchive wrote: checks its architecture tag and that its config is
-/// `detector`'s, loads its network into `detector` and checks the digest; the caller reads its
-/// own entries (optimiser, step) from the archive returned. @throws codiff::Error naming `path`
-/// (c10::Error for an unreadable entry).
-torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::string& path);
+/// Writes what drew a checkpoint's samples into it ("training_stream"; nothing when empty).
+void WriteStreamRecord(const StreamRecord& stream, torch::serialize::OutputArchive* archive);
+
+/// Checks the stream a checkpoint recorded against `stream`, the resumed run's.
+/// @throws codiff::Error naming `path` and every setting whose values differ, with both; or, for
+/// a non-empty `stream`, that the checkpoint recorded none (written before checkpoints did).
+void CheckStreamRecord(torch::serialize::InputArchive& archive, const StreamRecord& stream,
+                       const std::string& path);
+
+/// Opens a checkpoint SaveArchive wrote: checks its architecture tag, that its config is
+/// `detector`'s and that it recorded `stream` (CheckStreamRecord), loads its network into
+/// `detector` and checks the digest; the caller reads its own entries (optimiser, step) from
+/// the archive returned. @throws codiff::Error naming `path` (c10::Error for an unreadable entry).
+torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::string& path,
+                                              const StreamRecord& stream);
 
 /// Writes `net` (and whatever `extra` adds) with the architecture tag, the config and the digest,
 /// atomically (temp file + rename). @throws codiff::Error naming `path`.

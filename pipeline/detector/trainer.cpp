@@ -1,5 +1,6 @@
 #include "pipeline/detector/trainer.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 
@@ -95,7 +96,75 @@ TrainingBatch PrepareBatch(const DetectorConfig& c, const TrainConfig& config, s
   return out;
 }
 
-torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::string& path) {
+namespace {
+
+// One "setting\tvalue" line each: settings are flag names, values hold no newline.
+std::string StreamText(const StreamRecord& stream) {
+  std::string text;
+  for (const auto& [setting, value] : stream) text += setting + "\t" + value + "\n";
+  return text;
+}
+
+StreamRecord ParseStreamText(const std::string& text) {
+  StreamRecord stream;
+  std::size_t at = 0;
+  while (at < text.size()) {
+    std::size_t end = text.find('\n', at);
+    if (end == std::string::npos) end = text.size();
+    const std::string line = text.substr(at, end - at);
+    const std::size_t tab = line.find('\t');
+    stream.emplace_back(line.substr(0, tab), tab == std::string::npos ? "" : line.substr(tab + 1));
+    at = end + 1;
+  }
+  return stream;
+}
+
+std::string ValueOf(const StreamRecord& stream, const std::string& setting) {
+  for (const auto& [s, value] : stream) {
+    if (s == setting) return value;
+  }
+  return "(not given)";
+}
+
+}  // namespace
+
+void WriteStreamRecord(const StreamRecord& stream, torch::serialize::OutputArchive* archive) {
+  if (!stream.empty()) archive->write("training_stream", c10::IValue(StreamText(stream)));
+}
+
+void CheckStreamRecord(torch::serialize::InputArchive& archive, const StreamRecord& stream,
+                       const std::string& path) {
+  c10::IValue stored;
+  if (!archive.try_read("training_stream", stored)) {
+    if (stream.empty()) return;
+    throw MakeError(path,
+                    ": a checkpoint that records no training stream (written before checkpoints "
+                    "recorded what they were trained on: scenarios, seeds, sampling), so resuming "
+                    "it cannot be checked; drop --resume to start afresh");
+  }
+  const StreamRecord recorded = ParseStreamText(stored.toStringRef());
+  std::vector<std::string> settings;  // the checkpoint's, then any only this run has
+  for (const StreamRecord* record : {&recorded, &stream}) {
+    for (const auto& [setting, value] : *record) {
+      if (std::find(settings.begin(), settings.end(), setting) == settings.end()) {
+        settings.push_back(setting);
+      }
+    }
+  }
+  std::string differences;
+  for (const std::string& setting : settings) {
+    const std::string then = ValueOf(recorded, setting), now = ValueOf(stream, setting);
+    if (then == now) continue;
+    differences += (differences.empty() ? "" : "; ") + std::string("checkpoint ") + setting + " " +
+                   then + ", this run " + setting + " " + now;
+  }
+  if (differences.empty()) return;
+  throw MakeError(path, ": trained on another stream than this run's (", differences,
+                  "): resume with the checkpoint's settings, or drop --resume to start afresh");
+}
+
+torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::string& path,
+                                              const StreamRecord& stream) {
   if (!fs::is_regular_file(path)) throw MakeError(path, ": no such checkpoint");
   torch::serialize::InputArchive archive, model;
   archive.load_from(path);
@@ -104,6 +173,7 @@ torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::str
       DetectorConfigToYaml(detector->config())) {
     throw MakeError(path, ": checkpoint was made with a different detector config");
   }
+  CheckStreamRecord(archive, stream, path);
   archive.read("model", model);
   LoadNetwork(model, detector, path, "checkpoint");
   CheckStateDigest(archive, *detector, path, "checkpoint");
@@ -193,8 +263,9 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
   return out;
 }
 
-void DetectorTrainer::SaveCheckpoint(const std::string& path) const {
-  net::SaveArchive(*detector_, path, [this](torch::serialize::OutputArchive* archive) {
+void DetectorTrainer::SaveCheckpoint(const std::string& path, const StreamRecord& stream) const {
+  net::SaveArchive(*detector_, path, [this, &stream](torch::serialize::OutputArchive* archive) {
+    net::WriteStreamRecord(stream, archive);
     torch::serialize::OutputArchive optimizer;
     optimizer_->adam.save(optimizer);
     archive->write("optimizer", optimizer);
@@ -202,9 +273,9 @@ void DetectorTrainer::SaveCheckpoint(const std::string& path) const {
   });
 }
 
-void DetectorTrainer::LoadCheckpoint(const std::string& path) {
+void DetectorTrainer::LoadCheckpoint(const std::string& path, const StreamRecord& stream) {
   try {
-    torch::serialize::InputArchive archive = net::OpenCheckpoint(detector_, path);
+    torch::serialize::InputArchive archive = net::OpenCheckpoint(detector_, path, stream);
     torch::serialize::InputArchive optimizer;
     c10::IValue step;
     archive.read("optimizer", optimizer);

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "pipeline/detector/detector.h"
@@ -52,6 +53,12 @@ double ScheduledLearningRate(const TrainConfig& config, std::int64_t step);
 /// Global augmentation of a sample (points and boxes together), drawn from `seed`.
 void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample);
 
+/// What draws a training run's samples, as (setting, value) pairs in the words of the command
+/// that trains ("--scenario", "a.yaml (fnv1a64 ...)"). A checkpoint records it, and resuming it
+/// under another is refused: the resumed run replays its stream to the checkpoint's step, and
+/// another stream would go on from there with samples the checkpoint's run never drew.
+using StreamRecord = std::vector<std::pair<std::string, std::string>>;
+
 namespace net {
 class BatchFusion;  // network.h
 }
@@ -78,9 +85,11 @@ class DetectorTrainer {
   StepLosses Step(std::vector<DetectorSample> batch, bool augment = true);
   std::int64_t step() const { return step_; }
 
-  void SaveCheckpoint(const std::string& path) const;
-  /// @throws codiff::Error if the file is missing, corrupt or of another architecture.
-  void LoadCheckpoint(const std::string& path);
+  /// Weights, optimiser state, step and `stream`, atomically.
+  void SaveCheckpoint(const std::string& path, const StreamRecord& stream = {}) const;
+  /// @throws codiff::Error if the file is missing, corrupt, of another architecture, or recorded
+  /// another stream than `stream` (net::CheckStreamRecord).
+  void LoadCheckpoint(const std::string& path, const StreamRecord& stream = {});
 
  private:
   Detector* detector_;

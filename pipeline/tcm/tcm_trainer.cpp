@@ -306,8 +306,9 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
   return out;
 }
 
-void TcmTrainer::SaveCheckpoint(const std::string& path) const {
-  net::SaveArchive(*detector_, path, [this](torch::serialize::OutputArchive* archive) {
+void TcmTrainer::SaveCheckpoint(const std::string& path, const StreamRecord& stream) const {
+  net::SaveArchive(*detector_, path, [this, &stream](torch::serialize::OutputArchive* archive) {
+    net::WriteStreamRecord(stream, archive);
     torch::serialize::OutputArchive optimizer;
     state_->adam->save(optimizer);
     archive->write("optimizer", optimizer);
@@ -316,7 +317,7 @@ void TcmTrainer::SaveCheckpoint(const std::string& path) const {
   });
 }
 
-void TcmTrainer::LoadCheckpoint(const std::string& path) {
+void TcmTrainer::LoadCheckpoint(const std::string& path, const StreamRecord& stream) {
   try {
     if (fs::is_regular_file(path)) {
       // The stage first: a checkpoint of another stage trains other parameters.
@@ -331,7 +332,7 @@ void TcmTrainer::LoadCheckpoint(const std::string& path) {
                         TcmStageName(stage_), "'");
       }
     }
-    torch::serialize::InputArchive archive = net::OpenCheckpoint(detector_, path);
+    torch::serialize::InputArchive archive = net::OpenCheckpoint(detector_, path, stream);
     torch::serialize::InputArchive optimizer;
     c10::IValue step;
     archive.read("optimizer", optimizer);

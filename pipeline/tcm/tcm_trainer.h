@@ -58,9 +58,11 @@ class TcmTrainer {
   /// Parameters the stage trains.
   std::int64_t trained_parameters() const;
 
-  void SaveCheckpoint(const std::string& path) const;
-  /// @throws codiff::Error if the file is missing, corrupt, of another config or stage.
-  void LoadCheckpoint(const std::string& path);
+  /// Weights, optimiser state, step, stage and `stream` (as DetectorTrainer's).
+  void SaveCheckpoint(const std::string& path, const StreamRecord& stream = {}) const;
+  /// @throws codiff::Error if the file is missing, corrupt, of another config or stage, or
+  /// recorded another stream than `stream`.
+  void LoadCheckpoint(const std::string& path, const StreamRecord& stream = {});
 
  private:
   Detector* detector_;

@@ -395,5 +395,41 @@ TEST(Detector, CheckpointResumesTheSameTrajectory) {
   EXPECT_NEAR(run(3, 6, &resumed, &resumed_trainer), straight_loss, 1e-4 * std::abs(straight_loss));
 }
 
+// A checkpoint records what drew its samples; another stream, or a checkpoint that recorded none
+// (written before checkpoints did), is refused with both values named.
+TEST(Detector, CheckpointRefusesAnotherStream) {
+  const std::string path =
+      (fs::path(CODIFF_BINARY_DIR) / "test_out/detector_stream_checkpoint.pt").string();
+  TrainConfig train;
+  Detector detector(TinyConfig(), 3);
+  DetectorTrainer trainer(&detector, train);
+  const StreamRecord stream{{"--scenario", "a.yaml (fnv1a64 01)"}, {"--first-seed", "1000"}};
+  trainer.SaveCheckpoint(path, stream);
+  trainer.LoadCheckpoint(path, stream);
+  StreamRecord other = stream;
+  other[0].second = "b.yaml (fnv1a64 02)";
+  other.emplace_back("--senders", "4");
+  try {
+    trainer.LoadCheckpoint(path, other);
+    ADD_FAILURE() << "another stream was resumed";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()),
+              path +
+                  ": trained on another stream than this run's (checkpoint --scenario a.yaml "
+                  "(fnv1a64 01), this run --scenario b.yaml (fnv1a64 02); checkpoint --senders "
+                  "(not given), this run --senders 4): resume with the checkpoint's settings, or "
+                  "drop --resume to start afresh");
+  }
+  trainer.SaveCheckpoint(path);  // no stream: as one written before checkpoints recorded theirs
+  try {
+    trainer.LoadCheckpoint(path, stream);
+    ADD_FAILURE() << "a checkpoint without a stream was resumed under one";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("records no training stream"), std::string::npos)
+        << e.what();
+  }
+  trainer.LoadCheckpoint(path);  // what the library's own callers resume: nothing to check
+}
+
 }  // namespace
 }  // namespace codiff::pipeline

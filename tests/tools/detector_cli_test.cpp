@@ -119,6 +119,45 @@ TEST(CodiffTrain, ResumeWithoutACheckpointIsAnError) {
   EXPECT_FALSE(fs::exists(out));
 }
 
+// A resumed run replays its stream of samples to the checkpoint's step: one on another scenario
+// or seed would go on with samples the checkpoint's run never drew, so it is refused, naming both.
+TEST(CodiffTrain, ResumeRefusesAnotherStreamThanTheCheckpoints) {
+  const std::string out = Temp("resume_stream");
+  fs::remove_all(out);
+  const auto train = [&out](const std::string& scenario, const std::vector<std::string>& extra) {
+    std::vector<std::string> args{kCodiff,  "train",        "detector", "--scenario",
+                                  scenario, "--out",        out,        "--episode-frames",
+                                  "5",      "--pool",       "1",        "--threads",
+                                  "1",      "--scan-every", "5"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    return RunProcess(args);
+  };
+  const std::string intersection = kScenarios + "/intersection.yaml";
+  const std::string urban = kScenarios + "/urban_grid.yaml";
+  ASSERT_EQ(train(intersection, {"--steps", "1"}).exit_code, 0);
+  const std::string config = ReadFileOrThrow(out + "/train_config.yaml");
+  const std::string digest = "fnv1a64 " + Fnv1aHex(ReadFileOrThrow(intersection));
+  ProcessResult r = train(urban, {"--steps", "2", "--resume"});
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("codiff: error: " + out +
+                          "/checkpoint.pt: trained on another stream "
+                          "than this run's (checkpoint --scenario " +
+                          intersection + " (" + digest + "), this run --scenario " + urban),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("drop --resume to start afresh"), std::string::npos) << r.output;
+  EXPECT_EQ(ReadFileOrThrow(out + "/train_config.yaml"), config);  // refused before writing
+  r = train(intersection, {"--steps", "2", "--resume", "--first-seed", "5"});
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_NE(r.output.find("checkpoint --first-seed 1000, this run --first-seed 5"),
+            std::string::npos)
+      << r.output;
+  // The checkpoint's own stream resumes, for more steps.
+  r = train(intersection, {"--steps", "2", "--resume"});
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("2 steps x batch 2"), std::string::npos) << r.output;
+}
+
 TEST(CodiffRun, ADelayLongerThanTheRunIsAnError) {
   const ProcessResult r = RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
                                       "--weights", kWeights, "--frames", "20", "--delay", "1e12"});
