@@ -286,13 +286,31 @@ void CheckSamePcdEncoding(const std::string& dir, bool binary_pcd) {
   }
 }
 
+// Whether an earlier run left frames in `dir`: a frame's world file, or any file in an agent's
+// folder (the temporary files of a killed run are removed before this is asked).
+bool HoldsFrames(const std::string& dir) {
+  for (auto it = fs::recursive_directory_iterator(dir); it != fs::recursive_directory_iterator();
+       ++it) {
+    if (!it->is_regular_file()) continue;
+    if (it.depth() > 0 || it->path().filename().string().rfind("world_", 0) == 0) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 void Opv2vWriter::CheckSameRun() const {
   // A folder may be resumed or extended only by the run that started it: same effective scenario
-  // (seed included; the frame count may grow) and the same PCD encoding.
+  // (seed included; the frame count may grow) and the same PCD encoding. Its data_protocol.yaml
+  // (written before any frame) is what tells: frames without it may be of any seed.
   const std::string protocol = dir_ + "/data_protocol.yaml";
-  if (!fs::is_regular_file(protocol)) return;
+  if (!fs::is_regular_file(protocol)) {
+    if (!HoldsFrames(dir_)) return;
+    throw MakeError(dir_,
+                    ": holds frames but no data_protocol.yaml saying which scenario and seed made "
+                    "them (this run could mix its frames with another run's); use another --out "
+                    "or remove the folder");
+  }
   // The two scenarios are compared as YAML trees, not re-parsed: parsing checks that the network's
   // input files exist.
   const YAML::Node before = ReadEarlierScenario(dir_, protocol);

@@ -51,8 +51,9 @@ class Opv2vWriter {
  public:
   /// Writes under <root>/<split>/<scenario.name>/; `split` is train | validate | test. A folder
   /// that already holds frames is resumed only by the same run: same effective scenario and seed
-  /// (more frames are fine) and the same PCD encoding.
-  /// @throws codiff::Error on a bad split, an unwritable folder, or a folder of another run.
+  /// (more frames are fine) and the same PCD encoding, as its data_protocol.yaml tells.
+  /// @throws codiff::Error on a bad split, an unwritable folder, a folder of another run, or one
+  /// holding frames without the data_protocol.yaml that says which run made them.
   Opv2vWriter(const std::string& root, const std::string& split, const sim::Scenario& scenario,
               const Opv2vOptions& options);
 

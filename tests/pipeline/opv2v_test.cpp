@@ -311,6 +311,28 @@ TEST(Opv2vWriter, ResumesOnlyTheRunThatStartedTheFolder) {
                 "or remove the folder");
 }
 
+// Frames whose data_protocol.yaml is gone (deleted with the manifest, say) may be of any seed:
+// resuming into them, under this run's seed or another, could mix two runs' frames.
+TEST(Opv2vWriter, RefusesFramesWithoutTheProtocolThatMadeThem) {
+  const std::string root = FreshDir("no_protocol");
+  Opv2vWriter(root, "test", Intersection(), {}).Write(SyntheticFrame());
+  const std::string dir = root + "/test/intersection";
+  fs::remove(dir + "/data_protocol.yaml");
+  sim::Scenario other_seed = Intersection();
+  other_seed.random_seed = 5;
+  const std::string refused =
+      dir +
+      ": holds frames but no data_protocol.yaml saying which scenario and seed made them (this "
+      "run could mix its frames with another run's); use another --out or remove the folder";
+  EXPECT_EQ(WriterError(root, other_seed, false), refused);
+  EXPECT_EQ(WriterError(root, Intersection(), false), refused);
+  // Only the world file left is still a frame; a folder with none is started afresh.
+  fs::remove_all(dir + "/0"), fs::remove_all(dir + "/-1");
+  EXPECT_EQ(WriterError(root, Intersection(), false), refused);
+  fs::remove(dir + "/world_000042.json");
+  EXPECT_EQ(WriterError(root, other_seed, false), "no error");
+}
+
 TEST(Opv2v, RejectsNonFiniteAndNonPositiveBoxFields) {
   const std::string root = FreshDir("bad_boxes");
   Opv2vWriter writer(root, "test", Intersection(), {});
