@@ -557,10 +557,10 @@ std::vector<EvalFrame> ReadGroundTruth(const nlohmann::json& gt,
 // Adds the detections to the ground truth's frames of the same id.
 void ReadDetections(const nlohmann::json& det, const std::string& detections_file,
                     const std::string& ground_truth_file,
-                    const std::map<std::string, std::size_t>& index,
-                    std::vector<EvalFrame>* frames) {
+                    const std::map<std::string, std::size_t>& index, std::vector<EvalFrame>* frames,
+                    std::set<std::string>* listed) {
+  std::set<std::string> seen;
   try {
-    std::set<std::string> seen;
     for (const auto& f : det.at("frames")) {
       const std::string id = f.at("id").get<std::string>();
       const auto it = index.find(id);
@@ -583,25 +583,28 @@ void ReadDetections(const nlohmann::json& det, const std::string& detections_fil
                     "\"size\", \"yaw\", \"score\"}]}]}: ",
                     e.what());
   }
+  if (listed != nullptr) *listed = std::move(seen);
 }
 
 }  // namespace
 
 std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
-                                     const std::string& ground_truth_file) {
+                                     const std::string& ground_truth_file,
+                                     std::set<std::string>* listed) {
   return ParseEvalJson(ReadFileOrThrow(detections_file), detections_file,
-                       ReadFileOrThrow(ground_truth_file), ground_truth_file);
+                       ReadFileOrThrow(ground_truth_file), ground_truth_file, listed);
 }
 
 std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
                                      const std::string& detections_file,
                                      const std::string& ground_truth_json,
-                                     const std::string& ground_truth_file) {
+                                     const std::string& ground_truth_file,
+                                     std::set<std::string>* listed) {
   const nlohmann::json gt = Parse(ground_truth_json, ground_truth_file);
   const nlohmann::json det = Parse(detections_json, detections_file);
   std::map<std::string, std::size_t> index;
   std::vector<EvalFrame> frames = ReadGroundTruth(gt, ground_truth_file, &index);
-  ReadDetections(det, detections_file, ground_truth_file, index, &frames);
+  ReadDetections(det, detections_file, ground_truth_file, index, &frames, listed);
   return frames;
 }
 

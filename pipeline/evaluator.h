@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <limits>
 #include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -163,15 +164,20 @@ std::string BootstrapTable(const std::vector<double>& ious,
 double VocAllPointAp(const std::vector<double>& recall, const std::vector<double>& precision);
 
 /// Reads `codiff eval` input files (JSON; see README "Evaluation"): detections and ground truth
-/// keyed by frame id. @throws codiff::Error naming the file and field.
+/// keyed by frame id, every frame of the ground truth (one the detections file does not list has
+/// no detections, as one it lists with none). `listed`, when given, receives the ids the
+/// detections file lists: a paired comparison keeps only frames both methods' files list.
+/// @throws codiff::Error naming the file and field.
 std::vector<EvalFrame> ReadEvalFiles(const std::string& detections_file,
-                                     const std::string& ground_truth_file);
+                                     const std::string& ground_truth_file,
+                                     std::set<std::string>* listed = nullptr);
 
 /// The same from JSON text already in memory; the names stand for the files in messages.
 /// @throws codiff::Error naming the file and field.
 std::vector<EvalFrame> ParseEvalJson(const std::string& detections_json,
                                      const std::string& detections_file,
                                      const std::string& ground_truth_json,
-                                     const std::string& ground_truth_file);
+                                     const std::string& ground_truth_file,
+                                     std::set<std::string>* listed = nullptr);
 
 }  // namespace codiff::pipeline

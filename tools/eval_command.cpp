@@ -4,12 +4,18 @@
 // Scores saved detections (ours or another tool's) against ground truth: AP@0.3/0.5/0.7 overall
 // and by distance, as a table, and as PREFIX.json / PREFIX.csv; heading errors and recall by
 // class; episode-bootstrap intervals (episodes: frame ids "EPISODE:TICK"), and with --baseline
-// (another method's detections on the same frames) the AP differences and their intervals.
+// (another method's detections on the same frames) the AP differences and their intervals, over
+// the frames both detections files list (what is left out is said on stderr and in PREFIX.json's
+// "baseline").
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <set>
 #include <string>
+#include <vector>
 
 #include "pipeline/evaluator.h"
 #include "sim/base/error.h"
@@ -33,6 +39,83 @@ struct EvalFlags {
   std::string out;
 };
 
+// The frames of the comparison with --baseline: those both detections files list. Every file
+// reads as every frame of the ground truth, one it does not list with no detections, so a frame
+// only one file lists would count as all missed by the other method: a difference of the files,
+// not of the methods.
+struct PairedFrames {
+  std::vector<pipeline::EvalFrame> frames, baseline;
+  std::string note;  ///< what was left out, "" when nothing was
+  std::size_t missing_from_baseline = 0, missing_from_detections = 0, in_neither = 0;
+};
+
+// Reads the baseline and pairs its frames with `frames` (read from the same ground truth, so
+// the same frames in the same order), saying on stderr what is left out.
+// @throws codiff::Error when no frame is in both files.
+PairedFrames PairWithBaseline(const EvalFlags& flags,
+                              const std::vector<pipeline::EvalFrame>& frames,
+                              const std::set<std::string>& listed) {
+  std::set<std::string> baseline_listed;
+  const std::vector<pipeline::EvalFrame> baseline =
+      pipeline::ReadEvalFiles(flags.baseline, flags.ground_truth, &baseline_listed);
+  PairedFrames p;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const bool here = listed.count(frames[i].id) > 0;
+    const bool there = baseline_listed.count(baseline[i].id) > 0;
+    if (here && there) {
+      p.frames.push_back(frames[i]);
+      p.baseline.push_back(baseline[i]);
+    }
+    p.missing_from_baseline += here && !there;
+    p.missing_from_detections += there && !here;
+    p.in_neither += !here && !there;
+  }
+  if (p.frames.empty()) {
+    throw MakeError("--baseline: no frame is in both ", flags.detections, " (", listed.size(),
+                    " frames) and ", flags.baseline, " (", baseline_listed.size(),
+                    " frames): a paired comparison needs frames both have");
+  }
+  if (p.frames.size() < frames.size()) {
+    p.note = std::to_string(p.missing_from_baseline) + " frames of " + flags.detections +
+             " are missing from " + flags.baseline + " and " +
+             std::to_string(p.missing_from_detections) + " of the baseline's from the detections" +
+             (p.in_neither > 0 ? " (" + std::to_string(p.in_neither) + " in neither)" : "") +
+             "; the baseline's AP and the paired differences and intervals use only the " +
+             std::to_string(p.frames.size()) + " frames both have";
+    std::fprintf(stderr, "codiff: --baseline: %s\n", p.note.c_str());
+  }
+  return p;
+}
+
+// Prints the baseline's AP and the paired differences with their intervals; returns them, and
+// what was left out, for the JSON output.
+nlohmann::ordered_json CompareWithBaseline(const std::string& file, const PairedFrames& p,
+                                           const pipeline::EvalOptions& options) {
+  const pipeline::EvalResult base = pipeline::Evaluate(p.baseline, options);
+  std::printf("baseline %s: AP@0.5 %.3f, AP@0.7 %.3f\n", file.c_str(), base.Ap(0.5), base.Ap(0.7));
+  const std::vector<pipeline::ApInterval> differences =
+      pipeline::BootstrapAps(p.frames, options, &p.baseline);
+  std::printf("%s", pipeline::BootstrapTable(options.iou_thresholds, differences, true).c_str());
+  nlohmann::ordered_json json = {{"file", file},
+                                 {"frames_both_have", p.frames.size()},
+                                 {"missing_from_baseline", p.missing_from_baseline},
+                                 {"missing_from_detections", p.missing_from_detections},
+                                 {"in_neither", p.in_neither}};
+  if (!p.note.empty()) json["note"] = p.note;
+  nlohmann::ordered_json rows = nlohmann::ordered_json::array();
+  for (std::size_t k = 0; k < differences.size(); ++k) {
+    const pipeline::ApInterval& d = differences[k];
+    rows.push_back({{"iou", options.iou_thresholds[k]},
+                    {"baseline_ap", base.Ap(options.iou_thresholds[k])},
+                    {"difference", d.value},
+                    {"low", d.low},
+                    {"high", d.high},
+                    {"episodes", d.episodes}});
+  }
+  json["differences"] = rows;
+  return json;
+}
+
 void RunEval(const EvalFlags& flags) {
   if (!flags.out.empty() && (flags.out.back() == '/' || fs::is_directory(flags.out))) {
     throw MakeError(
@@ -52,8 +135,11 @@ void RunEval(const EvalFlags& flags) {
   options.sorting = flags.sorting;
   options.invisible = flags.invisible;
   if (!r.empty()) options.range = pipeline::BevRange{r[0], r[1], r[2], r[3]};
+  std::set<std::string> listed;
   const std::vector<pipeline::EvalFrame> frames =
-      pipeline::ReadEvalFiles(flags.detections, flags.ground_truth);
+      pipeline::ReadEvalFiles(flags.detections, flags.ground_truth, &listed);
+  std::optional<PairedFrames> paired;  // before any output: with nothing to pair, none
+  if (!flags.baseline.empty()) paired = PairWithBaseline(flags, frames, listed);
   const pipeline::EvalResult result = pipeline::Evaluate(frames, options);
   std::printf("%s", result.Table().c_str());
   std::printf("%s", pipeline::BoxQualityTable(pipeline::MeasureBoxErrors(frames, 0.5, options),
@@ -62,18 +148,16 @@ void RunEval(const EvalFlags& flags) {
   const std::vector<double>& ious = options.iou_thresholds;
   std::printf(
       "%s", pipeline::BootstrapTable(ious, pipeline::BootstrapAps(frames, options), false).c_str());
-  if (!flags.baseline.empty()) {
-    const std::vector<pipeline::EvalFrame> baseline =
-        pipeline::ReadEvalFiles(flags.baseline, flags.ground_truth);
-    std::printf("baseline %s: AP@0.5 %.3f, AP@0.7 %.3f\n", flags.baseline.c_str(),
-                pipeline::Evaluate(baseline, options).Ap(0.5),
-                pipeline::Evaluate(baseline, options).Ap(0.7));
-    std::printf("%s", pipeline::BootstrapTable(
-                          ious, pipeline::BootstrapAps(frames, options, &baseline), true)
-                          .c_str());
-  }
+  nlohmann::ordered_json baseline;
+  if (paired) baseline = CompareWithBaseline(flags.baseline, *paired, options);
   if (!flags.out.empty()) {
-    WriteFileAtomically(flags.out + ".json", result.Json());
+    std::string json = result.Json();
+    if (!baseline.is_null()) {
+      nlohmann::ordered_json with = nlohmann::ordered_json::parse(json);
+      with["baseline"] = baseline;
+      json = with.dump(1) + "\n";
+    }
+    WriteFileAtomically(flags.out + ".json", json);
     WriteFileAtomically(flags.out + ".csv", result.Csv());
     std::printf("wrote %s.json and %s.csv\n", flags.out.c_str(), flags.out.c_str());
   }

@@ -301,6 +301,53 @@ TEST(CodiffCli, AModelsDirThatIsNotThereIsAnError) {
   EXPECT_EQ(r.output, "codiff: error: CODIFF_MODELS_DIR: '/no/such/models' is not a folder\n");
 }
 
+// `codiff eval --baseline` pairs the two methods' frames: a frame only one detections file
+// lists would count as all missed by the other, so the differences use the frames both list and
+// say what was left out; with none in common there is nothing to pair.
+TEST(CodiffEval, ABaselineMissingFramesIsPairedOnTheFramesBothHave) {
+  const std::string box = R"({"center": [5, 0, 0], "size": [4.5, 1.9, 1.6], "yaw": 0)";
+  const auto frames = [&box](const std::vector<std::string>& ids, bool scored) {
+    std::string json = R"({"frames": [)";
+    for (const std::string& id : ids) {
+      json += (json.back() == '[' ? "" : ", ") + std::string(R"({"id": ")") + id +
+              R"(", "boxes": [)" + box + (scored ? R"(, "score": 0.9})" : "}") + "]}";
+    }
+    return json + "]}";
+  };
+  const std::string gt = Temp("eval_gt.json"), det = Temp("eval_det.json");
+  const std::string baseline = Temp("eval_baseline.json"), out = Temp("eval_paired");
+  WriteFileAtomically(gt, frames({"a:0", "a:1", "b:0", "b:1"}, false));
+  WriteFileAtomically(det, frames({"a:0", "a:1", "b:0", "b:1"}, true));
+  WriteFileAtomically(baseline, frames({"a:0", "b:0"}, true));  // a:1 and b:1 not there
+  ProcessResult r = RunProcess(
+      {kCodiff, "eval", "--detections", det, "--gt", gt, "--baseline", baseline, "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(
+      r.output.find("codiff: --baseline: 2 frames of " + det + " are missing from " + baseline +
+                    " and 0 of the baseline's from the detections; the "
+                    "baseline's AP and the paired differences and intervals use only the "
+                    "2 frames both have\n"),
+      std::string::npos)
+      << r.output;
+  // Both find every box of the frames both have: no difference (not +0.5 from frames only the
+  // detections list).
+  EXPECT_NE(r.output.find("baseline " + baseline + ": AP@0.5 1.000, AP@0.7 1.000"),
+            std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("AP@0.5 minus baseline, 95 % interval: +0.000"), std::string::npos)
+      << r.output;
+  const std::string json = ReadFileOrThrow(out + ".json");
+  for (const char* field : {R"("frames_both_have": 2)", R"("missing_from_baseline": 2)",
+                            R"("missing_from_detections": 0)", R"("note": ")"}) {
+    EXPECT_NE(json.find(field), std::string::npos) << field << "\n" << json;
+  }
+  WriteFileAtomically(det, frames({"a:1", "b:1"}, true));
+  r = RunProcess({kCodiff, "eval", "--detections", det, "--gt", gt, "--baseline", baseline});
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_EQ(r.output, "codiff: error: --baseline: no frame is in both " + det + " (2 frames) and " +
+                          baseline + " (2 frames): a paired comparison needs frames both have\n");
+}
+
 TEST(CodiffTraffic, BadFlagsAreRejected) {
   const ProcessResult r =
       RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
