@@ -445,21 +445,58 @@ sim::PlanarPose PoseFrom(const YAML::Node& node, const std::string& file,
   return pose;
 }
 
+// Vehicle `uid` of an agent's YAML (`field`: "vehicles.UID"), its box and speed in codiff's frame.
+sim::Actor ActorFrom(const YAML::Node& v, int uid, const std::string& yaml_path,
+                     const std::string& field) {
+  if (!v.IsMap()) throw MakeError(yaml_path, ": '", field, "': expected a mapping");
+  // Strict, as a scenario's fields: a speed of the wrong type is an error, not 0. No Finish():
+  // OpenCOOD's files hold keys codiff does not read.
+  config::YamlReader fields(v, yaml_path, field);
+  double speed_kmh = 0.0;
+  fields.Visit("speed", &speed_kmh);
+  const std::vector<double> location = Numbers(v["location"], 3, yaml_path, field + ".location");
+  const std::vector<double> center = Numbers(v["center"], 3, yaml_path, field + ".center");
+  const std::vector<double> angle = Numbers(v["angle"], 3, yaml_path, field + ".angle");
+  const std::vector<double> extent = Numbers(v["extent"], 3, yaml_path, field + ".extent");
+  sim::Actor actor;
+  actor.uid = uid;
+  actor.id = std::to_string(uid);
+  for (int k = 0; k < 3; ++k) {
+    if (!(extent[k] > 0.0) || extent[k] > 50.0) {
+      throw MakeError(yaml_path, ": '", field, ".extent': expected half sizes in (0, 50] m, got ",
+                      extent[k]);
+    }
+  }
+  // The box centre as OpenCOOD's project_world_objects places it: location + center, both
+  // taken in the world frame (the offset is not rotated by the vehicle's yaw).
+  FromCarla({location[0] + center[0], location[1] + center[1], location[2] + center[2], angle[1]},
+            &actor.center, &actor.yaw);
+  actor.size = 2.0 * Eigen::Vector3d(extent[0], extent[1], extent[2]);
+  actor.speed = speed_kmh / 3.6;
+  actor.velocity = actor.speed * Eigen::Vector3d(std::cos(actor.yaw), std::sin(actor.yaw), 0);
+  return actor;
+}
+
 }  // namespace
 
 AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_path, int id,
                                std::map<int, sim::Actor>* actors) {
   const YAML::Node root = config::ParseYaml(text, yaml_path);
   if (!root.IsMap()) throw MakeError(yaml_path, ": expected a mapping");
-  config::RejectRepeatedKeys(root, yaml_path, "");
+  // RSU and ego_speed strictly typed ("RSU: maybe" is an error, not false); it also refuses
+  // repeated keys.
+  config::YamlReader fields(root, yaml_path, "");
+  bool rsu = false;
+  double ego_speed_kmh = 0.0;
+  fields.Visit("RSU", &rsu);
+  fields.Visit("ego_speed", &ego_speed_kmh);
   AgentFrame agent;
   agent.id = id;
-  agent.kind = (root["RSU"] && root["RSU"].as<bool>(false)) || id < 0 ? sim::AgentKind::kRsu
-                                                                      : sim::AgentKind::kVehicle;
+  agent.kind = rsu || id < 0 ? sim::AgentKind::kRsu : sim::AgentKind::kVehicle;
   agent.lidar = PoseFrom(root["lidar_pose"], yaml_path, "lidar_pose");
   agent.vehicle = root["true_ego_pos"] ? PoseFrom(root["true_ego_pos"], yaml_path, "true_ego_pos")
                                        : agent.lidar;
-  if (root["ego_speed"]) agent.speed = root["ego_speed"].as<double>(0.0) / 3.6;
+  agent.speed = ego_speed_kmh / 3.6;
   const YAML::Node vehicles = root["vehicles"];
   if (vehicles && !vehicles.IsMap()) throw MakeError(yaml_path, ": 'vehicles': expected a mapping");
   if (vehicles) config::RejectRepeatedKeys(vehicles, yaml_path, "vehicles");
@@ -470,31 +507,8 @@ AgentFrame ParseOpv2vAgentYaml(const std::string& text, const std::string& yaml_
     } catch (const YAML::Exception&) {
       throw MakeError(yaml_path, ": 'vehicles': ids must be integers");
     }
-    const std::string field = "vehicles." + std::to_string(uid);
-    const YAML::Node v = entry.second;
-    if (!v.IsMap()) throw MakeError(yaml_path, ": '", field, "': expected a mapping");
-    config::RejectRepeatedKeys(v, yaml_path, field);
-    const std::vector<double> location = Numbers(v["location"], 3, yaml_path, field + ".location");
-    const std::vector<double> center = Numbers(v["center"], 3, yaml_path, field + ".center");
-    const std::vector<double> angle = Numbers(v["angle"], 3, yaml_path, field + ".angle");
-    const std::vector<double> extent = Numbers(v["extent"], 3, yaml_path, field + ".extent");
-    sim::Actor actor;
-    actor.uid = uid;
-    actor.id = std::to_string(uid);
-    for (int k = 0; k < 3; ++k) {
-      if (!(extent[k] > 0.0) || extent[k] > 50.0) {
-        throw MakeError(yaml_path, ": '", field, ".extent': expected half sizes in (0, 50] m, got ",
-                        extent[k]);
-      }
-    }
-    // The box centre as OpenCOOD's project_world_objects places it: location + center, both
-    // taken in the world frame (the offset is not rotated by the vehicle's yaw).
-    FromCarla({location[0] + center[0], location[1] + center[1], location[2] + center[2], angle[1]},
-              &actor.center, &actor.yaw);
-    actor.size = 2.0 * Eigen::Vector3d(extent[0], extent[1], extent[2]);
-    if (v["speed"]) actor.speed = v["speed"].as<double>(0.0) / 3.6;
-    actor.velocity = actor.speed * Eigen::Vector3d(std::cos(actor.yaw), std::sin(actor.yaw), 0);
-    actors->emplace(uid, actor);
+    actors->emplace(uid,
+                    ActorFrom(entry.second, uid, yaml_path, "vehicles." + std::to_string(uid)));
   }
   // OPV2V names a CAV's folder by its vehicle id; codiff's world side file overrides this.
   agent.actor_uid = agent.kind == sim::AgentKind::kVehicle ? id : -1;

@@ -60,5 +60,29 @@ TEST(Opv2vAgentYaml, MalformedFilesAreErrorsNamingTheField) {
             std::string::npos);
 }
 
+// Regression: RSU, ego_speed and a vehicle's speed were read with a fallback default, so a value
+// of the wrong type ("RSU: maybe", "ego_speed: [1, 2]") became false or 0 without a word.
+TEST(Opv2vAgentYaml, ScalarsOfTheWrongTypeAreErrorsNamingTheFieldAndType) {
+  const std::string pose = "lidar_pose: [0, 0, 1.9, 0, 0, 0]\n";
+  EXPECT_EQ(ErrorOf(pose + "RSU: maybe\n"),
+            "cav/000000.yaml:2: 'RSU': expected true or false, got 'maybe'");
+  EXPECT_EQ(ErrorOf(pose + "RSU: [true]\n"),
+            "cav/000000.yaml:2: 'RSU': expected true or false, got a non-scalar");
+  EXPECT_EQ(ErrorOf(pose + "ego_speed: [1, 2]\n"),
+            "cav/000000.yaml:2: 'ego_speed': expected a number, got a non-scalar");
+  EXPECT_EQ(ErrorOf(pose + "ego_speed: fast\n"),
+            "cav/000000.yaml:2: 'ego_speed': expected a number, got 'fast'");
+  EXPECT_EQ(ErrorOf(pose + "ego_speed: .nan\n"),
+            "cav/000000.yaml:2: 'ego_speed': expected a finite number, got '.nan'");
+  EXPECT_EQ(
+      ErrorOf(pose + "vehicles:\n  4: {angle: [0, 0, 0], center: [0, 0, 0], extent: [1, 1, 1],\n"
+                     "      location: [0, 0, 0], speed: {km: 3}}\n"),
+      "cav/000000.yaml:4: 'vehicles.4.speed': expected a number, got a non-scalar");
+  // The right types still read: RSU false keeps a vehicle a vehicle.
+  std::map<int, sim::Actor> actors;
+  EXPECT_EQ(ParseOpv2vAgentYaml(pose + "RSU: false\nego_speed: 7.2\n", "v.yaml", 1, &actors).kind,
+            sim::AgentKind::kVehicle);
+}
+
 }  // namespace
 }  // namespace codiff::pipeline
