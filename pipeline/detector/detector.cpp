@@ -203,11 +203,7 @@ Detector Detector::Load(const std::string& path, const AttachLayers& attach) {
   if (fs::is_directory(path)) throw MakeError(path, ": is a folder, expected a weights file (.pt)");
   if (!fs::is_regular_file(path)) throw MakeError(path, ": no such weights file");
   torch::serialize::InputArchive archive;
-  try {
-    archive.load_from(path);
-  } catch (const c10::Error& e) {
-    throw MakeError(path, ": not a readable weights file (corrupt or truncated)");
-  }
+  net::ReadArchiveFile(path, "weights file", &archive);
   Detector detector(ParseDetectorConfig(net::ReadArchiveConfig(archive, path, "weights"),
                                         path + " (codiff_config)"));
   if (attach) attach(&detector);

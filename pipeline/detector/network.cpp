@@ -257,6 +257,17 @@ Losses ComputeLosses(const HeadOutput& out, const TargetTensors& t, const LossCo
   return l;
 }
 
+void ReadArchiveFile(const std::string& path, const char* what,
+                     torch::serialize::InputArchive* archive) {
+  try {
+    archive->load_from(path);
+  } catch (const std::exception&) {
+    // Not only c10::Error: a damaged TorchScript source fails to compile with a
+    // torch::jit::ErrorReport, which is a std::exception of its own.
+    throw MakeError(path, ": not a readable ", what, " (corrupt or truncated)");
+  }
+}
+
 std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std::string& path,
                               const char* what) {
   c10::IValue tag, yaml;

@@ -158,6 +158,13 @@ std::vector<Detection> DecodeDetections(const DetectorConfig& config, const Head
 /// direction bin); v2 the centre head.
 inline constexpr const char* kArchitecture = "codiff-pointpillars-center-v2";
 
+/// Reads the weights or checkpoint file at `path` into `archive`.
+/// @throws codiff::Error "PATH: not a readable WHAT (corrupt or truncated)" (`what`: "weights
+/// file", "checkpoint") for any file libtorch cannot read, a truncated zip and a damaged
+/// TorchScript source alike.
+void ReadArchiveFile(const std::string& path, const char* what,
+                     torch::serialize::InputArchive* archive);
+
 /// Checks the architecture tag of a loaded weights or checkpoint file and returns the detector
 /// config stored with it. @throws codiff::Error naming `path` and `what` ("weights", "checkpoint").
 std::string ReadArchiveConfig(torch::serialize::InputArchive& archive, const std::string& path,
@@ -194,7 +201,8 @@ void CheckStreamRecord(torch::serialize::InputArchive& archive, const StreamReco
 /// Opens a checkpoint SaveArchive wrote: checks its architecture tag, that its config is
 /// `detector`'s and that it recorded `stream` (CheckStreamRecord), loads its network into
 /// `detector` and checks the digest; the caller reads its own entries (optimiser, step) from
-/// the archive returned. @throws codiff::Error naming `path` (c10::Error for an unreadable entry).
+/// the archive returned. @throws codiff::Error naming `path`, as ReadArchiveFile for a file
+/// libtorch cannot read (c10::Error for an unreadable entry).
 torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::string& path,
                                               const StreamRecord& stream);
 

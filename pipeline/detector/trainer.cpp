@@ -167,7 +167,7 @@ torch::serialize::InputArchive OpenCheckpoint(Detector* detector, const std::str
                                               const StreamRecord& stream) {
   if (!fs::is_regular_file(path)) throw MakeError(path, ": no such checkpoint");
   torch::serialize::InputArchive archive, model;
-  archive.load_from(path);
+  ReadArchiveFile(path, "checkpoint", &archive);
   const std::string stored = ReadArchiveConfig(archive, path, "checkpoint");
   if (DetectorConfigToYaml(ParseDetectorConfig(stored, path + " (codiff_config)")) !=
       DetectorConfigToYaml(detector->config())) {

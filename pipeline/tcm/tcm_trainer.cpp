@@ -322,7 +322,7 @@ void TcmTrainer::LoadCheckpoint(const std::string& path, const StreamRecord& str
     if (fs::is_regular_file(path)) {
       // The stage first: a checkpoint of another stage trains other parameters.
       torch::serialize::InputArchive peek;
-      peek.load_from(path);
+      net::ReadArchiveFile(path, "checkpoint", &peek);
       c10::IValue stage;
       if (!peek.try_read("tcm_stage", stage)) {
         throw MakeError(path, ": not a checkpoint of codiff train tcm (no stage)");

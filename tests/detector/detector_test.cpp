@@ -14,6 +14,7 @@
 #include "sim/base/error.h"
 #include "sim/base/files.h"
 #include "sim/base/random.h"
+#include "tests/detector/damaged_weights.h"
 #include "tests/detector/synthetic_sample.h"
 #include "tests/detector/tiny_detector.h"
 
@@ -119,6 +120,11 @@ TEST(Detector, BadWeightFilesGiveErrorsNamingTheFile) {
   fs::copy_file(good, truncated, fs::copy_options::overwrite_existing);
   fs::resize_file(truncated, fs::file_size(good) / 2);
   EXPECT_THROW(Detector::Load(truncated), Error);
+  // Regression: a damaged TorchScript source escaped as an internal error naming no file.
+  const std::string damaged = (dir / "damaged_source.pt").string();
+  testing_weights::WriteWithDamagedTorchScript(good, damaged);
+  EXPECT_EQ(testing_weights::ErrorOf([&] { Detector::Load(damaged); }),
+            damaged + ": not a readable weights file (corrupt or truncated)");
   // A folder where a file was expected says so.
   try {
     Detector::Load(dir.string());
@@ -429,6 +435,22 @@ TEST(Detector, CheckpointRefusesAnotherStream) {
         << e.what();
   }
   trainer.LoadCheckpoint(path);  // what the library's own callers resume: nothing to check
+}
+
+// Regression: a checkpoint whose TorchScript source is damaged escaped as an internal error.
+TEST(Detector, ADamagedCheckpointIsAnErrorNamingTheFile) {
+  const fs::path dir = fs::path(CODIFF_BINARY_DIR) / "test_out";
+  fs::create_directories(dir);
+  const std::string good = (dir / "checkpoint_good.pt").string();
+  const std::string damaged = (dir / "checkpoint_damaged.pt").string();
+  TrainConfig train;
+  train.batch_size = 1;
+  Detector detector(TinyConfig(), 3);
+  DetectorTrainer trainer(&detector, train);
+  trainer.SaveCheckpoint(good);
+  testing_weights::WriteWithDamagedTorchScript(good, damaged);
+  EXPECT_EQ(testing_weights::ErrorOf([&] { trainer.LoadCheckpoint(damaged); }),
+            damaged + ": not a readable checkpoint (corrupt or truncated)");
 }
 
 }  // namespace

@@ -11,6 +11,7 @@
 #include "pipeline/detector/network.h"
 #include "pipeline/fusion/intermediate.h"
 #include "sim/base/error.h"
+#include "tests/detector/damaged_weights.h"
 #include "tests/detector/synthetic_sample.h"
 #include "tests/detector/tiny_detector.h"
 
@@ -131,6 +132,22 @@ TEST(TcmTrainer, AResumedRunContinuesExactly) {
   TcmTrainer finetune(&other, Train(4), TcmStage::kFinetune);
   EXPECT_THROW(finetune.LoadCheckpoint(path), Error);
   std::filesystem::remove(path);
+}
+
+// Regression: a checkpoint whose TorchScript source is damaged escaped as an internal error.
+TEST(TcmTrainer, ADamagedCheckpointIsAnErrorNamingTheFile) {
+  const std::string good =
+      (std::filesystem::temp_directory_path() / "codiff_tcm_checkpoint_good.pt").string();
+  const std::string damaged =
+      (std::filesystem::temp_directory_path() / "codiff_tcm_checkpoint_damaged.pt").string();
+  Detector detector = MakeMethodDetector(CodiffConfig(), 7);
+  TcmTrainer trainer(&detector, Train(4), TcmStage::kDiffusion);
+  trainer.SaveCheckpoint(good);
+  testing_weights::WriteWithDamagedTorchScript(good, damaged);
+  EXPECT_EQ(testing_weights::ErrorOf([&] { trainer.LoadCheckpoint(damaged); }),
+            damaged + ": not a readable checkpoint (corrupt or truncated)");
+  std::filesystem::remove(good);
+  std::filesystem::remove(damaged);
 }
 
 TEST(TcmTrainer, RefusesWeightsWithoutTheTcmAndSamplesWithoutTruth) {

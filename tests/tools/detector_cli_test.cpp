@@ -15,6 +15,7 @@
 #include "cli_support.h"
 #include "sim/base/files.h"
 #include "sim/base/process.h"
+#include "tests/detector/damaged_weights.h"
 
 namespace codiff {
 namespace {
@@ -51,6 +52,24 @@ TEST(CodiffDetect, CorruptWeightsFailWithOneLineNamingTheFile) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output,
             "codiff: error: " + weights + ": not a readable weights file (corrupt or truncated)\n");
+}
+
+// Regression: weights whose TorchScript source is damaged (the zip whole) failed as an internal
+// error that named no file, for the detector's weights and a fusion method's alike.
+TEST(CodiffDetect, WeightsWithADamagedTorchScriptSourceFailNamingTheFile) {
+  const std::string weights = Temp("damaged_source.pt");
+  testing_weights::WriteWithDamagedTorchScript(kWeights, weights);
+  const std::string expected =
+      "codiff: error: " + weights + ": not a readable weights file (corrupt or truncated)\n";
+  const ProcessResult detect = RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml",
+                                           "--weights", weights, "--frames", "2"});
+  EXPECT_EQ(detect.exit_code, 1);
+  EXPECT_EQ(detect.output, expected);
+  const ProcessResult run = RunProcess(
+      {kCodiff, "run", kScenarios + "/intersection.yaml", "--frames", "10", "--scan-every", "5",
+       "--methods", "fcooper", "--aligners", "none", "--fusion-weights", "fcooper=" + weights});
+  EXPECT_EQ(run.exit_code, 1);
+  EXPECT_EQ(run.output, expected);
 }
 
 TEST(CodiffDetect, TheShippedWeightsAreFoundFromAnyWorkingDirectory) {
