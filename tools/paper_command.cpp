@@ -33,6 +33,7 @@
 #include "sim/base/stopwatch.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
+#include "tools/invocation.h"
 #include "tools/sweep_jobs.h"
 
 namespace codiff::tools {
@@ -49,6 +50,7 @@ struct PaperFlags {
   std::vector<std::string> studies;  ///< empty: every study
   std::vector<std::int64_t> seeds;
   int frames = -1;
+  std::string invocation;  ///< the command line as given (tools/invocation.h), for paper.md
 };
 
 // The scenario families standing in for the paper's three datasets.
@@ -980,15 +982,11 @@ void PaperHeader(const PaperFlags& flags, const pipeline::SweepConfig& first, st
   (*json)["seeds"] = first.seeds;
   (*json)["frames"] = first.base.frames.value_or(0);
   (*json)["scan_every"] = first.base.scan_every;
+  // Every flag given, so that the line remakes this paper; a backtick in it (quoted for the
+  // shell) would end a one-backtick code span.
+  const bool backtick = flags.invocation.find('`') != std::string::npos;
   md << "# CoDiff's study on the testbed" << (flags.quick ? " (quick)" : "") << "\n\n"
-     << "`codiff paper --out " << flags.out << (flags.quick ? " --quick" : "");
-  if (!flags.studies.empty()) {
-    md << " --studies ";
-    for (std::size_t i = 0; i < flags.studies.size(); ++i) {
-      md << (i ? "," : "") << flags.studies[i];
-    }
-  }
-  md << "`: seeds";
+     << (backtick ? "`` " : "`") << flags.invocation << (backtick ? " ``" : "`") << ": seeds";
   for (const std::int64_t s : first.seeds) md << " " << s;
   md << ", " << first.base.frames.value_or(0) << " ticks per episode, every "
      << first.base.scan_every
@@ -1090,7 +1088,10 @@ void AddPaperCommand(CLI::App* app) {
       ->delimiter(',')
       ->check(OneOf({"main", "delay", "extreme", "similarity", "tau2", "sampler", "condition",
                      "rate", "attackers", "link"}));
-  cmd->callback([flags] { RunPaper(*flags); });
+  cmd->callback([flags, cmd] {
+    flags->invocation = Invocation(*cmd);
+    RunPaper(*flags);
+  });
 }
 
 }  // namespace codiff::tools

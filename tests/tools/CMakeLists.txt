@@ -12,3 +12,4 @@ codiff_test(sweep_cli_test SOURCES sweep_cli_test.cpp LIBS codiff_sim nlohmann_j
 add_dependencies(sweep_cli_test codiff)
 codiff_test(paper_cli_test SOURCES paper_cli_test.cpp LABEL paper LIBS codiff_sim nlohmann_json::nlohmann_json)
 add_dependencies(paper_cli_test codiff)
+codiff_test(invocation_test SOURCES invocation_test.cpp LIBS CLI11::CLI11)

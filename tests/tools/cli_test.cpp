@@ -348,6 +348,26 @@ TEST(CodiffEval, ABaselineMissingFramesIsPairedOnTheFramesBothHave) {
                           baseline + " (2 frames): a paired comparison needs frames both have\n");
 }
 
+// Regression: paper.md echoed `codiff paper --out DIR [--quick] [--studies ...]` and left out
+// --seeds and --frames, so the echo made another study than the one above it. Now every flag
+// given, quoted for a shell, and the echo, run as it reads, remakes the same paper (resumed).
+TEST(CodiffPaper, PaperMdEchoesTheCommandThatRemakesIt) {
+  const std::string out = Temp("paper echo");  // a space: the echo must quote it
+  fs::remove_all(out);
+  const ProcessResult r = RunProcess({kCodiff, "paper", "--quick", "--studies", "tau2", "--seeds",
+                                      "21", "--frames", "10", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string md = ReadFileOrThrow(out + "/paper.md");
+  const std::string echo =
+      "codiff paper --out '" + out + "' --quick --seeds 21 --frames 10 --studies tau2";
+  ASSERT_NE(md.find("`" + echo + "`: seeds 21, 10 ticks"), std::string::npos) << md;
+  const std::string json = ReadFileOrThrow(out + "/paper.json");
+  const ProcessResult again = RunProcess({"sh", "-c", kCodiff + echo.substr(6)});
+  ASSERT_EQ(again.exit_code, 0) << again.output;
+  EXPECT_NE(again.output.find("2 resumed"), std::string::npos) << again.output;
+  EXPECT_EQ(ReadFileOrThrow(out + "/paper.json"), json);
+}
+
 TEST(CodiffTraffic, BadFlagsAreRejected) {
   const ProcessResult r =
       RunProcess({kCodiff, "traffic", kScenarios + "/intersection.yaml", "--frames", "-3"});
