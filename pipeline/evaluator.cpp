@@ -130,7 +130,7 @@ ApRow ScoreOutcomes(std::vector<Outcome> outcomes, std::int64_t total_gt,
     precision.push_back(static_cast<double>(tp) / (tp + fp));
   }
   ApRow row;
-  row.ap = total_gt > 0 ? VocAllPointAp(recall, precision) : 0.0;
+  if (total_gt > 0) row.ap = VocAllPointAp(recall, precision);
   row.ground_truth = total_gt;
   row.detections = static_cast<std::int64_t>(outcomes.size());
   row.true_positives = tp;
@@ -234,7 +234,25 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
   return result;
 }
 
-double EvalResult::Ap(double iou, const std::string& bucket) const {
+std::string FormatAp(const std::optional<double>& ap, const char* format) {
+  if (!ap) return kNoGroundTruth;
+  char text[32];
+  std::snprintf(text, sizeof(text), format, *ap);
+  return text;
+}
+
+std::string FormatApWithInterval(const std::optional<double>& ap, const ApInterval& interval) {
+  if (!ap) return kNoGroundTruth;
+  char text[64];
+  std::snprintf(text, sizeof(text), "%.3f [%.3f, %.3f]", *ap, interval.low, interval.high);
+  return text;
+}
+
+nlohmann::ordered_json ApJson(const std::optional<double>& ap) {
+  return ap ? nlohmann::ordered_json(*ap) : nlohmann::ordered_json(nullptr);
+}
+
+std::optional<double> EvalResult::Ap(double iou, const std::string& bucket) const {
   for (const ApRow& row : rows) {
     if (row.bucket == bucket && std::fabs(row.iou - iou) < 1e-9) return row.ap;
   }
@@ -249,12 +267,13 @@ std::string EvalResult::Table() const {
                 options.sorting.c_str(), options.invisible == "ignore" ? "ignored" : "dropped",
                 static_cast<long long>(frames));
   out << line;
-  std::snprintf(line, sizeof(line), "%-10s %6s %8s %8s %8s %8s\n", "bucket", "IoU", "AP", "GT",
+  // The AP column is as wide as "no ground truth".
+  std::snprintf(line, sizeof(line), "%-10s %6s %15s %8s %8s %8s\n", "bucket", "IoU", "AP", "GT",
                 "dets", "TP");
   out << line;
   for (const ApRow& r : rows) {
-    std::snprintf(line, sizeof(line), "%-10s %6.2f %8.4f %8lld %8lld %8lld\n", r.bucket.c_str(),
-                  r.iou, r.ap, static_cast<long long>(r.ground_truth),
+    std::snprintf(line, sizeof(line), "%-10s %6.2f %15s %8lld %8lld %8lld\n", r.bucket.c_str(),
+                  r.iou, FormatAp(r.ap, "%.4f").c_str(), static_cast<long long>(r.ground_truth),
                   static_cast<long long>(r.detections), static_cast<long long>(r.true_positives));
     out << line;
   }
@@ -265,8 +284,10 @@ std::string EvalResult::Csv() const {
   std::ostringstream out;
   out << "bucket,iou,ap,ground_truth,detections,true_positives,sorting\n";
   for (const ApRow& r : rows) {
-    out << r.bucket << ',' << r.iou << ',' << r.ap << ',' << r.ground_truth << ',' << r.detections
-        << ',' << r.true_positives << ',' << options.sorting << '\n';
+    out << r.bucket << ',' << r.iou << ',';
+    if (r.ap) out << *r.ap;  // empty without ground truth (ground_truth 0 says why)
+    out << ',' << r.ground_truth << ',' << r.detections << ',' << r.true_positives << ','
+        << options.sorting << '\n';
   }
   return out.str();
 }
@@ -276,7 +297,7 @@ std::string EvalResult::Json() const {
   for (const ApRow& r : rows) {
     rows_json.push_back({{"bucket", r.bucket},
                          {"iou", r.iou},
-                         {"ap", r.ap},
+                         {"ap", ApJson(r.ap)},
                          {"ground_truth", r.ground_truth},
                          {"detections", r.detections},
                          {"true_positives", r.true_positives}});
@@ -301,6 +322,34 @@ std::string EpisodeOf(const std::string& frame_id) {
   return colon == std::string::npos ? frame_id : frame_id.substr(0, colon);
 }
 
+namespace {
+
+// The matched outcomes and ground-truth count of one episode, of the frames (side 0) and of the
+// baseline (side 1). Matching does not depend on the resample: each frame is matched once.
+struct EpisodeOutcomes {
+  std::vector<Outcome> outcomes[2];
+  std::int64_t ground_truth[2] = {0, 0};
+};
+
+std::vector<EpisodeOutcomes> MatchEpisodes(const std::vector<EvalFrame>& frames, double iou,
+                                           const EvalOptions& options,
+                                           const std::vector<EvalFrame>* baseline) {
+  std::vector<EpisodeOutcomes> episodes;
+  std::map<std::string, std::size_t> index;
+  for (std::size_t f = 0; f < frames.size(); ++f) {
+    const auto [it, added] = index.emplace(EpisodeOf(frames[f].id), episodes.size());
+    if (added) episodes.emplace_back();
+    EpisodeOutcomes& e = episodes[it->second];
+    e.ground_truth[0] += MatchFrame(frames[f], iou, options, Bucket{}, &e.outcomes[0]);
+    if (baseline != nullptr) {
+      e.ground_truth[1] += MatchFrame((*baseline)[f], iou, options, Bucket{}, &e.outcomes[1]);
+    }
+  }
+  return episodes;
+}
+
+}  // namespace
+
 ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const EvalOptions& options,
                        const std::vector<EvalFrame>* baseline, int resamples, std::uint64_t seed) {
   Evaluate({}, options);  // validates the options
@@ -311,22 +360,8 @@ ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const E
     if (!same)
       throw MakeError("bootstrap: the baseline must hold the same frames in the same order");
   }
-  // Matching does not depend on the resample: match every frame once, keep its outcomes.
-  struct Episode {
-    std::vector<Outcome> outcomes[2];
-    std::int64_t ground_truth[2] = {0, 0};
-  };
-  std::vector<Episode> episodes;
-  std::map<std::string, std::size_t> index;
-  for (std::size_t f = 0; f < frames.size(); ++f) {
-    const auto [it, added] = index.emplace(EpisodeOf(frames[f].id), episodes.size());
-    if (added) episodes.emplace_back();
-    Episode& e = episodes[it->second];
-    e.ground_truth[0] += MatchFrame(frames[f], iou, options, Bucket{}, &e.outcomes[0]);
-    if (baseline != nullptr) {
-      e.ground_truth[1] += MatchFrame((*baseline)[f], iou, options, Bucket{}, &e.outcomes[1]);
-    }
-  }
+  const std::vector<EpisodeOutcomes> episodes = MatchEpisodes(frames, iou, options, baseline);
+  // AP of side `which` over the picked episodes; none without ground truth.
   auto ap_of = [&](const std::vector<std::size_t>& pick, int which) {
     std::vector<Outcome> outcomes;
     std::int64_t gt = 0;
@@ -337,21 +372,26 @@ ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const E
     }
     return ScoreOutcomes(std::move(outcomes), gt, options).ap;
   };
-  auto value_of = [&](const std::vector<std::size_t>& pick) {
-    return ap_of(pick, 0) - (baseline != nullptr ? ap_of(pick, 1) : 0.0);
+  auto value_of = [&](const std::vector<std::size_t>& pick) -> std::optional<double> {
+    const std::optional<double> ap = ap_of(pick, 0);
+    if (baseline == nullptr || !ap) return ap;
+    const std::optional<double> base = ap_of(pick, 1);
+    if (!base) return std::nullopt;
+    return *ap - *base;
   };
   ApInterval out;
   out.episodes = static_cast<int>(episodes.size());
   std::vector<std::size_t> all(episodes.size());
   std::iota(all.begin(), all.end(), std::size_t{0});
   out.value = value_of(all);
-  if (episodes.empty()) return out;
+  if (!out.value) return out;
   Rng rng(seed);
   std::vector<double> values;
   std::vector<std::size_t> pick(episodes.size());
   for (int r = 0; r < resamples; ++r) {
     for (std::size_t& e : pick) e = rng.Below(episodes.size());
-    values.push_back(value_of(pick));
+    // A resample of episodes without ground truth has no AP: it is left out, not scored 0.
+    if (const std::optional<double> v = value_of(pick)) values.push_back(*v);
   }
   out.low = Quantile(values, 0.025);
   out.high = Quantile(values, 0.975);
@@ -442,15 +482,17 @@ std::string BoxQualityTable(const BoxErrors& e, const std::vector<ClassRecall>& 
 }
 
 const char* DifferenceVerdict(const ApInterval& difference) {
+  if (!difference.value) return "untested (no ground truth)";
   // One episode resamples to itself: [x, x] would read as a decided difference.
   if (difference.episodes < 2) return "untested (an interval needs >= 2 episodes)";
   return difference.low > 0 ? "better" : difference.high < 0 ? "worse" : "tie";
 }
 
 std::string FormatDifference(const ApInterval& difference) {
+  if (!difference.value) return kNoGroundTruth;
   char text[96];
   if (difference.episodes < 2) {
-    std::snprintf(text, sizeof(text), "%+.3f [no interval]", difference.value);
+    std::snprintf(text, sizeof(text), "%+.3f [no interval]", *difference.value);
     return text;
   }
   // The end nearer 0, where an interval that excludes 0 would read as touching it.
@@ -458,7 +500,7 @@ std::string FormatDifference(const ApInterval& difference) {
   const bool excludes_zero = difference.low > 0 || difference.high < 0;
   int digits = 3;
   while (excludes_zero && digits < 6 && near < 0.5 * std::pow(10.0, -digits)) ++digits;
-  std::snprintf(text, sizeof(text), "%+.*f [%+.*f, %+.*f]", digits, difference.value, digits,
+  std::snprintf(text, sizeof(text), "%+.*f [%+.*f, %+.*f]", digits, *difference.value, digits,
                 difference.low, digits, difference.high);
   return text;
 }
@@ -470,13 +512,16 @@ std::string BootstrapTable(const std::vector<double>& ious,
   for (std::size_t k = 0; k < ious.size() && k < intervals.size(); ++k) {
     const double iou = ious[k];
     const ApInterval& i = intervals[k];
-    if (!difference && i.episodes < 2) {
+    if (!difference && !i.value) {
+      std::snprintf(line, sizeof(line), "AP@%.1f %s (%d episodes)\n", iou, kNoGroundTruth,
+                    i.episodes);
+    } else if (!difference && i.episodes < 2) {
       std::snprintf(line, sizeof(line),
-                    "AP@%.1f %.3f  (%d episode: an interval needs >= 2 episodes)\n", iou, i.value,
+                    "AP@%.1f %.3f  (%d episode: an interval needs >= 2 episodes)\n", iou, *i.value,
                     i.episodes);
     } else if (!difference) {
       std::snprintf(line, sizeof(line), "AP@%.1f %.3f  95 %% interval [%.3f, %.3f] (%d episodes)\n",
-                    iou, i.value, i.low, i.high, i.episodes);
+                    iou, *i.value, i.low, i.high, i.episodes);
     } else {
       std::snprintf(line, sizeof(line),
                     "AP@%.1f minus baseline, 95 %% interval: %s (%d episodes): %s\n", iou,

@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <set>
 #include <string>
@@ -69,7 +70,9 @@ struct EvalOptions {
 struct ApRow {
   std::string bucket;  ///< "all", a distance bucket ("0-30", m) or an occlusion one ("ego:0")
   double iou = 0.0;
-  double ap = 0.0;
+  /// None without ground truth (an empty range or bucket, every box invisible): with no box to
+  /// find, precision and recall are undefined, and 0 would read as a detector that found nothing.
+  std::optional<double> ap;
   std::int64_t ground_truth = 0;
   std::int64_t detections = 0;
   std::int64_t true_positives = 0;
@@ -80,7 +83,8 @@ struct EvalResult {
   std::int64_t frames = 0;
   std::vector<ApRow> rows;  ///< "all" first (one per threshold), then each bucket
 
-  double Ap(double iou, const std::string& bucket = "all") const;
+  /// None where the row has no ground truth. @throws codiff::Error for a row that is not there.
+  std::optional<double> Ap(double iou, const std::string& bucket = "all") const;
   std::string Table() const;
   std::string Csv() const;
   std::string Json() const;
@@ -91,10 +95,23 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
 
 /// An AP, or a difference of two APs, with its episode-bootstrap 95 % interval.
 struct ApInterval {
-  double value = 0.0;
+  /// None without ground truth (for a difference: on either side); low and high are 0 then.
+  std::optional<double> value;
   double low = 0.0, high = 0.0;  ///< 2.5 % and 97.5 % quantiles over the resamples
   int episodes = 0;
 };
+
+/// What tables print for an AP without ground truth.
+inline constexpr const char* kNoGroundTruth = "no ground truth";
+
+/// `ap` as printf's `format` ("%.3f") writes it, or "no ground truth".
+std::string FormatAp(const std::optional<double>& ap, const char* format = "%.3f");
+
+/// "0.512 [0.400, 0.600]": `ap` and the ends of `interval` (its bootstrap), or "no ground truth".
+std::string FormatApWithInterval(const std::optional<double>& ap, const ApInterval& interval);
+
+/// `ap` for JSON: the number, or null without ground truth.
+nlohmann::ordered_json ApJson(const std::optional<double>& ap);
 
 /// The episode of a frame: its id up to the last ':' ("21:340" -> "21"), or the whole id.
 std::string EpisodeOf(const std::string& frame_id);
@@ -103,7 +120,8 @@ std::string EpisodeOf(const std::string& frame_id);
 /// replacement (frames of one episode are correlated; resampling frames would understate the
 /// spread). With `baseline` (the same frame ids in the same order, e.g. another method on the
 /// same simulation), the value is AP(frames) - AP(baseline), both from the same resampled
-/// episodes. Seeded: the same inputs give the same interval.
+/// episodes. Seeded: the same inputs give the same interval. Without ground truth (on either
+/// side) there is no value; a resample without any is left out of the interval.
 /// @throws codiff::Error if the baseline's frames differ, or on bad options.
 ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou,
                        const EvalOptions& options = {},
@@ -146,13 +164,14 @@ std::vector<ApInterval> BootstrapAps(const std::vector<EvalFrame>& frames,
 /// MeasureBoxErrors and RecallByClass results (taken at IoU 0.5, score >= 0.3) as a text table.
 std::string BoxQualityTable(const BoxErrors& errors, const std::vector<ClassRecall>& recall);
 
-/// The verdict on an AP difference: "better" / "worse" when its interval excludes 0, else "tie".
+/// The verdict on an AP difference: "better" / "worse" when its interval excludes 0, else "tie";
+/// "untested (...)" without ground truth or with one episode.
 const char* DifferenceVerdict(const ApInterval& difference);
 
 /// An AP difference and its interval, signed, "+0.012 [+0.004, +0.020]": three decimals, more
 /// (up to six) where the interval excludes 0 but its end nearer 0 would print as ±0.000, so
 /// that a verdict of "better" or "worse" does not sit beside an interval that reads as
-/// touching 0.
+/// touching 0. "no ground truth" without a value.
 std::string FormatDifference(const ApInterval& difference);
 
 /// BootstrapAps results as a text table ("AP@0.5 0.871 95 % interval [0.842, 0.897] (3

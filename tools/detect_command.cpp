@@ -220,7 +220,7 @@ nlohmann::ordered_json QualityJson(const std::string& weights, std::size_t episo
     const pipeline::ApInterval& i = intervals[k];
     char key[16];
     std::snprintf(key, sizeof(key), "ap@%.1f", iou_thresholds[k]);
-    quality[key] = {{"ap", i.value}, {"low", i.low}, {"high", i.high}};
+    quality[key] = {{"ap", pipeline::ApJson(i.value)}, {"low", i.low}, {"high", i.high}};
   }
   return quality;
 }

@@ -92,7 +92,8 @@ PairedFrames PairWithBaseline(const EvalFlags& flags,
 nlohmann::ordered_json CompareWithBaseline(const std::string& file, const PairedFrames& p,
                                            const pipeline::EvalOptions& options) {
   const pipeline::EvalResult base = pipeline::Evaluate(p.baseline, options);
-  std::printf("baseline %s: AP@0.5 %.3f, AP@0.7 %.3f\n", file.c_str(), base.Ap(0.5), base.Ap(0.7));
+  std::printf("baseline %s: AP@0.5 %s, AP@0.7 %s\n", file.c_str(),
+              pipeline::FormatAp(base.Ap(0.5)).c_str(), pipeline::FormatAp(base.Ap(0.7)).c_str());
   const std::vector<pipeline::ApInterval> differences =
       pipeline::BootstrapAps(p.frames, options, &p.baseline);
   std::printf("%s", pipeline::BootstrapTable(options.iou_thresholds, differences, true).c_str());
@@ -106,8 +107,8 @@ nlohmann::ordered_json CompareWithBaseline(const std::string& file, const Paired
   for (std::size_t k = 0; k < differences.size(); ++k) {
     const pipeline::ApInterval& d = differences[k];
     rows.push_back({{"iou", options.iou_thresholds[k]},
-                    {"baseline_ap", base.Ap(options.iou_thresholds[k])},
-                    {"difference", d.value},
+                    {"baseline_ap", pipeline::ApJson(base.Ap(options.iou_thresholds[k]))},
+                    {"difference", pipeline::ApJson(d.value)},
                     {"low", d.low},
                     {"high", d.high},
                     {"episodes", d.episodes}});

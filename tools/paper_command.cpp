@@ -165,21 +165,32 @@ const CooperativeRow* FindRow(const SweepGroup& g, const std::string& method,
   return nullptr;
 }
 
-std::string Ap(const CooperativeRow* r) {
-  if (r == nullptr) return "–";
-  char text[48];
-  std::snprintf(text, sizeof(text), "%.3f / %.3f", r->ap50, r->ap70);
-  return text;
+// "AP@0.5 / AP@0.7", or "no ground truth" (both have none, or neither: the same boxes).
+std::string ApPair(const std::optional<double>& ap50, const std::optional<double>& ap70) {
+  if (!ap50 && !ap70) return pipeline::kNoGroundTruth;
+  return pipeline::FormatAp(ap50) + " / " + pipeline::FormatAp(ap70);
 }
 
+std::string Ap(const CooperativeRow* r) { return r == nullptr ? "–" : ApPair(r->ap50, r->ap70); }
+
 std::string Interval(const pipeline::ApInterval& i) { return pipeline::FormatDifference(i); }
+
+// A difference with its verdict, or "no ground truth" (FormatDifference says it, the verdict
+// would say it again).
+std::string DifferenceText(const pipeline::ApInterval& d) {
+  return d.value ? Interval(d) + " " + pipeline::DifferenceVerdict(d) : pipeline::kNoGroundTruth;
+}
+
+// A difference for paper.json: [value, low, high], or null without ground truth.
+nlohmann::ordered_json IntervalArray(const pipeline::ApInterval& d) {
+  return d.value ? nlohmann::ordered_json{*d.value, d.low, d.high} : nlohmann::ordered_json();
+}
 
 // "d50; d70" with verdicts, or "–" where either is missing.
 std::string DifferenceCell(const std::optional<pipeline::ApInterval>& d50,
                            const std::optional<pipeline::ApInterval>& d70) {
   if (!d50 || !d70) return "–";
-  return Interval(*d50) + " " + pipeline::DifferenceVerdict(*d50) + "; " + Interval(*d70) + " " +
-         pipeline::DifferenceVerdict(*d70);
+  return DifferenceText(*d50) + "; " + DifferenceText(*d70);
 }
 
 // Each cell's name in the tables: "method" for ego-only, "method + aligner" otherwise.
@@ -196,7 +207,10 @@ nlohmann::ordered_json NoiseCells(const SweepGroup* g, const std::vector<double>
   for (const double n : noise_levels) {
     const CooperativeRow* r = g != nullptr ? FindRow(*g, method, aligner, n) : nullptr;
     md << Ap(r) << " | ";
-    if (r != nullptr) cells.push_back({{"noise", n}, {"ap50", r->ap50}, {"ap70", r->ap70}});
+    if (r != nullptr) {
+      cells.push_back(
+          {{"noise", n}, {"ap50", pipeline::ApJson(r->ap50)}, {"ap70", pipeline::ApJson(r->ap70)}});
+    }
   }
   return cells;
 }
@@ -221,20 +235,25 @@ std::string DropText(const SweepGroup& g, const std::string& method, const std::
                      const std::vector<double>& noise) {
   const CooperativeRow* first = FindRow(g, method, aligner, noise.front());
   const CooperativeRow* end = FindRow(g, method, aligner, noise.back());
-  char drop[48] = "–";
-  if (first != nullptr && end != nullptr) {
-    std::snprintf(drop, sizeof(drop), "%+.3f / %+.3f", end->ap50 - first->ap50,
-                  end->ap70 - first->ap70);
-  }
-  return drop;
+  if (first == nullptr || end == nullptr) return "–";
+  const auto change = [](const std::optional<double>& from, const std::optional<double>& to) {
+    return from && to ? std::optional<double>(*to - *from) : std::nullopt;
+  };
+  const std::optional<double> d50 = change(first->ap50, end->ap50);
+  const std::optional<double> d70 = change(first->ap70, end->ap70);
+  if (!d50 && !d70) return pipeline::kNoGroundTruth;
+  return pipeline::FormatAp(d50, "%+.3f") + " / " + pipeline::FormatAp(d70, "%+.3f");
 }
 
 // Cell `key`'s standing against the other cells, at AP@0.5 and AP@0.7.
 void StandingText(const SweepGroup& g, const std::string& key, std::ostream& md) {
   for (const pipeline::CooperativeStanding& s : g.report.standings) {
     if (s.cell != key) continue;
-    md << pipeline::StandingVerdict(s.leads50, s.ap50) << " " << Interval(s.ap50) << "; "
-       << pipeline::StandingVerdict(s.leads70, s.ap70) << " " << Interval(s.ap70);
+    const auto text = [](bool leads, const pipeline::ApInterval& d) {
+      return d.value ? pipeline::StandingVerdict(leads, d) + std::string(" ") + Interval(d)
+                     : std::string(pipeline::kNoGroundTruth);
+    };
+    md << text(s.leads50, s.ap50) << "; " << text(s.leads70, s.ap70);
   }
 }
 
@@ -253,8 +272,8 @@ void VersusEgoCell(const SweepGroup& g, const std::string& key, double last, std
                         : DifferenceCell(ego->ap50, ego->ap70))
      << " |";
   if (ego != nullptr) {
-    (*row)["ap50_minus_ego_only"] = {ego->ap50.value, ego->ap50.low, ego->ap50.high};
-    (*row)["ap70_minus_ego_only"] = {ego->ap70.value, ego->ap70.low, ego->ap70.high};
+    (*row)["ap50_minus_ego_only"] = IntervalArray(ego->ap50);
+    (*row)["ap70_minus_ego_only"] = IntervalArray(ego->ap70);
   }
 }
 
@@ -325,14 +344,13 @@ void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ord
     if (!d50) continue;
     const pipeline::ApInterval d70 = *PairedDifference(g, key, g, neither, 0.7);
     md << "| " << (pcm ? "✓" : "") << " | " << (tcm ? "✓" : "") << " | " << method << " + "
-       << aligner << " | " << Ap(FindRow(g, method, aligner, noise)) << " | " << Interval(*d50)
-       << " " << pipeline::DifferenceVerdict(*d50) << " | " << Interval(d70) << " "
-       << pipeline::DifferenceVerdict(d70) << " | ";
+       << aligner << " | " << Ap(FindRow(g, method, aligner, noise)) << " | "
+       << DifferenceText(*d50) << " | " << DifferenceText(d70) << " | ";
     nlohmann::ordered_json row{{"scenario", Stem(g.scenario)},
                                {"cell", method + "/" + aligner},
                                {"noise", noise},
-                               {"ap50_minus_neither", {d50->value, d50->low, d50->high}},
-                               {"ap70_minus_neither", {d70.value, d70.low, d70.high}}};
+                               {"ap50_minus_neither", IntervalArray(*d50)},
+                               {"ap70_minus_neither", IntervalArray(d70)}};
     std::optional<pipeline::ApInterval> t50, t70;
     if (tcm) {
       const Cell without{"codiff-base", aligner, noise};
@@ -341,8 +359,8 @@ void Ablation(const SweepGroup& g, double noise, std::ostream& md, nlohmann::ord
     }
     md << DifferenceCell(t50, t70) << " |\n";
     if (t50 && t70) {
-      row["ap50_minus_without_tcm"] = {t50->value, t50->low, t50->high};
-      row["ap70_minus_without_tcm"] = {t70->value, t70->low, t70->high};
+      row["ap50_minus_without_tcm"] = IntervalArray(*t50);
+      row["ap70_minus_without_tcm"] = IntervalArray(*t70);
     }
     json->push_back(row);
   }
@@ -477,8 +495,8 @@ nlohmann::ordered_json VariantRow(const VariantTableOf& t, const std::string& sc
                              {"aligner", row_aligner},
                              {"cells", cells}};
   if (d50 && d70) {
-    row["ap50_minus_first"] = {d50->value, d50->low, d50->high};
-    row["ap70_minus_first"] = {d70->value, d70->low, d70->high};
+    row["ap50_minus_first"] = IntervalArray(*d50);
+    row["ap70_minus_first"] = IntervalArray(*d70);
   }
   if (end != nullptr) row["fuse_ms"] = end->fuse_ms;
   return row;
@@ -540,16 +558,15 @@ void BucketTable(const SweepGroup& g, const std::vector<std::string>& methods,
     md << "| " << CellName(method, a) << " | ";
     nlohmann::ordered_json cells = nlohmann::ordered_json::array();
     for (const std::string& b : buckets) {
-      double ap50 = std::nan(""), ap70 = std::nan("");
+      std::optional<double> ap50, ap70;
       for (const pipeline::ApRow& row : r->*of) {
         if (row.bucket != b) continue;
         if (std::fabs(row.iou - 0.5) < 1e-9) ap50 = row.ap;
         if (std::fabs(row.iou - 0.7) < 1e-9) ap70 = row.ap;
       }
-      char text[48];
-      std::snprintf(text, sizeof(text), "%.3f / %.3f", ap50, ap70);
-      md << text << " | ";
-      cells.push_back({{"bucket", b}, {"ap50", ap50}, {"ap70", ap70}});
+      md << ApPair(ap50, ap70) << " | ";
+      cells.push_back(
+          {{"bucket", b}, {"ap50", pipeline::ApJson(ap50)}, {"ap70", pipeline::ApJson(ap70)}});
     }
     md << "\n";
     json->push_back({{"scenario", Stem(g.scenario)},
@@ -586,20 +603,21 @@ void AttackTable(const pipeline::SweepResult& r, const pipeline::SweepConfig& sw
         const CooperativeRow* row = g != nullptr ? FindRow(*g, method, a, noise) : nullptr;
         md << Ap(row) << " | ";
         if (row == nullptr) continue;
-        nlohmann::ordered_json cell{{"variant", v.name}, {"ap50", row->ap50}, {"ap70", row->ap70}};
+        nlohmann::ordered_json cell{{"variant", v.name},
+                                    {"ap50", pipeline::ApJson(row->ap50)},
+                                    {"ap70", pipeline::ApJson(row->ap70)}};
         if (honest != nullptr && g != honest) {
           const Cell key{method, a, noise};
           const auto d = PairedDifference(*g, key, *honest, key, 0.5);
           if (d) {
-            cell["ap50_minus_honest"] = {d->value, d->low, d->high};
-            if (!worst || d->value < worst->value) worst = d, worst_name = v.name;
+            cell["ap50_minus_honest"] = IntervalArray(*d);
+            // A difference without ground truth is no candidate for the worst.
+            if (d->value && (!worst || *d->value < *worst->value)) worst = d, worst_name = v.name;
           }
         }
         cells.push_back(cell);
       }
-      md << (worst ? worst_name + " " + Interval(*worst) + " " + pipeline::DifferenceVerdict(*worst)
-                   : std::string("–"))
-         << " |\n";
+      md << (worst ? worst_name + " " + DifferenceText(*worst) : std::string("–")) << " |\n";
       json->push_back(
           {{"scenario", Stem(scenario)}, {"method", method}, {"aligner", a}, {"cells", cells}});
     }
@@ -701,10 +719,12 @@ void DelaySections(const Study& delay, const pipeline::SweepResult& dr, const st
           r = FindRow(g, method, aligner, delay.sweep.base.cooperative.noise_levels[0]);
       }
       md << Ap(r) << " | ";
-      line.y.push_back(r != nullptr ? r->ap50 : std::nan(""));
+      line.y.push_back(r != nullptr && r->ap50 ? *r->ap50 : std::nan(""));  // nan: no point
       if (r != nullptr) {
-        delay_json.push_back(
-            {{"method", method}, {"delay_ms", d}, {"ap50", r->ap50}, {"ap70", r->ap70}});
+        delay_json.push_back({{"method", method},
+                              {"delay_ms", d},
+                              {"ap50", pipeline::ApJson(r->ap50)},
+                              {"ap70", pipeline::ApJson(r->ap70)}});
       }
     }
     md << "\n";
@@ -752,8 +772,8 @@ nlohmann::ordered_json LinkCells(const pipeline::SweepResult& r, const pipeline:
     if (row != nullptr) {
       cells.push_back({{"variant", v.name},
                        {"link_mbps", v.spec.link_mbps.value_or(-1)},
-                       {"ap50", row->ap50},
-                       {"ap70", row->ap70},
+                       {"ap50", pipeline::ApJson(row->ap50)},
+                       {"ap70", pipeline::ApJson(row->ap70)},
                        {"age_ms", row->age_ms},
                        {"messages_per_frame", row->messages_per_frame},
                        {"mbit_per_message", row->mbit_per_message}});
@@ -811,8 +831,8 @@ void LinkPlots(const pipeline::SweepResult& r, const pipeline::SweepConfig& swee
       for (const auto& [at, name] : xs) {
         const SweepGroup* g = FindGroup(r, scenario, name);
         const CooperativeRow* row = g ? FindRow(*g, method, aligner, noise) : nullptr;
-        line.y.push_back(row != nullptr ? row->ap50 : std::nan(""));
-        plotted |= row != nullptr;
+        line.y.push_back(row != nullptr && row->ap50 ? *row->ap50 : std::nan(""));
+        plotted |= row != nullptr && row->ap50;
       }
       series.push_back(line);
     }

@@ -66,7 +66,7 @@ struct CooperativeRow {
   CellKey cell;                 ///< the tally's cell it reports
   std::string method, aligner;  ///< as printed: the aligner "-" for ego-only
   double noise = 0.0;
-  double ap30 = 0, ap50 = 0, ap70 = 0;
+  std::optional<double> ap30, ap50, ap70;  ///< none without ground truth (evaluator.h)
   std::int64_t ground_truth = 0;
   double median_before_m = 0, median_after_m = 0, median_before_deg = 0, median_after_deg = 0;
   double fallback_rate = 0, calibrate_ms = 0;

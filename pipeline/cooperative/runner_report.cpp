@@ -106,7 +106,8 @@ void AddStandings(const CooperativeTally& tally, const EvalOptions& options,
   for (const CooperativeRow& r : report->rows) by_noise[r.cell.noise].push_back(&r);
   for (const auto& [noise, level] : by_noise) {
     if (level.size() < 2) continue;
-    const auto ranked = [&](double CooperativeRow::*ap) {
+    // Cells without ground truth (no AP) rank last: an empty optional is below every value.
+    const auto ranked = [&](std::optional<double> CooperativeRow::*ap) {
       std::vector<const CooperativeRow*> order = level;
       std::stable_sort(
           order.begin(), order.end(),
@@ -163,6 +164,7 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
 }
 
 const char* StandingVerdict(bool leads, const ApInterval& d) {
+  if (!d.value) return "untested (no ground truth)";
   if (d.episodes < 2)
     return leads ? "first, untested (one episode)" : "behind, untested (one episode)";
   if (leads && d.low > 0) return "first";
@@ -281,7 +283,7 @@ nlohmann::ordered_json DefenceJson(const DefenceStats& d) {
 }
 
 nlohmann::ordered_json IntervalJson(const ApInterval& i) {
-  return {{"value", i.value}, {"low", i.low}, {"high", i.high}, {"episodes", i.episodes}};
+  return {{"value", ApJson(i.value)}, {"low", i.low}, {"high", i.high}, {"episodes", i.episodes}};
 }
 
 // AP@0.5 of every cell per distance bucket and per occlusion bucket, with the bucket's box count.
@@ -297,11 +299,12 @@ std::string BucketTable(const std::vector<CooperativeRow>& rows) {
   std::ostringstream out;
   out << "AP@0.5 by distance from the ego (m) and by the points the ego's own sweep put on the "
          "object (ego:0 = only its partners see it; GT boxes per bucket in brackets):\n";
+  // Columns as wide as "no ground truth", what a bucket without boxes shows.
   char cell[64];
   std::snprintf(cell, sizeof(cell), "%-7s %-8s %6s", "method", "aligner", "noise");
   out << cell;
   for (const ApRow* b : header) {
-    std::snprintf(cell, sizeof(cell), " %14s",
+    std::snprintf(cell, sizeof(cell), " %15s",
                   (b->bucket + " (" + std::to_string(b->ground_truth) + ")").c_str());
     out << cell;
   }
@@ -311,13 +314,13 @@ std::string BucketTable(const std::vector<CooperativeRow>& rows) {
                   r.noise);
     out << cell;
     for (const ApRow* b : header) {
-      double ap = std::nan("");
+      std::string ap = "-";  // the bucket is not among the row's (every row has the same)
       for (const std::vector<ApRow>* of : {&r.by_distance, &r.by_occlusion}) {
         for (const ApRow& x : *of) {
-          if (x.bucket == b->bucket && std::fabs(x.iou - 0.5) < 1e-9) ap = x.ap;
+          if (x.bucket == b->bucket && std::fabs(x.iou - 0.5) < 1e-9) ap = FormatAp(x.ap, "%.4f");
         }
       }
-      std::snprintf(cell, sizeof(cell), " %14.4f", ap);
+      std::snprintf(cell, sizeof(cell), " %15s", ap.c_str());
       out << cell;
     }
     out << "\n";
@@ -356,13 +359,19 @@ std::string RowLine(const CooperativeRow& r) {
       std::snprintf(rej_a, sizeof(rej_a), "%.3f", Fraction(d.attacked_rejected, d.attacked));
     }
   }
+  // The three AP columns, or "no ground truth" across them (no IoU has any without boxes).
+  char aps[64];
+  if (!r.ap30 && !r.ap50 && !r.ap70) {
+    std::snprintf(aps, sizeof(aps), "%-23s", kNoGroundTruth);
+  } else {
+    std::snprintf(aps, sizeof(aps), "%7s %7s %7s", FormatAp(r.ap30, "%.4f").c_str(),
+                  FormatAp(r.ap50, "%.4f").c_str(), FormatAp(r.ap70, "%.4f").c_str());
+  }
   char line[240];
   std::snprintf(
-      line, sizeof(line),
-      "%-7s %-8s %6.2f %7.4f %7.4f %7.4f %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
-      r.method.c_str(), r.aligner.c_str(), r.noise, r.ap30, r.ap50, r.ap70,
-      static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a, fuse, mbit,
-      age);
+      line, sizeof(line), "%-7s %-8s %6.2f %s %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
+      r.method.c_str(), r.aligner.c_str(), r.noise, aps, static_cast<long long>(r.ground_truth),
+      pose_m, pose_deg, fall, ms, rej_h, rej_a, fuse, mbit, age);
   return line;
 }
 
@@ -374,10 +383,9 @@ std::string IntervalLines(const CooperativeReport& report) {
       << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
          "('better' / 'worse' only when the interval excludes 0):\n";
   for (const CooperativeRow& r : report.rows) {
-    std::snprintf(line, sizeof(line),
-                  "  %-7s %-8s %5.2f  AP@0.5 %.3f [%.3f, %.3f]  AP@0.7 %.3f [%.3f, %.3f]\n",
-                  r.method.c_str(), r.aligner.c_str(), r.noise, r.ap50, r.ap50_interval.low,
-                  r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
+    std::snprintf(line, sizeof(line), "  %-7s %-8s %5.2f  AP@0.5 %s  AP@0.7 %s\n", r.method.c_str(),
+                  r.aligner.c_str(), r.noise, FormatApWithInterval(r.ap50, r.ap50_interval).c_str(),
+                  FormatApWithInterval(r.ap70, r.ap70_interval).c_str());
     out << line;
   }
   for (const CooperativeComparison& c : report.comparisons) {
@@ -445,7 +453,8 @@ nlohmann::ordered_json JsonArray(const std::vector<T>& items, ToJson to_json) {
 }
 
 nlohmann::ordered_json BucketJson(const ApRow& b) {
-  return {{"bucket", b.bucket}, {"iou", b.iou}, {"ap", b.ap}, {"ground_truth", b.ground_truth}};
+  return {
+      {"bucket", b.bucket}, {"iou", b.iou}, {"ap", ApJson(b.ap)}, {"ground_truth", b.ground_truth}};
 }
 
 // A cell's row of the report's JSON; `intervals`: with its episode-bootstrap intervals.
@@ -453,9 +462,9 @@ nlohmann::ordered_json RowJson(const CooperativeRow& r, bool intervals) {
   nlohmann::ordered_json row{{"method", r.method},
                              {"aligner", r.aligner},
                              {"noise", r.noise},
-                             {"ap30", r.ap30},
-                             {"ap50", r.ap50},
-                             {"ap70", r.ap70},
+                             {"ap30", ApJson(r.ap30)},
+                             {"ap50", ApJson(r.ap50)},
+                             {"ap70", ApJson(r.ap70)},
                              {"ground_truth", r.ground_truth},
                              {"pose_error_before_m", r.median_before_m},
                              {"pose_error_after_m", r.median_after_m},

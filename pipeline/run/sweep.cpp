@@ -492,6 +492,23 @@ std::string SweepResult::Json(const SweepConfig& sweep) const {
          "\n";
 }
 
+namespace {
+
+// An AP's CSV fields, six decimals, with its interval's ends after it (`interval`), all empty
+// without ground truth (the row's ground_truth 0 says why).
+std::string ApFields(const std::optional<double>& ap, const ApInterval* interval = nullptr) {
+  if (!ap) return interval != nullptr ? ",," : "";
+  char text[96];
+  if (interval == nullptr) {
+    std::snprintf(text, sizeof(text), "%.6f", *ap);
+  } else {
+    std::snprintf(text, sizeof(text), "%.6f,%.6f,%.6f", *ap, interval->low, interval->high);
+  }
+  return text;
+}
+
+}  // namespace
+
 std::string SweepResult::Csv() const {
   std::ostringstream out;
   out << "scenario,variant,delay_ms,method,aligner,noise,episodes,frames,ground_truth,ap30,ap50,"
@@ -499,12 +516,12 @@ std::string SweepResult::Csv() const {
   char line[512];
   for (const SweepGroup& g : groups) {
     for (const CooperativeRow& r : g.report.rows) {
-      std::snprintf(
-          line, sizeof(line), "%s,%s,%g,%s,%s,%g,%d,%lld,%lld,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f\n",
-          ScenarioStem(g.scenario).c_str(), g.variant.c_str(), g.delay_ms, r.method.c_str(),
-          r.aligner.c_str(), r.noise, g.report.episodes, static_cast<long long>(g.report.frames),
-          static_cast<long long>(r.ground_truth), r.ap30, r.ap50, r.ap50_interval.low,
-          r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
+      std::snprintf(line, sizeof(line), "%s,%s,%g,%s,%s,%g,%d,%lld,%lld,%s,%s,%s\n",
+                    ScenarioStem(g.scenario).c_str(), g.variant.c_str(), g.delay_ms,
+                    r.method.c_str(), r.aligner.c_str(), r.noise, g.report.episodes,
+                    static_cast<long long>(g.report.frames), static_cast<long long>(r.ground_truth),
+                    ApFields(r.ap30).c_str(), ApFields(r.ap50, &r.ap50_interval).c_str(),
+                    ApFields(r.ap70, &r.ap70_interval).c_str());
       out << line;
     }
   }
@@ -521,10 +538,10 @@ std::string SweepResult::Markdown() const {
         << " episodes; AP with episode-bootstrap 95 % intervals\n\n"
         << "| method | aligner | noise | AP@0.5 | AP@0.7 |\n|---|---|---:|---|---|\n";
     for (const CooperativeRow& r : g.report.rows) {
-      std::snprintf(line, sizeof(line),
-                    "| %s | %s | %.2f | %.3f [%.3f, %.3f] | %.3f [%.3f, %.3f] |\n",
-                    r.method.c_str(), r.aligner.c_str(), r.noise, r.ap50, r.ap50_interval.low,
-                    r.ap50_interval.high, r.ap70, r.ap70_interval.low, r.ap70_interval.high);
+      std::snprintf(line, sizeof(line), "| %s | %s | %.2f | %s | %s |\n", r.method.c_str(),
+                    r.aligner.c_str(), r.noise,
+                    FormatApWithInterval(r.ap50, r.ap50_interval).c_str(),
+                    FormatApWithInterval(r.ap70, r.ap70_interval).c_str());
       out << line;
     }
     out << "\n";

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
 #include "pipeline/cooperative/runner.h"
 #include "sim/base/error.h"
 
@@ -132,14 +134,64 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
   ASSERT_EQ(merged.standings.size(), 2u);
   EXPECT_TRUE(merged.standings[0].leads70);
   EXPECT_EQ(merged.standings[0].rival70, "late/pcm @ 0.4");
-  EXPECT_GT(merged.standings[0].ap70.value, 0);
+  EXPECT_GT(merged.standings[0].ap70.value.value(), 0);
   EXPECT_FALSE(merged.standings[1].leads70);
   EXPECT_EQ(merged.standings[1].rival70, "none/- @ 0.4");
-  EXPECT_DOUBLE_EQ(merged.standings[1].ap70.value, merged.rows[1].ap70 - merged.rows[0].ap70);
+  EXPECT_DOUBLE_EQ(merged.standings[1].ap70.value.value(),
+                   merged.rows[1].ap70.value() - merged.rows[0].ap70.value());
   EXPECT_STREQ(StandingVerdict(true, {0.1, 0.02, 0.2, 2}), "first");
   EXPECT_STREQ(StandingVerdict(true, {0.1, -0.02, 0.2, 2}), "tied first");
   EXPECT_STREQ(StandingVerdict(false, {-0.1, -0.2, 0.01, 2}), "tied first");
   EXPECT_STREQ(StandingVerdict(false, {-0.1, -0.2, -0.01, 2}), "behind");
+}
+
+// Regression: a bucket or a cell without ground truth (Episode's boxes all lie within 30 m and
+// none of its visible ones has 10+ ego points; a range away from them holds none) printed AP
+// 0.0000 and wrote 0. It says "no ground truth" and writes null.
+TEST(CooperativeReport, CellsAndBucketsWithoutGroundTruthHaveNoAp) {
+  CooperativeTally pooled;
+  pooled.Merge(Episode("21", 3, 0.1), "a.json");
+  pooled.Merge(Episode("22", 3, 0.2), "b.json");
+  EvalOptions options;
+  options.range = BevRange{-50, -50, 50, 50};
+  const CooperativeReport buckets = MakeCooperativeReport(pooled, options, "s", {});
+  const std::string table = buckets.Table();
+  EXPECT_NE(table.find("0-30 (12)       30-50 (0)         50+ (0)"), std::string::npos) << table;
+  EXPECT_NE(table.find(" no ground truth no ground truth "), std::string::npos) << table;
+  const nlohmann::json json = nlohmann::json::parse(buckets.Json());
+  for (const nlohmann::json& row : json["rows"]) {
+    for (const char* of : {"by_distance", "by_occlusion"}) {
+      for (const nlohmann::json& b : row[of]) {
+        EXPECT_EQ(b["ap"].is_null(), b["ground_truth"] == 0) << b.dump();
+      }
+    }
+  }
+  options.range = BevRange{100, 100, 150, 150};
+  const CooperativeReport empty = MakeCooperativeReport(pooled, options, "s", {});
+  ASSERT_EQ(empty.rows.size(), 2u);
+  EXPECT_EQ(empty.rows[1].ap50, std::nullopt);
+  EXPECT_EQ(empty.rows[1].ap50_interval.value, std::nullopt);
+  const std::string empty_table = empty.Table();
+  EXPECT_NE(empty_table.find("late    pcm        0.40 no ground truth              0  "),
+            std::string::npos)
+      << empty_table;
+  EXPECT_NE(empty_table.find("  late    pcm       0.40  AP@0.5 no ground truth  AP@0.7 no ground "
+                             "truth\n"),
+            std::string::npos)
+      << empty_table;
+  EXPECT_NE(empty_table.find("none/- @ 0.4       AP@0.5 no ground truth         untested (no "
+                             "ground truth)"),
+            std::string::npos)
+      << empty_table;
+  EXPECT_EQ(empty_table.find("0.000"), std::string::npos) << empty_table;
+  const nlohmann::json empty_json = nlohmann::json::parse(empty.Json());
+  for (const nlohmann::json& row : empty_json["rows"]) {
+    for (const char* key : {"ap30", "ap50", "ap70"}) EXPECT_TRUE(row[key].is_null()) << row.dump();
+    EXPECT_TRUE(row["ap50_interval"]["value"].is_null()) << row.dump();
+  }
+  for (const nlohmann::json& c : empty_json["comparisons"]) {
+    EXPECT_TRUE(c["ap50_difference"]["value"].is_null()) << c.dump();
+  }
 }
 
 TEST(CooperativeTally, RefusesWhatCannotPool) {

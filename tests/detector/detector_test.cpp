@@ -356,7 +356,8 @@ TEST(Detector, TinyModelLearnsAHandfulOfFrames) {
   EXPECT_LT(last, 0.5 * first);
   std::vector<EvalFrame> after;
   for (int i = 0; i < 4; ++i) after.push_back(Score(detector, frames[i], i));
-  const double ap_before = Evaluate(before).Ap(0.5), ap_after = Evaluate(after).Ap(0.5);
+  const double ap_before = Evaluate(before).Ap(0.5).value();
+  const double ap_after = Evaluate(after).Ap(0.5).value();
   EXPECT_LT(ap_before, 0.1);
   EXPECT_GT(ap_after, 0.8) << "loss " << first << " -> " << last;
   // Headings at any angle, over the full circle: every matched box within 30° — no flip (180°)

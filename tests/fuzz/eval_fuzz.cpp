@@ -19,8 +19,11 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       options.sorting = sorting;
       options.invisible = sorting == "global" ? "drop" : "ignore";
       for (const ApRow& row : Evaluate(frames, options).rows) {
-        codiff::fuzz::Check(std::isfinite(row.ap) && row.ap >= 0.0 && row.ap <= 1.0 + 1e-9,
-                            "AP in [0, 1]");
+        // No AP exactly where there is no ground truth; otherwise one in [0, 1].
+        codiff::fuzz::Check(row.ap.has_value() == (row.ground_truth > 0), "AP iff ground truth");
+        codiff::fuzz::Check(
+            !row.ap || (std::isfinite(*row.ap) && *row.ap >= 0.0 && *row.ap <= 1.0 + 1e-9),
+            "AP in [0, 1]");
         codiff::fuzz::Check(row.true_positives <= row.detections, "TP <= detections");
       }
     }

@@ -45,26 +45,27 @@ TEST(Evaluate, HandMadeFramesWithKnownAp) {
   const GtBox g2{Box(20, 5, 4, 2), true, {}};
   // Perfect: AP 1 at every threshold.
   EvalResult perfect = Evaluate({Frame("a", {{g1.box, 0.9}, {g2.box, 0.8}}, {g1, g2})});
-  for (const double t : {0.3, 0.5, 0.7}) EXPECT_DOUBLE_EQ(perfect.Ap(t), 1.0);
+  for (const double t : {0.3, 0.5, 0.7}) EXPECT_DOUBLE_EQ(perfect.Ap(t).value(), 1.0);
   // A false positive scored above the true one: precision 1/2 at recall 1 -> AP 0.5.
-  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{Box(50, 9, 4, 2), 0.9}, {g1.box, 0.5}}, {g1})}).Ap(0.5),
-                   0.5);
+  EXPECT_DOUBLE_EQ(
+      Evaluate({Frame("a", {{Box(50, 9, 4, 2), 0.9}, {g1.box, 0.5}}, {g1})}).Ap(0.5).value(), 0.5);
   // Below it: AP stays 1.
-  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}, {Box(50, 9, 4, 2), 0.5}}, {g1})}).Ap(0.5),
-                   1.0);
+  EXPECT_DOUBLE_EQ(
+      Evaluate({Frame("a", {{g1.box, 0.9}, {Box(50, 9, 4, 2), 0.5}}, {g1})}).Ap(0.5).value(), 1.0);
   // A box shifted by 1 m (IoU 3/5 = 0.6): a hit at 0.3 and 0.5, a miss at 0.7.
   const EvalResult shifted = Evaluate({Frame("a", {{Box(11, 0, 4, 2), 0.9}}, {g1})});
-  EXPECT_DOUBLE_EQ(shifted.Ap(0.5), 1.0);
-  EXPECT_DOUBLE_EQ(shifted.Ap(0.7), 0.0);
+  EXPECT_DOUBLE_EQ(shifted.Ap(0.5).value(), 1.0);
+  EXPECT_DOUBLE_EQ(shifted.Ap(0.7).value(), 0.0);
   // Missed ground truth still counts: recall 1/2 -> AP 0.5.
-  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1}), Frame("b", {}, {g2})}).Ap(0.5),
-                   0.5);
+  EXPECT_DOUBLE_EQ(
+      Evaluate({Frame("a", {{g1.box, 0.9}}, {g1}), Frame("b", {}, {g2})}).Ap(0.5).value(), 0.5);
   // Invisible ground truth is not counted; a detection on it is a false positive.
   const GtBox hidden{Box(30, 0, 4, 2), false, {}};
-  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.5}, {hidden.box, 0.9}}, {g1, hidden})}).Ap(0.5),
-                   0.5);
+  EXPECT_DOUBLE_EQ(
+      Evaluate({Frame("a", {{g1.box, 0.5}, {hidden.box, 0.9}}, {g1, hidden})}).Ap(0.5).value(),
+      0.5);
   // One detection cannot take two boxes.
-  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1, g1})}).Ap(0.5), 0.5);
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{g1.box, 0.9}}, {g1, g1})}).Ap(0.5).value(), 0.5);
 }
 
 TEST(Evaluate, GlobalAndLocalSortingDiffer) {
@@ -75,22 +76,23 @@ TEST(Evaluate, GlobalAndLocalSortingDiffer) {
                                       Frame("2", {{Box(40, -8, 4, 2), 0.9}}, {g2})};
   EvalOptions options;
   // Global: FP then TP -> recall 1/2 at precision 1/2 -> AP 0.25.
-  EXPECT_DOUBLE_EQ(Evaluate(frames, options).Ap(0.5), 0.25);
+  EXPECT_DOUBLE_EQ(Evaluate(frames, options).Ap(0.5).value(), 0.25);
   // Local (OpenCOOD): frame order, TP then FP -> recall 1/2 at precision 1 -> AP 0.5.
   options.sorting = "local";
-  EXPECT_DOUBLE_EQ(Evaluate(frames, options).Ap(0.5), 0.5);
+  EXPECT_DOUBLE_EQ(Evaluate(frames, options).Ap(0.5).value(), 0.5);
 }
 
 TEST(Evaluate, DistanceBucketsAndRange) {
   const GtBox near{Box(10, 0, 4, 2), true, {}};
   const GtBox far{Box(60, 0, 4, 2), true, {}};
   const EvalResult r = Evaluate({Frame("a", {{near.box, 0.9}}, {near, far})});
-  EXPECT_DOUBLE_EQ(r.Ap(0.5, "0-30"), 1.0);
-  EXPECT_DOUBLE_EQ(r.Ap(0.5, "50+"), 0.0);
-  EXPECT_DOUBLE_EQ(r.Ap(0.5), 0.5);
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "0-30").value(), 1.0);
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "50+").value(), 0.0);
+  EXPECT_DOUBLE_EQ(r.Ap(0.5).value(), 0.5);
   EvalOptions ranged;
   ranged.range = BevRange{-40, -40, 40, 40};  // the far box is out
-  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{near.box, 0.9}}, {near, far})}, ranged).Ap(0.5), 1.0);
+  EXPECT_DOUBLE_EQ(Evaluate({Frame("a", {{near.box, 0.9}}, {near, far})}, ranged).Ap(0.5).value(),
+                   1.0);
   EXPECT_NE(r.Table().find("0-30"), std::string::npos);
   EXPECT_NE(r.Csv().find("all,0.5,0.5,2,1,1,global"), std::string::npos) << r.Csv();
   EXPECT_NE(r.Json().find("\"sorting\": \"global\""), std::string::npos);
@@ -107,10 +109,10 @@ TEST(Evaluate, OcclusionBucketsByTheEgosOwnPoints) {
       Frame("a", {{Box(-20, 0, 4, 2), 0.95}, {hidden.box, 0.9}, {clear.box, 0.7}},
             {hidden, sparse, clear})};
   const EvalResult r = Evaluate(frames);
-  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:0"), 0.5);             // FP, TP: precision 1/2 at recall 1
-  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:1-9"), 0.0);           // only the FP counts
-  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:10+"), 0.5);           // FP, (don't-care), TP
-  EXPECT_NEAR(r.Ap(0.5), 2.0 / 3.0 * 2.0 / 3.0, 1e-12);  // recall 2/3 at precision 2/3
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:0").value(), 0.5);    // FP, TP: precision 1/2 at recall 1
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:1-9").value(), 0.0);  // only the FP counts
+  EXPECT_DOUBLE_EQ(r.Ap(0.5, "ego:10+").value(), 0.5);  // FP, (don't-care), TP
+  EXPECT_NEAR(r.Ap(0.5).value(), 2.0 / 3.0 * 2.0 / 3.0, 1e-12);  // recall 2/3 at precision 2/3
   for (const ApRow& row : r.rows) {
     if (row.bucket.rfind("ego:", 0) == 0) {
       EXPECT_EQ(row.ground_truth, 1) << row.bucket;
@@ -190,7 +192,7 @@ TEST(BootstrapAp, ResamplesEpisodesAndComparesOnTheSameFrames) {
   EXPECT_EQ(EpisodeOf("340"), "340");
   const ApInterval a = BootstrapAp(frames, 0.5);
   EXPECT_EQ(a.episodes, 2);
-  EXPECT_NEAR(a.value, 0.5, 1e-12);  // recall 1/2 at precision 1
+  EXPECT_NEAR(a.value.value(), 0.5, 1e-12);  // recall 1/2 at precision 1
   // Resamples are {1,1} (AP 1), {2,2} (0) or mixed (0.5): the interval spans [0, 1].
   EXPECT_NEAR(a.low, 0.0, 1e-12);
   EXPECT_NEAR(a.high, 1.0, 1e-12);
@@ -201,7 +203,7 @@ TEST(BootstrapAp, ResamplesEpisodesAndComparesOnTheSameFrames) {
   EXPECT_EQ(same.value, 0.0);
   EXPECT_EQ(same.low, 0.0);
   EXPECT_EQ(same.high, 0.0);
-  EXPECT_NEAR(BootstrapAp(frames, 0.5, {}, &baseline).value, 0.5, 1e-12);
+  EXPECT_NEAR(BootstrapAp(frames, 0.5, {}, &baseline).value.value(), 0.5, 1e-12);
   std::vector<EvalFrame> other = baseline;
   other.pop_back();
   EXPECT_THROW(BootstrapAp(frames, 0.5, {}, &other), Error);
@@ -219,6 +221,58 @@ TEST(FormatDifference, AddsDigitsUntilTheIntervalDoesNotReadAsZero) {
   EXPECT_EQ(FormatDifference({0.0, 0.0, 0.0, 3}), "+0.000 [+0.000, +0.000]");  // a tie
   EXPECT_EQ(FormatDifference({0.0000004, 0.0000001, 0.0000007, 3}),
             "+0.000000 [+0.000000, +0.000001]");  // six decimals at most
+}
+
+// Regression: AP over no ground truth (an empty range or bucket, every box invisible) was 0 and
+// read as 0.0000 beside real APs; with no box to find, AP is undefined: no number anywhere.
+TEST(Evaluate, APOverNoGroundTruthIsNoNumber) {
+  const GtBox near{Box(10, 0, 4, 2), true, {}};
+  // A true positive within 30 m and a false positive at 40 m: no box in 30-50 or 50+.
+  const EvalResult r = Evaluate({Frame("a", {{near.box, 0.9}, {Box(40, 0, 4, 2), 0.5}}, {near})});
+  EXPECT_EQ(r.Ap(0.5, "30-50"), std::nullopt);
+  EXPECT_EQ(r.Ap(0.5, "50+"), std::nullopt);
+  EXPECT_EQ(r.Ap(0.5, "0-30"), 1.0);
+  const std::string table = r.Table();
+  EXPECT_NE(table.find("30-50        0.50 no ground truth        0        1        0\n"),
+            std::string::npos)
+      << table;
+  EXPECT_NE(table.find("50+          0.50 no ground truth        0        0        0\n"),
+            std::string::npos)
+      << table;
+  EXPECT_NE(r.Csv().find("\n30-50,0.5,,0,1,0,global\n"), std::string::npos) << r.Csv();
+  EXPECT_NE(r.Json().find("\"bucket\": \"50+\",\n   \"iou\": 0.5,\n   \"ap\": null,"),
+            std::string::npos)
+      << r.Json();
+  // Every box invisible (dropped): no "all" AP either, and no interval.
+  const GtBox hidden{Box(10, 0, 4, 2), false, {}};
+  const std::vector<EvalFrame> none{Frame("1:0", {{hidden.box, 0.9}}, {hidden}),
+                                    Frame("2:0", {}, {hidden})};
+  EXPECT_EQ(Evaluate(none).Ap(0.5), std::nullopt);
+  const ApInterval interval = BootstrapAp(none, 0.5);
+  EXPECT_EQ(interval.value, std::nullopt);
+  EXPECT_EQ(BootstrapTable({0.5}, {interval}, false), "AP@0.5 no ground truth (2 episodes)\n");
+  EXPECT_EQ(BootstrapTable({0.5}, {BootstrapAp(none, 0.5, {}, &none)}, true),
+            "AP@0.5 minus baseline, 95 % interval: no ground truth (2 episodes): untested (no "
+            "ground truth)\n");
+}
+
+// Regression: a resample of episodes without ground truth scored AP 0 and pulled the interval
+// down; such a resample has no AP and is left out.
+TEST(BootstrapAp, ResamplesWithoutGroundTruthAreLeftOut) {
+  const GtBox g{Box(10, 0, 4, 2), true, {}};
+  std::vector<EvalFrame> frames;
+  for (const char* episode : {"1", "2"}) {
+    for (int tick = 0; tick < 3; ++tick) {
+      const std::string id = std::string(episode) + ":" + std::to_string(tick);
+      const bool truth = std::string(episode) == "1";
+      frames.push_back(
+          Frame(id, truth ? std::vector<ScoredBox>{{g.box, 0.9}} : std::vector<ScoredBox>{},
+                truth ? std::vector<GtBox>{g} : std::vector<GtBox>{}));
+    }
+  }
+  // Episode 1 is found perfectly, episode 2 has nothing to find: every defined resample has AP 1.
+  EXPECT_EQ(BootstrapTable({0.5}, {BootstrapAp(frames, 0.5)}, false),
+            "AP@0.5 1.000  95 % interval [1.000, 1.000] (2 episodes)\n");
 }
 
 // `codiff eval --baseline`'s lines print differences as the study tables do.
@@ -257,7 +311,7 @@ TEST(ReadEvalFiles, FormatAndErrors) {
       << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [10, 0, -1], "size": [4, 2, 1.5], "yaw": 0, "score": 0.8}]}]})";
   const std::vector<EvalFrame> frames = ReadEvalFiles(dir + "/det.json", dir + "/gt.json");
   ASSERT_EQ(frames.size(), 2u);
-  EXPECT_DOUBLE_EQ(Evaluate(frames).Ap(0.7), 1.0);
+  EXPECT_DOUBLE_EQ(Evaluate(frames).Ap(0.7).value(), 1.0);
   std::ofstream(dir + "/bad.json") << R"({"frames": [{"id": "s/9", "boxes": []}]})";
   try {
     ReadEvalFiles(dir + "/bad.json", dir + "/gt.json");
@@ -272,7 +326,8 @@ TEST(ReadEvalFiles, FormatAndErrors) {
   std::ofstream(dir + "/gt_points.json")
       << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [10, 0, -1], "size": [4, 2, 1.5], "yaw": 0, "ego_points": 0}]}]})";
   EXPECT_DOUBLE_EQ(
-      Evaluate(ReadEvalFiles(dir + "/det.json", dir + "/gt_points.json")).Ap(0.7, "ego:0"), 1.0);
+      Evaluate(ReadEvalFiles(dir + "/det.json", dir + "/gt_points.json")).Ap(0.7, "ego:0").value(),
+      1.0);
   std::ofstream(dir + "/gt_negative.json")
       << R"({"frames": [{"id": "s/000001", "boxes": [{"center": [10, 0, -1], "size": [4, 2, 1.5], "yaw": 0, "ego_points": -3}]}]})";
   try {

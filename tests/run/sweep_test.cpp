@@ -206,6 +206,25 @@ JobResult FakeJob(const SweepJob& job, double offset) {
   return r;
 }
 
+// Regression: a cell without ground truth (here a range that holds none of the boxes) wrote AP
+// 0.000000 into sweep.csv and 0.000 into the Markdown: an empty field and "no ground truth".
+TEST(Sweep, ACellWithoutGroundTruthHasNoApInTheCsvAndMarkdown) {
+  const SweepConfig sweep = ReadSweepConfig(SweepText(), "s.yaml");
+  SweepGroup g;
+  g.scenario = "intersection.yaml";
+  g.tally = FakeJob(ExpandJobs(sweep)[0], 0.1).tally;
+  g.tally.Merge(FakeJob(ExpandJobs(sweep)[1], 0.2).tally, "b.json");
+  g.options.range = BevRange{100, 100, 150, 150};
+  g.report = MakeCooperativeReport(g.tally, g.options, "s", {});
+  SweepResult result;
+  result.groups.push_back(g);
+  const std::string csv = result.Csv();
+  EXPECT_NE(csv.find("\nintersection,,0,late,pcm,0,2,4,0,,,,,,,\n"), std::string::npos) << csv;
+  EXPECT_NE(result.Markdown().find("| late | pcm | 0.00 | no ground truth | no ground truth |"),
+            std::string::npos)
+      << result.Markdown();
+}
+
 TEST(Sweep, MergesFinishedJobsAndListsTheRest) {
   const fs::path dir =
       fs::temp_directory_path() / ("codiff_sweep_test_" + std::to_string(::getpid()));

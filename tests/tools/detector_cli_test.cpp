@@ -44,6 +44,41 @@ TEST(CodiffDetect, ShippedWeightsFindVehiclesAndWriteEvalFiles) {
   EXPECT_EQ(ReadFileOrThrow(out + "_rescored.csv"), ReadFileOrThrow(out + ".csv"));
 }
 
+// Regression: with no ground truth (here: no vehicle has the 100000 ego points --min-points
+// asks for; then a range away from every box) AP printed and was written as 0. The tables say
+// "no ground truth", the JSON holds null and the CSV an empty field, in detect's and eval's files.
+TEST(CodiffDetect, NoGroundTruthIsNoApInTablesAndFiles) {
+  const std::string out = Temp("no_truth");
+  const ProcessResult r = RunProcess({kCodiff, "detect", kScenarios + "/intersection.yaml",
+                                      "--weights", kWeights, "--frames", "2", "--seeds", "21,22",
+                                      "--threads", "1", "--min-points", "100000", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("\nall          0.50 no ground truth        0"), std::string::npos)
+      << r.output;
+  EXPECT_NE(r.output.find("\nAP@0.5 no ground truth (2 episodes)\n"), std::string::npos)
+      << r.output;
+  EXPECT_NE(ReadFileOrThrow(out + ".csv").find("\nall,0.5,,0,"), std::string::npos);
+  for (const nlohmann::json& row : nlohmann::json::parse(ReadFileOrThrow(out + ".json"))["rows"]) {
+    EXPECT_TRUE(row["ap"].is_null()) << row.dump();
+  }
+  const nlohmann::json quality = nlohmann::json::parse(ReadFileOrThrow(out + "_quality.json"));
+  EXPECT_TRUE(quality["ap@0.5"]["ap"].is_null()) << quality.dump();
+  // The same files through eval, with boxes and truth but a range that holds none of them.
+  const ProcessResult e = RunProcess({kCodiff, "eval", "--detections", out + "_detections.json",
+                                      "--gt", out + "_gt.json", "--range", "500", "500", "600",
+                                      "600", "--baseline", out + "_detections.json"});
+  ASSERT_EQ(e.exit_code, 0) << e.output;
+  EXPECT_NE(e.output.find("\nall          0.50 no ground truth        0        0        0\n"),
+            std::string::npos)
+      << e.output;
+  EXPECT_NE(e.output.find(": AP@0.5 no ground truth, AP@0.7 no ground truth\n"), std::string::npos)
+      << e.output;
+  EXPECT_NE(e.output.find("AP@0.5 minus baseline, 95 % interval: no ground truth (2 episodes): "
+                          "untested (no ground truth)\n"),
+            std::string::npos)
+      << e.output;
+}
+
 TEST(CodiffDetect, CorruptWeightsFailWithOneLineNamingTheFile) {
   const std::string weights = Temp("corrupt.pt");
   std::ofstream(weights) << "this is not a weights file";

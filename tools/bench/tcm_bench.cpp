@@ -308,7 +308,7 @@ void PrintHeader(const Flags& flags, const cp::Detector& detector, const Totals&
 }
 
 nlohmann::json IntervalJson(const cp::ApInterval& d) {
-  return nlohmann::json{{"value", d.value}, {"low", d.low}, {"high", d.high}};
+  return nlohmann::json{{"value", cp::ApJson(d.value)}, {"low", d.low}, {"high", d.high}};
 }
 
 // The rows' table (AP, its paired difference against base's, the distance from truth's map and
@@ -325,12 +325,13 @@ nlohmann::json PrintRows(const Totals& totals, const cp::EvalOptions& options) {
     const double distance = r.squared_distance / samples;
     const double base_distance = base_row.squared_distance / samples;
     const double ratio = base_distance > 0 ? distance / base_distance : 0.0;
-    std::printf("%-11s %7.3f %7.3f %28s %28s %13.5f %7.2fx\n", r.name.c_str(), aps[0].value,
-                aps[1].value, cp::FormatDifference(gains[0]).c_str(),
-                cp::FormatDifference(gains[1]).c_str(), distance, ratio);
+    std::printf("%-11s %7s %7s %28s %28s %13.5f %7.2fx\n", r.name.c_str(),
+                cp::FormatAp(aps[0].value).c_str(), cp::FormatAp(aps[1].value).c_str(),
+                cp::FormatDifference(gains[0]).c_str(), cp::FormatDifference(gains[1]).c_str(),
+                distance, ratio);
     out_rows.push_back({{"map", r.name},
-                        {"ap50", aps[0].value},
-                        {"ap70", aps[1].value},
+                        {"ap50", cp::ApJson(aps[0].value)},
+                        {"ap70", cp::ApJson(aps[1].value)},
                         {"ap50_minus_base", IntervalJson(gains[0])},
                         {"ap70_minus_base", IntervalJson(gains[1])},
                         {"squared_distance_from_truth", distance},
