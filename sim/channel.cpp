@@ -45,6 +45,11 @@ PlanarPose Channel::Noisy(const PlanarPose& true_pose, int agent, std::int64_t t
   return noisy;
 }
 
+std::pair<double, double> Channel::PoseStdDev() const {
+  const double spread = config_.noise == "laplace" ? std::sqrt(2.0) : 1.0;
+  return {spread * config_.sigma_t, spread * config_.sigma_r * M_PI / 180.0};
+}
+
 int Channel::DelayFrames(int sender, int receiver, std::int64_t tick) const {
   const double frame_ms = frame_seconds_ * 1000.0;
   if (config_.delay == "fixed")

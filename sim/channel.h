@@ -70,6 +70,11 @@ class Channel {
   /// (also for the ego in per_frame mode). Zero for the ego in fixed_bias mode.
   PlanarPose Noisy(const PlanarPose& true_pose, int agent, std::int64_t tick, bool is_ego) const;
 
+  /// The standard deviation of each pose's x and y (m) and yaw (rad) under this noise: sigma_t
+  /// and sigma_r for Gaussian noise, √2 times them for Laplace's scale. What a receiver may
+  /// assume of every received pose (the stated noise, as the delay bound is stated).
+  std::pair<double, double> PoseStdDev() const;
+
   /// The delay, in frames, of agent `sender`'s message to `receiver` at tick `tick`.
   int DelayFrames(int sender, int receiver, std::int64_t tick) const;
 

@@ -88,6 +88,7 @@ void DefenceConfig::Validate(const std::string& source) const {
   require(reject_box_fraction >= 0 && reject_box_fraction <= 1 && reject_point_fraction >= 0 &&
               reject_point_fraction <= 1,
           "reject_box_fraction", "fractions in [0, 1]");
+  require(noise_sigmas >= 0 && noise_sigmas <= 10, "noise_sigmas", "in [0, 10]");
   require(min_observed_cells >= 1 && reject_min_boxes >= 1 && reject_min_points >= 1,
           "min_observed_cells", "counts >= 1");
   const FreeSpaceConfig& f = free_space;
@@ -127,16 +128,45 @@ std::string MessageGuard::Admit(const Message& message, const MessageContent& co
   return "";
 }
 
+namespace {
+
+// How many cells a sender's claim may be off under the channel's pose noise (PoseNoise):
+// noise_sigmas standard deviations of its displacement, rounded up; 0 without noise.
+class Margin {
+ public:
+  Margin(const FreeSpaceConfig& map, const DefenceConfig& config, const PoseNoise& noise,
+         const Eigen::Vector2d& sender_in_ego)
+      : cells_per_sigma_(config.noise_sigmas / map.cell),
+        constant_(2 * noise.sigma_t_m * noise.sigma_t_m +
+                  noise.sigma_r_rad * noise.sigma_r_rad * sender_in_ego.squaredNorm()),
+        per_range_(2 * noise.sigma_r_rad * noise.sigma_r_rad) {}
+
+  /// For a claim at (x, y) in the sender's L.
+  int Cells(double x, double y) const {
+    if (constant_ == 0 && per_range_ == 0) return 0;
+    const double sigma = std::sqrt(constant_ + per_range_ * (x * x + y * y));
+    return static_cast<int>(std::min(255.0, std::ceil(cells_per_sigma_ * sigma)));
+  }
+
+ private:
+  double cells_per_sigma_, constant_, per_range_;
+};
+
+}  // namespace
+
 Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
                  const sim::PlanarPose& sender_pose, const MessageContent& content,
-                 const DefenceConfig& config) {
+                 const DefenceConfig& config, const PoseNoise& noise) {
   Screening s;
   s.cloud = content.cloud;
   const Eigen::Isometry3d X_E_L = ego_pose.ToIsometry().inverse() * sender_pose.ToIsometry();
   const double yaw_E_L = sim::WrapAngle(sender_pose.yaw - ego_pose.yaw);
   const bool drop = config.policy == "drop" || config.policy == "both";
+  const Margin margin(map.config(), config, noise, X_E_L.translation().head<2>());
   for (const Detection& d : content.boxes) {
-    const FreeSpaceMap::BoxEvidence e = map.Evaluate(TransformDetection(d, X_E_L, yaw_E_L).box);
+    const FreeSpaceMap::BoxEvidence e =
+        map.Evaluate(TransformDetection(d, X_E_L, yaw_E_L).box,
+                     margin.Cells(d.box.center.x(), d.box.center.y()));
     const bool tested = e.observed >= config.min_observed_cells;
     const bool refuted = tested && e.refuted >= config.refuted_fraction * e.cells;
     if (d.score >= config.min_score) {
@@ -161,7 +191,7 @@ Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
       bool refuted = false;
       if (height >= lo && height <= hi && map.At(p.x(), p.y()) != FreeSpaceMap::Cell::kUnknown) {
         ++s.tested_points;
-        refuted = map.RefutesPoint(p.x(), p.y(), height);
+        refuted = map.RefutesPoint(p.x(), p.y(), height, margin.Cells(c.x[i], c.y[i]));
         s.refuted_points += refuted ? 1 : 0;
       }
       if (!(refuted && drop)) keep.push_back(i);
@@ -186,25 +216,27 @@ Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
 }
 
 bool SenderPositionRefuted(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
-                           const sim::PlanarPose& sender_pose, const DefenceConfig& config) {
+                           const sim::PlanarPose& sender_pose, const DefenceConfig& config,
+                           const PoseNoise& noise) {
   const Eigen::Isometry3d X_E_L = ego_pose.ToIsometry().inverse() * sender_pose.ToIsometry();
   Box3d footprint;
   footprint.center = X_E_L.translation();
   footprint.size = {3.6, 1.5, 1.5};
   footprint.yaw = sim::WrapAngle(sender_pose.yaw - ego_pose.yaw);
-  const FreeSpaceMap::BoxEvidence e = map.Evaluate(footprint);
+  const Margin margin(map.config(), config, noise, X_E_L.translation().head<2>());
+  const FreeSpaceMap::BoxEvidence e = map.Evaluate(footprint, margin.Cells(0, 0));
   return e.observed >= config.min_observed_cells && e.refuted >= config.refuted_fraction * e.cells;
 }
 
 Verdict Judge(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
               const sim::PlanarPose& received, const calib::AgentCalibration& c, bool vehicle,
-              const MessageContent& content, const DefenceConfig& config) {
+              const MessageContent& content, const DefenceConfig& config, const PoseNoise& noise) {
   const auto judge = [&](const sim::PlanarPose& pose) {
     Verdict v;
     v.pose = pose;
-    v.screening = Screen(map, ego_pose, pose, content, config);
+    v.screening = Screen(map, ego_pose, pose, content, config, noise);
     v.reason = v.screening.reject;
-    if (v.reason.empty() && vehicle && SenderPositionRefuted(map, ego_pose, pose, config)) {
+    if (v.reason.empty() && vehicle && SenderPositionRefuted(map, ego_pose, pose, config, noise)) {
       v.reason = "sender position in free space";
     }
     return v;

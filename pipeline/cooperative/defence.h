@@ -46,6 +46,10 @@ struct DefenceConfig {
   double reject_box_fraction = 0.2;    ///< ... that are this fraction of its tested boxes
   int reject_min_points = 200;         ///< refuse a sender with this many tested points ...
   double reject_point_fraction = 0.2;  ///< ... of which this fraction is refuted
+  /// Under pose noise a box, point or sender position is refuted only where the ego sees no
+  /// object within this many standard deviations of how far the channel's noise may have moved
+  /// it (PoseNoise), and never nearer than box_clearance / point_clearance.
+  double noise_sigmas = 2.5;
   FreeSpaceConfig free_space;
   bool enabled() const { return policy != "off"; }
   template <class A>
@@ -65,6 +69,7 @@ struct DefenceConfig {
     a->Visit("reject_box_fraction", &reject_box_fraction);
     a->Visit("reject_min_points", &reject_min_points);
     a->Visit("reject_point_fraction", &reject_point_fraction);
+    a->Visit("noise_sigmas", &noise_sigmas);
     a->Visit("free_space", &free_space);
   }
   /// @throws codiff::Error naming `source` and the field.
@@ -98,6 +103,15 @@ class MessageGuard {
   std::map<int, Seen> seen_;
 };
 
+/// The channel's stated pose noise (sim::Channel::PoseStdDev): the standard deviation of each
+/// agent's x and y (m) and yaw (rad), the ego's included. A sender's point at distance d from it,
+/// with the sender D from the ego, is then displaced on each axis by about sqrt(2 σt² + σr² (D² + 2
+/// d²)): both poses' translations, the ego's yaw turning the sender's position, both yaws turning
+/// the point.
+struct PoseNoise {
+  double sigma_t_m = 0.0, sigma_r_rad = 0.0;
+};
+
 /// Stage 2's verdict on one message for one aligner.
 struct Screening {
   std::string reject;                        ///< why the whole message is refused, or ""
@@ -110,17 +124,20 @@ struct Screening {
 };
 
 /// Screens `content` placed with X_W_E = `ego_pose` and X_W_L = `sender_pose` (the believed
-/// poses) against `map`: its boxes and its points (one verdict, whichever fusion uses them).
+/// poses) against `map`: its boxes and its points (one verdict, whichever fusion uses them). A
+/// box or point is refuted only with no object of the ego's within how far `noise` may have
+/// moved it (DefenceConfig::noise_sigmas).
 Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
                  const sim::PlanarPose& sender_pose, const MessageContent& content,
-                 const DefenceConfig& config);
+                 const DefenceConfig& config, const PoseNoise& noise = {});
 
 /// Whether the ego's sweep refutes where a vehicle sender says it is: a car-sized footprint
 /// (3.6 × 1.5 m, the LiDAR above its centre) at `sender_pose` (believed) is refuted as a box is
 /// (FreeSpaceMap::Evaluate, min_observed_cells, refuted_fraction). A stale or shifted pose of a
 /// moving sender puts it where the ego sees empty road.
 bool SenderPositionRefuted(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
-                           const sim::PlanarPose& sender_pose, const DefenceConfig& config);
+                           const sim::PlanarPose& sender_pose, const DefenceConfig& config,
+                           const PoseNoise& noise = {});
 
 /// Stage 2 on one message for one aligner.
 struct Verdict {
@@ -136,7 +153,8 @@ struct Verdict {
 /// kept at the received pose.
 Verdict Judge(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
               const sim::PlanarPose& received, const calib::AgentCalibration& c, bool vehicle,
-              const MessageContent& content, const DefenceConfig& config);
+              const MessageContent& content, const DefenceConfig& config,
+              const PoseNoise& noise = {});
 
 /// Counts of one (aligner, noise level) over a run: messages and refusals, honest (no attack
 /// applied) and attacked apart, by reason.

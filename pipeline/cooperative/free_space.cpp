@@ -29,33 +29,40 @@ FreeSpaceMap::FreeSpaceMap(const lidar::PointCloud& sweep, double sensor_height,
   MeasureClearance();
 }
 
-// Chessboard distance to the nearest occupied cell, in cells (255 = that far or none), by the
-// classic two passes: each cell takes the smallest of its already visited neighbours plus one,
-// first from the top left, then from the bottom right. Exact for the chessboard metric.
-void FreeSpaceMap::MeasureClearance() {
-  const int n = side_;
-  clearance_.assign(occupied_.size(), 255);
-  for (std::size_t i = 0; i < occupied_.size(); ++i) {
-    if (occupied_[i]) clearance_[i] = 0;
+namespace {
+
+// Chessboard distance, in cells, to the nearest cell where `source` holds (255: that far or
+// more), by the classic two passes: each cell takes the smallest of its already visited
+// neighbours plus one, first from the top left, then from the bottom right. Exact for the
+// chessboard metric. The cells beyond the map are no sources.
+template <typename Source>
+std::vector<std::uint8_t> ChessboardDistance(int n, Source&& source) {
+  std::vector<std::uint8_t> d(static_cast<std::size_t>(n) * n, 255);
+  for (int i = 0; i < n * n; ++i) {
+    if (source(i)) d[i] = 0;
   }
-  const auto relax = [&](int v, int u, int dv, const int(&dus)[3], int du_same) {
-    int best = clearance_[v * n + u];
-    if (u + du_same >= 0 && u + du_same < n)
-      best = std::min(best, clearance_[v * n + u + du_same] + 1);
-    if (v + dv >= 0 && v + dv < n) {
-      for (const int du : dus) {
-        if (u + du >= 0 && u + du < n) best = std::min(best, clearance_[(v + dv) * n + u + du] + 1);
-      }
-    }
-    clearance_[v * n + u] = static_cast<std::uint8_t>(best);
+  const auto at = [&](int v, int u) {
+    return v < 0 || u < 0 || v >= n || u >= n ? 255 : static_cast<int>(d[v * n + u]);
   };
-  const int around[3] = {-1, 0, 1};
+  const auto relax = [&](int v, int u, int step) {
+    const int best =
+        std::min({static_cast<int>(d[v * n + u]), at(v, u - step) + 1, at(v - step, u - 1) + 1,
+                  at(v - step, u) + 1, at(v - step, u + 1) + 1});
+    d[v * n + u] = static_cast<std::uint8_t>(std::min(best, 255));
+  };
   for (int v = 0; v < n; ++v) {
-    for (int u = 0; u < n; ++u) relax(v, u, -1, around, -1);
+    for (int u = 0; u < n; ++u) relax(v, u, +1);
   }
   for (int v = n - 1; v >= 0; --v) {
-    for (int u = n - 1; u >= 0; --u) relax(v, u, +1, around, +1);
+    for (int u = n - 1; u >= 0; --u) relax(v, u, -1);
   }
+  return d;
+}
+
+}  // namespace
+
+void FreeSpaceMap::MeasureClearance() {
+  to_occupied_ = ChessboardDistance(side_, [&](int i) { return occupied_[i] != 0; });
 }
 
 template <typename Visit>
@@ -140,24 +147,24 @@ FreeSpaceMap::Cell FreeSpaceMap::At(double x, double y) const {
 
 bool FreeSpaceMap::Refutes(double x, double y, int clearance) const {
   if (At(x, y) != Cell::kFree) return false;
-  return clearance_[Index(x, y)] > clearance;
+  return to_occupied_[Index(x, y)] > clearance;
 }
 
-bool FreeSpaceMap::RefutesPoint(double x, double y, double height) const {
-  if (!Refutes(x, y, config_.point_clearance)) return false;
+bool FreeSpaceMap::RefutesPoint(double x, double y, double height, int margin) const {
+  if (!Refutes(x, y, std::max(config_.point_clearance, margin))) return false;
   const int index = Index(x, y);
   return height >= low_[index] - config_.height_slack &&
          height <= high_[index] + config_.height_slack;
 }
 
-FreeSpaceMap::BoxEvidence FreeSpaceMap::Evaluate(const Box3d& box) const {
+FreeSpaceMap::BoxEvidence FreeSpaceMap::Evaluate(const Box3d& box, int margin) const {
   BoxEvidence e;
   ForCells(box, [&](double x, double y) {
     ++e.cells;
     const Cell cell = At(x, y);
     e.observed += cell != Cell::kUnknown ? 1 : 0;
     e.occupied += cell == Cell::kOccupied ? 1 : 0;
-    e.refuted += Refutes(x, y, config_.box_clearance) ? 1 : 0;
+    e.refuted += Refutes(x, y, std::max(config_.box_clearance, margin)) ? 1 : 0;
   });
   return e;
 }

@@ -59,18 +59,18 @@ class FreeSpaceMap {
   bool Refutes(double x, double y, int clearance) const;
 
   /// Whether a solid point at (x, y) and `height` m above the road contradicts the sweep:
-  /// Refutes(x, y, point_clearance) and an ego beam crossed the cell within height_slack of that
-  /// height.
-  bool RefutesPoint(double x, double y, double height) const;
+  /// Refutes(x, y, max(point_clearance, margin)) and an ego beam crossed the cell within
+  /// height_slack of that height. `margin`: how many cells the point's place is uncertain by.
+  bool RefutesPoint(double x, double y, double height, int margin = 0) const;
 
   /// The cells whose centres lie in a box's footprint (box in L; at least the centre's cell).
   struct BoxEvidence {
     int cells = 0;     ///< in the footprint (inside the map)
     int observed = 0;  ///< free or occupied
-    int refuted = 0;   ///< Refutes(.., box_clearance)
+    int refuted = 0;   ///< Refutes(.., max(box_clearance, margin))
     int occupied = 0;  ///< occupied by the ego's own returns
   };
-  BoxEvidence Evaluate(const Box3d& box) const;
+  BoxEvidence Evaluate(const Box3d& box, int margin = 0) const;
 
   double sensor_height() const { return sensor_height_; }
   const FreeSpaceConfig& config() const { return config_; }
@@ -88,7 +88,8 @@ class FreeSpaceMap {
   double sensor_height_;
   int side_;
   std::vector<std::uint8_t> occupied_;
-  std::vector<std::uint8_t> clearance_;  ///< cells to the nearest occupied one (255: that or more)
+  /// Chessboard distance in cells to the nearest occupied cell (255: that or more).
+  std::vector<std::uint8_t> to_occupied_;
   std::vector<float> low_, high_;  ///< lowest and highest beam height (above the road) per cell
 };
 

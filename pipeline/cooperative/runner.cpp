@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <tuple>
 
 #include "lidar/sensor_model.h"
 #include "pipeline/cooperative/fusion.h"
@@ -325,6 +326,7 @@ CooperativeRunner::Level CooperativeRunner::Receive(int noise_index, const Tick&
   Level level;
   level.noise_index = noise_index;
   level.noise = noise;
+  std::tie(level.pose_noise.sigma_t_m, level.pose_noise.sigma_r_rad) = channel.PoseStdDev();
   level.tick = &tick;
   level.group = &group;
   MessageSizes sizes;
@@ -508,7 +510,7 @@ void CooperativeRunner::Place(calib::AlignerKind aligner, Level* level) {
       const bool vehicle = s.message->data->kind == sim::AgentKind::kVehicle;
       const Sender::Evidence& e = s.evidence;
       v = Judge(EgoFreeSpace(e.tick), e.ego_pose, t.noisy_pose, e.calibration, vehicle, s.content,
-                config_.defence);
+                config_.defence, level->pose_noise);
       // Judged in the frame of its tick, placed in today's: the calibration carried to now, or
       // the received pose where the calibrated one was refuted (placed as aligner "none" places
       // every message: against the ego's believed pose of now, the delay uncorrected).

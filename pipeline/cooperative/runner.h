@@ -204,6 +204,7 @@ class CooperativeRunner {
   struct Level {
     int noise_index = 0;  ///< into config_.noise_levels
     double noise = 0;
+    PoseNoise pose_noise;  ///< the channel's stated noise at this level (defence.h)
     const Tick* tick = nullptr;
     const LinkGroup* group = nullptr;
     std::vector<Message> messages;  ///< [0]: the ego's own

@@ -145,6 +145,32 @@ TEST(Defence, HonestSendersPassBothStagesWithNoise) {
   }
 }
 
+// At σ 0.4 m / 0.4° (per agent) a received pose is often off by a metre: judged with the
+// stated noise, an honest sender's points and boxes mostly stay within their clearance and the
+// message passes, while a sender 5 m / 5° off is still refused.
+TEST(Defence, PointsAreJudgedWithinThePoseNoiseTheChannelStates) {
+  const Scene s;
+  const FreeSpaceMap map = s.Map();
+  const DefenceConfig config;
+  const PoseNoise noise{0.4, 0.4 * M_PI / 180};
+  const Received honest = Receive1(s, s.SenderBoxes(), Channel());
+  sim::PlanarPose believed = s.sender().lidar;  // about 1σ of the relative pose on each axis
+  believed.position += Eigen::Vector3d(0.7, -0.7, 0);
+  believed.yaw += 0.7 * M_PI / 180;
+  const Screening strict = Screen(map, s.ego().lidar, believed, honest.content, config);
+  const Screening stated = Screen(map, s.ego().lidar, believed, honest.content, config, noise);
+  EXPECT_GT(stated.tested_points, 300);
+  EXPECT_EQ(stated.tested_points, strict.tested_points);
+  EXPECT_LT(stated.refuted_points, strict.refuted_points) << strict.refuted_points;
+  EXPECT_LT(stated.refuted_points, 0.05 * stated.tested_points);
+  EXPECT_EQ(stated.reject, "");
+
+  const Received attacked = Receive1(s, s.SenderBoxes(), Channel("pose_offset"));
+  const Screening offset = Screen(map, s.ego().lidar, attacked.message.transmission.noisy_pose,
+                                  attacked.content, config, noise);
+  EXPECT_NE(offset.reject, "");
+}
+
 TEST(Defence, GhostSendersAreRefusedOrTheirGhostsDropped) {
   const Scene s;
   const FreeSpaceMap map = s.Map();
