@@ -31,24 +31,26 @@ struct Golden {
 // From: codiff run scenarios/intersection.yaml --weights models/pointpillars_cpu.pt
 //   --early-weights models/pointpillars_early.pt --seed 3 --frames 15 --scan-every 5
 //   --noise 0,0.4 --methods none,late,early --aligners none,pcm --threads 2
-// (98 ground-truth boxes, 6 honest messages per cell, none refused).
+// (98 ground-truth boxes, 6 honest messages per cell, none refused). The σ 0.4 rows since the
+// defence judges boxes and points within the channel's stated pose noise (no honest box dropped
+// there now; σ 0 unchanged).
 constexpr Golden kGolden[] = {
     {"none", "-", 0.0, 0.4451295487879489, 0.25110017513571325, 0.0, 0.0, 0},
     {"none", "-", 0.4, 0.4451295487879489, 0.25110017513571325, 0.0, 0.0, 0},
     {"late", "none", 0.0, 0.8057059848352905, 0.5922044289700036, 0.0, 0.012848, 2},
-    {"late", "none", 0.4, 0.5992644882074792, 0.16019219342701177, 0.7582626490687211,
-     0.012730666666666666, 4},
+    {"late", "none", 0.4, 0.5980236134655154, 0.16015571305345275, 0.7582626490687211,
+     0.012965333333333334, 0},
     {"late", "pcm", 0.0, 0.8057059848352905, 0.6018350700160268, 0.1735149924152502,
      0.012789333333333333, 3},
     {"late", "pcm", 0.4, 0.8042819196675727, 0.5423108686551505, 0.1741982681143608,
-     0.012789333333333333, 3},
+     0.012965333333333334, 0},
     {"early", "none", 0.0, 0.724584691886443, 0.515112065624178, 0.0, 20.00202666666667, 2},
-    {"early", "none", 0.4, 0.5588437121191295, 0.19112920439296918, 0.7582626490687211, 19.976064,
-     4},
+    {"early", "none", 0.4, 0.5750092514340366, 0.19839365525956415, 0.7582626490687211, 19.993792,
+     0},
     {"early", "pcm", 0.0, 0.6934584972154515, 0.44059662758935436, 0.1735149924152502,
      19.99978666666667, 3},
-    {"early", "pcm", 0.4, 0.7198993396059729, 0.43778745424286414, 0.1741982681143608, 20.000448,
-     3},
+    {"early", "pcm", 0.4, 0.720533823255598, 0.4289374547630759, 0.1741982681143608,
+     20.004117333333333, 0},
 };
 
 // `codiff run` on the small fixed scene (intersection, seed 3, ticks 0, 5, 10, 2 threads; the
