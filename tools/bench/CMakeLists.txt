@@ -29,7 +29,7 @@ set_target_properties(fusion_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT
 
 add_executable(viewpoint_bench viewpoint_bench.cpp)
 codiff_target_defaults(viewpoint_bench)
-target_link_libraries(viewpoint_bench PRIVATE codiff_cooperative codiff_fusion codiff_shipped)
+target_link_libraries(viewpoint_bench PRIVATE codiff_cooperative codiff_fusion codiff_shipped CLI11::CLI11)
 set_target_properties(viewpoint_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 
 add_executable(tcm_bench tcm_bench.cpp)

@@ -21,14 +21,13 @@
 // heading error (modulo 180°) of each box's best-overlapping detection (IoU >= 0.1), with the
 // ratio against late's measured in the same run. A detector whose heading did not depend on the
 // frame would give every row late's errors.
+#include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstdlib>
 #include <map>
 #include <memory>
 #include <optional>
-#include <sstream>
 #include <string>
 #include <utility>
 #include <vector>
@@ -45,6 +44,7 @@
 #include "pipeline/tcm/tcm_config.h"
 #include "sim/base/error.h"
 #include "sim/scenario.h"
+#include "tools/flags.h"
 #include "tools/shipped.h"
 
 namespace {
@@ -78,28 +78,6 @@ void Score(const std::vector<cp::Box3d>& boxes, const std::vector<cp::Detection>
   }
 }
 
-std::vector<std::string> SplitCommas(const std::string& text) {
-  std::vector<std::string> items;
-  std::stringstream in(text);
-  std::string item;
-  while (std::getline(in, item, ',')) items.push_back(item);
-  return items;
-}
-
-std::vector<int> ParseSeeds(const std::string& text) {
-  std::vector<int> seeds;
-  for (const std::string& item : SplitCommas(text)) {
-    char* end = nullptr;
-    const long s = std::strtol(item.c_str(), &end, 10);
-    if (item.empty() || *end != '\0' || s < 0) {
-      throw codiff::MakeError("--seeds: expected comma-separated whole numbers >= 0, got '", text,
-                              "'");
-    }
-    seeds.push_back(static_cast<int>(s));
-  }
-  return seeds;
-}
-
 // A fusion method's network and what it made of one partner's sweep.
 struct Method {
   std::string name;
@@ -114,72 +92,71 @@ struct Method {
         observed(n + "/observed") {}
 };
 
-void PrintUsage() {
-  std::printf(
-      "usage: viewpoint_bench [--scenario FILE] [--seeds A,B,...] [--frames N] [--scan-every K]\n"
-      "                       [--weights FILE] [--methods M,...] [--fusion-weights METHOD=FILE "
-      "...]\n"
-      "Of the boxes only a partner sees, the share found at BEV IoU 0.5 and the heading error:\n"
-      "late and moved detector passes, then each fusion method on the partner's map alone, fused\n"
-      "with the ego's (ego-frame map) and fused from the partner's own frame (warped). Methods:\n"
-      "default fcooper,attfuse,v2xvit,codiff; weights models/fusion_M.pt unless "
-      "--fusion-weights.\n");
-}
-
 struct Flags {
   std::string scenario_file = codiff::tools::ShippedScenario("intersection.yaml");
   std::string weights = codiff::tools::ShippedWeights();
-  std::string seeds_text = "21,22,23", methods_text = "fcooper,attfuse,v2xvit,codiff";
+  std::vector<int> seeds{21, 22, 23};
+  std::vector<std::string> methods{"fcooper", "attfuse", "v2xvit", "codiff"};
   std::map<std::string, std::string> fusion_weights;  // method -> file
   int frames = 50, scan_every = 5;
 };
 
-// The flags, or nullopt after printing the usage for --help. @throws codiff::Error for a flag
-// without its value, an unknown one, a malformed --fusion-weights or a count below 1.
-std::optional<Flags> ParseFlags(int argc, char** argv) {
-  Flags flags;
-  for (int i = 1; i < argc; ++i) {
-    const std::string flag = argv[i];
-    if (flag == "--help" || flag == "-h") {
-      PrintUsage();
-      return std::nullopt;
-    }
-    if (i + 1 >= argc) throw codiff::MakeError(flag, " needs a value (viewpoint_bench --help)");
-    const std::string value = argv[++i];
-    if (flag == "--scenario") {
-      flags.scenario_file = value;
-    } else if (flag == "--seeds") {
-      flags.seeds_text = value;
-    } else if (flag == "--frames") {
-      flags.frames = std::atoi(value.c_str());
-    } else if (flag == "--scan-every") {
-      flags.scan_every = std::atoi(value.c_str());
-    } else if (flag == "--weights") {
-      flags.weights = value;
-    } else if (flag == "--methods") {
-      flags.methods_text = value;
-    } else if (flag == "--fusion-weights") {
-      const std::size_t eq = value.find('=');
-      if (eq == std::string::npos || eq == 0 || eq + 1 == value.size()) {
-        throw codiff::MakeError("--fusion-weights: expected METHOD=FILE, got '", value, "'");
-      }
-      flags.fusion_weights[value.substr(0, eq)] = value.substr(eq + 1);
-    } else {
-      throw codiff::MakeError("unknown flag ", flag, " (viewpoint_bench --help)");
-    }
+// The methods the bench can run: the feature-fusion ones whose senders send their map (the
+// rows warp and fuse the partner's map; codiff-latent's senders send a latent).
+std::vector<std::string> MapMethods() {
+  std::vector<std::string> names;
+  for (const std::string& m : cf::IntermediateMethods()) {
+    if (!cf::SendsLatent(m)) names.push_back(m);
   }
-  if (flags.frames < 1 || flags.scan_every < 1) {
-    throw codiff::MakeError("--frames and --scan-every: expected whole numbers >= 1");
-  }
-  return flags;
+  return names;
 }
 
-// The --methods' networks, each on --fusion-weights' file or its shipped weights. @throws
-// codiff::Error for a method that is not a feature-fusion one whose senders send their map, a
-// --fusion-weights not among them, or no shipped weights.
+// --fusion-weights METHOD=FILE, both parts non-empty (LoadMethods checks that METHOD is among
+// --methods).
+CLI::Validator FusionWeightsEntry() {
+  return CLI::Validator(
+      [](std::string& entry) -> std::string {
+        const std::size_t eq = entry.find('=');
+        if (eq != std::string::npos && eq != 0 && eq + 1 < entry.size()) return "";
+        return "expected METHOD=FILE, got '" + entry + "'";
+      },
+      "METHOD=FILE");
+}
+
+void AddFlags(CLI::App* app, Flags* flags) {
+  using codiff::tools::IntAtLeast;
+  app->add_option("--scenario", flags->scenario_file,
+                  "scenario YAML (default the shipped intersection)");
+  app->add_option("--seeds", flags->seeds, "episodes (comma-separated; default 21,22,23)")
+      ->delimiter(',')
+      ->check(codiff::tools::Seed());
+  app->add_option("--frames", flags->frames, "ticks per episode (default 50)")
+      ->check(IntAtLeast(1));
+  app->add_option("--scan-every", flags->scan_every, "score every K-th tick (default 5)")
+      ->check(IntAtLeast(1));
+  app->add_option("--weights", flags->weights, "detector weights (default the shipped ones)");
+  app->add_option("--methods", flags->methods,
+                  "fusion methods (comma-separated; default fcooper,attfuse,v2xvit,codiff)")
+      ->delimiter(',')
+      ->check(codiff::tools::OneOf(MapMethods()));
+  std::map<std::string, std::string>* files = &flags->fusion_weights;
+  app->add_option_function<std::vector<std::string>>(
+         "--fusion-weights",
+         [files](const std::vector<std::string>& entries) {
+           for (const std::string& e : entries) {
+             (*files)[e.substr(0, e.find('='))] = e.substr(e.find('=') + 1);
+           }
+         },
+         "METHOD=FILE: replaces the shipped models/fusion_METHOD.pt of one of --methods; may "
+         "repeat")
+      ->check(FusionWeightsEntry());
+}
+
+// The --methods' networks (MapMethods(), as AddFlags checked), each on --fusion-weights' file
+// or its shipped weights. @throws codiff::Error for a --fusion-weights not among them, or no
+// shipped weights.
 std::vector<Method> LoadMethods(const Flags& flags) {
-  const std::vector<std::string>& known = cf::IntermediateMethods();
-  const std::vector<std::string> names = SplitCommas(flags.methods_text);
+  const std::vector<std::string>& names = flags.methods;
   for (const auto& [m, file] : flags.fusion_weights) {
     if (std::find(names.begin(), names.end(), m) == names.end()) {
       throw codiff::MakeError("--fusion-weights: '", m, "' is not among --methods");
@@ -187,10 +164,6 @@ std::vector<Method> LoadMethods(const Flags& flags) {
   }
   std::vector<Method> methods;
   for (const std::string& m : names) {
-    if (std::find(known.begin(), known.end(), m) == known.end() || cf::SendsLatent(m)) {
-      throw codiff::MakeError("--methods: '", m,
-                              "' is not a feature-fusion method whose senders send their map");
-    }
     // codiff-base and codiff-latent run on codiff's weights.
     const auto given = flags.fusion_weights.find(m);
     const std::string file =
@@ -340,29 +313,37 @@ void PrintRows(const Row& late, const Row& moved, const std::vector<Method>& met
 }  // namespace
 
 int main(int argc, char** argv) try {
-  const std::optional<Flags> flags = ParseFlags(argc, argv);
-  if (!flags) return 0;
-  const std::vector<int> seeds = ParseSeeds(flags->seeds_text);
-  std::vector<Method> methods = LoadMethods(*flags);
-  const cp::Detector detector = cf::LoadMethodWeights(flags->weights);
-  codiff::sim::Scenario scenario = codiff::sim::LoadScenario(flags->scenario_file);
-  scenario.frames = flags->frames;
+  Flags flags;
+  CLI::App app(
+      "Of the boxes only a partner sees, the share found at BEV IoU 0.5 and the heading error: "
+      "late and moved detector passes, then each fusion method on the partner's map alone, fused "
+      "with the ego's (ego-frame map) and fused from the partner's own frame (warped). Methods: "
+      "default fcooper,attfuse,v2xvit,codiff; weights models/fusion_M.pt unless --fusion-weights.",
+      "viewpoint_bench");
+  AddFlags(&app, &flags);
+  CLI11_PARSE(app, argc, argv);
+  std::vector<Method> methods = LoadMethods(flags);
+  const cp::Detector detector = cf::LoadMethodWeights(flags.weights);
+  codiff::sim::Scenario scenario = codiff::sim::LoadScenario(flags.scenario_file);
+  scenario.frames = flags.frames;
   codiff::sim::EvaluationConfig eval = scenario.evaluation;
   const cp::GridConfig& g = detector.config().grid;
   eval.range = {g.x_min, g.y_min, -1e9, g.x_max, g.y_max, 1e9};
 
   Row late("late"), moved("moved");
   int episodes = 0;
-  for (const int seed : seeds) {
-    cp::SimulatedFrames source(scenario, seed, flags->scan_every);
+  for (const int seed : flags.seeds) {
+    cp::SimulatedFrames source(scenario, seed, flags.scan_every);
     ++episodes;
     while (std::optional<cp::CooperativeFrame> frame = source.Next()) {
       if (!frame->history_only) ScoreFrame(*frame, detector, eval, &methods, &late, &moved);
     }
   }
+  std::string seeds;
+  for (const int seed : flags.seeds) seeds += (seeds.empty() ? "" : ",") + std::to_string(seed);
   std::printf("%s, seeds %s, %d ticks every %d, true poses, no delay; detector %s\n",
-              flags->scenario_file.c_str(), flags->seeds_text.c_str(), flags->frames,
-              flags->scan_every, flags->weights.c_str());
+              flags.scenario_file.c_str(), seeds.c_str(), flags.frames, flags.scan_every,
+              flags.weights.c_str());
   std::printf(
       "boxes only a partner sees (>= 10 of its points, none of the ego's): %d over %d "
       "episodes\n",
