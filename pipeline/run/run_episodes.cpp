@@ -24,12 +24,7 @@ sim::Scenario ScenarioOf(const RunSpec& spec, const SpecSource& where) {
   sim::Scenario scenario = sim::LoadScenario(spec.scenario);
   if (spec.frames) scenario.frames = *spec.frames;
   if (spec.delay_ms) {
-    // A delay as long as the run would leave every sender silent: every method = ego-only.
-    const double run_ms = 100.0 * scenario.frames;
-    if (!(*spec.delay_ms < run_ms)) {
-      throw MakeError(where("delay_ms"), ": expected less than the run's ", scenario.frames,
-                      " frames x 100 ms = ", run_ms, " ms, got ", *spec.delay_ms, " ms");
-    }
+    CheckDelayShorterThanRun(*spec.delay_ms, scenario.frames, where("delay_ms"));
     scenario.channel.delay = *spec.delay_ms > 0 ? "fixed" : "none";
     scenario.channel.delay_ms = *spec.delay_ms;
   }

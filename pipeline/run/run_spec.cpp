@@ -17,6 +17,14 @@ bool AttacksEgo(const sim::AttackerConfig& attacker, int ego) {
   return std::count(attacker.agents.begin(), attacker.agents.end(), ego) > 0;
 }
 
+void CheckDelayShorterThanRun(double delay_ms, int frames, const std::string& what) {
+  const double run_ms = 100.0 * frames;
+  if (!(delay_ms < run_ms)) {
+    throw MakeError(what, ": expected less than the run's ", frames, " frames x 100 ms = ", run_ms,
+                    " ms, got ", delay_ms, " ms");
+  }
+}
+
 std::string SpecSource::operator()(const std::string& key) const {
   return field_prefix + name(key);
 }

@@ -112,6 +112,13 @@ struct RunSpec {
   void Validate(const SpecSource& where) const;
 };
 
+/// A fixed delay of every message must be shorter than the run of `frames` ticks of 100 ms: one
+/// as long as the run would leave every sender silent (every method = ego-only). The one check
+/// of it, for a run's delay_ms (RunEpisodes, once the scenario gives the frames) and for a
+/// sweep's delays_ms on each scenario. @throws codiff::Error "<what>: expected less than the
+/// run's F frames x 100 ms = X ms, got D ms" (also for NaN).
+void CheckDelayShorterThanRun(double delay_ms, int frames, const std::string& what);
+
 /// Whether `attacker` names the ego: the ego receives the others' messages and fuses none of its
 /// own, so an attack there would change nothing and is refused (kEgoIsNoSender says why).
 bool AttacksEgo(const sim::AttackerConfig& attacker, int ego);

@@ -93,11 +93,10 @@ void ValidateOnScenarios(const RunSpec& spec, const std::vector<sim::Scenario>& 
   for (sim::Scenario scenario : scenarios) {  // a copy, to add the attackers to
     const int frames = spec.frames.value_or(scenario.frames);
     for (const double d : delays_ms) {
-      if (!(d >= 0 && d < 100.0 * frames)) {
-        throw MakeError(where.field_prefix,
-                        "'delays_ms': expected 0 .. less than frames x 100 ms = ", 100.0 * frames,
-                        ", got ", d);
+      if (!(d >= 0)) {
+        throw MakeError(where.field_prefix, "'delays_ms': expected delays >= 0, got ", d);
       }
+      CheckDelayShorterThanRun(d, frames, where.field_prefix + "'delays_ms'");
     }
     if (spec.attackers.empty()) continue;
     for (const sim::AttackerConfig& a : spec.attackers) scenario.channel.attackers.push_back(a);

@@ -147,5 +147,31 @@ TEST(RunEpisodes, RefusesAnAttackOnTheEgoAndFusionWeightsAsTheDetector) {
                                   "detector's (give them as 'fusion_weights' attfuse=FILE)");
 }
 
+// A run's delay and a sweep's delays are held to the run's length by one check, in one wording.
+TEST(RunEpisodes, ARunsDelayAndASweepsDelaysMustBeShorterThanTheRun) {
+  RunSpec spec;
+  spec.scenario = kSource + "/tests/golden/intersection.yaml";
+  spec.frames = 10;
+  spec.delay_ms = 1000;
+  EXPECT_EQ(RunErrorOf(spec),
+            "run spec: field 'delay_ms': expected less than the run's 10 frames x 100 ms = 1000 "
+            "ms, got 1000 ms");
+  const auto sweep_error = [](const std::string& delays) {
+    try {
+      ReadSweepConfig("scenarios: [" + kSource + "/tests/golden/intersection.yaml]\nseeds: [1]\n" +
+                          "frames: 10\ndelays_ms: " + delays + "\n",
+                      "s.yaml");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(sweep_error("[0, 1000]"),
+            "s.yaml: field 'delays_ms': expected less than the run's 10 frames x 100 ms = 1000 "
+            "ms, got 1000 ms");
+  EXPECT_EQ(sweep_error("[-1]"), "s.yaml: field 'delays_ms': expected delays >= 0, got -1");
+  EXPECT_EQ(sweep_error("[999.5]"), "accepted");
+}
+
 }  // namespace
 }  // namespace codiff::pipeline
