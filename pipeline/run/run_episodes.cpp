@@ -173,8 +173,7 @@ void CheckLinkFits(const RunSpec& spec, const SpecSource& where, const sim::Scen
 // Each seed's episode through the runner; the sources' descriptions, joined.
 std::string RunSeeds(const RunSpec& spec, const RunOptions& options, const sim::Scenario& scenario,
                      CooperativeRunner* runner) {
-  std::vector<std::int64_t> seeds = spec.seeds;
-  if (seeds.empty()) seeds.push_back(-1);  // the scenario's own
+  const std::vector<std::int64_t> seeds = spec.EpisodeSeeds();
   std::string sources;
   for (const std::int64_t seed : seeds) {
     // One libsumo simulation at a time: each episode's ends before the next one starts.
@@ -223,10 +222,8 @@ std::vector<std::pair<std::string, std::string>> SettingsOf(const RunSpec& spec,
                                                             const CooperativeRunner& runner,
                                                             const Models& m) {
   std::vector<std::pair<std::string, std::string>> settings = runner.Settings();
-  std::vector<std::int64_t> seeds = spec.seeds;
-  if (seeds.empty()) seeds.push_back(-1);
   std::string seed_list;
-  for (const std::int64_t seed : seeds) {
+  for (const std::int64_t seed : spec.EpisodeSeeds()) {
     seed_list +=
         (seed_list.empty() ? "" : ",") + std::to_string(seed < 0 ? scenario.random_seed : seed);
   }

@@ -98,6 +98,12 @@ struct RunSpec {
     a->Visit("tcm_start", &tcm.start);
     a->Visit("tcm_base", &tcm.base);
   }
+  /// The seed of each episode, in order: `seeds`, or one -1 (the scenario's own seed) when it is
+  /// empty.
+  std::vector<std::int64_t> EpisodeSeeds() const {
+    return seeds.empty() ? std::vector<std::int64_t>{-1} : seeds;
+  }
+
   template <class A>
   void Serialize(A* a) {
     a->Visit("scenario", &scenario);
