@@ -266,10 +266,7 @@ const FeatureMethod& CheckMethod(const std::string& who, const std::string& meth
     throw MakeError(who, ": unknown method '", method, "' (", names, ")");
   }
   if (!Has(layers, entry->layers)) {
-    throw MakeError(who, ": ", method, " needs weights trained for it (",
-                    entry->layers == FeatureMethod::Layers::kTcm
-                        ? std::string("codiff train tcm")
-                        : "codiff train fusion --method " + method,
+    throw MakeError(who, ": ", method, " needs weights trained for it (", TrainingCommand(method),
                     "); these have none of its layers");
   }
   return *entry;
@@ -290,6 +287,10 @@ bool FusesScales(const std::string& method) {
 bool UsesTcm(const std::string& method) {
   const FeatureMethod* m = FindFeatureMethod(method);
   return m != nullptr && m->layers == FeatureMethod::Layers::kTcm;
+}
+
+std::string TrainingCommand(const std::string& method) {
+  return UsesTcm(method) ? "codiff train tcm" : "codiff train fusion --method " + method;
 }
 
 bool SamplesTcm(const std::string& method) {

@@ -72,6 +72,12 @@ bool FusesScales(const std::string& method);
 /// needs weights trained for codiff, which `codiff train tcm` makes stage by stage.
 bool UsesTcm(const std::string& method);
 
+/// The command that trains weights for `method` (a name weights are trained for,
+/// DetectorConfig::trained_for): "codiff train tcm" for the TCM's methods, which it trains stage by
+/// stage, else "codiff train fusion --method M". What a refusal of weights without a method's
+/// layers tells the user to run.
+std::string TrainingCommand(const std::string& method);
+
 /// Whether `method` runs the TCM's sampler (codiff, codiff-latent; not the ablation codiff-base):
 /// the methods run-time sampling settings (SetTcmSampling) apply to.
 bool SamplesTcm(const std::string& method);

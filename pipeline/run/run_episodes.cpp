@@ -132,11 +132,10 @@ void LoadFusionWeights(const RunSpec& spec, const RunOptions& options, Models* m
     const std::string file = FusionFile(spec, options, info);
     const std::string& trained = info.trained_for();
     if (file.empty() && info.learnt) {
-      throw MakeError(
-          options.where("methods"), ": ", method, " has learnt fusion layers and no weights: give ",
-          options.where.name("fusion_weights"), " ", trained, "=FILE (",
-          fusion::UsesTcm(trained) ? "codiff train tcm" : "codiff train fusion --method " + trained,
-          ")");
+      throw MakeError(options.where("methods"), ": ", method,
+                      " has learnt fusion layers and no weights: give ",
+                      options.where.name("fusion_weights"), " ", trained, "=FILE (",
+                      fusion::TrainingCommand(trained), ")");
     }
     if (file.empty()) {
       m->fusion_description += "; " + method + " zero-shot on the detector's weights";
