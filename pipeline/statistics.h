@@ -18,4 +18,11 @@ inline double Percentile(std::vector<double> v, double q) {
   return v[k];
 }
 
+/// An episode bootstrap needs at least two episodes: resampling one episode gives it back every
+/// time, an interval of zero width that would read as certainty. Below it the reports print no
+/// interval, and a difference or a standing is "untested".
+inline constexpr int kMinEpisodesForInterval = 2;
+/// Whether `episodes` episodes give an interval (kMinEpisodesForInterval).
+inline bool HasInterval(int episodes) { return episodes >= kMinEpisodesForInterval; }
+
 }  // namespace codiff::pipeline

@@ -141,7 +141,7 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
   report.settings = std::move(settings);
   report.frames = tally.frames;
   report.episodes = std::max<int>(1, static_cast<int>(tally.episodes.size()));
-  const bool bootstrap = report.episodes >= 2;
+  const bool bootstrap = HasInterval(report.episodes);
   for (const auto& [key, cell] : tally.cells) {
     report.rows.push_back(RowOf(tally, key, cell, options, bootstrap));
   }
@@ -165,7 +165,7 @@ CooperativeReport MakeCooperativeReport(const CooperativeTally& tally, const Eva
 
 const char* StandingVerdict(bool leads, const ApInterval& d) {
   if (!d.value) return "untested (no ground truth)";
-  if (d.episodes < 2)
+  if (!HasInterval(d.episodes))
     return leads ? "first, untested (one episode)" : "behind, untested (one episode)";
   if (leads && d.low > 0) return "first";
   return d.high >= 0 ? "tied first" : "behind";
@@ -517,7 +517,7 @@ std::string CooperativeReport::Table() const {
   out << RowsHeader();
   for (const CooperativeRow& r : rows) out << RowLine(r);
   out << BucketTable(rows);
-  if (episodes >= 2) out << IntervalLines(*this);
+  if (HasInterval(episodes)) out << IntervalLines(*this);
   out << FallbackLines(rows);
   out << "(noise: sigma_t m = sigma_r deg; pose errors: median relative-pose error of honest "
          "delivered senders before -> after the aligner; rejH / rejA: fraction of honest / "
@@ -531,7 +531,7 @@ std::string CooperativeReport::Table() const {
 
 std::string CooperativeReport::Json() const {
   nlohmann::ordered_json rows_json = nlohmann::ordered_json::array();
-  for (const CooperativeRow& r : rows) rows_json.push_back(RowJson(r, episodes >= 2));
+  for (const CooperativeRow& r : rows) rows_json.push_back(RowJson(r, HasInterval(episodes)));
   nlohmann::ordered_json configuration = nlohmann::ordered_json::object();
   for (const auto& [key, value] : settings) configuration[key] = value;
   return nlohmann::ordered_json{{"source", source},
