@@ -49,4 +49,10 @@ void ValidateAttackers(const std::vector<AttackerConfig>& attackers, const std::
   }
 }
 
+std::string DescribeAttacker(const AttackerConfig& attacker) {
+  std::string agents;
+  for (const int id : attacker.agents) agents += (agents.empty() ? "" : ",") + std::to_string(id);
+  return std::string(config::NameOf(attacker.kind)) + " agents " + agents;
+}
+
 }  // namespace codiff::sim

@@ -66,6 +66,10 @@ struct AttackerConfig {
 /// @throws codiff::Error "<file>: 'channel.attackers[i].<field>': expected ...".
 void ValidateAttackers(const std::vector<AttackerConfig>& attackers, const std::string& file);
 
+/// An attacker as the reports name it: its kind and the agents it attacks, "ghost agents 1,2".
+/// The run's description and its settings both print it.
+std::string DescribeAttacker(const AttackerConfig& attacker);
+
 }  // namespace codiff::sim
 
 template <>

@@ -10,6 +10,7 @@
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/statistics.h"
+#include "sim/attacker.h"
 
 namespace codiff::pipeline {
 
@@ -190,8 +191,7 @@ std::vector<std::pair<std::string, std::string>> CooperativeRunner::Settings() c
   const sim::ChannelConfig& c = scenario_.channel;
   std::string attackers;
   for (const sim::AttackerConfig& a : c.attackers) {
-    attackers += (attackers.empty() ? "" : "; ") + std::string(config::NameOf(a.kind)) +
-                 " agents " + join(a.agents);
+    attackers += (attackers.empty() ? "" : "; ") + sim::DescribeAttacker(a);
   }
   const calib::CalibrationConfig& k = config_.calibration;
   // With a link model each group of methods receives its own messages; each row's pose errors,

@@ -11,6 +11,7 @@
 #include "pipeline/frame_source.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/messages.h"
+#include "sim/attacker.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
 #include "sim/base/progress.h"
@@ -207,8 +208,7 @@ std::string Describe(const std::string& sources, const sim::Scenario& scenario,
       c.link_mbps > 0 ? (", link " + config::FormatDouble(c.link_mbps) + " Mbit/s").c_str() : "");
   std::string attackers;
   for (const sim::AttackerConfig& a : c.attackers) {
-    attackers += std::string("; attacker ") + config::NameOf(a.kind);
-    for (const int id : a.agents) attackers += " " + std::to_string(id);
+    attackers += "; attacker " + sim::DescribeAttacker(a);
   }
   return sources + channel + attackers + "; defence " + config.defence.policy + "; weights " +
          m.detector_file + (m.early ? "; early-fusion weights " + m.early_file : "") +

@@ -41,6 +41,13 @@ TEST(Attackers, DefaultsAndAFullEntryRoundTrip) {
   EXPECT_EQ(back.attackers[0].agents, std::vector<int>{1});
 }
 
+TEST(Attackers, AreDescribedByTheirKindAndAgents) {
+  AttackerConfig a;
+  a.kind = AttackKind::kPoseOffset;
+  a.agents = {1, -1};
+  EXPECT_EQ(DescribeAttacker(a), "pose_offset agents 1,-1");
+}
+
 TEST(Attackers, ErrorsNameTheField) {
   EXPECT_EQ(ErrorOf("attackers:\n  - {agents: [1], kind: ghosts}\n"),
             "s.yaml:2: 'attackers[0].kind': expected ghost | pose_offset | replay | "

@@ -177,6 +177,9 @@ TEST(CodiffSweep, AVariantRunsAsCodiffRunWithItsFlags) {
   const std::string md = ReadFileOrThrow(out + "/sweep.md");
   EXPECT_NE(md.find("## intersection, variant ghost, delay 100 ms"), std::string::npos) << md;
   EXPECT_EQ(merged["groups"][1]["report"]["configuration"]["channel.attackers"], "ghost agents 1");
+  // The report's source line names the attacker as its settings do.
+  const std::string source = merged["groups"][1]["report"]["source"];
+  EXPECT_NE(source.find("; attacker ghost agents 1; "), std::string::npos) << source;
 }
 
 bool HasMpirun() { return RunProcess({"sh", "-c", "command -v mpirun"}).exit_code == 0; }
