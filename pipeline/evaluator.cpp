@@ -9,6 +9,7 @@
 #include <set>
 #include <sstream>
 
+#include "pipeline/statistics.h"
 #include "sim/base/error.h"
 #include "sim/base/files.h"
 #include "sim/base/random.h"
@@ -484,14 +485,14 @@ std::string BoxQualityTable(const BoxErrors& e, const std::vector<ClassRecall>& 
 const char* DifferenceVerdict(const ApInterval& difference) {
   if (!difference.value) return "untested (no ground truth)";
   // One episode resamples to itself: [x, x] would read as a decided difference.
-  if (difference.episodes < 2) return "untested (an interval needs >= 2 episodes)";
+  if (!HasInterval(difference.episodes)) return "untested (an interval needs >= 2 episodes)";
   return difference.low > 0 ? "better" : difference.high < 0 ? "worse" : "tie";
 }
 
 std::string FormatDifference(const ApInterval& difference) {
   if (!difference.value) return kNoGroundTruth;
   char text[96];
-  if (difference.episodes < 2) {
+  if (!HasInterval(difference.episodes)) {
     std::snprintf(text, sizeof(text), "%+.3f [no interval]", *difference.value);
     return text;
   }
@@ -515,7 +516,7 @@ std::string BootstrapTable(const std::vector<double>& ious,
     if (!difference && !i.value) {
       std::snprintf(line, sizeof(line), "AP@%.1f %s (%d episodes)\n", iou, kNoGroundTruth,
                     i.episodes);
-    } else if (!difference && i.episodes < 2) {
+    } else if (!difference && !HasInterval(i.episodes)) {
       std::snprintf(line, sizeof(line),
                     "AP@%.1f %.3f  (%d episode: an interval needs >= 2 episodes)\n", iou, *i.value,
                     i.episodes);
