@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/calib/aligner.h"
 #include "pipeline/cooperative/calibration_study.h"
 #include "pipeline/frame_source.h"
 #include "sim/base/config_io.h"
@@ -120,7 +121,7 @@ void AddCalibBenchCommand(CLI::App* app) {
       ->check(NonNegativeReal());
   cmd->add_option("--edge-similarity", flags->edge_similarity,
                   "PCM edge term: vector (heading-robust, default) | pose (the paper's Eq. 4)")
-      ->check(OneOf({"vector", "pose"}));
+      ->check(OneOf(pipeline::calib::EdgeSimilarityNames()));
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--delay", flags->delay_ms,
                   "the senders' messages are this old (ms; frames of 100 ms)")

@@ -12,15 +12,19 @@
 // the pose errors before and after calibration; writes PREFIX.json. With --seeds, one episode
 // per seed, pooled, with episode-bootstrap intervals of every AP and of the differences that
 // matter (fusion vs ego-only, early vs late, noisy vs noise-free).
+#include <algorithm>
 #include <cstdio>
 #include <map>
 #include <memory>
 #include <optional>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "pipeline/calib/aligner.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/run/run_episodes.h"
+#include "pipeline/tcm/tcm_config.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
 #include "sim/base/files.h"
@@ -43,36 +47,49 @@ struct RunCommandFlags {
   std::string out;
 };
 
-// The flag that sets each of the spec's settings (RunSpec::VisitSettings' names), for errors.
+// Collects the names RunSpec::Serialize visits.
+struct SettingNames {
+  std::vector<std::string> names;
+  template <class T>
+  void Visit(const char* key, T*, config::Presence = config::Presence::kOptional) {
+    names.emplace_back(key);
+  }
+};
+
+// The flag that sets each of the spec's settings, for errors: every name RunSpec::Serialize
+// visits, so that a new setting is named by its flag without a list to extend here ("--" and the
+// name with '-' for '_', but for the few flags named otherwise). RequireFlagOfEverySetting checks
+// that `codiff run` has each.
 const std::map<std::string, std::string>& FlagOfSetting() {
-  static const std::map<std::string, std::string> kFlags{{"scenario", "scenario"},
-                                                         {"seeds", "--seeds"},
-                                                         {"delay_ms", "--delay"},
-                                                         {"frames", "--frames"},
-                                                         {"scan_every", "--scan-every"},
-                                                         {"threads", "--threads"},
-                                                         {"link_mbps", "--link"},
-                                                         {"attackers", "--attack"},
-                                                         {"weights", "--weights"},
-                                                         {"early_weights", "--early-weights"},
-                                                         {"fusion_weights", "--fusion-weights"},
-                                                         {"methods", "--methods"},
-                                                         {"aligners", "--aligners"},
-                                                         {"noise", "--noise"},
-                                                         {"ego", "--ego"},
-                                                         {"defence", "--defence-config"},
-                                                         {"calibrate_at", "--calibrate-at"},
-                                                         {"feature_frame", "--feature-frame"},
-                                                         {"tau1", "--tau1"},
-                                                         {"tau2", "--tau2"},
-                                                         {"min_matches", "--min-matches"},
-                                                         {"similarity", "--similarity"},
-                                                         {"edge_similarity", "--edge-similarity"},
-                                                         {"tcm_sampler", "--tcm-sampler"},
-                                                         {"tcm_steps", "--tcm-steps"},
-                                                         {"tcm_start", "--tcm-start"},
-                                                         {"tcm_base", "--tcm-base"}};
+  static const std::map<std::string, std::string> kRenamed{{"scenario", "scenario"},  // positional
+                                                           {"delay_ms", "--delay"},
+                                                           {"link_mbps", "--link"},
+                                                           {"attackers", "--attack"},
+                                                           {"defence", "--defence-config"}};
+  static const std::map<std::string, std::string> kFlags = [] {
+    SettingNames visited;
+    pipeline::RunSpec().Serialize(&visited);
+    std::map<std::string, std::string> flags;
+    for (const std::string& key : visited.names) {
+      std::string flag = "--" + key;
+      std::replace(flag.begin(), flag.end(), '_', '-');
+      const auto renamed = kRenamed.find(key);
+      flags[key] = renamed != kRenamed.end() ? renamed->second : flag;
+    }
+    return flags;
+  }();
   return kFlags;
+}
+
+// A setting added to the run spec without its flag is a mistake of this file, refused as codiff
+// starts rather than named by a flag that is not there.
+void RequireFlagOfEverySetting(CLI::App* cmd) {
+  for (const auto& [key, flag] : FlagOfSetting()) {
+    if (cmd->get_option_no_throw(flag) == nullptr) {
+      throw std::logic_error("codiff run: the run spec's setting '" + key + "' has no flag " +
+                             flag);
+    }
+  }
 }
 
 pipeline::SpecSource Flags() {
@@ -198,11 +215,11 @@ void AddRunCommand(CLI::App* app) {
       ->check(NonNegativeReal());
   cmd->add_option("--edge-similarity", calibration.edge_similarity,
                   "PCM edge term: vector (heading-robust, default) | pose (the paper's Eq. 4)")
-      ->check(OneOf({"vector", "pose"}));
+      ->check(OneOf(pipeline::calib::EdgeSimilarityNames()));
   cmd->add_option("--similarity", calibration.similarity,
                   "PCM similarity terms: both (default, Eq. 7) | edge | distance | nearest "
                   "(Eq. 3's nearest box, no similarity)")
-      ->check(OneOf({"both", "edge", "distance", "nearest"}));
+      ->check(OneOf(pipeline::calib::SimilarityNames()));
   cmd->add_option("--threads", spec.threads, "libtorch threads")->check(IntAtLeast(1));
   cmd->add_option("--attack", flags->attacks,
                   "add a channel attacker, e.g. '{agents: [1], kind: ghost, count: 5}' "
@@ -224,7 +241,7 @@ void AddRunCommand(CLI::App* app) {
                   "(pipeline/cooperative/defence.h)");
   AddOptional(cmd, "--tcm-sampler", &spec.tcm.sampler,
               "codiff's sampler (default: the weights'): ddim | ddpm")
-      ->check(OneOf({"ddim", "ddpm"}));
+      ->check(OneOf(pipeline::tcm::Samplers()));
   AddOptional(cmd, "--tcm-steps", &spec.tcm.steps, "codiff's sampling steps k")
       ->check(IntAtLeast(1));
   AddOptional(cmd, "--tcm-start", &spec.tcm.start,
@@ -233,8 +250,9 @@ void AddRunCommand(CLI::App* app) {
   AddOptional(cmd, "--tcm-base", &spec.tcm.base,
               "the base fusion codiff corrects (default: the weights'): all (AttFuse over "
               "every agent) | observed (over the agents whose sweep observed the cell)")
-      ->check(OneOf({"all", "observed"}));
+      ->check(OneOf(pipeline::tcm::BaseFusions()));
   cmd->add_option("--out", flags->out, "write PREFIX.json");
+  RequireFlagOfEverySetting(cmd);
   cmd->callback([flags] { RunRun(*flags); });
 }
 

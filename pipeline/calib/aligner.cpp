@@ -1,5 +1,6 @@
 #include "pipeline/calib/aligner.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -74,7 +75,28 @@ void RequirePositive(const std::string& source, const char* field, double value)
   }
 }
 
+// Throws "<source>: calibration field '<field>' must be a | b, got 'x'" unless `value` is one of
+// `names`.
+void RequireOneOf(const std::string& source, const char* field, const std::string& value,
+                  const std::vector<std::string>& names) {
+  if (std::find(names.begin(), names.end(), value) != names.end()) return;
+  std::string listed;
+  for (const std::string& n : names) listed += (listed.empty() ? "" : " | ") + n;
+  throw MakeError(source, ": calibration field '", field, "' must be ", listed, ", got '", value,
+                  "'");
+}
+
 }  // namespace
+
+const std::vector<std::string>& EdgeSimilarityNames() {
+  static const std::vector<std::string> kNames{"vector", "pose"};
+  return kNames;
+}
+
+const std::vector<std::string>& SimilarityNames() {
+  static const std::vector<std::string> kNames{"both", "edge", "distance", "nearest"};
+  return kNames;
+}
 
 void CalibrationConfig::Validate(const std::string& source) const {
   RequirePositive(source, "tau2", tau2);
@@ -91,17 +113,8 @@ void CalibrationConfig::Validate(const std::string& source) const {
   if (!std::isfinite(lambda) || lambda < 0.0) {
     throw MakeError(source, ": calibration field 'lambda' must be finite and >= 0, got ", lambda);
   }
-  if (edge_similarity != "vector" && edge_similarity != "pose") {
-    throw MakeError(source, ": calibration field 'edge_similarity' must be vector | pose, got '",
-                    edge_similarity, "'");
-  }
-  if (similarity != "both" && similarity != "edge" && similarity != "distance" &&
-      similarity != "nearest") {
-    throw MakeError(source,
-                    ": calibration field 'similarity' must be both | edge | distance | nearest, "
-                    "got '",
-                    similarity, "'");
-  }
+  RequireOneOf(source, "edge_similarity", edge_similarity, EdgeSimilarityNames());
+  RequireOneOf(source, "similarity", similarity, SimilarityNames());
   if (!std::isfinite(min_spread_m) || min_spread_m < 0.0) {
     throw MakeError(source, ": calibration field 'min_spread_m' must be finite and >= 0, got ",
                     min_spread_m);

@@ -75,6 +75,12 @@ struct CalibrationResult {
   const AgentCalibration& Of(int agent_id) const;
 };
 
+/// The names CalibrationConfig::edge_similarity takes: vector, pose. Validate checks against
+/// them and the CLI's flags offer them.
+const std::vector<std::string>& EdgeSimilarityNames();
+/// The names CalibrationConfig::similarity takes: both, edge, distance, nearest.
+const std::vector<std::string>& SimilarityNames();
+
 struct CalibrationConfig {
   double tau1 = 0.5;    ///< Eq. 2: minimum similarity S of an accepted match
   double lambda = 1.0;  ///< Eq. 7: weight of the distance similarity

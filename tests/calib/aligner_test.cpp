@@ -270,6 +270,20 @@ TEST(MakeAligner, RejectsUnknownNamesAndBadConfigs) {
   config = {};
   config.prior_sigma_r_deg = std::numeric_limits<double>::quiet_NaN();
   EXPECT_NE(message_of(config).find("'prior_sigma_r_deg'"), std::string::npos);
+  // The names the CLI offers (EdgeSimilarityNames, SimilarityNames) are the ones checked here.
+  config = {};
+  config.edge_similarity = "x";
+  EXPECT_EQ(message_of(config),
+            "scenario.yaml: calibration field 'edge_similarity' must be vector | pose, got 'x'");
+  config = {};
+  config.similarity = "y";
+  EXPECT_EQ(message_of(config),
+            "scenario.yaml: calibration field 'similarity' must be both | edge | distance | "
+            "nearest, got 'y'");
+  for (const std::string& name : SimilarityNames()) {
+    config.similarity = name;
+    EXPECT_EQ(message_of(config), "") << name;
+  }
   EXPECT_STREQ(FallbackName(Fallback::kDegenerateGeometry), "degenerate_geometry");
 }
 
