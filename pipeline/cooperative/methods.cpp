@@ -4,6 +4,7 @@
 #include <cctype>
 #include <utility>
 
+#include "pipeline/fusion/intermediate.h"
 #include "sim/base/error.h"
 
 namespace codiff::pipeline {
@@ -23,44 +24,33 @@ MethodInfo Compensating(MethodInfo m) {
   return m;
 }
 
+// The built-in feature methods are fusion's table of them (fusion::FeatureMethods), made into
+// entries here.
+MethodInfo FeatureEntry(const fusion::FeatureMethodListing& f) {
+  MethodInfo m = Method(f.name, MessageKind::kFeatures, f.summary, f.learnt, f.weights_of);
+  m.compensates_motion = f.compensates_motion;
+  return m;
+}
+
 // The registry: the built-in methods, then the registered ones (a deque, so that entries stay put
 // as methods are added).
 std::deque<MethodInfo>& Registry() {
-  static std::deque<MethodInfo> methods{
-      Method("none", MessageKind::kNothing, "ego-only: nothing received"),
-      Method("late", MessageKind::kBoxes, "boxes placed with the believed poses, one rotated NMS"),
-      Compensating(
-          Method("late-mc", MessageKind::kBoxes,
-                 "late with each delayed sender's boxes moved to now by their velocity between its "
-                 "last two messages (box-level motion compensation, standing in for CoBEVFlow)")),
-      Method("early", MessageKind::kPoints, "received sweeps merged, one detector pass"),
-      Method("fcooper", MessageKind::kFeatures, "warped BEV maps, element-wise max (F-Cooper)"),
-      Compensating(
-          Method("fcooper-mc", MessageKind::kFeatures,
-                 "fcooper with each delayed sender's moving objects moved to now on its map: the "
-                 "cells of each box, by late-mc's velocities (feature-level motion compensation, "
-                 "standing in for CoBEVFlow)",
-                 /*learnt=*/false, /*weights_of=*/"fcooper")),
-      Method("attfuse", MessageKind::kFeatures, "warped BEV maps, per-cell attention (AttFuse)"),
-      Method("coalign", MessageKind::kFeatures,
-             "warped maps of every backbone scale, element-wise max (CoAlign's fusion)"),
-      Method("v2vnet", MessageKind::kFeatures,
-             "warped BEV maps, message passing + ConvGRU (V2VNet)",
-             /*learnt=*/true),
-      Method("v2xvit", MessageKind::kFeatures,
-             "warped BEV maps, agent-type and delay-aware attention + window attention (V2X-ViT)",
-             /*learnt=*/true),
-      Method("codiff", MessageKind::kFeatures,
-             "warped BEV maps, AttFuse then latent conditional diffusion (CoDiff's TCM)",
-             /*learnt=*/true),
-      Method("codiff-latent", MessageKind::kFeatures,
-             "codiff whose senders send the TCM codec's latent E(F) (C / tau channels) instead "
-             "of their map; the ego warps the latent, decodes it in its frame and fuses as codiff",
-             /*learnt=*/true, /*weights_of=*/"codiff"),
-      Method("codiff-base", MessageKind::kFeatures,
-             "codiff without diffusion: AttFuse through the latent codec", /*learnt=*/true,
-             /*weights_of=*/"codiff"),
-  };
+  static std::deque<MethodInfo> methods = [] {
+    std::deque<MethodInfo> built_in{
+        Method("none", MessageKind::kNothing, "ego-only: nothing received"),
+        Method("late", MessageKind::kBoxes,
+               "boxes placed with the believed poses, one rotated NMS"),
+        Compensating(Method(
+            "late-mc", MessageKind::kBoxes,
+            "late with each delayed sender's boxes moved to now by their velocity between its "
+            "last two messages (box-level motion compensation, standing in for CoBEVFlow)")),
+        Method("early", MessageKind::kPoints, "received sweeps merged, one detector pass"),
+    };
+    for (const fusion::FeatureMethodListing& f : fusion::FeatureMethodListings()) {
+      built_in.push_back(FeatureEntry(f));
+    }
+    return built_in;
+  }();
   return methods;
 }
 

@@ -241,17 +241,29 @@ bool Has(const MethodLayers& layers, FeatureMethod::Layers needed) {
 
 const std::vector<FeatureMethod>& FeatureMethods() {
   using L = FeatureMethod::Layers;
+  // name, layers, scales, sample, latent, fuse, weights of, motion-compensated, summary
   static const std::vector<FeatureMethod> kMethods{
-      // name            layers      scales sample latent fuse
-      {"fcooper", L::kNone, false, false, false, FuseMax},
-      {"fcooper-mc", L::kNone, false, false, false, FuseMax},
-      {"attfuse", L::kNone, false, false, false, FuseAttention},
-      {"coalign", L::kNone, true, false, false, nullptr},
-      {"v2vnet", L::kV2VNet, false, false, false, FuseV2VNet},
-      {"v2xvit", L::kV2XViT, false, false, false, FuseV2XViT},
-      {"codiff", L::kTcm, false, true, false, FuseBySampling},
-      {"codiff-latent", L::kTcm, false, true, true, FuseBySampling},
-      {"codiff-base", L::kTcm, false, false, false, FuseTcmBase},
+      {"fcooper", L::kNone, false, false, false, FuseMax, "", false,
+       "warped BEV maps, element-wise max (F-Cooper)"},
+      {"fcooper-mc", L::kNone, false, false, false, FuseMax, "fcooper", true,
+       "fcooper with each delayed sender's moving objects moved to now on its map: the cells of "
+       "each box, by late-mc's velocities (feature-level motion compensation, standing in for "
+       "CoBEVFlow)"},
+      {"attfuse", L::kNone, false, false, false, FuseAttention, "", false,
+       "warped BEV maps, per-cell attention (AttFuse)"},
+      {"coalign", L::kNone, true, false, false, nullptr, "", false,
+       "warped maps of every backbone scale, element-wise max (CoAlign's fusion)"},
+      {"v2vnet", L::kV2VNet, false, false, false, FuseV2VNet, "", false,
+       "warped BEV maps, message passing + ConvGRU (V2VNet)"},
+      {"v2xvit", L::kV2XViT, false, false, false, FuseV2XViT, "", false,
+       "warped BEV maps, agent-type and delay-aware attention + window attention (V2X-ViT)"},
+      {"codiff", L::kTcm, false, true, false, FuseBySampling, "", false,
+       "warped BEV maps, AttFuse then latent conditional diffusion (CoDiff's TCM)"},
+      {"codiff-latent", L::kTcm, false, true, true, FuseBySampling, "codiff", false,
+       "codiff whose senders send the TCM codec's latent E(F) (C / tau channels) instead of their "
+       "map; the ego warps the latent, decodes it in its frame and fuses as codiff"},
+      {"codiff-base", L::kTcm, false, false, false, FuseTcmBase, "codiff", false,
+       "codiff without diffusion: AttFuse through the latent codec"},
   };
   return kMethods;
 }

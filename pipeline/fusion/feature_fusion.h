@@ -138,7 +138,9 @@ torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig&
 torch::Tensor TcmBaseWeights(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config);
 
 /// A feature-fusion method: what its weights carry, what it fuses and how. The table of them
-/// (FeatureMethods) is the one place a method's name decides anything in this module.
+/// (FeatureMethods) is the one place a method's name decides anything in this module, and the
+/// one list of the feature methods: the cooperative registry's entries for them are made from it
+/// (FeatureMethodListings, intermediate.h).
 struct FeatureMethod {
   enum class Layers { kNone, kV2VNet, kV2XViT, kTcm };
   const char* name;
@@ -148,6 +150,12 @@ struct FeatureMethod {
   bool sends_latent;  ///< senders send the TCM codec's latent, not their map (codiff-latent)
   /// The neck-level fusion [C, ny, nx] (null for a method that fuses scales).
   torch::Tensor (*fuse)(const std::vector<AgentMap>& agents, const MethodLayers& layers);
+  /// The method whose weights it runs on, "" for its own (an ablation, or fcooper-mc on
+  /// fcooper's).
+  const char* weights_of;
+  /// Each delayed sender's map has its moving objects moved to now before the fusion.
+  bool compensates_motion;
+  const char* summary;  ///< one line for the registry (pipeline/cooperative/methods.h)
 };
 
 /// Every feature-fusion method, in IntermediateMethods()'s order.

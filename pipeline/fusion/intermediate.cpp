@@ -233,6 +233,15 @@ const std::vector<std::string>& IntermediateMethods() {
   return kMethods;
 }
 
+std::vector<FeatureMethodListing> FeatureMethodListings() {
+  std::vector<FeatureMethodListing> listings;
+  for (const FeatureMethod& m : FeatureMethods()) {
+    listings.push_back({m.name, m.summary, m.layers != FeatureMethod::Layers::kNone, m.weights_of,
+                        m.compensates_motion});
+  }
+  return listings;
+}
+
 std::int64_t MessageBits(const std::string& method, const FeatureMap& map) {
   const std::int64_t bits = FusesScales(method) ? map.scale_bits() : map.bits();
   // The TCM's messages carry the sender's observation mask, a bit per cell (tcm.base).

@@ -168,6 +168,20 @@ std::int64_t TcmFallbacks(const Detector& detector);
 /// The method names IntermediateFusion accepts.
 const std::vector<std::string>& IntermediateMethods();
 
+/// A feature method as the cooperative method registry lists it (pipeline/cooperative/methods.h
+/// makes its feature entries from these): the part of its FeatureMethod entry that needs no
+/// torch.
+struct FeatureMethodListing {
+  std::string name;
+  std::string summary;
+  bool learnt =
+      false;  ///< layers of its own (V2VNet's, V2X-ViT's, the TCM's): trained weights only
+  std::string weights_of;           ///< the method whose weights it runs on; "" for its own
+  bool compensates_motion = false;  ///< delayed senders' maps moved to now first (fcooper-mc)
+};
+/// Every feature method's, in IntermediateMethods()'s order.
+std::vector<FeatureMethodListing> FeatureMethodListings();
+
 /// The size of the message `method` sends for `map`: every scale for a multi-scale method, the
 /// neck's map for the others; the TCM's methods add the sender's observation mask, 1 bit per
 /// cell (its base fusion "observed" reads it).
