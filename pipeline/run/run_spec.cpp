@@ -17,6 +17,15 @@ bool AttacksEgo(const sim::AttackerConfig& attacker, int ego) {
   return std::count(attacker.agents.begin(), attacker.agents.end(), ego) > 0;
 }
 
+void CheckSeeds(const std::vector<std::int64_t>& seeds, const std::string& what) {
+  for (std::size_t i = 0; i < seeds.size(); ++i) {
+    if (seeds[i] < 0) throw MakeError(what, ": expected seeds >= 0, got ", seeds[i]);
+    if (std::count(seeds.begin(), seeds.begin() + static_cast<std::ptrdiff_t>(i), seeds[i]) > 0) {
+      throw MakeError(what, ": seed ", seeds[i], " given twice (one episode per seed)");
+    }
+  }
+}
+
 void CheckDelayShorterThanRun(double delay_ms, int frames, const std::string& what) {
   const double run_ms = 100.0 * frames;
   if (!(delay_ms < run_ms)) {
@@ -60,13 +69,7 @@ void ValidateEpisodes(const RunSpec& s, const Failer& fail) {
   if (s.threads < 1 || s.threads > 64) {
     fail("threads", "expected 1..64, got " + std::to_string(s.threads));
   }
-  for (std::size_t i = 0; i < s.seeds.size(); ++i) {
-    const std::int64_t seed = s.seeds[i];
-    if (seed < 0) fail("seeds", "expected seeds >= 0, got " + std::to_string(seed));
-    if (std::count(s.seeds.begin(), s.seeds.begin() + i, seed) > 0) {
-      fail("seeds", "seed " + std::to_string(seed) + " given twice (one episode per seed)");
-    }
-  }
+  CheckSeeds(s.seeds, fail.where("seeds"));
   if (s.delay_ms && !(*s.delay_ms >= 0)) fail("delay_ms", "expected a number >= 0");
   if (s.link_mbps && !sim::ChannelConfig::ValidLinkMbps(*s.link_mbps)) {
     fail("link_mbps", std::string("expected ") + sim::ChannelConfig::kLinkMbpsExpected);

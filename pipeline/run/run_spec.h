@@ -118,6 +118,11 @@ struct RunSpec {
   void Validate(const SpecSource& where) const;
 };
 
+/// One episode per seed: each seed >= 0 and listed once. The one check of it, for a run's seeds
+/// (RunSpec::Validate) and a sweep's (ValidateSweep). @throws codiff::Error "<what>: expected
+/// seeds >= 0, got -1" or "<what>: seed 5 given twice (one episode per seed)".
+void CheckSeeds(const std::vector<std::int64_t>& seeds, const std::string& what);
+
 /// A fixed delay of every message must be shorter than the run of `frames` ticks of 100 ms: one
 /// as long as the run would leave every sender silent (every method = ego-only). The one check
 /// of it, for a run's delay_ms (RunEpisodes, once the scenario gives the frames) and for a

@@ -125,9 +125,7 @@ void ValidateSweep(const SweepConfig& s, const std::string& source) {
   RequireDistinct(s.scenarios, source, "scenarios");
   RequireDistinct(s.seeds, source, "seeds");
   RequireDistinct(s.delays_ms, source, "delays_ms");
-  for (const std::int64_t seed : s.seeds) {
-    if (seed < 0) throw MakeError(source, ": field 'seeds': expected seeds >= 0, got ", seed);
-  }
+  CheckSeeds(s.seeds, SpecSource::Yaml(source)("seeds"));  // repeats: RequireDistinct's words
   s.base.Validate(SpecSource::Yaml(source));
   for (std::size_t i = 0; i < s.variants.size(); ++i) {
     const std::string field = "variants[" + std::to_string(i) + "]";

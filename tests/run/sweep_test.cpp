@@ -154,6 +154,8 @@ TEST(Sweep, RefusesABadFileBeforeAnyJob) {
       "field 'seeds': expected a non-empty list");
   has(ErrorOf("scenarios: [" + kScenarios + "intersection.yaml]\nseeds: [1, 1]\n"),
       "field 'seeds': 1 is listed twice");
+  has(ErrorOf("scenarios: [" + kScenarios + "intersection.yaml]\nseeds: [1, -2]\n"),
+      "s.yaml: field 'seeds': expected seeds >= 0, got -2");
   has(ErrorOf("scenarios: [" + kScenarios +
               "intersection.yaml]\nseeds: [1]\nmethods: [late, "
               "magic]\n"),
