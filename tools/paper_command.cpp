@@ -86,6 +86,13 @@ const StudyName kStudies[] = {
     {"rate", "codiff's compression rate τ"},
     {"attackers", "Every method under each attacker"}};
 
+// The ids --studies takes, kStudies' in its order.
+std::vector<std::string> StudyIds() {
+  std::vector<std::string> ids;
+  for (const StudyName& name : kStudies) ids.emplace_back(name.id);
+  return ids;
+}
+
 // A path in a shipped study file: scenarios/X and models/X are the shipped files, found as codiff
 // finds them wherever it runs from (CODIFF_MODELS_DIR for the weights); others as written.
 std::string ShippedPath(const std::string& path) {
@@ -106,7 +113,9 @@ bool ComparesVariants(const std::string& id) {
 }
 
 // The sweep file of each study --studies names (every one without), with --seeds and --frames
-// over every job (checked again with them before any job runs).
+// over every job. The file is checked as it is read (ReadSweepConfig) and, with --seeds or
+// --frames over it, once more as a whole (ValidateSweep: repeated seeds, delays longer than the
+// run), both before any job runs.
 std::vector<Study> Studies(const PaperFlags& f) {
   std::vector<Study> studies;
   for (const StudyName& name : kStudies) {
@@ -125,6 +134,9 @@ std::vector<Study> Studies(const PaperFlags& f) {
     if (f.frames > 0) {
       study.sweep.base.frames = f.frames;
       for (pipeline::SweepVariant& v : study.sweep.variants) v.spec.frames = f.frames;
+    }
+    if (!f.seeds.empty() || f.frames > 0) {
+      pipeline::ValidateSweep(study.sweep, "paper study " + study.id);
     }
     studies.push_back(std::move(study));
   }
@@ -980,20 +992,6 @@ Sections SectionsOf(const std::string& id) {
   return writers.at(id);
 }
 
-// Each study --studies names (every one without), each sweep checked before any job runs.
-std::vector<Study> ChosenStudies(const PaperFlags& flags) {
-  std::vector<Study> studies;
-  for (Study& s : Studies(flags)) {
-    if (flags.studies.empty() || std::count(flags.studies.begin(), flags.studies.end(), s.id) > 0) {
-      studies.push_back(std::move(s));
-    }
-  }
-  for (const Study& s : studies) {
-    pipeline::ValidateSweep(s.sweep, "paper study " + s.id);
-  }
-  return studies;
-}
-
 // paper.md's title and the command, seeds, episodes and families it was made with; the same
 // settings in paper.json.
 void PaperHeader(const PaperFlags& flags, const pipeline::SweepConfig& first, std::ostream& md,
@@ -1067,7 +1065,7 @@ int WritePaper(const PaperFlags& flags, const std::vector<Study>& studies,
 
 void RunPaper(const PaperFlags& flags) {
   const Stopwatch watch;
-  const std::vector<Study> studies = ChosenStudies(flags);
+  const std::vector<Study> studies = Studies(flags);
   const MpiSession mpi;
   std::map<std::string, pipeline::SweepResult> results;
   for (const Study& s : studies) {
@@ -1106,8 +1104,7 @@ void AddPaperCommand(CLI::App* app) {
                   "(j), similarity (d), tau2 (e), condition (f), sampler (g), rate (h), "
                   "attackers (k), link (AP against bandwidth); default all")
       ->delimiter(',')
-      ->check(OneOf({"main", "delay", "extreme", "similarity", "tau2", "sampler", "condition",
-                     "rate", "attackers", "link"}));
+      ->check(OneOf(StudyIds()));
   cmd->callback([flags, cmd] {
     flags->invocation = Invocation(*cmd);
     RunPaper(*flags);

@@ -15,6 +15,23 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// --seeds and --frames over a study are checked with its file before any job runs, and
+// --studies takes the studies' ids in the order paper.md prints them.
+TEST(CodiffPaper, FlagsOverAStudyAreCheckedBeforeAnyJob) {
+  const std::string out = testing_cli::TempIn("codiff_paper_cli_test", "flags");
+  fs::remove_all(out);
+  ProcessResult r = RunProcess({testing_cli::Codiff(), "paper", "--quick", "--out", out,
+                                "--studies", "main", "--seeds", "1,1"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: paper study main: field 'seeds': 1 is listed twice\n");
+  r = RunProcess({testing_cli::Codiff(), "paper", "--out", out, "--studies", "bogus"});
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_EQ(r.output,
+            "codiff: error: --studies: expected main | delay | link | extreme | similarity | tau2 "
+            "| sampler | condition | rate | attackers, got 'bogus'\n");
+  EXPECT_FALSE(fs::exists(out + "/main"));
+}
+
 TEST(CodiffPaper, QuickWritesEveryTableAndResumes) {
   const std::string out = testing_cli::TempIn("codiff_paper_cli_test", "quick");
   fs::remove_all(out);
