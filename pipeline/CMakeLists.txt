@@ -14,6 +14,8 @@ add_library(codiff_pipeline
   ground_truth.cpp
   line_plot.cpp
   messages.cpp
+  npy.cpp
+  opencood_results.cpp
   opv2v.cpp
 )
 codiff_target_defaults(codiff_pipeline)

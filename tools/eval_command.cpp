@@ -1,12 +1,14 @@
-// codiff eval --detections FILE --gt FILE [--sorting global|local] [--invisible drop|ignore]
-//             [--range x0,y0,x1,y1]
+// codiff eval --detections FILE --gt FILE | --opencood NPY_DIR --dataset SPLIT_DIR
+//             [--sorting global|local] [--invisible drop|ignore] [--range x0,y0,x1,y1]
 //             [--baseline FILE] [--out PREFIX]
 // Scores saved detections (ours or another tool's) against ground truth: AP@0.3/0.5/0.7 overall
 // and by distance, as a table, and as PREFIX.json / PREFIX.csv; heading errors and recall by
 // class; episode-bootstrap intervals (episodes: frame ids "EPISODE:TICK"), and with --baseline
 // (another method's detections on the same frames) the AP differences and their intervals, over
 // the frames both detections files list (what is left out is said on stderr and in PREFIX.json's
-// "baseline").
+// "baseline"). With --opencood, the detections are what OpenCOOD's inference saved (--save_npy)
+// on the dataset split SPLIT_DIR, scored against the testbed's ground truth of each sample's
+// frame (pipeline/opencood_results.h; docs/opencood.md).
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -18,6 +20,7 @@
 #include <vector>
 
 #include "pipeline/evaluator.h"
+#include "pipeline/opencood_results.h"
 #include "sim/base/error.h"
 #include "sim/base/files.h"
 #include "tools/commands.h"
@@ -37,6 +40,8 @@ struct EvalFlags {
   std::vector<double> range;
   std::string baseline;
   std::string out;
+  std::string opencood;  ///< OpenCOOD's npy folder
+  std::string dataset;   ///< the split folder it ran on
 };
 
 // The frames of the comparison with --baseline: those both detections files list. Every file
@@ -117,6 +122,33 @@ nlohmann::ordered_json CompareWithBaseline(const std::string& file, const Paired
   return json;
 }
 
+// The frames to score: the JSON files' or, with --opencood, OpenCOOD's saved results on the
+// dataset (`opencood` receives what was read and checked, for PREFIX.json).
+std::vector<pipeline::EvalFrame> ReadFrames(const EvalFlags& flags, std::set<std::string>* listed,
+                                            nlohmann::ordered_json* opencood) {
+  const bool json = !flags.detections.empty() || !flags.ground_truth.empty();
+  const bool npy = !flags.opencood.empty() || !flags.dataset.empty();
+  if (json == npy || (json && (flags.detections.empty() || flags.ground_truth.empty())) ||
+      (npy && (flags.opencood.empty() || flags.dataset.empty()))) {
+    throw Error(
+        "expected --detections FILE --gt FILE, or --opencood NPY_DIR --dataset SPLIT_DIR "
+        "(OpenCOOD's saved results on a dataset split)");
+  }
+  if (json) return pipeline::ReadEvalFiles(flags.detections, flags.ground_truth, listed);
+  if (!flags.baseline.empty()) {
+    throw Error("--baseline: compares JSON detections on the same --gt; not with --opencood");
+  }
+  pipeline::OpenCoodOptions options;
+  // Each file lists its boxes by descending score: enough to rank them within a sample.
+  options.allow_unscored = flags.sorting == "local";
+  const pipeline::OpenCoodResults results =
+      pipeline::ReadOpenCoodResults(flags.opencood, flags.dataset, options);
+  std::printf("%s", results.Summary(flags.opencood, flags.dataset).c_str());
+  *opencood = results.Json(flags.opencood, flags.dataset);
+  for (const pipeline::EvalFrame& f : results.frames) listed->insert(f.id);
+  return results.frames;
+}
+
 void RunEval(const EvalFlags& flags) {
   if (!flags.out.empty() && (flags.out.back() == '/' || fs::is_directory(flags.out))) {
     throw MakeError(
@@ -137,8 +169,8 @@ void RunEval(const EvalFlags& flags) {
   options.invisible = flags.invisible;
   if (!r.empty()) options.range = pipeline::BevRange{r[0], r[1], r[2], r[3]};
   std::set<std::string> listed;
-  const std::vector<pipeline::EvalFrame> frames =
-      pipeline::ReadEvalFiles(flags.detections, flags.ground_truth, &listed);
+  nlohmann::ordered_json opencood;
+  const std::vector<pipeline::EvalFrame> frames = ReadFrames(flags, &listed, &opencood);
   std::optional<PairedFrames> paired;  // before any output: with nothing to pair, none
   if (!flags.baseline.empty()) paired = PairWithBaseline(flags, frames, listed);
   const pipeline::EvalResult result = pipeline::Evaluate(frames, options);
@@ -153,9 +185,10 @@ void RunEval(const EvalFlags& flags) {
   if (paired) baseline = CompareWithBaseline(flags.baseline, *paired, options);
   if (!flags.out.empty()) {
     std::string json = result.Json();
-    if (!baseline.is_null()) {
+    if (!baseline.is_null() || !opencood.is_null()) {
       nlohmann::ordered_json with = nlohmann::ordered_json::parse(json);
-      with["baseline"] = baseline;
+      if (!baseline.is_null()) with["baseline"] = baseline;
+      if (!opencood.is_null()) with["opencood"] = opencood;
       json = with.dump(1) + "\n";
     }
     WriteFileAtomically(flags.out + ".json", json);
@@ -169,8 +202,13 @@ void RunEval(const EvalFlags& flags) {
 void AddEvalCommand(CLI::App* app) {
   auto flags = std::make_shared<EvalFlags>();
   CLI::App* cmd = app->add_subcommand("eval", "Score saved detections against ground truth (AP)");
-  cmd->add_option("--detections", flags->detections, "detections JSON")->required();
-  cmd->add_option("--gt", flags->ground_truth, "ground-truth JSON")->required();
+  cmd->add_option("--detections", flags->detections, "detections JSON (with --gt)");
+  cmd->add_option("--gt", flags->ground_truth, "ground-truth JSON (with --detections)");
+  cmd->add_option("--opencood", flags->opencood,
+                  "OpenCOOD's saved results (inference.py --save_npy: %04d_pred.npy, _gt.npy, "
+                  "optional _score.npy; with --dataset)");
+  cmd->add_option("--dataset", flags->dataset,
+                  "the dataset split OpenCOOD ran on (its validate_dir, e.g. DIR/test)");
   cmd->add_option("--sorting", flags->sorting, "global (CoAlign/HEAL) | local (OpenCOOD default)")
       ->check(OneOf({"global", "local"}));
   cmd->add_option("--invisible", flags->invisible,

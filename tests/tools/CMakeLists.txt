@@ -13,3 +13,17 @@ add_dependencies(sweep_cli_test codiff)
 codiff_test(paper_cli_test SOURCES paper_cli_test.cpp LABEL paper LIBS codiff_sim nlohmann_json::nlohmann_json)
 add_dependencies(paper_cli_test codiff)
 codiff_test(invocation_test SOURCES invocation_test.cpp LIBS CLI11::CLI11)
+# OpenCOOD's saved results are .npy files: the test writes them with Debian's python3 and numpy
+# (tools/setup.sh installs python3-numpy), not whatever python3 comes first on PATH.
+find_program(CODIFF_NUMPY_PYTHON python3 HINTS /usr/bin NO_DEFAULT_PATH)
+if(CODIFF_NUMPY_PYTHON)
+  execute_process(COMMAND ${CODIFF_NUMPY_PYTHON} -c "import numpy"
+                  RESULT_VARIABLE CODIFF_NUMPY_MISSING OUTPUT_QUIET ERROR_QUIET)
+endif()
+if(CODIFF_NUMPY_PYTHON AND NOT CODIFF_NUMPY_MISSING)
+  codiff_test(opencood_cli_test SOURCES opencood_cli_test.cpp LIBS codiff_sim nlohmann_json::nlohmann_json)
+  target_compile_definitions(opencood_cli_test PRIVATE CODIFF_NUMPY_PYTHON="${CODIFF_NUMPY_PYTHON}")
+  add_dependencies(opencood_cli_test codiff)
+else()
+  message(WARNING "no /usr/bin/python3 with numpy (apt install python3-numpy): opencood_cli_test is not built")
+endif()
