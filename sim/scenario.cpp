@@ -246,6 +246,16 @@ Scenario LoadScenario(const std::string& path) {
   return ParseScenario(text.str(), path, dir.string());
 }
 
+Scenario OverlayScenario(const Scenario& scenario, const std::string& yaml_text,
+                         const std::string& source) {
+  Scenario overlaid = scenario;
+  const YAML::Node node = config::ParseYaml(yaml_text, source);
+  if (node.IsNull()) return overlaid;  // no overrides
+  config::YamlReader::OverlayStruct(node, source, "", &overlaid);
+  Validate(overlaid);
+  return overlaid;
+}
+
 std::string ToYaml(const Scenario& scenario) {
   // Paths become absolute, so that the effective copy loads from wherever it is written.
   Scenario effective = scenario;

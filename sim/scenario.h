@@ -403,6 +403,14 @@ Scenario LoadScenario(const std::string& path);
 Scenario ParseScenario(const std::string& yaml_text, const std::string& file,
                        const std::string& base_dir);
 
+/// `scenario` with the settings of `yaml_text` (a partial scenario: `frames: 20`, `demand:
+/// {vehicles: 40}`) read over it, then validated; keys it leaves out keep their values, lists it
+/// names are replaced whole. `source` names the text in messages ("overrides").
+/// @throws codiff::Error naming `source` and the field (an unknown key is an error), or the
+/// scenario's file for a combination that fails validation.
+Scenario OverlayScenario(const Scenario& scenario, const std::string& yaml_text,
+                         const std::string& source);
+
 /// Checks ranges and cross-field rules. @throws codiff::Error naming the file and field.
 void Validate(const Scenario& scenario);
 

@@ -142,9 +142,7 @@ pipeline::RunSpec SpecOf(const RunCommandFlags& flags) {
 
 void RunRun(const RunCommandFlags& flags) {
   pipeline::RunOptions options;
-  options.find_shipped = [](const std::string& name) {
-    return name == "pointpillars_cpu.pt" ? ShippedWeights() : FindShippedWeights(name);
-  };
+  options.find_shipped = ShippedWeightsForRun;
   options.progress_bars = true;
   options.where = Flags();
   if (!flags.out.empty()) CheckWritable(flags.out + ".json");  // before the run, not after it

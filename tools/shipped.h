@@ -20,6 +20,10 @@ std::string FindShippedWeights(const std::string& name);
 /// @throws codiff::Error listing the places tried.
 std::string ShippedScenario(const std::string& name);
 
+/// The shipped weights file `name` as a run looks for it (pipeline::RunOptions::find_shipped):
+/// the detector's (pointpillars_cpu.pt) must be found (ShippedWeights), any other may be absent
+/// (""). For `codiff run`, `codiff sweep` and the Python module's Study alike.
+std::string ShippedWeightsForRun(const std::string& name);
 /// `weights` when a user gave one, else ShippedWeights().
 std::string WeightsOrShipped(const std::string& weights);
 

@@ -73,6 +73,10 @@ std::string ShippedWeights() {
                   " (set CODIFF_MODELS_DIR or pass --weights FILE)");
 }
 
+std::string ShippedWeightsForRun(const std::string& name) {
+  return name == "pointpillars_cpu.pt" ? ShippedWeights() : FindShippedWeights(name);
+}
+
 std::string WeightsOrShipped(const std::string& weights) {
   return weights.empty() ? ShippedWeights() : weights;
 }

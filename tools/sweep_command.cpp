@@ -37,9 +37,7 @@ struct SweepFlags {
 // A job runs as codiff run would; its errors name the job and the variant's fields.
 pipeline::RunOptions JobOptions(const pipeline::SweepJob& job) {
   pipeline::RunOptions options;
-  options.find_shipped = [](const std::string& name) {
-    return name == "pointpillars_cpu.pt" ? ShippedWeights() : FindShippedWeights(name);
-  };
+  options.find_shipped = ShippedWeightsForRun;
   options.where = pipeline::SpecSource::Yaml(
       "job " + job.name, job.variant >= 0 ? "variants[" + std::to_string(job.variant) + "]" : "");
   return options;

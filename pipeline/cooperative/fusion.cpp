@@ -97,14 +97,24 @@ std::vector<Detection> DropOwnVehicle(std::vector<Detection> boxes, const Box3d&
   return boxes;
 }
 
+std::vector<Detection> PlaceDetections(const sim::PlanarPose& ego_pose,
+                                       const sim::PlanarPose& sender_pose,
+                                       const std::vector<Detection>& boxes) {
+  const Relative r = RelativeTo(ego_pose, sender_pose);
+  std::vector<Detection> placed;
+  placed.reserve(boxes.size());
+  for (const Detection& d : boxes) placed.push_back(TransformDetection(d, r.X_E_L, r.yaw));
+  return placed;
+}
+
 std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,
                                   const std::vector<Detection>& ego_boxes,
                                   const std::vector<PlacedDetections>& others,
                                   const PostprocessConfig& postprocess) {
   std::vector<Detection> all = ego_boxes;
   for (const PlacedDetections& other : others) {
-    const Relative r = RelativeTo(ego_pose, other.pose);
-    for (const Detection& d : *other.boxes) all.push_back(TransformDetection(d, r.X_E_L, r.yaw));
+    const std::vector<Detection> placed = PlaceDetections(ego_pose, other.pose, *other.boxes);
+    all.insert(all.end(), placed.begin(), placed.end());
   }
   std::vector<Box3d> boxes;
   std::vector<float> scores;

@@ -36,6 +36,12 @@ std::pair<double, double> RelativePoseError(const sim::PlanarPose& ego_a,
 /// A box of L_j expressed in E, given X_E_Lj; the centre variances are rotated with it.
 Detection TransformDetection(const Detection& d, const Eigen::Isometry3d& X_E_Lj, double yaw_E_Lj);
 
+/// A sender's boxes (in its Lj, believed at `sender_pose`) placed in the ego's E (believed at
+/// `ego_pose`): what late fusion merges.
+std::vector<Detection> PlaceDetections(const sim::PlanarPose& ego_pose,
+                                       const sim::PlanarPose& sender_pose,
+                                       const std::vector<Detection>& boxes);
+
 /// Late fusion: the ego's boxes plus every agent's boxes placed in E, merged by rotated NMS
 /// (score order, the detector's IoU threshold and detection cap).
 std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,

@@ -49,6 +49,7 @@ enum class FeatureFrame { kEgo, kSender };
 /// What a method registered at run time receives each frame: what a real receiver has, in the
 /// frames it has it in; never a true pose.
 struct FusionInput {
+  std::string frame;  ///< the frame being fused, as scores name it: "EPISODE:TICK" (or "TICK")
   sim::PlanarPose ego_pose;                           ///< the ego's believed pose X_W_E
   const lidar::PointCloud* ego_cloud = nullptr;       ///< the ego's sweep, in its LiDAR frame E
   double ego_sensor_height = 0.0;                     ///< of E above the ground

@@ -545,11 +545,22 @@ const FreeSpaceMap& CooperativeRunner::EgoFreeSpace(std::int64_t tick) {
 void CooperativeRunner::Fuse(const MethodInfo& method, calib::AlignerKind aligner,
                              const Level& level) {
   const CellKey cell{method.name, aligner, level.noise_index};
-  CellCost& cost = tally_.cells[cell].cost;
+  CellTally& tally = tally_.cells[cell];
+  if (!tally.failure.empty()) return;  // failed at an earlier frame
+  CellCost& cost = tally.cost;
   const Stopwatch watch;
   std::vector<Detection> boxes;
   if (method.fuse) {
-    boxes = FuseRegistered(method, aligner, level, &cost);
+    // A user's method that fails stops its own cell, not the run: the built-in cells go on.
+    try {
+      boxes = FuseRegistered(method, aligner, level, &cost);
+    } catch (const Error& e) {
+      tally.failure = e.what();
+      std::fprintf(stderr, "codiff: %s; its cell %s/%s @ %g is marked failed, the others go on\n",
+                   e.what(), method.name.c_str(), config::NameOf(aligner),
+                   tally_.noise_levels[level.noise_index]);
+      return;
+    }
   } else {
     switch (method.message) {
       case MessageKind::kBoxes:
@@ -707,6 +718,7 @@ std::vector<Detection> CooperativeRunner::FuseRegistered(const MethodInfo& metho
                                                          const Level& level, CellCost* cost) const {
   const AgentFrame& ego = *level.tick->ego;
   FusionInput input;
+  input.frame = FrameId();
   input.ego_pose = level.ego_pose;
   input.ego_cloud = &ego.cloud;
   input.ego_sensor_height = SensorHeight(ego);
@@ -735,8 +747,7 @@ std::vector<Detection> CooperativeRunner::FuseRegistered(const MethodInfo& metho
     const bool finite = d.box.center.allFinite() && d.box.size.allFinite() &&
                         std::isfinite(d.box.yaw) && std::isfinite(d.score);
     if (!finite) {
-      throw MakeError("method '", method.name, "': a non-finite box at tick ",
-                      history_.Latest().tick);
+      throw MakeError("method '", method.name, "' at frame ", input.frame, ": a non-finite box");
     }
   }
   return boxes;
@@ -749,13 +760,17 @@ void CooperativeRunner::CountMessage(const Message& m, double bits, CellCost* co
   ++cost->messages;
 }
 
+std::string CooperativeRunner::FrameId() const {
+  const std::string at = std::to_string(history_.Latest().tick);
+  return episode_.empty() ? at : episode_ + ":" + at;
+}
+
 // Score: the boxes, less the ego's own body, against the ground truth of tick t.
 void CooperativeRunner::Score(const CellKey& cell, const Level& level,
                               const std::vector<Detection>& boxes) {
   const Tick& tick = *level.tick;
   EvalFrame f;
-  const std::string at = std::to_string(history_.Latest().tick);
-  f.id = episode_.empty() ? at : episode_ + ":" + at;
+  f.id = FrameId();
   const std::vector<Detection> kept =
       tick.own_vehicle ? DropOwnVehicle(boxes, *tick.own_vehicle) : boxes;
   for (const Detection& d : kept) f.detections.push_back({d.box, d.score});

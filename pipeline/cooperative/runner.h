@@ -67,6 +67,9 @@ struct CooperativeRow {
   std::string method, aligner;  ///< as printed: the aligner "-" for ego-only
   double noise = 0.0;
   std::optional<double> ap30, ap50, ap70;  ///< none without ground truth (evaluator.h)
+  /// Why the cell failed (CellTally::failure), "" if it ran: a failed cell has no AP and is in
+  /// no comparison or standing.
+  std::string failure;
   std::int64_t ground_truth = 0;
   double median_before_m = 0, median_after_m = 0, median_before_deg = 0, median_after_deg = 0;
   double fallback_rate = 0, calibrate_ms = 0;
@@ -260,6 +263,8 @@ class CooperativeRunner {
   std::vector<Detection> FuseFeatures(const MethodInfo& method, calib::AlignerKind aligner,
                                       const Level& level, CellCost* cost);
   void CountMessage(const Message& m, double bits, CellCost* cost) const;
+  /// The evaluated frame's id: "EPISODE:TICK", or "TICK" outside episodes.
+  std::string FrameId() const;
   void Score(const CellKey& cell, const Level& level, const std::vector<Detection>& boxes);
 
   void CountPoseErrors(const Level& level, const Sender& sender, PoseErrors* errors);

@@ -35,6 +35,8 @@ CooperativeRow RowOf(const CooperativeTally& tally, const CellKey& key, const Ce
   row.method = key.method;
   row.aligner = key.aligner ? config::NameOf(*key.aligner) : "-";
   row.noise = tally.NoiseOf(key);
+  row.failure = cell.failure;
+  if (!row.failure.empty()) return row;  // its frames stop where it failed: no AP of them
   const EvalResult r = Evaluate(cell.frames, options);
   row.ap30 = r.Ap(0.3), row.ap50 = r.Ap(0.5), row.ap70 = r.Ap(0.7);
   if (bootstrap) {
@@ -76,7 +78,9 @@ std::string CellName(const CooperativeRow& r) {
 void AddComparisons(const CooperativeTally& tally, const EvalOptions& options,
                     CooperativeReport* report) {
   std::map<CellKey, const CooperativeRow*> rows;
-  for (const CooperativeRow& r : report->rows) rows[r.cell] = &r;
+  for (const CooperativeRow& r : report->rows) {
+    if (r.failure.empty()) rows[r.cell] = &r;
+  }
   const auto compare = [&](const CooperativeRow& r, const CellKey& baseline) {
     const auto b = rows.find(baseline);
     if (b == rows.end()) return;
@@ -89,7 +93,7 @@ void AddComparisons(const CooperativeTally& tally, const EvalOptions& options,
   const auto zero = std::find(tally.noise_levels.begin(), tally.noise_levels.end(), 0.0);
   for (const CooperativeRow& r : report->rows) {
     const CellKey& cell = r.cell;
-    if (!cell.aligner) continue;  // ego-only
+    if (!cell.aligner || !r.failure.empty()) continue;  // ego-only, or nothing to compare
     compare(r, {"none", std::nullopt, cell.noise});
     const CellKey late{"late", cell.aligner, cell.noise}, early{"early", cell.aligner, cell.noise};
     if (!(cell == late)) compare(r, late);
@@ -104,7 +108,9 @@ void AddComparisons(const CooperativeTally& tally, const EvalOptions& options,
 void AddStandings(const CooperativeTally& tally, const EvalOptions& options,
                   CooperativeReport* report) {
   std::map<int, std::vector<const CooperativeRow*>> by_noise;
-  for (const CooperativeRow& r : report->rows) by_noise[r.cell.noise].push_back(&r);
+  for (const CooperativeRow& r : report->rows) {
+    if (r.failure.empty()) by_noise[r.cell.noise].push_back(&r);
+  }
   for (const auto& [noise, level] : by_noise) {
     if (level.size() < 2) continue;
     // Cells without ground truth (no AP) rank last: an empty optional is below every value.
@@ -288,9 +294,12 @@ nlohmann::ordered_json IntervalJson(const ApInterval& i) {
 
 // AP@0.5 of every cell per distance bucket and per occlusion bucket, with the bucket's box count.
 std::string BucketTable(const std::vector<CooperativeRow>& rows) {
-  if (rows.empty()) return "";
+  // The buckets, of the first cell that ran (a failed one has none; every other the same).
+  const auto ran = std::find_if(rows.begin(), rows.end(),
+                                [](const CooperativeRow& r) { return r.failure.empty(); });
+  if (ran == rows.end()) return "";
   std::vector<const ApRow*> header;
-  for (const std::vector<ApRow>* of : {&rows[0].by_distance, &rows[0].by_occlusion}) {
+  for (const std::vector<ApRow>* of : {&ran->by_distance, &ran->by_occlusion}) {
     for (const ApRow& b : *of) {
       if (std::fabs(b.iou - 0.5) < 1e-9) header.push_back(&b);
     }
@@ -361,7 +370,9 @@ std::string RowLine(const CooperativeRow& r) {
   }
   // The three AP columns, or "no ground truth" across them (no IoU has any without boxes).
   char aps[64];
-  if (!r.ap30 && !r.ap50 && !r.ap70) {
+  if (!r.failure.empty()) {
+    std::snprintf(aps, sizeof(aps), "%-23s", "FAILED (below)");
+  } else if (!r.ap30 && !r.ap50 && !r.ap70) {
     std::snprintf(aps, sizeof(aps), "%-23s", kNoGroundTruth);
   } else {
     std::snprintf(aps, sizeof(aps), "%7s %7s %7s", FormatAp(r.ap30, "%.4f").c_str(),
@@ -383,6 +394,7 @@ std::string IntervalLines(const CooperativeReport& report) {
       << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
          "('better' / 'worse' only when the interval excludes 0):\n";
   for (const CooperativeRow& r : report.rows) {
+    if (!r.failure.empty()) continue;  // listed as failed above
     std::snprintf(line, sizeof(line), "  %-7s %-8s %5.2f  AP@0.5 %s  AP@0.7 %s\n", r.method.c_str(),
                   r.aligner.c_str(), r.noise, FormatApWithInterval(r.ap50, r.ap50_interval).c_str(),
                   FormatApWithInterval(r.ap70, r.ap70_interval).c_str());
@@ -483,6 +495,7 @@ nlohmann::ordered_json RowJson(const CooperativeRow& r, bool intervals) {
                                {"median_z", r.box_errors.median_offset_z_m}}},
                              {"fallback_reasons", r.fallback_reasons},
                              {"defence", DefenceJson(r.defence)}};
+  if (!r.failure.empty()) row["failed"] = r.failure;
   row["by_distance"] = JsonArray(r.by_distance, BucketJson);
   row["by_occlusion"] = JsonArray(r.by_occlusion, BucketJson);
   if (intervals) {
@@ -516,6 +529,9 @@ std::string CooperativeReport::Table() const {
   out << source << ", " << frames << " frames\n";
   out << RowsHeader();
   for (const CooperativeRow& r : rows) out << RowLine(r);
+  for (const CooperativeRow& r : rows) {
+    if (!r.failure.empty()) out << "FAILED " << CellName(r) << ": " << r.failure << "\n";
+  }
   out << BucketTable(rows);
   if (HasInterval(episodes)) out << IntervalLines(*this);
   out << FallbackLines(rows);

@@ -142,6 +142,7 @@ void CellTally::Add(const CellTally& other) {
   cost.Add(other.cost);
   pose_errors.Add(other.pose_errors);
   defence.Add(other.defence);
+  if (failure.empty()) failure = other.failure;
 }
 
 CellKey CooperativeTally::Key(const std::string& method, std::optional<calib::AlignerKind> aligner,
@@ -218,6 +219,7 @@ std::string TallyJson(const CooperativeTally& tally) {
                  {"messages", cell.cost.messages}};
     c["pose_errors"] = PoseErrorsJson(cell.pose_errors);
     c["defence"] = DefenceJson(cell.defence);
+    if (!cell.failure.empty()) c["failure"] = cell.failure;
     cells.push_back(c);
   }
   return json{{"frames", tally.frames},
@@ -244,6 +246,7 @@ CooperativeTally ReadTallyJson(const std::string& text, const std::string& sourc
       k.at("age_ms").get_to(cell.cost.age_ms);
       cell.pose_errors = PoseErrorsFrom(c.at("pose_errors"));
       cell.defence = DefenceFrom(c.at("defence"));
+      if (c.contains("failure")) c.at("failure").get_to(cell.failure);
     }
   } catch (const json::exception& e) {
     throw MakeError(source, ": not a cooperative tally (", e.what(), ")");

@@ -66,6 +66,10 @@ struct CellTally {
   /// receiving cells only.
   PoseErrors pose_errors;
   DefenceStats defence;
+  /// Why the cell stopped, "" while it runs: a method registered at run time that threw or
+  /// returned what the runner refuses. A failed cell fuses nothing more and reports no AP; the
+  /// run's other cells go on.
+  std::string failure;
   void Add(const CellTally& other);  ///< pools `other`'s frames (appended) and counts
 };
 

@@ -9,8 +9,8 @@
 
 namespace codiff::config {
 
-YamlReader::YamlReader(const YAML::Node& node, std::string file, std::string path)
-    : node_(node), file_(std::move(file)), path_(std::move(path)) {
+YamlReader::YamlReader(const YAML::Node& node, std::string file, std::string path, bool overlay)
+    : node_(node), file_(std::move(file)), path_(std::move(path)), overlay_(overlay) {
   if (!node_.IsMap()) {
     throw MakeError(Where(node_), "'", path_.empty() ? "<top level>" : path_,
                     "': expected a mapping of keys to values");

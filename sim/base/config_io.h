@@ -109,14 +109,16 @@ struct IsStringMap<std::map<std::string, T>> : std::true_type {};
 class YamlReader {
  public:
   /// `file` names the source in messages; `path` is the dotted prefix of this mapping ("" at top).
-  YamlReader(const YAML::Node& node, std::string file, std::string path);
+  /// An `overlay` reads a partial struct onto a filled one: required keys may be left out (they
+  /// keep what the struct holds), as may every key of a nested mapping.
+  YamlReader(const YAML::Node& node, std::string file, std::string path, bool overlay = false);
 
   template <typename T>
   void Visit(const char* key, T* value, Presence presence = Presence::kOptional) {
     known_.emplace_back(key);
     const YAML::Node child = node_[key];
     if (!child) {
-      if (presence == Presence::kRequired) {
+      if (presence == Presence::kRequired && !overlay_) {
         throw MakeError(Where(node_), "missing required key '", Join(key), "'");
       }
       return;
@@ -136,12 +138,27 @@ class YamlReader {
     reader.Finish();
   }
 
+  /// Reads a partial struct from `node` onto `value`, strictly (unknown keys are errors): the
+  /// keys it names replace the struct's values, nested mappings are read onto the nested
+  /// structs, lists are replaced whole, and every key it leaves out keeps its value.
+  template <typename T>
+  static void OverlayStruct(const YAML::Node& node, const std::string& file,
+                            const std::string& path, T* value) {
+    YamlReader reader(node, file, path, /*overlay=*/true);
+    value->Serialize(&reader);
+    reader.Finish();
+  }
+
  private:
   template <typename T>
   void Read(const YAML::Node& node, const std::string& path, T* value) const {
     if constexpr (IsStruct<T>::value) {
       if (!node.IsMap()) throw MakeError(Where(node), "'", path, "': expected a mapping");
-      ReadStruct(node, file_, path, value);
+      if (overlay_) {
+        OverlayStruct(node, file_, path, value);
+      } else {
+        ReadStruct(node, file_, path, value);
+      }
     } else if constexpr (IsOptional<T>::value) {
       // null (~) unsets it: "the default" (the scenario's, the weights').
       if (node.IsNull()) {
@@ -200,6 +217,7 @@ class YamlReader {
   YAML::Node node_;
   std::string file_;
   std::string path_;
+  bool overlay_ = false;
   std::vector<std::string> known_;
 };
 
@@ -220,6 +238,14 @@ T ReadConfigText(const std::string& text, const std::string& source) {
   const YAML::Node root = ParseYaml(text, source);
   if (root && !root.IsNull()) YamlReader::ReadStruct(root, source, "", &value);
   return value;
+}
+
+/// Reads the settings of YAML text onto a filled struct (YamlReader::OverlayStruct): what the text
+/// names changes, the rest stays. Empty text changes nothing.
+template <typename T>
+void OverlayConfigText(const std::string& text, const std::string& source, T* value) {
+  const YAML::Node root = ParseYaml(text, source);
+  if (root && !root.IsNull()) YamlReader::OverlayStruct(root, source, "", value);
 }
 
 /// Emits a struct as YAML (block style, numbers printed so that they read back exactly).

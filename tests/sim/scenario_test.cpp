@@ -124,5 +124,31 @@ TEST(Scenario, WhatCannotFinishIsRefusedNamingTheField) {
             "s.yaml: 'channel.delay_ms': expected 0..60000 ms, got 1e+12");
 }
 
+// Overrides (codiff.World's) read over a loaded scenario: what they name changes, nested
+// mappings keep their other keys, the required keys need not be repeated, unknown keys and bad
+// values are errors naming the overrides, and the result is validated.
+TEST(Scenario, OverridesChangeWhatTheyNameAndKeepTheRest) {
+  const Scenario base = LoadScenario(kScenarios + "/intersection.yaml");
+  const Scenario s = OverlayScenario(base, "{frames: 7, demand: {period: 0.5}}", "overrides");
+  EXPECT_EQ(s.frames, 7);
+  EXPECT_EQ(s.demand.period, 0.5);
+  EXPECT_EQ(s.name, base.name);
+  EXPECT_EQ(s.demand.warmup, base.demand.warmup);
+  EXPECT_EQ(s.network.kind, base.network.kind);
+  EXPECT_EQ(ToYaml(OverlayScenario(base, "", "overrides")), ToYaml(base));
+  const auto error_of = [&base](const std::string& text) {
+    try {
+      OverlayScenario(base, text, "overrides");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  EXPECT_EQ(error_of("{demand: {perod: 1}}").rfind("overrides:1: unknown key 'demand.perod'", 0),
+            0u);
+  EXPECT_NE(error_of("{frames: many}").find("'frames'"), std::string::npos);
+  EXPECT_NE(error_of("{demand: {period: 0}}").find("demand.period"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace codiff::sim
