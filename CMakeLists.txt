@@ -14,6 +14,8 @@ if(CODIFF_FUZZ AND NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
 endif()
 
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+# The Python module (tools/python) links the project's static libraries into a shared object.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 # Release by default: debug information makes every torch translation unit a third slower to
 # compile and its object 30 times larger (-DCMAKE_BUILD_TYPE=RelWithDebInfo for a debugger).
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)

@@ -30,6 +30,7 @@ add_subdirectory(fusion)
 add_subdirectory(tcm)
 add_subdirectory(run)
 add_subdirectory(golden)
+add_subdirectory(python)
 
 # Module hygiene: the BEV boxes and pose calibration link without SUMO, Embree or torch.
 add_test(NAME LinkCheck.PureMathTargetsPullNoSumoEmbreeOrTorch

@@ -15,6 +15,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdint>
+#include <cstdio>
 #include <cstdlib>
 #include <limits>
 #include <optional>
@@ -135,6 +136,25 @@ void RequireDistinctSeeds(const std::vector<Seed>& seeds) {
       }
     }
   }
+}
+
+/// A benchmark program's main: parses `app`'s flags (help and flag errors as CLI11 prints them),
+/// then runs `body`; anything it throws is one line "NAME: error: what" on stderr and exit 1.
+///   int main(int argc, char** argv) { ...; return RunBench(app, argc, argv, [&] { ... }); }
+template <class Body>
+int RunBench(CLI::App& app, int argc, char** argv, Body&& body) {
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    body();
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s: error: %s\n", app.get_name().c_str(), e.what());
+    return 1;
+  }
+  return 0;
 }
 
 }  // namespace codiff::tools

@@ -1,0 +1,36 @@
+#pragma once
+// The parts of the Python module `codiff` (module.cpp puts them together): each Bind* adds its
+// classes and functions to the module.
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include <string>
+#include <vector>
+
+#include "pipeline/detector/detector.h"
+#include "sim/world_state.h"
+
+namespace codiff::python {
+
+namespace py = pybind11;
+
+/// World, Tick, Agent, Actors: the simulation stepped from Python (world.cpp).
+void BindWorld(py::module_& m);
+/// Study and its methods, nms, to_ego (study.cpp).
+void BindStudy(py::module_& m);
+
+/// A planar pose as the numpy array [x, y, z, yaw] (m, rad; yaw counter-clockwise from x).
+py::array_t<double> PoseArray(const sim::PlanarPose& pose);
+
+/// Boxes as Python sees them: an (N × 8) float64 array of x, y, z, length, width, height, yaw
+/// and score, in the frame the boxes are in.
+py::array_t<double> BoxArray(const std::vector<pipeline::Detection>& boxes);
+
+/// The boxes of an (N × 8) array-like (BoxArray's layout). `what` names it in errors.
+/// @throws codiff::Error for another shape or a non-finite value, naming `what`.
+std::vector<pipeline::Detection> BoxesOf(const py::handle& array, const std::string& what);
+
+/// `object` (a dict, or None) as YAML text: JSON, which YAML reads. "" for None.
+std::string YamlOf(const py::handle& object);
+
+}  // namespace codiff::python

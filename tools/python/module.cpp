@@ -1,0 +1,86 @@
+// The Python module `codiff`: the testbed's library for Python users — step the world and read
+// every agent's points as numpy arrays without copies, run studies with built-in methods and
+// one's own side by side, fuse with the built-in building blocks. Errors are codiff.Error with
+// the one-line message the command line prints.
+#include <pybind11/pybind11.h>
+
+#include <cmath>
+#include <string>
+
+#include "sim/base/error.h"
+#include "tools/python/bindings.h"
+
+namespace codiff::python {
+
+py::array_t<double> PoseArray(const sim::PlanarPose& pose) {
+  py::array_t<double> a(4);
+  auto v = a.mutable_unchecked<1>();
+  v(0) = pose.position.x(), v(1) = pose.position.y(), v(2) = pose.position.z(), v(3) = pose.yaw;
+  return a;
+}
+
+py::array_t<double> BoxArray(const std::vector<pipeline::Detection>& boxes) {
+  py::array_t<double> a({static_cast<py::ssize_t>(boxes.size()), py::ssize_t{8}});
+  auto v = a.mutable_unchecked<2>();
+  for (std::size_t i = 0; i < boxes.size(); ++i) {
+    const pipeline::Box3d& b = boxes[i].box;
+    const double row[8] = {b.center.x(), b.center.y(), b.center.z(), b.size.x(),
+                           b.size.y(),   b.size.z(),   b.yaw,        boxes[i].score};
+    for (int k = 0; k < 8; ++k) v(static_cast<py::ssize_t>(i), k) = row[k];
+  }
+  return a;
+}
+
+std::vector<pipeline::Detection> BoxesOf(const py::handle& array, const std::string& what) {
+  py::array_t<double, py::array::c_style | py::array::forcecast> a;
+  try {
+    a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(array);
+  } catch (const py::error_already_set&) {
+    a = {};
+  }
+  if (!a || a.ndim() != 2 || a.shape(1) != 8) {
+    std::string shape = "no array of numbers";
+    if (a) {
+      shape = "shape (";
+      for (py::ssize_t d = 0; d < a.ndim(); ++d) {
+        shape += (d ? ", " : "") + std::to_string(a.shape(d));
+      }
+      shape += ")";
+    }
+    throw MakeError(what, ": expected boxes as an (N x 8) array of x, y, z, length, width, ",
+                    "height, yaw, score, got ", shape);
+  }
+  std::vector<pipeline::Detection> boxes(static_cast<std::size_t>(a.shape(0)));
+  const auto v = a.unchecked<2>();
+  for (py::ssize_t i = 0; i < a.shape(0); ++i) {
+    for (int k = 0; k < 8; ++k) {
+      if (!std::isfinite(v(i, k))) {
+        throw MakeError(what, ": box ", i, " has a non-finite value in column ", k);
+      }
+    }
+    pipeline::Detection& d = boxes[static_cast<std::size_t>(i)];
+    d.box.center = {v(i, 0), v(i, 1), v(i, 2)};
+    d.box.size = {v(i, 3), v(i, 4), v(i, 5)};
+    d.box.yaw = v(i, 6);
+    d.score = v(i, 7);
+  }
+  return boxes;
+}
+
+std::string YamlOf(const py::handle& object) {
+  if (object.is_none()) return "";
+  return py::module_::import("json").attr("dumps")(object).cast<std::string>();
+}
+
+}  // namespace codiff::python
+
+PYBIND11_MODULE(codiff, m) {
+  namespace py = pybind11;
+  m.doc() =
+      "codiff: a simulation-in-the-loop testbed for robust collaborative 3D object detection.\n"
+      "World steps SUMO traffic and the ray-cast LiDAR; Study runs methods (built-in and your\n"
+      "own) under pose noise, delay and attackers and scores them as `codiff run` does.";
+  py::register_exception<codiff::Error>(m, "Error", PyExc_RuntimeError);
+  codiff::python::BindWorld(m);
+  codiff::python::BindStudy(m);
+}
