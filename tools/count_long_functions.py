@@ -18,8 +18,11 @@ for f in files:
         if l and not l[0].isspace() and not l.startswith(('//','#','namespace','}','using','template','struct','class','enum','static const','const ')) and ('(' in l):
             # find opening brace
             j=i
-            while j<len(lines) and not lines[j].rstrip().endswith('{') and not lines[j].rstrip().endswith(';'):
+            while j<len(lines) and not lines[j].rstrip().endswith(('{', ';', '}')):
                 j+=1
+            if j<len(lines) and lines[j].rstrip().endswith('}'):  # a one-line definition
+                i=j+1
+                continue
             if j<len(lines) and lines[j].rstrip().endswith('{'):
                 k=j+1
                 while k<len(lines) and lines[k]!='}': k+=1

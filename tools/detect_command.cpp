@@ -17,6 +17,7 @@
 #include "pipeline/evaluator.h"
 #include "pipeline/frame_source.h"
 #include "pipeline/ground_truth.h"
+#include "pipeline/run/run_spec.h"
 #include "sim/base/error.h"
 #include "sim/base/files.h"
 #include "sim/base/progress.h"
@@ -60,6 +61,7 @@ std::vector<std::function<std::unique_ptr<pipeline::FrameSource>()>> Episodes(
   if (!flags.seeds.empty() && (flags.seed >= 0 || !flags.data.empty())) {
     throw MakeError("--seeds: not with --seed or --data");
   }
+  pipeline::CheckSeeds(flags.seeds, "--seeds");
   std::vector<std::function<std::unique_ptr<pipeline::FrameSource>()>> episodes;
   if (!flags.data.empty()) {
     episodes.emplace_back(

@@ -125,19 +125,6 @@ CLI::Option* AddOptional(CLI::App* cmd, const std::string& name, std::optional<T
       name, [field](const T& value) { *field = value; }, help);
 }
 
-/// --seeds names each episode once: "--seeds: seed 5 given twice (one episode per seed)".
-/// @throws codiff::Error for a seed listed twice.
-template <class Seed>
-void RequireDistinctSeeds(const std::vector<Seed>& seeds) {
-  for (std::size_t i = 0; i < seeds.size(); ++i) {
-    for (std::size_t j = 0; j < i; ++j) {
-      if (seeds[i] == seeds[j]) {
-        throw MakeError("--seeds: seed ", seeds[i], " given twice (one episode per seed)");
-      }
-    }
-  }
-}
-
 /// A benchmark program's main: parses `app`'s flags (help and flag errors as CLI11 prints them),
 /// then runs `body`; anything it throws is one line "NAME: error: what" on stderr and exit 1.
 ///   int main(int argc, char** argv) { ...; return RunBench(app, argc, argv, [&] { ... }); }

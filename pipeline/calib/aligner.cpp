@@ -130,11 +130,6 @@ void CalibrationConfig::Validate(const std::string& source) const {
   if (min_matches < 1) {
     throw MakeError(source, ": calibration field 'min_matches' must be >= 1, got ", min_matches);
   }
-  if (robust_loss != "none" && robust_loss != "huber" && robust_loss != "cauchy") {
-    throw MakeError(source,
-                    ": calibration field 'robust_loss' must be none, huber or cauchy, got '",
-                    robust_loss, "'");
-  }
 }
 
 Aligner::~Aligner() = default;

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "pipeline/bev_box.h"
+#include "pipeline/calib/pose_graph.h"
 #include "sim/base/config_io.h"
 #include "sim/world_state.h"
 
@@ -91,9 +92,9 @@ struct CalibrationConfig {
   /// no similarity): the terms of the paper's similarity ablation.
   std::string similarity = "both";
   int rematch_rounds = 0;  ///< pcm/roco: re-match with the corrected poses and re-solve this often
-  int max_iterations = 1000;            ///< Levenberg–Marquardt, in [1, 1000]
-  std::string robust_loss = "huber";    ///< "none" | "huber" | "cauchy", on box residuals
-  double robust_scale = 1.0;            ///< of the loss, in σ of the whitened residual
+  int max_iterations = 1000;                    ///< Levenberg–Marquardt, in [1, 1000]
+  RobustLoss robust_loss = RobustLoss::kHuber;  ///< on box residuals
+  double robust_scale = 1.0;                    ///< of the loss, in σ of the whitened residual
   int min_matches = 3;                  ///< pcm/roco: fewer matched objects → kTooFewMatches
   double min_spread_m = 1.0;            ///< pcm/roco: see kDegenerateGeometry (aligner_common.h)
   double max_correction_m = 5.0;        ///< pcm/roco: larger translation change → implausible

@@ -17,11 +17,15 @@ Pose2d FromBlock(const Block& block) { return {block[0], block[1], WrapAngle(blo
 
 // A fresh loss each call: the problem takes ownership of what it is given.
 ceres::LossFunction* MakeLoss(const PoseGraphOptions& options) {
-  if (options.robust_loss == "none") return nullptr;
-  if (options.robust_loss == "huber") return new ceres::HuberLoss(options.robust_scale);
-  if (options.robust_loss == "cauchy") return new ceres::CauchyLoss(options.robust_scale);
-  throw MakeError("SolvePoseGraph: robust_loss '", options.robust_loss,
-                  "' is not one of none, huber, cauchy");
+  switch (options.robust_loss) {
+    case RobustLoss::kNone:
+      return nullptr;
+    case RobustLoss::kHuber:
+      return new ceres::HuberLoss(options.robust_scale);
+    case RobustLoss::kCauchy:
+      return new ceres::CauchyLoss(options.robust_scale);
+  }
+  return nullptr;  // unreachable: every RobustLoss is handled above
 }
 
 void CheckIndices(const PoseGraph& graph) {

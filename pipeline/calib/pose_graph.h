@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "pipeline/calib/se2.h"
+#include "sim/base/config_io.h"
 
 namespace codiff::pipeline::calib {
 
@@ -34,11 +35,15 @@ struct PoseGraph {
   std::vector<AgentPrior> priors;
 };
 
+/// The loss on the whitened box residuals: none (least squares), Huber or Cauchy. Named
+/// none | huber | cauchy (config::EnumTable below).
+enum class RobustLoss { kNone, kHuber, kCauchy };
+
 struct PoseGraphOptions {
-  int max_iterations = 1000;          ///< Levenberg–Marquardt iterations (the paper: ≤ 1000)
-  std::string robust_loss = "huber";  ///< on observations: "none" | "huber" | "cauchy"
-  double robust_scale = 1.0;          ///< of the loss, in units of the whitened residual (σ)
-  double function_tolerance = 1e-8;   ///< relative cost change: far below the boxes' noise
+  int max_iterations = 1000;  ///< Levenberg–Marquardt iterations (the paper: ≤ 1000)
+  RobustLoss robust_loss = RobustLoss::kHuber;  ///< on observations
+  double robust_scale = 1.0;         ///< of the loss, in units of the whitened residual (σ)
+  double function_tolerance = 1e-8;  ///< relative cost change: far below the boxes' noise
   double gradient_tolerance = 1e-10;
   double parameter_tolerance = 1e-9;
 };
@@ -59,3 +64,10 @@ struct PoseGraphSummary {
 PoseGraphSummary SolvePoseGraph(const PoseGraph& graph, const PoseGraphOptions& options);
 
 }  // namespace codiff::pipeline::calib
+
+template <>
+struct codiff::config::EnumTable<codiff::pipeline::calib::RobustLoss> {
+  using Loss = codiff::pipeline::calib::RobustLoss;
+  static constexpr std::array<std::pair<Loss, const char*>, 3> kNames{
+      {{Loss::kNone, "none"}, {Loss::kHuber, "huber"}, {Loss::kCauchy, "cauchy"}}};
+};

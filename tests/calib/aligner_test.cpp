@@ -265,9 +265,6 @@ TEST(MakeAligner, RejectsUnknownNamesAndBadConfigs) {
   config.max_iterations = 2000;
   EXPECT_NE(message_of(config).find("'max_iterations' must be in [1, 1000]"), std::string::npos);
   config = {};
-  config.robust_loss = "l2";
-  EXPECT_NE(message_of(config).find("'robust_loss'"), std::string::npos);
-  config = {};
   config.prior_sigma_r_deg = std::numeric_limits<double>::quiet_NaN();
   EXPECT_NE(message_of(config).find("'prior_sigma_r_deg'"), std::string::npos);
   // The names the CLI offers (EdgeSimilarityNames, SimilarityNames) are the ones checked here.

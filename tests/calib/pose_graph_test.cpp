@@ -117,15 +117,6 @@ TEST(SolvePoseGraph, RejectsBadGraphsAndLosses) {
   graph.agents = {{0, 0, 0}};
   graph.observations.push_back({0, 3, {}, {1, 1, 1}});
   EXPECT_THROW(SolvePoseGraph(graph, PoseGraphOptions{}), Error);
-  graph.objects.resize(4);
-  PoseGraphOptions options;
-  options.robust_loss = "tukey";
-  try {
-    SolvePoseGraph(graph, options);
-    FAIL() << "expected an error";
-  } catch (const Error& error) {
-    EXPECT_NE(std::string(error.what()).find("robust_loss 'tukey'"), std::string::npos);
-  }
 }
 
 }  // namespace

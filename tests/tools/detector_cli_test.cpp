@@ -301,10 +301,14 @@ TEST(CodiffRun, SeveralSeedsArePooledWithBootstrapIntervals) {
 }
 
 TEST(CodiffRun, ASeedGivenTwiceIsAnError) {
-  const ProcessResult r = RunProcess({kCodiff, "run", kScenarios + "/intersection.yaml",
-                                      "--weights", kWeights, "--seeds", "5,6,5"});
-  EXPECT_EQ(r.exit_code, 1);
-  EXPECT_EQ(r.output, "codiff: error: --seeds: seed 5 given twice (one episode per seed)\n");
+  // detect too: it ran the episode twice under one name, pooling each frame twice.
+  for (const char* command : {"run", "detect"}) {
+    const ProcessResult r = RunProcess({kCodiff, command, kScenarios + "/intersection.yaml",
+                                        "--weights", kWeights, "--seeds", "5,6,5"});
+    EXPECT_EQ(r.exit_code, 1) << command;
+    EXPECT_EQ(r.output, "codiff: error: --seeds: seed 5 given twice (one episode per seed)\n")
+        << command;
+  }
 }
 
 // A sampling setting only the weights can refuse (t_start past their schedule) is named as the

@@ -34,7 +34,7 @@ set_target_properties(viewpoint_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJ
 
 add_executable(tcm_bench tcm_bench.cpp)
 codiff_target_defaults(tcm_bench)
-target_link_libraries(tcm_bench PRIVATE codiff_cooperative codiff_fusion codiff_shipped CLI11::CLI11 nlohmann_json::nlohmann_json)
+target_link_libraries(tcm_bench PRIVATE codiff_run codiff_cooperative codiff_fusion codiff_shipped CLI11::CLI11 nlohmann_json::nlohmann_json)
 set_target_properties(tcm_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 
 add_executable(stream_bench stream_bench.cpp)

@@ -661,13 +661,8 @@ int main(int argc, char** argv) {
       "scenario are found as the codiff CLI finds them.",
       "fusion_bench");
   AddFlags(&app, &flags);
-  CLI11_PARSE(app, argc, argv);
-  SetAllocation(/*measuring_memory=*/!flags.peak_of.empty());
-  try {
+  return codiff::tools::RunBench(app, argc, argv, [&] {
+    SetAllocation(/*measuring_memory=*/!flags.peak_of.empty());
     Run(flags);
-  } catch (const std::exception& e) {
-    std::fprintf(stderr, "fusion_bench: %s\n", e.what());
-    return 1;
-  }
-  return 0;
+  });
 }

@@ -41,6 +41,7 @@
 #include "pipeline/fusion/feature_fusion.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/ground_truth.h"
+#include "pipeline/run/run_spec.h"
 #include "pipeline/tcm/tcm_layers.h"
 #include "sim/base/error.h"
 #include "sim/base/files.h"
@@ -65,7 +66,7 @@ struct Row {
 
 struct Flags {
   std::string scenario = codiff::tools::ShippedScenario("intersection.yaml");
-  std::vector<int> seeds{21, 22, 23};
+  std::vector<std::int64_t> seeds{21, 22, 23};
   int frames = 100, scan_every = 5;
   std::string weights = codiff::tools::FindShippedWeights("fusion_codiff.pt");
   cp::CooperativeSampling sampling;
@@ -209,8 +210,8 @@ std::vector<cp::GtBox> SampleTruth(const cp::CooperativeFrame& frame, std::size_
 
 // One ego-frame: its cooperative sample (of `sample_seed`) through the eight maps, each map's
 // boxes scored against the ego's truth; nothing when the ego's sweeps filled no pillar.
-void EvaluateEgo(const Flags& flags, Setup& setup, int seed, const cp::CooperativeFrame& frame,
-                 std::size_t ego, std::uint64_t sample_seed,
+void EvaluateEgo(const Flags& flags, Setup& setup, std::int64_t seed,
+                 const cp::CooperativeFrame& frame, std::size_t ego, std::uint64_t sample_seed,
                  const std::vector<const cp::CooperativeFrame*>& past, Totals* totals) {
   const cp::Detector& detector = setup.detector;
   const cp::DetectorSample sample = cp::CooperativeTrainingSample(
@@ -242,7 +243,7 @@ Totals Evaluate(const Flags& flags, Setup& setup) {
   const int delays = flags.sampling.max_delay_frames;
   std::unique_ptr<codiff::ProgressBar> progress;  // of evaluated ticks, once the first source says
   std::int64_t frames_done = 0;
-  for (const int seed : flags.seeds) {
+  for (const std::int64_t seed : flags.seeds) {
     cp::SimulatedFrames source(setup.scenario, seed, flags.scan_every, delays);
     if (!progress) {
       progress = std::make_unique<codiff::ProgressBar>(
@@ -287,7 +288,8 @@ void RequireSamples(const Flags& flags, const Totals& totals) {
 // The run's settings, the TCM's sampling and the latents' distances.
 void PrintHeader(const Flags& flags, const cp::Detector& detector, const Totals& totals) {
   std::string seeds_text;
-  for (const int s : flags.seeds) seeds_text += (seeds_text.empty() ? "" : ",") + std::to_string(s);
+  for (const std::int64_t s : flags.seeds)
+    seeds_text += (seeds_text.empty() ? "" : ",") + std::to_string(s);
   std::printf(
       "tcm_bench: %s, seeds %s, %d ticks every %d, %s the ego (%lld ego-frames); sigma "
       "%g m = deg, sweeps of t - k with k in 0..%d, %g of the senders placed as an aligner would\n",
@@ -371,7 +373,7 @@ void WriteJson(const Flags& flags, const cp::Detector& detector, const Totals& t
 
 }  // namespace
 
-int main(int argc, char** argv) try {
+int main(int argc, char** argv) {
   Flags flags;
   flags.sampling.sigma_min = flags.sampling.sigma_max = 0.4;
   flags.sampling.max_delay_frames = 1;
@@ -383,18 +385,15 @@ int main(int argc, char** argv) try {
       "the truth (true poses, no delay); AP and distance from the truth's map.",
       "tcm_bench");
   AddFlags(&app, &flags);
-  CLI11_PARSE(app, argc, argv);
-  flags.sampling.sigma_min = flags.sampling.sigma_max;
-  codiff::tools::RequireDistinctSeeds(flags.seeds);
-  if (flags.weights.empty()) throw codiff::MakeError("--weights: no shipped fusion_codiff.pt");
-  Setup setup = Load(flags);
-  const Totals totals = Evaluate(flags, setup);
-  RequireSamples(flags, totals);
-  PrintHeader(flags, setup.detector, totals);
-  const nlohmann::json rows = PrintRows(totals, setup.options);
-  if (!flags.json.empty()) WriteJson(flags, setup.detector, totals, rows);
-  return 0;
-} catch (const std::exception& e) {
-  std::fprintf(stderr, "tcm_bench: error: %s\n", e.what());
-  return 2;
+  return codiff::tools::RunBench(app, argc, argv, [&] {
+    flags.sampling.sigma_min = flags.sampling.sigma_max;
+    codiff::pipeline::CheckSeeds(flags.seeds, "--seeds");
+    if (flags.weights.empty()) throw codiff::MakeError("--weights: no shipped fusion_codiff.pt");
+    Setup setup = Load(flags);
+    const Totals totals = Evaluate(flags, setup);
+    RequireSamples(flags, totals);
+    PrintHeader(flags, setup.detector, totals);
+    const nlohmann::json rows = PrintRows(totals, setup.options);
+    if (!flags.json.empty()) WriteJson(flags, setup.detector, totals, rows);
+  });
 }

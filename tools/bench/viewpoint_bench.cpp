@@ -312,7 +312,7 @@ void PrintRows(const Row& late, const Row& moved, const std::vector<Method>& met
 
 }  // namespace
 
-int main(int argc, char** argv) try {
+int main(int argc, char** argv) {
   Flags flags;
   CLI::App app(
       "Of the boxes only a partner sees, the share found at BEV IoU 0.5 and the heading error: "
@@ -321,36 +321,33 @@ int main(int argc, char** argv) try {
       "default fcooper,attfuse,v2xvit,codiff; weights models/fusion_M.pt unless --fusion-weights.",
       "viewpoint_bench");
   AddFlags(&app, &flags);
-  CLI11_PARSE(app, argc, argv);
-  std::vector<Method> methods = LoadMethods(flags);
-  const cp::Detector detector = cf::LoadMethodWeights(flags.weights);
-  codiff::sim::Scenario scenario = codiff::sim::LoadScenario(flags.scenario_file);
-  scenario.frames = flags.frames;
-  codiff::sim::EvaluationConfig eval = scenario.evaluation;
-  const cp::GridConfig& g = detector.config().grid;
-  eval.range = {g.x_min, g.y_min, -1e9, g.x_max, g.y_max, 1e9};
+  return codiff::tools::RunBench(app, argc, argv, [&] {
+    std::vector<Method> methods = LoadMethods(flags);
+    const cp::Detector detector = cf::LoadMethodWeights(flags.weights);
+    codiff::sim::Scenario scenario = codiff::sim::LoadScenario(flags.scenario_file);
+    scenario.frames = flags.frames;
+    codiff::sim::EvaluationConfig eval = scenario.evaluation;
+    const cp::GridConfig& g = detector.config().grid;
+    eval.range = {g.x_min, g.y_min, -1e9, g.x_max, g.y_max, 1e9};
 
-  Row late("late"), moved("moved");
-  int episodes = 0;
-  for (const int seed : flags.seeds) {
-    cp::SimulatedFrames source(scenario, seed, flags.scan_every);
-    ++episodes;
-    while (std::optional<cp::CooperativeFrame> frame = source.Next()) {
-      if (!frame->history_only) ScoreFrame(*frame, detector, eval, &methods, &late, &moved);
+    Row late("late"), moved("moved");
+    int episodes = 0;
+    for (const int seed : flags.seeds) {
+      cp::SimulatedFrames source(scenario, seed, flags.scan_every);
+      ++episodes;
+      while (std::optional<cp::CooperativeFrame> frame = source.Next()) {
+        if (!frame->history_only) ScoreFrame(*frame, detector, eval, &methods, &late, &moved);
+      }
     }
-  }
-  std::string seeds;
-  for (const int seed : flags.seeds) seeds += (seeds.empty() ? "" : ",") + std::to_string(seed);
-  std::printf("%s, seeds %s, %d ticks every %d, true poses, no delay; detector %s\n",
-              flags.scenario_file.c_str(), seeds.c_str(), flags.frames, flags.scan_every,
-              flags.weights.c_str());
-  std::printf(
-      "boxes only a partner sees (>= 10 of its points, none of the ego's): %d over %d "
-      "episodes\n",
-      late.boxes, episodes);
-  PrintRows(late, moved, methods);
-  return 0;
-} catch (const std::exception& e) {
-  std::fprintf(stderr, "viewpoint_bench: error: %s\n", e.what());
-  return 2;
+    std::string seeds;
+    for (const int seed : flags.seeds) seeds += (seeds.empty() ? "" : ",") + std::to_string(seed);
+    std::printf("%s, seeds %s, %d ticks every %d, true poses, no delay; detector %s\n",
+                flags.scenario_file.c_str(), seeds.c_str(), flags.frames, flags.scan_every,
+                flags.weights.c_str());
+    std::printf(
+        "boxes only a partner sees (>= 10 of its points, none of the ego's): %d over %d "
+        "episodes\n",
+        late.boxes, episodes);
+    PrintRows(late, moved, methods);
+  });
 }
