@@ -11,6 +11,7 @@ PACKAGES=(
   build-essential cmake ninja-build ccache pkg-config git python3
   python3-numpy                        # tests that read and write .npy files as OpenCOOD does
   python3-dev pybind11-dev             # the Python module codiff (tools/python)
+  python3-torch                        # the worked example's PyTorch model (tests/python)
   sumo sumo-tools                      # traffic: libsumocpp, libtracicpp, netgenerate, duarouter
   libeigen3-dev libceres-dev           # geometry, pose graph (Levenberg-Marquardt)
   libembree-dev libtbb-dev             # LiDAR ray casting
