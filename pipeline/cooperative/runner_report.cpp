@@ -293,7 +293,15 @@ nlohmann::ordered_json IntervalJson(const ApInterval& i) {
 }
 
 // AP@0.5 of every cell per distance bucket and per occlusion bucket, with the bucket's box count.
+// The method column's width: the longest name among the rows, at least "method"'s 7.
+int MethodWidth(const std::vector<CooperativeRow>& rows) {
+  std::size_t width = 7;
+  for (const CooperativeRow& r : rows) width = std::max(width, r.method.size());
+  return static_cast<int>(width);
+}
+
 std::string BucketTable(const std::vector<CooperativeRow>& rows) {
+  const int width = MethodWidth(rows);
   // The buckets, of the first cell that ran (a failed one has none; every other the same).
   const auto ran = std::find_if(rows.begin(), rows.end(),
                                 [](const CooperativeRow& r) { return r.failure.empty(); });
@@ -310,7 +318,7 @@ std::string BucketTable(const std::vector<CooperativeRow>& rows) {
          "object (ego:0 = only its partners see it; GT boxes per bucket in brackets):\n";
   // Columns as wide as "no ground truth", what a bucket without boxes shows.
   char cell[64];
-  std::snprintf(cell, sizeof(cell), "%-7s %-8s %6s", "method", "aligner", "noise");
+  std::snprintf(cell, sizeof(cell), "%-*s %-8s %6s", width, "method", "aligner", "noise");
   out << cell;
   for (const ApRow* b : header) {
     std::snprintf(cell, sizeof(cell), " %15s",
@@ -319,7 +327,7 @@ std::string BucketTable(const std::vector<CooperativeRow>& rows) {
   }
   out << "\n";
   for (const CooperativeRow& r : rows) {
-    std::snprintf(cell, sizeof(cell), "%-7s %-8s %6.2f", r.method.c_str(), r.aligner.c_str(),
+    std::snprintf(cell, sizeof(cell), "%-*s %-8s %6.2f", width, r.method.c_str(), r.aligner.c_str(),
                   r.noise);
     out << cell;
     for (const ApRow* b : header) {
@@ -338,10 +346,10 @@ std::string BucketTable(const std::vector<CooperativeRow>& rows) {
 }
 
 // The main table's header line.
-std::string RowsHeader() {
+std::string RowsHeader(int width) {
   char line[240];
   std::snprintf(line, sizeof(line),
-                "%-7s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
+                "%-*s %-8s %6s %7s %7s %7s %6s  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n", width,
                 "method", "aligner", "noise", "AP@0.3", "AP@0.5", "AP@0.7", "GT", "pose err m b->a",
                 "pose err deg b->a", "fallbk", "cal ms", "rejH", "rejA", "fuse ms", "Mbit/msg",
                 "age ms");
@@ -349,7 +357,7 @@ std::string RowsHeader() {
 }
 
 // A cell's line of the main table: AP, then, for a fusion method, what it received and cost.
-std::string RowLine(const CooperativeRow& r) {
+std::string RowLine(const CooperativeRow& r, int width) {
   char pose_m[32] = "-", pose_deg[32] = "-", fall[16] = "-", ms[16] = "-", rej_h[16] = "-",
        rej_a[16] = "-", fuse[16] = "-", mbit[16] = "-", age[16] = "-";
   if (!IsEgoOnly(r.method)) {
@@ -379,10 +387,11 @@ std::string RowLine(const CooperativeRow& r) {
                   FormatAp(r.ap50, "%.4f").c_str(), FormatAp(r.ap70, "%.4f").c_str());
   }
   char line[240];
-  std::snprintf(
-      line, sizeof(line), "%-7s %-8s %6.2f %s %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n",
-      r.method.c_str(), r.aligner.c_str(), r.noise, aps, static_cast<long long>(r.ground_truth),
-      pose_m, pose_deg, fall, ms, rej_h, rej_a, fuse, mbit, age);
+  std::snprintf(line, sizeof(line),
+                "%-*s %-8s %6.2f %s %6lld  %-17s %-17s %6s %7s %6s %6s %7s %8s %6s\n", width,
+                r.method.c_str(), r.aligner.c_str(), r.noise, aps,
+                static_cast<long long>(r.ground_truth), pose_m, pose_deg, fall, ms, rej_h, rej_a,
+                fuse, mbit, age);
   return line;
 }
 
@@ -395,8 +404,9 @@ std::string IntervalLines(const CooperativeReport& report) {
          "('better' / 'worse' only when the interval excludes 0):\n";
   for (const CooperativeRow& r : report.rows) {
     if (!r.failure.empty()) continue;  // listed as failed above
-    std::snprintf(line, sizeof(line), "  %-7s %-8s %5.2f  AP@0.5 %s  AP@0.7 %s\n", r.method.c_str(),
-                  r.aligner.c_str(), r.noise, FormatApWithInterval(r.ap50, r.ap50_interval).c_str(),
+    std::snprintf(line, sizeof(line), "  %-*s %-8s %5.2f  AP@0.5 %s  AP@0.7 %s\n",
+                  MethodWidth(report.rows), r.method.c_str(), r.aligner.c_str(), r.noise,
+                  FormatApWithInterval(r.ap50, r.ap50_interval).c_str(),
                   FormatApWithInterval(r.ap70, r.ap70_interval).c_str());
     out << line;
   }
@@ -527,8 +537,8 @@ nlohmann::ordered_json StandingJson(const CooperativeStanding& s) {
 std::string CooperativeReport::Table() const {
   std::ostringstream out;
   out << source << ", " << frames << " frames\n";
-  out << RowsHeader();
-  for (const CooperativeRow& r : rows) out << RowLine(r);
+  out << RowsHeader(MethodWidth(rows));
+  for (const CooperativeRow& r : rows) out << RowLine(r, MethodWidth(rows));
   for (const CooperativeRow& r : rows) {
     if (!r.failure.empty()) out << "FAILED " << CellName(r) << ": " << r.failure << "\n";
   }

@@ -83,6 +83,19 @@ class StudyTest(unittest.TestCase):
         order = np.argsort(-got[:, 7])
         np.testing.assert_allclose(got[order], want, atol=1e-9)
 
+    def test_points_to_ego_moves_points_as_the_pose_transform_does(self):
+        rng = np.random.default_rng(5)
+        points = rng.uniform(-40, 40, size=(50, 4)).astype(np.float32)
+        ego, sender = np.array([1.0, 2.0, 1.7, 0.4]), np.array([30.0, -8.0, 1.9, 2.9])
+        got = codiff.points_to_ego(points, sender, ego)
+        X = np.linalg.inv(pose_matrix(ego)) @ pose_matrix(sender)
+        want = points[:, :3].astype(np.float64) @ X[:3, :3].T + X[:3, 3]
+        np.testing.assert_allclose(got[:, :3], want, atol=1e-4)  # float32 points
+        np.testing.assert_array_equal(got[:, 3], points[:, 3])
+        with self.assertRaises(codiff.Error) as e:
+            codiff.points_to_ego(points, sender[:3], ego)
+        self.assertIn("points_to_ego: sender_pose: expected [x, y, z, yaw]", str(e.exception))
+
     def test_a_failing_method_fails_its_own_cells_and_leaves_the_others_as_they_were(self):
         def raiser(ego, messages):
             if ego.frame.endswith(":5"):

@@ -113,24 +113,30 @@ class WorldTest(unittest.TestCase):
                 stamps.append(time.perf_counter())
                 time.sleep(0.001)
 
-        with codiff.World(SCENARIO, seed=3, overrides={"frames": 3}) as world:
+        steps = []  # (start, end) of each step
+        with codiff.World(SCENARIO, seed=3, overrides={"frames": 40}) as world:
             world.step()  # the first tick: the scene is built
             thread = threading.Thread(target=beat)
             thread.start()
             time.sleep(0.01)
-            start = time.perf_counter()
-            world.step()
-            world.step()
-            end = time.perf_counter()
+            for _ in range(39):
+                start = time.perf_counter()
+                world.step()
+                steps.append((start, time.perf_counter()))
             stop.set()
             thread.join()
         # A step that held the GIL would stop the beat for as long as it runs: the longest gap
-        # between beats (or to the window's ends) would be the whole step. Released, the beat
-        # goes on every millisecond or so.
-        inside = [start] + [t for t in stamps if start < t < end] + [end]
-        longest = max(b - a for a, b in zip(inside, inside[1:]))
-        self.assertGreater(end - start, 0.05)  # long enough for a held GIL to show
-        self.assertLess(longest, 0.5 * (end - start))
+        # between beats within it (or to its ends) would be the whole step. Released, the beat
+        # goes on about every millisecond. Judged on the steps long enough to tell (>= 10 ms).
+        judged = 0
+        for start, end in steps:
+            if end - start < 0.01:
+                continue
+            inside = [start] + [t for t in stamps if start < t < end] + [end]
+            longest = max(b - a for a, b in zip(inside, inside[1:]))
+            self.assertLess(longest, 0.5 * (end - start), (start, end))
+            judged += 1
+        self.assertGreater(judged, 5)
 
     def test_bad_input_is_a_codiff_error_with_the_one_line_message(self):
         with self.assertRaises(codiff.Error) as e:

@@ -179,23 +179,45 @@ class Study {
   pipeline::RunSpec spec_;
 };
 
+// A pose given as [x, y, z, yaw]. @throws codiff::Error naming `what` for anything else.
+sim::PlanarPose PoseOf(const py::handle& p, const char* what) {
+  const auto a = py::array_t<double, py::array::forcecast>::ensure(p);
+  if (!a || a.ndim() != 1 || a.size() != 4) throw MakeError(what, ": expected [x, y, z, yaw]");
+  sim::PlanarPose out;
+  out.position = {a.at(0), a.at(1), a.at(2)};
+  out.yaw = a.at(3);
+  return out;
+}
+
 // Boxes of a sender (N x 8, in its frame Lj) placed in the ego's frame E.
 py::array_t<double> ToEgo(const py::handle& boxes, const py::handle& sender_pose,
                           const py::handle& ego_pose) {
-  const auto pose = [](const py::handle& p, const char* what) {
-    const auto a = py::array_t<double, py::array::forcecast>::ensure(p);
-    if (!a || a.ndim() != 1 || a.size() != 4) {
-      throw MakeError("to_ego: ", what, ": expected [x, y, z, yaw]");
-    }
-    sim::PlanarPose out;
-    out.position = {a.at(0), a.at(1), a.at(2)};
-    out.yaw = a.at(3);
-    return out;
-  };
-  const std::vector<Detection> placed =
-      pipeline::PlaceDetections(pose(ego_pose, "ego_pose"), pose(sender_pose, "sender_pose"),
-                                BoxesOf(boxes, "to_ego: boxes"));
+  const std::vector<Detection> placed = pipeline::PlaceDetections(
+      PoseOf(ego_pose, "to_ego: ego_pose"), PoseOf(sender_pose, "to_ego: sender_pose"),
+      BoxesOf(boxes, "to_ego: boxes"));
   return BoxArray(placed);
+}
+
+// Points of a sender (N x >= 3, x y z first, in its frame Lj) moved into the ego's frame E; the
+// other columns (intensity, ...) are kept.
+py::array_t<float> PointsToEgo(const py::handle& points, const py::handle& sender_pose,
+                               const py::handle& ego_pose) {
+  const auto p = py::array_t<float, py::array::c_style | py::array::forcecast>::ensure(points);
+  if (!p || p.ndim() != 2 || p.shape(1) < 3) {
+    throw MakeError("points_to_ego: points: expected an (N x >= 3) array, x y z first");
+  }
+  const Eigen::Isometry3f X = (PoseOf(ego_pose, "points_to_ego: ego_pose").ToIsometry().inverse() *
+                               PoseOf(sender_pose, "points_to_ego: sender_pose").ToIsometry())
+                                  .cast<float>();
+  py::array_t<float> out({p.shape(0), p.shape(1)});
+  const auto in = p.unchecked<2>();
+  auto o = out.mutable_unchecked<2>();
+  for (py::ssize_t i = 0; i < p.shape(0); ++i) {
+    const Eigen::Vector3f q = X * Eigen::Vector3f(in(i, 0), in(i, 1), in(i, 2));
+    o(i, 0) = q.x(), o(i, 1) = q.y(), o(i, 2) = q.z();
+    for (py::ssize_t k = 3; k < p.shape(1); ++k) o(i, k) = in(i, k);
+  }
+  return out;
 }
 
 // The indices the detector's rotated NMS keeps, in score order.
@@ -234,6 +256,10 @@ void BindStudy(py::module_& m) {
                              [](const Study& s) { return s.spec().cooperative.methods; });
   m.def("to_ego", &ToEgo, py::arg("boxes"), py::arg("sender_pose"), py::arg("ego_pose"),
         "A sender's boxes (N x 8 in its frame) placed in the ego's frame, as late fusion does.");
+  m.def("points_to_ego", &PointsToEgo, py::arg("points"), py::arg("sender_pose"),
+        py::arg("ego_pose"),
+        "A sender's points (N x >= 3, x y z first, in its frame) moved into the ego's frame, as "
+        "early fusion moves them; the other columns are kept.");
   m.def("nms", &Nms, py::arg("boxes"), py::arg("iou"), py::arg("max_detections") = 100,
         "Indices of the boxes the detector's rotated BEV NMS keeps, best score first.");
 }

@@ -143,6 +143,12 @@ void BindAgent(py::module_& m) {
       .def_property_readonly(
           "pose", [](const Agent& a) { return PoseArray(a.get().lidar); },
           "true LiDAR pose in the world: [x, y, z, yaw] (for scoring; a receiver never has it)")
+      .def_property_readonly(
+          "actor_uid", [](const Agent& a) { return a.get().actor_uid; },
+          "uid of the vehicle carrying it (tick.actors['uids']; -1 for a roadside unit)")
+      .def_property_readonly(
+          "vehicle_pose", [](const Agent& a) { return PoseArray(a.get().vehicle); },
+          "true pose of the carrying vehicle's box on the ground: [x, y, z, yaw]")
       .def_property_readonly("speed", [](const Agent& a) { return a.get().speed; })
       .def_property_readonly("sensor", [](const Agent& a) { return a.get().cloud.sensor; })
       .def("__len__", [](const Agent& a) { return a.get().cloud.size(); })
