@@ -8,6 +8,7 @@
 
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
+#include "pipeline/cooperative/torchscript_method.h"
 #include "pipeline/frame_source.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/messages.h"
@@ -245,8 +246,11 @@ std::vector<std::pair<std::string, std::string>> SettingsOf(const RunSpec& spec,
 
 }  // namespace
 
-RunOutcome RunEpisodes(const RunSpec& spec, const RunOptions& options) {
-  spec.Validate(options.where);
+RunOutcome RunEpisodes(const RunSpec& given, const RunOptions& options) {
+  given.Validate(options.where);  // registers the TorchScript methods it names ("mine=mine.pt")
+  RunSpec spec = given;           // which run, are scored and are reported as "mine"
+  spec.cooperative.methods =
+      ResolveMethodFiles(given.cooperative.methods, options.where("methods"));
   SetDetectorThreads(spec.threads);
   const sim::Scenario scenario = ScenarioOf(spec, options.where);
   Models m;
@@ -270,6 +274,9 @@ RunOutcome RunEpisodes(const RunSpec& spec, const RunOptions& options) {
   read(spec.scenario), read(m.detector_file);
   if (m.early) read(m.early_file);
   for (const auto& [file, weights] : m.fusion_by_file) read(file);
+  for (const std::string& method : spec.cooperative.methods) {
+    if (const std::string file = TorchScriptMethodFile(method); !file.empty()) read(file);
+  }
   return outcome;
 }
 

@@ -4,6 +4,7 @@
 #include <filesystem>
 
 #include "pipeline/cooperative/methods.h"
+#include "pipeline/cooperative/torchscript_method.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/tcm/tcm_config.h"
 #include "sim/base/error.h"
@@ -163,7 +164,11 @@ void ValidateReaders(const RunSpec& s, const SpecSource& where, const Failer& fa
 
 void RunSpec::Validate(const SpecSource& where) const {
   const Failer fail{where};
-  cooperative.Validate(where.source);
+  // "mine=mine.pt" is loaded and registered as "mine" here, where every spec enters, so that a
+  // file that is not a method is refused before any episode.
+  CooperativeConfig named = cooperative;
+  named.methods = ResolveMethodFiles(cooperative.methods, where("methods"));
+  named.Validate(where.source);
   ValidateEpisodes(*this, fail);
   ValidateModels(models, fail);
   ValidateTcm(tcm, fail);

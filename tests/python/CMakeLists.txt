@@ -1,7 +1,7 @@
 # Tests of the Python module `codiff` (tools/python), run by the interpreter it is built for
 # (CODIFF_PYTHON, Debian's /usr/bin/python3 with numpy), from the build tree. One ctest test per
 # file, so that ctest -j2 runs two of them at once.
-foreach(name world study readme torch_example)
+foreach(name world study readme torch_example torchscript)
   add_test(NAME Python.${name}
            COMMAND ${CODIFF_PYTHON} -m unittest -v test_${name}
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})

@@ -1,0 +1,207 @@
+#include "pipeline/cooperative/torchscript_method.h"
+
+#include <torch/script.h>
+
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <sstream>
+#include <utility>
+
+#include "pipeline/cooperative/methods.h"
+#include "sim/base/error.h"
+
+namespace codiff::pipeline {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr const char* kPointsSchema =
+    "forward(self, ego_points: Tensor, sender_points: List[Tensor], ages: Tensor) -> Tensor";
+
+// The first line of a libtorch message (they carry source excerpts and backtraces below it).
+std::string FirstLine(const std::string& text) {
+  const std::size_t newline = text.find('\n');
+  return newline == std::string::npos ? text : text.substr(0, newline);
+}
+
+// A forward whose schema is not the points signature's: the schema as TorchScript prints it.
+void CheckPointsSchema(const c10::FunctionSchema& schema, const std::string& file) {
+  const std::vector<c10::Argument>& args = schema.arguments();  // args[0] is self
+  const auto tensor = [](const c10::Argument& a) {
+    return a.type()->isSubtypeOf(*c10::TensorType::get());
+  };
+  const bool ok = args.size() == 4 && tensor(args[1]) &&
+                  args[2].type()->isSubtypeOf(*c10::ListType::ofTensors()) && tensor(args[3]) &&
+                  schema.returns().size() == 1 && tensor(schema.returns()[0]);
+  if (!ok) {
+    std::ostringstream got;
+    got << schema;
+    throw MakeError(file, ": codiff_signature 'points' needs ", kPointsSchema, ", got ",
+                    FirstLine(got.str()));
+  }
+}
+
+// The module in `file`, checked against the signature its codiff_signature names.
+std::shared_ptr<torch::jit::Module> LoadModule(const std::string& file) {
+  if (!fs::is_regular_file(file)) throw MakeError(file, ": no such file");
+  auto module = std::make_shared<torch::jit::Module>();
+  try {
+    *module = torch::jit::load(file, torch::kCPU);
+  } catch (const std::exception& e) {
+    throw MakeError(file, ": not a TorchScript file (torch.jit.save of torch.jit.script(...)): ",
+                    FirstLine(e.what()));
+  }
+  module->eval();
+  if (!module->hasattr("codiff_signature") || !module->attr("codiff_signature").isString()) {
+    throw MakeError(file,
+                    ": no codiff_signature: set the str attribute codiff_signature = \"points\" "
+                    "in the module's __init__");
+  }
+  const std::string signature = module->attr("codiff_signature").toStringRef();
+  if (signature == "features") {
+    throw MakeError(file,
+                    ": codiff_signature 'features' is not run yet: a TorchScript method receives "
+                    "points (codiff_signature \"points\")");
+  }
+  if (signature != "points") {
+    throw MakeError(file, ": codiff_signature: expected \"points\", got \"", signature, "\"");
+  }
+  const auto forward = module->find_method("forward");
+  if (!forward) throw MakeError(file, ": no forward method");
+  CheckPointsSchema(forward->function().getSchema(), file);
+  return module;
+}
+
+// A sweep as [N, 4] float32 (x, y, z, intensity), each point moved by X (the identity for the
+// ego's own).
+at::Tensor PointsTensor(const lidar::PointCloud* cloud, const Eigen::Isometry3d& X) {
+  const std::int64_t n = cloud == nullptr ? 0 : static_cast<std::int64_t>(cloud->size());
+  at::Tensor out = torch::empty({n, 4}, torch::kFloat32);
+  auto o = out.accessor<float, 2>();
+  for (std::int64_t i = 0; i < n; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    const Eigen::Vector3d p = X * Eigen::Vector3d(cloud->x[k], cloud->y[k], cloud->z[k]);
+    o[i][0] = static_cast<float>(p.x()), o[i][1] = static_cast<float>(p.y());
+    o[i][2] = static_cast<float>(p.z()), o[i][3] = cloud->intensity[k];
+  }
+  return out;
+}
+
+// The module's boxes: a finite floating [B, 8] tensor, or one error saying what it returned.
+std::vector<Detection> BoxesOf(const c10::IValue& out, const std::string& where) {
+  if (!out.isTensor())
+    throw MakeError(where, ": forward returned a ", out.tagKind(), ", not a Tensor");
+  const at::Tensor t = out.toTensor();
+  if (!t.is_floating_point() || t.dim() != 2 || t.size(1) != 8) {
+    std::ostringstream got;
+    got << t.scalar_type() << " " << t.sizes();
+    throw MakeError(where, ": forward returned ", got.str(),
+                    ", expected a floating [B, 8] tensor (x, y, z, l, w, h, yaw, score)");
+  }
+  const at::Tensor rows = t.to(torch::kFloat64).contiguous();
+  if (!torch::isfinite(rows).all().item<bool>()) {
+    throw MakeError(where, ": forward returned a NaN or infinite value");
+  }
+  const auto r = rows.accessor<double, 2>();
+  std::vector<Detection> boxes(static_cast<std::size_t>(rows.size(0)));
+  for (std::int64_t i = 0; i < rows.size(0); ++i) {
+    Detection& d = boxes[static_cast<std::size_t>(i)];
+    d.box.center = {r[i][0], r[i][1], r[i][2]};
+    d.box.size = {r[i][3], r[i][4], r[i][5]};
+    d.box.yaw = r[i][6], d.score = r[i][7];
+  }
+  return boxes;
+}
+
+// One frame through the module: the senders' points moved into E with the poses the ego
+// believes, their ages, the call, its boxes.
+std::vector<Detection> Forward(torch::jit::Module* module, const std::string& name,
+                               const std::string& file, const FusionInput& in) {
+  const std::string where = "method '" + name + "' at frame " + in.frame + " (" + file + ")";
+  const c10::InferenceMode inference;
+  c10::List<at::Tensor> senders;
+  at::Tensor ages = torch::empty({static_cast<std::int64_t>(in.senders.size())}, torch::kFloat32);
+  const Eigen::Isometry3d X_E_W = in.ego_pose.ToIsometry().inverse();
+  for (std::size_t j = 0; j < in.senders.size(); ++j) {
+    const FusionInput::Sender& s = in.senders[j];
+    senders.push_back(PointsTensor(s.cloud, X_E_W * s.pose.ToIsometry()));
+    ages[static_cast<std::int64_t>(j)] = static_cast<float>(s.age_s);
+  }
+  c10::IValue out;
+  try {
+    out = module->forward(
+        {PointsTensor(in.ego_cloud, Eigen::Isometry3d::Identity()), std::move(senders), ages});
+  } catch (const std::exception& e) {
+    throw MakeError(where, ": forward failed: ", FirstLine(e.what()));
+  }
+  return BoxesOf(out, where);
+}
+
+// name -> the file it was loaded from, as given and canonical.
+struct Loaded {
+  std::string file, canonical;
+};
+std::map<std::string, Loaded>& LoadedMethods() {
+  static std::map<std::string, Loaded> loaded;
+  return loaded;
+}
+std::mutex& LoadedMutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+
+// Registers `name` from `file`, or checks that it was registered from this very file.
+void Register(const std::string& name, const std::string& file) {
+  std::error_code ec;
+  const std::string canonical = fs::weakly_canonical(fs::absolute(file), ec).string();
+  const std::lock_guard<std::mutex> lock(LoadedMutex());
+  if (const auto it = LoadedMethods().find(name); it != LoadedMethods().end()) {
+    if (it->second.canonical == canonical) return;
+    throw MakeError("'", name, "' was loaded from ", it->second.file,
+                    " in this process; another file needs another name");
+  }
+  std::shared_ptr<torch::jit::Module> module = LoadModule(file);
+  MethodInfo info;
+  info.name = name;
+  info.message = MessageKind::kPoints;
+  info.summary = "TorchScript points method " + file;
+  info.fuse = [module, name, file](const FusionInput& in) {
+    return Forward(module.get(), name, file, in);
+  };
+  RegisterCooperativeMethod(std::move(info));
+  LoadedMethods()[name] = {file, canonical};
+}
+
+}  // namespace
+
+std::vector<std::string> ResolveMethodFiles(const std::vector<std::string>& methods,
+                                            const std::string& what) {
+  std::vector<std::string> names;
+  for (const std::string& entry : methods) {
+    const std::size_t eq = entry.find('=');
+    if (eq == std::string::npos) {
+      names.push_back(entry);
+      continue;
+    }
+    const std::string name = entry.substr(0, eq), file = entry.substr(eq + 1);
+    try {
+      if (file.empty()) throw MakeError("no file after '='");
+      Register(name, file);
+    } catch (const Error& e) {
+      throw MakeError(what, ": '", entry, "': ", e.what());
+    }
+    names.push_back(name);
+  }
+  return names;
+}
+
+std::string TorchScriptMethodFile(const std::string& name) {
+  const std::lock_guard<std::mutex> lock(LoadedMutex());
+  const auto it = LoadedMethods().find(name);
+  return it == LoadedMethods().end() ? "" : it->second.file;
+}
+
+}  // namespace codiff::pipeline

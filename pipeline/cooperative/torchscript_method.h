@@ -1,0 +1,40 @@
+#pragma once
+// A user's cooperative method given as a TorchScript file (torch.jit.save of a scripted module),
+// run by libtorch inside the runner: no Python at run time. A run's methods entry "NAME=FILE.pt"
+// registers NAME (pipeline/cooperative/methods.h) the first time it is seen; docs/torchscript.md
+// has the contract the file must meet:
+//
+//   codiff_signature = "points"   a str attribute of the module (set in __init__)
+//   forward(self, ego_points: Tensor, sender_points: List[Tensor], ages: Tensor) -> Tensor
+//
+//   ego_points     [N, 4] float32: x, y, z, intensity of the ego's sweep in its LiDAR frame E
+//   sender_points  K tensors [Mi, 4] float32: each placed sender's kept points, moved into E with
+//                  the pose the ego believes (received or calibrated), in FusionInput's order
+//   ages           [K] float32: each sender's message age in s, same order
+//   returns        [B, 8] floating: x, y, z, l, w, h, yaw, score in E (z as E has it: the LiDAR
+//                  frame, not the ground)
+//
+// "features" (a feature-level method on the warped BEV maps) is refused: the runner hands a
+// registered method boxes or points only.
+//
+// Torch is confined to torchscript_method.cpp; this header does not include it.
+
+#include <string>
+#include <vector>
+
+namespace codiff::pipeline {
+
+/// Each entry of a run's `methods` as the registry names it: "NAME=FILE" loads FILE as a
+/// TorchScript method and registers NAME on first use (the same NAME with the same FILE again is
+/// that method); any other entry is returned as it is, for CooperativeConfig::Validate to check.
+/// @throws codiff::Error "<what>: 'NAME=FILE': FILE: <why>" for a file that is missing, not
+/// TorchScript, has no forward, no or an unknown codiff_signature, or a forward whose schema is
+/// not the signature's; for a NAME that is taken or not a word; and for a NAME registered from
+/// another file.
+std::vector<std::string> ResolveMethodFiles(const std::vector<std::string>& methods,
+                                            const std::string& what);
+
+/// The file the TorchScript method `name` was loaded from, or "" (not one).
+std::string TorchScriptMethodFile(const std::string& name);
+
+}  // namespace codiff::pipeline
