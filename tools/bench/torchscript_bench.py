@@ -17,6 +17,7 @@ import os
 import statistics
 import tempfile
 import time
+import warnings
 from typing import List
 
 import numpy as np
@@ -102,6 +103,7 @@ def main():
     parser.add_argument("--frames", type=int, default=21)
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
+    warnings.filterwarnings("ignore", "index_reduce")  # beta in torch 1.13, as it says
     torch.manual_seed(0)
     model = PointGrid().eval()
     with tempfile.TemporaryDirectory() as tmp:
