@@ -197,7 +197,8 @@ void AddRunCommand(CLI::App* app) {
       ->check(NonNegativeReal());
   cmd->add_option("--methods", cooperative.methods,
                   "comma-separated, of " + pipeline::CooperativeMethodNames() +
-                      " (pipeline/cooperative/methods.h)")
+                      " (pipeline/cooperative/methods.h), or NAME=FILE.pt: a TorchScript "
+                      "method of your own")
       ->delimiter(',');
   cmd->add_option("--aligners", cooperative.aligners, "none, pcm, coalign, roco")
       ->delimiter(',')
