@@ -36,7 +36,10 @@ std::vector<GroundTruthBox> GroundTruth(const CooperativeFrame& frame, std::size
     box.center = X_L_W * actor.center;
     box.size = actor.size;
     box.yaw = sim::WrapAngle(actor.yaw - ego.lidar.yaw);
-    // All 8 corners inside the range in x and y (OpenCOOD checks no z: tall buses stay in).
+    // All 8 corners inside the range in x and y. OpenCOOD's test-time filter
+    // (mask_boxes_outside_range_numpy, 8 corners) checks z as well, against the LiDAR's
+    // [-3, 1] m, and so drops vehicles taller than about 2.9 m on a 1.9 m mount; here a bus
+    // is an object to find like any other (codiff eval --opencood counts what it drops).
     const double c = std::cos(box.yaw), s = std::sin(box.yaw);
     bool inside = true;
     for (const int u : {-1, 1}) {

@@ -133,6 +133,15 @@ class StudyTest(unittest.TestCase):
         for c in result["comparisons"]:
             self.assertNotIn("raiser", c["cell"] + c["baseline"])
 
+    def test_ctrl_c_in_a_method_stops_the_study(self):
+        def interrupted(ego, messages):
+            raise KeyboardInterrupt
+
+        study = codiff.Study(SPEC, noise=[0.0], aligners=["none"])
+        study.add_method("interrupted", interrupted)
+        with self.assertRaises(KeyboardInterrupt):
+            study.run()
+
     def test_bad_specs_and_methods_are_codiff_errors(self):
         with self.assertRaises(codiff.Error) as e:
             codiff.Study(SPEC, methodz=["late"])

@@ -16,8 +16,10 @@ namespace py = pybind11;
 
 /// World, Tick, Agent, Actors: the simulation stepped from Python (world.cpp).
 void BindWorld(py::module_& m);
-/// Study and its methods, nms, to_ego (study.cpp).
+/// Study and its methods, nms, to_ego, points_to_ego (study.cpp).
 void BindStudy(py::module_& m);
+/// evaluate: codiff eval's AP on frames built in Python (evaluate.cpp).
+void BindEvaluate(py::module_& m);
 
 /// A planar pose as the numpy array [x, y, z, yaw] (m, rad; yaw counter-clockwise from x).
 py::array_t<double> PoseArray(const sim::PlanarPose& pose);
@@ -25,6 +27,16 @@ py::array_t<double> PoseArray(const sim::PlanarPose& pose);
 /// Boxes as Python sees them: an (N × 8) float64 array of x, y, z, length, width, height, yaw
 /// and score, in the frame the boxes are in.
 py::array_t<double> BoxArray(const std::vector<pipeline::Detection>& boxes);
+
+/// An array-like of boxes as rows of doubles.
+using BoxRows = py::array_t<double, py::array::c_style | py::array::forcecast>;
+/// `array` as an (N × `columns`) array of finite doubles; `layout` names the columns in errors.
+/// @throws codiff::Error naming `what` for another shape or a non-finite value.
+BoxRows BoxRowsOf(const py::handle& array, int columns, const std::string& what,
+                  const char* layout);
+
+/// Row `i` of BoxRowsOf's array as a box: x, y, z, length, width, height, yaw.
+pipeline::Box3d BoxOfRow(const BoxRows& rows, py::ssize_t i);
 
 /// The boxes of an (N × 8) array-like (BoxArray's layout). `what` names it in errors.
 /// @throws codiff::Error for another shape or a non-finite value, naming `what`.

@@ -31,14 +31,15 @@ py::array_t<double> BoxArray(const std::vector<pipeline::Detection>& boxes) {
   return a;
 }
 
-std::vector<pipeline::Detection> BoxesOf(const py::handle& array, const std::string& what) {
-  py::array_t<double, py::array::c_style | py::array::forcecast> a;
+BoxRows BoxRowsOf(const py::handle& array, int columns, const std::string& what,
+                  const char* layout) {
+  BoxRows a;
   try {
-    a = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(array);
+    a = BoxRows::ensure(array);
   } catch (const py::error_already_set&) {
     a = {};
   }
-  if (!a || a.ndim() != 2 || a.shape(1) != 8) {
+  if (!a || a.ndim() != 2 || a.shape(1) != columns) {
     std::string shape = "no array of numbers";
     if (a) {
       shape = "shape (";
@@ -47,22 +48,37 @@ std::vector<pipeline::Detection> BoxesOf(const py::handle& array, const std::str
       }
       shape += ")";
     }
-    throw MakeError(what, ": expected boxes as an (N x 8) array of x, y, z, length, width, ",
-                    "height, yaw, score, got ", shape);
+    throw MakeError(what, ": expected boxes as an (N x ", columns, ") array of ", layout, ", got ",
+                    shape);
   }
-  std::vector<pipeline::Detection> boxes(static_cast<std::size_t>(a.shape(0)));
   const auto v = a.unchecked<2>();
   for (py::ssize_t i = 0; i < a.shape(0); ++i) {
-    for (int k = 0; k < 8; ++k) {
+    for (int k = 0; k < columns; ++k) {
       if (!std::isfinite(v(i, k))) {
         throw MakeError(what, ": box ", i, " has a non-finite value in column ", k);
       }
     }
-    pipeline::Detection& d = boxes[static_cast<std::size_t>(i)];
-    d.box.center = {v(i, 0), v(i, 1), v(i, 2)};
-    d.box.size = {v(i, 3), v(i, 4), v(i, 5)};
-    d.box.yaw = v(i, 6);
-    d.score = v(i, 7);
+  }
+  return a;
+}
+
+pipeline::Box3d BoxOfRow(const BoxRows& rows, py::ssize_t i) {
+  const auto v = rows.unchecked<2>();
+  pipeline::Box3d b;
+  b.center = {v(i, 0), v(i, 1), v(i, 2)};
+  b.size = {v(i, 3), v(i, 4), v(i, 5)};
+  b.yaw = v(i, 6);
+  return b;
+}
+
+std::vector<pipeline::Detection> BoxesOf(const py::handle& array, const std::string& what) {
+  const BoxRows a = BoxRowsOf(array, 8, what, "x, y, z, length, width, height, yaw, score");
+  std::vector<pipeline::Detection> boxes;
+  for (py::ssize_t i = 0; i < a.shape(0); ++i) {
+    pipeline::Detection d;
+    d.box = BoxOfRow(a, i);
+    d.score = a.at(i, 7);
+    boxes.push_back(d);
   }
   return boxes;
 }
@@ -83,4 +99,5 @@ PYBIND11_MODULE(codiff, m) {
   py::register_exception<codiff::Error>(m, "Error", PyExc_RuntimeError);
   codiff::python::BindWorld(m);
   codiff::python::BindStudy(m);
+  codiff::python::BindEvaluate(m);
 }

@@ -93,6 +93,8 @@ std::vector<Detection> CallPython(const std::string& name, const FusionInput& in
     const py::object boxes = PythonMethods().at(name)(ego, messages);
     return BoxesOf(boxes, where);
   } catch (py::error_already_set& e) {
+    // Ctrl-C and sys.exit() stop the study, as they would stop any Python loop.
+    if (e.matches(PyExc_KeyboardInterrupt) || e.matches(PyExc_SystemExit)) throw;
     throw MakeError(where, ": ", OneLine(e));
   }
 }
