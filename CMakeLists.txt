@@ -48,6 +48,13 @@ function(codiff_target_defaults target)
   endif()
 endfunction()
 
+# A library whose files include torch compiles them as one translation unit: parsing torch's
+# headers is most of each file's compile time (about 15 of 20 s), and a unity build parses them
+# once per library. Its files keep file-local names distinct for that reason.
+function(codiff_torch_unity target)
+  set_target_properties(${target} PROPERTIES UNITY_BUILD ON UNITY_BUILD_BATCH_SIZE 0)
+endfunction()
+
 find_package(yaml-cpp REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)

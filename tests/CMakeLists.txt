@@ -1,9 +1,10 @@
 # gtest suite, mirroring the sources: tests/<module>/<file>_test.cpp.
-# Labels: "default" runs in CI and in the README's test command; "slow" is opt-in (see README).
+# Labels: "default" runs in CI and in the README's test command; "extended" (slow smoke tests of
+# training, listed by EXTENDED as gtest filters) runs in CI after it; "slow" is opt-in (README).
 include(GoogleTest)
 
 function(codiff_test name)
-  cmake_parse_arguments(T "" "LABEL" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "LABEL;EXTENDED" "SOURCES;LIBS" ${ARGN})
   if(NOT T_LABEL)
     set(T_LABEL default)
   endif()
@@ -15,8 +16,17 @@ function(codiff_test name)
   # ctest -j2 runs two tests at once, each with torch's OpenMP threads: libgomp's waiting
   # threads spin by default and steal the other test's cores (two small `codiff run`s at once
   # took 13-35 s instead of 4-9 s). Passive waiters sleep.
-  gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE
-                       DISCOVERY_TIMEOUT 60)
+  if(T_EXTENDED)
+    gtest_discover_tests(${name} TEST_FILTER "-${T_EXTENDED}"
+                         PROPERTIES LABELS ${T_LABEL} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE
+                         DISCOVERY_TIMEOUT 60)
+    gtest_discover_tests(${name} TEST_FILTER "${T_EXTENDED}"
+                         PROPERTIES LABELS extended ENVIRONMENT OMP_WAIT_POLICY=PASSIVE
+                         DISCOVERY_TIMEOUT 60)
+  else()
+    gtest_discover_tests(${name} PROPERTIES LABELS ${T_LABEL} ENVIRONMENT OMP_WAIT_POLICY=PASSIVE
+                         DISCOVERY_TIMEOUT 60)
+  endif()
 endfunction()
 
 add_subdirectory(sim)

@@ -12,5 +12,7 @@ target_link_libraries(codiff PRIVATE MPI::MPI_CXX codiff_shipped codiff_run codi
 set_target_properties(codiff PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 target_compile_definitions(codiff PRIVATE CODIFF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
-add_subdirectory(bench)
+# Benchmark programs are not part of the default build (they are three of its slowest torch
+# translation units): `cmake --build build --target benches` builds them; CI does.
+add_subdirectory(bench EXCLUDE_FROM_ALL)
 add_subdirectory(python)

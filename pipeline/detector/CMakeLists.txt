@@ -12,6 +12,7 @@ add_library(codiff_detector
   training_stream.cpp
 )
 codiff_target_defaults(codiff_detector)
+codiff_torch_unity(codiff_detector)
 target_link_libraries(codiff_detector
   PUBLIC codiff_pipeline codiff_tcm_config
   PRIVATE ${TORCH_LIBRARIES} yaml-cpp)

@@ -9,6 +9,7 @@ add_library(codiff_fusion
   warp.cpp
 )
 codiff_target_defaults(codiff_fusion)
+codiff_torch_unity(codiff_fusion)
 target_link_libraries(codiff_fusion
   PUBLIC codiff_detector codiff_calib codiff_tcm ${TORCH_LIBRARIES})
 # Torch's headers are not warning-clean under -Wpedantic -Wshadow.

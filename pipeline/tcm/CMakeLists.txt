@@ -11,6 +11,7 @@ add_library(codiff_tcm
   tcm_layers.cpp
 )
 codiff_target_defaults(codiff_tcm)
+codiff_torch_unity(codiff_tcm)
 target_link_libraries(codiff_tcm PUBLIC codiff_tcm_config ${TORCH_LIBRARIES})
 # Torch's headers are not warning-clean under -Wpedantic -Wshadow.
 target_include_directories(codiff_tcm SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})

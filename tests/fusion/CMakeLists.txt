@@ -1,5 +1,6 @@
 # The fusion tests speak torch (the warp takes tensors): its imported targets are per directory.
-codiff_test(warp_test SOURCES warp_test.cpp LIBS codiff_fusion)
-codiff_test(feature_fusion_test SOURCES feature_fusion_test.cpp LIBS codiff_fusion)
-codiff_test(intermediate_test SOURCES intermediate_test.cpp LIBS codiff_fusion)
-codiff_test(training_test SOURCES training_test.cpp LIBS codiff_fusion)
+# One executable, compiled as one translation unit (torch's headers parsed once).
+codiff_test(fusion_layers_test SOURCES warp_test.cpp feature_fusion_test.cpp intermediate_test.cpp
+            training_test.cpp LIBS codiff_fusion
+            EXTENDED FusionTraining.ATinyCooperativeModelsFitFalls)
+codiff_torch_unity(fusion_layers_test)

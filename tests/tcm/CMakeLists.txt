@@ -1,3 +1,4 @@
-codiff_test(diffusion_test SOURCES diffusion_test.cpp LIBS codiff_tcm)
-codiff_test(tcm_layers_test SOURCES tcm_layers_test.cpp LIBS codiff_tcm)
-codiff_test(tcm_trainer_test SOURCES tcm_trainer_test.cpp LIBS codiff_tcm_training)
+# One executable, compiled as one translation unit (torch's headers parsed once).
+codiff_test(tcm_test SOURCES diffusion_test.cpp tcm_layers_test.cpp tcm_trainer_test.cpp
+            LIBS codiff_tcm_training)
+codiff_torch_unity(tcm_test)

@@ -41,3 +41,7 @@ add_executable(stream_bench stream_bench.cpp)
 codiff_target_defaults(stream_bench)
 target_link_libraries(stream_bench PRIVATE codiff_pipeline CLI11::CLI11)
 set_target_properties(stream_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
+
+# `cmake --build build --target benches`: every benchmark program (not in the default build).
+add_custom_target(benches DEPENDS sumo_bench lidar_bench detector_bench pcm_bench fusion_bench
+                                  viewpoint_bench tcm_bench stream_bench)
