@@ -11,6 +11,7 @@
 
 #include "pipeline/frame_source.h"
 #include "sim/base/error.h"
+#include "sim/base/memory.h"
 #include "sim/scenario.h"
 #include "tools/flags.h"
 
@@ -24,6 +25,7 @@ int main(int argc, char** argv) {
   app.add_option("--seed", seed, "random seed (default: the scenario's)");
   app.add_option("--ticks", ticks, "ticks to run")->check(CLI::Range(1, 100000));
   return codiff::tools::RunBench(app, argc, argv, [&] {
+    codiff::RetainLargeAllocations();  // as codiff's main and the Python module do
     codiff::sim::Scenario scenario = codiff::sim::LoadScenario(scenario_file);
     scenario.frames = ticks;
     codiff::pipeline::SimulatedFrames source(scenario, seed);

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "sim/base/error.h"
+#include "sim/base/memory.h"
 #include "tools/python/bindings.h"
 
 namespace codiff::python {
@@ -97,6 +98,10 @@ PYBIND11_MODULE(codiff, m) {
       "World steps SUMO traffic and the ray-cast LiDAR; Study runs methods (built-in and your\n"
       "own) under pose noise, delay and attackers and scores them as `codiff run` does.";
   py::register_exception<codiff::Error>(m, "Error", PyExc_RuntimeError);
+  // As codiff's main does (sim/base/memory.h): with glibc's defaults every large freed buffer
+  // (a sweep's arrays, a BEV map) is unmapped and faulted in again page by page on the next
+  // tick; stream_bench's C++ loop took 55 ms a tick so and 25 ms with the buffers kept.
+  codiff::RetainLargeAllocations();
   codiff::python::BindWorld(m);
   codiff::python::BindStudy(m);
   codiff::python::BindEvaluate(m);
