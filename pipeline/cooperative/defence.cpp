@@ -159,7 +159,7 @@ Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
                  const DefenceConfig& config, const PoseNoise& noise) {
   Screening s;
   s.cloud = content.cloud;
-  const Eigen::Isometry3d X_E_L = ego_pose.ToIsometry().inverse() * sender_pose.ToIsometry();
+  const Eigen::Isometry3d X_E_L = EgoFromSender(ego_pose, sender_pose);
   const double yaw_E_L = sim::WrapAngle(sender_pose.yaw - ego_pose.yaw);
   const bool drop = config.policy == "drop" || config.policy == "both";
   const Margin margin(map.config(), config, noise, X_E_L.translation().head<2>());
@@ -218,7 +218,7 @@ Screening Screen(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
 bool SenderPositionRefuted(const FreeSpaceMap& map, const sim::PlanarPose& ego_pose,
                            const sim::PlanarPose& sender_pose, const DefenceConfig& config,
                            const PoseNoise& noise) {
-  const Eigen::Isometry3d X_E_L = ego_pose.ToIsometry().inverse() * sender_pose.ToIsometry();
+  const Eigen::Isometry3d X_E_L = EgoFromSender(ego_pose, sender_pose);
   Box3d footprint;
   footprint.center = X_E_L.translation();
   footprint.size = {3.6, 1.5, 1.5};

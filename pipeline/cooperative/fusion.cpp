@@ -18,10 +18,15 @@ struct Relative {
 };
 
 Relative RelativeTo(const sim::PlanarPose& ego, const sim::PlanarPose& other) {
-  return {ego.ToIsometry().inverse() * other.ToIsometry(), sim::WrapAngle(other.yaw - ego.yaw)};
+  return {EgoFromSender(ego, other), sim::WrapAngle(other.yaw - ego.yaw)};
 }
 
 }  // namespace
+
+Eigen::Isometry3d EgoFromSender(const sim::PlanarPose& ego_pose,
+                                const sim::PlanarPose& sender_pose) {
+  return ego_pose.ToIsometry().inverse() * sender_pose.ToIsometry();
+}
 
 std::pair<double, double> RelativePoseError(const sim::PlanarPose& ego_a,
                                             const sim::PlanarPose& j_a,

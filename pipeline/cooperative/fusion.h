@@ -36,6 +36,11 @@ std::pair<double, double> RelativePoseError(const sim::PlanarPose& ego_a,
 /// A box of L_j expressed in E, given X_E_Lj; the centre variances are rotated with it.
 Detection TransformDetection(const Detection& d, const Eigen::Isometry3d& X_E_Lj, double yaw_E_Lj);
 
+/// X_E_Lj: what moves a sender's points and boxes (in its Lj, believed at `sender_pose`) into
+/// the ego's E (believed at `ego_pose`). Every placement of a sender's content goes through it.
+Eigen::Isometry3d EgoFromSender(const sim::PlanarPose& ego_pose,
+                                const sim::PlanarPose& sender_pose);
+
 /// A sender's boxes (in its Lj, believed at `sender_pose`) placed in the ego's E (believed at
 /// `ego_pose`): what late fusion merges.
 std::vector<Detection> PlaceDetections(const sim::PlanarPose& ego_pose,

@@ -402,10 +402,11 @@ std::string IntervalLines(const CooperativeReport& report) {
   out << "AP over " << report.episodes
       << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
          "('better' / 'worse' only when the interval excludes 0):\n";
+  const int width = MethodWidth(report.rows);
   for (const CooperativeRow& r : report.rows) {
     if (!r.failure.empty()) continue;  // listed as failed above
-    std::snprintf(line, sizeof(line), "  %-*s %-8s %5.2f  AP@0.5 %s  AP@0.7 %s\n",
-                  MethodWidth(report.rows), r.method.c_str(), r.aligner.c_str(), r.noise,
+    std::snprintf(line, sizeof(line), "  %-*s %-8s %5.2f  AP@0.5 %s  AP@0.7 %s\n", width,
+                  r.method.c_str(), r.aligner.c_str(), r.noise,
                   FormatApWithInterval(r.ap50, r.ap50_interval).c_str(),
                   FormatApWithInterval(r.ap70, r.ap70_interval).c_str());
     out << line;
@@ -537,8 +538,9 @@ nlohmann::ordered_json StandingJson(const CooperativeStanding& s) {
 std::string CooperativeReport::Table() const {
   std::ostringstream out;
   out << source << ", " << frames << " frames\n";
-  out << RowsHeader(MethodWidth(rows));
-  for (const CooperativeRow& r : rows) out << RowLine(r, MethodWidth(rows));
+  const int width = MethodWidth(rows);
+  out << RowsHeader(width);
+  for (const CooperativeRow& r : rows) out << RowLine(r, width);
   for (const CooperativeRow& r : rows) {
     if (!r.failure.empty()) out << "FAILED " << CellName(r) << ": " << r.failure << "\n";
   }

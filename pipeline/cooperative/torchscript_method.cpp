@@ -9,6 +9,7 @@
 #include <sstream>
 #include <utility>
 
+#include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "sim/base/error.h"
 
@@ -124,10 +125,9 @@ std::vector<Detection> Forward(torch::jit::Module* module, const std::string& na
   const c10::InferenceMode inference;
   c10::List<at::Tensor> senders;
   at::Tensor ages = torch::empty({static_cast<std::int64_t>(in.senders.size())}, torch::kFloat32);
-  const Eigen::Isometry3d X_E_W = in.ego_pose.ToIsometry().inverse();
   for (std::size_t j = 0; j < in.senders.size(); ++j) {
     const FusionInput::Sender& s = in.senders[j];
-    senders.push_back(PointsTensor(s.cloud, X_E_W * s.pose.ToIsometry()));
+    senders.push_back(PointsTensor(s.cloud, EgoFromSender(in.ego_pose, s.pose)));
     ages[static_cast<std::int64_t>(j)] = static_cast<float>(s.age_s);
   }
   c10::IValue out;

@@ -6,6 +6,7 @@
 //   result["rows"][1]["ap"]   # AP@0.5 over every box
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <cmath>
 #include <optional>
 #include <string>
@@ -50,12 +51,14 @@ pipeline::EvalFrame FrameOf(const py::handle& item, std::size_t index) {
   const std::string where = "evaluate: frame " + std::to_string(index);
   if (!py::isinstance<py::dict>(item)) throw MakeError(where, ": expected a dict");
   const py::dict frame = py::reinterpret_borrow<py::dict>(item);
+  static const std::vector<std::string> kKeys{"id",      "detections", "ground_truth",
+                                              "visible", "classes",    "ego_points"};
   for (const auto& [key, value] : frame) {
     const std::string k = py::str(key).cast<std::string>();
-    if (k != "id" && k != "detections" && k != "ground_truth" && k != "visible" && k != "classes" &&
-        k != "ego_points") {
-      throw MakeError(where, ": unknown key '", k,
-                      "' (allowed: id, detections, ground_truth, visible, classes, ego_points)");
+    if (std::find(kKeys.begin(), kKeys.end(), k) == kKeys.end()) {
+      std::string allowed;
+      for (const std::string& known : kKeys) allowed += (allowed.empty() ? "" : ", ") + known;
+      throw MakeError(where, ": unknown key '", k, "' (allowed: ", allowed, ")");
     }
   }
   if (!frame.contains("id") || !frame.contains("ground_truth")) {

@@ -208,9 +208,10 @@ py::array_t<float> PointsToEgo(const py::handle& points, const py::handle& sende
   if (!p || p.ndim() != 2 || p.shape(1) < 3) {
     throw MakeError("points_to_ego: points: expected an (N x >= 3) array, x y z first");
   }
-  const Eigen::Isometry3f X = (PoseOf(ego_pose, "points_to_ego: ego_pose").ToIsometry().inverse() *
-                               PoseOf(sender_pose, "points_to_ego: sender_pose").ToIsometry())
-                                  .cast<float>();
+  const Eigen::Isometry3f X =
+      pipeline::EgoFromSender(PoseOf(ego_pose, "points_to_ego: ego_pose"),
+                              PoseOf(sender_pose, "points_to_ego: sender_pose"))
+          .cast<float>();
   py::array_t<float> out({p.shape(0), p.shape(1)});
   const auto in = p.unchecked<2>();
   auto o = out.mutable_unchecked<2>();
