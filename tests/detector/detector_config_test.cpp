@@ -4,17 +4,13 @@
 #include <gtest/gtest.h>
 
 #include "sim/base/error.h"
+#include "tests/error_text.h"
 
 namespace codiff::pipeline {
 namespace {
 
 std::string ErrorOf(const std::string& yaml) {
-  try {
-    ParseDetectorConfig(yaml, "w.pt (codiff_config)");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "no error";
+  return ErrorText([&] { ParseDetectorConfig(yaml, "w.pt (codiff_config)"); });
 }
 
 TEST(DetectorConfig, DefaultsRoundTripAndPutEveryClassInOneGroup) {

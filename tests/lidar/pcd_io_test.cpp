@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "sim/base/error.h"
+#include "tests/error_text.h"
 
 namespace codiff::lidar {
 namespace {
@@ -60,12 +61,7 @@ TEST(Pcd, ReadsForeignFieldOrderAndTypes) {
 }
 
 std::string ErrorOf(const std::string& bytes) {
-  try {
-    DecodePcd(bytes, "bad.pcd");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "no error";
+  return ErrorText([&] { DecodePcd(bytes, "bad.pcd"); });
 }
 
 TEST(Pcd, MalformedFilesNameTheProblem) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "sim/base/error.h"
+#include "tests/error_text.h"
 
 namespace codiff::lidar {
 namespace {
@@ -56,12 +57,7 @@ TEST(SensorModel, GenericFromFovOrTableAndOverrides) {
 }
 
 std::string ErrorOf(const sim::SensorConfig& c) {
-  try {
-    MakeSensor(c, "lidar.vehicle");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "no error";
+  return ErrorText([&] { MakeSensor(c, "lidar.vehicle"); });
 }
 
 TEST(SensorModel, BadConfigsAreNamed) {

@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "sim/base/error.h"
+#include "tests/error_text.h"
 
 namespace codiff::pipeline {
 namespace {
@@ -37,12 +38,7 @@ std::string Bytes(const std::vector<T>& values) {
 }
 
 std::string ErrorOf(const std::string& bytes) {
-  try {
-    ParseNpy(bytes, "f.npy");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "";
+  return ErrorText([&] { ParseNpy(bytes, "f.npy"); }, "");
 }
 
 TEST(Npy, ReadsFloat32AndFloat64InEveryVersion) {

@@ -12,6 +12,7 @@
 
 #include "sim/base/error.h"
 #include "sim/base/files.h"
+#include "tests/error_text.h"
 
 namespace codiff::pipeline {
 namespace {
@@ -28,12 +29,7 @@ std::string SweepText(const std::string& extra = "") {
 }
 
 std::string ErrorOf(const std::string& text) {
-  try {
-    ReadSweepConfig(text, "s.yaml");
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "accepted";
+  return ErrorText([&] { ReadSweepConfig(text, "s.yaml"); }, "accepted");
 }
 
 TEST(Sweep, ExpandsScenarioMajorThenDelayThenSeed) {
