@@ -8,6 +8,7 @@ add_library(codiff_cooperative
   fusion.cpp
   methods.cpp
   runner.cpp
+  runner_held.cpp
   runner_report.cpp
   tally.cpp
   torchscript_method.cpp

@@ -210,9 +210,18 @@ void CooperativeRunner::Process(CooperativeFrame frame) {
   history_.Push(std::move(frame));
   Forget();
   if (history_only) return;  // what delayed messages will carry; not evaluated
-  const Tick tick = PrepareTick();
+  current_ = PrepareTick();
+  if (hold_) {  // received at each level, kept for FuseHeld; nothing scored
+    held_.clear();
+    held_placed_.clear();
+    for (std::size_t i = 0; i < config_.noise_levels.size(); ++i) {
+      const int index = static_cast<int>(i);
+      held_.emplace(index, Receive(index, *current_, link_groups_.front()));
+    }
+    return;
+  }
   for (std::size_t i = 0; i < config_.noise_levels.size(); ++i) {
-    RunLevel(static_cast<int>(i), tick);
+    RunLevel(static_cast<int>(i), *current_);
   }
   ++tally_.frames;
 }
@@ -366,7 +375,7 @@ CooperativeRunner::Level CooperativeRunner::Receive(int noise_index, const Tick&
     const std::string reason =
         config_.defence.enabled() ? guard.Admit(m, sender.content, level.ego_pose, now.tick) : "";
     if (!reason.empty()) {
-      level.refused.emplace_back(sender.attacked(), reason);
+      level.refused.push_back({m.sender, sender.attacked(), reason});
       continue;
     }
     EncodeMaps(level, &sender);
@@ -502,7 +511,7 @@ std::vector<CellKey> CooperativeRunner::ReceivingCells(calib::AlignerKind aligne
 // with now and the boxes and points it keeps.
 void CooperativeRunner::Place(calib::AlignerKind aligner, Level* level) {
   DefenceStats stats;  // of this group's messages: every method of the group reports them
-  for (const auto& [attacked, reason] : level->refused) stats.Count(attacked, reason);
+  for (const Level::Refusal& r : level->refused) stats.Count(r.attacked, r.reason);
   for (Sender& s : level->senders) {
     const sim::Transmission& t = s.message->transmission;
     Verdict v;
@@ -550,35 +559,37 @@ void CooperativeRunner::Fuse(const MethodInfo& method, calib::AlignerKind aligne
   CellCost& cost = tally.cost;
   const Stopwatch watch;
   std::vector<Detection> boxes;
-  if (method.fuse) {
+  try {
+    boxes = FuseBoxes(method, aligner, level, &cost);
+  } catch (const Error& e) {
+    if (!method.fuse) throw;
     // A user's method that fails stops its own cell, not the run: the built-in cells go on.
-    try {
-      boxes = FuseRegistered(method, aligner, level, &cost);
-    } catch (const Error& e) {
-      tally.failure = e.what();
-      std::fprintf(stderr, "codiff: %s; its cell %s/%s @ %g is marked failed, the others go on\n",
-                   e.what(), method.name.c_str(), config::NameOf(aligner),
-                   tally_.noise_levels[level.noise_index]);
-      return;
-    }
-  } else {
-    switch (method.message) {
-      case MessageKind::kBoxes:
-        boxes = FuseLate(level, method.compensates_motion, &cost);
-        break;
-      case MessageKind::kPoints:
-        boxes = FuseEarly(level, &cost);
-        break;
-      case MessageKind::kFeatures:
-        boxes = FuseFeatures(method, aligner, level, &cost);
-        break;
-      case MessageKind::kNothing:
-        throw MakeError("cooperative run: '", method.name, "' fuses nothing it receives");
-    }
+    tally.failure = e.what();
+    std::fprintf(stderr, "codiff: %s; its cell %s/%s @ %g is marked failed, the others go on\n",
+                 e.what(), method.name.c_str(), config::NameOf(aligner),
+                 tally_.noise_levels[level.noise_index]);
+    return;
   }
   cost.milliseconds += watch.Milliseconds();
   ++cost.frames;
   Score(cell, level, boxes);
+}
+
+std::vector<Detection> CooperativeRunner::FuseBoxes(const MethodInfo& method,
+                                                    calib::AlignerKind aligner, const Level& level,
+                                                    CellCost* cost) {
+  if (method.fuse) return FuseRegistered(method, aligner, level, cost);
+  switch (method.message) {
+    case MessageKind::kBoxes:
+      return FuseLate(level, method.compensates_motion, cost);
+    case MessageKind::kPoints:
+      return FuseEarly(level, cost);
+    case MessageKind::kFeatures:
+      return FuseFeatures(method, aligner, level, cost);
+    case MessageKind::kNothing:
+      break;
+  }
+  throw MakeError("cooperative run: '", method.name, "' fuses nothing it receives");
 }
 
 std::vector<Detection> CooperativeRunner::FuseLate(const Level& level, bool compensate,
@@ -711,6 +722,19 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
   return boxes;
 }
 
+FusionInput::Sender CooperativeRunner::InputOf(const Sender& s, calib::AlignerKind aligner) const {
+  FusionInput::Sender in;
+  in.id = s.message->sender;
+  in.infrastructure = s.message->data->kind == sim::AgentKind::kRsu;
+  in.pose = s.placement->pose;
+  in.pose_confirmed =
+      calib::Calibrated(*aligners_.at(aligner), s.calibration) && !s.placement->calibration_refuted;
+  in.age_s = static_cast<double>(ClaimedAge(*s.message)) * scenario_.sumo.step;
+  in.boxes = &s.placement->screening.boxes;
+  in.cloud = s.placement->screening.cloud;
+  return in;
+}
+
 // A method registered at run time: what the ego has of each placed sender, in FusionInput's
 // terms; its boxes must be finite.
 std::vector<Detection> CooperativeRunner::FuseRegistered(const MethodInfo& method,
@@ -726,15 +750,7 @@ std::vector<Detection> CooperativeRunner::FuseRegistered(const MethodInfo& metho
   input.postprocess = &detector_.config().postprocess;
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
-    FusionInput::Sender in;
-    in.id = s.message->sender;
-    in.infrastructure = s.message->data->kind == sim::AgentKind::kRsu;
-    in.pose = s.placement->pose;
-    in.pose_confirmed = calib::Calibrated(*aligners_.at(aligner), s.calibration) &&
-                        !s.placement->calibration_refuted;
-    in.age_s = static_cast<double>(ClaimedAge(*s.message)) * scenario_.sumo.step;
-    in.boxes = &s.placement->screening.boxes;
-    in.cloud = s.placement->screening.cloud;
+    const FusionInput::Sender in = InputOf(s, aligner);
     input.senders.push_back(in);
     const double bits =
         method.message == MessageKind::kBoxes

@@ -160,6 +160,53 @@ class CooperativeRunner {
   /// The range the report evaluates in: the detector's grid.
   EvalOptions ReportOptions() const;
 
+  // One tick as the ego receives it, held for a caller that fuses on request (the Python
+  // module's Channel and codiff.fuse):
+  //
+  //   runner.HoldTicks();
+  //   runner.Process(frame);                       // perceives and receives; fuses nothing
+  //   HeldReception rx = runner.Held(0);           // the messages let in at noise level 0
+  //   auto boxes = runner.FuseHeld("late", calib::AlignerKind::kPcm, 0, {1, 2});
+  //
+  // FuseHeld calibrates, places (the defence's second stage) and fuses exactly as Process does
+  // for codiff run, so the same frames give the same boxes.
+
+  /// From now on Process keeps the last evaluated tick as received at each noise level and
+  /// neither fuses nor scores it (the report stays empty). Call before the first Process.
+  /// @throws codiff::Error when the config's methods would receive different messages (a link
+  /// model with methods whose messages weigh differently).
+  void HoldTicks();
+  /// One message the ego let in at the held tick, before calibration: what a receiver has.
+  struct HeldMessage {
+    int sender = 0;
+    bool infrastructure = false;               ///< a roadside unit
+    sim::PlanarPose received;                  ///< X_W_Lj as received (noisy), never the true pose
+    double age_s = 0.0;                        ///< now minus the time the message says it is from
+    std::vector<Detection> boxes;              ///< as sent (attacks applied), in its Lj
+    const lidar::PointCloud* cloud = nullptr;  ///< the sweep it carries, in its Lj; valid while
+                                               ///< the tick is held
+  };
+  struct HeldReception {
+    std::string frame;  ///< "EPISODE:TICK" (or "TICK"), as scores name it
+    std::int64_t tick = 0;
+    sim::PlanarPose ego_pose;  ///< the ego's believed pose
+    std::vector<HeldMessage> messages;
+    std::vector<std::pair<int, std::string>> refused;  ///< (sender, why) at entry
+    std::vector<GtBox> truth;  ///< what codiff run scores against (not the receiver's)
+  };
+  /// The held tick at noise level `noise_index`. @throws codiff::Error before any tick is held.
+  HeldReception Held(int noise_index) const;
+  /// Where the ego places each held message with `aligner`, as FusionInput's senders (placed
+  /// ones) and (sender, why) for those the defence refuses. Calibrates once per tick and aligner.
+  std::vector<FusionInput::Sender> HeldPlacement(
+      calib::AlignerKind aligner, int noise_index,
+      std::vector<std::pair<int, std::string>>* refused = nullptr);
+  /// `method`'s boxes at the held tick over the held messages of `senders` (ids), calibrated
+  /// with `aligner`: what Process would score, the ego's own body dropped.
+  /// @throws codiff::Error for a method, aligner or sender the held tick does not have.
+  std::vector<Detection> FuseHeld(const std::string& method, calib::AlignerKind aligner,
+                                  int noise_index, const std::vector<int>& senders);
+
  private:
   /// What the ego knows of the current tick, whatever the noise level.
   struct Tick {
@@ -215,7 +262,12 @@ class CooperativeRunner {
     /// The ego's believed and true poses at each tick a delayed sender captured its message.
     std::map<std::int64_t, std::pair<sim::PlanarPose, sim::PlanarPose>> ego_then;
     std::vector<Sender> senders;  ///< delivered and past the defence's first stage
-    std::vector<std::pair<bool, std::string>> refused;  ///< (attacked, reason) at entry
+    struct Refusal {
+      int sender = 0;
+      bool attacked = false;
+      std::string reason;
+    };
+    std::vector<Refusal> refused;  ///< at entry
 
     Level() = default;
     Level(Level&&) = default;  // senders point into `messages`: moving keeps the buffer
@@ -248,6 +300,12 @@ class CooperativeRunner {
   /// kept while the history holds the tick. @throws codiff::Error when the history lacks it.
   const FreeSpaceMap& EgoFreeSpace(std::int64_t tick);
   void Fuse(const MethodInfo& method, calib::AlignerKind aligner, const Level& level);
+  /// The method's boxes over the level's placed senders. @throws codiff::Error when a
+  /// registered method fails.
+  std::vector<Detection> FuseBoxes(const MethodInfo& method, calib::AlignerKind aligner,
+                                   const Level& level, CellCost* cost);
+  /// The held level of `noise_index`, placed with `aligner` (HoldTicks).
+  Level& HeldLevel(calib::AlignerKind aligner, int noise_index);
   std::vector<Detection> FuseLate(const Level& level, bool compensate, CellCost* cost) const;
   std::vector<Detection> Compensated(const Sender& sender) const;
   /// How many frames old the ego takes a message to be: now minus its stamp, what the message
@@ -258,6 +316,8 @@ class CooperativeRunner {
   /// reports.
   std::int64_t ClaimedAge(const Message& m) const;
   std::vector<Detection> FuseEarly(const Level& level, CellCost* cost) const;
+  /// What a registered method is told of a placed sender (FusionInput::Sender).
+  FusionInput::Sender InputOf(const Sender& sender, calib::AlignerKind aligner) const;
   std::vector<Detection> FuseRegistered(const MethodInfo& method, calib::AlignerKind aligner,
                                         const Level& level, CellCost* cost) const;
   std::vector<Detection> FuseFeatures(const MethodInfo& method, calib::AlignerKind aligner,
@@ -293,6 +353,12 @@ class CooperativeRunner {
   std::map<std::pair<double, std::string>, MessageGuard> guards_;  ///< per noise, link group
   std::map<std::int64_t, FreeSpaceMap> free_spaces_;               ///< tick -> EgoFreeSpace's maps
   std::set<std::pair<int, std::string>> logged_;  ///< (agent, fallback) already reported
+  std::optional<Tick> current_;                   ///< the tick being processed
+  /// HoldTicks: the held tick's levels by noise index, received; and the senders as each
+  /// aligner placed them.
+  bool hold_ = false;
+  std::map<int, Level> held_;
+  std::map<std::pair<int, calib::AlignerKind>, std::vector<Sender>> held_placed_;
 };
 
 }  // namespace codiff::pipeline

@@ -21,9 +21,9 @@ namespace codiff::pipeline {
 
 namespace {
 
-// The spec's scenario with the spec's overrides of frames and channel, validated.
-sim::Scenario ScenarioOf(const RunSpec& spec, const SpecSource& where) {
-  sim::Scenario scenario = sim::LoadScenario(spec.scenario);
+// The spec's scenario (or `given`) with the spec's overrides of frames and channel, validated.
+sim::Scenario ScenarioOf(const RunSpec& spec, const SpecSource& where, const sim::Scenario* given) {
+  sim::Scenario scenario = given != nullptr ? *given : sim::LoadScenario(spec.scenario);
   if (spec.frames) scenario.frames = *spec.frames;
   if (spec.delay_ms) {
     CheckDelayShorterThanRun(*spec.delay_ms, scenario.frames, where("delay_ms"));
@@ -246,24 +246,43 @@ std::vector<std::pair<std::string, std::string>> SettingsOf(const RunSpec& spec,
 
 }  // namespace
 
-RunOutcome RunEpisodes(const RunSpec& given, const RunOptions& options) {
+struct LoadedRun::Parts {
+  RunSpec spec;
+  sim::Scenario scenario;
+  Models models;
+  std::optional<CooperativeRunner> runner;
+};
+
+LoadedRun::LoadedRun(const RunSpec& given, const RunOptions& options, const sim::Scenario* scenario)
+    : parts_(std::make_unique<Parts>()) {
   given.Validate(options.where);  // registers the TorchScript methods it names ("mine=mine.pt")
-  RunSpec spec = given;           // which run, are scored and are reported as "mine"
+  RunSpec& spec = parts_->spec = given;  // which run, are scored and are reported as "mine"
   spec.cooperative.methods =
       ResolveMethodFiles(given.cooperative.methods, options.where("methods"));
   SetDetectorThreads(spec.threads);
-  const sim::Scenario scenario = ScenarioOf(spec, options.where);
-  Models m;
-  LoadDetectors(spec, options, scenario, &m);
+  parts_->scenario = ScenarioOf(spec, options.where, scenario);
+  Models& m = parts_->models;
+  LoadDetectors(spec, options, parts_->scenario, &m);
   LoadFusionWeights(spec, options, &m);
-  CooperativeRunner runner(*m.detector, scenario, spec.cooperative, m.early.get(), m.feature);
-  CheckLinkFits(spec, options.where, scenario, runner);
-  const std::string sources = RunSeeds(spec, options, scenario, &runner);
+  parts_->runner.emplace(*m.detector, parts_->scenario, spec.cooperative, m.early.get(), m.feature);
+  CheckLinkFits(spec, options.where, parts_->scenario, *parts_->runner);
+}
+
+LoadedRun::~LoadedRun() = default;
+
+CooperativeRunner& LoadedRun::runner() { return *parts_->runner; }
+
+const sim::Scenario& LoadedRun::scenario() const { return parts_->scenario; }
+
+RunOutcome LoadedRun::Outcome(const std::string& sources) const {
+  const RunSpec& spec = parts_->spec;
+  const Models& m = parts_->models;
+  const CooperativeRunner& runner = *parts_->runner;
   RunOutcome outcome;
   outcome.tally = runner.tally();
   outcome.options = runner.ReportOptions();
-  outcome.description = Describe(sources, scenario, spec.cooperative, m);
-  outcome.settings = SettingsOf(spec, scenario, runner, m);
+  outcome.description = Describe(sources, parts_->scenario, spec.cooperative, m);
+  outcome.settings = SettingsOf(spec, parts_->scenario, runner, m);
   if (m.sampling != nullptr) outcome.tcm_fallbacks = fusion::TcmFallbacks(*m.sampling);
   // One file can serve several roles (early fusion on the detector's weights): listed once.
   const auto read = [&outcome](const std::string& file) {
@@ -278,6 +297,11 @@ RunOutcome RunEpisodes(const RunSpec& given, const RunOptions& options) {
     if (const std::string file = TorchScriptMethodFile(method); !file.empty()) read(file);
   }
   return outcome;
+}
+
+RunOutcome RunEpisodes(const RunSpec& spec, const RunOptions& options) {
+  LoadedRun run(spec, options);
+  return run.Outcome(RunSeeds(spec, options, run.scenario(), &run.runner()));
 }
 
 }  // namespace codiff::pipeline

@@ -9,13 +9,16 @@
 
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "pipeline/cooperative/runner.h"
 #include "pipeline/cooperative/tally.h"
 #include "pipeline/evaluator.h"
 #include "pipeline/run/run_spec.h"
+#include "sim/scenario.h"
 
 namespace codiff::pipeline {
 
@@ -42,5 +45,28 @@ struct RunOutcome {
 /// Validates `spec`, loads its weights and scenario, and runs every episode.
 /// @throws codiff::Error on an invalid spec, file or weights, before any episode runs.
 RunOutcome RunEpisodes(const RunSpec& spec, const RunOptions& options);
+
+/// A spec's scenario, weights and runner, loaded and ready for frames: RunEpisodes feeds it each
+/// seed's episode; the Python module's Channel feeds it the ticks of a World it steps itself.
+class LoadedRun {
+ public:
+  /// `scenario`: the scenario the caller simulates, with the spec's channel overrides (delay,
+  /// link, attackers) applied over it; null: the spec's file. @throws codiff::Error as
+  /// RunEpisodes.
+  LoadedRun(const RunSpec& spec, const RunOptions& options,
+            const sim::Scenario* scenario = nullptr);
+  ~LoadedRun();
+  LoadedRun(const LoadedRun&) = delete;
+  LoadedRun& operator=(const LoadedRun&) = delete;
+
+  CooperativeRunner& runner();
+  const sim::Scenario& scenario() const;  ///< with the spec's overrides
+  /// What the runner accumulated, with `sources` (the frame sources' descriptions) beside it.
+  RunOutcome Outcome(const std::string& sources) const;
+
+ private:
+  struct Parts;
+  std::unique_ptr<Parts> parts_;
+};
 
 }  // namespace codiff::pipeline

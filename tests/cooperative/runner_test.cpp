@@ -8,12 +8,15 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <map>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "pipeline/detector/detector.h"
 #include "pipeline/frame_source.h"
+#include "sim/base/error.h"
 #include "sim/scenario.h"
 
 namespace codiff::pipeline {
@@ -26,6 +29,38 @@ constexpr double kDelayMs = 200.0;  // two ticks of 0.1 s
 // One run for every check (a run takes ~12 s; ctest starts each TEST in a process of its own, so
 // the checks share one TEST): the intersection (an RSU and two vehicles), seed 3, ticks 0, 5 and
 // 10 evaluated, a fixed 200 ms delay, σ 0 and 0.4, aligners none and PCM.
+// The same frames through a runner that holds each tick (HoldTicks) and fuses it on request:
+// per (method, aligner, noise) the boxes FuseHeld gives with every message it let in, frame by
+// frame, and what the held ticks said.
+struct HeldRun {
+  std::map<std::tuple<std::string, AlignerKind, int>, std::vector<std::vector<Detection>>> boxes;
+  std::vector<CooperativeRunner::HeldReception> receptions;  // at σ 0.4
+  std::vector<std::vector<Detection>> late_alone;            // late/none @ 0.4, no sender
+  std::string error;  // FuseHeld's for a sender that sent nothing
+};
+
+void Hold(CooperativeRunner* held, HeldRun* out) {
+  for (const std::string method : {"none", "late", "early"}) {
+    for (const AlignerKind aligner : {AlignerKind::kNone, AlignerKind::kPcm}) {
+      for (const int noise : {0, 1}) {
+        std::vector<int> senders;
+        for (const auto& m : held->Held(noise).messages) senders.push_back(m.sender);
+        out->boxes[{method, aligner, noise}].push_back(
+            held->FuseHeld(method, aligner, noise, senders));
+      }
+    }
+  }
+  out->late_alone.push_back(held->FuseHeld("late", AlignerKind::kNone, 1, {}));
+  out->receptions.push_back(held->Held(1));
+  try {
+    held->FuseHeld("late", AlignerKind::kPcm, 0, {99});
+  } catch (const Error& e) {
+    out->error = e.what();
+  }
+}
+
+HeldRun* held_run = nullptr;  // filled by RunOnce
+
 CooperativeTally RunOnce() {
   sim::Scenario scenario =
       sim::LoadScenario(std::string(CODIFF_SOURCE_DIR) + "/tests/golden/intersection.yaml");
@@ -39,9 +74,22 @@ CooperativeTally RunOnce() {
   config.aligners = {AlignerKind::kNone, AlignerKind::kPcm};
   config.noise_levels = {0.0, 0.4};
   CooperativeRunner runner(detector, scenario, config);
+  CooperativeRunner held(detector, scenario, config);
+  held.HoldTicks();
   runner.BeginEpisode("3");
+  held.BeginEpisode("3");
+  static HeldRun held_out;
+  held_run = &held_out;
   SimulatedFrames source(scenario, 3, 5, runner.HistoryTicks());
-  while (std::optional<CooperativeFrame> frame = source.Next()) runner.Process(std::move(*frame));
+  while (std::optional<CooperativeFrame> frame = source.Next()) {
+    const bool evaluated = !frame->history_only;
+    held.Process(*frame);
+    runner.Process(std::move(*frame));
+    if (evaluated) Hold(&held, &held_out);
+  }
+  for (const auto& [key, cell] : held.tally().cells) {  // a held tick is not scored
+    EXPECT_TRUE(cell.frames.empty()) << key.method;
+  }
   return runner.tally();
 }
 
@@ -151,6 +199,52 @@ void AFixedDelayMakesEveryFusedMessageThatOld() {
   EXPECT_EQ(Cell("none", std::nullopt, 0.4).cost.messages, 0);
 }
 
+// A held tick fused on request gives exactly the boxes the run scores (the same stages), and its
+// messages are what the run's fusion placed: the received pose, not the true one.
+void AHeldTickFusesAsTheRunDoes() {
+  Run();
+  for (const auto& [key, frames] : held_run->boxes) {
+    const auto& [method, aligner, noise] = key;
+    const double sigma = noise == 0 ? 0.0 : 0.4;
+    const CellTally& cell =
+        Cell(method, method == "none" ? std::nullopt : std::optional(aligner), sigma);
+    ASSERT_EQ(frames.size(), cell.frames.size()) << method;
+    for (std::size_t f = 0; f < frames.size(); ++f) {
+      const std::vector<ScoredBox>& scored = cell.frames[f].detections;
+      ASSERT_EQ(frames[f].size(), scored.size()) << method << " frame " << f;
+      for (std::size_t i = 0; i < scored.size(); ++i) {
+        EXPECT_TRUE(SameBox(frames[f][i].box, scored[i].box)) << method << " frame " << f;
+        EXPECT_EQ(frames[f][i].score, scored[i].score);
+      }
+    }
+  }
+  const CellTally& late = Cell("late", AlignerKind::kNone, 0.4);
+  for (std::size_t f = 0; f < held_run->receptions.size(); ++f) {
+    const CooperativeRunner::HeldReception& rx = held_run->receptions[f];
+    EXPECT_EQ(rx.frame, late.frames[f].id);
+    ASSERT_EQ(rx.truth.size(), late.frames[f].ground_truth.size());
+    // The RSU and the other vehicle, once a message 200 ms old can exist (not at tick 0).
+    if (f > 0) {
+      ASSERT_GE(rx.messages.size(), 2u);
+    }
+    for (const auto& m : rx.messages) {
+      EXPECT_NEAR(m.age_s, kDelayMs / 1000.0, 1e-9);
+      EXPECT_FALSE(m.boxes.empty());
+    }
+    // With no sender, late fusion is the ego's boxes through the NMS they already passed:
+    // ego-only's boxes.
+    const std::vector<ScoredBox>& alone = Cell("none", std::nullopt, 0.4).frames[f].detections;
+    ASSERT_EQ(held_run->late_alone[f].size(), alone.size());
+    for (std::size_t i = 0; i < alone.size(); ++i) {
+      EXPECT_TRUE(SameBox(held_run->late_alone[f][i].box, alone[i].box));
+    }
+  }
+  // A sender the tick did not let in is refused by name.
+  EXPECT_NE(held_run->error.find("agent 99 sent no message the ego let in at frame 3:10"),
+            std::string::npos)
+      << held_run->error;
+}
+
 TEST(CooperativeRunner, StagesOfOneRun) {
   {
     SCOPED_TRACE("EvaluatesTheScannedTicksNamedByEpisode");
@@ -179,6 +273,10 @@ TEST(CooperativeRunner, StagesOfOneRun) {
   {
     SCOPED_TRACE("AFixedDelayMakesEveryFusedMessageThatOld");
     AFixedDelayMakesEveryFusedMessageThatOld();
+  }
+  {
+    SCOPED_TRACE("AHeldTickFusesAsTheRunDoes");
+    AHeldTickFusesAsTheRunDoes();
   }
 }
 

@@ -8,7 +8,7 @@ find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 2.6 CONFIG REQUIRED)
 
 # NO_EXTRAS: no link-time optimisation (it made linking the module a minute slower).
-pybind11_add_module(codiff_python MODULE NO_EXTRAS module.cpp world.cpp study.cpp
+pybind11_add_module(codiff_python MODULE NO_EXTRAS module.cpp world.cpp channel.cpp study.cpp
                     evaluate.cpp)
 codiff_target_defaults(codiff_python)
 target_link_libraries(codiff_python PRIVATE codiff_shipped codiff_run codiff_cooperative

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "lidar/point_cloud.h"
 #include "pipeline/detector/detector.h"
 #include "sim/world_state.h"
 
@@ -18,6 +19,9 @@ namespace py = pybind11;
 void BindWorld(py::module_& m);
 /// Study and its methods, nms, to_ego, points_to_ego (study.cpp).
 void BindStudy(py::module_& m);
+/// Channel, Messages, Message, fuse, Detector: what the ego receives, fused by any built-in
+/// method (channel.cpp).
+void BindChannel(py::module_& m);
 /// evaluate: codiff eval's AP on frames built in Python (evaluate.cpp).
 void BindEvaluate(py::module_& m);
 
@@ -27,6 +31,9 @@ py::array_t<double> PoseArray(const sim::PlanarPose& pose);
 /// Boxes as Python sees them: an (N × 8) float64 array of x, y, z, length, width, height, yaw
 /// and score, in the frame the boxes are in.
 py::array_t<double> BoxArray(const std::vector<pipeline::Detection>& boxes);
+
+/// A sweep as one (N × 4) float32 array of x, y, z, intensity (a copy); (0 × 4) for null.
+py::array_t<float> XyziArray(const lidar::PointCloud* cloud);
 
 /// An array-like of boxes as rows of doubles.
 using BoxRows = py::array_t<double, py::array::c_style | py::array::forcecast>;

@@ -32,6 +32,18 @@ py::array_t<double> BoxArray(const std::vector<pipeline::Detection>& boxes) {
   return a;
 }
 
+py::array_t<float> XyziArray(const lidar::PointCloud* cloud) {
+  const auto n = static_cast<py::ssize_t>(cloud ? cloud->size() : 0);
+  py::array_t<float> out({n, py::ssize_t{4}});
+  auto o = out.mutable_unchecked<2>();
+  for (py::ssize_t i = 0; i < n; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    o(i, 0) = cloud->x[k], o(i, 1) = cloud->y[k], o(i, 2) = cloud->z[k];
+    o(i, 3) = cloud->intensity[k];
+  }
+  return out;
+}
+
 BoxRows BoxRowsOf(const py::handle& array, int columns, const std::string& what,
                   const char* layout) {
   BoxRows a;
@@ -103,6 +115,7 @@ PYBIND11_MODULE(codiff, m) {
   // tick; stream_bench's C++ loop took 55 ms a tick so and 25 ms with the buffers kept.
   codiff::RetainLargeAllocations();
   codiff::python::BindWorld(m);
+  codiff::python::BindChannel(m);
   codiff::python::BindStudy(m);
   codiff::python::BindEvaluate(m);
 }

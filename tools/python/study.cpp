@@ -49,18 +49,6 @@ std::string OneLine(const py::error_already_set& e) {
   return py::str(e.type().attr("__name__")).cast<std::string>() + ": " + text;
 }
 
-py::array_t<float> PointsOf(const lidar::PointCloud* cloud) {
-  const auto n = static_cast<py::ssize_t>(cloud ? cloud->size() : 0);
-  py::array_t<float> out({n, py::ssize_t{4}});
-  auto o = out.mutable_unchecked<2>();
-  for (py::ssize_t i = 0; i < n; ++i) {
-    const auto k = static_cast<std::size_t>(i);
-    o(i, 0) = cloud->x[k], o(i, 1) = cloud->y[k], o(i, 2) = cloud->z[k];
-    o(i, 3) = cloud->intensity[k];
-  }
-  return out;
-}
-
 // What the user's function receives: the ego's side and one object per placed sender, copies
 // (they may be kept past the call). Never a true pose.
 std::pair<py::object, py::list> ArgumentsOf(const FusionInput& in) {
@@ -68,7 +56,7 @@ std::pair<py::object, py::list> ArgumentsOf(const FusionInput& in) {
   const pipeline::PostprocessConfig& post = *in.postprocess;
   py::object ego =
       space(py::arg("frame") = in.frame, py::arg("pose") = PoseArray(in.ego_pose),
-            py::arg("points") = PointsOf(in.ego_cloud), py::arg("boxes") = BoxArray(*in.ego_boxes),
+            py::arg("points") = XyziArray(in.ego_cloud), py::arg("boxes") = BoxArray(*in.ego_boxes),
             py::arg("sensor_height") = in.ego_sensor_height, py::arg("nms_iou") = post.nms_iou,
             py::arg("max_detections") = post.max_detections,
             py::arg("score_threshold") = post.score_threshold);
@@ -78,7 +66,7 @@ std::pair<py::object, py::list> ArgumentsOf(const FusionInput& in) {
         space(py::arg("sender") = s.id, py::arg("kind") = s.infrastructure ? "rsu" : "vehicle",
               py::arg("pose") = PoseArray(s.pose), py::arg("pose_confirmed") = s.pose_confirmed,
               py::arg("age") = s.age_s, py::arg("boxes") = BoxArray(*s.boxes),
-              py::arg("points") = s.cloud ? py::object(PointsOf(s.cloud)) : py::none()));
+              py::arg("points") = s.cloud ? py::object(XyziArray(s.cloud)) : py::none()));
   }
   return {ego, messages};
 }

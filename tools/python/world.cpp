@@ -3,6 +3,8 @@
 // per agent, its true pose and its sweep. The sweep is stored field by field (x, y, z,
 // intensity, ring, time, label), and each field reaches Python as a read-only numpy view of the
 // tick's own memory: nothing is copied, and a view keeps its tick's data alive.
+#include "tools/python/world.h"
+
 #include <pybind11/stl.h>
 
 #include <cstdint>
@@ -16,25 +18,19 @@
 #include "pipeline/frames.h"
 #include "sim/base/error.h"
 #include "sim/scenario.h"
-#include "tools/python/bindings.h"
 
 namespace codiff::python {
 
 namespace {
 
 using Frame = pipeline::CooperativeFrame;
-// A tick's frame, shared by its Tick, its Agents and every array that views their points.
-using SharedFrame = std::shared_ptr<const Frame>;
 
-struct Tick {
-  SharedFrame frame;
-};
-
-struct Agent {
-  SharedFrame frame;
-  std::size_t index = 0;
-  const pipeline::AgentFrame& get() const { return frame->agents[index]; }
-};
+// The scenario file with `overrides` (a dict of scenario settings) read over it.
+sim::Scenario ScenarioOf(const std::string& path, const py::dict& overrides) {
+  const sim::Scenario scenario = sim::LoadScenario(path);
+  if (overrides.empty()) return scenario;
+  return sim::OverlayScenario(scenario, YamlOf(overrides), "World overrides");
+}
 
 // A read-only view of `values` that keeps `owner` (the Agent holding the frame) alive.
 template <class T>
@@ -46,51 +42,6 @@ py::array View(const std::vector<T>& values, const py::handle& owner) {
   py::detail::array_proxy(view.ptr())->flags &= ~py::detail::npy_api::NPY_ARRAY_WRITEABLE_;
   return view;
 }
-
-// The scenario file with `overrides` (a dict of scenario settings) read over it.
-sim::Scenario ScenarioOf(const std::string& path, const py::dict& overrides) {
-  const sim::Scenario scenario = sim::LoadScenario(path);
-  if (overrides.empty()) return scenario;
-  return sim::OverlayScenario(scenario, YamlOf(overrides), "World overrides");
-}
-
-// The traffic and the LiDAR of one scenario; the simulation ends (SUMO closes) at the last tick
-// or at close(). libsumo runs one simulation per process: close one World before the next.
-class World {
- public:
-  World(const std::string& scenario, std::optional<std::int64_t> seed, const py::dict& overrides)
-      : scenario_(ScenarioOf(scenario, overrides)) {
-    if (seed && *seed < 0) throw MakeError("World: seed: expected >= 0, got ", *seed);
-    const py::gil_scoped_release release;  // SUMO's start takes a while
-    source_ = std::make_unique<pipeline::SimulatedFrames>(scenario_, seed.value_or(-1));
-    description_ = source_->Describe();
-  }
-
-  // The next tick, or None after the scenario's last one.
-  std::optional<Tick> Step() {
-    if (!source_) return std::nullopt;
-    std::optional<Frame> frame;
-    {
-      const py::gil_scoped_release release;  // traffic and ray casting run without the GIL
-      frame = source_->Next();
-    }
-    if (!frame) {
-      source_.reset();
-      return std::nullopt;
-    }
-    return Tick{std::make_shared<const Frame>(std::move(*frame))};
-  }
-
-  void Close() { source_.reset(); }
-  bool closed() const { return source_ == nullptr; }
-  const sim::Scenario& scenario() const { return scenario_; }
-  const std::string& description() const { return description_; }
-
- private:
-  sim::Scenario scenario_;
-  std::unique_ptr<pipeline::SimulatedFrames> source_;
-  std::string description_;
-};
 
 py::dict ActorsOf(const Frame& frame) {
   const auto n = static_cast<py::ssize_t>(frame.actors.size());
@@ -119,17 +70,6 @@ py::dict ActorsOf(const Frame& frame) {
   return actors;
 }
 
-py::array_t<float> Xyzi(const lidar::PointCloud& cloud) {
-  const auto n = static_cast<py::ssize_t>(cloud.size());
-  py::array_t<float> out({n, py::ssize_t{4}});
-  auto o = out.mutable_unchecked<2>();
-  for (py::ssize_t i = 0; i < n; ++i) {
-    const auto k = static_cast<std::size_t>(i);
-    o(i, 0) = cloud.x[k], o(i, 1) = cloud.y[k], o(i, 2) = cloud.z[k], o(i, 3) = cloud.intensity[k];
-  }
-  return out;
-}
-
 const char* KindName(sim::AgentKind kind) {
   return kind == sim::AgentKind::kRsu ? "rsu" : "vehicle";
 }
@@ -153,7 +93,7 @@ void BindAgent(py::module_& m) {
       .def_property_readonly("sensor", [](const Agent& a) { return a.get().cloud.sensor; })
       .def("__len__", [](const Agent& a) { return a.get().cloud.size(); })
       .def(
-          "xyzi", [](const Agent& a) { return Xyzi(a.get().cloud); },
+          "xyzi", [](const Agent& a) { return XyziArray(&a.get().cloud); },
           "the points as one (N x 4) float32 array of x, y, z, intensity (a copy)")
       .def("__repr__", [](const Agent& a) {
         return "<codiff.Agent " + std::to_string(a.get().id) + " " + KindName(a.get().kind) + ", " +
@@ -180,6 +120,29 @@ void BindAgent(py::module_& m) {
 }
 
 }  // namespace
+
+World::World(const std::string& scenario, std::optional<std::int64_t> seed,
+             const py::dict& overrides)
+    : path_(scenario), seed_(seed), scenario_(ScenarioOf(scenario, overrides)) {
+  if (seed && *seed < 0) throw MakeError("World: seed: expected >= 0, got ", *seed);
+  const py::gil_scoped_release release;  // SUMO's start takes a while
+  source_ = std::make_unique<pipeline::SimulatedFrames>(scenario_, seed.value_or(-1));
+  description_ = source_->Describe();
+}
+
+std::optional<Tick> World::Step() {
+  if (!source_) return std::nullopt;
+  std::optional<Frame> frame;
+  {
+    const py::gil_scoped_release release;  // traffic and ray casting run without the GIL
+    frame = source_->Next();
+  }
+  if (!frame) {
+    source_.reset();
+    return std::nullopt;
+  }
+  return Tick{std::make_shared<const Frame>(std::move(*frame))};
+}
 
 void BindWorld(py::module_& m) {
   BindAgent(m);
