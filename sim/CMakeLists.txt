@@ -23,6 +23,7 @@ add_library(codiff_sim
   traci_relay.cpp
   traffic.cpp
   traffic_stats.cpp
+  typology.cpp
   world_state_json.cpp
 )
 codiff_target_defaults(codiff_sim)

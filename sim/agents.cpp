@@ -73,6 +73,19 @@ void AgentSelector::SelectInitial(const std::vector<Actor>& actors,
   last_ego_position_ = ego->center;
 }
 
+void AgentSelector::SelectNamed(const std::vector<Actor>& actors) {
+  for (std::size_t slot = 0; slot < config_.ids.size(); ++slot) {
+    const std::string& id = config_.ids[slot];
+    const bool present =
+        std::any_of(actors.begin(), actors.end(), [&id](const Actor& a) { return a.id == id; });
+    if (!present) {
+      throw MakeError(file_, ": 'agents.ids[", slot, "]': no vehicle '", id,
+                      "' is on the road at tick 0");
+    }
+    slots_[slot] = id;
+  }
+}
+
 std::vector<Agent> AgentSelector::Update(const std::vector<Actor>& actors) {
   std::vector<const Actor*> eligible;
   for (const Actor& actor : actors) {
@@ -87,9 +100,13 @@ std::vector<Agent> AgentSelector::Update(const std::vector<Actor>& actors) {
   };
 
   if (!initialised_) {
-    if (!slots_.empty()) SelectInitial(actors, eligible);
+    if (!config_.ids.empty()) {
+      SelectNamed(actors);
+    } else if (!slots_.empty()) {
+      SelectInitial(actors, eligible);
+    }
     initialised_ = true;
-  } else {
+  } else if (config_.ids.empty()) {  // named vehicles keep their slots: a vacant one stays so
     // The ego first: the others are placed relative to it.
     for (std::size_t slot = 0; slot < slots_.size(); ++slot) {
       const Actor* current = find(slots_[slot]);

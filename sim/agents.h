@@ -14,6 +14,8 @@
 //   than comm_range / 2 from the ego (so that every pair of agents stays within comm_range), but
 //   only by a vehicle inside that radius: with none there, the drifting vehicle keeps its slot.
 //   A vacant slot (its vehicle left, no candidate) stays empty until one appears.
+// With agents.ids the slots hold those vehicles (SUMO ids, the ego first) from tick 0 on,
+// whatever their class, and are never refilled (a scene's connected vehicles, sim/typology.h).
 
 #include <cstdint>
 #include <string>
@@ -40,6 +42,8 @@ class AgentSelector {
  private:
   bool Eligible(const Actor& actor) const;
   void SelectInitial(const std::vector<Actor>& actors, const std::vector<const Actor*>& eligible);
+  /// agents.ids: the named vehicles, slot by slot. @throws codiff::Error for one not on the road.
+  void SelectNamed(const std::vector<Actor>& actors);
   /// The free vehicle nearest to `near`, preferring those within comm_range that drive the
   /// ego's way (ties: lowest id); a random one when !nearest. `ego` may be null.
   const Actor* Candidate(const std::vector<const Actor*>& free, const Actor* ego,

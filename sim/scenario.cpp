@@ -99,7 +99,9 @@ void ValidateNetwork(const Scenario& s, const Checker& check) {
 }
 
 void ValidateDemand(const DemandConfig& d, const Checker& check) {
-  check.Positive(d.period, "demand.period");
+  check.Require(d.period >= 0, "demand.period",
+                "s between random departures > 0 (0: none, in a closed-loop scene), got " +
+                    config::FormatDouble(d.period));
   check.Positive(d.end, "demand.end");
   check.Require(d.fringe_factor >= 1, "demand.fringe_factor", "a factor >= 1");
   check.NonNegative(d.min_distance, "demand.min_distance");
@@ -131,6 +133,9 @@ void ValidateAgents(const Scenario& s, const Checker& check) {
         ParseActorClass(a.classes[i], &parsed), "agents.classes[" + std::to_string(i) + "]",
         "one of car | van | truck | bus | motorcycle | bicycle, got '" + a.classes[i] + "'");
   }
+  check.Require(
+      a.ids.empty() || a.ids.size() == static_cast<std::size_t>(a.connected_vehicles), "agents.ids",
+      "one SUMO id per connected vehicle (" + std::to_string(a.connected_vehicles) + "), or none");
   check.OneOf(a.selection, {"cluster", "random"}, "agents.selection");
   check.OneOf(a.replacement, {"on_leave", "out_of_range"}, "agents.replacement");
   check.Positive(a.comm_range, "agents.comm_range");
@@ -193,6 +198,48 @@ void ValidateEvaluation(const EvaluationConfig& e, const Checker& check) {
   check.Require(e.min_points >= 1, "evaluation.min_points", "at least 1 point");
 }
 
+// A [low, high] range drawn per seed, each value in [min, max].
+void CheckSpan(const std::vector<double>& span, double min, double max, const std::string& field,
+               const Checker& check) {
+  const bool ok = span.size() == 2 && span[0] <= span[1] && span[0] >= min && span[1] <= max;
+  check.Require(ok, field,
+                "[low, high] with " + config::FormatDouble(min) +
+                    " <= low <= high <= " + config::FormatDouble(max));
+}
+
+void ValidateDrive(const Scenario& s, const Checker& check) {
+  const DriveConfig& d = s.drive;
+  if (!d.enabled()) return;
+  check.OneOf(d.typology, {"stopped_lead", "crossing"}, "drive.typology");
+  check.Require(!d.stopped_lead || d.typology == "stopped_lead", "drive.stopped_lead",
+                "no settings of another typology than drive.typology (" + d.typology + ")");
+  check.Require(!d.crossing || d.typology == "crossing", "drive.crossing",
+                "no settings of another typology than drive.typology (" + d.typology + ")");
+  check.Require(!s.agents.ids.empty() && s.agents.ids[0] == "ego", "agents.ids",
+                "the scene's connected vehicles by name, 'ego' first");
+  check.Require(s.demand.warmup == 0, "demand.warmup",
+                "0 in a closed-loop scene (its vehicles enter at tick 0)");
+  check.Require(s.sumo.time_to_teleport == -1, "sumo.time_to_teleport",
+                "-1 in a closed-loop scene (a teleported vehicle would end its crash)");
+  if (d.typology == "stopped_lead") {
+    const StoppedLeadConfig c = d.stopped_lead.value_or(StoppedLeadConfig{});
+    CheckSpan(c.speed, 1, 40, "drive.stopped_lead.speed", check);
+    CheckSpan(c.headway, 0.2, 5, "drive.stopped_lead.headway", check);
+    CheckSpan(c.cut_out, 0.1, 10, "drive.stopped_lead.cut_out", check);
+    check.Require(c.lead_distance >= 60 && c.lead_distance <= 900,
+                  "drive.stopped_lead.lead_distance", "60..900 m (the road is 1000 m)");
+  } else {
+    const CrossingConfig c = d.crossing.value_or(CrossingConfig{});
+    CheckSpan(c.ego_speed, 1, 30, "drive.crossing.ego_speed", check);
+    CheckSpan(c.foe_speed, 1, 30, "drive.crossing.foe_speed", check);
+    CheckSpan(c.arrival_gap, -10, 10, "drive.crossing.arrival_gap", check);
+    check.Require(c.ego_distance >= 10 && c.ego_distance <= 200, "drive.crossing.ego_distance",
+                  "10..200 m (the arms are 250 m)");
+    check.Require(c.building_setback == 0 || (c.building_setback >= 4 && c.building_setback <= 50),
+                  "drive.crossing.building_setback", "0 (no buildings) or 4..50 m");
+  }
+}
+
 }  // namespace
 
 void Validate(const Scenario& s) {
@@ -203,6 +250,9 @@ void Validate(const Scenario& s) {
   check.Require(s.frames >= 1 && s.frames <= kMaxFrames, "frames", "1..1000000 ticks");
   ValidateNetwork(s, check);
   ValidateDemand(s.demand, check);
+  check.Require(s.demand.period > 0 || s.drive.enabled(), "demand.period",
+                "a value > 0, got " + config::FormatDouble(s.demand.period) +
+                    " (0, no random trips, is for a closed-loop scene: drive.typology)");
   check.OneOf(s.sumo.backend, {"libsumo", "traci"}, "sumo.backend");
   check.Require(s.sumo.port >= 0 && s.sumo.port <= 65535, "sumo.port", "a port in 0..65535");
   check.Require(s.sumo.timeout > 0 && s.sumo.timeout <= 86400, "sumo.timeout",
@@ -225,6 +275,7 @@ void Validate(const Scenario& s) {
     }
   }
   ValidateEvaluation(s.evaluation, check);
+  ValidateDrive(s, check);
 }
 
 Scenario ParseScenario(const std::string& yaml_text, const std::string& file,

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -131,8 +132,8 @@ constexpr double kMaxWarmupSeconds = 3600.0;
 
 /// Random trips (randomTrips.py) routed by duarouter.
 struct DemandConfig {
-  double period = 1.0;          ///< s between departures (randomTrips --period); < 1 for dense
-  double end = 3600.0;          ///< s, last departure
+  double period = 1.0;  ///< s between departures (randomTrips --period); < 1 for dense; 0: none
+  double end = 3600.0;  ///< s, last departure
   double fringe_factor = 10.0;  ///< trips start/end on the fringe this much more often
   double min_distance = 300.0;  ///< m, shortest straight-line trip
   double warmup = 60.0;         ///< s simulated before the first recorded tick, 0..3600
@@ -189,9 +190,13 @@ struct AgentsConfig {
   std::string replacement = "on_leave";
   double comm_range = 70.0;  ///< m
   MountConfig mount;
+  /// SUMO ids of the connected vehicles, slot by slot (the ego first), instead of a draw: a
+  /// scene's named vehicles (drive.typology). As many as connected_vehicles; never replaced.
+  std::vector<std::string> ids;
   template <class A>
   void Serialize(A* a) {
     a->Visit("connected_vehicles", &connected_vehicles);
+    a->Visit("ids", &ids);
     a->Visit("classes", &classes);
     a->Visit("selection", &selection);
     a->Visit("replacement", &replacement);
@@ -363,6 +368,59 @@ struct EvaluationConfig {
   }
 };
 
+/// A closed-loop scene's timing and speeds (sim/typology.h). A two-number list [low, high] is
+/// drawn uniformly per seed; give both equal for a fixed value.
+///
+/// stopped_lead (NHTSA pre-crash typology "lead vehicle stopped"): the ego follows a truck on a
+/// two-lane road; a car stands in their lane ahead; the truck, which hides it, changes lanes
+/// at the last moment.
+struct StoppedLeadConfig {
+  std::vector<double> speed{22.0, 26.0};  ///< m/s of the ego and the truck at the start
+  std::vector<double> headway{0.6, 1.0};  ///< s: the ego's gap to the truck, over its speed
+  std::vector<double> cut_out{0.4, 0.9};  ///< s: the truck's time to the car when it changes
+  double lead_distance = 160.0;           ///< m from the ego's start to the stopped car
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("speed", &speed);
+    a->Visit("headway", &headway);
+    a->Visit("cut_out", &cut_out);
+    a->Visit("lead_distance", &lead_distance);
+  }
+};
+
+/// crossing (NHTSA "straight crossing paths"): the ego crosses an unsignalised junction on the
+/// major road while a foe on the minor road, hidden by corner buildings, does not yield.
+struct CrossingConfig {
+  std::vector<double> ego_speed{12.0, 15.0};   ///< m/s
+  std::vector<double> foe_speed{11.0, 14.0};   ///< m/s
+  std::vector<double> arrival_gap{-0.6, 0.6};  ///< s the foe reaches the junction after the ego
+  double ego_distance = 70.0;     ///< m from the ego's front to its stop line at the start
+  double building_setback = 7.0;  ///< m from each road's axis to the corner buildings (0: none)
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("ego_speed", &ego_speed);
+    a->Visit("foe_speed", &foe_speed);
+    a->Visit("arrival_gap", &arrival_gap);
+    a->Visit("ego_distance", &ego_distance);
+    a->Visit("building_setback", &building_setback);
+  }
+};
+
+/// The closed loop (codiff drive): a pre-crash typology's scripted vehicles. The vehicle "ego"
+/// is the one the planner drives; it and the scene's other named vehicles are agents.ids.
+struct DriveConfig {
+  std::string typology;                           ///< "" (none) | stopped_lead | crossing
+  std::optional<StoppedLeadConfig> stopped_lead;  ///< its settings (unset: the defaults)
+  std::optional<CrossingConfig> crossing;
+  bool enabled() const { return !typology.empty(); }
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("typology", &typology, config::Presence::kRequired);
+    a->Visit("stopped_lead", &stopped_lead);
+    a->Visit("crossing", &crossing);
+  }
+};
+
 struct Scenario {
   std::string name;
   std::int64_t random_seed = 1;
@@ -375,6 +433,7 @@ struct Scenario {
   LidarConfig lidar;
   ChannelConfig channel;
   EvaluationConfig evaluation;
+  DriveConfig drive;  ///< empty typology: no closed-loop scene
 
   std::string source_file;  ///< where it was loaded from (not serialised)
   std::string base_dir;     ///< folder relative paths resolve against (not serialised)
@@ -392,6 +451,7 @@ struct Scenario {
     a->Visit("lidar", &lidar);
     a->Visit("channel", &channel);
     a->Visit("evaluation", &evaluation);
+    a->Visit("drive", &drive);
   }
 };
 

@@ -201,6 +201,13 @@ std::vector<std::string> DuarouterArgs(const std::string& net_file, const std::s
 void WriteRoutes(const Scenario& s, const std::string& net_file, const std::string& types,
                  const std::string& seed_text, const std::string& trip_attributes,
                  const std::string& tmp) {
+  if (s.demand.period == 0) {  // no random trips: a scene's own vehicles only (sim/typology.h)
+    WriteFileAtomically(tmp, "<routes>\n" +
+                                 types.substr(types.find('\n') + 1,
+                                              types.rfind("</additional>") - types.find('\n') - 1) +
+                                 "</routes>\n");
+    return;
+  }
   const std::string types_file = tmp + ".vtypes.add.xml";
   const std::string trips_file = tmp + ".trips.xml";
   const RegisteredTemporary types_registered(types_file);
@@ -295,24 +302,32 @@ SumoInputs PrepareSumoInputs(const Scenario& scenario, std::int64_t seed,
 
 std::vector<std::string> SumoArguments(const Scenario& scenario, const SumoInputs& inputs,
                                        std::int64_t seed) {
-  return {"--net-file",
-          inputs.net_file,
-          "--route-files",
-          inputs.route_file,
-          "--step-length",
-          Num(scenario.sumo.step),
-          "--seed",
-          std::to_string(DeriveSeed(seed, "sumo")),
-          "--time-to-teleport",
-          Num(scenario.sumo.time_to_teleport),
-          "--no-step-log",
-          "true",
-          "--no-warnings",
-          "true",
-          "--duration-log.disable",
-          "true",
-          "--collision.action",
-          "warn"};
+  std::vector<std::string> arguments{"--net-file",
+                                     inputs.net_file,
+                                     "--route-files",
+                                     inputs.route_file,
+                                     "--step-length",
+                                     Num(scenario.sumo.step),
+                                     "--seed",
+                                     std::to_string(DeriveSeed(seed, "sumo")),
+                                     "--time-to-teleport",
+                                     Num(scenario.sumo.time_to_teleport),
+                                     "--no-step-log",
+                                     "true",
+                                     "--no-warnings",
+                                     "true",
+                                     "--duration-log.disable",
+                                     "true",
+                                     "--collision.action",
+                                     "warn"};
+  if (scenario.drive.enabled()) {
+    // A closed-loop scene counts contact only (SUMO's default counts a gap below minGap), at
+    // junctions too (SUMO checks priority, right-before-left and all-way-stop junctions there,
+    // not unregulated ones).
+    arguments.insert(arguments.end(),
+                     {"--collision.mingap-factor", "0", "--collision.check-junctions", "true"});
+  }
+  return arguments;
 }
 
 }  // namespace codiff::sim

@@ -7,6 +7,7 @@
 // step instead of three per vehicle, which is what makes the TraCI backend usable at 1000 vehicles.
 
 #include <algorithm>
+#include <cstdio>
 #include <functional>
 #include <map>
 #include <memory>
@@ -24,6 +25,13 @@ namespace {
 
 namespace api = LIBSUMO_NAMESPACE;
 
+/// A number as SUMO's string arguments take it, without loss.
+inline std::string Num(double x) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%.17g", x);
+  return text;
+}
+
 /// Runs a SUMO call and turns whatever SUMO throws into a codiff::Error.
 template <typename F>
 auto Guard(const char* backend, const std::string& what, F&& call) -> decltype(call()) {
@@ -40,10 +48,14 @@ auto Guard(const char* backend, const std::string& what, F&& call) -> decltype(c
 
 class SessionImpl final : public SumoSession {
  public:
-  /// `connection_failure` (TraCI) says why the connection to the server was cut, or "".
+  /// `connection_failure` (TraCI) says why the connection to the server was cut, or "";
+  /// `on_close` runs once the simulation is closed.
   explicit SessionImpl(const char* backend,
-                       std::function<std::string()> connection_failure = nullptr)
-      : backend_(backend), connection_failure_(std::move(connection_failure)) {}
+                       std::function<std::string()> connection_failure = nullptr,
+                       std::function<void()> on_close = nullptr)
+      : backend_(backend),
+        connection_failure_(std::move(connection_failure)),
+        on_close_(std::move(on_close)) {}
   SessionImpl(const SessionImpl&) = delete;
   SessionImpl& operator=(const SessionImpl&) = delete;
   SessionImpl(SessionImpl&&) = delete;
@@ -54,6 +66,7 @@ class SessionImpl final : public SumoSession {
     } catch (...) {
       // Closing a session that SUMO already ended is not an error worth reporting.
     }
+    if (on_close_) on_close_();
   }
 
   void Step() override {
@@ -167,6 +180,102 @@ class SessionImpl final : public SumoSession {
     return Call("pending vehicles", [] { return api::Simulation::getMinExpectedNumber(); });
   }
 
+  void AddVehicle(const ScriptedVehicle& v) override {
+    Call("adding vehicle '" + v.id + "'", [&] {
+      const std::string type = "scripted_" + v.id;
+      api::VehicleType::copy("DEFAULT_VEHTYPE", type);
+      api::VehicleType::setVehicleClass(type, v.vclass);
+      api::VehicleType::setLength(type, v.length);
+      api::VehicleType::setWidth(type, v.width);
+      api::VehicleType::setHeight(type, v.height);
+      if (v.max_speed > 0) api::VehicleType::setMaxSpeed(type, v.max_speed);
+      // A short reaction time lets SUMO insert a scene's close following (0.6 s headways); the
+      // scene's vehicles are driven blind or by the planner, not by SUMO's car following.
+      api::VehicleType::setTau(type, 0.2);
+      api::Route::add("route_" + v.id, v.edges);
+      api::Vehicle::add(v.id, "route_" + v.id, type, "now", std::to_string(v.lane), Num(v.position),
+                        Num(v.speed));
+      api::Vehicle::setLaneChangeMode(v.id, 0);  // scenes change lanes by ChangeLane only
+    });
+  }
+
+  void SetSpeed(const std::string& id, double speed) override {
+    Call("vehicle '" + id + "': setting its speed", [&] { api::Vehicle::setSpeed(id, speed); });
+  }
+
+  void SetSpeedMode(const std::string& id, SpeedMode mode) override {
+    Call("vehicle '" + id + "': setting its speed mode",
+         [&] { api::Vehicle::setSpeedMode(id, static_cast<int>(mode)); });
+  }
+
+  void SetDeceleration(const std::string& id, double deceleration) override {
+    Call("vehicle '" + id + "': setting its deceleration",
+         [&] { api::Vehicle::setDecel(id, deceleration); });
+  }
+
+  double EmergencyDeceleration(const std::string& id) override {
+    return Call("vehicle '" + id + "': emergency deceleration",
+                [&] { return api::Vehicle::getEmergencyDecel(id); });
+  }
+
+  void ChangeLane(const std::string& id, int lane, double hold_s) override {
+    Call("vehicle '" + id + "': changing lane",
+         [&] { api::Vehicle::changeLane(id, lane, hold_s); });
+  }
+
+  std::vector<SumoCollision> Collisions() override {
+    return Call("collisions", [] {
+      std::vector<SumoCollision> out;
+      for (const libsumo::TraCICollision& c : api::Simulation::getCollisions()) {
+        out.push_back({c.collider, c.victim, c.type, c.lane});
+      }
+      return out;
+    });
+  }
+
+  std::vector<Eigen::Vector2d> RouteAhead(const std::string& id) override {
+    return Call("vehicle '" + id + "': its route ahead", [&] {
+      std::vector<Eigen::Vector2d> line;
+      const auto append = [&line](const std::string& lane) {
+        for (const libsumo::TraCIPosition& p : api::Lane::getShape(lane).value) {
+          const Eigen::Vector2d q(p.x, p.y);
+          if (line.empty() || (line.back() - q).norm() > 1e-6) line.push_back(q);
+        }
+      };
+      std::string lane = api::Vehicle::getLaneID(id);
+      if (lane.empty()) return line;
+      // The route's lanes ahead (SUMO's best lanes for the route), the junction's between them.
+      std::vector<std::string> ahead{lane};
+      for (const libsumo::TraCIBestLanesData& best : api::Vehicle::getBestLanes(id)) {
+        if (best.laneID != lane || best.continuationLanes.empty()) continue;
+        ahead.assign(best.continuationLanes.begin(), best.continuationLanes.end());
+        if (ahead.front() != lane) ahead.insert(ahead.begin(), lane);
+        break;
+      }
+      for (std::size_t i = 0; i < ahead.size(); ++i) {
+        if (ahead[i].empty()) continue;
+        append(ahead[i]);
+        if (i + 1 == ahead.size() || ahead[i][0] == ':') continue;
+        for (const libsumo::TraCIConnection& link : api::Lane::getLinks(ahead[i])) {
+          if (link.approachedLane == ahead[i + 1] && !link.approachedInternal.empty()) {
+            append(link.approachedInternal);
+            break;
+          }
+        }
+      }
+      return line;
+    });
+  }
+
+  double LanePosition(const std::string& id) override {
+    return Call("vehicle '" + id + "': lane position",
+                [&] { return api::Vehicle::getLanePosition(id); });
+  }
+
+  std::vector<std::string> Arrived() override {
+    return Call("arrived vehicles", [] { return api::Simulation::getArrivedIDList(); });
+  }
+
  private:
   template <typename T>
   T Value(const libsumo::TraCIResults& values, int variable, const std::string& id) const {
@@ -192,6 +301,7 @@ class SessionImpl final : public SumoSession {
 
   const char* backend_;
   std::function<std::string()> connection_failure_;
+  std::function<void()> on_close_;
   std::map<std::string, SumoVehicleInfo> info_;
 };
 

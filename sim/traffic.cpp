@@ -71,12 +71,15 @@ Traffic::Traffic(const Scenario& scenario, const TrafficOptions& options)
                                 options.cache_dir.empty() ? DefaultCacheDir() : options.cache_dir)),
       session_(StartSession(scenario_, inputs_, seed_)),
       selector_(scenario_.agents, DeriveSeed(seed_, "agents"), scenario_.source_file),
-      roads_(session_->Roads()) {
+      roads_(session_->Roads()),
+      typology_(MakeTypology(scenario_, seed_)) {
+  if (typology_) typology_->Setup(session_.get(), &roads_);
   for (std::size_t i = 0; i < scenario_.rsus.size(); ++i) {
     rsus_.push_back(RsuAgent(scenario_, i, session_.get()));
   }
   WarmUp();
-  if (session_->Vehicles().empty() && scenario_.agents.connected_vehicles > 0) {
+  // A scene's vehicles enter at the first step.
+  if (!typology_ && session_->Vehicles().empty() && scenario_.agents.connected_vehicles > 0) {
     throw MakeError(scenario_.source_file, ": no vehicles in the network after the warm-up of ",
                     scenario_.demand.warmup, " s: check 'demand' (period ", scenario_.demand.period,
                     " s) and the network (", inputs_.net_file, ")");
@@ -119,7 +122,9 @@ std::vector<Actor> Traffic::ReadActors() {
 }
 
 const WorldState& Traffic::Step() {
+  if (typology_ && next_tick_ > 0) typology_->BeforeStep(session_.get(), world_);
   session_->Step();
+  if (typology_) collisions_ = session_->Collisions();
   world_.time = session_->Time();
   world_.tick = next_tick_++;
   world_.actors = ReadActors();

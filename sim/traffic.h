@@ -10,11 +10,13 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "sim/agents.h"
 #include "sim/scenario.h"
 #include "sim/sumo_inputs.h"
 #include "sim/sumo_session.h"
+#include "sim/typology.h"
 #include "sim/world_state.h"
 
 namespace codiff::sim {
@@ -43,8 +45,15 @@ class Traffic {
   std::int64_t seed() const { return seed_; }
   const SumoInputs& inputs() const { return inputs_; }
   const AgentSelector& agent_selector() const { return selector_; }
-  /// The static road network (lanes, sidewalks, junctions, polygons) SUMO loaded.
+  /// The static road network (lanes, sidewalks, junctions, polygons) SUMO loaded, with a
+  /// closed-loop scene's buildings.
   const RoadGeometry& roads() const { return roads_; }
+  /// The closed-loop scene (scenario drive.typology), or null.
+  const Typology* typology() const { return typology_.get(); }
+  /// Collisions SUMO detected in the last step (a closed-loop scene checks for them).
+  const std::vector<SumoCollision>& collisions() const { return collisions_; }
+  /// The simulation, for the closed loop's control calls (codiff drive sets the ego's speed).
+  SumoSession& session() { return *session_; }
 
  private:
   /// Steps through demand.warmup, with a progress bar on stderr from 3000 steps on.
@@ -58,6 +67,8 @@ class Traffic {
   std::unique_ptr<SumoSession> session_;
   AgentSelector selector_;
   RoadGeometry roads_;
+  std::unique_ptr<Typology> typology_;
+  std::vector<SumoCollision> collisions_;
   std::vector<Agent> rsus_;
   WorldState world_;
   std::int64_t next_tick_ = 0;

@@ -47,7 +47,8 @@ TEST(Scenario, ValidationMessagesNameTheField) {
             "s.yaml: 'network.kind': expected one of grid | spider | random | plain | file, got "
             "'hexagon'");
   EXPECT_EQ(ErrorOf(base + "demand: {period: 0}\n"),
-            "s.yaml: 'demand.period': expected a value > 0, got 0.0");
+            "s.yaml: 'demand.period': expected a value > 0, got 0.0 (0, no random trips, is for a "
+            "closed-loop scene: drive.typology)");
   EXPECT_EQ(ErrorOf(base + "agents: {connected_vehicles: 2}\nagents: {connected_vehicles: 9}\n"),
             "s.yaml:4: duplicate key 'agents' (first on line 3)");
   EXPECT_EQ(ErrorOf(base + "demand: {warmup: 1e9}\n"),

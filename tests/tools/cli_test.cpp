@@ -52,7 +52,7 @@ TEST(CodiffTraffic, BadScenarioFailsWithOneLineAndWritesNothing) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(r.output, "codiff: error: " + scenario +
                           ":3: unknown key 'agents.conected_vehicles' (allowed here: "
-                          "connected_vehicles, classes, selection, replacement, comm_range, "
+                          "connected_vehicles, ids, classes, selection, replacement, comm_range, "
                           "mount)\n");
   EXPECT_FALSE(fs::exists(out));
   EXPECT_FALSE(fs::exists(out + ".scenario.yaml"));

@@ -1,0 +1,110 @@
+// The closed-loop scenes against real SUMO (libsumo): each stages its typology as its header
+// says, and SUMO's collision report is physical contact of the boxes.
+#include "sim/typology.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+
+#include "pipeline/bev_box.h"
+#include "sim/base/error.h"
+#include "sim/traffic.h"
+
+namespace codiff::sim {
+namespace {
+
+const std::string kDrive = std::string(CODIFF_SOURCE_DIR) + "/scenarios/drive/";
+
+pipeline::Box3d BoxOf(const Actor& a) { return {a.center, a.size, a.yaw}; }
+
+// The crossing with no gap, the ego driven blind at its drawn speed: the two meet in the
+// junction. SUMO reports the collision at the first tick the boxes overlap, not before.
+TEST(Typology, CrossingBlindMeetsTheFoeAndSumoReportsTheContact) {
+  Scenario s = LoadScenario(kDrive + "crossing.yaml");
+  s.drive.crossing->arrival_gap = {0.0, 0.0};
+  Traffic traffic(s, {});
+  const double speed = InitialEgoSpeed(*traffic.typology());
+  int reported = -1, first_overlap = -1;
+  for (int tick = 0; tick < 120 && reported < 0; ++tick) {
+    const WorldState& world = traffic.Step();
+    traffic.session().SetSpeed("ego", speed);
+    const Actor* ego = world.FindActor("ego");
+    const Actor* foe = world.FindActor("foe");
+    ASSERT_TRUE(ego != nullptr && foe != nullptr) << tick;
+    if (first_overlap < 0 && pipeline::BevIou(BoxOf(*ego), BoxOf(*foe)) > 0) first_overlap = tick;
+    for (const SumoCollision& c : traffic.collisions()) {
+      if (reported < 0) reported = tick;
+      EXPECT_EQ(c.type, "junction");
+      EXPECT_TRUE((c.collider == "ego" && c.victim == "foe") ||
+                  (c.collider == "foe" && c.victim == "ego"));
+    }
+  }
+  ASSERT_GE(reported, 0) << "no collision";
+  // SUMO checks at the end of a step, on the positions the step reports: the same tick.
+  EXPECT_EQ(reported, first_overlap);
+}
+
+// The truck keeps its speed and lane until it is cut_out s from the stopped car, then leaves
+// for the other lane; the car never moves.
+TEST(Typology, StoppedLeadTruckCutsOutAtItsDrawnTime) {
+  const Scenario s = LoadScenario(kDrive + "stopped_lead.yaml");
+  Traffic traffic(s, {});
+  double cut_out = 0;
+  for (const auto& [name, value] : traffic.typology()->drawn()) {
+    if (name == "cut_out") cut_out = value;
+  }
+  double lane_y = 0, gap_at_change = -1;
+  for (int tick = 0; tick < 80; ++tick) {
+    const WorldState& world = traffic.Step();
+    traffic.session().SetSpeed("ego", 0.0);  // out of the way
+    const Actor* truck = world.FindActor("truck");
+    const Actor* lead = world.FindActor("lead");
+    ASSERT_TRUE(truck != nullptr && lead != nullptr);
+    EXPECT_EQ(lead->speed, 0.0);
+    if (tick == 0) lane_y = truck->center.y();
+    const double gap =
+        lead->center.x() - truck->center.x() - 0.5 * (lead->size.x() + truck->size.x());
+    if (gap_at_change < 0 && std::abs(truck->center.y() - lane_y) > 1.0) gap_at_change = gap;
+  }
+  ASSERT_GT(gap_at_change, 0) << "the truck never changed lanes before the car";
+  // It changes in the step after its gap fell below cut_out x speed: within one step's travel.
+  const double speed = InitialEgoSpeed(*traffic.typology());
+  EXPECT_LE(gap_at_change, cut_out * speed + 1e-6);
+  EXPECT_GE(gap_at_change, cut_out * speed - 2 * speed * s.sumo.step);
+  EXPECT_TRUE(traffic.collisions().empty());
+}
+
+std::string ErrorOf(const std::string& yaml) {
+  try {
+    ParseScenario(yaml, "d.yaml", kDrive);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(Typology, ASceneIsCheckedWhereItEnters) {
+  const std::string base =
+      "name: d\nnetwork: {kind: plain, plain: {nodes: ../networks/crossing.nod.xml, edges: "
+      "../networks/crossing.edg.xml}}\ndemand: {period: 0, warmup: 0}\nsumo: {time_to_teleport: "
+      "-1}\nagents: {connected_vehicles: 1, ids: [ego]}\n";
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing}\n"), "no error");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: merge}\n"),
+            "d.yaml: 'drive.typology': expected one of stopped_lead | crossing, got 'merge'");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, stopped_lead: {cut_out: [1, 2]}}\n"),
+            "d.yaml: 'drive.stopped_lead': expected no settings of another typology than "
+            "drive.typology (crossing)");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, crossing: {foe_speed: [14, 11]}}\n"),
+            "d.yaml: 'drive.crossing.foe_speed': expected [low, high] with 1.0 <= low <= high <= "
+            "30.0");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, crossing: {speed: [1, 2]}}\n"),
+            "d.yaml:6: unknown key 'drive.crossing.speed' (allowed here: ego_speed, foe_speed, "
+            "arrival_gap, ego_distance, building_setback)");
+  EXPECT_EQ(ErrorOf("name: d\nnetwork: {kind: grid}\ndemand: {period: 0, warmup: 0}\nsumo: "
+                    "{time_to_teleport: -1}\ndrive: {typology: crossing}\n"),
+            "d.yaml: 'agents.ids': expected the scene's connected vehicles by name, 'ego' first");
+}
+
+}  // namespace
+}  // namespace codiff::sim
