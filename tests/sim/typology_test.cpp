@@ -10,6 +10,7 @@
 #include "pipeline/bev_box.h"
 #include "sim/base/error.h"
 #include "sim/traffic.h"
+#include "tests/error_text.h"
 
 namespace codiff::sim {
 namespace {
@@ -76,12 +77,7 @@ TEST(Typology, StoppedLeadTruckCutsOutAtItsDrawnTime) {
 }
 
 std::string ErrorOf(const std::string& yaml) {
-  try {
-    ParseScenario(yaml, "d.yaml", kDrive);
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "no error";
+  return ErrorText([&] { ParseScenario(yaml, "d.yaml", kDrive); });
 }
 
 TEST(Typology, ASceneIsCheckedWhereItEnters) {
