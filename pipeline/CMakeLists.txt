@@ -1,6 +1,6 @@
 # codiff_pipeline: what consumes the sensor data — cooperative frames and messages, OPV2V-format
 # datasets, ground truth and the evaluator; the subfolders hold the detector, pose calibration,
-# feature fusion and the cooperative runner.
+# feature fusion, the cooperative runner and a closed loop's tracker and planner (drive).
 # codiff_boxes: BEV boxes and their exact rotated IoU, which calibration, fusion and evaluation
 # share (codiff_calib links it without the sensor stack).
 add_library(codiff_boxes bev_box.cpp)
@@ -29,3 +29,4 @@ add_subdirectory(cooperative)
 add_subdirectory(fusion)
 add_subdirectory(tcm)
 add_subdirectory(run)
+add_subdirectory(drive)

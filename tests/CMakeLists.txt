@@ -39,6 +39,7 @@ add_subdirectory(cooperative)
 add_subdirectory(fusion)
 add_subdirectory(tcm)
 add_subdirectory(run)
+add_subdirectory(drive)
 add_subdirectory(golden)
 add_subdirectory(python)
 

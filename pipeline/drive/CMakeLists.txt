@@ -1,0 +1,8 @@
+# codiff_drive: the perception-to-control core of a closed loop — a constant-velocity
+# multi-object tracker in the world frame (tracker.h). Pure math: Eigen, the basics and the
+# Kuhn–Munkres of pose calibration; no SUMO, Embree or torch.
+add_library(codiff_drive
+  tracker.cpp
+)
+codiff_target_defaults(codiff_drive)
+target_link_libraries(codiff_drive PUBLIC Eigen3::Eigen codiff_base PRIVATE codiff_calib)
