@@ -1,1 +1,2 @@
 codiff_test(tracker_test SOURCES tracker_test.cpp LIBS codiff_drive)
+codiff_test(planner_test SOURCES planner_test.cpp LIBS codiff_drive)
