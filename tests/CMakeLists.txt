@@ -43,8 +43,10 @@ add_subdirectory(drive)
 add_subdirectory(golden)
 add_subdirectory(python)
 
-# Module hygiene: the BEV boxes and pose calibration link without SUMO, Embree or torch.
+# Module hygiene: the BEV boxes, pose calibration and the drive core (tracker, planner) link
+# without SUMO, Embree or torch.
 add_test(NAME LinkCheck.PureMathTargetsPullNoSumoEmbreeOrTorch
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/link_check.sh $<TARGET_FILE:bev_box_test>
-                 $<TARGET_FILE:hungarian_test> $<TARGET_FILE:aligner_test>)
+                 $<TARGET_FILE:hungarian_test> $<TARGET_FILE:aligner_test>
+                 $<TARGET_FILE:tracker_test> $<TARGET_FILE:planner_test>)
 set_tests_properties(LinkCheck.PureMathTargetsPullNoSumoEmbreeOrTorch PROPERTIES LABELS default)

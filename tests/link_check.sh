@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# The pure-math targets (BEV boxes, pose calibration) must not pull SUMO, Embree or torch: each
-# argument is a test binary that links only such a target; the shared libraries it needs must
-# name none of them.
+# The pure-math targets (BEV boxes, pose calibration, the drive core) must not pull SUMO, Embree
+# or torch: each argument is a test binary that links only such a target; the shared libraries it
+# needs must name none of them.
 #   tests/link_check.sh build/tests/pipeline/bev_box_test build/tests/calib/aligner_test
 set -euo pipefail
 status=0
