@@ -52,6 +52,9 @@ class SimulatedFrames : public FrameSource {
   std::int64_t size() const override;
   std::string Describe() const override;
   const sim::Scenario& scenario() const { return scenario_; }
+  /// The traffic behind the frames, for a closed loop's control calls and collisions (null once
+  /// the run has ended).
+  sim::Traffic* traffic() { return traffic_.get(); }
 
  private:
   sim::Scenario scenario_;

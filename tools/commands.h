@@ -21,5 +21,6 @@ void AddRunCommand(CLI::App* app);
 void AddCalibBenchCommand(CLI::App* app);
 void AddSweepCommand(CLI::App* app);
 void AddPaperCommand(CLI::App* app);
+void AddDriveCommand(CLI::App* app);
 
 }  // namespace codiff::tools

@@ -9,3 +9,14 @@ add_library(codiff_drive
 )
 codiff_target_defaults(codiff_drive)
 target_link_libraries(codiff_drive PUBLIC Eigen3::Eigen codiff_base PRIVATE codiff_calib)
+
+# codiff_drive_loop: one closed-loop episode (episode.h) — a scene's traffic and LiDAR, a
+# perception source (an oracle or the cooperative runner), the tracker and the planner driving
+# the ego through libsumo — and the report over episodes (report.h).
+add_library(codiff_drive_loop
+  episode.cpp
+  report.cpp
+)
+codiff_target_defaults(codiff_drive_loop)
+target_link_libraries(codiff_drive_loop PUBLIC codiff_drive codiff_run codiff_pipeline codiff_sim)
+target_link_libraries(codiff_drive_loop PRIVATE nlohmann_json::nlohmann_json)

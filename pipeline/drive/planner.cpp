@@ -228,12 +228,15 @@ PlannerCommand Planner::Plan(const PlannerInput& input) {
   double a = Idm(c, v, v0, kInfinity, 0.0);
   std::vector<bool> in_path;
   const std::vector<InPath> ahead = TracksInPath(input, path, front, c.lookahead, &in_path);
-  const auto nearest = std::min_element(ahead.begin(), ahead.end(),
-                                        [](const auto& l, const auto& r) { return l.gap < r.gap; });
-  if (nearest != ahead.end()) {
-    a = Idm(c, v, v0, nearest->gap, nearest->speed);
-    command.reason = PlanReason::kFollow;
-    command.track_id = nearest->id;
+  // Every track in the path is a leader: a stopped car seen through a partner beyond the truck
+  // the ego follows brakes it before the truck leaves the lane.
+  for (const InPath& leader : ahead) {
+    const double follow = Idm(c, v, v0, leader.gap, leader.speed);
+    if (follow < a) {
+      a = follow;
+      command.reason = PlanReason::kFollow;
+      command.track_id = leader.id;
+    }
   }
   for (const ConflictPoint& conflict : input.conflicts) {
     const double zone = conflict.s - c.conflict_radius - front;

@@ -7,7 +7,8 @@
 // Each tick takes the lowest of these accelerations:
 //   cruise     free road: IDM's a_max [1 - (v / v0)^δ] (Treiber, Hennecke & Helbing 2000,
 //              "Congested traffic states in empirical observations and microscopic simulations")
-//   follow     IDM on the nearest track in the path within the look-ahead:
+//   follow     IDM on each track in the path within the look-ahead, the lowest taken (a car
+//              seen beyond the one the ego follows counts too):
 //              a_max [1 - (v / v0)^δ - (s* / s)²], s* = s0 + max(0, v T + v Δv / (2 √(a_max b))),
 //              s the gap from the ego's front to the track's rear along the path, Δv = v - v_l,
 //              v_l the track's velocity along the path. A track is in the path when its footprint

@@ -1,0 +1,256 @@
+#include "pipeline/drive/episode.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "pipeline/bev_box.h"
+#include "pipeline/calib/se2.h"
+#include "pipeline/cooperative/runner.h"
+#include "pipeline/drive/path.h"
+#include "pipeline/frame_source.h"
+#include "pipeline/ground_truth.h"
+#include "pipeline/run/run_episodes.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/traffic.h"
+#include "sim/typology.h"
+
+namespace codiff::pipeline::drive {
+
+namespace {
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+Box3d BoxOf(const sim::Actor& a) { return {a.center, a.size, a.yaw}; }
+
+double PointSegment(const Eigen::Vector2d& p, const Eigen::Vector2d& a, const Eigen::Vector2d& b) {
+  const Eigen::Vector2d ab = b - a;
+  const double t = std::clamp((p - a).dot(ab) / std::max(ab.squaredNorm(), 1e-12), 0.0, 1.0);
+  return (a + t * ab - p).norm();
+}
+
+// The least distance between two boxes on the ground, 0 when they overlap.
+double BoxDistance(const Box3d& a, const Box3d& b) {
+  if (BevIntersectionArea(a, b) > 0) return 0.0;
+  const auto ca = BevCorners(a), cb = BevCorners(b);
+  double best = kInfinity;
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      best = std::min({best, PointSegment(ca[i], cb[j], cb[(j + 1) % 4]),
+                       PointSegment(cb[i], ca[j], ca[(j + 1) % 4])});
+    }
+  }
+  return best;
+}
+
+// A box of the ego's LiDAR frame E in the world, by X_W_E.
+Observation ToWorld(const Detection& d, const sim::PlanarPose& X_W_E, int source_id) {
+  const double c = std::cos(X_W_E.yaw), s = std::sin(X_W_E.yaw);
+  Observation o;
+  const Eigen::Vector2d p = d.box.center.head<2>();
+  o.center =
+      X_W_E.position.head<2>() + Eigen::Vector2d(c * p.x() - s * p.y(), s * p.x() + c * p.y());
+  o.yaw = calib::WrapAngle(d.box.yaw + X_W_E.yaw);
+  o.length = d.box.size.x();
+  o.width = d.box.size.y();
+  o.score = std::clamp(d.score, 0.0, 1.0);
+  o.source_id = source_id;
+  return o;
+}
+
+// The oracles: every actor but the ego within reach, or those some agent's sweep hit.
+std::vector<Observation> TruthObservations(const PerceptionSource& source,
+                                           const CooperativeFrame& frame, std::size_t ego,
+                                           const DriveOptions& options) {
+  sim::EvaluationConfig eval;
+  const double r = options.sensor_range;
+  eval.range = {-r, -r, -10.0, r, r, 10.0};
+  eval.min_points = options.min_points;
+  std::vector<Observation> out;
+  const AgentFrame& e = frame.agents[ego];
+  for (const GroundTruthBox& b : GroundTruth(frame, ego, eval)) {
+    if (b.uid == e.actor_uid || b.distance > r) continue;
+    if (source.kind == PerceptionSource::Kind::kTruthVisible && !b.visible) continue;
+    Detection d;
+    d.box = {b.center, b.size, b.yaw};
+    d.score = 1.0;
+    out.push_back(ToWorld(d, e.lidar, b.uid));
+  }
+  return out;
+}
+
+// Where the route ahead passes through a junction: its centre, projected onto the path.
+std::vector<ConflictPoint> Conflicts(const Path& path, const sim::RoadGeometry& roads) {
+  std::vector<ConflictPoint> out;
+  for (const sim::JunctionGeometry& j : roads.junctions) {
+    const PathProjection p = path.Project(j.center);
+    if (std::abs(p.lateral) < 4.0 && p.s > 0.0 && p.s < path.length()) {
+      out.push_back({p.s, j.center});
+    }
+  }
+  return out;
+}
+
+// What the episode accumulates tick by tick.
+struct Ride {
+  EpisodeResult result;
+  double route_length = 0;
+  double travelled = 0;
+  double last_speed = -1;
+  bool braking = false;
+};
+
+void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
+             const std::vector<std::string>& conflicting, double dt, const DriveOptions& options,
+             Ride* ride) {
+  EpisodeResult& r = ride->result;
+  for (const std::string& id : conflicting) {
+    const auto other = std::find_if(frame.actors.begin(), frame.actors.end(),
+                                    [&id](const sim::Actor& a) { return a.id == id; });
+    if (other == frame.actors.end()) continue;
+    const double distance = BoxDistance(BoxOf(ego), BoxOf(*other));
+    r.min_distance = std::min(r.min_distance, distance);
+    const Eigen::Vector2d d = (other->center - ego.center).head<2>();
+    const Eigen::Vector2d closing_velocity = (ego.velocity - other->velocity).head<2>();
+    const double closing = d.norm() > 1e-6 ? closing_velocity.dot(d) / d.norm() : 0.0;
+    if (closing > 0.1) r.min_ttc = std::min(r.min_ttc, distance / closing);
+  }
+  if (ride->last_speed >= 0) {
+    const double deceleration = (ride->last_speed - ego.speed) / dt;
+    r.max_deceleration = std::max(r.max_deceleration, deceleration);
+    const bool hard = deceleration > options.hard_brake;
+    if (hard && !ride->braking) ++r.hard_brakes;
+    ride->braking = hard;
+  }
+  ride->last_speed = ego.speed;
+  ride->travelled += ego.speed * dt;
+  r.travel_time += dt;
+}
+
+}  // namespace
+
+std::string PerceptionSource::Name() const {
+  switch (kind) {
+    case Kind::kTruthAll:
+      return "truth-all";
+    case Kind::kTruthVisible:
+      return "truth-visible";
+    case Kind::kMethod:
+      break;
+  }
+  return method == "none" ? method : method + "/" + config::NameOf(aligner);
+}
+
+PerceptionSource ParseSource(const std::string& text, const std::string& what) {
+  PerceptionSource s;
+  if (text == "truth-all") return s;
+  s.kind = PerceptionSource::Kind::kTruthVisible;
+  if (text == "truth-visible") return s;
+  s.kind = PerceptionSource::Kind::kMethod;
+  const std::size_t slash = text.find('/');
+  s.method = text.substr(0, slash);
+  if (s.method.empty()) {
+    throw MakeError(what, ": '", text,
+                    "': expected truth-all | truth-visible | none | "
+                    "METHOD/ALIGNER");
+  }
+  if (slash != std::string::npos) {
+    s.aligner = config::ParseEnum<calib::AlignerKind>(text.substr(slash + 1),
+                                                      what + " '" + text + "': aligner");
+  }
+  return s;
+}
+
+double DrivingScore(const EpisodeResult& r) {
+  return 100.0 * r.route_completion * (r.collided ? 0.6 : 1.0) * std::pow(0.95, r.hard_brakes);
+}
+
+EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
+                         const PerceptionSource& source, LoadedRun* run,
+                         const DriveOptions& options) {
+  if (!scenario.drive.enabled()) {
+    throw MakeError(scenario.source_file,
+                    ": 'drive.typology': not set (codiff drive needs a "
+                    "closed-loop scene)");
+  }
+  SimulatedFrames frames(scenario, seed);
+  sim::Traffic& traffic = *frames.traffic();
+  const sim::Typology& scene = *traffic.typology();
+  Tracker tracker(options.tracker);
+  Planner planner(options.planner);
+  Ride ride;
+  EpisodeResult& r = ride.result;
+  r.source = source.Name();
+  r.seed = seed;
+  r.drawn = scene.drawn();
+  r.end = "time";
+  r.min_distance = r.min_ttc = kInfinity;
+  const double dt = scenario.sumo.step;
+  const double v0 = sim::InitialEgoSpeed(scene);
+  CooperativeRunner* runner = run != nullptr ? &run->runner() : nullptr;
+  if (source.kind == PerceptionSource::Kind::kMethod && runner == nullptr) {
+    throw MakeError("drive: source ", source.Name(), " needs a loaded run");
+  }
+  if (runner != nullptr) runner->BeginEpisode(source.Name() + ":" + std::to_string(seed));
+  while (std::optional<CooperativeFrame> frame = frames.Next()) {
+    for (const sim::SumoCollision& c : frames.traffic()->collisions()) {
+      if (c.collider != "ego" && c.victim != "ego") continue;
+      r.collided = true;
+      r.collided_with = c.collider == "ego" ? c.victim : c.collider;
+      r.collision_time = r.travel_time;
+      r.end = "collision";
+      break;
+    }
+    const auto ego = std::find_if(frame->actors.begin(), frame->actors.end(),
+                                  [](const sim::Actor& a) { return a.id == "ego"; });
+    if (ego == frame->actors.end()) {
+      r.end = "completed";
+      ride.travelled = ride.route_length;
+      break;
+    }
+    Measure(*frame, *ego, scene.Conflicting(), dt, options, &ride);
+    if (r.collided) break;
+    const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
+    std::vector<Observation> seen;
+    if (source.kind == PerceptionSource::Kind::kMethod) {
+      runner->Process(*frame);
+      std::vector<int> senders;
+      const CooperativeRunner::HeldReception held = runner->Held(0);
+      for (const auto& m : held.messages) senders.push_back(m.sender);
+      const std::vector<Detection> boxes =
+          runner->FuseHeld(source.method, source.aligner, 0, senders);
+      for (const Detection& d : boxes)
+        seen.push_back(ToWorld(d, frame->agents[ego_index].lidar, -1));
+      EvalFrame scored{held.frame, {}, held.truth};
+      for (const Detection& d : boxes) scored.detections.push_back({d.box, d.score});
+      r.frames.push_back(std::move(scored));
+    } else {
+      seen = TruthObservations(source, *frame, ego_index, options);
+    }
+    std::vector<Track> confirmed;
+    for (const Track& t : tracker.Update(frame->time, seen)) {
+      if (t.confirmed) confirmed.push_back(t);
+    }
+    const std::vector<Eigen::Vector2d> ahead = traffic.session().RouteAhead("ego");
+    if (ahead.size() < 2) continue;  // between lanes for a step: keep the last command
+    const Path path(ahead, "the ego's route ahead");
+    PlannerInput in;
+    in.ego = {ego->center.head<2>(), ego->yaw, ego->speed, ego->size.x(), ego->size.y()};
+    in.path = ahead;
+    in.conflicts = Conflicts(path, traffic.roads());
+    in.tracks = std::move(confirmed);
+    in.dt = dt;
+    in.desired_speed = v0;
+    if (ride.route_length == 0) {
+      ride.route_length = path.length() - path.Project(in.ego.position).s;
+    }
+    traffic.session().SetSpeed("ego", planner.Plan(in).speed);
+  }
+  r.route_completion =
+      ride.route_length > 0 ? std::min(1.0, ride.travelled / ride.route_length) : 0.0;
+  r.score = DrivingScore(r);
+  return r;
+}
+
+}  // namespace codiff::pipeline::drive

@@ -1,0 +1,92 @@
+#pragma once
+// One closed-loop episode (codiff drive): a scene's traffic (sim/typology.h) and LiDAR tick by
+// tick; a perception source says what the ego sees; the tracker (tracker.h) and the planner
+// (planner.h) turn it into the ego's speed, which SUMO drives; SUMO counts the collisions.
+//
+//   each tick:  SUMO step (the scene's events, collisions) -> LiDAR sweeps
+//               -> perception: boxes in the world frame
+//                    truth-all      every actor within the sensor's range (the oracle)
+//                    truth-visible  the actors some agent's sweep hit (min_points)
+//                    none, METHOD/ALIGNER  the cooperative runner on the tick, as codiff run
+//                                   fuses it (CooperativeRunner::FuseHeld), placed with the
+//                                   ego's true pose (the ego knows where it is; the channel's
+//                                   pose noise is on what others send)
+//               -> tracker -> planner on the route ahead -> the ego's speed for the next step
+//
+// The episode ends at the ego's first collision, when the ego leaves the network (its route
+// done), or after the scenario's frames. Only perception differs between sources: the tracker,
+// the planner and the scene are the same, and the same seed gives the same scene.
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "pipeline/calib/aligner.h"
+#include "pipeline/drive/planner.h"
+#include "pipeline/drive/tracker.h"
+#include "pipeline/evaluator.h"
+#include "sim/scenario.h"
+
+namespace codiff::pipeline {
+class LoadedRun;
+}
+
+namespace codiff::pipeline::drive {
+
+/// What the planner sees: an oracle, or a method of the registry with an aligner.
+struct PerceptionSource {
+  enum class Kind { kTruthAll, kTruthVisible, kMethod };
+  Kind kind = Kind::kTruthAll;
+  std::string method;  ///< kMethod: a registry name ("none" is ego-only)
+  calib::AlignerKind aligner = calib::AlignerKind::kNone;
+  /// "truth-all", "truth-visible", "none", "late/pcm"
+  std::string Name() const;
+};
+
+/// "truth-all" | "truth-visible" | "none" | "METHOD/ALIGNER" (METHOD alone: aligner none).
+/// @throws codiff::Error naming `what` for anything else (the method is checked by the run).
+PerceptionSource ParseSource(const std::string& text, const std::string& what);
+
+struct DriveOptions {
+  PlannerConfig planner;
+  TrackerConfig tracker;
+  double hard_brake = 4.0;      ///< m/s²: a deceleration beyond it is a hard-braking event
+  double sensor_range = 120.0;  ///< m: truth-all's reach around the ego's LiDAR
+  int min_points = 1;           ///< truth-visible: points some agent's sweep put on an actor
+};
+
+struct EpisodeResult {
+  std::string source;
+  std::int64_t seed = 0;
+  std::vector<std::pair<std::string, double>> drawn;  ///< the scene's speeds and timing
+  std::string end;  ///< collision | completed (route done) | time (frames ran out)
+  bool collided = false;
+  std::string collided_with;    ///< the other vehicle's SUMO id
+  double collision_time = 0;    ///< s since the episode's start
+  double min_distance = 0;      ///< m between the ego's box and a conflicting actor's (0: contact)
+  double min_ttc = 0;           ///< s: least time to collision with one (closing in the ego's path)
+  int hard_brakes = 0;          ///< onsets of decelerations beyond DriveOptions::hard_brake
+  double max_deceleration = 0;  ///< m/s², realised (from SUMO's speeds)
+  double route_completion = 0;  ///< of the route ahead at the start, in [0, 1]
+  double travel_time = 0;       ///< s driven
+  double score = 0;             ///< DrivingScore
+  /// The source's boxes against the ground truth of each tick (methods only): closed-loop AP.
+  std::vector<EvalFrame> frames;
+};
+
+/// 100 × route completion × 0.6 per collision × 0.95 per hard-braking event (CARLA's
+/// leaderboard multiplies its route completion by 0.6 for a collision with a vehicle; the
+/// hard-braking factor is this testbed's, so that a ride that stops in time by braking hard
+/// scores below a smooth one).
+double DrivingScore(const EpisodeResult& result);
+
+/// Runs one episode of `scenario` (with drive.typology) for `seed`. `run`: the loaded
+/// cooperative run (HoldTicks) for a kMethod source, null otherwise.
+/// @throws codiff::Error when the scene or the run fails.
+EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
+                         const PerceptionSource& source, LoadedRun* run,
+                         const DriveOptions& options);
+
+}  // namespace codiff::pipeline::drive

@@ -1,0 +1,57 @@
+#pragma once
+// codiff drive's report over episodes: per perception source, the collision rate with its Wilson
+// 95 % interval, the driving metrics, the closed-loop AP of a method's own frames, and each
+// source's collisions against ego-only's paired by seed.
+//
+//   DriveReport report = MakeDriveReport(episodes, ReportOptions, description);
+//   std::printf("%s", report.Table().c_str());  // and report.Json()
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "pipeline/drive/episode.h"
+#include "pipeline/evaluator.h"
+
+namespace codiff::pipeline::drive {
+
+/// A proportion k / n with its Wilson score 95 % interval (Wilson 1927).
+struct Proportion {
+  int k = 0, n = 0;
+  double value = 0, low = 0, high = 0;
+};
+Proportion WilsonInterval(int k, int n);
+
+struct DriveRow {
+  std::string source;
+  int episodes = 0;
+  Proportion collisions;
+  double mean_score = 0;
+  double mean_completion = 0;
+  double median_min_ttc = 0;       ///< s, over episodes that closed on a conflicting actor
+  double median_min_distance = 0;  ///< m
+  double hard_brakes_per_episode = 0;
+  double max_deceleration = 0;       ///< m/s², the largest realised in any episode
+  std::optional<double> ap50, ap70;  ///< closed-loop, over the episodes' own frames (methods)
+  /// Seeds where this source collided and ego-only (none) did not, and the other way round;
+  /// both -1 without a paired ego-only run.
+  int worse_than_none = -1, better_than_none = -1;
+};
+
+struct DriveReport {
+  std::string description;  ///< scenario, seeds, channel, weights: printed beside the numbers
+  std::vector<std::pair<std::string, std::string>> settings;
+  std::vector<DriveRow> rows;
+  std::vector<EpisodeResult> episodes;
+  std::string Table() const;
+  std::string Json() const;
+};
+
+/// `options`: where closed-loop AP is evaluated (the detector's grid).
+DriveReport MakeDriveReport(std::vector<EpisodeResult> episodes, const EvalOptions& options,
+                            std::string description,
+                            std::vector<std::pair<std::string, std::string>> settings);
+
+}  // namespace codiff::pipeline::drive
