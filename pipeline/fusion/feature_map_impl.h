@@ -1,5 +1,5 @@
 #pragma once
-// What a FeatureMap holds (torch): internal to the fusion module and its tests.
+// What a FeatureMap and WarpedMaps hold (torch): internal to the fusion module and its tests.
 
 #include <torch/torch.h>
 
@@ -19,6 +19,13 @@ struct FeatureMap::Impl {
   torch::Tensor observed;
   /// What the message carries: the latent or the neck's map.
   const torch::Tensor& carried() const { return latent.defined() ? latent : features; }
+};
+
+struct WarpedMaps::Impl {
+  torch::Tensor ego;      ///< [1, C, ny, nx]: the ego's map (FeatureMap::Impl::features)
+  torch::Tensor senders;  ///< [K, C, ny, nx]: the received maps warped, 0 outside their grids
+  torch::Tensor masks;    ///< [K, 1, ny, nx] float: 1 where a sender's grid covers the cell
+  torch::Tensor ages;     ///< [K] float32: each message's age in s (PlacedMap::delay_s)
 };
 
 }  // namespace codiff::pipeline::fusion

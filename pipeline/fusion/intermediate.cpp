@@ -249,29 +249,23 @@ std::int64_t MessageBits(const std::string& method, const FeatureMap& map) {
   return bits + (mask ? map.impl()->observed.numel() : 0);
 }
 
-std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
-                                          const PlacedMap& placed_ego,
-                                          const std::vector<PlacedMap>& others,
-                                          std::vector<std::string>* refused) {
-  const MethodLayers layers = LayersOf(detector);
-  CheckMethod("intermediate fusion", method, layers);
-  if (placed_ego.map == nullptr) throw MakeError("intermediate fusion: no ego map");
-  if (refused != nullptr) refused->assign(others.size(), "");
-  torch::NoGradGuard no_grad;
+std::int64_t WarpedMaps::senders() const { return empty() ? 0 : impl_->senders.size(0); }
+
+namespace {
+
+// The agents a fusion takes, the ego first, then each received map that CheckReceivedMap accepts
+// (`refused` as IntermediateFusion fills it), warped into the ego's grid with the pose the ego
+// places it with: the one place run-time fusion warps maps. `scales`: every backbone scale, not
+// the neck's map; `codec`: the TCM codec that decodes received latents (null: maps expected).
+LevelAgents WarpAgents(const Detector& detector, const PlacedMap& placed_ego,
+                       const std::vector<PlacedMap>& others, bool scales,
+                       const tcm::LatentCodec& codec, std::vector<std::string>* refused) {
   const FeatureMap& ego = *placed_ego.map;
-  if (ego.empty()) return {};
   const calib::Pose2d world_ego = calib::FromPlanarPose(placed_ego.pose);
-  // The neck's map, or with a multi-scale method each of Encode()'s maps on its own grid (block
-  // i at 2^i head cells per cell).
-  const bool scales = FusesScales(method);
-  if (scales && ego.impl()->scales.empty()) {
-    throw MakeError("intermediate fusion: ", method,
-                    " fuses every scale and the ego's map has none (EncodeAgent's scales)");
-  }
   auto levels_of = [scales](const FeatureMap& m) {
     return scales ? m.impl()->scales : std::vector<torch::Tensor>{m.impl()->features};
   };
-  const std::int64_t latent_channels = SendsLatent(method) ? layers.tcm->codec()->latent() : 0;
+  const std::int64_t latent_channels = codec ? codec->latent() : 0;
   LevelAgents agents(detector.config(), levels_of(ego), placed_ego.infrastructure,
                      ego.impl()->observed);
   for (std::size_t k = 0; k < others.size(); ++k) {
@@ -286,24 +280,88 @@ std::vector<Detection> IntermediateFusion(const Detector& detector, const std::s
     const torch::Tensor& observed = placed.map->impl()->observed;
     const bool unchecked = !placed.pose_confirmed;
     if (placed.map->is_latent()) {
-      agents.AddLatent(placed.map->impl()->latent, layers.tcm->codec(), X_e_s,
-                       placed.infrastructure, placed.delay_s, observed, unchecked);
+      agents.AddLatent(placed.map->impl()->latent, codec, X_e_s, placed.infrastructure,
+                       placed.delay_s, observed, unchecked);
     } else {
       agents.Add(levels_of(*placed.map), X_e_s, placed.infrastructure, placed.delay_s, observed,
                  unchecked);
     }
   }
-  torch::Tensor fused;
-  if (scales) {
-    std::vector<torch::Tensor> batched;
-    for (const torch::Tensor& s : FuseAgentScales(method, agents.levels(), layers)) {
-      batched.push_back(s.unsqueeze(0));
-    }
-    fused = net::Neck(detector, batched)[0];
-  } else {
-    fused = FuseAgents(method, agents.levels()[0], layers);
-  }
+  return agents;
+}
+
+// The heads over a fused map [C, ny, nx] of the neck's grid: boxes in G.
+std::vector<Detection> Decode(const Detector& detector, const torch::Tensor& fused) {
   return net::DecodeDetections(detector.config(), net::Heads(detector, fused.unsqueeze(0)));
+}
+
+}  // namespace
+
+WarpedMaps WarpMaps(const Detector& detector, const PlacedMap& ego,
+                    const std::vector<PlacedMap>& others, std::vector<std::string>* refused) {
+  if (ego.map == nullptr) throw MakeError("warping maps: no ego map");
+  if (refused != nullptr) refused->assign(others.size(), "");
+  if (ego.map->empty()) return {};
+  torch::NoGradGuard no_grad;
+  const LevelAgents agents = WarpAgents(detector, ego, others, false, nullptr, refused);
+  const std::vector<AgentMap>& level = agents.levels()[0];
+  const torch::Tensor& own = level[0].features;
+  auto impl = std::make_shared<WarpedMaps::Impl>();
+  impl->ego = own.unsqueeze(0);
+  std::vector<torch::Tensor> maps, masks;
+  std::vector<float> ages;
+  for (std::size_t j = 1; j < level.size(); ++j) {
+    maps.push_back(level[j].features), masks.push_back(level[j].mask);
+    ages.push_back(static_cast<float>(level[j].delay_s));
+  }
+  const auto k = static_cast<std::int64_t>(ages.size());
+  impl->senders = k == 0 ? torch::empty({0, own.size(0), own.size(1), own.size(2)}, own.options())
+                         : torch::stack(maps);
+  impl->masks =
+      k == 0 ? torch::empty({0, 1, own.size(1), own.size(2)}, own.options()) : torch::stack(masks);
+  impl->ages = torch::tensor(ages, torch::kFloat32).view({k});
+  return WarpedMaps(std::move(impl));
+}
+
+std::vector<Detection> DecodeFusedMap(const Detector& detector, const FeatureMap& fused) {
+  if (fused.empty() || fused.is_latent()) throw MakeError("decoding a fused map: no map");
+  const torch::Tensor& f = fused.impl()->features;
+  const DetectorConfig& c = detector.config();
+  if (f.dim() != 3 || f.size(1) != c.head_ny() || f.size(2) != c.head_nx()) {
+    throw MakeError("decoding a fused map: shape ", f.sizes(), ", expected [C, ", c.head_ny(), ", ",
+                    c.head_nx(), "]");
+  }
+  torch::NoGradGuard no_grad;
+  return Decode(detector, f);
+}
+
+std::vector<Detection> IntermediateFusion(const Detector& detector, const std::string& method,
+                                          const PlacedMap& placed_ego,
+                                          const std::vector<PlacedMap>& others,
+                                          std::vector<std::string>* refused) {
+  const MethodLayers layers = LayersOf(detector);
+  CheckMethod("intermediate fusion", method, layers);
+  if (placed_ego.map == nullptr) throw MakeError("intermediate fusion: no ego map");
+  if (refused != nullptr) refused->assign(others.size(), "");
+  torch::NoGradGuard no_grad;
+  const FeatureMap& ego = *placed_ego.map;
+  if (ego.empty()) return {};
+  // The neck's map, or with a multi-scale method each of Encode()'s maps on its own grid (block
+  // i at 2^i head cells per cell).
+  const bool scales = FusesScales(method);
+  if (scales && ego.impl()->scales.empty()) {
+    throw MakeError("intermediate fusion: ", method,
+                    " fuses every scale and the ego's map has none (EncodeAgent's scales)");
+  }
+  const LevelAgents agents =
+      WarpAgents(detector, placed_ego, others, scales,
+                 SendsLatent(method) ? layers.tcm->codec() : nullptr, refused);
+  if (!scales) return Decode(detector, FuseAgents(method, agents.levels()[0], layers));
+  std::vector<torch::Tensor> batched;
+  for (const torch::Tensor& s : FuseAgentScales(method, agents.levels(), layers)) {
+    batched.push_back(s.unsqueeze(0));
+  }
+  return Decode(detector, net::Neck(detector, batched)[0]);
 }
 
 }  // namespace codiff::pipeline::fusion

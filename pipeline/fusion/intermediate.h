@@ -187,6 +187,40 @@ std::vector<FeatureMethodListing> FeatureMethodListings();
 /// cell (its base fusion "observed" reads it).
 std::int64_t MessageBits(const std::string& method, const FeatureMap& map);
 
+/// The maps a feature method over the neck's map fuses, all on the ego's grid: the ego's own and
+/// each received one that CheckReceivedMap accepts, warped into the ego's frame with the pose the
+/// ego places it with (warp.h) exactly as IntermediateFusion warps them, with the cells each
+/// covers and its age: what a fusion made outside this module starts from. Cheap to copy
+/// (shared, immutable).
+class WarpedMaps {
+ public:
+  WarpedMaps() = default;
+  /// No ego map to fuse with: its sweep filled no pillar.
+  bool empty() const { return impl_ == nullptr; }
+  /// The received maps warped (K); an empty or refused one is not.
+  std::int64_t senders() const;
+
+  struct Impl;  ///< defined in feature_map_impl.h (torch)
+  explicit WarpedMaps(std::shared_ptr<const Impl> impl) : impl_(std::move(impl)) {}
+  const Impl* impl() const { return impl_.get(); }
+
+ private:
+  std::shared_ptr<const Impl> impl_;
+};
+
+/// The ego's map and `others`' warped into its grid, as IntermediateFusion warps them for a
+/// method over the neck's map (no scales, no latents): an empty map is skipped, and so is one
+/// CheckReceivedMap refuses, its reason in `refused` as IntermediateFusion gives it. Empty when
+/// the ego's map is. @throws codiff::Error for a null ego map.
+WarpedMaps WarpMaps(const Detector& detector, const PlacedMap& ego,
+                    const std::vector<PlacedMap>& others,
+                    std::vector<std::string>* refused = nullptr);
+
+/// Boxes in the ego's ground frame G from a map fused elsewhere (a FeatureMap of the neck's shape
+/// on the ego's grid), by `detector`'s heads: IntermediateFusion's last step.
+/// @throws codiff::Error for no map, a latent, or another grid than the heads'.
+std::vector<Detection> DecodeFusedMap(const Detector& detector, const FeatureMap& fused);
+
 /// Boxes in the ego's ground frame G from the ego's map and the received ones. Empty maps are
 /// skipped, and so is a map CheckReceivedMap refuses: its reason goes to `refused` (one entry
 /// per element of `others`, "" for the fused ones) when given. An empty ego map gives no boxes.

@@ -245,6 +245,55 @@ TEST(IntermediateFusion, AMapOfAnotherShapeOrWithNonFiniteValuesIsRefusedAndTheE
   }
 }
 
+// WarpMaps hands out the maps IntermediateFusion fuses: F-Cooper's max over them, decoded by
+// DecodeFusedMap, is fcooper's boxes bit for bit; a refused map is left out with its reason.
+TEST(IntermediateFusion, WarpedMapsAreWhatTheFusionFusesAndTheHeadsDecodeAFusedOne) {
+  const Detector detector = MakeMethodDetector(SmallConfig(), 3);
+  const FeatureMap ego = EncodeAgent(detector, Cloud(1)), near = EncodeAgent(detector, Cloud(2)),
+                   far = EncodeAgent(detector, Cloud(3));
+  const FeatureMap poisoned = WithNonFiniteCells(near);
+  sim::PlanarPose ego_pose, a, b;
+  ego_pose.position = {10.0, 5.0, 1.8};
+  a.position = {13.0, 6.0, 1.8}, a.yaw = 0.3;
+  b.position = {4.0, -20.0, 1.8}, b.yaw = -2.0;
+  const std::vector<PlacedMap> others{{&near, a, 0.1}, {&poisoned, a}, {&far, b, 0.3}};
+  std::vector<std::string> refused;
+  const WarpedMaps maps = WarpMaps(detector, {&ego, ego_pose}, others, &refused);
+  ASSERT_EQ(maps.senders(), 2);
+  EXPECT_EQ(refused, (std::vector<std::string>{"", "feature map with non-finite values", ""}));
+  const WarpedMaps::Impl& w = *maps.impl();
+  const torch::Tensor& own = ego.impl()->features;
+  EXPECT_TRUE(torch::equal(w.ego[0], own));
+  EXPECT_EQ(w.senders.sizes(),
+            (std::vector<std::int64_t>{2, own.size(0), own.size(1), own.size(2)}));
+  EXPECT_EQ(w.masks.sizes(), (std::vector<std::int64_t>{2, 1, own.size(1), own.size(2)}));
+  EXPECT_TRUE(torch::allclose(w.ages, torch::tensor({0.1f, 0.3f})));
+  // Partly covered: the rotated, shifted grids leave cells of the ego's outside them.
+  EXPECT_LT(w.masks[1].sum().item<double>(), static_cast<double>(own.size(1) * own.size(2)));
+  EXPECT_TRUE(torch::equal(w.senders * (1 - w.masks), torch::zeros_like(w.senders)));
+  const torch::Tensor lowest = torch::full_like(w.senders, -INFINITY);
+  auto fused = std::make_shared<FeatureMap::Impl>();
+  fused->features = torch::cat({w.ego, torch::where(w.masks > 0.5, w.senders, lowest)}).amax(0);
+  const std::vector<Detection> mine = DecodeFusedMap(detector, FeatureMap(fused));
+  const std::vector<Detection> fcooper =
+      IntermediateFusion(detector, "fcooper", {&ego, ego_pose}, others);
+  ASSERT_FALSE(fcooper.empty());
+  ASSERT_EQ(mine.size(), fcooper.size());
+  for (std::size_t i = 0; i < mine.size(); ++i) {
+    EXPECT_EQ(mine[i].score, fcooper[i].score) << i;
+    EXPECT_EQ(mine[i].box.center, fcooper[i].box.center) << i;
+  }
+  // No sender: K = 0; no ego map: nothing to fuse.
+  const WarpedMaps alone = WarpMaps(detector, {&ego, ego_pose}, {});
+  EXPECT_EQ(alone.impl()->senders.size(0), 0);
+  EXPECT_EQ(alone.impl()->ages.numel(), 0);
+  const FeatureMap none;
+  EXPECT_TRUE(WarpMaps(detector, {&none, ego_pose}, others).empty());
+  auto half = std::make_shared<FeatureMap::Impl>();
+  half->features = own.slice(/*dim=*/1, 0, 5).clone();
+  EXPECT_THROW(DecodeFusedMap(detector, FeatureMap(half)), Error);
+}
+
 // codiff-latent's message: the TCM codec's latent, C / τ channels, which the ego warps into its
 // frame and decodes there.
 TEST(IntermediateFusion, ALatentMessageIsOneTauthOfTheMapAndTheEgoDecodesItWarped) {
