@@ -70,9 +70,9 @@ void RegisterCooperativeMethod(MethodInfo method) {
   if (FindCooperativeMethod(method.name) != nullptr) {
     throw MakeError("method registry: '", method.name, "' is taken");
   }
-  if (method.message != MessageKind::kBoxes && method.message != MessageKind::kPoints) {
+  if (method.message == MessageKind::kNothing) {
     throw MakeError("method registry: '", method.name,
-                    "' must fuse boxes or points (feature methods are built in)");
+                    "' must fuse what its senders send: boxes, points or features");
   }
   if (!method.fuse) throw MakeError("method registry: '", method.name, "' has no fuse function");
   method.learnt = false, method.weights_of.clear(), method.compensates_motion = false;

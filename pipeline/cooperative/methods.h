@@ -37,6 +37,10 @@
 #include "sim/base/config_io.h"
 #include "sim/world_state.h"
 
+namespace codiff::pipeline::fusion {
+class WarpedMaps;  // pipeline/fusion/intermediate.h
+}  // namespace codiff::pipeline::fusion
+
 namespace codiff::pipeline {
 
 enum class MessageKind { kNothing, kBoxes, kPoints, kFeatures };
@@ -65,6 +69,15 @@ struct FusionInput {
   };
   std::vector<Sender> senders;  ///< every placed sender (refused ones are not here)
   const PostprocessConfig* postprocess = nullptr;  ///< the detector's score threshold and NMS
+  /// A feature method's (MessageKind::kFeatures; null for the others): the ego's map and the
+  /// placed senders' maps, each encoded as the built-in feature methods' are (the run's detector
+  /// and feature_frame), warped into the ego's grid as intermediate fusion warps them
+  /// (fusion::WarpMaps), in `senders`' order less the maps the fusion refuses; empty when the
+  /// ego's sweep filled no pillar (then the method is not called and gives no boxes).
+  const fusion::WarpedMaps* maps = nullptr;
+  /// A feature method's: the detector whose encoder made the maps and whose heads decode a fused
+  /// one (fusion::DecodeFusedMap); null for the others.
+  const Detector* detector = nullptr;
 };
 
 /// A registered method's fusion: boxes in the ego's LiDAR frame E.
@@ -91,11 +104,11 @@ struct MethodInfo {
 /// Every method, in the order tables list them: the built-in ones, then those registered.
 const std::deque<MethodInfo>& CooperativeMethods();
 
-/// Adds a method at run time, after the built-in ones (a user's own): its
-/// senders send boxes (MessageKind::kBoxes) or points (kPoints), which is what its message size
-/// counts, and `fuse` fuses them. Register before a run starts; entries are never removed.
-/// @throws codiff::Error for a name already taken or not a word, another message kind, or no
-/// `fuse`.
+/// Adds a method at run time, after the built-in ones (a user's own): its senders send boxes
+/// (MessageKind::kBoxes), points (kPoints) or feature maps (kFeatures: the run's detector's,
+/// handed over warped, FusionInput::maps), which is what its message size counts, and `fuse`
+/// fuses them. Register before a run starts; entries are never removed.
+/// @throws codiff::Error for a name already taken or not a word, kNothing, or no `fuse`.
 void RegisterCooperativeMethod(MethodInfo method);
 
 /// "none | late | early | fcooper | attfuse | ..." in the registry's order

@@ -665,29 +665,23 @@ std::vector<Detection> CooperativeRunner::FuseEarly(const Level& level, CellCost
   return boxes;
 }
 
-// Warp, fuse, heads (pipeline/fusion/intermediate.h). A feature map cannot be screened box by
-// box: it is fused whole or not at all.
-std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
-                                                       calib::AlignerKind aligner,
-                                                       const Level& level, CellCost* cost) {
+// Each placed sender's map of `info`'s as the fusion takes it: fcooper-mc's with its moving
+// objects moved to now, placed with the pose of the frame it was encoded in.
+void CooperativeRunner::PlaceMaps(const MethodInfo& info, calib::AlignerKind aligner,
+                                  const Level& level, PlacedMaps* out) const {
   const std::string& method = info.name;
-  // Per placed sender: its map as the fusion takes it, and the message it came in.
-  struct Placed {
-    fusion::PlacedMap map;
-    const Message* message;
-  };
-  std::vector<Placed> placed;
-  std::vector<fusion::FeatureMap> moved;  // fcooper-mc's maps, their moving objects moved to now
-  moved.reserve(level.senders.size());
+  const AgentFrame& ego = *level.tick->ego;
+  out->ego = {&level.tick->ego_maps->at(method), level.ego_pose, 0.0,
+              ego.kind == sim::AgentKind::kRsu};
   for (const Sender& s : level.senders) {
     if (!s.placed()) continue;
     const fusion::FeatureMap* map = &s.maps.at(method);
     if (info.compensates_motion && ClaimedAge(*s.message) > 0) {
       const std::vector<fusion::ObjectMotion> motions =
           MotionsInMap(s.placement->screening.boxes, Compensated(s), s.map_from_sender);
-      moved.push_back(fusion::MoveObjects(*map, motions, FeatureDetector(method).config(),
-                                          fusion::FusesScales(method)));
-      map = &moved.back();
+      out->moved.push_back(fusion::MoveObjects(*map, motions, FeatureDetector(method).config(),
+                                               fusion::FusesScales(method)));
+      map = &out->moved.back();
     }
     // The pose of the map's frame M: the sender placed where the ego puts it, and M from there.
     const calib::Pose2d X_w_M =
@@ -695,31 +689,55 @@ std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
     // Confirmed: an aligner calibrated the pose and the defence did not refute the calibration.
     const bool confirmed = calib::Calibrated(*aligners_.at(aligner), s.calibration) &&
                            !s.placement->calibration_refuted;
-    placed.push_back({{map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
-                       ClaimedAge(*s.message) * scenario_.sumo.step,
-                       s.message->data->kind == sim::AgentKind::kRsu, confirmed},
-                      s.message});
+    out->others.push_back({map, calib::ToPlanarPose(X_w_M, s.placement->pose.position.z()),
+                           ClaimedAge(*s.message) * scenario_.sumo.step,
+                           s.message->data->kind == sim::AgentKind::kRsu, confirmed});
+    out->messages.push_back(s.message);
   }
-  std::vector<fusion::PlacedMap> maps;
-  for (const Placed& p : placed) maps.push_back(p.map);
-  std::vector<std::string> refused;  // per map, why the fusion dropped it ("" if fused)
-  const AgentFrame& ego = *level.tick->ego;
-  std::vector<Detection> boxes = fusion::IntermediateFusion(
-      FeatureDetector(method), method,
-      {&level.tick->ego_maps->at(method), level.ego_pose, 0.0, ego.kind == sim::AgentKind::kRsu},
-      maps, &refused);
-  GroundToLidar(SensorHeight(ego), &boxes);
-  for (std::size_t i = 0; i < placed.size(); ++i) {
-    const Message& message = *placed[i].message;
+}
+
+// Counts each fused map's message; a refused one is reported once per agent and reason.
+void CooperativeRunner::CountMaps(const std::string& method, const PlacedMaps& placed,
+                                  const std::vector<std::string>& refused, CellCost* cost) {
+  for (std::size_t i = 0; i < placed.others.size(); ++i) {
+    const Message& message = *placed.messages[i];
     if (refused[i].empty()) {
-      CountMessage(message, static_cast<double>(fusion::MessageBits(method, *placed[i].map.map)),
+      CountMessage(message, static_cast<double>(fusion::MessageBits(method, *placed.others[i].map)),
                    cost);
     } else if (logged_.insert({message.sender, refused[i]}).second) {
       std::fprintf(stderr, "codiff: agent %d's feature map dropped: %s\n", message.sender,
                    refused[i].c_str());
     }
   }
+}
+
+// Warp, fuse, heads (pipeline/fusion/intermediate.h). A feature map cannot be screened box by
+// box: it is fused whole or not at all.
+std::vector<Detection> CooperativeRunner::FuseFeatures(const MethodInfo& info,
+                                                       calib::AlignerKind aligner,
+                                                       const Level& level, CellCost* cost) {
+  PlacedMaps placed;
+  PlaceMaps(info, aligner, level, &placed);
+  std::vector<std::string> refused;  // per map, why the fusion dropped it ("" if fused)
+  std::vector<Detection> boxes = fusion::IntermediateFusion(FeatureDetector(info.name), info.name,
+                                                            placed.ego, placed.others, &refused);
+  GroundToLidar(SensorHeight(*level.tick->ego), &boxes);
+  CountMaps(info.name, placed, refused, cost);
   return boxes;
+}
+
+// A registered feature method's input: the maps warped as FuseFeatures warps them, each fused
+// one's message counted as the built-in methods count theirs.
+fusion::WarpedMaps CooperativeRunner::WarpForRegistered(const MethodInfo& info,
+                                                        calib::AlignerKind aligner,
+                                                        const Level& level, CellCost* cost) {
+  PlacedMaps placed;
+  PlaceMaps(info, aligner, level, &placed);
+  std::vector<std::string> refused;
+  fusion::WarpedMaps maps =
+      fusion::WarpMaps(FeatureDetector(info.name), placed.ego, placed.others, &refused);
+  CountMaps(info.name, placed, refused, cost);
+  return maps;
 }
 
 FusionInput::Sender CooperativeRunner::InputOf(const Sender& s, calib::AlignerKind aligner) const {
@@ -736,10 +754,10 @@ FusionInput::Sender CooperativeRunner::InputOf(const Sender& s, calib::AlignerKi
 }
 
 // A method registered at run time: what the ego has of each placed sender, in FusionInput's
-// terms; its boxes must be finite.
+// terms (a feature method's maps warped into the ego's grid); its boxes must be finite.
 std::vector<Detection> CooperativeRunner::FuseRegistered(const MethodInfo& method,
                                                          calib::AlignerKind aligner,
-                                                         const Level& level, CellCost* cost) const {
+                                                         const Level& level, CellCost* cost) {
   const AgentFrame& ego = *level.tick->ego;
   FusionInput input;
   input.frame = FrameId();
@@ -752,11 +770,19 @@ std::vector<Detection> CooperativeRunner::FuseRegistered(const MethodInfo& metho
     if (!s.placed()) continue;
     const FusionInput::Sender in = InputOf(s, aligner);
     input.senders.push_back(in);
+    if (method.message == MessageKind::kFeatures) continue;  // counted as its maps are fused
     const double bits =
         method.message == MessageKind::kBoxes
             ? static_cast<double>(kBitsPerBox * in.boxes->size())
             : static_cast<double>(kBitsPerPoint * (in.cloud ? in.cloud->size() : 0));
     CountMessage(*s.message, bits, cost);
+  }
+  fusion::WarpedMaps maps;
+  if (method.message == MessageKind::kFeatures) {
+    maps = WarpForRegistered(method, aligner, level, cost);
+    if (maps.empty()) return {};  // the ego's sweep filled no pillar: as the built-in methods
+    input.maps = &maps;
+    input.detector = &FeatureDetector(method.name);
   }
   std::vector<Detection> boxes = method.fuse(input);
   for (const Detection& d : boxes) {

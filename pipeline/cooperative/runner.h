@@ -13,6 +13,7 @@
 // and fuses with each method. Ground truth is at the current tick, in the ego's true LiDAR
 // frame, inside the detector's grid.
 
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -319,9 +320,22 @@ class CooperativeRunner {
   /// What a registered method is told of a placed sender (FusionInput::Sender).
   FusionInput::Sender InputOf(const Sender& sender, calib::AlignerKind aligner) const;
   std::vector<Detection> FuseRegistered(const MethodInfo& method, calib::AlignerKind aligner,
-                                        const Level& level, CellCost* cost) const;
+                                        const Level& level, CellCost* cost);
+  /// A feature method's maps of the placed senders, as the fusion takes them.
+  struct PlacedMaps {
+    fusion::PlacedMap ego;
+    std::vector<fusion::PlacedMap> others;
+    std::vector<const Message*> messages;  ///< of `others`, index by index
+    std::deque<fusion::FeatureMap> moved;  ///< fcooper-mc's maps, which `others` point into
+  };
+  void PlaceMaps(const MethodInfo& info, calib::AlignerKind aligner, const Level& level,
+                 PlacedMaps* out) const;
+  void CountMaps(const std::string& method, const PlacedMaps& placed,
+                 const std::vector<std::string>& refused, CellCost* cost);
   std::vector<Detection> FuseFeatures(const MethodInfo& method, calib::AlignerKind aligner,
                                       const Level& level, CellCost* cost);
+  fusion::WarpedMaps WarpForRegistered(const MethodInfo& info, calib::AlignerKind aligner,
+                                       const Level& level, CellCost* cost);
   void CountMessage(const Message& m, double bits, CellCost* cost) const;
   /// The evaluated frame's id: "EPISODE:TICK", or "TICK" outside episodes.
   std::string FrameId() const;

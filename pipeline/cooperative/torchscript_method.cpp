@@ -11,6 +11,7 @@
 
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
+#include "pipeline/fusion/feature_map_impl.h"
 #include "sim/base/error.h"
 
 namespace codiff::pipeline {
@@ -21,6 +22,8 @@ namespace fs = std::filesystem;
 
 constexpr const char* kPointsSchema =
     "forward(self, ego_points: Tensor, sender_points: List[Tensor], ages: Tensor) -> Tensor";
+constexpr const char* kFeaturesSchema =
+    "forward(self, ego_map: Tensor, sender_maps: Tensor, masks: Tensor, ages: Tensor) -> Tensor";
 
 // The first line of a libtorch message (they carry source excerpts and backtraces below it).
 std::string FirstLine(const std::string& text) {
@@ -28,25 +31,35 @@ std::string FirstLine(const std::string& text) {
   return newline == std::string::npos ? text : text.substr(0, newline);
 }
 
-// A forward whose schema is not the points signature's: the schema as TorchScript prints it.
-void CheckPointsSchema(const c10::FunctionSchema& schema, const std::string& file) {
+// A forward whose schema is not the signature's (`features`: four tensors, else points: a
+// tensor, a list of tensors, a tensor): the schema as TorchScript prints it.
+void CheckSchema(const c10::FunctionSchema& schema, bool features, const std::string& file) {
   const std::vector<c10::Argument>& args = schema.arguments();  // args[0] is self
   const auto tensor = [](const c10::Argument& a) {
     return a.type()->isSubtypeOf(*c10::TensorType::get());
   };
-  const bool ok = args.size() == 4 && tensor(args[1]) &&
-                  args[2].type()->isSubtypeOf(*c10::ListType::ofTensors()) && tensor(args[3]) &&
-                  schema.returns().size() == 1 && tensor(schema.returns()[0]);
+  const bool returns = schema.returns().size() == 1 && tensor(schema.returns()[0]);
+  const bool ok = features ? args.size() == 5 && tensor(args[1]) && tensor(args[2]) &&
+                                 tensor(args[3]) && tensor(args[4]) && returns
+                           : args.size() == 4 && tensor(args[1]) &&
+                                 args[2].type()->isSubtypeOf(*c10::ListType::ofTensors()) &&
+                                 tensor(args[3]) && returns;
   if (!ok) {
     std::ostringstream got;
     got << schema;
-    throw MakeError(file, ": codiff_signature 'points' needs ", kPointsSchema, ", got ",
-                    FirstLine(got.str()));
+    throw MakeError(file, ": codiff_signature '", features ? "features" : "points", "' needs ",
+                    features ? kFeaturesSchema : kPointsSchema, ", got ", FirstLine(got.str()));
   }
 }
 
+// A loaded module and the signature it has.
+struct LoadedModule {
+  std::shared_ptr<torch::jit::Module> module;
+  bool features = false;  ///< codiff_signature "features", else "points"
+};
+
 // The module in `file`, checked against the signature its codiff_signature names.
-std::shared_ptr<torch::jit::Module> LoadModule(const std::string& file) {
+LoadedModule LoadModule(const std::string& file) {
   if (!fs::is_regular_file(file)) throw MakeError(file, ": no such file");
   auto module = std::make_shared<torch::jit::Module>();
   try {
@@ -59,21 +72,18 @@ std::shared_ptr<torch::jit::Module> LoadModule(const std::string& file) {
   if (!module->hasattr("codiff_signature") || !module->attr("codiff_signature").isString()) {
     throw MakeError(file,
                     ": no codiff_signature: set the str attribute codiff_signature = \"points\" "
-                    "in the module's __init__");
+                    "or \"features\" in the module's __init__");
   }
   const std::string signature = module->attr("codiff_signature").toStringRef();
-  if (signature == "features") {
-    throw MakeError(file,
-                    ": codiff_signature 'features' is not run yet: a TorchScript method receives "
-                    "points (codiff_signature \"points\")");
-  }
-  if (signature != "points") {
-    throw MakeError(file, ": codiff_signature: expected \"points\", got \"", signature, "\"");
+  if (signature != "points" && signature != "features") {
+    throw MakeError(file, ": codiff_signature: expected \"points\" or \"features\", got \"",
+                    signature, "\"");
   }
   const auto forward = module->find_method("forward");
   if (!forward) throw MakeError(file, ": no forward method");
-  CheckPointsSchema(forward->function().getSchema(), file);
-  return module;
+  const bool features = signature == "features";
+  CheckSchema(forward->function().getSchema(), features, file);
+  return {module, features};
 }
 
 // A sweep as [N, 4] float32 (x, y, z, intensity), each point moved by X (the identity for the
@@ -91,21 +101,45 @@ at::Tensor PointsTensor(const lidar::PointCloud* cloud, const Eigen::Isometry3d&
   return out;
 }
 
-// The module's boxes: a finite floating [B, 8] tensor, or one error saying what it returned.
-std::vector<Detection> BoxesOf(const c10::IValue& out, const std::string& where) {
-  if (!out.isTensor())
-    throw MakeError(where, ": forward returned a ", out.tagKind(), ", not a Tensor");
-  const at::Tensor t = out.toTensor();
-  if (!t.is_floating_point() || t.dim() != 2 || t.size(1) != 8) {
-    std::ostringstream got;
-    got << t.scalar_type() << " " << t.sizes();
-    throw MakeError(where, ": forward returned ", got.str(),
-                    ", expected a floating [B, 8] tensor (x, y, z, l, w, h, yaw, score)");
+// forward on `inputs`, its failure as one line naming `where`; the tensor it returned, or one
+// error saying what it returned instead.
+at::Tensor Call(torch::jit::Module* module, std::vector<c10::IValue> inputs,
+                const std::string& where) {
+  c10::IValue out;
+  try {
+    out = module->forward(std::move(inputs));
+  } catch (const std::exception& e) {
+    throw MakeError(where, ": forward failed: ", FirstLine(e.what()));
   }
-  const at::Tensor rows = t.to(torch::kFloat64).contiguous();
-  if (!torch::isfinite(rows).all().item<bool>()) {
+  if (!out.isTensor()) {
+    throw MakeError(where, ": forward returned a ", out.tagKind(), ", not a Tensor");
+  }
+  return out.toTensor();
+}
+
+// "Float [1, 7]": a tensor as an error names it.
+std::string Described(const at::Tensor& t) {
+  std::ostringstream text;
+  text << t.scalar_type() << " " << t.sizes();
+  return text.str();
+}
+
+void RequireFinite(const at::Tensor& t, const std::string& where) {
+  if (!torch::isfinite(t).all().item<bool>()) {
     throw MakeError(where, ": forward returned a NaN or infinite value");
   }
+}
+
+// The module's boxes: a finite floating [B, 8] tensor, or one error saying what it returned and
+// what was expected (`or_else`: what a features method may return instead).
+std::vector<Detection> BoxesOf(const at::Tensor& t, const std::string& where,
+                               const std::string& or_else = "") {
+  if (!t.is_floating_point() || t.dim() != 2 || t.size(1) != 8) {
+    throw MakeError(where, ": forward returned ", Described(t),
+                    ", expected a floating [B, 8] tensor (x, y, z, l, w, h, yaw, score)", or_else);
+  }
+  const at::Tensor rows = t.to(torch::kFloat64).contiguous();
+  RequireFinite(rows, where);
   const auto r = rows.accessor<double, 2>();
   std::vector<Detection> boxes(static_cast<std::size_t>(rows.size(0)));
   for (std::int64_t i = 0; i < rows.size(0); ++i) {
@@ -117,11 +151,10 @@ std::vector<Detection> BoxesOf(const c10::IValue& out, const std::string& where)
   return boxes;
 }
 
-// One frame through the module: the senders' points moved into E with the poses the ego
+// One frame through a points module: the senders' points moved into E with the poses the ego
 // believes, their ages, the call, its boxes.
-std::vector<Detection> Forward(torch::jit::Module* module, const std::string& name,
-                               const std::string& file, const FusionInput& in) {
-  const std::string where = "method '" + name + "' at frame " + in.frame + " (" + file + ")";
+std::vector<Detection> ForwardPoints(torch::jit::Module* module, const std::string& where,
+                                     const FusionInput& in) {
   const c10::InferenceMode inference;
   c10::List<at::Tensor> senders;
   at::Tensor ages = torch::empty({static_cast<std::int64_t>(in.senders.size())}, torch::kFloat32);
@@ -130,14 +163,41 @@ std::vector<Detection> Forward(torch::jit::Module* module, const std::string& na
     senders.push_back(PointsTensor(s.cloud, EgoFromSender(in.ego_pose, s.pose)));
     ages[static_cast<std::int64_t>(j)] = static_cast<float>(s.age_s);
   }
-  c10::IValue out;
-  try {
-    out = module->forward(
-        {PointsTensor(in.ego_cloud, Eigen::Isometry3d::Identity()), std::move(senders), ages});
-  } catch (const std::exception& e) {
-    throw MakeError(where, ": forward failed: ", FirstLine(e.what()));
+  return BoxesOf(
+      Call(module,
+           {PointsTensor(in.ego_cloud, Eigen::Isometry3d::Identity()), std::move(senders), ages},
+           where),
+      where);
+}
+
+// One frame through a features module: the maps warped into the ego's grid, the call, and its
+// boxes, or the fused map it returned decoded by the run's heads (in G, then moved to E).
+std::vector<Detection> ForwardFeatures(torch::jit::Module* module, const std::string& where,
+                                       const FusionInput& in) {
+  if (in.maps == nullptr || in.maps->empty() || in.detector == nullptr) {
+    throw MakeError(where, ": no feature maps handed over (a features method needs the runner's)");
   }
-  return BoxesOf(out, where);
+  const fusion::WarpedMaps::Impl& maps = *in.maps->impl();
+  const c10::InferenceMode inference;
+  // Its own copy of the ego's map, which the other feature methods fuse too: an in-place op in
+  // forward cannot reach theirs. The senders' are warped for this call alone.
+  const at::Tensor ego = maps.ego.clone();
+  const at::Tensor out = Call(module, {ego, maps.senders, maps.masks, maps.ages}, where);
+  std::ostringstream shape;
+  shape << ego.sizes();
+  if (out.dim() != 4) return BoxesOf(out, where, " or a fused map " + shape.str() + " as ego_map");
+  if (!out.is_floating_point() || out.sizes() != ego.sizes()) {
+    throw MakeError(where, ": forward returned ", Described(out),
+                    ", expected a floating fused map ", shape.str(),
+                    " as ego_map or a floating [B, 8] tensor of boxes");
+  }
+  auto fused = std::make_shared<fusion::FeatureMap::Impl>();
+  fused->features = out[0].to(torch::kFloat32).contiguous();
+  RequireFinite(fused->features, where);
+  std::vector<Detection> boxes =
+      fusion::DecodeFusedMap(*in.detector, fusion::FeatureMap(std::move(fused)));
+  GroundToLidar(in.ego_sensor_height, &boxes);
+  return boxes;
 }
 
 // name -> the file it was loaded from, as given and canonical.
@@ -163,13 +223,17 @@ void Register(const std::string& name, const std::string& file) {
     throw MakeError("'", name, "' was loaded from ", it->second.file,
                     " in this process; another file needs another name");
   }
-  std::shared_ptr<torch::jit::Module> module = LoadModule(file);
+  const LoadedModule loaded = LoadModule(file);
   MethodInfo info;
   info.name = name;
-  info.message = MessageKind::kPoints;
-  info.summary = "TorchScript points method " + file;
-  info.fuse = [module, name, file](const FusionInput& in) {
-    return Forward(module.get(), name, file, in);
+  info.message = loaded.features ? MessageKind::kFeatures : MessageKind::kPoints;
+  info.summary =
+      std::string("TorchScript ") + (loaded.features ? "features" : "points") + " method " + file;
+  info.fuse = [module = loaded.module, features = loaded.features, name,
+               file](const FusionInput& in) {
+    const std::string where = "method '" + name + "' at frame " + in.frame + " (" + file + ")";
+    return features ? ForwardFeatures(module.get(), where, in)
+                    : ForwardPoints(module.get(), where, in);
   };
   RegisterCooperativeMethod(std::move(info));
   LoadedMethods()[name] = {file, canonical};

@@ -1,5 +1,7 @@
 #pragma once
-// What a FeatureMap and WarpedMaps hold (torch): internal to the fusion module and its tests.
+// What a FeatureMap and WarpedMaps hold (torch): internal to the fusion module and its tests, and
+// read by the one other place that speaks torch to a user's module: the TorchScript methods'
+// loader (pipeline/cooperative/torchscript_method.cpp), which hands it the warped maps.
 
 #include <torch/torch.h>
 

@@ -190,8 +190,8 @@ std::int64_t MessageBits(const std::string& method, const FeatureMap& map);
 /// The maps a feature method over the neck's map fuses, all on the ego's grid: the ego's own and
 /// each received one that CheckReceivedMap accepts, warped into the ego's frame with the pose the
 /// ego places it with (warp.h) exactly as IntermediateFusion warps them, with the cells each
-/// covers and its age: what a fusion made outside this module starts from. Cheap to copy
-/// (shared, immutable).
+/// covers and its age. What a feature method registered at run time is handed
+/// (pipeline/cooperative/torchscript_method.h). Cheap to copy (shared, immutable).
 class WarpedMaps {
  public:
   WarpedMaps() = default;

@@ -76,7 +76,7 @@ TEST(MethodRegistry, ARegisteredLateFusionScoresAsTheBuiltInOne) {
   EXPECT_EQ(report.rows.back().method, "late-again");
 }
 
-TEST(MethodRegistry, RefusesATakenNameAFeatureMethodAndNoFunction) {
+TEST(MethodRegistry, RefusesATakenNameNothingToFuseAndNoFunction) {
   RegisterOnce();
   const auto error_of = [](MethodInfo m) {
     try {
@@ -92,15 +92,23 @@ TEST(MethodRegistry, RefusesATakenNameAFeatureMethodAndNoFunction) {
   m.fuse = LateAgain;
   EXPECT_EQ(error_of(m), "method registry: 'late-again' is taken");
   m.name = "mine";
-  m.message = MessageKind::kFeatures;
+  m.message = MessageKind::kNothing;
   EXPECT_EQ(error_of(m),
-            "method registry: 'mine' must fuse boxes or points (feature methods are built in)");
+            "method registry: 'mine' must fuse what its senders send: boxes, points or features");
   m.message = MessageKind::kPoints;
   m.fuse = nullptr;
   EXPECT_EQ(error_of(m), "method registry: 'mine' has no fuse function");
   m.name = "a b";
   EXPECT_NE(error_of(m).find("[A-Za-z0-9_.-]"), std::string::npos);
   EXPECT_EQ(FindCooperativeMethod("mine"), nullptr);
+  // A feature method may be registered too: the runner hands it the warped maps
+  // (FusionInput::maps; tests/python/test_torchscript.py runs one).
+  m.name = "mine-features";
+  m.message = MessageKind::kFeatures;
+  m.fuse = LateAgain;
+  EXPECT_EQ(error_of(m), "accepted");
+  ASSERT_NE(FindCooperativeMethod("mine-features"), nullptr);
+  EXPECT_EQ(FindCooperativeMethod("mine-features")->message, MessageKind::kFeatures);
 }
 
 }  // namespace
