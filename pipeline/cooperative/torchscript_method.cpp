@@ -2,6 +2,7 @@
 
 #include <torch/script.h>
 
+#include <cctype>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -29,6 +30,30 @@ constexpr const char* kFeaturesSchema =
 std::string FirstLine(const std::string& text) {
   const std::size_t newline = text.find('\n');
   return newline == std::string::npos ? text : text.substr(0, newline);
+}
+
+// What an error forward raised says, in one line. One raised inside the scripted code opens with
+// the interpreter's "The following operation failed in the TorchScript interpreter." and its
+// tracebacks, the original code's last: its last frame (File "mine.py", line 9, in forward),
+// the excerpt marked "<--- HERE" (indented source lines around it), then the error itself
+// ("builtins.ValueError: ..."); that error and that frame.
+std::string ErrorLine(const std::string& text) {
+  const std::size_t here = text.rfind("<--- HERE");
+  const std::size_t from = here == std::string::npos ? here : text.find('\n', here);
+  if (text.rfind("The following operation failed", 0) != 0 || from == std::string::npos) {
+    return FirstLine(text);
+  }
+  std::string error;
+  std::istringstream rest(text.substr(from + 1));
+  for (std::string line; std::getline(rest, line);) {
+    const bool source =
+        error.empty() && (line.empty() || std::isspace(static_cast<unsigned char>(line[0])) != 0);
+    if (!source && !line.empty()) error += (error.empty() ? "" : " ") + line;
+  }
+  if (error.empty()) return FirstLine(text);
+  const std::size_t file = text.rfind("File \"", here);
+  if (file == std::string::npos) return error;
+  return error + " (" + text.substr(file, text.find('\n', file) - file) + ")";
 }
 
 // A forward whose schema is not the signature's (`features`: four tensors, else points: a
@@ -109,7 +134,7 @@ at::Tensor Call(torch::jit::Module* module, std::vector<c10::IValue> inputs,
   try {
     out = module->forward(std::move(inputs));
   } catch (const std::exception& e) {
-    throw MakeError(where, ": forward failed: ", FirstLine(e.what()));
+    throw MakeError(where, ": forward failed: ", ErrorLine(e.what()));
   }
   if (!out.isTensor()) {
     throw MakeError(where, ": forward returned a ", out.tagKind(), ", not a Tensor");

@@ -143,9 +143,9 @@ class BadFeatures(torch.nn.Module):
             return torch.zeros(1, 7)
         if self.what == "map":
             return ego_map[:, :, :, : ego_map.shape[3] // 2]
-        if self.what == "nan":
-            return torch.full_like(ego_map, float("nan"))
-        raise ValueError("no senders wanted")
+        if self.what == "raise":
+            raise ValueError("no senders wanted")  # the source goes on below the raise
+        return torch.full_like(ego_map, float("nan"))
 
 
 class ListOfMaps(torch.nn.Module):
@@ -294,7 +294,10 @@ class TorchScriptTest(unittest.TestCase):
             "fmap": r"forward returned Float \[1, \d+, \d+, \d+\], expected a floating fused "
                     r"map " + shape + " as ego_map or a floating \[B, 8\] tensor of boxes$",
             "fnan": r"forward returned a NaN or infinite value$",
-            "fraise": r"forward failed: ",
+            # The error the module raised and the line of its source, not the interpreter's
+            # "The following operation failed" that heads libtorch's message.
+            "fraise": r"forward failed: builtins.ValueError: no senders wanted \(File "
+                      r"\".*test_torchscript\.py\", line \d+, in forward\)$",
         }
         for aligner in ["none", "pcm"]:
             for noise in [0.0, 0.4]:
