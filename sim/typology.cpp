@@ -127,6 +127,8 @@ class StoppedLead final : public Typology {
   }
 
   std::vector<std::string> Conflicting() const override { return {"lead"}; }
+  double GoalDistance() const override { return lead_distance_ - kCarLength - 2.0; }
+  bool EndsAtGoal() const override { return false; }  // the goal is behind the car
 
  private:
   Scenario scenario_;
@@ -168,6 +170,8 @@ class Crossing final : public Typology {
   void BeforeStep(SumoSession*, const WorldState&) override {}
 
   std::vector<std::string> Conflicting() const override { return {"foe"}; }
+  double GoalDistance() const override { return config_.ego_distance + 40.0; }
+  bool EndsAtGoal() const override { return true; }
 
  private:
   // Four 40 m squares, one per quadrant, `building_setback` from both road axes.

@@ -45,6 +45,11 @@ class Typology {
   virtual void BeforeStep(SumoSession* session, const WorldState& world) = 0;
   /// The actors the ego must not hit: what minimum distance and time to collision are to.
   virtual std::vector<std::string> Conflicting() const = 0;
+  /// Metres the ego's front has to cover from its start for the scene to be done: 40 m past the
+  /// junction (crossing), or to 2 m behind the stopped car (stopped_lead, whose lane it blocks).
+  virtual double GoalDistance() const = 0;
+  /// Whether reaching the goal ends the episode (past the conflict), or the ego stays in it.
+  virtual bool EndsAtGoal() const = 0;
   /// What this seed drew, by name (m/s, s, m), for the report.
   const std::vector<std::pair<std::string, double>>& drawn() const { return drawn_; }
 

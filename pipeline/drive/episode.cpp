@@ -95,7 +95,6 @@ std::vector<ConflictPoint> Conflicts(const Path& path, const sim::RoadGeometry& 
 // What the episode accumulates tick by tick.
 struct Ride {
   EpisodeResult result;
-  double route_length = 0;
   double travelled = 0;
   double last_speed = -1;
   bool braking = false;
@@ -136,6 +135,8 @@ std::string PerceptionSource::Name() const {
       return "truth-all";
     case Kind::kTruthVisible:
       return "truth-visible";
+    case Kind::kBlind:
+      return "blind";
     case Kind::kMethod:
       break;
   }
@@ -147,12 +148,14 @@ PerceptionSource ParseSource(const std::string& text, const std::string& what) {
   if (text == "truth-all") return s;
   s.kind = PerceptionSource::Kind::kTruthVisible;
   if (text == "truth-visible") return s;
+  s.kind = PerceptionSource::Kind::kBlind;
+  if (text == "blind") return s;
   s.kind = PerceptionSource::Kind::kMethod;
   const std::size_t slash = text.find('/');
   s.method = text.substr(0, slash);
   if (s.method.empty()) {
     throw MakeError(what, ": '", text,
-                    "': expected truth-all | truth-visible | none | "
+                    "': expected truth-all | truth-visible | blind | none | "
                     "METHOD/ALIGNER");
   }
   if (slash != std::string::npos) {
@@ -175,8 +178,8 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
                     "closed-loop scene)");
   }
   SimulatedFrames frames(scenario, seed);
-  sim::Traffic& traffic = *frames.traffic();
-  const sim::Typology& scene = *traffic.typology();
+  sim::Traffic* traffic = frames.traffic();
+  const sim::Typology& scene = *traffic->typology();
   Tracker tracker(options.tracker);
   Planner planner(options.planner);
   Ride ride;
@@ -188,6 +191,11 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
   r.min_distance = r.min_ttc = kInfinity;
   const double dt = scenario.sumo.step;
   const double v0 = sim::InitialEgoSpeed(scene);
+  // The traffic (and its scene) close with the run's last frame: what the loop and the end read
+  // of the scene is kept here.
+  const double goal = scene.GoalDistance();
+  const bool ends_at_goal = scene.EndsAtGoal();
+  const std::vector<std::string> conflicting = scene.Conflicting();
   CooperativeRunner* runner = run != nullptr ? &run->runner() : nullptr;
   if (source.kind == PerceptionSource::Kind::kMethod && runner == nullptr) {
     throw MakeError("drive: source ", source.Name(), " needs a loaded run");
@@ -204,13 +212,17 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
     }
     const auto ego = std::find_if(frame->actors.begin(), frame->actors.end(),
                                   [](const sim::Actor& a) { return a.id == "ego"; });
-    if (ego == frame->actors.end()) {
+    if (ego == frame->actors.end()) {  // it left the network: past any goal
       r.end = "completed";
-      ride.travelled = ride.route_length;
+      ride.travelled = std::max(ride.travelled, goal);
       break;
     }
-    Measure(*frame, *ego, scene.Conflicting(), dt, options, &ride);
+    Measure(*frame, *ego, conflicting, dt, options, &ride);
     if (r.collided) break;
+    if (ends_at_goal && ride.travelled >= goal) {
+      r.end = "completed";
+      break;
+    }
     const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
     std::vector<Observation> seen;
     if (source.kind == PerceptionSource::Kind::kMethod) {
@@ -225,30 +237,26 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
       EvalFrame scored{held.frame, {}, held.truth};
       for (const Detection& d : boxes) scored.detections.push_back({d.box, d.score});
       r.frames.push_back(std::move(scored));
-    } else {
+    } else if (source.kind != PerceptionSource::Kind::kBlind) {
       seen = TruthObservations(source, *frame, ego_index, options);
     }
     std::vector<Track> confirmed;
     for (const Track& t : tracker.Update(frame->time, seen)) {
       if (t.confirmed) confirmed.push_back(t);
     }
-    const std::vector<Eigen::Vector2d> ahead = traffic.session().RouteAhead("ego");
+    const std::vector<Eigen::Vector2d> ahead = traffic->session().RouteAhead("ego");
     if (ahead.size() < 2) continue;  // between lanes for a step: keep the last command
     const Path path(ahead, "the ego's route ahead");
     PlannerInput in;
     in.ego = {ego->center.head<2>(), ego->yaw, ego->speed, ego->size.x(), ego->size.y()};
     in.path = ahead;
-    in.conflicts = Conflicts(path, traffic.roads());
+    in.conflicts = Conflicts(path, traffic->roads());
     in.tracks = std::move(confirmed);
     in.dt = dt;
     in.desired_speed = v0;
-    if (ride.route_length == 0) {
-      ride.route_length = path.length() - path.Project(in.ego.position).s;
-    }
-    traffic.session().SetSpeed("ego", planner.Plan(in).speed);
+    traffic->session().SetSpeed("ego", planner.Plan(in).speed);
   }
-  r.route_completion =
-      ride.route_length > 0 ? std::min(1.0, ride.travelled / ride.route_length) : 0.0;
+  r.route_completion = std::min(1.0, ride.travelled / goal);
   r.score = DrivingScore(r);
   return r;
 }

@@ -7,6 +7,7 @@
 //               -> perception: boxes in the world frame
 //                    truth-all      every actor within the sensor's range (the oracle)
 //                    truth-visible  the actors some agent's sweep hit (min_points)
+//                    blind          nothing: the floor every source is above
 //                    none, METHOD/ALIGNER  the cooperative runner on the tick, as codiff run
 //                                   fuses it (CooperativeRunner::FuseHeld), placed with the
 //                                   ego's true pose (the ego knows where it is; the channel's
@@ -37,15 +38,16 @@ namespace codiff::pipeline::drive {
 
 /// What the planner sees: an oracle, or a method of the registry with an aligner.
 struct PerceptionSource {
-  enum class Kind { kTruthAll, kTruthVisible, kMethod };
+  enum class Kind { kTruthAll, kTruthVisible, kBlind, kMethod };
   Kind kind = Kind::kTruthAll;
   std::string method;  ///< kMethod: a registry name ("none" is ego-only)
   calib::AlignerKind aligner = calib::AlignerKind::kNone;
-  /// "truth-all", "truth-visible", "none", "late/pcm"
+  /// "truth-all", "truth-visible", "blind", "none", "late/pcm"
   std::string Name() const;
 };
 
-/// "truth-all" | "truth-visible" | "none" | "METHOD/ALIGNER" (METHOD alone: aligner none).
+/// "truth-all" | "truth-visible" | "blind" | "none" | "METHOD/ALIGNER" (METHOD alone: aligner
+/// none).
 /// @throws codiff::Error naming `what` for anything else (the method is checked by the run).
 PerceptionSource ParseSource(const std::string& text, const std::string& what);
 
@@ -61,7 +63,7 @@ struct EpisodeResult {
   std::string source;
   std::int64_t seed = 0;
   std::vector<std::pair<std::string, double>> drawn;  ///< the scene's speeds and timing
-  std::string end;  ///< collision | completed (route done) | time (frames ran out)
+  std::string end;  ///< collision | completed (the scene's goal reached) | time (frames ran out)
   bool collided = false;
   std::string collided_with;    ///< the other vehicle's SUMO id
   double collision_time = 0;    ///< s since the episode's start
@@ -69,7 +71,7 @@ struct EpisodeResult {
   double min_ttc = 0;           ///< s: least time to collision with one (closing in the ego's path)
   int hard_brakes = 0;          ///< onsets of decelerations beyond DriveOptions::hard_brake
   double max_deceleration = 0;  ///< m/s², realised (from SUMO's speeds)
-  double route_completion = 0;  ///< of the route ahead at the start, in [0, 1]
+  double route_completion = 0;  ///< of the scene's goal distance (Typology), in [0, 1]
   double travel_time = 0;       ///< s driven
   double score = 0;             ///< DrivingScore
   /// The source's boxes against the ground truth of each tick (methods only): closed-loop AP.

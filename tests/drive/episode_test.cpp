@@ -1,0 +1,81 @@
+// Closed-loop episodes against real SUMO and the LiDAR (pipeline/drive/episode.h): with perfect
+// perception the planner stops behind the stopped car and yields at the junction; fed nothing,
+// the same planner crashes in both scenes (so the checks can fail); the same seed gives the same
+// episode.
+#include "pipeline/drive/episode.h"
+
+#include <gtest/gtest.h>
+
+#include <string>
+
+#include "pipeline/drive/report.h"
+#include "sim/scenario.h"
+#include "tests/error_text.h"
+
+namespace codiff::pipeline::drive {
+namespace {
+
+const std::string kDrive = std::string(CODIFF_SOURCE_DIR) + "/scenarios/drive/";
+
+EpisodeResult Episode(const sim::Scenario& s, const std::string& source, std::int64_t seed = 1) {
+  return RunEpisode(s, seed, ParseSource(source, "test"), nullptr, {});
+}
+
+TEST(DriveEpisode, StoppedLeadTheOracleStopsBehindAndTheBlindCrash) {
+  const sim::Scenario s = sim::LoadScenario(kDrive + "stopped_lead.yaml");
+  const EpisodeResult oracle = Episode(s, "truth-all");
+  EXPECT_FALSE(oracle.collided) << oracle.collided_with;
+  EXPECT_GT(oracle.min_distance, 0.5);  // stopped short of the car, not on it
+  // SUMO bounds the commanded braking by the ego's deceleration, raised to its class's
+  // emergency one (9 m/s² for a passenger car): the realised one cannot exceed it.
+  EXPECT_LE(oracle.max_deceleration, 9.0 + 1e-6);
+  EXPECT_GT(oracle.route_completion, 0.9);  // it drove up to the car
+  const EpisodeResult blind = Episode(s, "blind");
+  EXPECT_TRUE(blind.collided);
+  EXPECT_EQ(blind.collided_with, "lead");
+  EXPECT_EQ(blind.end, "collision");
+  EXPECT_EQ(blind.min_distance, 0.0);
+}
+
+TEST(DriveEpisode, CrossingTheOracleYieldsAndTheBlindCrash) {
+  sim::Scenario s = sim::LoadScenario(kDrive + "crossing.yaml");
+  s.drive.crossing->arrival_gap = {0.0, 0.0};  // both due at the junction at once
+  const EpisodeResult oracle = Episode(s, "truth-all");
+  EXPECT_FALSE(oracle.collided) << oracle.collided_with;
+  EXPECT_EQ(oracle.end, "completed");  // it crossed once the foe had passed
+  const EpisodeResult blind = Episode(s, "blind");
+  EXPECT_TRUE(blind.collided);
+  EXPECT_EQ(blind.collided_with, "foe");
+}
+
+TEST(DriveEpisode, TheSameSeedGivesTheSameEpisode) {
+  const sim::Scenario s = sim::LoadScenario(kDrive + "crossing.yaml");
+  const auto json = [&](std::int64_t seed) {
+    return MakeDriveReport({Episode(s, "truth-visible", seed)}, {}, "", {}).Json();
+  };
+  const std::string first = json(2);
+  EXPECT_EQ(first, json(2));
+  EXPECT_NE(first, json(3));  // another seed draws other speeds
+}
+
+TEST(DriveEpisode, BadSourcesAreNamed) {
+  EXPECT_EQ(ErrorText([] { ParseSource("/pcm", "--sources"); }),
+            "--sources: '/pcm': expected truth-all | truth-visible | blind | none | "
+            "METHOD/ALIGNER");
+  EXPECT_NE(ErrorText([] { ParseSource("late/pmc", "--sources"); }).find("pmc"), std::string::npos);
+  EXPECT_EQ(ParseSource("late/pcm", "x").Name(), "late/pcm");
+  EXPECT_EQ(ParseSource("none", "x").Name(), "none");
+}
+
+TEST(DriveReport, WilsonIntervalsAreTheTextbookOnes) {
+  // Wilson's interval for 0/10 is [0, z²/(n + z²)] = [0, 0.2775]; for 5/10, 0.5 ± 0.2634.
+  const Proportion none = WilsonInterval(0, 10);
+  EXPECT_NEAR(none.high, 3.8415 / 13.8415, 1e-4);
+  EXPECT_EQ(none.low, 0.0);
+  const Proportion half = WilsonInterval(5, 10);
+  EXPECT_NEAR(half.low, 0.2366, 1e-4);
+  EXPECT_NEAR(half.high, 0.7634, 1e-4);
+}
+
+}  // namespace
+}  // namespace codiff::pipeline::drive
