@@ -199,6 +199,12 @@ void AddBuildings(TriangleMesh* mesh, const sim::RoadGeometry& roads,
           brick ? Material::kBrick : Material::kConcrete, L(Label::kBuilding));
     }
   }
+}
+
+// The network's own buildings (SUMO polygons of a building type, a closed-loop scene's corner
+// buildings), whether or not random lots are drawn around them.
+void AddPolygonBuildings(TriangleMesh* mesh, const sim::RoadGeometry& roads,
+                         const sim::WorldConfig& config, Rng* rng) {
   for (const sim::PolygonGeometry& polygon : roads.polygons) {
     if (polygon.type.find("building") == std::string::npos || polygon.outline.size() < 3) continue;
     std::vector<Eigen::Vector2f> outline;
@@ -295,6 +301,7 @@ TriangleMesh BuildStaticWorld(const sim::RoadGeometry& roads, const sim::WorldCo
   AddTerrain(&mesh, roads, kMargin + 200.0);
   AddRoads(&mesh, roads);
   if (config.buildings) AddBuildings(&mesh, roads, config, kMargin, &rng);
+  AddPolygonBuildings(&mesh, roads, config, &rng);
   if (config.furniture) AddFurniture(&mesh, roads, &rng);
   return mesh;
 }
