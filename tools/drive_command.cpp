@@ -7,6 +7,7 @@
 // driving metrics and the closed-loop AP per source; writes PREFIX.json.
 #include <algorithm>
 #include <cstdio>
+#include <map>
 #include <memory>
 #include <optional>
 #include <set>
@@ -104,6 +105,17 @@ void RunDrive(const DriveFlags& flags) {
   if (const std::optional<pipeline::RunSpec> spec = RunSpecOf(flags, sources)) {
     pipeline::RunOptions options;
     options.find_shipped = ShippedWeightsForRun;
+    options.where.source = "codiff drive flags";
+    options.where.name = [](const std::string& key) -> std::string {
+      static const std::map<std::string, std::string> kFlags{
+          {"methods", "--sources"},  {"aligners", "--sources"},
+          {"noise", "--noise"},      {"delay_ms", "--delay"},
+          {"weights", "--weights"},  {"fusion_weights", "--fusion-weights"},
+          {"attackers", "--attack"}, {"defence", "--defence"},
+          {"threads", "--threads"}};
+      const auto it = kFlags.find(key.substr(0, key.find('.')));
+      return it != kFlags.end() ? it->second : key;
+    };
     run = std::make_unique<pipeline::LoadedRun>(*spec, options, &scenario);
     run->runner().HoldTicks();
     weights = run->Outcome("").description;

@@ -6,6 +6,7 @@
 
 #include "pipeline/bev_box.h"
 #include "pipeline/calib/se2.h"
+#include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/drive/path.h"
 #include "pipeline/frame_source.h"
@@ -157,6 +158,12 @@ PerceptionSource ParseSource(const std::string& text, const std::string& what) {
     throw MakeError(what, ": '", text,
                     "': expected truth-all | truth-visible | blind | none | "
                     "METHOD/ALIGNER");
+  }
+  if (FindCooperativeMethod(s.method) == nullptr) {
+    throw MakeError(what, ": '", text, "': no method '", s.method,
+                    "' (expected truth-all | "
+                    "truth-visible | blind | METHOD[/ALIGNER], METHOD one of ",
+                    CooperativeMethodNames(), ")");
   }
   if (slash != std::string::npos) {
     s.aligner = config::ParseEnum<calib::AlignerKind>(text.substr(slash + 1),

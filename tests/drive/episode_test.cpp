@@ -63,6 +63,10 @@ TEST(DriveEpisode, BadSourcesAreNamed) {
             "--sources: '/pcm': expected truth-all | truth-visible | blind | none | "
             "METHOD/ALIGNER");
   EXPECT_NE(ErrorText([] { ParseSource("late/pmc", "--sources"); }).find("pmc"), std::string::npos);
+  EXPECT_NE(ErrorText([] { ParseSource("lat", "--sources"); })
+                .find("--sources: 'lat': no method 'lat' (expected truth-all | truth-visible | "
+                      "blind | METHOD[/ALIGNER], METHOD one of none | late"),
+            std::string::npos);
   EXPECT_EQ(ParseSource("late/pcm", "x").Name(), "late/pcm");
   EXPECT_EQ(ParseSource("none", "x").Name(), "none");
 }
