@@ -69,7 +69,7 @@ find_library(SUMO_LIBTRACI libtracicpp.so tracicpp REQUIRED)
 find_package(embree 3 REQUIRED)
 find_package(TBB REQUIRED)
 find_package(Ceres REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 # libtorch (CPU) for the networks; GLOBAL so that every directory linking a library that speaks
 # torch publicly (pipeline/fusion) sees its imported targets.
 find_package(Torch REQUIRED GLOBAL)

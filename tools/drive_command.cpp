@@ -40,6 +40,7 @@ struct DriveFlags {
   std::string defence;
   int threads = 2;
   std::optional<int> frames;
+  std::string video;  ///< a folder for one bird's-eye video per episode
   std::string out;
 };
 
@@ -128,8 +129,14 @@ void RunDrive(const DriveFlags& flags) {
   for (const std::int64_t seed : seeds) {
     for (const auto& source : sources) {
       const bool method = source.kind == pipeline::drive::PerceptionSource::Kind::kMethod;
+      pipeline::drive::DriveOptions options;
+      if (!flags.video.empty()) {
+        std::string name = source.Name();
+        std::replace(name.begin(), name.end(), '/', '_');
+        options.video = flags.video + "/" + name + "_" + std::to_string(seed) + ".avi";
+      }
       episodes.push_back(
-          pipeline::drive::RunEpisode(driven, seed, source, method ? run.get() : nullptr, {}));
+          pipeline::drive::RunEpisode(driven, seed, source, method ? run.get() : nullptr, options));
       progress.Update(static_cast<std::int64_t>(episodes.size()));
     }
   }
@@ -183,6 +190,9 @@ void AddDriveCommand(CLI::App* app) {
   cmd->add_option("--defence", flags->defence, "off | reject | drop | both (default both)");
   cmd->add_option("--threads", flags->threads, "libtorch threads")->check(IntAtLeast(1));
   AddOptional(cmd, "--frames", &flags->frames, "ticks per episode at most")->check(IntAtLeast(1));
+  cmd->add_option("--video", flags->video,
+                  "write a bird's-eye video per episode into this folder (SOURCE_SEED.avi; a "
+                  "collision's frame also as SOURCE_SEED.avi.png)");
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunDrive(*flags); });
 }

@@ -16,7 +16,10 @@ target_link_libraries(codiff_drive PUBLIC Eigen3::Eigen codiff_base PRIVATE codi
 add_library(codiff_drive_loop
   episode.cpp
   report.cpp
+  video.cpp
 )
 codiff_target_defaults(codiff_drive_loop)
 target_link_libraries(codiff_drive_loop PUBLIC codiff_drive codiff_run codiff_pipeline codiff_sim)
 target_link_libraries(codiff_drive_loop PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(codiff_drive_loop PRIVATE codiff_lidar opencv_core opencv_imgcodecs opencv_videoio)
+target_include_directories(codiff_drive_loop SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})

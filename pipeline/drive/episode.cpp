@@ -2,13 +2,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
+#include <memory>
 
 #include "pipeline/bev_box.h"
 #include "pipeline/calib/se2.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/drive/path.h"
+#include "pipeline/drive/video.h"
 #include "pipeline/frame_source.h"
 #include "pipeline/ground_truth.h"
 #include "pipeline/run/run_episodes.h"
@@ -93,6 +96,30 @@ std::vector<ConflictPoint> Conflicts(const Path& path, const sim::RoadGeometry& 
   return out;
 }
 
+// What `source` sees of the tick, in the world frame; a method's boxes are also kept, with the
+// tick's ground truth, in `scored` (closed-loop AP).
+std::vector<Observation> Perceive(const PerceptionSource& source, const CooperativeFrame& frame,
+                                  std::size_t ego_index, CooperativeRunner* runner,
+                                  const DriveOptions& options, std::vector<EvalFrame>* scored) {
+  if (source.kind == PerceptionSource::Kind::kBlind) return {};
+  if (source.kind != PerceptionSource::Kind::kMethod) {
+    return TruthObservations(source, frame, ego_index, options);
+  }
+  runner->Process(frame);
+  std::vector<int> senders;
+  const CooperativeRunner::HeldReception held = runner->Held(0);
+  for (const auto& m : held.messages) senders.push_back(m.sender);
+  const std::vector<Detection> boxes = runner->FuseHeld(source.method, source.aligner, 0, senders);
+  std::vector<Observation> seen;
+  EvalFrame eval{held.frame, {}, held.truth};
+  for (const Detection& d : boxes) {
+    seen.push_back(ToWorld(d, frame.agents[ego_index].lidar, -1));
+    eval.detections.push_back({d.box, d.score});
+  }
+  scored->push_back(std::move(eval));
+  return seen;
+}
+
 // What the episode accumulates tick by tick.
 struct Ride {
   EpisodeResult result;
@@ -126,6 +153,15 @@ void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
   ride->last_speed = ego.speed;
   ride->travelled += ego.speed * dt;
   r.travel_time += dt;
+}
+
+std::string Caption(const EpisodeResult& r, std::int64_t tick, const sim::Actor& ego,
+                    const std::string& what) {
+  char text[160];
+  std::snprintf(text, sizeof(text), "%s seed %lld  tick %lld  %.1f m/s  %s", r.source.c_str(),
+                static_cast<long long>(r.seed), static_cast<long long>(tick), ego.speed,
+                what.c_str());
+  return text;
 }
 
 }  // namespace
@@ -208,6 +244,9 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
     throw MakeError("drive: source ", source.Name(), " needs a loaded run");
   }
   if (runner != nullptr) runner->BeginEpisode(source.Name() + ":" + std::to_string(seed));
+  std::unique_ptr<EpisodeVideo> video;
+  if (!options.video.empty()) video = std::make_unique<EpisodeVideo>(options.video);
+  std::vector<Track> tracks;  // the confirmed ones the planner drives on
   while (std::optional<CooperativeFrame> frame = frames.Next()) {
     for (const sim::SumoCollision& c : frames.traffic()->collisions()) {
       if (c.collider != "ego" && c.victim != "ego") continue;
@@ -225,31 +264,24 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
       break;
     }
     Measure(*frame, *ego, conflicting, dt, options, &ride);
-    if (r.collided) break;
+    const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
+    if (r.collided) {
+      if (video) {
+        const AgentFrame& e = frame->agents[ego_index];
+        video->Add(e.cloud, e.lidar, frame->actors, tracks, Caption(r, frame->tick, *ego, ""));
+        video->Collision(Caption(r, frame->tick, *ego, "COLLISION with " + r.collided_with));
+      }
+      break;
+    }
     if (ends_at_goal && ride.travelled >= goal) {
       r.end = "completed";
       break;
     }
-    const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
-    std::vector<Observation> seen;
-    if (source.kind == PerceptionSource::Kind::kMethod) {
-      runner->Process(*frame);
-      std::vector<int> senders;
-      const CooperativeRunner::HeldReception held = runner->Held(0);
-      for (const auto& m : held.messages) senders.push_back(m.sender);
-      const std::vector<Detection> boxes =
-          runner->FuseHeld(source.method, source.aligner, 0, senders);
-      for (const Detection& d : boxes)
-        seen.push_back(ToWorld(d, frame->agents[ego_index].lidar, -1));
-      EvalFrame scored{held.frame, {}, held.truth};
-      for (const Detection& d : boxes) scored.detections.push_back({d.box, d.score});
-      r.frames.push_back(std::move(scored));
-    } else if (source.kind != PerceptionSource::Kind::kBlind) {
-      seen = TruthObservations(source, *frame, ego_index, options);
-    }
-    std::vector<Track> confirmed;
+    const std::vector<Observation> seen =
+        Perceive(source, *frame, ego_index, runner, options, &r.frames);
+    tracks.clear();
     for (const Track& t : tracker.Update(frame->time, seen)) {
-      if (t.confirmed) confirmed.push_back(t);
+      if (t.confirmed) tracks.push_back(t);
     }
     const std::vector<Eigen::Vector2d> ahead = traffic->session().RouteAhead("ego");
     if (ahead.size() < 2) continue;  // between lanes for a step: keep the last command
@@ -258,10 +290,16 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
     in.ego = {ego->center.head<2>(), ego->yaw, ego->speed, ego->size.x(), ego->size.y()};
     in.path = ahead;
     in.conflicts = Conflicts(path, traffic->roads());
-    in.tracks = std::move(confirmed);
+    in.tracks = tracks;
     in.dt = dt;
     in.desired_speed = v0;
-    traffic->session().SetSpeed("ego", planner.Plan(in).speed);
+    const PlannerCommand command = planner.Plan(in);
+    traffic->session().SetSpeed("ego", command.speed);
+    if (video) {
+      const AgentFrame& e = frame->agents[ego_index];
+      video->Add(e.cloud, e.lidar, frame->actors, tracks,
+                 Caption(r, frame->tick, *ego, config::NameOf(command.reason)));
+    }
   }
   r.route_completion = std::min(1.0, ride.travelled / goal);
   r.score = DrivingScore(r);

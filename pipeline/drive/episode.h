@@ -57,6 +57,7 @@ struct DriveOptions {
   double hard_brake = 4.0;      ///< m/s²: a deceleration beyond it is a hard-braking event
   double sensor_range = 120.0;  ///< m: truth-all's reach around the ego's LiDAR
   int min_points = 1;           ///< truth-visible: points some agent's sweep put on an actor
+  std::string video;            ///< a bird's-eye video of the episode to write (video.h), or ""
 };
 
 struct EpisodeResult {
