@@ -282,7 +282,7 @@ struct LidarPhysics {
 /// The static world around the roads (buildings and furniture are placed from the seed).
 struct WorldConfig {
   bool buildings = true;  ///< random lots (a network's own building polygons are always built)
-  bool furniture = true;          ///< street lamps, trees, signs
+  bool furniture = true;  ///< street lamps, trees, signs
   double building_setback = 3.0;  ///< m of free space between a building and any lane edge
   double lot_size = 20.0;         ///< m, typical building footprint side
   double min_height = 6.0;        ///< m
