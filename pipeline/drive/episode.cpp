@@ -17,6 +17,7 @@
 #include "pipeline/run/run_episodes.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
+#include "sim/base/stopwatch.h"
 #include "sim/traffic.h"
 #include "sim/typology.h"
 
@@ -220,6 +221,7 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
                     ": 'drive.typology': not set (codiff drive needs a "
                     "closed-loop scene)");
   }
+  const Stopwatch watch;
   SimulatedFrames frames(scenario, seed);
   sim::Traffic* traffic = frames.traffic();
   const sim::Typology& scene = *traffic->typology();
@@ -303,6 +305,7 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
   }
   r.route_completion = std::min(1.0, ride.travelled / goal);
   r.score = DrivingScore(r);
+  r.wall_seconds = watch.Milliseconds() / 1000.0;
   return r;
 }
 

@@ -75,6 +75,7 @@ struct EpisodeResult {
   double route_completion = 0;  ///< of the scene's goal distance (Typology), in [0, 1]
   double travel_time = 0;       ///< s driven
   double score = 0;             ///< DrivingScore
+  double wall_seconds = 0;      ///< the episode's own run time (not part of any score)
   /// The source's boxes against the ground truth of each tick (methods only): closed-loop AP.
   std::vector<EvalFrame> frames;
 };

@@ -23,6 +23,7 @@ DriveRow RowOf(const std::string& source, const std::vector<const EpisodeResult*
   row.source = source;
   row.episodes = static_cast<int>(runs.size());
   int collided = 0;
+  double wall = 0;
   std::vector<double> ttc, distance;
   std::vector<EvalFrame> frames;
   for (const EpisodeResult* r : runs) {
@@ -31,11 +32,13 @@ DriveRow RowOf(const std::string& source, const std::vector<const EpisodeResult*
     row.mean_completion += r->route_completion / runs.size();
     row.hard_brakes_per_episode += static_cast<double>(r->hard_brakes) / runs.size();
     row.max_deceleration = std::max(row.max_deceleration, r->max_deceleration);
+    wall += r->wall_seconds;
     if (std::isfinite(r->min_ttc)) ttc.push_back(r->min_ttc);
     if (std::isfinite(r->min_distance)) distance.push_back(r->min_distance);
     frames.insert(frames.end(), r->frames.begin(), r->frames.end());
   }
   row.collisions = WilsonInterval(collided, row.episodes);
+  row.episodes_per_hour = wall > 0 ? 3600.0 * row.episodes / wall : 0.0;
   row.median_min_ttc = Median(ttc);
   row.median_min_distance = Median(distance);
   if (!frames.empty()) {
@@ -145,6 +148,7 @@ std::string DriveReport::Json() const {
                          {"median_min_distance_m", Finite(r.median_min_distance)},
                          {"hard_brakes_per_episode", r.hard_brakes_per_episode},
                          {"max_deceleration", r.max_deceleration},
+                         {"episodes_per_hour", r.episodes_per_hour},
                          {"closed_loop_ap50", r.ap50 ? nlohmann::ordered_json(*r.ap50) : nullptr},
                          {"closed_loop_ap70", r.ap70 ? nlohmann::ordered_json(*r.ap70) : nullptr},
                          {"collided_where_none_did_not", r.worse_than_none},
@@ -166,7 +170,8 @@ std::string DriveReport::Json() const {
                              {"max_deceleration", e.max_deceleration},
                              {"route_completion", e.route_completion},
                              {"travel_time_s", e.travel_time},
-                             {"score", e.score}});
+                             {"score", e.score},
+                             {"wall_s", e.wall_seconds}});
   }
   return j.dump(2) + "\n";
 }

@@ -34,6 +34,7 @@ struct DriveRow {
   double median_min_distance = 0;  ///< m
   double hard_brakes_per_episode = 0;
   double max_deceleration = 0;       ///< m/s², the largest realised in any episode
+  double episodes_per_hour = 0;      ///< 3600 / the mean wall time of an episode (this machine)
   std::optional<double> ap50, ap70;  ///< closed-loop, over the episodes' own frames (methods)
   /// Seeds where this source collided and ego-only (none) did not, and the other way round;
   /// both -1 without a paired ego-only run.

@@ -51,7 +51,9 @@ TEST(DriveEpisode, CrossingTheOracleYieldsAndTheBlindCrash) {
 TEST(DriveEpisode, TheSameSeedGivesTheSameEpisode) {
   const sim::Scenario s = sim::LoadScenario(kDrive + "crossing.yaml");
   const auto json = [&](std::int64_t seed) {
-    return MakeDriveReport({Episode(s, "truth-visible", seed)}, {}, "", {}).Json();
+    EpisodeResult r = Episode(s, "truth-visible", seed);
+    r.wall_seconds = 0;  // the machine's, not the episode's
+    return MakeDriveReport({r}, {}, "", {}).Json();
   };
   const std::string first = json(2);
   EXPECT_EQ(first, json(2));
