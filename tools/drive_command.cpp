@@ -14,8 +14,7 @@
 #include <string>
 #include <vector>
 
-#include "pipeline/drive/episode.h"
-#include "pipeline/drive/report.h"
+#include "pipeline/drive/drive_study.h"
 #include "pipeline/run/run_episodes.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
@@ -44,114 +43,59 @@ struct DriveFlags {
   std::string out;
 };
 
-// The cooperative run the method sources share: their methods and aligners, one noise level.
-std::optional<pipeline::RunSpec> RunSpecOf(
-    const DriveFlags& flags, const std::vector<pipeline::drive::PerceptionSource>& sources) {
-  pipeline::RunSpec spec;
+// The flags, where a drive study names its settings.
+pipeline::SpecSource Flags() {
+  pipeline::SpecSource where;
+  where.source = "codiff drive flags";
+  where.name = [](const std::string& key) -> std::string {
+    static const std::map<std::string, std::string> kFlags{
+        {"sources", "--sources"},  {"methods", "--sources"},
+        {"aligners", "--sources"}, {"seeds", "--seeds"},
+        {"noise", "--noise"},      {"delay_ms", "--delay"},
+        {"weights", "--weights"},  {"fusion_weights", "--fusion-weights"},
+        {"attackers", "--attack"}, {"defence", "--defence"},
+        {"threads", "--threads"}};
+    const auto it = kFlags.find(key.substr(0, key.find('.')));
+    return it != kFlags.end() ? it->second : key;
+  };
+  return where;
+}
+
+pipeline::drive::DriveStudySpec SpecOf(const DriveFlags& flags) {
+  pipeline::drive::DriveStudySpec spec;
   spec.scenario = flags.scenario;
-  spec.models.detector = flags.weights;
-  spec.threads = flags.threads;
-  spec.delay_ms = flags.delay_ms;
-  spec.cooperative.noise_levels = {flags.noise};
-  spec.cooperative.methods.clear();
-  spec.cooperative.aligners.clear();
-  for (const auto& s : sources) {
-    if (s.kind != pipeline::drive::PerceptionSource::Kind::kMethod) continue;
-    auto& methods = spec.cooperative.methods;
-    auto& aligners = spec.cooperative.aligners;
-    if (std::find(methods.begin(), methods.end(), s.method) == methods.end()) {
-      methods.push_back(s.method);
-    }
-    if (std::find(aligners.begin(), aligners.end(), s.aligner) == aligners.end()) {
-      aligners.push_back(s.aligner);
-    }
-  }
-  if (spec.cooperative.methods.empty()) return std::nullopt;
+  spec.seeds = flags.seeds;
+  spec.sources = flags.sources;
+  spec.frames = flags.frames;
+  spec.video = flags.video;
+  spec.progress_bars = true;
+  pipeline::RunSpec& run = spec.run;
+  run.models.detector = flags.weights;
+  run.threads = flags.threads;
+  run.delay_ms = flags.delay_ms;
+  run.cooperative.noise_levels = {flags.noise};
   for (const std::string& entry : flags.fusion_weights) {
     const std::size_t eq = entry.find('=');
     if (eq == std::string::npos) {
       throw MakeError("--fusion-weights: expected METHOD=FILE, got '", entry, "'");
     }
-    spec.models.fusion[entry.substr(0, eq)] = entry.substr(eq + 1);
+    run.models.fusion[entry.substr(0, eq)] = entry.substr(eq + 1);
   }
   for (const std::string& attack : flags.attacks) {
-    spec.attackers.push_back(
+    run.attackers.push_back(
         config::ReadConfigText<sim::AttackerConfig>(attack, "--attack '" + attack + "'"));
   }
-  if (!flags.defence.empty()) spec.cooperative.defence.policy = flags.defence;
+  if (!flags.defence.empty()) run.cooperative.defence.policy = flags.defence;
   return spec;
 }
 
 void RunDrive(const DriveFlags& flags) {
-  pipeline::CheckSeeds(flags.seeds, "--seeds");
-  std::vector<pipeline::drive::PerceptionSource> sources;
-  std::set<std::string> named;
-  for (const std::string& text : flags.sources) {
-    sources.push_back(pipeline::drive::ParseSource(text, "--sources"));
-    if (!named.insert(sources.back().Name()).second) {
-      throw MakeError("--sources: '", text, "' is listed twice");
-    }
-  }
-  sim::Scenario scenario = sim::LoadScenario(flags.scenario);
-  if (!scenario.drive.enabled()) {
-    throw MakeError(flags.scenario,
-                    ": 'drive.typology': not set (codiff drive runs a "
-                    "closed-loop scene, e.g. scenarios/drive/crossing.yaml)");
-  }
-  if (flags.frames) scenario.frames = *flags.frames;
-  sim::Validate(scenario);
   if (!flags.out.empty()) CheckWritable(flags.out + ".json");
-  std::unique_ptr<pipeline::LoadedRun> run;
-  std::string weights = "none (oracle sources only)";
-  if (const std::optional<pipeline::RunSpec> spec = RunSpecOf(flags, sources)) {
-    pipeline::RunOptions options;
-    options.find_shipped = ShippedWeightsForRun;
-    options.where.source = "codiff drive flags";
-    options.where.name = [](const std::string& key) -> std::string {
-      static const std::map<std::string, std::string> kFlags{
-          {"methods", "--sources"},  {"aligners", "--sources"},
-          {"noise", "--noise"},      {"delay_ms", "--delay"},
-          {"weights", "--weights"},  {"fusion_weights", "--fusion-weights"},
-          {"attackers", "--attack"}, {"defence", "--defence"},
-          {"threads", "--threads"}};
-      const auto it = kFlags.find(key.substr(0, key.find('.')));
-      return it != kFlags.end() ? it->second : key;
-    };
-    run = std::make_unique<pipeline::LoadedRun>(*spec, options, &scenario);
-    run->runner().HoldTicks();
-    weights = run->Outcome("").description;
-  }
-  const std::vector<std::int64_t> seeds =
-      flags.seeds.empty() ? std::vector<std::int64_t>{scenario.random_seed} : flags.seeds;
-  std::vector<pipeline::drive::EpisodeResult> episodes;
-  ProgressBar progress("drive", static_cast<std::int64_t>(seeds.size() * sources.size()));
-  const sim::Scenario& driven = run ? run->scenario() : scenario;
-  for (const std::int64_t seed : seeds) {
-    for (const auto& source : sources) {
-      const bool method = source.kind == pipeline::drive::PerceptionSource::Kind::kMethod;
-      pipeline::drive::DriveOptions options;
-      if (!flags.video.empty()) {
-        std::string name = source.Name();
-        std::replace(name.begin(), name.end(), '/', '_');
-        options.video = flags.video + "/" + name + "_" + std::to_string(seed) + ".avi";
-      }
-      episodes.push_back(
-          pipeline::drive::RunEpisode(driven, seed, source, method ? run.get() : nullptr, options));
-      progress.Update(static_cast<std::int64_t>(episodes.size()));
-    }
-  }
-  progress.Finish();
-  const pipeline::EvalOptions eval = run ? run->runner().ReportOptions() : pipeline::EvalOptions{};
-  std::string seed_list;
-  for (const std::int64_t s : seeds)
-    seed_list += (seed_list.empty() ? "" : ",") + std::to_string(s);
-  const pipeline::drive::DriveReport report = pipeline::drive::MakeDriveReport(
-      std::move(episodes), eval,
-      "scene " + scenario.name + " (" + scenario.drive.typology + ") seeds " + seed_list +
-          "; noise " + config::FormatDouble(flags.noise) + "; " + weights,
-      {{"scenario", flags.scenario},
-       {"seeds", seed_list},
-       {"noise", config::FormatDouble(flags.noise)}});
+  pipeline::RunOptions options;
+  options.find_shipped = ShippedWeightsForRun;
+  options.where = Flags();
+  const pipeline::drive::DriveReport report =
+      pipeline::drive::RunDriveStudy(SpecOf(flags), options);
   std::printf("%s", report.Table().c_str());
   if (!flags.out.empty()) {
     WriteFileAtomically(flags.out + ".json", report.Json());

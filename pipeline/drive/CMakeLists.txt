@@ -15,6 +15,7 @@ target_link_libraries(codiff_drive PUBLIC Eigen3::Eigen codiff_base PRIVATE codi
 # the ego through libsumo — and the report over episodes (report.h).
 add_library(codiff_drive_loop
   episode.cpp
+  drive_study.cpp
   report.cpp
   video.cpp
 )

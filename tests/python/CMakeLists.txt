@@ -3,7 +3,7 @@
 # file, so that ctest -j2 runs two of them at once.
 # The worked PyTorch example trains for ~20 s: label `examples`, which CI runs after the default
 # suite.
-foreach(name world channel study readme evaluate torch_example torchscript)
+foreach(name world channel study drive readme evaluate torch_example torchscript)
   add_test(NAME Python.${name}
            COMMAND ${CODIFF_PYTHON} -m unittest -v test_${name}
            WORKING_DIRECTORY ${CMAKE_CURRENT_SOURCE_DIR})

@@ -8,10 +8,10 @@ find_package(Python 3.9 REQUIRED COMPONENTS Interpreter Development.Module)
 find_package(pybind11 2.6 CONFIG REQUIRED)
 
 # NO_EXTRAS: no link-time optimisation (it made linking the module a minute slower).
-pybind11_add_module(codiff_python MODULE NO_EXTRAS module.cpp world.cpp channel.cpp study.cpp
+pybind11_add_module(codiff_python MODULE NO_EXTRAS module.cpp world.cpp channel.cpp study.cpp drive.cpp
                     evaluate.cpp)
 codiff_target_defaults(codiff_python)
-target_link_libraries(codiff_python PRIVATE codiff_shipped codiff_run codiff_cooperative
+target_link_libraries(codiff_python PRIVATE codiff_shipped codiff_drive_loop codiff_run codiff_cooperative
                                             codiff_detector codiff_pipeline codiff_base)
 set_target_properties(codiff_python PROPERTIES OUTPUT_NAME codiff
                       LIBRARY_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/python)

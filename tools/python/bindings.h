@@ -22,6 +22,13 @@ void BindStudy(py::module_& m);
 /// Channel, Messages, Message, fuse, Detector: what the ego receives, fused by any built-in
 /// method (channel.cpp).
 void BindChannel(py::module_& m);
+/// Drive: codiff drive's closed-loop study, with Python methods as perception sources (drive.cpp).
+void BindDrive(py::module_& m);
+/// Registers the Python function `fn(ego, messages) -> boxes` as the cooperative method `name`
+/// (message "boxes" or "points"), or rebinds a Python method of that name (study.cpp).
+/// @throws codiff::Error for a built-in name or another message kind.
+void AddPythonMethod(const std::string& name, const py::function& fn, const std::string& message,
+                     const std::string& summary);
 /// evaluate: codiff eval's AP on frames built in Python (evaluate.cpp).
 void BindEvaluate(py::module_& m);
 

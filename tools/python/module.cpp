@@ -117,5 +117,6 @@ PYBIND11_MODULE(codiff, m) {
   codiff::python::BindWorld(m);
   codiff::python::BindChannel(m);
   codiff::python::BindStudy(m);
+  codiff::python::BindDrive(m);
   codiff::python::BindEvaluate(m);
 }

@@ -93,7 +93,8 @@ pipeline::MessageKind KindOf(const std::string& message) {
   throw MakeError("add_method: message: expected boxes | points, got '", message, "'");
 }
 
-// Registers `name` (or rebinds it to `fn` when it is a Python method of the same kind).
+}  // namespace
+
 void AddPythonMethod(const std::string& name, const py::function& fn, const std::string& message,
                      const std::string& summary) {
   const pipeline::MessageKind kind = KindOf(message);
@@ -116,6 +117,8 @@ void AddPythonMethod(const std::string& name, const py::function& fn, const std:
   pipeline::RegisterCooperativeMethod(std::move(info));
   PythonMethods()[name] = fn;
 }
+
+namespace {
 
 // A spec from a YAML file's path or a dict, with keyword settings over it.
 pipeline::RunSpec SpecOf(const py::object& spec, const py::kwargs& settings, std::string* source) {

@@ -1,0 +1,114 @@
+#include "pipeline/drive/drive_study.h"
+
+#include <algorithm>
+#include <memory>
+#include <set>
+
+#include "pipeline/drive/episode.h"
+#include "sim/base/config_io.h"
+#include "sim/base/error.h"
+#include "sim/base/progress.h"
+
+namespace codiff::pipeline::drive {
+
+namespace {
+
+std::vector<PerceptionSource> SourcesOf(const DriveStudySpec& spec, const SpecSource& where) {
+  std::vector<PerceptionSource> sources;
+  std::set<std::string> named;
+  for (const std::string& text : spec.sources) {
+    sources.push_back(ParseSource(text, where("sources")));
+    if (!named.insert(sources.back().Name()).second) {
+      throw MakeError(where("sources"), ": '", text, "' is listed twice");
+    }
+  }
+  if (sources.empty()) throw MakeError(where("sources"), ": expected at least one source");
+  return sources;
+}
+
+// The cooperative run the method sources share: their methods and aligners, one noise level.
+std::optional<RunSpec> MethodRun(const DriveStudySpec& spec,
+                                 const std::vector<PerceptionSource>& sources,
+                                 const SpecSource& where) {
+  RunSpec run = spec.run;
+  run.scenario = spec.scenario;
+  run.seeds.clear();
+  run.cooperative.methods.clear();
+  run.cooperative.aligners.clear();
+  for (const PerceptionSource& s : sources) {
+    if (s.kind != PerceptionSource::Kind::kMethod) continue;
+    auto& methods = run.cooperative.methods;
+    auto& aligners = run.cooperative.aligners;
+    if (std::find(methods.begin(), methods.end(), s.method) == methods.end()) {
+      methods.push_back(s.method);
+    }
+    if (std::find(aligners.begin(), aligners.end(), s.aligner) == aligners.end()) {
+      aligners.push_back(s.aligner);
+    }
+  }
+  if (run.cooperative.noise_levels.size() != 1) {
+    throw MakeError(where("noise"), ": one level per drive study, got ",
+                    run.cooperative.noise_levels.size());
+  }
+  if (run.cooperative.methods.empty()) return std::nullopt;
+  return run;
+}
+
+std::string VideoPath(const DriveStudySpec& spec, const PerceptionSource& source,
+                      std::int64_t seed) {
+  if (spec.video.empty()) return "";
+  std::string name = source.Name();
+  std::replace(name.begin(), name.end(), '/', '_');
+  return spec.video + "/" + name + "_" + std::to_string(seed) + ".avi";
+}
+
+}  // namespace
+
+DriveReport RunDriveStudy(const DriveStudySpec& spec, RunOptions options) {
+  CheckSeeds(spec.seeds, options.where("seeds"));
+  const std::vector<PerceptionSource> sources = SourcesOf(spec, options.where);
+  sim::Scenario scenario = sim::LoadScenario(spec.scenario);
+  if (!scenario.drive.enabled()) {
+    throw MakeError(spec.scenario,
+                    ": 'drive.typology': not set (a drive study runs a "
+                    "closed-loop scene, e.g. scenarios/drive/crossing.yaml)");
+  }
+  if (spec.frames) scenario.frames = *spec.frames;
+  sim::Validate(scenario);
+  std::unique_ptr<LoadedRun> run;
+  std::string weights = "oracle sources only";
+  if (const std::optional<RunSpec> method_run = MethodRun(spec, sources, options.where)) {
+    run = std::make_unique<LoadedRun>(*method_run, options, &scenario);
+    run->runner().HoldTicks();
+    weights = run->Outcome("").description;
+  }
+  const sim::Scenario& driven = run ? run->scenario() : scenario;
+  const std::vector<std::int64_t> seeds =
+      spec.seeds.empty() ? std::vector<std::int64_t>{scenario.random_seed} : spec.seeds;
+  std::vector<EpisodeResult> episodes;
+  std::optional<ProgressBar> progress;
+  if (spec.progress_bars) {
+    progress.emplace("drive", static_cast<std::int64_t>(seeds.size() * sources.size()));
+  }
+  for (const std::int64_t seed : seeds) {
+    for (const PerceptionSource& source : sources) {
+      DriveOptions drive;
+      drive.video = VideoPath(spec, source, seed);
+      const bool method = source.kind == PerceptionSource::Kind::kMethod;
+      episodes.push_back(RunEpisode(driven, seed, source, method ? run.get() : nullptr, drive));
+      if (progress) progress->Update(static_cast<std::int64_t>(episodes.size()));
+    }
+  }
+  if (progress) progress->Finish();
+  std::string seed_list;
+  for (const std::int64_t s : seeds) {
+    seed_list += (seed_list.empty() ? "" : ",") + std::to_string(s);
+  }
+  const std::string noise = config::FormatDouble(spec.run.cooperative.noise_levels.front());
+  return MakeDriveReport(std::move(episodes), run ? run->runner().ReportOptions() : EvalOptions{},
+                         "scene " + scenario.name + " (" + scenario.drive.typology + ") seeds " +
+                             seed_list + "; noise " + noise + "; " + weights,
+                         {{"scenario", spec.scenario}, {"seeds", seed_list}, {"noise", noise}});
+}
+
+}  // namespace codiff::pipeline::drive
