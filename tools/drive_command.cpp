@@ -1,25 +1,22 @@
-// codiff drive <scene.yaml> [--seeds 1,2,...] [--sources truth-all,truth-visible,none,late/pcm]
+// codiff drive <scene.yaml> [--seeds 1,2,...] [--sources
+// truth-all,truth-visible,blind,none,late/pcm]
 //              [--weights FILE] [--fusion-weights METHOD=FILE] [--noise S] [--delay MS]
-//              [--attack YAML] [--defence POLICY] [--threads N] [--out PREFIX]
-// The closed loop (pipeline/drive/episode.h): per seed and perception source, one episode of a
-// pre-crash scene (scenarios/drive/) whose ego is driven by the planner from what the source
+//              [--attack YAML] [--defence POLICY] [--threads N] [--frames N] [--video DIR]
+//              [--out PREFIX]
+// The closed loop (pipeline/drive/drive_study.h): per seed and perception source, one episode of
+// a pre-crash scene (scenarios/drive/) whose ego the planner drives from what the source
 // perceives; SUMO counts the collisions. Prints the collision rate with its Wilson interval, the
 // driving metrics and the closed-loop AP per source; writes PREFIX.json.
-#include <algorithm>
 #include <cstdio>
 #include <map>
-#include <memory>
 #include <optional>
-#include <set>
 #include <string>
 #include <vector>
 
 #include "pipeline/drive/drive_study.h"
-#include "pipeline/run/run_episodes.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
 #include "sim/base/files.h"
-#include "sim/base/progress.h"
 #include "tools/commands.h"
 #include "tools/flags.h"
 
