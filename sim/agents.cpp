@@ -86,18 +86,55 @@ void AgentSelector::SelectNamed(const std::vector<Actor>& actors) {
   }
 }
 
+namespace {
+
+// The actor with this id in `actors` (sorted by id), or nullptr.
+const Actor* FindActor(const std::vector<Actor>& actors, const std::string& id) {
+  if (id.empty()) return nullptr;
+  const auto it =
+      std::lower_bound(actors.begin(), actors.end(), id,
+                       [](const Actor& a, const std::string& key) { return a.id < key; });
+  return it != actors.end() && it->id == id ? &*it : nullptr;
+}
+
+}  // namespace
+
+// Refills the slots whose vehicle left (or, with replacement out_of_range, drifted away), the
+// ego first: the others are placed relative to it.
+void AgentSelector::Refill(const std::vector<Actor>& actors,
+                           const std::vector<const Actor*>& eligible) {
+  const auto find = [&actors](const std::string& id) { return FindActor(actors, id); };
+  for (std::size_t slot = 0; slot < slots_.size(); ++slot) {
+    const Actor* current = find(slots_[slot]);
+    const Actor* ego = slot == 0 ? nullptr : find(slots_[0]);
+    // Out of range: beyond comm_range / 2 of the ego, so that all pairs stay within comm_range.
+    const double keep_radius = 0.5 * config_.comm_range;
+    const bool drifted = current != nullptr && slot > 0 && ego != nullptr &&
+                         config_.replacement == "out_of_range" &&
+                         PlanarDistance(current->center, ego->center) > keep_radius;
+    if (current != nullptr && !drifted) continue;
+    std::vector<const Actor*> free;
+    for (const Actor* a : eligible) {
+      if (std::find(slots_.begin(), slots_.end(), a->id) != slots_.end()) continue;
+      // A drifting vehicle is only swapped for one that is itself within the keep radius.
+      if (drifted && PlanarDistance(a->center, ego->center) > keep_radius) continue;
+      free.push_back(a);
+    }
+    const Eigen::Vector3d near = ego != nullptr ? ego->center : last_ego_position_;
+    const Actor* chosen = Candidate(free, ego, near, slot == 0 || config_.selection == "cluster");
+    if (drifted && chosen == nullptr) continue;  // keep it until a better one is near
+    const bool was_filled = !slots_[slot].empty();
+    slots_[slot] = chosen != nullptr ? chosen->id : std::string();
+    if (chosen != nullptr && was_filled) ++replacements_;
+  }
+}
+
 std::vector<Agent> AgentSelector::Update(const std::vector<Actor>& actors) {
   std::vector<const Actor*> eligible;
   for (const Actor& actor : actors) {
     if (Eligible(actor)) eligible.push_back(&actor);
   }
-  auto find = [&](const std::string& id) -> const Actor* {
-    if (id.empty()) return nullptr;
-    const auto it =
-        std::lower_bound(actors.begin(), actors.end(), id,
-                         [](const Actor& a, const std::string& key) { return a.id < key; });
-    return it != actors.end() && it->id == id ? &*it : nullptr;
-  };
+  const auto find = [&actors](const std::string& id) { return FindActor(actors, id); };
 
   if (!initialised_) {
     if (!config_.ids.empty()) {
@@ -107,30 +144,7 @@ std::vector<Agent> AgentSelector::Update(const std::vector<Actor>& actors) {
     }
     initialised_ = true;
   } else if (config_.ids.empty()) {  // named vehicles keep their slots: a vacant one stays so
-    // The ego first: the others are placed relative to it.
-    for (std::size_t slot = 0; slot < slots_.size(); ++slot) {
-      const Actor* current = find(slots_[slot]);
-      const Actor* ego = slot == 0 ? nullptr : find(slots_[0]);
-      // Out of range: beyond comm_range / 2 of the ego, so that all pairs stay within comm_range.
-      const double keep_radius = 0.5 * config_.comm_range;
-      const bool drifted = current != nullptr && slot > 0 && ego != nullptr &&
-                           config_.replacement == "out_of_range" &&
-                           PlanarDistance(current->center, ego->center) > keep_radius;
-      if (current != nullptr && !drifted) continue;
-      std::vector<const Actor*> free;
-      for (const Actor* a : eligible) {
-        if (std::find(slots_.begin(), slots_.end(), a->id) != slots_.end()) continue;
-        // A drifting vehicle is only swapped for one that is itself within the keep radius.
-        if (drifted && PlanarDistance(a->center, ego->center) > keep_radius) continue;
-        free.push_back(a);
-      }
-      const Eigen::Vector3d near = ego != nullptr ? ego->center : last_ego_position_;
-      const Actor* chosen = Candidate(free, ego, near, slot == 0 || config_.selection == "cluster");
-      if (drifted && chosen == nullptr) continue;  // keep it until a better one is near
-      const bool was_filled = !slots_[slot].empty();
-      slots_[slot] = chosen != nullptr ? chosen->id : std::string();
-      if (chosen != nullptr && was_filled) ++replacements_;
-    }
+    Refill(actors, eligible);
   }
 
   std::vector<Agent> agents;

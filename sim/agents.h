@@ -44,6 +44,8 @@ class AgentSelector {
   void SelectInitial(const std::vector<Actor>& actors, const std::vector<const Actor*>& eligible);
   /// agents.ids: the named vehicles, slot by slot. @throws codiff::Error for one not on the road.
   void SelectNamed(const std::vector<Actor>& actors);
+  /// The replacement policy's refills, after the first tick.
+  void Refill(const std::vector<Actor>& actors, const std::vector<const Actor*>& eligible);
   /// The free vehicle nearest to `near`, preferring those within comm_range that drive the
   /// ego's way (ties: lowest id); a random one when !nearest. `ego` may be null.
   const Actor* Candidate(const std::vector<const Actor*>& free, const Actor* ego,

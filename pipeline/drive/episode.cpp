@@ -156,6 +156,81 @@ void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
   r.travel_time += dt;
 }
 
+// What the episode reads of its scene. The traffic (and its scene) close with the run's last
+// frame, so the loop and the end read this copy.
+struct SceneFacts {
+  double goal = 0;
+  bool ends_at_goal = false;
+  std::vector<std::string> conflicting;
+  double ego_speed = 0;  ///< the drawn one, the planner's desired speed
+};
+
+// The result before the first tick (what is drawn, the bounds minima start from), and the facts.
+SceneFacts Begin(const PerceptionSource& source, std::int64_t seed, const sim::Typology& scene,
+                 EpisodeResult* r) {
+  r->source = source.Name();
+  r->seed = seed;
+  r->drawn = scene.drawn();
+  r->end = "time";
+  r->min_distance = r->min_ttc = kInfinity;
+  return {scene.GoalDistance(), scene.EndsAtGoal(), scene.Conflicting(),
+          sim::InitialEgoSpeed(scene)};
+}
+
+std::vector<Track> Confirmed(const std::vector<Track>& tracks) {
+  std::vector<Track> out;
+  for (const Track& t : tracks) {
+    if (t.confirmed) out.push_back(t);
+  }
+  return out;
+}
+
+// The ego's collision among the step's, if any: the episode ends with it.
+void RecordCollision(const std::vector<sim::SumoCollision>& collisions, EpisodeResult* r) {
+  for (const sim::SumoCollision& c : collisions) {
+    if (c.collider != "ego" && c.victim != "ego") continue;
+    r->collided = true;
+    r->collided_with = c.collider == "ego" ? c.victim : c.collider;
+    r->collision_time = r->travel_time;
+    r->end = "collision";
+    return;
+  }
+}
+
+// The planner on the route ahead and the tracks; its speed is what SUMO drives the ego at next.
+// None while the ego is between lanes for a step (no route ahead to plan on).
+std::optional<PlannerCommand> Steer(const sim::Actor& ego, const std::vector<Track>& tracks,
+                                    double dt, double v0, sim::Traffic* traffic, Planner* planner) {
+  const std::vector<Eigen::Vector2d> ahead = traffic->session().RouteAhead("ego");
+  if (ahead.size() < 2) return std::nullopt;
+  const Path path(ahead, "the ego's route ahead");
+  PlannerInput in;
+  in.ego = {ego.center.head<2>(), ego.yaw, ego.speed, ego.size.x(), ego.size.y()};
+  in.path = ahead;
+  in.conflicts = Conflicts(path, traffic->roads());
+  in.tracks = tracks;
+  in.dt = dt;
+  in.desired_speed = v0;
+  const PlannerCommand command = planner->Plan(in);
+  traffic->session().SetSpeed("ego", command.speed);
+  return command;
+}
+
+// The run's runner, begun on this episode, for a method source; null for the others.
+CooperativeRunner* RunnerFor(const PerceptionSource& source, std::int64_t seed, LoadedRun* run) {
+  if (source.kind != PerceptionSource::Kind::kMethod) return nullptr;
+  if (run == nullptr) throw MakeError("drive: source ", source.Name(), " needs a loaded run");
+  run->runner().BeginEpisode(source.Name() + ":" + std::to_string(seed));
+  return &run->runner();
+}
+
+// One tick of the video: the ego's sweep and the tracks in its frame.
+void Film(const CooperativeFrame& frame, std::size_t ego_index, const std::vector<Track>& tracks,
+          const std::string& caption, EpisodeVideo* video) {
+  const AgentFrame& e = frame.agents[ego_index];
+  video->Add(e.cloud, e.lidar, frame.actors, tracks, caption);
+}
+
 std::string Caption(const EpisodeResult& r, std::int64_t tick, const sim::Actor& ego,
                     const std::string& what) {
   char text[160];
@@ -224,86 +299,50 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
   const Stopwatch watch;
   SimulatedFrames frames(scenario, seed);
   sim::Traffic* traffic = frames.traffic();
-  const sim::Typology& scene = *traffic->typology();
   Tracker tracker(options.tracker);
   Planner planner(options.planner);
   Ride ride;
   EpisodeResult& r = ride.result;
-  r.source = source.Name();
-  r.seed = seed;
-  r.drawn = scene.drawn();
-  r.end = "time";
-  r.min_distance = r.min_ttc = kInfinity;
+  const SceneFacts facts = Begin(source, seed, *traffic->typology(), &r);
   const double dt = scenario.sumo.step;
-  const double v0 = sim::InitialEgoSpeed(scene);
-  // The traffic (and its scene) close with the run's last frame: what the loop and the end read
-  // of the scene is kept here.
-  const double goal = scene.GoalDistance();
-  const bool ends_at_goal = scene.EndsAtGoal();
-  const std::vector<std::string> conflicting = scene.Conflicting();
-  CooperativeRunner* runner = run != nullptr ? &run->runner() : nullptr;
-  if (source.kind == PerceptionSource::Kind::kMethod && runner == nullptr) {
-    throw MakeError("drive: source ", source.Name(), " needs a loaded run");
-  }
-  if (runner != nullptr) runner->BeginEpisode(source.Name() + ":" + std::to_string(seed));
+  CooperativeRunner* runner = RunnerFor(source, seed, run);
   std::unique_ptr<EpisodeVideo> video;
   if (!options.video.empty()) video = std::make_unique<EpisodeVideo>(options.video);
   std::vector<Track> tracks;  // the confirmed ones the planner drives on
   while (std::optional<CooperativeFrame> frame = frames.Next()) {
-    for (const sim::SumoCollision& c : frames.traffic()->collisions()) {
-      if (c.collider != "ego" && c.victim != "ego") continue;
-      r.collided = true;
-      r.collided_with = c.collider == "ego" ? c.victim : c.collider;
-      r.collision_time = r.travel_time;
-      r.end = "collision";
-      break;
-    }
+    RecordCollision(traffic->collisions(), &r);
     const auto ego = std::find_if(frame->actors.begin(), frame->actors.end(),
                                   [](const sim::Actor& a) { return a.id == "ego"; });
     if (ego == frame->actors.end()) {  // it left the network: past any goal
       r.end = "completed";
-      ride.travelled = std::max(ride.travelled, goal);
+      ride.travelled = std::max(ride.travelled, facts.goal);
       break;
     }
-    Measure(*frame, *ego, conflicting, dt, options, &ride);
+    Measure(*frame, *ego, facts.conflicting, dt, options, &ride);
     const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
     if (r.collided) {
       if (video) {
-        const AgentFrame& e = frame->agents[ego_index];
-        video->Add(e.cloud, e.lidar, frame->actors, tracks, Caption(r, frame->tick, *ego, ""));
+        Film(*frame, ego_index, tracks, Caption(r, frame->tick, *ego, ""), video.get());
         video->Collision(Caption(r, frame->tick, *ego, "COLLISION with " + r.collided_with));
       }
       break;
     }
-    if (ends_at_goal && ride.travelled >= goal) {
+    if (facts.ends_at_goal && ride.travelled >= facts.goal) {
       r.end = "completed";
       break;
     }
     const std::vector<Observation> seen =
         Perceive(source, *frame, ego_index, runner, options, &r.frames);
-    tracks.clear();
-    for (const Track& t : tracker.Update(frame->time, seen)) {
-      if (t.confirmed) tracks.push_back(t);
-    }
-    const std::vector<Eigen::Vector2d> ahead = traffic->session().RouteAhead("ego");
-    if (ahead.size() < 2) continue;  // between lanes for a step: keep the last command
-    const Path path(ahead, "the ego's route ahead");
-    PlannerInput in;
-    in.ego = {ego->center.head<2>(), ego->yaw, ego->speed, ego->size.x(), ego->size.y()};
-    in.path = ahead;
-    in.conflicts = Conflicts(path, traffic->roads());
-    in.tracks = tracks;
-    in.dt = dt;
-    in.desired_speed = v0;
-    const PlannerCommand command = planner.Plan(in);
-    traffic->session().SetSpeed("ego", command.speed);
+    tracks = Confirmed(tracker.Update(frame->time, seen));
+    const std::optional<PlannerCommand> command =
+        Steer(*ego, tracks, dt, facts.ego_speed, traffic, &planner);
+    if (!command) continue;  // between lanes for a step: keep the last command
     if (video) {
-      const AgentFrame& e = frame->agents[ego_index];
-      video->Add(e.cloud, e.lidar, frame->actors, tracks,
-                 Caption(r, frame->tick, *ego, config::NameOf(command.reason)));
+      Film(*frame, ego_index, tracks,
+           Caption(r, frame->tick, *ego, config::NameOf(command->reason)), video.get());
     }
   }
-  r.route_completion = std::min(1.0, ride.travelled / goal);
+  r.route_completion = std::min(1.0, ride.travelled / facts.goal);
   r.score = DrivingScore(r);
   r.wall_seconds = watch.Milliseconds() / 1000.0;
   return r;
