@@ -73,19 +73,6 @@ void AgentSelector::SelectInitial(const std::vector<Actor>& actors,
   last_ego_position_ = ego->center;
 }
 
-void AgentSelector::SelectNamed(const std::vector<Actor>& actors) {
-  for (std::size_t slot = 0; slot < config_.ids.size(); ++slot) {
-    const std::string& id = config_.ids[slot];
-    const bool present =
-        std::any_of(actors.begin(), actors.end(), [&id](const Actor& a) { return a.id == id; });
-    if (!present) {
-      throw MakeError(file_, ": 'agents.ids[", slot, "]': no vehicle '", id,
-                      "' is on the road at tick 0");
-    }
-    slots_[slot] = id;
-  }
-}
-
 namespace {
 
 // The actor with this id in `actors` (sorted by id), or nullptr.
@@ -98,6 +85,17 @@ const Actor* FindActor(const std::vector<Actor>& actors, const std::string& id) 
 }
 
 }  // namespace
+
+void AgentSelector::SelectNamed(const std::vector<Actor>& actors) {
+  for (std::size_t slot = 0; slot < config_.ids.size(); ++slot) {
+    const std::string& id = config_.ids[slot];
+    if (FindActor(actors, id) == nullptr) {
+      throw MakeError(file_, ": 'agents.ids[", slot, "]': no vehicle '", id,
+                      "' is on the road at tick 0");
+    }
+    slots_[slot] = id;
+  }
+}
 
 // Refills the slots whose vehicle left (or, with replacement out_of_range, drifted away), the
 // ego first: the others are placed relative to it.
