@@ -207,20 +207,25 @@ void CheckSpan(const std::vector<double>& span, double min, double max, const st
                     " <= low <= high <= " + config::FormatDouble(max));
 }
 
-void ValidateDrive(const Scenario& s, const Checker& check) {
-  const DriveConfig& d = s.drive;
-  if (!d.enabled()) return;
-  check.OneOf(d.typology, {"stopped_lead", "crossing"}, "drive.typology");
-  check.Require(!d.stopped_lead || d.typology == "stopped_lead", "drive.stopped_lead",
+// An encounter's timing; `max_ego_speed` m/s is the highest the scene's manoeuvre allows.
+void ValidateEncounter(const EncounterConfig& c, const std::string& block, double max_ego_speed,
+                       const Checker& check) {
+  CheckSpan(c.ego_speed, 1, max_ego_speed, block + ".ego_speed", check);
+  CheckSpan(c.foe_speed, 1, 30, block + ".foe_speed", check);
+  CheckSpan(c.arrival_gap, -10, 10, block + ".arrival_gap", check);
+  check.Require(c.ego_distance >= 10 && c.ego_distance <= 200, block + ".ego_distance",
+                "10..200 m (the arms are 250 m)");
+}
+
+// Settings of a typology other than the scene's are a contradiction, not ignored.
+template <class Block>
+void RequireOwnTypology(const DriveConfig& d, const std::optional<Block>& block,
+                        const std::string& name, const Checker& check) {
+  check.Require(!block || d.typology == name, "drive." + name,
                 "no settings of another typology than drive.typology (" + d.typology + ")");
-  check.Require(!d.crossing || d.typology == "crossing", "drive.crossing",
-                "no settings of another typology than drive.typology (" + d.typology + ")");
-  check.Require(!s.agents.ids.empty() && s.agents.ids[0] == "ego", "agents.ids",
-                "the scene's connected vehicles by name, 'ego' first");
-  check.Require(s.demand.warmup == 0, "demand.warmup",
-                "0 in a closed-loop scene (its vehicles enter at tick 0)");
-  check.Require(s.sumo.time_to_teleport == -1, "sumo.time_to_teleport",
-                "-1 in a closed-loop scene (a teleported vehicle would end its crash)");
+}
+
+void ValidateTypology(const DriveConfig& d, const Checker& check) {
   if (d.typology == "stopped_lead") {
     const StoppedLeadConfig c = d.stopped_lead.value_or(StoppedLeadConfig{});
     CheckSpan(c.speed, 1, 40, "drive.stopped_lead.speed", check);
@@ -228,16 +233,41 @@ void ValidateDrive(const Scenario& s, const Checker& check) {
     CheckSpan(c.cut_out, 0.1, 10, "drive.stopped_lead.cut_out", check);
     check.Require(c.lead_distance >= 60 && c.lead_distance <= 900,
                   "drive.stopped_lead.lead_distance", "60..900 m (the road is 1000 m)");
-  } else {
+  } else if (d.typology == "crossing") {
     const CrossingConfig c = d.crossing.value_or(CrossingConfig{});
-    CheckSpan(c.ego_speed, 1, 30, "drive.crossing.ego_speed", check);
-    CheckSpan(c.foe_speed, 1, 30, "drive.crossing.foe_speed", check);
-    CheckSpan(c.arrival_gap, -10, 10, "drive.crossing.arrival_gap", check);
-    check.Require(c.ego_distance >= 10 && c.ego_distance <= 200, "drive.crossing.ego_distance",
-                  "10..200 m (the arms are 250 m)");
+    ValidateEncounter(c, "drive.crossing", 30, check);
     check.Require(c.building_setback == 0 || (c.building_setback >= 4 && c.building_setback <= 50),
                   "drive.crossing.building_setback", "0 (no buildings) or 4..50 m");
+  } else if (d.typology == "left_turn") {
+    ValidateEncounter(d.left_turn.value_or(LeftTurnConfig{}), "drive.left_turn", 20, check);
+  } else {
+    const PullOutConfig c = d.pull_out.value_or(PullOutConfig{});
+    CheckSpan(c.ego_speed, 1, 30, "drive.pull_out.ego_speed", check);
+    CheckSpan(c.time_to_reach, 0.2, 10, "drive.pull_out.time_to_reach", check);
+    CheckSpan(c.puller_speed, 0.5, 15, "drive.pull_out.puller_speed", check);
+    check.Require(c.lane_change >= 0.5 && c.lane_change <= 5, "drive.pull_out.lane_change",
+                  "0.5..5 s");
+    check.Require(c.parked >= 2 && c.parked <= 20, "drive.pull_out.parked", "2..20 trucks");
+    check.Require(c.puller_distance >= 60 && c.puller_distance <= 600,
+                  "drive.pull_out.puller_distance", "60..600 m (the road is 1000 m)");
   }
+}
+
+void ValidateDrive(const Scenario& s, const Checker& check) {
+  const DriveConfig& d = s.drive;
+  if (!d.enabled()) return;
+  check.OneOf(d.typology, {"stopped_lead", "crossing", "left_turn", "pull_out"}, "drive.typology");
+  RequireOwnTypology(d, d.stopped_lead, "stopped_lead", check);
+  RequireOwnTypology(d, d.crossing, "crossing", check);
+  RequireOwnTypology(d, d.left_turn, "left_turn", check);
+  RequireOwnTypology(d, d.pull_out, "pull_out", check);
+  check.Require(!s.agents.ids.empty() && s.agents.ids[0] == "ego", "agents.ids",
+                "the scene's connected vehicles by name, 'ego' first");
+  check.Require(s.demand.warmup == 0, "demand.warmup",
+                "0 in a closed-loop scene (its vehicles enter at tick 0)");
+  check.Require(s.sumo.time_to_teleport == -1, "sumo.time_to_teleport",
+                "-1 in a closed-loop scene (a teleported vehicle would end its crash)");
+  ValidateTypology(d, check);
 }
 
 }  // namespace

@@ -388,36 +388,81 @@ struct StoppedLeadConfig {
   }
 };
 
-/// crossing (NHTSA "straight crossing paths"): the ego crosses an unsignalised junction on the
-/// major road while a foe on the minor road, hidden by corner buildings, does not yield.
-struct CrossingConfig {
+/// The timing of a junction encounter, drawn per seed: the ego and a foe drive at constant speed
+/// to their stop lines, the foe arriving arrival_gap s after the ego.
+struct EncounterConfig {
   std::vector<double> ego_speed{12.0, 15.0};   ///< m/s
   std::vector<double> foe_speed{11.0, 14.0};   ///< m/s
-  std::vector<double> arrival_gap{-0.6, 0.6};  ///< s the foe reaches the junction after the ego
-  double ego_distance = 70.0;     ///< m from the ego's front to its stop line at the start
-  double building_setback = 7.0;  ///< m from each road's axis to the corner buildings (0: none)
+  std::vector<double> arrival_gap{-0.6, 0.6};  ///< s the foe reaches its stop line after the ego
+  double ego_distance = 70.0;                  ///< m from the ego's front to its stop line
   template <class A>
   void Serialize(A* a) {
     a->Visit("ego_speed", &ego_speed);
     a->Visit("foe_speed", &foe_speed);
     a->Visit("arrival_gap", &arrival_gap);
     a->Visit("ego_distance", &ego_distance);
+  }
+};
+
+/// crossing (NHTSA "straight crossing paths"): the ego crosses an unsignalised junction on the
+/// major road while a foe on the minor road, hidden by corner buildings, does not yield.
+struct CrossingConfig : EncounterConfig {
+  double building_setback = 7.0;  ///< m from each road's axis to the corner buildings (0: none)
+  template <class A>
+  void Serialize(A* a) {
+    EncounterConfig::Serialize(a);
     a->Visit("building_setback", &building_setback);
+  }
+};
+
+/// left_turn (NHTSA "left turn across path, opposite direction"): the ego turns left at an
+/// unsignalised junction across the oncoming through lane, where a foe comes on hidden behind an
+/// oncoming truck that waits in the turn lane beside it.
+struct LeftTurnConfig : EncounterConfig {
+  LeftTurnConfig() {
+    ego_speed = {8.0, 10.0};  // turning speeds
+    arrival_gap = {0.0, 1.0};
+    ego_distance = 60.0;
+  }
+};
+
+/// pull_out (NHTSA "vehicle(s) parking, same direction"): a car leaves a row of parked trucks
+/// into the ego's lane as the ego comes by; the trucks hide it until it is half out.
+struct PullOutConfig {
+  std::vector<double> ego_speed{11.0, 14.0};    ///< m/s
+  std::vector<double> time_to_reach{1.0, 1.6};  ///< s: the ego's time to the car as it starts
+  std::vector<double> puller_speed{3.0, 5.0};   ///< m/s the car pulls out towards
+  double lane_change = 2.0;  ///< s its move to the ego's lane takes (SUMO's lanechange.duration)
+  int parked = 6;            ///< trucks in the row, half of them behind the car
+  double puller_distance = 120.0;  ///< m from the ego's start to the car's front
+  template <class A>
+  void Serialize(A* a) {
+    a->Visit("ego_speed", &ego_speed);
+    a->Visit("time_to_reach", &time_to_reach);
+    a->Visit("puller_speed", &puller_speed);
+    a->Visit("lane_change", &lane_change);
+    a->Visit("parked", &parked);
+    a->Visit("puller_distance", &puller_distance);
   }
 };
 
 /// The closed loop (codiff drive): a pre-crash typology's scripted vehicles. The vehicle "ego"
 /// is the one the planner drives; it and the scene's other named vehicles are agents.ids.
 struct DriveConfig {
-  std::string typology;                           ///< "" (none) | stopped_lead | crossing
+  /// "" (none) | stopped_lead | crossing | left_turn | pull_out
+  std::string typology;
   std::optional<StoppedLeadConfig> stopped_lead;  ///< its settings (unset: the defaults)
   std::optional<CrossingConfig> crossing;
+  std::optional<LeftTurnConfig> left_turn;
+  std::optional<PullOutConfig> pull_out;
   bool enabled() const { return !typology.empty(); }
   template <class A>
   void Serialize(A* a) {
     a->Visit("typology", &typology, config::Presence::kRequired);
     a->Visit("stopped_lead", &stopped_lead);
     a->Visit("crossing", &crossing);
+    a->Visit("left_turn", &left_turn);
+    a->Visit("pull_out", &pull_out);
   }
 };
 

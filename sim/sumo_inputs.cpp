@@ -327,6 +327,11 @@ std::vector<std::string> SumoArguments(const Scenario& scenario, const SumoInput
     arguments.insert(arguments.end(),
                      {"--collision.mingap-factor", "0", "--collision.check-junctions", "true"});
   }
+  if (scenario.drive.typology == "pull_out") {
+    // The pull-out is a gradual move across (elsewhere SUMO's lane changes are one step).
+    const PullOutConfig c = scenario.drive.pull_out.value_or(PullOutConfig{});
+    arguments.insert(arguments.end(), {"--lanechange.duration", Num(c.lane_change)});
+  }
   return arguments;
 }
 

@@ -14,9 +14,17 @@ namespace {
 // SUMO's default passenger car and a rigid truck tall enough to hide a car behind it.
 constexpr double kCarLength = 4.5, kCarWidth = 1.8, kCarHeight = 1.5;
 constexpr double kTruckLength = 12.0, kTruckWidth = 2.5, kTruckHeight = 3.6;
+// A box van, the parked row of pull_out: wider and taller than the car it hides.
+constexpr double kVanLength = 7.0, kVanWidth = 2.4, kVanHeight = 3.0;
 
 double Draw(const std::vector<double>& span, Rng* rng) {
   return span[0] + (span[1] - span[0]) * rng->Uniform();
+}
+
+// The shipped network each typology is staged on.
+std::string NetworkOf(const std::string& typology) {
+  if (typology == "crossing" || typology == "left_turn") return typology;
+  return "straight";
 }
 
 double LaneLength(const Scenario& s, const RoadGeometry& roads, const std::string& lane) {
@@ -31,7 +39,7 @@ double LaneLength(const Scenario& s, const RoadGeometry& roads, const std::strin
   throw MakeError(s.source_file, ": 'drive.typology' ", s.drive.typology,
                   ": the network has no lane '", lane,
                   "' (the scene needs its own network: scenarios/networks/",
-                  s.drive.typology == "crossing" ? "crossing" : "straight", ".*.xml)");
+                  NetworkOf(s.drive.typology), ".*.xml)");
 }
 
 // The SUMO index of the `k`-th lane for vehicles of `edge` (0 = rightmost; a guessed sidewalk
@@ -49,9 +57,14 @@ std::pair<int, double> VehicleLane(const Scenario& s, const RoadGeometry& roads,
   }
   throw MakeError(s.source_file, ": 'drive.typology' ", s.drive.typology, ": edge '", edge,
                   "' has no vehicle lane ", k,
-                  " (the scene needs its own network: "
-                  "scenarios/networks/",
-                  s.drive.typology == "crossing" ? "crossing" : "straight", ".*.xml)");
+                  " (the scene needs its own network: scenarios/networks/",
+                  NetworkOf(s.drive.typology), ".*.xml)");
+}
+
+ScriptedVehicle Truck(ScriptedVehicle v, double length, double width, double height) {
+  v.vclass = "truck";
+  v.length = length, v.width = width, v.height = height;
+  return v;
 }
 
 ScriptedVehicle Car(const std::string& id, std::vector<std::string> edges, int lane,
@@ -105,10 +118,8 @@ class StoppedLead final : public Typology {
                       " m) and the road's end (", length, " m)");
     }
     session->AddVehicle(Car("ego", {"AB"}, right, kStart, speed_));
-    ScriptedVehicle truck = Car("truck", {"AB"}, right, truck_front, speed_);
-    truck.vclass = "truck";
-    truck.length = kTruckLength, truck.width = kTruckWidth, truck.height = kTruckHeight;
-    session->AddVehicle(truck);
+    session->AddVehicle(Truck(Car("truck", {"AB"}, right, truck_front, speed_), kTruckLength,
+                              kTruckWidth, kTruckHeight));
     session->AddVehicle(Car("lead", {"AB"}, right, lead_front, 0.0));
     ControlledByPlanner(session, "ego");
     Blind(session, "truck", speed_);
@@ -137,40 +148,57 @@ class StoppedLead final : public Typology {
   bool changed_ = false;
 };
 
-class Crossing final : public Typology {
- public:
-  Crossing(const Scenario& s, std::int64_t seed) : scenario_(s) {
-    config_ = s.drive.crossing.value_or(CrossingConfig{});
+// A junction encounter's draws (EncounterConfig) and where the foe starts.
+class Encounter : public Typology {
+ protected:
+  Encounter(const Scenario& s, const EncounterConfig& c, std::int64_t seed) : scenario_(s) {
     Rng rng(static_cast<std::uint64_t>(DeriveSeed(seed, "typology")));
-    ego_speed_ = Draw(config_.ego_speed, &rng);
-    foe_speed_ = Draw(config_.foe_speed, &rng);
-    gap_ = Draw(config_.arrival_gap, &rng);
+    ego_speed_ = Draw(c.ego_speed, &rng);
+    foe_speed_ = Draw(c.foe_speed, &rng);
+    gap_ = Draw(c.arrival_gap, &rng);
+    ego_distance_ = c.ego_distance;
     drawn_ = {{"ego_speed", ego_speed_}, {"foe_speed", foe_speed_}, {"arrival_gap", gap_}};
   }
+
+  // Both drive to their stop lines at constant speed: the foe's distance to its own is what it
+  // covers while the ego reaches its line, plus the gap. @throws codiff::Error when either
+  // start lies off its arm.
+  double FoeDistance(double foe_lane, double ego_lane) const {
+    const double foe_distance = foe_speed_ * (ego_distance_ / ego_speed_ + gap_);
+    if (foe_distance < 1 || foe_distance > foe_lane - 5 || ego_distance_ > ego_lane - 5) {
+      throw MakeError(scenario_.source_file, ": 'drive.", scenario_.drive.typology,
+                      "': the foe would start ", foe_distance,
+                      " m before its stop line, outside its ", foe_lane,
+                      " m arm (ego_distance, ego_speed, foe_speed, arrival_gap)");
+    }
+    return foe_distance;
+  }
+
+  Scenario scenario_;
+  double ego_speed_ = 0, foe_speed_ = 0, gap_ = 0, ego_distance_ = 0;
+};
+
+class Crossing final : public Encounter {
+ public:
+  Crossing(const Scenario& s, std::int64_t seed)
+      : Encounter(s, s.drive.crossing.value_or(CrossingConfig{}), seed),
+        building_setback_(s.drive.crossing.value_or(CrossingConfig{}).building_setback) {}
 
   void Setup(SumoSession* session, RoadGeometry* roads) override {
     const auto [ego_index, ego_lane] = VehicleLane(scenario_, *roads, "WC", 0);
     const auto [foe_index, foe_lane] = VehicleLane(scenario_, *roads, "SC", 0);
-    // Both drive to their stop lines at constant speed: the foe's distance to its own is what it
-    // covers while the ego reaches its line, plus the gap.
-    const double foe_distance = foe_speed_ * (config_.ego_distance / ego_speed_ + gap_);
-    if (foe_distance < 1 || foe_distance > foe_lane - 5 || config_.ego_distance > ego_lane - 5) {
-      throw MakeError(scenario_.source_file, ": 'drive.crossing': the foe would start ",
-                      foe_distance, " m before its stop line, outside its ", foe_lane,
-                      " m arm (ego_distance, ego_speed, foe_speed, arrival_gap)");
-    }
-    session->AddVehicle(
-        Car("ego", {"WC", "CE"}, ego_index, ego_lane - config_.ego_distance, ego_speed_));
+    const double foe_distance = FoeDistance(foe_lane, ego_lane);
+    session->AddVehicle(Car("ego", {"WC", "CE"}, ego_index, ego_lane - ego_distance_, ego_speed_));
     session->AddVehicle(Car("foe", {"SC", "CN"}, foe_index, foe_lane - foe_distance, foe_speed_));
     ControlledByPlanner(session, "ego");
     Blind(session, "foe", foe_speed_);
-    if (config_.building_setback > 0) AddCornerBuildings(*roads, roads);
+    if (building_setback_ > 0) AddCornerBuildings(*roads, roads);
   }
 
   void BeforeStep(SumoSession*, const WorldState&) override {}
 
   std::vector<std::string> Conflicting() const override { return {"foe"}; }
-  double GoalDistance() const override { return config_.ego_distance + 40.0; }
+  double GoalDistance() const override { return ego_distance_ + 40.0; }
   bool EndsAtGoal() const override { return true; }
 
  private:
@@ -182,7 +210,7 @@ class Crossing final : public Typology {
       throw MakeError(scenario_.source_file,
                       ": 'drive.typology' crossing: the network has no junction 'C'");
     }
-    const double a = config_.building_setback, b = a + 40.0;
+    const double a = building_setback_, b = a + 40.0;
     int k = 0;
     for (const double sx : {1.0, -1.0}) {
       for (const double sy : {1.0, -1.0}) {
@@ -197,9 +225,106 @@ class Crossing final : public Typology {
     }
   }
 
+  double building_setback_ = 0;
+};
+
+class LeftTurn final : public Encounter {
+ public:
+  LeftTurn(const Scenario& s, std::int64_t seed)
+      : Encounter(s, s.drive.left_turn.value_or(LeftTurnConfig{}), seed) {}
+
+  // The ego turns W -> N; the truck waits in E's turn lane (to S) at its stop line; the foe comes
+  // on in E's through lane beside it (to W) and reaches its stop line arrival_gap s after the
+  // ego reaches its own.
+  void Setup(SumoSession* session, RoadGeometry* roads) override {
+    const auto [ego_index, ego_lane] = VehicleLane(scenario_, *roads, "WC", 0);
+    const auto [through, through_length] = VehicleLane(scenario_, *roads, "EC", 0);
+    const auto [turn, turn_length] = VehicleLane(scenario_, *roads, "EC", 1);
+    const double foe_distance = FoeDistance(through_length, ego_lane);
+    session->AddVehicle(Car("ego", {"WC", "CN"}, ego_index, ego_lane - ego_distance_, ego_speed_));
+    session->AddVehicle(Truck(Car("truck", {"EC", "CS"}, turn, turn_length - 1.0, 0.0),
+                              kTruckLength, kTruckWidth, kTruckHeight));
+    session->AddVehicle(
+        Car("foe", {"EC", "CW"}, through, through_length - foe_distance, foe_speed_));
+    ControlledByPlanner(session, "ego");
+    Blind(session, "truck", 0.0);  // waiting for a gap that never comes
+    Blind(session, "foe", foe_speed_);
+  }
+
+  void BeforeStep(SumoSession*, const WorldState&) override {}
+  std::vector<std::string> Conflicting() const override { return {"foe"}; }
+  double GoalDistance() const override { return ego_distance_ + 40.0; }
+  bool EndsAtGoal() const override { return true; }
+};
+
+class PullOut final : public Typology {
+ public:
+  PullOut(const Scenario& s, std::int64_t seed) : scenario_(s) {
+    config_ = s.drive.pull_out.value_or(PullOutConfig{});
+    Rng rng(static_cast<std::uint64_t>(DeriveSeed(seed, "typology")));
+    ego_speed_ = Draw(config_.ego_speed, &rng);
+    time_to_reach_ = Draw(config_.time_to_reach, &rng);
+    puller_speed_ = Draw(config_.puller_speed, &rng);
+    drawn_ = {{"ego_speed", ego_speed_},
+              {"time_to_reach", time_to_reach_},
+              {"puller_speed", puller_speed_}};
+  }
+
+  // The ego drives in the left lane; the right lane is a row of parked vans with the car
+  // ("puller") among them, half of the row behind it, a car's length of room ahead of it.
+  void Setup(SumoSession* session, RoadGeometry* roads) override {
+    const auto [right, length] = VehicleLane(scenario_, *roads, "AB", 0);
+    left_ = VehicleLane(scenario_, *roads, "AB", 1).first;
+    constexpr double kStart = 30.0, kGap = 1.5;  // the ego's front; the row's spacing, m
+    const double puller_front = kStart + config_.puller_distance;
+    const int behind = config_.parked / 2;
+    const double row_end =
+        puller_front + kCarLength + 2 * kGap + (config_.parked - behind) * (kVanLength + kGap);
+    if (row_end > length - 10 ||
+        puller_front - kCarLength - behind * (kVanLength + kGap) < kStart + 20) {
+      throw MakeError(scenario_.source_file,
+                      ": 'drive.pull_out': the parked row around the car at puller_distance ",
+                      config_.puller_distance, " m does not fit between the ego's start and the ",
+                      length, " m road's end (puller_distance, parked)");
+    }
+    session->AddVehicle(Car("ego", {"AB"}, left_, kStart, ego_speed_));
+    session->AddVehicle(Car("puller", {"AB"}, right, puller_front, 0.0));
+    for (int k = 0; k < config_.parked; ++k) {
+      const double front = k < behind ? puller_front - kCarLength - kGap - k * (kVanLength + kGap)
+                                      : puller_front + kCarLength + kGap +
+                                            (k - behind + 1) * (kVanLength + kGap) - kGap;
+      const std::string id = "parked_" + std::to_string(k);
+      session->AddVehicle(
+          Truck(Car(id, {"AB"}, right, front, 0.0), kVanLength, kVanWidth, kVanHeight));
+      Blind(session, id, 0.0);
+    }
+    ControlledByPlanner(session, "ego");
+    Blind(session, "puller", 0.0);
+  }
+
+  // The car sets off and across once the ego is time_to_reach s from its rear.
+  void BeforeStep(SumoSession* session, const WorldState& world) override {
+    const Actor* ego = world.FindActor("ego");
+    const Actor* puller = world.FindActor("puller");
+    if (started_ || ego == nullptr || puller == nullptr) return;
+    const double gap =
+        (puller->center - ego->center).x() - 0.5 * (puller->size.x() + ego->size.x());
+    if (gap > time_to_reach_ * std::max(ego->speed, 0.1)) return;
+    session->SetSpeed("puller", puller_speed_);
+    session->ChangeLane("puller", left_, 1e6);
+    started_ = true;
+  }
+
+  std::vector<std::string> Conflicting() const override { return {"puller"}; }
+  double GoalDistance() const override { return config_.puller_distance + 20.0; }
+  bool EndsAtGoal() const override { return true; }
+
+ private:
   Scenario scenario_;
-  CrossingConfig config_;
-  double ego_speed_ = 0, foe_speed_ = 0, gap_ = 0;
+  PullOutConfig config_;
+  double ego_speed_ = 0, time_to_reach_ = 0, puller_speed_ = 0;
+  int left_ = 1;
+  bool started_ = false;
 };
 
 }  // namespace
@@ -209,6 +334,8 @@ std::unique_ptr<Typology> MakeTypology(const Scenario& scenario, std::int64_t se
   if (name.empty()) return nullptr;
   if (name == "stopped_lead") return std::make_unique<StoppedLead>(scenario, seed);
   if (name == "crossing") return std::make_unique<Crossing>(scenario, seed);
+  if (name == "left_turn") return std::make_unique<LeftTurn>(scenario, seed);
+  if (name == "pull_out") return std::make_unique<PullOut>(scenario, seed);
   throw MakeError(scenario.source_file, ": 'drive.typology': no typology '", name, "'");
 }
 

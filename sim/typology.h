@@ -12,6 +12,16 @@
 //                 on the major road W -> E, "foe" on the minor road S -> N timed to reach the
 //                 junction drive.crossing.arrival_gap s after the ego would; four corner
 //                 buildings hide each road from the other.
+//   left_turn     the same junction with a left-turn lane on arm E (scenarios/networks/
+//                 left_turn.*.xml): "ego" turns left W -> N; "truck" waits in E's turn lane at
+//                 its stop line (to S, it never goes); "foe" comes on in E's through lane beside
+//                 it (E -> W), timed to reach its stop line drive.left_turn.arrival_gap s after
+//                 the ego reaches its own; the truck hides it from the ego.
+//   pull_out      the two-lane road: "ego" in lane 1; lane 0 a row of drive.pull_out.parked vans
+//                 ("parked_K") with a car ("puller") among them; when the ego is
+//                 drive.pull_out.time_to_reach s from the car, it sets off towards puller_speed
+//                 and across into the ego's lane over drive.pull_out.lane_change s (SUMO's
+//                 lanechange.duration for this scene; the other scenes change lanes in a step).
 //
 // Scripted vehicles other than the ego drive blind (SpeedMode::kPhysical at a set speed): a foe
 // that yields would rescue a blind ego. The ego is the planner's (codiff drive sets its speed);

@@ -85,18 +85,6 @@ std::vector<Observation> TruthObservations(const PerceptionSource& source,
   return out;
 }
 
-// Where the route ahead passes through a junction: its centre, projected onto the path.
-std::vector<ConflictPoint> Conflicts(const Path& path, const sim::RoadGeometry& roads) {
-  std::vector<ConflictPoint> out;
-  for (const sim::JunctionGeometry& j : roads.junctions) {
-    const PathProjection p = path.Project(j.center);
-    if (std::abs(p.lateral) < 4.0 && p.s > 0.0 && p.s < path.length()) {
-      out.push_back({p.s, j.center});
-    }
-  }
-  return out;
-}
-
 // What `source` sees of the tick, in the world frame; a method's boxes are also kept, with the
 // tick's ground truth, in `scored` (closed-loop AP).
 std::vector<Observation> Perceive(const PerceptionSource& source, const CooperativeFrame& frame,
@@ -207,7 +195,7 @@ std::optional<PlannerCommand> Steer(const sim::Actor& ego, const std::vector<Tra
   PlannerInput in;
   in.ego = {ego.center.head<2>(), ego.yaw, ego.speed, ego.size.x(), ego.size.y()};
   in.path = ahead;
-  in.conflicts = Conflicts(path, traffic->roads());
+  in.conflicts = JunctionConflicts(path, traffic->roads());
   in.tracks = tracks;
   in.dt = dt;
   in.desired_speed = v0;

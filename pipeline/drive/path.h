@@ -8,7 +8,15 @@
 #include <string>
 #include <vector>
 
+#include "sim/road_geometry.h"
+
 namespace codiff::pipeline::drive {
+
+/// Where the path crosses another lane (a junction's conflict).
+struct ConflictPoint {
+  double s = 0.0;                   ///< m: arc length along the path (from its first point)
+  Eigen::Vector2d point{0.0, 0.0};  ///< the crossing in the world frame
+};
 
 /// Where a world point lies relative to the path.
 struct PathProjection {
@@ -26,10 +34,17 @@ class Path {
   /// The nearest point over all segments (the first of equally near ones).
   PathProjection Project(const Eigen::Vector2d& point) const;
   double length() const { return cumulative_.back(); }
+  const std::vector<Eigen::Vector2d>& points() const { return points_; }
 
  private:
   std::vector<Eigen::Vector2d> points_;
   std::vector<double> cumulative_;  ///< arc length at each point; [0] = 0
 };
+
+/// Where `path` crosses other traffic's way through the junctions it passes: each lane that
+/// enters such a junction (but the ego's own) continued straight from its end across the
+/// junction, cut with the path; ordered by s. Straight continuations are exact for through
+/// traffic, the foes of the typologies (sim/typology.h); a turning foe's conflict is near one.
+std::vector<ConflictPoint> JunctionConflicts(const Path& path, const sim::RoadGeometry& roads);
 
 }  // namespace codiff::pipeline::drive

@@ -130,6 +130,8 @@ void PlannerConfig::Validate(const std::string& source) const {
   RequirePositive(source, "yield_horizon", yield_horizon);
   RequireNonNegative(source, "yield_margin", yield_margin);
   RequireNonNegative(source, "min_track_speed", min_track_speed);
+  RequirePositive(source, "cut_in_speed", cut_in_speed);
+  RequireNonNegative(source, "cut_in_horizon", cut_in_horizon);
   if (!(b_max >= b_comfort) || !std::isfinite(b_max)) {
     throw MakeError(source, ": planner field 'b_max' must be finite and >= b_comfort (", b_comfort,
                     "), got ", b_max);
@@ -154,9 +156,25 @@ double Idm(const PlannerConfig& c, double v, double v0, double gap, double leade
   return c.a_max * (free - ratio * ratio);
 }
 
-// The in-path tracks ahead within the look-ahead, in input order.
+// Whether a track beside the path is cutting in: headed the path's way (within 45°: a car
+// leaving a parking row, not one crossing a junction), moving across towards the path at
+// cut_in_speed or more, and due in it (its near side within `hw` of the centre line) within
+// cut_in_horizon at that lateral speed.
+bool CutsIn(const Track& track, const Footprint& f, double hw, const PlannerConfig& c) {
+  const Eigen::Vector2d tangent = f.center.tangent;
+  const Eigen::Vector2d left(-tangent.y(), tangent.x());
+  const Eigen::Vector2d heading(std::cos(track.yaw), std::sin(track.yaw));
+  if (heading.dot(tangent) < std::sqrt(0.5)) return false;
+  const double lateral_speed = track.velocity.dot(left);
+  const double reach = std::fabs(lateral_speed) * c.cut_in_horizon;
+  if (f.lateral_min >= hw) return lateral_speed <= -c.cut_in_speed && f.lateral_min - reach < hw;
+  if (f.lateral_max <= -hw) return lateral_speed >= c.cut_in_speed && f.lateral_max + reach > -hw;
+  return false;
+}
+
+// The in-path tracks ahead within the look-ahead (a track cutting in counts), in input order.
 std::vector<InPath> TracksInPath(const PlannerInput& input, const Path& path, double ego_front,
-                                 double lookahead, std::vector<bool>* in_path) {
+                                 const PlannerConfig& c, std::vector<bool>* in_path) {
   std::vector<InPath> ahead;
   in_path->assign(input.tracks.size(), false);
   for (std::size_t i = 0; i < input.tracks.size(); ++i) {
@@ -164,9 +182,9 @@ std::vector<InPath> TracksInPath(const PlannerInput& input, const Path& path, do
     const Footprint f = Project(path, track);
     // The ego sweeps its own width even where the lane is narrower.
     const double hw = std::max(input.lane_half_width, 0.5 * input.ego.width);
-    (*in_path)[i] = f.lateral_min < hw && f.lateral_max > -hw;
+    (*in_path)[i] = (f.lateral_min < hw && f.lateral_max > -hw) || CutsIn(track, f, hw, c);
     const double gap = f.s_min - ego_front;
-    if (!(*in_path)[i] || f.center.s <= ego_front || gap > lookahead) continue;
+    if (!(*in_path)[i] || f.center.s <= ego_front || gap > c.lookahead) continue;
     ahead.push_back({track.id, gap, track.velocity.dot(f.center.tangent)});
   }
   return ahead;
@@ -227,7 +245,7 @@ PlannerCommand Planner::Plan(const PlannerInput& input) {
   PlannerCommand command;
   double a = Idm(c, v, v0, kInfinity, 0.0);
   std::vector<bool> in_path;
-  const std::vector<InPath> ahead = TracksInPath(input, path, front, c.lookahead, &in_path);
+  const std::vector<InPath> ahead = TracksInPath(input, path, front, c, &in_path);
   // Every track in the path is a leader: a stopped car seen through a partner beyond the truck
   // the ego follows brakes it before the truck leaves the lane.
   for (const InPath& leader : ahead) {

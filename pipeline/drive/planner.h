@@ -14,7 +14,11 @@
 //              v_l the track's velocity along the path. A track is in the path when its footprint
 //              projected onto the path reaches within the lane's half-width (or the ego's, if
 //              wider) of the centre line, and ahead when its centre is past the ego's front (nearer
-//              is beside the ego, or the ego itself if perception reports it).
+//              is beside the ego, or the ego itself if perception reports it). A track beside
+//              the path cuts in, and counts as in it, when it is headed the path's way (within
+//              45°; a car crossing a junction is the yield rule's) and moves
+//              across towards it at cut_in_speed or more, so that at that lateral speed its near
+//              side would be within the half-width in cut_in_horizon (constant velocity).
 //   yield      a conflict point (where the path crosses another lane) becomes a stopped obstacle
 //              at a stop line stop_margin before its zone (a disk of conflict_radius about the
 //              point) when a track not in the path would be in the zone while the ego could be.
@@ -39,6 +43,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/drive/path.h"
 #include "pipeline/drive/tracker.h"
 #include "sim/base/config_io.h"
 
@@ -53,12 +58,6 @@ struct EgoState {
   double speed = 0.0;                  ///< m/s, >= 0
   double length = 4.5;                 ///< m
   double width = 1.8;                  ///< m
-};
-
-/// Where the path crosses another lane (a junction's conflict).
-struct ConflictPoint {
-  double s = 0.0;                   ///< m: arc length along the path (from its first point)
-  Eigen::Vector2d point{0.0, 0.0};  ///< the crossing in the world frame
 };
 
 struct PlannerInput {
@@ -100,6 +99,10 @@ struct PlannerConfig {
   double yield_horizon = 5.0;    ///< s: a track entering a zone later than this is not yielded to
   double yield_margin = 1.0;     ///< s: the track's window's widening on both sides
   double min_track_speed = 0.5;  ///< m/s: slower tracks are waiting, not crossing
+  /// m/s: the least lateral speed towards the path of a track cutting in (SUMO's 2 s lane
+  /// change of a 3.2 m lane is 1.6 m/s; a parked car's tracked jitter stays well under 0.8)
+  double cut_in_speed = 0.8;
+  double cut_in_horizon = 1.0;  ///< s: how far ahead a cut-in is foreseen (0: only once in)
 
   /// @throws codiff::Error naming `source` and the offending field.
   void Validate(const std::string& source) const;

@@ -8,8 +8,10 @@
 
 #include <string>
 
+#include "pipeline/drive/path.h"
 #include "pipeline/drive/report.h"
 #include "sim/scenario.h"
+#include "sim/traffic.h"
 #include "tests/error_text.h"
 
 namespace codiff::pipeline::drive {
@@ -46,6 +48,40 @@ TEST(DriveEpisode, CrossingTheOracleYieldsAndTheBlindCrash) {
   const EpisodeResult blind = Episode(s, "blind");
   EXPECT_TRUE(blind.collided);
   EXPECT_EQ(blind.collided_with, "foe");
+}
+
+// Turning left across the oncoming through lane, the oracle waits for the foe the truck hides
+// and then turns; fed nothing, the ego turns into it.
+TEST(DriveEpisode, LeftTurnTheOracleWaitsForTheHiddenFoeAndTheBlindCrash) {
+  const sim::Scenario s = sim::LoadScenario(kDrive + "left_turn.yaml");
+  const EpisodeResult oracle = Episode(s, "truth-all");
+  EXPECT_FALSE(oracle.collided) << oracle.collided_with;
+  EXPECT_EQ(oracle.end, "completed");
+  const EpisodeResult blind = Episode(s, "blind");
+  EXPECT_TRUE(blind.collided);
+  EXPECT_EQ(blind.collided_with, "foe");
+}
+
+// The ego's conflicts at the junction it turns or crosses at: one lies on the foe's lane (its
+// straight line through the junction), where the two can meet.
+TEST(DriveEpisode, JunctionConflictsLieOnTheFoesLane) {
+  for (const std::string scene : {"crossing.yaml", "left_turn.yaml"}) {
+    sim::Traffic traffic(sim::LoadScenario(kDrive + scene), {});
+    const sim::WorldState& world = traffic.Step();
+    const sim::Actor* foe = world.FindActor("foe");
+    ASSERT_NE(foe, nullptr) << scene;
+    const Path path(traffic.session().RouteAhead("ego"), scene);
+    const std::vector<ConflictPoint> conflicts = JunctionConflicts(path, traffic.roads());
+    const Eigen::Vector2d heading(std::cos(foe->yaw), std::sin(foe->yaw));
+    double nearest = 1e9;
+    for (const ConflictPoint& c : conflicts) {
+      const Eigen::Vector2d d = c.point - foe->center.head<2>();
+      nearest = std::min(nearest, std::abs(heading.x() * d.y() - heading.y() * d.x()));
+      EXPECT_NEAR(path.Project(c.point).lateral, 0.0, 1e-6) << scene;  // on the path
+    }
+    // SUMO's lanes are straight through a junction to within centimetres here.
+    EXPECT_LT(nearest, 0.05) << scene << ": " << conflicts.size() << " conflicts";
+  }
 }
 
 TEST(DriveEpisode, TheSameSeedGivesTheSameEpisode) {

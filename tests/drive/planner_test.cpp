@@ -231,6 +231,27 @@ TEST(Planner, ACarInTheAdjacentLaneDoesNotSlowTheEgo) {
   }
 }
 
+// A car 20 m ahead in the adjacent lane, headed the ego's way (its near side 2.3 m from the
+// centre line, 0.7 m beyond the half-width), moving across at 1.6 m/s, SUMO's 2 s lane change:
+// in cut_in_horizon (1 s) it would be 0.9 m into the lane, so it is a leader already. Moving
+// across below cut_in_speed, away, only along, or headed across the path, it is not.
+TEST(Planner, ACarCuttingInIsALeaderBeforeItIsInTheLane) {
+  const auto reason = [](Eigen::Vector2d velocity, double yaw = 0.0, double lateral = 3.2) {
+    return Planner().Plan(Input(Ego{}, {Car(5, {20.0 + 4.5, lateral}, velocity, yaw)})).reason;
+  };
+  EXPECT_EQ(reason({4.0, -1.6}), PlanReason::kFollow);
+  EXPECT_EQ(reason({0.0, -1.6}), PlanReason::kFollow);  // setting off: across before along
+  EXPECT_EQ(reason({4.0, -0.7}), PlanReason::kCruise);  // below cut_in_speed
+  EXPECT_EQ(reason({4.0, 1.6}), PlanReason::kCruise);   // leaving
+  EXPECT_EQ(reason({4.0, 0.0}), PlanReason::kCruise);
+  // Crossing, its near side 2.75 m off: yield's case, however fast it comes.
+  EXPECT_EQ(reason({0.0, -5.0}, -M_PI / 2, 5.0), PlanReason::kCruise);
+  PlannerConfig no_foresight;
+  no_foresight.cut_in_horizon = 0.0;
+  EXPECT_EQ(Planner(no_foresight).Plan(Input(Ego{}, {Car(5, {24.5, 3.2}, {4.0, -1.6})})).reason,
+            PlanReason::kCruise);
+}
+
 // A lane narrower than the ego (half-width 0.5 m, the ego's 0.9 m): a car whose near side is
 // 0.6 m from the centre line is still in the ego's way.
 TEST(Planner, ANarrowLaneStillCountsTheEgosOwnWidth) {

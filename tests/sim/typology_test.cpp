@@ -76,6 +76,81 @@ TEST(Typology, StoppedLeadTruckCutsOutAtItsDrawnTime) {
   EXPECT_TRUE(traffic.collisions().empty());
 }
 
+// The left turn, the ego driven blind at its drawn speed: the truck stands at its stop line all
+// along and the foe, in the through lane beside it, meets the ego in the junction.
+TEST(Typology, LeftTurnTheTruckWaitsAndTheBlindEgoMeetsTheFoe) {
+  const Scenario s = LoadScenario(kDrive + "left_turn.yaml");
+  Traffic traffic(s, {});
+  const double speed = InitialEgoSpeed(*traffic.typology());
+  Eigen::Vector3d truck_start = Eigen::Vector3d::Zero();
+  std::string hit;
+  for (int tick = 0; tick < 120 && hit.empty(); ++tick) {
+    const WorldState& world = traffic.Step();
+    traffic.session().SetSpeed("ego", speed);
+    const Actor* truck = world.FindActor("truck");
+    ASSERT_NE(truck, nullptr);
+    if (tick == 0) truck_start = truck->center;
+    EXPECT_EQ(truck->speed, 0.0);
+    EXPECT_LT((truck->center - truck_start).norm(), 1e-9);
+    for (const SumoCollision& c : traffic.collisions()) {
+      hit = c.collider == "ego" ? c.victim : c.collider;
+    }
+  }
+  EXPECT_EQ(hit, "foe");
+}
+
+// A scene staged on a network without what it needs is refused where it starts, by name.
+TEST(Typology, ASceneOnTheWrongNetworkIsNamed) {
+  Scenario s = LoadScenario(kDrive + "crossing.yaml");
+  s.drive.typology = "left_turn";
+  s.drive.crossing.reset();
+  const std::string error = ErrorText([&] { Traffic traffic(s, {}); });
+  EXPECT_NE(error.find("crossing.yaml: 'drive.typology' left_turn: edge 'EC' has no vehicle lane 1 "
+                       "(the scene needs its own network: scenarios/networks/left_turn.*.xml)"),
+            std::string::npos)
+      << error;
+}
+
+// The car leaves the row once the ego is time_to_reach s from it (within a step's travel), and
+// it takes about lane_change s to get across; the vans never move.
+TEST(Typology, PullOutTheCarSetsOffAtItsDrawnTime) {
+  const Scenario s = LoadScenario(kDrive + "pull_out.yaml");
+  Traffic traffic(s, {});
+  double time_to_reach = 0;
+  for (const auto& [name, value] : traffic.typology()->drawn()) {
+    if (name == "time_to_reach") time_to_reach = value;
+  }
+  const double speed = InitialEgoSpeed(*traffic.typology());
+  double lane_y = 0, gap_at_start = -1;
+  int started = -1, across = -1;
+  for (int tick = 0; tick < 150 && across < 0; ++tick) {
+    const WorldState& world = traffic.Step();
+    traffic.session().SetSpeed("ego", speed);
+    const Actor* ego = world.FindActor("ego");
+    const Actor* puller = world.FindActor("puller");
+    ASSERT_TRUE(ego != nullptr && puller != nullptr);
+    for (const Actor& a : world.actors) {
+      if (a.id.rfind("parked_", 0) == 0) {
+        EXPECT_EQ(a.speed, 0.0) << a.id;
+      }
+    }
+    if (tick == 0) lane_y = puller->center.y();
+    const double moved = std::abs(puller->center.y() - lane_y);
+    if (started < 0 && (moved > 1e-6 || puller->speed > 0)) {
+      started = tick;
+      gap_at_start =
+          puller->center.x() - ego->center.x() - 0.5 * (puller->size.x() + ego->size.x());
+    }
+    if (moved > 3.2 - 1e-6) across = tick;  // a lane's width over
+  }
+  ASSERT_GE(started, 0) << "the car never set off";
+  EXPECT_LE(gap_at_start, time_to_reach * speed + 1e-6);
+  EXPECT_GE(gap_at_start, time_to_reach * speed - 2 * speed * s.sumo.step);
+  ASSERT_GT(across, 0) << "the car never got across";
+  const double lane_change = s.drive.pull_out->lane_change;
+  EXPECT_NEAR((across - started) * s.sumo.step, lane_change, 2 * s.sumo.step);
+}
+
 std::string ErrorOf(const std::string& yaml) {
   return ErrorText([&] { ParseScenario(yaml, "d.yaml", kDrive); });
 }
@@ -87,7 +162,16 @@ TEST(Typology, ASceneIsCheckedWhereItEnters) {
       "-1}\nagents: {connected_vehicles: 1, ids: [ego]}\n";
   EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing}\n"), "no error");
   EXPECT_EQ(ErrorOf(base + "drive: {typology: merge}\n"),
-            "d.yaml: 'drive.typology': expected one of stopped_lead | crossing, got 'merge'");
+            "d.yaml: 'drive.typology': expected one of stopped_lead | crossing | left_turn | "
+            "pull_out, got 'merge'");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: left_turn, pull_out: {parked: 4}}\n"),
+            "d.yaml: 'drive.pull_out': expected no settings of another typology than "
+            "drive.typology (left_turn)");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: pull_out, pull_out: {parked: 1}}\n"),
+            "d.yaml: 'drive.pull_out.parked': expected 2..20 trucks");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: left_turn, left_turn: {ego_speed: [9]}}\n"),
+            "d.yaml: 'drive.left_turn.ego_speed': expected [low, high] with 1.0 <= low <= high "
+            "<= 20.0");
   EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, stopped_lead: {cut_out: [1, 2]}}\n"),
             "d.yaml: 'drive.stopped_lead': expected no settings of another typology than "
             "drive.typology (crossing)");
