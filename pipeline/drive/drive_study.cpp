@@ -105,10 +105,13 @@ DriveReport RunDriveStudy(const DriveStudySpec& spec, RunOptions options) {
     seed_list += (seed_list.empty() ? "" : ",") + std::to_string(s);
   }
   const std::string noise = config::FormatDouble(spec.run.cooperative.noise_levels.front());
-  return MakeDriveReport(std::move(episodes), run ? run->runner().ReportOptions() : EvalOptions{},
-                         "scene " + scenario.name + " (" + scenario.drive.typology + ") seeds " +
-                             seed_list + "; noise " + noise + "; " + weights,
-                         {{"scenario", spec.scenario}, {"seeds", seed_list}, {"noise", noise}});
+  DriveReport report =
+      MakeDriveReport(std::move(episodes), run ? run->runner().ReportOptions() : EvalOptions{},
+                      "scene " + scenario.name + " (" + scenario.drive.typology + ") seeds " +
+                          seed_list + "; noise " + noise + "; " + weights,
+                      {{"scenario", spec.scenario}, {"seeds", seed_list}, {"noise", noise}});
+  report.files = run ? run->Outcome("").files : std::vector<std::string>{spec.scenario};
+  return report;
 }
 
 }  // namespace codiff::pipeline::drive

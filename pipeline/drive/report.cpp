@@ -128,6 +128,27 @@ std::string DriveReport::Table() const {
   return out;
 }
 
+std::string RowJson(const DriveRow& r) {
+  const nlohmann::ordered_json j{
+      {"source", r.source},
+      {"episodes", r.episodes},
+      {"collisions", r.collisions.k},
+      {"collision_rate", r.collisions.value},
+      {"collision_rate_95", {r.collisions.low, r.collisions.high}},
+      {"mean_score", r.mean_score},
+      {"mean_route_completion", r.mean_completion},
+      {"median_min_ttc_s", Finite(r.median_min_ttc)},
+      {"median_min_distance_m", Finite(r.median_min_distance)},
+      {"hard_brakes_per_episode", r.hard_brakes_per_episode},
+      {"max_deceleration", r.max_deceleration},
+      {"episodes_per_hour", r.episodes_per_hour},
+      {"closed_loop_ap50", r.ap50 ? nlohmann::ordered_json(*r.ap50) : nullptr},
+      {"closed_loop_ap70", r.ap70 ? nlohmann::ordered_json(*r.ap70) : nullptr},
+      {"collided_where_none_did_not", r.worse_than_none},
+      {"safe_where_none_collided", r.better_than_none}};
+  return j.dump();
+}
+
 std::string DriveReport::Json() const {
   nlohmann::ordered_json j;
   j["source"] = description;
@@ -137,22 +158,7 @@ std::string DriveReport::Json() const {
   j["score_formula"] = "100 x route_completion x 0.6^collisions x 0.95^hard_brakes";
   j["rows"] = nlohmann::ordered_json::array();
   for (const DriveRow& r : rows) {
-    j["rows"].push_back({{"source", r.source},
-                         {"episodes", r.episodes},
-                         {"collisions", r.collisions.k},
-                         {"collision_rate", r.collisions.value},
-                         {"collision_rate_95", {r.collisions.low, r.collisions.high}},
-                         {"mean_score", r.mean_score},
-                         {"mean_route_completion", r.mean_completion},
-                         {"median_min_ttc_s", Finite(r.median_min_ttc)},
-                         {"median_min_distance_m", Finite(r.median_min_distance)},
-                         {"hard_brakes_per_episode", r.hard_brakes_per_episode},
-                         {"max_deceleration", r.max_deceleration},
-                         {"episodes_per_hour", r.episodes_per_hour},
-                         {"closed_loop_ap50", r.ap50 ? nlohmann::ordered_json(*r.ap50) : nullptr},
-                         {"closed_loop_ap70", r.ap70 ? nlohmann::ordered_json(*r.ap70) : nullptr},
-                         {"collided_where_none_did_not", r.worse_than_none},
-                         {"safe_where_none_collided", r.better_than_none}});
+    j["rows"].push_back(nlohmann::ordered_json::parse(RowJson(r)));
   }
   j["episodes"] = nlohmann::ordered_json::array();
   for (const EpisodeResult& e : episodes) {

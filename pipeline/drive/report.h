@@ -46,9 +46,16 @@ struct DriveReport {
   std::vector<std::pair<std::string, std::string>> settings;
   std::vector<DriveRow> rows;
   std::vector<EpisodeResult> episodes;
+  /// Every file whose bytes the numbers depend on (the scene; a method's weights): what a drive
+  /// sweep's job file records a digest of. Not part of Json().
+  std::vector<std::string> files;
   std::string Table() const;
   std::string Json() const;
 };
+
+/// One row as Json() writes it in "rows" (a JSON object's text): a drive sweep's merge writes
+/// its cells' rows so too.
+std::string RowJson(const DriveRow& row);
 
 /// `options`: where closed-loop AP is evaluated (the detector's grid).
 DriveReport MakeDriveReport(std::vector<EpisodeResult> episodes, const EvalOptions& options,

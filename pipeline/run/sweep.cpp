@@ -18,6 +18,7 @@
 #include "pipeline/calib/aligner.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/fusion/intermediate.h"
+#include "pipeline/run/sweep_support.h"
 #include "pipeline/tcm/tcm_config.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
@@ -32,40 +33,12 @@ using nlohmann::ordered_json;
 
 namespace {
 
-template <typename T>
-void RequireDistinct(const std::vector<T>& values, const std::string& source, const char* field) {
-  if (values.empty()) throw MakeError(source, ": field '", field, "': expected a non-empty list");
-  for (std::size_t i = 0; i < values.size(); ++i) {
-    if (std::count(values.begin(), values.begin() + i, values[i]) > 0) {
-      std::ostringstream v;
-      v << values[i];
-      throw MakeError(source, ": field '", field, "': ", v.str(), " is listed twice");
-    }
-  }
-}
-
-std::string DelayName(double ms) {
-  char text[32];
-  std::snprintf(text, sizeof(text), "%g", ms);
-  return text;
-}
-
 ordered_json JobJson(const SweepJob& job) {
   return {{"name", job.name},
           {"scenario", job.scenario},
           {"variant", job.variant_name},
           {"delay_ms", job.delay_ms},
           {"seed", job.seed}};
-}
-
-bool IsFileNameWord(const std::string& name) {
-  if (name.empty() || name.size() > 64) return false;
-  for (const char c : name) {
-    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-' && c != '.') {
-      return false;
-    }
-  }
-  return name != "." && name != "..";
 }
 
 // Each scenario loaded once, under a name no other scenario of the sweep has (job files are named
@@ -90,7 +63,7 @@ std::vector<sim::Scenario> LoadScenarios(const SweepConfig& s, const std::string
 // What of a spec only its scenario can check: the attackers on it, the delays within its run.
 void ValidateOnScenarios(const RunSpec& spec, const std::vector<sim::Scenario>& scenarios,
                          const std::vector<double>& delays_ms, const SpecSource& where) {
-  for (sim::Scenario scenario : scenarios) {  // a copy, to add the attackers to
+  for (const sim::Scenario& scenario : scenarios) {
     const int frames = spec.frames.value_or(scenario.frames);
     for (const double d : delays_ms) {
       if (!(d >= 0)) {
@@ -98,20 +71,39 @@ void ValidateOnScenarios(const RunSpec& spec, const std::vector<sim::Scenario>& 
       }
       CheckDelayShorterThanRun(d, frames, where.field_prefix + "'delays_ms'");
     }
-    if (spec.attackers.empty()) continue;
-    for (const sim::AttackerConfig& a : spec.attackers) scenario.channel.attackers.push_back(a);
-    try {
-      sim::Validate(scenario);
-    } catch (const Error& e) {
-      throw MakeError(where("attackers"), " on scenario ", ScenarioStem(scenario.source_file), ": ",
-                      e.what());
-    }
+    if (!spec.attackers.empty()) CheckAttackersOn(scenario, spec.attackers, where("attackers"));
   }
 }
 
 }  // namespace
 
+bool IsFileNameWord(const std::string& name) {
+  if (name.empty() || name.size() > 64) return false;
+  for (const char c : name) {
+    if (!std::isalnum(static_cast<unsigned char>(c)) && c != '_' && c != '-' && c != '.') {
+      return false;
+    }
+  }
+  return name != "." && name != "..";
+}
+
+std::string NumberName(double value) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%g", value);
+  return text;
+}
+
 std::string ScenarioStem(const std::string& path) { return fs::path(path).stem().string(); }
+
+void CheckAttackersOn(sim::Scenario scenario, const std::vector<sim::AttackerConfig>& attackers,
+                      const std::string& what) {
+  for (const sim::AttackerConfig& a : attackers) scenario.channel.attackers.push_back(a);
+  try {
+    sim::Validate(scenario);
+  } catch (const Error& e) {
+    throw MakeError(what, " on scenario ", ScenarioStem(scenario.source_file), ": ", e.what());
+  }
+}
 
 RunSpec SweepConfig::Defaults() {
   RunSpec spec;
@@ -212,7 +204,7 @@ std::vector<SweepJob> ExpandJobs(const SweepConfig& sweep) {
           if (!sweep.variants.empty()) job.variant = v, job.variant_name = sweep.variants[v].name;
           job.delay_ms = delay, job.seed = seed;
           job.name = job.stem + (job.variant_name.empty() ? "" : "_" + job.variant_name) + "_d" +
-                     DelayName(delay) + "_s" + std::to_string(seed);
+                     NumberName(delay) + "_s" + std::to_string(seed);
           jobs.push_back(job);
         }
       }
@@ -221,15 +213,21 @@ std::vector<SweepJob> ExpandJobs(const SweepConfig& sweep) {
   return jobs;
 }
 
-std::vector<SweepJob> JobsOfRank(const std::vector<SweepJob>& jobs, int rank, int ranks) {
+std::vector<std::size_t> IndicesOfRank(std::size_t count, int rank, int ranks) {
   if (ranks < 1 || rank < 0 || rank >= ranks) {
     throw MakeError("sweep: rank ", rank, " of ", ranks, ": expected 0 <= rank < ranks");
   }
-  std::vector<SweepJob> mine;
-  for (std::size_t i = static_cast<std::size_t>(rank); i < jobs.size();
+  std::vector<std::size_t> mine;
+  for (std::size_t i = static_cast<std::size_t>(rank); i < count;
        i += static_cast<std::size_t>(ranks)) {
-    mine.push_back(jobs[i]);
+    mine.push_back(i);
   }
+  return mine;
+}
+
+std::vector<SweepJob> JobsOfRank(const std::vector<SweepJob>& jobs, int rank, int ranks) {
+  std::vector<SweepJob> mine;
+  for (const std::size_t i : IndicesOfRank(jobs.size(), rank, ranks)) mine.push_back(jobs[i]);
   return mine;
 }
 
@@ -246,10 +244,6 @@ void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const 
   fs::create_directories(fs::path(out_dir) / "jobs");
   ordered_json settings = ordered_json::array();
   for (const auto& [k, v] : result.settings) settings.push_back({k, v});
-  ordered_json inputs = ordered_json::array();
-  for (const std::string& file : result.inputs) {
-    inputs.push_back({{"file", file}, {"fnv1a64", Fnv1aHex(ReadFileOrThrow(file))}});
-  }
   const ordered_json j = {
       {"format", kJobFormat},
       {"sweep", SweepFingerprint(sweep)},
@@ -258,7 +252,7 @@ void WriteJobResult(const std::string& out_dir, const SweepConfig& sweep, const 
       {"settings", settings},
       {"range", {result.range.x_min, result.range.y_min, result.range.x_max, result.range.y_max}},
       {"seconds", result.seconds},
-      {"inputs", inputs},
+      {"inputs", InputDigests(result.inputs)},
       {"tally", json::parse(TallyJson(result.tally))}};
   WriteFileAtomically(JobFile(out_dir, job), j.dump() + "\n");
   std::error_code ignored;
@@ -302,11 +296,20 @@ void CheckInputs(const json& j, const std::string& path) {
   }
 }
 
-// The job file's JSON, checked to belong to `sweep` and `job`; nullopt, said on stderr, when it
-// is not JSON at all: a file cut short (a kill or a full disk while it was copied) holds no result,
-// so its job counts as not run (a resume runs it again) rather than stopping the sweep.
-std::optional<json> ReadJobFile(const std::string& path, const SweepConfig& sweep,
-                                const SweepJob& job) {
+}  // namespace
+
+ordered_json InputDigests(const std::vector<std::string>& files) {
+  ordered_json inputs = ordered_json::array();
+  for (const std::string& file : files) {
+    inputs.push_back({{"file", file}, {"fnv1a64", Fnv1aHex(ReadFileOrThrow(file))}});
+  }
+  return inputs;
+}
+
+// A file cut short (a kill or a full disk while it was copied) holds no result, so its job counts
+// as not run (a resume runs it again) rather than stopping the sweep.
+std::optional<json> ReadCheckedJobFile(const std::string& path, const std::string& fingerprint,
+                                       const std::string& name, int format) {
   const std::string text = ReadFileOrThrow(path);
   json j;
   try {
@@ -321,16 +324,35 @@ std::optional<json> ReadJobFile(const std::string& path, const SweepConfig& swee
   if (!j.is_object() || !j.contains("sweep") || !j["sweep"].is_string() || !j.contains("job")) {
     throw MakeError(path, ": not a job file of codiff sweep");
   }
-  if (!j.contains("format") || j["format"] != kJobFormat) {
-    throw MakeError(path, ": a job file of another codiff version (this one writes format ",
-                    kJobFormat, "); give another --out or remove the folder");
+  if (!j.contains("format") || j["format"] != format) {
+    throw MakeError(path, ": a job file of another codiff version (this one writes format ", format,
+                    "); give another --out or remove the folder");
   }
-  if (j["sweep"].get<std::string>() != SweepFingerprint(sweep) ||
-      j["job"].value("name", "") != job.name) {
+  if (j["sweep"].get<std::string>() != fingerprint || !j["job"].is_object() ||
+      j["job"].value("name", "") != name) {
     throw MakeError(path, ": a job of another sweep; give another --out or remove the folder");
   }
   CheckInputs(j, path);
   return j;
+}
+
+std::optional<std::string> RecordedJobError(const std::string& error_path) {
+  if (!fs::exists(error_path)) return std::nullopt;
+  json e;
+  try {
+    e = json::parse(ReadFileOrThrow(error_path));
+  } catch (const json::exception&) {
+    e = json::object();
+  }
+  return e.is_object() ? e.value("error", "unreadable error file") : "unreadable error file";
+}
+
+namespace {
+
+// The job file's JSON, checked to belong to `sweep` and `job` (ReadCheckedJobFile).
+std::optional<json> ReadJobFile(const std::string& path, const SweepConfig& sweep,
+                                const SweepJob& job) {
+  return ReadCheckedJobFile(path, SweepFingerprint(sweep), job.name, kJobFormat);
 }
 
 }  // namespace
@@ -350,18 +372,12 @@ struct PendingReport {
 
 // A job without a result file: failed (its error file says why) or not run yet.
 void RecordUnfinished(const SweepJob& job, const std::string& out_dir, SweepResult* result) {
-  const std::string error_path = JobErrorFile(out_dir, job);
-  if (!fs::exists(error_path)) {
+  const std::optional<std::string> error = RecordedJobError(JobErrorFile(out_dir, job));
+  if (error) {
+    result->failed.emplace_back(job, *error);
+  } else {
     result->missing.push_back(job);
-    return;
   }
-  json e;
-  try {
-    e = json::parse(ReadFileOrThrow(error_path));
-  } catch (const json::exception&) {
-    e = json::object();
-  }
-  result->failed.emplace_back(job, e.value("error", "unreadable error file"));
 }
 
 // One group's finished jobs pooled into `group` (its tally, range and seeds); false when none
@@ -465,8 +481,7 @@ SweepResult MergeSweep(const SweepConfig& sweep, const std::vector<SweepJob>& jo
 }
 
 std::string SweepResult::Json(const SweepConfig& sweep) const {
-  ordered_json groups_json = ordered_json::array(), failed_json = ordered_json::array(),
-               missing_json = ordered_json::array();
+  ordered_json groups_json = ordered_json::array();
   for (const SweepGroup& g : groups) {
     groups_json.push_back({{"scenario", g.scenario},
                            {"variant", g.variant},
@@ -474,19 +489,8 @@ std::string SweepResult::Json(const SweepConfig& sweep) const {
                            {"seeds", g.seeds},
                            {"report", ordered_json::parse(g.report.Json())}});
   }
-  for (const auto& [job, error] : failed) {
-    ordered_json j = JobJson(job);
-    j["error"] = error;
-    failed_json.push_back(j);
-  }
-  for (const SweepJob& job : missing) missing_json.push_back(JobJson(job));
-  return ordered_json{{"sweep", SweepFingerprint(sweep)},
-                      {"job_seconds", job_seconds},
-                      {"groups", groups_json},
-                      {"failed", failed_json},
-                      {"missing", missing_json}}
-             .dump(2) +
-         "\n";
+  return MergedJson(SweepFingerprint(sweep), job_seconds, "groups", std::move(groups_json), failed,
+                    missing, JobJson);
 }
 
 namespace {
@@ -543,12 +547,7 @@ std::string SweepResult::Markdown() const {
     }
     out << "\n";
   }
-  if (!failed.empty() || !missing.empty()) {
-    out << "## Jobs without results\n\n";
-    for (const auto& [job, error] : failed) out << "- " << job.name << " failed: " << error << "\n";
-    for (const SweepJob& job : missing) out << "- " << job.name << ": not run\n";
-    out << "\n";
-  }
+  out << UnfinishedMarkdown(failed, missing);
   return out.str();
 }
 

@@ -17,6 +17,7 @@
 // Under mpirun rank r of K runs jobs r, r + K, ...; a file is written by the one rank that owns
 // its job (jobs/) or by rank 0 (the merged outputs), never by two.
 
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -102,8 +103,12 @@ std::vector<SweepJob> ExpandJobs(const SweepConfig& sweep);
 /// a named episode (the merge pools episodes) and its delay.
 RunSpec JobSpec(const SweepConfig& sweep, const SweepJob& job);
 
-/// The jobs rank `rank` of `ranks` runs: indices rank, rank + ranks, ...
+/// Which of `count` jobs rank `rank` of `ranks` runs: indices rank, rank + ranks, ... (every kind
+/// of sweep job is spread so).
 /// @throws codiff::Error unless 0 <= rank < ranks.
+std::vector<std::size_t> IndicesOfRank(std::size_t count, int rank, int ranks);
+
+/// The jobs rank `rank` of `ranks` runs: IndicesOfRank's.
 std::vector<SweepJob> JobsOfRank(const std::vector<SweepJob>& jobs, int rank, int ranks);
 
 /// What one finished job hands the merge.
