@@ -12,10 +12,12 @@ target_link_libraries(codiff_drive PUBLIC Eigen3::Eigen codiff_base PRIVATE codi
 
 # codiff_drive_loop: one closed-loop episode (episode.h) — a scene's traffic and LiDAR, a
 # perception source (an oracle or the cooperative runner), the tracker and the planner driving
-# the ego through libsumo — and the report over episodes (report.h).
+# the ego through libsumo — the report over episodes (report.h) and drive sweeps' jobs
+# (drive_sweep.h).
 add_library(codiff_drive_loop
   episode.cpp
   drive_study.cpp
+  drive_sweep.cpp
   report.cpp
   video.cpp
 )
