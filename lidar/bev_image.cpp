@@ -129,6 +129,15 @@ std::string EncodeBevPng(const PointCloud& cloud, const std::vector<sim::Actor>&
     const std::vector<cv::Point> corners = BoxCorners(canvas, b.x, b.y, b.length, b.width, b.yaw);
     DrawBox(canvas, corners, b.x, b.y, cv::Scalar(0, 140, 255), 1, &image);
   }
+  for (std::size_t i = 1; i < options.path.size(); ++i) {
+    const auto& [x0, y0] = options.path[i - 1];
+    const auto& [x1, y1] = options.path[i];
+    cv::line(image, canvas.ToPixel(x0, y0), canvas.ToPixel(x1, y1), cv::Scalar(255, 220, 0), 2,
+             cv::LINE_AA);
+  }
+  for (const auto& [x, y] : options.marks) {
+    cv::circle(image, canvas.ToPixel(x, y), 5, cv::Scalar(0, 230, 255), 1, cv::LINE_AA);
+  }
   cv::circle(image, canvas.ToPixel(0, 0), 4, cv::Scalar(0, 0, 255), -1, cv::LINE_AA);
   if (!options.caption.empty()) {
     cv::putText(image, options.caption, cv::Point(12, 56), cv::FONT_HERSHEY_SIMPLEX, 0.6,

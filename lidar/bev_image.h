@@ -4,6 +4,7 @@
 // sweep hit them, thin when not), the sensor at the centre, range rings every 20 m.
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "lidar/point_cloud.h"
@@ -21,7 +22,10 @@ struct BevOptions {
   double half_extent = 60.0;           ///< m shown on each side of the sensor
   int pixels = 1200;                   ///< image side
   std::vector<BevOverlayBox> overlay;  ///< drawn in orange over the ground truth
-  std::string caption;                 ///< second line of text, top left
+  /// A polyline in the sensor frame (a planned path), drawn in cyan, with `marks` (conflict
+  /// points) as yellow rings.
+  std::vector<std::pair<double, double>> path, marks;
+  std::string caption;  ///< second line of text, top left
 };
 
 /// The picture as PNG bytes. `actors` are in the world frame; the picture is in the sensor frame

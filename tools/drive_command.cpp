@@ -2,6 +2,7 @@
 // truth-all,truth-visible,blind,none,late/pcm]
 //              [--weights FILE] [--fusion-weights METHOD=FILE] [--noise S] [--delay MS]
 //              [--attack YAML] [--defence POLICY] [--threads N] [--frames N] [--video DIR]
+//              [--open-loop]
 //              [--out PREFIX]
 // The closed loop (pipeline/drive/drive_study.h): per seed and perception source, one episode of
 // a pre-crash scene (scenarios/drive/) whose ego the planner drives from what the source
@@ -37,6 +38,7 @@ struct DriveFlags {
   int threads = 2;
   std::optional<int> frames;
   std::string video;  ///< a folder for one bird's-eye video per episode
+  bool open_loop = false;
   std::string out;
 };
 
@@ -65,6 +67,7 @@ pipeline::drive::DriveStudySpec SpecOf(const DriveFlags& flags) {
   spec.sources = flags.sources;
   spec.frames = flags.frames;
   spec.video = flags.video;
+  spec.open_loop = flags.open_loop;
   spec.progress_bars = true;
   pipeline::RunSpec& run = spec.run;
   run.models.detector = flags.weights;
@@ -134,6 +137,9 @@ void AddDriveCommand(CLI::App* app) {
   cmd->add_option("--video", flags->video,
                   "write a bird's-eye video per episode into this folder (SOURCE_SEED.avi; a "
                   "collision's frame also as SOURCE_SEED.avi.png)");
+  cmd->add_flag("--open-loop", flags->open_loop,
+                "also watch each seed with the ego SUMO-driven: each method's open-loop AP "
+                "(oAP50) beside its closed-loop one");
   cmd->add_option("--out", flags->out, "write PREFIX.json");
   cmd->callback([flags] { RunDrive(*flags); });
 }

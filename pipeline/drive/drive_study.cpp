@@ -62,6 +62,35 @@ std::string VideoPath(const DriveStudySpec& spec, const PerceptionSource& source
   return spec.video + "/" + name + "_" + std::to_string(seed) + ".avi";
 }
 
+// Every seed's episode of every source, and a method's open-loop one after it when asked.
+std::vector<EpisodeResult> RunAll(const DriveStudySpec& spec, const sim::Scenario& driven,
+                                  const std::vector<std::int64_t>& seeds,
+                                  const std::vector<PerceptionSource>& sources, LoadedRun* run) {
+  std::vector<EpisodeResult> episodes;
+  std::int64_t total = 0;
+  for (const PerceptionSource& source : sources) {
+    const bool method = source.kind == PerceptionSource::Kind::kMethod;
+    total += static_cast<std::int64_t>(seeds.size()) * (method && spec.open_loop ? 2 : 1);
+  }
+  std::optional<ProgressBar> progress;
+  if (spec.progress_bars) progress.emplace("drive", total);
+  for (const std::int64_t seed : seeds) {
+    for (const PerceptionSource& source : sources) {
+      const bool method = source.kind == PerceptionSource::Kind::kMethod;
+      for (const bool open_loop : {false, true}) {
+        if (open_loop && !(method && spec.open_loop)) continue;
+        DriveOptions drive;
+        drive.open_loop = open_loop;
+        if (!open_loop) drive.video = VideoPath(spec, source, seed);
+        episodes.push_back(RunEpisode(driven, seed, source, method ? run : nullptr, drive));
+        if (progress) progress->Update(static_cast<std::int64_t>(episodes.size()));
+      }
+    }
+  }
+  if (progress) progress->Finish();
+  return episodes;
+}
+
 }  // namespace
 
 DriveReport RunDriveStudy(const DriveStudySpec& spec, RunOptions options) {
@@ -85,21 +114,7 @@ DriveReport RunDriveStudy(const DriveStudySpec& spec, RunOptions options) {
   const sim::Scenario& driven = run ? run->scenario() : scenario;
   const std::vector<std::int64_t> seeds =
       spec.seeds.empty() ? std::vector<std::int64_t>{scenario.random_seed} : spec.seeds;
-  std::vector<EpisodeResult> episodes;
-  std::optional<ProgressBar> progress;
-  if (spec.progress_bars) {
-    progress.emplace("drive", static_cast<std::int64_t>(seeds.size() * sources.size()));
-  }
-  for (const std::int64_t seed : seeds) {
-    for (const PerceptionSource& source : sources) {
-      DriveOptions drive;
-      drive.video = VideoPath(spec, source, seed);
-      const bool method = source.kind == PerceptionSource::Kind::kMethod;
-      episodes.push_back(RunEpisode(driven, seed, source, method ? run.get() : nullptr, drive));
-      if (progress) progress->Update(static_cast<std::int64_t>(episodes.size()));
-    }
-  }
-  if (progress) progress->Finish();
+  std::vector<EpisodeResult> episodes = RunAll(spec, driven, seeds, sources, run.get());
   std::string seed_list;
   for (const std::int64_t s : seeds) {
     seed_list += (seed_list.empty() ? "" : ",") + std::to_string(s);

@@ -30,6 +30,9 @@ struct DriveStudySpec {
   /// sources decide the methods and aligners.
   RunSpec run;
   std::string video;  ///< a folder for one bird's-eye video per episode, or ""
+  /// Each method source also watches each seed with the ego SUMO-driven (DriveOptions::
+  /// open_loop): its row's open-loop AP beside the closed-loop one.
+  bool open_loop = false;
   bool progress_bars = false;
 };
 

@@ -214,6 +214,7 @@ DriveStudySpec DriveJobSpec(const DriveSweepConfig& sweep, const DriveJob& job) 
   spec.seeds = sweep.seeds;
   spec.sources = {job.source};
   spec.frames = sweep.frames;
+  spec.open_loop = sweep.open_loop;
   RunSpec& run = spec.run;
   run.models.detector = sweep.weights;
   run.models.fusion = sweep.fusion_weights;
@@ -291,6 +292,7 @@ std::vector<EpisodeResult> EpisodesOf(const json& j) {
   for (const json& e : j.at("episodes")) {
     EpisodeResult r;
     r.source = e.at("source").get<std::string>();
+    r.open_loop = e.value("open_loop", false);
     r.seed = e.at("seed").get<std::int64_t>();
     for (const auto& [k, v] : e.at("drawn").items()) r.drawn.emplace_back(k, v.get<double>());
     r.end = e.at("end").get<std::string>();
@@ -323,6 +325,10 @@ DriveCell CellOf(const DriveJob& job, const json& j, const std::string& path) {
       cell.row.ap50 = row["closed_loop_ap50"].get<double>();
     if (!row.at("closed_loop_ap70").is_null())
       cell.row.ap70 = row["closed_loop_ap70"].get<double>();
+    if (!row.value("open_loop_ap50", json()).is_null())
+      cell.row.open_ap50 = row["open_loop_ap50"].get<double>();
+    if (!row.value("open_loop_ap70", json()).is_null())
+      cell.row.open_ap70 = row["open_loop_ap70"].get<double>();
   } catch (const json::exception& e) {
     throw MakeError(path, ": malformed job file (", e.what(), ")");
   }
@@ -343,9 +349,10 @@ void Pair(DriveCell* cell, const DriveCell* none) {
   const DriveReport report = MakeDriveReport(std::move(episodes), EvalOptions{}, "", {});
   for (const DriveRow& r : report.rows) {
     if (r.source != cell->job.source) continue;
-    const std::optional<double> ap50 = cell->row.ap50, ap70 = cell->row.ap70;
+    const DriveRow read = cell->row;  // its APs, over frames the file does not hold
     cell->row = r;
-    cell->row.ap50 = ap50, cell->row.ap70 = ap70;
+    cell->row.ap50 = read.ap50, cell->row.ap70 = read.ap70;
+    cell->row.open_ap50 = read.open_ap50, cell->row.open_ap70 = read.open_ap70;
   }
 }
 
@@ -421,7 +428,7 @@ std::string DriveSweepResult::Csv() const {
   out << "scene,attack,delay_ms,noise,source,episodes,collisions,collision_rate,collision_low,"
          "collision_high,mean_score,mean_route_completion,median_min_ttc_s,"
          "hard_brakes_per_episode,collided_where_none_did_not,safe_where_none_collided,"
-         "closed_loop_ap50,closed_loop_ap70\n";
+         "closed_loop_ap50,closed_loop_ap70,open_loop_ap50,open_loop_ap70\n";
   for (const DriveCell& c : cells) {
     const DriveRow& r = c.row;
     out << c.job.stem << "," << c.job.attack_name << ","
@@ -431,7 +438,7 @@ std::string DriveSweepResult::Csv() const {
         << Field(r.collisions.high) << "," << Field(r.mean_score) << "," << Field(r.mean_completion)
         << "," << Field(r.median_min_ttc) << "," << Field(r.hard_brakes_per_episode) << ","
         << r.worse_than_none << "," << r.better_than_none << "," << Field(r.ap50) << ","
-        << Field(r.ap70) << "\n";
+        << Field(r.ap70) << "," << Field(r.open_ap50) << "," << Field(r.open_ap70) << "\n";
   }
   return out.str();
 }
@@ -440,17 +447,18 @@ namespace {
 
 // One row of a cell's table.
 std::string MarkdownRow(const DriveRow& r) {
-  char line[400], versus[32] = "–", ttc[16] = "–", ap[16] = "–";
+  char line[400], versus[32] = "–", ttc[16] = "–", ap[16] = "–", open_ap[16] = "–";
   if (r.worse_than_none >= 0) {
     std::snprintf(versus, sizeof(versus), "%d / %d", r.worse_than_none, r.better_than_none);
   }
   if (std::isfinite(r.median_min_ttc)) std::snprintf(ttc, sizeof(ttc), "%.2f", r.median_min_ttc);
   if (r.ap50) std::snprintf(ap, sizeof(ap), "%.3f", *r.ap50);
+  if (r.open_ap50) std::snprintf(open_ap, sizeof(open_ap), "%.3f", *r.open_ap50);
   std::snprintf(line, sizeof(line),
-                "| %s | %d | %d/%d %.2f [%.2f, %.2f] | %.1f | %s | %.2f | %s | %s |\n",
+                "| %s | %d | %d/%d %.2f [%.2f, %.2f] | %.1f | %s | %.2f | %s | %s | %s |\n",
                 r.source.c_str(), r.episodes, r.collisions.k, r.collisions.n, r.collisions.value,
                 r.collisions.low, r.collisions.high, r.mean_score, ttc, r.hard_brakes_per_episode,
-                versus, ap);
+                versus, ap, open_ap);
   return line;
 }
 
@@ -469,7 +477,7 @@ std::string DriveSweepResult::Markdown() const {
              "none paired by seed\n\n"
           << "| source | episodes | collisions [Wilson 95 %] | score | min TTC s | hard brakes "
              "/ episode | crashed where none did not / safe where none crashed | closed-loop "
-             "AP@0.5 |\n|---|---:|---|---:|---:|---:|---|---|\n";
+             "AP@0.5 | open-loop AP@0.5 |\n|---|---:|---|---:|---:|---:|---|---|---|\n";
     }
     out << MarkdownRow(cells[i].row);
   }

@@ -57,6 +57,7 @@ struct DriveSweepConfig {
   std::string weights;               ///< the detector's ("": the shipped ones)
   std::map<std::string, std::string> fusion_weights;  ///< feature method -> weights
   DefenceConfig defence;                              ///< as a sweep's or a run spec's
+  bool open_loop = false;  ///< also each method's open-loop AP (codiff drive --open-loop)
   template <class A>
   void Serialize(A* a) {
     a->Visit("scenes", &scenes);
@@ -70,6 +71,7 @@ struct DriveSweepConfig {
     a->Visit("weights", &weights);
     a->Visit("fusion_weights", &fusion_weights);
     a->Visit("defence", &defence);
+    a->Visit("open_loop", &open_loop);
   }
 };
 

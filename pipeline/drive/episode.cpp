@@ -185,10 +185,29 @@ void RecordCollision(const std::vector<sim::SumoCollision>& collisions, EpisodeR
   }
 }
 
+// A tick's steering: the planner's command and, for the video, where it takes the ego in the
+// next kPlanSeconds at that acceleration (along the route, up to a stop) and the conflicts.
+struct Steering {
+  PlannerCommand command;
+  std::vector<Eigen::Vector2d> plan, conflicts;  ///< world frame
+};
+constexpr double kPlanSeconds = 3.0;
+
+// The route ahead the command covers in kPlanSeconds, from the ego's front.
+std::vector<Eigen::Vector2d> PlannedPath(const Path& path, const PlannerInput& in,
+                                         const PlannerCommand& command) {
+  const double v = in.ego.speed, a = command.acceleration, t = kPlanSeconds;
+  double distance = v * t + 0.5 * a * t * t;
+  if (a < 0 && v + a * t < 0) distance = v * v / (-2.0 * a);  // it stops first
+  const Eigen::Vector2d forward(std::cos(in.ego.yaw), std::sin(in.ego.yaw));
+  const double front = path.Project(in.ego.position + 0.5 * in.ego.length * forward).s;
+  return path.Between(front, front + std::max(distance, 0.5));
+}
+
 // The planner on the route ahead and the tracks; its speed is what SUMO drives the ego at next.
 // None while the ego is between lanes for a step (no route ahead to plan on).
-std::optional<PlannerCommand> Steer(const sim::Actor& ego, const std::vector<Track>& tracks,
-                                    double dt, double v0, sim::Traffic* traffic, Planner* planner) {
+std::optional<Steering> Steer(const sim::Actor& ego, const std::vector<Track>& tracks, double dt,
+                              double v0, sim::Traffic* traffic, Planner* planner) {
   const std::vector<Eigen::Vector2d> ahead = traffic->session().RouteAhead("ego");
   if (ahead.size() < 2) return std::nullopt;
   const Path path(ahead, "the ego's route ahead");
@@ -199,24 +218,29 @@ std::optional<PlannerCommand> Steer(const sim::Actor& ego, const std::vector<Tra
   in.tracks = tracks;
   in.dt = dt;
   in.desired_speed = v0;
-  const PlannerCommand command = planner->Plan(in);
-  traffic->session().SetSpeed("ego", command.speed);
-  return command;
+  Steering steering;
+  steering.command = planner->Plan(in);
+  traffic->session().SetSpeed("ego", steering.command.speed);
+  steering.plan = PlannedPath(path, in, steering.command);
+  for (const ConflictPoint& c : in.conflicts) steering.conflicts.push_back(c.point);
+  return steering;
 }
 
 // The run's runner, begun on this episode, for a method source; null for the others.
-CooperativeRunner* RunnerFor(const PerceptionSource& source, std::int64_t seed, LoadedRun* run) {
+CooperativeRunner* RunnerFor(const PerceptionSource& source, std::int64_t seed, bool open_loop,
+                             LoadedRun* run) {
   if (source.kind != PerceptionSource::Kind::kMethod) return nullptr;
   if (run == nullptr) throw MakeError("drive: source ", source.Name(), " needs a loaded run");
-  run->runner().BeginEpisode(source.Name() + ":" + std::to_string(seed));
+  run->runner().BeginEpisode(source.Name() + ":" + std::to_string(seed) +
+                             (open_loop ? ":open-loop" : ""));
   return &run->runner();
 }
 
-// One tick of the video: the ego's sweep and the tracks in its frame.
+// One tick of the video: the ego's sweep, the tracks and its plan in its frame.
 void Film(const CooperativeFrame& frame, std::size_t ego_index, const std::vector<Track>& tracks,
-          const std::string& caption, EpisodeVideo* video) {
+          const Steering& steering, const std::string& caption, EpisodeVideo* video) {
   const AgentFrame& e = frame.agents[ego_index];
-  video->Add(e.cloud, e.lidar, frame.actors, tracks, caption);
+  video->Add(e.cloud, e.lidar, frame.actors, tracks, steering.plan, steering.conflicts, caption);
 }
 
 std::string Caption(const EpisodeResult& r, std::int64_t tick, const sim::Actor& ego,
@@ -226,6 +250,30 @@ std::string Caption(const EpisodeResult& r, std::int64_t tick, const sim::Actor&
                 static_cast<long long>(r.seed), static_cast<long long>(tick), ego.speed,
                 what.c_str());
   return text;
+}
+
+// Whether the episode ends at this tick: at a collision (filmed, and held in the video), or at
+// the scene's goal when reaching it ends the scene.
+bool EndsHere(const CooperativeFrame& frame, std::size_t ego_index, const sim::Actor& ego,
+              const std::vector<Track>& tracks, const SceneFacts& facts, Ride* ride,
+              EpisodeVideo* video) {
+  EpisodeResult& r = ride->result;
+  if (r.collided) {
+    if (video != nullptr) {
+      Film(frame, ego_index, tracks, {}, Caption(r, frame.tick, ego, ""), video);
+      video->Collision(Caption(r, frame.tick, ego, "COLLISION with " + r.collided_with));
+    }
+    return true;
+  }
+  if (!facts.ends_at_goal || ride->travelled < facts.goal) return false;
+  r.end = "completed";
+  return true;
+}
+
+// Open loop: SUMO's own driver takes the ego back, with its safe gap and right of way.
+void HandToSumo(sim::Traffic* traffic) {
+  traffic->session().SetSpeedMode("ego", sim::SpeedMode::kDefault);
+  traffic->session().SetSpeed("ego", -1.0);
 }
 
 }  // namespace
@@ -293,7 +341,9 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
   EpisodeResult& r = ride.result;
   const SceneFacts facts = Begin(source, seed, *traffic->typology(), &r);
   const double dt = scenario.sumo.step;
-  CooperativeRunner* runner = RunnerFor(source, seed, run);
+  CooperativeRunner* runner = RunnerFor(source, seed, options.open_loop, run);
+  r.open_loop = options.open_loop;
+  if (options.open_loop) HandToSumo(traffic);
   std::unique_ptr<EpisodeVideo> video;
   if (!options.video.empty()) video = std::make_unique<EpisodeVideo>(options.video);
   std::vector<Track> tracks;  // the confirmed ones the planner drives on
@@ -308,26 +358,17 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
     }
     Measure(*frame, *ego, facts.conflicting, dt, options, &ride);
     const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
-    if (r.collided) {
-      if (video) {
-        Film(*frame, ego_index, tracks, Caption(r, frame->tick, *ego, ""), video.get());
-        video->Collision(Caption(r, frame->tick, *ego, "COLLISION with " + r.collided_with));
-      }
-      break;
-    }
-    if (facts.ends_at_goal && ride.travelled >= facts.goal) {
-      r.end = "completed";
-      break;
-    }
+    if (EndsHere(*frame, ego_index, *ego, tracks, facts, &ride, video.get())) break;
     const std::vector<Observation> seen =
         Perceive(source, *frame, ego_index, runner, options, &r.frames);
     tracks = Confirmed(tracker.Update(frame->time, seen));
-    const std::optional<PlannerCommand> command =
+    if (options.open_loop) continue;
+    const std::optional<Steering> steering =
         Steer(*ego, tracks, dt, facts.ego_speed, traffic, &planner);
-    if (!command) continue;  // between lanes for a step: keep the last command
+    if (!steering) continue;  // between lanes for a step: keep the last command
     if (video) {
-      Film(*frame, ego_index, tracks,
-           Caption(r, frame->tick, *ego, config::NameOf(command->reason)), video.get());
+      Film(*frame, ego_index, tracks, *steering,
+           Caption(r, frame->tick, *ego, config::NameOf(steering->command.reason)), video.get());
     }
   }
   r.route_completion = std::min(1.0, ride.travelled / facts.goal);

@@ -15,8 +15,10 @@
 //               -> tracker -> planner on the route ahead -> the ego's speed for the next step
 //
 // The episode ends at the ego's first collision, when the ego leaves the network (its route
-// done), or after the scenario's frames. Only perception differs between sources: the tracker,
-// the planner and the scene are the same, and the same seed gives the same scene.
+// done), or after the scenario's frames. Open loop (DriveOptions::open_loop), SUMO's driver
+// drives the ego instead of the planner and the source only watches: its AP on those frames is
+// the open-loop AP beside the closed-loop one. Only perception differs between sources: the
+// tracker, the planner and the scene are the same, and the same seed gives the same scene.
 
 #include <cstdint>
 #include <optional>
@@ -58,10 +60,14 @@ struct DriveOptions {
   double sensor_range = 120.0;  ///< m: truth-all's reach around the ego's LiDAR
   int min_points = 1;           ///< truth-visible: points some agent's sweep put on an actor
   std::string video;            ///< a bird's-eye video of the episode to write (video.h), or ""
+  /// SUMO's own driver drives the ego (its default, safe speed mode) and the source only
+  /// watches: the frames give the method's open-loop AP on the same scene and seed.
+  bool open_loop = false;
 };
 
 struct EpisodeResult {
   std::string source;
+  bool open_loop = false;  ///< DriveOptions::open_loop: the ride is SUMO's, only `frames` count
   std::int64_t seed = 0;
   std::vector<std::pair<std::string, double>> drawn;  ///< the scene's speeds and timing
   std::string end;  ///< collision | completed (the scene's goal reached) | time (frames ran out)

@@ -88,6 +88,24 @@ PathProjection Path::Project(const Eigen::Vector2d& point) const {
   return best;
 }
 
+std::vector<Eigen::Vector2d> Path::Between(double from, double to) const {
+  from = std::clamp(from, 0.0, length());
+  to = std::clamp(to, from, length());
+  const auto at = [this](double s) {
+    const std::size_t i = std::min<std::size_t>(
+        std::upper_bound(cumulative_.begin(), cumulative_.end(), s) - cumulative_.begin(),
+        cumulative_.size() - 1);
+    const double t = (s - cumulative_[i - 1]) / (cumulative_[i] - cumulative_[i - 1]);
+    return Eigen::Vector2d(points_[i - 1] + t * (points_[i] - points_[i - 1]));
+  };
+  std::vector<Eigen::Vector2d> out{at(from)};
+  for (std::size_t i = 0; i < points_.size(); ++i) {
+    if (cumulative_[i] > from && cumulative_[i] < to) out.push_back(points_[i]);
+  }
+  out.push_back(at(to));
+  return out;
+}
+
 std::vector<ConflictPoint> JunctionConflicts(const Path& path, const sim::RoadGeometry& roads) {
   std::vector<ConflictPoint> out;
   for (const sim::JunctionGeometry& j : roads.junctions) {

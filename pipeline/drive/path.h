@@ -34,6 +34,8 @@ class Path {
   /// The nearest point over all segments (the first of equally near ones).
   PathProjection Project(const Eigen::Vector2d& point) const;
   double length() const { return cumulative_.back(); }
+  /// The polyline from arc length `from` to `to` (clamped to the path), its ends interpolated.
+  std::vector<Eigen::Vector2d> Between(double from, double to) const;
   const std::vector<Eigen::Vector2d>& points() const { return points_; }
 
  private:

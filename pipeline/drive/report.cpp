@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <tuple>
 
 namespace codiff::pipeline::drive {
 
@@ -17,6 +18,17 @@ double Median(std::vector<double> v) {
   return n % 2 == 1 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
 }
 
+// AP@0.5 and AP@0.7 over every frame of `runs`; unset without frames.
+std::pair<std::optional<double>, std::optional<double>> ApOf(
+    const std::vector<const EpisodeResult*>& runs, const EvalOptions& options) {
+  std::vector<EvalFrame> frames;
+  for (const EpisodeResult* r : runs)
+    frames.insert(frames.end(), r->frames.begin(), r->frames.end());
+  if (frames.empty()) return {};
+  const EvalResult ap = Evaluate(frames, options);
+  return {ap.Ap(0.5), ap.Ap(0.7)};
+}
+
 DriveRow RowOf(const std::string& source, const std::vector<const EpisodeResult*>& runs,
                const std::map<std::int64_t, bool>& none_collided, const EvalOptions& options) {
   DriveRow row;
@@ -25,7 +37,6 @@ DriveRow RowOf(const std::string& source, const std::vector<const EpisodeResult*
   int collided = 0;
   double wall = 0;
   std::vector<double> ttc, distance;
-  std::vector<EvalFrame> frames;
   for (const EpisodeResult* r : runs) {
     collided += r->collided ? 1 : 0;
     row.mean_score += r->score / runs.size();
@@ -35,17 +46,12 @@ DriveRow RowOf(const std::string& source, const std::vector<const EpisodeResult*
     wall += r->wall_seconds;
     if (std::isfinite(r->min_ttc)) ttc.push_back(r->min_ttc);
     if (std::isfinite(r->min_distance)) distance.push_back(r->min_distance);
-    frames.insert(frames.end(), r->frames.begin(), r->frames.end());
   }
   row.collisions = WilsonInterval(collided, row.episodes);
   row.episodes_per_hour = wall > 0 ? 3600.0 * row.episodes / wall : 0.0;
   row.median_min_ttc = Median(ttc);
   row.median_min_distance = Median(distance);
-  if (!frames.empty()) {
-    const EvalResult ap = Evaluate(frames, options);
-    row.ap50 = ap.Ap(0.5);
-    row.ap70 = ap.Ap(0.7);
-  }
+  std::tie(row.ap50, row.ap70) = ApOf(runs, options);
   if (!none_collided.empty() && source != "none") {
     row.worse_than_none = row.better_than_none = 0;
     for (const EpisodeResult* r : runs) {
@@ -86,15 +92,24 @@ DriveReport MakeDriveReport(std::vector<EpisodeResult> episodes, const EvalOptio
   report.settings = std::move(settings);
   report.episodes = std::move(episodes);
   std::vector<std::string> order;
-  std::map<std::string, std::vector<const EpisodeResult*>> by_source;
+  std::map<std::string, std::vector<const EpisodeResult*>> by_source, open_by_source;
   std::map<std::int64_t, bool> none_collided;
   for (const EpisodeResult& r : report.episodes) {
+    if (r.open_loop) {
+      open_by_source[r.source].push_back(&r);
+      continue;
+    }
     if (by_source.count(r.source) == 0) order.push_back(r.source);
     by_source[r.source].push_back(&r);
     if (r.source == "none") none_collided[r.seed] = r.collided;
   }
   for (const std::string& source : order) {
     report.rows.push_back(RowOf(source, by_source.at(source), none_collided, options));
+    const auto open = open_by_source.find(source);
+    if (open != open_by_source.end()) {
+      std::tie(report.rows.back().open_ap50, report.rows.back().open_ap70) =
+          ApOf(open->second, options);
+    }
   }
   return report;
 }
@@ -102,9 +117,9 @@ DriveReport MakeDriveReport(std::vector<EpisodeResult> episodes, const EvalOptio
 std::string DriveReport::Table() const {
   std::string out = description + "\n";
   char line[400];
-  std::snprintf(line, sizeof(line), "%-16s %4s %-22s %6s %6s %8s %8s %6s %7s %6s %6s %s\n",
+  std::snprintf(line, sizeof(line), "%-16s %4s %-22s %6s %6s %8s %8s %6s %7s %6s %6s %7s %s\n",
                 "source", "eps", "collisions [95% CI]", "score", "route", "minTTC s", "minDist",
-                "hardbr", "maxdec", "AP50", "AP70", "vs none (worse/better)");
+                "hardbr", "maxdec", "AP50", "AP70", "oAP50", "vs none (worse/better)");
   out += line;
   const auto ap = [](const std::optional<double>& a) {
     char t[16];
@@ -118,11 +133,11 @@ std::string DriveReport::Table() const {
     if (r.worse_than_none >= 0) {
       std::snprintf(versus, sizeof(versus), "%d/%d", r.worse_than_none, r.better_than_none);
     }
-    std::snprintf(line, sizeof(line),
-                  "%-16s %4d %-22s %6.1f %6.2f %8.2f %8.2f %6.2f %7.2f %6s %6s %s\n",
-                  r.source.c_str(), r.episodes, rate, r.mean_score, r.mean_completion,
-                  r.median_min_ttc, r.median_min_distance, r.hard_brakes_per_episode,
-                  r.max_deceleration, ap(r.ap50).c_str(), ap(r.ap70).c_str(), versus);
+    std::snprintf(
+        line, sizeof(line), "%-16s %4d %-22s %6.1f %6.2f %8.2f %8.2f %6.2f %7.2f %6s %6s %7s %s\n",
+        r.source.c_str(), r.episodes, rate, r.mean_score, r.mean_completion, r.median_min_ttc,
+        r.median_min_distance, r.hard_brakes_per_episode, r.max_deceleration, ap(r.ap50).c_str(),
+        ap(r.ap70).c_str(), ap(r.open_ap50).c_str(), versus);
     out += line;
   }
   return out;
@@ -144,6 +159,8 @@ std::string RowJson(const DriveRow& r) {
       {"episodes_per_hour", r.episodes_per_hour},
       {"closed_loop_ap50", r.ap50 ? nlohmann::ordered_json(*r.ap50) : nullptr},
       {"closed_loop_ap70", r.ap70 ? nlohmann::ordered_json(*r.ap70) : nullptr},
+      {"open_loop_ap50", r.open_ap50 ? nlohmann::ordered_json(*r.open_ap50) : nullptr},
+      {"open_loop_ap70", r.open_ap70 ? nlohmann::ordered_json(*r.open_ap70) : nullptr},
       {"collided_where_none_did_not", r.worse_than_none},
       {"safe_where_none_collided", r.better_than_none}};
   return j.dump();
@@ -165,6 +182,7 @@ std::string DriveReport::Json() const {
     nlohmann::ordered_json drawn = nlohmann::ordered_json::object();
     for (const auto& [k, v] : e.drawn) drawn[k] = v;
     j["episodes"].push_back({{"source", e.source},
+                             {"open_loop", e.open_loop},
                              {"seed", e.seed},
                              {"drawn", drawn},
                              {"end", e.end},

@@ -36,6 +36,9 @@ struct DriveRow {
   double max_deceleration = 0;       ///< m/s², the largest realised in any episode
   double episodes_per_hour = 0;      ///< 3600 / the mean wall time of an episode (this machine)
   std::optional<double> ap50, ap70;  ///< closed-loop, over the episodes' own frames (methods)
+  /// Open-loop, over the frames of the same seeds with the ego SUMO-driven (methods, when the
+  /// study ran them: DriveStudySpec::open_loop).
+  std::optional<double> open_ap50, open_ap70;
   /// Seeds where this source collided and ego-only (none) did not, and the other way round;
   /// both -1 without a paired ego-only run.
   int worse_than_none = -1, better_than_none = -1;
@@ -57,7 +60,8 @@ struct DriveReport {
 /// its cells' rows so too.
 std::string RowJson(const DriveRow& row);
 
-/// `options`: where closed-loop AP is evaluated (the detector's grid).
+/// `options`: where closed-loop AP is evaluated (the detector's grid). Open-loop episodes
+/// (EpisodeResult::open_loop) give their source's row its open-loop AP only.
 DriveReport MakeDriveReport(std::vector<EpisodeResult> episodes, const EvalOptions& options,
                             std::string description,
                             std::vector<std::pair<std::string, std::string>> settings);

@@ -37,15 +37,22 @@ EpisodeVideo::~EpisodeVideo() = default;
 
 void EpisodeVideo::Add(const lidar::PointCloud& sweep, const sim::PlanarPose& ego,
                        const std::vector<sim::Actor>& actors, const std::vector<Track>& tracks,
-                       const std::string& caption) {
+                       const std::vector<Eigen::Vector2d>& plan,
+                       const std::vector<Eigen::Vector2d>& marks, const std::string& caption) {
   lidar::BevOptions& options = writer_->options;
   options.overlay.clear();
   const double c = std::cos(ego.yaw), s = std::sin(ego.yaw);
+  const auto local = [&](const Eigen::Vector2d& p) {
+    const Eigen::Vector2d d = p - ego.position.head<2>();
+    return std::make_pair(c * d.x() + s * d.y(), -s * d.x() + c * d.y());
+  };
   for (const Track& t : tracks) {
-    const Eigen::Vector2d d = t.position - ego.position.head<2>();
-    options.overlay.push_back(
-        {c * d.x() + s * d.y(), -s * d.x() + c * d.y(), t.length, t.width, t.yaw - ego.yaw, 0.0});
+    const auto [x, y] = local(t.position);
+    options.overlay.push_back({x, y, t.length, t.width, t.yaw - ego.yaw, 0.0});
   }
+  options.path.clear(), options.marks.clear();
+  for (const Eigen::Vector2d& p : plan) options.path.push_back(local(p));
+  for (const Eigen::Vector2d& p : marks) options.marks.push_back(local(p));
   options.caption = caption;
   const std::string png = lidar::EncodeBevPng(sweep, actors, options);
   writer_->last =

@@ -1,8 +1,9 @@
 #pragma once
 // A closed-loop episode's bird's-eye video (codiff drive --video): each tick the ego's sweep, the
-// true actors (lidar/bev_image.h) and, in orange, the tracks the planner drove on, with the
-// tick, the ego's speed and the planner's rule; the frame of a collision is held for a second
-// and also written as a PNG beside the video.
+// true actors (lidar/bev_image.h), in orange the tracks the planner drove on, in cyan the route
+// its command covers in the next 3 s, its conflict points as yellow rings, with the tick, the
+// ego's speed and the planner's rule; the frame of a collision is held for a second and also
+// written as a PNG beside the video.
 #include <memory>
 #include <string>
 #include <vector>
@@ -21,9 +22,11 @@ class EpisodeVideo {
   EpisodeVideo(const EpisodeVideo&) = delete;
   EpisodeVideo& operator=(const EpisodeVideo&) = delete;
 
-  /// One tick: `tracks` in the world frame, drawn in the ego's LiDAR frame `ego`.
+  /// One tick: `tracks`, `plan` (a polyline) and `marks` in the world frame, drawn in the
+  /// ego's LiDAR frame `ego`.
   void Add(const lidar::PointCloud& sweep, const sim::PlanarPose& ego,
            const std::vector<sim::Actor>& actors, const std::vector<Track>& tracks,
+           const std::vector<Eigen::Vector2d>& plan, const std::vector<Eigen::Vector2d>& marks,
            const std::string& caption);
   /// The last frame again for a second, marked, and as PATH.png.
   void Collision(const std::string& caption);

@@ -252,6 +252,20 @@ TEST(Planner, ACarCuttingInIsALeaderBeforeItIsInTheLane) {
             PlanReason::kCruise);
 }
 
+// The planned stretch of a path (the video's plan): its ends interpolated on their segments,
+// the corners between kept, clamped to the path.
+TEST(Path, BetweenCutsThePolylineAtItsArcLengths) {
+  const Path path({{0.0, 0.0}, {10.0, 0.0}, {10.0, 10.0}}, "test");
+  const std::vector<Eigen::Vector2d> cut = path.Between(4.0, 15.0);
+  ASSERT_EQ(cut.size(), 3u);
+  EXPECT_TRUE(cut[0].isApprox(Eigen::Vector2d(4.0, 0.0)));
+  EXPECT_TRUE(cut[1].isApprox(Eigen::Vector2d(10.0, 0.0)));
+  EXPECT_TRUE(cut[2].isApprox(Eigen::Vector2d(10.0, 5.0)));
+  const std::vector<Eigen::Vector2d> past = path.Between(18.0, 40.0);
+  ASSERT_EQ(past.size(), 2u);
+  EXPECT_TRUE(past[1].isApprox(Eigen::Vector2d(10.0, 10.0)));  // the end, not beyond
+}
+
 // A lane narrower than the ego (half-width 0.5 m, the ego's 0.9 m): a car whose near side is
 // 0.6 m from the centre line is still in the ego's way.
 TEST(Planner, ANarrowLaneStillCountsTheEgosOwnWidth) {

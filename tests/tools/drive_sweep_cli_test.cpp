@@ -94,5 +94,35 @@ TEST(CodiffDriveSweep, ASceneWithoutATypologyFailsBeforeAnyJob) {
   EXPECT_FALSE(fs::exists(out));  // nothing written
 }
 
+// --open-loop: each method source also watches each seed with the ego SUMO-driven. Its row
+// gains the open-loop AP; its driving numbers stay the closed-loop episodes' own.
+TEST(CodiffDriveSweep, OpenLoopEpisodesGiveTheRowItsOpenLoopApOnly) {
+  // The truck ahead is in view from the first tick: both APs have a truth to score.
+  const std::string scene = testing_cli::kScenarios + "/drive/stopped_lead.yaml";
+  const std::string prefix = testing_cli::TempIn("codiff_drive_sweep_cli_test", "open");
+  const auto run = [&](bool open_loop) {
+    std::vector<std::string> args{kCodiff, "drive",    scene, "--seeds", "11",  "--sources",
+                                  "none",  "--frames", "20",  "--out",   prefix};
+    if (open_loop) args.push_back("--open-loop");
+    const ProcessResult drive = RunProcess(args);
+    EXPECT_EQ(drive.exit_code, 0) << drive.output;
+    return nlohmann::json::parse(ReadFileOrThrow(prefix + ".json"));
+  };
+  const nlohmann::json closed = run(false), open = run(true);
+  ASSERT_EQ(open["episodes"].size(), 2u);
+  EXPECT_EQ(open["episodes"][0]["open_loop"], false);
+  EXPECT_EQ(open["episodes"][1]["open_loop"], true);
+  ASSERT_EQ(open["rows"].size(), 1u);
+  const nlohmann::json& row = open["rows"][0];
+  EXPECT_EQ(row["episodes"], 1);
+  EXPECT_TRUE(row["open_loop_ap50"].is_number()) << row.dump();
+  EXPECT_TRUE(closed["rows"][0]["open_loop_ap50"].is_null());
+  // The closed-loop episode and row are those of a run without --open-loop.
+  EXPECT_EQ(Numbers(open["episodes"][0]), Numbers(closed["episodes"][0]));
+  for (const std::string key : {"collisions", "mean_score", "closed_loop_ap50"}) {
+    EXPECT_EQ(row[key], closed["rows"][0][key]) << key;
+  }
+}
+
 }  // namespace
 }  // namespace codiff
