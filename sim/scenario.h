@@ -430,7 +430,7 @@ struct LeftTurnConfig : EncounterConfig {
 /// into the ego's lane as the ego comes by; the trucks hide it until it is half out.
 struct PullOutConfig {
   std::vector<double> ego_speed{11.0, 14.0};    ///< m/s
-  std::vector<double> time_to_reach{1.0, 1.6};  ///< s: the ego's time to the car as it starts
+  std::vector<double> time_to_reach{1.2, 2.0};  ///< s: the ego's time to the car as it starts
   std::vector<double> puller_speed{3.0, 5.0};   ///< m/s the car pulls out towards
   double lane_change = 2.0;  ///< s its move to the ego's lane takes (SUMO's lanechange.duration)
   int parked = 6;            ///< trucks in the row, half of them behind the car

@@ -30,7 +30,7 @@ drive:
   typology: pull_out
   pull_out:
     ego_speed: [11, 14]
-    time_to_reach: [1.0, 1.6]
+    time_to_reach: [1.2, 2.0]
     puller_speed: [3, 5]
     lane_change: 2.0
     parked: 6
