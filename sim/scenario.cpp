@@ -263,6 +263,15 @@ void ValidateDrive(const Scenario& s, const Checker& check) {
   RequireOwnTypology(d, d.pull_out, "pull_out", check);
   check.Require(!s.agents.ids.empty() && s.agents.ids[0] == "ego", "agents.ids",
                 "the scene's connected vehicles by name, 'ego' first");
+  check.Require(d.followers >= 0 && d.followers <= 3, "drive.followers", "0..3 cars");
+  check.Require(d.follower_headway >= 0.3 && d.follower_headway <= 5, "drive.follower_headway",
+                "0.3..5 s");
+  for (const std::string& id : ControlledVehicles(d)) {
+    const auto& ids = s.agents.ids;
+    check.Require(std::find(ids.begin(), ids.end(), id) != ids.end(), "agents.ids",
+                  "every vehicle the planner drives among the connected ones ('" + id +
+                      "' is missing; drive.followers: " + std::to_string(d.followers) + ")");
+  }
   check.Require(s.demand.warmup == 0, "demand.warmup",
                 "0 in a closed-loop scene (its vehicles enter at tick 0)");
   check.Require(s.sumo.time_to_teleport == -1, "sumo.time_to_teleport",
@@ -271,6 +280,12 @@ void ValidateDrive(const Scenario& s, const Checker& check) {
 }
 
 }  // namespace
+
+std::vector<std::string> ControlledVehicles(const DriveConfig& drive) {
+  std::vector<std::string> ids{"ego"};
+  for (int k = 1; k <= drive.followers; ++k) ids.push_back("follower_" + std::to_string(k));
+  return ids;
+}
 
 void Validate(const Scenario& s) {
   const Checker check(s);

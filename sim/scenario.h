@@ -446,8 +446,9 @@ struct PullOutConfig {
   }
 };
 
-/// The closed loop (codiff drive): a pre-crash typology's scripted vehicles. The vehicle "ego"
-/// is the one the planner drives; it and the scene's other named vehicles are agents.ids.
+/// The closed loop (codiff drive): a pre-crash typology's scripted vehicles. The planner drives
+/// "ego" and, with `followers`, the connected cars "follower_1".. behind it on its route; they
+/// and the scene's other named vehicles are agents.ids.
 struct DriveConfig {
   /// "" (none) | stopped_lead | crossing | left_turn | pull_out
   std::string typology;
@@ -455,6 +456,10 @@ struct DriveConfig {
   std::optional<CrossingConfig> crossing;
   std::optional<LeftTurnConfig> left_turn;
   std::optional<PullOutConfig> pull_out;
+  /// Connected cars behind the ego in its lane, at its speed, each driven by its own planner on
+  /// what the same perception source gives it as the receiving agent: 0..3.
+  int followers = 0;
+  double follower_headway = 1.0;  ///< s from a follower's front to the rear of the car ahead
   bool enabled() const { return !typology.empty(); }
   template <class A>
   void Serialize(A* a) {
@@ -463,8 +468,13 @@ struct DriveConfig {
     a->Visit("crossing", &crossing);
     a->Visit("left_turn", &left_turn);
     a->Visit("pull_out", &pull_out);
+    a->Visit("followers", &followers);
+    a->Visit("follower_headway", &follower_headway);
   }
 };
+
+/// The vehicles the planner drives: "ego", then "follower_1".."follower_K".
+std::vector<std::string> ControlledVehicles(const DriveConfig& drive);
 
 struct Scenario {
   std::string name;

@@ -87,6 +87,35 @@ void ControlledByPlanner(SumoSession* session, const std::string& id) {
   session->SetDeceleration(id, session->EmergencyDeceleration(id));
 }
 
+// The ego and its followers (drive.followers), each a car's length and follower_headway at the
+// ego's speed behind the car ahead, on the ego's lane and route. @throws codiff::Error naming
+// drive.followers when the last would start before the ego's first edge.
+void AddEgo(const Scenario& s, const ScriptedVehicle& ego, SumoSession* session) {
+  session->AddVehicle(ego);
+  ScriptedVehicle v = ego;
+  for (int k = 1; k <= s.drive.followers; ++k) {
+    v.id = "follower_" + std::to_string(k);
+    v.position -= kCarLength + s.drive.follower_headway * ego.speed;
+    if (v.position < kCarLength) {
+      throw MakeError(s.source_file, ": 'drive.followers': ", s.drive.followers,
+                      " followers at follower_headway ", s.drive.follower_headway,
+                      " s do not fit behind the ego, whose front starts ", ego.position,
+                      " m into edge '", ego.edges.front(), "'");
+    }
+    session->AddVehicle(v);
+  }
+}
+
+// The metres behind the ego's front its followers need at `speed` (the room AddEgo fills).
+double FollowerRoom(const Scenario& s, double speed) {
+  return s.drive.followers * (kCarLength + s.drive.follower_headway * speed);
+}
+
+// Every vehicle the planner drives (ControlledByPlanner).
+void ControlledByPlanner(SumoSession* session, const Scenario& s) {
+  for (const std::string& id : ControlledVehicles(s.drive)) ControlledByPlanner(session, id);
+}
+
 // A scripted vehicle that keeps `speed` whatever is in front of it.
 void Blind(SumoSession* session, const std::string& id, double speed) {
   session->SetSpeedMode(id, SpeedMode::kPhysical);
@@ -108,7 +137,7 @@ class StoppedLead final : public Typology {
   void Setup(SumoSession* session, RoadGeometry* roads) override {
     const auto [right, length] = VehicleLane(scenario_, *roads, "AB", 0);
     left_ = VehicleLane(scenario_, *roads, "AB", 1).first;
-    constexpr double kStart = 30.0;  // the ego's front, m along the road
+    const double kStart = 30.0 + FollowerRoom(scenario_, speed_);  // the ego's front, m
     const double truck_front = kStart + headway_ * speed_ + kTruckLength;
     const double lead_front = kStart + lead_distance_;
     if (lead_front > length - 10 || truck_front + 20 > lead_front - kCarLength) {
@@ -117,11 +146,11 @@ class StoppedLead final : public Typology {
                       " m does not fit between the truck (its front at ", truck_front,
                       " m) and the road's end (", length, " m)");
     }
-    session->AddVehicle(Car("ego", {"AB"}, right, kStart, speed_));
+    AddEgo(scenario_, Car("ego", {"AB"}, right, kStart, speed_), session);
     session->AddVehicle(Truck(Car("truck", {"AB"}, right, truck_front, speed_), kTruckLength,
                               kTruckWidth, kTruckHeight));
     session->AddVehicle(Car("lead", {"AB"}, right, lead_front, 0.0));
-    ControlledByPlanner(session, "ego");
+    ControlledByPlanner(session, scenario_);
     Blind(session, "truck", speed_);
     Blind(session, "lead", 0.0);
   }
@@ -188,9 +217,10 @@ class Crossing final : public Encounter {
     const auto [ego_index, ego_lane] = VehicleLane(scenario_, *roads, "WC", 0);
     const auto [foe_index, foe_lane] = VehicleLane(scenario_, *roads, "SC", 0);
     const double foe_distance = FoeDistance(foe_lane, ego_lane);
-    session->AddVehicle(Car("ego", {"WC", "CE"}, ego_index, ego_lane - ego_distance_, ego_speed_));
+    AddEgo(scenario_, Car("ego", {"WC", "CE"}, ego_index, ego_lane - ego_distance_, ego_speed_),
+           session);
     session->AddVehicle(Car("foe", {"SC", "CN"}, foe_index, foe_lane - foe_distance, foe_speed_));
-    ControlledByPlanner(session, "ego");
+    ControlledByPlanner(session, scenario_);
     Blind(session, "foe", foe_speed_);
     if (building_setback_ > 0) AddCornerBuildings(*roads, roads);
   }
@@ -241,12 +271,13 @@ class LeftTurn final : public Encounter {
     const auto [through, through_length] = VehicleLane(scenario_, *roads, "EC", 0);
     const auto [turn, turn_length] = VehicleLane(scenario_, *roads, "EC", 1);
     const double foe_distance = FoeDistance(through_length, ego_lane);
-    session->AddVehicle(Car("ego", {"WC", "CN"}, ego_index, ego_lane - ego_distance_, ego_speed_));
+    AddEgo(scenario_, Car("ego", {"WC", "CN"}, ego_index, ego_lane - ego_distance_, ego_speed_),
+           session);
     session->AddVehicle(Truck(Car("truck", {"EC", "CS"}, turn, turn_length - 1.0, 0.0),
                               kTruckLength, kTruckWidth, kTruckHeight));
     session->AddVehicle(
         Car("foe", {"EC", "CW"}, through, through_length - foe_distance, foe_speed_));
-    ControlledByPlanner(session, "ego");
+    ControlledByPlanner(session, scenario_);
     Blind(session, "truck", 0.0);  // waiting for a gap that never comes
     Blind(session, "foe", foe_speed_);
   }
@@ -287,7 +318,7 @@ class PullOut final : public Typology {
                       config_.puller_distance, " m does not fit between the ego's start and the ",
                       length, " m road's end (puller_distance, parked)");
     }
-    session->AddVehicle(Car("ego", {"AB"}, left_, kStart, ego_speed_));
+    AddEgo(scenario_, Car("ego", {"AB"}, left_, kStart, ego_speed_), session);
     session->AddVehicle(Car("puller", {"AB"}, right, puller_front, 0.0));
     for (int k = 0; k < config_.parked; ++k) {
       const double front = k < behind ? puller_front - kCarLength - kGap - k * (kVanLength + kGap)
@@ -298,7 +329,7 @@ class PullOut final : public Typology {
           Truck(Car(id, {"AB"}, right, front, 0.0), kVanLength, kVanWidth, kVanHeight));
       Blind(session, id, 0.0);
     }
-    ControlledByPlanner(session, "ego");
+    ControlledByPlanner(session, scenario_);
     Blind(session, "puller", 0.0);
   }
 

@@ -26,6 +26,8 @@
 // Scripted vehicles other than the ego drive blind (SpeedMode::kPhysical at a set speed): a foe
 // that yields would rescue a blind ego. The ego is the planner's (codiff drive sets its speed);
 // it starts in kPhysical too, with its deceleration bound raised to its class's emergency one.
+// So do its followers (drive.followers: "follower_1".. behind it in its lane, at its speed,
+// follower_headway s apart; stopped_lead moves its whole scene down the road to fit them).
 //
 //   std::unique_ptr<Typology> scene = MakeTypology(scenario, seed);
 //   scene->Setup(&session, &roads);       // before the first step

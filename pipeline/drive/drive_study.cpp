@@ -54,6 +54,25 @@ std::optional<RunSpec> MethodRun(const DriveStudySpec& spec,
   return run;
 }
 
+// The method sources' runs, one per controlled vehicle (the ego's first), each with that
+// vehicle's agent as its receiving ego; none for oracle sources only.
+std::vector<std::unique_ptr<LoadedRun>> MethodRuns(const DriveStudySpec& spec,
+                                                   const std::vector<PerceptionSource>& sources,
+                                                   const RunOptions& options,
+                                                   const sim::Scenario& scenario) {
+  std::vector<std::unique_ptr<LoadedRun>> runs;
+  std::optional<RunSpec> run = MethodRun(spec, sources, options.where);
+  if (!run) return runs;
+  const std::vector<std::string>& slots = scenario.agents.ids;
+  for (const std::string& id : sim::ControlledVehicles(scenario.drive)) {
+    run->cooperative.ego =
+        static_cast<int>(std::find(slots.begin(), slots.end(), id) - slots.begin());
+    runs.push_back(std::make_unique<LoadedRun>(*run, options, &scenario));
+    runs.back()->runner().HoldTicks();
+  }
+  return runs;
+}
+
 std::string VideoPath(const DriveStudySpec& spec, const PerceptionSource& source,
                       std::int64_t seed) {
   if (spec.video.empty()) return "";
@@ -65,7 +84,8 @@ std::string VideoPath(const DriveStudySpec& spec, const PerceptionSource& source
 // Every seed's episode of every source, and a method's open-loop one after it when asked.
 std::vector<EpisodeResult> RunAll(const DriveStudySpec& spec, const sim::Scenario& driven,
                                   const std::vector<std::int64_t>& seeds,
-                                  const std::vector<PerceptionSource>& sources, LoadedRun* run) {
+                                  const std::vector<PerceptionSource>& sources,
+                                  const std::vector<LoadedRun*>& runs) {
   std::vector<EpisodeResult> episodes;
   std::int64_t total = 0;
   for (const PerceptionSource& source : sources) {
@@ -74,6 +94,7 @@ std::vector<EpisodeResult> RunAll(const DriveStudySpec& spec, const sim::Scenari
   }
   std::optional<ProgressBar> progress;
   if (spec.progress_bars) progress.emplace("drive", total);
+  const std::vector<LoadedRun*> no_runs;
   for (const std::int64_t seed : seeds) {
     for (const PerceptionSource& source : sources) {
       const bool method = source.kind == PerceptionSource::Kind::kMethod;
@@ -82,7 +103,7 @@ std::vector<EpisodeResult> RunAll(const DriveStudySpec& spec, const sim::Scenari
         DriveOptions drive;
         drive.open_loop = open_loop;
         if (!open_loop) drive.video = VideoPath(spec, source, seed);
-        episodes.push_back(RunEpisode(driven, seed, source, method ? run : nullptr, drive));
+        episodes.push_back(RunEpisode(driven, seed, source, method ? runs : no_runs, drive));
         if (progress) progress->Update(static_cast<std::int64_t>(episodes.size()));
       }
     }
@@ -104,17 +125,15 @@ DriveReport RunDriveStudy(const DriveStudySpec& spec, RunOptions options) {
   }
   if (spec.frames) scenario.frames = *spec.frames;
   sim::Validate(scenario);
-  std::unique_ptr<LoadedRun> run;
-  std::string weights = "oracle sources only";
-  if (const std::optional<RunSpec> method_run = MethodRun(spec, sources, options.where)) {
-    run = std::make_unique<LoadedRun>(*method_run, options, &scenario);
-    run->runner().HoldTicks();
-    weights = run->Outcome("").description;
-  }
+  const std::vector<std::unique_ptr<LoadedRun>> runs = MethodRuns(spec, sources, options, scenario);
+  LoadedRun* run = runs.empty() ? nullptr : runs.front().get();
+  const std::string weights = run ? run->Outcome("").description : "oracle sources only";
   const sim::Scenario& driven = run ? run->scenario() : scenario;
   const std::vector<std::int64_t> seeds =
       spec.seeds.empty() ? std::vector<std::int64_t>{scenario.random_seed} : spec.seeds;
-  std::vector<EpisodeResult> episodes = RunAll(spec, driven, seeds, sources, run.get());
+  std::vector<LoadedRun*> receivers;
+  for (const auto& r : runs) receivers.push_back(r.get());
+  std::vector<EpisodeResult> episodes = RunAll(spec, driven, seeds, sources, receivers);
   std::string seed_list;
   for (const std::int64_t s : seeds) {
     seed_list += (seed_list.empty() ? "" : ",") + std::to_string(s);

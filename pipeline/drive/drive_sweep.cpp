@@ -297,6 +297,7 @@ std::vector<EpisodeResult> EpisodesOf(const json& j) {
     for (const auto& [k, v] : e.at("drawn").items()) r.drawn.emplace_back(k, v.get<double>());
     r.end = e.at("end").get<std::string>();
     r.collided = r.end == "collision";
+    r.collider = e.value("collider", std::string(r.collided ? "ego" : ""));  // before followers
     r.collided_with = e.at("collided_with").get<std::string>();
     r.collision_time = NumberOr(e.at("collision_time_s"), 0.0);
     r.min_distance = NumberOr(e.at("min_distance_m"), INFINITY);

@@ -85,8 +85,9 @@ std::vector<Observation> TruthObservations(const PerceptionSource& source,
   return out;
 }
 
-// What `source` sees of the tick, in the world frame; a method's boxes are also kept, with the
-// tick's ground truth, in `scored` (closed-loop AP).
+// What `source` sees of the tick as agent `ego_index` of the frame receives it, in the world
+// frame; a method's boxes are also kept, with the tick's ground truth, in `scored` (closed-loop
+// AP) unless it is null.
 std::vector<Observation> Perceive(const PerceptionSource& source, const CooperativeFrame& frame,
                                   std::size_t ego_index, CooperativeRunner* runner,
                                   const DriveOptions& options, std::vector<EvalFrame>* scored) {
@@ -105,21 +106,50 @@ std::vector<Observation> Perceive(const PerceptionSource& source, const Cooperat
     seen.push_back(ToWorld(d, frame.agents[ego_index].lidar, -1));
     eval.detections.push_back({d.box, d.score});
   }
-  scored->push_back(std::move(eval));
+  if (scored != nullptr) scored->push_back(std::move(eval));
   return seen;
+}
+
+// A vehicle the planner drives: its own tracker and planner, and for a method source the run
+// that receives the messages as it does.
+struct Driven {
+  Driven(std::string id, int slot, const DriveOptions& options, CooperativeRunner* receiver)
+      : agent(slot), tracker(options.tracker), planner(options.planner), runner(receiver) {
+    outcome.id = std::move(id);
+  }
+  int agent;  ///< its agent id (its slot in agents.ids)
+  Tracker tracker;
+  Planner planner;
+  CooperativeRunner* runner;
+  std::vector<Track> tracks;  ///< the confirmed ones its planner drives on
+  ControlledOutcome outcome;
+  double last_speed = -1;
+  bool braking = false;
+};
+
+// Its speeds: hard-braking onsets, the hardest deceleration, the distance.
+void MeasureDriven(const sim::Actor& actor, double dt, const DriveOptions& options, Driven* v) {
+  ControlledOutcome& o = v->outcome;
+  if (v->last_speed >= 0) {
+    const double deceleration = (v->last_speed - actor.speed) / dt;
+    o.max_deceleration = std::max(o.max_deceleration, deceleration);
+    const bool hard = deceleration > options.hard_brake;
+    if (hard && !v->braking) ++o.hard_brakes;
+    v->braking = hard;
+  }
+  v->last_speed = o.final_speed = actor.speed;
+  o.travelled += actor.speed * dt;
 }
 
 // What the episode accumulates tick by tick.
 struct Ride {
   EpisodeResult result;
-  double travelled = 0;
-  double last_speed = -1;
-  bool braking = false;
+  std::vector<Driven> driven;  ///< the ego first
 };
 
+// The ego's distances and times to the conflicting actors, and its time on the road.
 void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
-             const std::vector<std::string>& conflicting, double dt, const DriveOptions& options,
-             Ride* ride) {
+             const std::vector<std::string>& conflicting, double dt, Ride* ride) {
   EpisodeResult& r = ride->result;
   for (const std::string& id : conflicting) {
     const auto other = std::find_if(frame.actors.begin(), frame.actors.end(),
@@ -132,15 +162,6 @@ void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
     const double closing = d.norm() > 1e-6 ? closing_velocity.dot(d) / d.norm() : 0.0;
     if (closing > 0.1) r.min_ttc = std::min(r.min_ttc, distance / closing);
   }
-  if (ride->last_speed >= 0) {
-    const double deceleration = (ride->last_speed - ego.speed) / dt;
-    r.max_deceleration = std::max(r.max_deceleration, deceleration);
-    const bool hard = deceleration > options.hard_brake;
-    if (hard && !ride->braking) ++r.hard_brakes;
-    ride->braking = hard;
-  }
-  ride->last_speed = ego.speed;
-  ride->travelled += ego.speed * dt;
   r.travel_time += dt;
 }
 
@@ -173,12 +194,20 @@ std::vector<Track> Confirmed(const std::vector<Track>& tracks) {
   return out;
 }
 
-// The ego's collision among the step's, if any: the episode ends with it.
-void RecordCollision(const std::vector<sim::SumoCollision>& collisions, EpisodeResult* r) {
+// The first of the step's collisions a controlled vehicle is in, if any: the episode ends with
+// it.
+void RecordCollision(const std::vector<sim::SumoCollision>& collisions,
+                     const std::vector<Driven>& driven, EpisodeResult* r) {
+  const auto controlled = [&driven](const std::string& id) {
+    return std::any_of(driven.begin(), driven.end(),
+                       [&id](const Driven& v) { return v.outcome.id == id; });
+  };
   for (const sim::SumoCollision& c : collisions) {
-    if (c.collider != "ego" && c.victim != "ego") continue;
+    const bool by_collider = controlled(c.collider);
+    if (!by_collider && !controlled(c.victim)) continue;
     r->collided = true;
-    r->collided_with = c.collider == "ego" ? c.victim : c.collider;
+    r->collider = by_collider ? c.collider : c.victim;
+    r->collided_with = by_collider ? c.victim : c.collider;
     r->collision_time = r->travel_time;
     r->end = "collision";
     return;
@@ -204,11 +233,11 @@ std::vector<Eigen::Vector2d> PlannedPath(const Path& path, const PlannerInput& i
   return path.Between(front, front + std::max(distance, 0.5));
 }
 
-// The planner on the route ahead and the tracks; its speed is what SUMO drives the ego at next.
-// None while the ego is between lanes for a step (no route ahead to plan on).
+// The planner on the route ahead and the tracks; its speed is what SUMO drives the vehicle
+// `ego` at next. None while it is between lanes for a step (no route ahead to plan on).
 std::optional<Steering> Steer(const sim::Actor& ego, const std::vector<Track>& tracks, double dt,
                               double v0, sim::Traffic* traffic, Planner* planner) {
-  const std::vector<Eigen::Vector2d> ahead = traffic->session().RouteAhead("ego");
+  const std::vector<Eigen::Vector2d> ahead = traffic->session().RouteAhead(ego.id);
   if (ahead.size() < 2) return std::nullopt;
   const Path path(ahead, "the ego's route ahead");
   PlannerInput in;
@@ -220,20 +249,35 @@ std::optional<Steering> Steer(const sim::Actor& ego, const std::vector<Track>& t
   in.desired_speed = v0;
   Steering steering;
   steering.command = planner->Plan(in);
-  traffic->session().SetSpeed("ego", steering.command.speed);
+  traffic->session().SetSpeed(ego.id, steering.command.speed);
   steering.plan = PlannedPath(path, in, steering.command);
   for (const ConflictPoint& c : in.conflicts) steering.conflicts.push_back(c.point);
   return steering;
 }
 
-// The run's runner, begun on this episode, for a method source; null for the others.
-CooperativeRunner* RunnerFor(const PerceptionSource& source, std::int64_t seed, bool open_loop,
-                             LoadedRun* run) {
-  if (source.kind != PerceptionSource::Kind::kMethod) return nullptr;
-  if (run == nullptr) throw MakeError("drive: source ", source.Name(), " needs a loaded run");
-  run->runner().BeginEpisode(source.Name() + ":" + std::to_string(seed) +
-                             (open_loop ? ":open-loop" : ""));
-  return &run->runner();
+// The vehicles the planner drives, each with its run's runner begun on this episode for a
+// method source (null for the others).
+std::vector<Driven> DrivenVehicles(const sim::Scenario& scenario, const PerceptionSource& source,
+                                   std::int64_t seed, const std::vector<LoadedRun*>& runs,
+                                   const DriveOptions& options) {
+  const std::vector<std::string> ids = sim::ControlledVehicles(scenario.drive);
+  const bool method = source.kind == PerceptionSource::Kind::kMethod;
+  if (method && runs.size() != ids.size()) {
+    throw MakeError("drive: source ", source.Name(), " needs a loaded run per controlled vehicle (",
+                    ids.size(), "), got ", runs.size());
+  }
+  std::vector<Driven> driven;
+  for (std::size_t k = 0; k < ids.size(); ++k) {
+    const auto slot = std::find(scenario.agents.ids.begin(), scenario.agents.ids.end(), ids[k]);
+    CooperativeRunner* runner = method ? &runs[k]->runner() : nullptr;
+    if (runner != nullptr) {
+      runner->BeginEpisode(source.Name() + ":" + std::to_string(seed) +
+                           (options.open_loop ? ":open-loop" : ""));
+    }
+    driven.emplace_back(ids[k], static_cast<int>(slot - scenario.agents.ids.begin()), options,
+                        runner);
+  }
+  return driven;
 }
 
 // One tick of the video: the ego's sweep, the tracks and its plan in its frame.
@@ -265,15 +309,59 @@ bool EndsHere(const CooperativeFrame& frame, std::size_t ego_index, const sim::A
     }
     return true;
   }
-  if (!facts.ends_at_goal || ride->travelled < facts.goal) return false;
+  if (!facts.ends_at_goal || ride->driven.front().outcome.travelled < facts.goal) return false;
   r.end = "completed";
   return true;
 }
 
-// Open loop: SUMO's own driver takes the ego back, with its safe gap and right of way.
-void HandToSumo(sim::Traffic* traffic) {
-  traffic->session().SetSpeedMode("ego", sim::SpeedMode::kDefault);
-  traffic->session().SetSpeed("ego", -1.0);
+// Open loop: SUMO's own driver takes the controlled vehicles back, with its safe gap and right
+// of way.
+void HandToSumo(const std::vector<Driven>& driven, sim::Traffic* traffic) {
+  for (const Driven& v : driven) {
+    traffic->session().SetSpeedMode(v.outcome.id, sim::SpeedMode::kDefault);
+    traffic->session().SetSpeed(v.outcome.id, -1.0);
+  }
+}
+
+const sim::Actor* FindActor(const CooperativeFrame& frame, const std::string& id) {
+  const auto a = std::find_if(frame.actors.begin(), frame.actors.end(),
+                              [&id](const sim::Actor& actor) { return actor.id == id; });
+  return a == frame.actors.end() ? nullptr : &*a;
+}
+
+// Each controlled vehicle still on the road perceives the tick and, in closed loop, its planner
+// sets its speed for the next step; the ego's boxes are scored, and its steering filmed.
+void Drive(const CooperativeFrame& frame, const PerceptionSource& source, double v0, double dt,
+           const DriveOptions& options, sim::Traffic* traffic, Ride* ride, EpisodeVideo* video) {
+  for (Driven& v : ride->driven) {
+    const sim::Actor* actor = FindActor(frame, v.outcome.id);
+    if (actor == nullptr) continue;  // a follower done with its route
+    const bool ego = &v == &ride->driven.front();
+    const std::size_t index = frame.IndexOfAgent(v.agent, "drive " + v.outcome.id);
+    const std::vector<Observation> seen =
+        Perceive(source, frame, index, v.runner, options, ego ? &ride->result.frames : nullptr);
+    v.tracks = Confirmed(v.tracker.Update(frame.time, seen));
+    if (options.open_loop) continue;
+    const std::optional<Steering> steering = Steer(*actor, v.tracks, dt, v0, traffic, &v.planner);
+    if (!steering) continue;  // between lanes for a step: keep the last command
+    ++v.outcome.planned_ticks;
+    if (ego && video != nullptr) {
+      Film(frame, index, v.tracks, *steering,
+           Caption(ride->result, frame.tick, *actor, config::NameOf(steering->command.reason)),
+           video);
+    }
+  }
+}
+
+// The episode's totals from its vehicles' outcomes.
+void Finish(const SceneFacts& facts, EpisodeResult* r, const std::vector<Driven>& driven) {
+  for (const Driven& v : driven) {
+    r->controlled.push_back(v.outcome);
+    r->hard_brakes += v.outcome.hard_brakes;
+    r->max_deceleration = std::max(r->max_deceleration, v.outcome.max_deceleration);
+  }
+  r->route_completion = std::min(1.0, driven.front().outcome.travelled / facts.goal);
+  r->score = DrivingScore(*r);
 }
 
 }  // namespace
@@ -325,7 +413,7 @@ double DrivingScore(const EpisodeResult& r) {
 }
 
 EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
-                         const PerceptionSource& source, LoadedRun* run,
+                         const PerceptionSource& source, const std::vector<LoadedRun*>& runs,
                          const DriveOptions& options) {
   if (!scenario.drive.enabled()) {
     throw MakeError(scenario.source_file,
@@ -335,44 +423,37 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
   const Stopwatch watch;
   SimulatedFrames frames(scenario, seed);
   sim::Traffic* traffic = frames.traffic();
-  Tracker tracker(options.tracker);
-  Planner planner(options.planner);
   Ride ride;
   EpisodeResult& r = ride.result;
   const SceneFacts facts = Begin(source, seed, *traffic->typology(), &r);
   const double dt = scenario.sumo.step;
-  CooperativeRunner* runner = RunnerFor(source, seed, options.open_loop, run);
+  ride.driven = DrivenVehicles(scenario, source, seed, runs, options);
   r.open_loop = options.open_loop;
-  if (options.open_loop) HandToSumo(traffic);
+  if (options.open_loop) HandToSumo(ride.driven, traffic);
   std::unique_ptr<EpisodeVideo> video;
   if (!options.video.empty()) video = std::make_unique<EpisodeVideo>(options.video);
-  std::vector<Track> tracks;  // the confirmed ones the planner drives on
   while (std::optional<CooperativeFrame> frame = frames.Next()) {
-    RecordCollision(traffic->collisions(), &r);
-    const auto ego = std::find_if(frame->actors.begin(), frame->actors.end(),
-                                  [](const sim::Actor& a) { return a.id == "ego"; });
-    if (ego == frame->actors.end()) {  // it left the network: past any goal
+    RecordCollision(traffic->collisions(), ride.driven, &r);
+    const sim::Actor* ego = FindActor(*frame, "ego");
+    if (ego == nullptr) {  // it left the network: past any goal
       r.end = "completed";
-      ride.travelled = std::max(ride.travelled, facts.goal);
+      Driven& e = ride.driven.front();
+      e.outcome.travelled = std::max(e.outcome.travelled, facts.goal);
       break;
     }
-    Measure(*frame, *ego, facts.conflicting, dt, options, &ride);
-    const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
-    if (EndsHere(*frame, ego_index, *ego, tracks, facts, &ride, video.get())) break;
-    const std::vector<Observation> seen =
-        Perceive(source, *frame, ego_index, runner, options, &r.frames);
-    tracks = Confirmed(tracker.Update(frame->time, seen));
-    if (options.open_loop) continue;
-    const std::optional<Steering> steering =
-        Steer(*ego, tracks, dt, facts.ego_speed, traffic, &planner);
-    if (!steering) continue;  // between lanes for a step: keep the last command
-    if (video) {
-      Film(*frame, ego_index, tracks, *steering,
-           Caption(r, frame->tick, *ego, config::NameOf(steering->command.reason)), video.get());
+    Measure(*frame, *ego, facts.conflicting, dt, &ride);
+    for (Driven& v : ride.driven) {
+      if (const sim::Actor* actor = FindActor(*frame, v.outcome.id)) {
+        MeasureDriven(*actor, dt, options, &v);
+      }
     }
+    const std::size_t ego_index = frame->IndexOfAgent(0, "drive ego");
+    if (EndsHere(*frame, ego_index, *ego, ride.driven.front().tracks, facts, &ride, video.get())) {
+      break;
+    }
+    Drive(*frame, source, facts.ego_speed, dt, options, traffic, &ride, video.get());
   }
-  r.route_completion = std::min(1.0, ride.travelled / facts.goal);
-  r.score = DrivingScore(r);
+  Finish(facts, &r, ride.driven);
   r.wall_seconds = watch.Milliseconds() / 1000.0;
   return r;
 }

@@ -14,11 +14,14 @@
 //                                   pose noise is on what others send)
 //               -> tracker -> planner on the route ahead -> the ego's speed for the next step
 //
-// The episode ends at the ego's first collision, when the ego leaves the network (its route
-// done), or after the scenario's frames. Open loop (DriveOptions::open_loop), SUMO's driver
-// drives the ego instead of the planner and the source only watches: its AP on those frames is
-// the open-loop AP beside the closed-loop one. Only perception differs between sources: the
-// tracker, the planner and the scene are the same, and the same seed gives the same scene.
+// With drive.followers the planner also drives the cars behind the ego, each with its own
+// tracker and planner on what the same source gives it as the receiving agent (a method: its own
+// run with that agent as the ego). The episode ends at the first collision of any of them, when
+// the ego leaves the network (its route done), or after the scenario's frames. Open loop
+// (DriveOptions::open_loop), SUMO's driver drives the ego instead of the planner and the source
+// only watches: its AP on those frames is the open-loop AP beside the closed-loop one. Only
+// perception differs between sources: the tracker, the planner and the scene are the same, and the
+// same seed gives the same scene.
 
 #include <cstdint>
 #include <optional>
@@ -65,6 +68,16 @@ struct DriveOptions {
   bool open_loop = false;
 };
 
+/// One vehicle the planner drove: the ego, or a follower (drive.followers).
+struct ControlledOutcome {
+  std::string id;               ///< its SUMO id
+  int planned_ticks = 0;        ///< ticks its planner commanded its speed
+  double travelled = 0;         ///< m
+  int hard_brakes = 0;          ///< onsets of decelerations beyond DriveOptions::hard_brake
+  double max_deceleration = 0;  ///< m/s², realised
+  double final_speed = 0;       ///< m/s at the episode's end
+};
+
 struct EpisodeResult {
   std::string source;
   bool open_loop = false;  ///< DriveOptions::open_loop: the ride is SUMO's, only `frames` count
@@ -72,18 +85,21 @@ struct EpisodeResult {
   std::vector<std::pair<std::string, double>> drawn;  ///< the scene's speeds and timing
   std::string end;  ///< collision | completed (the scene's goal reached) | time (frames ran out)
   bool collided = false;
+  std::string collider;         ///< the controlled vehicle in it: "ego" or "follower_K"
   std::string collided_with;    ///< the other vehicle's SUMO id
   double collision_time = 0;    ///< s since the episode's start
   double min_distance = 0;      ///< m between the ego's box and a conflicting actor's (0: contact)
   double min_ttc = 0;           ///< s: least time to collision with one (closing in the ego's path)
-  int hard_brakes = 0;          ///< onsets of decelerations beyond DriveOptions::hard_brake
-  double max_deceleration = 0;  ///< m/s², realised (from SUMO's speeds)
+  int hard_brakes = 0;          ///< of every controlled vehicle, summed
+  double max_deceleration = 0;  ///< m/s², realised (from SUMO's speeds), the most of any
   double route_completion = 0;  ///< of the scene's goal distance (Typology), in [0, 1]
   double travel_time = 0;       ///< s driven
   double score = 0;             ///< DrivingScore
   double wall_seconds = 0;      ///< the episode's own run time (not part of any score)
-  /// The source's boxes against the ground truth of each tick (methods only): closed-loop AP.
+  /// The source's boxes for the ego against the ground truth of each tick (methods only):
+  /// closed-loop AP.
   std::vector<EvalFrame> frames;
+  std::vector<ControlledOutcome> controlled;  ///< the ego first
 };
 
 /// 100 × route completion × 0.6 per collision × 0.95 per hard-braking event (CARLA's
@@ -92,11 +108,12 @@ struct EpisodeResult {
 /// scores below a smooth one).
 double DrivingScore(const EpisodeResult& result);
 
-/// Runs one episode of `scenario` (with drive.typology) for `seed`. `run`: the loaded
-/// cooperative run (HoldTicks) for a kMethod source, null otherwise.
+/// Runs one episode of `scenario` (with drive.typology) for `seed`. `runs`: for a kMethod
+/// source, one loaded cooperative run (HoldTicks) per controlled vehicle
+/// (sim::ControlledVehicles), each with that vehicle's agent as its ego; empty otherwise.
 /// @throws codiff::Error when the scene or the run fails.
 EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
-                         const PerceptionSource& source, LoadedRun* run,
+                         const PerceptionSource& source, const std::vector<LoadedRun*>& runs,
                          const DriveOptions& options);
 
 }  // namespace codiff::pipeline::drive

@@ -181,11 +181,21 @@ std::string DriveReport::Json() const {
   for (const EpisodeResult& e : episodes) {
     nlohmann::ordered_json drawn = nlohmann::ordered_json::object();
     for (const auto& [k, v] : e.drawn) drawn[k] = v;
+    nlohmann::ordered_json controlled = nlohmann::ordered_json::array();
+    for (const ControlledOutcome& c : e.controlled) {
+      controlled.push_back({{"id", c.id},
+                            {"planned_ticks", c.planned_ticks},
+                            {"travelled_m", c.travelled},
+                            {"hard_brakes", c.hard_brakes},
+                            {"max_deceleration", c.max_deceleration},
+                            {"final_speed", c.final_speed}});
+    }
     j["episodes"].push_back({{"source", e.source},
                              {"open_loop", e.open_loop},
                              {"seed", e.seed},
                              {"drawn", drawn},
                              {"end", e.end},
+                             {"collider", e.collider},
                              {"collided_with", e.collided_with},
                              {"collision_time_s", e.collided ? Finite(e.collision_time) : nullptr},
                              {"min_distance_m", Finite(e.min_distance)},
@@ -195,7 +205,8 @@ std::string DriveReport::Json() const {
                              {"route_completion", e.route_completion},
                              {"travel_time_s", e.travel_time},
                              {"score", e.score},
-                             {"wall_s", e.wall_seconds}});
+                             {"wall_s", e.wall_seconds},
+                             {"controlled", controlled}});
   }
   return j.dump(2) + "\n";
 }

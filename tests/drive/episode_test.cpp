@@ -20,7 +20,7 @@ namespace {
 const std::string kDrive = std::string(CODIFF_SOURCE_DIR) + "/scenarios/drive/";
 
 EpisodeResult Episode(const sim::Scenario& s, const std::string& source, std::int64_t seed = 1) {
-  return RunEpisode(s, seed, ParseSource(source, "test"), nullptr, {});
+  return RunEpisode(s, seed, ParseSource(source, "test"), {}, {});
 }
 
 TEST(DriveEpisode, StoppedLeadTheOracleStopsBehindAndTheBlindCrash) {
@@ -82,6 +82,35 @@ TEST(DriveEpisode, JunctionConflictsLieOnTheFoesLane) {
     // SUMO's lanes are straight through a junction to within centimetres here.
     EXPECT_LT(nearest, 0.05) << scene << ": " << conflicts.size() << " conflicts";
   }
+}
+
+// The planner drives the ego's followers too (drive.followers), each on its own perception: with
+// the oracle all three stop in a queue behind the stopped car. Fed nothing, a blind ego that
+// clears the crossing just before the foe leaves its first follower to be the one hit, and that
+// collision ends the episode as the ego's would.
+TEST(DriveEpisode, FollowersAreThePlannersAndTheirCollisionsCount) {
+  const EpisodeResult queue =
+      Episode(sim::LoadScenario(kDrive + "stopped_lead_followers.yaml"), "truth-all");
+  EXPECT_FALSE(queue.collided) << queue.collider << " with " << queue.collided_with;
+  ASSERT_EQ(queue.controlled.size(), 3u);
+  EXPECT_EQ(queue.controlled[2].id, "follower_2");
+  for (const ControlledOutcome& c : queue.controlled) {
+    EXPECT_EQ(c.planned_ticks, queue.controlled[0].planned_ticks) << c.id;  // every tick
+    EXPECT_LT(c.final_speed, 0.5) << c.id;              // queued: IDM creeps up to its gap
+    EXPECT_LE(c.max_deceleration, 9.0 + 1e-6) << c.id;  // the class's emergency bound
+  }
+  EXPECT_GT(queue.controlled[0].planned_ticks, 100);
+  sim::Scenario s = sim::LoadScenario(kDrive + "crossing.yaml");
+  s.drive.crossing->arrival_gap = {1.3, 1.3};  // the foe arrives as the follower does
+  s.drive.followers = 1;
+  s.agents.connected_vehicles = 2;
+  s.agents.ids.push_back("follower_1");
+  sim::Validate(s);
+  const EpisodeResult blind = Episode(s, "blind");
+  EXPECT_EQ(blind.end, "collision");
+  EXPECT_EQ(blind.collider, "follower_1");
+  EXPECT_EQ(blind.collided_with, "foe");
+  EXPECT_EQ(Episode(s, "truth-all").collided, false);
 }
 
 TEST(DriveEpisode, TheSameSeedGivesTheSameEpisode) {

@@ -111,6 +111,21 @@ TEST(Typology, ASceneOnTheWrongNetworkIsNamed) {
       << error;
 }
 
+// Followers that would start before the ego's first edge are refused by name, not half placed.
+TEST(Typology, FollowersThatDoNotFitBehindTheEgoAreNamed) {
+  Scenario s = LoadScenario(kDrive + "pull_out.yaml");
+  s.drive.followers = 2;
+  s.drive.follower_headway = 5;
+  s.agents.connected_vehicles = 3;
+  s.agents.ids.insert(s.agents.ids.end(), {"follower_1", "follower_2"});
+  Validate(s);
+  const std::string error = ErrorText([&] { Traffic traffic(s, {}); });
+  EXPECT_NE(error.find("pull_out.yaml: 'drive.followers': 2 followers at follower_headway 5 s do "
+                       "not fit behind the ego, whose front starts 30 m into edge 'AB'"),
+            std::string::npos)
+      << error;
+}
+
 // The car leaves the row once the ego is time_to_reach s from it (within a step's travel), and
 // it takes about lane_change s to get across; the vans never move.
 TEST(Typology, PullOutTheCarSetsOffAtItsDrawnTime) {
@@ -181,6 +196,13 @@ TEST(Typology, ASceneIsCheckedWhereItEnters) {
   EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, crossing: {speed: [1, 2]}}\n"),
             "d.yaml:6: unknown key 'drive.crossing.speed' (allowed here: ego_speed, foe_speed, "
             "arrival_gap, ego_distance, building_setback)");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, followers: 1}\n"),
+            "d.yaml: 'agents.ids': expected every vehicle the planner drives among the connected "
+            "ones ('follower_1' is missing; drive.followers: 1)");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, followers: 4}\n"),
+            "d.yaml: 'drive.followers': expected 0..3 cars");
+  EXPECT_EQ(ErrorOf(base + "drive: {typology: crossing, follower_headway: 0.1}\n"),
+            "d.yaml: 'drive.follower_headway': expected 0.3..5 s");
   EXPECT_EQ(ErrorOf("name: d\nnetwork: {kind: grid}\ndemand: {period: 0, warmup: 0}\nsumo: "
                     "{time_to_teleport: -1}\ndrive: {typology: crossing}\n"),
             "d.yaml: 'agents.ids': expected the scene's connected vehicles by name, 'ego' first");
