@@ -1,9 +1,10 @@
 // codiff sweep SWEEP.yaml --out DIR [--merge-only]
 //   mpirun -n K codiff sweep SWEEP.yaml --out DIR
 // Expands scenarios x variants x seeds x noise x delays x methods x aligners
-// (pipeline/run/sweep.h) into jobs, one per (scenario, variant, delay, seed); runs this
-// rank's jobs (all of them without mpirun; jobs r, r + K, ... as rank r of K), each exactly as
-// `codiff run` would, skipping jobs whose result file exists (resume); then rank 0 pools every
+// (pipeline/run/sweep.h) into jobs, one per (scenario, variant, delay, seed); skips jobs whose
+// result file exists (resume) and runs this rank's share of the others (all of them without
+// mpirun; the unfinished r, r + K, ... as rank r of K), each exactly as `codiff run` would;
+// then rank 0 pools every
 // (scenario, variant, delay) over its seeds into DIR/sweep.json, sweep.csv and sweep.md. A failed
 // job is recorded with its error, the others finish, and the exit code is 1.
 // A sweep file whose top level is `drive` holds closed-loop jobs instead
@@ -80,30 +81,35 @@ void WriteMerged(const std::string& out_dir, const std::string& json, const std:
   WriteFileAtomically(out_dir + "/sweep.md", markdown);
 }
 
-// This rank's share of `count` jobs (named by `name`): each finished one skipped, the others run
-// (`run`: false when one failed), under one progress bar named `label`.
+// This rank's share of `count` jobs (named by `name`): the unfinished ones dealt round-robin
+// over the ranks, so that a resumed sweep shares out what is left, not what there was; each run
+// (`run`: false when one failed) under one progress bar named `label`.
 void RunJobsOfRank(std::size_t count, const MpiSession& mpi, const std::string& label,
                    const std::function<std::string(std::size_t)>& name,
                    const std::function<bool(std::size_t)>& finished,
                    const std::function<bool(std::size_t)>& run) {
-  const std::vector<std::size_t> mine = pipeline::IndicesOfRank(count, mpi.rank(), mpi.ranks());
-  int skipped = 0, failed = 0;
-  std::string note;
+  // Every finished job checked before any runs, on every rank: a job file of another sweep, or
+  // of a scenario or weights file changed since, stops the sweep before it adds results to the
+  // folder. No rank writes a job file before every rank has looked.
+  std::vector<std::size_t> pending;
+  for (std::size_t i = 0; i < count; ++i) {
+    if (!finished(i)) pending.push_back(i);
+  }
+  mpi.Barrier();
+  const std::size_t resumed = count - pending.size();
+  std::vector<std::size_t> mine;
+  for (const std::size_t k : pipeline::IndicesOfRank(pending.size(), mpi.rank(), mpi.ranks())) {
+    mine.push_back(pending[k]);
+  }
   const std::string bar = mpi.ranks() > 1 ? label + " rank " + std::to_string(mpi.rank()) + "/" +
                                                 std::to_string(mpi.ranks())
                                           : label;
-  // Every finished job checked before any runs: a job file of another sweep, or of a scenario
-  // or weights file changed since, stops the sweep before it adds results to the folder.
-  std::vector<bool> done;
-  for (const std::size_t i : mine) done.push_back(finished(i));
+  int failed = 0;
+  std::string note = resumed ? std::to_string(resumed) + " resumed" : "";
   ProgressBar progress(bar, static_cast<std::int64_t>(mine.size()));
   for (std::size_t k = 0; k < mine.size(); ++k) {
-    if (done[k]) {
-      ++skipped;
-    } else {
-      failed += run(mine[k]) ? 0 : 1;
-    }
-    note = name(mine[k]) + (skipped ? ", " + std::to_string(skipped) + " resumed" : "") +
+    failed += run(mine[k]) ? 0 : 1;
+    note = name(mine[k]) + (resumed ? ", " + std::to_string(resumed) + " resumed" : "") +
            (failed ? ", " + std::to_string(failed) + " failed" : "");
     progress.Update(static_cast<std::int64_t>(k + 1), note);
   }

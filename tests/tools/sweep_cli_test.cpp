@@ -1,8 +1,9 @@
 // `codiff sweep` as a user meets it: a sweep's pooled AP is the AP `codiff run --seeds` gives on
 // the same scenario, seeds and delay; a sweep restarted after losing a job or with a job file cut
 // short reruns only those jobs and merges to the same bytes; a restart refuses a scenario or
-// weights file changed since; two ranks under mpirun give the serial run's results; a job that
-// fails at run time is recorded and the others finish; a bad sweep file fails before any job.
+// weights file changed since; two ranks under mpirun give the serial run's results, and share out
+// what is left when resumed; a job that fails at run time is recorded and the others finish; a
+// bad sweep file fails before any job.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -203,6 +204,20 @@ TEST(CodiffSweep, TwoRanksUnderMpirunGiveTheSerialResults) {
                           "intersection_d100_s4"}) {
     EXPECT_TRUE(fs::exists(ranks + "/jobs/" + job + ".json")) << job;
   }
+  // Resumed without the two jobs rank 0 ran (jobs 0 and 2 of 4), the ranks share them out: one
+  // each, not both on rank 0 while rank 1 waits.
+  fs::remove(ranks + "/jobs/intersection_d0_s3.json");
+  fs::remove(ranks + "/jobs/intersection_d100_s3.json");
+  const ProcessResult resumed =
+      RunProcess({"env", "OMPI_ALLOW_RUN_AS_ROOT=1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1", "mpirun",
+                  "-n", "2", "--oversubscribe", kCodiff, "sweep", file, "--out", ranks});
+  ASSERT_EQ(resumed.exit_code, 0) << resumed.output;
+  for (const char* rank : {"rank 0/2", "rank 1/2"}) {
+    EXPECT_NE(resumed.output.find(std::string(rank) + " [##############################] 1/1"),
+              std::string::npos)
+        << resumed.output;
+  }
+  EXPECT_EQ(ReadFileOrThrow(ranks + "/sweep.csv"), ReadFileOrThrow(serial + "/sweep.csv"));
 }
 
 TEST(CodiffSweep, AFailedJobIsRecordedAndTheOthersFinish) {
