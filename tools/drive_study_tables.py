@@ -1,22 +1,33 @@
 #!/usr/bin/env python3
 """The closed-loop tables of README and docs/drive.md from drive sweeps' merged sweep.json.
 
-    tools/drive_study_tables.py BASELINES_DIR METHODS_DIR
+    tools/drive_study_tables.py SWEEP_DIR [SWEEP_DIR ...]
 
-BASELINES_DIR: `codiff sweep scenarios/drive/study_baselines.yaml --out BASELINES_DIR`;
-METHODS_DIR: the same with study_methods.yaml. Prints each cell's row and, for every method
-cell paired against none, the two-sided exact sign test on the seeds where they differ.
+Each SWEEP_DIR: `codiff sweep scenarios/drive/study_X.yaml --out SWEEP_DIR` (study_baselines,
+study_methods, study_pull_out, study_noise, study_attackers). Prints each cell's row with its
+channel (noise, delay, attack) and, for every method cell paired against its channel's none,
+the two-sided exact sign test on the seeds where they differ.
 """
 import json
 import sys
 from math import comb
 
 
+def channel(job):
+    parts = [f"σ {job['noise']:g}"]
+    if job["delay_ms"] is not None:
+        parts.append(f"{job['delay_ms']:g} ms")
+    if job["attack"]:
+        parts.append(job["attack"])
+    return ", ".join(parts)
+
+
 def rows(folder):
     out = {}
     for cell in json.load(open(folder + "/sweep.json"))["cells"]:
-        scene = cell["job"]["scene"].split("/")[-1][:-5]
-        out[(scene, cell["row"]["source"])] = cell["row"]
+        job = cell["job"]
+        scene = job["scene"].split("/")[-1][:-5]
+        out[(scene, channel(job), cell["row"]["source"])] = cell["row"]
     return out
 
 
@@ -30,17 +41,17 @@ def number(x, digits=2):
 
 
 def main(argv):
-    if len(argv) != 3:
+    if len(argv) < 2:
         sys.exit(__doc__)
-    print("| sweep | scene | source | collisions [Wilson 95 %] | score | episodes/h | "
+    print("| sweep | scene | channel | source | collisions [Wilson 95 %] | score | episodes/h | "
           "worse / better than none | sign test p | closed-loop AP@0.5 | open-loop AP@0.5 |")
-    print("|---|---|---|---|---:|---:|---|---:|---:|---:|")
+    print("|---|---|---|---|---|---:|---:|---|---:|---:|---:|")
     for folder in argv[1:]:
-        for (scene, source), r in rows(folder).items():
+        for (scene, where, source), r in rows(folder).items():
             low, high = r["collision_rate_95"]
             worse, better = r["collided_where_none_did_not"], r["safe_where_none_collided"]
             paired = worse >= 0 and source != "none"
-            print(f"| {folder} | {scene} | {source} | {r['collisions']}/{r['episodes']} "
+            print(f"| {folder} | {scene} | {where} | {source} | {r['collisions']}/{r['episodes']} "
                   f"[{low:.2f}, {high:.2f}] | {r['mean_score']:.1f} | "
                   f"{r['episodes_per_hour']:.0f} | {f'{worse} / {better}' if paired else '–'} | "
                   f"{number(sign_test(worse, better), 3) if paired else '–'} | "
