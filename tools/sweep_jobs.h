@@ -4,8 +4,10 @@
 
 #include <mpi.h>
 
+#include <chrono>
 #include <cstdlib>
 #include <string>
+#include <thread>
 
 #include "pipeline/run/sweep.h"
 
@@ -31,8 +33,15 @@ class MpiSession {
   MpiSession& operator=(const MpiSession&) = delete;
   int rank() const { return rank_; }
   int ranks() const { return ranks_; }
+  /// Waits for every rank. A rank done with its jobs sleeps between checks instead of spinning a
+  /// core, as OpenMPI's MPI_Barrier does, while the others still run theirs.
   void Barrier() const {
-    if (active_) MPI_Barrier(MPI_COMM_WORLD);
+    if (!active_) return;
+    MPI_Request request;
+    MPI_Ibarrier(MPI_COMM_WORLD, &request);
+    for (int done = 0; MPI_Test(&request, &done, MPI_STATUS_IGNORE), !done;) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
   }
   /// Rank 0's `value`, on every rank.
   int Broadcast(int value) const {
