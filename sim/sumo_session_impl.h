@@ -242,8 +242,12 @@ class SessionImpl final : public SumoSession {
           if (line.empty() || (line.back() - q).norm() > 1e-6) line.push_back(q);
         }
       };
-      std::string lane = api::Vehicle::getLaneID(id);
+      const std::string lane = api::Vehicle::getLaneID(id);
       if (lane.empty()) return line;
+      if (lane[0] == ':') {  // inside a junction, where SUMO lists no best lanes
+        for (const std::string& l : LanesFromJunction(id, lane)) append(l);
+        return line;
+      }
       // The route's lanes ahead (SUMO's best lanes for the route), the junction's between them.
       std::vector<std::string> ahead{lane};
       for (const libsumo::TraCIBestLanesData& best : api::Vehicle::getBestLanes(id)) {
@@ -277,6 +281,31 @@ class SessionImpl final : public SumoSession {
   }
 
  private:
+  // From an internal lane on: the junction's lanes up to the next normal one (an internal lane
+  // leads to one lane only), then each edge left on the vehicle's route by the lane a link of
+  // the lane before reaches (the first such), up to the route's end or a lane with no link on.
+  static std::vector<std::string> LanesFromJunction(const std::string& id, std::string lane) {
+    const std::vector<std::string> route = api::Vehicle::getRoute(id);
+    std::size_t next = static_cast<std::size_t>(api::Vehicle::getRouteIndex(id)) + 1;
+    std::vector<std::string> lanes{lane};
+    for (int guard = 0; guard < 256; ++guard) {
+      const std::vector<libsumo::TraCIConnection> links = api::Lane::getLinks(lane);
+      std::string on;
+      for (const libsumo::TraCIConnection& link : links) {
+        if (lane[0] == ':' && on.empty()) on = link.approachedLane;
+        if (lane[0] != ':' && next < route.size() &&
+            api::Lane::getEdgeID(link.approachedLane) == route[next]) {
+          on = link.approachedInternal.empty() ? link.approachedLane : link.approachedInternal;
+          break;
+        }
+      }
+      if (on.empty()) break;
+      if (on[0] != ':') ++next;
+      lanes.push_back(on);
+      lane = on;
+    }
+    return lanes;
+  }
   template <typename T>
   T Value(const libsumo::TraCIResults& values, int variable, const std::string& id) const {
     const auto it = values.find(variable);

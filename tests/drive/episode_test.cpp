@@ -6,6 +6,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <string>
 
 #include "pipeline/drive/path.h"
@@ -111,6 +112,37 @@ TEST(DriveEpisode, FollowersAreThePlannersAndTheirCollisionsCount) {
   EXPECT_EQ(blind.collider, "follower_1");
   EXPECT_EQ(blind.collided_with, "foe");
   EXPECT_EQ(Episode(s, "truth-all").collided, false);
+}
+
+// Inside the junction (on its internal lanes, where SUMO lists no best lanes) the route ahead
+// still runs to the route's end, as it did before the junction: otherwise the planner loses its
+// conflict points and leaders for as long as the ego is in the junction.
+TEST(DriveEpisode, TheRouteAheadInsideTheJunctionRunsToTheRoutesEnd) {
+  for (const std::string scene : {"crossing.yaml", "left_turn.yaml"}) {
+    sim::Scenario s = sim::LoadScenario(kDrive + scene);
+    s.drive.crossing.reset(), s.drive.left_turn.reset();
+    sim::Traffic traffic(s, {});
+    traffic.Step();  // the scene's vehicles enter
+    const std::vector<Eigen::Vector2d> route = traffic.session().RouteAhead("ego");
+    ASSERT_GE(route.size(), 2u) << scene;
+    const Eigen::Vector2d end = route.back();
+    const auto junction =
+        std::find_if(traffic.roads().junctions.begin(), traffic.roads().junctions.end(),
+                     [](const sim::JunctionGeometry& j) { return j.id == "C"; });
+    ASSERT_NE(junction, traffic.roads().junctions.end());
+    int inside = 0;
+    for (int tick = 0; tick < 150; ++tick) {
+      traffic.session().SetSpeed("ego", 8.0);
+      const sim::Actor* ego = traffic.Step().FindActor("ego");
+      if (ego == nullptr) break;
+      if ((ego->center.head<2>() - junction->center).norm() > 8.0) continue;
+      ++inside;
+      const std::vector<Eigen::Vector2d> ahead = traffic.session().RouteAhead("ego");
+      ASSERT_FALSE(ahead.empty()) << scene << " tick " << tick;
+      EXPECT_LT((ahead.back() - end).norm(), 1e-6) << scene << " tick " << tick;
+    }
+    EXPECT_GT(inside, 5) << scene;  // it was in the junction, at 8 m/s, for about 2 s
+  }
 }
 
 TEST(DriveEpisode, TheSameSeedGivesTheSameEpisode) {
