@@ -64,21 +64,26 @@ def number(x, digits=2):
 def main(argv):
     if len(argv) < 2:
         sys.exit(__doc__)
-    print("| sweep | scene | channel | source | collisions [Wilson 95 %] | score | episodes/h | "
-          "worse / better than none | sign test p | closed-loop AP@0.5 | open-loop AP@0.5 |")
-    print("|---|---|---|---|---|---:|---:|---|---:|---:|---:|")
     for folder in argv[1:]:
+        print(f"\n{folder}\n")
+        print("| scene | channel | source | collisions [Wilson 95 %] | score | min TTC s | min dist m | "
+              "hard brakes | crashed where ego-only did not / safe where it crashed | sign test p | "
+              "closed-loop AP@0.5 | open-loop AP@0.5 | episodes/h |")
+        print("|---|---|---|---|---:|---:|---:|---:|---|---:|---:|---:|---:|")
         for (scene, where, source), (job, r) in rows(folder).items():
             low, high = r["collision_rate_95"]
             worse, better = r["collided_where_none_did_not"], r["safe_where_none_collided"]
             if worse < 0 and source != "none":
                 worse, better = paired_elsewhere(argv[1:], folder, job)
             paired = worse >= 0 and source != "none"
-            print(f"| {folder} | {scene} | {where} | {source} | {r['collisions']}/{r['episodes']} "
+            print(f"| {scene} | {where} | {source} | {r['collisions']}/{r['episodes']} "
                   f"[{low:.2f}, {high:.2f}] | {r['mean_score']:.1f} | "
-                  f"{r['episodes_per_hour']:.0f} | {f'{worse} / {better}' if paired else '–'} | "
+                  f"{number(r['median_min_ttc_s'])} | {number(r['median_min_distance_m'])} | "
+                  f"{r['hard_brakes_per_episode']:.2f} | "
+                  f"{f'{worse} / {better}' if paired else '–'} | "
                   f"{number(sign_test(worse, better), 3) if paired else '–'} | "
-                  f"{number(r['closed_loop_ap50'], 3)} | {number(r.get('open_loop_ap50'), 3)} |")
+                  f"{number(r['closed_loop_ap50'], 3)} | {number(r.get('open_loop_ap50'), 3)} | "
+                  f"{r['episodes_per_hour']:.0f} |")
 
 
 if __name__ == "__main__":
