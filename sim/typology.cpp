@@ -93,8 +93,9 @@ void ControlledByPlanner(SumoSession* session, const std::string& id) {
 void AddEgo(const Scenario& s, const ScriptedVehicle& ego, SumoSession* session) {
   session->AddVehicle(ego);
   ScriptedVehicle v = ego;
-  for (int k = 1; k <= s.drive.followers; ++k) {
-    v.id = "follower_" + std::to_string(k);
+  const std::vector<std::string> controlled = ControlledVehicles(s.drive);  // the ego first
+  for (std::size_t k = 1; k < controlled.size(); ++k) {
+    v.id = controlled[k];
     v.position -= kCarLength + s.drive.follower_headway * ego.speed;
     if (v.position < kCarLength) {
       throw MakeError(s.source_file, ": 'drive.followers': ", s.drive.followers,

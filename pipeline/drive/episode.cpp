@@ -141,6 +141,13 @@ void MeasureDriven(const sim::Actor& actor, double dt, const DriveOptions& optio
   o.travelled += actor.speed * dt;
 }
 
+// The frame's actor with SUMO id `id`, or null.
+const sim::Actor* FindActor(const CooperativeFrame& frame, const std::string& id) {
+  const auto a = std::find_if(frame.actors.begin(), frame.actors.end(),
+                              [&id](const sim::Actor& actor) { return actor.id == id; });
+  return a == frame.actors.end() ? nullptr : &*a;
+}
+
 // What the episode accumulates tick by tick.
 struct Ride {
   EpisodeResult result;
@@ -152,9 +159,8 @@ void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
              const std::vector<std::string>& conflicting, double dt, Ride* ride) {
   EpisodeResult& r = ride->result;
   for (const std::string& id : conflicting) {
-    const auto other = std::find_if(frame.actors.begin(), frame.actors.end(),
-                                    [&id](const sim::Actor& a) { return a.id == id; });
-    if (other == frame.actors.end()) continue;
+    const sim::Actor* other = FindActor(frame, id);
+    if (other == nullptr) continue;
     const double distance = BoxDistance(BoxOf(ego), BoxOf(*other));
     r.min_distance = std::min(r.min_distance, distance);
     const Eigen::Vector2d d = (other->center - ego.center).head<2>();
@@ -321,12 +327,6 @@ void HandToSumo(const std::vector<Driven>& driven, sim::Traffic* traffic) {
     traffic->session().SetSpeedMode(v.outcome.id, sim::SpeedMode::kDefault);
     traffic->session().SetSpeed(v.outcome.id, -1.0);
   }
-}
-
-const sim::Actor* FindActor(const CooperativeFrame& frame, const std::string& id) {
-  const auto a = std::find_if(frame.actors.begin(), frame.actors.end(),
-                              [&id](const sim::Actor& actor) { return actor.id == id; });
-  return a == frame.actors.end() ? nullptr : &*a;
 }
 
 // Each controlled vehicle still on the road perceives the tick and, in closed loop, its planner
