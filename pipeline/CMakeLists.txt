@@ -23,6 +23,7 @@ target_link_libraries(codiff_pipeline
   PUBLIC codiff_lidar codiff_boxes
   PRIVATE nlohmann_json::nlohmann_json yaml-cpp opencv_core opencv_imgproc opencv_imgcodecs)
 target_include_directories(codiff_pipeline SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_subdirectory(cache)
 add_subdirectory(calib)
 add_subdirectory(detector)
 add_subdirectory(cooperative)

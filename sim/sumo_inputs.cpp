@@ -26,6 +26,8 @@ const std::string& SumoToolsDir() {
   return kDir;
 }
 
+}  // namespace
+
 const std::string& SumoVersion() {
   static const std::string kVersion = [] {
     const ProcessResult result = RunProcess({"sumo", "--version"});
@@ -36,6 +38,8 @@ const std::string& SumoVersion() {
   }();
   return kVersion;
 }
+
+namespace {
 
 std::vector<std::string> NetgenerateArgs(const NetworkConfig& n, std::int64_t seed) {
   std::vector<std::string> args{"netgenerate"};

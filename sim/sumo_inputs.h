@@ -34,6 +34,10 @@ std::string VehicleTypesXml(const VehicleMix& mix);
 std::vector<std::string> SumoArguments(const Scenario& scenario, const SumoInputs& inputs,
                                        std::int64_t seed);
 
+/// The first line of `sumo --version`: what generated files and cached frames depend on.
+/// @throws codiff::Error if SUMO cannot be run.
+const std::string& SumoVersion();
+
 /// A sub-seed for one purpose ("network", "demand", "sumo", "agents"): SplitMix64 of both, so each
 /// consumer gets an independent stream from the scenario's one seed. Fits in 31 bits for SUMO.
 std::int64_t DeriveSeed(std::int64_t seed, const std::string& purpose);

@@ -30,6 +30,7 @@ int Run(int argc, char** argv) {
   codiff::tools::AddSweepCommand(&app);
   codiff::tools::AddPaperCommand(&app);
   codiff::tools::AddDriveCommand(&app);
+  codiff::tools::AddCacheCommand(&app);
   // An unknown subcommand fails, with or without --help (CLI11 would print the top-level help
   // and exit 0 for "codiff NOSUCH --help").
   if (argc > 1 && argv[1][0] != '-') {

@@ -22,5 +22,6 @@ void AddCalibBenchCommand(CLI::App* app);
 void AddSweepCommand(CLI::App* app);
 void AddPaperCommand(CLI::App* app);
 void AddDriveCommand(CLI::App* app);
+void AddCacheCommand(CLI::App* app);
 
 }  // namespace codiff::tools

@@ -1,4 +1,5 @@
-// codiff train detector [--scenario FILE ...] [--data DIR ...] --out DIR [--config FILE]
+// codiff train detector [--scenario FILE ...] [--data DIR ...] [--cache DIR ...] --out DIR
+//                       [--config FILE]
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
 //                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
 //                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
@@ -8,7 +9,8 @@
 //                  [--condition none|add|concat] [--target fused|truth] [--start-step T]
 //                  [--noised-from target|base] [--detection-weight W]
 // Trains the PointPillars detector on frames simulated on the fly (fresh seeds per episode, no
-// disk, on a thread ahead of the learner) or read from OPV2V-format folders; writes
+// disk, on a thread ahead of the learner), read from OPV2V-format folders, or read from frame
+// caches (codiff cache build: the same episodes, simulated once, shuffled frame by frame); writes
 // DIR/detector.pt, DIR/checkpoint.pt, DIR/log.csv and the effective configs beside them.
 // `train fusion` fine-tunes the detector (default: the shipped weights) for a feature-fusion
 // method: each sample is an agent's sweep with its nearest senders' at noisy poses (and, with
@@ -29,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "pipeline/cache/frame_cache.h"
 #include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/detector/detector.h"
@@ -55,6 +58,7 @@ namespace fs = std::filesystem;
 struct TrainFlags {
   std::vector<std::string> scenarios;
   std::vector<std::string> data;
+  std::vector<std::string> caches;  ///< --cache: frame caches (codiff cache build)
   std::string out;
   std::string config;
   std::string train_config;
@@ -88,8 +92,33 @@ T LoadConfigFile(const std::string& path) {
   return path.empty() ? T{} : config::ReadConfigText<T>(ReadFileOrThrow(path), path);
 }
 
+// Episodes from frame caches: one frame each, shuffled across the caches' episodes.
+std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> CachedEpisodes(
+    const TrainFlags& flags, const pipeline::DetectorConfig& config, std::uint64_t seed) {
+  std::vector<std::shared_ptr<const pipeline::FrameCache>> caches;
+  const int history = flags.sampling.max_delay_frames;
+  for (const std::string& dir : flags.caches) {
+    auto cache = pipeline::FrameCache::Open(dir);
+    for (const std::string& name : cache->classes()) {
+      sim::ActorClass cls = sim::ActorClass::kCar;
+      if (!sim::ParseActorClass(name, &cls) || config.head.GroupOf(cls) < 0) {
+        throw MakeError(dir, ": its frames hold actors of class '", name,
+                        "', which no class group of the detector knows (head.groups)");
+      }
+    }
+    if (cache->history_ticks() < history) {
+      throw MakeError(dir, ": ", cache->history_ticks(), " history ticks per frame (--history ",
+                      cache->history_ticks(), "); --delay-max ", 100 * history, " needs ", history,
+                      ": build a cache with --history ", history);
+    }
+    caches.push_back(std::move(cache));
+  }
+  return pipeline::ShuffledClips(std::move(caches), seed + 29, history);
+}
+
 std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker(
-    const TrainFlags& flags, const pipeline::DetectorConfig& config) {
+    const TrainFlags& flags, const pipeline::DetectorConfig& config, std::uint64_t seed) {
+  if (!flags.caches.empty()) return CachedEpisodes(flags, config, seed);
   std::vector<sim::Scenario> scenarios;
   for (const std::string& file : flags.scenarios) {
     sim::Scenario s = sim::LoadScenario(file);
@@ -109,14 +138,9 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
           rotate](std::int64_t episode) -> std::unique_ptr<pipeline::FrameSource> {
     if (!scenarios.empty()) {
       // Episode i: scenario i mod n with its own seed, never one of the evaluation seeds.
-      sim::Scenario s = scenarios[episode % scenarios.size()];
-      const std::int64_t seed = first_seed + episode;
-      if (rotate) {
-        // The network turned by an angle of the episode's own, so roads run at every angle.
-        Rng rng(static_cast<std::uint64_t>(seed) ^ 0x726f74617465ULL);
-        s.network.rotation_deg = std::round(360.0 * rng.Uniform()) - 180.0;
-      }
-      return std::make_unique<pipeline::SimulatedFrames>(s, seed, scan_every, history);
+      const pipeline::TrainingEpisode ep =
+          pipeline::EpisodeOf(scenarios, first_seed, rotate, episode);
+      return std::make_unique<pipeline::SimulatedFrames>(ep.scenario, ep.seed, scan_every, history);
     }
     return std::make_unique<pipeline::DatasetFrames>(dirs[episode % dirs.size()]);
   };
@@ -124,9 +148,10 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
 
 // The checks on the flags that come before anything is read.
 void CheckSources(const TrainFlags& flags) {
-  if (flags.scenarios.empty() == flags.data.empty()) {
+  const int sources = !flags.scenarios.empty() + !flags.data.empty() + !flags.caches.empty();
+  if (sources != 1) {
     throw MakeError("train ", flags.method.empty() ? "detector" : "fusion",
-                    ": give --scenario FILE... or --data DIR..., not both or none");
+                    ": give one of --scenario FILE..., --data DIR... or --cache DIR...");
   }
   if (!(flags.rare_weight >= 1.0)) {
     throw MakeError("--rare-weight: expected a number >= 1, got ", flags.rare_weight);
@@ -247,6 +272,16 @@ std::string FilesWithDigests(const std::vector<std::string>& paths,
   return text;
 }
 
+// The caches as a run records them: each one's key digest and size, so that a resume with
+// another or a grown cache is refused.
+std::string CachesOf(const std::vector<std::string>& dirs) {
+  std::string text;
+  for (const std::string& dir : dirs) {
+    text += (text.empty() ? "" : ", ") + pipeline::FrameCache::Open(dir)->Describe();
+  }
+  return text;
+}
+
 // What draws this run's samples (pipeline::StreamRecord), as its flags name it: the sources
 // (a scenario by its bytes too, a dataset by its manifest's), seeds and every setting the
 // stream's samples and their order depend on. The detector's config and the TCM's stage the
@@ -268,6 +303,7 @@ pipeline::StreamRecord StreamOf(const TrainFlags& flags, const TrainKind& kind,
                        {"--scan-every", to_string(flags.scan_every)},
                        {"--rotate-networks", flags.rotate_networks ? "on" : "off"}});
   }
+  if (!flags.caches.empty()) s.push_back({"--cache", CachesOf(flags.caches)});
   if (flags.fused) s.push_back({"--fusion-range", config::FormatDouble(flags.fusion_range)});
   if (kind.fusion) {
     const pipeline::CooperativeSampling& c = flags.sampling;
@@ -487,7 +523,7 @@ void RunTrain(const TrainFlags& flags) {
   WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
   const auto seed = static_cast<std::uint64_t>(train.seed);
   pipeline::SampleMaker make_samples = SampleMakerOf(flags, kind, config, seed);
-  pipeline::TrainingStream stream(EpisodeMaker(flags, config), config, flags.pool, seed + 17,
+  pipeline::TrainingStream stream(EpisodeMaker(flags, config, seed), config, flags.pool, seed + 17,
                                   flags.rare_weight, std::move(make_samples));
   // Simulation on its own thread ahead of the learner, or in turns with it (--ahead 0).
   std::unique_ptr<pipeline::AheadStream> ahead;
@@ -496,7 +532,9 @@ void RunTrain(const TrainFlags& flags) {
   if (flags.resume) Replay(learner.step(), train.batch_size, next);
   std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
               learner.trained_parameters(), train.steps, train.batch_size,
-              flags.scenarios.empty() ? "datasets" : "live simulation",
+              !flags.caches.empty()     ? "frame caches"
+              : flags.scenarios.empty() ? "datasets"
+                                        : "live simulation",
               TrainedOn(flags, kind, config).c_str(), static_cast<long long>(flags.first_seed),
               init.empty() ? "" : ", starting from ", init.c_str());
   std::ofstream log(out + "log.csv", learner.step() > 0 ? std::ios::app : std::ios::trunc);
@@ -524,15 +562,23 @@ std::vector<std::string> FusionTrainedMethods() {
 void AddCommonOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--scenario", flags->scenarios, "scenario YAML(s) to simulate on the fly");
   cmd->add_option("--data", flags->data, "OPV2V-format scenario folder(s) instead");
+  CLI::Option* cache =
+      cmd->add_option("--cache", flags->caches,
+                      "frame cache folder(s) instead (codiff cache build; the episodes' seeds "
+                      "and scanning are the cache's)");
   cmd->add_option("--out", flags->out, "output folder")->required();
   cmd->add_option("--train-config", flags->train_config, "training config YAML");
   cmd->add_option("--steps", flags->steps, "optimiser steps (overrides the training config)")
       ->check(IntAtLeast(1));
   cmd->add_option("--first-seed", flags->first_seed, "seed of the first simulated episode")
-      ->check(Seed());
+      ->check(Seed())
+      ->excludes(cache);
   cmd->add_option("--episode-frames", flags->episode_frames, "ticks per simulated episode")
-      ->check(IntAtLeast(1));
-  cmd->add_option("--scan-every", flags->scan_every, "scan every N-th tick")->check(IntAtLeast(1));
+      ->check(IntAtLeast(1))
+      ->excludes(cache);
+  cmd->add_option("--scan-every", flags->scan_every, "scan every N-th tick")
+      ->check(IntAtLeast(1))
+      ->excludes(cache);
   cmd->add_option("--pool", flags->pool, "samples kept for shuffling")->check(IntAtLeast(1));
   cmd->add_option("--checkpoint-every", flags->checkpoint_every, "steps between checkpoints")
       ->check(IntAtLeast(1));
@@ -545,7 +591,8 @@ void AddCommonOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(PositiveReal());
   cmd->add_flag("--resume", flags->resume, "continue from DIR/checkpoint.pt");
   cmd->add_flag("--rotate-networks", flags->rotate_networks,
-                "turn each episode's road network by its own whole-degree angle in [-180, 180)");
+                "turn each episode's road network by its own whole-degree angle in [-180, 180)")
+      ->excludes(cache);
   cmd->add_option("--init", flags->init,
                   "start from these weights (a fine-tune; same grid, network and head, any "
                   "pillar budget)");

@@ -1,0 +1,1 @@
+codiff_test(frame_cache_test SOURCES frame_cache_test.cpp LIBS codiff_cache codiff_cooperative)

@@ -1,0 +1,102 @@
+// `codiff cache` and `codiff train --cache` as a user meets them: a build prints what it cost
+// and keeps what is there when run again, check names a damaged record, and training reads the
+// cache, refusing settings the cache fixes and delays its frames cannot serve.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <string>
+
+#include "sim/base/files.h"
+#include "sim/base/process.h"
+#include "tests/tools/cli_support.h"
+
+namespace codiff {
+namespace {
+
+namespace fs = std::filesystem;
+using testing_cli::kScenarios;
+const std::string kCodiff = testing_cli::Codiff();
+
+std::string Temp(const std::string& name) {
+  return testing_cli::TempIn("codiff_cache_cli_test", name);
+}
+
+bool Has(const std::string& text, const std::string& part) {
+  return text.find(part) != std::string::npos;
+}
+
+TEST(CodiffCache, BuildKeepsWhatIsThereAndTrainingReadsIt) {
+  const std::string dir = Temp("cache");
+  fs::remove_all(dir);
+  const std::vector<std::string> build{kCodiff,
+                                       "cache",
+                                       "build",
+                                       "--scenario",
+                                       kScenarios + "/intersection.yaml",
+                                       "--out",
+                                       dir,
+                                       "--episodes",
+                                       "1",
+                                       "--episode-frames",
+                                       "4",
+                                       "--scan-every",
+                                       "2"};
+  ProcessResult r = RunProcess(build);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Has(r.output, "built 1 episodes, kept 0; built 2 frames")) << r.output;
+  EXPECT_TRUE(Has(r.output, "MB per agent-frame")) << r.output;
+  r = RunProcess(build);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Has(r.output, "built 0 episodes, kept 1")) << r.output;
+  r = RunProcess({kCodiff, "cache", "check", dir});
+  EXPECT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Has(r.output, "2 records in 1 episodes")) << r.output;
+  EXPECT_TRUE(Has(r.output, "scan_every")) << r.output;
+
+  const std::string out = Temp("trained");
+  fs::remove_all(out);
+  r = RunProcess({kCodiff, "train", "detector", "--cache", dir, "--out", out, "--steps", "2",
+                  "--pool", "2", "--threads", "1"});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Has(r.output, "from frame caches")) << r.output;
+  EXPECT_TRUE(fs::is_regular_file(out + "/detector.pt"));
+
+  r = RunProcess({kCodiff, "train", "detector", "--cache", dir, "--out", out, "--scan-every", "2"});
+  EXPECT_NE(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Has(r.output, "--cache excludes --scan-every")) << r.output;
+  r = RunProcess({kCodiff, "train", "detector", "--cache", dir, "--scenario",
+                  kScenarios + "/intersection.yaml", "--out", out});
+  EXPECT_EQ(r.output,
+            "codiff: error: train detector: give one of --scenario FILE..., --data "
+            "DIR... or --cache DIR...\n");
+  r = RunProcess({kCodiff, "train", "fusion", "--method", "attfuse", "--cache", dir, "--delay-max",
+                  "100", "--out", out, "--steps", "1"});
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_TRUE(Has(r.output, dir + ": 0 history ticks per frame (--history 0); --delay-max 100 "
+                                  "needs 1: build a cache with --history 1"))
+      << r.output;
+
+  // A damaged record is named by check, and never trained on.
+  std::string file;
+  for (const auto& e : fs::directory_iterator(dir + "/points")) file = e.path().string();
+  std::string bytes = ReadFileOrThrow(file);
+  bytes[bytes.size() / 2] = static_cast<char>(bytes[bytes.size() / 2] ^ 0x40);
+  WriteFileAtomically(file, bytes);
+  r = RunProcess({kCodiff, "cache", "check", dir});
+  EXPECT_EQ(r.exit_code, 1) << r.output;
+  EXPECT_TRUE(Has(r.output, ": is damaged (checksum)")) << r.output;
+  EXPECT_TRUE(Has(r.output, "1 damaged")) << r.output;
+}
+
+TEST(CodiffCache, AFolderThatIsNoCacheIsNamed) {
+  const std::string dir = Temp("not_a_cache");
+  fs::create_directories(dir);
+  const ProcessResult r = RunProcess({kCodiff, "cache", "check", dir});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_EQ(r.output, "codiff: error: " + dir +
+                          ": not a frame cache (no cache.json); build one with codiff cache "
+                          "build\n");
+}
+
+}  // namespace
+}  // namespace codiff
