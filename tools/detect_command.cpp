@@ -14,6 +14,7 @@
 
 #include "lidar/bev_image.h"
 #include "pipeline/detector/detector.h"
+#include "pipeline/detector/validation.h"
 #include "pipeline/evaluator.h"
 #include "pipeline/frame_source.h"
 #include "pipeline/ground_truth.h"
@@ -115,15 +116,11 @@ nlohmann::ordered_json EgoTruthJson(const pipeline::CooperativeFrame& frame, std
                                     const sim::EvaluationConfig& gt_config, int min_points,
                                     pipeline::EvalFrame* eval,
                                     std::vector<pipeline::Box3d>* visible) {
+  eval->ground_truth =
+      pipeline::SingleAgentEvalFrame(frame, ego, {}, gt_config, min_points, "").ground_truth;
   nlohmann::ordered_json gts = nlohmann::ordered_json::array();
-  for (const pipeline::GroundTruthBox& g : pipeline::GroundTruth(frame, ego, gt_config)) {
-    if (g.points_per_agent[ego] == 0) continue;  // unseen: not part of ego-only evaluation
-    pipeline::GtBox box;
-    box.box = {g.center, g.size, g.yaw};
-    box.visible = g.points_per_agent[ego] >= min_points;  // seen by the ego itself
-    box.cls = sim::ActorClassName(g.cls);
+  for (const pipeline::GtBox& box : eval->ground_truth) {
     if (box.visible) visible->push_back(box.box);
-    eval->ground_truth.push_back(box);
     nlohmann::ordered_json j = BoxJson(box.box);
     j["visible"] = box.visible;
     j["class"] = box.cls;
@@ -260,9 +257,7 @@ void PrintCoverageAndTime(const pipeline::UncertaintyCoverage& coverage, double 
 // Scores the run, prints the tables and, with --out, writes the files.
 void ReportDetect(const DetectFlags& flags, const std::string& weights,
                   const pipeline::GridConfig& grid, std::size_t episodes, const DetectRun& run) {
-  pipeline::EvalOptions options;
-  options.invisible = "ignore";
-  options.range = pipeline::GridEvalRange(grid);
+  const pipeline::EvalOptions options = pipeline::SingleAgentEvalOptions(grid);
   const pipeline::EvalResult result = pipeline::Evaluate(run.frames, options);
   const pipeline::UncertaintyCoverage coverage =
       pipeline::MeasureCoverage(run.detections, run.visible_truth);

@@ -37,9 +37,11 @@
 #include "pipeline/detector/detector.h"
 #include "pipeline/detector/trainer.h"
 #include "pipeline/detector/training_stream.h"
+#include "pipeline/detector/validation.h"
 #include "pipeline/frame_source.h"
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/training.h"
+#include "pipeline/line_plot.h"
 #include "pipeline/tcm/tcm_trainer.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
@@ -59,6 +61,10 @@ struct TrainFlags {
   std::vector<std::string> scenarios;
   std::vector<std::string> data;
   std::vector<std::string> caches;  ///< --cache: frame caches (codiff cache build)
+  std::string validate;             ///< --validate: a frame cache of held-out seeds
+  int validate_every = 1000;
+  int patience = 0;  ///< stop after this many validations without a gain (0: never)
+  double min_gain = 0.005;
   std::string out;
   std::string config;
   std::string train_config;
@@ -152,6 +158,13 @@ void CheckSources(const TrainFlags& flags) {
   if (sources != 1) {
     throw MakeError("train ", flags.method.empty() ? "detector" : "fusion",
                     ": give one of --scenario FILE..., --data DIR... or --cache DIR...");
+  }
+  if (!flags.validate.empty() &&
+      (flags.fused || !flags.method.empty() || !flags.tcm_stage.empty())) {
+    throw MakeError("--validate: only train detector (without --fused) validates so far");
+  }
+  if (flags.patience > 0 && flags.validate.empty()) {
+    throw MakeError("--patience: needs --validate DIR (the held-out frames it watches)");
   }
   if (!(flags.rare_weight >= 1.0)) {
     throw MakeError("--rare-weight: expected a number >= 1, got ", flags.rare_weight);
@@ -444,13 +457,92 @@ std::string TrainedOn(const TrainFlags& flags, const TrainKind& kind,
               : "");
 }
 
+// Scores the detector on --validate's frames every --validate-every steps (each agent's own
+// sweep, codiff detect's protocol): a row of DIR/validation.csv and its plot
+// DIR/validation.png, and DIR/best.pt whenever AP@0.7 is the best so far. With --patience K,
+// the run stops once K validations in a row have not beaten the best by --min-gain. A resumed
+// run reads back the rows up to its step.
+class Validation {
+ public:
+  Validation(const TrainFlags& flags, std::int64_t step)
+      : cache_(pipeline::FrameCache::Open(flags.validate)), out_(flags.out + "/"), flags_(flags) {
+    for (const std::string& dir : flags.caches) {
+      if (pipeline::FrameCache::Open(dir)->digest() == cache_->digest()) {
+        throw MakeError("--validate ", flags.validate, ": the same frames as --cache ", dir,
+                        "; build the held-out frames with other seeds");
+      }
+    }
+    std::ifstream csv(out_ + "validation.csv");
+    std::string line;
+    std::getline(csv, line);  // the header
+    while (std::getline(csv, line)) {
+      double row[3] = {0, 0, 0};
+      if (std::sscanf(line.c_str(), "%lf,%lf,%lf", &row[0], &row[1], &row[2]) != 3) break;
+      if (row[0] > static_cast<double>(step)) break;
+      Add(row[0], row[1], row[2]);
+    }
+  }
+  bool Due(std::int64_t step) const { return step % flags_.validate_every == 0; }
+
+  /// Scores and records step `step`; false when --patience says to stop.
+  bool Run(const pipeline::Detector& detector, std::int64_t step) {
+    std::unique_ptr<pipeline::FrameSource> frames = pipeline::AllFrames(cache_);
+    const pipeline::ValidationScore v = pipeline::ValidateDetector(detector, frames.get());
+    const bool best = Add(static_cast<double>(step), v.ap50.value_or(0), v.ap70.value_or(0));
+    if (best) detector.Save(out_ + "best.pt");
+    std::string csv = "step,ap50,ap70,agent_frames,boxes,seconds\n";
+    for (std::size_t i = 0; i < steps_.size(); ++i) {
+      csv +=
+          std::to_string(static_cast<long long>(steps_[i])) + "," + config::FormatDouble(ap50_[i]) +
+          "," + config::FormatDouble(ap70_[i]) +
+          (i + 1 == steps_.size() ? "," + std::to_string(v.frames) + "," + std::to_string(v.boxes) +
+                                        "," + config::FormatDouble(v.seconds)
+                                  : ",,,") +
+          "\n";
+    }
+    WriteFileAtomically(out_ + "validation.csv", csv);
+    pipeline::WriteLinePlotPng(out_ + "validation.png",
+                               {"validation: " + cache_->Describe(), "step", "AP"}, steps_,
+                               {{"AP@0.5", ap50_}, {"AP@0.7", ap70_}});
+    std::printf(
+        "\nstep %lld: validation AP@0.5 %.3f, AP@0.7 %.3f over %lld agent-frames (%.0f s)%s\n",
+        static_cast<long long>(step), ap50_.back(), ap70_.back(), static_cast<long long>(v.frames),
+        v.seconds, best ? ", the best: best.pt" : "");
+    return flags_.patience == 0 || since_best_ < flags_.patience;
+  }
+
+ private:
+  // Records a row; true when its AP@0.7 beats the best by --min-gain (the first always does).
+  bool Add(double step, double ap50, double ap70) {
+    steps_.push_back(step);
+    ap50_.push_back(ap50);
+    ap70_.push_back(ap70);
+    const bool better = steps_.size() == 1 || ap70 >= best_ + flags_.min_gain;
+    if (better) {
+      best_ = ap70;
+      since_best_ = 0;
+    } else {
+      ++since_best_;
+    }
+    return better;
+  }
+
+  std::shared_ptr<const pipeline::FrameCache> cache_;
+  std::string out_;
+  const TrainFlags& flags_;
+  std::vector<double> steps_, ap50_, ap70_;
+  double best_ = 0.0;
+  int since_best_ = 0;
+};
+
 // The stream's samples, drawn on its own thread ahead of the learner or in turns with it.
 using NextSample = std::function<pipeline::DetectorSample()>;
 
 // Steps until train.steps: each a batch of the stream's next samples, a line of log.csv and the
 // progress bar; checkpoint and weights every --checkpoint-every steps and at the end.
 void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, const NextSample& next,
-                const pipeline::Detector& detector, Learner* learner, std::ofstream* log) {
+                const pipeline::Detector& detector, Learner* learner, std::ofstream* log,
+                Validation* validation) {
   const std::string out = flags.out + "/";
   ProgressBar progress("train", train.steps);
   const auto start = std::chrono::steady_clock::now();
@@ -468,10 +560,17 @@ void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, con
     std::snprintf(note, sizeof(note), "loss %.3f (heatmap %.3f box %.3f)", smoothed, s.heatmap,
                   s.box);
     progress.Update(learner->step(), note);
-    if (learner->step() % flags.checkpoint_every == 0 || learner->step() == train.steps) {
+    const bool go_on = validation == nullptr || !validation->Due(learner->step()) ||
+                       validation->Run(detector, learner->step());
+    if (learner->step() % flags.checkpoint_every == 0 || learner->step() == train.steps || !go_on) {
       log->flush();
       learner->SaveCheckpoint(out + "checkpoint.pt");
       detector.Save(out + "detector.pt");
+    }
+    if (!go_on) {
+      std::printf("stopped at step %lld: %d validations without a gain of %g in AP@0.7\n",
+                  static_cast<long long>(learner->step()), flags.patience, flags.min_gain);
+      break;
     }
   }
   progress.Finish();
@@ -539,7 +638,9 @@ void RunTrain(const TrainFlags& flags) {
               init.empty() ? "" : ", starting from ", init.c_str());
   std::ofstream log(out + "log.csv", learner.step() > 0 ? std::ios::app : std::ios::trunc);
   if (learner.step() == 0) log << learner.LogHeader();
-  TrainSteps(flags, train, next, *detector, &learner, &log);
+  std::unique_ptr<Validation> validation;
+  if (!flags.validate.empty()) validation = std::make_unique<Validation>(flags, learner.step());
+  TrainSteps(flags, train, next, *detector, &learner, &log, validation.get());
   std::printf("frames simulated/read %lld in %lld episodes; wrote %sdetector.pt (%.2f MB)\n",
               static_cast<long long>(stream.frames()), static_cast<long long>(stream.episodes()),
               out.c_str(), fs::file_size(out + "detector.pt") / 1e6);
@@ -623,6 +724,28 @@ void AddSamplingOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(IntAtLeast(0));
 }
 
+// The options only `train detector` has: its config, early fusion's merged sweeps, validation.
+void AddDetectorOptions(CLI::App* cmd, TrainFlags* flags) {
+  cmd->add_option("--config", flags->config, "detector config YAML (default: built-in)");
+  cmd->add_flag("--fused", flags->fused,
+                "early fusion: each sample is an agent's sweep merged with those of the agents "
+                "within --fusion-range (true poses)");
+  cmd->add_option("--fusion-range", flags->fusion_range, "m, with --fused (0: every agent)")
+      ->check(NonNegativeReal());
+  cmd->add_option("--validate", flags->validate,
+                  "frame cache of held-out seeds (codiff cache build) to score the detector on: "
+                  "OUT/validation.csv, validation.png, best.pt");
+  cmd->add_option("--validate-every", flags->validate_every,
+                  "steps between validations (default 1000)")
+      ->check(IntAtLeast(1));
+  cmd->add_option("--patience", flags->patience,
+                  "stop after this many validations in a row without a gain of --min-gain in "
+                  "AP@0.7 over the best (default 0: never)")
+      ->check(IntAtLeast(0));
+  cmd->add_option("--min-gain", flags->min_gain, "see --patience (default 0.005)")
+      ->check(NonNegativeReal());
+}
+
 }  // namespace
 
 void AddTrainCommand(CLI::App* app) {
@@ -631,12 +754,7 @@ void AddTrainCommand(CLI::App* app) {
   auto detector = std::make_shared<TrainFlags>();
   CLI::App* cmd = train->add_subcommand("detector", "Train the PointPillars detector");
   AddCommonOptions(cmd, detector.get());
-  cmd->add_option("--config", detector->config, "detector config YAML (default: built-in)");
-  cmd->add_flag("--fused", detector->fused,
-                "early fusion: each sample is an agent's sweep merged with those of the agents "
-                "within --fusion-range (true poses)");
-  cmd->add_option("--fusion-range", detector->fusion_range, "m, with --fused (0: every agent)")
-      ->check(NonNegativeReal());
+  AddDetectorOptions(cmd, detector.get());
   cmd->callback([detector] { RunTrain(*detector); });
 
   auto fusion = std::make_shared<TrainFlags>();

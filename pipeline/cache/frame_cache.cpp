@@ -408,7 +408,35 @@ class CachedClip : public FrameSource {
   std::size_t next_ = 0;
 };
 
+// The records of a cache's episodes one after the other.
+class CacheInOrder : public FrameSource {
+ public:
+  explicit CacheInOrder(std::shared_ptr<const FrameCache> cache) : cache_(std::move(cache)) {}
+  std::optional<CooperativeFrame> Next() override {
+    const auto& episodes = cache_->episodes();
+    while (episode_ < episodes.size()) {
+      if (!reader_) reader_ = std::make_unique<EpisodeReader>(episodes[episode_].file);
+      if (record_ < reader_->records()) return reader_->Read(record_++);
+      reader_.reset();
+      record_ = 0;
+      ++episode_;
+    }
+    return std::nullopt;
+  }
+  std::int64_t size() const override { return cache_->frames(); }
+  std::string Describe() const override { return cache_->Describe(); }
+
+ private:
+  std::shared_ptr<const FrameCache> cache_;
+  std::unique_ptr<EpisodeReader> reader_;
+  std::size_t episode_ = 0, record_ = 0;
+};
+
 }  // namespace
+
+std::unique_ptr<FrameSource> AllFrames(std::shared_ptr<const FrameCache> cache) {
+  return std::make_unique<CacheInOrder>(std::move(cache));
+}
 
 std::function<std::unique_ptr<FrameSource>(std::int64_t)> ShuffledClips(
     std::vector<std::shared_ptr<const FrameCache>> caches, std::uint64_t seed, int history) {

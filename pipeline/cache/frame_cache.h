@@ -124,6 +124,10 @@ class FrameCache {
   std::vector<Episode> episodes_;
 };
 
+/// Every record of every episode of `cache`, in order (history-only records marked so): a
+/// cache read as one long source, for validation.
+std::unique_ptr<FrameSource> AllFrames(std::shared_ptr<const FrameCache> cache);
+
 /// A permutation of 0..n-1 for `epoch`, drawn from `seed` (Fisher-Yates): the same for the same
 /// arguments, another for another epoch.
 std::vector<std::int64_t> EpochOrder(std::int64_t n, std::uint64_t seed, std::int64_t epoch);

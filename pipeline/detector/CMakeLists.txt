@@ -10,6 +10,7 @@ add_library(codiff_detector
   pillars.cpp
   trainer.cpp
   training_stream.cpp
+  validation.cpp
 )
 codiff_target_defaults(codiff_detector)
 codiff_torch_unity(codiff_detector)

@@ -3,6 +3,7 @@
 // cache, refusing settings the cache fixes and delays its frames cannot serve.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <string>
 
@@ -86,6 +87,51 @@ TEST(CodiffCache, BuildKeepsWhatIsThereAndTrainingReadsIt) {
   EXPECT_EQ(r.exit_code, 1) << r.output;
   EXPECT_TRUE(Has(r.output, ": is damaged (checksum)")) << r.output;
   EXPECT_TRUE(Has(r.output, "1 damaged")) << r.output;
+}
+
+// Held-out frames score the detector as it trains; --patience stops a run that no longer gains.
+TEST(CodiffCache, ValidationScoresTheDetectorAndPatienceStopsTheRun) {
+  const auto build = [](const std::string& dir, const std::string& seed) {
+    fs::remove_all(dir);
+    return RunProcess({kCodiff, "cache", "build", "--scenario", kScenarios + "/intersection.yaml",
+                       "--out", dir, "--episodes", "1", "--episode-frames", "4", "--scan-every",
+                       "2", "--first-seed", seed});
+  };
+  const std::string train_dir = Temp("validation_train"), held_out = Temp("validation_held_out");
+  ASSERT_EQ(build(train_dir, "1000").exit_code, 0);
+  ASSERT_EQ(build(held_out, "9000").exit_code, 0);
+  const std::string out = Temp("validated");
+  fs::remove_all(out);
+  const std::vector<std::string> train{
+      kCodiff,     "train", "detector", "--cache", train_dir,          "--out", out, "--pool", "2",
+      "--threads", "1",     "--steps",  "5",       "--validate-every", "1"};
+  std::vector<std::string> args = train;
+  args.insert(args.end(), {"--validate", held_out, "--patience", "1", "--min-gain", "1"});
+  ProcessResult r = RunProcess(args);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  // Step 1 is the first, so the best; step 2 cannot gain a whole AP point.
+  EXPECT_TRUE(Has(r.output, "step 1: validation AP@0.5 ")) << r.output;
+  EXPECT_TRUE(Has(r.output, "over 6 agent-frames")) << r.output;
+  EXPECT_TRUE(Has(r.output, "stopped at step 2: 1 validations without a gain of 1 in AP@0.7"))
+      << r.output;
+  const std::string csv = ReadFileOrThrow(out + "/validation.csv");
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3) << csv;
+  EXPECT_EQ(csv.rfind("step,ap50,ap70,agent_frames,boxes,seconds\n1,", 0), 0u) << csv;
+  EXPECT_TRUE(fs::is_regular_file(out + "/best.pt"));
+  EXPECT_TRUE(fs::is_regular_file(out + "/validation.png"));
+
+  args = train;
+  args.insert(args.end(), {"--validate", train_dir});
+  r = RunProcess(args);
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_TRUE(Has(r.output, "--validate " + train_dir + ": the same frames as --cache"))
+      << r.output;
+  args = train;
+  args.insert(args.end(), {"--patience", "2"});
+  r = RunProcess(args);
+  EXPECT_EQ(r.output,
+            "codiff: error: --patience: needs --validate DIR (the held-out frames it "
+            "watches)\n");
 }
 
 TEST(CodiffCache, AFolderThatIsNoCacheIsNamed) {
