@@ -145,7 +145,7 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
     if (!scenarios.empty()) {
       // Episode i: scenario i mod n with its own seed, never one of the evaluation seeds.
       const pipeline::TrainingEpisode ep =
-          pipeline::EpisodeOf(scenarios, first_seed, rotate, episode);
+          pipeline::TrainingEpisodeOf(scenarios, first_seed, rotate, episode);
       return std::make_unique<pipeline::SimulatedFrames>(ep.scenario, ep.seed, scan_every, history);
     }
     return std::make_unique<pipeline::DatasetFrames>(dirs[episode % dirs.size()]);

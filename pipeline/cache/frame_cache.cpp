@@ -246,8 +246,8 @@ CacheKey PointsKey(const BuildSpec& spec) {
   return key;
 }
 
-TrainingEpisode EpisodeOf(const std::vector<sim::Scenario>& scenarios, std::int64_t first_seed,
-                          bool rotate, std::int64_t i) {
+TrainingEpisode TrainingEpisodeOf(const std::vector<sim::Scenario>& scenarios,
+                                  std::int64_t first_seed, bool rotate, std::int64_t i) {
   if (scenarios.empty()) throw Error("training episodes: no scenario");
   TrainingEpisode ep{scenarios[static_cast<std::size_t>(i) % scenarios.size()], first_seed + i};
   if (rotate) {
@@ -282,7 +282,8 @@ BuildReport BuildPoints(const std::string& dir, const BuildSpec& spec, const Sou
     const double elapsed =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (stop_after_s > 0 && elapsed >= stop_after_s) break;
-    const TrainingEpisode ep = EpisodeOf(spec.scenarios, spec.first_seed, spec.rotate_networks, i);
+    const TrainingEpisode ep =
+        TrainingEpisodeOf(spec.scenarios, spec.first_seed, spec.rotate_networks, i);
     const std::string file =
         "points/" + ep.scenario.name + "-s" + std::to_string(ep.seed) + "-" + digest + ".ep";
     if (note && !entry.is_null())

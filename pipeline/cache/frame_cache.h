@@ -65,8 +65,8 @@ struct TrainingEpisode {
   sim::Scenario scenario;
   std::int64_t seed = 0;
 };
-TrainingEpisode EpisodeOf(const std::vector<sim::Scenario>& scenarios, std::int64_t first_seed,
-                          bool rotate, std::int64_t i);
+TrainingEpisode TrainingEpisodeOf(const std::vector<sim::Scenario>& scenarios,
+                                  std::int64_t first_seed, bool rotate, std::int64_t i);
 
 /// Makes an episode's frames (default: SimulatedFrames of it, with the spec's scanning).
 using SourceMaker = std::function<std::unique_ptr<FrameSource>(const TrainingEpisode&)>;

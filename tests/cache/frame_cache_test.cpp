@@ -375,7 +375,7 @@ TEST(FrameCache, CachedSimulationEqualsTheLiveOneSampleForSample) {
   spec.history_ticks = 1;
   spec.scenarios[0].frames = spec.episode_frames;
   BuildPoints(dir, spec);
-  const TrainingEpisode ep = EpisodeOf(spec.scenarios, spec.first_seed, false, 0);
+  const TrainingEpisode ep = TrainingEpisodeOf(spec.scenarios, spec.first_seed, false, 0);
   SimulatedFrames live(ep.scenario, ep.seed, spec.scan_every, spec.history_ticks);
   EpisodeReader cached(FrameCache::Open(dir)->episodes()[0].file);
   const DetectorConfig config;
