@@ -27,6 +27,7 @@
 #include <fstream>
 #include <functional>
 #include <memory>
+#include <set>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -460,18 +461,33 @@ std::string TrainedOn(const TrainFlags& flags, const TrainKind& kind,
 // Scores the detector on --validate's frames every --validate-every steps (each agent's own
 // sweep, codiff detect's protocol): a row of DIR/validation.csv and its plot
 // DIR/validation.png, and DIR/best.pt whenever AP@0.7 is the best so far. With --patience K,
-// the run stops once K validations in a row have not beaten the best by --min-gain. A resumed
-// run reads back the rows up to its step.
+// the run stops once K validations in a row have gained less than --min-gain. A checkpoint is
+// saved at every validation, and a run resumed from one reads back the rows up to its step.
 class Validation {
  public:
-  Validation(const TrainFlags& flags, std::int64_t step)
-      : cache_(pipeline::FrameCache::Open(flags.validate)), out_(flags.out + "/"), flags_(flags) {
+  // Refuses validation episodes that training draws too: one a --cache holds, or one live
+  // training reaches (a scenario of the same name, a seed from --first-seed up).
+  static void RequireHeldOut(const TrainFlags& flags, const pipeline::FrameCache& validation) {
+    std::set<std::pair<std::string, std::int64_t>> trained;
     for (const std::string& dir : flags.caches) {
-      if (pipeline::FrameCache::Open(dir)->digest() == cache_->digest()) {
-        throw MakeError("--validate ", flags.validate, ": the same frames as --cache ", dir,
-                        "; build the held-out frames with other seeds");
+      for (const auto& e : pipeline::FrameCache::Open(dir)->episodes()) {
+        trained.insert({e.scenario, e.seed});
       }
     }
+    std::set<std::string> live;
+    for (const std::string& file : flags.scenarios) live.insert(sim::LoadScenario(file).name);
+    for (const auto& e : validation.episodes()) {
+      if (trained.count({e.scenario, e.seed}) > 0 ||
+          (live.count(e.scenario) > 0 && e.seed >= flags.first_seed)) {
+        throw MakeError("--validate ", flags.validate, ": episode ", e.scenario, " seed ", e.seed,
+                        " is one training draws too; build the held-out frames from other seeds");
+      }
+    }
+  }
+
+  Validation(const TrainFlags& flags, std::int64_t step)
+      : cache_(pipeline::FrameCache::Open(flags.validate)), out_(flags.out + "/"), flags_(flags) {
+    RequireHeldOut(flags, *cache_);
     std::ifstream csv(out_ + "validation.csv");
     std::string line;
     std::getline(csv, line);  // the header
@@ -508,31 +524,34 @@ class Validation {
         "\nstep %lld: validation AP@0.5 %.3f, AP@0.7 %.3f over %lld agent-frames (%.0f s)%s\n",
         static_cast<long long>(step), ap50_.back(), ap70_.back(), static_cast<long long>(v.frames),
         v.seconds, best ? ", the best: best.pt" : "");
-    return flags_.patience == 0 || since_best_ < flags_.patience;
+    return flags_.patience == 0 || since_gain_ < flags_.patience;
   }
 
  private:
-  // Records a row; true when its AP@0.7 beats the best by --min-gain (the first always does).
+  // Records a row; true when its AP@0.7 is the best so far (the first always is). Patience
+  // counts the rows since one beat the last such reference by --min-gain.
   bool Add(double step, double ap50, double ap70) {
     steps_.push_back(step);
     ap50_.push_back(ap50);
     ap70_.push_back(ap70);
-    const bool better = steps_.size() == 1 || ap70 >= best_ + flags_.min_gain;
-    if (better) {
-      best_ = ap70;
-      since_best_ = 0;
+    const bool first = steps_.size() == 1;
+    if (first || ap70 >= reference_ + flags_.min_gain) {
+      reference_ = ap70;
+      since_gain_ = 0;
     } else {
-      ++since_best_;
+      ++since_gain_;
     }
-    return better;
+    const bool best = first || ap70 > best_;
+    if (best) best_ = ap70;
+    return best;
   }
 
   std::shared_ptr<const pipeline::FrameCache> cache_;
   std::string out_;
   const TrainFlags& flags_;
   std::vector<double> steps_, ap50_, ap70_;
-  double best_ = 0.0;
-  int since_best_ = 0;
+  double best_ = 0.0, reference_ = 0.0;
+  int since_gain_ = 0;
 };
 
 // The stream's samples, drawn on its own thread ahead of the learner or in turns with it.
@@ -560,9 +579,12 @@ void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, con
     std::snprintf(note, sizeof(note), "loss %.3f (heatmap %.3f box %.3f)", smoothed, s.heatmap,
                   s.box);
     progress.Update(learner->step(), note);
-    const bool go_on = validation == nullptr || !validation->Due(learner->step()) ||
-                       validation->Run(detector, learner->step());
-    if (learner->step() % flags.checkpoint_every == 0 || learner->step() == train.steps || !go_on) {
+    // A validation's rows and best.pt match a checkpoint of the same step, so a resume from it
+    // continues them.
+    const bool validated = validation != nullptr && validation->Due(learner->step());
+    const bool go_on = !validated || validation->Run(detector, learner->step());
+    if (learner->step() % flags.checkpoint_every == 0 || learner->step() == train.steps ||
+        validated) {
       log->flush();
       learner->SaveCheckpoint(out + "checkpoint.pt");
       detector.Save(out + "detector.pt");
@@ -617,6 +639,8 @@ void RunTrain(const TrainFlags& flags) {
   Learner learner(detector.get(), train, kind, flags);
   // The checkpoint first: one of another run is refused before the configs beside it change.
   if (flags.resume) learner.LoadCheckpoint(out + "checkpoint.pt");
+  std::unique_ptr<Validation> validation;
+  if (!flags.validate.empty()) validation = std::make_unique<Validation>(flags, learner.step());
   fs::create_directories(flags.out);
   WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
   WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
@@ -638,8 +662,6 @@ void RunTrain(const TrainFlags& flags) {
               init.empty() ? "" : ", starting from ", init.c_str());
   std::ofstream log(out + "log.csv", learner.step() > 0 ? std::ios::app : std::ios::trunc);
   if (learner.step() == 0) log << learner.LogHeader();
-  std::unique_ptr<Validation> validation;
-  if (!flags.validate.empty()) validation = std::make_unique<Validation>(flags, learner.step());
   TrainSteps(flags, train, next, *detector, &learner, &log, validation.get());
   std::printf("frames simulated/read %lld in %lld episodes; wrote %sdetector.pt (%.2f MB)\n",
               static_cast<long long>(stream.frames()), static_cast<long long>(stream.episodes()),
@@ -740,7 +762,7 @@ void AddDetectorOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(IntAtLeast(1));
   cmd->add_option("--patience", flags->patience,
                   "stop after this many validations in a row without a gain of --min-gain in "
-                  "AP@0.7 over the best (default 0: never)")
+                  "AP@0.7 (over the last validation that gained it; default 0: never)")
       ->check(IntAtLeast(0));
   cmd->add_option("--min-gain", flags->min_gain, "see --patience (default 0.005)")
       ->check(NonNegativeReal());

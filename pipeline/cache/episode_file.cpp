@@ -64,10 +64,19 @@ class Parser {
   }
   template <typename T>
   std::vector<T> GetArray(std::size_t n) {
+    if (n > left() / sizeof(T)) throw MakeError(what_, ": ends too early");
     std::vector<T> values(n);
     if (n > 0) std::memcpy(values.data(), Take(n * sizeof(T)), n * sizeof(T));
     return values;
   }
+  /// A count of items of at least `bytes_each` bytes that follow: more than the bytes left hold
+  /// is an error, not an allocation.
+  std::size_t GetCount(std::size_t bytes_each) {
+    const auto n = Get<std::uint32_t>();
+    if (n > left() / bytes_each) throw MakeError(what_, ": ends too early");
+    return n;
+  }
+  std::size_t left() const { return static_cast<std::size_t>(end_ - p_); }
   sim::PlanarPose GetPose() {
     sim::PlanarPose pose;
     pose.position = GetVector();
@@ -80,6 +89,7 @@ class Parser {
     return v;
   }
   bool done() const { return p_ == end_; }
+  Error Damaged(const char* field) const { return MakeError(what_, ": is damaged (", field, ")"); }
 
  private:
   const char* Take(std::size_t n) {
@@ -142,7 +152,9 @@ sim::Actor ParseActor(Parser* p) {
   sim::Actor a;
   a.id = p->GetString();
   a.uid = p->Get<std::int32_t>();
-  a.cls = static_cast<sim::ActorClass>(p->Get<std::uint8_t>());
+  const auto cls = p->Get<std::uint8_t>();
+  if (cls > static_cast<std::uint8_t>(sim::ActorClass::kBicycle)) throw p->Damaged("actor class");
+  a.cls = static_cast<sim::ActorClass>(cls);
   a.center = p->GetVector();
   a.size = p->GetVector();
   a.yaw = p->Get<double>();
@@ -154,7 +166,9 @@ sim::Actor ParseActor(Parser* p) {
 AgentFrame ParseAgent(Parser* p) {
   AgentFrame agent;
   agent.id = p->Get<std::int32_t>();
-  agent.kind = static_cast<sim::AgentKind>(p->Get<std::uint8_t>());
+  const auto kind = p->Get<std::uint8_t>();
+  if (kind > static_cast<std::uint8_t>(sim::AgentKind::kRsu)) throw p->Damaged("agent kind");
+  agent.kind = static_cast<sim::AgentKind>(kind);
   agent.actor_uid = p->Get<std::int32_t>();
   agent.lidar = p->GetPose();
   agent.vehicle = p->GetPose();
@@ -171,6 +185,9 @@ AgentFrame ParseAgent(Parser* p) {
   c.z = p->GetArray<float>(n);
   c.intensity = p->GetArray<float>(n);
   c.label = p->GetArray<std::int32_t>(n);
+  // Not stored: zeros, so that code indexing them per point stays in bounds.
+  c.ring.assign(n, 0);
+  c.time.assign(n, 0.0f);
   return agent;
 }
 
@@ -179,9 +196,9 @@ CooperativeFrame ParseFrame(Parser* p) {
   frame.tick = p->Get<std::int64_t>();
   frame.time = p->Get<double>();
   frame.history_only = p->Get<std::uint8_t>() != 0;
-  frame.actors.resize(p->Get<std::uint32_t>());
+  frame.actors.resize(p->GetCount(4 + 4 + 1 + 11 * 8));
   for (sim::Actor& a : frame.actors) a = ParseActor(p);
-  frame.agents.resize(p->Get<std::uint32_t>());
+  frame.agents.resize(p->GetCount(4 + 1 + 4 + 9 * 8 + 4 + 4 + 4 + 5 * 8 + 8));
   for (AgentFrame& agent : frame.agents) agent = ParseAgent(p);
   return frame;
 }
@@ -262,8 +279,12 @@ EpisodeReader::EpisodeReader(const std::string& path) : path_(path), in_(path, s
   const auto count = t.Get<std::uint64_t>();
   const std::size_t entry_bytes = 8 + 8 + 1;
   if (count > (trailer.size() - 16) / entry_bytes) throw Error(cut);
+  trailer_at_ = trailer_at;
   for (std::uint64_t i = 0; i < count; ++i) {
     offsets_.push_back(t.Get<std::uint64_t>());
+    if (offsets_.back() + 16 > trailer_at || (i > 0 && offsets_.back() <= offsets_[i - 1])) {
+      throw MakeError(path, ": the trailer is damaged (record offsets); build the episode again");
+    }
     ticks_.push_back(t.Get<std::int64_t>());
     history_.push_back(t.Get<std::uint8_t>() != 0);
   }
@@ -292,8 +313,8 @@ CooperativeFrame EpisodeReader::Read(std::size_t r) {
   const std::string head = ReadBytes(in_, offsets_[r], 8, what);
   std::uint64_t n = 0;
   std::memcpy(&n, head.data(), 8);
-  const std::uint64_t limit = (r + 1 < offsets_.size() ? offsets_[r + 1] : ~0ULL) - offsets_[r];
-  if (n + 16 > limit) throw MakeError(what, ": is damaged (its length)");
+  const std::uint64_t next = r + 1 < offsets_.size() ? offsets_[r + 1] : trailer_at_;
+  if (n != next - offsets_[r] - 16) throw MakeError(what, ": is damaged (its length)");
   std::string body = ReadBytes(in_, offsets_[r] + 8, n + 8, what);
   std::uint64_t sum = 0;
   std::memcpy(&sum, body.data() + n, 8);
@@ -302,6 +323,9 @@ CooperativeFrame EpisodeReader::Read(std::size_t r) {
   Parser p(body.data(), body.size(), what);
   CooperativeFrame frame = ParseFrame(&p);
   if (!p.done()) throw MakeError(what, ": holds more than one frame");
+  if (frame.tick != ticks_[r] || frame.history_only != history_[r]) {
+    throw MakeError(what, ": is damaged (its tick differs from the trailer's)");
+  }
   return frame;
 }
 

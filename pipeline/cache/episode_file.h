@@ -3,7 +3,7 @@
 // (frame_cache.h), read back in any order, frame by frame. Lossless: the points, poses and actors
 // read equal those written, bit for bit, so every training sample made of a cached frame equals
 // the one made of the live frame. Not stored: each point's ring and time (no training path
-// reads them; the clouds read back have them empty).
+// reads them; the clouds read back have them as zeros).
 //
 // Layout (little-endian; "str" = u32 length + bytes; a pose = f64 x, y, z, yaw):
 //
@@ -89,6 +89,7 @@ class EpisodeReader {
   std::string key_digest_;
   std::int64_t seed_ = 0;
   std::string scenario_;
+  std::uint64_t trailer_at_ = 0;
   std::vector<std::uint64_t> offsets_;
   std::vector<std::int64_t> ticks_;
   std::vector<bool> history_;

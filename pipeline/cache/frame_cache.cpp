@@ -49,13 +49,24 @@ std::string SensorsOf(const sim::Scenario& s) {
          HashParts({config::YamlWriter::WriteStruct(s.lidar)}) + ")";
 }
 
+// Creates `dir`, or says in one line why it cannot be.
+void MakeFolder(const std::string& dir) {
+  std::error_code error;
+  fs::create_directories(dir, error);
+  if (error || !fs::is_directory(dir)) {
+    throw MakeError(dir, ": cannot be made a cache folder (",
+                    error ? error.message() : "not a folder", ")");
+  }
+}
+
 // Holds DIR/.lock while a build writes the folder: a second build is refused, not interleaved.
 class FolderLock {
  public:
   explicit FolderLock(const std::string& dir) {
-    fs::create_directories(dir);
+    MakeFolder(dir);
     const std::string path = dir + "/.lock";
-    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT, 0644);
+    // Not inherited by the helper programs a build runs (netconvert, duarouter).
+    fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
     if (fd_ < 0) throw MakeError(path, ": cannot be created");
     if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
       ::close(fd_);
@@ -136,15 +147,33 @@ void WriteManifest(const std::string& dir, const Manifest& m) {
 }
 
 // Whether episode file `entry` is there, whole and of this key.
-bool IsWhole(const std::string& dir, const Json& entry, const std::string& digest) {
-  if (entry.is_null()) return false;
+// Whether episode file `entry` is there, whole, of this key and of episode seed `seed`.
+bool IsWhole(const std::string& dir, const Json& entry, const std::string& digest,
+             std::int64_t seed) {
   const std::string path = dir + "/" + entry.at("file").get<std::string>();
   std::error_code error;
   if (fs::file_size(path, error) != entry.at("bytes").get<std::uint64_t>() || error) return false;
   try {
-    return EpisodeReader(path).key_digest() == digest;
+    const EpisodeReader reader(path);
+    return reader.key_digest() == digest && reader.seed() == seed;
   } catch (const Error&) {
     return false;
+  }
+}
+
+// Unlists every episode of `m` that is not whole, so that the manifest names only whole ones;
+// those below `episodes` are built again.
+void UnlistBroken(const std::string& dir, const std::string& digest, const BuildSpec& spec,
+                  Manifest* m, const std::function<void(const std::string&)>& note) {
+  for (std::size_t i = 0; i < m->episodes.size(); ++i) {
+    Json& entry = m->episodes[i];
+    const auto seed = spec.first_seed + static_cast<std::int64_t>(i);
+    if (entry.is_null() || IsWhole(dir, entry, digest, seed)) continue;
+    if (note) {
+      note(dir + "/" + entry.at("file").get<std::string>() + ": damaged, cut short or missing; " +
+           (static_cast<std::int64_t>(i) < spec.episodes ? "building it again" : "unlisted"));
+    }
+    entry = nullptr;
   }
 }
 
@@ -264,18 +293,20 @@ BuildReport BuildPoints(const std::string& dir, const BuildSpec& spec, const Sou
   const std::string digest = DigestOf(key);
   FolderLock lock(dir);
   Manifest m{key, spec.history_ticks, {}};
-  if (fs::exists(dir + "/cache.json")) {
-    m.episodes = ReadManifest(dir).episodes;
-    RequireSameKey(dir, ReadManifest(dir).key, key);
+  if (fs::is_regular_file(dir + "/cache.json")) {
+    const Manifest stored = ReadManifest(dir);
+    RequireSameKey(dir, stored.key, key);
+    m.episodes = stored.episodes;
   }
-  fs::create_directories(dir + "/points");
+  MakeFolder(dir + "/points");
   RemoveLeftovers(dir);
+  UnlistBroken(dir, digest, spec, &m, note);
   const auto start = std::chrono::steady_clock::now();
   BuildReport report;
   for (std::int64_t i = 0; i < spec.episodes; ++i) {
     if (m.episodes.size() <= static_cast<std::size_t>(i)) m.episodes.resize(i + 1);
     Json& entry = m.episodes[static_cast<std::size_t>(i)];
-    if (IsWhole(dir, entry, digest)) {
+    if (!entry.is_null()) {
       ++report.kept;
       continue;
     }
@@ -286,8 +317,6 @@ BuildReport BuildPoints(const std::string& dir, const BuildSpec& spec, const Sou
         TrainingEpisodeOf(spec.scenarios, spec.first_seed, spec.rotate_networks, i);
     const std::string file =
         "points/" + ep.scenario.name + "-s" + std::to_string(ep.seed) + "-" + digest + ".ep";
-    if (note && !entry.is_null())
-      note(dir + "/" + file + ": damaged or cut short, building it again");
     entry = BuildEpisode(dir, file, ep, spec, make, digest);
     WriteManifest(dir, m);
     ++report.built;
@@ -456,6 +485,8 @@ std::function<std::unique_ptr<FrameSource>(std::int64_t)> ShuffledClips(
   }
   auto order = std::make_shared<std::vector<std::int64_t>>();
   auto epoch = std::make_shared<std::int64_t>(-1);
+  // `frames` points into the caches' episodes: the lambda holds the caches for as long as it
+  // lives. Called from one thread (TrainingStream's).
   return [caches, frames, order, epoch, seed,
           history](std::int64_t i) -> std::unique_ptr<FrameSource> {
     const auto n = static_cast<std::int64_t>(frames->size());

@@ -146,7 +146,9 @@ TEST(EpisodeFile, HoldsEveryFieldBitForBit) {
     EXPECT_EQ(reader.tick(r), frames[r].tick);
     ExpectSameFrame(reader.Read(r), frames[r]);
   }
-  EXPECT_EQ(reader.Read(2).agents[0].cloud.ring.size(), 0u);  // not stored
+  const lidar::PointCloud read = reader.Read(2).agents[0].cloud;     // rings, times not stored:
+  EXPECT_EQ(read.ring, std::vector<std::uint16_t>(read.size(), 0));  // zeros
+  EXPECT_EQ(read.time, std::vector<float>(read.size(), 0.0f));
 
   // The first agent's x[] where episode_file.h's layout puts it, read without EpisodeReader.
   const std::string bytes = ReadFileOrThrow(path);
@@ -183,6 +185,19 @@ TEST(EpisodeFile, ACutShortOrDamagedFileIsNamedNotRead) {
     ADD_FAILURE() << "a damaged record was read";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("flipped.ep: record 0 (tick 3): is damaged (checksum)"),
+              std::string::npos)
+        << e.what();
+  }
+  bytes = ReadFileOrThrow(dir + "/e.ep");
+  const std::size_t header = 8 + 4 + (4 + 1) + 8 + (4 + 1);
+  bytes[header + 7] = static_cast<char>(0x7f);  // record 0's length, not under its checksum
+  WriteFileAtomically(dir + "/long.ep", bytes);
+  EpisodeReader long_record(dir + "/long.ep");
+  try {
+    long_record.Read(0);
+    ADD_FAILURE() << "a record of a damaged length was read";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("long.ep: record 0 (tick 3): is damaged (its length)"),
               std::string::npos)
         << e.what();
   }
@@ -316,6 +331,18 @@ TEST(FrameCache, AResumedBuildRebuildsOnlyWhatIsMissingOrCutShort) {
   EXPECT_EQ(ReadFileOrThrow(ep1), before);
   EXPECT_FALSE(fs::exists(dir + "/points/x.ep.tmp.999"));
   EXPECT_EQ(FrameCache::Open(dir)->episodes().size(), 4u);
+
+  // A listed file gone, beyond the episodes asked for now: unlisted, said, the rest kept.
+  const std::string ep3 = FrameCache::Open(dir)->episodes()[3].file;
+  fs::remove(ep3);
+  std::vector<std::string> notes;
+  const BuildReport shrunk = BuildPoints(dir, SpecOf(2), made.maker(), 0.0,
+                                         [&](const std::string& line) { notes.push_back(line); });
+  EXPECT_EQ(shrunk.kept, 2);
+  EXPECT_EQ(shrunk.built, 0);
+  ASSERT_EQ(notes.size(), 1u);
+  EXPECT_EQ(notes[0], ep3 + ": damaged, cut short or missing; unlisted");
+  EXPECT_EQ(FrameCache::Open(dir)->episodes().size(), 3u);
 }
 
 TEST(FrameCache, ShuffledClipsGiveEveryFrameOncePerEpochWithItsOwnPast) {

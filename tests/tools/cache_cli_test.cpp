@@ -124,7 +124,8 @@ TEST(CodiffCache, ValidationScoresTheDetectorAndPatienceStopsTheRun) {
   args.insert(args.end(), {"--validate", train_dir});
   r = RunProcess(args);
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_TRUE(Has(r.output, "--validate " + train_dir + ": the same frames as --cache"))
+  EXPECT_TRUE(Has(r.output, "--validate " + train_dir +
+                                ": episode intersection seed 1000 is one training draws too"))
       << r.output;
   args = train;
   args.insert(args.end(), {"--patience", "2"});
