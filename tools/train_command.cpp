@@ -518,8 +518,8 @@ class Validation {
     }
     WriteFileAtomically(out_ + "validation.csv", csv);
     pipeline::WriteLinePlotPng(out_ + "validation.png",
-                               {"validation: " + cache_->Describe(), "step", "AP"}, steps_,
-                               {{"AP@0.5", ap50_}, {"AP@0.7", ap70_}});
+                               {"validation AP (held-out frames of --validate)", "step", "AP"},
+                               steps_, {{"AP@0.5", ap50_}, {"AP@0.7", ap70_}});
     std::printf(
         "\nstep %lld: validation AP@0.5 %.3f, AP@0.7 %.3f over %lld agent-frames (%.0f s)%s\n",
         static_cast<long long>(step), ap50_.back(), ap70_.back(), static_cast<long long>(v.frames),
