@@ -323,7 +323,6 @@ BuildReport BuildPoints(const std::string& dir, const BuildSpec& spec, const Sou
     report.records += entry["records"].get<std::int64_t>();
     report.evaluated += entry["evaluated"].get<std::int64_t>();
     report.agent_frames += entry["agent_frames"].get<std::int64_t>();
-    report.points += entry["points"].get<std::int64_t>();
     report.bytes += entry["bytes"].get<std::int64_t>();
     report.seconds += entry["seconds"].get<double>();
   }

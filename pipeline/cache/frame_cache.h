@@ -73,7 +73,7 @@ using SourceMaker = std::function<std::unique_ptr<FrameSource>(const TrainingEpi
 
 struct BuildReport {
   int built = 0, kept = 0;
-  std::int64_t records = 0, evaluated = 0, agent_frames = 0, points = 0, bytes = 0;
+  std::int64_t records = 0, evaluated = 0, agent_frames = 0, bytes = 0;
   double seconds = 0.0;  ///< of the episodes built now
 };
 

@@ -126,6 +126,16 @@ void ExpectSameFrame(const CooperativeFrame& a, const CooperativeFrame& b) {
   }
 }
 
+// What `f` throws, or "(no error)".
+std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "(no error)";
+}
+
 TEST(EpisodeFile, HoldsEveryFieldBitForBit) {
   const std::string path = Scratch("roundtrip") + "/e.ep";
   std::vector<CooperativeFrame> frames;
@@ -177,37 +187,24 @@ TEST(EpisodeFile, ACutShortOrDamagedFileIsNamedNotRead) {
   EXPECT_FALSE(fs::exists(dir + "/never.ep"));
   EXPECT_EQ(std::distance(fs::directory_iterator(dir), fs::directory_iterator{}), 1);
   std::string bytes = ReadFileOrThrow(dir + "/e.ep");
-  bytes[200] = static_cast<char>(bytes[200] ^ 1);  // inside record 0's points
+  bytes[200] = static_cast<char>(bytes[200] ^ 1);  // inside record 0 (an actor's bytes)
   WriteFileAtomically(dir + "/flipped.ep", bytes);
   EpisodeReader flipped(dir + "/flipped.ep");
-  try {
-    flipped.Read(0);
-    ADD_FAILURE() << "a damaged record was read";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("flipped.ep: record 0 (tick 3): is damaged (checksum)"),
-              std::string::npos)
-        << e.what();
-  }
+  const std::string checksum = ErrorOf([&] { flipped.Read(0); });
+  EXPECT_NE(checksum.find("flipped.ep: record 0 (tick 3): is damaged (checksum)"),
+            std::string::npos)
+      << checksum;
   bytes = ReadFileOrThrow(dir + "/e.ep");
   const std::size_t header = 8 + 4 + (4 + 1) + 8 + (4 + 1);
   bytes[header + 7] = static_cast<char>(0x7f);  // record 0's length, not under its checksum
   WriteFileAtomically(dir + "/long.ep", bytes);
   EpisodeReader long_record(dir + "/long.ep");
-  try {
-    long_record.Read(0);
-    ADD_FAILURE() << "a record of a damaged length was read";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("long.ep: record 0 (tick 3): is damaged (its length)"),
-              std::string::npos)
-        << e.what();
-  }
+  const std::string length = ErrorOf([&] { long_record.Read(0); });
+  EXPECT_NE(length.find("long.ep: record 0 (tick 3): is damaged (its length)"), std::string::npos)
+      << length;
   fs::resize_file(dir + "/e.ep", fs::file_size(dir + "/e.ep") - 100);
-  try {
-    EpisodeReader cut(dir + "/e.ep");
-    ADD_FAILURE() << "a cut-short file was opened";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("e.ep: cut short"), std::string::npos) << e.what();
-  }
+  const std::string cut = ErrorOf([&] { EpisodeReader reader(dir + "/e.ep"); });
+  EXPECT_NE(cut.find("e.ep: cut short"), std::string::npos) << cut;
 }
 
 // Episodes of made-up frames (ticks 0, 5, 10 with the tick before each as history), counting how
@@ -253,15 +250,6 @@ BuildSpec SpecOf(int episodes) {
   spec.episode_frames = 11;
   spec.history_ticks = 1;
   return spec;
-}
-
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.what();
-  }
-  return "(no error)";
 }
 
 TEST(FrameCache, ACacheOfOtherSettingsIsRefusedNamingThem) {
