@@ -83,6 +83,7 @@ struct TrainFlags {
   bool resume = false;
   std::string init;
   double learning_rate = 0.0;
+  double ema_decay = -1;  ///< --ema-decay (unset: the training config's)
   bool rotate_networks = false;
   std::string method;     ///< train fusion: the feature-fusion method
   int heads_first = 300;  ///< train fusion: steps in which only the heads learn
@@ -184,6 +185,9 @@ TrainKind KindOf(const TrainFlags& flags) {
   kind.tcm = !flags.tcm_stage.empty();
   kind.fusion = !flags.method.empty() || kind.tcm;
   if (kind.tcm) kind.stage = pipeline::tcm::ParseTcmStage(flags.tcm_stage, "--stage");
+  if (kind.tcm && flags.ema_decay > 0) {
+    throw MakeError("--ema-decay: train tcm keeps no moving average yet");
+  }
   return kind;
 }
 
@@ -260,6 +264,7 @@ pipeline::TrainConfig TrainingConfig(const TrainFlags& flags) {
   pipeline::TrainConfig train = LoadConfigFile<pipeline::TrainConfig>(flags.train_config);
   if (flags.steps > 0) train.steps = flags.steps;
   if (flags.learning_rate > 0) train.learning_rate = flags.learning_rate;
+  if (flags.ema_decay >= 0) train.ema_decay = flags.ema_decay;
   train.Validate(flags.train_config.empty() ? "default training config" : flags.train_config);
   return train;
 }
@@ -362,6 +367,9 @@ class Learner {
   }
   void SaveCheckpoint(const std::string& path) const {
     tcm_ ? tcm_->SaveCheckpoint(path, stream_) : detector_trainer_->SaveCheckpoint(path, stream_);
+  }
+  void SwapAveragedWeights() {
+    if (detector_trainer_) detector_trainer_->SwapAveragedWeights();
   }
   LoggedStep Step(std::vector<pipeline::DetectorSample> batch) {
     std::ostringstream row;
@@ -580,14 +588,19 @@ void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, con
                   s.box);
     progress.Update(learner->step(), note);
     // A validation's rows and best.pt match a checkpoint of the same step, so a resume from it
-    // continues them.
+    // continues them. What the run writes out and validates is the moving average, if it keeps
+    // one; the checkpoint holds the live weights beside it.
     const bool validated = validation != nullptr && validation->Due(learner->step());
-    const bool go_on = !validated || validation->Run(detector, learner->step());
-    if (learner->step() % flags.checkpoint_every == 0 || learner->step() == train.steps ||
-        validated) {
+    const bool save = learner->step() % flags.checkpoint_every == 0 ||
+                      learner->step() == train.steps || validated;
+    bool go_on = true;
+    if (save) {
       log->flush();
       learner->SaveCheckpoint(out + "checkpoint.pt");
+      learner->SwapAveragedWeights();
       detector.Save(out + "detector.pt");
+      if (validated) go_on = validation->Run(detector, learner->step());
+      learner->SwapAveragedWeights();
     }
     if (!go_on) {
       std::printf("stopped at step %lld: %d validations without a gain of %g in AP@0.7\n",
@@ -722,6 +735,10 @@ void AddCommonOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--learning-rate", flags->learning_rate,
                   "peak learning rate (overrides the training config)")
       ->check(PositiveReal());
+  cmd->add_option("--ema-decay", flags->ema_decay,
+                  "decay of the weights' moving average, which the run writes out and validates "
+                  "(e.g. 0.999; overrides the training config; 0: none)")
+      ->check(CLI::Range(0.0, 0.99999));
 }
 
 // The options of `train fusion` and `train tcm` that draw cooperative samples.

@@ -197,6 +197,16 @@ std::int64_t Detector::parameter_count() const {
   return n;
 }
 
+std::vector<float> Detector::Weights() const {
+  std::vector<float> values;
+  values.reserve(static_cast<std::size_t>(parameter_count()));
+  for (const torch::Tensor& p : state_->net->parameters()) {
+    const torch::Tensor flat = p.detach().to(torch::kFloat32).contiguous().view(-1);
+    values.insert(values.end(), flat.data_ptr<float>(), flat.data_ptr<float>() + flat.numel());
+  }
+  return values;
+}
+
 void Detector::Save(const std::string& path) const { net::SaveArchive(*this, path); }
 
 Detector Detector::Load(const std::string& path, const AttachLayers& attach) {

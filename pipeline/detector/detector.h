@@ -161,6 +161,8 @@ class Detector {
 
   const DetectorConfig& config() const;
   std::int64_t parameter_count() const;
+  /// Every parameter's values, flattened in the network's order (parameter_count() of them).
+  std::vector<float> Weights() const;
 
  private:
   // The network and its config; network.h's Network() and Forward() are the torch side's way

@@ -28,6 +28,7 @@ void TrainConfig::Validate(const std::string& source) const {
   require(scale.size() == 2 && scale[0] > 0 && scale[0] <= scale[1], "scale",
           "[low, high] with 0 < low <= high");
   require(seed >= 0, "seed", ">= 0");
+  require(ema_decay >= 0 && ema_decay < 1, "ema_decay", "[0, 1) (0: no moving average)");
 }
 
 void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* sample) {
@@ -188,11 +189,48 @@ struct DetectorTrainer::Optimizer {
       : adam(params, torch::optim::AdamOptions(c.learning_rate).weight_decay(c.weight_decay)) {}
 };
 
+// The moving average of the network's floating-point tensors: every parameter and the batch
+// norms' running statistics (their step counters are integers and stay the live ones).
+struct DetectorTrainer::Average {
+  std::vector<torch::Tensor> live, average;
+  std::int64_t updates = 0;
+
+  explicit Average(net::PointPillarsNetImpl& network) {
+    torch::NoGradGuard no_grad;
+    for (const torch::Tensor& p : network.parameters()) live.push_back(p);
+    for (const torch::Tensor& b : network.buffers()) {
+      if (b.is_floating_point()) live.push_back(b);
+    }
+    for (const torch::Tensor& t : live) average.push_back(t.detach().clone());
+  }
+  void Update(double max_decay) {
+    torch::NoGradGuard no_grad;
+    const double k = static_cast<double>(updates++);
+    const double decay = std::min(max_decay, (1 + k) / (10 + k));
+    for (std::size_t i = 0; i < live.size(); ++i) {
+      average[i].mul_(decay).add_(live[i].detach(), 1 - decay);
+    }
+  }
+  void Swap() {
+    torch::NoGradGuard no_grad;
+    for (std::size_t i = 0; i < live.size(); ++i) {
+      const torch::Tensor held = live[i].detach().clone();
+      live[i].copy_(average[i]);
+      average[i].copy_(held);
+    }
+  }
+};
+
 DetectorTrainer::DetectorTrainer(Detector* detector, const TrainConfig& config,
                                  std::shared_ptr<const net::BatchFusion> fusion)
     : detector_(detector), config_(config), fusion_(std::move(fusion)) {
   config.Validate("training config");
   optimizer_ = std::make_unique<Optimizer>(net::Network(*detector).parameters(), config);
+  if (config.ema_decay > 0) average_ = std::make_unique<Average>(net::Network(*detector));
+}
+
+void DetectorTrainer::SwapAveragedWeights() {
+  if (average_) average_->Swap();
 }
 
 DetectorTrainer::~DetectorTrainer() = default;
@@ -253,6 +291,7 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
   l.total.backward();
   torch::nn::utils::clip_grad_norm_(network.parameters(), 10.0);
   optimizer_->adam.step();
+  if (average_) average_->Update(config_.ema_decay);
   network.eval();
   ++step_;
   out.total = l.total.item<double>();
@@ -270,6 +309,14 @@ void DetectorTrainer::SaveCheckpoint(const std::string& path, const StreamRecord
     optimizer_->adam.save(optimizer);
     archive->write("optimizer", optimizer);
     archive->write("step", c10::IValue(static_cast<std::int64_t>(step_)));
+    if (average_) {
+      torch::serialize::OutputArchive average;
+      for (std::size_t i = 0; i < average_->average.size(); ++i) {
+        average.write(std::to_string(i), average_->average[i]);
+      }
+      average.write("updates", c10::IValue(average_->updates));
+      archive->write("average", average);
+    }
   });
 }
 
@@ -282,6 +329,22 @@ void DetectorTrainer::LoadCheckpoint(const std::string& path, const StreamRecord
     archive.read("step", step);
     optimizer_->adam.load(optimizer);
     step_ = step.toInt();
+    // A checkpoint of a run without the average starts one from its weights.
+    torch::serialize::InputArchive average;
+    if (average_) average_ = std::make_unique<Average>(net::Network(*detector_));
+    if (average_ && archive.try_read("average", average)) {
+      for (std::size_t i = 0; i < average_->average.size(); ++i) {
+        torch::Tensor stored;
+        average.read(std::to_string(i), stored);
+        if (!stored.sizes().equals(average_->average[i].sizes())) {
+          throw MakeError(path, ": its moving average does not fit the network (tensor ", i, ")");
+        }
+        average_->average[i].copy_(stored);
+      }
+      c10::IValue updates;
+      average.read("updates", updates);
+      average_->updates = updates.toInt();
+    }
   } catch (const c10::Error& e) {
     throw MakeError(path, ": not a readable checkpoint: ", e.what_without_backtrace());
   }

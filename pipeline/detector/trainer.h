@@ -24,6 +24,9 @@ struct TrainConfig {
   double rotation_deg = 180.0;                 ///< uniform in ± (180: every heading)
   std::vector<double> scale{0.95, 1.05};
   std::int64_t seed = 7;
+  /// Decay of the weights' exponential moving average (0: none). With one, the weights a run
+  /// writes out and validates are the average (Polyak averaging), the checkpoint keeps both.
+  double ema_decay = 0.0;
   template <class A>
   void Serialize(A* a) {
     a->Visit("steps", &steps);
@@ -36,6 +39,7 @@ struct TrainConfig {
     a->Visit("rotation_deg", &rotation_deg);
     a->Visit("scale", &scale);
     a->Visit("seed", &seed);
+    a->Visit("ema_decay", &ema_decay);
   }
   /// @throws codiff::Error naming `source` and the field.
   void Validate(const std::string& source) const;
@@ -85,7 +89,13 @@ class DetectorTrainer {
   StepLosses Step(std::vector<DetectorSample> batch, bool augment = true);
   std::int64_t step() const { return step_; }
 
-  /// Weights, optimiser state, step and `stream`, atomically.
+  /// With TrainConfig::ema_decay: exchanges the detector's weights (and normalisation
+  /// statistics) with their moving average; a second call swaps them back. Without: nothing.
+  /// The average's decay ramps up as min(ema_decay, (1 + k) / (10 + k)) over the k steps of
+  /// this trainer, so the first steps are not frozen at the starting weights.
+  void SwapAveragedWeights();
+
+  /// Weights, optimiser state, step, the moving average and `stream`, atomically.
   void SaveCheckpoint(const std::string& path, const StreamRecord& stream = {}) const;
   /// @throws codiff::Error if the file is missing, corrupt, of another architecture, or recorded
   /// another stream than `stream` (net::CheckStreamRecord).
@@ -96,6 +106,8 @@ class DetectorTrainer {
   TrainConfig config_;
   struct Optimizer;
   std::unique_ptr<Optimizer> optimizer_;
+  struct Average;
+  std::unique_ptr<Average> average_;  ///< null without ema_decay
   std::shared_ptr<const net::BatchFusion> fusion_;
   std::int64_t heads_only_until_ = 0;
   std::int64_t step_ = 0;

@@ -402,6 +402,52 @@ TEST(Detector, CheckpointResumesTheSameTrajectory) {
   EXPECT_NEAR(run(3, 6, &resumed, &resumed_trainer), straight_loss, 1e-4 * std::abs(straight_loss));
 }
 
+// The weights' moving average follows its recurrence over the live weights step by step, with
+// the ramp min(decay, (1 + k) / (10 + k)); swapped in, the detector holds it, swapped back the
+// live weights; and a checkpoint carries it to a resumed trainer.
+TEST(Detector, MovingAverageFollowsItsRecurrenceAndResumes) {
+  const std::string path =
+      (fs::path(CODIFF_BINARY_DIR) / "test_out/detector_average_checkpoint.pt").string();
+  TrainConfig train;
+  train.steps = 6;
+  train.batch_size = 1;
+  train.ema_decay = 0.2;  // below the ramp from the third step on: both branches are used
+  const std::vector<DetectorSample> frames{SyntheticSample(7, 3), SyntheticSample(8, 3)};
+  // Float32 sums of the same terms in the same order: equal up to rounding.
+  auto same = [](const std::vector<float>& a, const std::vector<float>& b) {
+    if (a.size() != b.size()) return false;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      if (std::abs(a[i] - b[i]) > 1e-6f + 1e-5f * std::abs(b[i])) return false;
+    }
+    return true;
+  };
+  Detector detector(TinyConfig(), 3);
+  DetectorTrainer trainer(&detector, train);
+  std::vector<float> expected = detector.Weights();
+  for (int k = 0; k < 4; ++k) {
+    trainer.Step({frames[k % 2]});
+    const auto decay = static_cast<float>(std::min(0.2, (1.0 + k) / (10.0 + k)));
+    const std::vector<float> now = detector.Weights();
+    for (std::size_t i = 0; i < now.size(); ++i) {
+      expected[i] = decay * expected[i] + (1 - decay) * now[i];
+    }
+  }
+  const std::vector<float> live = detector.Weights();
+  ASSERT_FALSE(same(live, expected));  // four steps moved the weights away from their average
+  trainer.SwapAveragedWeights();
+  EXPECT_TRUE(same(detector.Weights(), expected));
+  trainer.SwapAveragedWeights();
+  EXPECT_TRUE(same(detector.Weights(), live));
+
+  trainer.SaveCheckpoint(path);
+  Detector resumed(TinyConfig(), 99);
+  DetectorTrainer resumed_trainer(&resumed, train);
+  resumed_trainer.LoadCheckpoint(path);
+  EXPECT_TRUE(same(resumed.Weights(), live));
+  resumed_trainer.SwapAveragedWeights();
+  EXPECT_TRUE(same(resumed.Weights(), expected));
+}
+
 // A checkpoint records what drew its samples; another stream, or a checkpoint that recorded none
 // (written before checkpoints did), is refused with both values named.
 TEST(Detector, CheckpointRefusesAnotherStream) {
