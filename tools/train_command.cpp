@@ -3,6 +3,8 @@
 //                       [--train-config FILE] [--steps N] [--first-seed S] [--resume]
 //                       [--ahead N] [--rare-weight W] [--fused [--fusion-range M]]
 //                       [--init WEIGHTS] [--learning-rate LR] [--rotate-networks]
+//                       [--ema-decay D] [--validate DIR [--validate-every N]
+//                       [--patience K [--min-gain G]]]
 // codiff train fusion --method fcooper|attfuse|coalign|v2vnet|v2xvit [the same options]
 //                     [--senders N] [--sigma-min M] [--sigma-max M] [--delay-max MS]
 // codiff train tcm --stage ae|diffusion|finetune [the fusion options] [--compression-rate N]
@@ -20,6 +22,7 @@
 // ae makes weights trained for "codiff" with fresh TCM layers (or, from a TCM's weights, trains
 // its codec anew for another --compression-rate), diffusion and finetune continue from the
 // previous stage's (--init).
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -34,6 +37,7 @@
 
 #include "pipeline/cache/frame_cache.h"
 #include "pipeline/cooperative/fusion.h"
+#include "pipeline/cooperative/fusion_validation.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/detector/detector.h"
 #include "pipeline/detector/trainer.h"
@@ -100,13 +104,23 @@ T LoadConfigFile(const std::string& path) {
   return path.empty() ? T{} : config::ReadConfigText<T>(ReadFileOrThrow(path), path);
 }
 
+// The --cache folders, each opened once: the stream, its record and the held-out check read the
+// same manifests.
+using Caches = std::vector<std::shared_ptr<const pipeline::FrameCache>>;
+
+Caches OpenCaches(const std::vector<std::string>& dirs) {
+  Caches caches;
+  for (const std::string& dir : dirs) caches.push_back(pipeline::FrameCache::Open(dir));
+  return caches;
+}
+
 // Episodes from frame caches: one frame each, shuffled across the caches' episodes.
 std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> CachedEpisodes(
-    const TrainFlags& flags, const pipeline::DetectorConfig& config, std::uint64_t seed) {
-  std::vector<std::shared_ptr<const pipeline::FrameCache>> caches;
+    const TrainFlags& flags, const Caches& caches, const pipeline::DetectorConfig& config,
+    std::uint64_t seed) {
   const int history = flags.sampling.max_delay_frames;
-  for (const std::string& dir : flags.caches) {
-    auto cache = pipeline::FrameCache::Open(dir);
+  for (const auto& cache : caches) {
+    const std::string& dir = cache->dir();
     for (const std::string& name : cache->classes()) {
       sim::ActorClass cls = sim::ActorClass::kCar;
       if (!sim::ParseActorClass(name, &cls) || config.head.GroupOf(cls) < 0) {
@@ -119,14 +133,14 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> CachedEpisod
                       cache->history_ticks(), "); --delay-max ", 100 * history, " needs ", history,
                       ": build a cache with --history ", history);
     }
-    caches.push_back(std::move(cache));
   }
-  return pipeline::ShuffledClips(std::move(caches), seed + 29, history);
+  return pipeline::ShuffledClips(caches, seed + 29, history);
 }
 
 std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker(
-    const TrainFlags& flags, const pipeline::DetectorConfig& config, std::uint64_t seed) {
-  if (!flags.caches.empty()) return CachedEpisodes(flags, config, seed);
+    const TrainFlags& flags, const Caches& caches, const pipeline::DetectorConfig& config,
+    std::uint64_t seed) {
+  if (!caches.empty()) return CachedEpisodes(flags, caches, config, seed);
   std::vector<sim::Scenario> scenarios;
   for (const std::string& file : flags.scenarios) {
     sim::Scenario s = sim::LoadScenario(file);
@@ -161,9 +175,9 @@ void CheckSources(const TrainFlags& flags) {
     throw MakeError("train ", flags.method.empty() ? "detector" : "fusion",
                     ": give one of --scenario FILE..., --data DIR... or --cache DIR...");
   }
-  if (!flags.validate.empty() &&
-      (flags.fused || !flags.method.empty() || !flags.tcm_stage.empty())) {
-    throw MakeError("--validate: only train detector (without --fused) validates so far");
+  if (!flags.validate.empty() && (flags.fused || !flags.tcm_stage.empty())) {
+    throw MakeError("--validate: train detector (without --fused) and train fusion validate; ",
+                    flags.fused ? "early fusion" : "the TCM", " does not yet");
   }
   if (flags.patience > 0 && flags.validate.empty()) {
     throw MakeError("--patience: needs --validate DIR (the held-out frames it watches)");
@@ -185,9 +199,6 @@ TrainKind KindOf(const TrainFlags& flags) {
   kind.tcm = !flags.tcm_stage.empty();
   kind.fusion = !flags.method.empty() || kind.tcm;
   if (kind.tcm) kind.stage = pipeline::tcm::ParseTcmStage(flags.tcm_stage, "--stage");
-  if (kind.tcm && flags.ema_decay > 0) {
-    throw MakeError("--ema-decay: train tcm keeps no moving average yet");
-  }
   return kind;
 }
 
@@ -293,11 +304,9 @@ std::string FilesWithDigests(const std::vector<std::string>& paths,
 
 // The caches as a run records them: each one's key digest and size, so that a resume with
 // another or a grown cache is refused.
-std::string CachesOf(const std::vector<std::string>& dirs) {
+std::string CachesOf(const Caches& caches) {
   std::string text;
-  for (const std::string& dir : dirs) {
-    text += (text.empty() ? "" : ", ") + pipeline::FrameCache::Open(dir)->Describe();
-  }
+  for (const auto& cache : caches) text += (text.empty() ? "" : ", ") + cache->Describe();
   return text;
 }
 
@@ -306,7 +315,7 @@ std::string CachesOf(const std::vector<std::string>& dirs) {
 // stream's samples and their order depend on. The detector's config and the TCM's stage the
 // checkpoint checks on its own.
 pipeline::StreamRecord StreamOf(const TrainFlags& flags, const TrainKind& kind,
-                                const pipeline::TrainConfig& train) {
+                                const pipeline::TrainConfig& train, const Caches& caches) {
   using std::to_string;
   const auto same = [](const std::string& path) { return path; };
   const auto manifest = [](const std::string& dir) { return dir + "/manifest.json"; };
@@ -322,7 +331,7 @@ pipeline::StreamRecord StreamOf(const TrainFlags& flags, const TrainKind& kind,
                        {"--scan-every", to_string(flags.scan_every)},
                        {"--rotate-networks", flags.rotate_networks ? "on" : "off"}});
   }
-  if (!flags.caches.empty()) s.push_back({"--cache", CachesOf(flags.caches)});
+  if (!caches.empty()) s.push_back({"--cache", CachesOf(caches)});
   if (flags.fused) s.push_back({"--fusion-range", config::FormatDouble(flags.fusion_range)});
   if (kind.fusion) {
     const pipeline::CooperativeSampling& c = flags.sampling;
@@ -343,8 +352,8 @@ pipeline::StreamRecord StreamOf(const TrainFlags& flags, const TrainKind& kind,
 class Learner {
  public:
   Learner(pipeline::Detector* detector, const pipeline::TrainConfig& train, const TrainKind& kind,
-          const TrainFlags& flags)
-      : detector_(detector), stream_(StreamOf(flags, kind, train)) {
+          const TrainFlags& flags, pipeline::StreamRecord stream)
+      : detector_(detector), stream_(std::move(stream)) {
     if (kind.tcm) {
       tcm_ = std::make_unique<pipeline::tcm::TcmTrainer>(detector, train, kind.stage);
     } else {
@@ -466,8 +475,9 @@ std::string TrainedOn(const TrainFlags& flags, const TrainKind& kind,
               : "");
 }
 
-// Scores the detector on --validate's frames every --validate-every steps (each agent's own
-// sweep, codiff detect's protocol): a row of DIR/validation.csv and its plot
+// Scores the model on --validate's frames every --validate-every steps (the detector: each
+// agent's own sweep, codiff detect's protocol; a fusion method: agent 0 the ego, as codiff run
+// fuses, pipeline/cooperative/fusion_validation.h): a row of DIR/validation.csv and its plot
 // DIR/validation.png, and DIR/best.pt whenever AP@0.7 is the best so far. With --patience K,
 // the run stops once K validations in a row have gained less than --min-gain. A checkpoint is
 // saved at every validation, and a run resumed from one reads back the rows up to its step.
@@ -475,12 +485,11 @@ class Validation {
  public:
   // Refuses validation episodes that training draws too: one a --cache holds, or one live
   // training reaches (a scenario of the same name, a seed from --first-seed up).
-  static void RequireHeldOut(const TrainFlags& flags, const pipeline::FrameCache& validation) {
+  static void RequireHeldOut(const TrainFlags& flags, const Caches& caches,
+                             const pipeline::FrameCache& validation) {
     std::set<std::pair<std::string, std::int64_t>> trained;
-    for (const std::string& dir : flags.caches) {
-      for (const auto& e : pipeline::FrameCache::Open(dir)->episodes()) {
-        trained.insert({e.scenario, e.seed});
-      }
+    for (const auto& cache : caches) {
+      for (const auto& e : cache->episodes()) trained.insert({e.scenario, e.seed});
     }
     std::set<std::string> live;
     for (const std::string& file : flags.scenarios) live.insert(sim::LoadScenario(file).name);
@@ -493,9 +502,19 @@ class Validation {
     }
   }
 
-  Validation(const TrainFlags& flags, std::int64_t step)
-      : cache_(pipeline::FrameCache::Open(flags.validate)), out_(flags.out + "/"), flags_(flags) {
-    RequireHeldOut(flags, *cache_);
+  /// What scores the model on the validation cache's frames.
+  using Score = std::function<pipeline::ValidationScore(
+      const pipeline::Detector&, const std::shared_ptr<const pipeline::FrameCache>&)>;
+
+  /// `unit`: what a scored frame is ("agent-frames", "ego-frames").
+  Validation(const TrainFlags& flags, const Caches& caches, std::int64_t step, Score score,
+             const char* unit)
+      : cache_(pipeline::FrameCache::Open(flags.validate)),
+        out_(flags.out + "/"),
+        flags_(flags),
+        score_(std::move(score)),
+        unit_(unit) {
+    RequireHeldOut(flags, caches, *cache_);
     std::ifstream csv(out_ + "validation.csv");
     std::string line;
     std::getline(csv, line);  // the header
@@ -510,11 +529,12 @@ class Validation {
 
   /// Scores and records step `step`; false when --patience says to stop.
   bool Run(const pipeline::Detector& detector, std::int64_t step) {
-    std::unique_ptr<pipeline::FrameSource> frames = pipeline::AllFrames(cache_);
-    const pipeline::ValidationScore v = pipeline::ValidateDetector(detector, frames.get());
+    const pipeline::ValidationScore v = score_(detector, cache_);
     const bool best = Add(static_cast<double>(step), v.ap50.value_or(0), v.ap70.value_or(0));
     if (best) detector.Save(out_ + "best.pt");
-    std::string csv = "step,ap50,ap70,agent_frames,boxes,seconds\n";
+    std::string unit = unit_;  // the column of the scored frames: agent_frames or ego_frames
+    std::replace(unit.begin(), unit.end(), '-', '_');
+    std::string csv = "step,ap50,ap70," + unit + ",boxes,seconds\n";
     for (std::size_t i = 0; i < steps_.size(); ++i) {
       csv +=
           std::to_string(static_cast<long long>(steps_[i])) + "," + config::FormatDouble(ap50_[i]) +
@@ -528,10 +548,10 @@ class Validation {
     pipeline::WriteLinePlotPng(out_ + "validation.png",
                                {"validation AP (held-out frames of --validate)", "step", "AP"},
                                steps_, {{"AP@0.5", ap50_}, {"AP@0.7", ap70_}});
-    std::printf(
-        "\nstep %lld: validation AP@0.5 %.3f, AP@0.7 %.3f over %lld agent-frames (%.0f s)%s\n",
-        static_cast<long long>(step), ap50_.back(), ap70_.back(), static_cast<long long>(v.frames),
-        v.seconds, best ? ", the best: best.pt" : "");
+    std::printf("\nstep %lld: validation AP@0.5 %.3f, AP@0.7 %.3f over %lld %s (%.0f s)%s\n",
+                static_cast<long long>(step), ap50_.back(), ap70_.back(),
+                static_cast<long long>(v.frames), unit_, v.seconds,
+                best ? ", the best: best.pt" : "");
     return flags_.patience == 0 || since_gain_ < flags_.patience;
   }
 
@@ -557,10 +577,45 @@ class Validation {
   std::shared_ptr<const pipeline::FrameCache> cache_;
   std::string out_;
   const TrainFlags& flags_;
+  Score score_;
+  const char* unit_;
   std::vector<double> steps_, ap50_, ap70_;
   double best_ = 0.0, reference_ = 0.0;
   int since_gain_ = 0;
 };
+
+// --validate's scoring for this run, or null without it. A fusion method's other agents detect
+// with the weights the run started from.
+std::unique_ptr<Validation> MakeValidation(const TrainFlags& flags, const TrainKind& kind,
+                                           const Caches& caches, const std::string& init,
+                                           std::int64_t step) {
+  if (flags.validate.empty()) return nullptr;
+  if (!kind.fusion) {
+    return std::make_unique<Validation>(
+        flags, caches, step,
+        [](const pipeline::Detector& detector,
+           const std::shared_ptr<const pipeline::FrameCache>& cache) {
+          std::unique_ptr<pipeline::FrameSource> frames = pipeline::AllFrames(cache);
+          return pipeline::ValidateDetector(detector, frames.get());
+        },
+        "agent-frames");
+  }
+  auto single = std::make_shared<pipeline::Detector>(pipeline::fusion::LoadMethodWeights(init));
+  const std::string method = flags.method;
+  return std::make_unique<Validation>(
+      flags, caches, step,
+      [single, method](const pipeline::Detector& trained,
+                       const std::shared_ptr<const pipeline::FrameCache>& cache) {
+        std::vector<pipeline::ValidationEpisode> episodes;
+        for (std::size_t e = 0; e < cache->episodes().size(); ++e) {
+          const auto& episode = cache->episodes()[e];
+          episodes.push_back({episode.scenario + "-s" + std::to_string(episode.seed),
+                              pipeline::EpisodeFrames(cache, e)});
+        }
+        return pipeline::ValidateFusion(*single, method, trained, std::move(episodes));
+      },
+      "ego-frames");
+}
 
 // The stream's samples, drawn on its own thread ahead of the learner or in turns with it.
 using NextSample = std::function<pipeline::DetectorSample()>;
@@ -647,32 +702,34 @@ void RunTrain(const TrainFlags& flags) {
     throw MakeError("--resume: ", out,
                     "checkpoint.pt does not exist (drop --resume to start afresh)");
   }
+  const Caches caches = OpenCaches(flags.caches);
   const std::unique_ptr<pipeline::Detector> detector =
       StartingDetector(config, train, init, flags.resume);
-  Learner learner(detector.get(), train, kind, flags);
+  Learner learner(detector.get(), train, kind, flags, StreamOf(flags, kind, train, caches));
   // The checkpoint first: one of another run is refused before the configs beside it change.
   if (flags.resume) learner.LoadCheckpoint(out + "checkpoint.pt");
-  std::unique_ptr<Validation> validation;
-  if (!flags.validate.empty()) validation = std::make_unique<Validation>(flags, learner.step());
+  const std::unique_ptr<Validation> validation =
+      MakeValidation(flags, kind, caches, init, learner.step());
   fs::create_directories(flags.out);
   WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
   WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
   const auto seed = static_cast<std::uint64_t>(train.seed);
   pipeline::SampleMaker make_samples = SampleMakerOf(flags, kind, config, seed);
-  pipeline::TrainingStream stream(EpisodeMaker(flags, config, seed), config, flags.pool, seed + 17,
-                                  flags.rare_weight, std::move(make_samples));
+  pipeline::TrainingStream stream(EpisodeMaker(flags, caches, config, seed), config, flags.pool,
+                                  seed + 17, flags.rare_weight, std::move(make_samples));
   // Simulation on its own thread ahead of the learner, or in turns with it (--ahead 0).
   std::unique_ptr<pipeline::AheadStream> ahead;
   if (flags.ahead > 0) ahead = std::make_unique<pipeline::AheadStream>(&stream, flags.ahead);
   const NextSample next = [&] { return ahead ? ahead->Next() : stream.Next(); };
   if (flags.resume) Replay(learner.step(), train.batch_size, next);
-  std::printf("training %lld parameters, %d steps x batch %d, from %s%s (first seed %lld)%s%s\n",
-              learner.trained_parameters(), train.steps, train.batch_size,
-              !flags.caches.empty()     ? "frame caches"
-              : flags.scenarios.empty() ? "datasets"
-                                        : "live simulation",
-              TrainedOn(flags, kind, config).c_str(), static_cast<long long>(flags.first_seed),
-              init.empty() ? "" : ", starting from ", init.c_str());
+  const std::string from = !caches.empty()           ? "frame caches"
+                           : flags.scenarios.empty() ? "datasets"
+                                                     : "live simulation (first seed " +
+                                                           std::to_string(flags.first_seed) + ")";
+  std::printf("training %lld parameters, %d steps x batch %d, from %s%s%s%s\n",
+              learner.trained_parameters(), train.steps, train.batch_size, from.c_str(),
+              TrainedOn(flags, kind, config).c_str(), init.empty() ? "" : ", starting from ",
+              init.c_str());
   std::ofstream log(out + "log.csv", learner.step() > 0 ? std::ios::app : std::ios::trunc);
   if (learner.step() == 0) log << learner.LogHeader();
   TrainSteps(flags, train, next, *detector, &learner, &log, validation.get());
@@ -735,10 +792,6 @@ void AddCommonOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--learning-rate", flags->learning_rate,
                   "peak learning rate (overrides the training config)")
       ->check(PositiveReal());
-  cmd->add_option("--ema-decay", flags->ema_decay,
-                  "decay of the weights' moving average, which the run writes out and validates "
-                  "(e.g. 0.999; overrides the training config; 0: none)")
-      ->check(CLI::Range(0.0, 0.99999));
 }
 
 // The options of `train fusion` and `train tcm` that draw cooperative samples.
@@ -763,7 +816,7 @@ void AddSamplingOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(IntAtLeast(0));
 }
 
-// The options only `train detector` has: its config, early fusion's merged sweeps, validation.
+// The options only `train detector` has: its config and early fusion's merged sweeps.
 void AddDetectorOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--config", flags->config, "detector config YAML (default: built-in)");
   cmd->add_flag("--fused", flags->fused,
@@ -771,8 +824,17 @@ void AddDetectorOptions(CLI::App* cmd, TrainFlags* flags) {
                 "within --fusion-range (true poses)");
   cmd->add_option("--fusion-range", flags->fusion_range, "m, with --fused (0: every agent)")
       ->check(NonNegativeReal());
+}
+
+// The options of `train detector` and `train fusion` (not yet `train tcm`): the weights'
+// moving average and the held-out frames that watch the run.
+void AddAveragingAndValidationOptions(CLI::App* cmd, TrainFlags* flags) {
+  cmd->add_option("--ema-decay", flags->ema_decay,
+                  "decay of the weights' moving average, which the run writes out and validates "
+                  "(e.g. 0.999; overrides the training config; 0: none)")
+      ->check(CLI::Range(0.0, 0.99999));
   cmd->add_option("--validate", flags->validate,
-                  "frame cache of held-out seeds (codiff cache build) to score the detector on: "
+                  "frame cache of held-out seeds (codiff cache build) to score the model on: "
                   "OUT/validation.csv, validation.png, best.pt");
   cmd->add_option("--validate-every", flags->validate_every,
                   "steps between validations (default 1000)")
@@ -785,6 +847,44 @@ void AddDetectorOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(NonNegativeReal());
 }
 
+// The options only `train tcm` has: the stage and the TCM's settings.
+void AddTcmOptions(CLI::App* cmd, TrainFlags* flags) {
+  cmd->add_option("--stage", flags->tcm_stage, "ae, then diffusion, then finetune")
+      ->required()
+      ->check(OneOf(pipeline::tcm::TcmStageNames()));
+  cmd->add_option("--compression-rate", flags->compression_rate,
+                  "tau: latent channels = feature channels / tau (default 32)")
+      ->check(IntAtLeast(1));
+  cmd->add_option("--condition", flags->condition, "how the denoiser reads the agents' latents")
+      ->check(OneOf(pipeline::tcm::ConditionModes()));
+  cmd->add_option("--target", flags->target,
+                  "the clean latent of stage diffusion: fused (the messages' base fusion) or "
+                  "truth (senders' sweeps of tick t, true poses)")
+      ->check(OneOf(pipeline::tcm::TcmTargets()));
+  cmd->add_option("--noised-from", flags->noised_from,
+                  "what stage diffusion noises into the denoiser's input: target (the clean "
+                  "latent, at steps 0..t_start: DDPM's, default) or base (the base fusion's "
+                  "latent at t_start, as a 1-step run starts; it learns the noise whose step "
+                  "lands on the target)")
+      ->check(OneOf(pipeline::tcm::NoisedFrom()));
+  cmd->add_option("--decode", flags->decode,
+                  "how the sampled latent becomes the map: full (D(z), default) or residual "
+                  "(base + D(z) - D(E(base)))")
+      ->check(OneOf(pipeline::tcm::DecodeModes()));
+  cmd->add_option("--base", flags->base,
+                  "the base fusion the TCM corrects: observed (AttFuse over the agents whose "
+                  "sweep observed the cell; default for fresh weights and for weights stored "
+                  "before the setting, which trained on all) or all (AttFuse over every agent)")
+      ->check(OneOf(pipeline::tcm::BaseFusions()));
+  cmd->add_option("--start-step", flags->start_step,
+                  "t_start: sampling starts from the base latent noised to this step (default "
+                  "250 of 1000)")
+      ->check(IntAtLeast(0));
+  cmd->add_option("--detection-weight", flags->detection_weight,
+                  "lambda of the detection loss in stages ae and diffusion (default 0.5)")
+      ->check(NonNegativeReal());
+}
+
 }  // namespace
 
 void AddTrainCommand(CLI::App* app) {
@@ -794,6 +894,7 @@ void AddTrainCommand(CLI::App* app) {
   CLI::App* cmd = train->add_subcommand("detector", "Train the PointPillars detector");
   AddCommonOptions(cmd, detector.get());
   AddDetectorOptions(cmd, detector.get());
+  AddAveragingAndValidationOptions(cmd, detector.get());
   cmd->callback([detector] { RunTrain(*detector); });
 
   auto fusion = std::make_shared<TrainFlags>();
@@ -806,6 +907,7 @@ void AddTrainCommand(CLI::App* app) {
                   "steps in which only the heads learn, the encoder frozen (default 300)")
       ->check(IntAtLeast(0));
   AddSamplingOptions(cmd, fusion.get());
+  AddAveragingAndValidationOptions(cmd, fusion.get());
   cmd->callback([fusion] { RunTrain(*fusion); });
 
   auto tcm = std::make_shared<TrainFlags>();
@@ -814,40 +916,7 @@ void AddTrainCommand(CLI::App* app) {
       "tcm", "Train CoDiff's Time Calibration Module, one stage at a time, over AttFuse");
   AddCommonOptions(cmd, tcm.get());
   AddSamplingOptions(cmd, tcm.get());
-  cmd->add_option("--stage", tcm->tcm_stage, "ae, then diffusion, then finetune")
-      ->required()
-      ->check(OneOf(pipeline::tcm::TcmStageNames()));
-  cmd->add_option("--compression-rate", tcm->compression_rate,
-                  "tau: latent channels = feature channels / tau (default 32)")
-      ->check(IntAtLeast(1));
-  cmd->add_option("--condition", tcm->condition, "how the denoiser reads the agents' latents")
-      ->check(OneOf(pipeline::tcm::ConditionModes()));
-  cmd->add_option("--target", tcm->target,
-                  "the clean latent of stage diffusion: fused (the messages' base fusion) or "
-                  "truth (senders' sweeps of tick t, true poses)")
-      ->check(OneOf(pipeline::tcm::TcmTargets()));
-  cmd->add_option("--noised-from", tcm->noised_from,
-                  "what stage diffusion noises into the denoiser's input: target (the clean "
-                  "latent, at steps 0..t_start: DDPM's, default) or base (the base fusion's "
-                  "latent at t_start, as a 1-step run starts; it learns the noise whose step "
-                  "lands on the target)")
-      ->check(OneOf(pipeline::tcm::NoisedFrom()));
-  cmd->add_option("--decode", tcm->decode,
-                  "how the sampled latent becomes the map: full (D(z), default) or residual "
-                  "(base + D(z) - D(E(base)))")
-      ->check(OneOf(pipeline::tcm::DecodeModes()));
-  cmd->add_option("--base", tcm->base,
-                  "the base fusion the TCM corrects: observed (AttFuse over the agents whose "
-                  "sweep observed the cell; default for fresh weights and for weights stored "
-                  "before the setting, which trained on all) or all (AttFuse over every agent)")
-      ->check(OneOf(pipeline::tcm::BaseFusions()));
-  cmd->add_option("--start-step", tcm->start_step,
-                  "t_start: sampling starts from the base latent noised to this step (default "
-                  "250 of 1000)")
-      ->check(IntAtLeast(0));
-  cmd->add_option("--detection-weight", tcm->detection_weight,
-                  "lambda of the detection loss in stages ae and diffusion (default 0.5)")
-      ->check(NonNegativeReal());
+  AddTcmOptions(cmd, tcm.get());
   cmd->callback([tcm] { RunTrain(*tcm); });
 }
 

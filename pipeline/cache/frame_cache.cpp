@@ -437,13 +437,19 @@ class CachedClip : public FrameSource {
   std::size_t next_ = 0;
 };
 
-// The records of a cache's episodes one after the other.
+// The records of the cache's episodes [first, last) one after the other.
 class CacheInOrder : public FrameSource {
  public:
-  explicit CacheInOrder(std::shared_ptr<const FrameCache> cache) : cache_(std::move(cache)) {}
+  CacheInOrder(std::shared_ptr<const FrameCache> cache, std::size_t first, std::size_t last)
+      : cache_(std::move(cache)), episode_(first), last_(last) {
+    for (std::size_t e = first; e < last; ++e) {
+      const std::vector<bool>& history = cache_->episodes()[e].history_only;
+      size_ += static_cast<std::int64_t>(std::count(history.begin(), history.end(), false));
+    }
+  }
   std::optional<CooperativeFrame> Next() override {
     const auto& episodes = cache_->episodes();
-    while (episode_ < episodes.size()) {
+    while (episode_ < last_) {
       if (!reader_) reader_ = std::make_unique<EpisodeReader>(episodes[episode_].file);
       if (record_ < reader_->records()) return reader_->Read(record_++);
       reader_.reset();
@@ -452,19 +458,30 @@ class CacheInOrder : public FrameSource {
     }
     return std::nullopt;
   }
-  std::int64_t size() const override { return cache_->frames(); }
+  std::int64_t size() const override { return size_; }
   std::string Describe() const override { return cache_->Describe(); }
 
  private:
   std::shared_ptr<const FrameCache> cache_;
   std::unique_ptr<EpisodeReader> reader_;
-  std::size_t episode_ = 0, record_ = 0;
+  std::size_t episode_ = 0, last_ = 0, record_ = 0;
+  std::int64_t size_ = 0;
 };
 
 }  // namespace
 
 std::unique_ptr<FrameSource> AllFrames(std::shared_ptr<const FrameCache> cache) {
-  return std::make_unique<CacheInOrder>(std::move(cache));
+  const std::size_t n = cache->episodes().size();
+  return std::make_unique<CacheInOrder>(std::move(cache), 0, n);
+}
+
+std::unique_ptr<FrameSource> EpisodeFrames(std::shared_ptr<const FrameCache> cache,
+                                           std::size_t episode) {
+  if (episode >= cache->episodes().size()) {
+    throw MakeError(cache->dir(), ": no episode ", episode, " (it has ", cache->episodes().size(),
+                    ")");
+  }
+  return std::make_unique<CacheInOrder>(std::move(cache), episode, episode + 1);
 }
 
 std::function<std::unique_ptr<FrameSource>(std::int64_t)> ShuffledClips(

@@ -127,6 +127,10 @@ class FrameCache {
 /// Every record of every episode of `cache`, in order (history-only records marked so): a
 /// cache read as one long source, for validation.
 std::unique_ptr<FrameSource> AllFrames(std::shared_ptr<const FrameCache> cache);
+/// The records of episode `episode` of `cache` (an index into episodes()), in order.
+/// @throws codiff::Error naming the folder for an episode it does not have.
+std::unique_ptr<FrameSource> EpisodeFrames(std::shared_ptr<const FrameCache> cache,
+                                           std::size_t episode);
 
 /// A permutation of 0..n-1 for `epoch`, drawn from `seed` (Fisher-Yates): the same for the same
 /// arguments, another for another epoch.

@@ -5,6 +5,7 @@ add_library(codiff_cooperative
   calibration_study.cpp
   defence.cpp
   free_space.cpp
+  fusion_validation.cpp
   fusion.cpp
   methods.cpp
   runner.cpp

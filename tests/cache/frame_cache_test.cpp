@@ -377,6 +377,26 @@ TEST(FrameCache, ShuffledClipsGiveEveryFrameOncePerEpochWithItsOwnPast) {
             std::multiset<std::int64_t>(ticks_of_first_epoch.begin(), ticks_of_first_epoch.end()));
 }
 
+// One episode read on its own gives the records that reading the whole cache gives for it.
+TEST(FrameCache, AnEpisodeReadAloneIsItsPartOfTheWholeCache) {
+  const std::string dir = Scratch("episode_frames");
+  MadeUpEpisodes made;
+  BuildPoints(dir, SpecOf(3), made.maker());
+  const auto cache = FrameCache::Open(dir);
+  std::vector<std::pair<double, std::int64_t>> all, alone;  // (first actor's x, tick)
+  std::unique_ptr<FrameSource> whole = AllFrames(cache);
+  while (auto f = whole->Next()) all.push_back({f->actors[0].center.x(), f->tick});
+  std::unique_ptr<FrameSource> second = EpisodeFrames(cache, 1);
+  while (auto f = second->Next()) alone.push_back({f->actors[0].center.x(), f->tick});
+  const std::size_t records = cache->episodes()[0].ticks.size();
+  ASSERT_EQ(alone.size(), cache->episodes()[1].ticks.size());
+  ASSERT_GE(all.size(), records + alone.size());
+  EXPECT_TRUE(std::equal(alone.begin(), alone.end(), all.begin() + static_cast<long>(records)));
+  const std::vector<bool>& history = cache->episodes()[1].history_only;
+  EXPECT_EQ(second->size(), std::count(history.begin(), history.end(), false));
+  EXPECT_EQ(ErrorOf([&] { EpisodeFrames(cache, 3); }), dir + ": no episode 3 (it has 3)");
+}
+
 // A cached simulation equals the live one, and so do the training samples made of it.
 TEST(FrameCache, CachedSimulationEqualsTheLiveOneSampleForSample) {
   const std::string dir = Scratch("live");

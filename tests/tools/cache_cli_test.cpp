@@ -89,8 +89,9 @@ TEST(CodiffCache, BuildKeepsWhatIsThereAndTrainingReadsIt) {
   EXPECT_TRUE(Has(r.output, "1 damaged")) << r.output;
 }
 
-// Held-out frames score the detector as it trains; --patience stops a run that no longer gains.
-TEST(CodiffCache, ValidationScoresTheDetectorAndPatienceStopsTheRun) {
+// Held-out frames score the detector or a fusion method as it trains; --patience stops a run
+// that no longer gains.
+TEST(CodiffCache, ValidationScoresTheModelAndPatienceStopsTheRun) {
   const auto build = [](const std::string& dir, const std::string& seed) {
     fs::remove_all(dir);
     return RunProcess({kCodiff, "cache", "build", "--scenario", kScenarios + "/intersection.yaml",
@@ -119,6 +120,18 @@ TEST(CodiffCache, ValidationScoresTheDetectorAndPatienceStopsTheRun) {
   EXPECT_EQ(csv.rfind("step,ap50,ap70,agent_frames,boxes,seconds\n1,", 0), 0u) << csv;
   EXPECT_TRUE(fs::is_regular_file(out + "/best.pt"));
   EXPECT_TRUE(fs::is_regular_file(out + "/validation.png"));
+
+  // A fusion method validates as codiff run fuses: agent 0 the ego, one frame per tick.
+  const std::string fused = Temp("validated_fusion");
+  fs::remove_all(fused);
+  r = RunProcess({kCodiff, "train", "fusion", "--method", "attfuse", "--cache", train_dir, "--out",
+                  fused, "--pool", "2", "--threads", "1", "--steps", "1", "--validate", held_out,
+                  "--validate-every", "1"});
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Has(r.output, "step 1: validation AP@0.5 ")) << r.output;
+  EXPECT_TRUE(Has(r.output, "over 2 ego-frames")) << r.output;
+  EXPECT_TRUE(fs::is_regular_file(fused + "/best.pt"));
+  EXPECT_EQ(ReadFileOrThrow(fused + "/validation.csv").rfind("step,ap50,ap70,ego_frames,", 0), 0u);
 
   args = train;
   args.insert(args.end(), {"--validate", train_dir});
