@@ -79,6 +79,7 @@ struct TrainFlags {
   int scan_every = 5;
   int pool = 48;
   int checkpoint_every = 250;
+  double minutes = 0;  ///< --minutes: stop with a checkpoint after this long (0: never)
   int threads = 2;
   int ahead = 0;
   bool fused = false;
@@ -646,8 +647,9 @@ void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, con
     // continues them. What the run writes out and validates is the moving average, if it keeps
     // one; the checkpoint holds the live weights beside it.
     const bool validated = validation != nullptr && validation->Due(learner->step());
+    const bool out_of_time = flags.minutes > 0 && seconds >= 60.0 * flags.minutes;
     const bool save = learner->step() % flags.checkpoint_every == 0 ||
-                      learner->step() == train.steps || validated;
+                      learner->step() == train.steps || validated || out_of_time;
     bool go_on = true;
     if (save) {
       log->flush();
@@ -660,6 +662,13 @@ void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, con
     if (!go_on) {
       std::printf("stopped at step %lld: %d validations without a gain of %g in AP@0.7\n",
                   static_cast<long long>(learner->step()), flags.patience, flags.min_gain);
+      break;
+    }
+    if (out_of_time && learner->step() < train.steps) {
+      std::printf(
+          "\nstopped after --minutes %g at step %lld (checkpoint saved): the same command "
+          "with --resume goes on\n",
+          flags.minutes, static_cast<long long>(learner->step()));
       break;
     }
   }
@@ -783,6 +792,10 @@ void AddCommonOptions(CLI::App* cmd, TrainFlags* flags) {
                   "draw samples holding trucks, buses or two-wheelers this much more often")
       ->check(PositiveReal());
   cmd->add_flag("--resume", flags->resume, "continue from DIR/checkpoint.pt");
+  cmd->add_option("--minutes", flags->minutes,
+                  "stop after this many minutes of steps, with a checkpoint to --resume from "
+                  "(a chunk of a longer run; 0: run to --steps)")
+      ->check(NonNegativeReal());
   cmd->add_flag("--rotate-networks", flags->rotate_networks,
                 "turn each episode's road network by its own whole-degree angle in [-180, 180)")
       ->excludes(cache);

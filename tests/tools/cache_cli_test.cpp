@@ -62,6 +62,26 @@ TEST(CodiffCache, BuildKeepsWhatIsThereAndTrainingReadsIt) {
   EXPECT_TRUE(Has(r.output, "from frame caches")) << r.output;
   EXPECT_TRUE(fs::is_regular_file(out + "/detector.pt"));
 
+  // A chunk of a run: --minutes stops at the first step past it, with a checkpoint that
+  // --resume goes on from.
+  const std::string chunked = Temp("chunked");
+  fs::remove_all(chunked);
+  const std::vector<std::string> chunk{kCodiff, "train",     "detector", "--cache", dir,
+                                       "--out", chunked,     "--steps",  "3",       "--pool",
+                                       "2",     "--threads", "1"};
+  std::vector<std::string> args = chunk;
+  args.insert(args.end(), {"--minutes", "1e-6"});
+  r = RunProcess(args);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_TRUE(Has(r.output, "stopped after --minutes 1e-06 at step 1 (checkpoint saved)"))
+      << r.output;
+  args = chunk;
+  args.push_back("--resume");
+  r = RunProcess(args);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  const std::string log = ReadFileOrThrow(chunked + "/log.csv");
+  EXPECT_EQ(std::count(log.begin(), log.end(), '\n'), 4) << log;  // the header, steps 1-3
+
   r = RunProcess({kCodiff, "train", "detector", "--cache", dir, "--out", out, "--scan-every", "2"});
   EXPECT_NE(r.exit_code, 0) << r.output;
   EXPECT_TRUE(Has(r.output, "--cache excludes --scan-every")) << r.output;
