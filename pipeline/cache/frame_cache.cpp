@@ -146,7 +146,6 @@ void WriteManifest(const std::string& dir, const Manifest& m) {
   WriteFileAtomically(dir + "/cache.json", j.dump(1) + "\n");
 }
 
-// Whether episode file `entry` is there, whole and of this key.
 // Whether episode file `entry` is there, whole, of this key and of episode seed `seed`.
 bool IsWhole(const std::string& dir, const Json& entry, const std::string& digest,
              std::int64_t seed) {

@@ -30,12 +30,25 @@ EvalOptions SingleAgentEvalOptions(const GridConfig& grid) {
   return options;
 }
 
+ValidationScore ScoreFrames(const std::vector<EvalFrame>& frames, const EvalOptions& options,
+                            std::chrono::steady_clock::time_point start) {
+  ValidationScore score;
+  const EvalResult result = Evaluate(frames, options);
+  score.ap50 = result.Ap(0.5);
+  score.ap70 = result.Ap(0.7);
+  score.frames = static_cast<std::int64_t>(frames.size());
+  for (const EvalFrame& f : frames) {
+    for (const GtBox& g : f.ground_truth) score.boxes += g.visible;
+  }
+  score.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return score;
+}
+
 ValidationScore ValidateDetector(const Detector& detector, FrameSource* source, int min_points) {
   const auto start = std::chrono::steady_clock::now();
   sim::EvaluationConfig truth;
   truth.range = GridTruthRange(detector.config().grid);
   std::vector<EvalFrame> frames;
-  ValidationScore score;
   while (std::optional<CooperativeFrame> frame = source->Next()) {
     if (frame->history_only) continue;
     for (std::size_t a = 0; a < frame->agents.size(); ++a) {
@@ -45,15 +58,9 @@ ValidationScore ValidateDetector(const Detector& detector, FrameSource* source, 
           min_points,
           std::to_string(frames.size()) + ":" + std::to_string(frame->tick) + "/" +
               std::to_string(agent.id)));
-      for (const GtBox& g : frames.back().ground_truth) score.boxes += g.visible;
     }
   }
-  score.frames = static_cast<std::int64_t>(frames.size());
-  const EvalResult result = Evaluate(frames, SingleAgentEvalOptions(detector.config().grid));
-  score.ap50 = result.Ap(0.5);
-  score.ap70 = result.Ap(0.7);
-  score.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return score;
+  return ScoreFrames(frames, SingleAgentEvalOptions(detector.config().grid), start);
 }
 
 }  // namespace codiff::pipeline

@@ -5,6 +5,7 @@
 //   ValidationScore v = ValidateDetector(detector, &frames);   // frames: any FrameSource
 //   log << step << ',' << v.ap50 << ',' << v.ap70;
 
+#include <chrono>
 #include <optional>
 #include <string>
 #include <vector>
@@ -32,6 +33,11 @@ struct ValidationScore {
   std::int64_t boxes = 0;            ///< counted ground-truth boxes
   double seconds = 0.0;
 };
+
+/// The score of evaluated `frames` under `options`, its time counted from `start`: AP at IoU 0.5
+/// and 0.7, the frames and their counted (visible) ground-truth boxes.
+ValidationScore ScoreFrames(const std::vector<EvalFrame>& frames, const EvalOptions& options,
+                            std::chrono::steady_clock::time_point start);
 
 /// Every agent's sweep of every frame `source` yields for evaluation (history-only frames are
 /// skipped), detected with `detector` as it is now.
