@@ -90,8 +90,9 @@ struct TrainFlags {
   double learning_rate = 0.0;
   double ema_decay = -1;  ///< --ema-decay (unset: the training config's)
   bool rotate_networks = false;
-  std::string method;     ///< train fusion: the feature-fusion method
-  int heads_first = 300;  ///< train fusion: steps in which only the heads learn
+  std::string method;           ///< train fusion: the feature-fusion method
+  int heads_first = 300;        ///< train fusion: steps in which only the heads learn
+  bool frozen_senders = false;  ///< train fusion: senders encoded as at run time, no gradients
   pipeline::CooperativeSampling sampling;
   std::string tcm_stage;  ///< train tcm: ae | diffusion | finetune
   /// train tcm: settings of the TCM (unset: the init's, or the defaults at stage ae).
@@ -338,6 +339,7 @@ pipeline::StreamRecord StreamOf(const TrainFlags& flags, const TrainKind& kind,
     const pipeline::CooperativeSampling& c = flags.sampling;
     s.insert(s.end(), {{"--method", flags.method},
                        {"--heads-first", to_string(flags.heads_first)},
+                       {"--frozen-senders", flags.frozen_senders ? "on" : "off"},
                        {"--senders", to_string(c.max_senders)},
                        {"--sender-range", config::FormatDouble(c.range)},
                        {"--sigma-min", config::FormatDouble(c.sigma_min)},
@@ -362,6 +364,7 @@ class Learner {
           detector, train,
           kind.fusion ? pipeline::fusion::MakeTrainingFusion(*detector, flags.method) : nullptr);
       detector_trainer_->TrainHeadsOnlyUntil(flags.heads_first);
+      detector_trainer_->TrainSendersEndToEnd(kind.fusion && !flags.frozen_senders);
     }
   }
   std::int64_t step() const { return tcm_ ? tcm_->step() : detector_trainer_->step(); }
@@ -919,6 +922,9 @@ void AddTrainCommand(CLI::App* app) {
   cmd->add_option("--heads-first", fusion->heads_first,
                   "steps in which only the heads learn, the encoder frozen (default 300)")
       ->check(IntAtLeast(0));
+  cmd->add_flag("--frozen-senders", fusion->frozen_senders,
+                "encode the senders without gradients, as at run time (default: end to end, "
+                "the senders' sweeps in the ego's training batch)");
   AddSamplingOptions(cmd, fusion.get());
   AddAveragingAndValidationOptions(cmd, fusion.get());
   cmd->callback([fusion] { RunTrain(*fusion); });

@@ -187,7 +187,8 @@ HeadOutput PointPillarsNetImpl::forward(const PillarTensors& input) {
 }
 
 std::vector<torch::Tensor> BatchFusion::FuseScales(const std::vector<torch::Tensor>&,
-                                                   const std::vector<DetectorSample>&) const {
+                                                   const std::vector<DetectorSample>&,
+                                                   const SenderMaps*) const {
   throw MakeError("batch fusion: this method fuses the neck's map, not every scale");
 }
 

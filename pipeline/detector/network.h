@@ -92,13 +92,19 @@ TargetTensors ToTensors(const std::vector<HeadTargets>& targets, const DetectorC
 
 /// A training batch as the network takes it: augmented (when asked, drawn from the training
 /// seed, `step` and the sample's index) and pillarised, with its head targets.
+/// With `senders`, each sample's senders' sweeps (augmented with it) follow the samples in
+/// `input`, sample by sample, so that one pass encodes them all.
 struct TrainingBatch {
   PillarTensors input;
   TargetTensors targets;
   int objects = 0;  ///< regression targets
+  /// [sample][sender]: the sender's row in `input`, or -1 where no point fell in a pillar (and
+  /// nothing without `senders`).
+  std::vector<std::vector<std::int64_t>> sender_rows;
 };
 TrainingBatch PrepareBatch(const DetectorConfig& detector, const TrainConfig& config,
-                           std::int64_t step, std::vector<DetectorSample>* batch, bool augment);
+                           std::int64_t step, std::vector<DetectorSample>* batch, bool augment,
+                           bool senders = false);
 
 struct Losses {
   torch::Tensor total, heatmap, box, uncertainty;
@@ -114,19 +120,28 @@ Losses ComputeLosses(const HeadOutput& out, const TargetTensors& targets, const 
 
 namespace codiff::pipeline::net {
 
+/// Each sample's senders' maps, encoded in the trainer's batch beside the samples' own (training
+/// end to end): [sample][sender, in DetectorSample::senders' order] → the sender's maps (every
+/// Encode() scale for a method that fuses_scales(), else the neck's map alone), each [C, ny, nx]
+/// with gradients; no maps where the sender's sweep put no point in a pillar.
+using SenderMaps = std::vector<std::vector<std::vector<torch::Tensor>>>;
+
 /// Fuses a batch's feature maps with what their senders send, for training a feature-fusion
 /// method (pipeline/fusion): `features` [B, C, head_ny, head_nx] of the samples (with gradients)
 /// to the fused maps of the same shape. A method that fuses every backbone scale (fuses_scales())
-/// fuses Encode()'s maps instead, before the neck.
+/// fuses Encode()'s maps instead, before the neck. `senders` null: the fusion encodes each
+/// sender itself, frozen, as at run time.
 class BatchFusion {
  public:
   virtual ~BatchFusion() = default;
   virtual bool fuses_scales() const { return false; }
   virtual torch::Tensor Fuse(const torch::Tensor& features,
-                             const std::vector<DetectorSample>& batch) const = 0;
+                             const std::vector<DetectorSample>& batch,
+                             const SenderMaps* senders) const = 0;
   /// Encode()'s maps of the batch to the fused ones (only when fuses_scales()).
   virtual std::vector<torch::Tensor> FuseScales(const std::vector<torch::Tensor>& scales,
-                                                const std::vector<DetectorSample>& batch) const;
+                                                const std::vector<DetectorSample>& batch,
+                                                const SenderMaps* senders) const;
 };
 
 /// The network of `detector`, to train it or attach layers to it.

@@ -75,8 +75,12 @@ void Augment(const TrainConfig& config, std::uint64_t seed, DetectorSample* samp
 namespace net {
 
 TrainingBatch PrepareBatch(const DetectorConfig& c, const TrainConfig& config, std::int64_t step,
-                           std::vector<DetectorSample>* batch, bool augment) {
-  std::vector<PillarBatch> pillars(batch->size());
+                           std::vector<DetectorSample>* batch, bool augment, bool senders) {
+  std::size_t sweeps = batch->size();
+  if (senders) {
+    for (const DetectorSample& sample : *batch) sweeps += sample.senders.size();
+  }
+  std::vector<PillarBatch> pillars(sweeps);  // sized once: `pointers` point into it
   std::vector<const PillarBatch*> pointers;
   std::vector<HeadTargets> head_targets;
   Pillarizer pillarizer(c.grid);
@@ -91,6 +95,18 @@ TrainingBatch PrepareBatch(const DetectorConfig& c, const TrainConfig& config, s
     pointers.push_back(&pillars[b]);
     head_targets.push_back(BuildTargets(c, sample.boxes));
     out.objects += head_targets.back().objects;
+  }
+  if (senders) {
+    out.sender_rows.resize(batch->size());
+    for (std::size_t b = 0; b < batch->size(); ++b) {
+      for (const DetectorSample::Sender& sender : (*batch)[b].senders) {
+        PillarBatch& p = pillars[pointers.size()];  // one without pillars leaves it to the next
+        pillarizer.Run(sender.x.data(), sender.y.data(), sender.z.data(), sender.intensity.data(),
+                       sender.x.size(), &p);
+        out.sender_rows[b].push_back(p.pillars == 0 ? -1 : std::int64_t(pointers.size()));
+        if (p.pillars > 0) pointers.push_back(&p);
+      }
+    }
   }
   out.targets = ToTensors(head_targets, c);
   out.input = ToTensors(pointers, static_cast<std::int64_t>(c.grid.nx()) * c.grid.ny());
@@ -244,10 +260,81 @@ double ScheduledLearningRate(const TrainConfig& config, std::int64_t step) {
   return base * (floor + (1 - floor) * 0.5 * (1 + std::cos(M_PI * std::min(1.0, progress))));
 }
 
+namespace {
+
+// One training-mode pass, with gradients, over the samples' sweeps and their senders' (rows B
+// onwards of `prepared`, TrainingBatch::sender_rows), then each sample fused with its senders'
+// maps and the heads: the senders' encoders learn from the ego's loss, as the methods' papers
+// train them.
+net::HeadOutput FuseEndToEnd(net::PointPillarsNetImpl& network, const net::TrainingBatch& prepared,
+                             const std::vector<DetectorSample>& batch,
+                             const net::BatchFusion& fusion) {
+  const auto b = static_cast<std::int64_t>(batch.size());
+  const std::vector<torch::Tensor> scales = network.Encode(prepared.input);
+  const bool per_scale = fusion.fuses_scales();
+  const std::vector<torch::Tensor> maps =
+      per_scale ? scales : std::vector<torch::Tensor>{network.Neck(scales)};
+  net::SenderMaps senders(batch.size());
+  for (std::size_t i = 0; i < batch.size(); ++i) {
+    for (const std::int64_t row : prepared.sender_rows[i]) {
+      std::vector<torch::Tensor> of_sender;
+      if (row >= 0) {
+        for (const torch::Tensor& m : maps) of_sender.push_back(m[row]);
+      }
+      senders[i].push_back(std::move(of_sender));
+    }
+  }
+  std::vector<torch::Tensor> own;
+  for (const torch::Tensor& m : maps) own.push_back(m.narrow(0, 0, b));
+  if (per_scale) return network.Heads(network.Neck(fusion.FuseScales(own, batch, &senders)));
+  return network.Heads(fusion.Fuse(own[0], batch, &senders));
+}
+
+// The senders encoded by the fusion itself, frozen, as at run time; with `heads_only`, the
+// samples' encoder runs in eval mode without gradients too, so only the heads learn.
+net::HeadOutput FuseFrozen(net::PointPillarsNetImpl& network, const net::PillarTensors& input,
+                           const std::vector<DetectorSample>& batch, const net::BatchFusion& fusion,
+                           bool heads_only) {
+  if (fusion.fuses_scales()) {
+    // A parameter-free fusion of every scale: while the heads learn alone, nothing before them
+    // records gradients.
+    if (!heads_only) {
+      return network.Heads(network.Neck(fusion.FuseScales(network.Encode(input), batch, nullptr)));
+    }
+    torch::Tensor fused;
+    {
+      torch::NoGradGuard no_grad;
+      network.eval();
+      const std::vector<torch::Tensor> scales =
+          fusion.FuseScales(network.Encode(input), batch, nullptr);
+      network.eval();  // the senders' passes leave the network in training mode
+      fused = network.Neck(scales);
+      network.train();
+    }
+    return network.Heads(fused);
+  }
+  if (!heads_only) {
+    return network.Heads(fusion.Fuse(network.Neck(network.Encode(input)), batch, nullptr));
+  }
+  torch::Tensor features;
+  {
+    torch::NoGradGuard no_grad;
+    network.eval();
+    features = network.Neck(network.Encode(input));
+    network.train();
+  }
+  return network.Heads(fusion.Fuse(features, batch, nullptr));
+}
+
+}  // namespace
+
 StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment) {
   net::PointPillarsNetImpl& network = net::Network(*detector_);
   const DetectorConfig& c = detector_->config();
-  const net::TrainingBatch prepared = net::PrepareBatch(c, config_, step_, &batch, augment);
+  const bool heads_only = fusion_ && step_ < heads_only_until_;
+  const bool joint = fusion_ && senders_end_to_end_ && !heads_only;
+  const net::TrainingBatch prepared =
+      net::PrepareBatch(c, config_, step_, &batch, augment, /*senders=*/joint);
   const net::TargetTensors& targets = prepared.targets;
   const net::PillarTensors& input = prepared.input;
   network.train();
@@ -260,32 +347,10 @@ StepLosses DetectorTrainer::Step(std::vector<DetectorSample> batch, bool augment
   net::HeadOutput head;
   if (!fusion_) {
     head = network.forward(input);
-  } else if (fusion_->fuses_scales()) {
-    // A parameter-free fusion of every scale: while the heads learn alone, nothing before them
-    // records gradients.
-    torch::Tensor fused;
-    if (step_ < heads_only_until_) {
-      torch::NoGradGuard no_grad;
-      network.eval();
-      const std::vector<torch::Tensor> scales = fusion_->FuseScales(network.Encode(input), batch);
-      network.eval();  // the senders' passes leave the network in training mode
-      fused = network.Neck(scales);
-      network.train();
-    } else {
-      fused = network.Neck(fusion_->FuseScales(network.Encode(input), batch));
-    }
-    head = network.Heads(fused);
-  } else if (step_ < heads_only_until_) {
-    torch::Tensor features;
-    {
-      torch::NoGradGuard no_grad;
-      network.eval();
-      features = network.Neck(network.Encode(input));
-      network.train();
-    }
-    head = network.Heads(fusion_->Fuse(features, batch));
+  } else if (joint) {
+    head = FuseEndToEnd(network, prepared, batch, *fusion_);
   } else {
-    head = network.Heads(fusion_->Fuse(network.Neck(network.Encode(input)), batch));
+    head = FuseFrozen(network, input, batch, *fusion_, heads_only);
   }
   const net::Losses l = net::ComputeLosses(head, targets, c.loss, c.head_cell());
   l.total.backward();

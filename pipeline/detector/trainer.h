@@ -85,6 +85,10 @@ class DetectorTrainer {
   /// agent's: their first losses (the uncertainty term above all) would otherwise shake the
   /// encoder's weights before the heads have adapted.
   void TrainHeadsOnlyUntil(std::int64_t step) { heads_only_until_ = step; }
+  /// With a fusion, after the heads-only steps: whether each sample's senders are encoded in the
+  /// same pass as the samples, in training mode and with gradients (end to end, as F-Cooper,
+  /// AttFuse, CoAlign, V2VNet and V2X-ViT train), rather than frozen as at run time (default).
+  void TrainSendersEndToEnd(bool on) { senders_end_to_end_ = on; }
   /// One optimiser step on `batch` (augmented here when `augment`).
   StepLosses Step(std::vector<DetectorSample> batch, bool augment = true);
   std::int64_t step() const { return step_; }
@@ -110,6 +114,7 @@ class DetectorTrainer {
   std::unique_ptr<Average> average_;  ///< null without ema_decay
   std::shared_ptr<const net::BatchFusion> fusion_;
   std::int64_t heads_only_until_ = 0;
+  bool senders_end_to_end_ = false;
   std::int64_t step_ = 0;
 };
 

@@ -100,9 +100,12 @@ class LevelAgents {
 /// gradients, as at run time, and warped with the believed pose (unchecked where the sample did
 /// not place it as an aligner would, Sender::pose_confirmed); with `truth`, each sender's
 /// sweep of tick t with its true pose instead (Sender::truth; @throws codiff::Error where a
-/// sample lacks them). The network's training mode is kept.
+/// sample lacks them). The network's training mode is kept. With `encoded` (the sample's row
+/// of net::SenderMaps, training end to end), each sender's maps are those instead of a frozen
+/// pass, and a sender without maps is left out as one without pillars is.
 LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tensor>& own,
-                         const DetectorSample& sample, bool scales, bool truth = false);
+                         const DetectorSample& sample, bool scales, bool truth = false,
+                         const std::vector<std::vector<torch::Tensor>>* encoded = nullptr);
 
 /// The agents stacked as the learnt layers take them: maps [N, C, ny, nx], masks [N, 1, ny, nx],
 /// and per agent its type and its message's age. @throws codiff::Error as MaxFusion.
