@@ -526,7 +526,9 @@ class Validation {
       double row[3] = {0, 0, 0};
       if (std::sscanf(line.c_str(), "%lf,%lf,%lf", &row[0], &row[1], &row[2]) != 3) break;
       if (row[0] > static_cast<double>(step)) break;
-      Add(row[0], row[1], row[2]);
+      std::size_t tail = line.find(',');  // to the third comma: frames, boxes, seconds follow
+      for (int k = 1; k < 3 && tail != std::string::npos; ++k) tail = line.find(',', tail + 1);
+      Add(row[0], row[1], row[2], tail == std::string::npos ? ",,," : line.substr(tail));
     }
   }
   bool Due(std::int64_t step) const { return step % flags_.validate_every == 0; }
@@ -534,19 +536,17 @@ class Validation {
   /// Scores and records step `step`; false when --patience says to stop.
   bool Run(const pipeline::Detector& detector, std::int64_t step) {
     const pipeline::ValidationScore v = score_(detector, cache_);
-    const bool best = Add(static_cast<double>(step), v.ap50.value_or(0), v.ap70.value_or(0));
+    const bool best = Add(static_cast<double>(step), v.ap50.value_or(0), v.ap70.value_or(0),
+                          "," + std::to_string(v.frames) + "," + std::to_string(v.boxes) + "," +
+                              config::FormatDouble(v.seconds));
     if (best) detector.Save(out_ + "best.pt");
     std::string unit = unit_;  // the column of the scored frames: agent_frames or ego_frames
     std::replace(unit.begin(), unit.end(), '-', '_');
     std::string csv = "step,ap50,ap70," + unit + ",boxes,seconds\n";
     for (std::size_t i = 0; i < steps_.size(); ++i) {
-      csv +=
-          std::to_string(static_cast<long long>(steps_[i])) + "," + config::FormatDouble(ap50_[i]) +
-          "," + config::FormatDouble(ap70_[i]) +
-          (i + 1 == steps_.size() ? "," + std::to_string(v.frames) + "," + std::to_string(v.boxes) +
-                                        "," + config::FormatDouble(v.seconds)
-                                  : ",,,") +
-          "\n";
+      csv += std::to_string(static_cast<long long>(steps_[i])) + "," +
+             config::FormatDouble(ap50_[i]) + "," + config::FormatDouble(ap70_[i]) + tails_[i] +
+             "\n";
     }
     WriteFileAtomically(out_ + "validation.csv", csv);
     pipeline::WriteLinePlotPng(out_ + "validation.png",
@@ -562,8 +562,10 @@ class Validation {
  private:
   // Records a row; true when its AP@0.7 is the best so far (the first always is). Patience
   // counts the rows since one beat the last such reference by --min-gain.
-  bool Add(double step, double ap50, double ap70) {
+  // `tail`: the rest of its CSV line, from the comma before the scored frames.
+  bool Add(double step, double ap50, double ap70, std::string tail) {
     steps_.push_back(step);
+    tails_.push_back(std::move(tail));
     ap50_.push_back(ap50);
     ap70_.push_back(ap70);
     const bool first = steps_.size() == 1;
@@ -584,6 +586,7 @@ class Validation {
   Score score_;
   const char* unit_;
   std::vector<double> steps_, ap50_, ap70_;
+  std::vector<std::string> tails_;
   double best_ = 0.0, reference_ = 0.0;
   int since_gain_ = 0;
 };

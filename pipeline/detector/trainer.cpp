@@ -307,7 +307,6 @@ net::HeadOutput FuseFrozen(net::PointPillarsNetImpl& network, const net::PillarT
       network.eval();
       const std::vector<torch::Tensor> scales =
           fusion.FuseScales(network.Encode(input), batch, nullptr);
-      network.eval();  // the senders' passes leave the network in training mode
       fused = network.Neck(scales);
       network.train();
     }

@@ -102,7 +102,8 @@ class LevelAgents {
 /// sweep of tick t with its true pose instead (Sender::truth; @throws codiff::Error where a
 /// sample lacks them). The network's training mode is kept. With `encoded` (the sample's row
 /// of net::SenderMaps, training end to end), each sender's maps are those instead of a frozen
-/// pass, and a sender without maps is left out as one without pillars is.
+/// pass, and a sender without maps is left out as one without pillars is (@throws codiff::Error
+/// with `truth`, or when `encoded` does not hold one entry per sender).
 LevelAgents SampleAgents(const Detector& detector, const std::vector<torch::Tensor>& own,
                          const DetectorSample& sample, bool scales, bool truth = false,
                          const std::vector<std::vector<torch::Tensor>>* encoded = nullptr);

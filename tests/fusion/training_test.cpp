@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -68,36 +70,71 @@ INSTANTIATE_TEST_SUITE_P(FrozenAndEndToEnd, FusionTrainingModes, ::testing::Bool
                            return mode.param ? "EndToEnd" : "FrozenSenders";
                          });
 
-// An ego that sees nothing, a first sender that sees nothing either and a second that sees the
-// scene: the pillar network's weights can only learn through the second sender's pass. Adam
-// without weight decay leaves a weight whose gradient is zero exactly where it was, so they move
-// if and only if that pass carried gradients (and reached the right row of the joint batch).
-TEST(FusionTraining, EndToEndTheSendersEncoderLearnsFromTheEgosLoss) {
-  DetectorSample blind = SyntheticCooperativeSample(300);
-  blind.x.clear(), blind.y.clear(), blind.z.clear(), blind.intensity.clear();
-  DetectorSample::Sender empty;
-  empty.x_m = -4.0;
-  blind.senders.insert(blind.senders.begin(), empty);
-  for (const std::string& method : TrainedMethods()) {
-    SCOPED_TRACE(method);
-    Detector detector = TinyMethodDetector(method);
-    TrainConfig train;
-    train.weight_decay = 0.0;
-    train.warmup_steps = 1;
-    DetectorTrainer trainer(&detector, train, MakeTrainingFusion(detector, method));
+// A fusion that records what the trainer hands it and fuses nothing: the samples' own maps pass
+// through to the heads.
+class RecordingFusion final : public net::BatchFusion {
+ public:
+  explicit RecordingFusion(bool scales) : scales_(scales) {}
+  bool fuses_scales() const override { return scales_; }
+  torch::Tensor Fuse(const torch::Tensor& features, const std::vector<DetectorSample>&,
+                     const net::SenderMaps* senders) const override {
+    Record({features}, senders);
+    return features;
+  }
+  std::vector<torch::Tensor> FuseScales(const std::vector<torch::Tensor>& scales,
+                                        const std::vector<DetectorSample>&,
+                                        const net::SenderMaps* senders) const override {
+    Record(scales, senders);
+    return scales;
+  }
+  mutable std::vector<torch::Tensor> own;       ///< per map: [B, C, ny, nx]
+  mutable std::optional<net::SenderMaps> seen;  ///< null when given none
+
+ private:
+  void Record(const std::vector<torch::Tensor>& maps, const net::SenderMaps* given) const {
+    own.clear();
+    for (const torch::Tensor& m : maps) own.push_back(m.detach().clone());
+    seen.reset();
+    if (given) seen = *given;
+  }
+  bool scales_;
+};
+
+// Two samples that send each other their own sweeps (in the ego's frame, the identity as pose),
+// the first with an empty sender before it: in the joint pass each sender's map must be the row
+// of the other sample's own sweep, whatever batch norm's batch statistics are (they act on every
+// row alike), and carry gradients; the empty sender gets no map. Frozen, the fusion is given
+// none.
+TEST(FusionTraining, EndToEndEachSendersMapIsItsOwnSweepsRowWithGradients) {
+  DetectorSample a = SyntheticCooperativeSample(300), b = SyntheticCooperativeSample(301);
+  DetectorSample::Sender empty, of_a, of_b;
+  of_a.x = a.x, of_a.y = a.y, of_a.z = a.z, of_a.intensity = a.intensity;
+  of_b.x = b.x, of_b.y = b.y, of_b.z = b.z, of_b.intensity = b.intensity;
+  a.senders = {empty, of_b};
+  b.senders = {of_a};
+  for (const bool scales : {false, true}) {
+    SCOPED_TRACE(scales ? "every scale" : "the neck's map");
+    Detector detector = TinyMethodDetector("fcooper");
+    auto fusion = std::make_shared<RecordingFusion>(scales);
+    DetectorTrainer trainer(&detector, TrainConfig{}, fusion);
     trainer.TrainSendersEndToEnd(true);
-    std::vector<std::pair<std::string, torch::Tensor>> before;
-    for (const auto& p : net::Network(detector).named_parameters()) {
-      if (p.key().rfind("pfn", 0) == 0) before.emplace_back(p.key(), p.value().clone());
+    ASSERT_TRUE(std::isfinite(trainer.Step({a, b}, /*augment=*/false).total));
+    ASSERT_TRUE(fusion->seen.has_value());
+    const net::SenderMaps& got = *fusion->seen;
+    ASSERT_EQ(got.size(), 2u);
+    ASSERT_EQ(got[0].size(), 2u);
+    ASSERT_EQ(got[1].size(), 1u);
+    EXPECT_TRUE(got[0][0].empty());
+    ASSERT_EQ(got[0][1].size(), fusion->own.size());
+    ASSERT_EQ(got[1][0].size(), fusion->own.size());
+    for (std::size_t m = 0; m < fusion->own.size(); ++m) {
+      EXPECT_TRUE(got[0][1][m].requires_grad());
+      EXPECT_TRUE(torch::allclose(got[0][1][m].detach(), fusion->own[m][1], 1e-5, 1e-6));
+      EXPECT_TRUE(torch::allclose(got[1][0][m].detach(), fusion->own[m][0], 1e-5, 1e-6));
     }
-    ASSERT_FALSE(before.empty());
-    const StepLosses l = trainer.Step({blind}, /*augment=*/false);
-    ASSERT_TRUE(std::isfinite(l.total));
-    ASSERT_GT(l.objects, 0);
-    const auto after = net::Network(detector).named_parameters();
-    for (const auto& [key, value] : before) {
-      EXPECT_FALSE(torch::equal(value, after[key])) << key;
-    }
+    trainer.TrainSendersEndToEnd(false);
+    trainer.Step({a, b}, /*augment=*/false);
+    EXPECT_FALSE(fusion->seen.has_value());
   }
 }
 

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <filesystem>
+#include <sstream>
 #include <string>
 
 #include "sim/base/files.h"
@@ -138,6 +139,16 @@ TEST(CodiffCache, ValidationScoresTheModelAndPatienceStopsTheRun) {
   const std::string csv = ReadFileOrThrow(out + "/validation.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 3) << csv;
   EXPECT_EQ(csv.rfind("step,ap50,ap70,agent_frames,boxes,seconds\n1,", 0), 0u) << csv;
+  std::istringstream rows(csv);
+  std::string row;
+  std::getline(rows, row);           // the header
+  while (std::getline(rows, row)) {  // every row keeps its own scored frames, the first one too
+    std::vector<std::string> fields;
+    std::istringstream cells(row);
+    for (std::string cell; std::getline(cells, cell, ',');) fields.push_back(cell);
+    ASSERT_EQ(fields.size(), 6u) << row;
+    EXPECT_EQ(fields[3], "6") << row;
+  }
   EXPECT_TRUE(fs::is_regular_file(out + "/best.pt"));
   EXPECT_TRUE(fs::is_regular_file(out + "/validation.png"));
 
