@@ -2,5 +2,5 @@
 # One executable, compiled as one translation unit (torch's headers parsed once).
 codiff_test(fusion_layers_test SOURCES warp_test.cpp feature_fusion_test.cpp intermediate_test.cpp
             training_test.cpp LIBS codiff_fusion
-            EXTENDED FusionTraining.ATinyCooperativeModelsFitFalls)
+            EXTENDED FrozenAndEndToEnd/FusionTrainingModes.*)
 codiff_torch_unity(fusion_layers_test)
