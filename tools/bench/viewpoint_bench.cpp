@@ -16,7 +16,11 @@
 //   M/observed for attfuse and the TCM's methods: the same as M/ego with AttFuse over the agents
 //             whose sweep observed each cell (tcm.base "observed"; the TCM's other rows run
 //             on "all").
-// M/ego below M/alone is what fusing with the ego's map costs a box the ego does not see.
+// M/ego below M/alone is what fusing with the ego's map costs a box the ego does not see. For
+// attfuse a last line gives, at those boxes' centre cells, the partner's plain softmax weight
+// (0.5: the partner's car averaged evenly with the ego's empty road; near 0: the ego's row wins)
+// and the norm of the ego's map there over the partner's (how much of the ego's view the
+// average carries).
 // Per row: the share of those boxes a detection overlaps by BEV IoU >= 0.5, and the median
 // heading error (modulo 180°) of each box's best-overlapping detection (IoU >= 0.1), with the
 // ratio against late's measured in the same run. A detector whose heading did not depend on the
@@ -78,11 +82,18 @@ void Score(const std::vector<cp::Box3d>& boxes, const std::vector<cp::Detection>
   }
 }
 
+// At each partner-only box's centre cell: the partner's plain AttFuse softmax weight, and the
+// norm of the ego's map there over the partner's.
+struct CentreCells {
+  std::vector<double> partner_weight, norm_ratio;
+};
+
 // A fusion method's network and what it made of one partner's sweep.
 struct Method {
   std::string name;
   std::unique_ptr<cp::Detector> network;
   Row alone, ego, sender, observed;
+  CentreCells centres;  ///< attfuse only
   Method(std::string n, std::unique_ptr<cp::Detector> d)
       : name(n),
         network(std::move(d)),
@@ -217,6 +228,24 @@ void ScoreDetector(const cp::Detector& detector, const Partner& p, Row* late, Ro
   Score(p.only_partner, detector.DetectInGroundFrame(p.moved), moved);
 }
 
+// Each box's centre cell as plain AttFuse sees it (`agents`: the ego, then one partner).
+void AddCentreCells(const cp::DetectorConfig& c, const std::vector<cf::AgentMap>& agents,
+                    const std::vector<cp::Box3d>& boxes, CentreCells* out) {
+  const torch::Tensor weights = cf::AttentionWeights(agents);
+  const torch::Tensor ego_norm = agents[0].features.norm(2, 0);
+  const torch::Tensor partner_norm = agents[1].features.norm(2, 0);
+  const double cell = c.head_cell();
+  for (const cp::Box3d& b : boxes) {
+    const double fx = std::floor((b.center.x() - c.grid.x_min) / cell);
+    const double fy = std::floor((b.center.y() - c.grid.y_min) / cell);
+    if (fx < 0 || fy < 0 || fx >= c.head_nx() || fy >= c.head_ny()) continue;
+    const std::int64_t ix = static_cast<std::int64_t>(fx), iy = static_cast<std::int64_t>(fy);
+    out->partner_weight.push_back(weights[1][iy][ix].item<double>());
+    out->norm_ratio.push_back(ego_norm[iy][ix].item<double>() /
+                              std::max(partner_norm[iy][ix].item<double>(), 1e-9));
+  }
+}
+
 // M/observed: AttFuse (codiff's base) over the agents that observed each cell, for AttFuse
 // itself and for the TCM's methods (their base switched to "observed" for the row).
 void ScoreObserved(Method& m, const cf::FeatureMap& ego_map, const cf::PlacedMap& ego_placed,
@@ -231,6 +260,7 @@ void ScoreObserved(Method& m, const cf::FeatureMap& ego_map, const cf::PlacedMap
                            ego_map.impl()->observed);
     agents.Add({moved_map.impl()->features}, {0, 0, 0}, p.rsu, 0.0, moved_map.impl()->observed);
     const torch::Tensor fused = cf::AttentionFusion(agents.levels()[0], true);
+    AddCentreCells(c, agents.levels()[0], p.only_partner, &m.centres);
     Score(p.only_partner,
           cp::net::DecodeDetections(c, cp::net::Heads(*m.network, fused.unsqueeze(0))),
           &m.observed);
@@ -307,6 +337,18 @@ void PrintRows(const Row& late, const Row& moved, const std::vector<Method>& met
   for (const Method& m : methods) {
     print(m.alone), print(m.ego), print(m.sender);
     if (m.observed.boxes > 0) print(m.observed);
+  }
+  for (const Method& m : methods) {
+    const std::vector<double>& w = m.centres.partner_weight;
+    if (w.empty()) continue;
+    const double below = std::count_if(w.begin(), w.end(), [](double v) { return v < 0.1; });
+    std::printf(
+        "%s/ego at those boxes' centre cells: the partner's softmax weight median %.3f, p10 %.3f, "
+        "p90 %.3f, below 0.1 for %.1f %% (0.5: an even average with the ego's map); the ego's "
+        "map norm over the partner's median %.3f, p90 %.3f\n",
+        m.name.c_str(), cp::Percentile(w, 0.5), cp::Percentile(w, 0.1), cp::Percentile(w, 0.9),
+        100.0 * below / w.size(), cp::Percentile(m.centres.norm_ratio, 0.5),
+        cp::Percentile(m.centres.norm_ratio, 0.9));
   }
 }
 
