@@ -141,8 +141,11 @@ TEST(CodiffRunGolden, TheSmallFixedSceneGivesTheRecordedApPerCell) {
 // Every method of the registry on the same small scene, with the shipped weights: under σ 0.4
 // the calibrated late fusion scores above the uncalibrated one, and every method's boxes lie in
 // the ego's LiDAR frame L (the frame the ground truth is in): the matched boxes' median offset
-// from the truth is far below what a frame mistake leaves — the sensor's mounting height (≥ 1.5
-// m) in z, a head cell (0.8 m) in x and y.
+// from the truth is below what a frame mistake leaves — the sensor's mounting height (≥ 1.5 m)
+// in z, a head cell (0.8 m) in x and y. In x and y the bound is 0.6 m, not half a cell: with
+// aligner none at σ 0.4 m per agent, a sender's relative pose is off by σ √2 ≈ 0.57 m per axis,
+// and a method that trusts the senders' maps (CoAlign's max) moves its boxes with them on a scene
+// this small.
 TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoFrame) {
   const nlohmann::json report =
       RunSmallScene("frames", {"--noise", "0.4", "--methods",
@@ -162,8 +165,8 @@ TEST(CodiffRunFrames, CalibrationHelpsLateFusionAndEveryMethodsBoxesLieInTheEgoF
     const nlohmann::json& offset = row["box_offset_m"];
     ASSERT_GE(offset["matched"].get<int>(), 20);
     EXPECT_LT(std::abs(offset["median_z"].get<double>()), 0.5);
-    EXPECT_LT(std::abs(offset["median_x"].get<double>()), 0.4);
-    EXPECT_LT(std::abs(offset["median_y"].get<double>()), 0.4);
+    EXPECT_LT(std::abs(offset["median_x"].get<double>()), 0.6);
+    EXPECT_LT(std::abs(offset["median_y"].get<double>()), 0.6);
   }
   EXPECT_EQ(methods.size(), 9u);
   EXPECT_GT(late_pcm, late_none + 0.05);
