@@ -30,6 +30,7 @@
 #include <fstream>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <set>
 #include <sstream>
 #include <string>
@@ -523,12 +524,9 @@ class Validation {
     std::string line;
     std::getline(csv, line);  // the header
     while (std::getline(csv, line)) {
-      double row[3] = {0, 0, 0};
-      if (std::sscanf(line.c_str(), "%lf,%lf,%lf", &row[0], &row[1], &row[2]) != 3) break;
-      if (row[0] > static_cast<double>(step)) break;
-      std::size_t tail = line.find(',');  // to the third comma: frames, boxes, seconds follow
-      for (int k = 1; k < 3 && tail != std::string::npos; ++k) tail = line.find(',', tail + 1);
-      Add(row[0], row[1], row[2], tail == std::string::npos ? ",,," : line.substr(tail));
+      const std::optional<Row> row = Row::Parse(line);
+      if (!row || row->step > step) break;
+      Add(*row);
     }
   }
   bool Due(std::int64_t step) const { return step % flags_.validate_every == 0; }
@@ -536,47 +534,71 @@ class Validation {
   /// Scores and records step `step`; false when --patience says to stop.
   bool Run(const pipeline::Detector& detector, std::int64_t step) {
     const pipeline::ValidationScore v = score_(detector, cache_);
-    const bool best = Add(static_cast<double>(step), v.ap50.value_or(0), v.ap70.value_or(0),
-                          "," + std::to_string(v.frames) + "," + std::to_string(v.boxes) + "," +
-                              config::FormatDouble(v.seconds));
+    const bool best =
+        Add({step, v.ap50.value_or(0), v.ap70.value_or(0), v.frames, v.boxes, v.seconds});
     if (best) detector.Save(out_ + "best.pt");
     std::string unit = unit_;  // the column of the scored frames: agent_frames or ego_frames
     std::replace(unit.begin(), unit.end(), '-', '_');
     std::string csv = "step,ap50,ap70," + unit + ",boxes,seconds\n";
-    for (std::size_t i = 0; i < steps_.size(); ++i) {
-      csv += std::to_string(static_cast<long long>(steps_[i])) + "," +
-             config::FormatDouble(ap50_[i]) + "," + config::FormatDouble(ap70_[i]) + tails_[i] +
-             "\n";
+    std::vector<double> steps, ap50, ap70;
+    for (const Row& row : rows_) {
+      csv += row.Csv() + "\n";
+      steps.push_back(static_cast<double>(row.step));
+      ap50.push_back(row.ap50);
+      ap70.push_back(row.ap70);
     }
     WriteFileAtomically(out_ + "validation.csv", csv);
     pipeline::WriteLinePlotPng(out_ + "validation.png",
                                {"validation AP (held-out frames of --validate)", "step", "AP"},
-                               steps_, {{"AP@0.5", ap50_}, {"AP@0.7", ap70_}});
+                               steps, {{"AP@0.5", ap50}, {"AP@0.7", ap70}});
     std::printf("\nstep %lld: validation AP@0.5 %.3f, AP@0.7 %.3f over %lld %s (%.0f s)%s\n",
-                static_cast<long long>(step), ap50_.back(), ap70_.back(),
+                static_cast<long long>(step), rows_.back().ap50, rows_.back().ap70,
                 static_cast<long long>(v.frames), unit_, v.seconds,
                 best ? ", the best: best.pt" : "");
     return flags_.patience == 0 || since_gain_ < flags_.patience;
   }
 
  private:
+  // One line of validation.csv: the step, its APs, the frames and boxes scored, the seconds.
+  struct Row {
+    std::int64_t step = 0;
+    double ap50 = 0, ap70 = 0;
+    std::int64_t frames = 0, boxes = 0;
+    double seconds = 0;
+
+    // Empty for a line that is not a whole row (a run cut off while writing it).
+    static std::optional<Row> Parse(const std::string& line) {
+      Row r;
+      long long step = 0, frames = 0, boxes = 0;
+      if (std::sscanf(line.c_str(), "%lld,%lf,%lf,%lld,%lld,%lf", &step, &r.ap50, &r.ap70, &frames,
+                      &boxes, &r.seconds) != 6) {
+        return std::nullopt;
+      }
+      r.step = step;
+      r.frames = frames;
+      r.boxes = boxes;
+      return r;
+    }
+    std::string Csv() const {
+      return std::to_string(step) + "," + config::FormatDouble(ap50) + "," +
+             config::FormatDouble(ap70) + "," + std::to_string(frames) + "," +
+             std::to_string(boxes) + "," + config::FormatDouble(seconds);
+    }
+  };
+
   // Records a row; true when its AP@0.7 is the best so far (the first always is). Patience
   // counts the rows since one beat the last such reference by --min-gain.
-  // `tail`: the rest of its CSV line, from the comma before the scored frames.
-  bool Add(double step, double ap50, double ap70, std::string tail) {
-    steps_.push_back(step);
-    tails_.push_back(std::move(tail));
-    ap50_.push_back(ap50);
-    ap70_.push_back(ap70);
-    const bool first = steps_.size() == 1;
-    if (first || ap70 >= reference_ + flags_.min_gain) {
-      reference_ = ap70;
+  bool Add(const Row& row) {
+    rows_.push_back(row);
+    const bool first = rows_.size() == 1;
+    if (first || row.ap70 >= reference_ + flags_.min_gain) {
+      reference_ = row.ap70;
       since_gain_ = 0;
     } else {
       ++since_gain_;
     }
-    const bool best = first || ap70 > best_;
-    if (best) best_ = ap70;
+    const bool best = first || row.ap70 > best_;
+    if (best) best_ = row.ap70;
     return best;
   }
 
@@ -585,8 +607,7 @@ class Validation {
   const TrainFlags& flags_;
   Score score_;
   const char* unit_;
-  std::vector<double> steps_, ap50_, ap70_;
-  std::vector<std::string> tails_;
+  std::vector<Row> rows_;
   double best_ = 0.0, reference_ = 0.0;
   int since_gain_ = 0;
 };
