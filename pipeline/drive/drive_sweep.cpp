@@ -302,6 +302,12 @@ std::vector<EpisodeResult> EpisodesOf(const json& j) {
     r.collision_time = NumberOr(e.at("collision_time_s"), 0.0);
     r.min_distance = NumberOr(e.at("min_distance_m"), INFINITY);
     r.min_ttc = NumberOr(e.at("min_ttc_s"), INFINITY);
+    // Files from before the warning was recorded have no key: unknown (NaN), not never (null).
+    r.first_tracked_time =
+        e.contains("first_tracked_s") ? NumberOr(e["first_tracked_s"], INFINITY) : NAN;
+    r.first_tracked_distance = e.contains("first_tracked_distance_m")
+                                   ? NumberOr(e["first_tracked_distance_m"], INFINITY)
+                                   : NAN;
     r.hard_brakes = e.at("hard_brakes").get<int>();
     r.max_deceleration = e.at("max_deceleration").get<double>();
     r.route_completion = e.at("route_completion").get<double>();

@@ -171,6 +171,33 @@ void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
   r.travel_time += dt;
 }
 
+// Whether `track`'s centre lies on `actor`: within its footprint grown by kTrackedMargin.
+bool OnActor(const Track& track, const sim::Actor& actor) {
+  const Eigen::Vector2d d = track.position - actor.center.head<2>();
+  const double c = std::cos(actor.yaw), s = std::sin(actor.yaw);
+  const double along = c * d.x() + s * d.y(), across = -s * d.x() + c * d.y();
+  return std::abs(along) <= 0.5 * actor.size.x() + kTrackedMargin &&
+         std::abs(across) <= 0.5 * actor.size.y() + kTrackedMargin;
+}
+
+// The first tick the ego's confirmed tracks hold a conflicting actor: when, and how far away.
+void NoticeConflicts(const CooperativeFrame& frame, const sim::Actor& ego,
+                     const std::vector<std::string>& conflicting, const std::vector<Track>& tracks,
+                     Ride* ride) {
+  EpisodeResult& r = ride->result;
+  if (std::isfinite(r.first_tracked_time)) return;
+  for (const std::string& id : conflicting) {
+    const sim::Actor* other = FindActor(frame, id);
+    if (other == nullptr) continue;
+    const bool tracked = std::any_of(tracks.begin(), tracks.end(),
+                                     [other](const Track& t) { return OnActor(t, *other); });
+    if (!tracked) continue;
+    r.first_tracked_time = r.travel_time;
+    r.first_tracked_distance = BoxDistance(BoxOf(ego), BoxOf(*other));
+    return;
+  }
+}
+
 // What the episode reads of its scene. The traffic (and its scene) close with the run's last
 // frame, so the loop and the end read this copy.
 struct SceneFacts {
@@ -188,6 +215,7 @@ SceneFacts Begin(const PerceptionSource& source, std::int64_t seed, const sim::T
   r->drawn = scene.drawn();
   r->end = "time";
   r->min_distance = r->min_ttc = kInfinity;
+  r->first_tracked_time = r->first_tracked_distance = kInfinity;
   return {scene.GoalDistance(), scene.EndsAtGoal(), scene.Conflicting(),
           sim::InitialEgoSpeed(scene)};
 }
@@ -452,6 +480,7 @@ EpisodeResult RunEpisode(const sim::Scenario& scenario, std::int64_t seed,
       break;
     }
     Drive(*frame, source, facts.ego_speed, dt, options, traffic, &ride, video.get());
+    NoticeConflicts(*frame, *ego, facts.conflicting, ride.driven.front().tracks, &ride);
   }
   Finish(facts, &r, ride.driven);
   r.wall_seconds = watch.Milliseconds() / 1000.0;

@@ -85,11 +85,16 @@ struct EpisodeResult {
   std::vector<std::pair<std::string, double>> drawn;  ///< the scene's speeds and timing
   std::string end;  ///< collision | completed (the scene's goal reached) | time (frames ran out)
   bool collided = false;
-  std::string collider;         ///< the controlled vehicle in it: "ego" or "follower_K"
-  std::string collided_with;    ///< the other vehicle's SUMO id
-  double collision_time = 0;    ///< s since the episode's start
-  double min_distance = 0;      ///< m between the ego's box and a conflicting actor's (0: contact)
-  double min_ttc = 0;           ///< s: least time to collision with one (closing in the ego's path)
+  std::string collider;       ///< the controlled vehicle in it: "ego" or "follower_K"
+  std::string collided_with;  ///< the other vehicle's SUMO id
+  double collision_time = 0;  ///< s since the episode's start
+  double min_distance = 0;    ///< m between the ego's box and a conflicting actor's (0: contact)
+  double min_ttc = 0;         ///< s: least time to collision with one (closing in the ego's path)
+  /// The first tick a confirmed track of the ego's lay on a conflicting actor (its centre within
+  /// the actor's footprint grown by kTrackedMargin): s since the start, and the box distance
+  /// between the two then. Both infinite when no track ever did: the warning the source gave.
+  double first_tracked_time = 0;
+  double first_tracked_distance = 0;
   int hard_brakes = 0;          ///< of every controlled vehicle, summed
   double max_deceleration = 0;  ///< m/s², realised (from SUMO's speeds), the most of any
   double route_completion = 0;  ///< of the scene's goal distance (Typology), in [0, 1]
@@ -101,6 +106,10 @@ struct EpisodeResult {
   std::vector<EvalFrame> frames;
   std::vector<ControlledOutcome> controlled;  ///< the ego first
 };
+
+/// m: how far outside a conflicting actor's footprint a track's centre may lie and still be on it
+/// (EpisodeResult::first_tracked_time): a detection head's cell (0.8 m) plus slack.
+inline constexpr double kTrackedMargin = 1.0;
 
 /// 100 × route completion × 0.6 per collision × 0.95 per hard-braking event (CARLA's
 /// leaderboard multiplies its route completion by 0.6 for a collision with a vehicle; the

@@ -36,7 +36,7 @@ DriveRow RowOf(const std::string& source, const std::vector<const EpisodeResult*
   row.episodes = static_cast<int>(runs.size());
   int collided = 0;
   double wall = 0;
-  std::vector<double> ttc, distance;
+  std::vector<double> ttc, distance, tracked;
   for (const EpisodeResult* r : runs) {
     collided += r->collided ? 1 : 0;
     row.mean_score += r->score / runs.size();
@@ -46,11 +46,17 @@ DriveRow RowOf(const std::string& source, const std::vector<const EpisodeResult*
     wall += r->wall_seconds;
     if (std::isfinite(r->min_ttc)) ttc.push_back(r->min_ttc);
     if (std::isfinite(r->min_distance)) distance.push_back(r->min_distance);
+    if (std::isfinite(r->first_tracked_distance)) {
+      tracked.push_back(r->first_tracked_distance);
+    } else if (std::isinf(r->first_tracked_distance)) {
+      ++row.never_tracked;  // NaN: a job file from before the warning was recorded
+    }
   }
   row.collisions = WilsonInterval(collided, row.episodes);
   row.episodes_per_hour = wall > 0 ? 3600.0 * row.episodes / wall : 0.0;
   row.median_min_ttc = Median(ttc);
   row.median_min_distance = Median(distance);
+  row.median_first_tracked = Median(tracked);
   std::tie(row.ap50, row.ap70) = ApOf(runs, options);
   if (!none_collided.empty() && source != "none") {
     row.worse_than_none = row.better_than_none = 0;
@@ -117,9 +123,9 @@ DriveReport MakeDriveReport(std::vector<EpisodeResult> episodes, const EvalOptio
 std::string DriveReport::Table() const {
   std::string out = description + "\n";
   char line[400];
-  std::snprintf(line, sizeof(line), "%-16s %4s %-22s %6s %6s %8s %8s %6s %7s %6s %6s %7s %s\n",
+  std::snprintf(line, sizeof(line), "%-16s %4s %-22s %6s %6s %8s %8s %9s %6s %7s %6s %6s %7s %s\n",
                 "source", "eps", "collisions [95% CI]", "score", "route", "minTTC s", "minDist",
-                "hardbr", "maxdec", "AP50", "AP70", "oAP50", "vs none (worse/better)");
+                "tracked@m", "hardbr", "maxdec", "AP50", "AP70", "oAP50", "vs none (worse/better)");
   out += line;
   const auto ap = [](const std::optional<double>& a) {
     char t[16];
@@ -133,11 +139,21 @@ std::string DriveReport::Table() const {
     if (r.worse_than_none >= 0) {
       std::snprintf(versus, sizeof(versus), "%d/%d", r.worse_than_none, r.better_than_none);
     }
-    std::snprintf(
-        line, sizeof(line), "%-16s %4d %-22s %6.1f %6.2f %8.2f %8.2f %6.2f %7.2f %6s %6s %7s %s\n",
-        r.source.c_str(), r.episodes, rate, r.mean_score, r.mean_completion, r.median_min_ttc,
-        r.median_min_distance, r.hard_brakes_per_episode, r.max_deceleration, ap(r.ap50).c_str(),
-        ap(r.ap70).c_str(), ap(r.open_ap50).c_str(), versus);
+    // The median warning distance, with the episodes that never had one: "41.5 (3-)".
+    char tracked[32] = "-";
+    if (std::isfinite(r.median_first_tracked)) {
+      std::snprintf(tracked, sizeof(tracked), "%.1f", r.median_first_tracked);
+    }
+    if (r.never_tracked > 0) {
+      const std::string median = tracked;
+      std::snprintf(tracked, sizeof(tracked), "%s (%d-)", median.c_str(), r.never_tracked);
+    }
+    std::snprintf(line, sizeof(line),
+                  "%-16s %4d %-22s %6.1f %6.2f %8.2f %8.2f %9s %6.2f %7.2f %6s %6s %7s %s\n",
+                  r.source.c_str(), r.episodes, rate, r.mean_score, r.mean_completion,
+                  r.median_min_ttc, r.median_min_distance, tracked, r.hard_brakes_per_episode,
+                  r.max_deceleration, ap(r.ap50).c_str(), ap(r.ap70).c_str(),
+                  ap(r.open_ap50).c_str(), versus);
     out += line;
   }
   return out;
@@ -154,6 +170,8 @@ std::string RowJson(const DriveRow& r) {
       {"mean_route_completion", r.mean_completion},
       {"median_min_ttc_s", Finite(r.median_min_ttc)},
       {"median_min_distance_m", Finite(r.median_min_distance)},
+      {"median_first_tracked_distance_m", Finite(r.median_first_tracked)},
+      {"never_tracked", r.never_tracked},
       {"hard_brakes_per_episode", r.hard_brakes_per_episode},
       {"max_deceleration", r.max_deceleration},
       {"episodes_per_hour", r.episodes_per_hour},
@@ -200,6 +218,8 @@ std::string DriveReport::Json() const {
                              {"collision_time_s", e.collided ? Finite(e.collision_time) : nullptr},
                              {"min_distance_m", Finite(e.min_distance)},
                              {"min_ttc_s", Finite(e.min_ttc)},
+                             {"first_tracked_s", Finite(e.first_tracked_time)},
+                             {"first_tracked_distance_m", Finite(e.first_tracked_distance)},
                              {"hard_brakes", e.hard_brakes},
                              {"max_deceleration", e.max_deceleration},
                              {"route_completion", e.route_completion},

@@ -32,6 +32,10 @@ struct DriveRow {
   double mean_completion = 0;
   double median_min_ttc = 0;       ///< s, over episodes that closed on a conflicting actor
   double median_min_distance = 0;  ///< m
+  /// m: the median EpisodeResult::first_tracked_distance over the episodes whose ego tracked a
+  /// conflicting actor (the warning), and the episodes whose ego never did.
+  double median_first_tracked = 0;
+  int never_tracked = 0;
   double hard_brakes_per_episode = 0;
   double max_deceleration = 0;       ///< m/s², the largest realised in any episode
   double episodes_per_hour = 0;      ///< 3600 / the mean wall time of an episode (this machine)

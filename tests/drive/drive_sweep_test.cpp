@@ -104,6 +104,8 @@ EpisodeResult Ran(const std::string& source, std::int64_t seed, bool collided, d
   r.end = collided ? "collision" : "completed";
   r.collided_with = collided ? "foe" : "";
   r.min_ttc = ttc, r.min_distance = collided ? 0.0 : 3.25;
+  r.first_tracked_time = collided ? INFINITY : 1.5;  // one that crashed was never warned
+  r.first_tracked_distance = collided ? INFINITY : 40.0;
   r.hard_brakes = collided ? 0 : 1, r.route_completion = collided ? 0.5 : 1.0;
   r.drawn = {{"ego_speed", 12.5}};
   r.score = DrivingScore(r), r.wall_seconds = 1.0;
@@ -138,6 +140,8 @@ TEST(DriveSweep, MergePairsEachCellBySeedWithItsChannelsNone) {
   EXPECT_EQ(oracle.worse_than_none, 1);   // seed 12
   EXPECT_EQ(oracle.better_than_none, 1);  // seed 11
   EXPECT_EQ(oracle.median_min_ttc, 1.25);
+  EXPECT_EQ(oracle.median_first_tracked, 40.0);        // seed 11's, written and read back
+  EXPECT_EQ(oracle.never_tracked, 1);                  // seed 12's null
   EXPECT_EQ(merged.cells[1].row.worse_than_none, -1);  // none itself
   EXPECT_EQ(merged.cells[2].row.collisions.k, 0);
   // The episodes as written, inf and all.

@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "pipeline/drive/path.h"
@@ -33,7 +34,14 @@ TEST(DriveEpisode, StoppedLeadTheOracleStopsBehindAndTheBlindCrash) {
   // emergency one (9 m/s² for a passenger car): the realised one cannot exceed it.
   EXPECT_LE(oracle.max_deceleration, 9.0 + 1e-6);
   EXPECT_GT(oracle.route_completion, 0.9);  // it drove up to the car
+  // The car stands 160 m ahead, beyond the oracle's 120 m (LiDAR to centre): its track is
+  // confirmed at the 3rd tick in reach, two 0.1 s ticks at ≤ 26 m/s (5.2 m) later; the box
+  // distance is the centre one less the two half lengths (≤ 2.5 m each) and the LiDAR's offset.
+  EXPECT_GT(oracle.first_tracked_time, 1.0);
+  EXPECT_LE(oracle.first_tracked_distance, 120.0);
+  EXPECT_GE(oracle.first_tracked_distance, 120.0 - 5.2 - 5.0 - 3.0);
   const EpisodeResult blind = Episode(s, "blind");
+  EXPECT_TRUE(std::isinf(blind.first_tracked_time));  // given nothing, warned of nothing
   EXPECT_TRUE(blind.collided);
   EXPECT_EQ(blind.collided_with, "lead");
   EXPECT_EQ(blind.end, "collision");
