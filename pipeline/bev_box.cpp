@@ -1,5 +1,6 @@
 #include "pipeline/bev_box.h"
 
+#include <Eigen/Geometry>
 #include <cmath>
 
 namespace codiff::pipeline {
@@ -47,6 +48,12 @@ double BevIntersectionArea(const Box3d& a, const Box3d& b) {
     polygon.swap(next);
   }
   return polygon.size() < 3 ? 0.0 : std::fabs(PolygonArea(polygon));
+}
+
+bool BevContains(const Box3d& box, const Eigen::Vector2d& point, double margin) {
+  const Eigen::Vector2d local = Eigen::Rotation2Dd(-box.yaw) * (point - box.center.head<2>());
+  return std::abs(local.x()) <= 0.5 * box.size.x() + margin &&
+         std::abs(local.y()) <= 0.5 * box.size.y() + margin;
 }
 
 double BevIou(const Box3d& a, const Box3d& b) {

@@ -18,6 +18,9 @@ struct Box3d {
 /// The four BEV corners, counter-clockwise.
 std::array<Eigen::Vector2d, 4> BevCorners(const Box3d& box);
 
+/// Whether `point` lies in the box's BEV rectangle grown by `margin` (m) on every side.
+bool BevContains(const Box3d& box, const Eigen::Vector2d& point, double margin = 0.0);
+
 /// Area of the intersection of two boxes' BEV rectangles (m²).
 double BevIntersectionArea(const Box3d& a, const Box3d& b);
 

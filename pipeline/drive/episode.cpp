@@ -171,15 +171,6 @@ void Measure(const CooperativeFrame& frame, const sim::Actor& ego,
   r.travel_time += dt;
 }
 
-// Whether `track`'s centre lies on `actor`: within its footprint grown by kTrackedMargin.
-bool OnActor(const Track& track, const sim::Actor& actor) {
-  const Eigen::Vector2d d = track.position - actor.center.head<2>();
-  const double c = std::cos(actor.yaw), s = std::sin(actor.yaw);
-  const double along = c * d.x() + s * d.y(), across = -s * d.x() + c * d.y();
-  return std::abs(along) <= 0.5 * actor.size.x() + kTrackedMargin &&
-         std::abs(across) <= 0.5 * actor.size.y() + kTrackedMargin;
-}
-
 // The first tick the ego's confirmed tracks hold a conflicting actor: when, and how far away.
 void NoticeConflicts(const CooperativeFrame& frame, const sim::Actor& ego,
                      const std::vector<std::string>& conflicting, const std::vector<Track>& tracks,
@@ -189,8 +180,9 @@ void NoticeConflicts(const CooperativeFrame& frame, const sim::Actor& ego,
   for (const std::string& id : conflicting) {
     const sim::Actor* other = FindActor(frame, id);
     if (other == nullptr) continue;
-    const bool tracked = std::any_of(tracks.begin(), tracks.end(),
-                                     [other](const Track& t) { return OnActor(t, *other); });
+    const bool tracked = std::any_of(tracks.begin(), tracks.end(), [other](const Track& t) {
+      return BevContains(BoxOf(*other), t.position, kTrackedMargin);
+    });
     if (!tracked) continue;
     r.first_tracked_time = r.travel_time;
     r.first_tracked_distance = BoxDistance(BoxOf(ego), BoxOf(*other));

@@ -140,20 +140,19 @@ std::string DriveReport::Table() const {
       std::snprintf(versus, sizeof(versus), "%d/%d", r.worse_than_none, r.better_than_none);
     }
     // The median warning distance, with the episodes that never had one: "41.5 (3-)".
-    char tracked[32] = "-";
+    std::string tracked = "-";
     if (std::isfinite(r.median_first_tracked)) {
-      std::snprintf(tracked, sizeof(tracked), "%.1f", r.median_first_tracked);
+      char median[16];
+      std::snprintf(median, sizeof(median), "%.1f", r.median_first_tracked);
+      tracked = median;
     }
-    if (r.never_tracked > 0) {
-      const std::string median = tracked;
-      std::snprintf(tracked, sizeof(tracked), "%s (%d-)", median.c_str(), r.never_tracked);
-    }
+    if (r.never_tracked > 0) tracked += " (" + std::to_string(r.never_tracked) + "-)";
     std::snprintf(line, sizeof(line),
                   "%-16s %4d %-22s %6.1f %6.2f %8.2f %8.2f %9s %6.2f %7.2f %6s %6s %7s %s\n",
                   r.source.c_str(), r.episodes, rate, r.mean_score, r.mean_completion,
-                  r.median_min_ttc, r.median_min_distance, tracked, r.hard_brakes_per_episode,
-                  r.max_deceleration, ap(r.ap50).c_str(), ap(r.ap70).c_str(),
-                  ap(r.open_ap50).c_str(), versus);
+                  r.median_min_ttc, r.median_min_distance, tracked.c_str(),
+                  r.hard_brakes_per_episode, r.max_deceleration, ap(r.ap50).c_str(),
+                  ap(r.ap70).c_str(), ap(r.open_ap50).c_str(), versus);
     out += line;
   }
   return out;

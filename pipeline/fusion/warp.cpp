@@ -89,14 +89,6 @@ struct Cells {
   double size_x, size_y;
 };
 
-// Whether `p` lies in `box` grown by `margin_m` on every side, the box's centre at `at`.
-bool InsideBox(const Box3d& box, const Eigen::Vector2d& at, const Eigen::Vector2d& p,
-               double margin_m) {
-  const Eigen::Vector2d local = Eigen::Rotation2Dd(-box.yaw) * (p - at);
-  return std::abs(local.x()) <= 0.5 * box.size.x() + margin_m &&
-         std::abs(local.y()) <= 0.5 * box.size.y() + margin_m;
-}
-
 // The cells that can be inside a moving box grown by the margin, at its old or new place: those
 // within its circumcircle about either centre (1; every other cell 0).
 std::vector<std::uint8_t> NearCells(const std::vector<const ObjectMotion*>& moving,
@@ -141,6 +133,11 @@ CellSources SourcesOf(const std::vector<const ObjectMotion*>& moving, const Cell
   const Eigen::Vector2d h(0.5 * (grid.x_max - grid.x_min), 0.5 * (grid.y_max - grid.y_min));
   // Only the near cells can be inside a box: test those, read every other cell from where it is.
   const std::vector<std::uint8_t> near = NearCells(moving, cells, margin_m);
+  std::vector<Box3d> moved;  // each box at its new place
+  for (const ObjectMotion* m : moving) {
+    moved.push_back(m->box);
+    moved.back().center.head<2>() += m->shift;
+  }
   for (std::int64_t iy = 0; iy < cells.ny; ++iy) {
     for (std::int64_t ix = 0; ix < cells.nx; ++ix) {
       const Eigen::Vector2d p = cells.Centre(ix, iy);
@@ -148,13 +145,13 @@ CellSources SourcesOf(const std::vector<const ObjectMotion*>& moving, const Cell
       Eigen::Vector2d read = p;
       if (near[i]) {
         for (const ObjectMotion* m : moving) {
-          if (InsideBox(m->box, m->box.center.head<2>(), p, margin_m)) {
+          if (BevContains(m->box, p, margin_m)) {
             s.keep[i] = 0.0f, s.touched[i] = 1;
           }
         }
-        for (const ObjectMotion* m : moving) {
-          if (InsideBox(m->box, m->box.center.head<2>() + m->shift, p, margin_m)) {
-            read = p - m->shift, s.keep[i] = 1.0f, s.touched[i] = 1;
+        for (std::size_t k = 0; k < moving.size(); ++k) {
+          if (BevContains(moved[k], p, margin_m)) {
+            read = p - moving[k]->shift, s.keep[i] = 1.0f, s.touched[i] = 1;
             break;
           }
         }
