@@ -332,8 +332,23 @@ struct EpisodeOutcomes {
   std::int64_t ground_truth[2] = {0, 0};
 };
 
+// The bucket Evaluate names `name` under `options`.
+Bucket BucketNamed(const std::string& name, const EvalOptions& options) {
+  std::vector<Bucket> buckets{Bucket{}};
+  const std::vector<double>& d = options.distance_edges;
+  for (std::size_t b = 0; b + 1 < d.size(); ++b) buckets.push_back(DistanceBucket(d[b], d[b + 1]));
+  const std::vector<int>& p = options.ego_point_edges;
+  for (std::size_t b = 0; b + 1 < p.size(); ++b) buckets.push_back(PointsBucket(p[b], p[b + 1]));
+  std::string names;
+  for (const Bucket& b : buckets) {
+    if (b.name == name) return b;
+    names += (names.empty() ? "" : " | ") + b.name;
+  }
+  throw MakeError("bootstrap: no bucket '", name, "' (expected ", names, ")");
+}
+
 std::vector<EpisodeOutcomes> MatchEpisodes(const std::vector<EvalFrame>& frames, double iou,
-                                           const EvalOptions& options,
+                                           const EvalOptions& options, const Bucket& bucket,
                                            const std::vector<EvalFrame>* baseline) {
   std::vector<EpisodeOutcomes> episodes;
   std::map<std::string, std::size_t> index;
@@ -341,9 +356,9 @@ std::vector<EpisodeOutcomes> MatchEpisodes(const std::vector<EvalFrame>& frames,
     const auto [it, added] = index.emplace(EpisodeOf(frames[f].id), episodes.size());
     if (added) episodes.emplace_back();
     EpisodeOutcomes& e = episodes[it->second];
-    e.ground_truth[0] += MatchFrame(frames[f], iou, options, Bucket{}, &e.outcomes[0]);
+    e.ground_truth[0] += MatchFrame(frames[f], iou, options, bucket, &e.outcomes[0]);
     if (baseline != nullptr) {
-      e.ground_truth[1] += MatchFrame((*baseline)[f], iou, options, Bucket{}, &e.outcomes[1]);
+      e.ground_truth[1] += MatchFrame((*baseline)[f], iou, options, bucket, &e.outcomes[1]);
     }
   }
   return episodes;
@@ -353,7 +368,14 @@ std::vector<EpisodeOutcomes> MatchEpisodes(const std::vector<EvalFrame>& frames,
 
 ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const EvalOptions& options,
                        const std::vector<EvalFrame>* baseline, int resamples, std::uint64_t seed) {
+  return BootstrapAp(frames, iou, "all", options, baseline, resamples, seed);
+}
+
+ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const std::string& bucket,
+                       const EvalOptions& options, const std::vector<EvalFrame>* baseline,
+                       int resamples, std::uint64_t seed) {
   Evaluate({}, options);  // validates the options
+  const Bucket scored = BucketNamed(bucket, options);
   if (baseline != nullptr) {
     bool same = baseline->size() == frames.size();
     for (std::size_t i = 0; same && i < frames.size(); ++i)
@@ -361,7 +383,8 @@ ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const E
     if (!same)
       throw MakeError("bootstrap: the baseline must hold the same frames in the same order");
   }
-  const std::vector<EpisodeOutcomes> episodes = MatchEpisodes(frames, iou, options, baseline);
+  const std::vector<EpisodeOutcomes> episodes =
+      MatchEpisodes(frames, iou, options, scored, baseline);
   // AP of side `which` over the picked episodes; none without ground truth.
   auto ap_of = [&](const std::vector<std::size_t>& pick, int which) {
     std::vector<Outcome> outcomes;

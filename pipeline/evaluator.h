@@ -127,6 +127,14 @@ ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou,
                        const EvalOptions& options = {},
                        const std::vector<EvalFrame>* baseline = nullptr, int resamples = 2000,
                        std::uint64_t seed = 1);
+/// The same over one bucket of Evaluate's rows (`bucket` as ApRow::bucket names it: "all",
+/// "30-50", "ego:0"): e.g. a method minus late fusion on what only the ego's partners see, with
+/// the interval paired by episode. No value when no frame's ground truth is in the bucket.
+/// @throws codiff::Error for a bucket `options` does not define, naming the ones it does.
+ApInterval BootstrapAp(const std::vector<EvalFrame>& frames, double iou, const std::string& bucket,
+                       const EvalOptions& options = {},
+                       const std::vector<EvalFrame>* baseline = nullptr, int resamples = 2000,
+                       std::uint64_t seed = 1);
 
 /// How precise the found boxes are: detections matched greedily by score to visible ground truth
 /// at BEV IoU >= `iou` (as the evaluator matches, inside options.range).

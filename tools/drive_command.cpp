@@ -120,8 +120,9 @@ void AddDriveCommand(CLI::App* app) {
       ->check(Seed());
   cmd->add_option("--sources", flags->sources,
                   "what the planner sees: truth-all (the oracle), truth-visible, none "
-                  "(ego-only), METHOD or METHOD/ALIGNER of codiff run's (default: "
-                  "truth-all,truth-visible,none,late)")
+                  "(ego-only), METHOD or METHOD/ALIGNER of codiff run's; METHOD+late/ALIGNER: "
+                  "a feature or early method inside the detector's grid, late fusion's boxes "
+                  "beyond it (default: truth-all,truth-visible,none,late)")
       ->delimiter(',');
   cmd->add_option("--weights", flags->weights, "detector weights (default: the shipped ones)");
   cmd->add_option("--fusion-weights", flags->fusion_weights,

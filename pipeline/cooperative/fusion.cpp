@@ -134,6 +134,19 @@ std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,
   return fused;
 }
 
+std::vector<Detection> WithLateBeyondGrid(std::vector<Detection> inside,
+                                          const std::vector<Detection>& late, const BevRange& grid,
+                                          double nms_iou) {
+  for (const Detection& d : late) {
+    if (grid.Contains(d.box.center.x(), d.box.center.y())) continue;
+    const bool overlaps = std::any_of(inside.begin(), inside.end(), [&](const Detection& kept) {
+      return BevIou(kept.box, d.box) > nms_iou;
+    });
+    if (!overlaps) inside.push_back(d);
+  }
+  return inside;
+}
+
 DetectorSample EarlyFusionSample(const sim::PlanarPose& ego_pose,
                                  const lidar::PointCloud& ego_cloud, double ego_sensor_height,
                                  const std::vector<PlacedCloud>& others) {

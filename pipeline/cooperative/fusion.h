@@ -14,6 +14,7 @@
 #include "lidar/point_cloud.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/detector/detector.h"
+#include "pipeline/evaluator.h"
 #include "pipeline/frames.h"
 #include "pipeline/messages.h"
 #include "sim/world_state.h"
@@ -53,6 +54,15 @@ std::vector<Detection> LateFusion(const sim::PlanarPose& ego_pose,
                                   const std::vector<Detection>& ego_boxes,
                                   const std::vector<PlacedDetections>& others,
                                   const PostprocessConfig& postprocess);
+
+/// A grid method's boxes with late fusion's beyond its grid: `inside` as they are, then each box
+/// of `late` (late fusion's, in the same E) whose centre lies outside `grid` and whose BEV IoU
+/// with every box kept so far is at most `nms_iou`, in `late`'s order. A feature (or early)
+/// method sees no farther than the ego's grid, since its map is the ego's; a partner's own boxes
+/// reach as far as its grid does, so late fusion warns of what lies ahead of the ego's.
+std::vector<Detection> WithLateBeyondGrid(std::vector<Detection> inside,
+                                          const std::vector<Detection>& late, const BevRange& grid,
+                                          double nms_iou);
 
 /// How late fusion's motion compensation (method "late-mc") finds each box's velocity.
 struct MotionCompensation {

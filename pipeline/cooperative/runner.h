@@ -82,6 +82,14 @@ struct CooperativeRow {
   double messages_per_frame = 0;  ///< messages fused per ego-frame
   BoxErrors box_errors;           ///< of the output boxes at IoU 0.5, in the ego's L
   ApInterval ap50_interval, ap70_interval;  ///< episode bootstrap (with >= 2 episodes)
+  /// Each episode's own AP (with >= 2 episodes), in the order the run met them: a pooled AP
+  /// can hide one seed that differs from the rest.
+  struct EpisodeAp {
+    std::string episode;  ///< as frames name it (EpisodeOf): the seed for codiff run
+    std::optional<double> ap50, ap70, partner_ap50;  ///< partner_ap50: the "ego:0" bucket's
+    std::int64_t ground_truth = 0;
+  };
+  std::vector<EpisodeAp> by_episode;
   /// AP per distance bucket from the ego (EvalOptions::distance_edges) at IoU 0.3, 0.5, 0.7.
   std::vector<ApRow> by_distance;
   /// AP per occlusion bucket (EvalOptions::ego_point_edges: the points the ego's own sweep put
@@ -93,6 +101,9 @@ struct CooperativeRow {
 struct CooperativeComparison {
   std::string cell, baseline;  ///< "method/aligner @ noise"
   ApInterval ap50, ap70;
+  /// AP@0.5 on what only the ego's partners see (the "ego:0" bucket), paired the same way: no
+  /// value when the frames' ground truth has no such box.
+  ApInterval partner_ap50;
 };
 
 /// Where a cell stands among all cells at its noise level, at each IoU: its AP minus the leader's
@@ -160,6 +171,8 @@ class CooperativeRunner {
   int HistoryTicks() const;
   /// The range the report evaluates in: the detector's grid.
   EvalOptions ReportOptions() const;
+  /// The detector's configuration: its grid, and the NMS every method's boxes go through.
+  const DetectorConfig& DetectorSettings() const;
 
   // One tick as the ego receives it, held for a caller that fuses on request (the Python
   // module's Channel and codiff.fuse):

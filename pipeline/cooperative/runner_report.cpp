@@ -24,7 +24,34 @@ EvalOptions CooperativeRunner::ReportOptions() const {
   return options;
 }
 
+const DetectorConfig& CooperativeRunner::DetectorSettings() const { return detector_.config(); }
+
 namespace {
+
+// Each episode's AP over its own frames, in the order of `frames`.
+std::vector<CooperativeRow::EpisodeAp> ApByEpisode(const std::vector<EvalFrame>& frames,
+                                                   const EvalOptions& options) {
+  std::vector<std::string> order;
+  std::map<std::string, std::vector<std::size_t>> episodes;  // frame indices, one episode each
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const std::string episode = EpisodeOf(frames[i].id);
+    if (episodes.count(episode) == 0) order.push_back(episode);
+    episodes[episode].push_back(i);
+  }
+  std::vector<CooperativeRow::EpisodeAp> out;
+  for (const std::string& episode : order) {
+    std::vector<EvalFrame> own;  // one episode's frames at a time
+    for (const std::size_t i : episodes.at(episode)) own.push_back(frames[i]);
+    const EvalResult r = Evaluate(own, options);
+    CooperativeRow::EpisodeAp e{episode, r.Ap(0.5), r.Ap(0.7), std::nullopt,
+                                r.rows.empty() ? 0 : r.rows[0].ground_truth};
+    for (const ApRow& row : r.rows) {
+      if (row.bucket == "ego:0" && std::fabs(row.iou - 0.5) < 1e-9) e.partner_ap50 = row.ap;
+    }
+    out.push_back(std::move(e));
+  }
+  return out;
+}
 
 // One cell's row: AP (with episode-bootstrap intervals when `bootstrap`), its buckets and box
 // errors, and what its method received: pose errors, the defence's counts, the fusion's cost.
@@ -42,6 +69,7 @@ CooperativeRow RowOf(const CooperativeTally& tally, const CellKey& key, const Ce
   if (bootstrap) {
     row.ap50_interval = BootstrapAp(cell.frames, 0.5, options);
     row.ap70_interval = BootstrapAp(cell.frames, 0.7, options);
+    row.by_episode = ApByEpisode(cell.frames, options);
   }
   row.ground_truth = r.rows.empty() ? 0 : r.rows[0].ground_truth;
   for (const ApRow& bucket : r.rows) {
@@ -81,14 +109,18 @@ void AddComparisons(const CooperativeTally& tally, const EvalOptions& options,
   for (const CooperativeRow& r : report->rows) {
     if (r.failure.empty()) rows[r.cell] = &r;
   }
+  // What only partners see is the bucket of 0 ego points ("ego:0"), when the edges have it.
+  const std::vector<int>& points = options.ego_point_edges;
+  const bool partner_bucket = points.size() >= 2 && points[0] == 0 && points[1] == 1;
   const auto compare = [&](const CooperativeRow& r, const CellKey& baseline) {
     const auto b = rows.find(baseline);
     if (b == rows.end()) return;
     const std::vector<EvalFrame>& frames = tally.cells.at(r.cell).frames;
     const std::vector<EvalFrame>& base = tally.cells.at(baseline).frames;
-    report->comparisons.push_back({CellName(r), CellName(*b->second),
-                                   BootstrapAp(frames, 0.5, options, &base),
-                                   BootstrapAp(frames, 0.7, options, &base)});
+    report->comparisons.push_back(
+        {CellName(r), CellName(*b->second), BootstrapAp(frames, 0.5, options, &base),
+         BootstrapAp(frames, 0.7, options, &base),
+         partner_bucket ? BootstrapAp(frames, 0.5, "ego:0", options, &base) : ApInterval{}});
   };
   const auto zero = std::find(tally.noise_levels.begin(), tally.noise_levels.end(), 0.0);
   for (const CooperativeRow& r : report->rows) {
@@ -398,7 +430,7 @@ std::string RowLine(const CooperativeRow& r, int width) {
 // Each cell's AP with its episode-bootstrap intervals, then the comparisons and the standings.
 std::string IntervalLines(const CooperativeReport& report) {
   std::ostringstream out;
-  char line[240];
+  char line[320];
   out << "AP over " << report.episodes
       << " episodes with episode-bootstrap 95 % intervals; differences on the same frames "
          "('better' / 'worse' only when the interval excludes 0):\n";
@@ -411,11 +443,25 @@ std::string IntervalLines(const CooperativeReport& report) {
                   FormatApWithInterval(r.ap70, r.ap70_interval).c_str());
     out << line;
   }
+  out << "AP@0.5 of each episode alone (on what only partners see, ego:0, in brackets):\n";
+  for (const CooperativeRow& r : report.rows) {
+    if (!r.failure.empty()) continue;
+    std::snprintf(line, sizeof(line), "  %-*s %-8s %5.2f ", width, r.method.c_str(),
+                  r.aligner.c_str(), r.noise);
+    std::string episodes = line;
+    for (const CooperativeRow::EpisodeAp& e : r.by_episode) {
+      episodes += " " + e.episode + " " + FormatAp(e.ap50, "%.3f");
+      if (e.partner_ap50) episodes += " (" + FormatAp(e.partner_ap50, "%.2f") + ")";
+    }
+    out << episodes << "\n";
+  }
   for (const CooperativeComparison& c : report.comparisons) {
-    std::snprintf(line, sizeof(line), "  %-18s - %-18s AP@0.5 %-23s %-6s  AP@0.7 %-23s %s\n",
+    std::snprintf(line, sizeof(line),
+                  "  %-18s - %-18s AP@0.5 %-23s %-6s  AP@0.7 %-23s %-6s  ego:0 AP@0.5 %-23s %s\n",
                   c.cell.c_str(), c.baseline.c_str(), FormatDifference(c.ap50).c_str(),
                   DifferenceVerdict(c.ap50), FormatDifference(c.ap70).c_str(),
-                  DifferenceVerdict(c.ap70));
+                  DifferenceVerdict(c.ap70), FormatDifference(c.partner_ap50).c_str(),
+                  DifferenceVerdict(c.partner_ap50));
     out << line;
   }
   if (!report.standings.empty()) {
@@ -512,6 +558,13 @@ nlohmann::ordered_json RowJson(const CooperativeRow& r, bool intervals) {
   if (intervals) {
     row["ap50_interval"] = IntervalJson(r.ap50_interval);
     row["ap70_interval"] = IntervalJson(r.ap70_interval);
+    row["by_episode"] = JsonArray(r.by_episode, [](const CooperativeRow::EpisodeAp& e) {
+      return nlohmann::ordered_json{{"episode", e.episode},
+                                    {"ap50", ApJson(e.ap50)},
+                                    {"ap70", ApJson(e.ap70)},
+                                    {"partner_only_ap50", ApJson(e.partner_ap50)},
+                                    {"ground_truth", e.ground_truth}};
+    });
   }
   return row;
 }
@@ -520,7 +573,8 @@ nlohmann::ordered_json ComparisonJson(const CooperativeComparison& c) {
   return {{"cell", c.cell},
           {"baseline", c.baseline},
           {"ap50_difference", IntervalJson(c.ap50)},
-          {"ap70_difference", IntervalJson(c.ap70)}};
+          {"ap70_difference", IntervalJson(c.ap70)},
+          {"partner_only_ap50_difference", IntervalJson(c.partner_ap50)}};
 }
 
 nlohmann::ordered_json StandingJson(const CooperativeStanding& s) {

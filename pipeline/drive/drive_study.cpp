@@ -36,15 +36,7 @@ std::optional<RunSpec> MethodRun(const DriveStudySpec& spec,
   run.cooperative.methods.clear();
   run.cooperative.aligners.clear();
   for (const PerceptionSource& s : sources) {
-    if (s.kind != PerceptionSource::Kind::kMethod) continue;
-    auto& methods = run.cooperative.methods;
-    auto& aligners = run.cooperative.aligners;
-    if (std::find(methods.begin(), methods.end(), s.method) == methods.end()) {
-      methods.push_back(s.method);
-    }
-    if (std::find(aligners.begin(), aligners.end(), s.aligner) == aligners.end()) {
-      aligners.push_back(s.aligner);
-    }
+    AddRunNeeds(s, &run.cooperative.methods, &run.cooperative.aligners);
   }
   if (run.cooperative.noise_levels.size() != 1) {
     throw MakeError(where("noise"), ": one level per drive study, got ",

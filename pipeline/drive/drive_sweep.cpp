@@ -102,13 +102,7 @@ void ValidateMethodRuns(const DriveSweepConfig& s, const std::string& source) {
     run.cooperative.noise_levels = s.noise;
     for (const std::string& text : s.sources) {
       const PerceptionSource p = ParseSource(text, source + ": field 'drive.sources'");
-      if (p.kind != PerceptionSource::Kind::kMethod) continue;
-      auto& methods = run.cooperative.methods;
-      auto& aligners = run.cooperative.aligners;
-      if (std::count(methods.begin(), methods.end(), p.method) == 0) methods.push_back(p.method);
-      if (std::count(aligners.begin(), aligners.end(), p.aligner) == 0) {
-        aligners.push_back(p.aligner);
-      }
+      AddRunNeeds(p, &run.cooperative.methods, &run.cooperative.aligners);
     }
     run.frames = s.frames;
     if (run.cooperative.methods.empty()) run.cooperative.methods = {"none"};
@@ -117,7 +111,8 @@ void ValidateMethodRuns(const DriveSweepConfig& s, const std::string& source) {
   }
 }
 
-// A source's name as a file's: its aligner after '+', anything else outside [A-Za-z0-9_.-] '-'.
+// A source's name as a file's: '/' (before its aligner) as '+', anything else outside
+// [A-Za-z0-9_.+-] as '-' ("coalign+late/pcm" -> "coalign+late+pcm").
 std::string FileWord(std::string name) {
   for (char& c : name) {
     if (c == '/') c = '+';
@@ -434,6 +429,7 @@ std::string DriveSweepResult::Csv() const {
   std::ostringstream out;
   out << "scene,attack,delay_ms,noise,source,episodes,collisions,collision_rate,collision_low,"
          "collision_high,mean_score,mean_route_completion,median_min_ttc_s,"
+         "median_first_tracked_distance_m,never_tracked,"
          "hard_brakes_per_episode,collided_where_none_did_not,safe_where_none_collided,"
          "closed_loop_ap50,closed_loop_ap70,open_loop_ap50,open_loop_ap70\n";
   for (const DriveCell& c : cells) {
@@ -443,9 +439,10 @@ std::string DriveSweepResult::Csv() const {
         << r.source << "," << r.episodes << "," << r.collisions.k << ","
         << Field(r.collisions.value) << "," << Field(r.collisions.low) << ","
         << Field(r.collisions.high) << "," << Field(r.mean_score) << "," << Field(r.mean_completion)
-        << "," << Field(r.median_min_ttc) << "," << Field(r.hard_brakes_per_episode) << ","
-        << r.worse_than_none << "," << r.better_than_none << "," << Field(r.ap50) << ","
-        << Field(r.ap70) << "," << Field(r.open_ap50) << "," << Field(r.open_ap70) << "\n";
+        << "," << Field(r.median_min_ttc) << "," << Field(r.median_first_tracked) << ","
+        << r.never_tracked << "," << Field(r.hard_brakes_per_episode) << "," << r.worse_than_none
+        << "," << r.better_than_none << "," << Field(r.ap50) << "," << Field(r.ap70) << ","
+        << Field(r.open_ap50) << "," << Field(r.open_ap70) << "\n";
   }
   return out.str();
 }
@@ -459,13 +456,15 @@ std::string MarkdownRow(const DriveRow& r) {
     std::snprintf(versus, sizeof(versus), "%d / %d", r.worse_than_none, r.better_than_none);
   }
   if (std::isfinite(r.median_min_ttc)) std::snprintf(ttc, sizeof(ttc), "%.2f", r.median_min_ttc);
+  std::string warned = WarningText(r);
+  if (warned == "-") warned = "–";
   if (r.ap50) std::snprintf(ap, sizeof(ap), "%.3f", *r.ap50);
   if (r.open_ap50) std::snprintf(open_ap, sizeof(open_ap), "%.3f", *r.open_ap50);
   std::snprintf(line, sizeof(line),
-                "| %s | %d | %d/%d %.2f [%.2f, %.2f] | %.1f | %s | %.2f | %s | %s | %s |\n",
+                "| %s | %d | %d/%d %.2f [%.2f, %.2f] | %.1f | %s | %s | %.2f | %s | %s | %s |\n",
                 r.source.c_str(), r.episodes, r.collisions.k, r.collisions.n, r.collisions.value,
-                r.collisions.low, r.collisions.high, r.mean_score, ttc, r.hard_brakes_per_episode,
-                versus, ap, open_ap);
+                r.collisions.low, r.collisions.high, r.mean_score, ttc, warned.c_str(),
+                r.hard_brakes_per_episode, versus, ap, open_ap);
   return line;
 }
 
@@ -480,11 +479,13 @@ std::string DriveSweepResult::Markdown() const {
           << (job.attack_name.empty() ? "" : ", attack " + job.attack_name) << ", σ "
           << NumberName(job.noise) << ", delay " << DelayText(job) << "\n\n"
           << "Collision rate with its Wilson 95 % interval; score 100 × route completion × "
-             "0.6^collisions × 0.95^hard brakes; min TTC the median over episodes; against "
-             "none paired by seed\n\n"
-          << "| source | episodes | collisions [Wilson 95 %] | score | min TTC s | hard brakes "
-             "/ episode | crashed where none did not / safe where none crashed | closed-loop "
-             "AP@0.5 | open-loop AP@0.5 |\n|---|---:|---|---:|---:|---:|---|---|---|\n";
+             "0.6^collisions × 0.95^hard brakes; min TTC the median over episodes; tracked@m the "
+             "median box distance when a track first lay on the conflicting actor (the "
+             "warning), (k-) episodes never warned; against none paired by seed\n\n"
+          << "| source | episodes | collisions [Wilson 95 %] | score | min TTC s | tracked@m | "
+             "hard brakes / episode | crashed where none did not / safe where none crashed | "
+             "closed-loop AP@0.5 | open-loop AP@0.5 |\n|---|---:|---|---:|---:|---:|---:|---|---|"
+             "---|\n";
     }
     out << MarkdownRow(cells[i].row);
   }

@@ -8,6 +8,7 @@
 
 #include "pipeline/bev_box.h"
 #include "pipeline/calib/se2.h"
+#include "pipeline/cooperative/fusion.h"
 #include "pipeline/cooperative/methods.h"
 #include "pipeline/cooperative/runner.h"
 #include "pipeline/drive/path.h"
@@ -99,7 +100,13 @@ std::vector<Observation> Perceive(const PerceptionSource& source, const Cooperat
   std::vector<int> senders;
   const CooperativeRunner::HeldReception held = runner->Held(0);
   for (const auto& m : held.messages) senders.push_back(m.sender);
-  const std::vector<Detection> boxes = runner->FuseHeld(source.method, source.aligner, 0, senders);
+  std::vector<Detection> boxes = runner->FuseHeld(source.method, source.aligner, 0, senders);
+  if (source.late_beyond_grid) {
+    const DetectorConfig& detector = runner->DetectorSettings();
+    boxes =
+        WithLateBeyondGrid(std::move(boxes), runner->FuseHeld("late", source.aligner, 0, senders),
+                           GridEvalRange(detector.grid), detector.postprocess.nms_iou);
+  }
   std::vector<Observation> seen;
   EvalFrame eval{held.frame, {}, held.truth};
   for (const Detection& d : boxes) {
@@ -397,7 +404,25 @@ std::string PerceptionSource::Name() const {
     case Kind::kMethod:
       break;
   }
-  return method == "none" ? method : method + "/" + config::NameOf(aligner);
+  const std::string name = late_beyond_grid ? method + "+late" : method;
+  return name == "none" ? name : name + "/" + config::NameOf(aligner);
+}
+
+std::vector<std::string> PerceptionSource::RunMethods() const {
+  if (kind != Kind::kMethod) return {};
+  if (late_beyond_grid) return {method, "late"};
+  return {method};
+}
+
+void AddRunNeeds(const PerceptionSource& source, std::vector<std::string>* methods,
+                 std::vector<calib::AlignerKind>* aligners) {
+  if (source.kind != PerceptionSource::Kind::kMethod) return;
+  for (const std::string& m : source.RunMethods()) {
+    if (std::find(methods->begin(), methods->end(), m) == methods->end()) methods->push_back(m);
+  }
+  if (std::find(aligners->begin(), aligners->end(), source.aligner) == aligners->end()) {
+    aligners->push_back(source.aligner);
+  }
 }
 
 PerceptionSource ParseSource(const std::string& text, const std::string& what) {
@@ -410,16 +435,30 @@ PerceptionSource ParseSource(const std::string& text, const std::string& what) {
   s.kind = PerceptionSource::Kind::kMethod;
   const std::size_t slash = text.find('/');
   s.method = text.substr(0, slash);
+  const std::string beyond = "+late";
+  if (s.method.size() > beyond.size() &&
+      s.method.compare(s.method.size() - beyond.size(), beyond.size(), beyond) == 0) {
+    s.method.resize(s.method.size() - beyond.size());
+    s.late_beyond_grid = true;
+  }
   if (s.method.empty()) {
     throw MakeError(what, ": '", text,
                     "': expected truth-all | truth-visible | blind | none | "
-                    "METHOD/ALIGNER");
+                    "METHOD[+late]/ALIGNER");
   }
-  if (FindCooperativeMethod(s.method) == nullptr) {
+  const MethodInfo* info = FindCooperativeMethod(s.method);
+  if (info == nullptr) {
     throw MakeError(what, ": '", text, "': no method '", s.method,
                     "' (expected truth-all | "
-                    "truth-visible | blind | METHOD[/ALIGNER], METHOD one of ",
+                    "truth-visible | blind | METHOD[+late][/ALIGNER], METHOD one of ",
                     CooperativeMethodNames(), ")");
+  }
+  if (s.late_beyond_grid && info->message != MessageKind::kFeatures &&
+      info->message != MessageKind::kPoints) {
+    throw MakeError(what, ": '", text,
+                    "': +late adds late fusion's boxes beyond the grid of a "
+                    "method that fuses feature maps or points; '",
+                    s.method, "' fuses neither");
   }
   if (slash != std::string::npos) {
     s.aligner = config::ParseEnum<calib::AlignerKind>(text.substr(slash + 1),

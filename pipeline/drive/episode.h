@@ -12,6 +12,8 @@
 //                                   fuses it (CooperativeRunner::FuseHeld), placed with the
 //                                   ego's true pose (the ego knows where it is; the channel's
 //                                   pose noise is on what others send)
+//                    METHOD+late/ALIGNER  METHOD's boxes inside the ego's detector grid, late
+//                                   fusion's beyond it (fusion.h, WithLateBeyondGrid)
 //               -> tracker -> planner on the route ahead -> the ego's speed for the next step
 //
 // With drive.followers the planner also drives the cars behind the ego, each with its own
@@ -47,14 +49,24 @@ struct PerceptionSource {
   Kind kind = Kind::kTruthAll;
   std::string method;  ///< kMethod: a registry name ("none" is ego-only)
   calib::AlignerKind aligner = calib::AlignerKind::kNone;
-  /// "truth-all", "truth-visible", "blind", "none", "late/pcm"
+  /// METHOD+late: a feature or early method's map ends at the ego's grid (±48 m); beyond it the
+  /// source takes late fusion's boxes (the partners' own detections), on the same placement.
+  bool late_beyond_grid = false;
+  /// "truth-all", "truth-visible", "blind", "none", "late/pcm", "coalign+late/none"
   std::string Name() const;
+  /// The registry's methods a cooperative run must hold for it: none for an oracle, METHOD, and
+  /// late with late_beyond_grid.
+  std::vector<std::string> RunMethods() const;
 };
 
-/// "truth-all" | "truth-visible" | "blind" | "none" | "METHOD/ALIGNER" (METHOD alone: aligner
-/// none).
+/// "truth-all" | "truth-visible" | "blind" | "none" | "METHOD[+late][/ALIGNER]" (no aligner:
+/// none); +late only after a method that fuses points or feature maps.
 /// @throws codiff::Error naming `what` for anything else (the method is checked by the run).
 PerceptionSource ParseSource(const std::string& text, const std::string& what);
+
+/// Adds what `source` needs of a cooperative run to `methods` and `aligners`, each name once.
+void AddRunNeeds(const PerceptionSource& source, std::vector<std::string>* methods,
+                 std::vector<calib::AlignerKind>* aligners);
 
 struct DriveOptions {
   PlannerConfig planner;

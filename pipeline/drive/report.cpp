@@ -120,10 +120,21 @@ DriveReport MakeDriveReport(std::vector<EpisodeResult> episodes, const EvalOptio
   return report;
 }
 
+std::string WarningText(const DriveRow& r) {
+  std::string text = "-";
+  if (std::isfinite(r.median_first_tracked)) {
+    char median[16];
+    std::snprintf(median, sizeof(median), "%.1f", r.median_first_tracked);
+    text = median;
+  }
+  if (r.never_tracked > 0) text += " (" + std::to_string(r.never_tracked) + "-)";
+  return text;
+}
+
 std::string DriveReport::Table() const {
   std::string out = description + "\n";
   char line[400];
-  std::snprintf(line, sizeof(line), "%-16s %4s %-22s %6s %6s %8s %8s %9s %6s %7s %6s %6s %7s %s\n",
+  std::snprintf(line, sizeof(line), "%-18s %4s %-22s %6s %6s %8s %8s %9s %6s %7s %6s %6s %7s %s\n",
                 "source", "eps", "collisions [95% CI]", "score", "route", "minTTC s", "minDist",
                 "tracked@m", "hardbr", "maxdec", "AP50", "AP70", "oAP50", "vs none (worse/better)");
   out += line;
@@ -139,16 +150,9 @@ std::string DriveReport::Table() const {
     if (r.worse_than_none >= 0) {
       std::snprintf(versus, sizeof(versus), "%d/%d", r.worse_than_none, r.better_than_none);
     }
-    // The median warning distance, with the episodes that never had one: "41.5 (3-)".
-    std::string tracked = "-";
-    if (std::isfinite(r.median_first_tracked)) {
-      char median[16];
-      std::snprintf(median, sizeof(median), "%.1f", r.median_first_tracked);
-      tracked = median;
-    }
-    if (r.never_tracked > 0) tracked += " (" + std::to_string(r.never_tracked) + "-)";
+    const std::string tracked = WarningText(r);
     std::snprintf(line, sizeof(line),
-                  "%-16s %4d %-22s %6.1f %6.2f %8.2f %8.2f %9s %6.2f %7.2f %6s %6s %7s %s\n",
+                  "%-18s %4d %-22s %6.1f %6.2f %8.2f %8.2f %9s %6.2f %7.2f %6s %6s %7s %s\n",
                   r.source.c_str(), r.episodes, rate, r.mean_score, r.mean_completion,
                   r.median_min_ttc, r.median_min_distance, tracked.c_str(),
                   r.hard_brakes_per_episode, r.max_deceleration, ap(r.ap50).c_str(),

@@ -48,6 +48,10 @@ struct DriveRow {
   int worse_than_none = -1, better_than_none = -1;
 };
 
+/// The row's median warning distance (DriveRow::median_first_tracked, one decimal) and the
+/// episodes never warned: "41.5", "41.5 (3-)", "- (20-)"; "-" when no episode says.
+std::string WarningText(const DriveRow& row);
+
 struct DriveReport {
   std::string description;  ///< scenario, seeds, channel, weights: printed beside the numbers
   std::vector<std::pair<std::string, std::string>> settings;

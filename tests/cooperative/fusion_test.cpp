@@ -93,6 +93,25 @@ TEST(Fusion, LateFusionKeepsTheBestOfDuplicates) {
   EXPECT_DOUBLE_EQ(fused[1].score, 0.5);
 }
 
+// A grid method's boxes stay as they are; late fusion's add only what lies outside the grid and
+// overlaps none of them: the car at 60 m is kept, the one inside the grid is not (the grid
+// method's own answer there stands), and a late box straddling the border on a kept box is a
+// duplicate of it.
+TEST(Fusion, LateBeyondTheGridAddsOnlyTheBoxesOutsideIt) {
+  const BevRange grid{-48, -48, 48, 48};
+  const std::vector<Detection> inside{Box(47.5, 0, 0, 0.4), Box(10, 5, 0, 0.3)};
+  const std::vector<Detection> late{Box(60, 2, 0, 0.9), Box(20, -5, 0, 0.9), Box(48.3, 0, 0, 0.9),
+                                    Box(-70, 40, 0.5, 0.2)};
+  const std::vector<Detection> out = WithLateBeyondGrid(inside, late, grid, 0.15);
+  ASSERT_EQ(out.size(), 4u);
+  EXPECT_DOUBLE_EQ(out[0].box.center.x(), 47.5);  // the grid method's, first and unchanged
+  EXPECT_DOUBLE_EQ(out[1].box.center.x(), 10.0);
+  EXPECT_DOUBLE_EQ(out[2].box.center.x(), 60.0);
+  EXPECT_DOUBLE_EQ(out[3].box.center.x(), -70.0);
+  // Nothing from late when there is nothing beyond the grid.
+  EXPECT_EQ(WithLateBeyondGrid(inside, {Box(20, -5, 0, 0.9)}, grid, 0.15).size(), 2u);
+}
+
 TEST(Fusion, TheEgosOwnVehicleIsNeverADetection) {
   // The ego's body: 4.8 x 2.2 m, centre 1 m behind the sensor, turned by 30 degrees.
   Box3d own;

@@ -130,6 +130,25 @@ TEST(CooperativeTally, PooledEpisodesGiveTheReportOfOneTallyOverAll) {
   EXPECT_EQ(merged.episodes, 2);
   EXPECT_FALSE(merged.comparisons.empty());             // two episodes: intervals and differences
   EXPECT_LT(merged.rows[1].ap70, merged.rows[0].ap70);  // late is offset by 0.7 m
+  // Each episode's AP is its own run's: the pooled report keeps the seeds apart.
+  for (const CooperativeRow& row : merged.rows) {
+    ASSERT_EQ(row.by_episode.size(), 2u);
+    for (int k = 0; k < 2; ++k) {
+      const CooperativeTally& alone = k == 0 ? a : b;
+      const EvalResult own = Evaluate(alone.cells.at(row.cell).frames, options);
+      EXPECT_EQ(row.by_episode[k].episode, k == 0 ? "21" : "22");
+      EXPECT_EQ(row.by_episode[k].ap50, own.Ap(0.5));
+      EXPECT_EQ(row.by_episode[k].ap70, own.Ap(0.7));
+      EXPECT_EQ(row.by_episode[k].partner_ap50, own.Ap(0.5, "ego:0"));
+      EXPECT_EQ(row.by_episode[k].ground_truth, own.rows[0].ground_truth);
+    }
+  }
+  // The differences on what only partners see (the first box of each frame: 0 ego points).
+  ASSERT_TRUE(merged.comparisons[0].partner_ap50.value.has_value());
+  EXPECT_EQ(merged.comparisons[0].partner_ap50.value,
+            BootstrapAp(pooled.cells.at(kLate).frames, 0.5, "ego:0", options,
+                        &pooled.cells.at(kEgoOnly).frames)
+                .value);
   // Standings: ego-only leads at AP@0.7 and is compared with the runner-up, late with it.
   ASSERT_EQ(merged.standings.size(), 2u);
   EXPECT_TRUE(merged.standings[0].leads70);

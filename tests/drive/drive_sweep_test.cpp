@@ -154,6 +154,9 @@ TEST(DriveSweep, MergePairsEachCellBySeedWithItsChannelsNone) {
       << merged.Markdown();
   EXPECT_NE(merged.Csv().find("crossing,,,0,truth-all,2,1,0.500000,"), std::string::npos)
       << merged.Csv();
+  // The warning: seed 11's 40 m, seed 12 never warned.
+  EXPECT_NE(merged.Markdown().find("| 40.0 (1-) |"), std::string::npos) << merged.Markdown();
+  EXPECT_NE(merged.Csv().find(",40.000000,1,"), std::string::npos) << merged.Csv();
   // A job file of another sweep is refused, not merged.
   DriveSweepConfig other = sweep;
   other.frames = 30;

@@ -168,14 +168,26 @@ TEST(DriveEpisode, TheSameSeedGivesTheSameEpisode) {
 TEST(DriveEpisode, BadSourcesAreNamed) {
   EXPECT_EQ(ErrorText([] { ParseSource("/pcm", "--sources"); }),
             "--sources: '/pcm': expected truth-all | truth-visible | blind | none | "
-            "METHOD/ALIGNER");
+            "METHOD[+late]/ALIGNER");
   EXPECT_NE(ErrorText([] { ParseSource("late/pmc", "--sources"); }).find("pmc"), std::string::npos);
   EXPECT_NE(ErrorText([] { ParseSource("lat", "--sources"); })
                 .find("--sources: 'lat': no method 'lat' (expected truth-all | truth-visible | "
-                      "blind | METHOD[/ALIGNER], METHOD one of none | late"),
+                      "blind | METHOD[+late][/ALIGNER], METHOD one of none | late"),
             std::string::npos);
   EXPECT_EQ(ParseSource("late/pcm", "x").Name(), "late/pcm");
   EXPECT_EQ(ParseSource("none", "x").Name(), "none");
+  // +late: late fusion beyond a grid method's reach, so the run holds late as well.
+  const PerceptionSource far = ParseSource("coalign+late/pcm", "x");
+  EXPECT_EQ(far.method, "coalign");
+  EXPECT_TRUE(far.late_beyond_grid);
+  EXPECT_EQ(far.Name(), "coalign+late/pcm");
+  EXPECT_EQ(far.RunMethods(), (std::vector<std::string>{"coalign", "late"}));
+  EXPECT_EQ(ParseSource("early+late", "x").Name(), "early+late/none");
+  EXPECT_EQ(ErrorText([] { ParseSource("late+late", "--sources"); }),
+            "--sources: 'late+late': +late adds late fusion's boxes beyond the grid of a method "
+            "that fuses feature maps or points; 'late' fuses neither");
+  EXPECT_NE(ErrorText([] { ParseSource("+late", "--sources"); }).find("no method '+late'"),
+            std::string::npos);
 }
 
 TEST(DriveReport, WilsonIntervalsAreTheTextbookOnes) {

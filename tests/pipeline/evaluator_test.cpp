@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include "sim/base/error.h"
+#include "tests/error_text.h"
 
 namespace codiff::pipeline {
 namespace {
@@ -273,6 +274,37 @@ TEST(BootstrapAp, ResamplesWithoutGroundTruthAreLeftOut) {
   // Episode 1 is found perfectly, episode 2 has nothing to find: every defined resample has AP 1.
   EXPECT_EQ(BootstrapTable({0.5}, {BootstrapAp(frames, 0.5)}, false),
             "AP@0.5 1.000  95 % interval [1.000, 1.000] (2 episodes)\n");
+}
+
+// A bucket's interval scores that bucket only: two cars per frame, one the ego sees (12 points)
+// and one only its partners see (0). The method finds both in episode "1" and only the seen one
+// in "2"; the baseline finds the seen one always. On ego:0 the method leads by recall 1/2 (AP
+// 0.5 against none found); on ego:10+ the two tie exactly.
+TEST(BootstrapAp, ABucketScoresItsGroundTruthOnly) {
+  std::vector<EvalFrame> method, baseline;
+  for (const char* episode : {"1", "2"}) {
+    for (int tick = 0; tick < 3; ++tick) {
+      const std::string id = std::string(episode) + ":" + std::to_string(tick);
+      const std::vector<GtBox> gt{{Box(10, 0, 4, 2), true, "car", 12},
+                                  {Box(30, 0, 4, 2), true, "car", 0}};
+      std::vector<ScoredBox> found{{Box(10, 0, 4, 2), 0.9}};
+      baseline.push_back(Frame(id, found, gt));
+      if (std::string(episode) == "1") found.push_back({Box(30, 0, 4, 2), 0.8});
+      method.push_back(Frame(id, found, gt));
+    }
+  }
+  const ApInterval hidden = BootstrapAp(method, 0.5, "ego:0", {}, &baseline);
+  EXPECT_NEAR(hidden.value.value(), 0.5, 1e-12);
+  EXPECT_NEAR(hidden.low, 0.0, 1e-12);  // a resample of episode 2 twice: both find none
+  EXPECT_NEAR(hidden.high, 1.0, 1e-12);
+  const ApInterval seen = BootstrapAp(method, 0.5, "ego:10+", {}, &baseline);
+  EXPECT_EQ(seen.value, 0.0);
+  EXPECT_EQ(seen.high, 0.0);
+  EXPECT_EQ(BootstrapAp(method, 0.5, "all").value, BootstrapAp(method, 0.5).value);
+  EXPECT_NEAR(BootstrapAp(method, 0.5, "0-30").value.value(), 1.0, 1e-12);
+  EXPECT_EQ(ErrorText([&] { BootstrapAp(method, 0.5, "ego:3"); }),
+            "bootstrap: no bucket 'ego:3' (expected all | 0-30 | 30-50 | 50+ | ego:0 | ego:1-9 | "
+            "ego:10+)");
 }
 
 // `codiff eval --baseline`'s lines print differences as the study tables do.

@@ -12,7 +12,8 @@ codiff_test(sweep_cli_test SOURCES sweep_cli_test.cpp LIBS codiff_sim nlohmann_j
 add_dependencies(sweep_cli_test codiff)
 codiff_test(cache_cli_test SOURCES cache_cli_test.cpp LIBS codiff_sim)
 add_dependencies(cache_cli_test codiff)
-codiff_test(drive_sweep_cli_test SOURCES drive_sweep_cli_test.cpp LIBS codiff_sim nlohmann_json::nlohmann_json)
+codiff_test(drive_sweep_cli_test SOURCES drive_sweep_cli_test.cpp LIBS codiff_sim nlohmann_json::nlohmann_json
+            EXTENDED CodiffDriveReach.*)
 add_dependencies(drive_sweep_cli_test codiff)
 codiff_test(paper_cli_test SOURCES paper_cli_test.cpp LABEL paper LIBS codiff_sim nlohmann_json::nlohmann_json)
 add_dependencies(paper_cli_test codiff)

@@ -26,6 +26,16 @@ std::string Write(const std::string& name, const std::string& text) {
   return path;
 }
 
+// `codiff drive ARGS --out PREFIX`'s report (null, the test failed, when the run fails).
+nlohmann::json DriveReport(std::vector<std::string> args, const std::string& prefix) {
+  args.insert(args.begin(), {kCodiff, "drive"});
+  args.insert(args.end(), {"--out", prefix});
+  const ProcessResult drive = RunProcess(args);
+  EXPECT_EQ(drive.exit_code, 0) << drive.output;
+  if (drive.exit_code != 0) return nullptr;
+  return nlohmann::json::parse(ReadFileOrThrow(prefix + ".json"));
+}
+
 // An episode without its wall time (the machine's, not the episode's).
 nlohmann::json Numbers(nlohmann::json episode) {
   episode.erase("wall_s");
@@ -43,12 +53,11 @@ TEST(CodiffDriveSweep, EachCellsEpisodesAreCodiffDrivesAndResume) {
   const ProcessResult sweep = RunProcess({kCodiff, "sweep", file, "--out", out});
   ASSERT_EQ(sweep.exit_code, 0) << sweep.output;
   // The same cells as one study: the sweep's one libtorch thread per job.
-  const std::string prefix = testing_cli::TempIn("codiff_drive_sweep_cli_test", "drive");
-  const ProcessResult drive =
-      RunProcess({kCodiff, "drive", crossing, "--seeds", "11,12", "--sources", "truth-all,none",
-                  "--frames", "20", "--threads", "1", "--out", prefix});
-  ASSERT_EQ(drive.exit_code, 0) << drive.output;
-  const nlohmann::json study = nlohmann::json::parse(ReadFileOrThrow(prefix + ".json"));
+  const nlohmann::json study =
+      DriveReport({crossing, "--seeds", "11,12", "--sources", "truth-all,none", "--frames", "20",
+                   "--threads", "1"},
+                  testing_cli::TempIn("codiff_drive_sweep_cli_test", "drive"));
+  ASSERT_FALSE(study.is_null());
   const nlohmann::json merged = nlohmann::json::parse(ReadFileOrThrow(out + "/sweep.json"));
   ASSERT_EQ(merged["cells"].size(), 2u);
   for (const std::string source : {"truth-all", "none"}) {
@@ -70,7 +79,8 @@ TEST(CodiffDriveSweep, EachCellsEpisodesAreCodiffDrivesAndResume) {
   const nlohmann::json &row = merged["cells"][0]["row"], &theirs = study["rows"][0];
   EXPECT_EQ(row["source"], "truth-all");
   for (const char* key : {"collisions", "mean_score", "median_min_ttc_s", "hard_brakes_per_episode",
-                          "collided_where_none_did_not", "safe_where_none_collided"}) {
+                          "collided_where_none_did_not", "safe_where_none_collided",
+                          "median_first_tracked_distance_m", "never_tracked"}) {
     EXPECT_EQ(row[key], theirs[key]) << key;
   }
   const std::string csv = ReadFileOrThrow(out + "/sweep.csv");
@@ -121,6 +131,28 @@ TEST(CodiffDriveSweep, OpenLoopEpisodesGiveTheRowItsOpenLoopApOnly) {
   EXPECT_EQ(Numbers(open["episodes"][0]), Numbers(closed["episodes"][0]));
   for (const std::string key : {"collisions", "mean_score", "closed_loop_ap50"}) {
     EXPECT_EQ(row[key], closed["rows"][0][key]) << key;
+  }
+}
+
+// The stopped lead as F-Cooper sees it, alone and with late fusion's boxes beyond its grid: its
+// fused map is the ego's ±48 m grid, so its first warning of the stopped car comes from inside
+// 48 m; with +late the partners' own boxes of it reach the tracker from farther out, so the
+// warning comes from beyond the grid (extended: two method episodes of up to 8 s).
+TEST(CodiffDriveReach, LateBeyondTheGridWarnsFromBeyondTheFeatureMap) {
+  const std::string scene = testing_cli::kScenarios + "/drive/stopped_lead.yaml";
+  const nlohmann::json report =
+      DriveReport({scene, "--seeds", "11", "--sources", "fcooper,fcooper+late", "--frames", "80",
+                   "--threads", "2"},
+                  testing_cli::TempIn("codiff_drive_sweep_cli_test", "reach"));
+  ASSERT_FALSE(report.is_null());
+  ASSERT_EQ(report["episodes"].size(), 2u);
+  EXPECT_EQ(report["episodes"][1]["source"], "fcooper+late/none");
+  const nlohmann::json& map = report["episodes"][0]["first_tracked_distance_m"];
+  const nlohmann::json& reach = report["episodes"][1]["first_tracked_distance_m"];
+  ASSERT_FALSE(reach.is_null()) << report["episodes"][1].dump();
+  EXPECT_GT(reach.get<double>(), 48.0);
+  if (!map.is_null()) {
+    EXPECT_LT(map.get<double>(), 48.0);
   }
 }
 

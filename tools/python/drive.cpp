@@ -80,7 +80,8 @@ void BindDrive(py::module_& m) {
   py::class_<Drive>(m, "Drive",
                     "Drive(scenario, sources=[...], seeds=[], frames=None, video='', "
                     "**settings): codiff drive's closed-loop study. sources: truth-all, "
-                    "truth-visible, blind, none, METHOD or METHOD/ALIGNER; settings: the method "
+                    "truth-visible, blind, none, METHOD or METHOD/ALIGNER (METHOD+late/ALIGNER: "
+                    "late fusion's boxes beyond a grid method's reach); settings: the method "
                     "sources' run settings (weights, fusion_weights, noise: [one level], "
                     "delay_ms, attackers, defence, threads).")
       .def(py::init<const std::string&, const std::vector<std::string>&,
