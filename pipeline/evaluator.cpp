@@ -62,6 +62,19 @@ Bucket PointsBucket(int lo, int hi) {
   return b;
 }
 
+// The buckets Evaluate scores, in its order: all, each distance bucket, then (with `points`)
+// each bucket of ego points.
+std::vector<Bucket> BucketsOf(const EvalOptions& options, bool points) {
+  std::vector<Bucket> buckets{Bucket{}};
+  const std::vector<double>& d = options.distance_edges;
+  for (std::size_t b = 0; b + 1 < d.size(); ++b) buckets.push_back(DistanceBucket(d[b], d[b + 1]));
+  const std::vector<int>& p = options.ego_point_edges;
+  for (std::size_t b = 0; points && b + 1 < p.size(); ++b) {
+    buckets.push_back(PointsBucket(p[b], p[b + 1]));
+  }
+  return buckets;
+}
+
 // Greedy matching of one frame at one threshold; appends outcomes, returns the GT count. With
 // `pairs`, also appends each true positive as (detection index, ground-truth index) in `frame`.
 std::int64_t MatchFrame(const EvalFrame& frame, double threshold, const EvalOptions& options,
@@ -213,21 +226,11 @@ EvalResult Evaluate(const std::vector<EvalFrame>& frames, const EvalOptions& opt
   EvalResult result;
   result.options = options;
   result.frames = static_cast<std::int64_t>(frames.size());
-  for (const double t : options.iou_thresholds) {
-    result.rows.push_back(Score(frames, t, options, Bucket{}));
-  }
-  for (std::size_t b = 0; b + 1 < options.distance_edges.size(); ++b) {
-    const Bucket bucket = DistanceBucket(options.distance_edges[b], options.distance_edges[b + 1]);
-    for (const double t : options.iou_thresholds) {
-      result.rows.push_back(Score(frames, t, options, bucket));
-    }
-  }
   const bool points_known = std::any_of(frames.begin(), frames.end(), [](const EvalFrame& f) {
     return std::any_of(f.ground_truth.begin(), f.ground_truth.end(),
                        [](const GtBox& g) { return g.ego_points >= 0; });
   });
-  for (std::size_t b = 0; points_known && b + 1 < options.ego_point_edges.size(); ++b) {
-    const Bucket bucket = PointsBucket(options.ego_point_edges[b], options.ego_point_edges[b + 1]);
+  for (const Bucket& bucket : BucketsOf(options, points_known)) {
     for (const double t : options.iou_thresholds) {
       result.rows.push_back(Score(frames, t, options, bucket));
     }
@@ -334,13 +337,8 @@ struct EpisodeOutcomes {
 
 // The bucket Evaluate names `name` under `options`.
 Bucket BucketNamed(const std::string& name, const EvalOptions& options) {
-  std::vector<Bucket> buckets{Bucket{}};
-  const std::vector<double>& d = options.distance_edges;
-  for (std::size_t b = 0; b + 1 < d.size(); ++b) buckets.push_back(DistanceBucket(d[b], d[b + 1]));
-  const std::vector<int>& p = options.ego_point_edges;
-  for (std::size_t b = 0; b + 1 < p.size(); ++b) buckets.push_back(PointsBucket(p[b], p[b + 1]));
   std::string names;
-  for (const Bucket& b : buckets) {
+  for (const Bucket& b : BucketsOf(options, true)) {
     if (b.name == name) return b;
     names += (names.empty() ? "" : " | ") + b.name;
   }
