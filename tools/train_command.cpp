@@ -48,6 +48,8 @@
 #include "pipeline/fusion/intermediate.h"
 #include "pipeline/fusion/training.h"
 #include "pipeline/line_plot.h"
+#include "pipeline/tcm/latent_level.h"
+#include "pipeline/tcm/latent_trainer.h"
 #include "pipeline/tcm/tcm_trainer.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
@@ -98,8 +100,15 @@ struct TrainFlags {
   std::string tcm_stage;  ///< train tcm: ae | diffusion | finetune
   /// train tcm: settings of the TCM (unset: the init's, or the defaults at stage ae).
   int compression_rate = 0, start_step = -1;
-  std::string condition, target, noised_from, decode, base;
+  std::string condition, target, noised_from, decode, base, process;
   double detection_weight = -1;
+  int width = 0, sampling_steps = 0;
+  std::string attention;  ///< --attention on | off (unset: the init's)
+  double min_snr_gamma = -1, bridge_noise = -1;
+  /// train tcm --stage diffusion on a latent level (codiff cache latents) instead of samples.
+  std::string latents, validate_latents;
+  int crop = 64;
+  double oversample = 0.5;
 };
 
 template <typename T>
@@ -173,6 +182,18 @@ std::function<std::unique_ptr<pipeline::FrameSource>(std::int64_t)> EpisodeMaker
 
 // The checks on the flags that come before anything is read.
 void CheckSources(const TrainFlags& flags) {
+  if (!flags.latents.empty()) {
+    if (flags.tcm_stage != "diffusion" || !flags.scenarios.empty() || !flags.data.empty() ||
+        !flags.caches.empty()) {
+      throw MakeError(
+          "--latents: trains stage diffusion alone, from the level (no --scenario, "
+          "--data or --cache)");
+    }
+    return;
+  }
+  if (!flags.validate_latents.empty()) {
+    throw MakeError("--validate-latents: needs --latents DIR (training on a latent level)");
+  }
   const int sources = !flags.scenarios.empty() + !flags.data.empty() + !flags.caches.empty();
   if (sources != 1) {
     throw MakeError("train ", flags.method.empty() ? "detector" : "fusion",
@@ -251,7 +272,14 @@ void SetTcmConfig(const TrainFlags& flags, const TrainKind& kind, const std::str
   if (!flags.base.empty()) t.base = flags.base;
   if (flags.start_step >= 0) t.start_step = flags.start_step;
   if (flags.detection_weight >= 0) t.detection_weight = flags.detection_weight;
-  t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
+  if (!flags.process.empty()) t.process = flags.process;
+  if (flags.width > 0) t.width = flags.width;
+  if (!flags.attention.empty()) t.attention = flags.attention == "on";
+  if (flags.min_snr_gamma >= 0) t.min_snr_gamma = flags.min_snr_gamma;
+  if (flags.bridge_noise >= 0) t.bridge_noise = flags.bridge_noise;
+  if (flags.sampling_steps > 0) t.sampling_steps = flags.sampling_steps;
+  if (t.process == "regressor") t.sampling_steps = 1;
+  if (t.process == "ddpm") t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
 }
 
 // The detector's config the run trains, validated: --config's, or the init weights' for a
@@ -645,6 +673,22 @@ std::unique_ptr<Validation> MakeValidation(const TrainFlags& flags, const TrainK
       "ego-frames");
 }
 
+// --resume needs OUT/checkpoint.pt.
+void RequireCheckpointToResume(const TrainFlags& flags) {
+  const std::string path = flags.out + "/checkpoint.pt";
+  if (flags.resume && !fs::is_regular_file(path)) {
+    throw MakeError("--resume: ", path, " does not exist (drop --resume to start afresh)");
+  }
+}
+
+// A chunk's end (--minutes) before --steps.
+void SayStoppedAfterMinutes(double minutes, std::int64_t step) {
+  std::printf(
+      "\nstopped after --minutes %g at step %lld (checkpoint saved): the same command with "
+      "--resume goes on\n",
+      minutes, static_cast<long long>(step));
+}
+
 // The stream's samples, drawn on its own thread ahead of the learner or in turns with it.
 using NextSample = std::function<pipeline::DetectorSample()>;
 
@@ -692,10 +736,7 @@ void TrainSteps(const TrainFlags& flags, const pipeline::TrainConfig& train, con
       break;
     }
     if (out_of_time && learner->step() < train.steps) {
-      std::printf(
-          "\nstopped after --minutes %g at step %lld (checkpoint saved): the same command "
-          "with --resume goes on\n",
-          flags.minutes, static_cast<long long>(learner->step()));
+      SayStoppedAfterMinutes(flags.minutes, learner->step());
       break;
     }
   }
@@ -726,18 +767,21 @@ std::unique_ptr<pipeline::Detector> StartingDetector(const pipeline::DetectorCon
   return detector;
 }
 
+void RunLatentTrain(const TrainFlags& flags, const TrainKind& kind);
+
 void RunTrain(const TrainFlags& flags) {
   CheckSources(flags);
   const TrainKind kind = KindOf(flags);
+  if (!flags.latents.empty()) {
+    RunLatentTrain(flags, kind);
+    return;
+  }
   const std::string init = InitWeights(flags, kind);
   const pipeline::DetectorConfig config = TrainedConfig(flags, kind, init);
   const pipeline::TrainConfig train = TrainingConfig(flags);
   pipeline::SetDetectorThreads(flags.threads);
   const std::string out = flags.out + "/";
-  if (flags.resume && !fs::is_regular_file(out + "checkpoint.pt")) {
-    throw MakeError("--resume: ", out,
-                    "checkpoint.pt does not exist (drop --resume to start afresh)");
-  }
+  RequireCheckpointToResume(flags);
   const Caches caches = OpenCaches(flags.caches);
   const std::unique_ptr<pipeline::Detector> detector =
       StartingDetector(config, train, init, flags.resume);
@@ -772,6 +816,92 @@ void RunTrain(const TrainFlags& flags) {
   std::printf("frames simulated/read %lld in %lld episodes; wrote %sdetector.pt (%.2f MB)\n",
               static_cast<long long>(stream.frames()), static_cast<long long>(stream.episodes()),
               out.c_str(), fs::file_size(out + "detector.pt") / 1e6);
+}
+
+// The denoiser's steps on a latent level until train.steps or --minutes: log.csv per step;
+// every --checkpoint-every steps and at the end a checkpoint, detector.pt (the moving average)
+// and, with a held-out level, a row of validation.csv: the arm's loss and how far the run-time
+// sample lies from E(truth) against E(base), on its first 64 records.
+void LatentSteps(const TrainFlags& flags, const pipeline::TrainConfig& train,
+                 const pipeline::StreamRecord& stream, const pipeline::tcm::LatentLevel* held_out,
+                 const pipeline::Detector& detector, pipeline::tcm::LatentTrainer* trainer) {
+  const std::string out = flags.out + "/";
+  const bool fresh = trainer->step() == 0;
+  std::ofstream log(out + "log.csv", fresh ? std::ios::trunc : std::ios::app);
+  if (fresh) log << "step,loss,lr,data_s,step_s,seconds\n";
+  std::ofstream validation;
+  if (held_out != nullptr) {
+    validation.open(out + "validation.csv", fresh ? std::ios::trunc : std::ios::app);
+    if (fresh) validation << "step,loss,sample_error,base_error,ratio\n";
+  }
+  ProgressBar progress("train", train.steps);
+  const auto start = std::chrono::steady_clock::now();
+  double smoothed = 0.0;
+  while (trainer->step() < train.steps) {
+    const pipeline::tcm::LatentStepLoss l = trainer->Step();
+    smoothed = smoothed == 0.0 ? l.loss : 0.98 * smoothed + 0.02 * l.loss;
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    log << trainer->step() << ',' << l.loss << ',' << l.learning_rate << ',' << l.data_seconds
+        << ',' << l.step_seconds << ',' << seconds << '\n';
+    char note[64];
+    std::snprintf(note, sizeof(note), "loss %.4f", smoothed);
+    progress.Update(trainer->step(), note);
+    const bool out_of_time = flags.minutes > 0 && seconds >= 60.0 * flags.minutes;
+    if (trainer->step() % flags.checkpoint_every != 0 && trainer->step() != train.steps &&
+        !out_of_time) {
+      continue;
+    }
+    log.flush();
+    trainer->SaveCheckpoint(out + "checkpoint.pt", stream);
+    trainer->SwapAveragedWeights();
+    detector.Save(out + "detector.pt");
+    if (held_out != nullptr) {
+      const pipeline::tcm::LatentValidation v = trainer->Validate(*held_out, 64);
+      validation << trainer->step() << ',' << v.loss << ',' << v.sample_error << ',' << v.base_error
+                 << ',' << v.ratio() << std::endl;
+    }
+    trainer->SwapAveragedWeights();
+    if (out_of_time && trainer->step() < train.steps) {
+      SayStoppedAfterMinutes(flags.minutes, trainer->step());
+      break;
+    }
+  }
+  progress.Finish();
+}
+
+// `train tcm --stage diffusion --latents DIR`: the denoiser afresh on a latent level.
+void RunLatentTrain(const TrainFlags& flags, const TrainKind& kind) {
+  const std::string init = InitWeights(flags, kind);
+  const pipeline::DetectorConfig config = TrainedConfig(flags, kind, init);
+  const pipeline::TrainConfig train = TrainingConfig(flags);
+  pipeline::SetDetectorThreads(flags.threads);
+  const std::string out = flags.out + "/";
+  RequireCheckpointToResume(flags);
+  const std::unique_ptr<pipeline::Detector> detector =
+      StartingDetector(config, train, init, /*resume=*/false);
+  const auto level = pipeline::tcm::LatentLevel::Open(flags.latents, *detector);
+  const auto held_out = flags.validate_latents.empty()
+                            ? nullptr
+                            : pipeline::tcm::LatentLevel::Open(flags.validate_latents, *detector);
+  pipeline::tcm::LatentTrainer trainer(detector.get(), train, level, flags.crop, flags.oversample);
+  const pipeline::StreamRecord stream{{"--latents", level->digest()},
+                                      {"training config seed", std::to_string(train.seed)},
+                                      {"--crop", std::to_string(flags.crop)},
+                                      {"--oversample", config::FormatDouble(flags.oversample)}};
+  if (flags.resume) trainer.LoadCheckpoint(out + "checkpoint.pt", stream);
+  fs::create_directories(flags.out);
+  WriteFileAtomically(out + "detector_config.yaml", pipeline::DetectorConfigToYaml(config));
+  WriteFileAtomically(out + "train_config.yaml", config::YamlWriter::WriteStruct(train));
+  const pipeline::tcm::TcmConfig& t = config.tcm;
+  std::printf(
+      "training %lld denoiser parameters, %d steps x batch %d of %d x %d crops, from %s; "
+      "process %s, condition %s, target %s, width %d, attention %s, starting from %s\n",
+      static_cast<long long>(trainer.trained_parameters()), train.steps, train.batch_size,
+      flags.crop, flags.crop, level->Describe().c_str(), t.process.c_str(), t.condition.c_str(),
+      t.target.c_str(), t.width, t.attention ? "on" : "off", init.c_str());
+  LatentSteps(flags, train, stream, held_out.get(), *detector, &trainer);
+  std::printf("wrote %sdetector.pt\n", out.c_str());
 }
 
 // What `train fusion` trains: every feature method with weights of its own but CoDiff's (`train
@@ -887,6 +1017,49 @@ void AddAveragingAndValidationOptions(CLI::App* cmd, TrainFlags* flags) {
       ->check(NonNegativeReal());
 }
 
+// The options of `train tcm` for the denoiser's arms and their training on a latent level.
+void AddLatentOptions(CLI::App* cmd, TrainFlags* flags) {
+  cmd->add_option("--process", flags->process,
+                  "what carries E(base) to the clean latent: ddpm (epsilon-prediction, the "
+                  "paper's; default), bridge (x0-prediction from E(base), --sampling-steps "
+                  "steps) or regressor (one deterministic call); bridge and regressor train on "
+                  "--latents")
+      ->check(OneOf(pipeline::tcm::Processes()));
+  cmd->add_option("--width", flags->width, "the denoiser UNet's base width (default 32)")
+      ->check(IntAtLeast(4));
+  cmd->add_option("--attention", flags->attention,
+                  "self-attention at the denoiser's lowest resolution: on | off (default off)")
+      ->check(OneOf({"on", "off"}));
+  cmd->add_option("--sampling-steps", flags->sampling_steps,
+                  "k: the sampler's steps the weights run by default")
+      ->check(IntAtLeast(1));
+  cmd->add_option("--min-snr-gamma", flags->min_snr_gamma,
+                  "gamma of min-SNR weighting of the ddpm loss on --latents (0: unweighted)")
+      ->check(NonNegativeReal());
+  cmd->add_option("--bridge-noise", flags->bridge_noise,
+                  "eta: the bridge's noise is eta sqrt(s (1 - s)) (default 0.2)")
+      ->check(NonNegativeReal());
+  CLI::Option* latents = cmd->add_option(
+      "--latents", flags->latents,
+      "train stage diffusion's denoiser afresh on this latent level (codiff cache latents) "
+      "instead of samples");
+  cmd->add_option("--validate-latents", flags->validate_latents,
+                  "a latent level of held-out seeds: OUT/validation.csv at every checkpoint")
+      ->needs(latents);
+  cmd->add_option("--crop", flags->crop, "latent cells a side of each training crop (default 64)")
+      ->check(IntAtLeast(4))
+      ->needs(latents);
+  cmd->add_option("--oversample", flags->oversample,
+                  "share of crops centred where E(base) and E(truth) differ (default 0.5)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->needs(latents);
+  cmd->add_option("--ema-decay", flags->ema_decay,
+                  "decay of the denoiser's moving average on --latents, which the run writes "
+                  "out (e.g. 0.999; 0: none)")
+      ->check(CLI::Range(0.0, 0.99999))
+      ->needs(latents);
+}
+
 // The options only `train tcm` has: the stage and the TCM's settings.
 void AddTcmOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--stage", flags->tcm_stage, "ae, then diffusion, then finetune")
@@ -960,6 +1133,7 @@ void AddTrainCommand(CLI::App* app) {
   AddCommonOptions(cmd, tcm.get());
   AddSamplingOptions(cmd, tcm.get());
   AddTcmOptions(cmd, tcm.get());
+  AddLatentOptions(cmd, tcm.get());
   cmd->callback([tcm] { RunTrain(*tcm); });
 }
 

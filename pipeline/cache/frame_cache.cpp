@@ -12,6 +12,7 @@
 #include <set>
 
 #include "pipeline/cache/episode_file.h"
+#include "pipeline/cache/manifest_json.h"
 #include "sim/base/config_io.h"
 #include "sim/base/error.h"
 #include "sim/base/files.h"
@@ -81,24 +82,6 @@ class FolderLock {
   int fd_ = -1;
 };
 
-Json KeyJson(const CacheKey& key) {
-  Json j = Json::array();
-  for (const auto& [field, value] : key) j.push_back({field, value});
-  return j;
-}
-
-CacheKey KeyOf(const Json& j, const std::string& where) {
-  CacheKey key;
-  if (!j.is_array()) throw MakeError(where, ": field 'key': expected a list of [field, value]");
-  for (const Json& pair : j) {
-    if (!pair.is_array() || pair.size() != 2 || !pair[0].is_string() || !pair[1].is_string()) {
-      throw MakeError(where, ": field 'key': expected [field, value] pairs of strings");
-    }
-    key.emplace_back(pair[0].get<std::string>(), pair[1].get<std::string>());
-  }
-  return key;
-}
-
 // The manifest as a build keeps it: the key, and per episode index its file's entry.
 struct Manifest {
   CacheKey key;
@@ -108,20 +91,12 @@ struct Manifest {
 
 Manifest ReadManifest(const std::string& dir) {
   const std::string path = dir + "/cache.json";
+  const ManifestJson j(dir, path, kFrameCacheFormat, "frame cache");
   Manifest m;
-  try {
-    const Json j = Json::parse(ReadFileOrThrow(path));
-    const auto need = [&](const char* field) -> const Json& {
-      if (!j.contains(field)) throw MakeError(path, ": field '", field, "' is missing");
-      return j[field];
-    };
-    if (need("format") != kFrameCacheFormat) {
-      throw MakeError(dir, ": frame cache format ", need("format").dump(), "; this codiff reads ",
-                      kFrameCacheFormat, ": remove ", dir, " and build it again");
-    }
-    m.key = KeyOf(need("key"), path);
-    m.history_ticks = need("history_ticks").get<int>();
-    for (const Json& e : need("episodes")) {
+  m.key = j.Key();
+  j.Get([&m, &path](const ManifestJson& read) {
+    m.history_ticks = read.Need("history_ticks").get<int>();
+    for (const Json& e : read.Need("episodes")) {
       if (!e.is_null() && !(e.contains("file") && e["file"].is_string() && e.contains("bytes") &&
                             e["bytes"].is_number_unsigned())) {
         throw MakeError(path,
@@ -130,9 +105,8 @@ Manifest ReadManifest(const std::string& dir) {
       }
       m.episodes.push_back(e);
     }
-  } catch (const Json::exception& e) {
-    throw MakeError(path, ": not a frame cache manifest (", e.what(), ")");
-  }
+    return 0;
+  });
   return m;
 }
 
@@ -140,7 +114,7 @@ void WriteManifest(const std::string& dir, const Manifest& m) {
   Json j;
   j["format"] = kFrameCacheFormat;
   j["digest"] = DigestOf(m.key);
-  j["key"] = KeyJson(m.key);
+  j["key"] = ManifestJson::KeyJson(m.key);
   j["history_ticks"] = m.history_ticks;
   j["episodes"] = m.episodes;
   WriteFileAtomically(dir + "/cache.json", j.dump(1) + "\n");

@@ -180,6 +180,16 @@ torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig&
   return WeightedSum(agents, TcmBaseWeights(agents, config));
 }
 
+tcm::AgentMeta MetaOf(const std::vector<AgentMap>& agents) {
+  tcm::AgentMeta meta;
+  for (const AgentMap& a : agents) {
+    meta.delay_s.push_back(a.delay_s);
+    meta.confirmed.push_back(!a.unchecked);
+    meta.observed.push_back(a.observed);
+  }
+  return meta;
+}
+
 namespace {
 
 torch::Tensor FuseMax(const std::vector<AgentMap>& agents, const MethodLayers&) {
@@ -199,7 +209,9 @@ torch::Tensor FuseBySampling(const std::vector<AgentMap>& agents, const MethodLa
   }
   tcm::TcmLayers tcm = layers.tcm;  // torch runs a module through a non-const handle
   const torch::Tensor weights = TcmBaseWeights(agents, tcm->config());
-  return tcm->Fuse(WeightedSum(agents, weights), maps, masks, tcm::kRunTimeSeed, latents, weights);
+  const tcm::AgentMeta meta = MetaOf(agents);
+  return tcm->Fuse(WeightedSum(agents, weights), maps, masks, tcm::kRunTimeSeed, latents, weights,
+                   &meta);
 }
 
 // The TCM's path without sampling: the base's latent decoded as the weights decode. Residual

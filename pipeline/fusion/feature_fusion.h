@@ -135,6 +135,10 @@ torch::Tensor AttentionWeights(const std::vector<AgentMap>& agents, bool observe
 /// @throws codiff::Error for weights of another shape than [agents.size(), ny, nx].
 torch::Tensor WeightedSum(const std::vector<AgentMap>& agents, const torch::Tensor& weights);
 
+/// What the TCM's "meta" condition reads of the agents: each one's delay, whether its pose is
+/// confirmed (not `unchecked`) and its observed cells.
+tcm::AgentMeta MetaOf(const std::vector<AgentMap>& agents);
+
 /// The TCM's base fusion (CoDiff's codiff, codiff-latent, codiff-base): AttFuse over every
 /// agent that sees a cell (config.base "all") or over those that observed it ("observed").
 torch::Tensor TcmBase(const std::vector<AgentMap>& agents, const tcm::TcmConfig& config);

@@ -17,9 +17,14 @@ target_link_libraries(codiff_tcm PUBLIC codiff_tcm_config ${TORCH_LIBRARIES})
 target_include_directories(codiff_tcm SYSTEM PUBLIC ${TORCH_INCLUDE_DIRS})
 
 # codiff_tcm_training: `codiff train tcm`'s stages over cooperative samples (the base fusion
-# comes from pipeline/fusion).
+# comes from pipeline/fusion), and the training cache's latent level with the denoiser's training
+# on it.
 add_library(codiff_tcm_training
+  latent_level.cpp
+  latent_trainer.cpp
+  stage_checkpoint.cpp
   tcm_trainer.cpp
 )
 codiff_target_defaults(codiff_tcm_training)
-target_link_libraries(codiff_tcm_training PUBLIC codiff_fusion codiff_tcm)
+target_link_libraries(codiff_tcm_training PUBLIC codiff_fusion codiff_tcm codiff_cache codiff_cooperative
+  PRIVATE nlohmann_json::nlohmann_json)

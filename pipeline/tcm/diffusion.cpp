@@ -148,4 +148,62 @@ torch::Tensor Sample(Sampler sampler, const NoiseSchedule& schedule, const Denoi
   return x;
 }
 
+double MinSnrWeight(const NoiseSchedule& schedule, int t, double gamma) {
+  const double a = schedule.alpha_bar(t);
+  const double snr = a / (1.0 - a);
+  return std::min(snr, gamma) / snr;
+}
+
+torch::Tensor BridgeNoise(const torch::Tensor& x0, const torch::Tensor& y, const torch::Tensor& eps,
+                          const std::vector<double>& s, double eta) {
+  if (!x0.sizes().equals(y.sizes()) || !x0.sizes().equals(eps.sizes()) || x0.dim() < 1 ||
+      static_cast<std::int64_t>(s.size()) != x0.size(0) || !(eta >= 0.0)) {
+    throw MakeError(
+        "bridge: x0, y and noise of one shape, a time per sample and eta >= 0 "
+        "expected");
+  }
+  std::vector<float> a, b, c;
+  for (double si : s) {
+    if (!(si >= 0.0 && si <= 1.0)) throw MakeError("bridge: time ", si, " outside [0, 1]");
+    a.push_back(static_cast<float>(1.0 - si)), b.push_back(static_cast<float>(si));
+    c.push_back(static_cast<float>(eta * std::sqrt(si * (1.0 - si))));
+  }
+  std::vector<std::int64_t> shape(static_cast<std::size_t>(x0.dim()), 1);
+  shape[0] = x0.size(0);
+  auto column = [&](const std::vector<float>& v) {
+    return torch::tensor(v).view(shape).to(x0.scalar_type());
+  };
+  return column(a) * x0 + column(b) * y + column(c) * eps;
+}
+
+torch::Tensor BridgeStep(const torch::Tensor& x_s, const torch::Tensor& x0_hat, double s,
+                         double s_next, double eta, const torch::Tensor& z) {
+  torch::Tensor next = x0_hat + (s_next / s) * (x_s - x0_hat);
+  const double variance = eta * eta * s_next * (s - s_next) / s;
+  return variance > 0.0 ? next + std::sqrt(variance) * z : next;
+}
+
+torch::Tensor SampleBridge(const BridgeDenoiser& denoiser, const torch::Tensor& y, int k,
+                           double eta, std::uint64_t seed) {
+  if (k < 1 || !(eta >= 0.0)) {
+    throw MakeError("bridge sampling: ", k, " steps with eta ", eta,
+                    " (expected k >= 1, eta >= 0)");
+  }
+  torch::Generator generator = at::detail::createCPUGenerator(seed);
+  torch::Tensor x = y;
+  for (int i = k; i >= 1; --i) {
+    const double s = static_cast<double>(i) / k, s_next = static_cast<double>(i - 1) / k;
+    const torch::Tensor x0_hat = denoiser(x, s);
+    if (x0_hat.sizes() != x.sizes()) {
+      throw MakeError("bridge sampling: the denoiser returned ", x0_hat.sizes(), " for ",
+                      x.sizes());
+    }
+    if (i == 1) return x0_hat;
+    const torch::Tensor z =
+        eta > 0.0 ? torch::randn(x.sizes(), generator, x.options()) : torch::Tensor();
+    x = BridgeStep(x, x0_hat, s, s_next, eta, z);
+  }
+  return x;
+}
+
 }  // namespace codiff::pipeline::tcm

@@ -102,4 +102,34 @@ Sampler ParseSampler(const std::string& name, const std::string& who);
 torch::Tensor Sample(Sampler sampler, const NoiseSchedule& schedule, const Denoiser& denoiser,
                      const torch::Tensor& x_start, int t_start, int k, std::uint64_t seed);
 
+/// min-SNR-γ weighting (Hang et al., "Efficient Diffusion Training via Min-SNR Weighting
+/// Strategy") of an ε-prediction loss at step t: min(SNR_t, γ) / SNR_t, SNR_t = ᾱ_t / (1 − ᾱ_t).
+/// Steps of little noise (high SNR) weigh less, so that the full range of t trains evenly.
+double MinSnrWeight(const NoiseSchedule& schedule, int t, double gamma);
+
+// The residual bridge (Brownian bridge between two latents, in the manner of I²SB, Liu et al.,
+// and InDI, Delbracio & Milanfar): at time s ∈ [0, 1], x_s = (1 − s) x0 + s y + η √(s (1 − s)) ε,
+// from the clean latent x0 (s = 0, E(truth)) to the run-time input y (s = 1, E(base)). The
+// network predicts x0 from x_s; sampling starts at y itself (s = 1 has no noise), so every
+// training input is of the kind a run gives it.
+
+/// x_s as above, per sample b at s[b] ∈ [0, 1]; x0, y, eps of one shape [B, …].
+/// @throws codiff::Error for shapes that differ, s outside [0, 1], η < 0 or an s count ≠ B.
+torch::Tensor BridgeNoise(const torch::Tensor& x0, const torch::Tensor& y, const torch::Tensor& eps,
+                          const std::vector<double>& s, double eta);
+
+/// One step of the bridge's posterior from s to s_next < s given the estimate x̂0:
+/// x_next = x̂0 + (s_next / s)(x_s − x̂0) + η √(s_next (s − s_next) / s) z.
+torch::Tensor BridgeStep(const torch::Tensor& x_s, const torch::Tensor& x0_hat, double s,
+                         double s_next, double eta, const torch::Tensor& z);
+
+/// What a bridge denoiser returns: x̂0 for x_s at time s.
+using BridgeDenoiser = std::function<torch::Tensor(const torch::Tensor& x_s, double s)>;
+
+/// The clean estimate after k bridge steps from y (s = 1 → 0 at s_i = i / k); the posterior's
+/// noise comes from a generator seeded `seed` (none with η = 0). @throws codiff::Error for
+/// k < 1, η < 0 or a denoiser output of another shape than y.
+torch::Tensor SampleBridge(const BridgeDenoiser& denoiser, const torch::Tensor& y, int k,
+                           double eta, std::uint64_t seed);
+
 }  // namespace codiff::pipeline::tcm

@@ -15,8 +15,13 @@ bool OneOf(const std::vector<std::string>& names, const std::string& name) {
 }  // namespace
 
 const std::vector<std::string>& ConditionModes() {
-  static const std::vector<std::string> kModes{"none", "add", "concat"};
+  static const std::vector<std::string> kModes{"none", "add", "concat", "meta"};
   return kModes;
+}
+
+const std::vector<std::string>& Processes() {
+  static const std::vector<std::string> kProcesses{"ddpm", "bridge", "regressor"};
+  return kProcesses;
 }
 
 const std::vector<std::string>& TcmTargets() {
@@ -71,6 +76,11 @@ void TcmConfig::Validate(const std::string& source, int channels) const {
   require(OneOf(NoisedFrom(), noised_from), "noised_from", Listed(NoisedFrom()));
   require(OneOf(DecodeModes(), decode), "decode", Listed(DecodeModes()));
   require(OneOf(BaseFusions(), base), "base", Listed(BaseFusions()));
+  require(OneOf(Processes(), process), "process", Listed(Processes()));
+  require(process != "regressor" || sampling_steps == 1, "sampling_steps",
+          "1 with process regressor (one deterministic call)");
+  require(bridge_noise >= 0 && bridge_noise <= 4, "bridge_noise", "0..4");
+  require(min_snr_gamma >= 0 && min_snr_gamma <= 1000, "min_snr_gamma", "0..1000");
   require(detection_weight >= 0 && detection_weight <= 100, "detection_weight", "0..100");
 }
 

@@ -20,11 +20,16 @@ struct TcmConfig {
   /// τ: the latent has the feature map's channels / τ channels (the paper's 32: 256 → 8).
   int compression_rate = 32;
   /// How the denoiser reads the agents' latents: "concat" (stacked on its input's channels, one
-  /// slot per agent, with the slot's mask), "add" (their mask-weighted mean added to the noisy
-  /// latent), "none" (not at all).
+  /// slot per agent, with the slot's mask), "meta" (as concat, and per slot what says where the
+  /// base may be wrong: the message's age, whether an aligner confirmed its pose, and the cells
+  /// its own sweep observed), "add" (their mask-weighted mean added to the noisy latent), "none"
+  /// (not at all).
   std::string condition = "concat";
   int slots = 5;   ///< condition slots: the ego and up to slots − 1 senders, nearest first
   int width = 32;  ///< the denoiser UNet's base width (channels at its first level)
+  /// Self-attention over the cells at the denoiser's lowest resolution (H/4). Weights stored
+  /// before the field have none.
+  bool attention = false;
   std::string schedule = "cosine";  ///< linear | cosine
   int timesteps = 1000;             ///< T
   /// t_start: sampling starts from the base fusion's latent noised to this step (T − 1: from
@@ -60,12 +65,24 @@ struct TcmConfig {
   /// field (trained on "all") read "observed", which scores higher with them (docs/tcm.md,
   /// "Base fusion over the observing agents").
   std::string base = "observed";
+  /// What carries E(base) to the clean latent: "ddpm" (the schedule's diffusion, ε-prediction:
+  /// the paper's), "bridge" (a Brownian bridge from E(truth) at s = 0 to E(base) at s = 1,
+  /// x0-prediction, sampled from E(base) itself in sampling_steps steps: diffusion.h) or
+  /// "regressor" (one deterministic call, ẑ0 = E(base) + the UNet's output: the control).
+  /// Weights stored before the field read "ddpm".
+  std::string process = "ddpm";
+  /// η of the bridge: the standard deviation of its noise at s is η √(s (1 − s)).
+  double bridge_noise = 0.2;
+  /// γ of min-SNR weighting of the ε loss (ddpm trained on a latent level; 0: unweighted). A
+  /// record of the training.
+  double min_snr_gamma = 0.0;
   template <class A>
   void Serialize(A* a) {
     a->Visit("compression_rate", &compression_rate);
     a->Visit("condition", &condition);
     a->Visit("slots", &slots);
     a->Visit("width", &width);
+    a->Visit("attention", &attention);
     a->Visit("schedule", &schedule);
     a->Visit("timesteps", &timesteps);
     a->Visit("start_step", &start_step);
@@ -76,6 +93,9 @@ struct TcmConfig {
     a->Visit("detection_weight", &detection_weight);
     a->Visit("decode", &decode);
     a->Visit("base", &base);
+    a->Visit("process", &process);
+    a->Visit("bridge_noise", &bridge_noise);
+    a->Visit("min_snr_gamma", &min_snr_gamma);
   }
   /// Checks every field; `channels`: the feature map's. @throws codiff::Error naming `source`
   /// and the field.
@@ -83,7 +103,8 @@ struct TcmConfig {
   int latent_channels(int channels) const { return channels / compression_rate; }
 };
 
-const std::vector<std::string>& ConditionModes();  ///< none, add, concat
+const std::vector<std::string>& ConditionModes();  ///< none, add, concat, meta
+const std::vector<std::string>& Processes();       ///< ddpm, bridge, regressor
 const std::vector<std::string>& TcmTargets();      ///< fused, truth
 const std::vector<std::string>& NoisedFrom();      ///< target, base
 const std::vector<std::string>& DecodeModes();     ///< full, residual

@@ -89,10 +89,12 @@ Condition ParseCondition(const std::string& name, const std::string& who) {
   if (name == "none") return Condition::kNone;
   if (name == "add") return Condition::kAdd;
   if (name == "concat") return Condition::kConcat;
-  throw MakeError(who, ": unknown condition mode '", name, "' (none | add | concat)");
+  if (name == "meta") return Condition::kMeta;
+  throw MakeError(who, ": unknown condition mode '", name, "' (none | add | concat | meta)");
 }
 
-ConditionSlots PackSlots(const torch::Tensor& latents, const torch::Tensor& masks, int slots) {
+ConditionSlots PackSlots(const torch::Tensor& latents, const torch::Tensor& masks, int slots,
+                         const torch::Tensor& extras) {
   if (latents.dim() != 4 || masks.dim() != 4 || masks.size(0) != latents.size(0) ||
       masks.size(1) != 1 || masks.size(2) != latents.size(2) || masks.size(3) != latents.size(3)) {
     throw MakeError("condition slots: latents of shape ", Shape(latents), " and masks of ",
@@ -106,7 +108,46 @@ ConditionSlots PackSlots(const torch::Tensor& latents, const torch::Tensor& mask
   using torch::indexing::Slice;
   out.latents.index_put_({0, Slice(0, n)}, latents.slice(0, 0, n) * masks.slice(0, 0, n));
   out.masks.index_put_({0, Slice(0, n)}, masks.slice(0, 0, n));
+  if (extras.defined()) {
+    if (extras.dim() != 4 || extras.size(0) != latents.size(0) || extras.size(1) != kMetaPlanes ||
+        extras.size(2) != latents.size(2) || extras.size(3) != latents.size(3)) {
+      throw MakeError("condition slots: extras of shape ", Shape(extras), " (expected [N, ",
+                      kMetaPlanes, ", H, W])");
+    }
+    out.extras =
+        torch::zeros({1, slots, kMetaPlanes, masks.size(2), masks.size(3)}, extras.options());
+    out.extras.index_put_({0, Slice(0, n)}, extras.slice(0, 0, n) * masks.slice(0, 0, n));
+  }
   return out;
+}
+
+torch::Tensor MetaPlanes(const AgentMeta& meta, const torch::Tensor& masks) {
+  const std::int64_t n = masks.size(0);
+  auto sized = [n](std::size_t size) { return size == 0 || static_cast<std::int64_t>(size) == n; };
+  if (masks.dim() != 4 || masks.size(1) != 1 || !sized(meta.delay_s.size()) ||
+      !sized(meta.confirmed.size()) || !sized(meta.observed.size())) {
+    throw MakeError("condition meta: ", meta.delay_s.size(), " ages, ", meta.confirmed.size(),
+                    " flags and ", meta.observed.size(), " observed maps for masks of shape ",
+                    Shape(masks), " (expected one each per agent, or none)");
+  }
+  std::vector<torch::Tensor> planes;
+  for (std::int64_t i = 0; i < n; ++i) {
+    const auto u = static_cast<std::size_t>(i);
+    const torch::Tensor& mask = masks[i];
+    const double age = meta.delay_s.empty() ? 0.0 : meta.delay_s[u] / kMetaAgeScale;
+    const bool confirmed = meta.confirmed.empty() || meta.confirmed[u];
+    torch::Tensor observed = mask;
+    if (!meta.observed.empty() && meta.observed[u].defined()) {
+      if (meta.observed[u].sizes() != mask.sizes()) {
+        throw MakeError("condition meta: observed cells of shape ", Shape(meta.observed[u]),
+                        " for a mask of ", Shape(mask));
+      }
+      observed = meta.observed[u].to(mask.scalar_type());
+    }
+    planes.push_back(torch::cat(
+        {torch::full_like(mask, age), torch::full_like(mask, confirmed ? 1.0 : 0.0), observed}));
+  }
+  return torch::stack(planes);
 }
 
 torch::Tensor TimestepEmbedding(const torch::Tensor& t, int dim) {
@@ -133,16 +174,38 @@ torch::Tensor ResidualBlockImpl::forward(const torch::Tensor& x, const torch::Te
   return h + (skip_ ? skip_(x) : x);
 }
 
-DenoiserNetImpl::DenoiserNetImpl(int latent, int slots, Condition condition, int width)
+CellAttentionImpl::CellAttentionImpl(int channels) {
+  norm_ = register_module("norm", Norm(channels));
+  qkv_ = register_module("qkv", Conv(channels, 3 * channels, 1));
+  out_ = register_module("out", Conv(channels, channels, 1));
+  torch::NoGradGuard no_grad;
+  out_->weight.zero_();
+  out_->bias.zero_();
+}
+
+torch::Tensor CellAttentionImpl::forward(const torch::Tensor& x) {
+  const std::int64_t b = x.size(0), c = x.size(1), cells = x.size(2) * x.size(3);
+  const std::vector<torch::Tensor> qkv = qkv_(norm_(x)).view({b, 3, c, cells}).unbind(1);
+  const torch::Tensor weights =
+      torch::softmax(torch::bmm(qkv[0].transpose(1, 2), qkv[1]) / std::sqrt(double(c)), -1);
+  const torch::Tensor mixed = torch::bmm(qkv[2], weights.transpose(1, 2));  // [B, C, cells]
+  return x + out_(mixed.view_as(x));
+}
+
+DenoiserNetImpl::DenoiserNetImpl(int latent, int slots, Condition condition, int width,
+                                 bool attention)
     : latent_(latent), slots_(slots), width_(width), condition_(condition) {
   const int embedding = 4 * width;
   time_mlp_ = register_module("time_mlp", nn::Sequential(nn::Linear(width, embedding), nn::SiLU(),
                                                          nn::Linear(embedding, embedding)));
-  const int in = condition == Condition::kConcat ? latent + slots * (latent + 1) : latent;
+  const int in = condition == Condition::kConcat ? latent + slots * (latent + 1)
+                 : condition == Condition::kMeta ? latent + slots * (latent + 1 + kMetaPlanes)
+                                                 : latent;
   stem_ = register_module("stem", Conv(in, width, 3, 2));
   block1_ = register_module("block1", ResidualBlock(width, width, embedding));
   down_ = register_module("down", Conv(width, 2 * width, 3, 2));
   block2_ = register_module("block2", ResidualBlock(2 * width, 2 * width, embedding));
+  if (attention) attention_ = register_module("attention", CellAttention(2 * width));
   up_block2_ = register_module("up_block2", ResidualBlock(4 * width, 2 * width, embedding));
   up_reduce_ = register_module("up_reduce", Conv(2 * width, width, 1));
   up_block1_ = register_module("up_block1", ResidualBlock(2 * width, width, embedding));
@@ -176,6 +239,17 @@ torch::Tensor DenoiserNetImpl::forward(const torch::Tensor& z_t, const torch::Te
     }
     if (condition_ == Condition::kConcat) {
       x = torch::cat({z_t, condition.latents.flatten(1, 2), condition.masks.flatten(1, 2)}, 1);
+    } else if (condition_ == Condition::kMeta) {
+      const std::vector<std::int64_t> extras{z_t.size(0), slots_, kMetaPlanes, z_t.size(2),
+                                             z_t.size(3)};
+      if (!condition.extras.defined() || condition.extras.sizes() != extras) {
+        throw MakeError("denoiser: meta condition planes of shape ",
+                        condition.extras.defined() ? Shape(condition.extras) : "none",
+                        ", expected ", torch::IntArrayRef(extras));
+      }
+      x = torch::cat({z_t, condition.latents.flatten(1, 2), condition.masks.flatten(1, 2),
+                      condition.extras.flatten(1, 2)},
+                     1);
     } else {
       const torch::Tensor count = condition.masks.sum(1).clamp_min(1.0);
       x = z_t + (condition.latents * condition.masks).sum(1) / count;
@@ -188,7 +262,9 @@ torch::Tensor DenoiserNetImpl::forward(const torch::Tensor& z_t, const torch::Te
   const torch::Tensor e = time_mlp_->forward(TimestepEmbedding(t, width_));
   const torch::Tensor s1 = block1_(stem_(x), e);  // w at 1/2
   const torch::Tensor d = down_(s1);              // 2w at 1/4
-  torch::Tensor u = up_block2_(torch::cat({block2_(d, e), d}, 1), e);
+  torch::Tensor low = block2_(d, e);
+  if (attention_) low = attention_(low);
+  torch::Tensor u = up_block2_(torch::cat({low, d}, 1), e);
   u = up_reduce_(torch::upsample_nearest2d(u, std::vector<std::int64_t>{s1.size(2), s1.size(3)}));
   u = up_block1_(torch::cat({u, s1}, 1), e);  // w at 1/2
   u = torch::upsample_bilinear2d(torch::silu(out_norm_(u)),
@@ -204,8 +280,8 @@ TcmLayersImpl::TcmLayersImpl(int channels, const TcmConfig& config)
   const int latent = config.latent_channels(channels);
   codec_ = register_module("codec", LatentCodec(channels, latent));
   denoiser_ = register_module(
-      "denoiser",
-      DenoiserNet(latent, config.slots, ParseCondition(config.condition, "tcm"), config.width));
+      "denoiser", DenoiserNet(latent, config.slots, ParseCondition(config.condition, "tcm"),
+                              config.width, config.attention));
 }
 
 void TcmLayersImpl::SetSampling(const TcmConfig& config) {
@@ -242,12 +318,12 @@ torch::Tensor TcmLayersImpl::Decode(const torch::Tensor& z, const torch::Tensor&
 }
 
 ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::TensorList masks,
-                                            torch::TensorList latents) {
-  return MakeCondition(maps, masks, latents, nullptr);
+                                            torch::TensorList latents, const AgentMeta* meta) {
+  return MakeCondition(maps, masks, latents, meta, nullptr);
 }
 
 ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::TensorList masks,
-                                            torch::TensorList latents,
+                                            torch::TensorList latents, const AgentMeta* meta,
                                             std::vector<torch::Tensor>* projected) {
   if (maps.empty() || maps.size() != masks.size() ||
       (!latents.empty() && latents.size() != maps.size())) {
@@ -281,15 +357,20 @@ ConditionSlots TcmLayersImpl::MakeCondition(torch::TensorList maps, torch::Tenso
     }
     encoded.push_back(z.unsqueeze(0));
   }
-  return PackSlots(torch::cat(encoded), torch::stack(masks), config_.slots);
+  const torch::Tensor stacked = torch::stack(masks);
+  const torch::Tensor extras = denoiser_->condition() == Condition::kMeta
+                                   ? MetaPlanes(meta != nullptr ? *meta : AgentMeta{}, stacked)
+                                   : torch::Tensor();
+  return PackSlots(torch::cat(encoded), stacked, config_.slots, extras);
 }
 
 TcmLayersImpl::Sampled TcmLayersImpl::SampleLatent(const torch::Tensor& base,
                                                    torch::TensorList maps, torch::TensorList masks,
                                                    std::uint64_t seed, torch::TensorList latents,
-                                                   const torch::Tensor& base_weights) {
+                                                   const torch::Tensor& base_weights,
+                                                   const AgentMeta* meta) {
   std::vector<torch::Tensor> projected;
-  const ConditionSlots condition = MakeCondition(maps, masks, latents, &projected);
+  const ConditionSlots condition = MakeCondition(maps, masks, latents, meta, &projected);
   if (base_weights.defined() &&
       (base_weights.dim() != 3 || base_weights.size(0) != static_cast<std::int64_t>(maps.size()) ||
        base_weights.size(1) != base.size(-2) || base_weights.size(2) != base.size(-1))) {
@@ -322,6 +403,23 @@ TcmLayersImpl::Sampled TcmLayersImpl::SampleLatent(const torch::Tensor& base,
   } else {
     z_base = codec_->Encode(base.unsqueeze(0));
   }
+  return {SampleFrom(z_base, condition, seed), z_base};
+}
+
+torch::Tensor TcmLayersImpl::PredictBridgeClean(const torch::Tensor& x_s, const torch::Tensor& s,
+                                                const ConditionSlots& condition) {
+  return x_s + denoiser_->forward(x_s, s.to(torch::kFloat32) * config_.timesteps, condition);
+}
+
+torch::Tensor TcmLayersImpl::SampleFrom(const torch::Tensor& z_base,
+                                        const ConditionSlots& condition, std::uint64_t seed) {
+  if (config_.process != "ddpm") {
+    auto clean = [&](const torch::Tensor& x_s, double s) {
+      return PredictBridgeClean(x_s, torch::full({x_s.size(0)}, s, torch::kFloat32), condition);
+    };
+    const int k = config_.process == "regressor" ? 1 : config_.sampling_steps;
+    return SampleBridge(clean, z_base, k, config_.bridge_noise, seed + 1);
+  }
   auto generator = at::make_generator<at::CPUGeneratorImpl>(seed);
   const torch::Tensor noise = torch::randn(z_base.sizes(), generator, z_base.options());
   const int t_start = config_.start_step;
@@ -330,15 +428,15 @@ TcmLayersImpl::Sampled TcmLayersImpl::SampleLatent(const torch::Tensor& base,
   auto eps = [&](const torch::Tensor& x_t, int t) {
     return denoiser->forward(x_t, torch::full({x_t.size(0)}, t, torch::kInt64), condition);
   };
-  const torch::Tensor z0 = Sample(ParseSampler(config_.sampler, "tcm"), schedule_, eps, x_start,
-                                  t_start, config_.sampling_steps, seed + 1);
-  return {z0, z_base};
+  return Sample(ParseSampler(config_.sampler, "tcm"), schedule_, eps, x_start, t_start,
+                config_.sampling_steps, seed + 1);
 }
 
 torch::Tensor TcmLayersImpl::Fuse(const torch::Tensor& base, torch::TensorList maps,
                                   torch::TensorList masks, std::uint64_t seed,
-                                  torch::TensorList latents, const torch::Tensor& base_weights) {
-  const Sampled sampled = SampleLatent(base, maps, masks, seed, latents, base_weights);
+                                  torch::TensorList latents, const torch::Tensor& base_weights,
+                                  const AgentMeta* meta) {
+  const Sampled sampled = SampleLatent(base, maps, masks, seed, latents, base_weights, meta);
   // The sample is checked, not its decoding: 1/τ of the values, and nothing decoded in vain.
   if (!torch::isfinite(sampled.z0).all().item<bool>()) {
     ++fallbacks_;

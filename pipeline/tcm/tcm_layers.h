@@ -18,7 +18,8 @@
 //                     the upsampled features and the input (started at zero). Residual blocks:
 //                     GroupNorm, SiLU, 3×3 conv, + a projection of the time embedding (sinusoid of
 //                     t, two-layer MLP), GroupNorm, SiLU, 3×3 conv, 1×1 skip where the width
-//                     changes.
+//                     changes. With TcmConfig::attention, self-attention over the H/4 cells
+//                     after the lowest block.
 //   TcmLayers         both, the schedule, and TcmLayers::Fuse: the run-time sampling.
 //
 // L_cmp = KL(N(F, I) ‖ N(F̃, I)) = ½ ‖F − F̃‖²: a feature map read as the mean of a unit
@@ -59,20 +60,42 @@ class LatentCodecImpl : public torch::nn::Module {
 };
 TORCH_MODULE(LatentCodec);
 
-enum class Condition { kNone, kAdd, kConcat };
-/// "none", "add", "concat". @throws codiff::Error starting with `who` otherwise.
+enum class Condition { kNone, kAdd, kConcat, kMeta };
+/// "none", "add", "concat", "meta". @throws codiff::Error starting with `who` otherwise.
 Condition ParseCondition(const std::string& name, const std::string& who);
 
 /// The condition of a batch: `latents` [B, S, c, H, W] (zero in empty slots), `masks`
-/// [B, S, 1, H, W] (1 where the slot's agent sees the cell).
+/// [B, S, 1, H, W] (1 where the slot's agent sees the cell) and, for the "meta" condition,
+/// `extras` [B, S, kMetaPlanes, H, W] (AgentMeta's planes, masked; undefined otherwise).
 struct ConditionSlots {
   torch::Tensor latents, masks;
+  torch::Tensor extras = {};
 };
+
+/// What the "meta" condition reads of each agent beside its latent and mask, the ego first:
+/// the message's age (s; the ego's 0), whether its pose is confirmed (by an aligner, or in
+/// training placed as one would; the ego's is), and the cells its own sweep observed ([1, H, W];
+/// undefined: every cell its mask covers). Empty vectors: every agent of age 0, confirmed.
+struct AgentMeta {
+  std::vector<double> delay_s;
+  std::vector<bool> confirmed;
+  std::vector<torch::Tensor> observed;
+};
+/// The planes per slot: age / kMetaAgeScale, confirmed, observed.
+inline constexpr int kMetaPlanes = 3;
+inline constexpr double kMetaAgeScale = 0.3;  ///< s: the study's longest delay reads 1
 
 /// One sample's slots from its agents' latents [N, c, H, W] and masks [N, 1, H, W], the ego
 /// first: the first min(N, slots) agents fill slots 0.., the rest are zero with a zero mask.
-/// Returned with a batch dimension of 1. @throws codiff::Error on shapes that do not agree.
-ConditionSlots PackSlots(const torch::Tensor& latents, const torch::Tensor& masks, int slots);
+/// `extras` (optional, [N, kMetaPlanes, H, W]) fill ConditionSlots::extras alike. Returned
+/// with a batch dimension of 1. @throws codiff::Error on shapes that do not agree.
+ConditionSlots PackSlots(const torch::Tensor& latents, const torch::Tensor& masks, int slots,
+                         const torch::Tensor& extras = {});
+
+/// The AgentMeta planes [N, kMetaPlanes, H, W] of agents with masks [N, 1, H, W].
+/// @throws codiff::Error for vectors of another length than N or observed cells of another
+/// shape than the masks'.
+torch::Tensor MetaPlanes(const AgentMeta& meta, const torch::Tensor& masks);
 
 /// Sinusoidal embedding of the steps t [B] (int64 or float): [B, dim], half sines, half cosines
 /// at frequencies 10000^(−i / (dim / 2)).
@@ -90,9 +113,24 @@ class ResidualBlockImpl : public torch::nn::Module {
 };
 TORCH_MODULE(ResidualBlock);
 
+/// Self-attention over the cells of a map (GroupNorm, one head of 1×1 query, key and value
+/// projections, softmax(q kᵀ / √C) v, a 1×1 output projection started at zero, residual): the
+/// denoiser's view across its whole grid at the lowest resolution.
+class CellAttentionImpl : public torch::nn::Module {
+ public:
+  explicit CellAttentionImpl(int channels);
+  torch::Tensor forward(const torch::Tensor& x);
+
+ private:
+  torch::nn::GroupNorm norm_{nullptr};
+  torch::nn::Conv2d qkv_{nullptr}, out_{nullptr};
+};
+TORCH_MODULE(CellAttention);
+
 class DenoiserNetImpl : public torch::nn::Module {
  public:
-  DenoiserNetImpl(int latent, int slots, Condition condition, int width);
+  /// `attention`: a CellAttention after the lowest level's residual block (TcmConfig::attention).
+  DenoiserNetImpl(int latent, int slots, Condition condition, int width, bool attention = false);
   /// ε̂ [B, c, H, W] for z_t [B, c, H, W] at steps t [B] under `condition` (ConditionSlots of
   /// `slots` slots of `latent` channels; ignored with Condition::kNone). H and W: any size (odd
   /// sizes are padded to a multiple of 4 and cropped back). @throws codiff::Error on shapes
@@ -108,6 +146,7 @@ class DenoiserNetImpl : public torch::nn::Module {
   torch::nn::Sequential time_mlp_{nullptr};
   torch::nn::Conv2d stem_{nullptr}, down_{nullptr}, up_reduce_{nullptr}, out_{nullptr};
   ResidualBlock block1_{nullptr}, block2_{nullptr}, up_block2_{nullptr}, up_block1_{nullptr};
+  CellAttention attention_{nullptr};
   torch::nn::GroupNorm out_norm_{nullptr};
 };
 TORCH_MODULE(DenoiserNet);
@@ -132,9 +171,11 @@ class TcmLayersImpl : public torch::nn::Module {
   /// would cost the pass they save); non-finite ones take the pass, and so the fallback.
   /// @throws codiff::Error for lists of different lengths or shapes, or finite weights that do
   /// not sum to 1 or are negative.
+  /// `meta`: what the "meta" condition reads of the agents (null: ages 0, confirmed, observing
+  /// what they see).
   torch::Tensor Fuse(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
                      std::uint64_t seed, torch::TensorList latents = {},
-                     const torch::Tensor& base_weights = {});
+                     const torch::Tensor& base_weights = {}, const AgentMeta* meta = nullptr);
 
   /// What Fuse samples before it decodes (the same arguments): the sampled latent ẑ0 and the
   /// base's latent z = E(base) it started from, each [1, c, H, W]. ẑ0 is not checked.
@@ -143,7 +184,18 @@ class TcmLayersImpl : public torch::nn::Module {
   };
   Sampled SampleLatent(const torch::Tensor& base, torch::TensorList maps, torch::TensorList masks,
                        std::uint64_t seed, torch::TensorList latents = {},
-                       const torch::Tensor& base_weights = {});
+                       const torch::Tensor& base_weights = {}, const AgentMeta* meta = nullptr);
+
+  /// The clean latent sampled from z_base [B, c, H, W] under `condition` (config().process):
+  /// DDPM / DDIM from z_base noised to t_start, k bridge steps from z_base, or the regressor's
+  /// one call. Seeded as Fuse.
+  torch::Tensor SampleFrom(const torch::Tensor& z_base, const ConditionSlots& condition,
+                           std::uint64_t seed);
+
+  /// The x0-predicting networks' estimate (process bridge or regressor): x_s + the UNet's
+  /// output at bridge time s (embedded as s · timesteps).
+  torch::Tensor PredictBridgeClean(const torch::Tensor& x_s, const torch::Tensor& s,
+                                   const ConditionSlots& condition);
 
   /// The fused maps [B, C, H, W] of sampled latents `z` (config().decode): D(z), or
   /// base + D(z) − D(E(base)) with `z_base` = E(base).
@@ -153,7 +205,7 @@ class TcmLayersImpl : public torch::nn::Module {
   /// The condition of one ego-frame's agents (maps, masks and latents as Fuse takes them): their
   /// latents, each map without one encoded on its own, masked.
   ConditionSlots MakeCondition(torch::TensorList maps, torch::TensorList masks,
-                               torch::TensorList latents = {});
+                               torch::TensorList latents = {}, const AgentMeta* meta = nullptr);
 
   LatentCodec codec() const { return codec_; }
   DenoiserNet denoiser() const { return denoiser_; }
@@ -167,7 +219,8 @@ class TcmLayersImpl : public torch::nn::Module {
  private:
   /// MakeCondition; with `projected`, each map's projection (LatentCodec::Project) it encoded.
   ConditionSlots MakeCondition(torch::TensorList maps, torch::TensorList masks,
-                               torch::TensorList latents, std::vector<torch::Tensor>* projected);
+                               torch::TensorList latents, const AgentMeta* meta,
+                               std::vector<torch::Tensor>* projected);
 
   TcmConfig config_;
   LatentCodec codec_{nullptr};

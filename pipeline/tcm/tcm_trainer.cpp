@@ -4,6 +4,8 @@
 
 #include "pipeline/detector/network.h"
 #include "pipeline/fusion/feature_fusion.h"
+#include "pipeline/tcm/latent_records.h"
+#include "pipeline/tcm/stage_checkpoint.h"
 #include "pipeline/tcm/tcm_layers.h"
 #include "sim/base/error.h"
 #include "sim/base/random.h"
@@ -56,18 +58,19 @@ bool TrainedBy(TcmStage stage, const std::string& key) {
 // their base fusion [C, H, W].
 struct SampleFusion {
   std::vector<torch::Tensor> maps, masks;  ///< per agent, the ego first (TcmLayers::Fuse)
+  AgentMeta meta;                          ///< what the "meta" condition reads of them
   torch::Tensor base;
 };
 
 SampleFusion Place(const Detector& detector, const torch::Tensor& own, const DetectorSample& sample,
                    bool truth) {
-  const fusion::LevelAgents agents =
-      fusion::SampleAgents(detector, {own}, sample, /*scales=*/false, truth);
+  const PlacedAgents placed = PlaceForTcm(detector, own, sample, truth);
   SampleFusion out;
-  for (const fusion::AgentMap& a : agents.levels()[0]) {
+  for (const fusion::AgentMap& a : placed.agents) {
     out.maps.push_back(a.features), out.masks.push_back(a.mask);
   }
-  out.base = fusion::TcmBase(agents.levels()[0], fusion::LayersOf(detector).tcm->config());
+  out.meta = fusion::MetaOf(placed.agents);
+  out.base = placed.base;
   return out;
 }
 
@@ -85,6 +88,10 @@ TcmTrainer::TcmTrainer(Detector* detector, const TrainConfig& config, TcmStage s
   if (!fusion::LayersOf(*detector).tcm) {
     throw MakeError("tcm training: the weights have no TCM layers (trained_for: ",
                     detector->config().trained_for, ", expected codiff)");
+  }
+  if (stage == TcmStage::kDiffusion && detector->config().tcm.process != "ddpm") {
+    throw MakeError("tcm training: process '", detector->config().tcm.process,
+                    "' trains on a latent level (--latents), not on live samples");
   }
   for (auto& item : net.named_parameters()) {
     const bool trained = TrainedBy(stage, item.key());
@@ -172,7 +179,7 @@ struct CleanLatents {
 CleanLatents EncodeTargets(const Detector& detector, TcmLayers& tcm, const DetectorConfig& c,
                            const StepInputs& in) {
   CleanLatents clean;
-  std::vector<torch::Tensor> latents, masks;
+  std::vector<torch::Tensor> latents, masks, extras;
   {
     torch::NoGradGuard no_grad;
     torch::Tensor target = in.base;
@@ -187,11 +194,13 @@ CleanLatents EncodeTargets(const Detector& detector, TcmLayers& tcm, const Detec
     clean.x0 = tcm->codec()->Encode(target);
     clean.z_base = c.tcm.target == "fused" ? clean.x0 : tcm->codec()->Encode(in.base);
     for (const SampleFusion& s : in.samples) {
-      const ConditionSlots slots = tcm->MakeCondition(s.maps, s.masks);
+      const ConditionSlots slots = tcm->MakeCondition(s.maps, s.masks, {}, &s.meta);
       latents.push_back(slots.latents), masks.push_back(slots.masks);
+      if (slots.extras.defined()) extras.push_back(slots.extras);
     }
   }
-  clean.condition = ConditionSlots{torch::cat(latents), torch::cat(masks)};
+  clean.condition = ConditionSlots{torch::cat(latents), torch::cat(masks),
+                                   extras.empty() ? torch::Tensor() : torch::cat(extras)};
   return clean;
 }
 
@@ -259,7 +268,7 @@ StageLoss FinetuneLoss(net::PointPillarsNetImpl& net, TcmLayers& tcm, const Dete
   {
     torch::NoGradGuard no_grad;
     for (const SampleFusion& s : in.samples) {
-      fused.push_back(tcm->Fuse(s.base, s.maps, s.masks, kRunTimeSeed));
+      fused.push_back(tcm->Fuse(s.base, s.maps, s.masks, kRunTimeSeed, {}, {}, &s.meta));
     }
   }
   StageLoss loss;
@@ -307,42 +316,11 @@ TcmStepLosses TcmTrainer::Step(std::vector<DetectorSample> batch, bool augment) 
 }
 
 void TcmTrainer::SaveCheckpoint(const std::string& path, const StreamRecord& stream) const {
-  net::SaveArchive(*detector_, path, [this, &stream](torch::serialize::OutputArchive* archive) {
-    net::WriteStreamRecord(stream, archive);
-    torch::serialize::OutputArchive optimizer;
-    state_->adam->save(optimizer);
-    archive->write("optimizer", optimizer);
-    archive->write("step", c10::IValue(static_cast<std::int64_t>(step_)));
-    archive->write("tcm_stage", c10::IValue(std::string(TcmStageName(stage_))));
-  });
+  SaveStageCheckpoint(*detector_, path, stream, *state_->adam, step_, TcmStageName(stage_));
 }
 
 void TcmTrainer::LoadCheckpoint(const std::string& path, const StreamRecord& stream) {
-  try {
-    if (fs::is_regular_file(path)) {
-      // The stage first: a checkpoint of another stage trains other parameters.
-      torch::serialize::InputArchive peek;
-      net::ReadArchiveFile(path, "checkpoint", &peek);
-      c10::IValue stage;
-      if (!peek.try_read("tcm_stage", stage)) {
-        throw MakeError(path, ": not a checkpoint of codiff train tcm (no stage)");
-      }
-      if (stage.toStringRef() != TcmStageName(stage_)) {
-        throw MakeError(path, ": checkpoint of stage '", stage.toStringRef(), "', resumed as '",
-                        TcmStageName(stage_), "'");
-      }
-    }
-    torch::serialize::InputArchive archive = net::OpenCheckpoint(detector_, path, stream);
-    torch::serialize::InputArchive optimizer;
-    c10::IValue step;
-    archive.read("optimizer", optimizer);
-    archive.read("step", step);
-    state_->adam->load(optimizer);
-    step_ = step.toInt();
-  } catch (const c10::Error& e) {
-    throw MakeError(path, ": not a readable checkpoint: ", e.what_without_backtrace());
-  }
-  net::Network(*detector_).eval();
+  step_ = LoadStageCheckpoint(detector_, path, stream, state_->adam.get(), TcmStageName(stage_));
 }
 
 }  // namespace codiff::pipeline::tcm
