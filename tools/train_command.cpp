@@ -105,6 +105,7 @@ struct TrainFlags {
   int width = 0, sampling_steps = 0;
   std::string attention;  ///< --attention on | off (unset: the init's)
   double min_snr_gamma = -1, bridge_noise = -1;
+  std::string x0_loss;
   /// train tcm --stage diffusion on a latent level (codiff cache latents) instead of samples.
   std::string latents, validate_latents;
   int crop = 64;
@@ -277,6 +278,7 @@ void SetTcmConfig(const TrainFlags& flags, const TrainKind& kind, const std::str
   if (!flags.attention.empty()) t.attention = flags.attention == "on";
   if (flags.min_snr_gamma >= 0) t.min_snr_gamma = flags.min_snr_gamma;
   if (flags.bridge_noise >= 0) t.bridge_noise = flags.bridge_noise;
+  if (!flags.x0_loss.empty()) t.x0_loss = flags.x0_loss;
   if (flags.sampling_steps > 0) t.sampling_steps = flags.sampling_steps;
   if (t.process == "regressor") t.sampling_steps = 1;
   if (t.process == "ddpm") t.sampling_steps = std::min(t.sampling_steps, t.start_step + 1);
@@ -1039,6 +1041,10 @@ void AddLatentOptions(CLI::App* cmd, TrainFlags* flags) {
   cmd->add_option("--bridge-noise", flags->bridge_noise,
                   "eta: the bridge's noise is eta sqrt(s (1 - s)) (default 0.2)")
       ->check(NonNegativeReal());
+  cmd->add_option("--x0-loss", flags->x0_loss,
+                  "the bridge's and regressor's error on --latents: latent (default) or decoded "
+                  "(through the frozen decoder: the map the heads read)")
+      ->check(OneOf({"latent", "decoded"}));
   CLI::Option* latents = cmd->add_option(
       "--latents", flags->latents,
       "train stage diffusion's denoiser afresh on this latent level (codiff cache latents) "

@@ -9,6 +9,7 @@
 #include "pipeline/fusion/feature_fusion.h"
 #include "pipeline/fusion/feature_map_impl.h"
 #include "pipeline/fusion/warp.h"
+#include "sim/base/config_io.h"
 #include "sim/base/error.h"
 
 namespace codiff::pipeline::fusion {
@@ -213,10 +214,15 @@ std::string DescribeTcmSampling(const Detector& detector) {
   const tcm::TcmLayers layers = LayersOf(detector).tcm;
   if (!layers) return "";
   const tcm::TcmConfig& c = layers->config();
-  return c.sampler + " " + std::to_string(c.sampling_steps) + " step" +
-         (c.sampling_steps == 1 ? "" : "s") + " from t_start " + std::to_string(c.start_step) +
-         " of " + std::to_string(c.timesteps) + " (" + c.schedule + "), " + c.decode +
-         " decode, base " + c.base;
+  const std::string steps =
+      std::to_string(c.sampling_steps) + " step" + (c.sampling_steps == 1 ? "" : "s");
+  const std::string process =
+      c.process == "regressor" ? std::string("regressor (one call from E(base))")
+      : c.process == "bridge"
+          ? "bridge " + steps + " from E(base), eta " + config::FormatDouble(c.bridge_noise)
+          : c.sampler + " " + steps + " from t_start " + std::to_string(c.start_step) + " of " +
+                std::to_string(c.timesteps) + " (" + c.schedule + ")";
+  return process + ", " + c.decode + " decode, base " + c.base;
 }
 
 std::int64_t TcmFallbacks(const Detector& detector) {

@@ -75,6 +75,14 @@ torch::Tensor ArmLoss(TcmLayers& tcm, const LatentRecord& batch, std::uint64_t s
   const torch::Tensor x_s = BridgeNoise(batch.z_truth, batch.z_base, eps, s, t.bridge_noise);
   std::vector<float> times(s.begin(), s.end());
   const torch::Tensor x0_hat = tcm->PredictBridgeClean(x_s, torch::tensor(times), condition);
+  if (t.x0_loss == "decoded") {
+    torch::Tensor target;
+    {
+      torch::NoGradGuard no_grad;
+      target = tcm->codec()->Decode(batch.z_truth);
+    }
+    return (tcm->codec()->Decode(x0_hat) - target).pow(2).mean();
+  }
   return (x0_hat - batch.z_truth).pow(2).mean();
 }
 

@@ -9,7 +9,8 @@
 //              (TcmConfig::min_snr_gamma; 1 with γ = 0).
 //   bridge     x0-prediction on the bridge from E(truth) (s = 0) to E(base) (s = 1),
 //              s ~ U(0, 1] with a quarter of the draws at s = 1 (where every run starts),
-//              L = ‖x̂0 − E(truth)‖².
+//              L = ‖x̂0 − E(truth)‖², or with x0_loss "decoded" ‖D(x̂0) − D(E(truth))‖²
+//              through the frozen decoder (the map the heads read).
 //   regressor  s = 1 only: one deterministic call from E(base), L = ‖x̂0 − E(truth)‖².
 //
 // With condition "none" the same arms train without the agents' latents (the zeroed-condition

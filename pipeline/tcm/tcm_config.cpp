@@ -80,6 +80,7 @@ void TcmConfig::Validate(const std::string& source, int channels) const {
   require(process != "regressor" || sampling_steps == 1, "sampling_steps",
           "1 with process regressor (one deterministic call)");
   require(bridge_noise >= 0 && bridge_noise <= 4, "bridge_noise", "0..4");
+  require(x0_loss == "latent" || x0_loss == "decoded", "x0_loss", "latent | decoded");
   require(min_snr_gamma >= 0 && min_snr_gamma <= 1000, "min_snr_gamma", "0..1000");
   require(detection_weight >= 0 && detection_weight <= 100, "detection_weight", "0..100");
 }

@@ -76,6 +76,10 @@ struct TcmConfig {
   /// γ of min-SNR weighting of the ε loss (ddpm trained on a latent level; 0: unweighted). A
   /// record of the training.
   double min_snr_gamma = 0.0;
+  /// Where the x0-predicting arms (bridge, regressor) measure their error on a latent level:
+  /// "latent" (‖x̂0 − E(truth)‖²) or "decoded" (‖D(x̂0) − D(E(truth))‖² through the frozen
+  /// decoder: the map the heads read). A record of the training.
+  std::string x0_loss = "latent";
   template <class A>
   void Serialize(A* a) {
     a->Visit("compression_rate", &compression_rate);
@@ -96,6 +100,7 @@ struct TcmConfig {
     a->Visit("process", &process);
     a->Visit("bridge_noise", &bridge_noise);
     a->Visit("min_snr_gamma", &min_snr_gamma);
+    a->Visit("x0_loss", &x0_loss);
   }
   /// Checks every field; `channels`: the feature map's. @throws codiff::Error naming `source`
   /// and the field.

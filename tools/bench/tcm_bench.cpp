@@ -1,12 +1,13 @@
 // tcm_bench [--scenario FILE] [--seeds A,B,...] [--frames N] [--scan-every K] [--weights FILE]
-//           [--sigma S] [--delay-frames K] [--calibrated-share P] [--ego ID] [--json FILE]
+//           [--sigma S] [--delay-frames K] [--calibrated-share P] [--ego ID]
+//           [--oracle-fraction F] [--json FILE]
 // What CoDiff's Time Calibration Module does to the fused map, against the most it could do.
 // On held-out episodes, the cooperative samples `codiff train tcm` learns from: every agent in
 // turn the ego (or the agent --ego names), its nearest senders (up to 4 within 70 m), each
 // sender's believed pose the true one plus Gaussian noise of σ (m in x and y, degrees in
 // heading), its sweep of tick t − k with k uniform in 0..K, a share P of the senders placed as a
 // calibrating aligner would place them (CooperativeSampling). Each ego-frame goes through the
-// codiff weights' heads eight ways:
+// codiff weights' heads nine ways:
 //   ego-only    the ego's own map;
 //   base        the TCM's base fusion of the messages as received (codiff-base of weights that
 //               decode residual);
@@ -17,6 +18,9 @@
 //               D(E(truth)) − D(E(base));
 //   D(E(truth)) the truth's latent decoded in full. These two are what a denoiser that found the
 //               truth's latent exactly gives (not a bound: another latent may decode nearer);
+//   oracle×F    the latent moved the fraction F of the way to the truth's everywhere, decoded
+//               residually: a denoiser that closes the gap evenly, by 1 − (1 − F)² in squared
+//               error (F = 0.2: the 36 % a regressor on the latent level closes);
 //   truth       the same agents' sweeps of tick t placed with their true poses and fused alike
 //               (the TCM's testbed target): what perfect calibration and time alignment give.
 // Per row: AP@0.5 and AP@0.7 with the paired episode-bootstrap difference against base, and the
@@ -71,6 +75,7 @@ struct Flags {
   std::string weights = codiff::tools::FindShippedWeights("fusion_codiff.pt");
   cp::CooperativeSampling sampling;
   std::optional<int> ego;  ///< the ego's agent id; none: every agent in turn
+  double oracle_fraction = 0.2;
   std::string json;
 };
 
@@ -112,6 +117,10 @@ void AddFlags(CLI::App* app, Flags* flags) {
   app->add_option("--ego", flags->ego,
                   "agent id of the ego (as codiff run's; default: every agent in turn, as "
                   "codiff train tcm draws them)");
+  app->add_option("--oracle-fraction", flags->oracle_fraction,
+                  "F of the row oracle×F: the latent moved this share of the way to the truth's "
+                  "(default 0.2)")
+      ->check(CLI::Range(0.0, 1.0));
   app->add_option("--json", flags->json, "also write the results to this JSON file");
 }
 
@@ -150,17 +159,17 @@ struct Totals {
 
 Totals NewTotals() {
   Totals t;
-  for (const char* name :
-       {"ego-only", "base", "D(E(base))", "codiff", "D(z0)", "oracle", "D(E(truth))", "truth"})
+  for (const char* name : {"ego-only", "base", "D(E(base))", "codiff", "D(z0)", "oracle",
+                           "D(E(truth))", "oracle×F", "truth"})
     t.rows.emplace_back(name);
   return t;
 }
 
-// The eight maps of one cooperative sample, in the rows' order; adds the latents' distances
+// The nine maps of one cooperative sample, in the rows' order; adds the latents' distances
 // from E(truth) and a non-finite sample's fallback to `totals`.
 std::vector<torch::Tensor> RowMaps(const cp::Detector& detector, tcm::TcmLayers& layers,
                                    const torch::Tensor& own_map, const cp::DetectorSample& sample,
-                                   Totals* totals) {
+                                   double fraction, Totals* totals) {
   const cf::LevelAgents received = cf::SampleAgents(detector, {own_map}, sample, /*scales=*/false);
   const cf::LevelAgents placed_truly =
       cf::SampleAgents(detector, {own_map}, sample, /*scales=*/false, /*truth=*/true);
@@ -171,8 +180,9 @@ std::vector<torch::Tensor> RowMaps(const cp::Detector& detector, tcm::TcmLayers&
   const torch::Tensor weights = cf::TcmBaseWeights(agents, layers->config());
   const torch::Tensor base = cf::WeightedSum(agents, weights);
   const torch::Tensor truth = cf::TcmBase(placed_truly.levels()[0], layers->config());
+  const tcm::AgentMeta meta = cf::MetaOf(agents);
   const tcm::TcmLayersImpl::Sampled sampled =
-      layers->SampleLatent(base, maps, masks, tcm::kRunTimeSeed, {}, weights);
+      layers->SampleLatent(base, maps, masks, tcm::kRunTimeSeed, {}, weights, &meta);
   const torch::Tensor& z_base = sampled.z_base;
   // Fuse's map of this very sample (test TcmLayers.SampleLatentIsWhatFuseDecodes): a
   // non-finite one falls back to the base, and its latent rows take E(base).
@@ -185,9 +195,12 @@ std::vector<torch::Tensor> RowMaps(const cp::Detector& detector, tcm::TcmLayers&
   const torch::Tensor decoded_sample = layers->codec()->Decode(z0)[0];
   const torch::Tensor decoded_truth = layers->codec()->Decode(z_truth)[0];
   const torch::Tensor oracle = (base + decoded_truth - decoded_base);
+  const torch::Tensor part = z_base + fraction * (z_truth - z_base);
+  const torch::Tensor partial = base + layers->codec()->Decode(part)[0] - decoded_base;
   totals->base_latent_distance += MeanSquaredDistance(z_base, z_truth);
   totals->sample_latent_distance += MeanSquaredDistance(z0, z_truth);
-  return {own_map, base, decoded_base, codiff, decoded_sample, oracle, decoded_truth, truth};
+  return {own_map, base,          decoded_base, codiff, decoded_sample,
+          oracle,  decoded_truth, partial,      truth};
 }
 
 // The ego's ground truth: visible when seen by the ego or by a sender of the sample
@@ -208,7 +221,7 @@ std::vector<cp::GtBox> SampleTruth(const cp::CooperativeFrame& frame, std::size_
   return ground_truth;
 }
 
-// One ego-frame: its cooperative sample (of `sample_seed`) through the eight maps, each map's
+// One ego-frame: its cooperative sample (of `sample_seed`) through the nine maps, each map's
 // boxes scored against the ego's truth; nothing when the ego's sweeps filled no pillar.
 void EvaluateEgo(const Flags& flags, Setup& setup, std::int64_t seed,
                  const cp::CooperativeFrame& frame, std::size_t ego, std::uint64_t sample_seed,
@@ -220,7 +233,7 @@ void EvaluateEgo(const Flags& flags, Setup& setup, std::int64_t seed,
   const std::optional<cp::net::HeadOutput> own = cp::net::Forward(detector, sample);
   if (!own) return;  // no pillar: no map
   const std::vector<torch::Tensor> row_maps =
-      RowMaps(detector, setup.layers, own->features[0], sample, totals);
+      RowMaps(detector, setup.layers, own->features[0], sample, flags.oracle_fraction, totals);
   const cp::AgentFrame& e = frame.agents[ego];
   const double h = cp::SensorHeight(e);
   const std::optional<cp::Box3d> own_vehicle = cp::OwnVehicle(frame, e);
@@ -381,7 +394,8 @@ int main(int argc, char** argv) {
   CLI::App app(
       "What CoDiff's TCM does to the fused map against the most it could do, on held-out "
       "cooperative samples of codiff train tcm's kind: the heads over ego-only, the base, "
-      "D(E(base)), codiff, D(z0), the oracle (base + D(E(truth)) - D(E(base))), D(E(truth)) and "
+      "D(E(base)), codiff, D(z0), the oracle (base + D(E(truth)) - D(E(base))), D(E(truth)), the "
+      "latent moved a fraction of the way to the truth's (oracle×F) and "
       "the truth (true poses, no delay); AP and distance from the truth's map.",
       "tcm_bench");
   AddFlags(&app, &flags);
